@@ -1,0 +1,32 @@
+"""linbtf: data-driven linear models of material appearance (BTFs).
+
+Implements den Brok, Weinmann and Klein, "Linear models for material BTFs and
+possible applications" (MAM 2015). Start with :class:`Btf`, :mod:`linbtf.sampling`,
+:mod:`linbtf.synth` and :func:`fit`.
+"""
+
+from . import color, linalg, sampling, synth
+from .btf import Btf
+from .errors import ColorError, FormatError, LinbtfError, SamplingError, ShapeError
+from .model import ChannelModel, LinearModel, fit
+from .sampling import Sampling
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Btf",
+    "Sampling",
+    "LinearModel",
+    "ChannelModel",
+    "fit",
+    "color",
+    "linalg",
+    "sampling",
+    "synth",
+    "LinbtfError",
+    "ShapeError",
+    "ColorError",
+    "SamplingError",
+    "FormatError",
+    "__version__",
+]

@@ -1,0 +1,208 @@
+"""Colour transforms: linear RGB, YUV and the UBO2014 log-luminance model.
+
+Models are fitted per channel after a decorrelating transform (DESIGN.md
+section 1). The UBO2014 files store ``(log(Y + eps), U / (Y + eps),
+V / (Y + eps))`` with eps = 1e-5 and the YUV matrix of docs/ubo2014-format.md
+section 7; the paper fits its linear models on the first of these, log(Y).
+
+Decoding uses the matrix ``M`` of the format note, mapping (Y, U, V) to (R, G,
+B); encoding uses its exact inverse (computed in float64), so that an
+encode/decode round trip is exact up to floating-point rounding.
+
+All functions take the channel axis as ``axis`` (default: last), compute in
+float64 and return the input's floating dtype (float32 stays float32).
+
+References
+----------
+.. [1] docs/ubo2014-format.md, section 7 (colour models 0, 1, 11).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ColorError
+
+__all__ = [
+    "EPS",
+    "YUV_TO_RGB",
+    "RGB_TO_YUV",
+    "COLOR_MODELS",
+    "rgb_to_yuv",
+    "yuv_to_rgb",
+    "rgb_to_logyuv",
+    "logyuv_to_rgb",
+    "convert",
+    "srgb_encode",
+    "tonemap",
+]
+
+EPS = 1e-5
+YUV_TO_RGB = np.array(
+    [[1.0, 0.0, 1.13983], [1.0, -0.39465, -0.5806], [1.0, 2.03211, 0.0]], dtype=np.float64
+)
+RGB_TO_YUV = np.linalg.inv(YUV_TO_RGB)
+
+#: Channel names of each colour model linbtf understands.
+COLOR_MODELS: dict[str, tuple[str, ...]] = {
+    "rgb": ("R", "G", "B"),
+    "yuv": ("Y", "U", "V"),
+    "ubo2014": ("logY", "U/Y", "V/Y"),
+}
+
+
+def _prepare(x, axis: int, what: str):
+    """Validate colour data; return it with the colour axis first, and the output dtype."""
+    x = np.asarray(x)
+    if not np.issubdtype(x.dtype, np.floating):
+        x = x.astype(np.float64)
+    if x.ndim == 0 or x.shape[axis] != 3:
+        raise ColorError(f"{what}: the colour axis ({axis}) must have length 3, got shape {x.shape}")
+    bad = ~np.isfinite(x)
+    if bad.any():
+        raise ColorError(f"{what}: {int(bad.sum())} non-finite value(s) (NaN or Inf) in the input")
+    return np.moveaxis(x, axis, 0), x.dtype
+
+
+def _apply(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``matrix @ x`` over the leading colour axis, as one (3 x 3) by (3 x N) GEMM in float64."""
+    flat = x.reshape(3, -1)
+    out = np.empty(flat.shape, dtype=np.float64)
+    # Blocks that stay in cache: a K = 3 GEMM over the whole array is memory bound.
+    step = 1 << 16
+    for j in range(0, flat.shape[1], step):
+        np.matmul(matrix, flat[:, j : j + step], out=out[:, j : j + step])
+    return out.reshape(x.shape)
+
+
+def _finish(y: np.ndarray, axis: int, dtype) -> np.ndarray:
+    return np.moveaxis(y.astype(dtype, copy=False), 0, axis)
+
+
+def _check_nonnegative(x: np.ndarray, what: str) -> None:
+    neg = x < 0
+    if neg.any():
+        raise ColorError(
+            f"{what}: {int(neg.sum())} negative value(s), min {float(x.min()):.6g}; "
+            "linear radiance is non-negative"
+        )
+
+
+def rgb_to_yuv(rgb, axis: int = -1) -> np.ndarray:
+    """Linear RGB to YUV with the exact inverse of the UBO2014 matrix.
+
+    Parameters
+    ----------
+    rgb : array_like, shape (..., 3, ...)
+        Non-negative, finite linear RGB; channels along ``axis``.
+    axis : int
+        The colour axis.
+
+    Returns
+    -------
+    ndarray, same shape as ``rgb``
+    """
+    x, dtype = _prepare(rgb, axis, "rgb_to_yuv")
+    _check_nonnegative(x, "rgb_to_yuv")
+    return _finish(_apply(RGB_TO_YUV, x), axis, dtype)
+
+
+def yuv_to_rgb(yuv, axis: int = -1) -> np.ndarray:
+    """YUV to linear RGB with the UBO2014 matrix ``M`` (format note, section 7)."""
+    x, dtype = _prepare(yuv, axis, "yuv_to_rgb")
+    return _finish(_apply(YUV_TO_RGB, x), axis, dtype)
+
+
+def rgb_to_logyuv(rgb, axis: int = -1, eps: float = EPS) -> np.ndarray:
+    """Linear RGB to the UBO2014 model (log(Y + eps), U/(Y + eps), V/(Y + eps)).
+
+    Parameters
+    ----------
+    rgb : array_like
+        Non-negative, finite linear RGB; channels along ``axis``.
+    axis : int
+        The colour axis.
+    eps : float
+        The offset that keeps the logarithm finite for black (1e-5 in UBO2014).
+
+    Returns
+    -------
+    ndarray, same shape as ``rgb``
+        Channels ``logY``, ``U/Y``, ``V/Y``.
+    """
+    x, dtype = _prepare(rgb, axis, "rgb_to_logyuv")
+    _check_nonnegative(x, "rgb_to_logyuv")
+    yuv = _apply(RGB_TO_YUV, x)
+    # For non-negative RGB, Y >= 0 up to rounding; clamp that rounding away, never more.
+    y = np.maximum(yuv[0], 0.0) + eps
+    yuv[1] /= y
+    yuv[2] /= y
+    yuv[0] = np.log(y)
+    return _finish(yuv, axis, dtype)
+
+
+def logyuv_to_rgb(c, axis: int = -1, eps: float = EPS) -> np.ndarray:
+    """The UBO2014 model back to linear RGB (colour model 11 of the format note).
+
+    ``Y = exp(c0) - eps``, ``U = c1 (Y + eps)``, ``V = c2 (Y + eps)``, then ``M``.
+    HDR values are kept: nothing is clamped.
+    """
+    x, dtype = _prepare(c, axis, "logyuv_to_rgb")
+    yuv = x.astype(np.float64)  # a copy: modified in place below
+    ye = np.exp(yuv[0])
+    yuv[0] = ye - eps
+    yuv[1] *= ye
+    yuv[2] *= ye
+    return _finish(_apply(YUV_TO_RGB, yuv), axis, dtype)
+
+
+_TO_RGB = {"rgb": lambda x, axis: np.asarray(x), "yuv": yuv_to_rgb, "ubo2014": logyuv_to_rgb}
+_FROM_RGB = {"rgb": lambda x, axis: np.asarray(x), "yuv": rgb_to_yuv, "ubo2014": rgb_to_logyuv}
+
+
+def convert(x, source: str, target: str, axis: int = -1) -> np.ndarray:
+    """Convert between any two of :data:`COLOR_MODELS` (through linear RGB).
+
+    Parameters
+    ----------
+    x : array_like
+        Colour data with channels along ``axis``.
+    source, target : str
+        Names from :data:`COLOR_MODELS`.
+    """
+    for name in (source, target):
+        if name not in COLOR_MODELS:
+            raise ColorError(f"unknown colour model {name!r}; known: {sorted(COLOR_MODELS)}")
+    if source == target:
+        return np.asarray(x)
+    rgb = _TO_RGB[source](x, axis)
+    if target != "rgb" and source != "rgb":
+        # Decoding may produce tiny negative RGB from rounding; that is not an input error.
+        # Anything beyond rounding stays negative and is refused by the encoder.
+        rgb = np.asarray(rgb)
+        tol = 1e-6 * float(np.max(np.abs(rgb))) if rgb.size else 0.0
+        rgb = np.where((rgb < 0) & (rgb >= -tol), 0, rgb).astype(rgb.dtype, copy=False)
+    return _FROM_RGB[target](rgb, axis)
+
+
+def srgb_encode(linear) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) of values clipped to [0, 1]."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def tonemap(rgb, exposure: float | None = None, percentile: float = 99.5) -> np.ndarray:
+    """HDR linear RGB to displayable sRGB in [0, 1].
+
+    Parameters
+    ----------
+    rgb : array_like, shape (..., 3)
+    exposure : float, optional
+        Scale applied before encoding; by default the ``percentile`` of the
+        data maps to 1.
+    """
+    rgb = np.asarray(rgb, dtype=np.float64)
+    if exposure is None:
+        ref = np.percentile(rgb, percentile) if rgb.size else 1.0
+        exposure = 1.0 / ref if ref > 0 else 1.0
+    return srgb_encode(rgb * exposure)

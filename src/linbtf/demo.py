@@ -1,0 +1,201 @@
+"""The main job: a small synthetic database, one linear model per material, a report.
+
+``linbtf demo --out DIR`` (what ``make demo`` runs) renders a few materials of
+each of the paper's kinds, fits each material's truncated SVD in the paper's
+colour space (log Y and chroma), and writes ``DIR/report.html`` with the
+figures and ``DIR/results.json`` with every number shown.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from ._atomic import atomic_write
+from .linalg import psnr, row_errors
+from .model import fit
+from .report import Report, figures
+from .sampling import preset
+from .synth import PAPER_KINDS, iter_database
+
+__all__ = ["run_demo", "REPORT_RANKS"]
+
+#: Ranks at which errors are tabulated.
+REPORT_RANKS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
+#: Ranks shown in the reconstruction figure.
+FIGURE_RANKS = (4, 16, 64)
+
+
+def _rgb_psnr(btf, model) -> float:
+    """PSNR (dB) of the decoded RGB reconstruction; peak = the reference's RGB range."""
+    ref = btf.data.astype(np.float64)
+    rec = model.reconstruct().to_color_model("rgb").data.astype(np.float64)
+    mse = float(np.mean((ref - rec) ** 2))
+    return float(psnr(mse, ref.max() - ref.min()))
+
+
+def _figure_pairs(sampling):
+    """Three angle pairs that show different effects: frontal, oblique light, grazing."""
+    wanted = [([0.3, 0.2, 0.93], [0, 0, 1]), ([0.85, 0.0, 0.52], [0.0, 0.0, 1.0]),
+              ([-0.6, 0.5, 0.62], [0.5, -0.3, 0.81])]
+    rows = []
+    for light, view in wanted:
+        light = np.asarray(light) / np.linalg.norm(light)
+        view = np.asarray(view) / np.linalg.norm(view)
+        rows.append(sampling.nearest(light, view))
+    return rows
+
+
+def _channel_numbers(btf, model) -> dict:
+    out = {}
+    data = btf.to_color_model(model.color_model)
+    for ch, cm in model.channels.items():
+        # One pass over the data gives both the per-texture errors and the direct total error.
+        res, nrm = row_errors(data.matrix(ch), cm.U, cm.S, cm.V.T)
+        tex = {ch: np.sqrt(res / nrm)}
+        direct = {ch: float(np.sqrt(res.sum() / nrm.sum()))}
+        curve = cm.error_curve()
+        worst = int(np.nanargmax(tex[ch]))
+        s = btf.sampling
+        out[ch] = {
+            "relative_error_at_rank": {str(k): float(curve[k]) for k in REPORT_RANKS if k < curve.size},
+            "relative_error_fitted_rank": {"from_spectrum": float(curve[cm.rank]),
+                                           "against_data": float(direct[ch])},
+            "rank_for_error": {str(t): cm.rank_for_error(t) for t in (0.05, 0.02, 0.01)},
+            "texture_error": {
+                "median": float(np.nanmedian(tex[ch])),
+                "p95": float(np.nanpercentile(tex[ch], 95)),
+                "worst": float(tex[ch][worst]),
+                "worst_pair": {"row": worst,
+                               "light_theta_deg": float(np.rad2deg(s.light_theta[worst])),
+                               "view_theta_deg": float(np.rad2deg(s.view_theta[worst]))},
+            },
+            "singular_values_head": [float(v) for v in cm.spectrum[:16]],
+        }
+    return out
+
+
+def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
+             sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
+    """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+        Output folder (created).
+    kinds : sequence of str
+        Material kinds (default the paper's wood, leather and fabric).
+    per_kind : int
+        Materials per kind.
+    size : int
+        Texels per side.
+    sampling : str
+        Sampling preset.
+    rank : int
+        Rank of the stored models (capped by the data); errors of all other
+        ranks come from the full spectrum.
+    seed : int
+        Database seed.
+
+    Returns
+    -------
+    dict
+        The content of ``results.json``.
+    """
+    from tqdm.auto import tqdm
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    figdir = out / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    samp = preset(sampling)
+    rank = min(rank, samp.n, size * size)
+
+    materials, models, results = [], {}, []
+    db = iter_database(kinds, per_kind, size, samp, seed)
+    total = len(kinds) * per_kind
+    for _ in tqdm(range(total), desc="render + fit", unit="material", disable=not progress):
+        t0 = time.perf_counter()
+        btf = next(db)
+        t_render = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        model = fit(btf, rank)
+        t_fit = time.perf_counter() - t0
+        materials.append(btf)
+        models[btf.name] = model
+        results.append({
+            "name": btf.name, "kind": btf.meta["kind"], "params": btf.meta["params"],
+            "render_seconds": t_render, "fit_seconds": t_fit, "rank": rank,
+            "rgb_psnr_db_at_rank": _rgb_psnr(btf, model),
+            "channels": _channel_numbers(btf, model),
+        })
+
+    report = Report("linbtf demo: linear models of synthetic material BTFs")
+    report.paragraph(
+        f"{total} synthetic materials ({', '.join(kinds)}; {per_kind} each), {size} x {size} texels on the "
+        f"{samp.name} sampling ({samp.n} angle pairs). Each material is fitted per channel in the paper's "
+        f"colour space (log Y, U/Y, V/Y) by an exact truncated SVD of rank {rank}; errors of every other rank "
+        "follow from the full singular value spectrum (Eckart-Young).")
+
+    report.section("Materials", "Each material rendered on a sphere (nearest-neighbour BTF lookup, "
+                                "light from the upper right) beside one texture.")
+    figures.save(figures.material_views(materials), figdir / "materials.png")
+    report.figure("figures/materials.png", "Rendered views of each material.")
+
+    report.section("Eigen-ABRDFs (cf. the paper's Figure 1)")
+    first_of_kind = {}
+    for btf in materials:
+        first_of_kind.setdefault(btf.meta["kind"], btf)
+    for kind, btf in first_of_kind.items():
+        fname = f"eigen_abrdfs_{kind}.png"
+        figures.save(figures.eigen_abrdfs(models[btf.name]["logY"], samp, 8,
+                                          title=f"log(Y) eigen-ABRDFs of {btf.name}"), figdir / fname)
+        report.figure(f"figures/{fname}", f"Leading log(Y) basis vectors of {btf.name} "
+                                          "(rows: views, columns: lights).")
+
+    report.section("Spectra and error against rank")
+    for ch in models[materials[0].name].channel_names:
+        fname = f"spectrum_{ch.replace('/', '_')}.png"
+        figures.save(figures.spectra({n: m[ch] for n, m in models.items()}, title=f"channel {ch}"),
+                     figdir / fname)
+        report.figure(f"figures/{fname}", f"Channel {ch}: normalised singular values and relative error.")
+    rows = []
+    for r in results:
+        ch = r["channels"]["logY"]
+        rows.append([r["name"]] + [ch["relative_error_at_rank"].get(str(k), float("nan")) for k in (4, 16, 64, 128)]
+                    + [ch["rank_for_error"]["0.02"], ch["rank_for_error"]["0.01"], r["rgb_psnr_db_at_rank"]])
+    report.table(["material", "logY err k=4", "k=16", "k=64", "k=128", "rank for 2 %", "rank for 1 %",
+                  f"RGB PSNR dB (k={rank})"], rows)
+
+    report.section("Reference and reconstructed textures (cf. the paper's Figure 4)")
+    pairs = _figure_pairs(samp)
+    for kind, btf in first_of_kind.items():
+        fname = f"reconstruction_{kind}.png"
+        figures.save(figures.reconstructions(btf, models[btf.name], FIGURE_RANKS, pairs,
+                                             title=f"{btf.name}: reference and rank-k reconstructions"),
+                     figdir / fname)
+        report.figure(f"figures/{fname}", f"{btf.name}: RGB decoded from the per-channel models.")
+
+    wall = time.perf_counter() - t_start
+    summary = {
+        "linbtf_version": __version__, "machine": platform.platform(), "python": platform.python_version(),
+        "sampling": samp.name, "n": samp.n, "size": size, "m": size * size, "kinds": list(kinds),
+        "per_kind": per_kind, "seed": seed, "rank": rank, "wall_seconds": wall,
+        "render_seconds_mean": float(np.mean([r["render_seconds"] for r in results])),
+        "fit_seconds_mean": float(np.mean([r["fit_seconds"] for r in results])),
+        "materials": results,
+    }
+    report.section("Run").paragraph(
+        f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "
+        f"{summary['fit_seconds_mean']:.2f} s per material; linbtf {__version__}, {platform.platform()}.",
+        css="note")
+    with atomic_write(out / "results.json", "w") as fh:
+        json.dump(summary, fh, indent=1)
+    report.write(out / "report.html")
+    return summary

@@ -1,0 +1,31 @@
+"""Exception types raised by linbtf.
+
+Every error the library raises on purpose derives from :class:`LinbtfError`,
+so callers (and the fuzzers of the I/O layer) can tell a refused input from a
+bug. Each concrete type also derives from the matching built-in exception, so
+``except ValueError`` keeps working.
+"""
+
+from __future__ import annotations
+
+__all__ = ["LinbtfError", "ShapeError", "ColorError", "SamplingError", "FormatError"]
+
+
+class LinbtfError(Exception):
+    """Base class of every error linbtf raises deliberately."""
+
+
+class ShapeError(LinbtfError, ValueError):
+    """Array shapes, sizes or indices that do not agree with each other."""
+
+
+class ColorError(LinbtfError, ValueError):
+    """Colour data outside the domain of a colour transform (negative, NaN, Inf)."""
+
+
+class SamplingError(LinbtfError, ValueError):
+    """An invalid list of light/view directions."""
+
+
+class FormatError(LinbtfError, ValueError):
+    """A file that is not, or no longer, what it claims to be."""

@@ -1,0 +1,18 @@
+"""Numerical core: truncated SVD backends and error metrics.
+
+One home for the numerics that models, bases and acquisition share
+(DESIGN.md section 2.1).
+"""
+
+from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
+from .svd import METHODS, truncated_svd
+
+__all__ = [
+    "truncated_svd",
+    "METHODS",
+    "relative_error",
+    "row_errors",
+    "frobenius_norm2",
+    "psnr",
+    "rank_for_error",
+]

@@ -1,0 +1,137 @@
+"""Error metrics of low-rank models: relative Frobenius error, per-row errors, PSNR.
+
+All sums are accumulated in float64 over column blocks, so a float32 BTF of any
+width is measured in bounded memory and without float32 round-off in the sums.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ShapeError
+from ._blocks import column_blocks
+
+__all__ = ["relative_error", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
+
+
+def _check_factors(B: np.ndarray, U: np.ndarray, S: np.ndarray, Vt: np.ndarray) -> None:
+    n, m = B.shape
+    k = S.shape[0]
+    if U.shape != (n, k) or Vt.shape != (k, m) or S.ndim != 1:
+        raise ShapeError(
+            f"factors do not fit B {B.shape}: U {U.shape}, S {S.shape}, Vt {Vt.shape} "
+            f"(expected U ({n}, k), S (k,), Vt (k, {m}))"
+        )
+
+
+def _sumsq(a: np.ndarray) -> float:
+    """Sum of squares of a contiguous float64 block (BLAS dot, far faster than einsum)."""
+    a = np.ascontiguousarray(a).ravel()
+    return float(a @ a)
+
+
+def _residual_blocks(B, U, S, Vt):
+    """Yield (B block, residual block) in float64, one column block at a time."""
+    B = np.asarray(B)
+    _check_factors(B, U, S, Vt)
+    US = np.asarray(U, dtype=np.float64) * np.asarray(S, dtype=np.float64)
+    for cols in column_blocks(*B.shape):
+        b = B[:, cols].astype(np.float64)
+        r = US @ np.asarray(Vt[:, cols], dtype=np.float64)
+        np.subtract(b, r, out=r)
+        yield b, r
+
+
+def frobenius_norm2(B) -> float:
+    """Squared Frobenius norm, accumulated in float64 over column blocks."""
+    B = np.asarray(B)
+    return float(sum(_sumsq(B[:, c].astype(np.float64)) for c in column_blocks(*B.shape)))
+
+
+def relative_error(B, U, S, Vt) -> float:
+    """Relative Frobenius error ``||B - U diag(S) Vt||_F / ||B||_F``.
+
+    The reconstruction is formed one column block at a time in float64, never
+    whole, so the result is exact to float64 rounding whatever the rank.
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+    U : ndarray, shape (n, k)
+    S : ndarray, shape (k,)
+    Vt : ndarray, shape (k, m)
+
+    Returns
+    -------
+    float
+        0 for an exact model; 1 for the zero model. NaN when ``B`` is zero.
+    """
+    num = den = 0.0
+    for b, r in _residual_blocks(B, U, S, Vt):
+        num += _sumsq(r)
+        den += _sumsq(b)
+    return float(np.sqrt(num / den)) if den > 0 else float("nan")
+
+
+def row_errors(B, U, S, Vt) -> tuple[np.ndarray, np.ndarray]:
+    """Per-row squared residual and squared norm (rows = textures of a BTF).
+
+    Returns
+    -------
+    residual2 : ndarray, shape (n,), float64
+        ``sum_j (B - U S Vt)_ij^2``
+    norm2 : ndarray, shape (n,), float64
+        ``sum_j B_ij^2``
+    """
+    B = np.asarray(B)
+    res = np.zeros(B.shape[0])
+    nrm = np.zeros(B.shape[0])
+    for b, r in _residual_blocks(B, U, S, Vt):
+        r *= r
+        b *= b
+        res += r.sum(axis=1)
+        nrm += b.sum(axis=1)
+    return res, nrm
+
+
+def psnr(mse, peak) -> np.ndarray:
+    """Peak signal-to-noise ratio in dB, ``10 log10(peak^2 / mse)``.
+
+    Parameters
+    ----------
+    mse : float or ndarray
+        Mean squared error(s); 0 gives +inf.
+    peak : float
+        Peak-to-peak range of the reference signal.
+    """
+    mse = np.asarray(mse, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return 10.0 * np.log10(float(peak) ** 2 / mse)
+
+
+def rank_for_error(singular_values, norm2: float, target: float) -> int:
+    """Smallest rank whose truncated SVD reaches a relative error <= target.
+
+    Uses Eckart-Young: the rank-k error is ``sqrt(sum_{i>k} s_i^2 / ||B||^2)``,
+    so it needs the full spectrum (or ``norm2`` and the leading values).
+
+    Parameters
+    ----------
+    singular_values : array_like, shape (r,)
+        Leading singular values, descending.
+    norm2 : float
+        Squared Frobenius norm of the matrix.
+    target : float
+        Relative error to reach, in (0, 1].
+
+    Returns
+    -------
+    int
+        The rank, or ``-1`` if the given values cannot reach the target.
+    """
+    if not 0 < target <= 1:
+        raise ValueError(f"target relative error must be in (0, 1], got {target}")
+    s2 = np.asarray(singular_values, dtype=np.float64) ** 2
+    tail = np.maximum(norm2 - np.concatenate([[0.0], np.cumsum(s2)]), 0.0)
+    ok = np.flatnonzero(np.sqrt(tail / norm2) <= target)
+    return int(ok[0]) if ok.size else -1

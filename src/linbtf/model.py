@@ -1,0 +1,309 @@
+"""Fitted linear models of one BTF: B ~ U S V^T per colour channel.
+
+:func:`fit` turns a :class:`~linbtf.btf.Btf` into a :class:`LinearModel`: for
+every channel (by default after conversion to the paper's colour space,
+log Y and chroma) a truncated SVD ``B_c ~ U_c diag(S_c) V_c^T`` with U (n x k)
+the eigen-ABRDFs and V (m x k) the per-texel weights (den Brok et al. 2015,
+section 3.1; DESIGN.md section 1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .btf import Btf
+from .color import COLOR_MODELS
+from .errors import ShapeError
+from .linalg import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors, truncated_svd
+from .sampling import Sampling
+
+__all__ = ["ChannelModel", "LinearModel", "fit"]
+
+
+@dataclass(eq=False)
+class ChannelModel:
+    """The rank-k model of one channel matrix: ``B ~ U diag(S) V^T``.
+
+    Parameters
+    ----------
+    U : ndarray, shape (n, k), float32
+        Orthonormal basis (eigen-ABRDFs), one column per component.
+    S : ndarray, shape (k,), float32
+        Singular values, descending.
+    V : ndarray, shape (m, k), float32
+        Orthonormal right factor: the texels' weights.
+    norm2 : float
+        ``||B||_F^2`` of the fitted matrix (float64), for errors without the data.
+    spectrum : ndarray, shape (r,), optional
+        Every singular value known at fit time (all of them for an exact fit).
+    """
+
+    U: np.ndarray
+    S: np.ndarray
+    V: np.ndarray
+    norm2: float = float("nan")
+    spectrum: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.U = np.ascontiguousarray(self.U, dtype=np.float32)
+        self.S = np.ascontiguousarray(self.S, dtype=np.float32)
+        self.V = np.ascontiguousarray(self.V, dtype=np.float32)
+        k = self.S.shape[0] if self.S.ndim == 1 else -1
+        if self.U.ndim != 2 or self.V.ndim != 2 or self.U.shape[1] != k or self.V.shape[1] != k:
+            raise ShapeError(
+                f"inconsistent factors: U {self.U.shape}, S {self.S.shape}, V {self.V.shape} "
+                "(expected U (n, k), S (k,), V (m, k))"
+            )
+        if self.spectrum is not None:
+            self.spectrum = np.asarray(self.spectrum, dtype=np.float64)
+
+    @property
+    def rank(self) -> int:
+        return self.S.shape[0]
+
+    @property
+    def X(self) -> np.ndarray:
+        """The coefficients ``X = diag(S) V^T``, shape (k, m): B ~ U X."""
+        return self.S[:, None] * self.V.T
+
+    def reconstruct(self) -> np.ndarray:
+        """``U diag(S) V^T`` as an (n, m) float32 matrix."""
+        return (self.U * self.S) @ self.V.T
+
+    def relative_error(self, B=None) -> float:
+        """Relative Frobenius error ``||B - U S V^T|| / ||B||``.
+
+        Parameters
+        ----------
+        B : ndarray, shape (n, m), optional
+            The data. Without it the error follows from the stored spectrum by
+            Eckart-Young (exact fits only).
+        """
+        if B is not None:
+            return relative_error(B, self.U, self.S, self.V.T)
+        curve = self.error_curve()
+        return float(curve[self.rank])
+
+    def error_curve(self) -> np.ndarray:
+        """Relative error of the truncated SVD of every rank 0..r, from the spectrum.
+
+        Returns
+        -------
+        ndarray, shape (r + 1,)
+            Entry k is ``sqrt(sum_{i>k} s_i^2) / ||B||`` (Eckart-Young).
+        """
+        if self.spectrum is None or not np.isfinite(self.norm2):
+            raise ShapeError("this model has no stored spectrum; pass the data to relative_error(B)")
+        s2 = self.spectrum.astype(np.float64) ** 2
+        # The tail sum from the small end avoids the cancellation of norm2 - cumsum.
+        tail = np.concatenate([np.cumsum(s2[::-1])[::-1], [0.0]])
+        return np.sqrt(tail / self.norm2)
+
+    def rank_for_error(self, target: float) -> int:
+        """Smallest rank whose error is <= ``target`` (-1 if the spectrum cannot reach it)."""
+        if self.spectrum is None:
+            raise ShapeError("this model has no stored spectrum")
+        return rank_for_error(self.spectrum, self.norm2, target)
+
+    def truncate(self, k: int) -> "ChannelModel":
+        """The leading ``k`` components (Eckart-Young: again the best rank-k model)."""
+        if not 1 <= k <= self.rank:
+            raise ShapeError(f"cannot truncate a rank-{self.rank} model to rank {k}")
+        return ChannelModel(self.U[:, :k], self.S[:k], self.V[:, :k], self.norm2, self.spectrum)
+
+
+@dataclass(eq=False)
+class LinearModel:
+    """A fitted BTF: one :class:`ChannelModel` per channel.
+
+    Parameters
+    ----------
+    channels : dict[str, ChannelModel]
+        Models by channel name, in channel order.
+    sampling : Sampling
+    shape : (int, int)
+        Spatial size (h, w).
+    color_model : str
+        Colour model the channels were fitted in (also when only some of its
+        channels were fitted, e.g. log Y alone).
+    name : str
+    meta : dict
+
+    Attributes
+    ----------
+    U, S, V : ndarray
+        Shortcuts to the factors when exactly one channel was fitted.
+    """
+
+    channels: dict[str, ChannelModel]
+    sampling: Sampling
+    shape: tuple[int, int]
+    color_model: str = "ubo2014"
+    name: str = "model"
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.channels:
+            raise ShapeError("a model needs at least one channel")
+        h, w = self.shape
+        for ch, cm in self.channels.items():
+            if cm.U.shape[0] != self.sampling.n or cm.V.shape[0] != h * w:
+                raise ShapeError(
+                    f"channel {ch!r}: U has {cm.U.shape[0]} rows for {self.sampling.n} angle pairs, "
+                    f"V has {cm.V.shape[0]} rows for {h} x {w} texels"
+                )
+
+    def __getitem__(self, channel: str) -> ChannelModel:
+        try:
+            return self.channels[channel]
+        except KeyError:
+            raise ShapeError(f"no channel {channel!r} in this model; it has {tuple(self.channels)}") from None
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        return tuple(self.channels)
+
+    def _single(self) -> ChannelModel:
+        if len(self.channels) != 1:
+            raise ShapeError(
+                f"the model has channels {self.channel_names}; pick one, e.g. model[{self.channel_names[0]!r}].U"
+            )
+        return next(iter(self.channels.values()))
+
+    @property
+    def U(self) -> np.ndarray:
+        return self._single().U
+
+    @property
+    def S(self) -> np.ndarray:
+        return self._single().S
+
+    @property
+    def V(self) -> np.ndarray:
+        return self._single().V
+
+    @property
+    def ranks(self) -> dict[str, int]:
+        return {ch: cm.rank for ch, cm in self.channels.items()}
+
+    def __repr__(self) -> str:
+        return (f"LinearModel(name={self.name!r}, ranks={self.ranks}, shape={self.shape}, "
+                f"sampling={self.sampling.name!r})")
+
+    def reconstruct(self) -> Btf:
+        """The modelled BTF (float32), in the model's colour model."""
+        data = np.stack([cm.reconstruct() for cm in self.channels.values()])
+        full = COLOR_MODELS.get(self.color_model) == self.channel_names
+        return Btf(data, self.sampling, self.shape, channels=self.channel_names,
+                   color_model=self.color_model if full else "custom", name=f"{self.name}[reconstructed]", meta=dict(self.meta))
+
+    def _matrices(self, btf: Btf) -> Iterable[tuple[str, ChannelModel, np.ndarray]]:
+        btf = _in_color_model(btf, self.color_model)
+        if btf.sampling.n != self.sampling.n or btf.shape != self.shape:
+            raise ShapeError(
+                f"BTF {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
+                f"({self.sampling.n} pairs, {self.shape})"
+            )
+        for ch, cm in self.channels.items():
+            yield ch, cm, btf.matrix(ch)
+
+    def relative_error(self, btf: Btf | None = None) -> dict[str, float]:
+        """Relative Frobenius error per channel (DESIGN.md section 1).
+
+        Parameters
+        ----------
+        btf : Btf, optional
+            The reference data (converted to the model's colour model). Without
+            it, the error of the fitted data follows from the stored spectra.
+        """
+        if btf is None:
+            return {ch: cm.relative_error() for ch, cm in self.channels.items()}
+        return {ch: cm.relative_error(B) for ch, cm, B in self._matrices(btf)}
+
+    def texture_errors(self, btf: Btf) -> dict[str, np.ndarray]:
+        """Relative error of every texture (row) per channel, shape (n,) each."""
+        out = {}
+        for ch, cm, B in self._matrices(btf):
+            res, nrm = row_errors(B, cm.U, cm.S, cm.V.T)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[ch] = np.sqrt(res / nrm)
+        return out
+
+    def psnr(self, btf: Btf, per_texture: bool = False) -> dict[str, float | np.ndarray]:
+        """PSNR in dB per channel; the peak is the channel's range (max - min) in ``btf``.
+
+        Parameters
+        ----------
+        per_texture : bool
+            Return one value per texture (shape (n,)) instead of one per channel.
+        """
+        out = {}
+        for ch, cm, B in self._matrices(btf):
+            res, _ = row_errors(B, cm.U, cm.S, cm.V.T)
+            peak = float(B.max()) - float(B.min())
+            m = B.shape[1]
+            out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
+        return out
+
+    def truncate(self, k: int) -> "LinearModel":
+        """Every channel cut to rank ``min(k, its rank)``."""
+        chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
+        return LinearModel(chans, self.sampling, self.shape, self.color_model, self.name, dict(self.meta))
+
+
+def _in_color_model(btf: Btf, color_model: str) -> Btf:
+    if color_model in ("custom", btf.color_model) or btf.color_model == "custom":
+        return btf
+    return btf.to_color_model(color_model)
+
+
+def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
+        method: str = "exact", progress: bool = False) -> LinearModel:
+    """Fit a rank-``rank`` linear model to every channel of a BTF.
+
+    Parameters
+    ----------
+    btf : Btf
+        The data; converted to ``color_model`` first unless its channels are custom.
+    rank : int
+        Components per channel, at most ``min(n, m)``.
+    channel : str or int, optional
+        Fit only this channel (e.g. ``"logY"``, the paper's choice); default all.
+    color_model : str
+        Colour space of the fit; default the paper's ``"ubo2014"``
+        (log Y, U/Y, V/Y).
+    method : str
+        Backend of :func:`linbtf.linalg.truncated_svd`.
+    progress : bool
+        Show a progress bar over channels.
+
+    Returns
+    -------
+    LinearModel
+
+    Examples
+    --------
+    >>> import linbtf
+    >>> btf = linbtf.synth.material("wood", 8, linbtf.sampling.ubo2003(), rng=1)
+    >>> model = linbtf.fit(btf, 16, channel="logY")
+    >>> model.U.shape
+    (6561, 16)
+    """
+    btf = _in_color_model(btf, color_model)
+    names = btf.channels if channel is None else (btf.channels[btf.channel_index(channel)],)
+    r = min(btf.n, btf.m)
+    if not isinstance(rank, (int, np.integer)) or not 1 <= rank <= r:
+        raise ShapeError(f"rank must be an integer in [1, {r}] for a {btf.n} x {btf.m} BTF, got {rank!r}")
+    from tqdm.auto import tqdm
+
+    chans = {}
+    for ch in tqdm(names, desc=f"fit {btf.name}", unit="channel", disable=not progress, leave=False):
+        B = btf.matrix(ch)
+        U, S, Vt, spectrum = truncated_svd(B, int(rank), method=method, return_spectrum=True)
+        chans[ch] = ChannelModel(U, S, Vt.T, norm2=frobenius_norm2(B), spectrum=spectrum)
+    return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
+                       meta={**btf.meta, "method": method, "rank": int(rank)})

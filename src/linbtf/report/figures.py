@@ -1,0 +1,165 @@
+"""Figures of BTFs and their linear models (matplotlib, written as PNG).
+
+Each function draws one figure and returns the matplotlib ``Figure``; the
+caller saves it (:func:`save`). Textures are shown tone-mapped to sRGB with one
+exposure per figure, so reference and reconstruction are comparable by eye.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..btf import Btf
+from ..color import tonemap
+from ..model import ChannelModel, LinearModel
+from ..sampling import Sampling
+from .render import render_sphere
+
+__all__ = ["save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, path: str | os.PathLike, dpi: int = 110) -> None:
+    """Write a figure as PNG and release it."""
+    from .._atomic import atomic_write
+
+    plt = _plt()
+    with atomic_write(path) as fh:
+        fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+
+
+def abrdf_image(values: np.ndarray, sampling: Sampling) -> np.ndarray:
+    """Lay an ABRDF (one value per angle pair) out as an image.
+
+    On a tensor-product sampling, row ``v`` of the image is view ``v`` and
+    column ``l`` light ``l`` (directions in ring order, so bands show the
+    rings); any other sampling is wrapped into a near-square image padded
+    with NaN.
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+    sampling : Sampling
+
+    Returns
+    -------
+    ndarray, shape (nV, nL) or (rows, cols)
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if sampling.grid is not None:
+        nl, nv = sampling.grid
+        return values.reshape(nv, nl)
+    cols = int(np.ceil(np.sqrt(values.size)))
+    out = np.full(cols * int(np.ceil(values.size / cols)), np.nan)
+    out[: values.size] = values
+    return out.reshape(-1, cols)
+
+
+def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, count: int = 8, title: str = "") -> "object":
+    """The leading basis vectors (eigen-ABRDFs) as images (the paper's Figure 1)."""
+    plt = _plt()
+    count = min(count, cm.rank)
+    cols = min(4, count)
+    rows = int(np.ceil(count / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.6 * rows), squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        ax.axis("off")
+        if i >= count:
+            continue
+        img = abrdf_image(cm.U[:, i], sampling)
+        lim = np.nanmax(np.abs(img)) or 1.0
+        ax.imshow(img, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
+        ax.set_title(f"u{i + 1}  (s = {cm.S[i]:.3g})", fontsize=8)
+    if sampling.grid is not None:
+        fig.text(0.5, 0.0, "x: light index, y: view index (rings from the pole outwards)",
+                 ha="center", fontsize=8)
+    fig.suptitle(title or "Eigen-ABRDFs", fontsize=10)
+    return fig
+
+
+def spectra(models: Mapping[str, ChannelModel], title: str = "") -> "object":
+    """Singular value spectra and relative error against rank, one line per material."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for name, cm in models.items():
+        s = cm.spectrum if cm.spectrum is not None else cm.S
+        a1.semilogy(np.arange(1, s.size + 1), s / s[0], lw=1, label=name)
+        curve = cm.error_curve()
+        a2.loglog(np.arange(1, curve.size), np.maximum(curve[1:], 1e-8), lw=1, label=name)
+    a1.set_xlabel("index i")
+    a1.set_ylabel("sigma_i / sigma_1")
+    a1.set_title("singular value spectrum")
+    a2.set_xlabel("rank k")
+    a2.set_ylabel("relative error ||B - B_k|| / ||B||")
+    a2.set_title("truncated-SVD error (Eckart-Young)")
+    for a in (a1, a2):
+        a.grid(True, which="both", alpha=0.3)
+    a2.legend(fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: Sequence[int],
+                    title: str = "") -> "object":
+    """Reference and reconstructed textures side by side (the paper's Figure 4).
+
+    Rows are angle pairs; the first column is the reference, the others the
+    model truncated to each rank, decoded to RGB and tone-mapped with the
+    reference's exposure.
+    """
+    plt = _plt()
+    ref = btf.to_color_model("rgb")
+    recs = [model.truncate(k).reconstruct().to_color_model("rgb") for k in ranks]
+    exposure = 1.0 / max(float(np.percentile(ref.data, 99.5)), 1e-12)
+    fig, axes = plt.subplots(len(pairs), len(ranks) + 1, figsize=(2.2 * (len(ranks) + 1), 2.3 * len(pairs)),
+                             squeeze=False)
+    s = btf.sampling
+    for r, p in enumerate(pairs):
+        images = [ref.texture(p)] + [rec.texture(p) for rec in recs]
+        labels = ["reference"] + [f"rank {k}" for k in ranks]
+        for c, (img, lab) in enumerate(zip(images, labels)):
+            ax = axes[r, c]
+            ax.imshow(tonemap(img, exposure), interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(lab, fontsize=9)
+        axes[r, 0].set_ylabel(
+            f"l {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f}\n"
+            f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}", fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
+    """A rendered sphere and a frontal texture of each material."""
+    plt = _plt()
+    rows = int(np.ceil(len(btfs) / columns))
+    fig, axes = plt.subplots(rows, 2 * columns, figsize=(3.2 * columns, 1.8 * rows), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for i, b in enumerate(btfs):
+        r, c = divmod(i, columns)
+        sphere = render_sphere(b)
+        front = b.to_color_model("rgb").texture(b.sampling.nearest([0.45, 0.3, 0.84], [0, 0, 1]))
+        exposure = 1.0 / max(float(np.percentile(sphere[sphere > 0], 99)) if (sphere > 0).any() else 1.0, 1e-12)
+        axes[r, 2 * c].imshow(tonemap(sphere, exposure))
+        axes[r, 2 * c].set_title(b.name, fontsize=8)
+        axes[r, 2 * c + 1].imshow(tonemap(front), interpolation="nearest")
+        axes[r, 2 * c + 1].set_title("texture, view 0", fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,14 @@
+"""Synthetic materials: the built-in data of linbtf.
+
+:func:`material` renders one procedural material of a kind (``wood``,
+``leather``, ``fabric``, and the stress kinds ``specular`` and ``relief``) on
+any sampling; :func:`database` makes a set like the paper's (kinds x materials
+per kind). Everything is deterministic from the seed.
+"""
+
+from .materials import KINDS, PAPER_KINDS, database, iter_database, material
+from .render import render
+from .surfaces import Surface, make_surface
+
+__all__ = ["material", "database", "iter_database", "KINDS", "PAPER_KINDS", "render", "Surface",
+           "make_surface"]

@@ -1,0 +1,146 @@
+"""Seeded synthetic materials and databases of them, as :class:`~linbtf.btf.Btf` objects."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+from ..btf import Btf
+from ..errors import ShapeError
+from ..sampling import Sampling, preset
+from .render import render
+from .surfaces import KINDS, make_surface
+
+__all__ = ["material", "database", "iter_database", "KINDS", "PAPER_KINDS"]
+
+#: The three classes of the paper's database (section 3.2).
+PAPER_KINDS = ("wood", "leather", "fabric")
+
+#: Largest texel count a single material may have: beyond this the (3, n, m) float32 result
+#: would not fit the memory of the machines linbtf targets; use a smaller size or tiles.
+_MAX_VALUES = 3 << 30
+
+
+def _as_rng(rng) -> tuple[np.random.Generator, int | None]:
+    if isinstance(rng, np.random.Generator):
+        return rng, None
+    if rng is None or isinstance(rng, (int, np.integer)):
+        return np.random.default_rng(rng), (None if rng is None else int(rng))
+    raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
+
+
+def _as_shape(size) -> tuple[int, int]:
+    if isinstance(size, (int, np.integer)):
+        size = (int(size), int(size))
+    try:
+        h, w = (int(s) for s in size)
+    except (TypeError, ValueError):
+        raise ShapeError(f"size must be an int or (h, w), got {size!r}") from None
+    if h < 4 or w < 4:
+        raise ShapeError(f"a material needs at least 4 x 4 texels, got {h} x {w}")
+    return h, w
+
+
+def _as_sampling(sampling) -> Sampling:
+    return preset(sampling) if isinstance(sampling, str) else sampling
+
+
+def material(kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None, *,
+             name: str | None = None, progress: bool = False) -> Btf:
+    """Render one procedural material as a linear HDR RGB BTF.
+
+    Parameters
+    ----------
+    kind : {"wood", "leather", "fabric", "specular", "relief"}
+    size : int or (int, int)
+        Texels per side, or (h, w).
+    sampling : Sampling or str
+        The angle pairs, or a preset name.
+    rng : numpy.random.Generator, int or None
+        Source of the material's parameters and noise; an int seed makes the
+        material reproducible.
+    name : str, optional
+        Default ``"{kind}"`` or ``"{kind}-s{seed}"``.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    Btf
+        RGB, float32, shape (3, n, h * w); ``meta`` holds kind, seed and the
+        drawn parameters.
+    """
+    if kind not in KINDS:
+        raise ShapeError(f"unknown material kind {kind!r}; choose one of {sorted(KINDS)}")
+    shape = _as_shape(size)
+    sampling = _as_sampling(sampling)
+    if 3 * sampling.n * shape[0] * shape[1] > _MAX_VALUES:
+        gib = 3 * sampling.n * shape[0] * shape[1] * 4 / 2**30
+        raise ShapeError(
+            f"a {shape[0]} x {shape[1]} material on {sampling.n} angle pairs would take {gib:.1f} GiB; "
+            "choose a smaller size"
+        )
+    gen, seed = _as_rng(rng)
+    surface = make_surface(kind, shape, gen)
+    data = render(surface, sampling, progress=progress)
+    if name is None:
+        name = kind if seed is None else f"{kind}-s{seed}"
+    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params}
+    return Btf(data, sampling, shape, color_model="rgb", name=name, meta=meta)
+
+
+def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):
+    # One SeedSequence per (kind, index): adding kinds or materials never changes the others.
+    for ki, kind in enumerate(kinds):
+        offset = sorted(KINDS).index(kind) if kind in KINDS else ki
+        for i in range(per_kind):
+            yield kind, i, np.random.SeedSequence([int(seed), offset, i])
+
+
+def iter_database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
+                  sampling: Sampling | str = "dome2", seed: int = 0, *,
+                  progress: bool = False) -> Iterator[Btf]:
+    """Render a database one material at a time (bounded memory).
+
+    Materials are named ``"{kind}-{i:02d}"``; see :func:`database`.
+    """
+    for kind in kinds:
+        if kind not in KINDS:
+            raise ShapeError(f"unknown material kind {kind!r}; choose from {sorted(KINDS)}")
+    if per_kind < 1:
+        raise ShapeError(f"per_kind must be >= 1, got {per_kind}")
+    sampling = _as_sampling(sampling)
+    from tqdm.auto import tqdm
+
+    seeds = list(_database_seeds(kinds, per_kind, seed))
+    for kind, i, ss in tqdm(seeds, desc="materials", unit="material", disable=not progress):
+        btf = material(kind, size, sampling, np.random.default_rng(ss), name=f"{kind}-{i:02d}")
+        btf.meta.update(seed=int(seed), index=i)
+        yield btf
+
+
+def database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
+             sampling: Sampling | str = "dome2", seed: int = 0, *, progress: bool = False) -> list[Btf]:
+    """A database like the paper's: ``per_kind`` materials of each kind.
+
+    Parameters
+    ----------
+    kinds : sequence of str
+        Material kinds (default the paper's wood, leather, fabric).
+    per_kind : int
+        Materials per kind (the paper: 8).
+    size : int or (int, int)
+        Texels per side.
+    sampling : Sampling or str
+        Default the paper's ``dome2``.
+    seed : int
+        Database seed; material (kind, i) is the same whatever else is asked for.
+
+    Returns
+    -------
+    list of Btf
+        Kind by kind. The whole list is held in memory: 3 x n x m float32 per
+        material; use :func:`iter_database` to stream.
+    """
+    return list(iter_database(kinds, per_kind, size, sampling, seed, progress=progress))

@@ -1,0 +1,119 @@
+"""Tileable procedural fields: spectral noise, Worley cells, periodic sampling.
+
+Every field is periodic over the (h, w) tile, so a synthetic sample has no
+border: cast shadows and parallax wrap around instead of stopping at an edge,
+and a material can be tiled over a rendered surface without seams.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient"]
+
+
+def spectral_noise(shape, rng: np.random.Generator, beta: float = 2.0, *, scale=(1.0, 1.0),
+                   lowest: float = 1.0) -> np.ndarray:
+    """Periodic 1/f^beta noise by spectral synthesis, zero mean and unit variance.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (h, w) of the tile.
+    rng : numpy.random.Generator
+    beta : float
+        Power-spectrum exponent: 2 is fractal Brownian, larger is smoother.
+    scale : (float, float)
+        Frequency stretch along (y, x); a larger value along one axis makes the
+        field vary faster along it (anisotropic grain, threads).
+    lowest : float
+        Frequencies (in cycles per tile) below this are removed.
+
+    Returns
+    -------
+    ndarray, shape (h, w), float64
+    """
+    h, w = shape
+    fy = np.fft.fftfreq(h)[:, None] * h * scale[0]
+    fx = np.fft.rfftfreq(w)[None, :] * w * scale[1]
+    f = np.hypot(fy, fx)
+    amp = np.where(f >= lowest, np.maximum(f, 1e-9) ** (-beta / 2.0), 0.0)
+    white = rng.standard_normal((h, w))
+    field = np.fft.irfft2(np.fft.rfft2(white) * amp, s=(h, w))
+    std = field.std()
+    return (field - field.mean()) / std if std > 0 else field
+
+
+def worley(shape, n_points: int, rng: np.random.Generator):
+    """Periodic Worley (cellular) distances to the nearest and second-nearest seed.
+
+    Parameters
+    ----------
+    shape : (int, int)
+    n_points : int
+        Number of cell seeds in the tile.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    f1, f2 : ndarray, shape (h, w)
+        Distances in texels to the nearest and second-nearest seed.
+    cell : ndarray of int, shape (h, w)
+        Index of the nearest seed (the cell a texel belongs to).
+    """
+    h, w = shape
+    n_points = max(2, int(n_points))
+    seeds = rng.uniform(0, 1, (n_points, 2)) * (h, w)
+    y, x = np.mgrid[0:h, 0:w]
+    # Minimum-image distances on the torus; one (n_points, h, w) temporary at these sizes is small.
+    dy = np.abs(y[None] - seeds[:, 0, None, None])
+    dx = np.abs(x[None] - seeds[:, 1, None, None])
+    d = np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))
+    order = np.argpartition(d, 1, axis=0)[:2]
+    d2 = np.take_along_axis(d, order, axis=0)
+    swap = d2[0] > d2[1]
+    f1 = np.where(swap, d2[1], d2[0])
+    f2 = np.where(swap, d2[0], d2[1])
+    cell = np.where(swap, order[1], order[0])
+    return f1, f2, cell
+
+
+def smoothstep(e0: float, e1: float, x):
+    """Hermite step from 0 at ``e0`` to 1 at ``e1``."""
+    t = np.clip((np.asarray(x, dtype=np.float64) - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def gradient(field: np.ndarray):
+    """Periodic central differences (d/dx, d/dy) of an (h, w) field, per texel."""
+    gx = 0.5 * (np.roll(field, -1, axis=1) - np.roll(field, 1, axis=1))
+    gy = 0.5 * (np.roll(field, -1, axis=0) - np.roll(field, 1, axis=0))
+    return gx, gy
+
+
+def bilinear(field: np.ndarray, x, y) -> np.ndarray:
+    """Sample a periodic field at real texel coordinates, bilinearly.
+
+    Parameters
+    ----------
+    field : ndarray, shape (..., h, w)
+        Leading axes are carried along (e.g. colour channels first).
+    x, y : ndarray, same shape
+        Coordinates in texels; texel (i, j) sits at x = j, y = i.
+
+    Returns
+    -------
+    ndarray, shape field.shape[:-2] + x.shape
+    """
+    h, w = field.shape[-2:]
+    x0f = np.floor(x)
+    y0f = np.floor(y)
+    fx = (x - x0f).astype(field.dtype, copy=False)
+    fy = (y - y0f).astype(field.dtype, copy=False)
+    x0 = x0f.astype(np.intp) % w
+    y0 = y0f.astype(np.intp) % h
+    x1 = (x0 + 1) % w
+    y1 = (y0 + 1) % h
+    top = field[..., y0, x0] * (1 - fx) + field[..., y0, x1] * fx
+    bot = field[..., y1, x0] * (1 - fx) + field[..., y1, x1] * fx
+    return top * (1 - fy) + bot * fy

@@ -1,0 +1,26 @@
+"""Shared fixtures: small samplings and BTFs that keep the suite fast."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.sampling import Sampling, ring_directions
+
+
+@pytest.fixture(scope="session")
+def small_sampling() -> Sampling:
+    """A 19 x 19 tensor-product sampling (361 pairs) on three rings."""
+    d = ring_directions([0, 30, 60], [1, 6, 12], [0, 15, 0])
+    return Sampling.tensor(d, d, name="small")
+
+
+@pytest.fixture(scope="session")
+def wood_small(small_sampling):
+    return linbtf.synth.material("wood", 12, small_sampling, rng=7)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+
+from linbtf import color
+from linbtf.errors import ColorError
+
+F32 = np.finfo(np.float32).eps
+
+
+class TestMatrices:
+    def test_inverse_is_exact(self):
+        np.testing.assert_allclose(color.RGB_TO_YUV @ color.YUV_TO_RGB, np.eye(3), atol=1e-15)
+
+    def test_close_to_analogue_yuv(self):
+        # Independent reference: the usual analogue YUV (BT.601 luma, U = 0.492 (B - Y), V = 0.877 (R - Y)).
+        ref_y = [0.299, 0.587, 0.114]
+        np.testing.assert_allclose(color.RGB_TO_YUV[0], ref_y, atol=2e-4)
+        rgb = np.array([0.2, 0.5, 0.9])
+        y = np.dot(ref_y, rgb)
+        np.testing.assert_allclose(color.rgb_to_yuv(rgb), [y, 0.492 * (rgb[2] - y), 0.877 * (rgb[0] - y)],
+                                   atol=2e-3)
+
+
+class TestRgbToYuv:
+    def test_grey_has_no_chroma(self):
+        np.testing.assert_allclose(color.rgb_to_yuv([0.3, 0.3, 0.3]), [0.3, 0, 0], atol=1e-15)
+
+    @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+    def test_round_trip(self, rng, dtype):
+        rgb = rng.uniform(0, 50, (40, 3)).astype(dtype)
+        back = color.yuv_to_rgb(color.rgb_to_yuv(rgb))
+        assert back.dtype == dtype
+        tol = 8 * np.finfo(dtype).eps * 50
+        np.testing.assert_allclose(back, rgb, atol=tol)
+
+    def test_nd_input_axis(self, rng):
+        rgb = rng.uniform(0, 1, (3, 5, 7))
+        a = color.rgb_to_yuv(rgb, axis=0)
+        b = np.moveaxis(color.rgb_to_yuv(np.moveaxis(rgb, 0, -1)), -1, 0)
+        np.testing.assert_allclose(a, b, rtol=1e-14)
+
+    @pytest.mark.parametrize("bad, msg", [([-0.1, 0.2, 0.3], "negative"), ([np.nan, 0, 0], "non-finite"),
+                                          ([np.inf, 0, 0], "non-finite"), ([1.0, 2.0], "length 3")])
+    def test_bad_input(self, bad, msg):
+        with pytest.raises(ColorError, match=msg):
+            color.rgb_to_yuv(bad)
+
+    def test_yuv_accepts_negative_chroma_but_not_nan(self):
+        color.yuv_to_rgb([0.5, -0.2, 0.1])
+        with pytest.raises(ColorError, match="non-finite"):
+            color.yuv_to_rgb([0.5, np.nan, 0.1])
+
+
+class TestLogYuv:
+    def test_reference_values(self):
+        c = color.rgb_to_logyuv([0.0, 0.0, 0.0])
+        np.testing.assert_allclose(c, [np.log(color.EPS), 0, 0], atol=1e-12)
+        g = color.rgb_to_logyuv([2.0, 2.0, 2.0])
+        np.testing.assert_allclose(g, [np.log(2 + color.EPS), 0, 0], atol=1e-12)
+        rgb = np.array([0.2, 0.5, 0.9])
+        y, u, v = color.rgb_to_yuv(rgb)
+        np.testing.assert_allclose(color.rgb_to_logyuv(rgb),
+                                   [np.log(y + 1e-5), u / (y + 1e-5), v / (y + 1e-5)], rtol=1e-12)
+
+    def test_round_trip_float32_hdr(self, rng):
+        rgb = (rng.uniform(0, 1, (1000, 3)) ** 3 * 1000).astype(np.float32)
+        back = color.logyuv_to_rgb(color.rgb_to_logyuv(rgb))
+        assert back.dtype == np.float32
+        # log-encoded: relative error of float32 storage times the dynamic range of exp
+        scale = np.maximum(rgb.max(axis=1, keepdims=True), 1e-3)
+        assert np.max(np.abs(back - rgb) / scale) < 64 * F32
+
+    def test_no_clamping_of_hdr(self):
+        rgb = np.array([[40.0, 35.0, 30.0]], dtype=np.float32)
+        np.testing.assert_allclose(color.logyuv_to_rgb(color.rgb_to_logyuv(rgb)), rgb, rtol=1e-5)
+
+    def test_bad_input(self):
+        with pytest.raises(ColorError, match="negative"):
+            color.rgb_to_logyuv([[0.1, -1.0, 0.2]])
+        with pytest.raises(ColorError, match="non-finite"):
+            color.logyuv_to_rgb([[np.inf, 0, 0]])
+
+
+class TestConvert:
+    @pytest.mark.parametrize("a", ["rgb", "yuv", "ubo2014"])
+    @pytest.mark.parametrize("b", ["rgb", "yuv", "ubo2014"])
+    def test_round_trip_all_pairs(self, rng, a, b):
+        rgb = rng.uniform(0.01, 2, (3, 50))
+        x = color.convert(rgb, "rgb", a, axis=0)
+        y = color.convert(color.convert(x, a, b, axis=0), b, "rgb", axis=0)
+        np.testing.assert_allclose(y, rgb, rtol=1e-9, atol=1e-12)
+
+    def test_unknown_model(self):
+        with pytest.raises(ColorError, match="unknown colour model"):
+            color.convert([1, 1, 1], "rgb", "lab")
+
+    def test_large_negative_from_decode_is_not_repaired(self):
+        with pytest.raises(ColorError, match="negative"):
+            color.convert([0.1, -0.5, 0.0], "yuv", "ubo2014")
+
+
+def test_tonemap_range(rng):
+    out = color.tonemap(rng.uniform(0, 100, (4, 4, 3)))
+    assert out.min() >= 0 and out.max() <= 1
