@@ -184,7 +184,7 @@ def render(surface: Surface, sampling: Sampling, *, progress: bool = False) -> n
 
     normals = _normals(surface.height)
     fields = np.concatenate([normals, surface.albedo.astype(_F), surface.f0.astype(_F),
-                             (surface.roughness.astype(_F) ** 2)[None], ao[None]])
+                             (surface.roughness.astype(_F) ** 4)[None], ao[None]])  # alpha^2, alpha = roughness^2
     hx, hy = trace_views(surface.height, views_u)
 
     out = np.empty((3, sampling.n, m), dtype=_F)

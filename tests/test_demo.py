@@ -1,0 +1,41 @@
+import json
+import re
+
+import pytest
+
+from linbtf.demo import run_demo
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    summary = run_demo(out, per_kind=2, size=8, sampling="ubo2003", rank=32, progress=False)
+    return out, summary
+
+
+def test_report_has_every_figure(demo):
+    out, _ = demo
+    html = (out / "report.html").read_text()
+    srcs = re.findall(r'<img src="([^"]+)"', html)
+    expected = {"figures/materials.png", "figures/spectrum_logY.png"}
+    expected |= {f"figures/eigen_abrdfs_{k}.png" for k in ("wood", "leather", "fabric")}
+    expected |= {f"figures/reconstruction_{k}.png" for k in ("wood", "leather", "fabric")}
+    assert expected <= set(srcs)
+    for s in srcs:
+        data = (out / s).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
+
+
+def test_results_json_consistent(demo):
+    out, summary = demo
+    on_disk = json.loads((out / "results.json").read_text())
+    assert on_disk["n"] == 6561 and len(on_disk["materials"]) == 6
+    for mat in on_disk["materials"]:
+        for ch, nums in mat["channels"].items():
+            fitted = nums["relative_error_fitted_rank"]
+            # the error predicted by the spectrum equals the error measured against the data
+            assert fitted["from_spectrum"] == pytest.approx(fitted["against_data"], rel=5e-3, abs=1e-6)
+            errs = [nums["relative_error_at_rank"][k] for k in ("1", "4", "16")]
+            assert errs[0] > errs[1] > errs[2]
+        assert mat["rgb_psnr_db_at_rank"] > 20
+    assert summary["wall_seconds"] > 0
