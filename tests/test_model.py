@@ -10,7 +10,7 @@ F32 = np.finfo(np.float32).eps
 
 @pytest.fixture(scope="module")
 def wood_model(wood_small):
-    return linbtf.fit(wood_small, 8)
+    return linbtf.fit(wood_small, 8, method="exact")
 
 
 class TestFit:
@@ -87,6 +87,17 @@ class TestFit:
         k = cm.rank_for_error(0.01)
         curve = cm.error_curve()
         assert curve[k] <= 0.01 < curve[k - 1]
+
+    @pytest.mark.parametrize("method", ["auto", "gram", "randomized", "empca"])
+    def test_fast_backends_match_exact(self, wood_small, wood_model, method):
+        m = linbtf.fit(wood_small, 8, method=method)
+        exact = wood_model.relative_error(wood_small)
+        got = m.relative_error(wood_small)
+        for ch in exact:
+            assert (1 - 1e-5) * exact[ch] <= got[ch] <= 1.01 * exact[ch]  # Eckart-Young: none beats exact
+            # the partial spectrum still gives the fitted rank's error
+            assert m[ch].relative_error() == pytest.approx(got[ch], rel=1e-3)
+        assert set(m.meta["method"].values()) <= {"exact", "gram", "randomized", "empca"}
 
     def test_bad_rank(self, wood_small):
         with pytest.raises(ShapeError, match="rank must be"):

@@ -125,7 +125,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         btf = next(db)
         t_render = time.perf_counter() - t0
         t0 = time.perf_counter()
-        model = fit(btf, rank)
+        model = fit(btf, rank, method="exact")  # exact: the whole spectrum, every rank's error
         t_fit = time.perf_counter() - t0
         materials.append(btf)
         models[btf.name] = model

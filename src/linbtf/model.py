@@ -94,13 +94,19 @@ class ChannelModel:
         Returns
         -------
         ndarray, shape (r + 1,)
-            Entry k is ``sqrt(sum_{i>k} s_i^2) / ||B||`` (Eckart-Young).
+            Entry k is ``sqrt(sum_{i>k} s_i^2) / ||B||`` (Eckart-Young). For a
+            fast fit that knows only its leading r values, r + 1 entries from
+            ``||B||^2 - sum_{i<=k} s_i^2``, exact because U S V^T = U U^T B.
         """
         if self.spectrum is None or not np.isfinite(self.norm2):
             raise ShapeError("this model has no stored spectrum; pass the data to relative_error(B)")
         s2 = self.spectrum.astype(np.float64) ** 2
-        # The tail sum from the small end avoids the cancellation of norm2 - cumsum.
-        tail = np.concatenate([np.cumsum(s2[::-1])[::-1], [0.0]])
+        if s2.size == min(self.U.shape[0], self.V.shape[0]):
+            # The whole spectrum: tail sums from the small end avoid cancellation.
+            tail = np.concatenate([np.cumsum(s2[::-1])[::-1], [0.0]])
+        else:
+            # Leading values only (fast backends): what they leave is ||B||^2 - their sum.
+            tail = np.maximum(self.norm2 - np.concatenate([[0.0], np.cumsum(s2)]), 0.0)
         return np.sqrt(tail / self.norm2)
 
     def rank_for_error(self, target: float) -> int:
@@ -262,7 +268,7 @@ def _in_color_model(btf: Btf, color_model: str) -> Btf:
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
-        method: str = "exact", progress: bool = False) -> LinearModel:
+        method: str = "auto", rng=0, progress: bool = False, **svd_options) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
 
     Parameters
@@ -277,7 +283,14 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
         Colour space of the fit; default the paper's ``"ubo2014"``
         (log Y, U/Y, V/Y).
     method : str
-        Backend of :func:`linbtf.linalg.truncated_svd`.
+        Backend of :func:`linbtf.linalg.truncated_svd` (default ``auto``);
+        ``exact`` also stores the whole spectrum, so that the error of every
+        rank is known.
+    rng : numpy.random.Generator or int
+        Seed of the randomized backends (default 0: reproducible fits).
+    **svd_options
+        Passed on to :func:`linbtf.linalg.truncated_svd` (``power_iters``,
+        ``oversample``, ...).
     progress : bool
         Show a progress bar over channels.
 
@@ -300,10 +313,12 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
         raise ShapeError(f"rank must be an integer in [1, {r}] for a {btf.n} x {btf.m} BTF, got {rank!r}")
     from tqdm.auto import tqdm
 
-    chans = {}
+    chans, used = {}, {}
     for ch in tqdm(names, desc=f"fit {btf.name}", unit="channel", disable=not progress, leave=False):
         B = btf.matrix(ch)
-        U, S, Vt, spectrum = truncated_svd(B, int(rank), method=method, return_spectrum=True)
+        U, S, Vt, spectrum, info = truncated_svd(B, int(rank), method=method, rng=rng, return_spectrum=True,
+                                                 return_info=True, **svd_options)
         chans[ch] = ChannelModel(U, S, Vt.T, norm2=frobenius_norm2(B), spectrum=spectrum)
+        used[ch] = info.method
     return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
-                       meta={**btf.meta, "method": method, "rank": int(rank)})
+                       meta={**btf.meta, "method": used, "rank": int(rank)})
