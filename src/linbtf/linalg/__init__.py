@@ -5,10 +5,12 @@ One home for the numerics that models, bases and acquisition share
 """
 
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
-from .svd import METHODS, truncated_svd
+from .svd import METHODS, SvdInfo, plan, truncated_svd
 
 __all__ = [
     "truncated_svd",
+    "plan",
+    "SvdInfo",
     "METHODS",
     "relative_error",
     "row_errors",

@@ -49,10 +49,14 @@ def frobenius_norm2(B) -> float:
 
 
 def relative_error(B, U, S, Vt) -> float:
-    """Relative Frobenius error ``||B - U diag(S) Vt||_F / ||B||_F``.
+    """Relative Frobenius error ``||B - U diag(S) Vt||_F / ||B||_F``, without forming the model.
 
-    The reconstruction is formed one column block at a time in float64, never
-    whole, so the result is exact to float64 rounding whatever the rank.
+    Expands ``||B - U S Vt||^2 = ||B||^2 - 2 <U^T B, S Vt> + ||U S Vt||^2``:
+    the cross term needs only ``U^T B`` (k x m, one column block at a time,
+    in float64), the last term the k x k Gram matrices of ``U S`` and ``Vt``,
+    so no n x m product is ever formed and U, V need not be orthonormal.
+    Where the error is so small that the expansion cancels (below 1e-6
+    relative), it is recomputed from the explicit residual, blockwise.
 
     Parameters
     ----------
@@ -66,6 +70,27 @@ def relative_error(B, U, S, Vt) -> float:
     float
         0 for an exact model; 1 for the zero model. NaN when ``B`` is zero.
     """
+    B = np.asarray(B)
+    _check_factors(B, U, S, Vt)
+    U64 = np.asarray(U, dtype=np.float64)
+    SVt = np.asarray(S, dtype=np.float64)[:, None] * np.asarray(Vt, dtype=np.float64)
+    norm2 = cross = 0.0
+    for cols in column_blocks(*B.shape):
+        b = B[:, cols].astype(np.float64)
+        norm2 += _sumsq(b)
+        cross += float(np.vdot(U64.T @ b, SVt[:, cols]))
+    # ||U S Vt||^2 = trace(U^T U (S Vt)(S Vt)^T)
+    model2 = float(np.sum((U64.T @ U64) * (SVt @ SVt.T)))
+    if norm2 == 0:
+        return float("nan")
+    rel2 = (norm2 - 2 * cross + model2) / norm2
+    if rel2 < 1e-12:
+        return _residual_relative_error(B, U, S, Vt)
+    return float(np.sqrt(rel2))
+
+
+def _residual_relative_error(B, U, S, Vt) -> float:
+    """The same error from the explicit residual, one float64 column block at a time."""
     num = den = 0.0
     for b, r in _residual_blocks(B, U, S, Vt):
         num += _sumsq(r)

@@ -1,0 +1,185 @@
+"""The fast truncated-SVD backends against the exact SVD (issue 3).
+
+Comparisons are sign-free: the error of U S Vt against Eckart-Young's optimum
+from the exact spectrum, and orthonormality; tolerances come from float32.
+"""
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.linalg import plan, relative_error, truncated_svd
+from linbtf.linalg.metrics import _residual_relative_error
+
+F32 = np.finfo(np.float32).eps
+N, M = 420, 3000
+FAST = ("gram", "randomized", "empca", "auto")
+
+
+def _prescribed(spectrum, seed=0, shape=(N, M)):
+    rng = np.random.default_rng(seed)
+    n, m = shape
+    U, _ = np.linalg.qr(rng.standard_normal((n, len(spectrum))))
+    V, _ = np.linalg.qr(rng.standard_normal((m, len(spectrum))))
+    B = ((U * spectrum) @ V.T).astype(np.float32)
+    # the optimum of the float32 matrix actually tested, from its exact float64 spectrum
+    s = np.linalg.svd(B.astype(np.float64), compute_uv=False)
+    return B, s
+
+
+SPECTRA = {
+    # decays to 1e-3 sigma_1 over the matrix: well above the float32 floor
+    "fast": np.exp(-np.arange(N) / 60.0),
+    "slow": 1 / np.sqrt(np.arange(1, N + 1)),
+    "flat-tail": np.r_[np.logspace(0, -1.5, 100), np.full(N - 100, 10**-1.5)],
+}
+
+
+@pytest.fixture(scope="module", params=sorted(SPECTRA))
+def matrix(request):
+    return request.param, *_prescribed(SPECTRA[request.param])
+
+
+def _optimum(s, k):
+    return np.sqrt(np.sum(s[k:] ** 2) / np.sum(s**2))
+
+
+@pytest.mark.parametrize("k", [16, 64, 256])
+@pytest.mark.parametrize("method", FAST)
+def test_within_one_percent_of_eckart_young(matrix, method, k):
+    name, B, s = matrix
+    U, S, Vt, info = truncated_svd(B, k, method, rng=3, return_info=True)
+    assert U.dtype == S.dtype == Vt.dtype == np.float32
+    assert U.shape == (N, k) and S.shape == (k,) and Vt.shape == (k, M)
+    err = relative_error(B, U, S, Vt)
+    assert err <= 1.01 * _optimum(s, k), f"{name}: {method} {info}"
+    np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
+    np.testing.assert_allclose(Vt @ Vt.T, np.eye(k), atol=1e-5)
+    assert np.all(np.diff(S) <= 1e-6 * S[0])
+    if info.method != "exact":
+        np.testing.assert_allclose(S[: k // 2], s[: k // 2], rtol=2e-2)
+
+
+def test_negative_control_no_power_iterations():
+    B, s = _prescribed(SPECTRA["slow"])
+    for k in (16, 64):
+        U, S, Vt = truncated_svd(B, k, "randomized", power_iters=0, rng=3)
+        assert relative_error(B, U, S, Vt) > 1.01 * _optimum(s, k)
+
+
+def test_negative_control_one_em_iteration():
+    B, s = _prescribed(SPECTRA["slow"])
+    U, S, Vt = truncated_svd(B, 64, "empca", max_iter=1, rng=3)
+    assert relative_error(B, U, S, Vt) > 1.01 * _optimum(s, 64)
+
+
+@pytest.mark.parametrize("k", [16, 64, 256])
+@pytest.mark.parametrize("method", FAST)
+def test_synthetic_btf(btf_logy, method, k):
+    B, s = btf_logy
+    U, S, Vt = truncated_svd(B, k, method, rng=1)
+    assert relative_error(B, U, S, Vt) <= 1.01 * _optimum(s, k)
+    np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
+    np.testing.assert_allclose(Vt @ Vt.T, np.eye(k), atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def btf_logy():
+    btf = linbtf.synth.material("leather", 24, "ubo2003", rng=2)
+    B = np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))  # 6561 x 576: tall
+    return B, np.linalg.svd(B.astype(np.float64), compute_uv=False)
+
+
+def test_deterministic_for_a_seed():
+    B, _ = _prescribed(SPECTRA["slow"])
+    a = truncated_svd(B, 20, "randomized", rng=7)
+    b = truncated_svd(B, 20, "randomized", rng=np.random.default_rng(7))
+    c = truncated_svd(B, 20, "randomized", rng=8)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_tall_matrix_is_transposed_consistently():
+    B, s = _prescribed(SPECTRA["fast"])
+    U, S, Vt = truncated_svd(np.ascontiguousarray(B.T), 30, "randomized", rng=0)
+    assert U.shape == (M, 30) and Vt.shape == (30, N)
+    assert relative_error(B.T, U, S, Vt) <= 1.01 * _optimum(s, 30)
+
+
+class TestAdaptiveRank:
+    @pytest.mark.parametrize("tol", [0.3, 0.1, 0.03])
+    def test_meets_tolerance_with_near_minimal_rank(self, tol):
+        B, s = _prescribed(SPECTRA["slow"])
+        U, S, Vt, info = truncated_svd(B, tol=tol, rng=0, return_info=True)
+        err = relative_error(B, U, S, Vt)
+        assert err <= tol * (1 + 1e-4)
+        minimal = linbtf.linalg.rank_for_error(s, np.sum(s**2), tol)
+        assert minimal <= S.size <= 1.1 * minimal + 2
+        assert info.error_estimate == pytest.approx(err, rel=1e-3)
+
+    def test_cap(self):
+        B, _ = _prescribed(SPECTRA["slow"])
+        U, S, Vt = truncated_svd(B, 10, tol=0.01, rng=0)
+        assert S.size == 10
+
+
+class TestMissingEntries:
+    def test_recovers_low_rank_matrix(self):
+        rng = np.random.default_rng(0)
+        truth = (rng.standard_normal((200, 5)) @ rng.standard_normal((5, 900))).astype(np.float32)
+        mask = rng.random(truth.shape) > 0.3
+        observed = np.where(mask, truth, np.nan)
+        U, S, Vt = truncated_svd(observed, 5, "empca", mask=mask, rng=1, max_iter=2000)
+        model = (U * S) @ Vt
+        missing = ~mask
+        err = np.linalg.norm((model - truth)[missing]) / np.linalg.norm(truth[missing])
+        assert err < 1e-3
+        # negative control: treating the unmeasured entries as zeros
+        U0, S0, Vt0 = truncated_svd(np.where(mask, truth, 0), 5, "exact")
+        err0 = np.linalg.norm(((U0 * S0) @ Vt0 - truth)[missing]) / np.linalg.norm(truth[missing])
+        assert err0 > 100 * err
+
+    def test_mask_errors(self):
+        B = np.ones((10, 20), np.float32)
+        with pytest.raises(linbtf.ShapeError, match="mask shape"):
+            truncated_svd(B, 2, "empca", mask=np.ones((10, 21), bool))
+        with pytest.raises(ValueError, match="empca"):
+            truncated_svd(B, 2, "gram", mask=np.ones((10, 20), bool))
+        bad = B.copy()
+        bad[0, 0] = np.nan
+        with pytest.raises(linbtf.ShapeError, match="observed entries"):
+            truncated_svd(bad, 2, "empca", mask=np.ones((10, 20), bool))
+
+
+class TestAuto:
+    def test_reports_its_choice(self):
+        B, _ = _prescribed(SPECTRA["fast"])
+        *_, info = truncated_svd(B, 16, return_info=True, rng=0)
+        assert info.method in ("exact", "gram", "randomized") and info.reason
+
+    @pytest.mark.parametrize("shape, k, expect", [((100, 200), 90, "exact"), ((6561, 65536), 128, "randomized"),
+                                                  ((22801, 16384), 512, "randomized"),
+                                                  ((600, 10**6), 300, "gram")])
+    def test_plan(self, shape, k, expect):
+        assert plan(shape, k)[0] == expect
+
+    def test_memory_rules_out_gram(self):
+        assert plan((600, 10**6), 300, memory=1000)[0] != "gram"
+
+
+class TestRelativeError:
+    def test_expansion_matches_residual_for_any_factors(self, rng):
+        B = rng.standard_normal((50, 300)).astype(np.float32)
+        U = rng.standard_normal((50, 4))  # not orthonormal
+        S = rng.uniform(1, 2, 4)
+        Vt = rng.standard_normal((4, 300))
+        B64 = B.astype(np.float64)
+        direct = np.linalg.norm(B64 - (U * S) @ Vt) / np.linalg.norm(B64)
+        assert relative_error(B, U, S, Vt) == pytest.approx(direct, rel=1e-10)
+
+    def test_tiny_errors_fall_back_to_residual(self, rng):
+        B = rng.standard_normal((30, 40))
+        U, S, Vt = np.linalg.svd(B, full_matrices=False)
+        e = relative_error(B, U, S, Vt)
+        assert e == pytest.approx(_residual_relative_error(B, U, S, Vt)) and e < 1e-13
