@@ -1,0 +1,308 @@
+"""Common ABRDF bases shared by classes of materials or a whole database.
+
+The heart of the paper (den Brok et al. 2015, section 3; DESIGN.md sections
+2.2-2.4). A :class:`Basis` is an orthonormal set of ABRDFs U (n x k) over one
+sampling and one channel (the paper: log Y). It is trained from per-material
+fits ``B_i ~ U_i S_i V_i^T``:
+
+- :func:`train` takes the leading left singular vectors of the materials'
+  ``[U_1 S_1, U_2 S_2, ...]`` side by side (each material weighted by its own
+  singular values), merged in a tree of bounded width when there are many;
+  since ``[U_i S_i V_i^T]_i = [U_i S_i]_i diag(V_i^T)`` with orthonormal V_i,
+  this is exactly the basis of the stacked rank-r fits;
+- :func:`train_gram` is the exact alternative from the sum of Gram matrices
+  ``sum_i B_i B_i^T`` (float64), when n x n fits in memory.
+
+A material is coded over a basis as ``X = U^T B`` (:meth:`Basis.project`);
+its own SVD follows from the small SVD of X without touching B again
+(:meth:`Basis.refactor`): ``B ~ (U U_X) S_X V_X^T``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .btf import Btf
+from .errors import ShapeError
+from .linalg import truncated_svd
+from .linalg._blocks import column_blocks
+from .model import ChannelModel, LinearModel, _in_color_model
+from .sampling import Sampling
+
+__all__ = ["Basis", "train", "train_gram", "merge", "projection_errors"]
+
+
+@dataclass(eq=False)
+class Basis:
+    """An orthonormal ABRDF basis over a sampling.
+
+    Parameters
+    ----------
+    U : ndarray, shape (n, k), float32
+        Orthonormal columns, most important first.
+    S : ndarray, shape (k,)
+        Singular values of the training data along each column (weights).
+    sampling : Sampling
+    channel : str
+        The channel the basis models (e.g. ``"logY"``).
+    color_model : str
+        Colour model of that channel.
+    materials : list of str
+        Names of the training materials.
+    meta : dict
+    """
+
+    U: np.ndarray
+    S: np.ndarray
+    sampling: Sampling
+    channel: str = "logY"
+    color_model: str = "ubo2014"
+    materials: list[str] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.U = np.ascontiguousarray(self.U, dtype=np.float32)
+        self.S = np.asarray(self.S, dtype=np.float64)
+        if self.U.ndim != 2 or self.S.shape != (self.U.shape[1],):
+            raise ShapeError(f"basis U {self.U.shape} and S {self.S.shape} do not fit (n, k) and (k,)")
+        if self.U.shape[0] != self.sampling.n:
+            raise ShapeError(f"basis has {self.U.shape[0]} rows for {self.sampling.n} angle pairs")
+
+    @property
+    def k(self) -> int:
+        return self.U.shape[1]
+
+    def __repr__(self) -> str:
+        return f"Basis(k={self.k}, n={self.U.shape[0]}, channel={self.channel!r}, materials={len(self.materials)})"
+
+    def truncate(self, k: int) -> "Basis":
+        """The leading ``k`` basis vectors."""
+        if not 1 <= k <= self.k:
+            raise ShapeError(f"cannot truncate a basis of {self.k} vectors to {k}")
+        return Basis(self.U[:, :k], self.S[:k], self.sampling, self.channel, self.color_model,
+                     list(self.materials), dict(self.meta))
+
+    def matrix(self, btf: Btf | np.ndarray) -> np.ndarray:
+        """The (n, m) matrix of ``btf`` in this basis' channel (a matrix passes through)."""
+        if isinstance(btf, Btf):
+            if btf.n != self.U.shape[0]:
+                raise ShapeError(f"BTF {btf.name!r} has {btf.n} angle pairs; the basis {self.U.shape[0]}")
+            return _in_color_model(btf, self.color_model).matrix(self.channel)
+        B = np.asarray(btf)
+        if B.ndim != 2 or B.shape[0] != self.U.shape[0]:
+            raise ShapeError(f"matrix of shape {B.shape} does not fit a basis with {self.U.shape[0]} rows")
+        return B
+
+    def project(self, btf: Btf | np.ndarray) -> np.ndarray:
+        """Coefficients ``X = U^T B``, shape (k, m), float32."""
+        B = self.matrix(btf)
+        return (B.T @ self.U).T if B.dtype == np.float32 else (self.U.T @ B).astype(np.float32)
+
+    def reconstruct(self, X: np.ndarray) -> np.ndarray:
+        """``U X``: the (n, m) matrix coded by coefficients X (k' <= k rows use the leading vectors)."""
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[0] > self.k:
+            raise ShapeError(f"coefficients of shape {X.shape} do not fit a basis of {self.k} vectors")
+        return self.U[:, : X.shape[0]] @ X
+
+    def projection_error(self, btf: Btf | np.ndarray, sizes: Sequence[int] | None = None):
+        """Relative projection error ``||B - U_k U_k^T B|| / ||B||`` for basis sizes k.
+
+        All sizes come from one product ``U^T B``: with orthonormal U,
+        ``||B - U_k U_k^T B||^2 = ||B||^2 - sum_{i<=k} ||row_i(U^T B)||^2``.
+
+        Parameters
+        ----------
+        sizes : sequence of int, optional
+            Basis sizes (default: every size 1..k).
+
+        Returns
+        -------
+        ndarray, shape (len(sizes),)
+        """
+        return projection_errors(self.U, self.matrix(btf), sizes)
+
+    def refactor(self, X: np.ndarray, rank: int | None = None, *, norm2: float = float("nan")) -> ChannelModel:
+        """The truncated SVD of a projected BTF from its coefficients alone.
+
+        With ``X = U_X S_X V_X^T`` (the SVD of the small k x m matrix),
+        ``B ~ (U U_X) S_X V_X^T`` is a truncated SVD of the projection of B
+        onto span U (den Brok et al. 2015, section 3.3), truncatable further.
+
+        Parameters
+        ----------
+        X : ndarray, shape (k, m)
+        rank : int, optional
+            Components kept (default all k).
+        norm2 : float
+            ``||B||^2`` if known, for errors without the data.
+        """
+        Ux, Sx, Vxt = truncated_svd(np.asarray(X, dtype=np.float32), min(X.shape), "exact")
+        r = Sx.size if rank is None else int(rank)
+        if not 1 <= r <= Sx.size:
+            raise ShapeError(f"rank {rank} outside [1, {Sx.size}]")
+        return ChannelModel(self.U[:, : X.shape[0]] @ Ux[:, :r], Sx[:r], Vxt[:r].T, norm2=norm2)
+
+
+def projection_errors(U: np.ndarray, B: np.ndarray, sizes: Sequence[int] | None = None) -> np.ndarray:
+    """Relative error of projecting B onto the leading k columns of orthonormal U, for each k.
+
+    Parameters
+    ----------
+    U : ndarray, shape (n, K)
+    B : ndarray, shape (n, m)
+    sizes : sequence of int, optional
+        Values of k in [0, K] (default 1..K).
+    """
+    K = U.shape[1]
+    sizes = np.arange(1, K + 1) if sizes is None else np.asarray(list(sizes), dtype=int)
+    if sizes.size and (sizes.min() < 0 or sizes.max() > K):
+        raise ShapeError(f"basis sizes must lie in [0, {K}], got {sizes.min()}..{sizes.max()}")
+    captured = np.zeros(K)
+    norm2 = 0.0
+    # float64 throughout: the error is a difference of energies, and BTF errors of 1e-3 relative
+    # leave only 1e-6 of ||B||^2 to resolve, below float32's reach.
+    U64 = np.asarray(U, dtype=np.float64)
+    for cols in column_blocks(*B.shape):
+        b = np.asarray(B[:, cols], dtype=np.float64)
+        x = b.T @ U64  # (block, K) = (U^T b)^T
+        captured += np.einsum("ij,ij->j", x, x)
+        norm2 += float(b.ravel() @ b.ravel())
+    cum = np.concatenate([[0.0], np.cumsum(captured)])
+    return np.sqrt(np.maximum(norm2 - cum[sizes], 0.0) / norm2)
+
+
+def _weighted_factors(models: Iterable, channel: str) -> tuple[list[np.ndarray], list[str], Sampling]:
+    parts, names, sampling = [], [], None
+    for i, m in enumerate(models):
+        if isinstance(m, LinearModel):
+            cm, name, samp = m[channel], m.name, m.sampling
+        elif isinstance(m, ChannelModel):
+            cm, name, samp = m, f"material-{i}", None
+        else:
+            raise TypeError(f"train needs fitted models (LinearModel or ChannelModel), got {type(m).__name__}")
+        if sampling is None:
+            sampling = samp
+        elif samp is not None and samp.n != sampling.n:
+            raise ShapeError(f"model {name!r} has {samp.n} angle pairs, the others {sampling.n}")
+        parts.append(cm.U * cm.S)
+        names.append(name)
+    if not parts:
+        raise ShapeError("train needs at least one fitted material")
+    n = parts[0].shape[0]
+    for name, p in zip(names, parts):
+        if p.shape[0] != n:
+            raise ShapeError(f"model {name!r} has {p.shape[0]} rows, the first {n}")
+    return parts, names, sampling
+
+
+def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=0) -> tuple[np.ndarray, np.ndarray]:
+    """Leading ``k`` left singular vectors of ``[A_1, A_2, ...]``, merged in a tree.
+
+    Each leaf is a weighted factor ``A_i = U_i S_i`` (n x r_i). Neighbouring
+    nodes are concatenated and re-factorised; a node is truncated to ``width``
+    columns (default: k) whenever it grows beyond it. Without truncation
+    (``width`` >= total columns) the result is the exact SVD of the stacked
+    matrix; with it, each truncation adds at most its discarded singular
+    values to the error (bounded in the tests).
+
+    Parameters
+    ----------
+    parts : sequence of ndarray, each (n, r_i)
+    k : int
+    width : int, optional
+        Columns a node may keep; at least k.
+
+    Returns
+    -------
+    U : ndarray, shape (n, k), float32
+    S : ndarray, shape (k,), float64
+    """
+    width = max(k, width or k)
+    total = sum(p.shape[1] for p in parts)
+    if k > min(parts[0].shape[0], total):
+        raise ShapeError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
+                         f"have {total} columns and {parts[0].shape[0]} rows")
+    nodes = [np.asarray(p, dtype=np.float32) for p in parts]
+    while True:
+        # Group neighbours while the group fits the width (always at least two nodes per group).
+        if len(nodes) == 1 or sum(n.shape[1] for n in nodes) <= 2 * width:
+            stacked = np.hstack(nodes) if len(nodes) > 1 else nodes[0]
+            U, S, _ = truncated_svd(stacked, min(k, *stacked.shape), rng=rng)
+            return U, S.astype(np.float64)
+        merged = []
+        for i in range(0, len(nodes), 2):
+            group = nodes[i : i + 2]
+            stacked = np.hstack(group)
+            if stacked.shape[1] > width:
+                U, S, _ = truncated_svd(stacked, width, rng=rng)
+                stacked = U * S
+            merged.append(stacked)
+        nodes = merged
+
+
+def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None = None, rng=0,
+          name: str = "basis") -> Basis:
+    """A common basis from per-material fits: the leading left singular vectors of [U_i S_i].
+
+    Parameters
+    ----------
+    models : sequence of LinearModel (or ChannelModel)
+        Per-material fits (the paper: rank 512) on one sampling.
+    k : int
+        Basis size.
+    channel : str
+        Channel of the LinearModels to use.
+    width : int, optional
+        Tree-merge width (see :func:`merge`; default max(k, 2048)).
+    rng : seed of the randomized merges.
+
+    Returns
+    -------
+    Basis
+    """
+    parts, names, sampling = _weighted_factors(models, channel)
+    if sampling is None:
+        raise ShapeError("train needs LinearModels (which carry their sampling)")
+    U, S = merge(parts, k, width=width or max(k, 2048), rng=rng)
+    color_model = next(iter(models)).color_model if isinstance(next(iter(models)), LinearModel) else "custom"
+    return Basis(U, S, sampling, channel, color_model, names,
+                 {"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts]})
+
+
+def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_model: str = "ubo2014",
+               name: str = "basis") -> Basis:
+    """The exact basis of a set of BTFs: eigenvectors of ``sum_i B_i B_i^T`` (float64).
+
+    One pass over each BTF (streamed: the iterable may render or read them one
+    at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB).
+    """
+    import scipy.linalg
+
+    from .linalg.svd import SvdInfo, _gram_matrix
+
+    G = None
+    names, sampling = [], None
+    for btf in btfs:
+        B = _in_color_model(btf, color_model).matrix(channel)
+        g = _gram_matrix(B, SvdInfo("gram"))
+        if G is None:
+            G, sampling = g, btf.sampling
+        elif g.shape != G.shape:
+            raise ShapeError(f"BTF {btf.name!r} has {btf.n} angle pairs, the others {G.shape[0]}")
+        else:
+            G += g
+        names.append(btf.name)
+    if G is None:
+        raise ShapeError("train_gram needs at least one BTF")
+    n = G.shape[0]
+    if not 1 <= k <= n:
+        raise ShapeError(f"basis size {k} outside [1, {n}]")
+    w, U = scipy.linalg.eigh(G, lower=False, subset_by_index=(n - k, n - 1), overwrite_a=True,
+                             check_finite=False, driver="evr")
+    return Basis(U[:, ::-1], np.sqrt(np.maximum(w[::-1], 0)), sampling, channel, color_model, names,
+                 {"name": name, "method": "gram"})

@@ -1,0 +1,122 @@
+"""Common bases (issue 4): merges against the exact SVD of the stacked data, projection, re-factorisation."""
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.basis import Basis, merge, projection_errors, train, train_gram
+from linbtf.errors import ShapeError
+
+F32 = np.finfo(np.float32).eps
+
+
+@pytest.fixture(scope="module")
+def materials(small_sampling):
+    return linbtf.synth.database(("wood", "leather", "fabric"), per_kind=2, size=10, sampling=small_sampling,
+                                 seed=11)
+
+
+@pytest.fixture(scope="module")
+def logy(materials):
+    return [b.to_color_model("ubo2014").matrix("logY").astype(np.float64) for b in materials]
+
+
+def _opt(s, k):
+    return np.sqrt(np.sum(s[k:] ** 2) / np.sum(s**2))
+
+
+class TestMerge:
+    def test_equals_exact_svd_of_stacked_factors(self, materials):
+        models = [linbtf.fit(b, 30, channel="logY", method="exact") for b in materials]
+        stacked = np.hstack([m.U * m.S for m in models]).astype(np.float64)
+        s = np.linalg.svd(stacked, compute_uv=False)
+        basis = train(models, 40, width=10**6)
+        np.testing.assert_allclose(basis.S, s[:40], rtol=1e-4)
+        np.testing.assert_allclose(basis.U.T @ basis.U, np.eye(40), atol=1e-5)
+        captured = np.sum((basis.U.astype(np.float64).T @ stacked) ** 2)
+        assert captured == pytest.approx(np.sum(s[:40] ** 2), rel=1e-5)
+
+    def test_tree_with_truncation_is_close_to_exact(self, rng):
+        parts = [rng.standard_normal((200, 20)) * np.logspace(0, -2, 20) for _ in range(9)]
+        stacked = np.hstack(parts)
+        s = np.linalg.svd(stacked, compute_uv=False)
+        U, S = merge(parts, 25, width=30)
+        err = np.linalg.norm(stacked - U @ (U.T @ stacked)) / np.linalg.norm(stacked)
+        assert _opt(s, 25) <= err * (1 + 1e-5) <= 1.05 * _opt(s, 25)
+
+    def test_error_bound_when_material_ranks_truncate(self, materials, logy):
+        k, r = 20, 12
+        models = [linbtf.fit(b, r, channel="logY", method="exact") for b in materials]
+        basis = train(models, k, width=10**6)
+        B = np.hstack(logy)
+        s = np.linalg.svd(B, compute_uv=False)
+        fit_err2 = sum(np.linalg.norm(Bi - m["logY"].reconstruct()) ** 2 for Bi, m in zip(logy, models))
+        U = basis.U.astype(np.float64)
+        err = np.linalg.norm(B - U @ (U.T @ B))
+        opt = np.sqrt(np.sum(s[k:] ** 2))
+        # ||(I - P) B|| <= ||(I - P) B~|| + ||B - B~|| <= opt_k(B) + 2 ||B - B~||  (Weyl / Mirsky)
+        assert opt * (1 - 1e-6) <= err <= opt + 2 * np.sqrt(fit_err2)
+        # negative control: a basis from two of the six materials is worse than the common one
+        one = train(models[:2], k)
+        U1 = one.U.astype(np.float64)
+        assert np.linalg.norm(B - U1 @ (U1.T @ B)) > err
+
+    def test_too_large(self, materials):
+        models = [linbtf.fit(materials[0], 5, channel="logY")]
+        with pytest.raises(ShapeError, match="training columns"):
+            train(models, 6)
+
+
+class TestGramTraining:
+    def test_equals_exact_svd_of_stacked_btfs(self, materials, logy):
+        basis = train_gram(materials, 30)
+        B = np.hstack(logy)
+        s = np.linalg.svd(B, compute_uv=False)
+        np.testing.assert_allclose(basis.S, s[:30], rtol=1e-6)
+        errs = basis.projection_error(B.astype(np.float32), [10, 30])
+        np.testing.assert_allclose(errs, [_opt(s, 10), _opt(s, 30)], rtol=1e-4)
+        assert basis.materials == [b.name for b in materials]
+
+
+class TestProjection:
+    @pytest.fixture(scope="class")
+    def basis(self, materials):
+        return train_gram(materials[1:], 40)
+
+    def test_projection_error_matches_numpy(self, basis, materials):
+        test = materials[0]
+        B = test.to_color_model("ubo2014").matrix("logY").astype(np.float64)
+        errs = basis.projection_error(test, [1, 7, 40])
+        for k, e in zip([1, 7, 40], errs):
+            U = basis.U[:, :k].astype(np.float64)
+            assert e == pytest.approx(np.linalg.norm(B - U @ (U.T @ B)) / np.linalg.norm(B), rel=1e-4)
+        assert np.all(np.diff(basis.projection_error(test)) <= 1e-12)
+
+    def test_project_reconstruct(self, basis, materials):
+        X = basis.project(materials[0])
+        assert X.shape == (40, materials[0].m) and X.dtype == np.float32
+        B = basis.matrix(materials[0])
+        np.testing.assert_allclose(basis.reconstruct(X), basis.U @ (basis.U.T @ B), atol=1e-4)
+
+    @pytest.mark.parametrize("rank", [40, 10])
+    def test_refactor_equals_svd_of_projection(self, basis, materials, rank):
+        B = basis.matrix(materials[0]).astype(np.float64)
+        U = basis.U.astype(np.float64)
+        P = U @ (U.T @ B)
+        Ue, se, Vte = np.linalg.svd(P, full_matrices=False)
+        direct = (Ue[:, :rank] * se[:rank]) @ Vte[:rank]
+        cm = basis.refactor(basis.project(materials[0]), rank)
+        assert cm.rank == rank
+        np.testing.assert_allclose(cm.reconstruct(), direct, atol=200 * F32 * se[0] / np.sqrt(B.shape[1]))
+        np.testing.assert_allclose(cm.S, se[:rank], rtol=1e-4)
+        np.testing.assert_allclose(cm.U.T @ cm.U, np.eye(rank), atol=1e-5)
+
+    def test_shape_errors(self, basis):
+        with pytest.raises(ShapeError):
+            basis.project(np.zeros((5, 3)))
+        with pytest.raises(ShapeError):
+            basis.reconstruct(np.zeros((41, 3)))
+        with pytest.raises(ShapeError):
+            projection_errors(basis.U, np.zeros((361, 3)), [41])
+        with pytest.raises(ShapeError):
+            Basis(np.zeros((360, 2)), np.ones(2), basis.sampling)
