@@ -120,3 +120,35 @@ class TestProjection:
             projection_errors(basis.U, np.zeros((361, 3)), [41])
         with pytest.raises(ShapeError):
             Basis(np.zeros((360, 2)), np.ones(2), basis.sampling)
+
+
+def test_bases_experiment_end_to_end(tmp_path, small_sampling):
+    import json
+
+    from linbtf.experiments import bases
+
+    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=1)
+    res = bases.run(tmp_path, btfs=db, rank=24, reference_rank=4, rounds=2, max_size=40, progress=False)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert (tmp_path / "figure3.png").read_bytes()[:4] == b"\x89PNG"
+    assert "figure3.png" in (tmp_path / "report.html").read_text()
+    for kind in ("wood", "fabric"):
+        e = on_disk["kinds"][kind]
+        assert e["test_materials"] == [f"{kind}-00", f"{kind}-01"]
+        for which in ("class", "global"):
+            errs = [e[which]["error_at_size"][str(k)] for k in res["sizes"]]
+            assert all(a >= b - 1e-12 for a, b in zip(errs, errs[1:]))  # more vectors, less error
+            k = e[which]["size_matching_reference"]
+            ref = e["reference_error"]
+            for size in res["sizes"]:
+                below = e[which]["error_at_size"][str(size)] <= ref
+                assert below == (k is not None and size >= k)
+            if k is not None:
+                assert e[which]["dimensionality_reduction"] == pytest.approx(1 - k / small_sampling.n)
+        # the reference is the test materials' own rank-4 SVD: recompute it independently
+        refs = []
+        for name in e["test_materials"]:
+            B = next(b for b in db if b.name == name).to_color_model("ubo2014").matrix("logY").astype(float)
+            s = np.linalg.svd(B, compute_uv=False)
+            refs.append(np.sqrt(np.sum(s[4:] ** 2) / np.sum(s**2)))
+        assert e["reference_error"] == pytest.approx(np.mean(refs), rel=1e-3)

@@ -5,7 +5,7 @@ possible applications" (MAM 2015). Start with :class:`Btf`, :mod:`linbtf.samplin
 :mod:`linbtf.synth` and :func:`fit`.
 """
 
-from . import color, linalg, sampling, synth
+from . import basis, color, compare, io, linalg, sampling, synth
 from .btf import Btf
 from .errors import ColorError, FormatError, LinbtfError, SamplingError, ShapeError
 from .model import ChannelModel, LinearModel, fit
@@ -19,6 +19,9 @@ __all__ = [
     "LinearModel",
     "ChannelModel",
     "fit",
+    "basis",
+    "compare",
+    "io",
     "color",
     "linalg",
     "sampling",

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import atomic_write
+from ..basis import Basis
 from ..btf import Btf
 from ..errors import FormatError, LinbtfError
 from ..model import ChannelModel, LinearModel
@@ -55,8 +56,8 @@ def _sampling_header(s: Sampling) -> dict:
     return {"name": s.name, "grid": list(s.grid) if s.grid else None}
 
 
-def write(path: str | os.PathLike, obj: Btf | LinearModel) -> Path:
-    """Write a BTF or a model to ``path`` (``.npz``), atomically.
+def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path:
+    """Write a BTF, a model or a basis to ``path`` (``.npz``), atomically.
 
     Returns
     -------
@@ -77,8 +78,12 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel) -> Path:
             if cm.spectrum is not None:
                 arrays[f"spectrum{i}"] = cm.spectrum
             header["norm2"][ch] = cm.norm2
+    elif isinstance(obj, Basis):
+        header = {"kind": "basis", "channel": obj.channel, "color_model": obj.color_model,
+                  "materials": list(obj.materials)}
+        arrays["U"], arrays["S"] = obj.U, obj.S
     else:
-        raise TypeError(f"cannot write a {type(obj).__name__}; expected a Btf or a LinearModel")
+        raise TypeError(f"cannot write a {type(obj).__name__}; expected a Btf, a LinearModel or a Basis")
     sampling = obj.sampling
     arrays["light"], arrays["view"] = sampling.light, sampling.view
     header.update(format=FORMAT, version=VERSION, library_version=_library_version(),
@@ -95,8 +100,8 @@ def _field(npz, path, key):
     return npz[key]
 
 
-def read(path: str | os.PathLike) -> Btf | LinearModel:
-    """Read a BTF or model written by :func:`write`.
+def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
+    """Read a BTF, model or basis written by :func:`write`.
 
     Raises
     ------
@@ -138,6 +143,9 @@ def _decode(npz, path, header) -> Btf | LinearModel:
     sh = header["sampling"]
     sampling = Sampling(_field(npz, path, "light"), _field(npz, path, "view"), grid=sh["grid"],
                         name=sh["name"])
+    if header["kind"] == "basis":
+        return Basis(_field(npz, path, "U"), _field(npz, path, "S"), sampling, header["channel"],
+                     header["color_model"], list(header["materials"]), header.get("meta", {}))
     common = dict(sampling=sampling, shape=tuple(header["shape"]), color_model=header["color_model"],
                   name=header["name"], meta=header.get("meta", {}))
     if header["kind"] == "btf":

@@ -18,7 +18,8 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from .render import render_sphere
 
-__all__ = ["save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views"]
+__all__ = ["save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
+           "basis_errors"]
 
 
 def _plt():
@@ -161,5 +162,35 @@ def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
         axes[r, 2 * c].set_title(b.name, fontsize=8)
         axes[r, 2 * c + 1].imshow(tonemap(front), interpolation="nearest")
         axes[r, 2 * c + 1].set_title("texture, view 0", fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def basis_errors(results: dict) -> "object":
+    """Average projection error of class and global bases against basis size (the paper's Figure 3).
+
+    ``results`` is the dictionary of :func:`linbtf.experiments.bases.run`, with
+    each kind's ``class_curve`` and ``global_curve`` (error for sizes 1..K).
+    """
+    plt = _plt()
+    kinds = list(results["kinds"])
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.6), squeeze=False, sharey=True)
+    for ax, kind in zip(axes[0], kinds):
+        e = results["kinds"][kind]
+        k = np.arange(1, len(e["class_curve"]) + 1)
+        ax.loglog(k, e["class_curve"], label="class basis")
+        ax.loglog(k, e["global_curve"], label="global basis")
+        ax.axhline(e["reference_error"], color="k", ls="--", lw=1,
+                   label=f"own rank-{results['reference_rank']} SVD")
+        for which, style in (("class", "C0"), ("global", "C1")):
+            km = e[which]["size_matching_reference"]
+            if km:
+                ax.axvline(km, color=style, ls=":", lw=1)
+        ax.set_title(kind)
+        ax.set_xlabel("basis size k")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("relative projection error")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{results['sampling']} (n = {results['n']}), log Y, {results['rounds']} rounds", fontsize=10)
     fig.tight_layout()
     return fig

@@ -1,0 +1,250 @@
+"""Materials compared in coefficient space (den Brok et al. 2015, section 3.1; DESIGN.md 2.4).
+
+All materials coded over one orthonormal basis U (``X = U^T B``) can be
+compared directly at k instead of n dimensions: for projected data the
+Euclidean distance is preserved exactly, ``||U x - U y|| = ||x - y||``, and
+for the data itself the error is bounded by the projection errors. This
+module gives
+
+- :func:`pairwise_distances` between ABRDFs (texels) in coefficient space;
+- :func:`material_distance` between materials: the chordal distance of their
+  leading coefficient subspaces, or the Frechet distance of their coefficient
+  distributions (Gaussian approximation);
+- :class:`AbrdfIndex`: exact nearest-neighbour search of ABRDFs across a
+  database;
+- :func:`kmeans`: clustering of texels;
+- :func:`classify`: the kind of an unseen material by the nearest class
+  subspace (the class basis with the lowest projection error).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .basis import Basis
+from .btf import Btf
+from .errors import ShapeError
+
+__all__ = ["pairwise_distances", "material_distance", "material_distances", "AbrdfIndex", "kmeans", "classify"]
+
+
+def pairwise_distances(Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
+    """Euclidean distances between the columns of two coefficient matrices.
+
+    Parameters
+    ----------
+    Xa : ndarray, shape (k, p)
+    Xb : ndarray, shape (k, q)
+
+    Returns
+    -------
+    ndarray, shape (p, q), float64
+        ``D[i, j] = ||Xa[:, i] - Xb[:, j]||``, from one GEMM:
+        ``||a||^2 + ||b||^2 - 2 a^T b`` (accumulated in float64).
+    """
+    Xa = np.asarray(Xa, dtype=np.float64)
+    Xb = np.asarray(Xb, dtype=np.float64)
+    if Xa.ndim != 2 or Xb.ndim != 2 or Xa.shape[0] != Xb.shape[0]:
+        raise ShapeError(f"coefficient matrices must be (k, p) and (k, q), got {Xa.shape} and {Xb.shape}")
+    d2 = np.sum(Xa**2, axis=0)[:, None] + np.sum(Xb**2, axis=0)[None, :] - 2 * (Xa.T @ Xb)
+    return np.sqrt(np.maximum(d2, 0.0))
+
+
+def _leading_subspace(X: np.ndarray, r: int) -> np.ndarray:
+    U, _, _ = np.linalg.svd(np.asarray(X, dtype=np.float64), full_matrices=False)
+    return U[:, :r]
+
+
+def material_distance(Xa: np.ndarray, Xb: np.ndarray, method: str = "subspace", *, dims: int = 16) -> float:
+    """Distance between two materials given their coefficients over a common basis.
+
+    Parameters
+    ----------
+    Xa, Xb : ndarray, shape (k, m_a) and (k, m_b)
+        Coefficients of the two materials (any texel counts).
+    method : {"subspace", "frechet"}
+        ``subspace``: chordal distance ``sqrt(sum sin^2 theta_i)`` of the
+        principal angles between the two materials' leading ``dims``-dimensional
+        coefficient subspaces (0 for the same subspace, sqrt(dims) for
+        orthogonal ones); scale-free. ``frechet``: Frechet (2-Wasserstein)
+        distance between Gaussians fitted to the two coefficient
+        distributions, in the leading ``dims`` coefficients.
+    dims : int
+        Dimensions compared.
+    """
+    Xa = np.asarray(Xa, dtype=np.float64)
+    Xb = np.asarray(Xb, dtype=np.float64)
+    if Xa.shape[0] != Xb.shape[0]:
+        raise ShapeError(f"materials coded over different bases: {Xa.shape[0]} vs {Xb.shape[0]} coefficients")
+    if method == "subspace":
+        r = min(dims, Xa.shape[0], Xa.shape[1], Xb.shape[1])
+        Qa, Qb = _leading_subspace(Xa, r), _leading_subspace(Xb, r)
+        cos = np.clip(np.linalg.svd(Qa.T @ Qb, compute_uv=False), 0, 1)
+        return float(np.sqrt(np.sum(1 - cos**2)))
+    if method == "frechet":
+        import scipy.linalg
+
+        d = min(dims, Xa.shape[0])
+        a, b = Xa[:d], Xb[:d]
+        mu_a, mu_b = a.mean(axis=1), b.mean(axis=1)
+        Ca, Cb = np.cov(a), np.cov(b)
+        Ca, Cb = np.atleast_2d(Ca), np.atleast_2d(Cb)
+        root = scipy.linalg.sqrtm(Ca @ Cb)
+        tr = np.trace(Ca) + np.trace(Cb) - 2 * np.real(np.trace(root))
+        return float(np.sqrt(max(np.sum((mu_a - mu_b) ** 2) + tr, 0.0)))
+    raise ValueError(f"unknown material distance {method!r}; use 'subspace' or 'frechet'")
+
+
+@dataclass
+class AbrdfIndex:
+    """Exact nearest-neighbour search of ABRDFs across a database, in coefficient space.
+
+    Parameters
+    ----------
+    basis : Basis
+        The common basis (its leading ``dims`` vectors are used).
+    dims : int, optional
+        Coefficients per ABRDF (default all of the basis).
+
+    Examples
+    --------
+    >>> index = AbrdfIndex(basis).add(btf_a).add(btf_b)          # doctest: +SKIP
+    >>> dist, material, texel = index.query(basis.project(q)[:, :3])  # doctest: +SKIP
+    """
+
+    basis: Basis
+    dims: int | None = None
+    _X: list = field(default_factory=list, repr=False)
+    _names: list = field(default_factory=list)
+    _offsets: list = field(default_factory=lambda: [0], repr=False)
+
+    def __post_init__(self):
+        self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
+
+    def add(self, btf: Btf, name: str | None = None) -> "AbrdfIndex":
+        """Code a material over the basis and add all its texels."""
+        X = self.basis.truncate(self.dims).project(btf)
+        self._X.append(np.ascontiguousarray(X.T))  # (m, dims)
+        self._names.append(name or btf.name)
+        self._offsets.append(self._offsets[-1] + X.shape[1])
+        self._stacked = None
+        return self
+
+    @property
+    def size(self) -> int:
+        return self._offsets[-1]
+
+    def _matrix(self) -> np.ndarray:
+        if getattr(self, "_stacked", None) is None:
+            if not self._X:
+                raise ShapeError("the index is empty; add materials first")
+            stacked = np.vstack(self._X)
+            # Distances do not change under a common shift; removing the mean (log Y's large
+            # constant level) keeps ||a||^2 + ||b||^2 - 2 a.b from cancelling in float32.
+            self._mean = stacked.astype(np.float64).mean(axis=0)
+            self._stacked = (stacked - self._mean).astype(np.float32)
+            self._norms = np.sum(self._stacked.astype(np.float64) ** 2, axis=1)
+        return self._stacked
+
+    def query(self, Xq: np.ndarray, top: int = 1, *, block: int = 4096):
+        """Nearest database ABRDFs of query coefficient vectors.
+
+        Parameters
+        ----------
+        Xq : ndarray, shape (dims', q)
+            Query coefficients (e.g. ``basis.project(btf)[:, cols]``); only
+            the leading ``dims`` rows are used.
+        top : int
+            Neighbours per query.
+
+        Returns
+        -------
+        distances : ndarray, shape (q, top)
+        materials : ndarray of str, shape (q, top)
+        texels : ndarray of int, shape (q, top)
+            Column index within that material.
+        """
+        D = self._matrix()
+        Xq = np.asarray(Xq, dtype=np.float32)
+        if Xq.ndim != 2 or Xq.shape[0] < self.dims:
+            raise ShapeError(f"queries need at least {self.dims} coefficients per column, got {Xq.shape}")
+        Q = (Xq[: self.dims].T.astype(np.float64) - self._mean).astype(np.float32)
+        top = min(top, self.size)
+        # Candidates from a float32 GEMM, then re-ranked with exact float64 distances.
+        cand = min(self.size, max(2 * top, top + 8))
+        qn = np.sum(Q.astype(np.float64) ** 2, axis=1)
+        best_d = np.empty((Q.shape[0], top))
+        best_i = np.empty((Q.shape[0], top), dtype=np.int64)
+        for q0 in range(0, Q.shape[0], block):
+            qs = slice(q0, q0 + block)
+            d2 = qn[qs, None] + self._norms[None, :] - 2 * (Q[qs] @ D.T).astype(np.float64)
+            idx = np.argpartition(d2, cand - 1, axis=1)[:, :cand]
+            exact = np.sum((D[idx].astype(np.float64) - Q[qs, None, :].astype(np.float64)) ** 2, axis=2)
+            order = np.argsort(exact, axis=1)[:, :top]
+            best_i[qs] = np.take_along_axis(idx, order, axis=1)
+            best_d[qs] = np.sqrt(np.take_along_axis(exact, order, axis=1))
+        offsets = np.asarray(self._offsets)
+        which = np.searchsorted(offsets, best_i, side="right") - 1
+        return best_d, np.asarray(self._names, dtype=object)[which], best_i - offsets[which]
+
+
+def kmeans(X: np.ndarray, n_clusters: int, *, rng=0, iterations: int = 30):
+    """k-means clustering of texels by their coefficients (k-means++ start).
+
+    Parameters
+    ----------
+    X : ndarray, shape (k, m)
+    n_clusters : int
+    rng : numpy.random.Generator or int
+
+    Returns
+    -------
+    centroids : ndarray, shape (k, n_clusters)
+    labels : ndarray of int, shape (m,)
+    """
+    from scipy.cluster.vq import kmeans2
+
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 2 or not 1 <= n_clusters <= X.shape[1]:
+        raise ShapeError(f"cannot make {n_clusters} clusters of {X.shape[1] if X.ndim == 2 else '?'} texels")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    centroids, labels = kmeans2(X.T, n_clusters, iter=iterations, minit="++", seed=gen)
+    return centroids.T, labels
+
+
+def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], size: int | None = None):
+    """The kind of a material by the nearest class subspace.
+
+    Parameters
+    ----------
+    btf : Btf or ndarray, shape (n, m)
+    class_bases : mapping kind -> Basis
+    size : int, optional
+        Basis vectors used from each class (default: the smallest class basis).
+
+    Returns
+    -------
+    kind : str
+        The class whose basis reproduces the material with the lowest
+        relative projection error.
+    errors : dict[str, float]
+        That error for every class.
+    """
+    if not class_bases:
+        raise ShapeError("classify needs at least one class basis")
+    size = size or min(b.k for b in class_bases.values())
+    errors = {kind: float(b.projection_error(btf, [min(size, b.k)])[0]) for kind, b in class_bases.items()}
+    return min(errors, key=errors.get), errors
+
+
+def material_distances(Xs: Sequence[np.ndarray], method: str = "subspace", **kw) -> np.ndarray:
+    """Symmetric matrix of :func:`material_distance` between every pair of materials."""
+    n = len(Xs)
+    D = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            D[i, j] = D[j, i] = material_distance(Xs[i], Xs[j], method, **kw)
+    return D

@@ -1,0 +1,196 @@
+"""The paper's experiment on common bases (den Brok et al. 2015, sections 3.2-3.3; Figure 3).
+
+Protocol: a database of kinds x materials (the paper: 8 woods, 8 leathers, 8
+fabrics on Dome II). Every material is fitted to rank r (512) on log Y; the
+reference is the relative error of each test material's own rank-128
+truncated SVD. In each of 4 rounds a different material of every kind is
+held out; a class basis per kind is trained on the kind's other materials and
+a global basis on all training materials; the held-out materials are
+projected onto both. Errors are averaged over the rounds, per kind.
+
+The global basis is merged from the class bases' weighted factors
+(``U_c S_c``), each truncated to the largest basis size studied: the tree
+merge of :func:`linbtf.basis.merge` with the classes as its first level.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ..basis import merge, projection_errors
+from ..btf import Btf
+from ..errors import ShapeError
+from ..model import fit
+
+__all__ = ["run", "PAPER", "load_database"]
+
+#: What the paper reports (section 3.3), for the side-by-side in the results.
+PAPER = {
+    "sampling": "dome2 (198 LEDs x 11 cameras x 12 turns = 26,136 pairs)",
+    "materials": "8 woods, 8 leathers, 8 fabrics; 4 rounds with 1 test material per class",
+    "global_vs_class": "global slightly better than class bases for wood and fabric, very slightly worse for leather",
+    "basis_size_matching_rank128": "about 1,500 to 2,200",
+    "dimensionality_reduction": "up to 94 %",
+}
+
+
+def load_database(folder: str | os.PathLike) -> list[Btf]:
+    """BTF files (any format :func:`linbtf.io.read` opens) of a folder, kind from meta or file name.
+
+    The kind is ``meta["kind"]`` if present, else the file name up to its
+    first ``-`` or ``_`` (``wood-03.npz`` is a wood).
+    """
+    from .. import io
+
+    out = []
+    for p in sorted(Path(folder).iterdir()):
+        if p.is_file() and not p.name.startswith("."):
+            obj = io.read(p)
+            if not isinstance(obj, Btf):
+                continue
+            obj.meta.setdefault("kind", p.stem.replace("_", "-").split("-")[0])
+            out.append(obj)
+    if not out:
+        raise ShapeError(f"{folder}: no BTF files found")
+    return out
+
+
+def _sizes_grid(kmax: int) -> list[int]:
+    grid = [8, 16, 32, 64, 128, 192, 256, 384, 512, 768, 1024, 1280, 1536, 1792, 2048, 2560, 3072, 4096]
+    return [k for k in grid if k <= kmax] + ([kmax] if kmax not in grid else [])
+
+
+def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
+        per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
+        rounds: int = 4, max_size: int = 2048, seed: int = 0, progress: bool = True) -> dict:
+    """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+    btfs : list of Btf, optional
+        The database (each with ``meta["kind"]``); default: the synthetic one.
+    kinds, per_kind, size, sampling, seed
+        The synthetic database, when ``btfs`` is not given.
+    rank : int
+        Per-material fit rank r (capped by the data).
+    reference_rank : int
+        Rank of the test material's own SVD that bases must match (the paper: 128).
+    rounds : int
+        Rounds, each with a different test material per kind (at most the
+        materials per kind minus one).
+    max_size : int
+        Largest basis size studied.
+
+    Returns
+    -------
+    dict
+        The content of results.json.
+    """
+    from tqdm.auto import tqdm
+
+    from ..report import Report, figures
+    from ..synth import iter_database
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
+    total = len(btfs) if btfs is not None else len(kinds) * per_kind
+
+    # 1. log Y matrices and per-material fits
+    mats, models, names, kind_of = {}, {}, [], {}
+    n = None
+    for btf in tqdm(source, total=total, desc="render + fit", unit="material", disable=not progress):
+        kind = btf.meta.get("kind")
+        if kind is None:
+            raise ShapeError(f"material {btf.name!r} has no kind (meta['kind'])")
+        if n is None:
+            n, samp_name = btf.n, btf.sampling.name
+        elif btf.n != n:
+            raise ShapeError(f"material {btf.name!r} has {btf.n} angle pairs, the others {n}")
+        conv = btf.to_color_model("ubo2014")
+        B = np.ascontiguousarray(conv.matrix("logY"))
+        r = min(rank, *B.shape)
+        m = fit(conv, r, channel="logY", rng=seed)
+        mats[btf.name], models[btf.name] = B, m["logY"]
+        names.append(btf.name)
+        kind_of[btf.name] = kind
+    by_kind = defaultdict(list)
+    for name in names:
+        by_kind[kind_of[name]].append(name)
+    kinds = list(by_kind)
+    rounds = min(rounds, min(len(v) for v in by_kind.values()) - 1)
+    if rounds < 1:
+        raise ShapeError("every kind needs at least two materials (one to test, one to train)")
+    max_size = min(max_size, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
+    sizes = _sizes_grid(max_size)
+
+    # 2. rounds
+    curves = {kind: {"class": [], "global": [], "reference": []} for kind in kinds}
+    for rnd in tqdm(range(rounds), desc="rounds", unit="round", disable=not progress):
+        tests = {kind: by_kind[kind][rnd] for kind in kinds}
+        class_bases = {}
+        for kind in kinds:
+            train_names = [nm for nm in by_kind[kind] if nm != tests[kind]]
+            parts = [models[nm].U * models[nm].S for nm in train_names]
+            U, S = merge(parts, max_size, width=max_size, rng=seed)
+            class_bases[kind] = (U, S)
+        Ug, _ = merge([U * S.astype(np.float32) for U, S in class_bases.values()], max_size, width=max_size,
+                      rng=seed)
+        for kind, test in tests.items():
+            B = mats[test]
+            curves[kind]["class"].append(projection_errors(class_bases[kind][0], B))
+            curves[kind]["global"].append(projection_errors(Ug, B))
+            curves[kind]["reference"].append(float(models[test].error_curve()[reference_rank]))
+
+    # 3. averages, crossings
+    results = {"kinds": {}, "sizes": sizes, "n": n, "sampling": samp_name, "rank": rank,
+               "reference_rank": reference_rank, "rounds": rounds, "materials": names,
+               "paper": PAPER}
+    for kind, c in curves.items():
+        ref = float(np.mean(c["reference"]))
+        entry = {"reference_error": ref, "test_materials": [by_kind[kind][r] for r in range(rounds)]}
+        for which in ("class", "global"):
+            avg = np.mean(np.vstack(c[which]), axis=0)  # error for sizes 1..max_size
+            hit = np.flatnonzero(avg <= ref)
+            k_match = int(hit[0]) + 1 if hit.size else None
+            entry[which] = {
+                "error_at_size": {str(k): float(avg[k - 1]) for k in sizes},
+                "size_matching_reference": k_match,
+                "dimensionality_reduction": (1 - k_match / n) if k_match else None,
+            }
+            entry[which + "_curve"] = avg
+        results["kinds"][kind] = entry
+    results["seconds"] = time.perf_counter() - t_start
+
+    fig = figures.basis_errors(results)
+    figures.save(fig, out / "figure3.png")
+    for entry in results["kinds"].values():
+        entry.pop("class_curve")
+        entry.pop("global_curve")
+    rep = Report("linbtf experiment: common ABRDF bases (cf. the paper's Figure 3)")
+    rep.paragraph(f"{len(names)} materials of kinds {', '.join(kinds)} on {samp_name} (n = {n}); rank-{rank} "
+                  f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {max_size} "
+                  f"vectors. Reference: each test material's own rank-{reference_rank} SVD.")
+    rep.figure("figure3.png", "Average relative projection error of class and global bases, per kind.")
+    rows = []
+    for kind, e in results["kinds"].items():
+        rows.append([kind, e["reference_error"], e["class"]["size_matching_reference"] or f"> {max_size}",
+                     e["global"]["size_matching_reference"] or f"> {max_size}",
+                     e["global"]["dimensionality_reduction"] or float("nan")])
+    rep.table(["kind", f"rank-{reference_rank} error", "class basis size to match", "global basis size to match",
+               "reduction (global)"], rows)
+    rep.paragraph("The paper (Dome II data): " + "; ".join(f"{k}: {v}" for k, v in PAPER.items()), css="note")
+    rep.write(out / "report.html")
+    from .._atomic import atomic_write
+
+    with atomic_write(out / "results.json", "w") as fh:
+        json.dump(results, fh, indent=1)
+    return results

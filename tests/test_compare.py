@@ -1,0 +1,130 @@
+"""Coefficient-space comparison (issue 4, part 5): answers known by construction."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist
+
+import linbtf
+from linbtf.basis import train_gram
+from linbtf.cli import main
+from linbtf.compare import AbrdfIndex, classify, kmeans, material_distance, pairwise_distances
+from linbtf.errors import ShapeError
+
+KINDS = ("wood", "leather", "fabric")
+
+
+@pytest.fixture(scope="module")
+def db(small_sampling):
+    return linbtf.synth.database(KINDS, per_kind=3, size=10, sampling=small_sampling, seed=5)
+
+
+@pytest.fixture(scope="module")
+def basis(db):
+    return train_gram(db, 24)
+
+
+def test_pairwise_distances_match_cdist(rng):
+    a, b = rng.standard_normal((6, 40)), rng.standard_normal((6, 30))
+    np.testing.assert_allclose(pairwise_distances(a, b), cdist(a.T, b.T), rtol=1e-9, atol=1e-12)
+    with pytest.raises(ShapeError):
+        pairwise_distances(a, b[:5])
+
+
+def test_coefficient_distances_equal_full_space_distances(basis, db):
+    X = basis.project(db[0])[:, :50]
+    full = basis.reconstruct(X).astype(np.float64)  # the projected ABRDFs, n-dimensional
+    np.testing.assert_allclose(pairwise_distances(X, X), cdist(full.T, full.T), rtol=1e-4, atol=1e-4)
+
+
+class TestMaterialDistance:
+    def test_identities(self, rng):
+        X = rng.standard_normal((10, 300))
+        assert material_distance(X, X) == pytest.approx(0, abs=1e-6)
+        assert material_distance(X, X, "frechet") == pytest.approx(0, abs=1e-5)
+        shift = np.zeros((10, 1))
+        shift[3] = 2.0
+        assert material_distance(X, X + shift, "frechet", dims=10) == pytest.approx(2.0, rel=1e-6)
+        A = np.zeros((6, 50))
+        A[:3] = rng.standard_normal((3, 50))
+        B = np.zeros((6, 50))
+        B[3:] = rng.standard_normal((3, 50))
+        assert material_distance(A, B, dims=3) == pytest.approx(np.sqrt(3), rel=1e-9)
+
+    def test_same_material_is_closer_than_another_kind(self, basis, db):
+        wood, fabric = basis.project(db[0]), basis.project(db[6])
+        half_a, half_b = wood[:, ::2], wood[:, 1::2]
+        for method in ("subspace", "frechet"):
+            assert material_distance(half_a, half_b, method, dims=8) < material_distance(half_a, fabric, method,
+                                                                                         dims=8)
+
+    def test_unknown_method(self, rng):
+        with pytest.raises(ValueError, match="unknown material distance"):
+            material_distance(np.ones((2, 3)), np.ones((2, 3)), "cosine")
+
+
+class TestIndex:
+    def test_finds_itself_and_matches_brute_force(self, basis, db):
+        index = AbrdfIndex(basis)
+        for b in db:
+            index.add(b)
+        assert index.size == sum(b.m for b in db)
+        q = basis.project(db[4])[:, [7, 33]]
+        dist, mats, texels = index.query(q, top=3)
+        assert mats[0, 0] == db[4].name and texels[0, 0] == 7 and dist[0, 0] == pytest.approx(0, abs=1e-3)
+        assert mats[1, 0] == db[4].name and texels[1, 0] == 33
+        # brute force over the projected full-dimensional ABRDFs
+        allX = np.hstack([basis.project(b) for b in db])
+        full = basis.reconstruct(allX).astype(np.float64)
+        d = cdist(basis.reconstruct(q).astype(np.float64).T, full.T)
+        np.testing.assert_allclose(np.sort(d, axis=1)[:, :3], dist, rtol=1e-3, atol=1e-3)
+
+    def test_empty(self, basis):
+        with pytest.raises(ShapeError, match="empty"):
+            AbrdfIndex(basis).query(np.zeros((24, 1)))
+
+
+def test_kmeans_separates_materials(basis, db):
+    X = np.hstack([basis.project(db[0]), basis.project(db[6])])  # a wood and a fabric
+    truth = np.r_[np.zeros(db[0].m, int), np.ones(db[6].m, int)]
+    _, labels = kmeans(X, 2, rng=0)
+    purity = max(np.mean(labels == truth), np.mean(labels != truth))
+    assert purity > 0.95
+    _, again = kmeans(X, 2, rng=0)
+    np.testing.assert_array_equal(labels, again)
+
+
+def test_classify_unseen_materials(db):
+    by_kind = {k: [b for b in db if b.meta["kind"] == k] for k in KINDS}
+    bases = {k: train_gram(v[:2], 12) for k, v in by_kind.items()}
+    for kind, mats in by_kind.items():
+        got, errors = classify(mats[2], bases)
+        assert got == kind, errors
+    # negative control: with only the wrong classes there is no right answer to find
+    wrong = {k: b for k, b in bases.items() if k != "wood"}
+    assert classify(by_kind["wood"][2], wrong)[0] != "wood"
+
+
+def test_cli_basis_search_classify(tmp_path, db, capsys):
+    files = {}
+    for b in db:
+        files[b.name] = str(linbtf.io.write(tmp_path / f"{b.name}.npz", b))
+    for kind in KINDS:
+        train = [files[f"{kind}-00"], files[f"{kind}-01"]]
+        assert main(["basis", *train, "--size", "12", "--rank", "20", "--name", kind,
+                     "-o", str(tmp_path / f"{kind}-basis.npz"), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["classify", files["leather-02"], "--bases", *[str(tmp_path / f"{k}-basis.npz") for k in KINDS],
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["class"] == "leather" and set(out["projection_errors"]) == set(KINDS)
+    assert main(["basis", *files.values(), "--size", "24", "--rank", "30", "-o", str(tmp_path / "g.npz"),
+                 "-q"]) == 0
+    capsys.readouterr()
+    assert main(["search", files["fabric-01"], "--basis", str(tmp_path / "g.npz"), "--database", *files.values(),
+                 "--x", "3", "--y", "4", "--top", "2", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["neighbours"][0] == {"material": "fabric-01", "texel": 3 + 10 * 4,
+                                    "distance": pytest.approx(0, abs=1e-3)}
+    assert main(["search", files["fabric-01"], "--basis", files["wood-00"], "--database", files["wood-00"]]) == 2
