@@ -152,3 +152,36 @@ def test_bases_experiment_end_to_end(tmp_path, small_sampling):
             s = np.linalg.svd(B, compute_uv=False)
             refs.append(np.sqrt(np.sum(s[4:] ** 2) / np.sum(s**2)))
         assert e["reference_error"] == pytest.approx(np.mean(refs), rel=1e-3)
+
+
+def test_open_questions_end_to_end(tmp_path, small_sampling):
+    import json
+
+    from linbtf.experiments import open_questions
+
+    db = linbtf.synth.database(("wood", "fabric"), per_kind=4, size=8, sampling=small_sampling, seed=2)
+    res = open_questions.run(tmp_path, btfs=db, rank=20, rounds=2, sizes=(8, 24), progress=False)
+    on_disk = json.loads((tmp_path / "open_questions.json").read_text())
+    assert (tmp_path / "open_questions.png").exists() and (tmp_path / "report.html").exists()
+    ts = on_disk["training_size"]
+    assert ts["materials"][0] == 1 and ts["materials"][-1] == 6
+    # more training materials never hurt much, and all of them beat a single one
+    assert ts["error"]["24"][-1] < ts["error"]["24"][0]
+    assert 0.5 <= on_disk["clustering"]["cluster_purity"] <= 1
+    assert on_disk["scale"]["factors"] == [1, 2, 4]
+    ranks = on_disk["scale"]["rank_for_reference"]
+    # a 4x-downsampled 8 x 8 sample has 4 texels, so at most rank 4; full resolution at most 64
+    assert all(1 <= r <= 4 for r in ranks["4"]) and all(1 <= r <= 64 for r in ranks["1"])
+    assert max(ranks["1"]) > max(ranks["4"])
+    assert res["scale"]["test_materials"] == ["wood-00", "fabric-00"]
+
+
+def test_downsample_log_y_averages_radiance():
+    from linbtf.experiments.open_questions import downsample_log_y
+
+    Y = np.array([[1.0, 3.0, 2.0, 2.0], [1.0, 3.0, 2.0, 2.0]])  # 2 x 2 texels per row, h = w = 2
+    B = np.log(Y + 1e-5)
+    out = downsample_log_y(B, (2, 2), 2)
+    np.testing.assert_allclose(np.exp(out) - 1e-5, [[2.0], [2.0]], rtol=1e-5)
+    with pytest.raises(ShapeError):
+        downsample_log_y(B, (2, 2), 3)

@@ -181,6 +181,21 @@ def _cmd_experiment_bases(args) -> int:
     return 0
 
 
+def _cmd_experiment_open(args) -> int:
+    from .experiments import bases, open_questions
+
+    btfs = bases.load_database(args.data) if args.data else None
+    res = open_questions.run(args.out, btfs=btfs, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
+                             rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet)
+    print(json.dumps({"training_size": res["training_size"],
+                      "cluster_purity": res["clustering"]["cluster_purity"],
+                      "hand_made_error": res["clustering"]["hand_made_error"],
+                      "automatic_error": res["clustering"]["automatic_error"],
+                      "scale": {k: v for k, v in res["scale"].items() if k != "test_materials"}}, indent=1))
+    print(f"report: {Path(args.out).resolve() / 'report.html'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .sampling import PRESETS
@@ -262,6 +277,18 @@ def build_parser() -> argparse.ArgumentParser:
     eb.add_argument("--seed", type=int, default=0)
     eb.add_argument("-q", "--quiet", action="store_true")
     eb.set_defaults(func=_cmd_experiment_bases)
+
+    eo = esub.add_parser("open-questions", help="training-set size, automatic clustering, spatial scale")
+    eo.add_argument("--out", default="experiment-open-questions")
+    eo.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
+    eo.add_argument("--per-kind", type=int, default=8)
+    eo.add_argument("--size", type=int, default=32)
+    eo.add_argument("--sampling", default="dome2", choices=sorted(PRESETS))
+    eo.add_argument("--rank", type=int, default=256)
+    eo.add_argument("--rounds", type=int, default=4)
+    eo.add_argument("--seed", type=int, default=0)
+    eo.add_argument("-q", "--quiet", action="store_true")
+    eo.set_defaults(func=_cmd_experiment_open)
 
     g = sub.add_parser("sampling", help="describe a sampling preset or JSON file; export it")
     g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}) or a sampling JSON")

@@ -19,6 +19,7 @@ import json
 import os
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +27,9 @@ import numpy as np
 from ..basis import merge, projection_errors
 from ..btf import Btf
 from ..errors import ShapeError
-from ..model import fit
+from ..model import ChannelModel, fit
 
-__all__ = ["run", "PAPER", "load_database"]
+__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase"]
 
 #: What the paper reports (section 3.3), for the side-by-side in the results.
 PAPER = {
@@ -59,6 +60,57 @@ def load_database(folder: str | os.PathLike) -> list[Btf]:
     if not out:
         raise ShapeError(f"{folder}: no BTF files found")
     return out
+
+
+@dataclass
+class FittedDatabase:
+    """log Y matrices and per-material fits of a database, grouped by kind."""
+
+    mats: dict[str, np.ndarray]
+    models: dict[str, ChannelModel]
+    names: list[str]
+    kind_of: dict[str, str]
+    n: int
+    sampling: str
+
+    @property
+    def by_kind(self) -> dict[str, list[str]]:
+        out = defaultdict(list)
+        for name in self.names:
+            out[self.kind_of[name]].append(name)
+        return dict(out)
+
+
+def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int = 0,
+                 progress: bool = True) -> FittedDatabase:
+    """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
+
+    Parameters
+    ----------
+    source : iterable of Btf
+        Each with ``meta["kind"]``, all on one sampling; consumed once.
+    """
+    from tqdm.auto import tqdm
+
+    mats, models, names, kind_of = {}, {}, [], {}
+    n = samp_name = None
+    for btf in tqdm(source, total=total, desc="render + fit", unit="material", disable=not progress):
+        kind = btf.meta.get("kind")
+        if kind is None:
+            raise ShapeError(f"material {btf.name!r} has no kind (meta['kind'])")
+        if n is None:
+            n, samp_name = btf.n, btf.sampling.name
+        elif btf.n != n:
+            raise ShapeError(f"material {btf.name!r} has {btf.n} angle pairs, the others {n}")
+        conv = btf.to_color_model("ubo2014")
+        B = np.ascontiguousarray(conv.matrix("logY"))
+        m = fit(conv, min(rank, *B.shape), channel="logY", rng=seed)
+        mats[btf.name], models[btf.name] = B, m["logY"]
+        names.append(btf.name)
+        kind_of[btf.name] = kind
+    if not names:
+        raise ShapeError("the database is empty")
+    return FittedDatabase(mats, models, names, kind_of, n, samp_name)
 
 
 def _sizes_grid(kmax: int) -> list[int]:
@@ -104,27 +156,8 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
 
-    # 1. log Y matrices and per-material fits
-    mats, models, names, kind_of = {}, {}, [], {}
-    n = None
-    for btf in tqdm(source, total=total, desc="render + fit", unit="material", disable=not progress):
-        kind = btf.meta.get("kind")
-        if kind is None:
-            raise ShapeError(f"material {btf.name!r} has no kind (meta['kind'])")
-        if n is None:
-            n, samp_name = btf.n, btf.sampling.name
-        elif btf.n != n:
-            raise ShapeError(f"material {btf.name!r} has {btf.n} angle pairs, the others {n}")
-        conv = btf.to_color_model("ubo2014")
-        B = np.ascontiguousarray(conv.matrix("logY"))
-        r = min(rank, *B.shape)
-        m = fit(conv, r, channel="logY", rng=seed)
-        mats[btf.name], models[btf.name] = B, m["logY"]
-        names.append(btf.name)
-        kind_of[btf.name] = kind
-    by_kind = defaultdict(list)
-    for name in names:
-        by_kind[kind_of[name]].append(name)
+    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    mats, models, names, n, samp_name, by_kind = db.mats, db.models, db.names, db.n, db.sampling, db.by_kind
     kinds = list(by_kind)
     rounds = min(rounds, min(len(v) for v in by_kind.values()) - 1)
     if rounds < 1:

@@ -19,7 +19,7 @@ from ..sampling import Sampling
 from .render import render_sphere
 
 __all__ = ["save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
-           "basis_errors"]
+           "basis_errors", "open_questions"]
 
 
 def _plt():
@@ -192,5 +192,36 @@ def basis_errors(results: dict) -> "object":
     axes[0, 0].set_ylabel("relative projection error")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{results['sampling']} (n = {results['n']}), log Y, {results['rounds']} rounds", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def open_questions(res: dict) -> "object":
+    """Three panels for :func:`linbtf.experiments.open_questions.run`."""
+    plt = _plt()
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(14, 3.8))
+    ts = res["training_size"]
+    for k, errs in ts["error"].items():
+        a.semilogy(ts["materials"], errs, "o-", label=f"k = {k}")
+    a.set_xlabel("training materials")
+    a.set_ylabel("mean relative projection error")
+    a.set_title("global basis vs training-set size")
+    a.legend(fontsize=8)
+    cl = res["clustering"]
+    sizes = [int(s) for s in cl["hand_made_error"]]
+    b.loglog(sizes, list(cl["hand_made_error"].values()), "o-", label="hand-made kinds")
+    b.loglog(sizes, list(cl["automatic_error"].values()), "s--", label="automatic clusters")
+    b.set_xlabel("basis size k")
+    b.set_title(f"class bases (cluster purity {cl['cluster_purity']:.2f})")
+    b.legend(fontsize=8)
+    sc = res["scale"]
+    for f in sc["factors"]:
+        e = sc["global_basis_error"][str(f)]
+        c.loglog([int(s) for s in e], list(e.values()), "o-", label=f"downsampled {f}x")
+    c.set_xlabel("basis size k")
+    c.set_title("full-resolution global basis, coarser data")
+    c.legend(fontsize=8)
+    for ax in (a, b, c):
+        ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
