@@ -92,6 +92,15 @@ def reference_spectrum(path: Path, kmax: int) -> tuple[np.ndarray, float]:
 # -- one method in a subprocess -----------------------------------------------------------------
 
 def _rss_peak_bytes() -> int:
+    """This process' resident high-water mark (VmHWM).
+
+    Not ``ru_maxrss``: that survives exec and would report the parent's peak
+    (which rendered the matrix) instead of this process' own.
+    """
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
@@ -225,12 +234,15 @@ def main() -> None:
                 (f"dask svd_compressed n_power_iter={q}", "dask",
                  {"n_power_iter": q, "n_oversamples": p_, "compute": False}),
             ]
-            if k == min(args.ranks):
+            # ARPACK and the full SVD cost minutes: run them once, at the smaller rank (the full SVD's
+            # time does not depend on k; its error at k = 512 is the optimum by construction).
+            if k == 128:
                 plan.append(("scipy svds (ARPACK)", "svds", {}))
-            if name == "ubo2003":
-                plan.append(("numpy full SVD", "numpy-full", {}))
+                if name == "ubo2003":
+                    plan.append(("numpy full SVD", "numpy-full", {"timeout": 300}))
             for label, method, opts in plan:
-                row["methods"][label] = run_in_subprocess(method, path, k, opts, args.timeout)
+                limit = opts.pop("timeout", args.timeout)
+                row["methods"][label] = run_in_subprocess(method, path, k, opts, limit)
             _print_table(row)
             results["runs"].append(row)
             args.json.parent.mkdir(parents=True, exist_ok=True)

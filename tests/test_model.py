@@ -57,7 +57,7 @@ class TestFit:
 
     def test_truncate_equals_refit(self, wood_small, wood_model):
         t = wood_model.truncate(3)
-        f = linbtf.fit(wood_small, 3)
+        f = linbtf.fit(wood_small, 3, method="exact")
         np.testing.assert_allclose(t["logY"].reconstruct(), f["logY"].reconstruct(), atol=1e-5)
 
     def test_one_channel_shortcuts(self, wood_small):

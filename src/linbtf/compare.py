@@ -124,11 +124,15 @@ class AbrdfIndex:
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
 
-    def add(self, btf: Btf, name: str | None = None) -> "AbrdfIndex":
-        """Code a material over the basis and add all its texels."""
+    def add(self, btf: Btf | np.ndarray, name: str | None = None) -> "AbrdfIndex":
+        """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels."""
+        if name is None:
+            if not isinstance(btf, Btf):
+                raise ShapeError("a material given as a matrix needs a name")
+            name = btf.name
         X = self.basis.truncate(self.dims).project(btf)
         self._X.append(np.ascontiguousarray(X.T))  # (m, dims)
-        self._names.append(name or btf.name)
+        self._names.append(name)
         self._offsets.append(self._offsets[-1] + X.shape[1])
         self._stacked = None
         return self

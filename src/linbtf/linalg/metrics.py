@@ -43,9 +43,17 @@ def _residual_blocks(B, U, S, Vt):
 
 
 def frobenius_norm2(B) -> float:
-    """Squared Frobenius norm, accumulated in float64 over column blocks."""
+    """Squared Frobenius norm in float64, over contiguous row blocks (one read of B)."""
     B = np.asarray(B)
-    return float(sum(_sumsq(B[:, c].astype(np.float64)) for c in column_blocks(*B.shape)))
+    if B.ndim != 2:
+        raise ShapeError(f"frobenius_norm2 needs a matrix, got shape {B.shape}")
+    from ._blocks import BLOCK_ENTRIES
+
+    step = max(1, BLOCK_ENTRIES // max(1, B.shape[1]))
+    total = 0.0
+    for r0 in range(0, B.shape[0], step):
+        total += _sumsq(np.asarray(B[r0 : r0 + step], dtype=np.float64))
+    return float(total)
 
 
 def relative_error(B, U, S, Vt) -> float:

@@ -66,7 +66,7 @@ METHODS = ("auto", "exact", "gram", "randomized", "empca")
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
 #: below this fraction of it. Convergence is geometric: with ratio rho between the last two
 #: decreases d, what is left is about d rho / (1 - rho).
-AUTO_POWER_RTOL = 3e-3
+AUTO_POWER_RTOL = 5e-3
 MAX_POWER_ITERS = 12
 
 
@@ -142,8 +142,14 @@ def _as_rng(rng) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
 
+def _qr_r(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Householder QR of a tall A: orthonormal Q (A's dtype) and R (float64)."""
+    Q, R = scipy.linalg.qr(A, mode="economic", overwrite_a=True, check_finite=False)
+    return Q, R.astype(np.float64)
+
+
 def _qr(A: np.ndarray) -> np.ndarray:
-    return scipy.linalg.qr(A, mode="economic", overwrite_a=True, check_finite=False)[0]
+    return _qr_r(A)[0]
 
 
 def _svd_small(A: np.ndarray):
@@ -155,9 +161,19 @@ def _svd_small(A: np.ndarray):
 
 
 def _norm2(B: np.ndarray) -> float:
-    from .metrics import frobenius_norm2
+    """||B||^2 for stopping rules: float32 row sums (memory speed), added up in float64.
 
-    return frobenius_norm2(B)
+    A row of m float32 squares sums to about 1e-6 relative accuracy, ample for
+    deciding when to stop; reported model errors use the exact float64
+    :func:`linbtf.linalg.frobenius_norm2`.
+    """
+    if B.dtype != np.float32:
+        from .metrics import frobenius_norm2
+
+        return frobenius_norm2(B)
+    step = max(1, (1 << 22) // max(1, B.shape[1]))
+    return float(sum(np.einsum("ij,ij->i", B[r0 : r0 + step], B[r0 : r0 + step]).astype(np.float64).sum()
+                     for r0 in range(0, B.shape[0], step)))
 
 
 # -- backends (all on n <= m) -----------------------------------------------------------------------
@@ -217,8 +233,8 @@ def _randomized(B, k, info, *, oversample=None, power_iters="auto", rng=None, no
     while True:
         # Z = B^T Q; its QR gives Q^T B = R^T Qz^T, whose small SVD is the current rank-k model
         # (in float64: the error estimate needs the captured energy beyond float32 resolution).
-        Qz, R = scipy.linalg.qr(passes.left(Q), mode="economic", overwrite_a=True, check_finite=False)
-        Ur, S, Vrt = _svd_small(R.T.astype(np.float64))
+        Qz, R = _qr_r(passes.left(Q))
+        Ur, S, Vrt = _svd_small(R.T)
         err = _rank_k_error(S, k, norm2) if norm2 is not None else float("nan")
         info.history.append(err)
         info.error_estimate = err
@@ -452,7 +468,9 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
         if not np.all(np.isfinite(B[mask])):
             raise ShapeError("truncated_svd: observed entries hold NaN or Inf")
         B = np.where(mask, B, 0).astype(B.dtype)
-    elif not np.all(np.isfinite(B)):
+    elif not np.isfinite(B.sum(dtype=np.float64)):
+        # One float64 sum (which cannot overflow for finite float32 data) instead of a
+        # full boolean temporary; NaN and Inf propagate into it.
         raise ShapeError("truncated_svd: the matrix holds NaN or Inf")
     r = min(B.shape)
     if tol is not None:
