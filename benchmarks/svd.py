@@ -239,7 +239,7 @@ def main() -> None:
             if k == 128:
                 plan.append(("scipy svds (ARPACK)", "svds", {}))
                 if name == "ubo2003":
-                    plan.append(("numpy full SVD", "numpy-full", {"timeout": 300}))
+                    plan.append(("numpy full SVD", "numpy-full", {"timeout": 180}))
             for label, method, opts in plan:
                 limit = opts.pop("timeout", args.timeout)
                 row["methods"][label] = run_in_subprocess(method, path, k, opts, limit)

@@ -17,7 +17,7 @@ def test_report_has_every_figure(demo):
     out, _ = demo
     html = (out / "report.html").read_text()
     srcs = re.findall(r'<img src="([^"]+)"', html)
-    expected = {"figures/materials.png", "figures/spectrum_logY.png"}
+    expected = {"figures/materials.png", "figures/spectrum_logY.png", "figures/common_basis.png"}
     expected |= {f"figures/eigen_abrdfs_{k}.png" for k in ("wood", "leather", "fabric")}
     expected |= {f"figures/reconstruction_{k}.png" for k in ("wood", "leather", "fabric")}
     assert expected <= set(srcs)
@@ -39,3 +39,16 @@ def test_results_json_consistent(demo):
             assert errs[0] > errs[1] > errs[2]
         assert mat["rgb_psnr_db_at_rank"] > 20
     assert summary["wall_seconds"] > 0
+
+
+def test_common_basis_section(demo):
+    out, summary = demo
+    cb = json.loads((out / "results.json").read_text())["common_basis"]
+    assert set(cb["kinds"]) == {"wood", "leather", "fabric"}
+    for kind, e in cb["kinds"].items():
+        assert e["test_materials"] == [f"{kind}-01"]
+        assert e["classified_as"] == kind
+        # Eckart-Young: no rank-32 model beats the material's own rank-32 SVD, and one re-factorised from
+        # the global basis lives in its span, so it cannot beat the full basis' projection either
+        assert e["refactored_rank_error"] >= e["reference_error"] * (1 - 1e-4)
+        assert e["refactored_rank_error"] >= min(e["global"]["error_at_size"].values()) - 1e-9

@@ -81,6 +81,66 @@ def _channel_numbers(btf, model) -> dict:
     return out
 
 
+def _common_basis_section(report, figdir, materials, models, samp, reference_rank: int = 32) -> dict:
+    """Class and global log Y bases from all but the last material of each kind (a small Figure 3).
+
+    The held-out materials are projected onto both, compared with their own
+    rank-``reference_rank`` SVD, re-factorised from their coefficients, and
+    classified by the nearest class subspace.
+    """
+    from .basis import Basis, merge, projection_errors
+    from .compare import classify
+
+    by_kind: dict[str, list] = {}
+    for b in materials:
+        by_kind.setdefault(b.meta["kind"], []).append(b)
+    if min(len(v) for v in by_kind.values()) < 2:
+        return {}
+    tests = {k: v[-1] for k, v in by_kind.items()}
+    factors = {b.name: models[b.name]["logY"].U * models[b.name]["logY"].S for b in materials}
+    kmax = min(samp.n, sum(f.shape[1] for n_, f in factors.items() if n_ not in {t.name for t in tests.values()}))
+    class_bases, out = {}, {"reference_rank": reference_rank, "rounds": 1, "kinds": {}, "n": samp.n,
+                            "sampling": samp.name}
+    for kind, mats in by_kind.items():
+        parts = [factors[b.name] for b in mats[:-1]]
+        U, S = merge(parts, min(kmax, sum(p.shape[1] for p in parts)))
+        class_bases[kind] = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in mats[:-1]])
+    Ug, _ = merge([factors[b.name] for mats in by_kind.values() for b in mats[:-1]], kmax)
+    for kind, test in tests.items():
+        B = test.to_color_model("ubo2014").matrix("logY")
+        ref = float(models[test.name]["logY"].error_curve()[reference_rank])
+        entry = {"reference_error": ref, "test_materials": [test.name]}
+        for which, U in (("class", class_bases[kind].U), ("global", Ug)):
+            curve = projection_errors(U, B)
+            hit = np.flatnonzero(curve <= ref)
+            k_match = int(hit[0]) + 1 if hit.size else None
+            entry[which] = {"size_matching_reference": k_match,
+                            "dimensionality_reduction": (1 - k_match / samp.n) if k_match else None,
+                            "error_at_size": {str(k): float(curve[k - 1]) for k in (16, 64, 256) if k <= curve.size}}
+            entry[which + "_curve"] = curve
+        got, errs = classify(B, class_bases)
+        entry["classified_as"] = got
+        # the test material's own SVD, re-factorised from its global-basis coefficients alone
+        gb = Basis(Ug, np.ones(Ug.shape[1]), samp, "logY", "ubo2014")
+        own = gb.refactor(gb.project(B), reference_rank)
+        entry["refactored_rank_error"] = float(own.relative_error(B))
+        out["kinds"][kind] = entry
+    figures.save(figures.basis_errors(out), figdir / "common_basis.png")
+    for e in out["kinds"].values():
+        e.pop("class_curve"), e.pop("global_curve")
+    report.section("A common basis (cf. the paper's Figure 3)",
+                   "Class bases (per kind) and a global basis trained on the log Y fits of all but the last "
+                   "material of each kind; the held-out materials projected onto them, against their own "
+                   f"rank-{reference_rank} SVD. linbtf experiment bases runs the paper's full protocol.")
+    report.figure("figures/common_basis.png", "Relative projection error of held-out materials against basis size.")
+    report.table(["held-out", f"own rank-{reference_rank} error", "class size to match", "global size to match",
+                  "classified as", f"rank-{reference_rank} re-factorised from global coefficients"],
+                 [[e["test_materials"][0], e["reference_error"], e["class"]["size_matching_reference"] or "-",
+                   e["global"]["size_matching_reference"] or "-", e["classified_as"], e["refactored_rank_error"]]
+                  for e in out["kinds"].values()])
+    return out
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -182,6 +242,8 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
                      figdir / fname)
         report.figure(f"figures/{fname}", f"{btf.name}: RGB decoded from the per-channel models.")
 
+    common = _common_basis_section(report, figdir, materials, models, samp)
+
     wall = time.perf_counter() - t_start
     summary = {
         "linbtf_version": __version__, "machine": platform.platform(), "python": platform.python_version(),
@@ -190,6 +252,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "render_seconds_mean": float(np.mean([r["render_seconds"] for r in results])),
         "fit_seconds_mean": float(np.mean([r["fit_seconds"] for r in results])),
         "materials": results,
+        "common_basis": common,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "

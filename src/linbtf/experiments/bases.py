@@ -113,6 +113,23 @@ def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int
     return FittedDatabase(mats, models, names, kind_of, n, samp_name)
 
 
+def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress) -> tuple[FittedDatabase, int]:
+    """The fitted database of an experiment (given, or synthetic) and the rounds it allows.
+
+    Every round holds out one material per kind, so a kind of p materials
+    allows at most p - 1 rounds.
+    """
+    from ..synth import iter_database
+
+    source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
+    total = len(btfs) if btfs is not None else len(kinds) * per_kind
+    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
+    if rounds < 1:
+        raise ShapeError("every kind needs at least two materials (one to test, one to train)")
+    return db, rounds
+
+
 def _sizes_grid(kmax: int) -> list[int]:
     grid = [8, 16, 32, 64, 128, 192, 256, 384, 512, 768, 1024, 1280, 1536, 1792, 2048, 2560, 3072, 4096]
     return [k for k in grid if k <= kmax] + ([kmax] if kmax not in grid else [])
@@ -148,20 +165,13 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     from tqdm.auto import tqdm
 
     from ..report import Report, figures
-    from ..synth import iter_database
 
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
-    total = len(btfs) if btfs is not None else len(kinds) * per_kind
-
-    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
     mats, models, names, n, samp_name, by_kind = db.mats, db.models, db.names, db.n, db.sampling, db.by_kind
     kinds = list(by_kind)
-    rounds = min(rounds, min(len(v) for v in by_kind.values()) - 1)
-    if rounds < 1:
-        raise ShapeError("every kind needs at least two materials (one to test, one to train)")
     max_size = min(max_size, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
     sizes = _sizes_grid(max_size)
 

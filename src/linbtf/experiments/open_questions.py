@@ -30,7 +30,7 @@ from ..basis import merge, projection_errors
 from ..color import EPS
 from ..errors import ShapeError
 from ..model import ChannelModel
-from .bases import fit_database
+from .bases import prepare
 
 __all__ = ["run", "subspace_distance_matrix", "downsample_log_y"]
 
@@ -94,19 +94,13 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
 
     from .._atomic import atomic_write
     from ..report import Report, figures
-    from ..synth import iter_database
 
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
-    total = len(btfs) if btfs is not None else len(kinds) * per_kind
-    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
     by_kind = db.by_kind
     kinds = list(by_kind)
-    rounds = min(rounds, min(len(v) for v in by_kind.values()) - 1)
-    if rounds < 1:
-        raise ShapeError("every kind needs at least two materials")
     kmax = max(sizes)
     gen = np.random.default_rng(seed)
     res = {"sizes": list(sizes), "rounds": rounds, "n": db.n, "sampling": db.sampling, "rank": rank}

@@ -52,7 +52,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg import blas
 
 from ..errors import ShapeError
 from ._blocks import column_blocks
@@ -66,7 +65,7 @@ METHODS = ("auto", "exact", "gram", "randomized", "empca")
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
 #: below this fraction of it. Convergence is geometric: with ratio rho between the last two
 #: decreases d, what is left is about d rho / (1 - rho).
-AUTO_POWER_RTOL = 5e-3
+AUTO_POWER_RTOL = 6e-3
 MAX_POWER_ITERS = 12
 
 
@@ -152,6 +151,39 @@ def _qr(A: np.ndarray) -> np.ndarray:
     return _qr_r(A)[0]
 
 
+def _gram64(A: np.ndarray) -> np.ndarray:
+    """``A^T A`` in float64 for a tall A, over row blocks (bounded memory), upper triangle mirrored."""
+    from ._blocks import BLOCK_ENTRIES
+
+    l = A.shape[1]
+    G = np.zeros((l, l), dtype=np.float64)
+    step = max(1, BLOCK_ENTRIES // (4 * l))
+    for r0 in range(0, A.shape[0], step):
+        blk = np.asarray(A[r0 : r0 + step], dtype=np.float64)
+        G += blk.T @ blk  # numpy's syrk path (see _gram_matrix)
+    return G
+
+
+def _gram_orth(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """A well-conditioned basis P of span(A) with A = P M, from the float64 Gram matrix.
+
+    ``A^T A = W diag(w) W^T`` gives ``P = A W diag(w)^-1/2`` and
+    ``M = diag(w)^1/2 W^T``; the singular values of A are ``sqrt(w)``, exact to
+    float64 rounding of the Gram matrix. P is orthonormal up to
+    eps_32 cond(A) (one more call on P makes it orthonormal to float32
+    rounding). This costs two GEMM-shaped products, several times less than a
+    Householder QR of a 65,536 x 600 matrix. Returns None when A is
+    numerically rank deficient (the caller falls back to Householder).
+    """
+    w, W = scipy.linalg.eigh(_gram64(A), check_finite=False)
+    w, W = w[::-1], W[:, ::-1]
+    if w[-1] <= 1e-13 * w[0]:
+        return None
+    sw = np.sqrt(w)
+    P = A @ (W / sw).astype(A.dtype)
+    return P, sw[:, None] * W.T, sw
+
+
 def _svd_small(A: np.ndarray):
     try:
         return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesdd", check_finite=False)
@@ -187,12 +219,13 @@ def _exact(B, k, info, **_):
 def _gram_matrix(B: np.ndarray, info: SvdInfo) -> np.ndarray:
     """``B B^T`` in float64, one column block at a time (a single pass)."""
     n, m = B.shape
-    G = np.zeros((n, n), dtype=np.float64, order="F")
+    G = np.zeros((n, n), dtype=np.float64)
     t0 = time.perf_counter()
     for cols in column_blocks(n, m):
         blk = np.asarray(B[:, cols], dtype=np.float64)
-        # dsyrk on the F-ordered view of the C-ordered block: G += blk blk^T, upper triangle only.
-        G = blas.dsyrk(1.0, blk.T, beta=1.0, c=G, trans=1, lower=0, overwrite_c=1)
+        # numpy recognises blk @ blk.T and calls its own BLAS' syrk. Not scipy.linalg.blas.dsyrk:
+        # the OpenBLAS bundled with scipy 1.17 segfaulted in it here for n = 16,384.
+        G += blk @ blk.T
     info.gemm_seconds += time.perf_counter() - t0
     info.gemm_flops += float(n) * n * m
     info.passes += 1
@@ -231,21 +264,36 @@ def _randomized(B, k, info, *, oversample=None, power_iters="auto", rng=None, no
     del omega
     it = 0
     while True:
-        # Z = B^T Q; its QR gives Q^T B = R^T Qz^T, whose small SVD is the current rank-k model
-        # (in float64: the error estimate needs the captured energy beyond float32 resolution).
-        Qz, R = _qr_r(passes.left(Q))
-        Ur, S, Vrt = _svd_small(R.T)
+        # Z = B^T Q = P M: the singular values of M are those of Q^T B = Z^T, the current
+        # rank-l model, whose rank-k error decides whether to iterate again.
+        Z = passes.left(Q)
+        orth = _gram_orth(Z)
+        if orth is None:  # rank-deficient data: Householder is robust where the Gram matrix is not
+            P, M = _qr_r(Z)
+            S = np.linalg.svd(M, compute_uv=False)
+        else:
+            P, M, S = orth
+        del Z
         err = _rank_k_error(S, k, norm2) if norm2 is not None else float("nan")
         info.history.append(err)
         info.error_estimate = err
         done = it >= q_max or (auto and _converged(info.history))
         if done:
             break
-        Q = _qr(passes.right(Qz))
+        Q = _qr(passes.right(P))
         it += 1
     info.power_iters = it
-    U = Q @ Ur[:, :k].astype(B.dtype)
-    Vt = (Qz @ Vrt[:k].T.astype(B.dtype)).T
+    # Make P orthonormal to float32 rounding (a second Gram step: P = P2 M2, cond(P) ~ 1),
+    # then the small SVD of Q^T B = (P2 M2 M)^T = (M2 M)^T P2^T.
+    second = _gram_orth(P)
+    if second is None:
+        P2, M2 = _qr_r(P)
+    else:
+        P2, M2, _ = second
+    del P, second
+    Wm, S, Vmt = _svd_small((M2 @ M).T)
+    U = Q @ Wm[:, :k].astype(B.dtype)
+    Vt = (P2 @ Vmt[:k].T.astype(B.dtype)).T
     return U, S[:k], np.ascontiguousarray(Vt), None
 
 
