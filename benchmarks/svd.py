@@ -35,6 +35,8 @@ sys.path.insert(0, str(HERE))
 
 MATRICES = {"ubo2003": ("ubo2003", 256), "ubo2014": ("ubo2014", 128)}
 RANKS = (128, 512)
+#: Short sides up to this get an exact reference spectrum (float64 Gram eigensolver).
+EXACT_LIMIT = 8192
 
 
 # -- data ---------------------------------------------------------------------------------------
@@ -64,11 +66,29 @@ def build_matrix(name: str, cache: Path) -> Path:
 
 
 def reference_spectrum(path: Path, kmax: int) -> tuple[np.ndarray, float]:
-    """Leading singular values (exact, float64 Gram of the short side) and ||B||^2."""
+    """Leading singular values (exact, float64 Gram of the short side) and ||B||^2.
+
+    Where the short side exceeds --exact-limit, the eigensolver of that Gram
+    matrix would take longer than the whole benchmark; the reference is then
+    a converged randomized SVD (q = 8 power iterations, p = 256), whose
+    error is an upper bound on the optimum (so ratios against it can only
+    flatter the peers, never linbtf).
+    """
     out = path.with_suffix(".spectrum.npz")
     if out.exists():
         d = np.load(out)
         return d["s"], float(d["norm2"])
+    shape = np.load(path, mmap_mode="r").shape
+    if min(shape) > EXACT_LIMIT:
+        from linbtf.linalg import frobenius_norm2, truncated_svd
+
+        B = np.load(path)
+        t0 = time.perf_counter()
+        _, s, _ = truncated_svd(B, kmax, "randomized", power_iters=8, oversample=256, rng=123)
+        norm2 = frobenius_norm2(B)
+        np.savez(out, s=s.astype(np.float64), norm2=norm2, exact=False)
+        print(f"reference (randomized, q=8) of {path.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        return s.astype(np.float64), norm2
     from linbtf.linalg.metrics import frobenius_norm2
     from linbtf.linalg.svd import SvdInfo, _gram_matrix
     import scipy.linalg

@@ -165,7 +165,7 @@ def _gram64(A: np.ndarray) -> np.ndarray:
 
 
 def _gram_orth(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """A well-conditioned basis P of span(A) with A = P M, from the float64 Gram matrix.
+    """A well-conditioned basis P of span(A) with A = P M, from the float64 Gram matrix; P overwrites A.
 
     ``A^T A = W diag(w) W^T`` gives ``P = A W diag(w)^-1/2`` and
     ``M = diag(w)^1/2 W^T``; the singular values of A are ``sqrt(w)``, exact to
@@ -180,8 +180,12 @@ def _gram_orth(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | Non
     if w[-1] <= 1e-13 * w[0]:
         return None
     sw = np.sqrt(w)
-    P = A @ (W / sw).astype(A.dtype)
-    return P, sw[:, None] * W.T, sw
+    C = (W / sw).astype(A.dtype)
+    # P overwrites A a row block at a time: no second m x l array (the caller owns A).
+    step = max(1, (1 << 22) // A.shape[1])
+    for r0 in range(0, A.shape[0], step):
+        A[r0 : r0 + step] = A[r0 : r0 + step] @ C
+    return A, sw[:, None] * W.T, sw
 
 
 def _svd_small(A: np.ndarray):
@@ -266,14 +270,14 @@ def _randomized(B, k, info, *, oversample=None, power_iters="auto", rng=None, no
     while True:
         # Z = B^T Q = P M: the singular values of M are those of Q^T B = Z^T, the current
         # rank-l model, whose rank-k error decides whether to iterate again.
-        Z = passes.left(Q)
+        Z = passes.left(Q)  # (m, l), Fortran-ordered: the transpose of Q^T B
         orth = _gram_orth(Z)
         if orth is None:  # rank-deficient data: Householder is robust where the Gram matrix is not
             P, M = _qr_r(Z)
             S = np.linalg.svd(M, compute_uv=False)
         else:
-            P, M, S = orth
-        del Z
+            P, M, S = orth  # P is Z's memory
+        del Z, orth
         err = _rank_k_error(S, k, norm2) if norm2 is not None else float("nan")
         info.history.append(err)
         info.error_estimate = err
@@ -281,6 +285,7 @@ def _randomized(B, k, info, *, oversample=None, power_iters="auto", rng=None, no
         if done:
             break
         Q = _qr(passes.right(P))
+        del P  # the next Z replaces it
         it += 1
     info.power_iters = it
     # Make P orthonormal to float32 rounding (a second Gram step: P = P2 M2, cond(P) ~ 1),
