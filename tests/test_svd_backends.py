@@ -164,6 +164,15 @@ class TestAuto:
     def test_plan(self, shape, k, expect):
         assert plan(shape, k)[0] == expect
 
+    def test_gram_refuses_sizes_that_crashed(self, monkeypatch):
+        import linbtf.linalg.svd as svd
+
+        monkeypatch.setattr(svd, "GRAM_MAX_N", 100)
+        B = np.ones((150, 400), np.float32)
+        with pytest.raises(linbtf.ShapeError, match="randomized"):
+            truncated_svd(B, 5, "gram")
+        assert plan((150, 10**6), 20)[0] != "gram"
+
     def test_memory_rules_out_gram(self):
         assert plan((600, 10**6), 300, memory=1000)[0] != "gram"
 

@@ -236,8 +236,19 @@ def _gram_matrix(B: np.ndarray, info: SvdInfo) -> np.ndarray:
     return G
 
 
+#: Largest short side the Gram backend accepts. At n = 16,384 the process died with SIGSEGV
+#: inside the bundled OpenBLAS/LAPACK (twice, in the Gram product and eigensolver path of
+#: benchmarks/svd.py), so larger Gram problems are refused with an error instead.
+GRAM_MAX_N = 12288
+
+
 def _gram(B, k, info, **_):
     n, m = B.shape
+    if n > GRAM_MAX_N:
+        raise ShapeError(
+            f"method='gram' needs an {n} x {n} Gram matrix; above {GRAM_MAX_N} the bundled LAPACK has "
+            "crashed on this machine: use method='randomized' (or 'auto')"
+        )
     G = _gram_matrix(B, info)
     _, U = scipy.linalg.eigh(G, lower=False, subset_by_index=(n - k, n - 1), check_finite=False,
                              overwrite_a=True, driver="evr")
@@ -298,8 +309,8 @@ def _randomized(B, k, info, *, oversample=None, power_iters="auto", rng=None, no
     del P, second
     Wm, S, Vmt = _svd_small((M2 @ M).T)
     U = Q @ Wm[:, :k].astype(B.dtype)
-    Vt = (P2 @ Vmt[:k].T.astype(B.dtype)).T
-    return U, S[:k], np.ascontiguousarray(Vt), None
+    Vt = Vmt[:k].astype(B.dtype) @ P2.T  # (k, m), C-ordered as returned: no transposed copy
+    return U, S[:k], Vt, None
 
 
 def _converged(history: list) -> bool:
@@ -427,7 +438,7 @@ def plan(shape, k: int, *, dtype=np.float32, memory: int | None = None) -> tuple
     cost_rand = 6 * 2.0 * r * M * l + 4.0 * M * l * l * 3
     if np.dtype(dtype) == np.float64:
         cost_gram /= 2  # float64 data: the Gram pass runs at the data's own rate
-    if memory is not None and 8 * r * r > memory:
+    if (memory is not None and 8 * r * r > memory) or r > GRAM_MAX_N:
         cost_gram = np.inf
     if l >= r or cost_exact <= min(cost_gram, cost_rand):
         return "exact", f"k + p = {l} close to min(n, m) = {r}, or small: the exact SVD is cheapest"
