@@ -48,7 +48,8 @@ def test_common_basis_section(demo):
     for kind, e in cb["kinds"].items():
         assert e["test_materials"] == [f"{kind}-01"]
         assert e["classified_as"] == kind
-        # Eckart-Young: no rank-32 model beats the material's own rank-32 SVD, and one re-factorised from
-        # the global basis lives in its span, so it cannot beat the full basis' projection either
+        # Eckart-Young: no rank-32 model beats the material's own rank-32 SVD; and the best rank-32 model of
+        # the projection P B is at least as good as projecting onto the first 16 basis vectors (Pythagoras:
+        # ||B - A||^2 = ||B - PB||^2 + ||PB - A||^2 <= ||B - P_16 B||^2)
         assert e["refactored_rank_error"] >= e["reference_error"] * (1 - 1e-4)
-        assert e["refactored_rank_error"] >= min(e["global"]["error_at_size"].values()) - 1e-9
+        assert e["refactored_rank_error"] <= e["global"]["error_at_size"]["16"] * (1 + 1e-4)

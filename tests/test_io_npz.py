@@ -89,5 +89,5 @@ def test_interrupted_write_leaves_old_file(tmp_path, wood_small, monkeypatch):
 
 
 def test_write_refuses_other_objects(tmp_path):
-    with pytest.raises(TypeError, match="Btf or a LinearModel"):
+    with pytest.raises(TypeError, match="expected a Btf"):
         io.write(tmp_path / "x.npz", np.zeros(3))

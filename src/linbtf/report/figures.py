@@ -177,9 +177,9 @@ def basis_errors(results: dict) -> "object":
     fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.6), squeeze=False, sharey=True)
     for ax, kind in zip(axes[0], kinds):
         e = results["kinds"][kind]
-        k = np.arange(1, len(e["class_curve"]) + 1)
-        ax.loglog(k, e["class_curve"], label="class basis")
-        ax.loglog(k, e["global_curve"], label="global basis")
+        for which in ("class", "global"):
+            curve = e[which + "_curve"]
+            ax.loglog(np.arange(1, len(curve) + 1), curve, label=f"{which} basis")
         ax.axhline(e["reference_error"], color="k", ls="--", lw=1,
                    label=f"own rank-{results['reference_rank']} SVD")
         for which, style in (("class", "C0"), ("global", "C1")):
