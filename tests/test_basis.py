@@ -78,11 +78,12 @@ class TestGramTraining:
         assert basis.materials == [b.name for b in materials]
 
 
-class TestProjection:
-    @pytest.fixture(scope="class")
-    def basis(self, materials):
-        return train_gram(materials[1:], 40)
+@pytest.fixture(scope="module")
+def basis(materials):
+    return train_gram(materials[1:], 40)
 
+
+class TestProjection:
     def test_projection_error_matches_numpy(self, basis, materials):
         test = materials[0]
         B = test.to_color_model("ubo2014").matrix("logY").astype(np.float64)

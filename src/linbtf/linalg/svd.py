@@ -549,15 +549,17 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
     if power_iters != "auto" and (not isinstance(power_iters, (int, np.integer)) or power_iters < 0):
         raise ValueError(f"power_iters must be a non-negative integer or 'auto', got {power_iters!r}")
 
-    transposed = B.shape[0] > B.shape[1]
-    Bw = B.T if transposed else B
-    Mw = mask.T if (transposed and mask is not None) else mask
     reason = ""
     if tol is not None:
         method, reason = "randomized", "tol= given: adaptive blocked range finder"
     elif method == "auto":
         method, reason = plan(B.shape, k, dtype=B.dtype, memory=memory)
         log.info("truncated_svd auto: %s (%s)", method, reason)
+    # The iterative backends see n <= m; LAPACK is given B as it is (its divide and conquer is
+    # more than twice as fast on a tall C-ordered matrix as on the Fortran-ordered transpose).
+    transposed = B.shape[0] > B.shape[1] and method != "exact"
+    Bw = B.T if transposed else B
+    Mw = mask.T if (transposed and mask is not None) else mask
     info = SvdInfo(method=method, reason=reason)
     opts = dict(oversample=oversample, power_iters=power_iters, rng=rng, mask=Mw, max_iter=max_iter)
     if tol is not None:
