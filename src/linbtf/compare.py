@@ -120,6 +120,10 @@ class AbrdfIndex:
     _X: list = field(default_factory=list, repr=False)
     _names: list = field(default_factory=list)
     _offsets: list = field(default_factory=lambda: [0], repr=False)
+    # Built lazily by _matrix() from _X: the mean-centred stack, its row norms and the mean.
+    _stacked: np.ndarray | None = field(default=None, repr=False)
+    _norms: np.ndarray | None = field(default=None, repr=False)
+    _mean: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
@@ -142,7 +146,7 @@ class AbrdfIndex:
         return self._offsets[-1]
 
     def _matrix(self) -> np.ndarray:
-        if getattr(self, "_stacked", None) is None:
+        if self._stacked is None:
             if not self._X:
                 raise ShapeError("the index is empty; add materials first")
             stacked = np.vstack(self._X)

@@ -90,6 +90,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     """
     from .basis import Basis, merge, projection_errors
     from .compare import classify
+    from .experiments.bases import basis_summary
 
     by_kind: dict[str, list] = {}
     for b in materials:
@@ -112,11 +113,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
         entry = {"reference_error": ref, "test_materials": [test.name]}
         for which, U in (("class", class_bases[kind].U), ("global", Ug)):
             curve = projection_errors(U, B)
-            hit = np.flatnonzero(curve <= ref)
-            k_match = int(hit[0]) + 1 if hit.size else None
-            entry[which] = {"size_matching_reference": k_match,
-                            "dimensionality_reduction": (1 - k_match / samp.n) if k_match else None,
-                            "error_at_size": {str(k): float(curve[k - 1]) for k in (16, 64, 256) if k <= curve.size}}
+            entry[which] = basis_summary(curve, ref, samp.n, (16, 64, 256))
             entry[which + "_curve"] = curve
         got, errs = classify(B, class_bases)
         entry["classified_as"] = got

@@ -29,7 +29,7 @@ from ..btf import Btf
 from ..errors import ShapeError
 from ..model import ChannelModel, fit
 
-__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase"]
+__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary"]
 
 #: What the paper reports (section 3.3), for the side-by-side in the results.
 PAPER = {
@@ -130,6 +130,29 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
     return db, rounds
 
 
+def basis_summary(curve: np.ndarray, reference: float, n: int, sizes) -> dict:
+    """Errors at some basis sizes, the first size that matches ``reference``, and the reduction it means.
+
+    Parameters
+    ----------
+    curve : ndarray, shape (K,)
+        Projection error for basis sizes 1..K.
+    reference : float
+        The error to match (the test material's own low-rank SVD).
+    n : int
+        Extrinsic dimension (angle pairs): the reduction is ``1 - k / n``.
+    sizes : iterable of int
+        Sizes to tabulate (those above K are skipped).
+    """
+    hit = np.flatnonzero(curve <= reference)
+    k_match = int(hit[0]) + 1 if hit.size else None
+    return {
+        "error_at_size": {str(k): float(curve[k - 1]) for k in sizes if k <= curve.size},
+        "size_matching_reference": k_match,
+        "dimensionality_reduction": (1 - k_match / n) if k_match else None,
+    }
+
+
 def _sizes_grid(kmax: int) -> list[int]:
     grid = [8, 16, 32, 64, 128, 192, 256, 384, 512, 768, 1024, 1280, 1536, 1792, 2048, 2560, 3072, 4096]
     return [k for k in grid if k <= kmax] + ([kmax] if kmax not in grid else [])
@@ -202,13 +225,7 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
         entry = {"reference_error": ref, "test_materials": [by_kind[kind][r] for r in range(rounds)]}
         for which in ("class", "global"):
             avg = np.mean(np.vstack(c[which]), axis=0)  # error for sizes 1..max_size
-            hit = np.flatnonzero(avg <= ref)
-            k_match = int(hit[0]) + 1 if hit.size else None
-            entry[which] = {
-                "error_at_size": {str(k): float(avg[k - 1]) for k in sizes},
-                "size_matching_reference": k_match,
-                "dimensionality_reduction": (1 - k_match / n) if k_match else None,
-            }
+            entry[which] = basis_summary(avg, ref, n, sizes)
             entry[which + "_curve"] = avg
         results["kinds"][kind] = entry
     results["seconds"] = time.perf_counter() - t_start

@@ -92,10 +92,9 @@ def material(kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None,
 
 def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):
     # One SeedSequence per (kind, index): adding kinds or materials never changes the others.
-    for ki, kind in enumerate(kinds):
-        offset = sorted(KINDS).index(kind) if kind in KINDS else ki
+    for kind in kinds:  # validated by the caller
         for i in range(per_kind):
-            yield kind, i, np.random.SeedSequence([int(seed), offset, i])
+            yield kind, i, np.random.SeedSequence([int(seed), sorted(KINDS).index(kind), i])
 
 
 def iter_database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
