@@ -56,15 +56,19 @@ def _sampling_header(s: Sampling) -> dict:
     return {"name": s.name, "grid": list(s.grid) if s.grid else None}
 
 
-def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path:
-    """Write a BTF, a model or a basis to ``path`` (``.npz``), atomically.
+def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]:
+    """The header and the named arrays that store ``obj``; shared by every linbtf container.
 
     Returns
     -------
-    Path
-        The written path.
+    header : dict
+        JSON-able: ``format``, ``version``, ``kind`` (``"btf"``, ``"model"`` or
+        ``"basis"``), library version, sampling, metadata.
+    arrays : dict of str to ndarray
+        ``data`` (C, n, m) for a BTF; ``U{i}`` (n, k), ``S{i}`` (k,), ``V{i}``
+        (m, k) and ``spectrum{i}`` per channel i of a model; ``U`` and ``S``
+        of a basis; ``light`` and ``view`` (n, 3) always.
     """
-    path = Path(path)
     arrays: dict[str, np.ndarray] = {}
     if isinstance(obj, Btf):
         header = {"kind": "btf", "shape": list(obj.shape), "channels": list(obj.channels),
@@ -88,6 +92,19 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path:
     arrays["light"], arrays["view"] = sampling.light, sampling.view
     header.update(format=FORMAT, version=VERSION, library_version=_library_version(),
                   sampling=_sampling_header(sampling), meta=_jsonable(obj.meta))
+    return header, arrays
+
+
+def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path:
+    """Write a BTF, a model or a basis to ``path`` (``.npz``), atomically.
+
+    Returns
+    -------
+    Path
+        The written path.
+    """
+    path = Path(path)
+    header, arrays = encode(obj)
     arrays[_HEADER] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     with atomic_write(path) as fh:
         np.savez(fh, **arrays)
@@ -128,7 +145,7 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
             if header.get("version") != VERSION:
                 raise FormatError(f"{path}: unsupported format version {header.get('version')!r}")
             try:
-                return _decode(npz, path, header)
+                return decode(npz, path, header)
             except KeyError as exc:
                 raise FormatError(f"{path}: header lacks the field {exc.args[0]!r}") from None
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
@@ -139,7 +156,13 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
         raise FormatError(f"{path}: corrupt or truncated archive ({exc})") from None
 
 
-def _decode(npz, path, header) -> Btf | LinearModel:
+def decode(npz, path, header) -> Btf | LinearModel | Basis:
+    """The object stored by :func:`encode`'s ``header`` and the arrays in ``npz``.
+
+    ``npz`` is any mapping of names to arrays with a ``files`` list of its
+    names (an open ``.npz``, or a view of a Zarr group); ``path`` names the
+    source in error messages.
+    """
     sh = header["sampling"]
     sampling = Sampling(_field(npz, path, "light"), _field(npz, path, "view"), grid=sh["grid"],
                         name=sh["name"])
