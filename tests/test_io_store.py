@@ -1,0 +1,138 @@
+"""The Zarr native store: round trips, lazy access, streamed writes, refusals, interrupted writes."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.basis import train
+from linbtf.errors import FormatError, ShapeError
+from linbtf.io import store
+
+
+@pytest.fixture(scope="module")
+def btf(small_sampling):
+    rng = np.random.default_rng(3)
+    data = rng.random((3, small_sampling.n, 20 * 30), dtype=np.float32) + 0.1
+    return linbtf.Btf(data, sampling=small_sampling, shape=(20, 30), channels=("R", "G", "B"),
+                      name="noise", meta={"kind": "test", "seed": 3})
+
+
+def test_btf_round_trip_is_exact(btf, tmp_path):
+    p = store.write_store(tmp_path / "b.zarr", btf)
+    assert store.is_store(p)
+    back = store.read_store(p)
+    assert np.array_equal(back.data, btf.data) and back.data.dtype == np.float32
+    assert back.sampling == btf.sampling and back.shape == btf.shape and back.channels == btf.channels
+    assert back.meta == btf.meta and back.name == btf.name
+
+
+def test_model_and_basis_round_trip(btf, tmp_path):
+    model = linbtf.fit(btf, 8)
+    back = store.read_store(store.write_store(tmp_path / "m.zarr", model))
+    for ch, cm in model.channels.items():
+        for a in ("U", "S", "V"):
+            assert np.array_equal(getattr(back.channels[ch], a), getattr(cm, a))
+        assert back.channels[ch].norm2 == cm.norm2
+    basis = train([model], 5)
+    bb = store.read_store(store.write_store(tmp_path / "basis.zarr", basis))
+    assert np.array_equal(bb.U, basis.U) and bb.materials == basis.materials
+    # open_store returns models and bases whole; only BTFs are lazy
+    assert isinstance(store.open_store(tmp_path / "basis.zarr"), type(basis))
+
+
+def test_lazy_handle_reads_blocks_without_the_whole(btf, tmp_path):
+    h = store.open_store(store.write_store(tmp_path / "b.zarr", btf))
+    assert isinstance(h, store.BtfStore) and (h.n, h.m) == (btf.n, btf.m)
+    got = np.concatenate([h.columns("G", a, b) for a, b in h.blocks("G", width=77)], axis=1)
+    assert np.array_equal(got, btf.matrix("G"))
+    assert np.array_equal(h.dask(2).compute(), btf.data[2])
+    with pytest.raises(ShapeError, match="no channel 'X'"):
+        h.columns("X", 0, 1)
+
+
+def test_chunks_balance_rows_and_columns():
+    (cr, cc), (sr, sc) = store.data_chunks(22801, 160000)
+    assert (cr, cc) == (256, 256)
+    assert sr >= 22801 and sr % cr == 0 and sc % cc == 0      # a shard spans every row
+    assert 0.5 * store.SHARD_BYTES <= sr * sc * 4 <= store.SHARD_BYTES
+    assert store.data_chunks(10, 7) == ((10, 7), (10, 7))
+
+
+def test_streamed_write_equals_in_memory(btf, tmp_path):
+    with store.create_btf_store(tmp_path / "s.zarr", btf.sampling, btf.shape, channels=btf.channels) as w:
+        for a in range(0, btf.m, 128):
+            w.write_columns(a, btf.data[:, :, a:a + 128])
+    assert np.array_equal(store.read_store(tmp_path / "s.zarr").data, btf.data)
+
+
+def test_streamed_write_refuses_gaps_and_bad_blocks(btf, tmp_path):
+    p = tmp_path / "gap.zarr"
+    with pytest.raises(ShapeError, match="never written"):
+        with store.create_btf_store(p, btf.sampling, btf.shape, channels=btf.channels) as w:
+            w.write_columns(0, btf.data[:, :, :100])
+    assert not p.exists() and list(tmp_path.iterdir()) == []      # no partial store, no debris
+    with store.create_btf_store(tmp_path / "x.zarr", btf.sampling, btf.shape, channels=btf.channels) as w:
+        with pytest.raises(ShapeError, match="does not fit"):
+            w.write_columns(btf.m - 3, btf.data[:, :, :10])
+        bad = btf.data[:, :, :10].copy()
+        bad[0, 0, 0] = np.nan
+        with pytest.raises(ShapeError, match="NaN"):
+            w.write_columns(0, bad)
+        w.write_columns(0, btf.data)
+
+
+def test_refusals_name_the_problem(btf, tmp_path):
+    with pytest.raises(FormatError, match="not a Zarr store"):
+        store.read_store(tmp_path)
+    p = store.write_store(tmp_path / "b.zarr", btf)
+    meta = json.loads((p / "zarr.json").read_text())
+    for field, value, message in (("complete", False, "incomplete store"), ("version", 99, "version"),
+                                  ("format", "other", "format")):
+        broken = json.loads(json.dumps(meta))
+        broken["attributes"]["linbtf"][field] = value
+        (p / "zarr.json").write_text(json.dumps(broken))
+        with pytest.raises(FormatError, match=message):
+            store.read_store(p)
+    broken = json.loads(json.dumps(meta))
+    broken["attributes"]["linbtf"]["shape"] = [10, 30]
+    (p / "zarr.json").write_text(json.dumps(broken))
+    with pytest.raises(FormatError, match="'data' is"):
+        store.open_store(p)
+    (p / "zarr.json").write_text(json.dumps(meta))
+    assert np.array_equal(store.read_store(p).data, btf.data)    # control: the intact header reads
+
+
+_WRITER = """
+import sys, numpy as np, linbtf
+from linbtf.io import store
+s = linbtf.sampling.ubo2003()
+with store.create_btf_store(sys.argv[1], s, (64, 1024), channels=("Y",)) as w:
+    block = np.ones((1, s.n, w.block_columns), np.float32)
+    print("started", flush=True)
+    for a in range(0, 64 * 1024, w.block_columns):
+        w.write_columns(a, block[:, :, :min(w.block_columns, 64 * 1024 - a)])
+"""
+
+
+def test_killed_writer_leaves_the_old_store(btf, tmp_path):
+    p = tmp_path / "k.zarr"
+    store.write_store(p, btf)
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(p)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "started"
+    time.sleep(0.5)                                   # mid-way through 1.7 GB of blocks
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert np.array_equal(store.read_store(p).data, btf.data)       # the old store, intact
+    debris = list(tmp_path.glob(".k.zarr.*.part"))
+    assert debris                                                    # the killed write was under way...
+    for d in debris:                                                 # ...and never reads as valid
+        assert not store.is_store(d)
+        with pytest.raises(FormatError):
+            store.read_store(d)
