@@ -1,0 +1,197 @@
+"""Decoding single images into linear radiance, with the encoding stated.
+
+One home for what every image-based reader (:mod:`.psm`, :mod:`.imagesets`)
+needs: read one file into a float array, undo its transfer function, and
+flag the values the sensor clipped.
+
+Encodings
+---------
+``"srgb"``
+    8- or 16-bit integers through the sRGB transfer function (IEC 61966-2-1);
+    decoded with its exact inverse to linear values in [0, 1]. This is the
+    assumption for JPEG/PNG/TGA files whose encoding is not stated.
+``"linear"``
+    Integers scaled to [0, 1] (``v / (2**bits - 1)``) without a curve.
+``"float"``
+    Radiance HDR (``.hdr``) and OpenEXR (``.exr``) files: already linear,
+    unbounded; nothing is clamped. They need the optional ``hdr`` extra
+    (``pip install 'linbtf[hdr]'``).
+
+Saturation: an integer value equal to the format's maximum (255 for 8-bit) in
+any channel marks that pixel as *saturated*: its true radiance is unknown
+(at least the decoded value). The flags are returned, never repaired.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError
+
+__all__ = ["srgb_decode", "read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCODINGS"]
+
+#: Integer image files read through Pillow.
+IMAGE_SUFFIXES = (".png", ".tga", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
+#: Floating-point image files (optional extra ``hdr``).
+HDR_SUFFIXES = (".hdr", ".exr")
+ENCODINGS = ("srgb", "linear")
+
+_HDR_HINT = "install the optional extra: pip install 'linbtf[hdr]'"
+
+
+def srgb_decode(encoded) -> np.ndarray:
+    """The inverse sRGB transfer function (IEC 61966-2-1): encoded [0, 1] to linear.
+
+    Inverse of :func:`linbtf.color.srgb_encode` on [0, 1]:
+    ``v / 12.92`` for ``v <= 0.04045``, else ``((v + 0.055) / 1.055) ** 2.4``.
+
+    Parameters
+    ----------
+    encoded : array_like
+        Values in [0, 1].
+
+    Returns
+    -------
+    ndarray, float64, same shape
+    """
+    v = np.asarray(encoded, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, np.power((v + 0.055) / 1.055, 2.4))
+
+
+def _srgb_table(bits: int) -> np.ndarray:
+    """Lookup table of the decoded value of every integer code (exact, float64)."""
+    top = (1 << bits) - 1
+    return srgb_decode(np.arange(top + 1, dtype=np.float64) / top)
+
+
+def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str | None = None,
+               data: bytes | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+    """Read one image as linear float32 with its saturation flags.
+
+    Parameters
+    ----------
+    path : path-like
+        The image; the suffix picks the decoder (Pillow for integer formats,
+        the ``hdr`` extra for ``.hdr``/``.exr``).
+    encoding : {"srgb", "linear"}
+        Transfer function of integer images (ignored for float images).
+    source : str, optional
+        Name used in error messages (e.g. ``"archive.zip:tl000 pl000 ...jpg"``).
+    data : bytes, optional
+        The file's bytes, when it comes from an archive rather than the disk.
+
+    Returns
+    -------
+    rgb : ndarray, shape (H, W, 3), float32
+        Linear RGB values (C = 3): RGBA loses alpha, grey becomes R = G = B.
+    saturated : ndarray, shape (H, W), bool
+        True where any channel holds the format's largest integer code.
+    encoding : str
+        What was decoded, for the caller's ``meta`` (e.g. ``"srgb-8bit"``).
+
+    Raises
+    ------
+    FormatError
+        An unreadable, truncated or unsupported file, or an unknown encoding.
+    """
+    name = source or str(path)
+    suffix = Path(name).suffix.lower()
+    if encoding not in ENCODINGS:
+        raise FormatError(f"{name}: unknown encoding {encoding!r}; choose one of {ENCODINGS}")
+    if suffix in HDR_SUFFIXES:
+        rgb = _read_float_image(path, suffix, name, data)
+        return rgb, np.zeros(rgb.shape[:2], dtype=bool), f"float-{suffix[1:]}"
+    from PIL import Image, UnidentifiedImageError
+
+    import io as _io
+
+    try:
+        with Image.open(_io.BytesIO(data) if data is not None else path) as im:
+            im.load()
+            mode = im.mode
+            if mode in ("P", "PA", "LA", "RGBA", "CMYK", "YCbCr", "1"):
+                im = im.convert("L" if mode in ("LA", "1") else "RGB")
+            arr = np.asarray(im)
+    except FileNotFoundError:
+        raise FormatError(f"{name}: no such image file") from None
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise FormatError(f"{name}: not a readable image ({exc})") from None
+    if arr.ndim == 2:
+        # Grey images become R = G = B, so that every image set is an RGB BTF.
+        arr = np.repeat(arr[:, :, None], 3, axis=2)
+    if arr.dtype == np.uint8:
+        bits = 8
+    elif arr.dtype in (np.uint16, np.int32) and arr.max(initial=0) < 65536:
+        # Pillow opens 16-bit PNG as I;16 / I (int32) images.
+        bits = 16
+    else:
+        raise FormatError(f"{name}: unsupported pixel type {arr.dtype} (mode {mode})")
+    codes = arr.astype(np.int64 if bits == 16 else np.uint8, copy=False)
+    top = (1 << bits) - 1
+    saturated = (codes == top).any(axis=2)
+    if encoding == "srgb":
+        rgb = _srgb_table(bits)[codes].astype(np.float32)
+    else:
+        rgb = (codes / top).astype(np.float32)
+    return rgb, saturated, f"{encoding}-{bits}bit"
+
+
+def _read_float_image(path, suffix: str, name: str, data: bytes | None) -> np.ndarray:
+    """Radiance HDR through OpenCV, OpenEXR through the OpenEXR bindings (both in extra ``hdr``)."""
+    import tempfile
+
+    tmp = None
+    try:
+        if data is not None:
+            # Both libraries read from a path; archive members go through a temporary file.
+            fd, tmp = tempfile.mkstemp(suffix=suffix)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            path = tmp
+        if not Path(path).is_file():
+            raise FormatError(f"{name}: no such image file")
+        if suffix == ".exr":
+            try:
+                import OpenEXR
+            except ImportError:
+                raise FormatError(f"{name}: reading .exr needs the OpenEXR package; {_HDR_HINT}") from None
+            try:
+                with OpenEXR.File(str(path)) as f:
+                    chans = f.channels()
+            except Exception as exc:  # the bindings raise plain RuntimeError on bad files
+                raise FormatError(f"{name}: not a readable OpenEXR file ({exc})") from None
+            if "RGB" in chans:
+                arr = np.asarray(chans["RGB"].pixels)
+            elif all(c in chans for c in "RGB"):
+                arr = np.stack([np.asarray(chans[c].pixels) for c in "RGB"], axis=-1)
+            elif "Y" in chans:
+                arr = np.asarray(chans["Y"].pixels)[:, :, None]
+            else:
+                raise FormatError(f"{name}: OpenEXR file has no R, G, B or Y channels ({sorted(chans)})")
+        else:
+            try:
+                import cv2
+            except ImportError:
+                raise FormatError(f"{name}: reading .hdr needs OpenCV; {_HDR_HINT}") from None
+            arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if arr is None:
+                raise FormatError(f"{name}: not a readable Radiance HDR file")
+            arr = arr[:, :, ::-1] if arr.ndim == 3 else arr[:, :, None]  # OpenCV stores BGR
+    finally:
+        if tmp is not None:
+            os.unlink(tmp)
+    arr = np.ascontiguousarray(arr, dtype=np.float32)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    if arr.ndim != 3 or arr.shape[2] not in (3, 4):
+        raise FormatError(f"{name}: unexpected image shape {arr.shape}")
+    if arr.shape[2] == 4:
+        arr = arr[:, :, :3]
+    if not np.isfinite(arr).all():
+        raise FormatError(f"{name}: image holds NaN or Inf values")
+    return arr

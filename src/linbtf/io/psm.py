@@ -1,0 +1,186 @@
+"""The photometric-stereo photographs of ``shared/data/psm`` as one-view BTFs.
+
+Layout (``shared/data/psm/README.md``): ``psmImages/lights.txt`` holds the
+count and then one unit light direction ``x y z`` a line (camera frame, z
+towards the camera); ``psmImages/NAME.txt`` holds the count, the image paths
+of object NAME (light i lit the i-th image) and last its mask path, relative
+to the folder above ``psmImages``. Images are 8-bit RGB TGA whose encoding is
+not stated; linbtf treats them as sRGB and says so in ``meta["encoding"]``.
+
+As a BTF this is a one-view slice: 12 angle pairs (the 12 lights, view
+(0, 0, 1)), one column per pixel.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..btf import Btf
+from ..errors import FormatError
+from ..sampling import Sampling
+from .images import read_image
+
+__all__ = ["load_psm", "psm_objects"]
+
+
+def _root(folder: str | os.PathLike) -> Path:
+    """The folder above ``psmImages`` (accepts either that folder or ``psmImages`` itself)."""
+    folder = Path(folder)
+    if (folder / "psmImages" / "lights.txt").is_file():
+        return folder
+    if (folder / "lights.txt").is_file() and folder.name == "psmImages":
+        return folder.parent
+    raise FormatError(f"{folder}: not a psm folder (no psmImages/lights.txt)")
+
+
+def psm_objects(folder: str | os.PathLike) -> list[str]:
+    """Names of the objects in a psm folder (those with a ``psmImages/NAME.txt`` list)."""
+    root = _root(folder)
+    return sorted(p.stem for p in (root / "psmImages").glob("*.txt") if p.name != "lights.txt")
+
+
+def _read_counted_lines(path: Path, what: str) -> list[str]:
+    try:
+        lines = [ln.strip() for ln in path.read_text(encoding="utf-8").splitlines() if ln.strip()]
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such file ({what})") from None
+    except (UnicodeDecodeError, OSError) as exc:
+        raise FormatError(f"{path}: unreadable {what} ({exc})") from None
+    if not lines:
+        raise FormatError(f"{path}: empty {what}")
+    try:
+        count = int(lines[0])
+    except ValueError:
+        raise FormatError(f"{path}: the first line (count) is not an integer: {lines[0]!r}") from None
+    if count < 1:
+        raise FormatError(f"{path}: count {count} must be positive")
+    return [str(count)] + lines[1:]
+
+
+def _read_lights(path: Path) -> np.ndarray:
+    lines = _read_counted_lines(path, "light list")
+    count = int(lines[0])
+    rows = lines[1:]
+    if len(rows) != count:
+        raise FormatError(f"{path}: count says {count} lights but {len(rows)} direction lines follow")
+    try:
+        light = np.array([[float(v) for v in r.split()] for r in rows], dtype=np.float64)
+    except ValueError as exc:
+        raise FormatError(f"{path}: a light direction is not three numbers ({exc})") from None
+    if light.ndim != 2 or light.shape[1] != 3:
+        raise FormatError(f"{path}: every light line must hold x y z, got shape {light.shape}")
+    if not np.isfinite(light).all():
+        raise FormatError(f"{path}: light directions hold NaN or Inf")
+    return light
+
+
+def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linearize: bool = True,
+             mask_threshold: int = 0) -> Btf:
+    """One object of the psm photographs as a 12-pair RGB :class:`~linbtf.btf.Btf`.
+
+    Parameters
+    ----------
+    folder : path-like
+        The psm folder (holding ``psmImages``), e.g. ``../shared/data/psm``,
+        or ``psmImages`` itself.
+    name : str
+        Object: one of :func:`psm_objects` (buddha, cat, chrome, gray, horse,
+        owl, rock).
+    masked : bool
+        True (default): only the object's pixels, one column each, in
+        row-major image order; the BTF's spatial shape is then ``(1, m)``
+        and ``meta["pixels"]`` maps column j to image pixel
+        ``x + W * y``. False: the whole (H, W) image, background included,
+        with the mask in ``meta["mask"]``.
+    linearize : bool
+        Undo the sRGB curve (default; the images' encoding is not stated,
+        sRGB is the assumption). False keeps ``code / 255``.
+    mask_threshold : int
+        A pixel belongs to the object where any mask channel exceeds this
+        (0: the README's "non-zero inside"; the mask's edges are
+        anti-aliased, so 127 gives a tighter mask).
+
+    Returns
+    -------
+    Btf
+        ``data`` shape (3, 12, m), colour model ``"rgb"``, linear values in
+        [0, 1]; sampling: the 12 lights of ``lights.txt`` (renormalised to
+        unit length; the file's are unit to 6 digits), view (0, 0, 1) for all,
+        ``grid = (12, 1)``. ``meta`` holds:
+
+        ``encoding``
+            ``"srgb-8bit"`` (linearised) or ``"linear-8bit"``, and
+            ``encoding_assumed = True`` (the source states none).
+        ``saturated`` : ndarray, shape (12, m), bool
+            True where any channel of the 8-bit value was 255 (radiance
+            unknown, at least the stored value); ``saturated_count`` its sum.
+        ``mask`` : ndarray, shape (H, W), bool
+            The object's mask in the full image.
+        ``pixels`` : ndarray, shape (m,), int64
+            Flat image index ``x + W * y`` of every column.
+        ``image_shape`` : (H, W)
+        ``source``, ``images``, ``mask_file``, ``lights_file``
+            Provenance (paths as given in the lists).
+
+    Raises
+    ------
+    FormatError
+        A missing folder, list, image or mask; counts that disagree with the
+        lights; images of unequal size; an empty mask. The message names the
+        file.
+
+    Examples
+    --------
+    >>> btf = load_psm("../shared/data/psm", "cat")        # doctest: +SKIP
+    >>> btf.data.shape, btf.meta["saturated_count"]       # doctest: +SKIP
+    ((3, 12, 37068), 2)
+    """
+    root = _root(folder)
+    images_dir = root / "psmImages"
+    known = psm_objects(root)
+    if name not in known:
+        raise FormatError(f"{images_dir}: no psm object {name!r}; available: {known}")
+    lights_file = images_dir / "lights.txt"
+    light = _read_lights(lights_file)
+    list_file = images_dir / f"{name}.txt"
+    lines = _read_counted_lines(list_file, "image list")
+    count, paths = int(lines[0]), lines[1:]
+    if len(paths) != count + 1:
+        raise FormatError(f"{list_file}: count says {count} images, so {count + 1} paths "
+                          f"(images, then the mask) were expected; found {len(paths)}")
+    if count != len(light):
+        raise FormatError(f"{list_file}: {count} images but {lights_file} lists {len(light)} lights")
+    image_paths, mask_path = paths[:count], paths[count]
+
+    mask_rgb, _, _ = read_image(root / mask_path, "linear")
+    shape = mask_rgb.shape[:2]
+    mask = (np.rint(mask_rgb * 255).astype(np.int64) > mask_threshold).any(axis=2)
+    if not mask.any():
+        raise FormatError(f"{root / mask_path}: the mask selects no pixel (threshold {mask_threshold})")
+    pixels = np.flatnonzero(mask.reshape(-1)) if masked else np.arange(mask.size)
+    encoding = "srgb" if linearize else "linear"
+    data = np.empty((3, count, pixels.size), dtype=np.float32)
+    saturated = np.empty((count, pixels.size), dtype=bool)
+    for i, rel in enumerate(image_paths):
+        rgb, sat, enc = read_image(root / rel, encoding)
+        if rgb.shape[:2] != shape:
+            raise FormatError(f"{root / rel}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
+                              f"the mask's {shape[1]} x {shape[0]}")
+        data[:, i, :] = rgb.reshape(-1, 3)[pixels].T
+        saturated[i] = sat.reshape(-1)[pixels]
+    view = np.tile([0.0, 0.0, 1.0], (count, 1))
+    # The file's directions are unit to 6 digits; renormalise so the sampling holds exact unit vectors.
+    light = light / np.linalg.norm(light, axis=1, keepdims=True)
+    sampling = Sampling(light, view, grid=(count, 1), name="psm")
+    meta = {
+        "source": str(images_dir / name), "lights_file": str(lights_file), "images": image_paths,
+        "mask_file": mask_path, "image_shape": list(shape), "masked": masked,
+        "encoding": enc, "encoding_assumed": True, "mask": mask, "pixels": pixels.astype(np.int64),
+        "saturated": saturated, "saturated_count": int(saturated.sum()),
+        "provenance": "UW CSE 576 photometric-stereo data, courtesy of Steven Seitz (see psm/README.md)",
+    }
+    btf_shape = (1, pixels.size) if masked else shape
+    return Btf(data, sampling, btf_shape, color_model="rgb", name=f"psm-{name}", meta=meta)
