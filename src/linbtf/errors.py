@@ -8,7 +8,7 @@ bug. Each concrete type also derives from the matching built-in exception, so
 
 from __future__ import annotations
 
-__all__ = ["LinbtfError", "ShapeError", "ColorError", "SamplingError", "FormatError"]
+__all__ = ["LinbtfError", "ShapeError", "ColorError", "SamplingError", "FormatError", "AcquisitionError"]
 
 
 class LinbtfError(Exception):
@@ -29,3 +29,8 @@ class SamplingError(LinbtfError, ValueError):
 
 class FormatError(LinbtfError, ValueError):
     """A file that is not, or no longer, what it claims to be."""
+
+
+class AcquisitionError(LinbtfError, ValueError):
+    """An acquisition that cannot be planned or inverted: no S-matrix of the asked order, a singular
+    pattern matrix, captures that hold NaN/Inf or saturated pixels where none are allowed."""
