@@ -41,6 +41,9 @@ def test_wrong_signature(tmp_path):
     p = tmp_path / "x.npz"
     p.write_bytes(b"!DFMF08FCR" + bytes(100))
     with pytest.raises(FormatError, match="no zip signature"):
+        io.npz.read(p)
+    # io.read goes by content: a (broken) UBO file, whatever its extension.
+    with pytest.raises(FormatError, match="x.npz: meta block"):
         io.read(p)
 
 

@@ -1,12 +1,26 @@
-"""Reading and writing BTFs, models and samplings.
+"""Reading and writing BTFs, models and bases: every supported file through one API.
 
-This release has the project's own ``.npz`` format for :class:`~linbtf.btf.Btf`
-and :class:`~linbtf.model.LinearModel`; :func:`read` recognises a file by its
-content, not its extension. :func:`load_psm` reads the real photographs of
-``shared/data/psm`` as one-view BTFs.
+:func:`read` opens any supported file by its content (not its extension) and
+returns a :class:`~linbtf.btf.Btf`, a :class:`~linbtf.model.LinearModel` or a
+:class:`~linbtf.basis.Basis`; :func:`write` writes one, choosing the format by
+``format=`` or the extension (``.npz``, ``.zarr``, ``.btf``). Formats:
+
+- linbtf's ``.npz`` container (:mod:`.npz`) and native Zarr v3 store
+  (:mod:`.store`);
+- the Bonn UBO2014 ``.btf`` files (:mod:`.ubo`): DFMF and FMF read lazily
+  (:func:`open_btf`), DFMF written from any model (:func:`write_dfmf`);
+- image sets (:mod:`.imagesets`): angle-named UBO2003/ATRIUM folders or zips
+  and image stacks with a ``sampling.json``;
+- the psm photographs of ``shared/data/psm`` (:func:`load_psm`).
+
+Every error raised on bad input derives from :class:`linbtf.errors.LinbtfError`
+and names the file and the field; every write is atomic.
 """
 
-from .npz import read, write
+from .files import detect, read, write
+from .imagesets import read_image_set
 from .psm import load_psm, psm_objects
+from .ubo import UboFile, open_btf, write_dfmf
 
-__all__ = ["read", "write", "load_psm", "psm_objects"]
+__all__ = ["read", "write", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
+           "psm_objects"]

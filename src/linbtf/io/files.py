@@ -1,0 +1,204 @@
+"""One entry point for every file linbtf reads or writes, recognised by content.
+
+=================  ===============================  =================================  ================
+format             recognised by                    :func:`read` returns               :func:`write`
+=================  ===============================  =================================  ================
+``npz``            zip holding ``__linbtf__.npy``   Btf, LinearModel or Basis          any of the three
+``zarr``           directory with a linbtf          Btf, LinearModel or Basis          any of the three
+                   ``zarr.json`` (:mod:`.store`)
+``dfmf`` (.btf)    signature ``!DFMF08FCR``,        Btf (``kind="model"``: the         LinearModel, or a
+                   ``!FMF...`` (:mod:`.ubo`)        factors as a LinearModel)          Btf fitted on the way
+``images``         folder/zip of angle-named        Btf                                --
+                   images or with sampling.json
+=================  ===============================  =================================  ================
+
+Every error on bad input is a :class:`linbtf.errors.LinbtfError` naming the
+file (and the field); every write is atomic.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+
+from ..basis import Basis
+from ..btf import Btf
+from ..errors import FormatError, ShapeError
+from ..model import LinearModel
+
+__all__ = ["read", "write", "detect", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+
+FORMATS = ("npz", "zarr", "dfmf", "images")
+#: Output format of each extension.
+EXTENSIONS = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}
+#: :func:`read` refuses to expand a ``.btf`` file beyond this (use :func:`linbtf.io.open_btf`).
+DEFAULT_MAX_BYTES = 4 * 2**30
+#: A raw BTF written as DFMF without a rank is fitted at full rank when min(n, m) is at most this.
+FULL_RANK_LIMIT = 1024
+
+
+def detect(path: str | os.PathLike) -> str:
+    """The format of ``path`` by its content: one of :data:`FORMATS`.
+
+    Raises
+    ------
+    FormatError
+        No such file, or content that is none of the formats.
+    """
+    from . import imagesets, store, ubo
+
+    path = Path(path)
+    if path.is_dir():
+        if store.is_store(path):
+            return "zarr"
+        if (path / "zarr.json").is_file():
+            raise FormatError(f"{path}: a Zarr store without a linbtf header (field 'linbtf' in zarr.json)")
+        if imagesets.is_image_set(path):
+            return "images"
+        raise FormatError(f"{path}: a folder that is neither a linbtf store nor an image set")
+    if not path.is_file():
+        raise FormatError(f"{path}: no such file")
+    if ubo.is_ubo(path):
+        return "dfmf"
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    if head == b"PK\x03\x04":
+        try:
+            with zipfile.ZipFile(path) as z:
+                names = z.namelist()
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+            raise FormatError(f"{path}: corrupt zip archive ({exc})") from None
+        if "__linbtf__.npy" in names or any(n.endswith(".npy") for n in names):
+            return "npz"  # a foreign .npz is refused by the npz reader, naming the missing header
+        if imagesets.is_image_set(path):
+            return "images"
+        raise FormatError(f"{path}: a zip archive that is neither a linbtf .npz nor an image set")
+    raise FormatError(f"{path}: unrecognised content (first bytes {head!r}); linbtf reads .npz, Zarr stores, "
+                      "UBO .btf (DFMF/FMF) and image sets")
+
+
+def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | None = DEFAULT_MAX_BYTES,
+         progress: bool = False) -> Btf | LinearModel | Basis:
+    """Open any supported file (by content, not extension).
+
+    Parameters
+    ----------
+    path : path-like
+        A linbtf ``.npz``, a Zarr store, a UBO ``.btf`` (DFMF or FMF), or an
+        image set (folder or zip).
+    kind : {"btf", "model", "basis"}, optional
+        What the caller needs. A ``.btf`` file gives a Btf by default (its
+        factors expanded) and its factors as a :class:`LinearModel` with
+        ``kind="model"``; for the other formats a mismatch is an error.
+    max_bytes : int or None
+        Largest expanded ``.btf`` accepted (default 4 GiB); beyond, use
+        :func:`linbtf.io.open_btf` (lazy textures, ABRDFs, crops, blocks).
+    progress : bool
+        Progress bars where decoding is long.
+
+    Raises
+    ------
+    FormatError
+        Unrecognised or bad content (naming file and field), or a file that
+        holds another kind than ``kind``.
+    """
+    from . import imagesets, npz, store, ubo
+
+    if kind not in (None, "btf", "model", "basis"):
+        raise ShapeError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
+    fmt = detect(path)
+    if fmt == "dfmf":
+        if kind == "model":
+            return ubo.read_model(path)
+        if kind == "basis":
+            raise FormatError(f"{path}: a UBO .btf file holds a BTF, not a basis")
+        return ubo.read_btf(path, max_bytes=max_bytes, progress=progress)
+    if fmt == "images":
+        obj = imagesets.read_image_set(path, progress=progress)
+    elif fmt == "zarr":
+        obj = store.read_store(path)
+    else:
+        obj = npz.read(path)
+    want = {"btf": Btf, "model": LinearModel, "basis": Basis}.get(kind)
+    if want is not None and not isinstance(obj, want):
+        raise FormatError(f"{path} holds a {type(obj).__name__}, not a {want.__name__}")
+    return obj
+
+
+def _format_of(path: Path, format: str | None) -> str:
+    if format is not None:
+        fmt = {"btf": "dfmf"}.get(format, format)
+        if fmt not in ("npz", "zarr", "dfmf"):
+            raise FormatError(f"{path}: cannot write format {format!r}; choose npz, zarr or dfmf (.btf)")
+        return fmt
+    try:
+        return EXTENSIONS[path.suffix.lower()]
+    except KeyError:
+        raise FormatError(f"{path}: unknown output extension {path.suffix!r}; use one of {sorted(EXTENSIONS)} "
+                          "or pass format=") from None
+
+
+def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str | None = None, *,
+          rank: int | None = None, dtype: str = "half", color_model: str | None = None,
+          progress: bool = False) -> Path:
+    """Write a BTF, model or basis, atomically; the format by ``format`` or the extension.
+
+    Parameters
+    ----------
+    path : path-like
+    obj : Btf, LinearModel or Basis
+    format : {"npz", "zarr", "dfmf"}, optional
+        Default from the extension (``.npz``, ``.zarr``, ``.btf``).
+    rank : int, optional
+        DFMF of a :class:`Btf`: fit this many components per channel
+        (:func:`linbtf.fit`). Without it the fit is full rank (lossless up to
+        the stored precision) where ``min(n, m) <= FULL_RANK_LIMIT``, and an
+        error otherwise. Of a model: truncate to this rank.
+    dtype : {"half", "single"}
+        DFMF scalar type (half as the Bonn writer; single keeps float32).
+    color_model : str, optional
+        DFMF of a Btf: colour model of the fit (default the BTF's own).
+    progress : bool
+        Progress bar of the fit.
+
+    Returns
+    -------
+    Path
+    """
+    from . import npz, store, ubo
+
+    path = Path(path)
+    fmt = _format_of(path, format)
+    if fmt == "npz":
+        return npz.write(path, obj)
+    if fmt == "zarr":
+        return store.write_store(path, obj)
+    if isinstance(obj, Basis):
+        raise FormatError(f"{path}: a basis has no per-texel weights; DFMF holds a BTF model (write it as .npz/.zarr)")
+    if isinstance(obj, Btf):
+        obj = fit_for_dfmf(obj, rank, color_model=color_model, progress=progress)
+    elif rank is not None:
+        obj = obj.truncate(rank)
+    return ubo.write_dfmf(path, obj, dtype=dtype)
+
+
+def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None = None,
+                 progress: bool = False) -> LinearModel:
+    """The model a raw BTF is stored as in DFMF: full rank where small, else ``rank`` components.
+
+    The fit is exact (``method="exact"``, full spectrum) at full rank and
+    :func:`linbtf.fit`'s default backend otherwise, in the BTF's own colour
+    model unless ``color_model`` says otherwise.
+    """
+    from ..model import fit
+
+    full = min(btf.n, btf.m)
+    if rank is None:
+        if full > FULL_RANK_LIMIT:
+            raise ShapeError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
+                             f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
+        return fit(btf, full, color_model=color_model or btf.color_model, method="exact", progress=progress)
+    if not 1 <= rank <= full:
+        raise ShapeError(f"rank {rank} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
+    return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
