@@ -4,7 +4,8 @@ One module per area registers its verbs: ``register(sub)`` adds them to the
 ``linbtf`` sub-parsers and, where it has one, ``register_experiments(experiments)``
 adds its ``linbtf experiment NAME`` entries. The modules:
 :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``), :mod:`.bases`
-(``basis``, ``search``, ``classify``, ``experiment bases|open-questions``).
+(``basis``, ``search``, ``classify``, ``experiment bases|open-questions``), :mod:`.io`
+(``info``, ``convert``).
 ``linbtf VERB --help`` for each.
 """
 
@@ -19,7 +20,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases")
+VERB_MODULES = ("core", "bases", "io")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,10 +17,10 @@ Every error raised on bad input derives from :class:`linbtf.errors.LinbtfError`
 and names the file and the field; every write is atomic.
 """
 
-from .files import detect, read, write
+from .files import convert, detect, read, write
 from .imagesets import read_image_set
 from .psm import load_psm, psm_objects
 from .ubo import UboFile, open_btf, write_dfmf
 
-__all__ = ["read", "write", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
+__all__ = ["read", "write", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
            "psm_objects"]

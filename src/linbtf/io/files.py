@@ -27,7 +27,7 @@ from ..btf import Btf
 from ..errors import FormatError, ShapeError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "detect", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = ["read", "write", "convert", "detect", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
 FORMATS = ("npz", "zarr", "dfmf", "images")
 #: Output format of each extension.
@@ -202,3 +202,41 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
     if not 1 <= rank <= full:
         raise ShapeError(f"rank {rank} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
     return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
+
+
+def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | None = None, *,
+            rank: int | None = None, dtype: str = "half", color_model: str | None = None,
+            max_bytes: int | None = DEFAULT_MAX_BYTES, progress: bool = False) -> Path:
+    """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension).
+
+    A ``.btf`` source is never expanded where it need not be: to ``.btf`` its
+    factors are copied as a model (truncated to ``rank`` if given), to
+    ``.zarr`` it is decoded block by block into the store (bounded memory,
+    any size). A raw BTF to ``.btf`` is fitted on the way (see :func:`write`).
+
+    Returns
+    -------
+    Path
+        The written target.
+    """
+    from . import store, ubo
+
+    source, target = Path(source), Path(target)
+    fmt = _format_of(target, format)
+    if detect(source) == "dfmf":
+        f = ubo.open_btf(source)
+        if fmt == "dfmf":
+            return write(target, f.to_model(), "dfmf", rank=rank, dtype=dtype)
+        if fmt == "zarr":
+            from tqdm.auto import tqdm
+
+            proto = f.crop(0, 0, 1, 1)  # colour model and channel names of the decoded BTF
+            with store.create_btf_store(target, f.sampling, f.shape, proto.channels, proto.color_model,
+                                        f.path.stem, proto.meta) as w:
+                width = max(1, w.block_columns)
+                for start, _, block in tqdm(f.blocks(width), total=-(-f.m // width), desc="convert",
+                                            unit="block", disable=not progress):
+                    w.write_columns(start, block)
+            return target
+    obj = read(source, max_bytes=max_bytes, progress=progress)
+    return write(target, obj, fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
