@@ -32,7 +32,7 @@ def _cmd_info(args) -> int:
     from .. import io
 
     fmt = io.detect(args.file)
-    if fmt == "dfmf":
+    if fmt == "btf":
         info = io.open_btf(args.file).header()
         if args.check:
             io.open_btf(args.file).check()
@@ -48,7 +48,7 @@ def _cmd_info(args) -> int:
             info.update(n=h.n, m=h.m, bytes=h.nbytes)
     else:
         info = _summary(io.read(args.file))
-    info = {"file": str(args.file), "format": fmt, **info}
+    info = {"file": str(args.file), "container": fmt, **info}
     if args.json:
         print(json.dumps(info, indent=1))
         return 0

@@ -6,7 +6,7 @@ format             recognised by                    :func:`read` returns        
 ``npz``            zip holding ``__linbtf__.npy``   Btf, LinearModel or Basis          any of the three
 ``zarr``           directory with a linbtf          Btf, LinearModel or Basis          any of the three
                    ``zarr.json`` (:mod:`.store`)
-``dfmf`` (.btf)    signature ``!DFMF08FCR``,        Btf (``kind="model"``: the         LinearModel, or a
+``btf`` (dfmf)     signature ``!DFMF08FCR``,        Btf (``kind="model"``: the         LinearModel, or a
                    ``!FMF...`` (:mod:`.ubo`)        factors as a LinearModel)          Btf fitted on the way
 ``images``         folder/zip of angle-named        Btf                                --
                    images or with sampling.json
@@ -29,7 +29,7 @@ from ..model import LinearModel
 
 __all__ = ["read", "write", "convert", "detect", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
-FORMATS = ("npz", "zarr", "dfmf", "images")
+FORMATS = ("npz", "zarr", "btf", "images")
 #: Output format of each extension.
 EXTENSIONS = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}
 #: :func:`read` refuses to expand a ``.btf`` file beyond this (use :func:`linbtf.io.open_btf`).
@@ -60,7 +60,7 @@ def detect(path: str | os.PathLike) -> str:
     if not path.is_file():
         raise FormatError(f"{path}: no such file")
     if ubo.is_ubo(path):
-        return "dfmf"
+        return "btf"
     with open(path, "rb") as fh:
         head = fh.read(4)
     if head == b"PK\x03\x04":
@@ -108,7 +108,7 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
     if kind not in (None, "btf", "model", "basis"):
         raise ShapeError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
     fmt = detect(path)
-    if fmt == "dfmf":
+    if fmt == "btf":
         if kind == "model":
             return ubo.read_model(path)
         if kind == "basis":
@@ -223,7 +223,7 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
 
     source, target = Path(source), Path(target)
     fmt = _format_of(target, format)
-    if detect(source) == "dfmf":
+    if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf":
             return write(target, f.to_model(), "dfmf", rank=rank, dtype=dtype)

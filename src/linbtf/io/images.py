@@ -160,15 +160,16 @@ def _read_float_image(path, suffix: str, name: str, data: bytes | None) -> np.nd
                 raise FormatError(f"{name}: reading .exr needs the OpenEXR package; {_HDR_HINT}") from None
             try:
                 with OpenEXR.File(str(path)) as f:
-                    chans = f.channels()
+                    # Copy the pixels out inside the context: closing the file empties its channels.
+                    chans = {k: np.array(v.pixels) for k, v in f.channels().items()}
             except Exception as exc:  # the bindings raise plain RuntimeError on bad files
                 raise FormatError(f"{name}: not a readable OpenEXR file ({exc})") from None
             if "RGB" in chans:
-                arr = np.asarray(chans["RGB"].pixels)
+                arr = chans["RGB"]
             elif all(c in chans for c in "RGB"):
-                arr = np.stack([np.asarray(chans[c].pixels) for c in "RGB"], axis=-1)
+                arr = np.stack([chans[c] for c in "RGB"], axis=-1)
             elif "Y" in chans:
-                arr = np.asarray(chans["Y"].pixels)[:, :, None]
+                arr = chans["Y"][:, :, None]
             else:
                 raise FormatError(f"{name}: OpenEXR file has no R, G, B or Y channels ({sorted(chans)})")
         else:
