@@ -34,13 +34,18 @@ def _cmd_synth(args) -> int:
 
 
 def _cmd_fit(args) -> int:
+    from . import _common
+    from ..io.store import is_store
+
+    if is_store(args.file):
+        return _fit_store(args)
+    if args.workers or args.scheduler or args.checkpoint:
+        raise LinbtfError(f"{args.file}: --workers, --scheduler and --checkpoint need a Zarr store "
+                          "(linbtf convert FILE STORE.zarr)")
     from .. import io
-    from ..btf import Btf
     from ..model import fit
 
-    btf = io.read(args.file)
-    if not isinstance(btf, Btf):
-        raise LinbtfError(f"{args.file} holds a {type(btf).__name__}, not a BTF")
+    btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
     model = fit(btf, args.rank, channel=args.channel, progress=not args.quiet)
     seconds = time.perf_counter() - t0
@@ -49,10 +54,49 @@ def _cmd_fit(args) -> int:
         io.write(args.output, model)
     if args.json:
         print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-                          "relative_error": errors, "fit_seconds": seconds}, indent=1))
+                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": False}, indent=1))
     else:
         for ch, e in errors.items():
             print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
+    return 0
+
+
+def _fit_store(args) -> int:
+    """``linbtf fit STORE``: out of core within ``--memory``, or on a cluster."""
+    from .. import io
+    from ..scale.database import fit_store
+    from ..scale.source import memory_budget
+
+    channels = [args.channel] if args.channel else None
+    budget = memory_budget(args.memory)
+    t0 = time.perf_counter()
+    if args.workers or args.scheduler:
+        from ..scale.distributed import cluster
+
+        with cluster(args.scheduler, args.workers) as client:
+            model, infos = fit_store(args.file, args.rank, channels=channels, memory=budget, client=client,
+                                     method=args.method)
+    else:
+        model, infos = fit_store(args.file, args.rank, channels=channels, memory=budget, method=args.method,
+                                 checkpoint=args.checkpoint, progress=not args.quiet)
+    seconds = time.perf_counter() - t0
+    if args.output:
+        io.write(args.output, model)
+    errors = {ch: info.error_estimate for ch, info in infos.items()}
+    if args.json:
+        print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
+                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": True,
+                          "memory_budget": budget, "workers": args.workers, "scheduler": args.scheduler,
+                          "method": {ch: i.method for ch, i in infos.items()},
+                          "passes": {ch: i.passes for ch, i in infos.items()},
+                          "block_columns": {ch: i.block_columns for ch, i in infos.items()},
+                          "bytes_read": sum(i.bytes_read for i in infos.values()),
+                          "read_throughput": {ch: i.read_throughput for ch, i in infos.items()}}, indent=1))
+    else:
+        for ch, e in errors.items():
+            i = infos[ch]
+            print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank} ({i.method}, {i.passes} passes, "
+                  f"{i.read_throughput / 2**20:.0f} MiB/s)")
     return 0
 
 
@@ -94,11 +138,17 @@ def register(sub) -> None:
     s.set_defaults(func=_cmd_synth)
 
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
-    f.add_argument("file", help="a BTF file (.npz)")
+    f.add_argument("file", help="a BTF file; a Zarr store (.zarr) is fitted out of core")
     f.add_argument("--rank", type=int, required=True)
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--json", action="store_true", help="print the result as JSON")
-    f.add_argument("-o", "--output", help="also write the model (.npz)")
+    f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
+    f.add_argument("--memory", help="store: memory budget, e.g. 2G (default: half the available memory)")
+    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
+                   help="store: out-of-core SVD backend (default auto)")
+    f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
+    f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
+    f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
     f.add_argument("-q", "--quiet", action="store_true")
     f.set_defaults(func=_cmd_fit)
 

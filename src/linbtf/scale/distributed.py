@@ -26,10 +26,10 @@ import scipy.linalg
 
 from ..errors import LinbtfError, ShapeError
 from ..linalg.svd import MAX_POWER_ITERS, _converged, _default_oversample, _rank_k_error, _svd_small
-from .outofcore import OutOfCoreInfo, _omega, _orth_from_gram, plan
+from .outofcore import OutOfCoreInfo, _omega, _orth_from_gram, plan, top_eigh
 from .source import memory_budget
 
-__all__ = ["cluster", "svd", "tree_sum"]
+__all__ = ["cluster", "svd", "gram_matrix", "tree_sum"]
 
 
 def _dask():
@@ -79,7 +79,7 @@ def cluster(scheduler: str | None = None, workers: int | None = None, *, memory_
         if workers < 1:
             raise LinbtfError(f"workers must be at least 1, got {workers}")
         local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         memory_limit=memory_limit or "auto", dashboard_address=None)
+                                         memory_limit=memory_limit or "auto", dashboard_address=":0")
         client = distributed.Client(local)
     try:
         n_workers = len(client.scheduler_info()["workers"]) or 1
@@ -170,9 +170,7 @@ def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=Non
         B64 = B.astype(np.float64)
         G, norm2 = run(B64 @ B64.T, norm2_expr)
         norm2 = float(norm2)
-        w, U = scipy.linalg.eigh(G, subset_by_index=(n - k, n - 1), check_finite=False, overwrite_a=True,
-                                 driver="evr")
-        w, U = w[::-1].clip(min=0), np.ascontiguousarray(U[:, ::-1])
+        U, w = top_eigh(G, k)
         info.error_estimate = _rank_k_error(np.sqrt(w), k, norm2)
         U32 = U.astype(np.float32)
         if factors == "US":
@@ -216,8 +214,23 @@ def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=Non
             V = client.compute((Z @ C32) @ T, sync=True)
             out = (U, S[:k], np.ascontiguousarray(V.T))
     info.rank = k
+    info.norm2 = norm2
     info.seconds = time.perf_counter() - t0
     U, S, Vt = out
     out = (np.ascontiguousarray(U, dtype=np.float32), np.asarray(S, dtype=np.float32),
            None if Vt is None else np.ascontiguousarray(Vt, dtype=np.float32))
     return (*out, info) if return_info else out
+
+
+def gram_matrix(client, store, *, channel=None, memory=None) -> tuple[np.ndarray, float]:
+    """``B B^T`` (float64) and ``||B||^2`` of one channel of a store, summed over its blocks on the cluster."""
+    from ..io.store import BtfStore
+
+    _, da, _ = _dask()
+    st = store if isinstance(store, BtfStore) else BtfStore(store)
+    c = st.channel_index("logY" if channel is None and "logY" in st.channels else (channel or 0))
+    _, width, _, _ = plan(st.n, st.m, 1, memory=memory_budget(memory), method="gram", factors="US",
+                          align=st.block_columns)
+    B64 = st.dask(c).rechunk((st.n, width)).map_blocks(_finite, dtype=np.float32).astype(np.float64)
+    G, norm2 = client.compute([B64 @ B64.T, da.einsum("ij,ij->", B64, B64)], sync=True)
+    return G, float(norm2)

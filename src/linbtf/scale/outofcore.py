@@ -49,11 +49,11 @@ import scipy.linalg
 
 from .._atomic import atomic_write
 from ..errors import LinbtfError, ShapeError
-from ..linalg.svd import (GRAM_MAX_N, MAX_POWER_ITERS, SvdInfo, _converged, _default_oversample,
+from ..linalg.svd import (GRAM_MAX_N, MAX_POWER_ITERS, SvdInfo, _converged, _default_oversample, _norm2,
                           _rank_k_error, _svd_small)
 from .source import ColumnSource, as_source, memory_budget
 
-__all__ = ["svd", "plan", "OutOfCoreInfo", "CheckpointMismatch", "Interrupted"]
+__all__ = ["svd", "gram_matrix", "plan", "top_eigh", "OutOfCoreInfo", "CheckpointMismatch", "Interrupted"]
 
 log = logging.getLogger("linbtf.scale")
 
@@ -85,6 +85,10 @@ class OutOfCoreInfo(SvdInfo):
     blocks_done, blocks_resumed : int
         Blocks processed in this run, and blocks skipped because a checkpoint
         had them.
+    norm2 : float
+        ||B||^2, accumulated in float64 during the first pass.
+    pass_seconds : list of float
+        Wall time of each pass over B.
     """
 
     block_columns: int = 0
@@ -94,6 +98,7 @@ class OutOfCoreInfo(SvdInfo):
     read_seconds: float = 0.0
     blocks_done: int = 0
     blocks_resumed: int = 0
+    norm2: float = float("nan")
     pass_seconds: list = field(default_factory=list)
 
     @property
@@ -105,14 +110,19 @@ class OutOfCoreInfo(SvdInfo):
 
 # -- planning --------------------------------------------------------------------------------------
 
+#: The store reader's own buffers: zarr decodes up to ``async.concurrency`` (default 10) inner
+#: chunks of 256 KiB at once while it assembles a block.
+READER_BYTES = 16 * 256 * 1024
+
+
 def _gram_fixed(n: int, m: int, k: int, factors: str) -> int:
     # G and eigh's copy of it, plus X = U^T B (k x m) and gesdd's workspace for it.
-    return 2 * 8 * n * n + (3 * 4 * k * m if factors == "USV" else 0) + 4 * n * k * 2
+    return READER_BYTES + 2 * 8 * n * n + (3 * 4 * k * m if factors == "USV" else 0) + 4 * n * k * 2
 
 
 def _rand_fixed(n: int, m: int, k: int, l: int, factors: str) -> int:
     # Y (float64), Q and its QR copy, small l x l matrices, and the (m x k) right factor.
-    return 8 * n * l + 2 * 4 * n * l + 8 * 8 * l * l + (4 * m * k if factors == "USV" else 0)
+    return READER_BYTES + 8 * n * l + 2 * 4 * n * l + 8 * 8 * l * l + (4 * m * k if factors == "USV" else 0)
 
 
 def _per_column(n: int, l: int, method: str) -> int:
@@ -329,8 +339,9 @@ def _orth_from_gram(G: np.ndarray):
 
 # -- backends --------------------------------------------------------------------------------------
 
-def _gram(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo, factors: str):
-    n = src.n
+def _gram_pass(runner: _Runner) -> tuple[np.ndarray, float]:
+    """G = sum_j B_j B_j^T and ||B||^2 in float64, one pass."""
+    n = runner.source.n
 
     def gram_step(j, a, b, block, acc):
         blk = block.astype(np.float64)
@@ -339,11 +350,21 @@ def _gram(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo, facto
 
     acc = runner.run("gram", {"G": np.zeros((n, n)), "norm2": np.zeros(())}, gram_step,
                      flops_per_col=float(n) * n)
-    info.error_estimate = float("nan")
-    w, U = scipy.linalg.eigh(acc["G"], subset_by_index=(n - k, n - 1), check_finite=False,
-                             overwrite_a=True, driver="evr")
-    w, U = w[::-1].clip(min=0), np.ascontiguousarray(U[:, ::-1])
-    norm2 = float(acc["norm2"])
+    return acc["G"], float(acc["norm2"])
+
+
+def top_eigh(G: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k leading eigenpairs of a symmetric G, descending: eigenvectors (n, k), eigenvalues >= 0."""
+    n = G.shape[0]
+    w, U = scipy.linalg.eigh(G, subset_by_index=(n - k, n - 1), check_finite=False, overwrite_a=True,
+                             driver="evr")
+    return np.ascontiguousarray(U[:, ::-1]), w[::-1].clip(min=0)
+
+
+def _gram(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo, factors: str):
+    n = src.n
+    G, norm2 = _gram_pass(runner)
+    U, w = top_eigh(G, k)
     info.error_estimate = _rank_k_error(np.sqrt(w), k, norm2)
     if factors == "US":
         return U.astype(np.float32), np.sqrt(w).astype(np.float32), None, norm2
@@ -367,7 +388,7 @@ def _randomized(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo,
 
     def sketch_step(j, a, b, block, acc):
         acc["Y"] += block @ _omega(seed, a, b, l)
-        acc["norm2"] += np.einsum("ij,ij->", block, block, dtype=np.float64)
+        acc["norm2"] += _norm2(block)
 
     acc = runner.run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, sketch_step,
                      flops_per_col=2.0 * n * l)
@@ -521,11 +542,28 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
             if tmp_dir is not None:
                 tmp_dir.cleanup()
     info.rank = k
+    info.norm2 = norm2
     info.seconds = time.perf_counter() - t0
     U = np.ascontiguousarray(U, dtype=np.float32)
     S = np.asarray(S, dtype=np.float32)
     out = (U, S, None if Vt is None else np.ascontiguousarray(Vt, dtype=np.float32))
     return (*out, info) if return_info else out
+
+
+def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoint_seconds: float = 30.0,
+                progress: bool = True, stop_after_blocks: int | None = None) -> tuple[np.ndarray, float]:
+    """``B B^T`` (n x n, float64) and ``||B||^2`` of a matrix on disk, in one pass and bounded memory.
+
+    What the exact common-basis training sums over materials (DESIGN.md 2.2);
+    parameters as :func:`svd`.
+    """
+    src = source if isinstance(source, ColumnSource) else as_source(source, channel)
+    budget = memory_budget(memory)
+    _, width, planned, _ = plan(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align)
+    info = OutOfCoreInfo(method="gram", block_columns=width, memory_budget=budget, planned_bytes=planned)
+    key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix", "width": width}
+    ckpt = _Checkpoint(Path(checkpoint) if checkpoint is not None else None, key, checkpoint_seconds)
+    return _gram_pass(_Runner(_checked(src), width, info, ckpt, progress, stop_after_blocks))
 
 
 def _checked(src: ColumnSource) -> ColumnSource:

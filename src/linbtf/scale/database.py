@@ -1,0 +1,181 @@
+"""Per-material fits and common-basis training over a database of stores, on one machine or a cluster.
+
+:func:`fit_store` fits every channel of one BTF store out of core (or on a
+cluster); :func:`train_basis` trains a class or global basis (DESIGN.md 2.2)
+from many stores without holding more than one block of any of them:
+
+``method="merge"``
+    rank-r factors U_i S_i of each material (out-of-core SVD with
+    ``factors="US"``, one material per worker on a cluster: a map), merged
+    pairwise in a tree (:func:`linbtf.basis.merge` at every node; on a cluster
+    each node is a task);
+``method="gram"``
+    the exact basis: eigenvectors of sum_i B_i B_i^T, each term one streamed
+    pass, summed in a tree on a cluster.
+"""
+
+from __future__ import annotations
+
+import operator
+from pathlib import Path
+
+import numpy as np
+
+from ..basis import Basis, merge
+from ..errors import ShapeError
+from ..io.store import BtfStore
+from ..model import ChannelModel, LinearModel
+from . import outofcore
+
+__all__ = ["fit_store", "train_basis"]
+
+
+def _open(store) -> BtfStore:
+    return store if isinstance(store, BtfStore) else BtfStore(store)
+
+
+def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=None, client=None, rng: int = 0,
+              checkpoint=None, progress: bool = True):
+    """A :class:`~linbtf.model.LinearModel` of a BTF store, channel by channel, in bounded memory.
+
+    Parameters
+    ----------
+    store : BtfStore or path
+    rank : int
+        Capped by min(n, m).
+    channels : sequence of str, optional
+        Default: every channel of the store.
+    method, memory, rng
+        As :func:`linbtf.scale.outofcore.svd`.
+    client : distributed.Client, optional
+        Run each channel's SVD on this cluster instead of in this process.
+    checkpoint : path, optional
+        Folder for resumable state (one subfolder per channel; local runs only).
+
+    Returns
+    -------
+    model : LinearModel
+    infos : dict of str to OutOfCoreInfo
+        What each channel's SVD did (passes, bytes read, throughput).
+    """
+    st = _open(store)
+    rank = min(int(rank), st.n, st.m)
+    chans, infos = {}, {}
+    for ch in channels or st.channels:
+        if client is not None:
+            from .distributed import svd as dsvd
+
+            U, S, Vt, info = dsvd(client, st, rank, method, channel=ch, memory=memory, rng=rng, return_info=True)
+        else:
+            sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
+            U, S, Vt, info = outofcore.svd(st, rank, method, channel=ch, memory=memory, rng=rng, checkpoint=sub,
+                                           progress=progress, return_info=True)
+        chans[ch] = ChannelModel(U, S, np.ascontiguousarray(Vt.T), norm2=info.norm2)
+        infos[ch] = info
+    model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=st.color_model, name=st.name,
+                        meta=dict(st.meta, fitted_out_of_core=True))
+    return model, infos
+
+
+def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int) -> tuple[str, np.ndarray]:
+    """One material's weighted factor U S (n x r): a map task on a worker, or a local step."""
+    st = BtfStore(path)
+    r = min(rank, st.n, st.m)
+    U, S, _ = outofcore.svd(st, r, method, channel=channel, memory=memory, rng=rng, factors="US", progress=False)
+    return st.name, U * S
+
+
+def _merge_pair(a: np.ndarray, b: np.ndarray, width: int, rng: int) -> np.ndarray:
+    U, S = merge([a, b], min(width, a.shape[1] + b.shape[1], a.shape[0]), width=width, rng=rng)
+    return (U * S).astype(np.float32)
+
+
+def _gram_of(path: str, channel, memory) -> np.ndarray:
+    return outofcore.gram_matrix(path, channel=channel, memory=memory, progress=False)[0]
+
+
+def _check_database(stores: list[BtfStore]) -> None:
+    first = stores[0]
+    for st in stores[1:]:
+        if st.sampling.n != first.sampling.n or st.sampling != first.sampling:
+            raise ShapeError(f"{st.path}: sampling differs from {first.path}'s ({st.sampling.n} vs "
+                             f"{first.sampling.n} angle pairs); a common basis needs one sampling")
+
+
+def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", method: str = "merge",
+                svd_method: str = "auto", memory=None, client=None, width: int | None = None, rng: int = 0,
+                name: str = "basis", progress: bool = True) -> Basis:
+    """A common basis of ``size`` vectors from a database of BTF stores, in bounded memory.
+
+    Parameters
+    ----------
+    stores : sequence of BtfStore or paths
+        One material each, all on one sampling.
+    size : int
+        Basis vectors k.
+    rank : int
+        Per-material fit rank r (merge; the paper: 512).
+    channel : str
+    method : {"merge", "gram"}
+        See the module notes.
+    svd_method : str
+        Backend of the per-material fits (:func:`linbtf.scale.outofcore.svd`).
+    memory :
+        Budget per fit (per worker on a cluster).
+    client : distributed.Client, optional
+        Map the fits over its workers and reduce in a tree of tasks.
+    width : int, optional
+        Tree-merge width (default max(size, 2048), as :func:`linbtf.basis.train`).
+
+    Returns
+    -------
+    Basis
+        With provenance: materials, ranks, method, sampling.
+    """
+    from tqdm.auto import tqdm
+
+    sts = [_open(s) for s in stores]
+    if not sts:
+        raise ShapeError("train_basis needs at least one store")
+    _check_database(sts)
+    paths = [str(s.path) for s in sts]
+    names = [s.name for s in sts]
+    n = sts[0].n
+    if method == "merge":
+        width = max(size, width or max(size, 2048))
+        if client is not None:
+            futs = client.map(_us_factor, paths, rank=rank, channel=channel, method=svd_method, memory=memory,
+                              rng=rng, pure=False)
+            parts = [client.submit(operator.itemgetter(1), f, pure=False) for f in futs]
+            while len(parts) > 1:
+                parts = [client.submit(_merge_pair, parts[i], parts[i + 1], width, rng, pure=False)
+                         if i + 1 < len(parts) else parts[i] for i in range(0, len(parts), 2)]
+            top = parts[0].result()
+            ranks = [min(rank, s.n, s.m) for s in sts]
+        else:
+            factors = [_us_factor(p, rank, channel, svd_method, memory, rng)[1]
+                       for p in tqdm(paths, desc="fit", unit="material", disable=not progress)]
+            ranks = [f.shape[1] for f in factors]
+            top = None
+        if size > min(n, sum(ranks)):
+            raise ShapeError(f"a basis of {size} vectors needs at least {size} training columns and rows; "
+                             f"have {sum(ranks)} columns and {n} rows")
+        U, S = merge([top] if top is not None else factors, size, width=width, rng=rng)
+        meta = {"name": name, "method": "merge", "ranks": ranks, "out_of_core": True}
+    elif method == "gram":
+        if client is not None:
+            from .distributed import tree_sum
+
+            G = tree_sum(client, client.map(_gram_of, paths, channel=channel, memory=memory, pure=False)).result()
+        else:
+            G = np.zeros((n, n))
+            for p in tqdm(paths, desc="gram", unit="material", disable=not progress):
+                G += _gram_of(p, channel, memory)
+        if not 1 <= size <= n:
+            raise ShapeError(f"basis size must be in [1, {n}], got {size}")
+        U, w = outofcore.top_eigh(G, size)
+        U, S = U.astype(np.float32), np.sqrt(w)
+        meta = {"name": name, "method": "gram", "out_of_core": True}
+    else:
+        raise ValueError(f"unknown training method {method!r}; available: merge, gram")
+    return Basis(U, S, sts[0].sampling, channel, sts[0].color_model, names, meta)

@@ -1,0 +1,239 @@
+"""Out-of-core and distributed paths: exact references, resumption, bounded memory, refusals, a LocalCluster."""
+
+import json
+import tracemalloc
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.basis import projection_errors, train_gram
+from linbtf.cli import main
+from linbtf.errors import LinbtfError, ShapeError
+from linbtf.io import store
+from linbtf.scale import outofcore, source
+from linbtf.scale.database import fit_store, train_basis
+from linbtf.scale.outofcore import CheckpointMismatch, Interrupted
+
+EPS32 = np.finfo(np.float32).eps
+K = 12
+
+
+def _low_rank_btf(sampling, shape, seed, channels=("logY",), decay=0.7):
+    """A BTF-like matrix with a known, geometrically decaying spectrum plus a noise floor."""
+    rng = np.random.default_rng(seed)
+    n, m = sampling.n, shape[0] * shape[1]
+    r = 40
+    U = np.linalg.qr(rng.standard_normal((n, r)))[0]
+    V = np.linalg.qr(rng.standard_normal((m, r)))[0]
+    data = []
+    for _ in channels:
+        s = 100 * decay ** np.arange(r)
+        data.append((U * s) @ V.T + 1e-3 * rng.standard_normal((n, m)))
+    return linbtf.Btf(np.asarray(data, dtype=np.float32), sampling=sampling, shape=shape, channels=channels,
+                      color_model="custom", name=f"mat{seed}")
+
+
+@pytest.fixture(scope="module")
+def db(small_sampling, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("stores")
+    btfs = [_low_rank_btf(small_sampling, (24, 40), seed) for seed in range(3)]
+    paths = [store.write_store(folder / f"{b.name}.zarr", b) for b in btfs]
+    return btfs, paths
+
+
+def _budget(n, m, k, method, width):
+    """A budget that allows blocks of about ``width`` columns: many blocks, like a real out-of-core run."""
+    l = min(n, k + outofcore._default_oversample(k))
+    fixed = outofcore._gram_fixed(n, m, k, "USV") if method == "gram" else outofcore._rand_fixed(n, m, k, l, "USV")
+    return fixed + outofcore._per_column(n, l, method) * width
+
+
+def _exact(B, k):
+    U, S, Vt = np.linalg.svd(B.astype(np.float64), full_matrices=False)
+    return U[:, :k], S, Vt[:k]
+
+
+@pytest.mark.parametrize("method", ["gram", "randomized"])
+def test_out_of_core_svd_meets_eckart_young(db, method):
+    btfs, paths = db
+    B = btfs[0].matrix("logY")
+    n, m = B.shape
+    mem = _budget(n, m, K, method, 100)
+    U, S, Vt, info = outofcore.svd(paths[0], K, method, memory=mem, progress=False, return_info=True)
+    assert info.method == method and info.block_columns <= 100 and info.planned_bytes <= mem
+    _, S_ex, _ = _exact(B, K)
+    opt = np.sqrt(np.sum(S_ex[K:] ** 2))
+    err = np.linalg.norm(B - (U * S) @ Vt)
+    assert err <= 1.01 * opt
+    tol = 50 * EPS32 * np.sqrt(m)
+    assert np.abs(U.T @ U - np.eye(K)).max() < tol and np.abs(Vt @ Vt.T - np.eye(K)).max() < tol
+    assert np.allclose(S, S_ex[:K], rtol=1e-4)
+    assert info.norm2 == pytest.approx(float(np.sum(B.astype(np.float64) ** 2)), rel=1e-6)
+    assert info.bytes_read == info.passes * 4 * n * m
+    assert info.passes == (2 if method == "gram" else 2 * info.power_iters + 2)
+
+
+def test_negative_control_without_power_iterations(db):
+    """q = 0 on a slowly decaying spectrum misses the bound that q = auto meets: the test can fail."""
+    btfs, paths = db
+    B = btfs[0].matrix("logY")
+    _, S_ex, _ = _exact(B, K)
+    opt = np.sqrt(np.sum(S_ex[K:] ** 2))
+    U, S, Vt = outofcore.svd(paths[0], K, "randomized", oversample=0, power_iters=0, memory="200M",
+                             progress=False)
+    assert np.linalg.norm(B - (U * S) @ Vt) > 1.01 * opt
+
+
+def test_gram_matrix_is_exact(db):
+    btfs, paths = db
+    B = btfs[1].matrix("logY").astype(np.float64)
+    G, norm2 = outofcore.gram_matrix(paths[1], memory=_budget(*B.shape, 1, "gram", 64), progress=False)
+    assert np.allclose(G, B @ B.T, rtol=1e-10, atol=1e-10 * np.abs(G).max())
+    assert norm2 == pytest.approx(float(np.sum(B ** 2)), rel=1e-12)
+
+
+class _Counting:
+    def __init__(self, src):
+        self.src, self.reads = src, 0
+
+    def __call__(self, a, b):
+        self.reads += 1
+        return self.src.read(a, b)
+
+
+@pytest.mark.parametrize("method", ["gram", "randomized"])
+def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path, method):
+    btfs, paths = db
+    src = source.as_source(paths[2])
+    mem = _budget(src.n, src.m, K, method, 96)
+    counter = _Counting(src)
+    counted = source.ColumnSource(counter, src.n, src.m, src.name, src.align, src.identity)
+    ref = outofcore.svd(counted, K, method, memory=mem, progress=False, return_info=True)
+    reads_uninterrupted = counter.reads
+    counter.reads = 0
+    stops = 0
+    while True:
+        try:
+            got = outofcore.svd(counted, K, method, memory=mem, progress=False, checkpoint=tmp_path / "ck",
+                                checkpoint_seconds=0, stop_after_blocks=4, return_info=True)
+            break
+        except Interrupted:
+            stops += 1
+    assert stops >= 2
+    for a, b in zip(ref[:3], got[:3]):
+        assert np.array_equal(a, b)                       # the same numbers, bit for bit
+    # No finished block is read again: besides one prefetch per stop, the reads are the same.
+    assert reads_uninterrupted <= counter.reads <= reads_uninterrupted + stops
+    assert got[3].blocks_resumed > 0
+    with pytest.raises(CheckpointMismatch, match="differs in k"):
+        outofcore.svd(counted, K + 1, method, memory=mem, progress=False, checkpoint=tmp_path / "ck")
+
+
+def test_memory_stays_within_the_plan(small_sampling, tmp_path):
+    """A matrix 4x larger than the budget: numpy's traced peak stays within the planned bytes."""
+    btf = _low_rank_btf(small_sampling, (128, 192), 7)
+    p = store.write_store(tmp_path / "m.zarr", btf)
+    data_bytes = btf.data.nbytes
+    mem = data_bytes // 4
+    del btf
+    tracemalloc.start()
+    try:
+        U, S, Vt, info = outofcore.svd(p, 8, "randomized", memory=mem, factors="US", progress=False,
+                                       return_info=True)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert info.planned_bytes <= mem
+    assert peak <= 1.5 * info.planned_bytes < data_bytes
+    assert info.blocks_done >= 4 * info.passes
+
+
+def test_refusals_name_the_problem(db, tmp_path, small_sampling):
+    btfs, paths = db
+    with pytest.raises(ShapeError, match="needs at least"):
+        outofcore.svd(paths[0], K, "gram", memory="1M", progress=False)
+    with pytest.raises(ShapeError, match=r"rank k must be an integer in \[1, 361\]"):
+        outofcore.svd(paths[0], 400, memory="100M", progress=False)
+    bad = btfs[0].data.copy()
+    bad[0, 5, 700] = np.nan
+    B = bad[0]
+    with pytest.raises(ShapeError, match="hold NaN or Inf"):
+        outofcore.svd(B, K, "randomized", memory="100M", progress=False)
+    with pytest.raises(ShapeError, match="short, wide"):
+        outofcore.svd(B[:, :100], 5, memory="100M", progress=False)
+    with pytest.raises(LinbtfError, match="not a linbtf Zarr store"):
+        outofcore.svd(tmp_path, 5, progress=False)
+    with pytest.raises(LinbtfError, match="cannot read 'lots'"):
+        source.parse_bytes("lots")
+    assert source.parse_bytes("1.5GiB") == 3 * 2**29 and source.parse_bytes("512M") == 2**29
+
+
+def test_train_basis_out_of_core(db):
+    btfs, paths = db
+    exact = train_gram(btfs, 20, channel="logY", color_model="custom")
+    got = train_basis(paths, 20, method="gram", memory="100M", progress=False)
+    test = btfs[0].matrix("logY")
+    e_ref = projection_errors(exact.U, test, [20])[0]
+    assert projection_errors(got.U, test, [20])[0] == pytest.approx(e_ref, rel=1e-4)
+    assert got.materials == [b.name for b in btfs] and got.meta["method"] == "gram"
+    merged = train_basis(paths, 20, rank=40, method="merge", memory="100M", progress=False)
+    # Rank-40 fits of rank-40-plus-noise data lose only the noise floor: the merge matches the exact basis.
+    assert projection_errors(merged.U, test, [20])[0] == pytest.approx(e_ref, rel=1e-3)
+    assert merged.meta["ranks"] == [40, 40, 40]
+
+
+# -- a LocalCluster ------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def client():
+    from linbtf.scale.distributed import cluster
+
+    with cluster(workers=2, memory_limit="2GiB") as c:
+        yield c
+
+
+@pytest.mark.parametrize("method", ["gram", "randomized"])
+def test_distributed_equals_out_of_core(db, client, method):
+    from linbtf.scale.distributed import svd as dsvd
+
+    btfs, paths = db
+    n, m = btfs[0].n, btfs[0].m
+    mem = _budget(n, m, K, method, 200)
+    ref = outofcore.svd(paths[0], K, method, memory=mem, progress=False, return_info=True)
+    got = dsvd(client, paths[0], K, method, memory=mem, return_info=True)
+    assert got[3].passes == ref[3].passes and got[3].block_columns == ref[3].block_columns
+    tol = 100 * EPS32
+    assert np.allclose(got[1], ref[1], rtol=tol)
+    # Singular vectors agree up to sign, column by column.
+    assert np.abs(np.abs(np.sum(got[0] * ref[0], axis=0)) - 1).max() < tol * 10
+    assert np.abs(np.abs(np.sum(got[2] * ref[2], axis=1)) - 1).max() < tol * 10
+
+
+def test_distributed_database(db, client):
+    btfs, paths = db
+    local = train_basis(paths, 15, rank=30, method="merge", memory="100M", progress=False)
+    dist = train_basis(paths, 15, rank=30, method="merge", memory="100M", client=client)
+    test = btfs[2].matrix("logY")
+    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
+                                                                     rel=1e-4)
+    g_local = train_basis(paths, 15, method="gram", memory="100M", progress=False)
+    g_dist = train_basis(paths, 15, method="gram", memory="100M", client=client)
+    assert np.allclose(g_dist.S, g_local.S, rtol=1e-9)
+    model, infos = fit_store(paths[1], 10, memory="100M", client=client)
+    ref, _ = fit_store(paths[1], 10, memory="100M", progress=False)
+    assert np.allclose(model["logY"].S, ref["logY"].S, rtol=100 * EPS32)
+
+
+def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
+    btfs, paths = db
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "-q"]) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert local["out_of_core"] is True and local["passes"]["logY"] >= 2
+    B = btfs[0].matrix("logY").astype(np.float64)
+    S = np.linalg.svd(B, compute_uv=False)
+    expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S ** 2))
+    assert local["relative_error"]["logY"] == pytest.approx(expected, rel=1e-3)
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
+    dist = json.loads(capsys.readouterr().out)
+    assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
