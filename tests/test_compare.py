@@ -112,14 +112,14 @@ def test_cli_basis_search_classify(tmp_path, db, capsys):
         files[b.name] = str(linbtf.io.write(tmp_path / f"{b.name}.npz", b))
     for kind in KINDS:
         train = [files[f"{kind}-00"], files[f"{kind}-01"]]
-        assert main(["basis", *train, "--size", "12", "--rank", "20", "--name", kind,
+        assert main(["basis", "train", *train, "--size", "12", "--rank", "20", "--name", kind,
                      "-o", str(tmp_path / f"{kind}-basis.npz"), "-q"]) == 0
     capsys.readouterr()
     assert main(["classify", files["leather-02"], "--bases", *[str(tmp_path / f"{k}-basis.npz") for k in KINDS],
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["class"] == "leather" and set(out["projection_errors"]) == set(KINDS)
-    assert main(["basis", *files.values(), "--size", "24", "--rank", "30", "-o", str(tmp_path / "g.npz"),
+    assert main(["basis", "train", *files.values(), "--size", "24", "--rank", "30", "-o", str(tmp_path / "g.npz"),
                  "-q"]) == 0
     capsys.readouterr()
     assert main(["search", files["fabric-01"], "--basis", str(tmp_path / "g.npz"), "--database", *files.values(),
@@ -128,3 +128,23 @@ def test_cli_basis_search_classify(tmp_path, db, capsys):
     assert res["neighbours"][0] == {"material": "fabric-01", "texel": 3 + 10 * 4,
                                     "distance": pytest.approx(0, abs=1e-3)}
     assert main(["search", files["fabric-01"], "--basis", files["wood-00"], "--database", files["wood-00"]]) == 2
+
+
+def test_cli_basis_project(tmp_path, db, capsys):
+    files = [str(linbtf.io.write(tmp_path / f"{b.name}.npz", b)) for b in db]
+    assert main(["basis", "train", *files[1:], "--size", "20", "--rank", "30", "-o", str(tmp_path / "g.npz"),
+                 "--method", "gram", "-q"]) == 0
+    capsys.readouterr()
+    assert main(["basis", "project", files[0], "--basis", str(tmp_path / "g.npz"), "--size", "15", "--json",
+                 "-o", str(tmp_path / "m.npz"), "--rank", "6"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    basis = linbtf.io.read(tmp_path / "g.npz")
+    B = db[0].to_color_model("ubo2014").matrix("logY").astype(np.float64)
+    U = basis.U[:, :15].astype(np.float64)
+    expected = np.linalg.norm(B - U @ (U.T @ B)) / np.linalg.norm(B)
+    assert out["size"] == 15 and out["relative_error"] == pytest.approx(expected, rel=1e-4)
+    model = linbtf.io.read(tmp_path / "m.npz")
+    assert model["logY"].S.shape == (6,) and model.meta["basis_size"] == 15
+    # The re-factorised model is the rank-6 truncated SVD of the projection U U^T B.
+    S_proj = np.linalg.svd(U @ (U.T @ B), compute_uv=False)[:6]
+    assert np.allclose(model["logY"].S, S_proj, rtol=1e-4)

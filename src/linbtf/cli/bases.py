@@ -6,27 +6,83 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import LinbtfError
 from ._common import read_basis, read_btf
 
 
-def _cmd_basis(args) -> int:
+def _cmd_basis_train(args) -> int:
     from tqdm.auto import tqdm
 
     from .. import io
-    from ..basis import train
-    from ..model import fit
+    from ..basis import train, train_gram
+    from ..io.store import is_store
 
-    models = []
-    for f in tqdm(args.files, desc="fit", unit="material", disable=args.quiet):
-        btf = read_btf(f)
-        models.append(fit(btf, min(args.rank, btf.n, btf.m), channel=args.channel))
     name = args.name or Path(args.output).stem
-    basis = train(models, args.size, channel=args.channel, name=name)
+    stores = [is_store(f) for f in args.files]
+    if all(stores):
+        # Out of core: the stores are read a block at a time, never whole.
+        from ..scale.database import train_basis
+
+        common = dict(rank=args.rank, channel=args.channel, method=args.method, memory=args.memory, name=name)
+        if args.workers or args.scheduler:
+            from ..scale.distributed import cluster
+
+            with cluster(args.scheduler, args.workers) as client:
+                basis = train_basis(args.files, args.size, client=client, **common)
+        else:
+            basis = train_basis(args.files, args.size, progress=not args.quiet, **common)
+    elif any(stores):
+        raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
+    elif args.workers or args.scheduler or args.memory:
+        raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
+    else:
+        from ..model import fit
+
+        btfs = [read_btf(f) for f in tqdm(args.files, desc="read", unit="file", disable=args.quiet)]
+        if args.method == "gram":
+            # The channel names the colour model: the files' own, or log Y / chroma (the paper's) by default.
+            own = args.channel in (btfs[0].channels or ())
+            basis = train_gram(btfs, args.size, channel=args.channel,
+                               color_model=btfs[0].color_model if own else "ubo2014", name=name)
+        else:
+            models = [fit(b, min(args.rank, b.n, b.m), channel=args.channel)
+                      for b in tqdm(btfs, desc="fit", unit="material", disable=args.quiet)]
+            basis = train(models, args.size, channel=args.channel, name=name)
     basis.meta["name"] = name
     io.write(args.output, basis)
     print(json.dumps({"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
-                      "materials": basis.materials}))
+                      "method": basis.meta.get("method"), "materials": basis.materials}))
+    return 0
+
+
+def _cmd_basis_project(args) -> int:
+    from .. import io
+
+    basis = read_basis(args.basis)
+    if args.size:
+        basis = basis.truncate(args.size)
+    btf = read_btf(args.file)
+    X = basis.project(btf)
+    error = float(basis.projection_error(btf, [basis.k])[0])
+    result = {"file": str(args.file), "basis": str(args.basis), "size": basis.k, "channel": basis.channel,
+              "relative_error": error}
+    if args.output:
+        # The per-material truncated SVD of the projection, without touching B again (DESIGN.md 2.3).
+        from ..model import LinearModel
+
+        norm2 = float(np.sum(basis.matrix(btf).astype(np.float64) ** 2))
+        cm = basis.refactor(X, args.rank, norm2=norm2)
+        model = LinearModel({basis.channel: cm}, sampling=btf.sampling, shape=btf.shape,
+                            color_model=basis.color_model, name=btf.name,
+                            meta={"projected_on": basis.meta.get("name", str(args.basis)), "basis_size": basis.k})
+        io.write(args.output, model)
+        result["model"] = str(args.output)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"{args.file}: relative projection error {error:.6g} on {basis.k} vectors of {args.basis}")
     return 0
 
 
@@ -108,15 +164,31 @@ def _cmd_experiment_open(args) -> int:
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
 
-    b = sub.add_parser("basis", help="train a common basis from BTF files")
-    b.add_argument("files", nargs="+", help="training BTFs")
-    b.add_argument("--size", type=int, required=True, help="basis vectors")
-    b.add_argument("--rank", type=int, default=512, help="per-material fit rank (capped by the data)")
-    b.add_argument("--channel", default="logY")
-    b.add_argument("--name", help="basis name (default: the output's stem), e.g. the class")
-    b.add_argument("-o", "--output", required=True)
-    b.add_argument("-q", "--quiet", action="store_true")
-    b.set_defaults(func=_cmd_basis)
+    b = sub.add_parser("basis", help="common bases: train one, project a BTF onto one")
+    bsub = b.add_subparsers(dest="basis_verb", metavar="ACTION", required=True)
+    bt = bsub.add_parser("train", help="train a class or global basis from BTF files or Zarr stores")
+    bt.add_argument("files", nargs="+", help="training BTFs (Zarr stores are trained out of core)")
+    bt.add_argument("--size", type=int, required=True, help="basis vectors")
+    bt.add_argument("--rank", type=int, default=512, help="per-material fit rank (capped by the data)")
+    bt.add_argument("--channel", default="logY")
+    bt.add_argument("--method", default="merge", choices=("merge", "gram"),
+                    help="merge rank-r fits in a tree (default) or the exact sum of Gram matrices")
+    bt.add_argument("--name", help="basis name (default: the output's stem), e.g. the class")
+    bt.add_argument("--memory", help="stores: memory budget per fit, e.g. 2G")
+    bt.add_argument("--workers", type=int, help="stores: run on a local dask cluster of N workers")
+    bt.add_argument("--scheduler", help="stores: run on the dask cluster at this address")
+    bt.add_argument("-o", "--output", required=True)
+    bt.add_argument("-q", "--quiet", action="store_true")
+    bt.set_defaults(func=_cmd_basis_train)
+
+    bp = bsub.add_parser("project", help="code a BTF over a basis; print the relative projection error")
+    bp.add_argument("file", help="the BTF to project")
+    bp.add_argument("--basis", required=True)
+    bp.add_argument("--size", type=int, help="use the basis' first SIZE vectors")
+    bp.add_argument("--rank", type=int, help="with -o: rank of the re-factorised model (default: the size)")
+    bp.add_argument("-o", "--output", help="write the projection's own truncated SVD (a model)")
+    bp.add_argument("--json", action="store_true")
+    bp.set_defaults(func=_cmd_basis_project)
 
     se = sub.add_parser("search", help="nearest ABRDFs of a query texel across a database")
     se.add_argument("query", help="the BTF whose texel is searched for")
