@@ -1,0 +1,401 @@
+"""Tests of linbtf.acquisition.multiplex: S-matrices, demultiplexing, the camera model, denoising.
+
+References are independent of the code under test: the defining property
+S S^T = (n+1)/4 (I + J) evaluated here, numpy's inverse and least squares,
+Monte-Carlo statistics against closed-form variances. Tolerances: float64
+results to ``EPS64 * n * 10``, float32 to ``EPS32 * factor`` as stated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linbtf.acquisition import multiplex as mx
+from linbtf.errors import AcquisitionError, LinbtfError, ShapeError
+
+EPS32 = np.finfo(np.float32).eps
+EPS64 = np.finfo(np.float64).eps
+
+
+def defining_property(S) -> bool:
+    S = np.asarray(S, dtype=np.int64)
+    n = S.shape[0]
+    want = (n + 1) // 4 * (np.eye(n, dtype=np.int64) + 1) if n > 1 else np.ones((1, 1), np.int64)
+    return S.shape == (n, n) and bool(np.array_equal(S @ S.T, want))
+
+
+# -- S-matrices ---------------------------------------------------------------------------------
+class TestSMatrix:
+    def test_every_order_and_construction_up_to_400(self):
+        orders = mx.s_matrix_orders(400)
+        assert {7, 15, 31, 63, 127, 255, 11, 19, 23, 43, 35, 143, 323} <= set(orders)
+        assert not {5, 9, 13, 17, 21, 25, 33, 37, 41, 45, 198} & set(orders)
+        seen = set()
+        for n in orders:
+            for c in mx.constructions(n):
+                S = mx.s_matrix(n, construction=c)
+                assert S.dtype == np.uint8 and S.shape == (n, n)
+                assert defining_property(S), (n, c)
+                seen.add(c)
+        assert seen == set(mx.CONSTRUCTIONS)
+
+    @pytest.mark.parametrize("n", [15, 35, 143, 323])
+    def test_twin_prime_orders(self, n):
+        assert "twin-prime" in mx.constructions(n)
+        assert defining_property(mx.s_matrix(n, construction="twin-prime"))
+
+    def test_row_weight_and_bool_dtype(self):
+        S = mx.s_matrix(63, bool)
+        assert S.dtype == bool
+        assert (S.sum(axis=1) == 32).all()
+
+    def test_negative_control_one_flipped_entry(self):
+        S = mx.s_matrix(31)
+        S[3, 5] ^= 1
+        assert not defining_property(S)
+        assert not mx.is_s_matrix(S)
+        with pytest.raises(AcquisitionError, match="not an S-matrix"):
+            mx.s_inverse(S)
+
+    @pytest.mark.parametrize("n", [3, 7, 11, 15, 35, 191])
+    def test_closed_form_inverse(self, n):
+        S = mx.s_matrix(n)
+        Sinv = mx.s_inverse(S)
+        ref = np.linalg.inv(S.astype(np.float64))
+        assert np.abs(Sinv - ref).max() <= 10 * n * EPS64 * np.abs(ref).max()
+        assert np.abs(Sinv @ S - np.eye(n)).max() <= 10 * n * EPS64
+
+    @pytest.mark.parametrize("n", [5, 9, 13, 198])
+    def test_order_without_s_matrix(self, n):
+        with pytest.raises(AcquisitionError, match=f"no S-matrix of order {n}.*nearest"):
+            mx.s_matrix(n)
+
+    @pytest.mark.parametrize("bad", [0, -3, 1.5, True, "7", mx.MAX_ORDER + 1])
+    def test_bad_orders(self, bad):
+        with pytest.raises(AcquisitionError):
+            mx.s_matrix(bad)
+
+    def test_construction_that_does_not_apply(self):
+        with pytest.raises(AcquisitionError, match="has no order"):
+            mx.s_matrix(11, construction="sylvester")
+        with pytest.raises(AcquisitionError, match="unknown"):
+            mx.s_matrix(7, construction="paley")
+
+
+class TestOrders:
+    def test_dome2_leds(self):
+        assert mx.best_order(198) == 191
+        assert mx.block_orders(198) == [191, 7]
+
+    def test_blocks_cover_every_count(self):
+        for lights in range(1, 300):
+            blocks = mx.block_orders(lights)
+            assert sum(blocks) == lights
+            assert blocks[0] == mx.best_order(lights) <= lights
+            assert all(mx.constructions(b) for b in blocks)
+            # Largest first, and nothing between best_order and lights has a construction.
+            assert not any(mx.constructions(k) for k in range(blocks[0] + 1, lights + 1))
+
+    @pytest.mark.parametrize("remainder", ["blocks", "single"])
+    def test_pattern_matrix_invertible(self, remainder):
+        M = mx.pattern_matrix(198, remainder=remainder)
+        assert M.shape == (198, 198)
+        assert defining_property(M[:191, :191])
+        assert not M[:191, 191:].any() and not M[191:, :191].any()
+        if remainder == "single":
+            assert np.array_equal(M[191:, 191:], np.eye(7))
+        W = mx.unmixing_matrix(M)
+        assert np.abs(W @ M - np.eye(198)).max() <= 10 * 198 * EPS64
+
+    @pytest.mark.parametrize("bad", [0, -1, 2.0, None])
+    def test_bad_light_counts(self, bad):
+        with pytest.raises(AcquisitionError):
+            mx.best_order(bad)
+
+    def test_bad_remainder(self):
+        with pytest.raises(AcquisitionError, match="remainder"):
+            mx.pattern_matrix(10, remainder="drop")
+
+
+# -- demultiplexing -------------------------------------------------------------------------------
+class TestDemultiplex:
+    def test_round_trip_any_trailing_shape(self):
+        rng = np.random.default_rng(0)
+        S = mx.s_matrix(15)
+        I = rng.random((15, 3, 4, 5))
+        got = mx.demultiplex(S, np.tensordot(S.astype(float), I, axes=1))
+        assert got.shape == I.shape and got.dtype == np.float64
+        assert np.abs(got - I).max() <= 10 * 15 * EPS64
+
+    def test_float32_captures(self):
+        rng = np.random.default_rng(1)
+        S = mx.s_matrix(63)
+        I = rng.random((63, 100)).astype(np.float32)
+        C = (S.astype(np.float64) @ I).astype(np.float32)
+        got = mx.demultiplex(S, C)
+        assert got.dtype == np.float32
+        # Each output sums 63 terms of magnitude <= 32 * 2/64: error <= 63 * 2 * eps32 * max|C| * 2/64.
+        assert np.abs(got - I).max() <= 63 * 4 * EPS32 * np.abs(C).max() * 2 / 64 + 8 * EPS32
+
+    def test_general_square_and_overdetermined(self):
+        rng = np.random.default_rng(2)
+        M = np.eye(12) + (rng.random((12, 12)) < 0.3)
+        I = rng.random((12, 40))
+        got = mx.demultiplex(M, M @ I)
+        ref = np.linalg.solve(M, M @ I)
+        assert np.abs(got - ref).max() <= 1e3 * EPS64 * np.linalg.cond(M)
+        P = np.vstack([M, rng.random((5, 12))])  # 17 patterns, 12 lights, with noise: least squares
+        C = P @ I + 1e-3 * rng.standard_normal((17, 40))
+        ref = np.linalg.lstsq(P, C, rcond=None)[0]
+        assert np.abs(mx.demultiplex(P, C) - ref).max() <= 1e3 * EPS64 * np.linalg.cond(P)
+
+    def test_block_diagonal_equals_general_inverse(self):
+        M = mx.pattern_matrix(26)  # 23 + 3
+        assert mx.block_orders(26) == [23, 3]
+        ref = np.linalg.inv(M.astype(float))
+        assert np.abs(mx.unmixing_matrix(M) - ref).max() <= 1e3 * EPS64
+
+    def test_singular_patterns(self):
+        M = mx.s_matrix(7).astype(float)
+        M[6] = M[5]
+        with pytest.raises(AcquisitionError, match="singular"):
+            mx.demultiplex(M, np.ones((7, 3)))
+        with pytest.raises(AcquisitionError, match="cannot separate"):
+            mx.demultiplex(M[:5], np.ones((5, 3)))
+        with pytest.raises(AcquisitionError, match="singular"):
+            mx.unmixing_matrix(np.zeros((3, 3)))
+
+    def test_bad_patterns_and_captures(self):
+        S = mx.s_matrix(7)
+        with pytest.raises(AcquisitionError, match="negative"):
+            mx.demultiplex(-S.astype(float), np.ones((7, 2)))
+        bad = np.ones((7, 2))
+        bad[3, 1] = np.nan
+        with pytest.raises(AcquisitionError, match=r"NaN or Inf \(in patterns \[3\]"):
+            mx.demultiplex(S, bad)
+        with pytest.raises(ShapeError, match="one row per pattern"):
+            mx.demultiplex(S, np.ones((6, 2)))
+        with pytest.raises(ShapeError):
+            mx.demultiplex(np.ones(7), np.ones((7, 2)))
+
+    def test_saturated_captures(self):
+        S = mx.s_matrix(7)
+        M = mx.pattern_matrix(10)  # blocks 7 + 3
+        I = np.random.default_rng(3).random((10, 4))
+        C = M.astype(float) @ I
+        sat = np.zeros((10, 4), bool)
+        sat[8, 2] = True  # a capture of the order-3 block, pixel 2
+        with pytest.raises(AcquisitionError, match="1 captured values are saturated"):
+            mx.demultiplex(M, C, saturated=sat)
+        got = mx.demultiplex(M, C, saturated=sat, on_saturated="nan")
+        expect = np.zeros((10, 4), bool)
+        expect[7:, 2] = True  # the block's three lights at that pixel, nothing else
+        assert np.array_equal(np.isnan(got), expect)
+        assert np.abs(got[~expect] - I[~expect]).max() <= 1e3 * EPS64
+        assert np.array_equal(mx.demultiplex(M, C, saturated=sat, on_saturated="ignore"),
+                              mx.demultiplex(M, C))
+        with pytest.raises(ShapeError, match="saturation mask"):
+            mx.demultiplex(S, C[:7], saturated=sat)
+        with pytest.raises(AcquisitionError, match="on_saturated"):
+            mx.demultiplex(M, C, saturated=sat, on_saturated="drop")
+
+    def test_variance_propagation_monte_carlo(self):
+        rng = np.random.default_rng(4)
+        S = mx.s_matrix(15)
+        v = rng.uniform(0.5, 2.0, size=(15, 1))
+        trials = 40000
+        noise = rng.standard_normal((15, trials)) * np.sqrt(v)
+        measured = mx.demultiplex(S, noise).var(axis=1)
+        predicted = mx.demultiplexed_variance(S, np.broadcast_to(v, (15, trials)))[:, 0]
+        # Relative standard error of a variance estimate: sqrt(2 / trials) = 0.7 %; allow 5 of them.
+        assert np.abs(measured / predicted - 1).max() < 5 * np.sqrt(2 / trials)
+        assert np.allclose(predicted, (mx.s_inverse(S) ** 2) @ v[:, 0])
+
+
+# -- gains and the camera -------------------------------------------------------------------------
+class TestGain:
+    def test_closed_forms(self):
+        n = np.array([7, 15, 63, 255])
+        assert np.allclose(mx.predicted_gain(n), (n + 1) / (2 * np.sqrt(n)))
+        assert np.allclose(mx.predicted_gain(n, 1e12), np.sqrt((n + 1) / (2 * n)), rtol=1e-6)
+        assert np.allclose(mx.predicted_gain(n, (n - 1) / (n + 1)), 1.0)
+        with pytest.raises(AcquisitionError):
+            mx.predicted_gain(7, -1.0)
+
+    def _measure(self, cam, M, electrons, pixels=20000, seed=0):
+        gen = np.random.default_rng(seed)
+        n = M.shape[1]
+        L = np.full((n, pixels), electrons / cam.flux, np.float32)
+        single = mx.acquire(cam, L, exposure=1.0, rng=gen)
+        mux = mx.acquire(cam, L, M, exposure=1.0, rng=gen)
+        return float(np.std(single.values - L) / np.std(mx.demultiplex(M, mux) - L))
+
+    def test_signal_independent_gain(self):
+        cam = mx.Camera(read_noise=20, shot_noise=False)
+        g = self._measure(cam, mx.s_matrix(15), 100)
+        # 15 x 20000 samples per std: relative standard error ~ 0.1 %; 2 % is many of them.
+        assert abs(g / mx.predicted_gain(15) - 1) < 0.02
+        # Negative control: single-light "patterns" gain nothing.
+        assert abs(self._measure(cam, np.eye(15), 100) - 1) < 0.02
+
+    def test_photon_limited_multiplexing_loses(self):
+        cam = mx.Camera(read_noise=2, full_well=1e8, bits=24)
+        chi = 1e4 / cam.floor_variance
+        g = self._measure(cam, mx.s_matrix(63), 1e4)
+        assert g < 1
+        assert abs(g / mx.predicted_gain(63, chi) - 1) < 0.03
+
+
+class TestCamera:
+    def test_seeded_and_shaped(self):
+        cam = mx.Camera()
+        L = np.random.default_rng(0).random((7, 3, 5)).astype(np.float32)
+        a = mx.acquire(cam, L, mx.s_matrix(7), rng=42)
+        b = mx.acquire(cam, L, mx.s_matrix(7), rng=42)
+        assert np.array_equal(a.values, b.values)
+        assert a.values.shape == (7, 3, 5) and a.values.dtype == np.float32 and a.exposure.shape == (7,)
+        assert a.time == pytest.approx(a.exposure.sum())
+        assert not np.array_equal(a.values, mx.acquire(cam, L, mx.s_matrix(7), rng=43).values)
+
+    def test_unbiased_and_variance_model(self):
+        cam = mx.Camera(read_noise=8)
+        t, electrons, N = 0.01, 400.0, 200000
+        L = np.full((1, N), electrons / (cam.flux * t), np.float32)
+        cap = mx.simulate(cam, L, t, rng=1)
+        sd = np.sqrt(cam.floor_variance + electrons) / (cam.flux * t)
+        assert abs(cap.values.mean() - L[0, 0]) < 5 * sd / np.sqrt(N)
+        assert abs(cap.values.var() / sd**2 - 1) < 5 * np.sqrt(2 / N)
+        assert abs(cap.variance.mean() / sd**2 - 1) < 0.01  # the model's own estimate
+        assert not cap.saturated.any()
+
+    def test_auto_exposure_fills_but_does_not_saturate(self):
+        cam = mx.Camera()
+        L = np.random.default_rng(2).random((11, 5000)).astype(np.float32)
+        t = mx.auto_exposure(cam, L)
+        assert np.allclose(cam.flux * t * L.max(axis=1), 0.9 * cam.full_well)
+        assert not mx.acquire(cam, L, mx.s_matrix(11), rng=0).saturated.any()
+
+    def test_saturation_is_flagged_and_clipped(self):
+        cam = mx.Camera()
+        L = np.ones((3, 10), np.float32)
+        t = 10 * cam.full_well / cam.flux
+        cap = mx.simulate(cam, L, t, rng=0)
+        assert cap.saturated.all()
+        assert np.allclose(cap.values, cam.full_well / (cam.flux * t), rtol=1e-3)
+        with pytest.raises(AcquisitionError, match="saturated"):
+            mx.demultiplex(np.eye(3), cap)
+
+    def test_hdr_bracket(self):
+        cam = mx.Camera()
+        # Four decades of dynamic range in one image; one bracket of 4 exposures x 10 apart.
+        L = np.logspace(-4, 0, 2000, dtype=np.float32)[None]
+        base = cam.full_well / cam.flux
+        bracket = base * np.array([0.5, 5, 50, 500])
+        cap = mx.acquire(cam, L, bracket=bracket, rng=3)
+        assert cap.exposure.shape == (1, 4) and cap.time == pytest.approx(bracket.sum())
+        assert not cap.saturated.any()
+        rel = np.abs(cap.values - L) / L
+        assert np.median(rel) < 0.02
+        # Negative control: the shortest exposure alone loses the dark end in read noise.
+        short = mx.simulate(cam, L, bracket[0], rng=3)
+        assert np.median(np.abs(short.values - L)[0, :500] / L[0, :500]) > 10 * np.median(rel[0, :500])
+
+    def test_bad_input(self):
+        cam = mx.Camera()
+        with pytest.raises(AcquisitionError, match="NaN"):
+            mx.simulate(cam, np.array([[np.nan, 1.0]]), 1.0)
+        with pytest.raises(AcquisitionError, match="negative"):
+            mx.simulate(cam, np.array([[-1.0, 1.0]]), 1.0)
+        with pytest.raises(AcquisitionError, match="dark"):
+            mx.auto_exposure(cam, np.zeros((2, 3)))
+        with pytest.raises(AcquisitionError, match="positive"):
+            mx.simulate(cam, np.ones((2, 3)), 0.0)
+        with pytest.raises(ShapeError):
+            mx.simulate(cam, np.ones((2, 3)), [1.0, 2.0, 3.0])
+        with pytest.raises(ShapeError, match="does not fit"):
+            mx.acquire(cam, np.ones((5, 3)), mx.s_matrix(7))
+        with pytest.raises(AcquisitionError):
+            mx.Camera(full_well=-1)
+        with pytest.raises(AcquisitionError):
+            mx.Camera(bits=40)
+        assert issubclass(AcquisitionError, LinbtfError) and issubclass(AcquisitionError, ValueError)
+
+
+# -- denoising ------------------------------------------------------------------------------------
+def _orthonormal(n, k, seed=0):
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((n, k)))
+    return Q
+
+
+class TestDenoise:
+    def test_project_is_the_orthogonal_projection(self):
+        U = _orthonormal(300, 20).astype(np.float32)
+        B = np.random.default_rng(1).standard_normal((300, 7, 6)).astype(np.float32)
+        got = mx.denoise(U, B)
+        U64 = U.astype(np.float64)
+        ref = (U64 @ (U64.T @ B.reshape(300, -1))).reshape(B.shape)
+        assert got.shape == B.shape
+        assert np.abs(got - ref).max() <= 300 * 4 * EPS32 * np.abs(B).max()
+
+    def test_removes_noise_outside_span_only(self):
+        rng = np.random.default_rng(2)
+        U = _orthonormal(200, 10)
+        clean = U @ rng.standard_normal((10, 500))
+        perp = rng.standard_normal((200, 500))
+        perp -= U @ (U.T @ perp)
+        got = mx.denoise(U, (clean + perp).astype(np.float32))
+        assert np.abs(got - clean).max() <= 200 * 8 * EPS32 * np.abs(clean + perp).max()
+
+    def test_shrinkage_beats_projection(self):
+        rng = np.random.default_rng(3)
+        n, k, m, sigma = 400, 60, 2000, 0.3
+        U = _orthonormal(n, k, 4)
+        S = 10.0 * 0.85 ** np.arange(k)  # decaying spectrum: weak directions are mostly noise
+        clean = U @ (S[:, None] * rng.standard_normal((k, m)) / np.sqrt(m)) * np.sqrt(m)
+        noisy = (clean + sigma * rng.standard_normal((n, m))).astype(np.float32)
+
+        def err(D):
+            return np.linalg.norm(D - clean) / np.linalg.norm(clean)
+
+        e_proj = err(mx.denoise(U, noisy))
+        e_shrink = err(mx.denoise(U, noisy, "shrink"))  # noise estimated from the residual
+        e_wiener = err(mx.denoise(U, noisy, "wiener", S=S, noise_var=sigma**2))
+        assert e_shrink < 0.8 * e_proj and e_wiener < 0.8 * e_proj
+        # Negative control: without noise the shrinkage is the projection.
+        assert np.allclose(mx.denoise(U, noisy, "shrink", noise_var=0.0), mx.denoise(U, noisy), atol=1e-5)
+
+    def test_noise_estimate_from_residual(self):
+        rng = np.random.default_rng(5)
+        U = _orthonormal(500, 5)
+        noise = 0.1 * rng.standard_normal((500, 400)).astype(np.float32)
+        # Pure noise: the residual estimate finds it, and every coefficient is shrunk almost to zero.
+        assert np.linalg.norm(mx.denoise(U, noise, "shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise))
+
+    def test_basis_object(self):
+        from linbtf.basis import Basis
+        from linbtf.sampling import Sampling
+
+        d = np.tile([[0.0, 0.0, 1.0]], (50, 1))
+        samp = Sampling(d, d)
+        U = _orthonormal(50, 4)
+        basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, "Y", "yuv")
+        B = np.random.default_rng(6).standard_normal((50, 30)).astype(np.float32)
+        assert np.allclose(mx.denoise(basis, B, "wiener"), mx.denoise(U, B, "wiener", S=basis.S))
+
+    def test_bad_input(self):
+        U = _orthonormal(30, 4)
+        B = np.ones((30, 5), np.float32)
+        with pytest.raises(AcquisitionError, match="unknown denoising"):
+            mx.denoise(U, B, "median")
+        with pytest.raises(AcquisitionError, match="needs the basis' singular values"):
+            mx.denoise(U, B, "wiener")
+        with pytest.raises(ShapeError):
+            mx.denoise(U, np.ones((29, 5)))
+        B[2, 3] = np.nan
+        with pytest.raises(AcquisitionError, match="NaN"):
+            mx.denoise(U, B)
+        with pytest.raises(ShapeError, match="noise_var"):
+            mx.denoise(U, np.ones((30, 5)), "shrink", noise_var=np.ones(7))
+        with pytest.raises(AcquisitionError, match="spans everything"):
+            mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), "shrink")
