@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 OUT    ?= demo-out
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test fuzz venv bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The long fuzz suite of the binary readers (>= 10,000 mutated .btf files; a few minutes).
+fuzz: $(STAMP)
+	$(BIN)/python -m pytest -q -m fuzz tests/test_io_fuzz.py --hypothesis-show-statistics
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/synth.py

@@ -77,6 +77,7 @@ _META_VERSION = 4
 BLOCK_COLUMNS = 4096
 #: A factor element count above this is read in row blocks, to bound the float32 copy.
 _CHUNK_VALUES = 1 << 20
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 # -- low-level reading -----------------------------------------------------------------------------
@@ -125,7 +126,8 @@ class _Cursor:
         return self.unpack("i", what)[0]
 
     def f32(self, count: int, what: str) -> np.ndarray:
-        return np.frombuffer(self.read(4 * count, what), dtype="<f4").astype(np.float64)
+        with np.errstate(invalid="ignore"):  # signalling NaNs convert quietly; callers check finiteness
+            return np.frombuffer(self.read(4 * count, what), dtype="<f4").astype(np.float64)
 
 
 def _text(raw: bytes) -> str:
@@ -344,12 +346,13 @@ class UboFile:
                 if len(raw) != (stop - start) * dtype.itemsize:
                     raise FormatError(f"{self.path}: {what}: the file ended early (changed since it was opened?)")
                 block = np.frombuffer(raw, dtype=dtype)
-                bad = ~np.isfinite(block)
+                # Doubles beyond float32's range would turn into Inf on the way in: refuse them as well.
+                bad = ~np.isfinite(block) if dtype.itemsize < 8 else ~(np.abs(block) <= _F32_MAX)
                 if bad.any():
                     i = start + int(np.argmax(bad))
                     where = f"row {i // width}, component {i % width}" if rows > 1 else f"entry {i}"
                     raise FormatError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
-                                      f"(NaN or Inf), first at {where}")
+                                      f"(NaN or Inf, or beyond float32), first at {where}")
                 out[start:stop] = block
         return out
 
@@ -538,7 +541,11 @@ class UboFile:
         model = self.stored_color_model
         for c, name in enumerate(self.channel_names):
             U, _, SxV = self.factors(c)
-            channels[name] = _orthonormal_model(U, SxV)
+            try:
+                channels[name] = _orthonormal_model(U, SxV)
+            except (np.linalg.LinAlgError, ShapeError) as exc:
+                raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
+                                  f"({exc})") from None
         return LinearModel(channels, self.sampling, self.shape, color_model=model or "custom",
                            name=self.path.stem, meta=self._provenance())
 
@@ -547,7 +554,12 @@ def _orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
     """``U @ SxV.T`` as ``U' diag(S') V'^T`` with orthonormal U', V' (exact, in float64)."""
     Qu, Ru = np.linalg.qr(U.astype(np.float64))
     Qv, Rv = np.linalg.qr(SxV.astype(np.float64))
-    a, s, bt = np.linalg.svd(Ru @ Rv.T)
+    core = Ru @ Rv.T
+    if not np.isfinite(core).all():
+        raise ShapeError("U @ SxV.T overflows float64")
+    a, s, bt = np.linalg.svd(core)
+    if s.size and s[0] > _F32_MAX:
+        raise ShapeError(f"singular value {s[0]:.3g} beyond float32")
     return ChannelModel(Qu @ a, s, Qv @ bt.T)
 
 

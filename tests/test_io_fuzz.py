@@ -1,0 +1,217 @@
+"""Fuzzing the binary readers with mutated valid files (hypothesis).
+
+Every reader must answer a mutated file with a linbtf error (a
+:class:`linbtf.errors.LinbtfError` subclass) or a valid object, never another
+exception, never a hang, and within bounded memory. The quick subset runs in
+the normal suite; the long suite (``-m fuzz``, ``make fuzz``) runs at least
+10,000 cases on the UBO reader alone.
+
+Targets: the UBO2014 ``.btf`` reader (DFMF and FMF headers, every scalar size,
+rotations, colour models; the whole decoding path: header, every factor, a
+texture, an ABRDF, the model and the whole BTF), linbtf's ``.npz`` reader, and
+the image decoders behind the image sets.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import os
+import struct
+import tempfile
+import tracemalloc
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+import linbtf
+from linbtf import io
+from linbtf.errors import LinbtfError
+from linbtf.io.images import read_image
+
+import ubo_bytes as ub
+
+#: Peak Python-tracked memory allowed for one case (the seeds are a few kB).
+MEMORY_LIMIT = 64 * 2**20
+#: Expanded-BTF limit given to the readers: a mutated header may claim a big but consistent BTF.
+MAX_BYTES = 16 * 2**20
+
+
+def _ubo_seeds() -> list[bytes]:
+    rng = np.random.default_rng(0)
+    L, V = [(0.0, 0.0), (0.5, 0.25), (1.0, -2.0)], [(0.0, 0.0), (0.75, 1.5)]
+    R, Q = 6, 6
+
+    def f(k):
+        return rng.normal(size=(R, k)), rng.normal(size=(Q, k)), np.arange(k, 0, -1.0)
+
+    seeds = [ub.dfmf([f(2), f(3), f(1)], L, V, 3, 2, scalar=s) for s in (2, 4, 8)]
+    seeds.append(ub.dfmf([f(2)] * 3, L, V, 3, 2, color_model=11, rotations=[np.eye(3)], version=3))
+    seeds.append(ub.dfmf([f(1)] * 3, L, V, 2, 3, color_model=3, version=1))
+    U, SxV = rng.normal(size=(3 * R, 2)) * 0.2, rng.normal(size=(Q, 2)) * 0.2
+    seeds.append(ub.fmf(U, SxV, np.array([2.0, 1.0]), L, V, 3, 2, height_map=np.ones((2, 2)), drr=1))
+    seeds.append(ub.fmf(U, SxV, np.array([2.0, 1.0]), L, V, 3, 2, signature=b"!FMF06FC", scalar=2))
+    return seeds
+
+
+def _npz_seed(wood) -> bytes:
+    buf = tempfile.NamedTemporaryFile(suffix=".npz", delete=False)
+    buf.close()
+    small = wood.subset(np.arange(8)).crop(0, 0, 3, 2)
+    b = io.npz.write(buf.name, linbtf.fit(small, 2, method="exact")).read_bytes()
+    os.unlink(buf.name)
+    return b
+
+
+def _image_seeds() -> list[tuple[str, bytes]]:
+    out = []
+    codes = np.arange(4 * 3 * 3, dtype=np.uint8).reshape(4, 3, 3) * 7
+    for fmt, ext in (("PNG", ".png"), ("TGA", ".tga"), ("JPEG", ".jpg")):
+        buf = _io.BytesIO()
+        Image.fromarray(codes).save(buf, format=fmt)
+        out.append((ext, buf.getvalue()))
+    return out
+
+
+_INTERESTING = [0, 1, 2, 3, 4, 7, 8, 255, 256, 2**16 - 1, 2**31 - 1, 2**31, 2**32 - 1]
+
+
+@st.composite
+def mutated(draw, seeds):
+    """A seed with 1-4 mutations: byte flips, u32 overwrites (interesting values), cuts, inserts, deletes."""
+    raw = bytearray(draw(st.sampled_from(seeds)))
+    for _ in range(draw(st.integers(1, 4))):
+        if not raw:
+            break
+        op = draw(st.sampled_from(["flip", "u32", "cut", "insert", "delete", "byte"]))
+        pos = draw(st.integers(0, len(raw) - 1))
+        if op == "flip":
+            raw[pos] ^= 1 << draw(st.integers(0, 7))
+        elif op == "byte":
+            raw[pos] = draw(st.integers(0, 255))
+        elif op == "u32":
+            v = draw(st.one_of(st.sampled_from(_INTERESTING), st.integers(0, 2**32 - 1)))
+            raw[pos : pos + 4] = struct.pack("<I", v)
+        elif op == "cut":
+            del raw[pos:]
+        elif op == "insert":
+            raw[pos:pos] = draw(st.binary(min_size=1, max_size=16))
+        else:
+            del raw[pos : pos + draw(st.integers(1, 64))]
+    return bytes(raw)
+
+
+def _exercise_ubo(path: str) -> None:
+    f = io.open_btf(path)
+    f.header()
+    f.check()
+    f.texture(0)
+    f.abrdf(0, 0)
+    f.to_btf(max_bytes=MAX_BYTES)
+    if not f.fmf.get("dynamic_range_reduced"):
+        f.to_model()
+
+
+def _exercise_npz(path: str) -> None:
+    obj = io.npz.read(path)
+    if isinstance(obj, linbtf.LinearModel):
+        obj.reconstruct()
+
+
+def _run_case(fn, path: str, raw: bytes) -> None:
+    with open(path, "wb") as fh:
+        fh.write(raw)
+    tracemalloc.start()
+    try:
+        fn(path)
+    except LinbtfError:
+        pass  # a refused input: the expected outcome for most mutations
+    finally:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    assert peak < MEMORY_LIMIT, f"one case took {peak:,} bytes"
+
+
+@pytest.fixture(scope="module")
+def workdir():
+    with tempfile.TemporaryDirectory() as d:
+        yield d
+
+
+@pytest.fixture(scope="module")
+def npz_seeds(wood_small):
+    return [_npz_seed(wood_small)]
+
+
+def test_seeds_are_valid(workdir, npz_seeds):
+    """The unmutated seeds read cleanly (otherwise the fuzz would only test the first error)."""
+    for i, raw in enumerate(_ubo_seeds()):
+        p = os.path.join(workdir, f"seed{i}.btf")
+        with open(p, "wb") as fh:
+            fh.write(raw)
+        _exercise_ubo(p)
+    p = os.path.join(workdir, "seed.npz")
+    with open(p, "wb") as fh:
+        fh.write(npz_seeds[0])
+    _exercise_npz(p)
+    for ext, raw in _image_seeds():
+        read_image("seed" + ext, data=raw)
+
+
+def _fuzz(n: int, deadline):
+    return settings(max_examples=n, deadline=deadline, database=None, derandomize=False,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
+                                           HealthCheck.data_too_large])
+
+
+def _ubo_test(n, deadline):
+    @_fuzz(n, deadline)
+    @given(raw=mutated(_ubo_seeds()))
+    def run(workdir, raw):
+        _run_case(_exercise_ubo, os.path.join(workdir, "case.btf"), raw)
+
+    return run
+
+
+def _npz_test(n, deadline):
+    @_fuzz(n, deadline)
+    @given(data=st.data())
+    def run(workdir, npz_seeds, data):
+        raw = data.draw(mutated(npz_seeds))
+        _run_case(_exercise_npz, os.path.join(workdir, "case.npz"), raw)
+
+    return run
+
+
+def _image_test(n, deadline):
+    seeds = _image_seeds()
+
+    @_fuzz(n, deadline)
+    @given(which=st.integers(0, len(seeds) - 1), data=st.data())
+    def run(which, data):
+        ext, _ = seeds[which]
+        raw = data.draw(mutated([seeds[which][1]]))
+        tracemalloc.start()
+        try:
+            read_image("case" + ext, data=raw)
+        except LinbtfError:
+            pass
+        finally:
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+        assert peak < MEMORY_LIMIT
+
+    return run
+
+
+# Quick subset: part of every test run (a few seconds). No deadline: the machine may be loaded.
+test_fuzz_ubo_quick = _ubo_test(300, None)
+test_fuzz_npz_quick = _npz_test(100, None)
+test_fuzz_images_quick = _image_test(100, None)
+
+# The long suite: >= 10,000 cases on the UBO reader; a case slower than 5 s counts as a hang.
+test_fuzz_ubo_long = pytest.mark.fuzz(_ubo_test(10_000, 5000))
+test_fuzz_npz_long = pytest.mark.fuzz(_npz_test(2_000, 5000))
+test_fuzz_images_long = pytest.mark.fuzz(_image_test(2_000, 5000))
