@@ -215,8 +215,7 @@ def test_round_trip_fitted_model(tmp_path, wood_small):
         assert err < 64 * eps, (dtype, err)
         np.testing.assert_allclose(m2.reconstruct().data, got, atol=16 * F32 * scale)
         if dtype == "single":
-            # Writing what was read gives the same bytes.
-            assert io.write_dfmf(tmp_path / "again.btf", m2, dtype="single").read_bytes() != b""
+            # Writing the model that was read reproduces the same BTF.
             back = io.read(io.write_dfmf(tmp_path / "again.btf", m2, dtype="single"))
             np.testing.assert_allclose(back.data, got, atol=16 * F32 * scale)
         else:
@@ -271,7 +270,7 @@ def test_open_reads_header_only(tmp_path, rng):
     chans = [(rng.normal(size=(R, k)), np.ones((Qb, k)), np.ones(k))] * 3
     p = _write(tmp_path, ub.dfmf(chans, LIGHTS, VIEWS, 500, 400, scalar=4))
     tracemalloc.start()
-    f = io.open_btf(p)
+    f = io.open_btf(p, cache_bytes=0)  # no cache: one channel's factors at a time
     _, peak_open = tracemalloc.get_traced_memory()
     tracemalloc.reset_peak()
     tex = f.texture(3)
@@ -416,3 +415,22 @@ def test_read_guards_memory(tmp_path, wood_small):
     p = io.write(tmp_path / "w.btf", linbtf.fit(wood_small, 6))
     with pytest.raises(LinbtfError, match=r"w\.btf: the expanded BTF takes .* linbtf\.io\.open_btf"):
         io.read(p, max_bytes=1000)
+
+
+def test_factor_cache(tmp_path, rng, monkeypatch):
+    p = _write(tmp_path, ub.dfmf([_factors(rng, 2)] * 3, LIGHTS, VIEWS, W, H))
+    reads = []
+    real = ubo.UboFile._read_array
+
+    def counting(self, *a, **k):
+        reads.append(a[-1] if len(a) > 3 else a)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(ubo.UboFile, "_read_array", counting)
+    f = io.open_btf(p)
+    list(f.blocks(columns=1))
+    assert len(reads) == 9  # S, U, SxV of each channel, once for all six blocks
+    reads.clear()
+    g = io.open_btf(p, cache_bytes=0)
+    list(g.blocks(columns=1))
+    assert len(reads) == 9 * 6  # negative control: without the cache, every block rereads

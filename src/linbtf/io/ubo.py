@@ -222,6 +222,10 @@ class UboFile:
     fmf : dict
         FMF only: ``header_version``, ``dynamic_range_reduced``, ``height_map``
         (ndarray (H', W') float32 or None).
+    cache_bytes : int
+        Factors read are kept in memory while all of them (as float32) fit in
+        this many bytes; beyond, only one channel's at a time (every block of
+        a whole-BTF decode then rereads them).
     """
 
     path: Path
@@ -239,6 +243,7 @@ class UboFile:
     fmf: dict = field(default_factory=dict)
     max_components: int = 0
     file_size: int = 0
+    cache_bytes: int = 0
     _cache: dict = field(default_factory=dict, repr=False)
 
     # -- description ------------------------------------------------------------------------
@@ -371,7 +376,8 @@ class UboFile:
         c = self._channel(channel)
         key = ("factors", c if self.kind == "dfmf" else -1)
         if key not in self._cache:
-            self._cache.clear()  # keep one channel's factors at a time (bounded memory)
+            if self._factor_bytes > self.cache_bytes:
+                self._cache.clear()  # too big to keep: one channel's factors at a time (bounded memory)
             f = self._factors[c if self.kind == "dfmf" else 0]
             name = f"channel {self.channel_names[c]!r}" if self.kind == "dfmf" else "the FMF factorisation"
             S = self._read_array(f.offset, f.k, f.dtype, f"{name}: S")
@@ -382,6 +388,11 @@ class UboFile:
         if self.kind == "fmf":
             U = U[c :: self.C]
         return U, S, V
+
+    @property
+    def _factor_bytes(self) -> int:
+        """Bytes of every factor as float32 (what caching all channels would hold)."""
+        return sum(4 * (f.k + f.rows * f.k + f.cols * f.k) for f in self._factors)
 
     def check(self) -> None:
         """Read every factor once (NaN/Inf check); a `FormatError` names the first bad one."""
@@ -637,7 +648,11 @@ def is_ubo(path: str | os.PathLike) -> bool:
         return False
 
 
-def open_btf(path: str | os.PathLike) -> UboFile:
+#: Default of :attr:`UboFile.cache_bytes`.
+CACHE_BYTES = 512 * 2**20
+
+
+def open_btf(path: str | os.PathLike, *, cache_bytes: int = CACHE_BYTES) -> UboFile:
     """Parse a UBO2014 ``.btf`` file's header: a lazy :class:`UboFile`.
 
     Every count is checked against the file's size before anything is
@@ -645,6 +660,13 @@ def open_btf(path: str | os.PathLike) -> UboFile:
     the meta block must be as long as it says; no byte may follow the last
     factor (format note, section 8). The factors themselves are read (and
     checked for NaN/Inf) when first used.
+
+    Parameters
+    ----------
+    path : path-like
+    cache_bytes : int
+        Keep every factor read in memory while they fit in this many bytes
+        as float32 (default 512 MiB); beyond, one channel's at a time.
 
     Raises
     ------
@@ -658,7 +680,9 @@ def open_btf(path: str | os.PathLike) -> UboFile:
     with open(path, "rb") as fh:
         cur = _Cursor(fh, path, size)
         try:
-            return _parse(cur)
+            f = _parse(cur)
+            f.cache_bytes = int(cache_bytes)
+            return f
         except LinbtfError as exc:
             if isinstance(exc, FormatError):
                 raise
