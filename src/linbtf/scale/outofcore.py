@@ -115,6 +115,11 @@ class OutOfCoreInfo(SvdInfo):
 READER_BYTES = 16 * 256 * 1024
 
 
+#: Balance of compute and I/O for the ``auto`` choice: flops that take as long as reading one byte
+#: (about 100 GFLOP/s of GEMM against 0.5 GB/s of disk).
+FLOPS_PER_BYTE = 200
+
+
 def _gram_fixed(n: int, m: int, k: int, factors: str) -> int:
     # G and eigh's copy of it, plus X = U^T B (k x m) and gesdd's workspace for it.
     return READER_BYTES + 2 * 8 * n * n + (3 * 4 * k * m if factors == "USV" else 0) + 4 * n * k * 2
@@ -136,9 +141,11 @@ def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversampl
          factors: str = "USV", align: int = 1) -> tuple[str, int, int, str]:
     """Backend, block width and planned bytes for an out-of-core rank-k SVD of an (n, m) matrix.
 
-    The Gram backend is chosen where its n x n float64 matrix fits the budget
-    (and n <= GRAM_MAX_N): one pass over B instead of 2q + 2. Blocks are as
-    wide as the rest of the budget allows, in multiples of ``align``.
+    ``auto`` chooses the Gram backend where its n x n float64 matrix fits the
+    budget (and n <= GRAM_MAX_N) and its cost, counting I/O as
+    :data:`FLOPS_PER_BYTE` flops a byte, is below that of ~6 randomized passes:
+    small n (up to about 1,600 + 6 l angle pairs). Blocks are as wide as the
+    rest of the budget allows, in multiples of ``align``.
 
     Returns
     -------
@@ -157,10 +164,19 @@ def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversampl
     gram_fixed = _gram_fixed(n, m, k, factors)
     if method == "auto":
         fits = n <= GRAM_MAX_N and gram_fixed + _per_column(n, l, "gram") * max(align, 1) <= memory
-        method = "gram" if fits else "randomized"
-        reason = ("the n x n Gram matrix fits the budget: one pass" if fits else
-                  f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB (or n > {GRAM_MAX_N}): "
-                  "randomized, 2q + 2 passes")
+        # Cost per column, in flops, a pass of 4n bytes counted as FLOPS_PER_BYTE flops each: the
+        # Gram method makes 2 passes (1 with factors="US") and n^2 float64 multiply-adds (twice
+        # the float32 cost); the randomized one about 6 passes of 2 n l flops.
+        passes_gram = 2 if factors == "USV" else 1
+        cost_gram = passes_gram * 4 * n * FLOPS_PER_BYTE + 2 * 2 * n * n
+        cost_rand = 6 * (4 * n * FLOPS_PER_BYTE + 2 * n * l)
+        if fits and cost_gram <= cost_rand:
+            method, reason = "gram", (f"the {n} x {n} Gram matrix fits the budget and costs less than ~6 "
+                                      f"randomized passes of width {l}")
+        else:
+            method = "randomized"
+            reason = (f"~6 passes of width {l} cost less than the {n} x {n} Gram matrix" if fits else
+                      f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB (or n > {GRAM_MAX_N})")
     elif method in ("gram", "randomized"):
         reason = "requested"
         if method == "gram" and n > GRAM_MAX_N:

@@ -1,0 +1,276 @@
+"""Scale benchmark: an out-of-core fit under a memory cap, 1 vs 2 dask workers, and dask's svd_compressed.
+
+    .venv/bin/python benchmarks/scale.py [--dir /tmp/linbtf-scale] [--gib 8] [--cap 2G] [--rank 64]
+
+(a) A store of ``--gib`` GiB (one channel, ubo2003 sampling: 6,561 angle pairs)
+    is fitted by :func:`linbtf.scale.svd` in a child process under a memory
+    cap (a cgroup memory limit where this process may create one, else
+    RLIMIT_AS) of ``--cap``, at least 4x smaller than the store; the achieved
+    read throughput (bytes of B per second over the passes) is compared with
+    the disk's sequential read rate measured in the same run on the same
+    files, page cache dropped before each.
+(b) The same fit on a LocalCluster of 1 and of 2 workers
+    (:func:`linbtf.scale.distributed.svd`) against the single-process path,
+    (c) and dask's own ``dask.array.linalg.svd_compressed`` on the same store
+    with the same rank, sketch width and power iterations, as the peer;
+    (b) and (c) run under a cap of ``--cluster-cap`` (smaller than the store,
+    so that the page cache cannot hold it and every pass reads the disk).
+
+The data: a rank-200 matrix with a decaying spectrum plus a noise floor,
+written block by block (never whole in memory). Results go to
+benchmarks/results/scale.json; BENCHMARKS.md quotes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _machine import describe  # noqa: E402
+
+HERE = Path(__file__).parent
+CGROUP_V1 = Path("/sys/fs/cgroup/memory")
+CGROUP_V2 = Path("/sys/fs/cgroup")
+
+
+def make_store(path: Path, gib: float, seed: int = 0) -> Path:
+    import linbtf
+    from linbtf.io import store
+
+    sampling = linbtf.sampling.ubo2003()
+    n = sampling.n
+    w = 640
+    h = max(1, int(round(gib * 2**30 / (4 * n * w))))
+    if store.is_store(path):
+        st = store.BtfStore(path)
+        if st.shape == (h, w):
+            return path
+    rng = np.random.default_rng(seed)
+    r = 200
+    U0 = np.linalg.qr(rng.standard_normal((n, r)))[0].astype(np.float32)
+    s = (100.0 * 0.97 ** np.arange(r)).astype(np.float32)
+    print(f"writing a {4 * n * h * w / 2**30:.1f} GiB store ({n} x {h * w}) to {path}", file=sys.stderr)
+    with store.create_btf_store(path, sampling, (h, w), channels=("logY",), color_model="custom",
+                                name="scale-bench") as wr:
+        step = wr.block_columns
+        for a in range(0, h * w, step):
+            b = min(a + step, h * w)
+            g = np.random.default_rng([seed, a])
+            block = (U0 * s) @ g.standard_normal((r, b - a), dtype=np.float32)
+            block += 0.05 * g.standard_normal((n, b - a), dtype=np.float32)
+            wr.write_columns(a, block)
+    return path
+
+
+def store_files(path: Path) -> list[Path]:
+    return sorted(p for p in (path / "data").rglob("*") if p.is_file())
+
+
+def drop_cache(path: Path) -> str:
+    """Evict the store's pages from the page cache: drop_caches where allowed, else fadvise per file."""
+    try:
+        os.sync()
+        with open("/proc/sys/vm/drop_caches", "w") as fh:
+            fh.write("1\n")
+        return "drop_caches"
+    except OSError:
+        for f in store_files(path):
+            fd = os.open(f, os.O_RDONLY)
+            try:
+                os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+            finally:
+                os.close(fd)
+        return "fadvise"
+
+
+def disk_rate(path: Path, limit_bytes: int) -> dict:
+    """Sequential read rate of the store's shard files, cold, 16 MiB reads."""
+    how = drop_cache(path)
+    buf = bytearray(16 * 2**20)
+    total = 0
+    t0 = time.perf_counter()
+    for f in store_files(path):
+        with open(f, "rb", buffering=0) as fh:
+            while (got := fh.readinto(buf)) > 0:
+                total += got
+        if total >= limit_bytes:
+            break
+    dt = time.perf_counter() - t0
+    return {"bytes": total, "seconds": dt, "rate": total / dt, "cache": how}
+
+
+class Cap:
+    """A memory cap for child processes: a cgroup (v1 or v2) when we may create one, else RLIMIT_AS."""
+
+    def __init__(self, name: str, limit: int):
+        self.limit, self.kind, self.dir = limit, "rlimit_as", None
+        for root, fname in ((CGROUP_V1, "memory.limit_in_bytes"), (CGROUP_V2, "memory.max")):
+            try:
+                d = root / f"linbtf-bench-{name}"
+                d.mkdir(exist_ok=True)
+                (d / fname).write_text(str(limit))
+                self.dir, self.kind, self.fname = d, "cgroup-v1" if root == CGROUP_V1 else "cgroup-v2", fname
+                break
+            except OSError:
+                continue
+
+    def preexec(self):
+        if self.dir is not None:
+            (self.dir / "cgroup.procs").write_text(str(os.getpid()))
+        else:
+            resource.setrlimit(resource.RLIMIT_AS, (self.limit, self.limit))
+
+    def peak(self) -> int | None:
+        if self.dir is None:
+            return None
+        for f in ("memory.max_usage_in_bytes", "memory.peak"):
+            if (self.dir / f).exists():
+                return int((self.dir / f).read_text())
+        return None
+
+    def close(self):
+        if self.dir is not None:
+            try:
+                self.dir.rmdir()
+            except OSError:
+                pass
+
+
+CHILD = r"""
+import json, resource, sys, time
+import numpy as np
+mode, path, rank, memory, workers, q, l = sys.argv[1:8]
+rank, workers, q, l = int(rank), int(workers), int(q), int(l)
+out = {"mode": mode, "workers": workers}
+t0 = time.perf_counter()
+if mode == "local":
+    from linbtf.scale import svd
+    U, S, Vt, info = svd(path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank,
+                         progress=False, return_info=True)
+elif mode == "linbtf-dask":
+    from linbtf.scale.distributed import cluster, svd
+    with cluster(workers=workers) as client:
+        t0 = time.perf_counter()
+        U, S, Vt, info = svd(client, path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank,
+                             return_info=True)
+elif mode == "dask-svd-compressed":
+    import dask.array as da
+    from linbtf.io.store import BtfStore
+    from linbtf.scale.distributed import cluster
+    from linbtf.scale.outofcore import plan
+    st = BtfStore(path)
+    with cluster(workers=workers) as client:
+        t0 = time.perf_counter()
+        width = plan(st.n, st.m, rank, memory=int(float(memory)), method="randomized", oversample=l - rank,
+                     align=st.block_columns)[1]
+        B = st.dask(0).rechunk((st.n, width))
+        u, s, v = da.linalg.svd_compressed(B, rank, n_oversamples=l - rank, n_power_iter=q, seed=0, compute=False)
+        U, S, Vt = client.compute([u, s, v], sync=True)
+        norm2 = float(client.compute(da.einsum("ij,ij->", B, B, dtype=np.float64), sync=True))
+    out["seconds"] = time.perf_counter() - t0
+    out["error"] = float(np.sqrt(max(0.0, 1 - np.sum(np.asarray(S, np.float64) ** 2) / norm2)))
+    out["S"] = np.asarray(S, np.float64).tolist()
+    out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps(out))
+    sys.exit(0)
+out["seconds"] = time.perf_counter() - t0
+out.update(method=info.method, passes=info.passes, power_iters=info.power_iters, block_columns=info.block_columns,
+           bytes_read=info.bytes_read, pass_seconds=info.pass_seconds, read_seconds=info.read_seconds,
+           read_throughput=info.read_throughput, planned_bytes=info.planned_bytes, memory_budget=info.memory_budget,
+           error=info.error_estimate, S=np.asarray(S, np.float64).tolist(),
+           peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+print(json.dumps(out))
+"""
+
+
+def run_child(args: list[str], cap: Cap, path: Path) -> dict:
+    drop_cache(path)
+    env = dict(os.environ, MALLOC_ARENA_MAX="2")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", CHILD, *map(str, args)], capture_output=True, text=True,
+                          preexec_fn=cap.preexec, env=env)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        return {"mode": args[0], "failed": proc.returncode, "stderr": proc.stderr[-2000:], "wall": wall}
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["wall"] = wall
+    out["cap_peak"] = cap.peak()
+    return out
+
+
+def main():
+    from linbtf.scale.source import parse_bytes
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dir", default="/tmp/linbtf-scale")
+    p.add_argument("--gib", type=float, default=8.0, help="store size (GiB)")
+    p.add_argument("--cap", default="2G", help="memory cap of the out-of-core fit (a)")
+    p.add_argument("--cluster-cap", default="6G", help="memory cap of the cluster runs (b, c)")
+    p.add_argument("--rank", type=int, default=64)
+    p.add_argument("--oversample", type=int, default=20)
+    p.add_argument("--power-iters", type=int, default=2)
+    p.add_argument("--skip-cluster", action="store_true")
+    p.add_argument("--out", default=str(HERE / "results" / "scale.json"))
+    args = p.parse_args()
+    folder = Path(args.dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = make_store(folder / "bench.zarr", args.gib)
+    from linbtf.io.store import BtfStore
+
+    st = BtfStore(path)
+    cap = parse_bytes(args.cap)
+    if st.nbytes < 4 * cap:
+        print(f"warning: the store ({st.nbytes / 2**30:.1f} GiB) is less than 4x the cap", file=sys.stderr)
+    l = args.rank + args.oversample
+    res = {"machine": describe(), "store": {"path": str(path), "n": st.n, "m": st.m, "bytes": st.nbytes,
+                                            "block_columns": st.block_columns},
+           "rank": args.rank, "sketch": l, "power_iters": args.power_iters}
+    res["disk"] = disk_rate(path, min(st.nbytes, 4 * 2**30))
+    print(f"disk sequential read: {res['disk']['rate'] / 2**20:.0f} MiB/s", file=sys.stderr)
+    # (a) under the cap; the budget leaves room for the interpreter and libraries (~0.4 GiB).
+    c = Cap("a", cap)
+    budget = cap - 512 * 2**20
+    res["cap"] = {"bytes": cap, "kind": c.kind, "budget": budget}
+    a = run_child(["local", path, args.rank, budget, 0, args.power_iters, l], c, path)
+    c.close()
+    res["out_of_core"] = a
+    if "failed" not in a:
+        a["throughput_vs_disk"] = a["read_throughput"] / res["disk"]["rate"]
+        print(f"(a) {a['seconds']:.1f} s, {a['passes']} passes, {a['read_throughput'] / 2**20:.0f} MiB/s = "
+              f"{a['throughput_vs_disk']:.0%} of the disk; peak RSS {a['peak_rss'] / 2**30:.2f} GiB",
+              file=sys.stderr)
+    else:
+        print(f"(a) failed: {a['stderr']}", file=sys.stderr)
+    if not args.skip_cluster:
+        cc = Cap("b", parse_bytes(args.cluster_cap))
+        per_worker = parse_bytes(args.cluster_cap) // 4
+        runs = {"single": run_child(["local", path, args.rank, per_worker, 0, args.power_iters, l], cc, path)}
+        for w in (1, 2):
+            runs[f"linbtf-dask-{w}"] = run_child(["linbtf-dask", path, args.rank, per_worker, w, args.power_iters, l],
+                                                 cc, path)
+        runs["dask-svd-compressed-2"] = run_child(["dask-svd-compressed", path, args.rank, per_worker, 2,
+                                                   args.power_iters, l], cc, path)
+        cc.close()
+        base = runs["single"].get("seconds")
+        for name, r in runs.items():
+            if "seconds" in r and base:
+                r["time_vs_single"] = r["seconds"] / base
+            print(f"{name:>24}: {r.get('seconds', float('nan')):.1f} s, error {r.get('error', float('nan')):.5f}"
+                  + (f" FAILED {r.get('stderr', '')[-300:]}" if "failed" in r else ""), file=sys.stderr)
+        res["cluster"] = {"cap": cc.limit, "cap_kind": cc.kind, "memory_per_worker": per_worker, "runs": runs}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=1))
+    print(f"wrote {args.out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
