@@ -237,3 +237,20 @@ def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
     assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
     dist = json.loads(capsys.readouterr().out)
     assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
+
+
+def test_cli_basis_train_from_stores(db, tmp_path, capsys):
+    btfs, paths = db
+    out_local, out_dist = tmp_path / "local.npz", tmp_path / "dist.zarr"
+    assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
+                 "-o", str(out_local), "-q"]) == 0
+    assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
+                 "--workers", "2", "-o", str(out_dist)]) == 0
+    capsys.readouterr()
+    local, dist = linbtf.io.read(out_local), linbtf.io.read(out_dist)
+    assert local.meta["out_of_core"] and local.materials == [b.name for b in btfs]
+    test = btfs[0].matrix("logY")
+    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
+                                                                     rel=1e-4)
+    assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
+                 str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
