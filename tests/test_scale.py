@@ -254,3 +254,34 @@ def test_cli_basis_train_from_stores(db, tmp_path, capsys):
                                                                      rel=1e-4)
     assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
                  str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
+
+
+def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
+    """A training run stopped in the second material resumes there; the first is not fitted again."""
+    btfs, paths = db
+    ref = train_basis(paths, 10, rank=20, method="merge", memory="100M", progress=False)
+    import linbtf.scale.database as database
+
+    calls, stop = [], [True]
+    real = outofcore.svd
+
+    def stopping(*args, **kw):
+        calls.append(str(args[0].path))
+        if stop[0] and len(calls) == 2:
+            kw["stop_after_blocks"] = 1
+            kw["checkpoint_seconds"] = 0
+        return real(*args, **kw)
+
+    monkeypatch.setattr(database.outofcore, "svd", stopping)
+    mem = _budget(btfs[0].n, btfs[0].m, 20, "randomized", 128)        # several blocks per pass
+    opts = dict(rank=20, method="merge", svd_method="randomized", memory=mem, progress=False,
+                checkpoint=tmp_path / "ck")
+    with pytest.raises(Interrupted):
+        train_basis(paths, 10, **opts)
+    calls.clear()
+    stop[0] = False
+    got = train_basis(paths, 10, **opts)
+    assert calls == [str(paths[1]), str(paths[2])]          # material 0 came from the checkpoint
+    test = btfs[0].matrix("logY")
+    assert projection_errors(got.U, test, [10])[0] == pytest.approx(projection_errors(ref.U, test, [10])[0],
+                                                                    rel=1e-4)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_write
 from ..basis import Basis, merge
 from ..errors import ShapeError
 from ..io.store import BtfStore
@@ -77,12 +78,28 @@ def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=N
     return model, infos
 
 
-def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int) -> tuple[str, np.ndarray]:
+def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int,
+               checkpoint=None) -> tuple[str, np.ndarray]:
     """One material's weighted factor U S (n x r): a map task on a worker, or a local step."""
     st = BtfStore(path)
     r = min(rank, st.n, st.m)
-    U, S, _ = outofcore.svd(st, r, method, channel=channel, memory=memory, rng=rng, factors="US", progress=False)
+    U, S, _ = outofcore.svd(st, r, method, channel=channel, memory=memory, rng=rng, factors="US", progress=False,
+                            checkpoint=checkpoint)
     return st.name, U * S
+
+
+def _cached(checkpoint, name: str, compute) -> np.ndarray:
+    """``compute()``, or its result saved in the checkpoint folder by an earlier (interrupted) run."""
+    if checkpoint is None:
+        return compute()
+    f = Path(checkpoint) / f"{name}.npy"
+    if f.exists():
+        return np.load(f)
+    out = compute()
+    f.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(f) as fh:
+        np.save(fh, out)
+    return out
 
 
 def _merge_pair(a: np.ndarray, b: np.ndarray, width: int, rng: int) -> np.ndarray:
@@ -90,8 +107,8 @@ def _merge_pair(a: np.ndarray, b: np.ndarray, width: int, rng: int) -> np.ndarra
     return (U * S).astype(np.float32)
 
 
-def _gram_of(path: str, channel, memory) -> np.ndarray:
-    return outofcore.gram_matrix(path, channel=channel, memory=memory, progress=False)[0]
+def _gram_of(path: str, channel, memory, checkpoint=None) -> np.ndarray:
+    return outofcore.gram_matrix(path, channel=channel, memory=memory, progress=False, checkpoint=checkpoint)[0]
 
 
 def _check_database(stores: list[BtfStore]) -> None:
@@ -104,7 +121,7 @@ def _check_database(stores: list[BtfStore]) -> None:
 
 def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", method: str = "merge",
                 svd_method: str = "auto", memory=None, client=None, width: int | None = None, rng: int = 0,
-                name: str = "basis", progress: bool = True) -> Basis:
+                name: str = "basis", checkpoint=None, progress: bool = True) -> Basis:
     """A common basis of ``size`` vectors from a database of BTF stores, in bounded memory.
 
     Parameters
@@ -126,6 +143,10 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
         Map the fits over its workers and reduce in a tree of tasks.
     width : int, optional
         Tree-merge width (default max(size, 2048), as :func:`linbtf.basis.train`).
+    checkpoint : path, optional
+        Folder where each finished material's factor (or Gram matrix) and
+        each unfinished fit's state are kept: a stopped run resumes without
+        redoing them (local runs).
 
     Returns
     -------
@@ -153,8 +174,10 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
             top = parts[0].result()
             ranks = [min(rank, s.n, s.m) for s in sts]
         else:
-            factors = [_us_factor(p, rank, channel, svd_method, memory, rng)[1]
-                       for p in tqdm(paths, desc="fit", unit="material", disable=not progress)]
+            factors = [_cached(checkpoint, f"factor-{i}", lambda p=p, i=i: _us_factor(
+                           p, rank, channel, svd_method, memory, rng,
+                           None if checkpoint is None else Path(checkpoint) / f"fit-{i}")[1])
+                       for i, p in enumerate(tqdm(paths, desc="fit", unit="material", disable=not progress))]
             ranks = [f.shape[1] for f in factors]
             top = None
         if size > min(n, sum(ranks)):
@@ -169,8 +192,9 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
             G = tree_sum(client, client.map(_gram_of, paths, channel=channel, memory=memory, pure=False)).result()
         else:
             G = np.zeros((n, n))
-            for p in tqdm(paths, desc="gram", unit="material", disable=not progress):
-                G += _gram_of(p, channel, memory)
+            for i, p in enumerate(tqdm(paths, desc="gram", unit="material", disable=not progress)):
+                G += _cached(checkpoint, f"gram-{i}", lambda p=p, i=i: _gram_of(
+                    p, channel, memory, None if checkpoint is None else Path(checkpoint) / f"gram-{i}"))
         if not 1 <= size <= n:
             raise ShapeError(f"basis size must be in [1, {n}], got {size}")
         U, w = outofcore.top_eigh(G, size)
