@@ -285,3 +285,23 @@ def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
     test = btfs[0].matrix("logY")
     assert projection_errors(got.U, test, [10])[0] == pytest.approx(projection_errors(ref.U, test, [10])[0],
                                                                     rel=1e-4)
+
+
+def test_planning_model_closed_forms():
+    from linbtf.scale.planning import estimate
+
+    common = dict(disk_rate=500e6, gemm_rate=100e9, worker_memory=8 * 2**30)
+    one = estimate(machines=1, **common)
+    # A UBO2014 channel: 22,801 x 160,000 float32 per pass, 2q + 2 = 6 passes, l = 512 + 102.
+    assert one.bytes_per_pass == 4 * 22801 * 160000 and one.passes == 6
+    assert one.flops_per_pass == 2.0 * 22801 * 160000 * 614
+    assert one.seconds_per_pass == pytest.approx(max(4 * 22801 * 160000 / 500e6, one.flops_per_pass / 100e9))
+    assert one.bound == "compute"
+    slow_disk = estimate(machines=1, **dict(common, disk_rate=50e6))
+    assert slow_disk.bound == "read" and slow_disk.seconds_per_pass > one.seconds_per_pass
+    # 252 fits (84 materials x 3 channels) as a map: 4 machines take a quarter of the time, 3 a third rounded up.
+    four = estimate(machines=4, **common)
+    assert four.fit_seconds_total == pytest.approx(one.fit_seconds_total / 4)
+    assert estimate(machines=5, **common).fit_seconds_total == pytest.approx(51 * one.fit_seconds_per_material)
+    assert four.merge_seconds < one.merge_seconds
+    assert 0 < one.block_columns <= 160000 and one.scratch_bytes == 4 * 160000 * 614
