@@ -11,8 +11,9 @@ force on the n-dimensional log Y ABRDFs:
   coefficient-space answer against the full-space one);
 - pairwise distances of 2,000 ABRDFs;
 - k-means of the database texels (8 clusters, same seed; adjusted Rand index between the two labelings);
-- classification of the held-out materials: nearest class subspace (class bases of k vectors)
-  against k-NN voting of their texels over the full-dimensional database.
+- classification, leave one out over every material: nearest class subspace (class bases of k
+  vectors from the other materials) against 1-NN voting of its texels over the other materials'
+  full-dimensional ABRDFs.
 """
 
 from __future__ import annotations
@@ -102,22 +103,34 @@ def main() -> None:
     rows.append(("k-means, 8 clusters of %d texels" % full.shape[1], t_coef, t_full,
                  f"ARI between the two {adjusted_rand_score(lab_c, lab_f):.3f}"))
 
-    # classification
-    class_bases = {k: train([m for m in models if db.kind_of[m.name] == k], args.k) for k in kinds}
-    labels_full = np.concatenate([[db.kind_of[nm]] * db.mats[nm].shape[1] for nm in train_names])
+    # classification, leave one out: every material in turn is the unseen one; the class bases and the
+    # full-space database are all the other materials (bases trained outside the timing).
+    all_models = {nm: LinearModel({"logY": db.models[nm]}, linbtf.sampling.preset(args.sampling),
+                                  (args.size, args.size), name=nm) for nm in db.names}
+    Dall = np.ascontiguousarray(np.hstack([db.mats[nm] for nm in db.names]).T)
+    labels_all = np.concatenate([[db.kind_of[nm]] * db.mats[nm].shape[1] for nm in db.names])
+    owner = np.concatenate([[i] * db.mats[nm].shape[1] for i, nm in enumerate(db.names)])
     correct_c = correct_f = 0
     t_coef = t_full = 0.0
-    for kind, nm in held_out.items():
+    confusion = []
+    for i, nm in enumerate(db.names):
+        kind = db.kind_of[nm]
+        class_bases = {k: train([all_models[o] for o in db.names if o != nm and db.kind_of[o] == k], args.k)
+                       for k in kinds}
         (got, _), t = _timed(lambda: classify(db.mats[nm], class_bases))
         t_coef += t
         correct_c += got == kind
         q = np.ascontiguousarray(db.mats[nm][:, ::8].T)
-        votes, t = _timed(lambda: labels_full[_brute_nn(q, Dfull)])
+        others = owner != i
+        votes, t = _timed(lambda: labels_all[others][_brute_nn(q, Dall[others])])
         t_full += t
         vals, counts = np.unique(votes, return_counts=True)
         correct_f += vals[np.argmax(counts)] == kind
-    rows.append((f"classify {len(held_out)} unseen materials", t_coef, t_full,
-                 f"correct: subspace {correct_c}/{len(held_out)}, full-space 1-NN vote {correct_f}/{len(held_out)}"))
+        confusion.append((nm, got, str(vals[np.argmax(counts)])))
+    wrong = [f"{nm} as {g}" for nm, g, _ in confusion if g != db.kind_of[nm]]
+    rows.append((f"classify {len(db.names)} materials, leave one out", t_coef, t_full,
+                 f"correct: subspace {correct_c}/{len(db.names)}, full-space 1-NN vote "
+                 f"{correct_f}/{len(db.names)}" + (f"; subspace wrong: {', '.join(wrong)}" if wrong else "")))
 
     print(f"\n{args.sampling} (n = {db.n}), {args.size} x {args.size} texels per material, basis k = {args.k}\n")
     print("| operation | coefficient space (s) | full dimension (s) | speed-up | agreement |")
