@@ -305,3 +305,31 @@ def test_planning_model_closed_forms():
     assert estimate(machines=5, **common).fit_seconds_total == pytest.approx(51 * one.fit_seconds_per_material)
     assert four.merge_seconds < one.merge_seconds
     assert 0 < one.block_columns <= 160000 and one.scratch_bytes == 4 * 160000 * 614
+
+
+def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
+    """SIGKILL a real `linbtf fit --checkpoint` mid-way; the rerun finishes from the checkpoint, same result."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    btf = _low_rank_btf(small_sampling, (100, 200), 11)
+    p = store.write_store(tmp_path / "k.zarr", btf)
+    del btf
+    cmd = [sys.executable, "-m", "linbtf.cli", "fit", str(p), "--rank", "10", "--json", "-q", "--method",
+           "randomized", "--memory", str(_budget(361, 20000, 10, "randomized", 256)), "--checkpoint-every", "0"]
+    ref = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+    ck = tmp_path / "ck"
+    proc = subprocess.Popen(cmd + ["--checkpoint", str(ck)], stdout=subprocess.PIPE, text=True)
+    state = ck / "logY" / "state.json"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (state.exists() and len(json.loads(state.read_text())["stages"]) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL                  # killed mid-way, not finished
+    got = json.loads(subprocess.run(cmd + ["--checkpoint", str(ck)], capture_output=True, text=True,
+                                    check=True).stdout)
+    assert got["relative_error"] == ref["relative_error"]      # identical, not merely close
+    assert got["passes"]["logY"] < ref["passes"]["logY"]        # finished passes were not redone

@@ -78,7 +78,8 @@ def _fit_store(args) -> int:
                                      method=args.method)
     else:
         model, infos = fit_store(args.file, args.rank, channels=channels, memory=budget, method=args.method,
-                                 checkpoint=args.checkpoint, progress=not args.quiet)
+                                 checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
+                                 progress=not args.quiet)
     seconds = time.perf_counter() - t0
     if args.output:
         io.write(args.output, model)
@@ -149,6 +150,8 @@ def register(sub) -> None:
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
+    f.add_argument("--checkpoint-every", type=float, default=30.0, metavar="SECONDS",
+                   help="store: least time between checkpoint writes (default 30)")
     f.add_argument("-q", "--quiet", action="store_true")
     f.set_defaults(func=_cmd_fit)
 

@@ -36,7 +36,7 @@ def _open(store) -> BtfStore:
 
 
 def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=None, client=None, rng: int = 0,
-              checkpoint=None, progress: bool = True):
+              checkpoint=None, checkpoint_seconds: float = 30.0, progress: bool = True):
     """A :class:`~linbtf.model.LinearModel` of a BTF store, channel by channel, in bounded memory.
 
     Parameters
@@ -52,6 +52,8 @@ def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=N
         Run each channel's SVD on this cluster instead of in this process.
     checkpoint : path, optional
         Folder for resumable state (one subfolder per channel; local runs only).
+    checkpoint_seconds : float
+        Least time between checkpoint writes.
 
     Returns
     -------
@@ -70,7 +72,8 @@ def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=N
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
             U, S, Vt, info = outofcore.svd(st, rank, method, channel=ch, memory=memory, rng=rng, checkpoint=sub,
-                                           progress=progress, return_info=True)
+                                           checkpoint_seconds=checkpoint_seconds, progress=progress,
+                                           return_info=True)
         chans[ch] = ChannelModel(U, S, np.ascontiguousarray(Vt.T), norm2=info.norm2)
         infos[ch] = info
     model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=st.color_model, name=st.name,
