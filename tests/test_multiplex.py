@@ -399,3 +399,110 @@ class TestDenoise:
             mx.denoise(U, np.ones((30, 5)), "shrink", noise_var=np.ones(7))
         with pytest.raises(AcquisitionError, match="spans everything"):
             mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), "shrink")
+
+
+# -- experiment and CLI ---------------------------------------------------------------------------
+PSM = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "psm"
+
+
+class TestExperiment:
+    def test_time_to_error(self):
+        from linbtf.experiments.multiplex import time_to_error
+
+        # error = 1 / sqrt(t): reaching 0.5 takes t = 4, exactly on the log-log line.
+        t = [1.0, 16.0, 0.25]
+        e = [1 / np.sqrt(x) for x in t]
+        assert time_to_error(t, e, 0.5) == pytest.approx(4.0)
+        assert time_to_error(t, e, 0.1) is None  # never reached
+        assert time_to_error(t, e, 5.0) == pytest.approx(0.25)  # reached at the shortest time
+
+    def test_noise_gain_part(self):
+        from linbtf.experiments.multiplex import noise_gain
+
+        g = noise_gain((7, 15), pixels=4000, chis=(0.01, 100.0))
+        for n in ("7", "15"):
+            e = g["signal_independent"][n]
+            assert abs(e["measured"] / e["predicted"] - 1) < 0.05
+            p = g["photon"][n]
+            assert p["measured"][-1] < 1 < p["measured"][0]
+
+    def test_run_tiny(self, tmp_path):
+        from linbtf.experiments import multiplex
+
+        res = multiplex.run(tmp_path, kinds=("wood", "leather"), per_kind=2, size=6, turns=1, rank=16, k=24,
+                            scales=(1.0, 0.1), orders=(7,), psm=tmp_path / "no-psm", progress=False)
+        for f in ("results.json", "gain.png", "time.png", "figure6.png", "report.html"):
+            assert (tmp_path / f).is_file()
+        mats = res["acquisition_time"]["materials"]
+        assert len(mats) == 4 and res["acquisition_time"]["blocks"] == [191, 7]
+        for e in mats.values():
+            # Multiplexing exposes each capture for about 2/(n+1) of a single light's time.
+            ratio = np.asarray(e["time"]["multiplexed"]) / np.asarray(e["time"]["single"])
+            assert (ratio < 0.1).all()
+            assert e["error"]["single"][0] < e["error"]["single"][1]  # longer exposure, less noise
+        assert "skipped" in res["real_photographs"]
+
+    @pytest.mark.skipif(not PSM.is_dir(), reason="the psm photographs (shared/data/psm) are not here")
+    def test_real_photographs(self):
+        from linbtf.experiments.multiplex import real_photographs
+
+        r = real_photographs(PSM, objects=("cat", "gray", "owl"), scales=(1.0, 1 / 64))
+        assert r["lights"] == 11
+        for e in r["objects"].values():
+            err = e["error"]
+            # at the short exposure, denoising must help the demultiplexed images
+            assert err["multiplexed+project"][1] < err["multiplexed"][1]
+
+
+class TestCli:
+    def run(self, *argv):
+        from linbtf.cli import main
+
+        return main([str(a) for a in argv])
+
+    def test_pattern(self, tmp_path, capsys):
+        assert self.run("multiplex", "pattern", 198, "-o", tmp_path / "p.npy") == 0
+        info = __import__("json").loads(capsys.readouterr().out)
+        assert info["blocks"] == [191, 7]
+        assert np.array_equal(np.load(tmp_path / "p.npy"), mx.pattern_matrix(198))
+        assert self.run("multiplex", "pattern", 10, "-o", tmp_path / "p.txt") == 0
+        assert np.array_equal(np.loadtxt(tmp_path / "p.txt"), mx.pattern_matrix(10))
+        assert self.run("multiplex", "pattern", 0) == 2
+
+    def test_simulate_and_demux(self, tmp_path, capsys):
+        import json
+
+        import linbtf
+        from linbtf.sampling import dome2
+
+        btf = linbtf.synth.material("wood", 6, dome2(1), rng=0)
+        linbtf.io.write(tmp_path / "w.npz", btf)
+        assert self.run("multiplex", "simulate", tmp_path / "w.npz", "-o", tmp_path / "c.npz", "--scale", "0.2",
+                        "-q") == 0
+        sim = json.loads(capsys.readouterr().out)
+        assert sim["lights"] == 198 and sim["views"] == 11 and sim["saturated"] == 0
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "d.npz") == 0
+        dem = json.loads(capsys.readouterr().out)
+        images = np.load(tmp_path / "d.npz")["images"]
+        assert images.shape == (btf.n, btf.m)
+        Y = btf.to_color_model("yuv").matrix("Y")
+        assert dem["relative_error"] == pytest.approx(np.linalg.norm(images - Y) / np.linalg.norm(Y), rel=1e-5)
+        assert self.run("multiplex", "demux", tmp_path / "w.npz", "-o", tmp_path / "x.npz") == 2
+
+
+def test_demo_section(tmp_path):
+    from linbtf.demo import _multiplex_section
+    from linbtf.report import Report
+    from linbtf.sampling import preset
+    from linbtf.synth import iter_database
+
+    samp = preset("ubo2003")
+    mats = list(iter_database(("wood", "leather"), 1, 6, samp, 0))
+    rep = Report("t")
+    out = _multiplex_section(rep, tmp_path, mats, samp, views=2, k=8)
+    assert out["material"] == "leather-00" and out["blocks"] == [79, 1, 1]
+    assert (tmp_path / "multiplex.png").read_bytes()[:4] == b"\x89PNG"
+    assert out["time_seconds"]["multiplexed"] < 0.2 * out["time_seconds"]["single"]
+    err = out["relative_error"]
+    assert err["multiplexed+shrink"] < err["multiplexed"] and err["multiplexed+project"] < err["multiplexed"]
+    assert "Multiplexed acquisition" in rep.render()

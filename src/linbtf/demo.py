@@ -138,6 +138,50 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     return out
 
 
+def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int = 48, scale: float = 1 / 16,
+                       seed: int = 0) -> dict:
+    """Multiplexed acquisition of the last leather over its first ``views`` views (the paper's Figure 6).
+
+    A linear-Y basis from the other materials (same views); single-light and
+    S-matrix captures, each under-exposed by ``scale``; demultiplexed, then
+    denoised by projection and by shrinkage (:mod:`linbtf.acquisition.multiplex`).
+    """
+    from .acquisition import multiplex as mx
+    from .experiments.multiplex import curves, figure6
+    from .linalg import truncated_svd
+
+    if samp.grid is None or len(materials) < 2:
+        return {}
+    lights = samp.grid[0]
+    views = min(views, samp.grid[1])
+    rows = np.arange(lights * views)  # row = light + lights * view: the first views, whole
+    test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
+    Y = {b.name: np.ascontiguousarray(b.subset(rows).to_color_model("yuv").matrix("Y")) for b in materials}
+    others = np.hstack([y for name, y in Y.items() if name != test.name])
+    k = min(k, *others.shape)
+    U, S, _ = truncated_svd(others, k, rng=seed)
+    keep = int(samp.nearest(np.array([0.6, 0.0, 0.8]), np.array([0.0, 0.0, 1.0])))
+    keep = keep if keep < rows.size else lights // 3
+    c = curves(Y[test.name], lights, U, S, mx.Camera(), (scale,), rng=seed, keep=keep)
+    panel = {"material": test.name, "row": keep, "shape": test.shape, "scale": scale, "images": c.pop("textures")}
+    figures.save(figure6(panel, f"{test.name}: angle pair {keep}, exposure x {scale:.3g}"), figdir / "multiplex.png")
+    out = {"material": test.name, "lights": lights, "views": views, "blocks": mx.block_orders(lights), "k": k,
+           "scale": scale, "time_seconds": {a: t[0] for a, t in c["time"].items()},
+           "relative_error": {m: e[0] for m, e in c["error"].items()}}
+    report.section("Multiplexed acquisition (cf. the paper's Figure 6)",
+                   f"{test.name}, linear Y, its first {views} views: {lights} lights captured one at a time or "
+                   f"with S-matrix patterns (blocks {out['blocks']}), every capture auto-exposed and then "
+                   f"under-exposed x {scale:.3g}; demultiplexed, then denoised with a {k}-vector basis of the "
+                   "other materials. linbtf experiment multiplex runs the full study.")
+    report.figure("figures/multiplex.png", "Demultiplexed, ground truth, denoised by projection and by shrinkage.")
+    report.table(["acquisition", "exposure time (s)", "raw error", "projected", "shrunk"],
+                 [["single lights", out["time_seconds"]["single"], out["relative_error"]["single"],
+                   out["relative_error"]["single+project"], "-"],
+                  ["multiplexed", out["time_seconds"]["multiplexed"], out["relative_error"]["multiplexed"],
+                   out["relative_error"]["multiplexed+project"], out["relative_error"]["multiplexed+shrink"]]])
+    return out
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -240,6 +284,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         report.figure(f"figures/{fname}", f"{btf.name}: RGB decoded from the per-channel models.")
 
     common = _common_basis_section(report, figdir, materials, models, samp)
+    multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -250,6 +295,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "fit_seconds_mean": float(np.mean([r["fit_seconds"] for r in results])),
         "materials": results,
         "common_basis": common,
+        "multiplex": multiplexed,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -367,6 +368,18 @@ def unmixing_matrix(M, *, rcond: float | None = None) -> np.ndarray:
         If M is singular (rank below n): some lights cannot be told apart.
     """
     M = _as_patterns(M)
+    # Acquisitions demultiplex view after view with one M: build W once per (M, rcond).
+    return _unmixing_cached(M.tobytes(), M.shape, rcond)
+
+
+@lru_cache(maxsize=16)
+def _unmixing_cached(key: bytes, shape: tuple[int, int], rcond: float | None) -> np.ndarray:
+    W = _unmixing(np.frombuffer(key, dtype=np.float64).reshape(shape), rcond)
+    W.flags.writeable = False
+    return W
+
+
+def _unmixing(M: np.ndarray, rcond: float | None) -> np.ndarray:
     p, n = M.shape
     if p < n:
         raise AcquisitionError(f"{p} patterns cannot separate {n} lights (need at least {n})")

@@ -48,7 +48,8 @@ import numpy as np
 from ..acquisition import multiplex as mx
 from ..errors import ShapeError
 
-__all__ = ["run", "noise_gain", "acquisition_time", "real_photographs", "PAPER", "METHODS"]
+__all__ = ["run", "noise_gain", "acquisition_time", "real_photographs", "curves", "time_to_error", "figure6",
+           "summarise", "PAPER", "METHODS"]
 
 #: What the paper reports (section 4.2) and what theory predicts, for the side-by-side.
 PAPER = {
@@ -460,7 +461,8 @@ def _time_figure(times: dict):
     return fig
 
 
-def _figure6(panel: dict, title: str):
+def figure6(panel: dict, title: str):
+    """Demultiplexed, ground-truth and denoised textures side by side (the paper's Figure 6)."""
     from ..report.figures import _plt
 
     plt = _plt()
@@ -550,7 +552,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     results["acquisition_time"] = times
     figures.save(_time_figure(times), out / "time.png")
     if panel is not None:
-        figures.save(_figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x "
+        figures.save(figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x "
                                      f"{panel['scale']:.3g}"), out / "figure6.png")
 
     psm_folder = Path(psm) if psm is not None else Path(__file__).resolve().parents[4] / "shared" / "data" / "psm"
@@ -560,7 +562,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     if psm_folder.is_dir():
         real = real_photographs(psm_folder, scales=scales, tolerance=tolerance, seed=seed)
         rpanel = real.pop("figure6")
-        figures.save(_figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
+        figures.save(figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
                                       f"{rpanel['row']}, exposure x {rpanel['scale']:.3g}"), out / "figure6_psm.png")
         for e in real["objects"].values():
             e.pop("scales", None)
