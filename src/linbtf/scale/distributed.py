@@ -25,8 +25,8 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import LinbtfError, ShapeError
-from ..linalg.svd import MAX_POWER_ITERS, _converged, _default_oversample, _rank_k_error, _svd_small
-from .outofcore import OutOfCoreInfo, _omega, _orth_from_gram, plan, top_eigh
+from ..linalg.svd import MAX_POWER_ITERS, _default_oversample, _rank_k_error, _svd_small
+from .outofcore import OutOfCoreInfo, _final_factors, _omega, _power_step, plan, top_eigh
 from .source import memory_budget
 
 __all__ = ["cluster", "svd", "gram_matrix", "tree_sum"]
@@ -191,12 +191,8 @@ def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=Non
             Z = client.persist((Qd.T @ B).T)                      # (m, l), stays on the workers
             Z64 = Z.astype(np.float64)
             (G,) = run(Z64.T @ Z64)
-            C, M, S = _orth_from_gram(G)
-            C32 = C.astype(np.float32)
-            err = _rank_k_error(S, k, norm2)
-            info.history.append(err)
-            info.error_estimate = err
-            if it >= q_max or (auto and _converged(info.history)):
+            C32, M, done = _power_step(G, k, norm2, info, it >= q_max, auto)
+            if done:
                 break
             (Y,) = run((B @ (Z @ C32)).astype(np.float64))
             Q = scipy.linalg.qr(Y, mode="economic", check_finite=False)[0].astype(np.float32)
@@ -204,15 +200,12 @@ def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=Non
         info.power_iters = it
         P64 = (Z @ C32).astype(np.float64)
         G2 = client.compute(P64.T @ P64, sync=True)               # no pass over B: Z is in memory
-        C2, M2, _ = _orth_from_gram(G2)
-        Wm, S, Vmt = _svd_small((M2 @ M).T)
-        U = Q @ Wm[:, :k].astype(np.float32)
+        U, S, T = _final_factors(G2, M, Q, k)
         if factors == "US":
-            out = (U, S[:k], None)
+            out = (U, S, None)
         else:
-            T = (C2 @ Vmt[:k].T).astype(np.float32)
             V = client.compute((Z @ C32) @ T, sync=True)
-            out = (U, S[:k], np.ascontiguousarray(V.T))
+            out = (U, S, np.ascontiguousarray(V.T))
     info.rank = k
     info.norm2 = norm2
     info.seconds = time.perf_counter() - t0

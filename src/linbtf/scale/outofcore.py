@@ -353,6 +353,33 @@ def _orth_from_gram(G: np.ndarray):
     return (W / sw), sw[:, None] * W.T, sw
 
 
+def _power_step(G: np.ndarray, k: int, norm2: float, info: OutOfCoreInfo, last: bool, auto: bool):
+    """After Z = B^T Q: its orthonormaliser C (float32), Z = P M, and whether to stop iterating.
+
+    The singular values of M are those of Q^T B, the current rank-l model, so
+    the rank-k error of this subspace (``info.history``) decides the automatic
+    stop as in :func:`linbtf.linalg.truncated_svd`.
+    """
+    C, M, S = _orth_from_gram(G)
+    err = _rank_k_error(S, k, norm2)
+    info.history.append(err)
+    info.error_estimate = err
+    return C.astype(np.float32), M, last or (auto and _converged(info.history))
+
+
+def _final_factors(G2: np.ndarray, M: np.ndarray, Q: np.ndarray, k: int):
+    """U, S and T (l x k, V_j = (Z_j C) T) from the Gram matrix G2 of P = Z C.
+
+    P is orthonormal only to eps_32 cond(Z); its second Gram step
+    P2 = P C2 (P = P2 M2) is orthonormal to float32 rounding, and
+    Q^T B = Z^T = (M2 M)^T P2^T gives the small SVD, as in the in-memory backend.
+    """
+    C2, M2, _ = _orth_from_gram(G2)
+    Wm, S, Vmt = _svd_small((M2 @ M).T)
+    U = Q @ Wm[:, :k].astype(np.float32)
+    return U, S[:k], (C2 @ Vmt[:k].T).astype(np.float32)
+
+
 # -- backends --------------------------------------------------------------------------------------
 
 def _gram_pass(runner: _Runner) -> tuple[np.ndarray, float]:
@@ -419,12 +446,8 @@ def _randomized(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo,
             acc["G"] += Zj.T @ Zj
 
         G = runner.run(f"Z{it}", {"G": np.zeros((l, l))}, z_step, flops_per_col=2.0 * n * l)["G"]
-        C, M, S = _orth_from_gram(G)
-        C32 = C.astype(np.float32)
-        err = _rank_k_error(S, k, norm2)
-        info.history.append(err)
-        info.error_estimate = err
-        if it >= q_max or (auto and _converged(info.history)):
+        C32, M, done = _power_step(G, k, norm2, info, it >= q_max, auto)
+        if done:
             break
 
         def y_step(j, a, b, block, acc, C32=C32):
@@ -443,19 +466,16 @@ def _randomized(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo,
         acc["G2"] += P.T @ P
 
     G2 = runner.run(f"P{it}", {"G2": np.zeros((l, l))}, p_gram_step, reads_data=False)["G2"]
-    C2, M2, _ = _orth_from_gram(G2)
-    Wm, S, Vmt = _svd_small((M2 @ M).T)
-    U = Q @ Wm[:, :k].astype(np.float32)
+    U, S, T = _final_factors(G2, M, Q, k)
     if factors == "US":
-        return U, S[:k], None, norm2
-    T = (C2 @ Vmt[:k].T).astype(np.float32)         # (l, k): V_j = (Z_j C) C2 Vm
+        return U, S, None, norm2
     V = np.empty((m, k), dtype=np.float32)
 
     def v_step(j, a, b, _, acc):
         acc["V"][a:b] = (scratch.read(a, b) @ C32) @ T
 
     runner.run(f"V{it}", {"V": V}, v_step, reads_data=False)
-    return U, S[:k], np.ascontiguousarray(V.T), norm2
+    return U, S, np.ascontiguousarray(V.T), norm2
 
 
 # -- entry point -----------------------------------------------------------------------------------
