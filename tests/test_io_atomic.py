@@ -30,9 +30,15 @@ CHILD = textwrap.dedent("""
     def slow(path, mode="wb"):
         with real(path, mode) as fh:
             class Slow:
+                calls = 0
                 def write(self, b):
                     time.sleep(0.01 + len(b) / 4e6)  # about 0.25 s per MB
-                    return fh.write(b)
+                    done = fh.write(b)
+                    Slow.calls += 1
+                    if Slow.calls == 3:
+                        fh.flush()
+                        print("WROTE", flush=True)  # part of the file is on disk, much is still to come
+                    return done
                 def __getattr__(self, name):
                     return getattr(fh, name)
             print("OPEN", flush=True)
@@ -54,17 +60,17 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def _kill_mid_write(path: Path, fmt: str, delay: float) -> bool:
-    """Run the child, SIGKILL it ``delay`` s after it opened its temporary file; whether it finished first.
-
-    Both writes take seconds in the child, so the kill lands mid-write.
-    """
+def _kill_mid_write(path: Path, fmt: str, after: str) -> bool:
+    """Run the child and SIGKILL it once it printed ``after`` (``OPEN``: temporary file created,
+    ``WROTE``: three writes done); whether it had finished (it never should: its write takes seconds)."""
     env = dict(os.environ, PYTHONPATH=str(Path(linbtf.__file__).parents[1]))
     p = subprocess.Popen([sys.executable, "-c", CHILD, str(path), fmt], stdout=subprocess.PIPE, env=env, text=True)
     try:
-        line = p.stdout.readline()
-        assert line.strip() == "OPEN", line
-        time.sleep(delay)
+        while True:
+            line = p.stdout.readline()
+            assert line, "the child ended before writing"
+            if line.strip() == after:
+                break
         p.send_signal(signal.SIGKILL)
         p.wait(timeout=30)
         finished = "DONE" in p.stdout.read()
@@ -81,18 +87,18 @@ def test_killed_writer_leaves_old_file_or_none(tmp_path, wood_small, fmt):
     target = tmp_path / f"old.{fmt}"
     io.write(target, old_obj)
     before = target.read_bytes()
-    assert not _kill_mid_write(target, fmt, 0.3)
+    assert not _kill_mid_write(target, fmt, "WROTE")
     assert target.read_bytes() == before
     io.read(target)
-    # Without one: nothing appears (killed even before the first write completed).
+    # Without one: nothing appears (killed just after the temporary file was created).
     fresh = tmp_path / f"fresh.{fmt}"
-    assert not _kill_mid_write(fresh, fmt, 0.0)
+    assert not _kill_mid_write(fresh, fmt, "OPEN")
     assert not fresh.exists()
     # The killed writers' temporary files are left (no process survives SIGKILL to remove them),
     # but none of them reads as valid.
     leftovers = sorted(tmp_path.glob(".*.part"))
     assert len(leftovers) == 2
-    assert max(p.stat().st_size for p in leftovers) > 1000  # some kills really hit a partly written file
+    assert max(p.stat().st_size for p in leftovers) > 0  # a kill really hit a partly written file
     for part in leftovers:
         with pytest.raises(LinbtfError):
             io.read(part)

@@ -123,3 +123,11 @@ def test_read_image_refuses_garbage(tmp_path):
         read_image(p)
     with pytest.raises(FormatError, match="unknown encoding"):
         read_image(p, "gamma")
+
+
+@needs_psm
+def test_read_points_to_load_psm():
+    from linbtf import io
+
+    with pytest.raises(FormatError, match="psm photograph folder; read one object with linbtf.io.load_psm"):
+        io.read(PSM)

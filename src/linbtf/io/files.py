@@ -56,6 +56,9 @@ def detect(path: str | os.PathLike) -> str:
             raise FormatError(f"{path}: a Zarr store without a linbtf header (field 'linbtf' in zarr.json)")
         if imagesets.is_image_set(path):
             return "images"
+        if (path / "psmImages" / "lights.txt").is_file() or (path / "lights.txt").is_file():
+            raise FormatError(f"{path}: a psm photograph folder; read one object with "
+                              "linbtf.io.load_psm(folder, name)")
         raise FormatError(f"{path}: a folder that is neither a linbtf store nor an image set")
     if not path.is_file():
         raise FormatError(f"{path}: no such file")
