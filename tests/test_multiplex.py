@@ -506,3 +506,16 @@ def test_demo_section(tmp_path):
     err = out["relative_error"]
     assert err["multiplexed+shrink"] < err["multiplexed"] and err["multiplexed+project"] < err["multiplexed"]
     assert "Multiplexed acquisition" in rep.render()
+
+
+def test_frame_averaging():
+    cam = mx.Camera()
+    L = np.full((3, 50000), 0.01, np.float32)
+    one = mx.acquire(cam, L, exposure=1e-3, rng=0)
+    four = mx.acquire(cam, L, exposure=1e-3, frames=4, rng=0)
+    assert four.frames == 4 and four.time == pytest.approx(4 * one.time)
+    # Variance of a 4-frame mean: a quarter (relative standard error of each estimate ~ 0.4 %).
+    assert np.var(four.values - L) / np.var(one.values - L) == pytest.approx(0.25, rel=0.03)
+    assert four.variance.mean() == pytest.approx(one.variance.mean() / 4, rel=0.01)
+    with pytest.raises(AcquisitionError, match="frames"):
+        mx.acquire(cam, L, frames=0)

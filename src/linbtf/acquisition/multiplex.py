@@ -625,7 +625,8 @@ class Capture:
     ----------
     values : ndarray, shape (p, ...), float32
         Radiance estimates: black-level-corrected DN converted back to
-        radiance, ``(DN - black) gain / (flux t)`` (an HDR merge for brackets).
+        radiance, ``(DN - black) gain / (flux t)`` (an HDR merge for brackets;
+        the mean over frames when several were averaged).
     exposure : ndarray, shape (p,) or (p, E)
         Exposure times, seconds (E per capture for a bracket).
     saturated : ndarray of bool, shape (p, ...)
@@ -634,17 +635,20 @@ class Capture:
     variance : ndarray, shape (p, ...), float32
         Noise variance of ``values`` predicted by the camera model from the
         measured values themselves (what a real pipeline can compute).
+    frames : int
+        Frames averaged per capture (:func:`acquire`).
     """
 
     values: np.ndarray
     exposure: np.ndarray
     saturated: np.ndarray
     variance: np.ndarray
+    frames: int = 1
 
     @property
     def time(self) -> float:
-        """Total exposure time, seconds (camera overheads not modelled)."""
-        return float(np.sum(self.exposure))
+        """Total exposure time, seconds, all frames (camera overheads not modelled)."""
+        return float(self.frames * np.sum(self.exposure))
 
 
 def _as_rng(rng) -> np.random.Generator:
@@ -672,8 +676,9 @@ def auto_exposure(camera: Camera, radiance, *, margin: float = 0.9, max_exposure
 
     As if metered from a preview of each pattern: the expected brightest
     pixel collects ``margin * full_well`` electrons, so only noise can push
-    a pixel into saturation (rarely, for margin 0.9 and a few thousand
-    electrons: about 7 standard deviations of photon noise at full well).
+    a pixel into saturation (for margin 0.9 and a 20,000-electron well the
+    headroom is 2,000 electrons, about 15 standard deviations of the photon
+    noise at 18,000: practically never).
 
     Parameters
     ----------
@@ -772,7 +777,7 @@ def simulate(camera: Camera, radiance, exposure, rng=None) -> Capture:
 
 
 def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, scale: float = 1.0,
-            margin: float = 0.9, rng=None) -> Capture:
+            frames: int = 1, margin: float = 0.9, rng=None) -> Capture:
     """Simulate an acquisition: single-light captures (M = None) or multiplexed ones (``M @ I_single``).
 
     Parameters
@@ -792,6 +797,10 @@ def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, 
     scale : float
         Factor on the exposures (below 1: under-exposed, faster, noisier):
         the knob of the time-against-error trade-off.
+    frames : int
+        Frames taken and averaged per capture: the way to spend more time
+        than one full exposure without saturating (noise variance / frames,
+        time x frames).
     margin : float
         Full-well fraction for ``"auto"``.
     rng : numpy.random.Generator, int or None
@@ -819,7 +828,22 @@ def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, 
         t = auto_exposure(camera, L, margin=margin)
     else:
         t = exposure
-    return simulate(camera, L, np.asarray(t, dtype=np.float64) * scale, rng)
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise AcquisitionError(f"frames must be a positive integer, got {frames!r}")
+    t = np.asarray(t, dtype=np.float64) * scale
+    gen = _as_rng(rng)
+    cap = simulate(camera, L, t, gen)
+    if frames == 1:
+        return cap
+    values, variance, saturated = cap.values.astype(np.float64), cap.variance.astype(np.float64), cap.saturated
+    for _ in range(frames - 1):
+        nxt = simulate(camera, L, t, gen)
+        values += nxt.values
+        variance += nxt.variance
+        saturated = saturated | nxt.saturated
+    # Mean of independent frames: variance of the mean = mean variance / frames.
+    return Capture((values / frames).astype(np.float32), cap.exposure, saturated,
+                   (variance / frames**2).astype(np.float32), int(frames))
 
 
 # -- denoising ----------------------------------------------------------------------------------

@@ -58,6 +58,8 @@ PAPER = {
     "gain_theory": "(n + 1) / (2 sqrt(n)) for signal-independent noise (Harwit and Sloane 1979); below 1 with "
                    "dominant photon noise (Ratner and Schechner 2007)",
 }
+#: Time factors studied: exposure factors up to 1, averaged full-exposure frames beyond (multiplexed only).
+SCALES = (1 / 64, 1 / 16, 1 / 4, 1.0, 4.0, 16.0)
 #: (acquisition, denoising) pairs compared; None = raw.
 METHODS = {
     "single": ("single", None),
@@ -127,13 +129,24 @@ def noise_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.lo
 
 
 # -- 2. acquisition time at equal error ------------------------------------------------------------
+def _exposure_and_frames(scale: float) -> tuple[float, int]:
+    """A time factor as (exposure factor, frames): up to 1 a shorter exposure, beyond it averaged frames."""
+    if scale <= 1:
+        return scale, 1
+    frames = int(round(scale))
+    if frames != scale:
+        raise ShapeError(f"time factors above 1 are whole numbers of frames, got {scale}")
+    return 1.0, frames
+
+
 def _capture_views(camera, Bv: np.ndarray, M, scale: float, gen) -> tuple[np.ndarray, np.ndarray, float]:
     """Capture every view (V, lights, m) one light or pattern at a time; estimate, variance, time."""
     est = np.empty_like(Bv)
     var = np.empty_like(Bv)
     total = 0.0
+    exposure_scale, frames = _exposure_and_frames(scale)
     for v in range(Bv.shape[0]):
-        cap = mx.acquire(camera, Bv[v], M, scale=scale, rng=gen)
+        cap = mx.acquire(camera, Bv[v], M, scale=exposure_scale, frames=frames, rng=gen)
         total += cap.time
         if M is None:
             est[v], var[v] = cap.values, cap.variance
@@ -158,7 +171,9 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         Denoising basis and its singular values.
     camera : Camera
     scales : sequence of float
-        Exposure factors (1 = auto exposure).
+        Time factors: up to 1 a factor on the auto exposure (1 = the well
+        filled), above 1 whole numbers of averaged full-exposure frames
+        (multiplexed captures only).
     M : ndarray, shape (lights, lights), optional
         Patterns (default :func:`~linbtf.acquisition.multiplex.pattern_matrix`).
     keep : int, optional
@@ -167,8 +182,9 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
     Returns
     -------
     dict
-        ``time``: {"single": [...], "multiplexed": [...]} seconds per scale;
-        ``error``: {method: [...]} per scale; ``textures`` when ``keep``.
+        ``scales``, ``time`` ({"single": [...], "multiplexed": [...]}, seconds)
+        and ``error`` ({method: [...]}) per scale of each acquisition;
+        ``textures`` when ``keep``.
     """
     gen = np.random.default_rng(rng)
     n, m = B.shape
@@ -176,11 +192,13 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         raise ShapeError(f"{n} rows are not a whole number of views of {lights} lights")
     M = mx.pattern_matrix(lights) if M is None else M
     Bv = B.reshape(n // lights, lights, m)
-    res = {"scales": list(map(float, scales)), "time": {"single": [], "multiplexed": []},
-           "error": {k: [] for k in METHODS}}
+    res = {"scales": {"single": [float(s) for s in scales if s <= 1], "multiplexed": list(map(float, scales))},
+           "time": {"single": [], "multiplexed": []}, "error": {k: [] for k in METHODS}}
     textures = {}
     for i, scale in enumerate(scales):
         for acq, patterns in (("single", None), ("multiplexed", M)):
+            if acq == "single" and scale > 1:
+                continue  # the reference is one full exposure: longer single-light captures never help it
             est, var, t = _capture_views(camera, Bv, patterns, scale, gen)
             est, var = est.reshape(n, m), var.reshape(n, m)
             res["time"][acq].append(t)
@@ -237,7 +255,7 @@ def _leave_one_out_basis(fits: dict, test: str, k: int, seed: int):
 
 
 def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera=None,
-                     scales=(1.0, 0.25, 1 / 16, 1 / 64), tolerance: float = 0.1, seed: int = 0,
+                     scales=SCALES, tolerance: float = 0.1, seed: int = 0,
                      figure_material: str | None = None, progress: bool = True) -> dict:
     """Acquisition time at equal error, single-light against multiplexed + denoising, per material.
 
@@ -271,6 +289,8 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
     from ..model import fit
 
     camera = mx.Camera() if camera is None else camera
+    if 1.0 not in scales:
+        raise ShapeError(f"the time factors {scales} must include 1 (the reference: one full exposure)")
     btfs = list(btfs)
     Y, fits, kind_of = {}, {}, {}
     for btf in tqdm(btfs, desc="linear-Y fits", unit="material", disable=not progress):
@@ -295,7 +315,7 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
         if "textures" in c:
             textures = {"material": name, "row": keep, "shape": btfs[i].shape, "scale": float(min(scales)),
                         "images": c.pop("textures")}
-        full = int(np.argmax(scales))
+        full = c["scales"]["single"].index(1.0)
         t_ref = c["time"]["single"][full]
         e_ref = c["error"]["single+project"][full]
         entry = {"kind": kind_of[name], **c, "basis_projection_error": _relative_error(U @ (U.T @ B), B),
@@ -323,7 +343,7 @@ def _camera_dict(camera) -> dict:
 
 # -- 3. real photographs ------------------------------------------------------------------------------
 def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, camera=None,
-                     scales=(1.0, 0.25, 1 / 16, 1 / 64), tolerance: float = 0.1, seed: int = 0) -> dict:
+                     scales=SCALES, tolerance: float = 0.1, seed: int = 0) -> dict:
     """The psm photographs: 11 lights with an order-11 S-matrix, simulated noise, a leave-one-out basis.
 
     Parameters
@@ -364,7 +384,7 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
         U, S = Uo[:, :k].astype(np.float32), So[:k]
         c = curves(B, lights, U, S, camera, scales, M=M, rng=[seed, 100 + i], keep=4)
         tex = c.pop("textures")
-        full = int(np.argmax(scales))
+        full = c["scales"]["single"].index(1.0)
         t_ref, e_ref = c["time"]["single"][full], c["error"]["single+project"][full]
         entry = {**c, "pixels": int(B.shape[1]), "basis_projection_error": _relative_error(U @ (U.T @ B), B),
                  "reference_error": e_ref, "reference_time": t_ref, "time_fraction": {}}
@@ -494,7 +514,7 @@ def figure6(panel: dict, title: str):
 
 # -- the experiment ---------------------------------------------------------------------------------
 def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 4,
-        size: int = 24, turns: int = 3, rank: int = 128, k: int = 256, scales=(1.0, 0.25, 1 / 16, 1 / 64),
+        size: int = 24, turns: int = 3, rank: int = 128, k: int = 256, scales=SCALES,
         tolerance: float = 0.1, psm: str | os.PathLike | None = None, orders=(7, 15, 63, 255),
         seed: int = 0, progress: bool = True) -> dict:
     """Run the experiment; write ``results.json``, ``gain.png``, ``time.png``, ``figure6*.png``, ``report.html``.
