@@ -294,7 +294,9 @@ class UboFile:
     def decodable(self) -> bool:
         """Whether the stored channels can be decoded to RGB (three channels of a known colour model)."""
         found = _XML_MODEL.search(self.meta.get("xml", ""))
-        return self.C == 3 and not (found and found.group(1) not in color.COLOR_MODELS)
+        if found:  # written by linbtf: decodable when it wrote a whole colour model, in its order
+            return self._full_stored
+        return self.C == 3
 
     @property
     def native_color_model(self) -> str:
