@@ -53,3 +53,23 @@ def test_common_basis_section(demo):
         # ||B - A||^2 = ||B - PB||^2 + ||PB - A||^2 <= ||B - P_16 B||^2)
         assert e["refactored_rank_error"] >= e["reference_error"] * (1 - 1e-4)
         assert e["refactored_rank_error"] <= e["global"]["error_at_size"]["16"] * (1 + 1e-4)
+
+
+def test_files_section(demo):
+    import numpy as np
+
+    from linbtf import io
+
+    out, summary = demo
+    files = json.loads((out / "results.json").read_text())["files"]
+    half, single = files["files"]["half"], files["files"]["single"]
+    # Half precision keeps 11 significant bits: the decoded crop differs by a few half epsilons at most;
+    # single precision by float32 rounding. The half file is about half the size.
+    assert half["relative_difference"] < 8 * np.finfo(np.float16).eps
+    assert single["relative_difference"] < 64 * np.finfo(np.float32).eps < half["relative_difference"]
+    assert 0.45 < half["bytes"] / single["bytes"] < 0.55
+    model = io.read(out / "models" / f"{files['material']}-half.btf", kind="model")
+    assert model.color_model == "ubo2014" and model.ranks["logY"] == summary["rank"]
+    if "psm" in files:
+        errs = files["psm"]["relative_error_rank_1_to_6"]["G"]
+        assert all(a > b for a, b in zip(errs, errs[1:]))

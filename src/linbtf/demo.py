@@ -182,6 +182,62 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     return out
 
 
+#: Where the psm photographs lie relative to a source checkout (shared/ beside the repository).
+_PSM = Path(__file__).resolve().parents[3] / "shared" / "data" / "psm"
+
+
+def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict:
+    """The first model written as a UBO2014 DFMF file (half and single) and read back lazily; psm, if present.
+
+    The decoded crop is compared with the model's own reconstruction: the
+    difference is what the file's precision costs. With the psm photographs
+    beside the checkout, the relative error of rank-k fits of one real object
+    (photometric stereo: a Lambertian surface without shadows has rank 3).
+    """
+    from . import io
+
+    btf = materials[0]
+    model = models[btf.name]
+    h, w = btf.shape
+    c = min(crop, h, w)
+    cols = (np.arange(c)[:, None] * w + np.arange(c)[None, :]).reshape(-1)
+    rows = []
+    result = {"material": btf.name, "crop": c, "files": {}}
+    ref = np.stack([(cm.U * cm.S) @ cm.V[cols].T for cm in model.channels.values()])
+    for dtype in ("half", "single"):
+        # The half-precision file stays in the output (for other tools); the others only for their size.
+        path = io.write(out / "models" / f"{btf.name}-{dtype}.btf", model, dtype=dtype)
+        got = io.open_btf(path).crop(0, 0, c, c).data
+        err = float(np.linalg.norm(got - ref) / np.linalg.norm(ref))
+        result["files"][dtype] = {"bytes": path.stat().st_size, "relative_difference": err}
+        rows.append([f"DFMF {dtype}", path.stat().st_size / 2**20, err])
+        if dtype != "half":
+            path.unlink()
+    npz = io.write(out / "models" / f"{btf.name}.npz", model)
+    rows.append(["linbtf .npz (float32 U, S, V)", npz.stat().st_size / 2**20, 0.0])
+    result["files"]["npz"] = {"bytes": npz.stat().st_size}
+    npz.unlink()
+    report.section("Files: the model as a UBO2014 .btf",
+                   f"The rank-{model.ranks['logY']} model of {btf.name} written as DFMF (the Bonn format, "
+                   "readable by btflib and btf-extractor) and read back lazily: the header, then a "
+                   f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
+                   "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
+    report.table(["file", "MiB", "relative difference of the decoded crop"], rows)
+    if (_PSM / "psmImages" / "lights.txt").is_file():
+        cat = io.load_psm(_PSM, "cat")
+        ranked = fit(cat, 6, color_model="rgb", method="exact")
+        errs = {ch: [float(e) for e in ranked[ch].error_curve()[1:7]] for ch in ranked.channel_names}
+        result["psm"] = {"object": "cat", "pixels": cat.m, "saturated": cat.meta["saturated_count"],
+                         "relative_error_rank_1_to_6": errs}
+        report.paragraph(
+            f"Real photographs (shared/data/psm, linbtf.io.load_psm): the cat, {cat.m:,} masked pixels "
+            f"under 12 lights, sRGB-linearised, {cat.meta['saturated_count']} saturated values flagged. "
+            "Relative error of the exact rank-k fit of the green channel, k = 1..6: "
+            + ", ".join(f"{e:.3g}" for e in errs["G"])
+            + " (a Lambertian surface without shadows would be exactly rank 3).")
+    return result
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -285,6 +341,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
 
     common = _common_basis_section(report, figdir, materials, models, samp)
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
+    files = _files_section(report, out, materials, models)
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -296,6 +353,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "materials": results,
         "common_basis": common,
         "multiplex": multiplexed,
+        "files": files,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "
