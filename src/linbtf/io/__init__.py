@@ -17,7 +17,7 @@ Every error raised on bad input derives from :class:`linbtf.errors.LinbtfError`
 and names the file and the field; every write is atomic.
 """
 
-from . import files, images, imagesets, npz, psm, ubo
+from . import files, images, imagesets, npz, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
 from .files import convert, detect, read, write
 from .imagesets import read_image_set
 from .psm import load_psm, psm_objects

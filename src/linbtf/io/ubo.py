@@ -419,7 +419,7 @@ class UboFile:
         (``exp(v) - eps``, format note section 6), so that the result is in
         the stored colour model in every case.
         """
-        rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
+        rows = slice(None) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
         cols = slice(None) if cols is None else cols
         out = []
         for c in range(self.C):
@@ -507,7 +507,8 @@ class UboFile:
         nbytes = 4 * self.C * self.n * self.m
         if max_bytes is not None and nbytes > max_bytes:
             raise ShapeError(
-                f"{self.path}: the expanded BTF takes {nbytes:,} bytes (limit {max_bytes:,}); use linbtf.io.open_btf(path) for textures, ABRDFs, crops, blocks or the model")
+                f"{self.path}: the expanded BTF takes {nbytes:,} bytes (limit {max_bytes:,}); use "
+                "linbtf.io.open_btf(path) for textures, ABRDFs, crops, blocks or the model")
         from tqdm.auto import tqdm
 
         _, model, names = self._finish(self.stored([0], [0]), color)
@@ -701,7 +702,8 @@ def _parse(cur: _Cursor) -> UboFile:
                           f"{[s.decode() for s in SIGNATURES]}")
     kind, has_rot, extended = SIGNATURES[sig]
     if kind in ("pvf", "bdif"):
-        raise FormatError(f"{path}: signature {sig.decode()} ({'per-view factorisation' if kind == 'pvf' else 'raw image chunks'}) "
+        what = "per-view factorisation" if kind == "pvf" else "raw image chunks"
+        raise FormatError(f"{path}: signature {sig.decode()} ({what}) "
                           "is not supported; linbtf reads DFMF and FMF files")
     cur.read(len(sig), "signature")
 
