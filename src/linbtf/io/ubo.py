@@ -421,13 +421,15 @@ class UboFile:
         """
         rows = slice(None) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
         cols = slice(None) if cols is None else cols
-        out = []
-        for c in range(self.C):
-            U, _, V = self.factors(c)
-            out.append(U[rows] @ V[cols].T)
-            del U, V  # one channel's factors in memory at a time
+        data = None
         with np.errstate(over="ignore", invalid="ignore"):
-            data = np.stack(out)
+            for c in range(self.C):
+                U, _, V = self.factors(c)
+                Ur, Vc = U[rows], np.ascontiguousarray(V[cols])
+                if data is None:
+                    data = np.empty((self.C, Ur.shape[0], Vc.shape[0]), dtype=np.float32)
+                np.matmul(Ur, Vc.T, out=data[c])  # straight into the result: no stacked copy
+                del U, V, Ur, Vc  # one channel's factors in memory at a time
             if self.fmf.get("dynamic_range_reduced"):
                 data = (np.exp(data.astype(np.float64)) - color.EPS).astype(np.float32)
         if not np.isfinite(data).all():
