@@ -1,0 +1,356 @@
+"""Sparse acquisition (linbtf.acquisition.sparse): closed forms, selections, robustness, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.acquisition import sparse as sp
+from linbtf.basis import Basis
+from linbtf.errors import AcquisitionError, SamplingError, ShapeError
+
+EPS32 = np.finfo(np.float32).eps
+
+
+def _orthonormal(rng, n, k):
+    Q, _ = np.linalg.qr(rng.standard_normal((n, k)))
+    return Q
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """A float32 orthonormal basis (n = 150, k = 10), data in its span and data outside it."""
+    rng = np.random.default_rng(3)
+    n, k, m = 150, 10, 40
+    U = _orthonormal(rng, n, k).astype(np.float32)
+    X = rng.standard_normal((k, m))
+    B_in = (U.astype(np.float64) @ X).astype(np.float32)
+    B_out = (B_in + 0.05 * rng.standard_normal((n, m))).astype(np.float32)
+    return U, B_in, B_out
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(np.asarray(a, np.float64) - b) / np.linalg.norm(np.asarray(b, np.float64)))
+
+
+# -- closed forms ---------------------------------------------------------------------------------------
+
+class TestReconstructClosedForms:
+    def test_exact_recovery_in_span(self, problem):
+        U, B, _ = problem
+        for s in (10, 14, 30):
+            rows = sp.select(U, s)
+            kappa = sp.condition_number(U[rows])
+            R = sp.reconstruct(U, rows, B[rows])
+            # float32 data and basis: error ~ eps * kappa * a small factor for the products
+            assert _rel(R, B) < 50 * EPS32 * kappa
+
+    def test_negative_control_wrong_basis_and_too_few_rows(self, problem):
+        U, B, _ = problem
+        rng = np.random.default_rng(0)
+        other = _orthonormal(rng, *U.shape).astype(np.float32)
+        rows = sp.select(U, 20)
+        assert _rel(sp.reconstruct(other, rows, B[rows]), B) > 0.3
+        # s < k: the minimum-norm solution cannot recover the k coefficients
+        rows = sp.select(U, 6)
+        assert _rel(sp.reconstruct(U, rows, B[rows]), B) > 0.1
+
+    def test_pinv_equals_lstsq(self, problem):
+        U, _, B = problem
+        rows = sp.select(U, 25)
+        X, *_ = np.linalg.lstsq(U[rows].astype(np.float64), B[rows].astype(np.float64), rcond=None)
+        ref = U.astype(np.float64) @ X
+        R = sp.reconstruct(U, rows, B[rows], "pinv")
+        assert R.shape == B.shape and R.dtype == np.float32
+        assert np.abs(R - ref).max() < 50 * EPS32 * np.abs(ref).max() * sp.condition_number(U[rows])
+
+    def test_tikhonov_closed_form_and_zero_limit(self, problem):
+        U, _, B = problem
+        rows = sp.select(U, 25)
+        A = U[rows].astype(np.float64)
+        lam = 0.3
+        X = np.linalg.solve(A.T @ A + lam * np.eye(A.shape[1]), A.T @ B[rows].astype(np.float64))
+        R = sp.reconstruct(U, rows, B[rows], "tikhonov", lam=lam)
+        assert np.abs(R - U @ X).max() < 100 * EPS32 * np.abs(U @ X).max()
+        pinv = sp.reconstruct(U, rows, B[rows], "pinv")
+        R0 = sp.reconstruct(U, rows, B[rows], "tikhonov", lam=1e-12)
+        assert np.abs(R0 - pinv).max() < 100 * EPS32 * np.abs(pinv).max()
+        # and lambda = 0.3 is visibly not the pinv (the comparison can tell)
+        assert np.abs(R - pinv).max() > 1e-3
+
+    def test_map_equals_posterior_mean(self, problem):
+        U, _, B = problem
+        rows = sp.select(U, 12)
+        A = U[rows].astype(np.float64)
+        k = A.shape[1]
+        prior = np.linspace(4.0, 0.5, k) ** 2
+        noise = 0.01
+        post = np.linalg.solve(A.T @ A / noise + np.diag(1 / prior), A.T @ B[rows].astype(np.float64) / noise)
+        R = sp.reconstruct(U, rows, B[rows], "map", noise_var=noise, prior_var=prior)
+        assert np.abs(R - U @ post).max() < 200 * EPS32 * np.abs(U @ post).max()
+        # a different prior gives a different answer
+        R2 = sp.reconstruct(U, rows, B[rows], "map", noise_var=noise, prior_var=prior[::-1].copy())
+        assert np.abs(R2 - R).max() > 1e-3
+
+    def test_map_evidence_recovers_noise(self):
+        """Data drawn from the MAP model: maximum marginal likelihood finds the noise variance."""
+        rng = np.random.default_rng(5)
+        n, k, m, s = 120, 12, 4000, 30
+        U = _orthonormal(rng, n, k)
+        S = np.geomspace(10, 0.5, k)
+        c, noise = 0.7, 0.02
+        X = rng.standard_normal((k, m)) * (np.sqrt(c) * S)[:, None]
+        rows = np.sort(rng.choice(n, s, replace=False))
+        measured = U[rows] @ X + np.sqrt(noise) * rng.standard_normal((s, m))
+        R, info = sp.reconstruct(U, rows, measured, "map", S=S, return_info=True)
+        assert info["noise_var"] == pytest.approx(noise, rel=0.1)
+        assert info["prior_scale"] == pytest.approx(c, rel=0.1)
+        # the posterior mean beats the plain solve on noisy data
+        pinv = sp.reconstruct(U, rows, measured, "pinv")
+        assert _rel(R, U @ X) < _rel(pinv, U @ X)
+
+    def test_gcv_and_lcurve_pick_a_sensible_lambda(self):
+        rng = np.random.default_rng(8)
+        n, k, m, s = 200, 40, 300, 45
+        U = _orthonormal(rng, n, k)
+        X = rng.standard_normal((k, m)) * np.geomspace(5, 0.05, k)[:, None]
+        B = U @ X
+        rows = sp.select(U, s)
+        noisy = B[rows] + 0.05 * rng.standard_normal((s, m))
+        errs = {lam: _rel(sp.reconstruct(U, rows, noisy, "tikhonov", lam=lam), B)
+                for lam in np.geomspace(1e-6, 10, 29)}
+        best = min(errs.values())
+        for rule in ("gcv", "lcurve"):
+            R, info = sp.reconstruct(U, rows, noisy, "tikhonov", lam=rule, return_info=True)
+            assert info["lambda"] > 0
+            assert _rel(R, B) < 1.5 * best
+        # negative control: a lambda far too large is much worse than the rules' choice
+        assert errs[10.0] > 2 * best
+
+    def test_blocks_and_out(self, problem):
+        U, _, B = problem
+        rows = sp.select(U, 20)
+        out = np.full(B.shape, np.nan, dtype=np.float32)
+        R = sp.reconstruct(U, rows, B[rows], "map", S=np.geomspace(3, 1, U.shape[1]), out=out)
+        assert R is out and np.isfinite(out).all()
+
+
+# -- selection ------------------------------------------------------------------------------------------
+
+def _brute_greedy(U, s):
+    sel = [int(np.argmax((U.astype(np.float64) ** 2).sum(1)))]
+    while len(sel) < s:
+        scores = [(sp.condition_number(U[sel + [c]]), c) for c in range(U.shape[0]) if c not in sel]
+        sel.append(min(scores)[1])
+    return sel
+
+
+class TestSelect:
+    def test_greedy_equals_brute_force(self):
+        """The secular-equation scores pick what SVDs of every candidate pick (s < k and s > k)."""
+        rng = np.random.default_rng(11)
+        U = _orthonormal(rng, 60, 6)
+        assert sp.select(U, 12).tolist() == _brute_greedy(U, 12)
+
+    def test_greedy_lowers_kappa_against_random(self, problem):
+        U = problem[0]
+        rng = np.random.default_rng(1)
+        for s in (10, 15, 40):
+            greedy = sp.condition_number(U[sp.select(U, s)])
+            nielsen = sp.condition_number(U[sp.select(U, s, "nielsen", rng=2, candidates=30)])
+            random = np.median([sp.condition_number(U[rng.choice(U.shape[0], s, replace=False)])
+                                for _ in range(20)])
+            assert greedy < random and nielsen < random
+
+    def test_nielsen_swaps_do_not_worsen(self, problem):
+        U = problem[0]
+        no_swaps = sp.select(U, 12, "nielsen", rng=4, candidates=20, sweeps=0)
+        swaps = sp.select(U, 12, "nielsen", rng=4, candidates=20, sweeps=3)
+        assert sp.condition_number(U[swaps]) <= sp.condition_number(U[no_swaps]) + 1e-12
+
+    def test_prefix_property(self, problem):
+        U = problem[0]
+        assert sp.select(U, 25)[:15].tolist() == sp.select(U, 15).tolist()
+
+    def test_whole_views_and_lights(self, small_sampling):
+        rng = np.random.default_rng(2)
+        n = small_sampling.n
+        basis = Basis(_orthonormal(rng, n, 8), np.ones(8), small_sampling)
+        nl, nv = small_sampling.grid
+        for by, size in (("view", nl), ("light", nv)):
+            rows = sp.select(basis, 3 * size + 5, groups=by)
+            labels = sp.row_groups(small_sampling, by)
+            chosen = np.unique(labels[rows])
+            assert rows.size == 3 * size and chosen.size == 3
+            assert set(rows.tolist()) == set(np.flatnonzero(np.isin(labels, chosen)).tolist())
+
+    def test_noise_gain(self):
+        rng = np.random.default_rng(6)
+        U = _orthonormal(rng, 80, 5)
+        assert sp.noise_gain(U) == pytest.approx(1.0, rel=1e-12)  # everything measured
+        rows = sp.select(U, 9)
+        A = U[rows]
+        e = rng.standard_normal((9, 20000))
+        mc = np.sqrt(np.mean(np.sum((np.linalg.pinv(A) @ e) ** 2, axis=0)) / 5)
+        assert sp.noise_gain(A) == pytest.approx(mc, rel=0.03)
+        assert sp.noise_gain(A) > 1
+
+
+# -- robustness -------------------------------------------------------------------------------------------
+
+class TestRobustness:
+    def test_singular_selection(self, problem):
+        U = problem[0].copy()
+        U[5] = U[3]  # two angle pairs with the same basis row
+        rows = np.array([3, 5, 0, 1, 2, 4, 6, 7, 8, 9])[: U.shape[1]]
+        U[rows[2]] = 0.0
+        with pytest.raises(AcquisitionError, match="singular"):
+            sp.reconstruct(U, rows, np.ones((rows.size, 3)), "pinv")
+        assert sp.condition_number(U[rows]) == np.inf
+        # regularised solves cope
+        assert np.isfinite(sp.reconstruct(U, rows, np.ones((rows.size, 3)), "tikhonov", lam=0.1)).all()
+
+    @pytest.mark.parametrize("budget", [0, -3, 151, 2.5, True])
+    def test_impossible_budget(self, problem, budget):
+        with pytest.raises(AcquisitionError, match="budget"):
+            sp.select(problem[0], budget)
+
+    def test_group_larger_than_budget(self, small_sampling):
+        basis = Basis(_orthonormal(np.random.default_rng(0), small_sampling.n, 4), np.ones(4), small_sampling)
+        with pytest.raises(AcquisitionError, match="no whole group"):
+            sp.select(basis, 5, groups="view")
+
+    def test_nan_measurements(self, problem):
+        U, B, _ = problem
+        rows = sp.select(U, 12)
+        bad = B[rows].copy()
+        bad[4, 7] = np.nan
+        for method in sp.RECONSTRUCT_METHODS:
+            with pytest.raises(AcquisitionError, match=f"measured row 4 \\(angle pair {rows[4]}\\), column 7"):
+                sp.reconstruct(U, rows, bad, method, S=np.ones(U.shape[1]))
+        with pytest.raises(AcquisitionError, match="NaN"):
+            sp.nearest_fill(linbtf.sampling.Sampling(np.tile([0, 0, 1.0], (150, 1)), np.tile([0, 0, 1.0], (150, 1))),
+                            rows, bad)
+
+    def test_shapes_rows_and_methods(self, problem):
+        U, B, _ = problem
+        rows = sp.select(U, 12)
+        with pytest.raises(ShapeError):
+            sp.reconstruct(U, rows, B[rows][:, None])
+        with pytest.raises(ShapeError):
+            sp.reconstruct(U, rows, B[rows[:-1]])
+        with pytest.raises(AcquisitionError, match="more than once"):
+            sp.reconstruct(U, np.r_[rows, rows[0]], B[np.r_[rows, rows[0]]])
+        with pytest.raises(SamplingError, match="out of range"):
+            sp.reconstruct(U, np.r_[rows[:-1], 150], B[rows])
+        with pytest.raises(AcquisitionError, match="unknown"):
+            sp.reconstruct(U, rows, B[rows], "lasso")
+        with pytest.raises(AcquisitionError, match="singular values"):
+            sp.reconstruct(U, rows, B[rows], "map")  # a bare matrix carries no singular values
+        with pytest.raises(AcquisitionError, match="together"):
+            sp.reconstruct(U, rows, B[rows], "map", S=np.ones(10), noise_var=0.1)
+        with pytest.raises(AcquisitionError, match="unknown"):
+            sp.select(U, 5, "random")
+
+    def test_basis_from_another_sampling(self, small_sampling, wood_small):
+        other = linbtf.sampling.Sampling.tensor(small_sampling.light[:19] * [1, -1, 1], small_sampling.light[:19])
+        basis = Basis(_orthonormal(np.random.default_rng(0), small_sampling.n, 6), np.ones(6), small_sampling)
+        with pytest.raises(SamplingError, match="another|own sampling"):
+            sp.select(basis, 10, sampling=other)
+        rows = sp.select(basis, 10)
+        with pytest.raises(SamplingError, match="own sampling"):
+            sp.reconstruct(basis, rows, np.ones((10, 4)), sampling=other)
+        foreign = wood_small._replace(sampling=other).subset(rows)
+        bases = {ch: Basis(basis.U, basis.S, small_sampling, ch) for ch in ("logY", "U/Y", "V/Y")}
+        with pytest.raises(SamplingError, match="directions"):
+            sp.reconstruct_btf(bases, rows, foreign)
+
+
+# -- whole BTFs, baseline, patches, plans -------------------------------------------------------------
+
+def test_reconstruct_btf_exact_in_span(wood_small):
+    """Bases of each channel's own full SVD: the planned images determine the whole BTF."""
+    conv = wood_small.to_color_model("ubo2014")
+    model = linbtf.fit(wood_small, 12, method="exact")
+    bases = {ch: Basis(cm.U, cm.S, wood_small.sampling, ch) for ch, cm in model.channels.items()}
+    target = model.reconstruct()  # the data projected onto the bases: exactly representable
+    rows = sp.select(bases["logY"], 40)
+    rec = sp.reconstruct_btf(bases, rows, target.subset(rows), "pinv")
+    assert rec.sampling == wood_small.sampling and rec.color_model == "ubo2014"
+    for ch in conv.channels:
+        kappa = sp.condition_number(bases[ch].U[rows])
+        assert _rel(rec.matrix(ch), target.matrix(ch)) < 100 * EPS32 * kappa
+    # a basis per channel is required
+    with pytest.raises(AcquisitionError, match="no basis for channel"):
+        sp.reconstruct_btf({"logY": bases["logY"]}, rows, target.subset(rows))
+
+
+def test_nearest_fill(small_sampling, rng):
+    n = small_sampling.n
+    rows = np.sort(rng.choice(n, 30, replace=False))
+    measured = rng.standard_normal((2, 30, 5))
+    filled = sp.nearest_fill(small_sampling, rows, measured)
+    assert filled.shape == (2, n, 5)
+    np.testing.assert_array_equal(filled[:, rows], measured)
+    sub = small_sampling.subset(rows)
+    for r in rng.choice(n, 10, replace=False):
+        j = sub.nearest(small_sampling.light[r], small_sampling.view[r])
+        np.testing.assert_array_equal(filled[:, r], measured[:, j])
+
+
+def test_patches_exact_when_the_material_is_in_its_model(wood_small):
+    """An apparent BTF trained on the material itself (one cluster, every patch direction kept)
+    reconstructs it from a few images up to float32 round-off; one trained on another material cannot."""
+    crop = wood_small.crop(0, 0, 6, 6)
+    B = crop.to_color_model("ubo2014").matrix("logY")
+    U, _, _ = np.linalg.svd(B.astype(np.float64), full_matrices=False)
+    basis = Basis(U, np.ones(U.shape[1]), crop.sampling)
+    model = sp.train_patches(basis, [(B, crop.shape)], clusters=1, q=15)
+    rows = sp.select(basis, 40)
+    R, labels = sp.reconstruct_patches(model, rows, B[rows], crop.shape, return_labels=True)
+    assert labels.shape == (4, 4) and (labels == 0).all()
+    assert _rel(R, B) < 2e-4
+    other = linbtf.synth.material("relief", 6, crop.sampling, rng=3)
+    Bo = other.to_color_model("ubo2014").matrix("logY")
+    wrong = sp.train_patches(basis, [(Bo, other.shape)], clusters=1, q=15)
+    assert _rel(sp.reconstruct_patches(wrong, rows, B[rows], crop.shape), B) > 10 * _rel(R, B)
+
+
+def test_plan_round_trip(tmp_path, small_sampling):
+    basis = Basis(_orthonormal(np.random.default_rng(1), small_sampling.n, 8), np.geomspace(5, 1, 8),
+                  small_sampling, meta={"name": "b"})
+    p = sp.plan(basis, 20)
+    assert p.kappa == pytest.approx(sp.condition_number(basis.U[p.rows]))
+    assert p.budget == 20 and p.noise_gain >= 1
+    q = sp.Plan.load(p.save(tmp_path / "plan.json"))
+    assert q.rows.tolist() == p.rows.tolist() and q.sampling == small_sampling and q.kappa == p.kappa
+    (tmp_path / "bad.json").write_text('{"format": "linbtf-sparse-plan", "version": 1}')
+    with pytest.raises(AcquisitionError, match="lacks"):
+        sp.Plan.load(tmp_path / "bad.json")
+
+
+def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
+    from linbtf import io
+    from linbtf.cli import main
+
+    model = linbtf.fit(wood_small, 12, method="exact")
+    paths = []
+    for i, (ch, cm) in enumerate(model.channels.items()):
+        paths.append(tmp_path / f"b{i}.npz")
+        io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, ch, meta={"name": ch}))
+    target = model.reconstruct()
+    io.write(tmp_path / "full.npz", target)
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(tmp_path / "p.json"),
+                 "-q"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["budget"] == 30 and summary["kappa"] > 1
+    assert main(["sparse", "reconstruct", "--plan", str(tmp_path / "p.json"), "--basis", *map(str, paths),
+                 "--measured", str(tmp_path / "full.npz"), "--method", "pinv", "-o", str(tmp_path / "r.npz")]) == 0
+    rec = io.read(tmp_path / "r.npz")
+    assert _rel(rec.matrix("logY"), target.matrix("logY")) < 1e-4
+    # impossible budget: one error line, exit status 2
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "0"]) == 2
+    assert "budget" in capsys.readouterr().err
