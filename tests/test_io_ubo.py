@@ -278,9 +278,10 @@ def test_open_reads_header_only(tmp_path, rng):
     tracemalloc.stop()
     assert tex.shape == (400, 500, 3)
     assert peak_open < 2**18, peak_open  # the header only; the factors take 19 MB
-    # One channel's factors at a time (6.4 MB) plus a 4 MB read buffer and the texture: well under
-    # the 19 MB of all factors.
-    assert peak_texture < 15 * 2**20, peak_texture
+    # One channel's factors at a time (SxV: 6.4 MB), the read buffer (4 bytes + 1 flag per value of a
+    # chunk) and the texture (3 x 200,000 float32), plus 1 MB for the rest: under the 19 MB of all factors.
+    bound = 4 * Qb * k + 5 * ubo._CHUNK_VALUES + 4 * 3 * Qb + 2**20
+    assert peak_texture < bound < 19 * 10**6, (peak_texture, bound)
     np.testing.assert_allclose(tex, np.broadcast_to(chans[0][0][3].astype(np.float32).sum(), tex.shape),
                                rtol=8 * F32)
 

@@ -345,22 +345,31 @@ class UboFile:
         out = np.empty(count, dtype=np.float32)
         width = count // rows
         step = max(1, _CHUNK_VALUES // max(1, width)) * width
-        with open(self.path, "rb") as fh:
+        # One reused read buffer (readinto: no intermediate bytes objects) and one flag array per chunk.
+        buf = np.empty(min(step, count) * dtype.itemsize, dtype=np.uint8)
+        with open(self.path, "rb", buffering=0) as fh:
             for start in range(0, count, step):
                 stop = min(count, start + step)
+                nbytes = (stop - start) * dtype.itemsize
                 fh.seek(offset + start * dtype.itemsize)
-                raw = fh.read((stop - start) * dtype.itemsize)
-                if len(raw) != (stop - start) * dtype.itemsize:
-                    raise FormatError(f"{self.path}: {what}: the file ended early (changed since it was opened?)")
-                block = np.frombuffer(raw, dtype=dtype)
+                view = memoryview(buf)[:nbytes]
+                got = 0
+                while got < nbytes:
+                    n = fh.readinto(view[got:])
+                    if not n:
+                        raise FormatError(f"{self.path}: {what}: the file ended early (changed since it was opened?)")
+                    got += n
+                block = buf[:nbytes].view(dtype)
                 # Doubles beyond float32's range would turn into Inf on the way in: refuse them as well.
-                bad = ~np.isfinite(block) if dtype.itemsize < 8 else ~(np.abs(block) <= _F32_MAX)
-                if bad.any():
+                ok = np.isfinite(block) if dtype.itemsize < 8 else np.abs(block) <= _F32_MAX
+                if not ok.all():
+                    bad = ~ok
                     i = start + int(np.argmax(bad))
                     where = f"row {i // width}, component {i % width}" if rows > 1 else f"entry {i}"
                     raise FormatError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
                                       f"(NaN or Inf, or beyond float32), first at {where}")
                 out[start:stop] = block
+                del ok
         return out
 
     def factors(self, channel: int | str = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
