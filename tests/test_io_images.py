@@ -178,3 +178,19 @@ def test_hdr_without_extra_gives_install_hint(tmp_path, monkeypatch):
 
     with pytest.raises(FormatError, match=r"x\.exr: reading \.exr needs the OpenEXR package.*linbtf\[hdr\]"):
         read_image(p)
+
+
+def test_decompression_bomb_refused():
+    import struct
+    import zlib
+
+    from linbtf.io.images import read_image
+
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+
+    # A 100-byte PNG whose header claims 30,000 x 30,000 pixels: refused before any allocation.
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
+    with pytest.raises(FormatError, match="bomb.png: implausibly large image"):
+        read_image("bomb.png", data=png)

@@ -117,6 +117,8 @@ def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str |
             arr = np.asarray(im)
     except FileNotFoundError:
         raise FormatError(f"{name}: no such image file") from None
+    except Image.DecompressionBombError as exc:
+        raise FormatError(f"{name}: implausibly large image ({exc})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise FormatError(f"{name}: not a readable image ({exc})") from None
     if arr.ndim == 2:
