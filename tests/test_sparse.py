@@ -354,3 +354,22 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
     # impossible budget: one error line, exit status 2
     assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "0"]) == 2
     assert "budget" in capsys.readouterr().err
+
+
+def test_experiment_small(tmp_path):
+    """The experiment end to end in a tiny configuration: files, and numbers that agree with each other."""
+    from linbtf.experiments import sparse as exp
+
+    res = exp.run(tmp_path, kinds=("relief",), train_per_kind=2, size=6, fractions=(0.02, 0.06),
+                  basis_size=24, candidates=16, clusters=2, patch_q=16, psm=None, progress=False)
+    for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
+        assert (tmp_path / f).stat().st_size > 500
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    for kind, e in on_disk["synthetic"]["kinds"].items():
+        assert e["budgets"] == [131, 394]
+        for mth in exp.METHODS:
+            assert len(e["curves"][mth]) == 2
+        # every basis method's estimate lies in span U: none can beat the projection onto it (the floor)
+        for mth in ("pinv", "tikhonov", "map", "patch"):
+            assert min(v for v in e["curves"][mth] if v is not None) >= e["projection_error"] * (1 - 1e-3)
+        assert e["kappa_greedy"][-1] < e["kappa_random"][-1]
