@@ -653,9 +653,8 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, tau: np
                 "coefficients; measure other angle pairs, use fewer basis vectors, or a regularised method")
         return (Vt.T / sv) @ W.T, info
     # regularised: per-mode energies of the data for the parameter choice (one pass over the columns)
-    need_energy = not (method == "tikhonov" and isinstance(lam, (int, float, np.floating)) and not isinstance(lam, bool)) \
-        and not (method == "map" and noise_var is not None and prior_var is not None)
-    if need_energy:
+    # the data's energy per mode is needed only where a rule picks the parameter
+    if (method == "tikhonov" and isinstance(lam, str)) or (method == "map" and prior_var is None):
         energy = np.zeros(sv.size)
         total = 0.0
         W32 = W.astype(np.float64)
