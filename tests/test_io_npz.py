@@ -94,3 +94,15 @@ def test_interrupted_write_leaves_old_file(tmp_path, wood_small, monkeypatch):
 def test_write_refuses_other_objects(tmp_path):
     with pytest.raises(TypeError, match="expected a Btf"):
         io.write(tmp_path / "x.npz", np.zeros(3))
+
+
+def test_fuzz_found_zip_flags_are_format_errors(tmp_path, wood_small):
+    """zipfile raises RuntimeError for a member flagged as encrypted (found by tests/test_io_fuzz.py)."""
+    p = io.write(tmp_path / "w.npz", wood_small)
+    raw = bytearray(p.read_bytes())
+    i = raw.index(b"PK\x01\x02")  # first central-directory entry
+    raw[i + 8] |= 1  # general purpose flag bit 0: encrypted
+    bad = tmp_path / "enc.npz"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match="enc.npz: corrupt or truncated archive .*encrypted"):
+        io.read(bad)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -148,7 +149,12 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
                 return decode(npz, path, header)
             except KeyError as exc:
                 raise FormatError(f"{path}: header lacks the field {exc.args[0]!r}") from None
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+            except (TypeError, AttributeError) as exc:
+                raise FormatError(f"{path}: header fields of the wrong type ({exc})") from None
+    # zipfile answers some corrupt flag bits with RuntimeError ("encrypted") or NotImplementedError,
+    # and a corrupt deflate stream with zlib.error (found by tests/test_io_fuzz.py).
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, RuntimeError, NotImplementedError,
+            zlib.error) as exc:
         if isinstance(exc, LinbtfError):
             if isinstance(exc, FormatError):
                 raise
