@@ -50,9 +50,6 @@ def _cmd_reconstruct(args) -> int:
     options = {}
     if args.method == "tikhonov":
         options["lam"] = float(args.lam) if args.lam not in ("gcv", "lcurve") else args.lam
-    if args.method == "patch":
-        raise LinbtfError("patch reconstruction needs an apparent BTF; use the Python API "
-                          "(linbtf.acquisition.sparse.train_patches / reconstruct_patches)")
     if args.method == "naive":
         data = sp.nearest_fill(plan.sampling, plan.rows, measured.data)
         from ..btf import Btf
@@ -108,10 +105,10 @@ def register(sub) -> None:
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
     r.add_argument("--measured", required=True,
                    help="a BTF of the planned images (or a whole BTF, whose planned rows are kept)")
-    r.add_argument("--method", default="map", choices=("pinv", "tikhonov", "map", "naive", "patch"))
+    # apparent BTFs (patch models) need training materials: Python API only (train_patches, reconstruct_patches)
+    r.add_argument("--method", default="map", choices=("pinv", "tikhonov", "map", "naive"))
     r.add_argument("--lam", default="gcv", help="tikhonov: a number, gcv or lcurve")
     r.add_argument("-o", "--output", required=True)
-    r.add_argument("-q", "--quiet", action="store_true")
     r.set_defaults(func=_cmd_reconstruct)
 
 
