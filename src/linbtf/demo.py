@@ -182,6 +182,57 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     return out
 
 
+def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0.06, k: int = 128,
+                    candidates: int = 64, seed: int = 0) -> dict:
+    """Sparse acquisition of the last leather from ``fraction`` of its images (the paper's section 4.1).
+
+    A log Y class basis and an apparent BTF from the other leathers; the
+    images chosen greedily on kappa(M U); every reconstruction method of
+    :func:`linbtf.experiments.sparse.evaluate` against the full data.
+    """
+    from .acquisition import sparse as sp
+    from .basis import Basis, merge
+    from .experiments.sparse import _figure_pairs, _texture_figure, evaluate
+
+    test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
+    others = [b for b in materials if b.meta["kind"] == test.meta["kind"] and b is not test]
+    if not others or min(test.shape) < 3:
+        return {}
+    parts = [models[b.name]["logY"].U * models[b.name]["logY"].S for b in others]
+    k = min(k, sum(p.shape[1] for p in parts))
+    U, S = merge(parts, k, rng=seed)
+    basis = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in others])
+    B = np.ascontiguousarray(test.to_color_model("ubo2014").matrix("logY"))
+    s = max(1, int(round(fraction * samp.n)))
+    rows = sp.select(basis, s, "greedy", seed, candidates=candidates)
+    patch = sp.train_patches(basis, [(b.to_color_model("ubo2014").matrix("logY"), b.shape) for b in others],
+                             clusters=4, q=64, rng=seed)
+    errs, recs = evaluate(basis, B, rows, patch_model=patch, shape=test.shape)
+    rng = np.random.default_rng(seed)
+    out = {"material": test.name, "training": basis.materials, "k": k, "budget": s, "fraction": s / samp.n,
+           "kappa_greedy": sp.condition_number(U[rows].astype(np.float64)),
+           "kappa_random": sp.condition_number(U[rng.choice(samp.n, s, replace=False)].astype(np.float64)),
+           "noise_gain": sp.noise_gain(U[rows].astype(np.float64)),
+           "projection_error": float(basis.projection_error(B, [k])[0]), "methods": errs}
+    pairs = _figure_pairs(samp, rows)
+    figures.save(_texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
+                                 {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
+                                 "images measured"), figdir / "sparse.png")
+    report.section("Sparse acquisition (cf. the paper's section 4.1)",
+                   f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
+                   f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "
+                   f"(kappa {out['kappa_greedy']:.3g}, against {out['kappa_random']:.3g} for a random choice); "
+                   "the rest filled in by the plain solve of eq. (1), Tikhonov (GCV), MAP (prior from the basis' "
+                   "singular values), an apparent BTF of 3 x 3 patch clusters, and the nearest measured image. "
+                   "linbtf experiment sparse runs the full study.")
+    report.figure("figures/sparse.png", "Reference and reconstructed log Y textures of unmeasured angle pairs.")
+    report.table(["method", "relative error (log Y)", "PSNR (dB)"],
+                 [[m, e["relative_error"] if e["relative_error"] is not None else "-",
+                   e["psnr_db"] if e["psnr_db"] is not None else "-"] for m, e in errs.items()]
+                 + [["basis floor (projection)", out["projection_error"], "-"]])
+    return out
+
+
 #: Where the psm photographs lie relative to a source checkout (shared/ beside the repository).
 _PSM = Path(__file__).resolve().parents[3] / "shared" / "data" / "psm"
 
@@ -341,6 +392,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
 
     common = _common_basis_section(report, figdir, materials, models, samp)
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
+    sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
 
     wall = time.perf_counter() - t_start
@@ -353,6 +405,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "materials": results,
         "common_basis": common,
         "multiplex": multiplexed,
+        "sparse": sparse,
         "files": files,
     }
     report.section("Run").paragraph(
