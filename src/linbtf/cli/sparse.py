@@ -43,6 +43,9 @@ def _cmd_reconstruct(args) -> int:
         if b.sampling != plan.sampling:
             raise LinbtfError(f"the basis of channel {ch!r} ({b.sampling.name!r}, {b.sampling.n} pairs) was not "
                               f"made for the plan's sampling ({plan.sampling.name!r}, {plan.sampling.n} pairs)")
+    if args.method == "pinv":
+        # the plain solve with the basis size the plan was made for (its kappa is the plan's)
+        bases = {ch: b.truncate(min(b.k, plan.k)) for ch, b in bases.items()}
     measured = read_btf(args.measured)
     if measured.n == plan.sampling.n:
         # a whole BTF given (e.g. to simulate the acquisition): keep the planned rows only
