@@ -323,9 +323,16 @@ def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
     ck = tmp_path / "ck"
     proc = subprocess.Popen(cmd + ["--checkpoint", str(ck)], stdout=subprocess.PIPE, text=True)
     state = ck / "logY" / "state.json"
-    deadline = time.time() + 60
-    while time.time() < deadline and not (state.exists() and len(json.loads(state.read_text())["stages"]) >= 2):
-        time.sleep(0.05)
+    def stages():
+        try:
+            return len(json.loads(state.read_text())["stages"])
+        except (OSError, ValueError, KeyError):      # not written yet (the rename is atomic, so never partial)
+            return 0
+
+    deadline = time.time() + 600
+    while time.time() < deadline and stages() < 2 and proc.poll() is None:
+        time.sleep(0.02)
+    assert stages() >= 2, "the run never reached its second pass"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL                  # killed mid-way, not finished
