@@ -730,7 +730,7 @@ def simulate(camera: Camera, radiance, exposure, rng=None) -> Capture:
     camera : Camera
     radiance : array_like, shape (p, ...)
         Expected radiance of each capture (>= 0, finite).
-    exposure : float or array_like, shape (p,), or shape (p, E) / (E,) with ``bracket=True``
+    exposure : float or array_like, shape (p,) or (p, E)
         Seconds; a scalar applies to every capture. A 2-D array (p, E) is an
         HDR bracket per capture: E exposures each, merged per pixel as the
         electrons of the unclipped exposures over their summed time (the
