@@ -207,10 +207,17 @@ def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversampl
 class _Checkpoint:
     """Accumulators of finished and unfinished passes in a folder, written atomically.
 
-    ``state.json`` records the job's key (data, method, rank, sketch, block
-    width) and, per stage, the next block to do; ``<stage>.npz`` holds that
-    stage's arrays. The scratch matrix Z lives in ``Z.f32`` as raw float32.
+    ``<stage>.npz`` holds a stage's arrays *and* the next block to do, in one
+    file renamed into place, so that a kill at any instant leaves a
+    consistent pair (a separate index file could disagree with the arrays it
+    describes and make a resumed run add a block twice). ``state.json``
+    records the job's key (data, method, rank, sketch, block width), written
+    before any stage, and lists the stages saved so far (for people and
+    tests; readers trust the ``.npz`` files). The scratch matrix Z lives in
+    ``Z.f32`` as raw float32.
     """
+
+    _NEXT = "__next_block__"
 
     def __init__(self, folder: Path | None, key: dict, every: float):
         self.folder, self.key, self.every = folder, key, every
@@ -226,23 +233,30 @@ class _Checkpoint:
                               if key.get(k) != saved.get("key", {}).get(k))
                 raise CheckpointMismatch(f"{folder}: the checkpoint belongs to another job (differs in "
                                          f"{', '.join(diff)}); remove it or use another folder")
-            self.stages = {k: int(v) for k, v in saved["stages"].items()}
+            self.stages = {k: int(v) for k, v in saved.get("stages", {}).items()}
+        else:
+            self._write_state()
+
+    def _write_state(self) -> None:
+        with atomic_write(self.folder / "state.json", "w") as fh:
+            json.dump({"key": self.key, "stages": self.stages}, fh)
 
     def load(self, stage: str) -> tuple[int, dict | None]:
         """Next block and saved arrays of ``stage`` (0 and None when it has not begun)."""
-        if self.folder is None or stage not in self.stages:
+        f = None if self.folder is None else self.folder / f"{stage}.npz"
+        if f is None or not f.exists():
             return 0, None
-        with np.load(self.folder / f"{stage}.npz") as z:
-            return self.stages[stage], {k: z[k] for k in z.files}
+        with np.load(f) as z:
+            arrays = {k: z[k] for k in z.files if k != self._NEXT}
+            return int(z[self._NEXT]), arrays
 
     def save(self, stage: str, next_block: int, arrays: dict) -> None:
         if self.folder is None:
             return
         with atomic_write(self.folder / f"{stage}.npz") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, **arrays, **{self._NEXT: np.array(next_block)})
         self.stages[stage] = next_block
-        with atomic_write(self.folder / "state.json", "w") as fh:
-            json.dump({"key": self.key, "stages": self.stages}, fh)
+        self._write_state()
 
 
 class _Scratch:
