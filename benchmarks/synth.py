@@ -25,7 +25,7 @@ def main() -> None:
     args = p.parse_args()
     print("machine:", describe())
     print()
-    print(f"| sampling | pairs | kind | texels | best render time (s) | values / s |")
+    print("| sampling | pairs | kind | texels | best render time (s) | values / s |")
     print("|---|---|---|---|---|---|")
     for name in args.samplings:
         s = linbtf.sampling.preset(name)

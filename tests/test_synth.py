@@ -3,7 +3,7 @@ import pytest
 
 import linbtf
 from linbtf.errors import ShapeError
-from linbtf.sampling import Sampling, ring_directions, spherical_to_cartesian
+from linbtf.sampling import Sampling, spherical_to_cartesian
 from linbtf.synth import Surface, render
 from linbtf.synth.render import shadow_maps, trace_views
 
