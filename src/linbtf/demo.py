@@ -182,8 +182,8 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     return out
 
 
-def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0.06, k: int = 128,
-                    candidates: int = 64, seed: int = 0) -> dict:
+def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0.06, k: int = 64,
+                    candidates: int = 32, seed: int = 0) -> dict:
     """Sparse acquisition of the last leather from ``fraction`` of its images (the paper's section 4.1).
 
     A log Y class basis and an apparent BTF from the other leathers; the
@@ -206,7 +206,7 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     s = max(1, int(round(fraction * samp.n)))
     rows = sp.select(basis, s, "greedy", seed, candidates=candidates)
     patch = sp.train_patches(basis, [(b.to_color_model("ubo2014").matrix("logY"), b.shape) for b in others],
-                             clusters=4, q=64, rng=seed)
+                             clusters=4, q=32, rng=seed)
     errs, recs = evaluate(basis, B, rows, patch_model=patch, shape=test.shape)
     rng = np.random.default_rng(seed)
     out = {"material": test.name, "training": basis.materials, "k": k, "budget": s, "fraction": s / samp.n,
