@@ -213,7 +213,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dir", default="/tmp/linbtf-scale")
     p.add_argument("--gib", type=float, default=8.0, help="store size (GiB)")
-    p.add_argument("--cap", default="2G", help="memory cap of the out-of-core fit (a)")
+    p.add_argument("--cap", default="1.9G", help="memory cap of the out-of-core fit (a); the store is >= 4x")
     p.add_argument("--cluster-cap", default="6G", help="memory cap of the cluster runs (b, c)")
     p.add_argument("--rank", type=int, default=64)
     p.add_argument("--oversample", type=int, default=20)

@@ -46,7 +46,7 @@ def _budget(n, m, k, method, width):
     """A budget that allows blocks of about ``width`` columns: many blocks, like a real out-of-core run."""
     l = min(n, k + outofcore._default_oversample(k))
     fixed = outofcore._gram_fixed(n, m, k, "USV") if method == "gram" else outofcore._rand_fixed(n, m, k, l, "USV")
-    return fixed + outofcore._per_column(n, l, method) * width
+    return fixed + outofcore.READER_BYTES + outofcore._per_column(n, l, method) * width
 
 
 def _exact(B, k):

@@ -209,8 +209,23 @@ class BtfStore:
         return self.channels.index(channel)
 
     def columns(self, channel: str | int, start: int, stop: int) -> np.ndarray:
-        """Columns ``start:stop`` of one channel as an (n, stop - start) float32 array."""
-        return np.asarray(self.data[self.channel_index(channel), :, start:stop])
+        """Columns ``start:stop`` of one channel as an (n, stop - start) float32 array.
+
+        Read one shard at a time into the result: zarr fetches each shard it
+        needs whole and up to ``async.concurrency`` (10) of them at once, so a
+        wide block read in one call would hold ten 64 MiB shard buffers
+        besides the result; this way at most one.
+        """
+        c = self.channel_index(channel)
+        if not 0 <= start <= stop <= self.m:
+            raise ShapeError(f"{self.path}: columns {start}:{stop} outside 0:{self.m}")
+        out = np.empty((self.n, stop - start), dtype=self.data.dtype)
+        width, a = self.block_columns, start
+        while a < stop:
+            b = min(stop, (a // width + 1) * width)      # to the end of a's shard
+            out[:, a - start:b - start] = self.data[c, :, a:b]
+            a = b
+        return out
 
     def blocks(self, channel: str | int, width: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` of consecutive column blocks, ``width`` (default a shard) each."""

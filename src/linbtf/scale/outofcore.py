@@ -110,10 +110,9 @@ class OutOfCoreInfo(SvdInfo):
 
 # -- planning --------------------------------------------------------------------------------------
 
-#: The store reader's own buffers: zarr decodes up to ``async.concurrency`` (default 10) inner
-#: chunks of 256 KiB at once while it assembles a block.
+#: The store reader's buffers besides the block itself: zarr decodes up to ``async.concurrency``
+#: (default 10) inner chunks of 256 KiB at once.
 READER_BYTES = 16 * 256 * 1024
-
 
 #: Balance of compute and I/O for the ``auto`` choice: flops that take as long as reading one byte
 #: (about 100 GFLOP/s of GEMM against 0.5 GB/s of disk).
@@ -122,19 +121,20 @@ FLOPS_PER_BYTE = 200
 
 def _gram_fixed(n: int, m: int, k: int, factors: str) -> int:
     # G and eigh's copy of it, plus X = U^T B (k x m) and gesdd's workspace for it.
-    return READER_BYTES + 2 * 8 * n * n + (3 * 4 * k * m if factors == "USV" else 0) + 4 * n * k * 2
+    return 2 * 8 * n * n + (3 * 4 * k * m if factors == "USV" else 0) + 4 * n * k * 2
 
 
 def _rand_fixed(n: int, m: int, k: int, l: int, factors: str) -> int:
     # Y (float64), Q and its QR copy, small l x l matrices, and the (m x k) right factor.
-    return READER_BYTES + 8 * n * l + 2 * 4 * n * l + 8 * 8 * l * l + (4 * m * k if factors == "USV" else 0)
+    return 8 * n * l + 2 * 4 * n * l + 8 * 8 * l * l + (4 * m * k if factors == "USV" else 0)
 
 
 def _per_column(n: int, l: int, method: str) -> int:
-    # Two blocks in flight (the current one and the prefetch) and the block's temporaries.
+    # Two blocks in flight (the current one and the prefetch), the shard the reader holds while
+    # it fills the prefetched block (at most a block's width of it), and the block's temporaries.
     if method == "gram":
-        return 2 * 4 * n + 8 * n
-    return 2 * 4 * n + 3 * 4 * l + 8 * l
+        return 3 * 4 * n + 8 * n
+    return 3 * 4 * n + 3 * 4 * l + 8 * l
 
 
 def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversample: int | None = None,
@@ -161,7 +161,7 @@ def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversampl
         message says how much is needed.
     """
     l = min(n, k + (_default_oversample(k) if oversample is None else int(oversample)))
-    gram_fixed = _gram_fixed(n, m, k, factors)
+    gram_fixed = _gram_fixed(n, m, k, factors) + READER_BYTES
     if method == "auto":
         fits = n <= GRAM_MAX_N and gram_fixed + _per_column(n, l, "gram") * max(align, 1) <= memory
         # Cost per column, in flops, a pass of 4n bytes counted as FLOPS_PER_BYTE flops each: the
@@ -184,7 +184,7 @@ def plan(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversampl
                              "LAPACK has crashed on this machine: use method='randomized'")
     else:
         raise ValueError(f"unknown out-of-core method {method!r}; available: auto, gram, randomized")
-    fixed = gram_fixed if method == "gram" else _rand_fixed(n, m, k, l, factors)
+    fixed = gram_fixed if method == "gram" else _rand_fixed(n, m, k, l, factors) + READER_BYTES
     per_col = _per_column(n, l, method)
     # Whole shards read sequentially; where the budget cannot hold one, whole inner chunks (256
     # columns, still one read per chunk), then any width.
