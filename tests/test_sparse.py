@@ -365,6 +365,7 @@ def test_experiment_small(tmp_path):
     for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
         assert (tmp_path / f).stat().st_size > 500
     on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert set(on_disk["synthetic"]["kinds"]) == set(res["synthetic"]["kinds"]) == {"relief"}
     for kind, e in on_disk["synthetic"]["kinds"].items():
         assert e["budgets"] == [131, 394]
         for mth in exp.METHODS:

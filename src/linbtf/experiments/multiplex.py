@@ -544,7 +544,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     dict
         The content of results.json.
     """
-    from ..report import Report, figures
+    from ..report import figures
     from ..sampling import dome2
     from ..synth import iter_database
 
