@@ -136,3 +136,25 @@ def test_killed_writer_leaves_the_old_store(btf, tmp_path):
         assert not store.is_store(d)
         with pytest.raises(FormatError):
             store.read_store(d)
+
+
+def test_direct_shard_decoding_equals_zarr(small_sampling, tmp_path, monkeypatch):
+    """Whole shards decoded from the files give zarr's values exactly, edges and gaps included."""
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)          # several shards of 256 columns
+    rng = np.random.default_rng(5)
+    btf = linbtf.Btf(rng.random((2, small_sampling.n, 23 * 31), dtype=np.float32), sampling=small_sampling,
+                     shape=(23, 31), channels=("a", "b"), color_model="custom")
+    h = store.open_store(store.write_store(tmp_path / "s.zarr", btf))
+    assert h._raw_layout() == (256, 256) and h.block_columns == 256 and h.m == 713
+    for c in (0, 1):
+        full = h.columns(c, 0, h.m)                                    # shards 0, 1 and the partial last
+        assert np.array_equal(full, btf.data[c])
+        assert np.array_equal(h.columns(c, 100, 600), btf.data[c][:, 100:600])   # unaligned: via zarr
+    shard = tmp_path / "s.zarr" / "data" / "c" / "1" / "0" / "1"
+    raw = shard.read_bytes()
+    shard.write_bytes(raw[:10])
+    with pytest.raises(FormatError, match="shorter than its index"):
+        h.columns(1, 256, 512)
+    shard.write_bytes(raw[:-2000])                     # the index read from the wrong place
+    with pytest.raises(FormatError, match="does not fit the shard"):
+        h.columns(1, 256, 512)

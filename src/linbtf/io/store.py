@@ -221,11 +221,84 @@ class BtfStore:
             raise ShapeError(f"{self.path}: columns {start}:{stop} outside 0:{self.m}")
         out = np.empty((self.n, stop - start), dtype=self.data.dtype)
         width, a = self.block_columns, start
+        fast = self._raw_layout()
         while a < stop:
-            b = min(stop, (a // width + 1) * width)      # to the end of a's shard
-            out[:, a - start:b - start] = self.data[c, :, a:b]
+            si = a // width
+            b = min(stop, (si + 1) * width)      # to the end of a's shard
+            if fast is not None and a == si * width and b == min(self.m, (si + 1) * width):
+                self._read_shard(c, si, fast, out[:, a - start:b - start])
+            else:
+                out[:, a - start:b - start] = self.data[c, :, a:b]
             a = b
         return out
+
+    def _raw_layout(self):
+        """(inner chunk rows, inner chunk columns) where whole shards may be decoded directly, else None.
+
+        zarr's own sharding reader costs about as much CPU per 256 KiB inner
+        chunk as reading it from disk (measured: 250 MiB/s from the page cache
+        against 1.2 GB/s for the raw files), so a pass over a store would be
+        bound by it. For the layout this module writes -- uncompressed
+        little-endian float32 inner chunks, the shard index at the end as
+        little-endian uint64 (offset, nbytes) pairs plus a CRC32C -- a whole
+        shard is one file read and a copy per chunk. Any other layout (or a
+        store not on a local file system) reads through zarr.
+        """
+        if hasattr(self, "_layout"):
+            return self._layout
+        self._layout = None
+        try:
+            meta = json.loads((self.path / "data" / "zarr.json").read_text("utf-8"))
+            (shard_codec,) = meta["codecs"]
+            cfg = shard_codec["configuration"]
+            ok = (shard_codec["name"] == "sharding_indexed"
+                  and cfg["codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}}]
+                  and cfg["index_codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}},
+                                              {"name": "crc32c"}]
+                  and cfg.get("index_location", "end") == "end" and meta["data_type"] == "float32"
+                  and meta["chunk_key_encoding"] == {"name": "default", "configuration": {"separator": "/"}})
+            inner = cfg["chunk_shape"]
+            if ok and inner[0] == 1 and meta["chunk_grid"]["configuration"]["chunk_shape"][2] == self.block_columns:
+                self._layout = (int(inner[1]), int(inner[2]))
+        except (OSError, KeyError, TypeError, ValueError):
+            pass
+        return self._layout
+
+    def _read_shard(self, c: int, si: int, layout, out: np.ndarray) -> None:
+        """Decode shard ``si`` of channel ``c`` (every row) into ``out`` (n, valid columns of the shard)."""
+        cr, cc = layout
+        n, width = out.shape
+        sr = self.data.shards[1]
+        grid = (sr // cr, self.block_columns // cc)
+        f = self.path / "data" / "c" / str(c) / "0" / str(si)
+        try:
+            raw = f.read_bytes()
+        except FileNotFoundError:
+            out[...] = np.nan                    # never written: the fill value
+            return
+        nidx = grid[0] * grid[1] * 2
+        if len(raw) < 8 * nidx + 4:
+            raise FormatError(f"{f}: shard of {len(raw)} bytes is shorter than its index")
+        index = np.frombuffer(raw, dtype="<u8", count=nidx, offset=len(raw) - 8 * nidx - 4).reshape(grid + (2,))
+        chunk_bytes = 4 * cr * cc
+        for i in range(grid[0]):
+            r0 = i * cr
+            if r0 >= n:
+                break
+            r1 = min(n, r0 + cr)
+            for j in range(grid[1]):
+                c0 = j * cc
+                if c0 >= width:
+                    break
+                c1 = min(width, c0 + cc)
+                off, nb = (int(v) for v in index[i, j])
+                if off == 2**64 - 1:
+                    out[r0:r1, c0:c1] = np.nan
+                    continue
+                if nb != chunk_bytes or off + nb > len(raw) - 8 * nidx - 4:
+                    raise FormatError(f"{f}: inner chunk ({i}, {j}) at {off} of {nb} bytes does not fit the shard")
+                chunk = np.frombuffer(raw, dtype="<f4", count=cr * cc, offset=off).reshape(cr, cc)
+                out[r0:r1, c0:c1] = chunk[: r1 - r0, : c1 - c0]
 
     def blocks(self, channel: str | int, width: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` of consecutive column blocks, ``width`` (default a shard) each."""
