@@ -215,6 +215,7 @@ def main():
     p.add_argument("--gib", type=float, default=8.0, help="store size (GiB)")
     p.add_argument("--cap", default="1.9G", help="memory cap of the out-of-core fit (a); the store is >= 4x")
     p.add_argument("--cluster-cap", default="6G", help="memory cap of the cluster runs (b, c)")
+    p.add_argument("--peer-cap", default="16G", help="cap for dask's svd_compressed where the cluster cap kills it")
     p.add_argument("--rank", type=int, default=64)
     p.add_argument("--oversample", type=int, default=20)
     p.add_argument("--power-iters", type=int, default=2)
@@ -260,6 +261,13 @@ def main():
         runs["dask-svd-compressed-2"] = run_child(["dask-svd-compressed", path, args.rank, per_worker, 2,
                                                    args.power_iters, l], cc, path)
         cc.close()
+        # dask's svd_compressed keeps intermediate chunks in worker memory: where it dies under the
+        # cluster cap, run it again under a cap the page cache could not starve it with.
+        if "failed" in runs["dask-svd-compressed-2"]:
+            big = Cap("c", parse_bytes(args.peer_cap))
+            runs[f"dask-svd-compressed-2-cap-{args.peer_cap}"] = run_child(
+                ["dask-svd-compressed", path, args.rank, per_worker, 2, args.power_iters, l], big, path)
+            big.close()
         base = runs["single"].get("seconds")
         for name, r in runs.items():
             if "seconds" in r and base:
