@@ -118,10 +118,9 @@ def _open_group(path: Path):
 class _Fields:
     """A Zarr group seen as the name -> array mapping that :func:`linbtf.io.npz.decode` reads."""
 
-    def __init__(self, group, path: Path, lazy_data: bool = False):
+    def __init__(self, group, path: Path):
         self._group, self._path = group, path
         self.files = list(group.array_keys())
-        self._lazy_data = lazy_data
 
     def __contains__(self, key) -> bool:
         return key in self.files
@@ -377,8 +376,10 @@ def _staged(path: Path) -> Iterator[Path]:
             os.rmdir(old)
             os.rename(path, old)
         os.rename(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink()
+        if old is not None and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+        elif old is not None:
+            old.unlink()
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
