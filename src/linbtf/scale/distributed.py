@@ -25,8 +25,8 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import LinbtfError, ShapeError
-from ..linalg.svd import MAX_POWER_ITERS, _default_oversample, _rank_k_error, _svd_small
-from .outofcore import OutOfCoreInfo, _final_factors, _omega, _power_step, plan, top_eigh
+from ..linalg.svd import MAX_POWER_ITERS, _rank_k_error, _svd_small
+from .outofcore import _final_factors, _omega, _power_step, _prepare, plan, top_eigh
 from .source import memory_budget
 
 __all__ = ["cluster", "svd", "gram_matrix", "tree_sum"]
@@ -143,16 +143,8 @@ def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=Non
         channel = "logY" if "logY" in st.channels else 0
     c = st.channel_index(channel)
     n, m = st.n, st.m
-    if not isinstance(k, (int, np.integer)) or not 1 <= k <= min(n, m):
-        raise ShapeError(f"rank k must be an integer in [1, {min(n, m)}] for a {n} x {m} matrix, got {k!r}")
-    if factors not in ("USV", "US"):
-        raise ValueError(f"factors must be 'USV' or 'US', got {factors!r}")
-    budget = memory_budget(memory)
-    l = min(n, k + (_default_oversample(k) if oversample is None else int(oversample)))
-    method, width, planned, reason = plan(n, m, k, memory=budget, method=method, oversample=oversample,
-                                          factors=factors, align=st.block_columns)
-    info = OutOfCoreInfo(method=method, reason=reason, block_columns=width, memory_budget=budget,
-                         planned_bytes=planned)
+    k, l, info = _prepare(n, m, k, method, memory, oversample, power_iters, factors, st.block_columns)
+    method, width = info.method, info.block_columns
     blocks = [(a, min(a + width, m)) for a in range(0, m, width)]
     B = st.dask(c).rechunk((n, width)).map_blocks(_finite, dtype=np.float32)
 

@@ -494,6 +494,30 @@ def _randomized(src: ColumnSource, k: int, runner: _Runner, info: OutOfCoreInfo,
 
 # -- entry point -----------------------------------------------------------------------------------
 
+def _prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int):
+    """Checked arguments and the plan of an out-of-core or distributed SVD: (k, l, info).
+
+    One home for both entry points' refusals (a rank out of range, a tall
+    matrix, unknown factors or power iterations) and for the block plan.
+    """
+    r = min(n, m)
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 1 <= k <= r:
+        raise ShapeError(f"rank k must be an integer in [1, {r}] for a {n} x {m} matrix, got {k!r}")
+    if n > m:
+        raise ShapeError(f"out-of-core SVD expects a short, wide matrix (angle pairs x texels); got {n} x {m}")
+    if factors not in ("USV", "US"):
+        raise ValueError(f"factors must be 'USV' or 'US', got {factors!r}")
+    if power_iters != "auto" and (not isinstance(power_iters, (int, np.integer)) or power_iters < 0):
+        raise ValueError(f"power_iters must be a non-negative integer or 'auto', got {power_iters!r}")
+    k = int(k)
+    budget = memory_budget(memory)
+    l = min(n, k + (_default_oversample(k) if oversample is None else int(oversample)))
+    method, width, planned, reason = plan(n, m, k, memory=budget, method=method, oversample=oversample,
+                                          factors=factors, align=align)
+    return k, l, OutOfCoreInfo(method=method, reason=reason, block_columns=width, memory_budget=budget,
+                               planned_bytes=planned)
+
+
 def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
         power_iters: int | str = "auto", rng: int = 0, factors: str = "USV", checkpoint=None,
         checkpoint_seconds: float = 30.0, progress: bool = True, return_info: bool = False,
@@ -549,23 +573,9 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    r = min(n, m)
-    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 1 <= k <= r:
-        raise ShapeError(f"rank k must be an integer in [1, {r}] for a {n} x {m} matrix, got {k!r}")
-    if n > m:
-        raise ShapeError(f"out-of-core SVD expects a short, wide matrix (angle pairs x texels); got {n} x {m}")
-    if factors not in ("USV", "US"):
-        raise ValueError(f"factors must be 'USV' or 'US', got {factors!r}")
-    if power_iters != "auto" and (not isinstance(power_iters, (int, np.integer)) or power_iters < 0):
-        raise ValueError(f"power_iters must be a non-negative integer or 'auto', got {power_iters!r}")
-    k = int(k)
-    budget = memory_budget(memory)
-    l = min(n, k + (_default_oversample(k) if oversample is None else int(oversample)))
-    method, width, planned, reason = plan(n, m, k, memory=budget, method=method, oversample=oversample,
-                                          factors=factors, align=src.align)
-    info = OutOfCoreInfo(method=method, reason=reason, block_columns=width, memory_budget=budget,
-                         planned_bytes=planned)
-    log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", method, reason, width,
+    k, l, info = _prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align)
+    method, width, budget, planned = info.method, info.block_columns, info.memory_budget, info.planned_bytes
+    log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", method, info.reason, width,
              planned / 2**20, budget / 2**20)
     key = {"data": src.identity or src.name, "n": n, "m": m, "k": k, "method": method, "width": width,
            "l": l if method == "randomized" else None, "power_iters": str(power_iters), "seed": int(rng),
