@@ -33,6 +33,7 @@ __all__ = [
     "rgb_to_logyuv",
     "logyuv_to_rgb",
     "convert",
+    "decode_rgb",
     "srgb_encode",
     "tonemap",
 ]
@@ -183,6 +184,63 @@ def convert(x, source: str, target: str, axis: int = -1) -> np.ndarray:
         tol = 1e-6 * float(np.max(np.abs(rgb))) if rgb.size else 0.0
         rgb = np.where((rgb < 0) & (rgb >= -tol), 0, rgb).astype(rgb.dtype, copy=False)
     return _FROM_RGB[target](rgb, axis)
+
+
+#: The luminance channel of each colour model, and the value of its chroma channels for grey.
+_LUMINANCE = {"rgb": None, "yuv": "Y", "ubo2014": "logY"}
+
+
+def decode_rgb(values, color_model: str, channels, axis: int = -1) -> np.ndarray:
+    """Linear RGB of values in a colour model's channels, all or luminance alone.
+
+    The one decoding of fitted or measured channel values for display and
+    rendering (the viewer, ``linbtf export``, the Mitsuba plugin).
+
+    Parameters
+    ----------
+    values : array_like, shape (..., C, ...)
+        Channel values along ``axis``, in the order of ``channels``.
+    color_model : str
+        A name from :data:`COLOR_MODELS`.
+    channels : sequence of str
+        The channels present: all of the model's (any order), or its
+        luminance channel alone (``logY`` of ``ubo2014``, ``Y`` of ``yuv``),
+        which decodes to grey (chroma 0), or one channel of ``rgb``.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, ...), float64
+        Linear RGB along ``axis``; HDR values are kept and nothing is clamped,
+        so a lossy model may decode to small negative values.
+
+    Raises
+    ------
+    ColorError
+        For an unknown colour model, channels the model does not have, or a
+        subset that is not the luminance channel.
+    """
+    if color_model not in COLOR_MODELS:
+        raise ColorError(f"unknown colour model {color_model!r}; known: {sorted(COLOR_MODELS)}")
+    names = COLOR_MODELS[color_model]
+    channels = tuple(channels)
+    x = np.moveaxis(np.asarray(values, dtype=np.float64), axis, -1)
+    if x.shape[-1] != len(channels):
+        raise ColorError(f"decode_rgb: {x.shape[-1]} value(s) along axis {axis} for channels {channels}")
+    unknown = [c for c in channels if c not in names]
+    if unknown or len(set(channels)) != len(channels):
+        raise ColorError(f"decode_rgb: channels {channels} are not distinct channels of {color_model!r} {names}")
+    if len(channels) == len(names):
+        full = x[..., [channels.index(c) for c in names]]
+        return np.moveaxis(convert(full, color_model, "rgb"), -1, axis).astype(np.float64, copy=False)
+    luminance = _LUMINANCE[color_model]
+    if len(channels) == 1 and color_model == "rgb":
+        return np.moveaxis(np.repeat(x, 3, axis=-1), -1, axis)
+    if channels != (luminance,):
+        raise ColorError(f"decode_rgb: {color_model!r} decodes all of {names} or {luminance!r} alone, "
+                         f"not {channels}")
+    full = np.zeros(x.shape[:-1] + (3,), dtype=np.float64)
+    full[..., 0] = x[..., 0]  # the luminance is the first channel of yuv and ubo2014; chroma 0 is grey
+    return np.moveaxis(convert(full, color_model, "rgb"), -1, axis).astype(np.float64, copy=False)
 
 
 def srgb_encode(linear) -> np.ndarray:

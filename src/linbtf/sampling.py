@@ -292,6 +292,23 @@ class Sampling:
         d = np.sum((self.light - light) ** 2, axis=1) + np.sum((self.view - view) ** 2, axis=1)
         return int(np.argmin(d))
 
+    def cached(self, key: str, factory):
+        """A value derived from this sampling, computed once by ``factory()`` and kept.
+
+        Samplings are immutable, so structures built from their directions (a
+        triangulation, a nearest-neighbour tree) can be shared by every user.
+
+        Parameters
+        ----------
+        key : str
+            Names the derived value (e.g. ``"render.PairInterpolator"``).
+        factory : callable
+            Called without arguments on the first request.
+        """
+        if key not in self._cache:
+            self._cache[key] = factory()
+        return self._cache[key]
+
     def subset(self, rows) -> "Sampling":
         """The sampling of the selected rows (a plain list of pairs).
 

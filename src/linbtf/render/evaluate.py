@@ -1,0 +1,165 @@
+"""A model or a BTF evaluated at any (light, view) and texel, as linear RGB.
+
+The one evaluation that the browser viewer reproduces on the GPU, that
+``linbtf export`` writes and that the Mitsuba plugin calls per wavefront:
+
+1. :class:`~linbtf.render.directions.PairInterpolator` gives up to nine
+   measured rows and their weights for each (light, view);
+2. per channel, the interpolated basis row ``u = sum_a w_a U[row_a, :r]``
+   (for a model; for a BTF the interpolated matrix entries) is dotted with
+   the texel's coefficients ``S[:r] * V[texel, :r]``;
+3. the channel values are decoded with :func:`linbtf.color.decode_rgb`.
+
+Interpolation happens in the fitted channel space (log Y and chroma for the
+default colour model): a weighted mean of log Y is a weighted geometric mean
+of luminance, which keeps highlights from smearing into a linear blend of two
+measured images. At a measured pair the weights are one-hot and the result is
+exactly the model's reconstruction of that row.
+
+Units: the values are those of the data, with whatever convention it has
+(a measured BTF includes the cosine foreshortening of the light); nothing is
+divided out here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..btf import Btf
+from ..color import decode_rgb
+from ..errors import ShapeError
+from ..model import LinearModel
+from .directions import PairInterpolator
+
+__all__ = ["pair_interpolator", "evaluate", "texture", "METHODS"]
+
+#: How directions between the measured ones are treated.
+METHODS = ("interpolate", "nearest")
+
+_CACHE_KEY = "render.PairInterpolator"
+
+
+def pair_interpolator(sampling) -> PairInterpolator:
+    """The (cached) :class:`PairInterpolator` of a sampling: triangulated once per sampling."""
+    return sampling.cached(_CACHE_KEY, lambda: PairInterpolator(sampling))
+
+
+def _source(obj):
+    if isinstance(obj, (LinearModel, Btf)):
+        return obj
+    raise ShapeError(f"expected a LinearModel or a Btf, got {type(obj).__name__}")
+
+
+def _rank(model: LinearModel, rank: int | None) -> int:
+    k = min(cm.rank for cm in model.channels.values())
+    if rank is None:
+        return k
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
+        raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+    return int(rank)
+
+
+def _rows(sampling, light, view, method: str):
+    if method not in METHODS:
+        raise ShapeError(f"method must be one of {METHODS}, got {method!r}")
+    interp = pair_interpolator(sampling)
+    if method == "nearest":
+        rows = interp.nearest(light, view)[..., None]
+        return rows, np.ones(rows.shape, dtype=np.float64)
+    return interp.weights(light, view)
+
+
+def evaluate(source, light, view, texels, *, rank: int | None = None,
+             method: str = "interpolate") -> np.ndarray:
+    """Linear RGB of texels under given (light, view) directions.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+        A fitted model (evaluated from its factors, never decompressed) or a
+        BTF (its matrix entries interpolated).
+    light, view : array_like, shape (..., 3)
+        Directions in the sample frame (z = normal), broadcast against each
+        other and against ``texels``.
+    texels : array_like of int, shape (...)
+        Column indices ``x + w * y``.
+    rank : int, optional
+        Use the first ``rank`` components of a model (default: all).
+    method : {"interpolate", "nearest"}
+        Barycentric interpolation between measured directions, or the nearest
+        measured pair.
+
+    Returns
+    -------
+    ndarray, shape (..., 3), float64
+        Linear RGB (unclamped).
+    """
+    source = _source(source)
+    light = np.asarray(light, dtype=np.float64)
+    view = np.asarray(view, dtype=np.float64)
+    texels = np.asarray(texels)
+    if not np.issubdtype(texels.dtype, np.integer):
+        raise ShapeError(f"texels must be integer column indices, got dtype {texels.dtype}")
+    shape = np.broadcast_shapes(light.shape[:-1], view.shape[:-1], texels.shape)
+    light = np.broadcast_to(light, shape + (3,)).reshape(-1, 3)
+    view = np.broadcast_to(view, shape + (3,)).reshape(-1, 3)
+    texels = np.broadcast_to(texels, shape).reshape(-1)
+    m = source.shape[0] * source.shape[1]
+    if texels.size and (texels.min() < 0 or texels.max() >= m):
+        raise ShapeError(f"texel indices must lie in [0, {m}), got [{texels.min()}, {texels.max()}]")
+    r = _rank(source, rank) if isinstance(source, LinearModel) else None
+    channels = source.channel_names if isinstance(source, LinearModel) else source.channels
+    values = np.empty((len(texels), len(channels)), dtype=np.float64)
+    step = 1 << 15  # the (q, 9, r) gather of basis rows stays a few tens of MB
+    for lo in range(0, len(texels), step):
+        sl = slice(lo, lo + step)
+        rows, w = _rows(source.sampling, light[sl], view[sl], method)
+        for c, name in enumerate(channels):
+            if isinstance(source, LinearModel):
+                cm = source.channels[name]
+                u = np.einsum("qa,qak->qk", w, cm.U[rows, :r], dtype=np.float64)
+                values[sl, c] = np.einsum("qk,qk->q", u, cm.V[texels[sl], :r] * cm.S[:r])
+            else:
+                values[sl, c] = np.einsum("qa,qa->q", w, source.data[c][rows, texels[sl, None]])
+    return decode_rgb(values, source.color_model, channels).reshape(shape + (3,))
+
+
+def texture(source, light, view, *, rank: int | None = None, method: str = "interpolate") -> np.ndarray:
+    """The texture of one (light, view) pair as linear RGB.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+    light, view : array_like, shape (3,)
+        One direction each (sample frame).
+    rank : int, optional
+        First ``rank`` components of a model (default: all).
+    method : {"interpolate", "nearest"}
+
+    Returns
+    -------
+    ndarray, shape (h, w, 3), float64
+        Equal to :func:`evaluate` at every texel, computed as one
+        interpolated basis row per channel times the coefficient matrix.
+    """
+    source = _source(source)
+    light = np.asarray(light, dtype=np.float64)
+    view = np.asarray(view, dtype=np.float64)
+    if light.shape != (3,) or view.shape != (3,):
+        raise ShapeError(f"texture takes one light and one view of shape (3,), got {light.shape}, {view.shape}")
+    rows, w = _rows(source.sampling, light[None], view[None], method)
+    rows, w = rows[0], w[0]
+    h, wd = source.shape
+    if isinstance(source, LinearModel):
+        r = _rank(source, rank)
+        channels = source.channel_names
+        planes = []
+        for name in channels:
+            cm = source.channels[name]
+            u = w @ cm.U[rows, :r].astype(np.float64)
+            planes.append((cm.V[:, :r] * cm.S[:r]).astype(np.float64) @ u)
+    else:
+        channels = source.channels
+        planes = [w @ source.data[c][rows].astype(np.float64) for c in range(len(channels))]
+    values = np.stack(planes, axis=-1)
+    return decode_rgb(values, source.color_model, channels).reshape(h, wd, 3)
