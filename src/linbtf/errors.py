@@ -34,3 +34,10 @@ class FormatError(LinbtfError, ValueError):
 class AcquisitionError(LinbtfError, ValueError):
     """An acquisition that cannot be planned or inverted: no S-matrix of the asked order, a singular
     pattern matrix, captures that hold NaN/Inf or saturated pixels where none are allowed."""
+
+
+class BackendError(LinbtfError, ValueError):
+    """An array backend that is unknown, not installed or has no device here (``backend=``)."""
+
+
+__all__ += ["BackendError"]

@@ -1,0 +1,256 @@
+"""What every array backend shares: operands, the two pass kernels and their calibration.
+
+A backend reduces every product with the data matrix to one of two kernels
+of a C-ordered matrix A (n_A x m_A):
+
+``nn(A, X)``
+    ``A @ X``, X of shape (m_A, l). The kernel BLAS libraries tune first.
+``tn(A, Y)``
+    ``A^T @ Y``, Y of shape (n_A, l). Several ways compute it (a backend's
+    ``TN_VARIANTS``: the transposed call, the swapped product
+    ``(Y^T A)^T``, a split over the cores); which one is fastest depends on
+    the BLAS, the shape and the thread count, so the first product of each
+    shape times every variant on a block of the real operands (views, no
+    copy on the CPU) and keeps the fastest for that shape (:func:`calibration`
+    lists what was measured).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from ...errors import BackendError, ShapeError
+
+__all__ = ["Backend", "Operand", "calibration", "pass_flops"]
+
+#: Side of the block on which the TN variants are timed (a 4,096 x 4,096 block and l columns:
+#: 5 GFLOP at l = 153, tens of milliseconds).
+CALIBRATION_SIDE = 4096
+#: Products smaller than this many times the calibration block use the backend's default variant:
+#: measuring would cost more than it can save.
+CALIBRATION_MIN_RATIO = 8
+
+# (backend name, dtype, log2 buckets of n_A, m_A, l) -> {"variant": best, "rates": {variant: GFLOP/s}}
+_CALIBRATION: dict = {}
+_LOCK = threading.Lock()
+
+
+def pass_flops(n: int, m: int, l: int) -> float:
+    """Floating-point operations of one pass, ``(n x m) @ (m x l)``: 2 n m l."""
+    return 2.0 * n * m * l
+
+
+def calibration() -> dict:
+    """What the TN calibrations measured so far in this process (a copy).
+
+    Returns
+    -------
+    dict
+        ``{(backend, dtype, bucket_n, bucket_m, bucket_l): {"variant": str, "rates": {variant: GFLOP/s}}}``
+    """
+    with _LOCK:
+        return {k: {"variant": v["variant"], "rates": dict(v["rates"])} for k, v in _CALIBRATION.items()}
+
+
+def _bucket(x: int) -> int:
+    return int(round(math.log2(max(1, x))))
+
+
+class Backend:
+    """One array library on one device; subclasses implement the conversions and kernels.
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`linbtf.linalg.backends.BACKENDS` (never ``auto``).
+    device : str
+        Where the products run (``cpu``, ``cuda:0``).
+    TN_VARIANTS : tuple of str
+        The ways :meth:`tn` can run; the first is the default.
+    """
+
+    name = "base"
+    device = "cpu"
+    TN_VARIANTS: tuple[str, ...] = ("direct",)
+
+    # -- to implement ---------------------------------------------------------------------------
+    def put(self, A: np.ndarray):
+        """The backend's copy (or view) of a C-ordered numpy matrix."""
+        raise NotImplementedError
+
+    def to_backend(self, X: np.ndarray):
+        """A small numpy operand (X, Y) in the backend."""
+        raise NotImplementedError
+
+    def to_numpy(self, Y) -> np.ndarray:
+        """A backend result as numpy (a view where the memory is shared)."""
+        raise NotImplementedError
+
+    def nn(self, A, X):
+        """``A @ X`` in the backend."""
+        raise NotImplementedError
+
+    def tn_variant(self, A, Y, variant: str):
+        """``A^T @ Y`` in the backend, computed the way ``variant`` names."""
+        raise NotImplementedError
+
+    def synchronize(self) -> None:
+        """Wait for queued device work (for timing); a no-op on the CPU."""
+
+    # -- shared ---------------------------------------------------------------------------------
+    def operand(self, B) -> Operand:
+        """B held by this backend for repeated products (moved to the device once).
+
+        Parameters
+        ----------
+        B : ndarray, shape (n, m)
+            C- or F-ordered (a transpose view is not copied); any other layout
+            is copied once into C order. float32 stays float32, other types
+            become float64.
+        """
+        B = np.asarray(B)
+        if B.ndim != 2:
+            raise ShapeError(f"a backend operand must be a matrix, got shape {B.shape}")
+        if B.dtype not in (np.float32, np.float64):
+            B = B.astype(np.float64)
+        if B.flags.c_contiguous:
+            A, transposed = B, False
+        elif B.flags.f_contiguous:
+            A, transposed = B.T, True
+        else:  # a strided view: one copy, so that the BLAS reads contiguous panels
+            A, transposed = np.ascontiguousarray(B), False
+        return Operand(self, self.put(A), transposed, B.shape, B.dtype)
+
+    def tn(self, A, Y):
+        """``A^T @ Y`` the fastest measured way for this shape (calibrated on first use)."""
+        return self.tn_variant(A, Y, self._best_tn(A, Y))
+
+    def _best_tn(self, A, Y) -> str:
+        if len(self.TN_VARIANTS) == 1:
+            return self.TN_VARIANTS[0]
+        n_a, m_a = A.shape
+        l = Y.shape[1]
+        side = CALIBRATION_SIDE
+        if pass_flops(n_a, m_a, l) < CALIBRATION_MIN_RATIO * pass_flops(min(n_a, side), min(m_a, side), l):
+            return self.TN_VARIANTS[0]
+        key = self._key(A.shape, A.dtype, l)
+        with _LOCK:
+            hit = _CALIBRATION.get(key)
+        if hit is not None:
+            return hit["variant"]
+        h, w = min(n_a, side), min(m_a, side)
+        # Views of the real operands: no copy, and the real leading dimension.
+        return self.remember_tn(A.shape, A.dtype, l, self.measure_tn(A[:h, :w], Y[:h]))
+
+    def _key(self, shape, dtype, l: int) -> tuple:
+        return (self.name, str(np.dtype(str(dtype).replace("torch.", ""))), _bucket(shape[0]),
+                _bucket(shape[1]), _bucket(l))
+
+    def measure(self, fn, flops: float, repeats: int = 2) -> float:
+        """GFLOP/s of ``fn()`` (best of ``repeats``, device work included)."""
+        best = math.inf
+        for _ in range(repeats):
+            self.synchronize()
+            t0 = time.perf_counter()
+            fn()
+            self.synchronize()
+            best = min(best, time.perf_counter() - t0)
+        return flops / max(best, 1e-9) / 1e9
+
+    def measure_tn(self, Ab, Yb) -> dict:
+        """GFLOP/s of every TN variant on the block ``Ab^T @ Yb``, repeats interleaved."""
+        flops = pass_flops(Ab.shape[0], Ab.shape[1], Yb.shape[1])
+        rates = {v: 0.0 for v in self.TN_VARIANTS}
+        for _ in range(2):  # interleaved, the best of each: robust to a shared machine
+            for v in self.TN_VARIANTS:
+                rates[v] = max(rates[v], self.measure(lambda: self.tn_variant(Ab, Yb, v), flops, repeats=1))
+        return rates
+
+    def remember_tn(self, shape, dtype, l: int, rates: dict) -> str:
+        """Keep the fastest TN variant measured for this shape; returns its name."""
+        variant = max(rates, key=rates.get)
+        with _LOCK:
+            _CALIBRATION[self._key(shape, dtype, l)] = {"variant": variant, "rates": dict(rates)}
+        return variant
+
+    def __repr__(self) -> str:
+        return f"<linbtf backend {self.name} on {self.device}>"
+
+
+class Operand:
+    """A matrix B held by a backend: the two products of a pass, numpy in and numpy out.
+
+    Attributes
+    ----------
+    backend : Backend
+    shape : (int, int)
+        B's shape (n, m).
+    dtype : numpy.dtype
+        float32 or float64; operands are cast to it, results have it.
+    """
+
+    def __init__(self, backend: Backend, A, transposed: bool, shape, dtype):
+        self.backend = backend
+        self._A = A  # C-ordered: B itself, or B^T when transposed
+        self._transposed = transposed
+        self.shape = tuple(int(s) for s in shape)
+        self.dtype = np.dtype(dtype)
+
+    @property
+    def T(self) -> Operand:
+        """B^T, sharing the backend's copy."""
+        return Operand(self.backend, self._A, not self._transposed, self.shape[::-1], self.dtype)
+
+    @property
+    def nbytes(self) -> int:
+        return self.shape[0] * self.shape[1] * self.dtype.itemsize
+
+    def _operand(self, X, rows: int, what: str):
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[0] != rows:
+            raise ShapeError(f"{what}: expected an operand of shape ({rows}, l) for a {self.shape} matrix, "
+                             f"got {X.shape}")
+        return self.backend.to_backend(np.ascontiguousarray(X, dtype=self.dtype))
+
+    def right(self, X) -> np.ndarray:
+        """``B @ X``.
+
+        Parameters
+        ----------
+        X : array_like, shape (m, l)
+
+        Returns
+        -------
+        ndarray, shape (n, l)
+        """
+        Xb = self._operand(X, self.shape[1], "B @ X")
+        be = self.backend
+        return be.to_numpy(be.tn(self._A, Xb) if self._transposed else be.nn(self._A, Xb))
+
+    def left(self, Q) -> np.ndarray:
+        """``B^T @ Q``.
+
+        Parameters
+        ----------
+        Q : array_like, shape (n, l)
+
+        Returns
+        -------
+        ndarray, shape (m, l)
+        """
+        Qb = self._operand(Q, self.shape[0], "B^T @ Q")
+        be = self.backend
+        return be.to_numpy(be.nn(self._A, Qb) if self._transposed else be.tn(self._A, Qb))
+
+    def __repr__(self) -> str:
+        return f"<Operand {self.shape[0]} x {self.shape[1]} {self.dtype} on {self.backend.name}>"
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise :class:`BackendError` with ``message`` unless ``condition``."""
+    if not condition:
+        raise BackendError(message)

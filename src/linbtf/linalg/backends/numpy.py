@@ -1,0 +1,89 @@
+"""The numpy backend: numpy's own BLAS, no copies, three ways to compute ``A^T @ Y``.
+
+``direct``
+    ``A.T @ Y``: numpy hands the transposed operand to the BLAS (sgemm with
+    the big matrix transposed).
+``swapped``
+    ``(Y.T @ A).T``: the transposed operand is the small Y; the result is an
+    F-ordered view, no copy.
+``split``
+    ``A[:, part].T @ Y`` for one column part per core, each on one BLAS
+    thread, in Python threads (numpy releases the GIL): the parts write
+    disjoint rows of one output, so nothing is summed or copied. OpenBLAS'
+    own threading of this product scaled poorly with two threads in issue 16's
+    measurement (99 GFLOP/s against 236 for ``A @ X``).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ._base import Backend
+
+__all__ = ["NumpyBackend"]
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_cores(), thread_name_prefix="linbtf-blas")
+    return _POOL
+
+
+class NumpyBackend(Backend):
+    """Products with numpy's BLAS on the host (the default backend)."""
+
+    name = "numpy"
+    device = "cpu"
+    TN_VARIANTS = ("direct", "swapped", "split") if _cores() > 1 else ("direct", "swapped")
+
+    def put(self, A):
+        return A
+
+    def to_backend(self, X):
+        return X
+
+    def to_numpy(self, Y):
+        return Y
+
+    def nn(self, A, X):
+        return A @ X
+
+    def tn_variant(self, A, Y, variant):
+        if variant == "direct":
+            return A.T @ Y
+        if variant == "swapped":
+            return (Y.T @ A).T
+        if variant == "split":
+            return _split_tn(A, Y)
+        raise ValueError(variant)
+
+
+def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    from threadpoolctl import threadpool_limits
+
+    m = A.shape[1]
+    parts = min(_cores(), max(1, m // 64))
+    out = np.empty((m, Y.shape[1]), dtype=np.result_type(A, Y))
+    edges = np.linspace(0, m, parts + 1).astype(int)
+
+    def part(i):
+        s = slice(edges[i], edges[i + 1])
+        np.matmul(A[:, s].T, Y, out=out[s])
+
+    # One BLAS thread per part: the parts are the parallelism (the limit is process-wide while it holds).
+    with threadpool_limits(1, user_api="blas"):
+        list(_pool().map(part, range(parts)))
+    return out

@@ -1,0 +1,204 @@
+"""Array backends (issue 16): products against the float64 reference, layouts, dtypes, selection.
+
+Every product is checked against the exact float64 product with the classical
+floating-point bound of a dot product of length K (Higham, Accuracy and
+Stability of Numerical Algorithms, 2nd ed., eq. 3.13):
+``|fl(A X) - A X| <= gamma_K |A| |X|`` entrywise, ``gamma_K = K u / (1 - K u)``,
+u the unit round-off of the dtype. A negative control shows the check fails
+on a result with one entry 1 % off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linbtf.errors import BackendError, LinbtfError
+from linbtf.linalg import backends
+from linbtf.linalg.backends import _base, get_backend
+from linbtf.linalg.backends import select as select_mod
+
+
+def _within_bound(result, A, X) -> bool:
+    """Whether ``result`` equals A @ X within the dot-product rounding bound of its dtype."""
+    u = np.finfo(result.dtype).eps / 2
+    K = A.shape[1]
+    gamma = K * u / (1 - K * u)
+    A64, X64 = A.astype(np.float64), X.astype(np.float64)
+    exact = A64 @ X64
+    bound = gamma * (np.abs(A64) @ np.abs(X64))
+    return bool(np.all(np.abs(result.astype(np.float64) - exact) <= bound))
+
+
+def _layouts(B):
+    """The same matrix C-ordered, F-ordered (a transpose view's layout) and strided."""
+    big = np.zeros((B.shape[0], 2 * B.shape[1]), B.dtype)
+    big[:, ::2] = B
+    return {"C": np.ascontiguousarray(B), "F": np.asfortranarray(B), "strided": big[:, ::2]}
+
+
+CPU_BACKENDS = ["numpy"] + (["torch"] if backends.torch_installed() else [])
+
+
+@pytest.fixture
+def matrix():
+    gen = np.random.default_rng(16)
+    return gen.standard_normal((90, 130)).astype(np.float32)
+
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+@pytest.mark.parametrize("layout", ["C", "F", "strided"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_products_match_the_float64_reference(name, layout, dtype, matrix):
+    B = _layouts(matrix.astype(dtype))[layout]
+    gen = np.random.default_rng(1)
+    X = gen.standard_normal((B.shape[1], 7)).astype(dtype)
+    Q = gen.standard_normal((B.shape[0], 7)).astype(dtype)
+    op = get_backend(name).operand(B)
+    assert op.shape == B.shape and op.dtype == dtype
+    right, left = op.right(X), op.left(Q)
+    assert isinstance(right, np.ndarray) and right.dtype == dtype and left.dtype == dtype
+    assert right.shape == (90, 7) and left.shape == (130, 7)
+    assert _within_bound(right, B, X)
+    assert _within_bound(left, B.T, Q)
+    # The transpose operand shares the backend's copy and swaps the products.
+    assert _within_bound(op.T.right(Q), B.T, Q)
+    assert op.T.shape == (130, 90)
+
+
+def test_the_bound_rejects_a_wrong_product(matrix):
+    """Negative control: the check above can fail."""
+    X = np.random.default_rng(2).standard_normal((130, 5)).astype(np.float32)
+    good = get_backend("numpy").operand(matrix).right(X)
+    bad = good.copy()
+    bad[3, 2] *= 1 + 1e-2
+    assert _within_bound(good, matrix, X)
+    assert not _within_bound(bad, matrix, X)
+
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+def test_every_tn_variant_is_correct(name, matrix):
+    """Calibration may pick any variant: each must compute A^T Y."""
+    be = get_backend(name)
+    Y = np.random.default_rng(3).standard_normal((90, 6)).astype(np.float32)
+    A, Yb = be.put(matrix), be.to_backend(Y)
+    for variant in be.TN_VARIANTS:
+        out = be.to_numpy(be.tn_variant(A, Yb, variant))
+        assert out.shape == (130, 6) and out.dtype == np.float32
+        assert _within_bound(out, matrix.T, Y), variant
+
+
+def test_operands_are_cast_to_the_matrix_dtype(matrix):
+    """A float64 operand must not promote a float32 B (that would copy B in float64)."""
+    op = get_backend("numpy").operand(matrix)
+    out = op.right(np.ones((130, 2)))
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out[:, 0], matrix.sum(axis=1), rtol=1e-4, atol=1e-4)
+
+
+def test_bad_operands_are_refused_in_one_line(matrix):
+    op = get_backend("numpy").operand(matrix)
+    with pytest.raises(LinbtfError, match=r"expected an operand of shape \(130, l\)"):
+        op.right(np.ones((90, 2), np.float32))
+    with pytest.raises(LinbtfError, match="must be a matrix"):
+        get_backend("numpy").operand(np.ones(5))
+
+
+def test_calibration_picks_a_measured_variant(monkeypatch, matrix):
+    """With a small calibration block, the first product times every variant and keeps the best."""
+    monkeypatch.setattr(_base, "CALIBRATION_SIDE", 16)
+    monkeypatch.setattr(_base, "_CALIBRATION", {})
+    be = get_backend("numpy")
+    op = be.operand(matrix)
+    Q = np.random.default_rng(4).standard_normal((90, 8)).astype(np.float32)
+    assert _within_bound(op.left(Q), matrix.T, Q)
+    (entry,) = _base.calibration().values()
+    assert set(entry["rates"]) == set(be.TN_VARIANTS)
+    assert all(r > 0 for r in entry["rates"].values())
+    assert entry["variant"] == max(entry["rates"], key=entry["rates"].get)
+
+
+def test_get_backend_refuses_unknown_names():
+    with pytest.raises(BackendError, match="unknown backend 'cupy'"):
+        get_backend("cupy")
+    with pytest.raises(BackendError, match="auto"):
+        get_backend("auto")
+    with pytest.raises(BackendError, match="unknown backend"):
+        get_backend("numpy:1")
+    assert get_backend("numpy") is get_backend("numpy")
+
+
+def test_auto_leaves_small_problems_on_numpy(matrix):
+    choice = backends.choose(matrix, 10)
+    assert choice.backend.name == "numpy" and "not measured" in choice.reason
+
+
+def test_auto_measures_the_candidates_and_caches(monkeypatch, matrix):
+    monkeypatch.setattr(select_mod, "_CHOICES", {})
+    names = tuple(CPU_BACKENDS)
+    choice = backends.choose(matrix, 12, candidates=names)
+    assert set(choice.rates) == set(names)
+    assert all(r > 0 for pair in choice.rates.values() for r in pair)
+    best = min(names, key=lambda n: 1 / choice.rates[n][0] + 1 / choice.rates[n][1])
+    assert choice.backend.name == best
+    for n in names:
+        assert n in choice.reason
+    assert backends.choose(matrix, 12, candidates=names) is choice
+
+
+def test_without_torch_only_numpy_is_available(monkeypatch):
+    monkeypatch.setattr(backends, "torch_installed", lambda: False)
+    assert backends.available() == ["numpy"]
+
+
+def test_a_missing_torch_is_a_one_line_error_with_the_install_hint(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch", None)  # what "not installed" looks like to import
+    monkeypatch.delitem(sys.modules, "linbtf.linalg.backends.torch", raising=False)
+    monkeypatch.setattr(select_mod, "_INSTANCES", {})
+    with pytest.raises(BackendError, match=r"pip install 'linbtf\[torch\]'"):
+        get_backend("torch")
+
+
+# -- torch specifics ---------------------------------------------------------------------------
+
+@pytest.fixture
+def torch():
+    return pytest.importorskip("torch")
+
+
+def test_torch_cpu_shares_memory(torch, matrix):
+    be = get_backend("torch")
+    assert be.device == "cpu"
+    t = be.put(matrix)
+    assert t.data_ptr() == matrix.__array_interface__["data"][0]  # no copy of B
+
+
+def test_torch_cuda_without_a_device_is_refused(torch, monkeypatch):
+    monkeypatch.setattr(select_mod, "_INSTANCES", {})
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(BackendError, match="sees no CUDA device"):
+        get_backend("torch-cuda")
+
+
+def test_torch_cuda_device_index_and_tf32_checks(torch, monkeypatch):
+    """Device selection as far as a CPU build allows: the index is checked, TF32 is refused."""
+    from linbtf.linalg.backends.torch import TorchBackend
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    monkeypatch.setattr(torch.cuda, "current_device", lambda: 0)
+    with pytest.raises(BackendError, match="no CUDA device 3"):
+        TorchBackend("cuda:3")
+    be = TorchBackend("cuda:0")
+    assert be.name == "torch-cuda" and be.device == "cuda:0"
+    before = torch.get_float32_matmul_precision()
+    torch.set_float32_matmul_precision("high")  # what turns TF32 on for float32 products
+    try:
+        with pytest.raises(BackendError, match="allow_tf32"):
+            be.put(np.ones((2, 2), np.float32))
+    finally:
+        torch.set_float32_matmul_precision(before)
+    with pytest.raises(BackendError, match="neither cpu nor cuda"):
+        TorchBackend("meta")
