@@ -6,9 +6,9 @@ any sampling; :func:`database` makes a set like the paper's (kinds x materials
 per kind). Everything is deterministic from the seed.
 """
 
-from .materials import KINDS, PAPER_KINDS, database, iter_database, material
-from .render import render
+from .materials import KINDS, PAPER_KINDS, database, iter_database, material, material_to_store
+from .render import render, render_blocks
 from .surfaces import Surface, make_surface
 
-__all__ = ["material", "database", "iter_database", "KINDS", "PAPER_KINDS", "render", "Surface",
-           "make_surface"]
+__all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS", "render",
+           "render_blocks", "Surface", "make_surface"]

@@ -9,10 +9,10 @@ import numpy as np
 from ..btf import Btf
 from ..errors import ShapeError
 from ..sampling import Sampling, preset
-from .render import render
+from .render import render, render_blocks
 from .surfaces import KINDS, make_surface
 
-__all__ = ["material", "database", "iter_database", "KINDS", "PAPER_KINDS"]
+__all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS"]
 
 #: The three classes of the paper's database (section 3.2).
 PAPER_KINDS = ("wood", "leather", "fabric")
@@ -88,6 +88,70 @@ def material(kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None,
         name = kind if seed is None else f"{kind}-s{seed}"
     meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params}
     return Btf(data, sampling, shape, color_model="rgb", name=name, meta=meta)
+
+
+def material_to_store(path, kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None, *,
+                      color_model: str = "rgb", name: str | None = None, workers: int | None = None,
+                      progress: bool = False):
+    """Render one procedural material straight into a BTF store, a shard of texels at a time.
+
+    The same material as :func:`material` with the same arguments (same
+    seed, same values), but never whole in memory: each block of texel
+    columns is shaded (:func:`~linbtf.synth.render.render_blocks`, blocks in
+    parallel threads), converted to ``color_model`` and written, so a
+    material larger than memory (400 x 400 texels on ``ubo2014``: 3 x 14.6 GB)
+    can be rendered. The store appears at ``path`` only when complete
+    (:func:`linbtf.io.store.create_btf_store`).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.zarr`` store to create.
+    kind, size, sampling, rng, name
+        As for :func:`material`.
+    color_model : {"rgb", "yuv", "ubo2014"}
+        Channels stored: linear RGB, or a :data:`linbtf.color.COLOR_MODELS`
+        transform of it (``ubo2014``: log Y, U/Y, V/Y, the model linbtf fits).
+    workers : int, optional
+        Rendering threads (default: the available cores).
+    progress : bool
+        A progress bar over blocks.
+
+    Returns
+    -------
+    pathlib.Path
+        The store.
+    """
+    from tqdm.auto import tqdm
+
+    from .. import color
+    from ..io.store import create_btf_store, data_chunks
+
+    if kind not in KINDS:
+        raise ShapeError(f"unknown material kind {kind!r}; choose one of {sorted(KINDS)}")
+    if color_model not in color.COLOR_MODELS:
+        raise ShapeError(f"unknown colour model {color_model!r}; choose one of {sorted(color.COLOR_MODELS)}")
+    shape = _as_shape(size)
+    sampling = _as_sampling(sampling)
+    gen, seed = _as_rng(rng)
+    surface = make_surface(kind, shape, gen)
+    if name is None:
+        name = kind if seed is None else f"{kind}-s{seed}"
+    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params}
+    m = shape[0] * shape[1]
+    width = data_chunks(sampling.n, m)[1][1]  # one shard per write: no shard is read back and rewritten
+    with create_btf_store(path, sampling, shape, channels=color.COLOR_MODELS[color_model],
+                          color_model=color_model, name=name, meta=meta) as writer:
+        bar = tqdm(total=m, desc="render", unit="texel", disable=not progress, leave=False)
+        for start, block in render_blocks(surface, sampling, width, workers=workers):
+            if color_model != "rgb":
+                block = color.convert(block, "rgb", color_model, axis=0).astype(np.float32, copy=False)
+            writer.write_columns(start, block)
+            bar.update(block.shape[2])
+        bar.close()
+    from pathlib import Path
+
+    return Path(path)
 
 
 def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):

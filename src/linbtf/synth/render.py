@@ -34,11 +34,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ShapeError
 from ..sampling import Sampling
 from .noise import bilinear, gradient
 from .surfaces import Surface
 
-__all__ = ["render", "shadow_maps", "trace_views"]
+__all__ = ["render", "render_blocks", "shadow_maps", "trace_views"]
 
 _F = np.float32
 _STEP = 0.5  # march step in texels: below the Nyquist spacing of the height field
@@ -155,6 +156,73 @@ def _normals(height: np.ndarray) -> np.ndarray:
     return (n / np.linalg.norm(n, axis=0)).astype(_F)  # (3, h, w)
 
 
+class _Scene:
+    """What every texel block of a render shares: shadow maps, traced views, the shading fields."""
+
+    def __init__(self, surface: Surface, sampling: Sampling):
+        h, w = surface.height.shape
+        self.n, self.m = sampling.n, h * w
+        self.sampling, self.ambient = sampling, surface.ambient
+        lights_u, self.light_of_row = _unique_directions(sampling.light)
+        self.views_u, view_of_row = _unique_directions(sampling.view)
+        self.vis = shadow_maps(surface.height, lights_u)
+        # Ambient occlusion: cosine-weighted mean visibility over the sampled lights.
+        cos_w = np.maximum(lights_u[:, 2], 0).astype(_F)
+        ao = np.tensordot(cos_w / max(cos_w.sum(), 1e-12), self.vis, axes=1)
+        normals = _normals(surface.height)
+        self.fields = np.concatenate([normals, surface.albedo.astype(_F), surface.f0.astype(_F),
+                                      (surface.roughness.astype(_F) ** 4)[None], ao[None]])  # alpha^2, alpha = roughness^2
+        self.hx, self.hy = trace_views(surface.height, self.views_u)
+        rows_of_view = np.argsort(view_of_row, kind="stable")
+        bounds = np.searchsorted(view_of_row[rows_of_view], np.arange(len(self.views_u) + 1))
+        self.view_rows = [rows_of_view[bounds[v]:bounds[v + 1]] for v in range(len(self.views_u))]
+
+    def shade_view(self, vi: int, cols: slice, out: np.ndarray) -> None:
+        """Radiance of view ``vi``'s rows at texels ``cols`` into ``out`` (3, n, cols), its own columns."""
+        rows = self.view_rows[vi]
+        if rows.size == 0:
+            return
+        inv_pi = _F(1 / np.pi)
+        v = self.views_u[vi].astype(_F)
+        x, y = self.hx[vi, cols], self.hy[vi, cols]
+        f = bilinear(self.fields, x, y)  # (12, b)
+        n = f[0:3] / np.linalg.norm(f[0:3], axis=0)
+        albedo, f0, a2, ambient_occ = f[3:6], f[6:9], f[9], f[10]
+        L = self.sampling.light[rows].astype(_F)  # (R, 3)
+        li = self.light_of_row[rows]
+        # Visibility of each row's light at the visible points, bilinear over the shadow maps.
+        shadow = bilinear(self.vis[li], x, y)  # (R, b)
+        nl = np.maximum(L @ n, 0)  # (R, b)
+        nv = np.maximum(v @ n, 1e-4)  # (b,)
+        hv = L + v
+        hv /= np.linalg.norm(hv, axis=1, keepdims=True)
+        nh = np.clip(hv @ n, 0, 1)
+        vh = np.clip(hv @ v, 0, 1)  # (R,)
+        denom = nh * nh * (a2 - 1) + 1
+        D = a2 / (np.pi * denom * denom)
+        g1v = 2 * nv / (nv + np.sqrt(a2 + (1 - a2) * nv * nv))
+        g1l = 2 * nl / (nl + np.sqrt(a2 + (1 - a2) * nl * nl) + 1e-12)
+        spec = D * g1l * g1v / (4 * nv)  # times nl / nl: the cosine cancels the BRDF's 1/nl
+        schlick = ((1 - vh) ** 5)[:, None]
+        amb = self.ambient * ambient_occ * np.maximum(L[:, 2], 0)[:, None]  # (R, b)
+        for c in range(3):
+            fres = f0[c] + (1 - f0[c]) * schlick
+            out[c, rows] = shadow * (albedo[c] * inv_pi * nl + fres * spec) + albedo[c] * amb
+
+    def shade(self, cols: slice, out: np.ndarray | None = None) -> np.ndarray:
+        """All rows at texels ``cols``: (3, n, b) float32."""
+        b = len(range(*cols.indices(self.m)))
+        out = np.empty((3, self.n, b), dtype=_F) if out is None else out
+        for vi in range(len(self.views_u)):
+            self.shade_view(vi, cols, out)
+        return out
+
+
+#: Texels shaded together by :func:`render_blocks`: temporaries of 151 rows x 1,024 texels stay in
+#: the cache (shading a whole 400 x 400 view at once made 97 MB temporaries, memory-bound).
+SHADE_TEXELS = 1024
+
+
 def render(surface: Surface, sampling: Sampling, *, progress: bool = False) -> np.ndarray:
     """Linear RGB BTF of a surface on a sampling.
 
@@ -172,52 +240,67 @@ def render(surface: Surface, sampling: Sampling, *, progress: bool = False) -> n
     """
     from tqdm.auto import tqdm
 
-    h, w = surface.height.shape
-    m = h * w
-    lights_u, light_of_row = _unique_directions(sampling.light)
-    views_u, view_of_row = _unique_directions(sampling.view)
-
-    vis = shadow_maps(surface.height, lights_u)
-    # Ambient occlusion: cosine-weighted mean visibility over the sampled lights.
-    cos_w = np.maximum(lights_u[:, 2], 0).astype(_F)
-    ao = np.tensordot(cos_w / max(cos_w.sum(), 1e-12), vis, axes=1)
-
-    normals = _normals(surface.height)
-    fields = np.concatenate([normals, surface.albedo.astype(_F), surface.f0.astype(_F),
-                             (surface.roughness.astype(_F) ** 4)[None], ao[None]])  # alpha^2, alpha = roughness^2
-    hx, hy = trace_views(surface.height, views_u)
-
-    out = np.empty((3, sampling.n, m), dtype=_F)
-    rows_of_view = np.argsort(view_of_row, kind="stable")
-    bounds = np.searchsorted(view_of_row[rows_of_view], np.arange(len(views_u) + 1))
-    inv_pi = _F(1 / np.pi)
-    for vi in tqdm(range(len(views_u)), desc="render", unit="view", disable=not progress, leave=False):
-        rows = rows_of_view[bounds[vi] : bounds[vi + 1]]
-        if rows.size == 0:
-            continue
-        v = views_u[vi].astype(_F)
-        x, y = hx[vi], hy[vi]
-        f = bilinear(fields, x, y)  # (12, m)
-        n = f[0:3] / np.linalg.norm(f[0:3], axis=0)
-        albedo, f0, a2, ambient_occ = f[3:6], f[6:9], f[9], f[10]
-        L = sampling.light[rows].astype(_F)  # (R, 3)
-        li = light_of_row[rows]
-        # Visibility of each row's light at the visible points, bilinear over the shadow maps.
-        shadow = bilinear(vis[li], x, y)  # (R, m)
-        nl = np.maximum(L @ n, 0)  # (R, m)
-        nv = np.maximum(v @ n, 1e-4)  # (m,)
-        hv = L + v
-        hv /= np.linalg.norm(hv, axis=1, keepdims=True)
-        nh = np.clip(hv @ n, 0, 1)
-        vh = np.clip(hv @ v, 0, 1)  # (R,)
-        denom = nh * nh * (a2 - 1) + 1
-        D = a2 / (np.pi * denom * denom)
-        g1v = 2 * nv / (nv + np.sqrt(a2 + (1 - a2) * nv * nv))
-        g1l = 2 * nl / (nl + np.sqrt(a2 + (1 - a2) * nl * nl) + 1e-12)
-        spec = D * g1l * g1v / (4 * nv)  # times nl / nl: the cosine cancels the BRDF's 1/nl
-        schlick = ((1 - vh) ** 5)[:, None]
-        amb = surface.ambient * ambient_occ * np.maximum(L[:, 2], 0)[:, None]  # (R, m)
-        for c in range(3):
-            fres = f0[c] + (1 - f0[c]) * schlick
-            out[c, rows] = shadow * (albedo[c] * inv_pi * nl + fres * spec) + albedo[c] * amb
+    scene = _Scene(surface, sampling)
+    out = np.empty((3, scene.n, scene.m), dtype=_F)
+    for vi in tqdm(range(len(scene.views_u)), desc="render", unit="view", disable=not progress, leave=False):
+        scene.shade_view(vi, slice(0, scene.m), out)
     return out
+
+
+def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: int | None = None):
+    """The BTF of :func:`render`, a block of ``width`` texel columns at a time, in order.
+
+    Only the per-surface fields (shadow maps, traced views: about 2 x 151 x
+    h w float32 for ``ubo2014``) and a few blocks in flight are held, never
+    the whole BTF, so a material larger than memory can be rendered
+    straight into a store (:func:`linbtf.synth.material_to_store`). Each block
+    is shaded :data:`SHADE_TEXELS` texels at a time (cache-sized temporaries).
+
+    Parameters
+    ----------
+    surface : Surface
+    sampling : Sampling
+    width : int
+        Texel columns per block (the last one may be narrower).
+    workers : int, optional
+        Threads shading blocks concurrently (numpy releases the GIL in its
+        array operations); default: the cores this process may use.
+
+    Yields
+    ------
+    start : int
+        First texel column of the block.
+    block : ndarray, shape (3, n, b), float32
+        Equal to ``render(surface, sampling)[:, :, start:start + b]``.
+    """
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    if width < 1:
+        raise ShapeError(f"render_blocks: width must be >= 1, got {width}")
+    scene = _Scene(surface, sampling)
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+    def block(a: int) -> np.ndarray:
+        b = min(a + width, scene.m)
+        out = np.empty((3, scene.n, b - a), dtype=_F)
+        for t in range(a, b, SHADE_TEXELS):
+            u = min(t + SHADE_TEXELS, b)
+            out[:, :, t - a:u - a] = scene.shade(slice(t, u))
+        return out
+
+    starts = list(range(0, scene.m, width))
+    if workers <= 1:
+        for a in starts:
+            yield a, block(a)
+        return
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="linbtf-render") as pool:
+        # At most `workers` blocks ahead: bounded memory, output in order.
+        pending = [pool.submit(block, a) for a in starts[:workers]]
+        for i, a in enumerate(starts):
+            result = pending[i].result()
+            pending[i] = None
+            if i + workers < len(starts):
+                pending.append(pool.submit(block, starts[i + workers]))
+            yield a, result
