@@ -19,6 +19,8 @@ from .btf import Btf
 from .color import COLOR_MODELS
 from .errors import ShapeError
 from .linalg import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors, truncated_svd
+from .linalg.kernels import check_rank
+from .rng import DEFAULT_SEED
 from .sampling import Sampling
 
 __all__ = ["ChannelModel", "LinearModel", "fit"]
@@ -84,7 +86,7 @@ class ChannelModel:
             Eckart-Young (exact fits only).
         """
         if B is not None:
-            return relative_error(B, self.U, self.S, self.V.T)
+            return relative_error(B, self.U, self.S, self.V)
         curve = self.error_curve()
         return float(curve[self.rank])
 
@@ -234,7 +236,7 @@ class LinearModel:
         """Relative error of every texture (row) per channel, shape (n,) each."""
         out = {}
         for ch, cm, B in self._matrices(btf):
-            res, nrm = row_errors(B, cm.U, cm.S, cm.V.T)
+            res, nrm = row_errors(B, cm.U, cm.S, cm.V)
             with np.errstate(invalid="ignore", divide="ignore"):
                 out[ch] = np.sqrt(res / nrm)
         return out
@@ -249,7 +251,7 @@ class LinearModel:
         """
         out = {}
         for ch, cm, B in self._matrices(btf):
-            res, _ = row_errors(B, cm.U, cm.S, cm.V.T)
+            res, _ = row_errors(B, cm.U, cm.S, cm.V)
             peak = float(B.max()) - float(B.min())
             m = B.shape[1]
             out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
@@ -268,7 +270,7 @@ def _in_color_model(btf: Btf, color_model: str) -> Btf:
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
-        method: str = "auto", rng=0, progress: bool = False, **svd_options) -> LinearModel:
+        method: str = "auto", rng=DEFAULT_SEED, progress: bool = False, **svd_options) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
 
     Parameters
@@ -286,8 +288,9 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
         Backend of :func:`linbtf.linalg.truncated_svd` (default ``auto``);
         ``exact`` also stores the whole spectrum, so that the error of every
         rank is known.
-    rng : numpy.random.Generator or int
-        Seed of the randomized backends (default 0: reproducible fits).
+    rng : numpy.random.Generator, int or None
+        Seed of the randomized methods (:func:`linbtf.rng.as_generator`;
+        default 0: reproducible fits).
     **svd_options
         Passed on to :func:`linbtf.linalg.truncated_svd` (``power_iters``,
         ``oversample``, ...).
@@ -308,17 +311,14 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     """
     btf = _in_color_model(btf, color_model)
     names = btf.channels if channel is None else (btf.channels[btf.channel_index(channel)],)
-    r = min(btf.n, btf.m)
-    if not isinstance(rank, (int, np.integer)) or not 1 <= rank <= r:
-        raise ShapeError(f"rank must be an integer in [1, {r}] for a {btf.n} x {btf.m} BTF, got {rank!r}")
+    rank = check_rank(rank, (btf.n, btf.m), name="rank")
     from tqdm.auto import tqdm
 
     chans, used = {}, {}
     for ch in tqdm(names, desc=f"fit {btf.name}", unit="channel", disable=not progress, leave=False):
         B = btf.matrix(ch)
-        U, S, Vt, spectrum, info = truncated_svd(B, int(rank), method=method, rng=rng, return_spectrum=True,
-                                                 return_info=True, **svd_options)
-        chans[ch] = ChannelModel(U, S, Vt.T, norm2=frobenius_norm2(B), spectrum=spectrum)
-        used[ch] = info.method
+        res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
+        chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
+        used[ch] = res.info.method
     return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
                        meta={**btf.meta, "method": used, "rank": int(rank)})

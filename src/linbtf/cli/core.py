@@ -33,51 +33,79 @@ def _cmd_synth(args) -> int:
     return 0
 
 
-def _cmd_fit(args) -> int:
-    from . import _common
-    from ..io.store import is_store
+#: An in-memory fit holds the BTF, its copy in the fitting colour model, one channel's matrix and
+#: the SVD's temporaries: about this many times the BTF's float32 size (measured peak for a
+#: 3-channel ubo2014 fit: 2.2x to 2.4x).
+IN_MEMORY_FACTOR = 2.5
 
-    if is_store(args.file):
-        return _fit_store(args)
-    if args.workers or args.scheduler or args.checkpoint:
-        raise LinbtfError(f"{args.file}: --workers, --scheduler and --checkpoint need a Zarr store "
-                          "(linbtf convert FILE STORE.zarr)")
+
+def _fit_data(path):
+    """What ``linbtf fit`` reads: ("store", BtfStore), ("btf", UboFile) or ("file", path), and its float32 bytes."""
+    from ..io.store import BtfStore, is_store
+    from ..io.ubo import is_ubo, open_btf
+
+    if is_store(path):
+        st = BtfStore(path)
+        return "store", st, st.nbytes
+    if is_ubo(path):
+        f = open_btf(path)
+        return "btf", f, 4 * f.C * f.n * f.m
+    return "file", path, None
+
+
+def _cmd_fit(args) -> int:
+    """``linbtf fit``: in memory or out of core, chosen by the data's size against ``--memory``."""
+    from . import _common
+    from ..scale.source import memory_budget
+
+    kind, data, nbytes = _fit_data(args.file)
+    budget = memory_budget(args.memory)
+    forced = bool(args.workers or args.scheduler or args.checkpoint)
+    if forced and kind == "file":
+        raise LinbtfError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
+                          "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)")
+    if (args.workers or args.scheduler) and kind != "store":
+        raise LinbtfError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
+    if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
+        why = ("--workers/--scheduler/--checkpoint given" if forced else
+               f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
+        return _fit_out_of_core(args, data, budget, why)
     from .. import io
     from ..model import fit
 
     btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
-    model = fit(btf, args.rank, channel=args.channel, progress=not args.quiet)
+    model = fit(btf, args.rank, channel=args.channel, method=args.method, progress=not args.quiet)
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
     if args.output:
         io.write(args.output, model)
+    why = (f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget")
     if args.json:
         print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": False}, indent=1))
+                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": False, "why": why,
+                          "memory_budget": budget, "method": model.meta.get("method")}, indent=1))
     else:
         for ch, e in errors.items():
             print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
     return 0
 
 
-def _fit_store(args) -> int:
-    """``linbtf fit STORE``: out of core within ``--memory``, or on a cluster."""
+def _fit_out_of_core(args, data, budget: int, why: str) -> int:
+    """``linbtf fit`` out of core within ``--memory`` (a store or a .btf), or on a cluster (a store)."""
     from .. import io
     from ..scale.database import fit_store
-    from ..scale.source import memory_budget
 
     channels = [args.channel] if args.channel else None
-    budget = memory_budget(args.memory)
     t0 = time.perf_counter()
     if args.workers or args.scheduler:
         from ..scale.distributed import cluster
 
         with cluster(args.scheduler, args.workers) as client:
-            model, infos = fit_store(args.file, args.rank, channels=channels, memory=budget, client=client,
-                                     method=args.method)
+            model, infos = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
+                                     method=args.method, color_model=None)
     else:
-        model, infos = fit_store(args.file, args.rank, channels=channels, memory=budget, method=args.method,
+        model, infos = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                                  checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
                                  progress=not args.quiet)
     seconds = time.perf_counter() - t0
@@ -86,7 +114,7 @@ def _fit_store(args) -> int:
     errors = {ch: info.error_estimate for ch, info in infos.items()}
     if args.json:
         print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": True,
+                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": True, "why": why,
                           "memory_budget": budget, "workers": args.workers, "scheduler": args.scheduler,
                           "method": {ch: i.method for ch, i in infos.items()},
                           "passes": {ch: i.passes for ch, i in infos.items()},
@@ -139,14 +167,16 @@ def register(sub) -> None:
     s.set_defaults(func=_cmd_synth)
 
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
-    f.add_argument("file", help="a BTF file; a Zarr store (.zarr) is fitted out of core")
+    f.add_argument("file", help="a BTF file or Zarr store; fitted in memory when it fits --memory, "
+                                "else out of core (a store or .btf)")
     f.add_argument("--rank", type=int, required=True)
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--json", action="store_true", help="print the result as JSON")
     f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
-    f.add_argument("--memory", help="store: memory budget, e.g. 2G (default: half the available memory)")
+    f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
+                                    f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
     f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
-                   help="store: out-of-core SVD backend (default auto)")
+                   help="SVD method (default auto)")
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")

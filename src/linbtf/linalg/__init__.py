@@ -1,17 +1,43 @@
-"""Numerical core: truncated SVD backends and error metrics.
+"""Numerical core: the SVD engine, its kernels and error metrics.
 
 One home for the numerics that models, bases and acquisition share
-(DESIGN.md section 2.1).
+(DESIGN.md section 2.1):
+
+- :mod:`.kernels`: dense kernels written once (the rank rule, ``svd_flip``,
+  ``orthonormalize``, the Gram orthonormaliser, ``top_eigh``, the sketch);
+- :mod:`.passes`: the pass interface between algorithms and data, and the
+  in-memory provider;
+- :mod:`.algorithms`: the range finder, randomized SVD, Gram SVD, EM-PCA and
+  the adaptive-rank variant, written against the pass interface;
+- :mod:`.svd`: :func:`truncated_svd` for arrays, and :func:`run_method`,
+  the dispatch the out-of-core and distributed entry points share;
+- :mod:`.metrics`: errors of factorizations without forming them.
 """
 
+from .algorithms import adaptive_randomized_svd, empca, gram_svd, randomized_svd, range_finder
+from .kernels import check_rank, orthonormalize, svd_flip, top_eigh
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
-from .svd import METHODS, SvdInfo, plan, truncated_svd
+from .passes import ArrayPasses, Passes
+from .svd import METHODS, SvdInfo, SvdResult, choose_method, run_method, truncated_svd
 
 __all__ = [
     "truncated_svd",
-    "plan",
+    "choose_method",
+    "run_method",
     "SvdInfo",
+    "SvdResult",
     "METHODS",
+    "range_finder",
+    "randomized_svd",
+    "gram_svd",
+    "empca",
+    "adaptive_randomized_svd",
+    "orthonormalize",
+    "svd_flip",
+    "check_rank",
+    "top_eigh",
+    "Passes",
+    "ArrayPasses",
     "relative_error",
     "row_errors",
     "frobenius_norm2",

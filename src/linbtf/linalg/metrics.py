@@ -14,13 +14,13 @@ from ._blocks import column_blocks
 __all__ = ["relative_error", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
 
 
-def _check_factors(B: np.ndarray, U: np.ndarray, S: np.ndarray, Vt: np.ndarray) -> None:
+def _check_factors(B: np.ndarray, U: np.ndarray, S: np.ndarray, V: np.ndarray) -> None:
     n, m = B.shape
     k = S.shape[0]
-    if U.shape != (n, k) or Vt.shape != (k, m) or S.ndim != 1:
+    if U.shape != (n, k) or V.shape != (m, k) or S.ndim != 1:
         raise ShapeError(
-            f"factors do not fit B {B.shape}: U {U.shape}, S {S.shape}, Vt {Vt.shape} "
-            f"(expected U ({n}, k), S (k,), Vt (k, {m}))"
+            f"factors do not fit B {B.shape}: U {U.shape}, S {S.shape}, V {V.shape} "
+            f"(expected U ({n}, k), S (k,), V ({m}, k))"
         )
 
 
@@ -30,14 +30,14 @@ def _sumsq(a: np.ndarray) -> float:
     return float(a @ a)
 
 
-def _residual_blocks(B, U, S, Vt):
+def _residual_blocks(B, U, S, V):
     """Yield (B block, residual block) in float64, one column block at a time."""
     B = np.asarray(B)
-    _check_factors(B, U, S, Vt)
+    _check_factors(B, U, S, V)
     US = np.asarray(U, dtype=np.float64) * np.asarray(S, dtype=np.float64)
     for cols in column_blocks(*B.shape):
         b = B[:, cols].astype(np.float64)
-        r = US @ np.asarray(Vt[:, cols], dtype=np.float64)
+        r = US @ np.asarray(V[cols], dtype=np.float64).T
         np.subtract(b, r, out=r)
         yield b, r
 
@@ -56,12 +56,12 @@ def frobenius_norm2(B) -> float:
     return float(total)
 
 
-def relative_error(B, U, S, Vt) -> float:
-    """Relative Frobenius error ``||B - U diag(S) Vt||_F / ||B||_F``, without forming the model.
+def relative_error(B, U, S, V) -> float:
+    """Relative Frobenius error ``||B - U diag(S) V^T||_F / ||B||_F``, without forming the model.
 
-    Expands ``||B - U S Vt||^2 = ||B||^2 - 2 <U^T B, S Vt> + ||U S Vt||^2``:
+    Expands ``||B - U S V^T||^2 = ||B||^2 - 2 <U^T B, S V^T> + ||U S V^T||^2``:
     the cross term needs only ``U^T B`` (k x m, one column block at a time,
-    in float64), the last term the k x k Gram matrices of ``U S`` and ``Vt``,
+    in float64), the last term the k x k Gram matrices of ``U S`` and ``V``,
     so no n x m product is ever formed and U, V need not be orthonormal.
     Where the error is so small that the expansion cancels (below 1e-6
     relative), it is recomputed from the explicit residual, blockwise.
@@ -71,7 +71,8 @@ def relative_error(B, U, S, Vt) -> float:
     B : ndarray, shape (n, m)
     U : ndarray, shape (n, k)
     S : ndarray, shape (k,)
-    Vt : ndarray, shape (k, m)
+    V : ndarray, shape (m, k)
+        The right factor as columns (linbtf's one orientation).
 
     Returns
     -------
@@ -79,47 +80,47 @@ def relative_error(B, U, S, Vt) -> float:
         0 for an exact model; 1 for the zero model. NaN when ``B`` is zero.
     """
     B = np.asarray(B)
-    _check_factors(B, U, S, Vt)
+    _check_factors(B, U, S, V)
     U64 = np.asarray(U, dtype=np.float64)
-    SVt = np.asarray(S, dtype=np.float64)[:, None] * np.asarray(Vt, dtype=np.float64)
+    SVt = np.asarray(S, dtype=np.float64)[:, None] * np.asarray(V, dtype=np.float64).T
     norm2 = cross = 0.0
     for cols in column_blocks(*B.shape):
         b = B[:, cols].astype(np.float64)
         norm2 += _sumsq(b)
         cross += float(np.vdot(U64.T @ b, SVt[:, cols]))
-    # ||U S Vt||^2 = trace(U^T U (S Vt)(S Vt)^T)
+    # ||U S V^T||^2 = trace(U^T U (S V)(S V)^T)
     model2 = float(np.sum((U64.T @ U64) * (SVt @ SVt.T)))
     if norm2 == 0:
         return float("nan")
     rel2 = (norm2 - 2 * cross + model2) / norm2
     if rel2 < 1e-12:
-        return _residual_relative_error(B, U, S, Vt)
+        return _residual_relative_error(B, U, S, V)
     return float(np.sqrt(rel2))
 
 
-def _residual_relative_error(B, U, S, Vt) -> float:
+def _residual_relative_error(B, U, S, V) -> float:
     """The same error from the explicit residual, one float64 column block at a time."""
     num = den = 0.0
-    for b, r in _residual_blocks(B, U, S, Vt):
+    for b, r in _residual_blocks(B, U, S, V):
         num += _sumsq(r)
         den += _sumsq(b)
     return float(np.sqrt(num / den)) if den > 0 else float("nan")
 
 
-def row_errors(B, U, S, Vt) -> tuple[np.ndarray, np.ndarray]:
+def row_errors(B, U, S, V) -> tuple[np.ndarray, np.ndarray]:
     """Per-row squared residual and squared norm (rows = textures of a BTF).
 
     Returns
     -------
     residual2 : ndarray, shape (n,), float64
-        ``sum_j (B - U S Vt)_ij^2``
+        ``sum_j (B - U S V)_ij^2``
     norm2 : ndarray, shape (n,), float64
         ``sum_j B_ij^2``
     """
     B = np.asarray(B)
     res = np.zeros(B.shape[0])
     nrm = np.zeros(B.shape[0])
-    for b, r in _residual_blocks(B, U, S, Vt):
+    for b, r in _residual_blocks(B, U, S, V):
         r *= r
         b *= b
         res += r.sum(axis=1)

@@ -23,9 +23,11 @@ import numpy as np
 
 from .._atomic import atomic_write
 from ..basis import Basis, merge
-from ..errors import ShapeError
+from ..errors import ArgumentError, ShapeError
+from ..linalg.kernels import top_eigh
 from ..io.store import BtfStore
 from ..model import ChannelModel, LinearModel
+from ..rng import DEFAULT_SEED
 from . import outofcore
 
 __all__ = ["fit_store", "train_basis"]
@@ -35,17 +37,25 @@ def _open(store) -> BtfStore:
     return store if isinstance(store, BtfStore) else BtfStore(store)
 
 
-def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=None, client=None, rng: int = 0,
-              checkpoint=None, checkpoint_seconds: float = 30.0, progress: bool = True):
-    """A :class:`~linbtf.model.LinearModel` of a BTF store, channel by channel, in bounded memory.
+def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo2014", method: str = "auto",
+              memory=None, client=None, rng=DEFAULT_SEED, checkpoint=None, checkpoint_seconds: float = 30.0,
+              progress: bool = True):
+    """A :class:`~linbtf.model.LinearModel` of a BTF store or .btf file, channel by channel, in bounded memory.
 
     Parameters
     ----------
-    store : BtfStore or path
+    store : BtfStore, UboFile or path
+        A store, or a ``.btf`` file decoded lazily block by block (local runs).
     rank : int
-        Capped by min(n, m).
+        Components per channel, in [1, min(n, m)] (the rank rule of
+        :func:`linbtf.linalg.kernels.check_rank`).
     channels : sequence of str, optional
-        Default: every channel of the store.
+        Default: every channel of ``color_model``.
+    color_model : str or None
+        Colour model of the fit, as :func:`linbtf.fit` (default the paper's
+        ``"ubo2014"``: log Y, U/Y, V/Y; each block is converted as it is
+        read); None fits the stored channels as they are. A store of custom
+        channels is fitted as it is.
     method, memory, rng
         As :func:`linbtf.scale.outofcore.svd`.
     client : distributed.Client, optional
@@ -61,24 +71,58 @@ def fit_store(store, rank: int, *, channels=None, method: str = "auto", memory=N
     infos : dict of str to OutOfCoreInfo
         What each channel's SVD did (passes, bytes read, throughput).
     """
-    st = _open(store)
-    rank = min(int(rank), st.n, st.m)
+    from ..color import COLOR_MODELS
+    from ..linalg.kernels import check_rank
+    from .source import as_source
+
+    st = _open_data(store)
+    stored_model, stored_channels, name, meta = _described(st)
+    rank = check_rank(rank, (st.n, st.m), name="rank")
+    model_name = stored_model if color_model is None or stored_model == "custom" else color_model
+    names = stored_channels if model_name == stored_model else COLOR_MODELS[model_name]
     chans, infos = {}, {}
-    for ch in channels or st.channels:
+    for ch in channels or names:
         if client is not None:
             from .distributed import svd as dsvd
 
-            U, S, Vt, info = dsvd(client, st, rank, method, channel=ch, memory=memory, rng=rng, return_info=True)
+            if model_name != stored_model or not isinstance(st, BtfStore):
+                raise ShapeError(f"{st.path}: fitting in colour model {model_name!r} on a cluster needs a store "
+                                 f"in that model (this is {stored_model!r}); convert it first or pass "
+                                 "color_model=None")
+            res = dsvd(client, st, rank, method, channel=ch, memory=memory, rng=rng)
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
-            U, S, Vt, info = outofcore.svd(st, rank, method, channel=ch, memory=memory, rng=rng, checkpoint=sub,
-                                           checkpoint_seconds=checkpoint_seconds, progress=progress,
-                                           return_info=True)
-        chans[ch] = ChannelModel(U, S, np.ascontiguousarray(Vt.T), norm2=info.norm2)
-        infos[ch] = info
-    model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=st.color_model, name=st.name,
-                        meta=dict(st.meta, fitted_out_of_core=True))
+            src = as_source(st, ch, color_model=model_name)
+            res = outofcore.svd(src, rank, method, memory=memory, rng=rng, checkpoint=sub,
+                                checkpoint_seconds=checkpoint_seconds, progress=progress)
+        chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
+        infos[ch] = res.info
+    model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=model_name, name=name,
+                        meta=dict(meta, fitted_out_of_core=True))
     return model, infos
+
+
+def _open_data(obj):
+    """A BtfStore or a lazily read .btf file (UboFile) from a path or an open one."""
+    from ..io.ubo import UboFile, is_ubo, open_btf
+
+    if isinstance(obj, (BtfStore, UboFile)):
+        return obj
+    if is_ubo(obj):
+        return open_btf(obj)
+    return BtfStore(obj)
+
+
+def _described(st) -> tuple[str, tuple, str, dict]:
+    """Colour model and channels of the stored values, name and meta, for a store or a .btf file."""
+    if isinstance(st, BtfStore):
+        return st.color_model, st.channels, st.name, dict(st.meta)
+    from ..color import COLOR_MODELS
+
+    full = st.stored_color_model is not None and tuple(st.channel_names) == COLOR_MODELS[st.stored_color_model]
+    model = st.stored_color_model if full else ("rgb" if st.decodable else "custom")
+    channels = COLOR_MODELS[model] if model != "custom" else tuple(st.channel_names)
+    return model, channels, Path(st.path).stem, {"source": str(st.path)}
 
 
 def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int,
@@ -200,9 +244,9 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
                     p, channel, memory, None if checkpoint is None else Path(checkpoint) / f"gram-{i}"))
         if not 1 <= size <= n:
             raise ShapeError(f"basis size must be in [1, {n}], got {size}")
-        U, w = outofcore.top_eigh(G, size)
+        w, U = top_eigh(G, size, overwrite=True)
         U, S = U.astype(np.float32), np.sqrt(w)
         meta = {"name": name, "method": "gram", "out_of_core": True}
     else:
-        raise ValueError(f"unknown training method {method!r}; available: merge, gram")
+        raise ArgumentError(f"method must be 'merge' or 'gram', got {method!r}")
     return Basis(U, S, sts[0].sampling, channel, sts[0].color_model, names, meta)

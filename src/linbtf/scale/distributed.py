@@ -1,13 +1,16 @@
-"""The out-of-core operations on a ``dask.distributed`` cluster.
+"""The engine on a ``dask.distributed`` cluster: the dask-array provider of the pass interface.
 
-The matrix is a ``dask.array`` over the native Zarr store
-(:meth:`linbtf.io.store.BtfStore.dask`), one chunk per column block (whole
-shards); every pass is a dask.array product whose per-chunk partial results
-(n x l, l x l or n x n) dask sums in a tree on the workers. The blocks, the
-per-block sketch (:func:`linbtf.scale.outofcore._omega`) and the small dense
-steps are those of :mod:`linbtf.scale.outofcore`, so both paths give the same
-numbers to float32 rounding (only the order of the sums differs). The scratch
-matrix Z = B^T Q stays in the workers' memory, persisted chunk by chunk.
+:class:`DaskPasses` implements :class:`linbtf.linalg.passes.Passes` over a
+``dask.array`` (a store's channel, :meth:`linbtf.io.store.BtfStore.dask`,
+one chunk per column block of whole shards, or any 2-D dask array): every
+pass is a dask.array product whose per-chunk partial results (n x l, l x l or
+n x n) dask sums in a tree on the workers, and the long-side arrays
+(Z = B^T Q) stay in the workers' memory, persisted chunk by chunk. The
+algorithms, the sketch (:func:`linbtf.linalg.kernels.sketch_rows`, drawn per
+chunk on the same fixed grid) and the small dense steps are those of the
+in-memory and out-of-core paths, run by :func:`linbtf.linalg.svd.run_method`,
+so all three give the same factors to float32 rounding (only the order of
+the sums differs). Nothing is computed until a pass needs it.
 
 Clusters: :func:`cluster` connects to ``scheduler`` (an address) or starts a
 ``LocalCluster`` of ``workers`` processes, one thread each, and limits every
@@ -22,14 +25,15 @@ import os
 import time
 
 import numpy as np
-import scipy.linalg
 
-from ..errors import LinbtfError, ShapeError
-from ..linalg.svd import MAX_POWER_ITERS, _rank_k_error, _svd_small
-from .outofcore import _final_factors, _omega, _power_step, _prepare, plan, top_eigh
+from ..errors import ArgumentError, LinbtfError, ShapeError
+from ..linalg.kernels import add_gram, sketch_rows
+from ..linalg.svd import SvdResult, run_method
+from ..rng import DEFAULT_SEED, seed_of
+from .outofcore import plan_blocks, prepare
 from .source import memory_budget
 
-__all__ = ["cluster", "svd", "gram_matrix", "tree_sum"]
+__all__ = ["cluster", "svd", "gram_matrix", "tree_sum", "DaskPasses"]
 
 
 def _dask():
@@ -116,106 +120,198 @@ def _finite(block):
     return block
 
 
-def _sketch_matrix(da, blocks, seed: int, l: int):
-    """Omega (m x l) as a dask array with the chunks of B's columns, each drawn as the out-of-core path does."""
-    from dask import delayed
-
-    return da.concatenate([da.from_delayed(delayed(_omega)(seed, a, b, l), shape=(b - a, l), dtype=np.float32)
-                           for a, b in blocks])
+def _block_gram(block) -> np.ndarray:
+    G = np.zeros((block.shape[0], block.shape[0]))
+    add_gram(G, block)
+    return G
 
 
-def svd(client, store, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
-        power_iters: int | str = "auto", rng: int = 0, factors: str = "USV", return_info: bool = False):
-    """Rank-k truncated SVD of one channel of a store, computed on a dask cluster.
+class DaskPasses:
+    """The dask-array provider: passes are dask products computed on ``client``'s cluster.
 
-    Parameters and results as :func:`linbtf.scale.outofcore.svd` (no
-    checkpoints: a cluster recomputes lost pieces itself); ``client`` is a
-    ``distributed.Client`` (see :func:`cluster`); ``memory`` is the budget
-    *per worker* that sizes the blocks (default: half the memory available
-    here).
+    Parameters
+    ----------
+    client : distributed.Client
+    B : dask.array.Array, shape (n, m), float32
+        Chunked by columns (one chunk of rows); a tall B is presented as its
+        (lazy) transpose.
+    info : OutOfCoreInfo
+        Accounting (passes, bytes read, pass times).
     """
+
+    def __init__(self, client, B, info):
+        _, self.da, _ = _dask()
+        self.client = client
+        self.transposed = B.shape[0] > B.shape[1]
+        self.A = B.T if self.transposed else B
+        self.shape = tuple(int(s) for s in self.A.shape)
+        self.dtype = np.dtype(np.float32)
+        self.info = info
+
+    def _compute(self, *exprs, data: bool = True):
+        """Compute expressions together; with ``data``, they read A once between them: one pass."""
+        t0 = time.perf_counter()
+        out = self.client.compute(list(exprs), sync=True)
+        if data:
+            self.info.passes += 1
+            self.info.bytes_read += 4 * self.shape[0] * self.shape[1]
+            self.info.pass_seconds.append(time.perf_counter() - t0)
+        self.info.gemm_seconds += time.perf_counter() - t0
+        return out
+
+    def _short(self, X: np.ndarray):
+        """A short-side (r, l) array chunked like A's rows, shipped once per worker."""
+        return self.da.from_array(np.asarray(X, dtype=np.float32), chunks=(self.A.chunks[0], (X.shape[1],)))
+
+    def _sketch(self, seed: int, l: int):
+        from dask import delayed
+
+        parts, a = [], 0
+        for w in self.A.chunks[1]:
+            parts.append(self.da.from_delayed(delayed(sketch_rows)(seed, a, a + w, l), shape=(w, l),
+                                              dtype=np.float32))
+            a += w
+        return self.da.concatenate(parts)
+
+    def sketch(self, l: int, seed: int):
+        Y, norm2 = self._compute(self.A @ self._sketch(seed, l), self.da.einsum("ij,ij->", self.A, self.A,
+                                                                                dtype=np.float64))
+        self.info.gemm_flops += 2.0 * self.shape[0] * self.shape[1] * l
+        return np.asarray(Y, dtype=np.float32), float(norm2)
+
+    def rmatmul(self, Q: np.ndarray):
+        t0 = time.perf_counter()
+        Z = self.client.persist((self._short(Q).T @ self.A).T)     # (M, l), stays on the workers
+        Z64 = Z.astype(np.float64)
+        (G,) = self._compute(Z64.T @ Z64)
+        self.info.pass_seconds[-1] = time.perf_counter() - t0
+        self.info.gemm_flops += 2.0 * self.shape[0] * self.shape[1] * Q.shape[1]
+        return Z, G
+
+    def matmul(self, Z) -> np.ndarray:
+        (Y,) = self._compute(self.A @ Z)
+        self.info.gemm_flops += 2.0 * self.shape[0] * self.shape[1] * Z.shape[1]
+        return np.asarray(Y, dtype=np.float32)
+
+    def gram_matrix(self):
+        from dask import delayed
+
+        if self.transposed:
+            raise ArgumentError(f"method='gram' on a cluster needs a short, wide matrix (n <= m), got "
+                                f"{self.shape[1]} x {self.shape[0]}: use method='randomized' (or 'auto')")
+        t0 = time.perf_counter()
+        parts = [delayed(_block_gram)(blk) for blk in self.A.to_delayed().ravel()]
+        G = tree_sum(self.client, self.client.compute(parts)).result()
+        self.info.passes += 1
+        self.info.bytes_read += 4 * self.shape[0] * self.shape[1]
+        self.info.pass_seconds.append(time.perf_counter() - t0)
+        self.info.gemm_seconds += time.perf_counter() - t0
+        self.info.gemm_flops += 2.0 * self.shape[0] ** 2 * self.shape[1]
+        return G, float(np.trace(G))
+
+    def norm2(self) -> float:
+        (n2,) = self._compute(self.da.einsum("ij,ij->", self.A, self.A, dtype=np.float64))
+        return float(n2)
+
+    def gram(self, Z) -> np.ndarray:
+        Z64 = Z.astype(np.float64)
+        (G,) = self._compute(Z64.T @ Z64, data=False)
+        return G
+
+    def apply(self, Z, C):
+        return self.client.persist(Z @ np.asarray(C, dtype=np.float32))
+
+    def qr(self, Z):
+        P, R = self.da.linalg.qr(Z.rechunk({1: -1}))
+        P = self.client.persist(P)
+        (R,) = self._compute(R, data=False)
+        return P, np.asarray(R, dtype=np.float64)
+
+    def to_array(self, Z) -> np.ndarray:
+        (V,) = self._compute(Z, data=False)
+        return np.ascontiguousarray(V, dtype=np.float32)
+
+
+def _store_matrix(store, channel, width: int | None = None):
+    """The (n, m) dask array of one channel of a store, NaN-checked per chunk, and the store."""
     from ..io.store import BtfStore
 
-    _, da, _ = _dask()
-    t0 = time.perf_counter()
     st = store if isinstance(store, BtfStore) else BtfStore(store)
     if channel is None:
         channel = "logY" if "logY" in st.channels else 0
-    c = st.channel_index(channel)
-    n, m = st.n, st.m
-    k, l, info = _prepare(n, m, k, method, memory, oversample, power_iters, factors, st.block_columns)
-    method, width = info.method, info.block_columns
-    blocks = [(a, min(a + width, m)) for a in range(0, m, width)]
-    B = st.dask(c).rechunk((n, width)).map_blocks(_finite, dtype=np.float32)
+    B = st.dask(st.channel_index(channel))
+    if width is not None:
+        B = B.rechunk((st.n, width))
+    return B.map_blocks(_finite, dtype=np.float32), st
 
-    def run(*exprs):
-        """Compute expressions that read B once between them: one pass."""
-        ts = time.perf_counter()
-        out = client.compute(list(exprs), sync=True)
-        info.passes += 1
-        info.bytes_read += 4 * n * m
-        info.pass_seconds.append(time.perf_counter() - ts)
-        return out
 
-    norm2_expr = da.einsum("ij,ij->", B, B, dtype=np.float64)
-    if method == "gram":
-        B64 = B.astype(np.float64)
-        G, norm2 = run(B64 @ B64.T, norm2_expr)
-        norm2 = float(norm2)
-        U, w = top_eigh(G, k)
-        info.error_estimate = _rank_k_error(np.sqrt(w), k, norm2)
-        U32 = U.astype(np.float32)
-        if factors == "US":
-            out = (U32, np.sqrt(w), None)
-        else:
-            (X,) = run(da.from_array(U32.T, chunks=U32.T.shape) @ B)
-            Ux, S, Vt = _svd_small(X)
-            out = (U32 @ Ux, S, Vt)
+def svd(client, data, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
+        power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV"):
+    """Rank-k truncated SVD of one channel of a store (or a 2-D dask array), computed on a dask cluster.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        See :func:`cluster`.
+    data : BtfStore, path of a store, or dask.array.Array of shape (n, m)
+        Any aspect ratio (a tall matrix runs on its transpose).
+    k : int
+        Rank, 1 <= k <= min(n, m).
+    method : {"auto", "gram", "randomized"}
+        As :func:`linbtf.scale.outofcore.svd` (the same plan).
+    channel : str or int, optional
+        A store's channel (default ``logY`` where there is one).
+    memory : int or str, optional
+        The budget *per worker* that sizes the blocks (default: half the
+        memory available here).
+    oversample, power_iters, rng, factors
+        As :func:`linbtf.scale.outofcore.svd`; the same ``rng`` gives the
+        same factors as the in-memory and out-of-core paths.
+
+    Returns
+    -------
+    SvdResult
+        ``U, S, V``: (n, k), (k,), (m, k) float32 (V None with
+        ``factors="US"``); ``.info`` is an :class:`~linbtf.scale.outofcore.OutOfCoreInfo`.
+        No checkpoints: a cluster recomputes lost pieces itself.
+    """
+    _, da, _ = _dask()
+    t0 = time.perf_counter()
+    if isinstance(data, da.Array):
+        if data.ndim != 2:
+            raise ShapeError(f"a dask matrix (n, m) is needed, got shape {data.shape}")
+        B, align = data.astype(np.float32), int(data.chunks[1][0])
     else:
-        auto = power_iters == "auto"
-        q_max = MAX_POWER_ITERS if auto else int(power_iters)
-        Y, norm2 = run(B @ _sketch_matrix(da, blocks, int(rng), l), norm2_expr)
-        norm2 = float(norm2)
-        Q = scipy.linalg.qr(Y, mode="economic", check_finite=False)[0].astype(np.float32)
-        it = 0
-        while True:
-            Qd = da.from_array(Q, chunks=Q.shape)                 # one chunk, shipped once per worker
-            Z = client.persist((Qd.T @ B).T)                      # (m, l), stays on the workers
-            Z64 = Z.astype(np.float64)
-            (G,) = run(Z64.T @ Z64)
-            C32, M, done = _power_step(G, k, norm2, info, it >= q_max, auto)
-            if done:
-                break
-            (Y,) = run((B @ (Z @ C32)).astype(np.float64))
-            Q = scipy.linalg.qr(Y, mode="economic", check_finite=False)[0].astype(np.float32)
-            it += 1
-        info.power_iters = it
-        P64 = (Z @ C32).astype(np.float64)
-        G2 = client.compute(P64.T @ P64, sync=True)               # no pass over B: Z is in memory
-        U, S, T = _final_factors(G2, M, Q, k)
-        if factors == "US":
-            out = (U, S, None)
-        else:
-            V = client.compute((Z @ C32) @ T, sync=True)
-            out = (U, S, np.ascontiguousarray(V.T))
-    info.rank = k
+        B, st = _store_matrix(data, channel)
+        align = st.block_columns
+    n, m = (int(s) for s in B.shape)
+    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, align)
+    B = B.rechunk((n, info.block_columns))
+    U, S, V, norm2 = run_method(DaskPasses(client, B, info), k, info.method, oversample=oversample,
+                                power_iters=power_iters, seed=seed_of(rng), factors=factors)
     info.norm2 = norm2
     info.seconds = time.perf_counter() - t0
-    U, S, Vt = out
-    out = (np.ascontiguousarray(U, dtype=np.float32), np.asarray(S, dtype=np.float32),
-           None if Vt is None else np.ascontiguousarray(Vt, dtype=np.float32))
-    return (*out, info) if return_info else out
+    U = np.ascontiguousarray(U, dtype=np.float32)
+    S = np.asarray(S, dtype=np.float32)
+    V = None if V is None else np.ascontiguousarray(V, dtype=np.float32)
+    return SvdResult.make(U, S, V, S.astype(np.float64), info)
 
 
 def gram_matrix(client, store, *, channel=None, memory=None) -> tuple[np.ndarray, float]:
-    """``B B^T`` (float64) and ``||B||^2`` of one channel of a store, summed over its blocks on the cluster."""
-    from ..io.store import BtfStore
+    """``B B^T`` (float64) and ``||B||^2`` of one channel of a store, summed over its blocks on the cluster.
 
-    _, da, _ = _dask()
-    st = store if isinstance(store, BtfStore) else BtfStore(store)
-    c = st.channel_index("logY" if channel is None and "logY" in st.channels else (channel or 0))
-    _, width, _, _ = plan(st.n, st.m, 1, memory=memory_budget(memory), method="gram", factors="US",
-                          align=st.block_columns)
-    B64 = st.dask(c).rechunk((st.n, width)).map_blocks(_finite, dtype=np.float32).astype(np.float64)
-    G, norm2 = client.compute([B64 @ B64.T, da.einsum("ij,ij->", B64, B64)], sync=True)
-    return G, float(norm2)
+    Parameters
+    ----------
+    client : distributed.Client
+    store : BtfStore or path
+    channel : str or int, optional
+    memory : int or str, optional
+        Budget per worker (sizes the blocks).
+    """
+    from .outofcore import OutOfCoreInfo
+
+    B, st = _store_matrix(store, channel)
+    plan = plan_blocks(st.n, st.m, 1, memory=memory_budget(memory), method="gram", factors="US",
+                       align=st.block_columns)
+    info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns)
+    return DaskPasses(client, B.rechunk((st.n, plan.block_columns)), info).gram_matrix()

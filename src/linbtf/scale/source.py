@@ -1,10 +1,12 @@
-"""Column sources: a short, wide matrix on disk (or in memory), read one column block at a time.
+"""Column sources: a matrix on disk (or in memory), read one column block at a time.
 
-Every out-of-core and distributed path reads its data through a
-:class:`ColumnSource`: one channel of a :class:`~linbtf.io.store.BtfStore`
-(the native Zarr store), a 2-D Zarr array, a NumPy memory map or an array.
-Blocks are aligned to the store's shards so that each read is one sequential
-file read.
+Every out-of-core path reads its data through a :class:`ColumnSource`: one
+channel of a :class:`~linbtf.io.store.BtfStore` (the native Zarr store) or
+of a lazily decoded ``.btf`` file (:func:`linbtf.io.ubo.open_btf`), in the
+colour model asked for (converted block by block: colour transforms act on
+each texel alone), a 2-D Zarr array, a NumPy memory map or an array. Blocks
+are aligned to the store's shards so that each read is one sequential file
+read.
 """
 
 from __future__ import annotations
@@ -57,51 +59,128 @@ class ColumnSource:
         """Bytes of one full pass (float32)."""
         return 4 * self.n * self.m
 
+    def checked(self) -> "ColumnSource":
+        """The source with every block checked for NaN and Inf as it is read (no extra pass)."""
+        def read(a, b):
+            block = self.read(a, b)
+            if not np.isfinite(block.sum(dtype=np.float64)):
+                raise ShapeError(f"{self.name}: columns {a}:{b} hold NaN or Inf")
+            return block
+
+        return ColumnSource(read, self.n, self.m, self.name, self.align, self.identity)
+
     def blocks(self, width: int) -> list[tuple[int, int]]:
         """``(start, stop)`` of the column blocks of ``width`` columns."""
         return [(a, min(a + width, self.m)) for a in range(0, self.m, width)]
 
 
-def as_source(obj, channel: str | int | None = None) -> ColumnSource:
+def _color_reader(read_all, have: str, want: str, c: int):
+    """Channel ``c`` of colour model ``want`` from blocks (C, n, w) in colour model ``have``."""
+    from .. import color
+
+    def read(a, b):
+        block = read_all(a, b)
+        if want != have:
+            block = color.convert(block, have, want, axis=0)
+        return block[c]
+
+    return read
+
+
+def as_source(obj, channel: str | int | None = None, *, color_model: str | None = None) -> ColumnSource:
     """A :class:`ColumnSource` over ``obj``.
 
     Parameters
     ----------
-    obj : BtfStore, path of a store, 2-D zarr.Array, numpy.memmap or ndarray
-        For a store, ``channel`` picks the channel (default: ``logY`` if there
-        is one, else the first).
+    obj : BtfStore, UboFile, path of a store or a .btf file, 2-D zarr.Array, numpy.memmap or ndarray
+        For a store or a file, ``channel`` picks the channel (default:
+        ``logY`` if there is one, else the first).
     channel : str or int, optional
+    color_model : str, optional
+        Store or file: the colour model the channel is taken from (e.g.
+        ``"ubo2014"``, what :func:`linbtf.fit` fits); each block is read in
+        all channels and converted. Default: the stored channels as they are.
 
     Raises
     ------
     ShapeError
         Not a matrix, or no such channel.
+    LinbtfError
+        A path that is neither a store nor a .btf file.
     """
     from ..io.store import BtfStore, is_store
+    from ..io.ubo import UboFile, is_ubo, open_btf
 
     if isinstance(obj, (str, os.PathLike)):
-        if not is_store(obj):
-            raise LinbtfError(f"{obj}: not a linbtf Zarr store (out-of-core paths read stores)")
-        obj = BtfStore(obj)
+        if is_store(obj):
+            obj = BtfStore(obj)
+        elif is_ubo(obj):
+            obj = open_btf(obj)
+        else:
+            raise LinbtfError(f"{obj}: neither a linbtf Zarr store nor a .btf file (out-of-core paths read those)")
     if isinstance(obj, BtfStore):
+        st = obj
+        names, have = st.channels, st.color_model
+        want = have if color_model in (None, have) or have == "custom" else color_model
+        if want != have:
+            from ..color import COLOR_MODELS
+
+            names = COLOR_MODELS[want]
         if channel is None:
-            channel = "logY" if "logY" in obj.channels else 0
-        c = obj.channel_index(channel)
-        arr = obj.data
-        return ColumnSource(lambda a, b: arr[c, :, a:b], obj.n, obj.m, f"{obj.path}[{obj.channels[c]}]",
-                            align=obj.block_columns,
-                            identity=f"store:{Path(obj.path).resolve()}:{obj.channels[c]}:{obj.n}x{obj.m}")
+            channel = "logY" if "logY" in names else 0
+        c = _channel_index(names, channel, str(st.path))
+        if want == have:
+            reader = (lambda a, b: st.columns(c, a, b))
+        else:
+            reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
+                                   have, want, c)
+        return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
+                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}")
+    if isinstance(obj, UboFile):
+        from ..color import COLOR_MODELS
+
+        f = obj
+        full = f.stored_color_model is not None and tuple(f.channel_names) == COLOR_MODELS[f.stored_color_model]
+        have = f.stored_color_model if full else ("rgb" if f.decodable else "custom")
+        names = f.channel_names if have == "custom" else None
+        want = have if color_model is None or have == "custom" else color_model
+
+        names = names or COLOR_MODELS[want]
+        if channel is None:
+            channel = "logY" if "logY" in names else 0
+        c = _channel_index(names, channel, str(f.path))
+
+        def read_all(a, b):
+            stored = f.stored(None, slice(a, b))
+            if not full and have == "rgb":
+                from ..io.ubo import decode_rgb
+
+                stored = decode_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
+            return np.asarray(stored, dtype=np.float32)
+
+        return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
+                            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}")
     shape = getattr(obj, "shape", None)
     if shape is None or len(shape) != 2:
         raise ShapeError(f"an out-of-core source must be a matrix (n, m), got shape {shape}")
     n, m = (int(s) for s in shape)
-    if channel is not None:
-        raise ShapeError("channel= applies to stores only; pass the channel's matrix")
+    if channel is not None or color_model is not None:
+        raise ShapeError("channel= and color_model= apply to stores and files only; pass the channel's matrix")
     shards = getattr(obj, "shards", None) or getattr(obj, "chunks", None)
     align = int(shards[1]) if isinstance(shards, tuple) and len(shards) == 2 else 1
     ident = f"{type(obj).__name__}:{getattr(obj, 'filename', None) or id(obj)}:{n}x{m}"
     return ColumnSource(lambda a, b: obj[:, a:b], n, m, f"{type(obj).__name__} {n} x {m}", align=align,
                         identity=ident)
+
+
+def _channel_index(names, channel, where: str) -> int:
+    if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
+        if not 0 <= channel < len(names):
+            raise ShapeError(f"{where}: channel {channel} out of range 0..{len(names) - 1}")
+        return int(channel)
+    if channel not in names:
+        raise ShapeError(f"{where}: no channel {channel!r}; channels are {tuple(names)}")
+    return list(names).index(channel)
 
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}

@@ -1,0 +1,373 @@
+"""Dense kernels of the SVD engine, each written once.
+
+The algorithms of :mod:`linbtf.linalg.algorithms` call these on the small and
+"row side" arrays they hold in memory; the data providers of
+:mod:`linbtf.linalg.passes` call them on their blocks. Organised after
+scikit-learn's ``utils/extmath.py``.
+
+Notation: the matrix seen by an algorithm is A (r x M, r <= M), a sketch has
+l = k + p columns; the "long side" has M rows, the "short side" r.
+
+References
+----------
+.. [1] Halko, Martinsson, Tropp, "Finding structure with randomness:
+   probabilistic algorithms for constructing approximate matrix
+   decompositions", SIAM Review 53(2), 2011.
+.. [2] Fukaya, Kannan, Nakatsukasa, Yamamoto, Yanagisawa, "Shifted Cholesky
+   QR for computing the QR factorization of ill-conditioned matrices", SIAM
+   J. Sci. Comput. 42(1), 2020 (Gram-based orthonormalisation and its limit).
+.. [3] Demmel, Grigori, Hoemmen, Langou, "Communication-optimal parallel and
+   sequential QR and LU factorizations", SIAM J. Sci. Comput. 34(1), 2012
+   (TSQR, the Householder fallback over blocks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ArgumentError, RankError
+
+__all__ = [
+    "check_rank", "check_power_iters", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
+    "gram_orthonormalizer", "gram64", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
+    "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
+    "GRAM_BLOCK_ENTRIES",
+]
+
+#: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
+#: below this fraction of it (0.6 %). Convergence is geometric: with ratio rho between the last two
+#: decreases d, what is left is about d rho / (1 - rho).
+AUTO_POWER_RTOL = 6e-3
+#: Most power iterations ``power_iters="auto"`` runs.
+MAX_POWER_ITERS = 12
+#: The Gram-based orthonormalisation gives up (and Householder takes over) when the smallest
+#: eigenvalue of the Gram matrix is below this fraction of the largest: the columns are then
+#: numerically dependent in float64 (cond > ~3e6).
+RANK_DEFICIENT_RTOL = 1e-13
+#: Rows of the Gaussian sketch drawn from one seed: the sketch is a fixed function of the seed on
+#: this grid, whatever blocks a provider reads, so every provider draws the same numbers.
+SKETCH_ROWS = 4096
+#: Entries of one float64 block in a Gram accumulation. Wide blocks matter: OpenBLAS' dsyrk
+#: (numpy's ``X @ X.T`` and scipy's ``blas.dsyrk`` alike) segfaults for an n x w operand with
+#: n = 16,384 and w = 1,024 (see BENCHMARKS.md, "The Gram path"); :func:`add_gram` uses GEMM on
+#: row panels instead, which has no such limit.
+GRAM_BLOCK_ENTRIES = 1 << 24
+
+
+# -- argument rules ------------------------------------------------------------------------------
+
+def check_rank(k, shape, *, name: str = "k") -> int:
+    """The one rank rule of linbtf: an integer k in [1, min(n, m)].
+
+    Parameters
+    ----------
+    k : int
+    shape : (int, int)
+        Shape (n, m) of the matrix.
+    name : str
+        The argument's name in the message (``k``, ``rank``, ``--rank``).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    RankError
+        Naming the argument, the range and the matrix' shape.
+    """
+    n, m = (int(s) for s in shape)
+    r = min(n, m)
+    if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or not 1 <= k <= r:
+        raise RankError(f"{name} must be an integer in [1, {r}] = [1, min(n, m)] for a {n} x {m} matrix, "
+                        f"got {k!r}")
+    return int(k)
+
+
+def check_power_iters(power_iters) -> int | str:
+    """``"auto"`` or a non-negative integer; an :class:`ArgumentError` otherwise."""
+    if power_iters == "auto":
+        return "auto"
+    if isinstance(power_iters, (bool, np.bool_)) or not isinstance(power_iters, (int, np.integer)) \
+            or power_iters < 0:
+        raise ArgumentError(f"power_iters must be 'auto' or an integer >= 0, got {power_iters!r}")
+    return int(power_iters)
+
+
+def default_oversample(k: int) -> int:
+    """Default oversampling p = max(20, k // 5).
+
+    More oversampling lets fewer power iterations reach the same error; a GEMM
+    of width k + p costs only p / k more, so p grows with k.
+    """
+    return max(20, k // 5)
+
+
+def sketch_width(k: int, r: int, oversample: int | None = None) -> int:
+    """l = min(r, k + p): the width of a rank-k sketch of a matrix of short side r."""
+    if oversample is None:
+        p = default_oversample(k)
+    elif isinstance(oversample, (bool, np.bool_)) or not isinstance(oversample, (int, np.integer)) \
+            or oversample < 0:
+        raise ArgumentError(f"oversample must be an integer >= 0, got {oversample!r}")
+    else:
+        p = int(oversample)
+    return min(int(r), int(k) + p)
+
+
+# -- signs ---------------------------------------------------------------------------------------
+
+def svd_flip(U: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic signs: the entry of largest magnitude in each column of U is positive.
+
+    Singular vectors are defined up to a common sign per pair (u_i, v_i);
+    this fixes it, as scikit-learn's ``svd_flip(u_based_decision=True)``
+    does, so that every provider and every backend returns the same factors.
+    Ties (equal magnitudes) go to the first such entry.
+
+    Parameters
+    ----------
+    U : ndarray, shape (n, k)
+    V : ndarray, shape (m, k)
+        The right factor as columns (linbtf's one orientation).
+
+    Returns
+    -------
+    U, V : ndarray
+        Flipped in place where writable, and returned.
+    """
+    if U.shape[1] == 0:
+        return U, V
+    rows = np.argmax(np.abs(U), axis=0)
+    signs = np.sign(U[rows, np.arange(U.shape[1])])
+    signs[signs == 0] = 1
+    signs = signs.astype(U.dtype)
+    U *= signs
+    V *= signs.astype(V.dtype)
+    return U, V
+
+
+# -- orthonormalisation --------------------------------------------------------------------------
+
+def gram64(A: np.ndarray) -> np.ndarray:
+    """``A^T A`` in float64 for a tall A, over row blocks (bounded temporaries).
+
+    Parameters
+    ----------
+    A : ndarray, shape (M, l)
+
+    Returns
+    -------
+    ndarray, shape (l, l), float64
+    """
+    l = A.shape[1]
+    G = np.zeros((l, l), dtype=np.float64)
+    step = max(1, GRAM_BLOCK_ENTRIES // (4 * max(1, l)))
+    for r0 in range(0, A.shape[0], step):
+        blk = np.asarray(A[r0:r0 + step], dtype=np.float64)
+        G += blk.T @ blk
+    return G
+
+
+def add_gram(G: np.ndarray, block: np.ndarray) -> None:
+    """``G += X X^T`` in float64 for a block X (r x w) of columns: the Gram block sum.
+
+    Computed as GEMMs of row panels against the whole block rather than one
+    SYRK: OpenBLAS' dsyrk crashes for r >= 16,384 with wide blocks (see
+    :data:`GRAM_BLOCK_ENTRIES`); GEMM does twice the flops of SYRK on the
+    diagonal panels only, about 1/panels more in all.
+
+    Parameters
+    ----------
+    G : ndarray, shape (r, r), float64
+        Updated in place.
+    block : ndarray, shape (r, w)
+    """
+    r = block.shape[0]
+    X = np.asarray(block, dtype=np.float64)
+    panel = 4096
+    for a in range(0, r, panel):
+        G[a:a + panel] += X[a:a + panel] @ X.T
+
+
+def gram_orthonormalizer(G: np.ndarray, *, rtol: float = RANK_DEFICIENT_RTOL):
+    """From G = Z^T Z (float64): C with P = Z C orthonormal, M with Z = P M, and Z's singular values.
+
+    ``G = W diag(w) W^T`` gives ``C = W diag(w)^-1/2`` and
+    ``M = diag(w)^1/2 W^T``; the singular values of Z are ``sqrt(w)``, exact
+    to float64 rounding of G. P is orthonormal up to eps cond(Z) of Z's dtype
+    (applying the rule once more to P makes it orthonormal to rounding).
+
+    Parameters
+    ----------
+    G : ndarray, shape (l, l), float64
+    rtol : float
+        Z counts as rank deficient when ``w_min <= rtol w_max``.
+
+    Returns
+    -------
+    (C, M, s) : ndarrays (l, l), (l, l), (l,), float64, or None
+        None when Z is numerically rank deficient: the caller falls back to
+        Householder (:func:`orthonormalize` or a provider's ``qr``).
+    """
+    w, W = top_eigh(G, G.shape[0])
+    if w.size == 0 or w[-1] <= rtol * w[0]:
+        return None
+    sw = np.sqrt(w)
+    return W / sw, sw[:, None] * W.T, sw
+
+
+def orthonormalize(A: np.ndarray, *, method: str = "householder", overwrite: bool = False):
+    """An orthonormal basis Q of span(A) and R with A = Q R (R float64, l x l).
+
+    Parameters
+    ----------
+    A : ndarray, shape (M, l), M >= l
+    method : {"householder", "gram"}
+        ``householder``: LAPACK's geqrf/orgqr, R upper triangular, robust for
+        any A. ``gram``: from the float64 Gram matrix (:func:`gram_orthonormalizer`),
+        two GEMM-shaped products, several times faster than Householder for
+        a 65,536 x 600 A; R is then not triangular, and Q is orthonormal to
+        eps cond(A) (call it again on Q for orthonormality to rounding).
+        Where A is numerically rank deficient the Gram variant falls back to
+        Householder (the rank-deficient fallback).
+    overwrite : bool
+        Let Q use A's memory (``gram``: Q is A, overwritten row block by row
+        block; no second M x l array).
+
+    Returns
+    -------
+    Q : ndarray, shape (M, l), A's dtype
+    R : ndarray, shape (l, l), float64
+    """
+    if method == "gram":
+        orth = gram_orthonormalizer(gram64(A))
+        if orth is not None:
+            C, R, _ = orth
+            Q = A if overwrite else A.copy()
+            Cd = C.astype(A.dtype)
+            step = max(1, (1 << 22) // max(1, A.shape[1]))
+            for r0 in range(0, A.shape[0], step):
+                Q[r0:r0 + step] = Q[r0:r0 + step] @ Cd
+            return Q, R
+    elif method != "householder":
+        raise ArgumentError(f"orthonormalize method must be 'householder' or 'gram', got {method!r}")
+    Q, R = scipy.linalg.qr(A, mode="economic", overwrite_a=overwrite, check_finite=False)
+    return Q, R.astype(np.float64)
+
+
+# -- small dense factorizations ------------------------------------------------------------------
+
+def small_svd(A: np.ndarray):
+    """Thin SVD ``A = W diag(s) Vt`` of an in-memory matrix: gesdd, gesvd where it fails to converge.
+
+    Returns
+    -------
+    W : ndarray, shape (p, min(p, q))
+    s : ndarray, shape (min(p, q),)
+    Vt : ndarray, shape (min(p, q), q)
+    """
+    try:
+        return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesdd", check_finite=False)
+    except np.linalg.LinAlgError:
+        # gesdd's divide and conquer occasionally fails to converge; gesvd is slower but robust.
+        return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesvd", check_finite=False)
+
+
+def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The k leading eigenpairs of a symmetric G, descending: the one eigensolver of linbtf.
+
+    LAPACK's dsyevr (MRRR) by index, ``subset_by_index=(n - k, n - 1)``; all
+    of them (k = n) with dsyevd. Negative eigenvalues of a Gram matrix
+    (float64 rounding) are clipped to 0.
+
+    Parameters
+    ----------
+    G : ndarray, shape (n, n)
+        Upper triangle used.
+    k : int
+        1 <= k <= n.
+    overwrite : bool
+        Let LAPACK destroy G (saves an n x n copy).
+
+    Returns
+    -------
+    w : ndarray, shape (k,)
+        Eigenvalues, descending, >= 0.
+    W : ndarray, shape (n, k)
+        Orthonormal eigenvectors, C-ordered.
+    """
+    n = G.shape[0]
+    k = check_rank(k, G.shape)
+    if k == n:
+        w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
+    else:
+        w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr",
+                                 subset_by_index=(n - k, n - 1))
+    return w[::-1].clip(min=0), np.ascontiguousarray(W[:, ::-1])
+
+
+# -- errors and stopping rules -------------------------------------------------------------------
+
+def rank_k_error(s: np.ndarray, k: int, norm2: float) -> float:
+    """Relative error ``sqrt(max(||A||^2 - sum_{i<k} s_i^2, 0) / ||A||^2)`` of a rank-k model."""
+    captured = float(np.sum(np.asarray(s[:k], dtype=np.float64) ** 2))
+    return float(np.sqrt(max(norm2 - captured, 0.0) / norm2)) if norm2 > 0 else 0.0
+
+
+def converged(history: list) -> bool:
+    """Whether the predicted remaining decrease of the error is below :data:`AUTO_POWER_RTOL` of it.
+
+    Parameters
+    ----------
+    history : list of float
+        Rank-k error estimates after each power iteration.
+    """
+    if len(history) < 2:
+        return False
+    d = history[-2] - history[-1]
+    if d <= 0:
+        return True  # no progress at all: the subspace has converged to rounding
+    if len(history) >= 3 and history[-3] > history[-2]:
+        # The first decreases are often far steeper than the asymptotic rate: floor rho.
+        rho = min(max(d / (history[-3] - history[-2]), 0.2), 0.95)
+    else:
+        rho = 0.5
+    return d * rho / (1 - rho) <= AUTO_POWER_RTOL * history[-1]
+
+
+def fast_norm2(B: np.ndarray) -> float:
+    """``||B||^2`` for stopping rules: float32 row sums (memory speed), added up in float64.
+
+    A row of m float32 squares sums to about 1e-6 relative accuracy, ample for
+    deciding when to stop; reported model errors use the exact float64
+    :func:`linbtf.linalg.frobenius_norm2`.
+    """
+    if B.dtype != np.float32:
+        from .metrics import frobenius_norm2
+
+        return frobenius_norm2(B)
+    step = max(1, (1 << 22) // max(1, B.shape[1]))
+    return float(sum(np.einsum("ij,ij->i", B[r0:r0 + step], B[r0:r0 + step]).astype(np.float64).sum()
+                     for r0 in range(0, B.shape[0], step)))
+
+
+# -- the sketch ----------------------------------------------------------------------------------
+
+def sketch_rows(seed: int, a: int, b: int, l: int, dtype=np.float32) -> np.ndarray:
+    """Rows a:b of the (M x l) Gaussian sketch of ``seed``: a fixed function of (seed, row).
+
+    Row i comes from the generator seeded ``[seed, i // SKETCH_ROWS]``, so
+    any provider reading any blocks (and a resumed run) draws the same
+    numbers as one that draws the whole sketch at once.
+    """
+    out = np.empty((b - a, l), dtype=dtype)
+    c = a // SKETCH_ROWS
+    while c * SKETCH_ROWS < b:
+        c0, c1 = c * SKETCH_ROWS, (c + 1) * SKETCH_ROWS
+        lo, hi = max(a, c0), min(b, c1)
+        chunk = np.random.default_rng([seed, c]).standard_normal((min(c1, hi) - c0, l), dtype=np.float32)
+        out[lo - a:hi - a] = chunk[lo - c0:hi - c0]
+        c += 1
+    return out
