@@ -108,7 +108,7 @@ def test_calibration_picks_a_measured_variant(monkeypatch, matrix):
     """With a small calibration block, the first product times every variant and keeps the best."""
     monkeypatch.setattr(_base, "CALIBRATION_SIDE", 16)
     monkeypatch.setattr(_base, "_CALIBRATION", {})
-    be = get_backend("numpy")
+    be = get_backend("numpy", calibrated=True)
     op = be.operand(matrix)
     Q = np.random.default_rng(4).standard_normal((90, 8)).astype(np.float32)
     assert _within_bound(op.left(Q), matrix.T, Q)
@@ -116,6 +116,11 @@ def test_calibration_picks_a_measured_variant(monkeypatch, matrix):
     assert set(entry["rates"]) == set(be.TN_VARIANTS)
     assert all(r > 0 for r in entry["rates"].values())
     assert entry["variant"] == max(entry["rates"], key=entry["rates"].get)
+    # A backend asked for by name never measures: its results are the same bits on every run.
+    monkeypatch.setattr(_base, "_CALIBRATION", {})
+    plain = get_backend("numpy").operand(matrix).left(Q)
+    assert _base.calibration() == {}
+    np.testing.assert_array_equal(plain, be.tn_variant(matrix, Q, be.TN_VARIANTS[0]))
 
 
 def test_get_backend_refuses_unknown_names():

@@ -55,7 +55,7 @@ from ..errors import ArgumentError, ShapeError
 from ..rng import DEFAULT_SEED, seed_of
 from . import algorithms
 from .kernels import check_power_iters, check_rank, default_oversample, small_svd, svd_flip
-from .passes import ArrayPasses, MaskedArrayPasses
+from .passes import MaskedArrayPasses
 
 __all__ = ["truncated_svd", "choose_method", "run_method", "METHODS", "SvdInfo", "SvdResult"]
 
@@ -266,7 +266,8 @@ def _checked_matrix(B, mask, method):
 
 def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float | None = None,
                   oversample: int | None = None, power_iters: int | str = "auto", mask=None,
-                  max_iter: int | None = None, rng=DEFAULT_SEED, memory: int | None = None) -> SvdResult:
+                  max_iter: int | None = None, rng=DEFAULT_SEED, memory: int | None = None,
+                  backend: str = "numpy") -> SvdResult:
     """Leading singular triplets of an in-memory matrix.
 
     Parameters
@@ -302,6 +303,11 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
         for the same data on every call.
     memory : int, optional
         Bytes ``auto`` may plan for beyond the input.
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        Array backend of the passes (:mod:`linbtf.linalg.backends`); ``auto``
+        measures the available ones on the pass shape and says why in
+        ``info.reason``. The exact SVD runs LAPACK through numpy whatever the
+        backend; ``mask=`` needs ``numpy`` (or ``auto``).
 
     Returns
     -------
@@ -351,6 +357,9 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
     elif method == "auto":
         method, reason = choose_method(B.shape, k, dtype=B.dtype, memory=memory)
         log.info("truncated_svd auto: %s (%s)", method, reason)
+    from .backends.passes import check_backend, make_passes
+
+    check_backend(backend, masked=mask is not None)
     info = SvdInfo(method=method, reason=reason)
     spectrum = None
     if method == "exact":
@@ -363,7 +372,12 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
         spectrum = s.astype(np.float64)
         info.rank = k
     else:
-        op = MaskedArrayPasses(B, mask, info) if mask is not None else ArrayPasses(B, info)
+        if mask is not None:
+            op = MaskedArrayPasses(B, mask, info)
+        else:
+            l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
+            op, why = make_passes(B, info, backend, l=l)
+            info.reason = "; ".join(x for x in (info.reason, why) if x)
         U, S, V, _ = run_method(op, k, method, oversample=oversample, power_iters=power_iters, seed=seed,
                                 max_iter=max_iter, tol=tol)
     dtype = B.dtype

@@ -9,10 +9,12 @@ of a C-ordered matrix A (n_A x m_A):
     ``A^T @ Y``, Y of shape (n_A, l). Several ways compute it (a backend's
     ``TN_VARIANTS``: the transposed call, the swapped product
     ``(Y^T A)^T``, a split over the cores); which one is fastest depends on
-    the BLAS, the shape and the thread count, so the first product of each
-    shape times every variant on a block of the real operands (views, no
-    copy on the CPU) and keeps the fastest for that shape (:func:`calibration`
-    lists what was measured).
+    the BLAS, the shape and the thread count. A backend asked for by name
+    runs its first (default) variant, bit-reproducibly; the calibrated
+    instances that ``auto`` uses time every variant on a block of the real
+    operands (views, no copy on the CPU) at the first product of each shape
+    and keep the fastest for that shape (:func:`calibration` lists what was
+    measured).
 """
 
 from __future__ import annotations
@@ -76,6 +78,9 @@ class Backend:
     name = "base"
     device = "cpu"
     TN_VARIANTS: tuple[str, ...] = ("direct",)
+    #: Whether TN products pick their variant by measurement (``auto``). Off, they always run the
+    #: first variant: the same bits on every run, which timing-based choices cannot promise.
+    calibrated = False
 
     # -- to implement ---------------------------------------------------------------------------
     def put(self, A: np.ndarray):
@@ -126,8 +131,8 @@ class Backend:
         return Operand(self, self.put(A), transposed, B.shape, B.dtype)
 
     def tn(self, A, Y):
-        """``A^T @ Y`` the fastest measured way for this shape (calibrated on first use)."""
-        return self.tn_variant(A, Y, self._best_tn(A, Y))
+        """``A^T @ Y``: the default variant, or the fastest measured for this shape when calibrated."""
+        return self.tn_variant(A, Y, self._best_tn(A, Y) if self.calibrated else self.TN_VARIANTS[0])
 
     def _best_tn(self, A, Y) -> str:
         if len(self.TN_VARIANTS) == 1:
@@ -216,6 +221,25 @@ class Operand:
                              f"got {X.shape}")
         return self.backend.to_backend(np.ascontiguousarray(X, dtype=self.dtype))
 
+    @property
+    def data(self):
+        """The backend's C-ordered matrix: B, or B^T when B was F-ordered."""
+        return self._A
+
+    def data_as_B(self):
+        """B itself in the backend (a transposed view of :attr:`data` where needed)."""
+        return self._A.T if self._transposed else self._A
+
+    def right_backend(self, Xb):
+        """``B @ X`` for an operand already in the backend; the result stays there."""
+        be = self.backend
+        return be.tn(self._A, Xb) if self._transposed else be.nn(self._A, Xb)
+
+    def left_backend(self, Qb):
+        """``B^T @ Q`` for an operand already in the backend; the result stays there."""
+        be = self.backend
+        return be.nn(self._A, Qb) if self._transposed else be.tn(self._A, Qb)
+
     def right(self, X) -> np.ndarray:
         """``B @ X``.
 
@@ -227,9 +251,7 @@ class Operand:
         -------
         ndarray, shape (n, l)
         """
-        Xb = self._operand(X, self.shape[1], "B @ X")
-        be = self.backend
-        return be.to_numpy(be.tn(self._A, Xb) if self._transposed else be.nn(self._A, Xb))
+        return self.backend.to_numpy(self.right_backend(self._operand(X, self.shape[1], "B @ X")))
 
     def left(self, Q) -> np.ndarray:
         """``B^T @ Q``.
@@ -242,9 +264,7 @@ class Operand:
         -------
         ndarray, shape (m, l)
         """
-        Qb = self._operand(Q, self.shape[0], "B^T @ Q")
-        be = self.backend
-        return be.to_numpy(be.nn(self._A, Qb) if self._transposed else be.tn(self._A, Qb))
+        return self.backend.to_numpy(self.left_backend(self._operand(Q, self.shape[0], "B^T @ Q")))
 
     def __repr__(self) -> str:
         return f"<Operand {self.shape[0]} x {self.shape[1]} {self.dtype} on {self.backend.name}>"

@@ -1,11 +1,12 @@
 """The numpy backend: numpy's own BLAS, no copies, three ways to compute ``A^T @ Y``.
 
-``direct``
-    ``A.T @ Y``: numpy hands the transposed operand to the BLAS (sgemm with
-    the big matrix transposed).
-``swapped``
+``swapped`` (the default)
     ``(Y.T @ A).T``: the transposed operand is the small Y; the result is an
-    F-ordered view, no copy.
+    F-ordered view, no copy. One thread of this machine's OpenBLAS ran it at
+    105 GFLOP/s against 93 for ``direct`` and 111 for ``A @ X``
+    (22,801 x 8,192 float32, 153 columns; benchmarks/backends.py).
+``direct``
+    ``A.T @ Y``: numpy hands the transposed big matrix to the BLAS.
 ``split``
     ``A[:, part].T @ Y`` for one column part per core, each on one BLAS
     thread, in Python threads (numpy releases the GIL): the parts write
@@ -47,7 +48,7 @@ class NumpyBackend(Backend):
 
     name = "numpy"
     device = "cpu"
-    TN_VARIANTS = ("direct", "swapped", "split") if _cores() > 1 else ("direct", "swapped")
+    TN_VARIANTS = ("swapped", "direct", "split") if _cores() > 1 else ("swapped", "direct")
 
     def put(self, A):
         return A

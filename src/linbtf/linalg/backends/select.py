@@ -20,13 +20,16 @@ _INSTANCES: dict = {}
 _LOCK = threading.Lock()
 
 
-def get_backend(name: str = "numpy") -> Backend:
-    """The backend called ``name`` (one instance per name and process).
+def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
+    """The backend called ``name`` (one instance per name, calibration and process).
 
     Parameters
     ----------
     name : {"numpy", "torch", "torch-cuda", "torch-cuda:i"}
         ``auto`` needs the shape of the problem: use :func:`choose`.
+    calibrated : bool
+        Pick the way of each ``A^T @ Y`` product by timing (what ``auto``
+        uses; the last bits of results may then differ between runs).
 
     Raises
     ------
@@ -44,7 +47,7 @@ def get_backend(name: str = "numpy") -> Backend:
         raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)} "
                            "(torch-cuda:i for device i)")
     with _LOCK:
-        hit = _INSTANCES.get(name)
+        hit = _INSTANCES.get((name, calibrated))
     if hit is not None:
         return hit
     if base == "numpy":
@@ -58,8 +61,9 @@ def get_backend(name: str = "numpy") -> Backend:
             raise BackendError(f"backend {name!r}: torch does not import ({exc}); "
                                "pip install 'linbtf[torch]'") from exc
         be = TorchBackend("cpu" if base == "torch" else "cuda" + (f":{index}" if index else ""))
+    be.calibrated = bool(calibrated)
     with _LOCK:
-        _INSTANCES[name] = be
+        _INSTANCES[(name, calibrated)] = be
     return be
 
 
@@ -111,7 +115,7 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     n, m = B.shape
     flops = pass_flops(n, m, l)
     if flops < AUTO_MIN_FLOPS and candidates is None:
-        return Choice(get_backend("numpy"), f"a pass of {flops / 1e9:.1f} GFLOP is too small to gain from "
+        return Choice(get_backend("numpy", calibrated=True), f"a pass of {flops / 1e9:.1f} GFLOP is too small to gain from "
                                             "another backend: numpy, not measured")
     names = tuple(candidates) if candidates is not None else tuple(available())
     A = B if B.flags.c_contiguous or not B.flags.f_contiguous else B.T
@@ -128,7 +132,7 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     bflops = pass_flops(h, w, l)
     rates, seconds = {}, {}
     for name in names:
-        be = get_backend(name)
+        be = get_backend(name, calibrated=True)
         Ab, Xb, Yb = be.put(np.ascontiguousarray(block) if be.device != "cpu" else block), \
             be.to_backend(X), be.to_backend(Y)
         nn = be.measure(lambda: be.to_numpy(be.nn(Ab, Xb)), bflops)
@@ -143,7 +147,7 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     listing = ", ".join(f"{nm} {r[0]:.0f}/{r[1]:.0f}" for nm, r in rates.items())
     reason = (f"{best}: fastest measured pass pair (B X / B^T Q GFLOP/s on a {h} x {w} block, l = {l}: "
               f"{listing})")
-    choice = Choice(get_backend(best), reason, rates)
+    choice = Choice(get_backend(best, calibrated=True), reason, rates)
     with _LOCK:
         _CHOICES[key] = choice
     return choice

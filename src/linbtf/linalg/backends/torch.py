@@ -12,8 +12,9 @@ full float32: linbtf never turns on TF32 (``torch.backends.cuda.matmul.
 allow_tf32``), whose 10-bit mantissa would cost the SVD its accuracy, and
 refuses to run while the caller has turned it on.
 
-``A^T @ Y`` has two variants: ``direct`` (``A.T @ Y``) and ``swapped``
-(``(Y.T @ A).T``, an F-ordered result that ``.numpy()`` views without a copy).
+``A^T @ Y`` has two variants: ``swapped`` (``(Y.T @ A).T``, the default, an
+F-ordered result that ``.numpy()`` views without a copy) and ``direct``
+(``A.T @ Y``).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class TorchBackend(Backend):
         devices present.
     """
 
-    TN_VARIANTS = ("direct", "swapped")
+    TN_VARIANTS = ("swapped", "direct")
 
     def __init__(self, device: str = "cpu"):
         dev = torch.device(device)
