@@ -207,3 +207,73 @@ def test_torch_cuda_device_index_and_tf32_checks(torch, monkeypatch):
         torch.set_float32_matmul_precision(before)
     with pytest.raises(BackendError, match="neither cpu nor cuda"):
         TorchBackend("meta")
+
+
+# -- the providers on the engine's pass interface ------------------------------------------------
+
+@pytest.fixture(scope="module")
+def lowrank():
+    """B = U0 diag(0.8^i) V0^T + noise, float32: well-separated leading singular values."""
+    gen = np.random.default_rng(12)
+    U0 = np.linalg.qr(gen.standard_normal((160, 40)))[0]
+    V0 = np.linalg.qr(gen.standard_normal((300, 40)))[0]
+    B = (U0 * 0.8 ** np.arange(40)) @ V0.T + 1e-5 * gen.standard_normal((160, 300))
+    return B.astype(np.float32)
+
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+@pytest.mark.parametrize("method", ["randomized", "gram", "empca"])
+@pytest.mark.parametrize("tall", [False, True])
+def test_every_backend_gives_the_exact_leading_factors(name, method, tall, lowrank):
+    """Against the float64 LAPACK SVD, element by element after the sign convention."""
+    from linbtf.linalg import truncated_svd
+    from linbtf.linalg.kernels import svd_flip
+
+    B = np.ascontiguousarray(lowrank.T) if tall else lowrank
+    k = 10
+    W, s, Vt = np.linalg.svd(B.astype(np.float64), full_matrices=False)
+    U_ref, V_ref = svd_flip(W[:, :k].copy(), Vt[:k].T.copy())
+    res = truncated_svd(B, k, method, backend=name)
+    assert res.U.dtype == np.float32 and res.V.dtype == np.float32
+    # sigma_10 = 0.8^9 ~ 0.13 with gaps of 20 %: float32 rounding moves the factors by ~1e-6.
+    # EM-PCA has no oversampling: its last components converge at (s_11 / s_10)^2 per iteration
+    # and stop on the error's progress, so only its leading 8 are compared.
+    c = 8 if method == "empca" else k
+    np.testing.assert_allclose(res.S[:c], s[:c], rtol=2e-5)
+    np.testing.assert_allclose(res.U[:, :c], U_ref[:, :c], atol=2e-4)
+    np.testing.assert_allclose(res.V[:, :c], V_ref[:, :c], atol=2e-4)
+
+
+@pytest.mark.skipif(not backends.torch_installed(), reason="needs torch")
+def test_torch_and_numpy_providers_agree_bit_for_bit_in_the_sketch(lowrank):
+    """Same seed, same Omega: the first product of both providers agrees to float32 rounding."""
+    from linbtf.linalg.backends.passes import NumpyPasses, TorchPasses
+    from linbtf.linalg.svd import SvdInfo
+
+    a = NumpyPasses(lowrank, SvdInfo("randomized"))
+    b = TorchPasses(lowrank, SvdInfo("randomized"), get_backend("torch"))
+    (Ya, na), (Yb, nb) = a.sketch(12, 3), b.sketch(12, 3)
+    assert _within_bound(Yb, lowrank, __import__("linbtf").linalg.kernels.sketch_rows(3, 0, 300, 12))
+    np.testing.assert_allclose(Ya, Yb, rtol=1e-5, atol=1e-5)
+    assert na == pytest.approx(nb, rel=1e-6)
+    assert b.info.passes == 1 and b.info.gemm_flops == 2.0 * 160 * 300 * 12
+
+
+def test_truncated_svd_refuses_bad_backends(lowrank):
+    from linbtf.linalg import truncated_svd
+
+    with pytest.raises(BackendError, match="unknown backend 'gpu'"):
+        truncated_svd(lowrank, 5, backend="gpu")
+    with pytest.raises(BackendError, match="unknown backend"):
+        truncated_svd(lowrank, 5, "exact", backend="gpu")  # checked even where the backend is unused
+    mask = np.ones(lowrank.shape, bool)
+    if backends.torch_installed():
+        with pytest.raises(BackendError, match="mask=.*numpy only"):
+            truncated_svd(lowrank, 5, mask=mask, backend="torch")
+
+
+def test_auto_backend_says_why(lowrank):
+    from linbtf.linalg import truncated_svd
+
+    res = truncated_svd(lowrank, 5, "randomized", backend="auto")
+    assert "not measured" in res.info.reason
