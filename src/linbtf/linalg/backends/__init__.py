@@ -45,6 +45,7 @@ Examples
 from __future__ import annotations
 
 import importlib.util
+import sys
 
 from ...errors import BackendError
 from ._base import Backend, Operand, pass_flops
@@ -59,6 +60,8 @@ BACKENDS = ("auto", "numpy", "torch", "torch-cuda")
 
 def torch_installed() -> bool:
     """Whether torch can be imported (without importing it)."""
+    if "torch" in sys.modules:  # imported already, or blocked (None) as an environment without it
+        return sys.modules["torch"] is not None
     return importlib.util.find_spec("torch") is not None
 
 

@@ -1,0 +1,261 @@
+"""Array backends (issue 16): pass orientations, and linbtf against torch and scikit-learn in one run.
+
+    .venv/bin/pip install -e '.[bench]'
+    nice .venv/bin/python benchmarks/backends.py --cache /tmp/linbtf-bench [--products-only]
+
+(a) **Products.** For each pass shape, ``A @ X`` and every way of computing
+    ``A^T @ Y`` in numpy (OpenBLAS) and torch (MKL), interleaved, the best of
+    ``--repeat``: which orientation each BLAS runs fast.
+(b) **Truncated SVD.** On the matrices of ``benchmarks/svd.py`` (built and
+    cached by it, with their reference spectra) at k = 128 and 512, each in a
+    fresh subprocess (its own peak memory): linbtf ``method="auto"`` with
+    ``backend`` numpy, torch and auto; ``torch.svd_lowrank`` with linbtf's
+    sketch width and power iterations (the same passes, tuned to equal
+    error); scikit-learn's ``randomized_svd`` defaults. Then the same
+    without torch: a subprocess in which ``import torch`` fails, linbtf auto
+    (which then can only be numpy), against the same scikit-learn row
+    (scikit-learn does not use torch). For linbtf, the
+    wall time is split into the passes, the orthonormalisations
+    (Householder QR, Gram orthonormalisers, ``Z C``) and the small SVD.
+
+Results: Markdown on stdout, JSON in ``--json``. The machine is shared:
+the load average is printed before each table; compare ratios within a
+table only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+
+def load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+# -- (a) products -------------------------------------------------------------------------------
+
+def product_table(cases_nml, repeat: int) -> list[dict]:
+    """GFLOP/s of A @ X and each A^T @ Y variant per backend, for C-ordered A of each shape."""
+    from linbtf.linalg.backends import available, get_backend
+    from linbtf.linalg.backends._base import pass_flops
+
+    rows = []
+    gen = np.random.default_rng(0)
+    for (n, m, l_values) in cases_nml:
+        A = gen.standard_normal((n, m), dtype=np.float32)
+        for l in l_values:
+            X = gen.standard_normal((m, l), dtype=np.float32)
+            Y = gen.standard_normal((n, l), dtype=np.float32)
+            flops = pass_flops(n, m, l)
+            cases = {}
+            for name in [b for b in available() if b != "torch-cuda"]:
+                be = get_backend(name)
+                Ab, Xb, Yb = be.put(A), be.to_backend(X), be.to_backend(Y)
+                cases[f"{name} A @ X"] = (lambda be=be, Ab=Ab, Xb=Xb: be.nn(Ab, Xb))
+                for v in be.TN_VARIANTS:
+                    cases[f"{name} A^T @ Y {v}"] = (lambda be=be, Ab=Ab, Yb=Yb, v=v: be.tn_variant(Ab, Yb, v))
+            best = {c: np.inf for c in cases}
+            for _ in range(repeat):
+                for c, fn in cases.items():
+                    t0 = time.perf_counter()
+                    fn()
+                    best[c] = min(best[c], time.perf_counter() - t0)
+            row = {"n": n, "m": m, "l": l, "load": load(),
+                   "gflops": {c: flops / t / 1e9 for c, t in best.items()}}
+            rows.append(row)
+            print(f"\nA {n} x {m} float32 (C-ordered), l = {l}; load {row['load']}\n")
+            print("| product | GFLOP/s |\n|---|---|")
+            for c, r in row["gflops"].items():
+                print(f"| {c} | {r:.0f} |")
+            sys.stdout.flush()
+        del A
+    return rows
+
+
+# -- (b) one SVD in a subprocess ----------------------------------------------------------------
+
+def _timers():
+    """Wrap the dense kernels the algorithms call, to split linbtf's time outside the passes."""
+    from linbtf.linalg import algorithms, passes
+    from linbtf.linalg.backends import passes as bpasses
+
+    spent = {"orthonormalize": 0.0, "small_svd": 0.0}
+
+    def wrap(mod, name, key):
+        fn = getattr(mod, name)
+
+        def timed(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent[key] += time.perf_counter() - t0
+
+        setattr(mod, name, timed)
+
+    wrap(algorithms, "orthonormalize", "orthonormalize")
+    wrap(algorithms, "gram_orthonormalizer", "orthonormalize")
+    wrap(algorithms, "small_svd", "small_svd")
+    for cls in (passes.ArrayPasses, bpasses.TorchPasses):
+        for meth in ("apply", "qr", "gram"):
+            if meth in cls.__dict__:
+                wrap(cls, meth, "orthonormalize")
+    return spent
+
+
+def run_one(kind: str, path: str, k: int, opts: dict) -> dict:
+    """Inside the subprocess: load, time one factorisation, peak memory and error."""
+    if opts.pop("no_torch", False):
+        sys.modules["torch"] = None  # what an environment without torch looks like to import
+    from svd import _rss_peak_bytes
+
+    import linbtf  # noqa: F401
+    from linbtf.linalg import relative_error, truncated_svd
+
+    if kind == "sklearn":
+        from sklearn.utils.extmath import randomized_svd
+    if kind == "torch.svd_lowrank" or (kind == "linbtf" and opts["backend"] != "numpy" and "torch" not in sys.modules):
+        import torch  # before the memory baseline: the import's ~250 MB is not the method's working memory
+
+        torch.set_num_threads(len(os.sched_getaffinity(0)))
+    spent = _timers() if kind == "linbtf" else {}
+    base = _rss_peak_bytes()
+    B = np.load(path)
+    out = {}
+    t0 = time.perf_counter()
+    if kind == "linbtf":
+        res = truncated_svd(B, k, "auto", backend=opts["backend"])
+        U, S, V = res
+        i = res.info
+        out = {"method": i.method, "passes": i.passes, "power_iters": i.power_iters, "reason": i.reason,
+               "gemm_seconds": i.gemm_seconds, "gemm_gflops": i.gemm_gflops, **spent}
+        Vt = V.T
+    elif kind == "sklearn":
+        U, S, Vt = randomized_svd(B, k, random_state=0)
+    elif kind == "torch.svd_lowrank":
+        t = torch.from_numpy(B)
+        torch.manual_seed(0)
+        Ut, St, Vtt = torch.svd_lowrank(t, q=opts["q"], niter=opts["niter"])
+        U, S, Vt = Ut[:, :k].numpy(), St[:k].numpy(), Vtt[:, :k].numpy().T
+    else:
+        raise ValueError(kind)
+    seconds = time.perf_counter() - t0
+    peak = _rss_peak_bytes() - base - B.nbytes
+    err = relative_error(B, np.asarray(U), np.asarray(S), np.asarray(Vt).T)
+    return {"seconds": seconds, "peak_over_input": (peak + B.nbytes) / B.nbytes, "error": err, **out}
+
+
+def in_subprocess(kind: str, path: Path, k: int, opts: dict, timeout: int) -> dict:
+    code = (f"import sys, json; sys.path.insert(0, {str(HERE)!r}); import backends; "
+            f"print('RESULT', json.dumps(backends.run_one({kind!r}, {str(path)!r}, {k}, {opts!r})))")
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"timeout": timeout}
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    tail = proc.stderr.strip().splitlines()
+    return {"failed": tail[-1] if tail else f"exit {proc.returncode}"}
+
+
+def svd_tables(names, ranks, cache: Path, timeout: int) -> list[dict]:
+    import svd as svd_bench
+
+    from linbtf.linalg.kernels import default_oversample
+
+    runs = []
+    for name in names:
+        path = svd_bench.build_matrix(name, cache)
+        shape = np.load(path, mmap_mode="r").shape
+        s, norm2 = svd_bench.reference_spectrum(path, max(ranks))
+        for k in ranks:
+            opt = float(np.sqrt(max(norm2 - np.sum(s[:k] ** 2), 0) / norm2))
+            p = default_oversample(k)
+            rate = svd_bench.sgemm_rate(min(shape), max(shape), k + p)
+            row = {"matrix": name, "shape": shape, "k": k, "optimum": opt, "sgemm_gflops": rate,
+                   "load_before": load(), "methods": {}}
+            M = row["methods"]
+            M["linbtf auto, backend=auto"] = in_subprocess("linbtf", path, k, {"backend": "auto"}, timeout)
+            q = M["linbtf auto, backend=auto"].get("power_iters", 2)
+            M["linbtf auto, backend=numpy"] = in_subprocess("linbtf", path, k, {"backend": "numpy"}, timeout)
+            M["linbtf auto, backend=torch"] = in_subprocess("linbtf", path, k, {"backend": "torch"}, timeout)
+            M[f"torch.svd_lowrank q=k+{p} niter={q}"] = in_subprocess(
+                "torch.svd_lowrank", path, k, {"q": k + p, "niter": q}, timeout)
+            M["sklearn defaults"] = in_subprocess("sklearn", path, k, {}, timeout)
+            M["without torch: linbtf auto, backend=auto"] = in_subprocess(
+                "linbtf", path, k, {"backend": "auto", "no_torch": True}, timeout)
+            row["load_after"] = load()
+            print_svd(row)
+            runs.append(row)
+    return runs
+
+
+def print_svd(row: dict) -> None:
+    M = row["methods"]
+    ref = M["linbtf auto, backend=auto"]
+    print(f"\n### {row['matrix']} {row['shape'][0]:,} x {row['shape'][1]:,}, k = {row['k']}\n")
+    print(f"Optimum error {row['optimum']:.5g}; SGEMM {row['sgemm_gflops']:.0f} GFLOP/s; load "
+          f"{row['load_before']} before, {row['load_after']} after.\n")
+    print("| method | time (s) | time / linbtf auto | error / optimum | peak memory / input |")
+    print("|---|---|---|---|---|")
+    for label, r in M.items():
+        if "seconds" not in r:
+            print(f"| {label} | {r.get('failed') or 'timeout %s s' % r.get('timeout')} | | | |")
+            continue
+        ratio = r["seconds"] / ref["seconds"] if "seconds" in ref else float("nan")
+        print(f"| {label} | {r['seconds']:.1f} | {ratio:.2f} | {r['error'] / row['optimum']:.4f} | "
+              f"{r['peak_over_input']:.2f} |")
+    print()
+    for label, r in M.items():
+        if "gemm_seconds" in r:
+            other = r["seconds"] - r["gemm_seconds"] - r["orthonormalize"] - r["small_svd"]
+            print(f"- {label}: {r['method']}, {r['passes']} passes (q = {r['power_iters']}) at "
+                  f"{r['gemm_gflops']:.0f} GFLOP/s ({r['gemm_gflops'] / row['sgemm_gflops']:.0%} of SGEMM); "
+                  f"time: passes {r['gemm_seconds']:.1f} s, orthonormalisation {r['orthonormalize']:.1f} s, "
+                  f"small SVD {r['small_svd']:.1f} s, rest {other:.1f} s. {r['reason']}")
+    sys.stdout.flush()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--cache", type=Path, default=Path("/tmp/linbtf-bench"))
+    p.add_argument("--matrices", nargs="+", default=["ubo2014", "ubo2003"])
+    p.add_argument("--ranks", nargs="+", type=int, default=[128, 512])
+    p.add_argument("--repeat", type=int, default=4, help="product timings: best of this many")
+    p.add_argument("--timeout", type=int, default=600)
+    p.add_argument("--products-only", action="store_true")
+    p.add_argument("--svd-only", action="store_true")
+    p.add_argument("--json", type=Path, default=HERE / "results" / "backends.json")
+    args = p.parse_args()
+
+    from _machine import describe
+
+    machine = describe()
+    print("machine:", machine, "load:", load(), flush=True)
+    out = {"machine": machine}
+    if not args.svd_only:
+        # Issue 16's 22,801 x 8,192 case and the C-ordered benchmark matrices (the tall ubo2014 one
+        # is used as its transpose: its B X is this table's A^T Y), at the sketch widths of k = 128, 512.
+        out["products"] = product_table([(22801, 8192, [153]), (22801, 16384, [153, 614]),
+                                         (6561, 65536, [153])], args.repeat)
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
+    if not args.products_only:
+        out["svd"] = svd_tables(args.matrices, args.ranks, args.cache, args.timeout)
+        args.json.write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
