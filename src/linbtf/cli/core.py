@@ -69,13 +69,17 @@ def _cmd_fit(args) -> int:
     if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
         why = ("--workers/--scheduler/--checkpoint given" if forced else
                f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
+        if args.backend != "numpy":
+            raise LinbtfError(f"{args.file}: --backend {args.backend} applies to in-memory fits; this one runs "
+                              f"out of core ({why}), on numpy")
         return _fit_out_of_core(args, data, budget, why)
     from .. import io
     from ..model import fit
 
     btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
-    model = fit(btf, args.rank, channel=args.channel, method=args.method, progress=not args.quiet)
+    model = fit(btf, args.rank, channel=args.channel, method=args.method, progress=not args.quiet,
+                backend=args.backend)
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
     if args.output:
@@ -177,6 +181,9 @@ def register(sub) -> None:
                                     f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
     f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
                    help="SVD method (default auto)")
+    f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
+                   help="in memory: array backend of the passes (default numpy; auto measures; torch: "
+                        "pip install 'linbtf[torch]')")
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
