@@ -80,21 +80,6 @@ def render(path: Path, size: int, kind: str, seed: int) -> dict:
     return {"seconds": seconds, "bytes": st.nbytes, "rate": st.nbytes / seconds, "reused": False}
 
 
-def sgemm_rate(n: int, w: int, l: int, repeat: int = 3) -> float:
-    """Best GFLOP/s of a (w x n) @ (n x l) and (n x w) @ (w x l) float32 pair: one block of a pass."""
-    gen = np.random.default_rng(0)
-    A = gen.standard_normal((n, w), dtype=np.float32)
-    X = gen.standard_normal((w, l), dtype=np.float32)
-    Y = gen.standard_normal((n, l), dtype=np.float32)
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        A @ X
-        (Y.T @ A).T
-        best = min(best, time.perf_counter() - t0)
-    return 2 * 2.0 * n * w * l / best / 1e9
-
-
 def check_error(store_path: Path, out_dir: Path, channels, sample: int, rank: int) -> dict:
     """The fitted basis' error on a column sample against a converged SVD of the sample."""
     from linbtf.io.store import BtfStore
@@ -138,6 +123,7 @@ def main() -> None:
 
     from _machine import describe
     from scale import Cap, disk_rate, drop_cache
+    from svd import sgemm_rate
 
     from linbtf.scale.source import parse_bytes
 
@@ -193,7 +179,7 @@ def report(r: dict, n: int, m: int) -> None:
     print(f"Load {r['load_before'][0]:.1f} before, {r['load_after'][0]:.1f} after. Render: "
           + ("reused" if rend.get("reused") else f"{rend['seconds']:.0f} s ({rend['rate'] / 1e6:.0f} MB/s of store)")
           + f". Fit: {fit['seconds']:.0f} s wall for all channels; peak {(fit['cap_peak'] or fit['peak_rss']) / 2**30:.1f}"
-          f" GiB ({fit['cap_kind']}). Disk {disk['rate'] / 1e6:.0f} MB/s sequential, SGEMM at the block shape "
+          f" GiB ({fit['cap_kind']}). Disk {disk['rate'] / 1e6:.0f} MB/s sequential, SGEMM at the block shape, (n x w) @ (w x l), "
           f"{r['sgemm_gflops']:.0f} GFLOP/s.\n")
     print("| channel | time (s) | passes | read MB/s | % of disk | GEMM GFLOP/s | % of SGEMM | error estimate |")
     print("|---|---|---|---|---|---|---|---|")

@@ -96,12 +96,20 @@ class Backend:
         raise NotImplementedError
 
     def nn(self, A, X):
-        """``A @ X`` in the backend."""
-        raise NotImplementedError
+        """``A @ X`` in the backend (numpy and torch spell it alike)."""
+        return A @ X
 
     def tn_variant(self, A, Y, variant: str):
-        """``A^T @ Y`` in the backend, computed the way ``variant`` names."""
-        raise NotImplementedError
+        """``A^T @ Y`` in the backend, computed the way ``variant`` names.
+
+        ``direct``: ``A.T @ Y``; ``swapped``: ``(Y.T @ A).T`` (an F-ordered
+        result, no copy). Subclasses add their own variants.
+        """
+        if variant == "direct":
+            return A.T @ Y
+        if variant == "swapped":
+            return (Y.T @ A).T
+        raise ValueError(f"{self.name}: unknown A^T Y variant {variant!r}")
 
     def synchronize(self) -> None:
         """Wait for queued device work (for timing); a no-op on the CPU."""

@@ -59,17 +59,8 @@ class NumpyBackend(Backend):
     def to_numpy(self, Y):
         return Y
 
-    def nn(self, A, X):
-        return A @ X
-
     def tn_variant(self, A, Y, variant):
-        if variant == "direct":
-            return A.T @ Y
-        if variant == "swapped":
-            return (Y.T @ A).T
-        if variant == "split":
-            return _split_tn(A, Y)
-        raise ValueError(variant)
+        return _split_tn(A, Y) if variant == "split" else super().tn_variant(A, Y, variant)
 
 
 def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:

@@ -91,16 +91,6 @@ class TorchBackend(Backend):
         # .cpu() is the identity on the CPU; .numpy() of a transposed tensor is a strided view.
         return Y.cpu().numpy()
 
-    def nn(self, A, X):
-        return A @ X
-
-    def tn_variant(self, A, Y, variant):
-        if variant == "direct":
-            return A.T @ Y
-        if variant == "swapped":
-            return (Y.T @ A).T
-        raise ValueError(variant)
-
     def synchronize(self):
         if self.torch_device.type == "cuda":
             torch.cuda.synchronize(self.torch_device)
