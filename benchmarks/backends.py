@@ -45,8 +45,24 @@ def load() -> str:
 
 # -- (a) products -------------------------------------------------------------------------------
 
-def product_table(cases_nml, repeat: int) -> list[dict]:
-    """GFLOP/s of A @ X and each A^T @ Y variant per backend, for C-ordered A of each shape."""
+def product_table(cases_nml, repeat: int, *, one_thread: bool = False) -> list[dict]:
+    """GFLOP/s of A @ X and each A^T @ Y variant per backend, for C-ordered A of each shape.
+
+    ``one_thread``: every library on one thread, timed in CPU seconds of this
+    process (``time.process_time``): the kernels' own speed, nearly blind to
+    other jobs on a shared machine (not to their use of the caches), but
+    blind also to how a kernel scales over the cores.
+    """
+    import contextlib
+
+    from threadpoolctl import threadpool_limits
+
+    clock = time.process_time if one_thread else time.perf_counter
+    limit = threadpool_limits(1) if one_thread else contextlib.nullcontext()
+    if one_thread and "torch" in __import__("linbtf.linalg.backends", fromlist=["available"]).available():
+        import torch
+
+        torch.set_num_threads(1)
     from linbtf.linalg.backends import available, get_backend
     from linbtf.linalg.backends._base import pass_flops
 
@@ -64,17 +80,21 @@ def product_table(cases_nml, repeat: int) -> list[dict]:
                 Ab, Xb, Yb = be.put(A), be.to_backend(X), be.to_backend(Y)
                 cases[f"{name} A @ X"] = (lambda be=be, Ab=Ab, Xb=Xb: be.nn(Ab, Xb))
                 for v in be.TN_VARIANTS:
+                    if one_thread and v == "split":
+                        continue  # the split is the parallelism itself: no one-thread meaning
                     cases[f"{name} A^T @ Y {v}"] = (lambda be=be, Ab=Ab, Yb=Yb, v=v: be.tn_variant(Ab, Yb, v))
             best = {c: np.inf for c in cases}
-            for _ in range(repeat):
-                for c, fn in cases.items():
-                    t0 = time.perf_counter()
-                    fn()
-                    best[c] = min(best[c], time.perf_counter() - t0)
-            row = {"n": n, "m": m, "l": l, "load": load(),
+            with limit:
+                for _ in range(repeat):
+                    for c, fn in cases.items():
+                        t0 = clock()
+                        fn()
+                        best[c] = min(best[c], clock() - t0)
+            row = {"n": n, "m": m, "l": l, "load": load(), "one_thread": one_thread,
                    "gflops": {c: flops / t / 1e9 for c, t in best.items()}}
             rows.append(row)
-            print(f"\nA {n} x {m} float32 (C-ordered), l = {l}; load {row['load']}\n")
+            how = "one thread, GFLOP per CPU second" if one_thread else "all threads, wall time"
+            print(f"\nA {n} x {m} float32 (C-ordered), l = {l}; {how}; load {row['load']}\n")
             print("| product | GFLOP/s |\n|---|---|")
             for c, r in row["gflops"].items():
                 print(f"| {c} | {r:.0f} |")
@@ -236,6 +256,10 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=4, help="product timings: best of this many")
     p.add_argument("--timeout", type=int, default=600)
     p.add_argument("--products-only", action="store_true")
+    p.add_argument("--one-thread", action="store_true",
+                   help="products on one thread, in CPU time (robust to a loaded machine)")
+    p.add_argument("--shapes", nargs="+", default=None, metavar="NxMxL",
+                   help="product shapes, e.g. 22801x8192x153 (default: issue 16's and the benchmark matrices')")
     p.add_argument("--svd-only", action="store_true")
     p.add_argument("--json", type=Path, default=HERE / "results" / "backends.json")
     args = p.parse_args()
@@ -248,8 +272,10 @@ def main() -> None:
     if not args.svd_only:
         # Issue 16's 22,801 x 8,192 case and the C-ordered benchmark matrices (the tall ubo2014 one
         # is used as its transpose: its B X is this table's A^T Y), at the sketch widths of k = 128, 512.
-        out["products"] = product_table([(22801, 8192, [153]), (22801, 16384, [153, 614]),
-                                         (6561, 65536, [153])], args.repeat)
+        shapes = [(22801, 8192, [153]), (22801, 16384, [153, 614]), (6561, 65536, [153])]
+        if args.shapes:
+            shapes = [(int(a), int(b), [int(c)]) for a, b, c in (x.split("x") for x in args.shapes)]
+        out["products"] = product_table(shapes, args.repeat, one_thread=args.one_thread)
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))
     if not args.products_only:
