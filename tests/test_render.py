@@ -14,7 +14,7 @@ import pytest
 import linbtf
 from linbtf.color import COLOR_MODELS, EPS, convert, decode_rgb
 from linbtf.errors import ColorError, SamplingError, ShapeError
-from linbtf.render import HemisphereInterpolator, PairInterpolator, evaluate, project, texture
+from linbtf.render import HemisphereInterpolator, PairInterpolator, evaluate, evaluate_rows, project, texture
 from linbtf.sampling import Sampling, spherical_to_cartesian
 
 F64 = np.finfo(np.float64).eps
@@ -203,6 +203,18 @@ class TestEvaluate:
             texture(model, l, v, rank=13)
         with pytest.raises(ShapeError):
             texture(model, l, v, rank=0)
+
+    def test_evaluate_rows_is_evaluate_from_weights(self, data):
+        btf, model = data
+        rng = np.random.default_rng(7)
+        lq, vq = _random_directions(rng, 50), _random_directions(rng, 50)
+        tx = rng.integers(0, btf.m, 50)
+        rows, w = PairInterpolator(btf.sampling).weights(lq, vq)
+        for src in (model, btf):
+            np.testing.assert_array_equal(evaluate_rows(src, rows, w, tx, rank=None),
+                                          evaluate(src, lq, vq, tx))
+        with pytest.raises(ShapeError):
+            evaluate_rows(model, rows[:, :3], w, tx)
 
     def test_bad_texels(self, data):
         _, model = data

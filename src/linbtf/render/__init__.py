@@ -7,7 +7,7 @@ evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
 """
 
 from .directions import HemisphereInterpolator, PairInterpolator, project
-from .evaluate import METHODS, evaluate, pair_interpolator, texture
+from .evaluate import METHODS, evaluate, evaluate_rows, pair_interpolator, texture
 
-__all__ = ["HemisphereInterpolator", "PairInterpolator", "project", "evaluate", "texture",
+__all__ = ["HemisphereInterpolator", "PairInterpolator", "project", "evaluate", "evaluate_rows", "texture",
            "pair_interpolator", "METHODS"]

@@ -31,7 +31,7 @@ from ..errors import ShapeError
 from ..model import LinearModel
 from .directions import PairInterpolator
 
-__all__ = ["pair_interpolator", "evaluate", "texture", "METHODS"]
+__all__ = ["pair_interpolator", "evaluate", "evaluate_rows", "texture", "METHODS"]
 
 #: How directions between the measured ones are treated.
 METHODS = ("interpolate", "nearest")
@@ -98,30 +98,93 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     light = np.asarray(light, dtype=np.float64)
     view = np.asarray(view, dtype=np.float64)
     texels = np.asarray(texels)
-    if not np.issubdtype(texels.dtype, np.integer):
-        raise ShapeError(f"texels must be integer column indices, got dtype {texels.dtype}")
+    if isinstance(source, LinearModel):
+        _rank(source, rank)  # refuse a bad rank before any work
     shape = np.broadcast_shapes(light.shape[:-1], view.shape[:-1], texels.shape)
     light = np.broadcast_to(light, shape + (3,)).reshape(-1, 3)
     view = np.broadcast_to(view, shape + (3,)).reshape(-1, 3)
-    texels = np.broadcast_to(texels, shape).reshape(-1)
-    m = source.shape[0] * source.shape[1]
-    if texels.size and (texels.min() < 0 or texels.max() >= m):
-        raise ShapeError(f"texel indices must lie in [0, {m}), got [{texels.min()}, {texels.max()}]")
-    r = _rank(source, rank) if isinstance(source, LinearModel) else None
-    channels = source.channel_names if isinstance(source, LinearModel) else source.channels
-    values = np.empty((len(texels), len(channels)), dtype=np.float64)
+    texels = _check_texels(source, np.broadcast_to(texels, shape).reshape(-1))
+    values = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
     step = 1 << 15  # the (q, 9, r) gather of basis rows stays a few tens of MB
     for lo in range(0, len(texels), step):
         sl = slice(lo, lo + step)
         rows, w = _rows(source.sampling, light[sl], view[sl], method)
-        for c, name in enumerate(channels):
-            if isinstance(source, LinearModel):
-                cm = source.channels[name]
-                u = np.einsum("qa,qak->qk", w, cm.U[rows, :r], dtype=np.float64)
-                values[sl, c] = np.einsum("qk,qk->q", u, cm.V[texels[sl], :r] * cm.S[:r])
-            else:
-                values[sl, c] = np.einsum("qa,qa->q", w, source.data[c][rows, texels[sl, None]])
-    return decode_rgb(values, source.color_model, channels).reshape(shape + (3,))
+        values[sl] = _channel_values(source, rows, w, texels[sl], rank)
+    return _decode(source, values).reshape(shape + (3,))
+
+
+def evaluate_rows(source, rows, weight, texels, *, rank: int | None = None) -> np.ndarray:
+    """Linear RGB from precomputed interpolation weights (the second half of :func:`evaluate`).
+
+    For callers that need the weights themselves too (the Mitsuba plugin
+    interpolates the light's cosine with them), so they are computed once.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+    rows : array_like of int, shape (q, a)
+        Sampling rows, e.g. from :meth:`PairInterpolator.weights` (a = 9) or
+        :meth:`PairInterpolator.nearest` with a trailing axis (a = 1).
+    weight : array_like, shape (q, a)
+        Their weights.
+    texels : array_like of int, shape (q,)
+    rank : int, optional
+
+    Returns
+    -------
+    ndarray, shape (q, 3), float64
+    """
+    source = _source(source)
+    rows = np.asarray(rows)
+    weight = np.asarray(weight, dtype=np.float64)
+    texels = _check_texels(source, texels)
+    if rows.ndim != 2 or weight.shape != rows.shape or texels.shape != rows.shape[:1]:
+        raise ShapeError(f"rows {rows.shape} and weight {weight.shape} must be (q, a), texels {texels.shape} (q,)")
+    if rows.size and (rows.min() < 0 or rows.max() >= source.sampling.n):
+        raise ShapeError(f"rows must lie in [0, {source.sampling.n}), got [{rows.min()}, {rows.max()}]")
+    values = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
+    step = 1 << 15
+    for lo in range(0, len(texels), step):
+        sl = slice(lo, lo + step)
+        values[sl] = _channel_values(source, rows[sl], weight[sl], texels[sl], rank)
+    return _decode(source, values)
+
+
+def _channels(source) -> tuple[str, ...]:
+    return source.channel_names if isinstance(source, LinearModel) else tuple(source.channels)
+
+
+def _n_channels(source) -> int:
+    return len(_channels(source))
+
+
+def _decode(source, values: np.ndarray) -> np.ndarray:
+    return decode_rgb(values, source.color_model, _channels(source))
+
+
+def _check_texels(source, texels) -> np.ndarray:
+    texels = np.asarray(texels)
+    if not np.issubdtype(texels.dtype, np.integer):
+        raise ShapeError(f"texels must be integer column indices, got dtype {texels.dtype}")
+    m = source.shape[0] * source.shape[1]
+    if texels.size and (texels.min() < 0 or texels.max() >= m):
+        raise ShapeError(f"texel indices must lie in [0, {m}), got [{texels.min()}, {texels.max()}]")
+    return texels
+
+
+def _channel_values(source, rows: np.ndarray, w: np.ndarray, texels: np.ndarray, rank) -> np.ndarray:
+    """(q, C) channel values of texels from rows (q, a) and weights (q, a)."""
+    out = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
+    if isinstance(source, LinearModel):
+        r = _rank(source, rank)
+        for c, name in enumerate(source.channel_names):
+            cm = source.channels[name]
+            u = np.einsum("qa,qak->qk", w, cm.U[rows, :r], dtype=np.float64)
+            out[:, c] = np.einsum("qk,qk->q", u, cm.V[texels, :r] * cm.S[:r])
+    else:
+        for c in range(len(source.channels)):
+            out[:, c] = np.einsum("qa,qa->q", w, source.data[c][rows, texels[:, None]])
+    return out
 
 
 def texture(source, light, view, *, rank: int | None = None, method: str = "interpolate") -> np.ndarray:
