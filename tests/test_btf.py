@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from linbtf import Btf
-from linbtf.errors import ColorError, ShapeError
+from linbtf import color
+from linbtf.errors import ColorError, DtypeError, NonFiniteError, SamplingError, ShapeError
 
 
 @pytest.fixture
@@ -84,8 +85,19 @@ class TestValidation:
     def test_nan_names_location(self, small_sampling):
         data = np.zeros((3, 361, 4))
         data[1, 17, 2] = np.nan
-        with pytest.raises(ShapeError, match="channel 'G', row 17, column 2"):
+        with pytest.raises(NonFiniteError, match="channel 'G', row 17, column 2"):
             Btf(data, small_sampling, (2, 2), name="x")
+        data[1, 17, 2] = np.inf
+        with pytest.raises(NonFiniteError, match="channel 'G', row 17, column 2"):
+            Btf(data, small_sampling, (2, 2), name="x")
+        data[1, 17, 2] = np.finfo(np.float32).max  # negative control: the largest finite float32 is data
+        assert Btf(data, small_sampling, (2, 2)).data[1, 17, 2] == np.finfo(np.float32).max
+
+    def test_non_numeric_data(self, small_sampling):
+        with pytest.raises(DtypeError, match="numeric"):
+            Btf(np.full((3, 361, 4), "a"), small_sampling, (2, 2))
+        with pytest.raises(ValueError):  # still a ValueError, as the ShapeError it was
+            Btf(np.zeros((3, 361, 4), dtype=object), small_sampling, (2, 2))
 
     def test_bad_accessors(self, coded):
         with pytest.raises(ShapeError):
@@ -94,9 +106,17 @@ class TestValidation:
             coded.crop(3, 0, 2, 1)
         with pytest.raises(ShapeError, match="no channel"):
             coded.matrix("Q")
-        with pytest.raises(Exception, match="out of range"):
+        with pytest.raises(SamplingError, match=r"out of range \[0, 361\): 361\.\.361"):
             coded.texture(361)
+        with pytest.raises(SamplingError, match="out of range"):
+            coded.texture(-1)
+        # Negative control: the last row is in range, and its texture is what the fixture encoded there.
+        y, x, c = np.meshgrid(np.arange(3), np.arange(4), np.arange(3), indexing="ij")
+        np.testing.assert_array_equal(coded.texture(360), 1e5 * c + 100 * 360 + 10 * y + x)
 
     def test_unknown_color_model(self, small_sampling):
-        with pytest.raises(ShapeError, match="unknown colour model"):
+        with pytest.raises(ColorError, match="unknown colour model 'lab'") as from_btf:
             Btf(np.zeros((3, 361, 4)), small_sampling, (2, 2), color_model="lab")
+        with pytest.raises(ColorError, match="unknown colour model 'lab'") as from_convert:
+            color.convert(np.zeros((4, 3)), "rgb", "lab")
+        assert type(from_btf.value) is type(from_convert.value)

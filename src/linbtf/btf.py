@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from . import color
-from .errors import ShapeError
+from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
 from .sampling import Sampling, _as_rows
 
 __all__ = ["Btf"]
@@ -49,8 +49,13 @@ class Btf:
     Raises
     ------
     ShapeError
-        When the data, sampling, spatial shape and channel names disagree, or
-        the data holds NaN or Inf.
+        When the data, sampling, spatial shape and channel names disagree.
+    NonFiniteError
+        When the data holds NaN or Inf.
+    DtypeError
+        When the data is not numeric.
+    ColorError
+        An unknown colour model (the type :func:`linbtf.color.convert` raises).
 
     Examples
     --------
@@ -76,7 +81,7 @@ class Btf:
         if data.ndim != 3:
             raise ShapeError(f"BTF data must have shape (channels, n, m) or (n, m), got {data.shape}")
         if not np.issubdtype(data.dtype, np.floating) and not np.issubdtype(data.dtype, np.integer):
-            raise ShapeError(f"BTF data must be numeric, got dtype {data.dtype}")
+            raise DtypeError(f"BTF data must be numeric, got dtype {data.dtype}")
         data = np.ascontiguousarray(data, dtype=np.float32)
         if not isinstance(self.sampling, Sampling):
             raise ShapeError(f"sampling must be a linbtf Sampling, got {type(self.sampling).__name__}")
@@ -94,7 +99,7 @@ class Btf:
         if m != h * w:
             raise ShapeError(f"BTF has {m} columns but the spatial shape {h} x {w} has {h * w} texels")
         if self.color_model != "custom" and self.color_model not in color.COLOR_MODELS:
-            raise ShapeError(
+            raise ColorError(
                 f"unknown colour model {self.color_model!r}; known: {sorted(color.COLOR_MODELS)} or 'custom'"
             )
         channels = self.channels
@@ -216,7 +221,7 @@ class Btf:
     def to_color_model(self, model: str) -> "Btf":
         """The same BTF in another colour model (see :func:`linbtf.color.convert`)."""
         if self.color_model == "custom":
-            raise ShapeError(f"BTF {self.name!r} has custom channels {self.channels}; it cannot be converted")
+            raise ColorError(f"BTF {self.name!r} has custom channels {self.channels}; it cannot be converted")
         if model == self.color_model:
             return self
         data = color.convert(self.data, self.color_model, model, axis=0)
@@ -239,7 +244,7 @@ def _check_finite(data: np.ndarray, channels: tuple[str, ...], name: str) -> Non
             bad = ~np.isfinite(block)
             if bad.any():
                 r, col = np.argwhere(bad)[0]
-                raise ShapeError(
+                raise NonFiniteError(
                     f"BTF {name!r} holds non-finite values; first at channel {channels[ci]!r}, "
                     f"row {r0 + r}, column {col}"
                 )

@@ -4,11 +4,19 @@ Every error the library raises on purpose derives from :class:`LinbtfError`,
 so callers (and the fuzzers of the I/O layer) can tell a refused input from a
 bug. Each concrete type also derives from the matching built-in exception, so
 ``except ValueError`` keeps working.
+
+One type for each kind of refusal: :class:`ShapeError` means shapes, sizes or
+indices that disagree; values that are NaN or Inf are a
+:class:`NonFiniteError`, an array of a kind the function cannot compute with a
+:class:`DtypeError`, a model without the singular value spectrum a question
+needs a :class:`MissingSpectrumError`, and an unknown colour model (or colour
+data outside a transform's domain) a :class:`ColorError`.
 """
 
 from __future__ import annotations
 
-__all__ = ["LinbtfError", "ShapeError", "ColorError", "SamplingError", "FormatError", "AcquisitionError"]
+__all__ = ["LinbtfError", "ShapeError", "NonFiniteError", "DtypeError", "MissingSpectrumError", "ColorError",
+           "SamplingError", "FormatError", "AcquisitionError"]
 
 
 class LinbtfError(Exception):
@@ -19,8 +27,23 @@ class ShapeError(LinbtfError, ValueError):
     """Array shapes, sizes or indices that do not agree with each other."""
 
 
+class NonFiniteError(LinbtfError, ValueError):
+    """Input values that are NaN or Inf where finite numbers are needed."""
+
+
+class DtypeError(LinbtfError, TypeError, ValueError):
+    """An array of a dtype the function does not compute with (e.g. strings or objects where numbers are
+    needed), or a dtype option that names no supported one. Also a ``ValueError``, as the ``ShapeError``
+    raised before it was."""
+
+
+class MissingSpectrumError(LinbtfError, ValueError):
+    """A question about a model that needs the singular value spectrum it was fitted without (e.g. the error
+    of every rank of a model fitted by a truncated SVD or read from a file): pass the data instead."""
+
+
 class ColorError(LinbtfError, ValueError):
-    """Colour data outside the domain of a colour transform (negative, NaN, Inf)."""
+    """An unknown colour model, or colour data outside the domain of a colour transform (negative, NaN, Inf)."""
 
 
 class SamplingError(LinbtfError, ValueError):
