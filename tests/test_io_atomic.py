@@ -42,8 +42,8 @@ CHILD = textwrap.dedent("""
             print("OPEN", flush=True)
             yield Slow()
 
-    ubo.atomic_write = npz.atomic_write = slow
-    ubo._CHUNK_VALUES = 64  # SxV in many small writes
+    ubo.writer.atomic_write = npz.atomic_write = slow
+    ubo.layout.CHUNK_VALUES = 64  # SxV in many small writes
     path, fmt = sys.argv[1], sys.argv[2]
     rng = np.random.default_rng(1)
     s = linbtf.sampling.Sampling.tensor(linbtf.sampling.ring_directions([0, 30], [1, 6]),

@@ -9,7 +9,7 @@ from PIL import Image
 
 from linbtf import io
 from linbtf.errors import FormatError
-from linbtf.io.images import srgb_decode
+from linbtf.color import srgb_decode
 from linbtf.sampling import spherical_to_cartesian
 
 F32 = np.finfo(np.float32).eps

@@ -9,7 +9,8 @@ from PIL import Image
 from linbtf import color
 from linbtf.errors import FormatError, LinbtfError
 from linbtf.io import load_psm, psm_objects
-from linbtf.io.images import read_image, srgb_decode
+from linbtf.color import srgb_decode
+from linbtf.io.images import read_image
 
 PSM = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "psm"
 needs_psm = pytest.mark.skipif(not (PSM / "psmImages" / "lights.txt").is_file(),

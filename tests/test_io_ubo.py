@@ -164,7 +164,7 @@ def test_every_color_model_decodes_to_rgb(tmp_path, rng, model_id):
     native = f.to_btf()
     assert native.color_model == {0: "rgb", 1: "yuv", 11: "ubo2014"}.get(model_id, "rgb")
     # Negative control: decoding with another model's formula does not give the data back.
-    wrong = ubo.decode_rgb(c.reshape(3, -1), 12 if model_id != 12 else 0, mean, T)
+    wrong = color.decode_ubo_rgb(c.reshape(3, -1), 12 if model_id != 12 else 0, mean, T)
     assert np.abs(wrong - rgb).max() > 1e-2
 
 
@@ -280,7 +280,7 @@ def test_open_reads_header_only(tmp_path, rng):
     assert peak_open < 2**18, peak_open  # the header only; the factors take 19 MB
     # One channel's factors at a time (SxV: 6.4 MB), the read buffer (4 bytes + 1 flag per value of a
     # chunk) and the texture (3 x 200,000 float32), plus 1 MB for the rest: under the 19 MB of all factors.
-    bound = 4 * Qb * k + 5 * ubo._CHUNK_VALUES + 4 * 3 * Qb + 2**20
+    bound = 4 * Qb * k + 5 * ubo.layout.CHUNK_VALUES + 4 * 3 * Qb + 2**20
     assert peak_texture < bound < 19 * 10**6, (peak_texture, bound)
     np.testing.assert_allclose(tex, np.broadcast_to(chans[0][0][3].astype(np.float32).sum(), tex.shape),
                                rtol=8 * F32)

@@ -14,14 +14,17 @@ float64 and return the input's floating dtype (float32 stays float32).
 
 References
 ----------
-.. [1] docs/ubo2014-format.md, section 7 (colour models 0, 1, 11).
+.. [1] docs/ubo2014-format.md, section 7 (colour models 0, 1, 11; the other
+   ids :func:`decode_ubo_rgb` decodes).
+.. [2] IEC 61966-2-1:1999, the sRGB transfer function (:func:`srgb_encode`,
+   :func:`srgb_decode`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .errors import ColorError
+from .errors import ColorError, ShapeError
 
 __all__ = [
     "EPS",
@@ -34,6 +37,9 @@ __all__ = [
     "logyuv_to_rgb",
     "convert",
     "srgb_encode",
+    "srgb_decode",
+    "UBO_COLOR_MODEL_IDS",
+    "decode_ubo_rgb",
     "tonemap",
 ]
 
@@ -189,6 +195,93 @@ def srgb_encode(linear) -> np.ndarray:
     """The sRGB transfer function (IEC 61966-2-1) of values clipped to [0, 1]."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded) -> np.ndarray:
+    """The inverse sRGB transfer function (IEC 61966-2-1): encoded [0, 1] to linear.
+
+    Inverse of :func:`srgb_encode` on [0, 1]:
+    ``v / 12.92`` for ``v <= 0.04045``, else ``((v + 0.055) / 1.055) ** 2.4``.
+
+    Parameters
+    ----------
+    encoded : array_like
+        Values in [0, 1].
+
+    Returns
+    -------
+    ndarray, float64, same shape
+    """
+    v = np.asarray(encoded, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, np.power((v + 0.055) / 1.055, 2.4))
+
+
+#: Colour model ids of the UBO2014 ``.btf`` format (format note, section 7) and their names.
+UBO_COLOR_MODEL_IDS: dict[int, str] = {0: "RGB", 1: "YUV", 3: "PCA", 4: "YCoCg", 9: "logY,U,V",
+                                       10: "logY,logU,logV", 11: "logY,U/Y,V/Y", 12: "logRGB"}
+_YCOCG_TO_RGB = np.array([[1.0, 1.0, -1.0], [1.0, 0.0, 1.0], [1.0, -1.0, -1.0]])
+
+
+def decode_ubo_rgb(c, model_id: int, mean=None, matrix=None, axis: int = 0) -> np.ndarray:
+    """A ``.btf`` file's stored channels to linear RGB, for every colour model id of the format.
+
+    (Models fitted by linbtf decode with :func:`decode_rgb`; this is the
+    decoding of the ids other writers store, format note section 7.)
+
+    Parameters
+    ----------
+    c : array_like, 3 along ``axis``
+        Stored channel values.
+    model_id : int
+        One of :data:`UBO_COLOR_MODEL_IDS`.
+    mean, matrix : array_like, shapes (3,) and (3, 3)
+        The header's colour mean and transformation matrix (used by PCA, id 3:
+        ``RGB = T^T c + mean``).
+    axis : int
+        The channel axis.
+
+    Returns
+    -------
+    ndarray, same shape, float32; HDR values unclamped (Inf where exp overflows).
+
+    Raises
+    ------
+    ShapeError
+        ``c`` has no 3 channels along ``axis``.
+    ColorError
+        An unknown colour model id.
+    """
+    x = np.moveaxis(np.asarray(c, dtype=np.float64), axis, 0)
+    if x.shape[0] != 3:
+        raise ShapeError(f"colour decoding needs 3 channels, got {x.shape[0]}")
+    eps = EPS
+    M = YUV_TO_RGB
+    with np.errstate(over="ignore", invalid="ignore"):
+        if model_id == 0:
+            rgb = x
+        elif model_id == 1:
+            rgb = np.tensordot(M, x, axes=1)
+        elif model_id == 11:
+            # One home for the UBO2014 model (Y = exp(c0) - eps; U = c1 (Y + eps); ...).
+            rgb = logyuv_to_rgb(x, axis=0)
+        elif model_id == 3:
+            T = np.asarray(matrix, dtype=np.float64).reshape(3, 3)
+            mu = np.asarray(mean, dtype=np.float64).reshape(3, *([1] * (x.ndim - 1)))
+            rgb = np.tensordot(T.T, x, axes=1) + mu
+        elif model_id == 4:
+            rgb = np.tensordot(_YCOCG_TO_RGB, x, axes=1)
+        elif model_id == 9:
+            yuv = np.stack([np.exp(x[0]) - eps, x[1], x[2]])
+            rgb = np.tensordot(M, yuv, axes=1)
+        elif model_id == 10:
+            uv = np.sign(x[1:]) * np.exp(np.abs(x[1:]) + np.log(eps))
+            yuv = np.concatenate([np.exp(x[:1]) - eps, uv])
+            rgb = np.tensordot(M, yuv, axes=1)
+        elif model_id == 12:
+            rgb = np.exp(x) - eps
+        else:
+            raise ColorError(f"unknown .btf colour model id {model_id}; known: {sorted(UBO_COLOR_MODEL_IDS)}")
+    return np.moveaxis(rgb.astype(np.float32), 0, axis)
 
 
 def tonemap(rgb, exposure: float | None = None, percentile: float = 99.5) -> np.ndarray:

@@ -29,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..color import srgb_decode
 from ..errors import FormatError
 
-__all__ = ["srgb_decode", "read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCODINGS"]
+__all__ = ["read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCODINGS"]
 
 #: Integer image files read through Pillow.
 IMAGE_SUFFIXES = (".png", ".tga", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
@@ -40,25 +41,6 @@ HDR_SUFFIXES = (".hdr", ".exr")
 ENCODINGS = ("srgb", "linear")
 
 _HDR_HINT = "install the optional extra: pip install 'linbtf[hdr]'"
-
-
-def srgb_decode(encoded) -> np.ndarray:
-    """The inverse sRGB transfer function (IEC 61966-2-1): encoded [0, 1] to linear.
-
-    Inverse of :func:`linbtf.color.srgb_encode` on [0, 1]:
-    ``v / 12.92`` for ``v <= 0.04045``, else ``((v + 0.055) / 1.055) ** 2.4``.
-
-    Parameters
-    ----------
-    encoded : array_like
-        Values in [0, 1].
-
-    Returns
-    -------
-    ndarray, float64, same shape
-    """
-    v = np.asarray(encoded, dtype=np.float64)
-    return np.where(v <= 0.04045, v / 12.92, np.power((v + 0.055) / 1.055, 2.4))
 
 
 def _srgb_table(bits: int) -> np.ndarray:

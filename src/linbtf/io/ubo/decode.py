@@ -1,0 +1,204 @@
+"""Decoding a ``.btf`` file's factors: stored values, colour, and the views of a BTF they give.
+
+:class:`Decoders` is the half of :class:`~.handle.UboFile` that turns the
+factors (:meth:`~.handle.UboFile.factors`) into values: the stored channels
+``U[rows] @ SxV[cols].T`` (:meth:`Decoders.stored`), in the asked colour
+representation (linbtf's own models through :func:`linbtf.color.convert`, the
+format's other ids through :func:`linbtf.color.decode_ubo_rgb`), as one
+texture, one ABRDF, a crop, column blocks, a whole :class:`~linbtf.btf.Btf`,
+or, without expanding anything, a :class:`~linbtf.model.LinearModel`
+(:func:`orthonormal_model`).
+
+References
+----------
+.. [1] docs/ubo2014-format.md, sections 5-7.
+.. [2] den Brok, Weinmann, Klein, "Linear models for material BTFs and possible
+   applications", MAM 2015 (the per-channel factorisation, section 3.1).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from ... import color
+from ...btf import Btf
+from ...errors import FormatError, ShapeError
+from ...model import ChannelModel, LinearModel
+from . import layout
+from .layout import COLOR_MODEL_IDS, F32_MAX
+
+__all__ = ["Decoders", "orthonormal_model"]
+
+
+class Decoders:
+    """The decoding methods of :class:`~.handle.UboFile` (a mixin: it uses the handle's header fields,
+    :meth:`~.handle.UboFile.factors` and its colour model properties)."""
+
+    def stored(self, rows=None, cols=None) -> np.ndarray:
+        """Stored channel values ``U[rows] @ SxV[cols].T`` of every channel, shape (C, r, q), float32.
+
+        FMF files with reduced dynamic range are expanded here
+        (``exp(v) - eps``, format note section 6), so that the result is in
+        the stored colour model in every case.
+        """
+        rows = slice(None) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
+        cols = slice(None) if cols is None else cols
+        data = None
+        with np.errstate(over="ignore", invalid="ignore"):
+            for c in range(self.C):
+                U, _, V = self.factors(c)
+                Ur, Vc = U[rows], np.ascontiguousarray(V[cols])
+                if data is None:
+                    data = np.empty((self.C, Ur.shape[0], Vc.shape[0]), dtype=np.float32)
+                np.matmul(Ur, Vc.T, out=data[c])  # straight into the result: no stacked copy
+                del U, V, Ur, Vc  # one channel's factors in memory at a time
+            if self.fmf.get("dynamic_range_reduced"):
+                data = (np.exp(data.astype(np.float64)) - color.EPS).astype(np.float32)
+        if not np.isfinite(data).all():
+            raise FormatError(f"{self.path}: the factors' product overflows float32 (Inf) in the decoded values")
+        return data
+
+    def _finish(self, stored: np.ndarray, color_as: str) -> tuple[np.ndarray, str, tuple[str, ...] | None]:
+        """Stored values (C, ...) in the requested colour representation: data, model, channel names."""
+        if color_as not in ("native", "rgb", "stored"):
+            raise ShapeError(f"color must be 'native', 'rgb' or 'stored', got {color_as!r}")
+        if color_as == "stored" or (color_as == "native" and (self._full_stored or not self.decodable)):
+            if self._full_stored:
+                return stored, self.stored_color_model, None
+            return stored, "custom", self.channel_names
+        if not self.decodable:
+            raise ShapeError(f"{self.path}: the stored channels {self.channel_names} cannot be decoded to RGB "
+                             "(the colour models need three channels of a known model)")
+        if self.stored_color_model is not None:
+            # One home for linbtf's own models (exact inverse of the encoder): linbtf.color.
+            with np.errstate(over="ignore", invalid="ignore"):
+                rgb = color.convert(stored, self.stored_color_model, "rgb", axis=0)
+        else:
+            rgb = color.decode_ubo_rgb(stored, self.color_model_id, self.color_mean, self.color_matrix, axis=0)
+        if not np.isfinite(rgb).all():
+            raise FormatError(f"{self.path}: decoding colour model {self.color_model_id} "
+                              f"({COLOR_MODEL_IDS[self.color_model_id]}) overflows (Inf) for these factors")
+        return np.asarray(rgb, dtype=np.float32), "rgb", None
+
+    def texture(self, pair: int, color: str = "rgb") -> np.ndarray:
+        """One angle pair's texture, shape (H, W, C), float32 (decoded to RGB by default)."""
+        if not 0 <= int(pair) < self.n:
+            raise ShapeError(f"{self.path}: angle pair {pair} outside [0, {self.n})")
+        data, _, _ = self._finish(self.stored([int(pair)]), color)
+        return np.moveaxis(data[:, 0, :].reshape(data.shape[0], *self.shape), 0, -1)
+
+    def abrdf(self, x: int, y: int, color: str = "rgb") -> np.ndarray:
+        """The ABRDF of texel (x, y): shape (n, C), float32 (decoded to RGB by default)."""
+        h, w = self.shape
+        if not (0 <= x < w and 0 <= y < h):
+            raise ShapeError(f"{self.path}: texel (x={x}, y={y}) outside the {w} x {h} sample")
+        data, _, _ = self._finish(self.stored(None, [x + w * y]), color)
+        return data[:, :, 0].T
+
+    def crop(self, x: int, y: int, width: int, height: int, color: str = "native") -> Btf:
+        """The sub-rectangle ``[x, x + width) x [y, y + height)`` as a :class:`Btf`."""
+        h, w = self.shape
+        if width < 1 or height < 1 or x < 0 or y < 0 or x + width > w or y + height > h:
+            raise ShapeError(f"{self.path}: crop (x={x}, y={y}, width={width}, height={height}) does not fit "
+                             f"in the {w} x {h} sample")
+        cols = (np.arange(y, y + height)[:, None] * w + np.arange(x, x + width)[None, :]).reshape(-1)
+        data, model, names = self._finish(self.stored(None, cols), color)
+        return self._btf(data, (height, width), model, names, f"[crop {x},{y},{width},{height}]")
+
+    def blocks(self, columns: int = layout.BLOCK_COLUMNS, color: str = "native") -> Iterator[tuple[int, int, np.ndarray]]:
+        """The whole BTF in column blocks: ``(start, stop, data)`` with data (C, n, stop - start)."""
+        if columns < 1:
+            raise ShapeError(f"block width must be positive, got {columns}")
+        for start in range(0, self.m, columns):
+            stop = min(self.m, start + columns)
+            data, _, _ = self._finish(self.stored(None, slice(start, stop)), color)
+            yield start, stop, data
+
+    def to_btf(self, color: str = "native", *, max_bytes: int | None = None, progress: bool = False) -> Btf:
+        """The whole BTF, decoded block by block into one float32 array.
+
+        Parameters
+        ----------
+        color : {"native", "rgb", "stored"}
+            ``native``: the stored channels where linbtf knows the colour
+            model (ids 0, 1, 11), else decoded RGB; ``rgb``: always RGB;
+            ``stored``: the stored channels (``custom`` when unknown to linbtf).
+        max_bytes : int, optional
+            Refuse (before allocating) if the result would exceed this.
+        progress : bool
+            A progress bar over blocks.
+        """
+        nbytes = 4 * self.C * self.n * self.m
+        if max_bytes is not None and nbytes > max_bytes:
+            raise ShapeError(
+                f"{self.path}: the expanded BTF takes {nbytes:,} bytes (limit {max_bytes:,}); use "
+                "linbtf.io.open_btf(path) for textures, ABRDFs, crops, blocks or the model")
+        from tqdm.auto import tqdm
+
+        _, model, names = self._finish(self.stored([0], [0]), color)
+        data = np.empty((self.C, self.n, self.m), dtype=np.float32)
+        nblocks = math.ceil(self.m / layout.BLOCK_COLUMNS)
+        for start, stop, block in tqdm(self.blocks(layout.BLOCK_COLUMNS, color), total=nblocks, desc="decode",
+                                       unit="block", disable=not progress):
+            data[:, :, start:stop] = block
+        return self._btf(data, self.shape, model, names, "")
+
+    def _btf(self, data, shape, model, names, suffix) -> Btf:
+        return Btf(data, self.sampling, shape, channels=names, color_model=model,
+                   name=f"{self.path.stem}{suffix}", meta=self._provenance())
+
+    def _provenance(self) -> dict:
+        meta = {"source": str(self.path), "format": self.kind.upper(), "signature": self.signature,
+                "ubo_color_model": self.color_model_id, "ubo_channels": list(self.channel_names),
+                "ubo_color_mean": self.color_mean.tolist(), "ubo_color_matrix": self.color_matrix.tolist(),
+                "ubo_meta": dict(self.meta)}
+        if self.fmf:
+            meta["fmf_dynamic_range_reduced"] = bool(self.fmf["dynamic_range_reduced"])
+        return meta
+
+    def to_model(self) -> LinearModel:
+        """The stored factorisation as a :class:`LinearModel`, without expanding it.
+
+        Each channel's ``U @ SxV.T`` is re-factored exactly into orthonormal
+        ``U' S' V'^T`` (QR of both factors and the SVD of the small k x k
+        product), so that the model's invariants hold whatever the file's S.
+        ``norm2`` (the original data's norm) is unknown: NaN. The channels
+        are the stored ones (colour model ``rgb``/``yuv``/``ubo2014`` for ids
+        0/1/11, else ``custom``, with the id in ``meta``).
+
+        Raises
+        ------
+        FormatError
+            FMF files with reduced dynamic range (their factors model
+            ``log``-values; use :meth:`to_btf`).
+        """
+        if self.fmf.get("dynamic_range_reduced"):
+            raise FormatError(f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
+                              "a linear model of the BTF needs to_btf() and a new fit")
+        channels = {}
+        model = self.stored_color_model
+        for c, name in enumerate(self.channel_names):
+            U, _, SxV = self.factors(c)
+            try:
+                channels[name] = orthonormal_model(U, SxV)
+            except (np.linalg.LinAlgError, ShapeError) as exc:
+                raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
+                                  f"({exc})") from None
+        return LinearModel(channels, self.sampling, self.shape, color_model=model or "custom",
+                           name=self.path.stem, meta=self._provenance())
+
+
+def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
+    """``U @ SxV.T`` as ``U' diag(S') V'^T`` with orthonormal U', V' (exact, in float64)."""
+    Qu, Ru = np.linalg.qr(U.astype(np.float64))
+    Qv, Rv = np.linalg.qr(SxV.astype(np.float64))
+    core = Ru @ Rv.T
+    if not np.isfinite(core).all():
+        raise ShapeError("U @ SxV.T overflows float64")
+    a, s, bt = np.linalg.svd(core)
+    if s.size and s[0] > F32_MAX:
+        raise ShapeError(f"singular value {s[0]:.3g} beyond float32")
+    return ChannelModel(Qu @ a, s, Qv @ bt.T)
