@@ -9,6 +9,12 @@
     read throughput (bytes of B per second over the passes) is compared with
     the disk's sequential read rate measured in the same run on the same
     files, page cache dropped before each.
+(d) ``--page-cached GIB``: on a store of GIB GiB that the page cache holds
+    (read once before), the out-of-core fit against the in-memory engine on
+    the same matrix (same rank, sketch, power iterations and seed), their
+    passes' GEMM rates against the machine's SGEMM rate at the pass shape,
+    and the element-wise agreement of their factors. ``--only-page-cached``
+    runs this part alone.
 (b) The same fit on a LocalCluster of 1 and of 2 workers
     (:func:`linbtf.scale.distributed.svd`) against the single-process path,
     (c) and dask's own ``dask.array.linalg.svd_compressed`` on the same store
@@ -154,24 +160,25 @@ out = {"mode": mode, "workers": workers}
 t0 = time.perf_counter()
 if mode == "local":
     from linbtf.scale import svd
-    U, S, Vt, info = svd(path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank,
-                         progress=False, return_info=True)
+    U, S, V = res = svd(path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank,
+                        progress=False)
+    info = res.info
 elif mode == "linbtf-dask":
     from linbtf.scale.distributed import cluster, svd
     with cluster(workers=workers) as client:
         t0 = time.perf_counter()
-        U, S, Vt, info = svd(client, path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank,
-                             return_info=True)
+        U, S, V = res = svd(client, path, rank, "randomized", memory=memory, power_iters=q, oversample=l - rank)
+        info = res.info
 elif mode == "dask-svd-compressed":
     import dask.array as da
     from linbtf.io.store import BtfStore
     from linbtf.scale.distributed import cluster
-    from linbtf.scale.outofcore import plan
+    from linbtf.scale.outofcore import plan_blocks
     st = BtfStore(path)
     with cluster(workers=workers) as client:
         t0 = time.perf_counter()
-        width = plan(st.n, st.m, rank, memory=int(float(memory)), method="randomized", oversample=l - rank,
-                     align=st.block_columns)[1]
+        width = plan_blocks(st.n, st.m, rank, memory=int(float(memory)), method="randomized", oversample=l - rank,
+                            align=st.block_columns).block_columns
         B = st.dask(0).rechunk((st.n, width))
         u, s, v = da.linalg.svd_compressed(B, rank, n_oversamples=l - rank, n_power_iter=q, seed=0, compute=False)
         U, S, Vt = client.compute([u, s, v], sync=True)
@@ -190,6 +197,57 @@ out.update(method=info.method, passes=info.passes, power_iters=info.power_iters,
            peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
 print(json.dumps(out))
 """
+
+
+def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, budget: int) -> dict:
+    """(d): out of core against in memory on a page-cached store, in this process, one after the other."""
+    from linbtf.io.store import BtfStore
+    from linbtf.linalg import truncated_svd
+    from linbtf.scale import outofcore
+
+    path = make_store(folder / f"cached-{gib:g}.zarr", gib, seed=1)
+    st = BtfStore(path)
+    n, m, l = st.n, st.m, rank + oversample
+    t0 = time.perf_counter()
+    for f in store_files(path):                      # into the page cache
+        with open(f, "rb") as fh:
+            while fh.read(16 << 20):
+                pass
+    warm = time.perf_counter() - t0
+    B = np.empty((n, m), dtype=np.float32)
+    for a in range(0, m, st.block_columns):
+        B[:, a:a + st.block_columns] = st.columns(0, a, min(m, a + st.block_columns))
+    X = np.random.default_rng(0).standard_normal((m, l), dtype=np.float32)
+    rates = []
+    for _ in range(3):                               # SGEMM at the pass shape, best of 3
+        ts = time.perf_counter()
+        B @ X
+        rates.append(2.0 * n * m * l / (time.perf_counter() - ts))
+    del X
+    out = {"store": str(path), "n": n, "m": m, "bytes": 4 * n * m, "warm_seconds": warm, "sgemm": max(rates),
+           "rank": rank, "sketch": l, "power_iters": q, "budget": budget}
+    opts = dict(power_iters=q, oversample=oversample, rng=0)
+    ts = time.perf_counter()
+    mem = truncated_svd(B, rank, "randomized", **opts)
+    out["in_memory"] = {"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
+                        "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds}
+    del B
+    ts = time.perf_counter()
+    ooc = outofcore.svd(path, rank, "randomized", memory=budget, progress=False, **opts)
+    i = ooc.info
+    out["out_of_core"] = {"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
+                          "gemm_seconds": i.gemm_seconds, "read_seconds": i.read_seconds,
+                          "block_columns": i.block_columns, "planned_bytes": i.planned_bytes,
+                          "pass_seconds": i.pass_seconds}
+    out["ratio"] = out["out_of_core"]["seconds"] / out["in_memory"]["seconds"]
+    out["ooc_gemm_vs_sgemm"] = i.gemm_gflops * 1e9 / out["sgemm"]
+    out["max_abs_diff"] = {"U": float(np.abs(ooc.U - mem.U).max()), "V": float(np.abs(ooc.V - mem.V).max()),
+                           "S_rel": float(np.abs(ooc.S / mem.S - 1).max())}
+    print(f"(d) page-cached {4 * n * m / 2**30:.2f} GiB: in memory {out['in_memory']['seconds']:.1f} s, out of core "
+          f"{out['out_of_core']['seconds']:.1f} s (x{out['ratio']:.2f}); SGEMM {out['sgemm'] / 1e9:.0f} GFLOP/s, "
+          f"passes in memory {mem.info.gemm_gflops:.0f}, out of core {i.gemm_gflops:.0f} "
+          f"({out['ooc_gemm_vs_sgemm']:.0%})", file=sys.stderr)
+    return out
 
 
 def run_child(args: list[str], cap: Cap, path: Path) -> dict:
@@ -220,10 +278,21 @@ def main():
     p.add_argument("--oversample", type=int, default=20)
     p.add_argument("--power-iters", type=int, default=2)
     p.add_argument("--skip-cluster", action="store_true")
+    p.add_argument("--page-cached", type=float, default=1.0, help="(d): GiB of the page-cached store (0: skip)")
+    p.add_argument("--page-cached-budget", default="1G", help="(d): memory budget of the out-of-core fit")
+    p.add_argument("--only-page-cached", action="store_true", help="run (d) alone")
     p.add_argument("--out", default=str(HERE / "results" / "scale.json"))
     args = p.parse_args()
     folder = Path(args.dir)
     folder.mkdir(parents=True, exist_ok=True)
+    if args.only_page_cached:
+        res = {"machine": describe(), "page_cached": page_cached(folder, args.page_cached, args.rank,
+                                                                 args.oversample, args.power_iters,
+                                                                 parse_bytes(args.page_cached_budget))}
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        print(f"wrote {args.out}", file=sys.stderr)
+        return
     path = make_store(folder / "bench.zarr", args.gib)
     from linbtf.io.store import BtfStore
 
@@ -275,6 +344,9 @@ def main():
             print(f"{name:>24}: {r.get('seconds', float('nan')):.1f} s, error {r.get('error', float('nan')):.5f}"
                   + (f" FAILED {r.get('stderr', '')[-300:]}" if "failed" in r else ""), file=sys.stderr)
         res["cluster"] = {"cap": cc.limit, "cap_kind": cc.kind, "memory_per_worker": per_worker, "runs": runs}
+    if args.page_cached:
+        res["page_cached"] = page_cached(folder, args.page_cached, args.rank, args.oversample, args.power_iters,
+                                         parse_bytes(args.page_cached_budget))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"wrote {args.out}", file=sys.stderr)

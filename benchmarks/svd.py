@@ -84,26 +84,19 @@ def reference_spectrum(path: Path, kmax: int) -> tuple[np.ndarray, float]:
 
         B = np.load(path)
         t0 = time.perf_counter()
-        _, s, _ = truncated_svd(B, kmax, "randomized", power_iters=8, oversample=256, rng=123)
+        s = truncated_svd(B, kmax, "randomized", power_iters=8, oversample=256, rng=123).S
         norm2 = frobenius_norm2(B)
         np.savez(out, s=s.astype(np.float64), norm2=norm2, exact=False)
         print(f"reference (randomized, q=8) of {path.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         return s.astype(np.float64), norm2
-    from linbtf.linalg.metrics import frobenius_norm2
-    from linbtf.linalg.svd import SvdInfo, _gram_matrix
-    import scipy.linalg
+    from linbtf.linalg import ArrayPasses, SvdInfo, top_eigh
 
     B = np.load(path)
-    Bw = B if B.shape[0] <= B.shape[1] else np.ascontiguousarray(B.T)
-    del B
     t0 = time.perf_counter()
-    G = _gram_matrix(Bw, SvdInfo("gram"))
-    norm2 = frobenius_norm2(Bw)
-    del Bw
-    r = G.shape[0]
-    w = scipy.linalg.eigh(G, lower=False, eigvals_only=True, subset_by_index=(r - kmax, r - 1),
-                          overwrite_a=True, check_finite=False, driver="evr")
-    s = np.sqrt(np.maximum(w[::-1], 0))
+    G, norm2 = ArrayPasses(B, SvdInfo("gram")).gram_matrix()   # float64 Gram of the short side
+    del B
+    w, _ = top_eigh(G, kmax, overwrite=True)
+    s = np.sqrt(w)
     np.savez(out, s=s, norm2=norm2)
     print(f"reference spectrum of {path.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return s, norm2
@@ -154,7 +147,9 @@ def _run_method(method: str, path: str, k: int, opts: dict) -> dict:
     info = {}
     t0 = time.perf_counter()
     if method.startswith("linbtf"):
-        U, S, Vt, inf = truncated_svd(B, k, opts.get("method", "auto"), rng=0, return_info=True)
+        U, S, V = res = truncated_svd(B, k, opts.get("method", "auto"), rng=0)
+        Vt = V.T
+        inf = res.info
         info = {"method": inf.method, "passes": inf.passes, "power_iters": inf.power_iters,
                 "gemm_gflops": inf.gemm_gflops, "gemm_seconds": inf.gemm_seconds, "reason": inf.reason}
     elif method.startswith("sklearn"):
@@ -182,7 +177,7 @@ def _run_method(method: str, path: str, k: int, opts: dict) -> dict:
         raise ValueError(method)
     seconds = time.perf_counter() - t0
     peak = _rss_peak_bytes() - base
-    err = relative_error(B, np.asarray(U), np.asarray(S), np.asarray(Vt))
+    err = relative_error(B, np.asarray(U), np.asarray(S), np.asarray(Vt).T)
     return {"seconds": seconds, "peak_over_input": peak / B.nbytes, "error": err, **info}
 
 

@@ -9,8 +9,9 @@ import pytest
 import linbtf
 from linbtf.basis import projection_errors, train_gram
 from linbtf.cli import main
-from linbtf.errors import LinbtfError, ShapeError
+from linbtf.errors import ArgumentError, LinbtfError, RankError, ShapeError
 from linbtf.io import store
+from linbtf.linalg import svd_flip, truncated_svd
 from linbtf.scale import outofcore, source
 from linbtf.scale.database import fit_store, train_basis
 from linbtf.scale.outofcore import CheckpointMismatch, Interrupted
@@ -43,10 +44,14 @@ def db(small_sampling, tmp_path_factory):
 
 
 def _budget(n, m, k, method, width):
-    """A budget that allows blocks of about ``width`` columns: many blocks, like a real out-of-core run."""
-    l = min(n, k + outofcore._default_oversample(k))
-    fixed = outofcore._gram_fixed(n, m, k, "USV") if method == "gram" else outofcore._rand_fixed(n, m, k, l, "USV")
-    return fixed + outofcore.READER_BYTES + outofcore._per_column(n, l, method) * width
+    """A budget that allows blocks of about ``width`` columns: many blocks, like a real out-of-core run.
+
+    Uses the planner's own public sizes (this is a way to get small blocks, not a check of them: the
+    budget is checked against traced memory in test_memory_stays_within_the_budget).
+    """
+    l = min(n, m, k + max(20, k // 5))
+    return (outofcore.fixed_bytes(n, m, k, l, method) + outofcore.READER_BYTES
+            + outofcore.bytes_per_column(n, l, method) * width)
 
 
 def _exact(B, k):
@@ -60,14 +65,16 @@ def test_out_of_core_svd_meets_eckart_young(db, method):
     B = btfs[0].matrix("logY")
     n, m = B.shape
     mem = _budget(n, m, K, method, 100)
-    U, S, Vt, info = outofcore.svd(paths[0], K, method, memory=mem, progress=False, return_info=True)
-    assert info.method == method and info.block_columns <= 100 and info.planned_bytes <= mem
+    res = outofcore.svd(paths[0], K, method, memory=mem, progress=False)
+    U, S, V = res
+    info = res.info
+    assert info.method == method and len(source.as_source(paths[0]).blocks(info.block_columns)) >= 5
     _, S_ex, _ = _exact(B, K)
     opt = np.sqrt(np.sum(S_ex[K:] ** 2))
-    err = np.linalg.norm(B - (U * S) @ Vt)
+    err = np.linalg.norm(B - (U * S) @ V.T)
     assert err <= 1.01 * opt
     tol = 50 * EPS32 * np.sqrt(m)
-    assert np.abs(U.T @ U - np.eye(K)).max() < tol and np.abs(Vt @ Vt.T - np.eye(K)).max() < tol
+    assert np.abs(U.T @ U - np.eye(K)).max() < tol and np.abs(V.T @ V - np.eye(K)).max() < tol
     assert np.allclose(S, S_ex[:K], rtol=1e-4)
     assert info.norm2 == pytest.approx(float(np.sum(B.astype(np.float64) ** 2)), rel=1e-6)
     assert info.bytes_read == info.passes * 4 * n * m
@@ -80,9 +87,9 @@ def test_negative_control_without_power_iterations(db):
     B = btfs[0].matrix("logY")
     _, S_ex, _ = _exact(B, K)
     opt = np.sqrt(np.sum(S_ex[K:] ** 2))
-    U, S, Vt = outofcore.svd(paths[0], K, "randomized", oversample=0, power_iters=0, memory="200M",
-                             progress=False)
-    assert np.linalg.norm(B - (U * S) @ Vt) > 1.01 * opt
+    U, S, V = outofcore.svd(paths[0], K, "randomized", oversample=0, power_iters=0, memory="200M",
+                            progress=False)
+    assert np.linalg.norm(B - (U * S) @ V.T) > 1.01 * opt
 
 
 def test_gram_matrix_is_exact(db):
@@ -109,14 +116,14 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
     mem = _budget(src.n, src.m, K, method, 96)
     counter = _Counting(src)
     counted = source.ColumnSource(counter, src.n, src.m, src.name, src.align, src.identity)
-    ref = outofcore.svd(counted, K, method, memory=mem, progress=False, return_info=True)
+    ref = outofcore.svd(counted, K, method, memory=mem, progress=False)
     reads_uninterrupted = counter.reads
     counter.reads = 0
     stops = 0
     while True:
         try:
             got = outofcore.svd(counted, K, method, memory=mem, progress=False, checkpoint=tmp_path / "ck",
-                                checkpoint_seconds=0, stop_after_blocks=4, return_info=True)
+                                checkpoint_seconds=0, stop_after_blocks=4)
             break
         except Interrupted:
             stops += 1
@@ -125,48 +132,101 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
         assert np.array_equal(a, b)                       # the same numbers, bit for bit
     # No finished block is read again: besides one prefetch per stop, the reads are the same.
     assert reads_uninterrupted <= counter.reads <= reads_uninterrupted + stops
-    assert got[3].blocks_resumed > 0
+    assert got.info.blocks_resumed > 0
     with pytest.raises(CheckpointMismatch, match="differs in k"):
         outofcore.svd(counted, K + 1, method, memory=mem, progress=False, checkpoint=tmp_path / "ck")
 
 
-def test_memory_stays_within_the_plan(small_sampling, tmp_path):
-    """A matrix 4x larger than the budget: numpy's traced peak stays within the planned bytes."""
-    btf = _low_rank_btf(small_sampling, (128, 192), 7)
+@pytest.mark.parametrize("method, shape, factors", [("randomized", (128, 192), "US"),
+                                                    ("randomized", (128, 192), "USV"),
+                                                    ("gram", (128, 192), "USV"),
+                                                    ("randomized", (12, 16), "USV")])     # tall: 361 x 192
+def test_memory_stays_within_the_budget(small_sampling, tmp_path, method, shape, factors):
+    """A matrix several times the budget: numpy's traced peak (an independent measure) stays within it."""
+    btf = _low_rank_btf(small_sampling, shape, 7)
     p = store.write_store(tmp_path / "m.zarr", btf)
     data_bytes = btf.data.nbytes
-    mem = data_bytes // 4
     del btf
+    mem = data_bytes // 4 if shape[0] * shape[1] > 1000 else data_bytes // 2
     tracemalloc.start()
     try:
-        U, S, Vt, info = outofcore.svd(p, 8, "randomized", memory=mem, factors="US", progress=False,
-                                       return_info=True)
+        res = outofcore.svd(p, 8, method, memory=mem, factors=factors, progress=False)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert info.planned_bytes <= mem
-    assert peak <= 1.5 * info.planned_bytes < data_bytes
-    assert info.blocks_done >= 4 * info.passes
+    info = res.info
+    assert peak <= mem < data_bytes, f"peak {peak} budget {mem}"
+    assert info.blocks_done >= 2 * info.passes
 
 
 def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     btfs, paths = db
     with pytest.raises(ShapeError, match="needs at least"):
         outofcore.svd(paths[0], K, "gram", memory="1M", progress=False)
-    with pytest.raises(ShapeError, match=r"rank k must be an integer in \[1, 361\]"):
+    with pytest.raises(RankError, match=r"k must be an integer in \[1, 361\]"):
         outofcore.svd(paths[0], 400, memory="100M", progress=False)
     bad = btfs[0].data.copy()
     bad[0, 5, 700] = np.nan
     B = bad[0]
     with pytest.raises(ShapeError, match="hold NaN or Inf"):
         outofcore.svd(B, K, "randomized", memory="100M", progress=False)
-    with pytest.raises(ShapeError, match="short, wide"):
-        outofcore.svd(B[:, :100], 5, memory="100M", progress=False)
-    with pytest.raises(LinbtfError, match="not a linbtf Zarr store"):
+    with pytest.raises(ArgumentError, match="short, wide"):
+        outofcore.svd(B[:, :100], 5, "gram", memory="100M", progress=False)
+    with pytest.raises(ArgumentError, match="method must be one of auto, gram, randomized"):
+        outofcore.svd(B, 5, "exact", memory="100M", progress=False)
+    with pytest.raises(LinbtfError, match="neither a linbtf Zarr store nor a .btf"):
         outofcore.svd(tmp_path, 5, progress=False)
     with pytest.raises(LinbtfError, match="cannot read 'lots'"):
         source.parse_bytes("lots")
     assert source.parse_bytes("1.5GiB") == 3 * 2**29 and source.parse_bytes("512M") == 2**29
+
+
+def test_one_rank_rule_for_an_array_a_file_and_a_store(db, tmp_path):
+    """The same refusal, type and message for every container (an over-large rank is never clamped)."""
+    btfs, paths = db
+    npz = linbtf.io.write(tmp_path / "a.npz", btfs[0])
+    messages = []
+    for call in (lambda: truncated_svd(btfs[0].matrix("logY"), 400),
+                 lambda: linbtf.fit(linbtf.io.read(npz), 400),
+                 lambda: fit_store(paths[0], 400, memory="100M", progress=False),
+                 lambda: outofcore.svd(paths[0], 400, memory="100M", progress=False)):
+        with pytest.raises(RankError) as exc:
+            call()
+        messages.append(str(exc.value).split(" must be")[1])
+    assert len(set(messages)) == 1 and "[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in messages[0]
+
+
+@pytest.mark.parametrize("method", ["gram", "randomized"])
+def test_out_of_core_equals_in_memory_element_by_element(db, method):
+    """Same rng, same factors: in memory and over column blocks, after svd_flip, to float32 rounding."""
+    btfs, paths = db
+    B = btfs[0].matrix("logY")
+    ref = truncated_svd(B, K, method, rng=11)
+    got = outofcore.svd(paths[0], K, method, memory=_budget(*B.shape, K, method, 96), rng=11, progress=False)
+    assert got.info.passes == ref.info.passes
+    _assert_same_factors(got, ref)
+
+
+def test_tall_out_of_core_equals_in_memory(small_sampling, tmp_path):
+    """A tall 361 x 192 store (column blocks of a matrix worked on as its transpose)."""
+    btf = _low_rank_btf(small_sampling, (12, 16), 5)
+    p = store.write_store(tmp_path / "tall.zarr", btf)
+    B = btf.matrix("logY")
+    ref = truncated_svd(B, K, "randomized", rng=2)
+    got = outofcore.svd(p, K, memory=_budget(192, 361, K, "randomized", 40) * 4, rng=2, progress=False)
+    assert got.info.method == "randomized" and got.info.blocks_done > got.info.passes
+    assert got.U.shape == (361, K) and got.V.shape == (192, K)
+    _assert_same_factors(got, ref)
+
+
+def _assert_same_factors(got, ref):
+    # Singular vectors with relative gaps >= 30 % (decay 0.7): determined to a few float32 ulps each.
+    tol = 2e3 * EPS32
+    np.testing.assert_allclose(got.S, ref.S, rtol=tol)
+    np.testing.assert_allclose(got.U, ref.U, atol=tol)
+    np.testing.assert_allclose(got.V, ref.V, atol=tol)
+    U0, V0 = svd_flip(got.U.copy(), got.V.copy())
+    np.testing.assert_array_equal(U0, got.U)                      # already in the convention
 
 
 def test_train_basis_out_of_core(db):
@@ -200,14 +260,12 @@ def test_distributed_equals_out_of_core(db, client, method):
     btfs, paths = db
     n, m = btfs[0].n, btfs[0].m
     mem = _budget(n, m, K, method, 200)
-    ref = outofcore.svd(paths[0], K, method, memory=mem, progress=False, return_info=True)
-    got = dsvd(client, paths[0], K, method, memory=mem, return_info=True)
-    assert got[3].passes == ref[3].passes and got[3].block_columns == ref[3].block_columns
-    tol = 100 * EPS32
-    assert np.allclose(got[1], ref[1], rtol=tol)
-    # Singular vectors agree up to sign, column by column.
-    assert np.abs(np.abs(np.sum(got[0] * ref[0], axis=0)) - 1).max() < tol * 10
-    assert np.abs(np.abs(np.sum(got[2] * ref[2], axis=1)) - 1).max() < tol * 10
+    ref = outofcore.svd(paths[0], K, method, memory=mem, progress=False)
+    got = dsvd(client, paths[0], K, method, memory=mem)
+    assert got.info.passes == ref.info.passes and got.info.block_columns == ref.info.block_columns
+    _assert_same_factors(got, ref)
+    mem_ref = truncated_svd(btfs[0].matrix("logY"), K, method)
+    _assert_same_factors(got, mem_ref)                            # and the in-memory engine
 
 
 def test_distributed_database(db, client):
@@ -227,14 +285,14 @@ def test_distributed_database(db, client):
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
     btfs, paths = db
-    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "-q"]) == 0
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "2M", "-q"]) == 0
     local = json.loads(capsys.readouterr().out)
     assert local["out_of_core"] is True and local["passes"]["logY"] >= 2
     B = btfs[0].matrix("logY").astype(np.float64)
     S = np.linalg.svd(B, compute_uv=False)
     expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S ** 2))
     assert local["relative_error"]["logY"] == pytest.approx(expected, rel=1e-3)
-    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "2M", "--workers", "2"]) == 0
     dist = json.loads(capsys.readouterr().out)
     assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
 
@@ -287,24 +345,69 @@ def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
                                                                     rel=1e-4)
 
 
-def test_planning_model_closed_forms():
+def test_planning_model_against_a_measured_run(small_sampling, tmp_path):
+    """The database model's passes, bytes per pass and scratch size against what a real fit did."""
     from linbtf.scale.planning import estimate
 
-    common = dict(disk_rate=500e6, gemm_rate=100e9, worker_memory=8 * 2**30)
-    one = estimate(machines=1, **common)
-    # A UBO2014 channel: 22,801 x 160,000 float32 per pass, 2q + 2 = 6 passes, l = 512 + 102.
-    assert one.bytes_per_pass == 4 * 22801 * 160000 and one.passes == 6
-    assert one.flops_per_pass == 2.0 * 22801 * 160000 * 614
-    assert one.seconds_per_pass == pytest.approx(max(4 * 22801 * 160000 / 500e6, one.flops_per_pass / 100e9))
-    assert one.bound == "compute"
-    slow_disk = estimate(machines=1, **dict(common, disk_rate=50e6))
-    assert slow_disk.bound == "read" and slow_disk.seconds_per_pass > one.seconds_per_pass
-    # 252 fits (84 materials x 3 channels) as a map: 4 machines take a quarter of the time, 3 a third rounded up.
-    four = estimate(machines=4, **common)
-    assert four.fit_seconds_total == pytest.approx(one.fit_seconds_total / 4)
-    assert estimate(machines=5, **common).fit_seconds_total == pytest.approx(51 * one.fit_seconds_per_material)
-    assert four.merge_seconds < one.merge_seconds
-    assert 0 < one.block_columns <= 160000 and one.scratch_bytes == 4 * 160000 * 614
+    btf = _low_rank_btf(small_sampling, (40, 50), 3)
+    p = store.write_store(tmp_path / "p.zarr", btf)
+    n, m = btf.n, btf.m
+    res = outofcore.svd(p, 16, "randomized", power_iters=2, memory="64M", progress=False)
+    est = estimate(machines=1, disk_rate=500e6, gemm_rate=100e9, worker_memory=64 * 2**20, n=n, m=m, materials=1,
+                   channels=1, rank=16, power_iters=2)
+    assert est.passes == res.info.passes
+    assert est.bytes_per_pass * est.passes == res.info.bytes_read
+    assert est.scratch_bytes == 4 * m * (16 + 20)             # the float32 Z = B^T Q of l = k + p columns
+    assert est.block_columns == res.info.block_columns
+    # A map over machines: four machines never take longer than one, and at most a quarter plus a fit.
+    one = estimate(machines=1, disk_rate=500e6, gemm_rate=100e9, worker_memory=8 * 2**30)
+    four = estimate(machines=4, disk_rate=500e6, gemm_rate=100e9, worker_memory=8 * 2**30)
+    assert four.fit_seconds_total <= one.fit_seconds_total / 4 + one.fit_seconds_per_material
+    slow = estimate(machines=1, disk_rate=50e6, gemm_rate=100e9, worker_memory=8 * 2**30)
+    assert slow.bound == "read" and slow.seconds_per_pass > one.seconds_per_pass
+
+
+def test_plan_blocks_regression_pins():
+    """Regression pins of plan_blocks' current choices (benchmarks/scale.py measures whether they are good)."""
+    assert outofcore.plan_blocks(361, 10**6, 12, memory=2**30).method == "gram"
+    assert outofcore.plan_blocks(22801, 160000, 512, memory=8 * 2**30).method == "randomized"
+    assert outofcore.plan_blocks(6561, 576, 32, memory=2**30).method == "randomized"     # tall
+
+
+def test_dask_paths_stay_lazy_until_a_pass(db):
+    """Building the provider and its sketch computes nothing; each pass is exactly one compute."""
+    import dask
+
+    from linbtf.scale.distributed import DaskPasses, _store_matrix
+
+    btfs, paths = db
+
+    def forbidden(*a, **kw):
+        raise AssertionError("dask computed something while the expression was being built")
+
+    class CountingClient:
+        computes = 0
+
+        def compute(self, exprs, sync=True):
+            CountingClient.computes += 1
+            return list(dask.compute(*exprs, scheduler="sync"))
+
+        def persist(self, x):
+            return x
+
+    with dask.config.set(scheduler=forbidden):
+        B, st = _store_matrix(paths[0], "logY", 120)
+        info = outofcore.OutOfCoreInfo(method="randomized")
+        op = DaskPasses(CountingClient(), B, info)
+        lazy = op.A @ op._sketch(3, 10)
+        assert CountingClient.computes == 0 and hasattr(lazy, "dask")
+    Y, norm2 = op.sketch(10, 3)
+    assert CountingClient.computes == 1 and info.passes == 1
+    B64 = btfs[0].matrix("logY").astype(np.float64)
+    from linbtf.linalg.kernels import sketch_rows
+
+    np.testing.assert_allclose(Y, B64 @ sketch_rows(3, 0, B64.shape[1], 10), rtol=1e-4, atol=1e-3)
+    assert norm2 == pytest.approx(float(np.sum(B64 ** 2)), rel=1e-6)
 
 
 def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):

@@ -1,6 +1,6 @@
 """The fast truncated-SVD backends against the exact SVD (issue 3).
 
-Comparisons are sign-free: the error of U S Vt against Eckart-Young's optimum
+Comparisons are mostly sign-free: the error of U S V^T against Eckart-Young's optimum
 from the exact spectrum, and orthonormality; tolerances come from float32.
 """
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import linbtf
-from linbtf.linalg import plan, relative_error, truncated_svd
-from linbtf.linalg.metrics import _residual_relative_error
+from linbtf.errors import ArgumentError
+from linbtf.linalg import choose_method, relative_error, truncated_svd
 
 F32 = np.finfo(np.float32).eps
 N, M = 420, 3000
@@ -48,13 +48,15 @@ def _optimum(s, k):
 @pytest.mark.parametrize("method", FAST)
 def test_within_one_percent_of_eckart_young(matrix, method, k):
     name, B, s = matrix
-    U, S, Vt, info = truncated_svd(B, k, method, rng=3, return_info=True)
-    assert U.dtype == S.dtype == Vt.dtype == np.float32
-    assert U.shape == (N, k) and S.shape == (k,) and Vt.shape == (k, M)
-    err = relative_error(B, U, S, Vt)
+    res = truncated_svd(B, k, method, rng=3)
+    U, S, V = res
+    info = res.info
+    assert U.dtype == S.dtype == V.dtype == np.float32
+    assert U.shape == (N, k) and S.shape == (k,) and V.shape == (M, k)
+    err = relative_error(B, U, S, V)
     assert err <= 1.01 * _optimum(s, k), f"{name}: {method} {info}"
     np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
-    np.testing.assert_allclose(Vt @ Vt.T, np.eye(k), atol=1e-5)
+    np.testing.assert_allclose(V.T @ V, np.eye(k), atol=1e-5)
     assert np.all(np.diff(S) <= 1e-6 * S[0])
     if info.method != "exact":
         np.testing.assert_allclose(S[: k // 2], s[: k // 2], rtol=2e-2)
@@ -63,24 +65,24 @@ def test_within_one_percent_of_eckart_young(matrix, method, k):
 def test_negative_control_no_power_iterations():
     B, s = _prescribed(SPECTRA["slow"])
     for k in (16, 64):
-        U, S, Vt = truncated_svd(B, k, "randomized", power_iters=0, rng=3)
-        assert relative_error(B, U, S, Vt) > 1.01 * _optimum(s, k)
+        U, S, V = truncated_svd(B, k, "randomized", power_iters=0, rng=3)
+        assert relative_error(B, U, S, V) > 1.01 * _optimum(s, k)
 
 
 def test_negative_control_one_em_iteration():
     B, s = _prescribed(SPECTRA["slow"])
-    U, S, Vt = truncated_svd(B, 64, "empca", max_iter=1, rng=3)
-    assert relative_error(B, U, S, Vt) > 1.01 * _optimum(s, 64)
+    U, S, V = truncated_svd(B, 64, "empca", max_iter=1, rng=3)
+    assert relative_error(B, U, S, V) > 1.01 * _optimum(s, 64)
 
 
 @pytest.mark.parametrize("k", [16, 64, 256])
 @pytest.mark.parametrize("method", FAST)
 def test_synthetic_btf(btf_logy, method, k):
     B, s = btf_logy
-    U, S, Vt = truncated_svd(B, k, method, rng=1)
-    assert relative_error(B, U, S, Vt) <= 1.01 * _optimum(s, k)
+    U, S, V = truncated_svd(B, k, method, rng=1)
+    assert relative_error(B, U, S, V) <= 1.01 * _optimum(s, k)
     np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
-    np.testing.assert_allclose(Vt @ Vt.T, np.eye(k), atol=1e-5)
+    np.testing.assert_allclose(V.T @ V, np.eye(k), atol=1e-5)
 
 
 @pytest.fixture(scope="module")
@@ -102,17 +104,38 @@ def test_deterministic_for_a_seed():
 
 def test_tall_matrix_is_transposed_consistently():
     B, s = _prescribed(SPECTRA["fast"])
-    U, S, Vt = truncated_svd(np.ascontiguousarray(B.T), 30, "randomized", rng=0)
-    assert U.shape == (M, 30) and Vt.shape == (30, N)
-    assert relative_error(B.T, U, S, Vt) <= 1.01 * _optimum(s, 30)
+    U, S, V = truncated_svd(np.ascontiguousarray(B.T), 30, "randomized", rng=0)
+    assert U.shape == (M, 30) and V.shape == (N, 30)
+    assert relative_error(B.T, U, S, V) <= 1.01 * _optimum(s, 30)
+
+
+@pytest.mark.parametrize("method", ["exact", "gram", "randomized", "empca"])
+def test_signs_follow_svd_flip_and_match_the_exact_svd(method):
+    """Every method returns the same factors element by element: U's largest |entry| positive per column."""
+    B, s = _prescribed(0.8 ** np.arange(N))          # relative gaps of 20 %: well-determined vectors
+    k = 12
+    U, S, V = truncated_svd(B, k, method, rng=5)
+    rows = np.argmax(np.abs(U), axis=0)
+    assert np.all(U[rows, np.arange(k)] > 0)
+    Ur, Sr, Vtr = np.linalg.svd(B.astype(np.float64), full_matrices=False)
+    Ur, Vr = linbtf.linalg.svd_flip(Ur[:, :k].copy(), Vtr[:k].T.copy())
+    # Singular vector i is determined to about eps_32 / gap_i ~ 1e-6 here; the iterative methods
+    # leave a rotation of order (sigma_l / sigma_k)^(2q+1) on top.
+    tol = 1e-4
+    np.testing.assert_allclose(U, Ur, atol=tol)
+    np.testing.assert_allclose(V, Vr, atol=tol)
+    # negative control: without the convention, signs differ from the reference somewhere
+    assert not np.allclose(U * np.where(np.arange(k) % 2, -1, 1), Ur, atol=tol)
 
 
 class TestAdaptiveRank:
     @pytest.mark.parametrize("tol", [0.3, 0.1, 0.03])
     def test_meets_tolerance_with_near_minimal_rank(self, tol):
         B, s = _prescribed(SPECTRA["slow"])
-        U, S, Vt, info = truncated_svd(B, tol=tol, rng=0, return_info=True)
-        err = relative_error(B, U, S, Vt)
+        res = truncated_svd(B, tol=tol, rng=0)
+        U, S, V = res
+        info = res.info
+        err = relative_error(B, U, S, V)
         assert err <= tol * (1 + 1e-4)
         minimal = linbtf.linalg.rank_for_error(s, np.sum(s**2), tol)
         assert minimal <= S.size <= 1.1 * minimal + 2
@@ -120,8 +143,8 @@ class TestAdaptiveRank:
 
     def test_cap(self):
         B, _ = _prescribed(SPECTRA["slow"])
-        U, S, Vt = truncated_svd(B, 10, tol=0.01, rng=0)
-        assert S.size == 10
+        U, S, V = truncated_svd(B, 10, tol=0.01, rng=0)
+        assert S.size == 10 and V.shape == (M, 10)
 
 
 class TestMissingEntries:
@@ -130,21 +153,21 @@ class TestMissingEntries:
         truth = (rng.standard_normal((200, 5)) @ rng.standard_normal((5, 900))).astype(np.float32)
         mask = rng.random(truth.shape) > 0.3
         observed = np.where(mask, truth, np.nan)
-        U, S, Vt = truncated_svd(observed, 5, "empca", mask=mask, rng=1, max_iter=2000)
-        model = (U * S) @ Vt
+        U, S, V = truncated_svd(observed, 5, "empca", mask=mask, rng=1, max_iter=2000)
+        model = (U * S) @ V.T
         missing = ~mask
         err = np.linalg.norm((model - truth)[missing]) / np.linalg.norm(truth[missing])
         assert err < 1e-3
         # negative control: treating the unmeasured entries as zeros
-        U0, S0, Vt0 = truncated_svd(np.where(mask, truth, 0), 5, "exact")
-        err0 = np.linalg.norm(((U0 * S0) @ Vt0 - truth)[missing]) / np.linalg.norm(truth[missing])
+        U0, S0, V0 = truncated_svd(np.where(mask, truth, 0), 5, "exact")
+        err0 = np.linalg.norm(((U0 * S0) @ V0.T - truth)[missing]) / np.linalg.norm(truth[missing])
         assert err0 > 100 * err
 
     def test_mask_errors(self):
         B = np.ones((10, 20), np.float32)
         with pytest.raises(linbtf.ShapeError, match="mask shape"):
             truncated_svd(B, 2, "empca", mask=np.ones((10, 21), bool))
-        with pytest.raises(ValueError, match="empca"):
+        with pytest.raises(ArgumentError, match="empca"):
             truncated_svd(B, 2, "gram", mask=np.ones((10, 20), bool))
         bad = B.copy()
         bad[0, 0] = np.nan
@@ -155,26 +178,42 @@ class TestMissingEntries:
 class TestAuto:
     def test_reports_its_choice(self):
         B, _ = _prescribed(SPECTRA["fast"])
-        *_, info = truncated_svd(B, 16, return_info=True, rng=0)
+        info = truncated_svd(B, 16, rng=0).info
         assert info.method in ("exact", "gram", "randomized") and info.reason
 
     @pytest.mark.parametrize("shape, k, expect", [((100, 200), 90, "exact"), ((6561, 65536), 128, "randomized"),
                                                   ((22801, 16384), 512, "randomized"),
                                                   ((600, 10**6), 300, "gram")])
-    def test_plan(self, shape, k, expect):
-        assert plan(shape, k)[0] == expect
-
-    def test_gram_refuses_sizes_that_crashed(self, monkeypatch):
-        import linbtf.linalg.svd as svd
-
-        monkeypatch.setattr(svd, "GRAM_MAX_N", 100)
-        B = np.ones((150, 400), np.float32)
-        with pytest.raises(linbtf.ShapeError, match="randomized"):
-            truncated_svd(B, 5, "gram")
-        assert plan((150, 10**6), 20)[0] != "gram"
+    def test_choice_regression_pins(self, shape, k, expect):
+        """Regression pins of choose_method's current choices (not a check of their optimality:
+        benchmarks/svd.py measures that)."""
+        assert choose_method(shape, k)[0] == expect
 
     def test_memory_rules_out_gram(self):
-        assert plan((600, 10**6), 300, memory=1000)[0] != "gram"
+        assert choose_method((600, 10**6), 300, memory=1000)[0] != "gram"
+
+    def test_bad_options_are_refused_by_name(self):
+        B, _ = _prescribed(SPECTRA["fast"])
+        for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.5}, "power_iters"),
+                         ({"oversample": -2}, "oversample"), ({"tol": 1.5}, "tol"), ({"rng": 1.5}, "rng")]:
+            with pytest.raises(ArgumentError, match=name):
+                truncated_svd(B, 5, "randomized", **kw)
+
+
+class TestRankDeficient:
+    """Data of lower rank than the sketch: the Gram orthonormalisation gives up and Householder takes over."""
+
+    @pytest.mark.parametrize("method", ["randomized", "gram", "empca"])
+    def test_rank_deficient_data(self, method):
+        rng = np.random.default_rng(1)
+        B = (rng.standard_normal((120, 6)) @ rng.standard_normal((6, 900))).astype(np.float32)   # rank 6
+        U, S, V = truncated_svd(B, 10, method, rng=0)
+        np.testing.assert_allclose(U.T @ U, np.eye(10), atol=1e-5)
+        np.testing.assert_allclose(V.T @ V, np.eye(10), atol=1e-5)
+        s = np.linalg.svd(B.astype(np.float64), compute_uv=False)
+        np.testing.assert_allclose(S[:6], s[:6], rtol=1e-5)
+        assert np.all(S[6:] <= 1e-5 * s[0])
+        assert relative_error(B, U, S, V) < 1e-5
 
 
 class TestRelativeError:
@@ -185,10 +224,18 @@ class TestRelativeError:
         Vt = rng.standard_normal((4, 300))
         B64 = B.astype(np.float64)
         direct = np.linalg.norm(B64 - (U * S) @ Vt) / np.linalg.norm(B64)
-        assert relative_error(B, U, S, Vt) == pytest.approx(direct, rel=1e-10)
+        assert relative_error(B, U, S, Vt.T) == pytest.approx(direct, rel=1e-10)
 
-    def test_tiny_errors_fall_back_to_residual(self, rng):
+    def test_tiny_errors_against_extended_precision(self, rng):
+        """The expansion cancels below 1e-6; the error must still match a residual computed in
+        80-bit long double (an independent reference), and separate two models 1e-10 apart."""
         B = rng.standard_normal((30, 40))
-        U, S, Vt = np.linalg.svd(B, full_matrices=False)
-        e = relative_error(B, U, S, Vt)
-        assert e == pytest.approx(_residual_relative_error(B, U, S, Vt)) and e < 1e-13
+        U, s, Vt = np.linalg.svd(B, full_matrices=False)
+        ld = np.longdouble
+        for scale in (0.0, 1e-10):
+            S = s * (1 + scale)
+            ref = np.sqrt(np.sum((B.astype(ld) - (U.astype(ld) * S.astype(ld)) @ Vt.astype(ld)) ** 2)
+                          / np.sum(B.astype(ld) ** 2))
+            got = relative_error(B, U, S, Vt.T)
+            assert abs(got - float(ref)) <= 1e-14
+        assert relative_error(B, U, s * (1 + 1e-10), Vt.T) > 5e-11    # negative control: 1e-10 is seen

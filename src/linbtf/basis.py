@@ -141,11 +141,11 @@ class Basis:
         norm2 : float
             ``||B||^2`` if known, for errors without the data.
         """
-        Ux, Sx, Vxt = truncated_svd(np.asarray(X, dtype=np.float32), min(X.shape), "exact")
+        Ux, Sx, Vx = truncated_svd(np.asarray(X, dtype=np.float32), min(X.shape), "exact")
         r = Sx.size if rank is None else int(rank)
         if not 1 <= r <= Sx.size:
             raise ShapeError(f"rank {rank} outside [1, {Sx.size}]")
-        return ChannelModel(self.U[:, : X.shape[0]] @ Ux[:, :r], Sx[:r], Vxt[:r].T, norm2=norm2)
+        return ChannelModel(self.U[:, : X.shape[0]] @ Ux[:, :r], Sx[:r], Vx[:, :r], norm2=norm2)
 
 
 def projection_errors(U: np.ndarray, B: np.ndarray, sizes: Sequence[int] | None = None) -> np.ndarray:
@@ -281,15 +281,13 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     One pass over each BTF (streamed: the iterable may render or read them one
     at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB).
     """
-    import scipy.linalg
-
-    from .linalg.svd import SvdInfo, _gram_matrix
+    from .linalg.kernels import gram_rows, top_eigh
 
     G = None
     names, sampling = [], None
     for btf in btfs:
         B = _in_color_model(btf, color_model).matrix(channel)
-        g = _gram_matrix(B, SvdInfo("gram"))
+        g = gram_rows(B)
         if G is None:
             G, sampling = g, btf.sampling
         elif g.shape != G.shape:
@@ -302,7 +300,6 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     n = G.shape[0]
     if not 1 <= k <= n:
         raise ShapeError(f"basis size {k} outside [1, {n}]")
-    w, U = scipy.linalg.eigh(G, lower=False, subset_by_index=(n - k, n - 1), overwrite_a=True,
-                             check_finite=False, driver="evr")
-    return Basis(U[:, ::-1], np.sqrt(np.maximum(w[::-1], 0)), sampling, channel, color_model, names,
-                 {"name": name, "method": "gram"})
+    w, U = top_eigh(G, k, overwrite=True)
+    return Basis(U, np.sqrt(w), sampling, channel, color_model, names, {"name": name, "method": "gram"})
+

@@ -57,7 +57,7 @@ def _channel_numbers(btf, model) -> dict:
     data = btf.to_color_model(model.color_model)
     for ch, cm in model.channels.items():
         # One pass over the data gives both the per-texture errors and the direct total error.
-        res, nrm = row_errors(data.matrix(ch), cm.U, cm.S, cm.V.T)
+        res, nrm = row_errors(data.matrix(ch), cm.U, cm.S, cm.V)
         tex = {ch: np.sqrt(res / nrm)}
         direct = {ch: float(np.sqrt(res.sum() / nrm.sum()))}
         curve = cm.error_curve()

@@ -167,7 +167,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
         for t in tests:
             Bf = db.mats[t] if f == 1 else downsample_log_y(db.mats[t], (h, w), f)
             r = min(Bf.shape)
-            *_, spec = truncated_svd(Bf, r, "exact", return_spectrum=True)
+            spec = truncated_svd(Bf, r, "exact").spectrum
             ranks.append(rank_for_error(spec, float(np.sum(spec.astype(np.float64) ** 2)), 0.01))
             errs.append(projection_errors(U, Bf, [min(s, U.shape[1]) for s in sizes]))
         scale["rank_for_reference"][str(f)] = [int(r) for r in ranks]

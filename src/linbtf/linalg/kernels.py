@@ -30,7 +30,7 @@ from ..errors import ArgumentError, RankError
 
 __all__ = [
     "check_rank", "check_power_iters", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
-    "gram_orthonormalizer", "gram64", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
+    "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
     "GRAM_BLOCK_ENTRIES",
 ]
@@ -189,6 +189,25 @@ def add_gram(G: np.ndarray, block: np.ndarray) -> None:
     panel = 4096
     for a in range(0, r, panel):
         G[a:a + panel] += X[a:a + panel] @ X.T
+
+
+def gram_rows(B: np.ndarray) -> np.ndarray:
+    """``B B^T`` in float64, summed over column blocks of :data:`GRAM_BLOCK_ENTRIES` (bounded temporaries).
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+
+    Returns
+    -------
+    ndarray, shape (n, n), float64
+    """
+    n, m = B.shape
+    G = np.zeros((n, n), dtype=np.float64)
+    step = max(1, GRAM_BLOCK_ENTRIES // max(1, n))
+    for j0 in range(0, m, step):
+        add_gram(G, B[:, j0:j0 + step])
+    return G
 
 
 def gram_orthonormalizer(G: np.ndarray, *, rtol: float = RANK_DEFICIENT_RTOL):

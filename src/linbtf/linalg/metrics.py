@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ShapeError
+from ..errors import ArgumentError, ShapeError
 from ._blocks import column_blocks
 
 __all__ = ["relative_error", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
@@ -164,7 +164,7 @@ def rank_for_error(singular_values, norm2: float, target: float) -> int:
         The rank, or ``-1`` if the given values cannot reach the target.
     """
     if not 0 < target <= 1:
-        raise ValueError(f"target relative error must be in (0, 1], got {target}")
+        raise ArgumentError(f"target (relative error) must be in (0, 1], got {target}")
     s2 = np.asarray(singular_values, dtype=np.float64) ** 2
     tail = np.maximum(norm2 - np.concatenate([[0.0], np.cumsum(s2)]), 0.0)
     ok = np.flatnonzero(np.sqrt(tail / norm2) <= target)

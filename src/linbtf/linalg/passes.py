@@ -50,7 +50,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .kernels import fast_norm2, gram64, orthonormalize, sketch_rows
+from .kernels import fast_norm2, gram64, gram_rows, orthonormalize, sketch_rows
 
 __all__ = ["Passes", "ArrayPasses", "MaskedArrayPasses", "apply_inplace"]
 
@@ -149,14 +149,9 @@ class ArrayPasses:
         return fast_norm2(self.A)
 
     def gram_matrix(self) -> tuple[np.ndarray, float]:
-        from .kernels import GRAM_BLOCK_ENTRIES, add_gram
-
         r, M = self.shape
-        G = np.zeros((r, r), dtype=np.float64)
         t0 = time.perf_counter()
-        step = max(1, GRAM_BLOCK_ENTRIES // max(1, r))
-        for j0 in range(0, M, step):
-            add_gram(G, self.A[:, j0:j0 + step])
+        G = gram_rows(self.A)
         self.info.gemm_seconds += time.perf_counter() - t0
         self.info.gemm_flops += 2.0 * r * r * M
         self.info.passes += 1

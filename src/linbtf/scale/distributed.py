@@ -28,9 +28,9 @@ import numpy as np
 
 from ..errors import ArgumentError, LinbtfError, ShapeError
 from ..linalg.kernels import add_gram, sketch_rows
-from ..linalg.svd import SvdResult, run_method
+from ..linalg.svd import run_method
 from ..rng import DEFAULT_SEED, seed_of
-from .outofcore import plan_blocks, prepare
+from .outofcore import float32_result, plan_blocks, prepare
 from .source import memory_budget
 
 __all__ = ["cluster", "svd", "gram_matrix", "tree_sum", "DaskPasses"]
@@ -289,12 +289,7 @@ def svd(client, data, k: int, method: str = "auto", *, channel=None, memory=None
     B = B.rechunk((n, info.block_columns))
     U, S, V, norm2 = run_method(DaskPasses(client, B, info), k, info.method, oversample=oversample,
                                 power_iters=power_iters, seed=seed_of(rng), factors=factors)
-    info.norm2 = norm2
-    info.seconds = time.perf_counter() - t0
-    U = np.ascontiguousarray(U, dtype=np.float32)
-    S = np.asarray(S, dtype=np.float32)
-    V = None if V is None else np.ascontiguousarray(V, dtype=np.float32)
-    return SvdResult.make(U, S, V, S.astype(np.float64), info)
+    return float32_result(U, S, V, norm2, info, t0)
 
 
 def gram_matrix(client, store, *, channel=None, memory=None) -> tuple[np.ndarray, float]:

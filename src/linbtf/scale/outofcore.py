@@ -245,6 +245,15 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
 
 # -- entry points ----------------------------------------------------------------------------------
 
+def float32_result(U, S, V, norm2: float, info, t0: float) -> SvdResult:
+    """The float32 :class:`~linbtf.linalg.svd.SvdResult` of an out-of-core or distributed run, info completed."""
+    info.norm2 = norm2
+    info.seconds = time.perf_counter() - t0
+    S = np.asarray(S, dtype=np.float32)
+    return SvdResult.make(np.ascontiguousarray(U, dtype=np.float32), S,
+                          None if V is None else np.ascontiguousarray(V, dtype=np.float32), S.astype(np.float64), info)
+
+
 def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
         power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV", checkpoint=None,
         checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None):
@@ -311,12 +320,7 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
                      stop_after_blocks=stop_after_blocks) as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
                                     factors=factors)
-    info.norm2 = norm2
-    info.seconds = time.perf_counter() - t0
-    U = np.ascontiguousarray(U, dtype=np.float32)
-    S = np.asarray(S, dtype=np.float32)
-    V = None if V is None else np.ascontiguousarray(V, dtype=np.float32)
-    return SvdResult.make(U, S, V, S.astype(np.float64), info)
+    return float32_result(U, S, V, norm2, info, t0)
 
 
 def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoint_seconds: float = 30.0,

@@ -27,8 +27,8 @@ import math
 from dataclasses import asdict, dataclass
 
 from ..io.store import data_chunks
-from ..linalg.svd import _default_oversample
-from .outofcore import _per_column, _rand_fixed
+from ..linalg.kernels import default_oversample
+from .outofcore import plan_blocks
 
 __all__ = ["estimate", "Estimate"]
 
@@ -83,7 +83,7 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
         Achieved read throughput over the disk rate (measured by
         ``benchmarks/scale.py``).
     """
-    l = min(n, rank + _default_oversample(rank))
+    l = min(n, rank + default_oversample(rank))
     passes = 2 * power_iters + 2
     bytes_per_pass = 4 * n * m
     flops_per_pass = 2.0 * n * m * l
@@ -94,21 +94,21 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
     # The small dense steps: QR of n x l, eigensolves of l x l, the final V = Z C T (m x l x k).
     dense = passes * (4.0 * n * l * l) / gemm + 2.0 * m * l * rank / gemm
     fit_one = passes * per_pass + dense
-    fixed = _rand_fixed(n, m, rank, l, "USV")
-    width = max(1, (worker_memory - fixed) // _per_column(n, l, "randomized"))
     _, shard = data_chunks(n, m)
+    # The block width the worker's budget allows, as the out-of-core planner chooses it (whole shards).
+    width = plan_blocks(n, m, rank, memory=worker_memory, method="randomized", align=shard[1]).block_columns
     workers = machines * workers_per_machine
     fits = materials * channels
     fit_total = math.ceil(fits / workers) * fit_one
     # Merge tree on log Y: materials - 1 SVDs of n x 2w (w = merge_width), randomized at ~6 passes of
     # 2 n (2w) (w + p) flops each, on one machine per node, log2(materials) levels in sequence.
     w = merge_width
-    node = 6 * 2.0 * n * (2 * w) * (w + _default_oversample(w)) / gemm_rate
+    node = 6 * 2.0 * n * (2 * w) * (w + default_oversample(w)) / gemm_rate
     levels = math.ceil(math.log2(max(2, materials)))
     merge_total = sum(math.ceil(math.ceil(materials / 2 ** (i + 1)) / machines) for i in range(levels)) * node
     return Estimate(passes=passes, bytes_per_pass=bytes_per_pass, flops_per_pass=flops_per_pass,
                     seconds_per_pass=per_pass, bound="read" if t_read >= t_gemm else "compute",
-                    fit_seconds_per_material=fit_one, block_columns=int(min(width, m)), shard=tuple(shard),
+                    fit_seconds_per_material=fit_one, block_columns=int(width), shard=tuple(shard),
                     scratch_bytes=4 * m * l, worker_memory=int(worker_memory), fit_seconds_total=fit_total,
                     merge_seconds=merge_total, total_seconds=fit_total + merge_total,
                     factor_bytes=4 * (n + m) * rank * fits)
