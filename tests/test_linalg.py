@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from linbtf import linalg
-from linbtf.errors import ArgumentError, RankError, ShapeError
+from linbtf.errors import ArgumentError, NonFiniteError, RankError, ShapeError
 
 
 def prescribed(n, m, spectrum, rng, dtype=np.float32):
@@ -44,7 +44,7 @@ class TestExactTruncatedSvd:
             linalg.truncated_svd(rng.standard_normal((40, 60)), k)
 
     def test_nan_and_shape(self):
-        with pytest.raises(ShapeError, match="NaN"):
+        with pytest.raises(NonFiniteError, match="NaN"):
             linalg.truncated_svd(np.full((3, 3), np.nan), 1)
         with pytest.raises(ShapeError, match="matrix"):
             linalg.truncated_svd(np.zeros(3), 1)

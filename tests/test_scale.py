@@ -9,7 +9,7 @@ import pytest
 import linbtf
 from linbtf.basis import projection_errors, train_gram
 from linbtf.cli import main
-from linbtf.errors import ArgumentError, LinbtfError, RankError, ShapeError
+from linbtf.errors import ArgumentError, LinbtfError, NonFiniteError, RankError, ShapeError
 from linbtf.io import store
 from linbtf.linalg import svd_flip, truncated_svd
 from linbtf.scale import outofcore, source
@@ -140,14 +140,19 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
 @pytest.mark.parametrize("method, shape, factors", [("randomized", (128, 192), "US"),
                                                     ("randomized", (128, 192), "USV"),
                                                     ("gram", (128, 192), "USV"),
-                                                    ("randomized", (12, 16), "USV")])     # tall: 361 x 192
+                                                    ("randomized", "tall", "USV")])
 def test_memory_stays_within_the_budget(small_sampling, tmp_path, method, shape, factors):
-    """A matrix several times the budget: numpy's traced peak (an independent measure) stays within it."""
-    btf = _low_rank_btf(small_sampling, shape, 7)
-    p = store.write_store(tmp_path / "m.zarr", btf)
-    data_bytes = btf.data.nbytes
-    del btf
-    mem = data_bytes // 4 if shape[0] * shape[1] > 1000 else data_bytes // 2
+    """A matrix 2x to 4x the budget: numpy's traced peak (an independent measure) stays within it."""
+    if shape == "tall":                      # 4,000 x 1,200: worked on as its transpose, long side in memory
+        rng = np.random.default_rng(0)
+        data = (rng.standard_normal((4000, 30)) @ rng.standard_normal((30, 1200))).astype(np.float32)
+        p, data_bytes, mem = data, data.nbytes, data.nbytes // 2
+    else:
+        btf = _low_rank_btf(small_sampling, shape, 7)
+        p = store.write_store(tmp_path / "m.zarr", btf)
+        data_bytes = btf.data.nbytes
+        mem = data_bytes // 4
+        del btf
     tracemalloc.start()
     try:
         res = outofcore.svd(p, 8, method, memory=mem, factors=factors, progress=False)
@@ -168,7 +173,7 @@ def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     bad = btfs[0].data.copy()
     bad[0, 5, 700] = np.nan
     B = bad[0]
-    with pytest.raises(ShapeError, match="hold NaN or Inf"):
+    with pytest.raises(NonFiniteError, match="hold NaN or Inf"):
         outofcore.svd(B, K, "randomized", memory="100M", progress=False)
     with pytest.raises(ArgumentError, match="short, wide"):
         outofcore.svd(B[:, :100], 5, "gram", memory="100M", progress=False)
@@ -213,7 +218,7 @@ def test_tall_out_of_core_equals_in_memory(small_sampling, tmp_path):
     p = store.write_store(tmp_path / "tall.zarr", btf)
     B = btf.matrix("logY")
     ref = truncated_svd(B, K, "randomized", rng=2)
-    got = outofcore.svd(p, K, memory=_budget(192, 361, K, "randomized", 40) * 4, rng=2, progress=False)
+    got = outofcore.svd(p, K, memory=_budget(361, 192, K, "randomized", 40), rng=2, progress=False)
     assert got.info.method == "randomized" and got.info.blocks_done > got.info.passes
     assert got.U.shape == (361, K) and got.V.shape == (192, K)
     _assert_same_factors(got, ref)
@@ -285,16 +290,42 @@ def test_distributed_database(db, client):
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
     btfs, paths = db
-    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "2M", "-q"]) == 0
+    ck = paths[0].parent / "cli-ck"          # --checkpoint asks for the out-of-core path
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--checkpoint", str(ck),
+                 "-q"]) == 0
     local = json.loads(capsys.readouterr().out)
     assert local["out_of_core"] is True and local["passes"]["logY"] >= 2
     B = btfs[0].matrix("logY").astype(np.float64)
     S = np.linalg.svd(B, compute_uv=False)
     expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S ** 2))
     assert local["relative_error"]["logY"] == pytest.approx(expected, rel=1e-3)
-    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "2M", "--workers", "2"]) == 0
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
     dist = json.loads(capsys.readouterr().out)
     assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
+
+
+def test_cli_fit_chooses_by_size_not_by_container(wood_small, tmp_path, capsys):
+    """Issue 12's repro: a small store is simply fitted, with the channels and errors of its .npz;
+    the same store out of core (forced by --checkpoint) gives the same channels and errors."""
+    npz = linbtf.io.write(tmp_path / "a.npz", wood_small)
+    assert main(["convert", str(npz), str(tmp_path / "a.zarr")]) == 0
+    capsys.readouterr()
+    runs = {}
+    for name, extra in [("npz", [str(npz)]), ("zarr", [str(tmp_path / "a.zarr")]),
+                        ("zarr-ooc", [str(tmp_path / "a.zarr"), "--checkpoint", str(tmp_path / "ck")])]:
+        assert main(["fit", *extra, "--rank", "6", "--json", "-q"]) == 0
+        runs[name] = json.loads(capsys.readouterr().out)
+    assert runs["npz"]["out_of_core"] is False and runs["zarr"]["out_of_core"] is False
+    assert runs["zarr-ooc"]["out_of_core"] is True
+    assert runs["zarr"]["relative_error"] == runs["npz"]["relative_error"]
+    assert list(runs["zarr-ooc"]["relative_error"]) == ["logY", "U/Y", "V/Y"] == list(runs["npz"]["relative_error"])
+    for ch, e in runs["npz"]["relative_error"].items():
+        assert runs["zarr-ooc"]["relative_error"][ch] == pytest.approx(e, rel=1e-3)
+    # an over-large rank: the same refusal for both containers, exit code 2
+    assert main(["fit", str(npz), "--rank", "145", "-q"]) == 2
+    assert main(["fit", str(tmp_path / "a.zarr"), "--rank", "145", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("rank must be an integer in [1, 144]") == 2
 
 
 def test_cli_basis_train_from_stores(db, tmp_path, capsys):

@@ -171,7 +171,7 @@ class TestMissingEntries:
             truncated_svd(B, 2, "gram", mask=np.ones((10, 20), bool))
         bad = B.copy()
         bad[0, 0] = np.nan
-        with pytest.raises(linbtf.ShapeError, match="observed entries"):
+        with pytest.raises(linbtf.errors.NonFiniteError, match="observed entries"):
             truncated_svd(bad, 2, "empca", mask=np.ones((10, 20), bool))
 
 

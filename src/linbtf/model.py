@@ -17,7 +17,7 @@ import numpy as np
 
 from .btf import Btf
 from .color import COLOR_MODELS
-from .errors import ShapeError
+from .errors import MissingSpectrumError, ShapeError
 from .linalg import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors, truncated_svd
 from .linalg.kernels import check_rank
 from .rng import DEFAULT_SEED
@@ -101,7 +101,7 @@ class ChannelModel:
             ``||B||^2 - sum_{i<=k} s_i^2``, exact because U S V^T = U U^T B.
         """
         if self.spectrum is None or not np.isfinite(self.norm2):
-            raise ShapeError("this model has no stored spectrum; pass the data to relative_error(B)")
+            raise MissingSpectrumError("this model has no stored spectrum; pass the data to relative_error(B)")
         s2 = self.spectrum.astype(np.float64) ** 2
         if s2.size == min(self.U.shape[0], self.V.shape[0]):
             # The whole spectrum: tail sums from the small end avoid cancellation.
@@ -114,7 +114,7 @@ class ChannelModel:
     def rank_for_error(self, target: float) -> int:
         """Smallest rank whose error is <= ``target`` (-1 if the spectrum cannot reach it)."""
         if self.spectrum is None:
-            raise ShapeError("this model has no stored spectrum")
+            raise MissingSpectrumError("this model has no stored spectrum")
         return rank_for_error(self.spectrum, self.norm2, target)
 
     def truncate(self, k: int) -> "ChannelModel":

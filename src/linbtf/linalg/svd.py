@@ -51,7 +51,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import ArgumentError, ShapeError
+from ..errors import ArgumentError, NonFiniteError, ShapeError
 from ..rng import DEFAULT_SEED, seed_of
 from . import algorithms
 from .kernels import check_power_iters, check_rank, default_oversample, small_svd, svd_flip
@@ -256,11 +256,11 @@ def _checked_matrix(B, mask, method):
         if not mask.any():
             raise ShapeError("the mask observes no entry")
         if not np.all(np.isfinite(B[mask])):
-            raise ShapeError("truncated_svd: observed entries hold NaN or Inf")
+            raise NonFiniteError("truncated_svd: observed entries hold NaN or Inf")
     elif not np.isfinite(B.sum(dtype=np.float64)):
         # One float64 sum (which cannot overflow for finite float32 data) instead of a
         # full boolean temporary; NaN and Inf propagate into it.
-        raise ShapeError("truncated_svd: the matrix holds NaN or Inf")
+        raise NonFiniteError("truncated_svd: the matrix holds NaN or Inf")
     return B, mask
 
 
@@ -319,7 +319,9 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
     ArgumentError
         An unknown method, a bad ``tol``, ``power_iters`` or ``oversample``.
     ShapeError
-        Not a matrix, NaN or Inf, a mask of another shape.
+        Not a matrix, a mask of another shape.
+    NonFiniteError
+        NaN or Inf (in the observed entries, with a mask).
 
     Examples
     --------

@@ -226,9 +226,7 @@ class BlockPasses:
             for k in acc:
                 acc[k][...] = saved[k]
             self.info.blocks_resumed += start
-        if start >= len(self.blocks):
-            if reads_data:
-                self.info.passes += 1
+        if start >= len(self.blocks):          # finished before: not read (and not counted) again
             return acc
         todo = self.blocks[start:]
         n = self.source.n

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from ..errors import ArgumentError, LinbtfError, ShapeError
+from ..errors import ArgumentError, LinbtfError, NonFiniteError, ShapeError
 from ..linalg.kernels import add_gram, sketch_rows
 from ..linalg.svd import run_method
 from ..rng import DEFAULT_SEED, seed_of
@@ -116,7 +116,7 @@ def _sum(*parts):
 
 def _finite(block):
     if not np.isfinite(block.sum(dtype=np.float64)):
-        raise ShapeError("a block of the store holds NaN or Inf")
+        raise NonFiniteError("a block of the store holds NaN or Inf")
     return block
 
 

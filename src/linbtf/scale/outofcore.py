@@ -301,7 +301,9 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     RankError
         A rank out of range.
     ShapeError
-        A budget too small (with the size needed), data holding NaN or Inf.
+        A budget too small (with the size needed).
+    NonFiniteError
+        Data holding NaN or Inf (checked block by block as it is read).
     CheckpointMismatch
         ``checkpoint`` holds another job's state.
     """

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinbtfError, ShapeError
+from ..errors import LinbtfError, NonFiniteError, ShapeError
 
 __all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
 
@@ -64,7 +64,7 @@ class ColumnSource:
         def read(a, b):
             block = self.read(a, b)
             if not np.isfinite(block.sum(dtype=np.float64)):
-                raise ShapeError(f"{self.name}: columns {a}:{b} hold NaN or Inf")
+                raise NonFiniteError(f"{self.name}: columns {a}:{b} hold NaN or Inf")
             return block
 
         return ColumnSource(read, self.n, self.m, self.name, self.align, self.identity)
@@ -153,9 +153,9 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         def read_all(a, b):
             stored = f.stored(None, slice(a, b))
             if not full and have == "rgb":
-                from ..io.ubo import decode_rgb
+                from ..color import decode_ubo_rgb
 
-                stored = decode_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
+                stored = decode_ubo_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
             return np.asarray(stored, dtype=np.float32)
 
         return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
