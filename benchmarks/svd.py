@@ -33,7 +33,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-MATRICES = {"ubo2003": ("ubo2003", 256), "ubo2014": ("ubo2014", 128)}
+MATRICES = {"ubo2003": ("ubo2003", 256), "ubo2014": ("ubo2014", 128),
+            # smaller ones, for a loaded machine: same material and sampling, fewer texels
+            "ubo2003-64": ("ubo2003", 64), "ubo2014-48": ("ubo2014", 48)}
 RANKS = (128, 512)
 #: Short sides up to this get an exact reference spectrum (float64 Gram eigensolver).
 EXACT_LIMIT = 8192
@@ -212,10 +214,12 @@ def sgemm_rate(n: int, m: int, l: int, repeat: int = 3) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cache", type=Path, default=Path("/tmp/linbtf-bench"))
-    p.add_argument("--matrices", nargs="+", default=list(MATRICES))
+    p.add_argument("--matrices", nargs="+", default=["ubo2003", "ubo2014"])
     p.add_argument("--ranks", nargs="+", type=int, default=list(RANKS))
     p.add_argument("--timeout", type=int, default=420, help="seconds per method run")
     p.add_argument("--json", type=Path, default=HERE / "results" / "svd.json")
+    p.add_argument("--methods", nargs="+", help="run only the methods whose label starts with one of these "
+                   "(default all; 'linbtf auto' always runs)")
     args = p.parse_args()
 
     from _machine import describe
@@ -223,7 +227,7 @@ def main() -> None:
     machine = describe()
     print("machine:", machine, flush=True)
     results = {"machine": machine, "runs": []}
-    from linbtf.linalg.svd import _default_oversample
+    from linbtf.linalg.kernels import default_oversample as _default_oversample
 
     for name in args.matrices:
         path = build_matrix(name, args.cache)
@@ -256,6 +260,8 @@ def main() -> None:
                 if name == "ubo2003":
                     plan.append(("numpy full SVD", "numpy-full", {"timeout": 180}))
             for label, method, opts in plan:
+                if args.methods and not any(label.startswith(m) for m in args.methods):
+                    continue
                 limit = opts.pop("timeout", args.timeout)
                 row["methods"][label] = run_in_subprocess(method, path, k, opts, limit)
             _print_table(row)

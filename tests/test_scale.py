@@ -207,7 +207,9 @@ def test_out_of_core_equals_in_memory_element_by_element(db, method):
     btfs, paths = db
     B = btfs[0].matrix("logY")
     ref = truncated_svd(B, K, method, rng=11)
-    got = outofcore.svd(paths[0], K, method, memory=_budget(*B.shape, K, method, 96), rng=11, progress=False)
+    # A Generator is an rng too (linbtf.rng.as_generator): Generator(11) and 11 give the same sketch.
+    got = outofcore.svd(paths[0], K, method, memory=_budget(*B.shape, K, method, 96),
+                        rng=np.random.default_rng(11), progress=False)
     assert got.info.passes == ref.info.passes
     _assert_same_factors(got, ref)
 

@@ -120,8 +120,9 @@ def test_signs_follow_svd_flip_and_match_the_exact_svd(method):
     Ur, Sr, Vtr = np.linalg.svd(B.astype(np.float64), full_matrices=False)
     Ur, Vr = linbtf.linalg.svd_flip(Ur[:, :k].copy(), Vtr[:k].T.copy())
     # Singular vector i is determined to about eps_32 / gap_i ~ 1e-6 here; the iterative methods
-    # leave a rotation of order (sigma_l / sigma_k)^(2q+1) on top.
-    tol = 1e-4
+    # leave a rotation of order (sigma_l / sigma_k)^(2q+1) on top. EM-PCA stops when the error
+    # changes by less than 1e-6 of it, which leaves the vectors off by about its square root.
+    tol = 1e-3 if method == "empca" else 1e-4
     np.testing.assert_allclose(U, Ur, atol=tol)
     np.testing.assert_allclose(V, Vr, atol=tol)
     # negative control: without the convention, signs differ from the reference somewhere

@@ -280,6 +280,25 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
 
     One pass over each BTF (streamed: the iterable may render or read them one
     at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB).
+
+    Parameters
+    ----------
+    btfs : iterable of Btf
+        The training materials, all on one sampling (n angle pairs).
+    k : int
+        Basis size, 1 <= k <= n.
+    channel : str
+        Channel to train on (in ``color_model``).
+    color_model : str
+        Colour model the BTFs are converted to first.
+    name : str
+        Stored in the basis' meta.
+
+    Returns
+    -------
+    Basis
+        U (n, k) from :func:`linbtf.linalg.top_eigh`, S the square roots of
+        the eigenvalues.
     """
     from .linalg.kernels import gram_rows, top_eigh
 

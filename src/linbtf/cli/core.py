@@ -103,7 +103,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
 
         with cluster(args.scheduler, args.workers) as client:
             model, infos = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                                     method=args.method, color_model=None)
+                                     method=args.method)
     else:
         model, infos = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                                  checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,

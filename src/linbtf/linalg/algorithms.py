@@ -72,6 +72,11 @@ class Range:
     norm2: float
 
 
+def _orth_short(op):
+    """The provider's orthonormalisation of short-side arrays (an optional hook), else the kernel's."""
+    return getattr(op, "orthonormalize_short", orthonormalize)
+
+
 def _orth_long(op, Z, G):
     """Z = P M for a long array Z with Gram G: the Gram variant, Householder where Z is rank deficient."""
     orth = gram_orthonormalizer(G)
@@ -111,8 +116,9 @@ def range_finder(op, k: int, l: int, *, power_iters="auto", seed: int = 0) -> Ra
     auto = power_iters == "auto"
     q_max = MAX_POWER_ITERS if auto else power_iters
     info = op.info
+    orth = _orth_short(op)
     Y, norm2 = op.sketch(l, seed)
-    Q, _ = orthonormalize(Y)
+    Q, _ = orth(Y)
     del Y
     it = 0
     while True:
@@ -124,7 +130,7 @@ def range_finder(op, k: int, l: int, *, power_iters="auto", seed: int = 0) -> Ra
         info.error_estimate = err
         if it >= q_max or (auto and converged(info.history)):
             break
-        Q, _ = orthonormalize(op.matmul(P))
+        Q, _ = orth(op.matmul(P))
         del P  # the next Z replaces it
         it += 1
     info.power_iters = it
@@ -226,7 +232,8 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
     masked = getattr(op, "masked", False)
     max_iter = max_iter or (500 if masked else 100)
     info = op.info
-    C, _ = orthonormalize(sketch_rows(seed, 0, op.shape[0], k, op.dtype))
+    orth = _orth_short(op)
+    C, _ = orth(sketch_rows(seed, 0, op.shape[0], k, op.dtype))
     norm2 = op.norm2()
     prev, it = np.inf, 0
     while True:
@@ -240,7 +247,7 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
         if abs(prev - err) <= rtol * max(err, 1e-30) or it >= max_iter:
             break
         prev = err
-        C, _ = orthonormalize(op.matmul(Z))           # M-step
+        C, _ = orth(op.matmul(Z))                     # M-step
         it += 1
     info.power_iters = it
     info.error_estimate = err

@@ -161,13 +161,7 @@ def gram64(A: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (l, l), float64
     """
-    l = A.shape[1]
-    G = np.zeros((l, l), dtype=np.float64)
-    step = max(1, GRAM_BLOCK_ENTRIES // (4 * max(1, l)))
-    for r0 in range(0, A.shape[0], step):
-        blk = np.asarray(A[r0:r0 + step], dtype=np.float64)
-        G += blk.T @ blk
-    return G
+    return gram_rows(A.T)
 
 
 def add_gram(G: np.ndarray, block: np.ndarray) -> None:
@@ -192,7 +186,7 @@ def add_gram(G: np.ndarray, block: np.ndarray) -> None:
 
 
 def gram_rows(B: np.ndarray) -> np.ndarray:
-    """``B B^T`` in float64, summed over column blocks of :data:`GRAM_BLOCK_ENTRIES` (bounded temporaries).
+    """``B B^T`` in float64, summed over column blocks (float64 temporaries of 32 MiB at most).
 
     Parameters
     ----------
@@ -204,7 +198,7 @@ def gram_rows(B: np.ndarray) -> np.ndarray:
     """
     n, m = B.shape
     G = np.zeros((n, n), dtype=np.float64)
-    step = max(1, GRAM_BLOCK_ENTRIES // max(1, n))
+    step = max(1, (GRAM_BLOCK_ENTRIES // 4) // max(1, n))
     for j0 in range(0, m, step):
         add_gram(G, B[:, j0:j0 + step])
     return G

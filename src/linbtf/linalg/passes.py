@@ -34,7 +34,12 @@ the transpose of the caller's matrix) and ``info`` (an
 ``gemm_flops`` it updates).
 
 Adding a backend (a GPU array library, a remote store) is writing one class
-with these nine methods; no algorithm changes. Providers here:
+with these nine methods; no algorithm changes. Optionally a provider also
+offers ``orthonormalize_short(Y) -> (Q, R)`` for the short-side (r x l)
+arrays the algorithms hold (default
+:func:`linbtf.linalg.kernels.orthonormalize`, Householder in NumPy), so that
+a backend can run that QR where it is fastest; it returns NumPy arrays, as
+``sketch`` and ``matmul`` do (the small l x l steps stay in NumPy). Providers here:
 :class:`ArrayPasses` (NumPy, in memory),
 :class:`linbtf.scale.blocks.BlockPasses` (column blocks of a store, a lazy
 ``.btf`` or a memory map, within a memory budget, with prefetch and

@@ -85,11 +85,10 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
         if client is not None:
             from .distributed import svd as dsvd
 
-            if model_name != stored_model or not isinstance(st, BtfStore):
-                raise ShapeError(f"{st.path}: fitting in colour model {model_name!r} on a cluster needs a store "
-                                 f"in that model (this is {stored_model!r}); convert it first or pass "
-                                 "color_model=None")
-            res = dsvd(client, st, rank, method, channel=ch, memory=memory, rng=rng)
+            if not isinstance(st, BtfStore):
+                raise ShapeError(f"{st.path}: a cluster reads Zarr stores; convert the file first "
+                                 "(linbtf convert FILE STORE.zarr)")
+            res = dsvd(client, st, rank, method, channel=ch, color_model=model_name, memory=memory, rng=rng)
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
             src = as_source(st, ch, color_model=model_name)

@@ -232,21 +232,37 @@ class DaskPasses:
         return np.ascontiguousarray(V, dtype=np.float32)
 
 
-def _store_matrix(store, channel, width: int | None = None):
-    """The (n, m) dask array of one channel of a store, NaN-checked per chunk, and the store."""
+def _converted(block, have: str, want: str, c: int):
+    from ..color import convert
+
+    return np.asarray(convert(block, have, want, axis=0)[c], dtype=np.float32)
+
+
+def _store_matrix(store, channel, width: int | None = None, color_model: str | None = None):
+    """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk."""
+    from ..color import COLOR_MODELS
     from ..io.store import BtfStore
+    from .source import _channel_index
 
     st = store if isinstance(store, BtfStore) else BtfStore(store)
+    have = st.color_model
+    want = have if color_model in (None, have) or have == "custom" else color_model
+    names = st.channels if want == have else COLOR_MODELS[want]
     if channel is None:
-        channel = "logY" if "logY" in st.channels else 0
-    B = st.dask(st.channel_index(channel))
+        channel = "logY" if "logY" in names else 0
+    c = _channel_index(names, channel, str(st.path))
+    if want == have:
+        B = st.dask(c)
+    else:   # every channel of a block, converted on the worker (colour transforms act per texel)
+        full = st.dask().rechunk((len(st.channels), st.n, st.block_columns))
+        B = full.map_blocks(_converted, have, want, c, drop_axis=0, dtype=np.float32)
     if width is not None:
         B = B.rechunk((st.n, width))
     return B.map_blocks(_finite, dtype=np.float32), st
 
 
-def svd(client, data, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
-        power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV"):
+def svd(client, data, k: int, method: str = "auto", *, channel=None, color_model: str | None = None, memory=None,
+        oversample: int | None = None, power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV"):
     """Rank-k truncated SVD of one channel of a store (or a 2-D dask array), computed on a dask cluster.
 
     Parameters
@@ -261,6 +277,9 @@ def svd(client, data, k: int, method: str = "auto", *, channel=None, memory=None
         As :func:`linbtf.scale.outofcore.svd` (the same plan).
     channel : str or int, optional
         A store's channel (default ``logY`` where there is one).
+    color_model : str, optional
+        A store: the colour model the channel is taken from, converted block
+        by block on the workers (default: the stored channels).
     memory : int or str, optional
         The budget *per worker* that sizes the blocks (default: half the
         memory available here).
@@ -282,7 +301,7 @@ def svd(client, data, k: int, method: str = "auto", *, channel=None, memory=None
             raise ShapeError(f"a dask matrix (n, m) is needed, got shape {data.shape}")
         B, align = data.astype(np.float32), int(data.chunks[1][0])
     else:
-        B, st = _store_matrix(data, channel)
+        B, st = _store_matrix(data, channel, color_model=color_model)
         align = st.block_columns
     n, m = (int(s) for s in B.shape)
     k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, align)
