@@ -330,6 +330,21 @@ def test_cli_fit_chooses_by_size_not_by_container(wood_small, tmp_path, capsys):
     assert err.count("rank must be an integer in [1, 144]") == 2
 
 
+def test_cli_fit_reads_a_btf_lazily_out_of_core(wood_small, tmp_path, capsys):
+    """A .btf (DFMF) fitted out of core from its factors block by block, against the in-memory fit."""
+    from linbtf.io.ubo import write_dfmf
+
+    path = write_dfmf(tmp_path / "w.btf", linbtf.fit(wood_small, 20, method="exact"), dtype="single")
+    runs = []
+    for extra in ([], ["--checkpoint", str(tmp_path / "ck")]):
+        assert main(["fit", str(path), "--rank", "5", "--json", "-q", *extra]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    assert [r["out_of_core"] for r in runs] == [False, True]
+    assert list(runs[1]["relative_error"]) == list(runs[0]["relative_error"]) == ["logY", "U/Y", "V/Y"]
+    for ch, e in runs[0]["relative_error"].items():
+        assert runs[1]["relative_error"][ch] == pytest.approx(e, rel=1e-3)
+
+
 def test_cli_basis_train_from_stores(db, tmp_path, capsys):
     btfs, paths = db
     out_local, out_dist = tmp_path / "local.npz", tmp_path / "dist.zarr"
