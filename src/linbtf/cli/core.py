@@ -75,7 +75,7 @@ def _cmd_fit(args) -> int:
 
     btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
-    model = fit(btf, args.rank, channel=args.channel, method=args.method, progress=not args.quiet)
+    model = fit(btf, args.rank, channel=args.channel, method=args.method, memory=budget, progress=not args.quiet)
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
     if args.output:
