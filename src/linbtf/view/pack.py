@@ -1,0 +1,209 @@
+"""A linear model as GPU textures: quantised coefficients, a half-float basis, page metadata.
+
+The browser evaluates ``value_c(texel) = sum_i u_c,i(light, view) x_c,i(texel)`` with
+``u`` the basis rows of the nearby measured pairs interpolated with the weights of
+:class:`linbtf.render.PairInterpolator` and ``x = S V^T`` the texel's coefficients
+(:func:`linbtf.render.evaluate`, DESIGN.md section 1). The layout, shared with
+``web/renderer.js``:
+
+- components are padded per channel to ``4 L`` (``L = ceil(K / 4)``), so channel c,
+  components ``4 l .. 4 l + 3`` form RGBA "layer" ``g = c L + l`` of ``G = C L``;
+- **basis**: float16, entry ``e = row * G + g`` of an RGBA texture ``BASIS_WIDTH`` wide,
+  row-major (the texture is indexed by angle pair);
+- **coefficients**: one RGBA layer of ``h x w`` texels per g, as unsigned 8 or 16 bit
+  integers with a scale and bias per component (``x = q * scale + bias``, the range of
+  that component over the texels), or as float16 (scale 1, bias 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..btf import Btf
+from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
+from ..errors import ColorError, ShapeError
+from ..model import LinearModel
+from ..render import pair_interpolator, texture
+
+__all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows", "default_exposure"]
+
+#: Coefficient encodings: unsigned 8 / 16 bit with per-component scale and bias, or half floats.
+PRECISIONS = {"u8": np.uint8, "u16": np.uint16, "f16": np.float16}
+#: Width of the basis texture in RGBA texels (every WebGL2 implementation we know has >= 4096).
+BASIS_WIDTH = 4096
+#: The largest texture side WebGL2 guarantees in practice (SwiftShader's limit).
+MAX_SIDE = 8192
+
+
+@dataclass
+class Packed:
+    """The page data of one model: JSON-ready ``meta`` and the binary arrays.
+
+    Attributes
+    ----------
+    meta : dict
+        Everything ``web/main.js`` reads besides the arrays (``rank``, ``layers``,
+        ``coef`` scales and biases, the interpolator, presets, defaults).
+    basis : ndarray, float16, shape (basis_height, BASIS_WIDTH, 4)
+    coef : ndarray, shape (G, h, w, 4), uint8 / uint16 / float16
+    reference : ndarray, float16, shape (R, h, w, 4), or None
+        Linear RGB (alpha 1) of the measured images at ``meta["reference"]["rows"]``.
+    """
+
+    meta: dict
+    basis: np.ndarray
+    coef: np.ndarray
+    reference: np.ndarray | None = None
+
+    def bytes_per_texel(self) -> dict[str, float]:
+        """Data size per texel: the coefficients alone, and with the basis shared out."""
+        m = self.coef.shape[1] * self.coef.shape[2]
+        return {"coefficients": self.coef.nbytes / m, "with_basis": (self.coef.nbytes + self.basis.nbytes) / m}
+
+
+def canonical_channels(model: LinearModel) -> tuple[str, ...]:
+    """The model's channels in the order the page decodes them (that of its colour model).
+
+    Raises
+    ------
+    ColorError
+        When :func:`linbtf.color.decode_rgb` cannot turn these channels into RGB.
+    """
+    if model.color_model not in COLOR_MODELS:
+        raise ColorError(f"model {model.name!r} has colour model {model.color_model!r}; the viewer decodes "
+                         f"{sorted(COLOR_MODELS)}")
+    names = model.channel_names
+    decode_rgb(np.zeros(len(names)), model.color_model, names)  # refuses what it cannot decode
+    full = COLOR_MODELS[model.color_model]
+    return full if set(names) == set(full) else names
+
+
+def preset_rows(sampling, count: int) -> np.ndarray:
+    """``count`` measured pairs spread over the sampling (greedy farthest point).
+
+    The first is the pair nearest to frontal light and view; each next one the row
+    farthest, in the sum of squared chord lengths of light and view, from those taken.
+    """
+    count = min(int(count), sampling.n)
+    L, V = sampling.light, sampling.view
+    first = int(pair_interpolator(sampling).nearest(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0])))
+    rows = [first]
+    dist = np.sum((L - L[first]) ** 2, axis=1) + np.sum((V - V[first]) ** 2, axis=1)
+    for _ in range(count - 1):
+        nxt = int(np.argmax(dist))
+        rows.append(nxt)
+        dist = np.minimum(dist, np.sum((L - L[nxt]) ** 2, axis=1) + np.sum((V - V[nxt]) ** 2, axis=1))
+    return np.asarray(rows, dtype=np.int64)
+
+
+def default_exposure(rgb: np.ndarray) -> float:
+    """The exposure that maps the 99.5th percentile of linear RGB to 1 (as :func:`linbtf.color.tonemap`)."""
+    ref = float(np.percentile(rgb, 99.5)) if rgb.size else 1.0
+    return 1.0 / ref if ref > 0 else 1.0
+
+
+def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-row (component) quantisation of x (P, m): integers q, scale, bias with x ~ q * scale + bias."""
+    if dtype == np.float16:
+        return x.astype(np.float16), np.ones(len(x)), np.zeros(len(x))
+    top = np.iinfo(dtype).max
+    lo, hi = x.min(axis=1), x.max(axis=1)
+    scale = np.where(hi > lo, (hi - lo) / top, 1.0)
+    q = np.rint((x - lo[:, None]) / scale[:, None])
+    return np.clip(q, 0, top).astype(dtype), scale, lo
+
+
+def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = None,
+         presets: int = 24, name: str | None = None) -> Packed:
+    """Textures and metadata of a model for ``web/main.js``.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Any linbtf model whose channels decode to RGB (all of its colour model's,
+        or the luminance alone); every channel is used at the smallest channel rank K.
+    precision : {"u8", "u16", "f16"}
+        Coefficient encoding (:data:`PRECISIONS`).
+    reference : Btf, optional
+        The measured data of the model (same sampling and texels): its images at the
+        preset pairs are kept for the side-by-side comparison.
+    presets : int
+        Number of measured pairs offered as presets (and kept from ``reference``).
+    name : str, optional
+        Shown in the page; default the model's name.
+
+    Returns
+    -------
+    Packed
+    """
+    if precision not in PRECISIONS:
+        raise ShapeError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    if not isinstance(model, LinearModel):
+        raise ShapeError(f"expected a LinearModel, got {type(model).__name__}")
+    if presets < 1:
+        raise ShapeError(f"presets must be >= 1, got {presets}")
+    channels = canonical_channels(model)
+    h, w = model.shape
+    if max(h, w) > MAX_SIDE:
+        raise ShapeError(f"a {w} x {h} texture exceeds the {MAX_SIDE}-texel limit of WebGL textures; crop it first")
+    K = min(model.ranks.values())
+    C, L = len(channels), -(-K // 4)
+    G = C * L
+    n, m = model.sampling.n, h * w
+
+    basis = np.zeros((n, G, 4), dtype=np.float16)
+    comps = np.zeros((G * 4, m), dtype=np.float64)
+    for c, ch in enumerate(channels):
+        cm = model[ch]
+        U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
+        basis[:, c * L:(c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
+        comps[c * 4 * L: c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
+    texels = n * G
+    height = -(-texels // BASIS_WIDTH)
+    if height > MAX_SIDE:
+        raise ShapeError(f"the basis ({n} pairs x {G * 4} components) needs a {BASIS_WIDTH} x {height} texture, "
+                         f"over the {MAX_SIDE} limit; lower --rank")
+    flat = np.zeros((height * BASIS_WIDTH, 4), dtype=np.float16)
+    flat[:texels] = basis.reshape(texels, 4)
+    q, scale, bias = _quantise(comps, PRECISIONS[precision])
+    coef = np.ascontiguousarray(q.reshape(G, 4, h, w).transpose(0, 2, 3, 1))
+
+    rows = preset_rows(model.sampling, presets)
+    default_light = np.array([np.sin(np.radians(45.0)), 0.0, np.cos(np.radians(45.0))])
+    default_view = np.array([0.0, 0.0, 1.0])
+    exposure = default_exposure(texture(model, default_light, default_view))
+    ref = None
+    if reference is not None:
+        ref = _reference_images(model, reference, rows)
+    meta = {
+        "name": name or model.name,
+        "shape": [h, w],
+        "colorModel": model.color_model,
+        "channels": list(channels),
+        "rank": int(K),
+        "layers": int(L),
+        "coef": {"format": precision, "scale": scale.tolist(), "bias": bias.tolist()},
+        "basis": {"format": "f16", "width": BASIS_WIDTH, "height": int(height)},
+        "sampling": {"name": model.sampling.name, "n": int(n)},
+        "interpolator": pair_interpolator(model.sampling).to_dict(),
+        "presets": rows.tolist(),
+        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure},
+        "reference": {"rows": rows.tolist(), "name": reference.name} if reference is not None else None,
+        "eps": EPS,
+        "yuvToRgb": YUV_TO_RGB.tolist(),
+    }
+    return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref)
+
+
+def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndarray:
+    if btf.sampling != model.sampling or btf.shape != model.shape:
+        raise ShapeError(f"reference {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
+                         f"({model.sampling.n} pairs, {model.shape}): it must be the BTF the model was fitted to")
+    if btf.color_model == "custom":
+        raise ColorError(f"reference {btf.name!r} has custom channels {btf.channels}; it cannot be shown as RGB")
+    rgb = decode_rgb(btf.data[:, rows, :], btf.color_model, btf.channels, axis=0)  # (3, R, m)
+    out = np.ones((len(rows), model.shape[0] * model.shape[1], 4), dtype=np.float16)
+    out[..., :3] = np.moveaxis(rgb, 0, -1).astype(np.float16)
+    return out.reshape(len(rows), *model.shape, 4)

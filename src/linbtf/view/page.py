@@ -1,0 +1,116 @@
+"""Writing the viewer folder: ``index.html`` and its data scripts, usable from ``file://``.
+
+Browsers refuse ``fetch()`` and module imports from ``file://`` pages, so nothing is
+fetched: the model's arrays are base64 text in classic ``<script>`` files
+(``data/*.js``, each setting a field of ``window.LINBTF``), and the page's ES modules
+(``web/*.js`` in the package, plain and unbundled) are mapped by an import map to
+``data:`` URLs of their own text. The same folder works served over HTTP.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+from importlib import resources
+from pathlib import Path
+
+from .._atomic import atomic_write
+from ..btf import Btf
+from ..errors import LinbtfError, ShapeError
+from ..model import LinearModel, fit
+from .pack import Packed, pack
+
+__all__ = ["write_viewer", "as_model", "MODULES"]
+
+#: The page's ES modules (``web/``), imported as ``linbtf-viewer/NAME``.
+MODULES = ("main.js", "directions.js", "geometry.js", "renderer.js", "state.js", "widgets.js")
+
+
+def as_model(source, rank: int | None) -> LinearModel:
+    """A model to show: ``source`` itself (cut to ``rank``), or a BTF fitted at ``rank``."""
+    if isinstance(source, Btf):
+        if rank is None:
+            raise ShapeError(f"{source.name!r} is a BTF: give the rank to fit it at (--rank)")
+        return fit(source, rank)
+    if not isinstance(source, LinearModel):
+        raise ShapeError(f"the viewer shows a LinearModel or a Btf, not a {type(source).__name__}")
+    if rank is None:
+        return source
+    k = min(source.ranks.values())
+    if not isinstance(rank, int) or not 1 <= rank <= k:
+        raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+    return source.truncate(rank)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write(path: Path, text: str) -> None:
+    with atomic_write(path, "w") as fh:
+        fh.write(text)
+    # mkstemp creates 0600 files; a written page is meant to be read like any other file.
+    os.chmod(path, 0o666 & ~_umask())
+
+
+def _data_script(field: str, value) -> str:
+    payload = json.dumps(value, separators=(",", ":")) if field == "meta" else json.dumps(
+        base64.b64encode(value.tobytes()).decode("ascii"))
+    return f"(window.LINBTF = window.LINBTF || {{}}).{field} = {payload};\n"
+
+
+def _index_html(fields) -> str:
+    web = resources.files(__package__) / "web"
+    imports = {f"linbtf-viewer/{name}": "data:text/javascript;base64,"
+               + base64.b64encode((web / name).read_bytes()).decode("ascii") for name in MODULES}
+    importmap = f'<script type="importmap">{json.dumps({"imports": imports})}</script>'
+    scripts = "\n".join(f'<script src="data/{f}.js"></script>' for f in fields)
+    html = (web / "index.html").read_text(encoding="utf-8")
+    return html.replace("<!--IMPORTMAP-->", importmap).replace("<!--DATA-->", scripts)
+
+
+def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16",
+                 reference: Btf | None = None, presets: int = 24) -> tuple[Path, Packed]:
+    """Write the relighting viewer of a model or BTF into the folder ``out``.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+        A BTF is fitted first (in the paper's colour space) at ``rank``.
+    out : path-like
+        The folder (created; the viewer's own files in it are replaced).
+    rank : int, optional
+        Components shown (the model is cut to it); required for a BTF.
+    precision : {"u16", "u8", "f16"}
+        Coefficient encoding (:data:`linbtf.view.pack.PRECISIONS`).
+    reference : Btf, optional
+        The measured BTF, shown side by side with the model and their difference.
+    presets : int
+        Measured pairs offered as presets (and kept from ``reference``).
+
+    Returns
+    -------
+    index : Path
+        ``out/index.html``.
+    packed : Packed
+        What was written (sizes: :meth:`Packed.bytes_per_texel`).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise LinbtfError(f"{out} exists and is not a folder")
+    model = as_model(source, rank)
+    packed = pack(model, precision=precision, reference=reference, presets=presets)
+    fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
+    if packed.reference is not None:
+        fields["reference"] = packed.reference
+    stale = out / "data" / "reference.js"
+    for field, value in fields.items():
+        _write(out / "data" / f"{field}.js", _data_script(field, value))
+    if packed.reference is None and stale.exists():
+        stale.unlink()  # an earlier run's reference would not match this model
+    index = out / "index.html"
+    _write(index, _index_html(fields))
+    return index, packed

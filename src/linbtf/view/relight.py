@@ -1,0 +1,1 @@
+def write_relight(*a, **k): raise NotImplementedError

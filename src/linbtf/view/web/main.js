@@ -1,0 +1,293 @@
+// The linbtf viewer: state, layout and the scriptable interface window.linbtfViewer.
+// Data comes from the classic scripts data/*.js (window.LINBTF), written by `linbtf view`.
+
+import { PairInterpolator, fromAngles, toAngles } from "linbtf-viewer/directions.js";
+import { shapePixels } from "linbtf-viewer/geometry.js";
+import { Renderer } from "linbtf-viewer/renderer.js";
+import { MODES, formatHash, normalise, parseHash } from "linbtf-viewer/state.js";
+import { HemisphereWidget } from "linbtf-viewer/widgets.js";
+
+const $ = (id) => document.getElementById(id);
+const PATCH_SIDE = 512;  // canvas pixels of the tiled patch
+const SHAPE_SIDE = 320;  // canvas pixels of the sphere and cylinder
+const COMPARE_SIDE = 320;  // at most, per panel of the comparison
+
+function decodeBase64(text) {
+  const bin = atob(text);
+  const out = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
+  return out;
+}
+
+// Inverse of the azimuthal-equidistant projection.
+function unproject([x, y]) {
+  const theta = Math.hypot(x, y);
+  if (theta === 0) return [0, 0, 1];
+  const s = Math.sin(theta) / theta;
+  return [x * s, y * s, Math.cos(theta)];
+}
+
+class Viewer {
+  constructor(data) {
+    const meta = data.meta;
+    this.meta = meta;
+    const d = meta.interpolator;
+    // The measured directions of every row, recovered from the projected points.
+    const n = meta.sampling.n;
+    this.lightDir = new Array(n);
+    this.viewDir = new Array(n);
+    d.view_rows.forEach((rows, j) => {
+      const v = unproject(d.views.points[j]);
+      const lights = d.lights[d.view_light_set[j]].points;
+      rows.forEach((r, k) => { this.lightDir[r] = unproject(lights[k]); this.viewDir[r] = v; });
+    });
+    this.interp = new PairInterpolator(d, this.lightDir, this.viewDir);
+    this.canvas = $("view");
+    this.renderer = new Renderer(this.canvas, meta, {
+      basis: decodeBase64(data.basis), coef: decodeBase64(data.coef),
+      reference: data.reference ? decodeBase64(data.reference) : null,
+    });
+    this.defaults = { light: meta.defaults.light, view: meta.defaults.view, rank: meta.rank,
+      exposure: meta.defaults.exposure, mode: "patch", diffGain: 4 };
+    this.state = { ...this.defaults };
+    this.waiters = [];
+    this.buildUI();
+  }
+
+  // -- state -------------------------------------------------------------------------------
+  set(partial) {
+    let next;
+    try {
+      next = normalise({ ...this.state, ...partial }, this.defaults, this.meta.rank);
+      if (next.mode === "compare" && !this.meta.reference) {
+        throw new Error("mode=compare needs a reference: write the viewer with --reference FILE");
+      }
+    } catch (err) {
+      this.showError(err.message);
+      return Promise.reject(err);
+    }
+    this.state = next;
+    history.replaceState(null, "", formatHash(next));
+    return this.schedule();
+  }
+
+  schedule() {
+    document.body.dataset.ready = "0";
+    const done = new Promise((resolve, reject) => this.waiters.push([resolve, reject]));
+    if (!this.frameRequested) {
+      this.frameRequested = true;
+      requestAnimationFrame(() => this.frame());
+    }
+    return done;
+  }
+
+  frame() {
+    this.frameRequested = false;
+    const waiters = this.waiters.splice(0);
+    try {
+      this.render();
+      this.showError("");
+      document.body.dataset.ready = "1";
+      waiters.forEach(([resolve]) => resolve({ ...this.state }));
+    } catch (err) {
+      this.showError(err.message);
+      waiters.forEach(([, reject]) => reject(err));
+    }
+  }
+
+  showError(text) {
+    $("error").textContent = text;
+    if (text) document.body.dataset.error = text;
+    else delete document.body.dataset.error;
+  }
+
+  // -- rendering ---------------------------------------------------------------------------
+  directions() {
+    return [fromAngles(...this.state.light), fromAngles(...this.state.view)];
+  }
+
+  render() {
+    const s = this.state, [h, w] = this.meta.shape, r = this.renderer;
+    document.body.classList.toggle("texture-only", s.mode === "texture");
+    const [light, view] = this.directions();
+    const [rows, weights] = this.interp.weights(light, view);
+    if (s.mode === "sphere" || s.mode === "cylinder") {
+      this.resize(SHAPE_SIDE, SHAPE_SIDE);
+      r.drawShape(shapePixels(s.mode, SHAPE_SIDE, s, this.interp, [w, h]), s);
+      this.imageRect = [0, 0, SHAPE_SIDE, SHAPE_SIDE];
+    } else {
+      r.interpolateRow(rows, weights, s);
+      if (s.mode === "texture") {
+        this.resize(w, h);
+        r.drawFlat([{ x: 0, y: 0, w, h, panel: 0 }], s, 1);
+        this.imageRect = [0, 0, w, h];
+      } else if (s.mode === "patch") {
+        const zoom = Math.max(1, Math.floor(PATCH_SIDE / (2 * Math.max(w, h))));
+        const side = Math.max(PATCH_SIDE, 2 * zoom * Math.max(w, h));
+        this.resize(side, side);
+        r.drawFlat([{ x: 0, y: 0, w: side, h: side, panel: 0 }], s, zoom);
+        this.imageRect = [0, 0, side, side];
+      } else {
+        const zoom = Math.max(1, Math.floor(COMPARE_SIDE / Math.max(w, h)));
+        const gap = 8, pw = w * zoom, ph = h * zoom;
+        this.resize(3 * pw + 2 * gap, ph);
+        const layer = this.nearestReference(light, view);
+        r.drawFlat([0, 1, 2].map((panel) => ({ x: panel * (pw + gap), y: 0, w: pw, h: ph, panel, refLayer: layer })),
+          s, zoom);
+        this.imageRect = [0, 0, 3 * pw + 2 * gap, ph];
+      }
+    }
+    r.finish();
+    this.showInfo(rows, weights, light, view);
+  }
+
+  resize(w, h) {
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+    }
+    // One screen pixel per canvas pixel.
+    const dpr = window.devicePixelRatio || 1;
+    this.canvas.style.width = `${w / dpr}px`;
+    this.canvas.style.height = `${h / dpr}px`;
+  }
+
+  nearestReference(light, view) {
+    const refRows = this.meta.reference.rows;
+    let best = 0, bestDot = -Infinity;
+    refRows.forEach((row, i) => {
+      const a = this.lightDir[row], b = this.viewDir[row];
+      const d = light[0] * a[0] + light[1] * a[1] + light[2] * a[2] + view[0] * b[0] + view[1] * b[1] + view[2] * b[2];
+      if (d > bestDot) { bestDot = d; best = i; }
+    });
+    return best;
+  }
+
+  pairLabel(row) {
+    const [lt, lp] = toAngles(this.lightDir[row]), [vt, vp] = toAngles(this.viewDir[row]);
+    return `row ${row}: light ${lt.toFixed(1)}°, ${lp.toFixed(1)}° · view ${vt.toFixed(1)}°, ${vp.toFixed(1)}°`;
+  }
+
+  showInfo(rows, weights, light, view) {
+    if (this.state.mode === "texture") return;
+    const used = rows.map((row, q) => [row, weights[q]]).filter(([, w]) => w > 0).sort((a, b) => b[1] - a[1]);
+    const nearest = this.interp.nearest(light, view);
+    let text = `nearest measured pair: ${this.pairLabel(nearest)}\ninterpolated from:\n`;
+    text += used.map(([row, w]) => `  ${w.toFixed(3)} × ${this.pairLabel(row)}`).join("\n");
+    if (this.state.mode === "compare") {
+      const ref = this.meta.reference.rows[this.nearestReference(light, view)];
+      text += `\nmeasured image shown (middle): ${this.pairLabel(ref)}; right: |model − measured| × ${this.state.diffGain}`;
+    }
+    if (this.state.mode === "sphere" || this.state.mode === "cylinder") {
+      text = "per pixel: the local light and view of the surface point.\nat the front point " + text;
+    }
+    $("info").textContent = text;
+    // Widgets: the view set, and the light set of the most weighted view.
+    const d = this.meta.interpolator;
+    const [vi, vw] = this.interp.views.weights(view);
+    const topView = vi[vw.indexOf(Math.max(...vw))];
+    const lightSet = d.view_light_set[topView];
+    const [li, lw] = this.interp.lights[lightSet].weights(light);
+    this.lightWidget.update(this.state.light, lightSet, li.map((index, k) => ({ index, weight: lw[k] })).filter((a) => a.weight > 0));
+    this.viewWidget.update(this.state.view, 0, vi.map((index, k) => ({ index, weight: vw[k] })).filter((a) => a.weight > 0));
+    $("rank").value = this.state.rank;
+    $("rank-value").textContent = `${this.state.rank} / ${this.meta.rank}`;
+    $("exposure").value = Math.log2(this.state.exposure);
+    $("exposure-value").textContent = this.state.exposure.toPrecision(3);
+    $("mode").value = this.state.mode;
+  }
+
+  /** Milliseconds per frame of the current state (median of n frames, each waited for). */
+  frameTime(n = 10) {
+    const times = [];
+    for (let i = 0; i < n; i++) {
+      const t0 = performance.now();
+      this.render();
+      times.push(performance.now() - t0);
+    }
+    times.sort((a, b) => a - b);
+    return times[Math.floor(n / 2)];
+  }
+
+  // -- interface ---------------------------------------------------------------------------
+  buildUI() {
+    const m = this.meta, d = m.interpolator;
+    $("title").textContent = `${m.name} · ${m.shape[1]} × ${m.shape[0]} texels · ${m.sampling.name} ` +
+      `(${m.sampling.n} pairs) · rank ${m.rank} · colour model ${m.colorModel} · coefficients ${m.coef.format}`;
+    this.lightWidget = new HemisphereWidget($("light-widget"), "light", d.lights, (a) => this.set({ light: a }));
+    this.viewWidget = new HemisphereWidget($("view-widget"), "view", [d.views], (a) => this.set({ view: a }));
+    const rank = $("rank");
+    rank.max = m.rank;
+    rank.addEventListener("input", () => this.set({ rank: Number(rank.value) }));
+    const exposure = $("exposure");
+    exposure.addEventListener("input", () => this.set({ exposure: 2 ** Number(exposure.value) }));
+    const mode = $("mode");
+    for (const name of MODES) {
+      if (name === "compare" && !m.reference) continue;
+      mode.add(new Option(name, name));
+    }
+    mode.addEventListener("change", () => {
+      if (mode.value !== "compare") return this.set({ mode: mode.value });
+      // Compare like with like: go to the nearest measured pair whose image the page holds.
+      const row = m.reference.rows[this.nearestReference(...this.directions())];
+      return this.set({ mode: "compare", light: toAngles(this.lightDir[row]), view: toAngles(this.viewDir[row]) });
+    });
+    const presets = $("presets");
+    m.presets.forEach((row, i) => presets.add(new Option(this.pairLabel(row), String(i))));
+    presets.addEventListener("change", () => {
+      const row = m.presets[Number(presets.value)];
+      this.set({ light: toAngles(this.lightDir[row]), view: toAngles(this.viewDir[row]) });
+    });
+    // Drag on the image: the light (with shift: the view) follows the pointer.
+    let last = null;
+    this.canvas.addEventListener("pointerdown", (e) => { last = [e.clientX, e.clientY]; this.canvas.setPointerCapture(e.pointerId); });
+    this.canvas.addEventListener("pointerup", () => { last = null; });
+    this.canvas.addEventListener("pointermove", (e) => {
+      if (!last) return;
+      const key = e.shiftKey ? "view" : "light";
+      const [t, p] = this.state[key];
+      const dx = e.clientX - last[0], dy = e.clientY - last[1];
+      last = [e.clientX, e.clientY];
+      this.set({ [key]: [Math.min(90, Math.max(0, t + dy * 0.3)), ((p + dx * 0.5 + 540) % 360) - 180] });
+    });
+    window.addEventListener("hashchange", () => this.set(parseHash(location.hash)).catch(() => {}));
+  }
+}
+
+function start() {
+  let viewer;
+  try {
+    if (!window.LINBTF || !window.LINBTF.meta) throw new Error("no model data: data/*.js did not load");
+    viewer = new Viewer(window.LINBTF);
+  } catch (err) {
+    $("error").textContent = `the viewer cannot start: ${err.message}`;
+    document.body.dataset.error = err.message;
+    return;
+  }
+  window.linbtfViewer = {
+    meta: viewer.meta,
+    set: (partial) => viewer.set(partial),
+    state: () => ({ ...viewer.state }),
+    /** RGBA bytes of the image, rows top to bottom: the texture alone in mode=texture. */
+    pixels: () => {
+      const [x, y, w, h] = viewer.imageRect;
+      return { width: w, height: h, data: viewer.renderer.pixels(x, y, w, h) };
+    },
+    /** Interpolation rows and weights of a (light, view) pair given as [theta, phi] degrees. */
+    weights: (light, view) => {
+      const [rows, weights] = viewer.interp.weights(fromAngles(...light), fromAngles(...view));
+      return { rows, weights };
+    },
+    nearest: (light, view) => viewer.interp.nearest(fromAngles(...light), fromAngles(...view)),
+    frameTime: (n) => viewer.frameTime(n),
+  };
+  let initial = {};
+  try {
+    initial = parseHash(location.hash);
+  } catch (err) {
+    viewer.showError(err.message);
+  }
+  viewer.set(initial).catch(() => {});  // the page names the bad field and draws nothing
+}
+
+start();

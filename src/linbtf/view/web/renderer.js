@@ -1,0 +1,371 @@
+// WebGL2 evaluation of a linear model: value_c = sum_i u_c,i(light, view) x_c,i(texel).
+//
+// Textures (layout written by linbtf.view.pack):
+//   basis  RGBA16F, BW x BH: angle pair r, channel c, components 4l..4l+3 at texel
+//          e = r * G + c * L + l (G = C * L, L = ceil(K / 4)), e -> (e mod BW, e div BW).
+//   coef   2D array, w x h x G layers, RGBA8UI / RGBA16UI (x = q * scale + bias per component)
+//          or RGBA16F (x = value): layer c * L + l holds components 4l..4l+3 of channel c.
+//   quant  RGBA32F, G x 2: row 0 the scales, row 1 the biases of every layer.
+//   ref    RGBA16F 2D array, w x h x R: linear RGB of the measured images kept for comparison.
+// Pass 1 interpolates the basis rows of the current (light, view) into a G x 1 RGBA32F target
+// (components at or above the rank set to 0); pass 2 dots it with each texel's coefficients,
+// decodes the colour model, applies the exposure and encodes sRGB. The sphere and cylinder
+// carry per-pixel rows and weights (computed in JS, directions.js) and do both in one pass.
+
+const BG = [0.0, 0.0, 0.0];
+
+const HEADER = `#version 300 es
+precision highp float;
+precision highp int;
+precision highp sampler2D;
+precision highp sampler2DArray;
+precision highp usampler2DArray;
+precision highp isampler2DArray;
+`;
+
+const VERTEX = `${HEADER}
+void main() {
+  // One triangle covering the viewport.
+  vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+  gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}`;
+
+// Shared fragment code: basis lookup, coefficient decoding, colour decoding, sRGB.
+function common(meta) {
+  const fmt = meta.coef.format;
+  const coefSampler = fmt === "f16" ? "sampler2DArray" : "usampler2DArray";
+  return `${HEADER}
+#define C ${meta.channels.length}
+#define L ${meta.layers}
+#define G ${meta.channels.length * meta.layers}
+#define BW ${meta.basis.width}
+#define COLOR_MODEL ${{ rgb: 0, yuv: 1, ubo2014: 2 }[meta.colorModel]}
+uniform sampler2D uBasis;
+uniform highp ${coefSampler} uCoef;
+uniform sampler2D uQuant;
+uniform int uRank;
+uniform float uExposure;
+const float EPS = ${meta.eps.toExponential()};
+// linbtf.color.YUV_TO_RGB, row-major there; mat3 takes columns.
+const mat3 YUV_TO_RGB = mat3(${transpose(meta.yuvToRgb).flat().join(", ")});
+
+vec4 basisAt(int row, int g) {
+  int e = row * G + g;
+  return texelFetch(uBasis, ivec2(e % BW, e / BW), 0);
+}
+vec4 rankMask(int l) {
+  ivec4 i = ivec4(4 * l) + ivec4(0, 1, 2, 3);
+  return vec4(lessThan(i, ivec4(uRank)));
+}
+vec4 coefAt(ivec2 texel, int g) {
+  vec4 q = vec4(texelFetch(uCoef, ivec3(texel, g), 0));
+  return q * texelFetch(uQuant, ivec2(g, 0), 0) + texelFetch(uQuant, ivec2(g, 1), 0);
+}
+// linbtf.color.decode_rgb: every channel of the model, or its luminance alone (grey).
+vec3 decodeRGB(vec3 v) {
+#if COLOR_MODEL == 0
+  return C == 1 ? vec3(v.x) : v;
+#elif COLOR_MODEL == 1
+  return YUV_TO_RGB * (C == 1 ? vec3(v.x, 0.0, 0.0) : v);
+#else
+  float ye = exp(v.x);
+  vec3 yuv = C == 1 ? vec3(ye - EPS, 0.0, 0.0) : vec3(ye - EPS, v.y * ye, v.z * ye);
+  return YUV_TO_RGB * yuv;
+#endif
+}
+vec3 srgbEncode(vec3 x) {
+  x = clamp(x, 0.0, 1.0);
+  return mix(1.055 * pow(x, vec3(1.0 / 2.4)) - 0.055, 12.92 * x, vec3(lessThanEqual(x, vec3(0.0031308))));
+}
+int layersUsed() { return (uRank + 3) / 4; }
+`;
+}
+
+function transpose(m) {
+  return m[0].map((_, j) => m.map((row) => row[j]));
+}
+
+const ROW_PASS = (meta) => `${common(meta)}
+uniform int uRows[9];
+uniform float uW[9];
+out vec4 outRow;
+void main() {
+  int g = int(gl_FragCoord.x);
+  vec4 s = vec4(0.0);
+  for (int q = 0; q < 9; q++) {
+    if (uW[q] > 0.0) s += uW[q] * basisAt(uRows[q], g);
+  }
+  outRow = s * rankMask(g % L);
+}`;
+
+// Flat views. uPanel: 0 the model, 1 the measured image, 2 |model - measured| in sRGB x uDiffGain.
+const FLAT_PASS = (meta) => `${common(meta)}
+uniform sampler2D uRow;
+uniform highp sampler2DArray uRef;
+uniform int uRefLayer;
+uniform ivec2 uSize;      // texture (w, h)
+uniform ivec2 uOrigin;    // top-left of the panel in canvas pixels (from the top)
+uniform int uCanvasH;
+uniform int uZoom;        // canvas pixels per texel
+uniform int uPanel;
+uniform float uDiffGain;
+out vec4 outColor;
+
+vec3 modelRGB(ivec2 texel) {
+  vec3 v = vec3(0.0);
+  int lr = layersUsed();
+  for (int c = 0; c < C; c++) {
+    float acc = 0.0;
+    for (int l = 0; l < lr; l++) {
+      int g = c * L + l;
+      acc += dot(coefAt(texel, g), texelFetch(uRow, ivec2(g, 0), 0));
+    }
+    v[c] = acc;
+  }
+  return decodeRGB(v);
+}
+void main() {
+  ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y)) - uOrigin;
+  ivec2 texel = (pix / uZoom) % uSize;  // tiled
+  vec3 shown;
+  if (uPanel == 0) {
+    shown = srgbEncode(uExposure * modelRGB(texel));
+  } else {
+    vec3 ref = srgbEncode(uExposure * texelFetch(uRef, ivec3(texel, uRefLayer), 0).rgb);
+    shown = uPanel == 1 ? ref : clamp(uDiffGain * abs(srgbEncode(uExposure * modelRGB(texel)) - ref), 0.0, 1.0);
+  }
+  outColor = vec4(shown, 1.0);
+}`;
+
+// Sphere and cylinder: per-pixel texel, rows and weights from the JS geometry.
+const SHAPE_PASS = (meta) => `${common(meta)}
+uniform highp isampler2DArray uPixI;  // layers: rows 0-3, rows 4-7, (row 8, tx, ty, valid)
+uniform highp sampler2DArray uPixF;   // layers: weights 0-3, weights 4-7, (weight 8, -, -, -)
+uniform int uCanvasH;
+out vec4 outColor;
+void main() {
+  ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y));
+  ivec4 i2 = texelFetch(uPixI, ivec3(pix, 2), 0);
+  if (i2.w == 0) { outColor = vec4(${BG.join(", ")}, 1.0); return; }
+  int rows[9];
+  float w[9];
+  ivec4 i0 = texelFetch(uPixI, ivec3(pix, 0), 0), i1 = texelFetch(uPixI, ivec3(pix, 1), 0);
+  vec4 f0 = texelFetch(uPixF, ivec3(pix, 0), 0), f1 = texelFetch(uPixF, ivec3(pix, 1), 0);
+  vec4 f2 = texelFetch(uPixF, ivec3(pix, 2), 0);
+  for (int k = 0; k < 4; k++) { rows[k] = i0[k]; rows[4 + k] = i1[k]; w[k] = f0[k]; w[4 + k] = f1[k]; }
+  rows[8] = i2.x; w[8] = f2.x;
+  ivec2 texel = i2.yz;
+  vec3 v = vec3(0.0);
+  int lr = layersUsed();
+  for (int c = 0; c < C; c++) {
+    float acc = 0.0;
+    for (int l = 0; l < lr; l++) {
+      int g = c * L + l;
+      vec4 u = vec4(0.0);
+      for (int q = 0; q < 9; q++) if (w[q] > 0.0) u += w[q] * basisAt(rows[q], g);
+      acc += dot(coefAt(texel, g), u * rankMask(l));
+    }
+    v[c] = acc;
+  }
+  outColor = vec4(srgbEncode(uExposure * decodeRGB(v)), 1.0);
+}`;
+
+export class Renderer {
+  constructor(canvas, meta, blobs) {
+    const gl = canvas.getContext("webgl2", { preserveDrawingBuffer: true, antialias: false, alpha: false });
+    if (!gl) throw new Error("this browser has no WebGL2");
+    if (!gl.getExtension("EXT_color_buffer_float")) throw new Error("WebGL2 without EXT_color_buffer_float");
+    this.gl = gl;
+    this.canvas = canvas;
+    this.meta = meta;
+    const [h, w] = meta.shape;
+    this.w = w;
+    this.h = h;
+    this.G = meta.channels.length * meta.layers;
+    this.programs = {
+      row: this.program(ROW_PASS(meta)),
+      flat: this.program(FLAT_PASS(meta)),
+      shape: this.program(SHAPE_PASS(meta)),
+    };
+    this.vao = gl.createVertexArray();
+    this.uploadModel(blobs);
+    this.rowTex = this.texture2D(gl.RGBA32F, this.G, 1, gl.RGBA, gl.FLOAT, null);
+    this.rowFbo = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.rowFbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.rowTex, 0);
+    if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) {
+      throw new Error("cannot render to a float texture");
+    }
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  }
+
+  program(fragment) {
+    const gl = this.gl;
+    const compile = (type, src) => {
+      const s = gl.createShader(type);
+      gl.shaderSource(s, src);
+      gl.compileShader(s);
+      if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new Error(gl.getShaderInfoLog(s));
+      return s;
+    };
+    const p = gl.createProgram();
+    gl.attachShader(p, compile(gl.VERTEX_SHADER, VERTEX));
+    gl.attachShader(p, compile(gl.FRAGMENT_SHADER, fragment));
+    gl.linkProgram(p);
+    if (!gl.getProgramParameter(p, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(p));
+    const uniforms = {};
+    const n = gl.getProgramParameter(p, gl.ACTIVE_UNIFORMS);
+    for (let i = 0; i < n; i++) {
+      const name = gl.getActiveUniform(p, i).name.replace(/\[0\]$/, "");
+      uniforms[name] = gl.getUniformLocation(p, name);
+    }
+    return { p, u: uniforms };
+  }
+
+  texture2D(internal, w, h, format, type, data) {
+    const gl = this.gl;
+    const t = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, t);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data);
+    nearest(gl, gl.TEXTURE_2D);
+    return t;
+  }
+
+  texture3D(internal, w, h, d, format, type, data) {
+    const gl = this.gl;
+    const t = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, t);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, internal, w, h, d, 0, format, type, data);
+    nearest(gl, gl.TEXTURE_2D_ARRAY);
+    return t;
+  }
+
+  uploadModel(blobs) {
+    const gl = this.gl, m = this.meta;
+    const b = m.basis;
+    this.basisTex = this.texture2D(gl.RGBA16F, b.width, b.height, gl.RGBA, gl.HALF_FLOAT,
+      new Uint16Array(blobs.basis.buffer));
+    const fmt = {
+      u8: [gl.RGBA8UI, gl.RGBA_INTEGER, gl.UNSIGNED_BYTE, (a) => a],
+      u16: [gl.RGBA16UI, gl.RGBA_INTEGER, gl.UNSIGNED_SHORT, (a) => new Uint16Array(a.buffer)],
+      f16: [gl.RGBA16F, gl.RGBA, gl.HALF_FLOAT, (a) => new Uint16Array(a.buffer)],
+    }[m.coef.format];
+    this.coefTex = this.texture3D(fmt[0], this.w, this.h, this.G, fmt[1], fmt[2], fmt[3](blobs.coef));
+    const quant = new Float32Array([...m.coef.scale, ...m.coef.bias]);
+    this.quantTex = this.texture2D(gl.RGBA32F, this.G, 2, gl.RGBA, gl.FLOAT, quant);
+    const nref = m.reference ? m.reference.rows.length : 0;
+    this.refTex = this.texture3D(gl.RGBA16F, nref ? this.w : 1, nref ? this.h : 1, Math.max(nref, 1),
+      gl.RGBA, gl.HALF_FLOAT, nref ? new Uint16Array(blobs.reference.buffer) : new Uint16Array(4));
+  }
+
+  bind(prog, units) {
+    const gl = this.gl;
+    gl.useProgram(prog.p);
+    Object.entries(units).forEach(([name, [target, tex]], unit) => {
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(target, tex);
+      gl.uniform1i(prog.u[name], unit);
+    });
+  }
+
+  common(prog, state) {
+    const gl = this.gl;
+    gl.uniform1i(prog.u.uRank, state.rank);
+    gl.uniform1f(prog.u.uExposure, state.exposure);
+  }
+
+  modelUnits() {
+    const gl = this.gl;
+    return { uBasis: [gl.TEXTURE_2D, this.basisTex], uCoef: [gl.TEXTURE_2D_ARRAY, this.coefTex],
+      uQuant: [gl.TEXTURE_2D, this.quantTex] };
+  }
+
+  /** Pass 1: the interpolated basis row of one (light, view) into rowTex. */
+  interpolateRow(rows, weights, state) {
+    const gl = this.gl, prog = this.programs.row;
+    this.bind(prog, this.modelUnits());
+    this.common(prog, state);
+    gl.uniform1iv(prog.u.uRows, rows);
+    gl.uniform1fv(prog.u.uW, weights);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.rowFbo);
+    gl.viewport(0, 0, this.G, 1);
+    gl.bindVertexArray(this.vao);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  }
+
+  /** Flat panels: [{x, y, w, h, panel, refLayer}] in canvas pixels (y from the top), zoom. */
+  drawFlat(panels, state, zoom) {
+    const gl = this.gl, prog = this.programs.flat;
+    this.bind(prog, { ...this.modelUnits(), uRow: [gl.TEXTURE_2D, this.rowTex],
+      uRef: [gl.TEXTURE_2D_ARRAY, this.refTex] });
+    this.common(prog, state);
+    gl.uniform2i(prog.u.uSize, this.w, this.h);
+    gl.uniform1i(prog.u.uCanvasH, this.canvas.height);
+    gl.uniform1i(prog.u.uZoom, zoom);
+    gl.uniform1f(prog.u.uDiffGain, state.diffGain);
+    this.clear();
+    gl.enable(gl.SCISSOR_TEST);
+    for (const p of panels) {
+      gl.uniform2i(prog.u.uOrigin, p.x, p.y);
+      gl.uniform1i(prog.u.uPanel, p.panel);
+      gl.uniform1i(prog.u.uRefLayer, p.refLayer ?? 0);
+      const y = this.canvas.height - p.y - p.h;
+      gl.viewport(p.x, y, p.w, p.h);
+      gl.scissor(p.x, y, p.w, p.h);
+      gl.drawArrays(gl.TRIANGLES, 0, 3);
+    }
+    gl.disable(gl.SCISSOR_TEST);
+  }
+
+  /** Sphere or cylinder from per-pixel data {size, ints (Int32Array), floats (Float32Array)}. */
+  drawShape(pix, state) {
+    const gl = this.gl, prog = this.programs.shape;
+    if (this.pixTex) { gl.deleteTexture(this.pixTex[0]); gl.deleteTexture(this.pixTex[1]); }
+    const s = pix.size;
+    this.pixTex = [
+      this.texture3D(gl.RGBA32I, s, s, 3, gl.RGBA_INTEGER, gl.INT, pix.ints),
+      this.texture3D(gl.RGBA32F, s, s, 3, gl.RGBA, gl.FLOAT, pix.floats),
+    ];
+    this.bind(prog, { ...this.modelUnits(), uPixI: [gl.TEXTURE_2D_ARRAY, this.pixTex[0]],
+      uPixF: [gl.TEXTURE_2D_ARRAY, this.pixTex[1]] });
+    this.common(prog, state);
+    gl.uniform1i(prog.u.uCanvasH, this.canvas.height);
+    this.clear();
+    gl.viewport(0, 0, s, s);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+
+  clear() {
+    const gl = this.gl;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    gl.clearColor(BG[0], BG[1], BG[2], 1);
+    gl.clear(gl.COLOR_BUFFER_BIT);
+  }
+
+  /** Wait until the GPU has finished (a one-pixel read is a full synchronisation). */
+  finish() {
+    const gl = this.gl;
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+  }
+
+  /** RGBA bytes of a canvas rectangle (y from the top), rows top to bottom. */
+  pixels(x, y, w, h) {
+    const gl = this.gl;
+    const raw = new Uint8Array(w * h * 4);
+    gl.readPixels(x, this.canvas.height - y - h, w, h, gl.RGBA, gl.UNSIGNED_BYTE, raw);
+    const out = new Uint8Array(w * h * 4);
+    for (let r = 0; r < h; r++) out.set(raw.subarray((h - 1 - r) * w * 4, (h - r) * w * 4), r * w * 4);
+    return out;
+  }
+}
+
+function nearest(gl, target) {
+  gl.texParameteri(target, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+  gl.texParameteri(target, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+  gl.texParameteri(target, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+  gl.texParameteri(target, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+}
