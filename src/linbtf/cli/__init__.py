@@ -20,7 +20,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "multiplex", "sparse")
+VERB_MODULES = ("core", "bases", "io", "multiplex", "sparse", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -49,9 +49,10 @@ def _umask() -> int:
     return mask
 
 
-def _write(path: Path, text: str) -> None:
-    with atomic_write(path, "w") as fh:
-        fh.write(text)
+def write_file(path: Path, content: str | bytes) -> None:
+    """Write ``content`` atomically, with the permissions the umask allows (not mkstemp's 0600)."""
+    with atomic_write(path, "w" if isinstance(content, str) else "wb") as fh:
+        fh.write(content)
     # mkstemp creates 0600 files; a written page is meant to be read like any other file.
     os.chmod(path, 0o666 & ~_umask())
 
@@ -108,9 +109,9 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
         fields["reference"] = packed.reference
     stale = out / "data" / "reference.js"
     for field, value in fields.items():
-        _write(out / "data" / f"{field}.js", _data_script(field, value))
+        write_file(out / "data" / f"{field}.js", _data_script(field, value))
     if packed.reference is None and stale.exists():
         stale.unlink()  # an earlier run's reference would not match this model
     index = out / "index.html"
-    _write(index, _index_html(fields))
+    write_file(index, _index_html(fields))
     return index, packed

@@ -1,1 +1,137 @@
-def write_relight(*a, **k): raise NotImplementedError
+"""The Relight web format (what OpenLIME shows) of single-view data.
+
+Layout and decoding follow ``shared/docs/relight-web-format.md``: ``info.json``
+plus ``plane_j.jpg`` (coefficients 3j, 3j+1, 3j+2 in R, G, B), ``type: "rbf"``,
+``colorspace: "mrgb"``: a PCA over each pixel's 3L-vector of 8-bit sRGB values
+(RGB interleaved per light), whose reconstruction is
+
+    rgb_c = mean_c / 255 + sum_p (q_p / 255 - bias_p) * scale_p * (b_{p,c} - 127) / range_p
+
+OpenLIME treats the result as sRGB, so the linbtf model is first evaluated at
+the view's measured lights (linear RGB, :func:`linbtf.render.texture`), scaled
+by the exposure and sRGB-encoded, and that 0-255 data is re-fitted: linbtf's
+own model lives in log Y and chroma, which this format cannot express.
+
+Two choices of ours within the format: quantised values are rounded rather
+than truncated, and the coefficients are the least-squares fit against the
+*quantised* mean and basis (what the decoder will use), not the projection on
+the exact eigenvectors.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..color import srgb_encode
+from ..errors import LinbtfError, ShapeError
+from ..linalg import truncated_svd
+from ..render import pair_interpolator, texture
+from .pack import default_exposure
+from .page import as_model, write_file
+
+__all__ = ["write_relight", "QUANTILE"]
+
+#: Share of a plane's coefficients inside its [min, max] (Relight's Q).
+QUANTILE = 0.995
+
+
+def _view_rows(sampling, view: int | None) -> np.ndarray:
+    interp = pair_interpolator(sampling)
+    nv = len(interp.view_rows)
+    if view is None:
+        if nv != 1:
+            raise ShapeError(f"the Relight format has no view axis and this sampling has {nv} views: "
+                             f"choose one with view= (--view) in [0, {nv})")
+        view = 0
+    if not isinstance(view, (int, np.integer)) or not 0 <= view < nv:
+        raise ShapeError(f"view must be an integer in [0, {nv}) (the sampling's distinct views), got {view!r}")
+    return interp.view_rows[int(view)]
+
+
+def write_relight(source, out, *, rank: int | None = None, view: int | None = None, planes: int = 9,
+                  quality: int = 95, exposure: float | None = None) -> Path:
+    """Write the Relight web format of one view of a model (or BTF) into ``out``.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+        A BTF is fitted first at ``rank``.
+    out : path-like
+        The folder; ``info.json`` and ``plane_*.jpg`` are written into it.
+    rank : int, optional
+        Components of the linbtf model evaluated (required for a BTF).
+    view : int, optional
+        Which distinct view direction (order of first use in the sampling); needed
+        when the sampling has more than one.
+    planes : int
+        PCA coefficients written (``nplanes``), at most 3 x the number of lights.
+    quality : int
+        JPEG quality, 1 to 100.
+    exposure : float, optional
+        Scale of linear RGB before sRGB encoding; default 1 when the data fits in
+        [0, 1] (photographs), else the one mapping the 99.5th percentile to 1.
+
+    Returns
+    -------
+    Path
+        ``out/info.json``.
+    """
+    model = as_model(source, rank)
+    rows = _view_rows(model.sampling, view)
+    nl = len(rows)
+    if not isinstance(planes, (int, np.integer)) or not 1 <= planes <= 3 * nl:
+        raise ShapeError(f"planes must be an integer in [1, {3 * nl}] (3 x {nl} lights), got {planes!r}")
+    if not isinstance(quality, (int, np.integer)) or not 1 <= quality <= 100:
+        raise ShapeError(f"quality must be an integer in [1, 100], got {quality!r}")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise LinbtfError(f"{out} exists and is not a folder")
+    h, w = model.shape
+    light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
+    rgb = np.stack([texture(model, light[i], view_dir) for i in range(nl)], axis=2)  # (h, w, L, 3)
+    if exposure is None:
+        exposure = 1.0 if np.percentile(rgb, 99.5) <= 1.0 else default_exposure(rgb)
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
+    data = 255.0 * srgb_encode(exposure * rgb).reshape(h * w, 3 * nl)  # entry l * 3 + c
+
+    mean = data.mean(axis=0)
+    _, _, Vt = truncated_svd((data - mean).astype(np.float32), int(planes), method="gram")
+    E = Vt.astype(np.float64)  # (P, 3L) eigenvectors
+    mean_q = np.clip(np.rint(mean), 0, 255)
+    ranges = 127.0 / np.maximum(np.abs(E).max(axis=1), 1e-30)
+    basis_q = np.clip(np.rint(127.0 + ranges[:, None] * E), 0, 255)
+    E_q = (basis_q - 127.0) / ranges[:, None]  # the basis the decoder will see
+    # Least squares through the P x P normal equations (m is large, P small): (m, P), 0-255 units.
+    coef = np.linalg.solve(E_q @ E_q.T, E_q @ (data - mean_q).T).T
+
+    lo = np.quantile(coef, (1 - QUANTILE) / 2, axis=0)
+    hi = np.quantile(coef, (1 + QUANTILE) / 2, axis=0)
+    hi = np.where(hi > lo, hi, lo + 1.0)
+    q = np.clip(np.rint(255.0 * (coef - lo) / (hi - lo)), 0, 255).astype(np.uint8)
+    info = {
+        "width": w, "height": h, "format": "jpg", "type": "rbf", "colorspace": "mrgb",
+        "nplanes": int(planes), "lights": light.reshape(-1).tolist(), "sigma": 0.125,
+        "quality": int(quality),
+        "basis": np.concatenate([mean_q[None], basis_q]).astype(int).reshape(-1).tolist(),
+        "materials": [{"range": ranges.tolist(), "scale": ((hi - lo) / 255.0).tolist(),
+                       "bias": (-lo / (hi - lo)).tolist()}],
+        "linbtf": {"model": model.name, "exposure": float(exposure), "view": view_dir.tolist()},
+    }
+    from PIL import Image
+
+    for j in range(-(-planes // 3)):
+        plane = np.zeros((h * w, 3), dtype=np.uint8)
+        part = q[:, 3 * j: 3 * j + 3]
+        plane[:, : part.shape[1]] = part
+        buf = io.BytesIO()
+        # RGB JPEG (no YCbCr transform) without chroma subsampling, as Relight writes them.
+        Image.fromarray(plane.reshape(h, w, 3)).save(buf, "JPEG", quality=int(quality), subsampling=0, keep_rgb=True)
+        write_file(out / f"plane_{j}.jpg", buf.getvalue())
+    path = out / "info.json"
+    write_file(path, json.dumps(info))
+    return path

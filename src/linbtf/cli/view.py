@@ -1,0 +1,82 @@
+"""The ``view`` verb: the relighting viewer of a model (or BTF), or its Relight web format."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from ..errors import LinbtfError
+
+#: Options that only one --format understands (a given option the format ignores is an error).
+_VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
+_RELIGHT_ONLY = ("view", "planes", "quality", "exposure")
+
+
+def _cmd_view(args) -> int:
+    from .. import io
+    from ..btf import Btf
+    from ..model import LinearModel
+
+    wrong = _RELIGHT_ONLY if args.format == "viewer" else _VIEWER_ONLY
+    given = [name for name in wrong if getattr(args, name) not in (None, False)]
+    if given:
+        raise LinbtfError(f"--{given[0]} does not apply to --format {args.format}")
+    if args.port is not None and not args.serve:
+        raise LinbtfError("--port needs --serve")
+    source = io.read(args.model)
+    if not isinstance(source, (Btf, LinearModel)):
+        raise LinbtfError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
+    out = Path(args.out) if args.out else Path(f"{Path(args.model).stem}-{args.format}")
+    if args.format == "relight":
+        from ..view import write_relight
+
+        path = write_relight(source, out, rank=args.rank, view=args.view,
+                             planes=9 if args.planes is None else args.planes,
+                             quality=95 if args.quality is None else args.quality, exposure=args.exposure)
+        print(json.dumps({"format": "relight", "info": str(path)}))
+        return 0
+    from ..view import write_viewer
+
+    reference = None
+    if args.reference:
+        from ._common import read_btf
+
+        reference = read_btf(args.reference)
+    index, packed = write_viewer(source, out, rank=args.rank, precision=args.precision or "u16",
+                                 reference=reference, presets=24 if args.presets is None else args.presets)
+    sizes = packed.bytes_per_texel()
+    print(json.dumps({"format": "viewer", "index": str(index), "rank": packed.meta["rank"],
+                      "coefficient_bytes_per_texel": sizes["coefficients"],
+                      "bytes_per_texel_with_basis": round(sizes["with_basis"], 2)}))
+    if args.serve:
+        from ..view import serve
+
+        serve(out, port=args.port or 0, announce=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
+    else:
+        print(f"open {index.resolve().as_uri()}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``view`` verb to the ``linbtf`` sub-parsers."""
+    v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
+                       "from disk), or with --format relight the Relight web format for OpenLIME")
+    v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")
+    v.add_argument("--out", help="output folder (default: MODEL-viewer or MODEL-relight)")
+    v.add_argument("--rank", type=int, help="components shown (required for a BTF, which is fitted)")
+    v.add_argument("--format", choices=["viewer", "relight"], default="viewer")
+    g = v.add_argument_group("viewer")
+    g.add_argument("--serve", action="store_true", help="serve the folder on 127.0.0.1 and print the address")
+    g.add_argument("--port", type=int, help="with --serve: the port (default: any free one)")
+    g.add_argument("--reference", help="the measured BTF, shown side by side with the model and the difference")
+    g.add_argument("--precision", choices=["u16", "u8", "f16"],
+                   help="coefficients as 16- or 8-bit integers with per-component scale and bias, or half "
+                   "floats (default u16)")
+    g.add_argument("--presets", type=int, help="measured pairs offered as presets (default 24)")
+    r = v.add_argument_group("relight")
+    r.add_argument("--view", type=int, help="which view of a multi-view BTF (index of its distinct views)")
+    r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
+    r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
+    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: 1 for data in [0, 1])")
+    v.set_defaults(func=_cmd_view)
