@@ -1,6 +1,6 @@
 """linbtf.view without a browser: the page's data layout, the Relight web format, the CLI, serving.
 
-The packed textures are decoded here with the layout documented in linbtf.view.pack (not with
+The packed textures are decoded here with the layout documented in linbtf.view.packing (not with
 the packer's code) and compared with linbtf.render.texture; the Relight folder is decoded with
 the formula of shared/docs/relight-web-format.md and compared with the model's reconstruction.
 """
@@ -25,7 +25,7 @@ from linbtf.errors import LinbtfError
 from linbtf.render import texture
 from linbtf.sampling import spherical_to_cartesian
 from linbtf.view import pack, write_relight, write_viewer
-from linbtf.view.pack import BASIS_WIDTH
+from linbtf.view.packing import BASIS_WIDTH
 from linbtf.view.serve import make_server
 
 REPO = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ coefficient planes) of single-view data; :func:`serve` serves a folder on
 """
 
 from .page import write_viewer
-from .pack import PRECISIONS, Packed, pack
+from .packing import PRECISIONS, Packed, pack
 from .relight import write_relight
 from .serve import serve
 

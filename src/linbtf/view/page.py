@@ -19,7 +19,7 @@ from .._atomic import atomic_write
 from ..btf import Btf
 from ..errors import LinbtfError, ShapeError
 from ..model import LinearModel, fit
-from .pack import Packed, pack
+from .packing import Packed, pack
 
 __all__ = ["write_viewer", "as_model", "MODULES"]
 
@@ -86,7 +86,7 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     rank : int, optional
         Components shown (the model is cut to it); required for a BTF.
     precision : {"u16", "u8", "f16"}
-        Coefficient encoding (:data:`linbtf.view.pack.PRECISIONS`).
+        Coefficient encoding (:data:`linbtf.view.packing.PRECISIONS`).
     reference : Btf, optional
         The measured BTF, shown side by side with the model and their difference.
     presets : int

@@ -30,7 +30,7 @@ from ..color import srgb_encode
 from ..errors import LinbtfError, ShapeError
 from ..linalg import truncated_svd
 from ..render import pair_interpolator, texture
-from .pack import default_exposure
+from .packing import default_exposure
 from .page import as_model, write_file
 
 __all__ = ["write_relight", "QUANTILE"]

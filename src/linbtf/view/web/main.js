@@ -281,11 +281,12 @@ function start() {
     nearest: (light, view) => viewer.interp.nearest(fromAngles(...light), fromAngles(...view)),
     frameTime: (n) => viewer.frameTime(n),
   };
-  let initial = {};
+  let initial;
   try {
     initial = parseHash(location.hash);
   } catch (err) {
-    viewer.showError(err.message);
+    viewer.showError(err.message);  // the page names the bad field and draws nothing
+    return;
   }
   viewer.set(initial).catch(() => {});  // the page names the bad field and draws nothing
 }

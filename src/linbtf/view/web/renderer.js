@@ -1,6 +1,6 @@
 // WebGL2 evaluation of a linear model: value_c = sum_i u_c,i(light, view) x_c,i(texel).
 //
-// Textures (layout written by linbtf.view.pack):
+// Textures (layout written by linbtf.view.packing):
 //   basis  RGBA16F, BW x BH: angle pair r, channel c, components 4l..4l+3 at texel
 //          e = r * G + c * L + l (G = C * L, L = ceil(K / 4)), e -> (e mod BW, e div BW).
 //   coef   2D array, w x h x G layers, RGBA8UI / RGBA16UI (x = q * scale + bias per component)

@@ -1,0 +1,262 @@
+"""The viewer in a real browser: headless Chromium with software WebGL2 (SwiftShader).
+
+The page's pixels (mode=texture: one pixel per texel, srgb_encode(clip(exposure * RGB))) are
+compared with linbtf's own CPU evaluation, linbtf.render.texture, encoded the same way. CI
+(.ci/run) installs Debian's chromium; elsewhere these tests skip when it is missing.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.color import srgb_encode
+from linbtf.render import pair_interpolator, texture
+from linbtf.sampling import cartesian_to_spherical, spherical_to_cartesian
+from linbtf.view import write_viewer
+
+if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium")):
+    if os.environ.get("CI"):
+        raise RuntimeError("CI must run the browser tests: .ci/run installs chromium")
+    pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
+
+from linbtf.view.browser import launch, open_viewer  # noqa: E402
+
+RANK = 8
+
+
+def direction(theta_deg, phi_deg):
+    return spherical_to_cartesian(np.radians(theta_deg), np.radians(phi_deg))
+
+
+def angles(v):
+    t, p = cartesian_to_spherical(v)
+    return [float(np.degrees(t)), float(np.degrees(p))]
+
+
+def psnr255(a, b) -> float:
+    mse = np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2)
+    return float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else np.inf
+
+
+def cpu_image(model, light, view, exposure, **kw):
+    """What mode=texture must show: srgb_encode(clip(exposure * RGB)) in 0-255."""
+    return 255.0 * srgb_encode(exposure * texture(model, light, view, **kw))
+
+
+@pytest.fixture(scope="module")
+def material():
+    s = linbtf.sampling.ubo2003()
+    btf = linbtf.synth.material("leather", (12, 16), s, rng=3)
+    return btf, linbtf.fit(btf, RANK)
+
+
+@pytest.fixture(scope="module")
+def folder(material, tmp_path_factory):
+    btf, model = material
+    out = tmp_path_factory.mktemp("viewer")
+    write_viewer(model, out, reference=btf)
+    return out
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with launch() as b:
+        yield b
+
+
+def page_image(view):
+    px = view.pixels()
+    assert (px[..., 3] == 255).all()
+    return px[..., :3]
+
+
+def test_five_measured_pairs_match_the_cpu_reconstruction(material, folder, browser):
+    _, model = material
+    s = model.sampling
+    rows = linbtf.view.packing.preset_rows(s, 6)[1:]  # five spread pairs
+    first = rows[0]
+    hash_ = (f"#light={','.join(map(str, angles(s.light[first])))}&view={','.join(map(str, angles(s.view[first])))}"
+             f"&rank={RANK}&exposure=3.5&mode=texture")
+    with open_viewer(browser, folder, hash=hash_) as view:
+        state = view.evaluate("() => window.linbtfViewer.state()")
+        assert state["mode"] == "texture" and state["exposure"] == 3.5 and state["rank"] == RANK
+        results = []
+        for r in rows:
+            if r != first:
+                view.set(light=angles(s.light[r]), view=angles(s.view[r]))
+            got = page_image(view)
+            assert got.shape == (12, 16, 3)
+            want = cpu_image(model, s.light[r], s.view[r], 3.5)
+            results.append(psnr255(got, want))
+            # Negative control: the image of another measured pair is far from this one.
+            other = cpu_image(model, s.light[(r + 40) % s.n], s.view[(r + 40) % s.n], 3.5)
+            assert psnr255(got, other) < 35.0
+        assert min(results) >= 40.0, results
+        # The page names the nearest measured pair as the CPU does.
+        nearest = view.evaluate("([l, v]) => window.linbtfViewer.nearest(l, v)",
+                                [angles(s.light[rows[2]]), angles(s.view[rows[2]])])
+        assert nearest == rows[2]
+
+
+def test_texture_mode_is_the_texture_alone_at_the_top_left(material, folder, browser):
+    with open_viewer(browser, folder, hash="#light=30,40&view=15,0&rank=8&exposure=2&mode=texture") as view:
+        shot = view.screenshot()
+        got = page_image(view)
+    assert np.array_equal(shot[:12, :16, :3], got)
+    rest = shot.copy()
+    rest[:12, :16] = 0
+    assert (rest[..., :3] == 0).all()  # black elsewhere: no UI, no margin
+
+
+def test_interpolated_direction_matches_the_cpu_interpolation(material, folder, browser):
+    _, model = material
+    interp = pair_interpolator(model.sampling)
+    # Halfway in azimuth between two neighbouring lights of ubo2003's 45-degree ring, from a measured view.
+    ring = [i for i, d in enumerate(interp.lights[0].directions) if abs(np.degrees(np.arccos(d[2])) - 45) < 1e-6]
+    a, b = ring[0], ring[1]
+    la, lb = angles(interp.lights[0].directions[a]), angles(interp.lights[0].directions[b])
+    light = direction(45, (la[1] + lb[1]) / 2)
+    view_dir = direction(30, 0)
+    exposure = 3.0
+    with open_viewer(browser, folder, hash="#mode=texture") as view:
+        view.set(light=angles(light), view=angles(view_dir), exposure=exposure)
+        got = page_image(view)
+        # The page's weights are the Python ones, here and at random directions (some outside the hull).
+        rng = np.random.default_rng(0)
+        queries = [(angles(light), angles(view_dir))] + [
+            ([float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))],
+             [float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))]) for _ in range(60)]
+        js = view.evaluate("(qs) => qs.map(([l, v]) => window.linbtfViewer.weights(l, v))", queries)
+    for (lq, vq), res in zip(queries, js):
+        rows, w = interp.weights(direction(*lq), direction(*vq))
+        dense_py, dense_js = {}, {}
+        for r, x in zip(rows, w):
+            dense_py[r] = dense_py.get(r, 0.0) + x
+        for r, x in zip(res["rows"], res["weights"]):
+            dense_js[r] = dense_js.get(r, 0.0) + x
+        keys = {k for k, x in dense_py.items() if x > 1e-12} | {k for k, x in dense_js.items() if x > 1e-12}
+        assert max(abs(dense_py.get(k, 0.0) - dense_js.get(k, 0.0)) for k in keys) < 1e-9
+    want = cpu_image(model, light, view_dir, exposure)
+    nearest = cpu_image(model, light, view_dir, exposure, method="nearest")
+    p_interp, p_nearest = psnr255(got, want), psnr255(got, nearest)
+    assert p_interp >= 40.0
+    # The direction is truly between measured ones: the nearest pair's image is clearly worse.
+    assert p_nearest < p_interp - 6.0, (p_interp, p_nearest)
+
+
+def test_rank_slider(material, folder, browser):
+    _, model = material
+    light, view_dir = direction(45, 30), direction(15, 60)
+    with open_viewer(browser, folder, hash="#light=45,30&view=15,60&exposure=3&mode=patch") as view:
+        slider = view.page.locator("#rank")
+        assert slider.get_attribute("max") == str(RANK)
+        images = {}
+        for r in (RANK, 2):
+            slider.fill(str(r))  # an input event, as a user's drag gives
+            view.wait_ready()
+            assert view.evaluate("() => window.linbtfViewer.state().rank") == r
+            assert f"rank={r}" in view.page.url
+            view.set(mode="texture")
+            images[r] = page_image(view)
+            view.set(mode="patch")
+    full = cpu_image(model, light, view_dir, 3.0)  # rank=None: the whole model
+    assert psnr255(images[RANK], full) >= 40.0
+    assert psnr255(images[2], cpu_image(model, light, view_dir, 3.0, rank=2)) >= 40.0
+    assert psnr255(images[2], full) < psnr255(images[RANK], full) - 3.0  # rank 2 is not the full model
+
+
+@pytest.mark.parametrize("precision, floor", [("u8", 30.0), ("f16", 40.0)])
+def test_other_precisions(material, browser, tmp_path, precision, floor):
+    _, model = material
+    write_viewer(model, tmp_path, precision=precision)
+    light, view_dir = direction(30, 100), direction(45, -30)
+    with open_viewer(browser, tmp_path, hash="#light=30,100&view=45,-30&exposure=3&mode=texture") as view:
+        got = page_image(view)
+    assert psnr255(got, cpu_image(model, light, view_dir, 3.0)) >= floor
+
+
+@pytest.mark.parametrize("channel", ["logY", "rgb"])
+def test_colour_models(material, browser, tmp_path, channel):
+    btf, _ = material
+    model = linbtf.fit(btf, 4, channel="logY") if channel == "logY" else linbtf.fit(btf, 4, color_model="rgb")
+    write_viewer(model, tmp_path)
+    light, view_dir = direction(20, 10), direction(30, 90)
+    with open_viewer(browser, tmp_path, hash="#light=20,10&view=30,90&exposure=3&mode=texture") as view:
+        got = page_image(view)
+    assert psnr255(got, cpu_image(model, light, view_dir, 3.0)) >= 40.0
+    if channel == "logY":
+        assert np.array_equal(got[..., 0], got[..., 2])  # luminance alone decodes to grey
+
+
+def test_sphere_and_cylinder_front_point_is_the_flat_texture(material, folder, browser):
+    with open_viewer(browser, folder, hash="#light=30,40&view=0,0&exposure=3&mode=texture") as view:
+        flat = page_image(view)
+        for shape in ("sphere", "cylinder"):
+            view.set(mode=shape)
+            img = page_image(view)
+            side = img.shape[0]
+            # The front point (normal = view = z) has the world frame as its local frame: texel (0, 0).
+            assert np.abs(img[side // 2, side // 2].astype(int) - flat[0, 0]).max() <= 2, shape
+            assert (img[0, 0] == 0).all() and (img[side // 2, 0] == 0).all()  # background outside the shape
+        # Light from below the left limb's horizon: that side is unlit (black), the lit side is not.
+        view.set(mode="sphere", light=[80, 0])
+        img = page_image(view).astype(int)
+        side = img.shape[0]
+        assert img[side // 2, int(side * 0.08)].sum() == 0
+        assert img[side // 2, side // 2].sum() > 0
+
+
+def test_compare_mode_shows_the_measurement_and_the_difference(material, folder, browser):
+    btf, model = material
+    meta_rows = None
+    with open_viewer(browser, folder, hash="#mode=patch") as view:
+        meta_rows = view.evaluate("() => window.linbtfViewer.meta.reference.rows")
+        r = meta_rows[3]
+        s = model.sampling
+        view.set(light=angles(s.light[r]), view=angles(s.view[r]), mode="compare", exposure=3.0)
+        img = page_image(view)
+        text = view.page.locator("#info").inner_text()
+    assert f"row {r}:" in text
+    h, w = model.shape
+    zoom = img.shape[0] // h
+    panels = [img[::zoom, x0:x0 + w * zoom:zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
+    measured = 255.0 * srgb_encode(3.0 * btf.to_color_model("rgb").texture(r))
+    modelled = cpu_image(model, s.light[r], s.view[r], 3.0)
+    assert psnr255(panels[0], modelled) >= 40.0
+    assert psnr255(panels[1], measured) >= 40.0
+    diff = np.clip(4 * np.abs(panels[0].astype(float) - panels[1].astype(float)), 0, 255)
+    assert np.abs(panels[2].astype(float) - diff).max() <= 4 * 2 + 1  # 8-bit rounding of both panels, x 4
+
+
+def test_bad_hash_is_named(folder, browser):
+    from linbtf.errors import LinbtfError
+
+    for bad, word in (("#rank=99", "rank"), ("#light=95,0", "theta"), ("#colour=1", "unknown hash field"),
+                      ("#mode=compare&x=1", "unknown")):
+        with pytest.raises(LinbtfError, match=word):
+            with open_viewer(browser, folder, hash=bad):
+                pass
+
+
+def test_served_page_equals_the_file_page(material, folder, browser):
+    from linbtf.view.serve import make_server
+
+    server = make_server(folder)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{server.server_address[1]}/index.html"
+        hash_ = "#light=50,-60&view=20,30&exposure=2&mode=texture"
+        with open_viewer(browser, url, hash=hash_) as view:
+            served = page_image(view)
+        with open_viewer(browser, folder, hash=hash_) as view:
+            local = page_image(view)
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert np.array_equal(served, local)
