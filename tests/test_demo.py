@@ -73,3 +73,11 @@ def test_files_section(demo):
     if "psm" in files:
         errs = files["psm"]["relative_error_rank_1_to_6"]["G"]
         assert all(a > b for a, b in zip(errs, errs[1:]))
+
+
+def test_viewer_written_and_linked(demo):
+    out, summary = demo
+    html = (out / "report.html").read_text()
+    assert '<a href="viewer/index.html">' in html
+    assert summary["viewer"]["index"] == "viewer/index.html"
+    assert (out / "viewer" / "index.html").is_file() and (out / "viewer" / "data" / "reference.js").is_file()

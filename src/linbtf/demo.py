@@ -289,6 +289,22 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
+def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
+    """The first material in the browser viewer (``linbtf view``), written beside the report and linked."""
+    import html
+
+    from .view import write_viewer
+
+    index, packed = write_viewer(model, out / "viewer", rank=min(rank, min(model.ranks.values())), reference=btf)
+    report.section("In the browser", f"{btf.name} relit live in WebGL2 under any light and view (the same "
+                   "interpolation and colour decoding as linbtf.render), on a flat patch, a sphere or a cylinder, "
+                   "and side by side with the measured images. The folder works opened from disk.")
+    link = f"viewer/index.html  ({btf.name}, rank {packed.meta['rank']})"
+    report.parts.append(f'<p><a href="viewer/index.html">{html.escape(link)}</a></p>')
+    return {"index": str(index.relative_to(out)), "rank": packed.meta["rank"],
+            "bytes_per_texel": packed.bytes_per_texel()}
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -394,6 +410,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
+    viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -407,6 +424,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "multiplex": multiplexed,
         "sparse": sparse,
         "files": files,
+        "viewer": viewer,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "
