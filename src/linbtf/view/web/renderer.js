@@ -81,6 +81,20 @@ int layersUsed() { return (uRank + 3) / 4; }
 `;
 }
 
+// v[c] = sum over the used layers g of channel c: coefficients . ROW (a GLSL vec4 expression of g, l).
+function channelSum(row) {
+  return `  vec3 v = vec3(0.0);
+  int lr = layersUsed();
+  for (int c = 0; c < C; c++) {
+    float acc = 0.0;
+    for (int l = 0; l < lr; l++) {
+      int g = c * L + l;
+      acc += dot(coefAt(texel, g), ${row});
+    }
+    v[c] = acc;
+  }`;
+}
+
 function transpose(m) {
   return m[0].map((_, j) => m.map((row) => row[j]));
 }
@@ -112,16 +126,7 @@ uniform float uDiffGain;
 out vec4 outColor;
 
 vec3 modelRGB(ivec2 texel) {
-  vec3 v = vec3(0.0);
-  int lr = layersUsed();
-  for (int c = 0; c < C; c++) {
-    float acc = 0.0;
-    for (int l = 0; l < lr; l++) {
-      int g = c * L + l;
-      acc += dot(coefAt(texel, g), texelFetch(uRow, ivec2(g, 0), 0));
-    }
-    v[c] = acc;
-  }
+${channelSum("texelFetch(uRow, ivec2(g, 0), 0)")}
   return decodeRGB(v);
 }
 void main() {
@@ -143,6 +148,11 @@ uniform highp isampler2DArray uPixI;  // layers: rows 0-3, rows 4-7, (row 8, tx,
 uniform highp sampler2DArray uPixF;   // layers: weights 0-3, weights 4-7, (weight 8, -, -, -)
 uniform int uCanvasH;
 out vec4 outColor;
+vec4 interpolated(int rows[9], float w[9], int g, int l) {
+  vec4 u = vec4(0.0);
+  for (int q = 0; q < 9; q++) if (w[q] > 0.0) u += w[q] * basisAt(rows[q], g);
+  return u * rankMask(l);
+}
 void main() {
   ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y));
   ivec4 i2 = texelFetch(uPixI, ivec3(pix, 2), 0);
@@ -155,18 +165,7 @@ void main() {
   for (int k = 0; k < 4; k++) { rows[k] = i0[k]; rows[4 + k] = i1[k]; w[k] = f0[k]; w[4 + k] = f1[k]; }
   rows[8] = i2.x; w[8] = f2.x;
   ivec2 texel = i2.yz;
-  vec3 v = vec3(0.0);
-  int lr = layersUsed();
-  for (int c = 0; c < C; c++) {
-    float acc = 0.0;
-    for (int l = 0; l < lr; l++) {
-      int g = c * L + l;
-      vec4 u = vec4(0.0);
-      for (int q = 0; q < 9; q++) if (w[q] > 0.0) u += w[q] * basisAt(rows[q], g);
-      acc += dot(coefAt(texel, g), u * rankMask(l));
-    }
-    v[c] = acc;
-  }
+${channelSum("interpolated(rows, w, g, l)")}
   outColor = vec4(srgbEncode(uExposure * decodeRGB(v)), 1.0);
 }`;
 
@@ -222,24 +221,25 @@ export class Renderer {
     return { p, u: uniforms };
   }
 
-  texture2D(internal, w, h, format, type, data) {
+  texture(target, upload) {
     const gl = this.gl;
     const t = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D, t);
+    gl.bindTexture(target, t);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data);
-    nearest(gl, gl.TEXTURE_2D);
+    upload();
+    nearest(gl, target);
     return t;
+  }
+
+  texture2D(internal, w, h, format, type, data) {
+    const gl = this.gl;
+    return this.texture(gl.TEXTURE_2D, () => gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data));
   }
 
   texture3D(internal, w, h, d, format, type, data) {
     const gl = this.gl;
-    const t = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D_ARRAY, t);
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, internal, w, h, d, 0, format, type, data);
-    nearest(gl, gl.TEXTURE_2D_ARRAY);
-    return t;
+    return this.texture(gl.TEXTURE_2D_ARRAY,
+      () => gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, internal, w, h, d, 0, format, type, data));
   }
 
   uploadModel(blobs) {
