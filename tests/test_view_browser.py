@@ -171,7 +171,7 @@ def test_rank_slider(material, folder, browser):
     assert psnr255(images[2], full) < psnr255(images[RANK], full) - 3.0  # rank 2 is not the full model
 
 
-@pytest.mark.parametrize("precision, floor", [("u8", 30.0), ("f16", 40.0)])
+@pytest.mark.parametrize("precision, floor", [("u8", 40.0), ("f16", 40.0)])
 def test_other_precisions(material, browser, tmp_path, precision, floor):
     _, model = material
     write_viewer(model, tmp_path, precision=precision)
@@ -260,3 +260,33 @@ def test_served_page_equals_the_file_page(material, folder, browser):
         server.shutdown()
         server.server_close()
     assert np.array_equal(served, local)
+
+
+def test_widgets_presets_and_hash_drive_the_state(material, folder, browser):
+    _, model = material
+    s = model.sampling
+    with open_viewer(browser, folder, hash="#light=60,10&view=20,20&mode=patch") as view:
+        page = view.page
+        box = page.locator("#light-widget").bounding_box()
+        # The widget shows the azimuthal-equidistant disk of radius 90 degrees (x 1.05) on its square.
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        per_degree = box["width"] / 2 / (90 * 1.05)
+        page.mouse.click(cx, cy)
+        view.wait_ready()
+        assert view.evaluate("() => window.linbtfViewer.state().light")[0] < 0.5  # the normal
+        page.mouse.click(cx, cy - 45 * per_degree)  # up the widget: phi = +90 degrees
+        view.wait_ready()
+        theta, phi = view.evaluate("() => window.linbtfViewer.state().light")
+        assert abs(theta - 45) < 1.0 and abs(phi - 90) < 1.5
+        # Presets go to measured pairs.
+        presets = view.evaluate("() => window.linbtfViewer.meta.presets")
+        page.select_option("#presets", "2")
+        view.wait_ready()
+        state = view.evaluate("() => window.linbtfViewer.state()")
+        assert np.allclose(direction(*state["light"]), s.light[presets[2]], atol=1e-9)
+        assert np.allclose(direction(*state["view"]), s.view[presets[2]], atol=1e-9)
+        # A new hash is applied as the state.
+        page.evaluate("() => { document.body.dataset.ready = '0'; location.hash = '#light=10,-30&view=40,100&rank=3'; }")
+        view.wait_ready()
+        state = view.evaluate("() => window.linbtfViewer.state()")
+        assert state["light"] == [10, -30] and state["view"] == [40, 100] and state["rank"] == 3
