@@ -100,7 +100,7 @@ def test_pack_rejects_what_it_cannot_show(leather, small_sampling):
 
 def test_viewer_folder_is_self_contained(leather, tmp_path):
     btf, model = leather
-    index, packed = write_viewer(btf, tmp_path / "v", rank=5, reference=btf, precision="u8")
+    index, packed = write_viewer(btf, tmp_path / "v", rank=5, precision="u8")  # a BTF: its own reference
     html = index.read_text()
     assert packed.meta["rank"] == 5
     # Nothing fetched: modules are data: URLs in the import map, data are classic scripts.

@@ -35,6 +35,8 @@ PRECISIONS = {"u8": np.uint8, "u16": np.uint16, "f16": np.float16}
 BASIS_WIDTH = 4096
 #: The largest texture side WebGL2 guarantees in practice (SwiftShader's limit).
 MAX_SIDE = 8192
+#: Array-texture layers available (SwiftShader and desktop GPUs: 2048; WebGL2 guarantees 256).
+MAX_LAYERS = 2048
 
 
 @dataclass
@@ -160,6 +162,9 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
         basis[:, c * L:(c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
         comps[c * 4 * L: c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
+    if G > MAX_LAYERS:
+        raise ShapeError(f"{C} channels x {4 * L} components need {G} texture layers, over the {MAX_LAYERS} "
+                         "that WebGL2 implementations offer; lower --rank")
     texels = n * G
     height = -(-texels // BASIS_WIDTH)
     if height > MAX_SIDE:

@@ -88,7 +88,8 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     precision : {"u16", "u8", "f16"}
         Coefficient encoding (:data:`linbtf.view.packing.PRECISIONS`).
     reference : Btf, optional
-        The measured BTF, shown side by side with the model and their difference.
+        The measured BTF, shown side by side with the model and their difference
+        (default: ``source`` itself when it is a BTF).
     presets : int
         Measured pairs offered as presets (and kept from ``reference``).
 
@@ -103,6 +104,8 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     if out.exists() and not out.is_dir():
         raise LinbtfError(f"{out} exists and is not a folder")
     model = as_model(source, rank)
+    if reference is None and isinstance(source, Btf):
+        reference = source  # a BTF given as the source is its own measurement
     packed = pack(model, precision=precision, reference=reference, presets=presets)
     fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
     if packed.reference is not None:

@@ -181,6 +181,11 @@ export class Renderer {
     this.w = w;
     this.h = h;
     this.G = meta.channels.length * meta.layers;
+    const maxSide = gl.getParameter(gl.MAX_TEXTURE_SIZE), maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS);
+    if (Math.max(w, h, meta.basis.width, meta.basis.height) > maxSide || this.G > maxLayers) {
+      throw new Error(`this GPU allows textures of ${maxSide} texels and ${maxLayers} layers; the model needs ` +
+        `${Math.max(w, h, meta.basis.width, meta.basis.height)} and ${this.G} (write it with a lower --rank)`);
+    }
     this.programs = {
       row: this.program(ROW_PASS(meta)),
       flat: this.program(FLAT_PASS(meta)),
