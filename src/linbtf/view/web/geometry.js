@@ -8,8 +8,11 @@ import { fromAngles } from "linbtf-viewer/directions.js";
 const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
 const unit = (a) => { const n = Math.hypot(...a); return a.map((x) => x / n); };
-const TILES = { sphere: [4, 2], cylinder: [4, 2] };  // texture repeats around and along
-const HALF_HEIGHT = 1.0;  // the cylinder's half length (radius 1)
+const HALF_HEIGHT = 0.9;  // the cylinder's half length (radius 1)
+// Texture repeats around and along, square texels: 4 around the equator (2 pi), as many along.
+const TILES = { sphere: [4, 2], cylinder: [4, (4 * 2 * HALF_HEIGHT) / (2 * Math.PI)] };
+// Image half-width in scene units: the sphere's radius, the cylinder's half-diagonal, plus a rim.
+const MARGIN = { sphere: 1.08, cylinder: 1.05 * Math.hypot(1, HALF_HEIGHT) };
 
 /**
  * @param {"sphere"|"cylinder"} shape
@@ -28,7 +31,7 @@ export function shapePixels(shape, size, state, interp, texSize) {
   const ints = new Int32Array(3 * layer), floats = new Float32Array(3 * layer);
   const [tu, tv] = TILES[shape];
   const [w, h] = texSize;
-  const margin = 1.08;
+  const margin = MARGIN[shape];
   for (let py = 0; py < size; py++) {
     for (let px = 0; px < size; px++) {
       const a = ((px + 0.5) / size * 2 - 1) * margin, b = (1 - (py + 0.5) / size * 2) * margin;
