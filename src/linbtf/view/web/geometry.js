@@ -75,7 +75,7 @@ function sphereHit(a, b, e1, e2, V) {
 }
 
 // Cylinder of radius 1 about world y, |y| <= HALF_HEIGHT: N = (sin lon, 0, cos lon), T along
-// increasing longitude, B = world y.
+// increasing longitude, B = world y. Texture (u, v) is 0 at the front point, as on the sphere.
 function cylinderHit(a, b, e1, e2, V) {
   const o = [0, 1, 2].map((i) => a * e1[i] + b * e2[i] + 4 * V[i]);
   const d = [-V[0], -V[1], -V[2]];
@@ -90,5 +90,5 @@ function cylinderHit(a, b, e1, e2, V) {
   const N = [P[0], 0, P[2]];
   const lon = Math.atan2(N[0], N[2]);
   const T = [Math.cos(lon), 0, -Math.sin(lon)];
-  return { N, T, B: [0, 1, 0], u: lon / (2 * Math.PI) + 0.5, v: (HALF_HEIGHT - P[1]) / (2 * HALF_HEIGHT) };
+  return { N, T, B: [0, 1, 0], u: lon / (2 * Math.PI) + 0.5, v: -P[1] / (2 * HALF_HEIGHT) };
 }
