@@ -100,8 +100,8 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     data = 255.0 * srgb_encode(exposure * rgb).reshape(h * w, 3 * nl)  # entry l * 3 + c
 
     mean = data.mean(axis=0)
-    _, _, Vt = truncated_svd((data - mean).astype(np.float32), int(planes), method="gram")
-    E = Vt.astype(np.float64)  # (P, 3L) eigenvectors
+    _, _, V = truncated_svd((data - mean).astype(np.float32), int(planes), method="gram")
+    E = V.T.astype(np.float64)  # (P, 3L) eigenvectors (truncated_svd's V is (3L, P))
     mean_q = np.clip(np.rint(mean), 0, 255)
     ranges = 127.0 / np.maximum(np.abs(E).max(axis=1), 1e-30)
     basis_q = np.clip(np.rint(127.0 + ranges[:, None] * E), 0, 255)
