@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from .._atomic import atomic_write
-from ..errors import ArgumentError, LinbtfError
+from ..errors import ArgumentError, LinbtfError, NonFiniteError
 from ..linalg.kernels import add_gram, fast_norm2, gram64, sketch_rows
 from ..linalg.passes import apply_inplace
 from .source import ColumnSource
@@ -278,6 +278,13 @@ class BlockPasses:
         blk = Z.scratch.read(a, b)
         return blk if Z.C is None else blk @ Z.C
 
+    def _finite(self, part, a: int, b: int):
+        """``part``, a block's product, checked: NaN or Inf in a block propagates into its products,
+        so this check of the small result replaces a separate scan of the block in the reader."""
+        if not np.isfinite(np.sum(part, dtype=np.float64)):
+            raise NonFiniteError(f"{self.source.name}: columns {a}:{b} hold NaN or Inf")
+        return part
+
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):
         n = self.source.n
@@ -285,14 +292,14 @@ class BlockPasses:
             omega = sketch_rows(seed, 0, n, l)                      # (n, l): B's rows are A's columns
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = block.T @ omega                     # rows a:b of A Omega = B_j^T Omega
+                acc["Y"][a:b] = self._finite(block.T @ omega, a, b)  # rows a:b of A Omega = B_j^T Omega
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((self.shape[0], l), np.float32),
                                        "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
         else:
             def step(a, b, block, acc):
-                acc["Y"] += block @ sketch_rows(seed, a, b, l)
+                acc["Y"] += self._finite(block @ sketch_rows(seed, a, b, l), a, b)
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step,
@@ -305,7 +312,7 @@ class BlockPasses:
         l = Q.shape[1]
         if self.transposed:
             def step(a, b, block, acc):
-                acc["Z"] += block @ Q[a:b]                          # A^T Q = B Q = sum_j B_j Q_j
+                acc["Z"] += self._finite(block @ Q[a:b], a, b)      # A^T Q = B Q = sum_j B_j Q_j
 
             Z = self._run("rmatmul", {"Z": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Z"]
             Z = Z.astype(np.float32)
@@ -313,7 +320,7 @@ class BlockPasses:
         Z = self._new_scratch("Z", l)
 
         def step(a, b, block, acc):
-            Zj = (Q.T @ block).T                                    # (b - a, l): B_j^T Q
+            Zj = self._finite((Q.T @ block).T, a, b)                # (b - a, l): B_j^T Q
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
             acc["G"] += Zj.T @ Zj
@@ -327,14 +334,14 @@ class BlockPasses:
             Z = np.asarray(Z, dtype=np.float32)
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = block.T @ Z                         # A Z = B^T Z, rows a:b
+                acc["Y"][a:b] = self._finite(block.T @ Z, a, b)     # A Z = B^T Z, rows a:b
 
             return self._run("matmul", {"Y": np.zeros((self.shape[0], Z.shape[1]), np.float32)}, step,
                              flops_per_col=2.0 * n * Z.shape[1])["Y"]
         l = Z.shape[1]
 
         def step(a, b, block, acc):
-            acc["Y"] += block @ self._read_long(Z, a, b)            # B_j P_j
+            acc["Y"] += self._finite(block @ self._read_long(Z, a, b), a, b)   # B_j P_j
 
         return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(
             np.float32)
@@ -347,8 +354,8 @@ class BlockPasses:
         n = self.source.n
 
         def step(a, b, block, acc):
+            acc["norm2"] += self._finite(np.einsum("ij,ij->", block, block, dtype=np.float64), a, b)
             add_gram(acc["G"], block)
-            acc["norm2"] += np.einsum("ij,ij->", block, block, dtype=np.float64)
 
         acc = self._run("gram", {"G": np.zeros((n, n)), "norm2": np.zeros(())}, step,
                         flops_per_col=2.0 * n * n)
@@ -356,7 +363,7 @@ class BlockPasses:
 
     def norm2(self) -> float:
         def step(a, b, block, acc):
-            acc["norm2"] += fast_norm2(block)
+            acc["norm2"] += self._finite(np.einsum("ij,ij->", block, block, dtype=np.float64), a, b)
 
         return float(self._run("norm2", {"norm2": np.zeros(())}, step)["norm2"])
 

@@ -303,7 +303,7 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     ShapeError
         A budget too small (with the size needed).
     NonFiniteError
-        Data holding NaN or Inf (checked block by block as it is read).
+        Data holding NaN or Inf (checked block by block, in each block's products).
     CheckpointMismatch
         ``checkpoint`` holds another job's state.
     """
@@ -317,7 +317,7 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     key = {"data": src.identity or src.name, "n": n, "m": m, "k": k, "method": info.method,
            "width": info.block_columns, "oversample": oversample, "power_iters": str(power_iters), "seed": seed,
            "factors": factors}
-    with BlockPasses(src.checked(), info.block_columns, info, checkpoint=checkpoint, key=key,
+    with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress,
                      stop_after_blocks=stop_after_blocks) as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
@@ -348,7 +348,7 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
                          planned_bytes=plan.planned_bytes)
     key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",
            "width": plan.block_columns}
-    with BlockPasses(src.checked(), plan.block_columns, info, checkpoint=checkpoint, key=key,
+    with BlockPasses(src, plan.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress,
                      stop_after_blocks=stop_after_blocks) as op:
         return op.gram_matrix()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinbtfError, NonFiniteError, ShapeError
+from ..errors import LinbtfError, ShapeError
 
 __all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
 
@@ -58,16 +58,6 @@ class ColumnSource:
     def nbytes(self) -> int:
         """Bytes of one full pass (float32)."""
         return 4 * self.n * self.m
-
-    def checked(self) -> "ColumnSource":
-        """The source with every block checked for NaN and Inf as it is read (no extra pass)."""
-        def read(a, b):
-            block = self.read(a, b)
-            if not np.isfinite(block.sum(dtype=np.float64)):
-                raise NonFiniteError(f"{self.name}: columns {a}:{b} hold NaN or Inf")
-            return block
-
-        return ColumnSource(read, self.n, self.m, self.name, self.align, self.identity)
 
     def blocks(self, width: int) -> list[tuple[int, int]]:
         """``(start, stop)`` of the column blocks of ``width`` columns."""
