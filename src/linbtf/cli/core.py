@@ -78,7 +78,7 @@ def _cmd_fit(args) -> int:
 
     btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
-    model = fit(btf, args.rank, channel=args.channel, method=args.method, progress=not args.quiet,
+    model = fit(btf, args.rank, channel=args.channel, method=args.method, memory=budget, progress=not args.quiet,
                 backend=args.backend)
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
@@ -107,7 +107,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
 
         with cluster(args.scheduler, args.workers) as client:
             model, infos = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                                     method=args.method, color_model=None)
+                                     method=args.method)
     else:
         model, infos = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                                  checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,

@@ -30,7 +30,7 @@ from ..errors import ArgumentError, RankError
 
 __all__ = [
     "check_rank", "check_power_iters", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
-    "gram_orthonormalizer", "gram64", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
+    "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
     "GRAM_BLOCK_ENTRIES",
 ]
@@ -161,13 +161,7 @@ def gram64(A: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (l, l), float64
     """
-    l = A.shape[1]
-    G = np.zeros((l, l), dtype=np.float64)
-    step = max(1, GRAM_BLOCK_ENTRIES // (4 * max(1, l)))
-    for r0 in range(0, A.shape[0], step):
-        blk = np.asarray(A[r0:r0 + step], dtype=np.float64)
-        G += blk.T @ blk
-    return G
+    return gram_rows(A.T)
 
 
 def add_gram(G: np.ndarray, block: np.ndarray) -> None:
@@ -189,6 +183,25 @@ def add_gram(G: np.ndarray, block: np.ndarray) -> None:
     panel = 4096
     for a in range(0, r, panel):
         G[a:a + panel] += X[a:a + panel] @ X.T
+
+
+def gram_rows(B: np.ndarray) -> np.ndarray:
+    """``B B^T`` in float64, summed over column blocks (float64 temporaries of 32 MiB at most).
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+
+    Returns
+    -------
+    ndarray, shape (n, n), float64
+    """
+    n, m = B.shape
+    G = np.zeros((n, n), dtype=np.float64)
+    step = max(1, (GRAM_BLOCK_ENTRIES // 4) // max(1, n))
+    for j0 in range(0, m, step):
+        add_gram(G, B[:, j0:j0 + step])
+    return G
 
 
 def gram_orthonormalizer(G: np.ndarray, *, rtol: float = RANK_DEFICIENT_RTOL):

@@ -34,7 +34,12 @@ the transpose of the caller's matrix) and ``info`` (an
 ``gemm_flops`` it updates).
 
 Adding a backend (a GPU array library, a remote store) is writing one class
-with these nine methods; no algorithm changes. Providers here:
+with these nine methods; no algorithm changes. Optionally a provider also
+offers ``orthonormalize_short(Y) -> (Q, R)`` for the short-side (r x l)
+arrays the algorithms hold (default
+:func:`linbtf.linalg.kernels.orthonormalize`, Householder in NumPy), so that
+a backend can run that QR where it is fastest; it returns NumPy arrays, as
+``sketch`` and ``matmul`` do (the small l x l steps stay in NumPy). Providers here:
 :class:`ArrayPasses` (NumPy, in memory),
 :class:`linbtf.scale.blocks.BlockPasses` (column blocks of a store, a lazy
 ``.btf`` or a memory map, within a memory budget, with prefetch and
@@ -50,7 +55,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .kernels import fast_norm2, gram64, orthonormalize, sketch_rows
+from .kernels import fast_norm2, gram64, gram_rows, orthonormalize, sketch_rows
 
 __all__ = ["Passes", "ArrayPasses", "MaskedArrayPasses", "apply_inplace"]
 
@@ -149,14 +154,9 @@ class ArrayPasses:
         return fast_norm2(self.A)
 
     def gram_matrix(self) -> tuple[np.ndarray, float]:
-        from .kernels import GRAM_BLOCK_ENTRIES, add_gram
-
         r, M = self.shape
-        G = np.zeros((r, r), dtype=np.float64)
         t0 = time.perf_counter()
-        step = max(1, GRAM_BLOCK_ENTRIES // max(1, r))
-        for j0 in range(0, M, step):
-            add_gram(G, self.A[:, j0:j0 + step])
+        G = gram_rows(self.A)
         self.info.gemm_seconds += time.perf_counter() - t0
         self.info.gemm_flops += 2.0 * r * r * M
         self.info.passes += 1

@@ -245,6 +245,15 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
 
 # -- entry points ----------------------------------------------------------------------------------
 
+def float32_result(U, S, V, norm2: float, info, t0: float) -> SvdResult:
+    """The float32 :class:`~linbtf.linalg.svd.SvdResult` of an out-of-core or distributed run, info completed."""
+    info.norm2 = norm2
+    info.seconds = time.perf_counter() - t0
+    S = np.asarray(S, dtype=np.float32)
+    return SvdResult.make(np.ascontiguousarray(U, dtype=np.float32), S,
+                          None if V is None else np.ascontiguousarray(V, dtype=np.float32), S.astype(np.float64), info)
+
+
 def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
         power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV", checkpoint=None,
         checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None):
@@ -292,7 +301,9 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     RankError
         A rank out of range.
     ShapeError
-        A budget too small (with the size needed), data holding NaN or Inf.
+        A budget too small (with the size needed).
+    NonFiniteError
+        Data holding NaN or Inf (checked block by block, in each block's products).
     CheckpointMismatch
         ``checkpoint`` holds another job's state.
     """
@@ -306,17 +317,12 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     key = {"data": src.identity or src.name, "n": n, "m": m, "k": k, "method": info.method,
            "width": info.block_columns, "oversample": oversample, "power_iters": str(power_iters), "seed": seed,
            "factors": factors}
-    with BlockPasses(src.checked(), info.block_columns, info, checkpoint=checkpoint, key=key,
+    with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress,
                      stop_after_blocks=stop_after_blocks) as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
                                     factors=factors)
-    info.norm2 = norm2
-    info.seconds = time.perf_counter() - t0
-    U = np.ascontiguousarray(U, dtype=np.float32)
-    S = np.asarray(S, dtype=np.float32)
-    V = None if V is None else np.ascontiguousarray(V, dtype=np.float32)
-    return SvdResult.make(U, S, V, S.astype(np.float64), info)
+    return float32_result(U, S, V, norm2, info, t0)
 
 
 def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoint_seconds: float = 30.0,
@@ -342,7 +348,7 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
                          planned_bytes=plan.planned_bytes)
     key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",
            "width": plan.block_columns}
-    with BlockPasses(src.checked(), plan.block_columns, info, checkpoint=checkpoint, key=key,
+    with BlockPasses(src, plan.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress,
                      stop_after_blocks=stop_after_blocks) as op:
         return op.gram_matrix()

@@ -59,16 +59,6 @@ class ColumnSource:
         """Bytes of one full pass (float32)."""
         return 4 * self.n * self.m
 
-    def checked(self) -> "ColumnSource":
-        """The source with every block checked for NaN and Inf as it is read (no extra pass)."""
-        def read(a, b):
-            block = self.read(a, b)
-            if not np.isfinite(block.sum(dtype=np.float64)):
-                raise ShapeError(f"{self.name}: columns {a}:{b} hold NaN or Inf")
-            return block
-
-        return ColumnSource(read, self.n, self.m, self.name, self.align, self.identity)
-
     def blocks(self, width: int) -> list[tuple[int, int]]:
         """``(start, stop)`` of the column blocks of ``width`` columns."""
         return [(a, min(a + width, self.m)) for a in range(0, self.m, width)]
@@ -153,9 +143,9 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         def read_all(a, b):
             stored = f.stored(None, slice(a, b))
             if not full and have == "rgb":
-                from ..io.ubo import decode_rgb
+                from ..color import decode_ubo_rgb
 
-                stored = decode_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
+                stored = decode_ubo_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
             return np.asarray(stored, dtype=np.float32)
 
         return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
