@@ -277,3 +277,25 @@ def test_auto_backend_says_why(lowrank):
 
     res = truncated_svd(lowrank, 5, "randomized", backend="auto")
     assert "not measured" in res.info.reason
+
+
+def test_cli_fit_backend(tmp_path, capsys):
+    """`linbtf fit --backend`: the same fit on torch as on numpy; out of core it is refused (exit 2)."""
+    import json
+
+    from linbtf.cli import main
+
+    f = tmp_path / "a.npz"
+    assert main(["synth", "wood", "--size", "6", "--sampling", "ubo2003", "--seed", "4", "-o", str(f), "-q"]) == 0
+    capsys.readouterr()
+    errors = {}
+    for name in CPU_BACKENDS:
+        assert main(["fit", str(f), "--rank", "5", "--json", "-q", "--backend", name]) == 0
+        errors[name] = json.loads(capsys.readouterr().out)["relative_error"]
+    for name in CPU_BACKENDS:
+        for ch, e in errors[name].items():
+            assert e == pytest.approx(errors["numpy"][ch], rel=1e-4)
+    z = tmp_path / "a.zarr"
+    assert main(["convert", str(f), str(z)]) == 0
+    code = main(["fit", str(z), "--rank", "5", "--memory", "1M", "--backend", "torch", "-q"])
+    assert code == 2 and "applies to in-memory fits" in capsys.readouterr().err
