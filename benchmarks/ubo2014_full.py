@@ -158,6 +158,8 @@ def main() -> None:
         sys.exit(f"fit failed (exit {proc.returncode}): {proc.stderr.strip().splitlines()[-3:]}")
     fit["cap_kind"], fit["cap_peak"] = cap.kind, peak
     result["fit"] = fit
+    (args.dir / "result.json").write_text(json.dumps(result, indent=1))  # kept should the check be cut short
+    print(f"fit: {json.dumps(fit)}", flush=True)
     disk = disk_rate(store, min(need, 8 << 30))
     result["disk"] = disk
     first = next(iter(fit["channels"].values()))
