@@ -332,7 +332,7 @@ class TestDenoise:
     def test_project_is_the_orthogonal_projection(self):
         U = _orthonormal(300, 20).astype(np.float32)
         B = np.random.default_rng(1).standard_normal((300, 7, 6)).astype(np.float32)
-        got = mx.denoise(U, B)
+        got = mx.denoise(U, B, "project")
         U64 = U.astype(np.float64)
         ref = (U64 @ (U64.T @ B.reshape(300, -1))).reshape(B.shape)
         assert got.shape == B.shape
@@ -344,7 +344,7 @@ class TestDenoise:
         clean = U @ rng.standard_normal((10, 500))
         perp = rng.standard_normal((200, 500))
         perp -= U @ (U.T @ perp)
-        got = mx.denoise(U, (clean + perp).astype(np.float32))
+        got = mx.denoise(U, (clean + perp).astype(np.float32), "project")
         assert np.abs(got - clean).max() <= 200 * 8 * EPS32 * np.abs(clean + perp).max()
 
     def test_shrinkage_beats_projection(self):
@@ -358,19 +358,19 @@ class TestDenoise:
         def err(D):
             return np.linalg.norm(D - clean) / np.linalg.norm(clean)
 
-        e_proj = err(mx.denoise(U, noisy))
+        e_proj = err(mx.denoise(U, noisy, "project"))
         e_shrink = err(mx.denoise(U, noisy, "shrink"))  # noise estimated from the residual
         e_wiener = err(mx.denoise(U, noisy, "wiener", S=S, noise_var=sigma**2))
         assert e_shrink < 0.8 * e_proj and e_wiener < 0.8 * e_proj
         # Negative control: without noise the shrinkage is the projection.
-        assert np.allclose(mx.denoise(U, noisy, "shrink", noise_var=0.0), mx.denoise(U, noisy), atol=1e-5)
+        assert np.allclose(mx.denoise(U, noisy, "shrink", noise_var=0.0), mx.denoise(U, noisy, "project"), atol=1e-5)
 
     def test_noise_estimate_from_residual(self):
         rng = np.random.default_rng(5)
         U = _orthonormal(500, 5)
         noise = 0.1 * rng.standard_normal((500, 400)).astype(np.float32)
         # Pure noise: the residual estimate finds it, and every coefficient is shrunk almost to zero.
-        assert np.linalg.norm(mx.denoise(U, noise, "shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise))
+        assert np.linalg.norm(mx.denoise(U, noise, "shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, "project"))
 
     def test_basis_object(self):
         from linbtf.basis import Basis

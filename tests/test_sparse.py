@@ -250,8 +250,10 @@ class TestRobustness:
             sp.reconstruct(U, rows, B[rows], "lasso")
         with pytest.raises(AcquisitionError, match="singular values"):
             sp.reconstruct(U, rows, B[rows], "map")  # a bare matrix carries no singular values
-        with pytest.raises(AcquisitionError, match="together"):
-            sp.reconstruct(U, rows, B[rows], "map", S=np.ones(10), noise_var=0.1)
+        with pytest.raises(AcquisitionError, match="noise variance must be positive"):
+            sp.reconstruct(U, rows, B[rows], "map", S=np.ones(10), noise_var=-0.1)
+        with pytest.raises(AcquisitionError, match="lam must be a number"):
+            sp.reconstruct(U, rows, B[rows], "tikhonov", lam="abc")
         with pytest.raises(AcquisitionError, match="unknown"):
             sp.select(U, 5, "random")
 
@@ -322,7 +324,7 @@ def test_patches_exact_when_the_material_is_in_its_model(wood_small):
 def test_plan_round_trip(tmp_path, small_sampling):
     basis = Basis(_orthonormal(np.random.default_rng(1), small_sampling.n, 8), np.geomspace(5, 1, 8),
                   small_sampling, meta={"name": "b"})
-    p = sp.plan(basis, 20)
+    p = sp.plan_acquisition(basis, 20)
     assert p.kappa == pytest.approx(sp.condition_number(basis.U[p.rows]))
     assert p.budget == 20 and p.noise_gain >= 1
     q = sp.Plan.load(p.save(tmp_path / "plan.json"))

@@ -15,7 +15,7 @@ def _cmd_plan(args) -> int:
     basis = read_basis(args.basis)
     if args.size:
         basis = basis.truncate(args.size)
-    p = sp.plan(basis, args.budget, args.method, args.seed, groups=args.groups, candidates=args.candidates,
+    p = sp.plan_acquisition(basis, args.budget, args.method, args.seed, groups=args.groups, candidates=args.candidates,
                 sweeps=args.sweeps, progress=not args.quiet)
     summary = {"budget": p.budget, "n": p.sampling.n, "fraction": p.fraction, "k": p.k, "kappa": p.kappa,
                "noise_gain": p.noise_gain, "method": p.method, "groups": p.groups}
