@@ -417,9 +417,9 @@ class TestExperiment:
         assert time_to_error(t, e, 5.0) == pytest.approx(0.25)  # reached at the shortest time
 
     def test_noise_gain_part(self):
-        from linbtf.experiments.multiplex import noise_gain
+        from linbtf.experiments.multiplex import measured_gain
 
-        g = noise_gain((7, 15), pixels=4000, chis=(0.01, 100.0))
+        g = measured_gain((7, 15), pixels=4000, chis=(0.01, 100.0))
         for n in ("7", "15"):
             e = g["signal_independent"][n]
             assert abs(e["measured"] / e["predicted"] - 1) < 0.05

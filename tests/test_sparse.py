@@ -363,7 +363,7 @@ def test_experiment_small(tmp_path):
     from linbtf.experiments import sparse as exp
 
     res = exp.run(tmp_path, kinds=("relief",), train_per_kind=2, size=6, fractions=(0.02, 0.06),
-                  basis_size=24, candidates=16, clusters=2, patch_q=16, psm=None, progress=False)
+                  basis_size=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, progress=False)
     for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
         assert (tmp_path / f).stat().st_size > 500
     on_disk = json.loads((tmp_path / "results.json").read_text())

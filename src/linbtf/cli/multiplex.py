@@ -130,7 +130,8 @@ def _cmd_experiment(args) -> int:
                                      res["noise_gain"]["signal_independent"].items()},
                       "summary": {k: {kk: vv for kk, vv in v.items() if kk != "saving_range"}
                                   for k, v in res["summary"].items() if k in ("multiplexed+project",
-                                                                              "multiplexed+shrink")}}, indent=1))
+                                                                              "multiplexed+shrink",
+                                                                              "multiplexed+auto")}}, indent=1))
     print(f"report: {Path(args.out).resolve() / 'report.html'}")
     return 0
 

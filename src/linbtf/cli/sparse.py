@@ -71,9 +71,10 @@ def _cmd_experiment(args) -> int:
     from ..experiments import sparse
 
     psm = None if args.no_psm else (args.psm or "auto")
+    rti = None if args.no_rti else (args.rti or "auto")
     res = sparse.run(args.out, train_per_kind=args.train_per_kind, size=args.size, sampling=args.sampling,
                      basis_size=args.basis_size, candidates=args.candidates, clusters=args.clusters,
-                     patch_q=args.patch_q, psm=psm, seed=args.seed, progress=not args.quiet,
+                     patch_q=args.patch_q, psm=psm, rti=rti, seed=args.seed, progress=not args.quiet,
                      **({"kinds": tuple(args.kinds)} if args.kinds else {}))
     f = res["at_figure_fraction"]
     for kind, errs in f["relative_error"].items():
@@ -131,6 +132,8 @@ def register_experiments(experiments) -> None:
     e.add_argument("--patch-q", type=int, default=128)
     e.add_argument("--psm", help="the psm folder (default: ../shared/data/psm if present)")
     e.add_argument("--no-psm", action="store_true", help="skip the real photographs")
+    e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
+    e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("-q", "--quiet", action="store_true")
     e.set_defaults(func=_cmd_experiment)

@@ -48,8 +48,8 @@ import numpy as np
 from ..acquisition import multiplex as mx
 from ..errors import ShapeError
 
-__all__ = ["run", "noise_gain", "acquisition_time", "real_photographs", "curves", "time_to_error", "figure6",
-           "summarise", "PAPER", "METHODS"]
+__all__ = ["run", "measured_gain", "acquisition_time", "real_photographs", "denoising_table", "curves",
+           "time_to_error", "summarise", "PAPER", "METHODS"]
 
 #: What the paper reports (section 4.2) and what theory predicts, for the side-by-side.
 PAPER = {
@@ -68,6 +68,7 @@ METHODS = {
     "multiplexed+project": ("multiplexed", "project"),
     "multiplexed+shrink": ("multiplexed", "shrink"),
     "multiplexed+wiener": ("multiplexed", "wiener"),
+    "multiplexed+auto": ("multiplexed", "auto"),
 }
 
 
@@ -77,7 +78,7 @@ def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
 
 
 # -- 1. noise gain ------------------------------------------------------------------------------
-def noise_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
+def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
                photons: float = 100.0, read_noise: float = 20.0, seed: int = 0) -> dict:
     """Measured against predicted S-matrix gain, without and with photon noise.
 
@@ -129,34 +130,6 @@ def noise_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.lo
 
 
 # -- 2. acquisition time at equal error ------------------------------------------------------------
-def _exposure_and_frames(scale: float) -> tuple[float, int]:
-    """A time factor as (exposure factor, frames): up to 1 a shorter exposure, beyond it averaged frames."""
-    if scale <= 1:
-        return scale, 1
-    frames = int(round(scale))
-    if frames != scale:
-        raise ShapeError(f"time factors above 1 are whole numbers of frames, got {scale}")
-    return 1.0, frames
-
-
-def _capture_views(camera, Bv: np.ndarray, M, scale: float, gen) -> tuple[np.ndarray, np.ndarray, float]:
-    """Capture every view (V, lights, m) one light or pattern at a time; estimate, variance, time."""
-    est = np.empty_like(Bv)
-    var = np.empty_like(Bv)
-    total = 0.0
-    exposure_scale, frames = _exposure_and_frames(scale)
-    for v in range(Bv.shape[0]):
-        cap = mx.acquire(camera, Bv[v], M, scale=exposure_scale, frames=frames, rng=gen)
-        total += cap.time
-        if M is None:
-            est[v], var[v] = cap.values, cap.variance
-        else:
-            # Auto exposure leaves only noise to clip, which biases a handful of values: kept, counted.
-            est[v] = mx.demultiplex(M, cap, on_saturated="ignore")
-            var[v] = mx.demultiplexed_variance(M, cap.variance)
-    return est, var, total
-
-
 def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray, camera, scales, *,
            M=None, rng=None, keep: int | None = None) -> dict:
     """Error against acquisition time of every :data:`METHODS` entry for one material.
@@ -199,7 +172,7 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         for acq, patterns in (("single", None), ("multiplexed", M)):
             if acq == "single" and scale > 1:
                 continue  # the reference is one full exposure: longer single-light captures never help it
-            est, var, t = _capture_views(camera, Bv, patterns, scale, gen)
+            est, var, _, _, t = mx.capture_views(camera, Bv, patterns, scale=scale, rng=gen)
             est, var = est.reshape(n, m), var.reshape(n, m)
             res["time"][acq].append(t)
             for name, (a, method) in METHODS.items():
@@ -401,115 +374,49 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
     return out
 
 
-# -- figures ------------------------------------------------------------------------------------------
-def _gain_figure(gain: dict):
-    from ..report.figures import _plt
+def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int = 11, seed: int = 0) -> dict:
+    """Denoising against demultiplexing on the psm photographs, with Gaussian capture noise.
 
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    orders = [int(n) for n in gain["signal_independent"]]
-    nn = np.linspace(min(orders), max(orders), 200)
-    ax = axes[0]
-    ax.plot(nn, mx.predicted_gain(nn), "k-", lw=1, label="(n+1) / (2 sqrt n)")
-    ax.plot(orders, [gain["signal_independent"][str(n)]["measured"] for n in orders], "o", label="measured")
-    ax.set_xscale("log")
-    ax.set_xlabel("S-matrix order n")
-    ax.set_ylabel("noise std: single / demultiplexed")
-    ax.set_title("signal-independent noise")
-    ax.legend()
-    ax = axes[1]
-    for n in orders:
-        e = gain["photon"][str(n)]
-        line, = ax.plot(e["chi"], e["predicted"], "-", lw=1)
-        ax.plot(e["chi"], e["measured"], "o", color=line.get_color(), ms=4, label=f"n = {n}")
-    ax.axhline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("chi = single-light photon variance / read+quantisation variance")
-    ax.set_ylabel("gain")
-    ax.set_title("photon noise (Ratner and Schechner 2007): lines theory, dots measured")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    Linear Y of each object (the 11 lights other than ``drop_light``, pixels
+    clipped in any of them left out), captured one light at a time and under
+    the order-11 S-matrix with Gaussian noise of ``noise`` times the object's
+    mean; the demultiplexed images denoised with a basis of the other objects
+    (exact SVD) by projection, shrinkage and ``auto``.
 
+    Returns
+    -------
+    dict
+        ``objects``: name -> {"single", "demultiplexed", "project k=6", ...}
+        relative errors against the noise-free data.
+    """
+    from ..io import load_psm, psm_objects
 
-def _time_figure(times: dict):
-    from ..report.figures import _plt
-
-    plt = _plt()
-    mats = times["materials"]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    ax = axes[0]
-    colours = {"wood": "tab:brown", "leather": "tab:red", "fabric": "tab:blue"}
-    for name, e in mats.items():
-        col = colours.get(e["kind"], "tab:gray")
-        ts = np.asarray(e["time"]["single"]) / e["reference_time"]
-        tm = np.asarray(e["time"]["multiplexed"]) / e["reference_time"]
-        ax.plot(ts, e["error"]["single"], ":", color=col, lw=0.8)
-        ax.plot(tm, e["error"]["multiplexed+project"], "--", color=col, lw=0.8)
-        ax.plot(tm, e["error"]["multiplexed+shrink"], "-", color=col, lw=1)
-    ax.plot([], [], "k:", label="single light, raw")
-    ax.plot([], [], "k--", label="multiplexed + projection")
-    ax.plot([], [], "k-", label="multiplexed + shrinkage (ours)")
-    for kd, col in colours.items():
-        ax.plot([], [], "s", color=col, label=kd)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("acquisition time / single-light time at full exposure")
-    ax.set_ylabel("relative error (linear Y)")
-    ax.legend(fontsize=7)
-    ax = axes[1]
-    names = list(mats)
-    x = np.arange(len(names))
-    for j, (meth, lab) in enumerate((("single+project", "single + projection"),
-                                     ("multiplexed+project", "multiplexed + projection"),
-                                     ("multiplexed+shrink", "multiplexed + shrinkage"))):
-        vals = [mats[nm]["time_fraction"][meth] for nm in names]
-        h = [v if v is not None else 1.0 for v in vals]
-        bars = ax.bar(x + (j - 1) * 0.27, h, 0.27, label=lab)
-        for b, v in zip(bars, vals):
-            if v is None:
-                b.set_hatch("//")
-                b.set_alpha(0.35)
-    ax.set_xticks(x)
-    ax.set_xticklabels(names, rotation=60, fontsize=7)
-    ax.set_yscale("log")
-    ax.set_ylabel("time at equal error / single-light time")
-    ax.set_title(f"hatched: fails (never within {times['tolerance']:.0%} of the reference)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    return fig
-
-
-def figure6(panel: dict, title: str):
-    """Demultiplexed, ground-truth and denoised textures side by side (the paper's Figure 6)."""
-    from ..report.figures import _plt
-
-    plt = _plt()
-    keys = ["multiplexed", "ground truth", "multiplexed+project", "multiplexed+shrink"]
-    labels = ["demultiplexed", "ground truth", "denoised: projection", "denoised: shrinkage (ours)"]
-    imgs = []
-    for key in keys:
-        v = np.asarray(panel["images"][key], dtype=np.float64)
-        if "pixels" in panel:
-            h, w = panel["image_shape"]
-            img = np.full(h * w, np.nan)
-            img[np.asarray(panel["pixels"])] = v
-            img = img.reshape(h, w)
-        else:
-            img = v.reshape(panel["shape"])
-        imgs.append(img)
-    gt = imgs[1]
-    lo, hi = np.nanpercentile(gt, 1), np.nanpercentile(gt, 99.5)
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.6))
-    for ax, img, lab in zip(axes, imgs, labels):
-        ax.imshow(np.clip((img - lo) / (hi - lo), 0, 1) ** (1 / 2.2), cmap="gray", vmin=0, vmax=1,
-                  interpolation="nearest")
-        ax.set_title(lab, fontsize=9)
-        ax.axis("off")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    names = [o for o in psm_objects(folder) if o != "chrome"]
+    Y = {}
+    for name in names:
+        btf = load_psm(folder, name)
+        rows = [r for r in range(btf.n) if r != drop_light]
+        y = btf.to_color_model("yuv").matrix("Y")[rows]
+        clean = ~btf.meta["saturated"][rows].any(axis=0)
+        Y[name] = np.maximum(y[:, clean], 0).astype(np.float64)
+    lights = len(next(iter(Y.values())))
+    S = mx.s_matrix(lights)
+    gen = np.random.default_rng(seed)
+    out = {"noise": noise, "lights": lights, "ks": list(ks), "objects": {}}
+    for name, T in Y.items():
+        others = np.hstack([b for nm, b in Y.items() if nm != name])
+        Uo = np.linalg.svd(others, full_matrices=False)[0]
+        sigma = noise * float(T.mean())
+        single = T + sigma * gen.standard_normal(T.shape)
+        D = mx.demultiplex(S, S @ T + sigma * gen.standard_normal(T.shape))
+        var = mx.demultiplexed_variance(S, np.full(T.shape, sigma**2))
+        row = {"single": _relative_error(single, T), "demultiplexed": _relative_error(D, T)}
+        for k in ks:
+            U = Uo[:, :k]
+            for meth in ("project", "shrink", "auto"):
+                row[f"{meth} k={k}"] = _relative_error(mx.denoise(U, D, meth, noise_var=var), T)
+        out["objects"][name] = row
+    return out
 
 
 # -- the experiment ---------------------------------------------------------------------------------
@@ -544,7 +451,9 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     dict
         The content of results.json.
     """
+    from ..io.psm import default_folder
     from ..report import figures
+    from ..report import multiplex as mfig
     from ..sampling import dome2
     from ..synth import iter_database
 
@@ -553,9 +462,9 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     out.mkdir(parents=True, exist_ok=True)
     results = {"paper": PAPER}
 
-    gain = noise_gain(orders, seed=seed)
+    gain = measured_gain(orders, seed=seed)
     results["noise_gain"] = gain
-    figures.save(_gain_figure(gain), out / "gain.png")
+    figures.save(mfig.gain_figure(gain), out / "gain.png")
 
     if btfs is None:
         samp = dome2(turns)
@@ -570,22 +479,21 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     del btfs
     panel = times.pop("figure6")
     results["acquisition_time"] = times
-    figures.save(_time_figure(times), out / "time.png")
+    figures.save(mfig.time_figure(times), out / "time.png")
     if panel is not None:
-        figures.save(figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x "
+        figures.save(mfig.figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x "
                                      f"{panel['scale']:.3g}"), out / "figure6.png")
 
-    psm_folder = Path(psm) if psm is not None else Path(__file__).resolve().parents[4] / "shared" / "data" / "psm"
-    if psm is None and not psm_folder.is_dir():
-        psm_folder = Path("../shared/data/psm")
+    psm_folder = Path(psm) if psm is not None else default_folder()
     real = None
-    if psm_folder.is_dir():
+    if psm_folder is not None and psm_folder.is_dir():
         real = real_photographs(psm_folder, scales=scales, tolerance=tolerance, seed=seed)
         rpanel = real.pop("figure6")
-        figures.save(figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
+        figures.save(mfig.figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
                                       f"{rpanel['row']}, exposure x {rpanel['scale']:.3g}"), out / "figure6_psm.png")
         for e in real["objects"].values():
             e.pop("scales", None)
+        results["denoising_table"] = denoising_table(psm_folder, seed=seed)
     results["real_photographs"] = real if real is not None else {"skipped": f"no psm folder at {psm_folder}"}
     results["summary"] = summarise(times)
     results["config"] = {"sampling": sampling_name, "n": n_pairs, "size": size, "turns": turns, "kinds": list(kinds),
@@ -620,7 +528,7 @@ def summarise(times: dict) -> dict:
     out["fails_by_tolerance"] = {
         str(tol): {meth: [nm for nm, e in times["materials"].items()
                           if e["time_fraction_by_tolerance"][str(tol)][meth] is None]
-                   for meth in ("multiplexed+project", "multiplexed+shrink")}
+                   for meth in ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")}
         for tol in SENSITIVITY}
     return out
 
@@ -647,18 +555,27 @@ def _report(results: dict, out: Path, with_real: bool, with_panel: bool) -> None
         f = e["time_fraction"]
         rows.append([nm, e["kind"], e["reference_error"], e["basis_projection_error"]]
                     + [("fails" if f[m] is None else f[m]) for m in ("single+project", "multiplexed+project",
-                                                                   "multiplexed+shrink", "multiplexed+wiener")])
+                                                                   "multiplexed+shrink", "multiplexed+wiener",
+                                                                   "multiplexed+auto")])
     rep.table(["material", "kind", "reference error", "basis misfit", "single+proj time", "mux+proj time",
-               "mux+shrink time", "mux+wiener time"], rows)
+               "mux+shrink time", "mux+wiener time", "mux+auto time"], rows)
     if with_panel:
         rep.figure("figure6.png", "Demultiplexed, ground truth and denoised textures (cf. the paper's Figure 6).")
     if with_real:
         r = results["real_photographs"]
         rep.section("Real photographs (psm, 11 lights, order-11 S-matrix, simulated noise)")
-        rep.table(["object", "pixels", "reference error", "mux+proj time", "mux+shrink time"],
+        rep.table(["object", "pixels", "reference error", "mux+proj time", "mux+shrink time", "mux+auto time"],
                   [[nm, e["pixels"], e["reference_error"],
                     e["time_fraction"]["multiplexed+project"] or "fails",
-                    e["time_fraction"]["multiplexed+shrink"] or "fails"] for nm, e in r["objects"].items()])
+                    e["time_fraction"]["multiplexed+shrink"] or "fails",
+                    e["time_fraction"]["multiplexed+auto"] or "fails"] for nm, e in r["objects"].items()])
+        d = results.get("denoising_table")
+        if d:
+            cols = list(next(iter(d["objects"].values())))
+            rep.paragraph(f"Denoising on psm, the setting of issue 15: linear Y of 11 lights, order-11 S-matrix, "
+                          f"Gaussian noise of {d['noise']:.0%} of the mean, a basis of the other objects; relative "
+                          "errors.")
+            rep.table(["object"] + cols, [[nm] + [e[c] for c in cols] for nm, e in d["objects"].items()])
         rep.figure("figure6_psm.png", "A real photograph: demultiplexed, ground truth, denoised.")
     rep.paragraph("The paper: " + "; ".join(f"{k}: {v}" for k, v in results["paper"].items()), css="note")
     rep.paragraph(f"Wall time {results['seconds']:.0f} s.", css="note")

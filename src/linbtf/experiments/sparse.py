@@ -10,12 +10,14 @@ chosen once per kind by the greedy condition-number algorithm (Matusik et al.
 the selection for each smaller budget is its prefix. For each fraction of
 measured images the held-out material is reconstructed by
 
-- ``pinv``: eq. (1) with the leading ``ceil(pinv_ratio * s)`` basis vectors
-  (an over-determined solve; with the whole basis and s < k it is the
-  minimum-norm solution of an under-determined system),
+- ``pinv``: eq. (1) on the leading basis vectors, as many as the least
+  expected error under the training prior asks for (``basis_size="risk"``),
 - ``tikhonov``: the whole basis, lambda by generalised cross-validation,
-- ``map``: the whole basis, Gaussian prior from its singular values,
-  hyper-parameters by marginal likelihood,
+- ``map``: the whole basis, Gaussian prior of the training coefficients,
+  its scale and the noise by marginal likelihood,
+
+every basis method centred on the mean coefficients of the training data
+(:func:`~linbtf.acquisition.sparse.coefficient_prior`),
 - ``patch``: the apparent BTF,
 - ``naive``: each missing image copied from the nearest measured pair,
 
@@ -27,6 +29,12 @@ Real part (``psm``): the six objects of ``shared/data/psm`` (one view,
 12 lights; the chrome calibration sphere left out), each held out in turn, a
 log Y basis (exact, from the Gram matrix) and an apparent BTF trained on the
 other five; s of the 12 lights measured, errors over the object's pixels.
+``rti-lion`` (``shared/data/rti-lion``, one view, 240 lights): a random half
+of the pixels trains the basis, the other half is reconstructed. On both the
+one-view baselines of RTI are fitted from the same measured lights: PTM
+(Malzbender et al. 2001) and hemispherical harmonics of orders 2 and 3. On
+the one-view sets every budget gets its own plan (greedy on the first
+min(s, k) vectors).
 """
 
 from __future__ import annotations
@@ -60,6 +68,8 @@ PAPER = {
 }
 
 METHODS = ("pinv", "tikhonov", "map", "patch", "naive")
+#: The one-view baselines (psm, rti-lion): PTM and hemispherical harmonics of orders 2 and 3.
+BASELINES = ("ptm", "hsh2", "hsh3")
 FRACTIONS = (0.02, 0.04, 0.06, 0.10, 0.15, 0.20, 0.30)
 
 
@@ -73,8 +83,8 @@ def _errors(R: np.ndarray, B: np.ndarray, cols=None) -> dict:
             "psnr_db": float(psnr(float(np.mean(diff**2)), float(B64.max() - B64.min())))}
 
 
-def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, patch_model=None, shape=None, pinv_ratio=0.5,
-             cols=None) -> tuple[dict, dict]:
+def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_model=None, shape=None,
+             cols=None, baselines: bool = False) -> tuple[dict, dict]:
     """Every method's reconstruction of B from its rows ``rows``, and its errors.
 
     Parameters
@@ -84,32 +94,35 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, patch_model=None, sha
     B : ndarray, shape (n, m)
         Reference (log Y).
     rows : ndarray of int, shape (s,)
+    prior : (mean, var), optional
+        Coefficient prior of the training data (:func:`~linbtf.acquisition.sparse.coefficient_prior`);
+        every basis method is centred on its mean.
     patch_model : PatchModel, optional
         With ``shape`` (h, w): also the apparent-BTF reconstruction.
-    pinv_ratio : float
-        The plain solve uses ``ceil(pinv_ratio * s)`` basis vectors (at most k).
     cols : array of int, optional
         Columns the errors are measured over (e.g. an object's mask).
+    baselines : bool
+        Also PTM and HSH of orders 2 and 3 (one-view data), where the
+        measured lights determine them.
 
     Returns
     -------
     errors : dict method -> {"relative_error", "psnr_db", ...}
     recon : dict method -> ndarray (n, m)
     """
-    s = rows.size
     measured = B[rows]
     errs, recs = {}, {}
-    kp = int(min(U.k, max(1, math.ceil(pinv_ratio * s))))
+    opts = {} if prior is None else {"prior_mean": prior[0], "prior_var": prior[1]}
     try:
-        R, info = sp.reconstruct(U.truncate(kp), rows, measured, "pinv", return_info=True)
-        errs["pinv"] = {**_errors(R, B, cols), "k": kp, "kappa": info["kappa"]}
+        R, info = sp.reconstruct(U, rows, measured, "pinv", basis_size="risk", return_info=True, **opts)
+        errs["pinv"] = {**_errors(R, B, cols), "k": info["basis_size"], "kappa": info["kappa"]}
         recs["pinv"] = R
     except AcquisitionError as exc:
-        errs["pinv"] = {"relative_error": None, "psnr_db": None, "k": kp, "error": str(exc)}
-    R, info = sp.reconstruct(U, rows, measured, "tikhonov", return_info=True)
+        errs["pinv"] = {"relative_error": None, "psnr_db": None, "error": str(exc)}
+    R, info = sp.reconstruct(U, rows, measured, "tikhonov", return_info=True, **opts)
     errs["tikhonov"] = {**_errors(R, B, cols), "k": U.k, "lambda": info["lambda"], "rule": "gcv"}
     recs["tikhonov"] = R
-    R, info = sp.reconstruct(U, rows, measured, "map", return_info=True)
+    R, info = sp.reconstruct(U, rows, measured, "map", return_info=True, **opts)
     errs["map"] = {**_errors(R, B, cols), "k": U.k, "alpha": info["alpha"], "noise_var": info["noise_var"]}
     recs["map"] = R
     if patch_model is not None:
@@ -120,87 +133,27 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, patch_model=None, sha
     R = sp.nearest_fill(U.sampling, rows, measured)
     errs["naive"] = _errors(R, B, cols)
     recs["naive"] = R
+    if baselines:
+        for name, fill in (("ptm", sp.ptm_fill), ("hsh2", lambda *a: sp.hsh_fill(*a, order=2)),
+                           ("hsh3", lambda *a: sp.hsh_fill(*a, order=3))):
+            try:
+                R = fill(U.sampling, rows, measured)
+            except AcquisitionError as exc:  # fewer lights than coefficients
+                errs[name] = {"relative_error": None, "psnr_db": None, "error": str(exc)}
+                continue
+            errs[name] = _errors(R, B, cols)
+            recs[name] = R
     return errs, recs
+
+
+def _collect(entry: dict, errs: dict) -> None:
+    for mth, e in errs.items():
+        entry["curves"].setdefault(mth, []).append(e["relative_error"])
+        entry["psnr"].setdefault(mth, []).append(e["psnr_db"])
 
 
 def _log_y(btf) -> np.ndarray:
     return np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))
-
-
-def _texture_figure(panels: dict, shape, pairs, sampling, title: str):
-    """Reference and reconstructed log Y textures: one row per (kind, pair), one column per method."""
-    from ..report.figures import _plt
-
-    plt = _plt()
-    names = ["reference"] + list(next(iter(panels.values()))[1])
-    rows = [(kind, p) for kind in panels for p in pairs[kind]]
-    fig, axes = plt.subplots(len(rows), len(names), figsize=(1.9 * len(names), 1.95 * len(rows)), squeeze=False)
-    for r, (kind, p) in enumerate(rows):
-        ref, recs = panels[kind]
-        images = [ref[p]] + [recs[nm][p] for nm in names[1:]]
-        lo, hi = np.percentile(ref[p], [0.5, 99.5])
-        h, w = shape[kind]
-        for c, (img, lab) in enumerate(zip(images, names)):
-            ax = axes[r, c]
-            ax.imshow(np.asarray(img).reshape(h, w), cmap="gray", vmin=lo, vmax=hi, interpolation="nearest")
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if r == 0:
-                ax.set_title(lab, fontsize=9)
-        s = sampling[kind]
-        axes[r, 0].set_ylabel(f"{kind}\nl {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f} "
-                              f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}", fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def _curves_figure(res: dict):
-    from ..report.figures import _plt
-
-    plt = _plt()
-    groups = list(res["synthetic"]["kinds"])
-    has_psm = bool(res.get("psm"))
-    ncol = len(groups) + has_psm
-    fig, axes = plt.subplots(1, ncol, figsize=(3.3 * ncol, 3.4), squeeze=False, sharey=False)
-    styles = {"pinv": "C0-o", "tikhonov": "C1-s", "map": "C2-^", "patch": "C3-D", "naive": "C7--x"}
-    panels = [(k, res["synthetic"]["kinds"][k]) for k in groups]
-    if has_psm:
-        panels.append(("psm (real, mean of 6)", res["psm"]))
-    for ax, (label, e) in zip(axes[0], panels):
-        fr = np.array(e["fractions"]) * 100
-        for mth, st in styles.items():
-            if mth in e["curves"]:
-                y = np.array([np.nan if v is None else v for v in e["curves"][mth]], dtype=float)
-                ax.semilogy(fr, y, st, ms=3, lw=1, label=mth)
-        if e.get("projection_error") is not None:
-            ax.axhline(e["projection_error"], color="k", ls=":", lw=1, label="basis floor")
-        ax.axvline(6, color="0.6", lw=0.8)
-        ax.set_title(label, fontsize=9)
-        ax.set_xlabel("images measured (%)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0, 0].set_ylabel("relative error (log Y)")
-    axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    return fig
-
-
-def _kappa_figure(res: dict):
-    from ..report.figures import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(4.6, 3.4))
-    for i, (kind, e) in enumerate(res["synthetic"]["kinds"].items()):
-        fr = np.array(e["fractions"]) * 100
-        ax.semilogy(fr, e["kappa_greedy"], f"C{i}-", lw=1.2, label=f"{kind} greedy")
-        ax.semilogy(fr, e["kappa_random"], f"C{i}:", lw=1.2)
-    ax.set_xlabel("images measured (%)")
-    ax.set_ylabel("kappa(M U), whole basis")
-    ax.set_title("greedy (solid) vs random (dotted) selection", fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    return fig
 
 
 def _figure_pairs(sampling, rows) -> list[int]:
@@ -219,7 +172,7 @@ def _figure_pairs(sampling, rows) -> list[int]:
 
 
 def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q,
-               pinv_ratio, seed, progress):
+               seed, progress):
     from tqdm.auto import tqdm
 
     from ..synth import iter_database
@@ -240,11 +193,12 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
         rng = np.random.default_rng(seed)
         order = sp.select(U, max(budgets), "greedy", rng, candidates=candidates)
         patch = sp.train_patches(U, [(b, test.shape) for b in train_B], clusters=clusters, q=patch_q, rng=seed)
+        prior = sp.coefficient_prior(U, train_B)
         entry = {"train": [b.name for b in training], "test": test.name, "n": n, "m": B.shape[1],
                  "k": U.k, "fractions": list(fractions), "budgets": budgets,
                  "projection_error": float(U.projection_error(B, [U.k])[0]),
                  "kappa_greedy": [], "kappa_random": [], "noise_gain_greedy": [], "results": [],
-                 "curves": {m: [] for m in METHODS}, "psnr": {m: [] for m in METHODS}}
+                 "curves": {}, "psnr": {}}
         for f, s in zip(fractions, budgets):
             rows = order[:s]
             rand = rng.choice(n, s, replace=False)
@@ -252,11 +206,9 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
             entry["kappa_greedy"].append(sp.condition_number(A))
             entry["kappa_random"].append(sp.condition_number(U.U[rand].astype(np.float64)))
             entry["noise_gain_greedy"].append(sp.noise_gain(A))
-            errs, recs = evaluate(U, B, rows, patch_model=patch, shape=test.shape, pinv_ratio=pinv_ratio)
+            errs, recs = evaluate(U, B, rows, prior=prior, patch_model=patch, shape=test.shape)
             entry["results"].append({"fraction": f, "budget": s, **errs})
-            for mth in METHODS:
-                entry["curves"][mth].append(errs[mth]["relative_error"])
-                entry["psnr"][mth].append(errs[mth]["psnr_db"])
+            _collect(entry, errs)
             if f == fig_fraction:
                 panels[kind] = (B, recs)
                 shapes[kind], samplings[kind] = test.shape, U.sampling
@@ -266,7 +218,37 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
     return out, (panels, shapes, samplings, pairs, fig_fraction)
 
 
-def _psm(folder, basis_size, clusters, patch_q, pinv_ratio, seed, progress, crop_step: int = 2):
+def _selection(U: Basis, s: int, seed: int) -> np.ndarray:
+    """The rows of a plan for s images: greedy on the first min(s, k) vectors (kappa means nothing for s < k)."""
+    return sp.plan_acquisition(U, s, "greedy", seed).rows
+
+
+def _single_view(name, U, B, cols, prior, budgets, seed, *, patch=None, shape=None) -> dict:
+    """One held-out set of a one-view source: every budget, every method and baseline."""
+    rnd = {"test": name, "k": U.k, "projection_error": float(U.projection_error(B[:, cols], [U.k])[0]),
+           "results": []}
+    for s in budgets:
+        rows = _selection(U, s, seed)
+        errs, _ = evaluate(U, B, rows, prior=prior, patch_model=patch, shape=shape, cols=cols, baselines=True)
+        rnd["results"].append({"budget": s, "rows": rows.tolist(), "kappa": sp.condition_number(
+            U.U[rows, :min(s, U.k)].astype(np.float64)), **errs})
+    return rnd
+
+
+def _mean_curves(res: dict, per_round: list) -> None:
+    """Mean over rounds per budget; None where a method failed in some round."""
+    res["curves"], res["psnr"] = {}, {}
+    methods = [m for m in per_round[0]["results"][0] if isinstance(per_round[0]["results"][0][m], dict)]
+    for mth in methods:
+        for key, field in (("curves", "relative_error"), ("psnr", "psnr_db")):
+            out = []
+            for i in range(len(res["budgets"])):
+                vals = [r["results"][i][mth][field] for r in per_round]
+                out.append(float(np.mean(vals)) if all(v is not None for v in vals) else None)
+            res[key][mth] = out
+
+
+def _psm(folder, basis_size, clusters, patch_q, seed, progress, crop_step: int = 2):
     """Leave-one-object-out on the psm photographs: s of the 12 lights measured."""
     from tqdm.auto import tqdm
 
@@ -291,52 +273,87 @@ def _psm(folder, basis_size, clusters, patch_q, pinv_ratio, seed, progress, crop
     n = sampling.n
     budgets = list(range(3, n))
     res = {"objects": names, "n": n, "budgets": budgets, "fractions": [b / n for b in budgets],
-           "rounds": [], "curves": {m: [] for m in METHODS}, "psnr": {m: [] for m in METHODS},
            "crop_step": crop_step}
     per_round = []
     for test in tqdm(names, desc="psm rounds", unit="object", disable=not progress):
         training = [o for o in names if o != test]
-        masked_train = [Btf(_log_y(full[o])[:, masks[o].reshape(-1)], sampling, (1, int(masks[o].sum())),
-                            color_model="custom", channels=("logY",), name=o) for o in training]
+        train_B = [_log_y(full[o])[:, masks[o].reshape(-1)] for o in training]
+        masked_train = [Btf(b, sampling, (1, b.shape[1]), color_model="custom", channels=("logY",), name=o)
+                        for o, b in zip(training, train_B)]
         k = min(basis_size, n)
         U = train_gram(masked_train, k, channel="logY", color_model="custom", name=f"psm-without-{test}")
         patch = sp.train_patches(U, [(_log_y(full[o]), full[o].shape) for o in training], clusters=clusters,
                                  q=min(patch_q, 9 * budgets[0] // 2), rng=seed)
         B = _log_y(full[test])
         cols = np.flatnonzero(masks[test].reshape(-1))
-        order = sp.select(U, max(budgets), "greedy", seed)
-        rnd = {"test": test, "train": training, "k": U.k, "rows": order.tolist(),
-               "projection_error": float(U.projection_error(B[:, cols], [U.k])[0]), "results": []}
-        for s in budgets:
-            errs, _ = evaluate(U, B, order[:s], patch_model=patch, shape=full[test].shape, pinv_ratio=pinv_ratio,
-                               cols=cols)
-            rnd["results"].append({"budget": s, "kappa": sp.condition_number(U.U[order[:s]].astype(np.float64)),
-                                   **errs})
+        rnd = _single_view(test, U, B, cols, sp.coefficient_prior(U, train_B), budgets, seed, patch=patch,
+                           shape=full[test].shape)
+        rnd["train"] = training
         per_round.append(rnd)
     res["rounds"] = per_round
-    for mth in METHODS:
-        for i in range(len(budgets)):
-            vals = [r["results"][i][mth]["relative_error"] for r in per_round]
-            ps = [r["results"][i][mth]["psnr_db"] for r in per_round]
-            ok = [v for v in vals if v is not None]
-            res["curves"][mth].append(float(np.mean(ok)) if len(ok) == len(vals) else None)
-            okp = [v for v in ps if v is not None]
-            res["psnr"][mth].append(float(np.mean(okp)) if len(okp) == len(ps) else None)
+    _mean_curves(res, per_round)
     res["projection_error"] = None  # the basis spans all 12 lights: no floor
     return res
 
 
-def _default_psm() -> Path | None:
-    for cand in (Path("../shared/data/psm"), Path(__file__).resolve().parents[4] / "shared" / "data" / "psm"):
-        if (cand / "psmImages" / "lights.txt").is_file():
-            return cand
-    return None
+def _load_lp(folder: Path):
+    """An RTI ``.lp`` folder (count, then ``IMAGE x y z`` lines) as a one-view RGB Btf (sRGB images)."""
+    from ..btf import Btf
+    from ..io.images import read_image
+    from ..sampling import Sampling
+
+    lp = next(iter(sorted(folder.glob("*.lp"))))
+    lines = [ln.split() for ln in lp.read_text(encoding="utf-8").splitlines()[1:] if ln.strip()]
+    images = [read_image(folder / ln[0], "srgb")[0] for ln in lines]
+    light = np.array([[float(v) for v in ln[1:4]] for ln in lines])
+    light /= np.linalg.norm(light, axis=1, keepdims=True)
+    data = np.stack([im.reshape(-1, 3).T for im in images], axis=1)
+    samp = Sampling(light, np.tile([0.0, 0.0, 1.0], (len(light), 1)), grid=(len(light), 1), name=folder.name)
+    return Btf(np.ascontiguousarray(data, dtype=np.float32), samp, images[0].shape[:2], color_model="rgb",
+               name=folder.name)
+
+
+#: Measured lights of the rti-lion part (of its 240).
+LION_BUDGETS = (3, 4, 5, 6, 8, 9, 12, 16, 24, 32, 48, 64)
+
+
+def _rti_lion(folder, basis_size, seed, budgets=LION_BUDGETS):
+    """rti-lion: a random half of the pixels trains the basis, the other half is reconstructed."""
+    btf = _load_lp(Path(folder))
+    B = _log_y(btf)
+    gen = np.random.default_rng(seed)
+    perm = gen.permutation(B.shape[1])
+    train_cols, test_cols = np.sort(perm[: perm.size // 2]), np.sort(perm[perm.size // 2:])
+    from ..btf import Btf
+
+    train = Btf(np.ascontiguousarray(B[:, train_cols])[None], btf.sampling, (1, train_cols.size),
+                color_model="custom", channels=("logY",), name="rti-lion-train")
+    k = min(basis_size, btf.n, train_cols.size)
+    U = train_gram([train], k, channel="logY", color_model="custom", name="rti-lion-half")
+    prior = sp.coefficient_prior(U, [B[:, train_cols]])
+    budgets = [b for b in budgets if b <= btf.n]
+    rnd = _single_view("rti-lion", U, B, test_cols, prior, budgets, seed)
+    res = {"n": btf.n, "pixels": int(B.shape[1]), "train_pixels": int(train_cols.size), "k": U.k,
+           "budgets": budgets, "fractions": [b / btf.n for b in budgets], "rounds": [rnd],
+           "projection_error": rnd["projection_error"]}
+    _mean_curves(res, [rnd])
+    return res
+
+
+def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
+    """Relative errors at the README's budgets: budget -> method -> value."""
+    out = {}
+    for b in budgets:
+        if b in res["budgets"]:
+            i = res["budgets"].index(b)
+            out[str(b)] = {m: v[i] for m, v in res["curves"].items()}
+    return out
 
 
 def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief"),
         train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", basis_size: int = 256,
         fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
-        pinv_ratio: float = 0.5, psm: str | os.PathLike | None = "auto", seed: int = 0,
+        psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", seed: int = 0,
         progress: bool = True) -> dict:
     """Run the experiment; write ``results.json``, figures and ``report.html`` into ``out``.
 
@@ -359,10 +376,10 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         Random candidates the greedy selection scores per step.
     clusters, patch_q : int
         Apparent BTF: clusters and model dimension per cluster.
-    pinv_ratio : float
-        The plain solve uses ``ceil(pinv_ratio * s)`` basis vectors.
     psm : path-like, "auto" or None
-        The psm folder; ``"auto"`` looks for ``../shared/data/psm``; None skips it.
+        The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder`; None skips it.
+    rti : path-like, "auto" or None
+        An RTI ``.lp`` folder (default ``shared/data/rti-lion`` if present); None skips it.
     seed : int
 
     Returns
@@ -370,45 +387,56 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     dict
         The content of results.json.
     """
+    from ..io.psm import default_folder, find_shared_data
     from ..report import Report, figures
+    from ..report import sparse as sparse_figures
 
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fractions = tuple(float(f) for f in fractions)
     synth, (panels, shapes, samplings, pairs, fig_fraction) = _synthetic(
-        kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q, pinv_ratio,
-        seed, progress)
-    folder = _default_psm() if psm == "auto" else (Path(psm) if psm else None)
-    psm_res = _psm(folder, basis_size, clusters, patch_q, pinv_ratio, seed, progress) if folder else None
+        kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q, seed, progress)
+    folder = default_folder() if psm == "auto" else (Path(psm) if psm else None)
+    psm_res = _psm(folder, basis_size, clusters, patch_q, seed, progress) if folder else None
+    rti_folder = find_shared_data("rti-lion", "dirs.lp") if rti == "auto" else (Path(rti) if rti else None)
+    rti_res = _rti_lion(rti_folder, basis_size, seed) if rti_folder else None
     res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind, "size": size, "sampling": sampling,
                       "basis_size": basis_size, "fractions": list(fractions), "candidates": candidates,
-                      "clusters": clusters, "patch_q": patch_q, "pinv_ratio": pinv_ratio, "seed": seed,
-                      "psm": str(folder) if folder else None, "channel": "logY"},
-           "synthetic": synth, "psm": psm_res, "paper": PAPER}
+                      "clusters": clusters, "patch_q": patch_q, "pinv_basis_size": "risk", "seed": seed,
+                      "psm": str(folder) if folder else None, "rti": str(rti_folder) if rti_folder else None,
+                      "channel": "logY", "prior": "mean and variance of the training coefficients"},
+           "synthetic": synth, "psm": psm_res, "rti_lion": rti_res, "paper": PAPER}
     at6 = {}
     for kind, e in synth["kinds"].items():
         i = e["fractions"].index(fig_fraction)
         at6[kind] = {m: e["curves"][m][i] for m in METHODS}
     res["at_figure_fraction"] = {"fraction": fig_fraction, "relative_error": at6}
+    res["single_view_table"] = {name: _table_at(r) for name, r in (("psm", psm_res), ("rti_lion", rti_res)) if r}
     res["seconds"] = time.perf_counter() - t_start
 
-    figures.save(_curves_figure(res), out / "error_curves.png")
-    figures.save(_kappa_figure(res), out / "kappa.png")
-    figures.save(_texture_figure(panels, shapes, pairs, samplings,
-                                 f"log Y textures of unmeasured angle pairs, {fig_fraction:.0%} of the images "
-                                 "measured"), out / "textures.png")
+    figures.save(sparse_figures.curves_figure(res), out / "error_curves.png")
+    figures.save(sparse_figures.kappa_figure(res), out / "kappa.png")
+    figures.save(sparse_figures.texture_figure(panels, shapes, pairs, samplings,
+                                               f"log Y textures of unmeasured angle pairs, {fig_fraction:.0%} of "
+                                               "the images measured"), out / "textures.png")
     rep = Report("linbtf experiment: sparse acquisition (the paper's section 4.1)")
     rep.paragraph(f"Synthetic: kinds {', '.join(kinds)}; per kind {train_per_kind} training materials and one "
                   f"held out, {size} x {size} texels on {sampling}; log Y class bases of up to {basis_size} "
                   f"vectors; greedy selection (kappa, {candidates} random candidates a step). Real: the psm "
-                  "photographs, leave one object out.")
+                  "photographs, leave one object out; rti-lion, half the pixels train, half are reconstructed. "
+                  "Every basis method is centred on the training data's mean coefficients.")
     rep.figure("error_curves.png", "Relative log Y error against the fraction of images measured.")
     rep.figure("kappa.png", "Condition number of M U: greedy against random selection.")
     rep.figure("textures.png", f"Reference and reconstructed textures at {fig_fraction:.0%}.")
     rep.table(["kind"] + list(METHODS) + ["basis floor"],
               [[k] + [v if v is not None else "-" for v in at6[k].values()] + [synth["kinds"][k]["projection_error"]]
                for k in at6])
+    for name, table in res["single_view_table"].items():
+        methods = ("pinv", "tikhonov", "map", "naive") + BASELINES
+        rep.paragraph(f"{name}: relative log Y error at 6, 9 and 12 measured lights.")
+        rep.table(["lights"] + list(methods),
+                  [[b] + [("-" if row.get(m) is None else row[m]) for m in methods] for b, row in table.items()])
     rep.paragraph("The paper: " + PAPER["claim"], css="note")
     rep.write(out / "report.html")
     with atomic_write(out / "results.json", "w") as fh:

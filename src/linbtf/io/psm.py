@@ -23,7 +23,28 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import read_image
 
-__all__ = ["load_psm", "psm_objects"]
+__all__ = ["load_psm", "psm_objects", "default_folder", "find_shared_data"]
+
+
+def find_shared_data(name: str, marker: str) -> Path | None:
+    """``shared/data/NAME`` in the working directory or the source checkout or any folder above them.
+
+    The real data sets lie beside the repository (``../shared/data``), not in
+    the package; ``marker`` is a file that must exist inside (e.g.
+    ``psmImages/lights.txt``). None when none is found.
+    """
+    starts = [Path.cwd().resolve(), Path(__file__).resolve().parent]
+    for start in starts:
+        for base in (start, *start.parents):
+            cand = base / "shared" / "data" / name
+            if (cand / marker).is_file():
+                return cand
+    return None
+
+
+def default_folder() -> Path | None:
+    """The psm photographs' folder (``shared/data/psm`` beside the checkout), or None if absent."""
+    return find_shared_data("psm", "psmImages/lights.txt")
 
 
 def _root(folder: str | os.PathLike) -> Path:
