@@ -401,6 +401,110 @@ class TestDenoise:
             mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), "shrink")
 
 
+class TestAuto:
+    """denoise(method="auto"): never worse than the demultiplexed input, projection's gain where the basis fits."""
+
+    @staticmethod
+    def _mux(T, sigma, seed):
+        """Demultiplexed T (lights x texels) under its S-matrix with Gaussian capture noise, and its variance."""
+        gen = np.random.default_rng(seed)
+        S = mx.s_matrix(T.shape[0])
+        D = mx.demultiplex(S, S @ T + sigma * gen.standard_normal(T.shape))
+        return D, mx.demultiplexed_variance(S, np.full(T.shape, sigma**2))
+
+    def test_inside_the_span_keeps_the_shrinkage_gain(self):
+        rng = np.random.default_rng(0)
+        U = _orthonormal(63, 8, seed=3)
+        T = U @ (rng.standard_normal((8, 2000)) * np.geomspace(4, 0.5, 8)[:, None]) + 5 * U[:, :1]
+        D, V = self._mux(T, 0.3, 1)
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
+        shrink, auto = err(mx.denoise(U, D, "shrink", noise_var=V)), err(mx.denoise(U, D, "auto", noise_var=V))
+        assert shrink < 0.5 * err(D)  # the gain to keep
+        assert auto <= 1.05 * shrink
+        # estimated noise (no noise_var): the basis fits everywhere, so the estimate is the noise itself
+        assert err(mx.denoise(U, D)) <= 1.1 * shrink
+
+    def test_outside_the_span_never_worse_than_the_input(self):
+        rng = np.random.default_rng(1)
+        U = _orthonormal(63, 8, seed=4)
+        misfit = 0.6 * rng.standard_normal((63, 2000))
+        T = U @ rng.standard_normal((8, 2000)) + misfit * (np.arange(2000) < 1000)  # half the texels misfit
+        D, V = self._mux(T, 0.3, 2)
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
+        auto, info = mx.denoise(U, D, noise_var=V, return_info=True)
+        assert err(mx.denoise(U, D, "project")) > 2 * err(D)  # the failure auto must avoid
+        assert err(auto) <= 1.01 * err(D)
+        # where the basis fits (second half) it still denoises
+        half = slice(1000, None)
+        assert np.linalg.norm((auto - T)[:, half]) < 0.7 * np.linalg.norm((D - T)[:, half])
+        # it keeps nearly all of the misfit half's residual and little of the noise half's
+        assert 0.4 < info["mean_kept"] < 0.6
+
+    def test_synthetic_database(self, small_sampling):
+        """Linear Y of synthetic materials, each denoised by a basis of the others: never worse than demuxed."""
+        from linbtf.synth import material
+
+        lights, views = small_sampling.grid
+        Y = {f"{kind}-{i}": material(kind, 8, small_sampling, rng=i).to_color_model("yuv").matrix("Y")
+             .astype(np.float64) for kind in ("wood", "leather", "fabric") for i in range(2)}
+        for name, B in Y.items():
+            others = np.hstack([b for nm, b in Y.items() if nm != name])
+            U = np.linalg.svd(others, full_matrices=False)[0][:, :16]
+            Tv = B.reshape(views, lights, -1)
+            sigma = 0.05 * B.mean()
+            parts = [self._mux(Tv[v], sigma, v) for v in range(views)]
+            D = np.concatenate([p[0] for p in parts])  # rows light + lights * view, as B
+            V = np.concatenate([p[1] for p in parts])
+            e_dem = np.linalg.norm(D - B)
+            assert np.linalg.norm(mx.denoise(U, D, noise_var=V) - B) <= 1.01 * e_dem, name
+
+    def test_psm_in_the_setting_of_issue_15(self):
+        """Every psm object: linear Y, 11 lights, order 11, 5 % noise, basis of the other five objects."""
+        from linbtf.experiments.multiplex import denoising_table
+        from linbtf.io.psm import default_folder
+
+        folder = default_folder()
+        if folder is None:
+            pytest.skip("psm photographs not found (shared/data/psm beside the repository)")
+        table = denoising_table(folder, ks=(6, 3), noise=0.05, seed=0)["objects"]
+        assert len(table) == 6
+        for name, e in table.items():
+            for k in (6, 3):
+                assert e[f"auto k={k}"] <= 1.01 * e["demultiplexed"], (name, k)
+            assert e["project k=3"] > 2 * e["demultiplexed"]  # negative control: the setting is a hard one
+
+    def test_refusals(self):
+        from linbtf.basis import Basis
+        from linbtf.sampling import Sampling
+
+        U = _orthonormal(30, 4)
+        samp = Sampling.tensor(np.tile([[0, 0, 1.0]], (30, 1)) * [1, 1, 1], np.array([[0, 0, 1.0]]))
+        log_basis = Basis(U, np.ones(4), samp, "logY", "ubo2014")
+        B = np.ones((30, 5), np.float32)
+        with pytest.raises(AcquisitionError, match="codes 'logY'"):
+            mx.denoise(log_basis, B, channel="Y")
+        assert mx.denoise(log_basis, B, channel="logY").shape == B.shape  # its own channel: fine
+        with pytest.raises(AcquisitionError, match="block"):
+            mx.denoise(U, B, block=0)
+
+
+def test_capture_views_is_the_capture_loop():
+    cam = mx.Camera()
+    rng = np.random.default_rng(0)
+    I = rng.uniform(0.01, 0.02, (3, 7, 40)).astype(np.float32)
+    M = mx.s_matrix(7)
+    est, var, sat, expo, total = mx.capture_views(cam, I, M, scale=0.5, rng=5)
+    gen = np.random.default_rng(5)
+    caps = [mx.acquire(cam, I[v], M, scale=0.5, rng=gen) for v in range(3)]
+    assert np.array_equal(est, np.stack([mx.demultiplex(M, c, on_saturated="ignore") for c in caps]))
+    assert np.array_equal(var, np.stack([mx.demultiplexed_variance(M, c.variance) for c in caps]))
+    assert total == pytest.approx(sum(c.time for c in caps)) and expo.shape == (3, 7) and not sat.any()
+    raw = mx.capture_views(cam, I, M, scale=0.5, demux=False, rng=5)[0]
+    assert np.array_equal(raw, np.stack([c.values for c in caps]))
+    with pytest.raises(AcquisitionError, match="whole numbers"):
+        mx.capture_views(cam, I, M, scale=1.5)
+
+
 # -- experiment and CLI ---------------------------------------------------------------------------
 PSM = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "psm"
 
@@ -461,32 +565,56 @@ class TestCli:
         return main([str(a) for a in argv])
 
     def test_pattern(self, tmp_path, capsys):
-        assert self.run("multiplex", "pattern", 198, "-o", tmp_path / "p.npy") == 0
+        assert self.run("multiplex", "pattern", 198, "-o", tmp_path / "p.npy", "--json") == 0
         info = __import__("json").loads(capsys.readouterr().out)
         assert info["blocks"] == [191, 7]
         assert np.array_equal(np.load(tmp_path / "p.npy"), mx.pattern_matrix(198))
         assert self.run("multiplex", "pattern", 10, "-o", tmp_path / "p.txt") == 0
+        assert "blocks 7 + 3" in capsys.readouterr().out  # human text by default
         assert np.array_equal(np.loadtxt(tmp_path / "p.txt"), mx.pattern_matrix(10))
-        assert self.run("multiplex", "pattern", 0) == 2
+        with pytest.raises(SystemExit) as exc:
+            self.run("multiplex", "pattern", 0)
+        assert exc.value.code == 2
 
     def test_simulate_and_demux(self, tmp_path, capsys):
         import json
 
         import linbtf
+        from linbtf.basis import Basis
         from linbtf.sampling import dome2
 
         btf = linbtf.synth.material("wood", 6, dome2(1), rng=0)
         linbtf.io.write(tmp_path / "w.npz", btf)
         assert self.run("multiplex", "simulate", tmp_path / "w.npz", "-o", tmp_path / "c.npz", "--scale", "0.2",
-                        "-q") == 0
+                        "-q", "--json") == 0
         sim = json.loads(capsys.readouterr().out)
-        assert sim["lights"] == 198 and sim["views"] == 11 and sim["saturated"] == 0
-        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "d.npz") == 0
+        assert sim["lights"] == 198 and sim["views"] == 11 and sim["saturated"] == 0 and sim["channel"] == "Y"
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "d.npz", "--json") == 0
         dem = json.loads(capsys.readouterr().out)
         images = np.load(tmp_path / "d.npz")["images"]
         assert images.shape == (btf.n, btf.m)
-        Y = btf.to_color_model("yuv").matrix("Y")
+        Y = btf.to_color_model("yuv").matrix("Y").astype(np.float64)
         assert dem["relative_error"] == pytest.approx(np.linalg.norm(images - Y) / np.linalg.norm(Y), rel=1e-5)
+        # the error is the noise the camera model predicts: squared error = summed demultiplexed variance
+        f = np.load(tmp_path / "c.npz")
+        V = mx.demultiplexed_variance(f["patterns"], f["variance"])
+        assert dem["relative_error"] ** 2 == pytest.approx(V.sum() / np.sum(Y**2), rel=0.1)
+        # denoised by default with auto: never worse than the demultiplexed images
+        lin = linbtf.fit(btf.to_color_model("yuv"), 8, channel="Y", color_model="yuv", method="exact")["Y"]
+        linbtf.io.write(tmp_path / "bY.npz", Basis(lin.U, lin.S, btf.sampling, "Y", "yuv"))
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e.npz", "--basis",
+                        tmp_path / "bY.npz", "--json") == 0
+        den = json.loads(capsys.readouterr().out)
+        assert den["denoised"]["method"] == "auto" and den["relative_error"] <= 1.01 * dem["relative_error"]
+        # a log Y basis for linear captures: refused, one line
+        logb = linbtf.fit(btf, 8, channel="logY", method="exact")["logY"]
+        linbtf.io.write(tmp_path / "bL.npz", Basis(logb.U, logb.S, btf.sampling, "logY"))
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--basis",
+                        tmp_path / "bL.npz") == 2
+        assert "codes 'logY'" in capsys.readouterr().err
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--denoise",
+                        "shrink") == 2
+        assert "needs --basis" in capsys.readouterr().err
         assert self.run("multiplex", "demux", tmp_path / "w.npz", "-o", tmp_path / "x.npz") == 2
 
 

@@ -133,9 +133,66 @@ class TestReconstructClosedForms:
     def test_blocks_and_out(self, problem):
         U, _, B = problem
         rows = sp.select(U, 20)
+        S = np.geomspace(3, 1, U.shape[1])
         out = np.full(B.shape, np.nan, dtype=np.float32)
-        R = sp.reconstruct(U, rows, B[rows], "map", S=np.geomspace(3, 1, U.shape[1]), out=out)
-        assert R is out and np.isfinite(out).all()
+        R = sp.reconstruct(U, rows, B[rows], "map", S=S, out=out)
+        # written in place, and the same numbers as without out= (bit for bit: the same column blocks)
+        assert R is out
+        assert np.array_equal(out, sp.reconstruct(U, rows, B[rows], "map", S=S))
+
+    def test_prior_mean_closed_forms(self, problem):
+        """Tikhonov and MAP around a prior mean against their normal equations."""
+        U, _, B = problem
+        rng = np.random.default_rng(5)
+        k = U.shape[1]
+        x0 = rng.standard_normal(k)
+        var = np.geomspace(4, 0.1, k)
+        rows = sp.select(U, 7)  # fewer rows than vectors: the prior decides the rest
+        A = U[rows].astype(np.float64)
+        b = B[rows].astype(np.float64)
+        T = np.sqrt(var) / np.sqrt(var).max()
+        lam = 0.3
+        want = x0[:, None] + np.linalg.solve(A.T @ A + lam * np.diag(1 / T**2), A.T @ (b - (A @ x0)[:, None]))
+        got = sp.reconstruct(U, rows, b, "tikhonov", lam=lam, prior_mean=x0, prior_var=var)
+        Uf = U.astype(np.float64)
+        assert _rel(got, Uf @ want) < 200 * EPS32
+        alpha = 0.05
+        C = np.diag(var)
+        post = x0[:, None] + C @ A.T @ np.linalg.solve(A @ C @ A.T + alpha * np.eye(len(rows)),
+                                                       b - (A @ x0)[:, None])
+        got = sp.reconstruct(U, rows, b, "map", noise_var=alpha, prior_mean=x0, prior_var=var)
+        assert _rel(got, Uf @ post) < 200 * EPS32
+        # pinv on the first s vectors, centred: x0 plus the solve of the residual on those vectors
+        got, info = sp.reconstruct(U, rows, b, "pinv", prior_mean=x0, return_info=True)
+        X = np.tile(x0[:, None], (1, b.shape[1]))
+        X[:7] += np.linalg.solve(A[:, :7], b - (A @ x0)[:, None])
+        assert info["basis_size"] == 7 and _rel(got, Uf @ X) < 1e3 * EPS32 * info["kappa"]
+        # negative control: the prior mean matters (a zero mean gives another answer)
+        assert _rel(sp.reconstruct(U, rows, b, "map", noise_var=alpha, prior_var=var), Uf @ post) > 0.05
+
+    def test_no_collapse_with_few_rows(self, problem):
+        """Data with a large common mean, s < k: around the training mean, no method falls to zero."""
+        U, _, _ = problem
+        rng = np.random.default_rng(7)
+        n, k = U.shape
+        Uf = U.astype(np.float64)
+        mean = np.r_[40.0, rng.standard_normal(k - 1)]
+        spread = np.geomspace(1.0, 0.05, k)
+        train = Uf @ (mean[:, None] + spread[:, None] * rng.standard_normal((k, 300)))
+        test = Uf @ (mean[:, None] + spread[:, None] * rng.standard_normal((k, 50)))
+        prior = sp.coefficient_prior(U, [train])
+        assert np.allclose(prior[0], mean, atol=0.2) and np.allclose(np.sqrt(prior[1]), spread, rtol=0.25)
+        rows = sp.select(U, 4)
+        for method in ("tikhonov", "map"):
+            err = _rel(sp.reconstruct(U, rows, test[rows], method, prior_mean=prior[0], prior_var=prior[1]), test)
+            assert err < 0.05, method
+        # negative control: Tikhonov towards zero with GCV (the old default) loses most of the mean
+        assert _rel(sp.reconstruct(U, rows, test[rows], "tikhonov"), test) > 0.3
+        # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
+        R, info = sp.reconstruct(U, rows, test[rows], "pinv", basis_size="risk", prior_mean=prior[0],
+                                 prior_var=prior[1], return_info=True)
+        assert 1 <= info["basis_size"] <= 4
+        assert _rel(R, test) <= _rel(np.tile(Uf @ prior[0], (50, 1)).T, test) * (1 + 1e-6)
 
 
 # -- selection ------------------------------------------------------------------------------------------
@@ -326,12 +383,38 @@ def test_plan_round_trip(tmp_path, small_sampling):
                   small_sampling, meta={"name": "b"})
     p = sp.plan_acquisition(basis, 20)
     assert p.kappa == pytest.approx(sp.condition_number(basis.U[p.rows]))
-    assert p.budget == 20 and p.noise_gain >= 1
+    assert p.budget == 20 and p.chosen == 20 and p.noise_gain >= 1
     q = sp.Plan.load(p.save(tmp_path / "plan.json"))
     assert q.rows.tolist() == p.rows.tolist() and q.sampling == small_sampling and q.kappa == p.kappa
+    # by reference: a small file, loaded with the basis' sampling; another sampling is refused
+    ref = p.save(tmp_path / "ref.json", embed_sampling=False)
+    assert ref.stat().st_size < (tmp_path / "plan.json").stat().st_size / 2
+    assert sp.Plan.load(ref, sampling=small_sampling).rows.tolist() == p.rows.tolist()
+    with pytest.raises(AcquisitionError, match="by reference"):
+        sp.Plan.load(ref)
+    with pytest.raises(SamplingError, match="directions differ"):
+        sp.Plan.load(ref, sampling=small_sampling.subset(np.arange(small_sampling.n)[::-1]))
     (tmp_path / "bad.json").write_text('{"format": "linbtf-sparse-plan", "version": 1}')
     with pytest.raises(AcquisitionError, match="lacks"):
         sp.Plan.load(tmp_path / "bad.json")
+
+
+def test_plan_below_the_basis_size(small_sampling):
+    """budget < k: any rows of the whole basis score kappa 1; the plan uses the first budget vectors."""
+    rng = np.random.default_rng(2)
+    basis = Basis(_orthonormal(rng, small_sampling.n, 12), np.geomspace(5, 1, 12), small_sampling)
+    p = sp.plan_acquisition(basis, 6)
+    assert p.k == 6 and p.budget == 6 and p.basis["k"] == 12
+    A = basis.U[p.rows, :6].astype(np.float64)
+    assert p.kappa == pytest.approx(sp.condition_number(A)) and p.kappa > 1 + 1e-3
+    assert p.noise_gain == pytest.approx(sp.noise_gain(A))
+    # rows chosen for the whole basis are no better (here: worse) for the 6 vectors the solve can determine
+    whole = sp.select(basis, 6)
+    assert sp.condition_number(basis.U[whole, :6].astype(np.float64)) > p.kappa
+    # with groups the rows chosen can be fewer than the budget, and the plan says both
+    g = sp.plan_acquisition(basis, 30, groups="light")
+    assert g.budget == 30 and g.chosen <= 30 and g.summary()["rows_chosen"] == g.chosen
+    assert g.k == min(12, g.chosen)
 
 
 def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
@@ -345,17 +428,54 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
         io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, ch, meta={"name": ch}))
     target = model.reconstruct()
     io.write(tmp_path / "full.npz", target)
-    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(tmp_path / "p.json"),
-                 "-q"]) == 0
+    plan = tmp_path / "p.json"
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(plan), "-q",
+                 "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["budget"] == 30 and summary["kappa"] > 1
-    assert main(["sparse", "reconstruct", "--plan", str(tmp_path / "p.json"), "--basis", *map(str, paths),
-                 "--measured", str(tmp_path / "full.npz"), "--method", "pinv", "-o", str(tmp_path / "r.npz")]) == 0
+    assert summary["budget"] == 30 and summary["rows_chosen"] == 30 and summary["kappa"] > 1
+    saved = json.loads(plan.read_text())
+    assert "sampling" not in saved and saved["sampling_ref"]["n"] == wood_small.n  # by reference
+    # human text by default
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "6", "-o", str(tmp_path / "p6.json"),
+                 "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "kappa(M U)" in text and "first 6 of the basis' 12 vectors" in text
+    assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths),
+                 "--measured", str(tmp_path / "full.npz"), "--method", "pinv", "-o", str(tmp_path / "r.npz"),
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
     rec = io.read(tmp_path / "r.npz")
     assert _rel(rec.matrix("logY"), target.matrix("logY")) < 1e-4
-    # impossible budget: one error line, exit status 2
-    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "0"]) == 2
+    assert out["relative_error"]["logY"] == pytest.approx(_rel(rec.matrix("logY"), target.matrix("logY")), rel=1e-3)
+    # the naive baseline, now a library function: every image is one of the measured ones
+    assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
+                 str(tmp_path / "full.npz"), "--method", "naive", "-o", str(tmp_path / "n.npz")]) == 0
+    capsys.readouterr()
+    naive = io.read(tmp_path / "n.npz")
+    p = sp.Plan.load(plan, sampling=wood_small.sampling)
+    assert np.array_equal(naive.data, sp.nearest_fill(p.sampling, p.rows, target.subset(p.rows).data))
+    # bad input: one error line, exit status 2 (from argparse or from the library)
+    def status(argv):
+        try:
+            return main(argv)
+        except SystemExit as exc:
+            return exc.code
+
+    assert status(["sparse", "plan", "--basis", str(paths[0]), "--budget", "0"]) == 2
     assert "budget" in capsys.readouterr().err
+    assert status(["sparse", "plan", "--basis", str(paths[0]), "--budget", "5000", "-o", str(tmp_path / "x.json"),
+                   "-q"]) == 2
+    assert "budget of 5000" in capsys.readouterr().err
+    assert status(["sparse", "reconstruct", "--plan", str(plan), "--basis", str(paths[0]), "--measured", "x.npz",
+                   "--method", "tikhonov", "--lam", "abc", "-o", "y.npz"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "abc" in err[-1] and "Traceback" not in "".join(err)
+    for bad in (["--method", "map", "--lam", "0.1"], ["--method", "map", "--basis-size", "3"]):
+        assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
+                     str(tmp_path / "full.npz"), "-o", str(tmp_path / "z.npz"), *bad]) == 2
+        assert "applies to" in capsys.readouterr().err
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "6", "--sweeps", "3"]) == 2
+    assert "nielsen" in capsys.readouterr().err
 
 
 def test_experiment_small(tmp_path):

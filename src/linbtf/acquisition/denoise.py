@@ -137,7 +137,7 @@ def denoise(U, B, method: str = "auto", *, S=None, noise_var=None, block: int = 
         another (a log Y basis for linear captures).
     return_info : bool
         Also return a dict: the method, the noise used, and for ``"auto"`` the
-        fraction of blocks that keep part of their residual and the mean kept.
+        mean fraction of the part outside span U kept (``mean_kept``).
 
     Returns
     -------
@@ -213,7 +213,6 @@ def denoise(U, B, method: str = "auto", *, S=None, noise_var=None, block: int = 
     if R is not None:
         g = _auto_keep(r2, sigma2, n - k, int(block))
         out += R * g.astype(np.float32)[None, :]
-        info["blocks_keeping"] = float(np.mean(g[::int(block)] > 0))
         info["mean_kept"] = float(g.mean())
     out = out.reshape(B.shape)
     return (out, info) if return_info else out

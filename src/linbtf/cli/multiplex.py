@@ -4,12 +4,13 @@
 for 198 lights (S-matrix blocks 191 + 7); ``linbtf multiplex simulate
 btf.npz -o captures.npz`` captures every view of a BTF under those patterns
 with the camera model; ``linbtf multiplex demux captures.npz -o out.npz
-[--basis basis.npz --denoise shrink]`` recovers the single-light images and
-denoises them with a basis.
+[--basis basis.npz]`` recovers the single-light images and denoises them
+with a basis (``--denoise auto`` by default).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from ..errors import LinbtfError
 from ._common import read_basis, read_btf
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
+_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
 def _save_npz(path, **arrays) -> None:
@@ -29,15 +31,47 @@ def _save_npz(path, **arrays) -> None:
         np.savez_compressed(fh, **arrays)
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _print(summary: dict, as_json: bool, lines, file=None) -> None:
+    if as_json:
+        print(json.dumps(summary), file=file)
+    else:
+        for ln in lines:
+            print(ln, file=file)
+
+
 def _cmd_pattern(args) -> int:
     from ..acquisition import multiplex as mx
 
     M = mx.pattern_matrix(args.lights, remainder=args.remainder)
     blocks = mx.block_orders(args.lights) if args.remainder == "blocks" else \
         [mx.best_order(args.lights)] + [1] * (args.lights - mx.best_order(args.lights))
+    orders = sorted(set(blocks), reverse=True)
     info = {"lights": args.lights, "best_order": mx.best_order(args.lights), "blocks": blocks,
-            "construction": [(mx.constructions(b) or ("-",))[0] for b in sorted(set(blocks), reverse=True)],
-            "predicted_gain_per_block": {str(b): mx.predicted_gain(b) for b in sorted(set(blocks), reverse=True)}}
+            "construction": [(mx.constructions(b) or ("-",))[0] for b in orders],
+            "predicted_gain_per_block": {str(b): mx.predicted_gain(b) for b in orders}}
+    lines = [f"{args.lights} lights: S-matrix blocks {' + '.join(map(str, blocks))}",
+             *(f"  order {b} ({(mx.constructions(b) or ('-',))[0]}): predicted gain {mx.predicted_gain(b):.3f} "
+               "(signal-independent noise)" for b in orders)]
     if args.output:
         from .._atomic import atomic_write
 
@@ -49,9 +83,9 @@ def _cmd_pattern(args) -> int:
             with atomic_write(out, "w") as fh:
                 np.savetxt(fh, M, fmt="%d")
         info["output"] = str(out)
-        print(json.dumps(info))
+        _print(info, args.json, lines + [f"wrote {out}"])
     else:
-        print(json.dumps(info), file=sys.stderr)
+        _print(info, args.json, lines, file=sys.stderr)
         np.savetxt(sys.stdout, M, fmt="%d")
     return 0
 
@@ -63,8 +97,6 @@ def _linear_matrix(btf, channel: str) -> np.ndarray:
 
 
 def _cmd_simulate(args) -> int:
-    from tqdm.auto import tqdm
-
     from ..acquisition import multiplex as mx
 
     btf = read_btf(args.file)
@@ -75,49 +107,72 @@ def _cmd_simulate(args) -> int:
     Bv = B.reshape(views, lights, btf.m)
     M = np.eye(lights, dtype=np.uint8) if args.single else mx.pattern_matrix(lights)
     cam = mx.Camera(full_well=args.full_well, read_noise=args.read_noise, bits=args.bits, flux=args.flux)
-    gen = np.random.default_rng(args.seed)
-    captured = np.empty((lights, views, btf.m), np.float32)
-    saturated = np.empty(captured.shape, bool)
-    variance = np.empty(captured.shape, np.float32)
-    exposure = np.empty((lights, views))
-    for v in tqdm(range(views), desc="capture", unit="view", disable=args.quiet):
-        cap = mx.acquire(cam, Bv[v], M, scale=args.scale, rng=gen)
-        captured[:, v], saturated[:, v], variance[:, v], exposure[:, v] = (cap.values, cap.saturated,
-                                                                           cap.variance, cap.exposure)
-    _save_npz(args.output, patterns=M, captured=captured, saturated=saturated, variance=variance,
-              exposure=exposure, truth=Bv.transpose(1, 0, 2), shape=np.array(btf.shape))
-    print(json.dumps({"output": str(args.output), "lights": lights, "views": views, "texels": btf.m,
-                      "patterns": "single lights" if args.single else mx.block_orders(lights),
-                      "exposure_seconds": float(exposure.sum()), "saturated": int(saturated.sum())}))
+    captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M, scale=args.scale, demux=False,
+                                                                      rng=args.seed, progress=not args.quiet)
+    # stored (lights, views, m): one row per pattern, as demultiplex takes them
+    _save_npz(args.output, patterns=M, captured=captured.transpose(1, 0, 2),
+              saturated=saturated.transpose(1, 0, 2), variance=variance.transpose(1, 0, 2),
+              exposure=exposure.T, truth=Bv.transpose(1, 0, 2), shape=np.array(btf.shape),
+              channel=np.array(args.channel))
+    info = {"output": str(args.output), "lights": lights, "views": views, "texels": btf.m,
+            "channel": args.channel, "patterns": "single lights" if args.single else mx.block_orders(lights),
+            "exposure_seconds": float(total), "saturated": int(saturated.sum())}
+    _print(info, args.json, [
+        f"wrote {args.output}: {views} views x {lights} "
+        + ("single lights" if args.single else f"patterns (blocks {' + '.join(map(str, mx.block_orders(lights)))})")
+        + f", {btf.m} texels, linear {args.channel}",
+        f"exposure {total:.4g} s in all; {int(saturated.sum())} values saturated"])
     return 0
 
 
 def _cmd_demux(args) -> int:
     from ..acquisition import multiplex as mx
+    from ..acquisition._checks import transform_of
 
+    if args.denoise is not None and not args.basis:
+        raise LinbtfError("--denoise needs --basis (the basis that denoises)")
+    if args.block is not None and (args.denoise or "auto") != "auto":
+        raise LinbtfError(f"--block applies to --denoise auto only, not {args.denoise}")
     try:
         f = np.load(args.file)
         M, C, sat, var = f["patterns"], f["captured"], f["saturated"], f["variance"]
         truth = f["truth"] if "truth" in f.files else None
+        channel = str(f["channel"]) if "channel" in f.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise LinbtfError(f"{args.file}: not a capture file of 'linbtf multiplex simulate' ({exc})") from None
     X = mx.demultiplex(M, C, saturated=sat, on_saturated=args.on_saturated)  # (lights, views, m)
     lights, views, m = X.shape
     rows = lambda A: A.transpose(1, 0, 2).reshape(views * lights, m)  # noqa: E731  row = light + lights * view
     result = {"output": str(args.output), "lights": lights, "views": views}
+    lines = [f"wrote {args.output}: {views * lights} demultiplexed images ({views} views x {lights} lights)"]
     D = rows(X)
     if args.basis:
         basis = read_basis(args.basis)
+        if transform_of(basis.channel) != "linear":
+            raise LinbtfError(f"{args.basis} codes {basis.channel!r} ({transform_of(basis.channel)}, colour model "
+                              f"{basis.color_model!r}); the captures are linear radiance"
+                              + (f" ({channel})" if channel else "") + ": train the basis on linear "
+                              + (channel or "Y") + " (colour model yuv or rgb)")
+        if basis.U.shape[0] != D.shape[0]:
+            raise LinbtfError(f"{args.basis} has {basis.U.shape[0]} rows, the captures {D.shape[0]} "
+                              "(light x view) images: a basis of another sampling")
         if args.on_saturated == "nan" and np.isnan(D).any():
             raise LinbtfError("saturated values were set to NaN; denoise needs --on-saturated ignore or none saturated")
         V = rows(mx.demultiplexed_variance(M, var))
-        D = mx.denoise(basis, D, args.denoise, noise_var=V)
-        result["denoised"] = {"basis": str(args.basis), "k": basis.k, "method": args.denoise}
+        method = args.denoise or "auto"
+        options = {"block": args.block} if args.block is not None else {}
+        D, info = mx.denoise(basis, D, method, noise_var=V, channel=channel, return_info=True, **options)
+        result["denoised"] = {"basis": str(args.basis), "k": basis.k, "method": method,
+                              **{k: v for k, v in info.items() if k not in ("method", "k")}}
+        lines.append(f"denoised ({method}) with {args.basis} ({basis.k} vectors of {basis.channel})"
+                     + (f"; kept on average {info['mean_kept']:.0%} of what lies outside the basis"
+                        if "mean_kept" in info else ""))
     if truth is not None:
         T = rows(np.asarray(truth, dtype=np.float64))
         result["relative_error"] = float(np.linalg.norm(np.nan_to_num(D) - T) / np.linalg.norm(T))
+        lines.append(f"relative error against the noise-free images: {result['relative_error']:.4g}")
     _save_npz(args.output, images=D)
-    print(json.dumps(result))
+    _print(result, args.json, lines)
     return 0
 
 
@@ -125,13 +180,20 @@ def _cmd_experiment(args) -> int:
     from ..experiments import multiplex
 
     res = multiplex.run(args.out, per_kind=args.per_kind, size=args.size, turns=args.turns, rank=args.rank,
-                        k=args.k, tolerance=args.tolerance, psm=args.psm, seed=args.seed, progress=not args.quiet)
-    print(json.dumps({"noise_gain": {n: round(e["measured"], 4) for n, e in
-                                     res["noise_gain"]["signal_independent"].items()},
-                      "summary": {k: {kk: vv for kk, vv in v.items() if kk != "saving_range"}
-                                  for k, v in res["summary"].items() if k in ("multiplexed+project",
-                                                                              "multiplexed+shrink",
-                                                                              "multiplexed+auto")}}, indent=1))
+                        k=args.basis_size, tolerance=args.tolerance, psm=args.psm, seed=args.seed,
+                        progress=not args.quiet)
+    gains = {n: round(e["measured"], 4) for n, e in res["noise_gain"]["signal_independent"].items()}
+    keep = ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")
+    summary = {k: {kk: vv for kk, vv in v.items() if kk != "saving_range"}
+               for k, v in res["summary"].items() if k in keep}
+    if args.json:
+        print(json.dumps({"noise_gain": gains, "summary": summary,
+                          "report": str(Path(args.out).resolve() / "report.html")}))
+        return 0
+    print("S-matrix gain, measured: " + ", ".join(f"n = {n}: {g}" for n, g in gains.items()))
+    for meth, v in summary.items():
+        med = v["median_saving"]
+        print(f"{meth}: median time saved {'-' if med is None else f'{med:.1%}'}; fails: {', '.join(v['fails']) or 'none'}")
     print(f"report: {Path(args.out).resolve() / 'report.html'}")
     return 0
 
@@ -141,47 +203,60 @@ def register(sub) -> None:
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
 
-    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)")
-    pa.add_argument("lights", type=int, help="number of light sources, e.g. 198")
+    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)", formatter_class=_FMT)
+    pa.add_argument("lights", type=_positive_int, help="number of light sources, e.g. 198")
     pa.add_argument("--remainder", choices=("blocks", "single"), default="blocks",
                     help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time")
     pa.add_argument("-o", "--output", help=".npy, or a text file of 0/1 rows (default: rows on stdout)")
+    pa.add_argument("--json", action="store_true", help="print the summary as JSON")
     pa.set_defaults(func=_cmd_pattern)
 
-    si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model")
+    si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model",
+                          formatter_class=_FMT)
     si.add_argument("file", help="a BTF file on a lights x views sampling")
     si.add_argument("-o", "--output", required=True, help="capture file (.npz)")
     si.add_argument("--channel", default="Y", choices=sorted(_CHANNELS), help="linear channel captured")
     si.add_argument("--single", action="store_true", help="single lights instead of multiplexed patterns")
-    si.add_argument("--scale", type=float, default=1.0, help="factor on the auto exposures (< 1: faster, noisier)")
-    si.add_argument("--full-well", type=float, default=20000.0, help="electrons")
+    si.add_argument("--scale", type=_positive_float, default=1.0,
+                    help="time factor: up to 1 a factor on the auto exposures (< 1: faster, noisier), above 1 "
+                         "whole numbers of averaged frames")
+    si.add_argument("--full-well", type=_positive_float, default=20000.0, help="electrons")
     si.add_argument("--read-noise", type=float, default=10.0, help="electrons rms")
-    si.add_argument("--bits", type=int, default=12)
-    si.add_argument("--flux", type=float, default=1e5, help="electrons per second from unit radiance")
+    si.add_argument("--bits", type=_positive_int, default=12)
+    si.add_argument("--flux", type=_positive_float, default=1e5, help="electrons per second from unit radiance")
     si.add_argument("--seed", type=int, default=0)
-    si.add_argument("-q", "--quiet", action="store_true")
+    si.add_argument("--json", action="store_true", help="print the summary as JSON")
+    si.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=_cmd_simulate)
 
-    de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis")
+    de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis",
+                          formatter_class=_FMT)
     de.add_argument("file", help="capture file of 'multiplex simulate'")
     de.add_argument("-o", "--output", required=True, help="images (.npz, key 'images', rows light + lights*view)")
     de.add_argument("--basis", help="a basis (.npz) on the same sampling and linear channel")
-    de.add_argument("--denoise", default="shrink", choices=("project", "shrink", "wiener"))
+    de.add_argument("--denoise", choices=("auto", "project", "shrink", "wiener"),
+                    help="with --basis: the denoising (default auto: shrinkage where the basis fits, the "
+                         "demultiplexed values where it does not)")
+    de.add_argument("--block", type=_positive_int, help="auto: texels per decision (default 16)")
     de.add_argument("--on-saturated", default="raise", choices=("raise", "nan", "ignore"))
+    de.add_argument("--json", action="store_true", help="print the summary as JSON")
     de.set_defaults(func=_cmd_demux)
 
 
 def register_experiments(experiments) -> None:
     """Add ``linbtf experiment multiplex``."""
-    e = experiments.add_parser("multiplex", help="S-matrix noise gain, acquisition time at equal error, psm photos")
+    e = experiments.add_parser("multiplex", help="S-matrix noise gain, acquisition time at equal error, psm photos",
+                               formatter_class=_FMT)
     e.add_argument("--out", default="experiment-multiplex")
-    e.add_argument("--per-kind", type=int, default=4)
-    e.add_argument("--size", type=int, default=24)
-    e.add_argument("--turns", type=int, default=3, help="Dome II sample turns (the paper: 12)")
-    e.add_argument("--rank", type=int, default=128, help="per-material linear-Y fit rank")
-    e.add_argument("--k", type=int, default=256, help="basis size")
-    e.add_argument("--tolerance", type=float, default=0.1, help="equal error: within this fraction of the reference")
-    e.add_argument("--psm", help="the psm photographs (default ../shared/data/psm if present)")
+    e.add_argument("--per-kind", type=_positive_int, default=4)
+    e.add_argument("--size", type=_positive_int, default=24, help="texels per side of the synthetic materials")
+    e.add_argument("--turns", type=_positive_int, default=3, help="Dome II sample turns (the paper: 12)")
+    e.add_argument("--rank", type=_positive_int, default=128, help="per-material linear-Y fit rank")
+    e.add_argument("--basis-size", type=_positive_int, default=256, help="basis size")
+    e.add_argument("--tolerance", type=_positive_float, default=0.1,
+                   help="equal error: within this fraction of the reference")
+    e.add_argument("--psm", help="the psm photographs (default shared/data/psm if present)")
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("-q", "--quiet", action="store_true")
+    e.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

@@ -1,30 +1,86 @@
-"""Verbs of sparse acquisition: ``sparse plan``, ``sparse reconstruct`` and ``experiment sparse``."""
+"""Verbs of sparse acquisition: ``sparse plan``, ``sparse reconstruct`` and ``experiment sparse``.
+
+Each verb parses, calls one library function and prints: a few human lines
+by default, one JSON object with ``--json``. An option that does not apply to
+the chosen method is refused rather than ignored.
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 from ..errors import LinbtfError
 from ._common import read_basis, read_btf
 
+_FMT = argparse.ArgumentDefaultsHelpFormatter
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _lam(text: str):
+    """Tikhonov's lambda as typed: a number >= 0, ``gcv`` or ``lcurve``."""
+    if text in ("gcv", "lcurve"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a number nor gcv / lcurve") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
+    return value
+
+
+def _pinv_size(text: str):
+    return text if text == "risk" else _positive_int(text)
+
+
+def _print(summary: dict, as_json: bool, lines) -> None:
+    if as_json:
+        print(json.dumps(summary))
+    else:
+        for ln in lines:
+            print(ln)
+
+
+def _fmt(v, spec=".4g") -> str:
+    return "-" if v is None else format(v, spec)
+
 
 def _cmd_plan(args) -> int:
     from ..acquisition import sparse as sp
 
+    if args.sweeps is not None and args.method != "nielsen":
+        raise LinbtfError("--sweeps applies to --method nielsen only (the greedy method makes no swaps)")
     basis = read_basis(args.basis)
-    if args.size:
-        basis = basis.truncate(args.size)
-    p = sp.plan_acquisition(basis, args.budget, args.method, args.seed, groups=args.groups, candidates=args.candidates,
-                sweeps=args.sweeps, progress=not args.quiet)
-    summary = {"budget": p.budget, "n": p.sampling.n, "fraction": p.fraction, "k": p.k, "kappa": p.kappa,
-               "noise_gain": p.noise_gain, "method": p.method, "groups": p.groups}
-    if args.output:
-        p.save(args.output)
-        summary["plan"] = str(args.output)
-        print(json.dumps(summary))
-    else:
-        print(json.dumps(p.to_dict(), indent=1))
+    if args.basis_size:
+        if args.basis_size > basis.k:
+            raise LinbtfError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
+        basis = basis.truncate(args.basis_size)
+    options = {"groups": args.groups, "candidates": args.candidates, "progress": not args.quiet}
+    if args.sweeps is not None:
+        options["sweeps"] = args.sweeps
+    p = sp.plan_acquisition(basis, args.budget, args.method, args.seed, **options)
+    p.save(args.output, embed_sampling=False)
+    summary = {**p.summary(), "plan": str(args.output), "basis_file": str(args.basis)}
+    note = (f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)"
+            if p.k < basis.k else "")
+    _print(summary, args.json, [
+        f"plan: {args.output}",
+        f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
+        + (f", groups by {p.groups}" if p.groups else ""),
+        f"basis: {p.k} vectors{note}",
+        f"kappa(M U): {_fmt(summary['kappa'])}, noise gain: {_fmt(summary['noise_gain'])}",
+        f"sampling: {p.sampling.name!r}, by reference (load the plan with this basis)"])
     return 0
 
 
@@ -32,38 +88,56 @@ def _cmd_reconstruct(args) -> int:
     from .. import io
     from ..acquisition import sparse as sp
 
-    plan = sp.Plan.load(args.plan)
+    basis_methods = ("pinv", "tikhonov", "map")
+    if args.lam is not None and args.method != "tikhonov":
+        raise LinbtfError(f"--lam applies to --method tikhonov only, not {args.method}")
+    if args.basis_size is not None and args.method != "pinv":
+        raise LinbtfError(f"--basis-size applies to --method pinv only, not {args.method}")
     bases = {}
     for f in args.basis:
         b = read_basis(f)
         if b.channel in bases:
             raise LinbtfError(f"two bases for channel {b.channel!r} ({f})")
         bases[b.channel] = b
+    first = next(iter(bases.values()))
     for ch, b in bases.items():
-        if b.sampling != plan.sampling:
-            raise LinbtfError(f"the basis of channel {ch!r} ({b.sampling.name!r}, {b.sampling.n} pairs) was not "
-                              f"made for the plan's sampling ({plan.sampling.name!r}, {plan.sampling.n} pairs)")
-    if args.method == "pinv":
-        # the plain solve with the basis size the plan was made for (its kappa is the plan's)
-        bases = {ch: b.truncate(min(b.k, plan.k)) for ch, b in bases.items()}
+        if b.sampling != first.sampling:
+            raise LinbtfError(f"the bases of {first.channel!r} and {ch!r} lie on different samplings")
+    plan = sp.Plan.load(args.plan, sampling=first.sampling)
     measured = read_btf(args.measured)
-    if measured.n == plan.sampling.n:
+    whole = measured.n == plan.sampling.n and measured.n != plan.chosen
+    reference = measured if whole else None
+    if whole:
         # a whole BTF given (e.g. to simulate the acquisition): keep the planned rows only
         measured = measured.subset(plan.rows)
-    options = {}
-    if args.method == "tikhonov":
-        options["lam"] = float(args.lam) if args.lam not in ("gcv", "lcurve") else args.lam
-    if args.method == "naive":
-        data = sp.nearest_fill(plan.sampling, plan.rows, measured.data)
-        from ..btf import Btf
-
-        out = Btf(data, plan.sampling, measured.shape, channels=measured.channels,
-                  color_model=measured.color_model, name=f"{measured.name}[sparse-naive]", meta=dict(measured.meta))
-    else:
+    if args.method in basis_methods:
+        options = {}
+        if args.method == "tikhonov":
+            options["lam"] = "gcv" if args.lam is None else args.lam
+        if args.method == "pinv":
+            # the plain solve on the basis the plan was made for (its kappa is the plan's)
+            bases = {ch: b.truncate(min(b.k, plan.k)) for ch, b in bases.items()}
+            options["basis_size"] = args.basis_size
         out = sp.reconstruct_btf(bases, plan.rows, measured, args.method, **options)
+    else:
+        out = sp.fill_btf(measured, plan.sampling, plan.rows, args.method)
     io.write(args.output, out)
-    print(json.dumps({"output": str(args.output), "method": args.method, "measured": plan.budget,
-                      "n": plan.sampling.n, "channels": list(out.channels)}))
+    summary = {"output": str(args.output), "method": args.method, "measured": plan.chosen, "n": plan.sampling.n,
+               "channels": list(out.channels)}
+    lines = [f"wrote {args.output}: {plan.sampling.n} images from {plan.chosen} measured ({args.method}), "
+             f"channels {', '.join(out.channels)}"]
+    if reference is not None:
+        import numpy as np
+
+        ref = reference.to_color_model(out.color_model) if out.color_model != reference.color_model else reference
+        errs = {}
+        for ch in out.channels:
+            r = np.asarray(ref.matrix(ch), dtype=np.float64)
+            errs[ch] = float(np.linalg.norm(out.matrix(ch) - r) / np.linalg.norm(r))
+        summary["relative_error"] = errs
+        lines.append("relative error against the whole BTF given: "
+                     + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
+    _print(summary, args.json, lines)
     return 0
 
 
@@ -72,47 +146,69 @@ def _cmd_experiment(args) -> int:
 
     psm = None if args.no_psm else (args.psm or "auto")
     rti = None if args.no_rti else (args.rti or "auto")
-    res = sparse.run(args.out, train_per_kind=args.train_per_kind, size=args.size, sampling=args.sampling,
-                     basis_size=args.basis_size, candidates=args.candidates, clusters=args.clusters,
-                     patch_q=args.patch_q, psm=psm, rti=rti, seed=args.seed, progress=not args.quiet,
-                     **({"kinds": tuple(args.kinds)} if args.kinds else {}))
+    if args.no_psm and args.psm:
+        raise LinbtfError("--psm and --no-psm contradict each other")
+    if args.no_rti and args.rti:
+        raise LinbtfError("--rti and --no-rti contradict each other")
+    res = sparse.run(args.out, kinds=tuple(args.kinds), train_per_kind=args.train_per_kind, size=args.size,
+                     sampling=args.sampling, basis_size=args.basis_size, candidates=args.candidates,
+                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, seed=args.seed,
+                     progress=not args.quiet)
     f = res["at_figure_fraction"]
+    if args.json:
+        print(json.dumps({"at_figure_fraction": f, "single_view_table": res["single_view_table"],
+                          "report": str(Path(args.out).resolve() / "report.html"), "seconds": res["seconds"]}))
+        return 0
     for kind, errs in f["relative_error"].items():
-        print(f"{kind:>9} at {f['fraction']:.0%}: " + ", ".join(
-            f"{m} {v:.4g}" if v is not None else f"{m} -" for m, v in errs.items()))
+        print(f"{kind:>9} at {f['fraction']:.0%}: " + ", ".join(f"{m} {_fmt(v)}" for m, v in errs.items()))
+    for name, table in res["single_view_table"].items():
+        for b, row in table.items():
+            print(f"{name:>9} at {b} lights: " + ", ".join(f"{m} {_fmt(v)}" for m, v in row.items()))
     print(f"report: {Path(args.out).resolve() / 'report.html'} ({res['seconds']:.0f} s)")
     return 0
 
 
 def register(sub) -> None:
     """Add ``linbtf sparse plan|reconstruct``."""
-    from ..acquisition.sparse import SELECT_METHODS
+    from ..acquisition.baselines import BASELINES
+    from ..acquisition.selection import SELECT_METHODS
 
     s = sub.add_parser("sparse", help="sparse acquisition: plan which images to measure, reconstruct the rest")
     verbs = s.add_subparsers(dest="sparse_verb", metavar="ACTION", required=True)
 
-    p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (JSON plan)")
+    p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)",
+                         formatter_class=_FMT)
     p.add_argument("--basis", required=True, help="a basis file (linbtf basis ... -o B.npz)")
-    p.add_argument("--budget", type=int, required=True, help="images to measure")
+    p.add_argument("--budget", type=_positive_int, required=True, help="images to measure")
     p.add_argument("--method", default="greedy", choices=SELECT_METHODS)
     p.add_argument("--groups", choices=("view", "light"), help="select whole camera positions or whole lights")
-    p.add_argument("--size", type=int, help="use the leading SIZE basis vectors")
-    p.add_argument("--candidates", type=int, help="random candidates scored per step (default: all for greedy)")
-    p.add_argument("--sweeps", type=int, default=2, help="swap rounds of the nielsen method")
+    p.add_argument("--basis-size", type=_positive_int,
+                   help="use the basis' first BASIS_SIZE vectors (default: all, or the first BUDGET when fewer)")
+    p.add_argument("--candidates", type=_positive_int,
+                   help="random candidates scored per step (default: all for greedy, max(64, 2k) for nielsen)")
+    p.add_argument("--sweeps", type=_positive_int, help="swap rounds of the nielsen method (default 2)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("-o", "--output", help="write the plan here (default: print it)")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-o", "--output", default="plan.json",
+                   help="the plan file (its sampling by reference: the basis' sampling)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
 
-    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images")
+    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images", formatter_class=_FMT)
     r.add_argument("--plan", required=True)
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
     r.add_argument("--measured", required=True,
-                   help="a BTF of the planned images (or a whole BTF, whose planned rows are kept)")
+                   help="a BTF of the planned images (or a whole BTF, whose planned rows are kept and which "
+                        "the result is compared with)")
     # apparent BTFs (patch models) need training materials: Python API only (train_patches, reconstruct_patches)
-    r.add_argument("--method", default="map", choices=("pinv", "tikhonov", "map", "naive"))
-    r.add_argument("--lam", default="gcv", help="tikhonov: a number, gcv or lcurve")
+    r.add_argument("--method", default="map", choices=("pinv", "tikhonov", "map") + tuple(BASELINES),
+                   help="a basis method, or a baseline without one (naive: nearest measured image; ptm, hsh2, "
+                        "hsh3: one-view fits of the light direction)")
+    r.add_argument("--lam", type=_lam, help="tikhonov: lambda, a number >= 0, gcv or lcurve (default gcv)")
+    r.add_argument("--basis-size", type=_pinv_size,
+                   help="pinv: leading vectors used, a number or 'risk' (default: the plan's)")
     r.add_argument("-o", "--output", required=True)
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.set_defaults(func=_cmd_reconstruct)
 
 
@@ -120,20 +216,23 @@ def register_experiments(experiments) -> None:
     """Add ``linbtf experiment sparse``."""
     from ..sampling import PRESETS
 
-    e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured")
+    e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured",
+                               formatter_class=_FMT)
     e.add_argument("--out", default="experiment-sparse")
-    e.add_argument("--kinds", nargs="+", help="synthetic kinds (default: wood leather fabric specular relief)")
-    e.add_argument("--train-per-kind", type=int, default=3)
-    e.add_argument("--size", type=int, default=24)
+    e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief"],
+                   help="synthetic kinds")
+    e.add_argument("--train-per-kind", type=_positive_int, default=3)
+    e.add_argument("--size", type=_positive_int, default=24, help="texels per side of the synthetic materials")
     e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS))
-    e.add_argument("--basis-size", type=int, default=256)
-    e.add_argument("--candidates", type=int, default=128)
-    e.add_argument("--clusters", type=int, default=4)
-    e.add_argument("--patch-q", type=int, default=128)
-    e.add_argument("--psm", help="the psm folder (default: ../shared/data/psm if present)")
+    e.add_argument("--basis-size", type=_positive_int, default=256)
+    e.add_argument("--candidates", type=_positive_int, default=128)
+    e.add_argument("--clusters", type=_positive_int, default=4)
+    e.add_argument("--patch-q", type=_positive_int, default=128)
+    e.add_argument("--psm", help="the psm folder (default: shared/data/psm if present)")
     e.add_argument("--no-psm", action="store_true", help="skip the real photographs")
     e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("-q", "--quiet", action="store_true")
+    e.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

@@ -512,7 +512,7 @@ def _json_default(o):
         return o.tolist()
     if isinstance(o, np.generic):
         return o.item()
-    raise TypeError(type(o).__name__)
+    raise TypeError(type(o).__name__)  # the json module's protocol for a default hook
 
 
 def summarise(times: dict) -> dict:
