@@ -14,14 +14,17 @@ float64 and return the input's floating dtype (float32 stays float32).
 
 References
 ----------
-.. [1] docs/ubo2014-format.md, section 7 (colour models 0, 1, 11).
+.. [1] docs/ubo2014-format.md, section 7 (colour models 0, 1, 11; the other
+   ids :func:`decode_ubo_rgb` decodes).
+.. [2] IEC 61966-2-1:1999, the sRGB transfer function (:func:`srgb_encode`,
+   :func:`srgb_decode`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .errors import ColorError
+from .errors import ColorError, ShapeError
 
 __all__ = [
     "EPS",
@@ -33,7 +36,11 @@ __all__ = [
     "rgb_to_logyuv",
     "logyuv_to_rgb",
     "convert",
+    "decode_rgb",
     "srgb_encode",
+    "srgb_decode",
+    "UBO_COLOR_MODEL_IDS",
+    "decode_ubo_rgb",
     "tonemap",
 ]
 
@@ -185,10 +192,154 @@ def convert(x, source: str, target: str, axis: int = -1) -> np.ndarray:
     return _FROM_RGB[target](rgb, axis)
 
 
+#: The luminance channel of each colour model, and the value of its chroma channels for grey.
+_LUMINANCE = {"rgb": None, "yuv": "Y", "ubo2014": "logY"}
+
+
+def decode_rgb(values, color_model: str, channels, axis: int = -1) -> np.ndarray:
+    """Linear RGB of values in a colour model's channels, all or luminance alone.
+
+    The one decoding of fitted or measured channel values for display and
+    rendering (the viewer, ``linbtf export``, the Mitsuba plugin).
+
+    Parameters
+    ----------
+    values : array_like, shape (..., C, ...)
+        Channel values along ``axis``, in the order of ``channels``.
+    color_model : str
+        A name from :data:`COLOR_MODELS`.
+    channels : sequence of str
+        The channels present: all of the model's (any order), or its
+        luminance channel alone (``logY`` of ``ubo2014``, ``Y`` of ``yuv``),
+        which decodes to grey (chroma 0), or one channel of ``rgb``.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, ...), float64
+        Linear RGB along ``axis``; HDR values are kept and nothing is clamped,
+        so a lossy model may decode to small negative values.
+
+    Raises
+    ------
+    ColorError
+        For an unknown colour model, channels the model does not have, or a
+        subset that is not the luminance channel.
+    """
+    if color_model not in COLOR_MODELS:
+        raise ColorError(f"unknown colour model {color_model!r}; known: {sorted(COLOR_MODELS)}")
+    names = COLOR_MODELS[color_model]
+    channels = tuple(channels)
+    x = np.moveaxis(np.asarray(values, dtype=np.float64), axis, -1)
+    if x.shape[-1] != len(channels):
+        raise ColorError(f"decode_rgb: {x.shape[-1]} value(s) along axis {axis} for channels {channels}")
+    unknown = [c for c in channels if c not in names]
+    if unknown or len(set(channels)) != len(channels):
+        raise ColorError(f"decode_rgb: channels {channels} are not distinct channels of {color_model!r} {names}")
+    if len(channels) == len(names):
+        full = x[..., [channels.index(c) for c in names]]
+        return np.moveaxis(convert(full, color_model, "rgb"), -1, axis).astype(np.float64, copy=False)
+    luminance = _LUMINANCE[color_model]
+    if len(channels) == 1 and color_model == "rgb":
+        return np.moveaxis(np.repeat(x, 3, axis=-1), -1, axis)
+    if channels != (luminance,):
+        raise ColorError(f"decode_rgb: {color_model!r} decodes all of {names} or {luminance!r} alone, "
+                         f"not {channels}")
+    full = np.zeros(x.shape[:-1] + (3,), dtype=np.float64)
+    full[..., 0] = x[..., 0]  # the luminance is the first channel of yuv and ubo2014; chroma 0 is grey
+    return np.moveaxis(convert(full, color_model, "rgb"), -1, axis).astype(np.float64, copy=False)
+
+
 def srgb_encode(linear) -> np.ndarray:
     """The sRGB transfer function (IEC 61966-2-1) of values clipped to [0, 1]."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded) -> np.ndarray:
+    """The inverse sRGB transfer function (IEC 61966-2-1): encoded [0, 1] to linear.
+
+    Inverse of :func:`srgb_encode` on [0, 1]:
+    ``v / 12.92`` for ``v <= 0.04045``, else ``((v + 0.055) / 1.055) ** 2.4``.
+
+    Parameters
+    ----------
+    encoded : array_like
+        Values in [0, 1].
+
+    Returns
+    -------
+    ndarray, float64, same shape
+    """
+    v = np.asarray(encoded, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, np.power((v + 0.055) / 1.055, 2.4))
+
+
+#: Colour model ids of the UBO2014 ``.btf`` format (format note, section 7) and their names.
+UBO_COLOR_MODEL_IDS: dict[int, str] = {0: "RGB", 1: "YUV", 3: "PCA", 4: "YCoCg", 9: "logY,U,V",
+                                       10: "logY,logU,logV", 11: "logY,U/Y,V/Y", 12: "logRGB"}
+_YCOCG_TO_RGB = np.array([[1.0, 1.0, -1.0], [1.0, 0.0, 1.0], [1.0, -1.0, -1.0]])
+
+
+def decode_ubo_rgb(c, model_id: int, mean=None, matrix=None, axis: int = 0) -> np.ndarray:
+    """A ``.btf`` file's stored channels to linear RGB, for every colour model id of the format.
+
+    (Models fitted by linbtf decode with :func:`decode_rgb`; this is the
+    decoding of the ids other writers store, format note section 7.)
+
+    Parameters
+    ----------
+    c : array_like, 3 along ``axis``
+        Stored channel values.
+    model_id : int
+        One of :data:`UBO_COLOR_MODEL_IDS`.
+    mean, matrix : array_like, shapes (3,) and (3, 3)
+        The header's colour mean and transformation matrix (used by PCA, id 3:
+        ``RGB = T^T c + mean``).
+    axis : int
+        The channel axis.
+
+    Returns
+    -------
+    ndarray, same shape, float32; HDR values unclamped (Inf where exp overflows).
+
+    Raises
+    ------
+    ShapeError
+        ``c`` has no 3 channels along ``axis``.
+    ColorError
+        An unknown colour model id.
+    """
+    x = np.moveaxis(np.asarray(c, dtype=np.float64), axis, 0)
+    if x.shape[0] != 3:
+        raise ShapeError(f"colour decoding needs 3 channels, got {x.shape[0]}")
+    eps = EPS
+    M = YUV_TO_RGB
+    with np.errstate(over="ignore", invalid="ignore"):
+        if model_id == 0:
+            rgb = x
+        elif model_id == 1:
+            rgb = np.tensordot(M, x, axes=1)
+        elif model_id == 11:
+            # One home for the UBO2014 model (Y = exp(c0) - eps; U = c1 (Y + eps); ...).
+            rgb = logyuv_to_rgb(x, axis=0)
+        elif model_id == 3:
+            T = np.asarray(matrix, dtype=np.float64).reshape(3, 3)
+            mu = np.asarray(mean, dtype=np.float64).reshape(3, *([1] * (x.ndim - 1)))
+            rgb = np.tensordot(T.T, x, axes=1) + mu
+        elif model_id == 4:
+            rgb = np.tensordot(_YCOCG_TO_RGB, x, axes=1)
+        elif model_id == 9:
+            yuv = np.stack([np.exp(x[0]) - eps, x[1], x[2]])
+            rgb = np.tensordot(M, yuv, axes=1)
+        elif model_id == 10:
+            uv = np.sign(x[1:]) * np.exp(np.abs(x[1:]) + np.log(eps))
+            yuv = np.concatenate([np.exp(x[:1]) - eps, uv])
+            rgb = np.tensordot(M, yuv, axes=1)
+        elif model_id == 12:
+            rgb = np.exp(x) - eps
+        else:
+            raise ColorError(f"unknown .btf colour model id {model_id}; known: {sorted(UBO_COLOR_MODEL_IDS)}")
+    return np.moveaxis(rgb.astype(np.float32), 0, axis)
 
 
 def tonemap(rgb, exposure: float | None = None, percentile: float = 99.5) -> np.ndarray:
