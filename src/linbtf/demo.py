@@ -147,7 +147,8 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     denoised by projection and by shrinkage (:mod:`linbtf.acquisition.multiplex`).
     """
     from .acquisition import multiplex as mx
-    from .experiments.multiplex import curves, figure6
+    from .experiments.multiplex import curves
+    from .report.multiplex import figure6
     from .linalg import truncated_svd
 
     if samp.grid is None or len(materials) < 2:
@@ -192,7 +193,8 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     """
     from .acquisition import sparse as sp
     from .basis import Basis, merge
-    from .experiments.sparse import _figure_pairs, _texture_figure, evaluate
+    from .experiments.sparse import _figure_pairs, evaluate
+    from .report.sparse import texture_figure as _texture_figure
 
     test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
     others = [b for b in materials if b.meta["kind"] == test.meta["kind"] and b is not test]

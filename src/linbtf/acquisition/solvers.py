@@ -412,6 +412,6 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, met
         raise AcquisitionError(f"no basis for channel(s) {missing}; bases given for {sorted(bases)}")
     out = np.empty((len(data.channels), samp.n, measured.m), dtype=np.float32)
     for i, ch in enumerate(data.channels):
-        reconstruct(bases[ch], rows, data.matrix(ch), method, out=out[i], **options)
+        reconstruct(bases[ch], rows, data.matrix(ch), method, out=out[i], channel=ch, **options)
     return Btf(out, samp, measured.shape, color_model=data.color_model, channels=data.channels,
                name=f"{measured.name}[sparse-{method}]", meta={**measured.meta, "sparse_rows": rows.tolist()})
