@@ -314,6 +314,15 @@ class TestRobustness:
         with pytest.raises(AcquisitionError, match="unknown"):
             sp.select(U, 5, "random")
 
+    def test_basis_of_another_channel(self, small_sampling):
+        rng = np.random.default_rng(0)
+        lin = Basis(_orthonormal(rng, small_sampling.n, 6), np.ones(6), small_sampling, "Y", "yuv")
+        rows = sp.select(lin, 8)
+        B = rng.standard_normal((8, 5))
+        with pytest.raises(AcquisitionError, match="codes 'Y' \\(linear.*'logY' \\(log\\)"):
+            sp.reconstruct(lin, rows, B, "map", channel="logY")
+        assert sp.reconstruct(lin, rows, B, "map", channel="Y").shape == (small_sampling.n, 5)
+
     def test_basis_from_another_sampling(self, small_sampling, wood_small):
         other = linbtf.sampling.Sampling.tensor(small_sampling.light[:19] * [1, -1, 1], small_sampling.light[:19])
         basis = Basis(_orthonormal(np.random.default_rng(0), small_sampling.n, 6), np.ones(6), small_sampling)
