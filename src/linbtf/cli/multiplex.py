@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LinbtfError
+from ._acquisition import HelpFormatter, emit, positive_float, positive_int
 from ._common import read_basis, read_btf
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
-_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
 def _save_npz(path, **arrays) -> None:
@@ -29,34 +29,6 @@ def _save_npz(path, **arrays) -> None:
 
     with atomic_write(path) as fh:
         np.savez_compressed(fh, **arrays)
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (value > 0 and np.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
-
-
-def _print(summary: dict, as_json: bool, lines, file=None) -> None:
-    if as_json:
-        print(json.dumps(summary), file=file)
-    else:
-        for ln in lines:
-            print(ln, file=file)
 
 
 def _cmd_pattern(args) -> int:
@@ -83,9 +55,9 @@ def _cmd_pattern(args) -> int:
             with atomic_write(out, "w") as fh:
                 np.savetxt(fh, M, fmt="%d")
         info["output"] = str(out)
-        _print(info, args.json, lines + [f"wrote {out}"])
+        emit(info, args.json, lines + [f"wrote {out}"])
     else:
-        _print(info, args.json, lines, file=sys.stderr)
+        emit(info, args.json, lines, file=sys.stderr)
         np.savetxt(sys.stdout, M, fmt="%d")
     return 0
 
@@ -117,7 +89,7 @@ def _cmd_simulate(args) -> int:
     info = {"output": str(args.output), "lights": lights, "views": views, "texels": btf.m,
             "channel": args.channel, "patterns": "single lights" if args.single else mx.block_orders(lights),
             "exposure_seconds": float(total), "saturated": int(saturated.sum())}
-    _print(info, args.json, [
+    emit(info, args.json, [
         f"wrote {args.output}: {views} views x {lights} "
         + ("single lights" if args.single else f"patterns (blocks {' + '.join(map(str, mx.block_orders(lights)))})")
         + f", {btf.m} texels, linear {args.channel}",
@@ -172,7 +144,7 @@ def _cmd_demux(args) -> int:
         result["relative_error"] = float(np.linalg.norm(np.nan_to_num(D) - T) / np.linalg.norm(T))
         lines.append(f"relative error against the noise-free images: {result['relative_error']:.4g}")
     _save_npz(args.output, images=D)
-    _print(result, args.json, lines)
+    emit(result, args.json, lines)
     return 0
 
 
@@ -203,8 +175,8 @@ def register(sub) -> None:
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
 
-    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)", formatter_class=_FMT)
-    pa.add_argument("lights", type=_positive_int, help="number of light sources, e.g. 198")
+    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)", formatter_class=HelpFormatter)
+    pa.add_argument("lights", type=positive_int, help="number of light sources, e.g. 198")
     pa.add_argument("--remainder", choices=("blocks", "single"), default="blocks",
                     help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time")
     pa.add_argument("-o", "--output", help=".npy, or a text file of 0/1 rows (default: rows on stdout)")
@@ -212,33 +184,34 @@ def register(sub) -> None:
     pa.set_defaults(func=_cmd_pattern)
 
     si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model",
-                          formatter_class=_FMT)
+                          formatter_class=HelpFormatter)
     si.add_argument("file", help="a BTF file on a lights x views sampling")
     si.add_argument("-o", "--output", required=True, help="capture file (.npz)")
     si.add_argument("--channel", default="Y", choices=sorted(_CHANNELS), help="linear channel captured")
     si.add_argument("--single", action="store_true", help="single lights instead of multiplexed patterns")
-    si.add_argument("--scale", type=_positive_float, default=1.0,
+    si.add_argument("--scale", type=positive_float, default=1.0,
                     help="time factor: up to 1 a factor on the auto exposures (< 1: faster, noisier), above 1 "
                          "whole numbers of averaged frames")
-    si.add_argument("--full-well", type=_positive_float, default=20000.0, help="electrons")
+    si.add_argument("--full-well", type=positive_float, default=20000.0, help="electrons")
     si.add_argument("--read-noise", type=float, default=10.0, help="electrons rms")
-    si.add_argument("--bits", type=_positive_int, default=12)
-    si.add_argument("--flux", type=_positive_float, default=1e5, help="electrons per second from unit radiance")
-    si.add_argument("--seed", type=int, default=0)
+    si.add_argument("--bits", type=positive_int, default=12, help="ADC resolution")
+    si.add_argument("--flux", type=positive_float, default=1e5, help="electrons per second from unit radiance")
+    si.add_argument("--seed", type=int, default=0, help="random seed")
     si.add_argument("--json", action="store_true", help="print the summary as JSON")
     si.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=_cmd_simulate)
 
     de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis",
-                          formatter_class=_FMT)
+                          formatter_class=HelpFormatter)
     de.add_argument("file", help="capture file of 'multiplex simulate'")
     de.add_argument("-o", "--output", required=True, help="images (.npz, key 'images', rows light + lights*view)")
     de.add_argument("--basis", help="a basis (.npz) on the same sampling and linear channel")
     de.add_argument("--denoise", choices=("auto", "project", "shrink", "wiener"),
                     help="with --basis: the denoising (default auto: shrinkage where the basis fits, the "
                          "demultiplexed values where it does not)")
-    de.add_argument("--block", type=_positive_int, help="auto: texels per decision (default 16)")
-    de.add_argument("--on-saturated", default="raise", choices=("raise", "nan", "ignore"))
+    de.add_argument("--block", type=positive_int, help="auto: texels per decision (default 16)")
+    de.add_argument("--on-saturated", default="raise", choices=("raise", "nan", "ignore"),
+                    help="saturated captures: an error, NaN where they reach, or used as they are")
     de.add_argument("--json", action="store_true", help="print the summary as JSON")
     de.set_defaults(func=_cmd_demux)
 
@@ -246,17 +219,17 @@ def register(sub) -> None:
 def register_experiments(experiments) -> None:
     """Add ``linbtf experiment multiplex``."""
     e = experiments.add_parser("multiplex", help="S-matrix noise gain, acquisition time at equal error, psm photos",
-                               formatter_class=_FMT)
-    e.add_argument("--out", default="experiment-multiplex")
-    e.add_argument("--per-kind", type=_positive_int, default=4)
-    e.add_argument("--size", type=_positive_int, default=24, help="texels per side of the synthetic materials")
-    e.add_argument("--turns", type=_positive_int, default=3, help="Dome II sample turns (the paper: 12)")
-    e.add_argument("--rank", type=_positive_int, default=128, help="per-material linear-Y fit rank")
-    e.add_argument("--basis-size", type=_positive_int, default=256, help="basis size")
-    e.add_argument("--tolerance", type=_positive_float, default=0.1,
+                               formatter_class=HelpFormatter)
+    e.add_argument("--out", default="experiment-multiplex", help="output folder")
+    e.add_argument("--per-kind", type=positive_int, default=4, help="synthetic materials per kind")
+    e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
+    e.add_argument("--turns", type=positive_int, default=3, help="Dome II sample turns (the paper: 12)")
+    e.add_argument("--rank", type=positive_int, default=128, help="per-material linear-Y fit rank")
+    e.add_argument("--basis-size", type=positive_int, default=256, help="basis size")
+    e.add_argument("--tolerance", type=positive_float, default=0.1,
                    help="equal error: within this fraction of the reference")
     e.add_argument("--psm", help="the psm photographs (default shared/data/psm if present)")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

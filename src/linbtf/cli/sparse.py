@@ -12,19 +12,8 @@ import json
 from pathlib import Path
 
 from ..errors import LinbtfError
+from ._acquisition import HelpFormatter, emit, positive_int
 from ._common import read_basis, read_btf
-
-_FMT = argparse.ArgumentDefaultsHelpFormatter
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
 
 
 def _lam(text: str):
@@ -41,15 +30,7 @@ def _lam(text: str):
 
 
 def _pinv_size(text: str):
-    return text if text == "risk" else _positive_int(text)
-
-
-def _print(summary: dict, as_json: bool, lines) -> None:
-    if as_json:
-        print(json.dumps(summary))
-    else:
-        for ln in lines:
-            print(ln)
+    return text if text == "risk" else positive_int(text)
 
 
 def _fmt(v, spec=".4g") -> str:
@@ -74,7 +55,7 @@ def _cmd_plan(args) -> int:
     summary = {**p.summary(), "plan": str(args.output), "basis_file": str(args.basis)}
     note = (f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)"
             if p.k < basis.k else "")
-    _print(summary, args.json, [
+    emit(summary, args.json, [
         f"plan: {args.output}",
         f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
         + (f", groups by {p.groups}" if p.groups else ""),
@@ -137,7 +118,7 @@ def _cmd_reconstruct(args) -> int:
         summary["relative_error"] = errs
         lines.append("relative error against the whole BTF given: "
                      + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
-    _print(summary, args.json, lines)
+    emit(summary, args.json, lines)
     return 0
 
 
@@ -177,24 +158,24 @@ def register(sub) -> None:
     verbs = s.add_subparsers(dest="sparse_verb", metavar="ACTION", required=True)
 
     p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)",
-                         formatter_class=_FMT)
+                         formatter_class=HelpFormatter)
     p.add_argument("--basis", required=True, help="a basis file (linbtf basis ... -o B.npz)")
-    p.add_argument("--budget", type=_positive_int, required=True, help="images to measure")
+    p.add_argument("--budget", type=positive_int, required=True, help="images to measure")
     p.add_argument("--method", default="greedy", choices=SELECT_METHODS)
     p.add_argument("--groups", choices=("view", "light"), help="select whole camera positions or whole lights")
-    p.add_argument("--basis-size", type=_positive_int,
+    p.add_argument("--basis-size", type=positive_int,
                    help="use the basis' first BASIS_SIZE vectors (default: all, or the first BUDGET when fewer)")
-    p.add_argument("--candidates", type=_positive_int,
+    p.add_argument("--candidates", type=positive_int,
                    help="random candidates scored per step (default: all for greedy, max(64, 2k) for nielsen)")
-    p.add_argument("--sweeps", type=_positive_int, help="swap rounds of the nielsen method (default 2)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sweeps", type=positive_int, help="swap rounds of the nielsen method (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("-o", "--output", default="plan.json",
                    help="the plan file (its sampling by reference: the basis' sampling)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
 
-    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images", formatter_class=_FMT)
+    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images", formatter_class=HelpFormatter)
     r.add_argument("--plan", required=True)
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
     r.add_argument("--measured", required=True,
@@ -217,22 +198,22 @@ def register_experiments(experiments) -> None:
     from ..sampling import PRESETS
 
     e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured",
-                               formatter_class=_FMT)
-    e.add_argument("--out", default="experiment-sparse")
+                               formatter_class=HelpFormatter)
+    e.add_argument("--out", default="experiment-sparse", help="output folder")
     e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief"],
                    help="synthetic kinds")
-    e.add_argument("--train-per-kind", type=_positive_int, default=3)
-    e.add_argument("--size", type=_positive_int, default=24, help="texels per side of the synthetic materials")
+    e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
+    e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
     e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS))
-    e.add_argument("--basis-size", type=_positive_int, default=256)
-    e.add_argument("--candidates", type=_positive_int, default=128)
-    e.add_argument("--clusters", type=_positive_int, default=4)
-    e.add_argument("--patch-q", type=_positive_int, default=128)
+    e.add_argument("--basis-size", type=positive_int, default=256, help="class basis size (capped by the training data)")
+    e.add_argument("--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step")
+    e.add_argument("--clusters", type=positive_int, default=4, help="apparent BTF: patch clusters")
+    e.add_argument("--patch-q", type=positive_int, default=128, help="apparent BTF: model dimension per cluster")
     e.add_argument("--psm", help="the psm folder (default: shared/data/psm if present)")
     e.add_argument("--no-psm", action="store_true", help="skip the real photographs")
     e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)
