@@ -192,7 +192,7 @@ def ptm_fill(sampling: Sampling, rows, measured) -> np.ndarray:
     return _fit_fill(ptm_basis(light), rows, _check_many(measured, rows), "PTM")
 
 
-def hsh_fill(sampling: Sampling, rows, measured, order: int = 3) -> np.ndarray:
+def hsh_fill(sampling: Sampling, rows, measured, *, order: int = 3) -> np.ndarray:
     """Every light of a one-view sampling from per-pixel hemispherical harmonics of ``order``.
 
     As :func:`ptm_fill`, with ``order**2`` coefficients (order 2: 4, order 3: 9).
@@ -229,6 +229,6 @@ def fill_btf(measured: Btf, sampling: Sampling, rows, method: str = "naive") -> 
     elif method == "ptm":
         data = ptm_fill(sampling, rows, measured.data)
     else:
-        data = hsh_fill(sampling, rows, measured.data, int(method[-1]))
+        data = hsh_fill(sampling, rows, measured.data, order=int(method[-1]))
     return Btf(data, sampling, measured.shape, channels=measured.channels, color_model=measured.color_model,
                name=f"{measured.name}[sparse-{method}]", meta={**measured.meta, "sparse_rows": rows.tolist()})
