@@ -100,7 +100,8 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     patch_model : PatchModel, optional
         With ``shape`` (h, w): also the apparent-BTF reconstruction.
     cols : array of int, optional
-        Columns the errors are measured over (e.g. an object's mask).
+        The columns that count (e.g. an object's mask): the per-texel methods
+        reconstruct only these, the patch models the whole grid; errors over these.
     baselines : bool
         Also PTM and HSH of orders 2 and 3 (one-view data), where the
         measured lights determine them.
@@ -108,30 +109,33 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     Returns
     -------
     errors : dict method -> {"relative_error", "psnr_db", ...}
-    recon : dict method -> ndarray (n, m)
+    recon : dict method -> ndarray (n, m), or (n, len(cols)) for the per-texel methods with ``cols``
     """
-    measured = B[rows]
+    # the per-texel methods see only the measured columns (an object's pixels): their parameter rules
+    # (GCV, marginal likelihood, risk) must not be driven by a background; the patch models need the grid
+    Bc = B if cols is None else B[:, cols]
+    measured = Bc[rows]
     errs, recs = {}, {}
     opts = {} if prior is None else {"prior_mean": prior[0], "prior_var": prior[1]}
     try:
         R, info = sp.reconstruct(U, rows, measured, "pinv", basis_size="risk", return_info=True, **opts)
-        errs["pinv"] = {**_errors(R, B, cols), "k": info["basis_size"], "kappa": info["kappa"]}
+        errs["pinv"] = {**_errors(R, Bc), "k": info["basis_size"], "kappa": info["kappa"]}
         recs["pinv"] = R
     except AcquisitionError as exc:
         errs["pinv"] = {"relative_error": None, "psnr_db": None, "error": str(exc)}
     R, info = sp.reconstruct(U, rows, measured, "tikhonov", return_info=True, **opts)
-    errs["tikhonov"] = {**_errors(R, B, cols), "k": U.k, "lambda": info["lambda"], "rule": "gcv"}
+    errs["tikhonov"] = {**_errors(R, Bc), "k": U.k, "lambda": info["lambda"], "rule": "gcv"}
     recs["tikhonov"] = R
     R, info = sp.reconstruct(U, rows, measured, "map", return_info=True, **opts)
-    errs["map"] = {**_errors(R, B, cols), "k": U.k, "alpha": info["alpha"], "noise_var": info["noise_var"]}
+    errs["map"] = {**_errors(R, Bc), "k": U.k, "alpha": info["alpha"], "noise_var": info["noise_var"]}
     recs["map"] = R
     if patch_model is not None:
-        R = sp.reconstruct_patches(patch_model, rows, measured, shape)
+        R = sp.reconstruct_patches(patch_model, rows, B[rows], shape)
         errs["patch"] = {**_errors(R, B, cols), "clusters": patch_model.clusters,
                          "q": int(max(w.shape[1] for w in patch_model.W))}
         recs["patch"] = R
     R = sp.nearest_fill(U.sampling, rows, measured)
-    errs["naive"] = _errors(R, B, cols)
+    errs["naive"] = _errors(R, Bc)
     recs["naive"] = R
     if baselines:
         for name, fill in (("ptm", sp.ptm_fill), ("hsh2", lambda *a: sp.hsh_fill(*a, order=2)),
@@ -141,7 +145,7 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
             except AcquisitionError as exc:  # fewer lights than coefficients
                 errs[name] = {"relative_error": None, "psnr_db": None, "error": str(exc)}
                 continue
-            errs[name] = _errors(R, B, cols)
+            errs[name] = _errors(R, Bc)
             recs[name] = R
     return errs, recs
 
