@@ -114,7 +114,7 @@ def coefficient_prior(U, matrices) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
 
 
-def _prior(U, k: int, S, prior_mean, prior_var, method: str) -> tuple[np.ndarray, np.ndarray | None, str]:
+def _prior(U, k: int, S, prior_mean, prior_var) -> tuple[np.ndarray, np.ndarray | None, str]:
     """(mean x0 (k,), prior standard deviations tau (k,) or None, where they came from)."""
     meta = U.meta if isinstance(U, Basis) else {}
     source = []
@@ -343,7 +343,7 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     n, k = U64.shape
     rows = _check_rows(rows, n)
     measured = _check_measured(measured, rows)
-    x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var, method)
+    x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var)
     P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
                               basis_size=basis_size, rcond=rcond)
     info["prior"] = source
