@@ -235,8 +235,6 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     return out
 
 
-#: Where the psm photographs lie relative to a source checkout (shared/ beside the repository).
-_PSM = Path(__file__).resolve().parents[3] / "shared" / "data" / "psm"
 
 
 def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict:
@@ -276,8 +274,9 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
                    f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
                    "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
     report.table(["file", "MiB", "relative difference of the decoded crop"], rows)
-    if (_PSM / "psmImages" / "lights.txt").is_file():
-        cat = io.load_psm(_PSM, "cat")
+    psm = io.psm.default_folder()
+    if psm is not None:
+        cat = io.load_psm(psm, "cat")
         ranked = fit(cat, 6, color_model="rgb", method="exact")
         errs = {ch: [float(e) for e in ranked[ch].error_curve()[1:7]] for ch in ranked.channel_names}
         result["psm"] = {"object": "cat", "pixels": cat.m, "saturated": cat.meta["saturated_count"],
