@@ -457,6 +457,13 @@ def load(path: str | os.PathLike) -> Sampling:
             d = json.load(fh)
     except json.JSONDecodeError as exc:
         raise SamplingError(f"{path}: not valid JSON ({exc})") from None
+    except UnicodeDecodeError:
+        raise SamplingError(f"{path}: not a sampling JSON (binary content; a BTF file's sampling: "
+                            "linbtf info FILE)") from None
+    except IsADirectoryError:
+        raise SamplingError(f"{path}: a folder, not a sampling JSON") from None
+    if not isinstance(d, dict):
+        raise SamplingError(f"{path}: a sampling JSON holds an object, not {type(d).__name__}")
     try:
         return Sampling.from_dict(d)
     except SamplingError as exc:

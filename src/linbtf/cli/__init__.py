@@ -46,12 +46,44 @@ def main(argv=None) -> int:
     """Run ``linbtf`` with ``argv`` (default: ``sys.argv[1:]``); the exit status.
 
     Errors of linbtf's own (bad input, impossible requests) print one line
-    naming the verb and what is wrong, and return 2.
+    naming the verb and what is wrong, and return 2, as argparse does for a
+    bad command line. A reader that closed stdout early (``linbtf ... | head``)
+    is not an error: the verb stops quietly with status 0. Anything else is a
+    bug of linbtf: one line saying so and status 1 (``LINBTF_TRACEBACK=1``
+    shows the traceback).
     """
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
+        return status
+    except BrokenPipeError:
+        _silence_stdout()
+        return 0
     except (LinbtfError, FileNotFoundError) as exc:
         print(f"linbtf {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"linbtf {args.verb}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("LINBTF_TRACEBACK"):
+            raise
+        print(f"linbtf {args.verb}: internal error ({type(exc).__name__}: {exc}); please report it "
+              "(LINBTF_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush cannot fail on the closed pipe."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass  # stdout is not a real file (captured by a caller): nothing will flush into the pipe

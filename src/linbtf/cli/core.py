@@ -102,9 +102,12 @@ def _fit_store(args) -> int:
 
 
 def _cmd_sampling(args) -> int:
-    from .. import sampling
+    from .. import io, sampling
 
-    s = sampling.load(args.name)
+    if Path(args.name).exists() and not str(args.name).lower().endswith(".json"):
+        s = io.read_sampling(args.name)  # the sampling of a BTF, model or basis file
+    else:
+        s = sampling.load(args.name)
     if args.output:
         sampling.save(s, args.output)
         print(f"wrote {args.output}", file=sys.stderr)
@@ -155,7 +158,8 @@ def register(sub) -> None:
     f.add_argument("-q", "--quiet", action="store_true")
     f.set_defaults(func=_cmd_fit)
 
-    g = sub.add_parser("sampling", help="describe a sampling preset or JSON file; export it")
-    g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}) or a sampling JSON")
+    g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")
+    g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}), a sampling JSON, or any BTF, "
+                   "model or basis file")
     g.add_argument("-o", "--output", help="write it as JSON")
     g.set_defaults(func=_cmd_sampling)

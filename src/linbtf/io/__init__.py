@@ -18,10 +18,10 @@ and names the file and the field; every write is atomic.
 """
 
 from . import files, images, imagesets, npz, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
-from .files import convert, detect, read, write
+from .files import convert, detect, read, read_sampling, write
 from .imagesets import read_image_set
 from .psm import load_psm, psm_objects
 from .ubo import UboFile, open_btf, write_dfmf
 
-__all__ = ["read", "write", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
+__all__ = ["read", "write", "read_sampling", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
            "psm_objects"]

@@ -27,7 +27,7 @@ from ..btf import Btf
 from ..errors import FormatError, ShapeError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "convert", "detect", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = ["read", "write", "convert", "detect", "read_sampling", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
 FORMATS = ("npz", "zarr", "btf", "images")
 #: Output format of each extension.
@@ -127,6 +127,22 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
     if want is not None and not isinstance(obj, want):
         raise FormatError(f"{path} holds a {type(obj).__name__}, not a {want.__name__}")
     return obj
+
+
+def read_sampling(path: str | os.PathLike):
+    """The :class:`~linbtf.sampling.Sampling` of any readable file, without decoding its data where it can.
+
+    A ``.btf`` file and a Zarr store give theirs from the header; other
+    formats are read whole.
+    """
+    from . import store, ubo
+
+    fmt = detect(path)
+    if fmt == "btf":
+        return ubo.open_btf(path).sampling
+    if fmt == "zarr":
+        return store.open_store(path).sampling
+    return read(path).sampling
 
 
 def _format_of(path: Path, format: str | None) -> str:

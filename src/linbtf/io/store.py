@@ -32,13 +32,12 @@ import contextlib
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_directory
 from ..basis import Basis
 from ..btf import Btf
 from ..errors import FormatError, ShapeError
@@ -356,35 +355,6 @@ def read_store(path: str | os.PathLike) -> Btf | LinearModel | Basis:
     return _decode_group(group, path, header)
 
 
-@contextlib.contextmanager
-def _staged(path: Path) -> Iterator[Path]:
-    """A hidden sibling directory to write into; renamed over ``path`` on success, removed on failure.
-
-    A directory cannot be renamed over a non-empty one, so an existing store is
-    first moved aside and deleted only after the new one is in place: an
-    interruption leaves the old store, or the new one, or (between the two
-    renames) the old one under its hidden name -- never a partial store that
-    reads as valid, since readers also require the ``complete`` mark.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
-    try:
-        yield tmp
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.rmdir(old)
-            os.rename(path, old)
-        os.rename(tmp, path)
-        if old is not None and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        elif old is not None:
-            old.unlink()
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def _finish(group, header: dict) -> None:
     """Write the header last, marked complete, and flush it."""
     group.attrs[_ATTR] = dict(header, complete=True)
@@ -401,7 +371,7 @@ def write_store(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path
     path = Path(path)
     header, arrays = encode(obj)
     zarr = _zarr()
-    with _staged(path) as tmp:
+    with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in arrays.items():
             value = np.ascontiguousarray(value)
@@ -474,7 +444,7 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
     header = {"kind": "btf", "shape": list(shape), "channels": list(channels), "color_model": color_model,
               "name": name, "format": FORMAT, "version": VERSION, "library_version": _library_version(),
               "sampling": _sampling_header(sampling), "meta": _jsonable(meta)}
-    with _staged(path) as tmp:
+    with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in (("light", sampling.light), ("view", sampling.view)):
             group.create_array(key, shape=value.shape, dtype=value.dtype, compressors=None)[...] = value
