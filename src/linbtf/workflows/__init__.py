@@ -1,0 +1,19 @@
+"""The everyday workflows on one's own data: photographs in, images and comparisons out.
+
+- :func:`linbtf.io.import_photographs` (in :mod:`linbtf.io.photographs`):
+  RTI ``.lp`` folders, photometric-stereo folders, psm lists and multi-view
+  captures as a :class:`~linbtf.btf.Btf`;
+- :func:`export` (:mod:`.export`): the texture of any (light, view) pair of a
+  BTF or a model as PNG (sRGB, stated exposure) or EXR (linear float);
+- :func:`compare` (:mod:`.comparison`): two BTFs or models against each other,
+  per channel, per texture, per texel, with error maps;
+- :func:`train_basis_files` (:mod:`.training`): a common basis from files.
+
+Each is what one ``linbtf`` verb calls (``import``, ``export``, ``compare``,
+``basis train``).
+"""
+
+from .comparison import Comparison, compare, load_rgb
+from .layout import image_layout, to_image
+
+__all__ = ["compare", "Comparison", "load_rgb", "image_layout", "to_image"]

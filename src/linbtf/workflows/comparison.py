@@ -1,0 +1,290 @@
+"""Two BTFs or models compared as a user sees them: in linear RGB, per channel, texture and texel.
+
+Both sides are decoded to linear RGB with :func:`linbtf.color.decode_rgb`
+(a model from its factors, a rank at a time if asked) and compared against the
+first, the reference:
+
+``relative_error[c]``
+    ``||A_c - B_c||_F / ||A_c||_F`` per RGB channel, and ``"RGB"`` over all
+    three (den Brok et al. 2015, section 4's measure, in linear RGB).
+``psnr[c]``
+    ``10 log10(peak_c^2 / MSE_c)`` in dB, peak the reference channel's range
+    (max - min), as :meth:`linbtf.model.LinearModel.psnr`.
+``rmse_log_y``
+    The root mean square difference of ``log(Y + eps)`` (eps =
+    :data:`linbtf.color.EPS`), Y the luminance of the UBO2014 YUV matrix.
+    Unlike a relative error of log Y it does not change when both sides are
+    scaled by the same exposure (up to eps).
+``texture_errors``
+    The relative RGB error of every row (angle pair), shape (n,).
+``texel_errors``
+    The relative RGB error of every column (texel), shape (m,): the error map.
+
+Policy for values below zero: a lossy model can decode to small negative
+radiance. In the candidate (second) they are floored at zero before the log
+(so ``log(eps)``) and counted in ``floored``; in the reference (measured
+data) a negative value is an error naming the source and its first position.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..btf import Btf
+from ..color import EPS, RGB_TO_YUV, decode_rgb
+from ..errors import ColorError, ShapeError
+from ..model import LinearModel
+
+__all__ = ["compare", "Comparison", "load_rgb", "first_negative"]
+
+_ROWS = 1 << 22  # entries per decoded block: bounded memory whatever the BTF's size
+
+
+@dataclass
+class Comparison:
+    """The result of :func:`compare` (all errors of ``candidate`` against ``reference``).
+
+    Attributes
+    ----------
+    reference, candidate : str
+        Names (file paths where files were given).
+    relative_error : dict[str, float]
+        ``R``, ``G``, ``B`` and ``RGB``.
+    psnr : dict[str, float]
+        dB per channel.
+    rmse_log_y : float
+    texture_errors : ndarray, shape (n,)
+    texel_errors : ndarray, shape (m,)
+    log_y_errors : ndarray, shape (m,)
+        RMS log Y difference of every texel.
+    floored : int
+        Negative candidate values floored at zero (see the module's policy).
+    rank : int or None
+        Rank the candidate model was evaluated at.
+    """
+
+    reference: str
+    candidate: str
+    relative_error: dict
+    psnr: dict
+    rmse_log_y: float
+    texture_errors: np.ndarray
+    texel_errors: np.ndarray
+    log_y_errors: np.ndarray
+    floored: int = 0
+    rank: int | None = None
+    shape: tuple = ()
+    layout: object = field(default=None, repr=False)
+
+    def to_dict(self, *, arrays: bool = True) -> dict:
+        """JSON-able summary; ``arrays`` adds the per-texture errors (n values)."""
+        worst = int(np.nanargmax(self.texture_errors)) if self.texture_errors.size else None
+        out = {"reference": self.reference, "candidate": self.candidate, "rank": self.rank,
+               "relative_error": self.relative_error, "psnr_db": self.psnr, "rmse_log_y": self.rmse_log_y,
+               "floored_negative_values": self.floored,
+               "texture_error": {"median": float(np.nanmedian(self.texture_errors)),
+                                 "max": float(np.nanmax(self.texture_errors)), "worst_row": worst},
+               "texel_error": {"median": float(np.nanmedian(self.texel_errors)),
+                               "max": float(np.nanmax(self.texel_errors))}}
+        if arrays:
+            out["texture_errors"] = [float(v) for v in self.texture_errors]
+        return out
+
+    def lines(self) -> list[str]:
+        """The human-readable report of ``linbtf compare`` (and the verbs that compare to a reference)."""
+        rel = ", ".join(f"{c} {v:.4g}" for c, v in self.relative_error.items())
+        ps = ", ".join(f"{c} {v:.2f}" for c, v in self.psnr.items())
+        d = self.to_dict(arrays=False)
+        out = [f"relative error: {rel}", f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
+               f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
+               f"(row {d['texture_error']['worst_row']})",
+               f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"]
+        if self.floored:
+            out.append(f"{self.floored} negative candidate value(s) floored at 0 (lossy model; see the policy)")
+        return out
+
+    def write_maps(self, folder: str | os.PathLike) -> list[Path]:
+        """Error maps as PNG in ``folder``: ``relative_error.png`` and ``log_y_error.png``.
+
+        Each is the per-texel error in the source image (masked pixels back in
+        place, the rest blank), drawn with a colour bar whose scale is stated.
+        """
+        from ..report.figures import save
+        from .layout import to_image
+
+        folder = Path(folder)
+        written = []
+        for name, values, label in (("relative_error.png", self.texel_errors, "relative RGB error"),
+                                    ("log_y_error.png", self.log_y_errors, "RMS difference of log Y")):
+            image = to_image(values.astype(np.float64), self.layout, fill=np.nan)
+            fig = error_map_figure(image, label, title=f"{Path(self.candidate).name} vs {Path(self.reference).name}")
+            save(fig, folder / name)
+            written.append(folder / name)
+        return written
+
+
+def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: float | None = None):
+    """One error map (H, W) with a colour bar labelled ``label``; NaN pixels (outside a mask) blank."""
+    from ..report.figures import _plt
+
+    plt = _plt()
+    h, w = image.shape
+    scale = 4.0 / max(h, w) ** 0.5 if max(h, w) > 0 else 1.0
+    fig, ax = plt.subplots(figsize=(max(3.0, min(8.0, w * scale / 4 + 1.2)), max(2.4, min(8.0, h * scale / 4))))
+    finite = image[np.isfinite(image)]
+    top = vmax if vmax is not None else (float(np.percentile(finite, 99.5)) if finite.size else 1.0)
+    im = ax.imshow(image, cmap="magma", vmin=0.0, vmax=top if top > 0 else 1.0, interpolation="nearest")
+    ax.set_axis_off()
+    if title:
+        ax.set_title(title, fontsize=9)
+    cb = fig.colorbar(im, ax=ax, shrink=0.85)
+    cb.set_label(f"{label} (99.5th percentile = top of the scale)" if vmax is None else label, fontsize=8)
+    return fig
+
+
+def _source(obj, what: str):
+    """A path, Btf or LinearModel: the object and its name."""
+    if isinstance(obj, (Btf, LinearModel)):
+        return obj, obj.name
+    if isinstance(obj, (str, os.PathLike)):
+        from .. import io
+
+        fmt = io.detect(obj)
+        # A .btf file is a model: evaluate its factors rather than expand a float copy first.
+        return (io.read(obj, kind="model") if fmt == "btf" else io.read(obj)), str(obj)
+    raise ShapeError(f"{what}: expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
+
+
+def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
+    """The first negative entry of (C, n, m) data: (channel, row, column, value), or None."""
+    for c in range(data.shape[0]):
+        neg = data[c] < 0
+        if neg.any():
+            r, j = np.argwhere(neg)[0]
+            return channels[c], int(r), int(j), float(data[c, r, j])
+    return None
+
+
+def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
+    """Linear RGB of a BTF or a model, shape (3, n, m) float32 (or the given ``rows``).
+
+    Parameters
+    ----------
+    obj : Btf or LinearModel
+    rank : int, optional
+        A model's first ``rank`` components (default all); refused for a BTF.
+    rows : array_like of int, optional
+        Angle pairs to decode (default all).
+
+    Returns
+    -------
+    ndarray, float32
+        Unclamped: a lossy model may give small negative values.
+    """
+    if isinstance(obj, LinearModel):
+        k = min(cm.rank for cm in obj.channels.values())
+        if rank is not None and not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k):
+            raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+        r = k if rank is None else int(rank)
+        channels = obj.channel_names
+        n = obj.sampling.n
+    elif isinstance(obj, Btf):
+        if rank is not None:
+            raise ShapeError(f"{obj.name}: --rank applies to a model, not to a BTF (it has no components)")
+        channels = obj.channels
+        n = obj.n
+    else:
+        raise ShapeError(f"expected a Btf or a LinearModel, got {type(obj).__name__}")
+    if obj.color_model == "custom":
+        raise ColorError(f"{obj.name}: custom channels {channels} have no colour to compare or show")
+    rows = np.arange(n) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
+    m = obj.shape[0] * obj.shape[1]
+    out = np.empty((3, rows.size, m), dtype=np.float32)
+    step = max(1, _ROWS // max(1, m))
+    for lo in range(0, rows.size, step):
+        sel = rows[lo:lo + step]
+        if isinstance(obj, LinearModel):
+            vals = np.stack([(obj.channels[ch].U[sel, :r] * obj.channels[ch].S[:r]) @ obj.channels[ch].V[:, :r].T
+                             for ch in channels])
+        else:
+            vals = obj.data[:, sel, :]
+        out[:, lo:lo + step] = decode_rgb(vals, obj.color_model, channels, axis=0)
+    return out
+
+
+def _log_y(rgb: np.ndarray) -> np.ndarray:
+    y = np.tensordot(RGB_TO_YUV[0], rgb.astype(np.float64), axes=(0, 0))
+    return np.log(np.maximum(y, 0.0) + EPS)
+
+
+def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
+    """Compare ``candidate`` against ``reference`` in linear RGB (see the module for the measures).
+
+    Parameters
+    ----------
+    reference, candidate : path-like, Btf or LinearModel
+        Files of any readable format or objects; same sampling size and
+        spatial shape. A ``.btf`` file is evaluated from its factors.
+    rank : int, optional
+        Evaluate a candidate model at its first ``rank`` components.
+
+    Returns
+    -------
+    Comparison
+
+    Raises
+    ------
+    ShapeError
+        Sizes that differ, a rank for a BTF or beyond the model's.
+    ColorError
+        Negative values in the reference, naming it and the first position.
+
+    Examples
+    --------
+    >>> c = compare("cat.npz", "cat-r6.npz")          # doctest: +SKIP
+    >>> c.relative_error["RGB"], c.rmse_log_y         # doctest: +SKIP
+    """
+    ref, ref_name = _source(reference, "reference")
+    cand, cand_name = _source(candidate, "candidate")
+    n_ref, n_cand = ref.sampling.n, cand.sampling.n
+    if n_ref != n_cand or tuple(ref.shape) != tuple(cand.shape):
+        raise ShapeError(f"{cand_name} ({n_cand} angle pairs, {cand.shape[1]} x {cand.shape[0]} texels) does not "
+                         f"match {ref_name} ({n_ref} angle pairs, {ref.shape[1]} x {ref.shape[0]} texels)")
+    if not (np.allclose(ref.sampling.light, cand.sampling.light, atol=1e-5)
+            and np.allclose(ref.sampling.view, cand.sampling.view, atol=1e-5)):
+        raise ShapeError(f"{cand_name} and {ref_name} have {n_ref} angle pairs each but not the same directions")
+    m = ref.shape[0] * ref.shape[1]
+    A = load_rgb(ref, rows=None)
+    bad = first_negative(A, ("R", "G", "B"))
+    if bad is not None and not isinstance(ref, LinearModel):
+        ch, r, j, v = bad
+        raise ColorError(f"{ref_name}: negative radiance {v:.6g} in the reference at channel {ch}, row {r}, "
+                         f"column {j} (texel x={j % ref.shape[1]}, y={j // ref.shape[1]})")
+    B = load_rgb(cand, rank=rank)
+    floored = int((B < 0).sum())
+    D = (A - B).astype(np.float64)
+    A64 = A.astype(np.float64)
+    rel, psnr = {}, {}
+    for c, name in enumerate("RGB"):
+        num, den = float(np.sum(D[c] ** 2)), float(np.sum(A64[c] ** 2))
+        rel[name] = float(np.sqrt(num / den)) if den > 0 else float("inf")
+        peak = float(A64[c].max() - A64[c].min())
+        mse = num / D[c].size
+        psnr[name] = float(10 * np.log10(peak ** 2 / mse)) if mse > 0 and peak > 0 else float("inf")
+    den_all = float(np.sum(A64 ** 2))
+    rel["RGB"] = float(np.sqrt(np.sum(D ** 2) / den_all)) if den_all > 0 else float("inf")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tex = np.sqrt(np.sum(D ** 2, axis=(0, 2)) / np.sum(A64 ** 2, axis=(0, 2)))
+        texel = np.sqrt(np.sum(D ** 2, axis=(0, 1)) / np.sum(A64 ** 2, axis=(0, 1)))
+    dl = _log_y(A) - _log_y(B)
+    log_texel = np.sqrt(np.mean(dl ** 2, axis=0))
+    return Comparison(reference=ref_name, candidate=cand_name, relative_error=rel, psnr=psnr,
+                      rmse_log_y=float(np.sqrt(np.mean(dl ** 2))), texture_errors=tex, texel_errors=texel,
+                      log_y_errors=log_texel, floored=floored,
+                      rank=(rank if rank is not None else min(cand.ranks.values()))
+                      if isinstance(cand, LinearModel) else None,
+                      shape=(n_ref, m), layout=ref)
