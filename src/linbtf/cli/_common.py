@@ -25,3 +25,38 @@ def read_basis(path):
     if not isinstance(obj, Basis):
         raise LinbtfError(f"{path} holds a {type(obj).__name__}, not a basis")
     return obj
+
+def parse_direction(text: str, what: str, *, index: bool = True):
+    """A direction option as the user types it: ``INDEX``, ``THETA,PHI`` (degrees) or ``X,Y,Z``.
+
+    Returns
+    -------
+    int or ndarray, shape (3,)
+        The index (where ``index`` allows one), or a unit vector in the
+        sample frame (z = normal).
+    """
+    import numpy as np
+
+    from ..sampling import spherical_to_cartesian
+
+    parts = [p for p in str(text).replace(" ", ",").split(",") if p]
+    if index and len(parts) == 1:
+        try:
+            return int(parts[0])
+        except ValueError:
+            raise LinbtfError(f"{what} {text!r}: an index is an integer") from None
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or "
+                          "X,Y,Z") from None
+    if len(vals) == 2 and all(np.isfinite(vals)):
+        theta, phi = np.deg2rad(vals)
+        if not 0 <= vals[0] <= 90:
+            raise LinbtfError(f"{what} {text!r}: theta must lie in [0, 90] degrees")
+        return np.asarray(spherical_to_cartesian(theta, phi), dtype=np.float64).reshape(3)
+    if len(vals) == 3 and all(np.isfinite(vals)) and np.linalg.norm(vals) > 0:
+        v = np.asarray(vals, dtype=np.float64)
+        return v / np.linalg.norm(v)
+    raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
+                      "(not all zero)")

@@ -7,24 +7,38 @@ import sys
 
 
 def _summary(obj) -> dict:
-    """What ``linbtf info`` says of a Btf, LinearModel or Basis."""
+    """What ``linbtf info`` says of any container: the same fields first for every one.
+
+    ``kind``, ``name``, ``sampling`` (name, angle pairs, grid), ``height``/``width``/``texels``,
+    ``channels``, ``color_model`` (the colour model the values are in), ``components`` (models), then
+    what the container adds.
+    """
     from ..basis import Basis
     from ..btf import Btf
+    from ..io.store import BtfStore
 
     s = obj.sampling
-    out = {"kind": type(obj).__name__, "sampling": {"name": s.name, "angle_pairs": s.n,
-                                                    "grid": list(s.grid) if s.grid else None}}
+    out = {"kind": "BTF" if isinstance(obj, (Btf, BtfStore)) else "basis" if isinstance(obj, Basis) else "model",
+           "sampling": {"name": s.name, "angle_pairs": s.n, "grid": list(s.grid) if s.grid else None}}
     if isinstance(obj, Basis):
-        out.update(channel=obj.channel, color_model=obj.color_model, size=obj.k, materials=list(obj.materials))
+        out.update(name=obj.meta.get("name", ""), channels=[obj.channel], color_model=obj.color_model, size=obj.k,
+                   materials=list(obj.materials))
         return out
-    out.update(name=obj.name, height=obj.shape[0], width=obj.shape[1], color_model=obj.color_model)
-    if isinstance(obj, Btf):
-        out.update(channels=list(obj.channels), bytes=obj.nbytes)
-        for key in ("encoding", "saturated_count", "source"):
-            if key in obj.meta:
-                out[key] = obj.meta[key]
+    h, w = obj.shape
+    out.update(name=obj.name, height=h, width=w, texels=h * w)
+    if isinstance(obj, (Btf, BtfStore)):
+        out.update(channels=list(obj.channels), color_model=obj.color_model, bytes=obj.nbytes)
+        if isinstance(obj, BtfStore):
+            out["lazy"] = True  # read block by block; fitted out of core
     else:
-        out.update(channels=list(obj.channel_names), components=obj.ranks)
+        out.update(channels=list(obj.channel_names), color_model=obj.color_model, components=obj.ranks)
+    meta = obj.meta or {}
+    if meta.get("image_shape") is not None and meta.get("pixels") is not None:
+        out["image_shape"] = list(meta["image_shape"])
+        out["masked"] = True
+    for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance"):
+        if key in meta and not isinstance(meta[key], (dict, list)):
+            out["material_kind" if key == "kind" else key] = meta[key]
     return out
 
 
@@ -32,33 +46,48 @@ def _cmd_info(args) -> int:
     from .. import io
 
     fmt = io.detect(args.file)
+    if args.check and fmt != "btf":
+        from ..errors import LinbtfError
+
+        raise LinbtfError(f"{args.file}: --check reads the factors of a .btf file; this is a {fmt} container "
+                          "(its values are checked when read)")
     if fmt == "btf":
-        info = io.open_btf(args.file).header()
+        f = io.open_btf(args.file)
+        header = f.header()
+        model = f.to_model() if not f.fmf.get("dynamic_range_reduced") else None
+        info = _summary(model) if model is not None else {}
+        info.update(kind="model" if model is not None else "BTF", channels=header["channels"],
+                    color_model=f.native_color_model, components=header["components"],
+                    sampling={"name": f.sampling.name, "angle_pairs": f.n, "grid": list(f.sampling.grid)})
+        info["btf"] = {k: v for k, v in header.items() if k not in ("file", "channels", "components")}
         if args.check:
-            io.open_btf(args.file).check()
+            f.check()
             info["factors_checked"] = True
     elif fmt == "zarr":
         from ..io import store
 
-        h = store.open_store(args.file)
-        info = {"kind": type(h).__name__, "repr": repr(h)}
-        if not isinstance(h, store.BtfStore):
-            info = _summary(h)
-        else:
-            info.update(n=h.n, m=h.m, bytes=h.nbytes)
+        info = _summary(store.open_store(args.file))
     else:
         info = _summary(io.read(args.file))
-    info = {"file": str(args.file), "container": fmt, **info}
+    info = {"file": str(args.file), "container": CONTAINER_NAMES.get(fmt, fmt), **info}
     if args.json:
         print(json.dumps(info, indent=1))
         return 0
     for key, value in info.items():
-        if key == "sampling" and isinstance(value, dict):
-            value = {k: v for k, v in value.items() if not k.endswith("_deg")}
-        if key == "rotations" and isinstance(value, list):
-            value = f"{len(value)} matrices"
+        if key == "btf" and isinstance(value, dict):
+            for k, v in value.items():
+                if k == "sampling":
+                    v = {a: b for a, b in v.items() if not a.endswith("_deg")}
+                if k == "rotations" and isinstance(v, list):
+                    v = f"{len(v)} matrices"
+                print(f"{'btf.' + k:>22}: {v}")
+            continue
         print(f"{key:>22}: {value}")
     return 0
+
+
+#: Containers as the user types them (file extensions), for messages and ``info``.
+CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "image set"}
 
 
 def _cmd_convert(args) -> int:

@@ -11,17 +11,20 @@ returns a :class:`~linbtf.btf.Btf`, a :class:`~linbtf.model.LinearModel` or a
   (:func:`open_btf`), DFMF written from any model (:func:`write_dfmf`);
 - image sets (:mod:`.imagesets`): angle-named UBO2003/ATRIUM folders or zips
   and image stacks with a ``sampling.json``;
-- the psm photographs of ``shared/data/psm`` (:func:`load_psm`).
+- the psm photographs of ``shared/data/psm`` (:func:`load_psm`);
+- one's own multi-light photographs: RTI ``.lp`` folders, photometric-stereo
+  folders, psm lists, several views (:func:`import_photographs`).
 
 Every error raised on bad input derives from :class:`linbtf.errors.LinbtfError`
 and names the file and the field; every write is atomic.
 """
 
-from . import files, images, imagesets, npz, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
+from . import files, images, imagesets, npz, photographs, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
 from .files import convert, detect, read, read_sampling, write
 from .imagesets import read_image_set
+from .photographs import import_photographs
 from .psm import load_psm, psm_objects
 from .ubo import UboFile, open_btf, write_dfmf
 
-__all__ = ["read", "write", "read_sampling", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "load_psm",
+__all__ = ["read", "write", "read_sampling", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "import_photographs", "load_psm",
            "psm_objects"]

@@ -12,6 +12,14 @@ Encodings
     assumption for JPEG/PNG/TGA files whose encoding is not stated.
 ``"linear"``
     Integers scaled to [0, 1] (``v / (2**bits - 1)``) without a curve.
+``"auto"``
+    ``srgb`` for 8-bit files, ``linear`` for 16-bit ones (16-bit captures --
+    photometric-stereo sets, raw conversions -- are linear by convention; an
+    8-bit file is display-encoded). The returned encoding says which.
+
+16-bit PNG files are read at 16 bits through OpenCV (Pillow cuts 16-bit RGB
+to 8 bits); they need the optional ``photos`` extra
+(``pip install 'linbtf[photos]'``).
 ``"float"``
     Radiance HDR (``.hdr``) and OpenEXR (``.exr``) files: already linear,
     unbounded; nothing is clamped. They need the optional ``hdr`` extra
@@ -37,9 +45,32 @@ __all__ = ["srgb_decode", "read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCOD
 IMAGE_SUFFIXES = (".png", ".tga", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 #: Floating-point image files (optional extra ``hdr``).
 HDR_SUFFIXES = (".hdr", ".exr")
-ENCODINGS = ("srgb", "linear")
+ENCODINGS = ("srgb", "linear", "auto")
 
 _HDR_HINT = "install the optional extra: pip install 'linbtf[hdr]'"
+_PNG16_HINT = "install the optional extra: pip install 'linbtf[photos]'"
+
+
+def _png_bit_depth(head: bytes) -> int | None:
+    """Bit depth from a PNG's IHDR chunk (bytes 24 of the file), or None for anything else."""
+    if len(head) >= 26 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        return head[24]
+    return None
+
+
+def _read_png16(path, name: str, data: bytes | None) -> np.ndarray:
+    """A 16-bit PNG at full depth, (H, W) or (H, W, 3) uint16, RGB order (OpenCV decodes BGR)."""
+    try:
+        import cv2
+    except ImportError:
+        raise FormatError(f"{name}: reading a 16-bit PNG at 16 bits needs OpenCV; {_PNG16_HINT}") from None
+    raw = data if data is not None else Path(path).read_bytes()
+    arr = cv2.imdecode(np.frombuffer(raw, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if arr is None or arr.dtype != np.uint16:
+        raise FormatError(f"{name}: not a readable 16-bit PNG")
+    if arr.ndim == 3:
+        arr = arr[:, :, 2::-1] if arr.shape[2] >= 3 else arr[:, :, :1]  # BGR(A) to RGB, alpha dropped
+    return arr
 
 
 def srgb_decode(encoded) -> np.ndarray:
@@ -76,8 +107,9 @@ def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str |
     path : path-like
         The image; the suffix picks the decoder (Pillow for integer formats,
         the ``hdr`` extra for ``.hdr``/``.exr``).
-    encoding : {"srgb", "linear"}
-        Transfer function of integer images (ignored for float images).
+    encoding : {"srgb", "linear", "auto"}
+        Transfer function of integer images (ignored for float images);
+        ``auto``: sRGB for 8 bits, linear for 16.
     source : str, optional
         Name used in error messages (e.g. ``"archive.zip:tl000 pl000 ...jpg"``).
     data : bytes, optional
@@ -109,6 +141,21 @@ def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str |
     import io as _io
 
     try:
+        if data is not None:
+            head = data[:32]
+        else:
+            with open(path, "rb") as fh:
+                head = fh.read(32)
+    except FileNotFoundError:
+        raise FormatError(f"{name}: no such image file") from None
+    except OSError as exc:
+        raise FormatError(f"{name}: unreadable ({exc})") from None
+    if _png_bit_depth(head) == 16:
+        arr = _read_png16(path, name, data)
+        if arr.ndim == 3 and arr.shape[2] == 1:
+            arr = arr[:, :, 0]
+        return _decode_codes(arr, 16, encoding)
+    try:
         with Image.open(_io.BytesIO(data) if data is not None else path) as im:
             im.load()
             mode = im.mode
@@ -121,19 +168,26 @@ def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str |
         raise FormatError(f"{name}: implausibly large image ({exc})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise FormatError(f"{name}: not a readable image ({exc})") from None
-    if arr.ndim == 2:
-        # Grey images become R = G = B, so that every image set is an RGB BTF.
-        arr = np.repeat(arr[:, :, None], 3, axis=2)
     if arr.dtype == np.uint8:
         bits = 8
-    elif arr.dtype in (np.uint16, np.int32) and arr.max(initial=0) < 65536:
-        # Pillow opens 16-bit PNG as I;16 / I (int32) images.
+    elif arr.dtype in (np.uint16, np.int32) and arr.min(initial=0) >= 0 and arr.max(initial=0) < 65536:
+        # Pillow opens 16-bit grey images as I;16 / I (int32) images.
         bits = 16
     else:
         raise FormatError(f"{name}: unsupported pixel type {arr.dtype} (mode {mode})")
+    return _decode_codes(arr, bits, encoding)
+
+
+def _decode_codes(arr: np.ndarray, bits: int, encoding: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """Integer codes (H, W[, 3]) to linear float32 RGB, saturation flags and the encoding used."""
+    if arr.ndim == 2:
+        # Grey images become R = G = B, so that every image set is an RGB BTF.
+        arr = np.repeat(arr[:, :, None], 3, axis=2)
     codes = arr.astype(np.int64 if bits == 16 else np.uint8, copy=False)
     top = (1 << bits) - 1
     saturated = (codes == top).any(axis=2)
+    if encoding == "auto":
+        encoding = "srgb" if bits == 8 else "linear"
     if encoding == "srgb":
         rgb = _srgb_table(bits)[codes].astype(np.float32)
     else:
