@@ -42,6 +42,22 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from ..workflows import export
+    from ._common import parse_direction
+
+    light = parse_direction(args.light, "--light") if args.light is not None else None
+    view = parse_direction(args.view, "--view") if args.view is not None else None
+    result = export(args.file, args.output, light=light, view=view, rank=args.rank, method=args.method,
+                    exposure=args.exposure, fmt=args.format)
+    if args.json:
+        print(json.dumps({"file": str(args.file), "images": result.images}, indent=1))
+    else:
+        for line in result.lines():
+            print(line)
+    return 0
+
+
 def _cmd_compare(args) -> int:
     from ..workflows import compare
 
@@ -86,6 +102,26 @@ def register(sub) -> None:
     i.add_argument("--json", action="store_true", help="print what was imported as JSON")
     i.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     i.set_defaults(func=_cmd_import)
+
+    e = sub.add_parser("export", help="textures of a BTF or model at any (light, view) as PNG (sRGB) or EXR "
+                       "(linear float)",
+                       description="Write the texture of one (light, view) pair (-o img.png|img.exr) or of every "
+                       "light of one view (-o DIR). Directions: an INDEX (--view: of the sampling's distinct views; "
+                       "--light: of the lights measured from that view), THETA,PHI in degrees, or X,Y,Z, in the "
+                       "sample frame (z = normal). Masked photographs go back into their image.")
+    e.add_argument("file", help="a BTF or model file (.npz, .zarr, .btf, image set)")
+    e.add_argument("-o", "--output", required=True, help="img.png, img.exr, or a folder (one image per light)")
+    e.add_argument("--light", metavar="INDEX|THETA,PHI|X,Y,Z", help="light (default: index 0)")
+    e.add_argument("--view", metavar="INDEX|THETA,PHI|X,Y,Z", help="view (default: index 0)")
+    e.add_argument("--method", choices=("interpolate", "nearest"), default="interpolate",
+                   help="directions between the measured ones: interpolated or the nearest measured pair "
+                   "(default: interpolate); indices are always the measured pair")
+    e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
+    e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
+                   "percentile maps to white, stated in the output)")
+    e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
+    e.add_argument("--json", action="store_true", help="print what was written as JSON")
+    e.set_defaults(func=_cmd_export)
 
     c = sub.add_parser("compare", help="compare a BTF or model with a reference: relative error per channel, "
                        "PSNR, RMSE of log Y, per-texture errors, error maps",

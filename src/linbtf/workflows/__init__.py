@@ -14,6 +14,7 @@ Each is what one ``linbtf`` verb calls (``import``, ``export``, ``compare``,
 """
 
 from .comparison import Comparison, compare, load_rgb
+from .export import Exported, export
 from .layout import image_layout, to_image
 
-__all__ = ["compare", "Comparison", "load_rgb", "image_layout", "to_image"]
+__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image"]
