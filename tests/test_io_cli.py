@@ -25,9 +25,11 @@ def test_convert_info_fit_chain(tmp_path, capsys, wood_small):
     code, out, _ = _run(capsys, "info", str(btf), "--json")
     info = json.loads(out)
     full = min(wood_small.n, wood_small.m)
-    assert info["container"] == "btf" and info["format"] == "DFMF" and info["signature"] == "!DFMF08FCR"
-    assert info["components"] == {"R": full, "G": full, "B": full} and info["color_model"]["id"] == 0
-    assert info["sampling"]["lights"] == 19 and info["width"] == 12 and info["height"] == 12
+    assert info["container"] == ".btf" and info["btf"]["format"] == "DFMF"
+    assert info["btf"]["signature"] == "!DFMF08FCR"
+    assert info["components"] == {"R": full, "G": full, "B": full} and info["btf"]["color_model"]["id"] == 0
+    assert info["color_model"] == "rgb" and info["channels"] == ["R", "G", "B"]
+    assert info["sampling"]["grid"] == [19, 19] and info["width"] == 12 and info["height"] == 12
     code, out, _ = _run(capsys, "info", str(btf))
     assert code == 0 and "signature" in out and "!DFMF08FCR" in out
     # fit reads the .btf through io.read: the full-rank file reproduces the data, so the fit's error
@@ -47,9 +49,9 @@ def test_convert_info_fit_chain(tmp_path, capsys, wood_small):
     b = io.read(back)
     np.testing.assert_allclose(b.data, wood_small.data, atol=256 * F32 * float(np.abs(wood_small.data).max()))
     code, out, _ = _run(capsys, "info", str(z), "--json")
-    assert code == 0 and json.loads(out)["container"] == "zarr"
+    assert code == 0 and json.loads(out)["container"] == ".zarr"
     code, out, _ = _run(capsys, "info", str(back), "--json")
-    assert json.loads(out)["kind"] == "Btf"
+    assert json.loads(out)["kind"] == "BTF"
 
 
 def test_convert_with_rank_and_model_truncation(tmp_path, capsys, wood_small):

@@ -156,5 +156,17 @@ def test_direct_shard_decoding_equals_zarr(small_sampling, tmp_path, monkeypatch
     with pytest.raises(FormatError, match="shorter than its index"):
         h.columns(1, 256, 512)
     shard.write_bytes(raw[:-2000])                     # the index read from the wrong place
-    with pytest.raises(FormatError, match="does not fit the shard"):
+    with pytest.raises(FormatError, match=r"s.zarr/data/c/1/0/1: damaged shard of channel 'b' \(columns 256..511\)"):
         h.columns(1, 256, 512)
+    # One flipped bit in the index: the fast path checks its CRC32C as zarr does, and names the shard.
+    bad = bytearray(raw)
+    bad[-10] ^= 1
+    shard.write_bytes(bytes(bad))
+    with pytest.raises(FormatError, match="checksum of its chunk index"):
+        h.columns(1, 256, 512)
+    with pytest.raises(FormatError, match="damaged shard"):
+        h.columns(1, 300, 400)                          # unaligned: through zarr, the same naming
+    with pytest.raises(FormatError, match=r"data/c/1/0/1 \(chunk \(1, 0, 1\)\)"):
+        store.read_store(tmp_path / "s.zarr")           # whole reads find the damaged chunk too
+    shard.write_bytes(raw)
+    assert np.array_equal(h.columns(1, 256, 512), btf.data[1][:, 256:512])   # negative control

@@ -6,13 +6,17 @@ from ..errors import LinbtfError
 
 
 def read_btf(path):
-    """The :class:`~linbtf.btf.Btf` in ``path``; a `LinbtfError` if the file holds something else."""
-    from .. import io
-    from ..btf import Btf
+    """:func:`linbtf.io.files.read_btf` (a BTF, lossy negatives floored, measured ones refused), the
+    floored count reported on stderr."""
+    import sys
 
-    obj = io.read(path)
-    if not isinstance(obj, Btf):
-        raise LinbtfError(f"{path} holds a {type(obj).__name__}, not a BTF")
+    from ..io.files import read_btf as read
+
+    obj = read(path)
+    floored = obj.meta.get("floored_negative_values")
+    if floored:
+        print(f"{path}: {floored} negative value(s) of the lossy model floored at 0 (log Y = log eps)",
+              file=sys.stderr)
     return obj
 
 
@@ -60,3 +64,42 @@ def parse_direction(text: str, what: str, *, index: bool = True):
         return v / np.linalg.norm(v)
     raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
                       "(not all zero)")
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (a count, a size, a rank); anything else exits 2 with one line."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (a seed, an index)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must not be negative")
+    return value
+
+
+def renamed_option(parser, old: str, new: str, **kwargs) -> None:
+    """Keep ``old`` working for scripts written before it was renamed ``new`` (hidden from --help; a note)."""
+    import argparse
+    import sys
+
+    class Renamed(argparse.Action):
+        def __call__(self, p, namespace, values, option_string=None):
+            print(f"linbtf: {old} is now called {new}", file=sys.stderr)
+            setattr(namespace, self.dest, values)
+
+    parser.add_argument(old, dest=new.lstrip("-").replace("-", "_"), action=Renamed, help=argparse.SUPPRESS, **kwargs)

@@ -9,51 +9,23 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LinbtfError
-from ._common import read_basis, read_btf
+from ._common import non_negative_int, positive_int, read_basis, read_btf, renamed_option
 
 
 def _cmd_basis_train(args) -> int:
-    from tqdm.auto import tqdm
-
     from .. import io
-    from ..basis import train, train_gram
-    from ..io.store import is_store
+    from ..workflows.training import default_name, train_basis_files
 
-    name = args.name or Path(args.output).stem
-    stores = [is_store(f) for f in args.files]
-    if all(stores):
-        # Out of core: the stores are read a block at a time, never whole.
-        from ..scale.database import train_basis
-
-        common = dict(rank=args.rank, channel=args.channel, method=args.method, memory=args.memory, name=name)
-        if args.workers or args.scheduler:
-            from ..scale.distributed import cluster
-
-            with cluster(args.scheduler, args.workers) as client:
-                basis = train_basis(args.files, args.size, client=client, **common)
-        else:
-            basis = train_basis(args.files, args.size, progress=not args.quiet, **common)
-    elif any(stores):
-        raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
-    elif args.workers or args.scheduler or args.memory:
-        raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
-    else:
-        from ..model import fit
-
-        btfs = [read_btf(f) for f in tqdm(args.files, desc="read", unit="file", disable=args.quiet)]
-        if args.method == "gram":
-            # The channel names the colour model: the files' own, or log Y / chroma (the paper's) by default.
-            own = args.channel in (btfs[0].channels or ())
-            basis = train_gram(btfs, args.size, channel=args.channel,
-                               color_model=btfs[0].color_model if own else "ubo2014", name=name)
-        else:
-            models = [fit(b, min(args.rank, b.n, b.m), channel=args.channel)
-                      for b in tqdm(btfs, desc="fit", unit="material", disable=args.quiet)]
-            basis = train(models, args.size, channel=args.channel, name=name)
-    basis.meta["name"] = name
+    if args.basis_size is None:
+        raise LinbtfError("--basis-size is required (the number of basis vectors)")
+    name = args.name or default_name(args.output)
+    basis = train_basis_files(args.files, args.basis_size, rank=args.rank, channel=args.channel,
+                              color_model=args.color_model, method=args.method, memory=args.memory,
+                              workers=args.workers, scheduler=args.scheduler, name=name, progress=not args.quiet)
     io.write(args.output, basis)
     print(json.dumps({"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
-                      "method": basis.meta.get("method"), "materials": basis.materials}))
+                      "color_model": basis.color_model, "method": basis.meta.get("method"),
+                      "materials": basis.materials}))
     return 0
 
 
@@ -61,8 +33,8 @@ def _cmd_basis_project(args) -> int:
     from .. import io
 
     basis = read_basis(args.basis)
-    if args.size:
-        basis = basis.truncate(args.size)
+    if args.basis_size:
+        basis = basis.truncate(args.basis_size)
     btf = read_btf(args.file)
     X = basis.project(btf)
     error = float(basis.projection_error(btf, [basis.k])[0])
@@ -123,7 +95,7 @@ def _cmd_classify(args) -> int:
     for f in args.bases:
         b = read_basis(f)
         bases[b.meta.get("name") or Path(f).stem] = b
-    kind, errors = classify(btf, bases, args.size)
+    kind, errors = classify(btf, bases, args.basis_size)
     if args.json:
         print(json.dumps({"file": str(args.file), "class": kind, "projection_errors": errors}, indent=1))
     else:
@@ -168,44 +140,49 @@ def register(sub) -> None:
     bsub = b.add_subparsers(dest="basis_verb", metavar="ACTION", required=True)
     bt = bsub.add_parser("train", help="train a class or global basis from BTF files or Zarr stores")
     bt.add_argument("files", nargs="+", help="training BTFs (Zarr stores are trained out of core)")
-    bt.add_argument("--size", type=int, required=True, help="basis vectors")
-    bt.add_argument("--rank", type=int, default=512, help="per-material fit rank (capped by the data)")
-    bt.add_argument("--channel", default="logY")
+    bt.add_argument("--basis-size", type=positive_int, help="basis vectors (required)")
+    renamed_option(bt, "--size", "--basis-size", type=positive_int)
+    bt.add_argument("--rank", type=positive_int, default=512, help="per-material fit rank (capped by the data)")
+    bt.add_argument("--channel", default="logY", help="channel the basis spans")
+    bt.add_argument("--color-model", choices=("ubo2014", "yuv", "rgb"), help="colour model of the fits (default: "
+                    "the one the channel belongs to: logY -> ubo2014, Y -> yuv, R/G/B -> rgb)")
     bt.add_argument("--method", default="merge", choices=("merge", "gram"),
                     help="merge rank-r fits in a tree (default) or the exact sum of Gram matrices")
     bt.add_argument("--name", help="basis name (default: the output's stem), e.g. the class")
     bt.add_argument("--memory", help="stores: memory budget per fit, e.g. 2G")
-    bt.add_argument("--workers", type=int, help="stores: run on a local dask cluster of N workers")
+    bt.add_argument("--workers", type=positive_int, help="stores: run on a local dask cluster of N workers")
     bt.add_argument("--scheduler", help="stores: run on the dask cluster at this address")
-    bt.add_argument("-o", "--output", required=True)
-    bt.add_argument("-q", "--quiet", action="store_true")
+    bt.add_argument("-o", "--output", required=True, help="the basis file to write (.npz or .zarr)")
+    bt.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     bt.set_defaults(func=_cmd_basis_train)
 
     bp = bsub.add_parser("project", help="code a BTF over a basis; print the relative projection error")
     bp.add_argument("file", help="the BTF to project")
-    bp.add_argument("--basis", required=True)
-    bp.add_argument("--size", type=int, help="use the basis' first SIZE vectors")
-    bp.add_argument("--rank", type=int, help="with -o: rank of the re-factorised model (default: the size)")
+    bp.add_argument("--basis", required=True, help="the basis file")
+    bp.add_argument("--basis-size", type=positive_int, help="use the basis' first BASIS_SIZE vectors (default: all)")
+    renamed_option(bp, "--size", "--basis-size", type=positive_int)
+    bp.add_argument("--rank", type=positive_int, help="with -o: rank of the re-factorised model (default: the basis size)")
     bp.add_argument("-o", "--output", help="write the projection's own truncated SVD (a model)")
-    bp.add_argument("--json", action="store_true")
+    bp.add_argument("--json", action="store_true", help="print the result as JSON")
     bp.set_defaults(func=_cmd_basis_project)
 
     se = sub.add_parser("search", help="nearest ABRDFs of a query texel across a database")
     se.add_argument("query", help="the BTF whose texel is searched for")
-    se.add_argument("--basis", required=True)
+    se.add_argument("--basis", required=True, help="the basis that codes the ABRDFs")
     se.add_argument("--database", nargs="+", required=True, help="BTF files to search")
-    se.add_argument("--x", type=int, help="query texel x (default: centre)")
-    se.add_argument("--y", type=int, help="query texel y (default: centre)")
-    se.add_argument("--top", type=int, default=5)
-    se.add_argument("--dims", type=int, help="coefficients compared (default: the whole basis)")
-    se.add_argument("--json", action="store_true")
+    se.add_argument("--x", type=non_negative_int, help="query texel x (default: centre)")
+    se.add_argument("--y", type=non_negative_int, help="query texel y (default: centre)")
+    se.add_argument("--top", type=positive_int, default=5, help="neighbours listed")
+    se.add_argument("--dims", type=positive_int, help="coefficients compared (default: the whole basis)")
+    se.add_argument("--json", action="store_true", help="print the result as JSON")
     se.set_defaults(func=_cmd_search)
 
     c = sub.add_parser("classify", help="the class of a material by the nearest class basis")
-    c.add_argument("file")
+    c.add_argument("file", help="the BTF to classify")
     c.add_argument("--bases", nargs="+", required=True, help="one basis per class")
-    c.add_argument("--size", type=int, help="basis vectors used per class")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--basis-size", type=positive_int, help="basis vectors used per class (default: all)")
+    renamed_option(c, "--size", "--basis-size", type=positive_int)
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=_cmd_classify)
 
 
@@ -216,25 +193,25 @@ def register_experiments(experiments) -> None:
     eb = experiments.add_parser("bases", help="class vs global bases against basis size (the paper's Figure 3)")
     eb.add_argument("--out", default="experiment-bases")
     eb.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eb.add_argument("--per-kind", type=int, default=8)
-    eb.add_argument("--size", type=int, default=32, help="texels per side of the synthetic materials")
+    eb.add_argument("--per-kind", type=positive_int, default=8)
+    eb.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
     eb.add_argument("--sampling", default="dome2", choices=sorted(PRESETS))
-    eb.add_argument("--rank", type=int, default=512, help="per-material fit rank")
-    eb.add_argument("--reference-rank", type=int, default=128)
-    eb.add_argument("--rounds", type=int, default=4)
-    eb.add_argument("--max-size", type=int, default=2048, help="largest basis size")
-    eb.add_argument("--seed", type=int, default=0)
+    eb.add_argument("--rank", type=positive_int, default=512, help="per-material fit rank")
+    eb.add_argument("--reference-rank", type=positive_int, default=128)
+    eb.add_argument("--rounds", type=positive_int, default=4)
+    eb.add_argument("--max-size", type=positive_int, default=2048, help="largest basis size")
+    eb.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     eb.add_argument("-q", "--quiet", action="store_true")
     eb.set_defaults(func=_cmd_experiment_bases)
 
     eo = experiments.add_parser("open-questions", help="training-set size, automatic clustering, spatial scale")
     eo.add_argument("--out", default="experiment-open-questions")
     eo.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eo.add_argument("--per-kind", type=int, default=8)
-    eo.add_argument("--size", type=int, default=32)
+    eo.add_argument("--per-kind", type=positive_int, default=8)
+    eo.add_argument("--size", type=positive_int, default=32)
     eo.add_argument("--sampling", default="dome2", choices=sorted(PRESETS))
-    eo.add_argument("--rank", type=int, default=256)
-    eo.add_argument("--rounds", type=int, default=4)
-    eo.add_argument("--seed", type=int, default=0)
+    eo.add_argument("--rank", type=positive_int, default=256)
+    eo.add_argument("--rounds", type=positive_int, default=4)
+    eo.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     eo.add_argument("-q", "--quiet", action="store_true")
     eo.set_defaults(func=_cmd_experiment_open)

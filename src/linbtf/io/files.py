@@ -27,7 +27,7 @@ from ..btf import Btf
 from ..errors import FormatError, ShapeError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "convert", "detect", "read_sampling", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
 FORMATS = ("npz", "zarr", "btf", "images")
 #: Output format of each extension.
@@ -116,13 +116,15 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
             return ubo.read_model(path)
         if kind == "basis":
             raise FormatError(f"{path}: a UBO .btf file holds a BTF, not a basis")
-        return ubo.read_btf(path, max_bytes=max_bytes, progress=progress)
+        return floor_lossy(ubo.read_btf(path, max_bytes=max_bytes, progress=progress))
     if fmt == "images":
         obj = imagesets.read_image_set(path, progress=progress)
     elif fmt == "zarr":
         obj = store.read_store(path)
     else:
         obj = npz.read(path)
+    if isinstance(obj, Btf):
+        obj = floor_lossy(obj)
     want = {"btf": Btf, "model": LinearModel, "basis": Basis}.get(kind)
     if want is not None and not isinstance(obj, want):
         raise FormatError(f"{path} holds a {type(obj).__name__}, not a {want.__name__}")
@@ -143,6 +145,74 @@ def read_sampling(path: str | os.PathLike):
     if fmt == "zarr":
         return store.open_store(path).sampling
     return read(path).sampling
+
+
+#: ``meta["format"]`` of a BTF decoded from a (lossy) factorisation: the UBO .btf formats.
+LOSSY_FORMATS = ("DFMF", "FMF")
+
+
+def floor_lossy(btf: Btf) -> Btf:
+    """The policy for the small negative radiance a lossy model decodes to: floored, counted, reported.
+
+    A truncated factorisation (a DFMF/FMF ``.btf``, or a store converted from
+    one: ``meta["format"]`` in :data:`LOSSY_FORMATS`) reconstructs values
+    slightly below zero where the data is dark. They are not measurements,
+    so they are floored at zero -- luminance 0, i.e. ``log(0 + eps)`` =
+    ``log(eps)`` in the UBO2014 colour model (eps = :data:`linbtf.color.EPS`)
+    -- and their number is kept in ``meta["floored_negative_values"]``
+    (reported by the verbs that read the file). Only the channels that must
+    be non-negative are floored: R, G, B of ``rgb`` and Y of ``yuv``. Any
+    other BTF is returned as it is; negative values in measured data stay an
+    error where a transform needs them non-negative.
+    """
+    if btf.meta.get("format") not in LOSSY_FORMATS or btf.color_model not in ("rgb", "yuv"):
+        return btf
+    import numpy as np
+
+    channels = range(3) if btf.color_model == "rgb" else (0,)
+    count = 0
+    data = btf.data
+    for c in channels:
+        neg = data[c] < 0
+        k = int(neg.sum())
+        if k:
+            if data is btf.data:
+                data = data.copy()
+            data[c][neg] = 0.0
+            count += k
+    if not count:
+        return btf
+    return btf._replace(data=data, meta={**btf.meta, "floored_negative_values": count})
+
+
+def check_radiance(btf: Btf, source: str | os.PathLike | None = None) -> None:
+    """Refuse negative linear radiance (RGB, or Y of YUV), naming the source and the first position.
+
+    Raises
+    ------
+    ColorError
+        ``SOURCE: negative radiance V at channel C, row r, column j (texel x, y)``.
+    """
+    from ..errors import ColorError
+    from ..workflows.comparison import first_negative
+
+    if btf.color_model not in ("rgb", "yuv"):
+        return
+    bad = first_negative(btf.data if btf.color_model == "rgb" else btf.data[:1], btf.channels)
+    if bad is not None:
+        ch, r, j, v = bad
+        w = btf.shape[1]
+        raise ColorError(f"{source or btf.name}: negative radiance {v:.6g} at channel {ch}, row {r}, column {j} "
+                         f"(texel x={j % w}, y={j // w}); measured linear radiance is non-negative")
+
+
+def read_btf(path: str | os.PathLike, **kwargs) -> Btf:
+    """A BTF to fit or project: :func:`read` with ``kind="btf"``, the lossy-model policy of
+    :func:`floor_lossy` applied (its count in ``meta["floored_negative_values"]``), and negative
+    measured radiance refused (:func:`check_radiance`)."""
+    btf = read(path, kind="btf", **kwargs)
+    check_radiance(btf, path)
+    return btf
 
 
 def _format_of(path: Path, format: str | None) -> str:

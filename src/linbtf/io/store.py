@@ -119,7 +119,10 @@ class _Fields:
 
     def __init__(self, group, path: Path):
         self._group, self._path = group, path
-        self.files = list(group.array_keys())
+        try:
+            self.files = list(group.array_keys())
+        except Exception as exc:  # a damaged array zarr.json
+            raise FormatError(f"{path}: an array's metadata (zarr.json) cannot be read ({exc})") from None
 
     def __contains__(self, key) -> bool:
         return key in self.files
@@ -128,7 +131,25 @@ class _Fields:
         try:
             return np.asarray(self._group[key][...])
         except Exception as exc:
-            raise FormatError(f"{self._path}: array {key!r} cannot be read ({exc})") from None
+            raise FormatError(f"{self._damaged(key) or self._path}: array {key!r} cannot be read ({exc})") from None
+
+    def _damaged(self, key) -> str | None:
+        """The first chunk (shard) file of ``key`` that does not read, found one chunk at a time after a failure."""
+        import itertools
+
+        try:
+            arr = self._group[key]
+            grid = [math.ceil(n / c) for n, c in zip(arr.shape, arr.shards or arr.chunks)]
+            step = arr.shards or arr.chunks
+        except Exception:
+            return None
+        for idx in itertools.product(*(range(g) for g in grid)):
+            sl = tuple(slice(i * c, (i + 1) * c) for i, c in zip(idx, step))
+            try:
+                arr[sl]
+            except Exception:
+                return f"{self._path / key / 'c' / '/'.join(map(str, idx))} (chunk {idx})"
+        return None
 
 
 def _sampling_of(group, path: Path, header) -> Sampling:
@@ -161,9 +182,14 @@ class BtfStore:
         group, header = _open_group(self.path)
         if header.get("kind") != "btf":
             raise FormatError(f"{self.path}: holds a {header.get('kind')!r}, not a BTF")
-        if "data" not in group.array_keys():
-            raise FormatError(f"{self.path}: missing array 'data'")
-        self.data = group["data"]
+        try:
+            if "data" not in group.array_keys():
+                raise FormatError(f"{self.path}: missing array 'data'")
+            self.data = group["data"]
+        except FormatError:
+            raise
+        except Exception as exc:  # a damaged data/zarr.json: zarr raises JSON, Unicode, Key errors
+            raise FormatError(f"{self.path / 'data' / 'zarr.json'}: array 'data' cannot be opened ({exc})") from None
         self.sampling = _sampling_of(group, self.path, header)
         self.shape = tuple(header["shape"])
         self.channels = tuple(header["channels"])
@@ -226,7 +252,11 @@ class BtfStore:
             if fast is not None and a == si * width and b == min(self.m, (si + 1) * width):
                 self._read_shard(c, si, fast, out[:, a - start:b - start])
             else:
-                out[:, a - start:b - start] = self.data[c, :, a:b]
+                try:
+                    out[:, a - start:b - start] = self.data[c, :, a:b]
+                except Exception as exc:  # zarr raises ValueError, OSError, ... for damaged chunks
+                    raise FormatError(f"{self.path / 'data' / 'c' / str(c) / '0' / str(si)}: damaged shard of "
+                                      f"channel {self.channels[c]!r} (columns {a}..{b - 1}): {exc}") from None
             a = b
         return out
 
@@ -277,7 +307,14 @@ class BtfStore:
         nidx = grid[0] * grid[1] * 2
         if len(raw) < 8 * nidx + 4:
             raise FormatError(f"{f}: shard of {len(raw)} bytes is shorter than its index")
-        index = np.frombuffer(raw, dtype="<u8", count=nidx, offset=len(raw) - 8 * nidx - 4).reshape(grid + (2,))
+        index_bytes = raw[len(raw) - 8 * nidx - 4:len(raw) - 4]
+        import google_crc32c  # a zarr dependency: the checksum zarr's own reader verifies
+
+        if np.uint32(google_crc32c.value(index_bytes)).tobytes() != raw[-4:]:
+            raise FormatError(f"{f}: damaged shard of channel {self.channels[c]!r} (columns "
+                              f"{si * self.block_columns}..{min(self.m, (si + 1) * self.block_columns) - 1}): "
+                              "the checksum of its chunk index does not match")
+        index = np.frombuffer(index_bytes, dtype="<u8", count=nidx).reshape(grid + (2,))
         chunk_bytes = 4 * cr * cc
         for i in range(grid[0]):
             r0 = i * cr

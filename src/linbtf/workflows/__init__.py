@@ -16,5 +16,6 @@ Each is what one ``linbtf`` verb calls (``import``, ``export``, ``compare``,
 from .comparison import Comparison, compare, load_rgb
 from .export import Exported, export
 from .layout import image_layout, to_image
+from .training import train_basis_files
 
-__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image"]
+__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image", "train_basis_files"]

@@ -1,0 +1,131 @@
+"""A common basis trained from files: in memory for BTF files, out of core for Zarr stores.
+
+What ``linbtf basis train`` runs (den Brok et al. 2015, section 3.2; DESIGN.md
+2.2): every material is fitted at rank ``rank`` in the colour model the
+channel belongs to and the fits are merged (``method="merge"``, the paper's
+tree of SVDs), or the exact sum of the Gram matrices is decomposed
+(``"gram"``). Zarr stores are read a block at a time
+(:func:`linbtf.scale.database.train_basis`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..basis import Basis
+from ..color import COLOR_MODELS
+from ..errors import LinbtfError
+
+__all__ = ["train_basis_files", "color_model_of_channel"]
+
+
+def color_model_of_channel(channel: str, color_model: str | None = None) -> str | None:
+    """The colour model a basis of ``channel`` is fitted in: ``color_model`` if given, else the model
+    that has the channel (``logY`` -> ubo2014, ``Y`` -> yuv, ``R`` -> rgb), else None (custom channels)."""
+    if color_model is not None:
+        if color_model not in COLOR_MODELS:
+            raise LinbtfError(f"unknown colour model {color_model!r}; choose one of {sorted(COLOR_MODELS)}")
+        if channel not in COLOR_MODELS[color_model]:
+            raise LinbtfError(f"colour model {color_model!r} has channels {COLOR_MODELS[color_model]}, not {channel!r}")
+        return color_model
+    for name in ("ubo2014", "yuv", "rgb"):
+        if channel in COLOR_MODELS[name]:
+            return name
+    return None
+
+
+def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, rank: int = 512,
+                      channel: str = "logY", color_model: str | None = None, method: str = "merge",
+                      memory=None, workers: int | None = None, scheduler: str | None = None,
+                      name: str | None = None, progress: bool = False) -> Basis:
+    """Train a basis of ``basis_size`` vectors from BTF files or from Zarr stores (not a mix).
+
+    Parameters
+    ----------
+    files : sequence of path-like
+        Training materials, all on one sampling.
+    basis_size : int
+        Basis vectors k.
+    rank : int
+        Per-material fit rank (merge; capped by each material's size).
+    channel : str
+        The channel the basis spans (default ``logY``, the paper's).
+    color_model : str, optional
+        Colour model of the fits; default the one ``channel`` belongs to (so
+        ``channel="Y"`` gives a linear-Y basis). Stores are fitted in their
+        own model: another one is refused.
+    method : {"merge", "gram"}
+    memory, workers, scheduler
+        Stores only: memory budget per fit, a local dask cluster of
+        ``workers``, or the cluster at ``scheduler``; refused for BTF files.
+    name : str, optional
+        The basis name (``meta["name"]``).
+    progress : bool
+
+    Returns
+    -------
+    Basis
+
+    Raises
+    ------
+    LinbtfError
+        A mix of stores and files, store options for files, a channel or
+        colour model that the files do not have.
+    """
+    from ..io.store import BtfStore, is_store
+
+    if not files:
+        raise LinbtfError("no training files")
+    if method not in ("merge", "gram"):
+        raise LinbtfError(f"method must be 'merge' or 'gram', got {method!r}")
+    name = name or "basis"
+    stores = [is_store(f) for f in files]
+    if any(stores) and not all(stores):
+        raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
+    if all(stores):
+        from ..scale.database import train_basis
+
+        own = {BtfStore(f).color_model for f in files}
+        if color_model is not None and own != {color_model}:
+            raise LinbtfError(f"the stores hold colour model {sorted(own)}; they are fitted in it (convert them "
+                              f"to {color_model!r} first, or leave --color-model out)")
+        common = dict(rank=rank, channel=channel, method=method, memory=memory, name=name)
+        if workers or scheduler:
+            from ..scale.distributed import cluster
+
+            with cluster(scheduler, workers) as client:
+                basis = train_basis(list(files), basis_size, client=client, **common)
+        else:
+            basis = train_basis(list(files), basis_size, progress=progress, **common)
+    else:
+        if workers or scheduler or memory:
+            raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
+        from tqdm.auto import tqdm
+
+        from ..basis import train, train_gram
+        from ..io.files import read_btf
+        from ..model import fit
+
+        btfs = [read_btf(f) for f in tqdm(files, desc="read", unit="file", disable=not progress)]
+        model = color_model_of_channel(channel, color_model)
+        if model is None:
+            own = {b.color_model for b in btfs}
+            if len(own) != 1 or channel not in btfs[0].channels:
+                raise LinbtfError(f"channel {channel!r} is in no colour model and not in every file's channels "
+                                  f"{btfs[0].channels}")
+            model = own.pop()
+        if method == "gram":
+            basis = train_gram(btfs, basis_size, channel=channel, color_model=model, name=name)
+        else:
+            models = [fit(b, min(rank, b.n, b.m), channel=channel, color_model=model)
+                      for b in tqdm(btfs, desc="fit", unit="material", disable=not progress)]
+            basis = train(models, basis_size, channel=channel, name=name)
+    basis.meta["name"] = name
+    return basis
+
+
+def default_name(output: str | os.PathLike) -> str:
+    """A basis' name from its output file: the stem (``wood.npz`` -> ``wood``)."""
+    return Path(output).stem
