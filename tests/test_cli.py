@@ -50,7 +50,7 @@ def test_errors_exit_2(tmp_path, capsys):
 
 def test_sampling_verb(tmp_path, capsys):
     out = tmp_path / "d.json"
-    assert main(["sampling", "dome2", "-o", str(out)]) == 0
+    assert main(["sampling", "dome2", "-o", str(out), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["pairs"] == 26136 and info["grid"] == [198, 132] and info["unique_views"] == 121
     assert linbtf.sampling.load(out) == linbtf.sampling.dome2()

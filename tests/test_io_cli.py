@@ -20,7 +20,7 @@ def _run(capsys, *argv):
 def test_convert_info_fit_chain(tmp_path, capsys, wood_small):
     npz = io.write(tmp_path / "w.npz", wood_small)
     btf = tmp_path / "w.btf"
-    code, out, _ = _run(capsys, "convert", str(npz), str(btf), "--dtype", "single", "-q")
+    code, out, _ = _run(capsys, "convert", str(npz), str(btf), "--dtype", "single", "-q", "--json")
     assert code == 0 and json.loads(out)["format"] == "btf"
     code, out, _ = _run(capsys, "info", str(btf), "--json")
     info = json.loads(out)

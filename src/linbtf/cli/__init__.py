@@ -39,7 +39,30 @@ def build_parser() -> argparse.ArgumentParser:
     for module in modules:
         if hasattr(module, "register_experiments"):
             module.register_experiments(experiments)
+    for parser in all_parsers(p):
+        parser.formatter_class = DefaultsHelpFormatter
     return p
+
+
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's default in its help line (unless the line states it already, or there is none)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or default in (None, False, argparse.SUPPRESS) or not action.option_strings
+                or text == argparse.SUPPRESS):
+            return text
+        return f"{text} (default: {default})" if text else f"(default: {default})"
+
+
+def all_parsers(parser: argparse.ArgumentParser):
+    """``parser`` and every sub-parser below it, depth first."""
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                yield from all_parsers(sub)
 
 
 def main(argv=None) -> int:

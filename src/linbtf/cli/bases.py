@@ -23,9 +23,13 @@ def _cmd_basis_train(args) -> int:
                               color_model=args.color_model, method=args.method, memory=args.memory,
                               workers=args.workers, scheduler=args.scheduler, name=name, progress=not args.quiet)
     io.write(args.output, basis)
-    print(json.dumps({"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
-                      "color_model": basis.color_model, "method": basis.meta.get("method"),
-                      "materials": basis.materials}))
+    info = {"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
+            "color_model": basis.color_model, "method": basis.meta.get("method"), "materials": basis.materials}
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(f"wrote {args.output}: basis {name!r} of {basis.k} vectors, channel {basis.channel} "
+              f"({basis.color_model}), {info['method']}, from {len(basis.materials)} material(s)")
     return 0
 
 
@@ -153,6 +157,7 @@ def register(sub) -> None:
     bt.add_argument("--workers", type=positive_int, help="stores: run on a local dask cluster of N workers")
     bt.add_argument("--scheduler", help="stores: run on the dask cluster at this address")
     bt.add_argument("-o", "--output", required=True, help="the basis file to write (.npz or .zarr)")
+    bt.add_argument("--json", action="store_true", help="print what was written as JSON")
     bt.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     bt.set_defaults(func=_cmd_basis_train)
 
@@ -191,27 +196,27 @@ def register_experiments(experiments) -> None:
     from ..sampling import PRESETS
 
     eb = experiments.add_parser("bases", help="class vs global bases against basis size (the paper's Figure 3)")
-    eb.add_argument("--out", default="experiment-bases")
+    eb.add_argument("--out", default="experiment-bases", help="output folder")
     eb.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eb.add_argument("--per-kind", type=positive_int, default=8)
+    eb.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
     eb.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
-    eb.add_argument("--sampling", default="dome2", choices=sorted(PRESETS))
+    eb.add_argument("--sampling", default="dome2", choices=sorted(PRESETS), help="sampling preset")
     eb.add_argument("--rank", type=positive_int, default=512, help="per-material fit rank")
-    eb.add_argument("--reference-rank", type=positive_int, default=128)
-    eb.add_argument("--rounds", type=positive_int, default=4)
+    eb.add_argument("--reference-rank", type=positive_int, default=128, help="rank of the per-material reference fit")
+    eb.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eb.add_argument("--max-size", type=positive_int, default=2048, help="largest basis size")
     eb.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    eb.add_argument("-q", "--quiet", action="store_true")
+    eb.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eb.set_defaults(func=_cmd_experiment_bases)
 
     eo = experiments.add_parser("open-questions", help="training-set size, automatic clustering, spatial scale")
-    eo.add_argument("--out", default="experiment-open-questions")
+    eo.add_argument("--out", default="experiment-open-questions", help="output folder")
     eo.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eo.add_argument("--per-kind", type=positive_int, default=8)
-    eo.add_argument("--size", type=positive_int, default=32)
-    eo.add_argument("--sampling", default="dome2", choices=sorted(PRESETS))
-    eo.add_argument("--rank", type=positive_int, default=256)
-    eo.add_argument("--rounds", type=positive_int, default=4)
+    eo.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
+    eo.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
+    eo.add_argument("--sampling", default="dome2", choices=sorted(PRESETS), help="sampling preset")
+    eo.add_argument("--rank", type=positive_int, default=256, help="per-material fit rank")
+    eo.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eo.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    eo.add_argument("-q", "--quiet", action="store_true")
+    eo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eo.set_defaults(func=_cmd_experiment_open)

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import LinbtfError
+from ._common import non_negative_int, positive_int
 
 
 def _cmd_demo(args) -> int:
@@ -28,8 +29,13 @@ def _cmd_synth(args) -> int:
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, args.sampling, rng=args.seed, progress=not args.quiet)
     path = io.write(args.output, btf)
-    print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
-          f"{btf.nbytes / 2**20:.1f} MiB, rendered in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    seconds = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
+                          "channels": list(btf.channels), "bytes": btf.nbytes, "seconds": seconds}))
+    else:
+        print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
+              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {seconds:.1f} s)", file=sys.stderr)
     return 0
 
 
@@ -114,7 +120,12 @@ def _cmd_sampling(args) -> int:
     info = {"name": s.name, "pairs": s.n, "grid": s.grid,
             "unique_lights": int(len({tuple(v) for v in s.light.round(9)})),
             "unique_views": int(len({tuple(v) for v in s.view.round(9)}))}
-    print(json.dumps(info))
+    if args.json:
+        print(json.dumps(info))
+    else:
+        grid = f", a {s.grid[0]} x {s.grid[1]} tensor product" if s.grid else ""
+        print(f"{s.name}: {s.n} angle pairs{grid}; {info['unique_lights']} distinct lights, "
+              f"{info['unique_views']} distinct views")
     return 0
 
 def register(sub) -> None:
@@ -123,43 +134,45 @@ def register(sub) -> None:
     from ..synth import KINDS
 
     d = sub.add_parser("demo", help="the main job: synthetic database, models, HTML report")
-    d.add_argument("--out", default="demo-out", help="output folder (default: demo-out)")
-    d.add_argument("--per-kind", type=int, default=3, help="materials per kind (default 3)")
-    d.add_argument("--size", type=int, default=32, help="texels per side (default 32)")
-    d.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS))
-    d.add_argument("--rank", type=int, default=128, help="rank of the stored models (default 128)")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--out", default="demo-out", help="output folder")
+    d.add_argument("--per-kind", type=positive_int, default=3, help="materials per kind")
+    d.add_argument("--size", type=positive_int, default=32, help="texels per side")
+    d.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS), help="sampling preset of the synthetic database")
+    d.add_argument("--rank", type=positive_int, default=128, help="rank of the stored models")
+    d.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=_cmd_demo)
 
     s = sub.add_parser("synth", help="render a synthetic material to a .npz BTF")
-    s.add_argument("kind", choices=sorted(KINDS))
-    s.add_argument("--size", type=int, default=64, help="texels per side (default 64)")
-    s.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS))
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("-o", "--output", required=True, help="output file (.npz)")
-    s.add_argument("-q", "--quiet", action="store_true")
+    s.add_argument("kind", choices=sorted(KINDS), help="material kind")
+    s.add_argument("--size", type=positive_int, default=64, help="texels per side")
+    s.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS), help="sampling preset")
+    s.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    s.add_argument("-o", "--output", required=True, help="output file (.npz, .zarr or .btf)")
+    s.add_argument("--json", action="store_true", help="print what was written as JSON")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_synth)
 
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
     f.add_argument("file", help="a BTF file; a Zarr store (.zarr) is fitted out of core")
-    f.add_argument("--rank", type=int, required=True)
+    f.add_argument("--rank", type=int, required=True, help="components per channel")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--json", action="store_true", help="print the result as JSON")
     f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
     f.add_argument("--memory", help="store: memory budget, e.g. 2G (default: half the available memory)")
     f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
-                   help="store: out-of-core SVD backend (default auto)")
+                   help="store: out-of-core SVD backend")
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
     f.add_argument("--checkpoint-every", type=float, default=30.0, metavar="SECONDS",
-                   help="store: least time between checkpoint writes (default 30)")
-    f.add_argument("-q", "--quiet", action="store_true")
+                   help="store: least time between checkpoint writes")
+    f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     f.set_defaults(func=_cmd_fit)
 
     g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")
     g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}), a sampling JSON, or any BTF, "
                    "model or basis file")
-    g.add_argument("-o", "--output", help="write it as JSON")
+    g.add_argument("-o", "--output", help="write it as a sampling JSON file")
+    g.add_argument("--json", action="store_true", help="print the description as JSON")
     g.set_defaults(func=_cmd_sampling)

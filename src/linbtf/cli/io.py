@@ -92,12 +92,25 @@ CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "ima
 
 def _cmd_convert(args) -> int:
     from .. import io
+    from ..errors import LinbtfError
 
-    out = io.convert(args.input, args.output, args.format, rank=args.rank, dtype=args.dtype,
+    fmt = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}[args.format] if args.format else None
+    from pathlib import Path
+
+    from ..io.files import EXTENSIONS
+
+    target = fmt or EXTENSIONS.get(Path(args.output).suffix.lower())
+    if target != "dfmf" and (args.dtype is not None or args.color_model is not None):
+        raise LinbtfError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
+                          "colour model of its fit); this output stores the values as they are")
+    out = io.convert(args.input, args.output, fmt, rank=args.rank, dtype=args.dtype or "half",
                      color_model=args.color_model, progress=not args.quiet)
-    print(json.dumps({"input": str(args.input), "output": str(out), "format": io.detect(out)}))
-    if not args.quiet:
-        print(f"wrote {out}", file=sys.stderr)
+    container = CONTAINER_NAMES.get(io.detect(out), io.detect(out))
+    if args.json:
+        print(json.dumps({"input": str(args.input), "output": str(out), "format": io.detect(out),
+                          "container": container}))
+    else:
+        print(f"wrote {out} ({container})")
     return 0
 
 
@@ -106,17 +119,21 @@ def register(sub) -> None:
     i = sub.add_parser("info", help="describe a BTF, model or basis file: header, sampling, sizes, "
                        "colour model, components")
     i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
-    i.add_argument("--json", action="store_true")
+    i.add_argument("--json", action="store_true", help="print the description as JSON")
     i.add_argument("--check", action="store_true", help=".btf: also read every factor (NaN/Inf check)")
     i.set_defaults(func=_cmd_info)
 
     c = sub.add_parser("convert", help="convert between .btf, .npz, .zarr and image sets (by OUT's extension)")
-    c.add_argument("input")
+    c.add_argument("input", help="any readable file: .btf, .npz, .zarr, image set")
     c.add_argument("output", help="*.btf (DFMF), *.npz or *.zarr")
-    c.add_argument("--format", choices=["npz", "zarr", "dfmf"], help="override the output extension")
+    c.add_argument("--format", choices=[".npz", ".zarr", ".btf"], help="the output container, instead of "
+                   "OUT's extension (default: by the extension)")
     c.add_argument("--rank", type=int, help="components per channel when fitting a raw BTF to .btf "
                    "(default: full rank where min(n, m) <= 1024) or truncating a model")
-    c.add_argument("--dtype", choices=["half", "single"], default="half", help=".btf scalar type")
-    c.add_argument("--color-model", help="colour model of the fit for .btf (default: the BTF's own)")
-    c.add_argument("-q", "--quiet", action="store_true")
+    c.add_argument("--dtype", choices=["half", "single"], help=".btf: scalar type (default: half, as the Bonn "
+                   "files)")
+    c.add_argument("--color-model", choices=["rgb", "yuv", "ubo2014"], help=".btf of a raw BTF: colour model of "
+                   "the fit (default: the BTF's own)")
+    c.add_argument("--json", action="store_true", help="print what was written as JSON")
+    c.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_convert)

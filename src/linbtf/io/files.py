@@ -259,6 +259,8 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str |
 
     path = Path(path)
     fmt = _format_of(path, format)
+    if fmt != "dfmf" and rank is not None:
+        raise ShapeError(f"{path}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if fmt == "npz":
         return npz.write(path, obj)
     if fmt == "zarr":
@@ -267,8 +269,16 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str |
         raise FormatError(f"{path}: a basis has no per-texel weights; DFMF holds a BTF model (write it as .npz/.zarr)")
     if isinstance(obj, Btf):
         obj = fit_for_dfmf(obj, rank, color_model=color_model, progress=progress)
-    elif rank is not None:
-        obj = obj.truncate(rank)
+    else:
+        if color_model is not None and color_model != obj.color_model:
+            raise ShapeError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
+                             f"color_model={color_model!r} (--color-model) applies to fitting a raw BTF")
+        if rank is not None:
+            top = max(obj.ranks.values())
+            if not 1 <= rank <= top:
+                raise ShapeError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank} "
+                                 f"(choose 1..{top})")
+            obj = obj.truncate(rank)
     return ubo.write_dfmf(path, obj, dtype=dtype)
 
 
@@ -312,6 +322,8 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
 
     source, target = Path(source), Path(target)
     fmt = _format_of(target, format)
+    if fmt != "dfmf" and rank is not None:
+        raise ShapeError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf":

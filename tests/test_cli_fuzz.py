@@ -1,0 +1,156 @@
+"""No traceback, ever: every verb over generated bad arguments and damaged files exits 0 or 2 in one line.
+
+A hypothesis strategy draws a verb, then a command line from that verb's own
+options, good and damaged files, and values that are wrong in every way a user
+gets them wrong (negative, zero, text, empty, NaN, out of range). Whatever it
+draws, ``linbtf`` must answer with status 0 or 2 (argparse's and linbtf's
+refusal), never a traceback and never status 1 (linbtf's own "internal
+error" line, which marks a bug). The long-running verbs (demo, experiments)
+are left out: their arguments are the same types as those drawn here.
+"""
+
+import argparse
+import contextlib
+import io as _io
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import linbtf
+from linbtf.cli import all_parsers, build_parser, main
+
+SKIP = ("linbtf demo", "linbtf experiment")
+
+
+def _leaf_verbs():
+    out = {}
+    for p in all_parsers(build_parser()):
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if subs or p.prog.startswith(SKIP):
+            continue
+        opts = [a for a in p._actions if a.option_strings and not isinstance(a, argparse._HelpAction)
+                and a.help != argparse.SUPPRESS]
+        out[tuple(p.prog.split()[1:])] = [a.option_strings[-1] for a in opts]
+    return out
+
+
+VERBS = _leaf_verbs()
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, small_sampling):
+    d = tmp_path_factory.mktemp("fuzz")
+    btf = linbtf.synth.material("wood", 6, small_sampling, rng=2)
+    linbtf.io.write(d / "w.npz", btf)
+    model = linbtf.fit(btf, 4)
+    linbtf.io.write(d / "m.npz", model)
+    linbtf.io.write(d / "m.btf", linbtf.fit(btf, 4, color_model="rgb"))
+    linbtf.io.write(d / "w.zarr", btf)
+    basis = linbtf.basis.train([model], 3)
+    linbtf.io.write(d / "b.npz", basis)
+    raw = (d / "w.npz").read_bytes()
+    (d / "trunc.npz").write_bytes(raw[: len(raw) // 2])
+    (d / "garbage.btf").write_bytes(b"!DFMF08FCR" + bytes(range(256)) * 4)
+    (d / "binary.json").write_bytes(raw[:300])
+    (d / "empty.npz").write_bytes(b"")
+    linbtf.io.write(d / "dmg.zarr", btf)
+    shard = next(p for p in sorted((d / "dmg.zarr" / "data" / "c").rglob("*")) if p.is_file())
+    b = bytearray(shard.read_bytes())
+    b[-6] ^= 0xFF
+    shard.write_bytes(bytes(b))
+    (d / "photos").mkdir()
+    (d / "photos" / "light_directions.txt").write_text("0 0 1\n0.3 0 0.9\n")
+    from PIL import Image
+
+    for i in range(2):
+        Image.fromarray(np.full((3, 4, 3), 40 * (i + 1), np.uint8)).save(d / "photos" / f"{i}.png")
+    (d / "out").mkdir()
+    names = ["w.npz", "m.npz", "m.btf", "w.zarr", "b.npz", "trunc.npz", "garbage.btf", "binary.json", "empty.npz",
+             "dmg.zarr", "photos", "missing.npz", "out"]
+    outputs = ["out/o.npz", "out/o.zarr", "out/o.btf", "out/o.png", "out/o.exr", "out/o.json", "out/dir"]
+    return [str(d / n) for n in names], [str(d / n) for n in outputs]
+
+
+VALUES = ["-1", "0", "1", "3", "40", "abc", "", "nan", "inf", "-0.5", "1e9", "30,45", "0,0,1", "200,0", "logY",
+          "R", "ubo2014", "2G", "x,y"]
+
+
+@st.composite
+def argvs(draw, files):
+    inputs, outputs = files
+    verb = draw(st.sampled_from(sorted(VERBS)))
+    opts = VERBS[verb]
+    argv = list(verb)
+    for _ in range(draw(st.integers(0, 6))):
+        kind = draw(st.sampled_from(["file", "option", "option", "value"]))
+        if kind == "file":
+            argv.append(draw(st.sampled_from(inputs)))
+        elif kind == "value":
+            argv.append(draw(st.sampled_from(VALUES)))
+        elif opts:
+            opt = draw(st.sampled_from(opts))
+            argv.append(opt)
+            if opt in ("-o", "--output", "--out"):
+                argv.append(draw(st.sampled_from(outputs)))
+            elif draw(st.booleans()):
+                argv.append(draw(st.sampled_from(VALUES + inputs)))
+    return argv
+
+
+def _run(argv):
+    out, err = _io.StringIO(), _io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse: 0 for --help, 2 for a bad command line
+            code = exc.code
+    return code, err.getvalue()
+
+
+def test_every_verb_is_drawn():
+    assert {"import", "export", "compare", "fit", "info", "convert"} <= {v[0] for v in VERBS}
+    assert ("basis", "train") in VERBS and ("sparse", "reconstruct") in VERBS
+
+
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                   HealthCheck.too_slow])
+@given(data=st.data())
+def test_no_traceback_over_generated_argv(files, data):
+    argv = data.draw(argvs(files))
+    code, err = _run(argv)
+    assert "Traceback" not in err, (argv, err)
+    assert code in (0, 2), (argv, code, err)
+
+
+@pytest.mark.parametrize("argv", [
+    ["search", "{w}", "--basis", "{b}", "--database", "{w}", "--top", "-1"],
+    ["sampling", "{w}x"],
+    ["fit", "{dmg}", "--rank", "2"],
+    ["convert", "{dmg}", "{o}"],
+    ["compare", "{w}", "{dmg}"],
+])
+def test_the_issues_tracebacks(files, argv):
+    inputs, outputs = files
+    names = {"w": inputs[0], "b": inputs[4], "dmg": inputs[9], "o": outputs[0]}
+    argv = [a.format(**names) for a in argv]
+    if argv[0] == "sampling":
+        argv[1] = inputs[7]  # binary content where a JSON is expected
+    code, err = _run(argv)
+    last = err.strip().splitlines()[-1]
+    assert code == 2 and "Traceback" not in err and last.startswith("linbtf ") and "error" in last, (argv, err)
+    if "dmg" in " ".join(argv) and argv[0] != "fit":
+        assert "dmg.zarr/data/c/" in err  # the damaged chunk is named
+
+
+def test_closed_stdout_is_not_an_error(files):
+    """`linbtf ... | head -1`: the reader goes away; linbtf stops quietly with status 0."""
+    inputs, _ = files
+    cmd = (f"{sys.executable} -m linbtf.cli info {inputs[0]} --json | head -c 10 >/dev/null; "
+           f"echo ${{PIPESTATUS[0]}}")
+    r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip() == "0", r
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
