@@ -70,7 +70,8 @@ def main(argv=None) -> int:
 
     Errors of linbtf's own (bad input, impossible requests) print one line
     naming the verb and what is wrong, and return 2, as argparse does for a
-    bad command line. A reader that closed stdout early (``linbtf ... | head``)
+    bad command line; so do refusals of the file system (``OSError``: no such
+    file, permission denied, disk full). A reader that closed stdout early (``linbtf ... | head``)
     is not an error: the verb stops quietly with status 0. Anything else is a
     bug of linbtf: one line saying so and status 1 (``LINBTF_TRACEBACK=1``
     shows the traceback).
@@ -86,8 +87,13 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         _silence_stdout()
         return 0
-    except (LinbtfError, FileNotFoundError) as exc:
+    except LinbtfError as exc:
         print(f"linbtf {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # The file system refused (no such file, permission, disk full, a folder where a file goes).
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"linbtf {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"linbtf {args.verb}: interrupted", file=sys.stderr)

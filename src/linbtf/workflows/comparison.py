@@ -39,7 +39,7 @@ from ..color import EPS, RGB_TO_YUV, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
 
-__all__ = ["compare", "Comparison", "load_rgb", "first_negative"]
+__all__ = ["compare", "Comparison", "load_rgb", "first_negative", "read_appearance"]
 
 _ROWS = 1 << 22  # entries per decoded block: bounded memory whatever the BTF's size
 
@@ -146,16 +146,25 @@ def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: fl
     return fig
 
 
-def _source(obj, what: str):
-    """A path, Btf or LinearModel: the object and its name."""
+def read_appearance(obj, what: str = "input"):
+    """A BTF or a model, from a file or as given: (object, name). The one reader of compare and export.
+
+    A ``.btf`` file is read as its model (evaluated from the factors, never
+    expanded into a float copy first); a Zarr store or ``.npz`` whole; a
+    basis is refused (it has no texels).
+    """
+    from ..basis import Basis
+
     if isinstance(obj, (Btf, LinearModel)):
         return obj, obj.name
     if isinstance(obj, (str, os.PathLike)):
         from .. import io
 
         fmt = io.detect(obj)
-        # A .btf file is a model: evaluate its factors rather than expand a float copy first.
-        return (io.read(obj, kind="model") if fmt == "btf" else io.read(obj)), str(obj)
+        got = io.read(obj, kind="model") if fmt == "btf" else io.read(obj)
+        if isinstance(got, Basis):
+            raise ShapeError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
+        return got, str(obj)
     raise ShapeError(f"{what}: expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
 
 
@@ -248,8 +257,8 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     >>> c = compare("cat.npz", "cat-r6.npz")          # doctest: +SKIP
     >>> c.relative_error["RGB"], c.rmse_log_y         # doctest: +SKIP
     """
-    ref, ref_name = _source(reference, "reference")
-    cand, cand_name = _source(candidate, "candidate")
+    ref, ref_name = read_appearance(reference, "the reference")
+    cand, cand_name = read_appearance(candidate, "the candidate")
     n_ref, n_cand = ref.sampling.n, cand.sampling.n
     if n_ref != n_cand or tuple(ref.shape) != tuple(cand.shape):
         raise ShapeError(f"{cand_name} ({n_cand} angle pairs, {cand.shape[1]} x {cand.shape[0]} texels) does not "

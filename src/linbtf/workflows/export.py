@@ -61,22 +61,6 @@ def _describe(e: dict) -> str:
     return (f"wrote {e['path']}: light ({_deg(e['light'])}) view ({_deg(e['view'])}), {how}{rank}{exp}{floor}")
 
 
-def _source(obj):
-    if isinstance(obj, (Btf, LinearModel)):
-        return obj, obj.name
-    if isinstance(obj, (str, os.PathLike)):
-        from .. import io
-
-        fmt = io.detect(obj)
-        if fmt == "zarr":
-            from ..io.store import BtfStore, open_store
-
-            h = open_store(obj)
-            return (h.to_btf() if isinstance(h, BtfStore) else h), str(obj)
-        return (io.read(obj, kind="model") if fmt == "btf" else io.read(obj)), str(obj)
-    raise ShapeError(f"expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
-
-
 def pair_directions(sampling, light, view):
     """Resolve ``light``/``view`` (an index, a unit vector or None) to directions and the measured row.
 
@@ -209,7 +193,9 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
         raise ShapeError(f"method must be one of {METHODS}, got {method!r}")
     if exposure is not None and not (np.isfinite(exposure) and exposure > 0):
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
-    src, _ = _source(source)
+    from .comparison import read_appearance
+
+    src, _ = read_appearance(source, "export")
     if isinstance(src, Btf) and rank is not None:
         raise ShapeError(f"{src.name}: --rank applies to a model, not to a BTF (it has no components)")
     if src.color_model == "custom":
