@@ -43,7 +43,17 @@ VERBS = _leaf_verbs()
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, small_sampling):
-    d = tmp_path_factory.mktemp("fuzz")
+    """Good and damaged files for the fuzz (which may overwrite them: a drawn OUT can be any of them)."""
+    return _make_files(tmp_path_factory.mktemp("fuzz"), small_sampling)
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory, small_sampling):
+    """The same files for the tests that need them as made."""
+    return _make_files(tmp_path_factory.mktemp("pristine"), small_sampling)
+
+
+def _make_files(d, small_sampling):
     btf = linbtf.synth.material("wood", 6, small_sampling, rng=2)
     linbtf.io.write(d / "w.npz", btf)
     model = linbtf.fit(btf, 4)
@@ -133,8 +143,8 @@ def test_no_traceback_over_generated_argv(files, data):
     ["convert", "{dmg}", "{o}"],
     ["compare", "{w}", "{dmg}"],
 ])
-def test_the_issues_tracebacks(files, argv):
-    inputs, outputs = files
+def test_the_issues_tracebacks(pristine, argv):
+    inputs, outputs = pristine
     names = {"w": inputs[0], "b": inputs[4], "dmg": inputs[9], "o": outputs[0]}
     argv = [a.format(**names) for a in argv]
     if argv[0] == "sampling":
@@ -146,9 +156,9 @@ def test_the_issues_tracebacks(files, argv):
         assert "dmg.zarr/data/c/" in err  # the damaged chunk is named
 
 
-def test_closed_stdout_is_not_an_error(files):
+def test_closed_stdout_is_not_an_error(pristine):
     """`linbtf ... | head -1`: the reader goes away; linbtf stops quietly with status 0."""
-    inputs, _ = files
+    inputs, _ = pristine
     cmd = (f"{sys.executable} -m linbtf.cli info {inputs[0]} --json | head -c 10 >/dev/null; "
            f"echo ${{PIPESTATUS[0]}}")
     r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
