@@ -156,11 +156,20 @@ def test_the_issues_tracebacks(pristine, argv):
         assert "dmg.zarr/data/c/" in err  # the damaged chunk is named
 
 
-def test_closed_stdout_is_not_an_error(pristine):
-    """`linbtf ... | head -1`: the reader goes away; linbtf stops quietly with status 0."""
-    inputs, _ = pristine
-    cmd = (f"{sys.executable} -m linbtf.cli info {inputs[0]} --json | head -c 10 >/dev/null; "
-           f"echo ${{PIPESTATUS[0]}}")
+def test_closed_stdout_is_not_an_error(tmp_path):
+    """`linbtf ... | head -c 10`: the reader goes away; linbtf stops quietly with status 0."""
+    s = linbtf.sampling.ubo2003()
+    rng = np.random.default_rng(0)
+    for name in ("a", "b"):
+        linbtf.io.write(tmp_path / f"{name}.npz", linbtf.Btf(rng.uniform(0.1, 1, (3, s.n, 2)), s, (1, 2)))
+    # --json prints every texture's error: 6561 numbers, far more than a pipe buffer (64 KiB), so the
+    # writes after head has gone fail with EPIPE.
+    cmd = (f"{sys.executable} -m linbtf.cli compare {tmp_path / 'a.npz'} {tmp_path / 'b.npz'} --json "
+           f"| head -c 10 >/dev/null; echo ${{PIPESTATUS[0]}}")
     r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
     assert r.stdout.strip() == "0", r
     assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+    # Negative control: a plain Python program writing as much reports the broken pipe.
+    ctrl = subprocess.run(["bash", "-c", f"{sys.executable} -c \"print('x' * 300000)\" | head -c 10 >/dev/null; "
+                           "echo ${PIPESTATUS[0]}"], capture_output=True, text=True, timeout=60)
+    assert ctrl.stdout.strip() != "0" or "BrokenPipe" in ctrl.stderr
