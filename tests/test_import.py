@@ -9,7 +9,7 @@ import pytest
 import linbtf
 from linbtf.cli import main
 from linbtf.errors import FormatError
-from linbtf.io.images import srgb_decode
+from linbtf.color import srgb_decode
 from linbtf.io.photographs import import_photographs, read_directions
 
 cv2 = pytest.importorskip("cv2")

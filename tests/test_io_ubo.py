@@ -1,6 +1,7 @@
 """UBO2014 .btf: the reader against hand-built bytes (tests/ubo_bytes.py), the writer against the reader
 and the spec, every colour model, laziness, and every bad input the format note lists."""
 
+import json
 import struct
 import tracemalloc
 
@@ -190,8 +191,12 @@ def _small_model():
 def test_writer_bytes_match_the_spec(tmp_path, dtype, scalar):
     m = _small_model()
     p = io.write_dfmf(tmp_path / "w.btf", m, dtype=dtype)
+    from xml.sax.saxutils import quoteattr
+
+    # linbtf's own fields (the XML field is free text in the format): sampling name and metadata travel too.
     xml = (f'<linbtf version="{linbtf.__version__}" name="t" color_model="ubo2014" '
-           'channels="logY,U/Y,V/Y"/>').encode()
+           f'channels="logY,U/Y,V/Y" sampling={quoteattr(m.sampling.name)} '
+           f'meta={quoteattr(json.dumps(m.meta))}/>').encode()
     chans = [(cm.U, cm.V * cm.S, cm.S) for cm in m.channels.values()]
     M = np.array([[1, 0, 1.13983], [1, -0.39465, -0.5806], [1, 2.03211, 0]])
     expected = ub.dfmf(chans, LIGHTS, VIEWS, W, H, color_model=11, matrix=M, names=("logY", "U/Y", "V/Y"),

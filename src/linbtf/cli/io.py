@@ -80,6 +80,8 @@ def _cmd_info(args) -> int:
                     v = {a: b for a, b in v.items() if not a.endswith("_deg")}
                 if k == "rotations" and isinstance(v, list):
                     v = f"{len(v)} matrices"
+                if k == "meta" and isinstance(v, dict) and "xml" in v:
+                    v = {**v, "xml": f"{len(v['xml'])} characters (linbtf's fields; --json shows them)"}
                 print(f"{'btf.' + k:>22}: {v}")
             continue
         print(f"{key:>22}: {value}")

@@ -85,12 +85,29 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
     if any(stores) and not all(stores):
         raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
     if all(stores):
+        handles = [BtfStore(f) for f in files]
+        want = color_model_of_channel(channel, color_model)
+        if any(channel not in h.channels for h in handles):
+            # The out-of-core reader streams the stored channels; a store in another colour model (an RGB
+            # store for a log Y basis) is converted in memory where it fits the budget, else refused.
+            from ..scale.source import memory_budget
+
+            budget = memory_budget(memory)
+            big = [h for h in handles if 2 * h.nbytes > budget]
+            if big:
+                raise LinbtfError(f"{big[0].path}: holds channels {big[0].channels}, not {channel!r}, and is too "
+                                  f"large to convert in memory ({big[0].nbytes:,} bytes, budget {budget:,}); "
+                                  f"convert it to a store in colour model {want!r} first")
+            if workers or scheduler:
+                raise LinbtfError("--workers/--scheduler stream the stored channels; these stores do not hold "
+                                  f"{channel!r} (convert them to colour model {want!r} first)")
+            stores = [False] * len(files)
+        elif color_model is not None and {h.color_model for h in handles} != {color_model}:
+            raise LinbtfError(f"the stores hold colour model {sorted({h.color_model for h in handles})}; they are "
+                              f"fitted in it (convert them to {color_model!r} first, or leave --color-model out)")
+    if all(stores):
         from ..scale.database import train_basis
 
-        own = {BtfStore(f).color_model for f in files}
-        if color_model is not None and own != {color_model}:
-            raise LinbtfError(f"the stores hold colour model {sorted(own)}; they are fitted in it (convert them "
-                              f"to {color_model!r} first, or leave --color-model out)")
         common = dict(rank=rank, channel=channel, method=method, memory=memory, name=name)
         if workers or scheduler:
             from ..scale.distributed import cluster
@@ -100,7 +117,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
         else:
             basis = train_basis(list(files), basis_size, progress=progress, **common)
     else:
-        if workers or scheduler or memory:
+        if (workers or scheduler or memory) and not any(is_store(f) for f in files):
             raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
         from tqdm.auto import tqdm
 

@@ -148,10 +148,16 @@ class Decoders:
 
     def _btf(self, data, shape, model, names, suffix) -> Btf:
         return Btf(data, self.sampling, shape, channels=names, color_model=model,
-                   name=f"{self.path.stem}{suffix}", meta=self._provenance())
+                   name=f"{self._stored_name()}{suffix}", meta=self._provenance())
+
+    def _stored_name(self) -> str:
+        """The name linbtf wrote into the file, else the file's stem."""
+        return layout.linbtf_fields(self.meta.get("xml", "")).get("name") or self.path.stem
 
     def _provenance(self) -> dict:
-        meta = {"source": str(self.path), "format": self.kind.upper(), "signature": self.signature,
+        """The metadata linbtf stored (kind, seed, provenance, ...), then this file's own fields over it."""
+        stored = layout.linbtf_fields(self.meta.get("xml", "")).get("meta", {})
+        meta = {**stored, "source": str(self.path), "format": self.kind.upper(), "signature": self.signature,
                 "ubo_color_model": self.color_model_id, "ubo_channels": list(self.channel_names),
                 "ubo_color_mean": self.color_mean.tolist(), "ubo_color_matrix": self.color_matrix.tolist(),
                 "ubo_meta": dict(self.meta)}
@@ -188,7 +194,7 @@ class Decoders:
                 raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
                                   f"({exc})") from None
         return LinearModel(channels, self.sampling, self.shape, color_model=model or "custom",
-                           name=self.path.stem, meta=self._provenance())
+                           name=self._stored_name(), meta=self._provenance())
 
 
 def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:

@@ -26,6 +26,7 @@ from ...errors import FormatError, LinbtfError
 from ...model import LinearModel
 from ...sampling import Sampling, spherical_to_cartesian
 from .handle import UboFile
+from .layout import linbtf_fields as layout_fields
 from .layout import (COLOR_MODEL_IDS, LINBTF_MODEL_OF_ID, MAX_SIGNATURE, META_VERSION, SCALARS, SIGNATURES,
                      XML_MODEL, Factor, signature)
 
@@ -188,6 +189,10 @@ def _parse(cur: Cursor) -> UboFile:
     if C == 3 and cm in LINBTF_MODEL_OF_ID and not XML_MODEL.search(meta["xml"]):
         # Other writers name the channels as they like; the id says what they are (meta keeps the names).
         channel_names = color.COLOR_MODELS[LINBTF_MODEL_OF_ID[cm]]
+    stored_name = layout_fields(meta["xml"]).get("sampling")
+    if stored_name:
+        # The name linbtf wrote (ubo2003, psm-12, ...): the directions are the file's own, only the label returns.
+        sampling = Sampling(sampling.light, sampling.view, grid=sampling.grid, name=stored_name)
     return UboFile(path=path, signature=sig.decode(), kind=kind, meta=meta, sampling=sampling, shape=(H, W),
                    rotations=rotations, channel_names=channel_names, file_size=cur.size, color_model_id=cm,
                    color_mean=mean, color_matrix=matrix, _factors=factors, fmf=fmf, max_components=kmax)

@@ -53,6 +53,35 @@ CHUNK_VALUES = 1 << 20
 F32_MAX = float(np.finfo(np.float32).max)
 #: What linbtf writes in the meta block's XML field: its colour model of the stored channels.
 XML_MODEL = re.compile(r"<linbtf\b[^>]*\bcolor_model=\"([^\"]*)\"")
+#: The whole element linbtf writes there (attributes quoted, so no raw '>' inside).
+XML_ELEMENT = re.compile(r"<linbtf\b[^>]*/>")
+#: Metadata too large for the XML field (per-pixel arrays); the rest travels (sampling name, kind, provenance).
+XML_META_SKIP = ("saturated", "mask")
+
+
+def linbtf_fields(xml_text: str) -> dict:
+    """What linbtf stored in a DFMF file's XML field: name, colour model, channels, sampling name, meta.
+
+    Returns an empty dict for files linbtf did not write (or whose field does
+    not parse): their provenance is then the file alone.
+    """
+    import json
+    import xml.etree.ElementTree as ET
+
+    found = XML_ELEMENT.search(xml_text or "")
+    if not found:
+        return {}
+    try:
+        attrs = dict(ET.fromstring(found.group(0)).attrib)
+    except ET.ParseError:
+        return {}
+    if "meta" in attrs:
+        try:
+            meta = json.loads(attrs["meta"])
+            attrs["meta"] = meta if isinstance(meta, dict) else {}
+        except json.JSONDecodeError:
+            attrs["meta"] = {}
+    return attrs
 
 
 @dataclass

@@ -79,9 +79,18 @@ def _sampling_bytes(s: Sampling) -> bytes:
 
 
 def _linbtf_xml(model: LinearModel, color_model: str) -> str:
+    """linbtf's own fields in the XML field: what a .npz holds that DFMF has no field for (read back by
+    :func:`linbtf.io.ubo.layout.linbtf_fields`): name, colour model, channels, sampling name, and the
+    model's metadata (kind, seed, provenance, masked pixels) but its per-pixel flags."""
+    import json
+
+    from ..npz import _jsonable
+
     q = xml.sax.saxutils.quoteattr
+    meta = {k: v for k, v in model.meta.items() if k not in layout.XML_META_SKIP}
     return (f"<linbtf version={q(__version__)} name={q(model.name)} color_model={q(color_model)} "
-            f"channels={q(','.join(model.channel_names))}/>")
+            f"channels={q(','.join(model.channel_names))} sampling={q(model.sampling.name)} "
+            f"meta={q(json.dumps(_jsonable(meta)))}/>")
 
 
 def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "half") -> Path:

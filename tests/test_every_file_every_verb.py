@@ -1,0 +1,140 @@
+"""Every container linbtf writes through every verb that reads: .npz, .zarr, .btf (single and half at
+reduced rank) and imported photographs, through info, fit, basis train/project, sparse, multiplex,
+export, compare and convert; one colour-model default whatever the container; metadata that survives
+.npz -> .btf -> .npz."""
+
+import contextlib
+import io as _io
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import linbtf
+from linbtf.cli import main
+from linbtf.sampling import dome2
+
+CONTAINERS = ("npz", "zarr", "btf-single", "btf-half", "photos")
+
+
+def _run(*argv):
+    out, err = _io.StringIO(), _io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exc:
+            code = exc.code
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("matrix")
+    btf = linbtf.synth.material("wood", 6, dome2(1), rng=0)
+    paths = {"npz": d / "a.npz", "zarr": d / "a.zarr", "btf-single": d / "a32.btf", "btf-half": d / "a16.btf"}
+    linbtf.io.write(paths["npz"], btf)
+    linbtf.io.write(paths["zarr"], btf)
+    for key, dtype in (("btf-single", "single"), ("btf-half", "half")):
+        # RGB at rank 8: a lossy model that decodes to small negative values (the issue's repro).
+        assert _run("convert", paths["npz"], paths[key], "--rank", "8", "--dtype", dtype, "-q")[0] == 0
+    photos = d / "photos"
+    photos.mkdir()
+    rng = np.random.default_rng(1)
+    lights = np.array([[0, 0, 1], [0.5, 0, 0.8], [0, 0.5, 0.8], [-0.5, 0, 0.8], [0, -0.5, 0.8], [0.3, 0.3, 0.9]])
+    np.savetxt(photos / "light_directions.txt", lights)
+    for i in range(len(lights)):
+        Image.fromarray(rng.integers(20, 230, (5, 7, 3), dtype=np.uint8)).save(photos / f"{i:02d}.png")
+    paths["photos"] = d / "photos.npz"
+    assert _run("import", photos, "-o", paths["photos"], "-q")[0] == 0
+    return d, btf, paths
+
+
+@pytest.mark.parametrize("kind", CONTAINERS)
+def test_info_states_sampling_channels_and_colour_model(files, kind):
+    _, _, paths = files
+    code, out, err = _run("info", paths[kind], "--json")
+    assert code == 0, err
+    info = json.loads(out)
+    assert {"sampling", "channels", "color_model", "kind", "name", "container"} <= set(info)
+    assert info["color_model"] in linbtf.color.COLOR_MODELS and info["channels"]
+    assert info["sampling"]["angle_pairs"] == (6 if kind == "photos" else 2178)
+
+
+@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.xfail(
+    strict=True, reason="engine (issue 12): fit of a store fits the store's own colour model")) if k == "zarr" else k
+    for k in CONTAINERS])
+def test_fit_one_colour_model_default(files, kind):
+    _, _, paths = files
+    code, out, err = _run("fit", paths[kind], "--rank", "3", "--json", "-q")
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["color_model"] == "ubo2014" and list(res["relative_error"]) == ["logY", "U/Y", "V/Y"]
+    if kind.startswith("btf"):
+        assert "floored at 0" in err  # the lossy model's negatives: floored, counted, reported
+
+
+@pytest.mark.parametrize("kind", CONTAINERS)
+def test_basis_train_project_export_compare_convert(files, kind):
+    d, btf, paths = files
+    f = paths[kind]
+    basis = d / f"basis-{kind}.npz"
+    assert _run("basis", "train", f, "--basis-size", "2", "--rank", "4", "-o", basis, "-q")[0] == 0
+    code, out, err = _run("basis", "project", f, "--basis", basis, "--json")
+    assert code == 0, err
+    assert 0 <= json.loads(out)["relative_error"] < 1
+    png = d / f"x-{kind}.png"
+    code, out, err = _run("export", f, "-o", png, "--light", "1", "--view", "0")
+    assert code == 0, err
+    im = np.asarray(Image.open(png))
+    assert im.shape == ((5, 7, 3) if kind == "photos" else (6, 6, 3)) and im.max() > 0
+    ref = paths["photos"] if kind == "photos" else paths["npz"]
+    code, out, err = _run("compare", ref, f, "--json")
+    assert code == 0, err
+    rel = json.loads(out)["relative_error"]["RGB"]
+    if kind in ("npz", "zarr", "photos"):
+        assert rel == 0.0  # the same values in another container
+    else:
+        assert 0 < rel < 0.2  # a rank-8 model of them
+    for target in ("back.npz", "back.zarr", "back.btf"):
+        extra = ("--rank", "2") if target.endswith(".btf") else ()
+        code, out, err = _run("convert", f, d / f"{kind}-{target}", *extra, "-q")
+        assert code == 0, (target, err)
+
+
+@pytest.mark.parametrize("kind", CONTAINERS)
+def test_sparse_and_multiplex(files, kind):
+    d, _, paths = files
+    f = paths[kind]
+    basis = d / f"sb-{kind}.npz"
+    assert _run("basis", "train", f, "--basis-size", "2", "--rank", "4", "-o", basis, "-q")[0] == 0
+    plan = d / f"plan-{kind}.json"
+    code, _, err = _run("sparse", "plan", "--basis", basis, "--budget", "3", "-o", plan, "-q")
+    assert code == 0, err
+    code, _, err = _run("sparse", "reconstruct", "--plan", plan, "--basis", basis, "--measured", f, "--method",
+                        "naive", "-o", d / f"rec-{kind}.npz")
+    assert code == 0, err
+    code, out, err = _run("multiplex", "simulate", f, "-o", d / f"cap-{kind}.npz", "--scale", "0.2", "-q")
+    assert code == 0, err
+    assert json.loads(out)["lights"] == (6 if kind == "photos" else 198)
+
+
+def test_metadata_survives_npz_btf_npz(files):
+    d, btf, paths = files
+    back = d / "meta-back.npz"
+    assert _run("convert", paths["btf-half"], back, "-q")[0] == 0
+    b = linbtf.io.read(back)
+    assert b.name == btf.name and b.sampling.name == btf.sampling.name
+    for key in ("kind", "seed", "generator"):
+        assert b.meta[key] == btf.meta[key]
+    # Imported photographs keep their image layout through .btf, so exports go back into the image.
+    pb = d / "photos.btf"
+    assert _run("convert", paths["photos"], pb, "--rank", "3", "-q")[0] == 0
+    model = linbtf.io.read(pb, kind="model")
+    src = linbtf.io.read(paths["photos"])
+    assert model.meta["layout"] == src.meta["layout"] == "photometric-stereo"
+    assert model.sampling.name == src.sampling.name
+    # Negative control: a file linbtf did not write has no such fields; the stem names it.
+    from linbtf.io.ubo.layout import linbtf_fields
+
+    assert linbtf_fields("<other/>") == {}
