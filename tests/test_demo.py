@@ -73,3 +73,20 @@ def test_files_section(demo):
     if "psm" in files:
         errs = files["psm"]["relative_error_rank_1_to_6"]["G"]
         assert all(a > b for a, b in zip(errs, errs[1:]))
+
+
+def test_photographs_section(demo):
+    """The import -> fit -> export -> compare chain on the psm cat, where the photographs are beside the checkout."""
+    from linbtf.demo import _PSM
+
+    out, summary = demo
+    if not (_PSM / "psmImages" / "lights.txt").is_file():
+        assert summary["photographs"] is None
+        return
+    ph = summary["photographs"]
+    html = (out / "report.html").read_text()
+    assert "figures/photographs.png" in html and (out / "photographs" / "maps" / "relative_error.png").is_file()
+    e3 = ph["comparisons"][3]["relative_error"]["RGB"]
+    e6 = ph["comparisons"][6]["relative_error"]["RGB"]
+    # More components never fit worse (Eckart-Young in log Y; in RGB it holds here by a wide margin).
+    assert 0 < e6 < e3 < 1

@@ -289,6 +289,33 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
+def _photographs_section(report, figdir: Path, out: Path) -> dict | None:
+    """import -> fit -> export -> compare on the psm cat (the README's "your own photographs" chain)."""
+    if not (_PSM / "psmImages" / "lights.txt").is_file():
+        return None
+    from .workflows.chain import chain_figure, photograph_chain
+
+    res = photograph_chain(_PSM, out / "photographs", ranks=(3, 6), object="cat")
+    figures.save(chain_figure(res, title="psm cat: measured, rank-k models, error maps"), figdir / "photographs.png")
+    rows = [[f"rank {k}", c.relative_error["R"], c.relative_error["G"], c.relative_error["B"], c.psnr["G"],
+             c.rmse_log_y] for k, c in sorted(res["comparisons"].items())]
+    btf = res["btf"]
+    interp = res["exports"]["interpolated"]
+    report.section("Your own photographs: import, fit, export, compare",
+                   f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
+                   f"{btf.n} lights, {btf.meta['encoding']}, {btf.meta['saturated_count']} saturated values), "
+                   "fitted in the default colour model (log Y and chroma), exported at a measured light and "
+                   "compared with the photographs in linear RGB (linbtf compare).")
+    report.figure("figures/photographs.png", "Measured texture, rank-k reconstructions and their per-texel "
+                  "error maps, masked pixels back in the image.")
+    report.table(["model", "rel. error R", "G", "B", "PSNR G (dB)", "RMSE log Y"], rows)
+    report.paragraph(f"At an unmeasured light the model is {interp['method']} between measured rows "
+                     + ", ".join(f"{r} ({w:.2f})" for r, w in zip(interp["rows"], interp["weights"]))
+                     + f" (photographs/interpolated.png, exposure {interp['exposure']:.3g}).")
+    return {"object": "cat", "pixels": btf.m, "comparisons": {k: c.to_dict(arrays=False)
+                                                             for k, c in res["comparisons"].items()}}
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -394,6 +421,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
+    photographs = _photographs_section(report, figdir, out)
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -407,6 +435,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "multiplex": multiplexed,
         "sparse": sparse,
         "files": files,
+        "photographs": photographs,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "

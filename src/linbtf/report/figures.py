@@ -81,8 +81,11 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, count: int = 8, title: st
             continue
         img = abrdf_image(cm.U[:, i], sampling)
         lim = np.nanmax(np.abs(img)) or 1.0
-        ax.imshow(img, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
+        im = ax.imshow(img, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
         ax.set_title(f"u{i + 1}  (s = {cm.S[i]:.3g})", fontsize=8)
+        # Each vector has its own symmetric scale (unit norm, signs arbitrary): a bar per panel says which.
+        cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02)
+        cb.ax.tick_params(labelsize=6)
     if sampling.grid is not None:
         fig.text(0.5, 0.0, "x: light index, y: view index (rings from the pole outwards)",
                  ha="center", fontsize=8)
@@ -125,24 +128,41 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
     ref = btf.to_color_model("rgb")
     recs = [model.truncate(k).reconstruct().to_color_model("rgb") for k in ranks]
     exposure = 1.0 / max(float(np.percentile(ref.data, 99.5)), 1e-12)
-    fig, axes = plt.subplots(len(pairs), len(ranks) + 1, figsize=(2.2 * (len(ranks) + 1), 2.3 * len(pairs)),
-                             squeeze=False)
+    # Beside each reconstruction its error map: per texel ||rec - ref|| / ||ref|| over RGB, one scale for all.
+    errs = {}
+    for p in pairs:
+        a = ref.texture(p).astype(np.float64)
+        norm = np.linalg.norm(a, axis=-1)
+        for k, rec in zip(ranks, recs):
+            errs[p, k] = np.linalg.norm(rec.texture(p) - a, axis=-1) / np.maximum(norm, 1e-12)
+    top = max(float(np.percentile(np.concatenate([e.ravel() for e in errs.values()]), 99.5)), 1e-12)
+    ncol = 1 + 2 * len(ranks)
+    fig, axes = plt.subplots(len(pairs), ncol, figsize=(1.9 * ncol + 0.8, 2.1 * len(pairs)), squeeze=False)
     s = btf.sampling
     for r, p in enumerate(pairs):
-        images = [ref.texture(p)] + [rec.texture(p) for rec in recs]
-        labels = ["reference"] + [f"rank {k}" for k in ranks]
+        images = [ref.texture(p)]
+        labels = ["reference"]
+        for k, rec in zip(ranks, recs):
+            images += [rec.texture(p), errs[p, k]]
+            labels += [f"rank {k}", f"error, rank {k}"]
         for c, (img, lab) in enumerate(zip(images, labels)):
             ax = axes[r, c]
-            ax.imshow(tonemap(img, exposure), interpolation="nearest")
+            if img.ndim == 2:
+                err_im = ax.imshow(img, cmap="magma", vmin=0, vmax=top, interpolation="nearest")
+            else:
+                ax.imshow(tonemap(img, exposure), interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
-                ax.set_title(lab, fontsize=9)
+                ax.set_title(lab, fontsize=8)
         axes[r, 0].set_ylabel(
             f"l {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f}\n"
             f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}", fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    cb = fig.colorbar(err_im, ax=axes.ravel().tolist(), fraction=0.02, pad=0.01)
+    cb.set_label("relative RGB error per texel (top: 99.5th percentile)", fontsize=7)
+    cb.ax.tick_params(labelsize=6)
     return fig
 
 
