@@ -59,6 +59,7 @@ class Comparison:
     rmse_log_y : float
     texture_errors : ndarray, shape (n,)
     texel_errors : ndarray, shape (m,)
+        NaN where the reference texel is black (no relative error).
     log_y_errors : ndarray, shape (m,)
         RMS log Y difference of every texel.
     floored : int
@@ -89,7 +90,8 @@ class Comparison:
                "texture_error": {"median": float(np.nanmedian(self.texture_errors)),
                                  "max": float(np.nanmax(self.texture_errors)), "worst_row": worst},
                "texel_error": {"median": float(np.nanmedian(self.texel_errors)),
-                               "max": float(np.nanmax(self.texel_errors))}}
+                               "max": float(np.nanmax(self.texel_errors)),
+                               "black_reference_texels": int(np.isnan(self.texel_errors).sum())}}
         if arrays:
             out["texture_errors"] = [float(v) for v in self.texture_errors]
         return out
@@ -102,7 +104,9 @@ class Comparison:
         out = [f"relative error: {rel}", f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
                f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
                f"(row {d['texture_error']['worst_row']})",
-               f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"]
+               f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"
+               + (f" ({d['texel_error']['black_reference_texels']} texels black in the reference left out)"
+                  if d["texel_error"]["black_reference_texels"] else "")]
         if self.floored:
             out.append(f"{self.floored} negative candidate value(s) floored at 0 (lossy model; see the policy)")
         return out
@@ -225,6 +229,14 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     return out
 
 
+def _relative(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """sqrt(num / den), NaN where den is 0."""
+    out = np.full(num.shape, np.nan)
+    ok = den > 0
+    out[ok] = np.sqrt(num[ok] / den[ok])
+    return out
+
+
 def _log_y(rgb: np.ndarray) -> np.ndarray:
     y = np.tensordot(RGB_TO_YUV[0], rgb.astype(np.float64), axes=(0, 0))
     return np.log(np.maximum(y, 0.0) + EPS)
@@ -286,9 +298,10 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
         psnr[name] = float(10 * np.log10(peak ** 2 / mse)) if mse > 0 and peak > 0 else float("inf")
     den_all = float(np.sum(A64 ** 2))
     rel["RGB"] = float(np.sqrt(np.sum(D ** 2) / den_all)) if den_all > 0 else float("inf")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tex = np.sqrt(np.sum(D ** 2, axis=(0, 2)) / np.sum(A64 ** 2, axis=(0, 2)))
-        texel = np.sqrt(np.sum(D ** 2, axis=(0, 1)) / np.sum(A64 ** 2, axis=(0, 1)))
+    # A texture or texel that is black in the reference has no relative error: NaN, left out of the
+    # medians and maxima (its absolute error still counts in the channel errors above).
+    tex = _relative(np.sum(D ** 2, axis=(0, 2)), np.sum(A64 ** 2, axis=(0, 2)))
+    texel = _relative(np.sum(D ** 2, axis=(0, 1)), np.sum(A64 ** 2, axis=(0, 1)))
     dl = _log_y(A) - _log_y(B)
     log_texel = np.sqrt(np.mean(dl ** 2, axis=0))
     return Comparison(reference=ref_name, candidate=cand_name, relative_error=rel, psnr=psnr,
