@@ -66,30 +66,27 @@ def parse_direction(text: str, what: str, *, index: bool = True):
                       "(not all zero)")
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1 (a count, a size, a rank); anything else exits 2 with one line."""
+def _int_at_least(low: int, what: str):
+    """An argparse type: an integer >= ``low``; anything else exits 2 with one line."""
     import argparse
 
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} {what}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
 
 
-def non_negative_int(text: str) -> int:
-    """An argparse type: an integer >= 0 (a seed, an index)."""
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must not be negative")
-    return value
+#: An integer >= 1 (a count, a size, a rank).
+positive_int = _int_at_least(1, "must be at least 1")
+#: An integer >= 0 (a seed, an index).
+non_negative_int = _int_at_least(0, "must not be negative")
 
 
 def renamed_option(parser, old: str, new: str, **kwargs) -> None:
