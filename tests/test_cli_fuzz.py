@@ -24,6 +24,8 @@ import linbtf
 from linbtf.cli import all_parsers, build_parser, main
 
 SKIP = ("linbtf demo", "linbtf experiment")
+#: Options that run until interrupted (a server), not a bad-argument case.
+NOT_DRAWN = ("--serve",)
 
 
 def _leaf_verbs():
@@ -34,7 +36,7 @@ def _leaf_verbs():
             continue
         opts = [a for a in p._actions if a.option_strings and not isinstance(a, argparse._HelpAction)
                 and a.help != argparse.SUPPRESS]
-        out[tuple(p.prog.split()[1:])] = [a.option_strings[-1] for a in opts]
+        out[tuple(p.prog.split()[1:])] = [a.option_strings[-1] for a in opts if a.option_strings[-1] not in NOT_DRAWN]
     return out
 
 
