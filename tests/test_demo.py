@@ -75,7 +75,6 @@ def test_files_section(demo):
         assert all(a > b for a, b in zip(errs, errs[1:]))
 
 
-<<<<<<< HEAD
 def test_photographs_section(demo):
     """The import -> fit -> export -> compare chain on the psm cat, where the photographs are beside the checkout."""
     from linbtf.demo import _PSM
@@ -91,11 +90,11 @@ def test_photographs_section(demo):
     e6 = ph["comparisons"][6]["relative_error"]["RGB"]
     # More components never fit worse (Eckart-Young in log Y; in RGB it holds here by a wide margin).
     assert 0 < e6 < e3 < 1
-=======
+
+
 def test_viewer_written_and_linked(demo):
     out, summary = demo
     html = (out / "report.html").read_text()
     assert '<a href="viewer/index.html">' in html
     assert summary["viewer"]["index"] == "viewer/index.html"
     assert (out / "viewer" / "index.html").is_file() and (out / "viewer" / "data" / "reference.js").is_file()
->>>>>>> main
