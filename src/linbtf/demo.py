@@ -57,7 +57,7 @@ def _channel_numbers(btf, model) -> dict:
     data = btf.to_color_model(model.color_model)
     for ch, cm in model.channels.items():
         # One pass over the data gives both the per-texture errors and the direct total error.
-        res, nrm = row_errors(data.matrix(ch), cm.U, cm.S, cm.V.T)
+        res, nrm = row_errors(data.matrix(ch), cm.U, cm.S, cm.V)
         tex = {ch: np.sqrt(res / nrm)}
         direct = {ch: float(np.sqrt(res.sum() / nrm.sum()))}
         curve = cm.error_curve()
@@ -147,7 +147,8 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     denoised by projection and by shrinkage (:mod:`linbtf.acquisition.multiplex`).
     """
     from .acquisition import multiplex as mx
-    from .experiments.multiplex import curves, figure6
+    from .experiments.multiplex import curves
+    from .report.multiplex import figure6
     from .linalg import truncated_svd
 
     if samp.grid is None or len(materials) < 2:
@@ -192,7 +193,8 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     """
     from .acquisition import sparse as sp
     from .basis import Basis, merge
-    from .experiments.sparse import _figure_pairs, _texture_figure, evaluate
+    from .experiments.sparse import _figure_pairs, evaluate
+    from .report.sparse import texture_figure as _texture_figure
 
     test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
     others = [b for b in materials if b.meta["kind"] == test.meta["kind"] and b is not test]
@@ -233,8 +235,6 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     return out
 
 
-#: Where the psm photographs lie relative to a source checkout (shared/ beside the repository).
-_PSM = Path(__file__).resolve().parents[3] / "shared" / "data" / "psm"
 
 
 def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict:
@@ -274,8 +274,9 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
                    f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
                    "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
     report.table(["file", "MiB", "relative difference of the decoded crop"], rows)
-    if (_PSM / "psmImages" / "lights.txt").is_file():
-        cat = io.load_psm(_PSM, "cat")
+    psm = io.psm.default_folder()
+    if psm is not None:
+        cat = io.load_psm(psm, "cat")
         ranked = fit(cat, 6, color_model="rgb", method="exact")
         errs = {ch: [float(e) for e in ranked[ch].error_curve()[1:7]] for ch in ranked.channel_names}
         result["psm"] = {"object": "cat", "pixels": cat.m, "saturated": cat.meta["saturated_count"],
