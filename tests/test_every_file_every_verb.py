@@ -61,9 +61,7 @@ def test_info_states_sampling_channels_and_colour_model(files, kind):
     assert info["sampling"]["angle_pairs"] == (6 if kind == "photos" else 2178)
 
 
-@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.xfail(
-    strict=True, reason="engine (issue 12): fit of a store fits the store's own colour model")) if k == "zarr" else k
-    for k in CONTAINERS])
+@pytest.mark.parametrize("kind", CONTAINERS)
 def test_fit_one_colour_model_default(files, kind):
     _, _, paths = files
     code, out, err = _run("fit", paths[kind], "--rank", "3", "--json", "-q")
@@ -114,7 +112,8 @@ def test_sparse_and_multiplex(files, kind):
     code, _, err = _run("sparse", "reconstruct", "--plan", plan, "--basis", basis, "--measured", f, "--method",
                         "naive", "-o", d / f"rec-{kind}.npz")
     assert code == 0, err
-    code, out, err = _run("multiplex", "simulate", f, "-o", d / f"cap-{kind}.npz", "--scale", "0.2", "-q")
+    code, out, err = _run("multiplex", "simulate", f, "-o", d / f"cap-{kind}.npz", "--scale", "0.2", "-q",
+                         "--json")
     assert code == 0, err
     assert json.loads(out)["lights"] == (6 if kind == "photos" else 198)
 
