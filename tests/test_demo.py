@@ -77,10 +77,10 @@ def test_files_section(demo):
 
 def test_photographs_section(demo):
     """The import -> fit -> export -> compare chain on the psm cat, where the photographs are beside the checkout."""
-    from linbtf.demo import _PSM
+    from linbtf import io
 
     out, summary = demo
-    if not (_PSM / "psmImages" / "lights.txt").is_file():
+    if io.psm.default_folder() is None:
         assert summary["photographs"] is None
         return
     ph = summary["photographs"]

@@ -292,11 +292,14 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
 
 def _photographs_section(report, figdir: Path, out: Path) -> dict | None:
     """import -> fit -> export -> compare on the psm cat (the README's "your own photographs" chain)."""
-    if not (_PSM / "psmImages" / "lights.txt").is_file():
+    from . import io
+
+    psm = io.psm.default_folder()
+    if psm is None:
         return None
     from .workflows.chain import chain_figure, photograph_chain
 
-    res = photograph_chain(_PSM, out / "photographs", ranks=(3, 6), object="cat")
+    res = photograph_chain(psm, out / "photographs", ranks=(3, 6), object="cat")
     figures.save(chain_figure(res, title="psm cat: measured, rank-k models, error maps"), figdir / "photographs.png")
     rows = [[f"rank {k}", c.relative_error["R"], c.relative_error["G"], c.relative_error["B"], c.psnr["G"],
              c.rmse_log_y] for k, c in sorted(res["comparisons"].items())]
