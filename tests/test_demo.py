@@ -75,6 +75,23 @@ def test_files_section(demo):
         assert all(a > b for a, b in zip(errs, errs[1:]))
 
 
+def test_photographs_section(demo):
+    """The import -> fit -> export -> compare chain on the psm cat, where the photographs are beside the checkout."""
+    from linbtf import io
+
+    out, summary = demo
+    if io.psm.default_folder() is None:
+        assert summary["photographs"] is None
+        return
+    ph = summary["photographs"]
+    html = (out / "report.html").read_text()
+    assert "figures/photographs.png" in html and (out / "photographs" / "maps" / "relative_error.png").is_file()
+    e3 = ph["comparisons"][3]["relative_error"]["RGB"]
+    e6 = ph["comparisons"][6]["relative_error"]["RGB"]
+    # More components never fit worse (Eckart-Young in log Y; in RGB it holds here by a wide margin).
+    assert 0 < e6 < e3 < 1
+
+
 def test_viewer_written_and_linked(demo):
     out, summary = demo
     html = (out / "report.html").read_text()

@@ -290,6 +290,36 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
+def _photographs_section(report, figdir: Path, out: Path) -> dict | None:
+    """import -> fit -> export -> compare on the psm cat (the README's "your own photographs" chain)."""
+    from . import io
+
+    psm = io.psm.default_folder()
+    if psm is None:
+        return None
+    from .workflows.chain import chain_figure, photograph_chain
+
+    res = photograph_chain(psm, out / "photographs", ranks=(3, 6), object="cat")
+    figures.save(chain_figure(res, title="psm cat: measured, rank-k models, error maps"), figdir / "photographs.png")
+    rows = [[f"rank {k}", c.relative_error["R"], c.relative_error["G"], c.relative_error["B"], c.psnr["G"],
+             c.rmse_log_y] for k, c in sorted(res["comparisons"].items())]
+    btf = res["btf"]
+    interp = res["exports"]["interpolated"]
+    report.section("Your own photographs: import, fit, export, compare",
+                   f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
+                   f"{btf.n} lights, {btf.meta['encoding']}, {btf.meta['saturated_count']} saturated values), "
+                   "fitted in the default colour model (log Y and chroma), exported at a measured light and "
+                   "compared with the photographs in linear RGB (linbtf compare).")
+    report.figure("figures/photographs.png", "Measured texture, rank-k reconstructions and their per-texel "
+                  "error maps, masked pixels back in the image.")
+    report.table(["model", "rel. error R", "G", "B", "PSNR G (dB)", "RMSE log Y"], rows)
+    report.paragraph(f"At an unmeasured light the model is {interp['method']} between measured rows "
+                     + ", ".join(f"{r} ({w:.2f})" for r, w in zip(interp["rows"], interp["weights"]))
+                     + f" (photographs/interpolated.png, exposure {interp['exposure']:.3g}).")
+    return {"object": "cat", "pixels": btf.m, "comparisons": {k: c.to_dict(arrays=False)
+                                                             for k, c in res["comparisons"].items()}}
+
+
 def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
     """The first material in the browser viewer (``linbtf view``), written beside the report and linked."""
     import html
@@ -411,6 +441,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
+    photographs = _photographs_section(report, figdir, out)
     viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
 
     wall = time.perf_counter() - t_start
@@ -425,6 +456,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "multiplex": multiplexed,
         "sparse": sparse,
         "files": files,
+        "photographs": photographs,
         "viewer": viewer,
     }
     report.section("Run").paragraph(

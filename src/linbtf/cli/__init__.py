@@ -5,7 +5,7 @@ One module per area registers its verbs: ``register(sub)`` adds them to the
 adds its ``linbtf experiment NAME`` entries. The modules:
 :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``), :mod:`.bases`
 (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``), :mod:`.io`
-(``info``, ``convert``).
+(``info``, ``convert``), :mod:`.workflows` (``import``, ``export``, ``compare``).
 ``linbtf VERB --help`` for each.
 """
 
@@ -20,7 +20,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "multiplex", "sparse", "view")
+VERB_MODULES = ("core", "bases", "io", "workflows", "multiplex", "sparse", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,19 +39,80 @@ def build_parser() -> argparse.ArgumentParser:
     for module in modules:
         if hasattr(module, "register_experiments"):
             module.register_experiments(experiments)
+    for parser in all_parsers(p):
+        parser.formatter_class = DefaultsHelpFormatter
     return p
+
+
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's default in its help line (unless the line states it already, or there is none)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or default in (None, False, argparse.SUPPRESS) or not action.option_strings
+                or text == argparse.SUPPRESS):
+            return text
+        return f"{text} (default: {default})" if text else f"(default: {default})"
+
+
+def all_parsers(parser: argparse.ArgumentParser):
+    """``parser`` and every sub-parser below it, depth first."""
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                yield from all_parsers(sub)
 
 
 def main(argv=None) -> int:
     """Run ``linbtf`` with ``argv`` (default: ``sys.argv[1:]``); the exit status.
 
     Errors of linbtf's own (bad input, impossible requests) print one line
-    naming the verb and what is wrong, and return 2.
+    naming the verb and what is wrong, and return 2, as argparse does for a
+    bad command line; so do refusals of the file system (``OSError``: no such
+    file, permission denied, disk full). A reader that closed stdout early (``linbtf ... | head``)
+    is not an error: the verb stops quietly with status 0. Anything else is a
+    bug of linbtf: one line saying so and status 1 (``LINBTF_TRACEBACK=1``
+    shows the traceback).
     """
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
-    except (LinbtfError, FileNotFoundError) as exc:
+        status = args.func(args)
+        sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
+        return status
+    except BrokenPipeError:
+        _silence_stdout()
+        return 0
+    except LinbtfError as exc:
         print(f"linbtf {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        # The file system refused (no such file, permission, disk full, a folder where a file goes).
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"linbtf {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"linbtf {args.verb}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("LINBTF_TRACEBACK"):
+            raise
+        print(f"linbtf {args.verb}: internal error ({type(exc).__name__}: {exc}); please report it "
+              "(LINBTF_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush cannot fail on the closed pipe."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass  # stdout is not a real file (captured by a caller): nothing will flush into the pipe

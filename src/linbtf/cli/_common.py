@@ -6,13 +6,17 @@ from ..errors import LinbtfError
 
 
 def read_btf(path):
-    """The :class:`~linbtf.btf.Btf` in ``path``; a `LinbtfError` if the file holds something else."""
-    from .. import io
-    from ..btf import Btf
+    """:func:`linbtf.io.files.read_btf` (a BTF, lossy negatives floored, measured ones refused), the
+    floored count reported on stderr."""
+    import sys
 
-    obj = io.read(path)
-    if not isinstance(obj, Btf):
-        raise LinbtfError(f"{path} holds a {type(obj).__name__}, not a BTF")
+    from ..io.files import read_btf as read
+
+    obj = read(path)
+    floored = obj.meta.get("floored_negative_values")
+    if floored:
+        print(f"{path}: {floored} negative value(s) of the lossy model floored at 0 (log Y = log eps)",
+              file=sys.stderr)
     return obj
 
 
@@ -25,3 +29,74 @@ def read_basis(path):
     if not isinstance(obj, Basis):
         raise LinbtfError(f"{path} holds a {type(obj).__name__}, not a basis")
     return obj
+
+def parse_direction(text: str, what: str, *, index: bool = True):
+    """A direction option as the user types it: ``INDEX``, ``THETA,PHI`` (degrees) or ``X,Y,Z``.
+
+    Returns
+    -------
+    int or ndarray, shape (3,)
+        The index (where ``index`` allows one), or a unit vector in the
+        sample frame (z = normal).
+    """
+    import numpy as np
+
+    from ..sampling import spherical_to_cartesian
+
+    parts = [p for p in str(text).replace(" ", ",").split(",") if p]
+    if index and len(parts) == 1:
+        try:
+            return int(parts[0])
+        except ValueError:
+            raise LinbtfError(f"{what} {text!r}: an index is an integer") from None
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or "
+                          "X,Y,Z") from None
+    if len(vals) == 2 and all(np.isfinite(vals)):
+        theta, phi = np.deg2rad(vals)
+        if not 0 <= vals[0] <= 90:
+            raise LinbtfError(f"{what} {text!r}: theta must lie in [0, 90] degrees")
+        return np.asarray(spherical_to_cartesian(theta, phi), dtype=np.float64).reshape(3)
+    if len(vals) == 3 and all(np.isfinite(vals)) and np.linalg.norm(vals) > 0:
+        v = np.asarray(vals, dtype=np.float64)
+        return v / np.linalg.norm(v)
+    raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
+                      "(not all zero)")
+
+
+def _int_at_least(low: int, what: str):
+    """An argparse type: an integer >= ``low``; anything else exits 2 with one line."""
+    import argparse
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} {what}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+#: An integer >= 1 (a count, a size, a rank).
+positive_int = _int_at_least(1, "must be at least 1")
+#: An integer >= 0 (a seed, an index).
+non_negative_int = _int_at_least(0, "must not be negative")
+
+
+def renamed_option(parser, old: str, new: str, **kwargs) -> None:
+    """Keep ``old`` working for scripts written before it was renamed ``new`` (hidden from --help; a note)."""
+    import argparse
+    import sys
+
+    class Renamed(argparse.Action):
+        def __call__(self, p, namespace, values, option_string=None):
+            print(f"linbtf: {old} is now called {new}", file=sys.stderr)
+            setattr(namespace, self.dest, values)
+
+    parser.add_argument(old, dest=new.lstrip("-").replace("-", "_"), action=Renamed, help=argparse.SUPPRESS, **kwargs)

@@ -32,13 +32,12 @@ import contextlib
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_directory
 from ..basis import Basis
 from ..btf import Btf
 from ..errors import FormatError, ShapeError
@@ -120,7 +119,10 @@ class _Fields:
 
     def __init__(self, group, path: Path):
         self._group, self._path = group, path
-        self.files = list(group.array_keys())
+        try:
+            self.files = list(group.array_keys())
+        except Exception as exc:  # a damaged array zarr.json
+            raise FormatError(f"{path}: an array's metadata (zarr.json) cannot be read ({exc})") from None
 
     def __contains__(self, key) -> bool:
         return key in self.files
@@ -129,7 +131,25 @@ class _Fields:
         try:
             return np.asarray(self._group[key][...])
         except Exception as exc:
-            raise FormatError(f"{self._path}: array {key!r} cannot be read ({exc})") from None
+            raise FormatError(f"{self._damaged(key) or self._path}: array {key!r} cannot be read ({exc})") from None
+
+    def _damaged(self, key) -> str | None:
+        """The first chunk (shard) file of ``key`` that does not read, found one chunk at a time after a failure."""
+        import itertools
+
+        try:
+            arr = self._group[key]
+            grid = [math.ceil(n / c) for n, c in zip(arr.shape, arr.shards or arr.chunks)]
+            step = arr.shards or arr.chunks
+        except Exception:
+            return None
+        for idx in itertools.product(*(range(g) for g in grid)):
+            sl = tuple(slice(i * c, (i + 1) * c) for i, c in zip(idx, step))
+            try:
+                arr[sl]
+            except Exception:
+                return f"{self._path / key / 'c' / '/'.join(map(str, idx))} (chunk {idx})"
+        return None
 
 
 def _sampling_of(group, path: Path, header) -> Sampling:
@@ -162,9 +182,14 @@ class BtfStore:
         group, header = _open_group(self.path)
         if header.get("kind") != "btf":
             raise FormatError(f"{self.path}: holds a {header.get('kind')!r}, not a BTF")
-        if "data" not in group.array_keys():
-            raise FormatError(f"{self.path}: missing array 'data'")
-        self.data = group["data"]
+        try:
+            if "data" not in group.array_keys():
+                raise FormatError(f"{self.path}: missing array 'data'")
+            self.data = group["data"]
+        except FormatError:
+            raise
+        except Exception as exc:  # a damaged data/zarr.json: zarr raises JSON, Unicode, Key errors
+            raise FormatError(f"{self.path / 'data' / 'zarr.json'}: array 'data' cannot be opened ({exc})") from None
         self.sampling = _sampling_of(group, self.path, header)
         self.shape = tuple(header["shape"])
         self.channels = tuple(header["channels"])
@@ -227,7 +252,11 @@ class BtfStore:
             if fast is not None and a == si * width and b == min(self.m, (si + 1) * width):
                 self._read_shard(c, si, fast, out[:, a - start:b - start])
             else:
-                out[:, a - start:b - start] = self.data[c, :, a:b]
+                try:
+                    out[:, a - start:b - start] = self.data[c, :, a:b]
+                except Exception as exc:  # zarr raises ValueError, OSError, ... for damaged chunks
+                    raise FormatError(f"{self.path / 'data' / 'c' / str(c) / '0' / str(si)}: damaged shard of "
+                                      f"channel {self.channels[c]!r} (columns {a}..{b - 1}): {exc}") from None
             a = b
         return out
 
@@ -278,7 +307,14 @@ class BtfStore:
         nidx = grid[0] * grid[1] * 2
         if len(raw) < 8 * nidx + 4:
             raise FormatError(f"{f}: shard of {len(raw)} bytes is shorter than its index")
-        index = np.frombuffer(raw, dtype="<u8", count=nidx, offset=len(raw) - 8 * nidx - 4).reshape(grid + (2,))
+        index_bytes = raw[len(raw) - 8 * nidx - 4:len(raw) - 4]
+        import google_crc32c  # a zarr dependency: the checksum zarr's own reader verifies
+
+        if np.uint32(google_crc32c.value(index_bytes)).tobytes() != raw[-4:]:
+            raise FormatError(f"{f}: damaged shard of channel {self.channels[c]!r} (columns "
+                              f"{si * self.block_columns}..{min(self.m, (si + 1) * self.block_columns) - 1}): "
+                              "the checksum of its chunk index does not match")
+        index = np.frombuffer(index_bytes, dtype="<u8", count=nidx).reshape(grid + (2,))
         chunk_bytes = 4 * cr * cc
         for i in range(grid[0]):
             r0 = i * cr
@@ -356,35 +392,6 @@ def read_store(path: str | os.PathLike) -> Btf | LinearModel | Basis:
     return _decode_group(group, path, header)
 
 
-@contextlib.contextmanager
-def _staged(path: Path) -> Iterator[Path]:
-    """A hidden sibling directory to write into; renamed over ``path`` on success, removed on failure.
-
-    A directory cannot be renamed over a non-empty one, so an existing store is
-    first moved aside and deleted only after the new one is in place: an
-    interruption leaves the old store, or the new one, or (between the two
-    renames) the old one under its hidden name -- never a partial store that
-    reads as valid, since readers also require the ``complete`` mark.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
-    try:
-        yield tmp
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.rmdir(old)
-            os.rename(path, old)
-        os.rename(tmp, path)
-        if old is not None and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        elif old is not None:
-            old.unlink()
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def _finish(group, header: dict) -> None:
     """Write the header last, marked complete, and flush it."""
     group.attrs[_ATTR] = dict(header, complete=True)
@@ -401,7 +408,7 @@ def write_store(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path
     path = Path(path)
     header, arrays = encode(obj)
     zarr = _zarr()
-    with _staged(path) as tmp:
+    with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in arrays.items():
             value = np.ascontiguousarray(value)
@@ -474,7 +481,7 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
     header = {"kind": "btf", "shape": list(shape), "channels": list(channels), "color_model": color_model,
               "name": name, "format": FORMAT, "version": VERSION, "library_version": _library_version(),
               "sampling": _sampling_header(sampling), "meta": _jsonable(meta)}
-    with _staged(path) as tmp:
+    with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in (("light", sampling.light), ("view", sampling.view)):
             group.create_array(key, shape=value.shape, dtype=value.dtype, compressors=None)[...] = value
