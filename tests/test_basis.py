@@ -129,7 +129,7 @@ def test_bases_experiment_end_to_end(tmp_path, small_sampling):
     from linbtf.experiments import bases
 
     db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=1)
-    res = bases.run(tmp_path, btfs=db, rank=24, reference_rank=4, rounds=2, max_size=40, progress=False)
+    res = bases.run(tmp_path, btfs=db, rank=24, reference_rank=4, rounds=2, k_max=40, progress=False)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "figure3.png").read_bytes()[:4] == b"\x89PNG"
     assert "figure3.png" in (tmp_path / "report.html").read_text()

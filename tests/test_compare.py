@@ -9,7 +9,8 @@ from scipy.spatial.distance import cdist
 import linbtf
 from linbtf.basis import train_gram
 from linbtf.cli import main
-from linbtf.compare import AbrdfIndex, classify, kmeans, material_distance, pairwise_distances
+from linbtf.compare import AbrdfIndex, classify, material_distance, pairwise_distances
+from linbtf.linalg import kmeans
 from linbtf.errors import ShapeError
 
 KINDS = ("wood", "leather", "fabric")
@@ -42,10 +43,10 @@ class TestMaterialDistance:
     def test_identities(self, rng):
         X = rng.standard_normal((10, 300))
         assert material_distance(X, X) == pytest.approx(0, abs=1e-6)
-        assert material_distance(X, X, "frechet") == pytest.approx(0, abs=1e-5)
+        assert material_distance(X, X, method="frechet") == pytest.approx(0, abs=1e-5)
         shift = np.zeros((10, 1))
         shift[3] = 2.0
-        assert material_distance(X, X + shift, "frechet", dims=10) == pytest.approx(2.0, rel=1e-6)
+        assert material_distance(X, X + shift, method="frechet", dims=10) == pytest.approx(2.0, rel=1e-6)
         A = np.zeros((6, 50))
         A[:3] = rng.standard_normal((3, 50))
         B = np.zeros((6, 50))
@@ -56,12 +57,12 @@ class TestMaterialDistance:
         wood, fabric = basis.project(db[0]), basis.project(db[6])
         half_a, half_b = wood[:, ::2], wood[:, 1::2]
         for method in ("subspace", "frechet"):
-            assert material_distance(half_a, half_b, method, dims=8) < material_distance(half_a, fabric, method,
-                                                                                         dims=8)
+            assert (material_distance(half_a, half_b, method=method, dims=8)
+                    < material_distance(half_a, fabric, method=method, dims=8))
 
     def test_unknown_method(self, rng):
         with pytest.raises(ValueError, match="unknown material distance"):
-            material_distance(np.ones((2, 3)), np.ones((2, 3)), "cosine")
+            material_distance(np.ones((2, 3)), np.ones((2, 3)), method="cosine")
 
 
 class TestIndex:

@@ -164,7 +164,7 @@ def test_every_color_model_decodes_to_rgb(tmp_path, rng, model_id):
     native = f.to_btf()
     assert native.color_model == {0: "rgb", 1: "yuv", 11: "ubo2014"}.get(model_id, "rgb")
     # Negative control: decoding with another model's formula does not give the data back.
-    wrong = color.decode_ubo_rgb(c.reshape(3, -1), 12 if model_id != 12 else 0, mean, T)
+    wrong = color.decode_ubo_rgb(c.reshape(3, -1), 12 if model_id != 12 else 0, mean=mean, matrix=T)
     assert np.abs(wrong - rgb).max() > 1e-2
 
 

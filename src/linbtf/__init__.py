@@ -7,11 +7,11 @@ possible applications" (MAM 2015). Start with :class:`Btf`, :mod:`linbtf.samplin
 
 from . import basis, color, compare, io, linalg, sampling, synth
 from .btf import Btf
-from .errors import ColorError, FormatError, LinbtfError, SamplingError, ShapeError
+from .errors import (ColorError, DtypeError, FormatError, LinbtfError, MissingSpectrumError, NonFiniteError,
+                     SamplingError, ShapeError)
 from .model import ChannelModel, LinearModel, fit
 from .sampling import Sampling
-
-__version__ = "0.1.0"
+from .version import __version__
 
 __all__ = [
     "Btf",
@@ -31,5 +31,8 @@ __all__ = [
     "ColorError",
     "SamplingError",
     "FormatError",
+    "NonFiniteError",
+    "DtypeError",
+    "MissingSpectrumError",
     "__version__",
 ]

@@ -30,7 +30,7 @@ from .btf import Btf
 from .errors import ShapeError
 from .linalg import truncated_svd
 from .linalg._blocks import column_blocks
-from .model import ChannelModel, LinearModel, _in_color_model
+from .model import ChannelModel, LinearModel
 from .sampling import Sampling
 
 __all__ = ["Basis", "train", "train_gram", "merge", "projection_errors"]
@@ -44,8 +44,9 @@ class Basis:
     ----------
     U : ndarray, shape (n, k), float32
         Orthonormal columns, most important first.
-    S : ndarray, shape (k,)
-        Singular values of the training data along each column (weights).
+    S : ndarray, shape (k,), float32
+        Singular values of the training data along each column (weights);
+        float32, as :attr:`linbtf.model.ChannelModel.S`.
     sampling : Sampling
     channel : str
         The channel the basis models (e.g. ``"logY"``).
@@ -66,7 +67,7 @@ class Basis:
 
     def __post_init__(self):
         self.U = np.ascontiguousarray(self.U, dtype=np.float32)
-        self.S = np.asarray(self.S, dtype=np.float64)
+        self.S = np.ascontiguousarray(self.S, dtype=np.float32)
         if self.U.ndim != 2 or self.S.shape != (self.U.shape[1],):
             raise ShapeError(f"basis U {self.U.shape} and S {self.S.shape} do not fit (n, k) and (k,)")
         if self.U.shape[0] != self.sampling.n:
@@ -91,7 +92,7 @@ class Basis:
         if isinstance(btf, Btf):
             if btf.n != self.U.shape[0]:
                 raise ShapeError(f"BTF {btf.name!r} has {btf.n} angle pairs; the basis {self.U.shape[0]}")
-            return _in_color_model(btf, self.color_model).matrix(self.channel)
+            return btf.in_color_model(self.color_model).matrix(self.channel)
         B = np.asarray(btf)
         if B.ndim != 2 or B.shape[0] != self.U.shape[0]:
             raise ShapeError(f"matrix of shape {B.shape} does not fit a basis with {self.U.shape[0]} rows")
@@ -220,7 +221,7 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     Returns
     -------
     U : ndarray, shape (n, k), float32
-    S : ndarray, shape (k,), float64
+    S : ndarray, shape (k,), float32
     """
     width = max(k, width or k)
     total = sum(p.shape[1] for p in parts)
@@ -233,7 +234,7 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
         if len(nodes) == 1 or sum(n.shape[1] for n in nodes) <= 2 * width:
             stacked = np.hstack(nodes) if len(nodes) > 1 else nodes[0]
             U, S, _ = truncated_svd(stacked, min(k, *stacked.shape), rng=rng)
-            return U, S.astype(np.float64)
+            return U, S.astype(np.float32)
         merged = []
         for i in range(0, len(nodes), 2):
             group = nodes[i : i + 2]
@@ -288,7 +289,7 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     G = None
     names, sampling = [], None
     for btf in btfs:
-        B = _in_color_model(btf, color_model).matrix(channel)
+        B = btf.in_color_model(color_model).matrix(channel)
         g = _gram_matrix(B, SvdInfo("gram"))
         if G is None:
             G, sampling = g, btf.sampling

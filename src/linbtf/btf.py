@@ -7,6 +7,10 @@ channel, ``data[c]`` of shape (n, m): row ``r`` is the angle pair ``r`` of the
 ABRDF, a row reshaped to (h, w) a texture (DESIGN.md section 1; den Brok et al.
 2015, Figure 2). This is the order of the UBO2014 files, so nothing is
 transposed on the way in or out.
+
+:class:`BtfLike` is what every such stack shares, in memory (:class:`Btf`),
+in a Zarr store (:class:`linbtf.io.store.BtfStore`) or in a ``.btf`` file
+(:class:`linbtf.io.ubo.UboFile`): n angle pairs, m texels, C named channels.
 """
 
 from __future__ import annotations
@@ -18,13 +22,73 @@ import numpy as np
 
 from . import color
 from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
-from .sampling import Sampling, _as_rows
+from .sampling import Sampling, as_rows
 
-__all__ = ["Btf"]
+__all__ = ["Btf", "BtfLike"]
+
+
+class BtfLike:
+    """The protocol of "n angle pairs, m texels, C channels", one implementation for every holder.
+
+    A mixin: the class provides ``sampling`` (a
+    :class:`~linbtf.sampling.Sampling` of the n angle pairs), ``shape``
+    ((h, w) texels) and ``channels`` (the channel names, in storage order),
+    and gets the sizes and the channel lookup below with one meaning and one
+    error. ``label`` names the object in error messages.
+    """
+
+    sampling: Sampling
+    shape: tuple[int, int]
+    channels: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        """Number of angle pairs (rows)."""
+        return self.sampling.n
+
+    @property
+    def m(self) -> int:
+        """Number of texels (columns), h x w."""
+        return int(self.shape[0]) * int(self.shape[1])
+
+    @property
+    def C(self) -> int:
+        """Number of channels."""
+        return len(self.channels)
+
+    @property
+    def height(self) -> int:
+        return int(self.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.shape[1])
+
+    @property
+    def label(self) -> str:
+        """How error messages name this object."""
+        return type(self).__name__
+
+    def channel_index(self, channel: int | str) -> int:
+        """Index of a channel given by name or position.
+
+        Raises
+        ------
+        ShapeError
+            A position outside [0, C) or a name that is not a channel.
+        """
+        if isinstance(channel, (int, np.integer)) and not isinstance(channel, (bool, np.bool_)):
+            if not 0 <= channel < len(self.channels):
+                raise ShapeError(f"{self.label}: channel {channel} out of range for channels {self.channels}")
+            return int(channel)
+        try:
+            return self.channels.index(channel)
+        except ValueError:
+            raise ShapeError(f"{self.label}: no channel {channel!r}; it has {self.channels}") from None
 
 
 @dataclass(eq=False)
-class Btf:
+class Btf(BtfLike):
     """A discretised BTF: one (n, m) float32 matrix per colour channel.
 
     Parameters
@@ -122,24 +186,10 @@ class Btf:
         self.shape = (h, w)
         self.channels = channels
 
-    # -- sizes --------------------------------------------------------------------------------
+    # -- sizes (n, m, C, height, width: BtfLike) ------------------------------------------------
     @property
-    def n(self) -> int:
-        """Number of angle pairs (rows)."""
-        return self.data.shape[1]
-
-    @property
-    def m(self) -> int:
-        """Number of texels (columns)."""
-        return self.data.shape[2]
-
-    @property
-    def height(self) -> int:
-        return self.shape[0]
-
-    @property
-    def width(self) -> int:
-        return self.shape[1]
+    def label(self) -> str:
+        return f"BTF {self.name!r}"
 
     @property
     def nbytes(self) -> int:
@@ -152,17 +202,6 @@ class Btf:
         )
 
     # -- access -------------------------------------------------------------------------------
-    def channel_index(self, channel: int | str) -> int:
-        """Index of a channel given by name or position."""
-        if isinstance(channel, (int, np.integer)):
-            if not 0 <= channel < len(self.channels):
-                raise ShapeError(f"channel {channel} out of range for channels {self.channels}")
-            return int(channel)
-        try:
-            return self.channels.index(channel)
-        except ValueError:
-            raise ShapeError(f"no channel {channel!r}; this BTF has {self.channels}") from None
-
     def matrix(self, channel: int | str) -> np.ndarray:
         """The (n, m) matrix of one channel (a view, not a copy)."""
         return self.data[self.channel_index(channel)]
@@ -179,7 +218,7 @@ class Btf:
         -------
         ndarray, shape (h, w, C), float32
         """
-        pair = _as_rows([pair], self.n)[0]
+        pair = as_rows([pair], self.n)[0]
         return np.moveaxis(self.data[:, pair, :].reshape(len(self.channels), *self.shape), 0, -1)
 
     def abrdf(self, x: int, y: int) -> np.ndarray:
@@ -207,7 +246,7 @@ class Btf:
 
     def subset(self, rows) -> "Btf":
         """A BTF of the selected angle pairs (indices or a boolean mask)."""
-        rows = _as_rows(rows, self.n)
+        rows = as_rows(rows, self.n)
         return self._replace(data=self.data[:, rows, :], sampling=self.sampling.subset(rows))
 
     def select_channels(self, channels) -> "Btf":
@@ -226,6 +265,17 @@ class Btf:
             return self
         data = color.convert(self.data, self.color_model, model, axis=0)
         return self._replace(data=data, color_model=model, channels=None)
+
+    def in_color_model(self, model: str) -> "Btf":
+        """This BTF in ``model``, as :meth:`to_color_model`, except that it stays as it is when either
+        colour model is ``custom`` (channels that are not a colour are used by name, not converted).
+
+        The one rule by which a fit, a basis and a projection pick the channel
+        space of a BTF.
+        """
+        if model in ("custom", self.color_model) or self.color_model == "custom":
+            return self
+        return self.to_color_model(model)
 
     def _replace(self, **changes) -> "Btf":
         fields = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,

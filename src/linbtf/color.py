@@ -95,7 +95,7 @@ def _check_nonnegative(x: np.ndarray, what: str) -> None:
         )
 
 
-def rgb_to_yuv(rgb, axis: int = -1) -> np.ndarray:
+def rgb_to_yuv(rgb, *, axis: int = -1) -> np.ndarray:
     """Linear RGB to YUV with the exact inverse of the UBO2014 matrix.
 
     Parameters
@@ -114,13 +114,13 @@ def rgb_to_yuv(rgb, axis: int = -1) -> np.ndarray:
     return _finish(_apply(RGB_TO_YUV, x), axis, dtype)
 
 
-def yuv_to_rgb(yuv, axis: int = -1) -> np.ndarray:
+def yuv_to_rgb(yuv, *, axis: int = -1) -> np.ndarray:
     """YUV to linear RGB with the UBO2014 matrix ``M`` (format note, section 7)."""
     x, dtype = _prepare(yuv, axis, "yuv_to_rgb")
     return _finish(_apply(YUV_TO_RGB, x), axis, dtype)
 
 
-def rgb_to_logyuv(rgb, axis: int = -1, eps: float = EPS) -> np.ndarray:
+def rgb_to_logyuv(rgb, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     """Linear RGB to the UBO2014 model (log(Y + eps), U/(Y + eps), V/(Y + eps)).
 
     Parameters
@@ -148,7 +148,7 @@ def rgb_to_logyuv(rgb, axis: int = -1, eps: float = EPS) -> np.ndarray:
     return _finish(yuv, axis, dtype)
 
 
-def logyuv_to_rgb(c, axis: int = -1, eps: float = EPS) -> np.ndarray:
+def logyuv_to_rgb(c, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     """The UBO2014 model back to linear RGB (colour model 11 of the format note).
 
     ``Y = exp(c0) - eps``, ``U = c1 (Y + eps)``, ``V = c2 (Y + eps)``, then ``M``.
@@ -163,11 +163,11 @@ def logyuv_to_rgb(c, axis: int = -1, eps: float = EPS) -> np.ndarray:
     return _finish(_apply(YUV_TO_RGB, yuv), axis, dtype)
 
 
-_TO_RGB = {"rgb": lambda x, axis: np.asarray(x), "yuv": yuv_to_rgb, "ubo2014": logyuv_to_rgb}
-_FROM_RGB = {"rgb": lambda x, axis: np.asarray(x), "yuv": rgb_to_yuv, "ubo2014": rgb_to_logyuv}
+_TO_RGB = {"rgb": lambda x, *, axis: np.asarray(x), "yuv": yuv_to_rgb, "ubo2014": logyuv_to_rgb}
+_FROM_RGB = {"rgb": lambda x, *, axis: np.asarray(x), "yuv": rgb_to_yuv, "ubo2014": rgb_to_logyuv}
 
 
-def convert(x, source: str, target: str, axis: int = -1) -> np.ndarray:
+def convert(x, source: str, target: str, *, axis: int = -1) -> np.ndarray:
     """Convert between any two of :data:`COLOR_MODELS` (through linear RGB).
 
     Parameters
@@ -182,14 +182,14 @@ def convert(x, source: str, target: str, axis: int = -1) -> np.ndarray:
             raise ColorError(f"unknown colour model {name!r}; known: {sorted(COLOR_MODELS)}")
     if source == target:
         return np.asarray(x)
-    rgb = _TO_RGB[source](x, axis)
+    rgb = _TO_RGB[source](x, axis=axis)
     if target != "rgb" and source != "rgb":
         # Decoding may produce tiny negative RGB from rounding; that is not an input error.
         # Anything beyond rounding stays negative and is refused by the encoder.
         rgb = np.asarray(rgb)
         tol = 1e-6 * float(np.max(np.abs(rgb))) if rgb.size else 0.0
         rgb = np.where((rgb < 0) & (rgb >= -tol), 0, rgb).astype(rgb.dtype, copy=False)
-    return _FROM_RGB[target](rgb, axis)
+    return _FROM_RGB[target](rgb, axis=axis)
 
 
 #: The luminance channel of each colour model, and the value of its chroma channels for grey.
@@ -280,7 +280,7 @@ UBO_COLOR_MODEL_IDS: dict[int, str] = {0: "RGB", 1: "YUV", 3: "PCA", 4: "YCoCg",
 _YCOCG_TO_RGB = np.array([[1.0, 1.0, -1.0], [1.0, 0.0, 1.0], [1.0, -1.0, -1.0]])
 
 
-def decode_ubo_rgb(c, model_id: int, mean=None, matrix=None, axis: int = 0) -> np.ndarray:
+def decode_ubo_rgb(c, model_id: int, *, mean=None, matrix=None, axis: int = 0) -> np.ndarray:
     """A ``.btf`` file's stored channels to linear RGB, for every colour model id of the format.
 
     (Models fitted by linbtf decode with :func:`decode_rgb`; this is the

@@ -12,7 +12,7 @@ module gives
   distributions (Gaussian approximation);
 - :class:`AbrdfIndex`: exact nearest-neighbour search of ABRDFs across a
   database;
-- :func:`kmeans`: clustering of texels;
+- clustering of texels: :func:`linbtf.linalg.kmeans` on the coefficients;
 - :func:`classify`: the kind of an unseen material by the nearest class
   subspace (the class basis with the lowest projection error).
 """
@@ -26,9 +26,10 @@ import numpy as np
 
 from .basis import Basis
 from .btf import Btf
+from .deprecation import renamed_keyword, warn_renamed
 from .errors import ShapeError
 
-__all__ = ["pairwise_distances", "material_distance", "material_distances", "AbrdfIndex", "kmeans", "classify"]
+__all__ = ["pairwise_distances", "material_distance", "material_distances", "AbrdfIndex", "classify"]
 
 
 def pairwise_distances(Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
@@ -58,7 +59,7 @@ def _leading_subspace(X: np.ndarray, r: int) -> np.ndarray:
     return U[:, :r]
 
 
-def material_distance(Xa: np.ndarray, Xb: np.ndarray, method: str = "subspace", *, dims: int = 16) -> float:
+def material_distance(Xa: np.ndarray, Xb: np.ndarray, *, method: str = "subspace", dims: int = 16) -> float:
     """Distance between two materials given their coefficients over a common basis.
 
     Parameters
@@ -116,7 +117,7 @@ class AbrdfIndex:
     """
 
     basis: Basis
-    dims: int | None = None
+    dims: int | None = field(default=None, kw_only=True)
     _X: list = field(default_factory=list, repr=False)
     _names: list = field(default_factory=list)
     _offsets: list = field(default_factory=lambda: [0], repr=False)
@@ -199,39 +200,17 @@ class AbrdfIndex:
         return best_d, np.asarray(self._names, dtype=object)[which], best_i - offsets[which]
 
 
-def kmeans(X: np.ndarray, n_clusters: int, *, rng=0, iterations: int = 30):
-    """k-means clustering of texels by their coefficients (k-means++ start).
-
-    Parameters
-    ----------
-    X : ndarray, shape (k, m)
-    n_clusters : int
-    rng : numpy.random.Generator or int
-
-    Returns
-    -------
-    centroids : ndarray, shape (k, n_clusters)
-    labels : ndarray of int, shape (m,)
-    """
-    from scipy.cluster.vq import kmeans2
-
-    X = np.asarray(X, dtype=np.float64)
-    if X.ndim != 2 or not 1 <= n_clusters <= X.shape[1]:
-        raise ShapeError(f"cannot make {n_clusters} clusters of {X.shape[1] if X.ndim == 2 else '?'} texels")
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    centroids, labels = kmeans2(X.T, n_clusters, iter=iterations, minit="++", seed=gen)
-    return centroids.T, labels
-
-
-def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], size: int | None = None):
+def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], k: int | None = None, **deprecated):
     """The kind of a material by the nearest class subspace.
 
     Parameters
     ----------
     btf : Btf or ndarray, shape (n, m)
     class_bases : mapping kind -> Basis
-    size : int, optional
-        Basis vectors used from each class (default: the smallest class basis).
+    k : int, optional
+        Basis vectors used from each class (default: the smallest class
+        basis); a class basis with fewer uses all of its own. (Formerly
+        ``size``, which still works with a DeprecationWarning.)
 
     Returns
     -------
@@ -241,18 +220,41 @@ def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], size: int 
     errors : dict[str, float]
         That error for every class.
     """
+    k = renamed_keyword(deprecated, "size", "k", k, "classify")
     if not class_bases:
         raise ShapeError("classify needs at least one class basis")
-    size = size or min(b.k for b in class_bases.values())
-    errors = {kind: float(b.projection_error(btf, [min(size, b.k)])[0]) for kind, b in class_bases.items()}
+    k = k or min(b.k for b in class_bases.values())
+    errors = {kind: float(b.projection_error(btf, [min(k, b.k)])[0]) for kind, b in class_bases.items()}
     return min(errors, key=errors.get), errors
 
 
-def material_distances(Xs: Sequence[np.ndarray], method: str = "subspace", **kw) -> np.ndarray:
-    """Symmetric matrix of :func:`material_distance` between every pair of materials."""
+def material_distances(Xs: Sequence[np.ndarray], *, method: str = "subspace", dims: int = 16) -> np.ndarray:
+    """Symmetric matrix of :func:`material_distance` between every pair of materials.
+
+    Parameters
+    ----------
+    Xs : sequence of ndarray, each (k, m_i)
+        The materials' coefficients over one basis.
+    method, dims
+        As :func:`material_distance`.
+
+    Returns
+    -------
+    ndarray, shape (len(Xs), len(Xs)), float64
+    """
     n = len(Xs)
     D = np.zeros((n, n))
     for i in range(n):
         for j in range(i + 1, n):
-            D[i, j] = D[j, i] = material_distance(Xs[i], Xs[j], method, **kw)
+            D[i, j] = D[j, i] = material_distance(Xs[i], Xs[j], method=method, dims=dims)
     return D
+
+
+def __getattr__(name: str):
+    # kmeans moved to linbtf.linalg (acquisition shares it); its old import path keeps working.
+    if name == "kmeans":
+        from .linalg.clustering import kmeans
+
+        warn_renamed("linbtf.compare.kmeans", "linbtf.linalg.kmeans", stacklevel=3)
+        return kmeans
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

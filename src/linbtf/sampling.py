@@ -59,6 +59,7 @@ __all__ = [
     "dome2",
     "preset",
     "PRESETS",
+    "as_rows",
     "load",
     "save",
 ]
@@ -316,7 +317,7 @@ class Sampling:
         ----------
         rows : array_like of int or bool mask, shape (n,)
         """
-        rows = _as_rows(rows, self.n)
+        rows = as_rows(rows, self.n)
         return Sampling(self.light[rows], self.view[rows], grid=None, name=f"{self.name}[subset]")
 
     def __eq__(self, other) -> bool:
@@ -359,8 +360,25 @@ class Sampling:
         return cls(d["light"], d["view"], grid=d.get("grid"), name=d.get("name", "custom"))
 
 
-def _as_rows(rows, n: int) -> np.ndarray:
-    """Validate a row selection (indices or boolean mask) against n rows."""
+def as_rows(rows, n: int) -> np.ndarray:
+    """A row selection (indices or a boolean mask) checked against n rows, as int64 indices.
+
+    Parameters
+    ----------
+    rows : array_like of int, or of bool with shape (n,)
+    n : int
+        The number of rows (angle pairs) selected from.
+
+    Returns
+    -------
+    ndarray of int64, shape (r,)
+
+    Raises
+    ------
+    SamplingError
+        An empty selection, a mask of another length, non-integer indices, or
+        an index outside [0, n).
+    """
     rows = np.asarray(rows)
     if rows.size == 0:
         raise SamplingError("the row selection is empty")
@@ -376,6 +394,10 @@ def _as_rows(rows, n: int) -> np.ndarray:
     if rows.min() < 0 or rows.max() >= n:
         raise SamplingError(f"row index out of range [0, {n}): {rows.min()}..{rows.max()}")
     return rows
+
+
+#: Former private name of :func:`as_rows` (acquisition.sparse imports it until it uses the public one).
+_as_rows = as_rows
 
 
 # -- presets ------------------------------------------------------------------------------------

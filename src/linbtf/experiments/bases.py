@@ -26,6 +26,7 @@ import numpy as np
 
 from ..basis import merge, projection_errors
 from ..btf import Btf
+from ..deprecation import renamed_keyword
 from ..errors import ShapeError
 from ..model import ChannelModel, fit
 
@@ -160,7 +161,7 @@ def _sizes_grid(kmax: int) -> list[int]:
 
 def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
         per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
-        rounds: int = 4, max_size: int = 2048, seed: int = 0, progress: bool = True) -> dict:
+        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, **deprecated) -> dict:
     """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
 
     Parameters
@@ -177,8 +178,9 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     rounds : int
         Rounds, each with a different test material per kind (at most the
         materials per kind minus one).
-    max_size : int
-        Largest basis size studied.
+    k_max : int
+        Largest basis size k studied (default 2048, capped by the data).
+        Formerly ``max_size``, which still works with a DeprecationWarning.
 
     Returns
     -------
@@ -189,14 +191,16 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
 
     from ..report import Report, figures
 
+    k_max = renamed_keyword(deprecated, "max_size", "k_max", k_max, "experiments.bases.run")
+    k_max = 2048 if k_max is None else int(k_max)
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
     mats, models, names, n, samp_name, by_kind = db.mats, db.models, db.names, db.n, db.sampling, db.by_kind
     kinds = list(by_kind)
-    max_size = min(max_size, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
-    sizes = _sizes_grid(max_size)
+    k_max = min(k_max, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
+    sizes = _sizes_grid(k_max)
 
     # 2. rounds
     curves = {kind: {"class": [], "global": [], "reference": []} for kind in kinds}
@@ -206,9 +210,9 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
         for kind in kinds:
             train_names = [nm for nm in by_kind[kind] if nm != tests[kind]]
             parts = [models[nm].U * models[nm].S for nm in train_names]
-            U, S = merge(parts, max_size, width=max_size, rng=seed)
+            U, S = merge(parts, k_max, width=k_max, rng=seed)
             class_bases[kind] = (U, S)
-        Ug, _ = merge([U * S.astype(np.float32) for U, S in class_bases.values()], max_size, width=max_size,
+        Ug, _ = merge([U * S.astype(np.float32) for U, S in class_bases.values()], k_max, width=k_max,
                       rng=seed)
         for kind, test in tests.items():
             B = mats[test]
@@ -224,7 +228,7 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
         ref = float(np.mean(c["reference"]))
         entry = {"reference_error": ref, "test_materials": [by_kind[kind][r] for r in range(rounds)]}
         for which in ("class", "global"):
-            avg = np.mean(np.vstack(c[which]), axis=0)  # error for sizes 1..max_size
+            avg = np.mean(np.vstack(c[which]), axis=0)  # error for sizes 1..k_max
             entry[which] = basis_summary(avg, ref, n, sizes)
             entry[which + "_curve"] = avg
         results["kinds"][kind] = entry
@@ -237,13 +241,13 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
         entry.pop("global_curve")
     rep = Report("linbtf experiment: common ABRDF bases (cf. the paper's Figure 3)")
     rep.paragraph(f"{len(names)} materials of kinds {', '.join(kinds)} on {samp_name} (n = {n}); rank-{rank} "
-                  f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {max_size} "
+                  f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {k_max} "
                   f"vectors. Reference: each test material's own rank-{reference_rank} SVD.")
     rep.figure("figure3.png", "Average relative projection error of class and global bases, per kind.")
     rows = []
     for kind, e in results["kinds"].items():
-        rows.append([kind, e["reference_error"], e["class"]["size_matching_reference"] or f"> {max_size}",
-                     e["global"]["size_matching_reference"] or f"> {max_size}",
+        rows.append([kind, e["reference_error"], e["class"]["size_matching_reference"] or f"> {k_max}",
+                     e["global"]["size_matching_reference"] or f"> {k_max}",
                      e["global"]["dimensionality_reduction"] or float("nan")])
     rep.table(["kind", f"rank-{reference_rank} error", "class basis size to match", "global basis size to match",
                "reduction (global)"], rows)

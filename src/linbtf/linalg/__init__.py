@@ -1,9 +1,10 @@
-"""Numerical core: truncated SVD backends and error metrics.
+"""Numerical core: truncated SVD backends, error metrics and k-means.
 
 One home for the numerics that models, bases and acquisition share
 (DESIGN.md section 2.1).
 """
 
+from .clustering import kmeans
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
 from .svd import METHODS, SvdInfo, plan, truncated_svd
 
@@ -17,4 +18,5 @@ __all__ = [
     "frobenius_norm2",
     "psnr",
     "rank_for_error",
+    "kmeans",
 ]

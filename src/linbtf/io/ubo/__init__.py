@@ -41,8 +41,7 @@ References
 
 from __future__ import annotations
 
-import warnings
-
+from ...deprecation import warn_renamed
 from . import decode, handle, header, layout, writer  # noqa: F401 - submodules as attributes
 from .handle import UboFile
 from .header import CACHE_BYTES, open_btf, read_btf, read_model
@@ -58,7 +57,6 @@ def __getattr__(name: str):
     if name == "decode_rgb":
         from ...color import decode_ubo_rgb
 
-        warnings.warn("linbtf.io.ubo.decode_rgb is deprecated: use linbtf.color.decode_ubo_rgb",
-                      DeprecationWarning, stacklevel=2)
+        warn_renamed("linbtf.io.ubo.decode_rgb", "linbtf.color.decode_ubo_rgb", stacklevel=3)
         return decode_ubo_rgb
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

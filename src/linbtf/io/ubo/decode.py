@@ -25,7 +25,7 @@ import numpy as np
 
 from ... import color
 from ...btf import Btf
-from ...errors import FormatError, ShapeError
+from ...errors import ColorError, FormatError, NonFiniteError, ShapeError
 from ...model import ChannelModel, LinearModel
 from . import layout
 from .layout import COLOR_MODEL_IDS, F32_MAX
@@ -70,14 +70,15 @@ class Decoders:
                 return stored, self.stored_color_model, None
             return stored, "custom", self.channel_names
         if not self.decodable:
-            raise ShapeError(f"{self.path}: the stored channels {self.channel_names} cannot be decoded to RGB "
+            raise ColorError(f"{self.path}: the stored channels {self.channel_names} cannot be decoded to RGB "
                              "(the colour models need three channels of a known model)")
         if self.stored_color_model is not None:
             # One home for linbtf's own models (exact inverse of the encoder): linbtf.color.
             with np.errstate(over="ignore", invalid="ignore"):
                 rgb = color.convert(stored, self.stored_color_model, "rgb", axis=0)
         else:
-            rgb = color.decode_ubo_rgb(stored, self.color_model_id, self.color_mean, self.color_matrix, axis=0)
+            rgb = color.decode_ubo_rgb(stored, self.color_model_id, mean=self.color_mean, matrix=self.color_matrix,
+                                      axis=0)
         if not np.isfinite(rgb).all():
             raise FormatError(f"{self.path}: decoding colour model {self.color_model_id} "
                               f"({COLOR_MODEL_IDS[self.color_model_id]}) overflows (Inf) for these factors")
@@ -184,7 +185,7 @@ class Decoders:
             U, _, SxV = self.factors(c)
             try:
                 channels[name] = orthonormal_model(U, SxV)
-            except (np.linalg.LinAlgError, ShapeError) as exc:
+            except (np.linalg.LinAlgError, NonFiniteError) as exc:
                 raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
                                   f"({exc})") from None
         return LinearModel(channels, self.sampling, self.shape, color_model=model or "custom",
@@ -197,8 +198,8 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
     Qv, Rv = np.linalg.qr(SxV.astype(np.float64))
     core = Ru @ Rv.T
     if not np.isfinite(core).all():
-        raise ShapeError("U @ SxV.T overflows float64")
+        raise NonFiniteError("U @ SxV.T overflows float64")
     a, s, bt = np.linalg.svd(core)
     if s.size and s[0] > F32_MAX:
-        raise ShapeError(f"singular value {s[0]:.3g} beyond float32")
+        raise NonFiniteError(f"singular value {s[0]:.3g} beyond float32")
     return ChannelModel(Qu @ a, s, Qv @ bt.T)

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from ... import color
-from ...errors import FormatError, ShapeError
+from ...btf import BtfLike
+from ...errors import FormatError
 from ...sampling import Sampling, cartesian_to_spherical
 from . import layout
 from .decode import Decoders
@@ -35,7 +36,7 @@ __all__ = ["UboFile"]
 
 
 @dataclass(eq=False)
-class UboFile(Decoders):
+class UboFile(Decoders, BtfLike):
     """A parsed UBO2014 ``.btf`` file: the header, and the factors' positions.
 
     Create with :func:`~linbtf.io.ubo.open_btf`. Nothing but the header is in
@@ -91,17 +92,15 @@ class UboFile(Decoders):
     _cache: dict = field(default_factory=dict, repr=False)
 
     # -- description ------------------------------------------------------------------------
+    # n, m, C, height, width and channel_index: BtfLike, over these two.
     @property
-    def n(self) -> int:
-        return self.sampling.n
+    def channels(self) -> tuple[str, ...]:
+        """The stored channels' names (:attr:`channel_names`), for :class:`~linbtf.btf.BtfLike`."""
+        return self.channel_names
 
     @property
-    def m(self) -> int:
-        return self.shape[0] * self.shape[1]
-
-    @property
-    def C(self) -> int:
-        return len(self.channel_names)
+    def label(self) -> str:
+        return str(self.path)
 
     @property
     def ranks(self) -> dict[str, int]:
@@ -228,7 +227,7 @@ class UboFile(Decoders):
         FormatError
             NaN or Inf in a factor (named with its first position).
         """
-        c = self._channel(channel)
+        c = self.channel_index(channel)
         key = ("factors", c if self.kind == "dfmf" else -1)
         if key not in self._cache:
             if self._factor_bytes > self.cache_bytes:
@@ -253,16 +252,6 @@ class UboFile(Decoders):
         """Read every factor once (NaN/Inf check); a `FormatError` names the first bad one."""
         for c in range(self.C if self.kind == "dfmf" else 1):
             self.factors(c)
-
-    def _channel(self, channel: int | str) -> int:
-        if isinstance(channel, (int, np.integer)):
-            if not 0 <= channel < self.C:
-                raise ShapeError(f"{self.path}: channel {channel} out of range for {self.channel_names}")
-            return int(channel)
-        try:
-            return self.channel_names.index(channel)
-        except ValueError:
-            raise ShapeError(f"{self.path}: no channel {channel!r}; the file has {self.channel_names}") from None
 
 
 def _deg(a) -> list[float]:
