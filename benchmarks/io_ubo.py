@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--blocks", type=int, default=8, help="column blocks of 4096 to decode")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    s = linbtf.sampling.ubo2014()
+    s = linbtf.sampling.dome1()
     n, m, k = s.n, 400 * 400, args.rank
     chans = {}
     for ch in ("logY", "U/Y", "V/Y"):

@@ -21,7 +21,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--size", type=int, default=64)
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--samplings", nargs="+", default=["ubo2014", "dome2"])
+    p.add_argument("--samplings", nargs="+", default=["dome1", "dome2"])
     args = p.parse_args()
     print("machine:", describe())
     print()

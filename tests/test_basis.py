@@ -168,13 +168,30 @@ def test_open_questions_end_to_end(tmp_path, small_sampling):
     assert ts["materials"][0] == 1 and ts["materials"][-1] == 6
     # more training materials never hurt much, and all of them beat a single one
     assert ts["error"]["24"][-1] < ts["error"]["24"][0]
-    assert 0.5 <= on_disk["clustering"]["cluster_purity"] <= 1
+    # wood and fabric are far apart: the clusters are exactly the kinds (the labels are the reference)
+    assert on_disk["clustering"]["cluster_purity"] == 1.0
+    for a in on_disk["clustering"]["assignments"]:
+        assert sorted(a["cluster_members"]) == sorted(b.name for b in db
+                                                      if b.meta["kind"] == a["kind"] and b.name != a["test"])
     assert on_disk["scale"]["factors"] == [1, 2, 4]
     ranks = on_disk["scale"]["rank_for_reference"]
     # a 4x-downsampled 8 x 8 sample has 4 texels, so at most rank 4; full resolution at most 64
     assert all(1 <= r <= 4 for r in ranks["4"]) and all(1 <= r <= 64 for r in ranks["1"])
     assert max(ranks["1"]) > max(ranks["4"])
     assert res["scale"]["test_materials"] == ["wood-00", "fabric-00"]
+
+
+def test_cluster_purity_by_hand():
+    from linbtf.experiments.open_questions import cluster_purity
+
+    kind_of = {"w1": "wood", "w2": "wood", "w3": "wood", "f1": "fabric", "f2": "fabric", "f3": "fabric"}
+    assert cluster_purity({1: ["w1", "w2", "w3"], 2: ["f1", "f2", "f3"]}, kind_of) == 1.0
+    # Negative controls: clusters that ignore the kinds score the largest kind's share, not 1.
+    assert cluster_purity({1: ["w1", "f1", "w2"], 2: ["f2", "w3", "f3"]}, kind_of) == pytest.approx(4 / 6)
+    assert cluster_purity({1: list(kind_of)}, kind_of) == 0.5
+    assert cluster_purity({1: ["w1", "w2", "f1"], 2: ["w3"], 3: ["f2", "f3"]}, kind_of) == pytest.approx(5 / 6)
+    with pytest.raises(ShapeError):
+        cluster_purity({1: []}, kind_of)
 
 
 def test_downsample_log_y_averages_radiance():

@@ -99,6 +99,26 @@ class TestConvert:
             color.convert([0.1, -0.5, 0.0], "yuv", "ubo2014")
 
 
-def test_tonemap_range(rng):
-    out = color.tonemap(rng.uniform(0, 100, (4, 4, 3)))
-    assert out.min() >= 0 and out.max() <= 1
+def test_tonemap_against_the_srgb_standard(rng):
+    # IEC 61966-2-1 values: linear 0.0031308 -> 0.04045 (the knee), 0.18 (mid grey) -> 0.46136, 0.5 -> 0.73536.
+    known = {0.0: 0.0, 0.0031308: 0.040449936, 0.18: 0.461356129, 0.5: 0.735356983, 1.0: 1.0}
+    lin = np.array(list(known))
+    np.testing.assert_allclose(color.tonemap(lin, exposure=1.0), list(known.values()), atol=1e-7)
+    # The exposure scales before encoding: 0.25 at exposure 2 is linear 0.5.
+    assert color.tonemap(np.array([0.25]), exposure=2.0)[0] == pytest.approx(0.735356983, abs=1e-7)
+    # By default the 99.5th percentile maps to 1: a constant image is white, a ramp's top 0.5 % clips.
+    np.testing.assert_allclose(color.tonemap(np.full((4, 4, 3), 37.0)), 1.0, rtol=0, atol=1e-12)
+    ramp = np.linspace(0, 1, 2001)
+    out = color.tonemap(ramp)
+    top = out[ramp > np.percentile(ramp, 99.5)]
+    assert top.size == 10 and np.all(top == top[0]) and top[0] == pytest.approx(1.0, abs=1e-12)  # clipped
+    assert out[ramp < 0.99].max() < 0.999
+    np.testing.assert_allclose(out[1000], color.tonemap(np.array([0.5 / 0.995]), exposure=1.0)[0], rtol=1e-12)
+    # HDR input: monotone, within [0, 1], and not constant (all zeros would satisfy the range alone).
+    hdr = np.sort(rng.uniform(0, 100, 1000))
+    out = color.tonemap(hdr)
+    assert 0 <= out.min() and out.max() <= 1 and np.all(np.diff(out) >= 0) and out.std() > 0.1
+    # Negative control: black stays black (no exposure from a zero percentile), not white.
+    assert np.all(color.tonemap(np.zeros((2, 2, 3))) == 0.0)
+    # And the inverse transfer function undoes the encoding on [0, 1].
+    np.testing.assert_allclose(color.srgb_decode(color.tonemap(lin, exposure=1.0)), lin, atol=1e-12)

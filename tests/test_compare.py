@@ -149,3 +149,18 @@ def test_cli_basis_project(tmp_path, db, capsys):
     # The re-factorised model is the rank-6 truncated SVD of the projection U U^T B.
     S_proj = np.linalg.svd(U @ (U.T @ B), compute_uv=False)[:6]
     assert np.allclose(model["logY"].S, S_proj, rtol=1e-4)
+
+
+def test_chordal_distance_closed_forms(rng):
+    from linbtf.compare import chordal_distance
+
+    t = 0.3
+    e1 = np.array([[1.0], [0.0], [0.0]])
+    assert chordal_distance(e1, np.array([[np.cos(t)], [np.sin(t)], [0.0]])) == pytest.approx(np.sin(t), rel=1e-12)
+    Q, _ = np.linalg.qr(rng.standard_normal((10, 4)))
+    R, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    # the span, not the basis, counts; 1 - cos^2 of rounded cosines leaves sqrt(r * a few eps)
+    assert chordal_distance(Q, Q @ R) == pytest.approx(0, abs=np.sqrt(64 * np.finfo(float).eps))
+    assert chordal_distance(np.eye(6)[:, :3], np.eye(6)[:, 3:]) == pytest.approx(np.sqrt(3), rel=1e-12)
+    with pytest.raises(ShapeError):
+        chordal_distance(np.eye(3), np.eye(4))

@@ -1,6 +1,8 @@
 import json
 import re
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from linbtf.demo import run_demo
@@ -70,6 +72,29 @@ def test_files_section(demo):
     assert 0.45 < half["bytes"] / single["bytes"] < 0.55
     model = io.read(out / "models" / f"{files['material']}-half.btf", kind="model")
     assert model.color_model == "ubo2014" and model.ranks["logY"] == summary["rank"]
-    if "psm" in files:
-        errs = files["psm"]["relative_error_rank_1_to_6"]["G"]
-        assert all(a > b for a, b in zip(errs, errs[1:]))
+
+
+#: The psm photographs, where the demo looks for them (shared/ beside the repository).
+PSM = Path(__file__).resolve().parents[2] / "shared" / "data" / "psm"
+
+
+@pytest.mark.skipif(not (PSM / "psmImages" / "lights.txt").is_file(),
+                    reason=f"the psm photographs are not at {PSM} (shared/data/psm beside the repository)")
+def test_files_section_psm(demo):
+    from linbtf import io
+
+    out, _ = demo
+    files = json.loads((out / "results.json").read_text())["files"]
+    assert "psm" in files  # the data is there, so the demo must have used it
+    cat = io.load_psm(PSM, "cat")
+    assert files["psm"]["pixels"] == cat.m
+    for ch in ("R", "G", "B"):
+        # Independent reference: the exact SVD of the channel's (12 lights x pixels) matrix, in float64.
+        s = np.linalg.svd(cat.matrix(ch).astype(np.float64), compute_uv=False)
+        ref = [np.sqrt(np.sum(s[k:] ** 2) / np.sum(s**2)) for k in range(1, 7)]
+        got = files["psm"]["relative_error_rank_1_to_6"][ch]
+        np.testing.assert_allclose(got, ref, rtol=1e-4, atol=64 * np.finfo(np.float32).eps)  # a float32 fit
+        assert all(a > b for a, b in zip(got, got[1:]))
+    # Negative control: the comparison tells the channels apart (R's errors are not G's).
+    r, g = (np.asarray(files["psm"]["relative_error_rank_1_to_6"][c]) for c in ("R", "G"))
+    assert np.abs(r - g).max() > 1e-3

@@ -26,8 +26,21 @@ class TestSphericalConversions:
 
 
 class TestPresets:
-    def test_ubo2014_matches_format_note(self):
-        s = smp.ubo2014()
+    def test_former_name_ubo2014_is_deprecated(self):
+        from linbtf.color import COLOR_MODELS
+
+        with pytest.warns(DeprecationWarning, match="'ubo2014' is deprecated: use 'dome1'"):
+            old = smp.preset("ubo2014")
+        with pytest.warns(DeprecationWarning, match=r"sampling.ubo2014\(\) is deprecated"):
+            assert smp.ubo2014() == old
+        assert old == smp.dome1() and old.name == "dome1"
+        # One name, one thing: "ubo2014" is the colour model, no longer a sampling preset.
+        assert "ubo2014" in COLOR_MODELS and "ubo2014" not in smp.PRESETS
+        with pytest.warns(DeprecationWarning):
+            assert smp.load("ubo2014") == old
+
+    def test_dome1_matches_format_note(self):
+        s = smp.dome1()
         assert s.n == 22801 and s.grid == (151, 151)
         dirs = s.light[:151]
         theta = np.rad2deg(smp.cartesian_to_spherical(dirs)[0])
@@ -41,7 +54,7 @@ class TestPresets:
         assert np.all(phi >= -180) and np.all(phi < 180)
 
     def test_light_fastest_row_order(self):
-        s = smp.ubo2014()
+        s = smp.dome1()
         dirs = s.light[:151]
         r = np.arange(s.n)
         np.testing.assert_array_equal(s.light, dirs[r % 151])
@@ -85,7 +98,7 @@ class TestSampling:
         assert s2 == s and s2.grid == s.grid and s2.name == s.name
 
     def test_negative_control_equality(self):
-        assert smp.ubo2003() != smp.ubo2014()
+        assert smp.ubo2003() != smp.dome1()
         a = smp.ubo2003()
         b = a.subset(np.arange(a.n))
         assert b != a  # same pairs but no grid: not the same sampling
@@ -102,7 +115,7 @@ class TestSampling:
         np.testing.assert_array_equal(sub2.view, s.view[[0, 2]])
 
     def test_nearest(self):
-        s = smp.ubo2014()
+        s = smp.dome1()
         r = s.row(17, 42)
         assert s.nearest(s.light[r] + 1e-4, s.view[r] - 1e-4) == r
 

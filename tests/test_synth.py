@@ -145,7 +145,7 @@ class TestMaterials:
         with pytest.raises(ShapeError, match="at least 4 x 4"):
             linbtf.synth.material("wood", 2, small_sampling)
         with pytest.raises(ShapeError, match="GiB"):
-            linbtf.synth.material("wood", 4096, "ubo2014")
+            linbtf.synth.material("wood", 4096, "dome1")
         with pytest.raises(TypeError, match="rng"):
             linbtf.synth.material("wood", 8, small_sampling, rng="seed")
 

@@ -215,8 +215,11 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     ----------
     parts : sequence of ndarray, each (n, r_i)
     k : int
+        Basis size.
     width : int, optional
         Columns a node may keep; at least k.
+    rng : numpy.random.Generator or int
+        Seed of the randomized SVDs (default 0: reproducible).
 
     Returns
     -------
@@ -260,11 +263,22 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
         Channel of the LinearModels to use.
     width : int, optional
         Tree-merge width (see :func:`merge`; default max(k, 2048)).
-    rng : seed of the randomized merges.
+    rng : numpy.random.Generator or int
+        Seed of the randomized merges (default 0: reproducible).
+    name : str
+        Recorded in ``meta["name"]``.
 
     Returns
     -------
     Basis
+        Over the models' sampling, in their colour model (``custom`` for
+        bare ChannelModels), with ``meta["ranks"]`` of the training fits.
+
+    Raises
+    ------
+    ShapeError
+        No model, models on different samplings, ChannelModels alone (no
+        sampling), or more vectors than training columns or rows.
     """
     parts, names, sampling = _weighted_factors(models, channel)
     if sampling is None:
@@ -280,7 +294,30 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     """The exact basis of a set of BTFs: eigenvectors of ``sum_i B_i B_i^T`` (float64).
 
     One pass over each BTF (streamed: the iterable may render or read them one
-    at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB).
+    at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB). The
+    singular values are the square roots of the k largest eigenvalues.
+
+    Parameters
+    ----------
+    btfs : iterable of Btf
+        The training materials, all on one sampling (consumed once).
+    k : int
+        Basis size, in [1, n].
+    channel : str
+        The channel trained on, after conversion to ``color_model``.
+    color_model : str
+        The channel space (``custom``: the BTFs' channels as they are).
+    name : str
+        Recorded in ``meta["name"]``.
+
+    Returns
+    -------
+    Basis
+
+    Raises
+    ------
+    ShapeError
+        No BTF, BTFs on different numbers of angle pairs, or k outside [1, n].
     """
     import scipy.linalg
 

@@ -29,7 +29,7 @@ from .btf import Btf
 from .deprecation import renamed_keyword, warn_renamed
 from .errors import ShapeError
 
-__all__ = ["pairwise_distances", "material_distance", "material_distances", "AbrdfIndex", "classify"]
+__all__ = ["pairwise_distances", "chordal_distance", "material_distance", "material_distances", "AbrdfIndex", "classify"]
 
 
 def pairwise_distances(Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
@@ -59,6 +59,30 @@ def _leading_subspace(X: np.ndarray, r: int) -> np.ndarray:
     return U[:, :r]
 
 
+def chordal_distance(Qa: np.ndarray, Qb: np.ndarray) -> float:
+    """Chordal distance ``sqrt(sum_i sin^2 theta_i)`` between the spans of two orthonormal bases.
+
+    The theta_i are the principal angles (cosines: the singular values of
+    ``Qa^T Qb``; Bjorck and Golub 1973): 0 for the same subspace, sqrt(r) for
+    orthogonal r-dimensional ones.
+
+    Parameters
+    ----------
+    Qa, Qb : ndarray, shapes (d, r_a) and (d, r_b)
+        Orthonormal columns.
+
+    Returns
+    -------
+    float
+    """
+    Qa = np.asarray(Qa, dtype=np.float64)
+    Qb = np.asarray(Qb, dtype=np.float64)
+    if Qa.ndim != 2 or Qb.ndim != 2 or Qa.shape[0] != Qb.shape[0]:
+        raise ShapeError(f"bases must be (d, r_a) and (d, r_b), got {Qa.shape} and {Qb.shape}")
+    cos = np.clip(np.linalg.svd(Qa.T @ Qb, compute_uv=False), 0, 1)
+    return float(np.sqrt(np.sum(1 - cos**2)))
+
+
 def material_distance(Xa: np.ndarray, Xb: np.ndarray, *, method: str = "subspace", dims: int = 16) -> float:
     """Distance between two materials given their coefficients over a common basis.
 
@@ -82,9 +106,7 @@ def material_distance(Xa: np.ndarray, Xb: np.ndarray, *, method: str = "subspace
         raise ShapeError(f"materials coded over different bases: {Xa.shape[0]} vs {Xb.shape[0]} coefficients")
     if method == "subspace":
         r = min(dims, Xa.shape[0], Xa.shape[1], Xb.shape[1])
-        Qa, Qb = _leading_subspace(Xa, r), _leading_subspace(Xb, r)
-        cos = np.clip(np.linalg.svd(Qa.T @ Qb, compute_uv=False), 0, 1)
-        return float(np.sqrt(np.sum(1 - cos**2)))
+        return chordal_distance(_leading_subspace(Xa, r), _leading_subspace(Xb, r))
     if method == "frechet":
         import scipy.linalg
 

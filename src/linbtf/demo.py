@@ -290,7 +290,7 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
 
 
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
-             sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
+             sampling: str = "dome1", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
 
     Parameters

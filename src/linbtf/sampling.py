@@ -9,9 +9,11 @@ allowed too (``grid = None``).
 
 Presets
 -------
-``ubo2014``
-    The Bonn Dome I directions of docs/ubo2014-format.md section 3: ten rings,
-    151 directions, used for lights and views alike: 22,801 pairs.
+``dome1``
+    The Bonn Dome I directions of the UBO2014 database (docs/ubo2014-format.md
+    section 3): ten rings, 151 directions, used for lights and views alike:
+    22,801 pairs. Formerly called ``ubo2014``, which is also the name of a
+    colour model; the old name still works, with a DeprecationWarning.
 ``ubo2003``
     The 81 directions of the UBO2003 database (Sattler, Sarlette and Klein
     2003): rings at theta = 0, 15, 30, 45, 60, 75 degrees holding 1, 6, 12, 18,
@@ -47,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ._atomic import atomic_write
+from .deprecation import warn_renamed
 from .errors import SamplingError
 
 __all__ = [
@@ -54,11 +57,13 @@ __all__ = [
     "spherical_to_cartesian",
     "cartesian_to_spherical",
     "ring_directions",
+    "dome1",
     "ubo2014",
     "ubo2003",
     "dome2",
     "preset",
     "PRESETS",
+    "PRESET_ALIASES",
     "as_rows",
     "load",
     "save",
@@ -402,11 +407,13 @@ _as_rows = as_rows
 
 # -- presets ------------------------------------------------------------------------------------
 
-UBO2014_RINGS = dict(
+DOME1_RINGS = dict(
     thetas_deg=[0, 11, 23.5, 30, 37.5, 45, 52.5, 60, 67.5, 75],
     counts=[1, 6, 12, 12, 12, 18, 18, 24, 24, 24],
     offsets_deg=[0, 15, 0, 15, 0, 0, 7.5, 0, 7.5, 0],
 )
+#: Former name of :data:`DOME1_RINGS`.
+UBO2014_RINGS = DOME1_RINGS
 UBO2003_RINGS = dict(
     thetas_deg=[0, 15, 30, 45, 60, 75],
     counts=[1, 6, 12, 18, 20, 24],
@@ -422,10 +429,21 @@ DOME2_CAMERA_THETAS_DEG = np.arange(11) * 7.5
 DOME2_TURNS = 12
 
 
+def dome1() -> Sampling:
+    """The Dome I sampling of the UBO2014 database: 151 x 151 = 22,801 pairs.
+
+    (Formerly the preset ``ubo2014``, a name the UBO2014 colour model also
+    has; ``preset("ubo2014")`` still gives this sampling, with a
+    DeprecationWarning.)
+    """
+    d = ring_directions(**DOME1_RINGS)
+    return Sampling.tensor(d, d, name="dome1")
+
+
 def ubo2014() -> Sampling:
-    """The UBO2014 / Dome I sampling: 151 x 151 = 22,801 pairs."""
-    d = ring_directions(**UBO2014_RINGS)
-    return Sampling.tensor(d, d, name="ubo2014")
+    """Deprecated name of :func:`dome1` (``ubo2014`` is also a colour model)."""
+    warn_renamed("linbtf.sampling.ubo2014()", "linbtf.sampling.dome1()")
+    return dome1()
 
 
 def ubo2003() -> Sampling:
@@ -470,11 +488,25 @@ def dome2(turns: int = DOME2_TURNS) -> Sampling:
     )
 
 
-PRESETS = {"ubo2014": ubo2014, "ubo2003": ubo2003, "dome2": dome2}
+PRESETS = {"dome1": dome1, "ubo2003": ubo2003, "dome2": dome2}
+#: Former preset names, still accepted by :func:`preset` and :func:`load` with a DeprecationWarning.
+PRESET_ALIASES = {"ubo2014": "dome1"}
 
 
 def preset(name: str) -> Sampling:
-    """A preset sampling by name: one of ``PRESETS`` (``ubo2014``, ``ubo2003``, ``dome2``)."""
+    """A preset sampling by name: one of ``PRESETS`` (``dome1``, ``ubo2003``, ``dome2``).
+
+    A former name of :data:`PRESET_ALIASES` (``ubo2014``) gives its preset
+    with a DeprecationWarning.
+
+    Raises
+    ------
+    SamplingError
+        An unknown name.
+    """
+    if name in PRESET_ALIASES:
+        warn_renamed(f"the sampling preset {name!r}", repr(PRESET_ALIASES[name]))
+        name = PRESET_ALIASES[name]
     try:
         return PRESETS[name]()
     except KeyError:
@@ -489,7 +521,7 @@ def save(sampling: Sampling, path: str | os.PathLike) -> None:
 
 def load(path: str | os.PathLike) -> Sampling:
     """Read a sampling written by :func:`save`, or a preset if ``path`` names one."""
-    if str(path) in PRESETS and not Path(path).exists():
+    if (str(path) in PRESETS or str(path) in PRESET_ALIASES) and not Path(path).exists():
         return preset(str(path))
     try:
         with open(path, encoding="utf-8") as fh:

@@ -2,10 +2,11 @@
 
 One module per area registers its verbs: ``register(sub)`` adds them to the
 ``linbtf`` sub-parsers and, where it has one, ``register_experiments(experiments)``
-adds its ``linbtf experiment NAME`` entries. The modules:
-:mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``), :mod:`.bases`
-(``basis``, ``search``, ``classify``, ``experiment bases|open-questions``), :mod:`.io`
-(``info``, ``convert``).
+adds its ``linbtf experiment NAME`` entries. The modules, in the order of
+:data:`VERB_MODULES`: :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``),
+:mod:`.bases` (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``),
+:mod:`.io` (``info``, ``convert``), :mod:`.multiplex` (``multiplex``,
+``experiment multiplex``), :mod:`.sparse` (``sparse``, ``experiment sparse``).
 ``linbtf VERB --help`` for each.
 """
 

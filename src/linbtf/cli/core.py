@@ -116,14 +116,14 @@ def _cmd_sampling(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ..sampling import PRESETS
+    from ..sampling import PRESET_ALIASES, PRESETS
     from ..synth import KINDS
 
     d = sub.add_parser("demo", help="the main job: synthetic database, models, HTML report")
     d.add_argument("--out", default="demo-out", help="output folder (default: demo-out)")
     d.add_argument("--per-kind", type=int, default=3, help="materials per kind (default 3)")
     d.add_argument("--size", type=int, default=32, help="texels per side (default 32)")
-    d.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS))
+    d.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES))
     d.add_argument("--rank", type=int, default=128, help="rank of the stored models (default 128)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
@@ -132,7 +132,7 @@ def register(sub) -> None:
     s = sub.add_parser("synth", help="render a synthetic material to a .npz BTF")
     s.add_argument("kind", choices=sorted(KINDS))
     s.add_argument("--size", type=int, default=64, help="texels per side (default 64)")
-    s.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS))
+    s.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES))
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("-o", "--output", required=True, help="output file (.npz)")
     s.add_argument("-q", "--quiet", action="store_true")

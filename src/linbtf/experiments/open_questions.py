@@ -22,28 +22,61 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import Counter
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..basis import merge, projection_errors
 from ..color import EPS
+from ..compare import chordal_distance
 from ..errors import ShapeError
 from ..model import ChannelModel
 from .bases import prepare
 
-__all__ = ["run", "subspace_distance_matrix", "downsample_log_y"]
+__all__ = ["run", "subspace_distance_matrix", "cluster_purity", "downsample_log_y"]
 
 
-def subspace_distance_matrix(models: list[ChannelModel], dims: int = 32) -> np.ndarray:
+def subspace_distance_matrix(models: list[ChannelModel], *, dims: int = 32) -> np.ndarray:
     """Chordal distances ``sqrt(sum sin^2 theta)`` between the materials' leading ``dims`` ABRDF subspaces."""
     Us = [m.U[:, : min(dims, m.rank)].astype(np.float64) for m in models]
     D = np.zeros((len(Us), len(Us)))
     for i in range(len(Us)):
         for j in range(i + 1, len(Us)):
-            cos = np.clip(np.linalg.svd(Us[i].T @ Us[j], compute_uv=False), 0, 1)
-            D[i, j] = D[j, i] = np.sqrt(np.sum(1 - cos**2))
+            D[i, j] = D[j, i] = chordal_distance(Us[i], Us[j])
     return D
+
+
+def cluster_purity(clusters: Mapping[Any, Sequence[str]], kind_of: Mapping[str, str]) -> float:
+    """The purity of a clustering against the hand-made kinds.
+
+    ``sum over clusters of (the count of its most frequent kind) / (materials clustered)``:
+    1 when every cluster holds one kind; as low as the largest kind's share
+    when the clusters ignore the kinds (1/2 for two kinds of equal size).
+
+    Parameters
+    ----------
+    clusters : mapping label -> sequence of str
+        The material names of each cluster (every material in one cluster).
+    kind_of : mapping str -> str
+        The hand-made kind of each material.
+
+    Returns
+    -------
+    float in (0, 1]
+
+    Raises
+    ------
+    ShapeError
+        No material in any cluster.
+    """
+    total = sum(len(members) for members in clusters.values())
+    if total == 0:
+        raise ShapeError("cluster purity of an empty clustering")
+    return sum(max(Counter(kind_of[nm] for nm in members).values()) for members in clusters.values()
+               if members) / total
 
 
 def downsample_log_y(B: np.ndarray, shape: tuple[int, int], factor: int) -> np.ndarray:
@@ -132,8 +165,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
         D = subspace_distance_matrix([db.models[nm] for nm in train])
         labels = fcluster(linkage(squareform(D, checks=False), "average"), len(kinds), "maxclust")
         clusters = {c: [nm for nm, lab in zip(train, labels) if lab == c] for c in set(labels)}
-        purity.append(sum(max(sum(db.kind_of[nm] == k for nm in members) for k in kinds)
-                          for members in clusters.values()) / len(train))
+        purity.append(cluster_purity(clusters, db.kind_of))
         cluster_bases = {c: _global_basis(db, members, kmax, seed) for c, members in clusters.items()}
         kind_bases = {k: _global_basis(db, [nm for nm in by_kind[k] if nm != tests[k]], kmax, seed) for k in kinds}
         for k, t in tests.items():

@@ -4,8 +4,12 @@
   memory budgets;
 - :mod:`.outofcore`: truncated SVD in bounded memory (streamed Gram,
   blocked randomized), resumable from checkpoints;
-- :mod:`.distributed`: the same operations on ``dask.distributed``, and
-  per-material fits and common-basis training over a database of stores.
+- :mod:`.distributed`: the same operations on ``dask.distributed``;
+- :mod:`.database`: per-material fits and common-basis training over a
+  database of stores (:func:`~.database.fit_store`, :func:`~.database.train_basis`),
+  on one machine or a cluster;
+- :mod:`.planning`: a model of the time and memory of fitting a database and
+  training a global basis on N machines, from measured rates.
 """
 
 from .outofcore import OutOfCoreInfo, svd

@@ -46,7 +46,7 @@ def _as_sampling(sampling) -> Sampling:
     return preset(sampling) if isinstance(sampling, str) else sampling
 
 
-def material(kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None, *,
+def material(kind: str, size=64, sampling: Sampling | str = "dome1", rng=None, *,
              name: str | None = None, progress: bool = False) -> Btf:
     """Render one procedural material as a linear HDR RGB BTF.
 

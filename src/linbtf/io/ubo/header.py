@@ -286,7 +286,7 @@ def _sampling_section(cur: Cursor) -> Sampling:
     theta_clip = lambda t: np.clip(t, 0.0, np.pi / 2)  # noqa: E731 - rounding of f32 angles only (checked above)
     return Sampling.tensor(spherical_to_cartesian(theta_clip(lights[:, 0]), lights[:, 1]),
                            spherical_to_cartesian(theta_clip(views[:, 0]), views[:, 1]),
-                           name="ubo2014" if (nl, nv) == (151, 151) else f"ubo-{nl}x{nv}")
+                           name="dome1" if (nl, nv) == (151, 151) else f"ubo-{nl}x{nv}")
 
 
 def _spatial_section(cur: Cursor, has_rot: bool) -> tuple[int, int, np.ndarray]:
