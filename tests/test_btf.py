@@ -120,3 +120,35 @@ class TestValidation:
         with pytest.raises(ColorError, match="unknown colour model 'lab'") as from_convert:
             color.convert(np.zeros((4, 3)), "rgb", "lab")
         assert type(from_btf.value) is type(from_convert.value)
+
+
+def test_one_protocol_for_btf_and_btf_file(tmp_path, coded):
+    """Btf and the .btf file handle answer n, m, C, height, width and channel_index alike (BtfLike)."""
+    from linbtf import io
+    from linbtf.btf import BtfLike
+    from linbtf.model import fit
+
+    model = fit(coded, 2, color_model="rgb", method="exact")
+    path = io.write(tmp_path / "c.btf", model, dtype="single")
+    handle = io.open_btf(path)
+    for obj in (coded, handle):
+        assert isinstance(obj, BtfLike)
+        # Independent reference: the fixture's own numbers (361 pairs of small_sampling, 3 x 4 texels, RGB).
+        assert (obj.n, obj.m, obj.C, obj.height, obj.width) == (361, 12, 3, 3, 4)
+        assert [obj.channel_index(c) for c in ("R", "G", "B", 0, 2)] == [0, 1, 2, 0, 2]
+        with pytest.raises(ShapeError, match="no channel 'Q'"):
+            obj.channel_index("Q")
+        with pytest.raises(ShapeError, match="out of range"):
+            obj.channel_index(3)
+        with pytest.raises(ShapeError, match="no channel True"):  # a bool is not a position
+            obj.channel_index(True)
+    with pytest.raises(ShapeError, match=str(path)):  # the file's errors name the file
+        handle.channel_index("Q")
+
+
+def test_options_are_keywords(small_sampling):
+    data = np.zeros((3, 361, 4))
+    with pytest.raises(TypeError, match="positional"):
+        Btf(data, small_sampling, (2, 2), ("a", "b", "c"), "custom")
+    b = Btf(data, small_sampling, (2, 2), channels=("a", "b", "c"), color_model="custom")
+    assert b.channels == ("a", "b", "c")

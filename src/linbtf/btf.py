@@ -15,7 +15,7 @@ in a Zarr store (:class:`linbtf.io.store.BtfStore`) or in a ``.btf`` file
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -101,7 +101,8 @@ class Btf(BtfLike):
     shape : (int, int)
         Spatial size (h, w) of the sample; h * w must equal m.
     channels : sequence of str, optional
-        Channel names; by default those of ``color_model``.
+        Channel names; by default those of ``color_model``. This and the
+        parameters after it are keyword-only.
     color_model : str
         One of :data:`linbtf.color.COLOR_MODELS`, or ``"custom"`` for channels
         that are not a colour (then ``channels`` is required).
@@ -133,6 +134,7 @@ class Btf(BtfLike):
     data: np.ndarray
     sampling: Sampling
     shape: tuple[int, int]
+    _: KW_ONLY  # the options after the data, its sampling and its size are keywords
     channels: tuple[str, ...] | None = None
     color_model: str = "rgb"
     name: str = "btf"
