@@ -22,7 +22,8 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# The long fuzz suite of the binary readers (>= 10,000 mutated .btf files; a few minutes).
+# The long fuzz suite of the binary readers (10,000 mutated .btf files, 2,000 each of .npz and images;
+# about 55 s of CPU: 53 s user measured with /usr/bin/time on the 2-core session machine). .ci/run runs it.
 fuzz: $(STAMP)
 	$(BIN)/python -m pytest -q -m fuzz tests/test_io_fuzz.py --hypothesis-show-statistics
 
