@@ -5,7 +5,7 @@ import pytest
 
 import linbtf
 from linbtf.basis import Basis, merge, projection_errors, train, train_gram
-from linbtf.errors import ShapeError
+from linbtf.errors import ColorError, ShapeError
 
 F32 = np.finfo(np.float32).eps
 
@@ -121,6 +121,14 @@ class TestProjection:
             projection_errors(basis.U, np.zeros((361, 3)), [41])
         with pytest.raises(ShapeError):
             Basis(np.zeros((360, 2)), np.ones(2), basis.sampling)
+        U = np.eye(361, 2)
+        with pytest.raises(ColorError, match="unknown colour model 'lab'"):
+            Basis(U, np.ones(2), basis.sampling, "L", "lab")
+        with pytest.raises(ColorError, match="no channel 'R'"):
+            Basis(U, np.ones(2), basis.sampling, "R", "ubo2014")
+        # Negative controls: a channel of the model, and any name in custom channels.
+        assert Basis(U, np.ones(2), basis.sampling, "Y", "yuv").channel == "Y"
+        assert Basis(U, np.ones(2), basis.sampling, "anything", "custom").S.dtype == np.float32
 
 
 def test_bases_experiment_end_to_end(tmp_path, small_sampling):

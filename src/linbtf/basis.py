@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from .btf import Btf
-from .errors import ShapeError
+from .color import COLOR_MODELS
+from .errors import ColorError, ShapeError
 from .linalg import truncated_svd
 from .linalg._blocks import column_blocks
 from .model import ChannelModel, LinearModel
@@ -51,10 +52,18 @@ class Basis:
     channel : str
         The channel the basis models (e.g. ``"logY"``).
     color_model : str
-        Colour model of that channel.
+        Colour model of that channel: a name of
+        :data:`linbtf.color.COLOR_MODELS` that has ``channel``, or ``custom``.
     materials : list of str
         Names of the training materials.
     meta : dict
+
+    Raises
+    ------
+    ShapeError
+        U and S do not fit (n, k) and (k,), or n is not the sampling's.
+    ColorError
+        An unknown colour model, or a channel it does not have.
     """
 
     U: np.ndarray
@@ -72,6 +81,13 @@ class Basis:
             raise ShapeError(f"basis U {self.U.shape} and S {self.S.shape} do not fit (n, k) and (k,)")
         if self.U.shape[0] != self.sampling.n:
             raise ShapeError(f"basis has {self.U.shape[0]} rows for {self.sampling.n} angle pairs")
+        if self.color_model != "custom":
+            if self.color_model not in COLOR_MODELS:
+                raise ColorError(f"unknown colour model {self.color_model!r}; known: {sorted(COLOR_MODELS)} "
+                                 "or 'custom'")
+            if self.channel not in COLOR_MODELS[self.color_model]:
+                raise ColorError(f"colour model {self.color_model!r} has no channel {self.channel!r}; "
+                                 f"it has {COLOR_MODELS[self.color_model]}")
 
     @property
     def k(self) -> int:
