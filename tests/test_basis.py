@@ -211,3 +211,12 @@ def test_downsample_log_y_averages_radiance():
     np.testing.assert_allclose(np.exp(out) - 1e-5, [[2.0], [2.0]], rtol=1e-5)
     with pytest.raises(ShapeError):
         downsample_log_y(B, (2, 2), 3)
+
+
+def test_train_refuses_what_is_not_a_fit(small_sampling):
+    from linbtf.basis import train
+    from linbtf.errors import ArgumentError, LinbtfError
+
+    with pytest.raises(ArgumentError, match="got ndarray"):
+        train([np.eye(361, 2)], 1)
+    assert issubclass(ArgumentError, LinbtfError)

@@ -152,3 +152,15 @@ def test_options_are_keywords(small_sampling):
         Btf(data, small_sampling, (2, 2), ("a", "b", "c"), "custom")
     b = Btf(data, small_sampling, (2, 2), channels=("a", "b", "c"), color_model="custom")
     assert b.channels == ("a", "b", "c")
+
+
+def test_write_dfmf_needs_a_model(tmp_path, coded):
+    from linbtf.errors import ArgumentError, DtypeError
+    from linbtf.io import write_dfmf
+    from linbtf.model import fit
+
+    with pytest.raises(ArgumentError, match="needs a LinearModel, got Btf"):
+        write_dfmf(tmp_path / "x.btf", coded)
+    with pytest.raises(DtypeError, match="'half' or 'single'"):
+        write_dfmf(tmp_path / "x.btf", fit(coded, 1, color_model="rgb", method="exact"), dtype="double")
+    assert not (tmp_path / "x.btf").exists()  # nothing written for a refused call

@@ -11,7 +11,7 @@ from linbtf.basis import train_gram
 from linbtf.cli import main
 from linbtf.compare import AbrdfIndex, classify, material_distance, pairwise_distances
 from linbtf.linalg import kmeans
-from linbtf.errors import ShapeError
+from linbtf.errors import ArgumentError, ShapeError
 
 KINDS = ("wood", "leather", "fabric")
 
@@ -61,7 +61,7 @@ class TestMaterialDistance:
                     < material_distance(half_a, fabric, method=method, dims=8))
 
     def test_unknown_method(self, rng):
-        with pytest.raises(ValueError, match="unknown material distance"):
+        with pytest.raises(ArgumentError, match="unknown material distance"):
             material_distance(np.ones((2, 3)), np.ones((2, 3)), method="cosine")
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from .btf import Btf
 from .color import COLOR_MODELS
-from .errors import ColorError, ShapeError
+from .errors import ArgumentError, ColorError, ShapeError
 from .linalg import truncated_svd
 from .linalg._blocks import column_blocks
 from .model import ChannelModel, LinearModel
@@ -201,7 +201,7 @@ def _weighted_factors(models: Iterable, channel: str) -> tuple[list[np.ndarray],
         elif isinstance(m, ChannelModel):
             cm, name, samp = m, f"material-{i}", None
         else:
-            raise TypeError(f"train needs fitted models (LinearModel or ChannelModel), got {type(m).__name__}")
+            raise ArgumentError(f"train needs fitted models (LinearModel or ChannelModel), got {type(m).__name__}")
         if sampling is None:
             sampling = samp
         elif samp is not None and samp.n != sampling.n:

@@ -27,7 +27,7 @@ import numpy as np
 from .basis import Basis
 from .btf import Btf
 from .deprecation import renamed_keyword, warn_renamed
-from .errors import ShapeError
+from .errors import ArgumentError, ShapeError
 
 __all__ = ["pairwise_distances", "chordal_distance", "material_distance", "material_distances", "AbrdfIndex", "classify"]
 
@@ -118,7 +118,7 @@ def material_distance(Xa: np.ndarray, Xb: np.ndarray, *, method: str = "subspace
         root = scipy.linalg.sqrtm(Ca @ Cb)
         tr = np.trace(Ca) + np.trace(Cb) - 2 * np.real(np.trace(root))
         return float(np.sqrt(max(np.sum((mu_a - mu_b) ** 2) + tr, 0.0)))
-    raise ValueError(f"unknown material distance {method!r}; use 'subspace' or 'frechet'")
+    raise ArgumentError(f"unknown material distance {method!r}; use 'subspace' or 'frechet'")
 
 
 @dataclass

@@ -16,7 +16,7 @@ data outside a transform's domain) a :class:`ColorError`.
 from __future__ import annotations
 
 __all__ = ["LinbtfError", "ShapeError", "NonFiniteError", "DtypeError", "MissingSpectrumError", "ColorError",
-           "SamplingError", "FormatError", "AcquisitionError"]
+           "SamplingError", "FormatError", "AcquisitionError", "ArgumentError", "RankError"]
 
 
 class LinbtfError(Exception):
@@ -57,3 +57,11 @@ class FormatError(LinbtfError, ValueError):
 class AcquisitionError(LinbtfError, ValueError):
     """An acquisition that cannot be planned or inverted: no S-matrix of the asked order, a singular
     pattern matrix, captures that hold NaN/Inf or saturated pixels where none are allowed."""
+
+
+class ArgumentError(LinbtfError, ValueError):
+    """An option outside its allowed values or range (the message names the argument and the range)."""
+
+
+class RankError(ArgumentError, ShapeError):
+    """A rank k outside [1, min(n, m)] for the matrix it is asked of."""

@@ -25,7 +25,7 @@ import numpy as np
 
 from ... import color
 from ...btf import Btf
-from ...errors import ColorError, FormatError, NonFiniteError, ShapeError
+from ...errors import ArgumentError, ColorError, FormatError, NonFiniteError, ShapeError
 from ...model import ChannelModel, LinearModel
 from . import layout
 from .layout import COLOR_MODEL_IDS, F32_MAX
@@ -64,7 +64,7 @@ class Decoders:
     def _finish(self, stored: np.ndarray, color_as: str) -> tuple[np.ndarray, str, tuple[str, ...] | None]:
         """Stored values (C, ...) in the requested colour representation: data, model, channel names."""
         if color_as not in ("native", "rgb", "stored"):
-            raise ShapeError(f"color must be 'native', 'rgb' or 'stored', got {color_as!r}")
+            raise ArgumentError(f"color must be 'native', 'rgb' or 'stored', got {color_as!r}")
         if color_as == "stored" or (color_as == "native" and (self._full_stored or not self.decodable)):
             if self._full_stored:
                 return stored, self.stored_color_model, None
@@ -112,7 +112,7 @@ class Decoders:
     def blocks(self, columns: int = layout.BLOCK_COLUMNS, color: str = "native") -> Iterator[tuple[int, int, np.ndarray]]:
         """The whole BTF in column blocks: ``(start, stop, data)`` with data (C, n, stop - start)."""
         if columns < 1:
-            raise ShapeError(f"block width must be positive, got {columns}")
+            raise ArgumentError(f"block width must be positive, got {columns}")
         for start in range(0, self.m, columns):
             stop = min(self.m, start + columns)
             data, _, _ = self._finish(self.stored(None, slice(start, stop)), color)

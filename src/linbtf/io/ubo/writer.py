@@ -23,7 +23,7 @@ import numpy as np
 
 from ... import color
 from ..._atomic import atomic_write
-from ...errors import DtypeError, ShapeError
+from ...errors import ArgumentError, DtypeError, ShapeError
 from ...model import LinearModel
 from ...sampling import Sampling, cartesian_to_spherical
 from ...version import __version__
@@ -114,7 +114,7 @@ def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "hal
         ``dtype`` is neither ``"half"`` nor ``"single"``.
     """
     if not isinstance(model, LinearModel):
-        raise TypeError(f"write_dfmf needs a LinearModel, got {type(model).__name__}")
+        raise ArgumentError(f"write_dfmf needs a LinearModel, got {type(model).__name__}")
     scalars = {"half": 2, "single": 4}
     if dtype not in scalars:
         raise DtypeError(f"DFMF dtype must be 'half' or 'single', got {dtype!r}")
