@@ -98,3 +98,11 @@ def test_files_section_psm(demo):
     # Negative control: the comparison tells the channels apart (R's errors are not G's).
     r, g = (np.asarray(files["psm"]["relative_error_rank_1_to_6"][c]) for c in ("R", "G"))
     assert np.abs(r - g).max() > 1e-3
+
+
+def test_viewer_written_and_linked(demo):
+    out, summary = demo
+    html = (out / "report.html").read_text()
+    assert '<a href="viewer/index.html">' in html
+    assert summary["viewer"]["index"] == "viewer/index.html"
+    assert (out / "viewer" / "index.html").is_file() and (out / "viewer" / "data" / "reference.js").is_file()
