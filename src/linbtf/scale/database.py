@@ -165,17 +165,17 @@ def _check_database(stores: list[BtfStore]) -> None:
                              f"{first.sampling.n} angle pairs); a common basis needs one sampling")
 
 
-def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", method: str = "merge",
+def train_basis(stores, k: int, *, rank: int = 512, channel: str = "logY", method: str = "merge",
                 svd_method: str = "auto", memory=None, client=None, width: int | None = None, rng: int = 0,
                 name: str = "basis", checkpoint=None, progress: bool = True) -> Basis:
-    """A common basis of ``size`` vectors from a database of BTF stores, in bounded memory.
+    """A common basis of ``k`` vectors from a database of BTF stores, in bounded memory.
 
     Parameters
     ----------
     stores : sequence of BtfStore or paths
         One material each, all on one sampling.
-    size : int
-        Basis vectors k.
+    k : int
+        Basis vectors (the basis size, as in :func:`linbtf.basis.train`).
     rank : int
         Per-material fit rank r (merge; the paper: 512).
     channel : str
@@ -188,7 +188,7 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
     client : distributed.Client, optional
         Map the fits over its workers and reduce in a tree of tasks.
     width : int, optional
-        Tree-merge width (default max(size, 2048), as :func:`linbtf.basis.train`).
+        Tree-merge width (default max(k, 2048), as :func:`linbtf.basis.train`).
     checkpoint : path, optional
         Folder where each finished material's factor (or Gram matrix) and
         each unfinished fit's state are kept: a stopped run resumes without
@@ -209,7 +209,7 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
     names = [s.name for s in sts]
     n = sts[0].n
     if method == "merge":
-        width = max(size, width or max(size, 2048))
+        width = max(k, width or max(k, 2048))
         if client is not None:
             futs = client.map(_us_factor, paths, rank=rank, channel=channel, method=svd_method, memory=memory,
                               rng=rng, pure=False)
@@ -226,10 +226,10 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
                        for i, p in enumerate(tqdm(paths, desc="fit", unit="material", disable=not progress))]
             ranks = [f.shape[1] for f in factors]
             top = None
-        if size > min(n, sum(ranks)):
-            raise ShapeError(f"a basis of {size} vectors needs at least {size} training columns and rows; "
+        if k > min(n, sum(ranks)):
+            raise ShapeError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
                              f"have {sum(ranks)} columns and {n} rows")
-        U, S = merge([top] if top is not None else factors, size, width=width, rng=rng)
+        U, S = merge([top] if top is not None else factors, k, width=width, rng=rng)
         meta = {"name": name, "method": "merge", "ranks": ranks, "out_of_core": True}
     elif method == "gram":
         if client is not None:
@@ -241,9 +241,9 @@ def train_basis(stores, size: int, *, rank: int = 512, channel: str = "logY", me
             for i, p in enumerate(tqdm(paths, desc="gram", unit="material", disable=not progress)):
                 G += _cached(checkpoint, f"gram-{i}", lambda p=p, i=i: _gram_of(
                     p, channel, memory, None if checkpoint is None else Path(checkpoint) / f"gram-{i}"))
-        if not 1 <= size <= n:
-            raise ShapeError(f"basis size must be in [1, {n}], got {size}")
-        w, U = top_eigh(G, size, overwrite=True)
+        if not 1 <= k <= n:
+            raise ShapeError(f"basis size k must be in [1, {n}], got {k}")
+        w, U = top_eigh(G, k, overwrite=True)
         U, S = U.astype(np.float32), np.sqrt(w)
         meta = {"name": name, "method": "gram", "out_of_core": True}
     else:

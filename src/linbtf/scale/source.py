@@ -145,7 +145,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             if not full and have == "rgb":
                 from ..color import decode_ubo_rgb
 
-                stored = decode_ubo_rgb(stored, f.color_model_id, f.color_mean, f.color_matrix, axis=0)
+                stored = decode_ubo_rgb(stored, f.color_model_id, mean=f.color_mean, matrix=f.color_matrix, axis=0)
             return np.asarray(stored, dtype=np.float32)
 
         return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
