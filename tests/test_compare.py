@@ -9,8 +9,9 @@ from scipy.spatial.distance import cdist
 import linbtf
 from linbtf.basis import train_gram
 from linbtf.cli import main
-from linbtf.compare import AbrdfIndex, classify, kmeans, material_distance, pairwise_distances
-from linbtf.errors import ShapeError
+from linbtf.compare import AbrdfIndex, classify, material_distance, pairwise_distances
+from linbtf.linalg import kmeans
+from linbtf.errors import ArgumentError, ShapeError
 
 KINDS = ("wood", "leather", "fabric")
 
@@ -42,10 +43,10 @@ class TestMaterialDistance:
     def test_identities(self, rng):
         X = rng.standard_normal((10, 300))
         assert material_distance(X, X) == pytest.approx(0, abs=1e-6)
-        assert material_distance(X, X, "frechet") == pytest.approx(0, abs=1e-5)
+        assert material_distance(X, X, method="frechet") == pytest.approx(0, abs=1e-5)
         shift = np.zeros((10, 1))
         shift[3] = 2.0
-        assert material_distance(X, X + shift, "frechet", dims=10) == pytest.approx(2.0, rel=1e-6)
+        assert material_distance(X, X + shift, method="frechet", dims=10) == pytest.approx(2.0, rel=1e-6)
         A = np.zeros((6, 50))
         A[:3] = rng.standard_normal((3, 50))
         B = np.zeros((6, 50))
@@ -56,12 +57,12 @@ class TestMaterialDistance:
         wood, fabric = basis.project(db[0]), basis.project(db[6])
         half_a, half_b = wood[:, ::2], wood[:, 1::2]
         for method in ("subspace", "frechet"):
-            assert material_distance(half_a, half_b, method, dims=8) < material_distance(half_a, fabric, method,
-                                                                                         dims=8)
+            assert (material_distance(half_a, half_b, method=method, dims=8)
+                    < material_distance(half_a, fabric, method=method, dims=8))
 
     def test_unknown_method(self, rng):
-        with pytest.raises(ValueError, match="unknown material distance"):
-            material_distance(np.ones((2, 3)), np.ones((2, 3)), "cosine")
+        with pytest.raises(ArgumentError, match="unknown material distance"):
+            material_distance(np.ones((2, 3)), np.ones((2, 3)), method="cosine")
 
 
 class TestIndex:
@@ -148,3 +149,18 @@ def test_cli_basis_project(tmp_path, db, capsys):
     # The re-factorised model is the rank-6 truncated SVD of the projection U U^T B.
     S_proj = np.linalg.svd(U @ (U.T @ B), compute_uv=False)[:6]
     assert np.allclose(model["logY"].S, S_proj, rtol=1e-4)
+
+
+def test_chordal_distance_closed_forms(rng):
+    from linbtf.compare import chordal_distance
+
+    t = 0.3
+    e1 = np.array([[1.0], [0.0], [0.0]])
+    assert chordal_distance(e1, np.array([[np.cos(t)], [np.sin(t)], [0.0]])) == pytest.approx(np.sin(t), rel=1e-12)
+    Q, _ = np.linalg.qr(rng.standard_normal((10, 4)))
+    R, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    # the span, not the basis, counts; 1 - cos^2 of rounded cosines leaves sqrt(r * a few eps)
+    assert chordal_distance(Q, Q @ R) == pytest.approx(0, abs=np.sqrt(64 * np.finfo(float).eps))
+    assert chordal_distance(np.eye(6)[:, :3], np.eye(6)[:, 3:]) == pytest.approx(np.sqrt(3), rel=1e-12)
+    with pytest.raises(ShapeError):
+        chordal_distance(np.eye(3), np.eye(4))

@@ -101,7 +101,7 @@ class TestHemisphereInterpolator:
 
 
 class TestPairInterpolator:
-    @pytest.mark.parametrize("name", ["ubo2003", "ubo2014", "dome2"])
+    @pytest.mark.parametrize("name", ["ubo2003", "dome1", "dome2"])
     def test_measured_pairs_are_one_hot(self, name):
         s = linbtf.sampling.preset(name)
         rows, w = PairInterpolator(s).weights(s.light, s.view)

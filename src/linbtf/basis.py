@@ -27,10 +27,11 @@ from typing import Any
 import numpy as np
 
 from .btf import Btf
-from .errors import ShapeError
+from .color import COLOR_MODELS
+from .errors import ArgumentError, ColorError, ShapeError
 from .linalg import truncated_svd
 from .linalg._blocks import column_blocks
-from .model import ChannelModel, LinearModel, _in_color_model
+from .model import ChannelModel, LinearModel
 from .sampling import Sampling
 
 __all__ = ["Basis", "train", "train_gram", "merge", "projection_errors"]
@@ -44,16 +45,25 @@ class Basis:
     ----------
     U : ndarray, shape (n, k), float32
         Orthonormal columns, most important first.
-    S : ndarray, shape (k,)
-        Singular values of the training data along each column (weights).
+    S : ndarray, shape (k,), float32
+        Singular values of the training data along each column (weights);
+        float32, as :attr:`linbtf.model.ChannelModel.S`.
     sampling : Sampling
     channel : str
         The channel the basis models (e.g. ``"logY"``).
     color_model : str
-        Colour model of that channel.
+        Colour model of that channel: a name of
+        :data:`linbtf.color.COLOR_MODELS` that has ``channel``, or ``custom``.
     materials : list of str
         Names of the training materials.
     meta : dict
+
+    Raises
+    ------
+    ShapeError
+        U and S do not fit (n, k) and (k,), or n is not the sampling's.
+    ColorError
+        An unknown colour model, or a channel it does not have.
     """
 
     U: np.ndarray
@@ -66,11 +76,18 @@ class Basis:
 
     def __post_init__(self):
         self.U = np.ascontiguousarray(self.U, dtype=np.float32)
-        self.S = np.asarray(self.S, dtype=np.float64)
+        self.S = np.ascontiguousarray(self.S, dtype=np.float32)
         if self.U.ndim != 2 or self.S.shape != (self.U.shape[1],):
             raise ShapeError(f"basis U {self.U.shape} and S {self.S.shape} do not fit (n, k) and (k,)")
         if self.U.shape[0] != self.sampling.n:
             raise ShapeError(f"basis has {self.U.shape[0]} rows for {self.sampling.n} angle pairs")
+        if self.color_model != "custom":
+            if self.color_model not in COLOR_MODELS:
+                raise ColorError(f"unknown colour model {self.color_model!r}; known: {sorted(COLOR_MODELS)} "
+                                 "or 'custom'")
+            if self.channel not in COLOR_MODELS[self.color_model]:
+                raise ColorError(f"colour model {self.color_model!r} has no channel {self.channel!r}; "
+                                 f"it has {COLOR_MODELS[self.color_model]}")
 
     @property
     def k(self) -> int:
@@ -91,7 +108,7 @@ class Basis:
         if isinstance(btf, Btf):
             if btf.n != self.U.shape[0]:
                 raise ShapeError(f"BTF {btf.name!r} has {btf.n} angle pairs; the basis {self.U.shape[0]}")
-            return _in_color_model(btf, self.color_model).matrix(self.channel)
+            return btf.in_color_model(self.color_model).matrix(self.channel)
         B = np.asarray(btf)
         if B.ndim != 2 or B.shape[0] != self.U.shape[0]:
             raise ShapeError(f"matrix of shape {B.shape} does not fit a basis with {self.U.shape[0]} rows")
@@ -184,7 +201,7 @@ def _weighted_factors(models: Iterable, channel: str) -> tuple[list[np.ndarray],
         elif isinstance(m, ChannelModel):
             cm, name, samp = m, f"material-{i}", None
         else:
-            raise TypeError(f"train needs fitted models (LinearModel or ChannelModel), got {type(m).__name__}")
+            raise ArgumentError(f"train needs fitted models (LinearModel or ChannelModel), got {type(m).__name__}")
         if sampling is None:
             sampling = samp
         elif samp is not None and samp.n != sampling.n:
@@ -214,13 +231,16 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     ----------
     parts : sequence of ndarray, each (n, r_i)
     k : int
+        Basis size.
     width : int, optional
         Columns a node may keep; at least k.
+    rng : numpy.random.Generator or int
+        Seed of the randomized SVDs (default 0: reproducible).
 
     Returns
     -------
     U : ndarray, shape (n, k), float32
-    S : ndarray, shape (k,), float64
+    S : ndarray, shape (k,), float32
     """
     width = max(k, width or k)
     total = sum(p.shape[1] for p in parts)
@@ -233,7 +253,7 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
         if len(nodes) == 1 or sum(n.shape[1] for n in nodes) <= 2 * width:
             stacked = np.hstack(nodes) if len(nodes) > 1 else nodes[0]
             U, S, _ = truncated_svd(stacked, min(k, *stacked.shape), rng=rng)
-            return U, S.astype(np.float64)
+            return U, S.astype(np.float32)
         merged = []
         for i in range(0, len(nodes), 2):
             group = nodes[i : i + 2]
@@ -259,11 +279,22 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
         Channel of the LinearModels to use.
     width : int, optional
         Tree-merge width (see :func:`merge`; default max(k, 2048)).
-    rng : seed of the randomized merges.
+    rng : numpy.random.Generator or int
+        Seed of the randomized merges (default 0: reproducible).
+    name : str
+        Recorded in ``meta["name"]``.
 
     Returns
     -------
     Basis
+        Over the models' sampling, in their colour model (``custom`` for
+        bare ChannelModels), with ``meta["ranks"]`` of the training fits.
+
+    Raises
+    ------
+    ShapeError
+        No model, models on different samplings, ChannelModels alone (no
+        sampling), or more vectors than training columns or rows.
     """
     parts, names, sampling = _weighted_factors(models, channel)
     if sampling is None:
@@ -279,33 +310,39 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     """The exact basis of a set of BTFs: eigenvectors of ``sum_i B_i B_i^T`` (float64).
 
     One pass over each BTF (streamed: the iterable may render or read them one
-    at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB).
+    at a time); needs an n x n float64 matrix (n = 26,136: 5.5 GB). The
+    singular values are the square roots of the k largest eigenvalues.
 
     Parameters
     ----------
     btfs : iterable of Btf
-        The training materials, all on one sampling (n angle pairs).
+        The training materials, all on one sampling (consumed once).
     k : int
-        Basis size, 1 <= k <= n.
+        Basis size, in [1, n].
     channel : str
-        Channel to train on (in ``color_model``).
+        The channel trained on, after conversion to ``color_model``.
     color_model : str
-        Colour model the BTFs are converted to first.
+        The channel space (``custom``: the BTFs' channels as they are).
     name : str
-        Stored in the basis' meta.
+        Recorded in ``meta["name"]``.
 
     Returns
     -------
     Basis
         U (n, k) from :func:`linbtf.linalg.top_eigh`, S the square roots of
         the eigenvalues.
+
+    Raises
+    ------
+    ShapeError
+        No BTF, BTFs on different numbers of angle pairs, or k outside [1, n].
     """
     from .linalg.kernels import gram_rows, top_eigh
 
     G = None
     names, sampling = [], None
     for btf in btfs:
-        B = _in_color_model(btf, color_model).matrix(channel)
+        B = btf.in_color_model(color_model).matrix(channel)
         g = gram_rows(B)
         if G is None:
             G, sampling = g, btf.sampling

@@ -193,7 +193,7 @@ def register(sub) -> None:
 
 def register_experiments(experiments) -> None:
     """Add this module's ``linbtf experiment`` entries."""
-    from ..sampling import PRESETS
+    from ..sampling import PRESET_ALIASES, PRESETS
 
     eb = experiments.add_parser("bases", help="class vs global bases against basis size (the paper's Figure 3)")
     eb.add_argument("--out", default="experiment-bases", help="output folder")

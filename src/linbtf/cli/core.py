@@ -162,14 +162,14 @@ def _cmd_sampling(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ..sampling import PRESETS
+    from ..sampling import PRESET_ALIASES, PRESETS
     from ..synth import KINDS
 
     d = sub.add_parser("demo", help="the main job: synthetic database, models, HTML report")
     d.add_argument("--out", default="demo-out", help="output folder")
     d.add_argument("--per-kind", type=positive_int, default=3, help="materials per kind")
     d.add_argument("--size", type=positive_int, default=32, help="texels per side")
-    d.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS), help="sampling preset of the synthetic database")
+    d.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset of the synthetic database")
     d.add_argument("--rank", type=positive_int, default=128, help="rank of the stored models")
     d.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
@@ -178,7 +178,7 @@ def register(sub) -> None:
     s = sub.add_parser("synth", help="render a synthetic material to a .npz BTF")
     s.add_argument("kind", choices=sorted(KINDS), help="material kind")
     s.add_argument("--size", type=positive_int, default=64, help="texels per side")
-    s.add_argument("--sampling", default="ubo2014", choices=sorted(PRESETS), help="sampling preset")
+    s.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset")
     s.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     s.add_argument("-o", "--output", required=True, help="output file (.npz, .zarr or .btf)")
     s.add_argument("--json", action="store_true", help="print what was written as JSON")

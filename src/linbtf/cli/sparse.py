@@ -195,7 +195,7 @@ def register(sub) -> None:
 
 def register_experiments(experiments) -> None:
     """Add ``linbtf experiment sparse``."""
-    from ..sampling import PRESETS
+    from ..sampling import PRESET_ALIASES, PRESETS
 
     e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured",
                                formatter_class=HelpFormatter)
@@ -204,7 +204,7 @@ def register_experiments(experiments) -> None:
                    help="synthetic kinds")
     e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
-    e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS))
+    e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES))
     e.add_argument("--basis-size", type=positive_int, default=256, help="class basis size (capped by the training data)")
     e.add_argument("--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step")
     e.add_argument("--clusters", type=positive_int, default=4, help="apparent BTF: patch clusters")

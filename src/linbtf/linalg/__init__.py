@@ -1,4 +1,4 @@
-"""Numerical core: the SVD engine, its kernels and error metrics.
+"""Numerical core: the SVD engine, its kernels, error metrics and k-means.
 
 One home for the numerics that models, bases and acquisition share
 (DESIGN.md section 2.1):
@@ -16,6 +16,7 @@ One home for the numerics that models, bases and acquisition share
 
 from .algorithms import adaptive_randomized_svd, empca, gram_svd, randomized_svd, range_finder
 from .kernels import check_rank, orthonormalize, svd_flip, top_eigh
+from .clustering import kmeans
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
 from .passes import ArrayPasses, Passes
 from .svd import METHODS, SvdInfo, SvdResult, choose_method, run_method, truncated_svd
@@ -43,4 +44,5 @@ __all__ = [
     "frobenius_norm2",
     "psnr",
     "rank_for_error",
+    "kmeans",
 ]
