@@ -1,0 +1,455 @@
+"""A linbtf model as a Mitsuba 3 BSDF: the ``linbtf`` plugin.
+
+:func:`register` (or :func:`import_mitsuba`) registers a BSDF named
+``linbtf`` with Mitsuba 3 (``pip install 'linbtf[mitsuba]'``, ``mitsuba==3.9.1``).
+It evaluates a :class:`~linbtf.model.LinearModel` straight from its factors
+(or a raw :class:`~linbtf.btf.Btf`) with :func:`linbtf.render.evaluate`, the
+one direction interpolation and colour decoding that the browser viewer and
+``linbtf export`` use too, at the local directions of each shading point and
+the texel under its texture coordinates.
+
+Geometry
+--------
+The BTF's sample frame is Mitsuba's shading frame: x = ``sh_frame.s`` (along
+dp/du), y = ``sh_frame.t`` (= n x s), z = the shading normal. The texel is
+the nearest one to ``(u, v) * scale`` wrapped to [0, 1): column
+``floor(frac(u * scale) * w)``, row ``floor(frac(v * scale) * h)`` (row 0 at
+v = 0, as Mitsuba's ``bitmap`` texture). In radiance transport the view is
+``si.wi`` (towards the camera) and the light is ``wo``; in importance
+transport the two swap. The BSDF is one-sided: zero when either direction is
+below the surface.
+
+BTF values and the BSDF
+-----------------------
+Mitsuba's ``BSDF.eval`` returns ``f(wi, wo) * cos(theta_o)``. A measured BTF
+value is the reflected radiance for a light of unit irradiance at normal
+incidence, which includes the foreshortening ``cos(theta_l)`` of the light:
+``B = f * cos(theta_l)``. Which convention a file has:
+
+==========================  ====================================  ==================
+source                      convention                            ``meta`` key
+==========================  ====================================  ==================
+``linbtf.synth``            cosine included                       ``cosine_in_data``
+UBO2014 ``.btf`` (v > 1)    its header's cosine flag              ``cosine_in_data``
+UBO ``.btf`` v 1            no flag: read as excluded (the        ``cosine_in_data``
+                            reader's convention)
+psm, RTI and other          cosine included (photographs of a     (absent)
+photographs, image sets     lit sample always include it)
+==========================  ====================================  ==================
+
+An absent key means "included" (measured data); the plugin's ``cosine``
+option overrides it. With the cosine excluded the data is the ABRDF ``f`` and
+the plugin returns ``B * cos(theta_o)``. With it included the plugin returns
+``B * cos(theta_o) / c~``, where ``c~`` is the light cosine of the measured
+rows interpolated with the same weights as the data (linear for linear
+channels, geometric for the log-luminance model, so that the data of a
+Lambertian surface, ``rho / pi * cos(theta_l)``, gives exactly
+``rho / pi * cos(theta_o)`` everywhere): at a measured pair the factor is
+exactly 1, between measured lights it corrects the interpolation's cosine to
+the query's, and beyond the lowest measured ring (where the interpolation
+holds the boundary value) it makes the foreshortening fall to 0 at the
+horizon instead of holding ``cos(75 deg)``.
+
+Sampling
+--------
+Cosine-weighted hemisphere sampling of ``wo`` (pdf ``cos(theta_o) / pi``),
+whose weight ``eval / pdf`` is ``pi f``; exactly the importance of a
+Lambertian surface and never zero where the BSDF is not.
+
+Variants and speed
+------------------
+RGB variants only (``scalar_rgb``, ``llvm_ad_rgb``, ``cuda_ad_rgb``): the
+model decodes to linear RGB. ``eval`` converts the wavefront to NumPy, so the
+JIT variants must trace loops and virtual calls in evaluated (wavefront)
+mode; :func:`register` turns Dr.Jit's ``SymbolicLoops`` and ``SymbolicCalls``
+flags off for the process. The ``llvm_*`` variants crash with LLVM 14/15 in
+Dr.Jit's JIT and work with LLVM 19; :func:`import_mitsuba` points
+``DRJIT_LIBLLVM_PATH`` at Debian's ``libLLVM.so.19.1`` when it exists and the
+variable is unset (``apt-get install libllvm19``).
+
+Use in one's own scene
+----------------------
+Python::
+
+    from linbtf.render import mitsuba as lm
+    mi = lm.import_mitsuba("llvm_ad_rgb")        # sets the variant, registers "linbtf"
+    scene = mi.load_dict({"type": "scene", ...,
+        "shape": {"type": "sphere", "bsdf": {"type": "linbtf", "filename": "wood.npz",
+                                              "scale": 2.0, "rank": 32}}})
+
+or, with a model in memory, ``"bsdf": lm.bsdf_dict(model, scale=2.0)``. XML
+(after :func:`register` in the same process)::
+
+    <bsdf type="linbtf">
+        <string name="filename" value="wood.npz"/>
+        <float name="scale" value="2"/>
+        <integer name="rank" value="32"/>
+        <string name="cosine" value="auto"/>   <!-- auto | included | excluded -->
+    </bsdf>
+
+References
+----------
+.. [1] W. Jakob, S. Speierer, N. Roussel et al., "Mitsuba 3 renderer",
+   https://mitsuba-renderer.org, version 3.9.1 (Python plugins:
+   ``mi.register_bsdf``).
+.. [2] D. den Brok, M. Weinmann, R. Klein, "Linear models for material BTFs
+   and possible applications", 2015, section 2 (the BTF as ABRDFs).
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from ..btf import Btf
+from ..errors import LinbtfError
+from ..model import LinearModel
+from .evaluate import METHODS, evaluate, pair_interpolator
+
+__all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
+           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "RGB_VARIANTS"]
+
+#: The Mitsuba release the plugin is written and tested against (``linbtf[mitsuba]``).
+MITSUBA_VERSION = "3.9.1"
+#: Where Debian and Ubuntu put LLVM 19's shared library (package ``libllvm19``).
+LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1", "/usr/lib/aarch64-linux-gnu/libLLVM.so.19.1",
+                   "/usr/lib/llvm-19/lib/libLLVM.so.19.1")
+#: The variants the plugin renders in (the model decodes to linear RGB).
+RGB_VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb")
+#: Values of the ``cosine`` option.
+COSINE_OPTIONS = ("auto", "included", "excluded")
+
+_INSTALL_HINT = "pip install 'linbtf[mitsuba]'"
+
+
+class RenderError(LinbtfError, ValueError):
+    """A render that cannot be set up: Mitsuba missing, a bad variant, scene or plugin option."""
+
+
+def llvm_library() -> str | None:
+    """The LLVM library Dr.Jit's ``llvm_*`` variants should load, or None.
+
+    ``DRJIT_LIBLLVM_PATH`` when set, else the first of :data:`LLVM_CANDIDATES`
+    (or any ``libLLVM.so.19*`` beside them) that exists.
+    """
+    env = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if env:
+        return env
+    for path in LLVM_CANDIDATES:
+        if os.path.exists(path):
+            return path
+    found = sorted(glob.glob("/usr/lib/*/libLLVM.so.19*") + glob.glob("/usr/lib/llvm-19/lib/libLLVM.so.19*"))
+    return found[0] if found else None
+
+
+_lock = threading.Lock()
+_registered: set[str] = set()
+
+
+def import_mitsuba(variant: str | None = None):
+    """Import Mitsuba, set ``variant`` and register the ``linbtf`` BSDF for it.
+
+    Sets ``DRJIT_LIBLLVM_PATH`` (when unset) to :func:`llvm_library` before
+    Dr.Jit is first imported: the ``llvm_*`` variants need LLVM 19.
+
+    Parameters
+    ----------
+    variant : str, optional
+        One of :data:`RGB_VARIANTS`; default: the current variant if one is
+        set, else ``llvm_ad_rgb`` where it works and ``scalar_rgb`` otherwise.
+
+    Returns
+    -------
+    module
+        ``mitsuba``, with the variant set.
+
+    Raises
+    ------
+    RenderError
+        Mitsuba is not installed, or the variant is not an RGB variant of
+        this build.
+    """
+    lib = llvm_library()
+    if lib and "DRJIT_LIBLLVM_PATH" not in os.environ:
+        os.environ["DRJIT_LIBLLVM_PATH"] = lib
+    try:
+        import mitsuba as mi
+    except ImportError:
+        raise RenderError(f"rendering needs Mitsuba {MITSUBA_VERSION}: {_INSTALL_HINT}") from None
+    if variant is None:
+        variant = mi.variant() or ("llvm_ad_rgb" if lib else "scalar_rgb")
+    if variant not in RGB_VARIANTS:
+        raise RenderError(f"variant {variant!r} is not supported: the linbtf BSDF renders in {RGB_VARIANTS}")
+    if variant not in mi.variants():
+        raise RenderError(f"variant {variant!r} is not in this Mitsuba build (it has {mi.variants()})")
+    try:
+        mi.set_variant(variant)
+    except Exception as exc:  # Dr.Jit reports a missing LLVM/CUDA backend as a plain exception
+        raise RenderError(f"cannot start Mitsuba variant {variant!r}: {exc}") from None
+    register(mi)
+    return mi
+
+
+def register(mi=None) -> None:
+    """Register the ``linbtf`` BSDF for Mitsuba's current variant (idempotent).
+
+    In the JIT variants this also turns Dr.Jit's symbolic loops and calls off
+    for the whole process: the plugin's ``eval`` runs NumPy on concrete
+    wavefronts, which recorded (symbolic) loops cannot give it.
+    """
+    if mi is None:
+        mi = import_mitsuba()  # it calls back into register
+        return
+    variant = mi.variant()
+    if variant not in RGB_VARIANTS:
+        raise RenderError(f"variant {variant!r} is not supported: the linbtf BSDF renders in {RGB_VARIANTS}")
+    import drjit as dr
+
+    if dr.is_jit_v(mi.Float):
+        dr.set_flag(dr.JitFlag.SymbolicLoops, False)
+        dr.set_flag(dr.JitFlag.SymbolicCalls, False)
+    with _lock:
+        if variant in _registered:
+            return
+        cls = _bsdf_class(mi, dr)
+        mi.register_bsdf("linbtf", lambda props: cls(props))
+        _registered.add(variant)
+
+
+# -- the material: a model and its conventions, independent of Mitsuba ------------------------
+
+class Material:
+    """A model or BTF with the plugin's options: what ``eval`` computes, in NumPy.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+    rank : int, optional
+        Components of a model to use (default all).
+    scale : float
+        Texture tiling: the texel under ``(u, v)`` is that of ``frac((u, v) * scale)``.
+    cosine : {"auto", "included", "excluded"}
+        Whether the data includes the light's cosine; ``auto`` reads
+        ``meta["cosine_in_data"]`` (absent: included).
+    method : {"interpolate", "nearest"}
+        Direction interpolation of :func:`linbtf.render.evaluate`.
+    """
+
+    def __init__(self, source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
+                 method: str = "interpolate"):
+        if not isinstance(source, (LinearModel, Btf)):
+            raise RenderError(f"the linbtf BSDF needs a LinearModel or a Btf, got {type(source).__name__}")
+        if cosine not in COSINE_OPTIONS:
+            raise RenderError(f"cosine must be one of {COSINE_OPTIONS}, got {cosine!r}")
+        if method not in METHODS:
+            raise RenderError(f"method must be one of {METHODS}, got {method!r}")
+        scale = float(scale)
+        if not np.isfinite(scale) or scale <= 0:
+            raise RenderError(f"scale must be a positive number, got {scale!r}")
+        if rank is not None:
+            k = min(cm.rank for cm in source.channels.values()) if isinstance(source, LinearModel) else None
+            if k is None:
+                raise RenderError("rank applies to a model, not to a raw BTF")
+            if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
+                raise RenderError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+            rank = int(rank)
+        self.source, self.rank, self.scale, self.method = source, rank, scale, method
+        if cosine == "auto":
+            cosine = "included" if source.meta.get("cosine_in_data", True) else "excluded"
+        self.cosine_included = cosine == "included"
+        # Geometric interpolation of the cosine where the channels are log luminance (see the module notes).
+        self._log_cosine = source.color_model == "ubo2014"
+        self._light_cos = np.clip(source.sampling.light[:, 2], 1e-6, None)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.source.shape
+
+    def texels(self, uv) -> np.ndarray:
+        """Texel (column) index under texture coordinates ``uv`` (..., 2): nearest, wrapped."""
+        h, w = self.source.shape
+        t = np.asarray(uv, dtype=np.float64) * self.scale
+        t -= np.floor(t)
+        x = np.minimum((t[..., 0] * w).astype(np.int64), w - 1)
+        y = np.minimum((t[..., 1] * h).astype(np.int64), h - 1)
+        return x + w * y
+
+    def eval(self, light, view, uv, cos_out) -> np.ndarray:
+        """``f(light, view) * cos_out`` as linear RGB.
+
+        Parameters
+        ----------
+        light, view : ndarray, shape (q, 3)
+            Unit directions in the sample frame, z > 0.
+        uv : ndarray, shape (q, 2)
+        cos_out : ndarray, shape (q,)
+            Cosine of Mitsuba's outgoing direction ``wo`` (the light in
+            radiance transport).
+
+        Returns
+        -------
+        ndarray, shape (q, 3), float64
+        """
+        rgb = evaluate(self.source, light, view, self.texels(uv), rank=self.rank, method=self.method)
+        if not self.cosine_included:
+            return rgb * cos_out[:, None]
+        if self.method == "nearest":
+            c = self._light_cos[pair_interpolator(self.source.sampling).nearest(light, view)]
+        else:
+            rows, w = pair_interpolator(self.source.sampling).weights(light, view)
+            lc = self._light_cos[rows]
+            c = np.exp(np.einsum("qa,qa->q", w, np.log(lc))) if self._log_cosine else np.einsum("qa,qa->q", w, lc)
+        return rgb * (cos_out / c)[:, None]
+
+
+def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
+                  method: str = "interpolate") -> Material:
+    """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
+
+    A DFMF ``.btf`` is read as its factors (never decompressed); a raw FMF
+    ``.btf`` is expanded (at most :data:`linbtf.io.files.DEFAULT_MAX_BYTES`).
+
+    Raises
+    ------
+    RenderError, FormatError
+        A file that holds a basis, or nothing linbtf reads.
+    """
+    from .. import io
+    from ..basis import Basis
+
+    path = Path(path)
+    if io.detect(path) == "btf" and io.open_btf(path).kind == "dfmf":
+        source = io.read(path, kind="model")
+    else:
+        source = io.read(path)
+    if isinstance(source, Basis):
+        raise RenderError(f"{path}: holds a basis without per-texel weights; render a fitted model or a BTF")
+    return Material(source, rank=rank, scale=scale, cosine=cosine, method=method)
+
+
+# In-memory materials for bsdf_dict: Mitsuba's Properties hold no Python objects, only their key.
+_MATERIALS: dict[str, Material] = {}
+
+
+def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
+              method: str = "interpolate") -> dict:
+    """A ``mi.load_dict`` entry of a ``linbtf`` BSDF for a model in memory or a file.
+
+    Parameters
+    ----------
+    source : LinearModel, Btf, Material or path-like
+    rank, scale, cosine, method
+        As :class:`Material` (ignored for a Material, which has its own).
+
+    Returns
+    -------
+    dict
+        ``{"type": "linbtf", ...}``; an in-memory source is held by this
+        module under the key ``"material"`` for as long as the process runs.
+    """
+    if isinstance(source, (str, os.PathLike)):
+        d = {"type": "linbtf", "filename": str(source), "scale": float(scale), "cosine": cosine, "method": method}
+        if rank is not None:
+            d["rank"] = int(rank)
+        return d
+    mat = source if isinstance(source, Material) else Material(source, rank=rank, scale=scale, cosine=cosine,
+                                                                method=method)
+    key = f"mem:{id(mat):x}"
+    _MATERIALS[key] = mat
+    return {"type": "linbtf", "material": key}
+
+
+def _material_from_props(props) -> Material:
+    def get(name, default):
+        return props[name] if props.has_property(name) else default
+
+    if props.has_property("material"):
+        key = props["material"]
+        if key not in _MATERIALS:
+            raise RenderError(f"linbtf BSDF: no in-memory material {key!r} (made by bsdf_dict in this process)")
+        return _MATERIALS[key]
+    if not props.has_property("filename"):
+        raise RenderError("linbtf BSDF: give 'filename' (a model or .btf file) or 'material' (from bsdf_dict)")
+    rank = get("rank", None)
+    return load_material(props["filename"], rank=None if rank is None else int(rank), scale=float(get("scale", 1.0)),
+                         cosine=str(get("cosine", "auto")), method=str(get("method", "interpolate")))
+
+
+def _bsdf_class(mi, dr):
+    """The BSDF class of Mitsuba's current variant (Python plugins subclass the variant's ``mi.BSDF``)."""
+    jit = dr.is_jit_v(mi.Float)
+    flags = (mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+             | mi.BSDFFlags.SpatiallyVarying)
+
+    def to_np(x, n):
+        return np.asarray(x, dtype=np.float64).reshape(-1, n) if jit else np.asarray(x, dtype=np.float64).reshape(-1, 1)
+
+    class LinbtfBSDF(mi.BSDF):
+        """Mitsuba BSDF ``linbtf``: see :mod:`linbtf.render.mitsuba`."""
+
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            self.material = _material_from_props(props)
+            self.m_flags = flags
+            self.m_components = [flags]
+
+        def _eval(self, ctx, si, wo, active):
+            if jit and dr.flag(dr.JitFlag.SymbolicScope):
+                raise RenderError("the linbtf BSDF cannot be traced symbolically; call "
+                                  "linbtf.render.mitsuba.register() before rendering")
+            n = dr.width(wo) if jit else 1
+            wi_np, wo_np = to_np(si.wi, n).T, to_np(wo, n).T  # (q, 3)
+            uv = to_np(si.uv, n).T
+            mask = (wi_np[:, 2] > 0) & (wo_np[:, 2] > 0)
+            act = np.broadcast_to(np.asarray(active, dtype=bool).reshape(-1), (len(mask),)) if jit else bool(active)
+            mask &= act
+            out = np.zeros((len(mask), 3))
+            enabled = ctx.is_enabled(mi.BSDFFlags.DiffuseReflection) or ctx.is_enabled(mi.BSDFFlags.GlossyReflection)
+            if mask.any() and enabled:
+                i, o = wi_np[mask], wo_np[mask]
+                importance = ctx.mode == mi.TransportMode.Importance
+                light, view = (i, o) if importance else (o, i)
+                out[mask] = self.material.eval(light, view, uv[mask], o[:, 2])
+            if jit:
+                return mi.Color3f(out.T.astype(np.float32))
+            return mi.Color3f(*out[0])
+
+        def eval(self, ctx, si, wo, active=True):
+            return self._eval(ctx, si, wo, active)
+
+        def pdf(self, ctx, si, wo, active=True):
+            ok = (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+            return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            return self._eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            bs = dr.zeros(mi.BSDFSample3f)
+            wo = mi.warp.square_to_cosine_hemisphere(sample2)
+            pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+            ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (pdf > 0)
+            bs.wo = wo
+            bs.pdf = dr.select(ok, pdf, 0.0)
+            bs.eta = 1.0
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+            bs.sampled_component = 0
+            value = self._eval(ctx, si, wo, ok)
+            return bs, dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
+
+        def traverse(self, callback):
+            pass
+
+        def parameters_changed(self, keys):
+            pass
+
+        def to_string(self):
+            m = self.material
+            return (f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
+                    f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}]")
+
+    return LinbtfBSDF
