@@ -5,7 +5,7 @@ One module per area registers its verbs: ``register(sub)`` adds them to the
 adds its ``linbtf experiment NAME`` entries. The modules:
 :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``), :mod:`.bases`
 (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``), :mod:`.io`
-(``info``, ``convert``).
+(``info``, ``convert``), :mod:`.render` (``render``).
 ``linbtf VERB --help`` for each.
 """
 
@@ -20,7 +20,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "multiplex", "sparse")
+VERB_MODULES = ("core", "bases", "io", "multiplex", "sparse", "render")
 
 
 def build_parser() -> argparse.ArgumentParser:

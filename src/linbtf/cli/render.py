@@ -1,0 +1,89 @@
+"""``linbtf render``: a model or BTF on a built-in Mitsuba 3 scene (:mod:`linbtf.render.scenes`)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ..errors import LinbtfError
+
+
+def _angles(text: str, what: str) -> tuple[float, float]:
+    try:
+        theta, phi = (float(x) for x in text.split(","))
+    except ValueError:
+        raise LinbtfError(f"--{what} takes THETA,PHI in degrees (e.g. 45,30), got {text!r}") from None
+    if not 0 <= theta < 90:
+        raise LinbtfError(f"--{what}: theta must lie in [0, 90) degrees, got {theta:g}")
+    return theta, phi
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        parts = [int(x) for x in text.lower().replace("x", ",").split(",")]
+    except ValueError:
+        raise LinbtfError(f"--resolution takes W or W,H in pixels, got {text!r}") from None
+    if len(parts) not in (1, 2) or min(parts) < 1:
+        raise LinbtfError(f"--resolution takes W or W,H with positive sizes, got {text!r}")
+    return (parts[0], parts[-1])
+
+
+def _cmd_render(args) -> int:
+    from pathlib import Path
+
+    from ..render import scenes
+    from ..render.mitsuba import load_material
+
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".exr"):
+        raise LinbtfError(f"{out}: -o must end in .png or .exr")
+    if args.spp < 1:
+        raise LinbtfError(f"--spp must be >= 1, got {args.spp}")
+    light = None if args.light.lower() == "none" else _angles(args.light, "light")
+    view = _angles(args.view, "view")
+    if args.view != "0,0" and args.scene != "patch":
+        raise LinbtfError("--view applies to the patch scene only (the other scenes have a fixed camera)")
+    material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method)
+    t0 = time.perf_counter()
+    rgb = scenes.render(material, scene=args.scene, light=light, envmap=args.envmap, ambient=args.ambient,
+                        view=view, resolution=_resolution(args.resolution), spp=args.spp,
+                        max_depth=args.max_depth, seed=args.seed, variant=args.variant)
+    seconds = time.perf_counter() - t0
+    scenes.write_image(out, rgb, exposure=args.exposure)
+    import mitsuba as mi
+
+    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, {args.spp} spp, {mi.variant()}, "
+          f"rendered in {seconds:.1f} s)", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``render`` to the ``linbtf`` sub-parsers."""
+    from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS
+    from ..render.scenes import SCENES
+
+    r = sub.add_parser("render", help="render a model or BTF with Mitsuba 3 on a sphere, cloth, cylinder or "
+                       "flat patch (needs linbtf[mitsuba])")
+    r.add_argument("model", help="a fitted model or BTF: .npz, .zarr or UBO .btf")
+    r.add_argument("-o", "--output", required=True, help="image to write: .png (tone-mapped sRGB) or .exr (linear)")
+    r.add_argument("--scene", choices=SCENES, default="sphere")
+    r.add_argument("--light", default="45,30", help="THETA,PHI (degrees) of a directional light of unit "
+                   "irradiance, z towards the camera; 'none' for no directional light (default 45,30)")
+    r.add_argument("--envmap", help="lat-long environment map (.exr/.hdr), +y up")
+    r.add_argument("--ambient", type=float, default=0.0, help="radiance of a constant environment (default 0)")
+    r.add_argument("--view", default="0,0", help="patch scene: THETA,PHI of the orthographic camera (default 0,0)")
+    r.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
+    r.add_argument("--resolution", default="512", help="W or W,H in pixels (default 512)")
+    r.add_argument("--variant", choices=RGB_VARIANTS, help="Mitsuba variant (default llvm_ad_rgb where LLVM 19 "
+                   "is found, else scalar_rgb)")
+    r.add_argument("--rank", type=int, help="use the first RANK components of a model (default all)")
+    r.add_argument("--scale", type=float, default=1.0, help="texture tiling: texel of frac(uv * SCALE) (default 1)")
+    r.add_argument("--cosine", choices=COSINE_OPTIONS, default="auto", help="whether the data includes the "
+                   "light's cosine (default auto: the file's cosine_in_data, else included)")
+    r.add_argument("--method", choices=("interpolate", "nearest"), default="interpolate",
+                   help="direction interpolation (default interpolate)")
+    r.add_argument("--max-depth", type=int, default=4, help="longest path (2: direct light only; default 4)")
+    r.add_argument("--exposure", type=float, help="PNG: scale before sRGB encoding (default: 99.5th "
+                   "percentile to white)")
+    r.add_argument("--seed", type=int, default=0)
+    r.set_defaults(func=_cmd_render)
