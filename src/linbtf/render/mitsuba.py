@@ -365,14 +365,14 @@ def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: st
 
 def _material_from_props(props) -> Material:
     def get(name, default):
-        return props[name] if props.has_property(name) else default
+        return props[name] if name in props else default
 
-    if props.has_property("material"):
+    if "material" in props:
         key = props["material"]
         if key not in _MATERIALS:
             raise RenderError(f"linbtf BSDF: no in-memory material {key!r} (made by bsdf_dict in this process)")
         return _MATERIALS[key]
-    if not props.has_property("filename"):
+    if "filename" not in props:
         raise RenderError("linbtf BSDF: give 'filename' (a model or .btf file) or 'material' (from bsdf_dict)")
     rank = get("rank", None)
     return load_material(props["filename"], rank=None if rank is None else int(rank), scale=float(get("scale", 1.0)),
