@@ -50,7 +50,7 @@ def _aov(mi, d, aovs):
     d = dict(d, integrator={"type": "aov", "aovs": aovs})
     img = np.asarray(mi.render(mi.load_dict(d), spp=1))
     names = [a.split(":")[0] for a in aovs.split(",")]
-    widths = {"uv": 2, "depth": 1, "sh_normal": 3, "position": 3}
+    widths = {"uv": 2, "depth": 1, "sh_normal": 3, "position": 3, "dp_du": 3}
     out, c = {}, 0
     for a, name in zip(aovs.split(","), names):
         k = widths[a.split(":")[1]]
@@ -121,3 +121,84 @@ def test_patch_in_scalar_rgb(model, sampling):
     assert interior.sum() > 0.1 * interior.size
     ref = _reference_texture(model, row)
     np.testing.assert_allclose(img[interior], ref[texel[interior]], rtol=0, atol=F32_RTOL * float(ref.max()) * 10)
+
+
+# -- closed form: linbtf.synth's flat Lambert + GGX against Mitsuba's diffuse + roughconductor ------------
+
+ROUGHNESS, ALBEDO = 0.6, 0.35  # GGX alpha = roughness^2 in both (linbtf.synth.surfaces.Surface)
+
+
+@pytest.fixture(scope="module")
+def lambert_ggx():
+    """The synth renderer's flat case: no relief (no shadows, no parallax), no ambient, Fresnel f0 = 1."""
+    from linbtf.synth.surfaces import Surface
+
+    n = 4
+    return Surface(height=np.zeros((n, n)), albedo=np.full((3, n, n), ALBEDO), roughness=np.full((n, n), ROUGHNESS),
+                   f0=np.ones((3, n, n)), ambient=0.0)
+
+
+def _closed_form(surface, light, view):
+    """The synth renderer itself at arbitrary (light, view) pairs (q, 3): (q, 3) RGB, cosine included."""
+    from linbtf.synth.render import render
+
+    pairs = linbtf.sampling.Sampling(light, view, name="pixels")
+    return render(surface, pairs)[:, :, 0].T.astype(np.float64)
+
+
+def _mitsuba_lambert_ggx(alpha, albedo):
+    # blendbsdf is (1 - w) a + w b; w = 1/2 and the image doubled is the sum (reflectances must stay <= 1).
+    return {"type": "blendbsdf", "weight": 0.5,
+            "bsdf_0": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}},
+            "bsdf_1": {"type": "roughconductor", "distribution": "ggx", "alpha": alpha, "material": "none"}}
+
+
+@needs_llvm
+def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lambert_ggx):
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+    s = linbtf.sampling.ubo2014()
+    from linbtf.synth.render import render
+
+    btf = linbtf.Btf(render(lambert_ggx, s), s, lambert_ggx.height.shape, color_model="rgb",
+                     meta={"cosine_in_data": True})
+    model = linbtf.fit(btf, 1)  # identical texels: rank 1 is exact (in the log-luminance model)
+    light = (40.0, 20.0)
+
+    def image(bsdf, double=False):
+        d = scenes.scene_dict(mi, bsdf, scene="sphere", light=light, resolution=(64, 64), spp=1, max_depth=2)
+        return np.asarray(mi.render(mi.load_dict(d), spp=1), dtype=np.float64) * (2 if double else 1), d
+
+    A, d = image(lm.bsdf_dict(model))
+    M = image(_mitsuba_lambert_ggx(ROUGHNESS**2, ALBEDO), double=True)[0]
+    # spp = 1 and one seed: the AOVs see the very ray of each pixel, hence its exact local directions.
+    a = _aov(mi, d, "p:position,s:dp_du")
+    p, dpdu = (a[k].reshape(-1, 3).astype(np.float64) for k in ("p", "s"))
+    # The unit sphere's normal is its position (Mitsuba 3.9.1's sh_normal AOV loses its x channel here).
+    n = p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-30)
+    sx = dpdu - n * np.sum(n * dpdu, axis=1, keepdims=True)
+    sx /= np.linalg.norm(sx, axis=1, keepdims=True) + 1e-30
+    sy = np.cross(n, sx)
+    view = np.array([0.0, 0.0, 5.2]) - p
+    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    lw = scenes.direction(*light)
+    frame = np.stack([sx, sy, n], axis=1)  # (q, 3, 3): rows s, t, n
+    vl, ll = np.einsum("qij,qj->qi", frame, view), frame @ lw
+    cos_lim = np.cos(np.radians(60))  # inside the dome's measured 75 degrees, away from its boundary
+    sel = (np.abs(np.linalg.norm(p, axis=1) - 1) < 1e-3) & (vl[:, 2] > cos_lim) & (ll[:, 2] > cos_lim)
+    assert sel.sum() > 500
+    A, M = A.reshape(-1, 3)[sel], M.reshape(-1, 3)[sel]
+    T = _closed_form(lambert_ggx, ll[sel], vl[sel])  # the closed form at each pixel's directions
+    I = lm.Material(model).eval(ll[sel], vl[sel], np.zeros((sel.sum(), 2)), ll[sel, 2])  # the plugin, in NumPy
+    scale = float(T.max())
+    tol = F32_RTOL * scale * 10
+    # Mitsuba's own BSDFs compute the closed form; the plugin's render computes its NumPy evaluation.
+    np.testing.assert_allclose(M, T, rtol=1e-4, atol=tol)
+    np.testing.assert_allclose(A, I, rtol=1e-4, atol=tol)
+    # Hence the two renders differ by the interpolation between the dome's directions, and no more.
+    assert np.all(np.abs(A - M) <= np.abs(I - T) + 2 * (1e-4 * np.abs(T) + tol))
+    interp = np.abs(I - T).mean() / T.mean()
+    assert interp < 0.03, f"interpolation error {interp:.3%} of the ubo2014 dome for this lobe"
+    # Negative controls: 20 % more alpha or 10 % more albedo are visible well beyond that.
+    for alpha, albedo in ((1.2 * ROUGHNESS**2, ALBEDO), (ROUGHNESS**2, 1.1 * ALBEDO)):
+        W = image(_mitsuba_lambert_ggx(alpha, albedo), double=True)[0].reshape(-1, 3)[sel]
+        assert np.abs(A - W).mean() / T.mean() > 1.5 * interp
