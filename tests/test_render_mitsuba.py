@@ -202,3 +202,65 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
     for alpha, albedo in ((1.2 * ROUGHNESS**2, ALBEDO), (ROUGHNESS**2, 1.1 * ALBEDO)):
         W = image(_mitsuba_lambert_ggx(alpha, albedo), double=True)[0].reshape(-1, 3)[sel]
         assert np.abs(A - W).mean() / T.mean() > 1.5 * interp
+
+
+# -- the sampler: pdf integrates to 1 and matches the histogram (Mitsuba's chi-square test) --------------
+
+@needs_llvm
+@pytest.mark.parametrize("theta_i", [0.0, 50.0])
+def test_sampler_chi_square_and_pdf_normalisation(model, theta_i):
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+    from mitsuba import chi2
+
+    wi = scenes.direction(theta_i, 30.0).tolist()
+    sample, pdf = chi2.BSDFAdapter("linbtf", lm.bsdf_dict(model, scale=3.0), wi=wi, uv=[0.37, 0.61])
+    n = 100_000
+    test = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=pdf, sample_dim=3,
+                              sample_count=n, res=31, ires=8)
+    assert test.run(significance_level=0.01), test.messages
+    # The tabulated pdf (trapezoid rule on 8 x 8 points per cell) integrates to 1 over the sphere.
+    assert abs(float(np.sum(test.pdf)) / n - 1) < 2e-3
+    # Negative control: the same samples against a uniform hemisphere pdf are rejected.
+    def wrong(wo, *args):
+        return dr.select(wo.z > 0, 1 / (2 * np.pi), 0.0)
+
+    import drjit as dr
+
+    bad = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=wrong, sample_dim=3,
+                             sample_count=n, res=31, ires=8)
+    assert not bad.run(significance_level=0.01, quiet=True)
+
+
+# -- white furnace ---------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def white_lambert(sampling):
+    """A white Lambertian BTF with the light's cosine included: B = cos(theta_l) / pi at every texel."""
+    data = np.broadcast_to((sampling.light[:, 2] / np.pi)[None, :, None], (3, sampling.n, 16))
+    return linbtf.Btf(np.ascontiguousarray(data), sampling, (4, 4), color_model="rgb",
+                      meta={"cosine_in_data": True})
+
+
+@needs_llvm
+def test_white_furnace(white_lambert):
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+
+    def furnace(cosine):
+        d = scenes.scene_dict(mi, lm.bsdf_dict(white_lambert, cosine=cosine), scene="sphere", light=None,
+                              ambient=1.0, resolution=(32, 32), spp=16, max_depth=8)
+        d["integrator"]["hide_emitters"] = False  # the furnace: the environment is seen too
+        img = np.asarray(mi.render(mi.load_dict(d), spp=16), dtype=np.float64).mean(axis=2)
+        hit = _aov(mi, d, "d:depth")["d"][..., 0] > 0
+        inner = hit & np.roll(hit, 1, 0) & np.roll(hit, -1, 0) & np.roll(hit, 1, 1) & np.roll(hit, -1, 1)
+        px = img[inner]  # pixels wholly on the sphere
+        return img, px.mean(), px.std() / np.sqrt(px.size), inner.sum()
+
+    img, mean, sem, count = furnace("auto")
+    assert count > 300
+    assert np.abs(img - 1).max() < 1e-3 or abs(img.mean() - 1) < 4 * img.std() / np.sqrt(img.size)
+    # Energy is conserved and nothing is lost: the sphere vanishes into the unit environment.
+    assert abs(mean - 1) < max(4 * sem, 1e-4), (mean, sem)
+    # Read as cosine-free, the same data is cos(theta_l) cos(theta_o) / pi: albedo 2/3 (up to the
+    # interpolation of cos on the dome and its hold beyond 75 degrees, each under 1 %).
+    _, mean_x, sem_x, _ = furnace("excluded")
+    assert abs(mean_x - 2 / 3) < 0.02 + 4 * sem_x, (mean_x, sem_x)

@@ -385,8 +385,10 @@ def _bsdf_class(mi, dr):
     flags = (mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
              | mi.BSDFFlags.SpatiallyVarying)
 
-    def to_np(x, n):
-        return np.asarray(x, dtype=np.float64).reshape(-1, n) if jit else np.asarray(x, dtype=np.float64).reshape(-1, 1)
+    def to_np(x, dim, n):
+        # (dim, n) float64; a Dr.Jit array of width 1 (a literal) broadcasts over the wavefront.
+        a = np.asarray(x, dtype=np.float64).reshape(dim, -1)
+        return np.broadcast_to(a, (dim, n))
 
     class LinbtfBSDF(mi.BSDF):
         """Mitsuba BSDF ``linbtf``: see :mod:`linbtf.render.mitsuba`."""
@@ -402,8 +404,9 @@ def _bsdf_class(mi, dr):
                 raise RenderError("the linbtf BSDF cannot be traced symbolically; call "
                                   "linbtf.render.mitsuba.register() before rendering")
             n = dr.width(wo) if jit else 1
-            wi_np, wo_np = to_np(si.wi, n).T, to_np(wo, n).T  # (q, 3)
-            uv = to_np(si.uv, n).T
+            n = max(n, dr.width(si.wi), dr.width(si.uv)) if jit else 1
+            wi_np, wo_np = to_np(si.wi, 3, n).T, to_np(wo, 3, n).T  # (q, 3)
+            uv = to_np(si.uv, 2, n).T
             mask = (wi_np[:, 2] > 0) & (wo_np[:, 2] > 0)
             act = np.broadcast_to(np.asarray(active, dtype=bool).reshape(-1), (len(mask),)) if jit else bool(active)
             mask &= act
