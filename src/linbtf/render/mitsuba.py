@@ -108,7 +108,7 @@ import numpy as np
 from ..btf import Btf
 from ..errors import LinbtfError
 from ..model import LinearModel
-from .evaluate import METHODS, evaluate, pair_interpolator
+from .evaluate import METHODS, evaluate_rows, pair_interpolator
 
 __all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
            "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "RGB_VARIANTS"]
@@ -294,15 +294,18 @@ class Material:
         -------
         ndarray, shape (q, 3), float64
         """
-        rgb = evaluate(self.source, light, view, self.texels(uv), rank=self.rank, method=self.method)
+        interp = pair_interpolator(self.source.sampling)
+        if self.method == "nearest":
+            rows = interp.nearest(light, view)[:, None]
+            w = np.ones(rows.shape)
+        else:
+            rows, w = interp.weights(light, view)
+        rgb = evaluate_rows(self.source, rows, w, self.texels(uv), rank=self.rank)
         if not self.cosine_included:
             return rgb * cos_out[:, None]
-        if self.method == "nearest":
-            c = self._light_cos[pair_interpolator(self.source.sampling).nearest(light, view)]
-        else:
-            rows, w = pair_interpolator(self.source.sampling).weights(light, view)
-            lc = self._light_cos[rows]
-            c = np.exp(np.einsum("qa,qa->q", w, np.log(lc))) if self._log_cosine else np.einsum("qa,qa->q", w, lc)
+        # The light cosine of the measured rows, interpolated with the data's own weights.
+        lc = self._light_cos[rows]
+        c = np.exp(np.einsum("qa,qa->q", w, np.log(lc))) if self._log_cosine else np.einsum("qa,qa->q", w, lc)
         return rgb * (cos_out / c)[:, None]
 
 
