@@ -264,3 +264,79 @@ def test_white_furnace(white_lambert):
     # interpolation of cos on the dome and its hold beyond 75 degrees, each under 1 %).
     _, mean_x, sem_x, _ = furnace("excluded")
     assert abs(mean_x - 2 / 3) < 0.02 + 4 * sem_x, (mean_x, sem_x)
+
+
+# -- options, files and the command line -----------------------------------------------------------------
+
+def test_material_options_and_texel_lookup(model):
+    with pytest.raises(lm.RenderError, match="cosine"):
+        lm.Material(model, cosine="maybe")
+    with pytest.raises(lm.RenderError, match="scale"):
+        lm.Material(model, scale=0)
+    with pytest.raises(lm.RenderError, match="rank"):
+        lm.Material(model, rank=13)
+    with pytest.raises(lm.RenderError, match="LinearModel or a Btf"):
+        lm.Material(np.zeros(3))
+    m = lm.Material(model, scale=2.0)
+    h, w = model.shape
+    # frac((u, v) * 2): u = 0.3 -> 0.6, v = -0.05 -> 0.9 (wrapped), nearest texel, row-major x + w y.
+    assert m.texels(np.array([[0.3, -0.05]]))[0] == int(0.6 * w) + w * int(0.9 * h)
+    assert lm.Material(model).cosine_included  # measured data (no flag): included
+    flagged = linbtf.model.LinearModel(model.channels, model.sampling, model.shape, model.color_model,
+                                       meta={"cosine_in_data": False})
+    assert not lm.Material(flagged).cosine_included
+    assert lm.Material(flagged, cosine="included").cosine_included
+
+
+def test_llvm_library_honours_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("DRJIT_LIBLLVM_PATH", str(tmp_path / "libLLVM.so"))
+    assert lm.llvm_library() == str(tmp_path / "libLLVM.so")
+
+
+@needs_llvm
+def test_cli_render_writes_png_and_exr(model, tmp_path):
+    from linbtf.cli import main
+
+    path = tmp_path / "m.npz"
+    linbtf.io.write(path, model)
+    assert main(["render", str(path), "-o", str(tmp_path / "c.png"), "--scene", "cloth", "--resolution", "24,16",
+                 "--spp", "2", "--ambient", "0.2", "--scale", "2", "--variant", "llvm_ad_rgb"]) == 0
+    from PIL import Image
+
+    with Image.open(tmp_path / "c.png") as im:
+        assert im.size == (24, 16) and im.mode == "RGB"
+        assert np.asarray(im).max() > 0
+    assert main(["render", str(path), "-o", str(tmp_path / "p.exr"), "--scene", "patch", "--view", "30,0",
+                 "--light", "20,90", "--resolution", "16", "--spp", "1", "--max-depth", "2"]) == 0
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+    exr = np.asarray(mi.Bitmap(str(tmp_path / "p.exr")))
+    assert exr.shape == (16, 16, 3) and np.isfinite(exr).all() and exr.max() > 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["-o", "x.jpg"], "-o must end in .png or .exr"),
+    (["-o", "x.png", "--light", "95,0"], "theta must lie in"),
+    (["-o", "x.png", "--light", "45"], "THETA,PHI"),
+    (["-o", "x.png", "--view", "10,0"], "--view applies to the patch scene only"),
+    (["-o", "x.png", "--light", "none"], "needs light"),
+    (["-o", "x.png", "--rank", "99"], "rank must be an integer"),
+    (["-o", "x.png", "--envmap", "missing.exr"], "no such environment map"),
+    (["-o", "x.png", "--spp", "0"], "--spp must be >= 1"),
+])
+def test_cli_render_refuses_bad_input(model, tmp_path, capsys, args, message):
+    from linbtf.cli import main
+
+    path = tmp_path / "m.npz"
+    linbtf.io.write(path, model)
+    args = [a if not a.startswith("x.") else str(tmp_path / a) for a in args]
+    assert main(["render", str(path), *args, "--variant", "scalar_rgb", "--resolution", "4"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_cli_render_refuses_a_missing_file(tmp_path, capsys):
+    from linbtf.cli import main
+
+    assert main(["render", str(tmp_path / "none.npz"), "-o", str(tmp_path / "x.png")]) == 2
+    assert "no such file" in capsys.readouterr().err
