@@ -289,6 +289,29 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
+def _mitsuba_section(report, figdir, first_of_kind, models, rank: int = 32) -> dict:
+    """One material (the first fabric) rendered by the Mitsuba 3 plugin on a sphere and a cloth."""
+    from .render.mitsuba import RenderError
+    from .render.scenes import render_figures
+
+    btf = first_of_kind.get("fabric") or next(iter(first_of_kind.values()))
+    model = models[btf.name]
+    report.section("Rendered in Mitsuba 3", f"{btf.name}, its rank-{rank} model evaluated by the linbtf BSDF "
+                   "(linbtf.render.mitsuba: the viewer's interpolation and colour decoding) on a sphere and a "
+                   "hanging cloth; linbtf render MODEL -o IMAGE renders any model.")
+    try:
+        info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())))
+    except RenderError as exc:  # Mitsuba is an optional extra
+        report.paragraph(f"Not rendered: {exc}.", css="note")
+        return {"skipped": str(exc)}
+    for name in info["files"]:
+        report.figure(f"figures/render_{name}.png", f"{btf.name} on the {name}, {info['resolution']} px, "
+                      f"{info['spp']} spp, {info['variant']}, {info['seconds'][name]:.1f} s.")
+    info["material"] = btf.name
+    info["files"] = {k: f"figures/render_{k}.png" for k in info["files"]}
+    return info
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "ubo2014", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -394,6 +417,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
+    rendered = _mitsuba_section(report, figdir, first_of_kind, models)
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -407,6 +431,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "multiplex": multiplexed,
         "sparse": sparse,
         "files": files,
+        "mitsuba": rendered,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "

@@ -244,3 +244,38 @@ def write_image(path, rgb, *, exposure: float | None = None) -> Path:
                 tmp.unlink()
         return path
     raise RenderError(f"{path}: unknown image type {path.suffix!r}; write .png or .exr")
+
+
+def render_figures(material, out_dir, *, scenes=("sphere", "cloth"), resolution: int = 96, spp: int = 4,
+                   scale: float = 3.0, rank: int | None = None, light=(45.0, 30.0), ambient: float = 0.15,
+                   variant: str | None = None) -> dict:
+    """Render a material on a few built-in scenes into ``out_dir/render_SCENE.png`` (the demo's figures).
+
+    Parameters
+    ----------
+    material : LinearModel, Btf or path-like
+    out_dir : path-like
+    scenes : sequence of str
+    resolution, spp, scale, rank, light, ambient, variant
+        As :func:`render` (square images).
+
+    Returns
+    -------
+    dict
+        ``files`` (scene -> path), ``seconds`` (scene -> render time), and
+        the variant, resolution, spp, scale and rank used.
+    """
+    import time
+
+    out_dir = Path(out_dir)
+    files, seconds = {}, {}
+    for name in scenes:
+        t0 = time.perf_counter()
+        rgb = render(material, scene=name, light=light, ambient=ambient, resolution=(resolution, resolution),
+                     spp=spp, max_depth=3, variant=variant, scale=scale, rank=rank)
+        seconds[name] = time.perf_counter() - t0
+        files[name] = write_image(out_dir / f"render_{name}.png", rgb)
+    import mitsuba as mi
+
+    return {"files": {k: str(v) for k, v in files.items()}, "seconds": seconds, "variant": mi.variant(),
+            "resolution": resolution, "spp": spp, "scale": scale, "rank": rank}
