@@ -17,6 +17,8 @@ comparisons need no Monte Carlo tolerance, only float32's.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -64,7 +66,7 @@ def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4)
     light, view = sampling.light[row], sampling.view[row]
     th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731
     h, w = model.shape
-    res = (w * px_per_texel, h * px_per_texel)
+    res = (max(h, w) * px_per_texel,) * 2  # the patch is square whatever the texture's aspect
     d = scenes.scene_dict(mi, lm.bsdf_dict(model, cosine=cosine), scene="patch", light=th(light), view=th(view),
                           resolution=res, spp=spp, max_depth=2)
     img = np.asarray(mi.render(mi.load_dict(d), spp=spp))
@@ -340,3 +342,34 @@ def test_cli_render_refuses_a_missing_file(tmp_path, capsys):
 
     assert main(["render", str(tmp_path / "none.npz"), "-o", str(tmp_path / "x.png")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+# -- real data: the RTI lion (shared/data/rti-lion, for tests only) ------------------------------------
+
+LION = Path(__file__).resolve().parents[3] / "shared" / "data" / "rti-lion"
+
+
+@needs_llvm
+@pytest.mark.skipif(not (LION / "dirs.lp").is_file(), reason="the real RTI capture lies beside the checkout only")
+def test_real_rti_photographs_render_as_themselves():
+    """240 photographs from one camera: the patch seen from it under light i renders photograph i's model."""
+    from linbtf.io.images import read_image
+
+    lines = (LION / "dirs.lp").read_text().split("\n")[1:241]
+    names = [ln.split()[0] for ln in lines]
+    lights = np.array([[float(x) for x in ln.split()[1:4]] for ln in lines])
+    imgs = np.stack([read_image(LION / n)[0] for n in names])  # (240, 43, 64, 3) linear
+    n, h, w, _ = imgs.shape
+    s = linbtf.sampling.Sampling(lights, np.tile([0.0, 0.0, 1.0], (n, 1)), name="rti-lion")
+    btf = linbtf.Btf(imgs.reshape(n, h * w, 3).transpose(2, 0, 1), s, (h, w), color_model="rgb")
+    model = linbtf.fit(btf, 24, color_model="rgb")
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+    row = int(np.argmax(lights[:, 2] < 0.8))  # an oblique light
+    img, texel, interior = _patch_case(mi, model, s, row, px_per_texel=3, spp=1)
+    assert interior.sum() > 0.1 * interior.size
+    ref = _reference_texture(model, row)
+    scale = float(ref.max())
+    np.testing.assert_allclose(img[interior], ref[texel[interior]], rtol=0, atol=F32_RTOL * scale * 10)
+    # Negative control: the neighbouring photograph's light gives another texture.
+    other = _reference_texture(model, row + 1)
+    assert np.abs(img[interior] - other[texel[interior]]).max() > 100 * F32_RTOL * scale
