@@ -373,3 +373,19 @@ def test_real_rti_photographs_render_as_themselves():
     # Negative control: the neighbouring photograph's light gives another texture.
     other = _reference_texture(model, row + 1)
     assert np.abs(img[interior] - other[texel[interior]]).max() > 100 * F32_RTOL * scale
+
+
+def test_a_ubo_btf_file_renders_as_its_model(model, tmp_path):
+    """A model written as DFMF .btf and loaded by the plugin: its factors, never a decompressed BTF."""
+    path = linbtf.io.write(tmp_path / "m.btf", model, dtype="single")
+    mat = lm.load_material(path)
+    assert isinstance(mat.source, linbtf.model.LinearModel)
+    assert mat.cosine_included  # linbtf.synth data carry the flag into the file's header
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(2, 500, 3))
+    v[..., 2] = np.abs(v[..., 2]) + 0.1
+    light, view = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    uv = rng.random((500, 2))
+    want = lm.Material(model).eval(light, view, uv, light[:, 2])
+    got = mat.eval(light, view, uv, light[:, 2])
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6 * float(np.abs(want).max()))

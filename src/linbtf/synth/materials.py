@@ -86,7 +86,9 @@ def material(kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None,
     data = render(surface, sampling, progress=progress)
     if name is None:
         name = kind if seed is None else f"{kind}-s{seed}"
-    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params}
+    # The renderer's values include the light's cosine (linbtf.render.mitsuba and the .btf flag read this).
+    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params,
+            "cosine_in_data": True}
     return Btf(data, sampling, shape, color_model="rgb", name=name, meta=meta)
 
 
