@@ -1,7 +1,8 @@
 """Time per sample of the Mitsuba plugin (issue 19) against Mitsuba's roughconductor and a BTF lookup.
 
 Run: ``.venv/bin/python benchmarks/render.py [--resolution 512] [--spp 1] [--repeat 2]``.
-Prints a Markdown table for BENCHMARKS.md.
+Prints a Markdown table for BENCHMARKS.md. ``--sampler-variance`` instead compares the
+plugin's two samplers (cosine-weighted, mean-ABRDF lobes) by their pixel variance.
 
 The scene: the built-in sphere (:mod:`linbtf.render.scenes`), ``llvm_ad_rgb``,
 a directional light and a constant environment, paths of length up to 4.
@@ -48,13 +49,40 @@ def tiled_model(base, reps: int):
                                     name=f"{base.name}-tiled{reps}", meta=dict(base.meta))
 
 
+def sampler_variance(seeds: int = 4, spp: int = 8, res: int = 64) -> None:
+    """Pixel variance across seeds of a glossy material in a unit constant environment, per sampler."""
+    from linbtf.render import mitsuba as lm
+    from linbtf.render import scenes
+
+    mi = lm.import_mitsuba("llvm_ad_rgb")
+    model = linbtf.fit(linbtf.synth.material("specular", 16, "ubo2014", rng=1), 16)
+    print(f"specular-s1 16x16, rank 16, ubo2014; sphere in a constant environment of radiance 1, {res} x {res}, "
+          f"{spp} spp, paths up to 2, {seeds} seeds")
+    print()
+    print("| sampler | mean radiance | mean pixel variance | render time (s, all seeds) |")
+    print("|---|---|---|---|")
+    for sampler in lm.SAMPLERS[::-1]:
+        t, imgs = time.perf_counter(), []
+        for seed in range(seeds):
+            d = scenes.scene_dict(mi, lm.bsdf_dict(model, sampler=sampler, scale=2.0), scene="sphere", light=None,
+                                  ambient=1.0, resolution=(res, res), spp=spp, max_depth=2, seed=seed)
+            imgs.append(np.asarray(mi.render(mi.load_dict(d), spp=spp, seed=seed)))
+        imgs = np.array(imgs)
+        print(f"| {sampler} | {imgs.mean():.5f} | {imgs.var(axis=0).mean():.3g} | {time.perf_counter() - t:.1f} |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--sampler-variance", action="store_true", help="compare the samplers' variance instead")
     p.add_argument("--resolution", type=int, default=512)
     p.add_argument("--spp", type=int, default=1)
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--rank", type=int, default=64)
     args = p.parse_args()
+    if args.sampler_variance:
+        print("machine:", describe())
+        sampler_variance()
+        return
     from linbtf.render import mitsuba as lm
     from linbtf.render import scenes
 

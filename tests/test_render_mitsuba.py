@@ -118,8 +118,8 @@ def test_patch_at_a_measured_pair_renders_the_models_texture(model, sampling, ro
 
 def test_patch_in_scalar_rgb(model, sampling):
     mi = lm.import_mitsuba("scalar_rgb")
-    row = PAIRS[0]
-    img, texel, interior = _patch_case(mi, model, sampling, row, px_per_texel=5, spp=1)
+    row = 30  # light 30 seen from the normal: 4 x 4 pixels a texel, 2 x 2 of them wholly inside it
+    img, texel, interior = _patch_case(mi, model, sampling, row, px_per_texel=4, spp=1)
     assert interior.sum() > 0.1 * interior.size
     ref = _reference_texture(model, row)
     np.testing.assert_allclose(img[interior], ref[texel[interior]], rtol=0, atol=F32_RTOL * float(ref.max()) * 10)
@@ -209,13 +209,14 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
 # -- the sampler: pdf integrates to 1 and matches the histogram (Mitsuba's chi-square test) --------------
 
 @needs_llvm
-@pytest.mark.parametrize("theta_i", [0.0, 50.0])
-def test_sampler_chi_square_and_pdf_normalisation(model, theta_i):
+@pytest.mark.parametrize("sampler, theta_i", [("lobes", 0.0), ("lobes", 50.0), ("cosine", 50.0)])
+def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
     mi = lm.import_mitsuba("llvm_ad_rgb")
     from mitsuba import chi2
 
     wi = scenes.direction(theta_i, 30.0).tolist()
-    sample, pdf = chi2.BSDFAdapter("linbtf", lm.bsdf_dict(model, scale=3.0), wi=wi, uv=[0.37, 0.61])
+    sample, pdf = chi2.BSDFAdapter("linbtf", lm.bsdf_dict(model, scale=3.0, sampler=sampler), wi=wi,
+                                   uv=[0.37, 0.61])
     n = 100_000
     test = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=pdf, sample_dim=3,
                               sample_count=n, res=31, ires=8)

@@ -43,7 +43,8 @@ def _cmd_render(args) -> int:
     view = _angles(args.view, "view")
     if args.view != "0,0" and args.scene != "patch":
         raise LinbtfError("--view applies to the patch scene only (the other scenes have a fixed camera)")
-    material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method)
+    material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method,
+                             sampler=args.sampler)
     t0 = time.perf_counter()
     rgb = scenes.render(material, scene=args.scene, light=light, envmap=args.envmap, ambient=args.ambient,
                         view=view, resolution=_resolution(args.resolution), spp=args.spp,
@@ -59,7 +60,7 @@ def _cmd_render(args) -> int:
 
 def register(sub) -> None:
     """Add ``render`` to the ``linbtf`` sub-parsers."""
-    from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS
+    from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS, SAMPLERS
     from ..render.scenes import SCENES
 
     r = sub.add_parser("render", help="render a model or BTF with Mitsuba 3 on a sphere, cloth, cylinder or "
@@ -82,6 +83,8 @@ def register(sub) -> None:
                    "light's cosine (default auto: the file's cosine_in_data, else included)")
     r.add_argument("--method", choices=("interpolate", "nearest"), default="interpolate",
                    help="direction interpolation (default interpolate)")
+    r.add_argument("--sampler", choices=SAMPLERS, default="lobes", help="BSDF sampling: a mixture with the "
+                   "model's mean-ABRDF lobes (default) or cosine-weighted alone")
     r.add_argument("--max-depth", type=int, default=4, help="longest path (2: direct light only; default 4)")
     r.add_argument("--exposure", type=float, help="PNG: scale before sRGB encoding (default: 99.5th "
                    "percentile to white)")

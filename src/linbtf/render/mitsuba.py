@@ -52,9 +52,16 @@ horizon instead of holding ``cos(75 deg)``.
 
 Sampling
 --------
-Cosine-weighted hemisphere sampling of ``wo`` (pdf ``cos(theta_o) / pi``),
-whose weight ``eval / pdf`` is ``pi f``; exactly the importance of a
-Lambertian surface and never zero where the BSDF is not.
+``sampler="lobes"`` (default): a one-sample mixture (Veach 1997, 9.2) of
+cosine-weighted hemisphere sampling (share ``mix`` = 0.3) and
+:class:`~linbtf.render.importance.LobeSampler`, which draws the light from
+the model's texel-averaged ABRDF at the measured view nearest to ``wi``
+(a Delaunay triangle of that view's lights by its mean value times solid
+angle, then a uniform point in it); the pdf is the mixture's density, exact
+by construction. ``sampler="cosine"``: cosine-weighted alone (pdf
+``cos(theta_o) / pi``). In importance transport (light tracing) both use
+cosine-weighted sampling. The cosine share covers the directions below the
+dome's lowest ring, where the lobes have no density.
 
 Variants and speed
 ------------------
@@ -85,6 +92,7 @@ or, with a model in memory, ``"bsdf": lm.bsdf_dict(model, scale=2.0)``. XML
         <float name="scale" value="2"/>
         <integer name="rank" value="32"/>
         <string name="cosine" value="auto"/>   <!-- auto | included | excluded -->
+        <string name="sampler" value="lobes"/> <!-- lobes | cosine -->
     </bsdf>
 
 References
@@ -109,9 +117,10 @@ from ..btf import Btf
 from ..errors import LinbtfError
 from ..model import LinearModel
 from .evaluate import METHODS, evaluate_rows, pair_interpolator
+from .importance import DEFAULT_MIX, LobeSampler
 
 __all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
-           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "RGB_VARIANTS"]
+           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "SAMPLERS", "RGB_VARIANTS"]
 
 #: The Mitsuba release the plugin is written and tested against (``linbtf[mitsuba]``).
 MITSUBA_VERSION = "3.9.1"
@@ -122,6 +131,8 @@ LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1", "/usr/lib/aarch6
 RGB_VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb")
 #: Values of the ``cosine`` option.
 COSINE_OPTIONS = ("auto", "included", "excluded")
+#: Values of the ``sampler`` option: cosine-weighted, or a mixture with the model's mean-ABRDF lobes.
+SAMPLERS = ("lobes", "cosine")
 
 _INSTALL_HINT = "pip install 'linbtf[mitsuba]'"
 
@@ -237,16 +248,25 @@ class Material:
         ``meta["cosine_in_data"]`` (absent: included).
     method : {"interpolate", "nearest"}
         Direction interpolation of :func:`linbtf.render.evaluate`.
+    sampler : {"lobes", "cosine"}
+        Importance sampling: the mixture with the model's mean-ABRDF lobes, or cosine-weighted alone.
+    mix : float
+        Share of cosine-weighted samples in the ``lobes`` mixture, in (0, 1].
     """
 
     def __init__(self, source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                 method: str = "interpolate"):
+                 method: str = "interpolate", sampler: str = "lobes", mix: float = DEFAULT_MIX):
         if not isinstance(source, (LinearModel, Btf)):
             raise RenderError(f"the linbtf BSDF needs a LinearModel or a Btf, got {type(source).__name__}")
         if cosine not in COSINE_OPTIONS:
             raise RenderError(f"cosine must be one of {COSINE_OPTIONS}, got {cosine!r}")
         if method not in METHODS:
             raise RenderError(f"method must be one of {METHODS}, got {method!r}")
+        if sampler not in SAMPLERS:
+            raise RenderError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
+        mix = float(mix)
+        if not 0 < mix <= 1:
+            raise RenderError(f"mix (the share of cosine-weighted samples) must lie in (0, 1], got {mix!r}")
         scale = float(scale)
         if not np.isfinite(scale) or scale <= 0:
             raise RenderError(f"scale must be a positive number, got {scale!r}")
@@ -264,6 +284,48 @@ class Material:
         # Geometric interpolation of the cosine where the channels are log luminance (see the module notes).
         self._log_cosine = source.color_model == "ubo2014"
         self._light_cos = np.clip(source.sampling.light[:, 2], 1e-6, None)
+        self.sampler, self.mix = sampler, mix
+        self.lobes = LobeSampler(source, rank=rank) if sampler == "lobes" else None
+
+    def _mix(self, view) -> np.ndarray:
+        """Share of cosine samples per query: 1 where the nearest view has no light triangles."""
+        if self.lobes is None:
+            return np.ones(len(view))
+        has = np.array([c.size > 0 for c in self.lobes.cdf])[self.lobes.nearest_view(view)]
+        return np.where(has, self.mix, 1.0)
+
+    def pdf(self, view, light) -> np.ndarray:
+        """Density in solid angle of :meth:`sample`'s light given the view (both (q, 3), z > 0), shape (q,)."""
+        cos = np.clip(light[:, 2], 0.0, None) / np.pi
+        if self.lobes is None:
+            return cos
+        mix = self._mix(view)
+        return mix * cos + (1 - mix) * self.lobes.pdf(view, light)
+
+    def sample(self, view, u1, u2) -> tuple[np.ndarray, np.ndarray]:
+        """Draw a light per view: cosine-weighted with probability ``mix``, else from the lobes.
+
+        Parameters
+        ----------
+        view : ndarray, shape (q, 3)
+        u1 : ndarray, shape (q,)
+            Picks the strategy, then (rescaled) the lobe's triangle.
+        u2 : ndarray, shape (q, 2)
+
+        Returns
+        -------
+        light : ndarray, shape (q, 3)
+        pdf : ndarray, shape (q,)
+            :meth:`pdf` at the drawn light (the one-sample mixture density).
+        """
+        r, phi = np.sqrt(u2[:, 0]), 2 * np.pi * u2[:, 1]
+        light = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.clip(1 - u2[:, 0], 0, None))])
+        mix = self._mix(view)
+        lobe = u1 >= mix
+        if lobe.any():
+            u = np.column_stack([(u1[lobe] - mix[lobe]) / (1 - mix[lobe]), u2[lobe]])
+            light[lobe] = self.lobes.sample(view[lobe], u)[0]
+        return light, self.pdf(view, light)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -310,7 +372,7 @@ class Material:
 
 
 def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                  method: str = "interpolate") -> Material:
+                  method: str = "interpolate", sampler: str = "lobes") -> Material:
     """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
 
     A DFMF ``.btf`` is read as its factors (never decompressed); a raw FMF
@@ -331,7 +393,7 @@ def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: 
         source = io.read(path)
     if isinstance(source, Basis):
         raise RenderError(f"{path}: holds a basis without per-texel weights; render a fitted model or a BTF")
-    return Material(source, rank=rank, scale=scale, cosine=cosine, method=method)
+    return Material(source, rank=rank, scale=scale, cosine=cosine, method=method, sampler=sampler)
 
 
 # In-memory materials for bsdf_dict: Mitsuba's Properties hold no Python objects, only their key.
@@ -339,13 +401,13 @@ _MATERIALS: dict[str, Material] = {}
 
 
 def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-              method: str = "interpolate") -> dict:
+              method: str = "interpolate", sampler: str = "lobes") -> dict:
     """A ``mi.load_dict`` entry of a ``linbtf`` BSDF for a model in memory or a file.
 
     Parameters
     ----------
     source : LinearModel, Btf, Material or path-like
-    rank, scale, cosine, method
+    rank, scale, cosine, method, sampler
         As :class:`Material` (ignored for a Material, which has its own).
 
     Returns
@@ -355,12 +417,13 @@ def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: st
         module under the key ``"material"`` for as long as the process runs.
     """
     if isinstance(source, (str, os.PathLike)):
-        d = {"type": "linbtf", "filename": str(source), "scale": float(scale), "cosine": cosine, "method": method}
+        d = {"type": "linbtf", "filename": str(source), "scale": float(scale), "cosine": cosine, "method": method,
+             "sampler": sampler}
         if rank is not None:
             d["rank"] = int(rank)
         return d
     mat = source if isinstance(source, Material) else Material(source, rank=rank, scale=scale, cosine=cosine,
-                                                                method=method)
+                                                                method=method, sampler=sampler)
     key = f"mem:{id(mat):x}"
     _MATERIALS[key] = mat
     return {"type": "linbtf", "material": key}
@@ -379,7 +442,8 @@ def _material_from_props(props) -> Material:
         raise RenderError("linbtf BSDF: give 'filename' (a model or .btf file) or 'material' (from bsdf_dict)")
     rank = get("rank", None)
     return load_material(props["filename"], rank=None if rank is None else int(rank), scale=float(get("scale", 1.0)),
-                         cosine=str(get("cosine", "auto")), method=str(get("method", "interpolate")))
+                         cosine=str(get("cosine", "auto")), method=str(get("method", "interpolate")),
+                         sampler=str(get("sampler", "lobes")))
 
 
 def _bsdf_class(mi, dr):
@@ -427,22 +491,52 @@ def _bsdf_class(mi, dr):
         def eval(self, ctx, si, wo, active=True):
             return self._eval(ctx, si, wo, active)
 
+        def _lobes(self, ctx):
+            # The lobe table samples lights given a view: radiance transport; importance uses cosines.
+            return self.material.lobes is not None and ctx.mode == mi.TransportMode.Radiance
+
+        def _np_pdf(self, si, wo, n):
+            wi_np, wo_np = to_np(si.wi, 3, n).T, to_np(wo, 3, n).T
+            ok = (wi_np[:, 2] > 0) & (wo_np[:, 2] > 0)
+            out = np.zeros(n)
+            if ok.any():
+                out[ok] = self.material.pdf(wi_np[ok], wo_np[ok])
+            return out
+
         def pdf(self, ctx, si, wo, active=True):
             ok = (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
-            return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
+            if not self._lobes(ctx):
+                return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
+            n = max(dr.width(wo), dr.width(si.wi)) if jit else 1
+            p = self._np_pdf(si, wo, n)
+            return dr.select(ok & active, mi.Float(p.astype(np.float32)) if jit else float(p[0]), 0.0)
 
         def eval_pdf(self, ctx, si, wo, active=True):
             return self._eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             bs = dr.zeros(mi.BSDFSample3f)
-            wo = mi.warp.square_to_cosine_hemisphere(sample2)
-            pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
-            ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (pdf > 0)
+            if self._lobes(ctx):
+                n = max(dr.width(sample1), dr.width(sample2), dr.width(si.wi)) if jit else 1
+                wi_np = to_np(si.wi, 3, n).T
+                u1, u2 = to_np(sample1, 1, n)[0], to_np(sample2, 2, n).T
+                good = wi_np[:, 2] > 0
+                wo_np, pdf_np = np.tile([0.0, 0.0, 1.0], (n, 1)), np.zeros(n)
+                if good.any():
+                    wo_np[good], pdf_np[good] = self.material.sample(wi_np[good], u1[good], u2[good])
+                if jit:
+                    wo, pdf = mi.Vector3f(wo_np.T.astype(np.float32)), mi.Float(pdf_np.astype(np.float32))
+                else:
+                    wo, pdf = mi.Vector3f(*wo_np[0]), float(pdf_np[0])
+            else:
+                wo = mi.warp.square_to_cosine_hemisphere(sample2)
+                pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+            ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0) & (pdf > 0)
             bs.wo = wo
             bs.pdf = dr.select(ok, pdf, 0.0)
             bs.eta = 1.0
-            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection if self._lobes(ctx)
+                                        else +mi.BSDFFlags.DiffuseReflection)
             bs.sampled_component = 0
             value = self._eval(ctx, si, wo, ok)
             return bs, dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
@@ -456,6 +550,7 @@ def _bsdf_class(mi, dr):
         def to_string(self):
             m = self.material
             return (f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
-                    f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}]")
+                    f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}, "
+                    f"sampler={m.sampler!r}]")
 
     return LinbtfBSDF
