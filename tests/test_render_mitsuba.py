@@ -211,7 +211,8 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
 @needs_llvm
 @pytest.mark.parametrize("sampler, theta_i", [("lobes", 0.0), ("lobes", 50.0), ("cosine", 50.0)])
 def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    lm.import_mitsuba("llvm_ad_rgb")
+    import drjit as dr
     from mitsuba import chi2
 
     wi = scenes.direction(theta_i, 30.0).tolist()
@@ -226,8 +227,6 @@ def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
     # Negative control: the same samples against a uniform hemisphere pdf are rejected.
     def wrong(wo, *args):
         return dr.select(wo.z > 0, 1 / (2 * np.pi), 0.0)
-
-    import drjit as dr
 
     bad = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=wrong, sample_dim=3,
                              sample_count=n, res=31, ires=8)
