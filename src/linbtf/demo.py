@@ -289,16 +289,31 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
-def _mitsuba_section(report, figdir, first_of_kind, models, rank: int = 32) -> dict:
-    """One material (the first fabric) rendered by the Mitsuba 3 plugin on a sphere and a cloth."""
+def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
+    """The first material in the browser viewer (``linbtf view``), written beside the report and linked."""
+    import html
+
+    from .view import write_viewer
+
+    index, packed = write_viewer(model, out / "viewer", rank=min(rank, min(model.ranks.values())), reference=btf)
+    report.section("In the browser", f"{btf.name} relit live in WebGL2 under any light and view (the same "
+                   "interpolation and colour decoding as linbtf.render), on a flat patch, a sphere or a cylinder, "
+                   "and side by side with the measured images. The folder works opened from disk.")
+    link = f"viewer/index.html  ({btf.name}, rank {packed.meta['rank']})"
+    report.parts.append(f'<p><a href="viewer/index.html">{html.escape(link)}</a></p>')
+    return {"index": str(index.relative_to(out)), "rank": packed.meta["rank"],
+            "bytes_per_texel": packed.bytes_per_texel()}
+
+
+def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
+    """The viewer's material rendered by the Mitsuba 3 plugin on a sphere and a cloth."""
     from .render.mitsuba import RenderError
     from .render.scenes import render_figures
 
-    btf = first_of_kind.get("fabric") or next(iter(first_of_kind.values()))
-    model = models[btf.name]
-    report.section("Rendered in Mitsuba 3", f"{btf.name}, its rank-{rank} model evaluated by the linbtf BSDF "
-                   "(linbtf.render.mitsuba: the viewer's interpolation and colour decoding) on a sphere and a "
-                   "hanging cloth; linbtf render MODEL -o IMAGE renders any model.")
+    report.section("Rendered in Mitsuba 3", f"{btf.name} (the material of the viewer page above), its "
+                   f"rank-{rank} model evaluated by the linbtf BSDF (linbtf.render.mitsuba: the viewer's "
+                   "interpolation and colour decoding) on a sphere and a hanging cloth; "
+                   "linbtf render MODEL -o IMAGE renders any model.")
     try:
         info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())))
     except RenderError as exc:  # Mitsuba is an optional extra
@@ -417,7 +432,8 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
     files = _files_section(report, out, materials, models)
-    rendered = _mitsuba_section(report, figdir, first_of_kind, models)
+    viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
+    rendered = _mitsuba_section(report, figdir, materials[0], models[materials[0].name])
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -431,6 +447,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "multiplex": multiplexed,
         "sparse": sparse,
         "files": files,
+        "viewer": viewer,
         "mitsuba": rendered,
     }
     report.section("Run").paragraph(
