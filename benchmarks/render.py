@@ -1,6 +1,6 @@
 """Time per sample of the Mitsuba plugin (issue 19) against Mitsuba's roughconductor and a BTF lookup.
 
-Run: ``.venv/bin/python benchmarks/render.py [--resolution 512] [--spp 1] [--repeat 2]``.
+Run: ``.venv/bin/python benchmarks/render.py [--resolution 512] [--spp 1] [--repeat 2] [--sampler cosine]``.
 Prints a Markdown table for BENCHMARKS.md. ``--sampler-variance`` instead compares the
 plugin's two samplers (cosine-weighted, mean-ABRDF lobes) by their pixel variance.
 
@@ -78,6 +78,7 @@ def main() -> None:
     p.add_argument("--spp", type=int, default=1)
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--rank", type=int, default=64)
+    p.add_argument("--sampler", default="cosine", help="the plugin's sampler (the published table: cosine)")
     args = p.parse_args()
     if args.sampler_variance:
         print("machine:", describe())
@@ -98,9 +99,9 @@ def main() -> None:
     raw64 = m64.reconstruct()
     print(f"decompressed 64x64 BTF: {raw64.nbytes / 2**30:.2f} GiB")
     cases = [
-        (f"linbtf model 256x256 k={args.rank}", lm.bsdf_dict(m256, scale=4.0)),
-        (f"linbtf model 64x64 k={args.rank}", lm.bsdf_dict(m64, scale=4.0)),
-        ("decompressed BTF 64x64 lookup", lm.bsdf_dict(raw64, scale=4.0)),
+        (f"linbtf model 256x256 k={args.rank}", lm.bsdf_dict(m256, scale=4.0, sampler=args.sampler)),
+        (f"linbtf model 64x64 k={args.rank}", lm.bsdf_dict(m64, scale=4.0, sampler=args.sampler)),
+        ("decompressed BTF 64x64 lookup", lm.bsdf_dict(raw64, scale=4.0, sampler=args.sampler)),
         ("roughconductor (Mitsuba, GGX alpha 0.3)", {"type": "roughconductor", "distribution": "ggx",
                                                      "alpha": 0.3}),
     ]
