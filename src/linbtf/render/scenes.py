@@ -16,7 +16,9 @@ scene       what
 ``patch``   the flat 2 x 2 sample (Mitsuba's ``rectangle``: u along x, v along
             y, normal +z = the sample frame), seen by an orthographic camera
             from ``view`` (theta, phi): every pixel sees the patch from one
-            measured direction, as in the BTF's own measurement
+            measured direction, as in the BTF's own measurement. From the
+            normal the image is the texture upside down (row 0 at the
+            bottom): x right and y up on a right-handed frame facing the camera
 ==========  ====================================================================
 
 Light: a directional light of unit irradiance (``light``), a lat-long
@@ -128,8 +130,9 @@ def scene_dict(mi, bsdf: dict, *, scene: str = "sphere", light=(45.0, 30.0), env
     aspect = width / height
     if scene == "patch":
         v = direction(*view)
-        # Image up = -y, so that image rows run along +v (texel rows) seen from the normal.
-        up = -np.array([0.0, 1.0, 0.0])
+        # Image up = +y as in the other scenes (x right, z towards the camera): the sample frame is
+        # right-handed, so seen from the normal the texture's row 0 (v = 0) is at the bottom.
+        up = np.array([0.0, 1.0, 0.0])
         up = up - v * (up @ v)
         if np.linalg.norm(up) < 1e-6:
             up = np.array([1.0, 0.0, 0.0])
