@@ -336,6 +336,28 @@ def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
             "bytes_per_texel": packed.bytes_per_texel()}
 
 
+def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
+    """The viewer's material rendered by the Mitsuba 3 plugin on a sphere and a cloth."""
+    from .render.mitsuba import RenderError
+    from .render.scenes import render_figures
+
+    report.section("Rendered in Mitsuba 3", f"{btf.name} (the material of the viewer page above), its "
+                   f"rank-{rank} model evaluated by the linbtf BSDF (linbtf.render.mitsuba: the viewer's "
+                   "interpolation and colour decoding) on a sphere and a hanging cloth; "
+                   "linbtf render MODEL -o IMAGE renders any model.")
+    try:
+        info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())))
+    except RenderError as exc:  # Mitsuba is an optional extra
+        report.paragraph(f"Not rendered: {exc}.", css="note")
+        return {"skipped": str(exc)}
+    for name in info["files"]:
+        report.figure(f"figures/render_{name}.png", f"{btf.name} on the {name}, {info['resolution']} px, "
+                      f"{info['spp']} spp, {info['variant']}, {info['seconds'][name]:.1f} s.")
+    info["material"] = btf.name
+    info["files"] = {k: f"figures/render_{k}.png" for k in info["files"]}
+    return info
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "dome1", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -443,6 +465,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     files = _files_section(report, out, materials, models)
     photographs = _photographs_section(report, figdir, out)
     viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
+    rendered = _mitsuba_section(report, figdir, materials[0], models[materials[0].name])
 
     wall = time.perf_counter() - t_start
     summary = {
@@ -458,6 +481,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         "files": files,
         "photographs": photographs,
         "viewer": viewer,
+        "mitsuba": rendered,
     }
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "

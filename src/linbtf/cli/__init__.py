@@ -7,7 +7,8 @@ adds its ``linbtf experiment NAME`` entries. The modules, in the order of
 :mod:`.bases` (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``),
 :mod:`.io` (``info``, ``convert``), :mod:`.multiplex` (``multiplex``,
 ``experiment multiplex``), :mod:`.sparse` (``sparse``, ``experiment sparse``),
-:mod:`.workflows` (``import``, ``export``, ``compare``), :mod:`.view` (``view``).
+:mod:`.workflows` (``import``, ``export``, ``compare``), :mod:`.view` (``view``),
+:mod:`.render` (``render``).
 ``linbtf VERB --help`` for each.
 """
 
@@ -22,7 +23,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "workflows", "multiplex", "sparse", "view")
+VERB_MODULES = ("core", "bases", "io", "workflows", "multiplex", "sparse", "view", "render")
 
 
 def build_parser() -> argparse.ArgumentParser:
