@@ -254,6 +254,10 @@ class PairInterpolator:
                 self.lights.append(HemisphereInterpolator(sampling.light[rows]))
             light_set.append(sets[key])
         self.view_light_set = np.asarray(light_set, dtype=np.int64)
+        # view_rows as one padded table: row of the k-th light of view j = _row_table[j, k].
+        self._row_table = np.zeros((len(self.view_rows), max(len(r) for r in self.view_rows)), dtype=np.int64)
+        for j, r in enumerate(self.view_rows):
+            self._row_table[j, : len(r)] = r
 
     def weights(self, light, view) -> tuple[np.ndarray, np.ndarray]:
         """Rows and weights that interpolate the given pairs.
@@ -278,13 +282,18 @@ class PairInterpolator:
         vi, vw = self.views.weights(view.reshape(-1, 3))
         rows = np.zeros((len(light), 9), dtype=np.int64)
         weight = np.zeros((len(light), 9), dtype=np.float64)
-        for a in range(3):
-            used = vw[:, a] > 0
-            for j in np.unique(vi[used, a]):
-                sel = used & (vi[:, a] == j)
-                li, lw = self.lights[self.view_light_set[j]].weights(light[sel])
-                rows[sel, 3 * a : 3 * a + 3] = self.view_rows[j][li]
-                weight[sel, 3 * a : 3 * a + 3] = vw[sel, a, None] * lw
+        used = vw > 0
+        sets = self.view_light_set[vi]  # (q, 3): the light set of each slot's view
+        for s in np.unique(sets[used]):
+            mine = used & (sets == s)
+            qs = np.flatnonzero(mine.any(axis=1))
+            # Each query's light is interpolated once per light set, not once per (slot, view).
+            li, lw = self.lights[s].weights(light[qs])
+            for a in range(3):
+                m = mine[qs, a]
+                sel = qs[m]
+                rows[sel, 3 * a : 3 * a + 3] = self._row_table[vi[sel, a, None], li[m]]
+                weight[sel, 3 * a : 3 * a + 3] = vw[sel, a, None] * lw[m]
         return rows.reshape(shape + (9,)), weight.reshape(shape + (9,))
 
     def nearest(self, light, view) -> np.ndarray:
