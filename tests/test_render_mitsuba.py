@@ -158,7 +158,7 @@ def _mitsuba_lambert_ggx(alpha, albedo):
 @needs_llvm
 def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lambert_ggx):
     mi = lm.import_mitsuba("llvm_ad_rgb")
-    s = linbtf.sampling.ubo2014()
+    s = linbtf.sampling.dome1()
     from linbtf.synth.render import render
 
     btf = linbtf.Btf(render(lambert_ggx, s), s, lambert_ggx.height.shape, color_model="rgb",

@@ -94,7 +94,7 @@ def train_patches(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]], *, 
     -------
     PatchModel
     """
-    from ..compare import kmeans
+    from ..linalg import kmeans
 
     U64, _, bsamp = _basis_parts(U)
     n, k = U64.shape
