@@ -456,6 +456,16 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
     rec = io.read(tmp_path / "r.npz")
     assert _rel(rec.matrix("logY"), target.matrix("logY")) < 1e-4
     assert out["relative_error"]["logY"] == pytest.approx(_rel(rec.matrix("logY"), target.matrix("logY")), rel=1e-3)
+    # ... and the measures of `linbtf compare`: RMSE of log Y from the decoded RGB of both (the format's formulas)
+    from linbtf.color import EPS, RGB_TO_YUV, convert
+
+    def log_y(b):
+        rgb = convert(b.data.astype(np.float64), b.color_model, "rgb", axis=0)
+        return np.log(np.maximum(np.tensordot(RGB_TO_YUV[0], rgb, axes=(0, 0)), 0) + EPS)
+
+    rmse = float(np.sqrt(np.mean((log_y(rec) - log_y(target)) ** 2)))
+    assert out["comparison"]["rmse_log_y"] == pytest.approx(rmse, rel=1e-3, abs=1e-6)
+    assert out["comparison"]["rmse_log_y"] < 1e-3  # a plan of 30 rows codes a rank-12 BTF of 12 vectors
     # the naive baseline, now a library function: every image is one of the measured ones
     assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
                  str(tmp_path / "full.npz"), "--method", "naive", "-o", str(tmp_path / "n.npz")]) == 0

@@ -118,6 +118,16 @@ def _cmd_reconstruct(args) -> int:
         summary["relative_error"] = errs
         lines.append("relative error against the whole BTF given: "
                      + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
+        # The measures of `linbtf compare` too (PSNR, RMSE of log Y), on the channels reconstructed.
+        from ..workflows import compare
+
+        from ..btf import Btf
+
+        same = Btf(ref.data[[ref.channel_index(c) for c in out.channels]], ref.sampling, ref.shape,
+                   channels=out.channels, color_model=out.color_model, name=ref.name)
+        comparison = compare(same, out)
+        summary["comparison"] = comparison.to_dict(arrays=False)
+        lines.extend(comparison.lines())
     emit(summary, args.json, lines)
     return 0
 
