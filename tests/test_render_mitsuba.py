@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 import linbtf
+from linbtf.io.psm import find_shared_data
 from linbtf.render import mitsuba as lm
 from linbtf.render import scenes
 
@@ -346,11 +347,11 @@ def test_cli_render_refuses_a_missing_file(tmp_path, capsys):
 
 # -- real data: the RTI lion (shared/data/rti-lion, for tests only) ------------------------------------
 
-LION = Path(__file__).resolve().parents[3] / "shared" / "data" / "rti-lion"
+LION = find_shared_data("rti-lion", "dirs.lp") or Path("shared/data/rti-lion")
 
 
 @needs_llvm
-@pytest.mark.skipif(not (LION / "dirs.lp").is_file(), reason="the real RTI capture lies beside the checkout only")
+@pytest.mark.skipif(not (LION / "dirs.lp").is_file(), reason="the real RTI capture (shared/data/rti-lion) lies beside the checkout only")
 def test_real_rti_photographs_render_as_themselves():
     """240 photographs from one camera: the patch seen from it under light i renders photograph i's model."""
     from linbtf.io.images import read_image
