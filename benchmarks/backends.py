@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -177,17 +176,10 @@ def run_one(kind: str, path: str, k: int, opts: dict) -> dict:
 
 
 def in_subprocess(kind: str, path: Path, k: int, opts: dict, timeout: int) -> dict:
-    code = (f"import sys, json; sys.path.insert(0, {str(HERE)!r}); import backends; "
-            f"print('RESULT', json.dumps(backends.run_one({kind!r}, {str(path)!r}, {k}, {opts!r})))")
-    try:
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"timeout": timeout}
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    tail = proc.stderr.strip().splitlines()
-    return {"failed": tail[-1] if tail else f"exit {proc.returncode}"}
+    import svd as svd_bench
+
+    return svd_bench.run_result(f"import backends; print('RESULT', json.dumps(backends.run_one({kind!r}, "
+                                f"{str(path)!r}, {k}, {opts!r})))", timeout)
 
 
 def svd_tables(names, ranks, cache: Path, timeout: int) -> list[dict]:

@@ -184,8 +184,16 @@ def _run_method(method: str, path: str, k: int, opts: dict) -> dict:
 
 
 def run_in_subprocess(method, path, k, opts, timeout) -> dict:
-    code = (f"import sys, json; sys.path.insert(0, {str(HERE)!r}); import svd; "
-            f"print('RESULT', json.dumps(svd._run_method({method!r}, {str(path)!r}, {k}, {opts!r})))")
+    return run_result(f"import svd; print('RESULT', json.dumps(svd._run_method({method!r}, {str(path)!r}, "
+                      f"{k}, {opts!r})))", timeout)
+
+
+def run_result(code: str, timeout: int) -> dict:
+    """Run ``code`` in a fresh Python (benchmarks/ importable); the JSON after its ``RESULT`` line.
+
+    A fresh process per measurement keeps peak-memory figures and BLAS state independent.
+    """
+    code = f"import sys, json; sys.path.insert(0, {str(HERE)!r}); " + code
     try:
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
