@@ -195,13 +195,18 @@ def register_experiments(experiments) -> None:
     """Add this module's ``linbtf experiment`` entries."""
     from ..sampling import PRESET_ALIASES, PRESETS
 
+    def database_options(parser, out: str, rank: int) -> None:
+        """The options both experiments share: where the materials come from and how they are fitted."""
+        parser.add_argument("--out", default=out, help="output folder")
+        parser.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
+        parser.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
+        parser.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
+        parser.add_argument("--sampling", default="dome2", choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
+                            help="sampling preset")
+        parser.add_argument("--rank", type=positive_int, default=rank, help="per-material fit rank")
+
     eb = experiments.add_parser("bases", help="class vs global bases against basis size (the paper's Figure 3)")
-    eb.add_argument("--out", default="experiment-bases", help="output folder")
-    eb.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eb.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
-    eb.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
-    eb.add_argument("--sampling", default="dome2", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset")
-    eb.add_argument("--rank", type=positive_int, default=512, help="per-material fit rank")
+    database_options(eb, "experiment-bases", 512)
     eb.add_argument("--reference-rank", type=positive_int, default=128, help="rank of the per-material reference fit")
     eb.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eb.add_argument("--max-size", type=positive_int, default=2048, help="largest basis size")
@@ -210,12 +215,7 @@ def register_experiments(experiments) -> None:
     eb.set_defaults(func=_cmd_experiment_bases)
 
     eo = experiments.add_parser("open-questions", help="training-set size, automatic clustering, spatial scale")
-    eo.add_argument("--out", default="experiment-open-questions", help="output folder")
-    eo.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
-    eo.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
-    eo.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
-    eo.add_argument("--sampling", default="dome2", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset")
-    eo.add_argument("--rank", type=positive_int, default=256, help="per-material fit rank")
+    database_options(eo, "experiment-open-questions", 256)
     eo.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eo.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     eo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
