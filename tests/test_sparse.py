@@ -597,9 +597,10 @@ def _logy(btf):
 def test_psm_leave_one_object_out_never_collapses():
     """psm, each object held out, a basis of the other five: every budget from 3 lights beats the nearest image.
 
-    Mean relative log Y error over the six rounds (every 16th pixel of each mask, to stay fast). Tikhonov
-    and MAP stay within 1.2x of the best basis method; the plain solve on its risk-chosen size is within
-    1.25x (measured 1.22x at 7 and 8 lights: above the issue's 1.2x, said in the README).
+    Mean relative log Y error over the six rounds (every 16th pixel of each mask, to stay fast). Each of
+    Tikhonov, MAP and the plain solve on its risk-chosen size stays within the issue's 1.2x of the best of
+    the three at every budget. Negative controls: the plain solve's former size rule (the risk weighed
+    with the marginal likelihood's noise alone: 1.22x at 8 lights) and Tikhonov towards zero both break it.
     """
     from linbtf.basis import train_gram
     from linbtf.btf import Btf
@@ -614,7 +615,7 @@ def test_psm_leave_one_object_out_never_collapses():
     Y = {nm: _logy(b)[:, ::16] for nm, b in btfs.items()}
     samp = btfs[names[0]].sampling
     budgets = range(3, samp.n)
-    err = {m: np.zeros(len(budgets)) for m in (*BASIS_METHODS, "naive")}
+    err = {m: np.zeros(len(budgets)) for m in (*BASIS_METHODS, "naive", "pinv-evidence")}
     for nm in names:
         train = [Y[o] for o in names if o != nm]
         U = train_gram([Btf(b[None].astype(np.float32), samp, (1, b.shape[1]), color_model="custom",
@@ -624,15 +625,22 @@ def test_psm_leave_one_object_out_never_collapses():
         for i, s in enumerate(budgets):
             rows = sp.plan_acquisition(U, s).rows
             for m in BASIS_METHODS:
-                opts = {"basis_size": "risk"} if m == "pinv" else {}
+                opts = {"basis_size": "risk", "return_info": True} if m == "pinv" else {}
                 R = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, **opts)
+                if m == "pinv":
+                    R, info = R
+                    # the former rule: the noise of the marginal likelihood alone
+                    old = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, basis_size="risk",
+                                         noise_var=info["alpha_evidence"])
+                    err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)
             err["naive"][i] += _rel(sp.nearest_fill(samp, rows, T[rows]), T) / len(names)
     best = np.min([err[m] for m in BASIS_METHODS], axis=0)
     for m in BASIS_METHODS:
         assert (err[m] < err["naive"]).all(), (m, err[m], err["naive"])
-    assert (err["tikhonov"] <= 1.2 * best).all() and (err["map"] <= 1.2 * best).all()
-    assert (err["pinv"] <= 1.25 * best).all()
+        assert (err[m] <= 1.2 * best).all(), (m, err[m] / best)
+    # negative control: the same bound catches the former size rule (1.22x at 8 lights when measured)
+    assert (err["pinv-evidence"] > 1.2 * best).any(), err["pinv-evidence"] / best
     # negative control: Tikhonov with neither a prior mean nor prior variances (a bare matrix: the identity
     # penalty towards zero, the old default) collapses towards log Y = 0 below s = k
     U = train_gram([Btf(Y[o][None].astype(np.float32), samp, (1, Y[o].shape[1]), color_model="custom",

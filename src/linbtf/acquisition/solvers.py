@@ -177,6 +177,16 @@ def _pinv_risk(A: np.ndarray, kp: int, tau: np.ndarray, c: float, sig2: float) -
     return float(c * np.sum((E * tau[None, :]) ** 2) + sig2 * np.sum(P**2))
 
 
+def _positive_noise(noise_var) -> float:
+    try:
+        alpha = float(noise_var)
+    except (TypeError, ValueError):
+        raise AcquisitionError(f"noise_var must be a positive number, got {noise_var!r}") from None
+    if not np.isfinite(alpha) or alpha <= 0:
+        raise AcquisitionError(f"noise variance must be positive, got {noise_var}")
+    return alpha
+
+
 def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.ndarray, tau: np.ndarray | None,
                     lam, noise_var, basis_size, rcond: float | None) -> tuple[np.ndarray, dict]:
     """The k x s matrix P with coefficients X = x0 + P (B~ - A x0), and what was chosen on the way."""
@@ -185,6 +195,9 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     offset = A @ x0
     if method == "pinv":
         if basis_size is None:
+            if noise_var is not None:
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
+                                       "not to 'pinv' on a fixed number of vectors")
             kp = min(s, k)
             info["basis_size_rule"] = "min(s, k)"
         elif basis_size == "risk":
@@ -192,11 +205,26 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
                 raise AcquisitionError("basis_size='risk' needs a prior: pass a Basis, S= or prior_var=")
             W, sv, _ = np.linalg.svd(A * tau[None, :], full_matrices=False)
             energy, perp = _mode_energy(W, measured, offset)
-            alpha, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], sv[0] ** 2 * np.logspace(-12, 2, 169))
+            grid = sv[0] ** 2 * np.logspace(-12, 2, 169)
+            alpha_ev, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], grid)
+            if noise_var is not None:
+                alpha = _positive_noise(noise_var)
+                info["noise_rule"] = "given"
+            else:
+                # GCV's lambda in the same whitening (the filter factors l / (s_i^2 + l) are scale-free)
+                alpha_gcv = _gcv_lambda(sv, energy, perp, s, grid)
+                # Both estimates take whatever the prior does not explain for noise (a held-out material
+                # unlike the training set inflates them), and a truncation throws away what was measured:
+                # the risk is weighed with the smaller of the two.
+                alpha = min(alpha_ev, alpha_gcv)
+                info.update(noise_rule="min(evidence, gcv)", alpha_evidence=alpha_ev, alpha_gcv=alpha_gcv)
             risks = {kp: _pinv_risk(A, kp, tau, c, c * alpha) for kp in _pinv_sizes(min(s, k))}
             kp = min(risks, key=risks.get)
-            info.update(basis_size_rule="risk", prior_scale=c, noise_var=c * alpha)
+            info.update(basis_size_rule="risk", prior_scale=c, alpha=alpha, noise_var=c * alpha)
         else:
+            if noise_var is not None:
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
+                                       f"not to 'pinv' with basis_size={basis_size!r}")
             if isinstance(basis_size, bool) or not isinstance(basis_size, (int, np.integer)) \
                     or not 1 <= basis_size <= min(s, k):
                 raise AcquisitionError(f"basis_size must be None, 'risk' or an integer in [1, {min(s, k)}] "
@@ -252,9 +280,7 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
         return (T[:, None] * (Vt.T * f)) @ W.T, info
     # MAP: posterior mean, x = x0 + T A'^T (A' A'^T + alpha)^-1 (b - A x0), A' = A T
     if noise_var is not None:
-        alpha = float(noise_var)
-        if not np.isfinite(alpha) or alpha <= 0:
-            raise AcquisitionError(f"noise variance must be positive, got {noise_var}")
+        alpha = _positive_noise(noise_var)
         info.update(alpha=alpha, noise_var=alpha, prior_rule="given")
     else:
         alpha, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], grid)
@@ -296,14 +322,22 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     basis_size : None, int or "risk"
         ``pinv``: the leading vectors used. None: all k, or the first s
         when fewer rows than vectors are measured; ``"risk"``: the size of
-        least expected error under the prior (its scale and the noise set by
-        the marginal likelihood, as for ``map``).
+        least expected error under the prior, its scale set by the marginal
+        likelihood and the noise the smaller of the marginal likelihood's
+        (as for ``map``) and GCV's (as for ``tikhonov``) estimates, or
+        ``noise_var`` where given. Each estimate counts what the prior fails
+        to explain as noise (a held-out material unlike the training data
+        inflates it) and a truncation discards measured information, so the
+        smaller is used: on the psm photographs the marginal likelihood alone
+        cut the basis to 3 of 7 vectors for one object.
     S : ndarray, shape (k,), optional
         Singular values, the prior's shape when U is a plain matrix and no
         ``prior_var`` is given.
     noise_var : float, optional
-        ``map``: the noise variance relative to the prior variances (alpha);
-        default by maximum marginal likelihood.
+        ``map`` and ``pinv`` with ``basis_size="risk"``: the noise variance
+        relative to the prior variances (alpha); default by maximum marginal
+        likelihood (``map``) or as said under ``basis_size``. Refused for
+        ``pinv`` on a fixed size.
     prior_mean, prior_var : ndarray, shape (k,), optional
         The prior (e.g. :func:`coefficient_prior` of the training data).
         Default: ``U.meta["coefficient_mean"]`` / ``["coefficient_var"]`` of
