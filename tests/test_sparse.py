@@ -502,7 +502,8 @@ def test_experiment_small(tmp_path):
     from linbtf.experiments import sparse as exp
 
     res = exp.run(tmp_path, kinds=("relief",), train_per_kind=2, size=6, fractions=(0.02, 0.06),
-                  basis_size=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, progress=False)
+                  k=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, rng=0, progress=False)
+    assert res["config"]["basis_size"] == 24 and res["config"]["rng"] == 0
     for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
         assert (tmp_path / f).stat().st_size > 500
     on_disk = json.loads((tmp_path / "results.json").read_text())
@@ -515,6 +516,18 @@ def test_experiment_small(tmp_path):
         for mth in ("pinv", "tikhonov", "map", "patch"):
             assert min(v for v in e["curves"][mth] if v is not None) >= e["projection_error"] * (1 - 1e-3)
         assert e["kappa_greedy"][-1] < e["kappa_random"][-1]
+
+
+def test_experiment_former_keywords(tmp_path):
+    """basis_size= and seed= still work, each with a DeprecationWarning naming k= and rng=; others are refused."""
+    from linbtf.experiments import sparse as exp
+
+    with pytest.warns(DeprecationWarning) as caught, pytest.raises(TypeError, match="bogus"):
+        exp.run(tmp_path, kinds=("relief",), basis_size=24, seed=3, bogus=1, psm=None, rti=None, progress=False)
+    said = " ".join(str(w.message) for w in caught)
+    assert "use k=" in said and "use rng=" in said
+    with pytest.raises(TypeError, match="unexpected"):  # negative control: an unknown keyword alone
+        exp.run(tmp_path, kinds=("relief",), bogus=1, psm=None, rti=None, progress=False)
 
 
 # -- one-view baselines: PTM and hemispherical harmonics ---------------------------------------------------
@@ -652,13 +665,13 @@ def test_psm_leave_one_object_out_never_collapses():
 
 def test_rti_lion_half_the_pixels():
     """rti-lion: half the pixels train the basis, the other half is reconstructed from s of the 240 lights."""
-    from linbtf.experiments.sparse import _rti_lion
+    from linbtf.experiments.sparse import rti_part
     from linbtf.io.psm import find_shared_data
 
     folder = find_shared_data("rti-lion", "dirs.lp")
     if folder is None:
         pytest.skip("rti-lion not found (shared/data/rti-lion beside the repository)")
-    res = _rti_lion(folder, 64, 0, budgets=(3, 4, 6, 9, 12, 24))
+    res = rti_part(folder, k=64, rng=0, budgets=(3, 4, 6, 9, 12, 24))
     c = {m: np.array(res["curves"][m]) for m in (*BASIS_METHODS, "naive")}
     best = np.min([c[m] for m in BASIS_METHODS], axis=0)
     for m in BASIS_METHODS:

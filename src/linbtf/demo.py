@@ -193,8 +193,8 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     """
     from .acquisition import sparse as sp
     from .basis import Basis, merge
-    from .experiments.sparse import _figure_pairs, evaluate
-    from .report.sparse import texture_figure as _texture_figure
+    from .experiments.sparse import evaluate
+    from .report.sparse import figure_pairs, texture_figure
 
     test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
     others = [b for b in materials if b.meta["kind"] == test.meta["kind"] and b is not test]
@@ -216,10 +216,10 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
            "kappa_random": sp.condition_number(U[rng.choice(samp.n, s, replace=False)].astype(np.float64)),
            "noise_gain": sp.noise_gain(U[rows].astype(np.float64)),
            "projection_error": float(basis.projection_error(B, [k])[0]), "methods": errs}
-    pairs = _figure_pairs(samp, rows)
-    figures.save(_texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
-                                 {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
-                                 "images measured"), figdir / "sparse.png")
+    pairs = figure_pairs(samp, rows)
+    figures.save(texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
+                                {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
+                                "images measured"), figdir / "sparse.png")
     report.section("Sparse acquisition (cf. the paper's section 4.1)",
                    f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
                    f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "

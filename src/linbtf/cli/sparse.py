@@ -142,8 +142,8 @@ def _cmd_experiment(args) -> int:
     if args.no_rti and args.rti:
         raise LinbtfError("--rti and --no-rti contradict each other")
     res = sparse.run(args.out, kinds=tuple(args.kinds), train_per_kind=args.train_per_kind, size=args.size,
-                     sampling=args.sampling, basis_size=args.basis_size, candidates=args.candidates,
-                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, seed=args.seed,
+                     sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
+                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed,
                      progress=not args.quiet)
     f = res["at_figure_fraction"]
     if args.json:

@@ -50,11 +50,13 @@ import numpy as np
 from .._atomic import atomic_write
 from ..acquisition import sparse as sp
 from ..basis import Basis, train, train_gram
+from ..deprecation import renamed_keyword
 from ..errors import AcquisitionError
 from ..linalg import psnr
 from ..model import fit
+from ..rng import as_generator, seed_of
 
-__all__ = ["run", "PAPER", "METHODS", "evaluate"]
+__all__ = ["run", "PAPER", "METHODS", "evaluate", "psm_part", "rti_part"]
 
 #: What the paper reports (section 4.1), for the side-by-side in the results.
 PAPER = {
@@ -160,25 +162,11 @@ def _log_y(btf) -> np.ndarray:
     return np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))
 
 
-def _figure_pairs(sampling, rows) -> list[int]:
-    """Two unmeasured angle pairs: near frontal, and oblique light."""
-    measured = set(int(r) for r in rows)
-    out = []
-    for light, view in (([0.3, 0.2, 0.93], [0.0, 0.0, 1.0]), ([0.8, -0.3, 0.52], [-0.3, 0.2, 0.93])):
-        light, view = np.asarray(light), np.asarray(view)
-        d = (((sampling.light - light / np.linalg.norm(light)) ** 2).sum(1)
-             + ((sampling.view - view / np.linalg.norm(view)) ** 2).sum(1))
-        for r in np.argsort(d):
-            if int(r) not in measured:
-                out.append(int(r))
-                break
-    return out
-
-
 def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q,
                seed, progress):
     from tqdm.auto import tqdm
 
+    from ..report import sparse as sparse_figures
     from ..synth import iter_database
 
     out = {"kinds": {}}
@@ -194,8 +182,8 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
         B = _log_y(test)
         n = B.shape[0]
         budgets = [max(1, int(round(f * n))) for f in fractions]
-        rng = np.random.default_rng(seed)
-        order = sp.select(U, max(budgets), "greedy", rng, candidates=candidates)
+        gen = as_generator(seed)
+        order = sp.select(U, max(budgets), "greedy", gen, candidates=candidates)
         patch = sp.train_patches(U, [(b, test.shape) for b in train_B], clusters=clusters, q=patch_q, rng=seed)
         prior = sp.coefficient_prior(U, train_B)
         entry = {"train": [b.name for b in training], "test": test.name, "n": n, "m": B.shape[1],
@@ -205,7 +193,7 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
                  "curves": {}, "psnr": {}}
         for f, s in zip(fractions, budgets):
             rows = order[:s]
-            rand = rng.choice(n, s, replace=False)
+            rand = gen.choice(n, s, replace=False)
             A = np.asarray(U.U[rows], dtype=np.float64)
             entry["kappa_greedy"].append(sp.condition_number(A))
             entry["kappa_random"].append(sp.condition_number(U.U[rand].astype(np.float64)))
@@ -216,7 +204,7 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
             if f == fig_fraction:
                 panels[kind] = (B, recs)
                 shapes[kind], samplings[kind] = test.shape, U.sampling
-                pairs[kind] = _figure_pairs(U.sampling, rows)
+                pairs[kind] = sparse_figures.figure_pairs(U.sampling, rows)
         entry["seconds"] = time.perf_counter() - t0
         out["kinds"][kind] = entry
     return out, (panels, shapes, samplings, pairs, fig_fraction)
@@ -252,8 +240,32 @@ def _mean_curves(res: dict, per_round: list) -> None:
             res[key][mth] = out
 
 
-def _psm(folder, basis_size, clusters, patch_q, seed, progress, crop_step: int = 2):
-    """Leave-one-object-out on the psm photographs: s of the 12 lights measured."""
+def psm_part(folder, *, k: int = 256, clusters: int = 4, patch_q: int = 128, rng=0, progress: bool = False,
+             crop_step: int = 2) -> dict:
+    """Leave-one-object-out on the psm photographs: s of the 12 lights measured (the experiment's real part).
+
+    Parameters
+    ----------
+    folder : path-like
+        The psm folder (:func:`linbtf.io.psm.default_folder`).
+    k : int
+        Basis size (capped by the 12 lights).
+    clusters, patch_q : int
+        Apparent BTF: clusters and model dimension per cluster.
+    rng : numpy.random.Generator or int
+        Random state (:func:`linbtf.rng.as_generator`).
+    progress : bool
+    crop_step : int
+        Every ``crop_step``-th pixel of the object's box.
+
+    Returns
+    -------
+    dict
+        ``budgets``, ``curves`` and ``psnr`` (method -> mean over the rounds
+        per budget) and ``rounds`` (each held-out object's results).
+    """
+    seed = seed_of(rng)
+    basis_size = k
     from tqdm.auto import tqdm
 
     from ..btf import Btf
@@ -300,33 +312,37 @@ def _psm(folder, basis_size, clusters, patch_q, seed, progress, crop_step: int =
     return res
 
 
-def _load_lp(folder: Path):
-    """An RTI ``.lp`` folder (count, then ``IMAGE x y z`` lines) as a one-view RGB Btf (sRGB images)."""
-    from ..btf import Btf
-    from ..io.images import read_image
-    from ..sampling import Sampling
-
-    lp = next(iter(sorted(folder.glob("*.lp"))))
-    lines = [ln.split() for ln in lp.read_text(encoding="utf-8").splitlines()[1:] if ln.strip()]
-    images = [read_image(folder / ln[0], "srgb")[0] for ln in lines]
-    light = np.array([[float(v) for v in ln[1:4]] for ln in lines])
-    light /= np.linalg.norm(light, axis=1, keepdims=True)
-    data = np.stack([im.reshape(-1, 3).T for im in images], axis=1)
-    samp = Sampling(light, np.tile([0.0, 0.0, 1.0], (len(light), 1)), grid=(len(light), 1), name=folder.name)
-    return Btf(np.ascontiguousarray(data, dtype=np.float32), samp, images[0].shape[:2], color_model="rgb",
-               name=folder.name)
-
-
 #: Measured lights of the rti-lion part (of its 240).
 LION_BUDGETS = (3, 4, 5, 6, 8, 9, 12, 16, 24, 32, 48, 64)
 
 
-def _rti_lion(folder, basis_size, seed, budgets=LION_BUDGETS):
-    """rti-lion: a random half of the pixels trains the basis, the other half is reconstructed."""
-    btf = _load_lp(Path(folder))
+def rti_part(folder, *, k: int = 256, rng=0, budgets=LION_BUDGETS) -> dict:
+    """An RTI capture (``shared/data/rti-lion``): a random half of the pixels trains the basis, the other half
+    is reconstructed from ``s`` of its lights, for every ``s`` in ``budgets``.
+
+    Parameters
+    ----------
+    folder : path-like
+        A folder :func:`linbtf.io.import_photographs` reads (the RTI ``.lp`` layout).
+    k : int
+        Basis size (capped by the lights and the training pixels).
+    rng : numpy.random.Generator or int
+        Random state of the pixel split (:func:`linbtf.rng.as_generator`).
+    budgets : sequence of int
+        Measured lights (those above the capture's count are left out).
+
+    Returns
+    -------
+    dict
+        As :func:`psm_part`, with one round.
+    """
+    seed = seed_of(rng)
+    basis_size = k
+    from ..io.photographs import import_photographs
+
+    btf = import_photographs(folder)  # the RTI .lp layout, sRGB decoded as `linbtf import` reads it
     B = _log_y(btf)
-    gen = np.random.default_rng(seed)
-    perm = gen.permutation(B.shape[1])
+    perm = as_generator(seed).permutation(B.shape[1])
     train_cols, test_cols = np.sort(perm[: perm.size // 2]), np.sort(perm[perm.size // 2:])
     from ..btf import Btf
 
@@ -355,10 +371,10 @@ def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
 
 
 def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief"),
-        train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", basis_size: int = 256,
+        train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", k: int = 256,
         fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
-        psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", seed: int = 0,
-        progress: bool = True) -> dict:
+        psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", rng=0,
+        progress: bool = True, **deprecated) -> dict:
     """Run the experiment; write ``results.json``, figures and ``report.html`` into ``out``.
 
     Parameters
@@ -372,8 +388,9 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         Texels per side.
     sampling : str
         Sampling preset (default ``ubo2003``, 6,561 pairs).
-    basis_size : int
-        Class basis size k (capped by the training data).
+    k : int
+        Class basis size (capped by the training data). Formerly
+        ``basis_size=`` (still accepted, with a DeprecationWarning).
     fractions : sequence of float
         Fractions of the images measured.
     candidates : int
@@ -384,7 +401,10 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder`; None skips it.
     rti : path-like, "auto" or None
         An RTI ``.lp`` folder (default ``shared/data/rti-lion`` if present); None skips it.
-    seed : int
+    rng : numpy.random.Generator or int
+        Random state (:func:`linbtf.rng.as_generator`): the synthetic
+        database, the fits, the selections' candidates and the rti-lion split.
+        Formerly ``seed=`` (still accepted, with a DeprecationWarning).
 
     Returns
     -------
@@ -395,6 +415,16 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     from ..report import Report, figures
     from ..report import sparse as sparse_figures
 
+    rest = dict(deprecated)
+    k = renamed_keyword({n: rest.pop(n) for n in ("basis_size",) if n in rest}, "basis_size", "k", None,
+                        "experiments.sparse.run") or k
+    old_seed = renamed_keyword({n: rest.pop(n) for n in ("seed",) if n in rest}, "seed", "rng", None,
+                               "experiments.sparse.run")
+    rng = rng if old_seed is None else old_seed
+    if rest:
+        raise TypeError(f"experiments.sparse.run() got unexpected keyword argument(s) {sorted(rest)}")
+    seed = seed_of(rng)
+    basis_size = k
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -402,12 +432,14 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     synth, (panels, shapes, samplings, pairs, fig_fraction) = _synthetic(
         kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q, seed, progress)
     folder = default_folder() if psm == "auto" else (Path(psm) if psm else None)
-    psm_res = _psm(folder, basis_size, clusters, patch_q, seed, progress) if folder else None
+    psm_res = psm_part(folder, k=basis_size, clusters=clusters, patch_q=patch_q, rng=rng,
+                       progress=progress) if folder else None
     rti_folder = find_shared_data("rti-lion", "dirs.lp") if rti == "auto" else (Path(rti) if rti else None)
-    rti_res = _rti_lion(rti_folder, basis_size, seed) if rti_folder else None
+    rti_res = rti_part(rti_folder, k=basis_size, rng=rng) if rti_folder else None
     res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind, "size": size, "sampling": sampling,
                       "basis_size": basis_size, "fractions": list(fractions), "candidates": candidates,
-                      "clusters": clusters, "patch_q": patch_q, "pinv_basis_size": "risk", "seed": seed,
+                      "clusters": clusters, "patch_q": patch_q, "pinv_basis_size": "risk",
+                      "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__, "seed": seed,
                       "psm": str(folder) if folder else None, "rti": str(rti_folder) if rti_folder else None,
                       "channel": "logY", "prior": "mean and variance of the training coefficients"},
            "synthetic": synth, "psm": psm_res, "rti_lion": rti_res, "paper": PAPER}

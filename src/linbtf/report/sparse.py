@@ -6,11 +6,38 @@ import numpy as np
 
 from .figures import _plt
 
-__all__ = ["texture_figure", "curves_figure", "kappa_figure"]
+__all__ = ["texture_figure", "curves_figure", "kappa_figure", "figure_pairs"]
 
 #: Line styles of the methods (those absent from a panel are skipped).
 STYLES = {"pinv": "C0-o", "tikhonov": "C1-s", "map": "C2-^", "patch": "C3-D", "naive": "C7--x",
           "ptm": "C4-.v", "hsh2": "C5-.<", "hsh3": "C6-.>"}
+
+
+def figure_pairs(sampling, rows) -> list[int]:
+    """Two unmeasured angle pairs to show: the nearest to a near-frontal and to an oblique configuration.
+
+    Parameters
+    ----------
+    sampling : Sampling
+    rows : array_like of int
+        The measured rows (never shown).
+
+    Returns
+    -------
+    list of int
+        Up to two row indices of ``sampling``.
+    """
+    measured = set(int(r) for r in rows)
+    out = []
+    for light, view in (([0.3, 0.2, 0.93], [0.0, 0.0, 1.0]), ([0.8, -0.3, 0.52], [-0.3, 0.2, 0.93])):
+        light, view = np.asarray(light), np.asarray(view)
+        d = (((sampling.light - light / np.linalg.norm(light)) ** 2).sum(1)
+             + ((sampling.view - view / np.linalg.norm(view)) ** 2).sum(1))
+        for r in np.argsort(d):
+            if int(r) not in measured:
+                out.append(int(r))
+                break
+    return out
 
 
 def texture_figure(panels: dict, shape, pairs, sampling, title: str):
