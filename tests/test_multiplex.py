@@ -466,7 +466,7 @@ class TestAuto:
         folder = default_folder()
         if folder is None:
             pytest.skip("psm photographs not found (shared/data/psm beside the repository)")
-        table = denoising_table(folder, ks=(6, 3), noise=0.05, seed=0)["objects"]
+        table = denoising_table(folder, ks=(6, 3), noise=0.05, rng=0)["objects"]
         assert len(table) == 6
         for name, e in table.items():
             for k in (6, 3):
@@ -529,6 +529,19 @@ class TestExperiment:
             assert abs(e["measured"] / e["predicted"] - 1) < 0.05
             p = g["photon"][n]
             assert p["measured"][-1] < 1 < p["measured"][0]
+
+    def test_former_seed_keyword(self):
+        """seed= still works (a DeprecationWarning naming rng=) and means what rng= means; junk is refused."""
+        from linbtf.errors import ArgumentError
+        from linbtf.experiments.multiplex import measured_gain
+
+        opts = {"pixels": 500, "chis": (1.0,)}
+        with pytest.warns(DeprecationWarning, match="use rng="):
+            old = measured_gain((7,), seed=3, **opts)
+        assert old == measured_gain((7,), rng=3, **opts)
+        assert old != measured_gain((7,), rng=4, **opts)  # negative control: the seed matters
+        with pytest.raises(ArgumentError):
+            measured_gain((7,), rng="three", **opts)
 
     def test_run_tiny(self, tmp_path):
         from linbtf.experiments import multiplex
@@ -606,6 +619,32 @@ class TestCli:
                         tmp_path / "bY.npz", "--json") == 0
         den = json.loads(capsys.readouterr().out)
         assert den["denoised"]["method"] == "auto" and den["relative_error"] <= 1.01 * dem["relative_error"]
+        # against the truth: relative error, PSNR and RMSE / PSNR of log Y, of the input and of the output,
+        # each recomputed here from the written images (independently of the CLI's helper)
+        from linbtf.color import EPS
+
+        def errors(A):
+            lt, la = np.log(np.maximum(Y, 0) + EPS), np.log(np.maximum(A, 0) + EPS)
+            return {"relative_error": np.linalg.norm(A - Y) / np.linalg.norm(Y),
+                    "psnr_db": 10 * np.log10(np.ptp(Y) ** 2 / np.mean((A - Y) ** 2)),
+                    "rmse_log": np.sqrt(np.mean((la - lt) ** 2)),
+                    "psnr_log_db": 10 * np.log10(np.ptp(lt) ** 2 / np.mean((la - lt) ** 2))}
+
+        denoised = np.load(tmp_path / "e.npz")["images"].astype(np.float64)
+        for stage, A in (("demultiplexed", images.astype(np.float64)), ("denoised", denoised)):
+            for key, want in errors(A).items():
+                assert den["against_truth"][stage][key] == pytest.approx(want, rel=1e-4), (stage, key)
+        assert den["against_truth"]["demultiplexed"] == pytest.approx(dem["against_truth"]["demultiplexed"])
+        assert "denoised" not in dem["against_truth"]
+        got = den["against_truth"]
+        # denoising never made it worse, in log Y as well (and it changed something: the control)
+        assert got["denoised"]["rmse_log"] <= 1.01 * got["demultiplexed"]["rmse_log"]
+        assert got["denoised"]["psnr_log_db"] >= got["demultiplexed"]["psnr_log_db"] - 0.1
+        assert got["denoised"]["rmse_log"] != got["demultiplexed"]["rmse_log"]
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e2.npz", "--basis",
+                        tmp_path / "bY.npz") == 0
+        text = capsys.readouterr().out
+        assert "RMSE and PSNR (dB) of log Y" in text and "demultiplexed" in text and "denoised (auto)" in text
         # a log Y basis for linear captures: refused, one line
         logb = linbtf.fit(btf, 8, channel="logY", method="exact")["logY"]
         linbtf.io.write(tmp_path / "bL.npz", Basis(logb.U, logb.S, btf.sampling, "logY"))

@@ -33,7 +33,7 @@ import numpy as np
 from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError
 from ..sampling import Sampling
-from ._checks import _check_measured, _check_rows
+from .checks import _check_measured, _check_rows
 
 __all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
 

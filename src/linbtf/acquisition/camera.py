@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import AcquisitionError, ShapeError
-from ._checks import as_generator
+from ..rng import as_generator
 from .demux import _as_patterns
 
 __all__ = ["Camera", "Capture", "auto_exposure", "simulate", "acquire"]
@@ -170,7 +170,7 @@ def _expose(camera: Camera, L: np.ndarray, t: np.ndarray, gen: np.random.Generat
     return (dn - np.float32(camera.black_level)) * np.float32(camera.gain), clipped
 
 
-def simulate(camera: Camera, radiance, exposure, rng=None) -> Capture:
+def simulate(camera: Camera, radiance, exposure, rng=0) -> Capture:
     """Capture expected radiance with a camera: one exposure, or an HDR bracket, per row.
 
     Parameters
@@ -183,7 +183,9 @@ def simulate(camera: Camera, radiance, exposure, rng=None) -> Capture:
         HDR bracket per capture: E exposures each, merged per pixel as the
         electrons of the unclipped exposures over their summed time (the
         maximum-likelihood estimate under photon noise).
-    rng : numpy.random.Generator, int or None
+    rng : numpy.random.Generator or int
+        Random state of the noise (:func:`linbtf.rng.as_generator`; default 0,
+        reproducible; None draws fresh entropy).
 
     Returns
     -------
@@ -225,7 +227,7 @@ def simulate(camera: Camera, radiance, exposure, rng=None) -> Capture:
 
 
 def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, scale: float = 1.0,
-            frames: int = 1, margin: float = 0.9, rng=None) -> Capture:
+            frames: int = 1, margin: float = 0.9, rng=0) -> Capture:
     """Simulate an acquisition: single-light captures (M = None) or multiplexed ones (``M @ I_single``).
 
     Parameters
@@ -251,7 +253,9 @@ def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, 
         time x frames).
     margin : float
         Full-well fraction for ``"auto"``.
-    rng : numpy.random.Generator, int or None
+    rng : numpy.random.Generator or int
+        Random state of the noise (:func:`linbtf.rng.as_generator`; default 0,
+        reproducible; None draws fresh entropy).
 
     Returns
     -------
@@ -306,7 +310,7 @@ def _exposure_and_frames(scale: float) -> tuple[float, int]:
     return 1.0, frames
 
 
-def capture_views(camera: Camera, I_views, M=None, *, scale: float = 1.0, demux: bool = True, rng=None,
+def capture_views(camera: Camera, I_views, M=None, *, scale: float = 1.0, demux: bool = True, rng=0,
                   progress: bool = False):
     """Capture every view one light (M = None) or one pattern at a time, and demultiplex.
 
@@ -323,7 +327,8 @@ def capture_views(camera: Camera, I_views, M=None, *, scale: float = 1.0, demux:
     demux : bool
         Demultiplex (default); False returns the raw captures of the
         patterns (as a capture file keeps them).
-    rng : Generator, int seed or None
+    rng : numpy.random.Generator or int
+        Random state of the noise (:func:`linbtf.rng.as_generator`; default 0).
     progress : bool
 
     Returns

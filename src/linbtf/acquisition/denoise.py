@@ -151,7 +151,7 @@ def denoise(U, B, method: str = "auto", *, S=None, noise_var=None, block: int = 
         those columns first), a noise estimate that needs k < n, a basis of
         another channel.
     """
-    from ._checks import check_channel
+    from .checks import check_channel
 
     if method not in DENOISE_METHODS:
         raise AcquisitionError(f"unknown denoising method {method!r}; choose from {DENOISE_METHODS}")

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ShapeError
 from ..linalg._blocks import column_blocks
 from ..sampling import Sampling
-from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows
+from .checks import _EPS32, _basis_parts, _check_measured, _check_rows
 
 __all__ = ["PatchModel", "train_patches", "reconstruct_patches"]
 

@@ -15,7 +15,7 @@ from .._atomic import atomic_write
 from ..basis import Basis
 from ..errors import AcquisitionError, SamplingError
 from ..sampling import Sampling
-from ._checks import _check_rows
+from .checks import _check_rows
 from .conditioning import condition_number, noise_gain
 from .selection import select
 
@@ -163,7 +163,7 @@ class Plan:
             raise type(exc)(f"{path}: {exc}") from None
 
 
-def plan_acquisition(basis: Basis, budget: int, method: str = "greedy", rng=None, **options) -> Plan:
+def plan_acquisition(basis: Basis, budget: int, method: str = "greedy", rng=0, **options) -> Plan:
     """:func:`~linbtf.acquisition.selection.select` on a basis, with kappa(M U) and the noise gain reported.
 
     With fewer images than basis vectors (``budget < k``) any ``budget`` rows

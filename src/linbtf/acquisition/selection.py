@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import AcquisitionError
+from ..rng import as_generator
 from ..sampling import Sampling
-from ._checks import _basis_parts, _check_budget, _check_sampling, as_generator
+from .checks import _basis_parts, _check_budget, _check_sampling
 from .conditioning import _eig_rows, _kappa_adding_rows, _kappa_adding_units, condition_number
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]
@@ -60,7 +61,7 @@ def _units(groups, n: int, sampling: Sampling | None) -> list[np.ndarray] | None
     return [np.sort(u) for u in np.split(order, bounds)]
 
 
-def select(U, budget: int, method: str = "greedy", rng=None, *, groups=None, candidates: int | None = None,
+def select(U, budget: int, method: str = "greedy", rng=0, *, groups=None, candidates: int | None = None,
            sweeps: int = 2, sampling: Sampling | None = None, progress: bool = False) -> np.ndarray:
     """Choose the angle pairs to measure: rows of U keeping kappa(M U) low.
 
@@ -79,8 +80,9 @@ def select(U, budget: int, method: str = "greedy", rng=None, *, groups=None, can
         (default ``max(64, 2 k)``), then ``sweeps`` rounds of local swaps
         replace a selected row (group) by a random candidate whenever that
         lowers kappa.
-    rng : numpy.random.Generator, int or None
-        Source of the random candidates.
+    rng : numpy.random.Generator or int
+        Source of the random candidates (:func:`linbtf.rng.as_generator`;
+        default 0, reproducible).
     groups : {"view", "light"} or ndarray of int, shape (n,), optional
         Select whole camera positions or whole lights (or any labelled groups).
     candidates : int, optional

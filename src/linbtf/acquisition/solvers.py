@@ -20,7 +20,7 @@ from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg._blocks import column_blocks
 from ..sampling import Sampling
-from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows, _check_sampling, check_channel
+from .checks import _EPS32, _basis_parts, _check_measured, _check_rows, _check_sampling, check_channel
 from .conditioning import _kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]

@@ -100,3 +100,28 @@ def renamed_option(parser, old: str, new: str, **kwargs) -> None:
             setattr(namespace, self.dest, values)
 
     parser.add_argument(old, dest=new.lstrip("-").replace("-", "_"), action=Renamed, help=argparse.SUPPRESS, **kwargs)
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (an exposure, a tolerance); anything else exits 2 with one line."""
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
+    return value
+
+
+def emit(summary: dict, as_json: bool, lines, file=None) -> None:
+    """A verb's report: one JSON object (``--json``) or its human-readable lines."""
+    import json
+
+    if as_json:
+        print(json.dumps(summary), file=file)
+    else:
+        for ln in lines:
+            print(ln, file=file)

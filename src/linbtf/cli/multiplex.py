@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LinbtfError
-from ._acquisition import HelpFormatter, emit, positive_float, positive_int
+from ._common import emit, non_negative_int, positive_float, positive_int
 from ._common import read_basis, read_btf
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
@@ -68,6 +68,26 @@ def _linear_matrix(btf, channel: str) -> np.ndarray:
     return btf.to_color_model(_CHANNELS[channel]).matrix(channel)
 
 
+def _errors_against(T: np.ndarray, A: np.ndarray) -> dict:
+    """Errors of images A against the noise-free T (both (n, m), linear): relative, PSNR, and of the log.
+
+    PSNR's peak is the range of T (of log T for the log), as ``linbtf compare`` has it; the log is
+    ``log(max(x, 0) + eps)`` (:data:`linbtf.color.EPS`), so a noisy negative value counts as black.
+    NaN (saturated, with ``--on-saturated nan``) counts as 0.
+    """
+    from ..color import EPS
+    from ..linalg import psnr
+
+    A = np.nan_to_num(np.asarray(A, dtype=np.float64))
+    d = A - T
+    mse = float(np.mean(d**2))
+    lt, la = np.log(np.maximum(T, 0.0) + EPS), np.log(np.maximum(A, 0.0) + EPS)
+    mse_log = float(np.mean((la - lt) ** 2))
+    return {"relative_error": float(np.linalg.norm(d) / np.linalg.norm(T)),
+            "psnr_db": float(psnr(mse, float(T.max() - T.min()))),
+            "rmse_log": float(np.sqrt(mse_log)), "psnr_log_db": float(psnr(mse_log, float(lt.max() - lt.min())))}
+
+
 def _cmd_simulate(args) -> int:
     from ..acquisition import multiplex as mx
 
@@ -99,7 +119,7 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_demux(args) -> int:
     from ..acquisition import multiplex as mx
-    from ..acquisition._checks import transform_of
+    from ..acquisition.checks import transform_of
 
     if args.denoise is not None and not args.basis:
         raise LinbtfError("--denoise needs --basis (the basis that denoises)")
@@ -118,6 +138,7 @@ def _cmd_demux(args) -> int:
     result = {"output": str(args.output), "lights": lights, "views": views}
     lines = [f"wrote {args.output}: {views * lights} demultiplexed images ({views} views x {lights} lights)"]
     D = rows(X)
+    demuxed = D
     if args.basis:
         basis = read_basis(args.basis)
         if transform_of(basis.channel) != "linear":
@@ -141,8 +162,17 @@ def _cmd_demux(args) -> int:
                         if "mean_kept" in info else ""))
     if truth is not None:
         T = rows(np.asarray(truth, dtype=np.float64))
-        result["relative_error"] = float(np.linalg.norm(np.nan_to_num(D) - T) / np.linalg.norm(T))
-        lines.append(f"relative error against the noise-free images: {result['relative_error']:.4g}")
+        name = channel or "Y"
+        stages = [("demultiplexed", demuxed)] + ([(f"denoised ({result['denoised']['method']})", D)]
+                                                 if args.basis else [])
+        result["against_truth"] = {label.split(" ")[0]: _errors_against(T, A) for label, A in stages}
+        result["relative_error"] = result["against_truth"][stages[-1][0].split(" ")[0]]["relative_error"]
+        lines.append(f"against the noise-free images ({name}): relative error, PSNR of {name} (dB), "
+                     f"RMSE and PSNR (dB) of log {name}")
+        for label, _ in stages:
+            e = result["against_truth"][label.split(" ")[0]]
+            lines.append(f"  {label:<18} {e['relative_error']:.4g}  {e['psnr_db']:.2f}  {e['rmse_log']:.4g}  "
+                         f"{e['psnr_log_db']:.2f}")
     _save_npz(args.output, images=D)
     emit(result, args.json, lines)
     return 0
@@ -152,7 +182,7 @@ def _cmd_experiment(args) -> int:
     from ..experiments import multiplex
 
     res = multiplex.run(args.out, per_kind=args.per_kind, size=args.size, turns=args.turns, rank=args.rank,
-                        k=args.basis_size, tolerance=args.tolerance, psm=args.psm, seed=args.seed,
+                        k=args.basis_size, tolerance=args.tolerance, psm=args.psm, rng=args.seed,
                         progress=not args.quiet)
     gains = {n: round(e["measured"], 4) for n, e in res["noise_gain"]["signal_independent"].items()}
     keep = ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")
@@ -175,7 +205,7 @@ def register(sub) -> None:
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
 
-    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)", formatter_class=HelpFormatter)
+    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)")
     pa.add_argument("lights", type=positive_int, help="number of light sources, e.g. 198")
     pa.add_argument("--remainder", choices=("blocks", "single"), default="blocks",
                     help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time")
@@ -183,8 +213,7 @@ def register(sub) -> None:
     pa.add_argument("--json", action="store_true", help="print the summary as JSON")
     pa.set_defaults(func=_cmd_pattern)
 
-    si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model",
-                          formatter_class=HelpFormatter)
+    si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model")
     si.add_argument("file", help="a BTF file on a lights x views sampling")
     si.add_argument("-o", "--output", required=True, help="capture file (.npz)")
     si.add_argument("--channel", default="Y", choices=sorted(_CHANNELS), help="linear channel captured")
@@ -196,13 +225,12 @@ def register(sub) -> None:
     si.add_argument("--read-noise", type=float, default=10.0, help="electrons rms")
     si.add_argument("--bits", type=positive_int, default=12, help="ADC resolution")
     si.add_argument("--flux", type=positive_float, default=1e5, help="electrons per second from unit radiance")
-    si.add_argument("--seed", type=int, default=0, help="random seed")
+    si.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     si.add_argument("--json", action="store_true", help="print the summary as JSON")
     si.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=_cmd_simulate)
 
-    de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis",
-                          formatter_class=HelpFormatter)
+    de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis")
     de.add_argument("file", help="capture file of 'multiplex simulate'")
     de.add_argument("-o", "--output", required=True, help="images (.npz, key 'images', rows light + lights*view)")
     de.add_argument("--basis", help="a basis (.npz) on the same sampling and linear channel")
@@ -218,8 +246,7 @@ def register(sub) -> None:
 
 def register_experiments(experiments) -> None:
     """Add ``linbtf experiment multiplex``."""
-    e = experiments.add_parser("multiplex", help="S-matrix noise gain, acquisition time at equal error, psm photos",
-                               formatter_class=HelpFormatter)
+    e = experiments.add_parser("multiplex", help="S-matrix noise gain, acquisition time at equal error, psm photos")
     e.add_argument("--out", default="experiment-multiplex", help="output folder")
     e.add_argument("--per-kind", type=positive_int, default=4, help="synthetic materials per kind")
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
@@ -229,7 +256,7 @@ def register_experiments(experiments) -> None:
     e.add_argument("--tolerance", type=positive_float, default=0.1,
                    help="equal error: within this fraction of the reference")
     e.add_argument("--psm", help="the psm photographs (default shared/data/psm if present)")
-    e.add_argument("--seed", type=int, default=0, help="random seed")
+    e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from ..errors import LinbtfError
-from ._acquisition import HelpFormatter, emit, positive_int
+from ._common import emit, non_negative_int, positive_int
 from ._common import read_basis, read_btf
 
 
@@ -167,8 +167,7 @@ def register(sub) -> None:
     s = sub.add_parser("sparse", help="sparse acquisition: plan which images to measure, reconstruct the rest")
     verbs = s.add_subparsers(dest="sparse_verb", metavar="ACTION", required=True)
 
-    p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)",
-                         formatter_class=HelpFormatter)
+    p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)")
     p.add_argument("--basis", required=True, help="a basis file (linbtf basis ... -o B.npz)")
     p.add_argument("--budget", type=positive_int, required=True, help="images to measure")
     p.add_argument("--method", default="greedy", choices=SELECT_METHODS)
@@ -178,14 +177,14 @@ def register(sub) -> None:
     p.add_argument("--candidates", type=positive_int,
                    help="random candidates scored per step (default: all for greedy, max(64, 2k) for nielsen)")
     p.add_argument("--sweeps", type=positive_int, help="swap rounds of the nielsen method (default 2)")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     p.add_argument("-o", "--output", default="plan.json",
                    help="the plan file (its sampling by reference: the basis' sampling)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
 
-    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images", formatter_class=HelpFormatter)
+    r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images")
     r.add_argument("--plan", required=True)
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
     r.add_argument("--measured", required=True,
@@ -207,8 +206,7 @@ def register_experiments(experiments) -> None:
     """Add ``linbtf experiment sparse``."""
     from ..sampling import PRESET_ALIASES, PRESETS
 
-    e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured",
-                               formatter_class=HelpFormatter)
+    e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured")
     e.add_argument("--out", default="experiment-sparse", help="output folder")
     e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief"],
                    help="synthetic kinds")
@@ -223,7 +221,7 @@ def register_experiments(experiments) -> None:
     e.add_argument("--no-psm", action="store_true", help="skip the real photographs")
     e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
-    e.add_argument("--seed", type=int, default=0, help="random seed")
+    e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

@@ -46,7 +46,9 @@ from pathlib import Path
 import numpy as np
 
 from ..acquisition import multiplex as mx
+from ..deprecation import renamed_keyword
 from ..errors import ShapeError
+from ..rng import as_generator, seed_of
 
 __all__ = ["run", "measured_gain", "acquisition_time", "real_photographs", "denoising_table", "curves",
            "time_to_error", "summarise", "PAPER", "METHODS"]
@@ -72,6 +74,12 @@ METHODS = {
 }
 
 
+def _seed(rng, deprecated: dict, where: str) -> int:
+    """The integer seed of ``rng`` (or of the former ``seed=``, with a DeprecationWarning)."""
+    old = renamed_keyword(deprecated, "seed", "rng", None, where)
+    return seed_of(rng if old is None else old)
+
+
 def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
     d = A.astype(np.float64) - B
     return float(np.sqrt(np.einsum("ij,ij->", d, d) / np.einsum("ij,ij->", B, B, dtype=np.float64)))
@@ -79,7 +87,7 @@ def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
 
 # -- 1. noise gain ------------------------------------------------------------------------------
 def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
-               photons: float = 100.0, read_noise: float = 20.0, seed: int = 0) -> dict:
+               photons: float = 100.0, read_noise: float = 20.0, rng=0, **deprecated) -> dict:
     """Measured against predicted S-matrix gain, without and with photon noise.
 
     Parameters
@@ -95,6 +103,8 @@ def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np
         off there).
     read_noise : float
         Read noise, electrons rms.
+    rng : numpy.random.Generator or int
+        Random state (:func:`linbtf.rng.as_generator`; formerly ``seed=``).
 
     Returns
     -------
@@ -103,7 +113,7 @@ def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np
         ``photon``: per order, chi, measured and predicted gain arrays and the
         predicted break-even chi = (n - 1)/(n + 1).
     """
-    gen = np.random.default_rng(seed)
+    gen = as_generator(_seed(rng, deprecated, "measured_gain"))
 
     def measure(cam, n, electrons):
         L = np.full((n, pixels), electrons / cam.flux, np.float32)  # unit exposure
@@ -131,7 +141,7 @@ def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np
 
 # -- 2. acquisition time at equal error ------------------------------------------------------------
 def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray, camera, scales, *,
-           M=None, rng=None, keep: int | None = None) -> dict:
+           M=None, rng=0, keep: int | None = None) -> dict:
     """Error against acquisition time of every :data:`METHODS` entry for one material.
 
     Parameters
@@ -149,6 +159,8 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         (multiplexed captures only).
     M : ndarray, shape (lights, lights), optional
         Patterns (default :func:`~linbtf.acquisition.multiplex.pattern_matrix`).
+    rng : numpy.random.Generator, int or numpy.random.SeedSequence
+        Random state of the capture noise (:func:`linbtf.rng.as_generator`).
     keep : int, optional
         Row of B whose textures are kept (for figures) at the smallest scale.
 
@@ -159,7 +171,7 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         and ``error`` ({method: [...]}) per scale of each acquisition;
         ``textures`` when ``keep``.
     """
-    gen = np.random.default_rng(rng)
+    gen = as_generator(rng)
     n, m = B.shape
     if n % lights:
         raise ShapeError(f"{n} rows are not a whole number of views of {lights} lights")
@@ -228,8 +240,8 @@ def _leave_one_out_basis(fits: dict, test: str, k: int, seed: int):
 
 
 def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera=None,
-                     scales=SCALES, tolerance: float = 0.1, seed: int = 0,
-                     figure_material: str | None = None, progress: bool = True) -> dict:
+                     scales=SCALES, tolerance: float = 0.1, rng=0,
+                     figure_material: str | None = None, progress: bool = True, **deprecated) -> dict:
     """Acquisition time at equal error, single-light against multiplexed + denoising, per material.
 
     Parameters
@@ -249,6 +261,9 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
         Exposure factors on the auto exposures.
     tolerance : float
         Equal error means at most ``(1 + tolerance)`` times the reference.
+    rng : numpy.random.Generator or int
+        Random state of the fits, the bases and the capture noise
+        (:func:`linbtf.rng.as_generator`; formerly ``seed=``).
     figure_material : str, optional
         Material whose textures are kept for the Figure-6 panel (default the
         first leather).
@@ -261,6 +276,7 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
 
     from ..model import fit
 
+    seed = _seed(rng, deprecated, "acquisition_time")
     camera = mx.Camera() if camera is None else camera
     if 1.0 not in scales:
         raise ShapeError(f"the time factors {scales} must include 1 (the reference: one full exposure)")
@@ -283,7 +299,7 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
     textures = None
     for i, (name, B) in enumerate(tqdm(Y.items(), desc="acquisitions", unit="material", disable=not progress)):
         U, S = _leave_one_out_basis(fits, name, k, seed)
-        c = curves(B, lights, U, S, camera, scales, M=M, rng=[seed, i],
+        c = curves(B, lights, U, S, camera, scales, M=M, rng=np.random.SeedSequence([seed, i]),
                    keep=keep if name == figure_material else None)
         if "textures" in c:
             textures = {"material": name, "row": keep, "shape": btfs[i].shape, "scale": float(min(scales)),
@@ -316,7 +332,7 @@ def _camera_dict(camera) -> dict:
 
 # -- 3. real photographs ------------------------------------------------------------------------------
 def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, camera=None,
-                     scales=SCALES, tolerance: float = 0.1, seed: int = 0) -> dict:
+                     scales=SCALES, tolerance: float = 0.1, rng=0, **deprecated) -> dict:
     """The psm photographs: 11 lights with an order-11 S-matrix, simulated noise, a leave-one-out basis.
 
     Parameters
@@ -330,6 +346,9 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
     k : int
         Basis size (the 11-entry reflectance vectors of these near-diffuse
         objects are close to rank 3).
+    rng : numpy.random.Generator or int
+        Random state of the capture noise (:func:`linbtf.rng.as_generator`;
+        formerly ``seed=``).
 
     Returns
     -------
@@ -337,6 +356,7 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
     """
     from ..io import load_psm, psm_objects
 
+    seed = _seed(rng, deprecated, "real_photographs")
     camera = mx.Camera() if camera is None else camera
     names = [o for o in psm_objects(folder) if o != "chrome"] if objects is None else list(objects)
     Y, shapes = {}, {}
@@ -355,7 +375,7 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
         others = np.hstack([b for nm, b in Y.items() if nm != name]).astype(np.float64)
         Uo, So, _ = np.linalg.svd(others, full_matrices=False)
         U, S = Uo[:, :k].astype(np.float32), So[:k]
-        c = curves(B, lights, U, S, camera, scales, M=M, rng=[seed, 100 + i], keep=4)
+        c = curves(B, lights, U, S, camera, scales, M=M, rng=np.random.SeedSequence([seed, 100 + i]), keep=4)
         tex = c.pop("textures")
         full = c["scales"]["single"].index(1.0)
         t_ref, e_ref = c["time"]["single"][full], c["error"]["single+project"][full]
@@ -374,7 +394,8 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
     return out
 
 
-def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int = 11, seed: int = 0) -> dict:
+def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int = 11, rng=0,
+                    **deprecated) -> dict:
     """Denoising against demultiplexing on the psm photographs, with Gaussian capture noise.
 
     Linear Y of each object (the 11 lights other than ``drop_light``, pixels
@@ -401,7 +422,7 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
         Y[name] = np.maximum(y[:, clean], 0).astype(np.float64)
     lights = len(next(iter(Y.values())))
     S = mx.s_matrix(lights)
-    gen = np.random.default_rng(seed)
+    gen = as_generator(_seed(rng, deprecated, "denoising_table"))
     out = {"noise": noise, "lights": lights, "ks": list(ks), "objects": {}}
     for name, T in Y.items():
         others = np.hstack([b for nm, b in Y.items() if nm != name])
@@ -423,7 +444,7 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
 def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 4,
         size: int = 24, turns: int = 3, rank: int = 128, k: int = 256, scales=SCALES,
         tolerance: float = 0.1, psm: str | os.PathLike | None = None, orders=(7, 15, 63, 255),
-        seed: int = 0, progress: bool = True) -> dict:
+        rng=0, progress: bool = True, **deprecated) -> dict:
     """Run the experiment; write ``results.json``, ``gain.png``, ``time.png``, ``figure6*.png``, ``report.html``.
 
     Parameters
@@ -432,8 +453,11 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     btfs : list of Btf, optional
         The database (``meta["kind"]`` each; rows ``led + 198 * view``);
         default the synthetic one on Dome II with ``turns`` turns.
-    kinds, per_kind, size, turns, seed
+    kinds, per_kind, size, turns
         The synthetic database.
+    rng : numpy.random.Generator or int
+        Random state of every part (:func:`linbtf.rng.as_generator`;
+        formerly ``seed=``, still accepted with a DeprecationWarning).
     rank, k
         Per-material linear-Y fit rank and basis size.
     scales : sequence of float
@@ -457,12 +481,13 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     from ..sampling import dome2
     from ..synth import iter_database
 
+    seed = _seed(rng, deprecated, "experiments.multiplex.run")
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {"paper": PAPER}
 
-    gain = measured_gain(orders, seed=seed)
+    gain = measured_gain(orders, rng=rng)
     results["noise_gain"] = gain
     figures.save(mfig.gain_figure(gain), out / "gain.png")
 
@@ -473,7 +498,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     if not btfs or btfs[0].sampling.grid is None:
         raise ShapeError("the database needs a tensor-grid sampling (lights x views), e.g. dome2")
     lights = btfs[0].sampling.grid[0]
-    times = acquisition_time(btfs, lights=lights, rank=rank, k=k, scales=scales, tolerance=tolerance, seed=seed,
+    times = acquisition_time(btfs, lights=lights, rank=rank, k=k, scales=scales, tolerance=tolerance, rng=rng,
                              progress=progress)
     sampling_name, n_pairs = btfs[0].sampling.name, btfs[0].n
     del btfs
@@ -487,17 +512,18 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     psm_folder = Path(psm) if psm is not None else default_folder()
     real = None
     if psm_folder is not None and psm_folder.is_dir():
-        real = real_photographs(psm_folder, scales=scales, tolerance=tolerance, seed=seed)
+        real = real_photographs(psm_folder, scales=scales, tolerance=tolerance, rng=rng)
         rpanel = real.pop("figure6")
         figures.save(mfig.figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
                                       f"{rpanel['row']}, exposure x {rpanel['scale']:.3g}"), out / "figure6_psm.png")
         for e in real["objects"].values():
             e.pop("scales", None)
-        results["denoising_table"] = denoising_table(psm_folder, seed=seed)
+        results["denoising_table"] = denoising_table(psm_folder, rng=rng)
     results["real_photographs"] = real if real is not None else {"skipped": f"no psm folder at {psm_folder}"}
     results["summary"] = summarise(times)
     results["config"] = {"sampling": sampling_name, "n": n_pairs, "size": size, "turns": turns, "kinds": list(kinds),
-                         "per_kind": per_kind, "seed": seed}
+                         "per_kind": per_kind,
+                         "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__, "seed": seed}
     results["seconds"] = time.perf_counter() - t0
     _report(results, out, real is not None, panel is not None)
     from .._atomic import atomic_write

@@ -1,4 +1,4 @@
-"""Input checks shared by the acquisition modules: bases, budgets, rows, measurements, generators."""
+"""Input checks shared by the acquisition modules: bases, budgets, rows, measurements, channels."""
 
 from __future__ import annotations
 
@@ -67,19 +67,6 @@ def _check_measured(measured, rows: np.ndarray) -> np.ndarray:
             raise AcquisitionError(f"measured values hold NaN or Inf: first at measured row {i} "
                                    f"(angle pair {rows[i]}), column {cols.start + j}")
     return measured
-
-
-def as_generator(rng) -> np.random.Generator:
-    """A numpy Generator from a Generator, an int seed, a sequence of ints or None."""
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if rng is None or isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        return np.random.default_rng(rng)
-    if isinstance(rng, (list, tuple)) and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-                                              for v in rng):
-        return np.random.default_rng(list(rng))
-    raise AcquisitionError(f"rng must be a numpy Generator, an int seed, a list of ints or None, "
-                           f"got {type(rng).__name__}")
 
 
 def transform_of(channel: str) -> str:
