@@ -33,7 +33,7 @@ import numpy as np
 from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError
 from ..sampling import Sampling
-from .checks import _check_measured, _check_rows
+from .checks import check_measured, check_rows
 
 __all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
 
@@ -58,13 +58,13 @@ def nearest_fill(sampling: Sampling, rows, measured) -> np.ndarray:
     -------
     ndarray, shape (n, m) or (C, n, m)
     """
-    rows = _check_rows(rows, sampling.n)
+    rows = check_rows(rows, sampling.n)
     measured = np.asarray(measured)
     flat = measured if measured.ndim == 2 else measured.reshape(-1, *measured.shape[-2:])[0]
-    _check_measured(flat, rows)
+    check_measured(flat, rows)
     if measured.ndim == 3:
         for c in range(1, measured.shape[0]):
-            _check_measured(measured[c], rows)
+            check_measured(measured[c], rows)
     L, V = sampling.light[rows], sampling.view[rows]
     source = np.empty(sampling.n, dtype=np.int64)
     step = max(1, (1 << 22) // rows.size)
@@ -162,7 +162,7 @@ def _check_many(measured, rows) -> np.ndarray:
     if measured.ndim not in (2, 3):
         raise AcquisitionError(f"measured values must have shape (s, m) or (C, s, m), got {measured.shape}")
     for plane in measured.reshape(-1, *measured.shape[-2:]):
-        _check_measured(plane, rows)
+        check_measured(plane, rows)
     return measured
 
 
@@ -188,7 +188,7 @@ def ptm_fill(sampling: Sampling, rows, measured) -> np.ndarray:
         Fewer than 6 lights, or lights that do not determine the fit.
     """
     light = _single_view_lights(sampling, "PTM")
-    rows = _check_rows(rows, sampling.n)
+    rows = check_rows(rows, sampling.n)
     return _fit_fill(ptm_basis(light), rows, _check_many(measured, rows), "PTM")
 
 
@@ -198,7 +198,7 @@ def hsh_fill(sampling: Sampling, rows, measured, *, order: int = 3) -> np.ndarra
     As :func:`ptm_fill`, with ``order**2`` coefficients (order 2: 4, order 3: 9).
     """
     light = _single_view_lights(sampling, f"HSH order {order}")
-    rows = _check_rows(rows, sampling.n)
+    rows = check_rows(rows, sampling.n)
     return _fit_fill(hsh_basis(light, order), rows, _check_many(measured, rows), f"HSH order {order}")
 
 
@@ -221,7 +221,7 @@ def fill_btf(measured: Btf, sampling: Sampling, rows, method: str = "naive") -> 
     """
     if method not in BASELINES:
         raise AcquisitionError(f"unknown baseline {method!r}; choose one of {tuple(BASELINES)}")
-    rows = _check_rows(rows, sampling.n)
+    rows = check_rows(rows, sampling.n)
     if measured.n != rows.size:
         raise AcquisitionError(f"the measured BTF has {measured.n} images for {rows.size} rows")
     if method == "naive":

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import AcquisitionError, ShapeError
 from ..rng import as_generator
-from .demux import _as_patterns
+from .demux import as_patterns
 
 __all__ = ["Camera", "Capture", "auto_exposure", "simulate", "acquire"]
 
@@ -264,7 +264,7 @@ def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, 
     """
     L = _as_radiance(I_single)
     if M is not None:
-        Mf = _as_patterns(M)
+        Mf = as_patterns(M)
         if Mf.shape[1] != L.shape[0]:
             raise ShapeError(f"pattern matrix of shape {Mf.shape} does not fit {L.shape[0]} single-light images")
         L = (Mf.astype(np.float32) @ L.reshape(L.shape[0], -1)).reshape((Mf.shape[0],) + L.shape[1:])

@@ -9,10 +9,14 @@ from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg._blocks import column_blocks
 from ..sampling import Sampling, _as_rows
 
-_EPS32 = float(np.finfo(np.float32).eps)
+__all__ = ["EPS32", "basis_parts", "check_sampling", "check_budget", "check_rows", "check_measured", "transform_of",
+           "check_channel"]
+
+#: Machine epsilon of float32, the precision bases are stored in.
+EPS32 = float(np.finfo(np.float32).eps)
 
 
-def _basis_parts(U) -> tuple[np.ndarray, np.ndarray | None, Sampling | None]:
+def basis_parts(U) -> tuple[np.ndarray, np.ndarray | None, Sampling | None]:
     """(U as float64 (n, k), singular values or None, sampling or None) of a Basis or a matrix."""
     if isinstance(U, Basis):
         return np.asarray(U.U, dtype=np.float64), np.asarray(U.S, dtype=np.float64), U.sampling
@@ -27,7 +31,7 @@ def _basis_parts(U) -> tuple[np.ndarray, np.ndarray | None, Sampling | None]:
     return U, None, None
 
 
-def _check_sampling(basis_sampling: Sampling | None, sampling: Sampling | None, what: str) -> None:
+def check_sampling(basis_sampling: Sampling | None, sampling: Sampling | None, what: str) -> None:
     if basis_sampling is None or sampling is None:
         return
     if basis_sampling != sampling:
@@ -36,7 +40,7 @@ def _check_sampling(basis_sampling: Sampling | None, sampling: Sampling | None, 
             f"but {what} uses {sampling.name!r} ({sampling.n} pairs): a basis only fits its own sampling")
 
 
-def _check_budget(budget, n: int) -> int:
+def check_budget(budget, n: int) -> int:
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)):
         raise AcquisitionError(f"the budget must be an integer number of images, got {budget!r}")
     if not 1 <= budget <= n:
@@ -45,7 +49,7 @@ def _check_budget(budget, n: int) -> int:
     return int(budget)
 
 
-def _check_rows(rows, n: int) -> np.ndarray:
+def check_rows(rows, n: int) -> np.ndarray:
     rows = _as_rows(rows, n)
     uniq, counts = np.unique(rows, return_counts=True)
     if (counts > 1).any():
@@ -53,7 +57,7 @@ def _check_rows(rows, n: int) -> np.ndarray:
     return rows
 
 
-def _check_measured(measured, rows: np.ndarray) -> np.ndarray:
+def check_measured(measured, rows: np.ndarray) -> np.ndarray:
     measured = np.asarray(measured)
     if measured.ndim != 2 or measured.shape[0] != rows.size:
         raise ShapeError(f"measured values must have shape ({rows.size}, m) for {rows.size} selected rows, "

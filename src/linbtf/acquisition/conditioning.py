@@ -16,10 +16,10 @@ def condition_number(A: np.ndarray) -> float:
     the s rows; ``inf`` when A does not have full rank min(s, k).
     """
     sv = np.linalg.svd(np.asarray(A, dtype=np.float64), compute_uv=False)
-    return _kappa_of(sv, *A.shape)
+    return kappa_of(sv, *A.shape)
 
 
-def _kappa_of(sv: np.ndarray, s: int, k: int) -> float:
+def kappa_of(sv: np.ndarray, s: int, k: int) -> float:
     if sv.size == 0 or sv[0] == 0:
         return float("inf")
     if sv[-1] <= sv[0] * max(s, k) * np.finfo(np.float64).eps:
@@ -44,7 +44,7 @@ def noise_gain(A: np.ndarray) -> float:
     """
     A = np.asarray(A, dtype=np.float64)
     sv = np.linalg.svd(A, compute_uv=False)
-    if not np.isfinite(_kappa_of(sv, *A.shape)):
+    if not np.isfinite(kappa_of(sv, *A.shape)):
         return float("inf")
     return float(np.sqrt(np.sum(1.0 / sv**2) / A.shape[1]))
 
@@ -72,7 +72,7 @@ def _secular_root(D: np.ndarray, W: np.ndarray, lo: np.ndarray, hi: np.ndarray, 
     return 0.5 * (lo + hi)
 
 
-def _kappa_adding_rows(d: np.ndarray, V: np.ndarray, k: int, cand: np.ndarray) -> np.ndarray:
+def kappa_adding_rows(d: np.ndarray, V: np.ndarray, k: int, cand: np.ndarray) -> np.ndarray:
     """kappa of ``[A; u]`` for every candidate row u, from the eigenpairs of ``A^T A``.
 
     Adding a row is a rank-one update ``A^T A + u u^T``: its extreme
@@ -118,7 +118,7 @@ def _kappa_adding_rows(d: np.ndarray, V: np.ndarray, k: int, cand: np.ndarray) -
     return np.where(low > tol, kappa, np.inf)
 
 
-def _eig_rows(U: np.ndarray, rows: list[int], G: np.ndarray):
+def eig_rows(U: np.ndarray, rows: list[int], G: np.ndarray):
     """Nonzero eigenpairs (ascending) of ``A^T A`` for A = U[rows]; G = A^T A accumulated."""
     s, k = len(rows), U.shape[1]
     if s < k:
@@ -131,7 +131,7 @@ def _eig_rows(U: np.ndarray, rows: list[int], G: np.ndarray):
     return d[keep], V[:, keep]
 
 
-def _kappa_adding_units(U: np.ndarray, rows: list[int], units: Sequence[np.ndarray]) -> np.ndarray:
+def kappa_adding_units(U: np.ndarray, rows: list[int], units: Sequence[np.ndarray]) -> np.ndarray:
     """kappa of ``U[rows + unit]`` for each candidate unit (a group of rows), by SVD."""
     out = np.empty(len(units))
     for i, unit in enumerate(units):

@@ -18,7 +18,7 @@ from .smatrix import is_s_matrix, s_inverse
 __all__ = ["unmixing_matrix", "demultiplex", "demultiplexed_variance", "predicted_gain"]
 
 
-def _as_patterns(M) -> np.ndarray:
+def as_patterns(M) -> np.ndarray:
     M = np.asarray(M)
     if M.ndim != 2 or M.size == 0:
         raise ShapeError(f"a pattern matrix must be 2-D (patterns x lights), got shape {M.shape}")
@@ -53,7 +53,7 @@ def unmixing_matrix(M, *, rcond: float | None = None) -> np.ndarray:
     AcquisitionError
         If M is singular (rank below n): some lights cannot be told apart.
     """
-    M = _as_patterns(M)
+    M = as_patterns(M)
     # Acquisitions demultiplex view after view with one M: build W once per (M, rcond).
     return _unmixing_cached(M.tobytes(), M.shape, rcond)
 

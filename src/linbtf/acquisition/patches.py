@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ShapeError
 from ..linalg._blocks import column_blocks
 from ..sampling import Sampling
-from .checks import _EPS32, _basis_parts, _check_measured, _check_rows
+from .checks import EPS32, basis_parts, check_measured, check_rows
 
 __all__ = ["PatchModel", "train_patches", "reconstruct_patches"]
 
@@ -96,7 +96,7 @@ def train_patches(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]], *, 
     """
     from ..linalg import kmeans
 
-    U64, _, bsamp = _basis_parts(U)
+    U64, _, bsamp = basis_parts(U)
     n, k = U64.shape
     U32 = U64.astype(np.float32)
     feats = []
@@ -160,8 +160,8 @@ def reconstruct_patches(model: PatchModel, rows, measured, shape: tuple[int, int
     ndarray, shape (n, m), float32
     """
     n, k = model.U.shape
-    rows = _check_rows(rows, n)
-    measured = _check_measured(measured, rows)
+    rows = check_rows(rows, n)
+    measured = check_measured(measured, rows)
     h, w = _check_patch_shape(shape)
     if measured.shape[1] != h * w:
         raise ShapeError(f"measured values have {measured.shape[1]} columns for a {h} x {w} sample")
@@ -175,7 +175,7 @@ def reconstruct_patches(model: PatchModel, rows, measured, shape: tuple[int, int
         mc = (model.mean[c].reshape(PATCH * PATCH, k) @ MU.T).reshape(-1)
         if Ac.shape[1]:
             Q, R = np.linalg.qr(Ac)
-            ok = np.abs(np.diag(R)) > np.abs(R).max() * max(Ac.shape) * _EPS32
+            ok = np.abs(np.diag(R)) > np.abs(R).max() * max(Ac.shape) * EPS32
             Q = Q[:, ok]
             pinv = np.linalg.pinv(Ac)
         else:

@@ -15,7 +15,7 @@ from .._atomic import atomic_write
 from ..basis import Basis
 from ..errors import AcquisitionError, SamplingError
 from ..sampling import Sampling
-from .checks import _check_rows
+from .checks import check_rows
 from .conditioning import condition_number, noise_gain
 from .selection import select
 
@@ -128,7 +128,7 @@ class Plan:
                 if sampling.n != ref["n"] or sampling_digest(sampling) != ref["sha256"]:
                     raise SamplingError(f"the plan was made for the sampling {ref.get('name')!r} ({ref['n']} pairs), "
                                         f"not {sampling.name!r} ({sampling.n} pairs): directions differ")
-            rows = _check_rows(np.asarray(d["rows"], dtype=np.int64), sampling.n)
+            rows = check_rows(np.asarray(d["rows"], dtype=np.int64), sampling.n)
             nan = float("nan")
             budget = d.get("budget")
             return cls(rows, sampling, int(d["k"]), float(d["kappa"]) if d["kappa"] is not None else nan,

@@ -15,8 +15,8 @@ import numpy as np
 from ..errors import AcquisitionError
 from ..rng import as_generator
 from ..sampling import Sampling
-from .checks import _basis_parts, _check_budget, _check_sampling
-from .conditioning import _eig_rows, _kappa_adding_rows, _kappa_adding_units, condition_number
+from .checks import basis_parts, check_budget, check_sampling
+from .conditioning import eig_rows, kappa_adding_rows, kappa_adding_units, condition_number
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]
 
@@ -109,10 +109,10 @@ def select(U, budget: int, method: str = "greedy", rng=0, *, groups=None, candid
     """
     if method not in SELECT_METHODS:
         raise AcquisitionError(f"unknown selection method {method!r}; choose one of {SELECT_METHODS}")
-    U, _, bsamp = _basis_parts(U)
-    _check_sampling(bsamp, sampling, "the selection")
+    U, _, bsamp = basis_parts(U)
+    check_sampling(bsamp, sampling, "the selection")
     n, k = U.shape
-    budget = _check_budget(budget, n)
+    budget = check_budget(budget, n)
     gen = as_generator(rng)
     units = _units(groups, n, sampling or bsamp)
     if units is None:
@@ -147,9 +147,9 @@ def _select(U, budget, method, gen, units, singletons, candidates, sweeps, progr
                 return np.where(norm2 > 0, 1.0 - 1e-12 * norm2, np.inf)
             return np.array([condition_number(U[u]) - 1e-12 * np.sum(U[u] ** 2) for u in cand_units])
         if singletons:
-            d, V = _eig_rows(U, rows, G)
-            return _kappa_adding_rows(d, V, k, U[np.concatenate(cand_units)])
-        return _kappa_adding_units(U, rows, cand_units)
+            d, V = eig_rows(U, rows, G)
+            return kappa_adding_rows(d, V, k, U[np.concatenate(cand_units)])
+        return kappa_adding_units(U, rows, cand_units)
 
     chosen: list[int] = []  # unit indices
     rows: list[int] = []

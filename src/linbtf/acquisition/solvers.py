@@ -20,8 +20,8 @@ from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg._blocks import column_blocks
 from ..sampling import Sampling
-from .checks import _EPS32, _basis_parts, _check_measured, _check_rows, _check_sampling, check_channel
-from .conditioning import _kappa_of
+from .checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
+from .conditioning import kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]
 
@@ -94,7 +94,7 @@ def coefficient_prior(U, matrices) -> tuple[np.ndarray, np.ndarray]:
         ``prior_mean=`` and ``prior_var=`` to :func:`reconstruct` (or store them
         in ``basis.meta["coefficient_mean"]`` / ``["coefficient_var"]``).
     """
-    U64, _, _ = _basis_parts(U)
+    U64, _, _ = basis_parts(U)
     n, k = U64.shape
     total, sq, count = np.zeros(k), np.zeros(k), 0
     for B in matrices:
@@ -233,8 +233,8 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
             info["basis_size_rule"] = "given"
         W, sv, Vt = np.linalg.svd(A[:, :kp], full_matrices=False)
         info["basis_size"] = kp
-        info["kappa"] = _kappa_of(sv, s, kp)
-        tol = sv[0] * max(s, kp) * _EPS32 if rcond is None else sv[0] * rcond
+        info["kappa"] = kappa_of(sv, s, kp)
+        tol = sv[0] * max(s, kp) * EPS32 if rcond is None else sv[0] * rcond
         if sv[-1] <= tol:
             raise AcquisitionError(
                 f"M U ({s} x {kp}) is singular to float32 precision (sigma_min / sigma_max = "
@@ -252,7 +252,7 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
         T = tau
     Aw = A * T[None, :]
     W, sv, Vt = np.linalg.svd(Aw, full_matrices=False)
-    info["kappa"] = _kappa_of(np.linalg.svd(A, compute_uv=False), s, k)
+    info["kappa"] = kappa_of(np.linalg.svd(A, compute_uv=False), s, k)
     info["basis_size"] = k
     need_energy = (method == "tikhonov" and isinstance(lam, str)) or (method == "map" and noise_var is None)
     if need_energy:
@@ -372,11 +372,11 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     if method not in RECONSTRUCT_METHODS:
         raise AcquisitionError(f"unknown reconstruction method {method!r}; choose one of {RECONSTRUCT_METHODS}")
     check_channel(U, channel, "the measured data")
-    U64, S_b, bsamp = _basis_parts(U)
-    _check_sampling(bsamp, sampling, "the measured data")
+    U64, S_b, bsamp = basis_parts(U)
+    check_sampling(bsamp, sampling, "the measured data")
     n, k = U64.shape
-    rows = _check_rows(rows, n)
-    measured = _check_measured(measured, rows)
+    rows = check_rows(rows, n)
+    measured = check_measured(measured, rows)
     x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var)
     P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
                               basis_size=basis_size, rcond=rcond)
@@ -431,10 +431,10 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, met
     for ch, b in bases.items():
         if b.channel != ch:
             raise AcquisitionError(f"the basis given for channel {ch!r} models channel {b.channel!r}")
-        _check_sampling(samp, b.sampling, f"the basis of channel {ch!r}")
+        check_sampling(samp, b.sampling, f"the basis of channel {ch!r}")
         if b.color_model != cmodel:
             raise AcquisitionError(f"bases of colour models {cmodel!r} and {b.color_model!r} mixed")
-    rows = _check_rows(rows, samp.n)
+    rows = check_rows(rows, samp.n)
     if measured.n != rows.size:
         raise ShapeError(f"the measured BTF has {measured.n} images for {rows.size} planned rows")
     if not _same_directions(measured.sampling, samp.subset(rows)):
