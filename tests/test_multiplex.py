@@ -506,7 +506,9 @@ def test_capture_views_is_the_capture_loop():
 
 
 # -- experiment and CLI ---------------------------------------------------------------------------
-PSM = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "psm"
+from linbtf.io.psm import default_folder  # noqa: E402  (the one place that finds shared/data/psm)
+
+PSM = default_folder()
 
 
 class TestExperiment:
@@ -559,7 +561,7 @@ class TestExperiment:
             assert e["error"]["single"][0] < e["error"]["single"][1]  # longer exposure, less noise
         assert "skipped" in res["real_photographs"]
 
-    @pytest.mark.skipif(not PSM.is_dir(), reason="the psm photographs (shared/data/psm) are not here")
+    @pytest.mark.skipif(PSM is None, reason="the psm photographs (shared/data/psm) are not here")
     def test_real_photographs(self):
         from linbtf.experiments.multiplex import real_photographs
 

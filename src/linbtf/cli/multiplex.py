@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LinbtfError
-from ._common import emit, non_negative_int, positive_float, positive_int
-from ._common import read_basis, read_btf
+from ._common import emit, non_negative_int, positive_float, positive_int, read_basis, read_btf
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
 

@@ -12,8 +12,7 @@ import json
 from pathlib import Path
 
 from ..errors import LinbtfError
-from ._common import emit, non_negative_int, positive_int
-from ._common import read_basis, read_btf
+from ._common import emit, non_negative_int, positive_int, read_basis, read_btf
 
 
 def _lam(text: str):
