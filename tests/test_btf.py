@@ -122,16 +122,24 @@ class TestValidation:
         assert type(from_btf.value) is type(from_convert.value)
 
 
-def test_one_protocol_for_btf_and_btf_file(tmp_path, coded):
-    """Btf and the .btf file handle answer n, m, C, height, width and channel_index alike (BtfLike)."""
+def test_one_protocol_for_btf_btf_file_and_store(tmp_path, coded):
+    """Btf, the .btf file handle and the Zarr store answer n, m, C, height, width and channel_index alike
+    (BtfLike), each from the one implementation."""
     from linbtf import io
     from linbtf.btf import BtfLike
+    from linbtf.io.store import BtfStore, open_store, write_store
+    from linbtf.io.ubo import UboFile
     from linbtf.model import fit
 
     model = fit(coded, 2, color_model="rgb", method="exact")
     path = io.write(tmp_path / "c.btf", model, dtype="single")
     handle = io.open_btf(path)
-    for obj in (coded, handle):
+    zpath = write_store(tmp_path / "c.zarr", coded)
+    lazy = open_store(zpath)
+    for cls in (Btf, UboFile, BtfStore):  # no holder writes its own copy of the protocol
+        for name in ("n", "m", "C", "height", "width", "channel_index"):
+            assert name not in vars(cls), f"{cls.__name__} defines its own {name}"
+    for obj in (coded, handle, lazy):
         assert isinstance(obj, BtfLike)
         # Independent reference: the fixture's own numbers (361 pairs of small_sampling, 3 x 4 texels, RGB).
         assert (obj.n, obj.m, obj.C, obj.height, obj.width) == (361, 12, 3, 3, 4)
@@ -144,6 +152,34 @@ def test_one_protocol_for_btf_and_btf_file(tmp_path, coded):
             obj.channel_index(True)
     with pytest.raises(ShapeError, match=str(path)):  # the file's errors name the file
         handle.channel_index("Q")
+    with pytest.raises(ShapeError, match=str(zpath)):  # and the store's the store
+        lazy.channel_index("Q")
+
+
+def test_non_finite_values_in_a_store_are_a_non_finite_error(tmp_path, coded):
+    """NaN/Inf written into a store's values (a damaged or hand-edited store) read as NonFiniteError, naming
+    the store and the entry; a streamed write of a NaN block is refused with the same type."""
+    import zarr
+
+    from linbtf.errors import FormatError
+    from linbtf.io.store import create_btf_store, read_store, write_store
+
+    for bad in (np.nan, np.inf):
+        p = write_store(tmp_path / f"{bad}.zarr", coded)
+        arr = zarr.open_group(str(p), mode="r+")["data"]
+        arr[1, 7, 5] = bad
+        with pytest.raises(NonFiniteError, match=rf"{p}.*channel 'G', row 7, column 5") as info:
+            read_store(p)
+        assert not isinstance(info.value, (ShapeError, FormatError))
+    # Negative control: the untouched store reads back bit for bit.
+    clean = write_store(tmp_path / "clean.zarr", coded)
+    np.testing.assert_array_equal(read_store(clean).data, coded.data)
+    with create_btf_store(tmp_path / "s.zarr", coded.sampling, coded.shape, channels=coded.channels) as w:
+        block = coded.data.copy()
+        block[0, 0, 0] = np.inf
+        with pytest.raises(NonFiniteError, match="column 0"):
+            w.write_columns(0, block)
+        w.write_columns(0, coded.data)
 
 
 def test_options_are_keywords(small_sampling):

@@ -1,3 +1,4 @@
+import json
 import zipfile
 
 import numpy as np
@@ -5,7 +6,7 @@ import pytest
 
 import linbtf
 from linbtf import io
-from linbtf.errors import FormatError
+from linbtf.errors import ArgumentError, FormatError, NonFiniteError
 
 
 def test_btf_round_trip_exact(tmp_path, wood_small):
@@ -92,8 +93,27 @@ def test_interrupted_write_leaves_old_file(tmp_path, wood_small, monkeypatch):
 
 
 def test_write_refuses_other_objects(tmp_path):
-    with pytest.raises(TypeError, match="expected a Btf"):
+    with pytest.raises(ArgumentError, match="expected a Btf"):  # the type basis.train and write_dfmf raise
         io.write(tmp_path / "x.npz", np.zeros(3))
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_non_finite_values_are_a_non_finite_error(tmp_path, wood_small):
+    """A .npz whose values were edited to NaN/Inf reads as NonFiniteError naming file and entry, not as a
+    FormatError (the archive itself is sound)."""
+    from linbtf.io.npz import encode
+
+    header, arrays = encode(wood_small)
+    arrays["data"] = arrays["data"].copy()
+    arrays["data"][2, 3, 4] = np.inf
+    arrays["__linbtf__"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(NonFiniteError, match=r"bad\.npz.*channel 'B', row 3, column 4") as info:
+        io.read(tmp_path / "bad.npz")
+    assert not isinstance(info.value, FormatError)
+    arrays["data"][2, 3, 4] = wood_small.data[2, 3, 4]      # negative control: the same archive, finite
+    np.savez(tmp_path / "good.npz", **arrays)
+    np.testing.assert_array_equal(io.read(tmp_path / "good.npz").data, wood_small.data)
 
 
 def test_fuzz_found_zip_flags_are_format_errors(tmp_path, wood_small):

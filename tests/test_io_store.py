@@ -11,7 +11,7 @@ import pytest
 
 import linbtf
 from linbtf.basis import train
-from linbtf.errors import FormatError, ShapeError
+from linbtf.errors import FormatError, NonFiniteError, ShapeError
 from linbtf.io import store
 
 
@@ -82,7 +82,7 @@ def test_streamed_write_refuses_gaps_and_bad_blocks(btf, tmp_path):
             w.write_columns(btf.m - 3, btf.data[:, :, :10])
         bad = btf.data[:, :, :10].copy()
         bad[0, 0, 0] = np.nan
-        with pytest.raises(ShapeError, match="NaN"):
+        with pytest.raises(NonFiniteError, match="NaN"):
             w.write_columns(0, bad)
         w.write_columns(0, btf.data)
 

@@ -24,7 +24,36 @@ from . import color
 from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
 from .sampling import Sampling, as_rows
 
-__all__ = ["Btf", "BtfLike"]
+__all__ = ["Btf", "BtfLike", "channel_position"]
+
+
+def channel_position(channels, channel: int | str, label: str) -> int:
+    """Position of ``channel`` (a name or a position) among ``channels``; the one lookup of every holder.
+
+    Parameters
+    ----------
+    channels : sequence of str
+        The channel names, in storage order (those stored, or those of the
+        colour model a reader converts to).
+    channel : int or str
+        A position in [0, C) or a name. A bool is neither.
+    label : str
+        How the error message names the holder.
+
+    Raises
+    ------
+    ShapeError
+        A position outside [0, C) or a name that is not a channel.
+    """
+    channels = tuple(channels)
+    if isinstance(channel, (int, np.integer)) and not isinstance(channel, (bool, np.bool_)):
+        if not 0 <= channel < len(channels):
+            raise ShapeError(f"{label}: channel {channel} out of range for channels {channels}")
+        return int(channel)
+    try:
+        return channels.index(channel)
+    except ValueError:
+        raise ShapeError(f"{label}: no channel {channel!r}; it has {channels}") from None
 
 
 class BtfLike:
@@ -70,21 +99,14 @@ class BtfLike:
         return type(self).__name__
 
     def channel_index(self, channel: int | str) -> int:
-        """Index of a channel given by name or position.
+        """Index of a channel given by name or position (:func:`channel_position`).
 
         Raises
         ------
         ShapeError
             A position outside [0, C) or a name that is not a channel.
         """
-        if isinstance(channel, (int, np.integer)) and not isinstance(channel, (bool, np.bool_)):
-            if not 0 <= channel < len(self.channels):
-                raise ShapeError(f"{self.label}: channel {channel} out of range for channels {self.channels}")
-            return int(channel)
-        try:
-            return self.channels.index(channel)
-        except ValueError:
-            raise ShapeError(f"{self.label}: no channel {channel!r}; it has {self.channels}") from None
+        return channel_position(self.channels, channel, self.label)
 
 
 @dataclass(eq=False)

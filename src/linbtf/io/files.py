@@ -332,8 +332,8 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
             from tqdm.auto import tqdm
 
             proto = f.crop(0, 0, 1, 1)  # colour model and channel names of the decoded BTF
-            with store.create_btf_store(target, f.sampling, f.shape, proto.channels, proto.color_model,
-                                        f.path.stem, proto.meta) as w:
+            with store.create_btf_store(target, f.sampling, f.shape, channels=proto.channels,
+                                        color_model=proto.color_model, name=f.path.stem, meta=proto.meta) as w:
                 width = max(1, w.block_columns)
                 for start, _, block in tqdm(f.blocks(width), total=-(-f.m // width), desc="convert",
                                             unit="block", disable=not progress):

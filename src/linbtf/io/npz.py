@@ -23,29 +23,27 @@ import numpy as np
 from .._atomic import atomic_write
 from ..basis import Basis
 from ..btf import Btf
-from ..errors import FormatError, LinbtfError
+from ..errors import ArgumentError, FormatError, LinbtfError, NonFiniteError
 from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
+from ..version import __version__
 
-__all__ = ["read", "write"]
+__all__ = ["read", "write", "encode", "decode", "btf_header", "jsonable", "sampling_header"]
 
 FORMAT = "linbtf-npz"
 VERSION = 1
 _HEADER = "__linbtf__"
 
 
-def _library_version() -> str:
-    from .. import __version__
+def jsonable(obj):
+    """Metadata as JSON: numpy scalars and arrays become Python numbers and lists (dict keys strings).
 
-    return __version__
-
-
-def _jsonable(obj):
-    """Metadata as JSON: numpy scalars and arrays become Python numbers and lists."""
+    Shared by every linbtf writer (``.npz``, Zarr stores, the ``.btf`` writer's XML field).
+    """
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -53,8 +51,28 @@ def _jsonable(obj):
     return obj
 
 
-def _sampling_header(s: Sampling) -> dict:
+def sampling_header(s: Sampling) -> dict:
+    """The header entry of a sampling: its name and grid (its directions are arrays beside the header)."""
     return {"name": s.name, "grid": list(s.grid) if s.grid else None}
+
+
+def btf_header(sampling: Sampling, shape, channels, color_model: str, name: str, meta: dict) -> dict:
+    """The complete header of a BTF: what :func:`encode` writes for a :class:`~linbtf.btf.Btf`, and what a
+    store streamed column block by column block (:func:`linbtf.io.store.create_btf_store`) writes.
+
+    Returns
+    -------
+    dict
+        JSON-able: ``kind`` ("btf"), ``shape`` [h, w], ``channels``, ``color_model``, ``name``,
+        ``format``, ``version``, ``library_version``, ``sampling``, ``meta``.
+    """
+    return {"kind": "btf", "shape": [int(v) for v in shape], "channels": list(channels),
+            "color_model": color_model, "name": name, **_common_header(sampling, meta)}
+
+
+def _common_header(sampling: Sampling, meta: dict) -> dict:
+    return {"format": FORMAT, "version": VERSION, "library_version": __version__,
+            "sampling": sampling_header(sampling), "meta": jsonable(meta)}
 
 
 def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]:
@@ -72,12 +90,12 @@ def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]
     """
     arrays: dict[str, np.ndarray] = {}
     if isinstance(obj, Btf):
-        header = {"kind": "btf", "shape": list(obj.shape), "channels": list(obj.channels),
-                  "color_model": obj.color_model, "name": obj.name}
+        header = btf_header(obj.sampling, obj.shape, obj.channels, obj.color_model, obj.name, obj.meta)
         arrays["data"] = obj.data
     elif isinstance(obj, LinearModel):
         header = {"kind": "model", "shape": list(obj.shape), "channels": list(obj.channels),
-                  "color_model": obj.color_model, "name": obj.name, "norm2": {}}
+                  "color_model": obj.color_model, "name": obj.name, "norm2": {},
+                  **_common_header(obj.sampling, obj.meta)}
         for i, (ch, cm) in enumerate(obj.channels.items()):
             arrays[f"U{i}"], arrays[f"S{i}"], arrays[f"V{i}"] = cm.U, cm.S, cm.V
             if cm.spectrum is not None:
@@ -85,14 +103,11 @@ def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]
             header["norm2"][ch] = cm.norm2
     elif isinstance(obj, Basis):
         header = {"kind": "basis", "channel": obj.channel, "color_model": obj.color_model,
-                  "materials": list(obj.materials)}
+                  "materials": list(obj.materials), **_common_header(obj.sampling, obj.meta)}
         arrays["U"], arrays["S"] = obj.U, obj.S
     else:
-        raise TypeError(f"cannot write a {type(obj).__name__}; expected a Btf, a LinearModel or a Basis")
-    sampling = obj.sampling
-    arrays["light"], arrays["view"] = sampling.light, sampling.view
-    header.update(format=FORMAT, version=VERSION, library_version=_library_version(),
-                  sampling=_sampling_header(sampling), meta=_jsonable(obj.meta))
+        raise ArgumentError(f"cannot write a {type(obj).__name__}; expected a Btf, a LinearModel or a Basis")
+    arrays["light"], arrays["view"] = obj.sampling.light, obj.sampling.view
     return header, arrays
 
 
@@ -126,6 +141,8 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
     FormatError
         A file that is not a linbtf archive, is truncated or corrupt, lacks a
         field, or holds inconsistent shapes; the message names file and field.
+    NonFiniteError
+        A BTF whose values hold NaN or Inf (the message names the file and the first entry).
     """
     path = Path(path)
     if not path.is_file():
@@ -158,6 +175,8 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
         if isinstance(exc, LinbtfError):
             if isinstance(exc, FormatError):
                 raise
+            if isinstance(exc, NonFiniteError):  # NaN/Inf values: the content, not the format, is wrong
+                raise NonFiniteError(f"{path}: {exc}") from None
             raise FormatError(f"{path}: {exc}") from None
         raise FormatError(f"{path}: corrupt or truncated archive ({exc})") from None
 

@@ -39,11 +39,11 @@ import numpy as np
 
 from .._atomic import atomic_directory
 from ..basis import Basis
-from ..btf import Btf
-from ..errors import FormatError, ShapeError
+from ..btf import Btf, BtfLike
+from ..errors import FormatError, NonFiniteError, ShapeError
 from ..model import LinearModel
 from ..sampling import Sampling
-from .npz import FORMAT, VERSION, _jsonable, _library_version, _sampling_header, decode, encode
+from .npz import FORMAT, VERSION, btf_header, decode, encode
 
 __all__ = ["write_store", "read_store", "open_store", "is_store", "create_btf_store", "BtfStore",
            "BtfStoreWriter", "data_chunks"]
@@ -161,8 +161,12 @@ def _sampling_of(group, path: Path, header) -> Sampling:
     return Sampling(f["light"], f["view"], grid=sh["grid"], name=sh["name"])
 
 
-class BtfStore:
+class BtfStore(BtfLike):
     """A BTF in a store, opened lazily: metadata now, values block by block.
+
+    ``n``, ``m``, ``C``, ``height``, ``width`` and :meth:`channel_index` are
+    those of :class:`~linbtf.btf.BtfLike`, the protocol it shares with
+    :class:`~linbtf.btf.Btf` and the ``.btf`` handle.
 
     Attributes
     ----------
@@ -203,14 +207,9 @@ class BtfStore:
                               f"{self.shape[0]} x {self.shape[1]} texels")
 
     @property
-    def n(self) -> int:
-        """Angle pairs (rows)."""
-        return self.data.shape[1]
-
-    @property
-    def m(self) -> int:
-        """Texels (columns)."""
-        return self.data.shape[2]
+    def label(self) -> str:
+        """How error messages name the store: its path."""
+        return str(self.path)
 
     @property
     def nbytes(self) -> int:
@@ -221,16 +220,6 @@ class BtfStore:
     def block_columns(self) -> int:
         """Columns per shard: the natural width of a column block."""
         return int(self.data.shards[2]) if self.data.shards else int(self.data.chunks[2])
-
-    def channel_index(self, channel: str | int) -> int:
-        """Index of a channel given by name or number; a `ShapeError` naming the choices."""
-        if isinstance(channel, (int, np.integer)):
-            if not 0 <= channel < len(self.channels):
-                raise ShapeError(f"{self.path}: channel {channel} out of range 0..{len(self.channels) - 1}")
-            return int(channel)
-        if channel not in self.channels:
-            raise ShapeError(f"{self.path}: no channel {channel!r}; channels are {self.channels}")
-        return self.channels.index(channel)
 
     def columns(self, channel: str | int, start: int, stop: int) -> np.ndarray:
         """Columns ``start:stop`` of one channel as an (n, stop - start) float32 array.
@@ -372,6 +361,8 @@ def _decode_group(group, path: Path, header):
         return decode(_Fields(group, path), path, header)
     except KeyError as exc:
         raise FormatError(f"{path}: header lacks the field {exc.args[0]!r}") from None
+    except NonFiniteError as exc:       # values that are NaN/Inf: the store's content, not its format
+        raise NonFiniteError(f"{path}: {exc}") from None
     except ValueError as exc:
         if isinstance(exc, FormatError):
             raise
@@ -386,6 +377,8 @@ def read_store(path: str | os.PathLike) -> Btf | LinearModel | Basis:
     FormatError
         Not a linbtf store, an interrupted write, a missing array or header
         field, or shapes that disagree; the message names the store and field.
+    NonFiniteError
+        Values that are NaN or Inf (the message names the store and the first entry).
     """
     path = Path(path)
     group, header = _open_group(path)
@@ -452,11 +445,11 @@ class BtfStoreWriter:
             raise ShapeError(f"block of shape {block.shape} at column {start} does not fit a "
                              f"{C} x {n} x {m} BTF")
         if not np.isfinite(block).all():
-            raise ShapeError(f"block at column {start} holds NaN or infinite values")
+            raise NonFiniteError(f"block at column {start} holds NaN or infinite values")
         self.data[:, :, start:start + block.shape[2]] = block
 
 
-def create_btf_store(path: str | os.PathLike, sampling: Sampling, shape: tuple[int, int],
+def create_btf_store(path: str | os.PathLike, sampling: Sampling, shape: tuple[int, int], *,
                      channels=("Y",), color_model: str = "rgb", name: str = "btf", meta: dict | None = None):
     """Write a BTF store larger than memory: a context manager yielding a :class:`BtfStoreWriter`.
 
@@ -478,9 +471,7 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
     if len(shape) != 2 or min(shape) < 1:
         raise ShapeError(f"spatial shape must be (h, w) with h, w >= 1, got {shape}")
     n, m = sampling.n, shape[0] * shape[1]
-    header = {"kind": "btf", "shape": list(shape), "channels": list(channels), "color_model": color_model,
-              "name": name, "format": FORMAT, "version": VERSION, "library_version": _library_version(),
-              "sampling": _sampling_header(sampling), "meta": _jsonable(meta)}
+    header = btf_header(sampling, shape, channels, color_model, name, meta)
     with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in (("light", sampling.light), ("view", sampling.view)):

@@ -242,7 +242,7 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk."""
     from ..color import COLOR_MODELS
     from ..io.store import BtfStore
-    from .source import _channel_index
+    from ..btf import channel_position
 
     st = store if isinstance(store, BtfStore) else BtfStore(store)
     have = st.color_model
@@ -250,7 +250,7 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     names = st.channels if want == have else COLOR_MODELS[want]
     if channel is None:
         channel = "logY" if "logY" in names else 0
-    c = _channel_index(names, channel, str(st.path))
+    c = channel_position(names, channel, str(st.path))
     if want == have:
         B = st.dask(c)
     else:   # every channel of a block, converted on the worker (colour transforms act per texel)

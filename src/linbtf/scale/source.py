@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..btf import channel_position
 from ..errors import LinbtfError, ShapeError
 
 __all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
@@ -118,7 +119,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             names = COLOR_MODELS[want]
         if channel is None:
             channel = "logY" if "logY" in names else 0
-        c = _channel_index(names, channel, str(st.path))
+        c = channel_position(names, channel, str(st.path))
         if want == have:
             reader = (lambda a, b: st.columns(c, a, b))
         else:
@@ -138,7 +139,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         names = names or COLOR_MODELS[want]
         if channel is None:
             channel = "logY" if "logY" in names else 0
-        c = _channel_index(names, channel, str(f.path))
+        c = channel_position(names, channel, str(f.path))
 
         def read_all(a, b):
             stored = f.stored(None, slice(a, b))
@@ -161,16 +162,6 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     ident = f"{type(obj).__name__}:{getattr(obj, 'filename', None) or id(obj)}:{n}x{m}"
     return ColumnSource(lambda a, b: obj[:, a:b], n, m, f"{type(obj).__name__} {n} x {m}", align=align,
                         identity=ident)
-
-
-def _channel_index(names, channel, where: str) -> int:
-    if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
-        if not 0 <= channel < len(names):
-            raise ShapeError(f"{where}: channel {channel} out of range 0..{len(names) - 1}")
-        return int(channel)
-    if channel not in names:
-        raise ShapeError(f"{where}: no channel {channel!r}; channels are {tuple(names)}")
-    return list(names).index(channel)
 
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}

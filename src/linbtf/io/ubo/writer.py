@@ -84,13 +84,13 @@ def _linbtf_xml(model: LinearModel, color_model: str) -> str:
     model's metadata (kind, seed, provenance, masked pixels) but its per-pixel flags."""
     import json
 
-    from ..npz import _jsonable
+    from ..npz import jsonable
 
     q = xml.sax.saxutils.quoteattr
     meta = {k: v for k, v in model.meta.items() if k not in layout.XML_META_SKIP}
     return (f"<linbtf version={q(__version__)} name={q(model.name)} color_model={q(color_model)} "
             f"channels={q(','.join(model.channel_names))} sampling={q(model.sampling.name)} "
-            f"meta={q(json.dumps(_jsonable(meta)))}/>")
+            f"meta={q(json.dumps(jsonable(meta)))}/>")
 
 
 def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "half") -> Path:
