@@ -200,3 +200,29 @@ def test_write_dfmf_needs_a_model(tmp_path, coded):
     with pytest.raises(DtypeError, match="'half' or 'single'"):
         write_dfmf(tmp_path / "x.btf", fit(coded, 1, color_model="rgb", method="exact"), dtype="double")
     assert not (tmp_path / "x.btf").exists()  # nothing written for a refused call
+
+
+def test_in_color_model_is_the_one_conversion_rule(coded):
+    """Btf.in_color_model converts as color.convert does, and leaves custom channels alone; fit, the model's
+    measures and Basis all pick the channel space through it (no copy of the rule in model.py)."""
+    import linbtf.model
+    from linbtf.model import fit
+
+    yuv = coded.in_color_model("yuv")
+    np.testing.assert_array_equal(yuv.data, color.convert(coded.data, "rgb", "yuv", axis=0).astype(np.float32))
+    assert yuv.color_model == "yuv" and coded.in_color_model("rgb") is coded
+    custom = coded.select_channels(["G"])
+    assert custom.in_color_model("ubo2014") is custom and coded.in_color_model("custom") is coded
+    assert not hasattr(linbtf.model, "_in_color_model")
+    # fit converts through it: a fit in yuv equals a fit of the converted BTF (exact SVD, deterministic)
+    a = fit(coded, 2, color_model="yuv", method="exact")
+    b = fit(yuv, 2, color_model="yuv", method="exact")
+    for ch in ("Y", "U", "V"):
+        np.testing.assert_array_equal(a[ch].S, b[ch].S)
+    # negative control: a fit in another colour model is a different model
+    c = fit(coded, 2, color_model="rgb", method="exact")
+    assert c.channel_names == ("R", "G", "B") and not np.allclose(c["R"].S, a["Y"].S)
+    # the measures convert the reference the same way
+    assert a.relative_error(coded) == a.relative_error(yuv)
+    with pytest.raises(ColorError, match="custom"):
+        custom.to_color_model("yuv")      # the rule is not to_color_model's (which refuses custom channels)

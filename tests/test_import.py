@@ -149,3 +149,57 @@ def test_cli_import_then_fit_and_info(tmp_path, capsys):
     assert main(["import", str(folder), "-o", str(tmp_path / "x.npz"), "--view", "10,0", "-q"]) == 0
     btf = linbtf.io.read(tmp_path / "x.npz")
     np.testing.assert_allclose(btf.sampling.view[0], [np.sin(np.deg2rad(10)), 0, np.cos(np.deg2rad(10))])
+
+
+def _btf_cosine_flag(path) -> int:
+    """The DFMF meta block's cosine flag, decoded from the bytes by the format note's layout
+    (docs/ubo2014-format.md section 2): signature (10), block size, version (u32 each), three 80-byte
+    strings, ppmm (f32), RGB scale (3 f32), then the flag (u32); independent of linbtf's parser."""
+    raw = Path(path).read_bytes()
+    assert raw[:10] == b"!DFMF08FCR" and int.from_bytes(raw[14:18], "little") >= 2  # meta version has the flag
+    return int.from_bytes(raw[10 + 4 + 4 + 240 + 4 + 12:][:4], "little")
+
+
+def test_cosine_flag_round_trip_import_btf_fit_info(tmp_path, capsys):
+    """Photographs contain the light's cosine: `linbtf import` records it, and the .btf written from the import
+    (by convert or by fit) says so in its header, which `linbtf info` and the reader give back. An image stack
+    that states the opposite is written with the flag off (the negative control: the flag follows the data)."""
+    folder, _ = _ps_folder(tmp_path)
+    assert main(["import", str(folder), "-o", str(tmp_path / "ps.npz"), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "ps.npz"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cosine_in_data"] is True
+    assert main(["convert", str(tmp_path / "ps.npz"), str(tmp_path / "ps.btf"), "--dtype", "single", "-q"]) == 0
+    assert main(["fit", str(tmp_path / "ps.btf"), "--rank", "2", "-o", str(tmp_path / "fit.btf"), "-q"]) == 0
+    capsys.readouterr()
+    for name in ("ps.btf", "fit.btf"):
+        assert _btf_cosine_flag(tmp_path / name) == 1, name
+        assert main(["info", str(tmp_path / name), "--json"]) == 0
+        info = json.loads(capsys.readouterr().out)
+        assert info["btf"]["meta"]["cosine_in_data"] is True and info["cosine_in_data"] is True
+        assert linbtf.io.read(tmp_path / name).meta["cosine_in_data"] is True
+    # An image stack of ABRDF renderings (cosine excluded) keeps that through the same chain.
+    stack = tmp_path / "stack"
+    stack.mkdir()
+    for i, c in enumerate(_codes16(3)):
+        _write16(stack / f"i{i}.png", c)
+    (stack / "sampling.json").write_text(json.dumps({
+        "images": [f"i{i}.png" for i in range(len(LIGHTS))], "light": _unit(LIGHTS).tolist(),
+        "view": [[0.0, 0.0, 1.0]] * len(LIGHTS), "grid": [len(LIGHTS), 1], "encoding": "linear",
+        "cosine_in_data": False}))
+    assert main(["convert", str(stack), str(tmp_path / "abrdf.btf"), "--dtype", "single", "-q"]) == 0
+    assert _btf_cosine_flag(tmp_path / "abrdf.btf") == 0
+    assert linbtf.io.read(tmp_path / "abrdf.btf").meta["cosine_in_data"] is False
+    spec = json.loads((stack / "sampling.json").read_text())
+    (stack / "sampling.json").write_text(json.dumps({**spec, "cosine_in_data": "no"}))
+    with pytest.raises(FormatError, match="'cosine_in_data' must be true or false"):
+        linbtf.io.read(stack)
+
+
+@needs_data
+def test_real_psm_import_to_btf_keeps_the_cosine(tmp_path, capsys):
+    assert main(["import", str(DATA / "psm"), "--object", "cat", "-o", str(tmp_path / "cat.npz"), "-q"]) == 0
+    assert main(["convert", str(tmp_path / "cat.npz"), str(tmp_path / "cat.btf"), "--rank", "4", "-q"]) == 0
+    capsys.readouterr()
+    assert _btf_cosine_flag(tmp_path / "cat.btf") == 1
+    assert linbtf.io.load_psm(DATA / "psm", "cat").meta["cosine_in_data"] is True

@@ -188,8 +188,13 @@ def _small_model():
 
 
 @pytest.mark.parametrize("dtype,scalar", [("single", 4), ("half", 2)])
-def test_writer_bytes_match_the_spec(tmp_path, dtype, scalar):
+@pytest.mark.parametrize("cosine", [None, False])
+def test_writer_bytes_match_the_spec(tmp_path, dtype, scalar, cosine):
+    """Byte for byte against the format note; the cosine flag is what the model's data is: 1 where nothing
+    is recorded (measured radiance contains it), 0 where meta says the data excludes it."""
     m = _small_model()
+    if cosine is not None:
+        m.meta["cosine_in_data"] = cosine
     p = io.write_dfmf(tmp_path / "w.btf", m, dtype=dtype)
     from xml.sax.saxutils import quoteattr
 
@@ -200,7 +205,7 @@ def test_writer_bytes_match_the_spec(tmp_path, dtype, scalar):
     chans = [(cm.U, cm.V * cm.S, cm.S) for cm in m.channels.values()]
     M = np.array([[1, 0, 1.13983], [1, -0.39465, -0.5806], [1, 2.03211, 0]])
     expected = ub.dfmf(chans, LIGHTS, VIEWS, W, H, color_model=11, matrix=M, names=("logY", "U/Y", "V/Y"),
-                       scalar=scalar, xml=xml).replace(b"hand-built".ljust(80, b"\0") + b"sensor".ljust(80, b"\0")
+                       scalar=scalar, xml=xml, cosine=int(cosine is None)).replace(b"hand-built".ljust(80, b"\0") + b"sensor".ljust(80, b"\0")
                                                        + b"led".ljust(80, b"\0") + struct.pack("<f", 10.0),
                                                        bytes(240) + struct.pack("<f", 0.0))
     assert p.read_bytes() == expected
@@ -440,3 +445,18 @@ def test_factor_cache(tmp_path, rng, monkeypatch):
     g = io.open_btf(p, cache_bytes=0)
     list(g.blocks(columns=1))
     assert len(reads) == 9 * 6  # negative control: without the cache, every block rereads
+
+
+@pytest.mark.parametrize("version,flag,expected", [(4, 1, True), (4, 0, False), (1, 0, False)])
+def test_the_files_cosine_flag_reaches_meta(tmp_path, rng, version, flag, expected):
+    """The header's cosine flag (version 1 has none: excluded, the reader's convention) is the BTF's and the
+    model's ``meta["cosine_in_data"]``, which the renderer and the writer read; writing the model back keeps it."""
+    from linbtf.btf import cosine_in_data
+
+    raw = ub.dfmf([_factors(rng, 2)] * 3, LIGHTS, VIEWS, W, H, version=version, cosine=flag)
+    f = io.open_btf(_write(tmp_path, raw))
+    assert f.meta["cosine_in_data"] is expected
+    for obj in (f.to_btf(), f.to_model()):
+        assert obj.meta["cosine_in_data"] is expected and cosine_in_data(obj.meta) is expected
+    again = io.open_btf(io.write_dfmf(tmp_path / "again.btf", f.to_model(), dtype="single"))
+    assert again.meta["cosine_in_data"] is expected

@@ -55,10 +55,10 @@ def factor_block(U, SxV, S, scalar=4, with_scalar_byte=True, rows=None, cols=Non
 
 def dfmf(channels, light_angles, view_angles, W, H, *, color_model=0, mean=(0, 0, 0), matrix=np.eye(3),
          names=None, version=4, scalar=4, kmax=None, rotations=(), xml=b"", trailing=b"",
-         signature=b"!DFMF08FCR") -> bytes:
+         signature=b"!DFMF08FCR", cosine=0) -> bytes:
     """A whole DFMF file; ``channels`` is a list of (U, SxV, S)."""
     names = names or (("R", "G", "B") if len(channels) == 3 else tuple(f"c{i}" for i in range(len(channels))))
-    out = signature + meta_block(version, names, xml) + sampling_block(light_angles, view_angles)
+    out = signature + meta_block(version, names, xml, cosine=cosine) + sampling_block(light_angles, view_angles)
     out += struct.pack("<II", W, H)
     out += struct.pack("<I", len(rotations)) + b"".join(np.asarray(r, "<f4").tobytes() for r in rotations)
     kmax = max(np.asarray(c[0]).shape[1] for c in channels) if kmax is None else kmax

@@ -24,7 +24,29 @@ from . import color
 from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
 from .sampling import Sampling, as_rows
 
-__all__ = ["Btf", "BtfLike", "channel_position"]
+__all__ = ["Btf", "BtfLike", "channel_position", "cosine_in_data"]
+
+
+def cosine_in_data(meta) -> bool:
+    """Whether a BTF's values include the light's foreshortening cos(theta_l): ``meta["cosine_in_data"]``.
+
+    Every source records it where it makes the data: the photograph and
+    image-set importers (a photograph of a lit sample always contains it:
+    True), :mod:`linbtf.synth` (True) and the ``.btf`` reader (the file's
+    cosine flag). Where nothing is recorded the values are taken as measured
+    radiance, which contains it (True); the ``.btf`` writer stores this as
+    the file's flag and the renderer uses it.
+
+    Parameters
+    ----------
+    meta : dict
+        A BTF's or a model's ``meta``.
+
+    Returns
+    -------
+    bool
+    """
+    return bool(meta.get("cosine_in_data", True)) if isinstance(meta, dict) else True
 
 
 def channel_position(channels, channel: int | str, label: str) -> int:

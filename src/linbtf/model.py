@@ -210,7 +210,7 @@ class LinearModel:
                    color_model=self.color_model if full else "custom", name=f"{self.name}[reconstructed]", meta=dict(self.meta))
 
     def _matrices(self, btf: Btf) -> Iterable[tuple[str, ChannelModel, np.ndarray]]:
-        btf = _in_color_model(btf, self.color_model)
+        btf = btf.in_color_model(self.color_model)
         if btf.sampling.n != self.sampling.n or btf.shape != self.shape:
             raise ShapeError(
                 f"BTF {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
@@ -263,12 +263,6 @@ class LinearModel:
         return LinearModel(chans, self.sampling, self.shape, self.color_model, self.name, dict(self.meta))
 
 
-def _in_color_model(btf: Btf, color_model: str) -> Btf:
-    if color_model in ("custom", btf.color_model) or btf.color_model == "custom":
-        return btf
-    return btf.to_color_model(color_model)
-
-
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
         method: str = "auto", rng=DEFAULT_SEED, progress: bool = False, **svd_options) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
@@ -309,7 +303,7 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     >>> model.U.shape
     (6561, 16)
     """
-    btf = _in_color_model(btf, color_model)
+    btf = btf.in_color_model(color_model)
     names = btf.channels if channel is None else (btf.channels[btf.channel_index(channel)],)
     rank = check_rank(rank, (btf.n, btf.m), name="rank")
     from tqdm.auto import tqdm

@@ -36,7 +36,7 @@ def _summary(obj) -> dict:
     if meta.get("image_shape") is not None and meta.get("pixels") is not None:
         out["image_shape"] = list(meta["image_shape"])
         out["masked"] = True
-    for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance"):
+    for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance", "cosine_in_data"):
         if key in meta and not isinstance(meta[key], (dict, list)):
             out["material_kind" if key == "kind" else key] = meta[key]
     return out

@@ -25,7 +25,10 @@ Image stacks
     ``light`` and ``view`` (n x 3 lists, optionally ``grid``) directly.
     ``encoding`` (``srgb`` by default, or ``linear``) applies to integer
     images; ``mask`` (optional) selects pixels (non-zero inside), which become
-    the columns as in :func:`linbtf.io.load_psm`.
+    the columns as in :func:`linbtf.io.load_psm`. ``cosine_in_data``
+    (optional, default ``true``: photographs of a lit sample contain it) says
+    whether the images include the light's cos(theta_l), e.g. ``false`` for
+    images rendered from an ABRDF.
 
 Every BTF states its encoding in ``meta["encoding"]`` and flags saturated
 values (the format's largest code in any channel) in ``meta["saturated"]``
@@ -149,6 +152,7 @@ def read_image_set(path: str | os.PathLike, *, encoding: str | None = None, prog
     Btf
         ``data`` (3, n, m) linear float32, colour model ``rgb``; ``meta``
         with ``encoding``, ``saturated`` (n, m) bool, ``saturated_count``,
+        ``cosine_in_data`` (angle-named sets: True; stacks: their field),
         ``images`` (file per row) and, for masked stacks, ``mask``,
         ``pixels`` and ``image_shape`` (as :func:`linbtf.io.load_psm`).
 
@@ -197,7 +201,7 @@ def _read_angle_set(src: _Source, files: dict, encoding: str, progress: bool) ->
     ld = spherical_to_cartesian(rad([a[0] for a in lights]), rad([a[1] for a in lights]))
     vd = spherical_to_cartesian(rad([a[0] for a in views]), rad([a[1] for a in views]))
     sampling = Sampling.tensor(ld, vd, name=f"images-{len(lights)}x{len(views)}")
-    return _assemble(src, names, sampling, encoding, None, progress)
+    return _assemble(src, names, sampling, encoding, None, progress, cosine=True)  # photographs
 
 
 def _read_stack(src: _Source, json_name: str, encoding: str | None, progress: bool) -> Btf:
@@ -246,10 +250,14 @@ def _read_stack(src: _Source, json_name: str, encoding: str | None, progress: bo
         mask = (m_rgb > 0).any(axis=2)
         if not mask.any():
             raise FormatError(f"{src.label(mname)}: field 'mask': the mask selects no pixel")
-    return _assemble(src, names, sampling, enc, mask, progress)
+    cosine = spec.get("cosine_in_data", True)
+    if not isinstance(cosine, bool):
+        raise FormatError(f"{label}: field 'cosine_in_data' must be true or false, got {cosine!r}")
+    return _assemble(src, names, sampling, enc, mask, progress, cosine=cosine)
 
 
-def _assemble(src: _Source, names: list[str], sampling: Sampling, encoding: str, mask, progress: bool) -> Btf:
+def _assemble(src: _Source, names: list[str], sampling: Sampling, encoding: str, mask, progress: bool, *,
+              cosine: bool) -> Btf:
     from tqdm.auto import tqdm
 
     first, sat0, enc = src.image(names[0], encoding)
@@ -274,7 +282,8 @@ def _assemble(src: _Source, names: list[str], sampling: Sampling, encoding: str,
         saturated[i] = sflat
         encodings.add(e)
     meta = {"source": str(src.path), "images": names, "encoding": ",".join(sorted(encodings)),
-            "saturated": saturated, "saturated_count": int(saturated.sum()), "image_shape": list(shape)}
+            "saturated": saturated, "saturated_count": int(saturated.sum()), "image_shape": list(shape),
+            "cosine_in_data": cosine}
     if pixels is not None:
         meta.update(mask=mask, pixels=pixels.astype(np.int64), masked=True)
     btf_shape = (1, m) if pixels is not None else shape

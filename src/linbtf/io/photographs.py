@@ -243,21 +243,11 @@ def _one_view(folder: Path, layout: str, *, lights, intensities, mask, encoding,
         if parts is None:
             raise FormatError(f"{folder}: not a psm folder (psmImages/lights.txt and NAME.txt)")
         root, name = parts
-        from .psm import _read_counted_lines, _read_lights, psm_objects
+        from .psm import psm_listing
 
-        if name not in psm_objects(root):
-            raise FormatError(f"{root / 'psmImages'}: no psm object {name!r}; available: {psm_objects(root)}")
-        lf = root / "psmImages" / "lights.txt"
-        light = _read_lights(lf)
-        listing = _read_counted_lines(root / "psmImages" / f"{name}.txt", "image list")
-        paths = [root / p for p in listing[1:]]
-        images, mask_file = paths[:-1], paths[-1]
-        if len(images) != len(light):
-            raise FormatError(f"{root / 'psmImages' / (name + '.txt')}: {len(images)} images but {lf} lists "
-                              f"{len(light)} lights")
-        light = light / np.linalg.norm(light, axis=1, keepdims=True)
-        return dict(images=images, light=light, lights_file=lf, intensities=None,
-                    mask_file=Path(mask) if mask else mask_file, name=f"psm-{name}")
+        listing = psm_listing(root, name)
+        return dict(images=[root / p for p in listing.images], light=listing.light, lights_file=listing.lights_file,
+                    intensities=None, mask_file=Path(mask) if mask else root / listing.mask, name=f"psm-{name}")
     if layout == "rti":
         lf = Path(lights) if lights else sorted(folder.glob("*.lp"))[0]
         light, names = read_directions(lf, named=True)
@@ -350,7 +340,8 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
         same lights). ``meta``: ``layout``, ``source``, ``images``,
         ``lights_file``, ``encoding``, ``encoding_assumed``,
         ``saturated_count`` and ``saturated_per_image``,
-        ``intensities_divided``, and for masked data ``mask``, ``pixels`` and
+        ``intensities_divided``, ``cosine_in_data`` (True: photographs contain
+        the light's cos(theta_l)), and for masked data ``mask``, ``pixels`` and
         ``image_shape``.
 
     Raises
@@ -442,7 +433,8 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
             "encoding": enc_text, "encoding_assumed": encoding == "auto" and "float" not in enc_text,
             "saturated_count": int(sum(saturated)), "saturated_per_image": saturated,
             "intensities_divided": [str(s["intensities"]) for s in specs if s.get("intensities")] or None,
-            "image_shape": [int(shape[0]), int(shape[1])], "frame": "sample (z = normal)"}
+            "image_shape": [int(shape[0]), int(shape[1])], "frame": "sample (z = normal)",
+            "cosine_in_data": True}  # photographs of a lit sample contain the light's foreshortening
     if pixels is not None:
         meta.update(mask=the_mask, pixels=pixels.astype(np.int64), masked=True,
                     mask_file=str(specs[0]["mask_file"]))

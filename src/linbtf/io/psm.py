@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import read_image
 
-__all__ = ["load_psm", "psm_objects", "default_folder", "find_shared_data"]
+__all__ = ["load_psm", "psm_objects", "psm_listing", "PsmListing", "default_folder", "find_shared_data"]
 
 
 def find_shared_data(name: str, marker: str) -> Path | None:
@@ -98,6 +99,52 @@ def _read_lights(path: Path) -> np.ndarray:
     return light
 
 
+class PsmListing(NamedTuple):
+    """What the psm lists say of one object (:func:`psm_listing`)."""
+
+    #: (n, 3) float64 unit light directions (the file's, renormalised: they are unit to 6 digits).
+    light: np.ndarray
+    #: ``psmImages/lights.txt``.
+    lights_file: Path
+    #: The n image paths as the list gives them (relative to the psm root).
+    images: list[str]
+    #: The mask's path, the list's last line.
+    mask: str
+    #: ``psmImages/NAME.txt``.
+    list_file: Path
+
+
+def psm_listing(root: Path, name: str) -> PsmListing:
+    """Read and check the light list and the image list of psm object ``name`` under the psm ``root``.
+
+    The one reader of the lists, for :func:`load_psm` and the photograph
+    importer's psm layout (:func:`linbtf.io.photographs.import_photographs`).
+
+    Raises
+    ------
+    FormatError
+        An unknown object, a list that is unreadable or whose count disagrees
+        with its lines, or image and light counts that differ.
+    """
+    images_dir = root / "psmImages"
+    known = psm_objects(root)
+    if name not in known:
+        raise FormatError(f"{images_dir}: no psm object {name!r}; available: {known}")
+    lights_file = images_dir / "lights.txt"
+    light = _read_lights(lights_file)
+    list_file = images_dir / f"{name}.txt"
+    lines = _read_counted_lines(list_file, "image list")
+    count, paths = int(lines[0]), lines[1:]
+    if len(paths) != count + 1:
+        raise FormatError(f"{list_file}: count says {count} images, so {count + 1} paths "
+                          f"(images, then the mask) were expected; found {len(paths)}")
+    if count != len(light):
+        raise FormatError(f"{list_file}: {count} images but {lights_file} lists {len(light)} lights")
+    # The file's directions are unit to 6 digits; renormalise so the sampling holds exact unit vectors.
+    light = light / np.linalg.norm(light, axis=1, keepdims=True)
+    return PsmListing(light, lights_file, paths[:count], paths[count], list_file)
+
+
 def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linearize: bool = True,
              mask_threshold: int = 0) -> Btf:
     """One object of the psm photographs as a 12-pair RGB :class:`~linbtf.btf.Btf`.
@@ -145,6 +192,9 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
         ``image_shape`` : (H, W)
         ``source``, ``images``, ``mask_file``, ``lights_file``
             Provenance (paths as given in the lists).
+        ``cosine_in_data`` : True
+            Photographs contain the light's cos(theta_l)
+            (:func:`linbtf.btf.cosine_in_data`).
 
     Raises
     ------
@@ -160,21 +210,8 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
     ((3, 12, 37068), 2)
     """
     root = _root(folder)
-    images_dir = root / "psmImages"
-    known = psm_objects(root)
-    if name not in known:
-        raise FormatError(f"{images_dir}: no psm object {name!r}; available: {known}")
-    lights_file = images_dir / "lights.txt"
-    light = _read_lights(lights_file)
-    list_file = images_dir / f"{name}.txt"
-    lines = _read_counted_lines(list_file, "image list")
-    count, paths = int(lines[0]), lines[1:]
-    if len(paths) != count + 1:
-        raise FormatError(f"{list_file}: count says {count} images, so {count + 1} paths "
-                          f"(images, then the mask) were expected; found {len(paths)}")
-    if count != len(light):
-        raise FormatError(f"{list_file}: {count} images but {lights_file} lists {len(light)} lights")
-    image_paths, mask_path = paths[:count], paths[count]
+    light, lights_file, image_paths, mask_path, _ = psm_listing(root, name)
+    count = len(image_paths)
 
     mask_rgb, _, _ = read_image(root / mask_path, "linear")
     shape = mask_rgb.shape[:2]
@@ -193,15 +230,14 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
         data[:, i, :] = rgb.reshape(-1, 3)[pixels].T
         saturated[i] = sat.reshape(-1)[pixels]
     view = np.tile([0.0, 0.0, 1.0], (count, 1))
-    # The file's directions are unit to 6 digits; renormalise so the sampling holds exact unit vectors.
-    light = light / np.linalg.norm(light, axis=1, keepdims=True)
     sampling = Sampling(light, view, grid=(count, 1), name="psm")
     meta = {
-        "source": str(images_dir / name), "lights_file": str(lights_file), "images": image_paths,
+        "source": str(root / "psmImages" / name), "lights_file": str(lights_file), "images": image_paths,
         "mask_file": mask_path, "image_shape": list(shape), "masked": masked,
         "encoding": enc, "encoding_assumed": True, "mask": mask, "pixels": pixels.astype(np.int64),
         "saturated": saturated, "saturated_count": int(saturated.sum()),
         "provenance": "UW CSE 576 photometric-stereo data, courtesy of Steven Seitz (see psm/README.md)",
+        "cosine_in_data": True,  # photographs of a lit sample contain the light's foreshortening
     }
     btf_shape = (1, pixels.size) if masked else shape
     return Btf(data, sampling, btf_shape, color_model="rgb", name=f"psm-{name}", meta=meta)

@@ -162,6 +162,8 @@ class Decoders:
                 "ubo_color_model": self.color_model_id, "ubo_channels": list(self.channel_names),
                 "ubo_color_mean": self.color_mean.tolist(), "ubo_color_matrix": self.color_matrix.tolist(),
                 "ubo_meta": dict(self.meta)}
+        if "cosine_in_data" in self.meta:  # the file's own flag (version 1 headers: excluded) over what was stored
+            meta["cosine_in_data"] = bool(self.meta["cosine_in_data"])
         if self.fmf:
             meta["fmf_dynamic_range_reduced"] = bool(self.fmf["dynamic_range_reduced"])
         return meta

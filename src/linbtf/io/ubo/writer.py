@@ -23,6 +23,7 @@ import numpy as np
 
 from ... import color
 from ..._atomic import atomic_write
+from ...btf import cosine_in_data
 from ...errors import ArgumentError, DtypeError, ShapeError
 from ...model import LinearModel
 from ...sampling import Sampling, cartesian_to_spherical
@@ -40,14 +41,14 @@ def _padded(text: str, what: str) -> bytes:
     return raw.ljust(80, b"\0")
 
 
-def _meta_block(names, xml: str, meta: dict) -> bytes:
+def _meta_block(names, xml: str, meta: dict, *, cosine: bool) -> bytes:
     body = [struct.pack("<I", META_VERSION)]
     body.append(_padded(str(meta.get("measurement_setup", "")), "measurement_setup"))
     body.append(_padded(str(meta.get("image_sensor", "")), "image_sensor"))
     body.append(_padded(str(meta.get("light_source", "")), "light_source"))
     body.append(struct.pack("<f", float(meta.get("ppmm", 0.0))))
     body.append(struct.pack("<3f", *[float(v) for v in meta.get("rgb_scale", (1.0, 1.0, 1.0))]))
-    body.append(struct.pack("<I", int(bool(meta.get("cosine_in_data", False)))))
+    body.append(struct.pack("<I", int(cosine)))
     x = xml.encode("utf-8")
     body.append(struct.pack("<I", len(x)) + x)
     body.append(struct.pack("<I", len(names)))
@@ -102,7 +103,8 @@ def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "hal
     file with another id (``meta["ubo_color_model"]``, 3 channels) keeps
     it, mean and matrix included; any other ``custom`` model is written with
     id 0 and its channel names (meta block version 4), and the XML field
-    records linbtf's colour model and version. Models of a subset of a
+    records linbtf's colour model and version. The cosine flag (meta block)
+    is :func:`linbtf.btf.cosine_in_data` of the model's ``meta``. Models of a subset of a
     colour model's channels (e.g. log Y only) are written with that subset:
     linbtf reads them back, tools that expect three channels may not.
 
@@ -146,7 +148,10 @@ def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "hal
     ubo_meta = model.meta.get("ubo_meta", {}) if isinstance(model.meta, dict) else {}
     h, w = model.shape
     R, Q = model.sampling.n, h * w
-    header = [b"!DFMF08FCR", _meta_block(names, _linbtf_xml(model, cm_name), ubo_meta),
+    # The cosine flag says what the data is (linbtf.btf.cosine_in_data: recorded by every importer and
+    # reader, included where nothing is recorded), not what some other file's header said.
+    header = [b"!DFMF08FCR", _meta_block(names, _linbtf_xml(model, cm_name), ubo_meta,
+                                         cosine=cosine_in_data(model.meta)),
               _sampling_bytes(model.sampling), struct.pack("<II", w, h), struct.pack("<I", 0)]
     kmax = max(cm_.rank for cm_ in model.channels.values())
     header.append(struct.pack("<Ii", kmax, cm) + np.asarray(mean, "<f4").tobytes()
