@@ -123,12 +123,35 @@ class TestProjection:
             Basis(np.zeros((360, 2)), np.ones(2), basis.sampling)
         U = np.eye(361, 2)
         with pytest.raises(ColorError, match="unknown colour model 'lab'"):
-            Basis(U, np.ones(2), basis.sampling, "L", "lab")
+            Basis(U, np.ones(2), basis.sampling, channel="L", color_model="lab")
         with pytest.raises(ColorError, match="no channel 'R'"):
-            Basis(U, np.ones(2), basis.sampling, "R", "ubo2014")
+            Basis(U, np.ones(2), basis.sampling, channel="R", color_model="ubo2014")
         # Negative controls: a channel of the model, and any name in custom channels.
-        assert Basis(U, np.ones(2), basis.sampling, "Y", "yuv").channel == "Y"
-        assert Basis(U, np.ones(2), basis.sampling, "anything", "custom").S.dtype == np.float32
+        assert Basis(U, np.ones(2), basis.sampling, channel="Y", color_model="yuv").channel == "Y"
+        assert Basis(U, np.ones(2), basis.sampling, channel="anything", color_model="custom").S.dtype == np.float32
+
+    def test_sizes_are_rank_errors_and_options_keywords(self, basis, materials):
+        """A basis size or rank outside its range is a RankError naming the range (the one rank rule,
+        linalg.check_rank); the options of Basis are keyword-only."""
+        from linbtf.errors import RankError
+
+        for bad in (0, basis.k + 1, True, 2.0):
+            with pytest.raises(RankError, match=rf"k must be an integer in \[1, {basis.k}\]"):
+                basis.truncate(bad)
+        assert basis.truncate(basis.k).k == basis.k and basis.truncate(1).k == 1   # the range's ends
+        X = basis.project(materials[0])
+        with pytest.raises(RankError, match=r"rank must be an integer"):
+            basis.refactor(X, 0)
+        with pytest.raises(RankError, match="training columns"):
+            merge([np.eye(20, 3)], 4)
+        with pytest.raises(RankError, match=r"k must be an integer in \[1, 361\]"):
+            train_gram(materials[:1], 362, color_model="ubo2014")
+        with pytest.raises(TypeError, match="positional"):
+            Basis(basis.U, basis.S, basis.sampling, "logY")
+        # truncate keeps every option (they travel by keyword now)
+        t = basis.truncate(2)
+        assert (t.channel, t.color_model, t.materials, t.meta) == (basis.channel, basis.color_model,
+                                                                   basis.materials, basis.meta)
 
 
 def test_bases_experiment_end_to_end(tmp_path, small_sampling):

@@ -8,7 +8,7 @@ import pytest
 import linbtf
 from linbtf.cli import main
 from linbtf.color import RGB_TO_YUV
-from linbtf.errors import ColorError, ShapeError
+from linbtf.errors import ArgumentError, ColorError, RankError, ShapeError
 from linbtf.workflows import compare, to_image
 
 
@@ -61,10 +61,14 @@ def test_model_candidate_equals_its_own_error(pair):
     assert c.rank == 4
     c2 = compare(A, model, rank=2)
     assert c2.relative_error["R"] == pytest.approx(model.truncate(2).relative_error(A)["R"], rel=1e-4)
-    with pytest.raises(ShapeError, match="rank"):
+    with pytest.raises(RankError, match=r"rank must be an integer in \[1, 4\]"):
         compare(A, model, rank=5)
-    with pytest.raises(ShapeError, match="not to a BTF"):
+    with pytest.raises(RankError, match="rank"):
+        compare(A, model, rank=True)      # a bool is not a rank
+    with pytest.raises(ArgumentError, match="not to a BTF"):
         compare(A, A, rank=2)
+    with pytest.raises(ArgumentError, match="expected a file, a Btf or a LinearModel, got ndarray"):
+        compare(A, A.data)
 
 
 def test_negative_policy(pair, small_sampling):

@@ -123,7 +123,7 @@ def test_read_image_refuses_garbage(tmp_path):
     with pytest.raises(FormatError, match="x.png: not a readable image"):
         read_image(p)
     with pytest.raises(FormatError, match="unknown encoding"):
-        read_image(p, "gamma")
+        read_image(p, encoding="gamma")
 
 
 @needs_psm

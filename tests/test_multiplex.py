@@ -379,7 +379,7 @@ class TestDenoise:
         d = np.tile([[0.0, 0.0, 1.0]], (50, 1))
         samp = Sampling(d, d)
         U = _orthonormal(50, 4)
-        basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, "Y", "yuv")
+        basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, channel="Y", color_model="yuv")
         B = np.random.default_rng(6).standard_normal((50, 30)).astype(np.float32)
         assert np.allclose(mx.denoise(basis, B, "wiener"), mx.denoise(U, B, "wiener", S=basis.S))
 
@@ -479,7 +479,7 @@ class TestAuto:
 
         U = _orthonormal(30, 4)
         samp = Sampling.tensor(np.tile([[0, 0, 1.0]], (30, 1)) * [1, 1, 1], np.array([[0, 0, 1.0]]))
-        log_basis = Basis(U, np.ones(4), samp, "logY", "ubo2014")
+        log_basis = Basis(U, np.ones(4), samp, channel="logY", color_model="ubo2014")
         B = np.ones((30, 5), np.float32)
         with pytest.raises(AcquisitionError, match="codes 'logY'"):
             mx.denoise(log_basis, B, channel="Y")
@@ -601,14 +601,14 @@ class TestCli:
         assert dem["relative_error"] ** 2 == pytest.approx(V.sum() / np.sum(Y**2), rel=0.1)
         # denoised by default with auto: never worse than the demultiplexed images
         lin = linbtf.fit(btf.to_color_model("yuv"), 8, channel="Y", color_model="yuv", method="exact")["Y"]
-        linbtf.io.write(tmp_path / "bY.npz", Basis(lin.U, lin.S, btf.sampling, "Y", "yuv"))
+        linbtf.io.write(tmp_path / "bY.npz", Basis(lin.U, lin.S, btf.sampling, channel="Y", color_model="yuv"))
         assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e.npz", "--basis",
                         tmp_path / "bY.npz", "--json") == 0
         den = json.loads(capsys.readouterr().out)
         assert den["denoised"]["method"] == "auto" and den["relative_error"] <= 1.01 * dem["relative_error"]
         # a log Y basis for linear captures: refused, one line
         logb = linbtf.fit(btf, 8, channel="logY", method="exact")["logY"]
-        linbtf.io.write(tmp_path / "bL.npz", Basis(logb.U, logb.S, btf.sampling, "logY"))
+        linbtf.io.write(tmp_path / "bL.npz", Basis(logb.U, logb.S, btf.sampling, channel="logY"))
         assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--basis",
                         tmp_path / "bL.npz") == 2
         assert "codes 'logY'" in capsys.readouterr().err

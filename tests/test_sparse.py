@@ -316,7 +316,7 @@ class TestRobustness:
 
     def test_basis_of_another_channel(self, small_sampling):
         rng = np.random.default_rng(0)
-        lin = Basis(_orthonormal(rng, small_sampling.n, 6), np.ones(6), small_sampling, "Y", "yuv")
+        lin = Basis(_orthonormal(rng, small_sampling.n, 6), np.ones(6), small_sampling, channel="Y", color_model="yuv")
         rows = sp.select(lin, 8)
         B = rng.standard_normal((8, 5))
         with pytest.raises(AcquisitionError, match="codes 'Y' \\(linear.*'logY' \\(log\\)"):
@@ -332,7 +332,7 @@ class TestRobustness:
         with pytest.raises(SamplingError, match="own sampling"):
             sp.reconstruct(basis, rows, np.ones((10, 4)), sampling=other)
         foreign = wood_small._replace(sampling=other).subset(rows)
-        bases = {ch: Basis(basis.U, basis.S, small_sampling, ch) for ch in ("logY", "U/Y", "V/Y")}
+        bases = {ch: Basis(basis.U, basis.S, small_sampling, channel=ch) for ch in ("logY", "U/Y", "V/Y")}
         with pytest.raises(SamplingError, match="directions"):
             sp.reconstruct_btf(bases, rows, foreign)
 
@@ -343,7 +343,7 @@ def test_reconstruct_btf_exact_in_span(wood_small):
     """Bases of each channel's own full SVD: the planned images determine the whole BTF."""
     conv = wood_small.to_color_model("ubo2014")
     model = linbtf.fit(wood_small, 12, method="exact")
-    bases = {ch: Basis(cm.U, cm.S, wood_small.sampling, ch) for ch, cm in model.channels.items()}
+    bases = {ch: Basis(cm.U, cm.S, wood_small.sampling, channel=ch) for ch, cm in model.channels.items()}
     target = model.reconstruct()  # the data projected onto the bases: exactly representable
     rows = sp.select(bases["logY"], 40)
     rec = sp.reconstruct_btf(bases, rows, target.subset(rows), "pinv")
@@ -434,7 +434,7 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
     paths = []
     for i, (ch, cm) in enumerate(model.channels.items()):
         paths.append(tmp_path / f"b{i}.npz")
-        io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, ch, meta={"name": ch}))
+        io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, channel=ch, meta={"name": ch}))
     target = model.reconstruct()
     io.write(tmp_path / "full.npz", target)
     plan = tmp_path / "p.json"

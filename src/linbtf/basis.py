@@ -21,15 +21,15 @@ its own SVD follows from the small SVD of X without touching B again
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .btf import Btf
 from .color import COLOR_MODELS
-from .errors import ArgumentError, ColorError, ShapeError
-from .linalg import truncated_svd
+from .errors import ArgumentError, ColorError, RankError, ShapeError
+from .linalg import check_rank, truncated_svd
 from .linalg._blocks import column_blocks
 from .model import ChannelModel, LinearModel
 from .sampling import Sampling
@@ -50,7 +50,8 @@ class Basis:
         float32, as :attr:`linbtf.model.ChannelModel.S`.
     sampling : Sampling
     channel : str
-        The channel the basis models (e.g. ``"logY"``).
+        The channel the basis models (e.g. ``"logY"``). This and the
+        parameters after it are keyword-only.
     color_model : str
         Colour model of that channel: a name of
         :data:`linbtf.color.COLOR_MODELS` that has ``channel``, or ``custom``.
@@ -69,6 +70,7 @@ class Basis:
     U: np.ndarray
     S: np.ndarray
     sampling: Sampling
+    _: KW_ONLY  # the options after the data (U, S) and its sampling are keywords
     channel: str = "logY"
     color_model: str = "ubo2014"
     materials: list[str] = field(default_factory=list)
@@ -98,10 +100,9 @@ class Basis:
 
     def truncate(self, k: int) -> "Basis":
         """The leading ``k`` basis vectors."""
-        if not 1 <= k <= self.k:
-            raise ShapeError(f"cannot truncate a basis of {self.k} vectors to {k}")
-        return Basis(self.U[:, :k], self.S[:k], self.sampling, self.channel, self.color_model,
-                     list(self.materials), dict(self.meta))
+        k = check_rank(k, self.U.shape, name="k")
+        return Basis(self.U[:, :k], self.S[:k], self.sampling, channel=self.channel, color_model=self.color_model,
+                     materials=list(self.materials), meta=dict(self.meta))
 
     def matrix(self, btf: Btf | np.ndarray) -> np.ndarray:
         """The (n, m) matrix of ``btf`` in this basis' channel (a matrix passes through)."""
@@ -121,10 +122,15 @@ class Basis:
 
     def reconstruct(self, X: np.ndarray) -> np.ndarray:
         """``U X``: the (n, m) matrix coded by coefficients X (k' <= k rows use the leading vectors)."""
+        X = self._coefficients(X)
+        return self.U[:, : X.shape[0]] @ X
+
+    def _coefficients(self, X) -> np.ndarray:
+        """X as a (k', m) array, k' <= k; a `ShapeError` otherwise."""
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[0] > self.k:
             raise ShapeError(f"coefficients of shape {X.shape} do not fit a basis of {self.k} vectors")
-        return self.U[:, : X.shape[0]] @ X
+        return X
 
     def projection_error(self, btf: Btf | np.ndarray, sizes: Sequence[int] | None = None):
         """Relative projection error ``||B - U_k U_k^T B|| / ||B||`` for basis sizes k.
@@ -154,14 +160,25 @@ class Basis:
         ----------
         X : ndarray, shape (k, m)
         rank : int, optional
-            Components kept (default all k).
+            Components kept (default all min(k, m)).
         norm2 : float
             ``||B||^2`` if known, for errors without the data.
+
+        Returns
+        -------
+        ChannelModel
+            U (n, rank), S (rank,) float32, V (m, rank).
+
+        Raises
+        ------
+        ShapeError
+            X has more rows than the basis has vectors.
+        RankError
+            ``rank`` outside [1, min(k, m)].
         """
-        Ux, Sx, Vx = truncated_svd(np.asarray(X, dtype=np.float32), min(X.shape), "exact")
-        r = Sx.size if rank is None else int(rank)
-        if not 1 <= r <= Sx.size:
-            raise ShapeError(f"rank {rank} outside [1, {Sx.size}]")
+        X = self._coefficients(X).astype(np.float32, copy=False)
+        r = min(X.shape) if rank is None else check_rank(rank, X.shape, name="rank")
+        Ux, Sx, Vx = truncated_svd(X, min(X.shape), method="exact")
         return ChannelModel(self.U[:, : X.shape[0]] @ Ux[:, :r], Sx[:r], Vx[:, :r], norm2=norm2)
 
 
@@ -241,12 +258,18 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     -------
     U : ndarray, shape (n, k), float32
     S : ndarray, shape (k,), float32
+
+    Raises
+    ------
+    RankError
+        k outside [1, min(n, total columns)].
     """
-    width = max(k, width or k)
     total = sum(p.shape[1] for p in parts)
-    if k > min(parts[0].shape[0], total):
-        raise ShapeError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
-                         f"have {total} columns and {parts[0].shape[0]} rows")
+    if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > min(parts[0].shape[0], total) >= 1:
+        raise RankError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
+                        f"have {total} columns and {parts[0].shape[0]} rows")
+    k = check_rank(k, (parts[0].shape[0], total), name="k")
+    width = max(k, width or k)
     nodes = [np.asarray(p, dtype=np.float32) for p in parts]
     while True:
         # Group neighbours while the group fits the width (always at least two nodes per group).
@@ -301,8 +324,8 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
         raise ShapeError("train needs LinearModels (which carry their sampling)")
     U, S = merge(parts, k, width=width or max(k, 2048), rng=rng)
     color_model = next(iter(models)).color_model if isinstance(next(iter(models)), LinearModel) else "custom"
-    return Basis(U, S, sampling, channel, color_model, names,
-                 {"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts]})
+    return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
+                 meta={"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts]})
 
 
 def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_model: str = "ubo2014",
@@ -353,9 +376,8 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
         names.append(btf.name)
     if G is None:
         raise ShapeError("train_gram needs at least one BTF")
-    n = G.shape[0]
-    if not 1 <= k <= n:
-        raise ShapeError(f"basis size {k} outside [1, {n}]")
+    k = check_rank(k, G.shape, name="k")
     w, U = top_eigh(G, k, overwrite=True)
-    return Basis(U, np.sqrt(w), sampling, channel, color_model, names, {"name": name, "method": "gram"})
+    return Basis(U, np.sqrt(w), sampling, channel=channel, color_model=color_model, materials=names,
+                 meta={"name": name, "method": "gram"})
 

@@ -196,7 +196,7 @@ def convert(x, source: str, target: str, *, axis: int = -1) -> np.ndarray:
 _LUMINANCE = {"rgb": None, "yuv": "Y", "ubo2014": "logY"}
 
 
-def decode_rgb(values, color_model: str, channels, axis: int = -1) -> np.ndarray:
+def decode_rgb(values, color_model: str, channels, *, axis: int = -1) -> np.ndarray:
     """Linear RGB of values in a colour model's channels, all or luminance alone.
 
     The one decoding of fitted or measured channel values for display and
@@ -342,7 +342,7 @@ def decode_ubo_rgb(c, model_id: int, *, mean=None, matrix=None, axis: int = 0) -
     return np.moveaxis(rgb.astype(np.float32), 0, axis)
 
 
-def tonemap(rgb, exposure: float | None = None, percentile: float = 99.5) -> np.ndarray:
+def tonemap(rgb, *, exposure: float | None = None, percentile: float = 99.5) -> np.ndarray:
     """HDR linear RGB to displayable sRGB in [0, 1].
 
     Parameters

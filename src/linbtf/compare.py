@@ -140,19 +140,27 @@ class AbrdfIndex:
 
     basis: Basis
     dims: int | None = field(default=None, kw_only=True)
-    _X: list = field(default_factory=list, repr=False)
-    _names: list = field(default_factory=list)
-    _offsets: list = field(default_factory=lambda: [0], repr=False)
-    # Built lazily by _matrix() from _X: the mean-centred stack, its row norms and the mean.
-    _stacked: np.ndarray | None = field(default=None, repr=False)
-    _norms: np.ndarray | None = field(default=None, repr=False)
-    _mean: np.ndarray | None = field(default=None, repr=False)
+    # State, not parameters (init=False): the coded materials, and built lazily by _matrix() from _X
+    # the mean-centred stack, its row norms and the mean.
+    _X: list = field(default_factory=list, repr=False, init=False)
+    _names: list = field(default_factory=list, init=False)
+    _offsets: list = field(default_factory=lambda: [0], repr=False, init=False)
+    _stacked: np.ndarray | None = field(default=None, repr=False, init=False)
+    _norms: np.ndarray | None = field(default=None, repr=False, init=False)
+    _mean: np.ndarray | None = field(default=None, repr=False, init=False)
 
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
 
-    def add(self, btf: Btf | np.ndarray, name: str | None = None) -> "AbrdfIndex":
-        """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels."""
+    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> "AbrdfIndex":
+        """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels.
+
+        Parameters
+        ----------
+        btf : Btf or ndarray, shape (n, m)
+        name : str, optional
+            The material's name in query results (default the BTF's; required for a matrix).
+        """
         if name is None:
             if not isinstance(btf, Btf):
                 raise ShapeError("a material given as a matrix needs a name")

@@ -105,7 +105,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     for kind, mats in by_kind.items():
         parts = [factors[b.name] for b in mats[:-1]]
         U, S = merge(parts, min(kmax, sum(p.shape[1] for p in parts)))
-        class_bases[kind] = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in mats[:-1]])
+        class_bases[kind] = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in mats[:-1]])
     Ug, _ = merge([factors[b.name] for mats in by_kind.values() for b in mats[:-1]], kmax)
     for kind, test in tests.items():
         B = test.to_color_model("ubo2014").matrix("logY")
@@ -118,7 +118,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
         got, errs = classify(B, class_bases)
         entry["classified_as"] = got
         # the test material's own SVD, re-factorised from its global-basis coefficients alone
-        gb = Basis(Ug, np.ones(Ug.shape[1]), samp, "logY", "ubo2014")
+        gb = Basis(Ug, np.ones(Ug.shape[1]), samp, channel="logY", color_model="ubo2014")
         own = gb.refactor(gb.project(B), reference_rank)
         entry["refactored_rank_error"] = float(own.relative_error(B))
         out["kinds"][kind] = entry
@@ -203,7 +203,7 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     parts = [models[b.name]["logY"].U * models[b.name]["logY"].S for b in others]
     k = min(k, sum(p.shape[1] for p in parts))
     U, S = merge(parts, k, rng=seed)
-    basis = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in others])
+    basis = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in others])
     B = np.ascontiguousarray(test.to_color_model("ubo2014").matrix("logY"))
     s = max(1, int(round(fraction * samp.n)))
     rows = sp.select(basis, s, "greedy", seed, candidates=candidates)

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -203,9 +203,10 @@ class Sampling:
 
     light: np.ndarray
     view: np.ndarray
+    _: KW_ONLY  # the options after the directions are keywords
     grid: tuple[int, int] | None = None
     name: str = "custom"
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    _cache: dict = field(default_factory=dict, repr=False, compare=False, init=False)
 
     def __post_init__(self):
         light = _as_directions("light", self.light)

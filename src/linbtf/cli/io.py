@@ -105,7 +105,7 @@ def _cmd_convert(args) -> int:
     if target != "dfmf" and (args.dtype is not None or args.color_model is not None):
         raise LinbtfError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
                           "colour model of its fit); this output stores the values as they are")
-    out = io.convert(args.input, args.output, fmt, rank=args.rank, dtype=args.dtype or "half",
+    out = io.convert(args.input, args.output, format=fmt, rank=args.rank, dtype=args.dtype or "half",
                      color_model=args.color_model, progress=not args.quiet)
     container = CONTAINER_NAMES.get(io.detect(out), io.detect(out))
     if args.json:

@@ -308,7 +308,7 @@ def _load_lp(folder: Path):
 
     lp = next(iter(sorted(folder.glob("*.lp"))))
     lines = [ln.split() for ln in lp.read_text(encoding="utf-8").splitlines()[1:] if ln.strip()]
-    images = [read_image(folder / ln[0], "srgb")[0] for ln in lines]
+    images = [read_image(folder / ln[0], encoding="srgb")[0] for ln in lines]
     light = np.array([[float(v) for v in ln[1:4]] for ln in lines])
     light /= np.linalg.norm(light, axis=1, keepdims=True)
     data = np.stack([im.reshape(-1, 3).T for im in images], axis=1)

@@ -18,6 +18,7 @@ file (and the field); every write is atomic.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import zipfile
 from pathlib import Path
@@ -182,10 +183,10 @@ def floor_lossy(btf: Btf) -> Btf:
             count += k
     if not count:
         return btf
-    return btf._replace(data=data, meta={**btf.meta, "floored_negative_values": count})
+    return dataclasses.replace(btf, data=data, meta={**btf.meta, "floored_negative_values": count})
 
 
-def check_radiance(btf: Btf, source: str | os.PathLike | None = None) -> None:
+def check_radiance(btf: Btf, *, source: str | os.PathLike | None = None) -> None:
     """Refuse negative linear radiance (RGB, or Y of YUV), naming the source and the first position.
 
     Raises
@@ -211,7 +212,7 @@ def read_btf(path: str | os.PathLike, **kwargs) -> Btf:
     :func:`floor_lossy` applied (its count in ``meta["floored_negative_values"]``), and negative
     measured radiance refused (:func:`check_radiance`)."""
     btf = read(path, kind="btf", **kwargs)
-    check_radiance(btf, path)
+    check_radiance(btf, source=path)
     return btf
 
 
@@ -228,7 +229,7 @@ def _format_of(path: Path, format: str | None) -> str:
                           "or pass format=") from None
 
 
-def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str | None = None, *,
+def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: str | None = None,
           rank: int | None = None, dtype: str = "half", color_model: str | None = None,
           progress: bool = False) -> Path:
     """Write a BTF, model or basis, atomically; the format by ``format`` or the extension.
@@ -303,7 +304,7 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
     return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
 
 
-def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | None = None, *,
+def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str | None = None,
             rank: int | None = None, dtype: str = "half", color_model: str | None = None,
             max_bytes: int | None = DEFAULT_MAX_BYTES, progress: bool = False) -> Path:
     """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension).
@@ -327,7 +328,7 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
     if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf":
-            return write(target, f.to_model(), "dfmf", rank=rank, dtype=dtype)
+            return write(target, f.to_model(), format="dfmf", rank=rank, dtype=dtype)
         if fmt == "zarr":
             from tqdm.auto import tqdm
 
@@ -340,4 +341,4 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
                     w.write_columns(start, block)
             return target
     obj = read(source, max_bytes=max_bytes, progress=progress)
-    return write(target, obj, fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
+    return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)

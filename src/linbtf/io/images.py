@@ -80,7 +80,7 @@ def _srgb_table(bits: int) -> np.ndarray:
     return srgb_decode(np.arange(top + 1, dtype=np.float64) / top)
 
 
-def read_image(path: str | os.PathLike, encoding: str = "srgb", *, source: str | None = None,
+def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str | None = None,
                data: bytes | None = None) -> tuple[np.ndarray, np.ndarray, str]:
     """Read one image as linear float32 with its saturation flags.
 

@@ -93,7 +93,7 @@ class _Source:
     def image(self, name: str, encoding: str):
         if self.zip is None and not (self.path / name).is_file():
             raise FormatError(f"{self.label(name)}: no such image file")
-        return read_image(self.path / name, encoding, source=self.label(name), data=self.data(name))
+        return read_image(self.path / name, encoding=encoding, source=self.label(name), data=self.data(name))
 
     def text(self, name: str) -> str:
         raw = self.data(name) if self.zip else (self.path / name).read_bytes()

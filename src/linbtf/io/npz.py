@@ -192,8 +192,9 @@ def decode(npz, path, header) -> Btf | LinearModel | Basis:
     sampling = Sampling(_field(npz, path, "light"), _field(npz, path, "view"), grid=sh["grid"],
                         name=sh["name"])
     if header["kind"] == "basis":
-        return Basis(_field(npz, path, "U"), _field(npz, path, "S"), sampling, header["channel"],
-                     header["color_model"], list(header["materials"]), header.get("meta", {}))
+        return Basis(_field(npz, path, "U"), _field(npz, path, "S"), sampling, channel=header["channel"],
+                     color_model=header["color_model"], materials=list(header["materials"]),
+                     meta=header.get("meta", {}))
     common = dict(sampling=sampling, shape=tuple(header["shape"]), color_model=header["color_model"],
                   name=header["name"], meta=header.get("meta", {}))
     if header["kind"] == "btf":

@@ -173,7 +173,7 @@ def _read_intensities(path: Path, count: int) -> np.ndarray:
 
 
 def _read_mask(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
-    rgb, _, _ = read_image(path, "linear")
+    rgb, _, _ = read_image(path, encoding="linear")
     mask = (rgb > 0).any(axis=2)
     if not mask.any():
         raise FormatError(f"{path}: the mask selects no pixel")
@@ -286,7 +286,7 @@ def _read_view(spec: dict, encoding: str, progress: bool, label: str = ""):
     data, saturated, encodings, shape = None, [], set(), None
     ints = spec.get("intensity_values")
     for i, p in enumerate(tqdm(spec["images"], desc=f"images{label}", unit="image", disable=not progress)):
-        rgb, sat, enc = read_image(p, encoding)
+        rgb, sat, enc = read_image(p, encoding=encoding)
         if shape is None:
             shape = rgb.shape[:2]
             data = np.empty((3, len(spec["images"]), shape[0] * shape[1]), dtype=np.float32)

@@ -213,7 +213,7 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
     light, lights_file, image_paths, mask_path, _ = psm_listing(root, name)
     count = len(image_paths)
 
-    mask_rgb, _, _ = read_image(root / mask_path, "linear")
+    mask_rgb, _, _ = read_image(root / mask_path, encoding="linear")
     shape = mask_rgb.shape[:2]
     mask = (np.rint(mask_rgb * 255).astype(np.int64) > mask_threshold).any(axis=2)
     if not mask.any():
@@ -223,7 +223,7 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
     data = np.empty((3, count, pixels.size), dtype=np.float32)
     saturated = np.empty((count, pixels.size), dtype=bool)
     for i, rel in enumerate(image_paths):
-        rgb, sat, enc = read_image(root / rel, encoding)
+        rgb, sat, enc = read_image(root / rel, encoding=encoding)
         if rgb.shape[:2] != shape:
             raise FormatError(f"{root / rel}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
                               f"the mask's {shape[1]} x {shape[0]}")

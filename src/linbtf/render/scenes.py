@@ -232,7 +232,7 @@ def write_image(path, rgb, *, exposure: float | None = None) -> Path:
     if suffix == ".png":
         from PIL import Image
 
-        img = Image.fromarray(np.round(tonemap(rgb, exposure) * 255).astype(np.uint8), "RGB")
+        img = Image.fromarray(np.round(tonemap(rgb, exposure=exposure) * 255).astype(np.uint8), "RGB")
         with atomic_write(path, "wb") as fh:
             img.save(fh, format="PNG")
         return path

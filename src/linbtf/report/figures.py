@@ -150,7 +150,7 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
             if img.ndim == 2:
                 err_im = ax.imshow(img, cmap="magma", vmin=0, vmax=top, interpolation="nearest")
             else:
-                ax.imshow(tonemap(img, exposure), interpolation="nearest")
+                ax.imshow(tonemap(img, exposure=exposure), interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
@@ -178,7 +178,7 @@ def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
         sphere = render_sphere(b)
         front = b.to_color_model("rgb").texture(b.sampling.nearest([0.45, 0.3, 0.84], [0, 0, 1]))
         exposure = 1.0 / max(float(np.percentile(sphere[sphere > 0], 99)) if (sphere > 0).any() else 1.0, 1e-12)
-        axes[r, 2 * c].imshow(tonemap(sphere, exposure))
+        axes[r, 2 * c].imshow(tonemap(sphere, exposure=exposure))
         axes[r, 2 * c].set_title(b.name, fontsize=8)
         axes[r, 2 * c + 1].imshow(tonemap(front), interpolation="nearest")
         axes[r, 2 * c + 1].set_title("texture, view 0", fontsize=7)

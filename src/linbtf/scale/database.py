@@ -248,4 +248,4 @@ def train_basis(stores, k: int, *, rank: int = 512, channel: str = "logY", metho
         meta = {"name": name, "method": "gram", "out_of_core": True}
     else:
         raise ArgumentError(f"method must be 'merge' or 'gram', got {method!r}")
-    return Basis(U, S, sts[0].sampling, channel, sts[0].color_model, names, meta)
+    return Basis(U, S, sts[0].sampling, channel=channel, color_model=sts[0].color_model, materials=names, meta=meta)

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..btf import Btf
 from ..color import EPS, RGB_TO_YUV, decode_rgb
-from ..errors import ColorError, ShapeError
+from ..errors import ArgumentError, ColorError, RankError, ShapeError
 from ..model import LinearModel
 
 __all__ = ["compare", "Comparison", "load_rgb", "first_negative", "read_appearance"]
@@ -150,7 +150,7 @@ def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: fl
     return fig
 
 
-def read_appearance(obj, what: str = "input"):
+def read_appearance(obj, *, what: str = "input"):
     """A BTF or a model, from a file or as given: (object, name). The one reader of compare and export.
 
     A ``.btf`` file is read as its model (evaluated from the factors, never
@@ -167,9 +167,9 @@ def read_appearance(obj, what: str = "input"):
         fmt = io.detect(obj)
         got = io.read(obj, kind="model") if fmt == "btf" else io.read(obj)
         if isinstance(got, Basis):
-            raise ShapeError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
+            raise ArgumentError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
         return got, str(obj)
-    raise ShapeError(f"{what}: expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
+    raise ArgumentError(f"{what}: expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
 
 
 def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
@@ -200,18 +200,18 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     """
     if isinstance(obj, LinearModel):
         k = min(cm.rank for cm in obj.channels.values())
-        if rank is not None and not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k):
-            raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+        if rank is not None and (isinstance(rank, bool) or not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k)):
+            raise RankError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
         r = k if rank is None else int(rank)
         channels = obj.channel_names
         n = obj.sampling.n
     elif isinstance(obj, Btf):
         if rank is not None:
-            raise ShapeError(f"{obj.name}: --rank applies to a model, not to a BTF (it has no components)")
+            raise ArgumentError(f"{obj.name}: --rank applies to a model, not to a BTF (it has no components)")
         channels = obj.channels
         n = obj.n
     else:
-        raise ShapeError(f"expected a Btf or a LinearModel, got {type(obj).__name__}")
+        raise ArgumentError(f"expected a Btf or a LinearModel, got {type(obj).__name__}")
     if obj.color_model == "custom":
         raise ColorError(f"{obj.name}: custom channels {channels} have no colour to compare or show")
     rows = np.arange(n) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
@@ -269,8 +269,8 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     >>> c = compare("cat.npz", "cat-r6.npz")          # doctest: +SKIP
     >>> c.relative_error["RGB"], c.rmse_log_y         # doctest: +SKIP
     """
-    ref, ref_name = read_appearance(reference, "the reference")
-    cand, cand_name = read_appearance(candidate, "the candidate")
+    ref, ref_name = read_appearance(reference, what="the reference")
+    cand, cand_name = read_appearance(candidate, what="the candidate")
     n_ref, n_cand = ref.sampling.n, cand.sampling.n
     if n_ref != n_cand or tuple(ref.shape) != tuple(cand.shape):
         raise ShapeError(f"{cand_name} ({n_cand} angle pairs, {cand.shape[1]} x {cand.shape[0]} texels) does not "

@@ -195,7 +195,7 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     from .comparison import read_appearance
 
-    src, _ = read_appearance(source, "export")
+    src, _ = read_appearance(source, what="export")
     if isinstance(src, Btf) and rank is not None:
         raise ShapeError(f"{src.name}: --rank applies to a model, not to a BTF (it has no components)")
     if src.color_model == "custom":

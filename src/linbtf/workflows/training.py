@@ -21,7 +21,7 @@ from ..errors import LinbtfError
 __all__ = ["train_basis_files", "color_model_of_channel"]
 
 
-def color_model_of_channel(channel: str, color_model: str | None = None) -> str | None:
+def color_model_of_channel(channel: str, *, color_model: str | None = None) -> str | None:
     """The colour model a basis of ``channel`` is fitted in: ``color_model`` if given, else the model
     that has the channel (``logY`` -> ubo2014, ``Y`` -> yuv, ``R`` -> rgb), else None (custom channels)."""
     if color_model is not None:
@@ -86,7 +86,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
         raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
     if all(stores):
         handles = [BtfStore(f) for f in files]
-        want = color_model_of_channel(channel, color_model)
+        want = color_model_of_channel(channel, color_model=color_model)
         if any(channel not in h.channels for h in handles):
             # The out-of-core reader streams the stored channels; a store in another colour model (an RGB
             # store for a log Y basis) is converted in memory where it fits the budget, else refused.
@@ -126,7 +126,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
         from ..model import fit
 
         btfs = [read_btf(f) for f in tqdm(files, desc="read", unit="file", disable=not progress)]
-        model = color_model_of_channel(channel, color_model)
+        model = color_model_of_channel(channel, color_model=color_model)
         if model is None:
             own = {b.color_model for b in btfs}
             if len(own) != 1 or channel not in btfs[0].channels:

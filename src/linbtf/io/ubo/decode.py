@@ -84,14 +84,14 @@ class Decoders:
                               f"({COLOR_MODEL_IDS[self.color_model_id]}) overflows (Inf) for these factors")
         return np.asarray(rgb, dtype=np.float32), "rgb", None
 
-    def texture(self, pair: int, color: str = "rgb") -> np.ndarray:
+    def texture(self, pair: int, *, color: str = "rgb") -> np.ndarray:
         """One angle pair's texture, shape (H, W, C), float32 (decoded to RGB by default)."""
         if not 0 <= int(pair) < self.n:
             raise ShapeError(f"{self.path}: angle pair {pair} outside [0, {self.n})")
         data, _, _ = self._finish(self.stored([int(pair)]), color)
         return np.moveaxis(data[:, 0, :].reshape(data.shape[0], *self.shape), 0, -1)
 
-    def abrdf(self, x: int, y: int, color: str = "rgb") -> np.ndarray:
+    def abrdf(self, x: int, y: int, *, color: str = "rgb") -> np.ndarray:
         """The ABRDF of texel (x, y): shape (n, C), float32 (decoded to RGB by default)."""
         h, w = self.shape
         if not (0 <= x < w and 0 <= y < h):
@@ -99,7 +99,7 @@ class Decoders:
         data, _, _ = self._finish(self.stored(None, [x + w * y]), color)
         return data[:, :, 0].T
 
-    def crop(self, x: int, y: int, width: int, height: int, color: str = "native") -> Btf:
+    def crop(self, x: int, y: int, width: int, height: int, *, color: str = "native") -> Btf:
         """The sub-rectangle ``[x, x + width) x [y, y + height)`` as a :class:`Btf`."""
         h, w = self.shape
         if width < 1 or height < 1 or x < 0 or y < 0 or x + width > w or y + height > h:
@@ -109,7 +109,7 @@ class Decoders:
         data, model, names = self._finish(self.stored(None, cols), color)
         return self._btf(data, (height, width), model, names, f"[crop {x},{y},{width},{height}]")
 
-    def blocks(self, columns: int = layout.BLOCK_COLUMNS, color: str = "native") -> Iterator[tuple[int, int, np.ndarray]]:
+    def blocks(self, columns: int = layout.BLOCK_COLUMNS, *, color: str = "native") -> Iterator[tuple[int, int, np.ndarray]]:
         """The whole BTF in column blocks: ``(start, stop, data)`` with data (C, n, stop - start)."""
         if columns < 1:
             raise ArgumentError(f"block width must be positive, got {columns}")
@@ -118,7 +118,7 @@ class Decoders:
             data, _, _ = self._finish(self.stored(None, slice(start, stop)), color)
             yield start, stop, data
 
-    def to_btf(self, color: str = "native", *, max_bytes: int | None = None, progress: bool = False) -> Btf:
+    def to_btf(self, *, color: str = "native", max_bytes: int | None = None, progress: bool = False) -> Btf:
         """The whole BTF, decoded block by block into one float32 array.
 
         Parameters
@@ -142,7 +142,7 @@ class Decoders:
         _, model, names = self._finish(self.stored([0], [0]), color)
         data = np.empty((self.C, self.n, self.m), dtype=np.float32)
         nblocks = math.ceil(self.m / layout.BLOCK_COLUMNS)
-        for start, stop, block in tqdm(self.blocks(layout.BLOCK_COLUMNS, color), total=nblocks, desc="decode",
+        for start, stop, block in tqdm(self.blocks(layout.BLOCK_COLUMNS, color=color), total=nblocks, desc="decode",
                                        unit="block", disable=not progress):
             data[:, :, start:stop] = block
         return self._btf(data, self.shape, model, names, "")

@@ -19,7 +19,7 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -85,11 +85,12 @@ class UboFile(Decoders, BtfLike):
     color_matrix: np.ndarray
     channel_names: tuple[str, ...]
     _factors: list[Factor]
+    _: KW_ONLY  # the optional parts of a header are keywords
     fmf: dict = field(default_factory=dict)
     max_components: int = 0
     file_size: int = 0
     cache_bytes: int = 0
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False, init=False)
 
     # -- description ------------------------------------------------------------------------
     # n, m, C, height, width and channel_index: BtfLike, over these two.

@@ -153,11 +153,11 @@ def open_btf(path: str | os.PathLike, *, cache_bytes: int = CACHE_BYTES) -> UboF
             raise FormatError(f"{path}: {exc}") from None
 
 
-def read_btf(path: str | os.PathLike, color: str = "native", *, max_bytes: int | None = None,
+def read_btf(path: str | os.PathLike, *, color: str = "native", max_bytes: int | None = None,
              progress: bool = False) -> Btf:
     """A whole UBO ``.btf`` file as a :class:`Btf` (see :meth:`UboFile.to_btf`)."""
     f = open_btf(path)
-    return f.to_btf(color, max_bytes=max_bytes, progress=progress)
+    return f.to_btf(color=color, max_bytes=max_bytes, progress=progress)
 
 
 def read_model(path: str | os.PathLike) -> LinearModel:

@@ -1,0 +1,227 @@
+"""The package-wide contract of issue 18, checked on the source itself.
+
+- No module imports another module's private (``_x``) names, and a private
+  module (``linalg/backends/_base.py``, ``acquisition/_checks.py``) is used
+  only inside its own package.
+- Every deliberate error is a :class:`linbtf.LinbtfError`: no bare
+  ``raise ValueError``/``TypeError`` in the library.
+- Options are keyword-only after the data and the size in the public API of
+  the data model and I/O modules.
+
+Each check is a scan of the source (``ast``), so it sees every module, not
+only those a test imports; each has a negative control showing that it finds
+a planted violation. Known sites that remain, in other engineers' modules,
+are listed by file so that the list shrinks and never grows silently: a
+listed site that is fixed fails the test too (remove it from the list).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "src" / "linbtf"
+
+
+def _private(part: str) -> bool:
+    return part.startswith("_") and not (part.startswith("__") and part.endswith("__"))
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_module(root: Path, dotted: str) -> bool:
+    rel = Path(*dotted.split(".")[1:])
+    return (root / rel).with_suffix(".py").is_file() or (root / rel / "__init__.py").is_file()
+
+
+def private_imports(source: str, path: Path, root: Path = ROOT) -> set[tuple[str, str]]:
+    """(module, what) for each private name one module takes from another, and each private module used
+    outside its package; ``what`` is the dotted name taken."""
+    me = _module_name(path, root)
+    pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    found, modules = set(), {}
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if not (isinstance(node, ast.ImportFrom) and node.level):
+            continue
+        base = pkg.split(".")
+        base = base[: len(base) - (node.level - 1)]
+        target = ".".join(base + ([node.module] if node.module else []))
+        parts = target.split(".")
+        for i, part in enumerate(parts):
+            if _private(part):
+                parent = ".".join(parts[:i])
+                if not (me == parent or me.startswith(parent + ".")):
+                    found.add((me, target))
+                break
+        for alias in node.names:
+            full = f"{target}.{alias.name}"
+            if _is_module(root, full):
+                modules[alias.asname or alias.name] = full
+                inside = me.startswith(target + ".")
+                if _private(alias.name) and not inside:
+                    found.add((me, full))
+            elif _private(alias.name) and target != me:
+                found.add((me, full))
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
+                and _private(node.attr)):
+            found.add((me, f"{modules[node.value.id]}.{node.attr}"))
+    return found
+
+
+def _scan(fn):
+    out = set()
+    for path in sorted(ROOT.rglob("*.py")):
+        out |= {(str(path.relative_to(ROOT)), what) for what in fn(path.read_text("utf-8"), path)}
+    return out
+
+
+# Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
+KNOWN_PRIVATE_IMPORTS = {
+    # acquisition: the package shares helpers of _checks.py/conditioning.py/demux.py under private names
+    ("acquisition/_checks.py", "linbtf.sampling._as_rows"),
+    ("acquisition/baselines.py", "linbtf.acquisition._checks._check_measured"),
+    ("acquisition/baselines.py", "linbtf.acquisition._checks._check_rows"),
+    ("acquisition/camera.py", "linbtf.acquisition.demux._as_patterns"),
+    ("acquisition/patches.py", "linbtf.acquisition._checks._EPS32"),
+    ("acquisition/patches.py", "linbtf.acquisition._checks._basis_parts"),
+    ("acquisition/patches.py", "linbtf.acquisition._checks._check_measured"),
+    ("acquisition/patches.py", "linbtf.acquisition._checks._check_rows"),
+    ("acquisition/plans.py", "linbtf.acquisition._checks._check_rows"),
+    ("acquisition/selection.py", "linbtf.acquisition._checks._basis_parts"),
+    ("acquisition/selection.py", "linbtf.acquisition._checks._check_budget"),
+    ("acquisition/selection.py", "linbtf.acquisition._checks._check_sampling"),
+    ("acquisition/selection.py", "linbtf.acquisition.conditioning._eig_rows"),
+    ("acquisition/selection.py", "linbtf.acquisition.conditioning._kappa_adding_rows"),
+    ("acquisition/selection.py", "linbtf.acquisition.conditioning._kappa_adding_units"),
+    ("acquisition/solvers.py", "linbtf.acquisition._checks._EPS32"),
+    ("acquisition/solvers.py", "linbtf.acquisition._checks._basis_parts"),
+    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_measured"),
+    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_rows"),
+    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_sampling"),
+    ("acquisition/solvers.py", "linbtf.acquisition.conditioning._kappa_of"),
+    ("cli/multiplex.py", "linbtf.acquisition._checks"),
+    ("demo.py", "linbtf.experiments.sparse._figure_pairs"),
+    # linalg._blocks until engine's bbfe5ca (column_blocks public in linalg.kernels) is on main
+    ("basis.py", "linbtf.linalg._blocks"),
+    ("acquisition/solvers.py", "linbtf.linalg._blocks"),
+    ("acquisition/patches.py", "linbtf.linalg._blocks"),
+    ("acquisition/_checks.py", "linbtf.linalg._blocks"),
+    # materials: report.figures._plt (the experiments' and the workflows' figures use it)
+    ("report/multiplex.py", "linbtf.report.figures._plt"),
+    ("report/sparse.py", "linbtf.report.figures._plt"),
+    ("workflows/chain.py", "linbtf.report.figures._plt"),
+    ("workflows/comparison.py", "linbtf.report.figures._plt"),
+}
+
+
+def test_private_import_scan_finds_planted_violations():
+    """Negative control: the scan sees each kind of violation, and leaves legal imports alone."""
+    here = ROOT / "io" / "npz.py"
+    bad = "from ..linalg.kernels import _x\nfrom ..linalg import _priv_mod\nfrom . import store\nstore._y()\n"
+    assert ("linbtf.io.npz", "linbtf.linalg.kernels._x") in private_imports(bad, here)
+    assert ("linbtf.io.npz", "linbtf.io.store._y") in private_imports(bad, here)
+    assert private_imports("from ..acquisition._checks import check_channel\n", here) == {
+        ("linbtf.io.npz", "linbtf.acquisition._checks")}
+    ok = "from .._atomic import atomic_write\nfrom ..version import __version__\nfrom . import store\nstore.x\n"
+    assert private_imports(ok, here) == set()
+    inside = ROOT / "cli" / "core.py"  # a package's own private module, used inside it
+    assert private_imports("from . import _common\nfrom ._common import read_btf\n", inside) == set()
+
+
+def test_no_module_imports_another_modules_private_names():
+    found = {(f, what) for f, what in _scan(lambda s, p: {w for _, w in private_imports(s, p)})}
+    assert found - KNOWN_PRIVATE_IMPORTS == set(), "new private imports across modules"
+    assert KNOWN_PRIVATE_IMPORTS - found == set(), "fixed: remove these from KNOWN_PRIVATE_IMPORTS"
+
+
+def bare_raises(source: str, path: Path) -> set[str]:
+    """``raise ValueError(...)``/``raise TypeError(...)`` sites (by line) of built-in types, not LinbtfErrors."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            if isinstance(exc, ast.Name) and exc.id in ("ValueError", "TypeError", "KeyError", "RuntimeError",
+                                                       "IndexError", "Exception"):
+                out.add(f"{exc.id}@{_function_of(source, node.lineno)}")
+    return out
+
+
+def _function_of(source: str, line: int) -> str:
+    best = "<module>"
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.lineno <= line <= node.end_lineno:
+            best = node.name
+    return best
+
+
+# Bare raises that are protocols, not refusals: Python's own contract for these hooks.
+PROTOCOL_RAISES = {
+    ("deprecation.py", "TypeError@renamed_keyword"),   # an unknown keyword is a TypeError, as Python says
+    ("experiments/multiplex.py", "TypeError@_json_default"),  # json.dumps' default= hook protocol
+}
+# Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
+KNOWN_BARE_RAISES = {
+    ("linalg/backends/_base.py", "ValueError@tn_variant"),      # perf
+    ("render/importance.py", "TypeError@mean_luminance"),      # lead (render)
+    ("synth/materials.py", "TypeError@_as_rng"),               # materials: use linbtf.rng.as_generator
+}
+
+
+def test_bare_raise_scan_finds_a_planted_one():
+    assert bare_raises("def f(x):\n    raise ValueError('no')\n", ROOT / "x.py") == {"ValueError@f"}
+    assert bare_raises("def f(x):\n    raise ShapeError('no')\n", ROOT / "x.py") == set()
+
+
+def test_every_deliberate_error_is_a_linbtf_error():
+    found = _scan(bare_raises)
+    assert found - PROTOCOL_RAISES - KNOWN_BARE_RAISES == set(), "bare ValueError/TypeError: use a LinbtfError"
+    assert KNOWN_BARE_RAISES - found == set(), "fixed: remove these from KNOWN_BARE_RAISES"
+
+
+# Positional parameters with defaults that are the size (k, rank, sizes, top, block width) or a selection
+# (a channel, rows and columns), which the rule keeps positional; every other option is keyword-only.
+SIZE_OR_SELECTION = {"k", "rank", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
+API_MODULES = ["linbtf.basis", "linbtf.compare", "linbtf.btf", "linbtf.color", "linbtf.sampling",
+               "linbtf.io.npz", "linbtf.io.files", "linbtf.io.images", "linbtf.io.imagesets",
+               "linbtf.io.photographs", "linbtf.io.psm", "linbtf.io.ubo.header", "linbtf.io.ubo.handle",
+               "linbtf.io.ubo.decode", "linbtf.io.ubo.writer", "linbtf.workflows.chain",
+               "linbtf.workflows.comparison", "linbtf.workflows.export", "linbtf.workflows.layout",
+               "linbtf.workflows.training"]
+RECORDS = {"Comparison", "Exported"}  # result records: every field is data
+
+
+def positional_options(module) -> set[str]:
+    out = set()
+    for name, obj in vars(module).items():
+        if _private(name) or getattr(obj, "__module__", None) != module.__name__ or name in RECORDS:
+            continue
+        funcs = [(name, obj)] if inspect.isfunction(obj) else [
+            (f"{name}.{m}", f) for m, f in vars(obj).items()
+            if inspect.isfunction(f) and (not _private(m) or m == "__init__")] if inspect.isclass(obj) else []
+        for qual, f in funcs:
+            for p in inspect.signature(f).parameters.values():
+                if p.kind is p.POSITIONAL_OR_KEYWORD and p.default is not p.empty and p.name not in SIZE_OR_SELECTION:
+                    out.add(f"{qual}({p.name})")
+    return out
+
+
+def test_positional_option_scan_finds_a_planted_one():
+    import types
+
+    mod = types.ModuleType("planted")
+    exec("def f(data, k=3, color='rgb'):\n    pass\ndef g(data, k=3, *, color='rgb'):\n    pass\n", mod.__dict__)
+    assert positional_options(mod) == {"f(color)"}
+
+
+@pytest.mark.parametrize("name", API_MODULES)
+def test_public_options_are_keyword_only(name):
+    assert positional_options(importlib.import_module(name)) == set()
