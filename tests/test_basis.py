@@ -243,3 +243,24 @@ def test_train_refuses_what_is_not_a_fit(small_sampling):
     with pytest.raises(ArgumentError, match="got ndarray"):
         train([np.eye(361, 2)], 1)
     assert issubclass(ArgumentError, LinbtfError)
+
+
+def test_train_basis_files_takes_k(tmp_path, materials):
+    """The file workflow's basis size is ``k`` (``basis_size=`` deprecated): the basis equals basis.train of the
+    same fits (the independent path), and a colour model without the channel is a ColorError."""
+    import warnings
+
+    from linbtf.workflows.training import train_basis_files
+
+    files = [linbtf.io.write(tmp_path / f"{b.name}.npz", b) for b in materials[:2]]
+    got = train_basis_files(files, 3, rank=8)
+    ref = train([linbtf.fit(b, 8, channel="logY") for b in materials[:2]], 3)
+    np.testing.assert_array_equal(got.U, ref.U)
+    with pytest.warns(DeprecationWarning, match="basis_size"):
+        old = train_basis_files(files, basis_size=3, rank=8)
+    np.testing.assert_array_equal(old.U, ref.U)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")            # negative control: the new spelling does not warn
+        assert train_basis_files(files, k=2, rank=8).k == 2
+    with pytest.raises(ColorError, match="has channels"):
+        train_basis_files(files, 3, channel="logY", color_model="rgb")

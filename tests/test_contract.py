@@ -225,3 +225,24 @@ def test_positional_option_scan_finds_a_planted_one():
 @pytest.mark.parametrize("name", API_MODULES)
 def test_public_options_are_keyword_only(name):
     assert positional_options(importlib.import_module(name)) == set()
+
+
+def root_imports(source: str, path: Path) -> set[str]:
+    """Imports of the package root (``from .. import x`` resolving to ``linbtf`` itself) of anything but a
+    subpackage or module: the import that runs upward (the version lives in linbtf.version)."""
+    me = _module_name(path, ROOT)
+    pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and node.level and not node.module:
+            base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+            if base == ["linbtf"] and me != "linbtf":
+                out |= {a.name for a in node.names if not _is_module(ROOT, f"linbtf.{a.name}")}
+    return out
+
+
+def test_no_module_imports_the_package_root():
+    assert root_imports("from .. import __version__\n", ROOT / "io" / "npz.py") == {"__version__"}  # control
+    assert root_imports("from .. import color\nfrom ..version import __version__\n", ROOT / "io" / "npz.py") == set()
+    found = _scan(root_imports)
+    assert found - {("demo.py", "__version__")} == set()   # demo.py: acquisition's (requested in STATUS)

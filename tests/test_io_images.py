@@ -194,3 +194,21 @@ def test_decompression_bomb_refused():
            + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
     with pytest.raises(FormatError, match="bomb.png: implausibly large image"):
         read_image("bomb.png", data=png)
+
+
+def test_non_finite_pixels_are_a_non_finite_error(tmp_path):
+    """An HDR image whose pixels hold NaN or Inf is refused as NonFiniteError (values, not the format); the same
+    image with finite pixels reads back (negative control)."""
+    from linbtf.errors import FormatError, NonFiniteError
+    from linbtf.io.images import read_image
+    from linbtf.workflows.export import write_exr
+
+    rgb = np.full((3, 4, 3), 0.25, dtype=np.float32)
+    write_exr(tmp_path / "ok.exr", rgb)
+    np.testing.assert_array_equal(read_image(tmp_path / "ok.exr")[0], rgb)
+    for bad in (np.nan, np.inf):
+        rgb[1, 2, 0] = bad
+        write_exr(tmp_path / "bad.exr", rgb)
+        with pytest.raises(NonFiniteError, match="bad.exr: image holds NaN or Inf") as info:
+            read_image(tmp_path / "bad.exr")
+        assert not isinstance(info.value, FormatError)

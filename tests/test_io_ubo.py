@@ -10,7 +10,7 @@ import pytest
 
 import linbtf
 from linbtf import color, io
-from linbtf.errors import FormatError, LinbtfError
+from linbtf.errors import FormatError, LinbtfError, NonFiniteError
 from linbtf.io import ubo
 from linbtf.sampling import Sampling, spherical_to_cartesian
 
@@ -379,10 +379,12 @@ def test_nan_inf_factors_reported(tmp_path, rng, bad, scalar):
     SxV[4, 1] = bad
     raw = ub.dfmf([_factors(rng, 2), (U, SxV, S), _factors(rng, 2)], LIGHTS, VIEWS, W, H, scalar=scalar)
     f = io.open_btf(_write(tmp_path, raw))  # lazily: the header is fine
-    with pytest.raises(FormatError, match=r"x\.btf: channel 'G': SxV holds 1 non-finite .* row 4, component 1"):
+    # NaN/Inf values are a NonFiniteError in every container (.npz, .zarr, .btf), not a FormatError
+    with pytest.raises(NonFiniteError, match=r"x\.btf: channel 'G': SxV holds 1 non-finite .* row 4, component 1"):
         f.to_btf()
-    with pytest.raises(FormatError, match="non-finite"):
+    with pytest.raises(NonFiniteError, match="non-finite") as info:
         io.read(tmp_path / "x.btf")
+    assert not isinstance(info.value, FormatError)
 
 
 def test_trailing_bytes_and_non_tensor_sampling(tmp_path, rng):

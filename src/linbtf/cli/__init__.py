@@ -5,9 +5,9 @@ One module per area registers its verbs: ``register(sub)`` adds them to the
 adds its ``linbtf experiment NAME`` entries. The modules, in the order of
 :data:`VERB_MODULES`: :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``),
 :mod:`.bases` (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``),
-:mod:`.io` (``info``, ``convert``), :mod:`.multiplex` (``multiplex``,
-``experiment multiplex``), :mod:`.sparse` (``sparse``, ``experiment sparse``),
-:mod:`.workflows` (``import``, ``export``, ``compare``), :mod:`.view` (``view``),
+:mod:`.io` (``info``, ``convert``), :mod:`.workflows` (``import``, ``export``,
+``compare``), :mod:`.multiplex` (``multiplex``, ``experiment multiplex``),
+:mod:`.sparse` (``sparse``, ``experiment sparse``), :mod:`.view` (``view``),
 :mod:`.render` (``render``).
 ``linbtf VERB --help`` for each.
 """
@@ -28,7 +28,7 @@ VERB_MODULES = ("core", "bases", "io", "workflows", "multiplex", "sparse", "view
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``linbtf`` with every module's verbs."""
-    from .. import __version__
+    from ..version import __version__
 
     p = argparse.ArgumentParser(prog="linbtf", description="Linear models of material BTFs "
                                 "(den Brok, Weinmann, Klein 2015).")

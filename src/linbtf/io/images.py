@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..color import srgb_decode
-from ..errors import FormatError
+from ..errors import FormatError, NonFiniteError
 
 __all__ = ["read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCODINGS"]
 
@@ -232,5 +232,5 @@ def _read_float_image(path, suffix: str, name: str, data: bytes | None) -> np.nd
     if arr.shape[2] == 4:
         arr = arr[:, :, :3]
     if not np.isfinite(arr).all():
-        raise FormatError(f"{name}: image holds NaN or Inf values")
+        raise NonFiniteError(f"{name}: image holds NaN or Inf values")
     return arr

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..basis import Basis
 from ..color import COLOR_MODELS
-from ..errors import LinbtfError
+from ..errors import ArgumentError, ColorError, LinbtfError
 
 __all__ = ["train_basis_files", "color_model_of_channel"]
 
@@ -26,9 +26,9 @@ def color_model_of_channel(channel: str, *, color_model: str | None = None) -> s
     that has the channel (``logY`` -> ubo2014, ``Y`` -> yuv, ``R`` -> rgb), else None (custom channels)."""
     if color_model is not None:
         if color_model not in COLOR_MODELS:
-            raise LinbtfError(f"unknown colour model {color_model!r}; choose one of {sorted(COLOR_MODELS)}")
+            raise ColorError(f"unknown colour model {color_model!r}; choose one of {sorted(COLOR_MODELS)}")
         if channel not in COLOR_MODELS[color_model]:
-            raise LinbtfError(f"colour model {color_model!r} has channels {COLOR_MODELS[color_model]}, not {channel!r}")
+            raise ColorError(f"colour model {color_model!r} has channels {COLOR_MODELS[color_model]}, not {channel!r}")
         return color_model
     for name in ("ubo2014", "yuv", "rgb"):
         if channel in COLOR_MODELS[name]:
@@ -36,18 +36,18 @@ def color_model_of_channel(channel: str, *, color_model: str | None = None) -> s
     return None
 
 
-def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, rank: int = 512,
+def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, *, rank: int = 512,
                       channel: str = "logY", color_model: str | None = None, method: str = "merge",
                       memory=None, workers: int | None = None, scheduler: str | None = None,
-                      name: str | None = None, progress: bool = False) -> Basis:
-    """Train a basis of ``basis_size`` vectors from BTF files or from Zarr stores (not a mix).
+                      name: str | None = None, progress: bool = False, **deprecated) -> Basis:
+    """Train a basis of ``k`` vectors from BTF files or from Zarr stores (not a mix).
 
     Parameters
     ----------
     files : sequence of path-like
         Training materials, all on one sampling.
-    basis_size : int
-        Basis vectors k.
+    k : int
+        Basis size (vectors); ``basis_size=`` is its deprecated name.
     rank : int
         Per-material fit rank (merge; capped by each material's size).
     channel : str
@@ -74,8 +74,12 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
         A mix of stores and files, store options for files, a channel or
         colour model that the files do not have.
     """
+    from ..deprecation import renamed_keyword
     from ..io.store import BtfStore, is_store
 
+    k = renamed_keyword(deprecated, "basis_size", "k", k, "train_basis_files")
+    if k is None:
+        raise ArgumentError("train_basis_files needs the basis size k")
     if not files:
         raise LinbtfError("no training files")
     if method not in ("merge", "gram"):
@@ -113,9 +117,9 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
             from ..scale.distributed import cluster
 
             with cluster(scheduler, workers) as client:
-                basis = train_basis(list(files), basis_size, client=client, **common)
+                basis = train_basis(list(files), k, client=client, **common)
         else:
-            basis = train_basis(list(files), basis_size, progress=progress, **common)
+            basis = train_basis(list(files), k, progress=progress, **common)
     else:
         if (workers or scheduler or memory) and not any(is_store(f) for f in files):
             raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
@@ -134,11 +138,11 @@ def train_basis_files(files: Sequence[str | os.PathLike], basis_size: int, *, ra
                                   f"{btfs[0].channels}")
             model = own.pop()
         if method == "gram":
-            basis = train_gram(btfs, basis_size, channel=channel, color_model=model, name=name)
+            basis = train_gram(btfs, k, channel=channel, color_model=model, name=name)
         else:
             models = [fit(b, min(rank, b.n, b.m), channel=channel, color_model=model)
                       for b in tqdm(btfs, desc="fit", unit="material", disable=not progress)]
-            basis = train(models, basis_size, channel=channel, name=name)
+            basis = train(models, k, channel=channel, name=name)
     basis.meta["name"] = name
     return basis
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ... import color
 from ...btf import BtfLike
-from ...errors import FormatError
+from ...errors import FormatError, NonFiniteError
 from ...sampling import Sampling, cartesian_to_spherical
 from . import layout
 from .decode import Decoders
@@ -210,7 +210,7 @@ class UboFile(Decoders, BtfLike):
                     bad = ~ok
                     i = start + int(np.argmax(bad))
                     where = f"row {i // width}, component {i % width}" if rows > 1 else f"entry {i}"
-                    raise FormatError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
+                    raise NonFiniteError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
                                       f"(NaN or Inf, or beyond float32), first at {where}")
                 out[start:stop] = block
                 del ok
