@@ -63,7 +63,7 @@ class TestErrors:
             assert linalg.relative_error(B, U, S, V) == pytest.approx(expect, rel=1e-9)
 
     def test_relative_error_blocks_match_direct(self, rng, monkeypatch):
-        import linbtf.linalg._blocks as blocks
+        import linbtf.linalg.kernels as blocks
 
         B = rng.standard_normal((30, 1000)).astype(np.float32)
         U, S, V = linalg.truncated_svd(B, 4)

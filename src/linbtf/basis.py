@@ -30,7 +30,7 @@ from .btf import Btf
 from .color import COLOR_MODELS
 from .errors import ArgumentError, ColorError, ShapeError
 from .linalg import truncated_svd
-from .linalg._blocks import column_blocks
+from .linalg.kernels import column_blocks
 from .model import ChannelModel, LinearModel
 from .sampling import Sampling
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..basis import Basis
 from ..errors import AcquisitionError, SamplingError, ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling, _as_rows
 
 _EPS32 = float(np.finfo(np.float32).eps)

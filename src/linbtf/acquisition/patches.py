@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
 from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows
 

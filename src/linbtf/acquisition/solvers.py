@@ -18,7 +18,7 @@ import numpy as np
 from ..basis import Basis
 from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
 from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows, _check_sampling, check_channel
 from .conditioning import _kappa_of

@@ -15,7 +15,7 @@ One home for the numerics that models, bases and acquisition share
 """
 
 from .algorithms import adaptive_randomized_svd, empca, gram_svd, randomized_svd, range_finder
-from .kernels import check_rank, orthonormalize, svd_flip, top_eigh
+from .kernels import check_rank, column_blocks, orthonormalize, svd_flip, top_eigh
 from .clustering import kmeans
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
 from .passes import ArrayPasses, Passes
@@ -36,6 +36,7 @@ __all__ = [
     "orthonormalize",
     "svd_flip",
     "check_rank",
+    "column_blocks",
     "top_eigh",
     "Passes",
     "ArrayPasses",

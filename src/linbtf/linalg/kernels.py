@@ -23,6 +23,8 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import scipy.linalg
 
@@ -32,7 +34,7 @@ __all__ = [
     "check_rank", "check_power_iters", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
     "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
-    "GRAM_BLOCK_ENTRIES",
+    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "column_blocks",
 ]
 
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
@@ -53,6 +55,33 @@ SKETCH_ROWS = 4096
 #: n = 16,384 and w = 1,024 (see BENCHMARKS.md, "The Gram path"); :func:`add_gram` uses GEMM on
 #: row panels instead, which has no such limit.
 GRAM_BLOCK_ENTRIES = 1 << 24
+#: Entries of one column block in :func:`column_blocks` (float64 temporaries of ~128 MiB).
+BLOCK_ENTRIES = 1 << 24
+
+
+# -- column blocking -----------------------------------------------------------------------------
+
+def column_blocks(n_rows: int, n_cols: int, entries: int | None = None) -> Iterator[slice]:
+    """Walk a short, wide (n_rows, n_cols) matrix a slab of columns at a time, in bounded memory.
+
+    Parameters
+    ----------
+    n_rows, n_cols : int
+        Shape of the matrix.
+    entries : int, optional
+        About how many entries each block holds (default :data:`BLOCK_ENTRIES`,
+        read at each call); every block has at least one column.
+
+    Yields
+    ------
+    slice
+        Consecutive column ranges covering ``0:n_cols``, each of
+        ``max(1, entries // n_rows)`` columns (the last one shorter).
+    """
+    entries = BLOCK_ENTRIES if entries is None else entries
+    step = max(1, entries // max(1, n_rows))
+    for j0 in range(0, n_cols, step):
+        yield slice(j0, min(n_cols, j0 + step))
 
 
 # -- argument rules ------------------------------------------------------------------------------

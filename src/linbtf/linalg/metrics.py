@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ._blocks import column_blocks
+from . import kernels
+from .kernels import column_blocks
 
 __all__ = ["relative_error", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
 
@@ -47,9 +48,7 @@ def frobenius_norm2(B) -> float:
     B = np.asarray(B)
     if B.ndim != 2:
         raise ShapeError(f"frobenius_norm2 needs a matrix, got shape {B.shape}")
-    from ._blocks import BLOCK_ENTRIES
-
-    step = max(1, BLOCK_ENTRIES // max(1, B.shape[1]))
+    step = max(1, kernels.BLOCK_ENTRIES // max(1, B.shape[1]))
     total = 0.0
     for r0 in range(0, B.shape[0], step):
         total += _sumsq(np.asarray(B[r0 : r0 + step], dtype=np.float64))
