@@ -51,7 +51,8 @@ import numpy as np
 from linbtf.scale.database import fit_store
 path, rank, memory, out_dir = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 t0 = time.perf_counter()
-model, infos = fit_store(path, rank, color_model=None, memory=memory, progress=False)
+model = fit_store(path, rank, color_model=None, memory=memory, progress=False)
+infos = model.infos
 out = {"seconds": time.perf_counter() - t0, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
        "channels": {}}
 for ch, i in infos.items():

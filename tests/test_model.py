@@ -22,6 +22,13 @@ class TestFit:
         np.testing.assert_allclose(cm.U.T @ cm.U, np.eye(8), atol=100 * F32)
         np.testing.assert_allclose(cm.V.T @ cm.V, np.eye(8), atol=100 * F32)
 
+    def test_infos_say_what_each_channel_svd_did(self, wood_small, wood_model):
+        assert set(wood_model.infos) == set(wood_model.channel_names)
+        assert all(i.method == "exact" for i in wood_model.infos.values())
+        assert wood_model.meta["method"] == {ch: "exact" for ch in wood_model.channel_names}
+        fast = linbtf.fit(wood_small, 4, channel="logY", method="randomized", power_iters=1)
+        assert fast.infos["logY"].method == "randomized" and fast.infos["logY"].power_iters == 1
+
     def test_matches_exact_svd_of_log_y(self, wood_small, wood_model):
         B = wood_small.to_color_model("ubo2014").matrix("logY").astype(np.float64)
         U, s, Vt = np.linalg.svd(B, full_matrices=False)

@@ -285,9 +285,13 @@ def test_distributed_database(db, client):
     g_local = train_basis(paths, 15, method="gram", memory="100M", progress=False)
     g_dist = train_basis(paths, 15, method="gram", memory="100M", client=client)
     assert np.allclose(g_dist.S, g_local.S, rtol=1e-9)
-    model, infos = fit_store(paths[1], 10, memory="100M", client=client)
-    ref, _ = fit_store(paths[1], 10, memory="100M", progress=False)
+    model = fit_store(paths[1], 10, memory="100M", client=client)
+    ref = fit_store(paths[1], 10, memory="100M", progress=False)
     assert np.allclose(model["logY"].S, ref["logY"].S, rtol=100 * EPS32)
+    # The return shape of linbtf.fit: a model, what each channel's SVD did on it.
+    assert isinstance(ref, linbtf.LinearModel) and set(ref.infos) == set(ref.channel_names)
+    assert all(i.passes >= 2 and i.bytes_read > 0 for i in ref.infos.values())
+    assert ref.meta["method"] == {ch: i.method for ch, i in ref.infos.items()}
 
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):

@@ -141,6 +141,13 @@ class LinearModel:
     name : str
     meta : dict
 
+    infos : dict[str, SvdInfo or OutOfCoreInfo], optional
+        What each channel's SVD did (method, passes, timings; for an
+        out-of-core fit also bytes read and throughput), as
+        :func:`fit` and :func:`linbtf.scale.database.fit_store` record it;
+        empty for a model read from a file or built by hand. Not stored in
+        files and not compared.
+
     Attributes
     ----------
     U, S, V : ndarray
@@ -153,6 +160,7 @@ class LinearModel:
     color_model: str = "ubo2014"
     name: str = "model"
     meta: dict[str, Any] = field(default_factory=dict)
+    infos: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         if not self.channels:
@@ -300,6 +308,8 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     Returns
     -------
     LinearModel
+        Its ``infos`` maps each channel to the :class:`~linbtf.linalg.SvdInfo`
+        of its SVD.
 
     Examples
     --------
@@ -314,11 +324,12 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     rank = check_rank(rank, (btf.n, btf.m), name="rank")
     from tqdm.auto import tqdm
 
-    chans, used = {}, {}
+    chans, infos = {}, {}
     for ch in tqdm(names, desc=f"fit {btf.name}", unit="channel", disable=not progress, leave=False):
         B = btf.matrix(ch)
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
-        used[ch] = res.info.method
+        infos[ch] = res.info
     return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
-                       meta={**btf.meta, "method": used, "rank": int(rank)})
+                       meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
+                       infos=infos)

@@ -112,13 +112,14 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
         from ..scale.distributed import cluster
 
         with cluster(args.scheduler, args.workers) as client:
-            model, infos = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                                     method=args.method)
+            model = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
+                              method=args.method)
     else:
-        model, infos = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
-                                 checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
-                                 progress=not args.quiet)
+        model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
+                          checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
+                          progress=not args.quiet)
     seconds = time.perf_counter() - t0
+    infos = model.infos
     if args.output:
         io.write(args.output, model)
     errors = {ch: info.error_estimate for ch, info in infos.items()}

@@ -67,9 +67,11 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
 
     Returns
     -------
-    model : LinearModel
-    infos : dict of str to OutOfCoreInfo
-        What each channel's SVD did (passes, bytes read, throughput).
+    LinearModel
+        As :func:`linbtf.fit` returns it; its ``infos`` maps each channel to
+        the :class:`~linbtf.scale.outofcore.OutOfCoreInfo` of its SVD
+        (passes, bytes read, throughput) and ``meta["method"]`` names the
+        method of each.
     """
     from ..color import COLOR_MODELS
     from ..linalg.kernels import check_rank
@@ -96,9 +98,9 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
                                 checkpoint_seconds=checkpoint_seconds, progress=progress)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
-    model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=model_name, name=name,
-                        meta=dict(meta, fitted_out_of_core=True))
-    return model, infos
+    return LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=model_name, name=name,
+                       meta=dict(meta, fitted_out_of_core=True, method={ch: i.method for ch, i in infos.items()},
+                                 rank=int(rank)), infos=infos)
 
 
 def _open_data(obj):
