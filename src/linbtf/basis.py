@@ -30,7 +30,7 @@ from .btf import Btf
 from .color import COLOR_MODELS
 from .errors import ArgumentError, ColorError, RankError, ShapeError
 from .linalg import check_rank, truncated_svd
-from .linalg._blocks import column_blocks
+from .linalg.kernels import column_blocks
 from .model import ChannelModel, LinearModel
 from .sampling import Sampling
 
