@@ -110,11 +110,6 @@ KNOWN_PRIVATE_IMPORTS = {
     ("acquisition/solvers.py", "linbtf.acquisition.conditioning._kappa_of"),
     ("cli/multiplex.py", "linbtf.acquisition._checks"),
     ("demo.py", "linbtf.experiments.sparse._figure_pairs"),
-    # linalg._blocks until engine's bbfe5ca (column_blocks public in linalg.kernels) is on main
-    ("basis.py", "linbtf.linalg._blocks"),
-    ("acquisition/solvers.py", "linbtf.linalg._blocks"),
-    ("acquisition/patches.py", "linbtf.linalg._blocks"),
-    ("acquisition/_checks.py", "linbtf.linalg._blocks"),
     # materials: report.figures._plt (the experiments' and the workflows' figures use it)
     ("report/multiplex.py", "linbtf.report.figures._plt"),
     ("report/sparse.py", "linbtf.report.figures._plt"),
