@@ -166,7 +166,6 @@ PROTOCOL_RAISES = {
 # Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
 KNOWN_BARE_RAISES = {
     ("linalg/backends/_base.py", "ValueError@tn_variant"),      # perf
-    ("render/importance.py", "TypeError@mean_luminance"),      # lead (render)
     ("synth/materials.py", "TypeError@_as_rng"),               # materials: use linbtf.rng.as_generator
 }
 

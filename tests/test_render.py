@@ -222,3 +222,11 @@ class TestEvaluate:
             evaluate(model, [0, 0, 1.0], [0, 0, 1.0], [64])
         with pytest.raises(ShapeError):
             evaluate(model, [0, 0, 1.0], [0, 0, 1.0], [0.5])
+
+
+def test_mean_luminance_refuses_what_is_neither_a_model_nor_a_btf():
+    from linbtf.errors import ArgumentError
+    from linbtf.render.importance import mean_luminance
+
+    with pytest.raises(ArgumentError, match="LinearModel or a Btf"):
+        mean_luminance(np.zeros((4, 3)))

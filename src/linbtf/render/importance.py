@@ -36,6 +36,7 @@ import numpy as np
 
 from ..btf import Btf
 from ..color import RGB_TO_YUV, decode_rgb
+from ..errors import ArgumentError
 from ..model import LinearModel
 from .directions import project
 from .evaluate import pair_interpolator
@@ -65,7 +66,7 @@ def mean_luminance(source, *, rank: int | None = None) -> np.ndarray:
         names = source.channels
         values = source.data.mean(axis=2, dtype=np.float64).T
     else:
-        raise TypeError(f"expected a LinearModel or a Btf, got {type(source).__name__}")
+        raise ArgumentError(f"source must be a LinearModel or a Btf, got {type(source).__name__}")
     rgb = decode_rgb(values, source.color_model, names)
     return np.clip(rgb @ RGB_TO_YUV[0], 0.0, None)
 

@@ -113,7 +113,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..btf import Btf
+from ..btf import Btf, cosine_in_data
 from ..errors import LinbtfError
 from ..model import LinearModel
 from .evaluate import METHODS, evaluate_rows, pair_interpolator
@@ -279,7 +279,7 @@ class Material:
             rank = int(rank)
         self.source, self.rank, self.scale, self.method = source, rank, scale, method
         if cosine == "auto":
-            cosine = "included" if source.meta.get("cosine_in_data", True) else "excluded"
+            cosine = "included" if cosine_in_data(source.meta) else "excluded"
         self.cosine_included = cosine == "included"
         # Geometric interpolation of the cosine where the channels are log luminance (see the module notes).
         self._log_cosine = source.color_model == "ubo2014"
