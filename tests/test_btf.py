@@ -122,16 +122,24 @@ class TestValidation:
         assert type(from_btf.value) is type(from_convert.value)
 
 
-def test_one_protocol_for_btf_and_btf_file(tmp_path, coded):
-    """Btf and the .btf file handle answer n, m, C, height, width and channel_index alike (BtfLike)."""
+def test_one_protocol_for_btf_btf_file_and_store(tmp_path, coded):
+    """Btf, the .btf file handle and the Zarr store answer n, m, C, height, width and channel_index alike
+    (BtfLike), each from the one implementation."""
     from linbtf import io
     from linbtf.btf import BtfLike
+    from linbtf.io.store import BtfStore, open_store, write_store
+    from linbtf.io.ubo import UboFile
     from linbtf.model import fit
 
     model = fit(coded, 2, color_model="rgb", method="exact")
     path = io.write(tmp_path / "c.btf", model, dtype="single")
     handle = io.open_btf(path)
-    for obj in (coded, handle):
+    zpath = write_store(tmp_path / "c.zarr", coded)
+    lazy = open_store(zpath)
+    for cls in (Btf, UboFile, BtfStore):  # no holder writes its own copy of the protocol
+        for name in ("n", "m", "C", "height", "width", "channel_index"):
+            assert name not in vars(cls), f"{cls.__name__} defines its own {name}"
+    for obj in (coded, handle, lazy):
         assert isinstance(obj, BtfLike)
         # Independent reference: the fixture's own numbers (361 pairs of small_sampling, 3 x 4 texels, RGB).
         assert (obj.n, obj.m, obj.C, obj.height, obj.width) == (361, 12, 3, 3, 4)
@@ -144,6 +152,34 @@ def test_one_protocol_for_btf_and_btf_file(tmp_path, coded):
             obj.channel_index(True)
     with pytest.raises(ShapeError, match=str(path)):  # the file's errors name the file
         handle.channel_index("Q")
+    with pytest.raises(ShapeError, match=str(zpath)):  # and the store's the store
+        lazy.channel_index("Q")
+
+
+def test_non_finite_values_in_a_store_are_a_non_finite_error(tmp_path, coded):
+    """NaN/Inf written into a store's values (a damaged or hand-edited store) read as NonFiniteError, naming
+    the store and the entry; a streamed write of a NaN block is refused with the same type."""
+    import zarr
+
+    from linbtf.errors import FormatError
+    from linbtf.io.store import create_btf_store, read_store, write_store
+
+    for bad in (np.nan, np.inf):
+        p = write_store(tmp_path / f"{bad}.zarr", coded)
+        arr = zarr.open_group(str(p), mode="r+")["data"]
+        arr[1, 7, 5] = bad
+        with pytest.raises(NonFiniteError, match=rf"{p}.*channel 'G', row 7, column 5") as info:
+            read_store(p)
+        assert not isinstance(info.value, (ShapeError, FormatError))
+    # Negative control: the untouched store reads back bit for bit.
+    clean = write_store(tmp_path / "clean.zarr", coded)
+    np.testing.assert_array_equal(read_store(clean).data, coded.data)
+    with create_btf_store(tmp_path / "s.zarr", coded.sampling, coded.shape, channels=coded.channels) as w:
+        block = coded.data.copy()
+        block[0, 0, 0] = np.inf
+        with pytest.raises(NonFiniteError, match="column 0"):
+            w.write_columns(0, block)
+        w.write_columns(0, coded.data)
 
 
 def test_options_are_keywords(small_sampling):
@@ -164,3 +200,29 @@ def test_write_dfmf_needs_a_model(tmp_path, coded):
     with pytest.raises(DtypeError, match="'half' or 'single'"):
         write_dfmf(tmp_path / "x.btf", fit(coded, 1, color_model="rgb", method="exact"), dtype="double")
     assert not (tmp_path / "x.btf").exists()  # nothing written for a refused call
+
+
+def test_in_color_model_is_the_one_conversion_rule(coded):
+    """Btf.in_color_model converts as color.convert does, and leaves custom channels alone; fit, the model's
+    measures and Basis all pick the channel space through it (no copy of the rule in model.py)."""
+    import linbtf.model
+    from linbtf.model import fit
+
+    yuv = coded.in_color_model("yuv")
+    np.testing.assert_array_equal(yuv.data, color.convert(coded.data, "rgb", "yuv", axis=0).astype(np.float32))
+    assert yuv.color_model == "yuv" and coded.in_color_model("rgb") is coded
+    custom = coded.select_channels(["G"])
+    assert custom.in_color_model("ubo2014") is custom and coded.in_color_model("custom") is coded
+    assert not hasattr(linbtf.model, "_in_color_model")
+    # fit converts through it: a fit in yuv equals a fit of the converted BTF (exact SVD, deterministic)
+    a = fit(coded, 2, color_model="yuv", method="exact")
+    b = fit(yuv, 2, color_model="yuv", method="exact")
+    for ch in ("Y", "U", "V"):
+        np.testing.assert_array_equal(a[ch].S, b[ch].S)
+    # negative control: a fit in another colour model is a different model
+    c = fit(coded, 2, color_model="rgb", method="exact")
+    assert c.channel_names == ("R", "G", "B") and not np.allclose(c["R"].S, a["Y"].S)
+    # the measures convert the reference the same way
+    assert a.relative_error(coded) == a.relative_error(yuv)
+    with pytest.raises(ColorError, match="custom"):
+        custom.to_color_model("yuv")      # the rule is not to_color_model's (which refuses custom channels)

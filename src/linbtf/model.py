@@ -141,6 +141,13 @@ class LinearModel:
     name : str
     meta : dict
 
+    infos : dict[str, SvdInfo or OutOfCoreInfo], optional
+        What each channel's SVD did (method, passes, timings; for an
+        out-of-core fit also bytes read and throughput), as
+        :func:`fit` and :func:`linbtf.scale.database.fit_store` record it;
+        empty for a model read from a file or built by hand. Not stored in
+        files and not compared.
+
     Attributes
     ----------
     U, S, V : ndarray
@@ -153,6 +160,7 @@ class LinearModel:
     color_model: str = "ubo2014"
     name: str = "model"
     meta: dict[str, Any] = field(default_factory=dict)
+    infos: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         if not self.channels:
@@ -210,7 +218,7 @@ class LinearModel:
                    color_model=self.color_model if full else "custom", name=f"{self.name}[reconstructed]", meta=dict(self.meta))
 
     def _matrices(self, btf: Btf) -> Iterable[tuple[str, ChannelModel, np.ndarray]]:
-        btf = _in_color_model(btf, self.color_model)
+        btf = btf.in_color_model(self.color_model)
         if btf.sampling.n != self.sampling.n or btf.shape != self.shape:
             raise ShapeError(
                 f"BTF {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
@@ -263,12 +271,6 @@ class LinearModel:
         return LinearModel(chans, self.sampling, self.shape, self.color_model, self.name, dict(self.meta))
 
 
-def _in_color_model(btf: Btf, color_model: str) -> Btf:
-    if color_model in ("custom", btf.color_model) or btf.color_model == "custom":
-        return btf
-    return btf.to_color_model(color_model)
-
-
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
         method: str = "auto", rng=DEFAULT_SEED, progress: bool = False, **svd_options) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
@@ -300,6 +302,8 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     Returns
     -------
     LinearModel
+        Its ``infos`` maps each channel to the :class:`~linbtf.linalg.SvdInfo`
+        of its SVD.
 
     Examples
     --------
@@ -309,16 +313,17 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     >>> model.U.shape
     (6561, 16)
     """
-    btf = _in_color_model(btf, color_model)
+    btf = btf.in_color_model(color_model)
     names = btf.channels if channel is None else (btf.channels[btf.channel_index(channel)],)
     rank = check_rank(rank, (btf.n, btf.m), name="rank")
     from tqdm.auto import tqdm
 
-    chans, used = {}, {}
+    chans, infos = {}, {}
     for ch in tqdm(names, desc=f"fit {btf.name}", unit="channel", disable=not progress, leave=False):
         B = btf.matrix(ch)
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
-        used[ch] = res.info.method
+        infos[ch] = res.info
     return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
-                       meta={**btf.meta, "method": used, "rank": int(rank)})
+                       meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
+                       infos=infos)

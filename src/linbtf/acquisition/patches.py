@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
 from .checks import EPS32, basis_parts, check_measured, check_rows
 

@@ -18,7 +18,7 @@ import numpy as np
 from ..basis import Basis
 from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
 from .checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
 from .conditioning import kappa_of
