@@ -361,9 +361,12 @@ def rti_part(folder, *, k: int = 256, rng=0, budgets=LION_BUDGETS) -> dict:
 
 
 def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
-    """Relative errors at the README's budgets: budget -> method -> value."""
+    """Relative errors at the README's budgets: budget -> method -> value.
+
+    A budget above the largest measured one stands for that one (psm: 12 lights, so 11 leave one to fill in).
+    """
     out = {}
-    for b in budgets:
+    for b in dict.fromkeys(min(b, max(res["budgets"])) for b in budgets):
         if b in res["budgets"]:
             i = res["budgets"].index(b)
             out[str(b)] = {m: v[i] for m, v in res["curves"].items()}
