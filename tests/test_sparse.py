@@ -518,6 +518,28 @@ def test_experiment_small(tmp_path):
         assert e["kappa_greedy"][-1] < e["kappa_random"][-1]
 
 
+def test_experiment_workers_give_the_same_results(tmp_path):
+    """The parts run side by side (workers=2) give the numbers of the serial run, bit for bit."""
+    from linbtf.errors import ArgumentError
+    from linbtf.experiments import sparse as exp
+
+    def strip(d):  # everything but the timings
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if k != "seconds"}
+        return [strip(v) for v in d] if isinstance(d, list) else d
+
+    opts = dict(kinds=("relief", "wood"), train_per_kind=2, size=6, fractions=(0.02,), k=16, candidates=8,
+                clusters=2, patch_q=8, psm=None, rti=None, progress=False)
+    one = exp.run(tmp_path / "one", workers=1, **opts)
+    two = exp.run(tmp_path / "two", workers=2, **opts)
+    assert list(two["synthetic"]["kinds"]) == ["relief", "wood"]
+    assert strip(one) == strip(two)
+    other = exp.run(tmp_path / "three", workers=1, rng=1, **opts)  # negative control: the seed shows
+    assert strip(other["synthetic"]) != strip(one["synthetic"])
+    with pytest.raises(ArgumentError, match="workers"):
+        exp.run(tmp_path / "x", workers=0, **opts)
+
+
 def test_experiment_former_keywords(tmp_path):
     """basis_size= and seed= still work, each with a DeprecationWarning naming k= and rng=; others are refused."""
     from linbtf.experiments import sparse as exp

@@ -142,7 +142,7 @@ def _cmd_experiment(args) -> int:
         raise LinbtfError("--rti and --no-rti contradict each other")
     res = sparse.run(args.out, kinds=tuple(args.kinds), train_per_kind=args.train_per_kind, size=args.size,
                      sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
-                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed,
+                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,
                      progress=not args.quiet)
     f = res["at_figure_fraction"]
     if args.json:
@@ -221,6 +221,8 @@ def register_experiments(experiments) -> None:
     e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    e.add_argument("--workers", type=positive_int, default=1,
+                   help="processes for the independent parts (each kind, psm, rti-lion); the same results")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_experiment)

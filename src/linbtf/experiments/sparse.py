@@ -51,7 +51,7 @@ from .._atomic import atomic_write
 from ..acquisition import sparse as sp
 from ..basis import Basis, train, train_gram
 from ..deprecation import renamed_keyword
-from ..errors import AcquisitionError
+from ..errors import AcquisitionError, ArgumentError
 from ..linalg import psnr
 from ..model import fit
 from ..rng import as_generator, seed_of
@@ -377,7 +377,7 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", k: int = 256,
         fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
         psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", rng=0,
-        progress: bool = True, **deprecated) -> dict:
+        workers: int = 1, progress: bool = True, **deprecated) -> dict:
     """Run the experiment; write ``results.json``, figures and ``report.html`` into ``out``.
 
     Parameters
@@ -408,6 +408,10 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         Random state (:func:`linbtf.rng.as_generator`): the synthetic
         database, the fits, the selections' candidates and the rti-lion split.
         Formerly ``seed=`` (still accepted, with a DeprecationWarning).
+    workers : int
+        Processes that run the independent parts (each kind, psm, rti-lion)
+        side by side; the results are the same for any number.
+    progress : bool
 
     Returns
     -------
@@ -432,13 +436,37 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fractions = tuple(float(f) for f in fractions)
-    synth, (panels, shapes, samplings, pairs, fig_fraction) = _synthetic(
-        kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q, seed, progress)
     folder = default_folder() if psm == "auto" else (Path(psm) if psm else None)
-    psm_res = psm_part(folder, k=basis_size, clusters=clusters, patch_q=patch_q, rng=rng,
-                       progress=progress) if folder else None
     rti_folder = find_shared_data("rti-lion", "dirs.lp") if rti == "auto" else (Path(rti) if rti else None)
-    rti_res = rti_part(rti_folder, k=basis_size, rng=rng) if rti_folder else None
+    # The parts are independent: each kind (seeded alike), psm and rti-lion; a Generator gives each real-data
+    # part a seed drawn here, in this order, so that every number is the same with any number of workers.
+    part_rng = [rng, rng] if isinstance(rng, (int, np.integer)) else [seed_of(rng), seed_of(rng)]
+    tasks = [(_synthetic, ([kind], train_per_kind, size, sampling, basis_size, fractions, candidates, clusters,
+                           patch_q, seed, progress and workers == 1), {}) for kind in kinds]
+    if folder:
+        tasks.append((psm_part, (folder,), {"k": basis_size, "clusters": clusters, "patch_q": patch_q,
+                                            "rng": part_rng[0], "progress": progress and workers == 1}))
+    if rti_folder:
+        tasks.append((rti_part, (rti_folder,), {"k": basis_size, "rng": part_rng[1]}))
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ArgumentError(f"workers must be an integer >= 1, got {workers!r}")
+    if workers == 1:
+        done = [fn(*args, **kw) for fn, args, kw in tasks]
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(fn, *args, **kw) for fn, args, kw in tasks]
+            done = [f.result() for f in futures]
+    synth, panels, shapes, samplings, pairs = {"kinds": {}}, {}, {}, {}, {}
+    fig_fraction = min(fractions, key=lambda f: abs(f - 0.06))  # as _synthetic picks it
+    for part, (panel, shape, samp, pair, _) in done[:len(kinds)]:
+        synth["kinds"].update(part["kinds"])
+        panels.update(panel), shapes.update(shape), samplings.update(samp), pairs.update(pair)
+    psm_res = done[len(kinds)] if folder else None
+    rti_res = done[-1] if rti_folder else None
     res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind, "size": size, "sampling": sampling,
                       "basis_size": basis_size, "fractions": list(fractions), "candidates": candidates,
                       "clusters": clusters, "patch_q": patch_q, "pinv_basis_size": "risk",
