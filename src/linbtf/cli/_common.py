@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError
 
 
 def read_btf(path):
@@ -21,13 +21,13 @@ def read_btf(path):
 
 
 def read_basis(path):
-    """The :class:`~linbtf.basis.Basis` in ``path``; a `LinbtfError` if the file holds something else."""
+    """The :class:`~linbtf.basis.Basis` in ``path``; an `ArgumentError` if the file holds something else."""
     from .. import io
     from ..basis import Basis
 
     obj = io.read(path)
     if not isinstance(obj, Basis):
-        raise LinbtfError(f"{path} holds a {type(obj).__name__}, not a basis")
+        raise ArgumentError(f"{path} holds a {type(obj).__name__}, not a basis")
     return obj
 
 def parse_direction(text: str, what: str, *, index: bool = True):
@@ -48,21 +48,21 @@ def parse_direction(text: str, what: str, *, index: bool = True):
         try:
             return int(parts[0])
         except ValueError:
-            raise LinbtfError(f"{what} {text!r}: an index is an integer") from None
+            raise ArgumentError(f"{what} {text!r}: an index is an integer") from None
     try:
         vals = [float(p) for p in parts]
     except ValueError:
-        raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or "
+        raise ArgumentError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or "
                           "X,Y,Z") from None
     if len(vals) == 2 and all(np.isfinite(vals)):
         theta, phi = np.deg2rad(vals)
         if not 0 <= vals[0] <= 90:
-            raise LinbtfError(f"{what} {text!r}: theta must lie in [0, 90] degrees")
+            raise ArgumentError(f"{what} {text!r}: theta must lie in [0, 90] degrees")
         return np.asarray(spherical_to_cartesian(theta, phi), dtype=np.float64).reshape(3)
     if len(vals) == 3 and all(np.isfinite(vals)) and np.linalg.norm(vals) > 0:
         v = np.asarray(vals, dtype=np.float64)
         return v / np.linalg.norm(v)
-    raise LinbtfError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
+    raise ArgumentError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
                       "(not all zero)")
 
 

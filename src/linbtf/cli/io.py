@@ -47,9 +47,9 @@ def _cmd_info(args) -> int:
 
     fmt = io.detect(args.file)
     if args.check and fmt != "btf":
-        from ..errors import LinbtfError
+        from ..errors import ArgumentError
 
-        raise LinbtfError(f"{args.file}: --check reads the factors of a .btf file; this is a {fmt} container "
+        raise ArgumentError(f"{args.file}: --check reads the factors of a .btf file; this is a {fmt} container "
                           "(its values are checked when read)")
     if fmt == "btf":
         f = io.open_btf(args.file)
@@ -94,7 +94,7 @@ CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "ima
 
 def _cmd_convert(args) -> int:
     from .. import io
-    from ..errors import LinbtfError
+    from ..errors import ArgumentError
 
     fmt = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}[args.format] if args.format else None
     from pathlib import Path
@@ -103,7 +103,7 @@ def _cmd_convert(args) -> int:
 
     target = fmt or EXTENSIONS.get(Path(args.output).suffix.lower())
     if target != "dfmf" and (args.dtype is not None or args.color_model is not None):
-        raise LinbtfError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
+        raise ArgumentError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
                           "colour model of its fit); this output stores the values as they are")
     out = io.convert(args.input, args.output, format=fmt, rank=args.rank, dtype=args.dtype or "half",
                      color_model=args.color_model, progress=not args.quiet)

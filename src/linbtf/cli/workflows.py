@@ -14,10 +14,10 @@ def _cmd_import(args) -> int:
 
     from pathlib import Path
 
-    from ..errors import LinbtfError
+    from ..errors import ArgumentError
 
     if Path(args.output).suffix.lower() not in (".npz", ".zarr"):
-        raise LinbtfError(f"{args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
+        raise ArgumentError(f"{args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
                           "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
     view = parse_direction(args.view, "--view", index=False) if args.view else None
     encoding = "srgb" if args.srgb else "linear" if args.linear else "auto"

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..basis import Basis
 from ..color import COLOR_MODELS
-from ..errors import ArgumentError, ColorError, LinbtfError
+from ..errors import ArgumentError, ColorError
 
 __all__ = ["train_basis_files", "color_model_of_channel"]
 
@@ -70,7 +70,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
 
     Raises
     ------
-    LinbtfError
+    ArgumentError, ColorError
         A mix of stores and files, store options for files, a channel or
         colour model that the files do not have.
     """
@@ -81,13 +81,13 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
     if k is None:
         raise ArgumentError("train_basis_files needs the basis size k")
     if not files:
-        raise LinbtfError("no training files")
+        raise ArgumentError("no training files")
     if method not in ("merge", "gram"):
-        raise LinbtfError(f"method must be 'merge' or 'gram', got {method!r}")
+        raise ArgumentError(f"method must be 'merge' or 'gram', got {method!r}")
     name = name or "basis"
     stores = [is_store(f) for f in files]
     if any(stores) and not all(stores):
-        raise LinbtfError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
+        raise ArgumentError("give either Zarr stores (trained out of core) or in-memory BTF files, not a mix")
     if all(stores):
         handles = [BtfStore(f) for f in files]
         want = color_model_of_channel(channel, color_model=color_model)
@@ -99,15 +99,15 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
             budget = memory_budget(memory)
             big = [h for h in handles if 2 * h.nbytes > budget]
             if big:
-                raise LinbtfError(f"{big[0].path}: holds channels {big[0].channels}, not {channel!r}, and is too "
+                raise ColorError(f"{big[0].path}: holds channels {big[0].channels}, not {channel!r}, and is too "
                                   f"large to convert in memory ({big[0].nbytes:,} bytes, budget {budget:,}); "
                                   f"convert it to a store in colour model {want!r} first")
             if workers or scheduler:
-                raise LinbtfError("--workers/--scheduler stream the stored channels; these stores do not hold "
+                raise ArgumentError("--workers/--scheduler stream the stored channels; these stores do not hold "
                                   f"{channel!r} (convert them to colour model {want!r} first)")
             stores = [False] * len(files)
         elif color_model is not None and {h.color_model for h in handles} != {color_model}:
-            raise LinbtfError(f"the stores hold colour model {sorted({h.color_model for h in handles})}; they are "
+            raise ColorError(f"the stores hold colour model {sorted({h.color_model for h in handles})}; they are "
                               f"fitted in it (convert them to {color_model!r} first, or leave --color-model out)")
     if all(stores):
         from ..scale.database import train_basis
@@ -122,7 +122,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
             basis = train_basis(list(files), k, progress=progress, **common)
     else:
         if (workers or scheduler or memory) and not any(is_store(f) for f in files):
-            raise LinbtfError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
+            raise ArgumentError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
         from tqdm.auto import tqdm
 
         from ..basis import train, train_gram
@@ -134,7 +134,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
         if model is None:
             own = {b.color_model for b in btfs}
             if len(own) != 1 or channel not in btfs[0].channels:
-                raise LinbtfError(f"channel {channel!r} is in no colour model and not in every file's channels "
+                raise ColorError(f"channel {channel!r} is in no colour model and not in every file's channels "
                                   f"{btfs[0].channels}")
             model = own.pop()
         if method == "gram":
