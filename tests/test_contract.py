@@ -240,3 +240,29 @@ def test_no_module_imports_the_package_root():
     assert root_imports("from .. import color\nfrom ..version import __version__\n", ROOT / "io" / "npz.py") == set()
     found = _scan(root_imports)
     assert found - {("demo.py", "__version__")} == set()   # demo.py: acquisition's (requested in STATUS)
+
+
+def base_class_raises(source: str, path: Path) -> set[str]:
+    """Functions that raise the base ``LinbtfError`` itself, where a subclass would say what kind of refusal."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and \
+                isinstance(node.exc.func, ast.Name) and node.exc.func.id == "LinbtfError":
+            out.add(_function_of(source, node.lineno))
+    return out
+
+
+# Files of other engineers that still raise the base class (a subclass each: ArgumentError for option
+# combinations, FormatError for files, ...): cli/bases.py (materials), cli/core.py's fit and scale/*
+# (engine), cli/multiplex.py and cli/sparse.py (acquisition), cli/render.py, cli/view.py and view/* (lead).
+BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py", "cli/multiplex.py", "cli/render.py", "cli/sparse.py",
+                    "cli/view.py", "scale/blocks.py", "scale/distributed.py", "scale/source.py", "view/browser.py",
+                    "view/page.py", "view/relight.py", "view/serve.py"}
+
+
+def test_refusals_raise_a_subclass_of_linbtf_error():
+    assert base_class_raises("def f():\n    raise LinbtfError('x')\n", ROOT / "x.py") == {"f"}    # control
+    assert base_class_raises("def f():\n    raise ArgumentError('x')\n", ROOT / "x.py") == set()
+    files = {f for f, _ in _scan(base_class_raises)}
+    assert files - BASE_CLASS_FILES == set(), "raise a LinbtfError subclass (ArgumentError, FormatError, ...)"
+    assert BASE_CLASS_FILES - files == set(), "fixed: remove these from BASE_CLASS_FILES"
