@@ -254,10 +254,9 @@ def base_class_raises(source: str, path: Path) -> set[str]:
 
 # Files of other engineers that still raise the base class (a subclass each: ArgumentError for option
 # combinations, FormatError for files, ...): cli/bases.py (materials), cli/core.py's fit and scale/*
-# (engine), cli/multiplex.py and cli/sparse.py (acquisition), cli/render.py, cli/view.py and view/* (lead).
-BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py", "cli/multiplex.py", "cli/render.py", "cli/sparse.py",
-                    "cli/view.py", "scale/blocks.py", "scale/distributed.py", "scale/source.py", "view/browser.py",
-                    "view/page.py", "view/relight.py", "view/serve.py"}
+# (engine), cli/multiplex.py and cli/sparse.py (acquisition).
+BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py", "cli/multiplex.py", "cli/sparse.py",
+                    "scale/blocks.py", "scale/distributed.py", "scale/source.py"}
 
 
 def test_refusals_raise_a_subclass_of_linbtf_error():

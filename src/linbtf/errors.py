@@ -72,3 +72,13 @@ class BackendError(ArgumentError):
 
 
 __all__ += ["BackendError"]
+
+
+class MissingDependencyError(LinbtfError, ImportError):
+    """An optional library or program that a path needs and this machine lacks (the message gives the
+    install line, e.g. ``pip install 'linbtf[view]'`` or Debian's package)."""
+
+
+class ViewerError(LinbtfError, RuntimeError):
+    """The browser viewer failed while a test or benchmark drove it (no frame in time, or its own error)."""
+__all__ += ["MissingDependencyError", "ViewerError"]

@@ -5,16 +5,16 @@ from __future__ import annotations
 import sys
 import time
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError
 
 
 def _angles(text: str, what: str) -> tuple[float, float]:
     try:
         theta, phi = (float(x) for x in text.split(","))
     except ValueError:
-        raise LinbtfError(f"--{what} takes THETA,PHI in degrees (e.g. 45,30), got {text!r}") from None
+        raise ArgumentError(f"--{what} takes THETA,PHI in degrees (e.g. 45,30), got {text!r}") from None
     if not 0 <= theta < 90:
-        raise LinbtfError(f"--{what}: theta must lie in [0, 90) degrees, got {theta:g}")
+        raise ArgumentError(f"--{what}: theta must lie in [0, 90) degrees, got {theta:g}")
     return theta, phi
 
 
@@ -22,9 +22,9 @@ def _resolution(text: str) -> tuple[int, int]:
     try:
         parts = [int(x) for x in text.lower().replace("x", ",").split(",")]
     except ValueError:
-        raise LinbtfError(f"--resolution takes W or W,H in pixels, got {text!r}") from None
+        raise ArgumentError(f"--resolution takes W or W,H in pixels, got {text!r}") from None
     if len(parts) not in (1, 2) or min(parts) < 1:
-        raise LinbtfError(f"--resolution takes W or W,H with positive sizes, got {text!r}")
+        raise ArgumentError(f"--resolution takes W or W,H with positive sizes, got {text!r}")
     return (parts[0], parts[-1])
 
 
@@ -36,13 +36,13 @@ def _cmd_render(args) -> int:
 
     out = Path(args.output)
     if out.suffix.lower() not in (".png", ".exr"):
-        raise LinbtfError(f"{out}: -o must end in .png or .exr")
+        raise ArgumentError(f"{out}: -o must end in .png or .exr")
     if args.spp < 1:
-        raise LinbtfError(f"--spp must be >= 1, got {args.spp}")
+        raise ArgumentError(f"--spp must be >= 1, got {args.spp}")
     light = None if args.light.lower() == "none" else _angles(args.light, "light")
     view = _angles(args.view, "view")
     if args.view != "0,0" and args.scene != "patch":
-        raise LinbtfError("--view applies to the patch scene only (the other scenes have a fixed camera)")
+        raise ArgumentError("--view applies to the patch scene only (the other scenes have a fixed camera)")
     material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method,
                              sampler=args.sampler)
     t0 = time.perf_counter()

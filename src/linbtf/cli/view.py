@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
@@ -21,12 +21,12 @@ def _cmd_view(args) -> int:
     wrong = _RELIGHT_ONLY if args.format == "viewer" else _VIEWER_ONLY
     given = [name for name in wrong if getattr(args, name) not in (None, False)]
     if given:
-        raise LinbtfError(f"--{given[0]} does not apply to --format {args.format}")
+        raise ArgumentError(f"--{given[0]} does not apply to --format {args.format}")
     if args.port is not None and not args.serve:
-        raise LinbtfError("--port needs --serve")
+        raise ArgumentError("--port needs --serve")
     source = io.read(args.model)
     if not isinstance(source, (Btf, LinearModel)):
-        raise LinbtfError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
+        raise ArgumentError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
     out = Path(args.out) if args.out else Path(f"{Path(args.model).stem}-{args.format}")
     if args.format == "relight":
         from ..view import write_relight

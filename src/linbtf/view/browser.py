@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinbtfError
+from ..errors import FormatError, MissingDependencyError, ViewerError
 
 __all__ = ["find_chromium", "CHROMIUM_ARGS", "launch", "ViewerPage", "open_viewer"]
 
@@ -34,7 +34,7 @@ def find_chromium() -> str:
     """Path of the Chromium to drive: ``$LINBTF_CHROMIUM``, else ``chromium`` on the PATH."""
     path = os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     if not path:
-        raise LinbtfError("no Chromium found: install Debian's package (apt-get install chromium) "
+        raise MissingDependencyError("no Chromium found: install Debian's package (apt-get install chromium) "
                           "or set LINBTF_CHROMIUM to its path")
     return path
 
@@ -45,7 +45,7 @@ def launch(*, gpu: bool = False) -> Iterator[object]:
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        raise LinbtfError("driving the viewer needs Playwright: pip install 'linbtf[view]'") from None
+        raise MissingDependencyError("driving the viewer needs Playwright: pip install 'linbtf[view]'") from None
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=find_chromium(), headless=True,
                                     args=list(GPU_ARGS if gpu else CHROMIUM_ARGS))
@@ -72,7 +72,7 @@ class ViewerPage:
         page.on("pageerror", lambda exc: self.console.append(f"pageerror: {exc}"))
 
     def wait_ready(self) -> None:
-        """Until ``document.body.dataset.ready == "1"``; a page error is raised as LinbtfError."""
+        """Until ``document.body.dataset.ready == "1"``; a page error is raised as ViewerError."""
         from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
         try:
@@ -80,11 +80,11 @@ class ViewerPage:
                 "() => document.body && (document.body.dataset.ready === '1' || document.body.dataset.error)",
                 timeout=self.timeout_ms)
         except PlaywrightTimeout:
-            raise LinbtfError(f"the viewer did not finish a frame in {self.timeout_ms / 1000:g} s; "
+            raise ViewerError(f"the viewer did not finish a frame in {self.timeout_ms / 1000:g} s; "
                               f"console: {self.console}") from None
         error = self.page.evaluate("() => document.body.dataset.error || null")
         if error:
-            raise LinbtfError(f"the viewer reports: {error}")
+            raise ViewerError(f"the viewer reports: {error}")
 
     def set(self, **state) -> dict:
         """``window.linbtfViewer.set(state)``; the state after the frame."""
@@ -123,7 +123,7 @@ def open_viewer(browser, folder_or_url, *, hash: str = "", viewport=(1400, 900))
         if path.is_dir():
             path = path / "index.html"
         if not path.is_file():
-            raise LinbtfError(f"{path}: no viewer there (write one with `linbtf view MODEL --out DIR`)")
+            raise FormatError(f"{path}: no viewer there (write one with `linbtf view MODEL --out DIR`)")
         target = path.resolve().as_uri()
     page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]}, device_scale_factor=1)
     view = ViewerPage(page)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .._atomic import atomic_write
 from ..btf import Btf
-from ..errors import LinbtfError, ShapeError
+from ..errors import ArgumentError, ShapeError
 from ..model import LinearModel, fit
 from .packing import Packed, pack
 
@@ -102,7 +102,7 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise LinbtfError(f"{out} exists and is not a folder")
+        raise ArgumentError(f"{out} exists and is not a folder")
     model = as_model(source, rank)
     if reference is None and isinstance(source, Btf):
         reference = source  # a BTF given as the source is its own measurement

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..color import srgb_encode
-from ..errors import LinbtfError, ShapeError
+from ..errors import ArgumentError, ShapeError
 from ..linalg import truncated_svd
 from ..render import pair_interpolator, texture
 from .packing import default_exposure
@@ -89,7 +89,7 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
         raise ShapeError(f"quality must be an integer in [1, 100], got {quality!r}")
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise LinbtfError(f"{out} exists and is not a folder")
+        raise ArgumentError(f"{out} exists and is not a folder")
     h, w = model.shape
     light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
     rgb = np.stack([texture(model, light[i], view_dir) for i in range(nl)], axis=2)  # (h, w, L, 3)

@@ -7,7 +7,7 @@ import http.server
 import os
 from pathlib import Path
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError, FormatError
 
 __all__ = ["make_server", "serve"]
 
@@ -21,12 +21,12 @@ def make_server(folder, *, port: int = 0, host: str = "127.0.0.1") -> http.serve
     """An HTTP server of ``folder`` on ``host:port`` (port 0: any free one), not yet started."""
     folder = Path(folder)
     if not (folder / "index.html").is_file():
-        raise LinbtfError(f"{folder}: no index.html to serve")
+        raise FormatError(f"{folder}: no index.html to serve")
     handler = functools.partial(_Quiet, directory=os.fspath(folder))
     try:
         return http.server.ThreadingHTTPServer((host, port), handler)
     except OSError as exc:
-        raise LinbtfError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+        raise ArgumentError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
 
 
 def serve(folder, *, port: int = 0, host: str = "127.0.0.1", announce=print) -> None:
