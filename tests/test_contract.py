@@ -86,30 +86,6 @@ def _scan(fn):
 
 # Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
 KNOWN_PRIVATE_IMPORTS = {
-    # acquisition: the package shares helpers of _checks.py/conditioning.py/demux.py under private names
-    ("acquisition/_checks.py", "linbtf.sampling._as_rows"),
-    ("acquisition/baselines.py", "linbtf.acquisition._checks._check_measured"),
-    ("acquisition/baselines.py", "linbtf.acquisition._checks._check_rows"),
-    ("acquisition/camera.py", "linbtf.acquisition.demux._as_patterns"),
-    ("acquisition/patches.py", "linbtf.acquisition._checks._EPS32"),
-    ("acquisition/patches.py", "linbtf.acquisition._checks._basis_parts"),
-    ("acquisition/patches.py", "linbtf.acquisition._checks._check_measured"),
-    ("acquisition/patches.py", "linbtf.acquisition._checks._check_rows"),
-    ("acquisition/plans.py", "linbtf.acquisition._checks._check_rows"),
-    ("acquisition/selection.py", "linbtf.acquisition._checks._basis_parts"),
-    ("acquisition/selection.py", "linbtf.acquisition._checks._check_budget"),
-    ("acquisition/selection.py", "linbtf.acquisition._checks._check_sampling"),
-    ("acquisition/selection.py", "linbtf.acquisition.conditioning._eig_rows"),
-    ("acquisition/selection.py", "linbtf.acquisition.conditioning._kappa_adding_rows"),
-    ("acquisition/selection.py", "linbtf.acquisition.conditioning._kappa_adding_units"),
-    ("acquisition/solvers.py", "linbtf.acquisition._checks._EPS32"),
-    ("acquisition/solvers.py", "linbtf.acquisition._checks._basis_parts"),
-    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_measured"),
-    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_rows"),
-    ("acquisition/solvers.py", "linbtf.acquisition._checks._check_sampling"),
-    ("acquisition/solvers.py", "linbtf.acquisition.conditioning._kappa_of"),
-    ("cli/multiplex.py", "linbtf.acquisition._checks"),
-    ("demo.py", "linbtf.experiments.sparse._figure_pairs"),
     # materials: report.figures._plt (the experiments' and the workflows' figures use it)
     ("report/multiplex.py", "linbtf.report.figures._plt"),
     ("report/sparse.py", "linbtf.report.figures._plt"),

@@ -544,12 +544,15 @@ def test_experiment_former_keywords(tmp_path):
     """basis_size= and seed= still work, each with a DeprecationWarning naming k= and rng=; others are refused."""
     from linbtf.experiments import sparse as exp
 
-    with pytest.warns(DeprecationWarning) as caught, pytest.raises(TypeError, match="bogus"):
-        exp.run(tmp_path, kinds=("relief",), basis_size=24, seed=3, bogus=1, psm=None, rti=None, progress=False)
+    from linbtf.errors import ArgumentError
+
+    # workers=0 stops the run once the keywords are read (cheap)
+    with pytest.warns(DeprecationWarning) as caught, pytest.raises(ArgumentError, match="workers"):
+        exp.run(tmp_path, kinds=("relief",), basis_size=24, seed=3, workers=0, psm=None, rti=None, progress=False)
     said = " ".join(str(w.message) for w in caught)
     assert "use k=" in said and "use rng=" in said
-    with pytest.raises(TypeError, match="unexpected"):  # negative control: an unknown keyword alone
-        exp.run(tmp_path, kinds=("relief",), bogus=1, psm=None, rti=None, progress=False)
+    with pytest.raises(TypeError, match="unexpected"):  # negative control: an unknown keyword
+        exp.run(tmp_path, kinds=("relief",), bogus=1, seed=3, psm=None, rti=None, progress=False)
 
 
 # -- one-view baselines: PTM and hemispherical harmonics ---------------------------------------------------

@@ -7,7 +7,7 @@ import numpy as np
 from ..basis import Basis
 from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg.kernels import column_blocks
-from ..sampling import Sampling, _as_rows
+from ..sampling import Sampling, as_rows
 
 __all__ = ["EPS32", "basis_parts", "check_sampling", "check_budget", "check_rows", "check_measured", "transform_of",
            "check_channel"]
@@ -50,7 +50,7 @@ def check_budget(budget, n: int) -> int:
 
 
 def check_rows(rows, n: int) -> np.ndarray:
-    rows = _as_rows(rows, n)
+    rows = as_rows(rows, n)
     uniq, counts = np.unique(rows, return_counts=True)
     if (counts > 1).any():
         raise AcquisitionError(f"angle pair(s) {uniq[counts > 1][:5].tolist()} selected more than once")

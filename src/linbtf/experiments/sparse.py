@@ -423,13 +423,11 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     from ..report import sparse as sparse_figures
 
     rest = dict(deprecated)
-    k = renamed_keyword({n: rest.pop(n) for n in ("basis_size",) if n in rest}, "basis_size", "k", None,
-                        "experiments.sparse.run") or k
-    old_seed = renamed_keyword({n: rest.pop(n) for n in ("seed",) if n in rest}, "seed", "rng", None,
-                               "experiments.sparse.run")
+    former_seed = {n: rest.pop(n) for n in ("seed",) if n in rest}
+    # the first call also refuses any other unknown keyword (as Python would)
+    k = renamed_keyword(rest, "basis_size", "k", None, "experiments.sparse.run") or k
+    old_seed = renamed_keyword(former_seed, "seed", "rng", None, "experiments.sparse.run")
     rng = rng if old_seed is None else old_seed
-    if rest:
-        raise TypeError(f"experiments.sparse.run() got unexpected keyword argument(s) {sorted(rest)}")
     seed = seed_of(rng)
     basis_size = k
     t_start = time.perf_counter()
