@@ -5,7 +5,7 @@ import pytest
 
 import linbtf
 from linbtf import io
-from linbtf.errors import FormatError, LinbtfError
+from linbtf.errors import ArgumentError, FormatError, LinbtfError, RankError
 
 F32 = np.finfo(np.float32).eps
 
@@ -52,8 +52,17 @@ def test_write_formats_and_refusals(tmp_path, wood_small):
     # A model truncated on the way; a raw BTF needs a rank when full rank would be too large.
     p = io.write(tmp_path / "t.btf", linbtf.fit(wood_small, 6), rank=2)
     assert set(io.open_btf(p).ranks.values()) == {2}
-    with pytest.raises(LinbtfError, match="rank 999 outside"):
+    with pytest.raises(RankError, match="rank 999 outside"):
         io.write(tmp_path / "r.btf", wood_small, rank=999)
+    with pytest.raises(RankError, match="rank True outside"):        # a bool is not a rank
+        io.write(tmp_path / "r.btf", wood_small, rank=True)
+    with pytest.raises(RankError, match=r"to rank 7 \(choose 1\.\.6\)"):
+        io.write(tmp_path / "r.btf", linbtf.fit(wood_small, 6), rank=7)
+    with pytest.raises(ArgumentError, match="applies to a .btf output"):
+        io.write(tmp_path / "r.npz", wood_small, rank=2)
+    with pytest.raises(ArgumentError, match="kind must be"):
+        io.read(p, kind="texture")
+    assert not any((tmp_path / n).exists() for n in ("r.btf", "r.npz"))
 
 
 def test_full_rank_limit(tmp_path, wood_small, monkeypatch):

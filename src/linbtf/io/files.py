@@ -23,9 +23,11 @@ import os
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
 from ..basis import Basis
 from ..btf import Btf
-from ..errors import FormatError, ShapeError
+from ..errors import ArgumentError, FormatError, RankError
 from ..model import LinearModel
 
 __all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
@@ -110,7 +112,7 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
     from . import imagesets, npz, store, ubo
 
     if kind not in (None, "btf", "model", "basis"):
-        raise ShapeError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
+        raise ArgumentError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
     fmt = detect(path)
     if fmt == "btf":
         if kind == "model":
@@ -168,7 +170,6 @@ def floor_lossy(btf: Btf) -> Btf:
     """
     if btf.meta.get("format") not in LOSSY_FORMATS or btf.color_model not in ("rgb", "yuv"):
         return btf
-    import numpy as np
 
     channels = range(3) if btf.color_model == "rgb" else (0,)
     count = 0
@@ -261,7 +262,7 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: st
     path = Path(path)
     fmt = _format_of(path, format)
     if fmt != "dfmf" and rank is not None:
-        raise ShapeError(f"{path}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
+        raise ArgumentError(f"{path}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if fmt == "npz":
         return npz.write(path, obj)
     if fmt == "zarr":
@@ -272,13 +273,13 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: st
         obj = fit_for_dfmf(obj, rank, color_model=color_model, progress=progress)
     else:
         if color_model is not None and color_model != obj.color_model:
-            raise ShapeError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
+            raise ArgumentError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
                              f"color_model={color_model!r} (--color-model) applies to fitting a raw BTF")
         if rank is not None:
             top = max(obj.ranks.values())
-            if not 1 <= rank <= top:
-                raise ShapeError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank} "
-                                 f"(choose 1..{top})")
+            if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= top:
+                raise RankError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank!r} "
+                                f"(choose 1..{top})")
             obj = obj.truncate(rank)
     return ubo.write_dfmf(path, obj, dtype=dtype)
 
@@ -290,17 +291,36 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
     The fit is exact (``method="exact"``, full spectrum) at full rank and
     :func:`linbtf.fit`'s default backend otherwise, in the BTF's own colour
     model unless ``color_model`` says otherwise.
+
+    Parameters
+    ----------
+    btf : Btf
+    rank : int, optional
+        Components per channel, in [1, min(n, m)]; default full rank where
+        min(n, m) <= :data:`FULL_RANK_LIMIT`.
+    color_model : str, optional
+        Colour model of the fit (default the BTF's).
+    progress : bool
+
+    Returns
+    -------
+    LinearModel
+
+    Raises
+    ------
+    RankError
+        ``rank`` outside [1, min(n, m)], or none given for a BTF too large for full rank.
     """
     from ..model import fit
 
     full = min(btf.n, btf.m)
     if rank is None:
         if full > FULL_RANK_LIMIT:
-            raise ShapeError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
-                             f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
+            raise RankError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
+                            f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
         return fit(btf, full, color_model=color_model or btf.color_model, method="exact", progress=progress)
-    if not 1 <= rank <= full:
-        raise ShapeError(f"rank {rank} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= full:
+        raise RankError(f"rank {rank!r} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
     return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
 
 
@@ -314,6 +334,19 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
     ``.zarr`` it is decoded block by block into the store (bounded memory,
     any size). A raw BTF to ``.btf`` is fitted on the way (see :func:`write`).
 
+    Parameters
+    ----------
+    source, target : path-like
+        Any readable file; the output (``.npz``, ``.zarr`` or ``.btf``).
+    format : {"npz", "zarr", "dfmf", "btf"}, optional
+        The output container (default by ``target``'s extension).
+    rank, dtype, color_model
+        ``.btf`` output only: components per channel, scalar type
+        (``"half"`` or ``"single"``) and colour model of the fit.
+    max_bytes : int, optional
+        Refuse a source that would expand to more bytes in memory.
+    progress : bool
+
     Returns
     -------
     Path
@@ -324,7 +357,7 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
     source, target = Path(source), Path(target)
     fmt = _format_of(target, format)
     if fmt != "dfmf" and rank is not None:
-        raise ShapeError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
+        raise ArgumentError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf":

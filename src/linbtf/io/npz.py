@@ -60,6 +60,16 @@ def btf_header(sampling: Sampling, shape, channels, color_model: str, name: str,
     """The complete header of a BTF: what :func:`encode` writes for a :class:`~linbtf.btf.Btf`, and what a
     store streamed column block by column block (:func:`linbtf.io.store.create_btf_store`) writes.
 
+    Parameters
+    ----------
+    sampling : Sampling
+    shape : (int, int)
+        (h, w) texels.
+    channels : sequence of str
+    color_model, name : str
+    meta : dict
+        Provenance; made JSON-able (:func:`jsonable`).
+
     Returns
     -------
     dict

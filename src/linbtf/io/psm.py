@@ -120,6 +120,17 @@ def psm_listing(root: Path, name: str) -> PsmListing:
     The one reader of the lists, for :func:`load_psm` and the photograph
     importer's psm layout (:func:`linbtf.io.photographs.import_photographs`).
 
+    Parameters
+    ----------
+    root : Path
+        The psm folder holding ``psmImages``.
+    name : str
+        One of :func:`psm_objects`.
+
+    Returns
+    -------
+    PsmListing
+
     Raises
     ------
     FormatError

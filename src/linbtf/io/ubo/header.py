@@ -155,7 +155,18 @@ def open_btf(path: str | os.PathLike, *, cache_bytes: int = CACHE_BYTES) -> UboF
 
 def read_btf(path: str | os.PathLike, *, color: str = "native", max_bytes: int | None = None,
              progress: bool = False) -> Btf:
-    """A whole UBO ``.btf`` file as a :class:`Btf` (see :meth:`UboFile.to_btf`)."""
+    """A whole UBO ``.btf`` file as a :class:`Btf` (see :meth:`UboFile.to_btf`).
+
+    Parameters
+    ----------
+    path : path-like
+    color : {"native", "rgb", "stored"}
+        The channels of the result (see :meth:`UboFile.to_btf`).
+    max_bytes : int, optional
+        Refuse a file that would expand to more bytes in memory.
+    progress : bool
+        A progress bar over the decoded blocks.
+    """
     f = open_btf(path)
     return f.to_btf(color=color, max_bytes=max_bytes, progress=progress)
 
