@@ -87,3 +87,24 @@ def test_folder_of_one_view_shares_one_exposure(tmp_path, btf, capsys):
     assert "interpolated" in capsys.readouterr().out
     assert main(["export", str(f), "-o", str(tmp_path / "a.png"), "--light", "abc"]) == 2
     assert main(["export", str(f), "-o", str(tmp_path / "a.exr"), "--exposure", "2"]) == 2
+
+
+def test_refusals_say_what_kind(tmp_path, btf):
+    """Options that do not apply are ArgumentError, channels without colour a ColorError, indices out of
+    range a ShapeError; nothing is written for a refused call."""
+    from linbtf.errors import ArgumentError, ColorError, ShapeError
+
+    cases = [(dict(rank=2), ArgumentError, "--rank applies to a model"),
+             (dict(method="cubic"), ArgumentError, "method must be one of"),
+             (dict(exposure=-1.0), ArgumentError, "exposure must be a positive number"),
+             (dict(light=10**6, view=0), ShapeError, "light index")]
+    for kwargs, kind, message in cases:
+        with pytest.raises(kind, match=message):
+            export(btf, tmp_path / "x.png", **kwargs)
+    with pytest.raises(ArgumentError, match="--exposure applies to PNG"):
+        export(btf, tmp_path / "x.exr", exposure=2.0)
+    with pytest.raises(ColorError, match="custom channels have no colour"):
+        export(btf.select_channels(["G"]), tmp_path / "x.png")
+    assert list(tmp_path.iterdir()) == []
+    export(btf, tmp_path / "ok.png", exposure=2.0)       # negative control: the same call, valid
+    assert (tmp_path / "ok.png").is_file()

@@ -226,7 +226,7 @@ def _weighted_factors(models: Iterable, channel: str) -> tuple[list[np.ndarray],
         parts.append(cm.U * cm.S)
         names.append(name)
     if not parts:
-        raise ShapeError("train needs at least one fitted material")
+        raise ArgumentError("train needs at least one fitted material")
     n = parts[0].shape[0]
     for name, p in zip(names, parts):
         if p.shape[0] != n:
@@ -321,7 +321,7 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
     """
     parts, names, sampling = _weighted_factors(models, channel)
     if sampling is None:
-        raise ShapeError("train needs LinearModels (which carry their sampling)")
+        raise ArgumentError("train needs LinearModels (which carry their sampling)")
     U, S = merge(parts, k, width=width or max(k, 2048), rng=rng)
     color_model = next(iter(models)).color_model if isinstance(next(iter(models)), LinearModel) else "custom"
     return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
@@ -375,7 +375,7 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
             G += g
         names.append(btf.name)
     if G is None:
-        raise ShapeError("train_gram needs at least one BTF")
+        raise ArgumentError("train_gram needs at least one BTF")
     k = check_rank(k, G.shape, name="k")
     w, U = top_eigh(G, k, overwrite=True)
     return Basis(U, np.sqrt(w), sampling, channel=channel, color_model=color_model, materials=names,

@@ -163,7 +163,7 @@ class AbrdfIndex:
         """
         if name is None:
             if not isinstance(btf, Btf):
-                raise ShapeError("a material given as a matrix needs a name")
+                raise ArgumentError("a material given as a matrix needs a name")
             name = btf.name
         X = self.basis.truncate(self.dims).project(btf)
         self._X.append(np.ascontiguousarray(X.T))  # (m, dims)
@@ -252,7 +252,7 @@ def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], k: int | N
     """
     k = renamed_keyword(deprecated, "size", "k", k, "classify")
     if not class_bases:
-        raise ShapeError("classify needs at least one class basis")
+        raise ArgumentError("classify needs at least one class basis")
     k = k or min(b.k for b in class_bases.values())
     errors = {kind: float(b.projection_error(btf, [min(k, b.k)])[0]) for kind, b in class_bases.items()}
     return min(errors, key=errors.get), errors

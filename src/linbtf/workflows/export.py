@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..btf import Btf
-from ..errors import FormatError, ShapeError
+from ..errors import ArgumentError, ColorError, FormatError, ShapeError
 from ..model import LinearModel
 from ..sampling import cartesian_to_spherical
 
@@ -85,7 +85,7 @@ def pair_directions(sampling, light, view):
     li = 0 if light is None else light
     if isinstance(li, (int, np.integer)):
         if vrows is None:
-            raise ShapeError("a light index needs a view index (the lights are numbered per measured view); "
+            raise ArgumentError("a light index needs a view index (the lights are numbered per measured view); "
                              "give the light as THETA,PHI or X,Y,Z")
         if not 0 <= li < len(vrows):
             raise ShapeError(f"light index {li} outside [0, {len(vrows)}) (lights measured from view {vi})")
@@ -190,36 +190,36 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
     from .layout import to_image
 
     if method not in METHODS:
-        raise ShapeError(f"method must be one of {METHODS}, got {method!r}")
+        raise ArgumentError(f"method must be one of {METHODS}, got {method!r}")
     if exposure is not None and not (np.isfinite(exposure) and exposure > 0):
-        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
+        raise ArgumentError(f"exposure must be a positive number, got {exposure!r}")
     from .comparison import read_appearance
 
     src, _ = read_appearance(source, what="export")
     if isinstance(src, Btf) and rank is not None:
-        raise ShapeError(f"{src.name}: --rank applies to a model, not to a BTF (it has no components)")
+        raise ArgumentError(f"{src.name}: --rank applies to a model, not to a BTF (it has no components)")
     if src.color_model == "custom":
-        raise ShapeError(f"{src.name}: custom channels have no colour to export")
+        raise ColorError(f"{src.name}: custom channels have no colour to export")
     output = Path(output)
     suffix = output.suffix.lower()
     jobs = []
     if suffix in IMAGE_FORMATS:
         if fmt is not None and f".{fmt}" != suffix:
-            raise ShapeError(f"{output}: the extension says {suffix[1:]}, --format says {fmt}")
+            raise ArgumentError(f"{output}: the extension says {suffix[1:]}, --format says {fmt}")
         jobs.append((output, *pair_directions(src.sampling, light, view)))
         kind = suffix[1:]
     else:
         if output.suffix and not output.is_dir():
             raise FormatError(f"{output}: unknown image extension {output.suffix!r}; use .png, .exr or a folder")
         if light is not None:
-            raise ShapeError("a folder output holds every light of one view; --light applies to one image")
+            raise ArgumentError("a folder output holds every light of one view; --light applies to one image")
         kind = fmt or "png"
         if kind not in ("png", "exr"):
-            raise ShapeError(f"image format must be png or exr, got {kind!r}")
+            raise ArgumentError(f"image format must be png or exr, got {kind!r}")
         interp = pair_interpolator(src.sampling)
         vi = 0 if view is None else view
         if not isinstance(vi, (int, np.integer)):
-            raise ShapeError("a folder output takes the view by index (--view INDEX)")
+            raise ArgumentError("a folder output takes the view by index (--view INDEX)")
         _, _, _ = pair_directions(src.sampling, 0, vi)
         for k, row in enumerate(interp.view_rows[int(vi)]):
             jobs.append((output / f"row{int(row):05d}.{kind}", *pair_directions(src.sampling, k, vi)))
@@ -243,7 +243,7 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
         else:
             auto = False
     elif exposure is not None:
-        raise ShapeError(f"{output}: --exposure applies to PNG; an EXR holds linear radiance unscaled")
+        raise ArgumentError(f"{output}: --exposure applies to PNG; an EXR holds linear radiance unscaled")
     result = Exported()
     for e, image in rendered:
         if kind == "png":

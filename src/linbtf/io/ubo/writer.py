@@ -24,7 +24,7 @@ import numpy as np
 from ... import color
 from ..._atomic import atomic_write
 from ...btf import cosine_in_data
-from ...errors import ArgumentError, DtypeError, ShapeError
+from ...errors import ArgumentError, DtypeError, SamplingError, ShapeError
 from ...model import LinearModel
 from ...sampling import Sampling, cartesian_to_spherical
 from ...version import __version__
@@ -61,13 +61,13 @@ def _meta_block(names, xml: str, meta: dict, *, cosine: bool) -> bytes:
 
 def _sampling_bytes(s: Sampling) -> bytes:
     if s.grid is None:
-        raise ShapeError(f"DFMF needs a tensor-product sampling (grid nL x nV); {s.name!r} is a list of pairs")
+        raise SamplingError(f"DFMF needs a tensor-product sampling (grid nL x nV); {s.name!r} is a list of pairs")
     nl, nv = s.grid
     lights = s.light.reshape(nv, nl, 3)
     views = s.view.reshape(nv, nl, 3)
     if not (np.array_equal(lights, np.broadcast_to(lights[:1], lights.shape))
             and np.array_equal(views, np.broadcast_to(views[:, :1], views.shape))):
-        raise ShapeError(f"DFMF needs the same light list for every view; sampling {s.name!r} "
+        raise SamplingError(f"DFMF needs the same light list for every view; sampling {s.name!r} "
                          "is not a tensor product in row order light + nL * view")
     lt, lp = cartesian_to_spherical(lights[0])
     vt, vp = cartesian_to_spherical(views[:, 0])
