@@ -8,12 +8,19 @@ per entry of that container: ``data`` (C, n, m) float32 for a BTF, ``U{i}``,
 ``S{i}``, ``V{i}`` per channel of a model, ``U`` and ``S`` of a basis, and the
 sampling's ``light`` and ``view`` (n, 3).
 
-Chunking of ``data``: square inner chunks of 256 x 256 values (256 KiB), so
-that one image (a row) and one ABRDF (a column) cost the same, grouped into
-shards that span every row and as many columns as make about 64 MiB, so that
-the column-block passes of the out-of-core SVD (:mod:`linbtf.scale`) read whole
-shard files sequentially. No compression by default: measured float32 BTF
-values compress poorly and the passes are bound by read throughput.
+Chunking of ``data`` (store layout 2, header field ``store_layout``): shards
+that span every row and as many columns as make about 64 MiB, each holding
+inner chunks of the shard's full width and as many rows as make about
+256 KiB. The inner chunks of a shard are stored in row order, so the bytes
+of a shard file (before its index) *are* the (rows, width) column block in C
+order: the column-block passes of the out-of-core SVD (:mod:`linbtf.scale`)
+map a shard file and multiply it where it lies in the page cache, without
+decoding or copying it (:meth:`BtfStore.columns`), and one image (a row)
+costs one inner chunk per shard. No compression: measured float32 BTF values
+compress poorly and the passes are bound by read throughput. Stores of
+layout 1 (square 256 x 256 inner chunks, written before linbtf 0.4) read as
+before, through zarr's own decoder, about ten times slower per pass;
+``linbtf convert OLD.zarr NEW.zarr`` rewrites one in layout 2.
 
 Writes are atomic for a whole store: everything goes to a hidden sibling
 directory, the header is written last with ``complete: true``, and the
@@ -49,8 +56,12 @@ __all__ = ["write_store", "read_store", "open_store", "is_store", "create_btf_st
            "BtfStoreWriter", "data_chunks"]
 
 _ATTR = "linbtf"
-#: Inner chunk side (values); a row or a column read costs the same.
-CHUNK_SIDE = 256
+#: Layout of ``data`` that this module writes (header field ``store_layout``; absent means 1).
+STORE_LAYOUT = 2
+#: Columns of a shard are a multiple of this (unless the whole matrix is narrower).
+COLUMN_ALIGN = 256
+#: Target bytes per inner chunk: what reading one image (a row) costs per shard.
+INNER_BYTES = 256 * 2**10
 #: Target bytes per shard file of ``data``.
 SHARD_BYTES = 64 * 2**20
 
@@ -64,21 +75,23 @@ def _zarr():
 
 
 def data_chunks(n: int, m: int, itemsize: int = 4) -> tuple[tuple[int, int], tuple[int, int]]:
-    """Inner chunk and shard shape of an (n, m) channel of ``data``.
+    """Inner chunk and shard shape of an (n, m) channel of ``data`` (layout 2).
 
     Returns
     -------
     chunk : (int, int)
-        At most 256 x 256 (smaller when the matrix is).
+        The shard's full width, and as many rows as make about
+        :data:`INNER_BYTES` (at least one, at most n).
     shard : (int, int)
-        Every row (rounded up to whole chunks) and a multiple of the chunk
-        width making about :data:`SHARD_BYTES`.
+        Every row (rounded up to whole inner chunks) and a multiple of
+        :data:`COLUMN_ALIGN` columns making about :data:`SHARD_BYTES`; all m
+        columns where that is fewer.
     """
-    cr, cc = min(CHUNK_SIDE, n), min(CHUNK_SIDE, m)
-    rows = math.ceil(n / cr) * cr
-    cols = max(cc, (SHARD_BYTES // (rows * itemsize)) // cc * cc)
-    cols = min(cols, math.ceil(m / cc) * cc)
-    return (cr, cc), (rows, cols)
+    cols = max(COLUMN_ALIGN, (SHARD_BYTES // (n * itemsize)) // COLUMN_ALIGN * COLUMN_ALIGN)
+    cols = min(cols, m)
+    rows_per_chunk = max(1, min(n, INNER_BYTES // (cols * itemsize)))
+    rows = math.ceil(n / rows_per_chunk) * rows_per_chunk
+    return (rows_per_chunk, cols), (rows, cols)
 
 
 def is_store(path: str | os.PathLike) -> bool:
@@ -175,6 +188,9 @@ class BtfStore:
     meta : dict
     data : zarr.Array
         (C, n, m) float32, chunked as :func:`data_chunks` says.
+    layout : int
+        The store layout (2 for stores this version writes; 1 for older ones,
+        read through zarr's decoder).
     """
 
     def __init__(self, path: str | os.PathLike):
@@ -196,6 +212,7 @@ class BtfStore:
         self.color_model = header["color_model"]
         self.name = header["name"]
         self.meta = header.get("meta", {})
+        self.layout = int(header.get("store_layout", 1))
         C, n, m = self.data.shape
         if (C, n, m) != (len(self.channels), self.sampling.n, self.shape[0] * self.shape[1]):
             raise FormatError(f"{self.path}: array 'data' is {self.data.shape}, the header says "
@@ -235,105 +252,122 @@ class BtfStore:
     def columns(self, channel: str | int, start: int, stop: int) -> np.ndarray:
         """Columns ``start:stop`` of one channel as an (n, stop - start) float32 array.
 
-        Read one shard at a time into the result: zarr fetches each shard it
-        needs whole and up to ``async.concurrency`` (10) of them at once, so a
-        wide block read in one call would hold ten 64 MiB shard buffers
-        besides the result; this way at most one.
+        Within one shard of a layout-2 store the result is a read-only view
+        of the shard file mapped into memory (no copy: the product that uses
+        it reads the page cache directly; the mapping is populated when
+        made, so the prefetching thread also does the disk reads). Across
+        shards, each shard is copied into the result once. Other layouts read
+        one shard at a time through zarr, so that at most one shard buffer is
+        held besides the result.
         """
         c = self.channel_index(channel)
         if not 0 <= start <= stop <= self.m:
             raise ShapeError(f"{self.path}: columns {start}:{stop} outside 0:{self.m}")
-        out = np.empty((self.n, stop - start), dtype=self.data.dtype)
-        width, a = self.block_columns, start
-        fast = self._raw_layout()
-        while a < stop:
-            si = a // width
-            b = min(stop, (si + 1) * width)      # to the end of a's shard
-            if fast is not None and a == si * width and b == min(self.m, (si + 1) * width):
-                self._read_shard(c, si, fast, out[:, a - start:b - start])
-            else:
-                try:
-                    out[:, a - start:b - start] = self.data[c, :, a:b]
-                except Exception as exc:  # zarr raises ValueError, OSError, ... for damaged chunks
-                    raise FormatError(f"{self.path / 'data' / 'c' / str(c) / '0' / str(si)}: damaged shard of "
-                                      f"channel {self.channels[c]!r} (columns {a}..{b - 1}): {exc}") from None
-            a = b
+        width = self.block_columns
+        first, last = start // width, max(start, stop - 1) // width
+        if first == last and stop > start:
+            return self._shard(c, first)[:, start - first * width:stop - first * width]
+        out = np.empty((self.n, stop - start), dtype=np.float32)
+        for si in range(first, last + 1):
+            a, b = max(start, si * width), min(stop, (si + 1) * width)
+            if a < b:
+                out[:, a - start:b - start] = self._shard(c, si)[:, a - si * width:b - si * width]
         return out
 
-    def _raw_layout(self):
-        """(inner chunk rows, inner chunk columns) where whole shards may be decoded directly, else None.
+    def _shard_file(self, c: int, si: int) -> Path:
+        return self.path / "data" / "c" / str(c) / "0" / str(si)
 
-        zarr's own sharding reader costs about as much CPU per 256 KiB inner
-        chunk as reading it from disk (measured: 250 MiB/s from the page cache
-        against 1.2 GB/s for the raw files), so a pass over a store would be
-        bound by it. For the layout this module writes -- uncompressed
-        little-endian float32 inner chunks, the shard index at the end as
-        little-endian uint64 (offset, nbytes) pairs plus a CRC32C -- a whole
-        shard is one file read and a copy per chunk. Any other layout (or a
-        store not on a local file system) reads through zarr.
+    def _damaged(self, c: int, si: int, why) -> FormatError:
+        a, b = si * self.block_columns, min(self.m, (si + 1) * self.block_columns)
+        return FormatError(f"{self._shard_file(c, si)}: damaged shard of channel {self.channels[c]!r} "
+                           f"(columns {a}..{b - 1}): {why}")
+
+    def _shard(self, c: int, si: int) -> np.ndarray:
+        """Shard ``si`` of channel ``c``: (n, valid columns), a mapped view where the layout allows."""
+        if self._mappable():
+            return self._mapped_shard(c, si)
+        a, b = si * self.block_columns, min(self.m, (si + 1) * self.block_columns)
+        try:
+            return self.data[c, :, a:b]
+        except Exception as exc:  # zarr raises ValueError, OSError, ... for damaged chunks
+            raise self._damaged(c, si, exc) from None
+
+    def _mappable(self) -> bool:
+        """Whether shards are layout 2 as this module writes it, so that a shard file is its block.
+
+        That is: the sharding codec alone, uncompressed little-endian float32
+        inner chunks as wide as the shard, the index at the end as
+        little-endian uint64 (offset, nbytes) pairs plus a CRC32C, the default
+        chunk keys. Anything else (a store edited by other tools, layout 1)
+        reads through zarr.
         """
-        if hasattr(self, "_layout"):
-            return self._layout
-        self._layout = None
+        if hasattr(self, "_can_map"):
+            return self._can_map
+        self._can_map = False
         try:
             meta = json.loads((self.path / "data" / "zarr.json").read_text("utf-8"))
             (shard_codec,) = meta["codecs"]
             cfg = shard_codec["configuration"]
-            ok = (shard_codec["name"] == "sharding_indexed"
-                  and cfg["codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}}]
-                  and cfg["index_codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}},
-                                              {"name": "crc32c"}]
-                  and cfg.get("index_location", "end") == "end" and meta["data_type"] == "float32"
-                  and meta["chunk_key_encoding"] == {"name": "default", "configuration": {"separator": "/"}})
-            inner = cfg["chunk_shape"]
-            if ok and inner[0] == 1 and meta["chunk_grid"]["configuration"]["chunk_shape"][2] == self.block_columns:
-                self._layout = (int(inner[1]), int(inner[2]))
+            inner, shard = cfg["chunk_shape"], meta["chunk_grid"]["configuration"]["chunk_shape"]
+            self._can_map = (
+                self.layout >= 2 and shard_codec["name"] == "sharding_indexed"
+                and cfg["codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}}]
+                and cfg["index_codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}},
+                                            {"name": "crc32c"}]
+                and cfg.get("index_location", "end") == "end" and meta["data_type"] == "float32"
+                and meta["chunk_key_encoding"] == {"name": "default", "configuration": {"separator": "/"}}
+                and inner[0] == shard[0] == 1 and inner[2] == shard[2] == self.block_columns
+                and shard[1] % inner[1] == 0 and shard[1] >= self.n)
+            self._inner_rows, self._shard_rows = int(inner[1]), int(shard[1])
         except (OSError, KeyError, TypeError, ValueError):
             pass
-        return self._layout
+        return self._can_map
 
-    def _read_shard(self, c: int, si: int, layout, out: np.ndarray) -> None:
-        """Decode shard ``si`` of channel ``c`` (every row) into ``out`` (n, valid columns of the shard)."""
-        cr, cc = layout
-        n, width = out.shape
-        sr = self.data.shards[1]
-        grid = (sr // cr, self.block_columns // cc)
-        f = self.path / "data" / "c" / str(c) / "0" / str(si)
-        try:
-            raw = f.read_bytes()
-        except FileNotFoundError:
-            out[...] = np.nan                    # never written: the fill value
-            return
-        nidx = grid[0] * grid[1] * 2
-        if len(raw) < 8 * nidx + 4:
-            raise FormatError(f"{f}: shard of {len(raw)} bytes is shorter than its index")
-        index_bytes = raw[len(raw) - 8 * nidx - 4:len(raw) - 4]
+    def _mapped_shard(self, c: int, si: int) -> np.ndarray:
+        """The shard file mapped read-only (MAP_POPULATE) and viewed as its (n, valid columns) block.
+
+        The index is checked as zarr's reader checks it (its CRC32C) and must
+        say what layout 2 writes: inner chunk i at byte i * chunk bytes, all
+        present. A shard whose inner chunks zarr stored otherwise (e.g. one
+        left out as all fill value) reads through zarr.
+        """
+        import mmap
+
         import google_crc32c  # a zarr dependency: the checksum zarr's own reader verifies
 
-        if np.uint32(google_crc32c.value(index_bytes)).tobytes() != raw[-4:]:
-            raise FormatError(f"{f}: damaged shard of channel {self.channels[c]!r} (columns "
-                              f"{si * self.block_columns}..{min(self.m, (si + 1) * self.block_columns) - 1}): "
-                              "the checksum of its chunk index does not match")
-        index = np.frombuffer(index_bytes, dtype="<u8", count=nidx).reshape(grid + (2,))
-        chunk_bytes = 4 * cr * cc
-        for i in range(grid[0]):
-            r0 = i * cr
-            if r0 >= n:
-                break
-            r1 = min(n, r0 + cr)
-            for j in range(grid[1]):
-                c0 = j * cc
-                if c0 >= width:
-                    break
-                c1 = min(width, c0 + cc)
-                off, nb = (int(v) for v in index[i, j])
-                if off == 2**64 - 1:
-                    out[r0:r1, c0:c1] = np.nan
-                    continue
-                if nb != chunk_bytes or off + nb > len(raw) - 8 * nidx - 4:
-                    raise FormatError(f"{f}: inner chunk ({i}, {j}) at {off} of {nb} bytes does not fit the shard")
-                chunk = np.frombuffer(raw, dtype="<f4", count=cr * cc, offset=off).reshape(cr, cc)
-                out[r0:r1, c0:c1] = chunk[: r1 - r0, : c1 - c0]
+        width = self.block_columns
+        chunks = self._shard_rows // self._inner_rows
+        chunk_bytes = 4 * self._inner_rows * width
+        tail = 16 * chunks + 4
+        f = self._shard_file(c, si)
+        try:
+            fd = os.open(f, os.O_RDONLY)
+        except FileNotFoundError:               # never written: the fill value, as zarr reads it
+            return np.full((self.n, min(self.m, (si + 1) * width) - si * width), np.nan, np.float32)
+        try:
+            size = os.fstat(fd).st_size
+            if size < tail:
+                raise self._damaged(c, si, f"{size} bytes, shorter than its chunk index")
+            with open(fd, "rb", closefd=False) as fh:
+                fh.seek(size - tail)
+                index_bytes = fh.read(tail)
+            if np.uint32(google_crc32c.value(index_bytes[:-4])).tobytes() != index_bytes[-4:]:
+                raise self._damaged(c, si, "the checksum of its chunk index does not match")
+            index = np.frombuffer(index_bytes, dtype="<u8", count=2 * chunks).reshape(chunks, 2)
+            if size != chunks * chunk_bytes + tail or not (
+                    np.array_equal(index[:, 0], np.arange(chunks, dtype=np.uint64) * chunk_bytes)
+                    and (index[:, 1] == chunk_bytes).all()):
+                a, b = si * width, min(self.m, (si + 1) * width)
+                try:
+                    return self.data[c, :, a:b]
+                except Exception as exc:
+                    raise self._damaged(c, si, exc) from None
+            mm = mmap.mmap(fd, chunks * chunk_bytes, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
+                           prot=mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        block = np.frombuffer(mm, dtype="<f4", count=self.n * width).reshape(self.n, width)
+        return block[:, :min(self.m, (si + 1) * width) - si * width]
 
     def blocks(self, channel: str | int, width: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` of consecutive column blocks, ``width`` (default a shard) each."""
@@ -407,6 +441,7 @@ def write_store(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path
     """
     path = Path(path)
     header, arrays = encode(obj)
+    header["store_layout"] = STORE_LAYOUT
     zarr = _zarr()
     with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
@@ -480,7 +515,7 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
     n, m = sampling.n, shape[0] * shape[1]
     header = {"kind": "btf", "shape": list(shape), "channels": list(channels), "color_model": color_model,
               "name": name, "format": FORMAT, "version": VERSION, "library_version": _library_version(),
-              "sampling": _sampling_header(sampling), "meta": _jsonable(meta)}
+              "sampling": _sampling_header(sampling), "meta": _jsonable(meta), "store_layout": STORE_LAYOUT}
     with atomic_directory(path) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         for key, value in (("light", sampling.light), ("view", sampling.view)):
