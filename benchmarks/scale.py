@@ -58,8 +58,9 @@ def make_store(path: Path, gib: float, seed: int = 0) -> Path:
     h = max(1, int(round(gib * 2**30 / (4 * n * w))))
     if store.is_store(path):
         st = store.BtfStore(path)
-        if st.shape == (h, w):
+        if st.shape == (h, w) and st.layout == store.STORE_LAYOUT:
             return path
+        print(f"rewriting {path}: layout {st.layout}, shape {st.shape}", file=sys.stderr)
     rng = np.random.default_rng(seed)
     r = 200
     U0 = np.linalg.qr(rng.standard_normal((n, r)))[0].astype(np.float32)
@@ -199,6 +200,11 @@ print(json.dumps(out))
 """
 
 
+def load() -> float:
+    """The 1-minute load average: every timing below is printed beside it."""
+    return round(os.getloadavg()[0], 2)
+
+
 def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, budget: int) -> dict:
     """(d): out of core against in memory on a page-cached store, in this process, one after the other."""
     from linbtf.io.store import BtfStore
@@ -214,39 +220,54 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
             while fh.read(16 << 20):
                 pass
     warm = time.perf_counter() - t0
+    # The reader alone: every shard as the passes read it (a mapped view), touched once.
+    ts, load0 = time.perf_counter(), load()
+    for a in range(0, m, st.block_columns):
+        float(np.sum(st.columns(0, a, min(m, a + st.block_columns)), dtype=np.float64))
+    reader = {"rate": 4 * n * m / (time.perf_counter() - ts), "load": [load0, load()], "layout": st.layout}
     B = np.empty((n, m), dtype=np.float32)
     for a in range(0, m, st.block_columns):
         B[:, a:a + st.block_columns] = st.columns(0, a, min(m, a + st.block_columns))
     X = np.random.default_rng(0).standard_normal((m, l), dtype=np.float32)
     rates = []
+    load0 = load()
     for _ in range(3):                               # SGEMM at the pass shape, best of 3
         ts = time.perf_counter()
         B @ X
         rates.append(2.0 * n * m * l / (time.perf_counter() - ts))
     del X
     out = {"store": str(path), "n": n, "m": m, "bytes": 4 * n * m, "warm_seconds": warm, "sgemm": max(rates),
-           "rank": rank, "sketch": l, "power_iters": q, "budget": budget}
+           "sgemm_load": [load0, load()], "reader": reader, "rank": rank, "sketch": l, "power_iters": q,
+           "budget": budget, "block_columns_store": st.block_columns}
     opts = dict(power_iters=q, oversample=oversample, rng=0)
-    ts = time.perf_counter()
+    ts, load0 = time.perf_counter(), load()
     mem = truncated_svd(B, rank, "randomized", **opts)
     out["in_memory"] = {"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
-                        "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds}
+                        "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds,
+                        "load": [load0, load()]}
     del B
-    ts = time.perf_counter()
+    ts, load0 = time.perf_counter(), load()
     ooc = outofcore.svd(path, rank, "randomized", memory=budget, progress=False, **opts)
     i = ooc.info
     out["out_of_core"] = {"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
                           "gemm_seconds": i.gemm_seconds, "read_seconds": i.read_seconds,
                           "block_columns": i.block_columns, "planned_bytes": i.planned_bytes,
-                          "pass_seconds": i.pass_seconds}
+                          "pass_seconds": i.pass_seconds, "load": [load0, load()]}
     out["ratio"] = out["out_of_core"]["seconds"] / out["in_memory"]["seconds"]
     out["ooc_gemm_vs_sgemm"] = i.gemm_gflops * 1e9 / out["sgemm"]
     out["max_abs_diff"] = {"U": float(np.abs(ooc.U - mem.U).max()), "V": float(np.abs(ooc.V - mem.V).max()),
                            "S_rel": float(np.abs(ooc.S / mem.S - 1).max())}
-    print(f"(d) page-cached {4 * n * m / 2**30:.2f} GiB: in memory {out['in_memory']['seconds']:.1f} s, out of core "
-          f"{out['out_of_core']['seconds']:.1f} s (x{out['ratio']:.2f}); SGEMM {out['sgemm'] / 1e9:.0f} GFLOP/s, "
-          f"passes in memory {mem.info.gemm_gflops:.0f}, out of core {i.gemm_gflops:.0f} "
-          f"({out['ooc_gemm_vs_sgemm']:.0%})", file=sys.stderr)
+    im, oc = out["in_memory"], out["out_of_core"]
+    print(f"(d) page-cached {4 * n * m / 2**30:.2f} GiB, {n} x {m}, store layout {st.layout}, rank {rank}, "
+          f"sketch {l}, q = {q}:\n"
+          f"    reader (mapped shards, touched): {reader['rate'] / 2**20:.0f} MiB/s (load {reader['load']})\n"
+          f"    SGEMM at the pass shape: {out['sgemm'] / 1e9:.1f} GFLOP/s (load {out['sgemm_load']})\n"
+          f"    in memory:   {im['seconds']:.1f} s, passes {im['gemm_gflops']:.1f} GFLOP/s (load {im['load']})\n"
+          f"    out of core: {oc['seconds']:.1f} s, passes {oc['gemm_gflops']:.1f} GFLOP/s "
+          f"= {out['ooc_gemm_vs_sgemm']:.0%} of SGEMM, waiting for blocks {oc['read_seconds']:.1f} s, "
+          f"blocks of {oc['block_columns']} columns (load {oc['load']})\n"
+          f"    out of core / in memory: x{out['ratio']:.2f} (target <= 1.3); "
+          f"max |dU| {out['max_abs_diff']['U']:.1e}, |dV| {out['max_abs_diff']['V']:.1e}", file=sys.stderr)
     return out
 
 
@@ -286,7 +307,8 @@ def main():
     folder = Path(args.dir)
     folder.mkdir(parents=True, exist_ok=True)
     if args.only_page_cached:
-        res = {"machine": describe(), "page_cached": page_cached(folder, args.page_cached, args.rank,
+        print(f"command: {' '.join([sys.executable, *sys.argv])}", file=sys.stderr)
+        res = {"machine": describe(), "command": sys.argv, "page_cached": page_cached(folder, args.page_cached, args.rank,
                                                                  args.oversample, args.power_iters,
                                                                  parse_bytes(args.page_cached_budget))}
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -301,7 +323,7 @@ def main():
     if st.nbytes < 4 * cap:
         print(f"warning: the store ({st.nbytes / 2**30:.1f} GiB) is less than 4x the cap", file=sys.stderr)
     l = args.rank + args.oversample
-    res = {"machine": describe(), "store": {"path": str(path), "n": st.n, "m": st.m, "bytes": st.nbytes,
+    res = {"machine": describe(), "command": sys.argv, "store": {"path": str(path), "n": st.n, "m": st.m, "bytes": st.nbytes,
                                             "block_columns": st.block_columns},
            "rank": args.rank, "sketch": l, "power_iters": args.power_iters}
     res["disk"] = disk_rate(path, min(st.nbytes, 4 * 2**30))

@@ -186,19 +186,28 @@ def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     assert source.parse_bytes("1.5GiB") == 3 * 2**29 and source.parse_bytes("512M") == 2**29
 
 
-def test_one_rank_rule_for_an_array_a_file_and_a_store(db, tmp_path):
-    """The same refusal, type and message for every container (an over-large rank is never clamped)."""
+def test_one_rank_rule_for_an_array_a_file_a_store_and_a_cluster(db, tmp_path, client):
+    """The same refusal, type and message for every container and provider (an over-large rank is never
+    clamped); the control: the largest allowed rank is accepted by the same calls' rule."""
+    from linbtf.linalg.kernels import check_rank
+    from linbtf.scale.distributed import svd as dsvd
+
     btfs, paths = db
     npz = linbtf.io.write(tmp_path / "a.npz", btfs[0])
     messages = []
-    for call in (lambda: truncated_svd(btfs[0].matrix("logY"), 400),
-                 lambda: linbtf.fit(linbtf.io.read(npz), 400),
-                 lambda: fit_store(paths[0], 400, memory="100M", progress=False),
-                 lambda: outofcore.svd(paths[0], 400, memory="100M", progress=False)):
-        with pytest.raises(RankError) as exc:
-            call()
-        messages.append(str(exc.value).split(" must be")[1])
-    assert len(set(messages)) == 1 and "[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in messages[0]
+    for k in (0, 362, 400):
+        for call in (lambda: truncated_svd(btfs[0].matrix("logY"), k),
+                     lambda: linbtf.fit(linbtf.io.read(npz), k),
+                     lambda: fit_store(paths[0], k, memory="100M", progress=False),
+                     lambda: outofcore.svd(paths[0], k, memory="100M", progress=False),
+                     lambda: dsvd(client, paths[0], k, memory="100M"),
+                     lambda: fit_store(paths[0], k, memory="100M", client=client)):
+            with pytest.raises(RankError) as exc:
+                call()
+            messages.append(str(exc.value).split(" must be")[1])
+    assert len(set(messages)) == 3 and all("[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in t
+                                           for t in messages)
+    assert check_rank(361, (361, 960)) == 361 and check_rank(1, (361, 960)) == 1
 
 
 @pytest.mark.parametrize("method", ["gram", "randomized"])
