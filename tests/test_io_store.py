@@ -173,7 +173,7 @@ def test_a_shard_file_is_its_column_block(sharded):
 def test_mapped_reads_equal_the_data(sharded):
     btf, path = sharded
     h = store.open_store(path)
-    assert h._mappable()
+    assert h.zero_copy
     for c in (0, 1):
         for a, b in ((0, 256), (256, 512), (512, 713), (0, 713), (100, 600), (300, 400), (700, 713), (5, 5)):
             assert np.array_equal(h.columns(c, a, b), btf.data[c][:, a:b]), (c, a, b)
@@ -193,7 +193,7 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
     btf = linbtf.Btf(rng.random((1, small_sampling.n, 23 * 31), dtype=np.float32), sampling=small_sampling,
                      shape=(23, 31), channels=("a",), color_model="custom")
     h = store.open_store(store.write_store(tmp_path / "old.zarr", btf))
-    assert h.layout == 1 and h.data.chunks == (1, 256, 256) and not h._mappable()
+    assert h.layout == 1 and h.data.chunks == (1, 256, 256) and not h.zero_copy
     for a, b in ((0, 256), (0, 713), (100, 600), (512, 713)):
         assert np.array_equal(h.columns(0, a, b), btf.data[0][:, a:b])
     from linbtf import scale

@@ -435,6 +435,23 @@ def test_plan_blocks_regression_pins():
     assert outofcore.plan_blocks(6561, 576, 32, memory=2**30).method == "randomized"     # tall
 
 
+def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_path, monkeypatch):
+    """The passes multiply the mapped shard files themselves: one shard a block, no copy, same factors."""
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)            # shards of 256 columns
+    btf = _low_rank_btf(small_sampling, (24, 40), 7)
+    src = source.as_source(store.write_store(tmp_path / "v.zarr", btf))
+    assert src.view_width == src.align == 256
+    block = src.read(256, 512)
+    assert not block.flags.owndata and not block.flags.writeable      # the file's pages, not a copy
+    assert np.array_equal(block, btf.data[0][:, 256:512])
+    # However large the budget, a block is one shard; without views (view_width 0), as wide as it allows.
+    assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256, view_width=256).block_columns == 256
+    assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256).block_columns == 960
+    got = outofcore.svd(src, K, "randomized", memory=2**30, progress=False, rng=3)
+    assert got.info.block_columns == 256
+    _assert_same_factors(got, truncated_svd(btf.matrix("logY"), K, "randomized", rng=3))
+
+
 def test_dask_paths_stay_lazy_until_a_pass(db):
     """Building the provider and its sketch computes nothing; each pass is exactly one compute."""
     import dask

@@ -281,6 +281,11 @@ class BtfStore(BtfLike):
         except Exception as exc:  # zarr raises ValueError, OSError, ... for damaged chunks
             raise self._damaged(c, si, exc) from None
 
+    @property
+    def zero_copy(self) -> bool:
+        """Whether :meth:`columns` within one shard returns a view of the mapped shard file (layout 2)."""
+        return self._mappable()
+
     def _mappable(self) -> bool:
         """Whether shards are layout 2 as this module writes it, so that a shard file is its block.
 

@@ -146,7 +146,7 @@ class BlockPlan(NamedTuple):
 
 
 def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversample: int | None = None,
-                factors: str = "USV", align: int = 1) -> BlockPlan:
+                factors: str = "USV", align: int = 1, view_width: int = 0) -> BlockPlan:
     """Method, block width and planned bytes of an out-of-core rank-k SVD of an (n, m) matrix.
 
     ``auto`` chooses the Gram method where the matrix is wide, its n x n
@@ -154,7 +154,10 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     :data:`FLOPS_PER_BYTE` flops a byte, is below that of ~6 randomized passes:
     small n (up to about 1,600 + 6 l angle pairs). Blocks are as wide as the
     rest of the budget allows, in multiples of ``align`` (whole shards), else
-    of 256 columns (whole inner chunks), else any width.
+    of 256 columns, else any width; no wider than ``view_width`` where the
+    source reads that much as a view of its file (a layout-2 store's shard:
+    a wider block would be a copy, which on a page-cached store costs as
+    much CPU as a good share of the block's products).
 
     Parameters
     ----------
@@ -170,6 +173,9 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     factors : {"USV", "US"}
     align : int
         The store's shard width.
+    view_width : int
+        Widest block the source reads without a copy (0: no such limit);
+        see :attr:`linbtf.scale.source.ColumnSource.view_width`.
 
     Returns
     -------
@@ -223,11 +229,12 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
         raise ShapeError(f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
                          f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
                          f"it needs at least {need / 2**20:.0f} MiB")
-    width = min(width, m)
+    width = min(width, m, view_width or m)
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 
-def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int):
+def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int,
+            view_width: int = 0):
     """Checked arguments and the block plan of an out-of-core or distributed SVD: (k, info).
 
     One home for both entry points' refusals (a rank out of range, unknown
@@ -238,7 +245,8 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
         raise ArgumentError(f"factors must be 'USV' or 'US', got {factors!r}")
     check_power_iters(power_iters)
     budget = memory_budget(memory)
-    plan = plan_blocks(n, m, k, memory=budget, method=method, oversample=oversample, factors=factors, align=align)
+    plan = plan_blocks(n, m, k, memory=budget, method=method, oversample=oversample, factors=factors, align=align,
+                       view_width=view_width)
     return k, OutOfCoreInfo(method=plan.method, reason=plan.reason, block_columns=plan.block_columns,
                             memory_budget=budget, planned_bytes=plan.planned_bytes)
 
@@ -310,7 +318,7 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align)
+    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, src.view_width)
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
     seed = seed_of(rng)
@@ -343,7 +351,8 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
     """
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     budget = memory_budget(memory)
-    plan = plan_blocks(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align)
+    plan = plan_blocks(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align,
+                       view_width=src.view_width)
     info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns, memory_budget=budget,
                          planned_bytes=plan.planned_bytes)
     key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",

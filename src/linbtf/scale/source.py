@@ -39,6 +39,10 @@ class ColumnSource:
         reads are whole shards.
     identity : str
         A stable description of the data (path, channel, shape) for checkpoints.
+    view_width : int
+        Blocks up to this width that lie in one shard are read as views of
+        the mapped shard file, not copied (a layout-2 store's shard width;
+        0: every read copies). The planner caps blocks at it.
     """
 
     reader: object
@@ -47,6 +51,7 @@ class ColumnSource:
     name: str
     align: int = 1
     identity: str = ""
+    view_width: int = 0
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Columns ``start:stop`` as a C-ordered (n, stop - start) float32 array."""
@@ -126,7 +131,8 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
                                    have, want, c)
         return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
-                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}")
+                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
+                            view_width=st.block_columns if want == have and st.zero_copy else 0)
     if isinstance(obj, UboFile):
         from ..color import COLOR_MODELS
 
