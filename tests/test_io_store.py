@@ -201,6 +201,17 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
     exact = np.linalg.svd(btf.data[0].astype(np.float64), compute_uv=False)[:3]
     got = scale.svd(h, 3, "gram", memory="64M", progress=False).S      # the passes read it too
     np.testing.assert_allclose(got, exact, rtol=1e-5)
+    # `linbtf convert OLD.zarr NEW.zarr` rewrites it in layout 2, streamed, everything kept.
+    from linbtf.cli import main
+
+    monkeypatch.undo()
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)
+    assert main(["convert", str(tmp_path / "old.zarr"), str(tmp_path / "new.zarr")]) == 0
+    new = store.open_store(tmp_path / "new.zarr")
+    assert new.layout == 2 and new.zero_copy and new.block_columns == 256
+    back = new.to_btf()
+    assert np.array_equal(back.data, btf.data) and back.sampling == btf.sampling and back.meta == btf.meta
+    assert (back.channels, back.color_model, back.name, back.shape) == (btf.channels, "custom", btf.name, (23, 31))
 
 
 def test_damaged_shards_are_named(sharded):

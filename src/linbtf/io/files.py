@@ -339,5 +339,9 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
                                             unit="block", disable=not progress):
                     w.write_columns(start, block)
             return target
+    if fmt == "zarr" and color_model is None and store.is_store(source) and source.resolve() != target.resolve():
+        st = store.open_store(source)
+        if isinstance(st, store.BtfStore):      # store to store: streamed, rewritten in the current layout
+            return store.copy_btf_store(st, target, progress=progress)
     obj = read(source, max_bytes=max_bytes, progress=progress)
     return write(target, obj, fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)

@@ -52,7 +52,7 @@ from ..model import LinearModel
 from ..sampling import Sampling
 from .npz import FORMAT, VERSION, btf_header, decode, encode
 
-__all__ = ["write_store", "read_store", "open_store", "is_store", "create_btf_store", "BtfStore",
+__all__ = ["write_store", "read_store", "open_store", "is_store", "create_btf_store", "copy_btf_store", "BtfStore",
            "BtfStoreWriter", "data_chunks"]
 
 _ATTR = "linbtf"
@@ -525,3 +525,28 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
             if np.isnan(np.asarray(writer.data[:, :1, start:stop])).any():
                 raise ShapeError(f"{path}: columns {start}..{stop - 1} were never written")
         _finish(group, header)
+
+
+def copy_btf_store(source: BtfStore | str | os.PathLike, target: str | os.PathLike, *,
+                   progress: bool = False) -> Path:
+    """Rewrite a BTF store in the current layout (:data:`STORE_LAYOUT`), a shard at a time (any size).
+
+    What ``linbtf convert OLD.zarr NEW.zarr`` does for a BTF store, e.g. to
+    give a layout-1 store the mapped reads of layout 2. Values, sampling,
+    channels, colour model, name and meta are kept exactly.
+
+    Returns
+    -------
+    Path
+        The written target.
+    """
+    from tqdm.auto import tqdm
+
+    st = source if isinstance(source, BtfStore) else BtfStore(source)
+    with create_btf_store(target, st.sampling, st.shape, channels=st.channels, color_model=st.color_model,
+                          name=st.name, meta=st.meta) as w:
+        width = w.block_columns
+        for a in tqdm(range(0, st.m, width), desc="convert", unit="shard", disable=not progress):
+            b = min(st.m, a + width)
+            w.write_columns(a, np.stack([st.columns(c, a, b) for c in range(len(st.channels))]))
+    return Path(target)

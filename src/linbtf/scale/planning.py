@@ -96,7 +96,8 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
     fit_one = passes * per_pass + dense
     _, shard = data_chunks(n, m)
     # The block width the worker's budget allows, as the out-of-core planner chooses it (whole shards).
-    width = plan_blocks(n, m, rank, memory=worker_memory, method="randomized", align=shard[1]).block_columns
+    width = plan_blocks(n, m, rank, memory=worker_memory, method="randomized", align=shard[1],
+                        view_width=shard[1]).block_columns
     workers = machines * workers_per_machine
     fits = materials * channels
     fit_total = math.ceil(fits / workers) * fit_one
