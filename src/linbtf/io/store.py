@@ -18,7 +18,7 @@ map a shard file and multiply it where it lies in the page cache, without
 decoding or copying it (:meth:`BtfStore.columns`), and one image (a row)
 costs one inner chunk per shard. No compression: measured float32 BTF values
 compress poorly and the passes are bound by read throughput. Stores of
-layout 1 (square 256 x 256 inner chunks, written before linbtf 0.4) read as
+layout 1 (square 256 x 256 inner chunks, what earlier versions wrote) read as
 before, through zarr's own decoder, about ten times slower per pass;
 ``linbtf convert OLD.zarr NEW.zarr`` rewrites one in layout 2.
 
