@@ -28,6 +28,7 @@ variants); Demmel et al., SIAM J. Sci. Comput. 34(1), 2012 (TSQR, used by
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import time
 from pathlib import Path
@@ -50,6 +51,28 @@ class CheckpointMismatch(LinbtfError):
 
 class Interrupted(LinbtfError):
     """Raised by the ``stop_after_blocks`` test hook: the run stopped as if killed."""
+
+
+_BLAS = None
+
+
+@contextlib.contextmanager
+def _one_thread():
+    """BLAS on one thread, for the small products of a block step (l x l results, w x l by l x l).
+
+    Waking the BLAS worker threads for a product of a few MFLOP costs more
+    than it saves when the cores are busy: on the 2-core test machine at a
+    load of 10, the float64 Gram of each B_j^T Q (2,304 x 84) took 84 ms
+    threaded and under 2 ms on one thread -- threaded, half of an rmatmul
+    pass. The block products themselves stay threaded.
+    """
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    with _BLAS.limit(limits=1, user_api="blas"):
+        yield
 
 
 # -- checkpoints -----------------------------------------------------------------------------------
@@ -245,7 +268,8 @@ class BlockPasses:
                 if i + 1 < len(todo):
                     nxt = pool.submit(reader, *todo[i + 1])
                 tg = time.perf_counter()
-                step(a, b, block, acc)
+                with _one_thread() if not reads_data else contextlib.nullcontext():
+                    step(a, b, block, acc)  # passes over long arrays only: all of it small products
                 self.info.gemm_seconds += time.perf_counter() - tg
                 self.info.gemm_flops += flops_per_col * (b - a)
                 del block
@@ -276,7 +300,10 @@ class BlockPasses:
         if self._written.get(Z.scratch.path.stem) != Z.generation:
             raise LinbtfError("internal error: a long array was read after a later pass overwrote it")
         blk = Z.scratch.read(a, b)
-        return blk if Z.C is None else blk @ Z.C
+        if Z.C is None:
+            return blk
+        with _one_thread():
+            return blk @ Z.C
 
     def _finite(self, part, a: int, b: int):
         """``part``, a block's product, checked: NaN or Inf in a block propagates into its products,
@@ -320,10 +347,13 @@ class BlockPasses:
         Z = self._new_scratch("Z", l)
 
         def step(a, b, block, acc):
-            Zj = self._finite((Q.T @ block).T, a, b)                # (b - a, l): B_j^T Q
+            # B_j^T Q as the transposed call: on a block (K = n long, N = w) OpenBLAS runs the swapped
+            # (Q^T B_j)^T at a third of the rate (benchmarks/scale.py, BENCHMARKS.md "page-cached").
+            Zj = self._finite(block.T @ Q, a, b)                     # (b - a, l), C-ordered
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
-            acc["G"] += Zj.T @ Zj
+            with _one_thread():
+                acc["G"] += Zj.T @ Zj
 
         G = self._run("rmatmul", {"G": np.zeros((l, l))}, step, flops_per_col=2.0 * n * l)["G"]
         return Z, G
