@@ -58,9 +58,11 @@ def test_lazy_handle_reads_blocks_without_the_whole(btf, tmp_path):
 
 def test_chunks_balance_rows_and_columns():
     (cr, cc), (sr, sc) = store.data_chunks(22801, 160000)
-    assert (cr, cc) == (256, 256)
-    assert sr >= 22801 and sr % cr == 0 and sc % cc == 0      # a shard spans every row
+    assert cc == sc and sc % store.COLUMN_ALIGN == 0                 # inner chunks as wide as the shard
+    assert sr >= 22801 and sr % cr == 0 and sr - 22801 < cr           # a shard spans every row, padded < 1 chunk
     assert 0.5 * store.SHARD_BYTES <= sr * sc * 4 <= store.SHARD_BYTES
+    assert 0.5 * store.INNER_BYTES <= cr * cc * 4 <= store.INNER_BYTES
+    assert store.data_chunks(6561, 576)[1] == (6667, 576)             # a narrow matrix: one shard, no padding
     assert store.data_chunks(10, 7) == ((10, 7), (10, 7))
 
 
@@ -138,35 +140,99 @@ def test_killed_writer_leaves_the_old_store(btf, tmp_path):
             store.read_store(d)
 
 
-def test_direct_shard_decoding_equals_zarr(small_sampling, tmp_path, monkeypatch):
-    """Whole shards decoded from the files give zarr's values exactly, edges and gaps included."""
-    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)          # several shards of 256 columns
+def _layout1(n, m, itemsize=4):
+    """What linbtf wrote before layout 2: square 256 x 256 inner chunks in shards of ~SHARD_BYTES."""
+    cr, cc = min(256, n), min(256, m)
+    rows = -(-n // cr) * cr
+    cols = min(max(cc, (store.SHARD_BYTES // (rows * itemsize)) // cc * cc), -(-m // cc) * cc)
+    return (cr, cc), (rows, cols)
+
+
+@pytest.fixture
+def sharded(small_sampling, tmp_path, monkeypatch):
+    """A two-channel store of several shards of 256 columns, the last one partial (713 = 2 x 256 + 201)."""
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)
     rng = np.random.default_rng(5)
     btf = linbtf.Btf(rng.random((2, small_sampling.n, 23 * 31), dtype=np.float32), sampling=small_sampling,
                      shape=(23, 31), channels=("a", "b"), color_model="custom")
-    h = store.open_store(store.write_store(tmp_path / "s.zarr", btf))
-    assert h._raw_layout() == (256, 256) and h.block_columns == 256 and h.m == 713
+    return btf, store.write_store(tmp_path / "s.zarr", btf)
+
+
+def test_a_shard_file_is_its_column_block(sharded):
+    """Layout 2 as the format defines it: shard bytes before the index = the block in C order (zarr wrote them)."""
+    btf, path = sharded
+    h = store.open_store(path)
+    assert h.layout == store.STORE_LAYOUT == 2 and h.block_columns == 256 and h.m == 713
+    rows = h.data.shards[1]
+    for si in range(3):
+        raw = np.fromfile(path / "data" / "c" / "1" / "0" / str(si), dtype="<f4", count=rows * 256)
+        block = raw.reshape(rows, 256)[:h.n, :min(256, h.m - 256 * si)]
+        assert np.array_equal(block, btf.data[1][:, 256 * si:256 * si + block.shape[1]])
+
+
+def test_mapped_reads_equal_the_data(sharded):
+    btf, path = sharded
+    h = store.open_store(path)
+    assert h.zero_copy
     for c in (0, 1):
-        full = h.columns(c, 0, h.m)                                    # shards 0, 1 and the partial last
-        assert np.array_equal(full, btf.data[c])
-        assert np.array_equal(h.columns(c, 100, 600), btf.data[c][:, 100:600])   # unaligned: via zarr
-    shard = tmp_path / "s.zarr" / "data" / "c" / "1" / "0" / "1"
+        for a, b in ((0, 256), (256, 512), (512, 713), (0, 713), (100, 600), (300, 400), (700, 713), (5, 5)):
+            assert np.array_equal(h.columns(c, a, b), btf.data[c][:, a:b]), (c, a, b)
+    one = h.columns(0, 256, 512)                       # within a shard: a read-only view of the mapped file
+    assert not one.flags.writeable and not one.flags.owndata
+    with pytest.raises(ValueError):
+        one[0, 0] = 1.0
+    assert h.columns(0, 0, 713).flags.owndata          # across shards: one copy into a new array
+
+
+def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
+    """A store written before layout 2 reads the same values, through zarr's decoder."""
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)
+    monkeypatch.setattr(store, "data_chunks", _layout1)
+    monkeypatch.setattr(store, "STORE_LAYOUT", 1)
+    rng = np.random.default_rng(6)
+    btf = linbtf.Btf(rng.random((1, small_sampling.n, 23 * 31), dtype=np.float32), sampling=small_sampling,
+                     shape=(23, 31), channels=("a",), color_model="custom")
+    h = store.open_store(store.write_store(tmp_path / "old.zarr", btf))
+    assert h.layout == 1 and h.data.chunks == (1, 256, 256) and not h.zero_copy
+    for a, b in ((0, 256), (0, 713), (100, 600), (512, 713)):
+        assert np.array_equal(h.columns(0, a, b), btf.data[0][:, a:b])
+    from linbtf import scale
+
+    exact = np.linalg.svd(btf.data[0].astype(np.float64), compute_uv=False)[:3]
+    got = scale.svd(h, 3, "gram", memory="64M", progress=False).S      # the passes read it too
+    np.testing.assert_allclose(got, exact, rtol=1e-5)
+    # `linbtf convert OLD.zarr NEW.zarr` rewrites it in layout 2, streamed, everything kept.
+    from linbtf.cli import main
+
+    monkeypatch.undo()
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)
+    assert main(["convert", str(tmp_path / "old.zarr"), str(tmp_path / "new.zarr")]) == 0
+    new = store.open_store(tmp_path / "new.zarr")
+    assert new.layout == 2 and new.zero_copy and new.block_columns == 256
+    back = new.to_btf()
+    assert np.array_equal(back.data, btf.data) and back.sampling == btf.sampling and back.meta == btf.meta
+    assert (back.channels, back.color_model, back.name, back.shape) == (btf.channels, "custom", btf.name, (23, 31))
+
+
+def test_damaged_shards_are_named(sharded):
+    btf, path = sharded
+    h = store.open_store(path)
+    shard = path / "data" / "c" / "1" / "0" / "1"
     raw = shard.read_bytes()
     shard.write_bytes(raw[:10])
-    with pytest.raises(FormatError, match="shorter than its index"):
+    with pytest.raises(FormatError, match="shorter than its chunk index"):
         h.columns(1, 256, 512)
     shard.write_bytes(raw[:-2000])                     # the index read from the wrong place
     with pytest.raises(FormatError, match=r"s.zarr/data/c/1/0/1: damaged shard of channel 'b' \(columns 256..511\)"):
         h.columns(1, 256, 512)
-    # One flipped bit in the index: the fast path checks its CRC32C as zarr does, and names the shard.
+    # One flipped bit in the index: the mapped read checks its CRC32C as zarr does, and names the shard.
     bad = bytearray(raw)
     bad[-10] ^= 1
     shard.write_bytes(bytes(bad))
-    with pytest.raises(FormatError, match="checksum of its chunk index"):
-        h.columns(1, 256, 512)
-    with pytest.raises(FormatError, match="damaged shard"):
-        h.columns(1, 300, 400)                          # unaligned: through zarr, the same naming
+    for a, b in ((256, 512), (300, 400), (0, 713)):
+        with pytest.raises(FormatError, match="checksum of its chunk index"):
+            h.columns(1, a, b)
     with pytest.raises(FormatError, match=r"data/c/1/0/1 \(chunk \(1, 0, 1\)\)"):
-        store.read_store(tmp_path / "s.zarr")           # whole reads find the damaged chunk too
+        store.read_store(path)                          # whole reads find the damaged chunk too
     shard.write_bytes(raw)
     assert np.array_equal(h.columns(1, 256, 512), btf.data[1][:, 256:512])   # negative control
