@@ -162,7 +162,8 @@ def test_non_finite_values_in_a_store_are_a_non_finite_error(tmp_path, coded):
     import zarr
 
     from linbtf.errors import FormatError
-    from linbtf.io.store import create_btf_store, read_store, write_store
+    from linbtf.io.store import create_btf_store, open_store, read_store, write_store
+    from linbtf.scale import outofcore
 
     for bad in (np.nan, np.inf):
         p = write_store(tmp_path / f"{bad}.zarr", coded)
@@ -171,6 +172,11 @@ def test_non_finite_values_in_a_store_are_a_non_finite_error(tmp_path, coded):
         with pytest.raises(NonFiniteError, match=rf"{p}.*channel 'G', row 7, column 5") as info:
             read_store(p)
         assert not isinstance(info.value, (ShapeError, FormatError))
+        # the lazy paths too: the whole BTF from the handle, and an out-of-core fit of the channel
+        with pytest.raises(NonFiniteError):
+            open_store(p).to_btf()
+        with pytest.raises(NonFiniteError, match="NaN or Inf"), np.errstate(invalid="ignore"):
+            outofcore.svd(p, 2, channel="G", memory="64M", progress=False)  # found in a block's products
     # Negative control: the untouched store reads back bit for bit.
     clean = write_store(tmp_path / "clean.zarr", coded)
     np.testing.assert_array_equal(read_store(clean).data, coded.data)
