@@ -54,7 +54,7 @@ def sampler_variance(seeds: int = 4, spp: int = 8, res: int = 64) -> None:
     from linbtf.render import mitsuba as lm
     from linbtf.render import scenes
 
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     model = linbtf.fit(linbtf.synth.material("specular", 16, "ubo2014", rng=1), 16)
     print(f"specular-s1 16x16, rank 16, ubo2014; sphere in a constant environment of radiance 1, {res} x {res}, "
           f"{spp} spp, paths up to 2, {seeds} seeds")
@@ -87,7 +87,7 @@ def main() -> None:
     from linbtf.render import mitsuba as lm
     from linbtf.render import scenes
 
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     print("machine:", describe())
     print(f"mitsuba {mi.MI_VERSION}, variant {mi.variant()}, DRJIT_LIBLLVM_PATH={lm.llvm_library()}")
     t0 = time.perf_counter()

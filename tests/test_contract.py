@@ -6,7 +6,7 @@
 - Every deliberate error is a :class:`linbtf.LinbtfError`: no bare
   ``raise ValueError``/``TypeError`` in the library.
 - Options are keyword-only after the data and the size in the public API of
-  the data model and I/O modules.
+  every public module (walked with pkgutil).
 
 Each check is a scan of the source (``ast``), so it sees every module, not
 only those a test imports; each has a negative control showing that it finds
@@ -160,13 +160,45 @@ def test_every_deliberate_error_is_a_linbtf_error():
 # Positional parameters with defaults that are the size (k, rank, sizes, top, block width) or a selection
 # (a channel, rows and columns), which the rule keeps positional; every other option is keyword-only.
 SIZE_OR_SELECTION = {"k", "rank", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
-API_MODULES = ["linbtf.basis", "linbtf.compare", "linbtf.btf", "linbtf.color", "linbtf.sampling",
-               "linbtf.io.npz", "linbtf.io.files", "linbtf.io.images", "linbtf.io.imagesets",
-               "linbtf.io.photographs", "linbtf.io.psm", "linbtf.io.ubo.header", "linbtf.io.ubo.handle",
-               "linbtf.io.ubo.decode", "linbtf.io.ubo.writer", "linbtf.workflows.chain",
-               "linbtf.workflows.comparison", "linbtf.workflows.export", "linbtf.workflows.layout",
-               "linbtf.workflows.training"]
-RECORDS = {"Comparison", "Exported"}  # result records: every field is data
+def public_modules() -> list[str]:
+    """Every public module of the package: walked, not listed, so that a new module is checked too."""
+    import pkgutil
+
+    import linbtf
+
+    return sorted(m.name for m in pkgutil.walk_packages(linbtf.__path__, "linbtf.")
+                  if not any(_private(p) for p in m.name.split(".")) and not m.name.endswith(".__main__"))
+
+
+API_MODULES = public_modules()
+# Result records: every field is data (a constructor taking options is not a record).
+RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", "SvdInfo", "OutOfCoreInfo", "Choice"}
+# Parameters with a default that are the data itself, not an option of it.
+DATA_DEFAULTS = {
+    "linbtf.rng": {"as_generator(rng)", "seed_of(rng)"},  # the random state is what they coerce
+    "linbtf.cli": {"main(argv)"},                         # the command line (None: sys.argv)
+    "linbtf.demo": {"run_demo(out)"},                     # the output folder the demo writes
+    "linbtf.view.browser": {"ViewerPage.evaluate(arg)"},  # Playwright's Page.evaluate(expression, arg)
+}
+# Left in other engineers' modules (issue 18, item 2): options still positional, by module.
+# engine (linalg, model, scale), perf (linalg.backends), materials (synth, report, experiments.bases).
+KNOWN_POSITIONAL_OPTIONS: dict[str, set[str]] = {
+    "linbtf.experiments.bases": {"fit_database(total)"},
+    "linbtf.linalg.backends.passes": {"NumpyPasses.__init__(backend)", "make_passes(backend)"},
+    "linbtf.linalg.backends.select": {"get_backend(name)"},
+    "linbtf.linalg.backends.torch": {"TorchBackend.__init__(device)"},
+    "linbtf.linalg.kernels": {"column_blocks(entries)", "sketch_rows(dtype)", "sketch_width(oversample)"},
+    "linbtf.linalg.svd": {"truncated_svd(method)"},
+    "linbtf.model": {"ChannelModel.__init__(norm2)", "ChannelModel.__init__(spectrum)", "ChannelModel.relative_error(B)", "LinearModel.__init__(color_model)", "LinearModel.__init__(infos)", "LinearModel.__init__(meta)", "LinearModel.__init__(name)", "LinearModel.psnr(per_texture)", "LinearModel.relative_error(btf)"},
+    "linbtf.report.figures": {"eigen_abrdfs(count)", "eigen_abrdfs(title)", "reconstructions(title)", "save(dpi)", "spectra(title)"},
+    "linbtf.report.html": {"Report.__init__(parts)", "Report.figure(caption)", "Report.paragraph(css)", "Report.section(text)"},
+    "linbtf.scale.distributed": {"cluster(scheduler)", "cluster(workers)", "svd(method)", "tree_sum(split_every)"},
+    "linbtf.scale.outofcore": {"fixed_bytes(factors)", "prepare(view_width)", "svd(method)"},
+    "linbtf.scale.source": {"ColumnSource.__init__(align)", "ColumnSource.__init__(identity)", "ColumnSource.__init__(view_width)", "memory_budget(memory)"},
+    "linbtf.synth.materials": {"database(kinds)", "database(per_kind)", "database(sampling)", "database(seed)", "database(size)", "iter_database(kinds)", "iter_database(per_kind)", "iter_database(sampling)", "iter_database(seed)", "iter_database(size)", "material(rng)", "material(sampling)", "material(size)", "material_to_store(rng)", "material_to_store(sampling)", "material_to_store(size)"},
+    "linbtf.synth.noise": {"spectral_noise(beta)"},
+    "linbtf.synth.surfaces": {"Surface.__init__(ambient)", "Surface.__init__(params)"},
+}
 
 
 def positional_options(module) -> set[str]:
@@ -192,9 +224,18 @@ def test_positional_option_scan_finds_a_planted_one():
     assert positional_options(mod) == {"f(color)"}
 
 
+def test_api_modules_are_walked():
+    assert {"linbtf.basis", "linbtf.acquisition.camera", "linbtf.scale.outofcore", "linbtf.render.scenes"} <= set(
+        API_MODULES)
+    assert not [m for m in API_MODULES if any(_private(p) for p in m.split("."))]
+
+
 @pytest.mark.parametrize("name", API_MODULES)
 def test_public_options_are_keyword_only(name):
-    assert positional_options(importlib.import_module(name)) == set()
+    found = positional_options(importlib.import_module(name)) - DATA_DEFAULTS.get(name, set())
+    known = KNOWN_POSITIONAL_OPTIONS.get(name, set())
+    assert found - known == set(), "options after the data and the size are keyword-only"
+    assert known - found == set(), "fixed: remove these from KNOWN_POSITIONAL_OPTIONS"
 
 
 def root_imports(source: str, path: Path) -> set[str]:
@@ -230,8 +271,8 @@ def base_class_raises(source: str, path: Path) -> set[str]:
 
 # Files of other engineers that still raise the base class (a subclass each: ArgumentError for option
 # combinations, FormatError for files, ...): cli/bases.py (materials), cli/core.py's fit and scale/*
-# (engine), cli/multiplex.py and cli/sparse.py (acquisition).
-BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py", "cli/multiplex.py", "cli/sparse.py",
+# (engine).
+BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py",
                     "scale/blocks.py", "scale/distributed.py", "scale/source.py"}
 
 

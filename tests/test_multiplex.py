@@ -46,7 +46,7 @@ class TestSMatrix:
         assert defining_property(mx.s_matrix(n, construction="twin-prime"))
 
     def test_row_weight_and_bool_dtype(self):
-        S = mx.s_matrix(63, bool)
+        S = mx.s_matrix(63, dtype=bool)
         assert S.dtype == bool
         assert (S.sum(axis=1) == 32).all()
 
@@ -218,17 +218,17 @@ class TestGain:
     def test_closed_forms(self):
         n = np.array([7, 15, 63, 255])
         assert np.allclose(mx.predicted_gain(n), (n + 1) / (2 * np.sqrt(n)))
-        assert np.allclose(mx.predicted_gain(n, 1e12), np.sqrt((n + 1) / (2 * n)), rtol=1e-6)
-        assert np.allclose(mx.predicted_gain(n, (n - 1) / (n + 1)), 1.0)
+        assert np.allclose(mx.predicted_gain(n, photon_to_read=1e12), np.sqrt((n + 1) / (2 * n)), rtol=1e-6)
+        assert np.allclose(mx.predicted_gain(n, photon_to_read=(n - 1) / (n + 1)), 1.0)
         with pytest.raises(AcquisitionError):
-            mx.predicted_gain(7, -1.0)
+            mx.predicted_gain(7, photon_to_read=-1.0)
 
     def _measure(self, cam, M, electrons, pixels=20000, seed=0):
         gen = np.random.default_rng(seed)
         n = M.shape[1]
         L = np.full((n, pixels), electrons / cam.flux, np.float32)
         single = mx.acquire(cam, L, exposure=1.0, rng=gen)
-        mux = mx.acquire(cam, L, M, exposure=1.0, rng=gen)
+        mux = mx.acquire(cam, L, M=M, exposure=1.0, rng=gen)
         return float(np.std(single.values - L) / np.std(mx.demultiplex(M, mux) - L))
 
     def test_signal_independent_gain(self):
@@ -244,19 +244,19 @@ class TestGain:
         chi = 1e4 / cam.floor_variance
         g = self._measure(cam, mx.s_matrix(63), 1e4)
         assert g < 1
-        assert abs(g / mx.predicted_gain(63, chi) - 1) < 0.03
+        assert abs(g / mx.predicted_gain(63, photon_to_read=chi) - 1) < 0.03
 
 
 class TestCamera:
     def test_seeded_and_shaped(self):
         cam = mx.Camera()
         L = np.random.default_rng(0).random((7, 3, 5)).astype(np.float32)
-        a = mx.acquire(cam, L, mx.s_matrix(7), rng=42)
-        b = mx.acquire(cam, L, mx.s_matrix(7), rng=42)
+        a = mx.acquire(cam, L, M=mx.s_matrix(7), rng=42)
+        b = mx.acquire(cam, L, M=mx.s_matrix(7), rng=42)
         assert np.array_equal(a.values, b.values)
         assert a.values.shape == (7, 3, 5) and a.values.dtype == np.float32 and a.exposure.shape == (7,)
         assert a.time == pytest.approx(a.exposure.sum())
-        assert not np.array_equal(a.values, mx.acquire(cam, L, mx.s_matrix(7), rng=43).values)
+        assert not np.array_equal(a.values, mx.acquire(cam, L, M=mx.s_matrix(7), rng=43).values)
 
     def test_unbiased_and_variance_model(self):
         cam = mx.Camera(read_noise=8)
@@ -274,7 +274,7 @@ class TestCamera:
         L = np.random.default_rng(2).random((11, 5000)).astype(np.float32)
         t = mx.auto_exposure(cam, L)
         assert np.allclose(cam.flux * t * L.max(axis=1), 0.9 * cam.full_well)
-        assert not mx.acquire(cam, L, mx.s_matrix(11), rng=0).saturated.any()
+        assert not mx.acquire(cam, L, M=mx.s_matrix(11), rng=0).saturated.any()
 
     def test_saturation_is_flagged_and_clipped(self):
         cam = mx.Camera()
@@ -314,7 +314,7 @@ class TestCamera:
         with pytest.raises(ShapeError):
             mx.simulate(cam, np.ones((2, 3)), [1.0, 2.0, 3.0])
         with pytest.raises(ShapeError, match="does not fit"):
-            mx.acquire(cam, np.ones((5, 3)), mx.s_matrix(7))
+            mx.acquire(cam, np.ones((5, 3)), M=mx.s_matrix(7))
         with pytest.raises(AcquisitionError):
             mx.Camera(full_well=-1)
         with pytest.raises(AcquisitionError):
@@ -332,7 +332,7 @@ class TestDenoise:
     def test_project_is_the_orthogonal_projection(self):
         U = _orthonormal(300, 20).astype(np.float32)
         B = np.random.default_rng(1).standard_normal((300, 7, 6)).astype(np.float32)
-        got = mx.denoise(U, B, "project")
+        got = mx.denoise(U, B, method="project")
         U64 = U.astype(np.float64)
         ref = (U64 @ (U64.T @ B.reshape(300, -1))).reshape(B.shape)
         assert got.shape == B.shape
@@ -344,7 +344,7 @@ class TestDenoise:
         clean = U @ rng.standard_normal((10, 500))
         perp = rng.standard_normal((200, 500))
         perp -= U @ (U.T @ perp)
-        got = mx.denoise(U, (clean + perp).astype(np.float32), "project")
+        got = mx.denoise(U, (clean + perp).astype(np.float32), method="project")
         assert np.abs(got - clean).max() <= 200 * 8 * EPS32 * np.abs(clean + perp).max()
 
     def test_shrinkage_beats_projection(self):
@@ -358,19 +358,19 @@ class TestDenoise:
         def err(D):
             return np.linalg.norm(D - clean) / np.linalg.norm(clean)
 
-        e_proj = err(mx.denoise(U, noisy, "project"))
-        e_shrink = err(mx.denoise(U, noisy, "shrink"))  # noise estimated from the residual
-        e_wiener = err(mx.denoise(U, noisy, "wiener", S=S, noise_var=sigma**2))
+        e_proj = err(mx.denoise(U, noisy, method="project"))
+        e_shrink = err(mx.denoise(U, noisy, method="shrink"))  # noise estimated from the residual
+        e_wiener = err(mx.denoise(U, noisy, method="wiener", S=S, noise_var=sigma**2))
         assert e_shrink < 0.8 * e_proj and e_wiener < 0.8 * e_proj
         # Negative control: without noise the shrinkage is the projection.
-        assert np.allclose(mx.denoise(U, noisy, "shrink", noise_var=0.0), mx.denoise(U, noisy, "project"), atol=1e-5)
+        assert np.allclose(mx.denoise(U, noisy, method="shrink", noise_var=0.0), mx.denoise(U, noisy, method="project"), atol=1e-5)
 
     def test_noise_estimate_from_residual(self):
         rng = np.random.default_rng(5)
         U = _orthonormal(500, 5)
         noise = 0.1 * rng.standard_normal((500, 400)).astype(np.float32)
         # Pure noise: the residual estimate finds it, and every coefficient is shrunk almost to zero.
-        assert np.linalg.norm(mx.denoise(U, noise, "shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, "project"))
+        assert np.linalg.norm(mx.denoise(U, noise, method="shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, method="project"))
 
     def test_basis_object(self):
         from linbtf.basis import Basis
@@ -381,24 +381,24 @@ class TestDenoise:
         U = _orthonormal(50, 4)
         basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, channel="Y", color_model="yuv")
         B = np.random.default_rng(6).standard_normal((50, 30)).astype(np.float32)
-        assert np.allclose(mx.denoise(basis, B, "wiener"), mx.denoise(U, B, "wiener", S=basis.S))
+        assert np.allclose(mx.denoise(basis, B, method="wiener"), mx.denoise(U, B, method="wiener", S=basis.S))
 
     def test_bad_input(self):
         U = _orthonormal(30, 4)
         B = np.ones((30, 5), np.float32)
         with pytest.raises(AcquisitionError, match="unknown denoising"):
-            mx.denoise(U, B, "median")
+            mx.denoise(U, B, method="median")
         with pytest.raises(AcquisitionError, match="needs the basis' singular values"):
-            mx.denoise(U, B, "wiener")
+            mx.denoise(U, B, method="wiener")
         with pytest.raises(ShapeError):
             mx.denoise(U, np.ones((29, 5)))
         B[2, 3] = np.nan
         with pytest.raises(AcquisitionError, match="NaN"):
             mx.denoise(U, B)
         with pytest.raises(ShapeError, match="noise_var"):
-            mx.denoise(U, np.ones((30, 5)), "shrink", noise_var=np.ones(7))
+            mx.denoise(U, np.ones((30, 5)), method="shrink", noise_var=np.ones(7))
         with pytest.raises(AcquisitionError, match="spans everything"):
-            mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), "shrink")
+            mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), method="shrink")
 
 
 class TestAuto:
@@ -418,7 +418,7 @@ class TestAuto:
         T = U @ (rng.standard_normal((8, 2000)) * np.geomspace(4, 0.5, 8)[:, None]) + 5 * U[:, :1]
         D, V = self._mux(T, 0.3, 1)
         err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
-        shrink, auto = err(mx.denoise(U, D, "shrink", noise_var=V)), err(mx.denoise(U, D, "auto", noise_var=V))
+        shrink, auto = err(mx.denoise(U, D, method="shrink", noise_var=V)), err(mx.denoise(U, D, method="auto", noise_var=V))
         assert shrink < 0.5 * err(D)  # the gain to keep
         assert auto <= 1.05 * shrink
         # estimated noise (no noise_var): the basis fits everywhere, so the estimate is the noise itself
@@ -432,7 +432,7 @@ class TestAuto:
         D, V = self._mux(T, 0.3, 2)
         err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
         auto, info = mx.denoise(U, D, noise_var=V, return_info=True)
-        assert err(mx.denoise(U, D, "project")) > 2 * err(D)  # the failure auto must avoid
+        assert err(mx.denoise(U, D, method="project")) > 2 * err(D)  # the failure auto must avoid
         assert err(auto) <= 1.01 * err(D)
         # where the basis fits (second half) it still denoises
         half = slice(1000, None)
@@ -493,16 +493,16 @@ def test_capture_views_is_the_capture_loop():
     rng = np.random.default_rng(0)
     I = rng.uniform(0.01, 0.02, (3, 7, 40)).astype(np.float32)
     M = mx.s_matrix(7)
-    est, var, sat, expo, total = mx.capture_views(cam, I, M, scale=0.5, rng=5)
+    est, var, sat, expo, total = mx.capture_views(cam, I, M=M, scale=0.5, rng=5)
     gen = np.random.default_rng(5)
-    caps = [mx.acquire(cam, I[v], M, scale=0.5, rng=gen) for v in range(3)]
+    caps = [mx.acquire(cam, I[v], M=M, scale=0.5, rng=gen) for v in range(3)]
     assert np.array_equal(est, np.stack([mx.demultiplex(M, c, on_saturated="ignore") for c in caps]))
     assert np.array_equal(var, np.stack([mx.demultiplexed_variance(M, c.variance) for c in caps]))
     assert total == pytest.approx(sum(c.time for c in caps)) and expo.shape == (3, 7) and not sat.any()
-    raw = mx.capture_views(cam, I, M, scale=0.5, demux=False, rng=5)[0]
+    raw = mx.capture_views(cam, I, M=M, scale=0.5, demux=False, rng=5)[0]
     assert np.array_equal(raw, np.stack([c.values for c in caps]))
     with pytest.raises(AcquisitionError, match="whole numbers"):
-        mx.capture_views(cam, I, M, scale=1.5)
+        mx.capture_views(cam, I, M=M, scale=1.5)
 
 
 # -- experiment and CLI ---------------------------------------------------------------------------
@@ -525,7 +525,7 @@ class TestExperiment:
     def test_noise_gain_part(self):
         from linbtf.experiments.multiplex import measured_gain
 
-        g = measured_gain((7, 15), pixels=4000, chis=(0.01, 100.0))
+        g = measured_gain(orders=(7, 15), pixels=4000, chis=(0.01, 100.0))
         for n in ("7", "15"):
             e = g["signal_independent"][n]
             assert abs(e["measured"] / e["predicted"] - 1) < 0.05
@@ -539,11 +539,11 @@ class TestExperiment:
 
         opts = {"pixels": 500, "chis": (1.0,)}
         with pytest.warns(DeprecationWarning, match="use rng="):
-            old = measured_gain((7,), seed=3, **opts)
-        assert old == measured_gain((7,), rng=3, **opts)
-        assert old != measured_gain((7,), rng=4, **opts)  # negative control: the seed matters
+            old = measured_gain(orders=(7,), seed=3, **opts)
+        assert old == measured_gain(orders=(7,), rng=3, **opts)
+        assert old != measured_gain(orders=(7,), rng=4, **opts)  # negative control: the seed matters
         with pytest.raises(ArgumentError):
-            measured_gain((7,), rng="three", **opts)
+            measured_gain(orders=(7,), rng="three", **opts)
 
     def test_run_tiny(self, tmp_path):
         from linbtf.experiments import multiplex

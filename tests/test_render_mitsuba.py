@@ -100,7 +100,7 @@ PAIRS = [(30 + 81 * 12), (50 + 81 * 3)]
 @needs_llvm
 @pytest.mark.parametrize("row", PAIRS)
 def test_patch_at_a_measured_pair_renders_the_models_texture(model, sampling, row):
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     img, texel, interior = _patch_case(mi, model, sampling, row, px_per_texel=8)
     assert interior.sum() > 0.3 * interior.size
     ref = _reference_texture(model, row)
@@ -118,7 +118,7 @@ def test_patch_at_a_measured_pair_renders_the_models_texture(model, sampling, ro
 
 
 def test_patch_in_scalar_rgb(model, sampling):
-    mi = lm.import_mitsuba("scalar_rgb")
+    mi = lm.import_mitsuba(variant="scalar_rgb")
     row = 30  # light 30 seen from the normal: 4 x 4 pixels a texel, 2 x 2 of them wholly inside it
     img, texel, interior = _patch_case(mi, model, sampling, row, px_per_texel=4, spp=1)
     assert interior.sum() > 0.1 * interior.size
@@ -158,7 +158,7 @@ def _mitsuba_lambert_ggx(alpha, albedo):
 
 @needs_llvm
 def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lambert_ggx):
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     s = linbtf.sampling.dome1()
     from linbtf.synth.render import render
 
@@ -212,7 +212,7 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
 @needs_llvm
 @pytest.mark.parametrize("sampler, theta_i", [("lobes", 0.0), ("lobes", 50.0), ("cosine", 50.0)])
 def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
-    lm.import_mitsuba("llvm_ad_rgb")
+    lm.import_mitsuba(variant="llvm_ad_rgb")
     import drjit as dr
     from mitsuba import chi2
 
@@ -246,7 +246,7 @@ def white_lambert(sampling):
 
 @needs_llvm
 def test_white_furnace(white_lambert):
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
 
     def furnace(cosine):
         d = scenes.scene_dict(mi, lm.bsdf_dict(white_lambert, cosine=cosine), scene="sphere", light=None,
@@ -311,7 +311,7 @@ def test_cli_render_writes_png_and_exr(model, tmp_path):
         assert np.asarray(im).max() > 0
     assert main(["render", str(path), "-o", str(tmp_path / "p.exr"), "--scene", "patch", "--view", "30,0",
                  "--light", "20,90", "--resolution", "16", "--spp", "1", "--max-depth", "2"]) == 0
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     exr = np.asarray(mi.Bitmap(str(tmp_path / "p.exr")))
     assert exr.shape == (16, 16, 3) and np.isfinite(exr).all() and exr.max() > 0
 
@@ -364,7 +364,7 @@ def test_real_rti_photographs_render_as_themselves():
     s = linbtf.sampling.Sampling(lights, np.tile([0.0, 0.0, 1.0], (n, 1)), name="rti-lion")
     btf = linbtf.Btf(imgs.reshape(n, h * w, 3).transpose(2, 0, 1), s, (h, w), color_model="rgb")
     model = linbtf.fit(btf, 24, color_model="rgb")
-    mi = lm.import_mitsuba("llvm_ad_rgb")
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     row = int(np.argmax(lights[:, 2] < 0.8))  # an oblique light
     img, texel, interior = _patch_case(mi, model, s, row, px_per_texel=3, spp=1)
     assert interior.sum() > 0.1 * interior.size

@@ -63,7 +63,7 @@ class TestReconstructClosedForms:
         rows = sp.select(U, 25)
         X, *_ = np.linalg.lstsq(U[rows].astype(np.float64), B[rows].astype(np.float64), rcond=None)
         ref = U.astype(np.float64) @ X
-        R = sp.reconstruct(U, rows, B[rows], "pinv")
+        R = sp.reconstruct(U, rows, B[rows], method="pinv")
         assert R.shape == B.shape and R.dtype == np.float32
         assert np.abs(R - ref).max() < 50 * EPS32 * np.abs(ref).max() * sp.condition_number(U[rows])
 
@@ -73,10 +73,10 @@ class TestReconstructClosedForms:
         A = U[rows].astype(np.float64)
         lam = 0.3
         X = np.linalg.solve(A.T @ A + lam * np.eye(A.shape[1]), A.T @ B[rows].astype(np.float64))
-        R = sp.reconstruct(U, rows, B[rows], "tikhonov", lam=lam)
+        R = sp.reconstruct(U, rows, B[rows], method="tikhonov", lam=lam)
         assert np.abs(R - U @ X).max() < 100 * EPS32 * np.abs(U @ X).max()
-        pinv = sp.reconstruct(U, rows, B[rows], "pinv")
-        R0 = sp.reconstruct(U, rows, B[rows], "tikhonov", lam=1e-12)
+        pinv = sp.reconstruct(U, rows, B[rows], method="pinv")
+        R0 = sp.reconstruct(U, rows, B[rows], method="tikhonov", lam=1e-12)
         assert np.abs(R0 - pinv).max() < 100 * EPS32 * np.abs(pinv).max()
         # and lambda = 0.3 is visibly not the pinv (the comparison can tell)
         assert np.abs(R - pinv).max() > 1e-3
@@ -89,10 +89,10 @@ class TestReconstructClosedForms:
         prior = np.linspace(4.0, 0.5, k) ** 2
         noise = 0.01
         post = np.linalg.solve(A.T @ A / noise + np.diag(1 / prior), A.T @ B[rows].astype(np.float64) / noise)
-        R = sp.reconstruct(U, rows, B[rows], "map", noise_var=noise, prior_var=prior)
+        R = sp.reconstruct(U, rows, B[rows], method="map", noise_var=noise, prior_var=prior)
         assert np.abs(R - U @ post).max() < 200 * EPS32 * np.abs(U @ post).max()
         # a different prior gives a different answer
-        R2 = sp.reconstruct(U, rows, B[rows], "map", noise_var=noise, prior_var=prior[::-1].copy())
+        R2 = sp.reconstruct(U, rows, B[rows], method="map", noise_var=noise, prior_var=prior[::-1].copy())
         assert np.abs(R2 - R).max() > 1e-3
 
     def test_map_evidence_recovers_noise(self):
@@ -105,11 +105,11 @@ class TestReconstructClosedForms:
         X = rng.standard_normal((k, m)) * (np.sqrt(c) * S)[:, None]
         rows = np.sort(rng.choice(n, s, replace=False))
         measured = U[rows] @ X + np.sqrt(noise) * rng.standard_normal((s, m))
-        R, info = sp.reconstruct(U, rows, measured, "map", S=S, return_info=True)
+        R, info = sp.reconstruct(U, rows, measured, method="map", S=S, return_info=True)
         assert info["noise_var"] == pytest.approx(noise, rel=0.1)
         assert info["prior_scale"] == pytest.approx(c, rel=0.1)
         # the posterior mean beats the plain solve on noisy data
-        pinv = sp.reconstruct(U, rows, measured, "pinv")
+        pinv = sp.reconstruct(U, rows, measured, method="pinv")
         assert _rel(R, U @ X) < _rel(pinv, U @ X)
 
     def test_gcv_and_lcurve_pick_a_sensible_lambda(self):
@@ -120,11 +120,11 @@ class TestReconstructClosedForms:
         B = U @ X
         rows = sp.select(U, s)
         noisy = B[rows] + 0.05 * rng.standard_normal((s, m))
-        errs = {lam: _rel(sp.reconstruct(U, rows, noisy, "tikhonov", lam=lam), B)
+        errs = {lam: _rel(sp.reconstruct(U, rows, noisy, method="tikhonov", lam=lam), B)
                 for lam in np.geomspace(1e-6, 10, 29)}
         best = min(errs.values())
         for rule in ("gcv", "lcurve"):
-            R, info = sp.reconstruct(U, rows, noisy, "tikhonov", lam=rule, return_info=True)
+            R, info = sp.reconstruct(U, rows, noisy, method="tikhonov", lam=rule, return_info=True)
             assert info["lambda"] > 0
             assert _rel(R, B) < 1.5 * best
         # negative control: a lambda far too large is much worse than the rules' choice
@@ -135,10 +135,10 @@ class TestReconstructClosedForms:
         rows = sp.select(U, 20)
         S = np.geomspace(3, 1, U.shape[1])
         out = np.full(B.shape, np.nan, dtype=np.float32)
-        R = sp.reconstruct(U, rows, B[rows], "map", S=S, out=out)
+        R = sp.reconstruct(U, rows, B[rows], method="map", S=S, out=out)
         # written in place, and the same numbers as without out= (bit for bit: the same column blocks)
         assert R is out
-        assert np.array_equal(out, sp.reconstruct(U, rows, B[rows], "map", S=S))
+        assert np.array_equal(out, sp.reconstruct(U, rows, B[rows], method="map", S=S))
 
     def test_prior_mean_closed_forms(self, problem):
         """Tikhonov and MAP around a prior mean against their normal equations."""
@@ -153,22 +153,22 @@ class TestReconstructClosedForms:
         T = np.sqrt(var) / np.sqrt(var).max()
         lam = 0.3
         want = x0[:, None] + np.linalg.solve(A.T @ A + lam * np.diag(1 / T**2), A.T @ (b - (A @ x0)[:, None]))
-        got = sp.reconstruct(U, rows, b, "tikhonov", lam=lam, prior_mean=x0, prior_var=var)
+        got = sp.reconstruct(U, rows, b, method="tikhonov", lam=lam, prior_mean=x0, prior_var=var)
         Uf = U.astype(np.float64)
         assert _rel(got, Uf @ want) < 200 * EPS32
         alpha = 0.05
         C = np.diag(var)
         post = x0[:, None] + C @ A.T @ np.linalg.solve(A @ C @ A.T + alpha * np.eye(len(rows)),
                                                        b - (A @ x0)[:, None])
-        got = sp.reconstruct(U, rows, b, "map", noise_var=alpha, prior_mean=x0, prior_var=var)
+        got = sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_mean=x0, prior_var=var)
         assert _rel(got, Uf @ post) < 200 * EPS32
         # pinv on the first s vectors, centred: x0 plus the solve of the residual on those vectors
-        got, info = sp.reconstruct(U, rows, b, "pinv", prior_mean=x0, return_info=True)
+        got, info = sp.reconstruct(U, rows, b, method="pinv", prior_mean=x0, return_info=True)
         X = np.tile(x0[:, None], (1, b.shape[1]))
         X[:7] += np.linalg.solve(A[:, :7], b - (A @ x0)[:, None])
         assert info["basis_size"] == 7 and _rel(got, Uf @ X) < 1e3 * EPS32 * info["kappa"]
         # negative control: the prior mean matters (a zero mean gives another answer)
-        assert _rel(sp.reconstruct(U, rows, b, "map", noise_var=alpha, prior_var=var), Uf @ post) > 0.05
+        assert _rel(sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_var=var), Uf @ post) > 0.05
 
     def test_no_collapse_with_few_rows(self, problem):
         """Data with a large common mean, s < k: around the training mean, no method falls to zero."""
@@ -184,12 +184,12 @@ class TestReconstructClosedForms:
         assert np.allclose(prior[0], mean, atol=0.2) and np.allclose(np.sqrt(prior[1]), spread, rtol=0.25)
         rows = sp.select(U, 4)
         for method in ("tikhonov", "map"):
-            err = _rel(sp.reconstruct(U, rows, test[rows], method, prior_mean=prior[0], prior_var=prior[1]), test)
+            err = _rel(sp.reconstruct(U, rows, test[rows], method=method, prior_mean=prior[0], prior_var=prior[1]), test)
             assert err < 0.05, method
         # negative control: Tikhonov towards zero with GCV (the old default) loses most of the mean
-        assert _rel(sp.reconstruct(U, rows, test[rows], "tikhonov"), test) > 0.3
+        assert _rel(sp.reconstruct(U, rows, test[rows], method="tikhonov"), test) > 0.3
         # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
-        R, info = sp.reconstruct(U, rows, test[rows], "pinv", basis_size="risk", prior_mean=prior[0],
+        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", basis_size="risk", prior_mean=prior[0],
                                  prior_var=prior[1], return_info=True)
         assert 1 <= info["basis_size"] <= 4
         assert _rel(R, test) <= _rel(np.tile(Uf @ prior[0], (50, 1)).T, test) * (1 + 1e-6)
@@ -217,15 +217,15 @@ class TestSelect:
         rng = np.random.default_rng(1)
         for s in (10, 15, 40):
             greedy = sp.condition_number(U[sp.select(U, s)])
-            nielsen = sp.condition_number(U[sp.select(U, s, "nielsen", rng=2, candidates=30)])
+            nielsen = sp.condition_number(U[sp.select(U, s, method="nielsen", rng=2, candidates=30)])
             random = np.median([sp.condition_number(U[rng.choice(U.shape[0], s, replace=False)])
                                 for _ in range(20)])
             assert greedy < random and nielsen < random
 
     def test_nielsen_swaps_do_not_worsen(self, problem):
         U = problem[0]
-        no_swaps = sp.select(U, 12, "nielsen", rng=4, candidates=20, sweeps=0)
-        swaps = sp.select(U, 12, "nielsen", rng=4, candidates=20, sweeps=3)
+        no_swaps = sp.select(U, 12, method="nielsen", rng=4, candidates=20, sweeps=0)
+        swaps = sp.select(U, 12, method="nielsen", rng=4, candidates=20, sweeps=3)
         assert sp.condition_number(U[swaps]) <= sp.condition_number(U[no_swaps]) + 1e-12
 
     def test_prefix_property(self, problem):
@@ -265,10 +265,10 @@ class TestRobustness:
         rows = np.array([3, 5, 0, 1, 2, 4, 6, 7, 8, 9])[: U.shape[1]]
         U[rows[2]] = 0.0
         with pytest.raises(AcquisitionError, match="singular"):
-            sp.reconstruct(U, rows, np.ones((rows.size, 3)), "pinv")
+            sp.reconstruct(U, rows, np.ones((rows.size, 3)), method="pinv")
         assert sp.condition_number(U[rows]) == np.inf
         # regularised solves cope
-        assert np.isfinite(sp.reconstruct(U, rows, np.ones((rows.size, 3)), "tikhonov", lam=0.1)).all()
+        assert np.isfinite(sp.reconstruct(U, rows, np.ones((rows.size, 3)), method="tikhonov", lam=0.1)).all()
 
     @pytest.mark.parametrize("budget", [0, -3, 151, 2.5, True])
     def test_impossible_budget(self, problem, budget):
@@ -287,7 +287,7 @@ class TestRobustness:
         bad[4, 7] = np.nan
         for method in sp.RECONSTRUCT_METHODS:
             with pytest.raises(AcquisitionError, match=f"measured row 4 \\(angle pair {rows[4]}\\), column 7"):
-                sp.reconstruct(U, rows, bad, method, S=np.ones(U.shape[1]))
+                sp.reconstruct(U, rows, bad, method=method, S=np.ones(U.shape[1]))
         with pytest.raises(AcquisitionError, match="NaN"):
             sp.nearest_fill(linbtf.sampling.Sampling(np.tile([0, 0, 1.0], (150, 1)), np.tile([0, 0, 1.0], (150, 1))),
                             rows, bad)
@@ -304,15 +304,15 @@ class TestRobustness:
         with pytest.raises(SamplingError, match="out of range"):
             sp.reconstruct(U, np.r_[rows[:-1], 150], B[rows])
         with pytest.raises(AcquisitionError, match="unknown"):
-            sp.reconstruct(U, rows, B[rows], "lasso")
+            sp.reconstruct(U, rows, B[rows], method="lasso")
         with pytest.raises(AcquisitionError, match="singular values"):
-            sp.reconstruct(U, rows, B[rows], "map")  # a bare matrix carries no singular values
+            sp.reconstruct(U, rows, B[rows], method="map")  # a bare matrix carries no singular values
         with pytest.raises(AcquisitionError, match="noise variance must be positive"):
-            sp.reconstruct(U, rows, B[rows], "map", S=np.ones(10), noise_var=-0.1)
+            sp.reconstruct(U, rows, B[rows], method="map", S=np.ones(10), noise_var=-0.1)
         with pytest.raises(AcquisitionError, match="lam must be a number"):
-            sp.reconstruct(U, rows, B[rows], "tikhonov", lam="abc")
+            sp.reconstruct(U, rows, B[rows], method="tikhonov", lam="abc")
         with pytest.raises(AcquisitionError, match="unknown"):
-            sp.select(U, 5, "random")
+            sp.select(U, 5, method="random")
 
     def test_basis_of_another_channel(self, small_sampling):
         rng = np.random.default_rng(0)
@@ -320,8 +320,8 @@ class TestRobustness:
         rows = sp.select(lin, 8)
         B = rng.standard_normal((8, 5))
         with pytest.raises(AcquisitionError, match="codes 'Y' \\(linear.*'logY' \\(log\\)"):
-            sp.reconstruct(lin, rows, B, "map", channel="logY")
-        assert sp.reconstruct(lin, rows, B, "map", channel="Y").shape == (small_sampling.n, 5)
+            sp.reconstruct(lin, rows, B, method="map", channel="logY")
+        assert sp.reconstruct(lin, rows, B, method="map", channel="Y").shape == (small_sampling.n, 5)
 
     def test_basis_from_another_sampling(self, small_sampling, wood_small):
         other = linbtf.sampling.Sampling.tensor(small_sampling.light[:19] * [1, -1, 1], small_sampling.light[:19])
@@ -346,7 +346,7 @@ def test_reconstruct_btf_exact_in_span(wood_small):
     bases = {ch: Basis(cm.U, cm.S, wood_small.sampling, channel=ch) for ch, cm in model.channels.items()}
     target = model.reconstruct()  # the data projected onto the bases: exactly representable
     rows = sp.select(bases["logY"], 40)
-    rec = sp.reconstruct_btf(bases, rows, target.subset(rows), "pinv")
+    rec = sp.reconstruct_btf(bases, rows, target.subset(rows), method="pinv")
     assert rec.sampling == wood_small.sampling and rec.color_model == "ubo2014"
     for ch in conv.channels:
         kappa = sp.condition_number(bases[ch].U[rows])
@@ -616,11 +616,11 @@ def test_baselines_through_fill_btf(small_sampling):
     data = np.stack([F @ rng.uniform(0.1, 1, (6, 12)) for _ in range(3)]).astype(np.float32)
     btf = linbtf.btf.Btf(np.abs(data), samp, (3, 4), color_model="rgb", name="ptm-data")
     rows = np.arange(0, 30, 2)
-    out = sp.fill_btf(btf.subset(rows), samp, rows, "ptm")
+    out = sp.fill_btf(btf.subset(rows), samp, rows, method="ptm")
     assert out.n == 30 and out.channels == btf.channels
     assert np.allclose(out.data, sp.ptm_fill(samp, rows, btf.data[:, rows]))
     with pytest.raises(AcquisitionError, match="unknown baseline"):
-        sp.fill_btf(btf.subset(rows), samp, rows, "spline")
+        sp.fill_btf(btf.subset(rows), samp, rows, method="spline")
 
 
 # -- real data: the targets of issue 15 ----------------------------------------------------------------------
@@ -664,11 +664,11 @@ def test_psm_leave_one_object_out_never_collapses():
             rows = sp.plan_acquisition(U, s).rows
             for m in BASIS_METHODS:
                 opts = {"basis_size": "risk", "return_info": True} if m == "pinv" else {}
-                R = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, **opts)
+                R = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, **opts)
                 if m == "pinv":
                     R, info = R
                     # the former rule: the noise of the marginal likelihood alone
-                    old = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, basis_size="risk",
+                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, basis_size="risk",
                                          noise_var=info["alpha_evidence"])
                     err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)
@@ -685,7 +685,7 @@ def test_psm_leave_one_object_out_never_collapses():
                         channels=("logY",)) for o in names[1:]], samp.n, channel="logY", color_model="custom")
     rows = sp.plan_acquisition(U, 6).rows
     T = Y[names[0]]
-    assert _rel(sp.reconstruct(U.U, rows, T[rows], "tikhonov"), T) > 2 * err["tikhonov"][3]
+    assert _rel(sp.reconstruct(U.U, rows, T[rows], method="tikhonov"), T) > 2 * err["tikhonov"][3]
 
 
 def test_rti_lion_half_the_pixels():

@@ -206,7 +206,7 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     basis = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in others])
     B = np.ascontiguousarray(test.to_color_model("ubo2014").matrix("logY"))
     s = max(1, int(round(fraction * samp.n)))
-    rows = sp.select(basis, s, "greedy", seed, candidates=candidates)
+    rows = sp.select(basis, s, method="greedy", rng=seed, candidates=candidates)
     patch = sp.train_patches(basis, [(b.to_color_model("ubo2014").matrix("logY"), b.shape) for b in others],
                              clusters=4, q=32, rng=seed)
     errs, recs = evaluate(basis, B, rows, patch_model=patch, shape=test.shape)

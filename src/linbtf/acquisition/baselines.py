@@ -202,7 +202,7 @@ def hsh_fill(sampling: Sampling, rows, measured, *, order: int = 3) -> np.ndarra
     return _fit_fill(hsh_basis(light, order), rows, _check_many(measured, rows), f"HSH order {order}")
 
 
-def fill_btf(measured: Btf, sampling: Sampling, rows, method: str = "naive") -> Btf:
+def fill_btf(measured: Btf, sampling: Sampling, rows, *, method: str = "naive") -> Btf:
     """A whole BTF from a BTF of its measured images by a baseline of :data:`BASELINES`.
 
     Parameters

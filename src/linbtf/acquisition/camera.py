@@ -13,7 +13,7 @@ from .demux import as_patterns
 __all__ = ["Camera", "Capture", "auto_exposure", "simulate", "acquire"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Camera:
     """A linear camera: photons to electrons to digital numbers.
 
@@ -170,7 +170,7 @@ def _expose(camera: Camera, L: np.ndarray, t: np.ndarray, gen: np.random.Generat
     return (dn - np.float32(camera.black_level)) * np.float32(camera.gain), clipped
 
 
-def simulate(camera: Camera, radiance, exposure, rng=0) -> Capture:
+def simulate(camera: Camera, radiance, exposure, *, rng=0) -> Capture:
     """Capture expected radiance with a camera: one exposure, or an HDR bracket, per row.
 
     Parameters
@@ -226,7 +226,7 @@ def simulate(camera: Camera, radiance, exposure, rng=0) -> Capture:
     return Capture(values.astype(np.float32), t, saturated, variance.astype(np.float32))
 
 
-def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, scale: float = 1.0,
+def acquire(camera: Camera, I_single, *, M=None, exposure="auto", bracket=None, scale: float = 1.0,
             frames: int = 1, margin: float = 0.9, rng=0) -> Capture:
     """Simulate an acquisition: single-light captures (M = None) or multiplexed ones (``M @ I_single``).
 
@@ -284,12 +284,12 @@ def acquire(camera: Camera, I_single, M=None, *, exposure="auto", bracket=None, 
         raise AcquisitionError(f"frames must be a positive integer, got {frames!r}")
     t = np.asarray(t, dtype=np.float64) * scale
     gen = as_generator(rng)
-    cap = simulate(camera, L, t, gen)
+    cap = simulate(camera, L, t, rng=gen)
     if frames == 1:
         return cap
     values, variance, saturated = cap.values.astype(np.float64), cap.variance.astype(np.float64), cap.saturated
     for _ in range(frames - 1):
-        nxt = simulate(camera, L, t, gen)
+        nxt = simulate(camera, L, t, rng=gen)
         values += nxt.values
         variance += nxt.variance
         saturated = saturated | nxt.saturated
@@ -310,7 +310,7 @@ def _exposure_and_frames(scale: float) -> tuple[float, int]:
     return 1.0, frames
 
 
-def capture_views(camera: Camera, I_views, M=None, *, scale: float = 1.0, demux: bool = True, rng=0,
+def capture_views(camera: Camera, I_views, *, M=None, scale: float = 1.0, demux: bool = True, rng=0,
                   progress: bool = False):
     """Capture every view one light (M = None) or one pattern at a time, and demultiplex.
 
@@ -361,7 +361,7 @@ def capture_views(camera: Camera, I_views, M=None, *, scale: float = 1.0, demux:
     expo = np.empty(I_views.shape[:2])
     total = 0.0
     for v in tqdm(range(I_views.shape[0]), desc="capture", unit="view", disable=not progress):
-        cap = acquire(camera, I_views[v], M, scale=exposure_scale, frames=frames, rng=gen)
+        cap = acquire(camera, I_views[v], M=M, scale=exposure_scale, frames=frames, rng=gen)
         total += cap.time
         sat[v], expo[v] = cap.saturated, cap.exposure
         if M is None or not demux:

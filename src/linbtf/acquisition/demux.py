@@ -207,7 +207,7 @@ def demultiplexed_variance(M, variance) -> np.ndarray:
     return ((W * W).astype(dtype) @ V.astype(dtype, copy=False)).reshape((W.shape[0],) + trailing)
 
 
-def predicted_gain(n, photon_to_read: float | np.ndarray = 0.0):
+def predicted_gain(n, *, photon_to_read: float | np.ndarray = 0.0):
     """Noise-standard-deviation gain of an S-matrix of order n over single-light captures.
 
     Same exposure per capture; noise variance ``sigma_r^2 + lambda`` per

@@ -85,7 +85,7 @@ def _estimate_noise(r2: np.ndarray, dof: int, block: int) -> np.ndarray:
     return np.full(m, float(np.percentile(per, 10)))
 
 
-def denoise(U, B, method: str = "auto", *, S=None, noise_var=None, block: int = 16, channel: str | None = None,
+def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 16, channel: str | None = None,
             return_info: bool = False):
     """Remove demultiplexing noise with a basis.
 

@@ -163,7 +163,7 @@ class Plan:
             raise type(exc)(f"{path}: {exc}") from None
 
 
-def plan_acquisition(basis: Basis, budget: int, method: str = "greedy", rng=0, **options) -> Plan:
+def plan_acquisition(basis: Basis, budget: int, *, method: str = "greedy", rng=0, **options) -> Plan:
     """:func:`~linbtf.acquisition.selection.select` on a basis, with kappa(M U) and the noise gain reported.
 
     With fewer images than basis vectors (``budget < k``) any ``budget`` rows
@@ -187,7 +187,7 @@ def plan_acquisition(basis: Basis, budget: int, method: str = "greedy", rng=0, *
     if not isinstance(basis, Basis):
         raise AcquisitionError(f"a plan needs a linbtf Basis (it records its sampling), got {type(basis).__name__}")
     use = basis.truncate(budget) if isinstance(budget, (int, np.integer)) and 1 <= budget < basis.k else basis
-    rows = select(use, budget, method, rng, **options)
+    rows = select(use, budget, method=method, rng=rng, **options)
     k = min(use.k, rows.size)
     A = np.asarray(use.U[rows, :k], dtype=np.float64)
     groups = options.get("groups")

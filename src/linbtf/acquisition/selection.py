@@ -61,7 +61,7 @@ def _units(groups, n: int, sampling: Sampling | None) -> list[np.ndarray] | None
     return [np.sort(u) for u in np.split(order, bounds)]
 
 
-def select(U, budget: int, method: str = "greedy", rng=0, *, groups=None, candidates: int | None = None,
+def select(U, budget: int, *, method: str = "greedy", rng=0, groups=None, candidates: int | None = None,
            sweeps: int = 2, sampling: Sampling | None = None, progress: bool = False) -> np.ndarray:
     """Choose the angle pairs to measure: rows of U keeping kappa(M U) low.
 

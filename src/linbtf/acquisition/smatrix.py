@@ -105,7 +105,7 @@ def _twin_prime(n: int) -> np.ndarray:
     return _circulant(row)
 
 
-def s_matrix(n: int, dtype=np.uint8, *, construction: str | None = None) -> np.ndarray:
+def s_matrix(n: int, *, dtype=np.uint8, construction: str | None = None) -> np.ndarray:
     """The binary S-matrix of order ``n``.
 
     Parameters
@@ -238,7 +238,7 @@ def pattern_matrix(lights: int, *, remainder: str = "blocks", dtype=np.uint8) ->
     M = np.zeros((int(lights), int(lights)), dtype=dtype)
     start = 0
     for n in orders:
-        M[start : start + n, start : start + n] = s_matrix(n, dtype)
+        M[start : start + n, start : start + n] = s_matrix(n, dtype=dtype)
         start += n
     return M
 

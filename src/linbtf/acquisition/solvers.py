@@ -289,7 +289,7 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     return (T[:, None] * (Vt.T * f)) @ W.T, info
 
 
-def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_size=None, S=None, noise_var=None,
+def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_size=None, S=None, noise_var=None,
                 prior_mean=None, prior_var=None, rcond: float | None = None, out: np.ndarray | None = None,
                 sampling: Sampling | None = None, channel: str | None = None, return_info: bool = False):
     """The full (n x m) matrix from its measured rows, through a basis.
@@ -400,7 +400,7 @@ def _same_directions(a: Sampling, b: Sampling) -> bool:
     return a.n == b.n and np.allclose(a.light, b.light, atol=1e-6) and np.allclose(a.view, b.view, atol=1e-6)
 
 
-def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, method: str = "pinv",
+def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, *, method: str = "pinv",
                     **options) -> Btf:
     """A whole BTF from a BTF of its measured images, channel by channel.
 
@@ -446,6 +446,6 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, met
         raise AcquisitionError(f"no basis for channel(s) {missing}; bases given for {sorted(bases)}")
     out = np.empty((len(data.channels), samp.n, measured.m), dtype=np.float32)
     for i, ch in enumerate(data.channels):
-        reconstruct(bases[ch], rows, data.matrix(ch), method, out=out[i], channel=ch, **options)
+        reconstruct(bases[ch], rows, data.matrix(ch), method=method, out=out[i], channel=ch, **options)
     return Btf(out, samp, measured.shape, color_model=data.color_model, channels=data.channels,
                name=f"{measured.name}[sparse-{method}]", meta={**measured.meta, "sparse_rows": rows.tolist()})

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError, ColorError, FormatError, SamplingError, ShapeError
 from ._common import emit, non_negative_int, positive_float, positive_int, read_basis, read_btf
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
@@ -63,7 +63,7 @@ def _cmd_pattern(args) -> int:
 
 def _linear_matrix(btf, channel: str) -> np.ndarray:
     if channel not in _CHANNELS:
-        raise LinbtfError(f"channel must be one of {sorted(_CHANNELS)} (linear radiance), got {channel!r}")
+        raise ArgumentError(f"channel must be one of {sorted(_CHANNELS)} (linear radiance), got {channel!r}")
     return btf.to_color_model(_CHANNELS[channel]).matrix(channel)
 
 
@@ -92,13 +92,13 @@ def _cmd_simulate(args) -> int:
 
     btf = read_btf(args.file)
     if btf.sampling.grid is None:
-        raise LinbtfError(f"{args.file}: the sampling has no lights x views grid to multiplex over")
+        raise SamplingError(f"{args.file}: the sampling has no lights x views grid to multiplex over")
     lights, views = btf.sampling.grid
     B = _linear_matrix(btf, args.channel)
     Bv = B.reshape(views, lights, btf.m)
     M = np.eye(lights, dtype=np.uint8) if args.single else mx.pattern_matrix(lights)
     cam = mx.Camera(full_well=args.full_well, read_noise=args.read_noise, bits=args.bits, flux=args.flux)
-    captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M, scale=args.scale, demux=False,
+    captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M=M, scale=args.scale, demux=False,
                                                                       rng=args.seed, progress=not args.quiet)
     # stored (lights, views, m): one row per pattern, as demultiplex takes them
     _save_npz(args.output, patterns=M, captured=captured.transpose(1, 0, 2),
@@ -121,16 +121,16 @@ def _cmd_demux(args) -> int:
     from ..acquisition.checks import transform_of
 
     if args.denoise is not None and not args.basis:
-        raise LinbtfError("--denoise needs --basis (the basis that denoises)")
+        raise ArgumentError("--denoise needs --basis (the basis that denoises)")
     if args.block is not None and (args.denoise or "auto") != "auto":
-        raise LinbtfError(f"--block applies to --denoise auto only, not {args.denoise}")
+        raise ArgumentError(f"--block applies to --denoise auto only, not {args.denoise}")
     try:
         f = np.load(args.file)
         M, C, sat, var = f["patterns"], f["captured"], f["saturated"], f["variance"]
         truth = f["truth"] if "truth" in f.files else None
         channel = str(f["channel"]) if "channel" in f.files else None
     except (OSError, KeyError, ValueError) as exc:
-        raise LinbtfError(f"{args.file}: not a capture file of 'linbtf multiplex simulate' ({exc})") from None
+        raise FormatError(f"{args.file}: not a capture file of 'linbtf multiplex simulate' ({exc})") from None
     X = mx.demultiplex(M, C, saturated=sat, on_saturated=args.on_saturated)  # (lights, views, m)
     lights, views, m = X.shape
     rows = lambda A: A.transpose(1, 0, 2).reshape(views * lights, m)  # noqa: E731  row = light + lights * view
@@ -141,19 +141,19 @@ def _cmd_demux(args) -> int:
     if args.basis:
         basis = read_basis(args.basis)
         if transform_of(basis.channel) != "linear":
-            raise LinbtfError(f"{args.basis} codes {basis.channel!r} ({transform_of(basis.channel)}, colour model "
+            raise ColorError(f"{args.basis} codes {basis.channel!r} ({transform_of(basis.channel)}, colour model "
                               f"{basis.color_model!r}); the captures are linear radiance"
                               + (f" ({channel})" if channel else "") + ": train the basis on linear "
                               + (channel or "Y") + " (colour model yuv or rgb)")
         if basis.U.shape[0] != D.shape[0]:
-            raise LinbtfError(f"{args.basis} has {basis.U.shape[0]} rows, the captures {D.shape[0]} "
+            raise ShapeError(f"{args.basis} has {basis.U.shape[0]} rows, the captures {D.shape[0]} "
                               "(light x view) images: a basis of another sampling")
         if args.on_saturated == "nan" and np.isnan(D).any():
-            raise LinbtfError("saturated values were set to NaN; denoise needs --on-saturated ignore or none saturated")
+            raise ArgumentError("saturated values were set to NaN; denoise needs --on-saturated ignore or none saturated")
         V = rows(mx.demultiplexed_variance(M, var))
         method = args.denoise or "auto"
         options = {"block": args.block} if args.block is not None else {}
-        D, info = mx.denoise(basis, D, method, noise_var=V, channel=channel, return_info=True, **options)
+        D, info = mx.denoise(basis, D, method=method, noise_var=V, channel=channel, return_info=True, **options)
         result["denoised"] = {"basis": str(args.basis), "k": basis.k, "method": method,
                               **{k: v for k, v in info.items() if k not in ("method", "k")}}
         lines.append(f"denoised ({method}) with {args.basis} ({basis.k} vectors of {basis.channel})"

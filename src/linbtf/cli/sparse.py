@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError, RankError, SamplingError
 from ._common import emit, non_negative_int, positive_int, read_basis, read_btf
 
 
@@ -40,16 +40,16 @@ def _cmd_plan(args) -> int:
     from ..acquisition import sparse as sp
 
     if args.sweeps is not None and args.method != "nielsen":
-        raise LinbtfError("--sweeps applies to --method nielsen only (the greedy method makes no swaps)")
+        raise ArgumentError("--sweeps applies to --method nielsen only (the greedy method makes no swaps)")
     basis = read_basis(args.basis)
     if args.basis_size:
         if args.basis_size > basis.k:
-            raise LinbtfError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
+            raise RankError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
         basis = basis.truncate(args.basis_size)
     options = {"groups": args.groups, "candidates": args.candidates, "progress": not args.quiet}
     if args.sweeps is not None:
         options["sweeps"] = args.sweeps
-    p = sp.plan_acquisition(basis, args.budget, args.method, args.seed, **options)
+    p = sp.plan_acquisition(basis, args.budget, method=args.method, rng=args.seed, **options)
     p.save(args.output, embed_sampling=False)
     summary = {**p.summary(), "plan": str(args.output), "basis_file": str(args.basis)}
     note = (f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)"
@@ -70,19 +70,19 @@ def _cmd_reconstruct(args) -> int:
 
     basis_methods = ("pinv", "tikhonov", "map")
     if args.lam is not None and args.method != "tikhonov":
-        raise LinbtfError(f"--lam applies to --method tikhonov only, not {args.method}")
+        raise ArgumentError(f"--lam applies to --method tikhonov only, not {args.method}")
     if args.basis_size is not None and args.method != "pinv":
-        raise LinbtfError(f"--basis-size applies to --method pinv only, not {args.method}")
+        raise ArgumentError(f"--basis-size applies to --method pinv only, not {args.method}")
     bases = {}
     for f in args.basis:
         b = read_basis(f)
         if b.channel in bases:
-            raise LinbtfError(f"two bases for channel {b.channel!r} ({f})")
+            raise ArgumentError(f"two bases for channel {b.channel!r} ({f})")
         bases[b.channel] = b
     first = next(iter(bases.values()))
     for ch, b in bases.items():
         if b.sampling != first.sampling:
-            raise LinbtfError(f"the bases of {first.channel!r} and {ch!r} lie on different samplings")
+            raise SamplingError(f"the bases of {first.channel!r} and {ch!r} lie on different samplings")
     plan = sp.Plan.load(args.plan, sampling=first.sampling)
     measured = read_btf(args.measured)
     whole = measured.n == plan.sampling.n and measured.n != plan.chosen
@@ -98,9 +98,9 @@ def _cmd_reconstruct(args) -> int:
             # the plain solve on the basis the plan was made for (its kappa is the plan's)
             bases = {ch: b.truncate(min(b.k, plan.k)) for ch, b in bases.items()}
             options["basis_size"] = args.basis_size
-        out = sp.reconstruct_btf(bases, plan.rows, measured, args.method, **options)
+        out = sp.reconstruct_btf(bases, plan.rows, measured, method=args.method, **options)
     else:
-        out = sp.fill_btf(measured, plan.sampling, plan.rows, args.method)
+        out = sp.fill_btf(measured, plan.sampling, plan.rows, method=args.method)
     io.write(args.output, out)
     summary = {"output": str(args.output), "method": args.method, "measured": plan.chosen, "n": plan.sampling.n,
                "channels": list(out.channels)}
@@ -137,9 +137,9 @@ def _cmd_experiment(args) -> int:
     psm = None if args.no_psm else (args.psm or "auto")
     rti = None if args.no_rti else (args.rti or "auto")
     if args.no_psm and args.psm:
-        raise LinbtfError("--psm and --no-psm contradict each other")
+        raise ArgumentError("--psm and --no-psm contradict each other")
     if args.no_rti and args.rti:
-        raise LinbtfError("--rti and --no-rti contradict each other")
+        raise ArgumentError("--rti and --no-rti contradict each other")
     res = sparse.run(args.out, kinds=tuple(args.kinds), train_per_kind=args.train_per_kind, size=args.size,
                      sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
                      clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,

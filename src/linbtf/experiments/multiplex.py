@@ -86,7 +86,7 @@ def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
 
 
 # -- 1. noise gain ------------------------------------------------------------------------------
-def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
+def measured_gain(*, orders=(7, 15, 63, 255), pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
                photons: float = 100.0, read_noise: float = 20.0, rng=0, **deprecated) -> dict:
     """Measured against predicted S-matrix gain, without and with photon noise.
 
@@ -119,7 +119,7 @@ def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np
         L = np.full((n, pixels), electrons / cam.flux, np.float32)  # unit exposure
         S = mx.s_matrix(n)
         single = mx.acquire(cam, L, exposure=1.0, rng=gen)
-        mux = mx.acquire(cam, L, S, exposure=1.0, rng=gen)
+        mux = mx.acquire(cam, L, M=S, exposure=1.0, rng=gen)
         if single.saturated.any() or mux.saturated.any():
             raise ShapeError("the gain measurement saturated: lower photons or raise the full well")
         return float(np.std(single.values - L) / np.std(mx.demultiplex(S, mux) - L))
@@ -130,11 +130,11 @@ def measured_gain(orders=(7, 15, 63, 255), *, pixels: int = 20000, chis=tuple(np
     out = {"pixels": pixels, "read_noise": read_noise, "signal_independent": {}, "photon": {}}
     for n in orders:
         out["signal_independent"][str(n)] = {"measured": measure(flat, n, photons),
-                                             "predicted": mx.predicted_gain(n, 0.0)}
+                                             "predicted": mx.predicted_gain(n, photon_to_read=0.0)}
         chi = np.asarray(chis, dtype=np.float64)
         measured = [measure(deep, n, c * deep.floor_variance) for c in chi]
         out["photon"][str(n)] = {"chi": chi.tolist(), "measured": measured,
-                                 "predicted": mx.predicted_gain(n, chi).tolist(),
+                                 "predicted": mx.predicted_gain(n, photon_to_read=chi).tolist(),
                                  "break_even_chi": (n - 1) / (n + 1)}
     return out
 
@@ -184,13 +184,13 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         for acq, patterns in (("single", None), ("multiplexed", M)):
             if acq == "single" and scale > 1:
                 continue  # the reference is one full exposure: longer single-light captures never help it
-            est, var, _, _, t = mx.capture_views(camera, Bv, patterns, scale=scale, rng=gen)
+            est, var, _, _, t = mx.capture_views(camera, Bv, M=patterns, scale=scale, rng=gen)
             est, var = est.reshape(n, m), var.reshape(n, m)
             res["time"][acq].append(t)
             for name, (a, method) in METHODS.items():
                 if a != acq:
                     continue
-                D = est if method is None else mx.denoise(basis_U, est, method, S=basis_S, noise_var=var)
+                D = est if method is None else mx.denoise(basis_U, est, method=method, S=basis_S, noise_var=var)
                 res["error"][name].append(_relative_error(D, B))
                 if keep is not None and i == int(np.argmin(scales)):
                     textures[name] = D[keep].copy()
@@ -435,7 +435,7 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
         for k in ks:
             U = Uo[:, :k]
             for meth in ("project", "shrink", "auto"):
-                row[f"{meth} k={k}"] = _relative_error(mx.denoise(U, D, meth, noise_var=var), T)
+                row[f"{meth} k={k}"] = _relative_error(mx.denoise(U, D, method=meth, noise_var=var), T)
         out["objects"][name] = row
     return out
 
@@ -487,7 +487,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     out.mkdir(parents=True, exist_ok=True)
     results = {"paper": PAPER}
 
-    gain = measured_gain(orders, rng=rng)
+    gain = measured_gain(orders=orders, rng=rng)
     results["noise_gain"] = gain
     figures.save(mfig.gain_figure(gain), out / "gain.png")
 

@@ -120,15 +120,15 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     errs, recs = {}, {}
     opts = {} if prior is None else {"prior_mean": prior[0], "prior_var": prior[1]}
     try:
-        R, info = sp.reconstruct(U, rows, measured, "pinv", basis_size="risk", return_info=True, **opts)
+        R, info = sp.reconstruct(U, rows, measured, method="pinv", basis_size="risk", return_info=True, **opts)
         errs["pinv"] = {**_errors(R, Bc), "k": info["basis_size"], "kappa": info["kappa"]}
         recs["pinv"] = R
     except AcquisitionError as exc:
         errs["pinv"] = {"relative_error": None, "psnr_db": None, "error": str(exc)}
-    R, info = sp.reconstruct(U, rows, measured, "tikhonov", return_info=True, **opts)
+    R, info = sp.reconstruct(U, rows, measured, method="tikhonov", return_info=True, **opts)
     errs["tikhonov"] = {**_errors(R, Bc), "k": U.k, "lambda": info["lambda"], "rule": "gcv"}
     recs["tikhonov"] = R
-    R, info = sp.reconstruct(U, rows, measured, "map", return_info=True, **opts)
+    R, info = sp.reconstruct(U, rows, measured, method="map", return_info=True, **opts)
     errs["map"] = {**_errors(R, Bc), "k": U.k, "alpha": info["alpha"], "noise_var": info["noise_var"]}
     recs["map"] = R
     if patch_model is not None:
@@ -183,7 +183,7 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
         n = B.shape[0]
         budgets = [max(1, int(round(f * n))) for f in fractions]
         gen = as_generator(seed)
-        order = sp.select(U, max(budgets), "greedy", gen, candidates=candidates)
+        order = sp.select(U, max(budgets), method="greedy", rng=gen, candidates=candidates)
         patch = sp.train_patches(U, [(b, test.shape) for b in train_B], clusters=clusters, q=patch_q, rng=seed)
         prior = sp.coefficient_prior(U, train_B)
         entry = {"train": [b.name for b in training], "test": test.name, "n": n, "m": B.shape[1],
@@ -212,7 +212,7 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
 
 def _selection(U: Basis, s: int, seed: int) -> np.ndarray:
     """The rows of a plan for s images: greedy on the first min(s, k) vectors (kappa means nothing for s < k)."""
-    return sp.plan_acquisition(U, s, "greedy", seed).rows
+    return sp.plan_acquisition(U, s, method="greedy", rng=seed).rows
 
 
 def _single_view(name, U, B, cols, prior, budgets, seed, *, patch=None, shape=None) -> dict:

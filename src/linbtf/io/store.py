@@ -74,7 +74,7 @@ def _zarr():
     return zarr
 
 
-def data_chunks(n: int, m: int, itemsize: int = 4) -> tuple[tuple[int, int], tuple[int, int]]:
+def data_chunks(n: int, m: int, *, itemsize: int = 4) -> tuple[tuple[int, int], tuple[int, int]]:
     """Inner chunk and shard shape of an (n, m) channel of ``data`` (layout 2).
 
     Returns
@@ -363,7 +363,7 @@ class BtfStore(BtfLike):
         block = np.frombuffer(mm, dtype="<f4", count=self.n * width).reshape(self.n, width)
         return block[:, :min(self.m, (si + 1) * width) - si * width]
 
-    def blocks(self, channel: str | int, width: int | None = None) -> Iterator[tuple[int, int]]:
+    def blocks(self, channel: str | int, *, width: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` of consecutive column blocks, ``width`` (default a shard) each."""
         width = width or self.block_columns
         for start in range(0, self.m, width):
@@ -446,7 +446,7 @@ def write_store(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path
         for key, value in arrays.items():
             value = np.ascontiguousarray(value)
             if key == "data":
-                (cr, cc), (sr, sc) = data_chunks(value.shape[1], value.shape[2], value.dtype.itemsize)
+                (cr, cc), (sr, sc) = data_chunks(value.shape[1], value.shape[2], itemsize=value.dtype.itemsize)
                 arr = group.create_array(key, shape=value.shape, dtype=value.dtype, chunks=(1, cr, cc),
                                          shards=(1, sr, sc), compressors=None, fill_value=np.nan)
             else:

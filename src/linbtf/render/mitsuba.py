@@ -79,7 +79,7 @@ Use in one's own scene
 Python::
 
     from linbtf.render import mitsuba as lm
-    mi = lm.import_mitsuba("llvm_ad_rgb")        # sets the variant, registers "linbtf"
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")        # sets the variant, registers "linbtf"
     scene = mi.load_dict({"type": "scene", ...,
         "shape": {"type": "sphere", "bsdf": {"type": "linbtf", "filename": "wood.npz",
                                               "scale": 2.0, "rank": 32}}})
@@ -161,7 +161,7 @@ _lock = threading.Lock()
 _registered: set[str] = set()
 
 
-def import_mitsuba(variant: str | None = None):
+def import_mitsuba(*, variant: str | None = None):
     """Import Mitsuba, set ``variant`` and register the ``linbtf`` BSDF for it.
 
     Sets ``DRJIT_LIBLLVM_PATH`` (when unset) to :func:`llvm_library` before
@@ -201,11 +201,11 @@ def import_mitsuba(variant: str | None = None):
         mi.set_variant(variant)
     except Exception as exc:  # Dr.Jit reports a missing LLVM/CUDA backend as a plain exception
         raise RenderError(f"cannot start Mitsuba variant {variant!r}: {exc}") from None
-    register(mi)
+    register(mi=mi)
     return mi
 
 
-def register(mi=None) -> None:
+def register(*, mi=None) -> None:
     """Register the ``linbtf`` BSDF for Mitsuba's current variant (idempotent).
 
     In the JIT variants this also turns Dr.Jit's symbolic loops and calls off

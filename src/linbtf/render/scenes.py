@@ -53,7 +53,7 @@ def direction(theta_deg: float, phi_deg: float) -> np.ndarray:
     return np.array([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
 
 
-def cloth_mesh(resolution: int = 96, *, folds: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cloth_mesh(*, resolution: int = 96, folds: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A hanging curtain: positions, triangle faces and texture coordinates.
 
     The sheet spans x, y in [-1, 1] at the top; it is displaced along z by
@@ -201,7 +201,7 @@ def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, 
     ndarray, shape (height, width, 3), float32
         Linear RGB radiance.
     """
-    mi = import_mitsuba(variant)
+    mi = import_mitsuba(variant=variant)
     d = scene_dict(mi, bsdf_dict(material, **material_options), scene=scene, light=light, envmap=envmap,
                    ambient=ambient, view=view, resolution=resolution, spp=spp, max_depth=max_depth, seed=seed)
     try:

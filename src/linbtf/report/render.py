@@ -18,7 +18,7 @@ from ..errors import ShapeError
 __all__ = ["render_sphere"]
 
 
-def render_sphere(btf: Btf, light=(0.5, 0.6, 0.62), *, size: int = 192, tiles: float = 3.0) -> np.ndarray:
+def render_sphere(btf: Btf, *, light=(0.5, 0.6, 0.62), size: int = 192, tiles: float = 3.0) -> np.ndarray:
     """Render an RGB BTF on a sphere lit by a directional light.
 
     Parameters

@@ -64,7 +64,7 @@ class ViewerPage:
         Already at the viewer's URL.
     """
 
-    def __init__(self, page, timeout_ms: float = 60_000):
+    def __init__(self, page, *, timeout_ms: float = 60_000):
         self.page = page
         self.timeout_ms = timeout_ms
         self.console: list[str] = []
@@ -101,7 +101,7 @@ class ViewerPage:
         raw = np.frombuffer(base64.b64decode(got["b64"]), dtype=np.uint8)
         return raw.reshape(got["h"], got["w"], 4)
 
-    def screenshot(self, path=None, *, clip=None) -> np.ndarray:
+    def screenshot(self, *, path=None, clip=None) -> np.ndarray:
         """The page as the screen shows it, (h, w, 4) uint8 (also written to ``path``)."""
         import io
 
