@@ -280,7 +280,8 @@ def test_auto_backend_says_why(lowrank):
 
 
 def test_cli_fit_backend(tmp_path, capsys):
-    """`linbtf fit --backend`: the same fit on torch as on numpy; out of core it is refused (exit 2)."""
+    """`linbtf fit --backend`: the same fit on torch as on numpy, in memory and out of core; refused
+    (exit 2) with a cluster, whose workers run numpy."""
     import json
 
     from linbtf.cli import main
@@ -297,5 +298,107 @@ def test_cli_fit_backend(tmp_path, capsys):
             assert e == pytest.approx(errors["numpy"][ch], rel=1e-4)
     z = tmp_path / "a.zarr"
     assert main(["convert", str(f), str(z)]) == 0
-    code = main(["fit", str(z), "--rank", "5", "--memory", "1M", "--backend", "torch", "-q"])
-    assert code == 2 and "applies to in-memory fits" in capsys.readouterr().err
+    capsys.readouterr()
+    ooc = {}
+    for name in CPU_BACKENDS:
+        assert main(["fit", str(z), "--rank", "5", "--checkpoint", str(tmp_path / name), "--backend", name,
+                     "--json", "-q"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["out_of_core"] is True
+        ooc[name] = out["relative_error"]
+    for name in CPU_BACKENDS:
+        for ch, e in ooc[name].items():
+            assert e == pytest.approx(ooc["numpy"][ch], rel=1e-4)
+            assert e == pytest.approx(errors["numpy"][ch], rel=1e-2)  # the in-memory fit's error
+    code = main(["fit", str(z), "--rank", "5", "--workers", "1", "--backend", "torch", "-q"])
+    assert code == 2 and "runs numpy on its workers" in capsys.readouterr().err
+
+
+# -- the short-side orthonormalisation from the float64 Gram (linbtf.linalg.backends.orth) --------
+
+def _conditioned(cond: float, r: int = 400, l: int = 24, seed: int = 3) -> np.ndarray:
+    """A float32 (r x l) array with singular values spread log-evenly over [1/cond, 1]."""
+    gen = np.random.default_rng(seed)
+    U = np.linalg.qr(gen.standard_normal((r, l)))[0]
+    V = np.linalg.qr(gen.standard_normal((l, l)))[0]
+    return ((U * np.logspace(0, -np.log10(cond), l)) @ V.T).astype(np.float32)
+
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+@pytest.mark.parametrize("cond", [10.0, 1e3, 1e5, 1e8])  # one step, one step, two steps, Householder
+def test_gram_qr_is_orthonormal_and_spans_y(name, cond):
+    """Q^T Q = I to float32 rounding, Y = Q R, and span(Q) no farther from the exact span of the
+    float32 Y (a float64 QR of it) than float32 Householder's Q is."""
+    from linbtf.linalg.backends.orth import gram_qr
+    from linbtf.linalg.kernels import orthonormalize
+
+    Y = _conditioned(cond)
+    Q, R = gram_qr(get_backend(name), Y)
+    assert Q.dtype == np.float32 and Q.shape == Y.shape and R.dtype == np.float64
+    l = Y.shape[1]
+    u = np.finfo(np.float32).eps
+    Q64 = Q.astype(np.float64)
+    assert np.abs(Q64.T @ Q64 - np.eye(l)).max() <= 4 * l * u
+    assert np.abs(Q64 @ R - Y).max() <= 4 * l * u * np.abs(Y).max()
+    exact = np.linalg.qr(Y.astype(np.float64))[0]
+    Qh = orthonormalize(Y)[0].astype(np.float64)
+
+    def distance(P):
+        return np.linalg.norm(exact - P @ (P.T @ exact), 2)
+
+    assert distance(Q64) <= max(distance(Qh), 8 * l * u)
+
+
+def test_gram_qr_second_step_is_needed_past_one_step_cond():
+    """Negative control: one float64 step alone leaves a Y of condition 1e5 visibly non-orthonormal."""
+    from linbtf.linalg.backends.orth import ONE_STEP_COND
+    from linbtf.linalg.kernels import gram64, gram_orthonormalizer
+
+    Y = _conditioned(1e6)
+    be = get_backend("numpy")
+    C, _, s = gram_orthonormalizer(gram64(Y))
+    assert s[0] / s[-1] > ONE_STEP_COND
+    Q = be.short_apply(Y, C).astype(np.float64)
+    assert np.abs(Q.T @ Q - np.eye(Y.shape[1])).max() > 100 * np.finfo(np.float32).eps
+
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+def test_providers_orthonormalise_with_gram_qr(name, lowrank):
+    """The in-memory providers offer the hook the range finder uses; its Q matches Householder's span."""
+    from linbtf.linalg.backends.passes import make_passes
+    from linbtf.linalg.svd import SvdInfo
+
+    op, _ = make_passes(lowrank, SvdInfo("randomized"), name)
+    Y, _ = op.sketch(20, 0)
+    Q, R = op.orthonormalize_short(Y)
+    np.testing.assert_allclose(Q.astype(np.float64) @ R, Y, atol=1e-5 * np.abs(Y).max())
+    np.testing.assert_allclose(Q.T.astype(np.float64) @ Q, np.eye(20), atol=1e-5)
+
+
+# -- out of core on a backend ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", CPU_BACKENDS)
+@pytest.mark.parametrize("tall", [False, True])
+def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lowrank):
+    """BlockPasses' block products through the backend: the same factors as numpy out of core and in
+    memory, after svd_flip, to float32 tolerances; the checkpoint key names a non-numpy backend."""
+    from linbtf.linalg import truncated_svd
+    from linbtf.scale import outofcore
+
+    B = np.ascontiguousarray(lowrank.T) if tall else lowrank
+    k = 10
+    kw = dict(memory=outofcore.fixed_bytes(*B.shape, k, 30, "randomized") + outofcore.READER_BYTES
+              + outofcore.bytes_per_column(B.shape[0], 30, "randomized") * 64, rng=5, progress=False)
+    ref = truncated_svd(B, k, "randomized", rng=5)
+    base = outofcore.svd(B, k, "randomized", **kw)
+    got = outofcore.svd(B, k, "randomized", backend=name, **kw)
+    assert got.info.blocks_done > got.info.passes  # several blocks per pass
+    for other in (base, ref):
+        np.testing.assert_allclose(got.S, other.S, rtol=1e-5)
+        np.testing.assert_allclose(got.U, other.U, atol=2e-4)
+        np.testing.assert_allclose(got.V, other.V, atol=2e-4)
+    auto = outofcore.svd(B, k, "randomized", backend="auto", **kw)
+    assert auto.info.reason and "block" in auto.info.reason
+    np.testing.assert_allclose(auto.S, base.S, rtol=1e-5)
+    with pytest.raises(BackendError, match="unknown backend"):
+        outofcore.svd(B, k, backend="gpu", **kw)

@@ -75,9 +75,9 @@ def _cmd_fit(args) -> int:
     if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
         why = ("--workers/--scheduler/--checkpoint given" if forced else
                f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
-        if args.backend != "numpy":
-            raise LinbtfError(f"{args.file}: --backend {args.backend} applies to in-memory fits; this one runs "
-                              f"out of core ({why}), on numpy")
+        if args.backend != "numpy" and (args.workers or args.scheduler):
+            raise LinbtfError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
+                              "(--workers/--scheduler) runs numpy on its workers")
         return _fit_out_of_core(args, data, budget, why)
     from .. import io
     from ..model import fit
@@ -117,7 +117,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
     else:
         model, infos = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                                  checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
-                                 progress=not args.quiet)
+                                 progress=not args.quiet, backend=args.backend)
     seconds = time.perf_counter() - t0
     if args.output:
         io.write(args.output, model)
@@ -197,8 +197,8 @@ def register(sub) -> None:
     f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
                    help="SVD method (default auto)")
     f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
-                   help="in memory: array backend of the passes (default numpy; auto measures; torch: "
-                        "pip install 'linbtf[torch]')")
+                   help="array backend of the passes, in memory and out of core (default numpy; auto "
+                        "measures; torch: pip install 'linbtf[torch]')")
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")

@@ -361,6 +361,8 @@ def fast_norm2(B: np.ndarray) -> float:
         from .metrics import frobenius_norm2
 
         return frobenius_norm2(B)
+    if B.flags.f_contiguous and not B.flags.c_contiguous:
+        B = B.T  # the same norm; row sums of an F-ordered array would stride across its columns (2x slower)
     step = max(1, (1 << 22) // max(1, B.shape[1]))
     return float(sum(np.einsum("ij,ij->i", B[r0:r0 + step], B[r0:r0 + step]).astype(np.float64).sum()
                      for r0 in range(0, B.shape[0], step)))

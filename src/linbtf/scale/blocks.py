@@ -168,11 +168,24 @@ class BlockPasses:
     stop_after_blocks : int, optional
         Test hook: raise :class:`Interrupted` after this many blocks, as a
         killed run would stop (its checkpoint saved).
+    backend : Backend or "auto", optional
+        Array backend of the block products ``B_j X`` and ``B_j^T Y``
+        (:mod:`linbtf.linalg.backends`; default numpy): each block read is
+        handed to it (a view on the CPU, one copy per block to a device).
+        ``"auto"``: :func:`linbtf.linalg.backends.choose` measures the
+        available backends on the first block read; why is in
+        :attr:`backend_reason`.
     """
 
     def __init__(self, source: ColumnSource, width: int, info, *, checkpoint=None, key: dict | None = None,
-                 checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None):
+                 checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
+                 backend=None):
         import tempfile
+
+        from ..linalg.backends import get_backend
+
+        self.backend = get_backend("numpy") if backend is None else backend
+        self.backend_reason = ""
 
         self.source, self.info, self.progress = source, info, progress
         self.blocks = source.blocks(width)
@@ -285,6 +298,30 @@ class BlockPasses:
             raise NonFiniteError(f"{self.source.name}: columns {a}:{b} hold NaN or Inf")
         return part
 
+    def _operand(self, block, l: int):
+        if isinstance(self.backend, str):  # "auto": measured once, on the first block
+            from ..linalg.backends import available, choose
+
+            choice = choose(block, l, candidates=available())
+            self.backend, self.backend_reason = choice.backend, choice.reason
+        return self.backend.operand(block)
+
+    def _right(self, block, X):
+        """``B_j @ X`` on the backend."""
+        return self._operand(block, X.shape[1]).right(X)
+
+    def _left(self, block, Y):
+        """``B_j^T @ Y`` on the backend."""
+        return self._operand(block, Y.shape[1]).left(Y)
+
+    def orthonormalize_short(self, Y):
+        """Q, R of a short-side (r x l) array from its float64 Gram, products on the backend
+        (:func:`linbtf.linalg.backends.orth.gram_qr`; Householder where Y is rank deficient)."""
+        from ..linalg.backends import get_backend
+        from ..linalg.backends.orth import gram_qr
+
+        return gram_qr(get_backend("numpy") if isinstance(self.backend, str) else self.backend, Y)
+
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):
         n = self.source.n
@@ -292,14 +329,14 @@ class BlockPasses:
             omega = sketch_rows(seed, 0, n, l)                      # (n, l): B's rows are A's columns
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = self._finite(block.T @ omega, a, b)  # rows a:b of A Omega = B_j^T Omega
+                acc["Y"][a:b] = self._finite(self._left(block, omega), a, b)  # rows a:b of A Omega = B_j^T Omega
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((self.shape[0], l), np.float32),
                                        "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
         else:
             def step(a, b, block, acc):
-                acc["Y"] += self._finite(block @ sketch_rows(seed, a, b, l), a, b)
+                acc["Y"] += self._finite(self._right(block, sketch_rows(seed, a, b, l)), a, b)
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step,
@@ -312,7 +349,7 @@ class BlockPasses:
         l = Q.shape[1]
         if self.transposed:
             def step(a, b, block, acc):
-                acc["Z"] += self._finite(block @ Q[a:b], a, b)      # A^T Q = B Q = sum_j B_j Q_j
+                acc["Z"] += self._finite(self._right(block, Q[a:b]), a, b)      # A^T Q = B Q = sum_j B_j Q_j
 
             Z = self._run("rmatmul", {"Z": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Z"]
             Z = Z.astype(np.float32)
@@ -320,7 +357,7 @@ class BlockPasses:
         Z = self._new_scratch("Z", l)
 
         def step(a, b, block, acc):
-            Zj = self._finite((Q.T @ block).T, a, b)                # (b - a, l): B_j^T Q
+            Zj = self._finite(self._left(block, Q), a, b)                # (b - a, l): B_j^T Q
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
             acc["G"] += Zj.T @ Zj
@@ -334,14 +371,14 @@ class BlockPasses:
             Z = np.asarray(Z, dtype=np.float32)
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = self._finite(block.T @ Z, a, b)     # A Z = B^T Z, rows a:b
+                acc["Y"][a:b] = self._finite(self._left(block, Z), a, b)     # A Z = B^T Z, rows a:b
 
             return self._run("matmul", {"Y": np.zeros((self.shape[0], Z.shape[1]), np.float32)}, step,
                              flops_per_col=2.0 * n * Z.shape[1])["Y"]
         l = Z.shape[1]
 
         def step(a, b, block, acc):
-            acc["Y"] += self._finite(block @ self._read_long(Z, a, b), a, b)   # B_j P_j
+            acc["Y"] += self._finite(self._right(block, self._read_long(Z, a, b)), a, b)   # B_j P_j
 
         return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(
             np.float32)

@@ -39,7 +39,7 @@ def _open(store) -> BtfStore:
 
 def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo2014", method: str = "auto",
               memory=None, client=None, rng=DEFAULT_SEED, checkpoint=None, checkpoint_seconds: float = 30.0,
-              progress: bool = True):
+              progress: bool = True, backend: str = "numpy"):
     """A :class:`~linbtf.model.LinearModel` of a BTF store or .btf file, channel by channel, in bounded memory.
 
     Parameters
@@ -64,6 +64,9 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
         Folder for resumable state (one subfolder per channel; local runs only).
     checkpoint_seconds : float
         Least time between checkpoint writes.
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        Array backend of the block products (local runs;
+        :func:`linbtf.scale.outofcore.svd`).
 
     Returns
     -------
@@ -75,6 +78,11 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
     from ..linalg.kernels import check_rank
     from .source import as_source
 
+    if client is not None and backend != "numpy":
+        from ..errors import BackendError
+
+        raise BackendError(f"backend {backend!r}: a cluster fit runs numpy on its workers; use backend='numpy' "
+                           "or fit locally")
     st = _open_data(store)
     stored_model, stored_channels, name, meta = _described(st)
     rank = check_rank(rank, (st.n, st.m), name="rank")
@@ -93,7 +101,7 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
             src = as_source(st, ch, color_model=model_name)
             res = outofcore.svd(src, rank, method, memory=memory, rng=rng, checkpoint=sub,
-                                checkpoint_seconds=checkpoint_seconds, progress=progress)
+                                checkpoint_seconds=checkpoint_seconds, progress=progress, backend=backend)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
     model = LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=model_name, name=name,

@@ -256,7 +256,8 @@ def float32_result(U, S, V, norm2: float, info, t0: float) -> SvdResult:
 
 def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
         power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV", checkpoint=None,
-        checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None):
+        checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
+        backend: str = "numpy"):
     """Rank-k truncated SVD of a matrix on disk, in bounded memory.
 
     Parameters
@@ -289,6 +290,10 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
         Progress bars with throughput.
     stop_after_blocks : int, optional
         Test hook: raise :class:`Interrupted` after this many blocks.
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        Array backend of the block products (:mod:`linbtf.linalg.backends`);
+        ``auto`` measures the available ones on the first block and says why
+        in ``info.reason``. Part of a checkpoint's key (other than numpy).
 
     Returns
     -------
@@ -313,15 +318,22 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align)
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
+    from ..linalg.backends import get_backend
+    from ..linalg.backends.passes import check_backend
+
+    check_backend(backend)
     seed = seed_of(rng)
     key = {"data": src.identity or src.name, "n": n, "m": m, "k": k, "method": info.method,
            "width": info.block_columns, "oversample": oversample, "power_iters": str(power_iters), "seed": seed,
            "factors": factors}
+    if backend != "numpy":
+        key["backend"] = backend
     with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
-                     checkpoint_seconds=checkpoint_seconds, progress=progress,
-                     stop_after_blocks=stop_after_blocks) as op:
+                     checkpoint_seconds=checkpoint_seconds, progress=progress, stop_after_blocks=stop_after_blocks,
+                     backend=backend if backend == "auto" else get_backend(backend)) as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
                                     factors=factors)
+        info.reason = "; ".join(x for x in (info.reason, op.backend_reason) if x)
     return float32_result(U, S, V, norm2, info, t0)
 
 

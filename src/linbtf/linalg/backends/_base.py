@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from ...errors import BackendError, ShapeError
+from ..kernels import gram64
 
 __all__ = ["Backend", "Operand", "calibration", "pass_flops"]
 
@@ -113,6 +114,22 @@ class Backend:
 
     def synchronize(self) -> None:
         """Wait for queued device work (for timing); a no-op on the CPU."""
+
+    # -- the short-side orthonormalisation's products (linbtf.linalg.backends.orth) ----------------
+    def short_gram(self, Y: np.ndarray) -> np.ndarray:
+        """``Y^T Y`` in float64 of a numpy (r x l) array, as numpy (l x l)."""
+        return gram64(Y)
+
+    def short_apply(self, Y: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """``Y C`` computed in float64 and rounded once to Y's dtype, as numpy (r x l).
+
+        A row block at a time: the float64 temporaries stay at 32 MiB.
+        """
+        out = np.empty((Y.shape[0], C.shape[1]), dtype=Y.dtype)
+        step = max(1, (1 << 22) // max(1, Y.shape[1]))
+        for r0 in range(0, Y.shape[0], step):
+            out[r0:r0 + step] = Y[r0:r0 + step].astype(np.float64) @ C
+        return out
 
     # -- shared ---------------------------------------------------------------------------------
     def operand(self, B) -> Operand:

@@ -26,6 +26,7 @@ import numpy as np
 from ...errors import BackendError
 from ..kernels import GRAM_BLOCK_ENTRIES, fast_norm2, sketch_rows
 from ..passes import ArrayPasses
+from .orth import gram_qr
 from .select import choose, get_backend
 
 __all__ = ["NumpyPasses", "TorchPasses", "make_passes", "check_backend"]
@@ -53,6 +54,10 @@ class NumpyPasses(ArrayPasses):
     def _rmm(self, Q):
         return self.op.left(Q)
 
+    def orthonormalize_short(self, Y):
+        """Q, R of a short-side (r x l) array from its float64 Gram (:func:`~linbtf.linalg.backends.orth.gram_qr`)."""
+        return gram_qr(self.backend, Y)
+
 
 class TorchPasses(ArrayPasses):
     """The in-memory provider on a torch backend (CPU or CUDA); see the module notes.
@@ -73,6 +78,10 @@ class TorchPasses(ArrayPasses):
         self.backend = backend
         self.op = backend.operand(self.A)  # one copy to the device on CUDA, a view on the CPU
         self.on_device = backend.device != "cpu"
+
+    def orthonormalize_short(self, Y):
+        """Q, R of a short-side (r x l) array from its float64 Gram, products in torch."""
+        return gram_qr(self.backend, Y)
 
     # -- conversions -----------------------------------------------------------------------------
     def _t(self, Z):

@@ -98,3 +98,12 @@ class TorchBackend(Backend):
     def as_tensor(self, X: np.ndarray):
         """A numpy array as a tensor on this backend's device (shared memory on the CPU)."""
         return self.to_backend(np.asarray(X))
+
+    def short_gram(self, Y):
+        T = self.to_backend(np.ascontiguousarray(Y)).double()
+        return (T.T @ T).cpu().numpy()
+
+    def short_apply(self, Y, C):
+        T = self.to_backend(np.ascontiguousarray(Y))
+        Ct = torch.from_numpy(np.ascontiguousarray(C, dtype=np.float64)).to(T.device)
+        return (T.double() @ Ct).to(T.dtype).cpu().numpy()
