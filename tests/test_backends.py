@@ -402,3 +402,36 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
     np.testing.assert_allclose(auto.S, base.S, rtol=1e-5)
     with pytest.raises(BackendError, match="unknown backend"):
         outofcore.svd(B, k, backend="gpu", **kw)
+
+
+# -- projection, sparse reconstruction and demultiplexing on a backend (issue 16, item 5) ----------
+
+@pytest.mark.parametrize("name", CPU_BACKENDS + ["auto"])
+def test_projection_reconstruction_and_demultiplexing_on_a_backend(name, small_sampling):
+    """Each product on the backend equals the float64 product within float32's dot-product bound."""
+    from linbtf.acquisition import demux
+    from linbtf.acquisition import solvers
+    from linbtf.basis import Basis
+
+    gen = np.random.default_rng(7)
+    n, k, m = small_sampling.n, 8, 50
+    U = np.linalg.qr(gen.standard_normal((n, k)))[0].astype(np.float32)
+    basis = Basis(U, np.ones(k, np.float32), small_sampling)
+    B = gen.standard_normal((n, m)).astype(np.float32)
+    X = basis.project(B, backend=name)
+    assert X.shape == (k, m) and X.dtype == np.float32
+    assert _within_bound(X, U.T, B)
+    np.testing.assert_allclose(basis.project(B.astype(np.float64), backend=name), X, rtol=1e-4, atol=1e-5)
+    # A sparse reconstruction from 20 rows: the same matrix as numpy's, to float32 rounding.
+    rows = np.sort(gen.choice(n, 20, replace=False))
+    ref = solvers.reconstruct(U, rows, B[rows], "pinv", basis_size=k)
+    got = solvers.reconstruct(U, rows, B[rows], "pinv", basis_size=k, backend=name)
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5 * np.abs(ref).max())
+    # Demultiplexing: W C for a Hadamard-like pattern matrix.
+    M = (gen.random((12, 10)) > 0.5).astype(np.float64) + np.eye(12, 10)
+    C = gen.random((12, 30)).astype(np.float32)
+    W = demux.unmixing_matrix(M)
+    got = demux.demultiplex(M, C, backend=name)
+    assert got.dtype == np.float32 and _within_bound(got, W.astype(np.float32), C)
+    with pytest.raises(BackendError, match="unknown backend"):
+        basis.project(B, backend="gpu")

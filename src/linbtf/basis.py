@@ -114,10 +114,16 @@ class Basis:
             raise ShapeError(f"matrix of shape {B.shape} does not fit a basis with {self.U.shape[0]} rows")
         return B
 
-    def project(self, btf: Btf | np.ndarray) -> np.ndarray:
-        """Coefficients ``X = U^T B``, shape (k, m), float32."""
+    def project(self, btf: Btf | np.ndarray, *, backend: str = "numpy") -> np.ndarray:
+        """Coefficients ``X = U^T B``, shape (k, m), float32.
+
+        ``backend``: where the product runs (:func:`linbtf.linalg.backends.operand`:
+        ``numpy``, ``torch``, ``torch-cuda`` or ``auto``).
+        """
+        from .linalg.backends import operand
+
         B = self.matrix(btf)
-        return (B.T @ self.U).T if B.dtype == np.float32 else (self.U.T @ B).astype(np.float32)
+        return operand(B, backend, l=self.k).left(self.U).T.astype(np.float32, copy=False)
 
     def reconstruct(self, X: np.ndarray) -> np.ndarray:
         """``U X``: the (n, m) matrix coded by coefficients X (k' <= k rows use the leading vectors)."""

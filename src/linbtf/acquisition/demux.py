@@ -122,7 +122,7 @@ def _as_captures(captured, p: int) -> tuple[np.ndarray, tuple[int, ...]]:
     return C, trailing
 
 
-def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise") -> np.ndarray:
+def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", backend: str = "numpy") -> np.ndarray:
     """Single-light images from multiplexed captures: solve ``M I_single = I_multiplexed`` (4.2).
 
     Parameters
@@ -140,6 +140,8 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise") -> 
         ``"nan"``: the demultiplexed values a clipped capture touches become
         NaN (mask them downstream); ``"ignore"``: use the clipped values as
         they are (biased low).
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        Where the product ``W C`` runs (:func:`linbtf.linalg.backends.operand`).
 
     Returns
     -------
@@ -163,7 +165,9 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise") -> 
     n, p = W.shape
     C, trailing = _as_captures(captured, p)
     dtype = np.float64 if C.dtype == np.float64 else np.float32
-    X = (W.astype(dtype) @ C.astype(dtype, copy=False))
+    from ..linalg.backends import operand
+
+    X = operand(W.astype(dtype), backend, l=C.shape[1]).right(C.astype(dtype, copy=False))
     if saturated is not None:
         if on_saturated not in ("raise", "nan", "ignore"):
             raise AcquisitionError(f"on_saturated must be 'raise', 'nan' or 'ignore', got {on_saturated!r}")

@@ -265,7 +265,8 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
 
 def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_size=None, S=None, noise_var=None,
                 prior_mean=None, prior_var=None, rcond: float | None = None, out: np.ndarray | None = None,
-                sampling: Sampling | None = None, channel: str | None = None, return_info: bool = False):
+                sampling: Sampling | None = None, channel: str | None = None, return_info: bool = False,
+                backend: str = "numpy"):
     """The full (n x m) matrix from its measured rows, through a basis.
 
     Every method estimates the coefficients as the prior mean x0 plus a
@@ -319,6 +320,9 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
         The data's channel (e.g. ``"logY"``); refused if the Basis codes another.
     return_info : bool
         Also return a dict of what was chosen (lambda, alpha, kappa, basis size).
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        Where the (n x k) by (k x m) product ``U X`` runs
+        (:func:`linbtf.linalg.backends.operand`).
 
     Returns
     -------
@@ -356,9 +360,13 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     P32 = P.astype(np.float32)
     offset = (U64[rows] @ x0).astype(np.float32)
     base = (U64 @ x0).astype(np.float32)
-    for cols in column_blocks(n, m):
+    from ..linalg.backends import operand
+
+    blocks = list(column_blocks(n, m))
+    op = operand(U32, backend, l=max(len(range(*c.indices(m))) for c in blocks))
+    for cols in blocks:
         r = np.asarray(measured[:, cols], dtype=np.float32) - offset[:, None]
-        out[:, cols] = U32 @ (P32 @ r) + base[:, None]
+        out[:, cols] = op.right(P32 @ r) + base[:, None]
     return (out, info) if return_info else out
 
 

@@ -49,10 +49,10 @@ import sys
 
 from ...errors import BackendError
 from ._base import Backend, Operand, pass_flops
-from .select import choose, get_backend
+from .select import choose, get_backend, operand
 
 __all__ = ["BACKENDS", "Backend", "Operand", "BackendError", "available", "choose", "get_backend",
-           "pass_flops", "torch_installed"]
+           "operand", "pass_flops", "torch_installed"]
 
 #: The names ``backend=`` and ``--backend`` accept.
 BACKENDS = ("auto", "numpy", "torch", "torch-cuda")

@@ -9,7 +9,7 @@ import numpy as np
 from ...errors import BackendError
 from ._base import CALIBRATION_SIDE, Backend, pass_flops
 
-__all__ = ["get_backend", "choose", "Choice"]
+__all__ = ["get_backend", "choose", "Choice", "operand"]
 
 #: Passes below this many flops (about 0.1 s at this machine's SGEMM rate) stay on numpy: measuring
 #: the candidates (and importing torch, about 1.5 s) would cost more than any backend could save.
@@ -151,3 +151,25 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     with _LOCK:
         _CHOICES[key] = choice
     return choice
+
+
+def operand(B, backend: str = "numpy", *, l: int):
+    """B held by the backend called ``backend`` for products of width ``l``; ``auto`` measures.
+
+    The one entry point of the library's other products (a basis projection,
+    a sparse reconstruction, demultiplexing) into the backends.
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+    backend : {"numpy", "torch", "torch-cuda", "torch-cuda:i", "auto"}
+        ``auto``: :func:`choose` on B and ``l`` (small products stay on numpy).
+    l : int
+        Columns of the operands B will be multiplied with.
+
+    Returns
+    -------
+    Operand
+    """
+    be = choose(B, l).backend if backend == "auto" else get_backend(backend)
+    return be.operand(B)
