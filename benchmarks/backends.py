@@ -240,6 +240,71 @@ def print_svd(row: dict) -> None:
     sys.stdout.flush()
 
 
+# -- (c) projection, sparse reconstruction, demultiplexing ----------------------------------------
+
+def apply_table(cache: Path, k: int, repeat: int) -> list[dict]:
+    """Basis.project, sparse reconstruct and demultiplex at UBO2014 size on each backend, numpy first.
+
+    The data: the cached ubo2014 benchmark matrix B (22,801 x 16,384 log Y,
+    from ``benchmarks/svd.py``); a random orthonormal basis of ``k`` vectors
+    (Gaussian, orthonormalised by ``gram_qr``); 4,096 measured rows for the
+    sparse reconstruction (``pinv`` on the whole basis); for demultiplexing
+    the 151 lights of a UBO2014 view multiplexed by a 151 x 151 pattern
+    matrix, captured over 151 views x 16,384 texels. Each product in the
+    same process, interleaved, the best of ``repeat``; results checked
+    against numpy's.
+    """
+    import svd as svd_bench
+
+    from linbtf.acquisition import demux, solvers
+    from linbtf.basis import Basis
+    from linbtf.linalg.backends import available, get_backend
+    from linbtf.linalg.backends.orth import gram_qr
+    from linbtf.sampling import ubo2014
+
+    path = svd_bench.build_matrix("ubo2014", cache)
+    B = np.load(path)
+    n, m = B.shape
+    gen = np.random.default_rng(16)
+    U = gram_qr(get_backend("numpy"), gen.standard_normal((n, k), dtype=np.float32))[0]
+    basis = Basis(U, np.ones(k, np.float32), ubo2014())
+    rows = np.sort(gen.choice(n, 4096, replace=False))
+    measured = np.ascontiguousarray(B[rows])
+    p = 151
+    M = (gen.random((p, p)) < 0.5).astype(np.float64) + np.eye(p)
+    C = gen.random((p, 151 * m // 16), dtype=np.float32)
+    names = [b for b in available() if b != "torch-cuda"] + ["auto"]
+    cases = {
+        "Basis.project (U^T B)": (2.0 * n * m * k, lambda be: basis.project(B, backend=be)),
+        "sparse reconstruct (U X, pinv)": (2.0 * n * m * k, lambda be: solvers.reconstruct(
+            U, rows, measured, "pinv", basis_size=k, backend=be)),
+        "demultiplex (W C)": (2.0 * p * p * C.shape[1], lambda be: demux.demultiplex(M, C, backend=be)),
+    }
+    out = []
+    for label, (flops, fn) in cases.items():
+        best, ref = {b: np.inf for b in names}, None
+        for _ in range(repeat):
+            for be in names:
+                t0 = time.perf_counter()
+                res = fn(be)
+                best[be] = min(best[be], time.perf_counter() - t0)
+                if ref is None:
+                    ref = res
+                else:
+                    scale = float(np.abs(ref).max())
+                    assert np.allclose(res, ref, rtol=1e-3, atol=1e-4 * scale), (label, be)
+                del res
+        row = {"case": label, "flops": flops, "load": load(), "seconds": best}
+        out.append(row)
+        print(f"\n{label}: {flops / 1e9:.0f} GFLOP; load {row['load']}\n")
+        print("| backend | time (s) | GFLOP/s | time / numpy |\n|---|---|---|---|")
+        for be, t in best.items():
+            print(f"| {be} | {t:.2f} | {flops / t / 1e9:.0f} | {t / best['numpy']:.2f} |")
+        sys.stdout.flush()
+        ref = None
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cache", type=Path, default=Path("/tmp/linbtf-bench"))
@@ -253,6 +318,9 @@ def main() -> None:
     p.add_argument("--shapes", nargs="+", default=None, metavar="NxMxL",
                    help="product shapes, e.g. 22801x8192x153 (default: issue 16's and the benchmark matrices')")
     p.add_argument("--svd-only", action="store_true")
+    p.add_argument("--apply-only", action="store_true",
+                   help="only Basis.project, sparse reconstruction and demultiplexing at UBO2014 size")
+    p.add_argument("--basis", type=int, default=2048, help="basis vectors of --apply-only (default 2,048)")
     p.add_argument("--json", type=Path, default=HERE / "results" / "backends.json")
     args = p.parse_args()
 
@@ -261,6 +329,11 @@ def main() -> None:
     machine = describe()
     print("machine:", machine, "load:", load(), flush=True)
     out = {"machine": machine}
+    if args.apply_only:
+        out["apply"] = apply_table(args.cache, args.basis, args.repeat)
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
+        return
     if not args.svd_only:
         # Issue 16's 22,801 x 8,192 case and the C-ordered benchmark matrices (the tall ubo2014 one
         # is used as its transpose: its B X is this table's A^T Y), at the sketch widths of k = 128, 512.

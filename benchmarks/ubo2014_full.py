@@ -46,24 +46,32 @@ sys.path.insert(0, str(HERE))
 FULL_SIZE = 400
 
 CHILD = r"""
-import json, resource, sys, time
+import json, logging, resource, sys, time
 import numpy as np
 from linbtf.scale.database import fit_store
-path, rank, memory, out_dir = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+path, rank, memory, out_dir, backend = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+# Every pass and every channel is written as it ends (progress.log, progress.jsonl): a killed run still tells.
+logging.basicConfig(filename=f"{out_dir}/progress.log", level=logging.INFO, format="%(asctime)s %(message)s")
 t0 = time.perf_counter()
-model, infos = fit_store(path, rank, color_model=None, memory=memory, progress=False)
-out = {"seconds": time.perf_counter() - t0, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-       "channels": {}}
-for ch, i in infos.items():
+out = {"channels": {}}
+from linbtf.io.store import BtfStore
+for ch in BtfStore(path).channels:
+    model, infos = fit_store(path, rank, channels=[ch], color_model=None, memory=memory, progress=False,
+                             backend=backend)
+    i = infos[ch]
     np.save(f"{out_dir}/U-{ch.replace('/', '_')}.npy", model[ch].U)
     out["channels"][ch] = dict(method=i.method, passes=i.passes, power_iters=i.power_iters,
                                block_columns=i.block_columns, bytes_read=i.bytes_read,
                                pass_seconds=i.pass_seconds, read_seconds=i.read_seconds,
                                read_throughput=i.read_throughput, gemm_seconds=i.gemm_seconds,
-                               gemm_flops=i.gemm_flops, error=i.error_estimate, seconds=i.seconds)
+                               gemm_flops=i.gemm_flops, error=i.error_estimate, seconds=i.seconds,
+                               reason=i.reason, wall_so_far=time.perf_counter() - t0)
+    with open(f"{out_dir}/progress.jsonl", "a") as fh:
+        fh.write(json.dumps({ch: out["channels"][ch]}) + "\n")
+out["seconds"] = time.perf_counter() - t0
+out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print("RESULT", json.dumps(out))
 """
-
 
 def render(path: Path, size: int, kind: str, seed: int) -> dict:
     import linbtf
@@ -119,6 +127,8 @@ def main() -> None:
     p.add_argument("--sample", type=int, default=16384, help="columns of the error check (default 16,384)")
     p.add_argument("--check", nargs="*", default=["logY"], help="channels whose error is checked (default logY)")
     p.add_argument("--keep", action="store_true", help="keep the store afterwards")
+    p.add_argument("--backend", default="numpy", help="array backend of the fit's block products (default numpy)")
+    p.add_argument("--render-only", action="store_true", help="render the store (kept) and stop")
     args = p.parse_args()
 
     from _machine import describe
@@ -141,13 +151,19 @@ def main() -> None:
 
     result["render"] = render(store, args.size, args.kind, args.seed)
     print(f"render: {result['render']}", flush=True)
+    if args.render_only:
+        return
 
     cap_bytes = parse_bytes(args.cap)
     budget = int(cap_bytes * 0.8)  # the fit plans within 80 % of the cap: the interpreter and libraries need the rest
     cap = Cap(f"full-{os.getpid()}", cap_bytes)
     try:
         drop_cache(store)
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(store), str(args.rank), str(budget), str(args.dir)],
+        for f in ("progress.log", "progress.jsonl"):
+            (args.dir / f).unlink(missing_ok=True)
+        print(f"fit: started {time.strftime('%H:%M:%S')}; per pass in {args.dir / 'progress.log'}", flush=True)
+        proc = subprocess.run([sys.executable, "-c", CHILD, str(store), str(args.rank), str(budget), str(args.dir),
+                               args.backend],
                               capture_output=True, text=True, preexec_fn=cap.preexec,
                               env=dict(os.environ, MALLOC_ARENA_MAX="2"))
         peak = cap.peak()

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -40,6 +41,8 @@ from ..errors import ArgumentError, LinbtfError, NonFiniteError
 from ..linalg.kernels import add_gram, fast_norm2, gram64, sketch_rows
 from ..linalg.passes import apply_inplace
 from .source import ColumnSource
+
+log = logging.getLogger("linbtf.scale")
 
 __all__ = ["BlockPasses", "CheckpointMismatch", "Interrupted"]
 
@@ -277,7 +280,12 @@ class BlockPasses:
                     raise Interrupted(f"stopped after {self.done_this_run} blocks (test hook)")
         if reads_data:
             self.info.passes += 1
-            self.info.pass_seconds.append(time.perf_counter() - t0)
+            seconds = time.perf_counter() - t0
+            self.info.pass_seconds.append(seconds)
+            # One line per pass as it ends (a long run that is killed still tells its rates).
+            log.info("%s pass %d (%s): %.1f s, %.0f MB/s of data, GEMM %.0f GFLOP/s so far", self.source.name,
+                     self.info.passes, kind, seconds, total / max(seconds, 1e-9) / 1e6,
+                     self.info.gemm_flops / max(self.info.gemm_seconds, 1e-9) / 1e9)
         return acc
 
     def _new_scratch(self, name: str, cols: int) -> _Long:

@@ -145,9 +145,11 @@ def material_to_store(path, kind: str, size=64, sampling: Sampling | str = "ubo2
     with create_btf_store(path, sampling, shape, channels=color.COLOR_MODELS[color_model],
                           color_model=color_model, name=name, meta=meta) as writer:
         bar = tqdm(total=m, desc="render", unit="texel", disable=not progress, leave=False)
-        for start, block in render_blocks(surface, sampling, width, workers=workers):
-            if color_model != "rgb":
-                block = color.convert(block, "rgb", color_model, axis=0).astype(np.float32, copy=False)
+        def to_model(block):  # in the rendering threads, in parallel
+            return color.convert(block, "rgb", color_model, axis=0).astype(np.float32, copy=False)
+
+        for start, block in render_blocks(surface, sampling, width, workers=workers,
+                                          then=None if color_model == "rgb" else to_model):
             writer.write_columns(start, block)
             bar.update(block.shape[2])
         bar.close()

@@ -247,7 +247,7 @@ def render(surface: Surface, sampling: Sampling, *, progress: bool = False) -> n
     return out
 
 
-def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: int | None = None):
+def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: int | None = None, then=None):
     """The BTF of :func:`render`, a block of ``width`` texel columns at a time, in order.
 
     Only the per-surface fields (shadow maps, traced views: about 2 x 151 x
@@ -265,6 +265,11 @@ def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: 
     workers : int, optional
         Threads shading blocks concurrently (numpy releases the GIL in its
         array operations); default: the cores this process may use.
+    then : callable, optional
+        Applied to each block in its worker thread before it is yielded
+        (e.g. the colour conversion of a store's channels, which would
+        otherwise run serially in the consumer: 60 % of the time of a
+        ``ubo2014`` store in a 32 x 32 profile).
 
     Yields
     ------
@@ -287,8 +292,8 @@ def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: 
         out = np.empty((3, scene.n, b - a), dtype=_F)
         for t in range(a, b, SHADE_TEXELS):
             u = min(t + SHADE_TEXELS, b)
-            out[:, :, t - a:u - a] = scene.shade(slice(t, u))
-        return out
+            scene.shade(slice(t, u), out[:, :, t - a:u - a])  # in place: no copy of the shaded texels
+        return out if then is None else then(out)
 
     starts = list(range(0, scene.m, width))
     if workers <= 1:
