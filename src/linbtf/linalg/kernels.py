@@ -272,6 +272,29 @@ def orthonormalize(A: np.ndarray, *, method: str = "householder", overwrite: boo
 
 # -- small dense factorizations ------------------------------------------------------------------
 
+#: Factorisations of matrices up to this side run LAPACK on one thread. Two BLAS pools share the
+#: process (numpy's and scipy's OpenBLAS, torch's OpenMP beside them), and the one that just ran a
+#: pass keeps its threads spinning: scipy's two-thread eigh of a 614 x 614 Gram matrix then took
+#: 6.6 s against 0.17 s on one thread, 0.33 s against 0.002 s at 153 (issue 16, a loaded 2-core
+#: machine); on one thread these sizes lose little even when the cores are free.
+ONE_THREAD_SIDE = 2048
+_POOLS = None
+
+
+def one_thread(side: int):
+    """A context running the BLAS on one thread when ``side <= ONE_THREAD_SIDE`` (else a no-op)."""
+    import contextlib
+
+    global _POOLS
+    if side > ONE_THREAD_SIDE:
+        return contextlib.nullcontext()
+    if _POOLS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _POOLS = ThreadpoolController()  # found once: scanning the loaded libraries costs milliseconds
+    return _POOLS.limit(limits=1, user_api="blas")
+
+
 def small_svd(A: np.ndarray):
     """Thin SVD ``A = W diag(s) Vt`` of an in-memory matrix: gesdd, gesvd where it fails to converge.
 
@@ -281,11 +304,12 @@ def small_svd(A: np.ndarray):
     s : ndarray, shape (min(p, q),)
     Vt : ndarray, shape (min(p, q), q)
     """
-    try:
-        return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesdd", check_finite=False)
-    except np.linalg.LinAlgError:
-        # gesdd's divide and conquer occasionally fails to converge; gesvd is slower but robust.
-        return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesvd", check_finite=False)
+    with one_thread(max(A.shape)):
+        try:
+            return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesdd", check_finite=False)
+        except np.linalg.LinAlgError:
+            # gesdd's divide and conquer occasionally fails to converge; gesvd is slower but robust.
+            return scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesvd", check_finite=False)
 
 
 def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -313,11 +337,12 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
     """
     n = G.shape[0]
     k = check_rank(k, G.shape)
-    if k == n:
-        w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
-    else:
-        w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr",
-                                 subset_by_index=(n - k, n - 1))
+    with one_thread(n):
+        if k == n:
+            w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
+        else:
+            w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr",
+                                     subset_by_index=(n - k, n - 1))
     return w[::-1].clip(min=0), np.ascontiguousarray(W[:, ::-1])
 
 
