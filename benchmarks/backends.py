@@ -242,7 +242,7 @@ def print_svd(row: dict) -> None:
 
 # -- (c) projection, sparse reconstruction, demultiplexing ----------------------------------------
 
-def apply_table(cache: Path, k: int, repeat: int) -> list[dict]:
+def apply_table(cache: Path, k: int, repeat: int, columns: int | None = None) -> list[dict]:
     """Basis.project, sparse reconstruct and demultiplex at UBO2014 size on each backend, numpy first.
 
     The data: the cached ubo2014 benchmark matrix B (22,801 x 16,384 log Y,
@@ -250,7 +250,7 @@ def apply_table(cache: Path, k: int, repeat: int) -> list[dict]:
     (Gaussian, orthonormalised by ``gram_qr``); 4,096 measured rows for the
     sparse reconstruction (``pinv`` on the whole basis); for demultiplexing
     the 151 lights of a UBO2014 view multiplexed by a 151 x 151 pattern
-    matrix, captured over 151 views x 16,384 texels. Each product in the
+    matrix, captured over 151 views x m / 16 texels. Each product in the
     same process, interleaved, the best of ``repeat``; results checked
     against numpy's.
     """
@@ -264,6 +264,8 @@ def apply_table(cache: Path, k: int, repeat: int) -> list[dict]:
 
     path = svd_bench.build_matrix("ubo2014", cache)
     B = np.load(path)
+    if columns:  # the per-column work is the same: fewer columns, the same rates
+        B = np.ascontiguousarray(B[:, :columns])
     n, m = B.shape
     gen = np.random.default_rng(16)
     U = gram_qr(get_backend("numpy"), gen.standard_normal((n, k), dtype=np.float32))[0]
@@ -321,6 +323,7 @@ def main() -> None:
     p.add_argument("--apply-only", action="store_true",
                    help="only Basis.project, sparse reconstruction and demultiplexing at UBO2014 size")
     p.add_argument("--basis", type=int, default=2048, help="basis vectors of --apply-only (default 2,048)")
+    p.add_argument("--columns", type=int, default=None, help="--apply-only: texel columns used (default all)")
     p.add_argument("--json", type=Path, default=HERE / "results" / "backends.json")
     args = p.parse_args()
 
@@ -330,7 +333,7 @@ def main() -> None:
     print("machine:", machine, "load:", load(), flush=True)
     out = {"machine": machine}
     if args.apply_only:
-        out["apply"] = apply_table(args.cache, args.basis, args.repeat)
+        out["apply"] = apply_table(args.cache, args.basis, args.repeat, args.columns)
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))
         return
