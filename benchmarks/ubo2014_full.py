@@ -56,9 +56,8 @@ t0 = time.perf_counter()
 out = {"channels": {}}
 from linbtf.io.store import BtfStore
 for ch in BtfStore(path).channels:
-    model, infos = fit_store(path, rank, channels=[ch], color_model=None, memory=memory, progress=False,
-                             backend=backend)
-    i = infos[ch]
+    model = fit_store(path, rank, channels=[ch], color_model=None, memory=memory, progress=False, backend=backend)
+    i = model.infos[ch]
     np.save(f"{out_dir}/U-{ch.replace('/', '_')}.npy", model[ch].U)
     out["channels"][ch] = dict(method=i.method, passes=i.passes, power_iters=i.power_iters,
                                block_columns=i.block_columns, bytes_read=i.bytes_read,

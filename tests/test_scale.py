@@ -186,19 +186,28 @@ def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     assert source.parse_bytes("1.5GiB") == 3 * 2**29 and source.parse_bytes("512M") == 2**29
 
 
-def test_one_rank_rule_for_an_array_a_file_and_a_store(db, tmp_path):
-    """The same refusal, type and message for every container (an over-large rank is never clamped)."""
+def test_one_rank_rule_for_an_array_a_file_a_store_and_a_cluster(db, tmp_path, client):
+    """The same refusal, type and message for every container and provider (an over-large rank is never
+    clamped); the control: the largest allowed rank is accepted by the same calls' rule."""
+    from linbtf.linalg.kernels import check_rank
+    from linbtf.scale.distributed import svd as dsvd
+
     btfs, paths = db
     npz = linbtf.io.write(tmp_path / "a.npz", btfs[0])
     messages = []
-    for call in (lambda: truncated_svd(btfs[0].matrix("logY"), 400),
-                 lambda: linbtf.fit(linbtf.io.read(npz), 400),
-                 lambda: fit_store(paths[0], 400, memory="100M", progress=False),
-                 lambda: outofcore.svd(paths[0], 400, memory="100M", progress=False)):
-        with pytest.raises(RankError) as exc:
-            call()
-        messages.append(str(exc.value).split(" must be")[1])
-    assert len(set(messages)) == 1 and "[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in messages[0]
+    for k in (0, 362, 400):
+        for call in (lambda: truncated_svd(btfs[0].matrix("logY"), k),
+                     lambda: linbtf.fit(linbtf.io.read(npz), k),
+                     lambda: fit_store(paths[0], k, memory="100M", progress=False),
+                     lambda: outofcore.svd(paths[0], k, memory="100M", progress=False),
+                     lambda: dsvd(client, paths[0], k, memory="100M"),
+                     lambda: fit_store(paths[0], k, memory="100M", client=client)):
+            with pytest.raises(RankError) as exc:
+                call()
+            messages.append(str(exc.value).split(" must be")[1])
+    assert len(set(messages)) == 3 and all("[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in t
+                                           for t in messages)
+    assert check_rank(361, (361, 960)) == 361 and check_rank(1, (361, 960)) == 1
 
 
 @pytest.mark.parametrize("method", ["gram", "randomized"])
@@ -285,9 +294,13 @@ def test_distributed_database(db, client):
     g_local = train_basis(paths, 15, method="gram", memory="100M", progress=False)
     g_dist = train_basis(paths, 15, method="gram", memory="100M", client=client)
     assert np.allclose(g_dist.S, g_local.S, rtol=1e-9)
-    model, infos = fit_store(paths[1], 10, memory="100M", client=client)
-    ref, _ = fit_store(paths[1], 10, memory="100M", progress=False)
+    model = fit_store(paths[1], 10, memory="100M", client=client)
+    ref = fit_store(paths[1], 10, memory="100M", progress=False)
     assert np.allclose(model["logY"].S, ref["logY"].S, rtol=100 * EPS32)
+    # The return shape of linbtf.fit: a model, what each channel's SVD did on it.
+    assert isinstance(ref, linbtf.LinearModel) and set(ref.infos) == set(ref.channel_names)
+    assert all(i.passes >= 2 and i.bytes_read > 0 for i in ref.infos.values())
+    assert ref.meta["method"] == {ch: i.method for ch, i in ref.infos.items()}
 
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
@@ -420,6 +433,23 @@ def test_plan_blocks_regression_pins():
     assert outofcore.plan_blocks(361, 10**6, 12, memory=2**30).method == "gram"
     assert outofcore.plan_blocks(22801, 160000, 512, memory=8 * 2**30).method == "randomized"
     assert outofcore.plan_blocks(6561, 576, 32, memory=2**30).method == "randomized"     # tall
+
+
+def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_path, monkeypatch):
+    """The passes multiply the mapped shard files themselves: one shard a block, no copy, same factors."""
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)            # shards of 256 columns
+    btf = _low_rank_btf(small_sampling, (24, 40), 7)
+    src = source.as_source(store.write_store(tmp_path / "v.zarr", btf))
+    assert src.view_width == src.align == 256
+    block = src.read(256, 512)
+    assert not block.flags.owndata and not block.flags.writeable      # the file's pages, not a copy
+    assert np.array_equal(block, btf.data[0][:, 256:512])
+    # However large the budget, a block is one shard; without views (view_width 0), as wide as it allows.
+    assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256, view_width=256).block_columns == 256
+    assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256).block_columns == 960
+    got = outofcore.svd(src, K, "randomized", memory=2**30, progress=False, rng=3)
+    assert got.info.block_columns == 256
+    _assert_same_factors(got, truncated_svd(btf.matrix("logY"), K, "randomized", rng=3))
 
 
 def test_dask_paths_stay_lazy_until_a_pass(db):

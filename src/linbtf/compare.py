@@ -140,22 +140,30 @@ class AbrdfIndex:
 
     basis: Basis
     dims: int | None = field(default=None, kw_only=True)
-    _X: list = field(default_factory=list, repr=False)
-    _names: list = field(default_factory=list)
-    _offsets: list = field(default_factory=lambda: [0], repr=False)
-    # Built lazily by _matrix() from _X: the mean-centred stack, its row norms and the mean.
-    _stacked: np.ndarray | None = field(default=None, repr=False)
-    _norms: np.ndarray | None = field(default=None, repr=False)
-    _mean: np.ndarray | None = field(default=None, repr=False)
+    # State, not parameters (init=False): the coded materials, and built lazily by _matrix() from _X
+    # the mean-centred stack, its row norms and the mean.
+    _X: list = field(default_factory=list, repr=False, init=False)
+    _names: list = field(default_factory=list, init=False)
+    _offsets: list = field(default_factory=lambda: [0], repr=False, init=False)
+    _stacked: np.ndarray | None = field(default=None, repr=False, init=False)
+    _norms: np.ndarray | None = field(default=None, repr=False, init=False)
+    _mean: np.ndarray | None = field(default=None, repr=False, init=False)
 
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
 
-    def add(self, btf: Btf | np.ndarray, name: str | None = None) -> "AbrdfIndex":
-        """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels."""
+    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> "AbrdfIndex":
+        """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels.
+
+        Parameters
+        ----------
+        btf : Btf or ndarray, shape (n, m)
+        name : str, optional
+            The material's name in query results (default the BTF's; required for a matrix).
+        """
         if name is None:
             if not isinstance(btf, Btf):
-                raise ShapeError("a material given as a matrix needs a name")
+                raise ArgumentError("a material given as a matrix needs a name")
             name = btf.name
         X = self.basis.truncate(self.dims).project(btf)
         self._X.append(np.ascontiguousarray(X.T))  # (m, dims)
@@ -244,7 +252,7 @@ def classify(btf: Btf | np.ndarray, class_bases: Mapping[str, Basis], k: int | N
     """
     k = renamed_keyword(deprecated, "size", "k", k, "classify")
     if not class_bases:
-        raise ShapeError("classify needs at least one class basis")
+        raise ArgumentError("classify needs at least one class basis")
     k = k or min(b.k for b in class_bases.values())
     errors = {kind: float(b.projection_error(btf, [min(k, b.k)])[0]) for kind, b in class_bases.items()}
     return min(errors, key=errors.get), errors

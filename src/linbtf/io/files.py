@@ -18,13 +18,16 @@ file (and the field); every write is atomic.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
 from ..basis import Basis
 from ..btf import Btf
-from ..errors import FormatError, ShapeError
+from ..errors import ArgumentError, FormatError, RankError
 from ..model import LinearModel
 
 __all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
@@ -109,7 +112,7 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
     from . import imagesets, npz, store, ubo
 
     if kind not in (None, "btf", "model", "basis"):
-        raise ShapeError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
+        raise ArgumentError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
     fmt = detect(path)
     if fmt == "btf":
         if kind == "model":
@@ -167,7 +170,6 @@ def floor_lossy(btf: Btf) -> Btf:
     """
     if btf.meta.get("format") not in LOSSY_FORMATS or btf.color_model not in ("rgb", "yuv"):
         return btf
-    import numpy as np
 
     channels = range(3) if btf.color_model == "rgb" else (0,)
     count = 0
@@ -182,10 +184,10 @@ def floor_lossy(btf: Btf) -> Btf:
             count += k
     if not count:
         return btf
-    return btf._replace(data=data, meta={**btf.meta, "floored_negative_values": count})
+    return dataclasses.replace(btf, data=data, meta={**btf.meta, "floored_negative_values": count})
 
 
-def check_radiance(btf: Btf, source: str | os.PathLike | None = None) -> None:
+def check_radiance(btf: Btf, *, source: str | os.PathLike | None = None) -> None:
     """Refuse negative linear radiance (RGB, or Y of YUV), naming the source and the first position.
 
     Raises
@@ -211,7 +213,7 @@ def read_btf(path: str | os.PathLike, **kwargs) -> Btf:
     :func:`floor_lossy` applied (its count in ``meta["floored_negative_values"]``), and negative
     measured radiance refused (:func:`check_radiance`)."""
     btf = read(path, kind="btf", **kwargs)
-    check_radiance(btf, path)
+    check_radiance(btf, source=path)
     return btf
 
 
@@ -228,7 +230,7 @@ def _format_of(path: Path, format: str | None) -> str:
                           "or pass format=") from None
 
 
-def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str | None = None, *,
+def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: str | None = None,
           rank: int | None = None, dtype: str = "half", color_model: str | None = None,
           progress: bool = False) -> Path:
     """Write a BTF, model or basis, atomically; the format by ``format`` or the extension.
@@ -260,7 +262,7 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str |
     path = Path(path)
     fmt = _format_of(path, format)
     if fmt != "dfmf" and rank is not None:
-        raise ShapeError(f"{path}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
+        raise ArgumentError(f"{path}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if fmt == "npz":
         return npz.write(path, obj)
     if fmt == "zarr":
@@ -271,13 +273,13 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, format: str |
         obj = fit_for_dfmf(obj, rank, color_model=color_model, progress=progress)
     else:
         if color_model is not None and color_model != obj.color_model:
-            raise ShapeError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
+            raise ArgumentError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
                              f"color_model={color_model!r} (--color-model) applies to fitting a raw BTF")
         if rank is not None:
             top = max(obj.ranks.values())
-            if not 1 <= rank <= top:
-                raise ShapeError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank} "
-                                 f"(choose 1..{top})")
+            if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= top:
+                raise RankError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank!r} "
+                                f"(choose 1..{top})")
             obj = obj.truncate(rank)
     return ubo.write_dfmf(path, obj, dtype=dtype)
 
@@ -289,21 +291,40 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
     The fit is exact (``method="exact"``, full spectrum) at full rank and
     :func:`linbtf.fit`'s default backend otherwise, in the BTF's own colour
     model unless ``color_model`` says otherwise.
+
+    Parameters
+    ----------
+    btf : Btf
+    rank : int, optional
+        Components per channel, in [1, min(n, m)]; default full rank where
+        min(n, m) <= :data:`FULL_RANK_LIMIT`.
+    color_model : str, optional
+        Colour model of the fit (default the BTF's).
+    progress : bool
+
+    Returns
+    -------
+    LinearModel
+
+    Raises
+    ------
+    RankError
+        ``rank`` outside [1, min(n, m)], or none given for a BTF too large for full rank.
     """
     from ..model import fit
 
     full = min(btf.n, btf.m)
     if rank is None:
         if full > FULL_RANK_LIMIT:
-            raise ShapeError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
-                             f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
+            raise RankError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
+                            f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
         return fit(btf, full, color_model=color_model or btf.color_model, method="exact", progress=progress)
-    if not 1 <= rank <= full:
-        raise ShapeError(f"rank {rank} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= full:
+        raise RankError(f"rank {rank!r} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
     return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
 
 
-def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | None = None, *,
+def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str | None = None,
             rank: int | None = None, dtype: str = "half", color_model: str | None = None,
             max_bytes: int | None = DEFAULT_MAX_BYTES, progress: bool = False) -> Path:
     """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension).
@@ -312,6 +333,19 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
     factors are copied as a model (truncated to ``rank`` if given), to
     ``.zarr`` it is decoded block by block into the store (bounded memory,
     any size). A raw BTF to ``.btf`` is fitted on the way (see :func:`write`).
+
+    Parameters
+    ----------
+    source, target : path-like
+        Any readable file; the output (``.npz``, ``.zarr`` or ``.btf``).
+    format : {"npz", "zarr", "dfmf", "btf"}, optional
+        The output container (default by ``target``'s extension).
+    rank, dtype, color_model
+        ``.btf`` output only: components per channel, scalar type
+        (``"half"`` or ``"single"``) and colour model of the fit.
+    max_bytes : int, optional
+        Refuse a source that would expand to more bytes in memory.
+    progress : bool
 
     Returns
     -------
@@ -323,21 +357,25 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
     source, target = Path(source), Path(target)
     fmt = _format_of(target, format)
     if fmt != "dfmf" and rank is not None:
-        raise ShapeError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
+        raise ArgumentError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
     if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf":
-            return write(target, f.to_model(), "dfmf", rank=rank, dtype=dtype)
+            return write(target, f.to_model(), format="dfmf", rank=rank, dtype=dtype)
         if fmt == "zarr":
             from tqdm.auto import tqdm
 
             proto = f.crop(0, 0, 1, 1)  # colour model and channel names of the decoded BTF
-            with store.create_btf_store(target, f.sampling, f.shape, proto.channels, proto.color_model,
-                                        f.path.stem, proto.meta) as w:
+            with store.create_btf_store(target, f.sampling, f.shape, channels=proto.channels,
+                                        color_model=proto.color_model, name=f.path.stem, meta=proto.meta) as w:
                 width = max(1, w.block_columns)
                 for start, _, block in tqdm(f.blocks(width), total=-(-f.m // width), desc="convert",
                                             unit="block", disable=not progress):
                     w.write_columns(start, block)
             return target
+    if fmt == "zarr" and color_model is None and store.is_store(source) and source.resolve() != target.resolve():
+        st = store.open_store(source)
+        if isinstance(st, store.BtfStore):      # store to store: streamed, rewritten in the current layout
+            return store.copy_btf_store(st, target, progress=progress)
     obj = read(source, max_bytes=max_bytes, progress=progress)
-    return write(target, obj, fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
+    return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)

@@ -19,14 +19,14 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ... import color
 from ...btf import BtfLike
-from ...errors import FormatError
+from ...errors import FormatError, NonFiniteError
 from ...sampling import Sampling, cartesian_to_spherical
 from . import layout
 from .decode import Decoders
@@ -85,11 +85,12 @@ class UboFile(Decoders, BtfLike):
     color_matrix: np.ndarray
     channel_names: tuple[str, ...]
     _factors: list[Factor]
+    _: KW_ONLY  # the optional parts of a header are keywords
     fmf: dict = field(default_factory=dict)
     max_components: int = 0
     file_size: int = 0
     cache_bytes: int = 0
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False, init=False)
 
     # -- description ------------------------------------------------------------------------
     # n, m, C, height, width and channel_index: BtfLike, over these two.
@@ -209,7 +210,7 @@ class UboFile(Decoders, BtfLike):
                     bad = ~ok
                     i = start + int(np.argmax(bad))
                     where = f"row {i // width}, component {i % width}" if rows > 1 else f"entry {i}"
-                    raise FormatError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
+                    raise NonFiniteError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
                                       f"(NaN or Inf, or beyond float32), first at {where}")
                 out[start:stop] = block
                 del ok
