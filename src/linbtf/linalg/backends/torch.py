@@ -99,11 +99,21 @@ class TorchBackend(Backend):
         """A numpy array as a tensor on this backend's device (shared memory on the CPU)."""
         return self.to_backend(np.asarray(X))
 
+    # Row blocks of 2^22 entries, as the numpy versions: float64 temporaries of 32 MiB, not of Y's size.
     def short_gram(self, Y):
-        T = self.to_backend(np.ascontiguousarray(Y)).double()
-        return (T.T @ T).cpu().numpy()
+        T = self.to_backend(np.ascontiguousarray(Y))
+        G = torch.zeros((T.shape[1], T.shape[1]), dtype=torch.float64, device=T.device)
+        step = max(1, (1 << 22) // max(1, T.shape[1]))
+        for r0 in range(0, T.shape[0], step):
+            blk = T[r0:r0 + step].double()
+            G.addmm_(blk.T, blk)
+        return G.cpu().numpy()
 
     def short_apply(self, Y, C):
         T = self.to_backend(np.ascontiguousarray(Y))
         Ct = torch.from_numpy(np.ascontiguousarray(C, dtype=np.float64)).to(T.device)
-        return (T.double() @ Ct).to(T.dtype).cpu().numpy()
+        out = torch.empty((T.shape[0], Ct.shape[1]), dtype=T.dtype, device=T.device)
+        step = max(1, (1 << 22) // max(1, T.shape[1]))
+        for r0 in range(0, T.shape[0], step):
+            out[r0:r0 + step] = T[r0:r0 + step].double() @ Ct
+        return out.cpu().numpy()
