@@ -502,7 +502,8 @@ def test_experiment_small(tmp_path):
     from linbtf.experiments import sparse as exp
 
     res = exp.run(tmp_path, kinds=("relief",), train_per_kind=2, size=6, fractions=(0.02, 0.06),
-                  basis_size=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, progress=False)
+                  k=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, rng=0, progress=False)
+    assert res["config"]["basis_size"] == 24 and res["config"]["rng"] == 0
     for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
         assert (tmp_path / f).stat().st_size > 500
     on_disk = json.loads((tmp_path / "results.json").read_text())
@@ -515,6 +516,43 @@ def test_experiment_small(tmp_path):
         for mth in ("pinv", "tikhonov", "map", "patch"):
             assert min(v for v in e["curves"][mth] if v is not None) >= e["projection_error"] * (1 - 1e-3)
         assert e["kappa_greedy"][-1] < e["kappa_random"][-1]
+
+
+def test_experiment_workers_give_the_same_results(tmp_path):
+    """The parts run side by side (workers=2) give the numbers of the serial run, bit for bit."""
+    from linbtf.errors import ArgumentError
+    from linbtf.experiments import sparse as exp
+
+    def strip(d):  # everything but the timings
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if k != "seconds"}
+        return [strip(v) for v in d] if isinstance(d, list) else d
+
+    opts = dict(kinds=("relief", "wood"), train_per_kind=2, size=6, fractions=(0.02,), k=16, candidates=8,
+                clusters=2, patch_q=8, psm=None, rti=None, progress=False)
+    one = exp.run(tmp_path / "one", workers=1, **opts)
+    two = exp.run(tmp_path / "two", workers=2, **opts)
+    assert list(two["synthetic"]["kinds"]) == ["relief", "wood"]
+    assert strip(one) == strip(two)
+    other = exp.run(tmp_path / "three", workers=1, rng=1, **opts)  # negative control: the seed shows
+    assert strip(other["synthetic"]) != strip(one["synthetic"])
+    with pytest.raises(ArgumentError, match="workers"):
+        exp.run(tmp_path / "x", workers=0, **opts)
+
+
+def test_experiment_former_keywords(tmp_path):
+    """basis_size= and seed= still work, each with a DeprecationWarning naming k= and rng=; others are refused."""
+    from linbtf.experiments import sparse as exp
+
+    from linbtf.errors import ArgumentError
+
+    # workers=0 stops the run once the keywords are read (cheap)
+    with pytest.warns(DeprecationWarning) as caught, pytest.raises(ArgumentError, match="workers"):
+        exp.run(tmp_path, kinds=("relief",), basis_size=24, seed=3, workers=0, psm=None, rti=None, progress=False)
+    said = " ".join(str(w.message) for w in caught)
+    assert "use k=" in said and "use rng=" in said
+    with pytest.raises(TypeError, match="unexpected"):  # negative control: an unknown keyword
+        exp.run(tmp_path, kinds=("relief",), bogus=1, seed=3, psm=None, rti=None, progress=False)
 
 
 # -- one-view baselines: PTM and hemispherical harmonics ---------------------------------------------------
@@ -597,9 +635,10 @@ def _logy(btf):
 def test_psm_leave_one_object_out_never_collapses():
     """psm, each object held out, a basis of the other five: every budget from 3 lights beats the nearest image.
 
-    Mean relative log Y error over the six rounds (every 16th pixel of each mask, to stay fast). Tikhonov
-    and MAP stay within 1.2x of the best basis method; the plain solve on its risk-chosen size is within
-    1.25x (measured 1.22x at 7 and 8 lights: above the issue's 1.2x, said in the README).
+    Mean relative log Y error over the six rounds (every 16th pixel of each mask, to stay fast). Each of
+    Tikhonov, MAP and the plain solve on its risk-chosen size stays within the issue's 1.2x of the best of
+    the three at every budget. Negative controls: the plain solve's former size rule (the risk weighed
+    with the marginal likelihood's noise alone: 1.22x at 8 lights) and Tikhonov towards zero both break it.
     """
     from linbtf.basis import train_gram
     from linbtf.btf import Btf
@@ -614,7 +653,7 @@ def test_psm_leave_one_object_out_never_collapses():
     Y = {nm: _logy(b)[:, ::16] for nm, b in btfs.items()}
     samp = btfs[names[0]].sampling
     budgets = range(3, samp.n)
-    err = {m: np.zeros(len(budgets)) for m in (*BASIS_METHODS, "naive")}
+    err = {m: np.zeros(len(budgets)) for m in (*BASIS_METHODS, "naive", "pinv-evidence")}
     for nm in names:
         train = [Y[o] for o in names if o != nm]
         U = train_gram([Btf(b[None].astype(np.float32), samp, (1, b.shape[1]), color_model="custom",
@@ -624,15 +663,22 @@ def test_psm_leave_one_object_out_never_collapses():
         for i, s in enumerate(budgets):
             rows = sp.plan_acquisition(U, s).rows
             for m in BASIS_METHODS:
-                opts = {"basis_size": "risk"} if m == "pinv" else {}
+                opts = {"basis_size": "risk", "return_info": True} if m == "pinv" else {}
                 R = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, **opts)
+                if m == "pinv":
+                    R, info = R
+                    # the former rule: the noise of the marginal likelihood alone
+                    old = sp.reconstruct(U, rows, T[rows], m, prior_mean=mean, prior_var=var, basis_size="risk",
+                                         noise_var=info["alpha_evidence"])
+                    err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)
             err["naive"][i] += _rel(sp.nearest_fill(samp, rows, T[rows]), T) / len(names)
     best = np.min([err[m] for m in BASIS_METHODS], axis=0)
     for m in BASIS_METHODS:
         assert (err[m] < err["naive"]).all(), (m, err[m], err["naive"])
-    assert (err["tikhonov"] <= 1.2 * best).all() and (err["map"] <= 1.2 * best).all()
-    assert (err["pinv"] <= 1.25 * best).all()
+        assert (err[m] <= 1.2 * best).all(), (m, err[m] / best)
+    # negative control: the same bound catches the former size rule (1.22x at 8 lights when measured)
+    assert (err["pinv-evidence"] > 1.2 * best).any(), err["pinv-evidence"] / best
     # negative control: Tikhonov with neither a prior mean nor prior variances (a bare matrix: the identity
     # penalty towards zero, the old default) collapses towards log Y = 0 below s = k
     U = train_gram([Btf(Y[o][None].astype(np.float32), samp, (1, Y[o].shape[1]), color_model="custom",
@@ -644,13 +690,13 @@ def test_psm_leave_one_object_out_never_collapses():
 
 def test_rti_lion_half_the_pixels():
     """rti-lion: half the pixels train the basis, the other half is reconstructed from s of the 240 lights."""
-    from linbtf.experiments.sparse import _rti_lion
+    from linbtf.experiments.sparse import rti_part
     from linbtf.io.psm import find_shared_data
 
     folder = find_shared_data("rti-lion", "dirs.lp")
     if folder is None:
         pytest.skip("rti-lion not found (shared/data/rti-lion beside the repository)")
-    res = _rti_lion(folder, 64, 0, budgets=(3, 4, 6, 9, 12, 24))
+    res = rti_part(folder, k=64, rng=0, budgets=(3, 4, 6, 9, 12, 24))
     c = {m: np.array(res["curves"][m]) for m in (*BASIS_METHODS, "naive")}
     best = np.min([c[m] for m in BASIS_METHODS], axis=0)
     for m in BASIS_METHODS:
