@@ -184,7 +184,7 @@ def test_mapped_reads_equal_the_data(sharded):
     assert h.columns(0, 0, 713).flags.owndata          # across shards: one copy into a new array
 
 
-def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
+def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch, caplog):
     """A store written before layout 2 reads the same values, through zarr's decoder."""
     monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)
     monkeypatch.setattr(store, "data_chunks", _layout1)
@@ -201,6 +201,7 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
     exact = np.linalg.svd(btf.data[0].astype(np.float64), compute_uv=False)[:3]
     got = scale.svd(h, 3, "gram", memory="64M", progress=False).S      # the passes read it too
     np.testing.assert_allclose(got, exact, rtol=1e-5)
+    assert "store layout 1 reads through zarr's decoder" in caplog.text and "linbtf convert" in caplog.text
     # `linbtf convert OLD.zarr NEW.zarr` rewrites it in layout 2, streamed, everything kept.
     from linbtf.cli import main
 
@@ -209,6 +210,9 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch):
     assert main(["convert", str(tmp_path / "old.zarr"), str(tmp_path / "new.zarr")]) == 0
     new = store.open_store(tmp_path / "new.zarr")
     assert new.layout == 2 and new.zero_copy and new.block_columns == 256
+    caplog.clear()
+    scale.svd(new, 3, "gram", memory="64M", progress=False)
+    assert "store layout" not in caplog.text                          # control: no warning for layout 2
     back = new.to_btf()
     assert np.array_equal(back.data, btf.data) and back.sampling == btf.sampling and back.meta == btf.meta
     assert (back.channels, back.color_model, back.name, back.shape) == (btf.channels, "custom", btf.name, (23, 31))

@@ -19,7 +19,7 @@ decoding or copying it (:meth:`BtfStore.columns`), and one image (a row)
 costs one inner chunk per shard. No compression: measured float32 BTF values
 compress poorly and the passes are bound by read throughput. Stores of
 layout 1 (square 256 x 256 inner chunks, what earlier versions wrote) read as
-before, through zarr's own decoder, about ten times slower per pass;
+before, through zarr's own decoder, more than ten times slower per pass;
 ``linbtf convert OLD.zarr NEW.zarr`` rewrites one in layout 2.
 
 Writes are atomic for a whole store: everything goes to a hidden sibling

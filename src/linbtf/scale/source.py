@@ -11,6 +11,7 @@ read.
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 from dataclasses import dataclass
@@ -104,7 +105,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     LinbtfError
         A path that is neither a store nor a .btf file.
     """
-    from ..io.store import BtfStore, is_store
+    from ..io.store import STORE_LAYOUT, BtfStore, is_store
     from ..io.ubo import UboFile, is_ubo, open_btf
 
     if isinstance(obj, (str, os.PathLike)):
@@ -130,6 +131,10 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         else:
             reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
                                    have, want, c)
+        if st.layout < STORE_LAYOUT:
+            logging.getLogger("linbtf.scale").warning(
+                "%s: store layout %d reads through zarr's decoder, more than ten times slower per pass than "
+                "layout %d; `linbtf convert %s NEW.zarr` rewrites it", st.path, st.layout, STORE_LAYOUT, st.path)
         return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
                             identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
                             view_width=st.block_columns if want == have and st.zero_copy else 0)
