@@ -223,16 +223,22 @@ def test_out_of_core_equals_in_memory_element_by_element(db, method):
     _assert_same_factors(got, ref)
 
 
-def test_tall_out_of_core_equals_in_memory(small_sampling, tmp_path):
-    """A tall 361 x 192 store (column blocks of a matrix worked on as its transpose)."""
+def test_tall_out_of_core_and_on_a_cluster_equal_in_memory(small_sampling, tmp_path, client):
+    """A tall 361 x 192 store (column blocks of a matrix worked on as its transpose), one process and 2 workers."""
+    from linbtf.scale.distributed import svd as dsvd
+
     btf = _low_rank_btf(small_sampling, (12, 16), 5)
     p = store.write_store(tmp_path / "tall.zarr", btf)
     B = btf.matrix("logY")
     ref = truncated_svd(B, K, "randomized", rng=2)
-    got = outofcore.svd(p, K, memory=_budget(361, 192, K, "randomized", 40), rng=2, progress=False)
+    mem = _budget(361, 192, K, "randomized", 40)
+    got = outofcore.svd(p, K, memory=mem, rng=2, progress=False)
     assert got.info.method == "randomized" and got.info.blocks_done > got.info.passes
     assert got.U.shape == (361, K) and got.V.shape == (192, K)
     _assert_same_factors(got, ref)
+    dist = dsvd(client, p, K, memory=mem, rng=2)
+    assert dist.info.method == "randomized" and dist.U.shape == (361, K) and dist.V.shape == (192, K)
+    _assert_same_factors(dist, ref)
 
 
 def _assert_same_factors(got, ref):
