@@ -188,11 +188,14 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch, caplo
     """A store written before layout 2 reads the same values, through zarr's decoder."""
     monkeypatch.setattr(store, "SHARD_BYTES", 4 * 512 * 256)
     monkeypatch.setattr(store, "data_chunks", _layout1)
-    monkeypatch.setattr(store, "STORE_LAYOUT", 1)
     rng = np.random.default_rng(6)
     btf = linbtf.Btf(rng.random((1, small_sampling.n, 23 * 31), dtype=np.float32), sampling=small_sampling,
                      shape=(23, 31), channels=("a",), color_model="custom")
-    h = store.open_store(store.write_store(tmp_path / "old.zarr", btf))
+    p = store.write_store(tmp_path / "old.zarr", btf)
+    meta = json.loads((p / "zarr.json").read_text())
+    del meta["attributes"]["linbtf"]["store_layout"]               # as the old writer left it
+    (p / "zarr.json").write_text(json.dumps(meta))
+    h = store.open_store(p)
     assert h.layout == 1 and h.data.chunks == (1, 256, 256) and not h.zero_copy
     for a, b in ((0, 256), (0, 713), (100, 600), (512, 713)):
         assert np.array_equal(h.columns(0, a, b), btf.data[0][:, a:b])

@@ -295,9 +295,13 @@ class BtfStore(BtfLike):
         chunk keys. Anything else (a store edited by other tools, layout 1)
         reads through zarr.
         """
+        import mmap
+
         if hasattr(self, "_can_map"):
             return self._can_map
         self._can_map = False
+        if not hasattr(mmap, "PROT_READ"):     # no POSIX mmap (Windows): zarr's reader
+            return False
         try:
             meta = json.loads((self.path / "data" / "zarr.json").read_text("utf-8"))
             (shard_codec,) = meta["codecs"]
