@@ -13,9 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import AcquisitionError
+from ..rng import as_generator
 from ..sampling import Sampling
-from ._checks import _basis_parts, _check_budget, _check_sampling, as_generator
-from .conditioning import _eig_rows, _kappa_adding_rows, _kappa_adding_units, condition_number
+from .checks import basis_parts, check_budget, check_sampling
+from .conditioning import eig_rows, kappa_adding_rows, kappa_adding_units, condition_number
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]
 
@@ -60,7 +61,7 @@ def _units(groups, n: int, sampling: Sampling | None) -> list[np.ndarray] | None
     return [np.sort(u) for u in np.split(order, bounds)]
 
 
-def select(U, budget: int, method: str = "greedy", rng=None, *, groups=None, candidates: int | None = None,
+def select(U, budget: int, method: str = "greedy", rng=0, *, groups=None, candidates: int | None = None,
            sweeps: int = 2, sampling: Sampling | None = None, progress: bool = False) -> np.ndarray:
     """Choose the angle pairs to measure: rows of U keeping kappa(M U) low.
 
@@ -79,8 +80,9 @@ def select(U, budget: int, method: str = "greedy", rng=None, *, groups=None, can
         (default ``max(64, 2 k)``), then ``sweeps`` rounds of local swaps
         replace a selected row (group) by a random candidate whenever that
         lowers kappa.
-    rng : numpy.random.Generator, int or None
-        Source of the random candidates.
+    rng : numpy.random.Generator or int
+        Source of the random candidates (:func:`linbtf.rng.as_generator`;
+        default 0, reproducible).
     groups : {"view", "light"} or ndarray of int, shape (n,), optional
         Select whole camera positions or whole lights (or any labelled groups).
     candidates : int, optional
@@ -107,10 +109,10 @@ def select(U, budget: int, method: str = "greedy", rng=None, *, groups=None, can
     """
     if method not in SELECT_METHODS:
         raise AcquisitionError(f"unknown selection method {method!r}; choose one of {SELECT_METHODS}")
-    U, _, bsamp = _basis_parts(U)
-    _check_sampling(bsamp, sampling, "the selection")
+    U, _, bsamp = basis_parts(U)
+    check_sampling(bsamp, sampling, "the selection")
     n, k = U.shape
-    budget = _check_budget(budget, n)
+    budget = check_budget(budget, n)
     gen = as_generator(rng)
     units = _units(groups, n, sampling or bsamp)
     if units is None:
@@ -145,9 +147,9 @@ def _select(U, budget, method, gen, units, singletons, candidates, sweeps, progr
                 return np.where(norm2 > 0, 1.0 - 1e-12 * norm2, np.inf)
             return np.array([condition_number(U[u]) - 1e-12 * np.sum(U[u] ** 2) for u in cand_units])
         if singletons:
-            d, V = _eig_rows(U, rows, G)
-            return _kappa_adding_rows(d, V, k, U[np.concatenate(cand_units)])
-        return _kappa_adding_units(U, rows, cand_units)
+            d, V = eig_rows(U, rows, G)
+            return kappa_adding_rows(d, V, k, U[np.concatenate(cand_units)])
+        return kappa_adding_units(U, rows, cand_units)
 
     chosen: list[int] = []  # unit indices
     rows: list[int] = []
