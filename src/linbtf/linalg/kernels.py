@@ -310,8 +310,14 @@ ONE_THREAD_SIDE = 2048
 _POOLS = None
 
 
-def one_thread(side: int):
-    """A context running the BLAS on one thread when ``side <= ONE_THREAD_SIDE`` (else a no-op)."""
+def one_thread(side: int = 0):
+    """A context running the BLAS on one thread when ``side <= ONE_THREAD_SIDE`` (else a no-op).
+
+    ``side`` is the largest dimension of the small product or factorisation inside; the default 0
+    always limits (the few-MFLOP products of an out-of-core block step: waking the worker threads for
+    them costs more than it saves when the cores are busy -- the float64 Gram of each B_j^T Q,
+    2,304 x 84, took 84 ms threaded and under 2 ms on one thread on the 2-core machine at load 10).
+    """
     import contextlib
 
     global _POOLS

@@ -39,7 +39,7 @@ import scipy.linalg
 
 from .._atomic import atomic_write
 from ..errors import ArgumentError, LinbtfError, NonFiniteError
-from ..linalg.kernels import add_gram, fast_norm2, gram64, sketch_rows
+from ..linalg.kernels import add_gram, fast_norm2, gram64, one_thread, sketch_rows
 from ..linalg.passes import apply_inplace
 from .source import ColumnSource
 
@@ -54,28 +54,6 @@ class CheckpointMismatch(LinbtfError):
 
 class Interrupted(LinbtfError):
     """Raised by the ``stop_after_blocks`` test hook: the run stopped as if killed."""
-
-
-_BLAS = None
-
-
-@contextlib.contextmanager
-def _one_thread():
-    """BLAS on one thread, for the small products of a block step (l x l results, w x l by l x l).
-
-    Waking the BLAS worker threads for a product of a few MFLOP costs more
-    than it saves when the cores are busy: on the 2-core test machine at a
-    load of 10, the float64 Gram of each B_j^T Q (2,304 x 84) took 84 ms
-    threaded and under 2 ms on one thread -- threaded, half of an rmatmul
-    pass. The block products themselves stay threaded.
-    """
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS = ThreadpoolController()
-    with _BLAS.limit(limits=1, user_api="blas"):
-        yield
 
 
 # -- checkpoints -----------------------------------------------------------------------------------
@@ -284,7 +262,7 @@ class BlockPasses:
                 if i + 1 < len(todo):
                     nxt = pool.submit(reader, *todo[i + 1])
                 tg = time.perf_counter()
-                with _one_thread() if not reads_data else contextlib.nullcontext():
+                with one_thread() if not reads_data else contextlib.nullcontext():
                     step(a, b, block, acc)  # passes over long arrays only: all of it small products
                 self.info.gemm_seconds += time.perf_counter() - tg
                 self.info.gemm_flops += flops_per_col * (b - a)
@@ -323,7 +301,7 @@ class BlockPasses:
         blk = Z.scratch.read(a, b)
         if Z.C is None:
             return blk
-        with _one_thread():
+        with one_thread():
             return blk @ Z.C
 
     def _finite(self, part, a: int, b: int):
@@ -400,7 +378,7 @@ class BlockPasses:
             Zj = self._finite(self._left(block, Q, direct=True), a, b)                     # (b - a, l), C-ordered
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
-            with _one_thread():
+            with one_thread():
                 acc["G"] += Zj.T @ Zj
 
         G = self._run("rmatmul", {"G": np.zeros((l, l))}, step, flops_per_col=2.0 * n * l)["G"]
