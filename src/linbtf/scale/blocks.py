@@ -30,6 +30,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -38,9 +39,11 @@ import scipy.linalg
 
 from .._atomic import atomic_write
 from ..errors import ArgumentError, LinbtfError, NonFiniteError
-from ..linalg.kernels import add_gram, fast_norm2, gram64, sketch_rows
+from ..linalg.kernels import add_gram, fast_norm2, gram64, one_thread, sketch_rows
 from ..linalg.passes import apply_inplace
 from .source import ColumnSource
+
+log = logging.getLogger("linbtf.scale")
 
 __all__ = ["BlockPasses", "CheckpointMismatch", "Interrupted"]
 
@@ -51,28 +54,6 @@ class CheckpointMismatch(LinbtfError):
 
 class Interrupted(LinbtfError):
     """Raised by the ``stop_after_blocks`` test hook: the run stopped as if killed."""
-
-
-_BLAS = None
-
-
-@contextlib.contextmanager
-def _one_thread():
-    """BLAS on one thread, for the small products of a block step (l x l results, w x l by l x l).
-
-    Waking the BLAS worker threads for a product of a few MFLOP costs more
-    than it saves when the cores are busy: on the 2-core test machine at a
-    load of 10, the float64 Gram of each B_j^T Q (2,304 x 84) took 84 ms
-    threaded and under 2 ms on one thread -- threaded, half of an rmatmul
-    pass. The block products themselves stay threaded.
-    """
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS = ThreadpoolController()
-    with _BLAS.limit(limits=1, user_api="blas"):
-        yield
 
 
 # -- checkpoints -----------------------------------------------------------------------------------
@@ -191,11 +172,24 @@ class BlockPasses:
     stop_after_blocks : int, optional
         Test hook: raise :class:`Interrupted` after this many blocks, as a
         killed run would stop (its checkpoint saved).
+    backend : Backend or "auto", optional
+        Array backend of the block products ``B_j X`` and ``B_j^T Y``
+        (:mod:`linbtf.linalg.backends`; default numpy): each block read is
+        handed to it (a view on the CPU, one copy per block to a device).
+        ``"auto"``: :func:`linbtf.linalg.backends.choose` measures the
+        available backends on the first block read; why is in
+        :attr:`backend_reason`.
     """
 
     def __init__(self, source: ColumnSource, width: int, info, *, checkpoint=None, key: dict | None = None,
-                 checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None):
+                 checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
+                 backend=None):
         import tempfile
+
+        from ..linalg.backends import get_backend
+
+        self.backend = get_backend("numpy") if backend is None else backend
+        self.backend_reason = ""
 
         self.source, self.info, self.progress = source, info, progress
         self.blocks = source.blocks(width)
@@ -268,7 +262,7 @@ class BlockPasses:
                 if i + 1 < len(todo):
                     nxt = pool.submit(reader, *todo[i + 1])
                 tg = time.perf_counter()
-                with _one_thread() if not reads_data else contextlib.nullcontext():
+                with one_thread() if not reads_data else contextlib.nullcontext():
                     step(a, b, block, acc)  # passes over long arrays only: all of it small products
                 self.info.gemm_seconds += time.perf_counter() - tg
                 self.info.gemm_flops += flops_per_col * (b - a)
@@ -288,7 +282,12 @@ class BlockPasses:
                     raise Interrupted(f"stopped after {self.done_this_run} blocks (test hook)")
         if reads_data:
             self.info.passes += 1
-            self.info.pass_seconds.append(time.perf_counter() - t0)
+            seconds = time.perf_counter() - t0
+            self.info.pass_seconds.append(seconds)
+            # One line per pass as it ends (a long run that is killed still tells its rates).
+            log.info("%s pass %d (%s): %.1f s, %.0f MB/s of data, GEMM %.0f GFLOP/s so far", self.source.name,
+                     self.info.passes, kind, seconds, total / max(seconds, 1e-9) / 1e6,
+                     self.info.gemm_flops / max(self.info.gemm_seconds, 1e-9) / 1e9)
         return acc
 
     def _new_scratch(self, name: str, cols: int) -> _Long:
@@ -302,7 +301,7 @@ class BlockPasses:
         blk = Z.scratch.read(a, b)
         if Z.C is None:
             return blk
-        with _one_thread():
+        with one_thread():
             return blk @ Z.C
 
     def _finite(self, part, a: int, b: int):
@@ -312,6 +311,33 @@ class BlockPasses:
             raise NonFiniteError(f"{self.source.name}: columns {a}:{b} hold NaN or Inf")
         return part
 
+    def _operand(self, block, l: int):
+        if isinstance(self.backend, str):  # "auto": measured once, on the first block
+            from ..linalg.backends import available, choose
+
+            choice = choose(block, l, candidates=available())
+            self.backend, self.backend_reason = choice.backend, choice.reason
+        return self.backend.operand(block)
+
+    def _right(self, block, X):
+        """``B_j @ X`` on the backend."""
+        return self._operand(block, X.shape[1]).right(X)
+
+    def _left(self, block, Y, *, direct: bool = False):
+        """``B_j^T @ Y`` on the backend; ``direct``: on numpy as the transposed call ``B_j.T @ Y``
+        (the orientation the engine measured fastest for that block product; see rmatmul)."""
+        if direct and getattr(self.backend, "name", None) == "numpy" and not self.backend.calibrated:
+            return block.T @ Y
+        return self._operand(block, Y.shape[1]).left(Y)
+
+    def orthonormalize_short(self, Y):
+        """Q, R of a short-side (r x l) array from its float64 Gram, products on the backend
+        (:func:`linbtf.linalg.backends.orth.gram_qr`; Householder where Y is rank deficient)."""
+        from ..linalg.backends import get_backend
+        from ..linalg.backends.orth import gram_qr
+
+        return gram_qr(get_backend("numpy") if isinstance(self.backend, str) else self.backend, Y)
+
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):
         n = self.source.n
@@ -319,14 +345,14 @@ class BlockPasses:
             omega = sketch_rows(seed, 0, n, l)                      # (n, l): B's rows are A's columns
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = self._finite(block.T @ omega, a, b)  # rows a:b of A Omega = B_j^T Omega
+                acc["Y"][a:b] = self._finite(self._left(block, omega), a, b)  # rows a:b of A Omega = B_j^T Omega
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((self.shape[0], l), np.float32),
                                        "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
         else:
             def step(a, b, block, acc):
-                acc["Y"] += self._finite(block @ sketch_rows(seed, a, b, l), a, b)
+                acc["Y"] += self._finite(self._right(block, sketch_rows(seed, a, b, l)), a, b)
                 acc["norm2"] += fast_norm2(block)
 
             acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step,
@@ -339,7 +365,7 @@ class BlockPasses:
         l = Q.shape[1]
         if self.transposed:
             def step(a, b, block, acc):
-                acc["Z"] += self._finite(block @ Q[a:b], a, b)      # A^T Q = B Q = sum_j B_j Q_j
+                acc["Z"] += self._finite(self._right(block, Q[a:b]), a, b)      # A^T Q = B Q = sum_j B_j Q_j
 
             Z = self._run("rmatmul", {"Z": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Z"]
             Z = Z.astype(np.float32)
@@ -349,10 +375,10 @@ class BlockPasses:
         def step(a, b, block, acc):
             # B_j^T Q as the transposed call: on a block (K = n long, N = w) OpenBLAS runs the swapped
             # (Q^T B_j)^T at a third of the rate (benchmarks/scale.py, BENCHMARKS.md "page-cached").
-            Zj = self._finite(block.T @ Q, a, b)                     # (b - a, l), C-ordered
+            Zj = self._finite(self._left(block, Q, direct=True), a, b)                     # (b - a, l), C-ordered
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
-            with _one_thread():
+            with one_thread():
                 acc["G"] += Zj.T @ Zj
 
         G = self._run("rmatmul", {"G": np.zeros((l, l))}, step, flops_per_col=2.0 * n * l)["G"]
@@ -364,14 +390,14 @@ class BlockPasses:
             Z = np.asarray(Z, dtype=np.float32)
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = self._finite(block.T @ Z, a, b)     # A Z = B^T Z, rows a:b
+                acc["Y"][a:b] = self._finite(self._left(block, Z), a, b)     # A Z = B^T Z, rows a:b
 
             return self._run("matmul", {"Y": np.zeros((self.shape[0], Z.shape[1]), np.float32)}, step,
                              flops_per_col=2.0 * n * Z.shape[1])["Y"]
         l = Z.shape[1]
 
         def step(a, b, block, acc):
-            acc["Y"] += self._finite(block @ self._read_long(Z, a, b), a, b)   # B_j P_j
+            acc["Y"] += self._finite(self._right(block, self._read_long(Z, a, b)), a, b)   # B_j P_j
 
         return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(
             np.float32)
