@@ -159,7 +159,7 @@ def test_every_deliberate_error_is_a_linbtf_error():
 
 # Positional parameters with defaults that are the size (k, rank, sizes, top, block width) or a selection
 # (a channel, rows and columns), which the rule keeps positional; every other option is keyword-only.
-SIZE_OR_SELECTION = {"k", "rank", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
+SIZE_OR_SELECTION = {"k", "rank", "side", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
 def public_modules() -> list[str]:
     """Every public module of the package: walked, not listed, so that a new module is checked too."""
     import pkgutil

@@ -124,7 +124,7 @@ class Basis:
         from .linalg.backends import operand
 
         B = self.matrix(btf)
-        return operand(B, backend, l=self.k).left(self.U).T.astype(np.float32, copy=False)
+        return operand(B, backend=backend, l=self.k).left(self.U).T.astype(np.float32, copy=False)
 
     def reconstruct(self, X: np.ndarray) -> np.ndarray:
         """``U X``: the (n, m) matrix coded by coefficients X (k' <= k rows use the leading vectors)."""

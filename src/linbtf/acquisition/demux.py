@@ -167,7 +167,7 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
     dtype = np.float64 if C.dtype == np.float64 else np.float32
     from ..linalg.backends import operand
 
-    X = operand(W.astype(dtype), backend, l=C.shape[1]).right(C.astype(dtype, copy=False))
+    X = operand(W.astype(dtype), backend=backend, l=C.shape[1]).right(C.astype(dtype, copy=False))
     if saturated is not None:
         if on_saturated not in ("raise", "nan", "ignore"):
             raise AcquisitionError(f"on_saturated must be 'raise', 'nan' or 'ignore', got {on_saturated!r}")

@@ -397,7 +397,7 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
     from ..linalg.backends import operand
 
     blocks = list(column_blocks(n, m))
-    op = operand(U32, backend, l=max(len(range(*c.indices(m))) for c in blocks))
+    op = operand(U32, backend=backend, l=max(len(range(*c.indices(m))) for c in blocks))
     for cols in blocks:
         r = np.asarray(measured[:, cols], dtype=np.float32) - offset[:, None]
         out[:, cols] = op.right(P32 @ r) + base[:, None]

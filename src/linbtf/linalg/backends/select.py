@@ -153,7 +153,7 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     return choice
 
 
-def operand(B, backend: str = "numpy", *, l: int):
+def operand(B, *, backend: str = "numpy", l: int):
     """B held by the backend called ``backend`` for products of width ``l``; ``auto`` measures.
 
     The one entry point of the library's other products (a basis projection,
