@@ -189,6 +189,41 @@ def test_open_questions_end_to_end(tmp_path, small_sampling):
     assert res["scale"]["test_materials"] == ["wood-00", "fabric-00"]
 
 
+def test_open_questions_resumes_from_finished_parts(tmp_path, small_sampling, monkeypatch):
+    import json
+
+    from linbtf.errors import ArgumentError
+    from linbtf.experiments import bases, open_questions
+
+    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=2)
+    kw = dict(btfs=db, rank=12, rounds=2, sizes=(4, 12), progress=False)
+    full = open_questions.run(tmp_path, **kw)
+    parts = tmp_path / "parts"
+    assert sorted(p.name for p in parts.glob("fit-*.npz")) == sorted(f"fit-{b.name}.npz" for b in db)
+    # An interrupted run: round 1 of the clustering and the scale experiment never finished.
+    (parts / "clustering-r1.json").unlink()
+    (parts / "scale.json").unlink()
+    # A finished part is read, not recomputed: mark one value of it.
+    marked = json.loads((parts / "training-size-r0.json").read_text())
+    marked["1"][0] = 123.0
+    (parts / "training-size-r0.json").write_text(json.dumps(marked))
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("a finished fit was computed again")
+
+    monkeypatch.setattr(bases, "fit", no_fit)
+    again = open_questions.run(tmp_path, **kw)
+    assert again["clustering"] == full["clustering"] and again["scale"] == full["scale"]
+    r1 = json.loads((parts / "training-size-r1.json").read_text())["1"][0]
+    assert again["training_size"]["error"]["4"][0] == pytest.approx((123.0 + r1) / 2)
+    # Another configuration into the same folder is refused, not mixed in.
+    with pytest.raises(ArgumentError, match="differs in rank"):
+        open_questions.run(tmp_path, **{**kw, "rank": 10})
+    monkeypatch.undo()
+    fresh = open_questions.run(tmp_path, **kw, resume=False)  # starts over: the mark is gone
+    assert fresh["training_size"] == full["training_size"]
+
+
 def test_cluster_purity_by_hand():
     from linbtf.experiments.open_questions import cluster_purity
 

@@ -152,3 +152,112 @@ class TestMaterials:
     def test_rectangular_and_preset_names(self):
         b = linbtf.synth.material("fabric", (6, 9), "ubo2003", rng=0)
         assert b.shape == (6, 9) and b.n == 6561
+
+
+def uv_correlation(btf):
+    """corr(U/Y, V/Y) over every angle pair and texel of a material (the issue 17 measure)."""
+    from linbtf.color import rgb_to_logyuv
+
+    c = rgb_to_logyuv(btf.data, axis=0)
+    return float(np.corrcoef(c[1].ravel(), c[2].ravel())[0, 1])
+
+
+class TestRicherMaterials:
+    @pytest.mark.parametrize("kind", sorted(linbtf.synth.KINDS))
+    def test_chroma_spreads_over_a_plane(self, small_sampling, kind):
+        # Material 1 of a seed-0 database, as the experiments draw it.
+        b = linbtf.synth.database((kind,), per_kind=2, size=16, sampling=small_sampling, seed=0)[1]
+        assert abs(uv_correlation(b)) < 0.9
+
+    def test_one_pigment_and_a_white_highlight_is_a_chroma_line(self, small_sampling):
+        # Negative control: what every kind was before issue 17 (corr -1.000000 for wood).
+        s = linbtf.synth.make_surface("wood", (16, 16), np.random.default_rng(0))
+        s.albedo = s.albedo.mean(axis=(1, 2), keepdims=True) * (0.5 + s.albedo.mean(axis=0, keepdims=True))
+        s.f0 = np.full_like(s.f0, 0.04)
+        s.interreflection = 0.0
+        b = linbtf.Btf(render(s, small_sampling), small_sampling, (16, 16), color_model="rgb")
+        assert abs(uv_correlation(b)) > 0.999
+
+    def test_tile_is_a_near_mirror(self):
+        for seed in range(3):
+            s = linbtf.synth.make_surface("tile", (16, 16), np.random.default_rng(seed))
+            c = s.slope_cov
+            peak = 0.5 * (c[0] + c[2]) + np.sqrt(0.25 * (c[0] - c[2]) ** 2 + c[1] ** 2)
+            alpha2 = s.roughness**4 + peak  # the lobe's widest axis, sub-texel slopes included
+            assert alpha2.max() <= 0.05**4 * (1 + 1e-9) and s.roughness.max() <= 0.05
+            assert np.ptp(s.height) > 0.3 and s.f0.max() < 0.1  # bumps; a white dielectric highlight
+        # Negative control: the specular kind is rougher.
+        assert linbtf.synth.make_surface("specular", (16, 16), np.random.default_rng(0)).roughness.min() > 0.05
+
+    def test_kind_ids_fixed_and_distinct(self):
+        ids = linbtf.synth.surfaces.KIND_IDS
+        assert set(ids) == set(linbtf.synth.KINDS) and len(set(ids.values())) == len(ids)
+
+
+def anisotropic_ggx(l, v, ax, ay, f0):
+    """Anisotropic GGX (Heitz 2014, eq. 85) on a flat facet times cos(theta_l), Smith G1 at alpha^2 = (ax^2 + ay^2)/2."""
+    hv = (l + v) / np.linalg.norm(l + v)
+    cos_h = hv[2]
+    tan2 = (1 - cos_h**2) / cos_h**2
+    phi = np.arctan2(hv[1], hv[0])
+    D = 1 / (np.pi * ax * ay * cos_h**4 * (1 + tan2 * (np.cos(phi) ** 2 / ax**2 + np.sin(phi) ** 2 / ay**2)) ** 2)
+    a2 = 0.5 * (ax**2 + ay**2)
+    G1 = lambda x: 2 * x / (x + np.sqrt(a2 + (1 - a2) * x**2))
+    F = f0 + (1 - f0) * (1 - hv @ v) ** 5
+    return D * G1(l[2]) * G1(v[2]) * F / (4 * v[2])
+
+
+class TestFootprintAndLobes:
+    def test_anisotropic_lobe_equals_closed_form(self, small_sampling):
+        s = flat_surface(albedo=(0.0, 0.0, 0.0), rough=0.3, ambient=0.0)
+        across, along = 0.6, 0.1
+        s.slope_cov = np.broadcast_to(np.array([across**2, 0.0, along**2])[:, None, None], (3, 6, 5)).copy()
+        out = render(s, small_sampling)
+        ax, ay = np.sqrt(0.3**4 + across**2), np.sqrt(0.3**4 + along**2)
+        for r in [7, 100, 200, 250, 360]:
+            ref = anisotropic_ggx(small_sampling.light[r], small_sampling.view[r], ax, ay, 0.04)
+            np.testing.assert_allclose(out[:, r], ref, rtol=2e-5, atol=1e-7)
+        # The highlight stretches across the fibre: light from +x (across) against +y (along), view above,
+        # half vectors 30 degrees off the normal.
+        nl, _ = small_sampling.grid
+        az = np.degrees(np.arctan2(small_sampling.light[:nl, 1], small_sampling.light[:nl, 0])) % 360
+        ring = np.isclose(small_sampling.light[:nl, 2], np.cos(np.deg2rad(60)))
+        i_x = int(np.flatnonzero(ring & np.isclose(az, 0, atol=1))[0])
+        i_y = int(np.flatnonzero(ring & np.isclose(az, 90, atol=1))[0])
+        assert out[0, small_sampling.row(i_x, 0), 0] > 20 * out[0, small_sampling.row(i_y, 0), 0]
+
+    def test_footprint_diffuse_equals_supersampled_rendering(self, small_sampling):
+        from linbtf.synth.surfaces import SUBSAMPLES as S, footprint
+
+        gen = np.random.default_rng(3)
+        h = w = 6
+        fine = 0.015 * linbtf.synth.noise.spectral_noise((S * h, S * w), gen, 1.0, lowest=0.5 * h)
+        kw = dict(albedo=(0.5, 0.3, 0.2), rough=0.4, f0=0.0, ambient=0.0)
+        ref_surface = flat_surface(S * h, S * w, **kw)
+        ref_surface.height = S * fine  # the same slopes in sub-sample units
+        ref = render(ref_surface, small_sampling).reshape(3, -1, h, S, w, S).mean(axis=(3, 5)).reshape(3, -1, h * w)
+        coarse = flat_surface(h, w, **kw)
+        coarse.height, coarse.normal, coarse.slope_cov = footprint(fine, S)
+        got = render(coarse, small_sampling)
+        point = flat_surface(h, w, **kw)
+        point.height = coarse.height  # negative control: the footprint's mean height, point-sampled normals
+        naive = render(point, small_sampling)
+        rows = [small_sampling.row(li, 0) for li in range(small_sampling.grid[0])]  # view from above
+        scale = ref[:, rows].max()
+        np.testing.assert_allclose(got[:, rows], ref[:, rows], atol=1e-5 * scale)
+        assert np.abs(naive[:, rows] - ref[:, rows]).max() > 100 * np.abs(got[:, rows] - ref[:, rows]).max()
+
+    def test_interreflection_tints_cavities_by_the_neighbours(self, small_sampling):
+        s = flat_surface(32, 32, albedo=(0.6, 0.3, 0.1), ambient=0.0, f0=0.0)
+        s.height = -pillar(4.0)  # a pit
+        s.albedo[:, 10:22, 10:22] = np.array([0.1, 0.3, 0.6])[:, None, None]
+        off = render(s, small_sampling)
+        s.interreflection = 0.5
+        on = render(s, small_sampling)
+        added = (on - off)[:, small_sampling.row(0, 0)].reshape(3, 32, 32)  # light and view at the zenith
+        assert np.allclose(added[:, 2, 2], 0, atol=1e-7)  # open ground: nothing occluded, no bounce
+        pit = added[:, 16, 16]
+        assert pit.min() > 0
+        bounce = pit / np.array([0.1, 0.3, 0.6])  # divide out the texel's own albedo
+        neighbours = linbtf.synth.noise.blur(s.albedo, 2.0)[:, 16, 16]
+        np.testing.assert_allclose(bounce / bounce.sum(), neighbours / neighbours.sum(), rtol=1e-4)

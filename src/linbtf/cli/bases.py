@@ -128,7 +128,8 @@ def _cmd_experiment_open(args) -> int:
 
     btfs = bases.load_database(args.data) if args.data else None
     res = open_questions.run(args.out, btfs=btfs, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                             rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet)
+                             rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
+                             resume=not args.restart)
     print(json.dumps({"training_size": res["training_size"],
                       "cluster_purity": res["clustering"]["cluster_purity"],
                       "hand_made_error": res["clustering"]["hand_made_error"],
@@ -218,5 +219,7 @@ def register_experiments(experiments) -> None:
     database_options(eo, "experiment-open-questions", 256)
     eo.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eo.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    eo.add_argument("--restart", action="store_true",
+                    help="discard the finished parts in OUT/parts (by default a rerun resumes from them)")
     eo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eo.set_defaults(func=_cmd_experiment_open)

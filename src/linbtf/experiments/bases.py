@@ -30,7 +30,7 @@ from ..deprecation import renamed_keyword
 from ..errors import ShapeError
 from ..model import ChannelModel, fit
 
-__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary"]
+__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary", "matrix_digest"]
 
 #: What the paper reports (section 3.3), for the side-by-side in the results.
 PAPER = {
@@ -82,14 +82,46 @@ class FittedDatabase:
         return dict(out)
 
 
+def matrix_digest(B: np.ndarray) -> str:
+    """A content digest of a matrix (BLAKE2b, 128 bits): which fit and which finished parts belong to it."""
+    import hashlib
+
+    return hashlib.blake2b(np.ascontiguousarray(B).data, digest_size=16).hexdigest()
+
+
+def _cached_fit(path: Path, B: np.ndarray, rank: int) -> ChannelModel | None:
+    """The fit :func:`_save_fit` saved of this very matrix (by content digest) at this rank, or None."""
+    if not path.is_file():
+        return None
+    with np.load(path) as z:
+        if str(z["digest"]) != matrix_digest(B) or int(z["rank"]) != rank:
+            return None
+        spectrum = z["spectrum"] if z["spectrum"].size else None
+        return ChannelModel(z["U"], z["S"], z["V"], float(z["norm2"]), spectrum)
+
+
+def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None:
+    from .._atomic import atomic_write
+
+    with atomic_write(path) as fh:
+        np.savez(fh, U=model.U, S=model.S, V=model.V, norm2=model.norm2, digest=matrix_digest(B), rank=rank,
+                 spectrum=np.zeros(0) if model.spectrum is None else model.spectrum)
+
+
 def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int = 0,
-                 progress: bool = True) -> FittedDatabase:
+                 progress: bool = True, cache: str | os.PathLike | None = None) -> FittedDatabase:
     """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
 
     Parameters
     ----------
     source : iterable of Btf
         Each with ``meta["kind"]``, all on one sampling; consumed once.
+    cache : path-like, optional
+        A folder of finished fits (``fit-{name}.npz``): a material whose fit
+        of the same matrix (by content digest) and rank is there is not fitted again, and
+        every new fit is saved there as soon as it is done, so an interrupted
+        experiment resumes (the matrices are rendered or read again: cheap
+        beside the fits).
     """
     from tqdm.auto import tqdm
 
@@ -105,8 +137,15 @@ def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int
             raise ShapeError(f"material {btf.name!r} has {btf.n} angle pairs, the others {n}")
         conv = btf.to_color_model("ubo2014")
         B = np.ascontiguousarray(conv.matrix("logY"))
-        m = fit(conv, min(rank, *B.shape), channel="logY", rng=seed)
-        mats[btf.name], models[btf.name] = B, m["logY"]
+        r = min(rank, *B.shape)
+        saved = None if cache is None else Path(cache) / f"fit-{btf.name}.npz"
+        model = None if saved is None else _cached_fit(saved, B, r)
+        if model is None:
+            model = fit(conv, r, channel="logY", rng=seed)["logY"]
+            if saved is not None:
+                saved.parent.mkdir(parents=True, exist_ok=True)
+                _save_fit(saved, model, B, r)
+        mats[btf.name], models[btf.name] = B, model
         names.append(btf.name)
         kind_of[btf.name] = kind
     if not names:
@@ -114,7 +153,8 @@ def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int
     return FittedDatabase(mats, models, names, kind_of, n, samp_name)
 
 
-def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress) -> tuple[FittedDatabase, int]:
+def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, *,
+            cache=None) -> tuple[FittedDatabase, int]:
     """The fitted database of an experiment (given, or synthetic) and the rounds it allows.
 
     Every round holds out one material per kind, so a kind of p materials
@@ -124,7 +164,7 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
 
     source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
-    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    db = fit_database(source, total, rank=rank, seed=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
     if rounds < 1:
         raise ShapeError("every kind needs at least two materials (one to test, one to train)")

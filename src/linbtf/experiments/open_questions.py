@@ -32,7 +32,7 @@ import numpy as np
 from ..basis import merge, projection_errors
 from ..color import EPS
 from ..compare import chordal_distance
-from ..errors import ShapeError
+from ..errors import ArgumentError, ShapeError
 from ..model import ChannelModel
 from .bases import prepare
 
@@ -107,89 +107,14 @@ def _global_basis(db, names, k, seed):
     return merge(parts, k, width=k, rng=seed)[0]
 
 
-def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 8, size: int = 32,
-        sampling: str = "dome2", rank: int = 256, rounds: int = 4, sizes=(64, 256, 512), seed: int = 0,
-        progress: bool = True) -> dict:
-    """Run the three experiments; write ``open_questions.json``, figures and ``report.html`` into ``out``.
+def _scale_experiment(db, by_kind, kinds, sizes, kmax, seed) -> dict:
+    """Experiment 3: components needed by a test material and its 2x, 4x downsampled versions."""
+    from ..linalg import rank_for_error, truncated_svd
 
-    Parameters
-    ----------
-    btfs : list of Btf, optional
-        A database with ``meta["kind"]``; default the synthetic one.
-    rank : int
-        Per-material fit rank.
-    rounds : int
-        Held-out rounds (one test material per kind each).
-    sizes : sequence of int
-        Basis sizes at which errors are reported.
-    """
-    from tqdm.auto import tqdm
-
-    from .._atomic import atomic_write
-    from ..report import Report, figures
-
-    t0 = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
-    by_kind = db.by_kind
-    kinds = list(by_kind)
-    kmax = max(sizes)
-    gen = np.random.default_rng(seed)
-    res = {"sizes": list(sizes), "rounds": rounds, "n": db.n, "sampling": db.sampling, "rank": rank}
-
-    # 1. error against the number of training materials
-    pool_size = len(db.names) - len(kinds)
-    counts = sorted({c for c in (1, 2, 3, 4, 6, 8, 12, 16, 21, pool_size) if 1 <= c <= pool_size})
-    curve = {c: [] for c in counts}
-    for rnd in tqdm(range(rounds), desc="training size", disable=not progress):
-        tests = [by_kind[k][rnd] for k in kinds]
-        pool = [nm for nm in db.names if nm not in tests]
-        for c in counts:
-            chosen = list(gen.choice(pool, size=c, replace=False))
-            U = _global_basis(db, chosen, kmax, seed)
-            errs = [projection_errors(U, db.mats[t], [min(k, U.shape[1]) for k in sizes]) for t in tests]
-            curve[c].append(np.mean(errs, axis=0))
-    res["training_size"] = {"materials": counts,
-                            "error": {str(k): [float(np.mean([e[i] for e in curve[c]])) for c in counts]
-                                      for i, k in enumerate(sizes)}}
-
-    # 2. automatic clustering against the hand-made kinds
-    from scipy.cluster.hierarchy import fcluster, linkage
-    from scipy.spatial.distance import squareform
-
-    purity, hand_err, auto_err, assignments = [], [], [], []
-    for rnd in tqdm(range(rounds), desc="clustering", disable=not progress):
-        tests = {k: by_kind[k][rnd] for k in kinds}
-        train = [nm for nm in db.names if nm not in tests.values()]
-        D = subspace_distance_matrix([db.models[nm] for nm in train])
-        labels = fcluster(linkage(squareform(D, checks=False), "average"), len(kinds), "maxclust")
-        clusters = {c: [nm for nm, lab in zip(train, labels) if lab == c] for c in set(labels)}
-        purity.append(cluster_purity(clusters, db.kind_of))
-        cluster_bases = {c: _global_basis(db, members, kmax, seed) for c, members in clusters.items()}
-        kind_bases = {k: _global_basis(db, [nm for nm in by_kind[k] if nm != tests[k]], kmax, seed) for k in kinds}
-        for k, t in tests.items():
-            B = db.mats[t]
-            # nearest cluster subspace at the smallest size: what a user without labels would do
-            fit_err = {c: projection_errors(U, B, [min(sizes[0], U.shape[1])])[0] for c, U in cluster_bases.items()}
-            best = min(fit_err, key=fit_err.get)
-            Uc, Uk = cluster_bases[best], kind_bases[k]
-            auto_err.append(projection_errors(Uc, B, [min(s, Uc.shape[1]) for s in sizes]))
-            hand_err.append(projection_errors(Uk, B, [min(s, Uk.shape[1]) for s in sizes]))
-            assignments.append({"test": t, "kind": k, "cluster_members": clusters[best]})
-    res["clustering"] = {
-        "cluster_purity": float(np.mean(purity)),
-        "hand_made_error": {str(s): float(v) for s, v in zip(sizes, np.mean(hand_err, axis=0))},
-        "automatic_error": {str(s): float(v) for s, v in zip(sizes, np.mean(auto_err, axis=0))},
-        "assignments": assignments,
-    }
-
-    # 3. spatial scale
     h = w = int(round(np.sqrt(db.mats[db.names[0]].shape[1])))
     scale = {"factors": [], "rank_for_reference": {}, "global_basis_error": {}}
     tests = [by_kind[k][0] for k in kinds]
     U = _global_basis(db, [nm for nm in db.names if nm not in tests], kmax, seed)
-    from ..linalg import rank_for_error, truncated_svd
 
     for f in (1, 2, 4):
         if h % f or (h // f) * (w // f) < 4:
@@ -206,6 +131,160 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
         scale["global_basis_error"][str(f)] = {str(s): float(v) for s, v in zip(sizes, np.mean(errs, axis=0))}
     scale["target_error"] = 0.01
     scale["test_materials"] = tests
+    return scale
+
+
+def _load_part(path: Path):
+    if path.is_file():
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    return None
+
+
+def _save_part(path: Path, value) -> None:
+    from .._atomic import atomic_write
+
+    with atomic_write(path, "w") as fh:
+        json.dump(value, fh, indent=1)
+
+
+def _check_config(path: Path, config: dict) -> None:
+    """Refuse to mix finished parts of another configuration into this run."""
+    parts = path.parent
+    saved = _load_part(path)
+    if saved is None:
+        _save_part(path, config)
+        return
+    changed = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
+    if changed:
+        raise ArgumentError(f"{parts}: finished parts of another configuration (differs in {', '.join(changed)}); "
+                            "choose another output folder or start over (resume=False, CLI --restart)")
+
+
+def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 8, size: int = 32,
+        sampling: str = "dome2", rank: int = 256, rounds: int = 4, sizes=(64, 256, 512), seed: int = 0,
+        progress: bool = True, resume: bool = True) -> dict:
+    """Run the three experiments; write ``open_questions.json``, figures and ``report.html`` into ``out``.
+
+    Resumable: every finished piece (each material's fit, each round of
+    experiments 1 and 2, experiment 3) is kept in ``out/parts`` as soon as
+    it is done, and a rerun into the same folder computes only what is
+    missing; its results equal those of an uninterrupted run.
+
+    Parameters
+    ----------
+    btfs : list of Btf, optional
+        A database with ``meta["kind"]``; default the synthetic one.
+    rank : int
+        Per-material fit rank.
+    rounds : int
+        Held-out rounds (one test material per kind each).
+    sizes : sequence of int
+        Basis sizes at which errors are reported.
+    resume : bool
+        Reuse the finished parts in ``out/parts`` (default); False deletes them first.
+
+    Raises
+    ------
+    ArgumentError
+        ``out/parts`` holds parts of another configuration (other materials,
+        rank, rounds, sizes or seed).
+    """
+    import shutil
+
+    from tqdm.auto import tqdm
+
+    from ..report import Report, figures
+    from .bases import matrix_digest
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    parts = out / "parts"
+    if not resume and parts.exists():
+        shutil.rmtree(parts)
+    parts.mkdir(parents=True, exist_ok=True)
+    # Checked before any fit (cheap), then the materials themselves once rendered or read (by content).
+    source = ({"materials": [b.name for b in btfs]} if btfs is not None else
+              {"kinds": list(kinds), "per_kind": per_kind, "size": size, "sampling": getattr(sampling, "name", str(sampling))})
+    _check_config(parts / "config.json", {**source, "rank": rank, "rounds": rounds,
+                                          "sizes": [int(k) for k in sizes], "seed": seed})
+    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, cache=parts)
+    by_kind = db.by_kind
+    kinds = list(by_kind)
+    _check_config(parts / "materials.json",
+                  {"materials": [[nm, db.kind_of[nm], matrix_digest(db.mats[nm])] for nm in db.names]})
+    kmax = max(sizes)
+    res = {"sizes": list(sizes), "rounds": rounds, "n": db.n, "sampling": db.sampling, "rank": rank}
+
+    # 1. error against the number of training materials
+    pool_size = len(db.names) - len(kinds)
+    counts = sorted({c for c in (1, 2, 3, 4, 6, 8, 12, 16, 21, pool_size) if 1 <= c <= pool_size})
+    curve = {c: [] for c in counts}
+    for rnd in tqdm(range(rounds), desc="training size", disable=not progress):
+        path = parts / f"training-size-r{rnd}.json"
+        done = _load_part(path)
+        if done is None:
+            gen = np.random.default_rng([seed, rnd])  # one stream per round: a resumed round draws the same
+            tests = [by_kind[k][rnd] for k in kinds]
+            pool = [nm for nm in db.names if nm not in tests]
+            done = {}
+            for c in counts:
+                chosen = list(gen.choice(pool, size=c, replace=False))
+                U = _global_basis(db, chosen, kmax, seed)
+                errs = [projection_errors(U, db.mats[t], [min(k, U.shape[1]) for k in sizes]) for t in tests]
+                done[str(c)] = [float(e) for e in np.mean(errs, axis=0)]
+            _save_part(path, done)
+        for c in counts:
+            curve[c].append(np.asarray(done[str(c)]))
+    res["training_size"] = {"materials": counts,
+                            "error": {str(k): [float(np.mean([e[i] for e in curve[c]])) for c in counts]
+                                      for i, k in enumerate(sizes)}}
+
+    # 2. automatic clustering against the hand-made kinds
+    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.spatial.distance import squareform
+
+    purity, hand_err, auto_err, assignments = [], [], [], []
+    for rnd in tqdm(range(rounds), desc="clustering", disable=not progress):
+        path = parts / f"clustering-r{rnd}.json"
+        done = _load_part(path)
+        if done is None:
+            tests = {k: by_kind[k][rnd] for k in kinds}
+            train = [nm for nm in db.names if nm not in tests.values()]
+            D = subspace_distance_matrix([db.models[nm] for nm in train])
+            labels = fcluster(linkage(squareform(D, checks=False), "average"), len(kinds), "maxclust")
+            clusters = {c: [nm for nm, lab in zip(train, labels) if lab == c] for c in set(labels)}
+            cluster_bases = {c: _global_basis(db, members, kmax, seed) for c, members in clusters.items()}
+            kind_bases = {k: _global_basis(db, [nm for nm in by_kind[k] if nm != tests[k]], kmax, seed)
+                          for k in kinds}
+            done = {"purity": cluster_purity(clusters, db.kind_of), "hand": [], "auto": [], "assignments": []}
+            for k, t in tests.items():
+                B = db.mats[t]
+                # nearest cluster subspace at the smallest size: what a user without labels would do
+                fit_err = {c: projection_errors(U, B, [min(sizes[0], U.shape[1])])[0]
+                           for c, U in cluster_bases.items()}
+                best = min(fit_err, key=fit_err.get)
+                Uc, Uk = cluster_bases[best], kind_bases[k]
+                done["auto"].append([float(e) for e in projection_errors(Uc, B, [min(s, Uc.shape[1]) for s in sizes])])
+                done["hand"].append([float(e) for e in projection_errors(Uk, B, [min(s, Uk.shape[1]) for s in sizes])])
+                done["assignments"].append({"test": t, "kind": k, "cluster_members": clusters[best]})
+            _save_part(path, done)
+        purity.append(done["purity"])
+        hand_err.extend(done["hand"])
+        auto_err.extend(done["auto"])
+        assignments.extend(done["assignments"])
+    res["clustering"] = {
+        "cluster_purity": float(np.mean(purity)),
+        "hand_made_error": {str(s): float(v) for s, v in zip(sizes, np.mean(hand_err, axis=0))},
+        "automatic_error": {str(s): float(v) for s, v in zip(sizes, np.mean(auto_err, axis=0))},
+        "assignments": assignments,
+    }
+
+    # 3. spatial scale
+    scale = _load_part(parts / "scale.json")
+    if scale is None:
+        scale = _scale_experiment(db, by_kind, kinds, sizes, kmax, seed)
+        _save_part(parts / "scale.json", scale)
     res["scale"] = scale
     res["seconds"] = time.perf_counter() - t0
 
@@ -224,6 +303,5 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
               [[f"{f}x", str(scale["rank_for_reference"][str(f)])] +
                [scale["global_basis_error"][str(f)][str(s)] for s in sizes] for f in scale["factors"]])
     rep.write(out / "report.html")
-    with atomic_write(out / "open_questions.json", "w") as fh:
-        json.dump(res, fh, indent=1)
+    _save_part(out / "open_questions.json", res)
     return res

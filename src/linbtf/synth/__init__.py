@@ -1,9 +1,9 @@
 """Synthetic materials: the built-in data of linbtf.
 
 :func:`material` renders one procedural material of a kind (``wood``,
-``leather``, ``fabric``, and the stress kinds ``specular`` and ``relief``) on
-any sampling; :func:`database` makes a set like the paper's (kinds x materials
-per kind). Everything is deterministic from the seed.
+``leather``, ``fabric``, and the stress kinds ``specular``, ``relief`` and
+``tile``) on any sampling; :func:`database` makes a set like the paper's
+(kinds x materials per kind). Everything is deterministic from the seed.
 """
 
 from .materials import KINDS, PAPER_KINDS, database, iter_database, material, material_to_store

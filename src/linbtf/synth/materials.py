@@ -10,7 +10,7 @@ from ..btf import Btf
 from ..errors import ShapeError
 from ..sampling import Sampling, preset
 from .render import render, render_blocks
-from .surfaces import KINDS, make_surface
+from .surfaces import KIND_IDS, KINDS, make_surface
 
 __all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS"]
 
@@ -52,7 +52,7 @@ def material(kind: str, size=64, sampling: Sampling | str = "dome1", rng=None, *
 
     Parameters
     ----------
-    kind : {"wood", "leather", "fabric", "specular", "relief"}
+    kind : {"wood", "leather", "fabric", "specular", "relief", "tile"}
     size : int or (int, int)
         Texels per side, or (h, w).
     sampling : Sampling or str
@@ -160,7 +160,7 @@ def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):
     # One SeedSequence per (kind, index): adding kinds or materials never changes the others.
     for kind in kinds:  # validated by the caller
         for i in range(per_kind):
-            yield kind, i, np.random.SeedSequence([int(seed), sorted(KINDS).index(kind), i])
+            yield kind, i, np.random.SeedSequence([int(seed), KIND_IDS[kind], i])
 
 
 def iter_database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient"]
+__all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient", "blur"]
 
 
 def spectral_noise(shape, rng: np.random.Generator, beta: float = 2.0, *, scale=(1.0, 1.0),
@@ -89,6 +89,19 @@ def gradient(field: np.ndarray):
     gx = 0.5 * (np.roll(field, -1, axis=1) - np.roll(field, 1, axis=1))
     gy = 0.5 * (np.roll(field, -1, axis=0) - np.roll(field, 1, axis=0))
     return gx, gy
+
+
+def blur(field: np.ndarray, sigma: float) -> np.ndarray:
+    """Periodic Gaussian blur of ``(..., h, w)`` fields over the last two axes (``sigma`` in texels).
+
+    Multiplies the spectrum by the Gaussian's transfer function
+    ``exp(-2 pi^2 sigma^2 f^2)``, so the blur wraps around the tile like every field here.
+    """
+    h, w = field.shape[-2:]
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.rfftfreq(w)[None, :]
+    gain = np.exp(-2.0 * np.pi**2 * sigma**2 * (fy * fy + fx * fx))
+    return np.fft.irfft2(np.fft.rfft2(field, axes=(-2, -1)) * gain, s=(h, w), axes=(-2, -1))
 
 
 def bilinear(field: np.ndarray, x, y) -> np.ndarray:

@@ -12,10 +12,16 @@ height field over a flat, periodic reference plane:
   the visible point;
 - **reflectance**: Lambertian albedo plus a GGX microfacet lobe with Smith
   masking-shadowing and Schlick's Fresnel, with spatially varying roughness
-  and specular colour (Walter et al. 2007), evaluated with the local normal of
-  the height field;
+  and specular colour (Walter et al. 2007), written in slope space (Heitz
+  2014) so that its width is a 2 x 2 matrix ``alpha^2 I + slope_cov``: the
+  sub-texel slopes of the surface's footprint (LEAN mapping) and oriented
+  fibres widen and orient the lobe; the diffuse term uses the footprint-mean
+  normal, whose length below 1 is the sub-texel normals' spread;
 - **ambient / interreflection**: ``ambient * albedo * AO * cos(theta_l)``, with
-  the ambient occlusion AO the mean visibility over the sampling's lights.
+  the ambient occlusion AO the mean visibility over the sampling's lights,
+  plus one bounce into the occluded part, ``interreflection * (1 - AO) *
+  albedo * blur(albedo) * cos(theta_l)``: cavities take the tint of the
+  material around them.
 
 Values are radiance for a directional light of unit irradiance at normal
 incidence, so the cosine factor is included (the UBO2014 "cosine flag").
@@ -28,6 +34,9 @@ References
    through rough surfaces", EGSR 2007.
 .. [2] Dana, van Ginneken, Nayar, Koenderink, "Reflectance and texture of
    real-world surfaces", ACM TOG 18(1), 1999.
+.. [3] Heitz, "Understanding the masking-shadowing function in microfacet-based
+   BRDFs", JCGT 3(2), 2014 (the slope-space form of the anisotropic GGX).
+.. [4] Olano, Baker, "LEAN mapping", I3D 2010.
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ import numpy as np
 
 from ..errors import ShapeError
 from ..sampling import Sampling
-from .noise import bilinear, gradient
+from .noise import bilinear, blur, gradient
 from .surfaces import Surface
 
 __all__ = ["render", "render_blocks", "shadow_maps", "trace_views"]
@@ -44,6 +53,7 @@ __all__ = ["render", "render_blocks", "shadow_maps", "trace_views"]
 _F = np.float32
 _STEP = 0.5  # march step in texels: below the Nyquist spacing of the height field
 _SOFT = 0.15  # height (texels) over which a shadow edge fades, against aliasing
+_BOUNCE = 2.0  # texels: the reach (Gaussian sigma) of the neighbourhood an interreflection comes from
 
 
 def _unique_directions(v: np.ndarray):
@@ -162,16 +172,28 @@ class _Scene:
     def __init__(self, surface: Surface, sampling: Sampling):
         h, w = surface.height.shape
         self.n, self.m = sampling.n, h * w
-        self.sampling, self.ambient = sampling, surface.ambient
+        self.sampling = sampling
         lights_u, self.light_of_row = _unique_directions(sampling.light)
         self.views_u, view_of_row = _unique_directions(sampling.view)
         self.vis = shadow_maps(surface.height, lights_u)
         # Ambient occlusion: cosine-weighted mean visibility over the sampled lights.
         cos_w = np.maximum(lights_u[:, 2], 0).astype(_F)
-        ao = np.tensordot(cos_w / max(cos_w.sum(), 1e-12), self.vis, axes=1)
-        normals = _normals(surface.height)
-        self.fields = np.concatenate([normals, surface.albedo.astype(_F), surface.f0.astype(_F),
-                                      (surface.roughness.astype(_F) ** 4)[None], ao[None]])  # alpha^2, alpha = roughness^2
+        ao = np.tensordot(cos_w / max(cos_w.sum(), 1e-12), self.vis, axes=1).astype(np.float64)
+        normals = _normals(surface.height) if surface.normal is None else surface.normal.astype(_F)
+        albedo = surface.albedo.astype(np.float64)
+        # Sky light times occlusion, plus one bounce off the neighbouring material into what is occluded:
+        # the bounce carries the neighbours' albedo, so cavities are tinted (albedo x neighbour albedo).
+        ambient = surface.ambient * ao[None] * albedo
+        if surface.interreflection > 0:
+            ambient = ambient + surface.interreflection * (1 - ao)[None] * albedo * blur(albedo, _BOUNCE)
+        # Slope-space GGX: width A = alpha^2 I + the sub-texel slope covariance (alpha = roughness^2).
+        a2 = surface.roughness.astype(np.float64) ** 4
+        cov = np.zeros((3, h, w)) if surface.slope_cov is None else surface.slope_cov.astype(np.float64)
+        axx, axy, ayy = a2 + cov[0], cov[1], a2 + cov[2]
+        det = axx * ayy - axy * axy
+        lobe = np.stack([ayy / det, -axy / det, axx / det, 1 / np.sqrt(det), 0.5 * (axx + ayy)])
+        self.fields = np.concatenate([normals, albedo.astype(_F), surface.f0.astype(_F), lobe.astype(_F),
+                                      ambient.astype(_F)])  # (17, h, w)
         self.hx, self.hy = trace_views(surface.height, self.views_u)
         rows_of_view = np.argsort(view_of_row, kind="stable")
         bounds = np.searchsorted(view_of_row[rows_of_view], np.arange(len(self.views_u) + 1))
@@ -185,9 +207,13 @@ class _Scene:
         inv_pi = _F(1 / np.pi)
         v = self.views_u[vi].astype(_F)
         x, y = self.hx[vi, cols], self.hy[vi, cols]
-        f = bilinear(self.fields, x, y)  # (12, b)
-        n = f[0:3] / np.linalg.norm(f[0:3], axis=0)
-        albedo, f0, a2, ambient_occ = f[3:6], f[6:9], f[9], f[10]
+        f = bilinear(self.fields, x, y)  # (17, b)
+        length = np.linalg.norm(f[0:3], axis=0)
+        n = f[0:3] / length  # the mean normal's direction; its length < 1 dims the diffuse term
+        albedo, f0, amb_c = f[3:6], f[6:9], f[14:17]
+        ixx, ixy, iyy, isd, a2 = f[9], f[10], f[11], f[12], f[13]
+        # Mean slope of the footprint, the lobe's centre in slope space.
+        sx, sy = -n[0] / n[2], -n[1] / n[2]
         L = self.sampling.light[rows].astype(_F)  # (R, 3)
         li = self.light_of_row[rows]
         # Visibility of each row's light at the visible points, bilinear over the shadow maps.
@@ -196,18 +222,23 @@ class _Scene:
         nv = np.maximum(v @ n, 1e-4)  # (b,)
         hv = L + v
         hv /= np.linalg.norm(hv, axis=1, keepdims=True)
-        nh = np.clip(hv @ n, 0, 1)
         vh = np.clip(hv @ v, 0, 1)  # (R,)
-        denom = nh * nh * (a2 - 1) + 1
-        D = a2 / (np.pi * denom * denom)
+        hz = np.maximum(hv[:, 2], 1e-4)
+        # Slope of the half vector relative to the lobe's centre; D of an elliptical GGX in slope space
+        # (Heitz 2014, eq. 4): D = 1 / (pi sqrt(det A) hz^4 (1 + t^T A^-1 t)^2).
+        tx = (-hv[:, 0] / hz)[:, None] - sx
+        ty = (-hv[:, 1] / hz)[:, None] - sy
+        q = 1 + ixx * tx * tx + 2 * ixy * tx * ty + iyy * ty * ty
+        D = isd / (np.pi * (hz**4)[:, None] * q * q)
         g1v = 2 * nv / (nv + np.sqrt(a2 + (1 - a2) * nv * nv))
         g1l = 2 * nl / (nl + np.sqrt(a2 + (1 - a2) * nl * nl) + 1e-12)
         spec = D * g1l * g1v / (4 * nv)  # times nl / nl: the cosine cancels the BRDF's 1/nl
         schlick = ((1 - vh) ** 5)[:, None]
-        amb = self.ambient * ambient_occ * np.maximum(L[:, 2], 0)[:, None]  # (R, b)
+        diffuse = shadow * (inv_pi * nl * length)
+        sky = np.maximum(L[:, 2], 0)[:, None]  # (R, 1)
         for c in range(3):
             fres = f0[c] + (1 - f0[c]) * schlick
-            out[c, rows] = shadow * (albedo[c] * inv_pi * nl + fres * spec) + albedo[c] * amb
+            out[c, rows] = albedo[c] * diffuse + shadow * fres * spec + amb_c[c] * sky
 
     def shade(self, cols: slice, out: np.ndarray | None = None) -> np.ndarray:
         """All rows at texels ``cols``: (3, n, b) float32."""

@@ -7,13 +7,31 @@ one texel spacing), so relief, shadows and parallax keep their proportions at
 any tile size; feature sizes are in texels too, so a larger tile shows more of
 the same material rather than a magnified one.
 
+What makes them as hard as measured materials (issue 17): every kind mixes
+several pigments whose chromaticities are not on one line, its specular colour
+differs from its diffuse one (white dielectric highlights, tinted metals),
+cavities are tinted by one bounce off the neighbouring material
+(``interreflection``), and relief finer than a texel is integrated over each
+texel's footprint (:func:`footprint`: the mean normal and the covariance of
+the sub-texel slopes, which widens and orients the specular lobe, as in LEAN
+mapping [1]_) instead of being point sampled.
+
 Kinds
 -----
-``wood``      varnished wood: ring stripes with warped grain, shallow latewood grooves.
-``leather``   grained leather: Worley-cell plateaus separated by grooves, mottled dye.
-``fabric``    woven threads (plain or twill), two thread colours, rough fibres.
-``specular``  smooth, nearly mirror-like tinted metal with gentle undulation (stress case).
-``relief``    deep cobble-like blocks with mortar grooves: strong shadows and parallax (stress case).
+``wood``      varnished wood: early/late wood of different hue, mineral or sapwood streaks, pores along the grain.
+``leather``   grained leather: Worley-cell plateaus, two dyes, dye pooled in the grooves, pores.
+``fabric``    woven threads (plain or twill) of heathered yarn; fibres with anisotropic highlights
+              (the fibre axis tilted by the yarn's twist), white or silk-tinted sheen.
+``specular``  polished metal of two alloys with oxide spots, brushed micro-scratches (stress case).
+``relief``    deep cobble-like blocks of several stones and a mortar: strong shadows and parallax (stress case).
+``tile``      glazed ceramic or lacquer: near-mirror highlights (roughness <= 0.05, sub-texel slopes
+              included) over a two-pigment coloured base with bumps, glaze pooled in the hollows.
+
+References
+----------
+.. [1] Olano, Baker, "LEAN mapping", I3D 2010 (slope moments filtered over a footprint).
+.. [2] Dupuy, Heitz, Iehl, Poulin, Neyret, Ostromoukhov, "Linear efficient antialiased
+   displacement and reflectance mapping", ACM TOG 32(6), 2013.
 """
 
 from __future__ import annotations
@@ -22,9 +40,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .noise import smoothstep, spectral_noise, worley
+from ..color import RGB_TO_YUV
+from .noise import gradient, smoothstep, spectral_noise, worley
 
-__all__ = ["Surface", "KINDS", "make_surface"]
+__all__ = ["Surface", "KINDS", "KIND_IDS", "make_surface", "footprint", "SUBSAMPLES"]
+
+#: Sub-samples per texel side of the fine relief integrated by :func:`footprint`.
+SUBSAMPLES = 4
 
 
 @dataclass
@@ -34,7 +56,7 @@ class Surface:
     Attributes
     ----------
     height : ndarray, shape (h, w)
-        Height in texel units.
+        Height in texel units (the footprint mean of the fine relief).
     albedo : ndarray, shape (3, h, w)
         Diffuse linear RGB reflectance in [0, 1].
     roughness : ndarray, shape (h, w)
@@ -42,7 +64,16 @@ class Surface:
     f0 : ndarray, shape (3, h, w)
         Specular reflectance at normal incidence (Schlick's Fresnel).
     ambient : float
-        Strength of the ambient / interreflection term.
+        Strength of the ambient term (sky light reaching the texel, times its occlusion).
+    normal : ndarray, shape (3, h, w), optional
+        Footprint-mean unit normal (length <= 1: the shorter, the more the
+        sub-texel normals spread); default the normal of ``height``.
+    slope_cov : ndarray, shape (3, h, w), optional
+        Covariance (xx, xy, yy) of the sub-texel slopes and of oriented fibres,
+        added to ``alpha**2`` in the slope-space GGX lobe; default zero.
+    interreflection : float
+        Strength of one bounce off the neighbouring material into occluded
+        texels: tints cavities by the neighbours' albedo.
     params : dict
         The drawn parameters, for provenance.
     """
@@ -52,22 +83,143 @@ class Surface:
     roughness: np.ndarray
     f0: np.ndarray
     ambient: float = 0.05
+    normal: np.ndarray | None = None
+    slope_cov: np.ndarray | None = None
+    interreflection: float = 0.0
     params: dict = field(default_factory=dict)
 
 
+def footprint(fine: np.ndarray, s: int = SUBSAMPLES):
+    """Integrate a fine height field over texel footprints of ``s x s`` sub-samples.
+
+    Parameters
+    ----------
+    fine : ndarray, shape (s h, s w)
+        Periodic height in texel units, sampled ``s`` times per texel side.
+    s : int
+
+    Returns
+    -------
+    height : ndarray, shape (h, w)
+        Footprint mean height.
+    normal : ndarray, shape (3, h, w)
+        Footprint mean of the unit normals: exact for the Lambertian term seen
+        from above while no sub-sample faces away from the light.
+    slope_cov : ndarray, shape (3, h, w)
+        Covariance (xx, xy, yy) of the slopes (dh/dx, dh/dy) over the
+        footprint: the second slope moments of LEAN mapping.
+    """
+    H, W = fine.shape
+    h, w = H // s, W // s
+    gx, gy = gradient(np.asarray(fine, dtype=np.float64))
+    gx, gy = gx * s, gy * s  # per texel, not per sub-sample
+
+    def box(f):
+        return f.reshape(*f.shape[:-2], h, s, w, s).mean(axis=(-3, -1))
+
+    nz = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+    normal = box(np.stack([-gx * nz, -gy * nz, nz]))
+    mx, my = box(gx), box(gy)
+    cov = np.stack([box(gx * gx) - mx * mx, box(gx * gy) - mx * my, box(gy * gy) - my * my])
+    return box(fine), normal, cov
+
+
+def _with_micro(macro: np.ndarray, rng, slope: float, *, scale=(1.0, 1.0), beta: float = 2.0,
+                s: int = SUBSAMPLES):
+    """A texel-resolved height plus sub-texel relief of RMS slope ``slope``, integrated per texel.
+
+    The macro height is band-limited to the texel grid (the renderer
+    interpolates it); the micro relief holds only frequencies above the
+    grid's Nyquist limit, drawn ``s`` times per texel side and integrated by
+    :func:`footprint`.
+
+    Returns
+    -------
+    height : (h, w), normal : (3, h, w), slope_cov : (3, h, w)
+        As for :func:`footprint`; the normal tilts with the macro slope.
+    """
+    h, w = macro.shape
+    gx, gy = gradient(np.asarray(macro, dtype=np.float64))
+    if slope <= 0:
+        nz = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        return macro, np.stack([-gx * nz, -gy * nz, nz]), np.zeros((3, h, w))
+    micro = spectral_noise((h * s, w * s), rng, beta, scale=scale, lowest=0.5 * min(h, w))
+    mgx, mgy = gradient(micro)
+    rms = float(np.sqrt(np.mean(mgx * mgx + mgy * mgy))) * s
+    mh, mn, cov = footprint(micro * (slope / rms if rms > 0 else 0.0), s)
+    # Mean slope: the macro's plus the micro's residual mean; the normal keeps the micro's shortening.
+    sx, sy = gx - mn[0] / mn[2], gy - mn[1] / mn[2]
+    length = np.linalg.norm(mn, axis=0)
+    nz = length / np.sqrt(1.0 + sx * sx + sy * sy)
+    return macro + mh, np.stack([-sx * nz, -sy * nz, nz]), cov
+
+
+def _fibre_cov(axis_angle: np.ndarray, across: float, along: float) -> np.ndarray:
+    """Slope covariance of round fibres whose axis points at ``axis_angle`` (radians) in the plane.
+
+    A fibre's slopes spread widely across its axis and little along it, so its
+    highlight is a streak perpendicular to the fibre (anisotropic sheen).
+    """
+    c, s_ = np.cos(axis_angle), np.sin(axis_angle)
+    # across-axis direction p = (-s, c), axis t = (c, s): cov = across^2 p p^T + along^2 t t^T
+    a2, l2 = across**2, along**2
+    return np.stack([a2 * s_ * s_ + l2 * c * c, (l2 - a2) * s_ * c, a2 * c * c + l2 * s_ * s_])
+
+
 def _mix(a, b, t):
-    a = np.asarray(a, dtype=np.float64)[:, None, None]
-    b = np.asarray(b, dtype=np.float64)[:, None, None]
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a = a[:, None, None] if a.ndim == 1 else a
+    b = b[:, None, None] if b.ndim == 1 else b
     return a * (1 - t) + b * t
 
 
 def _jitter_color(rng, base, spread):
+    # Independent factors per channel: the hue moves, not only the brightness.
     return np.clip(np.asarray(base) * rng.uniform(1 - spread, 1 + spread, 3), 0.005, 0.95)
+
+
+def _pick(rng, palette, count):
+    """``count`` different entries of ``palette``, each jittered."""
+    idx = rng.choice(len(palette), size=count, replace=False)
+    return [_jitter_color(rng, palette[i], 0.12) for i in idx]
+
+
+def _chroma_spread(colours) -> float:
+    """How two-dimensional a set of colours is in (U/Y, V/Y): the ratio of the chroma covariance's eigenvalues."""
+    c = np.asarray(colours, dtype=np.float64) @ RGB_TO_YUV.T
+    uv = c[:, 1:] / c[:, :1]
+    ev = np.linalg.eigvalsh(np.cov(uv.T))
+    return float(ev[0] / max(ev[1], 1e-30))
+
+
+def _pigments(rng, draw, *, spread: float = 0.15, tries: int = 30):
+    """Pigments from ``draw(rng)`` whose chromaticities are not on one line (a chroma plane, not a curve).
+
+    Mixtures of two pigments, or of any number along one line, have one-dimensional
+    chroma; measured materials spread over a plane. Draws are repeated (from
+    the same generator: deterministic) until the pigments' chroma spread reaches
+    ``spread``; the most spread draw is kept.
+    """
+    best, best_spread = None, -1.0
+    for _ in range(tries):
+        cols = draw(rng)
+        sp = _chroma_spread(cols)
+        if sp > best_spread:
+            best, best_spread = cols, sp
+        if sp >= spread:
+            break
+    return best
 
 
 def _cells_for(shape, rng, lo, hi):
     size = rng.uniform(lo, hi)
     return size, max(3, int(round(shape[0] * shape[1] / size**2)))
+
+
+def _blobs(shape, rng, beta, lo, hi, scale=(1.0, 1.0)):
+    """A smooth 0..1 mask of patches covering part of the tile."""
+    return smoothstep(lo, hi, spectral_noise(shape, rng, beta, scale=scale))
 
 
 def wood(shape, rng):
@@ -79,16 +231,28 @@ def wood(shape, rng):
     r = phase % 1.0
     late = smoothstep(0.55, 0.8, r) * (1.0 - smoothstep(0.85, 1.0, r))
     grain = spectral_noise(shape, rng, 1.6, scale=(0.15, 2.5))
-    early = _jitter_color(rng, rng.choice([[0.62, 0.40, 0.20], [0.70, 0.52, 0.30], [0.45, 0.26, 0.12]]), 0.15)
-    late_c = early * rng.uniform(0.35, 0.6)
-    albedo = _mix(early, late_c, late) * (1 + 0.08 * grain)[None]
+    def draw(g):
+        early = _jitter_color(g, [[0.70, 0.52, 0.26], [0.74, 0.60, 0.34], [0.62, 0.46, 0.20],
+                                  [0.78, 0.66, 0.42]][int(g.integers(4))], 0.1)
+        # Latewood is darker and redder, not a scaled earlywood: its chroma differs.
+        late_c = _jitter_color(g, early * np.array([1.0, 0.55, 0.4]) * g.uniform(0.35, 0.6), 0.1)
+        # Mineral streaks (grey-green), sapwood (pale) or heartwood (violet-brown), independent of the rings.
+        streak_c = _pick(g, [[0.30, 0.36, 0.30], [0.80, 0.78, 0.62], [0.26, 0.16, 0.20]], 1)[0]
+        return early, late_c, streak_c
+
+    early, late_c, streak_c = _pigments(rng, draw)
+    streak = rng.uniform(0.5, 0.9) * _blobs(shape, rng, 3.0, -1.0, 1.0, scale=(0.2, 1.5))
+    albedo = _mix(_mix(early, late_c, late), streak_c, streak) * (1 + 0.08 * grain)[None]
     depth = rng.uniform(0.15, 0.5)
-    height = -depth * late + 0.04 * grain
+    macro = -depth * late + 0.04 * grain
+    pores = rng.uniform(0.05, 0.15)
+    height, normal, cov = _with_micro(macro, rng, pores, scale=(0.15, 2.5), beta=1.5)
     rough0 = rng.uniform(0.22, 0.4)
     roughness = rough0 + 0.15 * late
-    f0 = np.full((3, h, w), 0.04)
-    return Surface(height, albedo, roughness, f0, ambient=0.05,
-                   params=dict(rings=rings, groove_depth=depth, roughness=rough0))
+    f0 = np.full((3, h, w), 0.04)  # varnish: a white dielectric highlight over coloured wood
+    return Surface(height, albedo, roughness, f0, ambient=0.05, normal=normal, slope_cov=cov,
+                   interreflection=0.4,
+                   params=dict(rings=rings, groove_depth=depth, roughness=rough0, pore_slope=pores))
 
 
 def leather(shape, rng):
@@ -97,15 +261,22 @@ def leather(shape, rng):
     border = smoothstep(0.0, 0.35 * cell, f2 - f1)
     mott = spectral_noise(shape, rng, 2.5)
     amp = rng.uniform(0.8, 2.0)
-    height = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, 1.8)
-    palette = [[0.30, 0.16, 0.08], [0.06, 0.05, 0.05], [0.35, 0.07, 0.05], [0.55, 0.38, 0.22]]
-    base = _jitter_color(rng, palette[int(rng.integers(len(palette)))], 0.15)
-    albedo = base[:, None, None] * (0.6 + 0.4 * border)[None] * (1 + 0.1 * mott)[None]
+    macro = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, 1.8)
+    palette = [[0.30, 0.16, 0.08], [0.10, 0.08, 0.07], [0.35, 0.07, 0.05], [0.55, 0.38, 0.22],
+               [0.12, 0.18, 0.30], [0.20, 0.25, 0.12]]
+    base, second, finish = _pigments(rng, lambda g: _pick(g, palette, 3))
+    # A second dye in patches, and an antique finish (a third dye) pooled in the grooves.
+    body = _mix(base, second, rng.uniform(0.4, 0.8) * smoothstep(-0.6, 0.8, mott))
+    pooled = finish * rng.uniform(0.4, 0.7)
+    albedo = _mix(pooled, body, border) * (1 + 0.1 * spectral_noise(shape, rng, 2.0))[None]
+    pores = rng.uniform(0.1, 0.25)
+    height, normal, cov = _with_micro(macro, rng, pores)
     rough0 = rng.uniform(0.35, 0.6)
     roughness = rough0 + 0.25 * (1 - border)
     f0 = np.full((3, *shape), rng.uniform(0.03, 0.06))
-    return Surface(height, albedo, roughness, f0, ambient=0.04,
-                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0))
+    return Surface(height, albedo, roughness, f0, ambient=0.04, normal=normal, slope_cov=cov,
+                   interreflection=0.5,
+                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, pore_slope=pores))
 
 
 def fabric(shape, rng):
@@ -128,29 +299,50 @@ def fabric(shape, rng):
     h_warp = amp * across_warp * bulge_warp + 0.08 * fibres_warp
     h_weft = amp * across_weft * bulge_weft + 0.08 * fibres_weft
     on_top = np.where(warp_top, h_warp >= 0.6 * h_weft, h_weft < 0.6 * h_warp)
-    height = np.where(on_top, h_warp, h_weft)
-    c_warp = rng.uniform(0.05, 0.8, 3)
-    c_weft = np.clip(c_warp * rng.uniform(0.4, 1.3, 3), 0.02, 0.9) if rng.random() < 0.5 else rng.uniform(0.05, 0.8, 3)
+    macro = np.where(on_top, h_warp, h_weft)
+    # Heathered yarn: each thread spins fibres of two dyes; warp and weft differ.
+    c_warp, c_warp2, c_weft, c_weft2 = _pigments(rng, lambda g: list(g.uniform(0.05, 0.8, (4, 3))))
+    heather = smoothstep(-0.6, 0.6, np.where(on_top, fibres_warp, fibres_weft))
     shade = 0.75 + 0.25 * np.where(on_top, across_warp, across_weft)
-    albedo = np.where(on_top[None], c_warp[:, None, None], c_weft[:, None, None]) * shade[None]
-    albedo = albedo * (1 + 0.1 * np.where(on_top, fibres_warp, fibres_weft))[None]
-    rough0 = rng.uniform(0.6, 0.9)
+    albedo = np.where(on_top[None], _mix(c_warp, c_warp2, heather), _mix(c_weft, c_weft2, heather)) * shade[None]
+    fuzz = rng.uniform(0.05, 0.15)
+    height, normal, cov = _with_micro(macro, rng, fuzz)
+    # Fibres: twisted about the thread axis (warp along y, weft along x), highlights across them.
+    twist = np.deg2rad(rng.uniform(10.0, 35.0))
+    across, along = rng.uniform(0.5, 0.9), rng.uniform(0.05, 0.15)
+    cov = cov + np.where(on_top[None], _fibre_cov(np.full(shape, np.pi / 2 + twist), across, along),
+                         _fibre_cov(np.full(shape, -twist), across, along))
+    rough0 = rng.uniform(0.3, 0.5)
     roughness = np.full(shape, rough0) + 0.05 * fibres_warp
-    f0 = np.full((3, h, w), 0.03)
-    return Surface(height, albedo, roughness, f0, ambient=0.06,
-                   params=dict(thread_period=period, twill=twill, relief=amp, roughness=rough0))
+    silk = bool(rng.random() < 0.4)  # silk-like fibres carry their dye into the sheen
+    f0 = 0.04 + (0.3 * albedo if silk else np.zeros((3, h, w)))
+    return Surface(height, albedo, roughness, f0, ambient=0.06, normal=normal, slope_cov=cov,
+                   interreflection=0.5,
+                   params=dict(thread_period=period, twill=twill, relief=amp, roughness=rough0,
+                               twist_deg=float(np.rad2deg(twist)), fibre_slope_across=across,
+                               fibre_slope_along=along, silk=silk))
+
+
+_METALS = [[0.95, 0.93, 0.88], [0.95, 0.64, 0.54], [0.91, 0.78, 0.34], [0.56, 0.57, 0.58], [0.98, 0.82, 0.76]]
 
 
 def specular(shape, rng):
     undulation = rng.uniform(0.15, 0.4)
-    height = undulation * spectral_noise(shape, rng, 3.5)
-    tint = rng.choice([[0.95, 0.93, 0.88], [0.95, 0.64, 0.54], [0.91, 0.78, 0.34], [0.56, 0.57, 0.58]])
-    f0 = np.broadcast_to(np.asarray(tint)[:, None, None], (3, *shape)).copy()
+    macro = undulation * spectral_noise(shape, rng, 3.5)
+    tint_a, tint_b, oxide_c = _pigments(rng, lambda g: _pick(g, _METALS, 2) + _pick(
+        g, [[0.20, 0.45, 0.35], [0.45, 0.25, 0.12], [0.14, 0.13, 0.20]], 1))
+    alloy = _blobs(shape, rng, 3.0, -0.5, 0.5)  # two alloys (plating worn through, inlay)
+    oxide = rng.uniform(0.6, 1.0) * _blobs(shape, rng, 2.5, 0.0, 1.5)  # tarnish, verdigris or rust
+    f0 = _mix(_mix(tint_a, tint_b, alloy), np.full(3, 0.04), oxide)
+    albedo = _mix(np.full(3, rng.uniform(0.01, 0.04)), oxide_c, oxide)
+    scratches = rng.uniform(0.02, 0.08)  # brushed: micro-grooves along one direction
+    height, normal, cov = _with_micro(macro, rng, scratches, scale=(0.1, 4.0), beta=1.5)
     rough0 = rng.uniform(0.08, 0.2)
-    roughness = rough0 * (1 + 0.3 * np.clip(spectral_noise(shape, rng, 2.0), -2, 2) / 2)
-    albedo = np.full((3, *shape), rng.uniform(0.01, 0.04))
-    return Surface(height, albedo, roughness, f0, ambient=0.02,
-                   params=dict(undulation=undulation, roughness=rough0, tint=list(map(float, tint))))
+    roughness = rough0 * (1 + 0.3 * np.clip(spectral_noise(shape, rng, 2.0), -2, 2) / 2) + 0.4 * oxide
+    return Surface(height, albedo, roughness, f0, ambient=0.02, normal=normal, slope_cov=cov,
+                   interreflection=0.2,
+                   params=dict(undulation=undulation, roughness=rough0, tint=[float(t) for t in tint_a],
+                               tint_b=[float(t) for t in tint_b], scratch_slope=scratches))
 
 
 def relief(shape, rng):
@@ -158,26 +350,77 @@ def relief(shape, rng):
     f1, f2, cid = worley(shape, n, rng)
     block = smoothstep(0.0, 0.5 * cell, f2 - f1) ** 0.5
     amp = rng.uniform(4.0, 8.0)
-    height = amp * block + 0.15 * amp * spectral_noise(shape, rng, 2.2)
+    macro = amp * block + 0.15 * amp * spectral_noise(shape, rng, 2.2)
+    # Stones of different hues: slate, brick, sandstone, serpentine, granite.
+    stone_palette = [[0.25, 0.30, 0.40], [0.55, 0.25, 0.18], [0.62, 0.52, 0.30], [0.30, 0.38, 0.26],
+                     [0.45, 0.42, 0.40]]
+    *stones, stain_c = _pigments(rng, lambda g: _pick(g, stone_palette, 3) + _pick(
+        g, [[0.20, 0.30, 0.12], [0.50, 0.40, 0.20], [0.12, 0.12, 0.14]], 1))
+    stones = np.array(stones)
+    stone_of = rng.integers(0, len(stones), n)
     per_cell = rng.uniform(0.6, 1.2, n)
-    base = _jitter_color(rng, [0.45, 0.42, 0.38], 0.2)
-    mortar = np.asarray([0.2, 0.19, 0.18])
-    albedo = _mix(mortar, base, block) * per_cell[cid][None]
+    base = np.moveaxis(stones[stone_of[cid]], -1, 0) * per_cell[cid][None]  # (3, h, w)
+    mortar = _pick(rng, [[0.20, 0.19, 0.18], [0.42, 0.38, 0.30], [0.30, 0.22, 0.18]], 1)[0]
+    # Weathering: a stain (lichen, iron, soot) over stones and mortar alike.
+    stain = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)
+    albedo = _mix(_mix(mortar, base, block), stain_c, stain)
+    grit = rng.uniform(0.15, 0.3)
+    height, normal, cov = _with_micro(macro, rng, grit)
     rough0 = rng.uniform(0.45, 0.75)
     roughness = np.full(shape, rough0)
     f0 = np.full((3, *shape), 0.04)
-    return Surface(height, albedo, roughness, f0, ambient=0.05,
-                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0))
+    return Surface(height, albedo, roughness, f0, ambient=0.05, normal=normal, slope_cov=cov,
+                   interreflection=0.6,
+                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, grit_slope=grit))
 
 
-KINDS = {"wood": wood, "leather": leather, "fabric": fabric, "specular": specular, "relief": relief}
+#: Largest effective roughness of the ``tile`` kind, sub-texel slopes included.
+TILE_ROUGHNESS = 0.05
+
+
+def tile(shape, rng):
+    glazes = [[0.08, 0.16, 0.55], [0.35, 0.55, 0.42], [0.75, 0.55, 0.12], [0.45, 0.06, 0.05],
+              [0.85, 0.84, 0.78], [0.06, 0.30, 0.35]]
+    base, paint, accent = _pigments(rng, lambda g: _pick(g, glazes, 3))
+    motif = _blobs(shape, rng, 4.0, 0.2, 0.5)  # a painted pattern in a second glaze
+    spots = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)  # a variegated third glaze
+    bumps = rng.uniform(0.3, 0.8)
+    macro = bumps * spectral_noise(shape, rng, 4.0) + 0.3 * bumps * spectral_noise(shape, rng, 2.5)
+    # The glaze pools in the hollows, where it is thicker: darker and more saturated there.
+    hollow = smoothstep(0.0, -1.0, macro / max(bumps, 1e-9))
+    colour = _mix(_mix(base, paint, motif), accent, spots)
+    albedo = colour * (1 - 0.5 * hollow)[None] ** np.array([1.0, 1.6, 2.2])[:, None, None]
+    # Effective width alpha_eff^2 = roughness^4 + the largest sub-texel slope variance <= r_eff^4.
+    r_eff = rng.uniform(0.035, TILE_ROUGHNESS)
+    micro_share = rng.uniform(0.2, 0.5)
+    slope = np.sqrt(2 * micro_share) * r_eff**2  # RMS over both axes: per-axis variance share * r_eff^4
+    height, normal, cov = _with_micro(macro, rng, slope)
+    budget = r_eff**4 - MIN_ROUGHNESS**4
+    peak = 0.5 * (cov[0] + cov[2]) + np.sqrt(0.25 * (cov[0] - cov[2]) ** 2 + cov[1] ** 2)  # largest eigenvalue
+    cov = cov * np.minimum(1.0, budget / np.maximum(peak, 1e-30))[None]  # a glaze this smooth, not rougher
+    peak = np.minimum(peak, budget)
+    roughness = (r_eff**4 - peak) ** 0.25
+    f0 = np.full((3, *shape), rng.uniform(0.04, 0.06))  # glaze: a white dielectric mirror highlight
+    return Surface(height, albedo, roughness, f0, ambient=0.03, normal=normal, slope_cov=cov,
+                   interreflection=0.2,
+                   params=dict(bumps=bumps, roughness=r_eff, micro_slope=slope))
+
+
+KINDS = {"wood": wood, "leather": leather, "fabric": fabric, "specular": specular, "relief": relief,
+         "tile": tile}
+
+#: A fixed number per kind for the database's seed sequences: adding a kind never changes the others.
+KIND_IDS = {"fabric": 0, "leather": 1, "relief": 2, "specular": 3, "wood": 4, "tile": 5}
+
+#: Smallest roughness a surface keeps (an alpha^2 of 1.6e-7: the lobe stays finite in float32).
+MIN_ROUGHNESS = 0.02
 
 
 def make_surface(kind: str, shape, rng: np.random.Generator) -> Surface:
     """Build the surface of one material of ``kind`` on an (h, w) tile."""
     s = KINDS[kind](tuple(shape), rng)
     s.albedo = np.clip(s.albedo, 0.0, 1.0)
-    s.roughness = np.clip(s.roughness, 0.03, 1.0)
+    s.roughness = np.clip(s.roughness, MIN_ROUGHNESS, 1.0)
     s.f0 = np.clip(s.f0, 0.0, 1.0)
     s.params = {"kind": kind, **{k: (float(v) if isinstance(v, (np.floating, float)) else v)
                                  for k, v in s.params.items()}}
