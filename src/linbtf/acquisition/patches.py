@@ -18,7 +18,7 @@ from ..linalg._blocks import column_blocks
 from ..sampling import Sampling
 from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows
 
-__all__ = ["PatchModel", "train_patches", "reconstruct_patches"]
+__all__ = ["PatchModel", "train_patches", "reconstruct_patches", "select_patch_model"]
 
 PATCH = 3
 
@@ -213,3 +213,56 @@ def reconstruct_patches(model: PatchModel, rows, measured, shape: tuple[int, int
     for cols in column_blocks(n, h * w):
         out[:, cols] = model.U @ X[:, cols]
     return (out, labels.reshape(h - 2, w - 2)) if return_labels else out
+
+
+def select_patch_model(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]],
+                       validation: Sequence[tuple[np.ndarray, tuple[int, int]]], rows, *,
+                       clusters: Sequence[int] = (1, 2, 4, 8, 16), q: int = 16, cluster_dims: int = 16,
+                       refit: bool = True, rng=0) -> tuple[PatchModel, dict[int, float]]:
+    """An apparent BTF whose cluster count is chosen by held-out reconstruction error.
+
+    Each candidate count is trained on ``training`` and scored by the mean
+    relative error of :func:`reconstruct_patches` on the ``validation``
+    materials measured at ``rows`` (materials of the same kind, never the one
+    finally reconstructed). The winner is retrained on training and
+    validation together (``refit``), so no material is wasted.
+
+    Parameters
+    ----------
+    U : Basis or ndarray, shape (n, k)
+    training, validation : sequence of (B, (h, w))
+        Matrices (n, h w) of one channel with their shapes; validation non-empty.
+    rows : array_like of int
+        The measured rows the model will be used with.
+    clusters : sequence of int
+        Candidate cluster counts (those above the training patch count are skipped).
+    q, cluster_dims, rng
+        As for :func:`train_patches`.
+    refit : bool
+        Retrain the chosen count on training + validation.
+
+    Returns
+    -------
+    model : PatchModel
+    errors : dict int -> float
+        Mean held-out relative error of each candidate count.
+    """
+    if not validation:
+        raise ShapeError("select_patch_model needs at least one validation material")
+    shapes = [_check_patch_shape(shape) for _, shape in training]
+    patches = sum((h - PATCH + 1) * (w - PATCH + 1) for h, w in shapes)
+    candidates = sorted({int(c) for c in clusters if 1 <= int(c) <= patches})
+    if not candidates:
+        raise ShapeError(f"no candidate cluster count in {list(clusters)} fits {patches} training patches")
+    errors = {}
+    for c in candidates:
+        model = train_patches(U, training, clusters=c, q=q, cluster_dims=cluster_dims, rng=rng)
+        errs = []
+        for B, shape in validation:
+            B = np.asarray(B)
+            R = reconstruct_patches(model, rows, B[np.asarray(rows)], shape)
+            errs.append(float(np.linalg.norm(R - B) / np.linalg.norm(B)))
+        errors[c] = float(np.mean(errs))
+    best = min(errors, key=errors.get)
+    data = list(training) + list(validation) if refit else list(training)
+    return train_patches(U, data, clusters=best, q=q, cluster_dims=cluster_dims, rng=rng), errors

@@ -1,5 +1,5 @@
 """Verbs on common bases and coefficient space: ``basis``, ``search``, ``classify``,
-``experiment bases`` and ``experiment open-questions``."""
+``experiment bases``, ``experiment open-questions`` and ``experiment patches``."""
 
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ def _cmd_experiment_bases(args) -> int:
     from ..experiments import bases
 
     btfs = bases.load_database(args.data) if args.data else None
-    res = bases.run(args.out, btfs=btfs, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
+    res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
                     rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
                     max_size=args.max_size, seed=args.seed, progress=not args.quiet)
     for kind, e in res["kinds"].items():
@@ -127,7 +127,7 @@ def _cmd_experiment_open(args) -> int:
     from ..experiments import bases, open_questions
 
     btfs = bases.load_database(args.data) if args.data else None
-    res = open_questions.run(args.out, btfs=btfs, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
+    res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
                              rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
                              resume=not args.restart)
     print(json.dumps({"training_size": res["training_size"],
@@ -137,6 +137,24 @@ def _cmd_experiment_open(args) -> int:
                       "scale": {k: v for k, v in res["scale"].items() if k != "test_materials"}}, indent=1))
     print(f"report: {Path(args.out).resolve() / 'report.html'}")
     return 0
+
+def _cmd_experiment_patches(args) -> int:
+    from ..experiments import patches
+
+    bad = [f for f in args.fractions if not 0 < f <= 1]
+    if bad:
+        raise LinbtfError(f"--fractions must lie in (0, 1], got {bad[0]}")
+    res = patches.run(args.out, kinds=args.kinds, train_per_kind=args.train_per_kind,
+                      validation_per_kind=args.validation_per_kind, tests_per_kind=args.tests_per_kind,
+                      size=args.size, sampling=args.sampling, basis_size=args.basis_size, fractions=args.fractions,
+                      clusters=args.clusters, patch_q=args.patch_q, seed=args.seed, progress=not args.quiet)
+    for kind, e in res["kinds"].items():
+        for r in e["results"]:
+            print(f"{kind:>8} {100 * r['fraction']:5.1f} %: class basis (MAP) {r['map']:.4f}, apparent BTF "
+                  f"{r['patch']:.4f} ({r['chosen_clusters']} clusters) -> {r['winner']}")
+    print(f"report: {Path(args.out).resolve() / 'report.html'}")
+    return 0
+
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
@@ -195,11 +213,15 @@ def register(sub) -> None:
 def register_experiments(experiments) -> None:
     """Add this module's ``linbtf experiment`` entries."""
     from ..sampling import PRESET_ALIASES, PRESETS
+    from ..synth import KINDS, PAPER_KINDS
 
     def database_options(parser, out: str, rank: int) -> None:
         """The options both experiments share: where the materials come from and how they are fitted."""
         parser.add_argument("--out", default=out, help="output folder")
         parser.add_argument("--data", help="a folder of BTF files (kind from meta or file name); default synthetic")
+        parser.add_argument("--kinds", nargs="+", default=list(PAPER_KINDS), choices=sorted(KINDS), metavar="KIND",
+                            help=f"synthetic kinds (default: the paper's {' '.join(PAPER_KINDS)}; any of "
+                                 f"{', '.join(sorted(KINDS))})")
         parser.add_argument("--per-kind", type=positive_int, default=8, help="synthetic materials per kind")
         parser.add_argument("--size", type=positive_int, default=32, help="texels per side of the synthetic materials")
         parser.add_argument("--sampling", default="dome2", choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
@@ -223,3 +245,25 @@ def register_experiments(experiments) -> None:
                     help="discard the finished parts in OUT/parts (by default a rerun resumes from them)")
     eo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eo.set_defaults(func=_cmd_experiment_open)
+
+    ep = experiments.add_parser("patches", help="apparent BTFs (patch clusters chosen by held-out error) against "
+                                                "the class basis, by kind and budget")
+    ep.add_argument("--out", default="experiment-patches", help="output folder")
+    ep.add_argument("--kinds", nargs="+", default=sorted(KINDS), choices=sorted(KINDS), metavar="KIND",
+                    help="synthetic kinds (default: all)")
+    ep.add_argument("--train-per-kind", type=positive_int, default=8, help="training materials per kind")
+    ep.add_argument("--validation-per-kind", type=positive_int, default=2,
+                    help="materials per kind that choose the cluster count")
+    ep.add_argument("--tests-per-kind", type=positive_int, default=2, help="held-out test materials per kind")
+    ep.add_argument("--size", type=positive_int, default=16, help="texels per side")
+    ep.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
+                    help="sampling preset")
+    ep.add_argument("--basis-size", type=positive_int, default=128, help="class basis size")
+    ep.add_argument("--fractions", type=float, nargs="+", default=[0.02, 0.04, 0.06, 0.10],
+                    help="fractions of the images measured")
+    ep.add_argument("--clusters", type=positive_int, nargs="+", default=[1, 2, 4, 8],
+                    help="candidate patch cluster counts")
+    ep.add_argument("--patch-q", type=positive_int, default=64, help="dimension of each cluster's model")
+    ep.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    ep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    ep.set_defaults(func=_cmd_experiment_patches)
