@@ -113,8 +113,8 @@ def _cmd_experiment_bases(args) -> int:
     from ..experiments import bases
 
     btfs = bases.load_database(args.data) if args.data else None
-    res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                    rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
+    res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
+                    sampling=args.sampling, rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
                     max_size=args.max_size, seed=args.seed, progress=not args.quiet)
     for kind, e in res["kinds"].items():
         print(f"{kind:>8}: rank-{res['reference_rank']} error {e['reference_error']:.4g}; basis size to match: "
@@ -127,8 +127,8 @@ def _cmd_experiment_open(args) -> int:
     from ..experiments import bases, open_questions
 
     btfs = bases.load_database(args.data) if args.data else None
-    res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                             rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
+    res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
+                             sampling=args.sampling, rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
                              resume=not args.restart)
     print(json.dumps({"training_size": res["training_size"],
                       "cluster_purity": res["clustering"]["cluster_purity"],

@@ -205,7 +205,8 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     parts.mkdir(parents=True, exist_ok=True)
     # Checked before any fit (cheap), then the materials themselves once rendered or read (by content).
     source = ({"materials": [b.name for b in btfs]} if btfs is not None else
-              {"kinds": list(kinds), "per_kind": per_kind, "size": size, "sampling": getattr(sampling, "name", str(sampling))})
+              {"kinds": list(kinds), "per_kind": per_kind, "size": size,
+               "sampling": getattr(sampling, "name", str(sampling))})
     _check_config(parts / "config.json", {**source, "rank": rank, "rounds": rounds,
                                           "sizes": [int(k) for k in sizes], "seed": seed})
     db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, cache=parts)

@@ -76,7 +76,8 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
     total = train_per_kind + validation_per_kind + tests_per_kind
     res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind,
                       "validation_per_kind": validation_per_kind, "tests_per_kind": tests_per_kind, "size": size,
-                      "sampling": getattr(sampling, "name", sampling), "basis_size": basis_size, "fractions": list(fractions),
+                      "sampling": getattr(sampling, "name", sampling), "basis_size": basis_size,
+                      "fractions": list(fractions),
                       "clusters": list(clusters), "patch_q": patch_q, "seed": seed}, "kinds": {}}
     for kind in tqdm(kinds, desc="kinds", unit="kind", disable=not progress):
         mats = list(iter_database([kind], total, size, sampling, seed))

@@ -185,29 +185,46 @@ def _pick(rng, palette, count):
     return [_jitter_color(rng, palette[i], 0.12) for i in idx]
 
 
-def _chroma_spread(colours) -> float:
-    """How two-dimensional a set of colours is in (U/Y, V/Y): the ratio of the chroma covariance's eigenvalues."""
-    c = np.asarray(colours, dtype=np.float64) @ RGB_TO_YUV.T
-    uv = c[:, 1:] / c[:, :1]
-    ev = np.linalg.eigvalsh(np.cov(uv.T))
-    return float(ev[0] / max(ev[1], 1e-30))
+def _chroma_shape(rgb) -> tuple[float, float]:
+    """How two-dimensional colours are in (U/Y, V/Y): the chroma covariance's eigenvalue ratio and |corr|.
 
-
-def _pigments(rng, draw, *, spread: float = 0.15, tries: int = 30):
-    """Pigments from ``draw(rng)`` whose chromaticities are not on one line (a chroma plane, not a curve).
-
-    Mixtures of two pigments, or of any number along one line, have one-dimensional
-    chroma; measured materials spread over a plane. Draws are repeated (from
-    the same generator: deterministic) until the pigments' chroma spread reaches
-    ``spread``; the most spread draw is kept.
+    Parameters
+    ----------
+    rgb : array_like, shape (3, ...)
+        Colours along the first axis.
     """
-    best, best_spread = None, -1.0
+    c = np.tensordot(RGB_TO_YUV, np.asarray(rgb, dtype=np.float64).reshape(3, -1), axes=1)
+    uv = c[1:] / np.maximum(c[:1], 1e-12)
+    cov = np.cov(uv)
+    ev = np.linalg.eigvalsh(cov)
+    corr = abs(cov[0, 1]) / np.sqrt(max(cov[0, 0] * cov[1, 1], 1e-30))
+    return float(ev[0] / max(ev[1], 1e-30)), float(corr)
+
+
+def _pigments(rng, draw, paint, *, spread: float = 0.2, max_corr: float = 0.7, tries: int = 50):
+    """An albedo field whose chroma spreads over a plane, and the pigments that paint it.
+
+    Mixtures of two pigments, or of any number along one line in chroma, have
+    one-dimensional chroma (U/Y and V/Y on one curve); measured materials
+    spread over a plane. Pigments are drawn by ``draw(rng)`` and laid out by
+    ``paint(pigments) -> (3, h, w)``, again (from the same generator:
+    deterministic) until the painted field's chroma eigenvalue ratio reaches
+    ``spread`` and its |corr(U/Y, V/Y)| stays below ``max_corr``; the best draw is kept.
+
+    Returns
+    -------
+    albedo : ndarray, shape (3, h, w)
+    pigments : list of ndarray, shape (3,)
+    """
+    best, best_score = None, -np.inf
     for _ in range(tries):
         cols = draw(rng)
-        sp = _chroma_spread(cols)
-        if sp > best_spread:
-            best, best_spread = cols, sp
-        if sp >= spread:
+        albedo = paint(cols)
+        ratio, corr = _chroma_shape(albedo)
+        score = min(ratio / spread, (1 - corr) / (1 - max_corr))
+        if score > best_score:
+            best, best_score = (albedo, cols), score
+        if score >= 1:
             break
     return best
 
@@ -218,8 +235,17 @@ def _cells_for(shape, rng, lo, hi):
 
 
 def _blobs(shape, rng, beta, lo, hi, scale=(1.0, 1.0)):
-    """A smooth 0..1 mask of patches covering part of the tile."""
-    return smoothstep(lo, hi, spectral_noise(shape, rng, beta, scale=scale))
+    """A smooth 0..1 mask of patches: ``smoothstep(lo, hi, g)`` of a noise field ``g``.
+
+    ``g``'s values are replaced by standard-normal quantiles of their ranks,
+    so its histogram is exactly Gaussian on every tile: a mask covers the
+    share of the tile its thresholds say, never none of a small tile.
+    """
+    from scipy.special import ndtri
+
+    g = spectral_noise(shape, rng, beta, scale=scale)
+    ranks = np.argsort(np.argsort(g, axis=None)).reshape(g.shape)
+    return smoothstep(lo, hi, ndtri((ranks + 0.5) / g.size))
 
 
 def wood(shape, rng):
@@ -240,9 +266,9 @@ def wood(shape, rng):
         streak_c = _pick(g, [[0.30, 0.36, 0.30], [0.80, 0.78, 0.62], [0.26, 0.16, 0.20]], 1)[0]
         return early, late_c, streak_c
 
-    early, late_c, streak_c = _pigments(rng, draw)
     streak = rng.uniform(0.5, 0.9) * _blobs(shape, rng, 3.0, -1.0, 1.0, scale=(0.2, 1.5))
-    albedo = _mix(_mix(early, late_c, late), streak_c, streak) * (1 + 0.08 * grain)[None]
+    albedo, _ = _pigments(rng, draw,
+                          lambda p: _mix(_mix(p[0], p[1], late), p[2], streak) * (1 + 0.08 * grain)[None])
     depth = rng.uniform(0.15, 0.5)
     macro = -depth * late + 0.04 * grain
     pores = rng.uniform(0.05, 0.15)
@@ -259,16 +285,15 @@ def leather(shape, rng):
     cell, n = _cells_for(shape, rng, 6.0, 12.0)
     f1, f2, _ = worley(shape, n, rng)
     border = smoothstep(0.0, 0.35 * cell, f2 - f1)
-    mott = spectral_noise(shape, rng, 2.5)
     amp = rng.uniform(0.8, 2.0)
     macro = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, 1.8)
     palette = [[0.30, 0.16, 0.08], [0.10, 0.08, 0.07], [0.35, 0.07, 0.05], [0.55, 0.38, 0.22],
                [0.12, 0.18, 0.30], [0.20, 0.25, 0.12]]
-    base, second, finish = _pigments(rng, lambda g: _pick(g, palette, 3))
     # A second dye in patches, and an antique finish (a third dye) pooled in the grooves.
-    body = _mix(base, second, rng.uniform(0.4, 0.8) * smoothstep(-0.6, 0.8, mott))
-    pooled = finish * rng.uniform(0.4, 0.7)
-    albedo = _mix(pooled, body, border) * (1 + 0.1 * spectral_noise(shape, rng, 2.0))[None]
+    patches = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -0.6, 0.8)
+    pool, mottle = rng.uniform(0.4, 0.7), 1 + 0.1 * spectral_noise(shape, rng, 2.0)
+    albedo, _ = _pigments(rng, lambda g: _pick(g, palette, 3),
+                          lambda p: _mix(p[2] * pool, _mix(p[0], p[1], patches), border) * mottle[None])
     pores = rng.uniform(0.1, 0.25)
     height, normal, cov = _with_micro(macro, rng, pores)
     rough0 = rng.uniform(0.35, 0.6)
@@ -301,10 +326,10 @@ def fabric(shape, rng):
     on_top = np.where(warp_top, h_warp >= 0.6 * h_weft, h_weft < 0.6 * h_warp)
     macro = np.where(on_top, h_warp, h_weft)
     # Heathered yarn: each thread spins fibres of two dyes; warp and weft differ.
-    c_warp, c_warp2, c_weft, c_weft2 = _pigments(rng, lambda g: list(g.uniform(0.05, 0.8, (4, 3))))
     heather = smoothstep(-0.6, 0.6, np.where(on_top, fibres_warp, fibres_weft))
     shade = 0.75 + 0.25 * np.where(on_top, across_warp, across_weft)
-    albedo = np.where(on_top[None], _mix(c_warp, c_warp2, heather), _mix(c_weft, c_weft2, heather)) * shade[None]
+    albedo, _ = _pigments(rng, lambda g: list(g.uniform(0.05, 0.8, (4, 3))), lambda p: np.where(
+        on_top[None], _mix(p[0], p[1], heather), _mix(p[2], p[3], heather)) * shade[None])
     fuzz = rng.uniform(0.05, 0.15)
     height, normal, cov = _with_micro(macro, rng, fuzz)
     # Fibres: twisted about the thread axis (warp along y, weft along x), highlights across them.
@@ -329,12 +354,14 @@ _METALS = [[0.95, 0.93, 0.88], [0.95, 0.64, 0.54], [0.91, 0.78, 0.34], [0.56, 0.
 def specular(shape, rng):
     undulation = rng.uniform(0.15, 0.4)
     macro = undulation * spectral_noise(shape, rng, 3.5)
-    tint_a, tint_b, oxide_c = _pigments(rng, lambda g: _pick(g, _METALS, 2) + _pick(
-        g, [[0.20, 0.45, 0.35], [0.45, 0.25, 0.12], [0.14, 0.13, 0.20]], 1))
     alloy = _blobs(shape, rng, 3.0, -0.5, 0.5)  # two alloys (plating worn through, inlay)
     oxide = rng.uniform(0.6, 1.0) * _blobs(shape, rng, 2.5, 0.0, 1.5)  # tarnish, verdigris or rust
+    glow = rng.uniform(0.03, 0.1)
+    # Multiple scattering between a rough metal's facets leaves a faint diffuse glow of the metal's own colour.
+    albedo, (tint_a, tint_b, _) = _pigments(
+        rng, lambda g: _pick(g, _METALS, 2) + _pick(g, [[0.20, 0.45, 0.35], [0.45, 0.25, 0.12], [0.14, 0.13, 0.20]], 1),
+        lambda p: _mix(_mix(p[0], p[1], alloy) * glow, p[2], oxide))
     f0 = _mix(_mix(tint_a, tint_b, alloy), np.full(3, 0.04), oxide)
-    albedo = _mix(np.full(3, rng.uniform(0.01, 0.04)), oxide_c, oxide)
     scratches = rng.uniform(0.02, 0.08)  # brushed: micro-grooves along one direction
     height, normal, cov = _with_micro(macro, rng, scratches, scale=(0.1, 4.0), beta=1.5)
     rough0 = rng.uniform(0.08, 0.2)
@@ -354,16 +381,18 @@ def relief(shape, rng):
     # Stones of different hues: slate, brick, sandstone, serpentine, granite.
     stone_palette = [[0.25, 0.30, 0.40], [0.55, 0.25, 0.18], [0.62, 0.52, 0.30], [0.30, 0.38, 0.26],
                      [0.45, 0.42, 0.40]]
-    *stones, stain_c = _pigments(rng, lambda g: _pick(g, stone_palette, 3) + _pick(
-        g, [[0.20, 0.30, 0.12], [0.50, 0.40, 0.20], [0.12, 0.12, 0.14]], 1))
-    stones = np.array(stones)
-    stone_of = rng.integers(0, len(stones), n)
+    stone_of = np.arange(n) % 2  # both stones, whatever the number of cells
     per_cell = rng.uniform(0.6, 1.2, n)
-    base = np.moveaxis(stones[stone_of[cid]], -1, 0) * per_cell[cid][None]  # (3, h, w)
-    mortar = _pick(rng, [[0.20, 0.19, 0.18], [0.42, 0.38, 0.30], [0.30, 0.22, 0.18]], 1)[0]
     # Weathering: a stain (lichen, iron, soot) over stones and mortar alike.
     stain = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)
-    albedo = _mix(_mix(mortar, base, block), stain_c, stain)
+
+    def paint(p):
+        base = np.moveaxis(np.array(p[:2])[stone_of[cid]], -1, 0) * per_cell[cid][None]  # (3, h, w)
+        return _mix(_mix(p[2], base, block), p[3], stain)
+
+    albedo, _ = _pigments(rng, lambda g: _pick(g, stone_palette, 2) + _pick(
+        g, [[0.20, 0.19, 0.18], [0.42, 0.38, 0.30], [0.30, 0.22, 0.18]], 1) + _pick(
+        g, [[0.20, 0.30, 0.12], [0.50, 0.40, 0.20], [0.12, 0.12, 0.14]], 1), paint)
     grit = rng.uniform(0.15, 0.3)
     height, normal, cov = _with_micro(macro, rng, grit)
     rough0 = rng.uniform(0.45, 0.75)
@@ -381,15 +410,15 @@ TILE_ROUGHNESS = 0.05
 def tile(shape, rng):
     glazes = [[0.08, 0.16, 0.55], [0.35, 0.55, 0.42], [0.75, 0.55, 0.12], [0.45, 0.06, 0.05],
               [0.85, 0.84, 0.78], [0.06, 0.30, 0.35]]
-    base, paint, accent = _pigments(rng, lambda g: _pick(g, glazes, 3))
     motif = _blobs(shape, rng, 4.0, 0.2, 0.5)  # a painted pattern in a second glaze
     spots = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)  # a variegated third glaze
     bumps = rng.uniform(0.3, 0.8)
     macro = bumps * spectral_noise(shape, rng, 4.0) + 0.3 * bumps * spectral_noise(shape, rng, 2.5)
     # The glaze pools in the hollows, where it is thicker: darker and more saturated there.
     hollow = smoothstep(0.0, -1.0, macro / max(bumps, 1e-9))
-    colour = _mix(_mix(base, paint, motif), accent, spots)
-    albedo = colour * (1 - 0.5 * hollow)[None] ** np.array([1.0, 1.6, 2.2])[:, None, None]
+    pooled = (1 - 0.5 * hollow)[None] ** np.array([1.0, 1.6, 2.2])[:, None, None]
+    albedo, _ = _pigments(rng, lambda g: _pick(g, glazes, 3),
+                          lambda p: _mix(_mix(p[0], p[1], motif), p[2], spots) * pooled)
     # Effective width alpha_eff^2 = roughness^4 + the largest sub-texel slope variance <= r_eff^4.
     r_eff = rng.uniform(0.035, TILE_ROUGHNESS)
     micro_share = rng.uniform(0.2, 0.5)
