@@ -163,6 +163,25 @@ def test_bases_experiment_end_to_end(tmp_path, small_sampling):
         assert e["reference_error"] == pytest.approx(np.mean(refs), rel=1e-3)
 
 
+def test_bases_experiment_resumes(tmp_path, small_sampling, monkeypatch):
+    from linbtf.experiments import bases
+
+    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=1)
+    kw = dict(btfs=db, rank=24, reference_rank=4, rounds=2, k_max=40, progress=False, resume=True)
+    full = bases.run(tmp_path, **kw)
+    (next((tmp_path / "parts").glob("round-1-*.npz"))).unlink()  # interrupted in round 1
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("a finished fit was computed again")
+
+    monkeypatch.setattr(bases, "fit", no_fit)
+    again = bases.run(tmp_path, **kw)
+    assert {k: v for k, v in again.items() if k != "seconds"} == {k: v for k, v in full.items() if k != "seconds"}
+    # Negative control: without resume the fits are computed (and fail here).
+    with pytest.raises(AssertionError, match="computed again"):
+        bases.run(tmp_path / "fresh", **{**kw, "resume": False})
+
+
 def test_open_questions_end_to_end(tmp_path, small_sampling):
     import json
 

@@ -115,7 +115,7 @@ def _cmd_experiment_bases(args) -> int:
     btfs = bases.load_database(args.data) if args.data else None
     res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
                     sampling=args.sampling, rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
-                    max_size=args.max_size, seed=args.seed, progress=not args.quiet)
+                    max_size=args.max_size, seed=args.seed, progress=not args.quiet, resume=args.resume)
     for kind, e in res["kinds"].items():
         print(f"{kind:>8}: rank-{res['reference_rank']} error {e['reference_error']:.4g}; basis size to match: "
               f"class {e['class']['size_matching_reference']}, global {e['global']['size_matching_reference']}")
@@ -234,6 +234,8 @@ def register_experiments(experiments) -> None:
     eb.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eb.add_argument("--max-size", type=positive_int, default=2048, help="largest basis size")
     eb.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    eb.add_argument("--resume", action="store_true",
+                    help="keep each finished fit and round in OUT/parts and reuse them when run again")
     eb.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eb.set_defaults(func=_cmd_experiment_bases)
 

@@ -201,8 +201,14 @@ def _sizes_grid(kmax: int) -> list[int]:
 
 def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
         per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
-        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, **deprecated) -> dict:
+        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, resume: bool = False,
+        **deprecated) -> dict:
     """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
+
+    With ``resume``, every material's fit and every round's error curves are
+    kept in ``out/parts`` as soon as they are done, and a rerun into the same
+    folder computes only what is missing (a fit is reused only for the same
+    matrix, by content, and rank; a round only for the same configuration).
 
     Parameters
     ----------
@@ -221,6 +227,8 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     k_max : int
         Largest basis size k studied (default 2048, capped by the data).
         Formerly ``max_size``, which still works with a DeprecationWarning.
+    resume : bool
+        Keep and reuse finished parts in ``out/parts``.
 
     Returns
     -------
@@ -236,7 +244,8 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
+    parts_dir = out / "parts" if resume else None
+    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, cache=parts_dir)
     mats, models, names, n, samp_name, by_kind = db.mats, db.models, db.names, db.n, db.sampling, db.by_kind
     kinds = list(by_kind)
     k_max = min(k_max, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
@@ -244,8 +253,22 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
 
     # 2. rounds
     curves = {kind: {"class": [], "global": [], "reference": []} for kind in kinds}
+    # A round's curves are reused only for the very same materials, fits and bases.
+    import hashlib
+
+    config = {"materials": [[nm, db.kind_of[nm], matrix_digest(mats[nm])] for nm in names], "rank": rank,
+              "k_max": k_max, "seed": seed, "reference_rank": reference_rank}
+    key = hashlib.blake2b(json.dumps(config).encode(), digest_size=8).hexdigest()
     for rnd in tqdm(range(rounds), desc="rounds", unit="round", disable=not progress):
         tests = {kind: by_kind[kind][rnd] for kind in kinds}
+        saved = None if parts_dir is None else parts_dir / f"round-{rnd}-{key}.npz"
+        if saved is not None and saved.is_file():
+            with np.load(saved) as z:
+                for kind in kinds:
+                    for which in ("class", "global"):
+                        curves[kind][which].append(z[f"{kind}__{which}"])
+                    curves[kind]["reference"].append(float(z[f"{kind}__reference"]))
+            continue
         class_bases = {}
         for kind in kinds:
             train_names = [nm for nm in by_kind[kind] if nm != tests[kind]]
@@ -259,6 +282,12 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
             curves[kind]["class"].append(projection_errors(class_bases[kind][0], B))
             curves[kind]["global"].append(projection_errors(Ug, B))
             curves[kind]["reference"].append(float(models[test].error_curve()[reference_rank]))
+        if saved is not None:
+            from .._atomic import atomic_write
+
+            with atomic_write(saved) as fh:
+                np.savez(fh, **{f"{kind}__{which}": curves[kind][which][-1] for kind in kinds
+                                for which in ("class", "global", "reference")})
 
     # 3. averages, crossings
     results = {"kinds": {}, "sizes": sizes, "n": n, "sampling": samp_name, "rank": rank,
