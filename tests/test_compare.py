@@ -86,19 +86,30 @@ class TestIndex:
             AbrdfIndex(basis).query(np.zeros((24, 1)))
 
 
-def test_kmeans_separates_materials(basis, db):
-    X = np.hstack([basis.project(db[0]), basis.project(db[6])])  # a wood and a fabric
-    truth = np.r_[np.zeros(db[0].m, int), np.ones(db[6].m, int)]
+def test_kmeans_matches_scipy_on_two_materials(basis, db):
+    # Since issue 17 a material's texels spread more (pigments of different lightness) than a wood and a
+    # fabric differ, so 2-means splits each material alike rather than separating them; the reference is
+    # scipy's k-means on the same texels: the same partition, an objective no larger.
+    from scipy.cluster.vq import kmeans2
+
+    X = np.hstack([basis.project(db[0]), basis.project(db[6])]).astype(np.float64)  # a wood and a fabric
     _, labels = kmeans(X, 2, rng=0)
-    purity = max(np.mean(labels == truth), np.mean(labels != truth))
-    assert purity > 0.95
+    _, ref = kmeans2(X.T, 2, seed=0, minit="++")
+
+    def inertia(lab):
+        return sum(np.sum((X[:, lab == c] - X[:, lab == c].mean(axis=1, keepdims=True)) ** 2) for c in set(lab))
+
+    assert inertia(labels) <= inertia(ref) * (1 + 1e-9)
+    assert max(np.mean(labels == ref), np.mean(labels != ref)) > 0.95
     _, again = kmeans(X, 2, rng=0)
     np.testing.assert_array_equal(labels, again)
 
 
 def test_classify_unseen_materials(db):
     by_kind = {k: [b for b in db if b.meta["kind"] == k] for k in KINDS}
-    bases = {k: train_gram(v[:2], 12) for k, v in by_kind.items()}
+    # Two 10 x 10 training materials per class: 8 vectors are what they share; since issue 17's richer
+    # materials, 12 or more also fit the two materials' own detail and fabric's basis then codes leather best.
+    bases = {k: train_gram(v[:2], 8) for k, v in by_kind.items()}
     for kind, mats in by_kind.items():
         got, errors = classify(mats[2], bases)
         assert got == kind, errors
@@ -113,7 +124,7 @@ def test_cli_basis_search_classify(tmp_path, db, capsys):
         files[b.name] = str(linbtf.io.write(tmp_path / f"{b.name}.npz", b))
     for kind in KINDS:
         train = [files[f"{kind}-00"], files[f"{kind}-01"]]
-        assert main(["basis", "train", *train, "--size", "12", "--rank", "20", "--name", kind,
+        assert main(["basis", "train", *train, "--size", "8", "--rank", "20", "--name", kind,
                      "-o", str(tmp_path / f"{kind}-basis.npz"), "-q"]) == 0
     capsys.readouterr()
     assert main(["classify", files["leather-02"], "--bases", *[str(tmp_path / f"{k}-basis.npz") for k in KINDS],

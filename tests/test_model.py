@@ -96,7 +96,10 @@ class TestFit:
         for ch in exact:
             assert (1 - 1e-5) * exact[ch] <= got[ch] <= 1.01 * exact[ch]  # Eckart-Young: none beats exact
             # the partial spectrum still gives the fitted rank's error
-            assert m[ch].relative_error() == pytest.approx(got[ch], rel=1e-3)
+            # ... up to cancellation in ||B||^2 - sum s_i^2: float32 rounding of about 2 eps ||B||^2 in e^2,
+            # so about eps / e^2 relative in e (1.2e-3 at e = 1 %); twice that, or 1e-3 where e is larger
+            tol = max(1e-3, 2 * float(np.finfo(np.float32).eps) / float(got[ch]) ** 2)
+            assert m[ch].relative_error() == pytest.approx(got[ch], rel=tol)
         assert set(m.meta["method"].values()) <= {"exact", "gram", "randomized", "empca"}
 
     def test_bad_rank(self, wood_small):
