@@ -105,7 +105,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     for kind, mats in by_kind.items():
         parts = [factors[b.name] for b in mats[:-1]]
         U, S = merge(parts, min(kmax, sum(p.shape[1] for p in parts)))
-        class_bases[kind] = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in mats[:-1]])
+        class_bases[kind] = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in mats[:-1]])
     Ug, _ = merge([factors[b.name] for mats in by_kind.values() for b in mats[:-1]], kmax)
     for kind, test in tests.items():
         B = test.to_color_model("ubo2014").matrix("logY")
@@ -118,7 +118,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
         got, errs = classify(B, class_bases)
         entry["classified_as"] = got
         # the test material's own SVD, re-factorised from its global-basis coefficients alone
-        gb = Basis(Ug, np.ones(Ug.shape[1]), samp, "logY", "ubo2014")
+        gb = Basis(Ug, np.ones(Ug.shape[1]), samp, channel="logY", color_model="ubo2014")
         own = gb.refactor(gb.project(B), reference_rank)
         entry["refactored_rank_error"] = float(own.relative_error(B))
         out["kinds"][kind] = entry
@@ -193,8 +193,8 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     """
     from .acquisition import sparse as sp
     from .basis import Basis, merge
-    from .experiments.sparse import _figure_pairs, evaluate
-    from .report.sparse import texture_figure as _texture_figure
+    from .experiments.sparse import evaluate
+    from .report.sparse import figure_pairs, texture_figure
 
     test = next((b for b in reversed(materials) if b.meta["kind"] == "leather"), materials[-1])
     others = [b for b in materials if b.meta["kind"] == test.meta["kind"] and b is not test]
@@ -203,7 +203,7 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     parts = [models[b.name]["logY"].U * models[b.name]["logY"].S for b in others]
     k = min(k, sum(p.shape[1] for p in parts))
     U, S = merge(parts, k, rng=seed)
-    basis = Basis(U, S, samp, "logY", "ubo2014", [b.name for b in others])
+    basis = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in others])
     B = np.ascontiguousarray(test.to_color_model("ubo2014").matrix("logY"))
     s = max(1, int(round(fraction * samp.n)))
     rows = sp.select(basis, s, "greedy", seed, candidates=candidates)
@@ -216,10 +216,10 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
            "kappa_random": sp.condition_number(U[rng.choice(samp.n, s, replace=False)].astype(np.float64)),
            "noise_gain": sp.noise_gain(U[rows].astype(np.float64)),
            "projection_error": float(basis.projection_error(B, [k])[0]), "methods": errs}
-    pairs = _figure_pairs(samp, rows)
-    figures.save(_texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
-                                 {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
-                                 "images measured"), figdir / "sparse.png")
+    pairs = figure_pairs(samp, rows)
+    figures.save(texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
+                                {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
+                                "images measured"), figdir / "sparse.png")
     report.section("Sparse acquisition (cf. the paper's section 4.1)",
                    f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
                    f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "

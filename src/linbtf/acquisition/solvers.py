@@ -18,10 +18,10 @@ import numpy as np
 from ..basis import Basis
 from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
-from ..linalg._blocks import column_blocks
+from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
-from ._checks import _EPS32, _basis_parts, _check_measured, _check_rows, _check_sampling, check_channel
-from .conditioning import _kappa_of
+from .checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
+from .conditioning import kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]
 
@@ -94,7 +94,7 @@ def coefficient_prior(U, matrices) -> tuple[np.ndarray, np.ndarray]:
         ``prior_mean=`` and ``prior_var=`` to :func:`reconstruct` (or store them
         in ``basis.meta["coefficient_mean"]`` / ``["coefficient_var"]``).
     """
-    U64, _, _ = _basis_parts(U)
+    U64, _, _ = basis_parts(U)
     n, k = U64.shape
     total, sq, count = np.zeros(k), np.zeros(k), 0
     for B in matrices:
@@ -177,6 +177,16 @@ def _pinv_risk(A: np.ndarray, kp: int, tau: np.ndarray, c: float, sig2: float) -
     return float(c * np.sum((E * tau[None, :]) ** 2) + sig2 * np.sum(P**2))
 
 
+def _positive_noise(noise_var) -> float:
+    try:
+        alpha = float(noise_var)
+    except (TypeError, ValueError):
+        raise AcquisitionError(f"noise_var must be a positive number, got {noise_var!r}") from None
+    if not np.isfinite(alpha) or alpha <= 0:
+        raise AcquisitionError(f"noise variance must be positive, got {noise_var}")
+    return alpha
+
+
 def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.ndarray, tau: np.ndarray | None,
                     lam, noise_var, basis_size, rcond: float | None) -> tuple[np.ndarray, dict]:
     """The k x s matrix P with coefficients X = x0 + P (B~ - A x0), and what was chosen on the way."""
@@ -185,6 +195,9 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     offset = A @ x0
     if method == "pinv":
         if basis_size is None:
+            if noise_var is not None:
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
+                                       "not to 'pinv' on a fixed number of vectors")
             kp = min(s, k)
             info["basis_size_rule"] = "min(s, k)"
         elif basis_size == "risk":
@@ -192,11 +205,26 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
                 raise AcquisitionError("basis_size='risk' needs a prior: pass a Basis, S= or prior_var=")
             W, sv, _ = np.linalg.svd(A * tau[None, :], full_matrices=False)
             energy, perp = _mode_energy(W, measured, offset)
-            alpha, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], sv[0] ** 2 * np.logspace(-12, 2, 169))
+            grid = sv[0] ** 2 * np.logspace(-12, 2, 169)
+            alpha_ev, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], grid)
+            if noise_var is not None:
+                alpha = _positive_noise(noise_var)
+                info["noise_rule"] = "given"
+            else:
+                # GCV's lambda in the same whitening (the filter factors l / (s_i^2 + l) are scale-free)
+                alpha_gcv = _gcv_lambda(sv, energy, perp, s, grid)
+                # Both estimates take whatever the prior does not explain for noise (a held-out material
+                # unlike the training set inflates them), and a truncation throws away what was measured:
+                # the risk is weighed with the smaller of the two.
+                alpha = min(alpha_ev, alpha_gcv)
+                info.update(noise_rule="min(evidence, gcv)", alpha_evidence=alpha_ev, alpha_gcv=alpha_gcv)
             risks = {kp: _pinv_risk(A, kp, tau, c, c * alpha) for kp in _pinv_sizes(min(s, k))}
             kp = min(risks, key=risks.get)
-            info.update(basis_size_rule="risk", prior_scale=c, noise_var=c * alpha)
+            info.update(basis_size_rule="risk", prior_scale=c, alpha=alpha, noise_var=c * alpha)
         else:
+            if noise_var is not None:
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
+                                       f"not to 'pinv' with basis_size={basis_size!r}")
             if isinstance(basis_size, bool) or not isinstance(basis_size, (int, np.integer)) \
                     or not 1 <= basis_size <= min(s, k):
                 raise AcquisitionError(f"basis_size must be None, 'risk' or an integer in [1, {min(s, k)}] "
@@ -205,8 +233,8 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
             info["basis_size_rule"] = "given"
         W, sv, Vt = np.linalg.svd(A[:, :kp], full_matrices=False)
         info["basis_size"] = kp
-        info["kappa"] = _kappa_of(sv, s, kp)
-        tol = sv[0] * max(s, kp) * _EPS32 if rcond is None else sv[0] * rcond
+        info["kappa"] = kappa_of(sv, s, kp)
+        tol = sv[0] * max(s, kp) * EPS32 if rcond is None else sv[0] * rcond
         if sv[-1] <= tol:
             raise AcquisitionError(
                 f"M U ({s} x {kp}) is singular to float32 precision (sigma_min / sigma_max = "
@@ -224,7 +252,7 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
         T = tau
     Aw = A * T[None, :]
     W, sv, Vt = np.linalg.svd(Aw, full_matrices=False)
-    info["kappa"] = _kappa_of(np.linalg.svd(A, compute_uv=False), s, k)
+    info["kappa"] = kappa_of(np.linalg.svd(A, compute_uv=False), s, k)
     info["basis_size"] = k
     need_energy = (method == "tikhonov" and isinstance(lam, str)) or (method == "map" and noise_var is None)
     if need_energy:
@@ -252,9 +280,7 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
         return (T[:, None] * (Vt.T * f)) @ W.T, info
     # MAP: posterior mean, x = x0 + T A'^T (A' A'^T + alpha)^-1 (b - A x0), A' = A T
     if noise_var is not None:
-        alpha = float(noise_var)
-        if not np.isfinite(alpha) or alpha <= 0:
-            raise AcquisitionError(f"noise variance must be positive, got {noise_var}")
+        alpha = _positive_noise(noise_var)
         info.update(alpha=alpha, noise_var=alpha, prior_rule="given")
     else:
         alpha, c = _evidence_alpha(sv, energy, perp, s, measured.shape[1], grid)
@@ -296,14 +322,22 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     basis_size : None, int or "risk"
         ``pinv``: the leading vectors used. None: all k, or the first s
         when fewer rows than vectors are measured; ``"risk"``: the size of
-        least expected error under the prior (its scale and the noise set by
-        the marginal likelihood, as for ``map``).
+        least expected error under the prior, its scale set by the marginal
+        likelihood and the noise the smaller of the marginal likelihood's
+        (as for ``map``) and GCV's (as for ``tikhonov``) estimates, or
+        ``noise_var`` where given. Each estimate counts what the prior fails
+        to explain as noise (a held-out material unlike the training data
+        inflates it) and a truncation discards measured information, so the
+        smaller is used: on the psm photographs the marginal likelihood alone
+        cut the basis to 3 of 7 vectors for one object.
     S : ndarray, shape (k,), optional
         Singular values, the prior's shape when U is a plain matrix and no
         ``prior_var`` is given.
     noise_var : float, optional
-        ``map``: the noise variance relative to the prior variances (alpha);
-        default by maximum marginal likelihood.
+        ``map`` and ``pinv`` with ``basis_size="risk"``: the noise variance
+        relative to the prior variances (alpha); default by maximum marginal
+        likelihood (``map``) or as said under ``basis_size``. Refused for
+        ``pinv`` on a fixed size.
     prior_mean, prior_var : ndarray, shape (k,), optional
         The prior (e.g. :func:`coefficient_prior` of the training data).
         Default: ``U.meta["coefficient_mean"]`` / ``["coefficient_var"]`` of
@@ -338,11 +372,11 @@ def reconstruct(U, rows, measured, method: str = "pinv", *, lam="gcv", basis_siz
     if method not in RECONSTRUCT_METHODS:
         raise AcquisitionError(f"unknown reconstruction method {method!r}; choose one of {RECONSTRUCT_METHODS}")
     check_channel(U, channel, "the measured data")
-    U64, S_b, bsamp = _basis_parts(U)
-    _check_sampling(bsamp, sampling, "the measured data")
+    U64, S_b, bsamp = basis_parts(U)
+    check_sampling(bsamp, sampling, "the measured data")
     n, k = U64.shape
-    rows = _check_rows(rows, n)
-    measured = _check_measured(measured, rows)
+    rows = check_rows(rows, n)
+    measured = check_measured(measured, rows)
     x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var)
     P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
                               basis_size=basis_size, rcond=rcond)
@@ -397,10 +431,10 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, met
     for ch, b in bases.items():
         if b.channel != ch:
             raise AcquisitionError(f"the basis given for channel {ch!r} models channel {b.channel!r}")
-        _check_sampling(samp, b.sampling, f"the basis of channel {ch!r}")
+        check_sampling(samp, b.sampling, f"the basis of channel {ch!r}")
         if b.color_model != cmodel:
             raise AcquisitionError(f"bases of colour models {cmodel!r} and {b.color_model!r} mixed")
-    rows = _check_rows(rows, samp.n)
+    rows = check_rows(rows, samp.n)
     if measured.n != rows.size:
         raise ShapeError(f"the measured BTF has {measured.n} images for {rows.size} planned rows")
     if not _same_directions(measured.sampling, samp.subset(rows)):

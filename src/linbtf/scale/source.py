@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..btf import channel_position
 from ..errors import LinbtfError, ShapeError
 
 __all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
@@ -38,6 +39,10 @@ class ColumnSource:
         reads are whole shards.
     identity : str
         A stable description of the data (path, channel, shape) for checkpoints.
+    view_width : int
+        Blocks up to this width that lie in one shard are read as views of
+        the mapped shard file, not copied (a layout-2 store's shard width;
+        0: every read copies). The planner caps blocks at it.
     """
 
     reader: object
@@ -46,6 +51,7 @@ class ColumnSource:
     name: str
     align: int = 1
     identity: str = ""
+    view_width: int = 0
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Columns ``start:stop`` as a C-ordered (n, stop - start) float32 array."""
@@ -118,14 +124,15 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             names = COLOR_MODELS[want]
         if channel is None:
             channel = "logY" if "logY" in names else 0
-        c = _channel_index(names, channel, str(st.path))
+        c = channel_position(names, channel, str(st.path))
         if want == have:
             reader = (lambda a, b: st.columns(c, a, b))
         else:
             reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
                                    have, want, c)
         return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
-                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}")
+                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
+                            view_width=st.block_columns if want == have and st.zero_copy else 0)
     if isinstance(obj, UboFile):
         from ..color import COLOR_MODELS
 
@@ -138,7 +145,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         names = names or COLOR_MODELS[want]
         if channel is None:
             channel = "logY" if "logY" in names else 0
-        c = _channel_index(names, channel, str(f.path))
+        c = channel_position(names, channel, str(f.path))
 
         def read_all(a, b):
             stored = f.stored(None, slice(a, b))
@@ -161,16 +168,6 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     ident = f"{type(obj).__name__}:{getattr(obj, 'filename', None) or id(obj)}:{n}x{m}"
     return ColumnSource(lambda a, b: obj[:, a:b], n, m, f"{type(obj).__name__} {n} x {m}", align=align,
                         identity=ident)
-
-
-def _channel_index(names, channel, where: str) -> int:
-    if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
-        if not 0 <= channel < len(names):
-            raise ShapeError(f"{where}: channel {channel} out of range 0..{len(names) - 1}")
-        return int(channel)
-    if channel not in names:
-        raise ShapeError(f"{where}: no channel {channel!r}; channels are {tuple(names)}")
-    return list(names).index(channel)
 
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
