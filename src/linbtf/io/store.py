@@ -19,7 +19,7 @@ decoding or copying it (:meth:`BtfStore.columns`), and one image (a row)
 costs one inner chunk per shard. No compression: measured float32 BTF values
 compress poorly and the passes are bound by read throughput. Stores of
 layout 1 (square 256 x 256 inner chunks, what earlier versions wrote) read as
-before, through zarr's own decoder, about ten times slower per pass;
+before, through zarr's own decoder, more than ten times slower per pass;
 ``linbtf convert OLD.zarr NEW.zarr`` rewrites one in layout 2.
 
 Writes are atomic for a whole store: everything goes to a hidden sibling
@@ -295,9 +295,13 @@ class BtfStore(BtfLike):
         chunk keys. Anything else (a store edited by other tools, layout 1)
         reads through zarr.
         """
+        import mmap
+
         if hasattr(self, "_can_map"):
             return self._can_map
         self._can_map = False
+        if not hasattr(mmap, "PROT_READ"):     # no POSIX mmap (Windows): zarr's reader
+            return False
         try:
             meta = json.loads((self.path / "data" / "zarr.json").read_text("utf-8"))
             (shard_codec,) = meta["codecs"]
