@@ -30,7 +30,7 @@ from ..deprecation import renamed_keyword
 from ..errors import ShapeError
 from ..model import ChannelModel, fit
 
-__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary"]
+__all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary", "matrix_digest"]
 
 #: What the paper reports (section 3.3), for the side-by-side in the results.
 PAPER = {
@@ -82,14 +82,46 @@ class FittedDatabase:
         return dict(out)
 
 
+def matrix_digest(B: np.ndarray) -> str:
+    """A content digest of a matrix (BLAKE2b, 128 bits): which fit and which finished parts belong to it."""
+    import hashlib
+
+    return hashlib.blake2b(np.ascontiguousarray(B).data, digest_size=16).hexdigest()
+
+
+def _cached_fit(path: Path, B: np.ndarray, rank: int) -> ChannelModel | None:
+    """The fit :func:`_save_fit` saved of this very matrix (by content digest) at this rank, or None."""
+    if not path.is_file():
+        return None
+    with np.load(path) as z:
+        if str(z["digest"]) != matrix_digest(B) or int(z["rank"]) != rank:
+            return None
+        spectrum = z["spectrum"] if z["spectrum"].size else None
+        return ChannelModel(z["U"], z["S"], z["V"], float(z["norm2"]), spectrum)
+
+
+def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None:
+    from .._atomic import atomic_write
+
+    with atomic_write(path) as fh:
+        np.savez(fh, U=model.U, S=model.S, V=model.V, norm2=model.norm2, digest=matrix_digest(B), rank=rank,
+                 spectrum=np.zeros(0) if model.spectrum is None else model.spectrum)
+
+
 def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int = 0,
-                 progress: bool = True) -> FittedDatabase:
+                 progress: bool = True, cache: str | os.PathLike | None = None) -> FittedDatabase:
     """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
 
     Parameters
     ----------
     source : iterable of Btf
         Each with ``meta["kind"]``, all on one sampling; consumed once.
+    cache : path-like, optional
+        A folder of finished fits (``fit-{name}.npz``): a material whose fit
+        of the same matrix (by content digest) and rank is there is not fitted again, and
+        every new fit is saved there as soon as it is done, so an interrupted
+        experiment resumes (the matrices are rendered or read again: cheap
+        beside the fits).
     """
     from tqdm.auto import tqdm
 
@@ -105,8 +137,15 @@ def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int
             raise ShapeError(f"material {btf.name!r} has {btf.n} angle pairs, the others {n}")
         conv = btf.to_color_model("ubo2014")
         B = np.ascontiguousarray(conv.matrix("logY"))
-        m = fit(conv, min(rank, *B.shape), channel="logY", rng=seed)
-        mats[btf.name], models[btf.name] = B, m["logY"]
+        r = min(rank, *B.shape)
+        saved = None if cache is None else Path(cache) / f"fit-{btf.name}.npz"
+        model = None if saved is None else _cached_fit(saved, B, r)
+        if model is None:
+            model = fit(conv, r, channel="logY", rng=seed)["logY"]
+            if saved is not None:
+                saved.parent.mkdir(parents=True, exist_ok=True)
+                _save_fit(saved, model, B, r)
+        mats[btf.name], models[btf.name] = B, model
         names.append(btf.name)
         kind_of[btf.name] = kind
     if not names:
@@ -114,7 +153,8 @@ def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int
     return FittedDatabase(mats, models, names, kind_of, n, samp_name)
 
 
-def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress) -> tuple[FittedDatabase, int]:
+def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, *,
+            cache=None) -> tuple[FittedDatabase, int]:
     """The fitted database of an experiment (given, or synthetic) and the rounds it allows.
 
     Every round holds out one material per kind, so a kind of p materials
@@ -124,7 +164,7 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
 
     source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
-    db = fit_database(source, total, rank=rank, seed=seed, progress=progress)
+    db = fit_database(source, total, rank=rank, seed=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
     if rounds < 1:
         raise ShapeError("every kind needs at least two materials (one to test, one to train)")
@@ -161,8 +201,14 @@ def _sizes_grid(kmax: int) -> list[int]:
 
 def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
         per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
-        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, **deprecated) -> dict:
+        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, resume: bool = False,
+        **deprecated) -> dict:
     """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
+
+    With ``resume``, every material's fit and every round's error curves are
+    kept in ``out/parts`` as soon as they are done, and a rerun into the same
+    folder computes only what is missing (a fit is reused only for the same
+    matrix, by content, and rank; a round only for the same configuration).
 
     Parameters
     ----------
@@ -181,6 +227,8 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     k_max : int
         Largest basis size k studied (default 2048, capped by the data).
         Formerly ``max_size``, which still works with a DeprecationWarning.
+    resume : bool
+        Keep and reuse finished parts in ``out/parts``.
 
     Returns
     -------
@@ -196,7 +244,8 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress)
+    parts_dir = out / "parts" if resume else None
+    db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, cache=parts_dir)
     mats, models, names, n, samp_name, by_kind = db.mats, db.models, db.names, db.n, db.sampling, db.by_kind
     kinds = list(by_kind)
     k_max = min(k_max, n, min((len(v) - 1) * models[v[0]].rank for v in by_kind.values()))
@@ -204,8 +253,22 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
 
     # 2. rounds
     curves = {kind: {"class": [], "global": [], "reference": []} for kind in kinds}
+    # A round's curves are reused only for the very same materials, fits and bases.
+    import hashlib
+
+    config = {"materials": [[nm, db.kind_of[nm], matrix_digest(mats[nm])] for nm in names], "rank": rank,
+              "k_max": k_max, "seed": seed, "reference_rank": reference_rank}
+    key = hashlib.blake2b(json.dumps(config).encode(), digest_size=8).hexdigest()
     for rnd in tqdm(range(rounds), desc="rounds", unit="round", disable=not progress):
         tests = {kind: by_kind[kind][rnd] for kind in kinds}
+        saved = None if parts_dir is None else parts_dir / f"round-{rnd}-{key}.npz"
+        if saved is not None and saved.is_file():
+            with np.load(saved) as z:
+                for kind in kinds:
+                    for which in ("class", "global"):
+                        curves[kind][which].append(z[f"{kind}__{which}"])
+                    curves[kind]["reference"].append(float(z[f"{kind}__reference"]))
+            continue
         class_bases = {}
         for kind in kinds:
             train_names = [nm for nm in by_kind[kind] if nm != tests[kind]]
@@ -219,6 +282,12 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
             curves[kind]["class"].append(projection_errors(class_bases[kind][0], B))
             curves[kind]["global"].append(projection_errors(Ug, B))
             curves[kind]["reference"].append(float(models[test].error_curve()[reference_rank]))
+        if saved is not None:
+            from .._atomic import atomic_write
+
+            with atomic_write(saved) as fh:
+                np.savez(fh, **{f"{kind}__{which}": curves[kind][which][-1] for kind in kinds
+                                for which in ("class", "global", "reference")})
 
     # 3. averages, crossings
     results = {"kinds": {}, "sizes": sizes, "n": n, "sampling": samp_name, "rank": rank,
