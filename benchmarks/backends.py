@@ -154,7 +154,7 @@ def run_one(kind: str, path: str, k: int, opts: dict) -> dict:
     out = {}
     t0 = time.perf_counter()
     if kind == "linbtf":
-        res = truncated_svd(B, k, "auto", backend=opts["backend"])
+        res = truncated_svd(B, k, method="auto", backend=opts["backend"])
         U, S, V = res
         i = res.info
         out = {"method": i.method, "passes": i.passes, "power_iters": i.power_iters, "reason": i.reason,
@@ -279,7 +279,7 @@ def apply_table(cache: Path, k: int, repeat: int, columns: int | None = None) ->
     cases = {
         "Basis.project (U^T B)": (2.0 * n * m * k, lambda be: basis.project(B, backend=be)),
         "sparse reconstruct (U X, pinv)": (2.0 * n * m * k, lambda be: solvers.reconstruct(
-            U, rows, measured, "pinv", basis_size=k, backend=be)),
+            U, rows, measured, method="pinv", basis_size=k, backend=be)),
         "demultiplex (W C)": (2.0 * p * p * C.shape[1], lambda be: demux.demultiplex(M, C, backend=be)),
     }
     out = []

@@ -100,7 +100,7 @@ def run_matrix(torch, device, backend: str, B: np.ndarray, ks) -> list[dict]:
         row = {"shape": B.shape, "k": k, "optimum": error(B, s_exact, norm2, k),
                "sgemm_gflops": sgemm(torch, device, min(B.shape), max(B.shape), k + p), "methods": {}}
         t0 = time.perf_counter()
-        res = truncated_svd(B, k, "randomized", backend=backend)
+        res = truncated_svd(B, k, method="randomized", backend=backend)
         row["methods"]["linbtf randomized, backend=" + backend] = {
             "seconds": time.perf_counter() - t0, "error": relative_error(B, res.U, res.S, res.V),
             "passes": res.info.passes, "power_iters": res.info.power_iters, "gemm_gflops": res.info.gemm_gflops}
@@ -175,7 +175,7 @@ def main() -> None:
         t_fit = time.perf_counter()
         for name, B in zip(("logY", "U/Y", "V/Y"), chans):
             t0 = time.perf_counter()
-            res = truncated_svd(B, args.full_rank, "randomized", backend=backend)
+            res = truncated_svd(B, args.full_rank, method="randomized", backend=backend)
             fits[name] = {"seconds": time.perf_counter() - t0, "passes": res.info.passes,
                           "error_estimate": res.info.error_estimate, "gemm_gflops": res.info.gemm_gflops}
             del res

@@ -37,7 +37,7 @@ def main() -> None:
         U = np.linalg.qr(rng.normal(size=(n, k)).astype(np.float32))[0]
         V = np.linalg.qr(rng.normal(size=(m, k)).astype(np.float32))[0]
         chans[ch] = ChannelModel(U, np.linspace(100, 1, k), V)
-    model = linbtf.LinearModel(chans, s, (400, 400), "ubo2014")
+    model = linbtf.LinearModel(chans, s, (400, 400), color_model="ubo2014")
     out = {"rank": k, "n": n, "m": m}
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "ubo.btf"

@@ -45,7 +45,7 @@ def tiled_model(base, reps: int):
         V = cm.V.reshape(h, w, -1)
         V = np.tile(V, (reps, reps, 1)).reshape(h * reps * w * reps, -1)
         chans[name] = linbtf.model.ChannelModel(cm.U, cm.S, V)
-    return linbtf.model.LinearModel(chans, base.sampling, (h * reps, w * reps), base.color_model,
+    return linbtf.model.LinearModel(chans, base.sampling, (h * reps, w * reps), color_model=base.color_model,
                                     name=f"{base.name}-tiled{reps}", meta=dict(base.meta))
 
 
@@ -55,7 +55,7 @@ def sampler_variance(seeds: int = 4, spp: int = 8, res: int = 64) -> None:
     from linbtf.render import scenes
 
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
-    model = linbtf.fit(linbtf.synth.material("specular", 16, "ubo2014", rng=1), 16)
+    model = linbtf.fit(linbtf.synth.material("specular", 16, sampling="ubo2014", rng=1), 16)
     print(f"specular-s1 16x16, rank 16, ubo2014; sphere in a constant environment of radiance 1, {res} x {res}, "
           f"{spp} spp, paths up to 2, {seeds} seeds")
     print()
@@ -91,7 +91,7 @@ def main() -> None:
     print("machine:", describe())
     print(f"mitsuba {mi.MI_VERSION}, variant {mi.variant()}, DRJIT_LIBLLVM_PATH={lm.llvm_library()}")
     t0 = time.perf_counter()
-    btf = linbtf.synth.material("fabric", 32, "ubo2014", rng=0)
+    btf = linbtf.synth.material("fabric", 32, sampling="ubo2014", rng=0)
     base = linbtf.fit(btf, args.rank)
     del btf
     print(f"base model: {base} ({time.perf_counter() - t0:.0f} s to render and fit)")

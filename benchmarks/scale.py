@@ -241,13 +241,13 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
            "budget": budget, "block_columns_store": st.block_columns}
     opts = dict(power_iters=q, oversample=oversample, rng=0)
     ts, load0 = time.perf_counter(), load()
-    mem = truncated_svd(B, rank, "randomized", **opts)
+    mem = truncated_svd(B, rank, method="randomized", **opts)
     out["in_memory"] = {"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
                         "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds,
                         "load": [load0, load()]}
     del B
     ts, load0 = time.perf_counter(), load()
-    ooc = outofcore.svd(path, rank, "randomized", memory=budget, progress=False, **opts)
+    ooc = outofcore.svd(path, rank, method="randomized", memory=budget, progress=False, **opts)
     i = ooc.info
     out["out_of_core"] = {"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
                           "gemm_seconds": i.gemm_seconds, "read_seconds": i.read_seconds,

@@ -53,7 +53,7 @@ def build_matrix(name: str, cache: Path) -> Path:
 
     sampling, size = MATRICES[name]
     t0 = time.perf_counter()
-    btf = linbtf.synth.material("leather", size, sampling, rng=2026, progress=True)
+    btf = linbtf.synth.material("leather", size, sampling=sampling, rng=2026, progress=True)
     B = np.empty((btf.n, btf.m), dtype=np.float32)
     step = 4096
     for j in range(0, btf.m, step):  # log Y a block at a time: the float64 transform of all of it would not fit
@@ -86,7 +86,7 @@ def reference_spectrum(path: Path, kmax: int) -> tuple[np.ndarray, float]:
 
         B = np.load(path)
         t0 = time.perf_counter()
-        s = truncated_svd(B, kmax, "randomized", power_iters=8, oversample=256, rng=123).S
+        s = truncated_svd(B, kmax, method="randomized", power_iters=8, oversample=256, rng=123).S
         norm2 = frobenius_norm2(B)
         np.savez(out, s=s.astype(np.float64), norm2=norm2, exact=False)
         print(f"reference (randomized, q=8) of {path.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
@@ -149,7 +149,7 @@ def _run_method(method: str, path: str, k: int, opts: dict) -> dict:
     info = {}
     t0 = time.perf_counter()
     if method.startswith("linbtf"):
-        U, S, V = res = truncated_svd(B, k, opts.get("method", "auto"), rng=0)
+        U, S, V = res = truncated_svd(B, k, method=opts.get("method", "auto"), rng=0)
         Vt = V.T
         inf = res.info
         info = {"method": inf.method, "passes": inf.passes, "power_iters": inf.power_iters,

@@ -33,7 +33,7 @@ def main() -> None:
             times = []
             for r in range(args.repeat):
                 t0 = time.perf_counter()
-                btf = linbtf.synth.material(kind, args.size, s, rng=r)
+                btf = linbtf.synth.material(kind, args.size, sampling=s, rng=r)
                 times.append(time.perf_counter() - t0)
             best = min(times)
             print(f"| {name} | {s.n} | {kind} | {args.size}x{args.size} | {best:.2f} | "

@@ -81,7 +81,7 @@ def render(path: Path, size: int, kind: str, seed: int) -> dict:
     if path.exists():
         shutil.rmtree(path)
     t0 = time.perf_counter()
-    linbtf.synth.material_to_store(path, kind, size, "ubo2014", rng=seed, color_model="ubo2014", progress=True)
+    linbtf.synth.material_to_store(path, kind, size, sampling="ubo2014", rng=seed, color_model="ubo2014", progress=True)
     seconds = time.perf_counter() - t0
     st = BtfStore(path)
     return {"seconds": seconds, "bytes": st.nbytes, "rate": st.nbytes / seconds, "reused": False}
@@ -108,7 +108,7 @@ def check_error(store_path: Path, out_dir: Path, channels, sample: int, rank: in
         X = U.T.astype(np.float64) @ C.astype(np.float64)
         fitted = float(np.sqrt(max(norm2 - float(np.sum(X ** 2)), 0.0) / norm2))
         t0 = time.perf_counter()
-        ref = truncated_svd(C, rank, "randomized", power_iters=8, oversample=256)
+        ref = truncated_svd(C, rank, method="randomized", power_iters=8, oversample=256)
         best = float(np.sqrt(max(norm2 - float(np.sum(np.asarray(ref.S, np.float64) ** 2)), 0.0) / norm2))
         out[ch] = {"columns": int(cols.size), "whole": bool(cols.size == st.m), "fitted_error": fitted,
                    "reference_error": best, "ratio": fitted / best, "reference_seconds": time.perf_counter() - t0}

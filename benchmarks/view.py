@@ -35,14 +35,14 @@ from linbtf.view.packing import preset_rows  # noqa: E402
 
 
 def tiled_model(size: int, tiles: int, rank: int) -> LinearModel:
-    btf = linbtf.synth.material("leather", size, "ubo2014", rng=1)
+    btf = linbtf.synth.material("leather", size, sampling="ubo2014", rng=1)
     small = linbtf.fit(btf, rank)
     chans = {}
     for ch, cm in small.channels.items():
         V = cm.V.reshape(size, size, rank)
         V = np.tile(V, (tiles, tiles, 1)).reshape(-1, rank) / tiles  # stays orthonormal
         chans[ch] = ChannelModel(cm.U, cm.S * tiles, V)
-    return LinearModel(chans, small.sampling, (size * tiles, size * tiles), small.color_model, "leather-tiled")
+    return LinearModel(chans, small.sampling, (size * tiles, size * tiles), color_model=small.color_model, name="leather-tiled")
 
 
 def angles(v):

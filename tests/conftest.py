@@ -18,7 +18,7 @@ def small_sampling() -> Sampling:
 
 @pytest.fixture(scope="session")
 def wood_small(small_sampling):
-    return linbtf.synth.material("wood", 12, small_sampling, rng=7)
+    return linbtf.synth.material("wood", 12, sampling=small_sampling, rng=7)
 
 
 @pytest.fixture

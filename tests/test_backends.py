@@ -195,8 +195,8 @@ def test_torch_cuda_device_index_and_tf32_checks(torch, monkeypatch):
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     monkeypatch.setattr(torch.cuda, "current_device", lambda: 0)
     with pytest.raises(BackendError, match="no CUDA device 3"):
-        TorchBackend("cuda:3")
-    be = TorchBackend("cuda:0")
+        TorchBackend(device="cuda:3")
+    be = TorchBackend(device="cuda:0")
     assert be.name == "torch-cuda" and be.device == "cuda:0"
     before = torch.get_float32_matmul_precision()
     torch.set_float32_matmul_precision("high")  # what turns TF32 on for float32 products
@@ -206,7 +206,7 @@ def test_torch_cuda_device_index_and_tf32_checks(torch, monkeypatch):
     finally:
         torch.set_float32_matmul_precision(before)
     with pytest.raises(BackendError, match="neither cpu nor cuda"):
-        TorchBackend("meta")
+        TorchBackend(device="meta")
 
 
 # -- the providers on the engine's pass interface ------------------------------------------------
@@ -233,7 +233,7 @@ def test_every_backend_gives_the_exact_leading_factors(name, method, tall, lowra
     k = 10
     W, s, Vt = np.linalg.svd(B.astype(np.float64), full_matrices=False)
     U_ref, V_ref = svd_flip(W[:, :k].copy(), Vt[:k].T.copy())
-    res = truncated_svd(B, k, method, backend=name)
+    res = truncated_svd(B, k, method=method, backend=name)
     assert res.U.dtype == np.float32 and res.V.dtype == np.float32
     # sigma_10 = 0.8^9 ~ 0.13 with gaps of 20 %: float32 rounding moves the factors by ~1e-6.
     # EM-PCA has no oversampling: its last components converge at (s_11 / s_10)^2 per iteration
@@ -265,7 +265,7 @@ def test_truncated_svd_refuses_bad_backends(lowrank):
     with pytest.raises(BackendError, match="unknown backend 'gpu'"):
         truncated_svd(lowrank, 5, backend="gpu")
     with pytest.raises(BackendError, match="unknown backend"):
-        truncated_svd(lowrank, 5, "exact", backend="gpu")  # checked even where the backend is unused
+        truncated_svd(lowrank, 5, method="exact", backend="gpu")  # checked even where the backend is unused
     mask = np.ones(lowrank.shape, bool)
     if backends.torch_installed():
         with pytest.raises(BackendError, match="mask=.*numpy only"):
@@ -275,7 +275,7 @@ def test_truncated_svd_refuses_bad_backends(lowrank):
 def test_auto_backend_says_why(lowrank):
     from linbtf.linalg import truncated_svd
 
-    res = truncated_svd(lowrank, 5, "randomized", backend="auto")
+    res = truncated_svd(lowrank, 5, method="randomized", backend="auto")
     assert "not measured" in res.info.reason
 
 
@@ -368,7 +368,7 @@ def test_providers_orthonormalise_with_gram_qr(name, lowrank):
     from linbtf.linalg.backends.passes import make_passes
     from linbtf.linalg.svd import SvdInfo
 
-    op, _ = make_passes(lowrank, SvdInfo("randomized"), name)
+    op, _ = make_passes(lowrank, SvdInfo("randomized"), backend=name)
     Y, _ = op.sketch(20, 0)
     Q, R = op.orthonormalize_short(Y)
     np.testing.assert_allclose(Q.astype(np.float64) @ R, Y, atol=1e-5 * np.abs(Y).max())
@@ -389,15 +389,15 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
     k = 10
     kw = dict(memory=outofcore.fixed_bytes(*B.shape, k, 30, "randomized") + outofcore.READER_BYTES
               + outofcore.bytes_per_column(B.shape[0], 30, "randomized") * 64, rng=5, progress=False)
-    ref = truncated_svd(B, k, "randomized", rng=5)
-    base = outofcore.svd(B, k, "randomized", **kw)
-    got = outofcore.svd(B, k, "randomized", backend=name, **kw)
+    ref = truncated_svd(B, k, method="randomized", rng=5)
+    base = outofcore.svd(B, k, method="randomized", **kw)
+    got = outofcore.svd(B, k, method="randomized", backend=name, **kw)
     assert got.info.blocks_done > got.info.passes  # several blocks per pass
     for other in (base, ref):
         np.testing.assert_allclose(got.S, other.S, rtol=1e-5)
         np.testing.assert_allclose(got.U, other.U, atol=2e-4)
         np.testing.assert_allclose(got.V, other.V, atol=2e-4)
-    auto = outofcore.svd(B, k, "randomized", backend="auto", **kw)
+    auto = outofcore.svd(B, k, method="randomized", backend="auto", **kw)
     assert auto.info.reason and "block" in auto.info.reason
     np.testing.assert_allclose(auto.S, base.S, rtol=1e-5)
     with pytest.raises(BackendError, match="unknown backend"):

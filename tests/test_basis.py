@@ -12,8 +12,8 @@ F32 = np.finfo(np.float32).eps
 
 @pytest.fixture(scope="module")
 def materials(small_sampling):
-    return linbtf.synth.database(("wood", "leather", "fabric"), per_kind=2, size=10, sampling=small_sampling,
-                                 seed=11)
+    return linbtf.synth.database(kinds=("wood", "leather", "fabric"), per_kind=2, size=10, sampling=small_sampling,
+                                 rng=11)
 
 
 @pytest.fixture(scope="module")
@@ -159,7 +159,7 @@ def test_bases_experiment_end_to_end(tmp_path, small_sampling):
 
     from linbtf.experiments import bases
 
-    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=1)
+    db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, rng=1)
     res = bases.run(tmp_path, btfs=db, rank=24, reference_rank=4, rounds=2, k_max=40, progress=False)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "figure3.png").read_bytes()[:4] == b"\x89PNG"
@@ -189,7 +189,7 @@ def test_bases_experiment_end_to_end(tmp_path, small_sampling):
 def test_bases_experiment_resumes(tmp_path, small_sampling, monkeypatch):
     from linbtf.experiments import bases
 
-    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=1)
+    db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, rng=1)
     kw = dict(btfs=db, rank=24, reference_rank=4, rounds=2, k_max=40, progress=False, resume=True)
     full = bases.run(tmp_path, **kw)
     (next((tmp_path / "parts").glob("round-1-*.npz"))).unlink()  # interrupted in round 1
@@ -210,7 +210,7 @@ def test_open_questions_end_to_end(tmp_path, small_sampling):
 
     from linbtf.experiments import open_questions
 
-    db = linbtf.synth.database(("wood", "fabric"), per_kind=4, size=8, sampling=small_sampling, seed=2)
+    db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=4, size=8, sampling=small_sampling, rng=2)
     res = open_questions.run(tmp_path, btfs=db, rank=20, rounds=2, sizes=(8, 24), progress=False)
     on_disk = json.loads((tmp_path / "open_questions.json").read_text())
     assert (tmp_path / "open_questions.png").exists() and (tmp_path / "report.html").exists()
@@ -237,7 +237,7 @@ def test_open_questions_resumes_from_finished_parts(tmp_path, small_sampling, mo
     from linbtf.errors import ArgumentError
     from linbtf.experiments import bases, open_questions
 
-    db = linbtf.synth.database(("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, seed=2)
+    db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, rng=2)
     kw = dict(btfs=db, rank=12, rounds=2, sizes=(4, 12), progress=False)
     full = open_questions.run(tmp_path, **kw)
     parts = tmp_path / "parts"

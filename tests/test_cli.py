@@ -22,7 +22,7 @@ def test_synth_then_fit_json(tmp_path, capsys):
     capsys.readouterr()
     assert main(["fit", str(f), "--rank", "5", "--json", "-q"]) == 0
     result = json.loads(capsys.readouterr().out)
-    btf = linbtf.synth.material("wood", 6, "ubo2003", rng=4)
+    btf = linbtf.synth.material("wood", 6, sampling="ubo2003", rng=4)
     expect = linbtf.fit(btf, 5).relative_error(btf)
     assert result["rank"] == 5 and set(result["relative_error"]) == set(expect)
     for ch, e in expect.items():
@@ -60,4 +60,4 @@ def test_synth_output_round_trips(tmp_path):
     f = tmp_path / "r.npz"
     main(["synth", "relief", "--size", "5", "--sampling", "ubo2003", "--seed", "9", "-o", str(f), "-q"])
     np.testing.assert_array_equal(linbtf.io.read(f).data,
-                                  linbtf.synth.material("relief", 5, "ubo2003", rng=9).data)
+                                  linbtf.synth.material("relief", 5, sampling="ubo2003", rng=9).data)

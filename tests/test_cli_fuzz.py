@@ -56,7 +56,7 @@ def pristine(tmp_path_factory, small_sampling):
 
 
 def _make_files(d, small_sampling):
-    btf = linbtf.synth.material("wood", 6, small_sampling, rng=2)
+    btf = linbtf.synth.material("wood", 6, sampling=small_sampling, rng=2)
     linbtf.io.write(d / "w.npz", btf)
     model = linbtf.fit(btf, 4)
     linbtf.io.write(d / "m.npz", model)

@@ -18,7 +18,7 @@ KINDS = ("wood", "leather", "fabric")
 
 @pytest.fixture(scope="module")
 def db(small_sampling):
-    return linbtf.synth.database(KINDS, per_kind=3, size=10, sampling=small_sampling, seed=5)
+    return linbtf.synth.database(kinds=KINDS, per_kind=3, size=10, sampling=small_sampling, rng=5)
 
 
 @pytest.fixture(scope="module")

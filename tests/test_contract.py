@@ -84,14 +84,8 @@ def _scan(fn):
     return out
 
 
-# Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
-KNOWN_PRIVATE_IMPORTS = {
-    # materials: report.figures._plt (the experiments' and the workflows' figures use it)
-    ("report/multiplex.py", "linbtf.report.figures._plt"),
-    ("report/sparse.py", "linbtf.report.figures._plt"),
-    ("workflows/chain.py", "linbtf.report.figures._plt"),
-    ("workflows/comparison.py", "linbtf.report.figures._plt"),
-}
+# Left in other engineers' modules (issue 18, item 2): none now; a new one fails the test.
+KNOWN_PRIVATE_IMPORTS: set[tuple[str, str]] = set()
 
 
 def test_private_import_scan_finds_planted_violations():
@@ -140,10 +134,7 @@ PROTOCOL_RAISES = {
     ("experiments/multiplex.py", "TypeError@_json_default"),  # json.dumps' default= hook protocol
 }
 # Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
-KNOWN_BARE_RAISES = {
-    ("linalg/backends/_base.py", "ValueError@tn_variant"),      # perf
-    ("synth/materials.py", "TypeError@_as_rng"),               # materials: use linbtf.rng.as_generator
-}
+KNOWN_BARE_RAISES: set[tuple[str, str]] = set()
 
 
 def test_bare_raise_scan_finds_a_planted_one():
@@ -159,7 +150,7 @@ def test_every_deliberate_error_is_a_linbtf_error():
 
 # Positional parameters with defaults that are the size (k, rank, sizes, top, block width) or a selection
 # (a channel, rows and columns), which the rule keeps positional; every other option is keyword-only.
-SIZE_OR_SELECTION = {"k", "rank", "side", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
+SIZE_OR_SELECTION = {"k", "rank", "side", "size", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
 def public_modules() -> list[str]:
     """Every public module of the package: walked, not listed, so that a new module is checked too."""
     import pkgutil
@@ -172,33 +163,21 @@ def public_modules() -> list[str]:
 
 API_MODULES = public_modules()
 # Result records: every field is data (a constructor taking options is not a record).
-RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", "SvdInfo", "OutOfCoreInfo", "Choice"}
+RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", "SvdInfo", "OutOfCoreInfo", "Choice",
+           "Surface"}
 # Parameters with a default that are the data itself, not an option of it.
 DATA_DEFAULTS = {
     "linbtf.rng": {"as_generator(rng)", "seed_of(rng)"},  # the random state is what they coerce
     "linbtf.cli": {"main(argv)"},                         # the command line (None: sys.argv)
     "linbtf.demo": {"run_demo(out)"},                     # the output folder the demo writes
     "linbtf.view.browser": {"ViewerPage.evaluate(arg)"},  # Playwright's Page.evaluate(expression, arg)
+    "linbtf.model": {"ChannelModel.relative_error(B)",    # the data to measure (None: the training data)
+                     "LinearModel.relative_error(btf)"},
+    "linbtf.linalg.backends.select": {"get_backend(name)"},  # the backend looked up is the argument itself
+    "linbtf.scale.source": {"memory_budget(memory)"},     # the budget it parses (None: from the machine)
 }
 # Left in other engineers' modules (issue 18, item 2): options still positional, by module.
-# engine (linalg, model, scale), perf (linalg.backends), materials (synth, report, experiments.bases).
-KNOWN_POSITIONAL_OPTIONS: dict[str, set[str]] = {
-    "linbtf.experiments.bases": {"fit_database(total)"},
-    "linbtf.linalg.backends.passes": {"NumpyPasses.__init__(backend)", "make_passes(backend)"},
-    "linbtf.linalg.backends.select": {"get_backend(name)"},
-    "linbtf.linalg.backends.torch": {"TorchBackend.__init__(device)"},
-    "linbtf.linalg.kernels": {"column_blocks(entries)", "sketch_rows(dtype)", "sketch_width(oversample)"},
-    "linbtf.linalg.svd": {"truncated_svd(method)"},
-    "linbtf.model": {"ChannelModel.__init__(norm2)", "ChannelModel.__init__(spectrum)", "ChannelModel.relative_error(B)", "LinearModel.__init__(color_model)", "LinearModel.__init__(infos)", "LinearModel.__init__(meta)", "LinearModel.__init__(name)", "LinearModel.psnr(per_texture)", "LinearModel.relative_error(btf)"},
-    "linbtf.report.figures": {"eigen_abrdfs(count)", "eigen_abrdfs(title)", "reconstructions(title)", "save(dpi)", "spectra(title)"},
-    "linbtf.report.html": {"Report.__init__(parts)", "Report.figure(caption)", "Report.paragraph(css)", "Report.section(text)"},
-    "linbtf.scale.distributed": {"cluster(scheduler)", "cluster(workers)", "svd(method)", "tree_sum(split_every)"},
-    "linbtf.scale.outofcore": {"fixed_bytes(factors)", "prepare(view_width)", "svd(method)"},
-    "linbtf.scale.source": {"ColumnSource.__init__(align)", "ColumnSource.__init__(identity)", "ColumnSource.__init__(view_width)", "memory_budget(memory)"},
-    "linbtf.synth.materials": {"database(kinds)", "database(per_kind)", "database(sampling)", "database(seed)", "database(size)", "iter_database(kinds)", "iter_database(per_kind)", "iter_database(sampling)", "iter_database(seed)", "iter_database(size)", "material(rng)", "material(sampling)", "material(size)", "material_to_store(rng)", "material_to_store(sampling)", "material_to_store(size)"},
-    "linbtf.synth.noise": {"spectral_noise(beta)"},
-    "linbtf.synth.surfaces": {"Surface.__init__(ambient)", "Surface.__init__(params)"},
-}
+KNOWN_POSITIONAL_OPTIONS: dict[str, set[str]] = {}
 
 
 def positional_options(module) -> set[str]:
@@ -269,11 +248,9 @@ def base_class_raises(source: str, path: Path) -> set[str]:
     return out
 
 
-# Files of other engineers that still raise the base class (a subclass each: ArgumentError for option
-# combinations, FormatError for files, ...): cli/bases.py (materials), cli/core.py's fit and scale/*
-# (engine).
-BASE_CLASS_FILES = {"cli/bases.py", "cli/core.py",
-                    "scale/blocks.py", "scale/distributed.py", "scale/source.py"}
+# Files that still raise the base class (a subclass each: ArgumentError for option combinations,
+# FormatError for files, ...): none now.
+BASE_CLASS_FILES: set[str] = set()
 
 
 def test_refusals_raise_a_subclass_of_linbtf_error():

@@ -31,7 +31,7 @@ def _run(*argv):
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("matrix")
-    btf = linbtf.synth.material("wood", 6, dome2(1), rng=0)
+    btf = linbtf.synth.material("wood", 6, sampling=dome2(1), rng=0)
     paths = {"npz": d / "a.npz", "zarr": d / "a.zarr", "btf-single": d / "a32.btf", "btf-half": d / "a16.btf"}
     linbtf.io.write(paths["npz"], btf)
     linbtf.io.write(paths["zarr"], btf)

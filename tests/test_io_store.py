@@ -202,7 +202,7 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch, caplo
     from linbtf import scale
 
     exact = np.linalg.svd(btf.data[0].astype(np.float64), compute_uv=False)[:3]
-    got = scale.svd(h, 3, "gram", memory="64M", progress=False).S      # the passes read it too
+    got = scale.svd(h, 3, method="gram", memory="64M", progress=False).S      # the passes read it too
     np.testing.assert_allclose(got, exact, rtol=1e-5)
     assert "store layout 1 reads through zarr's decoder" in caplog.text and "linbtf convert" in caplog.text
     # `linbtf convert OLD.zarr NEW.zarr` rewrites it in layout 2, streamed, everything kept.
@@ -214,7 +214,7 @@ def test_layout_1_stores_still_read(small_sampling, tmp_path, monkeypatch, caplo
     new = store.open_store(tmp_path / "new.zarr")
     assert new.layout == 2 and new.zero_copy and new.block_columns == 256
     caplog.clear()
-    scale.svd(new, 3, "gram", memory="64M", progress=False)
+    scale.svd(new, 3, method="gram", memory="64M", progress=False)
     assert "store layout" not in caplog.text                          # control: no warning for layout 2
     back = new.to_btf()
     assert np.array_equal(back.data, btf.data) and back.sampling == btf.sampling and back.meta == btf.meta

@@ -263,9 +263,9 @@ def test_writer_refuses(tmp_path, wood_small):
     m = linbtf.fit(wood_small, 3)
     with pytest.raises(LinbtfError, match="tensor-product"):
         io.write_dfmf(tmp_path / "s.btf", linbtf.LinearModel(m.channels, m.sampling.subset(np.arange(361)),
-                                                              m.shape, m.color_model))
+                                                              m.shape, color_model=m.color_model))
     big = linbtf.LinearModel({"R": linbtf.model.ChannelModel(m["logY"].U, np.array([1e6, 1, 1]), m["logY"].V)},
-                             m.sampling, m.shape, "rgb")
+                             m.sampling, m.shape, color_model="rgb")
     with pytest.raises(LinbtfError, match="beyond the half range.*single"):
         io.write_dfmf(tmp_path / "h.btf", big)
     assert not (tmp_path / "h.btf").exists() and not list(tmp_path.glob(".h.btf*"))

@@ -17,7 +17,7 @@ class TestExactTruncatedSvd:
     @pytest.mark.parametrize("dtype", [np.float32, np.float64])
     def test_matches_numpy_reconstruction(self, rng, dtype):
         B, s = prescribed(80, 300, np.logspace(0, -3, 60), rng, dtype)
-        U, S, V = linalg.truncated_svd(B, 10, "exact")
+        U, S, V = linalg.truncated_svd(B, 10, method="exact")
         assert U.dtype == dtype and S.dtype == dtype and V.dtype == dtype and V.shape == (300, 10)
         Ur, Sr, Vtr = np.linalg.svd(B.astype(np.float64), full_matrices=False)
         ref = (Ur[:, :10] * Sr[:10]) @ Vtr[:10]
@@ -27,7 +27,7 @@ class TestExactTruncatedSvd:
 
     def test_orthonormal(self, rng):
         B, _ = prescribed(120, 90, np.linspace(1, 0.1, 90), rng)
-        U, S, V = linalg.truncated_svd(B, 30, "exact")
+        U, S, V = linalg.truncated_svd(B, 30, method="exact")
         tol = 100 * np.finfo(np.float32).eps
         np.testing.assert_allclose(U.T @ U, np.eye(30), atol=tol)
         np.testing.assert_allclose(V.T @ V, np.eye(30), atol=tol)
@@ -35,7 +35,7 @@ class TestExactTruncatedSvd:
 
     def test_spectrum(self, rng):
         B, s = prescribed(40, 50, np.linspace(3, 1, 40), rng, np.float64)
-        spec = linalg.truncated_svd(B, 5, "exact").spectrum
+        spec = linalg.truncated_svd(B, 5, method="exact").spectrum
         np.testing.assert_allclose(spec, s, rtol=1e-12)
 
     @pytest.mark.parametrize("k", [0, 41, 2.5])
@@ -58,7 +58,7 @@ class TestErrors:
     def test_relative_error_is_eckart_young(self, rng):
         B, s = prescribed(60, 400, np.logspace(0, -2, 60), rng, np.float64)
         for k in (1, 7, 30):
-            U, S, V = linalg.truncated_svd(B, k, "exact")
+            U, S, V = linalg.truncated_svd(B, k, method="exact")
             expect = np.sqrt(np.sum(s[k:] ** 2) / np.sum(s**2))
             assert linalg.relative_error(B, U, S, V) == pytest.approx(expect, rel=1e-9)
 
@@ -73,7 +73,7 @@ class TestErrors:
 
     def test_negative_control_wrong_factors(self, rng):
         B, _ = prescribed(50, 200, np.logspace(0, -2, 50), rng, np.float64)
-        U, S, V = linalg.truncated_svd(B, 10, "exact")
+        U, S, V = linalg.truncated_svd(B, 10, method="exact")
         good = linalg.relative_error(B, U, S, V)
         V_bad = V.copy()
         V_bad[:, 0] = -V_bad[:, 0]

@@ -51,7 +51,7 @@ class TestFit:
         assert np.all(np.diff(curve) <= 1e-12) and curve[-1] == 0
 
     def test_full_rank_is_exact(self, small_sampling):
-        btf = linbtf.synth.material("fabric", 4, small_sampling, rng=3)
+        btf = linbtf.synth.material("fabric", 4, sampling=small_sampling, rng=3)
         model = linbtf.fit(btf, 16)
         errs = model.relative_error(btf)
         assert max(errs.values()) < 20 * F32

@@ -445,7 +445,7 @@ class TestAuto:
         from linbtf.synth import material
 
         lights, views = small_sampling.grid
-        Y = {f"{kind}-{i}": material(kind, 8, small_sampling, rng=i).to_color_model("yuv").matrix("Y")
+        Y = {f"{kind}-{i}": material(kind, 8, sampling=small_sampling, rng=i).to_color_model("yuv").matrix("Y")
              .astype(np.float64) for kind in ("wood", "leather", "fabric") for i in range(2)}
         for name, B in Y.items():
             others = np.hstack([b for nm, b in Y.items() if nm != name])
@@ -598,7 +598,7 @@ class TestCli:
         from linbtf.basis import Basis
         from linbtf.sampling import dome2
 
-        btf = linbtf.synth.material("wood", 6, dome2(1), rng=0)
+        btf = linbtf.synth.material("wood", 6, sampling=dome2(1), rng=0)
         linbtf.io.write(tmp_path / "w.npz", btf)
         assert self.run("multiplex", "simulate", tmp_path / "w.npz", "-o", tmp_path / "c.npz", "--scale", "0.2",
                         "-q", "--json") == 0
@@ -666,7 +666,7 @@ def test_demo_section(tmp_path):
     from linbtf.synth import iter_database
 
     samp = preset("ubo2003")
-    mats = list(iter_database(("wood", "leather"), 1, 6, samp, 0))
+    mats = list(iter_database(kinds=("wood", "leather"), per_kind=1, size=6, sampling=samp, rng=0))
     rep = Report("t")
     out = _multiplex_section(rep, tmp_path, mats, samp, views=2, k=8)
     assert out["material"] == "leather-00" and out["blocks"] == [79, 1, 1]

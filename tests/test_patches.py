@@ -10,7 +10,7 @@ from linbtf.errors import ShapeError
 
 @pytest.fixture(scope="module")
 def wood_data(small_sampling):
-    db = linbtf.synth.database(("wood",), per_kind=4, size=8, sampling=small_sampling, seed=5)
+    db = linbtf.synth.database(kinds=("wood",), per_kind=4, size=8, sampling=small_sampling, rng=5)
     logs = [(b.to_color_model("ubo2014").matrix("logY").astype(np.float32), b.shape) for b in db]
     B = np.hstack([m for m, _ in logs[:2]]).astype(np.float64)
     U = np.linalg.svd(B, full_matrices=False)[0][:, :12].astype(np.float32)  # a class basis of the training pair

@@ -46,7 +46,7 @@ def dome():
 @pytest.fixture(scope="module")
 def data():
     s = linbtf.sampling.ubo2003()
-    btf = linbtf.synth.material("leather", 8, s, rng=2)
+    btf = linbtf.synth.material("leather", 8, sampling=s, rng=2)
     return btf, linbtf.fit(btf, 12)
 
 

@@ -44,7 +44,7 @@ def sampling():
 
 @pytest.fixture(scope="module")
 def model(sampling):
-    btf = linbtf.synth.material("leather", 8, sampling, rng=3)
+    btf = linbtf.synth.material("leather", 8, sampling=sampling, rng=3)
     return linbtf.fit(btf, 12)
 
 
@@ -285,7 +285,7 @@ def test_material_options_and_texel_lookup(model):
     # frac((u, v) * 2): u = 0.3 -> 0.6, v = -0.05 -> 0.9 (wrapped), nearest texel, row-major x + w y.
     assert m.texels(np.array([[0.3, -0.05]]))[0] == int(0.6 * w) + w * int(0.9 * h)
     assert lm.Material(model).cosine_included  # measured data (no flag): included
-    flagged = linbtf.model.LinearModel(model.channels, model.sampling, model.shape, model.color_model,
+    flagged = linbtf.model.LinearModel(model.channels, model.sampling, model.shape, color_model=model.color_model,
                                        meta={"cosine_in_data": False})
     assert not lm.Material(flagged).cosine_included
     assert lm.Material(flagged, cosine="included").cosine_included

@@ -65,7 +65,7 @@ def test_out_of_core_svd_meets_eckart_young(db, method):
     B = btfs[0].matrix("logY")
     n, m = B.shape
     mem = _budget(n, m, K, method, 100)
-    res = outofcore.svd(paths[0], K, method, memory=mem, progress=False)
+    res = outofcore.svd(paths[0], K, method=method, memory=mem, progress=False)
     U, S, V = res
     info = res.info
     assert info.method == method and len(source.as_source(paths[0]).blocks(info.block_columns)) >= 5
@@ -87,7 +87,7 @@ def test_negative_control_without_power_iterations(db):
     B = btfs[0].matrix("logY")
     _, S_ex, _ = _exact(B, K)
     opt = np.sqrt(np.sum(S_ex[K:] ** 2))
-    U, S, V = outofcore.svd(paths[0], K, "randomized", oversample=0, power_iters=0, memory="200M",
+    U, S, V = outofcore.svd(paths[0], K, method="randomized", oversample=0, power_iters=0, memory="200M",
                             progress=False)
     assert np.linalg.norm(B - (U * S) @ V.T) > 1.01 * opt
 
@@ -115,14 +115,14 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
     src = source.as_source(paths[2])
     mem = _budget(src.n, src.m, K, method, 96)
     counter = _Counting(src)
-    counted = source.ColumnSource(counter, src.n, src.m, src.name, src.align, src.identity)
-    ref = outofcore.svd(counted, K, method, memory=mem, progress=False)
+    counted = source.ColumnSource(counter, src.n, src.m, src.name, align=src.align, identity=src.identity)
+    ref = outofcore.svd(counted, K, method=method, memory=mem, progress=False)
     reads_uninterrupted = counter.reads
     counter.reads = 0
     stops = 0
     while True:
         try:
-            got = outofcore.svd(counted, K, method, memory=mem, progress=False, checkpoint=tmp_path / "ck",
+            got = outofcore.svd(counted, K, method=method, memory=mem, progress=False, checkpoint=tmp_path / "ck",
                                 checkpoint_seconds=0, stop_after_blocks=4)
             break
         except Interrupted:
@@ -134,7 +134,7 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
     assert reads_uninterrupted <= counter.reads <= reads_uninterrupted + stops
     assert got.info.blocks_resumed > 0
     with pytest.raises(CheckpointMismatch, match="differs in k"):
-        outofcore.svd(counted, K + 1, method, memory=mem, progress=False, checkpoint=tmp_path / "ck")
+        outofcore.svd(counted, K + 1, method=method, memory=mem, progress=False, checkpoint=tmp_path / "ck")
 
 
 @pytest.mark.parametrize("method, shape, factors", [("randomized", (128, 192), "US"),
@@ -155,7 +155,7 @@ def test_memory_stays_within_the_budget(small_sampling, tmp_path, method, shape,
         del btf
     tracemalloc.start()
     try:
-        res = outofcore.svd(p, 8, method, memory=mem, factors=factors, progress=False)
+        res = outofcore.svd(p, 8, method=method, memory=mem, factors=factors, progress=False)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -167,18 +167,18 @@ def test_memory_stays_within_the_budget(small_sampling, tmp_path, method, shape,
 def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     btfs, paths = db
     with pytest.raises(ShapeError, match="needs at least"):
-        outofcore.svd(paths[0], K, "gram", memory="1M", progress=False)
+        outofcore.svd(paths[0], K, method="gram", memory="1M", progress=False)
     with pytest.raises(RankError, match=r"k must be an integer in \[1, 361\]"):
         outofcore.svd(paths[0], 400, memory="100M", progress=False)
     bad = btfs[0].data.copy()
     bad[0, 5, 700] = np.nan
     B = bad[0]
     with pytest.raises(NonFiniteError, match="hold NaN or Inf"):
-        outofcore.svd(B, K, "randomized", memory="100M", progress=False)
+        outofcore.svd(B, K, method="randomized", memory="100M", progress=False)
     with pytest.raises(ArgumentError, match="short, wide"):
-        outofcore.svd(B[:, :100], 5, "gram", memory="100M", progress=False)
+        outofcore.svd(B[:, :100], 5, method="gram", memory="100M", progress=False)
     with pytest.raises(ArgumentError, match="method must be one of auto, gram, randomized"):
-        outofcore.svd(B, 5, "exact", memory="100M", progress=False)
+        outofcore.svd(B, 5, method="exact", memory="100M", progress=False)
     with pytest.raises(LinbtfError, match="neither a linbtf Zarr store nor a .btf"):
         outofcore.svd(tmp_path, 5, progress=False)
     with pytest.raises(LinbtfError, match="cannot read 'lots'"):
@@ -215,9 +215,9 @@ def test_out_of_core_equals_in_memory_element_by_element(db, method):
     """Same rng, same factors: in memory and over column blocks, after svd_flip, to float32 rounding."""
     btfs, paths = db
     B = btfs[0].matrix("logY")
-    ref = truncated_svd(B, K, method, rng=11)
+    ref = truncated_svd(B, K, method=method, rng=11)
     # A Generator is an rng too (linbtf.rng.as_generator): Generator(11) and 11 give the same sketch.
-    got = outofcore.svd(paths[0], K, method, memory=_budget(*B.shape, K, method, 96),
+    got = outofcore.svd(paths[0], K, method=method, memory=_budget(*B.shape, K, method, 96),
                         rng=np.random.default_rng(11), progress=False)
     assert got.info.passes == ref.info.passes
     _assert_same_factors(got, ref)
@@ -230,7 +230,7 @@ def test_tall_out_of_core_and_on_a_cluster_equal_in_memory(small_sampling, tmp_p
     btf = _low_rank_btf(small_sampling, (12, 16), 5)
     p = store.write_store(tmp_path / "tall.zarr", btf)
     B = btf.matrix("logY")
-    ref = truncated_svd(B, K, "randomized", rng=2)
+    ref = truncated_svd(B, K, method="randomized", rng=2)
     mem = _budget(361, 192, K, "randomized", 40)
     got = outofcore.svd(p, K, memory=mem, rng=2, progress=False)
     assert got.info.method == "randomized" and got.info.blocks_done > got.info.passes
@@ -282,11 +282,11 @@ def test_distributed_equals_out_of_core(db, client, method):
     btfs, paths = db
     n, m = btfs[0].n, btfs[0].m
     mem = _budget(n, m, K, method, 200)
-    ref = outofcore.svd(paths[0], K, method, memory=mem, progress=False)
-    got = dsvd(client, paths[0], K, method, memory=mem)
+    ref = outofcore.svd(paths[0], K, method=method, memory=mem, progress=False)
+    got = dsvd(client, paths[0], K, method=method, memory=mem)
     assert got.info.passes == ref.info.passes and got.info.block_columns == ref.info.block_columns
     _assert_same_factors(got, ref)
-    mem_ref = truncated_svd(btfs[0].matrix("logY"), K, method)
+    mem_ref = truncated_svd(btfs[0].matrix("logY"), K, method=method)
     _assert_same_factors(got, mem_ref)                            # and the in-memory engine
 
 
@@ -419,7 +419,7 @@ def test_planning_model_against_a_measured_run(small_sampling, tmp_path):
     btf = _low_rank_btf(small_sampling, (40, 50), 3)
     p = store.write_store(tmp_path / "p.zarr", btf)
     n, m = btf.n, btf.m
-    res = outofcore.svd(p, 16, "randomized", power_iters=2, memory="64M", progress=False)
+    res = outofcore.svd(p, 16, method="randomized", power_iters=2, memory="64M", progress=False)
     est = estimate(machines=1, disk_rate=500e6, gemm_rate=100e9, worker_memory=64 * 2**20, n=n, m=m, materials=1,
                    channels=1, rank=16, power_iters=2)
     assert est.passes == res.info.passes
@@ -453,9 +453,9 @@ def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_
     # However large the budget, a block is one shard; without views (view_width 0), as wide as it allows.
     assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256, view_width=256).block_columns == 256
     assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256).block_columns == 960
-    got = outofcore.svd(src, K, "randomized", memory=2**30, progress=False, rng=3)
+    got = outofcore.svd(src, K, method="randomized", memory=2**30, progress=False, rng=3)
     assert got.info.block_columns == 256
-    _assert_same_factors(got, truncated_svd(btf.matrix("logY"), K, "randomized", rng=3))
+    _assert_same_factors(got, truncated_svd(btf.matrix("logY"), K, method="randomized", rng=3))
 
 
 def test_dask_paths_stay_lazy_until_a_pass(db):

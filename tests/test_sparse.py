@@ -381,7 +381,7 @@ def test_patches_exact_when_the_material_is_in_its_model(wood_small):
     R, labels = sp.reconstruct_patches(model, rows, B[rows], crop.shape, return_labels=True)
     assert labels.shape == (4, 4) and (labels == 0).all()
     assert _rel(R, B) < 2e-4
-    other = linbtf.synth.material("relief", 6, crop.sampling, rng=3)
+    other = linbtf.synth.material("relief", 6, sampling=crop.sampling, rng=3)
     Bo = other.to_color_model("ubo2014").matrix("logY")
     wrong = sp.train_patches(basis, [(Bo, other.shape)], clusters=1, q=15)
     assert _rel(sp.reconstruct_patches(wrong, rows, B[rows], crop.shape), B) > 10 * _rel(R, B)

@@ -48,7 +48,7 @@ def _optimum(s, k):
 @pytest.mark.parametrize("method", FAST)
 def test_within_one_percent_of_eckart_young(matrix, method, k):
     name, B, s = matrix
-    res = truncated_svd(B, k, method, rng=3)
+    res = truncated_svd(B, k, method=method, rng=3)
     U, S, V = res
     info = res.info
     assert U.dtype == S.dtype == V.dtype == np.float32
@@ -65,13 +65,13 @@ def test_within_one_percent_of_eckart_young(matrix, method, k):
 def test_negative_control_no_power_iterations():
     B, s = _prescribed(SPECTRA["slow"])
     for k in (16, 64):
-        U, S, V = truncated_svd(B, k, "randomized", power_iters=0, rng=3)
+        U, S, V = truncated_svd(B, k, method="randomized", power_iters=0, rng=3)
         assert relative_error(B, U, S, V) > 1.01 * _optimum(s, k)
 
 
 def test_negative_control_one_em_iteration():
     B, s = _prescribed(SPECTRA["slow"])
-    U, S, V = truncated_svd(B, 64, "empca", max_iter=1, rng=3)
+    U, S, V = truncated_svd(B, 64, method="empca", max_iter=1, rng=3)
     assert relative_error(B, U, S, V) > 1.01 * _optimum(s, 64)
 
 
@@ -79,7 +79,7 @@ def test_negative_control_one_em_iteration():
 @pytest.mark.parametrize("method", FAST)
 def test_synthetic_btf(btf_logy, method, k):
     B, s = btf_logy
-    U, S, V = truncated_svd(B, k, method, rng=1)
+    U, S, V = truncated_svd(B, k, method=method, rng=1)
     assert relative_error(B, U, S, V) <= 1.01 * _optimum(s, k)
     np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
     np.testing.assert_allclose(V.T @ V, np.eye(k), atol=1e-5)
@@ -87,16 +87,16 @@ def test_synthetic_btf(btf_logy, method, k):
 
 @pytest.fixture(scope="module")
 def btf_logy():
-    btf = linbtf.synth.material("leather", 24, "ubo2003", rng=2)
+    btf = linbtf.synth.material("leather", 24, sampling="ubo2003", rng=2)
     B = np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))  # 6561 x 576: tall
     return B, np.linalg.svd(B.astype(np.float64), compute_uv=False)
 
 
 def test_deterministic_for_a_seed():
     B, _ = _prescribed(SPECTRA["slow"])
-    a = truncated_svd(B, 20, "randomized", rng=7)
-    b = truncated_svd(B, 20, "randomized", rng=np.random.default_rng(7))
-    c = truncated_svd(B, 20, "randomized", rng=8)
+    a = truncated_svd(B, 20, method="randomized", rng=7)
+    b = truncated_svd(B, 20, method="randomized", rng=np.random.default_rng(7))
+    c = truncated_svd(B, 20, method="randomized", rng=8)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a[0], c[0])
@@ -104,7 +104,7 @@ def test_deterministic_for_a_seed():
 
 def test_tall_matrix_is_transposed_consistently():
     B, s = _prescribed(SPECTRA["fast"])
-    U, S, V = truncated_svd(np.ascontiguousarray(B.T), 30, "randomized", rng=0)
+    U, S, V = truncated_svd(np.ascontiguousarray(B.T), 30, method="randomized", rng=0)
     assert U.shape == (M, 30) and V.shape == (N, 30)
     assert relative_error(B.T, U, S, V) <= 1.01 * _optimum(s, 30)
 
@@ -114,7 +114,7 @@ def test_signs_follow_svd_flip_and_match_the_exact_svd(method):
     """Every method returns the same factors element by element: U's largest |entry| positive per column."""
     B, s = _prescribed(0.8 ** np.arange(N))          # relative gaps of 20 %: well-determined vectors
     k = 12
-    U, S, V = truncated_svd(B, k, method, rng=5)
+    U, S, V = truncated_svd(B, k, method=method, rng=5)
     rows = np.argmax(np.abs(U), axis=0)
     assert np.all(U[rows, np.arange(k)] > 0)
     Ur, Sr, Vtr = np.linalg.svd(B.astype(np.float64), full_matrices=False)
@@ -154,26 +154,26 @@ class TestMissingEntries:
         truth = (rng.standard_normal((200, 5)) @ rng.standard_normal((5, 900))).astype(np.float32)
         mask = rng.random(truth.shape) > 0.3
         observed = np.where(mask, truth, np.nan)
-        U, S, V = truncated_svd(observed, 5, "empca", mask=mask, rng=1, max_iter=2000)
+        U, S, V = truncated_svd(observed, 5, method="empca", mask=mask, rng=1, max_iter=2000)
         model = (U * S) @ V.T
         missing = ~mask
         err = np.linalg.norm((model - truth)[missing]) / np.linalg.norm(truth[missing])
         assert err < 1e-3
         # negative control: treating the unmeasured entries as zeros
-        U0, S0, V0 = truncated_svd(np.where(mask, truth, 0), 5, "exact")
+        U0, S0, V0 = truncated_svd(np.where(mask, truth, 0), 5, method="exact")
         err0 = np.linalg.norm(((U0 * S0) @ V0.T - truth)[missing]) / np.linalg.norm(truth[missing])
         assert err0 > 100 * err
 
     def test_mask_errors(self):
         B = np.ones((10, 20), np.float32)
         with pytest.raises(linbtf.ShapeError, match="mask shape"):
-            truncated_svd(B, 2, "empca", mask=np.ones((10, 21), bool))
+            truncated_svd(B, 2, method="empca", mask=np.ones((10, 21), bool))
         with pytest.raises(ArgumentError, match="empca"):
-            truncated_svd(B, 2, "gram", mask=np.ones((10, 20), bool))
+            truncated_svd(B, 2, method="gram", mask=np.ones((10, 20), bool))
         bad = B.copy()
         bad[0, 0] = np.nan
         with pytest.raises(linbtf.errors.NonFiniteError, match="observed entries"):
-            truncated_svd(bad, 2, "empca", mask=np.ones((10, 20), bool))
+            truncated_svd(bad, 2, method="empca", mask=np.ones((10, 20), bool))
 
 
 class TestAuto:
@@ -198,7 +198,7 @@ class TestAuto:
         for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.5}, "power_iters"),
                          ({"oversample": -2}, "oversample"), ({"tol": 1.5}, "tol"), ({"rng": 1.5}, "rng")]:
             with pytest.raises(ArgumentError, match=name):
-                truncated_svd(B, 5, "randomized", **kw)
+                truncated_svd(B, 5, method="randomized", **kw)
 
 
 class TestRankDeficient:
@@ -208,7 +208,7 @@ class TestRankDeficient:
     def test_rank_deficient_data(self, method):
         rng = np.random.default_rng(1)
         B = (rng.standard_normal((120, 6)) @ rng.standard_normal((6, 900))).astype(np.float32)   # rank 6
-        U, S, V = truncated_svd(B, 10, method, rng=0)
+        U, S, V = truncated_svd(B, 10, method=method, rng=0)
         np.testing.assert_allclose(U.T @ U, np.eye(10), atol=1e-5)
         np.testing.assert_allclose(V.T @ V, np.eye(10), atol=1e-5)
         s = np.linalg.svd(B.astype(np.float64), compute_uv=False)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import linbtf
-from linbtf.errors import ShapeError
+from linbtf.errors import ArgumentError, ShapeError
 from linbtf.sampling import Sampling, spherical_to_cartesian
 from linbtf.synth import Surface, render
 from linbtf.synth.render import shadow_maps, trace_views
@@ -99,27 +99,27 @@ class TestShadowsAndParallax:
 
 class TestMaterials:
     def test_deterministic_from_seed(self, small_sampling):
-        a = linbtf.synth.material("leather", 10, small_sampling, rng=5)
-        b = linbtf.synth.material("leather", 10, small_sampling, rng=5)
+        a = linbtf.synth.material("leather", 10, sampling=small_sampling, rng=5)
+        b = linbtf.synth.material("leather", 10, sampling=small_sampling, rng=5)
         np.testing.assert_array_equal(a.data, b.data)
         assert a.meta["params"] == b.meta["params"]
 
     def test_same_kind_differs_across_seeds(self, small_sampling):
-        a = linbtf.synth.material("wood", 10, small_sampling, rng=1)
-        b = linbtf.synth.material("wood", 10, small_sampling, rng=2)
+        a = linbtf.synth.material("wood", 10, sampling=small_sampling, rng=1)
+        b = linbtf.synth.material("wood", 10, sampling=small_sampling, rng=2)
         assert np.linalg.norm(a.data - b.data) > 0.1 * np.linalg.norm(a.data)
         assert a.meta["params"] != b.meta["params"]
 
     @pytest.mark.parametrize("kind", sorted(linbtf.synth.KINDS))
     def test_physical_range(self, small_sampling, kind):
-        b = linbtf.synth.material(kind, 10, small_sampling, rng=0)
+        b = linbtf.synth.material(kind, 10, sampling=small_sampling, rng=0)
         assert b.color_model == "rgb" and b.data.dtype == np.float32
         assert np.all(np.isfinite(b.data)) and b.data.min() >= 0 and b.data.max() > 0
         assert b.meta["kind"] == kind and b.meta["seed"] == 0
 
     def test_kinds_differ(self, small_sampling):
         def stats(kind, seed):
-            Y = linbtf.synth.material(kind, 24, small_sampling, rng=seed).data.mean(axis=0)
+            Y = linbtf.synth.material(kind, 24, sampling=small_sampling, rng=seed).data.mean(axis=0)
             t = Y[small_sampling.row(10, 0)]  # light at 60 degrees, view from above
             return Y.max() / np.median(Y), t.std() / t.mean()
 
@@ -131,26 +131,26 @@ class TestMaterials:
             assert relief_cv > 2 * wood_cv  # strong relief: deep shadows at grazing light
 
     def test_database(self, small_sampling):
-        db = linbtf.synth.database(("wood", "fabric"), per_kind=2, size=6, sampling=small_sampling, seed=3)
+        db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=2, size=6, sampling=small_sampling, rng=3)
         assert [b.name for b in db] == ["wood-00", "wood-01", "fabric-00", "fabric-01"]
         # material (fabric, 1) does not depend on what else was asked for
-        alone = linbtf.synth.database(("fabric",), per_kind=2, size=6, sampling=small_sampling, seed=3)
+        alone = linbtf.synth.database(kinds=("fabric",), per_kind=2, size=6, sampling=small_sampling, rng=3)
         np.testing.assert_array_equal(alone[1].data, db[3].data)
-        other_seed = linbtf.synth.database(("fabric",), per_kind=1, size=6, sampling=small_sampling, seed=4)
+        other_seed = linbtf.synth.database(kinds=("fabric",), per_kind=1, size=6, sampling=small_sampling, rng=4)
         assert not np.array_equal(other_seed[0].data, db[2].data)
 
     def test_bad_arguments(self, small_sampling):
         with pytest.raises(ShapeError, match="unknown material kind"):
-            linbtf.synth.material("marble", 8, small_sampling)
+            linbtf.synth.material("marble", 8, sampling=small_sampling)
         with pytest.raises(ShapeError, match="at least 4 x 4"):
-            linbtf.synth.material("wood", 2, small_sampling)
+            linbtf.synth.material("wood", 2, sampling=small_sampling)
         with pytest.raises(ShapeError, match="GiB"):
-            linbtf.synth.material("wood", 4096, "dome1")
-        with pytest.raises(TypeError, match="rng"):
-            linbtf.synth.material("wood", 8, small_sampling, rng="seed")
+            linbtf.synth.material("wood", 4096, sampling="dome1")
+        with pytest.raises(ArgumentError, match="rng"):
+            linbtf.synth.material("wood", 8, sampling=small_sampling, rng="seed")
 
     def test_rectangular_and_preset_names(self):
-        b = linbtf.synth.material("fabric", (6, 9), "ubo2003", rng=0)
+        b = linbtf.synth.material("fabric", (6, 9), sampling="ubo2003", rng=0)
         assert b.shape == (6, 9) and b.n == 6561
 
 
@@ -166,7 +166,7 @@ class TestRicherMaterials:
     @pytest.mark.parametrize("kind", sorted(linbtf.synth.KINDS))
     def test_chroma_spreads_over_a_plane(self, small_sampling, kind):
         # Material 1 of a seed-0 database, as the experiments draw it.
-        b = linbtf.synth.database((kind,), per_kind=2, size=16, sampling=small_sampling, seed=0)[1]
+        b = linbtf.synth.database(kinds=(kind,), per_kind=2, size=16, sampling=small_sampling, rng=0)[1]
         assert abs(uv_correlation(b)) < 0.9
 
     def test_one_pigment_and_a_white_highlight_is_a_chroma_line(self, small_sampling):
@@ -231,13 +231,13 @@ class TestFootprintAndLobes:
 
         gen = np.random.default_rng(3)
         h = w = 6
-        fine = 0.015 * linbtf.synth.noise.spectral_noise((S * h, S * w), gen, 1.0, lowest=0.5 * h)
+        fine = 0.015 * linbtf.synth.noise.spectral_noise((S * h, S * w), gen, beta=1.0, lowest=0.5 * h)
         kw = dict(albedo=(0.5, 0.3, 0.2), rough=0.4, f0=0.0, ambient=0.0)
         ref_surface = flat_surface(S * h, S * w, **kw)
         ref_surface.height = S * fine  # the same slopes in sub-sample units
         ref = render(ref_surface, small_sampling).reshape(3, -1, h, S, w, S).mean(axis=(3, 5)).reshape(3, -1, h * w)
         coarse = flat_surface(h, w, **kw)
-        coarse.height, coarse.normal, coarse.slope_cov = footprint(fine, S)
+        coarse.height, coarse.normal, coarse.slope_cov = footprint(fine, s=S)
         got = render(coarse, small_sampling)
         point = flat_surface(h, w, **kw)
         point.height = coarse.height  # negative control: the footprint's mean height, point-sampled normals
@@ -261,3 +261,17 @@ class TestFootprintAndLobes:
         bounce = pit / np.array([0.1, 0.3, 0.6])  # divide out the texel's own albedo
         neighbours = linbtf.synth.noise.blur(s.albedo, 2.0)[:, 16, 16]
         np.testing.assert_allclose(bounce / bounce.sum(), neighbours / neighbours.sum(), rtol=1e-4)
+
+
+def test_database_seed_is_now_rng(small_sampling):
+    """``seed=`` of synth.database/iter_database is ``rng=`` (issue 18): same database, with a DeprecationWarning."""
+    opts = dict(kinds=("wood",), per_kind=1, size=6, sampling=small_sampling)
+    new = linbtf.synth.database(rng=3, **opts)
+    with pytest.warns(DeprecationWarning, match="rng="):
+        old = linbtf.synth.database(seed=3, **opts)
+    assert np.array_equal(old[0].data, new[0].data)
+    assert not np.array_equal(linbtf.synth.database(rng=4, **opts)[0].data, new[0].data)  # the seed matters
+    gen = np.random.default_rng(5)
+    assert next(linbtf.synth.iter_database(rng=gen, **opts)).data.shape == new[0].data.shape
+    with pytest.raises(ArgumentError, match="rng"):
+        linbtf.synth.database(rng=-1, **opts)

@@ -37,8 +37,8 @@ def test_render_blocks_refuses_a_bad_width():
 @pytest.mark.parametrize("model", ["rgb", "ubo2014"])
 def test_store_holds_the_same_material(tmp_path, model):
     s = linbtf.sampling.preset("ubo2003")
-    ref = linbtf.synth.material("leather", (6, 7), s, rng=11)
-    path = linbtf.synth.material_to_store(tmp_path / "m.zarr", "leather", (6, 7), s, rng=11, color_model=model)
+    ref = linbtf.synth.material("leather", (6, 7), sampling=s, rng=11)
+    path = linbtf.synth.material_to_store(tmp_path / "m.zarr", "leather", (6, 7), sampling=s, rng=11, color_model=model)
     st = BtfStore(path)
     assert st.channels == color.COLOR_MODELS[model] and st.shape == (6, 7)
     expected = ref.data if model == "rgb" else color.convert(ref.data, "rgb", model, axis=0)
@@ -49,7 +49,7 @@ def test_store_holds_the_same_material(tmp_path, model):
 
 def test_store_refuses_unknown_kind_and_model(tmp_path):
     with pytest.raises(ShapeError, match="unknown material kind"):
-        linbtf.synth.material_to_store(tmp_path / "a.zarr", "marble", 8, "ubo2003")
+        linbtf.synth.material_to_store(tmp_path / "a.zarr", "marble", 8, sampling="ubo2003")
     with pytest.raises(ShapeError, match="unknown colour model"):
-        linbtf.synth.material_to_store(tmp_path / "a.zarr", "wood", 8, "ubo2003", color_model="lab")
+        linbtf.synth.material_to_store(tmp_path / "a.zarr", "wood", 8, sampling="ubo2003", color_model="lab")
     assert not (tmp_path / "a.zarr").exists()

@@ -41,7 +41,7 @@ def direction(theta_deg, phi_deg):
 
 @pytest.fixture(scope="module")
 def leather(small_sampling):
-    btf = linbtf.synth.material("leather", (6, 10), small_sampling, rng=5)
+    btf = linbtf.synth.material("leather", (6, 10), sampling=small_sampling, rng=5)
     return btf, linbtf.fit(btf, 7)
 
 
@@ -88,10 +88,10 @@ def test_pack_rejects_what_it_cannot_show(leather, small_sampling):
     btf, model = leather
     with pytest.raises(LinbtfError, match="precision"):
         pack(model, precision="u32")
-    other = linbtf.synth.material("wood", (6, 10), small_sampling, rng=1).crop(0, 0, 5, 6)
+    other = linbtf.synth.material("wood", (6, 10), sampling=small_sampling, rng=1).crop(0, 0, 5, 6)
     with pytest.raises(LinbtfError, match="does not match the model"):
         pack(model, reference=other)
-    chroma = linbtf.LinearModel({"U/Y": model["U/Y"]}, model.sampling, model.shape, "ubo2014")
+    chroma = linbtf.LinearModel({"U/Y": model["U/Y"]}, model.sampling, model.shape, color_model="ubo2014")
     with pytest.raises(LinbtfError, match="decode"):
         pack(chroma)
     with pytest.raises(LinbtfError, match="give the rank"):

@@ -52,7 +52,7 @@ def cpu_image(model, light, view, exposure, **kw):
 @pytest.fixture(scope="module")
 def material():
     s = linbtf.sampling.ubo2003()
-    btf = linbtf.synth.material("leather", (12, 16), s, rng=3)
+    btf = linbtf.synth.material("leather", (12, 16), sampling=s, rng=3)
     return btf, linbtf.fit(btf, RANK)
 
 

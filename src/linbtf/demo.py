@@ -126,10 +126,10 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     for e in out["kinds"].values():
         e.pop("class_curve"), e.pop("global_curve")
     report.section("A common basis (cf. the paper's Figure 3)",
-                   "Class bases (per kind) and a global basis trained on the log Y fits of all but the last "
+                   text="Class bases (per kind) and a global basis trained on the log Y fits of all but the last "
                    "material of each kind; the held-out materials projected onto them, against their own "
                    f"rank-{reference_rank} SVD. linbtf experiment bases runs the paper's full protocol.")
-    report.figure("figures/common_basis.png", "Relative projection error of held-out materials against basis size.")
+    report.figure("figures/common_basis.png", caption="Relative projection error of held-out materials against basis size.")
     report.table(["held-out", f"own rank-{reference_rank} error", "class size to match", "global size to match",
                   "classified as", f"rank-{reference_rank} re-factorised from global coefficients"],
                  [[e["test_materials"][0], e["reference_error"], e["class"]["size_matching_reference"] or "-",
@@ -170,11 +170,11 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
            "scale": scale, "time_seconds": {a: t[0] for a, t in c["time"].items()},
            "relative_error": {m: e[0] for m, e in c["error"].items()}}
     report.section("Multiplexed acquisition (cf. the paper's Figure 6)",
-                   f"{test.name}, linear Y, its first {views} views: {lights} lights captured one at a time or "
+                   text=f"{test.name}, linear Y, its first {views} views: {lights} lights captured one at a time or "
                    f"with S-matrix patterns (blocks {out['blocks']}), every capture auto-exposed and then "
                    f"under-exposed x {scale:.3g}; demultiplexed, then denoised with a {k}-vector basis of the "
                    "other materials. linbtf experiment multiplex runs the full study.")
-    report.figure("figures/multiplex.png", "Demultiplexed, ground truth, denoised by projection and by shrinkage.")
+    report.figure("figures/multiplex.png", caption="Demultiplexed, ground truth, denoised by projection and by shrinkage.")
     report.table(["acquisition", "exposure time (s)", "raw error", "projected", "shrunk"],
                  [["single lights", out["time_seconds"]["single"], out["relative_error"]["single"],
                    out["relative_error"]["single+project"], "-"],
@@ -221,13 +221,13 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
                                 {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
                                 "images measured"), figdir / "sparse.png")
     report.section("Sparse acquisition (cf. the paper's section 4.1)",
-                   f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
+                   text=f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
                    f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "
                    f"(kappa {out['kappa_greedy']:.3g}, against {out['kappa_random']:.3g} for a random choice); "
                    "the rest filled in by the plain solve of eq. (1), Tikhonov (GCV), MAP (prior from the basis' "
                    "singular values), an apparent BTF of 3 x 3 patch clusters, and the nearest measured image. "
                    "linbtf experiment sparse runs the full study.")
-    report.figure("figures/sparse.png", "Reference and reconstructed log Y textures of unmeasured angle pairs.")
+    report.figure("figures/sparse.png", caption="Reference and reconstructed log Y textures of unmeasured angle pairs.")
     report.table(["method", "relative error (log Y)", "PSNR (dB)"],
                  [[m, e["relative_error"] if e["relative_error"] is not None else "-",
                    e["psnr_db"] if e["psnr_db"] is not None else "-"] for m, e in errs.items()]
@@ -269,7 +269,7 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     result["files"]["npz"] = {"bytes": npz.stat().st_size}
     npz.unlink()
     report.section("Files: the model as a UBO2014 .btf",
-                   f"The rank-{model.ranks['logY']} model of {btf.name} written as DFMF (the Bonn format, "
+                   text=f"The rank-{model.ranks['logY']} model of {btf.name} written as DFMF (the Bonn format, "
                    "readable by btflib and btf-extractor) and read back lazily: the header, then a "
                    f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
                    "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
@@ -306,11 +306,11 @@ def _photographs_section(report, figdir: Path, out: Path) -> dict | None:
     btf = res["btf"]
     interp = res["exports"]["interpolated"]
     report.section("Your own photographs: import, fit, export, compare",
-                   f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
+                   text=f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
                    f"{btf.n} lights, {btf.meta['encoding']}, {btf.meta['saturated_count']} saturated values), "
                    "fitted in the default colour model (log Y and chroma), exported at a measured light and "
                    "compared with the photographs in linear RGB (linbtf compare).")
-    report.figure("figures/photographs.png", "Measured texture, rank-k reconstructions and their per-texel "
+    report.figure("figures/photographs.png", caption="Measured texture, rank-k reconstructions and their per-texel "
                   "error maps, masked pixels back in the image.")
     report.table(["model", "rel. error R", "G", "B", "PSNR G (dB)", "RMSE log Y"], rows)
     report.paragraph(f"At an unmeasured light the model is {interp['method']} between measured rows "
@@ -327,7 +327,7 @@ def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
     from .view import write_viewer
 
     index, packed = write_viewer(model, out / "viewer", rank=min(rank, min(model.ranks.values())), reference=btf)
-    report.section("In the browser", f"{btf.name} relit live in WebGL2 under any light and view (the same "
+    report.section("In the browser", text=f"{btf.name} relit live in WebGL2 under any light and view (the same "
                    "interpolation and colour decoding as linbtf.render), on a flat patch, a sphere or a cylinder, "
                    "and side by side with the measured images. The folder works opened from disk.")
     link = f"viewer/index.html  ({btf.name}, rank {packed.meta['rank']})"
@@ -341,7 +341,7 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
     from .render.mitsuba import RenderError
     from .render.scenes import render_figures
 
-    report.section("Rendered in Mitsuba 3", f"{btf.name} (the material of the viewer page above), its "
+    report.section("Rendered in Mitsuba 3", text=f"{btf.name} (the material of the viewer page above), its "
                    f"rank-{rank} model evaluated by the linbtf BSDF (linbtf.render.mitsuba: the viewer's "
                    "interpolation and colour decoding) on a sphere and a hanging cloth; "
                    "linbtf render MODEL -o IMAGE renders any model.")
@@ -351,7 +351,7 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
         report.paragraph(f"Not rendered: {exc}.", css="note")
         return {"skipped": str(exc)}
     for name in info["files"]:
-        report.figure(f"figures/render_{name}.png", f"{btf.name} on the {name}, {info['resolution']} px, "
+        report.figure(f"figures/render_{name}.png", caption=f"{btf.name} on the {name}, {info['resolution']} px, "
                       f"{info['spp']} spp, {info['variant']}, {info['seconds'][name]:.1f} s.")
     info["material"] = btf.name
     info["files"] = {k: f"figures/render_{k}.png" for k in info["files"]}
@@ -395,7 +395,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     rank = min(rank, samp.n, size * size)
 
     materials, models, results = [], {}, []
-    db = iter_database(kinds, per_kind, size, samp, seed)
+    db = iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=samp, rng=seed)
     total = len(kinds) * per_kind
     for _ in tqdm(range(total), desc="render + fit", unit="material", disable=not progress):
         t0 = time.perf_counter()
@@ -420,10 +420,10 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         f"colour space (log Y, U/Y, V/Y) by an exact truncated SVD of rank {rank}; errors of every other rank "
         "follow from the full singular value spectrum (Eckart-Young).")
 
-    report.section("Materials", "Each material rendered on a sphere (nearest-neighbour BTF lookup, "
+    report.section("Materials", text="Each material rendered on a sphere (nearest-neighbour BTF lookup, "
                                 "light from the upper right) beside one texture.")
     figures.save(figures.material_views(materials), figdir / "materials.png")
-    report.figure("figures/materials.png", "Rendered views of each material.")
+    report.figure("figures/materials.png", caption="Rendered views of each material.")
 
     report.section("Eigen-ABRDFs (cf. the paper's Figure 1)")
     first_of_kind = {}
@@ -431,9 +431,9 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         first_of_kind.setdefault(btf.meta["kind"], btf)
     for kind, btf in first_of_kind.items():
         fname = f"eigen_abrdfs_{kind}.png"
-        figures.save(figures.eigen_abrdfs(models[btf.name]["logY"], samp, 8,
+        figures.save(figures.eigen_abrdfs(models[btf.name]["logY"], samp, count=8,
                                           title=f"log(Y) eigen-ABRDFs of {btf.name}"), figdir / fname)
-        report.figure(f"figures/{fname}", f"Leading log(Y) basis vectors of {btf.name} "
+        report.figure(f"figures/{fname}", caption=f"Leading log(Y) basis vectors of {btf.name} "
                                           "(rows: views, columns: lights).")
 
     report.section("Spectra and error against rank")
@@ -441,7 +441,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         fname = f"spectrum_{ch.replace('/', '_')}.png"
         figures.save(figures.spectra({n: m[ch] for n, m in models.items()}, title=f"channel {ch}"),
                      figdir / fname)
-        report.figure(f"figures/{fname}", f"Channel {ch}: normalised singular values and relative error.")
+        report.figure(f"figures/{fname}", caption=f"Channel {ch}: normalised singular values and relative error.")
     rows = []
     for r in results:
         ch = r["channels"]["logY"]
@@ -457,7 +457,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         figures.save(figures.reconstructions(btf, models[btf.name], FIGURE_RANKS, pairs,
                                              title=f"{btf.name}: reference and rank-k reconstructions"),
                      figdir / fname)
-        report.figure(f"figures/{fname}", f"{btf.name}: RGB decoded from the per-channel models.")
+        report.figure(f"figures/{fname}", caption=f"{btf.name}: RGB decoded from the per-channel models.")
 
     common = _common_basis_section(report, figdir, materials, models, samp)
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)

@@ -10,7 +10,7 @@ section 3.1; DESIGN.md section 1).
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -47,6 +47,7 @@ class ChannelModel:
     U: np.ndarray
     S: np.ndarray
     V: np.ndarray
+    _: KW_ONLY
     norm2: float = float("nan")
     spectrum: np.ndarray | None = None
 
@@ -121,7 +122,7 @@ class ChannelModel:
         """The leading ``k`` components (Eckart-Young: again the best rank-k model)."""
         if not 1 <= k <= self.rank:
             raise ShapeError(f"cannot truncate a rank-{self.rank} model to rank {k}")
-        return ChannelModel(self.U[:, :k], self.S[:k], self.V[:, :k], self.norm2, self.spectrum)
+        return ChannelModel(self.U[:, :k], self.S[:k], self.V[:, :k], norm2=self.norm2, spectrum=self.spectrum)
 
 
 @dataclass(eq=False)
@@ -157,6 +158,7 @@ class LinearModel:
     channels: dict[str, ChannelModel]
     sampling: Sampling
     shape: tuple[int, int]
+    _: KW_ONLY
     color_model: str = "ubo2014"
     name: str = "model"
     meta: dict[str, Any] = field(default_factory=dict)
@@ -249,7 +251,7 @@ class LinearModel:
                 out[ch] = np.sqrt(res / nrm)
         return out
 
-    def psnr(self, btf: Btf, per_texture: bool = False) -> dict[str, float | np.ndarray]:
+    def psnr(self, btf: Btf, *, per_texture: bool = False) -> dict[str, float | np.ndarray]:
         """PSNR in dB per channel; the peak is the channel's range (max - min) in ``btf``.
 
         Parameters
@@ -268,7 +270,7 @@ class LinearModel:
     def truncate(self, k: int) -> "LinearModel":
         """Every channel cut to rank ``min(k, its rank)``."""
         chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
-        return LinearModel(chans, self.sampling, self.shape, self.color_model, self.name, dict(self.meta))
+        return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name, meta=dict(self.meta))
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
@@ -324,6 +326,6 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
         infos[ch] = res.info
-    return LinearModel(chans, btf.sampling, btf.shape, btf.color_model, name=btf.name,
+    return LinearModel(chans, btf.sampling, btf.shape, color_model=btf.color_model, name=btf.name,
                        meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
                        infos=infos)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError, ShapeError
 from ._common import non_negative_int, positive_int, read_basis, read_btf, renamed_option
 
 
@@ -17,7 +17,7 @@ def _cmd_basis_train(args) -> int:
     from ..workflows.training import default_name, train_basis_files
 
     if args.basis_size is None:
-        raise LinbtfError("--basis-size is required (the number of basis vectors)")
+        raise ArgumentError("--basis-size is required (the number of basis vectors)")
     name = args.name or default_name(args.output)
     basis = train_basis_files(args.files, args.basis_size, rank=args.rank, channel=args.channel,
                               color_model=args.color_model, method=args.method, memory=args.memory,
@@ -74,7 +74,7 @@ def _cmd_search(args) -> int:
     x = w // 2 if args.x is None else args.x
     y = h // 2 if args.y is None else args.y
     if not (0 <= x < w and 0 <= y < h):
-        raise LinbtfError(f"texel ({x}, {y}) outside the {w} x {h} query")
+        raise ShapeError(f"texel ({x}, {y}) outside the {w} x {h} query")
     col = x + w * y
     Xq = basis.truncate(index.dims).project(query)[:, [col]]
     dist, mats, texels = index.query(Xq, top=args.top)
@@ -143,7 +143,7 @@ def _cmd_experiment_patches(args) -> int:
 
     bad = [f for f in args.fractions if not 0 < f <= 1]
     if bad:
-        raise LinbtfError(f"--fractions must lie in (0, 1], got {bad[0]}")
+        raise ArgumentError(f"--fractions must lie in (0, 1], got {bad[0]}")
     res = patches.run(args.out, kinds=args.kinds, train_per_kind=args.train_per_kind,
                       validation_per_kind=args.validation_per_kind, tests_per_kind=args.tests_per_kind,
                       size=args.size, sampling=args.sampling, basis_size=args.basis_size, fractions=args.fractions,

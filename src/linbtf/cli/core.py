@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import LinbtfError
+from ..errors import ArgumentError
 from ._common import non_negative_int, positive_int
 
 
@@ -27,7 +27,7 @@ def _cmd_synth(args) -> int:
     from .. import io, synth
 
     t0 = time.perf_counter()
-    btf = synth.material(args.kind, args.size, args.sampling, rng=args.seed, progress=not args.quiet)
+    btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
     path = io.write(args.output, btf)
     seconds = time.perf_counter() - t0
     if args.json:
@@ -68,15 +68,15 @@ def _cmd_fit(args) -> int:
     budget = memory_budget(args.memory)
     forced = bool(args.workers or args.scheduler or args.checkpoint)
     if forced and kind == "file":
-        raise LinbtfError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
+        raise ArgumentError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
                           "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)")
     if (args.workers or args.scheduler) and kind != "store":
-        raise LinbtfError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
+        raise ArgumentError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
     if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
         why = ("--workers/--scheduler/--checkpoint given" if forced else
                f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
         if args.backend != "numpy" and (args.workers or args.scheduler):
-            raise LinbtfError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
+            raise ArgumentError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
                               "(--workers/--scheduler) runs numpy on its workers")
         return _fit_out_of_core(args, data, budget, why)
     from .. import io
@@ -111,7 +111,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
     if args.workers or args.scheduler:
         from ..scale.distributed import cluster
 
-        with cluster(args.scheduler, args.workers) as client:
+        with cluster(scheduler=args.scheduler, workers=args.workers) as client:
             model = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
                               method=args.method)
     else:

@@ -97,7 +97,7 @@ def _cached_fit(path: Path, B: np.ndarray, rank: int) -> ChannelModel | None:
         if str(z["digest"]) != matrix_digest(B) or int(z["rank"]) != rank:
             return None
         spectrum = z["spectrum"] if z["spectrum"].size else None
-        return ChannelModel(z["U"], z["S"], z["V"], float(z["norm2"]), spectrum)
+        return ChannelModel(z["U"], z["S"], z["V"], norm2=float(z["norm2"]), spectrum=spectrum)
 
 
 def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None:
@@ -108,7 +108,7 @@ def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None
                  spectrum=np.zeros(0) if model.spectrum is None else model.spectrum)
 
 
-def fit_database(source, total: int | None = None, *, rank: int = 512, seed: int = 0,
+def fit_database(source, *, total: int | None = None, rank: int = 512, seed: int = 0,
                  progress: bool = True, cache: str | os.PathLike | None = None) -> FittedDatabase:
     """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
 
@@ -162,9 +162,9 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress,
     """
     from ..synth import iter_database
 
-    source = btfs if btfs is not None else iter_database(kinds, per_kind, size, sampling, seed)
+    source = btfs if btfs is not None else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
-    db = fit_database(source, total, rank=rank, seed=seed, progress=progress, cache=cache)
+    db = fit_database(source, total=total, rank=rank, seed=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
     if rounds < 1:
         raise ShapeError("every kind needs at least two materials (one to test, one to train)")
@@ -312,7 +312,7 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     rep.paragraph(f"{len(names)} materials of kinds {', '.join(kinds)} on {samp_name} (n = {n}); rank-{rank} "
                   f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {k_max} "
                   f"vectors. Reference: each test material's own rank-{reference_rank} SVD.")
-    rep.figure("figure3.png", "Average relative projection error of class and global bases, per kind.")
+    rep.figure("figure3.png", caption="Average relative projection error of class and global bases, per kind.")
     rows = []
     for kind, e in results["kinds"].items():
         rows.append([kind, e["reference_error"], e["class"]["size_matching_reference"] or f"> {k_max}",

@@ -493,7 +493,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
 
     if btfs is None:
         samp = dome2(turns)
-        btfs = iter_database(kinds, per_kind, size, samp, seed)
+        btfs = iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=samp, rng=seed)
     btfs = list(btfs)
     if not btfs or btfs[0].sampling.grid is None:
         raise ShapeError("the database needs a tensor-grid sampling (lights x views), e.g. dome2")
@@ -565,17 +565,17 @@ def _report(results: dict, out: Path, with_real: bool, with_panel: bool) -> None
     g, t = results["noise_gain"], results["acquisition_time"]
     rep = Report("linbtf experiment: multiplexed acquisition (the paper's section 4.2)")
     rep.section("Noise gain of S-matrices against theory")
-    rep.figure("gain.png", "Left: signal-independent noise, measured against (n+1)/(2 sqrt n). Right: with photon "
+    rep.figure("gain.png", caption="Left: signal-independent noise, measured against (n+1)/(2 sqrt n). Right: with photon "
                            "noise, against chi; multiplexing loses below the dotted line.")
     rep.table(["order n", "measured", "predicted", "break-even chi"],
               [[n, e["measured"], e["predicted"], g["photon"][n]["break_even_chi"]]
                for n, e in g["signal_independent"].items()])
     rep.section("Acquisition time at equal error (synthetic database)",
-                f"{len(t['materials'])} materials on {results['config']['sampling']} (n = {results['config']['n']}); "
+                text=f"{len(t['materials'])} materials on {results['config']['sampling']} (n = {results['config']['n']}); "
                 f"{t['lights']} lights per view in S-matrix blocks {t['blocks']}; global linear-Y basis of "
                 f"{t['k']} vectors from the other materials' rank-{t['rank']} fits. Reference: single lights at "
                 f"full auto exposure, stored in the basis; equal error = within {t['tolerance']:.0%} of it.")
-    rep.figure("time.png", "Error against time, and time at equal error, per material.")
+    rep.figure("time.png", caption="Error against time, and time at equal error, per material.")
     rows = []
     for nm, e in t["materials"].items():
         f = e["time_fraction"]
@@ -586,7 +586,7 @@ def _report(results: dict, out: Path, with_real: bool, with_panel: bool) -> None
     rep.table(["material", "kind", "reference error", "basis misfit", "single+proj time", "mux+proj time",
                "mux+shrink time", "mux+wiener time", "mux+auto time"], rows)
     if with_panel:
-        rep.figure("figure6.png", "Demultiplexed, ground truth and denoised textures (cf. the paper's Figure 6).")
+        rep.figure("figure6.png", caption="Demultiplexed, ground truth and denoised textures (cf. the paper's Figure 6).")
     if with_real:
         r = results["real_photographs"]
         rep.section("Real photographs (psm, 11 lights, order-11 S-matrix, simulated noise)")
@@ -602,7 +602,7 @@ def _report(results: dict, out: Path, with_real: bool, with_panel: bool) -> None
                           f"Gaussian noise of {d['noise']:.0%} of the mean, a basis of the other objects; relative "
                           "errors.")
             rep.table(["object"] + cols, [[nm] + [e[c] for c in cols] for nm, e in d["objects"].items()])
-        rep.figure("figure6_psm.png", "A real photograph: demultiplexed, ground truth, denoised.")
+        rep.figure("figure6_psm.png", caption="A real photograph: demultiplexed, ground truth, denoised.")
     rep.paragraph("The paper: " + "; ".join(f"{k}: {v}" for k, v in results["paper"].items()), css="note")
     rep.paragraph(f"Wall time {results['seconds']:.0f} s.", css="note")
     rep.write(out / "report.html")

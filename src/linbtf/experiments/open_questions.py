@@ -124,7 +124,7 @@ def _scale_experiment(db, by_kind, kinds, sizes, kmax, seed) -> dict:
         for t in tests:
             Bf = db.mats[t] if f == 1 else downsample_log_y(db.mats[t], (h, w), f)
             r = min(Bf.shape)
-            spec = truncated_svd(Bf, r, "exact").spectrum
+            spec = truncated_svd(Bf, r, method="exact").spectrum
             ranks.append(rank_for_error(spec, float(np.sum(spec.astype(np.float64) ** 2)), 0.01))
             errs.append(projection_errors(U, Bf, [min(s, U.shape[1]) for s in sizes]))
         scale["rank_for_reference"][str(f)] = [int(r) for r in ranks]
@@ -293,7 +293,7 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     rep = Report("linbtf experiment: the paper's open questions")
     rep.paragraph(f"{len(db.names)} materials ({', '.join(kinds)}) on {db.sampling}, rank-{rank} log Y fits, "
                   f"{rounds} rounds.")
-    rep.figure("open_questions.png", "Left: error against training materials. Middle: automatic clusters "
+    rep.figure("open_questions.png", caption="Left: error against training materials. Middle: automatic clusters "
                                      "against hand-made kinds. Right: spatial scale.")
     rep.table(["basis size", "hand-made class basis", "automatic cluster basis"],
               [[s, res["clustering"]["hand_made_error"][str(s)], res["clustering"]["automatic_error"][str(s)]]

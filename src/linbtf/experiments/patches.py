@@ -80,7 +80,7 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
                       "fractions": list(fractions),
                       "clusters": list(clusters), "patch_q": patch_q, "seed": seed}, "kinds": {}}
     for kind in tqdm(kinds, desc="kinds", unit="kind", disable=not progress):
-        mats = list(iter_database([kind], total, size, sampling, seed))
+        mats = list(iter_database(kinds=[kind], per_kind=total, size=size, sampling=sampling, rng=seed))
         logs = [np.ascontiguousarray(b.to_color_model("ubo2014").matrix("logY")) for b in mats]
         shape = mats[0].shape
         training = [(B, shape) for B in logs[:train_per_kind]]
@@ -91,7 +91,7 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
         prior = sp.coefficient_prior(U, [B for B, _ in training])
         n = logs[0].shape[0]
         budgets = [max(1, int(round(f * n))) for f in fractions]
-        order = sp.select(U, max(budgets), "greedy", np.random.default_rng(seed), candidates=candidates)
+        order = sp.select(U, max(budgets), method="greedy", rng=np.random.default_rng(seed), candidates=candidates)
         rows_out = []
         for f, s in zip(fractions, budgets):
             rows = order[:s]

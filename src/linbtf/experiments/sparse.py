@@ -174,7 +174,7 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
     fig_fraction = min(fractions, key=lambda f: abs(f - 0.06))
     for kind in tqdm(kinds, desc="kinds", unit="kind", disable=not progress):
         t0 = time.perf_counter()
-        mats = list(iter_database([kind], train_per_kind + 1, size, sampling, seed))
+        mats = list(iter_database(kinds=[kind], per_kind=train_per_kind + 1, size=size, sampling=sampling, rng=seed))
         *training, test = mats
         train_B = [_log_y(b) for b in training]
         models = [fit(b, min(basis_size, b.n, b.m), channel="logY", rng=seed) for b in training]
@@ -491,9 +491,9 @@ def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular
                   f"vectors; greedy selection (kappa, {candidates} random candidates a step). Real: the psm "
                   "photographs, leave one object out; rti-lion, half the pixels train, half are reconstructed. "
                   "Every basis method is centred on the training data's mean coefficients.")
-    rep.figure("error_curves.png", "Relative log Y error against the fraction of images measured.")
-    rep.figure("kappa.png", "Condition number of M U: greedy against random selection.")
-    rep.figure("textures.png", f"Reference and reconstructed textures at {fig_fraction:.0%}.")
+    rep.figure("error_curves.png", caption="Relative log Y error against the fraction of images measured.")
+    rep.figure("kappa.png", caption="Condition number of M U: greedy against random selection.")
+    rep.figure("textures.png", caption=f"Reference and reconstructed textures at {fig_fraction:.0%}.")
     rep.table(["kind"] + list(METHODS) + ["basis floor"],
               [[k] + [v if v is not None else "-" for v in at6[k].values()] + [synth["kinds"][k]["projection_error"]]
                for k in at6])

@@ -173,7 +173,7 @@ def randomized_svd(op, k: int, *, oversample: int | None = None, power_iters="au
     norm2 : float
         ||A||^2 (float64 sums of the provider).
     """
-    l = sketch_width(k, op.shape[0], oversample)
+    l = sketch_width(k, op.shape[0], oversample=oversample)
     found = range_finder(op, k, l, power_iters=power_iters, seed=seed)
     return (*_factors(op, found, k), found.norm2)
 
@@ -233,7 +233,7 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
     max_iter = max_iter or (500 if masked else 100)
     info = op.info
     orth = _orth_short(op)
-    C, _ = orth(sketch_rows(seed, 0, op.shape[0], k, op.dtype))
+    C, _ = orth(sketch_rows(seed, 0, op.shape[0], k, dtype=op.dtype))
     norm2 = op.norm2()
     prev, it = np.inf, 0
     while True:
@@ -294,7 +294,7 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     step = 0
     while energy > target and Qs.shape[1] < k_max:
         bi = min(b, k_max - Qs.shape[1])
-        omega = sketch_rows(seed + step, 0, M, bi, dtype)
+        omega = sketch_rows(seed + step, 0, M, bi, dtype=dtype)
         Y = op.matmul(omega)
         Y = Y - Qs @ (Bs @ omega)
         for _ in range(q):

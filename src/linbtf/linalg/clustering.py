@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ShapeError
+from ..rng import as_generator
 
 __all__ = ["kmeans"]
 
@@ -53,6 +54,6 @@ def kmeans(X: np.ndarray, n_clusters: int, *, rng=0, iterations: int = 30) -> tu
     if X.ndim != 2 or not 1 <= n_clusters <= X.shape[1]:
         raise ShapeError(f"cannot make {n_clusters} clusters of {X.shape[1] if X.ndim == 2 else '?'} columns "
                          f"(X must be (k, m), got shape {X.shape})")
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    gen = as_generator(rng)
     centroids, labels = kmeans2(X.T, n_clusters, iter=iterations, minit="++", seed=gen)
     return centroids.T, labels

@@ -61,7 +61,7 @@ BLOCK_ENTRIES = 1 << 24
 
 # -- column blocking -----------------------------------------------------------------------------
 
-def column_blocks(n_rows: int, n_cols: int, entries: int | None = None) -> Iterator[slice]:
+def column_blocks(n_rows: int, n_cols: int, *, entries: int | None = None) -> Iterator[slice]:
     """Walk a short, wide (n_rows, n_cols) matrix a slab of columns at a time, in bounded memory.
 
     Parameters
@@ -133,7 +133,7 @@ def default_oversample(k: int) -> int:
     return max(20, k // 5)
 
 
-def sketch_width(k: int, r: int, oversample: int | None = None) -> int:
+def sketch_width(k: int, r: int, *, oversample: int | None = None) -> int:
     """l = min(r, k + p): the width of a rank-k sketch of a matrix of short side r."""
     if oversample is None:
         p = default_oversample(k)
@@ -430,7 +430,7 @@ def fast_norm2(B: np.ndarray) -> float:
 
 # -- the sketch ----------------------------------------------------------------------------------
 
-def sketch_rows(seed: int, a: int, b: int, l: int, dtype=np.float32) -> np.ndarray:
+def sketch_rows(seed: int, a: int, b: int, l: int, *, dtype=np.float32) -> np.ndarray:
     """Rows a:b of the (M x l) Gaussian sketch of ``seed``: a fixed function of (seed, row).
 
     Row i comes from the generator seeded ``[seed, i // SKETCH_ROWS]``, so

@@ -139,7 +139,7 @@ class ArrayPasses:
 
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int) -> tuple[np.ndarray, float]:
-        omega = sketch_rows(seed, 0, self.shape[1], l, self.dtype)
+        omega = sketch_rows(seed, 0, self.shape[1], l, dtype=self.dtype)
         Y = self._timed(lambda: self._mm(omega), l)
         return Y, fast_norm2(self.A)
 

@@ -264,7 +264,7 @@ def _checked_matrix(B, mask, method):
     return B, mask
 
 
-def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float | None = None,
+def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float | None = None,
                   oversample: int | None = None, power_iters: int | str = "auto", mask=None,
                   max_iter: int | None = None, rng=DEFAULT_SEED, memory: int | None = None,
                   backend: str = "numpy") -> SvdResult:
@@ -378,7 +378,7 @@ def truncated_svd(B, k: int | None = None, method: str = "auto", *, tol: float |
             op = MaskedArrayPasses(B, mask, info)
         else:
             l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
-            op, why = make_passes(B, info, backend, l=l)
+            op, why = make_passes(B, info, backend=backend, l=l)
             info.reason = "; ".join(x for x in (info.reason, why) if x)
         U, S, V, _ = run_method(op, k, method, oversample=oversample, power_iters=power_iters, seed=seed,
                                 max_iter=max_iter, tol=tol)

@@ -18,11 +18,16 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from .render import render_sphere
 
-__all__ = ["save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
+__all__ = ["pyplot", "save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
            "basis_errors", "open_questions"]
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (unless one is already chosen).
+
+    The one place linbtf's figures get pyplot from (the report, experiment and
+    workflow figures), so that none opens a window or needs a display.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -31,11 +36,11 @@ def _plt():
     return plt
 
 
-def save(fig, path: str | os.PathLike, dpi: int = 110) -> None:
+def save(fig, path: str | os.PathLike, *, dpi: int = 110) -> None:
     """Write a figure as PNG and release it."""
     from .._atomic import atomic_write
 
-    plt = _plt()
+    plt = pyplot()
     with atomic_write(path) as fh:
         fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
@@ -68,9 +73,9 @@ def abrdf_image(values: np.ndarray, sampling: Sampling) -> np.ndarray:
     return out.reshape(-1, cols)
 
 
-def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, count: int = 8, title: str = "") -> "object":
+def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title: str = "") -> "object":
     """The leading basis vectors (eigen-ABRDFs) as images (the paper's Figure 1)."""
-    plt = _plt()
+    plt = pyplot()
     count = min(count, cm.rank)
     cols = min(4, count)
     rows = int(np.ceil(count / cols))
@@ -93,9 +98,9 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, count: int = 8, title: st
     return fig
 
 
-def spectra(models: Mapping[str, ChannelModel], title: str = "") -> "object":
+def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> "object":
     """Singular value spectra and relative error against rank, one line per material."""
-    plt = _plt()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
     for name, cm in models.items():
         s = cm.spectrum if cm.spectrum is not None else cm.S
@@ -117,14 +122,14 @@ def spectra(models: Mapping[str, ChannelModel], title: str = "") -> "object":
 
 
 def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: Sequence[int],
-                    title: str = "") -> "object":
+                    *, title: str = "") -> "object":
     """Reference and reconstructed textures side by side (the paper's Figure 4).
 
     Rows are angle pairs; the first column is the reference, the others the
     model truncated to each rank, decoded to RGB and tone-mapped with the
     reference's exposure.
     """
-    plt = _plt()
+    plt = pyplot()
     ref = btf.to_color_model("rgb")
     recs = [model.truncate(k).reconstruct().to_color_model("rgb") for k in ranks]
     exposure = 1.0 / max(float(np.percentile(ref.data, 99.5)), 1e-12)
@@ -168,7 +173,7 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
 
 def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
     """A rendered sphere and a frontal texture of each material."""
-    plt = _plt()
+    plt = pyplot()
     rows = int(np.ceil(len(btfs) / columns))
     fig, axes = plt.subplots(rows, 2 * columns, figsize=(3.2 * columns, 1.8 * rows), squeeze=False)
     for ax in axes.flat:
@@ -192,7 +197,7 @@ def basis_errors(results: dict) -> "object":
     ``results`` is the dictionary of :func:`linbtf.experiments.bases.run`, with
     each kind's ``class_curve`` and ``global_curve`` (error for sizes 1..K).
     """
-    plt = _plt()
+    plt = pyplot()
     kinds = list(results["kinds"])
     fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.6), squeeze=False, sharey=True)
     for ax, kind in zip(axes[0], kinds):
@@ -218,7 +223,7 @@ def basis_errors(results: dict) -> "object":
 
 def open_questions(res: dict) -> "object":
     """Three panels for :func:`linbtf.experiments.open_questions.run`."""
-    plt = _plt()
+    plt = pyplot()
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(14, 3.8))
     ts = res["training_size"]
     for k, errs in ts["error"].items():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import html
 import os
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 
 from .._atomic import atomic_write
@@ -31,20 +31,21 @@ class Report:
     """
 
     title: str
+    _: KW_ONLY
     parts: list[str] = field(default_factory=list)
 
-    def section(self, title: str, text: str = "") -> "Report":
+    def section(self, title: str, *, text: str = "") -> "Report":
         self.parts.append(f"<h2>{html.escape(title)}</h2>")
         if text:
             self.paragraph(text)
         return self
 
-    def paragraph(self, text: str, css: str = "") -> "Report":
+    def paragraph(self, text: str, *, css: str = "") -> "Report":
         cls = f' class="{css}"' if css else ""
         self.parts.append(f"<p{cls}>{html.escape(text)}</p>")
         return self
 
-    def figure(self, src: str, caption: str = "") -> "Report":
+    def figure(self, src: str, *, caption: str = "") -> "Report":
         self.parts.append(
             f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
             f"<figcaption>{html.escape(caption)}</figcaption></figure>"

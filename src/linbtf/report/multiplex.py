@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..acquisition.demux import predicted_gain
-from .figures import _plt
+from .figures import pyplot
 
 __all__ = ["gain_figure", "time_figure", "figure6"]
 
 
 def gain_figure(gain: dict):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     orders = [int(n) for n in gain["signal_independent"]]
     nn = np.linspace(min(orders), max(orders), 200)
@@ -40,7 +40,7 @@ def gain_figure(gain: dict):
 
 
 def time_figure(times: dict):
-    plt = _plt()
+    plt = pyplot()
     mats = times["materials"]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     ax = axes[0]
@@ -87,7 +87,7 @@ def time_figure(times: dict):
 
 def figure6(panel: dict, title: str):
     """Demultiplexed, ground-truth and denoised textures side by side (the paper's Figure 6)."""
-    plt = _plt()
+    plt = pyplot()
     keys = ["multiplexed", "ground truth", "multiplexed+project", "multiplexed+auto"]
     labels = ["demultiplexed", "ground truth", "denoised: projection", "denoised: auto (ours)"]
     imgs = []

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .figures import _plt
+from .figures import pyplot
 
 __all__ = ["texture_figure", "curves_figure", "kappa_figure", "figure_pairs"]
 
@@ -42,7 +42,7 @@ def figure_pairs(sampling, rows) -> list[int]:
 
 def texture_figure(panels: dict, shape, pairs, sampling, title: str):
     """Reference and reconstructed log Y textures: one row per (kind, pair), one column per method."""
-    plt = _plt()
+    plt = pyplot()
     names = ["reference"] + list(next(iter(panels.values()))[1])
     rows = [(kind, p) for kind in panels for p in pairs[kind]]
     fig, axes = plt.subplots(len(rows), len(names), figsize=(1.9 * len(names), 1.95 * len(rows)), squeeze=False)
@@ -67,7 +67,7 @@ def texture_figure(panels: dict, shape, pairs, sampling, title: str):
 
 
 def curves_figure(res: dict):
-    plt = _plt()
+    plt = pyplot()
     groups = list(res["synthetic"]["kinds"])
     real = [(label, res[key]) for key, label in (("psm", "psm (real, mean of 6)"), ("rti_lion", "rti-lion (real)"))
             if res.get(key)]
@@ -95,7 +95,7 @@ def curves_figure(res: dict):
 
 
 def kappa_figure(res: dict):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.6, 3.4))
     for i, (kind, e) in enumerate(res["synthetic"]["kinds"].items()):
         fr = np.array(e["fractions"]) * 100

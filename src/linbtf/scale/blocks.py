@@ -297,7 +297,7 @@ class BlockPasses:
 
     def _read_long(self, Z: _Long, a: int, b: int) -> np.ndarray:
         if self._written.get(Z.scratch.path.stem) != Z.generation:
-            raise LinbtfError("internal error: a long array was read after a later pass overwrote it")
+            raise AssertionError("internal error: a long array was read after a later pass overwrote it")
         blk = Z.scratch.read(a, b)
         if Z.C is None:
             return blk

@@ -98,11 +98,11 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
             if not isinstance(st, BtfStore):
                 raise ShapeError(f"{st.path}: a cluster reads Zarr stores; convert the file first "
                                  "(linbtf convert FILE STORE.zarr)")
-            res = dsvd(client, st, rank, method, channel=ch, color_model=model_name, memory=memory, rng=rng)
+            res = dsvd(client, st, rank, method=method, channel=ch, color_model=model_name, memory=memory, rng=rng)
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
             src = as_source(st, ch, color_model=model_name)
-            res = outofcore.svd(src, rank, method, memory=memory, rng=rng, checkpoint=sub,
+            res = outofcore.svd(src, rank, method=method, memory=memory, rng=rng, checkpoint=sub,
                                 checkpoint_seconds=checkpoint_seconds, progress=progress, backend=backend)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
@@ -139,7 +139,7 @@ def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int,
     """One material's weighted factor U S (n x r): a map task on a worker, or a local step."""
     st = BtfStore(path)
     r = min(rank, st.n, st.m)
-    U, S, _ = outofcore.svd(st, r, method, channel=channel, memory=memory, rng=rng, factors="US", progress=False,
+    U, S, _ = outofcore.svd(st, r, method=method, channel=channel, memory=memory, rng=rng, factors="US", progress=False,
                             checkpoint=checkpoint)
     return st.name, U * S
 

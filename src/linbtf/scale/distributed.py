@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from ..errors import ArgumentError, LinbtfError, NonFiniteError, ShapeError
+from ..errors import ArgumentError, NonFiniteError, ShapeError
 from ..linalg.kernels import add_gram, sketch_rows
 from ..linalg.svd import run_method
 from ..rng import DEFAULT_SEED, seed_of
@@ -56,7 +56,7 @@ def _limit_blas(threads: int) -> int:
 
 
 @contextlib.contextmanager
-def cluster(scheduler: str | None = None, workers: int | None = None, *, memory_limit: str | int | None = None,
+def cluster(*, scheduler: str | None = None, workers: int | None = None, memory_limit: str | int | None = None,
             blas_threads: int | None = None):
     """A ``distributed.Client``: on ``scheduler`` (an address), or on a LocalCluster of ``workers`` processes.
 
@@ -74,14 +74,14 @@ def cluster(scheduler: str | None = None, workers: int | None = None, *, memory_
     """
     _, _, distributed = _dask()
     if scheduler is not None and workers is not None:
-        raise LinbtfError("give either a scheduler address or a number of local workers, not both")
+        raise ArgumentError("give either a scheduler address or a number of local workers, not both")
     if scheduler is not None:
         client = distributed.Client(scheduler)
         local = None
     else:
         workers = workers or os.cpu_count() or 1
         if workers < 1:
-            raise LinbtfError(f"workers must be at least 1, got {workers}")
+            raise ArgumentError(f"workers must be at least 1, got {workers}")
         local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                          memory_limit=memory_limit or "auto", dashboard_address=":0")
         client = distributed.Client(local)
@@ -96,11 +96,11 @@ def cluster(scheduler: str | None = None, workers: int | None = None, *, memory_
             local.close()
 
 
-def tree_sum(client, futures, split_every: int = 4):
+def tree_sum(client, futures, *, split_every: int = 4):
     """The sum of a list of futures (arrays), reduced on the workers in a tree of fan-in ``split_every``."""
     nodes = list(futures)
     if not nodes:
-        raise LinbtfError("nothing to sum")
+        raise ArgumentError("nothing to sum")
     while len(nodes) > 1:
         nodes = [client.submit(_sum, *nodes[i:i + split_every], pure=False) if len(nodes[i:i + split_every]) > 1
                  else nodes[i] for i in range(0, len(nodes), split_every)]
@@ -261,7 +261,7 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     return B.map_blocks(_finite, dtype=np.float32), st
 
 
-def svd(client, data, k: int, method: str = "auto", *, channel=None, color_model: str | None = None, memory=None,
+def svd(client, data, k: int, *, method: str = "auto", channel=None, color_model: str | None = None, memory=None,
         oversample: int | None = None, power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV"):
     """Rank-k truncated SVD of one channel of a store (or a 2-D dask array), computed on a dask cluster.
 

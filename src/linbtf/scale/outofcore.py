@@ -104,7 +104,7 @@ FLOPS_PER_BYTE = 200
 OUT_OF_CORE_METHODS = ("auto", "gram", "randomized")
 
 
-def fixed_bytes(n: int, m: int, k: int, l: int, method: str, factors: str = "USV") -> int:
+def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "USV") -> int:
     """Bytes an out-of-core SVD of an (n, m) matrix holds besides its blocks.
 
     ``gram``: G and eigh's copy of it, the right factor (m x k) and the
@@ -192,8 +192,8 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     """
     if method not in OUT_OF_CORE_METHODS:
         raise ArgumentError(f"method must be one of {', '.join(OUT_OF_CORE_METHODS)} out of core, got {method!r}")
-    l = sketch_width(k, min(n, m), oversample)
-    gram_fixed = fixed_bytes(n, m, k, l, "gram", factors) + READER_BYTES
+    l = sketch_width(k, min(n, m), oversample=oversample)
+    gram_fixed = fixed_bytes(n, m, k, l, "gram", factors=factors) + READER_BYTES
     if method == "auto":
         fits = n <= m and gram_fixed + bytes_per_column(n, l, "gram") * max(align, 1) <= memory
         # Cost per column, in flops, a pass of 4n bytes counted as FLOPS_PER_BYTE flops each: the
@@ -217,7 +217,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
         if method == "gram" and n > m:
             raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
                                 "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
-    fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors) + READER_BYTES
+    fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
     per_col = bytes_per_column(n, l, method)
     width = 0
     for step in dict.fromkeys((max(1, int(align)), min(256, max(1, int(align))), 1)):
@@ -234,7 +234,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
 
 
 def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int,
-            view_width: int = 0):
+            *, view_width: int = 0):
     """Checked arguments and the block plan of an out-of-core or distributed SVD: (k, info).
 
     One home for both entry points' refusals (a rank out of range, unknown
@@ -262,7 +262,7 @@ def float32_result(U, S, V, norm2: float, info, t0: float) -> SvdResult:
                           None if V is None else np.ascontiguousarray(V, dtype=np.float32), S.astype(np.float64), info)
 
 
-def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, oversample: int | None = None,
+def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, oversample: int | None = None,
         power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV", checkpoint=None,
         checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
         backend: str = "numpy"):
@@ -323,7 +323,7 @@ def svd(source, k: int, method: str = "auto", *, channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, src.view_width)
+    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width)
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
     from ..linalg.backends import get_backend

@@ -14,13 +14,13 @@ from __future__ import annotations
 import logging
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..btf import channel_position
-from ..errors import LinbtfError, ShapeError
+from ..errors import ArgumentError, FormatError, ShapeError
 
 __all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
 
@@ -50,6 +50,7 @@ class ColumnSource:
     n: int
     m: int
     name: str
+    _: KW_ONLY
     align: int = 1
     identity: str = ""
     view_width: int = 0
@@ -102,7 +103,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     ------
     ShapeError
         Not a matrix, or no such channel.
-    LinbtfError
+    FormatError
         A path that is neither a store nor a .btf file.
     """
     from ..io.store import STORE_LAYOUT, BtfStore, is_store
@@ -114,7 +115,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         elif is_ubo(obj):
             obj = open_btf(obj)
         else:
-            raise LinbtfError(f"{obj}: neither a linbtf Zarr store nor a .btf file (out-of-core paths read those)")
+            raise FormatError(f"{obj}: neither a linbtf Zarr store nor a .btf file (out-of-core paths read those)")
     if isinstance(obj, BtfStore):
         st = obj
         names, have = st.channels, st.color_model
@@ -184,7 +185,7 @@ def parse_bytes(text: str | int) -> int:
         return int(text)
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([KMGT]?)(i?B)?\s*", str(text), re.I)
     if not m:
-        raise LinbtfError(f"cannot read {text!r} as a size (e.g. 2G, 512M, 1.5GiB)")
+        raise ArgumentError(f"cannot read {text!r} as a size (e.g. 2G, 512M, 1.5GiB)")
     return int(float(m.group(1)) * _UNITS[m.group(2).upper()])
 
 
@@ -210,5 +211,5 @@ def memory_budget(memory: str | int | None = None) -> int:
         return int(DEFAULT_MEMORY_FRACTION * available_memory())
     budget = parse_bytes(memory)
     if budget <= 0:
-        raise LinbtfError(f"memory budget must be positive, got {memory!r}")
+        raise ArgumentError(f"memory budget must be positive, got {memory!r}")
     return budget

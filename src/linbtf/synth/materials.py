@@ -7,7 +7,9 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 
 from ..btf import Btf
+from ..deprecation import renamed_keyword
 from ..errors import ShapeError
+from ..rng import as_generator, seed_of
 from ..sampling import Sampling, preset
 from .render import render, render_blocks
 from .surfaces import KIND_IDS, KINDS, make_surface
@@ -23,11 +25,19 @@ _MAX_VALUES = 3 << 30
 
 
 def _as_rng(rng) -> tuple[np.random.Generator, int | None]:
-    if isinstance(rng, np.random.Generator):
-        return rng, None
-    if rng is None or isinstance(rng, (int, np.integer)):
-        return np.random.default_rng(rng), (None if rng is None else int(rng))
-    raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
+    """The generator of ``rng`` (coerced by :func:`linbtf.rng.as_generator`) and its integer seed, if any."""
+    gen = as_generator(rng)
+    return gen, (int(rng) if isinstance(rng, (int, np.integer)) else None)
+
+
+def _database_seed(rng, deprecated: dict, where: str) -> int:
+    """The database's integer seed from ``rng`` (or the former ``seed=``, with a DeprecationWarning)."""
+    old = renamed_keyword(deprecated, "seed", "rng", None, where)
+    rng = rng if old is None else old
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)):
+        as_generator(rng)  # refuses a negative seed
+        return int(rng)    # an int gives the database the former seed= gave
+    return seed_of(rng)
 
 
 def _as_shape(size) -> tuple[int, int]:
@@ -46,7 +56,7 @@ def _as_sampling(sampling) -> Sampling:
     return preset(sampling) if isinstance(sampling, str) else sampling
 
 
-def material(kind: str, size=64, sampling: Sampling | str = "dome1", rng=None, *,
+def material(kind: str, size=64, *, sampling: Sampling | str = "dome1", rng=None,
              name: str | None = None, progress: bool = False) -> Btf:
     """Render one procedural material as a linear HDR RGB BTF.
 
@@ -92,7 +102,7 @@ def material(kind: str, size=64, sampling: Sampling | str = "dome1", rng=None, *
     return Btf(data, sampling, shape, color_model="rgb", name=name, meta=meta)
 
 
-def material_to_store(path, kind: str, size=64, sampling: Sampling | str = "ubo2014", rng=None, *,
+def material_to_store(path, kind: str, size=64, *, sampling: Sampling | str = "ubo2014", rng=None,
                       color_model: str = "rgb", name: str | None = None, workers: int | None = None,
                       progress: bool = False):
     """Render one procedural material straight into a BTF store, a shard of texels at a time.
@@ -165,9 +175,9 @@ def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):
             yield kind, i, np.random.SeedSequence([int(seed), KIND_IDS[kind], i])
 
 
-def iter_database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
-                  sampling: Sampling | str = "dome2", seed: int = 0, *,
-                  progress: bool = False) -> Iterator[Btf]:
+def iter_database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
+                  sampling: Sampling | str = "dome2", rng=0, progress: bool = False,
+                  **deprecated) -> Iterator[Btf]:
     """Render a database one material at a time (bounded memory).
 
     Materials are named ``"{kind}-{i:02d}"``; see :func:`database`.
@@ -177,18 +187,19 @@ def iter_database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32
             raise ShapeError(f"unknown material kind {kind!r}; choose from {sorted(KINDS)}")
     if per_kind < 1:
         raise ShapeError(f"per_kind must be >= 1, got {per_kind}")
+    seed = _database_seed(rng, deprecated, "iter_database")
     sampling = _as_sampling(sampling)
     from tqdm.auto import tqdm
 
     seeds = list(_database_seeds(kinds, per_kind, seed))
     for kind, i, ss in tqdm(seeds, desc="materials", unit="material", disable=not progress):
-        btf = material(kind, size, sampling, np.random.default_rng(ss), name=f"{kind}-{i:02d}")
+        btf = material(kind, size, sampling=sampling, rng=np.random.default_rng(ss), name=f"{kind}-{i:02d}")
         btf.meta.update(seed=int(seed), index=i)
         yield btf
 
 
-def database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
-             sampling: Sampling | str = "dome2", seed: int = 0, *, progress: bool = False) -> list[Btf]:
+def database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
+             sampling: Sampling | str = "dome2", rng=0, progress: bool = False, **deprecated) -> list[Btf]:
     """A database like the paper's: ``per_kind`` materials of each kind.
 
     Parameters
@@ -201,8 +212,10 @@ def database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
         Texels per side.
     sampling : Sampling or str
         Default the paper's ``dome2``.
-    seed : int
-        Database seed; material (kind, i) is the same whatever else is asked for.
+    rng : int or numpy.random.Generator
+        Database seed (a Generator gives one, :func:`linbtf.rng.seed_of`);
+        material (kind, i) is the same whatever else is asked for. Formerly
+        ``seed=`` (still accepted, with a DeprecationWarning).
 
     Returns
     -------
@@ -210,4 +223,5 @@ def database(kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
         Kind by kind. The whole list is held in memory: 3 x n x m float32 per
         material; use :func:`iter_database` to stream.
     """
-    return list(iter_database(kinds, per_kind, size, sampling, seed, progress=progress))
+    seed = _database_seed(rng, deprecated, "database")
+    return list(iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed, progress=progress))

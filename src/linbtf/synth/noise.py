@@ -12,7 +12,7 @@ import numpy as np
 __all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient", "blur"]
 
 
-def spectral_noise(shape, rng: np.random.Generator, beta: float = 2.0, *, scale=(1.0, 1.0),
+def spectral_noise(shape, rng: np.random.Generator, *, beta: float = 2.0, scale=(1.0, 1.0),
                    lowest: float = 1.0) -> np.ndarray:
     """Periodic 1/f^beta noise by spectral synthesis, zero mean and unit variance.
 

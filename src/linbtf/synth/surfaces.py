@@ -89,7 +89,7 @@ class Surface:
     params: dict = field(default_factory=dict)
 
 
-def footprint(fine: np.ndarray, s: int = SUBSAMPLES):
+def footprint(fine: np.ndarray, *, s: int = SUBSAMPLES):
     """Integrate a fine height field over texel footprints of ``s x s`` sub-samples.
 
     Parameters
@@ -143,10 +143,10 @@ def _with_micro(macro: np.ndarray, rng, slope: float, *, scale=(1.0, 1.0), beta:
     if slope <= 0:
         nz = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
         return macro, np.stack([-gx * nz, -gy * nz, nz]), np.zeros((3, h, w))
-    micro = spectral_noise((h * s, w * s), rng, beta, scale=scale, lowest=0.5 * min(h, w))
+    micro = spectral_noise((h * s, w * s), rng, beta=beta, scale=scale, lowest=0.5 * min(h, w))
     mgx, mgy = gradient(micro)
     rms = float(np.sqrt(np.mean(mgx * mgx + mgy * mgy))) * s
-    mh, mn, cov = footprint(micro * (slope / rms if rms > 0 else 0.0), s)
+    mh, mn, cov = footprint(micro * (slope / rms if rms > 0 else 0.0), s=s)
     # Mean slope: the macro's plus the micro's residual mean; the normal keeps the micro's shortening.
     sx, sy = gx - mn[0] / mn[2], gy - mn[1] / mn[2]
     length = np.linalg.norm(mn, axis=0)
@@ -243,7 +243,7 @@ def _blobs(shape, rng, beta, lo, hi, scale=(1.0, 1.0)):
     """
     from scipy.special import ndtri
 
-    g = spectral_noise(shape, rng, beta, scale=scale)
+    g = spectral_noise(shape, rng, beta=beta, scale=scale)
     ranks = np.argsort(np.argsort(g, axis=None)).reshape(g.shape)
     return smoothstep(lo, hi, ndtri((ranks + 0.5) / g.size))
 
@@ -251,12 +251,12 @@ def _blobs(shape, rng, beta, lo, hi, scale=(1.0, 1.0)):
 def wood(shape, rng):
     h, w = shape
     rings = int(rng.integers(3, 8)) * max(1, round(w / 64))
-    warp = 0.6 * spectral_noise(shape, rng, 3.0, scale=(0.6, 1.0))
+    warp = 0.6 * spectral_noise(shape, rng, beta=3.0, scale=(0.6, 1.0))
     x = np.arange(w)[None, :] / w
     phase = rings * x + 0.12 * rings / 4 * warp
     r = phase % 1.0
     late = smoothstep(0.55, 0.8, r) * (1.0 - smoothstep(0.85, 1.0, r))
-    grain = spectral_noise(shape, rng, 1.6, scale=(0.15, 2.5))
+    grain = spectral_noise(shape, rng, beta=1.6, scale=(0.15, 2.5))
     def draw(g):
         early = _jitter_color(g, [[0.70, 0.52, 0.26], [0.74, 0.60, 0.34], [0.62, 0.46, 0.20],
                                   [0.78, 0.66, 0.42]][int(g.integers(4))], 0.1)
@@ -286,12 +286,12 @@ def leather(shape, rng):
     f1, f2, _ = worley(shape, n, rng)
     border = smoothstep(0.0, 0.35 * cell, f2 - f1)
     amp = rng.uniform(0.8, 2.0)
-    macro = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, 1.8)
+    macro = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, beta=1.8)
     palette = [[0.30, 0.16, 0.08], [0.10, 0.08, 0.07], [0.35, 0.07, 0.05], [0.55, 0.38, 0.22],
                [0.12, 0.18, 0.30], [0.20, 0.25, 0.12]]
     # A second dye in patches, and an antique finish (a third dye) pooled in the grooves.
     patches = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -0.6, 0.8)
-    pool, mottle = rng.uniform(0.4, 0.7), 1 + 0.1 * spectral_noise(shape, rng, 2.0)
+    pool, mottle = rng.uniform(0.4, 0.7), 1 + 0.1 * spectral_noise(shape, rng, beta=2.0)
     albedo, _ = _pigments(rng, lambda g: _pick(g, palette, 3),
                           lambda p: _mix(p[2] * pool, _mix(p[0], p[1], patches), border) * mottle[None])
     pores = rng.uniform(0.1, 0.25)
@@ -319,8 +319,8 @@ def fabric(shape, rng):
     across_weft = np.sqrt(np.clip(1 - (2 * fv - 1) ** 2, 0, 1))
     bulge_warp = 0.65 + 0.35 * np.cos(np.pi * (2 * fv - 1))
     bulge_weft = 0.65 + 0.35 * np.cos(np.pi * (2 * fu - 1))
-    fibres_warp = spectral_noise(shape, rng, 1.5, scale=(0.2, 3.0))
-    fibres_weft = spectral_noise(shape, rng, 1.5, scale=(3.0, 0.2))
+    fibres_warp = spectral_noise(shape, rng, beta=1.5, scale=(0.2, 3.0))
+    fibres_weft = spectral_noise(shape, rng, beta=1.5, scale=(3.0, 0.2))
     h_warp = amp * across_warp * bulge_warp + 0.08 * fibres_warp
     h_weft = amp * across_weft * bulge_weft + 0.08 * fibres_weft
     on_top = np.where(warp_top, h_warp >= 0.6 * h_weft, h_weft < 0.6 * h_warp)
@@ -353,7 +353,7 @@ _METALS = [[0.95, 0.93, 0.88], [0.95, 0.64, 0.54], [0.91, 0.78, 0.34], [0.56, 0.
 
 def specular(shape, rng):
     undulation = rng.uniform(0.15, 0.4)
-    macro = undulation * spectral_noise(shape, rng, 3.5)
+    macro = undulation * spectral_noise(shape, rng, beta=3.5)
     alloy = _blobs(shape, rng, 3.0, -0.5, 0.5)  # two alloys (plating worn through, inlay)
     oxide = rng.uniform(0.6, 1.0) * _blobs(shape, rng, 2.5, 0.0, 1.5)  # tarnish, verdigris or rust
     glow = rng.uniform(0.03, 0.1)
@@ -365,7 +365,7 @@ def specular(shape, rng):
     scratches = rng.uniform(0.02, 0.08)  # brushed: micro-grooves along one direction
     height, normal, cov = _with_micro(macro, rng, scratches, scale=(0.1, 4.0), beta=1.5)
     rough0 = rng.uniform(0.08, 0.2)
-    roughness = rough0 * (1 + 0.3 * np.clip(spectral_noise(shape, rng, 2.0), -2, 2) / 2) + 0.4 * oxide
+    roughness = rough0 * (1 + 0.3 * np.clip(spectral_noise(shape, rng, beta=2.0), -2, 2) / 2) + 0.4 * oxide
     return Surface(height, albedo, roughness, f0, ambient=0.02, normal=normal, slope_cov=cov,
                    interreflection=0.2,
                    params=dict(undulation=undulation, roughness=rough0, tint=[float(t) for t in tint_a],
@@ -377,7 +377,7 @@ def relief(shape, rng):
     f1, f2, cid = worley(shape, n, rng)
     block = smoothstep(0.0, 0.5 * cell, f2 - f1) ** 0.5
     amp = rng.uniform(4.0, 8.0)
-    macro = amp * block + 0.15 * amp * spectral_noise(shape, rng, 2.2)
+    macro = amp * block + 0.15 * amp * spectral_noise(shape, rng, beta=2.2)
     # Stones of different hues: slate, brick, sandstone, serpentine, granite.
     stone_palette = [[0.25, 0.30, 0.40], [0.55, 0.25, 0.18], [0.62, 0.52, 0.30], [0.30, 0.38, 0.26],
                      [0.45, 0.42, 0.40]]
@@ -413,7 +413,7 @@ def tile(shape, rng):
     motif = _blobs(shape, rng, 4.0, 0.2, 0.5)  # a painted pattern in a second glaze
     spots = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)  # a variegated third glaze
     bumps = rng.uniform(0.3, 0.8)
-    macro = bumps * spectral_noise(shape, rng, 4.0) + 0.3 * bumps * spectral_noise(shape, rng, 2.5)
+    macro = bumps * spectral_noise(shape, rng, beta=4.0) + 0.3 * bumps * spectral_noise(shape, rng, beta=2.5)
     # The glaze pools in the hollows, where it is thicker: darker and more saturated there.
     hollow = smoothstep(0.0, -1.0, macro / max(bumps, 1e-9))
     pooled = (1 - 0.5 * hollow)[None] ** np.array([1.0, 1.6, 2.2])[:, None, None]

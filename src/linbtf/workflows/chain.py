@@ -66,11 +66,11 @@ def photograph_chain(folder: str | os.PathLike, out: str | os.PathLike, *, ranks
 def chain_figure(result: dict, *, title: str = ""):
     """Measured texture, each rank's reconstruction and its error map (masked data in its image)."""
     from ..render import texture
-    from ..report.figures import _plt
+    from ..report.figures import pyplot
     from ..color import srgb_encode
     from .layout import to_image
 
-    plt = _plt()
+    plt = pyplot()
     btf, model, comps = result["btf"], result["model"], result["comparisons"]
     light, view = btf.sampling.light[0], btf.sampling.view[0]
     ref = to_image(texture(btf, light, view, method="nearest").reshape(-1, 3), btf)

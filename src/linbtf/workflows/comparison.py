@@ -133,9 +133,9 @@ class Comparison:
 
 def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: float | None = None):
     """One error map (H, W) with a colour bar labelled ``label``; NaN pixels (outside a mask) blank."""
-    from ..report.figures import _plt
+    from ..report.figures import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     h, w = image.shape
     scale = 4.0 / max(h, w) ** 0.5 if max(h, w) > 0 else 1.0
     fig, ax = plt.subplots(figsize=(max(3.0, min(8.0, w * scale / 4 + 1.2)), max(2.4, min(8.0, h * scale / 4))))

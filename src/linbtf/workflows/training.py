@@ -116,7 +116,7 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
         if workers or scheduler:
             from ..scale.distributed import cluster
 
-            with cluster(scheduler, workers) as client:
+            with cluster(scheduler=scheduler, workers=workers) as client:
                 basis = train_basis(list(files), k, client=client, **common)
         else:
             basis = train_basis(list(files), k, progress=progress, **common)

@@ -110,7 +110,7 @@ class Backend:
             return A.T @ Y
         if variant == "swapped":
             return (Y.T @ A).T
-        raise ValueError(f"{self.name}: unknown A^T Y variant {variant!r}")
+        raise BackendError(f"{self.name}: unknown A^T Y variant {variant!r}")
 
     def synchronize(self) -> None:
         """Wait for queued device work (for timing); a no-op on the CPU."""

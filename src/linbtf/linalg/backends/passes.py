@@ -43,7 +43,7 @@ class NumpyPasses(ArrayPasses):
         Default numpy.
     """
 
-    def __init__(self, B: np.ndarray, info, backend=None):
+    def __init__(self, B: np.ndarray, info, *, backend=None):
         super().__init__(B, info)
         self.backend = backend or get_backend("numpy")
         self.op = self.backend.operand(self.A)
@@ -102,7 +102,7 @@ class TorchPasses(ArrayPasses):
 
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):
-        omega = sketch_rows(seed, 0, self.shape[1], l, self.dtype)  # the same Omega as every provider
+        omega = sketch_rows(seed, 0, self.shape[1], l, dtype=self.dtype)  # the same Omega as every provider
         Y = self._timed_sync(lambda: self.op.right(omega), l)
         return Y, self.norm2()
 
@@ -183,7 +183,7 @@ def check_backend(backend, *, masked: bool = False) -> None:
                            f"use backend='numpy' (backends: {', '.join(BACKENDS)})")
 
 
-def make_passes(B: np.ndarray, info, backend: str = "numpy", *, l: int | None = None):
+def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = None):
     """The in-memory provider of ``B`` on ``backend``, and why it was chosen.
 
     Parameters
@@ -212,5 +212,5 @@ def make_passes(B: np.ndarray, info, backend: str = "numpy", *, l: int | None = 
     else:
         be = get_backend(backend)
     if be.name == "numpy":
-        return NumpyPasses(B, info, be), reason
+        return NumpyPasses(B, info, backend=be), reason
     return TorchPasses(B, info, be), reason

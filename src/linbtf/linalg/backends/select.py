@@ -60,7 +60,7 @@ def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
         except ImportError as exc:  # torch installed but broken
             raise BackendError(f"backend {name!r}: torch does not import ({exc}); "
                                "pip install 'linbtf[torch]'") from exc
-        be = TorchBackend("cpu" if base == "torch" else "cuda" + (f":{index}" if index else ""))
+        be = TorchBackend(device="cpu" if base == "torch" else "cuda" + (f":{index}" if index else ""))
     be.calibrated = bool(calibrated)
     with _LOCK:
         _INSTANCES[(name, calibrated)] = be

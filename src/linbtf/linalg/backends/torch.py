@@ -54,7 +54,7 @@ class TorchBackend(Backend):
 
     TN_VARIANTS = ("swapped", "direct")
 
-    def __init__(self, device: str = "cpu"):
+    def __init__(self, *, device: str = "cpu"):
         dev = torch.device(device)
         if dev.type == "cuda":
             if not cuda_available():
