@@ -62,7 +62,8 @@ def main() -> None:
     args = p.parse_args()
     print("machine:", describe())
     kinds = ("wood", "leather", "fabric")
-    db = fit_database(linbtf.synth.iter_database(kinds=kinds, per_kind=args.per_kind, size=args.size, sampling=args.sampling, rng=1),
+    db = fit_database(linbtf.synth.iter_database(kinds=kinds, per_kind=args.per_kind, size=args.size,
+                                                 sampling=args.sampling, rng=1),
                       total=len(kinds) * args.per_kind, rank=256, progress=False)
     held_out = {k: v[-1] for k, v in db.by_kind.items()}
     train_names = [nm for nm in db.names if nm not in held_out.values()]

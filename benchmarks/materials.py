@@ -41,7 +41,8 @@ def main() -> None:
     for kind in args.kinds:
         t0 = time.perf_counter()
         corr, ratio, ranks, err128 = [], [], [], []
-        for btf in linbtf.synth.iter_database(kinds=(kind,), per_kind=args.per_kind, size=args.size, sampling=args.sampling, rng=args.seed):
+        for btf in linbtf.synth.iter_database(kinds=(kind,), per_kind=args.per_kind, size=args.size,
+                                              sampling=args.sampling, rng=args.seed):
             c = btf.to_color_model("ubo2014").data.astype(np.float64)
             u, v = c[1].ravel(), c[2].ravel()
             corr.append(np.corrcoef(u, v)[0, 1])

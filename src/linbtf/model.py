@@ -270,7 +270,8 @@ class LinearModel:
     def truncate(self, k: int) -> "LinearModel":
         """Every channel cut to rank ``min(k, its rank)``."""
         chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
-        return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name, meta=dict(self.meta))
+        return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name,
+                           meta=dict(self.meta))
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",

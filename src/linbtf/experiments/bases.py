@@ -162,7 +162,8 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress,
     """
     from ..synth import iter_database
 
-    source = btfs if btfs is not None else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed)
+    source = btfs if btfs is not None else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling,
+                                                         rng=seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
     db = fit_database(source, total=total, rank=rank, seed=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)

@@ -224,4 +224,5 @@ def database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
         material; use :func:`iter_database` to stream.
     """
     seed = _database_seed(rng, deprecated, "database")
-    return list(iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed, progress=progress))
+    return list(iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed,
+                              progress=progress))
