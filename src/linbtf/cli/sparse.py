@@ -207,7 +207,7 @@ def register_experiments(experiments) -> None:
 
     e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured")
     e.add_argument("--out", default="experiment-sparse", help="output folder")
-    e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief"],
+    e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief", "tile"],
                    help="synthetic kinds")
     e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")

@@ -373,7 +373,7 @@ def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
     return out
 
 
-def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief"),
+def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief", "tile"),
         train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", k: int = 256,
         fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
         psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", rng=0,
