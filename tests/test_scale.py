@@ -527,3 +527,21 @@ def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
                                     check=True).stdout)
     assert got["relative_error"] == ref["relative_error"]      # identical, not merely close
     assert got["passes"]["logY"] < ref["passes"]["logY"]        # finished passes were not redone
+
+
+def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch):
+    """distributed's nannies put OMP/MKL/OPENBLAS_NUM_THREADS=1 into this process' environment; after the
+    cluster the caller's own processes must get the BLAS threads they had (a test of the experiments'
+    workers found the leak: spawned processes ran single-threaded)."""
+    import os
+
+    from linbtf.scale.distributed import _THREAD_ENV, cluster
+
+    for k in _THREAD_ENV:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with cluster(workers=1, memory_limit="1GiB"):
+        inside = {k: os.environ.get(k) for k in _THREAD_ENV}
+    assert {k: os.environ.get(k) for k in _THREAD_ENV} == {"OMP_NUM_THREADS": "3", "MKL_NUM_THREADS": None,
+                                                          "OPENBLAS_NUM_THREADS": None}
+    assert inside["OPENBLAS_NUM_THREADS"] == "1"  # control: distributed did set them while it ran

@@ -47,6 +47,10 @@ def _dask():
     return dask, da, distributed
 
 
+#: Environment variables distributed's nannies set in the parent process for the workers they spawn.
+_THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
 def _limit_blas(threads: int) -> int:
     """Run on each worker: cap its BLAS thread pools (threadpoolctl), return the cap."""
     from threadpoolctl import threadpool_limits
@@ -82,6 +86,10 @@ def cluster(*, scheduler: str | None = None, workers: int | None = None, memory_
         workers = workers or os.cpu_count() or 1
         if workers < 1:
             raise ArgumentError(f"workers must be at least 1, got {workers}")
+        # distributed's nannies set OMP/MKL/OPENBLAS_NUM_THREADS=1 in this process' environment to pass
+        # them to the workers they spawn, and leave them there: every process the caller starts later
+        # (e.g. a ProcessPoolExecutor) would then run single-threaded BLAS. Restored on exit.
+        saved_env = {k: os.environ.get(k) for k in _THREAD_ENV}
         local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                          memory_limit=memory_limit or "auto", dashboard_address=":0")
         client = distributed.Client(local)
@@ -94,6 +102,11 @@ def cluster(*, scheduler: str | None = None, workers: int | None = None, memory_
         client.close()
         if local is not None:
             local.close()
+            for k, v in saved_env.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 def tree_sum(client, futures, *, split_every: int = 4):
