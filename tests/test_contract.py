@@ -235,7 +235,7 @@ def test_no_module_imports_the_package_root():
     assert root_imports("from .. import __version__\n", ROOT / "io" / "npz.py") == {"__version__"}  # control
     assert root_imports("from .. import color\nfrom ..version import __version__\n", ROOT / "io" / "npz.py") == set()
     found = _scan(root_imports)
-    assert found - {("demo.py", "__version__")} == set()   # demo.py: acquisition's (requested in STATUS)
+    assert found == set()
 
 
 def base_class_raises(source: str, path: Path) -> set[str]:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from .version import __version__
 from ._atomic import atomic_write
 from .linalg import psnr, row_errors
 from .model import fit
