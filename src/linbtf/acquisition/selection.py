@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import AcquisitionError
+from ..linalg.kernels import one_thread
 from ..rng import as_generator
 from ..sampling import Sampling
 from .checks import basis_parts, check_budget, check_sampling
@@ -127,10 +128,8 @@ def select(U, budget: int, *, method: str = "greedy", rng=0, groups=None, candid
         candidates = max(64, 2 * k)
     if candidates is not None and candidates < 1:
         raise AcquisitionError(f"candidates must be positive, got {candidates}")
-    from threadpoolctl import threadpool_limits
-
     # Thousands of small factorisations: threads only contend (35x slower on a loaded 2-core machine).
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         return _select(U, budget, method, gen, units, singletons, candidates, sweeps, progress)
 
 

@@ -23,6 +23,7 @@ References
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 
 import numpy as np
@@ -318,8 +319,6 @@ def one_thread(side: int = 0):
     them costs more than it saves when the cores are busy -- the float64 Gram of each B_j^T Q,
     2,304 x 84, took 84 ms threaded and under 2 ms on one thread on the 2-core machine at load 10).
     """
-    import contextlib
-
     global _POOLS
     if side > ONE_THREAD_SIDE:
         return contextlib.nullcontext()

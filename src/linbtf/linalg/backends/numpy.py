@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from ..kernels import one_thread
 from ._base import Backend
 
 __all__ = ["NumpyBackend"]
@@ -64,8 +65,6 @@ class NumpyBackend(Backend):
 
 
 def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    from threadpoolctl import threadpool_limits
-
     m = A.shape[1]
     parts = min(_cores(), max(1, m // 64))
     out = np.empty((m, Y.shape[1]), dtype=np.result_type(A, Y))
@@ -75,7 +74,8 @@ def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
         s = slice(edges[i], edges[i + 1])
         np.matmul(A[:, s].T, Y, out=out[s])
 
-    # One BLAS thread per part: the parts are the parallelism (the limit is process-wide while it holds).
-    with threadpool_limits(1, user_api="blas"):
+    # One BLAS thread per part: the parts are the parallelism (the limit is process-wide while it holds;
+    # kernels.one_thread keeps the scanned thread pools, where threadpool_limits rescans them each call).
+    with one_thread():
         list(_pool().map(part, range(parts)))
     return out
