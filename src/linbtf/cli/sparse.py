@@ -140,7 +140,8 @@ def _cmd_experiment(args) -> int:
         raise ArgumentError("--psm and --no-psm contradict each other")
     if args.no_rti and args.rti:
         raise ArgumentError("--rti and --no-rti contradict each other")
-    res = sparse.run(args.out, kinds=tuple(args.kinds), train_per_kind=args.train_per_kind, size=args.size,
+    kinds = {} if args.kinds is None else {"kinds": tuple(args.kinds)}
+    res = sparse.run(args.out, **kinds, train_per_kind=args.train_per_kind, size=args.size,
                      sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
                      clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,
                      progress=not args.quiet)
@@ -207,8 +208,7 @@ def register_experiments(experiments) -> None:
 
     e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured")
     e.add_argument("--out", default="experiment-sparse", help="output folder")
-    e.add_argument("--kinds", nargs="+", default=["wood", "leather", "fabric", "specular", "relief", "tile"],
-                   help="synthetic kinds")
+    e.add_argument("--kinds", nargs="+", help="synthetic kinds (default: every kind of linbtf.synth.KINDS)")
     e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
     e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES))

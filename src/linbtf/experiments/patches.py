@@ -20,10 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..synth import KINDS
+
 __all__ = ["run"]
 
 
-def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief", "tile"),
+def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         train_per_kind: int = 8, validation_per_kind: int = 2, tests_per_kind: int = 2, size: int = 16,
         sampling: str = "ubo2003", basis_size: int = 128, fractions=(0.02, 0.04, 0.06, 0.10),
         clusters=(1, 2, 4, 8), patch_q: int = 64, candidates: int = 64, seed: int = 0,

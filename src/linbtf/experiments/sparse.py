@@ -55,6 +55,7 @@ from ..errors import AcquisitionError, ArgumentError
 from ..linalg import psnr
 from ..model import fit
 from ..rng import as_generator, seed_of
+from ..synth import KINDS
 
 __all__ = ["run", "PAPER", "METHODS", "evaluate", "psm_part", "rti_part"]
 
@@ -373,7 +374,7 @@ def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
     return out
 
 
-def run(out: str | os.PathLike, *, kinds=("wood", "leather", "fabric", "specular", "relief", "tile"),
+def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", k: int = 256,
         fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
         psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", rng=0,
