@@ -229,15 +229,22 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
     for a in range(0, m, st.block_columns):
         B[:, a:a + st.block_columns] = st.columns(0, a, min(m, a + st.block_columns))
     X = np.random.default_rng(0).standard_normal((m, l), dtype=np.float32)
-    rates = []
+
+    def sgemm_samples(count=3):
+        # The machine's SGEMM at the pass shape; this shared VM's rate drifts by up to 1.5x between
+        # minutes, so it is sampled before the fits and again after them and the best sample is the
+        # reference: the pass rates are quoted against the machine at its fastest, never flattered.
+        rates = []
+        for _ in range(count):
+            ts = time.perf_counter()
+            B @ X
+            rates.append(2.0 * n * m * l / (time.perf_counter() - ts))
+        return rates
+
     load0 = load()
-    for _ in range(3):                               # SGEMM at the pass shape, best of 3
-        ts = time.perf_counter()
-        B @ X
-        rates.append(2.0 * n * m * l / (time.perf_counter() - ts))
-    del X
-    out = {"store": str(path), "n": n, "m": m, "bytes": 4 * n * m, "warm_seconds": warm, "sgemm": max(rates),
-           "sgemm_load": [load0, load()], "reader": reader, "rank": rank, "sketch": l, "power_iters": q,
+    before = sgemm_samples()
+    out = {"store": str(path), "n": n, "m": m, "bytes": 4 * n * m, "warm_seconds": warm,
+           "reader": reader, "rank": rank, "sketch": l, "power_iters": q,
            "budget": budget, "block_columns_store": st.block_columns}
     opts = dict(power_iters=q, oversample=oversample, rng=0)
     ts, load0 = time.perf_counter(), load()
@@ -245,26 +252,36 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
     out["in_memory"] = {"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
                         "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds,
                         "load": [load0, load()]}
-    del B
     ts, load0 = time.perf_counter(), load()
     ooc = outofcore.svd(path, rank, method="randomized", memory=budget, progress=False, **opts)
     i = ooc.info
     out["out_of_core"] = {"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
-                          "gemm_seconds": i.gemm_seconds, "read_seconds": i.read_seconds,
+                          "gemm_seconds": i.gemm_seconds, "step_seconds": i.step_seconds,
+                          "read_seconds": i.read_seconds,
                           "block_columns": i.block_columns, "planned_bytes": i.planned_bytes,
                           "pass_seconds": i.pass_seconds, "load": [load0, load()]}
+    after = sgemm_samples()
+    del B, X
+    out["sgemm_samples"] = {"before": before, "after": after}
+    out["sgemm"] = max(before + after)
+    out["sgemm_load"] = [load0, load()]
     out["ratio"] = out["out_of_core"]["seconds"] / out["in_memory"]["seconds"]
     out["ooc_gemm_vs_sgemm"] = i.gemm_gflops * 1e9 / out["sgemm"]
+    out["in_memory_gemm_vs_sgemm"] = mem.info.gemm_gflops * 1e9 / out["sgemm"]
     out["max_abs_diff"] = {"U": float(np.abs(ooc.U - mem.U).max()), "V": float(np.abs(ooc.V - mem.V).max()),
                            "S_rel": float(np.abs(ooc.S / mem.S - 1).max())}
     im, oc = out["in_memory"], out["out_of_core"]
     print(f"(d) page-cached {4 * n * m / 2**30:.2f} GiB, {n} x {m}, store layout {st.layout}, rank {rank}, "
           f"sketch {l}, q = {q}:\n"
           f"    reader (mapped shards, touched): {reader['rate'] / 2**20:.0f} MiB/s (load {reader['load']})\n"
-          f"    SGEMM at the pass shape: {out['sgemm'] / 1e9:.1f} GFLOP/s (load {out['sgemm_load']})\n"
-          f"    in memory:   {im['seconds']:.1f} s, passes {im['gemm_gflops']:.1f} GFLOP/s (load {im['load']})\n"
-          f"    out of core: {oc['seconds']:.1f} s, passes {oc['gemm_gflops']:.1f} GFLOP/s "
-          f"= {out['ooc_gemm_vs_sgemm']:.0%} of SGEMM, waiting for blocks {oc['read_seconds']:.1f} s, "
+          f"    SGEMM at the pass shape: best {out['sgemm'] / 1e9:.1f} GFLOP/s of "
+          f"{', '.join(f'{r / 1e9:.0f}' for r in before + after)} (3 before the fits, 3 after; "
+          f"load {out['sgemm_load']})\n"
+          f"    in memory:   {im['seconds']:.1f} s, products {im['gemm_gflops']:.1f} GFLOP/s "
+          f"= {out['in_memory_gemm_vs_sgemm']:.0%} of SGEMM (load {im['load']})\n"
+          f"    out of core: {oc['seconds']:.1f} s, products {oc['gemm_gflops']:.1f} GFLOP/s "
+          f"= {out['ooc_gemm_vs_sgemm']:.0%} of SGEMM ({oc['gemm_seconds']:.1f} s of "
+          f"{oc['step_seconds']:.1f} s of block steps), waiting for blocks {oc['read_seconds']:.1f} s, "
           f"blocks of {oc['block_columns']} columns (load {oc['load']})\n"
           f"    out of core / in memory: x{out['ratio']:.2f} (target <= 1.3); "
           f"max |dU| {out['max_abs_diff']['U']:.1e}, |dV| {out['max_abs_diff']['V']:.1e}", file=sys.stderr)

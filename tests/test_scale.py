@@ -221,6 +221,11 @@ def test_out_of_core_equals_in_memory_element_by_element(db, method):
                         rng=np.random.default_rng(11), progress=False)
     assert got.info.passes == ref.info.passes
     _assert_same_factors(got, ref)
+    # One definition of the GEMM rate for every provider: the products with B, their flops counted
+    # by the same closed form as in memory (2 n m columns each), their time a part of the block steps'.
+    i = got.info
+    assert i.gemm_flops == pytest.approx(ref.info.gemm_flops, rel=1e-12)
+    assert 0 < i.gemm_seconds <= i.step_seconds <= sum(i.pass_seconds)
 
 
 def test_tall_out_of_core_and_on_a_cluster_equal_in_memory(small_sampling, tmp_path, client):

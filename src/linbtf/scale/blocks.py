@@ -264,7 +264,7 @@ class BlockPasses:
                 tg = time.perf_counter()
                 with one_thread() if not reads_data else contextlib.nullcontext():
                     step(a, b, block, acc)  # passes over long arrays only: all of it small products
-                self.info.gemm_seconds += time.perf_counter() - tg
+                self.info.step_seconds += time.perf_counter() - tg
                 self.info.gemm_flops += flops_per_col * (b - a)
                 del block
                 if reads_data:
@@ -319,16 +319,32 @@ class BlockPasses:
             self.backend, self.backend_reason = choice.backend, choice.reason
         return self.backend.operand(block)
 
+    def _timed(self, product):
+        """Run ``product()``, a product with the data, and add its time to ``info.gemm_seconds``.
+
+        Only the products with B count, as in the in-memory provider
+        (:class:`~linbtf.linalg.passes.ArrayPasses`), so that ``gemm_gflops``
+        means one thing for every provider; the rest of a block step (sketch
+        generation, finiteness checks, scratch writes, the small Grams) is in
+        ``info.step_seconds`` beside it.
+        """
+        t0 = time.perf_counter()
+        out = product()
+        self.info.gemm_seconds += time.perf_counter() - t0
+        return out
+
     def _right(self, block, X):
         """``B_j @ X`` on the backend."""
-        return self._operand(block, X.shape[1]).right(X)
+        op = self._operand(block, X.shape[1])
+        return self._timed(lambda: op.right(X))
 
     def _left(self, block, Y, *, direct: bool = False):
         """``B_j^T @ Y`` on the backend; ``direct``: on numpy as the transposed call ``B_j.T @ Y``
         (the orientation the engine measured fastest for that block product; see rmatmul)."""
         if direct and getattr(self.backend, "name", None) == "numpy" and not self.backend.calibrated:
-            return block.T @ Y
-        return self._operand(block, Y.shape[1]).left(Y)
+            return self._timed(lambda: block.T @ Y)
+        op = self._operand(block, Y.shape[1])
+        return self._timed(lambda: op.left(Y))
 
     def orthonormalize_short(self, Y):
         """Q, R of a short-side (r x l) array from its float64 Gram, products on the backend
@@ -411,7 +427,7 @@ class BlockPasses:
 
         def step(a, b, block, acc):
             acc["norm2"] += self._finite(np.einsum("ij,ij->", block, block, dtype=np.float64), a, b)
-            add_gram(acc["G"], block)
+            self._timed(lambda: add_gram(acc["G"], block))
 
         acc = self._run("gram", {"G": np.zeros((n, n)), "norm2": np.zeros(())}, step,
                         flops_per_col=2.0 * n * n)

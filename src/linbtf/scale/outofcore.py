@@ -65,6 +65,10 @@ class OutOfCoreInfo(SvdInfo):
         Bytes of B read, all passes.
     read_seconds : float
         Time spent waiting for blocks (not hidden behind computation).
+    step_seconds : float
+        Time of the block steps: the products with B (``gemm_seconds``, as
+        for every provider) plus the small work around them (sketch
+        generation, finiteness checks, scratch writes, the l x l Grams).
     blocks_done, blocks_resumed : int
         Blocks processed in this run, and blocks skipped because a checkpoint
         had them.
@@ -79,6 +83,7 @@ class OutOfCoreInfo(SvdInfo):
     planned_bytes: int = 0
     bytes_read: int = 0
     read_seconds: float = 0.0
+    step_seconds: float = 0.0
     blocks_done: int = 0
     blocks_resumed: int = 0
     norm2: float = float("nan")
