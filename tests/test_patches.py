@@ -51,7 +51,7 @@ def test_patches_experiment_end_to_end(tmp_path, small_sampling):
     from linbtf.experiments import patches
 
     res = patches.run(tmp_path, kinds=("wood",), train_per_kind=2, validation_per_kind=1, tests_per_kind=1, size=8,
-                      sampling=small_sampling, basis_size=16, fractions=(0.1, 0.3), clusters=(1, 2), patch_q=8,
+                      sampling=small_sampling, k=16, fractions=(0.1, 0.3), clusters=(1, 2), patch_q=8,
                       candidates=16, progress=False)
     on_disk = json.loads((tmp_path / "patches.json").read_text())
     assert on_disk["kinds"]["wood"]["results"][0]["budget"] == round(0.1 * 361)
@@ -60,3 +60,11 @@ def test_patches_experiment_end_to_end(tmp_path, small_sampling):
         assert r["chosen_clusters"] <= min(held, key=held.get)  # refit may leave a cluster empty, never add one
         assert r["winner"] == ("patch" if r["patch"] < r["map"] else "class basis (map)")
     assert "apparent BTF" in (tmp_path / "report.html").read_text()
+    # the former keywords still work, with a warning, and give the same run; an unknown one is refused
+    with pytest.warns(DeprecationWarning, match="basis_size"), pytest.warns(DeprecationWarning, match="seed"):
+        old = patches.run(tmp_path / "old", kinds=("wood",), train_per_kind=2, validation_per_kind=1,
+                          tests_per_kind=1, size=8, sampling=small_sampling, basis_size=16, seed=0,
+                          fractions=(0.1, 0.3), clusters=(1, 2), patch_q=8, candidates=16, progress=False)
+    assert old["kinds"] == res["kinds"] and old["config"] == res["config"]
+    with pytest.raises(TypeError, match="bassis_size"):
+        patches.run(tmp_path / "typo", bassis_size=16)

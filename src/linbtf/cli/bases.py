@@ -146,8 +146,8 @@ def _cmd_experiment_patches(args) -> int:
         raise ArgumentError(f"--fractions must lie in (0, 1], got {bad[0]}")
     res = patches.run(args.out, kinds=args.kinds, train_per_kind=args.train_per_kind,
                       validation_per_kind=args.validation_per_kind, tests_per_kind=args.tests_per_kind,
-                      size=args.size, sampling=args.sampling, basis_size=args.basis_size, fractions=args.fractions,
-                      clusters=args.clusters, patch_q=args.patch_q, seed=args.seed, progress=not args.quiet)
+                      size=args.size, sampling=args.sampling, k=args.basis_size, fractions=args.fractions,
+                      clusters=args.clusters, patch_q=args.patch_q, rng=args.seed, progress=not args.quiet)
     for kind, e in res["kinds"].items():
         for r in e["results"]:
             print(f"{kind:>8} {100 * r['fraction']:5.1f} %: class basis (MAP) {r['map']:.4f}, apparent BTF "

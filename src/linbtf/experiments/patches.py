@@ -27,9 +27,9 @@ __all__ = ["run"]
 
 def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         train_per_kind: int = 8, validation_per_kind: int = 2, tests_per_kind: int = 2, size: int = 16,
-        sampling: str = "ubo2003", basis_size: int = 128, fractions=(0.02, 0.04, 0.06, 0.10),
-        clusters=(1, 2, 4, 8), patch_q: int = 64, candidates: int = 64, seed: int = 0,
-        progress: bool = True) -> dict:
+        sampling: str = "ubo2003", k: int = 128, fractions=(0.02, 0.04, 0.06, 0.10),
+        clusters=(1, 2, 4, 8), patch_q: int = 64, candidates: int = 64, rng=0,
+        progress: bool = True, **deprecated) -> dict:
     """Run the comparison; write ``patches.json`` and ``report.html`` into ``out``.
 
     Parameters
@@ -42,8 +42,9 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         Texels per side.
     sampling : str
         Sampling preset.
-    basis_size : int
-        Class basis size k (capped by the training data).
+    k : int
+        Class basis size (capped by the training data). Formerly
+        ``basis_size=`` (still accepted, with a DeprecationWarning).
     fractions : sequence of float
         Fractions of the images measured.
     clusters : sequence of int
@@ -52,6 +53,12 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         Dimension of each cluster's affine model.
     candidates : int
         Random candidates the greedy row selection scores per step.
+    rng : numpy.random.Generator or int
+        Random state (:func:`linbtf.rng.as_generator`): every kind's
+        materials, fits, selection and patch clusters draw from the one seed
+        :func:`linbtf.rng.seed_of` takes from it, as in
+        :func:`linbtf.experiments.sparse.run`. Formerly ``seed=`` (still
+        accepted, with a DeprecationWarning).
 
     Returns
     -------
@@ -68,8 +75,16 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     from ..model import fit
     from ..report import Report
     from ..synth import iter_database
+    from ..deprecation import renamed_keyword
+    from ..rng import seed_of
     from .sparse import evaluate
 
+    rest = dict(deprecated)
+    former_seed = {n: rest.pop(n) for n in ("seed",) if n in rest}
+    # the first call also refuses any other unknown keyword (as Python would)
+    basis_size = renamed_keyword(rest, "basis_size", "k", None, "experiments.patches.run") or k
+    old_seed = renamed_keyword(former_seed, "seed", "rng", None, "experiments.patches.run")
+    seed = seed_of(rng if old_seed is None else old_seed)
     if min(train_per_kind, validation_per_kind, tests_per_kind) < 1:
         raise ShapeError("every kind needs at least one training, one validation and one test material")
     t0 = time.perf_counter()
@@ -78,9 +93,10 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     total = train_per_kind + validation_per_kind + tests_per_kind
     res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind,
                       "validation_per_kind": validation_per_kind, "tests_per_kind": tests_per_kind, "size": size,
-                      "sampling": getattr(sampling, "name", sampling), "basis_size": basis_size,
+                      "sampling": getattr(sampling, "name", sampling), "k": basis_size,
                       "fractions": list(fractions),
-                      "clusters": list(clusters), "patch_q": patch_q, "seed": seed}, "kinds": {}}
+                      "clusters": list(clusters), "patch_q": patch_q, "candidates": candidates,
+                      "seed": seed}, "kinds": {}}
     for kind in tqdm(kinds, desc="kinds", unit="kind", disable=not progress):
         mats = list(iter_database(kinds=[kind], per_kind=total, size=size, sampling=sampling, rng=seed))
         logs = [np.ascontiguousarray(b.to_color_model("ubo2014").matrix("logY")) for b in mats]
