@@ -2,6 +2,7 @@
 
     python results/readme_numbers.py sparse results/experiment-sparse/results.json WALL LOAD [WORKERS]
     python results/readme_numbers.py multiplex results/experiment-multiplex/results.json WALL LOAD
+    python results/readme_numbers.py bases results/experiment-bases/results.json WALL LOAD
 
 prints the Markdown block that README.md's "What the paper found" sections carry (WALL and LOAD are the
 run's wall time and load average, as text); paste it over the old block after a rerun.
@@ -208,10 +209,57 @@ def multiplex_block(res, wall, load):
     return "\n".join(out)
 
 
+def bases_block(res, wall, load):
+    """The table of `linbtf experiment bases` (the paper's section 3.2 / Figure 3) beside the paper's."""
+    kinds = res["kinds"]
+    n = res["n"]
+    k_max = max(res["sizes"]) if res["sizes"] else None
+
+    def match(e):
+        return f"{e['size_matching_reference']:,}" if e["size_matching_reference"] else f"> {k_max:,}"
+
+    cls = ", ".join(f"{kd} {match(e['class'])}" for kd, e in kinds.items())
+    glb = ", ".join(f"{kd} {match(e['global'])}" for kd, e in kinds.items())
+    red = [e[w]["dimensionality_reduction"] for e in kinds.values() for w in ("class", "global")
+           if e[w]["dimensionality_reduction"] is not None]
+    better = []
+    for kd, e in kinds.items():
+        c, g = e["class"]["error_at_size"], e["global"]["error_at_size"]
+        sizes = [s for s in c if s in g]
+        cross = [s for s in sizes if g[s] < c[s]]
+        at = {s: f"{s}: {g[s]:.4f} global against {c[s]:.4f} class" for s in sizes}
+        if not cross:
+            better.append(f"{kd}: class better at every size up to {int(sizes[-1]):,} ({at[sizes[-1]]})")
+        elif len(cross) == len(sizes):
+            better.append(f"{kd}: global better at every size ({at[sizes[0]]})")
+        else:
+            better.append(f"{kd}: class better up to {int(sizes[sizes.index(cross[0]) - 1]):,}, global from "
+                          f"{int(cross[0]):,} ({at[cross[0]]}; {at[sizes[-1]]})")
+    rank = res["reference_rank"]
+    refs = ", ".join(f"{kd} {e['reference_error']:.4f}" for kd, e in kinds.items())
+    mats = len(res["materials"])
+    out = [f"`linbtf experiment bases --out results/experiment-bases --resume` at its defaults ({mats} synthetic "
+           f"materials of issue 17, {len(kinds)} kinds, on `{res['sampling']}`, n = {n:,}, rank-{res['rank']} "
+           f"per-material log Y fits, {res['rounds']} rounds with one held-out material per kind; {wall} wall, "
+           f"load {load}; `results/experiment-bases/`). The reference is each test material's own rank-{rank} "
+           f"SVD (mean error {refs}):",
+           "",
+           "| | paper (Dome II, real materials) | linbtf (synthetic) |",
+           "| --- | --- | --- |",
+           f"| basis size matching the test material's own rank-{rank} SVD | {res['paper']['basis_size_matching_rank128']} "
+           f"| class: {cls}; global: {glb} |",
+           f"| dimensionality reduction at that size | {res['paper']['dimensionality_reduction']} | "
+           + (f"{100 * min(red):.1f} % to {100 * max(red):.1f} % |" if red else "- |"),
+           f"| global against class bases | {res['paper']['global_vs_class']} | {'; '.join(better)} |"]
+    return "\n".join(out)
+
+
 if __name__ == "__main__":
     which, path, wall, load = sys.argv[1:5]
     res = json.load(open(path))
     if which == "sparse":
         print(sparse_block(res, wall, load, *(int(w) for w in sys.argv[5:6])))
+    elif which == "bases":
+        print(bases_block(res, wall, load))
     else:
         print(multiplex_block(res, wall, load))
