@@ -7,7 +7,7 @@
 prints the Markdown block that README.md's "What the paper found" sections carry (WALL and LOAD are the
 run's wall time and load average, as text); paste it over the old block after a rerun.
 """
-import json, sys
+import json, os, sys
 import numpy as np
 
 BASIS = ("pinv", "tikhonov", "map")
@@ -17,7 +17,7 @@ def pct(v, d=1):
     return f"{100 * v:.{d}f} %"
 
 
-def sparse_block(res, wall, load, workers=7):
+def sparse_block(res, wall, load, workers=7, hl=None):
     c = res["config"]
     syn = res["synthetic"]["kinds"]
     fr = res["at_figure_fraction"]["fraction"]
@@ -55,12 +55,26 @@ def sparse_block(res, wall, load, workers=7):
     out.append(f"| simple and moderate materials at ~6 % | good (processed wood, leather) | best basis method at {fr:.0%}: "
                + ", ".join(f"{k} {pct(bestv(k, fr))} ({bestv(k, fr) / syn[k]['projection_error']:.2f}x its basis floor)" for k in simple) + " |")
     if "specular" in syn:
-        if "tile" in syn:
+        if "tile" in syn and hl is not None:
+            def lin(kind):
+                r = next(r for r in hl["kinds"][kind]["map"] if abs(r["fraction"] - fr) < 1e-9)
+                return r["linear_y"]
+            easy = ", ".join(f"{k} {pct(lin(k))}" for k in simple if k in hl["kinds"])
+            t = hl["kinds"]["tile"]
+            out.append(f"| very specular materials | break down (wall tiles) | in log Y (the table above) `tile` at "
+                       f"{fr:.0%} is only {at('tile', 'map', fr) / syn['tile']['projection_error']:.2f}x its floor; in "
+                       f"linear Y (what a rendering shows; `results/highlights.py`) MAP's relative error at {fr:.0%} is "
+                       f"{pct(lin('tile'), 0)} for the tile and {pct(lin('specular'), 0)} for the metal, "
+                       f"against {easy}: the breakdown reproduces, hidden by log Y, where the near-mirror "
+                       f"highlights (the brightest 1 % of entries, {pct(t['highlight_share_of_linear_y_energy'], 2)} of "
+                       f"the tile's linear energy) weigh {pct(t['highlight_share_of_log_y_deviation'])} of the "
+                       f"deviation; the class basis itself cannot place a new tile's highlights (its floor in "
+                       f"linear Y is {pct(t['floor']['linear_y'], 0)}) |")
+        elif "tile" in syn:
             out.append(f"| very specular materials | break down (wall tiles) | `tile` (glazed, roughness <= 0.05) at "
                        f"{fr:.0%}: MAP {pct(at('tile', 'map', fr))}, {at('tile', 'map', fr) / syn['tile']['projection_error']:.2f}x "
                        f"its basis floor of {pct(syn['tile']['projection_error'])}; `specular` {pct(bestv('specular', fr))} "
-                       f"(floor {pct(syn['specular']['projection_error'])}): the breakdown does not reproduce here "
-                       f"(issue 17, open) |")
+                       f"(floor {pct(syn['specular']['projection_error'])}) in log Y |")
         else:
             out.append(f"| very specular materials | break down (wall tiles) | `specular` at {fr:.0%}: {pct(bestv('specular', fr))} "
                        f"(floor {pct(syn['specular']['projection_error'])}); the synthetic kind is not a wall tile |")
@@ -258,7 +272,10 @@ if __name__ == "__main__":
     which, path, wall, load = sys.argv[1:5]
     res = json.load(open(path))
     if which == "sparse":
-        print(sparse_block(res, wall, load, *(int(w) for w in sys.argv[5:6])))
+        # the highlights' scores (results/highlights.py) beside results.json, where they were made
+        hl_path = os.path.join(os.path.dirname(path), "highlights.json")
+        hl = json.load(open(hl_path)) if os.path.exists(hl_path) else None
+        print(sparse_block(res, wall, load, *(int(w) for w in sys.argv[5:6]), hl=hl))
     elif which == "bases":
         print(bases_block(res, wall, load))
     else:
