@@ -275,3 +275,37 @@ def test_database_seed_is_now_rng(small_sampling):
     assert next(linbtf.synth.iter_database(rng=gen, **opts)).data.shape == new[0].data.shape
     with pytest.raises(ArgumentError, match="rng"):
         linbtf.synth.database(rng=-1, **opts)
+
+
+def test_worley_equals_the_all_seeds_formula_and_its_memory_does_not_grow_with_the_seeds():
+    """Cellular noise in seed chunks: the same distances as all seeds at once, in bounded memory.
+
+    All seeds at once needed 8 n_points h w bytes per temporary (15 GB for a 400 x 400 leather,
+    which killed the full UBO2014 benchmark); the chunked loop keeps the two nearest so far.
+    """
+    import tracemalloc
+
+    from linbtf.synth.noise import worley
+
+    def reference(shape, n_points, rng):  # every seed's distance at once, fully sorted
+        h, w = shape
+        seeds = rng.uniform(0, 1, (n_points, 2)) * (h, w)
+        y, x = np.mgrid[0:h, 0:w]
+        dy, dx = np.abs(y[None] - seeds[:, 0, None, None]), np.abs(x[None] - seeds[:, 1, None, None])
+        d = np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))
+        order = np.argsort(d, axis=0)[:2]
+        d2 = np.take_along_axis(d, order, axis=0)
+        return d2[0], d2[1], order[0]
+
+    for shape, n in (((24, 40), 2), ((24, 40), 9), ((300, 300), 200)):  # one chunk; and 3 chunks of 93
+        got, want = worley(shape, n, np.random.default_rng(3)), reference(shape, n, np.random.default_rng(3))
+        for g, r in zip(got, want):
+            np.testing.assert_array_equal(g, r)
+    peaks = []
+    for n in (150, 600):  # 400 x 400: chunks of 52 seeds
+        tracemalloc.start()
+        worley((400, 400), n, np.random.default_rng(1))
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    assert peaks[1] < 1.3 * peaks[0]          # all seeds at once: 4x
+    assert peaks[1] < 600 * 400 * 400 * 8      # below one all-seeds temporary

@@ -65,16 +65,31 @@ def worley(shape, n_points: int, rng: np.random.Generator):
     n_points = max(2, int(n_points))
     seeds = rng.uniform(0, 1, (n_points, 2)) * (h, w)
     y, x = np.mgrid[0:h, 0:w]
-    # Minimum-image distances on the torus; one (n_points, h, w) temporary at these sizes is small.
-    dy = np.abs(y[None] - seeds[:, 0, None, None])
-    dx = np.abs(x[None] - seeds[:, 1, None, None])
-    d = np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))
-    order = np.argpartition(d, 1, axis=0)[:2]
-    d2 = np.take_along_axis(d, order, axis=0)
-    swap = d2[0] > d2[1]
-    f1 = np.where(swap, d2[1], d2[0])
-    f2 = np.where(swap, d2[0], d2[1])
-    cell = np.where(swap, order[1], order[0])
+    # The seeds in chunks, keeping the two nearest so far: (chunk, h, w) temporaries of at most
+    # ~64 MB each. All seeds at once took 8 n_points h w bytes per temporary, several times over:
+    # 15 GB at 400 x 400 texels (1,800 cells), which the full UBO2014 material was killed for.
+    # Each distance is computed by the same operations, so f1 and f2 do not depend on the chunking.
+    step = max(1, (1 << 23) // (h * w))
+    f1 = np.full((h, w), np.inf)
+    f2 = np.full((h, w), np.inf)
+    cell = np.zeros((h, w), dtype=np.intp)
+    for a in range(0, n_points, step):
+        sd = seeds[a:a + step]
+        dy = np.abs(y[None] - sd[:, 0, None, None])
+        dx = np.abs(x[None] - sd[:, 1, None, None])
+        d = np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))
+        if d.shape[0] > 1:
+            order = np.argpartition(d, 1, axis=0)[:2]
+            d2 = np.take_along_axis(d, order, axis=0)
+            swap = d2[0] > d2[1]
+            c1, c2 = np.where(swap, d2[1], d2[0]), np.where(swap, d2[0], d2[1])
+            i1 = np.where(swap, order[1], order[0]) + a
+        else:
+            c1, c2, i1 = d[0], np.full((h, w), np.inf), np.full((h, w), a, dtype=np.intp)
+        closer = c1 < f1          # the chunk's nearest beats the nearest so far
+        f2 = np.where(closer, np.minimum(f1, c2), np.minimum(f2, c1))
+        cell = np.where(closer, i1, cell)
+        f1 = np.where(closer, c1, f1)
     return f1, f2, cell
 
 
