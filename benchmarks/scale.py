@@ -13,8 +13,10 @@
     (read once before), the out-of-core fit against the in-memory engine on
     the same matrix (same rank, sketch, power iterations and seed), their
     passes' GEMM rates against the machine's SGEMM rate at the pass shape,
-    and the element-wise agreement of their factors. ``--only-page-cached``
-    runs this part alone.
+    and the element-wise agreement of their factors. Each fit runs
+    ``--page-cached-repeat`` times (default 3), alternating, and the fastest
+    of each is compared; SGEMM is sampled before and after the fits and the
+    best sample is the reference. ``--only-page-cached`` runs this part alone.
 (b) The same fit on a LocalCluster of 1 and of 2 workers
     (:func:`linbtf.scale.distributed.svd`) against the single-process path,
     (c) and dask's own ``dask.array.linalg.svd_compressed`` on the same store
@@ -205,7 +207,8 @@ def load() -> float:
     return round(os.getloadavg()[0], 2)
 
 
-def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, budget: int) -> dict:
+def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, budget: int,
+                repeat: int = 3) -> dict:
     """(d): out of core against in memory on a page-cached store, in this process, one after the other."""
     from linbtf.io.store import BtfStore
     from linbtf.linalg import truncated_svd
@@ -247,27 +250,35 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
            "reader": reader, "rank": rank, "sketch": l, "power_iters": q,
            "budget": budget, "block_columns_store": st.block_columns}
     opts = dict(power_iters=q, oversample=oversample, rng=0)
-    ts, load0 = time.perf_counter(), load()
-    mem = truncated_svd(B, rank, method="randomized", **opts)
-    out["in_memory"] = {"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
-                        "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds,
-                        "load": [load0, load()]}
-    ts, load0 = time.perf_counter(), load()
-    ooc = outofcore.svd(path, rank, method="randomized", memory=budget, progress=False, **opts)
-    i = ooc.info
-    out["out_of_core"] = {"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
-                          "gemm_seconds": i.gemm_seconds, "step_seconds": i.step_seconds,
-                          "read_seconds": i.read_seconds,
-                          "block_columns": i.block_columns, "planned_bytes": i.planned_bytes,
-                          "pass_seconds": i.pass_seconds, "load": [load0, load()]}
+    # Each fit is 2-3 s on the quiet machine, where this VM's rate drifts by up to 1.5x within a
+    # minute: both fits run ``repeat`` times, alternating, and the fastest of each is compared.
+    mems, oocs = [], []
+    for _ in range(repeat):
+        ts, load0 = time.perf_counter(), load()
+        mem = truncated_svd(B, rank, method="randomized", **opts)
+        mems.append({"seconds": time.perf_counter() - ts, "passes": mem.info.passes,
+                     "gemm_gflops": mem.info.gemm_gflops, "gemm_seconds": mem.info.gemm_seconds,
+                     "load": [load0, load()]})
+        ts, load0 = time.perf_counter(), load()
+        ooc = outofcore.svd(path, rank, method="randomized", memory=budget, progress=False, **opts)
+        i = ooc.info
+        oocs.append({"seconds": time.perf_counter() - ts, "passes": i.passes, "gemm_gflops": i.gemm_gflops,
+                     "gemm_seconds": i.gemm_seconds, "step_seconds": i.step_seconds,
+                     "read_seconds": i.read_seconds,
+                     "block_columns": i.block_columns, "planned_bytes": i.planned_bytes,
+                     "pass_seconds": i.pass_seconds, "load": [load0, load()]})
+    out["in_memory"] = min(mems, key=lambda r: r["seconds"])
+    out["out_of_core"] = min(oocs, key=lambda r: r["seconds"])
+    out["in_memory_seconds_all"] = [r["seconds"] for r in mems]
+    out["out_of_core_seconds_all"] = [r["seconds"] for r in oocs]
     after = sgemm_samples()
     del B, X
     out["sgemm_samples"] = {"before": before, "after": after}
     out["sgemm"] = max(before + after)
     out["sgemm_load"] = [load0, load()]
     out["ratio"] = out["out_of_core"]["seconds"] / out["in_memory"]["seconds"]
-    out["ooc_gemm_vs_sgemm"] = i.gemm_gflops * 1e9 / out["sgemm"]
-    out["in_memory_gemm_vs_sgemm"] = mem.info.gemm_gflops * 1e9 / out["sgemm"]
+    out["ooc_gemm_vs_sgemm"] = out["out_of_core"]["gemm_gflops"] * 1e9 / out["sgemm"]
+    out["in_memory_gemm_vs_sgemm"] = out["in_memory"]["gemm_gflops"] * 1e9 / out["sgemm"]
     out["max_abs_diff"] = {"U": float(np.abs(ooc.U - mem.U).max()), "V": float(np.abs(ooc.V - mem.V).max()),
                            "S_rel": float(np.abs(ooc.S / mem.S - 1).max())}
     im, oc = out["in_memory"], out["out_of_core"]
@@ -283,7 +294,9 @@ def page_cached(folder: Path, gib: float, rank: int, oversample: int, q: int, bu
           f"= {out['ooc_gemm_vs_sgemm']:.0%} of SGEMM ({oc['gemm_seconds']:.1f} s of "
           f"{oc['step_seconds']:.1f} s of block steps), waiting for blocks {oc['read_seconds']:.1f} s, "
           f"blocks of {oc['block_columns']} columns (load {oc['load']})\n"
-          f"    out of core / in memory: x{out['ratio']:.2f} (target <= 1.3); "
+          f"    out of core / in memory: x{out['ratio']:.2f} (target <= 1.3), fastest of {repeat} each (in memory "
+          f"{', '.join(f'{t:.2f}' for t in out['in_memory_seconds_all'])} s, out of core "
+          f"{', '.join(f'{t:.2f}' for t in out['out_of_core_seconds_all'])} s); "
           f"max |dU| {out['max_abs_diff']['U']:.1e}, |dV| {out['max_abs_diff']['V']:.1e}", file=sys.stderr)
     return out
 
@@ -319,6 +332,7 @@ def main():
     p.add_argument("--page-cached", type=float, default=1.0, help="(d): GiB of the page-cached store (0: skip)")
     p.add_argument("--page-cached-budget", default="1G", help="(d): memory budget of the out-of-core fit")
     p.add_argument("--only-page-cached", action="store_true", help="run (d) alone")
+    p.add_argument("--page-cached-repeat", type=int, default=3, help="(d): runs of each fit, the fastest compared")
     p.add_argument("--out", default=str(HERE / "results" / "scale.json"))
     args = p.parse_args()
     folder = Path(args.dir)
@@ -327,7 +341,8 @@ def main():
         print(f"command: {' '.join([sys.executable, *sys.argv])}", file=sys.stderr)
         res = {"machine": describe(), "command": sys.argv, "page_cached": page_cached(folder, args.page_cached, args.rank,
                                                                  args.oversample, args.power_iters,
-                                                                 parse_bytes(args.page_cached_budget))}
+                                                                 parse_bytes(args.page_cached_budget),
+                                                                 repeat=args.page_cached_repeat)}
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(res, indent=1))
         print(f"wrote {args.out}", file=sys.stderr)
@@ -385,7 +400,7 @@ def main():
         res["cluster"] = {"cap": cc.limit, "cap_kind": cc.kind, "memory_per_worker": per_worker, "runs": runs}
     if args.page_cached:
         res["page_cached"] = page_cached(folder, args.page_cached, args.rank, args.oversample, args.power_iters,
-                                         parse_bytes(args.page_cached_budget))
+                                         parse_bytes(args.page_cached_budget), repeat=args.page_cached_repeat)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"wrote {args.out}", file=sys.stderr)
