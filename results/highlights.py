@@ -30,16 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from linbtf.acquisition import sparse as sp
-from linbtf.basis import train
 from linbtf.color import EPS
-from linbtf.experiments.sparse import FRACTIONS
-from linbtf.model import fit
+from linbtf.experiments.sparse import FRACTIONS, kind_setup
 from linbtf.rng import as_generator, seed_of
-from linbtf.synth import KINDS, iter_database
-
-
-def log_y(btf) -> np.ndarray:
-    return np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))
+from linbtf.synth import KINDS
 
 
 def scores(R: np.ndarray, B: np.ndarray, Y: np.ndarray, hl: np.ndarray) -> dict:
@@ -54,23 +48,16 @@ def scores(R: np.ndarray, B: np.ndarray, Y: np.ndarray, hl: np.ndarray) -> dict:
 
 def kind_part(kind: str, *, train_per_kind: int, size: int, sampling: str, k: int, fractions, candidates: int,
               seed: int, quantile: float) -> dict:
-    """One kind, as `linbtf experiment sparse` runs it (experiments/sparse.py, _synthetic)."""
-    mats = list(iter_database(kinds=[kind], per_kind=train_per_kind + 1, size=size, sampling=sampling, rng=seed))
-    *training, test = mats
-    train_B = [log_y(b) for b in training]
-    models = [fit(b, min(k, b.n, b.m), channel="logY", rng=seed) for b in training]
-    U = train(models, min(k, sum(m["logY"].rank for m in models)), name=f"{kind}-class")
-    B32 = log_y(test)
+    """One kind, as `linbtf experiment sparse` runs it (the same setup: experiments.sparse.kind_setup)."""
+    _, _, test, U, B32, budgets, order, prior = kind_setup(
+        kind, train_per_kind=train_per_kind, size=size, sampling=sampling, k=k, fractions=fractions,
+        candidates=candidates, seed=seed, rng=as_generator(seed))
     B = B32.astype(np.float64)
-    n = B.shape[0]
-    budgets = [max(1, int(round(f * n))) for f in fractions]
-    order = sp.select(U, max(budgets), method="greedy", rng=as_generator(seed), candidates=candidates)
-    prior = sp.coefficient_prior(U, train_B)
     Y = np.exp(B) - EPS
     hl = Y >= np.quantile(Y, quantile)
     dev = (B - B.mean()) ** 2
     Uf = U.U.astype(np.float64)
-    out = {"test": test.name, "k": U.k, "n": n, "m": B.shape[1], "highlight_entries": int(hl.sum()),
+    out = {"test": test.name, "k": U.k, "n": B.shape[0], "m": B.shape[1], "highlight_entries": int(hl.sum()),
            "highlight_share_of_linear_y_energy": float(np.sum(Y[hl] ** 2) / np.sum(Y ** 2)),
            "highlight_share_of_log_y_deviation": float(np.sum(dev[hl]) / np.sum(dev)),
            "floor": scores(Uf @ (Uf.T @ B), B, Y, hl), "map": []}

@@ -130,7 +130,7 @@ def _function_of(source: str, line: int) -> str:
 
 # Bare raises that are protocols, not refusals: Python's own contract for these hooks.
 PROTOCOL_RAISES = {
-    ("deprecation.py", "TypeError@renamed_keyword"),   # an unknown keyword is a TypeError, as Python says
+    ("deprecation.py", "TypeError@renamed_keywords"),   # an unknown keyword is a TypeError, as Python says
     ("experiments/multiplex.py", "TypeError@_json_default"),  # json.dumps' default= hook protocol
 }
 # Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.

@@ -75,15 +75,14 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     from ..model import fit
     from ..report import Report
     from ..synth import iter_database
-    from ..deprecation import renamed_keyword
+    from ..deprecation import renamed_keywords
     from ..rng import seed_of
     from .sparse import evaluate
 
-    rest = dict(deprecated)
-    former_seed = {n: rest.pop(n) for n in ("seed",) if n in rest}
-    # the first call also refuses any other unknown keyword (as Python would)
-    basis_size = renamed_keyword(rest, "basis_size", "k", None, "experiments.patches.run") or k
-    old_seed = renamed_keyword(former_seed, "seed", "rng", None, "experiments.patches.run")
+    former = renamed_keywords(deprecated, {"basis_size": ("k", None), "seed": ("rng", None)},
+                              "experiments.patches.run")
+    basis_size = former["basis_size"] or k
+    old_seed = former["seed"]
     seed = seed_of(rng if old_seed is None else old_seed)
     if min(train_per_kind, validation_per_kind, tests_per_kind) < 1:
         raise ShapeError("every kind needs at least one training, one validation and one test material")

@@ -50,14 +50,14 @@ import numpy as np
 from .._atomic import atomic_write
 from ..acquisition import sparse as sp
 from ..basis import Basis, train, train_gram
-from ..deprecation import renamed_keyword
+from ..deprecation import renamed_keywords
 from ..errors import AcquisitionError, ArgumentError
 from ..linalg import psnr
 from ..model import fit
 from ..rng import as_generator, seed_of
 from ..synth import KINDS
 
-__all__ = ["run", "PAPER", "METHODS", "evaluate", "psm_part", "rti_part"]
+__all__ = ["run", "PAPER", "METHODS", "evaluate", "kind_setup", "psm_part", "rti_part"]
 
 #: What the paper reports (section 4.1), for the side-by-side in the results.
 PAPER = {
@@ -163,30 +163,61 @@ def _log_y(btf) -> np.ndarray:
     return np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))
 
 
+def kind_setup(kind: str, *, train_per_kind: int, size: int, sampling, k: int, fractions, candidates: int,
+               seed: int, rng: np.random.Generator):
+    """One kind of the synthetic protocol: materials, class basis, budgets, greedy rows and prior.
+
+    ``train_per_kind`` materials of ``kind`` train a log Y class basis of up
+    to ``k`` vectors and one more is held out; the greedy selection (which
+    draws from ``rng``) orders the rows for the largest budget, and the
+    training coefficients give the prior. :func:`run` and
+    ``results/highlights.py`` share it, so both score the same reconstructions.
+
+    Returns
+    -------
+    training : list of Btf
+    train_B : list of ndarray (n, m)
+        The training materials' log Y.
+    test : Btf
+    U : Basis
+    B : ndarray, shape (n, m)
+        The held-out material's log Y.
+    budgets : list of int
+        Images measured at each fraction.
+    order : ndarray of int
+        Greedy rows for the largest budget (each smaller budget takes a prefix).
+    prior : (mean, var)
+    """
+    from ..synth import iter_database
+
+    mats = list(iter_database(kinds=[kind], per_kind=train_per_kind + 1, size=size, sampling=sampling, rng=seed))
+    *training, test = mats
+    train_B = [_log_y(b) for b in training]
+    models = [fit(b, min(k, b.n, b.m), channel="logY", rng=seed) for b in training]
+    U = train(models, min(k, sum(m["logY"].rank for m in models)), name=f"{kind}-class")
+    B = _log_y(test)
+    budgets = [max(1, int(round(f * B.shape[0]))) for f in fractions]
+    order = sp.select(U, max(budgets), method="greedy", rng=rng, candidates=candidates)
+    return training, train_B, test, U, B, budgets, order, sp.coefficient_prior(U, train_B)
+
+
 def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q,
                seed, progress):
     from tqdm.auto import tqdm
 
     from ..report import sparse as sparse_figures
-    from ..synth import iter_database
 
     out = {"kinds": {}}
     panels, shapes, samplings, pairs = {}, {}, {}, {}
     fig_fraction = min(fractions, key=lambda f: abs(f - 0.06))
     for kind in tqdm(kinds, desc="kinds", unit="kind", disable=not progress):
         t0 = time.perf_counter()
-        mats = list(iter_database(kinds=[kind], per_kind=train_per_kind + 1, size=size, sampling=sampling, rng=seed))
-        *training, test = mats
-        train_B = [_log_y(b) for b in training]
-        models = [fit(b, min(basis_size, b.n, b.m), channel="logY", rng=seed) for b in training]
-        U = train(models, min(basis_size, sum(m["logY"].rank for m in models)), name=f"{kind}-class")
-        B = _log_y(test)
-        n = B.shape[0]
-        budgets = [max(1, int(round(f * n))) for f in fractions]
         gen = as_generator(seed)
-        order = sp.select(U, max(budgets), method="greedy", rng=gen, candidates=candidates)
+        training, train_B, test, U, B, budgets, order, prior = kind_setup(
+            kind, train_per_kind=train_per_kind, size=size, sampling=sampling, k=basis_size, fractions=fractions,
+            candidates=candidates, seed=seed, rng=gen)
+        n = B.shape[0]
         patch = sp.train_patches(U, [(b, test.shape) for b in train_B], clusters=clusters, q=patch_q, rng=seed)
-        prior = sp.coefficient_prior(U, train_B)
         entry = {"train": [b.name for b in training], "test": test.name, "n": n, "m": B.shape[1],
                  "k": U.k, "fractions": list(fractions), "budgets": budgets,
                  "projection_error": float(U.projection_error(B, [U.k])[0]),
@@ -423,11 +454,10 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     from ..report import Report, figures
     from ..report import sparse as sparse_figures
 
-    rest = dict(deprecated)
-    former_seed = {n: rest.pop(n) for n in ("seed",) if n in rest}
-    # the first call also refuses any other unknown keyword (as Python would)
-    k = renamed_keyword(rest, "basis_size", "k", None, "experiments.sparse.run") or k
-    old_seed = renamed_keyword(former_seed, "seed", "rng", None, "experiments.sparse.run")
+    former = renamed_keywords(deprecated, {"basis_size": ("k", None), "seed": ("rng", None)},
+                              "experiments.sparse.run")
+    k = former["basis_size"] or k
+    old_seed = former["seed"]
     rng = rng if old_seed is None else old_seed
     seed = seed_of(rng)
     basis_size = k

@@ -77,19 +77,12 @@ def worley(shape, n_points: int, rng: np.random.Generator):
         sd = seeds[a:a + step]
         dy = np.abs(y[None] - sd[:, 0, None, None])
         dx = np.abs(x[None] - sd[:, 1, None, None])
-        d = np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))
-        if d.shape[0] > 1:
-            order = np.argpartition(d, 1, axis=0)[:2]
-            d2 = np.take_along_axis(d, order, axis=0)
-            swap = d2[0] > d2[1]
-            c1, c2 = np.where(swap, d2[1], d2[0]), np.where(swap, d2[0], d2[1])
-            i1 = np.where(swap, order[1], order[0]) + a
-        else:
-            c1, c2, i1 = d[0], np.full((h, w), np.inf), np.full((h, w), a, dtype=np.intp)
-        closer = c1 < f1          # the chunk's nearest beats the nearest so far
-        f2 = np.where(closer, np.minimum(f1, c2), np.minimum(f2, c1))
-        cell = np.where(closer, i1, cell)
-        f1 = np.where(closer, c1, f1)
+        # The two nearest so far and this chunk's distances: argpartition with kth = 1 puts the
+        # nearest at 0 and the second at 1. Index 0 or 1 keeps the cell (1 only on a tie with f1).
+        cand = np.concatenate([f1[None], f2[None], np.hypot(np.minimum(dy, h - dy), np.minimum(dx, w - dx))])
+        order = np.argpartition(cand, 1, axis=0)[:2]
+        f1, f2 = np.take_along_axis(cand, order, axis=0)
+        cell = np.where(order[0] >= 2, order[0] - 2 + a, cell)
     return f1, f2, cell
 
 
