@@ -122,3 +122,46 @@ def test_tonemap_against_the_srgb_standard(rng):
     assert np.all(color.tonemap(np.zeros((2, 2, 3))) == 0.0)
     # And the inverse transfer function undoes the encoding on [0, 1].
     np.testing.assert_allclose(color.srgb_decode(color.tonemap(lin, exposure=1.0)), lin, atol=1e-12)
+
+
+class TestChunks:
+    """The transforms run over cache-sized chunks of columns; the result is the whole-array formula's."""
+
+    N = 3 * color._CHUNK + 123  # several chunks and a short last one
+
+    @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+    def test_chunked_equals_the_formula(self, rng, dtype):
+        rgb = (rng.uniform(0, 1, (3, self.N)) ** 3 * 100).astype(dtype)
+        rgb[:, 5] = 0  # black: the eps offset
+        x = rgb.astype(np.float64)
+        yuv = color.RGB_TO_YUV @ x
+        y = np.maximum(yuv[0], 0) + color.EPS
+        ref = np.stack([np.log(y), yuv[1] / y, yuv[2] / y])
+        got = color.rgb_to_logyuv(rgb, axis=0)
+        assert got.dtype == dtype
+        # The same float64 arithmetic per element (a 3-term product may round differently in the BLAS:
+        # a few eps64), then one rounding to dtype (which that may move by one unit of dtype).
+        tol = max(4 * np.finfo(np.float64).eps, float(np.finfo(dtype).eps))
+        np.testing.assert_allclose(got, ref.astype(dtype), rtol=tol, atol=0)
+        back = np.exp(got.astype(np.float64)[0])
+        ref_rgb = color.YUV_TO_RGB @ np.stack([back - color.EPS, got[1] * back, got[2] * back])
+        np.testing.assert_allclose(color.logyuv_to_rgb(got, axis=0), ref_rgb.astype(dtype), rtol=tol,
+                                   atol=tol * float(np.abs(ref_rgb).max()))
+
+    def test_colour_last_and_first_agree(self, rng):
+        rgb = rng.uniform(0, 2, (self.N // 7, 7, 3))
+        last = color.rgb_to_yuv(rgb)
+        first = color.rgb_to_yuv(np.ascontiguousarray(np.moveaxis(rgb, -1, 0)), axis=0)
+        np.testing.assert_array_equal(np.moveaxis(first, 0, -1), last)
+
+    def test_errors_count_the_whole_input(self, rng):
+        rgb = rng.uniform(0, 1, (3, self.N))
+        rgb[1, 2] = -0.5
+        rgb[0, self.N - 3] = np.nan  # in the last chunk; the count of non-finite values comes first
+        with pytest.raises(ColorError, match="1 non-finite"):
+            color.rgb_to_logyuv(rgb, axis=0)
+        rgb[0, self.N - 3] = 0.1
+        rgb[2, 2 * color._CHUNK + 1] = -2.0
+        with pytest.raises(ColorError, match=r"2 negative value\(s\), min -2"):
+            color.rgb_to_yuv(rgb, axis=0)
+        color.yuv_to_rgb(rgb, axis=0)  # negative chroma is not an error of the decoder

@@ -309,3 +309,20 @@ def test_worley_equals_the_all_seeds_formula_and_its_memory_does_not_grow_with_t
         tracemalloc.stop()
     assert peaks[1] < 1.3 * peaks[0]          # all seeds at once: 4x
     assert peaks[1] < 600 * 400 * 400 * 8      # below one all-seeds temporary
+
+
+def test_bilinear_of_layers_equals_indexing_first():
+    from linbtf.errors import ShapeError
+    from linbtf.synth.noise import bilinear
+
+    g = np.random.default_rng(5)
+    field = g.random((9, 13, 17), dtype=np.float32)
+    layers = np.array([4, 0, 4, 8, 2])
+    x, y = g.uniform(-20, 40, 31), g.uniform(-20, 40, 31)  # periodic wrap both ways
+    got = bilinear(field, x, y, layers=layers)
+    np.testing.assert_array_equal(got, bilinear(field[layers], x, y))
+    assert got.shape == (5, 31) and got.dtype == np.float32
+    # Negative control: other layers give other values.
+    assert not np.array_equal(got, bilinear(field[layers[::-1]], x, y))
+    with pytest.raises(ShapeError, match="layers= needs a"):
+        bilinear(field[0], x, y, layers=layers)

@@ -59,40 +59,64 @@ COLOR_MODELS: dict[str, tuple[str, ...]] = {
 
 
 def _prepare(x, axis: int, what: str):
-    """Validate colour data; return it with the colour axis first, and the output dtype."""
+    """Validate the colour axis; return the data with it first, and the output dtype."""
     x = np.asarray(x)
     if not np.issubdtype(x.dtype, np.floating):
         x = x.astype(np.float64)
     if x.ndim == 0 or x.shape[axis] != 3:
         raise ColorError(f"{what}: the colour axis ({axis}) must have length 3, got shape {x.shape}")
-    bad = ~np.isfinite(x)
-    if bad.any():
-        raise ColorError(f"{what}: {int(bad.sum())} non-finite value(s) (NaN or Inf) in the input")
     return np.moveaxis(x, axis, 0), x.dtype
 
 
-def _apply(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``matrix @ x`` over the leading colour axis, as one (3 x 3) by (3 x N) GEMM in float64."""
-    flat = x.reshape(3, -1)
-    out = np.empty(flat.shape, dtype=np.float64)
-    # Blocks that stay in cache: a K = 3 GEMM over the whole array is memory bound.
-    step = 1 << 16
-    for j in range(0, flat.shape[1], step):
-        np.matmul(matrix, flat[:, j : j + step], out=out[:, j : j + step])
-    return out.reshape(x.shape)
-
-
-def _finish(y: np.ndarray, axis: int, dtype) -> np.ndarray:
-    return np.moveaxis(y.astype(dtype, copy=False), 0, axis)
-
-
-def _check_nonnegative(x: np.ndarray, what: str) -> None:
+def _refuse(x: np.ndarray, what: str, nonnegative: bool) -> None:
+    """The error for the whole input, raised once a chunk fails a check (the counts cover all of x)."""
+    bad = ~np.isfinite(x)
+    if bad.any():
+        raise ColorError(f"{what}: {int(bad.sum())} non-finite value(s) (NaN or Inf) in the input")
     neg = x < 0
-    if neg.any():
+    if nonnegative and neg.any():
         raise ColorError(
             f"{what}: {int(neg.sum())} negative value(s), min {float(x.min()):.6g}; "
             "linear radiance is non-negative"
         )
+
+
+#: Columns of a (3, N) colour array transformed together: 3 x 2^14 float64 (384 KiB) stay in the
+#: cache through the chain of point-wise steps, where whole-array float64 temporaries made the
+#: conversion of a store's block memory-bound (a third of a full-size render).
+_CHUNK = 1 << 14
+
+
+def _transform(x, axis: int, what: str, *, before=None, matrix=None, after=None, nonnegative=False):
+    """Check and transform colour data chunk by chunk in float64; the result in the input's dtype.
+
+    Each chunk of columns of the (3, N) data is checked (finite; non-negative
+    where ``nonnegative``), copied to float64, passed through ``before``
+    (in place), multiplied by ``matrix`` (3 x 3), passed through ``after``
+    (in place) and cast into the output. The arithmetic is that of the
+    whole-array formula, element by element.
+    """
+    x3, dtype = _prepare(x, axis, what)
+    flat = x3.reshape(3, -1)  # a view for colour-first C-ordered data, else one copy
+    out = np.empty(flat.shape, dtype=dtype)
+    buf = np.empty((3, min(_CHUNK, flat.shape[1])), dtype=np.float64)
+    tmp = np.empty_like(buf) if matrix is not None else None
+    for j in range(0, flat.shape[1], _CHUNK):
+        c = flat[:, j:j + _CHUNK]
+        w = c.shape[1]
+        if not np.isfinite(c).all() or (nonnegative and (c < 0).any()):
+            _refuse(flat, what, nonnegative)
+        v = buf[:, :w]
+        v[...] = c
+        if before is not None:
+            before(v)
+        if matrix is not None:
+            np.matmul(matrix, v, out=tmp[:, :w])
+            v = tmp[:, :w]
+        if after is not None:
+            after(v)
+        out[:, j:j + w] = v
+    return np.moveaxis(out.reshape(x3.shape), 0, axis)
 
 
 def rgb_to_yuv(rgb, *, axis: int = -1) -> np.ndarray:
@@ -109,15 +133,12 @@ def rgb_to_yuv(rgb, *, axis: int = -1) -> np.ndarray:
     -------
     ndarray, same shape as ``rgb``
     """
-    x, dtype = _prepare(rgb, axis, "rgb_to_yuv")
-    _check_nonnegative(x, "rgb_to_yuv")
-    return _finish(_apply(RGB_TO_YUV, x), axis, dtype)
+    return _transform(rgb, axis, "rgb_to_yuv", matrix=RGB_TO_YUV, nonnegative=True)
 
 
 def yuv_to_rgb(yuv, *, axis: int = -1) -> np.ndarray:
     """YUV to linear RGB with the UBO2014 matrix ``M`` (format note, section 7)."""
-    x, dtype = _prepare(yuv, axis, "yuv_to_rgb")
-    return _finish(_apply(YUV_TO_RGB, x), axis, dtype)
+    return _transform(yuv, axis, "yuv_to_rgb", matrix=YUV_TO_RGB)
 
 
 def rgb_to_logyuv(rgb, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
@@ -137,15 +158,15 @@ def rgb_to_logyuv(rgb, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     ndarray, same shape as ``rgb``
         Channels ``logY``, ``U/Y``, ``V/Y``.
     """
-    x, dtype = _prepare(rgb, axis, "rgb_to_logyuv")
-    _check_nonnegative(x, "rgb_to_logyuv")
-    yuv = _apply(RGB_TO_YUV, x)
-    # For non-negative RGB, Y >= 0 up to rounding; clamp that rounding away, never more.
-    y = np.maximum(yuv[0], 0.0) + eps
-    yuv[1] /= y
-    yuv[2] /= y
-    yuv[0] = np.log(y)
-    return _finish(yuv, axis, dtype)
+    def after(yuv):
+        # For non-negative RGB, Y >= 0 up to rounding; clamp that rounding away, never more.
+        y = np.maximum(yuv[0], 0.0)
+        y += eps
+        yuv[1] /= y
+        yuv[2] /= y
+        np.log(y, out=yuv[0])
+
+    return _transform(rgb, axis, "rgb_to_logyuv", matrix=RGB_TO_YUV, after=after, nonnegative=True)
 
 
 def logyuv_to_rgb(c, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
@@ -154,13 +175,13 @@ def logyuv_to_rgb(c, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     ``Y = exp(c0) - eps``, ``U = c1 (Y + eps)``, ``V = c2 (Y + eps)``, then ``M``.
     HDR values are kept: nothing is clamped.
     """
-    x, dtype = _prepare(c, axis, "logyuv_to_rgb")
-    yuv = x.astype(np.float64)  # a copy: modified in place below
-    ye = np.exp(yuv[0])
-    yuv[0] = ye - eps
-    yuv[1] *= ye
-    yuv[2] *= ye
-    return _finish(_apply(YUV_TO_RGB, yuv), axis, dtype)
+    def before(yuv):
+        ye = np.exp(yuv[0])
+        np.subtract(ye, eps, out=yuv[0])
+        yuv[1] *= ye
+        yuv[2] *= ye
+
+    return _transform(c, axis, "logyuv_to_rgb", before=before, matrix=YUV_TO_RGB)
 
 
 _TO_RGB = {"rgb": lambda x, *, axis: np.asarray(x), "yuv": yuv_to_rgb, "ubo2014": logyuv_to_rgb}

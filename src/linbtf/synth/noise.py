@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ShapeError
+
 __all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient", "blur"]
 
 
@@ -112,7 +114,7 @@ def blur(field: np.ndarray, sigma: float) -> np.ndarray:
     return np.fft.irfft2(np.fft.rfft2(field, axes=(-2, -1)) * gain, s=(h, w), axes=(-2, -1))
 
 
-def bilinear(field: np.ndarray, x, y) -> np.ndarray:
+def bilinear(field: np.ndarray, x, y, *, layers=None) -> np.ndarray:
     """Sample a periodic field at real texel coordinates, bilinearly.
 
     Parameters
@@ -121,10 +123,16 @@ def bilinear(field: np.ndarray, x, y) -> np.ndarray:
         Leading axes are carried along (e.g. colour channels first).
     x, y : ndarray, same shape
         Coordinates in texels; texel (i, j) sits at x = j, y = i.
+    layers : ndarray of int, shape (R,), optional
+        Sample only these layers of a (L, h, w) field: the result equals
+        ``bilinear(field[layers], x, y)`` without the (R, h, w) copy that
+        ``field[layers]`` makes (the shadow maps of a 400 x 400 texel view
+        are 97 MB; copying them for every block of texels was two thirds of
+        a full-size render).
 
     Returns
     -------
-    ndarray, shape field.shape[:-2] + x.shape
+    ndarray, shape field.shape[:-2] + x.shape (``(R,) + x.shape`` with ``layers``)
     """
     h, w = field.shape[-2:]
     x0f = np.floor(x)
@@ -135,6 +143,16 @@ def bilinear(field: np.ndarray, x, y) -> np.ndarray:
     y0 = y0f.astype(np.intp) % h
     x1 = (x0 + 1) % w
     y1 = (y0 + 1) % h
-    top = field[..., y0, x0] * (1 - fx) + field[..., y0, x1] * fx
-    bot = field[..., y1, x0] * (1 - fx) + field[..., y1, x1] * fx
+    if layers is None:
+        def at(yi, xi):
+            return field[..., yi, xi]
+    else:
+        if field.ndim != 3:
+            raise ShapeError(f"bilinear: layers= needs a (L, h, w) field, got shape {field.shape}")
+        li = np.asarray(layers, dtype=np.intp).reshape((-1,) + (1,) * np.ndim(x))
+
+        def at(yi, xi):
+            return field[li, yi, xi]  # one gather of (R,) + x.shape values
+    top = at(y0, x0) * (1 - fx) + at(y0, x1) * fx
+    bot = at(y1, x0) * (1 - fx) + at(y1, x1) * fx
     return top * (1 - fy) + bot * fy

@@ -217,7 +217,7 @@ class _Scene:
         L = self.sampling.light[rows].astype(_F)  # (R, 3)
         li = self.light_of_row[rows]
         # Visibility of each row's light at the visible points, bilinear over the shadow maps.
-        shadow = bilinear(self.vis[li], x, y)  # (R, b)
+        shadow = bilinear(self.vis, x, y, layers=li)  # (R, b)
         nl = np.maximum(L @ n, 0)  # (R, b)
         nv = np.maximum(v @ n, 1e-4)  # (b,)
         hv = L + v
