@@ -21,6 +21,13 @@
    whole matrix this is the ratio to the optimum; on a strict sample it is
    an upper bound on it (the sample's own optimum fits the sample better
    than any basis of the whole matrix can).
+4. **Error on every column** (``--reference``, default the logY channel):
+   the channel fitted again under the same cap to convergence (randomized,
+   q = ``--reference-iters`` 8, p = ``--reference-oversample`` 256: an upper
+   bound on the optimum, its history showing the last iteration's change),
+   then both bases' errors on all columns in one streaming pass; their ratio
+   is the fit's error over the optimum's to within the reference's own
+   (converged) excess. ``--checks-only`` reruns 3 and 4 on a kept store.
 
 Results: a Markdown summary on stdout and JSON in ``--dir``/result.json;
 the projection of each measured rate to the full size is printed for a
@@ -49,28 +56,66 @@ CHILD = r"""
 import json, logging, resource, sys, time
 import numpy as np
 from linbtf.scale.database import fit_store
-path, rank, memory, out_dir, backend = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+from linbtf.scale.outofcore import svd
+job = json.loads(sys.argv[1])
+out_dir = job["out_dir"]
 # Every pass and every channel is written as it ends (progress.log, progress.jsonl): a killed run still tells.
-logging.basicConfig(filename=f"{out_dir}/progress.log", level=logging.INFO, format="%(asctime)s %(message)s")
+logging.basicConfig(filename=f"{out_dir}/{job['prefix']}progress.log", level=logging.INFO,
+                    format="%(asctime)s %(message)s")
 t0 = time.perf_counter()
 out = {"channels": {}}
 from linbtf.io.store import BtfStore
-for ch in BtfStore(path).channels:
-    model = fit_store(path, rank, channels=[ch], color_model=None, memory=memory, progress=False, backend=backend)
-    i = model.infos[ch]
-    np.save(f"{out_dir}/U-{ch.replace('/', '_')}.npy", model[ch].U)
+for ch in job["channels"] or BtfStore(job["path"]).channels:
+    if job["power_iters"] == "auto":  # the fit a user runs
+        model = fit_store(job["path"], job["rank"], channels=[ch], color_model=None, memory=job["memory"],
+                          progress=False, backend=job["backend"])
+        U, i = model[ch].U, model.infos[ch]
+    else:  # the converged reference
+        res = svd(job["path"], job["rank"], method="randomized", channel=ch, memory=job["memory"],
+                  power_iters=job["power_iters"], oversample=job["oversample"], factors="US", progress=False,
+                  backend=job["backend"])
+        U, i = res.U, res.info
+    np.save(f"{out_dir}/{job['prefix']}U-{ch.replace('/', '_')}.npy", U)
     out["channels"][ch] = dict(method=i.method, passes=i.passes, power_iters=i.power_iters,
                                block_columns=i.block_columns, bytes_read=i.bytes_read,
                                pass_seconds=i.pass_seconds, read_seconds=i.read_seconds,
                                read_throughput=i.read_throughput, gemm_seconds=i.gemm_seconds,
-                               gemm_flops=i.gemm_flops, error=i.error_estimate, seconds=i.seconds,
-                               reason=i.reason, wall_so_far=time.perf_counter() - t0)
-    with open(f"{out_dir}/progress.jsonl", "a") as fh:
+                               gemm_flops=i.gemm_flops, error=i.error_estimate, history=list(i.history),
+                               seconds=i.seconds, reason=i.reason, wall_so_far=time.perf_counter() - t0)
+    with open(f"{out_dir}/{job['prefix']}progress.jsonl", "a") as fh:
         fh.write(json.dumps({ch: out["channels"][ch]}) + "\n")
 out["seconds"] = time.perf_counter() - t0
 out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print("RESULT", json.dumps(out))
 """
+
+
+def capped_fit(store: Path, out_dir: Path, cap_bytes: int, *, rank: int, backend: str, channels=None,
+               power_iters="auto", oversample=None, prefix: str = "") -> dict:
+    """One fit (or the converged reference) in a child process under the memory cap, page cache dropped."""
+    from scale import Cap, drop_cache
+
+    budget = int(cap_bytes * 0.8)  # the fit plans within 80 % of the cap: the interpreter and libraries need the rest
+    job = dict(path=str(store), rank=rank, memory=budget, out_dir=str(out_dir), backend=backend,
+               channels=channels, power_iters=power_iters, oversample=oversample, prefix=prefix)
+    cap = Cap(f"full-{prefix}{os.getpid()}", cap_bytes)
+    try:
+        drop_cache(store)
+        for f in ("progress.log", "progress.jsonl"):
+            (out_dir / f"{prefix}{f}").unlink(missing_ok=True)
+        print(f"{prefix or 'fit'}: started {time.strftime('%H:%M:%S')}; per pass in "
+              f"{out_dir / (prefix + 'progress.log')}", flush=True)
+        proc = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True, text=True,
+                              preexec_fn=cap.preexec, env=dict(os.environ, MALLOC_ARENA_MAX="2"))
+        peak = cap.peak()
+    finally:
+        cap.close()
+    fit = next((json.loads(x[7:]) for x in proc.stdout.splitlines() if x.startswith("RESULT ")), None)
+    if fit is None:
+        sys.exit(f"{prefix or 'fit'} failed (exit {proc.returncode}): {proc.stderr.strip().splitlines()[-3:]}")
+    fit["cap_kind"], fit["cap_peak"] = cap.kind, peak
+    return fit
+
 
 def render(path: Path, size: int, kind: str, seed: int) -> dict:
     import linbtf
@@ -115,6 +160,41 @@ def check_error(store_path: Path, out_dir: Path, channels, sample: int, rank: in
     return out
 
 
+def whole_error(store_path: Path, out_dir: Path, channels, rank: int, reference: dict) -> dict:
+    """Both bases' error on every column, in one streaming pass: the fit against the converged reference.
+
+    ``||C - U U^T C||^2 = ||C||^2 - ||U^T C||^2`` (U orthonormal) with the
+    products in float32 and every sum in float64; the fitted and the reference
+    basis are applied together, ``[U_fit, U_ref]^T C``, block by block.
+    """
+    from linbtf.io.store import BtfStore
+
+    st = BtfStore(store_path)
+    out = {}
+    for ch in channels:
+        name = ch.replace('/', '_')
+        Uf, Ur = np.load(out_dir / f"U-{name}.npy"), np.load(out_dir / f"ref-U-{name}.npy")
+        W = np.ascontiguousarray(np.hstack([Uf, Ur]).T)  # (2k, n)
+        orth = [float(np.abs(U.T.astype(np.float64) @ U - np.eye(U.shape[1])).max()) for U in (Uf, Ur)]
+        norm2, cap_f, cap_r = 0.0, 0.0, 0.0
+        t0 = time.perf_counter()
+        width = 8 * st.block_columns  # 4,096 columns: 373 MB of float32 a read
+        for a in range(0, st.m, width):
+            C = st.columns(ch, a, min(a + width, st.m))
+            X = (W @ C).astype(np.float64)
+            norm2 += float(np.sum(np.square(C, dtype=np.float64)))
+            cap_f += float(np.sum(X[:rank] ** 2))
+            cap_r += float(np.sum(X[rank:] ** 2))
+        fit_e = float(np.sqrt(max(norm2 - cap_f, 0.0) / norm2))
+        ref_e = float(np.sqrt(max(norm2 - cap_r, 0.0) / norm2))
+        hist = reference["channels"][ch]["history"]
+        out[ch] = {"fitted_error": fit_e, "reference_error": ref_e, "ratio": fit_e / ref_e,
+                   "orthonormality": orth, "reference_history": hist,
+                   "reference_last_change": abs(hist[-1] - hist[-2]) / hist[-1] if len(hist) > 1 else None,
+                   "seconds": time.perf_counter() - t0}
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dir", type=Path, default=Path("/tmp/linbtf-full"))
@@ -128,10 +208,18 @@ def main() -> None:
     p.add_argument("--keep", action="store_true", help="keep the store afterwards")
     p.add_argument("--backend", default="numpy", help="array backend of the fit's block products (default numpy)")
     p.add_argument("--render-only", action="store_true", help="render the store (kept) and stop")
+    p.add_argument("--reference", nargs="*", default=["logY"],
+                   help="channels fitted again to convergence, and both bases' errors measured on every column "
+                        "(default logY; none: skip)")
+    p.add_argument("--reference-iters", type=int, default=8, help="power iterations of the reference (default 8)")
+    p.add_argument("--reference-oversample", type=int, default=256,
+                   help="oversampling of the reference (default 256)")
+    p.add_argument("--checks-only", action="store_true",
+                   help="rerun the error checks on a kept store and the bases of an earlier run in --dir")
     args = p.parse_args()
 
     from _machine import describe
-    from scale import Cap, disk_rate, drop_cache
+    from scale import disk_rate
     from svd import sgemm_rate
 
     from linbtf.scale.source import parse_bytes
@@ -154,33 +242,28 @@ def main() -> None:
         return
 
     cap_bytes = parse_bytes(args.cap)
-    budget = int(cap_bytes * 0.8)  # the fit plans within 80 % of the cap: the interpreter and libraries need the rest
-    cap = Cap(f"full-{os.getpid()}", cap_bytes)
-    try:
-        drop_cache(store)
-        for f in ("progress.log", "progress.jsonl"):
-            (args.dir / f).unlink(missing_ok=True)
-        print(f"fit: started {time.strftime('%H:%M:%S')}; per pass in {args.dir / 'progress.log'}", flush=True)
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(store), str(args.rank), str(budget), str(args.dir),
-                               args.backend],
-                              capture_output=True, text=True, preexec_fn=cap.preexec,
-                              env=dict(os.environ, MALLOC_ARENA_MAX="2"))
-        peak = cap.peak()
-    finally:
-        cap.close()
-    fit = next((json.loads(x[7:]) for x in proc.stdout.splitlines() if x.startswith("RESULT ")), None)
-    if fit is None:
-        sys.exit(f"fit failed (exit {proc.returncode}): {proc.stderr.strip().splitlines()[-3:]}")
-    fit["cap_kind"], fit["cap_peak"] = cap.kind, peak
-    result["fit"] = fit
-    (args.dir / "result.json").write_text(json.dumps(result, indent=1))  # kept should the check be cut short
-    print(f"fit: {json.dumps(fit)}", flush=True)
-    disk = disk_rate(store, min(need, 8 << 30))
-    result["disk"] = disk
-    first = next(iter(fit["channels"].values()))
-    l = args.rank + max(20, args.rank // 5)
-    result["sgemm_gflops"] = sgemm_rate(n, first["block_columns"], l)
+    if args.checks_only:
+        result = json.loads((args.dir / "result.json").read_text())
+        fit = result["fit"]
+    else:
+        fit = capped_fit(store, args.dir, cap_bytes, rank=args.rank, backend=args.backend)
+        result["fit"] = fit
+        (args.dir / "result.json").write_text(json.dumps(result, indent=1))  # kept should the check be cut short
+        print(f"fit: {json.dumps(fit)}", flush=True)
+        disk = disk_rate(store, min(need, 8 << 30))
+        result["disk"] = disk
+        first = next(iter(fit["channels"].values()))
+        l = args.rank + max(20, args.rank // 5)
+        result["sgemm_gflops"] = sgemm_rate(n, first["block_columns"], l)
     result["error"] = check_error(store, args.dir, args.check, args.sample, args.rank)
+    (args.dir / "result.json").write_text(json.dumps(result, indent=1))
+    if args.reference:
+        # The converged reference on every column, under the same cap: an upper bound on the optimum
+        # that the history shows converged (its last iteration changes the error by far less than 1 %).
+        ref = capped_fit(store, args.dir, cap_bytes, rank=args.rank, backend=args.backend, channels=args.reference,
+                         power_iters=args.reference_iters, oversample=args.reference_oversample, prefix="ref-")
+        result["reference"] = ref
+        result["whole_error"] = whole_error(store, args.dir, args.reference, args.rank, ref)
     result["load_after"] = os.getloadavg()
     (args.dir / "result.json").write_text(json.dumps(result, indent=1))
     report(result, n, m)
@@ -208,6 +291,16 @@ def report(r: dict, n: int, m: int) -> None:
     for ch, e in r["error"].items():
         print(f"| {ch} | {e['columns']:,}{' (all)' if e['whole'] else ''} | {e['fitted_error']:.6g} | "
               f"{e['reference_error']:.6g} | {e['ratio']:.4f} |")
+    if r.get("whole_error"):
+        print("\nEvery column: the fitted basis against a converged reference (randomized, "
+              f"q = {next(iter(r['reference']['channels'].values()))['power_iters']}), both errors "
+              "||C - U U^T C|| / ||C|| in one streaming pass.\n")
+        print("| channel | fitted error | reference error | ratio | reference: last iteration's change | "
+              "reference fit (s) |\n|---|---|---|---|---|---|")
+        for ch, e in r["whole_error"].items():
+            rc = r["reference"]["channels"][ch]
+            print(f"| {ch} | {e['fitted_error']:.6g} | {e['reference_error']:.6g} | {e['ratio']:.4f} | "
+                  f"{e['reference_last_change']:.1e} | {rc['seconds']:.0f} |")
     if r["size"] != FULL_SIZE:
         scale = FULL_SIZE ** 2 / m
         total_passes = sum(c["passes"] for c in fit["channels"].values())
