@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
@@ -250,14 +251,19 @@ def main() -> None:
             row = {"matrix": name, "shape": shape, "k": k, "optimum": opt, "sgemm_gflops": rate, "methods": {}}
             auto = run_in_subprocess("linbtf-auto", path, k, {}, args.timeout)
             row["methods"]["linbtf auto"] = auto
-            q = auto.get("power_iters", 2)
+            # The peers run whole power iterations: where linbtf stopped after a half one (an odd
+            # number of passes), they run the next whole number (at least linbtf's passes), and torch
+            # also the one below, so that it can be tuned to equal error either way.
+            q_auto = auto.get("power_iters", 2)
+            q = math.ceil(q_auto)
             plan = [
                 ("linbtf gram", "linbtf-gram", {"method": "gram"}),
                 ("sklearn defaults", "sklearn", {}),
                 (f"sklearn q={q} p={p_}", "sklearn", {"n_iter": q, "n_oversamples": p_}),
                 ("fbpca defaults", "fbpca", {}),
                 (f"fbpca n_iter={q} l=k+{p_}", "fbpca", {"n_iter": q, "l": k + p_}),
-                (f"torch.svd_lowrank q=k+{p_} niter={q}", "torch", {"q": k + p_, "niter": q}),
+                *[(f"torch.svd_lowrank q=k+{p_} niter={qt}", "torch", {"q": k + p_, "niter": qt})
+                  for qt in sorted({math.floor(q_auto), q})],
                 (f"dask svd_compressed n_power_iter={q}", "dask",
                  {"n_power_iter": q, "n_oversamples": p_, "compute": False}),
             ]
@@ -290,6 +296,13 @@ def _print_table(row: dict) -> None:
         ratio = r["seconds"] / auto["seconds"] if "seconds" in auto else float("nan")
         print(f"| {label} | {r['seconds']:.1f} | {ratio:.2f} | {r['error'] / row['optimum']:.4f} | "
               f"{r['peak_over_input']:.2f} |")
+    torch_runs = [r for label, r in row["methods"].items() if label.startswith("torch.svd_lowrank") and "error" in r]
+    if torch_runs and "error" in auto:
+        # torch tuned to equal error: its fastest run at most linbtf's error (else its most accurate one).
+        ok = [r for r in torch_runs if r["error"] <= auto["error"] * (1 + 1e-4)]
+        best = min(ok, key=lambda r: r["seconds"]) if ok else min(torch_runs, key=lambda r: r["error"])
+        print(f"\ntorch.svd_lowrank tuned to linbtf auto's error ({'met' if ok else 'not met by any run'}): "
+              f"{best['seconds']:.1f} s; linbtf auto is {best['seconds'] / auto['seconds']:.2f}x faster")
     if "gemm_gflops" in auto:
         print(f"\nlinbtf auto: {auto['method']}, {auto['passes']} passes (q={auto['power_iters']}), "
               f"passes at {auto['gemm_gflops']:.0f} GFLOP/s = {auto['gemm_gflops'] / row['sgemm_gflops']:.0%} "

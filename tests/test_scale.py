@@ -11,7 +11,7 @@ from linbtf.basis import projection_errors, train_gram
 from linbtf.cli import main
 from linbtf.errors import ArgumentError, LinbtfError, NonFiniteError, RankError, ShapeError
 from linbtf.io import store
-from linbtf.linalg import svd_flip, truncated_svd
+from linbtf.linalg import relative_error, svd_flip, truncated_svd
 from linbtf.scale import outofcore, source
 from linbtf.scale.database import fit_store, train_basis
 from linbtf.scale.outofcore import CheckpointMismatch, Interrupted
@@ -244,6 +244,31 @@ def test_tall_out_of_core_and_on_a_cluster_equal_in_memory(small_sampling, tmp_p
     dist = dsvd(client, p, K, memory=mem, rng=2)
     assert dist.info.method == "randomized" and dist.U.shape == (361, K) and dist.V.shape == (192, K)
     _assert_same_factors(dist, ref)
+
+
+@pytest.mark.parametrize("tall", [False, True])
+def test_half_iteration_equals_in_memory_out_of_core_and_on_a_cluster(db, small_sampling, tmp_path, client, tall):
+    """power_iters = 1.5: five passes ending on B P (or B^T P for a tall store), the same factors everywhere."""
+    from linbtf.scale.distributed import svd as dsvd
+
+    if tall:
+        btf = _low_rank_btf(small_sampling, (12, 16), 5)
+        path = store.write_store(tmp_path / "tall.zarr", btf)
+        B = btf.matrix("logY")
+    else:
+        path, B = db[1][0], db[0][0].matrix("logY")
+    ref = truncated_svd(B, K, method="randomized", power_iters=1.5, rng=4)
+    assert ref.info.passes == 5 and ref.info.power_iters == 1.5
+    mem = _budget(*B.shape, K, "randomized", 40 if tall else 96)
+    got = outofcore.svd(path, K, method="randomized", power_iters=1.5, memory=mem, rng=4, progress=False)
+    assert got.info.passes == 5 and got.info.blocks_done > got.info.passes
+    _assert_same_factors(got, ref)
+    dist = dsvd(client, path, K, method="randomized", power_iters=1.5, memory=mem, rng=4)
+    assert dist.info.passes == 5
+    _assert_same_factors(dist, ref)
+    # And it is a model between its whole neighbours (q = 1 and q = 2), measured against B itself.
+    errs = [relative_error(B, *truncated_svd(B, K, method="randomized", power_iters=q, rng=4)) for q in (1, 2)]
+    assert errs[1] * (1 - 1e-4) <= relative_error(B, *got) <= errs[0] * (1 + 1e-4)
 
 
 def _assert_same_factors(got, ref):

@@ -195,7 +195,7 @@ class TestAuto:
 
     def test_bad_options_are_refused_by_name(self):
         B, _ = _prescribed(SPECTRA["fast"])
-        for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.5}, "power_iters"),
+        for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.25}, "power_iters"), ({"power_iters": "2"}, "power_iters"),
                          ({"oversample": -2}, "oversample"), ({"tol": 1.5}, "tol"), ({"rng": 1.5}, "rng")]:
             with pytest.raises(ArgumentError, match=name):
                 truncated_svd(B, 5, method="randomized", **kw)
@@ -240,3 +240,66 @@ class TestRelativeError:
             got = relative_error(B, U, S, Vt.T)
             assert abs(got - float(ref)) <= 1e-14
         assert relative_error(B, U, s * (1 + 1e-10), Vt.T) > 5e-11    # negative control: 1e-10 is seen
+
+
+class TestHalfIterations:
+    """An odd number of passes: the range finder may stop after Y = A P with the model A P P^T."""
+
+    def test_every_pass_improves_and_half_steps_count_one_pass(self):
+        B, s = _prescribed(SPECTRA["slow"])
+        k = 32
+        errs = []
+        for q in (0, 0.5, 1, 1.5, 2, 2.5):
+            res = truncated_svd(B, k, method="randomized", power_iters=q, rng=3)
+            U, S, V = res
+            assert res.info.passes == 2 * q + 2 and res.info.power_iters == q
+            assert isinstance(res.info.power_iters, int) == float(q).is_integer()
+            # The factors after a half iteration are as orthonormal as after a whole one.
+            np.testing.assert_allclose(U.T @ U, np.eye(k), atol=1e-5)
+            np.testing.assert_allclose(V.T @ V, np.eye(k), atol=1e-5)
+            err = relative_error(B, U, S, V)
+            # The estimate is the returned model's error (its float64 sums against the float32 product).
+            assert res.info.error_estimate == pytest.approx(err, rel=1e-3)
+            errs.append(err)
+        # Each model is at least as good as the one a pass before (to float32 rounding of the products).
+        assert all(b <= a * (1 + 1e-4) for a, b in zip(errs, errs[1:])), errs
+        # A half iteration is not a whole one: strictly between its neighbours on this slow spectrum.
+        assert errs[2] > errs[3] > errs[4]
+        assert errs[-1] <= 1.01 * _optimum(s, k)
+
+    def test_half_iteration_singular_values_against_the_exact_ones(self):
+        """The singular values converge through the half iterations too: every half step closer."""
+        B, s = _prescribed(SPECTRA["fast"])
+        dev = [np.max(np.abs(truncated_svd(B, 16, method="randomized", power_iters=q, rng=3).S / s[:16] - 1))
+               for q in (1, 1.5, 2, 6, 6.5, 8.5)]
+        assert dev[0] > dev[1] > dev[2] and dev[3] > dev[4] > dev[5]
+        assert dev[5] < 1e-5  # converged: float32 products of a matrix of norm 1
+        assert dev[0] > 1e-2  # negative control: one iteration is visibly off on this spectrum
+
+    def test_auto_never_passes_more_than_whole_iterations(self):
+        """The automatic stop with the Ys is the whole-iteration rule plus earlier chances to stop."""
+        from linbtf.linalg.kernels import converged
+
+        for name in sorted(SPECTRA):
+            B, s = _prescribed(SPECTRA[name])
+            for k in (16, 64):
+                res = truncated_svd(B, k, method="randomized", rng=3)
+                hist = res.info.history
+                # Replay the whole-iteration rule on the Zs (every other estimate, from the first).
+                zs = hist[0::2]
+                # Where auto stopped after a Y, the whole-iteration rule had not stopped at any Z so far.
+                whole = next((i for i in range(1, len(zs) + 1) if converged(zs[:i])), len(zs) + 1)
+                assert res.info.passes <= 2 * (whole - 1) + 2
+                U, S, V = res
+                assert relative_error(B, U, S, V) <= 1.01 * _optimum(s, k), (name, k, res.info)
+
+    @pytest.mark.parametrize("bad", [1.25, "2", float("nan"), -0.5, True])
+    def test_bad_power_iters(self, bad):
+        B, _ = _prescribed(SPECTRA["fast"])
+        with pytest.raises(ArgumentError, match="power_iters"):
+            truncated_svd(B, 4, method="randomized", power_iters=bad)
+
+    def test_adaptive_takes_whole_iterations_only(self):
+        B, _ = _prescribed(SPECTRA["fast"])
+        with pytest.raises(ArgumentError, match="whole power iterations"):
+            truncated_svd(B, tol=0.1, power_iters=1.5)

@@ -13,8 +13,11 @@ undoing a provider's transposition).
     float32 loses everything below eps^(1/(2q+1)) sigma_1). The long-side
     product Z = A^T Q is orthonormalised through its float64 Gram matrix,
     whose eigenvalues are the squared singular values of Q^T A, the current
-    rank-l model: its rank-k error comes free, so ``power_iters="auto"``
-    stops as soon as another iteration no longer pays (2q + 2 passes).
+    rank-l model; the short-side Y = A P through its own, whose eigenvalues
+    are those of A P, the model A P P^T. So every pass after the first ends
+    with a model whose rank-k error comes free, and ``power_iters="auto"``
+    stops after the pass at which another no longer pays: q may be a half
+    (2q + 2 passes, odd where the last pass is Y = A P).
 ``gram_svd``
     Eigenvectors of ``A A^T`` accumulated over column blocks in float64
     (one pass), then the right factor from Z = A^T U and the small SVD of
@@ -45,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ArgumentError
 from .kernels import (MAX_POWER_ITERS, check_power_iters, converged, gram_orthonormalizer, orthonormalize,
                       rank_k_error, sketch_rows, sketch_width, small_svd, top_eigh)
 
@@ -53,28 +57,44 @@ __all__ = ["range_finder", "randomized_svd", "gram_svd", "empca", "adaptive_rand
 
 @dataclass
 class Range:
-    """What :func:`range_finder` found: A ~ Q Q^T A = Q M^T P^T.
+    """What :func:`range_finder` found, ending on a product with A^T or with A.
+
+    After a product with A^T (``right=False``): A ~ Q Q^T A = Q M^T P^T, with
+    Z = A^T Q = P M. After a product with A (``right=True``, a half
+    iteration): A ~ A P P^T = Q M P^T, with Y = A P = Q M.
 
     Attributes
     ----------
     Q : ndarray, shape (r, l)
-        Orthonormal basis of the range of A.
+        Orthonormal basis of the range of A (of A P when ``right``).
     P : long array, shape (M, l)
-        Z = A^T Q = P M with P orthonormal to eps cond(Z) (provider-owned).
+        Orthonormal to eps cond(Z) (provider-owned).
     M : ndarray, shape (l, l), float64
     norm2 : float
         ||A||^2.
+    right : bool
+        Whether the model is A P P^T (the last pass was Y = A P).
     """
 
     Q: np.ndarray
     P: object
     M: np.ndarray
     norm2: float
+    right: bool = False
 
 
 def _orth_short(op):
     """The provider's orthonormalisation of short-side arrays (an optional hook), else the kernel's."""
     return getattr(op, "orthonormalize_short", orthonormalize)
+
+
+def _orth_short_values(op, Y):
+    """Q, R of a short-side array Y = Q R, and Y's singular values (free from a provider's Gram QR)."""
+    hook = getattr(op, "orthonormalize_short", None)
+    if hook is not None:
+        return hook(Y, values=True)
+    Q, R = orthonormalize(Y)
+    return Q, R, np.linalg.svd(R, compute_uv=False)
 
 
 def _orth_long(op, Z, G):
@@ -90,6 +110,17 @@ def _orth_long(op, Z, G):
 def range_finder(op, k: int, l: int, *, power_iters="auto", seed: int = 0) -> Range:
     """Halko et al.'s randomized range finder with re-orthonormalised power iterations.
 
+    The passes alternate: the sketch Y = A Omega, then Z = A^T Q, Y = A P,
+    Z = A^T Q, ... (Q, P the orthonormalised Y, Z). After every pass but the
+    first there is a model of A: ``Q Q^T A`` after a Z (Q^T A = Z^T, no
+    further pass), ``A P P^T`` after a Y (A P = Y); each pass raises the
+    power of A A^T that filters the sketch by one half (the error of pass
+    t + 1 decays like (sigma_{k+1} / sigma_j)^t), and each model is at least
+    as good as the one before (the rank-k truncation of Q Q^T A is the best
+    rank-k model with columns in span(Q), that of A P P^T the best with rows
+    in span(P) = span(A^T Q)). So the range finder may stop after any pass:
+    an odd number of passes is a half iteration.
+
     Parameters
     ----------
     op : Passes
@@ -98,52 +129,91 @@ def range_finder(op, k: int, l: int, *, power_iters="auto", seed: int = 0) -> Ra
         Target rank: the automatic stop watches the rank-k error.
     l : int
         Sketch width k + p, at most r.
-    power_iters : int or "auto"
-        q power iterations (2q + 2 passes in all with the final factors);
-        ``"auto"`` stops when the predicted remaining decrease of the rank-k
-        error is below :data:`~linbtf.linalg.kernels.AUTO_POWER_RTOL` (0.6 %)
-        of it, after at most :data:`~linbtf.linalg.kernels.MAX_POWER_ITERS`.
+    power_iters : float or "auto"
+        q power iterations, a multiple of 1/2: 2q + 2 passes in all with the
+        final factors (q = 1.5: five passes, ending on Y = A P).
+        ``"auto"`` stops after the first pass at which the predicted
+        remaining decrease of the rank-k error is below
+        :data:`~linbtf.linalg.kernels.AUTO_POWER_RTOL` (0.6 %) of it (see
+        :func:`_stop`), after at most
+        :data:`~linbtf.linalg.kernels.MAX_POWER_ITERS` iterations.
     seed : int
         Seed of the sketch (:func:`~linbtf.linalg.kernels.sketch_rows`).
 
     Returns
     -------
     Range
-        ``op.info.history`` holds the rank-k error estimate after each
-        orthonormalisation and ``op.info.power_iters`` the iterations run.
+        ``op.info.history`` holds the rank-k error estimate after each pass
+        from the second on, ``op.info.power_iters`` the iterations run
+        ((passes - 2) / 2, a half for an odd number of passes).
     """
     power_iters = check_power_iters(power_iters)
     auto = power_iters == "auto"
-    q_max = MAX_POWER_ITERS if auto else power_iters
+    # Passes after the sketch: odd ones are Z = A^T Q, even ones Y = A P.
+    last = 2 * (MAX_POWER_ITERS if auto else power_iters) + 1
     info = op.info
     orth = _orth_short(op)
     Y, norm2 = op.sketch(l, seed)
     Q, _ = orth(Y)
     del Y
-    it = 0
+    t = 0
     while True:
         Z, G = op.rmatmul(Q)
+        t += 1
         P, M, s = _orth_long(op, Z, G)
         del Z
-        err = rank_k_error(s, k, norm2)
-        info.history.append(err)
-        info.error_estimate = err
-        if it >= q_max or (auto and converged(info.history)):
+        if _stop(info, rank_k_error(s, k, norm2), t, last, auto):
+            found = Range(Q, P, M, norm2)
             break
-        Q, _ = orth(op.matmul(P))
+        Y = op.matmul(P)
+        t += 1
+        Q, R, sy = _orth_short_values(op, Y)
+        del Y
+        # Y = Q R: its singular values are those of A P, the model A P P^T.
+        if _stop(info, rank_k_error(sy, k, norm2), t, last, auto):
+            found = Range(Q, P, R, norm2, right=True)
+            break
         del P  # the next Z replaces it
-        it += 1
-    info.power_iters = it
-    return Range(Q, P, M, norm2)
+    info.power_iters = (t - 1) // 2 if t % 2 else (t - 1) / 2
+    return found
+
+
+def _stop(info, err: float, t: int, last: int, auto: bool) -> bool:
+    """Record the rank-k error after pass t + 1; whether the range finder stops there.
+
+    The automatic stop compares each model with those of the same kind, two
+    passes apart (a Z with the Zs, a Y with the Ys): a whole iteration's
+    decrease, extrapolated as :func:`~linbtf.linalg.kernels.converged` does.
+    After a Z this is the rule of whole iterations exactly; after a Y it is
+    the same rule one pass earlier, on the Ys' own sequence. So ``"auto"``
+    never makes more passes than with whole iterations only, and stops one
+    pass earlier where the Ys have converged first.
+    """
+    info.history.append(err)
+    info.error_estimate = err
+    same_kind = info.history[len(info.history) - 1::-2][::-1]
+    return t >= last or (auto and converged(same_kind))
 
 
 def _factors(op, rng_: Range, k: int):
-    """U, S, V of Q Q^T A from a range: the small SVD of (P2 M2 M)^T = Q^T A.
+    """U, S, V of the range's model, from one small SVD.
 
     P is orthonormal only to eps cond(Z); a second Gram step (no pass over A)
-    makes P2 = P C2 (P = P2 M2) orthonormal to rounding, then
-    ``Q^T A = (M2 M)^T P2^T`` and its small SVD give the factors.
+    gives P2 = P C2 orthonormal to rounding, with P = P2 M2. After a Z:
+    ``Q^T A = (M2 M)^T P2^T`` and its small SVD W S Vm^T give U = Q W and
+    V = P2 Vm. After a Y: ``A P2 = Y C2 = Q (M C2)``, whose small SVD gives
+    U = Q W and V = P2 Vm = P (C2 Vm) (one product with the long array).
     """
+    if rng_.right:
+        orth = gram_orthonormalizer(op.gram(rng_.P))
+        if orth is None:  # P itself came out of Householder: already orthonormal to rounding
+            C2 = np.eye(rng_.M.shape[0])
+        else:
+            C2 = orth[0]
+        W, S, Vmt = small_svd(rng_.M @ C2)
+        U = rng_.Q @ W[:, :k].astype(rng_.Q.dtype)
+        V = op.to_array(op.apply(rng_.P, C2 @ Vmt[:k].T))
+        return U, S[:k], V
     P, M2, _ = _orth_long(op, rng_.P, op.gram(rng_.P))
     W, S, Vmt = small_svd((M2 @ rng_.M).T)
     U = rng_.Q @ W[:, :k].astype(rng_.Q.dtype)
@@ -274,7 +344,7 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     block : int, optional
         Columns added per step (default between 16 and 128).
     power_iters : int or "auto"
-        Power iterations per block ("auto" means 1 here).
+        Power iterations per block ("auto" means 1 here; whole iterations only).
     seed : int
 
     Returns
@@ -287,6 +357,9 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     info = op.info
     b = block or max(16, min(128, k_max // 4 or 16))
     q = 1 if power_iters == "auto" else check_power_iters(power_iters)
+    if not isinstance(q, int):
+        raise ArgumentError(f"the adaptive range finder (tol=) runs whole power iterations per block, "
+                            f"got power_iters={power_iters!r}")
     dtype = op.dtype
     Qs, Bs = np.zeros((r, 0), dtype), np.zeros((0, M), dtype)
     norm2 = op.norm2()

@@ -115,14 +115,20 @@ def check_rank(k, shape, *, name: str = "k") -> int:
     return int(k)
 
 
-def check_power_iters(power_iters) -> int | str:
-    """``"auto"`` or a non-negative integer; an :class:`ArgumentError` otherwise."""
-    if power_iters == "auto":
+def check_power_iters(power_iters) -> int | float | str:
+    """``"auto"`` or a non-negative multiple of 1/2 (an int where whole); an :class:`ArgumentError` otherwise.
+
+    A half iteration is one more pass: q power iterations make 2q + 2
+    passes (:func:`linbtf.linalg.algorithms.range_finder`).
+    """
+    if isinstance(power_iters, str) and power_iters == "auto":
         return "auto"
-    if isinstance(power_iters, (bool, np.bool_)) or not isinstance(power_iters, (int, np.integer)) \
-            or power_iters < 0:
-        raise ArgumentError(f"power_iters must be 'auto' or an integer >= 0, got {power_iters!r}")
-    return int(power_iters)
+    ok = not isinstance(power_iters, (bool, np.bool_)) and isinstance(power_iters, (int, float, np.integer,
+                                                                                    np.floating))
+    if not ok or not np.isfinite(power_iters) or power_iters < 0 or (2 * power_iters) % 1:
+        raise ArgumentError(f"power_iters must be 'auto' or a multiple of 0.5 >= 0 (q iterations make "
+                            f"2q + 2 passes), got {power_iters!r}")
+    return int(power_iters) if float(power_iters).is_integer() else float(power_iters)
 
 
 def default_oversample(k: int) -> int:

@@ -35,8 +35,9 @@ the transpose of the caller's matrix) and ``info`` (an
 
 Adding a backend (a GPU array library, a remote store) is writing one class
 with these nine methods; no algorithm changes. Optionally a provider also
-offers ``orthonormalize_short(Y) -> (Q, R)`` for the short-side (r x l)
-arrays the algorithms hold (default
+offers ``orthonormalize_short(Y, *, values=False) -> (Q, R[, s])`` for the
+short-side (r x l) arrays the algorithms hold (``values``: also Y's singular
+values, which a Gram-based QR has for free; default
 :func:`linbtf.linalg.kernels.orthonormalize`, Householder in NumPy), so that
 a backend can run that QR where it is fastest; it returns NumPy arrays, as
 ``sketch`` and ``matmul`` do (the small l x l steps stay in NumPy). Providers here:

@@ -76,8 +76,9 @@ class SvdInfo:
         Why ``auto`` chose it (empty otherwise).
     passes : int
         Full passes over the matrix (GEMMs with one dimension n x m).
-    power_iters : int
-        Power (or EM) iterations run.
+    power_iters : int or float
+        Power (or EM) iterations run; a half where the range finder stopped
+        after a product with B (passes = 2 q + 2).
     rank : int
         Components returned.
     error_estimate : float
@@ -96,7 +97,7 @@ class SvdInfo:
     method: str
     reason: str = ""
     passes: int = 0
-    power_iters: int = 0
+    power_iters: int | float = 0
     rank: int = 0
     error_estimate: float = float("nan")
     gemm_seconds: float = 0.0
@@ -265,7 +266,7 @@ def _checked_matrix(B, mask, method):
 
 
 def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float | None = None,
-                  oversample: int | None = None, power_iters: int | str = "auto", mask=None,
+                  oversample: int | None = None, power_iters: int | float | str = "auto", mask=None,
                   max_iter: int | None = None, rng=DEFAULT_SEED, memory: int | None = None,
                   backend: str = "numpy") -> SvdResult:
     """Leading singular triplets of an in-memory matrix.
@@ -288,10 +289,11 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
         ``randomized``).
     oversample : int, optional
         Randomized: extra sketch columns p (default max(20, k // 5)).
-    power_iters : int or "auto"
-        Randomized: power iterations q; ``"auto"`` stops when the predicted
-        remaining decrease of the rank-k error is below 0.6 % of it
-        (:data:`~linbtf.linalg.kernels.AUTO_POWER_RTOL`), at most 12.
+    power_iters : float or "auto"
+        Randomized: power iterations q, a multiple of 1/2 (2q + 2 passes;
+        q = 1.5 makes five); ``"auto"`` stops after the first pass at which
+        the predicted remaining decrease of the rank-k error is below 0.6 %
+        of it (:data:`~linbtf.linalg.kernels.AUTO_POWER_RTOL`), at most 12.
     mask : array_like of bool, shape (n, m), optional
         EM-PCA: True where ``B`` is observed. Unobserved entries may hold
         anything, NaN included.

@@ -346,13 +346,14 @@ class BlockPasses:
         op = self._operand(block, Y.shape[1])
         return self._timed(lambda: op.left(Y))
 
-    def orthonormalize_short(self, Y):
-        """Q, R of a short-side (r x l) array from its float64 Gram, products on the backend
-        (:func:`linbtf.linalg.backends.orth.gram_qr`; Householder where Y is rank deficient)."""
+    def orthonormalize_short(self, Y, *, values: bool = False):
+        """Q, R (and with ``values`` Y's singular values) of a short-side (r x l) array from its float64 Gram,
+        products on the backend (:func:`linbtf.linalg.backends.orth.gram_qr`; Householder where Y is rank
+        deficient)."""
         from ..linalg.backends import get_backend
         from ..linalg.backends.orth import gram_qr
 
-        return gram_qr(get_backend("numpy") if isinstance(self.backend, str) else self.backend, Y)
+        return gram_qr(get_backend("numpy") if isinstance(self.backend, str) else self.backend, Y, values=values)
 
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):

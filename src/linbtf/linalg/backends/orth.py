@@ -47,7 +47,7 @@ __all__ = ["gram_qr", "ONE_STEP_COND"]
 ONE_STEP_COND = float(np.sqrt(np.finfo(np.float32).eps / np.finfo(np.float64).eps / 8))
 
 
-def gram_qr(backend, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def gram_qr(backend, Y: np.ndarray, *, values: bool = False):
     """Q with orthonormal columns spanning Y, and R with Y = Q R, from Y's float64 Gram matrix.
 
     Parameters
@@ -57,6 +57,9 @@ def gram_qr(backend, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         :meth:`~linbtf.linalg.backends.Backend.short_apply`).
     Y : ndarray, shape (r, l), r >= l
         float32 or float64; not modified.
+    values : bool
+        Also return Y's singular values (those of R): from the eigenvalues
+        of the Gram matrix, which the orthonormalisation computes anyway.
 
     Returns
     -------
@@ -64,13 +67,15 @@ def gram_qr(backend, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Orthonormal to the dtype's rounding.
     R : ndarray, shape (l, l), float64
         ``Y = Q R`` (not triangular: see the module notes).
+    s : ndarray, shape (l,), float64
+        With ``values``: Y's singular values, descending.
     """
     Y = np.asarray(Y)
     if Y.shape[1] == 0 or Y.shape[0] < Y.shape[1]:
-        return orthonormalize(Y)
+        return _with_values(orthonormalize(Y), values)
     orth = gram_orthonormalizer(backend.short_gram(Y))
     if orth is None:  # numerically rank deficient: Householder
-        return orthonormalize(Y)
+        return _with_values(orthonormalize(Y), values)
     C, R, s = orth
     Q = backend.short_apply(Y, C)
     if s[0] > ONE_STEP_COND * s[-1] or Y.dtype == np.float64:
@@ -78,8 +83,13 @@ def gram_qr(backend, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # ONE_STEP_COND likewise. Q is now of condition ~1: a second step makes it orthonormal.
         again = gram_orthonormalizer(backend.short_gram(Q))
         if again is None:
-            return orthonormalize(Y)
+            return _with_values(orthonormalize(Y), values)
         C2, R2, _ = again
         Q = backend.short_apply(Q, C2)
         R = R2 @ R
-    return Q, R
+    return (Q, R, s) if values else (Q, R)
+
+
+def _with_values(qr, values: bool):
+    """Householder's (Q, R), with R's singular values where asked for."""
+    return (*qr, np.linalg.svd(qr[1], compute_uv=False)) if values else qr

@@ -54,9 +54,10 @@ class NumpyPasses(ArrayPasses):
     def _rmm(self, Q):
         return self.op.left(Q)
 
-    def orthonormalize_short(self, Y):
-        """Q, R of a short-side (r x l) array from its float64 Gram (:func:`~linbtf.linalg.backends.orth.gram_qr`)."""
-        return gram_qr(self.backend, Y)
+    def orthonormalize_short(self, Y, *, values: bool = False):
+        """Q, R (and Y's singular values) of a short-side (r x l) array from its float64 Gram
+        (:func:`~linbtf.linalg.backends.orth.gram_qr`)."""
+        return gram_qr(self.backend, Y, values=values)
 
 
 class TorchPasses(ArrayPasses):
@@ -79,9 +80,10 @@ class TorchPasses(ArrayPasses):
         self.op = backend.operand(self.A)  # one copy to the device on CUDA, a view on the CPU
         self.on_device = backend.device != "cpu"
 
-    def orthonormalize_short(self, Y):
-        """Q, R of a short-side (r x l) array from its float64 Gram, products in torch."""
-        return gram_qr(self.backend, Y)
+    def orthonormalize_short(self, Y, *, values: bool = False):
+        """Q, R (and Y's singular values) of a short-side (r x l) array from its float64 Gram,
+        products in torch."""
+        return gram_qr(self.backend, Y, values=values)
 
     # -- conversions -----------------------------------------------------------------------------
     def _t(self, Z):
