@@ -44,7 +44,7 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -80,7 +80,7 @@ class Range:
     P: object
     M: np.ndarray
     norm2: float
-    right: bool = False
+    right: bool = field(default=False, kw_only=True)
 
 
 def _orth_short(op):
