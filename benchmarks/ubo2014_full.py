@@ -190,7 +190,9 @@ def whole_error(store_path: Path, out_dir: Path, channels, rank: int, reference:
         hist = reference["channels"][ch]["history"]
         out[ch] = {"fitted_error": fit_e, "reference_error": ref_e, "ratio": fit_e / ref_e,
                    "orthonormality": orth, "reference_history": hist,
-                   "reference_last_change": abs(hist[-1] - hist[-2]) / hist[-1] if len(hist) > 1 else None,
+                   # Against the estimate of the same kind two passes before (a Z with a Z): the
+                   # estimates after a Y and after a Z differ by the float32 rounding of the products.
+                   "reference_last_change": abs(hist[-1] - hist[-3]) / hist[-1] if len(hist) > 2 else None,
                    "seconds": time.perf_counter() - t0}
     return out
 
