@@ -204,8 +204,11 @@ def svd_tables(names, ranks, cache: Path, timeout: int) -> list[dict]:
             q = M["linbtf auto, backend=auto"].get("power_iters", 2)
             M["linbtf auto, backend=numpy"] = in_subprocess("linbtf", path, k, {"backend": "numpy"}, timeout)
             M["linbtf auto, backend=torch"] = in_subprocess("linbtf", path, k, {"backend": "torch"}, timeout)
-            # torch runs whole iterations: after a half one of linbtf's, both neighbours (tuned below).
-            for qt in sorted({math.floor(q), math.ceil(q)}):
+            # torch runs whole iterations: after a half one of linbtf's, both neighbours; against the
+            # Krylov method (narrower blocks, other passes) 1 to 4 iterations (tuned below).
+            qts = sorted({math.floor(q), math.ceil(q)}) if M["linbtf auto, backend=auto"].get("method") == "randomized" \
+                else [1, 2, 3, 4]
+            for qt in qts:
                 M[f"torch.svd_lowrank q=k+{p} niter={qt}"] = in_subprocess(
                     "torch.svd_lowrank", path, k, {"q": k + p, "niter": qt}, timeout)
             M["sklearn defaults"] = in_subprocess("sklearn", path, k, {}, timeout)
@@ -232,14 +235,9 @@ def print_svd(row: dict) -> None:
         ratio = r["seconds"] / ref["seconds"] if "seconds" in ref else float("nan")
         print(f"| {label} | {r['seconds']:.1f} | {ratio:.2f} | {r['error'] / row['optimum']:.4f} | "
               f"{r['peak_over_input']:.2f} |")
-    torch_runs = [r for label, r in M.items() if label.startswith("torch.svd_lowrank") and "error" in r]
-    if torch_runs and "error" in ref:
-        # torch tuned to equal error: its fastest run at most linbtf's error (else its most accurate one).
-        ok = [r for r in torch_runs if r["error"] <= ref["error"] * (1 + 1e-4)]
-        best = min(ok, key=lambda r: r["seconds"]) if ok else min(torch_runs, key=lambda r: r["error"])
-        print(f"\ntorch.svd_lowrank tuned to linbtf auto's error ({'met' if ok else 'not met by any run'}): "
-              f"{best['seconds']:.1f} s; linbtf auto (backend=auto) is {best['seconds'] / ref['seconds']:.2f}x "
-              "faster")
+    import svd as svd_bench
+
+    svd_bench._print_tuned(M, ref, row["optimum"], "linbtf auto (backend=auto)")
     print()
     for label, r in M.items():
         if "gemm_seconds" in r:

@@ -255,15 +255,20 @@ def main() -> None:
             # number of passes), they run the next whole number (at least linbtf's passes), and torch
             # also the one below, so that it can be tuned to equal error either way.
             q_auto = auto.get("power_iters", 2)
-            q = math.ceil(q_auto)
+            # The peers' power iterations count passes of width k + p: the same passes as linbtf's where
+            # it ran the randomized method; against the Krylov method (whose blocks are narrower) q = 2,
+            # their usual choice, and torch from 1 to 4 iterations to find its equal error.
+            q = math.ceil(q_auto) if auto.get("method") == "randomized" else 2
+            torch_q = sorted({math.floor(q_auto), q}) if auto.get("method") == "randomized" else [1, 2, 3, 4]
             plan = [
+                ("linbtf randomized", "linbtf-randomized", {"method": "randomized"}),
                 ("linbtf gram", "linbtf-gram", {"method": "gram"}),
                 ("sklearn defaults", "sklearn", {}),
                 (f"sklearn q={q} p={p_}", "sklearn", {"n_iter": q, "n_oversamples": p_}),
                 ("fbpca defaults", "fbpca", {}),
                 (f"fbpca n_iter={q} l=k+{p_}", "fbpca", {"n_iter": q, "l": k + p_}),
                 *[(f"torch.svd_lowrank q=k+{p_} niter={qt}", "torch", {"q": k + p_, "niter": qt})
-                  for qt in sorted({math.floor(q_auto), q})],
+                  for qt in torch_q],
                 (f"dask svd_compressed n_power_iter={q}", "dask",
                  {"n_power_iter": q, "n_oversamples": p_, "compute": False}),
             ]
@@ -296,17 +301,27 @@ def _print_table(row: dict) -> None:
         ratio = r["seconds"] / auto["seconds"] if "seconds" in auto else float("nan")
         print(f"| {label} | {r['seconds']:.1f} | {ratio:.2f} | {r['error'] / row['optimum']:.4f} | "
               f"{r['peak_over_input']:.2f} |")
-    torch_runs = [r for label, r in row["methods"].items() if label.startswith("torch.svd_lowrank") and "error" in r]
-    if torch_runs and "error" in auto:
-        # torch tuned to equal error: its fastest run at most linbtf's error (else its most accurate one).
-        ok = [r for r in torch_runs if r["error"] <= auto["error"] * (1 + 1e-4)]
-        best = min(ok, key=lambda r: r["seconds"]) if ok else min(torch_runs, key=lambda r: r["error"])
-        print(f"\ntorch.svd_lowrank tuned to linbtf auto's error ({'met' if ok else 'not met by any run'}): "
-              f"{best['seconds']:.1f} s; linbtf auto is {best['seconds'] / auto['seconds']:.2f}x faster")
+    _print_tuned(row["methods"], auto, row["optimum"], "linbtf auto")
     if "gemm_gflops" in auto:
         print(f"\nlinbtf auto: {auto['method']}, {auto['passes']} passes (q={auto['power_iters']}), "
               f"passes at {auto['gemm_gflops']:.0f} GFLOP/s = {auto['gemm_gflops'] / row['sgemm_gflops']:.0%} "
               f"of SGEMM; GEMM share of wall time {auto['gemm_seconds'] / auto['seconds']:.0%}", flush=True)
+
+
+def _print_tuned(methods: dict, auto: dict, optimum: float, name: str) -> None:
+    """torch.svd_lowrank tuned to linbtf's error, and to the 1.01x target: its fastest run that meets each."""
+    torch_runs = [(label, r) for label, r in methods.items() if label.startswith("torch.svd_lowrank") and "error" in r]
+    if not torch_runs or "error" not in auto:
+        return
+    for what, bound in ((f"{name}'s error", auto["error"] * (1 + 1e-4)), ("1.01x the optimum", 1.01 * optimum)):
+        ok = [(label, r) for label, r in torch_runs if r["error"] <= bound]
+        if ok:
+            label, best = min(ok, key=lambda lr: lr[1]["seconds"])
+            print(f"\ntorch.svd_lowrank tuned to {what}: {best['seconds']:.1f} s ({label.split()[-1]}); "
+                  f"{name} is {best['seconds'] / auto['seconds']:.2f}x faster", end="")
+        else:
+            print(f"\ntorch.svd_lowrank tuned to {what}: no run met it", end="")
+    print()
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from linbtf.linalg import choose_method, relative_error, truncated_svd
 
 F32 = np.finfo(np.float32).eps
 N, M = 420, 3000
-FAST = ("gram", "randomized", "empca", "auto")
+FAST = ("gram", "randomized", "krylov", "empca", "auto")
 
 
 def _prescribed(spectrum, seed=0, shape=(N, M)):
@@ -180,10 +180,10 @@ class TestAuto:
     def test_reports_its_choice(self):
         B, _ = _prescribed(SPECTRA["fast"])
         info = truncated_svd(B, 16, rng=0).info
-        assert info.method in ("exact", "gram", "randomized") and info.reason
+        assert info.method in ("exact", "gram", "randomized", "krylov") and info.reason
 
-    @pytest.mark.parametrize("shape, k, expect", [((100, 200), 90, "exact"), ((6561, 65536), 128, "randomized"),
-                                                  ((22801, 16384), 512, "randomized"),
+    @pytest.mark.parametrize("shape, k, expect", [((100, 200), 90, "exact"), ((6561, 65536), 128, "krylov"),
+                                                  ((22801, 16384), 512, "krylov"),
                                                   ((600, 10**6), 300, "gram")])
     def test_choice_regression_pins(self, shape, k, expect):
         """Regression pins of choose_method's current choices (not a check of their optimality:
@@ -303,3 +303,52 @@ class TestHalfIterations:
         B, _ = _prescribed(SPECTRA["fast"])
         with pytest.raises(ArgumentError, match="whole power iterations"):
             truncated_svd(B, tol=0.1, power_iters=1.5)
+
+
+class TestKrylov:
+    """The block Krylov method: its kept Zs give the Rayleigh-Ritz model without another pass."""
+
+    def test_negative_control_one_block(self):
+        B, s = _prescribed(SPECTRA["slow"])
+        U, S, V = truncated_svd(B, 64, method="krylov", power_iters=0, rng=3)
+        assert relative_error(B, U, S, V) > 1.01 * _optimum(s, 64)
+
+    def test_more_blocks_never_worse_and_estimate_is_the_error(self):
+        B, s = _prescribed(SPECTRA["slow"])
+        errs = []
+        for q in range(5):
+            res = truncated_svd(B, 32, method="krylov", power_iters=q, rng=3)
+            assert res.info.passes == 2 * q + 2 and res.info.method == "krylov"
+            err = relative_error(B, *res)
+            assert res.info.error_estimate == pytest.approx(err, rel=1e-3)
+            errs.append(err)
+        assert all(b <= a * (1 + 1e-4) for a, b in zip(errs, errs[1:])), errs
+        # With blocks as wide as the sketch (b = l = 52 here) and the same seed, the Krylov space holds the
+        # simultaneous iteration's: q blocks at least as good as q power iterations.
+        si = relative_error(B, *truncated_svd(B, 32, method="randomized", power_iters=2, rng=3))
+        assert errs[2] <= si * (1 + 1e-4)
+
+    def test_space_never_outgrows_the_short_side(self):
+        B, s = _prescribed(SPECTRA["slow"][:60], shape=(60, 900))
+        res = truncated_svd(B, 40, method="krylov", rng=3)  # blocks of 64 > 60: one block, the whole range
+        U, S, V = res
+        assert relative_error(B, U, S, V) <= (1 + 1e-4) * _optimum(s, 40) + 1e-6
+        np.testing.assert_allclose(U.T @ U, np.eye(40), atol=1e-5)
+
+    def test_refusals(self):
+        B, _ = _prescribed(SPECTRA["fast"])
+        with pytest.raises(ArgumentError, match="whole blocks"):
+            truncated_svd(B, 8, method="krylov", power_iters=1.5)
+        from linbtf.scale import outofcore
+
+        with pytest.raises(ArgumentError, match="method must be one of"):
+            outofcore.svd(B, 8, method="krylov", progress=False)
+
+    def test_on_torch_cpu_equals_numpy(self):
+        pytest.importorskip("torch")
+        B, s = _prescribed(SPECTRA["slow"])
+        a = truncated_svd(B, 32, method="krylov", rng=3)
+        b = truncated_svd(B, 32, method="krylov", rng=3, backend="torch")
+        assert b.info.passes == a.info.passes
+        np.testing.assert_allclose(b.S, a.S, rtol=1e-4)
+        assert relative_error(B, *b) <= 1.01 * _optimum(s, 32)

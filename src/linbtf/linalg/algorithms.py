@@ -49,10 +49,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
-from .kernels import (MAX_POWER_ITERS, check_power_iters, converged, gram_orthonormalizer, orthonormalize,
-                      rank_k_error, sketch_rows, sketch_width, small_svd, top_eigh)
+from .kernels import (MAX_POWER_ITERS, check_power_iters, converged, cross_gram64, gram_orthonormalizer,
+                      orthonormalize, rank_k_error, sketch_rows, sketch_width, small_svd, top_eigh)
 
-__all__ = ["range_finder", "randomized_svd", "gram_svd", "empca", "adaptive_randomized_svd", "Range"]
+__all__ = ["range_finder", "randomized_svd", "krylov_svd", "gram_svd", "empca", "adaptive_randomized_svd", "Range"]
 
 
 @dataclass
@@ -246,6 +246,134 @@ def randomized_svd(op, k: int, *, oversample: int | None = None, power_iters="au
     l = sketch_width(k, op.shape[0], oversample=oversample)
     found = range_finder(op, k, l, power_iters=power_iters, seed=seed)
     return (*_factors(op, found, k), found.norm2)
+
+
+def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None = None, power_iters="auto",
+               seed: int = 0):
+    """Rank-k SVD from a block Krylov space (block Lanczos with full re-orthogonalisation).
+
+    Musco and Musco's block Krylov iteration (2015) in the form of block
+    Lanczos: the space ``K = [Q_0, Q_1, ...]`` of ``Q_0 = orth(A Omega)`` and
+    ``Q_{i+1} = orth((I - K K^T) A P_i)``, ``P_i = orth(A^T Q_i)``, spans
+    ``[A Omega, (A A^T) A Omega, ...]``. Each block costs two passes of width
+    b, and its ``Z_i = A^T Q_i`` is kept: with K orthonormal,
+    ``A^T K = [Z_0, Z_1, ...]``, so the rank-k model ``(K K^T A)_k`` (the
+    Rayleigh-Ritz step) and its error come from the float64 Gram matrix of the
+    kept Zs, without another pass. A polynomial of degree 2q + 1 in A, where
+    simultaneous iteration (:func:`randomized_svd`) keeps only its top power:
+    on the benchmark matrices (benchmarks/svd.py) the same error as 2q + 2
+    passes of width l = k + p takes about half the flops.
+
+    Parameters
+    ----------
+    op : Passes
+        A of shape (r, M); its long arrays must be NumPy arrays (the in-memory
+        providers): the kept Zs are summed over in this function.
+    k : int
+    oversample : int, optional
+        p: the space grows to at least l = k + p columns before it may stop.
+    block : int, optional
+        Block width b (default ``max(min(l, 64), ceil(l / 3))``: narrower
+        blocks reach the same error with fewer flops but more, slower steps).
+    power_iters : int or "auto"
+        Blocks added after the first (2q + 2 passes of width b); ``"auto"``
+        stops with the rule of :func:`range_finder` (predicted further
+        decrease of the rank-k error below 0.6 % of it), at most
+        :data:`~linbtf.linalg.kernels.MAX_POWER_ITERS`, and when the space
+        would outgrow min(r, M) columns.
+    seed : int
+
+    Returns
+    -------
+    U, S, V, norm2
+        As :func:`randomized_svd`.
+
+    References
+    ----------
+    .. [1] Musco, Musco, "Randomized block Krylov methods for stronger and
+       faster approximate singular value decomposition", NIPS 28, 2015.
+    .. [2] Golub, Underwood, "The block Lanczos method for computing
+       eigenvalues", Mathematical Software III, 1977.
+    .. [3] Giraud, Langou, Rozloznik, van den Eshof, "Rounding error analysis
+       of the classical Gram-Schmidt orthogonalization process", Numer.
+       Math. 101, 2005.
+    """
+    r, M = op.shape
+    power_iters = check_power_iters(power_iters)
+    if not isinstance(power_iters, (int, str)):
+        raise ArgumentError(f"method 'krylov' adds whole blocks, got power_iters={power_iters!r}")
+    auto = power_iters == "auto"
+    q_max = MAX_POWER_ITERS if auto else power_iters
+    l = sketch_width(k, r, oversample=oversample)
+    b = int(block) if block is not None else max(min(l, 64), -(-l // 3))
+    if not 1 <= b <= r:
+        raise ArgumentError(f"block must be in [1, {r}], got {block!r}")
+    info = op.info
+    orth = _orth_short(op)
+    Y, norm2 = op.sketch(b, seed)
+    Q, _ = orth(Y)
+    del Y
+    # K = [Q_0, Q_1, ...] in one array, filled block by block (pages are touched as they are written).
+    K = np.empty((r, min(r, M, b * (q_max + 1))), dtype=Q.dtype)
+    K[:, :b] = Q
+    w, Zs = 0, []
+    G = np.zeros((0, 0))
+    tol = 64 * float(np.finfo(Q.dtype).eps)
+    while True:
+        Z, Gz = op.rmatmul(Q)
+        if not isinstance(Z, np.ndarray):
+            raise ArgumentError("method 'krylov' runs in memory on the CPU (the kept long arrays are NumPy arrays); "
+                                "use method='randomized' here")
+        if Zs:
+            X = cross_gram64(Zs, Z)
+            G = np.block([[G, X], [X.T, Gz]])
+        else:
+            G = Gz
+        Zs.append(Z)
+        w += Q.shape[1]
+        # Below k columns the whole space is the model; past it, the top k of its spectrum (values only).
+        captured = float(np.trace(G)) if w <= k else float(np.sum(np.linalg.eigvalsh(G)[-k:]))
+        err = float(np.sqrt(max(norm2 - captured, 0.0) / norm2)) if norm2 > 0 else 0.0
+        info.history.append(err)
+        info.error_estimate = err
+        full = w + b > K.shape[1]
+        if len(Zs) - 1 >= q_max or full or (auto and w >= l and converged(info.history)):
+            break
+        orth_z = gram_orthonormalizer(Gz)
+        P = Z @ orth_z[0].astype(Z.dtype) if orth_z is not None else orthonormalize(Z)[0]  # Z itself is kept
+        Y = op.matmul(P)
+        del P
+        Kw = K[:, :w]
+        Y -= Kw @ (Kw.T @ Y)
+        Q, _ = orth(Y)
+        del Y
+        # Where A P lies nearly in span(K) (a flat tail of the spectrum) the normalisation magnifies what
+        # the projection left of K: then once more, which leaves rounding ("twice is enough", Giraud et
+        # al. 2005). Checked, not done always: the check is the first half of the work.
+        C = Kw.T @ Q
+        if np.abs(C).max() > tol:
+            Q -= Kw @ C
+            Q, _ = orth(Q)
+        K[:, w:w + Q.shape[1]] = Q
+    info.power_iters = len(Zs) - 1
+    # The Rayleigh-Ritz step: the top k eigenvectors W of G = (A^T K)^T (A^T K) give U_k = K W, and
+    # Z_k = A^T U_k = sum_i Z_i W_i; the shared factor step makes V orthonormal to rounding.
+    kk = min(k, w)
+    _, W = top_eigh(G, kk, overwrite=True)
+    Uk = K[:, :w] @ W.astype(K.dtype)
+    del K
+    Zk = np.zeros((M, kk), dtype=Zs[0].dtype)
+    a = 0
+    for Zi in Zs:
+        Zk += Zi @ W[a:a + Zi.shape[1]].astype(Zi.dtype)
+        a += Zi.shape[1]
+    del Zs
+    # K is orthonormal to rounding only where every block was well conditioned; where the space nearly
+    # fills min(r, M) it may not be. U_k = U R with U orthonormal and A^T U = Z_k R^-1 (R ~ I).
+    Uk, R = orth(Uk)
+    Zk = Zk @ np.linalg.inv(R).astype(Zk.dtype)
+    P, Mk, _ = _orth_long(op, Zk, op.gram(Zk))
+    return (*_factors(op, Range(Uk, P, Mk, norm2), kk), norm2)
 
 
 def gram_svd(op, k: int, *, factors: str = "USV"):

@@ -32,7 +32,7 @@ import scipy.linalg
 from ..errors import ArgumentError, RankError
 
 __all__ = [
-    "check_rank", "check_power_iters", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
+    "check_rank", "check_power_iters", "cross_gram64", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
     "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
     "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "column_blocks",
@@ -198,6 +198,30 @@ def gram64(A: np.ndarray) -> np.ndarray:
     ndarray, shape (l, l), float64
     """
     return gram_rows(A.T)
+
+
+def cross_gram64(Zs, Z: np.ndarray) -> np.ndarray:
+    """``[Z_0, Z_1, ...]^T Z`` in float64 for tall blocks Z_i (M, b_i) and Z (M, b), over row panels.
+
+    Parameters
+    ----------
+    Zs : sequence of ndarray, shapes (M, b_i)
+    Z : ndarray, shape (M, b)
+
+    Returns
+    -------
+    ndarray, shape (sum b_i, b), float64
+    """
+    widths = [z.shape[1] for z in Zs]
+    out = np.zeros((sum(widths), Z.shape[1]), dtype=np.float64)
+    step = max(1, (GRAM_BLOCK_ENTRIES // 4) // max(1, Z.shape[1] + max(widths, default=0)))
+    for r0 in range(0, Z.shape[0], step):
+        Zr = np.asarray(Z[r0:r0 + step], dtype=np.float64)
+        a = 0
+        for zi, wi in zip(Zs, widths):
+            out[a:a + wi] += np.asarray(zi[r0:r0 + step], dtype=np.float64).T @ Zr
+            a += wi
+    return out
 
 
 def add_gram(G: np.ndarray, block: np.ndarray) -> None:

@@ -27,6 +27,11 @@ its transpose, so the algorithms see r = min(n, m) rows.
     (:func:`~linbtf.linalg.algorithms.randomized_svd`); with ``tol=`` the
     rank grows block by block until the estimated relative error is met
     (:func:`~linbtf.linalg.algorithms.adaptive_randomized_svd`).
+``krylov``
+    Block Krylov space (block Lanczos, Musco and Musco 2015) with an
+    automatic stop; the same error as ``randomized`` in about half the
+    flops (:func:`~linbtf.linalg.algorithms.krylov_svd`; in memory, on the
+    CPU).
 ``empca``
     Roweis' EM-PCA; with ``mask=`` missing entries are imputed
     (:func:`~linbtf.linalg.algorithms.empca`).
@@ -61,7 +66,7 @@ __all__ = ["truncated_svd", "choose_method", "run_method", "METHODS", "SvdInfo",
 
 log = logging.getLogger("linbtf.linalg")
 
-METHODS = ("auto", "exact", "gram", "randomized", "empca")
+METHODS = ("auto", "exact", "gram", "randomized", "krylov", "empca")
 
 
 @dataclass
@@ -149,7 +154,9 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
     Costs are counted in flops: the exact SVD of an r x M matrix (r = min side)
     ~ 4 r^2 M + 8 r^3; the Gram method ~ r^2 M in float64 (counted twice, the
     rate of float32) + 2 r^3 for the eigensolver plus a pass; the randomized
-    method ~ 2 r M l per pass for an expected 6 passes (q = 2), l = k + p.
+    method ~ 2 r M l per pass for an expected 6 passes (q = 2), l = k + p;
+    the block Krylov method about 3.5 such passes plus the float64 Gram of
+    its kept long arrays.
 
     Parameters
     ----------
@@ -172,14 +179,20 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
     cost_exact = 4.0 * r * r * M + 8.0 * r**3
     cost_gram = 2.0 * r * r * M + 2.0 * r**3 + 2.0 * r * M * k
     cost_rand = 6 * 2.0 * r * M * l + 4.0 * M * l * l * 3
+    # The block Krylov space reaches the same error in about 3.5 passes' worth of width l (10-12 passes of
+    # width l / 3 on the benchmark matrices), plus its Gram of the kept Zs (up to 5 l / 3 wide, float64).
+    cost_krylov = 3.5 * 2.0 * r * M * l + 2 * 2.0 * M * (5 * l / 3) ** 2
     if np.dtype(dtype) == np.float64:
         cost_gram /= 2  # float64 data: the Gram pass runs at the data's own rate
     if memory is not None and 8 * r * r > memory:
         cost_gram = np.inf
-    if l >= r or cost_exact <= min(cost_gram, cost_rand):
+    if l >= r or cost_exact <= min(cost_gram, cost_rand, cost_krylov):
         return "exact", f"k + p = {l} close to min(n, m) = {r}, or small: the exact SVD is cheapest"
-    if cost_gram <= cost_rand:
+    if cost_gram <= min(cost_rand, cost_krylov):
         return "gram", f"the {r} x {r} Gram matrix costs less than ~6 randomized passes of width {l}"
+    if cost_krylov <= cost_rand:
+        return "krylov", (f"a block Krylov space (~3.5 passes' worth of width {l}) over {r} x {M} costs less than "
+                          "the Gram or exact SVD and than ~6 randomized passes")
     return "randomized", f"~6 passes of width {l} over {r} x {M} cost less than the Gram or exact SVD"
 
 
@@ -220,13 +233,15 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
     elif method == "randomized":
         U, S, V, norm2 = algorithms.randomized_svd(op, k, oversample=oversample, power_iters=power_iters,
                                                    seed=seed)
+    elif method == "krylov":
+        U, S, V, norm2 = algorithms.krylov_svd(op, k, oversample=oversample, power_iters=power_iters, seed=seed)
     elif method == "gram":
         U, S, V, norm2 = algorithms.gram_svd(op, k, factors="US" if factors == "US" and not op.transposed
                                              else "USV")
     elif method == "empca":
         U, S, V, norm2 = algorithms.empca(op, k, max_iter=max_iter, seed=seed)
     else:
-        raise ArgumentError(f"method must be one of gram, randomized, empca for a pass provider, got {method!r}")
+        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca for a pass provider, got {method!r}")
     if op.transposed:
         U, V = V, U
     U = np.ascontiguousarray(U, dtype=op.dtype)
@@ -280,7 +295,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
     k : int, optional
         Rank, ``1 <= k <= min(n, m)`` (:func:`~linbtf.linalg.kernels.check_rank`).
         With ``tol`` it is the largest rank allowed (default min(n, m)).
-    method : {"auto", "exact", "gram", "randomized", "empca"}
+    method : {"auto", "exact", "gram", "randomized", "krylov", "empca"}
         See the module notes; ``auto`` logs (logger ``linbtf.linalg``) and
         reports in ``info`` which one it picked (:func:`choose_method`).
     tol : float, optional
@@ -381,6 +396,13 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
         else:
             l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
             op, why = make_passes(B, info, backend=backend, l=l)
+            if method == "krylov" and getattr(op, "on_device", False):
+                # The kept long arrays of the Krylov space are host arrays: on a device, the randomized method.
+                if reason:
+                    method = info.method = "randomized"
+                    why = "; ".join(x for x in (why, "on a device: randomized, not krylov") if x)
+                else:
+                    raise ArgumentError("method='krylov' runs on the CPU; use method='randomized' on a device")
             info.reason = "; ".join(x for x in (info.reason, why) if x)
         U, S, V, _ = run_method(op, k, method, oversample=oversample, power_iters=power_iters, seed=seed,
                                 max_iter=max_iter, tol=tol)
