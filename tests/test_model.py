@@ -95,7 +95,7 @@ class TestFit:
         curve = cm.error_curve()
         assert curve[k] <= 0.01 < curve[k - 1]
 
-    @pytest.mark.parametrize("method", ["auto", "gram", "randomized", "empca"])
+    @pytest.mark.parametrize("method", ["auto", "gram", "randomized", "krylov", "empca"])
     def test_fast_backends_match_exact(self, wood_small, wood_model, method):
         m = linbtf.fit(wood_small, 8, method=method)
         exact = wood_model.relative_error(wood_small)
@@ -107,7 +107,7 @@ class TestFit:
             # so about eps / e^2 relative in e (1.2e-3 at e = 1 %); twice that, or 1e-3 where e is larger
             tol = max(1e-3, 2 * float(np.finfo(np.float32).eps) / float(got[ch]) ** 2)
             assert m[ch].relative_error() == pytest.approx(got[ch], rel=tol)
-        assert set(m.meta["method"].values()) <= {"exact", "gram", "randomized", "empca"}
+        assert set(m.meta["method"].values()) <= {"exact", "gram", "randomized", "krylov", "empca"}
 
     def test_bad_rank(self, wood_small):
         with pytest.raises(ShapeError, match="rank must be"):
