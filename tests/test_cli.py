@@ -39,6 +39,24 @@ def test_fit_writes_model(tmp_path, capsys):
     assert "logY" in capsys.readouterr().out
 
 
+def test_fit_method_krylov_in_memory_and_refused_out_of_core(tmp_path, capsys):
+    f = tmp_path / "w.npz"
+    main(["synth", "wood", "--size", "12", "--sampling", "ubo2003", "--seed", "2", "-o", str(f), "-q"])
+    capsys.readouterr()
+    assert main(["fit", str(f), "--rank", "40", "--channel", "logY", "--method", "krylov", "--json", "-q"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    btf = linbtf.io.read(f)
+    exact = linbtf.fit(btf, 40, channel="logY", method="exact").relative_error(btf)["logY"]
+    assert exact <= got["relative_error"]["logY"] <= 1.01 * exact
+    z = tmp_path / "w.zarr"
+    assert main(["convert", str(f), str(z), "-q"]) == 0
+    capsys.readouterr()
+    # Out of core (a budget far below the data) the Krylov method is refused in one line.
+    assert main(["fit", str(z), "--rank", "8", "--method", "krylov", "--memory", "20M", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "krylov" in err and "out of core" in err and "Traceback" not in err
+
+
 def test_errors_exit_2(tmp_path, capsys):
     assert main(["fit", str(tmp_path / "missing.npz"), "--rank", "3"]) == 2
     assert "no such file" in capsys.readouterr().err

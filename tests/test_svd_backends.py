@@ -193,6 +193,12 @@ class TestAuto:
     def test_memory_rules_out_gram(self):
         assert choose_method((600, 10**6), 300, memory=1000)[0] != "gram"
 
+    def test_memory_rules_out_krylov(self):
+        # 22,801 x 16,384 at k = 512: the kept long arrays are 22,801 x ~1,023 float32 (93 MB) plus Z_k.
+        assert choose_method((22801, 16384), 512)[0] == "krylov"
+        assert choose_method((22801, 16384), 512, memory=200 * 2**20)[0] == "krylov"
+        assert choose_method((22801, 16384), 512, memory=100 * 2**20)[0] == "randomized"
+
     def test_bad_options_are_refused_by_name(self):
         B, _ = _prescribed(SPECTRA["fast"])
         for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.25}, "power_iters"), ({"power_iters": "2"}, "power_iters"),

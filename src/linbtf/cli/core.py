@@ -195,8 +195,8 @@ def register(sub) -> None:
     f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
     f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
                                     f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
-    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized"),
-                   help="SVD method (default auto)")
+    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov"),
+                   help="SVD method (default auto; krylov in memory only)")
     f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
                    help="array backend of the passes, in memory and out of core (default numpy; auto "
                         "measures; torch: pip install 'linbtf[torch]')")

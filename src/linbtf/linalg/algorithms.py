@@ -362,16 +362,17 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
     _, W = top_eigh(G, kk, overwrite=True)
     Uk = K[:, :w] @ W.astype(K.dtype)
     del K
-    Zk = np.zeros((M, kk), dtype=Zs[0].dtype)
-    a = 0
-    for Zi in Zs:
-        Zk += Zi @ W[a:a + Zi.shape[1]].astype(Zi.dtype)
-        a += Zi.shape[1]
-    del Zs
+    # Z_k over row panels: no (M, k) temporary beside it (peak memory).
+    Ws = np.split(W.astype(Zs[0].dtype), np.cumsum([Zi.shape[1] for Zi in Zs])[:-1])
+    Zk = np.empty((M, kk), dtype=Zs[0].dtype)
+    step = max(1, (1 << 22) // max(1, kk))
+    for r0 in range(0, M, step):
+        Zk[r0:r0 + step] = sum(Zi[r0:r0 + step] @ Wi for Zi, Wi in zip(Zs, Ws))
+    del Zs, Ws
     # K is orthonormal to rounding only where every block was well conditioned; where the space nearly
     # fills min(r, M) it may not be. U_k = U R with U orthonormal and A^T U = Z_k R^-1 (R ~ I).
     Uk, R = orth(Uk)
-    Zk = Zk @ np.linalg.inv(R).astype(Zk.dtype)
+    Zk = op.apply(Zk, np.linalg.inv(R))  # in place
     P, Mk, _ = _orth_long(op, Zk, op.gram(Zk))
     return (*_factors(op, Range(Uk, P, Mk, norm2), kk), norm2)
 

@@ -168,7 +168,9 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
         float64 data makes the Gram pass run at the data's own rate.
     memory : int, optional
         Bytes the method may allocate beyond the input (default: no limit);
-        rules out the Gram method when its r x r float64 matrix does not fit.
+        rules out the Gram method when its r x r float64 matrix does not fit,
+        and the Krylov method when its kept long arrays (M x about 5 l / 3)
+        and the rank-k product beside them do not.
 
     Returns
     -------
@@ -186,6 +188,8 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
         cost_gram /= 2  # float64 data: the Gram pass runs at the data's own rate
     if memory is not None and 8 * r * r > memory:
         cost_gram = np.inf
+    if memory is not None and np.dtype(dtype).itemsize * M * (5 * l / 3 + k) > memory:
+        cost_krylov = np.inf  # its kept long arrays (about 5 l / 3 columns) and Z_k beside them
     if l >= r or cost_exact <= min(cost_gram, cost_rand, cost_krylov):
         return "exact", f"k + p = {l} close to min(n, m) = {r}, or small: the exact SVD is cheapest"
     if cost_gram <= min(cost_rand, cost_krylov):
