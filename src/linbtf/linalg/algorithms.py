@@ -313,10 +313,15 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
     Y, norm2 = op.sketch(b, seed)
     Q, _ = orth(Y)
     del Y
-    # K = [Q_0, Q_1, ...] in one array, filled block by block (pages are touched as they are written).
-    K = np.empty((r, min(r, M, b * (q_max + 1))), dtype=Q.dtype)
-    K[:, :b] = Q
-    w, Zs = 0, []
+    # K^T = [Q_0, Q_1, ...]^T in one array, a block of rows at a time: only the pages written are
+    # resident (K itself, row-major, would touch every row's pages from the first block on).
+    KT = np.empty((min(r, M, b * (q_max + 1)), r), dtype=Q.dtype)
+    KT[:b] = Q.T
+    # The kept Zs by row panels: the final Z_k is built a panel at a time while the panels are
+    # freed, so the kept arrays and Z_k are never resident together (peak memory).
+    panels = [(r0, min(r0 + KRYLOV_PANEL_ROWS, M)) for r0 in range(0, M, KRYLOV_PANEL_ROWS)]
+    Zp = [[] for _ in panels]
+    w, blocks = 0, []
     G = np.zeros((0, 0))
     tol = 64 * float(np.finfo(Q.dtype).eps)
     while True:
@@ -324,57 +329,72 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
         if not isinstance(Z, np.ndarray):
             raise ArgumentError("method 'krylov' runs in memory on the CPU (the kept long arrays are NumPy arrays); "
                                 "use method='randomized' here")
-        if Zs:
-            X = cross_gram64(Zs, Z)
+        if blocks:
+            X = sum(cross_gram64(zp, Z[r0:r1]) for zp, (r0, r1) in zip(Zp, panels))
             G = np.block([[G, X], [X.T, Gz]])
         else:
             G = Gz
-        Zs.append(Z)
+        blocks.append(Z.shape[1])
         w += Q.shape[1]
         # Below k columns the whole space is the model; past it, the top k of its spectrum (values only).
         captured = float(np.trace(G)) if w <= k else float(np.sum(np.linalg.eigvalsh(G)[-k:]))
         err = float(np.sqrt(max(norm2 - captured, 0.0) / norm2)) if norm2 > 0 else 0.0
         info.history.append(err)
         info.error_estimate = err
-        full = w + b > K.shape[1]
-        if len(Zs) - 1 >= q_max or full or (auto and w >= l and converged(info.history)):
+        full = w + b > KT.shape[0]
+        last = len(blocks) - 1 >= q_max or full or (auto and w >= l and converged(info.history))
+        for zp, (r0, r1) in zip(Zp, panels):
+            zp.append(np.ascontiguousarray(Z[r0:r1]))
+        del Z  # a product's result may be F-ordered (the swapped A^T Y); the panels are C-ordered copies
+        if last:
             break
+        # P = Z C, orthonormal: built from the panels into a C-ordered array, the layout the next product
+        # reads without a copy.
         orth_z = gram_orthonormalizer(Gz)
-        P = Z @ orth_z[0].astype(Z.dtype) if orth_z is not None else orthonormalize(Z)[0]  # Z itself is kept
+        if orth_z is None:  # numerically rank deficient: Householder
+            P = orthonormalize(np.vstack([zp[-1] for zp in Zp]))[0]
+        else:
+            Cz = orth_z[0].astype(Q.dtype)
+            P = np.empty((M, blocks[-1]), dtype=Q.dtype)
+            for zp, (r0, r1) in zip(Zp, panels):
+                np.matmul(zp[-1], Cz, out=P[r0:r1])
         Y = op.matmul(P)
         del P
-        Kw = K[:, :w]
-        Y -= Kw @ (Kw.T @ Y)
+        Kt = KT[:w]
+        Y -= Kt.T @ (Kt @ Y)
         Q, _ = orth(Y)
         del Y
         # Where A P lies nearly in span(K) (a flat tail of the spectrum) the normalisation magnifies what
         # the projection left of K: then once more, which leaves rounding ("twice is enough", Giraud et
         # al. 2005). Checked, not done always: the check is the first half of the work.
-        C = Kw.T @ Q
+        C = Kt @ Q
         if np.abs(C).max() > tol:
-            Q -= Kw @ C
+            Q -= Kt.T @ C
             Q, _ = orth(Q)
-        K[:, w:w + Q.shape[1]] = Q
-    info.power_iters = len(Zs) - 1
+        KT[w:w + Q.shape[1]] = Q.T
+    info.power_iters = len(blocks) - 1
     # The Rayleigh-Ritz step: the top k eigenvectors W of G = (A^T K)^T (A^T K) give U_k = K W, and
     # Z_k = A^T U_k = sum_i Z_i W_i; the shared factor step makes V orthonormal to rounding.
     kk = min(k, w)
     _, W = top_eigh(G, kk, overwrite=True)
-    Uk = K[:, :w] @ W.astype(K.dtype)
-    del K
-    # Z_k over row panels: no (M, k) temporary beside it (peak memory).
-    Ws = np.split(W.astype(Zs[0].dtype), np.cumsum([Zi.shape[1] for Zi in Zs])[:-1])
-    Zk = np.empty((M, kk), dtype=Zs[0].dtype)
-    step = max(1, (1 << 22) // max(1, kk))
-    for r0 in range(0, M, step):
-        Zk[r0:r0 + step] = sum(Zi[r0:r0 + step] @ Wi for Zi, Wi in zip(Zs, Ws))
-    del Zs, Ws
+    Uk = np.ascontiguousarray(KT[:w].T @ W.astype(KT.dtype))
+    del KT
+    Ws = np.split(W.astype(Q.dtype), np.cumsum(blocks)[:-1])
+    Zk = np.empty((M, kk), dtype=Q.dtype)
+    for i, (r0, r1) in enumerate(panels):
+        Zk[r0:r1] = sum(zi @ wi for zi, wi in zip(Zp[i], Ws))
+        Zp[i] = None
+    del Ws
     # K is orthonormal to rounding only where every block was well conditioned; where the space nearly
     # fills min(r, M) it may not be. U_k = U R with U orthonormal and A^T U = Z_k R^-1 (R ~ I).
     Uk, R = orth(Uk)
     Zk = op.apply(Zk, np.linalg.inv(R))  # in place
     P, Mk, _ = _orth_long(op, Zk, op.gram(Zk))
     return (*_factors(op, Range(Uk, P, Mk, norm2), kk), norm2)
+
+
+#: Rows of a panel of the Krylov method's kept long arrays.
+KRYLOV_PANEL_ROWS = 4096
 
 
 def gram_svd(op, k: int, *, factors: str = "USV"):
