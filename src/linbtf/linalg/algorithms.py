@@ -317,8 +317,9 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
     # resident (K itself, row-major, would touch every row's pages from the first block on).
     KT = np.empty((min(r, M, b * (q_max + 1)), r), dtype=Q.dtype)
     KT[:b] = Q.T
-    # The kept Zs by row panels: the final Z_k is built a panel at a time while the panels are
-    # freed, so the kept arrays and Z_k are never resident together (peak memory).
+    # The kept Zs by C-ordered row panels: the final Z_k is built a panel at a time while the panels
+    # are freed (peak memory). An F-ordered product (the swapped A^T Y) is copied into them; a
+    # C-ordered one is kept as views of its rows, freed with the last of its panels.
     panels = [(r0, min(r0 + KRYLOV_PANEL_ROWS, M)) for r0 in range(0, M, KRYLOV_PANEL_ROWS)]
     Zp = [[] for _ in panels]
     w, blocks = 0, []
@@ -345,7 +346,7 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
         last = len(blocks) - 1 >= q_max or full or (auto and w >= l and converged(info.history))
         for zp, (r0, r1) in zip(Zp, panels):
             zp.append(np.ascontiguousarray(Z[r0:r1]))
-        del Z  # a product's result may be F-ordered (the swapped A^T Y); the panels are C-ordered copies
+        del Z  # its rows live on in the panels
         if last:
             break
         # P = Z C, orthonormal: built from the panels into a C-ordered array, the layout the next product
