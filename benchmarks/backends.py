@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -201,14 +200,9 @@ def svd_tables(names, ranks, cache: Path, timeout: int) -> list[dict]:
                    "load_before": load(), "methods": {}}
             M = row["methods"]
             M["linbtf auto, backend=auto"] = in_subprocess("linbtf", path, k, {"backend": "auto"}, timeout)
-            q = M["linbtf auto, backend=auto"].get("power_iters", 2)
             M["linbtf auto, backend=numpy"] = in_subprocess("linbtf", path, k, {"backend": "numpy"}, timeout)
             M["linbtf auto, backend=torch"] = in_subprocess("linbtf", path, k, {"backend": "torch"}, timeout)
-            # torch runs whole iterations: after a half one of linbtf's, both neighbours; against the
-            # Krylov method (narrower blocks, other passes) 1 to 4 iterations (tuned below).
-            qts = sorted({math.floor(q), math.ceil(q)}) if M["linbtf auto, backend=auto"].get("method") == "randomized" \
-                else [1, 2, 3, 4]
-            for qt in qts:
+            for qt in svd_bench.torch_iterations(M["linbtf auto, backend=auto"]):  # tuned in print_svd
                 M[f"torch.svd_lowrank q=k+{p} niter={qt}"] = in_subprocess(
                     "torch.svd_lowrank", path, k, {"q": k + p, "niter": qt}, timeout)
             M["sklearn defaults"] = in_subprocess("sklearn", path, k, {}, timeout)
@@ -237,7 +231,7 @@ def print_svd(row: dict) -> None:
               f"{r['peak_over_input']:.2f} |")
     import svd as svd_bench
 
-    svd_bench._print_tuned(M, ref, row["optimum"], "linbtf auto (backend=auto)")
+    svd_bench.print_tuned(M, ref, row["optimum"], "linbtf auto (backend=auto)")
     print()
     for label, r in M.items():
         if "gemm_seconds" in r:

@@ -259,7 +259,7 @@ def main() -> None:
             # it ran the randomized method; against the Krylov method (whose blocks are narrower) q = 2,
             # their usual choice, and torch from 1 to 4 iterations to find its equal error.
             q = math.ceil(q_auto) if auto.get("method") == "randomized" else 2
-            torch_q = sorted({math.floor(q_auto), q}) if auto.get("method") == "randomized" else [1, 2, 3, 4]
+            torch_q = torch_iterations(auto)
             plan = [
                 ("linbtf randomized", "linbtf-randomized", {"method": "randomized"}),
                 ("linbtf gram", "linbtf-gram", {"method": "gram"}),
@@ -301,14 +301,24 @@ def _print_table(row: dict) -> None:
         ratio = r["seconds"] / auto["seconds"] if "seconds" in auto else float("nan")
         print(f"| {label} | {r['seconds']:.1f} | {ratio:.2f} | {r['error'] / row['optimum']:.4f} | "
               f"{r['peak_over_input']:.2f} |")
-    _print_tuned(row["methods"], auto, row["optimum"], "linbtf auto")
+    print_tuned(row["methods"], auto, row["optimum"], "linbtf auto")
     if "gemm_gflops" in auto:
         print(f"\nlinbtf auto: {auto['method']}, {auto['passes']} passes (q={auto['power_iters']}), "
               f"passes at {auto['gemm_gflops']:.0f} GFLOP/s = {auto['gemm_gflops'] / row['sgemm_gflops']:.0%} "
               f"of SGEMM; GEMM share of wall time {auto['gemm_seconds'] / auto['seconds']:.0%}", flush=True)
 
 
-def _print_tuned(methods: dict, auto: dict, optimum: float, name: str) -> None:
+def torch_iterations(auto: dict) -> list:
+    """torch.svd_lowrank's niter values to run beside a linbtf result, so that it can be tuned to its error.
+
+    Whole iterations around linbtf's where it ran the randomized method (both neighbours of a half
+    one); 1 to 4 against the Krylov method, whose passes are narrower and not comparable one for one.
+    """
+    q = auto.get("power_iters", 2)
+    return sorted({math.floor(q), math.ceil(q)}) if auto.get("method") == "randomized" else [1, 2, 3, 4]
+
+
+def print_tuned(methods: dict, auto: dict, optimum: float, name: str) -> None:
     """torch.svd_lowrank tuned to linbtf's error, and to the 1.01x target: its fastest run that meets each."""
     torch_runs = [(label, r) for label, r in methods.items() if label.startswith("torch.svd_lowrank") and "error" in r]
     if not torch_runs or "error" not in auto:

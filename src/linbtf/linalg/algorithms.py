@@ -189,35 +189,33 @@ def _stop(info, err: float, t: int, last: int, auto: bool) -> bool:
     never makes more passes than with whole iterations only, and stops one
     pass earlier where the Ys have converged first.
     """
-    info.history.append(err)
-    info.error_estimate = err
+    _record(info, err)
     same_kind = info.history[len(info.history) - 1::-2][::-1]
     return t >= last or (auto and converged(same_kind))
 
 
+def _record(info, err: float) -> None:
+    """The rank-k error estimate after a pass: into the history, and as the current estimate."""
+    info.history.append(err)
+    info.error_estimate = err
+
+
 def _factors(op, rng_: Range, k: int):
-    """U, S, V of the range's model, from one small SVD.
+    """U, S, V of the range's model, from one small SVD and one product with the long array.
 
     P is orthonormal only to eps cond(Z); a second Gram step (no pass over A)
-    gives P2 = P C2 orthonormal to rounding, with P = P2 M2. After a Z:
-    ``Q^T A = (M2 M)^T P2^T`` and its small SVD W S Vm^T give U = Q W and
-    V = P2 Vm. After a Y: ``A P2 = Y C2 = Q (M C2)``, whose small SVD gives
-    U = Q W and V = P2 Vm = P (C2 Vm) (one product with the long array).
+    gives C2 with P2 = P C2 orthonormal to rounding, P = P2 M2. After a Z:
+    ``Q^T A = (M2 M)^T P2^T``; after a Y: ``A P2 = Y C2 = Q (M C2)``. The
+    small SVD W S Vm^T of that l x l factor gives U = Q W and
+    V = P2 Vm = P (C2 Vm): P2 itself is never formed.
     """
-    if rng_.right:
-        orth = gram_orthonormalizer(op.gram(rng_.P))
-        if orth is None:  # P itself came out of Householder: already orthonormal to rounding
-            C2 = np.eye(rng_.M.shape[0])
-        else:
-            C2 = orth[0]
-        W, S, Vmt = small_svd(rng_.M @ C2)
-        U = rng_.Q @ W[:, :k].astype(rng_.Q.dtype)
-        V = op.to_array(op.apply(rng_.P, C2 @ Vmt[:k].T))
-        return U, S[:k], V
-    P, M2, _ = _orth_long(op, rng_.P, op.gram(rng_.P))
-    W, S, Vmt = small_svd((M2 @ rng_.M).T)
+    orth = gram_orthonormalizer(op.gram(rng_.P))
+    l = rng_.M.shape[0]
+    # None only for a numerically rank-deficient P, which P, orthonormalised already, is not.
+    C2, M2 = (np.eye(l), np.eye(l)) if orth is None else orth[:2]
+    W, S, Vmt = small_svd(rng_.M @ C2 if rng_.right else (M2 @ rng_.M).T)
     U = rng_.Q @ W[:, :k].astype(rng_.Q.dtype)
-    V = op.to_array(op.apply(P, Vmt[:k].T))
+    V = op.to_array(op.apply(rng_.P, C2 @ Vmt[:k].T))
     return U, S[:k], V
 
 
@@ -337,11 +335,8 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
             G = Gz
         blocks.append(Z.shape[1])
         w += Q.shape[1]
-        # Below k columns the whole space is the model; past it, the top k of its spectrum (values only).
-        captured = float(np.trace(G)) if w <= k else float(np.sum(np.linalg.eigvalsh(G)[-k:]))
-        err = float(np.sqrt(max(norm2 - captured, 0.0) / norm2)) if norm2 > 0 else 0.0
-        info.history.append(err)
-        info.error_estimate = err
+        # The singular values of K^T A from G's eigenvalues (values only; below k columns all of them).
+        _record(info, rank_k_error(np.sqrt(np.clip(np.linalg.eigvalsh(G)[::-1], 0, None)), k, norm2))
         full = w + b > KT.shape[0]
         last = len(blocks) - 1 >= q_max or full or (auto and w >= l and converged(info.history))
         for zp, (r0, r1) in zip(Zp, panels):
@@ -388,9 +383,15 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
     del Ws
     # K is orthonormal to rounding only where every block was well conditioned; where the space nearly
     # fills min(r, M) it may not be. U_k = U R with U orthonormal and A^T U = Z_k R^-1 (R ~ I).
+    # Z_k R^-1 is orthonormalised from its Gram R^-T G_k R^-1, so that R^-1 and the orthonormaliser
+    # are applied to Z_k in one product.
     Uk, R = orth(Uk)
-    Zk = op.apply(Zk, np.linalg.inv(R))  # in place
-    P, Mk, _ = _orth_long(op, Zk, op.gram(Zk))
+    Rinv = np.linalg.inv(R)
+    orth_k = gram_orthonormalizer(Rinv.T @ op.gram(Zk) @ Rinv)
+    if orth_k is None:  # numerically rank deficient: Householder
+        P, Mk = op.qr(op.apply(Zk, Rinv))
+    else:
+        P, Mk = op.apply(Zk, Rinv @ orth_k[0]), orth_k[1]
     return (*_factors(op, Range(Uk, P, Mk, norm2), kk), norm2)
 
 
