@@ -1,13 +1,16 @@
 """Rendering a linear model: any light and view, decoded to linear RGB.
 
-:mod:`.directions` interpolates between measured directions (one scheme for the
-browser viewer, ``linbtf export`` and the Mitsuba plugin); :mod:`.evaluate`
+:mod:`.directions` interpolates between measured directions (barycentric, one
+scheme for the browser viewer, ``linbtf export`` and the Mitsuba plugin);
+:mod:`.angular` makes the light a smooth function per measured view (RBF with
+an affine tail, chosen by leave-one-out); :mod:`.evaluate`
 evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
 :class:`~linbtf.btf.Btf` there and decodes the colour model.
 """
 
+from .angular import SmoothHemisphere, SmoothPairInterpolator
 from .directions import HemisphereInterpolator, PairInterpolator, project
-from .evaluate import METHODS, evaluate, evaluate_rows, pair_interpolator, texture
+from .evaluate import METHODS, evaluate, evaluate_rows, pair_interpolator, smooth_interpolator, texture
 
-__all__ = ["HemisphereInterpolator", "PairInterpolator", "project", "evaluate", "evaluate_rows", "texture",
-           "pair_interpolator", "METHODS"]
+__all__ = ["HemisphereInterpolator", "PairInterpolator", "SmoothHemisphere", "SmoothPairInterpolator", "project",
+           "evaluate", "evaluate_rows", "texture", "pair_interpolator", "smooth_interpolator", "METHODS"]

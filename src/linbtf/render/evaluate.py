@@ -3,8 +3,12 @@
 The one evaluation that the browser viewer reproduces on the GPU, that
 ``linbtf export`` writes and that the Mitsuba plugin calls per wavefront:
 
-1. :class:`~linbtf.render.directions.PairInterpolator` gives up to nine
-   measured rows and their weights for each (light, view);
+1. the direction scheme gives measured rows and their weights for each
+   (light, view): ``"smooth"`` (:class:`~linbtf.render.angular.SmoothPairInterpolator`,
+   a smooth function of the light per measured view, chosen by leave-one-out
+   for the model or BTF at hand), ``"interpolate"``
+   (:class:`~linbtf.render.directions.PairInterpolator`, barycentric over
+   the two or three nearest measured rows) or ``"nearest"``;
 2. per channel, the interpolated basis row ``u = sum_a w_a U[row_a, :r]``
    (for a model; for a BTF the interpolated matrix entries) is dotted with
    the texel's coefficients ``S[:r] * V[texel, :r]``;
@@ -13,8 +17,9 @@ The one evaluation that the browser viewer reproduces on the GPU, that
 Interpolation happens in the fitted channel space (log Y and chroma for the
 default colour model): a weighted mean of log Y is a weighted geometric mean
 of luminance, which keeps highlights from smearing into a linear blend of two
-measured images. At a measured pair the weights are one-hot and the result is
-exactly the model's reconstruction of that row.
+measured images. With ``"interpolate"`` the weights at a measured pair are
+one-hot and the result is exactly the model's reconstruction of that row;
+``"smooth"`` differs there by its stated ridge residual.
 
 Units: the values are those of the data, with whatever convention it has
 (a measured BTF includes the cosine foreshortening of the light); nothing is
@@ -29,19 +34,51 @@ from ..btf import Btf
 from ..color import decode_rgb
 from ..errors import ShapeError
 from ..model import LinearModel
+from .angular import SmoothPairInterpolator
 from .directions import PairInterpolator
 
-__all__ = ["pair_interpolator", "evaluate", "evaluate_rows", "texture", "METHODS"]
+__all__ = ["pair_interpolator", "smooth_interpolator", "evaluate", "evaluate_rows", "texture", "METHODS"]
 
 #: How directions between the measured ones are treated.
-METHODS = ("interpolate", "nearest")
+METHODS = ("interpolate", "nearest", "smooth")
 
 _CACHE_KEY = "render.PairInterpolator"
+_SMOOTH_KEY = "_linbtf_smooth_interpolator"
+#: Columns of a raw BTF that choose its smoother (evenly spread texels).
+_SMOOTH_COLUMNS = 4096
 
 
 def pair_interpolator(sampling) -> PairInterpolator:
     """The (cached) :class:`PairInterpolator` of a sampling: triangulated once per sampling."""
     return sampling.cached(_CACHE_KEY, lambda: PairInterpolator(sampling))
+
+
+def smooth_interpolator(source) -> SmoothPairInterpolator:
+    """The (cached) smooth angular interpolator of a model or BTF (:mod:`linbtf.render.angular`).
+
+    The smoother of each light set is chosen by leave-one-out on the
+    source's own rows: for a model ``U S`` of every channel (the model's
+    prediction of a left-out light), for a BTF up to 4,096 evenly spread
+    columns of every channel. Computed once per object and kept on it.
+    """
+    source = _source(source)
+    cached = source.__dict__.get(_SMOOTH_KEY)
+    if cached is not None:
+        return cached
+    if isinstance(source, LinearModel):
+        chans = [source.channels[c] for c in source.channel_names]
+
+        def values(rows):
+            return [cm.U[rows].astype(np.float64) * cm.S.astype(np.float64) for cm in chans]
+    else:
+        m = source.data.shape[2]
+        cols = np.unique(np.linspace(0, m - 1, min(m, _SMOOTH_COLUMNS)).round().astype(np.int64))
+
+        def values(rows):
+            return [np.asarray(source.data[c][rows][:, cols], dtype=np.float64) for c in range(source.data.shape[0])]
+    interp = SmoothPairInterpolator(source.sampling, values)
+    source.__dict__[_SMOOTH_KEY] = interp
+    return interp
 
 
 def _source(obj):
@@ -59,10 +96,12 @@ def _rank(model: LinearModel, rank: int | None) -> int:
     return int(rank)
 
 
-def _rows(sampling, light, view, method: str):
+def _rows(source, light, view, method: str):
     if method not in METHODS:
         raise ShapeError(f"method must be one of {METHODS}, got {method!r}")
-    interp = pair_interpolator(sampling)
+    if method == "smooth":
+        return smooth_interpolator(source).weights(light, view)
+    interp = pair_interpolator(source.sampling)
     if method == "nearest":
         rows = interp.nearest(light, view)[..., None]
         return rows, np.ones(rows.shape, dtype=np.float64)
@@ -85,9 +124,10 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
         Column indices ``x + w * y``.
     rank : int, optional
         Use the first ``rank`` components of a model (default: all).
-    method : {"interpolate", "nearest"}
-        Barycentric interpolation between measured directions, or the nearest
-        measured pair.
+    method : {"interpolate", "nearest", "smooth"}
+        Barycentric interpolation between measured directions, the nearest
+        measured pair, or the smooth angular model
+        (:mod:`linbtf.render.angular`).
 
     Returns
     -------
@@ -106,9 +146,22 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     texels = _check_texels(source, np.broadcast_to(texels, shape).reshape(-1))
     values = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
     step = 1 << 15  # the (q, 9, r) gather of basis rows stays a few tens of MB
+    if method == "smooth" and isinstance(source, LinearModel):
+        # Dense weights: one (q_j, d) x (d, r) product per view instead of the (q, a, r) gather.
+        interp = smooth_interpolator(source)
+        r = _rank(source, rank)
+        for lo in range(0, len(texels), step):
+            sl = slice(lo, lo + step)
+            for c, name in enumerate(source.channel_names):
+                cm = source.channels[name]
+                u = interp.apply(cm.U[:, :r], light[sl], view[sl])
+                values[sl, c] = np.einsum("qk,qk->q", u, cm.V[texels[sl], :r] * cm.S[:r])
+        return _decode(source, values).reshape(shape + (3,))
+    if method == "smooth":
+        step = max(1, (1 << 22) // smooth_interpolator(source).width)
     for lo in range(0, len(texels), step):
         sl = slice(lo, lo + step)
-        rows, w = _rows(source.sampling, light[sl], view[sl], method)
+        rows, w = _rows(source, light[sl], view[sl], method)
         values[sl] = _channel_values(source, rows, w, texels[sl], rank)
     return _decode(source, values).reshape(shape + (3,))
 
@@ -197,7 +250,7 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
         One direction each (sample frame).
     rank : int, optional
         First ``rank`` components of a model (default: all).
-    method : {"interpolate", "nearest"}
+    method : {"interpolate", "nearest", "smooth"}
 
     Returns
     -------
@@ -210,7 +263,7 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
     view = np.asarray(view, dtype=np.float64)
     if light.shape != (3,) or view.shape != (3,):
         raise ShapeError(f"texture takes one light and one view of shape (3,), got {light.shape}, {view.shape}")
-    rows, w = _rows(source.sampling, light[None], view[None], method)
+    rows, w = _rows(source, light[None], view[None], method)
     rows, w = rows[0], w[0]
     h, wd = source.shape
     if isinstance(source, LinearModel):
