@@ -1,4 +1,5 @@
-"""Helpers shared by the verbs: reading a file that must hold a given kind of object."""
+"""Helpers shared by the verbs: reading a file that must hold a given kind of object, checking an output
+before the work starts, and the options every verb shares (``--force``, ``--json``, ``-q``)."""
 
 from __future__ import annotations
 
@@ -125,3 +126,97 @@ def emit(summary: dict, as_json: bool, lines, file=None) -> None:
     else:
         for ln in lines:
             print(ln, file=file)
+
+
+#: The one overwrite rule, in the words of every verb's ``--force`` help. Refusing is the default because
+#: a verb's output is often minutes or hours of work (a fit, a demo, a plan) and a mistyped ``-o`` would
+#: replace it silently; the check runs before the work, so a refusal costs nothing.
+FORCE_HELP = ("replace an existing output (default: an existing output is refused, before any work starts; "
+              "a missing parent folder is always refused)")
+
+
+def add_force(parser) -> None:
+    """The ``--force`` option of a verb that writes (:data:`FORCE_HELP`)."""
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
+
+
+def add_report_options(parser, *, json_help: str = "print the result as JSON (one object on stdout)",
+                       quiet_help: str = "no progress bars and no notes on stderr (the report on stdout stays)"
+                       ) -> None:
+    """``--json`` and ``-q/--quiet``, where a verb has neither yet."""
+    parser.add_argument("--json", action="store_true", help=json_help)
+    parser.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
+
+
+def _spelled(suffixes) -> str:
+    """``(".npz", ".zarr", ".btf")`` as a user reads it: ".npz, .zarr or .btf"."""
+    suffixes = list(suffixes)
+    return suffixes[0] if len(suffixes) == 1 else f"{', '.join(suffixes[:-1])} or {suffixes[-1]}"
+
+
+def check_output(path, *, what: str, suffixes=None, folder: bool = False, force: bool = False,
+                 option: str | None = "-o", inputs=()):
+    """Refuse an output a verb could not write, before it starts: wrong extension, missing folder, existing.
+
+    Every verb calls this for each path it writes, first thing, so that a long fit or render never
+    ends in a refusal. The rule (the README's "Command line"): the extension must be one the verb
+    writes; the parent folder must exist (linbtf creates none: a typo in a folder name would otherwise
+    scatter outputs); an existing output is refused unless ``force``; an output is never one of the
+    verb's inputs (even with ``force``: the input would be replaced by what is read from it).
+
+    Parameters
+    ----------
+    path : path-like
+        The output as the user typed it.
+    what : str
+        What is written, as the message names it: "a model", "the error maps".
+    suffixes : sequence of str, optional
+        The extensions accepted, lower case with the dot (``(".npz", ".zarr")``); None: any.
+    folder : bool
+        The output is a folder the verb creates (or, with ``force``, writes into).
+    force : bool
+        ``--force`` given: an existing output of the right kind is replaced.
+    option : str or None
+        The option that named the path (``"-o"``, ``"--out"``); None for a positional argument.
+    inputs : sequence of path-like
+        The verb's input files.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ArgumentError
+        One line naming the option, the path and what is wrong.
+    """
+    import os
+    from pathlib import Path
+
+    out = Path(path)
+    where = f"{option} {path}" if option else str(path)
+    if str(path).strip() == "":
+        raise ArgumentError(f"{where}: an empty path")
+    if suffixes is not None and out.suffix.lower() not in suffixes:
+        raise ArgumentError(f"{where}: {what} is written as {_spelled(suffixes)}")
+    resolved = out.resolve()
+    for given in inputs:
+        if given is not None and Path(given).resolve() == resolved:
+            raise ArgumentError(f"{where}: is also an input; write {what} to another path")
+    parent = resolved.parent
+    if not parent.is_dir():
+        shown = out.parent if str(out.parent) not in ("", ".") else parent
+        raise ArgumentError(f"{where}: no such folder {shown} (linbtf creates no parent folders: mkdir -p {shown})"
+                            if not parent.exists() else f"{where}: {shown} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ArgumentError(f"{where}: cannot write into the folder {parent} (permission denied)")
+    if out.exists() or out.is_symlink():
+        kind = "a folder" if out.is_dir() else "a file"
+        # A store (.zarr) is a folder; any other file output must not replace a folder, nor a folder a file.
+        if folder and not out.is_dir():
+            raise ArgumentError(f"{where}: is a file; {what} is written into a folder")
+        if not folder and out.is_dir() and out.suffix.lower() != ".zarr":
+            raise ArgumentError(f"{where}: is a folder; {what} is written as a file")
+        if not force:
+            raise ArgumentError(f"{where}: {kind} of that name exists (--force replaces it)")
+    return out

@@ -7,16 +7,25 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import ArgumentError
-from ._common import non_negative_int, positive_int
+from ..errors import ArgumentError, LinbtfError
+from ._common import add_force, add_report_options, check_output, non_negative_int, positive_int
+
+#: The containers a BTF or a model is written as (by the extension).
+BTF_SUFFIXES = (".npz", ".zarr", ".btf")
 
 
 def _cmd_demo(args) -> int:
     from ..demo import run_demo
 
+    check_output(args.out, what="the demo", folder=True, force=args.force, option="--out")
     summary = run_demo(args.out, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
                        rank=args.rank, seed=args.seed, progress=not args.quiet)
     out = Path(args.out).resolve()
+    if args.json:
+        print(json.dumps({"output": str(out), "report": str(out / "report.html"),
+                          "results": str(out / "results.json"), "materials": len(summary["materials"]),
+                          "wall_seconds": summary["wall_seconds"]}))
+        return 0
     print(f"report:  {out / 'report.html'}")
     print(f"results: {out / 'results.json'}")
     print(f"{len(summary['materials'])} materials, wall time {summary['wall_seconds']:.1f} s")
@@ -26,6 +35,7 @@ def _cmd_demo(args) -> int:
 def _cmd_synth(args) -> int:
     from .. import io, synth
 
+    check_output(args.output, what="a BTF", suffixes=BTF_SUFFIXES, force=args.force)
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
     path = io.write(args.output, btf)
@@ -33,7 +43,7 @@ def _cmd_synth(args) -> int:
     if args.json:
         print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
                           "channels": list(btf.channels), "bytes": btf.nbytes, "seconds": seconds}))
-    else:
+    elif not args.quiet:
         print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
               f"{btf.nbytes / 2**20:.1f} MiB, rendered in {seconds:.1f} s)", file=sys.stderr)
     return 0
@@ -64,6 +74,9 @@ def _cmd_fit(args) -> int:
     from . import _common
     from ..scale.source import memory_budget
 
+    if args.output:
+        check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
+    _refuse_what_fit_cannot_read(args.file)
     kind, data, nbytes = _fit_data(args.file)
     budget = memory_budget(args.memory)
     forced = bool(args.workers or args.scheduler or args.checkpoint)
@@ -90,15 +103,65 @@ def _cmd_fit(args) -> int:
     errors = model.relative_error(btf)
     if args.output:
         io.write(args.output, model)
-    why = (f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget")
+    return _report_fit(args, model, errors, seconds, out_of_core=False, why=(
+        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"), memory_budget=budget,
+        method=model.meta.get("method"))
+
+
+def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool, why: str, lines=None,
+                **more) -> int:
+    """What ``linbtf fit`` prints, in memory and out of core: the errors, and the model written (``-o``)."""
+    summary = {"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
+               "relative_error": errors, "fit_seconds": seconds, "out_of_core": out_of_core, "why": why,
+               "output": str(args.output) if args.output else None, **more}
     if args.json:
-        print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": False, "why": why,
-                          "memory_budget": budget, "method": model.meta.get("method")}, indent=1))
-    else:
-        for ch, e in errors.items():
-            print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
+        print(json.dumps(summary, indent=1))
+        return 0
+    for line in lines or (f"{ch:>6}: relative error {e:.6g} at rank {args.rank}" for ch, e in errors.items()):
+        print(line)
+    if args.output:
+        print(f"wrote {args.output}")
     return 0
+
+
+def _refuse_what_fit_cannot_read(path) -> None:
+    """The inputs ``fit`` cannot take, with the verb that leads on: photographs, models."""
+    from pathlib import Path
+
+    from ..io.photographs import detect_layout
+    from ..io.store import is_store
+
+    path = Path(path)
+    if path.is_dir() and not is_store(path):
+        try:
+            layout = detect_layout(path)
+        except LinbtfError:
+            return  # not photographs either: io.read's own message names what the folder is
+        name = f"{path.resolve().name or 'photos'}.npz"
+        which = " --object NAME" if layout == "psm" else ""
+        raise ArgumentError(f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
+                            f"{name}, then linbtf fit {name}")
+    header = _npz_header(path)
+    if header.get("kind") == "model":
+        raise ArgumentError(f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
+                            f"BTF; fit reads a BTF (linbtf info {path} describes the model)")
+
+
+def _npz_header(path) -> dict:
+    """The linbtf header of a ``.npz`` without reading its arrays; {} for anything else (or a damaged file,
+    which the verb reads again and reports itself)."""
+    import json
+
+    import numpy as np
+
+    from ..io.npz import _HEADER
+
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            header = json.loads(bytes(npz[_HEADER].astype(np.uint8)).decode("utf-8"))
+    except Exception:  # noqa: BLE001 -- only a hint is lost; the real read names the failure
+        return {}
+    return header if isinstance(header, dict) else {}
 
 
 def _fit_out_of_core(args, data, budget: int, why: str) -> int:
@@ -123,33 +186,30 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
     if args.output:
         io.write(args.output, model)
     errors = {ch: info.error_estimate for ch, info in infos.items()}
-    if args.json:
-        print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-                          "relative_error": errors, "fit_seconds": seconds, "out_of_core": True, "why": why,
-                          "memory_budget": budget, "workers": args.workers, "scheduler": args.scheduler,
-                          "method": {ch: i.method for ch, i in infos.items()},
-                          "passes": {ch: i.passes for ch, i in infos.items()},
-                          "block_columns": {ch: i.block_columns for ch, i in infos.items()},
-                          "bytes_read": sum(i.bytes_read for i in infos.values()),
-                          "read_throughput": {ch: i.read_throughput for ch, i in infos.items()}}, indent=1))
-    else:
-        for ch, e in errors.items():
-            i = infos[ch]
-            print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank} ({i.method}, {i.passes} passes, "
-                  f"{i.read_throughput / 2**20:.0f} MiB/s)")
-    return 0
+    lines = [f"{ch:>6}: relative error {e:.6g} at rank {args.rank} ({infos[ch].method}, {infos[ch].passes} passes, "
+             f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)" for ch, e in errors.items()]
+    return _report_fit(args, model, errors, seconds, out_of_core=True, why=why, lines=lines,
+                       memory_budget=budget, workers=args.workers, scheduler=args.scheduler,
+                       method={ch: i.method for ch, i in infos.items()},
+                       passes={ch: i.passes for ch, i in infos.items()},
+                       block_columns={ch: i.block_columns for ch, i in infos.items()},
+                       bytes_read=sum(i.bytes_read for i in infos.values()),
+                       read_throughput={ch: i.read_throughput for ch, i in infos.items()})
 
 
 def _cmd_sampling(args) -> int:
     from .. import io, sampling
 
+    if args.output:
+        check_output(args.output, what="a sampling", suffixes=(".json",), force=args.force, inputs=[args.name])
     if Path(args.name).exists() and not str(args.name).lower().endswith(".json"):
         s = io.read_sampling(args.name)  # the sampling of a BTF, model or basis file
     else:
         s = sampling.load(args.name)
     if args.output:
         sampling.save(s, args.output)
-        print(f"wrote {args.output}", file=sys.stderr)
+        if not args.quiet:
+            print(f"wrote {args.output}", file=sys.stderr)
     info = {"name": s.name, "pairs": s.n, "grid": s.grid,
             "unique_lights": int(len({tuple(v) for v in s.light.round(9)})),
             "unique_views": int(len({tuple(v) for v in s.view.round(9)}))}
@@ -167,13 +227,14 @@ def register(sub) -> None:
     from ..synth import KINDS
 
     d = sub.add_parser("demo", help="the main job: synthetic database, models, HTML report")
-    d.add_argument("--out", default="demo-out", help="output folder")
+    d.add_argument("--out", default="demo-out", help="output folder (its parent must exist)")
     d.add_argument("--per-kind", type=positive_int, default=3, help="materials per kind")
     d.add_argument("--size", type=positive_int, default=32, help="texels per side")
     d.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset of the synthetic database")
     d.add_argument("--rank", type=positive_int, default=128, help="rank of the stored models")
     d.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    d.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(d)
+    add_report_options(d, json_help="print where the report and results are as JSON", quiet_help="no progress bars")
     d.set_defaults(func=_cmd_demo)
 
     s = sub.add_parser("synth", help="render a synthetic material to a .npz BTF")
@@ -182,8 +243,9 @@ def register(sub) -> None:
     s.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset")
     s.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     s.add_argument("-o", "--output", required=True, help="output file (.npz, .zarr or .btf)")
-    s.add_argument("--json", action="store_true", help="print what was written as JSON")
-    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_force(s)
+    add_report_options(s, json_help="print what was written as JSON",
+                       quiet_help="no progress bar and no 'wrote' line")
     s.set_defaults(func=_cmd_synth)
 
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
@@ -192,7 +254,7 @@ def register(sub) -> None:
     f.add_argument("--rank", type=int, required=True, help="components per channel")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--json", action="store_true", help="print the result as JSON")
-    f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
+    f.add_argument("-o", "--output", help="also write the model: .npz, .zarr or .btf (default: none)")
     f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
                                     f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
     f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov"),
@@ -206,11 +268,13 @@ def register(sub) -> None:
     f.add_argument("--checkpoint-every", type=float, default=30.0, metavar="SECONDS",
                    help="store: least time between checkpoint writes")
     f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(f)
     f.set_defaults(func=_cmd_fit)
 
     g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")
     g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}), a sampling JSON, or any BTF, "
                    "model or basis file")
-    g.add_argument("-o", "--output", help="write it as a sampling JSON file")
-    g.add_argument("--json", action="store_true", help="print the description as JSON")
+    g.add_argument("-o", "--output", help="write it as a sampling JSON file (.json; default: none)")
+    add_force(g)
+    add_report_options(g, json_help="print the description as JSON", quiet_help="no 'wrote' line on stderr")
     g.set_defaults(func=_cmd_sampling)

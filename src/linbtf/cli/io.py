@@ -101,6 +101,11 @@ def _cmd_convert(args) -> int:
 
     from ..io.files import EXTENSIONS
 
+    from ._common import check_output
+
+    # --format names the container, so any extension goes with it; without it the extension decides.
+    check_output(args.output, what="a converted file", suffixes=None if fmt else tuple(EXTENSIONS),
+                 force=args.force, option=None, inputs=[args.input])
     target = fmt or EXTENSIONS.get(Path(args.output).suffix.lower())
     if target != "dfmf" and (args.dtype is not None or args.color_model is not None):
         raise ArgumentError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
@@ -118,11 +123,14 @@ def _cmd_convert(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_force
+
     i = sub.add_parser("info", help="describe a BTF, model or basis file: header, sampling, sizes, "
                        "colour model, components")
     i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
     i.add_argument("--json", action="store_true", help="print the description as JSON")
     i.add_argument("--check", action="store_true", help=".btf: also read every factor (NaN/Inf check)")
+    i.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; info shows no progress")
     i.set_defaults(func=_cmd_info)
 
     c = sub.add_parser("convert", help="convert between .btf, .npz, .zarr and image sets (by OUT's extension)")
@@ -138,4 +146,5 @@ def register(sub) -> None:
                    "the fit (default: the BTF's own)")
     c.add_argument("--json", action="store_true", help="print what was written as JSON")
     c.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_force(c)
     c.set_defaults(func=_cmd_convert)

@@ -6,19 +6,25 @@ from __future__ import annotations
 import json
 import sys
 
+from ..errors import ArgumentError
+
 
 def _cmd_import(args) -> int:
     from .. import io
     from ..io.photographs import import_photographs
-    from ._common import parse_direction
+    from ._common import check_output, parse_direction
 
     from pathlib import Path
 
-    from ..errors import ArgumentError
-
-    if Path(args.output).suffix.lower() not in (".npz", ".zarr"):
-        raise ArgumentError(f"{args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
-                          "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
+    folder = Path(args.folder)
+    if not folder.exists():
+        raise ArgumentError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise ArgumentError(f"{folder}: a file, not a folder of photographs")
+    if Path(args.output).suffix.lower() == ".btf":
+        raise ArgumentError(f"-o {args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
+                            "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
+    check_output(args.output, what="the imported BTF", suffixes=(".npz", ".zarr"), force=args.force)
     view = parse_direction(args.view, "--view", index=False) if args.view else None
     encoding = "srgb" if args.srgb else "linear" if args.linear else "auto"
     btf = import_photographs(args.folder, lights=args.lights, intensities=args.intensities, mask=args.mask,
@@ -43,15 +49,26 @@ def _cmd_import(args) -> int:
 
 
 def _cmd_export(args) -> int:
+    from pathlib import Path
+
     from ..workflows import export
-    from ._common import parse_direction
+    from ..workflows.export import IMAGE_FORMATS
+    from ._common import check_output, parse_direction
+
+    # img.png / img.exr is one image; any other name is a folder of them (export's own rule).
+    one = Path(args.output).suffix.lower() in IMAGE_FORMATS
+    if Path(args.output).suffix and not one and not Path(args.output).is_dir():
+        raise ArgumentError(f"-o {args.output}: an image is written as .png or .exr (or name a folder, without "
+                            "an extension)")
+    check_output(args.output, what="an image" if one else "the images", folder=not one, force=args.force,
+                 inputs=[args.file])
 
     light = parse_direction(args.light, "--light") if args.light is not None else None
     view = parse_direction(args.view, "--view") if args.view is not None else None
     result = export(args.file, args.output, light=light, view=view, rank=args.rank, method=args.method,
                     exposure=args.exposure, fmt=args.format)
     if args.json:
-        print(json.dumps({"file": str(args.file), "images": result.images}, indent=1))
+        print(json.dumps({"file": str(args.file), "output": str(args.output), "images": result.images}, indent=1))
     else:
         for line in result.lines():
             print(line)
@@ -60,7 +77,11 @@ def _cmd_export(args) -> int:
 
 def _cmd_compare(args) -> int:
     from ..workflows import compare
+    from ._common import check_output
 
+    if args.output:
+        check_output(args.output, what="the error maps", folder=True, force=args.force,
+                     inputs=[args.reference, args.candidate])
     result = compare(args.reference, args.candidate, rank=args.rank)
     maps = [str(p) for p in result.write_maps(args.output)] if args.output else []
     if args.json:
@@ -71,12 +92,15 @@ def _cmd_compare(args) -> int:
         for line in result.lines():
             print(f"  {line}")
         for p in maps:
-            print(f"wrote {p}", file=sys.stderr)
+            if not args.quiet:
+                print(f"wrote {p}", file=sys.stderr)
     return 0
 
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_force, add_report_options
+
     i = sub.add_parser("import", help="multi-light photographs (RTI .lp, photometric stereo, psm, several views) "
                        "to a BTF file",
                        description="Read a folder of photographs into a BTF (.npz or .zarr). Layouts: an RTI .lp "
@@ -101,6 +125,7 @@ def register(sub) -> None:
     enc.add_argument("--linear", action="store_true", help="integer images are linear (code / max)")
     i.add_argument("--json", action="store_true", help="print what was imported as JSON")
     i.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_force(i)
     i.set_defaults(func=_cmd_import)
 
     e = sub.add_parser("export", help="textures of a BTF or model at any (light, view) as PNG (sRGB) or EXR "
@@ -120,7 +145,9 @@ def register(sub) -> None:
     e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
                    "percentile maps to white, stated in the output)")
     e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
-    e.add_argument("--json", action="store_true", help="print what was written as JSON")
+    add_force(e)
+    add_report_options(e, json_help="print what was written as JSON",
+                       quiet_help="accepted for scripts; export shows no progress")
     e.set_defaults(func=_cmd_export)
 
     c = sub.add_parser("compare", help="compare a BTF or model with a reference: relative error per channel, "
@@ -131,6 +158,9 @@ def register(sub) -> None:
     c.add_argument("candidate", help="the BTF or model compared with it (same sampling and size)")
     c.add_argument("--rank", type=int, help="evaluate a candidate model at its first RANK components "
                    "(default: all)")
-    c.add_argument("-o", "--output", metavar="DIR", help="write error maps (PNG) into DIR (default: none)")
-    c.add_argument("--json", action="store_true", help="print the result as JSON, with every texture's error")
+    c.add_argument("-o", "--output", metavar="DIR", help="write error maps (PNG) into the folder DIR, created "
+                   "(its parent must exist; default: none)")
+    add_force(c)
+    add_report_options(c, json_help="print the result as JSON, with every texture's error",
+                       quiet_help="no 'wrote' lines on stderr")
     c.set_defaults(func=_cmd_compare)
