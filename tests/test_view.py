@@ -211,7 +211,7 @@ def test_cli_view_writes_and_refuses(leather, tmp_path):
     assert r.returncode == 2 and "--reference does not apply" in r.stderr
     r = run_cli("view", "model.npz", "--port", "8000", cwd=tmp_path)
     assert r.returncode == 2 and "--port needs --serve" in r.stderr
-    r = run_cli("view", "model.npz", "--rank", "3", "--reference", "leather.npz", cwd=tmp_path)
+    r = run_cli("view", "model.npz", "--rank", "3", "--reference", "leather.npz", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["rank"] == 3 and (tmp_path / "model-viewer" / "data" / "reference.js").is_file()
@@ -243,7 +243,7 @@ def test_serve_over_http(leather, tmp_path):
 def test_cli_serve_prints_the_address(leather, tmp_path):
     _, model = leather
     linbtf.io.write(tmp_path / "model.npz", model)
-    proc = subprocess.Popen([sys.executable, "-m", "linbtf.cli", "view", "model.npz", "--serve"], cwd=tmp_path,
+    proc = subprocess.Popen([sys.executable, "-m", "linbtf.cli", "view", "model.npz", "--serve", "--json"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         json.loads(proc.stdout.readline())

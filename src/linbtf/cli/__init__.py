@@ -83,6 +83,9 @@ def main(argv=None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    # "sparse plan", not "sparse": the message names the action the user typed
+    verb = " ".join(v for v in (args.verb, getattr(args, f"{args.verb}_verb", None),
+                                getattr(args, "experiment", None)) if v)
     try:
         status = args.func(args)
         sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
@@ -91,20 +94,20 @@ def main(argv=None) -> int:
         _silence_stdout()
         return 0
     except LinbtfError as exc:
-        print(f"linbtf {args.verb}: error: {exc}", file=sys.stderr)
+        print(f"linbtf {verb}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         # The file system refused (no such file, permission, disk full, a folder where a file goes).
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"linbtf {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"linbtf {verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"linbtf {args.verb}: interrupted", file=sys.stderr)
+        print(f"linbtf {verb}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
         if os.environ.get("LINBTF_TRACEBACK"):
             raise
-        print(f"linbtf {args.verb}: internal error ({type(exc).__name__}: {exc}); please report it "
+        print(f"linbtf {verb}: internal error ({type(exc).__name__}: {exc}); please report it "
               "(LINBTF_TRACEBACK=1 shows where)", file=sys.stderr)
         return 1
 

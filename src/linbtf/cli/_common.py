@@ -131,8 +131,8 @@ def emit(summary: dict, as_json: bool, lines, file=None) -> None:
 #: The one overwrite rule, in the words of every verb's ``--force`` help. Refusing is the default because
 #: a verb's output is often minutes or hours of work (a fit, a demo, a plan) and a mistyped ``-o`` would
 #: replace it silently; the check runs before the work, so a refusal costs nothing.
-FORCE_HELP = ("replace an existing output (default: an existing output is refused, before any work starts; "
-              "a missing parent folder is always refused)")
+FORCE_HELP = ("replace an existing output file, or write into an existing output folder (default: an existing "
+              "output is refused before any work starts; a missing parent folder is always refused)")
 
 
 def add_force(parser) -> None:
@@ -218,5 +218,6 @@ def check_output(path, *, what: str, suffixes=None, folder: bool = False, force:
         if not folder and out.is_dir() and out.suffix.lower() != ".zarr":
             raise ArgumentError(f"{where}: is a folder; {what} is written as a file")
         if not force:
-            raise ArgumentError(f"{where}: {kind} of that name exists (--force replaces it)")
+            remedy = "--force writes into it" if folder else "--force replaces it"
+            raise ArgumentError(f"{where}: {kind} of that name exists ({remedy})")
     return out

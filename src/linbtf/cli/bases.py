@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ._common import non_negative_int, positive_int, read_basis, read_btf, renamed_option
+from ._common import (add_force, check_output, non_negative_int, positive_int, read_basis,
+                      read_btf, renamed_option)
 
 
 def _cmd_basis_train(args) -> int:
@@ -18,6 +19,7 @@ def _cmd_basis_train(args) -> int:
 
     if args.basis_size is None:
         raise ArgumentError("--basis-size is required (the number of basis vectors)")
+    check_output(args.output, what="a basis", suffixes=(".npz", ".zarr"), force=args.force, inputs=args.files)
     name = args.name or default_name(args.output)
     basis = train_basis_files(args.files, args.basis_size, rank=args.rank, channel=args.channel,
                               color_model=args.color_model, method=args.method, memory=args.memory,
@@ -36,6 +38,9 @@ def _cmd_basis_train(args) -> int:
 def _cmd_basis_project(args) -> int:
     from .. import io
 
+    if args.output:
+        check_output(args.output, what="a model", suffixes=(".npz", ".zarr", ".btf"), force=args.force,
+                     inputs=[args.file, args.basis])
     basis = read_basis(args.basis)
     if args.basis_size:
         basis = basis.truncate(args.basis_size)
@@ -59,6 +64,8 @@ def _cmd_basis_project(args) -> int:
         print(json.dumps(result, indent=1))
     else:
         print(f"{args.file}: relative projection error {error:.6g} on {basis.k} vectors of {args.basis}")
+        if args.output:
+            print(f"wrote {args.output}")
     return 0
 
 
@@ -112,10 +119,16 @@ def _cmd_classify(args) -> int:
 def _cmd_experiment_bases(args) -> int:
     from ..experiments import bases
 
+    # A folder it resumes in (--resume) is accepted as it is; otherwise the one rule.
+    check_output(args.out, what="the experiment", folder=True, force=args.force or args.resume, option="--out")
     btfs = bases.load_database(args.data) if args.data else None
     res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
                     sampling=args.sampling, rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
                     max_size=args.max_size, seed=args.seed, progress=not args.quiet, resume=args.resume)
+    if args.json:
+        print(json.dumps({"kinds": res["kinds"], "reference_rank": res["reference_rank"],
+                          "report": str(Path(args.out).resolve() / "report.html")}, default=str))
+        return 0
     for kind, e in res["kinds"].items():
         print(f"{kind:>8}: rank-{res['reference_rank']} error {e['reference_error']:.4g}; basis size to match: "
               f"class {e['class']['size_matching_reference']}, global {e['global']['size_matching_reference']}")
@@ -126,16 +139,24 @@ def _cmd_experiment_bases(args) -> int:
 def _cmd_experiment_open(args) -> int:
     from ..experiments import bases, open_questions
 
+    # Its folder is where it resumes (or, --restart, starts again): an existing one is what it expects.
+    check_output(args.out, what="the experiment", folder=True, force=True, option="--out")
     btfs = bases.load_database(args.data) if args.data else None
     res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
                              sampling=args.sampling, rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
                              resume=not args.restart)
-    print(json.dumps({"training_size": res["training_size"],
-                      "cluster_purity": res["clustering"]["cluster_purity"],
-                      "hand_made_error": res["clustering"]["hand_made_error"],
-                      "automatic_error": res["clustering"]["automatic_error"],
-                      "scale": {k: v for k, v in res["scale"].items() if k != "test_materials"}}, indent=1))
-    print(f"report: {Path(args.out).resolve() / 'report.html'}")
+    summary = {"training_size": res["training_size"],
+               "cluster_purity": res["clustering"]["cluster_purity"],
+               "hand_made_error": res["clustering"]["hand_made_error"],
+               "automatic_error": res["clustering"]["automatic_error"],
+               "scale": {k: v for k, v in res["scale"].items() if k != "test_materials"}}
+    report = Path(args.out).resolve() / "report.html"
+    if args.json:
+        print(json.dumps({**summary, "report": str(report)}, default=str))
+        return 0
+    # the human form has been this JSON (indented) and the report's path, since before --json existed
+    print(json.dumps(summary, indent=1, default=str))
+    print(f"report: {report}")
     return 0
 
 def _cmd_experiment_patches(args) -> int:
@@ -144,10 +165,15 @@ def _cmd_experiment_patches(args) -> int:
     bad = [f for f in args.fractions if not 0 < f <= 1]
     if bad:
         raise ArgumentError(f"--fractions must lie in (0, 1], got {bad[0]}")
+    check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
     res = patches.run(args.out, kinds=args.kinds, train_per_kind=args.train_per_kind,
                       validation_per_kind=args.validation_per_kind, tests_per_kind=args.tests_per_kind,
                       size=args.size, sampling=args.sampling, k=args.basis_size, fractions=args.fractions,
                       clusters=args.clusters, patch_q=args.patch_q, rng=args.seed, progress=not args.quiet)
+    if args.json:
+        print(json.dumps({"kinds": res["kinds"], "report": str(Path(args.out).resolve() / "report.html")},
+                         default=str))
+        return 0
     for kind, e in res["kinds"].items():
         for r in e["results"]:
             print(f"{kind:>8} {100 * r['fraction']:5.1f} %: class basis (MAP) {r['map']:.4f}, apparent BTF "
@@ -178,6 +204,7 @@ def register(sub) -> None:
     bt.add_argument("-o", "--output", required=True, help="the basis file to write (.npz or .zarr)")
     bt.add_argument("--json", action="store_true", help="print what was written as JSON")
     bt.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(bt)
     bt.set_defaults(func=_cmd_basis_train)
 
     bp = bsub.add_parser("project", help="code a BTF over a basis; print the relative projection error")
@@ -186,8 +213,11 @@ def register(sub) -> None:
     bp.add_argument("--basis-size", type=positive_int, help="use the basis' first BASIS_SIZE vectors (default: all)")
     renamed_option(bp, "--size", "--basis-size", type=positive_int)
     bp.add_argument("--rank", type=positive_int, help="with -o: rank of the re-factorised model (default: the basis size)")
-    bp.add_argument("-o", "--output", help="write the projection's own truncated SVD (a model)")
+    bp.add_argument("-o", "--output", help="write the projection's own truncated SVD, a model: .npz, .zarr or "
+                    ".btf (default: none)")
     bp.add_argument("--json", action="store_true", help="print the result as JSON")
+    bp.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; project shows no progress")
+    add_force(bp)
     bp.set_defaults(func=_cmd_basis_project)
 
     se = sub.add_parser("search", help="nearest ABRDFs of a query texel across a database")
@@ -199,6 +229,7 @@ def register(sub) -> None:
     se.add_argument("--top", type=positive_int, default=5, help="neighbours listed")
     se.add_argument("--dims", type=positive_int, help="coefficients compared (default: the whole basis)")
     se.add_argument("--json", action="store_true", help="print the result as JSON")
+    se.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; search shows no progress")
     se.set_defaults(func=_cmd_search)
 
     c = sub.add_parser("classify", help="the class of a material by the nearest class basis")
@@ -207,6 +238,7 @@ def register(sub) -> None:
     c.add_argument("--basis-size", type=positive_int, help="basis vectors used per class (default: all)")
     renamed_option(c, "--size", "--basis-size", type=positive_int)
     c.add_argument("--json", action="store_true", help="print the result as JSON")
+    c.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; classify shows no progress")
     c.set_defaults(func=_cmd_classify)
 
 
@@ -235,8 +267,11 @@ def register_experiments(experiments) -> None:
     eb.add_argument("--max-size", type=positive_int, default=2048, help="largest basis size")
     eb.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     eb.add_argument("--resume", action="store_true",
-                    help="keep each finished fit and round in OUT/parts and reuse them when run again")
+                    help="keep each finished fit and round in OUT/parts and reuse them when run again "
+                    "(an existing OUT is then accepted without --force)")
+    eb.add_argument("--json", action="store_true", help="print the summary as JSON")
     eb.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(eb)
     eb.set_defaults(func=_cmd_experiment_bases)
 
     eo = experiments.add_parser("open-questions", help="training-set size, automatic clustering, spatial scale")
@@ -244,7 +279,9 @@ def register_experiments(experiments) -> None:
     eo.add_argument("--rounds", type=positive_int, default=4, help="cross-validation rounds")
     eo.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     eo.add_argument("--restart", action="store_true",
-                    help="discard the finished parts in OUT/parts (by default a rerun resumes from them)")
+                    help="discard the finished parts in OUT/parts (by default a rerun resumes from them; either "
+                    "way an existing OUT is accepted, so this experiment has no --force)")
+    eo.add_argument("--json", action="store_true", help="print the summary as JSON (one line)")
     eo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     eo.set_defaults(func=_cmd_experiment_open)
 
@@ -267,5 +304,7 @@ def register_experiments(experiments) -> None:
                     help="candidate patch cluster counts")
     ep.add_argument("--patch-q", type=positive_int, default=64, help="dimension of each cluster's model")
     ep.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    ep.add_argument("--json", action="store_true", help="print the summary as JSON")
     ep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(ep)
     ep.set_defaults(func=_cmd_experiment_patches)

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ColorError, FormatError, SamplingError, ShapeError
-from ._common import emit, non_negative_int, positive_float, positive_int, read_basis, read_btf
+from ._common import (add_force, check_output, emit, non_negative_int, positive_float, positive_int, read_basis,
+                      read_btf)
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
 
@@ -33,6 +34,9 @@ def _save_npz(path, **arrays) -> None:
 def _cmd_pattern(args) -> int:
     from ..acquisition import multiplex as mx
 
+    if args.output:
+        # .npy is binary; any other name is the text form (rows of 0/1), as the help says
+        check_output(args.output, what="the patterns", force=args.force)
     M = mx.pattern_matrix(args.lights, remainder=args.remainder)
     blocks = mx.block_orders(args.lights) if args.remainder == "blocks" else \
         [mx.best_order(args.lights)] + [1] * (args.lights - mx.best_order(args.lights))
@@ -90,6 +94,7 @@ def _errors_against(T: np.ndarray, A: np.ndarray) -> dict:
 def _cmd_simulate(args) -> int:
     from ..acquisition import multiplex as mx
 
+    check_output(args.output, what="a capture file", suffixes=(".npz",), force=args.force, inputs=[args.file])
     btf = read_btf(args.file)
     if btf.sampling.grid is None:
         raise SamplingError(f"{args.file}: the sampling has no lights x views grid to multiplex over")
@@ -124,6 +129,8 @@ def _cmd_demux(args) -> int:
         raise ArgumentError("--denoise needs --basis (the basis that denoises)")
     if args.block is not None and (args.denoise or "auto") != "auto":
         raise ArgumentError(f"--block applies to --denoise auto only, not {args.denoise}")
+    check_output(args.output, what="the images", suffixes=(".npz",), force=args.force,
+                 inputs=[args.file, args.basis])
     try:
         f = np.load(args.file)
         M, C, sat, var = f["patterns"], f["captured"], f["saturated"], f["variance"]
@@ -180,6 +187,7 @@ def _cmd_demux(args) -> int:
 def _cmd_experiment(args) -> int:
     from ..experiments import multiplex
 
+    check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
     res = multiplex.run(args.out, per_kind=args.per_kind, size=args.size, turns=args.turns, rank=args.rank,
                         k=args.basis_size, tolerance=args.tolerance, psm=args.psm, rng=args.seed,
                         progress=not args.quiet)
@@ -210,6 +218,8 @@ def register(sub) -> None:
                     help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time")
     pa.add_argument("-o", "--output", help=".npy, or a text file of 0/1 rows (default: rows on stdout)")
     pa.add_argument("--json", action="store_true", help="print the summary as JSON")
+    pa.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; pattern shows no progress")
+    add_force(pa)
     pa.set_defaults(func=_cmd_pattern)
 
     si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model")
@@ -227,6 +237,7 @@ def register(sub) -> None:
     si.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     si.add_argument("--json", action="store_true", help="print the summary as JSON")
     si.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_force(si)
     si.set_defaults(func=_cmd_simulate)
 
     de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis")
@@ -240,6 +251,8 @@ def register(sub) -> None:
     de.add_argument("--on-saturated", default="raise", choices=("raise", "nan", "ignore"),
                     help="saturated captures: an error, NaN where they reach, or used as they are")
     de.add_argument("--json", action="store_true", help="print the summary as JSON")
+    de.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; demux shows no progress")
+    add_force(de)
     de.set_defaults(func=_cmd_demux)
 
 
@@ -258,4 +271,5 @@ def register_experiments(experiments) -> None:
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(e)
     e.set_defaults(func=_cmd_experiment)

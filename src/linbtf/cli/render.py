@@ -6,6 +6,7 @@ import sys
 import time
 
 from ..errors import ArgumentError
+from ._common import add_force, add_report_options, check_output, emit
 
 
 def _angles(text: str, what: str) -> tuple[float, float]:
@@ -34,9 +35,8 @@ def _cmd_render(args) -> int:
     from ..render import scenes
     from ..render.mitsuba import load_material
 
-    out = Path(args.output)
-    if out.suffix.lower() not in (".png", ".exr"):
-        raise ArgumentError(f"{out}: -o must end in .png or .exr")
+    out = check_output(args.output, what="a rendering", suffixes=(".png", ".exr"), force=args.force,
+                       inputs=[args.model, args.envmap])
     if args.spp < 1:
         raise ArgumentError(f"--spp must be >= 1, got {args.spp}")
     light = None if args.light.lower() == "none" else _angles(args.light, "light")
@@ -53,8 +53,13 @@ def _cmd_render(args) -> int:
     scenes.write_image(out, rgb, exposure=args.exposure)
     import mitsuba as mi
 
-    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, {args.spp} spp, {mi.variant()}, "
-          f"rendered in {seconds:.1f} s)", file=sys.stderr)
+    summary = {"output": str(out), "width": int(rgb.shape[1]), "height": int(rgb.shape[0]), "spp": args.spp,
+               "variant": mi.variant(), "scene": args.scene, "seconds": seconds}
+    if args.json:
+        emit(summary, True, [])
+    elif not args.quiet:
+        print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, {args.spp} spp, {mi.variant()}, "
+              f"rendered in {seconds:.1f} s)", file=sys.stderr)
     return 0
 
 
@@ -67,10 +72,11 @@ def register(sub) -> None:
                        "flat patch (needs linbtf[mitsuba])")
     r.add_argument("model", help="a fitted model or BTF: .npz, .zarr or UBO .btf")
     r.add_argument("-o", "--output", required=True, help="image to write: .png (tone-mapped sRGB) or .exr (linear)")
-    r.add_argument("--scene", choices=SCENES, default="sphere")
+    r.add_argument("--scene", choices=SCENES, default="sphere",
+                   help="the built-in scene the material is put on (default sphere)")
     r.add_argument("--light", default="45,30", help="THETA,PHI (degrees) of a directional light of unit "
                    "irradiance, z towards the camera; 'none' for no directional light (default 45,30)")
-    r.add_argument("--envmap", help="lat-long environment map (.exr/.hdr), +y up")
+    r.add_argument("--envmap", help="lat-long environment map (.exr/.hdr), +y up (default: none)")
     r.add_argument("--ambient", type=float, default=0.0, help="radiance of a constant environment (default 0)")
     r.add_argument("--view", default="0,0", help="patch scene: THETA,PHI of the orthographic camera (default 0,0)")
     r.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
@@ -88,5 +94,7 @@ def register(sub) -> None:
     r.add_argument("--max-depth", type=int, default=4, help="longest path (2: direct light only; default 4)")
     r.add_argument("--exposure", type=float, help="PNG: scale before sRGB encoding (default: 99.5th "
                    "percentile to white)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=int, default=0, help="Mitsuba's sampler seed (default 0)")
+    add_force(r)
+    add_report_options(r, json_help="print what was written as JSON", quiet_help="no 'wrote' line on stderr")
     r.set_defaults(func=_cmd_render)

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError, RankError, SamplingError
-from ._common import emit, non_negative_int, positive_int, read_basis, read_btf
+from ._common import add_force, check_output, emit, non_negative_int, positive_int, read_basis, read_btf
 
 
 def _lam(text: str):
@@ -41,6 +41,7 @@ def _cmd_plan(args) -> int:
 
     if args.sweeps is not None and args.method != "nielsen":
         raise ArgumentError("--sweeps applies to --method nielsen only (the greedy method makes no swaps)")
+    check_output(args.output, what="a plan", suffixes=(".json",), force=args.force, inputs=[args.basis])
     basis = read_basis(args.basis)
     if args.basis_size:
         if args.basis_size > basis.k:
@@ -73,6 +74,8 @@ def _cmd_reconstruct(args) -> int:
         raise ArgumentError(f"--lam applies to --method tikhonov only, not {args.method}")
     if args.basis_size is not None and args.method != "pinv":
         raise ArgumentError(f"--basis-size applies to --method pinv only, not {args.method}")
+    check_output(args.output, what="the reconstructed BTF", suffixes=(".npz", ".zarr", ".btf"), force=args.force,
+                 inputs=[args.plan, args.measured, *args.basis])
     bases = {}
     for f in args.basis:
         b = read_basis(f)
@@ -134,6 +137,7 @@ def _cmd_reconstruct(args) -> int:
 def _cmd_experiment(args) -> int:
     from ..experiments import sparse
 
+    check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
     psm = None if args.no_psm else (args.psm or "auto")
     rti = None if args.no_rti else (args.rti or "auto")
     if args.no_psm and args.psm:
@@ -170,7 +174,9 @@ def register(sub) -> None:
     p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)")
     p.add_argument("--basis", required=True, help="a basis file (linbtf basis ... -o B.npz)")
     p.add_argument("--budget", type=positive_int, required=True, help="images to measure")
-    p.add_argument("--method", default="greedy", choices=SELECT_METHODS)
+    p.add_argument("--method", default="greedy", choices=SELECT_METHODS,
+                   help="greedy: add the pair that keeps kappa(M U) lowest, one at a time (Matusik et al. 2003); "
+                        "nielsen: Nielsen et al. 2015, with --sweeps swap rounds")
     p.add_argument("--groups", choices=("view", "light"), help="select whole camera positions or whole lights")
     p.add_argument("--basis-size", type=positive_int,
                    help="use the basis' first BASIS_SIZE vectors (default: all, or the first BUDGET when fewer)")
@@ -179,13 +185,14 @@ def register(sub) -> None:
     p.add_argument("--sweeps", type=positive_int, help="swap rounds of the nielsen method (default 2)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     p.add_argument("-o", "--output", default="plan.json",
-                   help="the plan file (its sampling by reference: the basis' sampling)")
+                   help="the plan file, .json (its sampling by reference: the basis' sampling)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_force(p)
     p.set_defaults(func=_cmd_plan)
 
     r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images")
-    r.add_argument("--plan", required=True)
+    r.add_argument("--plan", required=True, help="the plan file of 'linbtf sparse plan' (required)")
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
     r.add_argument("--measured", required=True,
                    help="a BTF of the planned images (or a whole BTF, whose planned rows are kept and which "
@@ -197,8 +204,10 @@ def register(sub) -> None:
     r.add_argument("--lam", type=_lam, help="tikhonov: lambda, a number >= 0, gcv or lcurve (default gcv)")
     r.add_argument("--basis-size", type=_pinv_size,
                    help="pinv: leading vectors used, a number or 'risk' (default: the plan's)")
-    r.add_argument("-o", "--output", required=True)
+    r.add_argument("-o", "--output", required=True, help="the reconstructed BTF: .npz, .zarr or .btf (required)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; reconstruct shows no progress")
+    add_force(r)
     r.set_defaults(func=_cmd_reconstruct)
 
 
@@ -211,7 +220,8 @@ def register_experiments(experiments) -> None:
     e.add_argument("--kinds", nargs="+", help="synthetic kinds (default: every kind of linbtf.synth.KINDS)")
     e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
-    e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES))
+    e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
+                   help="sampling preset of the synthetic materials")
     e.add_argument("--basis-size", type=positive_int, default=256, help="class basis size (capped by the training data)")
     e.add_argument("--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step")
     e.add_argument("--clusters", type=positive_int, default=4, help="apparent BTF: patch clusters")
@@ -225,4 +235,5 @@ def register_experiments(experiments) -> None:
                    help="processes for the independent parts (each kind, psm, rti-lion); the same results")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(e)
     e.set_defaults(func=_cmd_experiment)

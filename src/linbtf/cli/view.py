@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 from ..errors import ArgumentError
+from ._common import add_force, add_report_options, check_output, emit
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
@@ -24,17 +24,20 @@ def _cmd_view(args) -> int:
         raise ArgumentError(f"--{given[0]} does not apply to --format {args.format}")
     if args.port is not None and not args.serve:
         raise ArgumentError("--port needs --serve")
+    out = Path(args.out) if args.out else Path(f"{Path(args.model).stem}-{args.format}")
+    check_output(out, what=f"the {args.format} folder", folder=True, force=args.force,
+                 option="--out", inputs=[args.model, args.reference])
     source = io.read(args.model)
     if not isinstance(source, (Btf, LinearModel)):
         raise ArgumentError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
-    out = Path(args.out) if args.out else Path(f"{Path(args.model).stem}-{args.format}")
     if args.format == "relight":
         from ..view import write_relight
 
         path = write_relight(source, out, rank=args.rank, view=args.view,
                              planes=9 if args.planes is None else args.planes,
                              quality=95 if args.quality is None else args.quality, exposure=args.exposure)
-        print(json.dumps({"format": "relight", "info": str(path)}))
+        emit({"format": "relight", "output": str(out), "info": str(path)}, args.json,
+             [f"wrote {out} (Relight web format; {path} describes it)"])
         return 0
     from ..view import write_viewer
 
@@ -46,14 +49,17 @@ def _cmd_view(args) -> int:
     index, packed = write_viewer(source, out, rank=args.rank, precision=args.precision or "u16",
                                  reference=reference, presets=24 if args.presets is None else args.presets)
     sizes = packed.bytes_per_texel()
-    print(json.dumps({"format": "viewer", "index": str(index), "rank": packed.meta["rank"],
-                      "coefficient_bytes_per_texel": sizes["coefficients"],
-                      "bytes_per_texel_with_basis": round(sizes["with_basis"], 2)}))
+    emit({"format": "viewer", "output": str(out), "index": str(index), "rank": packed.meta["rank"],
+          "coefficient_bytes_per_texel": sizes["coefficients"],
+          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2)}, args.json,
+         [f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
+          f"texel ({sizes['with_basis']:.2f} with the basis)"])
+    sys.stdout.flush()  # before the server blocks: a script reading the summary gets it at once
     if args.serve:
         from ..view import serve
 
         serve(out, port=args.port or 0, announce=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
-    else:
+    elif not args.quiet:
         print(f"open {index.resolve().as_uri()}", file=sys.stderr)
     return 0
 
@@ -63,9 +69,13 @@ def register(sub) -> None:
     v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
                        "from disk), or with --format relight the Relight web format for OpenLIME")
     v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")
-    v.add_argument("--out", help="output folder (default: MODEL-viewer or MODEL-relight)")
+    v.add_argument("--out", help="output folder, created; its parent must exist (default: MODEL-viewer or "
+                   "MODEL-relight in the current folder)")
     v.add_argument("--rank", type=int, help="components shown (required for a BTF, which is fitted)")
-    v.add_argument("--format", choices=["viewer", "relight"], default="viewer")
+    v.add_argument("--format", choices=["viewer", "relight"], default="viewer",
+                   help="viewer: linbtf's relighting page; relight: the Relight web format (OpenLIME)")
+    add_force(v)
+    add_report_options(v, json_help="print what was written as JSON", quiet_help="no 'open' line on stderr")
     g = v.add_argument_group("viewer")
     g.add_argument("--serve", action="store_true", help="serve the folder on 127.0.0.1 and print the address")
     g.add_argument("--port", type=int, help="with --serve: the port (default: any free one)")
