@@ -75,4 +75,4 @@ def test_cli_errors_name_the_file(tmp_path, capsys):
     code, _, err = _run(capsys, "fit", str(bad), "--rank", "2")
     assert code == 2 and "bad.btf" in err
     code, _, err = _run(capsys, "convert", str(bad), str(tmp_path / "x.foo"))
-    assert code == 2 and "unknown output extension" in err
+    assert code == 2 and "x.foo: a converted file is written as .npz, .zarr or .btf" in err  # before the read

@@ -317,7 +317,7 @@ def test_cli_render_writes_png_and_exr(model, tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["-o", "x.jpg"], "-o must end in .png or .exr"),
+    (["-o", "x.jpg"], "x.jpg: a rendering is written as .png or .exr"),
     (["-o", "x.png", "--light", "95,0"], "theta must lie in"),
     (["-o", "x.png", "--light", "45"], "THETA,PHI"),
     (["-o", "x.png", "--view", "10,0"], "--view applies to the patch scene only"),

@@ -141,7 +141,7 @@ def _refuse_what_fit_cannot_read(path) -> None:
         which = " --object NAME" if layout == "psm" else ""
         raise ArgumentError(f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
                             f"{name}, then linbtf fit {name}")
-    header = _npz_header(path)
+    header = _npz_header(path) if path.is_file() else {}
     if header.get("kind") == "model":
         raise ArgumentError(f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
                             f"BTF; fit reads a BTF (linbtf info {path} describes the model)")
@@ -150,18 +150,12 @@ def _refuse_what_fit_cannot_read(path) -> None:
 def _npz_header(path) -> dict:
     """The linbtf header of a ``.npz`` without reading its arrays; {} for anything else (or a damaged file,
     which the verb reads again and reports itself)."""
-    import json
-
-    import numpy as np
-
-    from ..io.npz import _HEADER
+    from ..io.npz import read_header
 
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            header = json.loads(bytes(npz[_HEADER].astype(np.uint8)).decode("utf-8"))
-    except Exception:  # noqa: BLE001 -- only a hint is lost; the real read names the failure
+        return read_header(path)
+    except (LinbtfError, OSError):
         return {}
-    return header if isinstance(header, dict) else {}
 
 
 def _fit_out_of_core(args, data, budget: int, why: str) -> int:

@@ -22,7 +22,7 @@ def _cmd_import(args) -> int:
     if not folder.is_dir():
         raise ArgumentError(f"{folder}: a file, not a folder of photographs")
     if Path(args.output).suffix.lower() == ".btf":
-        raise ArgumentError(f"-o {args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
+        raise ArgumentError(f"-o {args.output}: the imported BTF is written as .npz or .zarr, as measured (a .btf "
                             "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
     check_output(args.output, what="the imported BTF", suffixes=(".npz", ".zarr"), force=args.force)
     view = parse_direction(args.view, "--view", index=False) if args.view else None

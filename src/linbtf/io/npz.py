@@ -28,7 +28,7 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from ..version import __version__
 
-__all__ = ["read", "write", "encode", "decode", "btf_header", "jsonable", "sampling_header"]
+__all__ = ["read", "write", "read_header", "encode", "decode", "btf_header", "jsonable", "sampling_header"]
 
 FORMAT = "linbtf-npz"
 VERSION = 1
@@ -141,6 +141,26 @@ def _field(npz, path, key):
     if key not in npz.files:
         raise FormatError(f"{path}: missing array {key!r}")
     return npz[key]
+
+
+def read_header(path: str | os.PathLike) -> dict:
+    """The JSON header of a linbtf ``.npz`` without reading its arrays (what it holds: ``header["kind"]``).
+
+    Raises
+    ------
+    FormatError
+        Not a linbtf ``.npz``, or a header that is not a JSON object (:func:`read` names the details).
+    """
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            header = json.loads(bytes(_field(npz, path, _HEADER).astype(np.uint8)).decode("utf-8"))
+    except LinbtfError:
+        raise
+    except Exception as exc:  # noqa: BLE001 -- zip, zlib, JSON and OS errors alike: not a readable header
+        raise FormatError(f"{path}: no readable linbtf header ({exc})") from None
+    if not isinstance(header, dict):
+        raise FormatError(f"{path}: the linbtf header is not a JSON object")
+    return header
 
 
 def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
