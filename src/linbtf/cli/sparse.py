@@ -56,7 +56,7 @@ def _cmd_plan(args) -> int:
     note = (f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)"
             if p.k < basis.k else "")
     emit(summary, args.json, [
-        f"plan: {args.output}",
+        f"wrote {args.output}",
         f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
         + (f", groups by {p.groups}" if p.groups else ""),
         f"basis: {p.k} vectors{note}",
