@@ -6,7 +6,7 @@ adds its ``linbtf experiment NAME`` entries. The modules, in the order of
 :data:`VERB_MODULES`: :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``),
 :mod:`.bases` (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``),
 :mod:`.io` (``info``, ``convert``), :mod:`.workflows` (``import``, ``export``,
-``compare``), :mod:`.multiplex` (``multiplex``, ``experiment multiplex``),
+``compare``), :mod:`.evaluate` (``evaluate``), :mod:`.multiplex` (``multiplex``, ``experiment multiplex``),
 :mod:`.sparse` (``sparse``, ``experiment sparse``), :mod:`.view` (``view``),
 :mod:`.render` (``render``).
 ``linbtf VERB --help`` for each.
@@ -23,7 +23,7 @@ from ..errors import LinbtfError
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "workflows", "multiplex", "sparse", "view", "render")
+VERB_MODULES = ("core", "bases", "io", "workflows", "evaluate", "multiplex", "sparse", "view", "render")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,15 +7,19 @@
   BTF or a model as PNG (sRGB, stated exposure) or EXR (linear float);
 - :func:`compare` (:mod:`.comparison`): two BTFs or models against each other,
   per channel, per texture, per texel, with error maps;
+- :func:`evaluate` (:mod:`.evaluate`): fit on some directions, predict the
+  held-out ones, PSNR/SSIM/relative error against the RTI and BTF baselines;
 - :func:`train_basis_files` (:mod:`.training`): a common basis from files.
 
 Each is what one ``linbtf`` verb calls (``import``, ``export``, ``compare``,
-``basis train``).
+``evaluate``, ``basis train``).
 """
 
 from .comparison import Comparison, compare, load_rgb
+from .evaluate import Evaluation, evaluate
 from .export import Exported, export
 from .layout import image_layout, to_image
 from .training import train_basis_files
 
-__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image", "train_basis_files"]
+__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image", "train_basis_files",
+           "evaluate", "Evaluation"]
