@@ -73,6 +73,9 @@ def _cmd_fit(args) -> int:
     if (args.workers or args.scheduler) and kind != "store":
         raise ArgumentError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
     if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
+        if args.color_model == "auto":
+            raise ArgumentError(f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
+                              "out of core, name one (rgb, yuv, ubo2014)")
         why = ("--workers/--scheduler/--checkpoint given" if forced else
                f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
         if args.backend != "numpy" and (args.workers or args.scheduler):
@@ -84,8 +87,17 @@ def _cmd_fit(args) -> int:
 
     btf = _common.read_btf(args.file)
     t0 = time.perf_counter()
-    model = fit(btf, args.rank, channel=args.channel, method=args.method, memory=budget, progress=not args.quiet,
-                backend=args.backend)
+    choice = None
+    color_model = args.color_model or "ubo2014"
+    if color_model == "auto":
+        from ..workflows.evaluate import choose_color_model
+
+        choice = choose_color_model(btf, args.rank, fit_method=args.method)
+        color_model = choice["chosen"]
+    model = fit(btf, args.rank, channel=args.channel, color_model=color_model, method=args.method, memory=budget,
+                progress=not args.quiet, backend=args.backend)
+    if choice is not None:
+        model.meta["color_model_choice"] = choice
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
     if args.output:
@@ -94,8 +106,13 @@ def _cmd_fit(args) -> int:
     if args.json:
         print(json.dumps({"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
                           "relative_error": errors, "fit_seconds": seconds, "out_of_core": False, "why": why,
-                          "memory_budget": budget, "method": model.meta.get("method")}, indent=1))
+                          "memory_budget": budget, "method": model.meta.get("method"),
+                          **({"color_model_choice": choice} if choice is not None else {})}, indent=1))
     else:
+        if choice is not None:
+            cands = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in choice["candidates"].items())
+            print(f"colour model: {color_model} (held-out relative error in linear RGB, {choice['holdout']}, "
+                  f"rank {choice['rank']}: {cands})")
         for ch, e in errors.items():
             print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
     return 0
@@ -113,9 +130,10 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
 
         with cluster(scheduler=args.scheduler, workers=args.workers) as client:
             model = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                              method=args.method)
+                              method=args.method, color_model=args.color_model or "ubo2014")
     else:
         model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
+                          color_model=args.color_model or "ubo2014",
                           checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
                           progress=not args.quiet, backend=args.backend)
     seconds = time.perf_counter() - t0
@@ -191,6 +209,10 @@ def register(sub) -> None:
                                 "else out of core (a store or .btf)")
     f.add_argument("--rank", type=int, required=True, help="components per channel")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
+    f.add_argument("--color-model", default=None, choices=("rgb", "yuv", "ubo2014", "auto"),
+                   help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
+                        "predicts held-out directions best (mean relative error in linear RGB; every 5th row held "
+                        "out, each row in turn below 20 rows), recorded in the model's meta")
     f.add_argument("--json", action="store_true", help="print the result as JSON")
     f.add_argument("-o", "--output", help="also write the model (.npz, .zarr, ...)")
     f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "

@@ -15,6 +15,14 @@ first, the reference:
     :data:`linbtf.color.EPS`), Y the luminance of the UBO2014 YUV matrix.
     Unlike a relative error of log Y it does not change when both sides are
     scaled by the same exposure (up to eps).
+``fitted_channel_error``
+    The relative error ``||A_c - B_c||_F / ||A_c||_F`` in the channels a
+    model is fitted in: the candidate model's colour model and channels
+    (evaluated from its factors), or, for a BTF candidate or an RGB model, the
+    default log model's (``ubo2014``: log Y, U/Y, V/Y; negative candidate
+    values floored at 0). Beside ``relative_error`` (linear RGB) it shows
+    what a colour choice costs: ``linbtf fit`` reports this one, a viewer shows
+    the other.
 ``texture_errors``
     The relative RGB error of every row (angle pair), shape (n,).
 ``texel_errors``
@@ -64,6 +72,8 @@ class Comparison:
         RMS log Y difference of every texel.
     floored : int
         Negative candidate values floored at zero (see the module's policy).
+    fitted_channel_error : dict
+        ``{"color_model": ..., "relative_error": {channel: value}}`` (see the module).
     rank : int or None
         Rank the candidate model was evaluated at.
     """
@@ -80,6 +90,7 @@ class Comparison:
     rank: int | None = None
     shape: tuple = ()
     layout: object = field(default=None, repr=False)
+    fitted_channel_error: dict = field(default_factory=dict)
 
     def to_dict(self, *, arrays: bool = True) -> dict:
         """JSON-able summary; ``arrays`` adds the per-texture errors (n values)."""
@@ -92,6 +103,8 @@ class Comparison:
                "texel_error": {"median": float(np.nanmedian(self.texel_errors)),
                                "max": float(np.nanmax(self.texel_errors)),
                                "black_reference_texels": int(np.isnan(self.texel_errors).sum())}}
+        if self.fitted_channel_error:
+            out["fitted_channel_error"] = self.fitted_channel_error
         if arrays:
             out["texture_errors"] = [float(v) for v in self.texture_errors]
         return out
@@ -101,7 +114,12 @@ class Comparison:
         rel = ", ".join(f"{c} {v:.4g}" for c, v in self.relative_error.items())
         ps = ", ".join(f"{c} {v:.2f}" for c, v in self.psnr.items())
         d = self.to_dict(arrays=False)
-        out = [f"relative error: {rel}", f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
+        out = [f"relative error: {rel}"]
+        if self.fitted_channel_error:
+            fc = self.fitted_channel_error
+            out.append(f"relative error in the fitted channels ({fc['color_model']}): "
+                       + ", ".join(f"{c} {v:.4g}" for c, v in fc["relative_error"].items()))
+        out += [f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
                f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
                f"(row {d['texture_error']['worst_row']})",
                f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"
@@ -242,6 +260,32 @@ def _log_y(rgb: np.ndarray) -> np.ndarray:
     return np.log(np.maximum(y, 0.0) + EPS)
 
 
+def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int | None = None) -> dict:
+    """The relative error in the fitting channels (see the module's ``fitted_channel_error``).
+
+    ``A`` and ``B`` are the reference's and the candidate's linear RGB (3, n, m).
+    """
+    from ..color import COLOR_MODELS, convert
+
+    model = isinstance(candidate, LinearModel) and candidate.color_model in ("yuv", "ubo2014")
+    cm = candidate.color_model if model else "ubo2014"
+    names = COLOR_MODELS[cm]
+    channels = candidate.channel_names if model else names
+    ref = convert(np.maximum(A, 0.0), "rgb", cm, axis=0)
+    if model:
+        r = rank if rank is not None else min(c.rank for c in candidate.channels.values())
+        cand = np.stack([(candidate.channels[ch].U[:, :r] * candidate.channels[ch].S[:r])
+                         @ candidate.channels[ch].V[:, :r].T for ch in channels])
+    else:
+        cand = convert(np.maximum(B, 0.0), "rgb", cm, axis=0)
+    out = {}
+    for i, ch in enumerate(channels):
+        a = ref[names.index(ch)].astype(np.float64)
+        num, den = float(np.sum((a - cand[i]) ** 2)), float(np.sum(a ** 2))
+        out[ch] = float(np.sqrt(num / den)) if den > 0 else float("inf")
+    return {"color_model": cm, "relative_error": out}
+
+
 def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     """Compare ``candidate`` against ``reference`` in linear RGB (see the module for the measures).
 
@@ -309,4 +353,5 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
                       log_y_errors=log_texel, floored=floored,
                       rank=(rank if rank is not None else min(cand.ranks.values()))
                       if isinstance(cand, LinearModel) else None,
-                      shape=(n_ref, m), layout=ref)
+                      shape=(n_ref, m), layout=ref,
+                      fitted_channel_error=fitted_channel_error(A, cand, B, rank=rank))
