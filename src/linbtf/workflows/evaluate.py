@@ -451,8 +451,6 @@ def _check_color_models(color_models) -> tuple[str, ...]:
     for cm in cms:
         if cm not in COLOR_MODELS:
             raise ArgumentError(f"colour model {cm!r}: expected one of {tuple(COLOR_MODELS)}")
-    if not cms:
-        raise ArgumentError("no colour model to evaluate")
     return cms
 
 
@@ -549,7 +547,8 @@ def evaluate(source, holdout: str = "every:5", *, ranks=(9,), color_models=("ubo
         Model ranks; per colour model one fit at the largest (capped by the
         training rows and texels), evaluated at each rank.
     color_models : sequence of str
-        Colour models of the fits (:data:`linbtf.color.COLOR_MODELS`).
+        Colour models of the fits (:data:`linbtf.color.COLOR_MODELS`); empty:
+        the baselines alone.
     method : str or None
         Passed to :func:`linbtf.render.texture` (one of
         :data:`linbtf.render.METHODS`, checked when called); None: its default.
@@ -570,6 +569,8 @@ def evaluate(source, holdout: str = "every:5", *, ranks=(9,), color_models=("ubo
     method = _check_method(method)
     cms = _check_color_models(color_models)
     bl = _check_baselines(baselines)
+    if not cms and not bl:
+        raise ArgumentError("nothing to evaluate: no colour model and no baseline")
     ranks = sorted({int(r) for r in ranks})
     if not ranks or ranks[0] < 1:
         raise ArgumentError(f"ranks must be integers >= 1, got {ranks}")
