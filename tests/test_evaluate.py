@@ -144,11 +144,11 @@ def test_bad_holdout_exits_2_with_one_line(tmp_path, rti_btf, capsys, spec):
 
 def test_bad_method_and_colour_model_are_refused(rti_btf):
     with pytest.raises(ArgumentError, match="--method"):
-        evaluate(rti_btf, "every:4", method="cubic")
+        evaluate(rti_btf, holdout="every:4", method="cubic")
     with pytest.raises(ArgumentError, match="colour model"):
-        evaluate(rti_btf, "every:4", color_models=("lab",))
+        evaluate(rti_btf, holdout="every:4", color_models=("lab",))
     with pytest.raises(ArgumentError, match="baseline"):
-        evaluate(rti_btf, "every:4", baselines=("rbf",))
+        evaluate(rti_btf, holdout="every:4", baselines=("rbf",))
 
 
 # -- the model and the baselines ---------------------------------------------------------------------
@@ -167,7 +167,7 @@ def test_full_rank_model_reproduces_training_lights_not_held_out(rti_btf):
     got = render.texture(model, s.light[row], s.view[row])
     want = rti_btf.texture(row).astype(np.float64)
     assert np.linalg.norm(got - want) / np.linalg.norm(want) > 1e-3
-    ev = evaluate(rti_btf, "every:4", ranks=(train.size,), color_models=("rgb",), baselines=(), fit_method="exact")
+    ev = evaluate(rti_btf, holdout="every:4", ranks=(train.size,), color_models=("rgb",), baselines=(), fit_method="exact")
     assert min(ev.results[0].rel_error) > 1e-3
 
 
@@ -182,17 +182,17 @@ def _in_span_btf(sampling, basis, seed=0):
 
 def test_hsh3_and_ptm_recover_a_function_in_their_span(rti_sampling):
     btf = _in_span_btf(rti_sampling, lambda L: hsh_basis(L, 3))
-    ev = evaluate(btf, "every:4", color_models=(), baselines=("hsh3", "hsh2", "nearest"))
+    ev = evaluate(btf, holdout="every:4", color_models=(), baselines=("hsh3", "hsh2", "nearest"))
     assert max(ev.result("hsh3").rel_error) < 1e-5
     assert ev.result("hsh3").mean_psnr > 60
     assert ev.result("hsh2").mean_rel_error > 1e-3  # negative control: order 2 does not span it
     btf = _in_span_btf(rti_sampling, ptm_basis, seed=1)
-    ev = evaluate(btf, "every:4", color_models=(), baselines=("ptm",))
+    ev = evaluate(btf, holdout="every:4", color_models=(), baselines=("ptm",))
     assert max(ev.result("ptm").rel_error) < 1e-5
 
 
 def test_bytes_per_pixel_and_skips(rti_btf, small_sampling):
-    ev = evaluate(rti_btf, "every:4", ranks=(3, 40), color_models=("rgb",))
+    ev = evaluate(rti_btf, holdout="every:4", ranks=(3, 40), color_models=("rgb",))
     n_train, m = rti_btf.n - 7, rti_btf.m
     r3 = ev.result("model r=3 rgb")
     assert r3.bytes_per_pixel == pytest.approx(3 * 3 * 4 + n_train * 3 * 3 * 4 / m)
@@ -202,7 +202,7 @@ def test_bytes_per_pixel_and_skips(rti_btf, small_sampling):
     assert ev.result("nearest").bytes_per_pixel == ev.result("knn").bytes_per_pixel == n_train * 12
     # several views: the light-only fits are skipped with the reason
     btf = linbtf.synth.material("wood", 4, sampling=small_sampling, rng=1)
-    ev = evaluate(btf, "every:20", ranks=(2,), color_models=("ubo2014",))
+    ev = evaluate(btf, holdout="every:20", ranks=(2,), color_models=("ubo2014",))
     for b in ("ptm", "hsh2", "hsh3"):
         assert "several views" in ev.result(b).skipped
     assert not ev.result("knn").skipped and len(ev.result("knn").psnr) == len(range(0, btf.n, 20))
@@ -215,7 +215,7 @@ def test_knn_at_a_training_direction_is_that_image(rti_btf):
     light = np.vstack([s.light, s.light[:1]])
     data = np.concatenate([rti_btf.data, rti_btf.data[:, :1]], axis=1)
     btf = linbtf.Btf(data, one_view(light), rti_btf.shape)
-    ev = evaluate(btf, f"rows:{btf.n - 1}", color_models=(), baselines=("knn", "nearest"))
+    ev = evaluate(btf, holdout=f"rows:{btf.n - 1}", color_models=(), baselines=("knn", "nearest"))
     assert ev.result("knn").psnr == [math.inf] and ev.result("nearest").psnr == [math.inf]
 
 
@@ -330,11 +330,11 @@ def test_method_passes_through_to_render(rti_btf, monkeypatch):
                     **({} if kw.get("method") in (None, "smooth") else {"method": kw["method"]}))
 
     monkeypatch.setattr(render, "texture", spy)
-    evaluate(rti_btf, "rows:3", ranks=(2,), color_models=("rgb",), baselines=())
+    evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=())
     assert seen == ["<default>"]
     monkeypatch.setattr(render, "METHODS", tuple(render.METHODS) + ("smooth",))
     seen.clear()
-    evaluate(rti_btf, "rows:3", ranks=(2,), color_models=("rgb",), baselines=(), method="smooth")
+    evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=(), method="smooth")
     assert seen == ["smooth"]
 
 
@@ -348,7 +348,7 @@ def test_rti_lion_every_fifth_light():
     if folder is None:
         pytest.skip("rti-lion not found (shared/data/rti-lion beside the repository)")
     btf = import_photographs(folder)
-    ev = evaluate(btf, "every:5", ranks=(9,), color_models=("rgb",))
+    ev = evaluate(btf, holdout="every:5", ranks=(9,), color_models=("rgb",))
     assert len(ev.held_out) == 48
     for r in ev.results:
         assert not r.skipped and len(r.psnr) == 48

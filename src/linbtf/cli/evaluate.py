@@ -35,7 +35,7 @@ def _cmd_evaluate(args) -> int:
     from ..workflows.evaluate import evaluate
 
     baselines = () if args.baselines.strip().lower() == "none" else _list(args.baselines, "--baselines")
-    result = evaluate(args.file, args.holdout, ranks=_ranks(args.rank),
+    result = evaluate(args.file, holdout=args.holdout, ranks=_ranks(args.rank),
                       color_models=_list(args.color_model, "--color-model"), method=args.method,
                       baselines=baselines, seed=args.seed, progress=not args.quiet)
     figure = str(result.write_figure(args.output)) if args.output else None

@@ -250,7 +250,7 @@ def parse_holdout(spec: str, n: int, *, seed: int = 0) -> list[np.ndarray]:
 
 # -- results -----------------------------------------------------------------------------------------
 
-@dataclass
+@dataclass(kw_only=True)
 class MethodResult:
     """One method's held-out numbers.
 
@@ -322,7 +322,7 @@ def _num(v):
     return v
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Evaluation:
     """The result of :func:`evaluate`."""
 
@@ -345,7 +345,7 @@ class Evaluation:
         for r in self.results:
             if r.name == name:
                 return r
-        raise KeyError(name)
+        raise ArgumentError(f"no method {name!r} evaluated; there are {[r.name for r in self.results]}")
 
     def to_json(self) -> dict:
         """Everything, per direction included; JSON-able (inf as "inf")."""
@@ -531,7 +531,7 @@ def _baseline_bytes(name: str, n_train: int) -> float:
     return float(n_train * 3 * 4)
 
 
-def evaluate(source, holdout: str = "every:5", *, ranks=(9,), color_models=("ubo2014",), method=None,
+def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo2014",), method=None,
              baselines=BASELINES, seed: int = 0, fit_method: str = "auto", name: str | None = None,
              progress: bool = False) -> Evaluation:
     """Fit on the rows the holdout spec leaves, predict the held-out ones, measure every method.
@@ -658,7 +658,7 @@ def choose_color_model(btf: Btf, rank: int, *, candidates=None, method=None, fit
     holdout = "loo" if btf.n < LOO_BELOW else "every:5"
     n_train = btf.n - max(f.size for f in parse_holdout(holdout, btf.n))
     rank = min(int(rank), n_train, btf.m)
-    ev = evaluate(btf, holdout, ranks=(rank,), color_models=cands, method=method, baselines=(),
+    ev = evaluate(btf, holdout=holdout, ranks=(rank,), color_models=cands, method=method, baselines=(),
                   fit_method=fit_method)
     errors = {}
     for r in ev.results:
