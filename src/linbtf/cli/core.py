@@ -92,6 +92,10 @@ def _cmd_fit(args) -> int:
     if color_model == "auto":
         from ..workflows.evaluate import choose_color_model
 
+        if args.channel:
+            raise ArgumentError(f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
+                              "the model is not known yet (name one: rgb, yuv, ubo2014)")
+
         choice = choose_color_model(btf, args.rank, fit_method=args.method)
         color_model = choice["chosen"]
     model = fit(btf, args.rank, channel=args.channel, color_model=color_model, method=args.method, memory=budget,
