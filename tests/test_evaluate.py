@@ -357,3 +357,19 @@ def test_rti_lion_every_fifth_light():
     # measured 2026: model 27.3, PTM 25.7, HSH3 26.1, nearest 28.4, kNN 32.5 dB
     assert ev.result("knn").mean_psnr > ev.result("nearest").mean_psnr
     assert ev.result("hsh3").mean_psnr > ev.result("hsh2").mean_psnr
+
+
+def test_fit_colour_model_out_of_core(tmp_path, capsys):
+    btf = rank1_rgb_btf()
+    f, z = tmp_path / "r1.npz", tmp_path / "r1.zarr"
+    linbtf.io.write(f, btf)
+    assert main(["convert", str(f), str(z)]) == 0
+    capsys.readouterr()
+    assert main(["fit", str(z), "--rank", "1", "--color-model", "rgb", "--checkpoint", str(tmp_path / "ck"),
+                 "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["out_of_core"] and out["color_model"] == "rgb" and set(out["relative_error"]) == {"R", "G", "B"}
+    assert main(["fit", str(z), "--rank", "1", "--color-model", "auto", "--checkpoint", str(tmp_path / "ck2"),
+                 "-q"]) == 2
+    assert "in memory" in capsys.readouterr().err
+    assert main(["fit", str(f), "--rank", "1", "--color-model", "auto", "--channel", "R", "-q"]) == 2
