@@ -271,18 +271,23 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int |
     cm = candidate.color_model if model else "ubo2014"
     names = COLOR_MODELS[cm]
     channels = candidate.channel_names if model else names
-    ref = convert(np.maximum(A, 0.0), "rgb", cm, axis=0)
-    if model:
-        r = rank if rank is not None else min(c.rank for c in candidate.channels.values())
-        cand = np.stack([(candidate.channels[ch].U[:, :r] * candidate.channels[ch].S[:r])
-                         @ candidate.channels[ch].V[:, :r].T for ch in channels])
-    else:
-        cand = convert(np.maximum(B, 0.0), "rgb", cm, axis=0)
-    out = {}
-    for i, ch in enumerate(channels):
-        a = ref[names.index(ch)].astype(np.float64)
-        num, den = float(np.sum((a - cand[i]) ** 2)), float(np.sum(a ** 2))
-        out[ch] = float(np.sqrt(num / den)) if den > 0 else float("inf")
+    r = (rank if rank is not None else min(c.rank for c in candidate.channels.values())) if model else None
+    num, den = np.zeros(len(channels)), np.zeros(len(channels))
+    n, m = A.shape[1], A.shape[2]
+    step = max(1, _ROWS // max(1, m))
+    for lo in range(0, n, step):  # a block of rows at a time: bounded memory whatever the BTF's size
+        sl = slice(lo, lo + step)
+        ref = convert(np.maximum(A[:, sl], 0.0), "rgb", cm, axis=0)
+        if model:
+            cand = np.stack([(candidate.channels[ch].U[sl, :r] * candidate.channels[ch].S[:r])
+                             @ candidate.channels[ch].V[:, :r].T for ch in channels])
+        else:
+            cand = convert(np.maximum(B[:, sl], 0.0), "rgb", cm, axis=0)
+        for i, ch in enumerate(channels):
+            a = ref[names.index(ch)].astype(np.float64)
+            num[i] += float(np.sum((a - cand[i]) ** 2))
+            den[i] += float(np.sum(a ** 2))
+    out = {ch: float(np.sqrt(num[i] / den[i])) if den[i] > 0 else float("inf") for i, ch in enumerate(channels)}
     return {"color_model": cm, "relative_error": out}
 
 
@@ -346,6 +351,8 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     # medians and maxima (its absolute error still counts in the channel errors above).
     tex = _relative(np.sum(D ** 2, axis=(0, 2)), np.sum(A64 ** 2, axis=(0, 2)))
     texel = _relative(np.sum(D ** 2, axis=(0, 1)), np.sum(A64 ** 2, axis=(0, 1)))
+    del D, A64
+    fitted = fitted_channel_error(A, cand, B, rank=rank)
     dl = _log_y(A) - _log_y(B)
     log_texel = np.sqrt(np.mean(dl ** 2, axis=0))
     return Comparison(reference=ref_name, candidate=cand_name, relative_error=rel, psnr=psnr,
@@ -354,4 +361,4 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
                       rank=(rank if rank is not None else min(cand.ranks.values()))
                       if isinstance(cand, LinearModel) else None,
                       shape=(n_ref, m), layout=ref,
-                      fitted_channel_error=fitted_channel_error(A, cand, B, rank=rank))
+                      fitted_channel_error=fitted)
