@@ -33,10 +33,13 @@ def _ranks(text: str) -> list[int]:
 
 def _cmd_evaluate(args) -> int:
     from ..workflows.evaluate import evaluate
+    from ._common import read_btf
 
     baselines = () if args.baselines.strip().lower() == "none" else _list(args.baselines, "--baselines")
-    result = evaluate(args.file, holdout=args.holdout, ranks=_ranks(args.rank),
-                      color_models=_list(args.color_model, "--color-model"), method=args.method,
+    ranks, cms = _ranks(args.rank), _list(args.color_model, "--color-model")
+    btf = read_btf(args.file)  # as linbtf fit reads it (floored lossy values reported on stderr)
+    result = evaluate(btf, name=str(args.file), holdout=args.holdout, ranks=ranks,
+                      color_models=cms, method=args.method,
                       baselines=baselines, seed=args.seed, progress=not args.quiet)
     figure = str(result.write_figure(args.output)) if args.output else None
     if args.json:
