@@ -15,6 +15,14 @@ first, the reference:
     :data:`linbtf.color.EPS`), Y the luminance of the UBO2014 YUV matrix.
     Unlike a relative error of log Y it does not change when both sides are
     scaled by the same exposure (up to eps).
+``fitted_channel_error``
+    The relative error ``||A_c - B_c||_F / ||A_c||_F`` in the channels a
+    model is fitted in: the candidate model's colour model and channels
+    (evaluated from its factors), or, for a BTF candidate or an RGB model, the
+    default log model's (``ubo2014``: log Y, U/Y, V/Y; negative candidate
+    values floored at 0). Beside ``relative_error`` (linear RGB) it shows
+    what a colour choice costs: ``linbtf fit`` reports this one, a viewer shows
+    the other.
 ``texture_errors``
     The relative RGB error of every row (angle pair), shape (n,).
 ``texel_errors``
@@ -64,6 +72,8 @@ class Comparison:
         RMS log Y difference of every texel.
     floored : int
         Negative candidate values floored at zero (see the module's policy).
+    fitted_channel_error : dict
+        ``{"color_model": ..., "relative_error": {channel: value}}`` (see the module).
     rank : int or None
         Rank the candidate model was evaluated at.
     """
@@ -80,6 +90,7 @@ class Comparison:
     rank: int | None = None
     shape: tuple = ()
     layout: object = field(default=None, repr=False)
+    fitted_channel_error: dict = field(default_factory=dict)
 
     def to_dict(self, *, arrays: bool = True) -> dict:
         """JSON-able summary; ``arrays`` adds the per-texture errors (n values)."""
@@ -92,6 +103,8 @@ class Comparison:
                "texel_error": {"median": float(np.nanmedian(self.texel_errors)),
                                "max": float(np.nanmax(self.texel_errors)),
                                "black_reference_texels": int(np.isnan(self.texel_errors).sum())}}
+        if self.fitted_channel_error:
+            out["fitted_channel_error"] = self.fitted_channel_error
         if arrays:
             out["texture_errors"] = [float(v) for v in self.texture_errors]
         return out
@@ -101,7 +114,12 @@ class Comparison:
         rel = ", ".join(f"{c} {v:.4g}" for c, v in self.relative_error.items())
         ps = ", ".join(f"{c} {v:.2f}" for c, v in self.psnr.items())
         d = self.to_dict(arrays=False)
-        out = [f"relative error: {rel}", f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
+        out = [f"relative error: {rel}"]
+        if self.fitted_channel_error:
+            fc = self.fitted_channel_error
+            out.append(f"relative error in the fitted channels ({fc['color_model']}): "
+                       + ", ".join(f"{c} {v:.4g}" for c, v in fc["relative_error"].items()))
+        out += [f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
                f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
                f"(row {d['texture_error']['worst_row']})",
                f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"
@@ -242,6 +260,37 @@ def _log_y(rgb: np.ndarray) -> np.ndarray:
     return np.log(np.maximum(y, 0.0) + EPS)
 
 
+def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int | None = None) -> dict:
+    """The relative error in the fitting channels (see the module's ``fitted_channel_error``).
+
+    ``A`` and ``B`` are the reference's and the candidate's linear RGB (3, n, m).
+    """
+    from ..color import COLOR_MODELS, convert
+
+    model = isinstance(candidate, LinearModel) and candidate.color_model in ("yuv", "ubo2014")
+    cm = candidate.color_model if model else "ubo2014"
+    names = COLOR_MODELS[cm]
+    channels = candidate.channel_names if model else names
+    r = (rank if rank is not None else min(c.rank for c in candidate.channels.values())) if model else None
+    num, den = np.zeros(len(channels)), np.zeros(len(channels))
+    n, m = A.shape[1], A.shape[2]
+    step = max(1, _ROWS // max(1, m))
+    for lo in range(0, n, step):  # a block of rows at a time: bounded memory whatever the BTF's size
+        sl = slice(lo, lo + step)
+        ref = convert(np.maximum(A[:, sl], 0.0), "rgb", cm, axis=0)
+        if model:
+            cand = np.stack([(candidate.channels[ch].U[sl, :r] * candidate.channels[ch].S[:r])
+                             @ candidate.channels[ch].V[:, :r].T for ch in channels])
+        else:
+            cand = convert(np.maximum(B[:, sl], 0.0), "rgb", cm, axis=0)
+        for i, ch in enumerate(channels):
+            a = ref[names.index(ch)].astype(np.float64)
+            num[i] += float(np.sum((a - cand[i]) ** 2))
+            den[i] += float(np.sum(a ** 2))
+    out = {ch: float(np.sqrt(num[i] / den[i])) if den[i] > 0 else float("inf") for i, ch in enumerate(channels)}
+    return {"color_model": cm, "relative_error": out}
+
+
 def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     """Compare ``candidate`` against ``reference`` in linear RGB (see the module for the measures).
 
@@ -302,6 +351,8 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     # medians and maxima (its absolute error still counts in the channel errors above).
     tex = _relative(np.sum(D ** 2, axis=(0, 2)), np.sum(A64 ** 2, axis=(0, 2)))
     texel = _relative(np.sum(D ** 2, axis=(0, 1)), np.sum(A64 ** 2, axis=(0, 1)))
+    del D, A64
+    fitted = fitted_channel_error(A, cand, B, rank=rank)
     dl = _log_y(A) - _log_y(B)
     log_texel = np.sqrt(np.mean(dl ** 2, axis=0))
     return Comparison(reference=ref_name, candidate=cand_name, relative_error=rel, psnr=psnr,
@@ -309,4 +360,5 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
                       log_y_errors=log_texel, floored=floored,
                       rank=(rank if rank is not None else min(cand.ranks.values()))
                       if isinstance(cand, LinearModel) else None,
-                      shape=(n_ref, m), layout=ref)
+                      shape=(n_ref, m), layout=ref,
+                      fitted_channel_error=fitted)
