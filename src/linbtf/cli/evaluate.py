@@ -33,8 +33,11 @@ def _ranks(text: str) -> list[int]:
 
 def _cmd_evaluate(args) -> int:
     from ..workflows.evaluate import evaluate
-    from ._common import read_btf
+    from ._common import check_output, read_btf
 
+    if args.output:
+        check_output(args.output, what="the figure", suffixes=(".png", ".pdf", ".svg"), force=args.force,
+                     inputs=[args.file])
     baselines = () if args.baselines.strip().lower() == "none" else _list(args.baselines, "--baselines")
     ranks, cms = _ranks(args.rank), _list(args.color_model, "--color-model")
     btf = read_btf(args.file)  # as linbtf fit reads it (floored lossy values reported on stderr)
@@ -54,7 +57,7 @@ def _cmd_evaluate(args) -> int:
 
 def register(sub) -> None:
     """Add ``evaluate`` to the ``linbtf`` sub-parsers."""
-    from ._common import non_negative_int
+    from ._common import add_force, non_negative_int
 
     e = sub.add_parser("evaluate", help="held-out evaluation: fit on some directions, predict the others; PSNR, "
                        "SSIM and relative error against PTM, HSH, nearest and kNN",
@@ -72,9 +75,10 @@ def register(sub) -> None:
     e.add_argument("--color-model", default="ubo2014", help="colour model(s) of the fit, comma-separated: "
                    "rgb, yuv, ubo2014")
     e.add_argument("--method", default=None, help="how the model is evaluated between measured directions: one "
-                   "of linbtf.render.METHODS (e.g. interpolate, nearest) (default: linbtf.render.texture's own)")
+                   "of linbtf.render.METHODS: smooth (the continuous angular model), interpolate (barycentric), nearest (default: linbtf.render.texture's own)")
     e.add_argument("--baselines", default="ptm,hsh2,hsh3,nearest,knn", help="baselines, comma-separated, or none")
     e.add_argument("--json", action="store_true", help="print every direction's numbers as JSON")
     e.add_argument("-o", "--output", metavar="FIGURE.png", help="write the per-light PSNR figure (default: none)")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(e)
     e.set_defaults(func=_cmd_evaluate)
