@@ -267,9 +267,30 @@ class LinearModel:
             out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
         return out
 
-    def truncate(self, k: int) -> "LinearModel":
-        """Every channel cut to rank ``min(k, its rank)``."""
-        chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
+    def truncate(self, k) -> "LinearModel":
+        """Every channel cut to rank ``min(k, its rank)``, or each channel to its own rank.
+
+        Parameters
+        ----------
+        k : int, or sequence of int (one per channel, in channel order), or dict
+            A common rank, or per-channel ranks (e.g. ``[21, 1, 1]`` for log Y
+            and the two chroma channels of the ``ubo2014`` colour model: the
+            chroma of a material varies far less with angle than its
+            luminance, so a fixed budget of coefficients buys more there).
+        """
+        if isinstance(k, dict):
+            unknown = set(k) - set(self.channels)
+            if unknown:
+                raise ShapeError(f"ranks name channels {sorted(unknown)} the model does not have "
+                                 f"({', '.join(self.channels)})")
+            ranks = {ch: k.get(ch, cm.rank) for ch, cm in self.channels.items()}
+            chans = {ch: cm.truncate(int(ranks[ch])) for ch, cm in self.channels.items()}
+        elif isinstance(k, (list, tuple, np.ndarray)):
+            if len(k) != len(self.channels):
+                raise ShapeError(f"{len(k)} ranks for {len(self.channels)} channels ({', '.join(self.channels)})")
+            chans = {ch: cm.truncate(int(r)) for (ch, cm), r in zip(self.channels.items(), k)}
+        else:
+            chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
         return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name,
                            meta=dict(self.meta))
 

@@ -87,10 +87,11 @@ def _source(obj):
     raise ShapeError(f"expected a LinearModel or a Btf, got {type(obj).__name__}")
 
 
-def _rank(model: LinearModel, rank: int | None) -> int:
+def _rank(model: LinearModel, rank: int | None, channel: str | None = None) -> int:
+    """Components used: ``rank`` (at most the smallest channel's rank), or each channel's own (``None``)."""
     k = min(cm.rank for cm in model.channels.values())
     if rank is None:
-        return k
+        return model.channels[channel].rank if channel is not None else k
     if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
         raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
     return int(rank)
@@ -123,7 +124,8 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     texels : array_like of int, shape (...)
         Column indices ``x + w * y``.
     rank : int, optional
-        Use the first ``rank`` components of a model (default: all).
+        Use the first ``rank`` components of a model (default: all of each
+        channel's; channels may differ, :meth:`LinearModel.truncate`).
     method : {"interpolate", "nearest", "smooth"}
         Barycentric interpolation between measured directions, the nearest
         measured pair, or the smooth angular model
@@ -149,11 +151,11 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     if method == "smooth" and isinstance(source, LinearModel):
         # Dense weights: one (q_j, d) x (d, r) product per view instead of the (q, a, r) gather.
         interp = smooth_interpolator(source)
-        r = _rank(source, rank)
         for lo in range(0, len(texels), step):
             sl = slice(lo, lo + step)
             for c, name in enumerate(source.channel_names):
                 cm = source.channels[name]
+                r = _rank(source, rank, name)
                 u = interp.apply(cm.U[:, :r], light[sl], view[sl])
                 values[sl, c] = np.einsum("qk,qk->q", u, cm.V[texels[sl], :r] * cm.S[:r])
         return _decode(source, values).reshape(shape + (3,))
@@ -229,9 +231,9 @@ def _channel_values(source, rows: np.ndarray, w: np.ndarray, texels: np.ndarray,
     """(q, C) channel values of texels from rows (q, a) and weights (q, a)."""
     out = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
     if isinstance(source, LinearModel):
-        r = _rank(source, rank)
         for c, name in enumerate(source.channel_names):
             cm = source.channels[name]
+            r = _rank(source, rank, name)
             u = np.einsum("qa,qak->qk", w, cm.U[rows, :r], dtype=np.float64)
             out[:, c] = np.einsum("qk,qk->q", u, cm.V[texels, :r] * cm.S[:r])
     else:
@@ -267,11 +269,11 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
     rows, w = rows[0], w[0]
     h, wd = source.shape
     if isinstance(source, LinearModel):
-        r = _rank(source, rank)
         channels = source.channel_names
         planes = []
         for name in channels:
             cm = source.channels[name]
+            r = _rank(source, rank, name)
             u = w @ cm.U[rows, :r].astype(np.float64)
             planes.append((cm.V[:, :r] * cm.S[:r]).astype(np.float64) @ u)
     else:
