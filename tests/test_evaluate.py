@@ -208,6 +208,69 @@ def test_bytes_per_pixel_and_skips(rti_btf, small_sampling):
     assert not ev.result("knn").skipped and len(ev.result("knn").psnr) == len(range(0, btf.n, 20))
 
 
+def test_per_channel_ranks_parse_label_and_order():
+    from linbtf.cli.evaluate import _ranks
+    from linbtf.workflows.evaluate import normalize_ranks, rank_label
+
+    assert _ranks("9,21/1/1") == [9, (21, 1, 1)]
+    assert _ranks(" 4 / 2 / 2 ,3") == [(4, 2, 2), 3]
+    for bad in ("9,a/1/1", "0/1/1", ",", "3/-1/1", "21//1"):
+        with pytest.raises(ArgumentError):
+            _ranks(bad)
+    # deduplicated, ordered by the largest channel rank, a common rank before per-channel ones
+    assert normalize_ranks([(21, 1, 1), 9, 21, [9], (21, 1, 1), np.array([3, 1, 1])]) == [(3, 1, 1), 9, 21,
+                                                                                            (21, 1, 1)]
+    assert rank_label((21, 1, 1)) == "21/1/1" and rank_label(9) == "9"
+    for bad in ([], [0], [(2, 0, 1)], ["x"]):
+        with pytest.raises(ArgumentError):
+            normalize_ranks(bad)
+
+
+def test_per_channel_ranks_truncate_and_count_bytes(rti_btf, monkeypatch):
+    from linbtf.model import LinearModel
+
+    cut = []
+    real = LinearModel.truncate
+
+    def spy(self, k):
+        cut.append(k)
+        return real(self, k)
+
+    monkeypatch.setattr(LinearModel, "truncate", spy)
+    ev = evaluate(rti_btf, holdout="every:4", ranks=(5, (5, 1, 1), (2, 1)), color_models=("ubo2014",),
+                  baselines=(), fit_method="exact")
+    assert cut == [[5, 1, 1]]
+    assert [r.name for r in ev.results] == ["model r=2/1 ubo2014", "model r=5 ubo2014", "model r=5/1/1 ubo2014"]
+    assert "2 per-channel ranks for the 3 channels" in ev.result("model r=2/1 ubo2014").skipped
+    n_train, m = rti_btf.n - 7, rti_btf.m
+    full, per = ev.result("model r=5 ubo2014"), ev.result("model r=5/1/1 ubo2014")
+    assert full.bytes_per_pixel == pytest.approx(4 * 15 + 4 * n_train * 15 / m)
+    assert per.bytes_per_pixel == pytest.approx(4 * 7 + 4 * n_train * 7 / m)
+    assert per.rank == (5, 1, 1) and per.channel_ranks == [5, 1, 1]
+    # the truncation is applied: chroma at rank 1 predicts differently from rank 5 everywhere
+    assert len(per.psnr) == len(full.psnr) == 7
+    assert not np.allclose(per.rel_error, full.rel_error)
+    js = per.to_json()
+    assert js["rank"] == [5, 1, 1] and js["channel_ranks"] == [5, 1, 1]
+    json.dumps(ev.to_json())
+    # the predictions are those of the truncated model, rendered with each channel at its own rank
+    monkeypatch.setattr(LinearModel, "truncate", real)
+    train = np.setdiff1d(np.arange(rti_btf.n), parse_holdout("every:4", rti_btf.n)[0])
+    model = linbtf.fit(rti_btf.subset(train), 5, color_model="ubo2014", method="exact").truncate([5, 1, 1])
+    s = rti_btf.sampling
+    ref = np.moveaxis(rti_btf.to_color_model("rgb").data[:, 0], 0, -1)
+    pred = render.texture(model, s.light[0], s.view[0]).reshape(-1, 3)
+    assert per.psnr[0] == pytest.approx(psnr8(ref, pred))
+
+
+def test_per_channel_ranks_capped_at_the_training_rows(rti_btf):
+    ev = evaluate(rti_btf, holdout="every:4", ranks=((40, 1, 1),), color_models=("ubo2014",), baselines=())
+    r = ev.result("model r=40/1/1 ubo2014")
+    n_train = rti_btf.n - 7
+    assert not r.skipped and r.channel_ranks == [n_train, 1, 1]
+    assert r.bytes_per_pixel == pytest.approx(4 * (n_train + 2) * (1 + n_train / rti_btf.m))
+
+
 def test_knn_at_a_training_direction_is_that_image(rti_btf):
     # loo removes the row itself, so kNN must interpolate; with rows held out elsewhere,
     # a held-out direction that is measured twice is reproduced exactly
@@ -314,6 +377,9 @@ def test_cli_table_json_and_figure(tmp_path, rti_btf, capsys):
         assert [d["row"] for d in m["per_direction"]] == held
         assert m["mean_psnr"] == pytest.approx(np.mean([d["psnr"] for d in m["per_direction"]]))
         assert 0 < m["mean_ssim"] <= 1
+    assert main(["evaluate", str(f), "--holdout", "every:4", "--rank", "3,3/1/1", "--baselines", "none", "-q"]) == 0
+    names = [ln.split("  ")[0].strip() for ln in capsys.readouterr().out.strip().splitlines()[2:]]
+    assert names == ["model r=3 ubo2014", "model r=3/1/1 ubo2014"]
     assert main(["evaluate", str(f), "--holdout", "loo", "--rank", "2", "--baselines", "none", "--json", "-q"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["folds"] == rti_btf.n and len(out["methods"][0]["per_direction"]) == rti_btf.n

@@ -18,16 +18,19 @@ def _list(text: str, what: str) -> list[str]:
     return items
 
 
-def _ranks(text: str) -> list[int]:
+def _ranks(text: str) -> list:
+    """``9,16`` -> [9, 16]; ``9,21/1/1`` -> [9, (21, 1, 1)] ('/' separates the channels of one entry)."""
     out = []
     for p in _list(text, "--rank"):
+        parts = [q.strip() for q in p.split("/")]
         try:
-            r = int(p)
+            ks = [int(q) for q in parts]
         except ValueError:
-            raise ArgumentError(f"--rank {text!r}: ranks are integers, e.g. 9 or 9,16") from None
-        if r < 1:
+            raise ArgumentError(f"--rank {text!r}: ranks are integers, e.g. 9 or 9,16, or per channel "
+                                "21/1/1") from None
+        if min(ks) < 1:
             raise ArgumentError(f"--rank {text!r}: a rank is at least 1")
-        out.append(r)
+        out.append(ks[0] if len(ks) == 1 else tuple(ks))
     return out
 
 
@@ -71,7 +74,9 @@ def register(sub) -> None:
     e.add_argument("--holdout", default="every:5", help="held-out rows: every:K (rows 0, K, 2K, ...), random:F "
                    "(a fraction, drawn with --seed), rows:I,J,... or loo (each row in turn)")
     e.add_argument("--seed", type=non_negative_int, default=0, help="seed of random:F")
-    e.add_argument("--rank", default="9", help="model rank(s), comma-separated, e.g. 9,16")
+    e.add_argument("--rank", default="9", help="model rank(s), comma-separated, e.g. 9,16; an entry may give "
+                   "each channel its own rank, '/'-separated in channel order (ubo2014: logY/U/V), e.g. "
+                   "9,21/1/1: fitted at the largest, then truncated per channel")
     e.add_argument("--color-model", default="ubo2014", help="colour model(s) of the fit, comma-separated: "
                    "rgb, yuv, ubo2014")
     e.add_argument("--method", default=None, help="how the model is evaluated between measured directions: one "

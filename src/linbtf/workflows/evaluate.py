@@ -48,7 +48,8 @@ minimum.
 
 Bytes per pixel, counted for what a renderer must hold, float32 throughout:
 the model ``sum_c r_c * 4`` of coefficients plus its basis
-``n_train * sum_c r_c * 4`` spread over the m pixels; PTM 6 x 3 x 4 = 72,
+``n_train * sum_c r_c * 4`` spread over the m pixels (``r_c`` each channel's
+rank: the common rank, or the per-channel ranks of a tuple entry); PTM 6 x 3 x 4 = 72,
 HSH2 4 x 3 x 4 = 48, HSH3 9 x 3 x 4 = 108; nearest and kNN every training image,
 ``n_train * 3 * 4``.
 
@@ -74,7 +75,7 @@ from ..btf import Btf
 from ..errors import ArgumentError
 
 __all__ = ["evaluate", "Evaluation", "MethodResult", "parse_holdout", "psnr8", "ssim", "to_codes",
-           "knn_weights", "BASELINES", "choose_color_model", "LOO_BELOW"]
+           "knn_weights", "normalize_ranks", "rank_label", "BASELINES", "choose_color_model", "LOO_BELOW"]
 
 #: The baselines :func:`evaluate` knows, in the order it reports them.
 BASELINES = ("ptm", "hsh2", "hsh3", "nearest", "knn")
@@ -257,7 +258,7 @@ class MethodResult:
     Attributes
     ----------
     name : str
-        ``model r=9 rgb``, ``ptm``, ``hsh3``, ...
+        ``model r=9 rgb``, ``model r=21/1/1 ubo2014``, ``ptm``, ``hsh3``, ...
     kind : str
         ``model`` or the baseline's name.
     bytes_per_pixel : float or None
@@ -265,7 +266,9 @@ class MethodResult:
         Held-out rows, in the order of the per-direction lists.
     psnr, ssim, rel_error : list[float]
         Per held-out row.
-    rank, color_model : for a model
+    rank, color_model : for a model (``rank`` an int, or a tuple of per-channel ranks)
+    channel_ranks : list[int] or None
+        For a tuple ``rank``: the ranks applied per channel (each capped at the fitted rank).
     skipped : str or None
         Why the method did not run (then the lists are empty).
     """
@@ -277,9 +280,10 @@ class MethodResult:
     psnr: list = field(default_factory=list)
     ssim: list = field(default_factory=list)
     rel_error: list = field(default_factory=list)
-    rank: int | None = None
+    rank: int | tuple | None = None
     color_model: str | None = None
     skipped: str | None = None
+    channel_ranks: list | None = None
 
     @property
     def mean_psnr(self) -> float:
@@ -298,7 +302,9 @@ class MethodResult:
         return float(min(self.psnr)) if self.psnr else float("nan")
 
     def to_json(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "rank": self.rank, "color_model": self.color_model,
+        rank = list(self.rank) if isinstance(self.rank, tuple) else self.rank
+        return {"name": self.name, "kind": self.kind, "rank": rank, "color_model": self.color_model,
+                "channel_ranks": self.channel_ranks,
                 "bytes_per_pixel": self.bytes_per_pixel, "skipped": self.skipped,
                 "mean_psnr": _num(self.mean_psnr), "mean_ssim": _num(self.mean_ssim),
                 "mean_rel_error": _num(self.mean_rel_error), "worst_psnr": _num(self.worst_psnr),
@@ -531,6 +537,52 @@ def _baseline_bytes(name: str, n_train: int) -> float:
     return float(n_train * 3 * 4)
 
 
+def normalize_ranks(ranks) -> list:
+    """The model ranks of :func:`evaluate`, each an int or a tuple of per-channel ranks, deduplicated, in order.
+
+    An entry is an int (every channel at that rank) or a sequence of ints
+    (one rank per channel, in channel order, e.g. ``(21, 1, 1)`` for log Y,
+    U/Y and V/Y of ``ubo2014``); a one-element sequence is that int. Sorted by
+    the largest channel rank, a common rank before per-channel ones.
+
+    Raises
+    ------
+    ArgumentError
+        No entry, or an entry that is not an integer >= 1 (or a sequence of them).
+    """
+    out = []
+    for entry in ranks:
+        if isinstance(entry, (list, tuple, np.ndarray)):
+            try:
+                t = tuple(int(k) for k in entry)
+            except (TypeError, ValueError):
+                raise ArgumentError(f"per-channel ranks {entry!r}: integers, e.g. (21, 1, 1)") from None
+            if not t or min(t) < 1:
+                raise ArgumentError(f"per-channel ranks {entry!r}: each at least 1")
+            value = t[0] if len(t) == 1 else t
+        else:
+            try:
+                value = int(entry)
+            except (TypeError, ValueError):
+                raise ArgumentError(f"rank {entry!r}: an integer >= 1 or a tuple of them") from None
+            if value < 1:
+                raise ArgumentError(f"ranks must be integers >= 1, got {list(ranks)}")
+        if value not in out:
+            out.append(value)
+    if not out:
+        raise ArgumentError("no rank to evaluate")
+    return sorted(out, key=lambda r: (_top(r), isinstance(r, tuple), r if isinstance(r, tuple) else ()))
+
+
+def _top(rank) -> int:
+    return max(rank) if isinstance(rank, tuple) else int(rank)
+
+
+def rank_label(rank) -> str:
+    """``9`` for a common rank, ``21/1/1`` for per-channel ranks (the form ``--rank`` takes)."""
+    return "/".join(str(k) for k in rank) if isinstance(rank, tuple) else str(int(rank))
+
+
 def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo2014",), method=None,
              baselines=BASELINES, seed: int = 0, fit_method: str = "auto", name: str | None = None,
              progress: bool = False) -> Evaluation:
@@ -543,9 +595,15 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
         colour (not custom channels).
     holdout : str
         See :func:`parse_holdout` (``every:5``, ``random:0.2``, ``rows:1,5,9``, ``loo``).
-    ranks : sequence of int
+    ranks : sequence of int or of tuples of int
         Model ranks; per colour model one fit at the largest (capped by the
-        training rows and texels), evaluated at each rank.
+        training rows and texels), evaluated at each rank. An entry may be a
+        tuple of per-channel ranks in channel order (``(21, 1, 1)``: log Y at
+        21, U/Y and V/Y at 1 for ``ubo2014``): the fit is then cut with
+        :meth:`linbtf.LinearModel.truncate` to those ranks (each capped at the
+        fitted rank) and evaluated with every channel at its own rank; its
+        name shows them (``model r=21/1/1 ubo2014``), a tuple whose length is
+        not the colour model's channel count is skipped with the reason.
     color_models : sequence of str
         Colour models of the fits (:data:`linbtf.color.COLOR_MODELS`); empty:
         the baselines alone.
@@ -571,9 +629,7 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
     bl = _check_baselines(baselines)
     if not cms and not bl:
         raise ArgumentError("nothing to evaluate: no colour model and no baseline")
-    ranks = sorted({int(r) for r in ranks})
-    if not ranks or ranks[0] < 1:
-        raise ArgumentError(f"ranks must be integers >= 1, got {ranks}")
+    ranks = normalize_ranks(ranks)
     if isinstance(source, Btf):
         btf, label = source, name or source.name
     else:
@@ -604,18 +660,28 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
         sub = btf.subset(train)
         for cm in cms:
             cap = min(train.size, m)
-            top = min(ranks[-1], cap)
+            top = min(max(_top(r) for r in ranks), cap)
             model = fit(sub, top, color_model=cm, method=fit_method)
+            nch = len(model.channels)
             for r in ranks:
-                key = f"model r={r} {cm}"
+                key = f"model r={rank_label(r)} {cm}"
                 res = slot(key, kind="model", rank=r, color_model=cm)
-                if r > cap:
-                    res.skipped = f"rank {r} exceeds the {cap} training rows/texels"
-                    continue
-                nch = len(model.channels)
-                res.bytes_per_pixel = float(nch * r * 4 + train.size * nch * r * 4 / m)
                 kw = {} if method is None else {"method": method}
-                pred = np.stack([render.texture(model, light[row], view[row], rank=r, **kw).reshape(m, 3)
+                if isinstance(r, tuple):
+                    if len(r) != nch:
+                        res.skipped = (f"{len(r)} per-channel ranks for the {nch} channels "
+                                       f"({', '.join(model.channels)}) of {cm}")
+                        continue
+                    used = tuple(min(k, cm_.rank) for k, cm_ in zip(r, model.channels.values()))
+                    res.channel_ranks = list(used)
+                    mod, rr, total = model.truncate(list(used)), None, sum(used)
+                else:
+                    if r > cap:
+                        res.skipped = f"rank {r} exceeds the {cap} training rows/texels"
+                        continue
+                    mod, rr, total = model, r, nch * r
+                res.bytes_per_pixel = float(total * 4 + train.size * total * 4 / m)
+                pred = np.stack([render.texture(mod, light[row], view[row], rank=rr, **kw).reshape(m, 3)
                                  for row in test])
                 _score(res, test, reference, pred, btf)
         for b in bl:
