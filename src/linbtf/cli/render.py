@@ -87,8 +87,9 @@ def register(sub) -> None:
     r.add_argument("--scale", type=float, default=1.0, help="texture tiling: texel of frac(uv * SCALE) (default 1)")
     r.add_argument("--cosine", choices=COSINE_OPTIONS, default="auto", help="whether the data includes the "
                    "light's cosine (default auto: the file's cosine_in_data, else included)")
-    r.add_argument("--method", choices=("interpolate", "nearest"), default="interpolate",
-                   help="direction interpolation (default interpolate)")
+    r.add_argument("--method", choices=("interpolate", "nearest", "smooth"), default="interpolate",
+                   help="direction interpolation: interpolate (barycentric), nearest, or smooth (the continuous "
+                   "angular model, linbtf.render.angular) (default interpolate)")
     r.add_argument("--sampler", choices=SAMPLERS, default="lobes", help="BSDF sampling: a mixture with the "
                    "model's mean-ABRDF lobes (default) or cosine-weighted alone")
     r.add_argument("--max-depth", type=int, default=4, help="longest path (2: direct light only; default 4)")

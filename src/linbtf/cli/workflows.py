@@ -138,9 +138,11 @@ def register(sub) -> None:
     e.add_argument("-o", "--output", required=True, help="img.png, img.exr, or a folder (one image per light)")
     e.add_argument("--light", metavar="INDEX|THETA,PHI|X,Y,Z", help="light (default: index 0)")
     e.add_argument("--view", metavar="INDEX|THETA,PHI|X,Y,Z", help="view (default: index 0)")
-    e.add_argument("--method", choices=("interpolate", "nearest"), default="interpolate",
-                   help="directions between the measured ones: interpolated or the nearest measured pair "
-                   "(default: interpolate); indices are always the measured pair")
+    e.add_argument("--method", choices=("interpolate", "nearest", "smooth"), default="interpolate",
+                   help="directions between the measured ones: interpolate (barycentric over the 2-3 nearest), "
+                   "nearest (the nearest measured pair) or smooth (the continuous angular model: a smooth function "
+                   "of the light per view, chosen by leave-one-out) (default: interpolate); indices are always the "
+                   "measured pair")
     e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
     e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
                    "percentile maps to white, stated in the output)")

@@ -38,8 +38,9 @@ with ``K_ij`` the kernel between measured directions and ``P = [1, x_i^T]``
 - ``lambda > 0`` smooths: at a measured direction the value differs from
   the row by the ridge residual ``lambda alpha_i`` (zero as ``lambda -> 0``).
 
-The width ``sigma`` and ``lambda`` are chosen from the data by leave-one-out
-cross-validation, in closed form for a linear smoother: with the hat matrix
+The width ``sigma`` and ``lambda`` -- or the barycentric blend of
+:mod:`.directions` itself, each left-out light predicted from a triangulation
+of the others -- are chosen from the data by leave-one-out cross-validation, in closed form for a linear smoother: with the hat matrix
 ``H`` (fitted values ``H F``), the leave-one-out residual of row ``i`` is
 ``(F - H F)_i / (1 - H_ii)`` (Wahba 1990, Thm. 4.2.1). For a model the rows
 are ``U S`` (the residual of ``U`` weighted by the singular values, so the
@@ -163,12 +164,14 @@ class SmoothHemisphere:
     ----------
     directions : ndarray, shape (d, 3)
     sigma, lam : float
-        The chosen (or given) width and ridge weight; None for a set smaller
-        than :data:`MIN_LIGHTS`, which keeps barycentric weights.
+        The chosen (or given) width and ridge weight; None where the
+        barycentric blend is used (a set smaller than :data:`MIN_LIGHTS`, or
+        the leave-one-out winner).
     loo : float
-        The chosen smoother's leave-one-out error (nan where given or barycentric).
+        The chosen candidate's leave-one-out error (nan where given or too few lights).
     scores : dict[(float, float), float]
-        The leave-one-out error of every candidate tried.
+        The leave-one-out error of every candidate tried; the barycentric
+        blend under the key ``("barycentric", None)``.
     """
 
     def __init__(self, directions, blocks=(), *, sigma: float | None = None, lam: float | None = None):
@@ -199,6 +202,10 @@ class SmoothHemisphere:
         for b in blocks:
             if b.ndim != 2 or b.shape[0] != d:
                 raise SamplingError(f"value blocks must have shape ({d}, r), got {b.shape}")
+        # The barycentric blend of today is a candidate too: where the lights are few (12 of a
+        # photometric-stereo set) leave-one-out may find no smoother that predicts a left-out light better.
+        bary = self._barycentric_loo(blocks)
+        self.scores[("barycentric", None)] = bary
         best = None
         for s in SIGMAS:
             for lm in LAMBDAS:
@@ -211,10 +218,21 @@ class SmoothHemisphere:
                 # Ties (to rounding) go to the smoother candidate: larger lambda, then larger sigma.
                 if best is None or err < best[0] * (1 - 1e-12):
                     best = (err, s, lm, G)
-        if best is None or not np.isfinite(best[0]):
+        if best is None or not np.isfinite(best[0]) or bary <= best[0]:
             self._bary = HemisphereInterpolator(self.directions)
+            self.loo = bary
             return
         self.loo, self.sigma, self.lam, self._G = best
+
+    def _barycentric_loo(self, blocks) -> float:
+        """Leave-one-out error of the barycentric blend: each light predicted from a triangulation of the others."""
+        d = len(self.directions)
+        W = np.zeros((d, d))
+        for i in range(d):
+            others = np.delete(np.arange(d), i)
+            index, w = HemisphereInterpolator(self.directions[others]).weights(self.directions[i : i + 1])
+            np.add.at(W[i], others[index[0]], w[0])
+        return float(sum(np.einsum("ij,ij->", F - W @ F, F - W @ F) for F in blocks))
 
     def __len__(self) -> int:
         return len(self.directions)

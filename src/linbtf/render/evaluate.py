@@ -37,7 +37,8 @@ from ..model import LinearModel
 from .angular import SmoothPairInterpolator
 from .directions import PairInterpolator
 
-__all__ = ["pair_interpolator", "smooth_interpolator", "evaluate", "evaluate_rows", "texture", "METHODS"]
+__all__ = ["pair_interpolator", "smooth_interpolator", "direction_weights", "evaluate", "evaluate_rows", "texture",
+           "METHODS"]
 
 #: How directions between the measured ones are treated.
 METHODS = ("interpolate", "nearest", "smooth")
@@ -95,6 +96,26 @@ def _rank(model: LinearModel, rank: int | None, channel: str | None = None) -> i
     if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
         raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
     return int(rank)
+
+
+def direction_weights(source, light, view, method: str = "interpolate") -> tuple[np.ndarray, np.ndarray]:
+    """Measured rows and weights of (light, view) pairs under one of :data:`METHODS`.
+
+    Parameters
+    ----------
+    source : LinearModel or Btf
+        The smooth method's smoother is chosen for this source (cached on it).
+    light, view : array_like, shape (..., 3)
+    method : {"interpolate", "nearest", "smooth"}
+
+    Returns
+    -------
+    rows : ndarray, shape (..., a), int64
+        ``a`` = 9 (interpolate), 1 (nearest) or the smooth interpolator's width.
+    weight : ndarray, shape (..., a), float64
+        Summing to 1 per query.
+    """
+    return _rows(_source(source), light, view, method)
 
 
 def _rows(source, light, view, method: str):

@@ -116,7 +116,7 @@ import numpy as np
 from ..btf import Btf, cosine_in_data
 from ..errors import LinbtfError
 from ..model import LinearModel
-from .evaluate import METHODS, evaluate_rows, pair_interpolator
+from .evaluate import METHODS, evaluate, evaluate_rows, pair_interpolator, smooth_interpolator
 from .importance import DEFAULT_MIX, LobeSampler
 
 __all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
@@ -246,8 +246,9 @@ class Material:
     cosine : {"auto", "included", "excluded"}
         Whether the data includes the light's cosine; ``auto`` reads
         ``meta["cosine_in_data"]`` (absent: included).
-    method : {"interpolate", "nearest"}
-        Direction interpolation of :func:`linbtf.render.evaluate`.
+    method : {"interpolate", "nearest", "smooth"}
+        Direction interpolation of :func:`linbtf.render.evaluate` (``smooth``: the continuous
+        angular model of :mod:`linbtf.render.angular`).
     sampler : {"lobes", "cosine"}
         Importance sampling: the mixture with the model's mean-ABRDF lobes, or cosine-weighted alone.
     mix : float
@@ -356,6 +357,8 @@ class Material:
         -------
         ndarray, shape (q, 3), float64
         """
+        if self.method == "smooth":
+            return self._eval_smooth(light, view, uv, cos_out)
         interp = pair_interpolator(self.source.sampling)
         if self.method == "nearest":
             rows = interp.nearest(light, view)[:, None]
@@ -368,6 +371,20 @@ class Material:
         # The light cosine of the measured rows, interpolated with the data's own weights.
         lc = self._light_cos[rows]
         c = np.exp(np.einsum("qa,qa->q", w, np.log(lc))) if self._log_cosine else np.einsum("qa,qa->q", w, lc)
+        return rgb * (cos_out / c)[:, None]
+
+    def _eval_smooth(self, light, view, uv, cos_out) -> np.ndarray:
+        """:meth:`eval` with the continuous angular model (:mod:`linbtf.render.angular`).
+
+        The light cosine of the measured rows goes through the same smoother (in log where the channels are
+        log luminance), so that dividing it out stays consistent with the data it was measured in.
+        """
+        rgb = evaluate(self.source, light, view, self.texels(uv), rank=self.rank, method="smooth")
+        if not self.cosine_included:
+            return rgb * cos_out[:, None]
+        f = np.log(self._light_cos) if self._log_cosine else self._light_cos
+        c = smooth_interpolator(self.source).apply(f[:, None], light, view)[:, 0]
+        c = np.exp(c) if self._log_cosine else np.clip(c, 1e-6, None)
         return rgb * (cos_out / c)[:, None]
 
 

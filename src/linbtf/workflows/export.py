@@ -95,12 +95,11 @@ def pair_directions(sampling, light, view):
 
 
 def _texture(src, light, view, *, rank, method):
-    from ..render import pair_interpolator, texture
+    from ..render import direction_weights, texture
 
-    rows, w = pair_interpolator(src.sampling).weights(light[None], view[None]) if method == "interpolate" else \
-        (pair_interpolator(src.sampling).nearest(light[None], view[None])[..., None], np.ones((1, 1)))
+    rows, w = direction_weights(src, light[None], view[None], method)
     rows, w = rows[0], w[0]
-    keep = w > 0
+    keep = w != 0  # the smooth method's weights may be negative
     # Sum the weights of repeated rows (several slots can name the same measured pair).
     uniq = {}
     for r, x in zip(rows[keep], w[keep]):
@@ -111,7 +110,7 @@ def _texture(src, light, view, *, rank, method):
                                                                                         view, atol=1e-9)
         how = "measured" if exact else "nearest"
     else:
-        how = "nearest" if method == "nearest" else "interpolated"
+        how = {"nearest": "nearest", "smooth": "smooth"}.get(method, "interpolated")
     tex = texture(src, light, view, rank=rank, method=method)
     return tex, how, list(uniq), list(uniq.values())
 
