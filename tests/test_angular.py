@@ -304,6 +304,58 @@ class TestOutsideHull:
             assert (np.diff(ray) < 0).all()
 
 
+# --- the barycentric blend as a leave-one-out candidate ---------------------------------------
+
+def _brute_bary_loo(x, blocks):
+    """Each light predicted by the barycentric blend of a triangulation of the others."""
+    total = 0.0
+    for i in range(len(x)):
+        others = np.delete(np.arange(len(x)), i)
+        w = _bary_dense(HemisphereInterpolator(x[others]), x[i : i + 1])[0]
+        total += sum(float(((B[i] - w @ B[others]) ** 2).sum()) for B in blocks)
+    return total
+
+
+class TestBarycentricCandidate:
+    @staticmethod
+    def _sparse_lobe():
+        # 12 random lights (10..60 deg) and a sharp lobe (p = 64) on one of them: too few lights for
+        # the RBF to predict a left-out light better than the blend (measured LOO 0.792 vs 0.806).
+        rng = np.random.default_rng(0)
+        x = spherical_to_cartesian(np.radians(rng.uniform(10, 60, 12)), rng.uniform(-np.pi, np.pi, 12))
+        return x, np.maximum(0.0, x @ x[0])[:, None] ** 64
+
+    def test_barycentric_wins_on_a_sparse_sharp_lobe(self):
+        x, F = self._sparse_lobe()
+        h = SmoothHemisphere(x, [F])
+        bary = h.scores[("barycentric", None)]
+        np.testing.assert_allclose(bary, _brute_bary_loo(x, [F]), rtol=1e-12)
+        grid = min(v for k, v in h.scores.items() if k != ("barycentric", None))
+        assert bary <= grid
+        assert not h.smooth and h.sigma is None and h.lam is None and h.loo == bary
+        q = _random_directions(np.random.default_rng(1), 40)
+        np.testing.assert_array_equal(h.weights(q), _bary_dense(HemisphereInterpolator(x), q))
+
+    def test_rbf_wins_on_a_dense_lobe(self, split):
+        # Control: on 121 dome lights the RBF beats the blend by far.
+        train, _ = split
+        F = _lobe(train, spherical_to_cartesian(np.radians([10, 30]), [0.0, 2.0]), 8)
+        h = SmoothHemisphere(train, [F])
+        assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None)]
+        np.testing.assert_allclose(h.scores[("barycentric", None)], _brute_bary_loo(train, [F]), rtol=1e-12)
+
+    @pytest.mark.xfail(strict=True, reason="src bug: the comment in SmoothHemisphere.__init__ says ties go to "
+                       "the larger lambda, then the larger sigma; the loop (sigma, lambda ascending, replace only "
+                       "when err < best * (1 - 1e-12)) keeps the first, i.e. the smallest sigma and lambda")
+    def test_ties_go_to_the_smoother_candidate(self, small, monkeypatch):
+        import linbtf.render.angular as angular
+
+        monkeypatch.setattr(angular, "loo_error", lambda H, blocks: 1.0)  # every grid candidate ties
+        monkeypatch.setattr(angular.SmoothHemisphere, "_barycentric_loo", lambda self, blocks: 2.0)
+        h = SmoothHemisphere(small, [np.ones((len(small), 1))])
+        assert (h.sigma, h.lam) == (max(SIGMAS), max(LAMBDAS))
+
+
 # --- 6. SmoothPairInterpolator ---------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -482,6 +534,13 @@ class TestErrors:
         # Control: six lights are enough for the smooth fit.
         six = np.vstack([lights, spherical_to_cartesian(np.radians(50), 0.5)])
         assert SmoothHemisphere(six, sigma=0.3, lam=0.1).smooth
+
+    @pytest.mark.xfail(strict=True, reason="src bug: with fewer than MIN_LIGHTS lights SmoothHemisphere returns "
+                       "(barycentric) before checking sigma/lam, so sigma without lam or a negative sigma is accepted")
+    def test_sigma_without_lam_few_lights(self):
+        lights = spherical_to_cartesian(np.radians([0, 30, 30, 30]), np.radians([0, 0, 120, 240]))
+        with pytest.raises(SamplingError):
+            SmoothHemisphere(lights, sigma=-0.3)
 
     def test_sigma_without_lam(self, small):
         with pytest.raises(SamplingError):
