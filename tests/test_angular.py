@@ -344,9 +344,6 @@ class TestBarycentricCandidate:
         assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None)]
         np.testing.assert_allclose(h.scores[("barycentric", None)], _brute_bary_loo(train, [F]), rtol=1e-12)
 
-    @pytest.mark.xfail(strict=True, reason="src bug: the comment in SmoothHemisphere.__init__ says ties go to "
-                       "the larger lambda, then the larger sigma; the loop (sigma, lambda ascending, replace only "
-                       "when err < best * (1 - 1e-12)) keeps the first, i.e. the smallest sigma and lambda")
     def test_ties_go_to_the_smoother_candidate(self, small, monkeypatch):
         import linbtf.render.angular as angular
 
@@ -535,8 +532,6 @@ class TestErrors:
         six = np.vstack([lights, spherical_to_cartesian(np.radians(50), 0.5)])
         assert SmoothHemisphere(six, sigma=0.3, lam=0.1).smooth
 
-    @pytest.mark.xfail(strict=True, reason="src bug: with fewer than MIN_LIGHTS lights SmoothHemisphere returns "
-                       "(barycentric) before checking sigma/lam, so sigma without lam or a negative sigma is accepted")
     def test_sigma_without_lam_few_lights(self):
         lights = spherical_to_cartesian(np.radians([0, 30, 30, 30]), np.radians([0, 0, 120, 240]))
         with pytest.raises(SamplingError):

@@ -185,14 +185,14 @@ class SmoothHemisphere:
         self.lam: float | None = None
         self._G: np.ndarray | None = None
         self._bary: HemisphereInterpolator | None = None
+        if (sigma is None) != (lam is None):
+            raise SamplingError("give both sigma and lam, or neither (then both are chosen by leave-one-out)")
+        if sigma is not None and not (np.isfinite(sigma) and sigma > 0 and np.isfinite(lam) and lam > 0):
+            raise SamplingError(f"sigma and lam must be positive and finite, got {sigma!r}, {lam!r}")
         if d < MIN_LIGHTS:
             self._bary = HemisphereInterpolator(self.directions)
             return
-        if (sigma is None) != (lam is None):
-            raise SamplingError("give both sigma and lam, or neither (then both are chosen by leave-one-out)")
         if sigma is not None:
-            if not (np.isfinite(sigma) and sigma > 0 and np.isfinite(lam) and lam > 0):
-                raise SamplingError(f"sigma and lam must be positive and finite, got {sigma!r}, {lam!r}")
             self.sigma, self.lam = float(sigma), float(lam)
             self._G = _cardinal(self.directions, self.sigma, self.lam)[0]
             return
@@ -207,15 +207,16 @@ class SmoothHemisphere:
         bary = self._barycentric_loo(blocks)
         self.scores[("barycentric", None)] = bary
         best = None
-        for s in SIGMAS:
-            for lm in LAMBDAS:
+        # Smoothest first (larger sigma, then larger lambda) and replaced only by a strictly smaller error,
+        # so that ties (to rounding) go to the smoother candidate.
+        for s in sorted(SIGMAS, reverse=True):
+            for lm in sorted(LAMBDAS, reverse=True):
                 try:
                     G, H = _cardinal(self.directions, s, lm)
                 except np.linalg.LinAlgError:
                     continue
                 err = loo_error(H, blocks)
                 self.scores[(s, lm)] = err
-                # Ties (to rounding) go to the smoother candidate: larger lambda, then larger sigma.
                 if best is None or err < best[0] * (1 - 1e-12):
                     best = (err, s, lm, G)
         if best is None or not np.isfinite(best[0]) or bary <= best[0]:
