@@ -154,3 +154,14 @@ class TestSampling:
         s = Sampling.from_angles([0.1], [0], [0.0], [0])
         with pytest.raises(SamplingError, match="tensor-product"):
             s.row(0, 0)
+
+
+def test_spherical_to_cartesian_broadcasts_theta_against_phi():
+    from linbtf.sampling import spherical_to_cartesian
+
+    # A scalar theta against an array of azimuths (the docstring's "broadcastable"), checked by components.
+    v = spherical_to_cartesian(0.5, [0.0, 1.0])
+    assert v.shape == (2, 3)
+    np.testing.assert_allclose(v[:, 2], np.cos(0.5), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(v[1], [np.sin(0.5) * np.cos(1.0), np.sin(0.5) * np.sin(1.0), np.cos(0.5)],
+                               rtol=0, atol=1e-15)

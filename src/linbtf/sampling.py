@@ -87,8 +87,8 @@ def spherical_to_cartesian(theta, phi) -> np.ndarray:
     ndarray, shape (..., 3), float64
         ``(sin t cos p, sin t sin p, cos t)``.
     """
-    theta = np.asarray(theta, dtype=np.float64)
-    phi = np.asarray(phi, dtype=np.float64)
+    # Broadcast first: np.stack needs equal shapes, and cos(theta) alone would keep theta's.
+    theta, phi = np.broadcast_arrays(np.asarray(theta, dtype=np.float64), np.asarray(phi, dtype=np.float64))
     st = np.sin(theta)
     return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
 
