@@ -175,6 +175,8 @@ DATA_DEFAULTS = {
                      "LinearModel.relative_error(btf)"},
     "linbtf.linalg.backends.select": {"get_backend(name)"},  # the backend looked up is the argument itself
     "linbtf.scale.source": {"memory_budget(memory)"},     # the budget it parses (None: from the machine)
+    # The values that choose the smoother (none: sigma and lam given).
+    "linbtf.render.angular": {"SmoothHemisphere.__init__(blocks)", "SmoothPairInterpolator.__init__(values)"},
 }
 # Left in other engineers' modules (issue 18, item 2): options still positional, by module.
 KNOWN_POSITIONAL_OPTIONS: dict[str, set[str]] = {}

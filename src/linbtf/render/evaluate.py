@@ -98,7 +98,7 @@ def _rank(model: LinearModel, rank: int | None, channel: str | None = None) -> i
     return int(rank)
 
 
-def direction_weights(source, light, view, method: str = "interpolate") -> tuple[np.ndarray, np.ndarray]:
+def direction_weights(source, light, view, *, method: str = "interpolate") -> tuple[np.ndarray, np.ndarray]:
     """Measured rows and weights of (light, view) pairs under one of :data:`METHODS`.
 
     Parameters

@@ -97,7 +97,7 @@ def pair_directions(sampling, light, view):
 def _texture(src, light, view, *, rank, method):
     from ..render import direction_weights, texture
 
-    rows, w = direction_weights(src, light[None], view[None], method)
+    rows, w = direction_weights(src, light[None], view[None], method=method)
     rows, w = rows[0], w[0]
     keep = w != 0  # the smooth method's weights may be negative
     # Sum the weights of repeated rows (several slots can name the same measured pair).
