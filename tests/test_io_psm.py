@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from linbtf import color
-from linbtf.errors import FormatError, LinbtfError
+from linbtf.errors import FormatError, InputRepairWarning, LinbtfError
 from linbtf.io import load_psm, psm_objects
 from linbtf.color import srgb_decode
 from linbtf.io.images import read_image
@@ -109,7 +109,9 @@ def test_bad_layouts_are_named(tmp_path):
     lights = root / "psmImages" / "lights.txt"
     good = lights.read_text()
     lights.write_text("\n".join(good.splitlines()[:-1]))
-    with pytest.raises(FormatError, match="lights.txt: count says 12 lights but 11"):
+    # A count line that disagrees is read by its lines (announced); then the image list has one light too few.
+    with pytest.warns(InputRepairWarning, match="lights.txt: the first line says 12 lights but 11 lines follow"), \
+            pytest.raises(FormatError, match=r"cat\.txt: 12 images but .*lights\.txt lists 11 lights"):
         load_psm(root, "cat")
     lights.write_text(good)
     (root / "psmImages" / "cat.txt").write_text("12\npsmImages/cat/cat.0.tga\n")

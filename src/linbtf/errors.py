@@ -82,3 +82,17 @@ class MissingDependencyError(LinbtfError, ImportError):
 class ViewerError(LinbtfError, RuntimeError):
     """The browser viewer failed while a test or benchmark drove it (no frame in time, or its own error)."""
 __all__ += ["MissingDependencyError", "ViewerError"]
+
+
+class LinbtfWarning(UserWarning):
+    """Base class of every warning linbtf issues deliberately (the CLI prints each as one line)."""
+
+
+class InputRepairWarning(LinbtfWarning):
+    """An input read after a repair the warning states and counts: directions within
+    :data:`linbtf.io.photographs.HORIZON_TOLERANCE_DEG` below the horizon clamped to it, or a count line
+    that disagrees with the lines that follow (read by the lines). Never silent: the message names the
+    file, what was changed and how many."""
+
+
+__all__ += ["LinbtfWarning", "InputRepairWarning"]

@@ -18,7 +18,7 @@ import argparse
 import importlib
 import sys
 
-from ..errors import LinbtfError
+from ..errors import LinbtfError, LinbtfWarning
 
 __all__ = ["main", "build_parser"]
 
@@ -75,16 +75,22 @@ def main(argv=None) -> int:
     naming the verb and what is wrong, and return 2, as argparse does for a
     bad command line; so do refusals of the file system (``OSError``: no such
     file, permission denied, disk full). A reader that closed stdout early (``linbtf ... | head``)
-    is not an error: the verb stops quietly with status 0. Anything else is a
-    bug of linbtf: one line saying so and status 1 (``LINBTF_TRACEBACK=1``
-    shows the traceback).
+    is not an error: the verb stops quietly with status 0. Warnings of linbtf's own (an input repaired
+    as the warning states: directions clamped to the horizon, a count line read by its lines) print one
+    line each, ``linbtf VERB: warning: ...``, and the verb goes on. Anything else is a bug of linbtf: one
+    line saying so and status 1 (``LINBTF_TRACEBACK=1`` shows the traceback).
     """
     import os
+    import warnings
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        status = args.func(args)
+        with warnings.catch_warnings():
+            # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.
+            warnings.simplefilter("always", LinbtfWarning)
+            warnings.showwarning = _one_line_warnings(args.verb, warnings.showwarning)
+            status = args.func(args)
         sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
         return status
     except BrokenPipeError:
@@ -107,6 +113,18 @@ def main(argv=None) -> int:
         print(f"linbtf {args.verb}: internal error ({type(exc).__name__}: {exc}); please report it "
               "(LINBTF_TRACEBACK=1 shows where)", file=sys.stderr)
         return 1
+
+
+def _one_line_warnings(verb: str, fallback):
+    """A ``warnings.showwarning`` that prints a :class:`LinbtfWarning` as ``linbtf VERB: warning: ...``."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, LinbtfWarning):
+            print(f"linbtf {verb}: warning: {message}", file=sys.stderr)
+        else:
+            fallback(message, category, filename, lineno, file, line)
+
+    return show
 
 
 def _silence_stdout() -> None:

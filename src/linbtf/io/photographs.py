@@ -25,8 +25,16 @@ Frames: every direction is taken in the *sample frame*: z is the normal of the
 sample (for a one-view capture whose camera looks along that normal, as in
 RTI domes and photometric stereo, the camera frame with z towards the camera),
 x and y as the file states them (image right and up for DiLiGenT and RTI).
-Directions are normalised to unit length; a direction below the horizon
-(z <= 0) is an error naming its line. A one-view folder has view (0, 0, 1)
+Directions are normalised to unit length. A direction up to
+:data:`HORIZON_TOLERANCE_DEG` (1 degree) below the horizon is calibration noise:
+it is clamped to the horizon (z = 0, same azimuth) with an
+:class:`~linbtf.errors.InputRepairWarning` that counts them; one further below
+is an error naming its line.
+
+Counts: a count line that disagrees with the lines that follow is read by the
+lines (for ``.lp`` files, those whose images exist), with a warning saying how
+many were read and skipped; where the count agrees, a listed image that is
+missing is an error naming the file and line. A one-view folder has view (0, 0, 1)
 unless ``view=`` says otherwise.
 
 Encoding: 8-bit images are taken as sRGB and 16-bit ones as linear (the
@@ -80,8 +88,69 @@ def _lines(path: Path, what: str) -> list[tuple[int, str]]:
     return out
 
 
+#: How far below the horizon (degrees) a direction may lie and still be read, clamped to the horizon
+#: (z = 0) with an :class:`~linbtf.errors.InputRepairWarning` that counts them. Light calibration (a
+#: mirror sphere's highlight, a dome's surveyed positions) puts grazing lights a few hundredths of a
+#: degree on either side of the horizon; one degree covers that noise with a wide margin, while a
+#: direction further below is no calibration error but a wrong frame or sign, and stays an error.
+HORIZON_TOLERANCE_DEG = 1.0
+
+
+def clamp_to_horizon(d: np.ndarray, where, path, what: str = "light directions") -> np.ndarray:
+    """Unit directions ``d`` with those just below the horizon clamped to it; far below is an error.
+
+    Parameters
+    ----------
+    d : ndarray, shape (k, 3)
+        Unit vectors in the sample frame (z = normal).
+    where : sequence of str
+        For each row, where it comes from (e.g. ``"line 18"``), for messages.
+    path : path-like
+        The file, for messages.
+    what : str
+        What the rows are, for messages.
+
+    Returns
+    -------
+    ndarray, shape (k, 3)
+        ``d`` where z >= 0; rows with ``-sin(HORIZON_TOLERANCE_DEG) <= z < 0`` get z = 0 and their
+        (x, y) rescaled to unit length (the same azimuth, on the horizon). An
+        :class:`~linbtf.errors.InputRepairWarning` counts them and names the first.
+
+    Raises
+    ------
+    FormatError
+        A row further below the horizon than :data:`HORIZON_TOLERANCE_DEG`; the message names the
+        file and the row.
+    """
+    import warnings
+
+    from ..errors import InputRepairWarning
+
+    below = np.flatnonzero(d[:, 2] < 0)
+    if not below.size:
+        return d
+    limit = -np.sin(np.deg2rad(HORIZON_TOLERANCE_DEG))
+    far = below[d[below, 2] < limit]
+    if far.size:
+        i = int(far[0])
+        deg = float(np.rad2deg(np.arcsin(-d[i, 2])))
+        raise FormatError(f"{path}: {where[i]}: direction ({d[i, 0]:.6g}, {d[i, 1]:.6g}, {d[i, 2]:.6g}) is "
+                          f"{deg:.3g} degrees "
+                          f"below the horizon (z < 0 in the sample frame; up to {HORIZON_TOLERANCE_DEG:g} "
+                          "degree is read as calibration noise)")
+    d = d.copy()
+    xy = d[below, :2]
+    d[below, :2] = xy / np.linalg.norm(xy, axis=1, keepdims=True)
+    d[below, 2] = 0.0
+    warnings.warn(f"{path}: {below.size} of {len(d)} {what} within {HORIZON_TOLERANCE_DEG:g} degree below the "
+                  f"horizon clamped to it (z = 0), first at {where[int(below[0])]}", InputRepairWarning,
+                  stacklevel=3)
+    return d
+
+
 def read_directions(path: str | os.PathLike, *, named: bool | None = None,
-                    what: str = "light directions") -> tuple[np.ndarray, list[str] | None]:
+                    what: str = "light directions", exists=None) -> tuple[np.ndarray, list[str] | None]:
     """Directions from a text file: optional count line, then ``[NAME] x y z`` per line.
 
     Parameters
@@ -92,21 +161,40 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
         guessed from the first line.
     what : str
         What the file holds, for messages.
+    exists : callable, optional
+        For named files, ``exists(name) -> bool``: whether the file a line
+        names is there. A line naming a missing file is an error naming the
+        line, except where the count line disagrees with the lines: then the
+        lines whose files exist are read (the count line is what is wrong,
+        and the stray line is the one naming nothing), with a warning.
 
     Returns
     -------
     directions : ndarray, shape (k, 3), float64
-        Unit vectors (normalised), z > 0.
+        Unit vectors (normalised), z >= 0 (within :data:`HORIZON_TOLERANCE_DEG`
+        below the horizon clamped to it, with a warning).
     names : list of str or None
         The names, where the lines have them.
 
     Raises
     ------
     FormatError
-        A count that disagrees with the lines, a line that is not three
-        numbers (after its name), a zero or below-horizon direction; the
+        A line that is not three numbers (after its name), a zero direction,
+        one far below the horizon, a listed file that is missing, or a count
+        line that disagrees with the lines when no line can be read; the
         message names the file and line.
+
+    Warns
+    -----
+    InputRepairWarning
+        A count line that disagrees with the lines that follow (the lines are
+        read: those whose files exist, where ``exists`` is given), or
+        directions clamped to the horizon; the message says how many.
     """
+    import warnings
+
+    from ..errors import InputRepairWarning
+
     path = Path(path)
     rows = _lines(path, what)
     count = None
@@ -114,21 +202,19 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
     if len(first) == 1 and re.fullmatch(r"\d+", first[0]):
         count = int(first[0])
         rows = rows[1:]
-    if count is not None and count != len(rows):
-        raise FormatError(f"{path}: the first line says {count} {what} but {len(rows)} lines follow")
     if not rows:
         raise FormatError(f"{path}: no {what}")
     if named is None:
         named = len(rows[0][1].split()) >= 4
-    dirs, names = [], []
+    dirs, names, kept = [], [], []
     for lineno, line in rows:
         parts = line.split()
+        name = None
         if named:
             if len(parts) < 4:
                 raise FormatError(f"{path}: line {lineno}: expected 'NAME x y z', got {line!r}")
             # A name may hold spaces: the last three fields are the direction.
             name, parts = " ".join(parts[:-3]), parts[-3:]
-            names.append(name)
         if len(parts) != 3:
             raise FormatError(f"{path}: line {lineno}: expected three numbers x y z, got {line!r}")
         try:
@@ -136,18 +222,33 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
         except ValueError:
             raise FormatError(f"{path}: line {lineno}: not three numbers: {line!r}") from None
         dirs.append(v)
+        names.append(name)
+        kept.append((lineno, line))
+    rows = kept
+    missing = [i for i, n in enumerate(names) if exists is not None and named and not exists(n)]
+    if count is not None and count != len(rows):
+        skip = set(missing)
+        keep = [i for i in range(len(rows)) if i not in skip]
+        if not keep:
+            raise FormatError(f"{path}: the first line says {count} {what} but {len(rows)} lines follow, and "
+                              "none names a file that exists")
+        dropped = "" if not missing else (
+            f"; skipped {len(missing)} naming no file, first line {rows[missing[0]][0]} {names[missing[0]]!r}")
+        warnings.warn(f"{path}: the first line says {count} {what} but {len(rows)} lines follow: read the "
+                      f"{len(keep)} lines" + (" whose files exist" if exists is not None and named else "")
+                      + dropped, InputRepairWarning, stacklevel=2)
+        rows, dirs, names = [rows[i] for i in keep], [dirs[i] for i in keep], [names[i] for i in keep]
+    elif missing:
+        i = missing[0]
+        raise FormatError(f"{path}: line {rows[i][0]}: {names[i]!r} names no file"
+                          + (f" ({len(missing)} lines do)" if len(missing) > 1 else ""))
     d = np.asarray(dirs, dtype=np.float64)
     norm = np.linalg.norm(d, axis=1)
     bad = ~np.isfinite(norm) | (norm == 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FormatError(f"{path}: line {rows[i][0]}: direction {rows[i][1]!r} is zero or not finite")
-    d = d / norm[:, None]
-    below = d[:, 2] <= 0
-    if below.any():
-        i = int(np.flatnonzero(below)[0])
-        raise FormatError(f"{path}: line {rows[i][0]}: direction {rows[i][1]!r} is at or below the horizon "
-                          "(z <= 0 in the sample frame)")
+    d = clamp_to_horizon(d / norm[:, None], [f"line {n}" for n, _ in rows], path, what)
     return d, (names if named else None)
 
 
@@ -225,10 +326,23 @@ def detect_layout(folder: str | os.PathLike, *, lights: str | os.PathLike | None
                       "or view_directions.txt); name them with --lights FILE")
 
 
+def _lp_image(lf: Path, name: str) -> Path:
+    """The image a ``.lp`` line names: relative to the ``.lp``, or by its file name beside it."""
+    p = Path(name.replace("\\", "/"))
+    p = p if p.is_absolute() else lf.parent / p
+    if not p.is_file() and (lf.parent / p.name).is_file():
+        p = lf.parent / p.name  # a dome's absolute path: the file beside the .lp
+    return p
+
+
 def _image_files(folder: Path) -> list[Path]:
     listing = folder / "filenames.txt"
     if listing.is_file():
-        return [folder / line for _, line in _lines(listing, "image list")]
+        rows = _lines(listing, "image list")
+        for lineno, line in rows:
+            if not (folder / line).is_file():
+                raise FormatError(f"{listing}: line {lineno}: {line!r} names no file")
+        return [folder / line for _, line in rows]
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES
                    and not _NOT_IMAGES.search(p.stem))
     if not files:
@@ -250,18 +364,12 @@ def _one_view(folder: Path, layout: str, *, lights, intensities, mask, encoding,
                     intensities=None, mask_file=Path(mask) if mask else root / listing.mask, name=f"psm-{name}")
     if layout == "rti":
         lf = Path(lights) if lights else sorted(folder.glob("*.lp"))[0]
-        light, names = read_directions(lf, named=True)
-        images = []
-        for n in names:
-            p = Path(n.replace("\\", "/"))
-            p = p if p.is_absolute() else lf.parent / p
-            if not p.is_file() and (lf.parent / p.name).is_file():
-                p = lf.parent / p.name  # a dome's absolute path: the file beside the .lp
-            images.append(p)
+        light, names = read_directions(lf, named=True, exists=lambda n: _lp_image(lf, n).is_file())
+        images = [_lp_image(lf, n) for n in names]
         name = lf.stem if lf.stem not in ("dirs", "lights") else folder.name
     else:
         lf = Path(lights) if lights else folder / "light_directions.txt"
-        light, names = read_directions(lf)
+        light, names = read_directions(lf, exists=lambda n: (folder / n).is_file())
         if names is not None:
             images = [folder / n for n in names]
         else:
@@ -362,7 +470,8 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
             raise FormatError(f"{folder}: a multi-view folder gives each view's lights and its view direction "
                               "(view_directions.txt); --lights/--view do not apply")
         vf = folder / "view_directions.txt"
-        views, names = read_directions(vf, named=True, what="view directions")
+        views, names = read_directions(vf, named=True, what="view directions",
+                                       exists=lambda n: (folder / n).is_dir())
         specs = []
         for name in names:
             sub = folder / name

@@ -64,38 +64,11 @@ def psm_objects(folder: str | os.PathLike) -> list[str]:
     return sorted(p.stem for p in (root / "psmImages").glob("*.txt") if p.name != "lights.txt")
 
 
-def _read_counted_lines(path: Path, what: str) -> list[str]:
-    try:
-        lines = [ln.strip() for ln in path.read_text(encoding="utf-8").splitlines() if ln.strip()]
-    except FileNotFoundError:
-        raise FormatError(f"{path}: no such file ({what})") from None
-    except (UnicodeDecodeError, OSError) as exc:
-        raise FormatError(f"{path}: unreadable {what} ({exc})") from None
-    if not lines:
-        raise FormatError(f"{path}: empty {what}")
-    try:
-        count = int(lines[0])
-    except ValueError:
-        raise FormatError(f"{path}: the first line (count) is not an integer: {lines[0]!r}") from None
-    if count < 1:
-        raise FormatError(f"{path}: count {count} must be positive")
-    return [str(count)] + lines[1:]
-
-
 def _read_lights(path: Path) -> np.ndarray:
-    lines = _read_counted_lines(path, "light list")
-    count = int(lines[0])
-    rows = lines[1:]
-    if len(rows) != count:
-        raise FormatError(f"{path}: count says {count} lights but {len(rows)} direction lines follow")
-    try:
-        light = np.array([[float(v) for v in r.split()] for r in rows], dtype=np.float64)
-    except ValueError as exc:
-        raise FormatError(f"{path}: a light direction is not three numbers ({exc})") from None
-    if light.ndim != 2 or light.shape[1] != 3:
-        raise FormatError(f"{path}: every light line must hold x y z, got shape {light.shape}")
-    if not np.isfinite(light).all():
-        raise FormatError(f"{path}: light directions hold NaN or Inf")
+    # The photograph importer's reader: the same count, horizon and line-numbered messages for both.
+    from .photographs import read_directions
+
+    light, _ = read_directions(path, named=False, what="lights")
     return light
 
 
@@ -134,8 +107,18 @@ def psm_listing(root: Path, name: str) -> PsmListing:
     Raises
     ------
     FormatError
-        An unknown object, a list that is unreadable or whose count disagrees
-        with its lines, or image and light counts that differ.
+        An unknown object, an unreadable list, a listed image that is
+        missing, image and light counts that differ, or a light far below the
+        horizon; the message names the file (and line).
+
+    Warns
+    -----
+    InputRepairWarning
+        A count line that disagrees with the lines that follow (the lines
+        are read: for the image list, the images that exist with their
+        lights), or lights within
+        :data:`~linbtf.io.photographs.HORIZON_TOLERANCE_DEG` below the
+        horizon clamped to it.
     """
     images_dir = root / "psmImages"
     known = psm_objects(root)
@@ -144,16 +127,59 @@ def psm_listing(root: Path, name: str) -> PsmListing:
     lights_file = images_dir / "lights.txt"
     light = _read_lights(lights_file)
     list_file = images_dir / f"{name}.txt"
-    lines = _read_counted_lines(list_file, "image list")
-    count, paths = int(lines[0]), lines[1:]
-    if len(paths) != count + 1:
+    images, mask, light = _read_image_list(root, list_file, light, lights_file)
+    return PsmListing(light, lights_file, images, mask, list_file)
+
+
+def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file: Path):
+    """The images and mask ``NAME.txt`` lists, and the lights that go with those images.
+
+    The count line says how many images; the mask is the last line. Where the
+    count disagrees with the lines, the lines are read (images, then the
+    mask) and only the images that exist are kept, each with its light (light
+    i lit image i), with a warning; where it agrees, a missing image is an
+    error naming the line.
+    """
+    import warnings
+
+    from ..errors import InputRepairWarning
+    from .photographs import _lines
+
+    rows = _lines(list_file, "image list")
+    try:
+        count = int(rows[0][1])
+    except ValueError:
+        raise FormatError(f"{list_file}: the first line (count) is not an integer: {rows[0][1]!r}") from None
+    paths = rows[1:]
+    if len(paths) < 2:
         raise FormatError(f"{list_file}: count says {count} images, so {count + 1} paths "
                           f"(images, then the mask) were expected; found {len(paths)}")
-    if count != len(light):
+    images, mask = paths[:-1], paths[-1][1]
+    missing = [i for i, (_, rel) in enumerate(images) if not (root / rel).is_file()]
+    if count != len(images):
+        skip = set(missing)
+        keep = [i for i in range(len(images)) if i not in skip]
+        if len(images) == len(light):
+            light = light[keep]  # light i lit image i: a skipped image takes its light with it
+        elif len(keep) != len(light):
+            raise FormatError(f"{list_file}: count says {count} images but {len(images)} image lines follow, "
+                              f"{len(keep)} of them naming files that exist, and {lights_file} lists "
+                              f"{len(light)} lights")
+        if not keep:
+            raise FormatError(f"{list_file}: count says {count} images but {len(images)} image lines follow, and "
+                              "none names a file that exists")
+        warnings.warn(f"{list_file}: count says {count} images but {len(images)} image lines follow (then the "
+                      f"mask): read the {len(keep)} whose files exist"
+                      + (f"; skipped line {images[missing[0]][0]} {images[missing[0]][1]!r}"
+                         + (f" and {len(missing) - 1} more" if len(missing) > 1 else "") if missing else ""),
+                      InputRepairWarning, stacklevel=4)
+        images = [images[i] for i in keep]
+    elif len(images) != len(light):
         raise FormatError(f"{list_file}: {count} images but {lights_file} lists {len(light)} lights")
-    # The file's directions are unit to 6 digits; renormalise so the sampling holds exact unit vectors.
-    light = light / np.linalg.norm(light, axis=1, keepdims=True)
-    return PsmListing(light, lights_file, paths[:count], paths[count], list_file)
+    elif missing:
+        lineno, rel = images[missing[0]]
+        raise FormatError(f"{list_file}: line {lineno}: {rel!r} names no file ({root / rel}: no such image)")
+    return [rel for _, rel in images], mask, light
 
 
 def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linearize: bool = True,
