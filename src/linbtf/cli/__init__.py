@@ -83,8 +83,10 @@ def main(argv=None) -> int:
     import os
     import warnings
 
+    from ._common import join_direction_values
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_direction_values(sys.argv[1:] if argv is None else argv))
     try:
         with warnings.catch_warnings():
             # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.

@@ -9,13 +9,10 @@ from ..errors import ArgumentError
 
 
 def _angles(text: str, what: str) -> tuple[float, float]:
-    try:
-        theta, phi = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ArgumentError(f"--{what} takes THETA,PHI in degrees (e.g. 45,30), got {text!r}") from None
-    if not 0 <= theta < 90:
-        raise ArgumentError(f"--{what}: theta must lie in [0, 90) degrees, got {theta:g}")
-    return theta, phi
+    """(theta, phi) in degrees of a direction option, by the CLI's one direction parser."""
+    from ._common import direction_angles, parse_direction
+
+    return direction_angles(parse_direction(text, what, index=False))
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -39,10 +36,15 @@ def _cmd_render(args) -> int:
         raise ArgumentError(f"{out}: -o must end in .png or .exr")
     if args.spp < 1:
         raise ArgumentError(f"--spp must be >= 1, got {args.spp}")
-    light = None if args.light.lower() == "none" else _angles(args.light, "light")
-    view = _angles(args.view, "view")
+    light = None if args.light.lower() == "none" else _angles(args.light, "--light")
+    view = _angles(args.view, "--view")
     if args.view != "0,0" and args.scene != "patch":
         raise ArgumentError("--view applies to the patch scene only (the other scenes have a fixed camera)")
+    if view[0] >= 90 - 1e-9:
+        # A direction on the horizon is a direction (the parser's rule), but a camera there sees the flat
+        # patch edge-on: an image of nothing.
+        raise ArgumentError(f"--view {args.view!r}: a camera on the horizon sees the patch edge-on; theta must "
+                            "be below 90 degrees")
     material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method,
                              sampler=args.sampler)
     t0 = time.perf_counter()
@@ -68,11 +70,13 @@ def register(sub) -> None:
     r.add_argument("model", help="a fitted model or BTF: .npz, .zarr or UBO .btf")
     r.add_argument("-o", "--output", required=True, help="image to write: .png (tone-mapped sRGB) or .exr (linear)")
     r.add_argument("--scene", choices=SCENES, default="sphere")
-    r.add_argument("--light", default="45,30", help="THETA,PHI (degrees) of a directional light of unit "
-                   "irradiance, z towards the camera; 'none' for no directional light (default 45,30)")
+    r.add_argument("--light", default="45,30", metavar="THETA,PHI|X,Y,Z", help="direction of a directional light "
+                   "of unit irradiance, degrees (theta in [-90, 90]) or a vector, z towards the camera; 'none' for "
+                   "no directional light (default 45,30)")
     r.add_argument("--envmap", help="lat-long environment map (.exr/.hdr), +y up")
     r.add_argument("--ambient", type=float, default=0.0, help="radiance of a constant environment (default 0)")
-    r.add_argument("--view", default="0,0", help="patch scene: THETA,PHI of the orthographic camera (default 0,0)")
+    r.add_argument("--view", default="0,0", metavar="THETA,PHI|X,Y,Z", help="patch scene: direction of the "
+                   "orthographic camera, below the horizon's 90 degrees (default 0,0)")
     r.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
     r.add_argument("--resolution", default="512", help="W or W,H in pixels (default 512)")
     r.add_argument("--variant", choices=RGB_VARIANTS, help="Mitsuba variant (default llvm_ad_rgb where LLVM 19 "
