@@ -42,6 +42,8 @@ __all__ = [
     "UBO_COLOR_MODEL_IDS",
     "decode_ubo_rgb",
     "tonemap",
+    "ROUNDING_EPS",
+    "rounding_floor",
 ]
 
 EPS = 1e-5
@@ -49,6 +51,42 @@ YUV_TO_RGB = np.array(
     [[1.0, 0.0, 1.13983], [1.0, -0.39465, -0.5806], [1.0, 2.03211, 0.0]], dtype=np.float64
 )
 RGB_TO_YUV = np.linalg.inv(YUV_TO_RGB)
+
+#: Linear RGB that linbtf's own decoding brings below zero by at most ``ROUNDING_EPS * eps(float32) * peak``
+#: (peak: the largest magnitude of the values decoded together) is rounding, and counts as zero. The data
+#: linbtf converts are float32 (files, BTFs), so a round trip rgb -> ubo2014 -> rgb gives a channel that was
+#: exactly 0 back a few float32 ulps of its texel's luminance off zero (the float32 U/Y and log Y times Y + eps:
+#: -1.8e-9 for a red-free texel of Y near 0.01); 4 ulps of the peak covers that for data up to a peak of
+#: about e^8 (the log's rounding grows with |log Y|) while staying far below any measured radiance.
+ROUNDING_EPS = 4
+
+
+def rounding_floor(rgb, *, peak: float | None = None) -> np.ndarray:
+    """``rgb`` with the values within float rounding below zero set to 0, anything else kept.
+
+    Parameters
+    ----------
+    rgb : array_like
+        Linear RGB that linbtf decoded itself (never measured data: a
+        negative measurement is an error, not rounding).
+    peak : float, optional
+        The data's scale (default: the largest ``|rgb|``). The tolerance is
+        ``ROUNDING_EPS * eps(float32) * peak``.
+
+    Returns
+    -------
+    ndarray
+        A new array of ``rgb``'s dtype; values in ``[-tol, 0)`` are 0, values
+        below ``-tol`` stay negative (for the checks downstream to refuse).
+    """
+    rgb = np.array(rgb, copy=True)
+    if not rgb.size:
+        return rgb
+    scale = float(np.max(np.abs(rgb))) if peak is None else float(peak)
+    tol = ROUNDING_EPS * float(np.finfo(np.float32).eps) * scale
+    rgb[(rgb < 0) & (rgb >= -tol)] = 0
+    return rgb
+
 
 #: Channel names of each colour model linbtf understands.
 COLOR_MODELS: dict[str, tuple[str, ...]] = {
@@ -204,12 +242,10 @@ def convert(x, source: str, target: str, *, axis: int = -1) -> np.ndarray:
     if source == target:
         return np.asarray(x)
     rgb = _TO_RGB[source](x, axis=axis)
-    if target != "rgb" and source != "rgb":
-        # Decoding may produce tiny negative RGB from rounding; that is not an input error.
-        # Anything beyond rounding stays negative and is refused by the encoder.
-        rgb = np.asarray(rgb)
-        tol = 1e-6 * float(np.max(np.abs(rgb))) if rgb.size else 0.0
-        rgb = np.where((rgb < 0) & (rgb >= -tol), 0, rgb).astype(rgb.dtype, copy=False)
+    if source != "rgb":
+        # Decoding produces tiny negative RGB from rounding (a black texel of a round trip); that is
+        # zero, not negative radiance for the next check to refuse. Beyond rounding stays negative.
+        rgb = rounding_floor(rgb)
     return _FROM_RGB[target](rgb, axis=axis)
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..btf import Btf
-from ..color import EPS, RGB_TO_YUV, decode_rgb
+from ..color import EPS, RGB_TO_YUV, decode_rgb, rounding_floor
 from ..errors import ArgumentError, ColorError, RankError, ShapeError
 from ..model import LinearModel
 
@@ -196,7 +196,8 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     Returns
     -------
     ndarray, float32
-        Unclamped: a lossy model may give small negative values.
+        Unclamped: a lossy model may give small negative values; only values within the rounding of
+        the decoding (:func:`linbtf.color.rounding_floor`, at the whole array's peak) count as zero.
     """
     if isinstance(obj, LinearModel):
         k = min(cm.rank for cm in obj.channels.values())
@@ -226,6 +227,9 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
         else:
             vals = obj.data[:, sel, :]
         out[:, lo:lo + step] = decode_rgb(vals, obj.color_model, channels, axis=0)
+    if obj.color_model != "rgb":
+        # Each block was floored at its own peak; the data's scale is the whole array's.
+        out = rounding_floor(out)
     return out
 
 
