@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     import os
     import warnings
 
-    from ._common import join_direction_values
+    from ._common import image_set_encoding, join_direction_values
 
     parser = build_parser()
     args = parser.parse_args(join_direction_values(sys.argv[1:] if argv is None else argv))
@@ -92,7 +92,8 @@ def main(argv=None) -> int:
             # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.
             warnings.simplefilter("always", LinbtfWarning)
             warnings.showwarning = _one_line_warnings(args.verb, warnings.showwarning)
-            status = args.func(args)
+            with image_set_encoding(args):
+                status = args.func(args)
         sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
         return status
     except BrokenPipeError:

@@ -127,6 +127,48 @@ def direction_angles(v) -> tuple[float, float]:
     return float(np.rad2deg(theta)), float(np.rad2deg(phi))
 
 
+def add_encoding_option(parser, *inputs: str) -> None:
+    """``--encoding`` on a verb that may read an image set; ``inputs``: the dests of its file arguments.
+
+    The CLI's entry applies it to every image set the verb reads (:func:`linbtf.io.imagesets.default_encoding`)
+    and refuses it where none of ``inputs`` is an image set (an option that does not apply is refused,
+    not ignored).
+    """
+    from ..io.imagesets import ENCODING_CHOICES
+
+    parser.add_argument("--encoding", choices=ENCODING_CHOICES,
+                        help="how an image set's (folder or zip of images) 8-bit images are decoded: srgb "
+                        "(default: the standard curve of JPEG/PNG files without a profile, as the Bonn database "
+                        "publishes them), gamma2.2 (a pure power, as other BTF tools read them: darker in the "
+                        "shadows, 28%% at code 32, within 2.5%% above mid grey), or linear (codes / max)")
+    parser.set_defaults(encoding_inputs=inputs)
+
+
+def image_set_encoding(args):
+    """The context a verb runs in: ``--encoding`` for its image sets (a no-op without the option).
+
+    Raises
+    ------
+    ArgumentError
+        ``--encoding`` given where none of the verb's inputs is an image set.
+    """
+    import contextlib
+
+    from ..io.imagesets import default_encoding, is_image_set
+
+    encoding, inputs = getattr(args, "encoding", None), getattr(args, "encoding_inputs", None)
+    if encoding is None or inputs is None:
+        return contextlib.nullcontext()
+    paths = []
+    for dest in inputs:
+        value = getattr(args, dest, None)
+        paths += [] if value is None else [value] if isinstance(value, str) else list(value)
+    if not any(is_image_set(p) for p in paths):
+        raise ArgumentError(f"--encoding applies to image sets (folders or zips of images), and "
+                            f"{', '.join(map(str, paths)) or 'no input'} is none")
+    return default_encoding(encoding)
+
+
 def _int_at_least(low: int, what: str):
     """An argparse type: an integer >= ``low``; anything else exits 2 with one line."""
     import argparse

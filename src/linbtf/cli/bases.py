@@ -158,6 +158,7 @@ def _cmd_experiment_patches(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
 
     b = sub.add_parser("basis", help="common bases: train one, project a BTF onto one")
     bsub = b.add_subparsers(dest="basis_verb", metavar="ACTION", required=True)
@@ -178,6 +179,7 @@ def register(sub) -> None:
     bt.add_argument("-o", "--output", required=True, help="the basis file to write (.npz or .zarr)")
     bt.add_argument("--json", action="store_true", help="print what was written as JSON")
     bt.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_encoding_option(bt, "files")
     bt.set_defaults(func=_cmd_basis_train)
 
     bp = bsub.add_parser("project", help="code a BTF over a basis; print the relative projection error")
@@ -188,6 +190,7 @@ def register(sub) -> None:
     bp.add_argument("--rank", type=positive_int, help="with -o: rank of the re-factorised model (default: the basis size)")
     bp.add_argument("-o", "--output", help="write the projection's own truncated SVD (a model)")
     bp.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_encoding_option(bp, "file")
     bp.set_defaults(func=_cmd_basis_project)
 
     se = sub.add_parser("search", help="nearest ABRDFs of a query texel across a database")
@@ -199,6 +202,7 @@ def register(sub) -> None:
     se.add_argument("--top", type=positive_int, default=5, help="neighbours listed")
     se.add_argument("--dims", type=positive_int, help="coefficients compared (default: the whole basis)")
     se.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_encoding_option(se, "query", "database")
     se.set_defaults(func=_cmd_search)
 
     c = sub.add_parser("classify", help="the class of a material by the nearest class basis")
@@ -207,6 +211,7 @@ def register(sub) -> None:
     c.add_argument("--basis-size", type=positive_int, help="basis vectors used per class (default: all)")
     renamed_option(c, "--size", "--basis-size", type=positive_int)
     c.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_encoding_option(c, "file")
     c.set_defaults(func=_cmd_classify)
 
 

@@ -163,6 +163,7 @@ def _cmd_sampling(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
     from ..sampling import PRESET_ALIASES, PRESETS
     from ..synth import KINDS
 
@@ -206,6 +207,7 @@ def register(sub) -> None:
     f.add_argument("--checkpoint-every", type=float, default=30.0, metavar="SECONDS",
                    help="store: least time between checkpoint writes")
     f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_encoding_option(f, "file")
     f.set_defaults(func=_cmd_fit)
 
     g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")

@@ -118,11 +118,13 @@ def _cmd_convert(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
     i = sub.add_parser("info", help="describe a BTF, model or basis file: header, sampling, sizes, "
                        "colour model, components")
     i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
     i.add_argument("--json", action="store_true", help="print the description as JSON")
     i.add_argument("--check", action="store_true", help=".btf: also read every factor (NaN/Inf check)")
+    add_encoding_option(i, "file")
     i.set_defaults(func=_cmd_info)
 
     c = sub.add_parser("convert", help="convert between .btf, .npz, .zarr and image sets (by OUT's extension)")
@@ -138,4 +140,5 @@ def register(sub) -> None:
                    "the fit (default: the BTF's own)")
     c.add_argument("--json", action="store_true", help="print what was written as JSON")
     c.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_encoding_option(c, "input")
     c.set_defaults(func=_cmd_convert)

@@ -201,6 +201,7 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add the ``multiplex`` verb and its sub-verbs."""
+    from ._common import add_encoding_option
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
 
@@ -227,6 +228,7 @@ def register(sub) -> None:
     si.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     si.add_argument("--json", action="store_true", help="print the summary as JSON")
     si.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_encoding_option(si, "file")
     si.set_defaults(func=_cmd_simulate)
 
     de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis")

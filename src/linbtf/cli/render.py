@@ -62,6 +62,7 @@ def _cmd_render(args) -> int:
 
 def register(sub) -> None:
     """Add ``render`` to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
     from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS, SAMPLERS
     from ..render.scenes import SCENES
 
@@ -93,4 +94,5 @@ def register(sub) -> None:
     r.add_argument("--exposure", type=float, help="PNG: scale before sRGB encoding (default: 99.5th "
                    "percentile to white)")
     r.add_argument("--seed", type=int, default=0)
+    add_encoding_option(r, "model")
     r.set_defaults(func=_cmd_render)

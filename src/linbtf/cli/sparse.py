@@ -161,6 +161,7 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add ``linbtf sparse plan|reconstruct``."""
+    from ._common import add_encoding_option
     from ..acquisition.baselines import BASELINES
     from ..acquisition.selection import SELECT_METHODS
 
@@ -199,6 +200,7 @@ def register(sub) -> None:
                    help="pinv: leading vectors used, a number or 'risk' (default: the plan's)")
     r.add_argument("-o", "--output", required=True)
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_encoding_option(r, "measured")
     r.set_defaults(func=_cmd_reconstruct)
 
 

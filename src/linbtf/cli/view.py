@@ -60,6 +60,7 @@ def _cmd_view(args) -> int:
 
 def register(sub) -> None:
     """Add the ``view`` verb to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
     v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
                        "from disk), or with --format relight the Relight web format for OpenLIME")
     v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")
@@ -79,4 +80,5 @@ def register(sub) -> None:
     r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
     r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
     r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: 1 for data in [0, 1])")
+    add_encoding_option(v, "model", "reference")
     v.set_defaults(func=_cmd_view)

@@ -20,7 +20,7 @@ def _cmd_import(args) -> int:
         raise ArgumentError(f"{args.output}: import writes the photographs as measured, to .npz or .zarr (a .btf "
                           "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
     view = parse_direction(args.view, "--view", index=False) if args.view else None
-    encoding = "srgb" if args.srgb else "linear" if args.linear else "auto"
+    encoding = "srgb" if args.srgb else "linear" if args.linear else args.encoding
     btf = import_photographs(args.folder, lights=args.lights, intensities=args.intensities, mask=args.mask,
                              view=view, encoding=encoding, object=args.object, progress=not args.quiet)
     out = io.write(args.output, btf)
@@ -77,6 +77,8 @@ def _cmd_compare(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ..io.imagesets import ENCODING_CHOICES
+    from ._common import add_encoding_option
     i = sub.add_parser("import", help="multi-light photographs (RTI .lp, photometric stereo, psm, several views) "
                        "to a BTF file",
                        description="Read a folder of photographs into a BTF (.npz or .zarr). Layouts: an RTI .lp "
@@ -96,9 +98,14 @@ def register(sub) -> None:
     i.add_argument("--object", help="psm layout: the object to import, e.g. cat (default: none; required "
                    "for a psm root folder)")
     enc = i.add_mutually_exclusive_group()
-    enc.add_argument("--srgb", action="store_true", help="decode integer images with the sRGB curve "
-                     "(default: sRGB for 8-bit, linear for 16-bit images)")
-    enc.add_argument("--linear", action="store_true", help="integer images are linear (code / max)")
+    enc.add_argument("--encoding", choices=("auto",) + ENCODING_CHOICES, default="auto",
+                     help="transfer function of integer images: auto (default: sRGB for 8-bit images, the standard "
+                     "curve of JPEGs and PNGs without a profile, as RTI cameras write them; linear for 16-bit "
+                     "ones, the convention of photometric-stereo captures), srgb, gamma2.2 (a pure power, as "
+                     "other BTF tools read 8-bit images: darker in the shadows, 28%% at code 32), or linear "
+                     "(codes / max)")
+    enc.add_argument("--srgb", action="store_true", help="the same as --encoding srgb")
+    enc.add_argument("--linear", action="store_true", help="the same as --encoding linear")
     i.add_argument("--json", action="store_true", help="print what was imported as JSON")
     i.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     i.set_defaults(func=_cmd_import)
@@ -121,6 +128,7 @@ def register(sub) -> None:
                    "percentile maps to white, stated in the output)")
     e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
     e.add_argument("--json", action="store_true", help="print what was written as JSON")
+    add_encoding_option(e, "file")
     e.set_defaults(func=_cmd_export)
 
     c = sub.add_parser("compare", help="compare a BTF or model with a reference: relative error per channel, "
@@ -133,4 +141,5 @@ def register(sub) -> None:
                    "(default: all)")
     c.add_argument("-o", "--output", metavar="DIR", help="write error maps (PNG) into DIR (default: none)")
     c.add_argument("--json", action="store_true", help="print the result as JSON, with every texture's error")
+    add_encoding_option(c, "reference", "candidate")
     c.set_defaults(func=_cmd_compare)

@@ -10,6 +10,12 @@ Encodings
     8- or 16-bit integers through the sRGB transfer function (IEC 61966-2-1);
     decoded with its exact inverse to linear values in [0, 1]. This is the
     assumption for JPEG/PNG/TGA files whose encoding is not stated.
+``"gamma2.2"``
+    Integers through a pure power curve, ``(v / (2**bits - 1)) ** 2.2``: how
+    other BTF tools read the Bonn database's JPEGs. It is darker than sRGB in
+    the shadows (sRGB has a linear toe: 28 % at code 32, 7 % at code 64) and
+    within 2.5 % above mid grey, so the choice is stated, never guessed
+    silently.
 ``"linear"``
     Integers scaled to [0, 1] (``v / (2**bits - 1)``) without a curve.
 ``"auto"``
@@ -46,7 +52,9 @@ __all__ = ["read_image", "IMAGE_SUFFIXES", "HDR_SUFFIXES", "ENCODINGS"]
 IMAGE_SUFFIXES = (".png", ".tga", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 #: Floating-point image files (optional extra ``hdr``).
 HDR_SUFFIXES = (".hdr", ".exr")
-ENCODINGS = ("srgb", "linear", "auto")
+ENCODINGS = ("srgb", "gamma2.2", "linear", "auto")
+#: The exponent of the ``gamma2.2`` encoding.
+GAMMA = 2.2
 
 _HDR_HINT = "install the optional extra: pip install 'linbtf[hdr]'"
 _PNG16_HINT = "install the optional extra: pip install 'linbtf[photos]'"
@@ -89,7 +97,7 @@ def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str |
     path : path-like
         The image; the suffix picks the decoder (Pillow for integer formats,
         the ``hdr`` extra for ``.hdr``/``.exr``).
-    encoding : {"srgb", "linear", "auto"}
+    encoding : {"srgb", "gamma2.2", "linear", "auto"}
         Transfer function of integer images (ignored for float images);
         ``auto``: sRGB for 8 bits, linear for 16.
     source : str, optional
@@ -172,6 +180,9 @@ def _decode_codes(arr: np.ndarray, bits: int, encoding: str) -> tuple[np.ndarray
         encoding = "srgb" if bits == 8 else "linear"
     if encoding == "srgb":
         rgb = _srgb_table(bits)[codes].astype(np.float32)
+    elif encoding == "gamma2.2":
+        table = (np.arange(top + 1, dtype=np.float64) / top) ** GAMMA
+        rgb = table[codes].astype(np.float32)
     else:
         rgb = (codes / top).astype(np.float32)
     return rgb, saturated, f"{encoding}-{bits}bit"

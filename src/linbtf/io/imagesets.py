@@ -4,9 +4,22 @@ Angle-named sets
     One rectified image per angle pair, named by the angles in degrees:
     ``tl{:03} pl{:03} tv{:03} pv{:03}.jpg`` (theta/phi of light and view; the
     UBO2003 and ATRIUM databases; ``_`` or no separator also accepted,
-    ``.png``/``.tga``/``.hdr``/``.exr`` too), in a folder or a zip file. The
-    set must be a tensor product (the same lights for every view); rows are
-    ordered light fastest, lights and views in ascending (theta, phi).
+    ``.png``/``.tga``/``.hdr``/``.exr`` too), in a folder or a zip file.
+    The Bonn database's own names read as they are: a running number first
+    (``UBO2003/MANYFILES/tv030_pv030/00008 tl000 pl000 tv030 pv030.jpg``), and
+    per-view folders ``tvNNN_pvNNN`` whose files name the light alone
+    (``tl000 pl000.jpg``); a file whose name and folder state different views
+    is an error. The set must be a tensor product (the same lights for every
+    view); rows are ordered light fastest, lights and views in ascending
+    (theta, phi).
+
+Encodings
+    8-bit images are display-encoded; which curve is not in the files. The
+    default is ``srgb`` (the standard curve of JPEG and PNG files without a
+    profile, and of the Bonn database's published JPEGs); ``gamma2.2`` reads
+    them as other BTF tools do (a pure power: darker in the shadows, 28 % at
+    code 32, within 2.5 % above mid grey), ``linear`` as codes / max (:data:`ENCODING_CHOICES`; CLI:
+    ``--encoding``).
 
 Image stacks
     A folder or zip holding ``sampling.json`` and the images it lists:
@@ -37,6 +50,8 @@ values (the format's largest code in any channel) in ``meta["saturated"]``
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import os
 import re
@@ -50,11 +65,40 @@ from ..errors import FormatError, LinbtfError
 from ..sampling import Sampling, spherical_to_cartesian
 from .images import HDR_SUFFIXES, IMAGE_SUFFIXES, read_image
 
-__all__ = ["read_image_set", "is_image_set", "ANGLE_NAME", "STACK_FILE"]
+__all__ = ["read_image_set", "is_image_set", "ANGLE_NAME", "STACK_FILE", "ENCODING_CHOICES", "DEFAULT_ENCODING",
+           "default_encoding"]
 
-#: ``tl075 pl345 tv060 pv000.jpg`` and variants (separator space, underscore or none).
-ANGLE_NAME = re.compile(r"^tl(\d+(?:\.\d+)?)[ _]?pl(\d+(?:\.\d+)?)[ _]?tv(\d+(?:\.\d+)?)[ _]?pv(\d+(?:\.\d+)?)"
-                        r"\.([A-Za-z]+)$", re.IGNORECASE)
+#: Encodings an image set may be read with (:func:`read_image_set`, ``--encoding``).
+ENCODING_CHOICES = ("srgb", "gamma2.2", "linear")
+#: What 8-bit images of a set are taken as unless told otherwise (see the module: the standard curve).
+DEFAULT_ENCODING = "srgb"
+_ENCODING = contextvars.ContextVar("linbtf_image_set_encoding", default=None)
+
+
+@contextlib.contextmanager
+def default_encoding(encoding: str | None):
+    """Within the block, image sets read without an ``encoding=`` use ``encoding`` (None: as before).
+
+    How the CLI's ``--encoding`` reaches every reader of an image set (``io.read``, the readers of models
+    and materials) without each passing it on.
+    """
+    if encoding is not None and encoding not in ENCODING_CHOICES:
+        raise FormatError(f"unknown image-set encoding {encoding!r}; choose one of {ENCODING_CHOICES}")
+    token = _ENCODING.set(encoding)
+    try:
+        yield
+    finally:
+        _ENCODING.reset(token)
+
+_NUM = r"(\d+(?:\.\d+)?)"
+#: ``tl075 pl345 tv060 pv000.jpg`` and variants (separator space, underscore or none), optionally after the
+#: running number the Bonn database puts first (``00008 tl000 pl000 tv030 pv030.jpg``).
+ANGLE_NAME = re.compile(rf"^(?:\d+[ _-]?)?tl{_NUM}[ _]?pl{_NUM}[ _]?tv{_NUM}[ _]?pv{_NUM}\.([A-Za-z]+)$",
+                        re.IGNORECASE)
+#: A file named by the light alone (``[00008 ]tl000 pl000.jpg``) inside a per-view folder ...
+LIGHT_NAME = re.compile(rf"^(?:\d+[ _-]?)?tl{_NUM}[ _]?pl{_NUM}\.([A-Za-z]+)$", re.IGNORECASE)
+#: ... named by the view (``tv030_pv030``, as UBO2003's and ATRIUM's per-view folders).
+VIEW_FOLDER = re.compile(rf"^tv{_NUM}[ _]?pv{_NUM}$", re.IGNORECASE)
 STACK_FILE = "sampling.json"
 _STACK_FORMAT = "linbtf-image-stack"
 _SUFFIXES = IMAGE_SUFFIXES + HDR_SUFFIXES
@@ -107,12 +151,28 @@ class _Source:
             self.zip.close()
 
 
+def _angle_key(name: str) -> tuple[float, float, float, float] | None:
+    """(theta_l, phi_l, theta_v, phi_v) from an image's name (and its per-view folder's), or None."""
+    path = PurePosixPath(name)
+    m = ANGLE_NAME.match(path.name)
+    if m and f".{m.group(5).lower()}" in _SUFFIXES:
+        key = tuple(float(g) for g in m.groups()[:4])
+        v = VIEW_FOLDER.match(path.parent.name)
+        if v and (float(v.group(1)), float(v.group(2))) != key[2:]:
+            raise FormatError(f"{name!r} names view tv{key[2]:03g} pv{key[3]:03g} inside the folder of view "
+                              f"{path.parent.name!r}")
+        return key
+    m, v = LIGHT_NAME.match(path.name), VIEW_FOLDER.match(path.parent.name)
+    if m and v and f".{m.group(3).lower()}" in _SUFFIXES:
+        return (float(m.group(1)), float(m.group(2)), float(v.group(1)), float(v.group(2)))
+    return None
+
+
 def _angle_files(names) -> dict[tuple[float, float, float, float], str]:
     found = {}
     for name in names:
-        m = ANGLE_NAME.match(PurePosixPath(name).name)
-        if m and f".{m.group(5).lower()}" in _SUFFIXES:
-            key = tuple(float(g) for g in m.groups()[:4])
+        key = _angle_key(name)
+        if key is not None:
             if key in found:
                 raise FormatError(f"two images for the same angles {key}: {found[key]!r} and {name!r}")
             found[key] = name
@@ -141,9 +201,10 @@ def read_image_set(path: str | os.PathLike, *, encoding: str | None = None, prog
     ----------
     path : path-like
         Folder or ``.zip``.
-    encoding : {"srgb", "linear"}, optional
-        Transfer function of integer images; default ``srgb`` (a stack's JSON
-        may state its own).
+    encoding : {"srgb", "gamma2.2", "linear"}, optional
+        Transfer function of integer images; default: the one of an enclosing
+        :func:`default_encoding`, else the stack's JSON field, else
+        :data:`DEFAULT_ENCODING` (``srgb``).
     progress : bool
         A progress bar over images.
 
@@ -164,6 +225,9 @@ def read_image_set(path: str | os.PathLike, *, encoding: str | None = None, prog
         images or JSON; the message names the file and the field.
     """
     path = Path(path)
+    encoding = encoding or _ENCODING.get()
+    if encoding is not None and encoding not in ENCODING_CHOICES:
+        raise FormatError(f"{path}: unknown encoding {encoding!r}; choose one of {ENCODING_CHOICES}")
     src = _Source(path)
     try:
         stacks = [n for n in src.names if PurePosixPath(n).name == STACK_FILE]
@@ -177,7 +241,7 @@ def read_image_set(path: str | os.PathLike, *, encoding: str | None = None, prog
             raise FormatError(f"{path}: {exc}") from None
         if not files:
             raise FormatError(f"{path}: no {STACK_FILE} and no images named 'tlNNN plNNN tvNNN pvNNN.ext'")
-        return _read_angle_set(src, files, encoding or "srgb", progress)
+        return _read_angle_set(src, files, encoding or DEFAULT_ENCODING, progress)
     finally:
         src.close()
 
@@ -240,7 +304,7 @@ def _read_stack(src: _Source, json_name: str, encoding: str | None, progress: bo
     if len(names) != sampling.n:
         raise FormatError(f"{label}: field 'images' lists {len(names)} files but the sampling has "
                           f"{sampling.n} angle pairs")
-    enc = encoding or spec.get("encoding", "srgb")
+    enc = encoding or spec.get("encoding", DEFAULT_ENCODING)
     mask = None
     if spec.get("mask") is not None:
         if not isinstance(spec["mask"], str):

@@ -38,8 +38,8 @@ missing is an error naming the file and line. A one-view folder has view (0, 0, 
 unless ``view=`` says otherwise.
 
 Encoding: 8-bit images are taken as sRGB and 16-bit ones as linear (the
-conventions of RTI JPEGs and photometric-stereo PNGs); ``encoding="srgb"`` or
-``"linear"`` overrides, and ``meta["encoding"]`` states what was used.
+conventions of RTI JPEGs and photometric-stereo PNGs); ``encoding="srgb"``,
+``"gamma2.2"`` or ``"linear"`` overrides, and ``meta["encoding"]`` states what was used.
 
 Masks: non-zero inside. Masked pixels become the columns (spatial shape
 ``(1, m)``) and keep their image coordinates in ``meta["pixels"]`` (flat index
@@ -432,9 +432,9 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
     view : array_like, shape (3,), optional
         The view direction of a one-view folder in the sample frame (default
         (0, 0, 1)); refused for multi-view folders, which state theirs.
-    encoding : {"auto", "srgb", "linear"}
+    encoding : {"auto", "srgb", "gamma2.2", "linear"}
         Transfer function of integer images (``auto``: sRGB for 8 bits,
-        linear for 16).
+        linear for 16; ``gamma2.2``: a pure power curve).
     object : str, optional
         The psm object (psm layout only; refused elsewhere).
     progress : bool
