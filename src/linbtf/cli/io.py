@@ -32,13 +32,38 @@ def _summary(obj) -> dict:
             out["lazy"] = True  # read block by block; fitted out of core
     else:
         out.update(channels=list(obj.channel_names), color_model=obj.color_model, components=obj.ranks)
-    meta = obj.meta or {}
+    out.update(_meta_fields(obj.meta or {}))
+    return out
+
+
+def _meta_fields(meta: dict) -> dict:
+    """What ``info`` shows of a container's ``meta``: the image a masked capture came from, provenance."""
+    out = {}
     if meta.get("image_shape") is not None and meta.get("pixels") is not None:
         out["image_shape"] = list(meta["image_shape"])
         out["masked"] = True
     for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance", "cosine_in_data"):
         if key in meta and not isinstance(meta[key], (dict, list)):
             out["material_kind" if key == "kind" else key] = meta[key]
+    return out
+
+
+def _btf_summary(f, header: dict) -> dict:
+    """:func:`_summary`'s fields, in its order, of a ``.btf`` from its header alone (``f``: the
+    :class:`~linbtf.io.ubo.UboFile`, ``header``: its :meth:`~linbtf.io.ubo.UboFile.header`).
+
+    ``info`` reads the header and the sizes, never the factors: the model a ``.btf`` holds would be the
+    factors orthonormalised (minutes for a full-rank file), and nothing ``info`` prints needs it.
+    """
+    reduced = f.fmf.get("dynamic_range_reduced")  # factors of log-values: a BTF, not a linear model
+    out = {"kind": "BTF" if reduced else "model",
+           "sampling": {"name": f.sampling.name, "angle_pairs": f.n, "grid": list(f.sampling.grid)}}
+    if not reduced:
+        h, w = f.shape
+        out.update(name=f._stored_name(), height=h, width=w, texels=h * w)
+    out.update(channels=header["channels"], color_model=f.native_color_model, components=header["components"])
+    if not reduced:
+        out.update(_meta_fields(f._provenance()))
     return out
 
 
@@ -54,11 +79,7 @@ def _cmd_info(args) -> int:
     if fmt == "btf":
         f = io.open_btf(args.file)
         header = f.header()
-        model = f.to_model() if not f.fmf.get("dynamic_range_reduced") else None
-        info = _summary(model) if model is not None else {}
-        info.update(kind="model" if model is not None else "BTF", channels=header["channels"],
-                    color_model=f.native_color_model, components=header["components"],
-                    sampling={"name": f.sampling.name, "angle_pairs": f.n, "grid": list(f.sampling.grid)})
+        info = _btf_summary(f, header)
         info["btf"] = {k: v for k, v in header.items() if k not in ("file", "channels", "components")}
         if args.check:
             f.check()
