@@ -92,3 +92,31 @@ def test_ill_conditioned_and_rank_deficient_factors_fall_back(monkeypatch):
     good = rng.standard_normal((n, k))
     decode.orthonormal_model(good, SxV)
     assert not calls
+
+
+def test_to_model_at_a_rank_is_the_leading_triplets(btf_file):
+    from linbtf.errors import RankError
+
+    path, _ = btf_file
+    f = io.open_btf(path)
+    full, part = f.to_model(), f.to_model(rank=4)
+    for ch, cm in part.channels.items():
+        ref = full.channels[ch]
+        assert cm.rank == 4
+        # The same SVD of the same core: the leading columns to rounding, signs included.
+        np.testing.assert_allclose(cm.S, ref.S[:4], rtol=1e-6)
+        np.testing.assert_allclose(cm.U, ref.U[:, :4], atol=1e-6)
+        np.testing.assert_allclose(cm.V, ref.V[:, :4], atol=1e-6)
+    for bad in (0, 11, 2.5, True):
+        with pytest.raises(RankError, match=r"rank must be an integer in \[1, 10\]"):
+            f.to_model(rank=bad)
+
+
+def test_render_material_of_a_btf_at_a_rank(btf_file):
+    pytest.importorskip("mitsuba")
+    from linbtf.render.mitsuba import load_material
+
+    path, _ = btf_file
+    mat = load_material(path, rank=3)
+    ref = io.open_btf(path).to_model(rank=3)
+    assert mat.source.ranks == ref.ranks == {ch: 3 for ch in ref.channels} and mat.rank == 3

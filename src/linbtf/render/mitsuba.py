@@ -388,7 +388,8 @@ def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: 
 
     path = Path(path)
     if io.detect(path) == "btf" and io.open_btf(path).kind == "dfmf":
-        source = io.read(path, kind="model")
+        # Only the leading RANK triplets are formed (n x RANK products, not n x k).
+        source = io.open_btf(path).to_model(rank=rank)
     else:
         source = io.read(path)
     if isinstance(source, Basis):

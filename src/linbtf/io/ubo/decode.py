@@ -168,12 +168,15 @@ class Decoders:
             meta["fmf_dynamic_range_reduced"] = bool(self.fmf["dynamic_range_reduced"])
         return meta
 
-    def to_model(self) -> LinearModel:
+    def to_model(self, rank: int | None = None) -> LinearModel:
         """The stored factorisation as a :class:`LinearModel`, without expanding it.
 
         Each channel's ``U @ SxV.T`` is re-factored exactly into orthonormal
         ``U' S' V'^T`` (QR of both factors and the SVD of the small k x k
         product), so that the model's invariants hold whatever the file's S.
+        With ``rank``, only the leading ``rank`` triplets of that SVD are
+        formed (the best rank-``rank`` model of the stored one; the n x rank
+        products instead of n x k, what ``render --rank`` needs).
         ``norm2`` (the original data's norm) is unknown: NaN. The channels
         are the stored ones (colour model ``rgb``/``yuv``/``ubo2014`` for ids
         0/1/11, else ``custom``, with the id in ``meta``).
@@ -187,12 +190,19 @@ class Decoders:
         if self.fmf.get("dynamic_range_reduced"):
             raise FormatError(f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
                               "a linear model of the BTF needs to_btf() and a new fit")
+        k = min(self.ranks.values())
+        if rank is not None and (isinstance(rank, bool) or not isinstance(rank, (int, np.integer))
+                                 or not 1 <= rank <= k):
+            from ...errors import RankError
+
+            raise RankError(f"{self.path}: rank must be an integer in [1, {k}] (the file's components), "
+                            f"got {rank!r}")
         channels = {}
         model = self.stored_color_model
         for c, name in enumerate(self.channel_names):
             U, _, SxV = self.factors(c)
             try:
-                channels[name] = orthonormal_model(U, SxV)
+                channels[name] = orthonormal_model(U, SxV, rank=rank)
             except (np.linalg.LinAlgError, NonFiniteError) as exc:
                 raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
                                   f"({exc})") from None
@@ -200,11 +210,12 @@ class Decoders:
                            name=self._stored_name(), meta=self._provenance())
 
 
-def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
+def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None) -> ChannelModel:
     """``U @ SxV.T`` as ``U' diag(S') V'^T`` with orthonormal U', V' (exact, in float64).
 
     The QR factors of both tall factors (n x k and m x k, :func:`_qr`), then the SVD of the k x k core
-    ``Ru Rv^T``: ``U' = Qu a``, ``V' = Qv b``. Nothing n x m is formed.
+    ``Ru Rv^T``: ``U' = Qu a``, ``V' = Qv b``. Nothing n x m is formed. With ``rank``, only the
+    leading ``rank`` columns of ``a`` and ``b`` are multiplied in.
     """
     Ru, U_basis = _qr(U.astype(np.float64), "U")
     Rv, V_basis = _qr(SxV.astype(np.float64), "SxV")
@@ -214,7 +225,8 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
     a, s, bt = np.linalg.svd(core)
     if s.size and s[0] > F32_MAX:
         raise NonFiniteError(f"singular value {s[0]:.3g} beyond float32")
-    return ChannelModel(U_basis(a), s, V_basis(bt.T))
+    r = s.size if rank is None else min(int(rank), s.size)
+    return ChannelModel(U_basis(a[:, :r]), s[:r], V_basis(bt[:r].T))
 
 
 #: Largest condition number of a (column-scaled) factor that the Cholesky QR takes; beyond it, Householder.
