@@ -120,3 +120,12 @@ def test_render_material_of_a_btf_at_a_rank(btf_file):
     mat = load_material(path, rank=3)
     ref = io.open_btf(path).to_model(rank=3)
     assert mat.source.ranks == ref.ranks == {ch: 3 for ch in ref.channels} and mat.rank == 3
+
+
+def test_synth_to_btf_shows_the_fit(tmp_path, capsys):
+    # The .btf's full-rank fit is the long part of `synth -o x.btf`: it has a progress bar; -q silences it.
+    assert main(["synth", "fabric", "--size", "4", "--sampling", "ubo2003", "-o", str(tmp_path / "a.btf")]) == 0
+    err = capsys.readouterr().err
+    assert "fit fabric" in err and "channel/s" in err and "written in" in err
+    assert main(["synth", "fabric", "--size", "4", "--sampling", "ubo2003", "-o", str(tmp_path / "b.btf"), "-q"]) == 0
+    assert "fit fabric" not in capsys.readouterr().err

@@ -28,14 +28,17 @@ def _cmd_synth(args) -> int:
 
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
-    path = io.write(args.output, btf)
+    rendered = time.perf_counter() - t0
+    # A .btf holds a fitted model: the write is a full-rank fit (the long part), shown like the rendering.
+    path = io.write(args.output, btf, progress=not args.quiet)
     seconds = time.perf_counter() - t0
     if args.json:
         print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
                           "channels": list(btf.channels), "bytes": btf.nbytes, "seconds": seconds}))
     else:
         print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
-              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {seconds:.1f} s)", file=sys.stderr)
+              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {rendered:.1f} s, written in {seconds - rendered:.1f} s)",
+              file=sys.stderr)
     return 0
 
 
