@@ -129,3 +129,26 @@ def test_synth_to_btf_shows_the_fit(tmp_path, capsys):
     assert "fit fabric" in err and "channel/s" in err and "written in" in err
     assert main(["synth", "fabric", "--size", "4", "--sampling", "ubo2003", "-o", str(tmp_path / "b.btf"), "-q"]) == 0
     assert "fit fabric" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cond, choleskys, householder", [(1e1, 1, False), (1e4, 2, False), (1e10, 0, True)])
+def test_qr_paths_are_orthogonal_to_float64_rounding(monkeypatch, cond, choleskys, householder):
+    # A factor of a given condition number, its columns mixed so that scaling them does not undo it.
+    rng = np.random.default_rng(7)
+    n, k = 300, 12
+    Q0, _ = np.linalg.qr(rng.standard_normal((n, k)))
+    W, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    A = (Q0 * np.logspace(0, -np.log10(cond), k)) @ W
+    counts = {"cholesky": 0, "qr": 0}
+    chol, qr = np.linalg.cholesky, np.linalg.qr
+    monkeypatch.setattr(decode.np.linalg, "cholesky", lambda G: counts.__setitem__("cholesky", counts["cholesky"] + 1)
+                        or chol(G))
+    monkeypatch.setattr(decode.np.linalg, "qr", lambda M: counts.__setitem__("qr", counts["qr"] + 1) or qr(M))
+    R, apply = decode._qr(A, "A")
+    Q = apply(np.eye(k))
+    assert counts == {"cholesky": choleskys, "qr": int(householder)}
+    eps = float(np.finfo(np.float64).eps)
+    # Orthogonal far below float32 in every regime (one pass: eps * cond(G) by design), and exact.
+    assert np.abs(Q.T @ Q - np.eye(k)).max() < (1e-9 if choleskys == 1 else 1e3 * eps)
+    assert np.abs(Q @ R - A).max() < 1e3 * eps * np.abs(A).max()
+    assert np.allclose(np.tril(R, -1), 0)  # R upper triangular: the QR, not any factorisation

@@ -229,21 +229,24 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None
     return ChannelModel(U_basis(a[:, :r]), s[:r], V_basis(bt[:r].T))
 
 
-#: Largest condition number of a (column-scaled) factor that the Cholesky QR takes; beyond it, Householder.
-#: CholeskyQR2 is orthogonal to rounding when eps * kappa^2 < 1 (Yamamoto et al. 2015); 1e6 keeps a margin
-#: of 10^4 below float64's 1e8.
-_CHOLQR_MAX_COND = 1e6
+#: Condition numbers of the column-scaled factor's Gram matrix up to which one Cholesky QR pass is
+#: orthogonal to better than float32 (its loss of orthogonality is about eps64 * cond(G) = 2e-10 here,
+#: against the model's float32 2^-23 = 1.2e-7), and up to which a second pass restores it (CholeskyQR2 is
+#: orthogonal to rounding for cond(A)^2 = cond(G) below about 1/eps64; Yamamoto et al. 2015, with a margin
+#: of 10^4). Beyond: Householder QR.
+_ONE_PASS_COND = 1e6
+_TWO_PASS_COND = 1e12
 
 
 def _qr(A: np.ndarray, what: str):
     """R and ``apply(X) = Q @ X`` of the thin QR ``A = Q R`` of a tall float64 ``A`` (n x k).
 
-    By Cholesky QR twice on the column-scaled factor (its Gram matrix and triangular factors are k x k;
-    the n x k work is three matrix products, which run at BLAS-3 speed where Householder QR does not:
-    2-3x faster for a full-rank 32 x 32 texel file), falling back to Householder QR
-    (``numpy.linalg.qr``) where the factor is too ill-conditioned for it (a zero column, or a condition
-    number above :data:`_CHOLQR_MAX_COND` after scaling). Q itself is formed only inside ``apply``, which
-    multiplies it into the k x k SVD factor in one product.
+    By Cholesky QR of the column-scaled factor: its Gram matrix, Cholesky factor and inverse are k x k,
+    so the n x k work is matrix products, which run at BLAS-3 speed where Householder QR does not. A
+    well-conditioned factor (every factor a fit wrote: the columns of an SVD's U and V) needs one pass
+    and two products (the Gram matrix, and ``apply``, which multiplies Q into the k x k SVD factor
+    without forming Q); a worse one a second pass; a rank-deficient or badly conditioned one
+    (:data:`_TWO_PASS_COND`) goes to Householder QR (``numpy.linalg.qr``).
     """
     from scipy.linalg import solve_triangular
 
@@ -253,17 +256,20 @@ def _qr(A: np.ndarray, what: str):
         # Scaling the columns first: S x V's columns differ by the singular values (many decades), which
         # says nothing about the conditioning of the directions.
         As = A / d
+        G = As.T @ As
+        lam = np.linalg.eigvalsh(G)
+        cond = lam[-1] / lam[0] if lam[0] > 0 else np.inf
         try:
-            L1 = np.linalg.cholesky(As.T @ As)
-            diag = np.abs(np.diag(L1))
-            if diag.min() > 0 and (diag.max() / diag.min()) ** 2 < _CHOLQR_MAX_COND:
+            if cond < _TWO_PASS_COND:
+                L1 = np.linalg.cholesky(G)
                 R1inv = solve_triangular(L1.T, np.eye(k), lower=False)
+                if cond < _ONE_PASS_COND:
+                    return L1.T * d, lambda X: As @ (R1inv @ X)  # A = As D = Q L1^T D
                 Q1 = As @ R1inv
                 L2 = np.linalg.cholesky(Q1.T @ Q1)
                 R2inv = solve_triangular(L2.T, np.eye(k), lower=False)
-                R = (L2.T @ L1.T) * d  # A = As D = Q1 R1 D = Q L2^T L1^T D
-                return R, lambda X: Q1 @ (R2inv @ X)
+                return (L2.T @ L1.T) * d, lambda X: Q1 @ (R2inv @ X)  # A = Q1 L1^T D = Q L2^T L1^T D
         except np.linalg.LinAlgError:
-            pass  # not positive definite to rounding: the factor is rank-deficient; Householder copes
+            pass  # not positive definite to rounding after all: Householder copes
     Q, R = np.linalg.qr(A)
     return R, lambda X: Q @ X
