@@ -61,7 +61,8 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import HDR_SUFFIXES, IMAGE_SUFFIXES, read_image
 
-__all__ = ["import_photographs", "detect_layout", "read_directions", "LAYOUTS"]
+__all__ = ["import_photographs", "detect_layout", "read_directions", "clamp_to_horizon", "LAYOUTS",
+           "HORIZON_TOLERANCE_DEG"]
 
 LAYOUTS = ("rti", "photometric-stereo", "psm", "multi-view")
 _IMAGE_SUFFIXES = IMAGE_SUFFIXES + HDR_SUFFIXES
@@ -136,9 +137,8 @@ def clamp_to_horizon(d: np.ndarray, where, path, what: str = "light directions")
         i = int(far[0])
         deg = float(np.rad2deg(np.arcsin(-d[i, 2])))
         raise FormatError(f"{path}: {where[i]}: direction ({d[i, 0]:.6g}, {d[i, 1]:.6g}, {d[i, 2]:.6g}) is "
-                          f"{deg:.3g} degrees "
-                          f"below the horizon (z < 0 in the sample frame; up to {HORIZON_TOLERANCE_DEG:g} "
-                          "degree is read as calibration noise)")
+                          f"{deg:.3g} degrees below the horizon (z < 0 in the sample frame; up to "
+                          f"{HORIZON_TOLERANCE_DEG:g} degree is read as calibration noise)")
     d = d.copy()
     xy = d[below, :2]
     d[below, :2] = xy / np.linalg.norm(xy, axis=1, keepdims=True)
