@@ -94,22 +94,38 @@ def test_ill_conditioned_and_rank_deficient_factors_fall_back(monkeypatch):
     assert not calls
 
 
-def test_to_model_at_a_rank_is_the_leading_triplets(btf_file):
+@pytest.mark.parametrize("rank", [2, 4])  # 2 <= k / 4: the leading triplets alone (eigh); 4: the full SVD's
+def test_to_model_at_a_rank_is_the_leading_triplets(btf_file, rank):
     from linbtf.errors import RankError
 
     path, _ = btf_file
     f = io.open_btf(path)
-    full, part = f.to_model(), f.to_model(rank=4)
+    full, part = f.to_model(), f.to_model(rank=rank)
+    eps32 = float(np.finfo(np.float32).eps)
     for ch, cm in part.channels.items():
         ref = full.channels[ch]
-        assert cm.rank == 4
-        # The same SVD of the same core: the leading columns to rounding, signs included.
-        np.testing.assert_allclose(cm.S, ref.S[:4], rtol=1e-6)
-        np.testing.assert_allclose(cm.U, ref.U[:, :4], atol=1e-6)
-        np.testing.assert_allclose(cm.V, ref.V[:, :4], atol=1e-6)
+        assert cm.rank == rank
+        np.testing.assert_allclose(cm.S, ref.S[:rank], rtol=16 * eps32)
+        # The best rank-r model of the stored one: the same product, and the same vectors up to sign.
+        np.testing.assert_allclose((cm.U * cm.S) @ cm.V.T, (ref.U[:, :rank] * ref.S[:rank]) @ ref.V[:, :rank].T,
+                                   rtol=0, atol=64 * eps32 * float(ref.S[0]))
+        for got, want in ((cm.U, ref.U[:, :rank]), (cm.V, ref.V[:, :rank])):
+            np.testing.assert_allclose(got.T @ got, np.eye(rank), atol=64 * eps32)
+            np.testing.assert_allclose(np.abs(np.sum(got * want, axis=0)), 1, atol=1e3 * eps32)
     for bad in (0, 11, 2.5, True):
         with pytest.raises(RankError, match=r"rank must be an integer in \[1, 10\]"):
             f.to_model(rank=bad)
+
+
+def test_leading_svd_refuses_what_squaring_would_spoil():
+    rng = np.random.default_rng(1)
+    Q1, _ = np.linalg.qr(rng.standard_normal((40, 40)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((40, 40)))
+    spread = (Q1 * np.logspace(0, -8, 40)) @ Q2.T
+    a, s, b = decode._leading_svd(spread, 5)
+    np.testing.assert_allclose(s, np.logspace(0, -8, 40)[:5], rtol=1e-10)
+    np.testing.assert_allclose(np.abs(np.sum(a * Q1[:, :5], axis=0)), 1, atol=1e-10)
+    assert decode._leading_svd(spread, 30) is None  # s_30 / s_1 = 2e-6: the full SVD instead
 
 
 def test_render_material_of_a_btf_at_a_rank(btf_file):

@@ -222,11 +222,35 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None
     core = Ru @ Rv.T
     if not np.isfinite(core).all():
         raise NonFiniteError("U @ SxV.T overflows float64")
-    a, s, bt = np.linalg.svd(core)
+    leading = _leading_svd(core, rank) if rank is not None and rank <= core.shape[0] // 4 else None
+    if leading is not None:
+        a, s, b = leading
+    else:
+        a, s, bt = np.linalg.svd(core)
+        b = bt.T
     if s.size and s[0] > F32_MAX:
         raise NonFiniteError(f"singular value {s[0]:.3g} beyond float32")
     r = s.size if rank is None else min(int(rank), s.size)
-    return ChannelModel(U_basis(a[:, :r]), s[:r], V_basis(bt[:r].T))
+    return ChannelModel(U_basis(a[:, :r]), s[:r], V_basis(b[:, :r]))
+
+
+def _leading_svd(core: np.ndarray, rank: int):
+    """The leading ``rank`` singular triplets of a k x k ``core`` from the eigenvectors of ``core^T core``
+    (a few of k: a fraction of the full SVD's time), or None where that would lose accuracy.
+
+    Squaring the matrix squares the spread of the singular values: the triplets keep about
+    ``eps64 * (s_1 / s_rank)^2`` relative accuracy, below float32's where ``s_rank >= 1e-4 s_1``; a
+    smaller (or zero) ``s_rank`` takes the full SVD instead.
+    """
+    from scipy.linalg import eigh
+
+    k = core.shape[0]
+    w, b = eigh(core.T @ core, subset_by_index=[k - rank, k - 1])
+    w, b = w[::-1], b[:, ::-1]  # descending, as an SVD
+    s = np.sqrt(np.maximum(w, 0.0))
+    if not s.size or not s[-1] >= 1e-4 * s[0]:
+        return None
+    return (core @ b) / s, s, b
 
 
 #: Condition numbers of the column-scaled factor's Gram matrix up to which one Cholesky QR pass is
