@@ -147,7 +147,7 @@ def test_synth_to_btf_shows_the_fit(tmp_path, capsys):
     assert "fit fabric" not in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("cond, choleskys, householder", [(1e1, 1, False), (1e4, 2, False), (1e10, 0, True)])
+@pytest.mark.parametrize("cond, choleskys, householder", [(1e1, 1, False), (1e4, 2, False), (1e10, 1, True)])
 def test_qr_paths_are_orthogonal_to_float64_rounding(monkeypatch, cond, choleskys, householder):
     # A factor of a given condition number, its columns mixed so that scaling them does not undo it.
     rng = np.random.default_rng(7)
@@ -160,7 +160,7 @@ def test_qr_paths_are_orthogonal_to_float64_rounding(monkeypatch, cond, cholesky
     monkeypatch.setattr(decode.np.linalg, "cholesky", lambda G: counts.__setitem__("cholesky", counts["cholesky"] + 1)
                         or chol(G))
     monkeypatch.setattr(decode.np.linalg, "qr", lambda M: counts.__setitem__("qr", counts["qr"] + 1) or qr(M))
-    R, apply = decode._qr(A, "A")
+    R, apply = decode._qr(A)
     Q = apply(np.eye(k))
     assert counts == {"cholesky": choleskys, "qr": int(householder)}
     eps = float(np.finfo(np.float64).eps)

@@ -217,8 +217,8 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None
     ``Ru Rv^T``: ``U' = Qu a``, ``V' = Qv b``. Nothing n x m is formed. With ``rank``, only the
     leading ``rank`` columns of ``a`` and ``b`` are multiplied in.
     """
-    Ru, U_basis = _qr(U.astype(np.float64), "U")
-    Rv, V_basis = _qr(SxV.astype(np.float64), "SxV")
+    Ru, U_basis = _qr(U.astype(np.float64))
+    Rv, V_basis = _qr(SxV.astype(np.float64))
     core = Ru @ Rv.T
     if not np.isfinite(core).all():
         raise NonFiniteError("U @ SxV.T overflows float64")
@@ -253,7 +253,8 @@ def _leading_svd(core: np.ndarray, rank: int):
     return (core @ b) / s, s, b
 
 
-#: Condition numbers of the column-scaled factor's Gram matrix up to which one Cholesky QR pass is
+#: Condition numbers (LAPACK's 1-norm estimate, an upper bound of the 2-norm one up to the estimator's
+#: rare underestimates) of the column-scaled factor's Gram matrix up to which one Cholesky QR pass is
 #: orthogonal to better than float32 (its loss of orthogonality is about eps64 * cond(G) = 2e-10 here,
 #: against the model's float32 2^-23 = 1.2e-7), and up to which a second pass restores it (CholeskyQR2 is
 #: orthogonal to rounding for cond(A)^2 = cond(G) below about 1/eps64; Yamamoto et al. 2015, with a margin
@@ -262,7 +263,7 @@ _ONE_PASS_COND = 1e6
 _TWO_PASS_COND = 1e12
 
 
-def _qr(A: np.ndarray, what: str):
+def _qr(A: np.ndarray):
     """R and ``apply(X) = Q @ X`` of the thin QR ``A = Q R`` of a tall float64 ``A`` (n x k).
 
     By Cholesky QR of the column-scaled factor: its Gram matrix, Cholesky factor and inverse are k x k,
@@ -272,7 +273,7 @@ def _qr(A: np.ndarray, what: str):
     without forming Q); a worse one a second pass; a rank-deficient or badly conditioned one
     (:data:`_TWO_PASS_COND`) goes to Householder QR (``numpy.linalg.qr``).
     """
-    from scipy.linalg import solve_triangular
+    from scipy.linalg import lapack, solve_triangular
 
     k = A.shape[1]
     d = np.linalg.norm(A, axis=0)
@@ -281,11 +282,13 @@ def _qr(A: np.ndarray, what: str):
         # says nothing about the conditioning of the directions.
         As = A / d
         G = As.T @ As
-        lam = np.linalg.eigvalsh(G)
-        cond = lam[-1] / lam[0] if lam[0] > 0 else np.inf
         try:
+            L1 = np.linalg.cholesky(G)
+            # LAPACK's estimate of the 1-norm condition number from the Cholesky factor (O(k^2), where
+            # an eigendecomposition is O(k^3)); for a symmetric G it bounds the 2-norm one from above.
+            rcond, info = lapack.dpocon(L1, float(np.abs(G).sum(axis=0).max()), uplo="L")
+            cond = 1.0 / rcond if info == 0 and rcond > 0 else np.inf
             if cond < _TWO_PASS_COND:
-                L1 = np.linalg.cholesky(G)
                 R1inv = solve_triangular(L1.T, np.eye(k), lower=False)
                 if cond < _ONE_PASS_COND:
                     return L1.T * d, lambda X: As @ (R1inv @ X)  # A = As D = Q L1^T D
