@@ -38,14 +38,17 @@ def _cmd_synth(args) -> int:
     check_output(args.output, what="a BTF", suffixes=BTF_SUFFIXES, force=args.force)
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
-    path = io.write(args.output, btf)
+    rendered = time.perf_counter() - t0
+    # A .btf holds a fitted model: the write is a full-rank fit (the long part), shown like the rendering.
+    path = io.write(args.output, btf, progress=not args.quiet)
     seconds = time.perf_counter() - t0
     if args.json:
         print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
                           "channels": list(btf.channels), "bytes": btf.nbytes, "seconds": seconds}))
     elif not args.quiet:
         print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
-              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {seconds:.1f} s)", file=sys.stderr)
+              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {rendered:.1f} s, written in {seconds - rendered:.1f} s)",
+              file=sys.stderr)
     return 0
 
 
@@ -239,6 +242,7 @@ def _cmd_sampling(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
+    from ._common import add_encoding_option
     from ..sampling import PRESET_ALIASES, PRESETS
     from ..synth import KINDS
 
@@ -289,6 +293,7 @@ def register(sub) -> None:
                    help="store: least time between checkpoint writes")
     f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     add_force(f)
+    add_encoding_option(f, "file")
     f.set_defaults(func=_cmd_fit)
 
     g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")

@@ -165,6 +165,7 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add ``linbtf sparse plan|reconstruct``."""
+    from ._common import add_encoding_option
     from ..acquisition.baselines import BASELINES
     from ..acquisition.selection import SELECT_METHODS
 
@@ -208,6 +209,7 @@ def register(sub) -> None:
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; reconstruct shows no progress")
     add_force(r)
+    add_encoding_option(r, "measured")
     r.set_defaults(func=_cmd_reconstruct)
 
 

@@ -168,12 +168,15 @@ class Decoders:
             meta["fmf_dynamic_range_reduced"] = bool(self.fmf["dynamic_range_reduced"])
         return meta
 
-    def to_model(self) -> LinearModel:
+    def to_model(self, rank: int | None = None) -> LinearModel:
         """The stored factorisation as a :class:`LinearModel`, without expanding it.
 
         Each channel's ``U @ SxV.T`` is re-factored exactly into orthonormal
         ``U' S' V'^T`` (QR of both factors and the SVD of the small k x k
         product), so that the model's invariants hold whatever the file's S.
+        With ``rank``, only the leading ``rank`` triplets of that SVD are
+        formed (the best rank-``rank`` model of the stored one; the n x rank
+        products instead of n x k, what ``render --rank`` needs).
         ``norm2`` (the original data's norm) is unknown: NaN. The channels
         are the stored ones (colour model ``rgb``/``yuv``/``ubo2014`` for ids
         0/1/11, else ``custom``, with the id in ``meta``).
@@ -187,12 +190,19 @@ class Decoders:
         if self.fmf.get("dynamic_range_reduced"):
             raise FormatError(f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
                               "a linear model of the BTF needs to_btf() and a new fit")
+        k = min(self.ranks.values())
+        if rank is not None and (isinstance(rank, bool) or not isinstance(rank, (int, np.integer))
+                                 or not 1 <= rank <= k):
+            from ...errors import RankError
+
+            raise RankError(f"{self.path}: rank must be an integer in [1, {k}] (the file's components), "
+                            f"got {rank!r}")
         channels = {}
         model = self.stored_color_model
         for c, name in enumerate(self.channel_names):
             U, _, SxV = self.factors(c)
             try:
-                channels[name] = orthonormal_model(U, SxV)
+                channels[name] = orthonormal_model(U, SxV, rank=rank)
             except (np.linalg.LinAlgError, NonFiniteError) as exc:
                 raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
                                   f"({exc})") from None
@@ -200,14 +210,93 @@ class Decoders:
                            name=self._stored_name(), meta=self._provenance())
 
 
-def orthonormal_model(U: np.ndarray, SxV: np.ndarray) -> ChannelModel:
-    """``U @ SxV.T`` as ``U' diag(S') V'^T`` with orthonormal U', V' (exact, in float64)."""
-    Qu, Ru = np.linalg.qr(U.astype(np.float64))
-    Qv, Rv = np.linalg.qr(SxV.astype(np.float64))
+def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None) -> ChannelModel:
+    """``U @ SxV.T`` as ``U' diag(S') V'^T`` with orthonormal U', V' (exact, in float64).
+
+    The QR factors of both tall factors (n x k and m x k, :func:`_qr`), then the SVD of the k x k core
+    ``Ru Rv^T``: ``U' = Qu a``, ``V' = Qv b``. Nothing n x m is formed. With ``rank``, only the
+    leading ``rank`` columns of ``a`` and ``b`` are multiplied in.
+    """
+    Ru, U_basis = _qr(U.astype(np.float64))
+    Rv, V_basis = _qr(SxV.astype(np.float64))
     core = Ru @ Rv.T
     if not np.isfinite(core).all():
         raise NonFiniteError("U @ SxV.T overflows float64")
-    a, s, bt = np.linalg.svd(core)
+    leading = _leading_svd(core, rank) if rank is not None and rank <= core.shape[0] // 4 else None
+    if leading is not None:
+        a, s, b = leading
+    else:
+        a, s, bt = np.linalg.svd(core)
+        b = bt.T
     if s.size and s[0] > F32_MAX:
         raise NonFiniteError(f"singular value {s[0]:.3g} beyond float32")
-    return ChannelModel(Qu @ a, s, Qv @ bt.T)
+    r = s.size if rank is None else min(int(rank), s.size)
+    return ChannelModel(U_basis(a[:, :r]), s[:r], V_basis(b[:, :r]))
+
+
+def _leading_svd(core: np.ndarray, rank: int):
+    """The leading ``rank`` singular triplets of a k x k ``core`` from the eigenvectors of ``core^T core``
+    (a few of k: a fraction of the full SVD's time), or None where that would lose accuracy.
+
+    Squaring the matrix squares the spread of the singular values: the triplets keep about
+    ``eps64 * (s_1 / s_rank)^2`` relative accuracy, below float32's where ``s_rank >= 1e-4 s_1``; a
+    smaller (or zero) ``s_rank`` takes the full SVD instead.
+    """
+    from scipy.linalg import eigh
+
+    k = core.shape[0]
+    w, b = eigh(core.T @ core, subset_by_index=[k - rank, k - 1])
+    w, b = w[::-1], b[:, ::-1]  # descending, as an SVD
+    s = np.sqrt(np.maximum(w, 0.0))
+    if not s.size or not s[-1] >= 1e-4 * s[0]:
+        return None
+    return (core @ b) / s, s, b
+
+
+#: Condition numbers (LAPACK's 1-norm estimate, an upper bound of the 2-norm one up to the estimator's
+#: rare underestimates) of the column-scaled factor's Gram matrix up to which one Cholesky QR pass is
+#: orthogonal to better than float32 (its loss of orthogonality is about eps64 * cond(G) = 2e-10 here,
+#: against the model's float32 2^-23 = 1.2e-7), and up to which a second pass restores it (CholeskyQR2 is
+#: orthogonal to rounding for cond(A)^2 = cond(G) below about 1/eps64; Yamamoto et al. 2015, with a margin
+#: of 10^4). Beyond: Householder QR.
+_ONE_PASS_COND = 1e6
+_TWO_PASS_COND = 1e12
+
+
+def _qr(A: np.ndarray):
+    """R and ``apply(X) = Q @ X`` of the thin QR ``A = Q R`` of a tall float64 ``A`` (n x k).
+
+    By Cholesky QR of the column-scaled factor: its Gram matrix, Cholesky factor and inverse are k x k,
+    so the n x k work is matrix products, which run at BLAS-3 speed where Householder QR does not. A
+    well-conditioned factor (every factor a fit wrote: the columns of an SVD's U and V) needs one pass
+    and two products (the Gram matrix, and ``apply``, which multiplies Q into the k x k SVD factor
+    without forming Q); a worse one a second pass; a rank-deficient or badly conditioned one
+    (:data:`_TWO_PASS_COND`) goes to Householder QR (``numpy.linalg.qr``).
+    """
+    from scipy.linalg import lapack, solve_triangular
+
+    k = A.shape[1]
+    d = np.linalg.norm(A, axis=0)
+    if k and np.all(d > 0) and np.isfinite(d).all():
+        # Scaling the columns first: S x V's columns differ by the singular values (many decades), which
+        # says nothing about the conditioning of the directions.
+        As = A / d
+        G = As.T @ As
+        try:
+            L1 = np.linalg.cholesky(G)
+            # LAPACK's estimate of the 1-norm condition number from the Cholesky factor (O(k^2), where
+            # an eigendecomposition is O(k^3)); for a symmetric G it bounds the 2-norm one from above.
+            rcond, info = lapack.dpocon(L1, float(np.abs(G).sum(axis=0).max()), uplo="L")
+            cond = 1.0 / rcond if info == 0 and rcond > 0 else np.inf
+            if cond < _TWO_PASS_COND:
+                R1inv = solve_triangular(L1.T, np.eye(k), lower=False)
+                if cond < _ONE_PASS_COND:
+                    return L1.T * d, lambda X: As @ (R1inv @ X)  # A = As D = Q L1^T D
+                Q1 = As @ R1inv
+                L2 = np.linalg.cholesky(Q1.T @ Q1)
+                R2inv = solve_triangular(L2.T, np.eye(k), lower=False)
+                return (L2.T @ L1.T) * d, lambda X: Q1 @ (R2inv @ X)  # A = Q1 L1^T D = Q L2^T L1^T D
+        except np.linalg.LinAlgError:
+            pass  # not positive definite to rounding after all: Householder copes
+    Q, R = np.linalg.qr(A)
+    return R, lambda X: Q @ X
