@@ -69,7 +69,7 @@ _IMAGE_SUFFIXES = IMAGE_SUFFIXES + HDR_SUFFIXES
 _NOT_IMAGES = re.compile(r"(^|[._-])(mask|normal|normals|albedo|depth|depths)([._-]|$)", re.IGNORECASE)
 
 
-def _lines(path: Path, what: str) -> list[tuple[int, str]]:
+def numbered_lines(path: Path, what: str) -> list[tuple[int, str]]:
     """Non-blank, non-comment lines with their 1-based line numbers."""
     try:
         text = path.read_text(encoding="utf-8")
@@ -97,7 +97,7 @@ def _lines(path: Path, what: str) -> list[tuple[int, str]]:
 HORIZON_TOLERANCE_DEG = 1.0
 
 
-def clamp_to_horizon(d: np.ndarray, where, path, what: str = "light directions") -> np.ndarray:
+def clamp_to_horizon(d: np.ndarray, where, path, *, what: str = "light directions") -> np.ndarray:
     """Unit directions ``d`` with those just below the horizon clamped to it; far below is an error.
 
     Parameters
@@ -196,7 +196,7 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
     from ..errors import InputRepairWarning
 
     path = Path(path)
-    rows = _lines(path, what)
+    rows = numbered_lines(path, what)
     count = None
     first = rows[0][1].split()
     if len(first) == 1 and re.fullmatch(r"\d+", first[0]):
@@ -248,12 +248,12 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FormatError(f"{path}: line {rows[i][0]}: direction {rows[i][1]!r} is zero or not finite")
-    d = clamp_to_horizon(d / norm[:, None], [f"line {n}" for n, _ in rows], path, what)
+    d = clamp_to_horizon(d / norm[:, None], [f"line {n}" for n, _ in rows], path, what=what)
     return d, (names if named else None)
 
 
 def _read_intensities(path: Path, count: int) -> np.ndarray:
-    rows = _lines(path, "light intensities")
+    rows = numbered_lines(path, "light intensities")
     try:
         vals = [[float(v) for v in line.split()] for _, line in rows]
     except ValueError as exc:
@@ -338,7 +338,7 @@ def _lp_image(lf: Path, name: str) -> Path:
 def _image_files(folder: Path) -> list[Path]:
     listing = folder / "filenames.txt"
     if listing.is_file():
-        rows = _lines(listing, "image list")
+        rows = numbered_lines(listing, "image list")
         for lineno, line in rows:
             if not (folder / line).is_file():
                 raise FormatError(f"{listing}: line {lineno}: {line!r} names no file")

@@ -143,9 +143,9 @@ def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file
     import warnings
 
     from ..errors import InputRepairWarning
-    from .photographs import _lines
+    from .photographs import numbered_lines
 
-    rows = _lines(list_file, "image list")
+    rows = numbered_lines(list_file, "image list")
     try:
         count = int(rows[0][1])
     except ValueError:
