@@ -283,8 +283,7 @@ class LinearModel:
             if unknown:
                 raise ShapeError(f"ranks name channels {sorted(unknown)} the model does not have "
                                  f"({', '.join(self.channels)})")
-            ranks = {ch: k.get(ch, cm.rank) for ch, cm in self.channels.items()}
-            chans = {ch: cm.truncate(int(ranks[ch])) for ch, cm in self.channels.items()}
+            chans = {ch: cm.truncate(int(k.get(ch, cm.rank))) for ch, cm in self.channels.items()}
         elif isinstance(k, (list, tuple, np.ndarray)):
             if len(k) != len(self.channels):
                 raise ShapeError(f"{len(k)} ranks for {len(self.channels)} channels ({', '.join(self.channels)})")

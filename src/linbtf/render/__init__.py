@@ -9,9 +9,8 @@ evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
 """
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
-from .directions import HemisphereInterpolator, PairInterpolator, project
-from .evaluate import (METHODS, direction_weights, evaluate, evaluate_rows, pair_interpolator,
-                       smooth_interpolator, texture)
+from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator, project
+from .evaluate import METHODS, direction_weights, evaluate, evaluate_rows, smooth_interpolator, texture
 
 __all__ = ["HemisphereInterpolator", "PairInterpolator", "SmoothHemisphere", "SmoothPairInterpolator", "project",
            "evaluate", "evaluate_rows", "texture", "pair_interpolator", "smooth_interpolator", "direction_weights",

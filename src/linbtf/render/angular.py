@@ -70,7 +70,7 @@ import numpy as np
 
 from ..errors import SamplingError
 from ..sampling import Sampling
-from .directions import HemisphereInterpolator, PairInterpolator
+from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator
 
 __all__ = ["SIGMAS", "LAMBDAS", "MIN_LIGHTS", "SmoothHemisphere", "SmoothPairInterpolator", "loo_error"]
 
@@ -299,7 +299,8 @@ class SmoothPairInterpolator:
     Attributes
     ----------
     pairs : PairInterpolator
-        The barycentric structure (distinct views, their rows and light sets).
+        The barycentric structure (distinct views, their rows and light
+        sets): the sampling's cached one (:func:`~.directions.pair_interpolator`).
     lights : list of SmoothHemisphere
         One per distinct light set (``pairs.lights``).
     """
@@ -308,7 +309,7 @@ class SmoothPairInterpolator:
         if not isinstance(sampling, Sampling):
             raise SamplingError(f"SmoothPairInterpolator needs a Sampling, got {type(sampling).__name__}")
         self.sampling = sampling
-        self.pairs = PairInterpolator(sampling)
+        self.pairs: PairInterpolator = pair_interpolator(sampling)
         self.lights: list[SmoothHemisphere] = []
         for s, hemi in enumerate(self.pairs.lights):
             views = np.flatnonzero(self.pairs.view_light_set == s)
@@ -326,6 +327,36 @@ class SmoothPairInterpolator:
         nl = max(len(h) for h in self.lights)
         return nl if len(self.pairs.view_rows) == 1 else 3 * nl
 
+    def _groups(self, light, view):
+        """The queries by (view slot, measured view): ``(a, j, sel, w)`` with ``w`` (len(sel), d_j) the
+        light weights over view j's lights times the view weight: the one loop that :meth:`weights`
+        and :meth:`apply` share.
+
+        Returns
+        -------
+        q : int
+            The number of queries.
+        slots : int
+            View slots per query (1 for a single-view sampling, else 3).
+        groups : list of (int, int, ndarray, ndarray)
+        """
+        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
+                                          np.asarray(view, dtype=np.float64))
+        light = light.reshape(-1, 3)
+        view = view.reshape(-1, 3)
+        if len(self.pairs.view_rows) == 1:
+            vi = np.zeros((len(light), 1), dtype=np.int64)
+            vw = np.ones((len(light), 1))
+        else:
+            vi, vw = self.pairs.views.weights(view)
+        groups = []
+        for a in range(vi.shape[1]):
+            for j in np.unique(vi[:, a][vw[:, a] > 0]):
+                sel = np.flatnonzero((vi[:, a] == j) & (vw[:, a] > 0))
+                w = self.lights[self.pairs.view_light_set[j]].weights(light[sel])
+                groups.append((a, int(j), sel, vw[sel, a, None] * w))
+        return len(light), vi.shape[1], groups
+
     def weights(self, light, view) -> tuple[np.ndarray, np.ndarray]:
         """Rows and weights of query pairs (the form of :meth:`PairInterpolator.weights`).
 
@@ -342,61 +373,44 @@ class SmoothPairInterpolator:
             Summing to 1 per query; a smooth light set's weights may be
             negative.
         """
-        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
-                                          np.asarray(view, dtype=np.float64))
-        shape = light.shape[:-1]
-        light = light.reshape(-1, 3)
-        view = view.reshape(-1, 3)
+        shape = np.broadcast_shapes(np.shape(light)[:-1], np.shape(view)[:-1])
+        q, slots, groups = self._groups(light, view)
         nl = max(len(h) for h in self.lights)
-        slots = 1 if len(self.pairs.view_rows) == 1 else 3
-        rows = np.zeros((len(light), slots * nl), dtype=np.int64)
-        weight = np.zeros((len(light), slots * nl))
-        if slots == 1:
-            vi = np.zeros((len(light), 1), dtype=np.int64)
-            vw = np.ones((len(light), 1))
-        else:
-            vi, vw = self.pairs.views.weights(view)
-        for a in range(slots):
-            for j in np.unique(vi[:, a][vw[:, a] > 0]):
-                sel = np.flatnonzero((vi[:, a] == j) & (vw[:, a] > 0))
-                r = self.pairs.view_rows[j]
-                w = self.lights[self.pairs.view_light_set[j]].weights(light[sel])
-                rows[sel, a * nl : a * nl + len(r)] = r
-                weight[sel, a * nl : a * nl + len(r)] = vw[sel, a, None] * w
+        rows = np.zeros((q, slots * nl), dtype=np.int64)
+        weight = np.zeros((q, slots * nl))
+        for a, j, sel, w in groups:
+            r = self.pairs.view_rows[j]
+            rows[sel, a * nl : a * nl + len(r)] = r
+            weight[sel, a * nl : a * nl + len(r)] = w
         return rows.reshape(shape + (slots * nl,)), weight.reshape(shape + (slots * nl,))
 
-    def apply(self, F: np.ndarray, light, view) -> np.ndarray:
-        """Interpolated rows of a matrix over the sampling: ``sum_a w_a F[row_a]``, by view groups.
+    def apply(self, F, light, view):
+        """Interpolated rows of matrices over the sampling: ``sum_a w_a F[row_a]``, by view groups.
 
         Parameters
         ----------
-        F : ndarray, shape (n, r)
-            One value row per sampling row (e.g. ``U[:, :r]`` of a channel).
+        F : ndarray, shape (n, r), or list of them
+            One value row per sampling row (e.g. ``U[:, :r]`` of a channel);
+            a list is interpolated with one computation of the weights (e.g.
+            every channel of a model).
         light, view : array_like, shape (q, 3)
 
         Returns
         -------
-        ndarray, shape (q, r), float64
+        ndarray, shape (q, r), float64, or list of them (as F)
             Equal to ``einsum('qa,qar->qr', w, F[rows])`` with the weights of
             :meth:`weights`, computed as one (q_j, d) x (d, r) product per
             distinct view, without the (q, a, r) gather.
         """
-        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
-                                          np.asarray(view, dtype=np.float64))
-        light = light.reshape(-1, 3)
-        view = view.reshape(-1, 3)
-        out = np.zeros((len(light), F.shape[1]))
-        if len(self.pairs.view_rows) == 1:
-            vi = np.zeros((len(light), 1), dtype=np.int64)
-            vw = np.ones((len(light), 1))
-        else:
-            vi, vw = self.pairs.views.weights(view)
-        for a in range(vi.shape[1]):
-            for j in np.unique(vi[:, a][vw[:, a] > 0]):
-                sel = np.flatnonzero((vi[:, a] == j) & (vw[:, a] > 0))
-                w = self.lights[self.pairs.view_light_set[j]].weights(light[sel])
-                out[sel] += vw[sel, a, None] * (w @ F[self.pairs.view_rows[j]].astype(np.float64))
-        return out
+        many = isinstance(F, (list, tuple))
+        Fs = list(F) if many else [F]
+        q, _, groups = self._groups(light, view)
+        outs = [np.zeros((q, f.shape[1])) for f in Fs]
+        for _, j, sel, w in groups:
+            rows = self.pairs.view_rows[j]
+            for f, out in zip(Fs, outs):
+                out[sel] += w @ f[rows].astype(np.float64)
+        return outs if many else outs[0]
 
     def to_dict(self) -> dict:
         """Everything a client needs to recompute :meth:`weights` (JSON-ready)."""

@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import SamplingError
 from ..sampling import Sampling
 
-__all__ = ["project", "HemisphereInterpolator", "PairInterpolator"]
+__all__ = ["project", "HemisphereInterpolator", "PairInterpolator", "pair_interpolator"]
 
 #: Directions closer than this (in the projected plane, radians) count as one.
 _SAME = 1e-9
@@ -330,3 +330,8 @@ class PairInterpolator:
             "view_light_set": self.view_light_set.tolist(),
             "view_rows": [r.tolist() for r in self.view_rows],
         }
+
+
+def pair_interpolator(sampling: Sampling) -> PairInterpolator:
+    """The (cached) :class:`PairInterpolator` of a sampling: triangulated once per sampling."""
+    return sampling.cached("render.PairInterpolator", lambda: PairInterpolator(sampling))

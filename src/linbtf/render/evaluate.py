@@ -28,6 +28,8 @@ divided out here.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from ..btf import Btf
@@ -35,23 +37,17 @@ from ..color import decode_rgb
 from ..errors import ShapeError
 from ..model import LinearModel
 from .angular import SmoothPairInterpolator
-from .directions import PairInterpolator
+from .directions import pair_interpolator
 
-__all__ = ["pair_interpolator", "smooth_interpolator", "direction_weights", "evaluate", "evaluate_rows", "texture",
-           "METHODS"]
+__all__ = ["smooth_interpolator", "direction_weights", "evaluate", "evaluate_rows", "texture", "METHODS"]
 
 #: How directions between the measured ones are treated.
 METHODS = ("interpolate", "nearest", "smooth")
 
-_CACHE_KEY = "render.PairInterpolator"
-_SMOOTH_KEY = "_linbtf_smooth_interpolator"
 #: Columns of a raw BTF that choose its smoother (evenly spread texels).
 _SMOOTH_COLUMNS = 4096
-
-
-def pair_interpolator(sampling) -> PairInterpolator:
-    """The (cached) :class:`PairInterpolator` of a sampling: triangulated once per sampling."""
-    return sampling.cached(_CACHE_KEY, lambda: PairInterpolator(sampling))
+#: Each model's or BTF's smoother, chosen once and dropped with the object.
+_SMOOTH_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def smooth_interpolator(source) -> SmoothPairInterpolator:
@@ -63,7 +59,7 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
     columns of every channel. Computed once per object and kept on it.
     """
     source = _source(source)
-    cached = source.__dict__.get(_SMOOTH_KEY)
+    cached = _SMOOTH_CACHE.get(source)
     if cached is not None:
         return cached
     if isinstance(source, LinearModel):
@@ -76,9 +72,11 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
         cols = np.unique(np.linspace(0, m - 1, min(m, _SMOOTH_COLUMNS)).round().astype(np.int64))
 
         def values(rows):
-            return [np.asarray(source.data[c][rows][:, cols], dtype=np.float64) for c in range(source.data.shape[0])]
+            # Only the chosen columns of the view's rows are read (np.ix_), not the rows whole.
+            return [np.asarray(source.data[c][np.ix_(rows, cols)], dtype=np.float64)
+                    for c in range(source.data.shape[0])]
     interp = SmoothPairInterpolator(source.sampling, values)
-    source.__dict__[_SMOOTH_KEY] = interp
+    _SMOOTH_CACHE[source] = interp
     return interp
 
 
@@ -115,10 +113,7 @@ def direction_weights(source, light, view, *, method: str = "interpolate") -> tu
     weight : ndarray, shape (..., a), float64
         Summing to 1 per query.
     """
-    return _rows(_source(source), light, view, method)
-
-
-def _rows(source, light, view, method: str):
+    source = _source(source)
     if method not in METHODS:
         raise ShapeError(f"method must be one of {METHODS}, got {method!r}")
     if method == "smooth":
@@ -169,24 +164,30 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     texels = _check_texels(source, np.broadcast_to(texels, shape).reshape(-1))
     values = np.empty((len(texels), _n_channels(source)), dtype=np.float64)
     step = 1 << 15  # the (q, 9, r) gather of basis rows stays a few tens of MB
-    if method == "smooth" and isinstance(source, LinearModel):
-        # Dense weights: one (q_j, d) x (d, r) product per view instead of the (q, a, r) gather.
-        interp = smooth_interpolator(source)
-        for lo in range(0, len(texels), step):
-            sl = slice(lo, lo + step)
-            for c, name in enumerate(source.channel_names):
-                cm = source.channels[name]
-                r = _rank(source, rank, name)
-                u = interp.apply(cm.U[:, :r], light[sl], view[sl])
-                values[sl, c] = np.einsum("qk,qk->q", u, cm.V[texels[sl], :r] * cm.S[:r])
-        return _decode(source, values).reshape(shape + (3,))
-    if method == "smooth":
-        step = max(1, (1 << 22) // smooth_interpolator(source).width)
+    smooth_model = method == "smooth" and isinstance(source, LinearModel)
+    if method == "smooth" and not smooth_model:
+        step = max(1, (1 << 22) // smooth_interpolator(source).width)  # dense (q, a) gathers of a BTF
     for lo in range(0, len(texels), step):
         sl = slice(lo, lo + step)
-        rows, w = _rows(source, light[sl], view[sl], method)
-        values[sl] = _channel_values(source, rows, w, texels[sl], rank)
+        if smooth_model:
+            values[sl] = _smooth_model_values(source, light[sl], view[sl], texels[sl], rank)
+        else:
+            rows, w = direction_weights(source, light[sl], view[sl], method=method)
+            values[sl] = _channel_values(source, rows, w, texels[sl], rank)
     return _decode(source, values).reshape(shape + (3,))
+
+
+def _smooth_model_values(model: LinearModel, light, view, texels: np.ndarray, rank) -> np.ndarray:
+    """(q, C) channel values of a model under the smooth method: every channel's basis rows from one
+    computation of the dense weights, as one (q_j, d) x (d, r) product per view (no (q, a, r) gather)."""
+    names = model.channel_names
+    ranks = [_rank(model, rank, name) for name in names]
+    us = smooth_interpolator(model).apply([model.channels[n].U[:, :r] for n, r in zip(names, ranks)], light, view)
+    out = np.empty((len(texels), len(names)))
+    for c, (name, r, u) in enumerate(zip(names, ranks, us)):
+        cm = model.channels[name]
+        out[:, c] = np.einsum("qk,qk->q", u, cm.V[texels, :r] * cm.S[:r])
+    return out
 
 
 def evaluate_rows(source, rows, weight, texels, *, rank: int | None = None) -> np.ndarray:
@@ -286,7 +287,7 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
     view = np.asarray(view, dtype=np.float64)
     if light.shape != (3,) or view.shape != (3,):
         raise ShapeError(f"texture takes one light and one view of shape (3,), got {light.shape}, {view.shape}")
-    rows, w = _rows(source, light[None], view[None], method)
+    rows, w = direction_weights(source, light[None], view[None], method=method)
     rows, w = rows[0], w[0]
     h, wd = source.shape
     if isinstance(source, LinearModel):

@@ -39,7 +39,7 @@ from ..color import RGB_TO_YUV, decode_rgb
 from ..errors import ArgumentError
 from ..model import LinearModel
 from .directions import project
-from .evaluate import pair_interpolator
+from .directions import pair_interpolator
 
 __all__ = ["LobeSampler", "mean_luminance"]
 

@@ -116,7 +116,8 @@ import numpy as np
 from ..btf import Btf, cosine_in_data
 from ..errors import LinbtfError
 from ..model import LinearModel
-from .evaluate import METHODS, evaluate, evaluate_rows, pair_interpolator, smooth_interpolator
+from .directions import pair_interpolator
+from .evaluate import METHODS, evaluate, evaluate_rows, smooth_interpolator
 from .importance import DEFAULT_MIX, LobeSampler
 
 __all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
