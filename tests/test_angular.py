@@ -441,6 +441,22 @@ class TestSmoothPairInterpolator:
             SmoothPairInterpolator(np.zeros((4, 3)), sigma=0.3, lam=0.1)
 
 
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def test_apply_of_a_list_equals_apply_of_each(ubo_pairs):
+    # The list form (a model's channels sharing one computation of the weights) against one call per matrix.
+    rng = np.random.default_rng(11)
+    Fs = [rng.normal(size=(ubo_pairs.sampling.n, r)) for r in (5, 2, 1)]
+    lq = _unit(rng.normal(size=(20, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    vq = _unit(rng.normal(size=(20, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    together = ubo_pairs.apply(Fs, lq, vq)
+    assert isinstance(together, list) and len(together) == 3
+    for F, got in zip(Fs, together):
+        np.testing.assert_array_equal(got, ubo_pairs.apply(F, lq, vq))
+
+
 # --- 7. evaluate / texture with method="smooth" -------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -576,3 +592,29 @@ class TestErrors:
         _, model = wood
         with pytest.raises(ShapeError):
             texture(model, [0, 0, 1.0], [0, 0, 1.0], method="rbf")
+
+
+def test_mitsuba_material_smooth_eval(wood):
+    # Material.eval (NumPy, no Mitsuba needed) with method="smooth": the colour through the dense weights of
+    # direction_weights and the light cosine interpolated with the same weights in log (ubo2014), computed
+    # here from the weights, not through SmoothPairInterpolator.apply as the material does.
+    from linbtf.render import direction_weights
+    from linbtf.render.mitsuba import Material
+
+    _, model = wood
+    rng = np.random.default_rng(5)
+    lq = _unit(rng.normal(size=(12, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    vq = _unit(rng.normal(size=(12, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    uv = rng.random((12, 2))
+    cos_out = lq[:, 2]
+    included = Material(model, method="smooth", sampler="cosine", cosine="included")
+    excluded = Material(model, method="smooth", sampler="cosine", cosine="excluded")
+    texels = included.texels(uv)
+    rgb = np.stack([evaluate(model, lq[i], vq[i], texels[i], method="smooth") for i in range(12)])
+    np.testing.assert_allclose(excluded.eval(lq, vq, uv, cos_out), rgb * cos_out[:, None], rtol=1e-12, atol=0)
+    rows, w = direction_weights(model, lq, vq, method="smooth")
+    c = np.exp(np.einsum("qa,qa->q", w, np.log(np.clip(model.sampling.light[:, 2], 1e-6, None))[rows]))
+    np.testing.assert_allclose(included.eval(lq, vq, uv, cos_out), rgb * (cos_out / c)[:, None], rtol=1e-9, atol=0)
+    # Control: the barycentric material gives other values at these unmeasured pairs.
+    bary = Material(model, method="interpolate", sampler="cosine", cosine="included")
+    assert np.abs(bary.eval(lq, vq, uv, cos_out) - included.eval(lq, vq, uv, cos_out)).max() > 1e-6
