@@ -24,3 +24,18 @@ def wood_small(small_sampling):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def channel_basis_files(tmp_path):
+    """A function writing each channel of a model as a basis file (``b0.npz``, ``b1.npz``, ... in ``tmp_path``),
+    the one basis per channel that ``linbtf sparse reconstruct --basis`` takes; it returns their paths."""
+    from linbtf.basis import Basis
+
+    def write(model) -> list:
+        paths = [tmp_path / f"b{i}.npz" for i in range(len(model.channels))]
+        for path, (ch, cm) in zip(paths, model.channels.items()):
+            linbtf.io.write(path, Basis(cm.U, cm.S, model.sampling, channel=ch, meta={"name": ch}))
+        return paths
+
+    return write

@@ -9,7 +9,6 @@ import pytest
 
 import linbtf
 from linbtf import io
-from linbtf.basis import Basis
 from linbtf.color import ROUNDING_EPS, convert, rounding_floor
 from linbtf.errors import ColorError
 from linbtf.workflows import compare
@@ -50,14 +49,10 @@ def test_rgb_ubo2014_rgb_round_trip_gives_no_negative(wood_small):
     assert raw.min() < 0 and -raw.min() <= ROUNDING_EPS * EPS32 * float(np.abs(raw).max())
 
 
-def test_sparse_reconstruct_measured_whole_rgb_with_black(tmp_path, wood_small, capsys):
+def test_sparse_reconstruct_measured_whole_rgb_with_black(tmp_path, wood_small, capsys, channel_basis_files):
     from linbtf.cli import main
 
-    model = linbtf.fit(wood_small, 12, method="exact")
-    paths = []
-    for i, (ch, cm) in enumerate(model.channels.items()):
-        paths.append(tmp_path / f"b{i}.npz")
-        io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, channel=ch, meta={"name": ch}))
+    paths = channel_basis_files(linbtf.fit(wood_small, 12, method="exact"))
     whole = _black_rgb(wood_small)
     io.write(tmp_path / "whole.npz", whole)
     plan = tmp_path / "p.json"

@@ -426,15 +426,12 @@ def test_plan_below_the_basis_size(small_sampling):
     assert g.k == min(12, g.chosen)
 
 
-def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys):
+def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys, channel_basis_files):
     from linbtf import io
     from linbtf.cli import main
 
     model = linbtf.fit(wood_small, 12, method="exact")
-    paths = []
-    for i, (ch, cm) in enumerate(model.channels.items()):
-        paths.append(tmp_path / f"b{i}.npz")
-        io.write(paths[-1], Basis(cm.U, cm.S, wood_small.sampling, channel=ch, meta={"name": ch}))
+    paths = channel_basis_files(model)
     target = model.reconstruct()
     io.write(tmp_path / "full.npz", target)
     plan = tmp_path / "p.json"

@@ -4,6 +4,7 @@ before the work starts, and the options every verb shares (``--force``, ``--json
 from __future__ import annotations
 
 from ..errors import ArgumentError
+from ..io.files import EXTENSIONS
 
 
 def read_btf(path):
@@ -30,6 +31,10 @@ def read_basis(path):
     if not isinstance(obj, Basis):
         raise ArgumentError(f"{path} holds a {type(obj).__name__}, not a basis")
     return obj
+
+
+#: The containers a verb writes a BTF or a model as: the extensions :func:`linbtf.io.write` knows.
+BTF_SUFFIXES = tuple(EXTENSIONS)
 
 #: The options whose values are directions (``THETA,PHI`` or ``X,Y,Z``), in every verb that has them. Their
 #: values may begin with a minus sign (``--light -0.1,0.2,0.97``, ``--view -30,0``), which argparse would take
@@ -116,16 +121,6 @@ def parse_direction(text: str, what: str, *, index: bool = True):
         return v / np.linalg.norm(v)
     raise ArgumentError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
                         "(not all zero)")
-
-
-def direction_angles(v) -> tuple[float, float]:
-    """(theta, phi) in degrees of a unit vector (:func:`parse_direction`'s), theta in [0, 90]."""
-    import numpy as np
-
-    from ..sampling import cartesian_to_spherical
-
-    theta, phi = cartesian_to_spherical(np.asarray(v, dtype=np.float64))
-    return float(np.rad2deg(theta)), float(np.rad2deg(phi))
 
 
 def add_encoding_option(parser, *inputs: str) -> None:

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ._common import (add_force, check_output, non_negative_int, positive_int, read_basis,
-                      read_btf, renamed_option)
+from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, non_negative_int,
+                      positive_int, read_basis, read_btf, renamed_option)
 
 
 def _cmd_basis_train(args) -> int:
@@ -39,7 +39,7 @@ def _cmd_basis_project(args) -> int:
     from .. import io
 
     if args.output:
-        check_output(args.output, what="a model", suffixes=(".npz", ".zarr", ".btf"), force=args.force,
+        check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force,
                      inputs=[args.file, args.basis])
     basis = read_basis(args.basis)
     if args.basis_size:
@@ -184,8 +184,6 @@ def _cmd_experiment_patches(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ._common import add_encoding_option
-
     b = sub.add_parser("basis", help="common bases: train one, project a BTF onto one")
     bsub = b.add_subparsers(dest="basis_verb", metavar="ACTION", required=True)
     bt = bsub.add_parser("train", help="train a class or global basis from BTF files or Zarr stores")

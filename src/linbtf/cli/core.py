@@ -8,10 +8,8 @@ import time
 from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
-from ._common import add_force, add_report_options, check_output, non_negative_int, positive_int
-
-#: The containers a BTF or a model is written as (by the extension).
-BTF_SUFFIXES = (".npz", ".zarr", ".btf")
+from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, add_report_options, check_output,
+                      non_negative_int, positive_int, read_btf)
 
 
 def _cmd_demo(args) -> int:
@@ -74,7 +72,6 @@ def _fit_data(path):
 
 def _cmd_fit(args) -> int:
     """``linbtf fit``: in memory or out of core, chosen by the data's size against ``--memory``."""
-    from . import _common
     from ..scale.source import memory_budget
 
     if args.output:
@@ -101,16 +98,16 @@ def _cmd_fit(args) -> int:
     from .. import io
     from ..model import fit
 
-    btf = _common.read_btf(args.file)
+    if args.color_model == "auto" and args.channel:
+        # before the read: a refusal of the options alone costs nothing
+        raise ArgumentError(f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
+                          "the model is not known yet (name one: rgb, yuv, ubo2014)")
+    btf = read_btf(args.file)
     t0 = time.perf_counter()
     choice = None
-    color_model = args.color_model or "ubo2014"
+    color_model = args.color_model
     if color_model == "auto":
         from ..workflows.evaluate import choose_color_model
-
-        if args.channel:
-            raise ArgumentError(f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
-                              "the model is not known yet (name one: rgb, yuv, ubo2014)")
 
         choice = choose_color_model(btf, args.rank, fit_method=args.method)
         color_model = choice["chosen"]
@@ -150,8 +147,6 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
 
 def _refuse_what_fit_cannot_read(path) -> None:
     """The inputs ``fit`` cannot take, with the verb that leads on: photographs, models."""
-    from pathlib import Path
-
     from ..io.photographs import detect_layout
     from ..io.store import is_store
 
@@ -194,10 +189,10 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
 
         with cluster(scheduler=args.scheduler, workers=args.workers) as client:
             model = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                              method=args.method, color_model=args.color_model or "ubo2014")
+                              method=args.method, color_model=args.color_model)
     else:
         model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
-                          color_model=args.color_model or "ubo2014",
+                          color_model=args.color_model,
                           checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
                           progress=not args.quiet, backend=args.backend)
     seconds = time.perf_counter() - t0
@@ -242,7 +237,6 @@ def _cmd_sampling(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ._common import add_encoding_option
     from ..sampling import PRESET_ALIASES, PRESETS
     from ..synth import KINDS
 
@@ -273,7 +267,7 @@ def register(sub) -> None:
                                 "else out of core (a store or .btf)")
     f.add_argument("--rank", type=int, required=True, help="components per channel")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
-    f.add_argument("--color-model", default=None, choices=("rgb", "yuv", "ubo2014", "auto"),
+    f.add_argument("--color-model", default="ubo2014", choices=("rgb", "yuv", "ubo2014", "auto"),
                    help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
                         "predicts held-out directions best (mean relative error in linear RGB; every 5th row held "
                         "out, each row in turn below 20 rows), recorded in the model's meta")

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
-import sys
+from pathlib import Path
+
+from ..errors import ArgumentError
+from ._common import BTF_SUFFIXES, add_encoding_option, add_force, check_output
 
 
 def _summary(obj) -> dict:
@@ -72,8 +75,6 @@ def _cmd_info(args) -> int:
 
     fmt = io.detect(args.file)
     if args.check and fmt != "btf":
-        from ..errors import ArgumentError
-
         raise ArgumentError(f"{args.file}: --check reads the factors of a .btf file; this is a {fmt} container "
                           "(its values are checked when read)")
     if fmt == "btf":
@@ -115,17 +116,11 @@ CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "ima
 
 def _cmd_convert(args) -> int:
     from .. import io
-    from ..errors import ArgumentError
-
-    fmt = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}[args.format] if args.format else None
-    from pathlib import Path
-
     from ..io.files import EXTENSIONS
 
-    from ._common import check_output
-
+    fmt = EXTENSIONS[args.format] if args.format else None
     # --format names the container, so any extension goes with it; without it the extension decides.
-    check_output(args.output, what="a converted file", suffixes=None if fmt else tuple(EXTENSIONS),
+    check_output(args.output, what="a converted file", suffixes=None if fmt else BTF_SUFFIXES,
                  force=args.force, option=None, inputs=[args.input])
     target = fmt or EXTENSIONS.get(Path(args.output).suffix.lower())
     if target != "dfmf" and (args.dtype is not None or args.color_model is not None):
@@ -133,9 +128,10 @@ def _cmd_convert(args) -> int:
                           "colour model of its fit); this output stores the values as they are")
     out = io.convert(args.input, args.output, format=fmt, rank=args.rank, dtype=args.dtype or "half",
                      color_model=args.color_model, progress=not args.quiet)
-    container = CONTAINER_NAMES.get(io.detect(out), io.detect(out))
+    written = io.detect(out)
+    container = CONTAINER_NAMES.get(written, written)
     if args.json:
-        print(json.dumps({"input": str(args.input), "output": str(out), "format": io.detect(out),
+        print(json.dumps({"input": str(args.input), "output": str(out), "format": written,
                           "container": container}))
     else:
         print(f"wrote {out} ({container})")
@@ -144,9 +140,6 @@ def _cmd_convert(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ._common import add_force
-
-    from ._common import add_encoding_option
     i = sub.add_parser("info", help="describe a BTF, model or basis file: header, sampling, sizes, "
                        "colour model, components")
     i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
@@ -159,7 +152,7 @@ def register(sub) -> None:
     c = sub.add_parser("convert", help="convert between .btf, .npz, .zarr and image sets (by OUT's extension)")
     c.add_argument("input", help="any readable file: .btf, .npz, .zarr, image set")
     c.add_argument("output", help="*.btf (DFMF), *.npz or *.zarr")
-    c.add_argument("--format", choices=[".npz", ".zarr", ".btf"], help="the output container, instead of "
+    c.add_argument("--format", choices=BTF_SUFFIXES, help="the output container, instead of "
                    "OUT's extension (default: by the extension)")
     c.add_argument("--rank", type=int, help="components per channel when fitting a raw BTF to .btf "
                    "(default: full rank where min(n, m) <= 1024) or truncating a model")

@@ -10,7 +10,6 @@ with a basis (``--denoise auto`` by default).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -18,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ColorError, FormatError, SamplingError, ShapeError
-from ._common import (add_force, check_output, emit, non_negative_int, positive_float, positive_int, read_basis,
-                      read_btf)
+from ._common import (add_encoding_option, add_force, check_output, emit, non_negative_int, positive_float,
+                      positive_int, read_basis, read_btf)
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
 
@@ -209,7 +208,6 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add the ``multiplex`` verb and its sub-verbs."""
-    from ._common import add_encoding_option
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
 

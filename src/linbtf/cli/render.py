@@ -6,14 +6,17 @@ import sys
 import time
 
 from ..errors import ArgumentError
-from ._common import add_force, add_report_options, check_output, emit
+from ._common import add_encoding_option, add_force, add_report_options, check_output, emit, parse_direction
 
 
 def _angles(text: str, what: str) -> tuple[float, float]:
-    """(theta, phi) in degrees of a direction option, by the CLI's one direction parser."""
-    from ._common import direction_angles, parse_direction
+    """(theta, phi) in degrees, theta in [0, 90], of a direction option, by the CLI's one direction parser."""
+    import numpy as np
 
-    return direction_angles(parse_direction(text, what, index=False))
+    from ..sampling import cartesian_to_spherical
+
+    theta, phi = cartesian_to_spherical(parse_direction(text, what, index=False))
+    return float(np.rad2deg(theta)), float(np.rad2deg(phi))
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -27,8 +30,6 @@ def _resolution(text: str) -> tuple[int, int]:
 
 
 def _cmd_render(args) -> int:
-    from pathlib import Path
-
     from ..render import scenes
     from ..render.mitsuba import load_material
 
@@ -67,7 +68,7 @@ def _cmd_render(args) -> int:
 
 def register(sub) -> None:
     """Add ``render`` to the ``linbtf`` sub-parsers."""
-    from ._common import add_encoding_option
+    from ..render.evaluate import METHODS
     from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS, SAMPLERS
     from ..render.scenes import SCENES
 
@@ -92,7 +93,7 @@ def register(sub) -> None:
     r.add_argument("--scale", type=float, default=1.0, help="texture tiling: texel of frac(uv * SCALE) (default 1)")
     r.add_argument("--cosine", choices=COSINE_OPTIONS, default="auto", help="whether the data includes the "
                    "light's cosine (default auto: the file's cosine_in_data, else included)")
-    r.add_argument("--method", choices=("interpolate", "nearest", "smooth"), default="interpolate",
+    r.add_argument("--method", choices=METHODS, default="interpolate",
                    help="direction interpolation: interpolate (barycentric), nearest, or smooth (the continuous "
                    "angular model, linbtf.render.angular) (default interpolate)")
     r.add_argument("--sampler", choices=SAMPLERS, default="lobes", help="BSDF sampling: a mixture with the "

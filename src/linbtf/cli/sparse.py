@@ -12,7 +12,8 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError, RankError, SamplingError
-from ._common import add_force, check_output, emit, non_negative_int, positive_int, read_basis, read_btf
+from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, emit, non_negative_int, positive_int,
+                      read_basis, read_btf)
 
 
 def _lam(text: str):
@@ -74,7 +75,7 @@ def _cmd_reconstruct(args) -> int:
         raise ArgumentError(f"--lam applies to --method tikhonov only, not {args.method}")
     if args.basis_size is not None and args.method != "pinv":
         raise ArgumentError(f"--basis-size applies to --method pinv only, not {args.method}")
-    check_output(args.output, what="the reconstructed BTF", suffixes=(".npz", ".zarr", ".btf"), force=args.force,
+    check_output(args.output, what="the reconstructed BTF", suffixes=BTF_SUFFIXES, force=args.force,
                  inputs=[args.plan, args.measured, *args.basis])
     bases = {}
     for f in args.basis:
@@ -121,9 +122,8 @@ def _cmd_reconstruct(args) -> int:
         lines.append("relative error against the whole BTF given: "
                      + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
         # The measures of `linbtf compare` too (PSNR, RMSE of log Y), on the channels reconstructed.
-        from ..workflows import compare
-
         from ..btf import Btf
+        from ..workflows import compare
 
         same = Btf(ref.data[[ref.channel_index(c) for c in out.channels]], ref.sampling, ref.shape,
                    channels=out.channels, color_model=out.color_model, name=ref.name)
@@ -165,7 +165,6 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add ``linbtf sparse plan|reconstruct``."""
-    from ._common import add_encoding_option
     from ..acquisition.baselines import BASELINES
     from ..acquisition.selection import SELECT_METHODS
 

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import add_force, add_report_options, check_output, emit
+from ._common import add_encoding_option, add_force, add_report_options, check_output, emit, read_btf
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
@@ -41,11 +41,7 @@ def _cmd_view(args) -> int:
         return 0
     from ..view import write_viewer
 
-    reference = None
-    if args.reference:
-        from ._common import read_btf
-
-        reference = read_btf(args.reference)
+    reference = read_btf(args.reference) if args.reference else None
     index, packed = write_viewer(source, out, rank=args.rank, precision=args.precision or "u16",
                                  reference=reference, presets=24 if args.presets is None else args.presets)
     sizes = packed.bytes_per_texel()
@@ -66,7 +62,6 @@ def _cmd_view(args) -> int:
 
 def register(sub) -> None:
     """Add the ``view`` verb to the ``linbtf`` sub-parsers."""
-    from ._common import add_encoding_option
     v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
                        "from disk), or with --format relight the Relight web format for OpenLIME")
     v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")

@@ -5,16 +5,15 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 from ..errors import ArgumentError
+from ._common import add_encoding_option, add_force, add_report_options, check_output, parse_direction
 
 
 def _cmd_import(args) -> int:
     from .. import io
     from ..io.photographs import import_photographs
-    from ._common import check_output, parse_direction
-
-    from pathlib import Path
 
     folder = Path(args.folder)
     if not folder.exists():
@@ -26,9 +25,8 @@ def _cmd_import(args) -> int:
                             "holds a fitted model: linbtf convert OUT.npz MODEL.btf --rank K)")
     check_output(args.output, what="the imported BTF", suffixes=(".npz", ".zarr"), force=args.force)
     view = parse_direction(args.view, "--view", index=False) if args.view else None
-    encoding = "srgb" if args.srgb else "linear" if args.linear else args.encoding
     btf = import_photographs(args.folder, lights=args.lights, intensities=args.intensities, mask=args.mask,
-                             view=view, encoding=encoding, object=args.object, progress=not args.quiet)
+                             view=view, encoding=args.encoding, object=args.object, progress=not args.quiet)
     out = io.write(args.output, btf)
     m = btf.meta
     info = {"folder": str(args.folder), "output": str(out), "layout": m["layout"], "name": btf.name,
@@ -49,11 +47,8 @@ def _cmd_import(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from pathlib import Path
-
     from ..workflows import export
     from ..workflows.export import IMAGE_FORMATS
-    from ._common import check_output, parse_direction
 
     # img.png / img.exr is one image; any other name is a folder of them (export's own rule).
     one = Path(args.output).suffix.lower() in IMAGE_FORMATS
@@ -77,7 +72,6 @@ def _cmd_export(args) -> int:
 
 def _cmd_compare(args) -> int:
     from ..workflows import compare
-    from ._common import check_output
 
     if args.output:
         check_output(args.output, what="the error maps", folder=True, force=args.force,
@@ -99,10 +93,9 @@ def _cmd_compare(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    from ._common import add_force, add_report_options
-
     from ..io.imagesets import ENCODING_CHOICES
-    from ._common import add_encoding_option
+    from ..render.evaluate import METHODS
+
     i = sub.add_parser("import", help="multi-light photographs (RTI .lp, photometric stereo, psm, several views) "
                        "to a BTF file",
                        description="Read a folder of photographs into a BTF (.npz or .zarr). Layouts: an RTI .lp "
@@ -128,8 +121,9 @@ def register(sub) -> None:
                      "ones, the convention of photometric-stereo captures), srgb, gamma2.2 (a pure power, as "
                      "other BTF tools read 8-bit images: darker in the shadows, 28%% at code 32), or linear "
                      "(codes / max)")
-    enc.add_argument("--srgb", action="store_true", help="the same as --encoding srgb")
-    enc.add_argument("--linear", action="store_true", help="the same as --encoding linear")
+    enc.add_argument("--srgb", action="store_const", dest="encoding", const="srgb", help="the same as --encoding srgb")
+    enc.add_argument("--linear", action="store_const", dest="encoding", const="linear",
+                     help="the same as --encoding linear")
     i.add_argument("--json", action="store_true", help="print what was imported as JSON")
     i.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_force(i)
@@ -145,7 +139,7 @@ def register(sub) -> None:
     e.add_argument("-o", "--output", required=True, help="img.png, img.exr, or a folder (one image per light)")
     e.add_argument("--light", metavar="INDEX|THETA,PHI|X,Y,Z", help="light (default: index 0)")
     e.add_argument("--view", metavar="INDEX|THETA,PHI|X,Y,Z", help="view (default: index 0)")
-    e.add_argument("--method", choices=("interpolate", "nearest", "smooth"), default="interpolate",
+    e.add_argument("--method", choices=METHODS, default="interpolate",
                    help="directions between the measured ones: interpolate (barycentric over the 2-3 nearest), "
                    "nearest (the nearest measured pair) or smooth (the continuous angular model: a smooth function "
                    "of the light per view, chosen by leave-one-out) (default: interpolate); indices are always the "

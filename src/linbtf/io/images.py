@@ -82,10 +82,14 @@ def _read_png16(path, name: str, data: bytes | None) -> np.ndarray:
     return arr
 
 
-def _srgb_table(bits: int) -> np.ndarray:
-    """Lookup table of the decoded value of every integer code (exact, float64)."""
+#: The display curves of integer images: code / max (in [0, 1]) to linear.
+_CURVES = {"srgb": srgb_decode, "gamma2.2": lambda v: v ** GAMMA}
+
+
+def _code_table(bits: int, encoding: str) -> np.ndarray:
+    """Lookup table of the decoded value of every integer code under a curve of :data:`_CURVES` (exact, float64)."""
     top = (1 << bits) - 1
-    return srgb_decode(np.arange(top + 1, dtype=np.float64) / top)
+    return _CURVES[encoding](np.arange(top + 1, dtype=np.float64) / top)
 
 
 def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str | None = None,
@@ -178,11 +182,8 @@ def _decode_codes(arr: np.ndarray, bits: int, encoding: str) -> tuple[np.ndarray
     saturated = (codes == top).any(axis=2)
     if encoding == "auto":
         encoding = "srgb" if bits == 8 else "linear"
-    if encoding == "srgb":
-        rgb = _srgb_table(bits)[codes].astype(np.float32)
-    elif encoding == "gamma2.2":
-        table = (np.arange(top + 1, dtype=np.float64) / top) ** GAMMA
-        rgb = table[codes].astype(np.float32)
+    if encoding in _CURVES:
+        rgb = _code_table(bits, encoding)[codes].astype(np.float32)
     else:
         rgb = (codes / top).astype(np.float32)
     return rgb, saturated, f"{encoding}-{bits}bit"

@@ -206,7 +206,7 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
         raise FormatError(f"{path}: no {what}")
     if named is None:
         named = len(rows[0][1].split()) >= 4
-    dirs, names, kept = [], [], []
+    dirs, names = [], []
     for lineno, line in rows:
         parts = line.split()
         name = None
@@ -223,9 +223,8 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
             raise FormatError(f"{path}: line {lineno}: not three numbers: {line!r}") from None
         dirs.append(v)
         names.append(name)
-        kept.append((lineno, line))
-    rows = kept
-    missing = [i for i, n in enumerate(names) if exists is not None and named and not exists(n)]
+    checked = named and exists is not None
+    missing = [i for i, n in enumerate(names) if not exists(n)] if checked else []
     if count is not None and count != len(rows):
         skip = set(missing)
         keep = [i for i in range(len(rows)) if i not in skip]
@@ -235,7 +234,7 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
         dropped = "" if not missing else (
             f"; skipped {len(missing)} naming no file, first line {rows[missing[0]][0]} {names[missing[0]]!r}")
         warnings.warn(f"{path}: the first line says {count} {what} but {len(rows)} lines follow: read the "
-                      f"{len(keep)} lines" + (" whose files exist" if exists is not None and named else "")
+                      f"{len(keep)} lines" + (" whose files exist" if checked else "")
                       + dropped, InputRepairWarning, stacklevel=2)
         rows, dirs, names = [rows[i] for i in keep], [dirs[i] for i in keep], [names[i] for i in keep]
     elif missing:

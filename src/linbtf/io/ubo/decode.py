@@ -26,6 +26,7 @@ import numpy as np
 from ... import color
 from ...btf import Btf
 from ...errors import ArgumentError, ColorError, FormatError, NonFiniteError, ShapeError
+from ...linalg.kernels import small_svd, top_eigh
 from ...model import ChannelModel, LinearModel
 from . import layout
 from .layout import COLOR_MODEL_IDS, F32_MAX
@@ -226,7 +227,7 @@ def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None
     if leading is not None:
         a, s, b = leading
     else:
-        a, s, bt = np.linalg.svd(core)
+        a, s, bt = small_svd(core)
         b = bt.T
     if s.size and s[0] > F32_MAX:
         raise NonFiniteError(f"singular value {s[0]:.3g} beyond float32")
@@ -242,12 +243,8 @@ def _leading_svd(core: np.ndarray, rank: int):
     ``eps64 * (s_1 / s_rank)^2`` relative accuracy, below float32's where ``s_rank >= 1e-4 s_1``; a
     smaller (or zero) ``s_rank`` takes the full SVD instead.
     """
-    from scipy.linalg import eigh
-
-    k = core.shape[0]
-    w, b = eigh(core.T @ core, subset_by_index=[k - rank, k - 1])
-    w, b = w[::-1], b[:, ::-1]  # descending, as an SVD
-    s = np.sqrt(np.maximum(w, 0.0))
+    w, b = top_eigh(core.T @ core, rank)  # descending and >= 0, as an SVD's
+    s = np.sqrt(w)
     if not s.size or not s[-1] >= 1e-4 * s[0]:
         return None
     return (core @ b) / s, s, b
