@@ -10,7 +10,7 @@ import linbtf
 from linbtf.cli import main
 from linbtf.errors import FormatError
 from linbtf.color import srgb_decode
-from linbtf.io.photographs import import_photographs, read_directions
+from linbtf.io.photographs import import_photographs
 
 cv2 = pytest.importorskip("cv2")
 
