@@ -2,6 +2,7 @@
 and ``--encoding srgb|gamma2.2|linear`` on every verb that reads an image set (and ``import``)."""
 
 import io as _io
+import json
 import zipfile
 
 import numpy as np
@@ -112,9 +113,14 @@ def test_encoding_is_refused_where_no_image_set_is_read(tmp_path, capsys, small_
     assert main(["info", str(tmp_path / "x.npz"), "--encoding", "gamma2.2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--encoding applies to image sets" in err[0] and "x.npz" in err[0]
-    # Applied, it reaches info's reading of the set.
+    # Applied, it reaches info's reading of the set: the decoding info reports is the one asked for
+    # (control: the default decodes as sRGB).
     z = _zip(tmp_path / "ubo.zip", _codes())
+    capsys.readouterr()
     assert main(["info", str(z), "--encoding", "linear", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["encoding"] == "linear-8bit"
+    assert main(["info", str(z), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["encoding"] == "srgb-8bit"
 
 
 VERBS_READING_IMAGE_SETS = [("info",), ("convert",), ("fit",), ("export",), ("compare",), ("view",), ("render",),

@@ -94,7 +94,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.
             warnings.simplefilter("always", LinbtfWarning)
-            warnings.showwarning = _one_line_warnings(args.verb, warnings.showwarning)
+            warnings.showwarning = _one_line_warnings(verb, warnings.showwarning)
             with image_set_encoding(args):
                 status = args.func(args)
         sys.stdout.flush()  # inside the try: a pipe closed early fails here, not at interpreter exit
