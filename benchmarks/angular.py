@@ -13,10 +13,11 @@ Cases
     ``linbtf.synth.material`` leather on ``ubo2003`` and fabric on ``dome1`` (8 x 8 texels, seed 0),
     ``random:0.2`` of the (light, view) pairs held out. For time the samplings are cut to a subset of
     their views (every 8th of ubo2003's 81, every 19th of dome1's 151, all lights of each view):
-    building the smooth angular model costs ~1.7 s per view of 81 lights on this machine (its
-    leave-one-out choice; see the report), whatever the texel count. For these the model's
-    relative error at measured (training) pairs is reported beside the held-out one (target:
-    held-out <= 1.1 x measured).
+    rendering ``smooth`` costs its model's construction (the leave-one-out choice per view),
+    whatever the texel count: measured 2026-12-19 (a474a22, 2 shared cores), the held-out pairs of
+    one rank-9 fit took 0.4 s per view of the ubo2003 cut and 6.7 s per view of the dome1 cut.
+    For these the model's relative error at measured (training) pairs is reported beside the
+    held-out one (target: held-out <= 1.1 x measured).
 
 Methods (all on the same split, measured by :mod:`linbtf.workflows.evaluate`: PSNR in 8-bit
 sRGB, SSIM, bytes per pixel with the basis counted):
@@ -54,8 +55,8 @@ peer settings are the ones named in the issue.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -66,16 +67,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _machine  # noqa: E402
 
 import linbtf  # noqa: E402
-from linbtf import render  # noqa: E402
 from linbtf.color import srgb_decode, srgb_encode  # noqa: E402
-import linbtf.workflows.evaluate  # noqa: E402
-ev_mod = sys.modules["linbtf.workflows.evaluate"]
-from linbtf.workflows.evaluate import MethodResult, evaluate, parse_holdout  # noqa: E402
+from linbtf.workflows.evaluate import BASELINES, MethodResult, evaluate, parse_holdout  # noqa: E402
+
+# The scoring helpers are the workflow's private ones; by import_module because the package's
+# attribute ``linbtf.workflows.evaluate`` is the function, not the module.
+ev_mod = importlib.import_module("linbtf.workflows.evaluate")
 
 BUDGET = 108.0
 BUDGET_TOL = 1.10
 PCA_K = (9, 27)
-BASELINES = ("ptm", "hsh2", "hsh3", "nearest", "knn")
 PSM_OBJECTS = ("buddha", "cat", "gray", "horse", "owl", "rock")
 SYNTH = (("leather", "ubo2003", 8), ("fabric", "dome1", 19))
 SYNTH_SIZE = 8
@@ -91,7 +92,7 @@ def relight_sigma(lights: np.ndarray) -> float:
 
 def pca_rbf_predict(rgb, light, train, test, k):
     """(q, m, 3) linear RGB at the test lights; rgb (3, n, m) linear."""
-    enc = srgb_encode(np.clip(rgb[:, train].astype(np.float64), 0.0, 1.0))  # (3, s, m)
+    enc = srgb_encode(rgb[:, train])  # (3, s, m); srgb_encode clips to [0, 1] as an 8-bit image does
     s, m = train.size, rgb.shape[2]
     X = enc.reshape(3 * s, m).T  # (m, 3s): channel-major
     mu = X.mean(axis=0)
@@ -126,10 +127,9 @@ def run_pca_rbf(btf, holdout, seed=0):
             continue
         for test in parse_holdout(holdout, btf.n, seed=seed):
             train = np.setdiff1d(np.arange(btf.n), test)
-            ref = np.moveaxis(rgb[:, test], 0, -1).astype(np.float64)
             pred, kk = pca_rbf_predict(rgb, light, train, test, k)
             res.bytes_per_pixel = float(4 * kk + 4 * 3 * train.size * (kk + 1) / btf.m)
-            ev_mod._score(res, test, ref, pred, btf)
+            ev_mod._score(res, ev_mod._held_out(rgb, test, btf), pred)
         results.append(res)
     return results
 
@@ -150,15 +150,13 @@ def tag(results, suffix):
 
 def photo_case(btf, holdout, per_channel):
     """evaluate() three times (smooth rgb + baselines; smooth ubo2014 with the allocation; interpolate)."""
-    out = []
     e1 = evaluate(btf, holdout=holdout, ranks=(9,), color_models=("rgb",), method="smooth", baselines=BASELINES)
     e2 = evaluate(btf, holdout=holdout, ranks=(9, per_channel), color_models=("ubo2014",), method="smooth",
                   baselines=())
     e3 = evaluate(btf, holdout=holdout, ranks=(9,), color_models=("rgb", "ubo2014"), method="interpolate",
                   baselines=())
     models = tag(e1.results[:1], "smooth") + tag(e2.results, "smooth") + tag(e3.results, "interpolate")
-    out = models + e1.results[1:] + run_pca_rbf(btf, holdout) + [neural_rti_skipped()]
-    return out, e1
+    return models + e1.results[1:] + run_pca_rbf(btf, holdout) + [neural_rti_skipped()]
 
 
 def view_subset(sampling_name, every):
@@ -174,7 +172,6 @@ def synth_case(kind, sampling_name, every, holdout="random:0.2", seed=0):
     full = linbtf.synth.material(kind, SYNTH_SIZE, sampling=sampling_name, rng=0)
     btf = full.subset(rows)
     rgb = btf.to_color_model("rgb").data
-    light, view = btf.sampling.light, btf.sampling.view
     test = parse_holdout(holdout, btf.n, seed=seed)[0]
     train = np.setdiff1d(np.arange(btf.n), test)
     probe = train[np.linspace(0, train.size - 1, min(train.size, test.size)).round().astype(int)]
@@ -185,14 +182,12 @@ def synth_case(kind, sampling_name, every, holdout="random:0.2", seed=0):
         nch = len(model.channels)
         for method in ("smooth", "interpolate"):
             res = MethodResult(name=f"model r=9 {cm} {method}", kind="model", rank=9, color_model=cm)
-            res.bytes_per_pixel = float(nch * 9 * 4 + train.size * nch * 9 * 4 / btf.m)
+            res.bytes_per_pixel = ev_mod._model_bytes(nch * 9, train.size, btf.m)
             tr = MethodResult(name=res.name + " @measured", kind="model")
             for rows_, target in ((test, res), (probe, tr)):
-                ref = np.moveaxis(rgb[:, rows_], 0, -1).astype(np.float64)
                 # the model's own rows index the training subset: render by direction
-                pred = np.stack([render.texture(model, light[r], view[r], method=method).reshape(btf.m, 3)
-                                 for r in rows_])
-                ev_mod._score(target, rows_, ref, pred, btf)
+                pred = ev_mod._predict(model, btf.sampling, rows_, method=method)
+                ev_mod._score(target, ev_mod._held_out(rgb, rows_, btf), pred)
             measured[res.name] = {"measured_rel_error": tr.mean_rel_error, "heldout_rel_error": res.mean_rel_error,
                                   "ratio": res.mean_rel_error / tr.mean_rel_error,
                                   "measured_psnr": tr.mean_psnr, "probe_rows": int(probe.size)}
@@ -206,22 +201,14 @@ def synth_case(kind, sampling_name, every, holdout="random:0.2", seed=0):
 
 # -- report ------------------------------------------------------------------------------------------
 
-def fmt(v, w, d):
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return f"{'-':>{w}}"
-    if math.isinf(v):
-        return f"{'inf':>{w}}"
-    return f"{v:>{w}.{d}f}"
-
-
 def table(name, results):
     lines = [f"== {name}", f"{'method':<34} {'bytes/px':>9} {'PSNR dB':>8} {'SSIM':>7} {'worst dB':>9}"]
     for r in results:
         if r.skipped:
             lines.append(f"{r.name:<34} skipped: {r.skipped}")
         else:
-            lines.append(f"{r.name:<34} {r.bytes_per_pixel:>9.1f} {fmt(r.mean_psnr, 8, 2)} "
-                         f"{fmt(r.mean_ssim, 7, 4)} {fmt(r.worst_psnr, 9, 2)}")
+            lines.append(f"{r.name:<34} {r.bytes_per_pixel:>9.1f} {ev_mod._f(r.mean_psnr, 8, 2)} "
+                         f"{ev_mod._f(r.mean_ssim, 7, 4)} {ev_mod._f(r.worst_psnr, 9, 2)}")
     return lines
 
 
@@ -279,12 +266,12 @@ def main(argv=None) -> int:
 
     t = time.perf_counter()
     lion = import_photographs("/work/shared/data/rti-lion")
-    res, _ = photo_case(lion, "every:5", (21, 1, 1))
+    res = photo_case(lion, "every:5", (21, 1, 1))
     record("rti-lion", "every:5", res, {"rows": lion.n, "texels": lion.m, "seconds": time.perf_counter() - t})
     for obj in PSM_OBJECTS:
         t = time.perf_counter()
         btf = load_psm("/work/shared/data/psm", obj)
-        res, _ = photo_case(btf, "loo", (11, 1, 1))
+        res = photo_case(btf, "loo", (11, 1, 1))
         record(f"psm-{obj}", "loo", res, {"rows": btf.n, "texels": btf.m, "seconds": time.perf_counter() - t})
     for kind, sname, every in SYNTH:
         t = time.perf_counter()

@@ -167,7 +167,8 @@ def test_full_rank_model_reproduces_training_lights_not_held_out(rti_btf):
     got = render.texture(model, s.light[row], s.view[row])
     want = rti_btf.texture(row).astype(np.float64)
     assert np.linalg.norm(got - want) / np.linalg.norm(want) > 1e-3
-    ev = evaluate(rti_btf, holdout="every:4", ranks=(train.size,), color_models=("rgb",), baselines=(), fit_method="exact")
+    ev = evaluate(rti_btf, holdout="every:4", ranks=(train.size,), color_models=("rgb",), baselines=(),
+                  fit_method="exact")
     assert min(ev.results[0].rel_error) > 1e-3
 
 
@@ -393,15 +394,18 @@ def test_method_passes_through_to_render(rti_btf, monkeypatch):
     def spy(source, light, view, **kw):
         seen.append(kw.get("method", "<default>"))
         return real(source, light, view, rank=kw.get("rank"),
-                    **({} if kw.get("method") in (None, "smooth") else {"method": kw["method"]}))
+                    **({} if kw.get("method") in (None, "later") else {"method": kw["method"]}))
 
     monkeypatch.setattr(render, "texture", spy)
     evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=())
     assert seen == ["<default>"]
-    monkeypatch.setattr(render, "METHODS", tuple(render.METHODS) + ("smooth",))
-    seen.clear()
     evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=(), method="smooth")
-    assert seen == ["smooth"]
+    assert seen[1:] == ["smooth"]
+    # a name render.METHODS lists only from now on ("smooth" is in it already, so proves nothing)
+    monkeypatch.setattr(render, "METHODS", tuple(render.METHODS) + ("later",))
+    seen.clear()
+    evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=(), method="later")
+    assert seen == ["later"]
 
 
 # -- real photographs --------------------------------------------------------------------------------

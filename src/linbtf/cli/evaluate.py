@@ -80,7 +80,8 @@ def register(sub) -> None:
     e.add_argument("--color-model", default="ubo2014", help="colour model(s) of the fit, comma-separated: "
                    "rgb, yuv, ubo2014")
     e.add_argument("--method", default=None, help="how the model is evaluated between measured directions: one "
-                   "of linbtf.render.METHODS: smooth (the continuous angular model), interpolate (barycentric), nearest (default: linbtf.render.texture's own)")
+                   "of linbtf.render.METHODS: smooth (the continuous angular model), interpolate (barycentric), "
+                   "nearest (default: linbtf.render.texture's own)")
     e.add_argument("--baselines", default="ptm,hsh2,hsh3,nearest,knn", help="baselines, comma-separated, or none")
     e.add_argument("--json", action="store_true", help="print every direction's numbers as JSON")
     e.add_argument("-o", "--output", metavar="FIGURE.png", help="write the per-light PSNR figure (default: none)")

@@ -73,6 +73,7 @@ import numpy as np
 
 from ..btf import Btf
 from ..errors import ArgumentError
+from ..linalg import psnr
 
 __all__ = ["evaluate", "Evaluation", "MethodResult", "parse_holdout", "psnr8", "ssim", "to_codes",
            "knn_weights", "normalize_ranks", "rank_label", "BASELINES", "choose_color_model", "LOO_BELOW"]
@@ -93,15 +94,16 @@ def to_codes(linear) -> np.ndarray:
     """8-bit sRGB codes (float64 0..255) of linear RGB: clipped to [0, 1], sRGB-encoded, rounded."""
     from ..color import srgb_encode
 
-    x = np.maximum(np.asarray(linear, dtype=np.float64), 0.0)
-    return np.round(255.0 * srgb_encode(x))
+    return np.round(255.0 * srgb_encode(linear))
 
 
 def psnr8(reference, prediction) -> float:
     """PSNR in dB of two linear-RGB images in 8-bit sRGB (peak 255); inf where their codes agree."""
-    a, b = to_codes(reference), to_codes(prediction)
-    mse = float(np.mean((a - b) ** 2))
-    return float("inf") if mse == 0 else float(10.0 * np.log10(255.0 ** 2 / mse))
+    return _codes_psnr(to_codes(reference), to_codes(prediction))
+
+
+def _codes_psnr(a: np.ndarray, b: np.ndarray) -> float:
+    return float(psnr(np.mean((a - b) ** 2), 255.0))
 
 
 def _gaussian_window(size: int = 11, sigma: float = 1.5) -> np.ndarray:
@@ -385,6 +387,7 @@ class Evaluation:
         for all panels).
         """
         from ..report.figures import pyplot
+        from ..sampling import cartesian_to_spherical
 
         plt = pyplot()
         ran = [r for r in self.results if not r.skipped]
@@ -396,9 +399,9 @@ class Evaluation:
         lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
         if hi <= lo:
             hi = lo + 1.0
-        held = set(self.held_out)
-        train = np.array([i for i in range(self.n_rows) if i not in held], dtype=int)
-        theta, phi = _angles(self.light)
+        train = np.setdiff1d(np.arange(self.n_rows), self.held_out)
+        theta, phi = cartesian_to_spherical(self.light)
+        theta = np.degrees(theta)
         sc = None
         for ax, r in zip(axes.flat, ran):
             ax.scatter(phi[train], theta[train], s=4, c="0.6", label="measured")
@@ -433,39 +436,15 @@ def _f(v: float, width: int, digits: int) -> str:
     return f"{v:>{width}.{digits}f}"
 
 
-def _angles(d: np.ndarray):
-    d = np.asarray(d, dtype=np.float64)
-    theta = np.degrees(np.arccos(np.clip(d[:, 2] / np.linalg.norm(d, axis=1), -1, 1)))
-    phi = np.arctan2(d[:, 1], d[:, 0])
-    return theta, phi
-
-
 # -- evaluation --------------------------------------------------------------------------------------
 
-def _check_method(method):
-    from .. import render
-
-    if method is not None and method not in render.METHODS:
-        raise ArgumentError(f"--method {method!r}: expected one of {tuple(render.METHODS)}")
-    return method
-
-
-def _check_color_models(color_models) -> tuple[str, ...]:
-    from ..color import COLOR_MODELS
-
-    cms = tuple(color_models)
-    for cm in cms:
-        if cm not in COLOR_MODELS:
-            raise ArgumentError(f"colour model {cm!r}: expected one of {tuple(COLOR_MODELS)}")
-    return cms
-
-
-def _check_baselines(baselines) -> tuple[str, ...]:
-    bl = tuple(baselines)
-    for b in bl:
-        if b not in BASELINES:
-            raise ArgumentError(f"baseline {b!r}: expected some of {BASELINES}")
-    return bl
+def _check_names(names, known, what: str, *, expected: str = "one of") -> tuple[str, ...]:
+    """``names`` as a tuple, each checked to be one of ``known`` (refused: ``what`` and the choices)."""
+    names = tuple(names)
+    for name in names:
+        if name not in known:
+            raise ArgumentError(f"{what} {name!r}: expected {expected} {tuple(known)}")
+    return names
 
 
 def _images(rgb_rows: np.ndarray, layout) -> tuple[np.ndarray, np.ndarray | None]:
@@ -482,17 +461,38 @@ def _images(rgb_rows: np.ndarray, layout) -> tuple[np.ndarray, np.ndarray | None
     return out.reshape(-1, H, W, 3), mask.reshape(H, W)
 
 
-def _score(result: MethodResult, rows, reference: np.ndarray, prediction: np.ndarray, layout) -> None:
-    """Append the per-row measures of predictions (q, m, 3) against the reference (q, m, 3)."""
-    ref_img, mask = _images(reference, layout)
-    pred_img, _ = _images(prediction, layout)
-    for i, row in enumerate(rows):
-        R, P = reference[i], prediction[i]
-        den = float(np.sum(R.astype(np.float64) ** 2))
+@dataclass(frozen=True)
+class _HeldOut:
+    """What every method is scored against at some rows: built once by :func:`_held_out`, shared."""
+
+    rows: np.ndarray
+    linear: np.ndarray  # (q, m, 3) float64
+    codes: np.ndarray  # its 8-bit sRGB codes
+    code_images: np.ndarray  # (q, H, W, 3), 0 outside the mask
+    mask: np.ndarray | None
+    layout: object
+
+
+def _held_out(rgb: np.ndarray, rows, layout) -> _HeldOut:
+    """The reference of ``rows`` of linear RGB (3, n, m), in the spatial ``layout`` (a Btf or model)."""
+    linear = np.moveaxis(rgb[:, rows], 0, -1).astype(np.float64)
+    codes = to_codes(linear)
+    # Code 0 is linear 0, so laying the codes into the image equals encoding the laid-out image.
+    images, mask = _images(codes, layout)
+    return _HeldOut(rows=rows, linear=linear, codes=codes, code_images=images, mask=mask, layout=layout)
+
+
+def _score(result: MethodResult, held: _HeldOut, prediction: np.ndarray) -> None:
+    """Append the per-row measures of predictions (q, m, 3) against the held-out reference."""
+    codes = to_codes(prediction)
+    images, _ = _images(codes, held.layout)
+    for i, row in enumerate(held.rows):
+        R, P = held.linear[i], prediction[i]
+        den = float(np.sum(R ** 2))
         rel = float(np.sqrt(np.sum((P - R) ** 2) / den)) if den > 0 else float("inf")
         result.rows.append(int(row))
-        result.psnr.append(psnr8(R, P))
-        result.ssim.append(ssim(to_codes(ref_img[i]), to_codes(pred_img[i]), mask=mask))
+        result.psnr.append(_codes_psnr(held.codes[i], codes[i]))
+        result.ssim.append(ssim(held.code_images[i], images[i], mask=held.mask))
         result.rel_error.append(rel)
 
 
@@ -501,10 +501,11 @@ def _single_view(view: np.ndarray) -> bool:
     return bool((v == v[:1]).all())
 
 
-def _fit_baseline(name: str, light, view, rgb, train, test):
+def _fit_baseline(name: str, sampling, rgb, train, test):
     """Predicted (q, m, 3) linear RGB at the test rows, or the reason the baseline does not apply (str)."""
     from ..acquisition.baselines import hsh_basis, ptm_basis
 
+    light, view = sampling.light, sampling.view
     if name in _FIT_TERMS:
         terms = _FIT_TERMS[name]
         if not _single_view(view):
@@ -519,14 +520,13 @@ def _fit_baseline(name: str, light, view, rgb, train, test):
         coef = np.einsum("ts,csm->ctm", P, rgb[:, train].astype(np.float64))
         pred = np.einsum("qt,ctm->qmc", F[test], coef)
         return pred
-    tl, tv = light[train], view[train]
+    measured = sampling.subset(train)
     out = np.empty((test.size, rgb.shape[2], 3))
     for i, row in enumerate(test):
         if name == "nearest":
-            d = ((tl - light[row]) ** 2).sum(1) + ((tv - view[row]) ** 2).sum(1)
-            out[i] = rgb[:, train[int(np.argmin(d))]].T
+            out[i] = rgb[:, train[measured.nearest(light[row], view[row])]].T
         else:
-            rows, w = knn_weights(light[row], view[row], tl, tv)
+            rows, w = knn_weights(light[row], view[row], measured.light, measured.view)
             out[i] = np.einsum("a,cam->mc", w, rgb[:, train[rows]].astype(np.float64))
     return out
 
@@ -535,6 +535,24 @@ def _baseline_bytes(name: str, n_train: int) -> float:
     if name in _FIT_TERMS:
         return float(_FIT_TERMS[name] * 3 * 4)
     return float(n_train * 3 * 4)
+
+
+def _model_bytes(coefficients: int, n_train: int, m: int) -> float:
+    """Bytes per pixel of a model with ``coefficients`` per pixel (all channels) fitted to ``n_train`` rows.
+
+    float32 coefficients plus the basis (``n_train`` x ``coefficients``) spread over the m pixels.
+    """
+    return float(coefficients * 4 + n_train * coefficients * 4 / m)
+
+
+def _predict(model, sampling, rows, *, rank=None, method=None) -> np.ndarray:
+    """The model's linear RGB (q, m, 3) at the directions of ``rows`` of ``sampling``, rendered by
+    :func:`linbtf.render.texture` (``method`` None: its default)."""
+    from .. import render
+
+    kw = {} if method is None else {"method": method}
+    return np.stack([render.texture(model, sampling.light[row], sampling.view[row], rank=rank, **kw)
+                     .reshape(-1, 3) for row in rows])
 
 
 def normalize_ranks(ranks) -> list:
@@ -622,11 +640,13 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
     Evaluation
     """
     from .. import render
+    from ..color import COLOR_MODELS
     from ..model import fit
 
-    method = _check_method(method)
-    cms = _check_color_models(color_models)
-    bl = _check_baselines(baselines)
+    if method is not None:
+        _check_names((method,), render.METHODS, "--method")
+    cms = _check_names(color_models, COLOR_MODELS, "colour model")
+    bl = _check_names(baselines, BASELINES, "baseline", expected="some of")
     if not cms and not bl:
         raise ArgumentError("nothing to evaluate: no colour model and no baseline")
     ranks = normalize_ranks(ranks)
@@ -638,35 +658,30 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
         btf, label = read_btf(source), name or str(source)
     if btf.color_model == "custom":
         raise ArgumentError(f"{label}: custom channels {btf.channels} have no colour to evaluate")
-    rgb_btf = btf.to_color_model("rgb")
-    rgb = rgb_btf.data  # (3, n, m) float32
-    light, view = btf.sampling.light, btf.sampling.view
+    rgb = btf.to_color_model("rgb").data  # (3, n, m) float32
     folds = parse_holdout(holdout, btf.n, seed=seed)
     m = btf.m
-    results: dict[str, MethodResult] = {}
-    order: list[str] = []
+    results: dict[str, MethodResult] = {}  # in the order of the first fold: the report's order
 
     def slot(key, **kw):
         if key not in results:
             results[key] = MethodResult(name=key, **kw)
-            order.append(key)
         return results[key]
 
     from tqdm.auto import tqdm
 
     for test in tqdm(folds, desc="folds", disable=not progress or len(folds) == 1, leave=False):
         train = np.setdiff1d(np.arange(btf.n), test)
-        reference = np.moveaxis(rgb[:, test], 0, -1).astype(np.float64)  # (q, m, 3)
+        held = _held_out(rgb, test, btf)
         sub = btf.subset(train)
+        cap = min(train.size, m)
+        top = min(max(_top(r) for r in ranks), cap)
         for cm in cms:
-            cap = min(train.size, m)
-            top = min(max(_top(r) for r in ranks), cap)
             model = fit(sub, top, color_model=cm, method=fit_method)
             nch = len(model.channels)
             for r in ranks:
                 key = f"model r={rank_label(r)} {cm}"
                 res = slot(key, kind="model", rank=r, color_model=cm)
-                kw = {} if method is None else {"method": method}
                 if isinstance(r, tuple):
                     if len(r) != nch:
                         res.skipped = (f"{len(r)} per-channel ranks for the {nch} channels "
@@ -680,26 +695,23 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
                         res.skipped = f"rank {r} exceeds the {cap} training rows/texels"
                         continue
                     mod, rr, total = model, r, nch * r
-                res.bytes_per_pixel = float(total * 4 + train.size * total * 4 / m)
-                pred = np.stack([render.texture(mod, light[row], view[row], rank=rr, **kw).reshape(m, 3)
-                                 for row in test])
-                _score(res, test, reference, pred, btf)
+                res.bytes_per_pixel = _model_bytes(total, train.size, m)
+                _score(res, held, _predict(mod, btf.sampling, test, rank=rr, method=method))
         for b in bl:
             res = slot(b, kind=b)
-            pred = _fit_baseline(b, light, view, rgb, train, test)
+            pred = _fit_baseline(b, btf.sampling, rgb, train, test)
             if isinstance(pred, str):
                 res.skipped = pred
                 continue
             res.bytes_per_pixel = _baseline_bytes(b, train.size)
-            _score(res, test, reference, pred, btf)
-    out = []
-    for key in order:
-        r = results[key]
-        if r.skipped:
+            _score(res, held, pred)
+    out = list(results.values())
+    for r in out:
+        if r.skipped:  # a fold that did run leaves no partial numbers behind
             r.rows, r.psnr, r.ssim, r.rel_error = [], [], [], []
-        out.append(r)
     return Evaluation(source=label, holdout=str(holdout), method=method, n_rows=btf.n, texels=m,
-                      folds=[f.tolist() for f in folds], light=np.asarray(light), view=np.asarray(view),
+                      folds=[f.tolist() for f in folds], light=np.asarray(btf.sampling.light),
+                      view=np.asarray(btf.sampling.view),
                       results=out, seed=seed)
 
 
