@@ -359,7 +359,7 @@ class TestDenoise:
             return np.linalg.norm(D - clean) / np.linalg.norm(clean)
 
         e_proj = err(mx.denoise(U, noisy, method="project"))
-        e_shrink = err(mx.denoise(U, noisy, method="shrink"))  # noise estimated from the residual
+        e_shrink = err(mx.denoise(U, noisy, method="shrink", noise_var="estimate"))  # from the residual
         e_wiener = err(mx.denoise(U, noisy, method="wiener", S=S, noise_var=sigma**2))
         assert e_shrink < 0.8 * e_proj and e_wiener < 0.8 * e_proj
         # Negative control: without noise the shrinkage is the projection.
@@ -370,7 +370,7 @@ class TestDenoise:
         U = _orthonormal(500, 5)
         noise = 0.1 * rng.standard_normal((500, 400)).astype(np.float32)
         # Pure noise: the residual estimate finds it, and every coefficient is shrunk almost to zero.
-        assert np.linalg.norm(mx.denoise(U, noise, method="shrink")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, method="project"))
+        assert np.linalg.norm(mx.denoise(U, noise, method="shrink", noise_var="estimate")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, method="project"))
 
     def test_basis_object(self):
         from linbtf.basis import Basis
@@ -381,7 +381,8 @@ class TestDenoise:
         U = _orthonormal(50, 4)
         basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, channel="Y", color_model="yuv")
         B = np.random.default_rng(6).standard_normal((50, 30)).astype(np.float32)
-        assert np.allclose(mx.denoise(basis, B, method="wiener"), mx.denoise(U, B, method="wiener", S=basis.S))
+        assert np.allclose(mx.denoise(basis, B, method="wiener", noise_var=0.1),
+                           mx.denoise(U, B, method="wiener", S=basis.S, noise_var=0.1))
 
     def test_bad_input(self):
         U = _orthonormal(30, 4)
@@ -389,7 +390,12 @@ class TestDenoise:
         with pytest.raises(AcquisitionError, match="unknown denoising"):
             mx.denoise(U, B, method="median")
         with pytest.raises(AcquisitionError, match="needs the basis' singular values"):
-            mx.denoise(U, B, method="wiener")
+            mx.denoise(U, B, method="wiener", noise_var=0.1)
+        for method in ("auto", "shrink", "wiener"):  # no default that can lose to the input
+            with pytest.raises(AcquisitionError, match="needs the noise variance.*demultiplexed_variance"):
+                mx.denoise(U, B, method=method)
+        with pytest.raises(AcquisitionError, match="'estimate'"):
+            mx.denoise(U, B, noise_var="guess")
         with pytest.raises(ShapeError):
             mx.denoise(U, np.ones((29, 5)))
         B[2, 3] = np.nan
@@ -398,7 +404,7 @@ class TestDenoise:
         with pytest.raises(ShapeError, match="noise_var"):
             mx.denoise(U, np.ones((30, 5)), method="shrink", noise_var=np.ones(7))
         with pytest.raises(AcquisitionError, match="spans everything"):
-            mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), method="shrink")
+            mx.denoise(_orthonormal(4, 4), np.ones((4, 3)), method="shrink", noise_var="estimate")
 
 
 class TestAuto:
@@ -421,8 +427,8 @@ class TestAuto:
         shrink, auto = err(mx.denoise(U, D, method="shrink", noise_var=V)), err(mx.denoise(U, D, method="auto", noise_var=V))
         assert shrink < 0.5 * err(D)  # the gain to keep
         assert auto <= 1.05 * shrink
-        # estimated noise (no noise_var): the basis fits everywhere, so the estimate is the noise itself
-        assert err(mx.denoise(U, D)) <= 1.1 * shrink
+        # the estimated noise: the basis fits everywhere, so the estimate is the noise itself
+        assert err(mx.denoise(U, D, noise_var="estimate")) <= 1.1 * shrink
 
     def test_outside_the_span_never_worse_than_the_input(self):
         rng = np.random.default_rng(1)
@@ -472,6 +478,8 @@ class TestAuto:
             for k in (6, 3):
                 assert e[f"auto k={k}"] <= 1.01 * e["demultiplexed"], (name, k)
             assert e["project k=3"] > 2 * e["demultiplexed"]  # negative control: the setting is a hard one
+        # why denoise() wants the noise variance: estimated from the data, it loses to the input on most objects
+        assert sum(e["auto k=3, estimated noise"] > 1.2 * e["demultiplexed"] for e in table.values()) >= 3
 
     def test_refusals(self):
         from linbtf.basis import Basis
@@ -483,7 +491,7 @@ class TestAuto:
         B = np.ones((30, 5), np.float32)
         with pytest.raises(AcquisitionError, match="codes 'logY'"):
             mx.denoise(log_basis, B, channel="Y")
-        assert mx.denoise(log_basis, B, channel="logY").shape == B.shape  # its own channel: fine
+        assert mx.denoise(log_basis, B, channel="logY", noise_var=0.1).shape == B.shape  # its own channel: fine
         with pytest.raises(AcquisitionError, match="block"):
             mx.denoise(U, B, block=0)
 

@@ -33,10 +33,14 @@ def _as_basis(U, S):
     return U, S
 
 
-def _column_noise(noise_var, n: int, m: int, trailing) -> np.ndarray | None:
-    """Noise variance per column (mean over rows): shape (m,)."""
+def _column_noise(noise_var, n: int, m: int, trailing) -> np.ndarray | str | None:
+    """Noise variance per column (mean over rows): shape (m,); None or "estimate" as given."""
     if noise_var is None:
         return None
+    if isinstance(noise_var, str):
+        if noise_var != "estimate":
+            raise AcquisitionError(f"noise_var must be a variance or 'estimate', got {noise_var!r}")
+        return noise_var
     v = np.asarray(noise_var, dtype=np.float64)
     if v.ndim == 0:
         out = np.full(m, float(v))
@@ -105,7 +109,8 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
           estimate): where the basis explains the data to within the noise
           the result is the shrinkage, where it does not (a material outside
           the training span, a log basis' misfit) the demultiplexed values are
-          mostly kept. In expectation never worse than ``B`` itself;
+          mostly kept. In expectation never worse than ``B`` itself, given B's
+          true noise variance;
         - ``"project"``: the paper's ``U (U^T B)``: noise outside span U is
           removed, noise inside is kept whole, however weak the signal along
           a basis vector; so is every part of the material the basis cannot code;
@@ -120,15 +125,20 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
           columns).
     S : ndarray, shape (k,), optional
         Singular values of the basis' training data (``"wiener"``).
-    noise_var : float or ndarray, optional
+    noise_var : float, ndarray or "estimate"
         Noise variance of B: a scalar, per column (m,) or per value
         (n, ...) (averaged over rows: the shrinkage treats noise as white
-        along the basis), e.g. :func:`demultiplexed_variance`. Default:
-        estimated from the residual outside span U, ``||B - U X||^2 /
-        ((n - k) m)`` for ``"shrink"`` and ``"wiener"`` (which also counts the
-        data's own misfit: an over-estimate, more shrinkage), and for
-        ``"auto"`` the 10th percentile of that estimate over the blocks (the
-        blocks the basis fits).
+        along the basis); for demultiplexed captures the demultiplexing's
+        own, :func:`demultiplexed_variance` of the pattern matrix and the
+        captures' variance. Required by every method but ``"project"``: an
+        estimate from B alone counts what the basis cannot code as noise
+        (on the psm photographs with a 3-vector basis of the other objects
+        it came out 2.7-6.2x the true variance, and ``"auto"`` then returned
+        up to 1.44x the demultiplexed error, where the known variance gives
+        0.94-0.97x). ``"estimate"`` asks for that estimate anyway: the
+        residual outside span U, ``||B - U X||^2 / ((n - k) m)``, for
+        ``"shrink"`` and ``"wiener"``, and for ``"auto"`` the 10th percentile
+        of it over the blocks (the blocks the basis fits best).
     block : int
         ``"auto"``: columns per block that share one decision (default 16;
         1 decides per texel, with more variance).
@@ -175,6 +185,12 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
         return (out, info) if return_info else out
     m = B2.shape[1]
     sigma2 = _column_noise(noise_var, n, m, trailing)
+    if sigma2 is None:
+        raise AcquisitionError(
+            f"denoise(method={method!r}) needs the noise variance of the data: pass noise_var= (for "
+            "demultiplexed captures demultiplexed_variance(M, capture variance)); noise_var='estimate' "
+            "estimates it from the data, which counts the basis' misfit as noise and can make the result "
+            "worse than the input")
     R = None
     if method == "auto":
         if k >= n:
@@ -183,7 +199,7 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
         else:
             R = B2 - U @ X
             r2 = np.einsum("ij,ij->j", R, R, dtype=np.float64)
-    if sigma2 is None:
+    if isinstance(sigma2, str):
         if k >= n:
             raise AcquisitionError("cannot estimate the noise from a basis that spans everything; pass noise_var")
         if method == "auto":

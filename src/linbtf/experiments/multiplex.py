@@ -407,8 +407,10 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
     Returns
     -------
     dict
-        ``objects``: name -> {"single", "demultiplexed", "project k=6", ...}
-        relative errors against the noise-free data.
+        ``objects``: name -> {"single", "demultiplexed", "project k=6", ...,
+        "auto k=6, estimated noise", ...} relative errors against the
+        noise-free data (the last: the noise variance estimated from the
+        demultiplexed data instead of the demultiplexing's own).
     """
     from ..io import load_psm, psm_objects
 
@@ -436,6 +438,8 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
             U = Uo[:, :k]
             for meth in ("project", "shrink", "auto"):
                 row[f"{meth} k={k}"] = _relative_error(mx.denoise(U, D, method=meth, noise_var=var), T)
+            # the same without the demultiplexing's variance: what an estimate from the data alone gives
+            row[f"auto k={k}, estimated noise"] = _relative_error(mx.denoise(U, D, noise_var="estimate"), T)
         out["objects"][name] = row
     return out
 
