@@ -78,6 +78,26 @@ class TestGramTraining:
         assert basis.materials == [b.name for b in materials]
 
 
+def test_bases_record_their_training_prior(materials, logy):
+    """train_gram and train record the training coefficients' mean and variance, as coefficient_prior computes them."""
+    from linbtf.acquisition.sparse import coefficient_prior
+
+    gram = train_gram(materials, 12)
+    mean, var = coefficient_prior(gram, logy)  # from the data itself: the independent reference
+    np.testing.assert_allclose(gram.meta["coefficient_mean"], mean, rtol=1e-6, atol=1e-6 * np.abs(mean).max())
+    np.testing.assert_allclose(gram.meta["coefficient_var"], var, rtol=1e-4, atol=1e-6 * var.max())
+    # through full-rank fits the merge's prior is the data's too (to float32 factors)
+    models = [linbtf.fit(b, min(b.n, b.m), channel="logY", method="exact") for b in materials]
+    merged = train(models, 12)
+    mean, var = coefficient_prior(merged, logy)
+    np.testing.assert_allclose(merged.meta["coefficient_mean"], mean, rtol=1e-4, atol=1e-4 * np.abs(mean).max())
+    np.testing.assert_allclose(merged.meta["coefficient_var"], var, rtol=1e-3, atol=1e-4 * var.max())
+    # negative control: another material's coefficients are not this prior
+    other = linbtf.synth.database(kinds=("wood",), per_kind=1, size=10, sampling=materials[0].sampling, rng=99)
+    om, _ = coefficient_prior(gram, [other[0].to_color_model("ubo2014").matrix("logY")])
+    assert np.abs(om - np.asarray(gram.meta["coefficient_mean"])).max() > 1e-3 * np.abs(om).max()
+
+
 @pytest.fixture(scope="module")
 def basis(materials):
     return train_gram(materials[1:], 40)

@@ -168,7 +168,8 @@ class TestReconstructClosedForms:
         X[:7] += np.linalg.solve(A[:, :7], b - (A @ x0)[:, None])
         assert info["basis_size"] == 7 and _rel(got, Uf @ X) < 1e3 * EPS32 * info["kappa"]
         # negative control: the prior mean matters (a zero mean gives another answer)
-        assert _rel(sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_var=var), Uf @ post) > 0.05
+        assert _rel(sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_mean=np.zeros(k), prior_var=var),
+                    Uf @ post) > 0.05
 
     def test_no_collapse_with_few_rows(self, problem):
         """Data with a large common mean, s < k: around the training mean, no method falls to zero."""
@@ -186,8 +187,13 @@ class TestReconstructClosedForms:
         for method in ("tikhonov", "map"):
             err = _rel(sp.reconstruct(U, rows, test[rows], method=method, prior_mean=prior[0], prior_var=prior[1]), test)
             assert err < 0.05, method
-        # negative control: Tikhonov towards zero with GCV (the old default) loses most of the mean
-        assert _rel(sp.reconstruct(U, rows, test[rows], method="tikhonov"), test) > 0.3
+        # negative control: Tikhonov towards zero with GCV (asked for by an explicit zero mean) loses most of
+        # the mean, which is why that is no default: without a prior mean, fewer rows than vectors are refused
+        assert _rel(sp.reconstruct(U, rows, test[rows], method="tikhonov", prior_mean=np.zeros(k)), test) > 0.3
+        for method in ("tikhonov", "map"):
+            with pytest.raises(AcquisitionError, match="no prior mean centres the unmeasured part on zero"):
+                sp.reconstruct(U, rows, test[rows], method=method, S=np.geomspace(1.0, 0.05, k))
+        assert sp.reconstruct(U, sp.select(U, k), test[sp.select(U, k)], method="tikhonov").shape == test.shape
         # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
         R, info = sp.reconstruct(U, rows, test[rows], method="pinv", basis_size="risk", prior_mean=prior[0],
                                  prior_var=prior[1], return_info=True)
@@ -682,7 +688,10 @@ def test_psm_leave_one_object_out_never_collapses():
                         channels=("logY",)) for o in names[1:]], samp.n, channel="logY", color_model="custom")
     rows = sp.plan_acquisition(U, 6).rows
     T = Y[names[0]]
-    assert _rel(sp.reconstruct(U.U, rows, T[rows], method="tikhonov"), T) > 2 * err["tikhonov"][3]
+    zero = np.zeros(U.k)
+    assert _rel(sp.reconstruct(U.U, rows, T[rows], method="tikhonov", prior_mean=zero), T) > 2 * err["tikhonov"][3]
+    with pytest.raises(AcquisitionError, match="no prior mean"):  # so without a prior it is refused
+        sp.reconstruct(U.U, rows, T[rows], method="tikhonov")
 
 
 def test_rti_lion_half_the_pixels():

@@ -317,7 +317,10 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
     -------
     Basis
         Over the models' sampling, in their colour model (``custom`` for
-        bare ChannelModels), with ``meta["ranks"]`` of the training fits.
+        bare ChannelModels), with ``meta["ranks"]`` of the training fits and
+        the training data's coefficient prior (``meta["coefficient_mean"]``,
+        ``["coefficient_var"]``, through the fits), which
+        :func:`~linbtf.acquisition.sparse.reconstruct` uses.
 
     Raises
     ------
@@ -325,13 +328,37 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
         No model, models on different samplings, ChannelModels alone (no
         sampling), or more vectors than training columns or rows.
     """
+    models = list(models)
     parts, names, sampling = _weighted_factors(models, channel)
     if sampling is None:
         raise ArgumentError("train needs LinearModels (which carry their sampling)")
     U, S = merge(parts, k, width=width or max(k, 2048), rng=rng)
-    color_model = next(iter(models)).color_model if isinstance(next(iter(models)), LinearModel) else "custom"
+    color_model = models[0].color_model if isinstance(models[0], LinearModel) else "custom"
+    # The training columns' sum through each fit, U_i S_i (V_i^T 1): the prior mean without the data
+    fits = [m[channel] if isinstance(m, LinearModel) else m for m in models]
+    column_sum = sum(cm.U.astype(np.float64) @ (cm.S * cm.V.sum(axis=0, dtype=np.float64)) for cm in fits)
+    count = sum(cm.V.shape[0] for cm in fits)
     return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
-                 meta={"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts]})
+                 meta={"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts],
+                       **_training_prior(U, S, column_sum, count)})
+
+
+def _training_prior(U: np.ndarray, S: np.ndarray, column_sum: np.ndarray, count: int) -> dict:
+    """The training data's coefficient prior over a basis from its column sum and its spectrum.
+
+    With ``X = U^T B`` over the m training columns, the mean is ``U^T (B 1) / m``
+    and the second moments ``diag(U^T B B^T U) / m = S^2 / m`` (S the basis'
+    singular values, exact for the Gram basis and to the fits' accuracy for
+    a merge), so the variance is ``S^2 / m - mean^2``: what
+    :func:`linbtf.acquisition.sparse.coefficient_prior` computes from the data
+    itself, without another pass. Recorded in ``meta`` for
+    :func:`~linbtf.acquisition.sparse.reconstruct`.
+    """
+    mean = U.astype(np.float64).T @ column_sum / count
+    var = np.maximum(np.asarray(S, np.float64) ** 2 / count - mean**2, 0.0)
+    # a direction no training column varies along still gets a tiny positive variance (a proper prior)
+    var = np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
+    return {"coefficient_mean": mean.tolist(), "coefficient_var": var.tolist()}
 
 
 def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_model: str = "ubo2014",
@@ -359,7 +386,9 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     -------
     Basis
         U (n, k) from :func:`linbtf.linalg.top_eigh`, S the square roots of
-        the eigenvalues.
+        the eigenvalues, and in ``meta`` the training data's coefficient
+        prior (``coefficient_mean``, ``coefficient_var``), which
+        :func:`~linbtf.acquisition.sparse.reconstruct` uses.
 
     Raises
     ------
@@ -370,9 +399,12 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
 
     G = None
     names, sampling = [], None
+    column_sum, count = 0.0, 0
     for btf in btfs:
         B = btf.in_color_model(color_model).matrix(channel)
         g = gram_rows(B)
+        column_sum = column_sum + B.sum(axis=1, dtype=np.float64)
+        count += B.shape[1]
         if G is None:
             G, sampling = g, btf.sampling
         elif g.shape != G.shape:
@@ -384,6 +416,7 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
         raise ArgumentError("train_gram needs at least one BTF")
     k = check_rank(k, G.shape, name="k")
     w, U = top_eigh(G, k, overwrite=True)
-    return Basis(U, np.sqrt(w), sampling, channel=channel, color_model=color_model, materials=names,
-                 meta={"name": name, "method": "gram"})
+    S = np.sqrt(w)
+    return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
+                 meta={"name": name, "method": "gram", **_training_prior(U, S, column_sum, count)})
 

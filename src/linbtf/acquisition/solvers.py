@@ -382,6 +382,15 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
     rows = check_rows(rows, n)
     measured = check_measured(measured, rows)
     x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var)
+    if method in ("tikhonov", "map") and rows.size < k and source.startswith("zero mean"):
+        # Below s = k a penalty towards x = 0 fills the unmeasured directions with the zero material (in
+        # log Y a uniform grey of luminance 1): 0.99 relative error on a 96-light photometric set, where the
+        # nearest measured image gave 0.37. Refused rather than returned.
+        raise AcquisitionError(
+            f"{method} from {rows.size} measured rows with {k} basis vectors and no prior mean centres the "
+            "unmeasured part on zero; pass a Basis that carries its training data's prior (linbtf.basis.train "
+            "and train_gram record it), prior_mean= and prior_var= (coefficient_prior of the training data), "
+            f"measure at least {k} rows, or use method='pinv'")
     P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
                               basis_size=basis_size, rcond=rcond)
     info["prior"] = source
