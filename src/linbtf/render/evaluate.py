@@ -32,6 +32,7 @@ import weakref
 
 import numpy as np
 
+from ..basis import Basis
 from ..btf import Btf
 from ..color import decode_rgb
 from ..errors import ShapeError
@@ -55,14 +56,20 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
 
     The smoother of each light set is chosen by leave-one-out on the
     source's own rows: for a model ``U S`` of every channel (the model's
-    prediction of a left-out light), for a BTF up to 4,096 evenly spread
-    columns of every channel. Computed once per object and kept on it.
+    prediction of a left-out light), for a basis its ``U S``, for a BTF up to
+    4,096 evenly spread columns of every channel. Computed once per object
+    and kept on it.
     """
     source = _source(source)
     cached = _SMOOTH_CACHE.get(source)
     if cached is not None:
         return cached
-    if isinstance(source, LinearModel):
+    if isinstance(source, Basis):
+        US = source.U.astype(np.float64) * source.S.astype(np.float64)
+
+        def values(rows):
+            return [US[rows]]
+    elif isinstance(source, LinearModel):
         chans = [source.channels[c] for c in source.channel_names]
 
         def values(rows):
@@ -80,10 +87,10 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
     return interp
 
 
-def _source(obj):
-    if isinstance(obj, (LinearModel, Btf)):
+def _source(obj, *, basis: bool = True):
+    if isinstance(obj, (LinearModel, Btf)) or (basis and isinstance(obj, Basis)):
         return obj
-    raise ShapeError(f"expected a LinearModel or a Btf, got {type(obj).__name__}")
+    raise ShapeError(f"expected a LinearModel{', a Basis' if basis else ''} or a Btf, got {type(obj).__name__}")
 
 
 def _rank(model: LinearModel, rank: int | None, channel: str | None = None) -> int:
@@ -101,7 +108,7 @@ def direction_weights(source, light, view, *, method: str = "interpolate") -> tu
 
     Parameters
     ----------
-    source : LinearModel or Btf
+    source : LinearModel, Btf or Basis
         The smooth method's smoother is chosen for this source (cached on it).
     light, view : array_like, shape (..., 3)
     method : {"interpolate", "nearest", "smooth"}
@@ -152,7 +159,7 @@ def evaluate(source, light, view, texels, *, rank: int | None = None,
     ndarray, shape (..., 3), float64
         Linear RGB (unclamped).
     """
-    source = _source(source)
+    source = _source(source, basis=False)
     light = np.asarray(light, dtype=np.float64)
     view = np.asarray(view, dtype=np.float64)
     texels = np.asarray(texels)
@@ -211,7 +218,7 @@ def evaluate_rows(source, rows, weight, texels, *, rank: int | None = None) -> n
     -------
     ndarray, shape (q, 3), float64
     """
-    source = _source(source)
+    source = _source(source, basis=False)
     rows = np.asarray(rows)
     weight = np.asarray(weight, dtype=np.float64)
     texels = _check_texels(source, texels)
@@ -282,7 +289,7 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
         Equal to :func:`evaluate` at every texel, computed as one
         interpolated basis row per channel times the coefficient matrix.
     """
-    source = _source(source)
+    source = _source(source, basis=False)
     light = np.asarray(light, dtype=np.float64)
     view = np.asarray(view, dtype=np.float64)
     if light.shape != (3,) or view.shape != (3,):
