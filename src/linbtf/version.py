@@ -1,18 +1,15 @@
-"""The installed linbtf version, in a module that imports nothing of linbtf.
+"""The linbtf version, in a module that imports nothing of linbtf.
 
 Every layer that records the version (the ``.npz`` and ``.btf`` writers, the
 CLI's ``--version``, the demo's report) imports it from here, so that no
-module below the package root imports the root. The one source is
-``pyproject.toml``, read through the installed distribution's metadata.
+module below the package root imports the root. This is the one place the
+version is written: ``pyproject.toml`` reads it from here
+(``[tool.setuptools.dynamic]``), so the installed distribution's metadata,
+``linbtf.__version__`` and ``linbtf --version`` always agree.
 """
 
 from __future__ import annotations
 
-from importlib import metadata
-
 __all__ = ["__version__"]
 
-try:
-    __version__: str = metadata.version("linbtf")
-except metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
-    __version__ = "0+unknown"
+__version__: str = "0.2.0"
