@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 OUT    ?= demo-out
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test fuzz venv bench clean
+.PHONY: demo test fuzz venv bench docs doctest clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,8 +27,21 @@ test: $(STAMP)
 fuzz: $(STAMP)
 	$(BIN)/python -m pytest -q -m fuzz tests/test_io_fuzz.py --hypothesis-show-statistics
 
+# The documentation site (docs/_build/html): warnings are errors; the gallery's examples run.
+DOCSTAMP := $(VENV)/.installed-docs
+$(DOCSTAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
+	touch $(DOCSTAMP)
+
+docs: $(DOCSTAMP)
+	$(BIN)/python -m sphinx -W --keep-going -b html docs docs/_build/html
+
+# The >>> examples of the docstrings, run as doctests.
+doctest: $(STAMP)
+	$(BIN)/python -m pytest -q -p no:cacheprovider --doctest-modules src/linbtf
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/synth.py
 
 clean:
-	rm -rf $(VENV) $(OUT) build src/*.egg-info
+	rm -rf $(VENV) $(OUT) build src/*.egg-info docs/_build docs/_generated docs/auto_examples
