@@ -56,9 +56,8 @@ html_theme_options = {
 
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
-# The guide quotes commands and files of the repository (BENCHMARKS.md, results/...) as text;
-# cross-references between pages are written as links to their .md files.
-suppress_warnings = ["myst.xref_missing"] if os.environ.get("LINBTF_DOCS_LAX") else []
+# numpydoc lists a docstring's References as citations; not every one is cited in the text above it.
+suppress_warnings = ["ref.citation"]
 
 autodoc_default_options = {"member-order": "bysource"}
 autodoc_typehints = "none"  # the numpydoc Parameters sections carry the types and shapes
@@ -127,6 +126,25 @@ def _directive(obj) -> str:
     return "autodata"
 
 
+def _attribute_docs(module: str) -> set[str]:
+    """Names of the module-level constants that carry their own docstring (``#:`` or a string after)."""
+    from sphinx.pycode import ModuleAnalyzer
+
+    try:
+        return {name for (scope, name) in ModuleAnalyzer.for_module(module).find_attr_docs() if scope == ""}
+    except Exception:  # a module without readable source: no attribute documentation
+        return set()
+
+
+def _data_entry(module: str, attr: str, obj, documented: set[str]) -> list[str]:
+    """A constant: its own docstring where it has one, else its value (never the docstring of its type)."""
+    if attr in documented:
+        return [f".. autodata:: {module}.{attr}", ""]
+    value = repr(obj)
+    value = value if len(value) <= 70 and "\n" not in value else f"<{type(obj).__name__}>"
+    return [f".. py:data:: {module}.{attr}", f"   :value: {value}", ""]
+
+
 def write_api_reference() -> None:
     out = GENERATED / "api"
     out.mkdir(parents=True, exist_ok=True)
@@ -156,9 +174,13 @@ def write_api_reference() -> None:
             lines += [f"- :mod:`{sub}`" for sub in submodules]
             lines += [f"- ``{attr}``: :obj:`{where}.{attr}`" for attr, where in elsewhere]
             lines.append("")
+        documented = _attribute_docs(name)
         for attr in own:
             obj = getattr(mod, attr)
             directive = _directive(obj)
+            if directive == "autodata":
+                lines += _data_entry(name, attr, obj, documented)
+                continue
             lines.append(f".. {directive}:: {name}.{attr}")
             if directive == "autoclass":
                 lines.append("   :members:")
@@ -214,7 +236,7 @@ GUIDE = ["conventions", "samplings", "colour", "synthetic", "engine", "backends"
 def write_guide_toctree() -> None:
     pages = sorted(p.stem for p in (DOCS / "guide").glob("*.md") if p.stem != "index")
     order = [p for p in GUIDE if p in pages] + [p for p in pages if p not in GUIDE]
-    lines = ["```{toctree}", ":maxdepth: 2", ""] + order + ["```", ""]
+    lines = ["```{toctree}", ":maxdepth: 2", ""] + [f"/guide/{p}" for p in order] + ["```", ""]
     (GENERATED / "guide-toctree.md").write_text("\n".join(lines))
 
 

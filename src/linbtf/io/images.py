@@ -26,6 +26,7 @@ Encodings
 16-bit PNG files are read at 16 bits through OpenCV (Pillow cuts 16-bit RGB
 to 8 bits); they need the optional ``photos`` extra
 (``pip install 'linbtf[photos]'``).
+
 ``"float"``
     Radiance HDR (``.hdr``) and OpenEXR (``.exr``) files: already linear,
     unbounded; nothing is clamped. They need the optional ``hdr`` extra

@@ -227,6 +227,7 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
         ``pixels`` : ndarray, shape (m,), int64
             Flat image index ``x + W * y`` of every column.
         ``image_shape`` : (H, W)
+            The full image's height and width.
         ``source``, ``images``, ``mask_file``, ``lights_file``
             Provenance (paths as given in the lists).
         ``cosine_in_data`` : True

@@ -11,21 +11,21 @@ workers of a dask cluster.
 
 A provider implements :class:`Passes`:
 
-==================  =============================================  ===========
-method              computes                                       passes
-==================  =============================================  ===========
-``sketch(l, seed)``  ``A Omega`` (Omega Gaussian, drawn by          1
-                    :func:`~linbtf.linalg.kernels.sketch_rows`)
-                    and ``||A||^2``
-``rmatmul(Q)``      long array ``Z = A^T Q`` and ``Z^T Z``         1
-``matmul(Z)``       ``A Z`` for a long array Z                     1
-``gram_matrix()``   ``A A^T`` (float64 block sums) and ``||A||^2``  1
-``gram(Z)``         ``Z^T Z`` (float64)                            0
-``apply(Z, C)``     ``Z C`` (Z is consumed)                        0
-``qr(Z)``           Householder ``Z = P R`` (TSQR over blocks)     0
-``to_array(Z)``     Z as an (M, k) NumPy array                     0
-``norm2()``         ``||A||^2`` (float64 sums)                     0 or 1
-==================  =============================================  ===========
+====================  ===============================================  ===========
+method                computes                                         passes
+====================  ===============================================  ===========
+``sketch(l, seed)``   ``A Omega`` (Omega Gaussian, drawn by            1
+                      :func:`~linbtf.linalg.kernels.sketch_rows`)
+                      and ``||A||^2``
+``rmatmul(Q)``        long array ``Z = A^T Q`` and ``Z^T Z``           1
+``matmul(Z)``         ``A Z`` for a long array Z                       1
+``gram_matrix()``     ``A A^T`` (float64 block sums) and ``||A||^2``   1
+``gram(Z)``           ``Z^T Z`` (float64)                              0
+``apply(Z, C)``       ``Z C`` (Z is consumed)                          0
+``qr(Z)``             Householder ``Z = P R`` (TSQR over blocks)       0
+``to_array(Z)``       Z as an (M, k) NumPy array                       0
+``norm2()``           ``||A||^2`` (float64 sums)                       0 or 1
+====================  ===============================================  ===========
 
 (``norm2`` only EM-PCA needs: in memory it reads the array, out of core it is
 a pass) and the attributes ``shape`` (r, M), ``dtype``, ``transposed`` (whether A is

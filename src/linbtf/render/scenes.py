@@ -4,22 +4,22 @@ Every scene shares one frame: z points towards the camera, y up, x to the
 right of the image; ``--light THETA,PHI`` is the direction *towards* the
 light in that frame (degrees; theta from +z, phi from +x towards +y).
 
-==========  ====================================================================
-scene       what
-==========  ====================================================================
-``sphere``  a unit sphere (Mitsuba's ``sphere``: u = azimuth / 2 pi, v = polar
-            angle / pi), perspective camera
-``cloth``   a hanging curtain: a 2 x 2 sheet with folds that deepen downwards
-            (a triangle mesh with u along x, v down the sheet)
+============  ====================================================================
+scene         what
+============  ====================================================================
+``sphere``    a unit sphere (Mitsuba's ``sphere``: u = azimuth / 2 pi, v = polar
+              angle / pi), perspective camera
+``cloth``     a hanging curtain: a 2 x 2 sheet with folds that deepen downwards
+              (a triangle mesh with u along x, v down the sheet)
 ``cylinder``  a vertical cylinder (Mitsuba's ``cylinder``: u = azimuth / 2 pi,
-            v along the axis)
-``patch``   the flat 2 x 2 sample (Mitsuba's ``rectangle``: u along x, v along
-            y, normal +z = the sample frame), seen by an orthographic camera
-            from ``view`` (theta, phi): every pixel sees the patch from one
-            measured direction, as in the BTF's own measurement. From the
-            normal the image is the texture upside down (row 0 at the
-            bottom): x right and y up on a right-handed frame facing the camera
-==========  ====================================================================
+              v along the axis)
+``patch``     the flat 2 x 2 sample (Mitsuba's ``rectangle``: u along x, v along
+              y, normal +z = the sample frame), seen by an orthographic camera
+              from ``view`` (theta, phi): every pixel sees the patch from one
+              measured direction, as in the BTF's own measurement. From the
+              normal the image is the texture upside down (row 0 at the
+              bottom): x right and y up on a right-handed frame facing the camera
+============  ====================================================================
 
 Light: a directional light of unit irradiance (``light``), a lat-long
 environment map (``envmap``, Mitsuba's ``envmap``: +y up) and a constant

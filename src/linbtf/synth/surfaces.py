@@ -18,14 +18,20 @@ mapping [1]_) instead of being point sampled.
 
 Kinds
 -----
-``wood``      varnished wood: early/late wood of different hue, mineral or sapwood streaks, pores along the grain.
-``leather``   grained leather: Worley-cell plateaus, two dyes, dye pooled in the grooves, pores.
-``fabric``    woven threads (plain or twill) of heathered yarn; fibres with anisotropic highlights
-              (the fibre axis tilted by the yarn's twist), white or silk-tinted sheen.
-``specular``  polished metal of two alloys with oxide spots, brushed micro-scratches (stress case).
-``relief``    deep cobble-like blocks of several stones and a mortar: strong shadows and parallax (stress case).
-``tile``      glazed ceramic or lacquer: near-mirror highlights (roughness <= 0.05, sub-texel slopes
-              included) over a two-pigment coloured base with bumps, glaze pooled in the hollows.
+``wood``
+    varnished wood: early/late wood of different hue, mineral or sapwood streaks, pores along the grain.
+``leather``
+    grained leather: Worley-cell plateaus, two dyes, dye pooled in the grooves, pores.
+``fabric``
+    woven threads (plain or twill) of heathered yarn; fibres with anisotropic highlights
+    (the fibre axis tilted by the yarn's twist), white or silk-tinted sheen.
+``specular``
+    polished metal of two alloys with oxide spots, brushed micro-scratches (stress case).
+``relief``
+    deep cobble-like blocks of several stones and a mortar: strong shadows and parallax (stress case).
+``tile``
+    glazed ceramic or lacquer: near-mirror highlights (roughness <= 0.05, sub-texel slopes
+    included) over a two-pigment coloured base with bumps, glaze pooled in the hollows.
 
 References
 ----------
