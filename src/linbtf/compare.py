@@ -134,8 +134,15 @@ class AbrdfIndex:
 
     Examples
     --------
-    >>> index = AbrdfIndex(basis).add(btf_a).add(btf_b)          # doctest: +SKIP
-    >>> dist, material, texel = index.query(basis.project(q)[:, :3])  # doctest: +SKIP
+    >>> import linbtf
+    >>> from linbtf.basis import train
+    >>> s = linbtf.sampling.ubo2003()
+    >>> wood, leather = (linbtf.synth.material(k, 6, sampling=s, rng=0) for k in ("wood", "leather"))
+    >>> basis = train([linbtf.fit(b, 16, channel="logY") for b in (wood, leather)], 16)
+    >>> index = AbrdfIndex(basis, dims=8).add(wood, name="wood").add(leather, name="leather")
+    >>> dist, material, texel = index.query(basis.project(leather)[:, :3])   # three texels of the leather
+    >>> material[:, 0].tolist(), texel[:, 0].tolist()                          # each finds itself
+    (['leather', 'leather', 'leather'], [0, 1, 2])
     """
 
     basis: Basis

@@ -331,7 +331,7 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
     Examples
     --------
     >>> import linbtf
-    >>> btf = linbtf.synth.material("wood", 8, linbtf.sampling.ubo2003(), rng=1)
+    >>> btf = linbtf.synth.material("wood", 8, sampling=linbtf.sampling.ubo2003(), rng=1)
     >>> model = linbtf.fit(btf, 16, channel="logY")
     >>> model.U.shape
     (6561, 16)

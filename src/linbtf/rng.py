@@ -43,7 +43,7 @@ def as_generator(rng=DEFAULT_SEED) -> np.random.Generator:
     Examples
     --------
     >>> from linbtf.rng import as_generator
-    >>> as_generator(0).integers(10) == as_generator(0).integers(10)
+    >>> bool(as_generator(0).integers(10) == as_generator(0).integers(10))
     True
     """
     if isinstance(rng, np.random.Generator):

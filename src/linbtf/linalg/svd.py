@@ -355,7 +355,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
     >>> import numpy as np
     >>> from linbtf.linalg import truncated_svd
     >>> B = np.random.default_rng(0).standard_normal((50, 400)).astype(np.float32)
-    >>> U, S, V = truncated_svd(B, 5, "randomized", rng=0)
+    >>> U, S, V = truncated_svd(B, 5, method="randomized", rng=0)
     >>> U.shape, V.shape, S.dtype
     ((50, 5), (400, 5), dtype('float32'))
     """

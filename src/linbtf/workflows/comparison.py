@@ -319,8 +319,14 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
 
     Examples
     --------
-    >>> c = compare("cat.npz", "cat-r6.npz")          # doctest: +SKIP
-    >>> c.relative_error["RGB"], c.rmse_log_y         # doctest: +SKIP
+    >>> import linbtf
+    >>> btf = linbtf.synth.material("fabric", 8, sampling=linbtf.sampling.ubo2003(), rng=0)
+    >>> coarse, fine = compare(btf, linbtf.fit(btf, 8)), compare(btf, linbtf.fit(btf, 64))
+    >>> sorted(coarse.relative_error)
+    ['B', 'G', 'R', 'RGB']
+    >>> fine.relative_error["RGB"] < coarse.relative_error["RGB"]      # more components, less error
+    True
+    >>> c = compare("cat.npz", "cat-r6.npz")          # files work as well  # doctest: +SKIP
     """
     ref, ref_name = read_appearance(reference, what="the reference")
     cand, cand_name = read_appearance(candidate, what="the candidate")
