@@ -50,8 +50,8 @@ html_title = f"linbtf {release}"
 html_theme_options = {
     "description": "Linear models of material BTFs",
     "fixed_sidebar": True,
-    "page_width": "1180px",
-    "sidebar_width": "250px",
+    "page_width": "1240px",
+    "sidebar_width": "310px",
 }
 
 myst_enable_extensions = ["dollarmath", "colon_fence"]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import linbtf
@@ -32,7 +33,8 @@ def cli(*args: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--psm", type=Path, default=default_folder(), help="the psm photographs' folder")
-    ap.add_argument("--work", type=Path, default=Path("docs-images"), help="folder for the intermediate files")
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "linbtf-docs-images",
+                    help="folder for the intermediate files")
     a = ap.parse_args()
     a.work.mkdir(exist_ok=True)
 
