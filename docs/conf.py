@@ -94,27 +94,32 @@ def public_modules() -> list[str]:
     return sorted(names)
 
 
-def _home(modules: dict[str, object]) -> dict[int, str]:
+def _key(obj, attr: str):
+    """Identity of a public object. Constants also by name: equal small ints and strings share one id."""
+    return id(obj) if (inspect.isclass(obj) or inspect.isroutine(obj)) else (id(obj), attr)
+
+
+def _home(modules: dict[str, object]) -> dict:
     """The one module whose page documents each public object (an object is described once).
 
     The module that defines it, where that module is public and lists it; otherwise the most
     specific public module that lists it (a re-export from a private module).
     """
-    listed: dict[int, list[str]] = {}
+    listed: dict = {}
     for name, mod in modules.items():
         for attr in getattr(mod, "__all__", ()):
             obj = getattr(mod, attr)
             if not inspect.ismodule(obj):
-                listed.setdefault(id(obj), []).append(name)
+                listed.setdefault(_key(obj, attr), []).append(name)
     home = {}
     for name, mod in modules.items():
         for attr in getattr(mod, "__all__", ()):
             obj = getattr(mod, attr)
-            if inspect.ismodule(obj) or id(obj) in home:
+            if inspect.ismodule(obj) or _key(obj, attr) in home:
                 continue
-            where = listed[id(obj)]
+            where = listed[_key(obj, attr)]
             defined = getattr(obj, "__module__", None) if (inspect.isclass(obj) or inspect.isroutine(obj)) else None
-            home[id(obj)] = defined if defined in where else max(where, key=lambda m: (m.count("."), m))
+            home[_key(obj, attr)] = defined if defined in where else max(where, key=lambda m: (m.count("."), m))
     return home
 
 
@@ -162,15 +167,15 @@ def write_api_reference() -> None:
             obj = getattr(mod, attr)
             if inspect.ismodule(obj):
                 submodules.append(obj.__name__)
-            elif home[id(obj)] == name:
+            elif home[_key(obj, attr)] == name:
                 own.append(attr)
             else:
-                elsewhere.append((attr, home[id(obj)]))
+                elsewhere.append((attr, home[_key(obj, attr)]))
         if own:
             lines += [".. currentmodule:: " + name, "", ".. autosummary::", ""]
             lines += [f"   {attr}" for attr in own] + [""]
         if elsewhere or submodules:
-            lines += ["Also available here:", ""]
+            lines += ["Also importable from here (each documented where it is defined):", ""]
             lines += [f"- :mod:`{sub}`" for sub in submodules]
             lines += [f"- ``{attr}``: :obj:`{where}.{attr}`" for attr, where in elsewhere]
             lines.append("")
