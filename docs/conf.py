@@ -42,7 +42,9 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**/README.md", "examples/*.py"]
+# The generated Markdown pieces are included into pages, not pages of their own.
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**/README.md", "examples/*.py", "_generated/*.md",
+                    "_generated/findings/*"]
 templates_path: list[str] = []
 html_static_path = ["_static"]
 html_theme = "alabaster"

@@ -57,7 +57,7 @@ RGB_TO_YUV = np.linalg.inv(YUV_TO_RGB)
 #: linbtf converts are float32 (files, BTFs), so a round trip rgb -> ubo2014 -> rgb gives a channel that was
 #: exactly 0 back a few float32 ulps of its texel's luminance off zero (the float32 U/Y and log Y times Y + eps:
 #: -1.8e-9 for a red-free texel of Y near 0.01); 4 ulps of the peak covers that for data up to a peak of
-#: about e^8 (the log's rounding grows with |log Y|) while staying far below any measured radiance.
+#: about e^8 (the log's rounding grows with ``|log Y|``) while staying far below any measured radiance.
 ROUNDING_EPS = 4
 
 
