@@ -35,7 +35,7 @@ from ..errors import AcquisitionError, SamplingError
 from ..sampling import Sampling
 from .checks import check_measured, check_rows
 
-__all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
+__all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "light_fit_operator", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
 
 #: The baselines of :func:`fill_btf` and their coefficient counts (None: any number of measured images).
 BASELINES = {"naive": None, "ptm": 6, "hsh2": 4, "hsh3": 9}
@@ -140,18 +140,41 @@ def hsh_basis(light, order: int) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _fit_fill(F: np.ndarray, rows: np.ndarray, measured: np.ndarray, name: str) -> np.ndarray:
-    s, c = rows.size, F.shape[1]
+def light_fit_operator(A, name: str) -> np.ndarray:
+    """The per-pixel least-squares fit of a function of the light: ``pinv(A)``, shape (c, s).
+
+    The one home of the PTM / HSH fits (:func:`ptm_fill`, :func:`hsh_fill`, ``linbtf evaluate``'s
+    baselines and the ``.ptm`` / ``.rti`` writers): the coefficients of every pixel are
+    ``pinv(A) @ values`` for the values (s, m) at the s lights whose functions are the rows of ``A``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (s, c)
+        The c functions at the s measured lights.
+    name : str
+        The fit's name, for the error.
+
+    Raises
+    ------
+    AcquisitionError
+        Fewer lights than coefficients, or lights that do not determine them.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    s, c = A.shape
     if s < c:
         raise AcquisitionError(f"{name} has {c} coefficients per pixel: it needs at least {c} measured lights, "
                                f"got {s}")
-    A = F[rows]
     if np.linalg.matrix_rank(A) < c:
         raise AcquisitionError(f"the {s} measured lights do not determine the {c} {name} coefficients "
                                "(their design matrix is singular): measure other lights")
+    return np.linalg.pinv(A)
+
+
+def _fit_fill(F: np.ndarray, rows: np.ndarray, measured: np.ndarray, name: str) -> np.ndarray:
+    s = rows.size
+    P = light_fit_operator(F[rows], name)  # (c, s)
     flat = measured.reshape(-1, s, measured.shape[-1])
     out = np.empty(flat.shape[:1] + (F.shape[0], flat.shape[-1]), dtype=np.float32)
-    P = np.linalg.pinv(A)  # (c, s)
     for i, Bm in enumerate(flat):
         out[i] = F @ (P @ Bm.astype(np.float64))
     return out.reshape(measured.shape[:-2] + out.shape[1:])

@@ -10,6 +10,11 @@ format             recognised by                    :func:`read` returns        
                    ``!FMF...`` (:mod:`.ubo`)        factors as a LinearModel)          Btf fitted on the way
 ``images``         folder/zip of angle-named        Btf                                --
                    images or with sampling.json
+``ptm``            first bytes ``PTM_1.2``          Btf sampled at a dome of lights    ``linbtf export
+                   (:mod:`.rti`)                    (:func:`.rti.read_rti_btf`)        --format ptm``
+``rti``            first bytes ``#HSH1.2``          the same                           ``--format rti``
+``relight``        folder (or its ``info.json``)    Btf at its lights, as OpenLIME     ``linbtf view
+                   of Relight's web format          shows them (:mod:`.relight`)       --format relight``
 =================  ===============================  =================================  ================
 
 Every error on bad input is a :class:`linbtf.errors.LinbtfError` naming the
@@ -32,7 +37,7 @@ from ..model import LinearModel
 
 __all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
-FORMATS = ("npz", "zarr", "btf", "images")
+FORMATS = ("npz", "zarr", "btf", "images", "ptm", "rti", "relight")
 #: Output format of each extension.
 EXTENSIONS = {".npz": "npz", ".zarr": "zarr", ".btf": "dfmf"}
 #: :func:`read` refuses to expand a ``.btf`` file beyond this (use :func:`linbtf.io.open_btf`).
@@ -49,9 +54,11 @@ def detect(path: str | os.PathLike) -> str:
     FormatError
         No such file, or content that is none of the formats.
     """
-    from . import imagesets, store, ubo
+    from . import imagesets, relight, rti, store, ubo
 
     path = Path(path)
+    if relight.is_relight(path):
+        return "relight"
     if path.is_dir():
         if store.is_store(path):
             return "zarr"
@@ -67,6 +74,10 @@ def detect(path: str | os.PathLike) -> str:
         raise FormatError(f"{path}: no such file")
     if ubo.is_ubo(path):
         return "btf"
+    if rti.is_ptm(path):
+        return "ptm"
+    if rti.is_hsh(path):
+        return "rti"
     with open(path, "rb") as fh:
         head = fh.read(4)
     if head == b"PK\x03\x04":
@@ -81,7 +92,7 @@ def detect(path: str | os.PathLike) -> str:
             return "images"
         raise FormatError(f"{path}: a zip archive that is neither a linbtf .npz nor an image set")
     raise FormatError(f"{path}: unrecognised content (first bytes {head!r}); linbtf reads .npz, Zarr stores, "
-                      "UBO .btf (DFMF/FMF) and image sets")
+                      "UBO .btf (DFMF/FMF), image sets, .ptm, .rti and Relight folders")
 
 
 def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | None = DEFAULT_MAX_BYTES,
@@ -120,6 +131,14 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
         if kind == "basis":
             raise FormatError(f"{path}: a UBO .btf file holds a BTF, not a basis")
         return floor_lossy(ubo.read_btf(path, max_bytes=max_bytes, progress=progress))
+    if fmt in ("ptm", "rti", "relight"):
+        from . import relight, rti
+
+        if kind not in (None, "btf"):
+            raise FormatError(f"{path}: a {fmt} file holds per-pixel functions of the light, read as a BTF, "
+                              f"not a {kind}")
+        reader = relight.read_relight_btf if fmt == "relight" else rti.read_rti_btf
+        return reader(path, max_bytes=max_bytes)
     if fmt == "images":
         obj = imagesets.read_image_set(path, progress=progress)
     elif fmt == "zarr":

@@ -29,14 +29,82 @@ import numpy as np
 from ..color import srgb_encode
 from ..errors import ArgumentError, ShapeError
 from ..linalg import truncated_svd
+from ..io.relight import openlime_weights
 from ..render import pair_interpolator, texture
+from ..render.evaluate import METHODS
 from .packing import default_exposure
 from .page import as_model, write_file
 
-__all__ = ["write_relight", "QUANTILE"]
+__all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "FIT_LIGHTS", "FIT_RIDGE"]
 
 #: Share of a plane's coefficients inside its [min, max] (Relight's Q).
 QUANTILE = 0.995
+#: Unmeasured lights where :func:`openlime_samples` also matches linbtf: rings at theta 10, 30, 50, 70
+#: degrees of 6, 12, 18, 24 azimuths (offset by half a step from 0).
+FIT_LIGHTS = ((10.0, 6), (30.0, 12), (50.0, 18), (70.0, 24))
+#: Ridge weight of :func:`openlime_samples` (relative to the mean diagonal of W^T W): pulls the
+#: samples towards the images at their own lights where OpenLIME's blend leaves them free.
+FIT_RIDGE = 1e-3
+
+
+def _fit_lights() -> np.ndarray:
+    out = []
+    for theta, count in FIT_LIGHTS:
+        t = np.radians(theta)
+        phi = 2 * np.pi * (np.arange(count) + 0.5) / count
+        out.append(np.stack([np.sin(t) * np.cos(phi), np.sin(t) * np.sin(phi), np.full(count, np.cos(t))], 1))
+    return np.concatenate(out)
+
+
+def display_values(model, view: int | None, exposure: float | None):
+    """One view of a model at its measured lights as 8-bit-range sRGB values, the RTI formats' domain.
+
+    Returns
+    -------
+    display : ndarray, shape (L, h, w, 3)
+        ``255 srgb_encode(exposure * texture)`` (clipped to [0, 255] by the encoding).
+    light : ndarray, shape (L, 3)
+    exposure : float
+        As given, or the default: 1 when the data fits in [0, 1] (photographs), else the one
+        mapping the 99.5th percentile to 1.
+    """
+    rows = _view_rows(model.sampling, view)
+    light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
+    rgb = np.stack([texture(model, light[i], view_dir) for i in range(len(rows))])  # (L, h, w, 3)
+    if exposure is None:
+        exposure = 1.0 if np.percentile(rgb, 99.5) <= 1.0 else default_exposure(rgb)
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
+    return 255.0 * srgb_encode(exposure * rgb), light, float(exposure)
+
+
+def openlime_samples(model, light, view_dir, exposure: float, *, method: str = "smooth"):
+    """Basis sample images at ``light`` whose OpenLIME blend reproduces linbtf's relighting.
+
+    OpenLIME evaluates an ``rbf`` folder at a light ``l`` as ``sum_i w_i(l) D_i`` over the sample
+    images ``D_i`` (weights :func:`linbtf.io.relight.openlime_weights`, in the sRGB domain). With
+    ``T(l)`` linbtf's image (``255 srgb_encode(exposure * texture(model, l, view, method=method))``)
+    at the measured lights and the :data:`FIT_LIGHTS`, stacked as ``T`` with weights ``W``, the
+    samples are the ridge solution
+
+        D = (W^T W + r I)^-1 (W^T T + r T_S),   r = FIT_RIDGE * mean(diag(W^T W)),
+
+    ``T_S`` the images at the sample lights themselves (the ridge's prior).
+
+    Returns
+    -------
+    ndarray, shape (L, h, w, 3)
+    """
+    light = np.asarray(light, dtype=np.float64)
+    extra = _fit_lights()
+    query = np.concatenate([light, extra])
+    T = np.stack([255.0 * srgb_encode(exposure * texture(model, li, view_dir, method=method)) for li in query])
+    W = openlime_weights(query, light)  # (Q, L)
+    G = W.T @ W
+    r = FIT_RIDGE * float(np.mean(np.diag(G)))
+    flat = T.reshape(len(T), -1)
+    D = np.linalg.solve(G + r * np.eye(len(light)), W.T @ flat + r * flat[: len(light)])
+    return D.reshape((len(light),) + T.shape[1:])
 
 
 def _view_rows(sampling, view: int | None) -> np.ndarray:
@@ -53,7 +121,7 @@ def _view_rows(sampling, view: int | None) -> np.ndarray:
 
 
 def write_relight(source, out, *, rank: int | None = None, view: int | None = None, planes: int = 9,
-                  quality: int = 95, exposure: float | None = None) -> Path:
+                  quality: int = 95, exposure: float | None = None, method: str | None = None) -> Path:
     """Write the Relight web format of one view of a model (or BTF) into ``out``.
 
     Parameters
@@ -74,6 +142,13 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     exposure : float, optional
         Scale of linear RGB before sRGB encoding; default 1 when the data fits in
         [0, 1] (photographs), else the one mapping the 99.5th percentile to 1.
+    method : {None, "smooth", "interpolate", "nearest"}
+        None: the basis at each measured light is that light's image (Relight's own
+        convention; OpenLIME's Gaussian blend of neighbouring lights then blurs even a
+        measured light). A method: the basis samples are fitted (:func:`openlime_samples`)
+        so that OpenLIME's blend reproduces linbtf's evaluation by that method
+        (:func:`linbtf.render.texture`) at the measured lights and at :data:`FIT_LIGHTS`
+        unmeasured ones.
 
     Returns
     -------
@@ -87,17 +162,18 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
         raise ShapeError(f"planes must be an integer in [1, {3 * nl}] (3 x {nl} lights), got {planes!r}")
     if not isinstance(quality, (int, np.integer)) or not 1 <= quality <= 100:
         raise ShapeError(f"quality must be an integer in [1, 100], got {quality!r}")
+    if method is not None and method not in METHODS:
+        raise ArgumentError(f"method must be None (the basis at the measured lights) or one of {METHODS}, "
+                            f"got {method!r}")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ArgumentError(f"{out} exists and is not a folder")
     h, w = model.shape
-    light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
-    rgb = np.stack([texture(model, light[i], view_dir) for i in range(nl)], axis=2)  # (h, w, L, 3)
-    if exposure is None:
-        exposure = 1.0 if np.percentile(rgb, 99.5) <= 1.0 else default_exposure(rgb)
-    elif not (np.isfinite(exposure) and exposure > 0):
-        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
-    data = 255.0 * srgb_encode(exposure * rgb).reshape(h * w, 3 * nl)  # entry l * 3 + c
+    display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3), 0-255
+    view_dir = model.sampling.view[rows[0]]
+    if method is not None:
+        display = openlime_samples(model, light, view_dir, exposure, method=method)
+    data = display.transpose(1, 2, 0, 3).reshape(h * w, 3 * nl)  # entry l * 3 + c
 
     mean = data.mean(axis=0)
     _, _, V = truncated_svd((data - mean).astype(np.float32), int(planes), method="gram")
@@ -120,7 +196,8 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
         "basis": np.concatenate([mean_q[None], basis_q]).astype(int).reshape(-1).tolist(),
         "materials": [{"range": ranges.tolist(), "scale": ((hi - lo) / 255.0).tolist(),
                        "bias": (-lo / (hi - lo)).tolist()}],
-        "linbtf": {"model": model.name, "exposure": float(exposure), "view": view_dir.tolist()},
+        "linbtf": {"model": model.name, "exposure": float(exposure), "view": view_dir.tolist(),
+                   "method": method},
     }
     from PIL import Image
 

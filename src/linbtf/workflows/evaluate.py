@@ -503,7 +503,7 @@ def _single_view(view: np.ndarray) -> bool:
 
 def _fit_baseline(name: str, sampling, rgb, train, test):
     """Predicted (q, m, 3) linear RGB at the test rows, or the reason the baseline does not apply (str)."""
-    from ..acquisition.baselines import hsh_basis, ptm_basis
+    from ..acquisition.baselines import hsh_basis, light_fit_operator, ptm_basis
 
     light, view = sampling.light, sampling.view
     if name in _FIT_TERMS:
@@ -516,7 +516,7 @@ def _fit_baseline(name: str, sampling, rgb, train, test):
         A = F[train]
         if np.linalg.matrix_rank(A) < terms:
             return f"the {train.size} training lights do not determine its {terms} coefficients"
-        P = np.linalg.pinv(A)  # (terms, s)
+        P = light_fit_operator(A, name)  # (terms, s)
         coef = np.einsum("ts,csm->ctm", P, rgb[:, train].astype(np.float64))
         pred = np.einsum("qt,ctm->qmc", F[test], coef)
         return pred

@@ -1,0 +1,124 @@
+"""``.ptm`` and ``.rti`` files of a model or BTF: the PTM and HSH baselines, written for RTIViewer and Relight.
+
+One view of a model (or BTF) is evaluated at that view's measured lights
+(:func:`linbtf.render.texture`, linear RGB), scaled by the exposure and
+sRGB-encoded as the RTI viewers expect (they show the decoded value as it is),
+and a per-pixel function of the light is fitted to those display values by
+least squares -- the same fit (:func:`linbtf.acquisition.baselines.light_fit_operator`)
+that ``linbtf evaluate`` scores as its ``ptm`` and ``hsh2``/``hsh3`` baselines:
+
+- ``ptm``: PTM_FORMAT_RGB, six biquadratic coefficients per channel (0-255 units);
+- ``ptm-lrgb``: PTM_FORMAT_LRGB, the PTM of the luminance (mean of R, G, B) and a
+  colour per pixel, the least-squares scale of the fitted luminance to each channel;
+- ``rti``: CHI's HSH ``.rti``, order 3 (9 terms; ``terms=4``: order 2), 0-1 units.
+
+The byte layouts are :mod:`linbtf.io.rti`'s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ArgumentError, ShapeError
+
+__all__ = ["RTI_FORMATS", "write_rti_file", "fit_rti_coefficients"]
+
+#: ``linbtf export --format`` values written here.
+RTI_FORMATS = ("ptm", "ptm-lrgb", "rti")
+
+
+def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
+    """Per-pixel coefficients of a ``.ptm`` / ``.rti`` file fitted to display values.
+
+    Parameters
+    ----------
+    display : ndarray, shape (L, h, w, 3)
+        sRGB-encoded values in 0-255 at the L lights.
+    light : ndarray, shape (L, 3)
+    fmt : {"ptm", "ptm-lrgb", "rti"}
+    terms : {4, 9}
+        HSH terms of ``rti``.
+
+    Returns
+    -------
+    coefficients : ndarray, shape (h, w, C, T)
+        In the file's units (0-255 for PTM, 0-1 for HSH); C = 1 for LRGB.
+    color : ndarray, shape (h, w, 3), or None
+        The LRGB colour (0-255).
+    """
+    from ..acquisition.baselines import light_fit_operator
+    from ..io.rti import hsh_rti_basis, ptm_rti_basis
+
+    v = np.asarray(display, dtype=np.float64)
+    if fmt == "rti":
+        P = light_fit_operator(hsh_rti_basis(light, terms), f"HSH with {terms} terms")
+        return np.einsum("tl,lhwc->hwct", P, v / 255.0), None
+    F = ptm_rti_basis(light)
+    P = light_fit_operator(F, "PTM")
+    if fmt == "ptm":
+        return np.einsum("tl,lhwc->hwct", P, v), None
+    lum = v.mean(axis=3)  # (L, h, w)
+    a = np.einsum("tl,lhw->hwt", P, lum)
+    fitted = np.einsum("lt,hwt->lhw", F, a)
+    color = 255.0 * np.einsum("lhw,lhwc->hwc", fitted, v) / np.maximum((fitted ** 2).sum(0), 1e-12)[..., None]
+    return a[:, :, None, :], np.clip(color, 0, 255)
+
+
+def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int | None = None,
+                   exposure: float | None = None, terms: int = 9) -> dict:
+    """Write one view of a model or BTF as a ``.ptm`` or ``.rti`` file.
+
+    Parameters
+    ----------
+    source : LinearModel, Btf or path-like
+        A BTF is fitted at ``rank`` first (as ``linbtf view``); a model is cut to ``rank``.
+    path : path-like
+        The file written (atomically).
+    fmt : {"ptm", "ptm-lrgb", "rti"}
+    rank : int, optional
+    view : int, optional
+        Which distinct view (needed when the sampling has several).
+    exposure : float, optional
+        Linear scale before sRGB encoding; default 1 when the data fits in [0, 1]
+        (photographs), else the one mapping the 99.5th percentile to 1 (as the Relight export).
+    terms : {4, 9}
+        HSH terms of ``rti``.
+
+    Returns
+    -------
+    dict
+        What was written: ``output``, ``format``, ``lights``, ``exposure``, ``fit_psnr_db`` (the
+        fitted function against the display values it was fitted to, 8-bit PSNR, before quantisation).
+    """
+    from .. import io
+    from ..io.rti import write_hsh, write_ptm
+    from ..view.page import as_model
+    from ..view.relight import display_values
+
+    if fmt not in RTI_FORMATS:
+        raise ArgumentError(f"format must be one of {RTI_FORMATS}, got {fmt!r}")
+    if fmt == "rti" and terms not in (4, 9):
+        raise ShapeError(f"terms must be 4 or 9 (HSH order 2 or 3), got {terms!r}")
+    if isinstance(source, (str, Path)):
+        source = io.read(source)
+    model = as_model(source, rank)
+    display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3) in 0-255
+    coef, color = fit_rti_coefficients(display, light, fmt, terms=terms)
+    if fmt == "rti":
+        out = write_hsh(path, coef)
+        from ..io.rti import hsh_rti_basis
+
+        pred = 255.0 * np.einsum("lt,hwct->lhwc", hsh_rti_basis(light, terms), coef)
+    else:
+        out = write_ptm(path, coef, color=color)
+        from ..io.rti import ptm_rti_basis
+
+        pred = np.einsum("lt,hwct->lhwc", ptm_rti_basis(light), coef)
+        if color is not None:
+            pred = pred * color[None] / 255.0
+    mse = float(np.mean((np.clip(pred, 0, 255) - display) ** 2))
+    psnr = float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else float("inf")
+    return {"output": str(out), "format": fmt, "lights": int(len(light)), "exposure": float(exposure),
+            "fit_psnr_db": round(psnr, 2)}
