@@ -89,6 +89,11 @@ def _cmd_info(args) -> int:
         from ..io import store
 
         info = _summary(store.open_store(args.file))
+    elif fmt in ("ptm", "rti", "relight"):
+        from ..io import relight, rti
+
+        f = relight.read_relight(args.file) if fmt == "relight" else rti.read_rti(args.file)
+        info = {**_summary(io.read(args.file)), fmt: f.header()}
     else:
         info = _summary(io.read(args.file))
     info = {"file": str(args.file), "container": CONTAINER_NAMES.get(fmt, fmt), **info}
@@ -111,7 +116,8 @@ def _cmd_info(args) -> int:
 
 
 #: Containers as the user types them (file extensions), for messages and ``info``.
-CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "image set"}
+CONTAINER_NAMES = {"npz": ".npz", "zarr": ".zarr", "btf": ".btf", "images": "image set", "ptm": ".ptm",
+                   "rti": ".rti", "relight": "Relight folder"}
 
 
 def _cmd_convert(args) -> int:

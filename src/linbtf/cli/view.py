@@ -10,7 +10,7 @@ from ._common import add_encoding_option, add_force, add_report_options, check_o
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
-_RELIGHT_ONLY = ("view", "planes", "quality", "exposure")
+_RELIGHT_ONLY = ("view", "planes", "quality", "exposure", "method")
 
 
 def _cmd_view(args) -> int:
@@ -35,7 +35,8 @@ def _cmd_view(args) -> int:
 
         path = write_relight(source, out, rank=args.rank, view=args.view,
                              planes=9 if args.planes is None else args.planes,
-                             quality=95 if args.quality is None else args.quality, exposure=args.exposure)
+                             quality=95 if args.quality is None else args.quality, exposure=args.exposure,
+                             method=args.method)
         emit({"format": "relight", "output": str(out), "info": str(path)}, args.json,
              [f"wrote {out} (Relight web format; {path} describes it)"])
         return 0
@@ -62,6 +63,8 @@ def _cmd_view(args) -> int:
 
 def register(sub) -> None:
     """Add the ``view`` verb to the ``linbtf`` sub-parsers."""
+    from ..render.evaluate import METHODS
+
     v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
                        "from disk), or with --format relight the Relight web format for OpenLIME")
     v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")
@@ -85,5 +88,9 @@ def register(sub) -> None:
     r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
     r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
     r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: 1 for data in [0, 1])")
+    r.add_argument("--method", choices=METHODS, help="fit the rbf basis samples so that OpenLIME's own blend of "
+                   "them relights as linbtf does with this method (smooth: the continuous angular model) at the "
+                   "measured lights and 60 unmeasured ones (default: none, each sample is its measured light's "
+                   "image, Relight's convention)")
     add_encoding_option(v, "model", "reference")
     v.set_defaults(func=_cmd_view)

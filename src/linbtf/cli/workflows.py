@@ -46,9 +46,38 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _cmd_export_rti(args) -> int:
+    from ..workflows.rtifiles import write_rti_file
+
+    suffix = ".rti" if args.format == "rti" else ".ptm"
+    if Path(args.output).suffix.lower() != suffix:
+        raise ArgumentError(f"-o {args.output}: --format {args.format} writes a {suffix} file")
+    given = [o for o in ("light", "method") if getattr(args, o) not in (None, "interpolate")]
+    if given:
+        raise ArgumentError(f"--{given[0]} does not apply to --format {args.format} (the file holds every light)")
+    check_output(args.output, what=f"the {suffix} file", suffixes=(suffix,), force=args.force, inputs=[args.file])
+    view = None
+    if args.view is not None:
+        if not args.view.strip().isdigit():
+            raise ArgumentError(f"--view {args.view}: --format {args.format} takes the INDEX of a distinct view")
+        view = int(args.view)
+    result = write_rti_file(args.file, args.output, fmt=args.format, rank=args.rank, view=view,
+                            exposure=args.exposure)
+    if args.json:
+        print(json.dumps({"file": str(args.file), **result}, indent=1))
+    else:
+        print(f"wrote {result['output']} ({args.format}: {result['lights']} lights fitted, "
+              f"{result['fit_psnr_db']} dB against them before quantisation, exposure {result['exposure']:g})")
+    return 0
+
+
 def _cmd_export(args) -> int:
     from ..workflows import export
     from ..workflows.export import IMAGE_FORMATS
+    from ..workflows.rtifiles import RTI_FORMATS
+
+    if args.format in RTI_FORMATS:
+        return _cmd_export_rti(args)
 
     # img.png / img.exr is one image; any other name is a folder of them (export's own rule).
     one = Path(args.output).suffix.lower() in IMAGE_FORMATS
@@ -147,7 +176,10 @@ def register(sub) -> None:
     e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
     e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
                    "percentile maps to white, stated in the output)")
-    e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
+    e.add_argument("--format", choices=("png", "exr", "ptm", "ptm-lrgb", "rti"),
+                   help="image format of a folder output (default: png); or a per-pixel file of every light of "
+                   "one view for RTIViewer and Relight: ptm (PTM 1.2 RGB), ptm-lrgb (PTM 1.2 LRGB) or rti (HSH "
+                   "order 3), fitted to the view's measured lights (-o FILE.ptm / FILE.rti; --view: an INDEX)")
     add_force(e)
     add_report_options(e, json_help="print what was written as JSON",
                        quiet_help="accepted for scripts; export shows no progress")
