@@ -19,6 +19,7 @@ import os
 import struct
 import tempfile
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -215,3 +216,74 @@ test_fuzz_images_quick = _image_test(100, None)
 test_fuzz_ubo_long = pytest.mark.fuzz(_ubo_test(10_000, 5000))
 test_fuzz_npz_long = pytest.mark.fuzz(_npz_test(2_000, 5000))
 test_fuzz_images_long = pytest.mark.fuzz(_image_test(2_000, 5000))
+
+
+# -- the RTI community's files: .ptm (PTM 1.2 RGB / LRGB), .rti (HSH), Relight's info.json ---------
+
+def _rti_seeds() -> list[bytes]:
+    from linbtf.io.rti import encode_hsh, encode_ptm
+
+    rng = np.random.default_rng(2)
+    return [encode_ptm(rng.normal(size=(3, 4, 3, 6)) * 40),
+            encode_ptm(rng.normal(size=(2, 3, 1, 6)) * 40, color=rng.uniform(0, 255, (2, 3, 3))),
+            encode_hsh(rng.normal(size=(3, 2, 3, 9))), encode_hsh(rng.normal(size=(2, 2, 3, 4)))]
+
+
+def _exercise_rti(path: str) -> None:
+    io.read(path, max_bytes=MAX_BYTES)
+
+
+def _rti_test(n, deadline):
+    @_fuzz(n, deadline)
+    @given(raw=mutated(_rti_seeds()))
+    def run(workdir, raw):
+        # the extension does not matter: the readers recognise the content
+        _run_case(_exercise_rti, os.path.join(workdir, "case.ptm"), raw)
+
+    return run
+
+
+@pytest.fixture(scope="module")
+def relight_seed(tmp_path_factory):
+    from linbtf.sampling import Sampling
+    from linbtf.view import write_relight
+
+    d = tmp_path_factory.mktemp("relight-seed")
+    theta = np.radians([0, 30, 30, 30, 30, 50, 50, 50, 50])
+    phi = np.radians([0, 0, 90, 180, 270, 45, 135, 225, 315])
+    L = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+    s = Sampling(L, np.tile([0.0, 0.0, 1.0], (9, 1)), grid=(9, 1), name="seed-9")
+    model = linbtf.fit(linbtf.synth.material("wood", (4, 5), sampling=s, rng=0), 3)
+    write_relight(model, d / "r", planes=4)
+    return d / "r"
+
+
+def _relight_test(n, deadline):
+    @_fuzz(n, deadline)
+    @given(data=st.data())
+    def run(relight_seed, data):
+        info = (relight_seed / "info.json").read_bytes()
+        raw = data.draw(mutated([info]))
+        with tempfile.TemporaryDirectory() as d:
+            for f in relight_seed.iterdir():
+                if f.name != "info.json":
+                    (Path(d) / f.name).write_bytes(f.read_bytes())
+            _run_case(lambda p: io.read(os.path.dirname(p), max_bytes=MAX_BYTES), os.path.join(d, "info.json"),
+                      raw)
+
+    return run
+
+
+def test_rti_seeds_are_valid(workdir, relight_seed):
+    for i, raw in enumerate(_rti_seeds()):
+        p = os.path.join(workdir, f"seed{i}.ptm")
+        with open(p, "wb") as fh:
+            fh.write(raw)
+        assert isinstance(io.read(p), linbtf.Btf)
+    assert isinstance(io.read(relight_seed), linbtf.Btf)
+
+
+test_fuzz_rti_quick = _rti_test(200, None)
+test_fuzz_relight_quick = _relight_test(60, None)
+test_fuzz_rti_long = pytest.mark.fuzz(_rti_test(3_000, 5000))
+test_fuzz_relight_long = pytest.mark.fuzz(_relight_test(1_000, 5000))

@@ -258,7 +258,10 @@ def _read_ptm(raw: bytes, path) -> RtiFile:
         raise FormatError(f"{path}: a scale in {tokens[2:8]} is not a number") from None
     if not np.isfinite(scale).all():
         raise FormatError(f"{path}: the scales {tokens[2:8]} are not finite")
-    bias = np.array([_int(t, path, "bias") for t in tokens[8:14]])
+    bias = [_int(t, path, "bias") for t in tokens[8:14]]
+    if not all(-(2**31) <= b < 2**31 for b in bias):
+        raise FormatError(f"{path}: a bias in {tokens[8:14]} is outside the 32-bit integers")
+    bias = np.array(bias, dtype=np.int64)
     m = w * h
     need = m * (18 if fmt == "PTM_FORMAT_RGB" else 9)
     data = np.frombuffer(raw, dtype=np.uint8, offset=pos)
