@@ -176,9 +176,11 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     data = display.transpose(1, 2, 0, 3).reshape(h * w, 3 * nl)  # entry l * 3 + c
 
     mean = data.mean(axis=0)
-    _, _, V = truncated_svd((data - mean).astype(np.float32), int(planes), method="gram")
-    E = V.T.astype(np.float64)  # (P, 3L) eigenvectors (truncated_svd's V is (3L, P))
     mean_q = np.clip(np.rint(mean), 0, 255)
+    # The components of the data about the *stored* mean: where the mean leaves 0-255 (fitted samples
+    # of a bright view can), the first component carries the clipped part instead of losing it.
+    _, _, V = truncated_svd((data - mean_q).astype(np.float32), int(planes), method="gram")
+    E = V.T.astype(np.float64)  # (P, 3L) eigenvectors (truncated_svd's V is (3L, P))
     ranges = 127.0 / np.maximum(np.abs(E).max(axis=1), 1e-30)
     basis_q = np.clip(np.rint(127.0 + ranges[:, None] * E), 0, 255)
     E_q = (basis_q - 127.0) / ranges[:, None]  # the basis the decoder will see
