@@ -137,3 +137,58 @@ def test_metadata_survives_npz_btf_npz(files):
     from linbtf.io.ubo.layout import linbtf_fields
 
     assert linbtf_fields("<other/>") == {}
+
+
+# -- the RTI community's files: written by export/view, read by every verb that takes a BTF ----------
+
+RTI_KINDS = ("ptm", "ptm-lrgb", "rti", "relight")
+
+
+@pytest.fixture(scope="module")
+def rti_files(tmp_path_factory):
+    from linbtf.sampling import Sampling
+
+    d = tmp_path_factory.mktemp("rti-matrix")
+    theta = np.radians([0, 25, 25, 25, 25, 25, 50, 50, 50, 50, 50, 50])
+    phi = np.radians([0, 0, 72, 144, 216, 288, 30, 90, 150, 210, 270, 330])
+    L = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+    s = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1), name="rti-12")
+    src = d / "m.npz"
+    linbtf.io.write(src, linbtf.fit(linbtf.synth.material("wood", (6, 8), sampling=s, rng=2), 4))
+    paths = {}
+    for kind in RTI_KINDS[:3]:
+        paths[kind] = d / (f"{kind}.rti" if kind == "rti" else f"{kind}.ptm")
+        code, _, err = _run("export", src, "-o", paths[kind], "--format", kind, "-q")
+        assert code == 0, err
+    paths["relight"] = d / "relight"
+    code, _, err = _run("view", src, "--format", "relight", "--out", paths["relight"], "--method", "smooth", "-q")
+    assert code == 0, err
+    return d, paths
+
+
+@pytest.mark.parametrize("kind", RTI_KINDS)
+def test_rti_files_through_every_verb(rti_files, kind):
+    d, paths = rti_files
+    f = paths[kind]
+    code, out, err = _run("info", f, "--json")
+    assert code == 0, err
+    info = json.loads(out)
+    assert info["color_model"] == "rgb" and info["sampling"]["angle_pairs"] == (12 if kind == "relight" else 91)
+    code, out, err = _run("fit", f, "--rank", "3", "--json", "-q")
+    assert code == 0, err
+    png = d / f"x-{kind}.png"
+    code, out, err = _run("export", f, "-o", png, "--light", "0.2,0.1,0.97", "--view", "0")
+    assert code == 0, err
+    assert np.asarray(Image.open(png)).shape == (6, 8, 3)
+    code, out, err = _run("view", f, "--rank", "3", "--out", d / f"viewer-{kind}", "-q")
+    assert code == 0, err
+    code, out, err = _run("compare", f, f, "--json")
+    assert code == 0, err
+    assert json.loads(out)["relative_error"]["RGB"] == 0.0
+    basis = d / f"basis-{kind}.npz"
+    assert _run("basis", "train", f, "--basis-size", "2", "--rank", "3", "-o", basis, "-q")[0] == 0
+    code, _, err = _run("convert", f, d / f"{kind}-back.npz", "-q")
+    assert code == 0, err
+    # and back out to the RTI formats from what was read
+    code, _, err = _run("export", d / f"{kind}-back.npz", "-o", d / f"{kind}-again.rti", "--format", "rti", "-q")
+    assert code == 0, err

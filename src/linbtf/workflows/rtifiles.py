@@ -73,7 +73,8 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
     Parameters
     ----------
     source : LinearModel, Btf or path-like
-        A BTF is fitted at ``rank`` first (as ``linbtf view``); a model is cut to ``rank``.
+        A BTF's images are fitted as they are, or with ``rank`` its rank-``rank`` model's
+        (as ``linbtf view``); a model is cut to ``rank``.
     path : path-like
         The file written (atomically).
     fmt : {"ptm", "ptm-lrgb", "rti"}
@@ -101,9 +102,12 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
         raise ArgumentError(f"format must be one of {RTI_FORMATS}, got {fmt!r}")
     if fmt == "rti" and terms not in (4, 9):
         raise ShapeError(f"terms must be 4 or 9 (HSH order 2 or 3), got {terms!r}")
+    from ..btf import Btf
+
     if isinstance(source, (str, Path)):
         source = io.read(source)
-    model = as_model(source, rank)
+    # A BTF's own images are fitted as they are (the evaluator's baselines do the same); with a rank, its model's.
+    model = source if isinstance(source, Btf) and rank is None else as_model(source, rank)
     display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3) in 0-255
     coef, color = fit_rti_coefficients(display, light, fmt, terms=terms)
     if fmt == "rti":
