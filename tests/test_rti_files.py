@@ -345,3 +345,31 @@ def test_rbf_fit_makes_openlime_relight_as_linbtf_does(model, tmp_path):
     assert scores["fit", "unmeasured"] >= 38.0, scores
     assert scores["fit", "unmeasured"] >= scores["plain", "unmeasured"] + 3.0, scores
     assert scores["fit", "measured"] >= scores["plain", "measured"] + 3.0, scores
+
+
+@pytest.mark.parametrize("fmt", ["ptm-lrgb", "rti", "relight"])
+def test_export_at_a_light_evaluates_the_file_itself(model, tmp_path, fmt):
+    """export FILE --light X,Y,Z: the file's own function at that light (not the sampled dome)."""
+    src = write_model(model, tmp_path)
+    if fmt == "relight":
+        path = tmp_path / "r"
+        assert run("view", src, "--format", "relight", "--out", path, "-q")[0] == 0
+    else:
+        path = tmp_path / ("m.rti" if fmt == "rti" else "m.ptm")
+        assert run("export", src, "-o", path, "--format", fmt, "-q")[0] == 0
+    light = HELD_OUT[5]
+    code, out, err = run("export", path, "-o", tmp_path / "x.png", "--light", ",".join(map(str, light)))
+    assert code == 0, err
+    got = np.asarray(Image.open(tmp_path / "x.png"), dtype=np.float64)
+    if fmt == "relight":
+        disp = spec_openlime(path, light)
+    elif fmt == "rti":
+        disp = np.einsum("t,hwct->hwc", spec_hsh_weights(light, 9), spec_hsh(path.read_bytes()))
+    else:
+        _, coef, color = spec_ptm(path.read_bytes())
+        disp = spec_ptm_value(coef, color, light[0], light[1]) / 255.0
+    want = np.rint(255.0 * np.clip(disp, 0, 1))
+    assert np.abs(got - want).max() <= 1  # one 8-bit code: the sRGB round trip
+    # Negative control: the image at another light differs.
+    assert run("export", path, "-o", tmp_path / "y.png", "--light", "0,0,1")[0] == 0
+    assert np.abs(np.asarray(Image.open(tmp_path / "y.png"), dtype=np.float64) - want).max() > 5

@@ -51,6 +51,26 @@ def _meta_fields(meta: dict) -> dict:
     return out
 
 
+def _rti_summary(path, fmt: str) -> dict:
+    """:func:`_summary`'s fields of a ``.ptm`` / ``.rti`` / Relight folder from its header alone: the BTF
+    :func:`linbtf.io.read` would sample (a dome of lights, or the folder's lights), plus the header."""
+    from ..io import relight, rti
+
+    if fmt == "relight":
+        header = relight.read_relight(path, header_only=True)
+        n, name = header["lights"], f"relight-{header['lights']}"
+    else:
+        header = rti.rti_header(path)
+        n = len(rti.dome_lights())
+        name = rti.dome_name(header["format"], n)
+    h, w = header["height"], header["width"]
+    return {"kind": "BTF", "sampling": {"name": name, "angle_pairs": n, "grid": [n, 1]},
+            "name": Path(path).stem if fmt != "relight" else (Path(path).parent if Path(path).is_file()
+                                                              else Path(path)).name, "height": h, "width": w,
+            "texels": h * w, "channels": ["R", "G", "B"], "color_model": "rgb", "bytes": 3 * n * h * w * 4,
+            "layout": "photometric-stereo", "encoding": "srgb", fmt: header}
+
+
 def _btf_summary(f, header: dict) -> dict:
     """:func:`_summary`'s fields, in its order, of a ``.btf`` from its header alone (``f``: the
     :class:`~linbtf.io.ubo.UboFile`, ``header``: its :meth:`~linbtf.io.ubo.UboFile.header`).
@@ -90,10 +110,7 @@ def _cmd_info(args) -> int:
 
         info = _summary(store.open_store(args.file))
     elif fmt in ("ptm", "rti", "relight"):
-        from ..io import relight, rti
-
-        f = relight.read_relight(args.file) if fmt == "relight" else rti.read_rti(args.file)
-        info = {**_summary(io.read(args.file)), fmt: f.header()}
+        info = _rti_summary(args.file, fmt)
     else:
         info = _summary(io.read(args.file))
     info = {"file": str(args.file), "container": CONTAINER_NAMES.get(fmt, fmt), **info}

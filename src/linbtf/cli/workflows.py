@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import ArgumentError
+from ..errors import ArgumentError, LinbtfError
 from ._common import add_encoding_option, add_force, add_report_options, check_output, parse_direction
 
 
@@ -71,6 +71,35 @@ def _cmd_export_rti(args) -> int:
     return 0
 
 
+def _per_pixel_file(path) -> bool:
+    from .. import io
+
+    try:
+        return io.detect(path) in ("ptm", "rti", "relight")
+    except LinbtfError:  # an unreadable input: export's own read names what is wrong
+        return False
+
+
+def _cmd_export_file_light(args, light, view) -> int:
+    """A .ptm / .rti / Relight folder at a light direction: the file's own function, evaluated exactly."""
+    from ..workflows.rtifiles import export_file_light
+
+    if view is not None and (isinstance(view, int) and view != 0
+                             or not isinstance(view, int) and abs(float(view[2]) - 1.0) > 1e-9):
+        raise ArgumentError(f"--view {args.view}: {args.file} holds one view (the camera on the normal: index 0)")
+    if args.method != "interpolate" or args.rank is not None:
+        raise ArgumentError(f"--{'method' if args.method != 'interpolate' else 'rank'} does not apply to "
+                            f"{args.file} at a light direction (its own function of the light is evaluated)")
+    result = export_file_light(args.file, args.output, light, exposure=args.exposure)
+    if args.json:
+        print(json.dumps({"file": str(args.file), **result}, indent=1))
+    else:
+        print(f"wrote {result['output']}: {args.file}'s own function at light {args.light}, exposure "
+              f"{result['exposure']:g}" + (f", {result['negative_count']} negative values set to 0"
+                                           if result["negative_count"] else ""))
+    return 0
+
+
 def _cmd_export(args) -> int:
     from ..workflows import export
     from ..workflows.export import IMAGE_FORMATS
@@ -89,6 +118,8 @@ def _cmd_export(args) -> int:
 
     light = parse_direction(args.light, "--light") if args.light is not None else None
     view = parse_direction(args.view, "--view") if args.view is not None else None
+    if one and light is not None and not isinstance(light, int) and _per_pixel_file(args.file):
+        return _cmd_export_file_light(args, light, view)
     result = export(args.file, args.output, light=light, view=view, rank=args.rank, method=args.method,
                     exposure=args.exposure, fmt=args.format)
     if args.json:

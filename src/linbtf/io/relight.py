@@ -147,8 +147,11 @@ def _numbers(v, n: int, path, key: str) -> np.ndarray:
     return a
 
 
-def read_relight(path: str | os.PathLike) -> RelightFolder:
+def read_relight(path: str | os.PathLike, *, header_only: bool = False):
     """Read a Relight folder (or its ``info.json``) of ``type: "rbf"``, ``colorspace: "mrgb"``.
+
+    With ``header_only``: :meth:`RelightFolder.header`'s dict, the fields checked and the planes'
+    sizes read from their headers, nothing decoded.
 
     Raises
     ------
@@ -201,14 +204,19 @@ def read_relight(path: str | os.PathLike) -> RelightFolder:
         f = p.parent / f"plane_{j}.{fmt}"
         try:
             with Image.open(f) as im:
-                im.load()
                 if im.size != (w, h):
                     raise FormatError(f"{f}: {im.size[0]} x {im.size[1]}, info.json says {w} x {h}")
+                if header_only:
+                    continue
+                im.load()
                 planes.append(np.asarray(im.convert("RGB"), dtype=np.float64))
         except FileNotFoundError:
             raise FormatError(f"{f}: missing (nplanes {P} needs {-(-P // 3)} planes)") from None
         except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
             raise FormatError(f"{f}: not a readable image ({exc})") from None
+    if header_only:
+        return {"type": kind, "colorspace": space, "width": w, "height": h, "nplanes": P, "lights": nd,
+                "quality": info.get("quality")}
     q = np.concatenate(planes, axis=2)[..., :P]
     coef = (q / 255.0 - bias) * scale
     return RelightFolder(info, lights, b, coef, str(p.parent))

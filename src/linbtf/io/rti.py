@@ -76,7 +76,7 @@ from .._atomic import atomic_write
 from ..errors import FormatError, ShapeError
 
 __all__ = ["RtiFile", "PTM_FORMATS", "HSH_TERMS", "is_ptm", "is_hsh", "read_rti", "read_rti_btf",
-           "encode_ptm", "encode_hsh", "write_ptm", "write_hsh", "hsh_rti_basis", "ptm_rti_basis",
+           "rti_header", "encode_ptm", "encode_hsh", "write_ptm", "write_hsh", "hsh_rti_basis", "ptm_rti_basis",
            "dome_lights", "MAX_SIDE"]
 
 #: The PTM 1.2 layouts linbtf reads and writes (uncompressed).
@@ -132,6 +132,11 @@ def dome_lights() -> np.ndarray:
         out.append(np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi),
                              np.full(count, np.cos(theta))], axis=1))
     return np.concatenate(out)
+
+
+def dome_name(fmt: str, lights: int) -> str:
+    """The sampling name of a file of ``fmt`` read at ``lights`` lights (``ptm-dome-91``, ``hsh-dome-91``)."""
+    return f"{'hsh' if fmt == 'HSH' else 'ptm'}-dome-{lights}"
 
 
 @dataclasses.dataclass
@@ -236,7 +241,7 @@ def _size(w: int, h: int, path) -> None:
         raise FormatError(f"{path}: image size {w} x {h} outside 1 .. {MAX_SIDE}")
 
 
-def _read_ptm(raw: bytes, path) -> RtiFile:
+def _read_ptm(raw: bytes, path, *, header_only: bool = False):
     (version, fmt), pos = _lines(raw, 0, 2, path, "format line", comments=False)
     if version.strip() != "PTM_1.2":
         raise FormatError(f"{path}: version {version.strip()!r}; linbtf reads PTM_1.2")
@@ -267,6 +272,9 @@ def _read_ptm(raw: bytes, path) -> RtiFile:
     data = np.frombuffer(raw, dtype=np.uint8, offset=pos)
     if data.size != need:
         raise FormatError(f"{path}: {data.size} data bytes after the header, {fmt} of {w} x {h} holds {need}")
+    if header_only:
+        return {"format": fmt, "width": w, "height": h, "terms": 6, "scale": scale.tolist(),
+                "bias": [int(b) for b in bias]}
     a = data[: m * 6 * (3 if fmt == "PTM_FORMAT_RGB" else 1)].astype(np.float64)
     if fmt == "PTM_FORMAT_RGB":
         q = a.reshape(3, h, w, 6).transpose(1, 2, 0, 3)  # block per channel
@@ -278,7 +286,7 @@ def _read_ptm(raw: bytes, path) -> RtiFile:
     return RtiFile(fmt, w, h, coef, color, scale.tolist(), bias.tolist(), str(path))
 
 
-def _read_hsh(raw: bytes, path) -> RtiFile:
+def _read_hsh(raw: bytes, path, *, header_only: bool = False):
     (kind, size, basis), pos = _lines(raw, 0, 3, path, "three header lines", comments=True)
     if kind.strip() != "3":
         raise FormatError(f"{path}: RTI type {kind.strip()!r}; linbtf reads type 3 (HSH)")
@@ -305,8 +313,24 @@ def _read_hsh(raw: bytes, path) -> RtiFile:
     need = w * h * 3 * terms
     if data.size != need:
         raise FormatError(f"{path}: {data.size} data bytes after the header, {w} x {h} x 3 x {terms} expected")
+    if header_only:
+        return {"format": "HSH", "width": w, "height": h, "terms": terms, "scale": scale.tolist(),
+                "bias": bias.tolist()}
     coef = data.reshape(h, w, 3, terms).astype(np.float64) / 255.0 * scale + bias
     return RtiFile("HSH", w, h, coef, None, scale.tolist(), bias.tolist(), str(path))
+
+
+def _parse(path, header_only: bool):
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise FormatError(f"{path}: cannot read ({exc.strerror})") from None
+    if raw.startswith(b"PTM_1."):
+        return _read_ptm(raw, path, header_only=header_only)
+    if raw.startswith(b"#HSH1.2"):
+        return _read_hsh(raw, path, header_only=header_only)
+    raise FormatError(f"{path}: neither a PTM 1.2 nor an HSH .rti file (first bytes {raw[:8]!r})")
 
 
 def read_rti(path: str | os.PathLike) -> RtiFile:
@@ -317,16 +341,13 @@ def read_rti(path: str | os.PathLike) -> RtiFile:
     FormatError
         Another format, or a header or size that does not hold (naming the field).
     """
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise FormatError(f"{path}: cannot read ({exc.strerror})") from None
-    if raw.startswith(b"PTM_1."):
-        return _read_ptm(raw, path)
-    if raw.startswith(b"#HSH1.2"):
-        return _read_hsh(raw, path)
-    raise FormatError(f"{path}: neither a PTM 1.2 nor an HSH .rti file (first bytes {raw[:8]!r})")
+    return _parse(path, False)
+
+
+def rti_header(path: str | os.PathLike) -> dict:
+    """The header of a ``.ptm`` / ``.rti`` file (:meth:`RtiFile.header`'s fields), its size checked,
+    its coefficients not decoded."""
+    return _parse(path, True)
 
 
 def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None = None):
@@ -363,7 +384,7 @@ def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None 
     data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
     data = np.ascontiguousarray(data.reshape(len(L), -1, 3).transpose(2, 0, 1))
     sampling = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1),
-                        name=f"{'ptm' if f.format != 'HSH' else 'hsh'}-dome-{len(L)}")
+                        name=dome_name(f.format, len(L)))
     meta = {"layout": "photometric-stereo", "source": str(path), "rti": f.header(), "negative_count": neg,
             "encoding": "srgb", "image_shape": [f.height, f.width], "frame": "sample (z = normal)"}
     return Btf(data, sampling, (f.height, f.width), color_model="rgb", name=Path(path).stem, meta=meta)

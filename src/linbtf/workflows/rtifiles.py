@@ -126,3 +126,50 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
     psnr = float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else float("inf")
     return {"output": str(out), "format": fmt, "lights": int(len(light)), "exposure": float(exposure),
             "fit_psnr_db": round(psnr, 2)}
+
+
+def export_file_light(path, out, light, *, exposure: float | None = None) -> dict:
+    """The image of a ``.ptm`` / ``.rti`` file or Relight folder at any light, from its own function.
+
+    Not the BTF :func:`linbtf.io.read` samples (a dome of lights, interpolated between): the file's
+    coefficients evaluated at ``light`` exactly (:meth:`linbtf.io.rti.RtiFile.evaluate`; a Relight
+    folder as OpenLIME blends it, :meth:`linbtf.io.relight.RelightFolder.evaluate`).
+
+    Parameters
+    ----------
+    path : path-like
+    out : path-like
+        ``.png`` (the display values, times ``exposure`` in linear light) or ``.exr`` (linear float).
+    light : array_like, shape (3,)
+        A unit direction, z >= 0.
+    exposure : float, optional
+        Default 1: the file's own look.
+
+    Returns
+    -------
+    dict
+        ``output``, ``light``, ``exposure``, ``negative_count`` (values below 0 set to 0).
+    """
+    from .. import io
+    from ..color import srgb_decode
+    from ..io import relight, rti
+    from .export import write_exr, write_png
+
+    fmt = io.detect(path)
+    if fmt not in ("ptm", "rti", "relight"):
+        raise ArgumentError(f"{path}: a {fmt} container, not a .ptm, .rti or Relight folder")
+    f = relight.read_relight(path) if fmt == "relight" else rti.read_rti(path)
+    v = f.evaluate(np.asarray(light, dtype=np.float64))
+    neg = int((v < 0).sum())
+    linear = srgb_decode(np.maximum(v, 0.0))
+    if exposure is None:
+        exposure = 1.0
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
+    out = Path(out)
+    if out.suffix.lower() == ".exr":
+        write_exr(out, linear * exposure)
+    else:
+        write_png(out, linear, exposure)
+    return {"output": str(out), "light": [float(x) for x in light], "exposure": float(exposure),
+            "negative_count": neg}
