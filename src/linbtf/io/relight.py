@@ -88,7 +88,7 @@ class RelightFolder:
     lights: np.ndarray
     basis: np.ndarray
     coefficients: np.ndarray
-    path: str = ""
+    path: str
 
     def evaluate(self, light) -> np.ndarray:
         """Display values (sRGB-encoded, 0-1, unclipped) at ``light`` (3,) or (q, 3), as OpenLIME shows them.

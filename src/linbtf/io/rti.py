@@ -165,7 +165,7 @@ class RtiFile:
     color: np.ndarray | None
     scale: list
     bias: list
-    path: str = ""
+    path: str
 
     @property
     def terms(self) -> int:
