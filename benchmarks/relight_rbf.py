@@ -1,0 +1,66 @@
+"""How closely OpenLIME relights linbtf's Relight export, with and without the rbf fit (quality, not speed).
+
+rti-lion (/work/shared/data/rti-lion, 240 lights, 64 x 43): every 5th light held out, a rank-9 RGB model
+fitted on the rest, then ``write_relight`` (9 or 27 planes, JPEG 95) without a method (the basis at each
+measured light is that light's image: Relight's convention) and with ``method="smooth"`` (the basis
+samples fitted so that OpenLIME's blend reproduces linbtf's smooth model). Each folder is decoded as
+OpenLIME computes it (:meth:`linbtf.io.relight.RelightFolder.evaluate`; the browser test
+tests/test_openlime.py shows the real client equals that decoding to >= 50 dB) at the training and the
+held-out lights, and compared in 8-bit sRGB with (a) linbtf's own smooth prediction, (b) the photographs.
+
+    PYTHONPATH=src python benchmarks/relight_rbf.py
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import linbtf
+from linbtf.color import srgb_encode
+from linbtf.io.photographs import import_photographs
+from linbtf.io.relight import read_relight
+from linbtf.render import texture
+from linbtf.view import write_relight
+
+
+def psnr(a, b) -> float:
+    return float(10 * np.log10(255.0 ** 2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+
+
+def main() -> int:
+    lion = import_photographs("/work/shared/data/rti-lion")
+    test = np.arange(0, lion.n, 5)
+    train = np.setdiff1d(np.arange(lion.n), test)
+    model = linbtf.fit(lion.subset(train), 9, color_model="rgb")
+    h, w = lion.shape
+    photos = 255.0 * srgb_encode(lion.to_color_model("rgb").data.transpose(1, 2, 0).reshape(lion.n, h, w, 3))
+    view = [0.0, 0.0, 1.0]
+    print("rti-lion, rank 9 rgb on 192 lights, 48 held out; PSNR (dB, 8-bit sRGB) of OpenLIME's decoding")
+    print(f"{'export':<18}{'vs linbtf, train':>18}{'vs linbtf, held':>18}{'vs photos, held':>18}")
+    with tempfile.TemporaryDirectory() as d:
+        for planes, method in ((9, None), (9, "smooth"), (27, None), (27, "smooth")):
+            out = Path(d) / f"{planes}-{method}"
+            write_relight(model, out, planes=planes, quality=95, exposure=1.0, method=method)
+            f = read_relight(out)
+            row = []
+            for rows in (train, test):
+                shown = 255.0 * np.clip(f.evaluate(lion.sampling.light[rows]), 0, 1)
+                ours = np.stack([255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth"))
+                                 for r in rows])
+                row.append(psnr(shown, ours))
+                if rows is test:
+                    row.append(psnr(shown, photos[rows]))
+            label = f"{planes} pl, " + ("samples" if method is None else "rbf fit")
+            print(f"{label:<18}" + "".join(f"{v:>18.2f}" for v in row))
+        ours = np.stack([255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth"))
+                         for r in test])
+        print(f"{'linbtf smooth':<18}{'':>18}{'':>18}{psnr(ours, photos[test]):>18.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
