@@ -44,7 +44,7 @@ pytest.importorskip("playwright", reason="playwright is not installed (pip insta
 if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")):
     pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
 
-from linbtf.view.browser import launch  # noqa: E402
+from linbtf.view.browser import launch
 
 W, H = 48, 32
 
@@ -105,7 +105,7 @@ def site(model, tmp_path_factory):
     for name, extra in (("plain", []), ("smooth", ["--method", "smooth"])):
         code = subprocess.run([sys.executable, "-m", "linbtf.cli", "view", npz, "--format", "relight", "--out",
                                root / name, "--planes", "12", "--quality", "100", "-q", *extra],
-                              capture_output=True, text=True, timeout=300, env={**os.environ,
+                              capture_output=True, text=True, timeout=300, check=False, env={**os.environ,
                                                                                 "PYTHONPATH": str(REPO / "src")})
         assert code.returncode == 0, code.stderr
         (root / f"{name}.html").write_text(PAGE.replace("export/", f"{name}/") % {"w": W, "h": H})

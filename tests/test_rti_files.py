@@ -183,8 +183,8 @@ def test_ptm_bytes_decode_to_the_coefficients_by_the_spec():
 
 def test_ptm_of_an_exact_biquadratic_is_recovered(tmp_path):
     """Display values that are a biquadratic in (lu, lv) per pixel: the fitted file reproduces them."""
-    from linbtf.workflows.rtifiles import fit_rti_coefficients
     from linbtf.io.rti import write_ptm
+    from linbtf.workflows.rtifiles import fit_rti_coefficients
 
     rng = np.random.default_rng(1)
     a = rng.uniform(-20, 20, (4, 6, 3, 6))
@@ -358,7 +358,7 @@ def test_export_at_a_light_evaluates_the_file_itself(model, tmp_path, fmt):
         path = tmp_path / ("m.rti" if fmt == "rti" else "m.ptm")
         assert run("export", src, "-o", path, "--format", fmt, "-q")[0] == 0
     light = HELD_OUT[5]
-    code, out, err = run("export", path, "-o", tmp_path / "x.png", "--light", ",".join(map(str, light)))
+    code, _, err = run("export", path, "-o", tmp_path / "x.png", "--light", ",".join(map(str, light)))
     assert code == 0, err
     got = np.asarray(Image.open(tmp_path / "x.png"), dtype=np.float64)
     if fmt == "relight":
@@ -373,3 +373,32 @@ def test_export_at_a_light_evaluates_the_file_itself(model, tmp_path, fmt):
     # Negative control: the image at another light differs.
     assert run("export", path, "-o", tmp_path / "y.png", "--light", "0,0,1")[0] == 0
     assert np.abs(np.asarray(Image.open(tmp_path / "y.png"), dtype=np.float64) - want).max() > 5
+
+
+def test_masked_photographs_go_back_into_their_image(tmp_path):
+    """A masked capture (columns = the pixels inside the mask) is written as the whole image, black outside."""
+    from linbtf.workflows.rtifiles import write_rti_file
+
+    rng = np.random.default_rng(3)
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    L = LIGHTS[:12]
+    np.savetxt(folder / "light_directions.txt", L)
+    albedo = rng.uniform(120, 250, (6, 9, 3))
+    for i, l in enumerate(L):  # codes affine in (lu, lv): an exact PTM, up to the PNG's rounding
+        codes = np.rint(albedo * (0.6 + 0.25 * l[0] + 0.15 * l[1])).astype(np.uint8)
+        Image.fromarray(codes).save(folder / f"{i:02d}.png")
+    mask = np.zeros((6, 9), np.uint8)
+    mask[1:5, 2:8] = 255
+    Image.fromarray(mask).save(folder / "mask.png")
+    btf = linbtf.io.import_photographs(folder)
+    assert btf.shape == (1, 24)
+    write_rti_file(btf, tmp_path / "m.ptm", fmt="ptm")
+    _, coef, _ = spec_ptm((tmp_path / "m.ptm").read_bytes())
+    assert coef.shape[:2] == (6, 9)
+    disp = spec_ptm_value(coef, None, 0.0, 0.0)
+    step = 255.0 / 254 * 6  # a few quantisation steps of the largest coefficient
+    assert np.abs(disp[mask == 0]).max() <= step  # black outside the mask
+    # inside: the pixels in their place (0.6 x albedo at lu = lv = 0), within rounding and quantisation
+    assert np.abs(disp[mask > 0] - 0.6 * albedo[mask > 0]).max() < 2.0
+    assert np.abs(disp[mask > 0] - 0.6 * albedo[::-1][mask > 0]).max() > 10  # negative control: rows flipped

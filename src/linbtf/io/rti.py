@@ -294,7 +294,7 @@ def _read_hsh(raw: bytes, path, *, header_only: bool = False):
     if len(size_t) != 3 or len(basis_t) != 3:
         raise FormatError(f"{path}: the size line {size!r} and the basis line {basis!r} must hold three integers")
     w, h, bands = (_int(t, path, "size value") for t in size_t)
-    terms, btype, elem = (_int(t, path, "basis value") for t in basis_t)
+    terms, _basis_type, elem = (_int(t, path, "basis value") for t in basis_t)
     _size(w, h, path)
     if bands != 3:
         raise FormatError(f"{path}: {bands} bands; linbtf reads 3 (RGB)")

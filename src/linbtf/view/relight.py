@@ -28,8 +28,8 @@ import numpy as np
 
 from ..color import srgb_encode
 from ..errors import ArgumentError, ShapeError
-from ..linalg import truncated_svd
 from ..io.relight import openlime_weights
+from ..linalg import truncated_svd
 from ..render import pair_interpolator, texture
 from ..render.evaluate import METHODS
 from .packing import default_exposure

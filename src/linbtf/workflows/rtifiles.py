@@ -94,9 +94,11 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
         fitted function against the display values it was fitted to, 8-bit PSNR, before quantisation).
     """
     from .. import io
-    from ..io.rti import write_hsh, write_ptm
+    from ..io.rti import RtiFile, write_hsh, write_ptm
+    from ..linalg import psnr as linalg_psnr
     from ..view.page import as_model
     from ..view.relight import display_values
+    from .layout import image_layout, to_image
 
     if fmt not in RTI_FORMATS:
         raise ArgumentError(f"format must be one of {RTI_FORMATS}, got {fmt!r}")
@@ -109,22 +111,19 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
     # A BTF's own images are fitted as they are (the evaluator's baselines do the same); with a rank, its model's.
     model = source if isinstance(source, Btf) and rank is None else as_model(source, rank)
     display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3) in 0-255
+    inside = slice(None)
+    if image_layout(model)[1] is not None:  # masked photographs: back into their image, black outside
+        inside = (slice(None), to_image(np.ones(model.shape[0] * model.shape[1]), model, fill=0.0) > 0)
+        image = to_image(display.reshape(len(light), -1, 3).transpose(1, 0, 2), model)  # (H, W, L, 3)
+        display = np.ascontiguousarray(image.transpose(2, 0, 1, 3))
     coef, color = fit_rti_coefficients(display, light, fmt, terms=terms)
-    if fmt == "rti":
-        out = write_hsh(path, coef)
-        from ..io.rti import hsh_rti_basis
-
-        pred = 255.0 * np.einsum("lt,hwct->lhwc", hsh_rti_basis(light, terms), coef)
-    else:
-        out = write_ptm(path, coef, color=color)
-        from ..io.rti import ptm_rti_basis
-
-        pred = np.einsum("lt,hwct->lhwc", ptm_rti_basis(light), coef)
-        if color is not None:
-            pred = pred * color[None] / 255.0
-    mse = float(np.mean((np.clip(pred, 0, 255) - display) ** 2))
-    psnr = float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else float("inf")
-    return {"output": str(out), "format": fmt, "lights": int(len(light)), "exposure": float(exposure),
+    out = write_hsh(path, coef) if fmt == "rti" else write_ptm(path, coef, color=color)
+    name = {"ptm": "PTM_FORMAT_RGB", "ptm-lrgb": "PTM_FORMAT_LRGB", "rti": "HSH"}[fmt]
+    h, w = coef.shape[:2]
+    fitted = RtiFile(name, w, h, coef, color, [], [], str(out)).evaluate(light)  # unquantised, 0-1
+    mse = float(np.mean(((255.0 * np.clip(fitted, 0, 1) - display) ** 2)[inside]))  # inside the mask
+    psnr = float(linalg_psnr(mse, 255.0))
+    return {"output": str(out), "format": fmt, "lights": len(light), "exposure": float(exposure),
             "fit_psnr_db": round(psnr, 2)}
 
 
