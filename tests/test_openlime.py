@@ -40,7 +40,7 @@ VENDOR = next((p for p in (REPO.parent / "shared" / "vendor" / "openlime-1.2.6",
 if VENDOR is None:
     pytest.skip("OpenLIME 1.2.6 not found (shared/vendor/openlime-1.2.6 beside the repository, or "
                 "$LINBTF_SHARED/vendor/openlime-1.2.6)", allow_module_level=True)
-pytest.importorskip("playwright", reason="playwright is not installed (pip install 'linbtf[browser]')")
+pytest.importorskip("playwright", reason="playwright is not installed (pip install 'linbtf[view]')")
 if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")):
     pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
 
