@@ -148,10 +148,10 @@ class RtiFile:
     format : str
         ``"PTM_FORMAT_RGB"``, ``"PTM_FORMAT_LRGB"`` or ``"HSH"``.
     width, height : int
-    coefficients : ndarray, shape (height, width, C, T)
-        Dequantised coefficients, rows top-down: C = 3 channels (RGB PTM, HSH) or
+    coefficients : ndarray, shape (height, width, C, T), float32
+        Dequantised coefficients (8-bit data: float32 holds them to 1e-7), rows top-down: C = 3 channels (RGB PTM, HSH) or
         1 (the luminance of LRGB), T = 6 (PTM) or 4/9 (HSH).
-    color : ndarray or None, shape (height, width, 3)
+    color : ndarray or None, shape (height, width, 3), float32
         LRGB only: the colour bytes.
     scale, bias : list
         The header's per-term values (PTM bias: integers).
@@ -275,14 +275,14 @@ def _read_ptm(raw: bytes, path, *, header_only: bool = False):
     if header_only:
         return {"format": fmt, "width": w, "height": h, "terms": 6, "scale": scale.tolist(),
                 "bias": [int(b) for b in bias]}
-    a = data[: m * 6 * (3 if fmt == "PTM_FORMAT_RGB" else 1)].astype(np.float64)
+    a = data[: m * 6 * (3 if fmt == "PTM_FORMAT_RGB" else 1)].astype(np.float32)
     if fmt == "PTM_FORMAT_RGB":
         q = a.reshape(3, h, w, 6).transpose(1, 2, 0, 3)  # block per channel
         color = None
     else:
         q = a.reshape(1, h, w, 6).transpose(1, 2, 0, 3)
-        color = data[m * 6:].reshape(h, w, 3).astype(np.float64)[::-1].copy()
-    coef = ((q - bias) * scale)[::-1].copy()  # stored bottom row first
+        color = data[m * 6:].reshape(h, w, 3).astype(np.float32)[::-1].copy()
+    coef = ((q - bias.astype(np.float32)) * scale.astype(np.float32))[::-1].copy()  # stored bottom row first
     return RtiFile(fmt, w, h, coef, color, scale.tolist(), bias.tolist(), str(path))
 
 
@@ -316,7 +316,8 @@ def _read_hsh(raw: bytes, path, *, header_only: bool = False):
     if header_only:
         return {"format": "HSH", "width": w, "height": h, "terms": terms, "scale": scale.tolist(),
                 "bias": bias.tolist()}
-    coef = data.reshape(h, w, 3, terms).astype(np.float64) / 255.0 * scale + bias
+    coef = (data.reshape(h, w, 3, terms).astype(np.float32) * (scale / 255.0).astype(np.float32)
+            + bias.astype(np.float32))
     return RtiFile("HSH", w, h, coef, None, scale.tolist(), bias.tolist(), str(path))
 
 
