@@ -56,8 +56,10 @@ def _fit_lights() -> np.ndarray:
     return np.concatenate(out)
 
 
-def display_values(model, view: int | None, exposure: float | None):
+def display_values(model, view: int | None, exposure: float | None, *, what: str = "the Relight format"):
     """One view of a model at its measured lights as 8-bit-range sRGB values, the RTI formats' domain.
+
+    ``what`` names the format in the error of a multi-view sampling without ``view``.
 
     Returns
     -------
@@ -68,7 +70,7 @@ def display_values(model, view: int | None, exposure: float | None):
         As given, or the default: 1 when the data fits in [0, 1] (photographs), else the one
         mapping the 99.5th percentile to 1.
     """
-    rows = _view_rows(model.sampling, view)
+    rows = _view_rows(model.sampling, view, what)
     light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
     rgb = np.stack([texture(model, light[i], view_dir) for i in range(len(rows))])  # (L, h, w, 3)
     if exposure is None:
@@ -107,12 +109,12 @@ def openlime_samples(model, light, view_dir, exposure: float, *, method: str = "
     return D.reshape((len(light),) + T.shape[1:])
 
 
-def _view_rows(sampling, view: int | None) -> np.ndarray:
+def _view_rows(sampling, view: int | None, what: str = "the Relight format") -> np.ndarray:
     interp = pair_interpolator(sampling)
     nv = len(interp.view_rows)
     if view is None:
         if nv != 1:
-            raise ShapeError(f"the Relight format has no view axis and this sampling has {nv} views: "
+            raise ShapeError(f"{what} has no view axis and this sampling has {nv} views: "
                              f"choose one with view= (--view) in [0, {nv})")
         view = 0
     if not isinstance(view, (int, np.integer)) or not 0 <= view < nv:

@@ -110,7 +110,8 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
         source = io.read(source)
     # A BTF's own images are fitted as they are (the evaluator's baselines do the same); with a rank, its model's.
     model = source if isinstance(source, Btf) and rank is None else as_model(source, rank)
-    display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3) in 0-255
+    what = "a .rti file" if fmt == "rti" else "a .ptm file"
+    display, light, exposure = display_values(model, view, exposure, what=what)  # (L, h, w, 3) in 0-255
     inside = slice(None)
     if image_layout(model)[1] is not None:  # masked photographs: back into their image, black outside
         inside = (slice(None), to_image(np.ones(model.shape[0] * model.shape[1]), model, fill=0.0) > 0)
