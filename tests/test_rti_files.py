@@ -402,3 +402,15 @@ def test_masked_photographs_go_back_into_their_image(tmp_path):
     # inside: the pixels in their place (0.6 x albedo at lu = lv = 0), within rounding and quantisation
     assert np.abs(disp[mask > 0] - 0.6 * albedo[mask > 0]).max() < 2.0
     assert np.abs(disp[mask > 0] - 0.6 * albedo[::-1][mask > 0]).max() > 10  # negative control: rows flipped
+
+
+def test_a_scale_beyond_float32_is_an_error_not_infinity(model, tmp_path):
+    path = tmp_path / "m.ptm"
+    assert run("export", write_model(model, tmp_path), "-o", path, "--format", "ptm", "-q")[0] == 0
+    raw = path.read_bytes().split(b"\n")
+    raw[4] = b" ".join([b"1e39"] * 6)
+    (tmp_path / "big.ptm").write_bytes(b"\n".join(raw))
+    with pytest.raises(LinbtfError, match="not finite"):
+        linbtf.io.read(tmp_path / "big.ptm")
+    code, _, err = run("export", tmp_path / "big.ptm", "-o", tmp_path / "b.png", "--light", "0,0,1")
+    assert code == 2 and "not finite" in err

@@ -100,7 +100,10 @@ class RelightFolder:
         L = np.asarray(light, dtype=np.float64)
         W = openlime_weights(L.reshape(-1, 3), self.lights)  # (q, d)
         base = np.einsum("qd,pdc->qpc", W, self.basis)  # (q, P + 1, 3)
-        v = base[:, None, None, 0, :] + np.einsum("hwp,qpc->qhwc", self.coefficients, base[:, 1:, :])
+        with np.errstate(over="ignore", invalid="ignore"):
+            v = base[:, None, None, 0, :] + np.einsum("hwp,qpc->qhwc", self.coefficients, base[:, 1:, :])
+        if not np.isfinite(v).all():
+            raise FormatError(f"{self.path}: its basis, scale and bias decode to values that are not finite")
         return v[0] if L.ndim == 1 else v
 
     def header(self) -> dict:
@@ -254,7 +257,10 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
                           f"over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.relight.read_relight")
     v = f.evaluate(L)
     neg = int((v < 0).sum())
-    data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
+    if not np.isfinite(data).all():
+        raise FormatError(f"{path}: its basis, scale and bias decode to values that are not finite in float32")
     data = np.ascontiguousarray(data.reshape(len(L), -1, 3).transpose(2, 0, 1))
     ours = f.info.get("linbtf") if isinstance(f.info.get("linbtf"), dict) else {}
     view = np.asarray(ours.get("view", [0.0, 0.0, 1.0]), dtype=np.float64)

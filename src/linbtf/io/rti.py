@@ -190,9 +190,12 @@ class RtiFile:
         """
         L = np.asarray(light, dtype=np.float64)
         F = self.basis(L.reshape(-1, 3))  # (d, T)
-        v = np.einsum("dt,hwct->dhwc", F, self.coefficients)
-        if self.format == "PTM_FORMAT_LRGB":
-            v = v * self.color[None] / 255.0  # colour_c * L / 255
+        with np.errstate(over="ignore", invalid="ignore"):
+            v = np.einsum("dt,hwct->dhwc", F, self.coefficients)
+            if self.format == "PTM_FORMAT_LRGB":
+                v = v * self.color[None] / 255.0  # colour_c * L / 255
+        if not np.isfinite(v).all():
+            raise FormatError(f"{self.path}: its scale and bias decode to values that are not finite")
         if self.format != "HSH":
             v = v / 255.0
         return v[0] if L.ndim == 1 else v
@@ -282,7 +285,8 @@ def _read_ptm(raw: bytes, path, *, header_only: bool = False):
     else:
         q = a.reshape(1, h, w, 6).transpose(1, 2, 0, 3)
         color = data[m * 6:].reshape(h, w, 3).astype(np.float32)[::-1].copy()
-    coef = ((q - bias.astype(np.float32)) * scale.astype(np.float32))[::-1].copy()  # stored bottom row first
+    with np.errstate(over="ignore", invalid="ignore"):  # a scale beyond float32: refused at evaluation
+        coef = ((q - bias.astype(np.float32)) * scale.astype(np.float32))[::-1].copy()  # bottom row first
     return RtiFile(fmt, w, h, coef, color, scale.tolist(), bias.tolist(), str(path))
 
 
@@ -316,8 +320,9 @@ def _read_hsh(raw: bytes, path, *, header_only: bool = False):
     if header_only:
         return {"format": "HSH", "width": w, "height": h, "terms": terms, "scale": scale.tolist(),
                 "bias": bias.tolist()}
-    coef = (data.reshape(h, w, 3, terms).astype(np.float32) * (scale / 255.0).astype(np.float32)
-            + bias.astype(np.float32))
+    with np.errstate(over="ignore", invalid="ignore"):  # a scale beyond float32: refused at evaluation
+        coef = (data.reshape(h, w, 3, terms).astype(np.float32) * (scale / 255.0).astype(np.float32)
+                + bias.astype(np.float32))
     return RtiFile("HSH", w, h, coef, None, scale.tolist(), bias.tolist(), str(path))
 
 
@@ -382,7 +387,10 @@ def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None 
                           "and RtiFile.evaluate per light")
     v = f.evaluate(L)  # (d, h, w, 3)
     neg = int((v < 0).sum())
-    data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
+    if not np.isfinite(data).all():
+        raise FormatError(f"{path}: its scale and bias decode to values that are not finite in float32")
     data = np.ascontiguousarray(data.reshape(len(L), -1, 3).transpose(2, 0, 1))
     sampling = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1),
                         name=dome_name(f.format, len(L)))
