@@ -245,8 +245,8 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
         linbtf wrote (``info["linbtf"]["view"]``) or the normal.
     """
     from ..btf import Btf
-    from ..color import srgb_decode
     from ..sampling import Sampling
+    from .rti import sample_linear
 
     f = read_relight(path)
     L = f.lights if lights is None else np.asarray(lights, dtype=np.float64).reshape(-1, 3)
@@ -255,13 +255,7 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
     if max_bytes is not None and nbytes > max_bytes:
         raise FormatError(f"{path}: {w} x {h} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB as a BTF, "
                           f"over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.relight.read_relight")
-    v = f.evaluate(L)
-    neg = int((v < 0).sum())
-    with np.errstate(over="ignore", invalid="ignore"):
-        data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
-    if not np.isfinite(data).all():
-        raise FormatError(f"{path}: its basis, scale and bias decode to values that are not finite in float32")
-    data = np.ascontiguousarray(data.reshape(len(L), -1, 3).transpose(2, 0, 1))
+    data, neg = sample_linear(f.evaluate, L, h * w, path)
     ours = f.info.get("linbtf") if isinstance(f.info.get("linbtf"), dict) else {}
     view = np.asarray(ours.get("view", [0.0, 0.0, 1.0]), dtype=np.float64)
     if view.shape != (3,) or not np.isfinite(view).all():

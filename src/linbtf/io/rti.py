@@ -76,7 +76,7 @@ from .._atomic import atomic_write
 from ..errors import FormatError, ShapeError
 
 __all__ = ["RtiFile", "PTM_FORMATS", "HSH_TERMS", "is_ptm", "is_hsh", "read_rti", "read_rti_btf",
-           "rti_header", "encode_ptm", "encode_hsh", "write_ptm", "write_hsh", "hsh_rti_basis", "ptm_rti_basis",
+           "rti_header", "sample_linear", "encode_ptm", "encode_hsh", "write_ptm", "write_hsh", "hsh_rti_basis", "ptm_rti_basis",
            "dome_lights", "MAX_SIDE"]
 
 #: The PTM 1.2 layouts linbtf reads and writes (uncompressed).
@@ -356,6 +356,32 @@ def rti_header(path: str | os.PathLike) -> dict:
     return _parse(path, True)
 
 
+def sample_linear(evaluate, lights: np.ndarray, m: int, path) -> tuple[np.ndarray, int]:
+    """Display values of a per-pixel file at ``lights`` as BTF data: linear RGB, (3, d, m) float32.
+
+    ``evaluate(light)`` gives one light's display values (h, w, 3) in 0-1 of the file at ``path`` (named
+    in errors); they are decoded from
+    sRGB one light at a time (the peak memory is the float32 result), negatives set to 0.
+
+    Returns
+    -------
+    data : ndarray, shape (3, d, m), float32
+    negative_count : int
+    """
+    from ..color import srgb_decode
+
+    data = np.empty((3, len(lights), m), dtype=np.float32)
+    neg = 0
+    for i, light in enumerate(lights):
+        v = evaluate(light).reshape(m, 3)
+        neg += int((v < 0).sum())
+        with np.errstate(over="ignore"):
+            data[:, i] = srgb_decode(np.maximum(v, 0.0)).T
+    if not np.isfinite(data).all():
+        raise FormatError(f"{path}: decodes to values beyond float32 (its scale and bias)")
+    return data, neg
+
+
 def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None = None):
     """A ``.ptm``/``.rti`` file sampled at ``lights`` as a one-view BTF in linear RGB.
 
@@ -375,7 +401,6 @@ def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None 
         ``meta["negative_count"]``; the header in ``meta["rti"]``.
     """
     from ..btf import Btf
-    from ..color import srgb_decode
     from ..sampling import Sampling
 
     f = read_rti(path)
@@ -385,13 +410,7 @@ def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None 
         raise FormatError(f"{path}: {f.width} x {f.height} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB "
                           f"as a BTF, over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.rti.read_rti "
                           "and RtiFile.evaluate per light")
-    v = f.evaluate(L)  # (d, h, w, 3)
-    neg = int((v < 0).sum())
-    with np.errstate(over="ignore", invalid="ignore"):
-        data = srgb_decode(np.maximum(v, 0.0)).astype(np.float32)
-    if not np.isfinite(data).all():
-        raise FormatError(f"{path}: its scale and bias decode to values that are not finite in float32")
-    data = np.ascontiguousarray(data.reshape(len(L), -1, 3).transpose(2, 0, 1))
+    data, neg = sample_linear(f.evaluate, L, f.height * f.width, path)
     sampling = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1),
                         name=dome_name(f.format, len(L)))
     meta = {"layout": "photometric-stereo", "source": str(path), "rti": f.header(), "negative_count": neg,
