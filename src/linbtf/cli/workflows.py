@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import ArgumentError
+from ..errors import ArgumentError, LinbtfError
 from ._common import add_encoding_option, add_force, add_report_options, check_output, parse_direction
 
 
@@ -46,9 +46,67 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _cmd_export_rti(args) -> int:
+    from ..workflows.rtifiles import write_rti_file
+
+    suffix = ".rti" if args.format == "rti" else ".ptm"
+    if Path(args.output).suffix.lower() != suffix:
+        raise ArgumentError(f"-o {args.output}: --format {args.format} writes a {suffix} file")
+    given = [o for o in ("light", "method") if getattr(args, o) not in (None, "interpolate")]
+    if given:
+        raise ArgumentError(f"--{given[0]} does not apply to --format {args.format} (the file holds every light)")
+    check_output(args.output, what=f"the {suffix} file", suffixes=(suffix,), force=args.force, inputs=[args.file])
+    view = None
+    if args.view is not None:
+        if not args.view.strip().isdigit():
+            raise ArgumentError(f"--view {args.view}: --format {args.format} takes the INDEX of a distinct view")
+        view = int(args.view)
+    result = write_rti_file(args.file, args.output, fmt=args.format, rank=args.rank, view=view,
+                            exposure=args.exposure)
+    if args.json:
+        print(json.dumps({"file": str(args.file), **result}, indent=1))
+    else:
+        print(f"wrote {result['output']} ({args.format}: {result['lights']} lights fitted, "
+              f"{result['fit_psnr_db']} dB against them before quantisation, exposure {result['exposure']:g})")
+    return 0
+
+
+def _per_pixel_file(path) -> bool:
+    from .. import io
+
+    try:
+        return io.detect(path) in ("ptm", "rti", "relight")
+    except LinbtfError:  # an unreadable input: export's own read names what is wrong
+        return False
+
+
+def _cmd_export_file_light(args, light, view) -> int:
+    """A .ptm / .rti / Relight folder at a light direction: the file's own function, evaluated exactly."""
+    from ..workflows.rtifiles import export_file_light
+
+    if view is not None and (isinstance(view, int) and view != 0
+                             or not isinstance(view, int) and abs(float(view[2]) - 1.0) > 1e-9):
+        raise ArgumentError(f"--view {args.view}: {args.file} holds one view (the camera on the normal: index 0)")
+    if args.method != "interpolate" or args.rank is not None:
+        raise ArgumentError(f"--{'method' if args.method != 'interpolate' else 'rank'} does not apply to "
+                            f"{args.file} at a light direction (its own function of the light is evaluated)")
+    result = export_file_light(args.file, args.output, light, exposure=args.exposure)
+    if args.json:
+        print(json.dumps({"file": str(args.file), **result}, indent=1))
+    else:
+        print(f"wrote {result['output']}: {args.file}'s own function at light {args.light}, exposure "
+              f"{result['exposure']:g}" + (f", {result['negative_count']} negative values set to 0"
+                                           if result["negative_count"] else ""))
+    return 0
+
+
 def _cmd_export(args) -> int:
     from ..workflows import export
     from ..workflows.export import IMAGE_FORMATS
+    from ..workflows.rtifiles import RTI_FORMATS
+
+    if args.format in RTI_FORMATS:
+        return _cmd_export_rti(args)
 
     # img.png / img.exr is one image; any other name is a folder of them (export's own rule).
     one = Path(args.output).suffix.lower() in IMAGE_FORMATS
@@ -60,6 +118,8 @@ def _cmd_export(args) -> int:
 
     light = parse_direction(args.light, "--light") if args.light is not None else None
     view = parse_direction(args.view, "--view") if args.view is not None else None
+    if one and light is not None and not isinstance(light, int) and _per_pixel_file(args.file):
+        return _cmd_export_file_light(args, light, view)
     result = export(args.file, args.output, light=light, view=view, rank=args.rank, method=args.method,
                     exposure=args.exposure, fmt=args.format)
     if args.json:
@@ -147,7 +207,10 @@ def register(sub) -> None:
     e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
     e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
                    "percentile maps to white, stated in the output)")
-    e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
+    e.add_argument("--format", choices=("png", "exr", "ptm", "ptm-lrgb", "rti"),
+                   help="image format of a folder output (default: png); or a per-pixel file of every light of "
+                   "one view for RTIViewer and Relight: ptm (PTM 1.2 RGB), ptm-lrgb (PTM 1.2 LRGB) or rti (HSH "
+                   "order 3), fitted to the view's measured lights (-o FILE.ptm / FILE.rti; --view: an INDEX)")
     add_force(e)
     add_report_options(e, json_help="print what was written as JSON",
                        quiet_help="accepted for scripts; export shows no progress")

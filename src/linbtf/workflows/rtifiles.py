@@ -1,0 +1,175 @@
+"""``.ptm`` and ``.rti`` files of a model or BTF: the PTM and HSH baselines, written for RTIViewer and Relight.
+
+One view of a model (or BTF) is evaluated at that view's measured lights
+(:func:`linbtf.render.texture`, linear RGB), scaled by the exposure and
+sRGB-encoded as the RTI viewers expect (they show the decoded value as it is),
+and a per-pixel function of the light is fitted to those display values by
+least squares -- the same fit (:func:`linbtf.acquisition.baselines.light_fit_operator`)
+that ``linbtf evaluate`` scores as its ``ptm`` and ``hsh2``/``hsh3`` baselines:
+
+- ``ptm``: PTM_FORMAT_RGB, six biquadratic coefficients per channel (0-255 units);
+- ``ptm-lrgb``: PTM_FORMAT_LRGB, the PTM of the luminance (mean of R, G, B) and a
+  colour per pixel, the least-squares scale of the fitted luminance to each channel;
+- ``rti``: CHI's HSH ``.rti``, order 3 (9 terms; ``terms=4``: order 2), 0-1 units.
+
+The byte layouts are :mod:`linbtf.io.rti`'s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ArgumentError, ShapeError
+
+__all__ = ["RTI_FORMATS", "write_rti_file", "fit_rti_coefficients"]
+
+#: ``linbtf export --format`` values written here.
+RTI_FORMATS = ("ptm", "ptm-lrgb", "rti")
+
+
+def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
+    """Per-pixel coefficients of a ``.ptm`` / ``.rti`` file fitted to display values.
+
+    Parameters
+    ----------
+    display : ndarray, shape (L, h, w, 3)
+        sRGB-encoded values in 0-255 at the L lights.
+    light : ndarray, shape (L, 3)
+    fmt : {"ptm", "ptm-lrgb", "rti"}
+    terms : {4, 9}
+        HSH terms of ``rti``.
+
+    Returns
+    -------
+    coefficients : ndarray, shape (h, w, C, T)
+        In the file's units (0-255 for PTM, 0-1 for HSH); C = 1 for LRGB.
+    color : ndarray, shape (h, w, 3), or None
+        The LRGB colour (0-255).
+    """
+    from ..acquisition.baselines import light_fit_operator
+    from ..io.rti import hsh_rti_basis, ptm_rti_basis
+
+    v = np.asarray(display, dtype=np.float64)
+    if fmt == "rti":
+        P = light_fit_operator(hsh_rti_basis(light, terms), f"HSH with {terms} terms")
+        return np.einsum("tl,lhwc->hwct", P, v / 255.0), None
+    F = ptm_rti_basis(light)
+    P = light_fit_operator(F, "PTM")
+    if fmt == "ptm":
+        return np.einsum("tl,lhwc->hwct", P, v), None
+    lum = v.mean(axis=3)  # (L, h, w)
+    a = np.einsum("tl,lhw->hwt", P, lum)
+    fitted = np.einsum("lt,hwt->lhw", F, a)
+    color = 255.0 * np.einsum("lhw,lhwc->hwc", fitted, v) / np.maximum((fitted ** 2).sum(0), 1e-12)[..., None]
+    return a[:, :, None, :], np.clip(color, 0, 255)
+
+
+def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int | None = None,
+                   exposure: float | None = None, terms: int = 9) -> dict:
+    """Write one view of a model or BTF as a ``.ptm`` or ``.rti`` file.
+
+    Parameters
+    ----------
+    source : LinearModel, Btf or path-like
+        A BTF's images are fitted as they are, or with ``rank`` its rank-``rank`` model's
+        (as ``linbtf view``); a model is cut to ``rank``.
+    path : path-like
+        The file written (atomically).
+    fmt : {"ptm", "ptm-lrgb", "rti"}
+    rank : int, optional
+    view : int, optional
+        Which distinct view (needed when the sampling has several).
+    exposure : float, optional
+        Linear scale before sRGB encoding; default 1 when the data fits in [0, 1]
+        (photographs), else the one mapping the 99.5th percentile to 1 (as the Relight export).
+    terms : {4, 9}
+        HSH terms of ``rti``.
+
+    Returns
+    -------
+    dict
+        What was written: ``output``, ``format``, ``lights``, ``exposure``, ``fit_psnr_db`` (the
+        fitted function against the display values it was fitted to, 8-bit PSNR, before quantisation).
+    """
+    from .. import io
+    from ..io.rti import RtiFile, write_hsh, write_ptm
+    from ..linalg import psnr as linalg_psnr
+    from ..view.page import as_model
+    from ..view.relight import display_values
+    from .layout import image_layout, to_image
+
+    if fmt not in RTI_FORMATS:
+        raise ArgumentError(f"format must be one of {RTI_FORMATS}, got {fmt!r}")
+    if fmt == "rti" and terms not in (4, 9):
+        raise ShapeError(f"terms must be 4 or 9 (HSH order 2 or 3), got {terms!r}")
+    from ..btf import Btf
+
+    if isinstance(source, (str, Path)):
+        source = io.read(source)
+    # A BTF's own images are fitted as they are (the evaluator's baselines do the same); with a rank, its model's.
+    model = source if isinstance(source, Btf) and rank is None else as_model(source, rank)
+    what = "a .rti file" if fmt == "rti" else "a .ptm file"
+    display, light, exposure = display_values(model, view, exposure, what=what)  # (L, h, w, 3) in 0-255
+    inside = slice(None)
+    if image_layout(model)[1] is not None:  # masked photographs: back into their image, black outside
+        inside = (slice(None), to_image(np.ones(model.shape[0] * model.shape[1]), model, fill=0.0) > 0)
+        image = to_image(display.reshape(len(light), -1, 3).transpose(1, 0, 2), model)  # (H, W, L, 3)
+        display = np.ascontiguousarray(image.transpose(2, 0, 1, 3))
+    coef, color = fit_rti_coefficients(display, light, fmt, terms=terms)
+    out = write_hsh(path, coef) if fmt == "rti" else write_ptm(path, coef, color=color)
+    name = {"ptm": "PTM_FORMAT_RGB", "ptm-lrgb": "PTM_FORMAT_LRGB", "rti": "HSH"}[fmt]
+    h, w = coef.shape[:2]
+    fitted = RtiFile(name, w, h, coef, color, [], [], str(out)).evaluate(light)  # unquantised, 0-1
+    mse = float(np.mean(((255.0 * np.clip(fitted, 0, 1) - display) ** 2)[inside]))  # inside the mask
+    psnr = float(linalg_psnr(mse, 255.0))
+    return {"output": str(out), "format": fmt, "lights": len(light), "exposure": float(exposure),
+            "fit_psnr_db": round(psnr, 2)}
+
+
+def export_file_light(path, out, light, *, exposure: float | None = None) -> dict:
+    """The image of a ``.ptm`` / ``.rti`` file or Relight folder at any light, from its own function.
+
+    Not the BTF :func:`linbtf.io.read` samples (a dome of lights, interpolated between): the file's
+    coefficients evaluated at ``light`` exactly (:meth:`linbtf.io.rti.RtiFile.evaluate`; a Relight
+    folder as OpenLIME blends it, :meth:`linbtf.io.relight.RelightFolder.evaluate`).
+
+    Parameters
+    ----------
+    path : path-like
+    out : path-like
+        ``.png`` (the display values, times ``exposure`` in linear light) or ``.exr`` (linear float).
+    light : array_like, shape (3,)
+        A unit direction, z >= 0.
+    exposure : float, optional
+        Default 1: the file's own look.
+
+    Returns
+    -------
+    dict
+        ``output``, ``light``, ``exposure``, ``negative_count`` (values below 0 set to 0).
+    """
+    from .. import io
+    from ..color import srgb_decode
+    from ..io import relight, rti
+    from .export import write_exr, write_png
+
+    fmt = io.detect(path)
+    if fmt not in ("ptm", "rti", "relight"):
+        raise ArgumentError(f"{path}: a {fmt} container, not a .ptm, .rti or Relight folder")
+    f = relight.read_relight(path) if fmt == "relight" else rti.read_rti(path)
+    v = f.evaluate(np.asarray(light, dtype=np.float64))
+    neg = int((v < 0).sum())
+    linear = srgb_decode(np.maximum(v, 0.0))
+    if exposure is None:
+        exposure = 1.0
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
+    out = Path(out)
+    if out.suffix.lower() == ".exr":
+        write_exr(out, linear * exposure)
+    else:
+        write_png(out, linear, exposure)
+    return {"output": str(out), "light": [float(x) for x in light], "exposure": float(exposure),
+            "negative_count": neg}
