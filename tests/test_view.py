@@ -166,7 +166,7 @@ def test_relight_format_on_psm_decodes_to_the_model(tmp_path):
     assert JpegImagePlugin.get_sampling(plane) == 0  # 4:4:4, no chroma subsampling
     decoded = decode_relight(tmp_path / "cat")
     exposure = info["linbtf"]["exposure"]
-    assert exposure == 1.0  # photographs in [0, 1] keep their look
+    assert exposure == linbtf.render.capture_exposure(model)  # the capture's one exposure, as export and the viewer
     want = np.stack([srgb_encode(exposure * texture(model, model.sampling.light[i], model.sampling.view[i]))
                      for i in range(12)])
     assert psnr01(decoded, want) >= 35.0

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -73,11 +74,15 @@ def _cmd_export(args) -> int:
 def _cmd_compare(args) -> int:
     from ..workflows import compare
 
+    if args.vmax is not None and not args.output:
+        raise ArgumentError("--vmax sets the error maps' colour scale; it needs -o DIR")
+    if args.vmax is not None and not (math.isfinite(args.vmax) and args.vmax > 0):
+        raise ArgumentError(f"--vmax must be a positive number, got {args.vmax!r}")
     if args.output:
         check_output(args.output, what="the error maps", folder=True, force=args.force,
                      inputs=[args.reference, args.candidate])
     result = compare(args.reference, args.candidate, rank=args.rank)
-    maps = [str(p) for p in result.write_maps(args.output)] if args.output else []
+    maps = [str(p) for p in result.write_maps(args.output, vmax=args.vmax)] if args.output else []
     if args.json:
         print(json.dumps({**result.to_dict(), "maps": maps}, indent=1))
     else:
@@ -145,8 +150,9 @@ def register(sub) -> None:
                    "of the light per view, chosen by leave-one-out) (default: interpolate); indices are always the "
                    "measured pair")
     e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
-    e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the 99.5th "
-                   "percentile maps to white, stated in the output)")
+    e.add_argument("--exposure", type=float, help="PNG: linear scale before sRGB encoding (default: the capture's "
+                   "one exposure, the 99.5th percentile of its measured images to white, the same for every light "
+                   "and for `linbtf view`; stated in the output)")
     e.add_argument("--format", choices=("png", "exr"), help="image format of a folder output (default: png)")
     add_force(e)
     add_report_options(e, json_help="print what was written as JSON",
@@ -164,6 +170,9 @@ def register(sub) -> None:
                    "(default: all)")
     c.add_argument("-o", "--output", metavar="DIR", help="write error maps (PNG) into the folder DIR, created "
                    "(its parent must exist; default: none)")
+    c.add_argument("--vmax", type=float, help="top of the error maps' colour scales, shared by both maps (give "
+                   "the same value to compare the maps of several candidates; default: each map's own 99.5th "
+                   "percentile)")
     add_force(c)
     add_report_options(c, json_help="print the result as JSON, with every texture's error",
                        quiet_help="no 'wrote' lines on stderr")

@@ -5,13 +5,15 @@ scheme for the browser viewer, ``linbtf export`` and the Mitsuba plugin);
 :mod:`.angular` makes the light a smooth function per measured view (RBF with
 an affine tail, chosen by leave-one-out); :mod:`.evaluate`
 evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
-:class:`~linbtf.btf.Btf` there and decodes the colour model.
+:class:`~linbtf.btf.Btf` there and decodes the colour model; :mod:`.exposure`
+holds the one automatic exposure of a capture (export, viewer, Relight).
 """
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
 from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator, project
+from .exposure import capture_exposure
 from .evaluate import METHODS, direction_weights, evaluate, evaluate_rows, smooth_interpolator, texture
 
 __all__ = ["HemisphereInterpolator", "PairInterpolator", "SmoothHemisphere", "SmoothPairInterpolator", "project",
            "evaluate", "evaluate_rows", "texture", "pair_interpolator", "smooth_interpolator", "direction_weights",
-           "METHODS"]
+           "METHODS", "capture_exposure"]

@@ -25,9 +25,9 @@ from ..btf import Btf
 from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
-from ..render import pair_interpolator, texture
+from ..render import capture_exposure, pair_interpolator
 
-__all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows", "default_exposure"]
+__all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows"]
 
 #: Coefficient encodings: unsigned 8 / 16 bit with per-component scale and bias, or half floats.
 PRECISIONS = {"u8": np.uint8, "u16": np.uint16, "f16": np.float16}
@@ -100,12 +100,6 @@ def preset_rows(sampling, count: int) -> np.ndarray:
     return np.asarray(rows, dtype=np.int64)
 
 
-def default_exposure(rgb: np.ndarray) -> float:
-    """The exposure that maps the 99.5th percentile of linear RGB to 1 (as :func:`linbtf.color.tonemap`)."""
-    ref = float(np.percentile(rgb, 99.5)) if rgb.size else 1.0
-    return 1.0 / ref if ref > 0 else 1.0
-
-
 def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-row (component) quantisation of x (P, m): integers q, scale, bias with x ~ q * scale + bias."""
     if dtype == np.float16:
@@ -176,9 +170,7 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     coef = np.ascontiguousarray(q.reshape(G, 4, h, w).transpose(0, 2, 3, 1))
 
     rows = preset_rows(model.sampling, presets)
-    default_light = np.array([np.sin(np.radians(45.0)), 0.0, np.cos(np.radians(45.0))])
-    default_view = np.array([0.0, 0.0, 1.0])
-    exposure = default_exposure(texture(model, default_light, default_view))
+    exposure = capture_exposure(model)  # the capture's one exposure, as export and the Relight export
     ref = None
     if reference is not None:
         ref = _reference_images(model, reference, rows)

@@ -29,8 +29,7 @@ import numpy as np
 from ..color import srgb_encode
 from ..errors import ArgumentError, ShapeError
 from ..linalg import truncated_svd
-from ..render import pair_interpolator, texture
-from .packing import default_exposure
+from ..render import capture_exposure, pair_interpolator, texture
 from .page import as_model, write_file
 
 __all__ = ["write_relight", "QUANTILE"]
@@ -72,8 +71,9 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     quality : int
         JPEG quality, 1 to 100.
     exposure : float, optional
-        Scale of linear RGB before sRGB encoding; default 1 when the data fits in
-        [0, 1] (photographs), else the one mapping the 99.5th percentile to 1.
+        Scale of linear RGB before sRGB encoding; default the capture's one
+        exposure (:func:`linbtf.render.capture_exposure`), as ``linbtf export``
+        and the viewer use.
 
     Returns
     -------
@@ -94,7 +94,7 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
     rgb = np.stack([texture(model, light[i], view_dir) for i in range(nl)], axis=2)  # (h, w, L, 3)
     if exposure is None:
-        exposure = 1.0 if np.percentile(rgb, 99.5) <= 1.0 else default_exposure(rgb)
+        exposure = capture_exposure(model)  # the capture's one exposure, as export and the viewer
     elif not (np.isfinite(exposure) and exposure > 0):
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     data = 255.0 * srgb_encode(exposure * rgb).reshape(h * w, 3 * nl)  # entry l * 3 + c

@@ -129,12 +129,21 @@ class Comparison:
             out.append(f"{self.floored} negative candidate value(s) floored at 0 (lossy model; see the policy)")
         return out
 
-    def write_maps(self, folder: str | os.PathLike) -> list[Path]:
+    def write_maps(self, folder: str | os.PathLike, *, vmax: float | None = None) -> list[Path]:
         """Error maps as PNG in ``folder``: ``relative_error.png`` and ``log_y_error.png``.
 
         Each is the per-texel error in the source image (masked pixels back in
         place, the rest blank), drawn with a colour bar whose scale is stated.
+
+        Parameters
+        ----------
+        folder : path-like
+        vmax : float, optional
+            Top of both colour scales (so that the maps of several
+            candidates compare); default each map's own 99.5th percentile.
         """
+        if vmax is not None and not (np.isfinite(vmax) and vmax > 0):
+            raise ArgumentError(f"vmax must be a positive number, got {vmax!r}")
         from ..report.figures import save
         from .layout import to_image
 
@@ -143,7 +152,8 @@ class Comparison:
         for name, values, label in (("relative_error.png", self.texel_errors, "relative RGB error"),
                                     ("log_y_error.png", self.log_y_errors, "RMS difference of log Y")):
             image = to_image(values.astype(np.float64), self.layout, fill=np.nan)
-            fig = error_map_figure(image, label, title=f"{Path(self.candidate).name} vs {Path(self.reference).name}")
+            fig = error_map_figure(image, label, title=f"{Path(self.candidate).name} vs {Path(self.reference).name}",
+                                   vmax=vmax)
             save(fig, folder / name)
             written.append(folder / name)
         return written
@@ -164,7 +174,8 @@ def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: fl
     if title:
         ax.set_title(title, fontsize=9)
     cb = fig.colorbar(im, ax=ax, shrink=0.85)
-    cb.set_label(f"{label} (99.5th percentile = top of the scale)" if vmax is None else label, fontsize=8)
+    cb.set_label(f"{label} (99.5th percentile = top of the scale)" if vmax is None
+                 else f"{label} (top of the scale: {vmax:g}, given)", fontsize=8)
     return fig
 
 

@@ -54,7 +54,7 @@ def _describe(e: dict) -> str:
            "nearest": f"nearest measured pair row {e['rows'][0]}",
            "interpolated": "interpolated between measured rows "
                            + ", ".join(f"{r} ({w:.3f})" for r, w in zip(e["rows"], e["weights"]))}[e["method"]]
-    exp = (f", exposure {e['exposure']:.4g}" + (" (auto: the 99.5th percentile to white)" if e["exposure_auto"]
+    exp = (f", exposure {e['exposure']:.4g}" + (" (auto: the capture's 99.5th percentile to white)" if e["exposure_auto"]
                                                 else "")) if e["format"] == "png" else ", linear float"
     rank = f", rank {e['rank']}" if e["rank"] is not None else ""
     floor = f", {e['floored']} negative values floored at 0" if e["floored"] else ""
@@ -174,8 +174,10 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
     method : {"interpolate", "nearest"}
         For directions between the measured ones.
     exposure : float, optional
-        PNG: linear scale before sRGB encoding; default: the 99.5th
-        percentile of the texture maps to white (stated in the result).
+        PNG: linear scale before sRGB encoding; default: the capture's own
+        (:func:`linbtf.render.capture_exposure`: the 99.5th percentile of its
+        measured images maps to white, the same for every light, the viewer
+        and the Relight export; stated in the result).
     fmt : {"png", "exr"}, optional
         Image format of a folder output (default png).
 
@@ -236,9 +238,11 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
         rendered.append((e, image))
     if kind == "png":
         if exposure is None:
-            # One exposure for every image written, so that a folder's images compare by eye.
-            ref = max((float(np.percentile(im, 99.5)) for _, im in rendered if im.size), default=0.0)
-            exposure, auto = (1.0 / ref if ref > 0 else 1.0), True
+            from ..render import capture_exposure
+
+            # The capture's one exposure (linbtf.render.exposure), whatever the light: every export of it,
+            # the viewer and the Relight export compare by eye.
+            exposure, auto = capture_exposure(src), True
         else:
             auto = False
     elif exposure is not None:
