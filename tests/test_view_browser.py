@@ -108,10 +108,24 @@ def test_texture_mode_is_the_texture_alone_at_the_top_left(material, folder, bro
     with open_viewer(browser, folder, hash="#light=30,40&view=15,0&rank=8&exposure=2&mode=texture") as view:
         shot = view.screenshot()
         got = page_image(view)
+        # One way back to the controls: a button inside the window, off the texture.
+        back = view.page.locator("#back")
+        assert back.is_visible() and not view.page.locator("#side").is_visible()
+        box = back.bounding_box()
+        assert box["x"] >= 16 or box["y"] >= 12
+        assert box["x"] + box["width"] <= 1400 and box["y"] + box["height"] <= 900
+        back.click()
+        view.wait_ready()
+        assert view.evaluate("() => window.linbtfViewer.state().mode") == "patch"
+        assert view.page.locator("#side").is_visible() and not back.is_visible()
     assert np.array_equal(shot[:12, :16, :3], got)
     rest = shot.copy()
     rest[:12, :16] = 0
-    assert (rest[..., :3] == 0).all()  # black elsewhere: no UI, no margin
+    x0, y0 = int(box["x"]), int(box["y"])
+    x1, y1 = int(np.ceil(box["x"] + box["width"])), int(np.ceil(box["y"] + box["height"]))
+    assert rest[y0:y1, x0:x1, :3].any()  # the button is drawn (control: the check below sees pixels)
+    rest[y0:y1, x0:x1] = 0
+    assert (rest[..., :3] == 0).all()  # black elsewhere: no other UI, no margin
 
 
 def test_interpolated_direction_matches_the_cpu_interpolation(material, folder, browser):
@@ -290,3 +304,178 @@ def test_widgets_presets_and_hash_drive_the_state(material, folder, browser):
         view.wait_ready()
         state = view.evaluate("() => window.linbtfViewer.state()")
         assert state["light"] == [10, -30] and state["view"] == [40, 100] and state["rank"] == 3
+
+
+# -- the continuous (smooth) angular model in the page ---------------------------------------------
+
+def dense(rows, weights):
+    out = {}
+    for r, x in zip(rows, weights):
+        out[int(r)] = out.get(int(r), 0.0) + float(x)
+    return out
+
+
+def weight_gap(a, b) -> float:
+    keys = set(a) | set(b)
+    return max(abs(a.get(k, 0.0) - b.get(k, 0.0)) for k in keys)
+
+
+def smooth_queries(model, rng):
+    """Measured pairs, unmeasured pairs inside the hull, and lights outside it (theta 80-89 degrees)."""
+    s = model.sampling
+    measured = [(angles(s.light[r]), angles(s.view[r])) for r in rng.choice(s.n, 8, replace=False)]
+    inside = [([float(rng.uniform(5, 70)), float(rng.uniform(-180, 180))],
+               [float(rng.uniform(0, 70)), float(rng.uniform(-180, 180))]) for _ in range(12)]
+    outside = [([float(rng.uniform(80, 89)), float(rng.uniform(-180, 180))],
+                [float(rng.uniform(0, 60)), float(rng.uniform(-180, 180))]) for _ in range(8)]
+    return measured + inside + outside
+
+
+def js_python_gaps(view, model, queries, method="smooth"):
+    from linbtf.render import direction_weights
+
+    js = view.evaluate("([qs, m]) => qs.map(([l, v]) => window.linbtfViewer.weights(l, v, m))", [queries, method])
+    gaps = []
+    for (lq, vq), res in zip(queries, js):
+        rows, w = direction_weights(model, direction(*lq), direction(*vq), method=method)
+        gaps.append(weight_gap(dense(rows, w), dense(res["rows"], res["weights"])))
+    return np.asarray(gaps)
+
+
+def test_smooth_weights_and_row_equal_python(material, folder, browser):
+    from linbtf.render import direction_weights, smooth_interpolator
+
+    _, model = material
+    smooth = smooth_interpolator(model)
+    assert all(h.smooth for h in smooth.lights)  # the RBF was chosen here: the test exercises it, not the blend
+    queries = smooth_queries(model, np.random.default_rng(1))
+    with open_viewer(browser, folder, hash="#mode=texture&method=smooth&exposure=3") as view:
+        gaps = js_python_gaps(view, model, queries)
+        assert gaps.max() < 1e-5, gaps
+        # Negative control with the barycentric blend as the reference: off the measured pairs it differs.
+        bary = js_python_gaps(view, model, queries[8:], method="interpolate")
+        assert bary.max() < 1e-9
+        cross = []
+        for lq, vq in queries[8:]:
+            a = direction_weights(model, direction(*lq), direction(*vq), method="smooth")
+            b = direction_weights(model, direction(*lq), direction(*vq), method="interpolate")
+            cross.append(weight_gap(dense(*a), dense(*b)))
+        assert min(cross) > 1e-3
+        # The GPU's blended basis row is sum_q w_q U16[row_q] with the page's own weights, to 1e-5.
+        from linbtf.view import pack
+
+        packed = pack(model)
+        G = packed.meta["layers"] * len(packed.meta["channels"])
+        basis = packed.basis.reshape(-1, 4)[: model.sampling.n * G].reshape(model.sampling.n, G, 4).astype(np.float64)
+        for lq, vq in (queries[0], queries[10], queries[-1]):
+            view.set(light=lq, view=vq)
+            got = np.asarray(view.evaluate("() => window.linbtfViewer.row()")).reshape(G, 4)
+            rows, w = direction_weights(model, direction(*lq), direction(*vq), method="smooth")
+            want = np.einsum("a,agk->gk", w, basis[rows])
+            assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max()
+            # ... and the page's texture is linbtf.render.texture(method="smooth").
+            img = page_image(view)
+            assert psnr255(img, cpu_image(model, direction(*lq), direction(*vq), 3.0, method="smooth")) >= 40.0
+        assert view.evaluate("() => window.linbtfViewer.shownMethod()") == "smooth"
+        view.set(mode="patch")
+        assert "method: smooth" in view.page.locator("#info").inner_text() and "RBF σ" in \
+            view.page.locator("#info").inner_text()
+        assert view.page.locator("#method").input_value() == "smooth" and "method=smooth" in view.page.url
+        view.page.select_option("#method", "nearest")
+        view.wait_ready()
+        assert view.evaluate("() => window.linbtfViewer.state().method") == "nearest"
+        assert "method: nearest" in view.page.locator("#info").inner_text()
+        view.set(mode="sphere", method="smooth")
+        assert view.evaluate("() => window.linbtfViewer.shownMethod()") == "interpolate"
+        assert "smooth is shown in the flat modes" in view.page.locator("#info").inner_text()
+
+
+def test_a_perturbed_smooth_weight_is_caught(material, folder, browser, tmp_path):
+    import json as _json
+
+    _, model = material
+    meta_js = (folder / "data" / "meta.js").read_text()
+    prefix, payload = meta_js.split(").meta = ", 1)
+    prefix += ").meta"
+    meta = _json.loads(payload.rstrip().rstrip(";"))
+    meta["smooth"][0]["G"][3][5] += 1e-3  # one entry of the smoother's coefficient matrix
+    import shutil as _shutil
+
+    _shutil.copytree(folder, tmp_path / "bad")
+    (tmp_path / "bad" / "data" / "meta.js").write_text(f"{prefix} = {_json.dumps(meta)};\n")
+    queries = smooth_queries(model, np.random.default_rng(1))
+    with open_viewer(browser, tmp_path / "bad", hash="#mode=texture&method=smooth") as view:
+        gaps = js_python_gaps(view, model, queries)
+    assert gaps.max() > 1e-5  # the comparison above would fail on it
+
+
+@pytest.fixture(scope="module")
+def photograph():
+    """One view, 24 lights on two rings: a photograph-like capture (20 x 30 pixels)."""
+    from linbtf.sampling import Sampling
+
+    theta = np.radians(np.r_[np.full(12, 30.0), np.full(12, 60.0)])
+    phi = np.radians(np.r_[np.arange(12) * 30.0, np.arange(12) * 30.0 + 15])
+    s = Sampling.from_angles(theta, phi, np.zeros(24), np.zeros(24), name="dome24")
+    rng = np.random.default_rng(4)
+    albedo = rng.uniform(0.05, 0.9, (3, 1, 20 * 30))
+    data = albedo * np.maximum(s.light[:, 2], 0)[None, :, None] * (1 + 0.3 * s.light[:, 0])[None, :, None]
+    btf = linbtf.Btf(data.astype(np.float32), s, (20, 30), name="photo")
+    return btf, linbtf.fit(btf, 5)
+
+
+def boxes_inside(page, width, selectors):
+    for sel in selectors:
+        for i in range(page.locator(sel).count()):
+            el = page.locator(sel).nth(i)
+            if not el.is_visible():
+                continue
+            b = el.bounding_box()
+            assert b["x"] >= 0 and b["x"] + b["width"] <= width + 0.5, (sel, b)
+
+
+def test_compare_at_1280_px_is_at_the_nearest_measured_pair(photograph, browser, tmp_path):
+    btf, model = photograph
+    write_viewer(model, tmp_path, reference=btf)
+    s = model.sampling
+    with open_viewer(browser, tmp_path, hash="#light=40,30&view=0,0&mode=compare&exposure=2",
+                     viewport=(1280, 800)) as view:
+        rows = view.evaluate("() => window.linbtfViewer.meta.reference.rows")
+        assert rows == list(range(s.n))  # every measured image is held
+        img = page_image(view)
+        text = view.page.locator("#info").inner_text()
+        page = view.page
+        shot = view.screenshot(path=str(tmp_path / "compare-1280.png"))
+        boxes_inside(page, 1280, ["#side", "#side label", "#side select", "#side input", "#view", "#widgets canvas"])
+        canvas, side = page.locator("#view").bounding_box(), page.locator("#side").bounding_box()
+        assert canvas["x"] + canvas["width"] <= side["x"] or canvas["y"] + canvas["height"] <= side["y"]
+        assert shot.shape[1] == 1280  # nothing wider than the window: no horizontal scrolling
+        # The exposure slider is in stops and says so: 2 = +1 stop.
+        assert page.locator("#exposure").input_value() == "1"
+        assert page.locator("#exposure-value").inner_text() == "+1.00 (× 2.00)"
+    r = int(pair_interpolator(s).nearest(direction(40, 30), direction(0, 0)))
+    assert f"compared at the measured pair row {r}:" in text and "all 24 measured images" in text
+    h, w = model.shape
+    zoom = img.shape[0] // h
+    panels = [img[::zoom, x0:x0 + w * zoom:zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
+    at_r = cpu_image(model, s.light[r], s.view[r], 2.0)
+    assert psnr255(panels[0], at_r) >= 40.0  # the model at the measured pair, not at (40, 30)
+    assert psnr255(panels[0], cpu_image(model, direction(40, 30), direction(0, 0), 2.0)) < 40.0  # control
+    assert psnr255(panels[1], 255.0 * srgb_encode(2.0 * btf.texture(r))) >= 40.0
+
+
+def test_a_photograph_is_shown_as_it_is(photograph, browser, tmp_path):
+    btf, model = photograph
+    write_viewer(model, tmp_path, reference=btf)
+    with open_viewer(browser, tmp_path, hash="#light=30,0&mode=texture&exposure=2", viewport=(1280, 800)) as view:
+        flat = page_image(view)
+        view.set(mode="patch")
+        img = page_image(view)
+        options = view.page.locator("#mode option").all_inner_texts()
+        with pytest.raises(Exception, match="one view"):
+            view.set(mode="sphere")
+    h, w = model.shape
+    zoom = 512 // w
+    assert img.shape[:2] == (h * zoom, w * zoom)  # once, not tiled
+    assert np.array_equal(img[::zoom, ::zoom], flat)
+    assert "sphere" not in options and "cylinder" not in options and "image" in options

@@ -25,7 +25,7 @@ from ..btf import Btf
 from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
-from ..render import capture_exposure, pair_interpolator
+from ..render import capture_exposure, pair_interpolator, smooth_interpolator
 
 __all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows"]
 
@@ -37,6 +37,9 @@ BASIS_WIDTH = 4096
 MAX_SIDE = 8192
 #: Array-texture layers available (SwiftShader and desktop GPUs: 2048; WebGL2 guarantees 256).
 MAX_LAYERS = 2048
+#: Measured images kept for the comparison: every one when they fit in this many bytes (half-float RGBA)
+#: and in :data:`MAX_LAYERS` layers, else those of the presets.
+REFERENCE_BYTES = 48 << 20
 
 
 @dataclass
@@ -123,8 +126,9 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     precision : {"u8", "u16", "f16"}
         Coefficient encoding (:data:`PRECISIONS`).
     reference : Btf, optional
-        The measured data of the model (same sampling and texels): its images at the
-        preset pairs are kept for the side-by-side comparison.
+        The measured data of the model (same sampling and texels): its images are
+        kept for the side-by-side comparison, every one where they fit
+        (:data:`REFERENCE_BYTES`, :data:`MAX_LAYERS`), else those at the presets.
     presets : int
         Number of measured pairs offered as presets (and kept from ``reference``).
     name : str, optional
@@ -170,10 +174,13 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     coef = np.ascontiguousarray(q.reshape(G, 4, h, w).transpose(0, 2, 3, 1))
 
     rows = preset_rows(model.sampling, presets)
+    ref_rows = rows
+    if reference is not None and n <= MAX_LAYERS and n * m * 8 <= REFERENCE_BYTES:
+        ref_rows = np.arange(n, dtype=np.int64)  # every measured image: compare at the nearest measured pair
     exposure = capture_exposure(model)  # the capture's one exposure, as export and the Relight export
     ref = None
     if reference is not None:
-        ref = _reference_images(model, reference, rows)
+        ref = _reference_images(model, reference, ref_rows)
     meta = {
         "name": name or model.name,
         "shape": [h, w],
@@ -185,9 +192,11 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         "basis": {"format": "f16", "width": BASIS_WIDTH, "height": int(height)},
         "sampling": {"name": model.sampling.name, "n": int(n)},
         "interpolator": pair_interpolator(model.sampling).to_dict(),
+        # The smooth angular model of this model (linbtf.render.angular), one entry per light set of "interpolator".
+        "smooth": [h.to_dict() for h in smooth_interpolator(model).lights],
         "presets": rows.tolist(),
-        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure},
-        "reference": {"rows": rows.tolist(), "name": reference.name} if reference is not None else None,
+        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure, "method": "interpolate"},
+        "reference": {"rows": ref_rows.tolist(), "name": reference.name} if reference is not None else None,
         "eps": EPS,
         "yuvToRgb": YUV_TO_RGB.tolist(),
     }

@@ -165,3 +165,84 @@ function normalise(v) {
   const n = Math.hypot(v[0], v[1], v[2]);
   return [v[0] / n, v[1] / n, v[2] / n];
 }
+
+// -- the smooth angular model: the browser's copy of linbtf.render.angular ----------------------
+//
+// Per light set, SmoothHemisphere.to_dict(): either {kind: "rbf", directions (d x 3), sigma, lambda,
+// G ((d + 4) x d)} -- the weights of a light l over the measured lights are [k(l), p(l)] @ G with
+// k_i(l) = exp(-|l - x_i|^2 / (2 sigma^2)) (the chord distance, |l - x|^2 = 2 - 2 l.x for unit
+// vectors) and the affine tail p(l) = [1, l_x, l_y, l_z] -- or {kind: "barycentric", points,
+// triangles, hull}, the blend above (leave-one-out chose it, or the set is too small to smooth).
+// Views are blended barycentrically, as in Python (SmoothPairInterpolator._groups).
+
+/** Dense weights of a direction over one light set's measured directions. */
+export class SmoothHemisphere {
+  constructor(d) {
+    this.kind = d.kind;
+    if (d.kind === "rbf") {
+      this.directions = d.directions;
+      this.sigma = d.sigma;
+      this.lambda = d.lambda;
+      this.G = d.G;
+    } else if (d.kind === "barycentric") {
+      this.bary = new HemisphereInterpolator(d);
+    } else {
+      throw new Error(`unknown smooth light set kind ${JSON.stringify(d.kind)}`);
+    }
+    this.size = d.kind === "rbf" ? d.directions.length : d.points.length;
+  }
+
+  /** Float64Array(d): f(v) = sum_i w[i] F[i]; they sum to 1 and may be negative (rbf). */
+  weights(v) {
+    const d = this.size, out = new Float64Array(d);
+    if (this.kind === "barycentric") {
+      const [index, w] = this.bary.weights(v);
+      for (let k = 0; k < 3; k++) out[index[k]] += w[k];
+      return out;
+    }
+    const q = normalise(v), x = this.directions, G = this.G;
+    const s2 = 2 * this.sigma * this.sigma;
+    const basis = new Float64Array(d + 4);
+    for (let i = 0; i < d; i++) {
+      const chord2 = Math.max(2 - 2 * (q[0] * x[i][0] + q[1] * x[i][1] + q[2] * x[i][2]), 0);
+      basis[i] = Math.exp(-chord2 / s2);
+    }
+    basis[d] = 1; basis[d + 1] = q[0]; basis[d + 2] = q[1]; basis[d + 3] = q[2];
+    for (let i = 0; i < d + 4; i++) {
+      const b = basis[i], row = G[i];
+      if (b === 0) continue;
+      for (let j = 0; j < d; j++) out[j] += b * row[j];
+    }
+    return out;
+  }
+}
+
+/** Rows and weights of (light, view) pairs under the smooth model (SmoothPairInterpolator). */
+export class SmoothPairInterpolator {
+  /**
+   * @param pairs  the PairInterpolator above (views, view rows and light sets)
+   * @param sets   [SmoothHemisphere.to_dict()] one per light set of pairs
+   */
+  constructor(pairs, sets) {
+    if (sets.length !== pairs.lights.length) {
+      throw new Error(`${sets.length} smooth light sets for ${pairs.lights.length} light sets`);
+    }
+    this.pairs = pairs;
+    this.lights = sets.map((s) => new SmoothHemisphere(s));
+  }
+
+  /** [rows, weights]: every measured light of the (up to 3) blended views, weight = view w x light w. */
+  weights(light, view) {
+    const p = this.pairs;
+    let vi = [0], vw = [1];
+    if (p.viewRows.length > 1) [vi, vw] = p.views.weights(view);
+    const rows = [], weight = [];
+    for (let a = 0; a < vi.length; a++) {
+      if (!(vw[a] > 0)) continue;
+      const j = vi[a], r = p.viewRows[j];
+      const w = this.lights[p.viewLightSet[j]].weights(light);
+      for (let k = 0; k < r.length; k++) { rows.push(r[k]); weight.push(vw[a] * w[k]); }
+    }
+    return [rows, weight];
+  }
+}

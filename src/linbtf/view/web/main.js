@@ -1,16 +1,18 @@
 // The linbtf viewer: state, layout and the scriptable interface window.linbtfViewer.
 // Data comes from the classic scripts data/*.js (window.LINBTF), written by `linbtf view`.
 
-import { PairInterpolator, fromAngles, toAngles } from "linbtf-viewer/directions.js";
+import { PairInterpolator, SmoothPairInterpolator, fromAngles, toAngles } from "linbtf-viewer/directions.js";
 import { shapePixels } from "linbtf-viewer/geometry.js";
 import { Renderer } from "linbtf-viewer/renderer.js";
-import { MODES, formatHash, normalise, parseHash } from "linbtf-viewer/state.js";
+import { METHODS, MODES, formatHash, normalise, parseHash } from "linbtf-viewer/state.js";
 import { HemisphereWidget } from "linbtf-viewer/widgets.js";
 
 const $ = (id) => document.getElementById(id);
 const PATCH_SIDE = 512;  // canvas pixels of the tiled patch
 const SHAPE_SIDE = 320;  // canvas pixels of the sphere and cylinder
 const COMPARE_SIDE = 320;  // at most, per panel of the comparison
+const SIDE_WIDTH = 440 + 16 + 24 + 16;  // the controls column, the gap, the page padding, a scroll bar
+const GAP = 8;  // canvas pixels between the panels of the comparison
 
 function decodeBase64(text) {
   const bin = atob(text);
@@ -42,13 +44,16 @@ class Viewer {
       rows.forEach((r, k) => { this.lightDir[r] = unproject(lights[k]); this.viewDir[r] = v; });
     });
     this.interp = new PairInterpolator(d, this.lightDir, this.viewDir);
+    this.smooth = meta.smooth ? new SmoothPairInterpolator(this.interp, meta.smooth) : null;
+    // One view (photographs): the image as it is, untiled, and no sphere or cylinder to wrap it on.
+    this.photograph = d.view_rows.length === 1;
     this.canvas = $("view");
     this.renderer = new Renderer(this.canvas, meta, {
       basis: decodeBase64(data.basis), coef: decodeBase64(data.coef),
       reference: data.reference ? decodeBase64(data.reference) : null,
     });
     this.defaults = { light: meta.defaults.light, view: meta.defaults.view, rank: meta.rank,
-      exposure: meta.defaults.exposure, mode: "patch", diffGain: 4 };
+      exposure: meta.defaults.exposure, mode: "patch", method: meta.defaults.method || "interpolate", diffGain: 4 };
     this.state = { ...this.defaults };
     this.waiters = [];
     this.buildUI();
@@ -61,6 +66,13 @@ class Viewer {
       next = normalise({ ...this.state, ...partial }, this.defaults, this.meta.rank);
       if (next.mode === "compare" && !this.meta.reference) {
         throw new Error("mode=compare needs a reference: write the viewer with --reference FILE");
+      }
+      if (next.method === "smooth" && !this.smooth) {
+        throw new Error("method=smooth needs the smooth model's data: write the viewer with this linbtf");
+      }
+      if (this.photograph && (next.mode === "sphere" || next.mode === "cylinder")) {
+        throw new Error(`mode=${next.mode} wraps a tileable material; this capture has one view (a photograph): ` +
+          "use patch, texture or compare");
       }
     } catch (err) {
       this.showError(err.message);
@@ -106,14 +118,43 @@ class Viewer {
     return [fromAngles(...this.state.light), fromAngles(...this.state.view)];
   }
 
+  /** [rows, weights] of a (light, view) pair under a method (linbtf.render.direction_weights). */
+  terms(light, view, method) {
+    if (method === "nearest") return [[this.interp.nearest(light, view)], [1]];
+    if (method === "smooth") return this.smooth.weights(light, view);
+    return this.interp.weights(light, view);
+  }
+
+  /** The method the current mode shows: the sphere and cylinder interpolate per pixel (9 terms). */
+  shownMethod() {
+    const s = this.state;
+    return (s.mode === "sphere" || s.mode === "cylinder") && s.method === "smooth" ? "interpolate" : s.method;
+  }
+
+  /** Canvas pixels available for the image beside the controls (the controls wrap below when narrower). */
+  availableWidth() {
+    return Math.max(160, (window.innerWidth || 1280) - SIDE_WIDTH);
+  }
+
   render() {
     const s = this.state, [h, w] = this.meta.shape, r = this.renderer;
     document.body.classList.toggle("texture-only", s.mode === "texture");
-    const [light, view] = this.directions();
-    const [rows, weights] = this.interp.weights(light, view);
+    let [light, view] = this.directions();
+    const method = this.shownMethod();
+    this.compared = null;
+    if (s.mode === "compare") {
+      // Like with like: the model at the measured pair whose image is shown, so the difference is the model's error.
+      const row = this.meta.reference.rows[this.nearestReference(light, view)];
+      this.compared = row;
+      light = this.lightDir[row];
+      view = this.viewDir[row];
+    }
+    const [rows, weights] = this.terms(light, view, method);
     if (s.mode === "sphere" || s.mode === "cylinder") {
       this.resize(SHAPE_SIDE, SHAPE_SIDE);
-      r.drawShape(shapePixels(s.mode, SHAPE_SIDE, s, this.interp, [w, h]), s);
+      const pad9 = ([rows, w]) => [[...rows, ...Array(9 - rows.length).fill(0)], [...w, ...Array(9 - w.length).fill(0)]];
+      const perPixel = { weights: (l, v) => pad9(this.terms(l, v, method)) };  // 9 slots a pixel (renderer.js)
+      r.drawShape(shapePixels(s.mode, SHAPE_SIDE, s, perPixel, [w, h]), s);
       this.imageRect = [0, 0, SHAPE_SIDE, SHAPE_SIDE];
     } else {
       r.interpolateRow(rows, weights, s);
@@ -121,6 +162,12 @@ class Viewer {
         this.resize(w, h);
         r.drawFlat([{ x: 0, y: 0, w, h, panel: 0 }], s, 1);
         this.imageRect = [0, 0, w, h];
+      } else if (s.mode === "patch" && this.photograph) {
+        // The photograph once, at a whole zoom (shrunk on screen, not in the canvas, when wider than the page).
+        const zoom = Math.max(1, Math.floor(PATCH_SIDE / Math.max(w, h)));
+        this.resize(w * zoom, h * zoom);
+        r.drawFlat([{ x: 0, y: 0, w: w * zoom, h: h * zoom, panel: 0 }], s, zoom);
+        this.imageRect = [0, 0, w * zoom, h * zoom];
       } else if (s.mode === "patch") {
         const zoom = Math.max(1, Math.floor(PATCH_SIDE / (2 * Math.max(w, h))));
         const side = Math.max(PATCH_SIDE, 2 * zoom * Math.max(w, h));
@@ -128,13 +175,15 @@ class Viewer {
         r.drawFlat([{ x: 0, y: 0, w: side, h: side, panel: 0 }], s, zoom);
         this.imageRect = [0, 0, side, side];
       } else {
-        const zoom = Math.max(1, Math.floor(COMPARE_SIDE / Math.max(w, h)));
-        const gap = 8, pw = w * zoom, ph = h * zoom;
-        this.resize(3 * pw + 2 * gap, ph);
-        const layer = this.nearestReference(light, view);
-        r.drawFlat([0, 1, 2].map((panel) => ({ x: panel * (pw + gap), y: 0, w: pw, h: ph, panel, refLayer: layer })),
+        // Three panels side by side within the width the controls leave.
+        const panelSide = Math.min(COMPARE_SIDE, Math.floor((this.availableWidth() - 2 * GAP) / 3));
+        const zoom = Math.max(1, Math.floor(panelSide / Math.max(w, h)));
+        const pw = w * zoom, ph = h * zoom;
+        this.resize(3 * pw + 2 * GAP, ph);
+        const layer = this.meta.reference.rows.indexOf(this.compared);
+        r.drawFlat([0, 1, 2].map((panel) => ({ x: panel * (pw + GAP), y: 0, w: pw, h: ph, panel, refLayer: layer })),
           s, zoom);
-        this.imageRect = [0, 0, 3 * pw + 2 * gap, ph];
+        this.imageRect = [0, 0, 3 * pw + 2 * GAP, ph];
       }
     }
     r.finish();
@@ -146,10 +195,12 @@ class Viewer {
       this.canvas.width = w;
       this.canvas.height = h;
     }
-    // One screen pixel per canvas pixel.
+    // One screen pixel per canvas pixel, shrunk (never enlarged) to the width beside the controls; the
+    // texture-only mode keeps one pixel per texel whatever the window.
     const dpr = window.devicePixelRatio || 1;
-    this.canvas.style.width = `${w / dpr}px`;
-    this.canvas.style.height = `${h / dpr}px`;
+    const fit = this.state.mode === "texture" ? 1 : Math.min(1, this.availableWidth() / (w / dpr));
+    this.canvas.style.width = `${(w / dpr) * fit}px`;
+    this.canvas.style.height = `${(h / dpr) * fit}px`;
   }
 
   nearestReference(light, view) {
@@ -168,15 +219,38 @@ class Viewer {
     return `row ${row}: light ${lt.toFixed(1)}°, ${lp.toFixed(1)}° · view ${vt.toFixed(1)}°, ${vp.toFixed(1)}°`;
   }
 
+  methodLabel(method, light, view) {
+    if (method === "nearest") return "method: nearest (the nearest measured pair)";
+    if (method === "interpolate") return "method: interpolate (barycentric over the 2-3 nearest measured directions)";
+    const p = this.interp;
+    const vi = p.viewRows.length > 1 ? p.views.weights(view) : [[0], [1]];
+    const sets = [...new Set(vi[0].filter((_, a) => vi[1][a] > 0).map((j) => p.viewLightSet[j]))];
+    const how = sets.map((k) => {
+      const h = this.smooth.lights[k];
+      return h.kind === "rbf" ? `RBF σ ${h.sigma}, λ ${h.lambda}, ${h.size} lights` :
+        `barycentric (${h.size} lights; leave-one-out chose it, or too few to smooth)`;
+    });
+    return `method: smooth (the continuous angular model, linbtf.render.angular): ${how.join("; ")}`;
+  }
+
   showInfo(rows, weights, light, view) {
     if (this.state.mode === "texture") return;
-    const used = rows.map((row, q) => [row, weights[q]]).filter(([, w]) => w > 0).sort((a, b) => b[1] - a[1]);
+    const used = rows.map((row, q) => [row, weights[q]]).filter(([, w]) => w !== 0)
+      .sort((a, b) => Math.abs(b[1]) - Math.abs(a[1]));
     const nearest = this.interp.nearest(light, view);
-    let text = `nearest measured pair: ${this.pairLabel(nearest)}\ninterpolated from:\n`;
-    text += used.map(([row, w]) => `  ${w.toFixed(3)} × ${this.pairLabel(row)}`).join("\n");
+    const method = this.shownMethod();
+    let text = `${this.methodLabel(method, light, view)}\n`;
+    if (method !== this.state.method) text += `(the ${this.state.mode} interpolates per pixel; smooth is shown in the flat modes)\n`;
+    text += `nearest measured pair: ${this.pairLabel(nearest)}\n`;
+    const top = 9;
+    text += `weights (${used.length} measured pairs${used.length > top ? `, the ${top} largest shown` : ""}):\n`;
+    text += used.slice(0, top).map(([row, w]) => `  ${w.toFixed(3)} × ${this.pairLabel(row)}`).join("\n");
     if (this.state.mode === "compare") {
-      const ref = this.meta.reference.rows[this.nearestReference(light, view)];
-      text += `\nmeasured image shown (middle): ${this.pairLabel(ref)}; right: |model − measured| × ${this.state.diffGain}`;
+      const held = this.meta.reference.rows.length, all = held === this.meta.sampling.n;
+      text = `compared at the measured pair ${this.pairLabel(this.compared)}\n  (the nearest to the chosen light` +
+        ` and view of ${all ? "all" : "the"} ${held} measured images the page holds${all ? "" : "; write it with fewer " +
+        "texels to hold them all"}); left: the model there, middle: the measurement, right: |model − measured| × ` +
+        `${this.state.diffGain}\n` + text;
     }
     if (this.state.mode === "sphere" || this.state.mode === "cylinder") {
       text = "per pixel: the local light and view of the surface point.\nat the front point " + text;
@@ -192,9 +266,11 @@ class Viewer {
     this.viewWidget.update(this.state.view, 0, vi.map((index, k) => ({ index, weight: vw[k] })).filter((a) => a.weight > 0));
     $("rank").value = this.state.rank;
     $("rank-value").textContent = `${this.state.rank} / ${this.meta.rank}`;
-    $("exposure").value = Math.log2(this.state.exposure);
-    $("exposure-value").textContent = this.state.exposure.toPrecision(3);
+    const stops = Math.log2(this.state.exposure);
+    $("exposure").value = stops;
+    $("exposure-value").textContent = `${stops >= 0 ? "+" : "−"}${Math.abs(stops).toFixed(2)} (× ${this.state.exposure.toPrecision(3)})`;
     $("mode").value = this.state.mode;
+    $("method").value = this.state.method;
   }
 
   /** Milliseconds per frame of the current state (median of n frames, each waited for). */
@@ -224,8 +300,17 @@ class Viewer {
     const mode = $("mode");
     for (const name of MODES) {
       if (name === "compare" && !m.reference) continue;
-      mode.add(new Option(name, name));
+      if (this.photograph && (name === "sphere" || name === "cylinder")) continue;
+      mode.add(new Option(name === "patch" && this.photograph ? "image" : name, name));
     }
+    const method = $("method");
+    for (const name of METHODS) {
+      if (name === "smooth" && !this.smooth) continue;
+      method.add(new Option(name, name));
+    }
+    method.addEventListener("change", () => this.set({ method: method.value }));
+    $("back").addEventListener("click", () => this.set({ mode: "patch" }));
+    window.addEventListener("resize", () => this.schedule());
     mode.addEventListener("change", () => {
       if (mode.value !== "compare") return this.set({ mode: mode.value });
       // Compare like with like: go to the nearest measured pair whose image the page holds.
@@ -273,11 +358,15 @@ function start() {
       const [x, y, w, h] = viewer.imageRect;
       return { width: w, height: h, data: viewer.renderer.pixels(x, y, w, h) };
     },
-    /** Interpolation rows and weights of a (light, view) pair given as [theta, phi] degrees. */
-    weights: (light, view) => {
-      const [rows, weights] = viewer.interp.weights(fromAngles(...light), fromAngles(...view));
-      return { rows, weights };
+    /** Rows and weights of a (light, view) pair given as [theta, phi] degrees (method: default interpolate). */
+    weights: (light, view, method = "interpolate") => {
+      const [rows, weights] = viewer.terms(fromAngles(...light), fromAngles(...view), method);
+      return { rows: Array.from(rows), weights: Array.from(weights) };
     },
+    /** The interpolated basis row of the current frame, G x 4 float32 (renderer.js layout). */
+    row: () => Array.from(viewer.renderer.rowValues()),
+    /** The method the current mode shows (sphere and cylinder: interpolate when smooth is chosen). */
+    shownMethod: () => viewer.shownMethod(),
     nearest: (light, view) => viewer.interp.nearest(fromAngles(...light), fromAngles(...view)),
     frameTime: (n) => viewer.frameTime(n),
   };

@@ -7,7 +7,8 @@
 //          or RGBA16F (x = value): layer c * L + l holds components 4l..4l+3 of channel c.
 //   quant  RGBA32F, G x 2: row 0 the scales, row 1 the biases of every layer.
 //   ref    RGBA16F 2D array, w x h x R: linear RGB of the measured images kept for comparison.
-// Pass 1 interpolates the basis rows of the current (light, view) into a G x 1 RGBA32F target
+// Pass 1 blends the basis rows of the current (light, view) -- any number of (row, weight) terms,
+// from the barycentric, nearest or smooth scheme of directions.js -- into a G x 1 RGBA32F target
 // (components at or above the rank set to 0); pass 2 dots it with each texel's coefficients,
 // decodes the colour model, applies the exposure and encodes sRGB. The sphere and cylinder
 // carry per-pixel rows and weights (computed in JS, directions.js) and do both in one pass.
@@ -99,15 +100,19 @@ function transpose(m) {
   return m[0].map((_, j) => m.map((row) => row[j]));
 }
 
+// The terms (row, weight) of the current pair, uCount of them, in a uCount x 1 RGBA32F texture:
+// 9 for the barycentric blend, 1 for the nearest pair, every light of the blended views for the
+// smooth model (whose weights may be negative, so zero is the only weight skipped).
 const ROW_PASS = (meta) => `${common(meta)}
-uniform int uRows[9];
-uniform float uW[9];
+uniform sampler2D uTerms;
+uniform int uCount;
 out vec4 outRow;
 void main() {
   int g = int(gl_FragCoord.x);
   vec4 s = vec4(0.0);
-  for (int q = 0; q < 9; q++) {
-    if (uW[q] > 0.0) s += uW[q] * basisAt(uRows[q], g);
+  for (int q = 0; q < uCount; q++) {
+    vec4 t = texelFetch(uTerms, ivec2(q, 0), 0);
+    if (t.y != 0.0) s += t.y * basisAt(int(t.x), g);
   }
   outRow = s * rankMask(g % L);
 }`;
@@ -287,13 +292,19 @@ export class Renderer {
       uQuant: [gl.TEXTURE_2D, this.quantTex] };
   }
 
-  /** Pass 1: the interpolated basis row of one (light, view) into rowTex. */
+  /** Pass 1: the interpolated basis row sum_q weights[q] U[rows[q]] of one (light, view) into rowTex. */
   interpolateRow(rows, weights, state) {
     const gl = this.gl, prog = this.programs.row;
-    this.bind(prog, this.modelUnits());
+    const count = rows.length;
+    // Rows are below 2^24, exact in float32; the weights are float32 as the GPU's arithmetic.
+    const terms = new Float32Array(4 * count);
+    for (let q = 0; q < count; q++) { terms[4 * q] = rows[q]; terms[4 * q + 1] = weights[q]; }
+    if (this.termsTex) gl.deleteTexture(this.termsTex);
+    this.termsTex = this.texture2D(gl.RGBA32F, Math.max(count, 1), 1, gl.RGBA, gl.FLOAT,
+      count ? terms : new Float32Array(4));
+    this.bind(prog, { ...this.modelUnits(), uTerms: [gl.TEXTURE_2D, this.termsTex] });
     this.common(prog, state);
-    gl.uniform1iv(prog.u.uRows, rows);
-    gl.uniform1fv(prog.u.uW, weights);
+    gl.uniform1i(prog.u.uCount, count);
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.rowFbo);
     gl.viewport(0, 0, this.G, 1);
     gl.bindVertexArray(this.vao);
@@ -355,6 +366,16 @@ export class Renderer {
   finish() {
     const gl = this.gl;
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+  }
+
+  /** The interpolated basis row of the last pass 1 (G x 4 float32: layer g = c L + l, components 4l..4l+3). */
+  rowValues() {
+    const gl = this.gl;
+    const out = new Float32Array(this.G * 4);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.rowFbo);
+    gl.readPixels(0, 0, this.G, 1, gl.RGBA, gl.FLOAT, out);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    return out;
   }
 
   /** RGBA bytes of a canvas rectangle (y from the top), rows top to bottom. */

@@ -1,8 +1,10 @@
 // The viewer's scriptable state and its URL hash:
-//   #light=THETA,PHI&view=THETA,PHI&rank=R&exposure=E&mode=MODE
-// angles in degrees in the sample frame (z = normal, phi from the x axis), MODE one of MODES.
+//   #light=THETA,PHI&view=THETA,PHI&rank=R&exposure=E&mode=MODE&method=METHOD
+// angles in degrees in the sample frame (z = normal, phi from the x axis), MODE one of MODES,
+// METHOD one of METHODS (linbtf.render.METHODS: how directions between the measured ones are treated).
 
 export const MODES = ["patch", "texture", "sphere", "cylinder", "compare"];
+export const METHODS = ["interpolate", "nearest", "smooth"];
 
 /** Check and complete a partial state against the defaults; throws Error naming a bad field. */
 export function normalise(partial, defaults, maxRank) {
@@ -19,6 +21,7 @@ export function normalise(partial, defaults, maxRank) {
   }
   if (!(Number.isFinite(s.exposure) && s.exposure > 0)) throw new Error(`exposure must be > 0, got ${s.exposure}`);
   if (!MODES.includes(s.mode)) throw new Error(`mode must be one of ${MODES.join(", ")}, got ${s.mode}`);
+  if (!METHODS.includes(s.method)) throw new Error(`method must be one of ${METHODS.join(", ")}, got ${s.method}`);
   return s;
 }
 
@@ -34,7 +37,8 @@ export function parseHash(hash) {
     else if (key === "rank") out.rank = Number(v);
     else if (key === "exposure") out.exposure = Number(v);
     else if (key === "mode") out.mode = v;
-    else throw new Error(`unknown hash field ${JSON.stringify(key)} (light, view, rank, exposure, mode)`);
+    else if (key === "method") out.method = v;
+    else throw new Error(`unknown hash field ${JSON.stringify(key)} (light, view, rank, exposure, mode, method)`);
   }
   return out;
 }
@@ -43,5 +47,5 @@ const fmt = (x) => String(Math.round(x * 1e4) / 1e4);
 
 export function formatHash(s) {
   return `#light=${fmt(s.light[0])},${fmt(s.light[1])}&view=${fmt(s.view[0])},${fmt(s.view[1])}` +
-    `&rank=${s.rank}&exposure=${fmt(s.exposure)}&mode=${s.mode}`;
+    `&rank=${s.rank}&exposure=${fmt(s.exposure)}&mode=${s.mode}&method=${s.method}`;
 }
