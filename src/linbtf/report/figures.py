@@ -79,7 +79,9 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title:
     count = min(count, cm.rank)
     cols = min(4, count)
     rows = int(np.ceil(count / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.6 * rows), squeeze=False)
+    # Constrained layout gives each panel's colour bar and its tick labels their own room (tight_layout
+    # ignores them, and the labels ran into the next panel).
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols, 2.6 * rows), squeeze=False, layout="constrained")
     for i, ax in enumerate(axes.flat):
         ax.axis("off")
         if i >= count:
@@ -92,8 +94,7 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title:
         cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02)
         cb.ax.tick_params(labelsize=6)
     if sampling.grid is not None:
-        fig.text(0.5, 0.0, "x: light index, y: view index (rings from the pole outwards)",
-                 ha="center", fontsize=8)
+        fig.supxlabel("x: light index, y: view index (rings from the pole outwards)", fontsize=8)
     fig.suptitle(title or "Eigen-ABRDFs", fontsize=10)
     return fig
 
@@ -171,23 +172,65 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
     return fig
 
 
+#: Sphere images of :func:`material_views`: side in pixels, and the margin around the unit disk.
+SPHERE_SIDE = 160
+SPHERE_MARGIN = 1.1
+
+
+def sphere_panel(btf: Btf, *, size: int = SPHERE_SIDE, margin: float = SPHERE_MARGIN) -> tuple[np.ndarray, np.ndarray]:
+    """A material's sphere as a displayable sRGB image with a margin, and the disk it fills.
+
+    Returns
+    -------
+    image : ndarray, shape (S, S, 3)
+        The sphere of :func:`~linbtf.report.render.render_sphere` (tone-mapped, its own exposure) centred
+        in an ``S = round(size * margin)`` square; outside the disk the figure's white.
+    disk : ndarray of bool, shape (S, S)
+        The pixels of the sphere (lit or not): a centred disk of diameter ``size``.
+    """
+    sphere = render_sphere(btf, size=size)
+    exposure = 1.0 / max(float(np.percentile(sphere[sphere > 0], 99)) if (sphere > 0).any() else 1.0, 1e-12)
+    side = int(round(size * margin))
+    lo = (side - size) // 2
+    image = np.ones((side, side, 3))
+    t = (np.arange(size) + 0.5) / size * 2 - 1
+    inside = np.add.outer(t**2, t**2) < 1  # the render's own disk test
+    disk = np.zeros((side, side), dtype=bool)
+    disk[lo:lo + size, lo:lo + size] = inside
+    # The unlit side stays dark but distinct from the white ground, so the sphere reads round.
+    image[disk] = np.maximum(tonemap(sphere, exposure=exposure)[inside], 0.06)
+    return image, disk
+
+
 def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
-    """A rendered sphere and a frontal texture of each material."""
+    """A rendered sphere and a frontal texture of each material.
+
+    Every panel is square and shown at equal aspect: each sphere is a centred disk with a margin, on
+    the figure's white, its outline drawn (the unlit side is dark).
+    """
+    from matplotlib.patches import Circle
+
     plt = pyplot()
     rows = int(np.ceil(len(btfs) / columns))
-    fig, axes = plt.subplots(rows, 2 * columns, figsize=(3.2 * columns, 1.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, 2 * columns, figsize=(3.4 * columns, 1.9 * rows), squeeze=False,
+                             layout="constrained")
     for ax in axes.flat:
         ax.axis("off")
     for i, b in enumerate(btfs):
         r, c = divmod(i, columns)
-        sphere = render_sphere(b)
+        image, _ = sphere_panel(b)
+        side = image.shape[0]
+        ax = axes[r, 2 * c]
+        ax.imshow(image, extent=(0, side, side, 0), interpolation="antialiased")
+        ax.add_patch(Circle((side / 2, side / 2), SPHERE_SIDE / 2, fill=False, lw=0.6, ec="0.45"))
+        ax.set_xlim(0, side)
+        ax.set_ylim(side, 0)
+        ax.set_aspect("equal")
+        ax.set_title(b.name, fontsize=8)
         front = b.to_color_model("rgb").texture(b.sampling.nearest([0.45, 0.3, 0.84], [0, 0, 1]))
-        exposure = 1.0 / max(float(np.percentile(sphere[sphere > 0], 99)) if (sphere > 0).any() else 1.0, 1e-12)
-        axes[r, 2 * c].imshow(tonemap(sphere, exposure=exposure))
-        axes[r, 2 * c].set_title(b.name, fontsize=8)
         axes[r, 2 * c + 1].imshow(tonemap(front), interpolation="nearest")
+        axes[r, 2 * c + 1].set_aspect("equal")
         axes[r, 2 * c + 1].set_title("texture, view 0", fontsize=7)
-    fig.tight_layout()
     return fig
 
 

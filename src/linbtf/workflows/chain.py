@@ -80,20 +80,24 @@ def chain_figure(result: dict, *, title: str = ""):
     top = max(float(np.nanpercentile(e, 99.5)) for e in errs.values())
     ncol = 1 + 2 * len(ranks)
     h, w = ref.shape[:2]
-    fig, axes = plt.subplots(1, ncol, figsize=(2.6 * ncol, 2.6 * h / w + 0.8), squeeze=False)
+    fig, axes = plt.subplots(1, ncol, figsize=(2.6 * ncol, 2.6 * h / w + 0.8), squeeze=False, layout="constrained")
     axes = axes[0]
+    # Outside the mask the error maps are grey, not the page's white: every panel is the same framed rectangle
+    # as the photographs beside it (on white, the maps looked smaller than the photographs).
+    cmap = pyplot().get_cmap("magma").with_extremes(bad="0.55")
     axes[0].imshow(srgb_encode(ref * exposure))
     axes[0].set_title("measured (light 0)", fontsize=8)
     for i, k in enumerate(ranks):
         rec = to_image(np.maximum(texture(model, light, view, rank=k, method="nearest"), 0).reshape(-1, 3), btf)
         axes[1 + 2 * i].imshow(srgb_encode(rec * exposure))
         axes[1 + 2 * i].set_title(f"rank {k} (RGB error {comps[k].relative_error['RGB']:.3f})", fontsize=8)
-        im = axes[2 + 2 * i].imshow(errs[k], cmap="magma", vmin=0, vmax=top, interpolation="nearest")
+        im = axes[2 + 2 * i].imshow(errs[k], cmap=cmap, vmin=0, vmax=top, interpolation="nearest")
         axes[2 + 2 * i].set_title(f"error per texel, rank {k}", fontsize=8)
     for ax in axes:
         ax.set_axis_off()
     fig.suptitle(title, fontsize=10)
     cb = fig.colorbar(im, ax=list(axes), fraction=0.02, pad=0.01)
-    cb.set_label("relative RGB error over the 12 lights (top: 99.5th percentile)", fontsize=7)
+    # Two short lines: a label longer than the panels' height would stretch the saved figure.
+    cb.set_label(f"relative RGB error, {btf.n} lights\n(top: 99.5th pct.; grey: outside the mask)", fontsize=7)
     cb.ax.tick_params(labelsize=6)
     return fig
