@@ -84,6 +84,7 @@ def register(sub) -> None:
     r.add_argument("--view", type=int, help="which view of a multi-view BTF (index of its distinct views)")
     r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
     r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
-    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: 1 for data in [0, 1])")
+    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: the capture's one exposure, "
+                   "linbtf.render.capture_exposure, as export and the viewer use)")
     add_encoding_option(v, "model", "reference")
     v.set_defaults(func=_cmd_view)

@@ -1,8 +1,11 @@
 """A linear model as GPU textures: quantised coefficients, a half-float basis, page metadata.
 
 The browser evaluates ``value_c(texel) = sum_i u_c,i(light, view) x_c,i(texel)`` with
-``u`` the basis rows of the nearby measured pairs interpolated with the weights of
-:class:`linbtf.render.PairInterpolator` and ``x = S V^T`` the texel's coefficients
+``u`` the basis rows of measured pairs blended with the weights of one of
+:data:`linbtf.render.METHODS` (:class:`linbtf.render.PairInterpolator`'s barycentric
+blend, the nearest pair, or the smooth model whose per-light-set data,
+:meth:`linbtf.render.SmoothHemisphere.to_dict`, is ``meta["smooth"]``), recomputed in
+``web/directions.js``, and ``x = S V^T`` the texel's coefficients
 (:func:`linbtf.render.evaluate`, DESIGN.md section 1). The layout, shared with
 ``web/renderer.js``:
 
