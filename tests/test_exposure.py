@@ -84,7 +84,12 @@ def test_viewer_relight_and_export_report_the_same(capture, tmp_path, capsys):
     exported = {i["exposure"] for i in json.loads(capsys.readouterr().out)["images"]}
     assert len(exported) == 1
     assert viewer == pytest.approx(info["linbtf"]["exposure"], rel=1e-6)
-    assert viewer == pytest.approx(exported.pop(), rel=1e-6)  # the file round trip is float32
+    exported = exported.pop()
+    assert viewer == pytest.approx(exported, rel=1e-6)  # the file round trip is float32
+    # The command line reports it: `linbtf view` (both formats) says the exposure export used.
+    for fmt in ("viewer", "relight"):
+        assert main(["view", str(f), "--format", fmt, "--out", str(tmp_path / fmt), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["exposure"] == pytest.approx(exported, rel=1e-12)
 
 
 def test_compare_maps_take_a_shared_vmax(capture, tmp_path, capsys):

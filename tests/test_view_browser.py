@@ -252,7 +252,7 @@ def test_bad_hash_is_named(folder, browser):
     from linbtf.errors import LinbtfError
 
     for bad, word in (("#rank=99", "rank"), ("#light=95,0", "theta"), ("#colour=1", "unknown hash field"),
-                      ("#mode=compare&x=1", "unknown")):
+                      ("#mode=compare&x=1", "unknown"), ("#method=cubic", "method must be one of")):
         with pytest.raises(LinbtfError, match=word):
             with open_viewer(browser, folder, hash=bad):
                 pass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -36,8 +37,9 @@ def _cmd_view(args) -> int:
         path = write_relight(source, out, rank=args.rank, view=args.view,
                              planes=9 if args.planes is None else args.planes,
                              quality=95 if args.quality is None else args.quality, exposure=args.exposure)
-        emit({"format": "relight", "output": str(out), "info": str(path)}, args.json,
-             [f"wrote {out} (Relight web format; {path} describes it)"])
+        exposure = json.loads(path.read_text(encoding="utf-8"))["linbtf"]["exposure"]
+        emit({"format": "relight", "output": str(out), "info": str(path), "exposure": exposure}, args.json,
+             [f"wrote {out} (Relight web format, exposure {exposure:.4g}; {path} describes it)"])
         return 0
     from ..view import write_viewer
 
@@ -47,9 +49,10 @@ def _cmd_view(args) -> int:
     sizes = packed.bytes_per_texel()
     emit({"format": "viewer", "output": str(out), "index": str(index), "rank": packed.meta["rank"],
           "coefficient_bytes_per_texel": sizes["coefficients"],
-          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2)}, args.json,
+          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
+          "exposure": packed.meta["defaults"]["exposure"]}, args.json,
          [f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
-          f"texel ({sizes['with_basis']:.2f} with the basis)"])
+          f"texel ({sizes['with_basis']:.2f} with the basis), exposure {packed.meta['defaults']['exposure']:.4g}"])
     sys.stdout.flush()  # before the server blocks: a script reading the summary gets it at once
     if args.serve:
         from ..view import serve

@@ -30,7 +30,7 @@ from ..errors import ShapeError
 from ..model import LinearModel
 from .evaluate import evaluate_rows
 
-__all__ = ["PERCENTILE", "MAX_ROWS", "MAX_TEXELS", "capture_exposure"]
+__all__ = ["MAX_ROWS", "MAX_TEXELS", "PERCENTILE", "capture_exposure"]
 
 #: The percentile of linear RGB mapped to white (1.0 before the sRGB encoding).
 PERCENTILE = 99.5
@@ -39,7 +39,7 @@ MAX_ROWS = 64
 #: Texels sampled per row (evenly spread over the image).
 MAX_TEXELS = 16384
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _spread(n: int, k: int) -> np.ndarray:

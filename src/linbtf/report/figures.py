@@ -190,7 +190,7 @@ def sphere_panel(btf: Btf, *, size: int = SPHERE_SIDE, margin: float = SPHERE_MA
     """
     sphere = render_sphere(btf, size=size)
     exposure = 1.0 / max(float(np.percentile(sphere[sphere > 0], 99)) if (sphere > 0).any() else 1.0, 1e-12)
-    side = int(round(size * margin))
+    side = round(size * margin)
     lo = (side - size) // 2
     image = np.ones((side, side, 3))
     t = (np.arange(size) + 0.5) / size * 2 - 1

@@ -311,12 +311,8 @@ class Viewer {
     method.addEventListener("change", () => this.set({ method: method.value }));
     $("back").addEventListener("click", () => this.set({ mode: "patch" }));
     window.addEventListener("resize", () => this.schedule());
-    mode.addEventListener("change", () => {
-      if (mode.value !== "compare") return this.set({ mode: mode.value });
-      // Compare like with like: go to the nearest measured pair whose image the page holds.
-      const row = m.reference.rows[this.nearestReference(...this.directions())];
-      return this.set({ mode: "compare", light: toAngles(this.lightDir[row]), view: toAngles(this.viewDir[row]) });
-    });
+    // Compare mode draws the model and the measurement at the measured pair nearest the chosen one (render()).
+    mode.addEventListener("change", () => this.set({ mode: mode.value }));
     const presets = $("presets");
     m.presets.forEach((row, i) => presets.add(new Option(this.pairLabel(row), String(i))));
     presets.addEventListener("change", () => {
