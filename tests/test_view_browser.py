@@ -479,3 +479,23 @@ def test_a_photograph_is_shown_as_it_is(photograph, browser, tmp_path):
     assert img.shape[:2] == (h * zoom, w * zoom)  # once, not tiled
     assert np.array_equal(img[::zoom, ::zoom], flat)
     assert "sphere" not in options and "cylinder" not in options and "image" in options
+
+
+@pytest.mark.parametrize("mode", ["compare", "patch", "sphere"])
+def test_every_control_fits_a_1280_px_window(folder, browser, mode):
+    with open_viewer(browser, folder, hash=f"#light=40,30&view=20,10&mode={mode}&exposure=3",
+                     viewport=(1280, 800)) as view:
+        page = view.page
+        boxes_inside(page, 1280, ["#title", "#side", "#side label", "#side select", "#side input", "#view",
+                                  "#widgets canvas", "#info"])
+        canvas, side = page.locator("#view").bounding_box(), page.locator("#side").bounding_box()
+        assert canvas["x"] + canvas["width"] <= side["x"] or canvas["y"] + canvas["height"] <= side["y"]
+        assert page.evaluate("() => document.documentElement.scrollWidth") <= 1280  # no horizontal scrolling
+        # The canvas is shown at its own aspect (shrunk or not).
+        w, h = page.evaluate("() => [document.getElementById('view').width, document.getElementById('view').height]")
+        assert abs(canvas["width"] / canvas["height"] - w / h) < 0.01 * w / h
+        # Negative control: a column wider than the window is caught by the same check.
+        page.evaluate("() => { const s = document.getElementById('side'); s.style.width = '1400px'; "
+                      "s.style.maxWidth = 'none'; }")
+        with pytest.raises(AssertionError):
+            boxes_inside(page, 1280, ["#side"])
