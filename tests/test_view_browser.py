@@ -496,6 +496,6 @@ def test_every_control_fits_a_1280_px_window(folder, browser, mode):
         assert abs(canvas["width"] / canvas["height"] - w / h) < 0.01 * w / h
         # Negative control: a column wider than the window is caught by the same check.
         page.evaluate("() => { const s = document.getElementById('side'); s.style.width = '1400px'; "
-                      "s.style.maxWidth = 'none'; }")
+                      "s.style.maxWidth = 'none'; s.style.flex = '0 0 1400px'; }")
         with pytest.raises(AssertionError):
             boxes_inside(page, 1280, ["#side"])
