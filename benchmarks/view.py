@@ -54,6 +54,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--frames", type=int, default=10)
     p.add_argument("--gpu", action="store_true", help="hardware WebGL (ANGLE on Vulkan) instead of SwiftShader")
+    p.add_argument("--precision", action="append", choices=("u16", "u8", "f16"),
+                   help="coefficient precisions measured (repeatable; default all three)")
     args = p.parse_args()
     print("machine:", describe())
     t0 = time.perf_counter()
@@ -70,11 +72,11 @@ def main() -> None:
     cpu_ms = 1000 * min(times)
     print()
     print("| coefficients | bytes / texel (coefficients) | bytes / texel (with the basis) | folder MB | "
-          "page load to first frame (s) | texture 256x256 (ms) | tiled patch 512x512 (ms) | sphere 320x320 (ms) | "
-          "min PSNR at 5 measured pairs (dB) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "page load to first frame (s) | texture 256x256 (ms) | texture, method smooth (ms) | tiled patch 512x512 (ms) | "
+          "sphere 320x320 (ms) | min PSNR at 5 measured pairs (dB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     with launch(gpu=args.gpu) as browser, tempfile.TemporaryDirectory() as tmp:
-        for precision in ("u16", "u8", "f16"):
+        for precision in args.precision or ("u16", "u8", "f16"):
             folder = Path(tmp) / precision
             _, packed = write_viewer(model, folder, precision=precision)
             mb = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) / 1e6
@@ -86,7 +88,10 @@ def main() -> None:
                 for mode in ("texture", "patch", "sphere"):
                     page.set(mode=mode, light=angles(light), view=angles(view))
                     ms[mode] = page.evaluate("(n) => window.linbtfViewer.frameTime(n)", args.frames)
-                page.set(mode="texture")
+                # The smooth model: every light of the blended views is a term (its weights computed in JS each frame).
+                page.set(mode="texture", method="smooth")
+                ms["smooth"] = page.evaluate("(n) => window.linbtfViewer.frameTime(n)", args.frames)
+                page.set(mode="texture", method="interpolate")
                 worst = np.inf
                 for r in rows:
                     page.set(light=angles(s.light[r]), view=angles(s.view[r]))
@@ -94,7 +99,8 @@ def main() -> None:
                     want = 255.0 * srgb_encode(3.0 * texture(model, s.light[r], s.view[r]))
                     worst = min(worst, 10 * np.log10(255.0 ** 2 / np.mean((got - want) ** 2)))
             print(f"| {precision} | {sizes['coefficients']:.0f} | {sizes['with_basis']:.1f} | {mb:.1f} | {load:.2f} | "
-                  f"{ms['texture']:.1f} | {ms['patch']:.1f} | {ms['sphere']:.1f} | {worst:.1f} |", flush=True)
+                  f"{ms['texture']:.1f} | {ms['smooth']:.1f} | {ms['patch']:.1f} | {ms['sphere']:.1f} | {worst:.1f} |",
+                  flush=True)
     print()
     print(f"CPU peer, linbtf.render.texture of the same 256 x 256 texture (numpy, float64): {cpu_ms:.1f} ms")
 

@@ -43,6 +43,9 @@ MAX_LAYERS = 2048
 #: Measured images kept for the comparison: every one when they fit in this many bytes (half-float RGBA)
 #: and in :data:`MAX_LAYERS` layers, else those of the presets.
 REFERENCE_BYTES = 48 << 20
+#: Largest light set whose smooth model the page carries: its matrix G is (d + 4) x d numbers of JSON
+#: (151 lights: 0.5 MB), and choosing it costs O(d^3) per candidate; larger sets are shown without "smooth".
+MAX_SMOOTH_LIGHTS = 1024
 
 
 @dataclass
@@ -196,7 +199,7 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         "sampling": {"name": model.sampling.name, "n": int(n)},
         "interpolator": pair_interpolator(model.sampling).to_dict(),
         # The smooth angular model of this model (linbtf.render.angular), one entry per light set of "interpolator".
-        "smooth": [h.to_dict() for h in smooth_interpolator(model).lights],
+        "smooth": _smooth_meta(model),
         "presets": rows.tolist(),
         "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure, "method": "interpolate"},
         "reference": {"rows": ref_rows.tolist(), "name": reference.name} if reference is not None else None,
@@ -204,6 +207,13 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         "yuvToRgb": YUV_TO_RGB.tolist(),
     }
     return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref)
+
+
+def _smooth_meta(model: LinearModel) -> list | None:
+    """Each light set's :meth:`~linbtf.render.SmoothHemisphere.to_dict`, or None over :data:`MAX_SMOOTH_LIGHTS`."""
+    if max(len(h.directions) for h in pair_interpolator(model.sampling).lights) > MAX_SMOOTH_LIGHTS:
+        return None
+    return [h.to_dict() for h in smooth_interpolator(model).lights]
 
 
 def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndarray:

@@ -68,7 +68,8 @@ class Viewer {
         throw new Error("mode=compare needs a reference: write the viewer with --reference FILE");
       }
       if (next.method === "smooth" && !this.smooth) {
-        throw new Error("method=smooth needs the smooth model's data: write the viewer with this linbtf");
+        throw new Error("method=smooth is not in this page: its light sets are too large to carry the smooth " +
+          "model (over linbtf.view.packing.MAX_SMOOTH_LIGHTS lights); use interpolate or nearest");
       }
       if (this.photograph && (next.mode === "sphere" || next.mode === "cylinder")) {
         throw new Error(`mode=${next.mode} wraps a tileable material; this capture has one view (a photograph): ` +
