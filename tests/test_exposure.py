@@ -86,10 +86,20 @@ def test_viewer_relight_and_export_report_the_same(capture, tmp_path, capsys):
     assert viewer == pytest.approx(info["linbtf"]["exposure"], rel=1e-6)
     exported = exported.pop()
     assert viewer == pytest.approx(exported, rel=1e-6)  # the file round trip is float32
-    # The command line reports it: `linbtf view` (both formats) says the exposure export used.
+    # The command line reports it: `linbtf view` (both formats, at a lower rank too) says the exposure export used.
     for fmt in ("viewer", "relight"):
-        assert main(["view", str(f), "--format", fmt, "--out", str(tmp_path / fmt), "--json"]) == 0
-        assert json.loads(capsys.readouterr().out)["exposure"] == pytest.approx(exported, rel=1e-12)
+        for rank in ([], ["--rank", "2"]):
+            out = tmp_path / f"{fmt}{len(rank)}"
+            assert main(["view", str(f), "--format", fmt, "--out", str(out), "--json", *rank]) == 0
+            assert json.loads(capsys.readouterr().out)["exposure"] == pytest.approx(exported, rel=1e-12)
+    # A BTF file: its measurements set the exposure, for export and for the viewer of the model fitted from it.
+    b = tmp_path / "b.npz"
+    linbtf.io.write(b, capture[0])
+    assert main(["export", str(b), "-o", str(tmp_path / "b.png"), "--json"]) == 0
+    from_btf = json.loads(capsys.readouterr().out)["images"][0]["exposure"]
+    assert main(["view", str(b), "--rank", "3", "--out", str(tmp_path / "bv"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["exposure"] == pytest.approx(from_btf, rel=1e-12)
+    assert from_btf != pytest.approx(exported, rel=1e-9)  # control: a model's reconstruction is not its BTF
 
 
 def test_compare_maps_take_a_shared_vmax(capture, tmp_path, capsys):

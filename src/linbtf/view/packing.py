@@ -121,7 +121,7 @@ def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = None,
-         presets: int = 24, name: str | None = None) -> Packed:
+         presets: int = 24, name: str | None = None, exposure: float | None = None) -> Packed:
     """Textures and metadata of a model for ``web/main.js``.
 
     Parameters
@@ -139,6 +139,11 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         Number of measured pairs offered as presets (and kept from ``reference``).
     name : str, optional
         Shown in the page; default the model's name.
+    exposure : float, optional
+        The page's starting exposure; default the model's capture exposure
+        (:func:`linbtf.render.capture_exposure`). :func:`~linbtf.view.write_viewer`
+        passes that of the source it was given (before any truncation), so the
+        page starts where ``linbtf export`` of the same file does.
 
     Returns
     -------
@@ -183,7 +188,10 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     ref_rows = rows
     if reference is not None and n <= MAX_LAYERS and n * m * 8 <= REFERENCE_BYTES:
         ref_rows = np.arange(n, dtype=np.int64)  # every measured image: compare at the nearest measured pair
-    exposure = capture_exposure(model)  # the capture's one exposure, as export and the Relight export
+    if exposure is None:
+        exposure = capture_exposure(model)  # the capture's one exposure, as export and the Relight export
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     ref = None
     if reference is not None:
         ref = _reference_images(model, reference, ref_rows)
@@ -201,7 +209,7 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         # The smooth angular model of this model (linbtf.render.angular), one entry per light set of "interpolator".
         "smooth": _smooth_meta(model),
         "presets": rows.tolist(),
-        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure, "method": "interpolate"},
+        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": float(exposure), "method": "interpolate"},
         "reference": {"rows": ref_rows.tolist(), "name": reference.name} if reference is not None else None,
         "eps": EPS,
         "yuvToRgb": YUV_TO_RGB.tolist(),

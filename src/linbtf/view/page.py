@@ -19,6 +19,7 @@ from .._atomic import atomic_write
 from ..btf import Btf
 from ..errors import ArgumentError, ShapeError
 from ..model import LinearModel, fit
+from ..render import capture_exposure
 from .packing import Packed, pack
 
 __all__ = ["write_viewer", "as_model", "MODULES"]
@@ -106,7 +107,10 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     model = as_model(source, rank)
     if reference is None and isinstance(source, Btf):
         reference = source  # a BTF given as the source is its own measurement
-    packed = pack(model, precision=precision, reference=reference, presets=presets)
+    # The exposure of the source as given (a BTF: its measurements; a model: before truncation): the one
+    # `linbtf export` of the same file uses.
+    packed = pack(model, precision=precision, reference=reference, presets=presets,
+                  exposure=capture_exposure(source))
     fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
     if packed.reference is not None:
         fields["reference"] = packed.reference

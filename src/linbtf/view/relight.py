@@ -94,7 +94,7 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
     rgb = np.stack([texture(model, light[i], view_dir) for i in range(nl)], axis=2)  # (h, w, L, 3)
     if exposure is None:
-        exposure = capture_exposure(model)  # the capture's one exposure, as export and the viewer
+        exposure = capture_exposure(source)  # the capture's one exposure (of the file as given), as export and the viewer
     elif not (np.isfinite(exposure) and exposure > 0):
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     data = 255.0 * srgb_encode(exposure * rgb).reshape(h * w, 3 * nl)  # entry l * 3 + c
