@@ -262,8 +262,16 @@ class Viewer {
     const [vi, vw] = this.interp.views.weights(view);
     const topView = vi[vw.indexOf(Math.max(...vw))];
     const lightSet = d.view_light_set[topView];
-    const [li, lw] = this.interp.lights[lightSet].weights(light);
-    this.lightWidget.update(this.state.light, lightSet, li.map((index, k) => ({ index, weight: lw[k] })).filter((a) => a.weight > 0));
+    // The lights that take part, dot area ~ |weight|: the smooth model's largest, or the blend's 2-3.
+    let active;
+    if (method === "smooth") {
+      const dense = this.smooth.lights[lightSet].weights(light);
+      active = Array.from(dense, (w, index) => ({ index, weight: Math.abs(w) })).filter((a) => a.weight > 0.01);
+    } else {
+      const [li, lw] = this.interp.lights[lightSet].weights(light);
+      active = li.map((index, k) => ({ index, weight: lw[k] })).filter((a) => a.weight > 0);
+    }
+    this.lightWidget.update(this.state.light, lightSet, active);
     this.viewWidget.update(this.state.view, 0, vi.map((index, k) => ({ index, weight: vw[k] })).filter((a) => a.weight > 0));
     $("rank").value = this.state.rank;
     $("rank-value").textContent = `${this.state.rank} / ${this.meta.rank}`;
