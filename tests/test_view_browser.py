@@ -499,3 +499,32 @@ def test_every_control_fits_a_1280_px_window(folder, browser, mode):
                       "s.style.maxWidth = 'none'; s.style.flex = '0 0 1400px'; }")
         with pytest.raises(AssertionError):
             boxes_inside(page, 1280, ["#side"])
+
+
+def test_a_masked_photograph_is_shown_in_its_image(photograph, browser, tmp_path):
+    from linbtf.workflows.layout import to_image
+
+    full, _ = photograph
+    H, W = full.shape
+    yy, xx = np.mgrid[:H, :W]
+    pixels = np.flatnonzero(((yy - H / 2) ** 2 / (0.4 * H) ** 2 + (xx - W / 2) ** 2 / (0.45 * W) ** 2) < 1)
+    btf = linbtf.Btf(full.data[:, :, pixels], full.sampling, (1, len(pixels)), name="masked",
+                     meta={"pixels": pixels, "image_shape": [H, W]})
+    model = linbtf.fit(btf, 4)
+    write_viewer(model, tmp_path, reference=btf)
+    s = model.sampling
+    with open_viewer(browser, tmp_path, hash="#light=35,20&mode=texture&exposure=2") as view:
+        got = page_image(view)
+        view.set(mode="compare", light=angles(s.light[5]), view=angles(s.view[5]))
+        cmp_img = page_image(view)
+    assert got.shape == (H, W, 3)  # the image, not a 1 x m strip
+    want = to_image(cpu_image(model, direction(35, 20), direction(0, 0), 2.0).reshape(-1, 3), model, fill=0.0)
+    inside = np.zeros(H * W, dtype=bool)
+    inside[pixels] = True
+    inside = inside.reshape(H, W)
+    assert psnr255(got[inside], want[inside]) >= 40.0
+    assert (got[~inside] == 0).all() and (got[inside] > 0).any()
+    zoom = cmp_img.shape[0] // H
+    measured = cmp_img[::zoom, W * zoom + 8: 2 * W * zoom + 8: zoom]
+    ref = to_image(255.0 * srgb_encode(2.0 * btf.texture(5).reshape(-1, 3)), btf, fill=0.0)
+    assert psnr255(measured[inside], ref[inside]) >= 40.0 and (measured[~inside] == 0).all()

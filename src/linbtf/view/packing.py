@@ -29,6 +29,7 @@ from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
 from ..render import capture_exposure, pair_interpolator, smooth_interpolator
+from ..workflows.layout import image_layout
 
 __all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows"]
 
@@ -61,12 +62,16 @@ class Packed:
     coef : ndarray, shape (G, h, w, 4), uint8 / uint16 / float16
     reference : ndarray, float16, shape (R, h, w, 4), or None
         Linear RGB (alpha 1) of the measured images at ``meta["reference"]["rows"]``.
+    mask : ndarray, uint8, shape (h, w), or None
+        For masked photographs (columns = the object's pixels, :mod:`linbtf.workflows.layout`):
+        255 at the columns' pixels, 0 elsewhere; the page shows the image with black outside.
     """
 
     meta: dict
     basis: np.ndarray
     coef: np.ndarray
     reference: np.ndarray | None = None
+    mask: np.ndarray | None = None
 
     def bytes_per_texel(self) -> dict[str, float]:
         """Data size per texel: the coefficients alone, and with the basis shared out."""
@@ -156,16 +161,17 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     if presets < 1:
         raise ShapeError(f"presets must be >= 1, got {presets}")
     channels = canonical_channels(model)
-    h, w = model.shape
+    # Masked photographs are shown in their image (the columns at their pixels), not as a 1 x m strip.
+    (h, w), pixels = image_layout(model)
     if max(h, w) > MAX_SIDE:
         raise ShapeError(f"a {w} x {h} texture exceeds the {MAX_SIDE}-texel limit of WebGL textures; crop it first")
     K = min(model.ranks.values())
     C, L = len(channels), -(-K // 4)
     G = C * L
-    n, m = model.sampling.n, h * w
+    n, m = model.sampling.n, model.shape[0] * model.shape[1]
 
     basis = np.zeros((n, G, 4), dtype=np.float16)
-    comps = np.zeros((G * 4, m), dtype=np.float64)
+    comps = np.zeros((G * 4, m), dtype=np.float64)  # one column per model column (texel or masked pixel)
     for c, ch in enumerate(channels):
         cm = model[ch]
         U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
@@ -181,7 +187,11 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
                          f"over the {MAX_SIDE} limit; lower --rank")
     flat = np.zeros((height * BASIS_WIDTH, 4), dtype=np.float16)
     flat[:texels] = basis.reshape(texels, 4)
-    q, scale, bias = _quantise(comps, PRECISIONS[precision])
+    q, scale, bias = _quantise(comps, PRECISIONS[precision])  # over the columns alone, not the pixels outside
+    mask = None
+    if pixels is not None:
+        q = _scatter(q, pixels, h * w)
+        mask = _scatter(np.full((1, m), 255, dtype=np.uint8), pixels, h * w).reshape(h, w)
     coef = np.ascontiguousarray(q.reshape(G, 4, h, w).transpose(0, 2, 3, 1))
 
     rows = preset_rows(model.sampling, presets)
@@ -194,10 +204,11 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     ref = None
     if reference is not None:
-        ref = _reference_images(model, reference, ref_rows)
+        ref = _reference_images(model, reference, ref_rows, pixels, (h, w))
     meta = {
         "name": name or model.name,
         "shape": [h, w],
+        "masked": mask is not None,
         "colorModel": model.color_model,
         "channels": list(channels),
         "rank": int(K),
@@ -214,7 +225,14 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         "eps": EPS,
         "yuvToRgb": YUV_TO_RGB.tolist(),
     }
-    return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref)
+    return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref, mask)
+
+
+def _scatter(values: np.ndarray, pixels: np.ndarray, size: int) -> np.ndarray:
+    """(P, m) column values at their image pixels of (P, size), zero elsewhere."""
+    out = np.zeros((values.shape[0], size), dtype=values.dtype)
+    out[:, pixels] = values
+    return out
 
 
 def _smooth_meta(model: LinearModel) -> list | None:
@@ -224,7 +242,7 @@ def _smooth_meta(model: LinearModel) -> list | None:
     return [h.to_dict() for h in smooth_interpolator(model).lights]
 
 
-def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndarray:
+def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray, pixels, image) -> np.ndarray:
     if btf.sampling != model.sampling or btf.shape != model.shape:
         raise ShapeError(f"reference {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
                          f"({model.sampling.n} pairs, {model.shape}): it must be the BTF the model was fitted to")
@@ -233,4 +251,8 @@ def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndar
     rgb = decode_rgb(btf.data[:, rows, :], btf.color_model, btf.channels, axis=0)  # (3, R, m)
     out = np.ones((len(rows), model.shape[0] * model.shape[1], 4), dtype=np.float16)
     out[..., :3] = np.moveaxis(rgb, 0, -1).astype(np.float16)
-    return out.reshape(len(rows), *model.shape, 4)
+    if pixels is not None:
+        full = np.zeros((len(rows), image[0] * image[1], 4), dtype=np.float16)
+        full[:, pixels] = out
+        out = full
+    return out.reshape(len(rows), *image, 4)

@@ -114,11 +114,14 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
     if packed.reference is not None:
         fields["reference"] = packed.reference
-    stale = out / "data" / "reference.js"
+    if packed.mask is not None:
+        fields["mask"] = packed.mask
     for field, value in fields.items():
         write_file(out / "data" / f"{field}.js", _data_script(field, value))
-    if packed.reference is None and stale.exists():
-        stale.unlink()  # an earlier run's reference would not match this model
+    for field in ("reference", "mask"):
+        stale = out / "data" / f"{field}.js"
+        if field not in fields and stale.exists():
+            stale.unlink()  # an earlier run's file would not match this model
     index = out / "index.html"
     write_file(index, _index_html(fields))
     return index, packed

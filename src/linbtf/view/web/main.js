@@ -51,6 +51,7 @@ class Viewer {
     this.renderer = new Renderer(this.canvas, meta, {
       basis: decodeBase64(data.basis), coef: decodeBase64(data.coef),
       reference: data.reference ? decodeBase64(data.reference) : null,
+      mask: data.mask ? decodeBase64(data.mask) : null,
     });
     this.defaults = { light: meta.defaults.light, view: meta.defaults.view, rank: meta.rank,
       exposure: meta.defaults.exposure, mode: "patch", method: meta.defaults.method || "interpolate", diffGain: 4 };

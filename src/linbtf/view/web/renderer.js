@@ -128,6 +128,8 @@ uniform int uCanvasH;
 uniform int uZoom;        // canvas pixels per texel
 uniform int uPanel;
 uniform float uDiffGain;
+uniform highp usampler2D uMask;  // masked photographs: 0 outside the object's pixels (shown black)
+uniform int uMasked;
 out vec4 outColor;
 
 vec3 modelRGB(ivec2 texel) {
@@ -137,6 +139,7 @@ ${channelSum("texelFetch(uRow, ivec2(g, 0), 0)")}
 void main() {
   ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y)) - uOrigin;
   ivec2 texel = (pix / uZoom) % uSize;  // tiled
+  if (uMasked == 1 && texelFetch(uMask, texel, 0).r == 0u) { outColor = vec4(0.0, 0.0, 0.0, 1.0); return; }
   vec3 shown;
   if (uPanel == 0) {
     shown = srgbEncode(uExposure * modelRGB(texel));
@@ -265,6 +268,9 @@ export class Renderer {
     this.coefTex = this.texture3D(fmt[0], this.w, this.h, this.G, fmt[1], fmt[2], fmt[3](blobs.coef));
     const quant = new Float32Array([...m.coef.scale, ...m.coef.bias]);
     this.quantTex = this.texture2D(gl.RGBA32F, this.G, 2, gl.RGBA, gl.FLOAT, quant);
+    this.masked = Boolean(blobs.mask);
+    this.maskTex = this.texture2D(gl.R8UI, blobs.mask ? this.w : 1, blobs.mask ? this.h : 1, gl.RED_INTEGER,
+      gl.UNSIGNED_BYTE, blobs.mask || new Uint8Array([255]));
     const nref = m.reference ? m.reference.rows.length : 0;
     this.refTex = this.texture3D(gl.RGBA16F, nref ? this.w : 1, nref ? this.h : 1, Math.max(nref, 1),
       gl.RGBA, gl.HALF_FLOAT, nref ? new Uint16Array(blobs.reference.buffer) : new Uint16Array(4));
@@ -316,8 +322,9 @@ export class Renderer {
   drawFlat(panels, state, zoom) {
     const gl = this.gl, prog = this.programs.flat;
     this.bind(prog, { ...this.modelUnits(), uRow: [gl.TEXTURE_2D, this.rowTex],
-      uRef: [gl.TEXTURE_2D_ARRAY, this.refTex] });
+      uRef: [gl.TEXTURE_2D_ARRAY, this.refTex], uMask: [gl.TEXTURE_2D, this.maskTex] });
     this.common(prog, state);
+    gl.uniform1i(prog.u.uMasked, this.masked ? 1 : 0);
     gl.uniform2i(prog.u.uSize, this.w, this.h);
     gl.uniform1i(prog.u.uCanvasH, this.canvas.height);
     gl.uniform1i(prog.u.uZoom, zoom);
