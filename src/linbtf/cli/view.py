@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -37,8 +38,9 @@ def _cmd_view(args) -> int:
                              planes=9 if args.planes is None else args.planes,
                              quality=95 if args.quality is None else args.quality, exposure=args.exposure,
                              method=args.method)
-        emit({"format": "relight", "output": str(out), "info": str(path)}, args.json,
-             [f"wrote {out} (Relight web format; {path} describes it)"])
+        exposure = json.loads(path.read_text(encoding="utf-8"))["linbtf"]["exposure"]
+        emit({"format": "relight", "output": str(out), "info": str(path), "exposure": exposure}, args.json,
+             [f"wrote {out} (Relight web format, exposure {exposure:.4g}; {path} describes it)"])
         return 0
     from ..view import write_viewer
 
@@ -48,9 +50,10 @@ def _cmd_view(args) -> int:
     sizes = packed.bytes_per_texel()
     emit({"format": "viewer", "output": str(out), "index": str(index), "rank": packed.meta["rank"],
           "coefficient_bytes_per_texel": sizes["coefficients"],
-          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2)}, args.json,
+          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
+          "exposure": packed.meta["defaults"]["exposure"]}, args.json,
          [f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
-          f"texel ({sizes['with_basis']:.2f} with the basis)"])
+          f"texel ({sizes['with_basis']:.2f} with the basis), exposure {packed.meta['defaults']['exposure']:.4g}"])
     sys.stdout.flush()  # before the server blocks: a script reading the summary gets it at once
     if args.serve:
         from ..view import serve
@@ -87,7 +90,8 @@ def register(sub) -> None:
     r.add_argument("--view", type=int, help="which view of a multi-view BTF (index of its distinct views)")
     r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
     r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
-    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: 1 for data in [0, 1])")
+    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: the capture's one exposure, "
+                   "linbtf.render.capture_exposure, as export and the viewer use)")
     r.add_argument("--method", choices=METHODS, help="fit the rbf basis samples so that OpenLIME's own blend of "
                    "them relights as linbtf does with this method (smooth: the continuous angular model) at the "
                    "measured lights and 60 unmeasured ones (default: none, each sample is its measured light's "

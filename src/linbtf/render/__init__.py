@@ -6,14 +6,16 @@ scheme for the browser viewer, ``linbtf export`` and the Mitsuba plugin);
 an affine tail, chosen by leave-one-out); :mod:`.evaluate`
 evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
 :class:`~linbtf.btf.Btf` there and decodes the colour model; :mod:`.transfer`
-brings a basis to another capture's directions through the same weights.
+brings a basis to another capture's directions through the same weights; :mod:`.exposure`
+holds the one automatic exposure of a capture (export, viewer, Relight).
 """
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
 from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator, project
+from .exposure import capture_exposure
 from .evaluate import METHODS, direction_weights, evaluate, evaluate_rows, smooth_interpolator, texture
 from .transfer import transfer_basis
 
 __all__ = ["HemisphereInterpolator", "PairInterpolator", "SmoothHemisphere", "SmoothPairInterpolator", "project",
            "evaluate", "evaluate_rows", "texture", "pair_interpolator", "smooth_interpolator", "direction_weights",
-           "METHODS", "transfer_basis"]
+           "METHODS", "transfer_basis", "capture_exposure"]

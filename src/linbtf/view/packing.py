@@ -1,8 +1,11 @@
 """A linear model as GPU textures: quantised coefficients, a half-float basis, page metadata.
 
 The browser evaluates ``value_c(texel) = sum_i u_c,i(light, view) x_c,i(texel)`` with
-``u`` the basis rows of the nearby measured pairs interpolated with the weights of
-:class:`linbtf.render.PairInterpolator` and ``x = S V^T`` the texel's coefficients
+``u`` the basis rows of measured pairs blended with the weights of one of
+:data:`linbtf.render.METHODS` (:class:`linbtf.render.PairInterpolator`'s barycentric
+blend, the nearest pair, or the smooth model whose per-light-set data,
+:meth:`linbtf.render.SmoothHemisphere.to_dict`, is ``meta["smooth"]``), recomputed in
+``web/directions.js``, and ``x = S V^T`` the texel's coefficients
 (:func:`linbtf.render.evaluate`, DESIGN.md section 1). The layout, shared with
 ``web/renderer.js``:
 
@@ -25,9 +28,10 @@ from ..btf import Btf
 from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
-from ..render import pair_interpolator, texture
+from ..render import capture_exposure, pair_interpolator, smooth_interpolator
+from ..workflows.layout import image_layout
 
-__all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows", "default_exposure"]
+__all__ = ["PRECISIONS", "BASIS_WIDTH", "Packed", "pack", "preset_rows"]
 
 #: Coefficient encodings: unsigned 8 / 16 bit with per-component scale and bias, or half floats.
 PRECISIONS = {"u8": np.uint8, "u16": np.uint16, "f16": np.float16}
@@ -37,6 +41,12 @@ BASIS_WIDTH = 4096
 MAX_SIDE = 8192
 #: Array-texture layers available (SwiftShader and desktop GPUs: 2048; WebGL2 guarantees 256).
 MAX_LAYERS = 2048
+#: Measured images kept for the comparison: every one when they fit in this many bytes (half-float RGBA)
+#: and in :data:`MAX_LAYERS` layers, else those of the presets.
+REFERENCE_BYTES = 48 << 20
+#: Largest light set whose smooth model the page carries: its matrix G is (d + 4) x d numbers of JSON
+#: (151 lights: 0.5 MB), and choosing it costs O(d^3) per candidate; larger sets are shown without "smooth".
+MAX_SMOOTH_LIGHTS = 1024
 
 
 @dataclass
@@ -52,12 +62,16 @@ class Packed:
     coef : ndarray, shape (G, h, w, 4), uint8 / uint16 / float16
     reference : ndarray, float16, shape (R, h, w, 4), or None
         Linear RGB (alpha 1) of the measured images at ``meta["reference"]["rows"]``.
+    mask : ndarray, uint8, shape (h, w), or None
+        For masked photographs (columns = the object's pixels, :mod:`linbtf.workflows.layout`):
+        255 at the columns' pixels, 0 elsewhere; the page shows the image with black outside.
     """
 
     meta: dict
     basis: np.ndarray
     coef: np.ndarray
     reference: np.ndarray | None = None
+    mask: np.ndarray | None = None
 
     def bytes_per_texel(self) -> dict[str, float]:
         """Data size per texel: the coefficients alone, and with the basis shared out."""
@@ -100,12 +114,6 @@ def preset_rows(sampling, count: int) -> np.ndarray:
     return np.asarray(rows, dtype=np.int64)
 
 
-def default_exposure(rgb: np.ndarray) -> float:
-    """The exposure that maps the 99.5th percentile of linear RGB to 1 (as :func:`linbtf.color.tonemap`)."""
-    ref = float(np.percentile(rgb, 99.5)) if rgb.size else 1.0
-    return 1.0 / ref if ref > 0 else 1.0
-
-
 def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-row (component) quantisation of x (P, m): integers q, scale, bias with x ~ q * scale + bias."""
     if dtype == np.float16:
@@ -118,7 +126,7 @@ def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = None,
-         presets: int = 24, name: str | None = None) -> Packed:
+         presets: int = 24, name: str | None = None, exposure: float | None = None) -> Packed:
     """Textures and metadata of a model for ``web/main.js``.
 
     Parameters
@@ -129,12 +137,18 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     precision : {"u8", "u16", "f16"}
         Coefficient encoding (:data:`PRECISIONS`).
     reference : Btf, optional
-        The measured data of the model (same sampling and texels): its images at the
-        preset pairs are kept for the side-by-side comparison.
+        The measured data of the model (same sampling and texels): its images are
+        kept for the side-by-side comparison, every one where they fit
+        (:data:`REFERENCE_BYTES`, :data:`MAX_LAYERS`), else those at the presets.
     presets : int
         Number of measured pairs offered as presets (and kept from ``reference``).
     name : str, optional
         Shown in the page; default the model's name.
+    exposure : float, optional
+        The page's starting exposure; default the model's capture exposure
+        (:func:`linbtf.render.capture_exposure`). :func:`~linbtf.view.write_viewer`
+        passes that of the source it was given (before any truncation), so the
+        page starts where ``linbtf export`` of the same file does.
 
     Returns
     -------
@@ -147,16 +161,17 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     if presets < 1:
         raise ShapeError(f"presets must be >= 1, got {presets}")
     channels = canonical_channels(model)
-    h, w = model.shape
+    # Masked photographs are shown in their image (the columns at their pixels), not as a 1 x m strip.
+    (h, w), pixels = image_layout(model)
     if max(h, w) > MAX_SIDE:
         raise ShapeError(f"a {w} x {h} texture exceeds the {MAX_SIDE}-texel limit of WebGL textures; crop it first")
     K = min(model.ranks.values())
     C, L = len(channels), -(-K // 4)
     G = C * L
-    n, m = model.sampling.n, h * w
+    n, m = model.sampling.n, model.shape[0] * model.shape[1]
 
     basis = np.zeros((n, G, 4), dtype=np.float16)
-    comps = np.zeros((G * 4, m), dtype=np.float64)
+    comps = np.zeros((G * 4, m), dtype=np.float64)  # one column per model column (texel or masked pixel)
     for c, ch in enumerate(channels):
         cm = model[ch]
         U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
@@ -172,19 +187,28 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
                          f"over the {MAX_SIDE} limit; lower --rank")
     flat = np.zeros((height * BASIS_WIDTH, 4), dtype=np.float16)
     flat[:texels] = basis.reshape(texels, 4)
-    q, scale, bias = _quantise(comps, PRECISIONS[precision])
+    q, scale, bias = _quantise(comps, PRECISIONS[precision])  # over the columns alone, not the pixels outside
+    mask = None
+    if pixels is not None:
+        q = _scatter(q, pixels, h * w)
+        mask = _scatter(np.full((1, m), 255, dtype=np.uint8), pixels, h * w).reshape(h, w)
     coef = np.ascontiguousarray(q.reshape(G, 4, h, w).transpose(0, 2, 3, 1))
 
     rows = preset_rows(model.sampling, presets)
-    default_light = np.array([np.sin(np.radians(45.0)), 0.0, np.cos(np.radians(45.0))])
-    default_view = np.array([0.0, 0.0, 1.0])
-    exposure = default_exposure(texture(model, default_light, default_view))
+    ref_rows = rows
+    if reference is not None and n <= MAX_LAYERS and n * m * 8 <= REFERENCE_BYTES:
+        ref_rows = np.arange(n, dtype=np.int64)  # every measured image: compare at the nearest measured pair
+    if exposure is None:
+        exposure = capture_exposure(model)  # the capture's one exposure, as export and the Relight export
+    elif not (np.isfinite(exposure) and exposure > 0):
+        raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     ref = None
     if reference is not None:
-        ref = _reference_images(model, reference, rows)
+        ref = _reference_images(model, reference, ref_rows, pixels, (h, w))
     meta = {
         "name": name or model.name,
         "shape": [h, w],
+        "masked": mask is not None,
         "colorModel": model.color_model,
         "channels": list(channels),
         "rank": int(K),
@@ -193,16 +217,32 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
         "basis": {"format": "f16", "width": BASIS_WIDTH, "height": int(height)},
         "sampling": {"name": model.sampling.name, "n": int(n)},
         "interpolator": pair_interpolator(model.sampling).to_dict(),
+        # The smooth angular model of this model (linbtf.render.angular), one entry per light set of "interpolator".
+        "smooth": _smooth_meta(model),
         "presets": rows.tolist(),
-        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": exposure},
-        "reference": {"rows": rows.tolist(), "name": reference.name} if reference is not None else None,
+        "defaults": {"light": [45.0, 0.0], "view": [0.0, 0.0], "exposure": float(exposure), "method": "interpolate"},
+        "reference": {"rows": ref_rows.tolist(), "name": reference.name} if reference is not None else None,
         "eps": EPS,
         "yuvToRgb": YUV_TO_RGB.tolist(),
     }
-    return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref)
+    return Packed(meta, flat.reshape(height, BASIS_WIDTH, 4), coef, ref, mask)
 
 
-def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndarray:
+def _scatter(values: np.ndarray, pixels: np.ndarray, size: int) -> np.ndarray:
+    """(P, m) column values at their image pixels of (P, size), zero elsewhere."""
+    out = np.zeros((values.shape[0], size), dtype=values.dtype)
+    out[:, pixels] = values
+    return out
+
+
+def _smooth_meta(model: LinearModel) -> list | None:
+    """Each light set's :meth:`~linbtf.render.SmoothHemisphere.to_dict`, or None over :data:`MAX_SMOOTH_LIGHTS`."""
+    if max(len(h.directions) for h in pair_interpolator(model.sampling).lights) > MAX_SMOOTH_LIGHTS:
+        return None
+    return [h.to_dict() for h in smooth_interpolator(model).lights]
+
+
+def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray, pixels, image) -> np.ndarray:
     if btf.sampling != model.sampling or btf.shape != model.shape:
         raise ShapeError(f"reference {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
                          f"({model.sampling.n} pairs, {model.shape}): it must be the BTF the model was fitted to")
@@ -211,4 +251,8 @@ def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray) -> np.ndar
     rgb = decode_rgb(btf.data[:, rows, :], btf.color_model, btf.channels, axis=0)  # (3, R, m)
     out = np.ones((len(rows), model.shape[0] * model.shape[1], 4), dtype=np.float16)
     out[..., :3] = np.moveaxis(rgb, 0, -1).astype(np.float16)
-    return out.reshape(len(rows), *model.shape, 4)
+    if pixels is not None:
+        full = np.zeros((len(rows), image[0] * image[1], 4), dtype=np.float16)
+        full[:, pixels] = out
+        out = full
+    return out.reshape(len(rows), *image, 4)

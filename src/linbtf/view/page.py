@@ -19,6 +19,7 @@ from .._atomic import atomic_write
 from ..btf import Btf
 from ..errors import ArgumentError, ShapeError
 from ..model import LinearModel, fit
+from ..render import capture_exposure
 from .packing import Packed, pack
 
 __all__ = ["write_viewer", "as_model", "MODULES"]
@@ -106,15 +107,21 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
     model = as_model(source, rank)
     if reference is None and isinstance(source, Btf):
         reference = source  # a BTF given as the source is its own measurement
-    packed = pack(model, precision=precision, reference=reference, presets=presets)
+    # The exposure of the source as given (a BTF: its measurements; a model: before truncation): the one
+    # `linbtf export` of the same file uses.
+    packed = pack(model, precision=precision, reference=reference, presets=presets,
+                  exposure=capture_exposure(source))
     fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
     if packed.reference is not None:
         fields["reference"] = packed.reference
-    stale = out / "data" / "reference.js"
+    if packed.mask is not None:
+        fields["mask"] = packed.mask
     for field, value in fields.items():
         write_file(out / "data" / f"{field}.js", _data_script(field, value))
-    if packed.reference is None and stale.exists():
-        stale.unlink()  # an earlier run's reference would not match this model
+    for field in ("reference", "mask"):
+        stale = out / "data" / f"{field}.js"
+        if field not in fields and stale.exists():
+            stale.unlink()  # an earlier run's file would not match this model
     index = out / "index.html"
     write_file(index, _index_html(fields))
     return index, packed

@@ -30,9 +30,8 @@ from ..color import srgb_encode
 from ..errors import ArgumentError, ShapeError
 from ..io.relight import openlime_weights
 from ..linalg import truncated_svd
-from ..render import pair_interpolator, texture
+from ..render import capture_exposure, pair_interpolator, texture
 from ..render.evaluate import METHODS
-from .packing import default_exposure
 from .page import as_model, write_file
 
 __all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "FIT_LIGHTS", "FIT_RIDGE"]
@@ -56,10 +55,13 @@ def _fit_lights() -> np.ndarray:
     return np.concatenate(out)
 
 
-def display_values(model, view: int | None, exposure: float | None, *, what: str = "the Relight format"):
+def display_values(model, view: int | None, exposure: float | None, *, what: str = "the Relight format",
+                   source=None):
     """One view of a model at its measured lights as 8-bit-range sRGB values, the RTI formats' domain.
 
-    ``what`` names the format in the error of a multi-view sampling without ``view``.
+    ``what`` names the format in the error of a multi-view sampling without ``view``; ``source``
+    (default: ``model``) is the file as given, whose :func:`~linbtf.render.capture_exposure` is the
+    default exposure.
 
     Returns
     -------
@@ -67,14 +69,13 @@ def display_values(model, view: int | None, exposure: float | None, *, what: str
         ``255 srgb_encode(exposure * texture)`` (clipped to [0, 255] by the encoding).
     light : ndarray, shape (L, 3)
     exposure : float
-        As given, or the default: 1 when the data fits in [0, 1] (photographs), else the one
-        mapping the 99.5th percentile to 1.
+        As given, or the capture's one exposure (:func:`~linbtf.render.capture_exposure`).
     """
     rows = _view_rows(model.sampling, view, what)
     light, view_dir = model.sampling.light[rows], model.sampling.view[rows[0]]
     rgb = np.stack([texture(model, light[i], view_dir) for i in range(len(rows))])  # (L, h, w, 3)
     if exposure is None:
-        exposure = 1.0 if np.percentile(rgb, 99.5) <= 1.0 else default_exposure(rgb)
+        exposure = capture_exposure(model if source is None else source)
     elif not (np.isfinite(exposure) and exposure > 0):
         raise ShapeError(f"exposure must be a positive number, got {exposure!r}")
     return 255.0 * srgb_encode(exposure * rgb), light, float(exposure)
@@ -142,8 +143,9 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     quality : int
         JPEG quality, 1 to 100.
     exposure : float, optional
-        Scale of linear RGB before sRGB encoding; default 1 when the data fits in
-        [0, 1] (photographs), else the one mapping the 99.5th percentile to 1.
+        Scale of linear RGB before sRGB encoding; default the capture's one
+        exposure (:func:`linbtf.render.capture_exposure`), as ``linbtf export``
+        and the viewer use.
     method : {None, "smooth", "interpolate", "nearest"}
         None: the basis at each measured light is that light's image (Relight's own
         convention; OpenLIME's Gaussian blend of neighbouring lights then blurs even a
@@ -171,7 +173,8 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     if out.exists() and not out.is_dir():
         raise ArgumentError(f"{out} exists and is not a folder")
     h, w = model.shape
-    display, light, exposure = display_values(model, view, exposure)  # (L, h, w, 3), 0-255
+    # the capture's one exposure (of the file as given, before a rank cut), as export and the viewer
+    display, light, exposure = display_values(model, view, exposure, source=source)  # (L, h, w, 3), 0-255
     view_dir = model.sampling.view[rows[0]]
     if method is not None:
         display = openlime_samples(model, light, view_dir, exposure, method=method)
