@@ -209,7 +209,8 @@ def test_export_of_a_model_decodes_by_the_spec_to_its_images(model, tmp_path, fm
     assert code == 0, err
     res = json.loads(out)
     raw = path.read_bytes()
-    want = np.stack([255.0 * srgb_encode(texture(model, l, [0, 0, 1.0])) for l in LIGHTS])
+    # at the capture's one exposure (linbtf.render.capture_exposure), which the export reports
+    want = np.stack([255.0 * srgb_encode(res["exposure"] * texture(model, l, [0, 0, 1.0])) for l in LIGHTS])
     if fmt == "rti":
         coef = spec_hsh(raw)
         got = np.stack([255.0 * np.einsum("t,hwct->hwc", spec_hsh_weights(l, 9), coef) for l in LIGHTS])
@@ -220,7 +221,9 @@ def test_export_of_a_model_decodes_by_the_spec_to_its_images(model, tmp_path, fm
     p = psnr255(np.clip(got, 0, 255), want)
     # the decoded file is the fit the writer reports, up to 8-bit quantisation (at most ~1 dB here)
     assert p >= res["fit_psnr_db"] - 1.5, (p, res)
-    assert p >= {"ptm": 30, "ptm-lrgb": 27, "rti": 35}[fmt]
+    # what the formats' functions reach on this model at its exposure (its 99.5th percentile to white: the
+    # highlights a biquadratic cannot follow), measured 26.2 / 22.8 / 31.0 dB: a broken coder falls far below
+    assert p >= {"ptm": 24, "ptm-lrgb": 20, "rti": 28}[fmt]
     # Negative control: the images of the lights in another order are far off.
     assert psnr255(np.clip(got, 0, 255)[::-1], want) < p - 5
 
@@ -333,8 +336,9 @@ def test_rbf_fit_makes_openlime_relight_as_linbtf_does(model, tmp_path):
     """method='smooth': OpenLIME's blend of the samples follows linbtf's smooth model beyond the lights."""
     from linbtf.view import write_relight
 
-    write_relight(model, tmp_path / "plain", planes=12, quality=100)
-    write_relight(model, tmp_path / "fit", planes=12, quality=100, method="smooth")
+    # exposure 1 (the model's values as they are): the fit's accuracy, apart from the capture's exposure rule
+    write_relight(model, tmp_path / "plain", planes=12, quality=100, exposure=1.0)
+    write_relight(model, tmp_path / "fit", planes=12, quality=100, method="smooth", exposure=1.0)
     scores = {}
     for name in ("plain", "fit"):
         e = json.loads((tmp_path / name / "info.json").read_text())["linbtf"]["exposure"]
@@ -393,7 +397,7 @@ def test_masked_photographs_go_back_into_their_image(tmp_path):
     Image.fromarray(mask).save(folder / "mask.png")
     btf = linbtf.io.import_photographs(folder)
     assert btf.shape == (1, 24)
-    write_rti_file(btf, tmp_path / "m.ptm", fmt="ptm")
+    write_rti_file(btf, tmp_path / "m.ptm", fmt="ptm", exposure=1.0)  # the photographs' own codes
     _, coef, _ = spec_ptm((tmp_path / "m.ptm").read_bytes())
     assert coef.shape[:2] == (6, 9)
     disp = spec_ptm_value(coef, None, 0.0, 0.0)
