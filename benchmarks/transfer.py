@@ -16,7 +16,7 @@ basis trained at the target lights themselves (the upper reference), and of
 PTM and HSH fitted to the same s images.
 
 Run: ``.venv/bin/python benchmarks/transfer.py`` (writes
-``benchmarks/results/transfer.json``; about 4 minutes on 2 cores).
+``benchmarks/results/transfer.json``; 21 minutes on the 2 shared cores, 72 psm rounds).
 """
 
 from __future__ import annotations

@@ -50,7 +50,7 @@ def test_smooth_transfer_reproduces_affine_functions_elsewhere(affine):
     """The smooth representation reproduces affine functions of the light exactly, so the transferred basis
     codes the same materials at the new lights, and its moved prior is theirs (coefficient_prior of the data)."""
     basis, dst, X = affine
-    moved = transfer_basis(basis, dst)
+    moved = transfer_basis(basis, dst, method="smooth")
     B = _affine_data(dst.light, X)
     err = float(moved.projection_error(B.astype(np.float32), [4])[0])
     assert err < 1e-4
@@ -65,7 +65,7 @@ def test_smooth_transfer_reproduces_affine_functions_elsewhere(affine):
 def test_without_a_prior_none_is_invented(affine):
     basis, dst, _ = affine
     bare = Basis(basis.U, basis.S, basis.sampling, channel="logY", color_model="custom")
-    moved = transfer_basis(bare, dst)
+    moved = transfer_basis(bare, dst, method="smooth")
     assert "coefficient_mean" not in moved.meta and moved.k == 4 and moved.sampling is dst
 
 

@@ -5,8 +5,8 @@ lights (another dome, another RTI session) needs the basis at its own
 directions before sparse reconstruction or projection can use it. Each basis
 vector is a function of (light, view) on the training sampling; evaluating
 it at the new directions with the weights of :func:`~.evaluate.direction_weights`
-(by default the smooth representation of :mod:`.angular`, chosen by
-leave-one-out on the basis' own ``U S``) gives ``U' = W U`` (n' x k), and the
+(barycentric by default, or the smooth representation of :mod:`.angular`,
+chosen by leave-one-out on the basis' own ``U S``) gives ``U' = W U`` (n' x k), and the
 thin SVD ``U' diag(S) = Q Sigma R^T`` makes it an orthonormal basis again,
 ordered by the energy the training data carry along it.
 
@@ -31,7 +31,7 @@ from .evaluate import direction_weights
 __all__ = ["transfer_basis"]
 
 
-def transfer_basis(basis: Basis, sampling: Sampling, *, method: str = "smooth") -> Basis:
+def transfer_basis(basis: Basis, sampling: Sampling, *, method: str = "interpolate") -> Basis:
     """The basis evaluated at another sampling's (light, view) pairs, orthonormal again.
 
     Parameters
@@ -41,10 +41,15 @@ def transfer_basis(basis: Basis, sampling: Sampling, *, method: str = "smooth") 
         that channel's space, e.g. log Y, as every evaluation does).
     sampling : Sampling
         The target directions (n' pairs).
-    method : {"smooth", "interpolate", "nearest"}
-        The direction scheme (:data:`~.evaluate.METHODS`): ``"smooth"``
-        (default) extrapolates smoothly beyond the training directions' hull,
-        ``"interpolate"`` holds the hull's boundary value there.
+    method : {"interpolate", "smooth", "nearest"}
+        The direction scheme (:data:`~.evaluate.METHODS`): ``"interpolate"``
+        (default, as for every evaluation) blends the nearest training
+        directions and holds the hull's boundary value beyond it;
+        ``"smooth"`` extrapolates smoothly there. On the two real captures
+        of ``benchmarks/transfer.py`` (target lights inside the training
+        hull) the barycentric transfer reconstructed 0.0-0.5 dB better than
+        the smooth one, and its MAP stayed within 0.16 dB of Tikhonov where
+        the smooth transfer's fell 1.0 dB behind at 11 of 12 psm lights.
 
     Returns
     -------
