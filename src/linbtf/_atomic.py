@@ -17,7 +17,27 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_write", "atomic_directory", "umask_mode"]
+__all__ = ["atomic_write", "atomic_directory", "umask_mode", "announce_temporaries"]
+
+#: Where each temporary file or folder is announced as it is made (None: nowhere).
+_ledger_fd: int | None = None
+
+
+def announce_temporaries(fd: int | None) -> None:
+    """Write the path of every temporary this process makes to ``fd``, one ``temporary<TAB>PATH`` line each.
+
+    A process that supervises this one (the command line's, :mod:`linbtf.cli._supervise`) can then remove
+    them after killing it: a process killed inside a native call runs none of the ``except`` clauses
+    below. ``None`` stops the announcements.
+    """
+    global _ledger_fd
+    _ledger_fd = fd
+
+
+def announce(kind: str, path) -> None:
+    """One ``KIND<TAB>PATH`` line to the ledger of :func:`announce_temporaries` (nothing without one)."""
+    if _ledger_fd is not None:
+        os.write(_ledger_fd, f"{kind}\t{os.path.abspath(path)}\n".encode("utf-8", "surrogateescape"))
 
 
 def _umask() -> int:
@@ -59,6 +79,7 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    announce("temporary", tmp)
     try:
         with os.fdopen(fd, mode) as fh:
             yield fh
@@ -97,6 +118,7 @@ def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    announce("temporary", tmp)
     try:
         yield tmp
         _open_up(tmp)

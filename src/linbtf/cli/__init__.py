@@ -19,6 +19,7 @@ import importlib
 import sys
 
 from ..errors import LinbtfError, LinbtfWarning
+from . import _supervise
 
 __all__ = ["main", "build_parser"]
 
@@ -78,18 +79,30 @@ def main(argv=None) -> int:
     is not an error: the verb stops quietly with status 0. Warnings of linbtf's own (an input repaired
     as the warning states: directions clamped to the horizon, a count line read by its lines) print one
     line each, ``linbtf VERB: warning: ...``, and the verb goes on. Anything else is a bug of linbtf: one
-    line saying so and status 1 (``LINBTF_TRACEBACK=1`` shows the traceback).
+    line saying so and status 1 (``LINBTF_TRACEBACK=1`` shows the traceback). Ctrl-C (SIGINT) stops any
+    verb within a second with ``linbtf VERB: interrupted`` and status 130, removing what it had begun to
+    write (:mod:`linbtf.cli._supervise`; on the command line, not in a caller's ``main([...])``).
     """
-    import os
-    import warnings
-
-    from ._common import image_set_encoding, join_direction_values
+    from ._common import join_direction_values
 
     parser = build_parser()
     args = parser.parse_args(join_direction_values(sys.argv[1:] if argv is None else argv))
     # "sparse plan", not "sparse": the message names the action the user typed
     verb = " ".join(v for v in (args.verb, getattr(args, f"{args.verb}_verb", None),
                                 getattr(args, "experiment", None)) if v)
+    if argv is None and _supervise.supported():
+        # The command line itself (not a caller's main([...])): Ctrl-C within a second even inside LAPACK.
+        return _supervise.run_supervised(lambda: _run(args, verb), verb)
+    return _run(args, verb)
+
+
+def _run(args, verb: str) -> int:
+    """The verb ``args`` names, its errors, warnings and interruption as :func:`main` describes them."""
+    import os
+    import warnings
+
+    from ._common import image_set_encoding
+
     try:
         with warnings.catch_warnings():
             # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.

@@ -3,6 +3,7 @@ before the work starts, and the options every verb shares (``--force``, ``--json
 
 from __future__ import annotations
 
+from .._atomic import announce
 from ..errors import ArgumentError
 from ..io.files import EXTENSIONS
 
@@ -318,4 +319,7 @@ def check_output(path, *, what: str, suffixes=None, folder: bool = False, force:
         if not force:
             remedy = "--force writes into it" if folder else "--force replaces it"
             raise ArgumentError(f"{where}: {kind} of that name exists ({remedy})")
+    else:
+        # Created by this run: removed again if the run is interrupted (linbtf.cli._supervise).
+        announce("new-output", resolved)
     return out

@@ -193,11 +193,14 @@ def _read_float_image(path, suffix: str, name: str, data: bytes | None) -> np.nd
     """Radiance HDR through OpenCV, OpenEXR through the OpenEXR bindings (both in extra ``hdr``)."""
     import tempfile
 
+    from .._atomic import announce
+
     tmp = None
     try:
         if data is not None:
             # Both libraries read from a path; archive members go through a temporary file.
             fd, tmp = tempfile.mkstemp(suffix=suffix)
+            announce("temporary", tmp)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
             path = tmp

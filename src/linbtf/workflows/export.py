@@ -136,11 +136,12 @@ def write_exr(path, rgb: np.ndarray) -> None:
     import contextlib
     import tempfile
 
-    from .._atomic import umask_mode
+    from .._atomic import announce, umask_mode
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part.exr", dir=path.parent)
+    announce("temporary", tmp)
     os.close(fd)
     try:
         header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}

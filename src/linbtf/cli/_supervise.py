@@ -1,0 +1,146 @@
+"""Ctrl-C within a second, whatever the verb is doing: the command line runs its verb in a child process.
+
+Python runs a signal handler only between bytecodes of the main thread, so a SIGINT that arrives while a
+long LAPACK call runs (an exact SVD of a full-rank fit: 30 s and more per channel, with the GIL held by
+SciPy's wrappers) waits for the call to return: no handler, no watcher thread can act meanwhile. A parent
+process can. :func:`run_supervised` forks; the child runs the verb as before (a SIGINT raises
+``KeyboardInterrupt``, the verb's ``finally`` blocks and :mod:`linbtf._atomic` remove what they wrote,
+``main`` prints "interrupted" and returns 130); the parent only waits. On SIGINT (or SIGTERM) the parent
+gives the child :data:`GRACE_SECONDS` to stop by itself, then kills it, removes every temporary file or
+folder the child announced (:func:`linbtf._atomic.announce_temporaries`) and every output it created
+(announced by :func:`linbtf.cli._common.check_output`), prints ``linbtf VERB: interrupted`` and exits
+130 (143 after SIGTERM), as a shell reports a command stopped by Ctrl-C.
+
+The parent is the process the shell waits for, so the exit status is its own. A terminal's Ctrl-C
+reaches both processes (one process group); a ``kill -INT`` sent to the parent alone is passed on to
+the child (told apart by ``si_code``: the kernel sends the terminal's, a process sends ``kill``'s).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+#: How long the child gets to stop by itself (its own cleanup and message) before it is killed: a
+#: verb in Python code stops within milliseconds; one inside a native call would not stop for minutes.
+GRACE_SECONDS = 0.3
+
+#: The exit status of a command stopped by each signal (128 + the signal's number, as shells report).
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+_WATCHED = {signal.SIGINT, signal.SIGTERM, signal.SIGCHLD}
+
+
+def supported() -> bool:
+    """Whether this platform can supervise (POSIX fork and signal waits); elsewhere verbs run directly."""
+    return hasattr(os, "fork") and hasattr(signal, "sigwaitinfo") and hasattr(signal, "pthread_sigmask")
+
+
+def run_supervised(run, verb: str) -> int:
+    """Run ``run()`` (returning an exit status) in a child process; its status, or 130 on Ctrl-C.
+
+    Parameters
+    ----------
+    run : callable
+        The verb, as ``main`` runs it: returns the exit status, prints its own errors.
+    verb : str
+        The action's name for the "interrupted" line (``"sparse plan"``).
+
+    Returns
+    -------
+    int
+        In the parent: the child's exit status (128 + N if a signal N ended it), or :data:`STATUS` of
+        the signal that interrupted it. In the child: ``run()``'s status (the caller exits with it).
+    """
+    import tempfile
+    import warnings
+
+    from .. import _atomic
+
+    # The announcements go to a file, not a pipe: a child that writes many of them can never block on
+    # a parent that only reads them at the end.
+    fd, ledger = tempfile.mkstemp(prefix="linbtf-outputs-", suffix=".txt")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _WATCHED)  # before the fork: no signal lost between
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # 3.12+: fork with BLAS threads alive
+        pid = os.fork()
+    if pid == 0:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        _atomic.announce_temporaries(fd)
+        return run()
+    try:
+        return _wait(pid, verb, ledger)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        os.close(fd)
+        os.unlink(ledger)
+
+
+def _wait(pid: int, verb: str, ledger: str) -> int:
+    """The parent's side: wait for the child; on a signal, stop it within :data:`GRACE_SECONDS`."""
+    import time
+
+    while True:
+        info = signal.sigwaitinfo(_WATCHED)
+        if info.si_signo == signal.SIGCHLD:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return _exit_code(status)
+            continue
+        break
+    signo = info.si_signo
+    if info.si_code <= 0:  # SI_USER, SI_QUEUE, SI_TKILL: a process sent it to us alone; pass it on
+        os.kill(pid, signo)
+    status = None
+    deadline = time.monotonic() + GRACE_SECONDS
+    while status is None:
+        left = deadline - time.monotonic()
+        again = signal.sigtimedwait(_WATCHED, left) if left > 0 else None
+        done, raw = os.waitpid(pid, os.WNOHANG)
+        if done:
+            status = _exit_code(raw)
+        elif again is None or again.si_signo != signal.SIGCHLD:  # time is up, or a second Ctrl-C
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            break
+    if status == 0:
+        return 0  # the verb took the signal as its normal end (a server stopped by Ctrl-C), or had finished
+    _remove_announced(ledger)
+    if not (signo == signal.SIGINT and status == STATUS[signo]):  # else the child's main said it already
+        sys.stderr.write(f"linbtf {verb}: {'interrupted' if signo == signal.SIGINT else 'terminated'}\n")
+        sys.stderr.flush()
+    return STATUS[signo]
+
+
+def _exit_code(status: int) -> int:
+    """A ``waitpid`` status as a shell reports it: the exit code, or 128 + N for a child ended by signal N."""
+    code = os.waitstatus_to_exitcode(status)
+    return 128 - code if code < 0 else code
+
+
+def _remove_announced(ledger: str) -> None:
+    """Remove what an interrupted child announced: its temporaries, and the outputs it created.
+
+    An output that existed before the run (``--force``) is left as it is: it is either the old file or
+    the complete new one (writes are atomic), never a partial one.
+    """
+    import shutil
+
+    try:
+        with open(ledger, encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return
+    for line in lines:
+        kind, _, path = line.partition("\t")
+        if kind == "new-output" or kind == "temporary":
+            if os.path.isdir(path) and not os.path.islink(path):
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                try:
+                    os.unlink(path)
+                except OSError:
+                    pass
