@@ -358,6 +358,25 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
     return info
 
 
+#: The sections of the report after the fits, in order: the steps of the demo's "report" bar.
+REPORT_SECTIONS = ("materials", "eigen-ABRDFs", "spectra", "reconstructions", "common basis", "multiplexing",
+                   "sparse sampling", "files", "photographs", "viewer", "mitsuba")
+
+
+def _stepper(bar):
+    """``step(name)``: the previous step done, ``name`` (one of :data:`REPORT_SECTIONS`) shown as running."""
+    started = []
+
+    def step(name):
+        if started:
+            bar.update()
+        started.append(name)
+        if name is not None:
+            bar.set_postfix_str(name)
+
+    return step
+
+
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
              sampling: str = "dome1", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
@@ -413,6 +432,10 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
             "channels": _channel_numbers(btf, model),
         })
 
+    # What follows the fits (figures, the common basis, multiplexing, sparse sampling, the files, the
+    # viewer, the Mitsuba render) takes minutes too: one bar over its sections, naming the one running.
+    steps = tqdm(total=len(REPORT_SECTIONS), desc="report", unit="section", disable=not progress)
+    step = _stepper(steps)
     report = Report("linbtf demo: linear models of synthetic material BTFs")
     report.paragraph(
         f"{total} synthetic materials ({', '.join(kinds)}; {per_kind} each), {size} x {size} texels on the "
@@ -420,11 +443,13 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         f"colour space (log Y, U/Y, V/Y) by an exact truncated SVD of rank {rank}; errors of every other rank "
         "follow from the full singular value spectrum (Eckart-Young).")
 
+    step("materials")
     report.section("Materials", text="Each material rendered on a sphere (nearest-neighbour BTF lookup, "
                                 "light from the upper right) beside one texture.")
     figures.save(figures.material_views(materials), figdir / "materials.png")
     report.figure("figures/materials.png", caption="Rendered views of each material.")
 
+    step("eigen-ABRDFs")
     report.section("Eigen-ABRDFs (cf. the paper's Figure 1)")
     first_of_kind = {}
     for btf in materials:
@@ -436,6 +461,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         report.figure(f"figures/{fname}", caption=f"Leading log(Y) basis vectors of {btf.name} "
                                           "(rows: views, columns: lights).")
 
+    step("spectra")
     report.section("Spectra and error against rank")
     for ch in models[materials[0].name].channel_names:
         fname = f"spectrum_{ch.replace('/', '_')}.png"
@@ -450,6 +476,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     report.table(["material", "logY err k=4", "k=16", "k=64", "k=128", "rank for 2 %", "rank for 1 %",
                   f"RGB PSNR dB (k={rank})"], rows)
 
+    step("reconstructions")
     report.section("Reference and reconstructed textures (cf. the paper's Figure 4)")
     pairs = _figure_pairs(samp)
     for kind, btf in first_of_kind.items():
@@ -459,14 +486,23 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
                      figdir / fname)
         report.figure(f"figures/{fname}", caption=f"{btf.name}: RGB decoded from the per-channel models.")
 
+    step("common basis")
     common = _common_basis_section(report, figdir, materials, models, samp)
+    step("multiplexing")
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
+    step("sparse sampling")
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
+    step("files")
     files = _files_section(report, out, materials, models)
+    step("photographs")
     photographs = _photographs_section(report, figdir, out)
+    step("viewer")
     viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
+    step("mitsuba")
     rendered = _mitsuba_section(report, figdir, materials[0], models[materials[0].name])
 
+    step(None)
+    steps.close()
     wall = time.perf_counter() - t_start
     summary = {
         "linbtf_version": __version__, "machine": platform.platform(), "python": platform.python_version(),

@@ -101,8 +101,9 @@ def _run(args, verb: str) -> int:
     import os
     import warnings
 
-    from ._common import image_set_encoding
+    from ._common import image_set_encoding, show_progress
 
+    args.progress = show_progress(args)  # bars on a terminal only: what every verb passes as progress=
     try:
         with warnings.catch_warnings():
             # linbtf's own warnings (an announced repair of an input) as one line each, like its errors.

@@ -216,6 +216,31 @@ def positive_float(text: str) -> float:
     return value
 
 
+def show_progress(args, stream=None) -> bool:
+    """Whether a verb shows progress bars: on a terminal, unless ``-q``; never into a log or a pipe.
+
+    A bar redraws itself in place on a terminal; written to a file it becomes one line per update (a
+    200-image selection wrote 200), so stderr that is not a terminal gets no bars at all, and the verbs'
+    own lines (what was written, the errors) are all a log holds. The command line sets ``args.progress``
+    from this once, before the verb runs, and every verb passes that on as ``progress=``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments (``quiet``, where the verb has ``-q``).
+    stream : file, optional
+        Where the bars go (default ``sys.stderr``, as tqdm writes them).
+    """
+    import sys
+
+    stream = sys.stderr if stream is None else stream
+    try:
+        terminal = stream.isatty()
+    except (AttributeError, ValueError):  # a closed or foreign stream: not a terminal
+        terminal = False
+    return terminal and not getattr(args, "quiet", False)
+
+
 def emit(summary: dict, as_json: bool, lines, file=None) -> None:
     """A verb's report: one JSON object (``--json``) or its human-readable lines."""
     import json

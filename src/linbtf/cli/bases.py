@@ -23,7 +23,7 @@ def _cmd_basis_train(args) -> int:
     name = args.name or default_name(args.output)
     basis = train_basis_files(args.files, args.basis_size, rank=args.rank, channel=args.channel,
                               color_model=args.color_model, method=args.method, memory=args.memory,
-                              workers=args.workers, scheduler=args.scheduler, name=name, progress=not args.quiet)
+                              workers=args.workers, scheduler=args.scheduler, name=name, progress=args.progress)
     io.write(args.output, basis)
     info = {"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
             "color_model": basis.color_model, "method": basis.meta.get("method"), "materials": basis.materials}
@@ -124,7 +124,7 @@ def _cmd_experiment_bases(args) -> int:
     btfs = bases.load_database(args.data) if args.data else None
     res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
                     sampling=args.sampling, rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
-                    max_size=args.max_size, seed=args.seed, progress=not args.quiet, resume=args.resume)
+                    max_size=args.max_size, seed=args.seed, progress=args.progress, resume=args.resume)
     if args.json:
         print(json.dumps({"kinds": res["kinds"], "reference_rank": res["reference_rank"],
                           "report": str(Path(args.out).resolve() / "report.html")}, default=str))
@@ -143,7 +143,7 @@ def _cmd_experiment_open(args) -> int:
     check_output(args.out, what="the experiment", folder=True, force=True, option="--out")
     btfs = bases.load_database(args.data) if args.data else None
     res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
-                             sampling=args.sampling, rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
+                             sampling=args.sampling, rank=args.rank, rounds=args.rounds, seed=args.seed, progress=args.progress,
                              resume=not args.restart)
     summary = {"training_size": res["training_size"],
                "cluster_purity": res["clustering"]["cluster_purity"],
@@ -169,7 +169,7 @@ def _cmd_experiment_patches(args) -> int:
     res = patches.run(args.out, kinds=args.kinds, train_per_kind=args.train_per_kind,
                       validation_per_kind=args.validation_per_kind, tests_per_kind=args.tests_per_kind,
                       size=args.size, sampling=args.sampling, k=args.basis_size, fractions=args.fractions,
-                      clusters=args.clusters, patch_q=args.patch_q, rng=args.seed, progress=not args.quiet)
+                      clusters=args.clusters, patch_q=args.patch_q, rng=args.seed, progress=args.progress)
     if args.json:
         print(json.dumps({"kinds": res["kinds"], "report": str(Path(args.out).resolve() / "report.html")},
                          default=str))

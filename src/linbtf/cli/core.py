@@ -17,7 +17,7 @@ def _cmd_demo(args) -> int:
 
     check_output(args.out, what="the demo", folder=True, force=args.force, option="--out")
     summary = run_demo(args.out, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                       rank=args.rank, seed=args.seed, progress=not args.quiet)
+                       rank=args.rank, seed=args.seed, progress=args.progress)
     out = Path(args.out).resolve()
     if args.json:
         print(json.dumps({"output": str(out), "report": str(out / "report.html"),
@@ -35,10 +35,10 @@ def _cmd_synth(args) -> int:
 
     check_output(args.output, what="a BTF", suffixes=BTF_SUFFIXES, force=args.force)
     t0 = time.perf_counter()
-    btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
+    btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=args.progress)
     rendered = time.perf_counter() - t0
     # A .btf holds a fitted model: the write is a full-rank fit (the long part), shown like the rendering.
-    path = io.write(args.output, btf, progress=not args.quiet)
+    path = io.write(args.output, btf, progress=args.progress)
     seconds = time.perf_counter() - t0
     if args.json:
         print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
@@ -194,7 +194,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
         model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                           color_model=args.color_model,
                           checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
-                          progress=not args.quiet, backend=args.backend)
+                          progress=args.progress, backend=args.backend)
     seconds = time.perf_counter() - t0
     infos = model.infos
     if args.output:

@@ -46,7 +46,7 @@ def _cmd_evaluate(args) -> int:
     btf = read_btf(args.file)  # as linbtf fit reads it (floored lossy values reported on stderr)
     result = evaluate(btf, name=str(args.file), holdout=args.holdout, ranks=ranks,
                       color_models=cms, method=args.method,
-                      baselines=baselines, seed=args.seed, progress=not args.quiet)
+                      baselines=baselines, seed=args.seed, progress=args.progress)
     figure = str(result.write_figure(args.output)) if args.output else None
     if args.json:
         print(json.dumps({**result.to_json(), "figure": figure}, indent=1))

@@ -83,7 +83,7 @@ def _cmd_info(args) -> int:
         info = _btf_summary(f, header)
         info["btf"] = {k: v for k, v in header.items() if k not in ("file", "channels", "components")}
         if args.check:
-            f.check()
+            f.check(progress=args.progress)
             info["factors_checked"] = True
     elif fmt == "zarr":
         from ..io import store
@@ -127,7 +127,7 @@ def _cmd_convert(args) -> int:
         raise ArgumentError(f"{args.output}: --dtype and --color-model apply to a .btf output (the scalar type and "
                           "colour model of its fit); this output stores the values as they are")
     out = io.convert(args.input, args.output, format=fmt, rank=args.rank, dtype=args.dtype or "half",
-                     color_model=args.color_model, progress=not args.quiet)
+                     color_model=args.color_model, progress=args.progress)
     written = io.detect(out)
     container = CONTAINER_NAMES.get(written, written)
     if args.json:
@@ -145,7 +145,7 @@ def register(sub) -> None:
     i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
     i.add_argument("--json", action="store_true", help="print the description as JSON")
     i.add_argument("--check", action="store_true", help=".btf: also read every factor (NaN/Inf check)")
-    i.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; info shows no progress")
+    i.add_argument("-q", "--quiet", action="store_true", help="no progress bar (--check of a .btf shows one on a terminal)")
     add_encoding_option(i, "file")
     i.set_defaults(func=_cmd_info)
 

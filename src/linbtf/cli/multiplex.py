@@ -103,7 +103,7 @@ def _cmd_simulate(args) -> int:
     M = np.eye(lights, dtype=np.uint8) if args.single else mx.pattern_matrix(lights)
     cam = mx.Camera(full_well=args.full_well, read_noise=args.read_noise, bits=args.bits, flux=args.flux)
     captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M=M, scale=args.scale, demux=False,
-                                                                      rng=args.seed, progress=not args.quiet)
+                                                                      rng=args.seed, progress=args.progress)
     # stored (lights, views, m): one row per pattern, as demultiplex takes them
     _save_npz(args.output, patterns=M, captured=captured.transpose(1, 0, 2),
               saturated=saturated.transpose(1, 0, 2), variance=variance.transpose(1, 0, 2),
@@ -189,7 +189,7 @@ def _cmd_experiment(args) -> int:
     check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
     res = multiplex.run(args.out, per_kind=args.per_kind, size=args.size, turns=args.turns, rank=args.rank,
                         k=args.basis_size, tolerance=args.tolerance, psm=args.psm, rng=args.seed,
-                        progress=not args.quiet)
+                        progress=args.progress)
     gains = {n: round(e["measured"], 4) for n, e in res["noise_gain"]["signal_independent"].items()}
     keep = ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")
     summary = {k: {kk: vv for kk, vv in v.items() if kk != "saving_range"}

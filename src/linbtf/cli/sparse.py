@@ -48,7 +48,7 @@ def _cmd_plan(args) -> int:
         if args.basis_size > basis.k:
             raise RankError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
         basis = basis.truncate(args.basis_size)
-    options = {"groups": args.groups, "candidates": args.candidates, "progress": not args.quiet}
+    options = {"groups": args.groups, "candidates": args.candidates, "progress": args.progress}
     if args.sweeps is not None:
         options["sweeps"] = args.sweeps
     p = sp.plan_acquisition(basis, args.budget, method=args.method, rng=args.seed, **options)
@@ -148,7 +148,7 @@ def _cmd_experiment(args) -> int:
     res = sparse.run(args.out, **kinds, train_per_kind=args.train_per_kind, size=args.size,
                      sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
                      clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,
-                     progress=not args.quiet)
+                     progress=args.progress)
     f = res["at_figure_fraction"]
     if args.json:
         print(json.dumps({"at_figure_fraction": f, "single_view_table": res["single_view_table"],

@@ -26,7 +26,7 @@ def _cmd_import(args) -> int:
     check_output(args.output, what="the imported BTF", suffixes=(".npz", ".zarr"), force=args.force)
     view = parse_direction(args.view, "--view", index=False) if args.view else None
     btf = import_photographs(args.folder, lights=args.lights, intensities=args.intensities, mask=args.mask,
-                             view=view, encoding=args.encoding, object=args.object, progress=not args.quiet)
+                             view=view, encoding=args.encoding, object=args.object, progress=args.progress)
     out = io.write(args.output, btf)
     m = btf.meta
     info = {"folder": str(args.folder), "output": str(out), "layout": m["layout"], "name": btf.name,

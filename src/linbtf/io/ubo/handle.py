@@ -249,9 +249,19 @@ class UboFile(Decoders, BtfLike):
         """Bytes of every factor as float32 (what caching all channels would hold)."""
         return sum(4 * (f.k + f.rows * f.k + f.cols * f.k) for f in self._factors)
 
-    def check(self) -> None:
-        """Read every factor once (NaN/Inf check); a `FormatError` names the first bad one."""
-        for c in range(self.C if self.kind == "dfmf" else 1):
+    def check(self, *, progress: bool = False) -> None:
+        """Read every factor once (NaN/Inf check); a `FormatError` names the first bad one.
+
+        Parameters
+        ----------
+        progress : bool
+            A bar over the channels' factors (seconds each for a Bonn file).
+        """
+        from tqdm.auto import tqdm
+
+        count = self.C if self.kind == "dfmf" else 1
+        for c in tqdm(range(count), desc=f"check {self.path.name}", unit="channel", disable=not progress,
+                      leave=False):
             self.factors(c)
 
 
