@@ -1,3 +1,5 @@
+import contextlib
+import io
 import json
 import re
 from pathlib import Path
@@ -9,10 +11,31 @@ from linbtf.demo import run_demo
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo_run(tmp_path_factory):
+    """The demo, run once for the module, with its progress bars captured (tqdm writes to sys.stderr)."""
     out = tmp_path_factory.mktemp("demo")
-    summary = run_demo(out, per_kind=2, size=8, sampling="ubo2003", rank=32, progress=False)
-    return out, summary
+    bars = io.StringIO()
+    with contextlib.redirect_stderr(bars):
+        summary = run_demo(out, per_kind=2, size=8, sampling="ubo2003", rank=32, progress=True)
+    return out, summary, bars.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo(demo_run):
+    return demo_run[:2]
+
+
+def test_report_sections_have_a_bar(demo_run):
+    """What runs after the fits (minutes at the defaults) is behind a bar naming each section in turn."""
+    from linbtf.demo import REPORT_SECTIONS
+
+    bars = demo_run[2]
+    redraws = [r for r in re.split(r"[\r\n]", bars) if r.startswith("report:")]
+    assert redraws, bars[-500:]
+    assert f"{len(REPORT_SECTIONS)}/{len(REPORT_SECTIONS)}" in redraws[-1]
+    shown = [name for name in REPORT_SECTIONS if any(name in r for r in redraws)]
+    assert shown == list(REPORT_SECTIONS)
+    assert "render + fit:" in bars  # the bar before it, as a control that the capture sees bars at all
 
 
 def test_report_has_every_figure(demo):

@@ -34,10 +34,11 @@ def announce_temporaries(fd: int | None) -> None:
     _ledger_fd = fd
 
 
-def announce(kind: str, path) -> None:
+def announce(kind: str, path=None) -> None:
     """One ``KIND<TAB>PATH`` line to the ledger of :func:`announce_temporaries` (nothing without one)."""
     if _ledger_fd is not None:
-        os.write(_ledger_fd, f"{kind}\t{os.path.abspath(path)}\n".encode("utf-8", "surrogateescape"))
+        where = "" if path is None else os.path.abspath(path)
+        os.write(_ledger_fd, f"{kind}\t{where}\n".encode("utf-8", "surrogateescape"))
 
 
 def _umask() -> int:

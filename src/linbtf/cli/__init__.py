@@ -125,7 +125,10 @@ def _run(args, verb: str) -> int:
         print(f"linbtf {verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        from .._atomic import announce
+
         print(f"linbtf {verb}: interrupted", file=sys.stderr)
+        announce("said-interrupted")  # the supervisor does not say it again
         return 130
     except Exception as exc:
         if os.environ.get("LINBTF_TRACEBACK"):

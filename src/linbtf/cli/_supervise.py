@@ -108,8 +108,8 @@ def _wait(pid: int, verb: str, ledger: str) -> int:
             break
     if status == 0:
         return 0  # the verb took the signal as its normal end (a server stopped by Ctrl-C), or had finished
-    _remove_announced(ledger)
-    if not (signo == signal.SIGINT and status == STATUS[signo]):  # else the child's main said it already
+    said = _remove_announced(ledger)
+    if not said:
         sys.stderr.write(f"linbtf {verb}: {'interrupted' if signo == signal.SIGINT else 'terminated'}\n")
         sys.stderr.flush()
     return STATUS[signo]
@@ -121,8 +121,9 @@ def _exit_code(status: int) -> int:
     return 128 - code if code < 0 else code
 
 
-def _remove_announced(ledger: str) -> None:
-    """Remove what an interrupted child announced: its temporaries, and the outputs it created.
+def _remove_announced(ledger: str) -> bool:
+    """Remove what an interrupted child announced: its temporaries, and the outputs it created; whether
+    the child said "interrupted" itself.
 
     An output that existed before the run (``--force``) is left as it is: it is either the old file or
     the complete new one (writes are atomic), never a partial one.
@@ -133,8 +134,10 @@ def _remove_announced(ledger: str) -> None:
         with open(ledger, encoding="utf-8") as fh:
             lines = fh.read().splitlines()
     except OSError:
-        return
+        return False
+    said = False
     for line in lines:
+        said = said or line.startswith("said-interrupted\t")
         kind, _, path = line.partition("\t")
         if kind == "new-output" or kind == "temporary":
             if os.path.isdir(path) and not os.path.islink(path):
@@ -144,3 +147,4 @@ def _remove_announced(ledger: str) -> None:
                     os.unlink(path)
                 except OSError:
                     pass
+    return said
