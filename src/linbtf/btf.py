@@ -323,6 +323,35 @@ class Btf(BtfLike):
             return self
         return self.to_color_model(model)
 
+    def floor_negative_radiance(self) -> tuple["Btf", int]:
+        """This BTF with negative linear radiance set to 0, and how many values were.
+
+        Only the channels that must be non-negative are floored: R, G, B of
+        ``rgb`` and Y of ``yuv``; any other colour model is returned as it
+        is. For values a model decodes to (a reconstruction, a lossy file),
+        never for measurements: those are refused where a transform needs them
+        non-negative.
+
+        Returns
+        -------
+        Btf
+            ``self`` when nothing was floored, else a copy.
+        int
+            The number of values floored.
+        """
+        if self.color_model not in ("rgb", "yuv"):
+            return self, 0
+        count, data = 0, self.data
+        for c in range(3) if self.color_model == "rgb" else (0,):
+            neg = data[c] < 0
+            k = int(neg.sum())
+            if k:
+                if data is self.data:
+                    data = data.copy()
+                data[c][neg] = 0.0
+                count += k
+        return (self, 0) if not count else (self._replace(data=data), count)
+
     def _replace(self, **changes) -> "Btf":
         fields = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,
                       color_model=self.color_model, name=self.name, meta=dict(self.meta))

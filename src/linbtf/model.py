@@ -23,7 +23,8 @@ from .linalg.kernels import check_rank
 from .rng import DEFAULT_SEED
 from .sampling import Sampling
 
-__all__ = ["ChannelModel", "LinearModel", "fit"]
+__all__ = ["ChannelModel", "LinearModel", "fit", "change_color_model", "color_model_change", "LINEAR_COLOR_CHANGES",
+           "COLOR_CHANGE_HOW"]
 
 
 @dataclass(eq=False)
@@ -292,6 +293,114 @@ class LinearModel:
             chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
         return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name,
                            meta=dict(self.meta))
+
+
+    def in_color_model(self, target: str, *, rank: int | None = None, progress: bool = False) -> "LinearModel":
+        """This model in the colour model ``target``: :func:`change_color_model`."""
+        return change_color_model(self, target, rank=rank, progress=progress)
+
+
+#: The colour changes that are linear maps of the channels (exact on the factors); the others pass
+#: through the logarithm of ``ubo2014`` and are refitted.
+LINEAR_COLOR_CHANGES = {("rgb", "yuv"), ("yuv", "rgb")}
+
+#: What :func:`change_color_model` does, by :func:`color_model_change`'s answer, in the words of
+#: ``meta["color_model_change"]["how"]`` (and of ``linbtf convert``).
+COLOR_CHANGE_HOW = {
+    "none": "unchanged",
+    "exact": "exact linear transform of the factors",
+    "refit": "refitted from the reconstruction (no linear map between these colour models: an approximation "
+             "of the model, not of the data)",
+}
+
+
+def color_model_change(source: str, target: str | None) -> str:
+    """How a model in ``source`` is moved to ``target``: "none", "exact" (a linear map of the channels,
+    :data:`LINEAR_COLOR_CHANGES`) or "refit" (through the logarithm of ``ubo2014``)."""
+    if target is None or target == source:
+        return "none"
+    return "exact" if (source, target) in LINEAR_COLOR_CHANGES else "refit"
+
+
+def change_color_model(model: LinearModel, target: str, *, rank: int | None = None,
+                       progress: bool = False) -> LinearModel:
+    """A model of the same BTF in another colour model; how it was made in ``meta["color_model_change"]``.
+
+    Between ``rgb`` and ``yuv`` the change is linear: channel i of the target
+    is ``B'_i = sum_c M_ic B_c = [U_1 .. U_C] diag(M_i1 S_1, .., M_iC S_C)
+    [V_1 .. V_C]^T``, whose SVD follows exactly from the QR factors of the
+    stacked ``U`` and ``V`` (K = sum of the ranks columns) and the SVD of a
+    K x K core. The result reconstructs ``M`` applied to this model's
+    reconstruction to rounding, at rank up to K (``rank`` truncates it, which
+    is then the best rank-``rank`` model of that matrix, Eckart-Young). To or
+    from ``ubo2014`` (log Y and chroma ratios) no linear map exists: the
+    reconstruction is converted (negative linear radiance it decodes to
+    floored at 0, counted in ``meta["color_model_change"]["floored_negative_values"]``)
+    and refitted at ``rank`` (default: this model's largest rank); it is an
+    approximation of the approximation, and the meta says so.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Every channel of its colour model fitted (``rgb``, ``yuv`` or ``ubo2014``).
+    target : {"rgb", "yuv", "ubo2014"}
+    rank : int, optional
+        Components per channel of the result.
+    progress : bool
+        Progress bar of a refit.
+
+    Returns
+    -------
+    LinearModel
+
+    Raises
+    ------
+    ColorError
+        An unknown colour model, or a model with only some of its channels.
+    RankError
+        ``rank`` not a positive integer.
+    """
+    from .errors import ColorError, RankError
+
+    source = model.color_model
+    if target not in COLOR_MODELS or source not in COLOR_MODELS:
+        raise ColorError(f"cannot change the colour model {source!r} to {target!r}; known: {sorted(COLOR_MODELS)}")
+    if model.channel_names != COLOR_MODELS[source]:
+        raise ColorError(f"model {model.name!r} holds channels {', '.join(model.channel_names)} of {source!r}, "
+                         f"not all of {', '.join(COLOR_MODELS[source])}: another colour model needs them all")
+    if rank is not None and (isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or rank < 1):
+        raise RankError(f"rank {rank!r}: a positive integer")
+    if target == source:
+        return model if rank is None else model.truncate(rank)
+    n, m = model.sampling.n, model.shape[0] * model.shape[1]
+    how = color_model_change(source, target)
+    change = {"from": source, "to": target, "how": COLOR_CHANGE_HOW[how]}
+    meta = {k: v for k, v in model.meta.items() if k not in ("method", "rank")}  # of the old channels' fit
+    if how == "exact":
+        from .color import RGB_TO_YUV, YUV_TO_RGB
+
+        M = RGB_TO_YUV if target == "yuv" else YUV_TO_RGB
+        parts = list(model.channels.values())
+        Qu, Ru = np.linalg.qr(np.hstack([cm.U for cm in parts]).astype(np.float64))
+        Qv, Rv = np.linalg.qr(np.hstack([cm.V for cm in parts]).astype(np.float64))
+        K = Ru.shape[1]
+        keep = min(K, n, m) if rank is None else min(rank, K, n, m)
+        channels = {}
+        for i, ch in enumerate(COLOR_MODELS[target]):
+            d = np.concatenate([M[i, c] * cm.S.astype(np.float64) for c, cm in enumerate(parts)])
+            W, s, Zt = np.linalg.svd((Ru * d) @ Rv.T)
+            channels[ch] = ChannelModel(Qu @ W[:, :keep], s[:keep], Qv @ Zt[:keep].T)
+        change.update(rank=keep)
+    else:
+        btf, floored = model.reconstruct().floor_negative_radiance()
+        k = rank if rank is not None else max(model.ranks.values())
+        k = min(k, n, m)
+        refit = fit(btf, k, color_model=target, method="exact" if k >= min(n, m) else "auto", progress=progress)
+        channels = refit.channels
+        meta.update({key: refit.meta[key] for key in ("method", "rank") if key in refit.meta})
+        change.update(rank=k, floored_negative_values=floored)
+    meta["color_model_change"] = change
+    return LinearModel(channels, model.sampling, model.shape, color_model=target, name=model.name, meta=meta)
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",

@@ -30,7 +30,7 @@ from ..btf import Btf
 from ..errors import ArgumentError, FormatError, RankError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = ["read", "write", "convert", "converted", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
 FORMATS = ("npz", "zarr", "btf", "images")
 #: Output format of each extension.
@@ -168,23 +168,12 @@ def floor_lossy(btf: Btf) -> Btf:
     other BTF is returned as it is; negative values in measured data stay an
     error where a transform needs them non-negative.
     """
-    if btf.meta.get("format") not in LOSSY_FORMATS or btf.color_model not in ("rgb", "yuv"):
+    if btf.meta.get("format") not in LOSSY_FORMATS:
         return btf
-
-    channels = range(3) if btf.color_model == "rgb" else (0,)
-    count = 0
-    data = btf.data
-    for c in channels:
-        neg = data[c] < 0
-        k = int(neg.sum())
-        if k:
-            if data is btf.data:
-                data = data.copy()
-            data[c][neg] = 0.0
-            count += k
+    floored, count = btf.floor_negative_radiance()
     if not count:
         return btf
-    return dataclasses.replace(btf, data=data, meta={**btf.meta, "floored_negative_values": count})
+    return dataclasses.replace(floored, meta={**btf.meta, "floored_negative_values": count})
 
 
 def check_radiance(btf: Btf, *, source: str | os.PathLike | None = None) -> None:
@@ -327,12 +316,16 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
 def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str | None = None,
             rank: int | None = None, dtype: str = "half", color_model: str | None = None,
             max_bytes: int | None = DEFAULT_MAX_BYTES, progress: bool = False) -> Path:
-    """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension).
+    """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension),
+    truncating and changing the colour model on the way.
 
     A ``.btf`` source is never expanded where it need not be: to ``.btf`` its
-    factors are copied as a model (truncated to ``rank`` if given), to
-    ``.zarr`` it is decoded block by block into the store (bounded memory,
-    any size). A raw BTF to ``.btf`` is fitted on the way (see :func:`write`).
+    factors are copied as a model, to ``.zarr`` it is decoded block by block
+    into the store (bounded memory, any size). A raw BTF to ``.btf`` is fitted
+    on the way (see :func:`write`). With ``rank`` or ``color_model`` the target
+    holds what :func:`converted` makes of the source: a model (a ``.btf``
+    source is read as its model) truncated or moved to the colour model, a raw
+    BTF fitted at ``rank`` and/or converted.
 
     Parameters
     ----------
@@ -340,9 +333,12 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
         Any readable file; the output (``.npz``, ``.zarr`` or ``.btf``).
     format : {"npz", "zarr", "dfmf", "btf"}, optional
         The output container (default by ``target``'s extension).
-    rank, dtype, color_model
-        ``.btf`` output only: components per channel, scalar type
-        (``"half"`` or ``"single"``) and colour model of the fit.
+    rank : int, optional
+        Components per channel of the output's model (:func:`converted`).
+    dtype : {"half", "single"}
+        ``.btf`` output: scalar type.
+    color_model : {"rgb", "yuv", "ubo2014"}, optional
+        Colour model of the output (:func:`converted`).
     max_bytes : int, optional
         Refuse a source that would expand to more bytes in memory.
     progress : bool
@@ -356,12 +352,12 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
 
     source, target = Path(source), Path(target)
     fmt = _format_of(target, format)
-    if fmt != "dfmf" and rank is not None:
-        raise ArgumentError(f"{target}: rank= (--rank) applies to a .btf output; .{fmt} stores the object as it is")
+    changes = rank is not None or color_model is not None
     if detect(source) == "btf":
         f = ubo.open_btf(source)
-        if fmt == "dfmf":
-            return write(target, f.to_model(), format="dfmf", rank=rank, dtype=dtype)
+        if fmt == "dfmf" or changes:
+            obj = converted(f.to_model(), fmt, rank=rank, color_model=color_model, progress=progress)
+            return write(target, obj, format=fmt, dtype=dtype)
         if fmt == "zarr":
             from tqdm.auto import tqdm
 
@@ -373,9 +369,75 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
                                             unit="block", disable=not progress):
                     w.write_columns(start, block)
             return target
-    if fmt == "zarr" and color_model is None and store.is_store(source) and source.resolve() != target.resolve():
+    if fmt == "zarr" and not changes and store.is_store(source) and source.resolve() != target.resolve():
         st = store.open_store(source)
         if isinstance(st, store.BtfStore):      # store to store: streamed, rewritten in the current layout
             return store.copy_btf_store(st, target, progress=progress)
     obj = read(source, max_bytes=max_bytes, progress=progress)
-    return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
+    if isinstance(obj, Btf) and fmt == "dfmf":  # the write fits it, in the colour model asked for
+        return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
+    obj = converted(obj, fmt, rank=rank, color_model=color_model, progress=progress)
+    return write(target, obj, format=fmt, dtype=dtype, progress=progress)
+
+
+def converted(obj: Btf | LinearModel | Basis, fmt: str = "npz", *, rank: int | None = None,
+              color_model: str | None = None, progress: bool = False) -> Btf | LinearModel | Basis:
+    """What :func:`convert` writes of ``obj`` with ``rank`` and ``color_model``.
+
+    - a model: moved to ``color_model`` (:func:`linbtf.model.change_color_model`:
+      exact between ``rgb`` and ``yuv``, refitted to or from ``ubo2014``, as
+      its ``meta["color_model_change"]`` records), truncated to ``rank``;
+    - a BTF: converted to ``color_model``; with ``rank`` fitted, a model
+      (exact SVD where ``rank`` is full);
+    - a basis: truncated to its ``rank`` leading vectors (a basis is one
+      channel: no colour model to change).
+
+    Parameters
+    ----------
+    obj : Btf, LinearModel or Basis
+    fmt : str
+        The output's format (messages only).
+    rank : int, optional
+        Components per channel, 1 to the object's rank (a BTF's min(n, m)).
+    color_model : {"rgb", "yuv", "ubo2014"}, optional
+
+    Raises
+    ------
+    RankError
+        ``rank`` outside the object's range.
+    ArgumentError
+        ``color_model`` of a basis.
+    """
+    from ..model import fit
+
+    if isinstance(obj, Basis):
+        if color_model is not None:
+            raise ArgumentError(f"a basis holds one channel ({obj.channel}); --color-model applies to BTFs and models")
+        if rank is None:
+            return obj
+        _check_rank(rank, obj.k, f"the basis of {obj.k} vectors")
+        return obj.truncate(rank)
+    if isinstance(obj, Btf):
+        if color_model is not None:
+            obj = obj.in_color_model(color_model)
+        if rank is None:
+            return obj
+        full = min(obj.n, obj.m)
+        _check_rank(rank, full, f"the {obj.n} x {obj.m} BTF {obj.name!r}")
+        return fit(obj, rank, color_model=obj.color_model, method="exact" if rank == full else "auto",
+                   progress=progress)
+    top = max(obj.ranks.values())
+    if color_model is not None and color_model != obj.color_model:
+        _check_rank(rank, min(obj.sampling.n, obj.shape[0] * obj.shape[1]), f"the model {obj.name!r} in {color_model}")
+        return obj.in_color_model(color_model, rank=rank, progress=progress)
+    if rank is None:
+        return obj
+    _check_rank(rank, top, f"the rank-{top} model {obj.name!r}")
+    return obj.truncate(rank)
+
+
+def _check_rank(rank, top: int, what: str) -> None:
+    if rank is None:
+        return
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= top:
+        raise RankError(f"rank {rank!r} (--rank) for {what}: choose 1..{top}")
