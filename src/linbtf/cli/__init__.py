@@ -19,7 +19,6 @@ import importlib
 import sys
 
 from ..errors import LinbtfError, LinbtfWarning
-from . import _supervise
 
 __all__ = ["main", "build_parser"]
 
@@ -84,15 +83,16 @@ def main(argv=None) -> int:
     write (:mod:`linbtf.cli._supervise`; on the command line, not in a caller's ``main([...])``).
     """
     from ._common import join_direction_values
+    from ._supervise import run_supervised, supported
 
     parser = build_parser()
     args = parser.parse_args(join_direction_values(sys.argv[1:] if argv is None else argv))
     # "sparse plan", not "sparse": the message names the action the user typed
     verb = " ".join(v for v in (args.verb, getattr(args, f"{args.verb}_verb", None),
                                 getattr(args, "experiment", None)) if v)
-    if argv is None and _supervise.supported():
+    if argv is None and supported():
         # The command line itself (not a caller's main([...])): Ctrl-C within a second even inside LAPACK.
-        return _supervise.run_supervised(lambda: _run(args, verb), verb)
+        return run_supervised(lambda: _run(args, verb), verb)
     return _run(args, verb)
 
 

@@ -48,20 +48,30 @@ def _cmd_import(args) -> int:
 
 def _cmd_export(args) -> int:
     from ..workflows import export
-    from ..workflows.export import IMAGE_FORMATS
+    from ..workflows.export import IMAGE_FORMATS, LIGHT_FIELD, light_outputs
 
     # img.png / img.exr is one image; any other name is a folder of them (export's own rule).
     one = Path(args.output).suffix.lower() in IMAGE_FORMATS
     if Path(args.output).suffix and not one and not Path(args.output).is_dir():
         raise ArgumentError(f"-o {args.output}: an image is written as .png or .exr (or name a folder, without "
                             "an extension)")
-    check_output(args.output, what="an image" if one else "the images", folder=not one, force=args.force,
-                 inputs=[args.file])
+    lights = [parse_direction(text, "--light") for text in args.light or ()]
+    several = len(lights) > 1 or LIGHT_FIELD in Path(args.output).name
+    if several:
+        lights = lights or [None]  # -o 'NAME-{i}.png' alone: the default light, as NAME-0.png
+        if not one:
+            raise ArgumentError(f"-o {args.output}: several --light are written as image files: -o NAME.png "
+                                "(NAME-0.png, NAME-1.png, ...) or -o 'NAME-{i}.png'")
+        for path in light_outputs(args.output, len(lights)):  # every output checked before any work
+            check_output(path, what="an image", force=args.force, inputs=[args.file])
+    else:
+        check_output(args.output, what="an image" if one else "the images", folder=not one, force=args.force,
+                     inputs=[args.file])
 
-    light = parse_direction(args.light, "--light") if args.light is not None else None
     view = parse_direction(args.view, "--view") if args.view is not None else None
-    result = export(args.file, args.output, light=light, view=view, rank=args.rank, method=args.method,
-                    exposure=args.exposure, fmt=args.format)
+    result = export(args.file, args.output, light=None if several or not lights else lights[0], view=view,
+                    rank=args.rank, method=args.method, exposure=args.exposure, fmt=args.format,
+                    lights=lights if several else None)
     if args.json:
         print(json.dumps({"file": str(args.file), "output": str(args.output), "images": result.images}, indent=1))
     else:
@@ -131,13 +141,17 @@ def register(sub) -> None:
 
     e = sub.add_parser("export", help="textures of a BTF or model at any (light, view) as PNG (sRGB) or EXR "
                        "(linear float)",
-                       description="Write the texture of one (light, view) pair (-o img.png|img.exr) or of every "
-                       "light of one view (-o DIR). Directions: an INDEX (--view: of the sampling's distinct views; "
-                       "--light: of the lights measured from that view), THETA,PHI in degrees, or X,Y,Z, in the "
+                       description="Write the texture of one (light, view) pair (-o img.png|img.exr), of several "
+                       "lights of one view (--light repeated), or of every light of one view (-o DIR). Directions: "
+                       "an INDEX (--view: of the sampling's distinct views; --light: of the lights measured from "
+                       "that view), THETA,PHI in degrees, or X,Y,Z, in the "
                        "sample frame (z = normal). Masked photographs go back into their image.")
     e.add_argument("file", help="a BTF or model file (.npz, .zarr, .btf, image set)")
     e.add_argument("-o", "--output", required=True, help="img.png, img.exr, or a folder (one image per light)")
-    e.add_argument("--light", metavar="INDEX|THETA,PHI|X,Y,Z", help="light (default: index 0)")
+    e.add_argument("--light", metavar="INDEX|THETA,PHI|X,Y,Z", action="append",
+                   help="light (default: index 0); repeated, one image per light, named NAME-0.png, NAME-1.png, "
+                   "... after -o NAME.png (the light's position on the command line), or where -o has {i}; all "
+                   "with one exposure")
     e.add_argument("--view", metavar="INDEX|THETA,PHI|X,Y,Z", help="view (default: index 0)")
     e.add_argument("--method", choices=METHODS, default="interpolate",
                    help="directions between the measured ones: interpolate (barycentric over the 2-3 nearest), "

@@ -356,7 +356,7 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
     if detect(source) == "btf":
         f = ubo.open_btf(source)
         if fmt == "dfmf" or changes:
-            obj = converted(f.to_model(), fmt, rank=rank, color_model=color_model, progress=progress)
+            obj = converted(f.to_model(), rank=rank, color_model=color_model, progress=progress)
             return write(target, obj, format=fmt, dtype=dtype)
         if fmt == "zarr":
             from tqdm.auto import tqdm
@@ -376,11 +376,11 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
     obj = read(source, max_bytes=max_bytes, progress=progress)
     if isinstance(obj, Btf) and fmt == "dfmf":  # the write fits it, in the colour model asked for
         return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
-    obj = converted(obj, fmt, rank=rank, color_model=color_model, progress=progress)
+    obj = converted(obj, rank=rank, color_model=color_model, progress=progress)
     return write(target, obj, format=fmt, dtype=dtype, progress=progress)
 
 
-def converted(obj: Btf | LinearModel | Basis, fmt: str = "npz", *, rank: int | None = None,
+def converted(obj: Btf | LinearModel | Basis, *, rank: int | None = None,
               color_model: str | None = None, progress: bool = False) -> Btf | LinearModel | Basis:
     """What :func:`convert` writes of ``obj`` with ``rank`` and ``color_model``.
 
@@ -395,8 +395,6 @@ def converted(obj: Btf | LinearModel | Basis, fmt: str = "npz", *, rank: int | N
     Parameters
     ----------
     obj : Btf, LinearModel or Basis
-    fmt : str
-        The output's format (messages only).
     rank : int, optional
         Components per channel, 1 to the object's rank (a BTF's min(n, m)).
     color_model : {"rgb", "yuv", "ubo2014"}, optional

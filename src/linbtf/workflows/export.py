@@ -28,7 +28,8 @@ from ..errors import ArgumentError, ColorError, FormatError, ShapeError
 from ..model import LinearModel
 from ..sampling import cartesian_to_spherical
 
-__all__ = ["export", "Exported", "pair_directions", "write_png", "write_exr", "IMAGE_FORMATS"]
+__all__ = ["export", "Exported", "pair_directions", "light_outputs", "write_png", "write_exr", "IMAGE_FORMATS",
+           "LIGHT_FIELD"]
 
 IMAGE_FORMATS = (".png", ".exr")
 _EXR_HINT = "pip install 'linbtf[hdr]'"
@@ -155,8 +156,32 @@ def write_exr(path, rgb: np.ndarray) -> None:
         raise
 
 
+#: The field of an output name that :func:`light_outputs` replaces by each light's position (0, 1, ...).
+LIGHT_FIELD = "{i}"
+
+
+def light_outputs(output: str | os.PathLike, count: int) -> list[Path]:
+    """The image files of ``count`` lights exported in one call: ``output`` with :data:`LIGHT_FIELD` replaced
+    by each light's position (0 to count - 1), or, without the field, ``NAME-0.png``, ``NAME-1.png``, ...
+    beside ``NAME.png``.
+
+    Raises
+    ------
+    ArgumentError
+        An output that is not an image file (.png, .exr), or a field elsewhere than in the file name.
+    """
+    output = Path(output)
+    if output.suffix.lower() not in IMAGE_FORMATS:
+        raise ArgumentError(f"{output}: several lights are written as image files (NAME.png, NAME-{{i}}.exr)")
+    if LIGHT_FIELD in str(output.parent):
+        raise ArgumentError(f"{output}: {LIGHT_FIELD} belongs in the file name, not in the folder")
+    name = output.name if LIGHT_FIELD in output.name else f"{output.stem}-{LIGHT_FIELD}{output.suffix}"
+    return [output.with_name(name.replace(LIGHT_FIELD, str(i))) for i in range(count)]
+
+
 def export(source, output: str | os.PathLike, *, light=None, view=None, rank: int | None = None,
-           method: str = "interpolate", exposure: float | None = None, fmt: str | None = None) -> Exported:
+           method: str = "interpolate", exposure: float | None = None, fmt: str | None = None,
+           lights=None) -> Exported:
     """Write textures of a BTF or a model as images.
 
     Parameters
@@ -170,6 +195,10 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
     light, view : int, array_like (3,) or None
         Index (see the module) or a unit direction in the sample frame;
         default index 0 each.
+    lights : sequence of (int or array_like (3,)), optional
+        Several lights (instead of ``light``) of one view, one image each,
+        named by :func:`light_outputs` from ``output`` (an image file); all
+        written with one exposure, as a folder's images are.
     rank : int, optional
         A model's first ``rank`` components (refused for a BTF).
     method : {"interpolate", "nearest"}
@@ -203,7 +232,15 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
     output = Path(output)
     suffix = output.suffix.lower()
     jobs = []
-    if suffix in IMAGE_FORMATS:
+    if lights is not None and light is not None:
+        raise ArgumentError("light= and lights= are exclusive: one light, or several")
+    if lights is not None:
+        for path, each in zip(light_outputs(output, len(lights)), lights):
+            jobs.append((path, *pair_directions(src.sampling, each, view)))
+        if fmt is not None and f".{fmt}" != suffix:
+            raise ArgumentError(f"{output}: the extension says {suffix[1:]}, --format says {fmt}")
+        kind = suffix[1:]
+    elif suffix in IMAGE_FORMATS:
         if fmt is not None and f".{fmt}" != suffix:
             raise ArgumentError(f"{output}: the extension says {suffix[1:]}, --format says {fmt}")
         jobs.append((output, *pair_directions(src.sampling, light, view)))
