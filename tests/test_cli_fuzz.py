@@ -14,6 +14,7 @@ import contextlib
 import io as _io
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -175,3 +176,64 @@ def test_closed_stdout_is_not_an_error(tmp_path):
     ctrl = subprocess.run(["bash", "-c", f"{sys.executable} -c \"print('x' * 300000)\" | head -c 10 >/dev/null; "
                            "echo ${PIPESTATUS[0]}"], capture_output=True, text=True, timeout=60)
     assert ctrl.stdout.strip() != "0" or "BrokenPipe" in ctrl.stderr
+
+
+#: Verbs that write, for the signal fuzz: a command line with {D} (the inputs' folder) and {O} (the output).
+SIGNALLED = [
+    ["synth", "wood", "--size", "12", "--sampling", "ubo2003", "-o", "{O}.npz"],
+    ["synth", "wood", "--size", "6", "--sampling", "ubo2003", "-o", "{O}.btf"],
+    ["synth", "leather", "--size", "8", "--sampling", "ubo2003", "-o", "{O}.zarr"],
+    ["convert", "{D}/w.npz", "{O}.btf"],
+    ["convert", "{D}/w.npz", "{O}.zarr"],
+    ["fit", "{D}/w.npz", "--rank", "3", "-o", "{O}.npz"],
+    ["export", "{D}/w.npz", "--light", "0", "--light", "30,90", "-o", "{O}.png"],
+]
+
+
+def _supervising(pid: int) -> bool:
+    """Whether the command line ``pid`` runs its verb yet (its child, the verb's process, exists)."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return bool(fh.read().split())
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc to see the verb start")
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(argv=st.sampled_from(SIGNALLED), delay=st.floats(0.0, 1.5))
+def test_ctrl_c_at_any_moment(argv, delay, pristine, tmp_path):
+    """SIGINT at a drawn moment of a drawn verb: status 130 within 1.5 s ("interrupted", nothing written,
+    no temporary left) or, if the verb had finished, 0 and its output; never a traceback."""
+    import signal
+    import time
+
+    work = tmp_path / f"sig{time.monotonic_ns()}"
+    work.mkdir()
+    argv = [a.format(D=Path(pristine[0][0]).parent, O=work / "out") for a in argv]
+    p = subprocess.Popen([sys.executable, "-m", "linbtf.cli", *argv, "-q"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not _supervising(p.pid) and p.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        time.sleep(delay)
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        seconds = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    left = sorted(f.name for f in work.iterdir())
+    assert "Traceback" not in err, err
+    assert not [n for n in left if n.startswith(".")], left  # no temporary file or folder
+    if p.returncode == 130:
+        assert seconds < 1.5, seconds
+        assert err.strip().splitlines()[-1].endswith("interrupted"), err
+        assert left == [], left
+    else:
+        assert p.returncode == 0, err  # finished before the signal: its outputs complete
+        assert left, err
