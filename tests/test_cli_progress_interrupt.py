@@ -259,3 +259,33 @@ def test_a_finished_verb_keeps_its_status(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("linbtf info: error:")
     r = subprocess.run(CLI + ["sampling", "ubo2003", "--json"], capture_output=True, text=True, env=_env())
     assert r.returncode == 0 and '"pairs": 6561' in r.stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc for the verb's process")
+def test_sigkill_of_the_command_line_ends_the_verb(tmp_path):
+    """The verb runs in a child of the command line; killing the command line (which no handler can
+    see) must end it too, or it would run on unseen and write its output after the caller gave up."""
+    work = tmp_path / "w"
+    work.mkdir()
+    p = subprocess.Popen(CLI + ["synth", "wood", "--size", "64", "-o", "x.npz", "-q"], cwd=work, env=_env(),
+                         stderr=subprocess.PIPE)
+    children = Path(f"/proc/{p.pid}/task/{p.pid}/children")
+    deadline = time.monotonic() + 120
+    while not children.read_text().split():
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.01)
+    child = int(children.read_text().split()[0])
+    time.sleep(0.5)
+    p.kill()
+    p.communicate()
+
+    def alive():
+        try:
+            return Path(f"/proc/{child}/stat").read_text().split()[2] != "Z"  # a zombie has ended
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + PROMPT
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not alive()

@@ -11,7 +11,8 @@ folder the child announced (:func:`linbtf._atomic.announce_temporaries`) and eve
 (announced by :func:`linbtf.cli._common.check_output`), prints ``linbtf VERB: interrupted`` and exits
 130 (143 after SIGTERM), as a shell reports a command stopped by Ctrl-C.
 
-The parent is the process the shell waits for, so the exit status is its own. A terminal's Ctrl-C
+The parent is the process the shell waits for, so the exit status is its own; the child dies with it
+(a SIGKILL of the command line ends the verb too, as before). A terminal's Ctrl-C
 reaches both processes (one process group); a ``kill -INT`` sent to the parent alone is passed on to
 the child (told apart by ``si_code``: the kernel sends the terminal's, a process sends ``kill``'s).
 """
@@ -63,11 +64,13 @@ def run_supervised(run, verb: str) -> int:
     fd, ledger = tempfile.mkstemp(prefix="linbtf-outputs-", suffix=".txt")
     sys.stdout.flush()
     sys.stderr.flush()
+    parent = os.getpid()
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _WATCHED)  # before the fork: no signal lost between
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # 3.12+: fork with BLAS threads alive
         pid = os.fork()
     if pid == 0:
+        _die_with(parent)
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         _atomic.announce_temporaries(fd)
         return run()
@@ -77,6 +80,37 @@ def run_supervised(run, verb: str) -> int:
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         os.close(fd)
         os.unlink(ledger)
+
+
+def _die_with(parent: int) -> None:
+    """Make this (the child) process end when ``parent`` does: a SIGKILL of the command line (a job
+    killed, a test stopping a run mid-way) must not leave the verb running on, writing, unseen.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, which the kernel acts on even inside native code.
+    Elsewhere: a daemon thread that checks the parent once a second.
+    """
+    import ctypes
+    import threading
+
+    PR_SET_PDEATHSIG = 1
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = sys.platform.startswith("linux") and libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        armed = False
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(128 + int(signal.SIGKILL))
+    if armed:
+        return
+
+    def watch():
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(128 + int(signal.SIGKILL))
+
+    threading.Thread(target=watch, name="linbtf-parent-watch", daemon=True).start()
 
 
 def _wait(pid: int, verb: str, ledger: str) -> int:
