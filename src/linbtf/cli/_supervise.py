@@ -70,13 +70,23 @@ def run_supervised(run, verb: str) -> int:
         warnings.simplefilter("ignore", DeprecationWarning)  # 3.12+: fork with BLAS threads alive
         pid = os.fork()
     if pid == 0:
-        _die_with(parent)
-        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         _atomic.announce_temporaries(fd)
-        return run()
+        try:
+            _die_with(parent)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+            return run()
+        except KeyboardInterrupt:  # before the verb's own handler was in place: the parent says it
+            return STATUS[signal.SIGINT]
+        finally:
+            # The verb is done (its status decided): a Ctrl-C now would only interrupt the interpreter's
+            # own exit (threads joined, atexit handlers) with a traceback. The parent decides from here.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         return _wait(pid, verb, ledger)
     finally:
+        # The status is decided: a signal still pending, or arriving while this process exits, must not
+        # turn it into a KeyboardInterrupt (a finished verb's 0 into a death by SIGINT).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         os.close(fd)
         os.unlink(ledger)
