@@ -61,7 +61,7 @@ def test_convert_truncates_a_btf_file_and_a_basis(capsys, files, tmp_path):
     code, _, err = _run(capsys, ["convert", files / "m-r32.btf", tmp_path / "t.npz", "--rank", 3])
     assert code == 0, err
     assert linbtf.io.read(tmp_path / "t.npz").ranks == {"logY": 3, "U/Y": 3, "V/Y": 3}
-    code, stdout, err = _run(capsys, ["convert", files / "b.npz", tmp_path / "b5.npz", "--rank", 5])
+    code, _, err = _run(capsys, ["convert", files / "b.npz", tmp_path / "b5.npz", "--rank", 5])
     assert code == 0, err
     got, ref = linbtf.io.read(tmp_path / "b5.npz"), linbtf.io.read(files / "b.npz")
     np.testing.assert_array_equal(got.U, ref.U[:, :5])
@@ -160,7 +160,7 @@ def test_export_several_lights(capsys, files, tmp_path):
     argv = ["export", files / "m-r32.npz", "-o", tmp_path / "lit.png", "--exposure", 2.0]
     for light in lights:
         argv += ["--light", light]
-    code, stdout, err = _run(capsys, argv)
+    code, _, err = _run(capsys, argv)
     assert code == 0, err
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["lit-0.png", "lit-1.png", "lit-2.png"]

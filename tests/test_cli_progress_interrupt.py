@@ -123,7 +123,7 @@ def test_bar_on_a_terminal_none_in_a_log(name, files, tmp_path):
 
 
 def test_quiet_silences_the_terminal(files, tmp_path):
-    template, desc = BARRED["synth render"]
+    template, _ = BARRED["synth render"]
     status, terminal = _on_terminal(_argv(template, files, tmp_path / "q") + ["-q"], tmp_path)
     assert status == 0
     assert _redraws(terminal, "") == 0, terminal[-500:]

@@ -6,7 +6,13 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import BTF_SUFFIXES, add_encoding_option, add_force, check_output, positive_int
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    positive_int,
+)
 
 
 def _summary(obj) -> dict:
