@@ -191,3 +191,22 @@ def test_export_several_lights_checks_every_output_first(capsys, files, tmp_path
     code, _, err = _run(capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "dir", "--light", "0",
                                  "--light", "1"])
     assert code == 2 and "image files" in err
+
+
+def test_synth_into_btf_beyond_full_rank_is_refused_before_the_render(capsys, tmp_path, monkeypatch):
+    """A .btf of synth is a full-rank fit (at most 1024 components): 64 x 64 texels are refused at once,
+    not after the render (synth.material must not be called); 4 x 4 texels are written (control)."""
+    real = linbtf.synth.material
+
+    def no_render(*a, **k):
+        raise AssertionError("rendered before the refusal")
+
+    monkeypatch.setattr(linbtf.synth, "material", no_render)
+    code, _, err = _run(capsys, ["synth", "wood", "--size", 64, "-o", tmp_path / "x.btf"])
+    assert code == 2 and "full-rank" in err and "4096" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "x.btf").exists()
+    monkeypatch.setattr(linbtf.synth, "material", real)
+    code, _, err = _run(capsys, ["synth", "wood", "--size", 4, "--sampling", "ubo2003", "-o", tmp_path / "x.btf",
+                                 "-q"])
+    assert code == 0, err
+    assert linbtf.io.read(tmp_path / "x.btf", kind="model").ranks == {"R": 16, "G": 16, "B": 16}

@@ -34,6 +34,16 @@ def _cmd_synth(args) -> int:
     from .. import io, synth
 
     check_output(args.output, what="a BTF", suffixes=BTF_SUFFIXES, force=args.force)
+    if Path(args.output).suffix.lower() == ".btf":
+        # A .btf holds a full-rank fit of what is rendered: refused before the render where it cannot be one.
+        from ..io.files import FULL_RANK_LIMIT
+        from ..sampling import preset
+
+        full = min(preset(args.sampling).n, args.size * args.size)
+        if full > FULL_RANK_LIMIT:
+            raise ArgumentError(f"-o {args.output}: a .btf of synth holds a full-rank fit, at most {FULL_RANK_LIMIT} "
+                                f"components ({args.size} x {args.size} texels on {args.sampling} need {full}); use "
+                                f"a smaller --size, or write .npz and linbtf convert it to .btf --rank K")
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=args.progress)
     rendered = time.perf_counter() - t0
