@@ -60,8 +60,10 @@ def run_supervised(run, verb: str) -> int:
     from .. import _atomic
 
     # The announcements go to a file, not a pipe: a child that writes many of them can never block on
-    # a parent that only reads them at the end.
+    # a parent that only reads them at the end. It is unlinked at once (both processes hold it open), so
+    # that nothing of it is left whatever ends them.
     fd, ledger = tempfile.mkstemp(prefix="linbtf-outputs-", suffix=".txt")
+    os.unlink(ledger)
     sys.stdout.flush()
     sys.stderr.flush()
     parent = os.getpid()
@@ -82,14 +84,13 @@ def run_supervised(run, verb: str) -> int:
             # own exit (threads joined, atexit handlers) with a traceback. The parent decides from here.
             signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        return _wait(pid, verb, ledger)
+        return _wait(pid, verb, fd)
     finally:
         # The status is decided: a signal still pending, or arriving while this process exits, must not
         # turn it into a KeyboardInterrupt (a finished verb's 0 into a death by SIGINT).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         os.close(fd)
-        os.unlink(ledger)
 
 
 def _die_with(parent: int) -> None:
@@ -123,7 +124,7 @@ def _die_with(parent: int) -> None:
     threading.Thread(target=watch, name="linbtf-parent-watch", daemon=True).start()
 
 
-def _wait(pid: int, verb: str, ledger: str) -> int:
+def _wait(pid: int, verb: str, ledger: int) -> int:
     """The parent's side: wait for the child; on a signal, stop it within :data:`GRACE_SECONDS`."""
     import time
 
@@ -165,7 +166,7 @@ def _exit_code(status: int) -> int:
     return 128 - code if code < 0 else code
 
 
-def _remove_announced(ledger: str) -> bool:
+def _remove_announced(ledger: int) -> bool:
     """Remove what an interrupted child announced: its temporaries, and the outputs it created; whether
     the child said "interrupted" itself.
 
@@ -175,8 +176,7 @@ def _remove_announced(ledger: str) -> bool:
     import shutil
 
     try:
-        with open(ledger, encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
+        lines = os.pread(ledger, os.fstat(ledger).st_size, 0).decode("utf-8", "surrogateescape").splitlines()
     except OSError:
         return False
     said = False
