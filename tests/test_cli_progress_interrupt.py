@@ -289,3 +289,28 @@ def test_sigkill_of_the_command_line_ends_the_verb(tmp_path):
     while alive() and time.monotonic() < deadline:
         time.sleep(0.02)
     assert not alive()
+
+
+def test_ctrl_c_stopping_a_server_is_its_normal_end(tmp_path, small_sampling):
+    """``view --serve`` runs until Ctrl-C: that ends it with status 0 and keeps the viewer it wrote
+    (an interrupted verb's new outputs are removed; a finished one's are not)."""
+    btf = linbtf.synth.material("wood", 6, sampling=small_sampling, rng=3)
+    linbtf.io.write(tmp_path / "m.npz", linbtf.fit(btf, 4))
+    p = subprocess.Popen(CLI + ["view", "m.npz", "--out", "v", "--serve"], cwd=tmp_path, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        while line and not line.startswith("serving"):
+            line = p.stdout.readline()
+        assert line.startswith("serving http://127.0.0.1:"), p.stderr.read()
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, err
+    assert time.monotonic() - t0 < PROMPT
+    assert "interrupted" not in err
+    assert (tmp_path / "v" / "index.html").is_file()

@@ -241,6 +241,13 @@ def show_progress(args, stream=None) -> bool:
     return terminal and not getattr(args, "quiet", False)
 
 
+def outputs_complete() -> None:
+    """Say that the running verb has written all its outputs: a Ctrl-C from here on is its normal end
+    (``view --serve``: the server stopped), not an interruption. The command line then removes nothing
+    and exits with status 0 (:mod:`linbtf.cli._supervise`; a no-op outside it)."""
+    announce("outputs-complete")
+
+
 def emit(summary: dict, as_json: bool, lines, file=None) -> None:
     """A verb's report: one JSON object (``--json``) or its human-readable lines."""
     import json

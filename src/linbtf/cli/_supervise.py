@@ -151,9 +151,12 @@ def _wait(pid: int, verb: str, ledger: int) -> int:
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
             break
-    if status == 0:
-        return 0  # the verb took the signal as its normal end (a server stopped by Ctrl-C), or had finished
-    said = _remove_announced(ledger)
+    announced = _announced(ledger)
+    if status == 0 or "outputs-complete" in announced:
+        # The verb had finished, or had written everything and took the signal as its normal end (a
+        # server stopped by Ctrl-C, linbtf.cli._common.outputs_complete): nothing to remove.
+        return 0
+    said = _remove_announced(announced)
     if not said:
         sys.stderr.write(f"linbtf {verb}: {'interrupted' if signo == signal.SIGINT else 'terminated'}\n")
         sys.stderr.flush()
@@ -166,29 +169,34 @@ def _exit_code(status: int) -> int:
     return 128 - code if code < 0 else code
 
 
-def _remove_announced(ledger: int) -> bool:
-    """Remove what an interrupted child announced: its temporaries, and the outputs it created; whether
-    the child said "interrupted" itself.
+def _announced(ledger: int) -> dict[str, list[str]]:
+    """The ledger's lines by kind: ``{"temporary": [PATH, ...], "new-output": [...], ...}``."""
+    try:
+        text = os.pread(ledger, os.fstat(ledger).st_size, 0).decode("utf-8", "surrogateescape")
+    except OSError:
+        return {}
+    out: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        kind, _, path = line.partition("\t")
+        out.setdefault(kind, []).append(path)
+    return out
+
+
+def _remove_announced(announced: dict[str, list[str]]) -> bool:
+    """Remove what an interrupted child announced (:func:`_announced`): its temporaries, and the outputs it
+    created; whether the child said "interrupted" itself.
 
     An output that existed before the run (``--force``) is left as it is: it is either the old file or
     the complete new one (writes are atomic), never a partial one.
     """
     import shutil
 
-    try:
-        lines = os.pread(ledger, os.fstat(ledger).st_size, 0).decode("utf-8", "surrogateescape").splitlines()
-    except OSError:
-        return False
-    said = False
-    for line in lines:
-        said = said or line.startswith("said-interrupted\t")
-        kind, _, path = line.partition("\t")
-        if kind == "new-output" or kind == "temporary":
-            if os.path.isdir(path) and not os.path.islink(path):
-                shutil.rmtree(path, ignore_errors=True)
-            else:
-                try:
-                    os.unlink(path)
-                except OSError:
-                    pass
-    return said
+    for path in announced.get("temporary", []) + announced.get("new-output", []):
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+    return "said-interrupted" in announced

@@ -53,6 +53,9 @@ def _cmd_view(args) -> int:
     sys.stdout.flush()  # before the server blocks: a script reading the summary gets it at once
     if args.serve:
         from ..view import serve
+        from ._common import outputs_complete
+
+        outputs_complete()  # the viewer is written: Ctrl-C now stops the server and removes nothing
 
         serve(out, port=args.port or 0, announce=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
     elif not args.quiet:
