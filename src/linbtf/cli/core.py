@@ -17,7 +17,7 @@ def _cmd_demo(args) -> int:
 
     check_output(args.out, what="the demo", folder=True, force=args.force, option="--out")
     summary = run_demo(args.out, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                       rank=args.rank, seed=args.seed, progress=not args.quiet)
+                       rank=args.rank, seed=args.seed, progress=args.progress)
     out = Path(args.out).resolve()
     if args.json:
         print(json.dumps({"output": str(out), "report": str(out / "report.html"),
@@ -34,11 +34,21 @@ def _cmd_synth(args) -> int:
     from .. import io, synth
 
     check_output(args.output, what="a BTF", suffixes=BTF_SUFFIXES, force=args.force)
+    if Path(args.output).suffix.lower() == ".btf":
+        # A .btf holds a full-rank fit of what is rendered: refused before the render where it cannot be one.
+        from ..io.files import FULL_RANK_LIMIT
+        from ..sampling import preset
+
+        full = min(preset(args.sampling).n, args.size * args.size)
+        if full > FULL_RANK_LIMIT:
+            raise ArgumentError(f"-o {args.output}: a .btf of synth holds a full-rank fit, at most {FULL_RANK_LIMIT} "
+                                f"components ({args.size} x {args.size} texels on {args.sampling} need {full}); use "
+                                f"a smaller --size, or write .npz and linbtf convert it to .btf --rank K")
     t0 = time.perf_counter()
-    btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=not args.quiet)
+    btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=args.progress)
     rendered = time.perf_counter() - t0
     # A .btf holds a fitted model: the write is a full-rank fit (the long part), shown like the rendering.
-    path = io.write(args.output, btf, progress=not args.quiet)
+    path = io.write(args.output, btf, progress=args.progress)
     seconds = time.perf_counter() - t0
     if args.json:
         print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
@@ -194,7 +204,7 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
         model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
                           color_model=args.color_model,
                           checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
-                          progress=not args.quiet, backend=args.backend)
+                          progress=args.progress, backend=args.backend)
     seconds = time.perf_counter() - t0
     infos = model.infos
     if args.output:
