@@ -68,7 +68,7 @@ def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4)
     th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731
     h, w = model.shape
     res = (max(h, w) * px_per_texel,) * 2  # the patch is square whatever the texture's aspect
-    d = scenes.scene_dict(mi, lm.bsdf_dict(model, cosine=cosine), scene="patch", light=th(light), view=th(view),
+    d = scenes.scene_dict(mi, lm.bsdf_dict(model, cosine=cosine, filter="nearest"), scene="patch", light=th(light), view=th(view),
                           resolution=res, spp=spp, max_depth=2)
     img = np.asarray(mi.render(mi.load_dict(d), spp=spp))
     a = _aov(mi, d, "uv:uv,d:depth")

@@ -3,18 +3,20 @@
 :func:`register` (or :func:`import_mitsuba`) registers a BSDF named
 ``linbtf`` with Mitsuba 3 (``pip install 'linbtf[mitsuba]'``, ``mitsuba==3.9.1``).
 It evaluates a :class:`~linbtf.model.LinearModel` straight from its factors
-(or a raw :class:`~linbtf.btf.Btf`) with :func:`linbtf.render.evaluate`, the
-one direction interpolation and colour decoding that the browser viewer and
-``linbtf export`` use too, at the local directions of each shading point and
-the texel under its texture coordinates.
+(or a raw :class:`~linbtf.btf.Btf`) as Dr.Jit code that computes what
+:func:`linbtf.render.evaluate` computes (the one direction interpolation and
+colour decoding that the browser viewer and ``linbtf export`` use too), at
+the local directions of each shading point and the texels under its texture
+coordinates; :class:`~linbtf.render.material.Material` is the same in NumPy.
 
 Geometry
 --------
 The BTF's sample frame is Mitsuba's shading frame: x = ``sh_frame.s`` (along
-dp/du), y = ``sh_frame.t`` (= n x s), z = the shading normal. The texel is
-the nearest one to ``(u, v) * scale`` wrapped to [0, 1): column
-``floor(frac(u * scale) * w)``, row ``floor(frac(v * scale) * h)`` (row 0 at
-v = 0, as Mitsuba's ``bitmap`` texture). In radiance transport the view is
+dp/du), y = ``sh_frame.t`` (= n x s), z = the shading normal. The texture
+coordinate is ``(u, v) * scale`` wrapped to [0, 1); with ``filter="nearest"``
+the texel is column ``floor(frac(u * scale) * w)``, row
+``floor(frac(v * scale) * h)`` (row 0 at v = 0, as Mitsuba's ``bitmap``
+texture); see "Texel filtering" for the others. In radiance transport the view is
 ``si.wi`` (towards the camera) and the light is ``wo``; in importance
 transport the two swap. The BSDF is one-sided: zero when either direction is
 below the surface.
@@ -66,13 +68,30 @@ dome's lowest ring, where the lobes have no density.
 Variants and speed
 ------------------
 RGB variants only (``scalar_rgb``, ``llvm_ad_rgb``, ``cuda_ad_rgb``): the
-model decodes to linear RGB. ``eval`` converts the wavefront to NumPy, so the
-JIT variants must trace loops and virtual calls in evaluated (wavefront)
-mode; :func:`register` turns Dr.Jit's ``SymbolicLoops`` and ``SymbolicCalls``
-flags off for the process. The ``llvm_*`` variants crash with LLVM 14/15 in
-Dr.Jit's JIT and work with LLVM 19; :func:`import_mitsuba` points
-``DRJIT_LIBLLVM_PATH`` at Debian's ``libLLVM.so.19.1`` when it exists and the
-variable is unset (``apt-get install libllvm19``).
+model decodes to linear RGB. ``eval``, ``pdf`` and ``sample`` are Dr.Jit code
+(:mod:`linbtf.render.kernel`) over flat tables built once per material
+(:mod:`linbtf.render.tables`): grid point location instead of a search over
+the measured directions, the coefficient planes gathered four at a time, the
+colour model decoded in the kernel. Nothing leaves the JIT, so Mitsuba's
+symbolic loops and calls stay on (:func:`register` changes no Dr.Jit flag)
+and the same code traces for the ``llvm_*`` and ``cuda_*`` backends. The
+``llvm_*`` variants crash with LLVM 14/15 in Dr.Jit's JIT and work with
+LLVM 19; :func:`import_mitsuba` points ``DRJIT_LIBLLVM_PATH`` at Debian's
+``libLLVM.so.19.1`` when it exists and the variable is unset (``apt-get
+install libllvm19``). ``scalar_rgb`` runs the same kernel one query at a
+time in Python: correct, and about a thousand times slower.
+
+Texel filtering
+---------------
+``filter="bilinear"`` (default) blends the four texels around ``(u, v) *
+scale`` (texel centres at half-integers, wrapped: the tiling has no seam);
+``"nearest"`` takes the texel ``floor(frac(u * scale) * w)`` (the NumPy
+evaluation's); ``"mipmap"`` blends bilinear lookups of two mip levels of the
+coefficient planes (2 x 2 box averages: a linear model prefilters exactly)
+at the level ``log2`` of the pixel's texel footprint, from Mitsuba's
+``si.duv_dx``/``si.duv_dy`` (level 0 where the integrator gives no ray
+differentials). Filtering blends values in the fitted channel space, before
+decoding (for log luminance a geometric mean).
 
 Use in one's own scene
 ----------------------
@@ -93,6 +112,8 @@ or, with a model in memory, ``"bsdf": lm.bsdf_dict(model, scale=2.0)``. XML
         <integer name="rank" value="32"/>
         <string name="cosine" value="auto"/>   <!-- auto | included | excluded -->
         <string name="sampler" value="lobes"/> <!-- lobes | cosine -->
+        <string name="method" value="interpolate"/> <!-- interpolate | nearest | smooth -->
+        <string name="filter" value="bilinear"/> <!-- nearest | bilinear | mipmap -->
     </bsdf>
 
 References
@@ -109,19 +130,15 @@ from __future__ import annotations
 import glob
 import os
 import threading
-from pathlib import Path
 
-import numpy as np
 
-from ..btf import Btf, cosine_in_data
-from ..errors import LinbtfError
-from ..model import LinearModel
-from .directions import pair_interpolator
-from .evaluate import METHODS, evaluate, evaluate_rows, smooth_interpolator
-from .importance import DEFAULT_MIX, LobeSampler
+from .kernel import FILTERS, Kernel
+from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, load_material
+from .tables import KernelTables
 
 __all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
-           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "SAMPLERS", "RGB_VARIANTS"]
+           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "SAMPLERS", "FILTERS", "RGB_VARIANTS",
+           "kernel_of"]
 
 #: The Mitsuba release the plugin is written and tested against (``linbtf[mitsuba]``).
 MITSUBA_VERSION = "3.9.1"
@@ -130,16 +147,8 @@ LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1", "/usr/lib/aarch6
                    "/usr/lib/llvm-19/lib/libLLVM.so.19.1")
 #: The variants the plugin renders in (the model decodes to linear RGB).
 RGB_VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb")
-#: Values of the ``cosine`` option.
-COSINE_OPTIONS = ("auto", "included", "excluded")
-#: Values of the ``sampler`` option: cosine-weighted, or a mixture with the model's mean-ABRDF lobes.
-SAMPLERS = ("lobes", "cosine")
 
 _INSTALL_HINT = "pip install 'linbtf[mitsuba]'"
-
-
-class RenderError(LinbtfError, ValueError):
-    """A render that cannot be set up: Mitsuba missing, a bad variant, scene or plugin option."""
 
 
 def llvm_library() -> str | None:
@@ -209,9 +218,8 @@ def import_mitsuba(*, variant: str | None = None):
 def register(*, mi=None) -> None:
     """Register the ``linbtf`` BSDF for Mitsuba's current variant (idempotent).
 
-    In the JIT variants this also turns Dr.Jit's symbolic loops and calls off
-    for the whole process: the plugin's ``eval`` runs NumPy on concrete
-    wavefronts, which recorded (symbolic) loops cannot give it.
+    Changes no Dr.Jit flag: the plugin is Dr.Jit code and traces inside
+    Mitsuba's symbolic loops and calls.
     """
     if mi is None:
         mi = import_mitsuba()  # it calls back into register
@@ -221,9 +229,6 @@ def register(*, mi=None) -> None:
         raise RenderError(f"variant {variant!r} is not supported: the linbtf BSDF renders in {RGB_VARIANTS}")
     import drjit as dr
 
-    if dr.is_jit_v(mi.Float):
-        dr.set_flag(dr.JitFlag.SymbolicLoops, False)
-        dr.set_flag(dr.JitFlag.SymbolicCalls, False)
     with _lock:
         if variant in _registered:
             return
@@ -232,187 +237,11 @@ def register(*, mi=None) -> None:
         _registered.add(variant)
 
 
-# -- the material: a model and its conventions, independent of Mitsuba ------------------------
-
-class Material:
-    """A model or BTF with the plugin's options: what ``eval`` computes, in NumPy.
-
-    Parameters
-    ----------
-    source : LinearModel or Btf
-    rank : int, optional
-        Components of a model to use (default all).
-    scale : float
-        Texture tiling: the texel under ``(u, v)`` is that of ``frac((u, v) * scale)``.
-    cosine : {"auto", "included", "excluded"}
-        Whether the data includes the light's cosine; ``auto`` reads
-        ``meta["cosine_in_data"]`` (absent: included).
-    method : {"interpolate", "nearest", "smooth"}
-        Direction interpolation of :func:`linbtf.render.evaluate` (``smooth``: the continuous
-        angular model of :mod:`linbtf.render.angular`).
-    sampler : {"lobes", "cosine"}
-        Importance sampling: the mixture with the model's mean-ABRDF lobes, or cosine-weighted alone.
-    mix : float
-        Share of cosine-weighted samples in the ``lobes`` mixture, in (0, 1].
-    """
-
-    def __init__(self, source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                 method: str = "interpolate", sampler: str = "lobes", mix: float = DEFAULT_MIX):
-        if not isinstance(source, (LinearModel, Btf)):
-            raise RenderError(f"the linbtf BSDF needs a LinearModel or a Btf, got {type(source).__name__}")
-        if cosine not in COSINE_OPTIONS:
-            raise RenderError(f"cosine must be one of {COSINE_OPTIONS}, got {cosine!r}")
-        if method not in METHODS:
-            raise RenderError(f"method must be one of {METHODS}, got {method!r}")
-        if sampler not in SAMPLERS:
-            raise RenderError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
-        mix = float(mix)
-        if not 0 < mix <= 1:
-            raise RenderError(f"mix (the share of cosine-weighted samples) must lie in (0, 1], got {mix!r}")
-        scale = float(scale)
-        if not np.isfinite(scale) or scale <= 0:
-            raise RenderError(f"scale must be a positive number, got {scale!r}")
-        if rank is not None:
-            k = min(cm.rank for cm in source.channels.values()) if isinstance(source, LinearModel) else None
-            if k is None:
-                raise RenderError("rank applies to a model, not to a raw BTF")
-            if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
-                raise RenderError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
-            rank = int(rank)
-        self.source, self.rank, self.scale, self.method = source, rank, scale, method
-        if cosine == "auto":
-            cosine = "included" if cosine_in_data(source.meta) else "excluded"
-        self.cosine_included = cosine == "included"
-        # Geometric interpolation of the cosine where the channels are log luminance (see the module notes).
-        self._log_cosine = source.color_model == "ubo2014"
-        self._light_cos = np.clip(source.sampling.light[:, 2], 1e-6, None)
-        self.sampler, self.mix = sampler, mix
-        self.lobes = LobeSampler(source, rank=rank) if sampler == "lobes" else None
-
-    def _mix(self, view) -> np.ndarray:
-        """Share of cosine samples per query: 1 where the nearest view has no light triangles."""
-        if self.lobes is None:
-            return np.ones(len(view))
-        has = np.array([c.size > 0 for c in self.lobes.cdf])[self.lobes.nearest_view(view)]
-        return np.where(has, self.mix, 1.0)
-
-    def pdf(self, view, light) -> np.ndarray:
-        """Density in solid angle of :meth:`sample`'s light given the view (both (q, 3), z > 0), shape (q,)."""
-        cos = np.clip(light[:, 2], 0.0, None) / np.pi
-        if self.lobes is None:
-            return cos
-        mix = self._mix(view)
-        return mix * cos + (1 - mix) * self.lobes.pdf(view, light)
-
-    def sample(self, view, u1, u2) -> tuple[np.ndarray, np.ndarray]:
-        """Draw a light per view: cosine-weighted with probability ``mix``, else from the lobes.
-
-        Parameters
-        ----------
-        view : ndarray, shape (q, 3)
-        u1 : ndarray, shape (q,)
-            Picks the strategy, then (rescaled) the lobe's triangle.
-        u2 : ndarray, shape (q, 2)
-
-        Returns
-        -------
-        light : ndarray, shape (q, 3)
-        pdf : ndarray, shape (q,)
-            :meth:`pdf` at the drawn light (the one-sample mixture density).
-        """
-        r, phi = np.sqrt(u2[:, 0]), 2 * np.pi * u2[:, 1]
-        light = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.clip(1 - u2[:, 0], 0, None))])
-        mix = self._mix(view)
-        lobe = u1 >= mix
-        if lobe.any():
-            u = np.column_stack([(u1[lobe] - mix[lobe]) / (1 - mix[lobe]), u2[lobe]])
-            light[lobe] = self.lobes.sample(view[lobe], u)[0]
-        return light, self.pdf(view, light)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.source.shape
-
-    def texels(self, uv) -> np.ndarray:
-        """Texel (column) index under texture coordinates ``uv`` (..., 2): nearest, wrapped."""
-        h, w = self.source.shape
-        t = np.asarray(uv, dtype=np.float64) * self.scale
-        t -= np.floor(t)
-        x = np.minimum((t[..., 0] * w).astype(np.int64), w - 1)
-        y = np.minimum((t[..., 1] * h).astype(np.int64), h - 1)
-        return x + w * y
-
-    def eval(self, light, view, uv, cos_out) -> np.ndarray:
-        """``f(light, view) * cos_out`` as linear RGB.
-
-        Parameters
-        ----------
-        light, view : ndarray, shape (q, 3)
-            Unit directions in the sample frame, z > 0.
-        uv : ndarray, shape (q, 2)
-        cos_out : ndarray, shape (q,)
-            Cosine of Mitsuba's outgoing direction ``wo`` (the light in
-            radiance transport).
-
-        Returns
-        -------
-        ndarray, shape (q, 3), float64
-        """
-        if self.method == "smooth":
-            return self._eval_smooth(light, view, uv, cos_out)
-        interp = pair_interpolator(self.source.sampling)
-        if self.method == "nearest":
-            rows = interp.nearest(light, view)[:, None]
-            w = np.ones(rows.shape)
-        else:
-            rows, w = interp.weights(light, view)
-        rgb = evaluate_rows(self.source, rows, w, self.texels(uv), rank=self.rank)
-        if not self.cosine_included:
-            return rgb * cos_out[:, None]
-        # The light cosine of the measured rows, interpolated with the data's own weights.
-        lc = self._light_cos[rows]
-        c = np.exp(np.einsum("qa,qa->q", w, np.log(lc))) if self._log_cosine else np.einsum("qa,qa->q", w, lc)
-        return rgb * (cos_out / c)[:, None]
-
-    def _eval_smooth(self, light, view, uv, cos_out) -> np.ndarray:
-        """:meth:`eval` with the continuous angular model (:mod:`linbtf.render.angular`).
-
-        The light cosine of the measured rows goes through the same smoother (in log where the channels are
-        log luminance), so that dividing it out stays consistent with the data it was measured in.
-        """
-        rgb = evaluate(self.source, light, view, self.texels(uv), rank=self.rank, method="smooth")
-        if not self.cosine_included:
-            return rgb * cos_out[:, None]
-        f = np.log(self._light_cos) if self._log_cosine else self._light_cos
-        c = smooth_interpolator(self.source).apply(f[:, None], light, view)[:, 0]
-        c = np.exp(c) if self._log_cosine else np.clip(c, 1e-6, None)
-        return rgb * (cos_out / c)[:, None]
-
-
-def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                  method: str = "interpolate", sampler: str = "lobes") -> Material:
-    """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
-
-    A DFMF ``.btf`` is read as its factors (never decompressed); a raw FMF
-    ``.btf`` is expanded (at most :data:`linbtf.io.files.DEFAULT_MAX_BYTES`).
-
-    Raises
-    ------
-    RenderError, FormatError
-        A file that holds a basis, or nothing linbtf reads.
-    """
-    from .. import io
-    from ..basis import Basis
-
-    path = Path(path)
-    if io.detect(path) == "btf" and io.open_btf(path).kind == "dfmf":
-        # Only the leading RANK triplets are formed (n x RANK products, not n x k).
-        source = io.open_btf(path).to_model(rank=rank)
-    else:
-        source = io.read(path)
-    if isinstance(source, Basis):
-        raise RenderError(f"{path}: holds a basis without per-texel weights; render a fitted model or a BTF")
-    return Material(source, rank=rank, scale=scale, cosine=cosine, method=method, sampler=sampler)
+def kernel_of(mi, material: Material) -> Kernel:
+    """The Dr.Jit :class:`~linbtf.render.kernel.Kernel` of a material in Mitsuba's current variant."""
+    tables = KernelTables(material.source, rank=material.rank, method=material.method,
+                          cosine_included=material.cosine_included)
+    return Kernel(mi, tables, scale=material.scale, filter=material.filter, lobes=material.lobes, mix=material.mix)
 
 
 # In-memory materials for bsdf_dict: Mitsuba's Properties hold no Python objects, only their key.
@@ -420,13 +249,13 @@ _MATERIALS: dict[str, Material] = {}
 
 
 def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-              method: str = "interpolate", sampler: str = "lobes") -> dict:
+              method: str = "interpolate", sampler: str = "lobes", filter: str = "bilinear") -> dict:
     """A ``mi.load_dict`` entry of a ``linbtf`` BSDF for a model in memory or a file.
 
     Parameters
     ----------
     source : LinearModel, Btf, Material or path-like
-    rank, scale, cosine, method, sampler
+    rank, scale, cosine, method, sampler, filter
         As :class:`Material` (ignored for a Material, which has its own).
 
     Returns
@@ -437,12 +266,12 @@ def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: st
     """
     if isinstance(source, (str, os.PathLike)):
         d = {"type": "linbtf", "filename": str(source), "scale": float(scale), "cosine": cosine, "method": method,
-             "sampler": sampler}
+             "sampler": sampler, "filter": filter}
         if rank is not None:
             d["rank"] = int(rank)
         return d
     mat = source if isinstance(source, Material) else Material(source, rank=rank, scale=scale, cosine=cosine,
-                                                                method=method, sampler=sampler)
+                                                                method=method, sampler=sampler, filter=filter)
     key = f"mem:{id(mat):x}"
     _MATERIALS[key] = mat
     return {"type": "linbtf", "material": key}
@@ -462,7 +291,7 @@ def _material_from_props(props) -> Material:
     rank = get("rank", None)
     return load_material(props["filename"], rank=None if rank is None else int(rank), scale=float(get("scale", 1.0)),
                          cosine=str(get("cosine", "auto")), method=str(get("method", "interpolate")),
-                         sampler=str(get("sampler", "lobes")))
+                         sampler=str(get("sampler", "lobes")), filter=str(get("filter", "bilinear")))
 
 
 def _bsdf_class(mi, dr):
@@ -471,10 +300,8 @@ def _bsdf_class(mi, dr):
     flags = (mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
              | mi.BSDFFlags.SpatiallyVarying)
 
-    def to_np(x, dim, n):
-        # (dim, n) float64; a Dr.Jit array of width 1 (a literal) broadcasts over the wavefront.
-        a = np.asarray(x, dtype=np.float64).reshape(dim, -1)
-        return np.broadcast_to(a, (dim, n))
+    def both(a, b):
+        return a & b if jit else bool(a) and bool(b)
 
     class LinbtfBSDF(mi.BSDF):
         """Mitsuba BSDF ``linbtf``: see :mod:`linbtf.render.mitsuba`."""
@@ -482,75 +309,57 @@ def _bsdf_class(mi, dr):
         def __init__(self, props):
             mi.BSDF.__init__(self, props)
             self.material = _material_from_props(props)
+            self.kernel = kernel_of(mi, self.material)
             self.m_flags = flags
             self.m_components = [flags]
 
+        def _level(self, si):
+            """Mip level: log2 of the texel footprint of the pixel (``mipmap`` filter), else None."""
+            if self.material.filter != "mipmap":
+                return None
+            h, w = self.material.shape
+            s = self.material.scale
+            fx = dr.maximum(dr.abs(si.duv_dx.x) * w, dr.abs(si.duv_dx.y) * h) * s
+            fy = dr.maximum(dr.abs(si.duv_dy.x) * w, dr.abs(si.duv_dy.y) * h) * s
+            f = dr.maximum(fx, fy)
+            return dr.select(f > 1.0, dr.log2(dr.maximum(f, 1.0)), 0.0)
+
         def _eval(self, ctx, si, wo, active):
-            if jit and dr.flag(dr.JitFlag.SymbolicScope):
-                raise RenderError("the linbtf BSDF cannot be traced symbolically; call "
-                                  "linbtf.render.mitsuba.register() before rendering")
-            n = dr.width(wo) if jit else 1
-            n = max(n, dr.width(si.wi), dr.width(si.uv)) if jit else 1
-            wi_np, wo_np = to_np(si.wi, 3, n).T, to_np(wo, 3, n).T  # (q, 3)
-            uv = to_np(si.uv, 2, n).T
-            mask = (wi_np[:, 2] > 0) & (wo_np[:, 2] > 0)
-            act = np.broadcast_to(np.asarray(active, dtype=bool).reshape(-1), (len(mask),)) if jit else bool(active)
-            mask &= act
-            out = np.zeros((len(mask), 3))
             enabled = ctx.is_enabled(mi.BSDFFlags.DiffuseReflection) or ctx.is_enabled(mi.BSDFFlags.GlossyReflection)
-            if mask.any() and enabled:
-                i, o = wi_np[mask], wo_np[mask]
-                importance = ctx.mode == mi.TransportMode.Importance
-                light, view = (i, o) if importance else (o, i)
-                out[mask] = self.material.eval(light, view, uv[mask], o[:, 2])
-            if jit:
-                return mi.Color3f(out.T.astype(np.float32))
-            return mi.Color3f(*out[0])
+            ok = both(both(active, mi.Frame3f.cos_theta(si.wi) > 0), mi.Frame3f.cos_theta(wo) > 0)
+            if not enabled:
+                return dr.zeros(mi.Color3f)
+            importance = ctx.mode == mi.TransportMode.Importance
+            light, view = (si.wi, wo) if importance else (wo, si.wi)
+            rgb = self.kernel.eval(light, view, si.uv, mi.Frame3f.cos_theta(wo), ok, self._level(si))
+            return mi.Color3f(rgb[0], rgb[1], rgb[2])
 
         def eval(self, ctx, si, wo, active=True):
             return self._eval(ctx, si, wo, active)
 
         def _lobes(self, ctx):
             # The lobe table samples lights given a view: radiance transport; importance uses cosines.
-            return self.material.lobes is not None and ctx.mode == mi.TransportMode.Radiance
-
-        def _np_pdf(self, si, wo, n):
-            wi_np, wo_np = to_np(si.wi, 3, n).T, to_np(wo, 3, n).T
-            ok = (wi_np[:, 2] > 0) & (wo_np[:, 2] > 0)
-            out = np.zeros(n)
-            if ok.any():
-                out[ok] = self.material.pdf(wi_np[ok], wo_np[ok])
-            return out
+            return self.kernel.lobes and ctx.mode == mi.TransportMode.Radiance
 
         def pdf(self, ctx, si, wo, active=True):
-            ok = (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+            ok = both(both(active, mi.Frame3f.cos_theta(si.wi) > 0), mi.Frame3f.cos_theta(wo) > 0)
             if not self._lobes(ctx):
-                return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
-            n = max(dr.width(wo), dr.width(si.wi)) if jit else 1
-            p = self._np_pdf(si, wo, n)
-            return dr.select(ok & active, mi.Float(p.astype(np.float32)) if jit else float(p[0]), 0.0)
+                return dr.select(ok, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
+            return dr.select(ok, self.kernel.lobe_pdf(si.wi, wo, ok), 0.0)
 
         def eval_pdf(self, ctx, si, wo, active=True):
             return self._eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             bs = dr.zeros(mi.BSDFSample3f)
+            good = both(active, mi.Frame3f.cos_theta(si.wi) > 0)
             if self._lobes(ctx):
-                n = max(dr.width(sample1), dr.width(sample2), dr.width(si.wi)) if jit else 1
-                wi_np = to_np(si.wi, 3, n).T
-                u1, u2 = to_np(sample1, 1, n)[0], to_np(sample2, 2, n).T
-                good = wi_np[:, 2] > 0
-                wo_np, pdf_np = np.tile([0.0, 0.0, 1.0], (n, 1)), np.zeros(n)
-                if good.any():
-                    wo_np[good], pdf_np[good] = self.material.sample(wi_np[good], u1[good], u2[good])
-                if jit:
-                    wo, pdf = mi.Vector3f(wo_np.T.astype(np.float32)), mi.Float(pdf_np.astype(np.float32))
-                else:
-                    wo, pdf = mi.Vector3f(*wo_np[0]), float(pdf_np[0])
+                light, pdf = self.kernel.lobe_sample(si.wi, sample1, sample2, good)
+                wo = mi.Vector3f(light[0], light[1], light[2])
             else:
                 wo = mi.warp.square_to_cosine_hemisphere(sample2)
                 pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
-            ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0) & (pdf > 0)
+            ok = both(both(good, mi.Frame3f.cos_theta(wo) > 0), pdf > 0)
             bs.wo = wo
             bs.pdf = dr.select(ok, pdf, 0.0)
             bs.eta = 1.0
@@ -570,6 +379,6 @@ def _bsdf_class(mi, dr):
             m = self.material
             return (f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
                     f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}, "
-                    f"sampler={m.sampler!r}]")
+                    f"filter={m.filter!r}, sampler={m.sampler!r}]")
 
     return LinbtfBSDF

@@ -1,0 +1,678 @@
+"""The linbtf BSDF's evaluation and sampling as Dr.Jit code: one kernel for every variant.
+
+:class:`Kernel` takes the flat tables of :class:`~linbtf.render.tables.KernelTables`
+(and the lobe sampler's, :class:`~linbtf.render.importance.LobeSampler`) as
+arrays of the current Mitsuba variant and computes, for a wavefront of
+(light, view, uv) queries, what :class:`~linbtf.render.material.Material`
+computes in NumPy:
+
+1. the direction weights: grid point location in the azimuthal-equidistant
+   plane (barycentric, :mod:`.directions`), a grid of candidate directions
+   (nearest), or the Gaussian kernel values and affine tail of the query light
+   against precomputed smooth rows (:mod:`.angular`);
+2. the texel taps under ``frac(uv * scale)``: nearest (the NumPy evaluation's
+   texel), bilinear, or trilinear over the mip levels of the coefficient
+   planes;
+3. per channel ``sum_s w_s sum_t b_t <A[row_s], X[texel_t]>`` (model: four
+   coefficients per gather) or ``sum_s w_s sum_t b_t B[row_s, texel_t]`` (BTF);
+4. the light cosine of the measured rows, interpolated with the same weights,
+   divided out where the data includes it; the colour model decoded.
+
+Nothing leaves the JIT: the loops over grid candidates, coefficients and
+smooth rows are :func:`drjit.while_loop` (recorded symbolically in the JIT
+variants, run as Python loops in ``scalar_rgb``), the lookups are
+:func:`drjit.gather`. The same code traces for ``llvm_*`` and ``cuda_*``
+(the types come from the variant); in ``scalar_rgb`` the tables are NumPy
+arrays read one query at a time, and the coefficient dot products are NumPy
+dots of a table row.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tables import GRID, TOL, KernelTables, _HALF
+
+__all__ = ["Kernel", "FILTERS"]
+
+#: Texel filters: the nearest texel (the NumPy evaluation's), bilinear, bilinear over mip levels.
+FILTERS = ("nearest", "bilinear", "mipmap")
+
+
+class _Bank:
+    """Several LocateGrids (or NearestGrids) as one set of flat arrays with per-set offsets."""
+
+
+class Kernel:
+    """A material's tables in Dr.Jit arrays of the current variant, and the functions over them.
+
+    Parameters
+    ----------
+    mi : module
+        Mitsuba, with its variant set.
+    tables : KernelTables
+    scale : float
+        Texture tiling.
+    filter : {"nearest", "bilinear", "mipmap"}
+    lobes : LobeSampler, optional
+        The light sampler's tables; without it :meth:`sample` and :meth:`pdf`
+        are not available (cosine sampling is done by the plugin itself).
+    mix : float
+        Share of cosine-weighted samples in the lobes mixture.
+    """
+
+    def __init__(self, mi, tables: KernelTables, *, scale: float = 1.0, filter: str = "bilinear", lobes=None,
+                 mix: float = 0.3):
+        import drjit as dr
+
+        self.mi, self.dr, self.t = mi, dr, tables
+        self.jit = dr.is_jit_v(mi.Float)
+        self.scale, self.filter, self.mix = float(scale), filter, float(mix)
+        self.Float, self.UInt = mi.Float, mi.UInt32
+        if self.jit:
+            import importlib
+
+            # The variant's 4-wide float array (drjit.llvm.ad.Array4f, drjit.cuda.ad.Array4f): packet gathers.
+            self.Array4f = importlib.import_module(mi.Float.__module__).Array4f
+        t = tables
+        # -- direction banks ----------------------------------------------------------------------
+        self.vb = self._locate_bank([t.views])
+        self.lb = self._locate_bank(t.lights)
+        self.vn = self._nearest_bank([t.view_nearest])
+        self.ln = self._nearest_bank(t.light_nearest)
+        self.n_sets = len(t.lights)
+        self.lmax = t.row_table.shape[1]
+        self.row_table = self._u(t.row_table.ravel())
+        self.view_set = self._u(t.view_light_set)
+        self.cos_rows = self._f(t.cos_rows)
+        # -- smooth rows ---------------------------------------------------------------------------
+        self.smooth = t.method == "smooth" and any(s is not None for s in t.smooth_sets)
+        if self.smooth:
+            dirs, off, cnt, inv2s2 = [], [], [], []
+            at = 0
+            for s in t.smooth_sets:
+                off.append(at)
+                if s is None:
+                    cnt.append(0)
+                    inv2s2.append(0.0)
+                else:
+                    dirs.append(s[0])
+                    cnt.append(len(s[0]))
+                    inv2s2.append(1.0 / (2 * s[1] ** 2))
+                    at += len(s[0])
+            self.sm_dirs = [self._f(np.concatenate(dirs)[:, k]) for k in range(3)]
+            self.sm_off, self.sm_cnt, self.sm_inv = self._u(off), self._u(cnt), self._f(inv2s2)
+            self.sm_row = self._u(np.where(t.smooth_offset < 0, 0, t.smooth_offset))
+        # -- texel planes: every mip level of a channel in one array ------------------------------
+        self.levels = len(t.level_shapes) if filter == "mipmap" else 1
+        self.level_offset = np.cumsum([0] + [h * w for h, w in t.level_shapes])
+        self.channels = []
+        for i in t.channel_index:
+            self.channels.append(None if i is None else i)
+        self.planes, self.angular = {}, {}
+        for i in {i for i in t.channel_index if i is not None}:
+            flat = np.concatenate(t.planes[i][: self.levels], axis=0)
+            # A model's planes stay (texels, r4) in scalar_rgb (a texel's row is one NumPy dot); a BTF's are flat.
+            self.planes[i] = self._f(flat.ravel()) if self.jit or not t.is_model else flat
+            if t.is_model:
+                self.angular[i] = t.angular[i] if not self.jit else self._f(t.angular[i].ravel())
+        self.width = t.r4 if t.is_model else t.n_rows
+        # -- the lobe sampler ----------------------------------------------------------------------
+        self.lobes = lobes is not None
+        if self.lobes:
+            self._lobe_tables(lobes)
+
+    # -- array helpers -------------------------------------------------------------------------------
+
+    def _f(self, a):
+        a = np.ascontiguousarray(a, dtype=np.float32).ravel()
+        return self.Float(a) if self.jit else a
+
+    def _u(self, a):
+        a = np.ascontiguousarray(a, dtype=np.uint32).ravel()
+        return self.UInt(a) if self.jit else a.astype(np.int64)
+
+    def g(self, src, idx, active=True):
+        """``src[idx]`` (a gather in the JIT variants)."""
+        if self.jit:
+            return self.dr.gather(type(src), src, idx, active)
+        return src.dtype.type(0) if not active else src[int(idx)].item()
+
+    def _locate_bank(self, grids):
+        tri_tf, tri_v, tri_start, tri_items = [], [], [0], []
+        e_a, e_ab, e_v, e_start, e_items = [], [], [], [0], []
+        nt = ne = 0
+        for gr in grids:
+            tri_tf.append(gr.transform)
+            tri_v.append(gr.vertices)
+            tri_items.append(gr.tri_items.astype(np.int64) + nt)
+            tri_start.extend((gr.tri_start[1:].astype(np.int64) + tri_start[-1]).tolist())
+            e_a.append(gr.edge_a)
+            e_ab.append(gr.edge_ab)
+            e_v.append(gr.edges)
+            e_items.append(gr.edge_items.astype(np.int64) + ne)
+            e_start.extend((gr.edge_start[1:].astype(np.int64) + e_start[-1]).tolist())
+            nt += len(gr.vertices)
+            ne += len(gr.edges)
+        bank = _Bank()
+        bank.has_tri, bank.has_edge = nt > 0, ne > 0
+        if nt:
+            tf = np.concatenate(tri_tf)
+            bank.tf = [self._f(tf[:, k]) for k in range(6)]
+            v = np.concatenate(tri_v)
+            bank.tv = [self._u(v[:, k]) for k in range(3)]
+            bank.tri_start, bank.tri_items = self._u(tri_start), self._u(np.concatenate(tri_items))
+        if ne:
+            a, ab, v = np.concatenate(e_a), np.concatenate(e_ab), np.concatenate(e_v)
+            bank.ea = [self._f(a[:, k]) for k in range(2)]
+            bank.eab = [self._f(ab[:, k]) for k in range(2)]
+            bank.elen2 = self._f(np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30))
+            bank.ev = [self._u(v[:, k]) for k in range(2)]
+            bank.e_start, bank.e_items = self._u(e_start), self._u(np.concatenate(e_items))
+        return bank
+
+    def _nearest_bank(self, grids):
+        dirs, local, start, items = [], [], [0], []
+        nd = 0
+        for gr in grids:
+            dirs.append(gr.directions)
+            local.append(np.arange(len(gr.directions)))
+            items.append(gr.items.astype(np.int64) + nd)
+            start.extend((gr.start[1:].astype(np.int64) + start[-1]).tolist())
+            nd += len(gr.directions)
+        bank = _Bank()
+        d = np.concatenate(dirs)
+        bank.d = [self._f(d[:, k]) for k in range(3)]
+        bank.local = self._u(np.concatenate(local))
+        bank.start, bank.items = self._u(start), self._u(np.concatenate(items))
+        return bank
+
+    # -- geometry ------------------------------------------------------------------------------------
+
+    def project(self, v):
+        """Azimuthal-equidistant projection of (unnormalised) directions: ``(px, py, theta)``."""
+        dr = self.dr
+        n = dr.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        x, y, z = v[0] / n, v[1] / n, v[2] / n
+        r = dr.sqrt(x * x + y * y)
+        theta = dr.atan2(r, z)
+        s = dr.select(r > 0, theta / dr.select(r > 0, r, 1.0), 0.0)
+        return x * s, y * s, theta
+
+    def _cell(self, px, py, set_index):
+        dr = self.dr
+        side = 2 * _HALF / GRID
+        ix = dr.clip(dr.floor((px + _HALF) / side), 0, GRID - 1)
+        iy = dr.clip(dr.floor((py + _HALF) / side), 0, GRID - 1)
+        if self.jit:
+            return self.UInt(ix) + GRID * self.UInt(iy) + GRID * GRID * set_index
+        return int(ix) + GRID * int(iy) + GRID * GRID * int(set_index)
+
+    def locate(self, bank, px, py, set_index, active=True, *, edges=True):
+        """Barycentric indices (3, local to the set) and weights of a plane point in a set of a bank.
+
+        Returns ``(i0, i1, i2), (w0, w1, w2), found`` (found: inside a triangle).
+        """
+        dr, g = self.dr, self.g
+        zero_u = self.UInt(0) if self.jit else 0
+        one, zero = self.Float(1.0) if self.jit else 1.0, self.Float(0.0) if self.jit else 0.0
+        idx = [zero_u, zero_u, zero_u]
+        w = [one, zero, zero]
+        found = self.mi.Bool(False) if self.jit else False
+        cell = self._cell(px, py, set_index)
+        if bank.has_tri:
+            start, end = g(bank.tri_start, cell, active), g(bank.tri_start, cell + 1, active)
+
+            def cond(i, found, t, b0, b1):
+                return active & ~found & (i < end) if self.jit else (active and not found and i < end)
+
+            def body(i, found, t, b0, b1):
+                tri = g(bank.tri_items, i)
+                T = [g(a, tri) for a in bank.tf]
+                dx, dy = px - T[4], py - T[5]
+                c0 = T[0] * dx + T[1] * dy
+                c1 = T[2] * dx + T[3] * dy
+                ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
+                    (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
+                return (i + 1, found | ok if self.jit else (found or ok), dr.select(ok, tri, t),
+                        dr.select(ok, c0, b0), dr.select(ok, c1, b1))
+
+            _, found, tri, b0, b1 = dr.while_loop((start, found, zero_u, zero, zero), cond, body)
+            b = [dr.maximum(b0, 0.0), dr.maximum(b1, 0.0), dr.maximum(1.0 - b0 - b1, 0.0)]
+            total = b[0] + b[1] + b[2]
+            total = dr.select(total > 0, total, 1.0)
+            for k in range(3):
+                idx[k] = dr.select(found, g(bank.tv[k], tri, active & found if self.jit else found), idx[k])
+                w[k] = dr.select(found, b[k] / total, w[k])
+        if edges and bank.has_edge:
+            miss = active & ~found if self.jit else (active and not found)
+            start, end = g(bank.e_start, cell, miss), g(bank.e_start, cell + 1, miss)
+            big = 1e30
+
+            def econd(i, best, e, te):
+                return miss & (i < end) if self.jit else (miss and i < end)
+
+            def ebody(i, best, e, te):
+                k = g(bank.e_items, i)
+                ax, ay = px - g(bank.ea[0], k), py - g(bank.ea[1], k)
+                bx, by = g(bank.eab[0], k), g(bank.eab[1], k)
+                tt = dr.clip((ax * bx + ay * by) / g(bank.elen2, k), 0.0, 1.0)
+                gx, gy = ax - tt * bx, ay - tt * by
+                d2 = gx * gx + gy * gy
+                better = d2 < best
+                return i + 1, dr.select(better, d2, best), dr.select(better, k, e), dr.select(better, tt, te)
+
+            _, best, e, te = dr.while_loop((start, self.Float(big) if self.jit else big, zero_u, zero), econd, ebody)
+            use = miss & (best < big) if self.jit else (miss and best < big)
+            idx[0] = dr.select(use, g(bank.ev[0], e, use), idx[0])
+            idx[1] = dr.select(use, g(bank.ev[1], e, use), idx[1])
+            idx[2] = dr.select(use, zero_u, idx[2])
+            w[0], w[1], w[2] = dr.select(use, 1.0 - te, w[0]), dr.select(use, te, w[1]), dr.select(use, 0.0, w[2])
+        return idx, w, found
+
+    def nearest(self, bank, v, px, py, set_index, active=True):
+        """Local index of the direction of a set nearest to ``v`` (largest dot), and that dot."""
+        dr, g = self.dr, self.g
+        cell = self._cell(px, py, set_index)
+        start, end = g(bank.start, cell, active), g(bank.start, cell + 1, active)
+        zero_u = self.UInt(0) if self.jit else 0
+
+        def cond(i, best, k):
+            return active & (i < end) if self.jit else (active and i < end)
+
+        def body(i, best, k):
+            j = g(bank.items, i)
+            dot = v[0] * g(bank.d[0], j) + v[1] * g(bank.d[1], j) + v[2] * g(bank.d[2], j)
+            better = dot > best
+            return i + 1, dr.select(better, dot, best), dr.select(better, j, k)
+
+        _, best, k = dr.while_loop((start, self.Float(-1e30) if self.jit else -1e30, zero_u), cond, body)
+        return g(bank.local, k, active), best
+
+    def _unit(self, v):
+        dr = self.dr
+        n = dr.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        return [v[0] / n, v[1] / n, v[2] / n]
+
+    # -- direction weights: a list of (row, weight) slots ------------------------------------------
+
+    def slots(self, light, view, active=True):
+        """Rows (of the angular tables) and weights for interpolate / nearest: lists of equal length."""
+        dr, g = self.dr, self.g
+        lx, ly, _ = self.project(light)
+        vx, vy, _ = self.project(view)
+        if self.t.method == "nearest":
+            lu, vu = self._unit(light), self._unit(view)
+            j, _ = self.nearest(self.vn, vu, vx, vy, 0, active)
+            if self.n_sets == 1:
+                k, _ = self.nearest(self.ln, lu, lx, ly, 0, active)
+            else:
+                # Light sets that differ per view: the nearest pair is the best view's best light, over all views.
+                k, j = self._nearest_pair_scan(lu, vu, lx, ly, active)
+            one = self.Float(1.0) if self.jit else 1.0
+            return [g(self.row_table, j * self.lmax + k, active)], [one]
+        vi, vw, _ = self.locate(self.vb, vx, vy, 0, active)
+        rows, weights = [], []
+        shared = None
+        if self.n_sets == 1:
+            shared = self.locate(self.lb, lx, ly, 0, active)
+        for a in range(3):
+            use = active & (vw[a] > 0) if self.jit else (active and vw[a] > 0)
+            if shared is None:
+                li, lw, _ = self.locate(self.lb, lx, ly, g(self.view_set, vi[a], use), use)
+            else:
+                li, lw, _ = shared
+            for b in range(3):
+                rows.append(g(self.row_table, vi[a] * self.lmax + li[b], use))
+                weights.append(dr.select(use, vw[a] * lw[b], 0.0))
+        return rows, weights
+
+    def _nearest_pair_scan(self, lu, vu, lx, ly, active):
+        dr, g = self.dr, self.g
+        n_views = len(self.t.view_dirs)
+        zero_u = self.UInt(0) if self.jit else 0
+
+        def cond(j, best, bj, bk):
+            return active & (j < n_views) if self.jit else (active and j < n_views)
+
+        def body(j, best, bj, bk):
+            s = g(self.view_set, j)
+            dv = vu[0] * g(self.vn.d[0], j) + vu[1] * g(self.vn.d[1], j) + vu[2] * g(self.vn.d[2], j)
+            k, dl = self.nearest(self.ln, lu, lx, ly, s, active)
+            better = dv + dl > best
+            return j + 1, dr.select(better, dv + dl, best), dr.select(better, j, bj), dr.select(better, k, bk)
+
+        _, _, j, k = dr.while_loop((zero_u, self.Float(-1e30) if self.jit else -1e30, zero_u, zero_u), cond, body)
+        return k, j
+
+    # -- texel taps ------------------------------------------------------------------------------------
+
+    def taps(self, uv, level=None):
+        """Texel indices (into the concatenated mip levels) and weights under ``uv``."""
+        dr = self.dr
+        tu, tv = uv[0] * self.scale, uv[1] * self.scale
+        tu, tv = tu - dr.floor(tu), tv - dr.floor(tv)
+        if self.filter == "nearest":
+            h, w = self.t.level_shapes[0]
+            x = dr.minimum(dr.floor(tu * w), w - 1)
+            y = dr.minimum(dr.floor(tv * h), h - 1)
+            one = self.Float(1.0) if self.jit else 1.0
+            return [self._int(x + w * y)], [one]
+        if self.filter == "bilinear" or level is None:
+            return self._bilinear(tu, tv, 0, 1.0)
+        lev = dr.clip(level, 0.0, self.levels - 1.0)
+        l0 = dr.floor(lev)
+        frac = lev - l0
+        texels, weights = [], []
+        for which, share in ((0, 1.0 - frac), (1, frac)):
+            lv = dr.minimum(l0 + which, self.levels - 1.0)
+            t, w = self._bilinear_dynamic(tu, tv, lv, share)
+            texels += t
+            weights += w
+        return texels, weights
+
+    def _int(self, x):
+        return self.UInt(x) if self.jit else int(x)
+
+    def _bilinear(self, tu, tv, level, share):
+        dr = self.dr
+        h, w = self.t.level_shapes[level]
+        off = int(self.level_offset[level])
+        fu, fv = tu * w - 0.5, tv * h - 0.5
+        x0, y0 = dr.floor(fu), dr.floor(fv)
+        a, b = fu - x0, fv - y0
+        x0 = dr.select(x0 < 0, x0 + w, x0)
+        y0 = dr.select(y0 < 0, y0 + h, y0)
+        x1 = dr.select(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
+        y1 = dr.select(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
+        texels = [self._int(x + w * y + off) for y in (y0, y1) for x in (x0, x1)]
+        weights = [share * (1 - a) * (1 - b), share * a * (1 - b), share * (1 - a) * b, share * a * b]
+        return texels, weights
+
+    def _bilinear_dynamic(self, tu, tv, lv, share):
+        """Bilinear taps at a per-query mip level ``lv`` (a Float holding an integer)."""
+        dr, g = self.dr, self.g
+        shapes = np.array(self.t.level_shapes[: self.levels], dtype=np.float32)
+        if not hasattr(self, "_lv_tables"):
+            self._lv_tables = (self._f(shapes[:, 0]), self._f(shapes[:, 1]), self._f(self.level_offset[: self.levels]))
+        H, W, O = self._lv_tables
+        li = self._int(lv)
+        h, w, off = g(H, li), g(W, li), g(O, li)
+        fu, fv = tu * w - 0.5, tv * h - 0.5
+        x0, y0 = dr.floor(fu), dr.floor(fv)
+        a, b = fu - x0, fv - y0
+        x0 = dr.select(x0 < 0, x0 + w, x0)
+        y0 = dr.select(y0 < 0, y0 + h, y0)
+        x1 = dr.select(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
+        y1 = dr.select(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
+        texels = [self._int(x + w * y + off) for y in (y0, y1) for x in (x0, x1)]
+        weights = [share * (1 - a) * (1 - b), share * a * (1 - b), share * (1 - a) * b, share * a * b]
+        return texels, weights
+
+    # -- values ---------------------------------------------------------------------------------------
+
+    def channel_values(self, rows, weights, texels, tw, active=True):
+        """Per channel index ``sum_s w_s sum_t b_t <A[row_s], X[texel_t]>`` (model) or ``B`` entries (BTF)."""
+        dr, g = self.dr, self.g
+        out = {}
+        if not self.t.is_model:
+            N = self.t.n_rows
+            for i, P in self.planes.items():
+                acc = 0.0
+                for tx, b in zip(texels, tw):
+                    for r, w in zip(rows, weights):
+                        acc = acc + (b * w) * g(P, tx * N + r, active)
+                out[i] = acc
+            return out
+        if not self.jit:
+            for i, A in self.angular.items():
+                u = sum(float(w) * A[int(r)].astype(np.float64) for r, w in zip(rows, weights))
+                X = self.planes[i]
+                x = sum(float(b) * X[int(tx)].astype(np.float64) for tx, b in zip(texels, tw))
+                out[i] = float(np.dot(u, x)) if active else 0.0
+            return out
+        Arr4 = self.Array4f
+        q4 = self.t.r4 // 4
+        chans = list(self.angular)
+
+        def cond(k, *acc):
+            return active & (k < q4)
+
+        def body(k, *acc):
+            acc = list(acc)
+            for c, i in enumerate(chans):
+                u = Arr4(0)
+                for r, w in zip(rows, weights):
+                    u = dr.fma(Arr4(w), dr.gather(Arr4, self.angular[i], r * q4 + k, active), u)
+                x = Arr4(0)
+                for tx, b in zip(texels, tw):
+                    x = dr.fma(Arr4(b), dr.gather(Arr4, self.planes[i], tx * q4 + k, active), x)
+                acc[c] = acc[c] + dr.sum(u * x)
+            return (k + 1, *acc)
+
+        init = (self.UInt(0), *[self.Float(0.0) for _ in chans])
+        res = dr.while_loop(init, cond, body)
+        return dict(zip(chans, res[1:]))
+
+    def cosine(self, rows, weights, active=True):
+        """The light cosine of the rows (or its log), interpolated with the same weights."""
+        acc = 0.0
+        for r, w in zip(rows, weights):
+            acc = acc + w * self.g(self.cos_rows, r, active)
+        return acc
+
+    def smooth_values(self, light, view, texels, tw, active=True):
+        """Channel values and cosine of the smooth method: per view slot, the RBF rows of a smooth light
+        set (weights: the Gaussian kernel and affine tail of the query light) or its barycentric rows."""
+        dr, g = self.dr, self.g
+        vx, vy, _ = self.project(view)
+        lx, ly, _ = self.project(light)
+        lu = self._unit(light)
+        vi, vw, _ = self.locate(self.vb, vx, vy, 0, active)
+        chans = list(self.planes)
+        acc = {i: 0.0 for i in chans}
+        cos = 0.0
+        for a in range(3):
+            use = active & (vw[a] > 0) if self.jit else (active and vw[a] > 0)
+            s = g(self.view_set, vi[a], use)
+            cnt = g(self.sm_cnt, s, use)
+            smooth = use & (cnt > 0) if self.jit else (use and cnt > 0)
+            bary = use & ~smooth if self.jit else (use and not smooth)
+            # Barycentric light sets (too few lights, or leave-one-out preferred the blend).
+            li, lw, _ = self.locate(self.lb, lx, ly, s, bary)
+            rows = [g(self.row_table, vi[a] * self.lmax + li[b], bary) for b in range(3)]
+            ws = [dr.select(bary, vw[a] * lw[b], 0.0) for b in range(3)]
+            vals = self.channel_values(rows, ws, texels, tw, bary)
+            for i in chans:
+                acc[i] = acc[i] + dr.select(bary, vals[i], 0.0)
+            cos = cos + dr.select(bary, self.cosine(rows, ws, bary), 0.0)
+            # Smooth light sets: d kernel rows, then the 4 tail rows [1, x, y, z].
+            base, off, inv = g(self.sm_row, vi[a], smooth), g(self.sm_off, s, smooth), g(self.sm_inv, s, smooth)
+            total = cnt + 4
+            state = (self.UInt(0) if self.jit else 0, *[self.Float(0.0) if self.jit else 0.0 for _ in chans],
+                     self.Float(0.0) if self.jit else 0.0)
+
+            def cond(m, *st):
+                return smooth & (m < total) if self.jit else (smooth and m < total)
+
+            def body(m, *st, base=base, off=off, inv=inv, cnt=cnt, wa=vw[a]):
+                kern = m < cnt
+                d = off + dr.select(kern, m, 0)
+                dot = lu[0] * g(self.sm_dirs[0], d) + lu[1] * g(self.sm_dirs[1], d) + lu[2] * g(self.sm_dirs[2], d)
+                k_val = dr.exp(-dr.maximum(2.0 - 2.0 * dot, 0.0) * inv)
+                t = m - dr.select(kern, 0, cnt)
+                tail = dr.select(t == 0, 1.0, dr.select(t == 1, lu[0], dr.select(t == 2, lu[1], lu[2])))
+                w = wa * dr.select(kern, k_val, tail)
+                row = base + m
+                vals = self.channel_values([row], [w], texels, tw, smooth)
+                out = [st[c] + vals[i] for c, i in enumerate(chans)]
+                return (m + 1, *out, st[-1] + w * g(self.cos_rows, row))
+
+            res = dr.while_loop(state, cond, body)
+            for c, i in enumerate(chans):
+                acc[i] = acc[i] + dr.select(smooth, res[1 + c], 0.0)
+            cos = cos + dr.select(smooth, res[-1], 0.0)
+        return acc, cos
+
+    def decode(self, values):
+        """Linear RGB (r, g, b) of per-channel-index values, the colour model of the tables."""
+        dr = self.dr
+        x = [0.0 if i is None else values[i] for i in self.t.channel_index]
+        model = self.t.color_model
+        if model == "rgb":
+            return x
+        if model == "ubo2014":
+            ye = dr.exp(x[0])
+            x = [ye - self.t.eps, x[1] * ye, x[2] * ye]
+        M = self.t.decode_matrix
+        return [float(M[k, 0]) * x[0] + float(M[k, 1]) * x[1] + float(M[k, 2]) * x[2] for k in range(3)]
+
+    def eval(self, light, view, uv, cos_out, active=True, level=None):
+        """``f(light, view) * cos_out`` as linear RGB ``[r, g, b]`` (Floats of the variant).
+
+        Parameters
+        ----------
+        light, view : Vector3f
+            Directions in the sample frame (z > 0 where ``active``).
+        uv : Point2f
+        cos_out : Float
+            Cosine of Mitsuba's ``wo``.
+        level : Float, optional
+            Mip level (the ``mipmap`` filter); None: level 0.
+        """
+        dr = self.dr
+        texels, tw = self.taps(uv, level)
+        if self.smooth:
+            values, c = self.smooth_values(light, view, texels, tw, active)
+        else:
+            rows, weights = self.slots(light, view, active)
+            values = self.channel_values(rows, weights, texels, tw, active)
+            c = self.cosine(rows, weights, active) if self.t.cosine_included else None
+        rgb = self.decode(values)
+        if not self.t.cosine_included:
+            factor = cos_out
+        else:
+            c = dr.exp(c) if self.t.log_cosine else dr.maximum(c, 1e-6)
+            factor = cos_out / c
+        return [dr.select(active, v * factor, 0.0) for v in rgb]
+
+    # -- the lobe sampler -------------------------------------------------------------------------------
+
+    def _lobe_tables(self, lobes):
+        t = self.t
+        cdf, prob, area, off, cnt, has = [], [], [], [], [], []
+        at = 0
+        for j, c in enumerate(lobes.cdf):
+            off.append(at)
+            cnt.append(len(c))
+            has.append(1 if len(c) else 0)
+            if len(c):
+                s = t.view_light_set[j]
+                if not np.array_equal(lobes._tri[s].simplices, self.t.pairs.lights[s].triangles):
+                    raise RuntimeError("the lobe sampler's triangulation differs from the interpolator's")
+                cdf.append(c / c[-1])
+                prob.append(lobes.prob[j])
+                area.append(lobes._area_p[j])
+                at += len(c)
+        cat = (lambda x: np.concatenate(x)) if at else (lambda x: np.zeros(1))
+        self.lo_cdf, self.lo_prob, self.lo_area = self._f(cat(cdf)), self._f(cat(prob)), self._f(cat(area))
+        self.lo_off, self.lo_cnt, self.lo_has = self._u(off), self._u(cnt), self._u(has)
+        self.lo_max = int(max(cnt)) if cnt else 0
+        # Triangle vertices in the plane, per light set, indexed like the bank's triangles.
+        tri_off, pts = [], []
+        nt = 0
+        for gr, hemi in zip(t.lights, t.pairs.lights):
+            tri_off.append(nt)
+            nt += len(gr.vertices)
+            if len(gr.vertices):
+                pts.append(hemi.points[gr.vertices])  # (t, 3, 2)
+        P = np.concatenate(pts) if pts else np.zeros((1, 3, 2))
+        self.lo_pts = [[self._f(P[:, v, k]) for k in range(2)] for v in range(3)]
+        self.lo_tri_off = self._u(tri_off)
+
+    def _lobe_view(self, view, active):
+        vx, vy, _ = self.project(view)
+        j, _ = self.nearest(self.vn, self._unit(view), vx, vy, 0, active)
+        return j
+
+    def mix_of(self, j, active=True):
+        """Share of cosine samples: ``mix``, or 1 where the nearest view has no light triangles."""
+        has = self.g(self.lo_has, j, active)
+        return self.dr.select(has > 0, self.mix, 1.0)
+
+    def lobe_pdf(self, view, light, active=True):
+        """The mixture's density in solid angle of ``light`` given ``view``."""
+        dr, g = self.dr, self.g
+        cos = dr.maximum(light[2], 0.0) / np.pi
+        j = self._lobe_view(view, active)
+        mix = self.mix_of(j, active)
+        lx, ly, theta = self.project(light)
+        s = g(self.view_set, j, active)
+        t_local, found = self._located_triangle(lx, ly, s, active)
+        ok = active & found & (g(self.lo_has, j, active) > 0) if self.jit else (active and found and g(self.lo_has, j) > 0)
+        k = g(self.lo_off, j, ok) + t_local
+        a = g(self.lo_area, k, ok)
+        ok = ok & (a > 0) if self.jit else (ok and a > 0)
+        jac = dr.select(theta > 1e-8, theta / dr.select(theta > 1e-8, dr.sin(theta), 1.0), 1.0)
+        lobe = dr.select(ok, g(self.lo_prob, k, ok) / dr.select(ok, a, 1.0) * jac, 0.0)
+        return mix * cos + (1 - mix) * lobe
+
+    def _located_triangle(self, px, py, set_index, active):
+        """Index (local to its set) of the first grid-candidate triangle containing the point."""
+        dr, g = self.dr, self.g
+        bank = self.lb
+        zero_u = self.UInt(0) if self.jit else 0
+        false = self.mi.Bool(False) if self.jit else False
+        if not bank.has_tri:
+            return zero_u, false
+        cell = self._cell(px, py, set_index)
+        start, end = g(bank.tri_start, cell, active), g(bank.tri_start, cell + 1, active)
+
+        def cond(i, found, t):
+            return active & ~found & (i < end) if self.jit else (active and not found and i < end)
+
+        def body(i, found, t):
+            tri = g(bank.tri_items, i)
+            T = [g(a, tri) for a in bank.tf]
+            dx, dy = px - T[4], py - T[5]
+            c0, c1 = T[0] * dx + T[1] * dy, T[2] * dx + T[3] * dy
+            ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
+                (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
+            return i + 1, found | ok if self.jit else (found or ok), dr.select(ok, tri, t)
+
+        _, found, tri = dr.while_loop((start, false, zero_u), cond, body)
+        return tri - g(self.lo_tri_off, set_index, active), found
+
+    def lobe_sample(self, view, u1, u2, active=True):
+        """Draw a light: cosine-weighted with probability ``mix``, else from the nearest view's lobes.
+
+        Returns ``(light [x, y, z], pdf)``.
+        """
+        dr, g = self.dr, self.g
+        r, phi = dr.sqrt(u2[0]), 2 * np.pi * u2[1]
+        cx, cy, cz = r * dr.cos(phi), r * dr.sin(phi), dr.sqrt(dr.maximum(1 - u2[0], 0.0))
+        j = self._lobe_view(view, active)
+        mix = self.mix_of(j, active)
+        lobe = active & (u1 >= mix) if self.jit else (active and u1 >= mix)
+        u = dr.select(lobe, (u1 - mix) / dr.select(lobe, 1 - mix, 1.0), 0.0)
+        off, cnt = g(self.lo_off, j, lobe), g(self.lo_cnt, j, lobe)
+        # First triangle whose cumulative probability exceeds u (numpy.searchsorted side="right").
+        if self.jit:
+            # Past a view's own triangles the predicate is False: monotone over the longest table's range.
+            t = dr.binary_search(0, self.lo_max, lambda k: (k < cnt) & (g(self.lo_cdf, off + k, lobe & (k < cnt)) <= u))
+            t = dr.minimum(t, dr.maximum(cnt, 1) - 1)
+        else:
+            cdf = self.lo_cdf[off: off + cnt] if lobe else np.zeros(1)
+            t = min(int(np.searchsorted(cdf, u, side="right")), max(cnt, 1) - 1)
+        a, b = u2[0], u2[1]
+        fold = a + b > 1
+        a, b = dr.select(fold, 1 - a, a), dr.select(fold, 1 - b, b)
+        s = g(self.view_set, j, lobe)
+        k = g(self.lo_tri_off, s, lobe) + t
+        p = [[g(self.lo_pts[v][c], k, lobe) for c in range(2)] for v in range(3)]
+        px = p[0][0] + a * (p[1][0] - p[0][0]) + b * (p[2][0] - p[0][0])
+        py = p[0][1] + a * (p[1][1] - p[0][1]) + b * (p[2][1] - p[0][1])
+        theta = dr.sqrt(px * px + py * py)
+        sc = dr.select(theta > 0, dr.sin(theta) / dr.select(theta > 0, theta, 1.0), 1.0)
+        light = [dr.select(lobe, px * sc, cx), dr.select(lobe, py * sc, cy), dr.select(lobe, dr.cos(theta), cz)]
+        return light, self.lobe_pdf(view, light, active)
