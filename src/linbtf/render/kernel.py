@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .tables import GRID, TOL, KernelTables, _HALF
+from .tables import EXTENT, GRID, TOL, KernelTables
 
 __all__ = ["Kernel", "FILTERS"]
 
@@ -132,7 +132,7 @@ class Kernel:
         a = np.ascontiguousarray(a, dtype=np.uint32).ravel()
         return self.UInt(a) if self.jit else a.astype(np.int64)
 
-    def g(self, src, idx, active=True):
+    def _gather(self, src, idx, active=True):
         """``src[idx]`` (a gather in the JIT variants)."""
         if self.jit:
             return self.dr.gather(type(src), src, idx, active)
@@ -199,29 +199,34 @@ class Kernel:
         s = dr.select(r > 0, theta / dr.select(r > 0, r, 1.0), 0.0)
         return x * s, y * s, theta
 
-    def _cell(self, px, py, set_index):
+    def _cell(self, px, py, set_index, active):
+        """Grid cell of a plane point; 0 for inactive lanes (a NaN direction), so that every index derived
+        from it is in bounds and the lookups need no mask (unmasked gathers are several times faster)."""
         dr = self.dr
-        side = 2 * _HALF / GRID
-        ix = dr.clip(dr.floor((px + _HALF) / side), 0, GRID - 1)
-        iy = dr.clip(dr.floor((py + _HALF) / side), 0, GRID - 1)
+        side = 2 * EXTENT / GRID
+        ix = dr.clip(dr.floor((px + EXTENT) / side), 0, GRID - 1)
+        iy = dr.clip(dr.floor((py + EXTENT) / side), 0, GRID - 1)
         if self.jit:
-            return self.UInt(ix) + GRID * self.UInt(iy) + GRID * GRID * set_index
+            ok = active & dr.isfinite(px) & dr.isfinite(py)
+            return dr.select(ok, self.UInt(ix) + GRID * self.UInt(iy) + GRID * GRID * set_index, 0)
+        if not (active and np.isfinite(px) and np.isfinite(py)):
+            return 0
         return int(ix) + GRID * int(iy) + GRID * GRID * int(set_index)
 
-    def locate(self, bank, px, py, set_index, active=True, *, edges=True):
+    def locate(self, bank, px, py, set_index, active):
         """Barycentric indices (3, local to the set) and weights of a plane point in a set of a bank.
 
         Returns ``(i0, i1, i2), (w0, w1, w2), found`` (found: inside a triangle).
         """
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         zero_u = self.UInt(0) if self.jit else 0
         one, zero = self.Float(1.0) if self.jit else 1.0, self.Float(0.0) if self.jit else 0.0
         idx = [zero_u, zero_u, zero_u]
         w = [one, zero, zero]
         found = self.mi.Bool(False) if self.jit else False
-        cell = self._cell(px, py, set_index)
+        cell = self._cell(px, py, set_index, active)
         if bank.has_tri:
-            start, end = g(bank.tri_start, cell, active), g(bank.tri_start, cell + 1, active)
+            start, end = g(bank.tri_start, cell), g(bank.tri_start, cell + 1)
 
             def cond(i, found, t, b0, b1):
                 return active & ~found & (i < end) if self.jit else (active and not found and i < end)
@@ -242,11 +247,11 @@ class Kernel:
             total = b[0] + b[1] + b[2]
             total = dr.select(total > 0, total, 1.0)
             for k in range(3):
-                idx[k] = dr.select(found, g(bank.tv[k], tri, active & found if self.jit else found), idx[k])
+                idx[k] = dr.select(found, g(bank.tv[k], tri), idx[k])
                 w[k] = dr.select(found, b[k] / total, w[k])
-        if edges and bank.has_edge:
+        if bank.has_edge:
             miss = active & ~found if self.jit else (active and not found)
-            start, end = g(bank.e_start, cell, miss), g(bank.e_start, cell + 1, miss)
+            start, end = g(bank.e_start, cell), g(bank.e_start, cell + 1)
             big = 1e30
 
             def econd(i, best, e, te):
@@ -264,17 +269,17 @@ class Kernel:
 
             _, best, e, te = dr.while_loop((start, self.Float(big) if self.jit else big, zero_u, zero), econd, ebody)
             use = miss & (best < big) if self.jit else (miss and best < big)
-            idx[0] = dr.select(use, g(bank.ev[0], e, use), idx[0])
-            idx[1] = dr.select(use, g(bank.ev[1], e, use), idx[1])
+            idx[0] = dr.select(use, g(bank.ev[0], e), idx[0])
+            idx[1] = dr.select(use, g(bank.ev[1], e), idx[1])
             idx[2] = dr.select(use, zero_u, idx[2])
             w[0], w[1], w[2] = dr.select(use, 1.0 - te, w[0]), dr.select(use, te, w[1]), dr.select(use, 0.0, w[2])
         return idx, w, found
 
-    def nearest(self, bank, v, px, py, set_index, active=True):
+    def nearest(self, bank, v, px, py, set_index, active):
         """Local index of the direction of a set nearest to ``v`` (largest dot), and that dot."""
-        dr, g = self.dr, self.g
-        cell = self._cell(px, py, set_index)
-        start, end = g(bank.start, cell, active), g(bank.start, cell + 1, active)
+        dr, g = self.dr, self._gather
+        cell = self._cell(px, py, set_index, active)
+        start, end = g(bank.start, cell), g(bank.start, cell + 1)
         zero_u = self.UInt(0) if self.jit else 0
 
         def cond(i, best, k):
@@ -287,7 +292,7 @@ class Kernel:
             return i + 1, dr.select(better, dot, best), dr.select(better, j, k)
 
         _, best, k = dr.while_loop((start, self.Float(-1e30) if self.jit else -1e30, zero_u), cond, body)
-        return g(bank.local, k, active), best
+        return g(bank.local, k), best
 
     def _unit(self, v):
         dr = self.dr
@@ -296,9 +301,9 @@ class Kernel:
 
     # -- direction weights: a list of (row, weight) slots ------------------------------------------
 
-    def slots(self, light, view, active=True):
+    def slots(self, light, view, active):
         """Rows (of the angular tables) and weights for interpolate / nearest: lists of equal length."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         lx, ly, _ = self.project(light)
         vx, vy, _ = self.project(view)
         if self.t.method == "nearest":
@@ -310,7 +315,7 @@ class Kernel:
                 # Light sets that differ per view: the nearest pair is the best view's best light, over all views.
                 k, j = self._nearest_pair_scan(lu, vu, lx, ly, active)
             one = self.Float(1.0) if self.jit else 1.0
-            return [g(self.row_table, j * self.lmax + k, active)], [one]
+            return [g(self.row_table, j * self.lmax + k)], [one]
         vi, vw, _ = self.locate(self.vb, vx, vy, 0, active)
         rows, weights = [], []
         shared = None
@@ -319,16 +324,16 @@ class Kernel:
         for a in range(3):
             use = active & (vw[a] > 0) if self.jit else (active and vw[a] > 0)
             if shared is None:
-                li, lw, _ = self.locate(self.lb, lx, ly, g(self.view_set, vi[a], use), use)
+                li, lw, _ = self.locate(self.lb, lx, ly, g(self.view_set, vi[a]), use)
             else:
                 li, lw, _ = shared
             for b in range(3):
-                rows.append(g(self.row_table, vi[a] * self.lmax + li[b], use))
+                rows.append(g(self.row_table, vi[a] * self.lmax + li[b]))
                 weights.append(dr.select(use, vw[a] * lw[b], 0.0))
         return rows, weights
 
     def _nearest_pair_scan(self, lu, vu, lx, ly, active):
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         n_views = len(self.t.view_dirs)
         zero_u = self.UInt(0) if self.jit else 0
 
@@ -347,7 +352,7 @@ class Kernel:
 
     # -- texel taps ------------------------------------------------------------------------------------
 
-    def taps(self, uv, level=None):
+    def taps(self, uv, *, level=None):
         """Texel indices (into the concatenated mip levels) and weights under ``uv``."""
         dr = self.dr
         tu, tv = uv[0] * self.scale, uv[1] * self.scale
@@ -391,7 +396,7 @@ class Kernel:
 
     def _bilinear_dynamic(self, tu, tv, lv, share):
         """Bilinear taps at a per-query mip level ``lv`` (a Float holding an integer)."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         shapes = np.array(self.t.level_shapes[: self.levels], dtype=np.float32)
         if not hasattr(self, "_lv_tables"):
             self._lv_tables = (self._f(shapes[:, 0]), self._f(shapes[:, 1]), self._f(self.level_offset[: self.levels]))
@@ -411,17 +416,21 @@ class Kernel:
 
     # -- values ---------------------------------------------------------------------------------------
 
-    def channel_values(self, rows, weights, texels, tw, active=True):
+    def channel_values(self, rows, weights, texels, tw, active):
         """Per channel index ``sum_s w_s sum_t b_t <A[row_s], X[texel_t]>`` (model) or ``B`` entries (BTF)."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         out = {}
+        if self.jit:
+            # Unmasked gathers are several times faster than masked ones; inactive lanes read texel 0 (their
+            # rows are 0 already: masked lookups), so every index stays in bounds.
+            texels = [dr.select(active, tx, 0) for tx in texels]
         if not self.t.is_model:
             N = self.t.n_rows
             for i, P in self.planes.items():
                 acc = 0.0
                 for tx, b in zip(texels, tw):
                     for r, w in zip(rows, weights):
-                        acc = acc + (b * w) * g(P, tx * N + r, active)
+                        acc = acc + (b * w) * g(P, tx * N + r)
                 out[i] = acc
             return out
         if not self.jit:
@@ -443,10 +452,10 @@ class Kernel:
             for c, i in enumerate(chans):
                 u = Arr4(0)
                 for r, w in zip(rows, weights):
-                    u = dr.fma(Arr4(w), dr.gather(Arr4, self.angular[i], r * q4 + k, active), u)
+                    u = dr.fma(Arr4(w), dr.gather(Arr4, self.angular[i], r * q4 + k), u)
                 x = Arr4(0)
                 for tx, b in zip(texels, tw):
-                    x = dr.fma(Arr4(b), dr.gather(Arr4, self.planes[i], tx * q4 + k, active), x)
+                    x = dr.fma(Arr4(b), dr.gather(Arr4, self.planes[i], tx * q4 + k), x)
                 acc[c] = acc[c] + dr.sum(u * x)
             return (k + 1, *acc)
 
@@ -454,17 +463,17 @@ class Kernel:
         res = dr.while_loop(init, cond, body)
         return dict(zip(chans, res[1:]))
 
-    def cosine(self, rows, weights, active=True):
+    def cosine(self, rows, weights, active):
         """The light cosine of the rows (or its log), interpolated with the same weights."""
         acc = 0.0
         for r, w in zip(rows, weights):
-            acc = acc + w * self.g(self.cos_rows, r, active)
+            acc = acc + w * self._gather(self.cos_rows, r, active)
         return acc
 
-    def smooth_values(self, light, view, texels, tw, active=True):
+    def smooth_values(self, light, view, texels, tw, active):
         """Channel values and cosine of the smooth method: per view slot, the RBF rows of a smooth light
         set (weights: the Gaussian kernel and affine tail of the query light) or its barycentric rows."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         vx, vy, _ = self.project(view)
         lx, ly, _ = self.project(light)
         lu = self._unit(light)
@@ -527,7 +536,7 @@ class Kernel:
         M = self.t.decode_matrix
         return [float(M[k, 0]) * x[0] + float(M[k, 1]) * x[1] + float(M[k, 2]) * x[2] for k in range(3)]
 
-    def eval(self, light, view, uv, cos_out, active=True, level=None):
+    def eval(self, light, view, uv, cos_out, active, *, level=None):
         """``f(light, view) * cos_out`` as linear RGB ``[r, g, b]`` (Floats of the variant).
 
         Parameters
@@ -541,7 +550,7 @@ class Kernel:
             Mip level (the ``mipmap`` filter); None: level 0.
         """
         dr = self.dr
-        texels, tw = self.taps(uv, level)
+        texels, tw = self.taps(uv, level=level)
         if self.smooth:
             values, c = self.smooth_values(light, view, texels, tw, active)
         else:
@@ -569,7 +578,9 @@ class Kernel:
             if len(c):
                 s = t.view_light_set[j]
                 if not np.array_equal(lobes._tri[s].simplices, self.t.pairs.lights[s].triangles):
-                    raise RuntimeError("the lobe sampler's triangulation differs from the interpolator's")
+                    from .material import RenderError  # (material imports this module)
+
+                    raise RenderError("the lobe sampler's triangulation differs from the interpolator's")
                 cdf.append(c / c[-1])
                 prob.append(lobes.prob[j])
                 area.append(lobes._area_p[j])
@@ -595,14 +606,14 @@ class Kernel:
         j, _ = self.nearest(self.vn, self._unit(view), vx, vy, 0, active)
         return j
 
-    def mix_of(self, j, active=True):
+    def mix_of(self, j, active):
         """Share of cosine samples: ``mix``, or 1 where the nearest view has no light triangles."""
-        has = self.g(self.lo_has, j, active)
+        has = self._gather(self.lo_has, j, active)
         return self.dr.select(has > 0, self.mix, 1.0)
 
-    def lobe_pdf(self, view, light, active=True):
+    def lobe_pdf(self, view, light, active):
         """The mixture's density in solid angle of ``light`` given ``view``."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         cos = dr.maximum(light[2], 0.0) / np.pi
         j = self._lobe_view(view, active)
         mix = self.mix_of(j, active)
@@ -619,14 +630,14 @@ class Kernel:
 
     def _located_triangle(self, px, py, set_index, active):
         """Index (local to its set) of the first grid-candidate triangle containing the point."""
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         bank = self.lb
         zero_u = self.UInt(0) if self.jit else 0
         false = self.mi.Bool(False) if self.jit else False
         if not bank.has_tri:
             return zero_u, false
-        cell = self._cell(px, py, set_index)
-        start, end = g(bank.tri_start, cell, active), g(bank.tri_start, cell + 1, active)
+        cell = self._cell(px, py, set_index, active)
+        start, end = g(bank.tri_start, cell), g(bank.tri_start, cell + 1)
 
         def cond(i, found, t):
             return active & ~found & (i < end) if self.jit else (active and not found and i < end)
@@ -643,12 +654,12 @@ class Kernel:
         _, found, tri = dr.while_loop((start, false, zero_u), cond, body)
         return tri - g(self.lo_tri_off, set_index, active), found
 
-    def lobe_sample(self, view, u1, u2, active=True):
+    def lobe_sample(self, view, u1, u2, active):
         """Draw a light: cosine-weighted with probability ``mix``, else from the nearest view's lobes.
 
         Returns ``(light [x, y, z], pdf)``.
         """
-        dr, g = self.dr, self.g
+        dr, g = self.dr, self._gather
         r, phi = dr.sqrt(u2[0]), 2 * np.pi * u2[1]
         cx, cy, cz = r * dr.cos(phi), r * dr.sin(phi), dr.sqrt(dr.maximum(1 - u2[0], 0.0))
         j = self._lobe_view(view, active)

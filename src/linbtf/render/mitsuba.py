@@ -331,7 +331,7 @@ def _bsdf_class(mi, dr):
                 return dr.zeros(mi.Color3f)
             importance = ctx.mode == mi.TransportMode.Importance
             light, view = (si.wi, wo) if importance else (wo, si.wi)
-            rgb = self.kernel.eval(light, view, si.uv, mi.Frame3f.cos_theta(wo), ok, self._level(si))
+            rgb = self.kernel.eval(light, view, si.uv, mi.Frame3f.cos_theta(wo), ok, level=self._level(si))
             return mi.Color3f(rgb[0], rgb[1], rgb[2])
 
         def eval(self, ctx, si, wo, active=True):

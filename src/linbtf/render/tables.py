@@ -62,20 +62,20 @@ from ..color import COLOR_MODELS, EPS, YUV_TO_RGB
 from ..model import LinearModel
 from .directions import HemisphereInterpolator, pair_interpolator, project
 
-__all__ = ["GRID", "TOL", "LocateGrid", "NearestGrid", "KernelTables", "mip_pyramid"]
+__all__ = ["GRID", "TOL", "EXTENT", "segment_distance", "LocateGrid", "NearestGrid", "KernelTables", "mip_pyramid"]
 
 #: Cells per side of the lookup grids.
 GRID = 24
 #: Barycentric coordinates down to -TOL count as inside (float32 rounding on shared edges).
 TOL = 1e-6
-#: Half the side of the gridded square: queries above the horizon project to |p| < pi / 2.
-_HALF = np.pi / 2
+#: Half the side of the gridded square: directions above the horizon project to |p| < pi / 2.
+EXTENT = np.pi / 2
 
 
 def _cells(grid: int):
     """Cell centres (G*G, 2), half diagonal, cell side; cell index = ix + G * iy."""
-    side = 2 * _HALF / grid
-    c = -_HALF + side * (np.arange(grid) + 0.5)
+    side = 2 * EXTENT / grid
+    c = -EXTENT + side * (np.arange(grid) + 0.5)
     cx, cy = np.meshgrid(c, c, indexing="xy")
     return np.column_stack([cx.ravel(), cy.ravel()]), side * np.sqrt(0.5), side
 
@@ -88,7 +88,7 @@ def _csr(lists) -> tuple[np.ndarray, np.ndarray]:
     return start, items
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distances (q, e) of points p (q, 2) to segments a-b (e, 2)."""
     ab = b - a
     length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
@@ -115,7 +115,7 @@ class LocateGrid:
         CSR lists of candidate hull edges per cell.
     """
 
-    def __init__(self, hemi: HemisphereInterpolator, grid: int = GRID):
+    def __init__(self, hemi: HemisphereInterpolator, *, grid: int = GRID):
         self.grid = grid
         centres, half_diag, side = _cells(grid)
         pts = hemi.points
@@ -140,7 +140,7 @@ class LocateGrid:
         self.edges = hemi.hull.astype(np.int64)
         if len(self.edges):
             a, b = pts[self.edges[:, 0]], pts[self.edges[:, 1]]
-            d = _segment_distance(centres, a, b)
+            d = segment_distance(centres, a, b)
             near = d <= d.min(axis=1, keepdims=True) + 2 * half_diag + 1e-9
             self.edge_a, self.edge_ab = a, b - a
             self.edge_start, self.edge_items = _csr([np.flatnonzero(row) for row in near])
@@ -159,7 +159,7 @@ class NearestGrid:
         CSR lists of candidate directions per cell.
     """
 
-    def __init__(self, directions, grid: int = GRID):
+    def __init__(self, directions, *, grid: int = GRID):
         self.grid = grid
         d = np.asarray(directions, dtype=np.float64)
         self.directions = d / np.linalg.norm(d, axis=1, keepdims=True)

@@ -1,0 +1,238 @@
+"""The Dr.Jit kernel of the linbtf BSDF against the NumPy evaluation (its tables: test_render_tables.py).
+
+- the kernel (``llvm_ad_rgb`` and ``scalar_rgb``) equals
+  :meth:`linbtf.render.material.Material.eval` (the NumPy evaluation through
+  :func:`linbtf.render.evaluate`) to float32 at random directions and texture
+  coordinates, for every method, a model and a raw BTF, a tensor sampling and
+  one whose light sets differ per view; the lobe sampler's pdf and samples
+  equal the NumPy sampler's;
+- texel filtering: a constant texture is unchanged, a checkerboard tends to
+  its mean at coarse mip levels, level 0 with the nearest filter is the NumPy
+  evaluation's texel, bilinear taps are the bilinear blend of that texel's
+  neighbours;
+- :func:`register` changes no Dr.Jit flag.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.render.directions import pair_interpolator
+
+F32 = float(np.finfo(np.float32).eps)
+
+
+def _random_hemisphere(rng, q, zmin=0.02):
+    v = rng.normal(size=(q, 3))
+    v[:, 2] = np.abs(v[:, 2]) + zmin
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+# -- the kernel in Mitsuba's variants -------------------------------------------------------------------
+
+mitsuba = pytest.importorskip("mitsuba", reason="the kernel needs Mitsuba/Dr.Jit: pip install 'linbtf[mitsuba]'")
+from linbtf.render import mitsuba as lm  # noqa: E402  (after the skip: the module imports without Mitsuba too)
+
+LLVM = lm.llvm_library()
+needs_llvm = pytest.mark.skipif(
+    LLVM is None, reason="llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19); Dr.Jit crashes with LLVM 14/15")
+
+
+@pytest.fixture(scope="module")
+def leather():
+    s = linbtf.sampling.ubo2003()
+    btf = linbtf.synth.material("leather", 8, sampling=s, rng=3)
+    return btf, linbtf.fit(btf, 12)
+
+
+@pytest.fixture(scope="module")
+def turned():
+    """Light sets that differ per view (the Dome II turns): the kernel's per-view light lookup and scan."""
+    s = linbtf.sampling.dome2(turns=2)
+    btf = linbtf.synth.material("fabric", 4, sampling=s, rng=1)
+    return btf, linbtf.fit(btf, 6)
+
+
+def _run_eval(mi, kernel, light, view, uv, cos_out):
+    import drjit as dr
+
+    if dr.is_jit_v(mi.Float):
+        L = mi.Vector3f(light.T.astype(np.float32))
+        V = mi.Vector3f(view.T.astype(np.float32))
+        out = kernel.eval(L, V, mi.Point2f(uv.T.astype(np.float32)), mi.Float(cos_out.astype(np.float32)),
+                          mi.Bool(True))
+        return np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1)
+    return np.array([[float(c) for c in kernel.eval(mi.Vector3f(*light[i]), mi.Vector3f(*view[i]),
+                                                    mi.Point2f(*uv[i]), float(cos_out[i]), True)]
+                     for i in range(len(light))])
+
+
+#: The smooth rows G @ U carry the RBF cardinal functions' cancellation (sum |w_m| over the d + 4 rows
+#: reaches ~100 with the smallest ridge weight), so their float32 sums agree to ~100 float32 ulps of the peak.
+TOL = {"interpolate": 300 * F32, "nearest": 300 * F32, "smooth": 3000 * F32}
+
+
+def _agreement(mi, source, method, q, seed=0, **kw):
+    rng = np.random.default_rng(seed)
+    light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    uv = rng.uniform(-1.5, 2.5, size=(q, 2))  # wrapped by frac
+    mat = lm.Material(source, method=method, sampler="cosine", filter="nearest", scale=1.7, **kw)
+    want = mat.eval(light, view, uv, light[:, 2])
+    got = _run_eval(mi, lm.kernel_of(mi, mat), light, view, uv, light[:, 2])
+    return got, want, mat
+
+
+@needs_llvm
+@pytest.mark.parametrize("which", ["model", "btf"])
+@pytest.mark.parametrize("method", ["interpolate", "nearest", "smooth"])
+def test_jit_equals_numpy_at_random_directions(leather, which, method):
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    btf, model = leather
+    got, want, _ = _agreement(mi, model if which == "model" else btf, method, 3000)
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL[method] * scale)
+    # Negative control: a rank lower by one (model) or the other texel grid (transposed) is far off.
+    if which == "model":
+        other = lm.Material(model, rank=11, method=method, sampler="cosine", filter="nearest", scale=1.7)
+        rng = np.random.default_rng(0)
+        light, view = _random_hemisphere(rng, 3000), _random_hemisphere(rng, 3000)
+        uv = rng.uniform(-1.5, 2.5, size=(3000, 2))
+        assert np.abs(other.eval(light, view, uv, light[:, 2]) - got).max() > 30 * TOL[method] * scale
+
+
+@needs_llvm
+@pytest.mark.parametrize("method", ["interpolate", "nearest"])
+def test_jit_equals_numpy_with_light_sets_per_view(turned, method):
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    btf, model = turned
+    assert len(pair_interpolator(model.sampling).lights) > 1
+    for source in (model, btf):
+        got, want, _ = _agreement(mi, source, method, 1500, seed=4)
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL[method] * np.abs(want).max())
+
+
+@pytest.mark.parametrize("method", ["interpolate", "nearest", "smooth"])
+def test_jit_equals_numpy_in_scalar_rgb(leather, method):
+    mi = lm.import_mitsuba(variant="scalar_rgb")
+    btf, model = leather
+    for source in (model, btf):
+        got, want, _ = _agreement(mi, source, method, 40, seed=7)
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL[method] * np.abs(want).max())
+
+
+@needs_llvm
+def test_lobe_sampler_pdf_and_samples_equal_numpy(leather):
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    _, model = leather
+    mat = lm.Material(model)
+    k = lm.kernel_of(mi, mat)
+    rng = np.random.default_rng(5)
+    q = 4000
+    view, light = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    V, L = mi.Vector3f(view.T.astype(np.float32)), mi.Vector3f(light.T.astype(np.float32))
+    pdf = np.asarray(k.lobe_pdf(V, L, mi.Bool(True)), dtype=np.float64)
+    want = mat.pdf(view, light)
+    # A light within float32 rounding of a triangle edge may land in the neighbour (the pdf steps there).
+    close = np.abs(pdf - want) <= 1e-4 * want.max()
+    assert close.mean() > 0.995
+    u1, u2 = rng.random(q), rng.random((q, 2))
+    wl, wp = mat.sample(view, u1, u2)
+    out, p = k.lobe_sample(V, mi.Float(u1.astype(np.float32)), mi.Point2f(u2.T.astype(np.float32)), mi.Bool(True))
+    got = np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1)
+    same = np.linalg.norm(got - wl, axis=1) < 1e-4
+    assert same.mean() > 0.995
+    np.testing.assert_allclose(np.asarray(p)[same], wp[same], rtol=1e-3, atol=1e-6 * wp.max())
+    # Negative control: other uniforms give other lights.
+    assert (np.linalg.norm(got - mat.sample(view, rng.random(q), rng.random((q, 2)))[0], axis=1) < 1e-4).mean() < 0.5
+
+
+@needs_llvm
+def test_register_changes_no_drjit_flag():
+    import drjit as dr
+
+    before = {f: dr.flag(f) for f in (dr.JitFlag.SymbolicLoops, dr.JitFlag.SymbolicCalls)}
+    lm.import_mitsuba(variant="llvm_ad_rgb")
+    lm.register(mi=mitsuba)
+    assert {f: dr.flag(f) for f in before} == before
+    assert dr.flag(dr.JitFlag.SymbolicLoops) and dr.flag(dr.JitFlag.SymbolicCalls)
+
+
+# -- texel filtering ----------------------------------------------------------------------------------
+
+def _rgb_btf(texels: np.ndarray, sampling) -> linbtf.Btf:
+    """An rgb BTF whose every row is the texture ``texels`` (h, w, 3) times the light's cosine."""
+    h, w, _ = texels.shape
+    data = texels.reshape(h * w, 3).T[:, None, :] * sampling.light[None, :, 2, None]
+    return linbtf.Btf(np.ascontiguousarray(data, dtype=np.float32), sampling, (h, w), color_model="rgb",
+                      meta={"cosine_in_data": True})
+
+
+def _kernel_at(mi, source, filter, uv, level=None, scale=1.0):
+    import drjit as dr
+
+    mat = lm.Material(source, sampler="cosine", filter=filter, scale=scale)
+    k = lm.kernel_of(mi, mat)
+    q = len(uv)
+    light = np.tile([0.3, 0.2, 0.93], (q, 1))
+    light /= np.linalg.norm(light, axis=1, keepdims=True)
+    view = np.tile([0.0, 0.0, 1.0], (q, 1))
+    L, V = mi.Vector3f(light.T.astype(np.float32)), mi.Vector3f(view.T.astype(np.float32))
+    lev = None if level is None else mi.Float(np.full(q, level, dtype=np.float32))
+    assert dr.is_jit_v(mi.Float)
+    out = k.eval(L, V, mi.Point2f(uv.T.astype(np.float32)), L.z, mi.Bool(True), level=lev)
+    return np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1), mat, light, view
+
+
+@needs_llvm
+def test_filters_keep_a_constant_texture_and_average_a_checkerboard():
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    s = linbtf.sampling.ubo2003()
+    rng = np.random.default_rng(3)
+    uv = rng.random((2000, 2))
+    flat = _rgb_btf(np.full((8, 8, 3), 0.4), s)
+    for filt, level in (("nearest", None), ("bilinear", None), ("mipmap", 0.0), ("mipmap", 1.6), ("mipmap", 3.0)):
+        got, _, light, _ = _kernel_at(mi, flat, filt, uv, level)
+        np.testing.assert_allclose(got, np.broadcast_to(0.4 * light[:, 2, None], got.shape), rtol=50 * F32)
+    # A 16 x 16 board of 4 x 4-texel squares: mip level 2 (4 x 4 texels) still resolves the squares, level 3
+    # (2 x 2 texels, each 2 x 2 squares) is their mean, exactly; between, the trilinear blend halves the contrast.
+    checker = ((np.indices((16, 16)) // 4).sum(axis=0) % 2).astype(float)
+    colours = np.where(checker[..., None] > 0, [0.9, 0.2, 0.1], [0.1, 0.3, 0.7])
+    board = _rgb_btf(colours, s)
+    mean = colours.reshape(-1, 3).mean(axis=0)
+    contrast = np.abs(colours.reshape(-1, 3) - mean).max()
+    errs = {}
+    for level in (0.0, 1.0, 2.0, 2.5, 3.0, 4.0):
+        got, _, light, _ = _kernel_at(mi, board, "mipmap", uv, level)
+        errs[level] = np.abs(got / light[:, 2, None] - mean).max()
+    assert errs[3.0] < 50 * F32 and errs[4.0] < 50 * F32
+    assert min(errs[0.0], errs[1.0], errs[2.0]) > 0.9 * contrast
+    assert abs(errs[2.5] - 0.5 * errs[2.0]) < 0.05 * contrast
+    # Negative control: the bilinear filter at level 0 keeps the board's contrast.
+    got, _, light, _ = _kernel_at(mi, board, "bilinear", uv)
+    assert np.abs(got / light[:, 2, None] - mean).max() > 0.3
+
+
+@needs_llvm
+def test_mip_level_0_nearest_is_the_numpy_texel_and_bilinear_blends_neighbours(leather):
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    s = linbtf.sampling.ubo2003()
+    rng = np.random.default_rng(8)
+    tex = rng.random((8, 8, 3))
+    btf = _rgb_btf(tex, s)
+    uv = rng.random((1000, 2))
+    got, mat, light, view = _kernel_at(mi, btf, "nearest", uv, scale=1.3)
+    want = lm.Material(btf, sampler="cosine", filter="nearest", scale=1.3).eval(light, view, uv, light[:, 2])
+    np.testing.assert_allclose(got, want, rtol=0, atol=300 * F32 * want.max())
+    got, _, _, _ = _kernel_at(mi, btf, "mipmap", uv, level=0.0, scale=1.3)  # level 0 of the mip filter: bilinear
+    # Bilinear reference: texel centres at half-integers, wrapped.
+    t = (uv * 1.3) % 1.0
+    fu, fv = t[:, 0] * 8 - 0.5, t[:, 1] * 8 - 0.5
+    x0, y0 = np.floor(fu).astype(int), np.floor(fv).astype(int)
+    a, b = (fu - x0)[:, None], (fv - y0)[:, None]
+    T = lambda x, y: tex[y % 8, x % 8]  # noqa: E731
+    ref = ((1 - a) * (1 - b) * T(x0, y0) + a * (1 - b) * T(x0 + 1, y0) + (1 - a) * b * T(x0, y0 + 1)
+           + a * b * T(x0 + 1, y0 + 1)) * light[:, 2, None]
+    np.testing.assert_allclose(got, ref, rtol=0, atol=300 * F32 * ref.max())
+    assert np.abs(got - want).max() > 0.05  # bilinear is not nearest
