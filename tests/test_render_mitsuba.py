@@ -390,3 +390,62 @@ def test_a_ubo_btf_file_renders_as_its_model(model, tmp_path):
     want = lm.Material(model).eval(light, view, uv, light[:, 2])
     got = mat.eval(light, view, uv, light[:, 2])
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6 * float(np.abs(want).max()))
+
+
+# -- around the render: passes, progress, Ctrl-C, the scalar_rgb warning -----------------------------------
+
+def test_passes_split_the_samples():
+    assert scenes.passes(1) == [1]
+    assert scenes.passes(64) == [4] * 16
+    p = scenes.passes(37)
+    assert sum(p) == 37 and len(p) == 16 and max(p) - min(p) <= 1
+
+
+@needs_llvm
+def test_render_reports_progress_per_pass(model):
+    calls = []
+    rgb = scenes.render(model, scene="sphere", resolution=(8, 8), spp=5, variant="llvm_ad_rgb",
+                        progress=lambda done, total, s: calls.append((done, total)))
+    assert [c[0] for c in calls] == [1, 2, 3, 4, 5] and all(c[1] == 5 for c in calls)
+    assert rgb.shape == (8, 8, 3) and np.isfinite(rgb).all()
+
+
+@needs_llvm
+def test_ctrl_c_exits_130_and_writes_nothing(model, tmp_path, capsys, monkeypatch):
+    import signal
+
+    from linbtf.cli import main
+
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    path = tmp_path / "m.npz"
+    linbtf.io.write(path, model)
+    original = mi.render
+
+    def interrupted_render(*args, **kw):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C while Mitsuba renders a pass
+        return original(*args, **kw)
+
+    monkeypatch.setattr(mi, "render", interrupted_render)
+    out = tmp_path / "x.png"
+    assert main(["render", str(path), "-o", str(out), "--resolution", "8", "--spp", "4",
+                 "--variant", "llvm_ad_rgb"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "Traceback" not in err and "RuntimeError" not in err
+    assert not out.exists() and not list(tmp_path.glob("*.png*"))
+
+
+def test_scalar_rgb_warns_with_the_expected_time(model, tmp_path, capsys):
+    from linbtf.cli import main
+
+    path = tmp_path / "m.npz"
+    linbtf.io.write(path, model)
+    out = tmp_path / "s.png"
+    assert main(["render", str(path), "-o", str(out), "--resolution", "6", "--spp", "1",
+                 "--variant", "scalar_rgb"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: scalar_rgb" in err and "us each here: 6 x 6 x 1 spp takes about" in err
+    assert out.exists()
+    # -q: no warning.
+    assert main(["render", str(path), "-o", str(out), "--resolution", "6", "--spp", "1", "--variant",
+                 "scalar_rgb", "-q", "--force"]) == 0
+    assert "warning" not in capsys.readouterr().err

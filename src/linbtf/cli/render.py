@@ -29,12 +29,36 @@ def _resolution(text: str) -> tuple[int, int]:
     return (parts[0], parts[-1])
 
 
+#: Defaults of --resolution and --spp: with LLVM 19 (llvm_ad_rgb) and in scalar_rgb (a Python kernel per sample).
+DEFAULTS = {"jit": ("512", 64), "scalar": ("128", 16)}
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _progress(done: int, total: int, seconds: float) -> None:
+    left = seconds / done * (total - done)
+    end = "\n" if done == total else ""
+    print(f"\rrendering: {done}/{total} spp, {_duration(seconds)}, about {_duration(left)} left   ", end=end,
+          file=sys.stderr, flush=True)
+
+
 def _cmd_render(args) -> int:
     from ..render import scenes
-    from ..render.mitsuba import load_material
+    from ..render.mitsuba import llvm_library, load_material
 
     out = check_output(args.output, what="a rendering", suffixes=(".png", ".exr"), force=args.force,
                        inputs=[args.model, args.envmap])
+    variant = args.variant or ("llvm_ad_rgb" if llvm_library() else "scalar_rgb")
+    scalar = variant == "scalar_rgb"
+    res_default, spp_default = DEFAULTS["scalar" if scalar else "jit"]
+    args.resolution = res_default if args.resolution is None else args.resolution
+    args.spp = spp_default if args.spp is None else args.spp
     if args.spp < 1:
         raise ArgumentError(f"--spp must be >= 1, got {args.spp}")
     light = None if args.light.lower() == "none" else _angles(args.light, "--light")
@@ -46,12 +70,25 @@ def _cmd_render(args) -> int:
         # patch edge-on: an image of nothing.
         raise ArgumentError(f"--view {args.view!r}: a camera on the horizon sees the patch edge-on; theta must "
                             "be below 90 degrees")
+    resolution = _resolution(args.resolution)
     material = load_material(args.model, rank=args.rank, scale=args.scale, cosine=args.cosine, method=args.method,
-                             sampler=args.sampler)
+                             sampler=args.sampler, filter=args.filter)
+    talk = not (args.quiet or args.json)
+
+    def warn_scalar():
+        # After the scene has loaded (a bad option is reported alone), before the long wait.
+        per = scenes.estimate_seconds(material, variant=variant)
+        total = per * resolution[0] * resolution[1] * args.spp
+        why = "" if llvm_library() else " (LLVM 19 not found: apt-get install libllvm19 for llvm_ad_rgb)"
+        print(f"linbtf render: warning: scalar_rgb{why} evaluates the material one sample at a time, about "
+              f"{per * 1e6:.0f} us each here: {resolution[0]} x {resolution[1]} x {args.spp} spp takes about "
+              f"{_duration(total)}", file=sys.stderr)
+
     t0 = time.perf_counter()
     rgb = scenes.render(material, scene=args.scene, light=light, envmap=args.envmap, ambient=args.ambient,
-                        view=view, resolution=_resolution(args.resolution), spp=args.spp,
-                        max_depth=args.max_depth, seed=args.seed, variant=args.variant)
+                        view=view, resolution=resolution, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
+                        variant=variant, progress=_progress if talk and sys.stderr.isatty() else None,
+                        started=warn_scalar if scalar and talk else None)
     seconds = time.perf_counter() - t0
     scenes.write_image(out, rgb, exposure=args.exposure)
     import mitsuba as mi
@@ -69,7 +106,7 @@ def _cmd_render(args) -> int:
 def register(sub) -> None:
     """Add ``render`` to the ``linbtf`` sub-parsers."""
     from ..render.evaluate import METHODS
-    from ..render.mitsuba import COSINE_OPTIONS, RGB_VARIANTS, SAMPLERS
+    from ..render.mitsuba import COSINE_OPTIONS, FILTERS, RGB_VARIANTS, SAMPLERS
     from ..render.scenes import SCENES
 
     r = sub.add_parser("render", help="render a model or BTF with Mitsuba 3 on a sphere, cloth, cylinder or "
@@ -85,10 +122,12 @@ def register(sub) -> None:
     r.add_argument("--ambient", type=float, default=0.0, help="radiance of a constant environment (default 0)")
     r.add_argument("--view", default="0,0", metavar="THETA,PHI|X,Y,Z", help="patch scene: direction of the "
                    "orthographic camera, below the horizon's 90 degrees (default 0,0)")
-    r.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
-    r.add_argument("--resolution", default="512", help="W or W,H in pixels (default 512)")
+    r.add_argument("--spp", type=int, help="samples per pixel, rendered in up to 16 passes (default 64; 16 in "
+                   "scalar_rgb)")
+    r.add_argument("--resolution", help="W or W,H in pixels (default 512; 128 in scalar_rgb)")
     r.add_argument("--variant", choices=RGB_VARIANTS, help="Mitsuba variant (default llvm_ad_rgb where LLVM 19 "
-                   "is found, else scalar_rgb)")
+                   "is found, else scalar_rgb, with a warning of the expected time); Ctrl-C stops after the "
+                   "current pass, writes nothing and exits 130")
     r.add_argument("--rank", type=int, help="use the first RANK components of a model (default all)")
     r.add_argument("--scale", type=float, default=1.0, help="texture tiling: texel of frac(uv * SCALE) (default 1)")
     r.add_argument("--cosine", choices=COSINE_OPTIONS, default="auto", help="whether the data includes the "
@@ -96,6 +135,8 @@ def register(sub) -> None:
     r.add_argument("--method", choices=METHODS, default="interpolate",
                    help="direction interpolation: interpolate (barycentric), nearest, or smooth (the continuous "
                    "angular model, linbtf.render.angular) (default interpolate)")
+    r.add_argument("--filter", choices=FILTERS, default="bilinear", help="texel filter: bilinear (default), "
+                   "nearest, or mipmap (bilinear over mip levels of the coefficient planes, by the pixel footprint)")
     r.add_argument("--sampler", choices=SAMPLERS, default="lobes", help="BSDF sampling: a mixture with the "
                    "model's mean-ABRDF lobes (default) or cosine-weighted alone")
     r.add_argument("--max-depth", type=int, default=4, help="longest path (2: direct light only; default 4)")

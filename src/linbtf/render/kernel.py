@@ -132,6 +132,13 @@ class Kernel:
         a = np.ascontiguousarray(a, dtype=np.uint32).ravel()
         return self.UInt(a) if self.jit else a.astype(np.int64)
 
+    def _sel(self, cond, a, b):
+        """``dr.select`` in the JIT variants; a Python conditional in ``scalar_rgb`` (Dr.Jit's select
+        refuses a Python bool with two Python floats)."""
+        if self.jit:
+            return self.dr.select(cond, a, b)
+        return a if cond else b
+
     def _gather(self, src, idx, active=True):
         """``src[idx]`` (a gather in the JIT variants)."""
         if self.jit:
@@ -196,7 +203,7 @@ class Kernel:
         x, y, z = v[0] / n, v[1] / n, v[2] / n
         r = dr.sqrt(x * x + y * y)
         theta = dr.atan2(r, z)
-        s = dr.select(r > 0, theta / dr.select(r > 0, r, 1.0), 0.0)
+        s = self._sel(r > 0, theta / self._sel(r > 0, r, 1.0), 0.0)
         return x * s, y * s, theta
 
     def _cell(self, px, py, set_index, active):
@@ -208,7 +215,7 @@ class Kernel:
         iy = dr.clip(dr.floor((py + EXTENT) / side), 0, GRID - 1)
         if self.jit:
             ok = active & dr.isfinite(px) & dr.isfinite(py)
-            return dr.select(ok, self.UInt(ix) + GRID * self.UInt(iy) + GRID * GRID * set_index, 0)
+            return self._sel(ok, self.UInt(ix) + GRID * self.UInt(iy) + GRID * GRID * set_index, 0)
         if not (active and np.isfinite(px) and np.isfinite(py)):
             return 0
         return int(ix) + GRID * int(iy) + GRID * GRID * int(set_index)
@@ -239,16 +246,16 @@ class Kernel:
                 c1 = T[2] * dx + T[3] * dy
                 ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
                     (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
-                return (i + 1, found | ok if self.jit else (found or ok), dr.select(ok, tri, t),
-                        dr.select(ok, c0, b0), dr.select(ok, c1, b1))
+                return (i + 1, found | ok if self.jit else (found or ok), self._sel(ok, tri, t),
+                        self._sel(ok, c0, b0), self._sel(ok, c1, b1))
 
             _, found, tri, b0, b1 = dr.while_loop((start, found, zero_u, zero, zero), cond, body)
             b = [dr.maximum(b0, 0.0), dr.maximum(b1, 0.0), dr.maximum(1.0 - b0 - b1, 0.0)]
             total = b[0] + b[1] + b[2]
-            total = dr.select(total > 0, total, 1.0)
+            total = self._sel(total > 0, total, 1.0)
             for k in range(3):
-                idx[k] = dr.select(found, g(bank.tv[k], tri), idx[k])
-                w[k] = dr.select(found, b[k] / total, w[k])
+                idx[k] = self._sel(found, g(bank.tv[k], tri), idx[k])
+                w[k] = self._sel(found, b[k] / total, w[k])
         if bank.has_edge:
             miss = active & ~found if self.jit else (active and not found)
             start, end = g(bank.e_start, cell), g(bank.e_start, cell + 1)
@@ -265,14 +272,14 @@ class Kernel:
                 gx, gy = ax - tt * bx, ay - tt * by
                 d2 = gx * gx + gy * gy
                 better = d2 < best
-                return i + 1, dr.select(better, d2, best), dr.select(better, k, e), dr.select(better, tt, te)
+                return i + 1, self._sel(better, d2, best), self._sel(better, k, e), self._sel(better, tt, te)
 
             _, best, e, te = dr.while_loop((start, self.Float(big) if self.jit else big, zero_u, zero), econd, ebody)
             use = miss & (best < big) if self.jit else (miss and best < big)
-            idx[0] = dr.select(use, g(bank.ev[0], e), idx[0])
-            idx[1] = dr.select(use, g(bank.ev[1], e), idx[1])
-            idx[2] = dr.select(use, zero_u, idx[2])
-            w[0], w[1], w[2] = dr.select(use, 1.0 - te, w[0]), dr.select(use, te, w[1]), dr.select(use, 0.0, w[2])
+            idx[0] = self._sel(use, g(bank.ev[0], e), idx[0])
+            idx[1] = self._sel(use, g(bank.ev[1], e), idx[1])
+            idx[2] = self._sel(use, zero_u, idx[2])
+            w[0], w[1], w[2] = self._sel(use, 1.0 - te, w[0]), self._sel(use, te, w[1]), self._sel(use, 0.0, w[2])
         return idx, w, found
 
     def nearest(self, bank, v, px, py, set_index, active):
@@ -289,7 +296,7 @@ class Kernel:
             j = g(bank.items, i)
             dot = v[0] * g(bank.d[0], j) + v[1] * g(bank.d[1], j) + v[2] * g(bank.d[2], j)
             better = dot > best
-            return i + 1, dr.select(better, dot, best), dr.select(better, j, k)
+            return i + 1, self._sel(better, dot, best), self._sel(better, j, k)
 
         _, best, k = dr.while_loop((start, self.Float(-1e30) if self.jit else -1e30, zero_u), cond, body)
         return g(bank.local, k), best
@@ -329,7 +336,7 @@ class Kernel:
                 li, lw, _ = shared
             for b in range(3):
                 rows.append(g(self.row_table, vi[a] * self.lmax + li[b]))
-                weights.append(dr.select(use, vw[a] * lw[b], 0.0))
+                weights.append(self._sel(use, vw[a] * lw[b], 0.0))
         return rows, weights
 
     def _nearest_pair_scan(self, lu, vu, lx, ly, active):
@@ -345,7 +352,7 @@ class Kernel:
             dv = vu[0] * g(self.vn.d[0], j) + vu[1] * g(self.vn.d[1], j) + vu[2] * g(self.vn.d[2], j)
             k, dl = self.nearest(self.ln, lu, lx, ly, s, active)
             better = dv + dl > best
-            return j + 1, dr.select(better, dv + dl, best), dr.select(better, j, bj), dr.select(better, k, bk)
+            return j + 1, self._sel(better, dv + dl, best), self._sel(better, j, bj), self._sel(better, k, bk)
 
         _, _, j, k = dr.while_loop((zero_u, self.Float(-1e30) if self.jit else -1e30, zero_u, zero_u), cond, body)
         return k, j
@@ -386,10 +393,10 @@ class Kernel:
         fu, fv = tu * w - 0.5, tv * h - 0.5
         x0, y0 = dr.floor(fu), dr.floor(fv)
         a, b = fu - x0, fv - y0
-        x0 = dr.select(x0 < 0, x0 + w, x0)
-        y0 = dr.select(y0 < 0, y0 + h, y0)
-        x1 = dr.select(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
-        y1 = dr.select(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
+        x0 = self._sel(x0 < 0, x0 + w, x0)
+        y0 = self._sel(y0 < 0, y0 + h, y0)
+        x1 = self._sel(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
+        y1 = self._sel(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
         texels = [self._int(x + w * y + off) for y in (y0, y1) for x in (x0, x1)]
         weights = [share * (1 - a) * (1 - b), share * a * (1 - b), share * (1 - a) * b, share * a * b]
         return texels, weights
@@ -406,10 +413,10 @@ class Kernel:
         fu, fv = tu * w - 0.5, tv * h - 0.5
         x0, y0 = dr.floor(fu), dr.floor(fv)
         a, b = fu - x0, fv - y0
-        x0 = dr.select(x0 < 0, x0 + w, x0)
-        y0 = dr.select(y0 < 0, y0 + h, y0)
-        x1 = dr.select(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
-        y1 = dr.select(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
+        x0 = self._sel(x0 < 0, x0 + w, x0)
+        y0 = self._sel(y0 < 0, y0 + h, y0)
+        x1 = self._sel(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
+        y1 = self._sel(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
         texels = [self._int(x + w * y + off) for y in (y0, y1) for x in (x0, x1)]
         weights = [share * (1 - a) * (1 - b), share * a * (1 - b), share * (1 - a) * b, share * a * b]
         return texels, weights
@@ -423,7 +430,7 @@ class Kernel:
         if self.jit:
             # Unmasked gathers are several times faster than masked ones; inactive lanes read texel 0 (their
             # rows are 0 already: masked lookups), so every index stays in bounds.
-            texels = [dr.select(active, tx, 0) for tx in texels]
+            texels = [self._sel(active, tx, 0) for tx in texels]
         if not self.t.is_model:
             N = self.t.n_rows
             for i, P in self.planes.items():
@@ -490,11 +497,11 @@ class Kernel:
             # Barycentric light sets (too few lights, or leave-one-out preferred the blend).
             li, lw, _ = self.locate(self.lb, lx, ly, s, bary)
             rows = [g(self.row_table, vi[a] * self.lmax + li[b], bary) for b in range(3)]
-            ws = [dr.select(bary, vw[a] * lw[b], 0.0) for b in range(3)]
+            ws = [self._sel(bary, vw[a] * lw[b], 0.0) for b in range(3)]
             vals = self.channel_values(rows, ws, texels, tw, bary)
             for i in chans:
-                acc[i] = acc[i] + dr.select(bary, vals[i], 0.0)
-            cos = cos + dr.select(bary, self.cosine(rows, ws, bary), 0.0)
+                acc[i] = acc[i] + self._sel(bary, vals[i], 0.0)
+            cos = cos + self._sel(bary, self.cosine(rows, ws, bary), 0.0)
             # Smooth light sets: d kernel rows, then the 4 tail rows [1, x, y, z].
             base, off, inv = g(self.sm_row, vi[a], smooth), g(self.sm_off, s, smooth), g(self.sm_inv, s, smooth)
             total = cnt + 4
@@ -506,12 +513,12 @@ class Kernel:
 
             def body(m, *st, base=base, off=off, inv=inv, cnt=cnt, wa=vw[a]):
                 kern = m < cnt
-                d = off + dr.select(kern, m, 0)
+                d = off + self._sel(kern, m, 0)
                 dot = lu[0] * g(self.sm_dirs[0], d) + lu[1] * g(self.sm_dirs[1], d) + lu[2] * g(self.sm_dirs[2], d)
                 k_val = dr.exp(-dr.maximum(2.0 - 2.0 * dot, 0.0) * inv)
-                t = m - dr.select(kern, 0, cnt)
-                tail = dr.select(t == 0, 1.0, dr.select(t == 1, lu[0], dr.select(t == 2, lu[1], lu[2])))
-                w = wa * dr.select(kern, k_val, tail)
+                t = m - self._sel(kern, 0, cnt)
+                tail = self._sel(t == 0, 1.0, self._sel(t == 1, lu[0], self._sel(t == 2, lu[1], lu[2])))
+                w = wa * self._sel(kern, k_val, tail)
                 row = base + m
                 vals = self.channel_values([row], [w], texels, tw, smooth)
                 out = [st[c] + vals[i] for c, i in enumerate(chans)]
@@ -519,8 +526,8 @@ class Kernel:
 
             res = dr.while_loop(state, cond, body)
             for c, i in enumerate(chans):
-                acc[i] = acc[i] + dr.select(smooth, res[1 + c], 0.0)
-            cos = cos + dr.select(smooth, res[-1], 0.0)
+                acc[i] = acc[i] + self._sel(smooth, res[1 + c], 0.0)
+            cos = cos + self._sel(smooth, res[-1], 0.0)
         return acc, cos
 
     def decode(self, values):
@@ -563,7 +570,7 @@ class Kernel:
         else:
             c = dr.exp(c) if self.t.log_cosine else dr.maximum(c, 1e-6)
             factor = cos_out / c
-        return [dr.select(active, v * factor, 0.0) for v in rgb]
+        return [self._sel(active, v * factor, 0.0) for v in rgb]
 
     # -- the lobe sampler -------------------------------------------------------------------------------
 
@@ -609,7 +616,7 @@ class Kernel:
     def mix_of(self, j, active):
         """Share of cosine samples: ``mix``, or 1 where the nearest view has no light triangles."""
         has = self._gather(self.lo_has, j, active)
-        return self.dr.select(has > 0, self.mix, 1.0)
+        return self._sel(has > 0, self.mix, 1.0)
 
     def lobe_pdf(self, view, light, active):
         """The mixture's density in solid angle of ``light`` given ``view``."""
@@ -624,8 +631,8 @@ class Kernel:
         k = g(self.lo_off, j, ok) + t_local
         a = g(self.lo_area, k, ok)
         ok = ok & (a > 0) if self.jit else (ok and a > 0)
-        jac = dr.select(theta > 1e-8, theta / dr.select(theta > 1e-8, dr.sin(theta), 1.0), 1.0)
-        lobe = dr.select(ok, g(self.lo_prob, k, ok) / dr.select(ok, a, 1.0) * jac, 0.0)
+        jac = self._sel(theta > 1e-8, theta / self._sel(theta > 1e-8, dr.sin(theta), 1.0), 1.0)
+        lobe = self._sel(ok, g(self.lo_prob, k, ok) / self._sel(ok, a, 1.0) * jac, 0.0)
         return mix * cos + (1 - mix) * lobe
 
     def _located_triangle(self, px, py, set_index, active):
@@ -649,7 +656,7 @@ class Kernel:
             c0, c1 = T[0] * dx + T[1] * dy, T[2] * dx + T[3] * dy
             ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
                 (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
-            return i + 1, found | ok if self.jit else (found or ok), dr.select(ok, tri, t)
+            return i + 1, found | ok if self.jit else (found or ok), self._sel(ok, tri, t)
 
         _, found, tri = dr.while_loop((start, false, zero_u), cond, body)
         return tri - g(self.lo_tri_off, set_index, active), found
@@ -665,7 +672,7 @@ class Kernel:
         j = self._lobe_view(view, active)
         mix = self.mix_of(j, active)
         lobe = active & (u1 >= mix) if self.jit else (active and u1 >= mix)
-        u = dr.select(lobe, (u1 - mix) / dr.select(lobe, 1 - mix, 1.0), 0.0)
+        u = self._sel(lobe, (u1 - mix) / self._sel(lobe, 1 - mix, 1.0), 0.0)
         off, cnt = g(self.lo_off, j, lobe), g(self.lo_cnt, j, lobe)
         # First triangle whose cumulative probability exceeds u (numpy.searchsorted side="right").
         if self.jit:
@@ -677,13 +684,13 @@ class Kernel:
             t = min(int(np.searchsorted(cdf, u, side="right")), max(cnt, 1) - 1)
         a, b = u2[0], u2[1]
         fold = a + b > 1
-        a, b = dr.select(fold, 1 - a, a), dr.select(fold, 1 - b, b)
+        a, b = self._sel(fold, 1 - a, a), self._sel(fold, 1 - b, b)
         s = g(self.view_set, j, lobe)
         k = g(self.lo_tri_off, s, lobe) + t
         p = [[g(self.lo_pts[v][c], k, lobe) for c in range(2)] for v in range(3)]
         px = p[0][0] + a * (p[1][0] - p[0][0]) + b * (p[2][0] - p[0][0])
         py = p[0][1] + a * (p[1][1] - p[0][1]) + b * (p[2][1] - p[0][1])
         theta = dr.sqrt(px * px + py * py)
-        sc = dr.select(theta > 0, dr.sin(theta) / dr.select(theta > 0, theta, 1.0), 1.0)
-        light = [dr.select(lobe, px * sc, cx), dr.select(lobe, py * sc, cy), dr.select(lobe, dr.cos(theta), cz)]
+        sc = self._sel(theta > 0, dr.sin(theta) / self._sel(theta > 0, theta, 1.0), 1.0)
+        light = [self._sel(lobe, px * sc, cx), self._sel(lobe, py * sc, cy), self._sel(lobe, dr.cos(theta), cz)]
         return light, self.lobe_pdf(view, light, active)

@@ -180,9 +180,51 @@ def _cloth(mi, bsdf: dict):
     return mesh
 
 
+#: Most passes a render is split into (progress and Ctrl-C are handled between passes).
+MAX_PASSES = 16
+
+
+def passes(spp: int, *, max_passes: int = MAX_PASSES) -> list[int]:
+    """Samples per pixel of each pass of a render of ``spp`` samples: as even as possible, at most ``max_passes``."""
+    k = max(1, min(int(spp), int(max_passes)))
+    base, extra = divmod(int(spp), k)
+    return [base + (1 if i < extra else 0) for i in range(k)]
+
+
+class _DeferredInterrupt:
+    """Ctrl-C during a render sets a flag instead of raising inside Mitsuba's C++ (where it would surface as
+    a RuntimeError from Dr.Jit); the render loop raises KeyboardInterrupt between passes."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        import signal
+
+        self.requested = True
+        if self._old is not None:  # a second Ctrl-C is not deferred
+            signal.signal(signal.SIGINT, self._old)
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
 def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, ambient: float = 0.0,
            view=(0.0, 0.0), resolution=(512, 512), spp: int = 64, max_depth: int = 4, seed: int = 0,
-           variant: str | None = None, **material_options) -> np.ndarray:
+           variant: str | None = None, progress=None, started=None, **material_options) -> np.ndarray:
     """Render a material in a built-in scene.
 
     Parameters
@@ -193,14 +235,26 @@ def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, 
         As :func:`scene_dict`.
     variant : str, optional
         Mitsuba variant (:func:`~linbtf.render.mitsuba.import_mitsuba`'s default).
+    progress : callable, optional
+        ``progress(done_spp, spp, seconds)``, called after each pass.
+    started : callable, optional
+        Called without arguments once the scene has loaded, before the first pass.
     **material_options
-        ``rank``, ``scale``, ``cosine``, ``method`` of the BSDF.
+        ``rank``, ``scale``, ``cosine``, ``method``, ``sampler``, ``filter`` of the BSDF.
 
     Returns
     -------
     ndarray, shape (height, width, 3), float32
-        Linear RGB radiance.
+        Linear RGB radiance: the mean of the passes (:func:`passes`, seeds
+        ``seed``, ``seed + 1``, ...), weighted by their samples.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        After the pass during which Ctrl-C was pressed.
     """
+    import time
+
     mi = import_mitsuba(variant=variant)
     d = scene_dict(mi, bsdf_dict(material, **material_options), scene=scene, light=light, envmap=envmap,
                    ambient=ambient, view=view, resolution=resolution, spp=spp, max_depth=max_depth, seed=seed)
@@ -210,7 +264,35 @@ def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, 
         raise
     except Exception as exc:  # Mitsuba reports a bad file or option as RuntimeError
         raise RenderError(f"Mitsuba cannot load the scene: {str(exc).splitlines()[-1]}") from None
-    return np.asarray(mi.render(sc, spp=int(spp), seed=int(seed)), dtype=np.float32)
+    if started is not None:
+        started()
+    t0 = time.perf_counter()
+    acc, done = None, 0
+    with _DeferredInterrupt() as interrupt:
+        for i, n in enumerate(passes(spp)):
+            img = np.asarray(mi.render(sc, spp=int(n), seed=int(seed) + i), dtype=np.float64)
+            acc = img * n if acc is None else acc + img * n
+            done += n
+            if interrupt.requested:
+                raise KeyboardInterrupt
+            if progress is not None:
+                progress(done, int(spp), time.perf_counter() - t0)
+    return (acc / done).astype(np.float32)
+
+
+def estimate_seconds(material, *, variant: str | None = None, **material_options) -> float:
+    """Seconds per sample of a material, from a 16 x 16, 1 spp pilot render of the sphere (kernel build and
+    compilation excluded: a second render is timed)."""
+    import time
+
+    mi = import_mitsuba(variant=variant)
+    d = scene_dict(mi, bsdf_dict(material, **material_options), scene="sphere", resolution=(16, 16), spp=1,
+                   max_depth=4)
+    sc = mi.load_dict(d)
+    np.asarray(mi.render(sc, spp=1))
+    t = time.perf_counter()
+    np.asarray(mi.render(sc, spp=1, seed=1))
+    return (time.perf_counter() - t) / 256
 
 
 def write_image(path, rgb, *, exposure: float | None = None) -> Path:
