@@ -450,6 +450,13 @@ class Kernel:
         Arr4 = self.Array4f
         q4 = self.t.r4 // 4
         chans = list(self.angular)
+        # Loop invariants: the rows' and texels' first packet, and the weights as 4-wide splats.
+        row0 = [r * q4 for r in rows]
+        tex0 = [tx * q4 for tx in texels]
+        w4 = [Arr4(w) for w in weights]
+        b4 = [Arr4(b) for b in tw]
+        # Two packets (8 coefficients) per iteration where the padded rank allows: half the loop overhead.
+        step = 2 if q4 % 2 == 0 else 1
 
         def cond(k, *acc):
             return active & (k < q4)
@@ -457,18 +464,19 @@ class Kernel:
         def body(k, *acc):
             acc = list(acc)
             for c, i in enumerate(chans):
-                u = Arr4(0)
-                for r, w in zip(rows, weights):
-                    u = dr.fma(Arr4(w), dr.gather(Arr4, self.angular[i], r * q4 + k), u)
-                x = Arr4(0)
-                for tx, b in zip(texels, tw):
-                    x = dr.fma(Arr4(b), dr.gather(Arr4, self.planes[i], tx * q4 + k), x)
-                acc[c] = acc[c] + dr.sum(u * x)
-            return (k + 1, *acc)
+                for j in range(step):
+                    u = Arr4(0)
+                    for r0, w in zip(row0, w4):
+                        u = dr.fma(w, dr.gather(Arr4, self.angular[i], r0 + k + j), u)
+                    x = Arr4(0)
+                    for t0, b in zip(tex0, b4):
+                        x = dr.fma(b, dr.gather(Arr4, self.planes[i], t0 + k + j), x)
+                    acc[c] = dr.fma(u, x, acc[c])
+            return (k + step, *acc)
 
-        init = (self.UInt(0), *[self.Float(0.0) for _ in chans])
+        init = (self.UInt(0), *[Arr4(0) for _ in chans])
         res = dr.while_loop(init, cond, body)
-        return dict(zip(chans, res[1:]))
+        return {i: dr.sum(a) for i, a in zip(chans, res[1:])}
 
     def cosine(self, rows, weights, active):
         """The light cosine of the rows (or its log), interpolated with the same weights."""
