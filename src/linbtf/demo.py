@@ -346,7 +346,12 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
                    "interpolation and colour decoding) on a sphere and a hanging cloth; "
                    "linbtf render MODEL -o IMAGE renders any model.")
     try:
-        info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())))
+        from .render.mitsuba import llvm_library
+
+        # With LLVM 19 the kernel renders 256 px at 16 spp in seconds: the texture is recognisable (scale 2 on a
+        # 32-texel material: ~4 px a texel); scalar_rgb keeps the small default.
+        size = {"resolution": 256, "spp": 16, "scale": 2.0} if llvm_library() else {}
+        info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())), **size)
     except RenderError as exc:  # Mitsuba is an optional extra
         report.paragraph(f"Not rendered: {exc}.", css="note")
         return {"skipped": str(exc)}
