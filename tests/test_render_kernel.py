@@ -236,3 +236,30 @@ def test_mip_level_0_nearest_is_the_numpy_texel_and_bilinear_blends_neighbours(l
            + a * b * T(x0 + 1, y0 + 1)) * light[:, 2, None]
     np.testing.assert_allclose(got, ref, rtol=0, atol=300 * F32 * ref.max())
     assert np.abs(got - want).max() > 0.05  # bilinear is not nearest
+
+
+@needs_llvm
+def test_a_distant_checkerboard_renders_as_its_mean_with_mipmaps():
+    """Tiled 40 times on a 24 px sphere a 16 x 16 board is far below a pixel: the mip filter renders the
+    board's mean colour (as a constant texture of that colour), bilinear aliases."""
+    from linbtf.render import scenes
+
+    s = linbtf.sampling.ubo2003()
+    checker = ((np.indices((16, 16)) // 4).sum(axis=0) % 2).astype(float)
+    colours = np.where(checker[..., None] > 0, [0.9, 0.2, 0.1], [0.1, 0.3, 0.7])
+    board = _rgb_btf(colours, s)
+    flat = _rgb_btf(np.broadcast_to(colours.reshape(-1, 3).mean(axis=0), colours.shape), s)
+
+    def image(source, filt):
+        return scenes.render(source, scene="sphere", resolution=(24, 24), spp=2, max_depth=2, variant="llvm_ad_rgb",
+                             filter=filt, scale=40.0, sampler="cosine")
+
+    ref = image(flat, "mipmap")
+    lit = ref.mean(axis=2) > 0.05 * ref.max()
+    centre = np.zeros_like(lit)
+    centre[6:18, 6:18] = True  # facing the camera: the footprint model's foreshortening is mild there
+    sel = lit & centre
+    assert sel.sum() > 50
+    mip = np.abs(image(board, "mipmap") - ref)[sel].mean() / ref[sel].mean()
+    bil = np.abs(image(board, "bilinear") - ref)[sel].mean() / ref[sel].mean()
+    assert mip < 0.1 and bil > 3 * mip, (mip, bil)

@@ -310,11 +310,18 @@ def _bsdf_class(mi, dr):
             mi.BSDF.__init__(self, props)
             self.material = _material_from_props(props)
             self.kernel = kernel_of(mi, self.material)
+            self.pixel_angle = float(props["pixel_angle"]) if "pixel_angle" in props else 0.0
+            self.pixel_size = float(props["pixel_size"]) if "pixel_size" in props else 0.0
             self.m_flags = flags
             self.m_components = [flags]
 
         def _level(self, si):
-            """Mip level: log2 of the texel footprint of the pixel (``mipmap`` filter), else None."""
+            """Mip level: log2 of the pixel's footprint in texels (``mipmap`` filter), else None.
+
+            From the ray differentials where the integrator gives them (``si.duv_dx``, ``si.duv_dy``), and
+            from the camera's ``pixel_size + distance * pixel_angle`` (set by linbtf.render.scenes) over
+            ``|dp/du|``, ``|dp/dv|``, stretched by 1 / cos of the view: the larger of the two.
+            """
             if self.material.filter != "mipmap":
                 return None
             h, w = self.material.shape
@@ -322,6 +329,12 @@ def _bsdf_class(mi, dr):
             fx = dr.maximum(dr.abs(si.duv_dx.x) * w, dr.abs(si.duv_dx.y) * h) * s
             fy = dr.maximum(dr.abs(si.duv_dy.x) * w, dr.abs(si.duv_dy.y) * h) * s
             f = dr.maximum(fx, fy)
+            if self.pixel_angle > 0 or self.pixel_size > 0:
+                world = (self.pixel_size + si.t * self.pixel_angle) / dr.maximum(dr.abs(mi.Frame3f.cos_theta(si.wi)),
+                                                                                0.1)
+                fu = world / dr.maximum(dr.norm(si.dp_du), 1e-12) * w * s
+                fv = world / dr.maximum(dr.norm(si.dp_dv), 1e-12) * h * s
+                f = dr.maximum(f, dr.maximum(fu, fv))
             return dr.select(f > 1.0, dr.log2(dr.maximum(f, 1.0)), 0.0)
 
         def _eval(self, ctx, si, wo, active):

@@ -128,6 +128,14 @@ def scene_dict(mi, bsdf: dict, *, scene: str = "sphere", light=(45.0, 30.0), env
     sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": int(max_depth), "hide_emitters": True}}
     aspect = width / height
+    if bsdf.get("type") == "linbtf":
+        # The pixel footprint of the camera for the mip filter (Mitsuba's path tracer gives the BSDF no ray
+        # differentials): world size pixel_size + distance * pixel_angle.
+        if scene == "patch":
+            bsdf = dict(bsdf, pixel_size=2.0 * max(aspect, 1 / aspect) / max(width, height), pixel_angle=0.0)
+        else:
+            fov = 30 if scene != "cloth" else 26
+            bsdf = dict(bsdf, pixel_size=0.0, pixel_angle=float(np.radians(fov)) / min(width, height))
     if scene == "patch":
         v = direction(*view)
         # Image up = +y as in the other scenes (x right, z towards the camera): the sample frame is
