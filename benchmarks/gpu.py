@@ -19,6 +19,11 @@ On the CUDA device torch sees (``--device``, default ``cuda``):
    and fitted at rank 512 channel by channel with
    ``backend="torch-cuda"`` (target: under a minute in all).
 
+4. with ``--render`` (or ``--render-only``), the Mitsuba table of
+   ``benchmarks/render.py`` in ``cuda_ad_rgb``: the linbtf BSDF's Dr.Jit
+   kernel (raw BTF, rank 32 and 128, nearest) and the kNN baseline against
+   ``roughconductor``, all on the same GPU in one run.
+
 Results: Markdown on stdout, JSON in --json. ``--device cpu`` runs the same
 script with torch on the CPU, for checking the script itself on small sizes
 (``--sizes 16 32 --full-size 32``).
@@ -146,7 +151,13 @@ def main() -> None:
     p.add_argument("--full-rank", type=int, default=512)
     p.add_argument("--skip-full", action="store_true")
     p.add_argument("--json", type=Path, default=HERE / "results" / "gpu.json")
+    p.add_argument("--render", action="store_true", help="also time the Mitsuba plugin in cuda_ad_rgb")
+    p.add_argument("--render-only", action="store_true", help="only the Mitsuba table (no torch needed)")
+    p.add_argument("--render-args", default="", help="extra arguments of benchmarks/render.py, e.g. '--spp 64'")
     args = p.parse_args()
+    if args.render_only:
+        print(render_table(args.render_args))
+        return
 
     import torch
 
@@ -186,8 +197,23 @@ def main() -> None:
         print("| channel | time (s) | passes | GEMM GFLOP/s | error estimate |\n|---|---|---|---|---|")
         for name, f in fits.items():
             print(f"| {name} | {f['seconds']:.1f} | {f['passes']} | {f['gemm_gflops']:.0f} | {f['error_estimate']:.5g} |")
+    if args.render:
+        out["render"] = render_table(args.render_args)
+        print("\n### Mitsuba 3, cuda_ad_rgb\n\n" + out["render"])
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=1, default=float))
+
+
+def render_table(extra: str = "") -> str:
+    """benchmarks/render.py's table in cuda_ad_rgb (a fresh process: one Mitsuba variant per process)."""
+    import shlex
+    import subprocess
+
+    cmd = [sys.executable, str(HERE / "render.py"), "--variant", "cuda_ad_rgb", *shlex.split(extra)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode:
+        return f"render.py failed ({res.returncode}): {res.stderr.strip().splitlines()[-1:]}"
+    return res.stdout
 
 
 if __name__ == "__main__":
