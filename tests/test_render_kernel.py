@@ -263,3 +263,23 @@ def test_a_distant_checkerboard_renders_as_its_mean_with_mipmaps():
     mip = np.abs(image(board, "mipmap") - ref)[sel].mean() / ref[sel].mean()
     bil = np.abs(image(board, "bilinear") - ref)[sel].mean() / ref[sel].mean()
     assert mip < 0.1 and bil > 3 * mip, (mip, bil)
+
+
+def test_the_kernel_is_one_code_for_every_jit_backend():
+    """No CUDA device here: what the CPU can check of the cuda_ad_rgb path. The kernel names no backend (its
+    types come from the variant's mi.Float), and the CUDA backend has every type it takes from there."""
+    import importlib
+    import inspect
+
+    from linbtf.render import kernel
+
+    def backend_names(source: str) -> list[str]:
+        code = "\n".join(line.split("#")[0] for line in source.splitlines())
+        return [b for b in ("dr.llvm", "drjit.llvm", "dr.cuda", "drjit.cuda") if b in code]
+
+    assert backend_names(inspect.getsource(kernel.Kernel)) == []
+    # Negative control: a kernel line that names a backend is caught.
+    assert backend_names("        A = dr.llvm.ad.Array4f  # packets") == ["dr.llvm"]
+    for backend in ("drjit.llvm.ad", "drjit.cuda.ad"):
+        mod = importlib.import_module(backend)
+        assert all(hasattr(mod, name) for name in ("Array4f", "Float", "UInt32", "Bool"))
