@@ -34,8 +34,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import linbtf  # noqa: E402
-from _machine import describe  # noqa: E402
+from _machine import describe
+
+import linbtf
 
 
 def tiled_model(base, reps: int):

@@ -33,7 +33,7 @@ def _random_hemisphere(rng, q, zmin=0.02):
 # -- the kernel in Mitsuba's variants -------------------------------------------------------------------
 
 mitsuba = pytest.importorskip("mitsuba", reason="the kernel needs Mitsuba/Dr.Jit: pip install 'linbtf[mitsuba]'")
-from linbtf.render import mitsuba as lm  # noqa: E402  (after the skip: the module imports without Mitsuba too)
+from linbtf.render import mitsuba as lm
 
 LLVM = lm.llvm_library()
 needs_llvm = pytest.mark.skipif(
@@ -222,7 +222,7 @@ def test_mip_level_0_nearest_is_the_numpy_texel_and_bilinear_blends_neighbours(l
     tex = rng.random((8, 8, 3))
     btf = _rgb_btf(tex, s)
     uv = rng.random((1000, 2))
-    got, mat, light, view = _kernel_at(mi, btf, "nearest", uv, scale=1.3)
+    got, _, light, view = _kernel_at(mi, btf, "nearest", uv, scale=1.3)
     want = lm.Material(btf, sampler="cosine", filter="nearest", scale=1.3).eval(light, view, uv, light[:, 2])
     np.testing.assert_allclose(got, want, rtol=0, atol=300 * F32 * want.max())
     got, _, _, _ = _kernel_at(mi, btf, "mipmap", uv, level=0.0, scale=1.3)  # level 0 of the mip filter: bilinear
@@ -231,7 +231,7 @@ def test_mip_level_0_nearest_is_the_numpy_texel_and_bilinear_blends_neighbours(l
     fu, fv = t[:, 0] * 8 - 0.5, t[:, 1] * 8 - 0.5
     x0, y0 = np.floor(fu).astype(int), np.floor(fv).astype(int)
     a, b = (fu - x0)[:, None], (fv - y0)[:, None]
-    T = lambda x, y: tex[y % 8, x % 8]  # noqa: E731
+    T = lambda x, y: tex[y % 8, x % 8]
     ref = ((1 - a) * (1 - b) * T(x0, y0) + a * (1 - b) * T(x0 + 1, y0) + (1 - a) * b * T(x0, y0 + 1)
            + a * b * T(x0 + 1, y0 + 1)) * light[:, 2, None]
     np.testing.assert_allclose(got, ref, rtol=0, atol=300 * F32 * ref.max())

@@ -13,7 +13,14 @@ from scipy.spatial import Delaunay
 
 import linbtf
 from linbtf.render.directions import pair_interpolator, project
-from linbtf.render.tables import GRID, LocateGrid, NearestGrid, EXTENT, segment_distance, mip_pyramid
+from linbtf.render.tables import (
+    EXTENT,
+    GRID,
+    LocateGrid,
+    NearestGrid,
+    mip_pyramid,
+    segment_distance,
+)
 
 
 def _cell(p):

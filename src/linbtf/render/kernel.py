@@ -33,7 +33,7 @@ import numpy as np
 
 from .tables import EXTENT, GRID, TOL, KernelTables
 
-__all__ = ["Kernel", "FILTERS"]
+__all__ = ["FILTERS", "Kernel"]
 
 #: Texel filters: the nearest texel (the NumPy evaluation's), bilinear, bilinear over mip levels.
 FILTERS = ("nearest", "bilinear", "mipmap")
@@ -310,7 +310,7 @@ class Kernel:
 
     def slots(self, light, view, active):
         """Rows (of the angular tables) and weights for interpolate / nearest: lists of equal length."""
-        dr, g = self.dr, self._gather
+        g = self._gather
         lx, ly, _ = self.project(light)
         vx, vy, _ = self.project(view)
         if self.t.method == "nearest":
@@ -516,10 +516,10 @@ class Kernel:
             state = (self.UInt(0) if self.jit else 0, *[self.Float(0.0) if self.jit else 0.0 for _ in chans],
                      self.Float(0.0) if self.jit else 0.0)
 
-            def cond(m, *st):
+            def cond(m, *st, smooth=smooth, total=total):
                 return smooth & (m < total) if self.jit else (smooth and m < total)
 
-            def body(m, *st, base=base, off=off, inv=inv, cnt=cnt, wa=vw[a]):
+            def body(m, *st, base=base, off=off, inv=inv, cnt=cnt, wa=vw[a], smooth=smooth):
                 kern = m < cnt
                 d = off + self._sel(kern, m, 0)
                 dot = lu[0] * g(self.sm_dirs[0], d) + lu[1] * g(self.sm_dirs[1], d) + lu[2] * g(self.sm_dirs[2], d)

@@ -25,7 +25,7 @@ from .evaluate import METHODS, evaluate, evaluate_rows, smooth_interpolator
 from .importance import DEFAULT_MIX, LobeSampler
 from .kernel import FILTERS
 
-__all__ = ["RenderError", "Material", "load_material", "COSINE_OPTIONS", "SAMPLERS", "FILTERS"]
+__all__ = ["COSINE_OPTIONS", "FILTERS", "SAMPLERS", "Material", "RenderError", "load_material"]
 
 #: Values of the ``cosine`` option.
 COSINE_OPTIONS = ("auto", "included", "excluded")

@@ -131,7 +131,6 @@ import glob
 import os
 import threading
 
-
 from .kernel import FILTERS, Kernel
 from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, load_material
 from .tables import KernelTables

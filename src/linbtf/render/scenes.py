@@ -41,7 +41,8 @@ import numpy as np
 from .._atomic import atomic_write
 from .mitsuba import RenderError, bsdf_dict, import_mitsuba
 
-__all__ = ["SCENES", "direction", "scene_dict", "render", "write_image", "cloth_mesh"]
+__all__ = ["SCENES", "MAX_PASSES", "direction", "scene_dict", "render", "passes", "estimate_seconds", "write_image",
+           "cloth_mesh"]
 
 #: The built-in scenes.
 SCENES = ("sphere", "cloth", "cylinder", "patch")

@@ -57,12 +57,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..btf import Btf, cosine_in_data
+from ..btf import cosine_in_data
 from ..color import COLOR_MODELS, EPS, YUV_TO_RGB
 from ..model import LinearModel
-from .directions import HemisphereInterpolator, pair_interpolator, project
+from .directions import HemisphereInterpolator, pair_interpolator
 
-__all__ = ["GRID", "TOL", "EXTENT", "segment_distance", "LocateGrid", "NearestGrid", "KernelTables", "mip_pyramid"]
+__all__ = ["EXTENT", "GRID", "TOL", "KernelTables", "LocateGrid", "NearestGrid", "mip_pyramid", "segment_distance"]
 
 #: Cells per side of the lookup grids.
 GRID = 24
