@@ -348,9 +348,10 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
     try:
         from .render.mitsuba import llvm_library
 
-        # With LLVM 19 the kernel renders 256 px at 16 spp in seconds: the texture is recognisable (scale 2 on a
-        # 32-texel material: ~4 px a texel); scalar_rgb keeps the small default.
-        size = {"resolution": 256, "spp": 16, "scale": 2.0} if llvm_library() else {}
+        # With LLVM 19 the kernel renders at 16 spp and about 4 px a texel (scale 2: 256 px for a 32-texel
+        # material, at most 256) in seconds, so the texture is recognisable; scalar_rgb keeps the small default.
+        px = int(min(256, max(96, 4 * 2 * max(model.shape))))
+        size = {"resolution": px, "spp": 16, "scale": 2.0} if llvm_library() else {}
         info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())), **size)
     except RenderError as exc:  # Mitsuba is an optional extra
         report.paragraph(f"Not rendered: {exc}.", css="note")
