@@ -61,6 +61,9 @@ class Kernel:
         Share of cosine-weighted samples in the lobes mixture.
     """
 
+    #: Coefficient packets (of 4) per iteration of the rank loop.
+    UNROLL = 1
+
     def __init__(self, mi, tables: KernelTables, *, scale: float = 1.0, filter: str = "bilinear", lobes=None,
                  mix: float = 0.3):
         import drjit as dr
@@ -455,8 +458,8 @@ class Kernel:
         tex0 = [tx * q4 for tx in texels]
         w4 = [Arr4(w) for w in weights]
         b4 = [Arr4(b) for b in tw]
-        # Two packets (8 coefficients) per iteration where the padded rank allows: half the loop overhead.
-        step = 2 if q4 % 2 == 0 else 1
+        # Packets per iteration: 2 was not measurably faster on the shared test machine and compiles slower.
+        step = self.UNROLL if q4 % self.UNROLL == 0 else 1
 
         def cond(k, *acc):
             return active & (k < q4)
