@@ -114,7 +114,7 @@ class Kernel:
             self.channels.append(None if i is None else i)
         self.planes, self.angular = {}, {}
         for i in {i for i in t.channel_index if i is not None}:
-            flat = np.concatenate(t.planes[i][: self.levels], axis=0)
+            flat = np.concatenate(t.planes(i, self.levels), axis=0)
             # A model's planes stay (texels, r4) in scalar_rgb (a texel's row is one NumPy dot); a BTF's are flat.
             self.planes[i] = self._f(flat.ravel()) if self.jit or not t.is_model else flat
             if t.is_model:

@@ -227,9 +227,9 @@ class KernelTables:
         measured rows of ``U``, then the smooth rows (smooth method).
     cos_rows : ndarray, shape (N,)
         The light cosine (or its log, for a log-luminance model) of the same rows.
-    planes : dict of list of ndarray
-        Per channel index, the mip levels of the texel-major coefficients
-        (model: (m_l, r4)) or of the BTF's rows (BTF: (m_l, N)).
+    level0 : dict of ndarray
+        Per channel index, the texel-major coefficients (model: (m, r4)) or
+        the BTF's rows (BTF: (m, N)); :meth:`planes` adds the mip levels.
     level_shapes : list of (h, w)
     """
 
@@ -275,8 +275,8 @@ class KernelTables:
                 X = np.zeros((cm.V.shape[0], self.r4), dtype=np.float32)
                 X[:, :ri] = cm.V[:, :ri] * cm.S[:ri]
                 base[i] = U
-                planes[i] = mip_pyramid(X, self.shape)
-            self.planes = planes
+                planes[i] = X
+            self.level0 = planes
         else:
             self.rank = None
             base = {i: np.asarray(source.data[i], dtype=np.float64) for i in uniq}
@@ -316,8 +316,14 @@ class KernelTables:
         else:
             # A BTF's rows are per texel: texel-major (m, N) levels, so a texel's rows are contiguous.
             self.angular = None
-            self.planes = {i: mip_pyramid(np.concatenate(ext[i], axis=0).T.astype(np.float32), self.shape)
-                           for i in uniq}
+            self.level0 = {i: np.ascontiguousarray(np.concatenate(ext[i], axis=0).T, dtype=np.float32) for i in uniq}
         self.cos_rows = np.concatenate(ext_cos).astype(np.float32)
         self.decode_matrix = YUV_TO_RGB.astype(np.float32)
         self.eps = EPS
+
+    def planes(self, channel: int, levels: int) -> list[np.ndarray]:
+        """The first ``levels`` mip levels of a channel's planes (:func:`mip_pyramid`; built only when asked:
+        the raw BTF's would double its memory for filters that read level 0 alone)."""
+        if levels <= 1:
+            return [self.level0[channel]]
+        return mip_pyramid(self.level0[channel], self.shape)[:levels]
