@@ -5,7 +5,10 @@ scheme for the browser viewer, ``linbtf export`` and the Mitsuba plugin);
 :mod:`.angular` makes the light a smooth function per measured view (RBF with
 an affine tail, chosen by leave-one-out); :mod:`.evaluate`
 evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
-:class:`~linbtf.btf.Btf` there and decodes the colour model.
+:class:`~linbtf.btf.Btf` there and decodes the colour model. For Mitsuba 3
+(optional): :mod:`.mitsuba` registers the ``linbtf`` BSDF, whose evaluation and
+sampling are the Dr.Jit code of :mod:`.kernel` over the flat tables of
+:mod:`.tables`; :mod:`.material` is the same material in NumPy.
 """
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
