@@ -7,7 +7,10 @@ an affine tail, chosen by leave-one-out); :mod:`.evaluate`
 evaluates a :class:`~linbtf.model.LinearModel` (from its factors) or a
 :class:`~linbtf.btf.Btf` there and decodes the colour model; :mod:`.transfer`
 brings a basis to another capture's directions through the same weights; :mod:`.exposure`
-holds the one automatic exposure of a capture (export, viewer, Relight).
+holds the one automatic exposure of a capture (export, viewer, Relight). For Mitsuba 3
+(optional): :mod:`.mitsuba` registers the ``linbtf`` BSDF, whose evaluation and
+sampling are the Dr.Jit code of :mod:`.kernel` over the flat tables of
+:mod:`.tables`; :mod:`.material` is the same material in NumPy.
 """
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
