@@ -424,8 +424,8 @@ def test_projection_reconstruction_and_demultiplexing_on_a_backend(name, small_s
     np.testing.assert_allclose(basis.project(B.astype(np.float64), backend=name), X, rtol=1e-4, atol=1e-5)
     # A sparse reconstruction from 20 rows: the same matrix as numpy's, to float32 rounding.
     rows = np.sort(gen.choice(n, 20, replace=False))
-    ref = solvers.reconstruct(U, rows, B[rows], method="pinv", basis_size=k)
-    got = solvers.reconstruct(U, rows, B[rows], method="pinv", basis_size=k, backend=name)
+    ref = solvers.reconstruct(U, rows, B[rows], method="pinv", k=k)
+    got = solvers.reconstruct(U, rows, B[rows], method="pinv", k=k, backend=name)
     np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5 * np.abs(ref).max())
     # Demultiplexing: W C for a Hadamard-like pattern matrix.
     M = (gen.random((12, 10)) > 0.5).astype(np.float64) + np.eye(12, 10)

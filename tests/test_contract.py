@@ -164,7 +164,7 @@ def public_modules() -> list[str]:
 API_MODULES = public_modules()
 # Result records: every field is data (a constructor taking options is not a record).
 RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", "SvdInfo", "OutOfCoreInfo", "Choice",
-           "Surface"}
+           "Surface", "Captures", "Demultiplexed", "DemuxResult", "SparseReconstruction"}
 # Parameters with a default that are the data itself, not an option of it.
 DATA_DEFAULTS = {
     "linbtf.rng": {"as_generator(rng)", "seed_of(rng)"},  # the random state is what they coerce

@@ -137,3 +137,70 @@ def test_metadata_survives_npz_btf_npz(files):
     from linbtf.io.ubo.layout import linbtf_fields
 
     assert linbtf_fields("<other/>") == {}
+
+
+@pytest.fixture(scope="module")
+def capture_files(files):
+    """What ``multiplex simulate`` and ``multiplex demux`` write, from the .npz BTF."""
+    d, _, paths = files
+    cap, dem = d / "cap.npz", d / "dem.npz"
+    assert _run("multiplex", "simulate", paths["npz"], "-o", cap, "--scale", "0.2", "-q")[0] == 0
+    assert _run("multiplex", "demux", cap, "-o", dem, "-q")[0] == 0
+    return d, cap, dem
+
+
+def test_capture_files_through_info(capture_files):
+    _, cap, dem = capture_files
+    code, out, err = _run("info", cap, "--json")
+    assert code == 0, err
+    info = json.loads(out)
+    assert info["kind"] == "captures" and (info["lights"], info["views"], info["texels"]) == (198, 1 * 11, 36)
+    assert info["channel"] == "Y" and info["noise_free_images"] and info["sampling"]["angle_pairs"] == 2178
+    code, out, err = _run("info", dem, "--json")
+    assert code == 0, err
+    info = json.loads(out)
+    assert info["kind"] == "BTF" and info["measured_channel"] == "Y" and info["color_model"] == "yuv"
+
+
+def test_capture_files_through_export_view_compare(capture_files):
+    d, cap, dem = capture_files
+    # export: the demultiplexed images are grey (Y with zero chroma); the captures are refused with the fix
+    png = d / "dem.png"
+    code, _, err = _run("export", dem, "-o", png, "--light", "1", "--view", "0", "--exposure", "1")
+    assert code == 0, err
+    im = np.asarray(Image.open(png)).astype(int)
+    assert im.shape == (6, 6, 3) and np.abs(im[..., 0] - im[..., 2]).max() <= 1 and im.max() > 0
+    code, _, err = _run("export", cap, "-o", d / "cap.png", "--light", "1", "--view", "0")
+    assert code == 2 and "multiplex demux" in err and len(err.strip().splitlines()) == 1
+    # view: the demultiplexed images as any BTF; the captures refused, one line
+    code, out, err = _run("view", dem, "--out", d / "dem-viewer", "--rank", "2", "-q", "--json")
+    assert code == 0, err
+    assert (d / "dem-viewer" / "index.html").is_file()
+    code, _, err = _run("view", cap, "--out", d / "cap-viewer", "--rank", "2", "-q")
+    assert code == 2 and "multiplex demux" in err and not (d / "cap-viewer").exists()
+    # compare: the captures' noise-free images as the reference, the demultiplexed images as the candidate;
+    # the error recomputed from the arrays (grey RGB: each channel is Y; negative noise floored at 0)
+    code, out, err = _run("compare", cap, dem, "--json")
+    assert code == 0, err
+    got = json.loads(out)["relative_error"]["RGB"]
+    c = linbtf.io.read_captures(cap)
+    T = c.truth.transpose(1, 0, 2).reshape(-1, c.m).astype(np.float64)
+    D = np.maximum(linbtf.io.read_captures(dem).images.astype(np.float64), 0)
+    assert got == pytest.approx(np.linalg.norm(D - T) / np.linalg.norm(T), rel=1e-4)
+    assert got > 0.01  # noise was there to measure (the control: the same file against itself is 0)
+    code, out, err = _run("compare", dem, dem, "--json")
+    assert code == 0 and json.loads(out)["relative_error"]["RGB"] == 0.0
+    # the captures as the candidate: refused with the fix, one line
+    code, _, err = _run("compare", dem, cap)
+    assert code == 2 and "multiplex demux" in err
+
+
+def test_capture_files_through_fit_and_convert(capture_files):
+    d, cap, dem = capture_files
+    code, out, err = _run("fit", dem, "--rank", "2", "--color-model", "yuv", "--json", "-q")
+    assert code == 0, err
+    assert "floored at 0" in err  # the demultiplexing noise's negatives: floored, counted, reported
+    code, _, err = _run("convert", dem, d / "dem.zarr", "-q")
+    assert code == 0, err
+    code, _, err = _run("convert", cap, d / "cap.zarr", "-q")
+    assert code == 2 and "multiplex demux" in err

@@ -8,8 +8,10 @@ the normal suite; the long suite (``-m fuzz``, ``make fuzz``) runs at least
 
 Targets: the UBO2014 ``.btf`` reader (DFMF and FMF headers, every scalar size,
 rotations, colour models; the whole decoding path: header, every factor, a
-texture, an ABRDF, the model and the whole BTF), linbtf's ``.npz`` reader, and
-the image decoders behind the image sets.
+texture, an ABRDF, the model and the whole BTF), linbtf's ``.npz`` reader, the
+capture and demultiplexed files of ``linbtf multiplex`` (:mod:`linbtf.io.captures`,
+through their own reader and the generic one), and the image decoders behind
+the image sets.
 """
 
 from __future__ import annotations
@@ -63,6 +65,28 @@ def _npz_seed(wood) -> bytes:
     b = io.npz.write(buf.name, linbtf.fit(small, 2, method="exact")).read_bytes()
     os.unlink(buf.name)
     return b
+
+
+def _capture_seeds(wood) -> list[bytes]:
+    """A capture file and a demultiplexed file (linbtf.io.captures) of a small part of a real sampling."""
+    from linbtf.workflows.multiplex import demultiplex_captures, simulate_captures
+
+    from linbtf.sampling import Sampling, ring_directions
+
+    # 7 lights (an S-matrix order) x 2 views: rows of the wood's own data, on a grid of their own
+    lights, views = ring_directions([20, 50], [3, 4]), ring_directions([0, 40], [1, 1])
+    data = wood.crop(0, 0, 3, 2).data[:, :14]
+    small = linbtf.Btf(data, Sampling.tensor(lights, views, name="seed"), (2, 3), color_model=wood.color_model)
+    out = []
+    for single in (False, True):
+        c = simulate_captures(small, single=single, scale=0.5, rng=0)
+        buf = tempfile.NamedTemporaryFile(suffix=".npz", delete=False)
+        buf.close()
+        out.append(io.write_captures(buf.name, c).read_bytes())
+        if not single:
+            out.append(io.write_captures(buf.name, demultiplex_captures(c).images).read_bytes())
+        os.unlink(buf.name)
+    return out
 
 
 def _image_seeds() -> list[tuple[str, bytes]]:
@@ -120,6 +144,15 @@ def _exercise_npz(path: str) -> None:
         obj.reconstruct()
 
 
+def _exercise_captures(path: str) -> None:
+    """Every reader a capture or demultiplexed file meets: its own, the generic one (a BTF, or the hint), info's."""
+    obj = io.read_captures(path)
+    if isinstance(obj, io.Captures) and obj.truth is not None and obj.sampling is not None:
+        obj.truth_btf()
+    obj.summary() if isinstance(obj, io.Captures) else None
+    io.read(path)
+
+
 def _run_case(fn, path: str, raw: bytes) -> None:
     with open(path, "wb") as fh:
         fh.write(raw)
@@ -145,6 +178,11 @@ def npz_seeds(wood_small):
     return [_npz_seed(wood_small)]
 
 
+@pytest.fixture(scope="module")
+def capture_seeds(wood_small):
+    return _capture_seeds(wood_small)
+
+
 def test_seeds_are_valid(workdir, npz_seeds):
     """The unmutated seeds read cleanly (otherwise the fuzz would only test the first error)."""
     for i, raw in enumerate(_ubo_seeds()):
@@ -158,6 +196,24 @@ def test_seeds_are_valid(workdir, npz_seeds):
     _exercise_npz(p)
     for ext, raw in _image_seeds():
         read_image("seed" + ext, data=raw)
+
+
+def test_capture_seeds_are_valid(workdir, capture_seeds):
+    """The unmutated capture seeds read cleanly: the captures refused by the generic reader with the hint
+    (the expected refusal, a FormatError naming the demux), the demultiplexed file as a BTF."""
+    kinds = []
+    for i, raw in enumerate(capture_seeds):
+        p = os.path.join(workdir, f"seed{i}-cap.npz")
+        with open(p, "wb") as fh:
+            fh.write(raw)
+        obj = io.read_captures(p)
+        kinds.append(type(obj).__name__)
+        if isinstance(obj, io.Captures):
+            with pytest.raises(LinbtfError, match="multiplex demux"):
+                io.read(p)
+        else:
+            assert isinstance(io.read(p), linbtf.Btf)
+    assert kinds == ["Captures", "Demultiplexed", "Captures"]
 
 
 def _fuzz(n: int, deadline):
@@ -181,6 +237,16 @@ def _npz_test(n, deadline):
     def run(workdir, npz_seeds, data):
         raw = data.draw(mutated(npz_seeds))
         _run_case(_exercise_npz, os.path.join(workdir, "case.npz"), raw)
+
+    return run
+
+
+def _capture_test(n, deadline):
+    @_fuzz(n, deadline)
+    @given(data=st.data())
+    def run(workdir, capture_seeds, data):
+        raw = data.draw(mutated(capture_seeds))
+        _run_case(_exercise_captures, os.path.join(workdir, "case-cap.npz"), raw)
 
     return run
 
@@ -210,8 +276,10 @@ def _image_test(n, deadline):
 test_fuzz_ubo_quick = _ubo_test(300, None)
 test_fuzz_npz_quick = _npz_test(100, None)
 test_fuzz_images_quick = _image_test(100, None)
+test_fuzz_captures_quick = _capture_test(100, None)
 
 # The long suite: >= 10,000 cases on the UBO reader; a case slower than 5 s counts as a hang.
 test_fuzz_ubo_long = pytest.mark.fuzz(_ubo_test(10_000, 5000))
 test_fuzz_npz_long = pytest.mark.fuzz(_npz_test(2_000, 5000))
 test_fuzz_images_long = pytest.mark.fuzz(_image_test(2_000, 5000))
+test_fuzz_captures_long = pytest.mark.fuzz(_capture_test(2_000, 5000))

@@ -189,7 +189,7 @@ class TestReconstructClosedForms:
         # negative control: Tikhonov towards zero with GCV (the old default) loses most of the mean
         assert _rel(sp.reconstruct(U, rows, test[rows], method="tikhonov"), test) > 0.3
         # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
-        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", basis_size="risk", prior_mean=prior[0],
+        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", k="risk", prior_mean=prior[0],
                                  prior_var=prior[1], return_info=True)
         assert 1 <= info["basis_size"] <= 4
         assert _rel(R, test) <= _rel(np.tile(Uf @ prior[0], (50, 1)).T, test) * (1 + 1e-6)
@@ -660,12 +660,12 @@ def test_psm_leave_one_object_out_never_collapses():
         for i, s in enumerate(budgets):
             rows = sp.plan_acquisition(U, s).rows
             for m in BASIS_METHODS:
-                opts = {"basis_size": "risk", "return_info": True} if m == "pinv" else {}
+                opts = {"k": "risk", "return_info": True} if m == "pinv" else {}
                 R = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, **opts)
                 if m == "pinv":
                     R, info = R
                     # the former rule: the noise of the marginal likelihood alone
-                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, basis_size="risk",
+                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, k="risk",
                                          noise_var=info["alpha_evidence"])
                     err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)

@@ -187,6 +187,37 @@ class Basis:
         Ux, Sx, Vx = truncated_svd(X, min(X.shape), method="exact")
         return ChannelModel(self.U[:, : X.shape[0]] @ Ux[:, :r], Sx[:r], Vx[:, :r], norm2=norm2)
 
+    def project_model(self, btf: Btf, *, rank: int | None = None, name: str | None = None) -> LinearModel:
+        """The model of a BTF coded over this basis: its projection, re-factorised.
+
+        See "Projection and re-factorisation" in ``docs/architecture.md``.
+
+        ``X = U^T B`` (:meth:`project`), then the truncated SVD of the
+        projection from X alone (:meth:`refactor`), ``||B||^2`` kept so that the
+        model knows its errors.
+
+        Parameters
+        ----------
+        btf : Btf
+            On the basis' sampling.
+        rank : int, optional
+            Components of the model (default: all min(k, m)).
+        name : str, optional
+            The basis' name in the model's ``meta["projected_on"]`` (default ``meta["name"]``).
+
+        Returns
+        -------
+        LinearModel
+            One channel (the basis'), in the basis' colour model; ``meta`` ``projected_on`` and
+            ``basis_size`` (k).
+        """
+        X = self.project(btf)
+        norm2 = float(np.sum(self.matrix(btf).astype(np.float64) ** 2))
+        cm = self.refactor(X, rank, norm2=norm2)
+        return LinearModel({self.channel: cm}, sampling=btf.sampling, shape=btf.shape, color_model=self.color_model,
+                           name=btf.name, meta={"projected_on": name or self.meta.get("name", ""),
+                                                "basis_size": self.k})
+
 
 def projection_errors(U: np.ndarray, B: np.ndarray, sizes: Sequence[int] | None = None) -> np.ndarray:
     """Relative error of projecting B onto the leading k columns of orthonormal U, for each k.

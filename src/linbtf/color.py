@@ -28,6 +28,7 @@ from .errors import ColorError, ShapeError
 
 __all__ = [
     "EPS",
+    "first_negative",
     "YUV_TO_RGB",
     "RGB_TO_YUV",
     "COLOR_MODELS",
@@ -414,3 +415,17 @@ def tonemap(rgb, *, exposure: float | None = None, percentile: float = 99.5) -> 
         ref = np.percentile(rgb, percentile) if rgb.size else 1.0
         exposure = 1.0 / ref if ref > 0 else 1.0
     return srgb_encode(rgb * exposure)
+
+
+def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
+    """The first negative entry of (C, n, m) data: (channel, row, column, value), or None.
+
+    Linear radiance (R, G, B; Y of YUV) is non-negative; the readers and the
+    comparison name the first value that is not.
+    """
+    for c in range(data.shape[0]):
+        neg = data[c] < 0
+        if neg.any():
+            r, j = np.argwhere(neg)[0]
+            return channels[c], int(r), int(j), float(data[c, r, j])
+    return None

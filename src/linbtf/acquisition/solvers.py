@@ -17,6 +17,7 @@ import numpy as np
 
 from ..basis import Basis
 from ..btf import Btf
+from ..deprecation import renamed_keyword
 from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
@@ -196,13 +197,13 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     if method == "pinv":
         if basis_size is None:
             if noise_var is not None:
-                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with k='risk', "
                                        "not to 'pinv' on a fixed number of vectors")
             kp = min(s, k)
             info["basis_size_rule"] = "min(s, k)"
         elif basis_size == "risk":
             if tau is None:
-                raise AcquisitionError("basis_size='risk' needs a prior: pass a Basis, S= or prior_var=")
+                raise AcquisitionError("k='risk' needs a prior: pass a Basis, S= or prior_var=")
             W, sv, _ = np.linalg.svd(A * tau[None, :], full_matrices=False)
             energy, perp = _mode_energy(W, measured, offset)
             grid = sv[0] ** 2 * np.logspace(-12, 2, 169)
@@ -223,11 +224,11 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
             info.update(basis_size_rule="risk", prior_scale=c, alpha=alpha, noise_var=c * alpha)
         else:
             if noise_var is not None:
-                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with basis_size='risk', "
-                                       f"not to 'pinv' with basis_size={basis_size!r}")
+                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with k='risk', "
+                                       f"not to 'pinv' with k={basis_size!r}")
             if isinstance(basis_size, bool) or not isinstance(basis_size, (int, np.integer)) \
                     or not 1 <= basis_size <= min(s, k):
-                raise AcquisitionError(f"basis_size must be None, 'risk' or an integer in [1, {min(s, k)}] "
+                raise AcquisitionError(f"k must be None, 'risk' or an integer in [1, {min(s, k)}] "
                                        f"(at most the {s} measured rows and the {k} basis vectors), got {basis_size!r}")
             kp = int(basis_size)
             info["basis_size_rule"] = "given"
@@ -289,10 +290,10 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     return (T[:, None] * (Vt.T * f)) @ W.T, info
 
 
-def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_size=None, S=None, noise_var=None,
+def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", k=None, S=None, noise_var=None,
                 prior_mean=None, prior_var=None, rcond: float | None = None, out: np.ndarray | None = None,
                 sampling: Sampling | None = None, channel: str | None = None, return_info: bool = False,
-                backend: str = "numpy"):
+                backend: str = "numpy", **deprecated):
     """The full (n x m) matrix from its measured rows, through a basis.
 
     Every method estimates the coefficients as the prior mean x0 plus a
@@ -310,7 +311,7 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
     measured : ndarray, shape (s, m)
         Their values, row i of ``measured`` for angle pair ``rows[i]``.
     method : {"pinv", "tikhonov", "map"}
-        ``pinv``: eq. (1) on the first ``basis_size`` vectors,
+        ``pinv``: eq. (1) on the first ``k`` vectors,
         ``x0 + (M U_k')^+ (B~ - M U x0)``; refuses a singular M U_k'.
         ``tikhonov``: ``min ||M U X - B~||^2 + lambda ||T^-1 (X - x0)||^2``,
         T the prior standard deviations scaled to a largest of 1 (the
@@ -320,8 +321,9 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
     lam : float, "gcv" or "lcurve"
         Tikhonov's lambda, or the rule that picks it: generalised
         cross-validation (default) or the corner of the L-curve.
-    basis_size : None, int or "risk"
-        ``pinv``: the leading vectors used. None: all k, or the first s
+    k : None, int or "risk"
+        ``pinv``: the leading vectors used (``basis_size=`` is its deprecated
+        name; the info dict keeps the key ``basis_size``). None: all, or the first s
         when fewer rows than vectors are measured; ``"risk"``: the size of
         least expected error under the prior, its scale set by the marginal
         likelihood and the noise the smaller of the marginal likelihood's
@@ -335,9 +337,9 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
         Singular values, the prior's shape when U is a plain matrix and no
         ``prior_var`` is given.
     noise_var : float, optional
-        ``map`` and ``pinv`` with ``basis_size="risk"``: the noise variance
+        ``map`` and ``pinv`` with ``k="risk"``: the noise variance
         relative to the prior variances (alpha); default by maximum marginal
-        likelihood (``map``) or as said under ``basis_size``. Refused for
+        likelihood (``map``) or as said under ``k``. Refused for
         ``pinv`` on a fixed size.
     prior_mean, prior_var : ndarray, shape (k,), optional
         The prior (e.g. :func:`coefficient_prior` of the training data).
@@ -373,17 +375,18 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", basis_siz
     SamplingError
         A basis from another sampling, rows out of range.
     """
+    size = renamed_keyword(deprecated, "basis_size", "k", k, "reconstruct")
     if method not in RECONSTRUCT_METHODS:
         raise AcquisitionError(f"unknown reconstruction method {method!r}; choose one of {RECONSTRUCT_METHODS}")
     check_channel(U, channel, "the measured data")
     U64, S_b, bsamp = basis_parts(U)
     check_sampling(bsamp, sampling, "the measured data")
-    n, k = U64.shape
+    n, kb = U64.shape
     rows = check_rows(rows, n)
     measured = check_measured(measured, rows)
-    x0, tau, source = _prior(U, k, S_b if S is None else S, prior_mean, prior_var)
+    x0, tau, source = _prior(U, kb, S_b if S is None else S, prior_mean, prior_var)
     P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
-                              basis_size=basis_size, rcond=rcond)
+                              basis_size=size, rcond=rcond)
     info["prior"] = source
     m = measured.shape[1]
     if out is None:

@@ -17,7 +17,8 @@ def read_btf(path):
     obj = read(path)
     floored = obj.meta.get("floored_negative_values")
     if floored:
-        print(f"{path}: {floored} negative value(s) of the lossy model floored at 0 (log Y = log eps)",
+        what = "noisy demultiplexed images" if obj.meta.get("format") == "demultiplexed" else "lossy model"
+        print(f"{path}: {floored} negative value(s) of the {what} floored at 0 (log Y = log eps)",
               file=sys.stderr)
     return obj
 

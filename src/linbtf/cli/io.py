@@ -45,7 +45,8 @@ def _meta_fields(meta: dict) -> dict:
     if meta.get("image_shape") is not None and meta.get("pixels") is not None:
         out["image_shape"] = list(meta["image_shape"])
         out["masked"] = True
-    for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance", "cosine_in_data"):
+    for key in ("layout", "encoding", "saturated_count", "source", "kind", "provenance", "cosine_in_data",
+                "measured_channel", "demultiplexed_from"):
         if key in meta and not isinstance(meta[key], (dict, list)):
             out["material_kind" if key == "kind" else key] = meta[key]
     return out
@@ -89,6 +90,8 @@ def _cmd_info(args) -> int:
         from ..io import store
 
         info = _summary(store.open_store(args.file))
+    elif fmt == "npz" and io.files.capture_kind(args.file) == "captures":
+        info = io.read_captures(args.file).summary()
     else:
         info = _summary(io.read(args.file))
     info = {"file": str(args.file), "container": CONTAINER_NAMES.get(fmt, fmt), **info}
@@ -142,7 +145,8 @@ def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
     i = sub.add_parser("info", help="describe a BTF, model or basis file: header, sampling, sizes, "
                        "colour model, components")
-    i.add_argument("file", help=".btf (DFMF/FMF), .npz, .zarr store, or image set (folder or zip)")
+    i.add_argument("file", help=".btf (DFMF/FMF), .npz (a BTF, model, basis, or multiplexed captures), .zarr "
+                   "store, or image set (folder or zip)")
     i.add_argument("--json", action="store_true", help="print the description as JSON")
     i.add_argument("--check", action="store_true", help=".btf: also read every factor (NaN/Inf check)")
     i.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; info shows no progress")

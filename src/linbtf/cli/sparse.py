@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..errors import ArgumentError, RankError, SamplingError
+from ..errors import ArgumentError, RankError
 from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, emit, non_negative_int, positive_int,
                       read_basis, read_btf)
 
@@ -48,14 +48,12 @@ def _cmd_plan(args) -> int:
         if args.basis_size > basis.k:
             raise RankError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
         basis = basis.truncate(args.basis_size)
-    options = {"groups": args.groups, "candidates": args.candidates, "progress": not args.quiet}
-    if args.sweeps is not None:
-        options["sweeps"] = args.sweeps
+    options = {"groups": args.groups, "candidates": args.candidates, "progress": not args.quiet,
+               **({} if args.sweeps is None else {"sweeps": args.sweeps})}
     p = sp.plan_acquisition(basis, args.budget, method=args.method, rng=args.seed, **options)
     p.save(args.output, embed_sampling=False)
     summary = {**p.summary(), "plan": str(args.output), "basis_file": str(args.basis)}
-    note = (f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)"
-            if p.k < basis.k else "")
+    note = f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)" if p.k < basis.k else ""
     emit(summary, args.json, [
         f"wrote {args.output}",
         f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
@@ -69,66 +67,28 @@ def _cmd_plan(args) -> int:
 def _cmd_reconstruct(args) -> int:
     from .. import io
     from ..acquisition import sparse as sp
+    from ..workflows.sparse import bases_by_channel, errors_against_reference, reconstruct_from_plan
 
-    basis_methods = ("pinv", "tikhonov", "map")
     if args.lam is not None and args.method != "tikhonov":
         raise ArgumentError(f"--lam applies to --method tikhonov only, not {args.method}")
     if args.basis_size is not None and args.method != "pinv":
         raise ArgumentError(f"--basis-size applies to --method pinv only, not {args.method}")
     check_output(args.output, what="the reconstructed BTF", suffixes=BTF_SUFFIXES, force=args.force,
                  inputs=[args.plan, args.measured, *args.basis])
-    bases = {}
-    for f in args.basis:
-        b = read_basis(f)
-        if b.channel in bases:
-            raise ArgumentError(f"two bases for channel {b.channel!r} ({f})")
-        bases[b.channel] = b
-    first = next(iter(bases.values()))
-    for ch, b in bases.items():
-        if b.sampling != first.sampling:
-            raise SamplingError(f"the bases of {first.channel!r} and {ch!r} lie on different samplings")
-    plan = sp.Plan.load(args.plan, sampling=first.sampling)
-    measured = read_btf(args.measured)
-    whole = measured.n == plan.sampling.n and measured.n != plan.chosen
-    reference = measured if whole else None
-    if whole:
-        # a whole BTF given (e.g. to simulate the acquisition): keep the planned rows only
-        measured = measured.subset(plan.rows)
-    if args.method in basis_methods:
-        options = {}
-        if args.method == "tikhonov":
-            options["lam"] = "gcv" if args.lam is None else args.lam
-        if args.method == "pinv":
-            # the plain solve on the basis the plan was made for (its kappa is the plan's)
-            bases = {ch: b.truncate(min(b.k, plan.k)) for ch, b in bases.items()}
-            options["basis_size"] = args.basis_size
-        out = sp.reconstruct_btf(bases, plan.rows, measured, method=args.method, **options)
-    else:
-        out = sp.fill_btf(measured, plan.sampling, plan.rows, method=args.method)
-    io.write(args.output, out)
+    bases = bases_by_channel([read_basis(f) for f in args.basis], labels=args.basis)
+    plan = sp.Plan.load(args.plan, sampling=next(iter(bases.values())).sampling)
+    res = reconstruct_from_plan(plan, bases, read_btf(args.measured), method=args.method, lam=args.lam,
+                                k=args.basis_size)
+    io.write(args.output, out := res.btf)
     summary = {"output": str(args.output), "method": args.method, "measured": plan.chosen, "n": plan.sampling.n,
                "channels": list(out.channels)}
     lines = [f"wrote {args.output}: {plan.sampling.n} images from {plan.chosen} measured ({args.method}), "
              f"channels {', '.join(out.channels)}"]
-    if reference is not None:
-        import numpy as np
-
-        ref = reference.to_color_model(out.color_model) if out.color_model != reference.color_model else reference
-        errs = {}
-        for ch in out.channels:
-            r = np.asarray(ref.matrix(ch), dtype=np.float64)
-            errs[ch] = float(np.linalg.norm(out.matrix(ch) - r) / np.linalg.norm(r))
-        summary["relative_error"] = errs
+    if res.reference is not None:
+        errs, comparison = errors_against_reference(res.reference, out)
+        summary.update(relative_error=errs, comparison=comparison.to_dict(arrays=False))
         lines.append("relative error against the whole BTF given: "
                      + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
-        # The measures of `linbtf compare` too (PSNR, RMSE of log Y), on the channels reconstructed.
-        from ..btf import Btf
-        from ..workflows import compare
-
-        same = Btf(ref.data[[ref.channel_index(c) for c in out.channels]], ref.sampling, ref.shape,
-                   channels=out.channels, color_model=out.color_model, name=ref.name)
-        comparison = compare(same, out)
-        summary["comparison"] = comparison.to_dict(arrays=False)
         lines.extend(comparison.lines())
     emit(summary, args.json, lines)
     return 0
@@ -138,28 +98,27 @@ def _cmd_experiment(args) -> int:
     from ..experiments import sparse
 
     check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
+    for name in ("psm", "rti"):
+        if getattr(args, f"no_{name}") and getattr(args, name):
+            raise ArgumentError(f"--{name} and --no-{name} contradict each other")
     psm = None if args.no_psm else (args.psm or "auto")
     rti = None if args.no_rti else (args.rti or "auto")
-    if args.no_psm and args.psm:
-        raise ArgumentError("--psm and --no-psm contradict each other")
-    if args.no_rti and args.rti:
-        raise ArgumentError("--rti and --no-rti contradict each other")
     kinds = {} if args.kinds is None else {"kinds": tuple(args.kinds)}
     res = sparse.run(args.out, **kinds, train_per_kind=args.train_per_kind, size=args.size,
                      sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
                      clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,
                      progress=not args.quiet)
-    f = res["at_figure_fraction"]
+    f, report = res["at_figure_fraction"], Path(args.out).resolve() / "report.html"
     if args.json:
         print(json.dumps({"at_figure_fraction": f, "single_view_table": res["single_view_table"],
-                          "report": str(Path(args.out).resolve() / "report.html"), "seconds": res["seconds"]}))
+                          "report": str(report), "seconds": res["seconds"]}))
         return 0
     for kind, errs in f["relative_error"].items():
         print(f"{kind:>9} at {f['fraction']:.0%}: " + ", ".join(f"{m} {_fmt(v)}" for m, v in errs.items()))
     for name, table in res["single_view_table"].items():
         for b, row in table.items():
             print(f"{name:>9} at {b} lights: " + ", ".join(f"{m} {_fmt(v)}" for m, v in row.items()))
-    print(f"report: {Path(args.out).resolve() / 'report.html'} ({res['seconds']:.0f} s)")
+    print(f"report: {report} ({res['seconds']:.0f} s)")
     return 0
 
 

@@ -11,7 +11,7 @@ the selection for each smaller budget is its prefix. For each fraction of
 measured images the held-out material is reconstructed by
 
 - ``pinv``: eq. (1) on the leading basis vectors, as many as the least
-  expected error under the training prior asks for (``basis_size="risk"``),
+  expected error under the training prior asks for (``k="risk"``),
 - ``tikhonov``: the whole basis, lambda by generalised cross-validation,
 - ``map``: the whole basis, Gaussian prior of the training coefficients,
   its scale and the noise by marginal likelihood,
@@ -121,7 +121,7 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     errs, recs = {}, {}
     opts = {} if prior is None else {"prior_mean": prior[0], "prior_var": prior[1]}
     try:
-        R, info = sp.reconstruct(U, rows, measured, method="pinv", basis_size="risk", return_info=True, **opts)
+        R, info = sp.reconstruct(U, rows, measured, method="pinv", k="risk", return_info=True, **opts)
         errs["pinv"] = {**_errors(R, Bc), "k": info["basis_size"], "kappa": info["kappa"]}
         recs["pinv"] = R
     except AcquisitionError as exc:

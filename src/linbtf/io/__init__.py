@@ -11,6 +11,8 @@ returns a :class:`~linbtf.btf.Btf`, a :class:`~linbtf.model.LinearModel` or a
   (:func:`open_btf`), DFMF written from any model (:func:`write_dfmf`);
 - image sets (:mod:`.imagesets`): angle-named UBO2003/ATRIUM folders or zips
   and image stacks with a ``sampling.json``;
+- multiplexed captures and the images demultiplexed from them (:mod:`.captures`:
+  :func:`read_captures`, :func:`write_captures`);
 - the psm photographs of ``shared/data/psm`` (:func:`load_psm`);
 - one's own multi-light photographs: RTI ``.lp`` folders, photometric-stereo
   folders, psm lists, several views (:func:`import_photographs`).
@@ -19,12 +21,15 @@ Every error raised on bad input derives from :class:`linbtf.errors.LinbtfError`
 and names the file and the field; every write is atomic.
 """
 
-from . import files, images, imagesets, npz, photographs, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
+from . import captures, files, images, imagesets, npz, photographs, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
 from .files import convert, detect, read, read_sampling, write
 from .imagesets import read_image_set
 from .photographs import import_photographs
+from .captures import Captures, Demultiplexed
+from .captures import read as read_captures
+from .captures import write as write_captures
 from .psm import load_psm, psm_objects
 from .ubo import UboFile, open_btf, write_dfmf
 
 __all__ = ["read", "write", "read_sampling", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "import_photographs", "load_psm",
-           "psm_objects"]
+           "psm_objects", "Captures", "Demultiplexed", "read_captures", "write_captures"]

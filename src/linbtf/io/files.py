@@ -30,7 +30,7 @@ from ..btf import Btf
 from ..errors import ArgumentError, FormatError, RankError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = ["read", "write", "convert", "detect", "read_sampling", "read_btf", "capture_kind", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
 
 FORMATS = ("npz", "zarr", "btf", "images")
 #: Output format of each extension.
@@ -109,7 +109,7 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
         Unrecognised or bad content (naming file and field), or a file that
         holds another kind than ``kind``.
     """
-    from . import imagesets, npz, store, ubo
+    from . import imagesets, store, ubo
 
     if kind not in (None, "btf", "model", "basis"):
         raise ArgumentError(f"kind must be 'btf', 'model' or 'basis', got {kind!r}")
@@ -125,13 +125,45 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
     elif fmt == "zarr":
         obj = store.read_store(path)
     else:
-        obj = npz.read(path)
+        obj = _read_npz(path)
     if isinstance(obj, Btf):
         obj = floor_lossy(obj)
     want = {"btf": Btf, "model": LinearModel, "basis": Basis}.get(kind)
     if want is not None and not isinstance(obj, want):
         raise FormatError(f"{path} holds a {type(obj).__name__}, not a {want.__name__}")
     return obj
+
+
+def capture_kind(path: str | os.PathLike) -> str | None:
+    """``"captures"`` or ``"demultiplexed"`` for the files of :mod:`linbtf.io.captures`, else None.
+
+    Reads the header (or, for a headerless capture file of an earlier version, the archive's names) only.
+    """
+    from . import captures, npz
+
+    try:
+        header = npz.read_header(path)
+        return header["kind"] if captures.is_capture_kind(header) else None
+    except FormatError:
+        try:
+            with zipfile.ZipFile(path) as z:
+                names = z.namelist()
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError):
+            return None
+        return "captures" if "captured.npy" in names and "__linbtf__.npy" not in names else None
+
+
+def _read_npz(path):
+    """A linbtf ``.npz``: a BTF, model or basis, or a demultiplexed file as its BTF; a capture file refused."""
+    from . import captures, npz
+
+    which = capture_kind(path)
+    if which == "captures":
+        raise FormatError(f"{path}: a multiplexed capture file (images under patterns of several lights); run "
+                          f"'linbtf multiplex demux {path} -o images.npz' for the single-light images")
+    if which == "demultiplexed":
+        return captures.read(path).to_btf()
+    return npz.read(path)
 
 
 def read_sampling(path: str | os.PathLike):
@@ -147,11 +179,19 @@ def read_sampling(path: str | os.PathLike):
         return ubo.open_btf(path).sampling
     if fmt == "zarr":
         return store.open_store(path).sampling
+    if fmt == "npz" and capture_kind(path):
+        from . import captures
+
+        sampling = captures.read(path).sampling
+        if sampling is None:
+            raise FormatError(f"{path}: a capture file of an earlier version, without its sampling")
+        return sampling
     return read(path).sampling
 
 
-#: ``meta["format"]`` of a BTF decoded from a (lossy) factorisation: the UBO .btf formats.
-LOSSY_FORMATS = ("DFMF", "FMF")
+#: ``meta["format"]`` of a BTF decoded from a (lossy) factorisation: the UBO .btf formats; and of single-light
+#: images demultiplexed from noisy captures (:mod:`linbtf.io.captures`), whose negatives are noise too.
+LOSSY_FORMATS = ("DFMF", "FMF", "demultiplexed")
 
 
 def floor_lossy(btf: Btf) -> Btf:
@@ -195,8 +235,8 @@ def check_radiance(btf: Btf, *, source: str | os.PathLike | None = None) -> None
     ColorError
         ``SOURCE: negative radiance V at channel C, row r, column j (texel x, y)``.
     """
+    from ..color import first_negative
     from ..errors import ColorError
-    from ..workflows.comparison import first_negative
 
     if btf.color_model not in ("rgb", "yuv"):
         return

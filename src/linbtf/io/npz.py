@@ -28,11 +28,14 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from ..version import __version__
 
-__all__ = ["read", "write", "read_header", "encode", "decode", "btf_header", "jsonable", "sampling_header"]
+__all__ = ["read", "write", "read_header", "encode", "decode", "btf_header", "jsonable", "sampling_header", "HEADER_KEY",
+           "FORMAT", "VERSION"]
 
 FORMAT = "linbtf-npz"
 VERSION = 1
-_HEADER = "__linbtf__"
+#: The archive entry that holds the JSON header (every linbtf .npz kind, :mod:`linbtf.io.captures` too).
+HEADER_KEY = "__linbtf__"
+_HEADER = HEADER_KEY
 
 
 def jsonable(obj):

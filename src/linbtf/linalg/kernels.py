@@ -29,13 +29,13 @@ from collections.abc import Iterator
 import numpy as np
 import scipy.linalg
 
-from ..errors import ArgumentError, RankError
+from ..errors import ArgumentError, RankError, ShapeError
 
 __all__ = [
     "check_rank", "check_power_iters", "cross_gram64", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
     "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
-    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "column_blocks",
+    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "column_blocks", "frobenius_norm2", "sum_of_squares",
 ]
 
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
@@ -439,6 +439,24 @@ def converged(history: list) -> bool:
     return d * rho / (1 - rho) <= AUTO_POWER_RTOL * history[-1]
 
 
+def sum_of_squares(a: np.ndarray) -> float:
+    """Sum of squares of a contiguous float64 block (BLAS dot, far faster than einsum)."""
+    a = np.ascontiguousarray(a).ravel()
+    return float(a @ a)
+
+
+def frobenius_norm2(B) -> float:
+    """Squared Frobenius norm in float64, over contiguous row blocks (one read of B)."""
+    B = np.asarray(B)
+    if B.ndim != 2:
+        raise ShapeError(f"frobenius_norm2 needs a matrix, got shape {B.shape}")
+    step = max(1, BLOCK_ENTRIES // max(1, B.shape[1]))
+    total = 0.0
+    for r0 in range(0, B.shape[0], step):
+        total += sum_of_squares(np.asarray(B[r0 : r0 + step], dtype=np.float64))
+    return float(total)
+
+
 def fast_norm2(B: np.ndarray) -> float:
     """``||B||^2`` for stopping rules: float32 row sums (memory speed), added up in float64.
 
@@ -447,8 +465,6 @@ def fast_norm2(B: np.ndarray) -> float:
     :func:`linbtf.linalg.frobenius_norm2`.
     """
     if B.dtype != np.float32:
-        from .metrics import frobenius_norm2
-
         return frobenius_norm2(B)
     if B.flags.f_contiguous and not B.flags.c_contiguous:
         B = B.T  # the same norm; row sums of an F-ordered array would stride across its columns (2x slower)

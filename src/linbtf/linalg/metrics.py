@@ -10,9 +10,9 @@ import numpy as np
 
 from ..errors import ArgumentError, ShapeError
 from . import kernels
-from .kernels import column_blocks
+from .kernels import column_blocks, frobenius_norm2, sum_of_squares  # noqa: F401 - frobenius_norm2 re-exported
 
-__all__ = ["relative_error", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
+__all__ = ["relative_error", "relative_difference", "row_errors", "frobenius_norm2", "psnr", "rank_for_error"]
 
 
 def _check_factors(B: np.ndarray, U: np.ndarray, S: np.ndarray, V: np.ndarray) -> None:
@@ -25,12 +25,6 @@ def _check_factors(B: np.ndarray, U: np.ndarray, S: np.ndarray, V: np.ndarray) -
         )
 
 
-def _sumsq(a: np.ndarray) -> float:
-    """Sum of squares of a contiguous float64 block (BLAS dot, far faster than einsum)."""
-    a = np.ascontiguousarray(a).ravel()
-    return float(a @ a)
-
-
 def _residual_blocks(B, U, S, V):
     """Yield (B block, residual block) in float64, one column block at a time."""
     B = np.asarray(B)
@@ -41,18 +35,6 @@ def _residual_blocks(B, U, S, V):
         r = US @ np.asarray(V[cols], dtype=np.float64).T
         np.subtract(b, r, out=r)
         yield b, r
-
-
-def frobenius_norm2(B) -> float:
-    """Squared Frobenius norm in float64, over contiguous row blocks (one read of B)."""
-    B = np.asarray(B)
-    if B.ndim != 2:
-        raise ShapeError(f"frobenius_norm2 needs a matrix, got shape {B.shape}")
-    step = max(1, kernels.BLOCK_ENTRIES // max(1, B.shape[1]))
-    total = 0.0
-    for r0 in range(0, B.shape[0], step):
-        total += _sumsq(np.asarray(B[r0 : r0 + step], dtype=np.float64))
-    return float(total)
 
 
 def relative_error(B, U, S, V) -> float:
@@ -85,7 +67,7 @@ def relative_error(B, U, S, V) -> float:
     norm2 = cross = 0.0
     for cols in column_blocks(*B.shape):
         b = B[:, cols].astype(np.float64)
-        norm2 += _sumsq(b)
+        norm2 += sum_of_squares(b)
         cross += float(np.vdot(U64.T @ b, SVt[:, cols]))
     # ||U S V^T||^2 = trace(U^T U (S V)(S V)^T)
     model2 = float(np.sum((U64.T @ U64) * (SVt @ SVt.T)))
@@ -101,8 +83,45 @@ def _residual_relative_error(B, U, S, V) -> float:
     """The same error from the explicit residual, one float64 column block at a time."""
     num = den = 0.0
     for b, r in _residual_blocks(B, U, S, V):
-        num += _sumsq(r)
-        den += _sumsq(b)
+        num += sum_of_squares(r)
+        den += sum_of_squares(b)
+    return float(np.sqrt(num / den)) if den > 0 else float("nan")
+
+
+def relative_difference(reference, estimate) -> float:
+    """Relative Frobenius error of an estimate, ``||A - R||_F / ||R||_F``, summed in float64.
+
+    The one home of the relative error of two arrays (a reconstruction, a
+    denoised or demultiplexed estimate, a decoded file against its reference);
+    :func:`relative_error` is the same measure of a model given by its factors.
+
+    Parameters
+    ----------
+    reference : array_like, any shape
+        R, the reference (the noise-free or measured data).
+    estimate : array_like, the same shape
+        A.
+
+    Returns
+    -------
+    float
+        0 where they agree; NaN when ``R`` is zero.
+
+    Raises
+    ------
+    ShapeError
+        The shapes differ.
+    """
+    R, A = np.asarray(reference), np.asarray(estimate)
+    if R.shape != A.shape:
+        raise ShapeError(f"relative_difference: the estimate has shape {A.shape}, the reference {R.shape}")
+    R, A = R.reshape(-1), A.reshape(-1)
+    num = den = 0.0
+    step = kernels.BLOCK_ENTRIES
+    for i in range(0, R.size, step):
+        r = R[i : i + step].astype(np.float64)
+        num += sum_of_squares(A[i : i + step].astype(np.float64) - r)
+        den += sum_of_squares(r)
     return float(np.sqrt(num / den)) if den > 0 else float("nan")
 
 

@@ -44,10 +44,11 @@ import numpy as np
 
 from ..btf import Btf
 from ..color import EPS, RGB_TO_YUV, decode_rgb, rounding_floor
+from ..color import first_negative as _first_negative
 from ..errors import ArgumentError, ColorError, RankError, ShapeError
 from ..model import LinearModel
 
-__all__ = ["compare", "Comparison", "load_rgb", "first_negative", "read_appearance"]
+__all__ = ["compare", "Comparison", "load_rgb", "first_negative", "read_appearance", "linear_errors"]
 
 _ROWS = 1 << 22  # entries per decoded block: bounded memory whatever the BTF's size
 
@@ -173,7 +174,10 @@ def read_appearance(obj, *, what: str = "input"):
 
     A ``.btf`` file is read as its model (evaluated from the factors, never
     expanded into a float copy first); a Zarr store or ``.npz`` whole; a
-    basis is refused (it has no texels).
+    basis is refused (it has no texels). A capture file of ``linbtf multiplex
+    simulate`` gives, as ``what="the reference"``, its noise-free images
+    (:meth:`linbtf.io.captures.Captures.truth_btf`); elsewhere it is refused
+    with the command that demultiplexes it.
     """
     from ..basis import Basis
 
@@ -183,6 +187,12 @@ def read_appearance(obj, *, what: str = "input"):
         from .. import io
 
         fmt = io.detect(obj)
+        if fmt == "npz" and io.files.capture_kind(obj) == "captures":
+            if what != "the reference":
+                raise ArgumentError(f"{obj}: a multiplexed capture file; {what} needs single-light images: run "
+                                    f"'linbtf multiplex demux {obj} -o images.npz' and use that")
+            # as the reference: the noise-free images a simulated capture keeps, to compare a demux with
+            return io.read_captures(obj).truth_btf(), str(obj)
         got = io.read(obj, kind="model") if fmt == "btf" else io.read(obj)
         if isinstance(got, Basis):
             raise ArgumentError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
@@ -191,13 +201,42 @@ def read_appearance(obj, *, what: str = "input"):
 
 
 def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
-    """The first negative entry of (C, n, m) data: (channel, row, column, value), or None."""
-    for c in range(data.shape[0]):
-        neg = data[c] < 0
-        if neg.any():
-            r, j = np.argwhere(neg)[0]
-            return channels[c], int(r), int(j), float(data[c, r, j])
-    return None
+    """Deprecated: :func:`linbtf.color.first_negative` (its home, below the readers that use it)."""
+    from ..deprecation import warn_renamed
+
+    warn_renamed("linbtf.workflows.comparison.first_negative", "linbtf.color.first_negative")
+    return _first_negative(data, channels)
+
+
+def linear_errors(T, A) -> dict:
+    """The measures of :func:`compare` for one linear channel: estimate A against the noise-free T.
+
+    Parameters
+    ----------
+    T, A : array_like, shape (n, m)
+        Linear radiance (Y, R, G or B), the same shape; NaN in A (saturated,
+        with ``on_saturated="nan"``) counts as 0.
+
+    Returns
+    -------
+    dict
+        ``relative_error`` (:func:`linbtf.linalg.metrics.relative_difference`),
+        ``psnr_db`` (peak: the range of T, as :func:`compare` has it),
+        ``rmse_log`` and ``psnr_log_db`` of ``log(max(x, 0) + eps)``
+        (:data:`linbtf.color.EPS`: a noisy negative value counts as black;
+        peak: the range of log T).
+    """
+    from ..linalg import psnr
+    from ..linalg.metrics import relative_difference
+
+    T = np.asarray(T, dtype=np.float64)
+    A = np.nan_to_num(np.asarray(A, dtype=np.float64))
+    mse = float(np.mean((A - T) ** 2))
+    lt, la = np.log(np.maximum(T, 0.0) + EPS), np.log(np.maximum(A, 0.0) + EPS)
+    mse_log = float(np.mean((la - lt) ** 2))
+    return {"relative_error": relative_difference(T, A),
+            "psnr_db": float(psnr(mse, float(T.max() - T.min()))),
+            "rmse_log": float(np.sqrt(mse_log)), "psnr_log_db": float(psnr(mse_log, float(lt.max() - lt.min())))}
 
 
 def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
@@ -333,7 +372,7 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
         raise ShapeError(f"{cand_name} and {ref_name} have {n_ref} angle pairs each but not the same directions")
     m = ref.shape[0] * ref.shape[1]
     A = load_rgb(ref, rows=None)
-    bad = first_negative(A, ("R", "G", "B"))
+    bad = _first_negative(A, ("R", "G", "B"))
     if bad is not None and not isinstance(ref, LinearModel):
         ch, r, j, v = bad
         raise ColorError(f"{ref_name}: negative radiance {v:.6g} in the reference at channel {ch}, row {r}, "
