@@ -39,3 +39,14 @@ def channel_basis_files(tmp_path):
         return paths
 
     return write
+
+
+def pytest_configure(config):
+    """The real data sets for the tests that use them: ``$LINBTF_DATA``, else ``shared/data`` beside the checkout
+    (the library itself searches nowhere: linbtf.io.psm.data_root)."""
+    import os
+    from pathlib import Path
+
+    beside = Path(__file__).resolve().parents[2] / "shared" / "data"
+    if "LINBTF_DATA" not in os.environ and beside.is_dir():
+        os.environ["LINBTF_DATA"] = str(beside)

@@ -238,7 +238,7 @@ def test_open_questions_resumes_from_finished_parts(tmp_path, small_sampling, mo
     from linbtf.experiments import bases, open_questions
 
     db = linbtf.synth.database(kinds=("wood", "fabric"), per_kind=3, size=8, sampling=small_sampling, rng=2)
-    kw = dict(btfs=db, rank=12, rounds=2, sizes=(4, 12), progress=False)
+    kw = dict(btfs=db, rank=12, rounds=2, sizes=(4, 12), progress=False, resume=True)
     full = open_questions.run(tmp_path, **kw)
     parts = tmp_path / "parts"
     assert sorted(p.name for p in parts.glob("fit-*.npz")) == sorted(f"fit-{b.name}.npz" for b in db)
@@ -262,7 +262,7 @@ def test_open_questions_resumes_from_finished_parts(tmp_path, small_sampling, mo
     with pytest.raises(ArgumentError, match="differs in rank"):
         open_questions.run(tmp_path, **{**kw, "rank": 10})
     monkeypatch.undo()
-    fresh = open_questions.run(tmp_path, **kw, resume=False)  # starts over: the mark is gone
+    fresh = open_questions.run(tmp_path, **{**kw, "resume": False})  # starts over: the mark is gone
     assert fresh["training_size"] == full["training_size"]
 
 

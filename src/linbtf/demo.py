@@ -19,6 +19,7 @@ import numpy as np
 from .version import __version__
 from ._atomic import atomic_write
 from .linalg import psnr, row_errors
+from .linalg.metrics import relative_difference
 from .model import fit
 from .report import Report, figures
 from .sampling import preset
@@ -237,7 +238,7 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
 
 
 
-def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict:
+def _files_section(report, out: Path, materials, models, crop: int = 16, data=None) -> dict:
     """The first model written as a UBO2014 DFMF file (half and single) and read back lazily; psm, if present.
 
     The decoded crop is compared with the model's own reconstruction: the
@@ -259,7 +260,7 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
         # The half-precision file stays in the output (for other tools); the others only for their size.
         path = io.write(out / "models" / f"{btf.name}-{dtype}.btf", model, dtype=dtype)
         got = io.open_btf(path).crop(0, 0, c, c).data
-        err = float(np.linalg.norm(got - ref) / np.linalg.norm(ref))
+        err = relative_difference(ref, got)
         result["files"][dtype] = {"bytes": path.stat().st_size, "relative_difference": err}
         rows.append([f"DFMF {dtype}", path.stat().st_size / 2**20, err])
         if dtype != "half":
@@ -274,7 +275,7 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
                    f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
                    "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
     report.table(["file", "MiB", "relative difference of the decoded crop"], rows)
-    psm = io.psm.default_folder()
+    psm = io.psm.default_folder(root=data)
     if psm is not None:
         cat = io.load_psm(psm, "cat")
         ranked = fit(cat, 6, color_model="rgb", method="exact")
@@ -290,11 +291,11 @@ def _files_section(report, out: Path, materials, models, crop: int = 16) -> dict
     return result
 
 
-def _photographs_section(report, figdir: Path, out: Path) -> dict | None:
+def _photographs_section(report, figdir: Path, out: Path, data=None) -> dict | None:
     """import -> fit -> export -> compare on the psm cat (the README's "your own photographs" chain)."""
     from . import io
 
-    psm = io.psm.default_folder()
+    psm = io.psm.default_folder(root=data)
     if psm is None:
         return None
     from .workflows.chain import chain_figure, photograph_chain
@@ -359,7 +360,8 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
 
 
 def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
-             sampling: str = "dome1", rank: int = 128, seed: int = 0, progress: bool = True) -> dict:
+             sampling: str = "dome1", rank: int = 128, rng=None, data: str | os.PathLike | None = None,
+             progress: bool = True, **deprecated) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
 
     Parameters
@@ -377,8 +379,14 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     rank : int
         Rank of the stored models (capped by the data); errors of all other
         ranks come from the full spectrum.
-    seed : int
-        Database seed.
+    rng : numpy.random.Generator or int, optional
+        Random state (:func:`linbtf.rng.as_generator`; default 0): an integer is the
+        database's seed as it is, a Generator gives one (:func:`linbtf.rng.seed_of`).
+        Formerly ``seed=`` (still accepted, with a DeprecationWarning).
+    data : path-like, optional
+        The folder of the real data sets (``psm``, for the photographs'
+        sections); default ``$LINBTF_DATA`` (:func:`linbtf.io.psm.data_root`).
+        Without either those sections are left out.
 
     Returns
     -------
@@ -387,6 +395,12 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     """
     from tqdm.auto import tqdm
 
+    from .deprecation import renamed_keyword
+    from .rng import seed_of
+
+    rng = renamed_keyword(deprecated, "seed", "rng", rng, "run_demo")
+    rng = 0 if rng is None else rng
+    seed = int(rng) if isinstance(rng, (int, np.integer)) else seed_of(rng)
     t_start = time.perf_counter()
     out = Path(out)
     figdir = out / "figures"
@@ -462,8 +476,8 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     common = _common_basis_section(report, figdir, materials, models, samp)
     multiplexed = _multiplex_section(report, figdir, materials, samp, seed=seed)
     sparse = _sparse_section(report, figdir, materials, models, samp, seed=seed)
-    files = _files_section(report, out, materials, models)
-    photographs = _photographs_section(report, figdir, out)
+    files = _files_section(report, out, materials, models, data=data)
+    photographs = _photographs_section(report, figdir, out, data=data)
     viewer = _viewer_section(report, out, materials[0], models[materials[0].name])
     rendered = _mitsuba_section(report, figdir, materials[0], models[materials[0].name])
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import ArgumentError
 
-__all__ = ["as_generator", "DEFAULT_SEED", "seed_of"]
+__all__ = ["as_generator", "DEFAULT_SEED", "seed_of", "integer_seed"]
 
 #: The seed every randomised function of linbtf uses by default.
 DEFAULT_SEED = 0
@@ -67,3 +67,16 @@ def seed_of(rng=DEFAULT_SEED) -> int:
     ``rng`` the result is a fixed function of it.
     """
     return int(as_generator(rng).integers(0, 2**63 - 1))
+
+
+def integer_seed(rng=DEFAULT_SEED) -> int:
+    """An integer seed for code that seeds by integers: an integer ``rng`` as it is, else :func:`seed_of`.
+
+    Where a function's former ``seed=`` became ``rng=``, an integer keeps
+    giving the numbers it gave (and the resume records it wrote); a Generator
+    gives a seed drawn from it.
+    """
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)):
+        as_generator(rng)  # the one validation (a negative seed is refused)
+        return int(rng)
+    return seed_of(rng)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import AcquisitionError, ShapeError
 from ..rng import as_generator
-from .demux import as_patterns
+from .demux import as_patterns, demultiplex, demultiplexed_variance
 
 __all__ = ["Camera", "Capture", "auto_exposure", "simulate", "acquire"]
 
@@ -347,8 +347,6 @@ def capture_views(camera: Camera, I_views, *, M=None, scale: float = 1.0, demux:
         Total exposure time, seconds, all frames.
     """
     from tqdm.auto import tqdm
-
-    from .demux import demultiplex, demultiplexed_variance
 
     I_views = np.asarray(I_views)
     if I_views.ndim != 3:

@@ -131,7 +131,8 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
         Pattern matrix (p >= n; see :func:`unmixing_matrix`).
     captured : array_like or Capture, shape (p, ...)
         One row per pattern, any trailing shape (texels, (h, w), colour
-        ...). A :class:`Capture` brings its own saturation mask.
+        ...). A :class:`~linbtf.acquisition.camera.Capture` (any object
+        with ``values`` and ``saturated``) brings its own saturation mask.
     saturated : array_like of bool, shape (p, ...), optional
         Clipped measurements. With a dense inverse one clipped capture
         corrupts every light its pattern shares with others at that pixel.
@@ -156,9 +157,8 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
     ShapeError
         Captures with a first axis other than p.
     """
-    from .camera import Capture
-
-    if isinstance(captured, Capture):
+    # A Capture (linbtf.acquisition.camera, the layer above) is known by its fields, not imported.
+    if hasattr(captured, "values") and hasattr(captured, "saturated") and not isinstance(captured, np.ndarray):
         saturated = captured.saturated if saturated is None else saturated
         captured = captured.values
     W = unmixing_matrix(M)

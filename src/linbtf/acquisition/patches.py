@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import ShapeError
 from ..linalg.kernels import column_blocks
+from ..linalg.metrics import relative_difference
 from ..sampling import Sampling
 from .checks import EPS32, basis_parts, check_measured, check_rows
 
@@ -261,7 +262,7 @@ def select_patch_model(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]]
         for B, shape in validation:
             B = np.asarray(B)
             R = reconstruct_patches(model, rows, B[np.asarray(rows)], shape)
-            errs.append(float(np.linalg.norm(R - B) / np.linalg.norm(B)))
+            errs.append(relative_difference(B, R))
         errors[c] = float(np.mean(errs))
     best = min(errors, key=errors.get)
     data = list(training) + list(validation) if refit else list(training)

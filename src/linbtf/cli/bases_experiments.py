@@ -19,7 +19,7 @@ def _cmd_experiment_bases(args) -> int:
     btfs = bases.load_database(args.data) if args.data else None
     res = bases.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
                     sampling=args.sampling, rank=args.rank, reference_rank=args.reference_rank, rounds=args.rounds,
-                    max_size=args.max_size, seed=args.seed, progress=not args.quiet, resume=args.resume)
+                    k_max=args.max_size, rng=args.seed, progress=not args.quiet, resume=args.resume)
     if args.json:
         print(json.dumps({"kinds": res["kinds"], "reference_rank": res["reference_rank"],
                           "report": str(Path(args.out).resolve() / "report.html")}, default=str))
@@ -38,7 +38,7 @@ def _cmd_experiment_open(args) -> int:
     check_output(args.out, what="the experiment", folder=True, force=True, option="--out")
     btfs = bases.load_database(args.data) if args.data else None
     res = open_questions.run(args.out, btfs=btfs, kinds=args.kinds, per_kind=args.per_kind, size=args.size,
-                             sampling=args.sampling, rank=args.rank, rounds=args.rounds, seed=args.seed, progress=not args.quiet,
+                             sampling=args.sampling, rank=args.rank, rounds=args.rounds, rng=args.seed, progress=not args.quiet,
                              resume=not args.restart)
     summary = {"training_size": res["training_size"],
                "cluster_purity": res["clustering"]["cluster_purity"],

@@ -190,7 +190,7 @@ def register_experiments(experiments) -> None:
     e.add_argument("--basis-size", type=positive_int, default=256, help="basis size")
     e.add_argument("--tolerance", type=positive_float, default=0.1,
                    help="equal error: within this fraction of the reference")
-    e.add_argument("--psm", help="the psm photographs (default shared/data/psm if present)")
+    e.add_argument("--psm", help="the psm photographs (default: psm in the folder $LINBTF_DATA names, if set)")
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")

@@ -186,9 +186,9 @@ def register_experiments(experiments) -> None:
     e.add_argument("--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step")
     e.add_argument("--clusters", type=positive_int, default=4, help="apparent BTF: patch clusters")
     e.add_argument("--patch-q", type=positive_int, default=128, help="apparent BTF: model dimension per cluster")
-    e.add_argument("--psm", help="the psm folder (default: shared/data/psm if present)")
+    e.add_argument("--psm", help="the psm folder (default: psm in the folder $LINBTF_DATA names, if set)")
     e.add_argument("--no-psm", action="store_true", help="skip the real photographs")
-    e.add_argument("--rti", help="an RTI .lp folder (default: shared/data/rti-lion if present)")
+    e.add_argument("--rti", help="an RTI .lp folder (default: rti-lion in $LINBTF_DATA, if set)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--workers", type=positive_int, default=1,

@@ -26,9 +26,10 @@ import numpy as np
 
 from ..basis import merge, projection_errors
 from ..btf import Btf
-from ..deprecation import renamed_keyword
+from ..deprecation import renamed_keyword, renamed_keywords
 from ..errors import ShapeError
 from ..model import ChannelModel, fit
+from ..rng import integer_seed
 
 __all__ = ["run", "PAPER", "load_database", "fit_database", "FittedDatabase", "basis_summary", "matrix_digest"]
 
@@ -108,8 +109,8 @@ def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None
                  spectrum=np.zeros(0) if model.spectrum is None else model.spectrum)
 
 
-def fit_database(source, *, total: int | None = None, rank: int = 512, seed: int = 0,
-                 progress: bool = True, cache: str | os.PathLike | None = None) -> FittedDatabase:
+def fit_database(source, *, total: int | None = None, rank: int = 512, rng=None,
+                 progress: bool = True, cache: str | os.PathLike | None = None, **deprecated) -> FittedDatabase:
     """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
 
     Parameters
@@ -122,8 +123,14 @@ def fit_database(source, *, total: int | None = None, rank: int = 512, seed: int
         every new fit is saved there as soon as it is done, so an interrupted
         experiment resumes (the matrices are rendered or read again: cheap
         beside the fits).
+    rng : numpy.random.Generator or int, optional
+        Random state of the fits (default 0; :func:`linbtf.rng.integer_seed`).
+        Formerly ``seed=`` (still accepted, with a DeprecationWarning).
     """
     from tqdm.auto import tqdm
+
+    rng = renamed_keyword(deprecated, "seed", "rng", rng, "experiments.bases.fit_database")
+    seed = integer_seed(0 if rng is None else rng)
 
     mats, models, names, kind_of = {}, {}, [], {}
     n = samp_name = None
@@ -165,7 +172,7 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress,
     source = btfs if btfs is not None else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling,
                                                          rng=seed)
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
-    db = fit_database(source, total=total, rank=rank, seed=seed, progress=progress, cache=cache)
+    db = fit_database(source, total=total, rank=rank, rng=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
     if rounds < 1:
         raise ShapeError("every kind needs at least two materials (one to test, one to train)")
@@ -202,7 +209,7 @@ def _sizes_grid(kmax: int) -> list[int]:
 
 def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
         per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
-        rounds: int = 4, k_max: int | None = None, seed: int = 0, progress: bool = True, resume: bool = False,
+        rounds: int = 4, k_max: int | None = None, rng=None, progress: bool = True, resume: bool = False,
         **deprecated) -> dict:
     """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
 
@@ -216,8 +223,12 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     out : path-like
     btfs : list of Btf, optional
         The database (each with ``meta["kind"]``); default: the synthetic one.
-    kinds, per_kind, size, sampling, seed
+    kinds, per_kind, size, sampling
         The synthetic database, when ``btfs`` is not given.
+    rng : numpy.random.Generator or int, optional
+        Random state of the database, the fits and the merges (default 0; an
+        integer is the seed as it is: :func:`linbtf.rng.integer_seed`).
+        Formerly ``seed=`` (still accepted, with a DeprecationWarning).
     rank : int
         Per-material fit rank r (capped by the data).
     reference_rank : int
@@ -240,8 +251,10 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
 
     from ..report import Report, figures
 
-    k_max = renamed_keyword(deprecated, "max_size", "k_max", k_max, "experiments.bases.run")
-    k_max = 2048 if k_max is None else int(k_max)
+    former = renamed_keywords(deprecated, {"max_size": ("k_max", k_max), "seed": ("rng", rng)},
+                              "experiments.bases.run")
+    k_max = 2048 if former["max_size"] is None else int(former["max_size"])
+    seed = integer_seed(0 if former["seed"] is None else former["seed"])
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -48,6 +48,7 @@ import numpy as np
 from ..acquisition import multiplex as mx
 from ..deprecation import renamed_keyword
 from ..errors import ShapeError
+from ..linalg.metrics import relative_difference
 from ..rng import as_generator, seed_of
 
 __all__ = ["run", "measured_gain", "acquisition_time", "real_photographs", "denoising_table", "curves",
@@ -81,8 +82,8 @@ def _seed(rng, deprecated: dict, where: str) -> int:
 
 
 def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
-    d = A.astype(np.float64) - B
-    return float(np.sqrt(np.einsum("ij,ij->", d, d) / np.einsum("ij,ij->", B, B, dtype=np.float64)))
+    """Estimate A against the noise-free B: :func:`linbtf.linalg.metrics.relative_difference`."""
+    return relative_difference(B, A)
 
 
 # -- 1. noise gain ------------------------------------------------------------------------------
@@ -465,8 +466,9 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     tolerance : float
         "Equal error": within this fraction of the reference error.
     psm : path-like, optional
-        The psm folder; default ``../shared/data/psm`` if it exists, else the
-        part is skipped and the results say so.
+        The psm folder; default ``psm`` in ``$LINBTF_DATA``
+        (:func:`linbtf.io.psm.default_folder`) if there, else the part is
+        skipped and the results say so.
     orders : sequence of int
         S-matrix orders of the gain part.
 

@@ -33,7 +33,9 @@ from ..basis import merge, projection_errors
 from ..color import EPS
 from ..compare import chordal_distance
 from ..errors import ArgumentError, ShapeError
+from ..deprecation import renamed_keyword
 from ..model import ChannelModel
+from ..rng import integer_seed
 from .bases import prepare
 
 __all__ = ["run", "subspace_distance_matrix", "cluster_purity", "downsample_log_y"]
@@ -162,8 +164,8 @@ def _check_config(path: Path, config: dict) -> None:
 
 
 def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 8, size: int = 32,
-        sampling: str = "dome2", rank: int = 256, rounds: int = 4, sizes=(64, 256, 512), seed: int = 0,
-        progress: bool = True, resume: bool = True) -> dict:
+        sampling: str = "dome2", rank: int = 256, rounds: int = 4, sizes=(64, 256, 512), rng=None,
+        progress: bool = True, resume: bool = False, **deprecated) -> dict:
     """Run the three experiments; write ``open_questions.json``, figures and ``report.html`` into ``out``.
 
     Resumable: every finished piece (each material's fit, each round of
@@ -181,8 +183,14 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
         Held-out rounds (one test material per kind each).
     sizes : sequence of int
         Basis sizes at which errors are reported.
+    rng : numpy.random.Generator or int, optional
+        Random state (default 0; an integer is the seed as it is:
+        :func:`linbtf.rng.integer_seed`). Formerly ``seed=`` (still accepted,
+        with a DeprecationWarning).
     resume : bool
-        Reuse the finished parts in ``out/parts`` (default); False deletes them first.
+        Reuse the finished parts in ``out/parts``; False (the default, as for
+        :func:`linbtf.experiments.bases.run`) deletes them first. The CLI
+        resumes unless ``--restart``.
 
     Raises
     ------
@@ -197,6 +205,8 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     from ..report import Report, figures
     from .bases import matrix_digest
 
+    rng = renamed_keyword(deprecated, "seed", "rng", rng, "experiments.open_questions.run")
+    seed = integer_seed(0 if rng is None else rng)
     t0 = time.perf_counter()
     out = Path(out)
     parts = out / "parts"

@@ -53,6 +53,7 @@ from ..basis import Basis, train, train_gram
 from ..deprecation import renamed_keywords
 from ..errors import AcquisitionError, ArgumentError
 from ..linalg import psnr
+from ..linalg.metrics import relative_difference
 from ..model import fit
 from ..rng import as_generator, seed_of
 from ..synth import KINDS
@@ -81,8 +82,7 @@ def _errors(R: np.ndarray, B: np.ndarray, cols=None) -> dict:
         R, B = R[:, cols], B[:, cols]
     B64 = B.astype(np.float64)
     diff = R.astype(np.float64) - B64
-    rel = float(np.linalg.norm(diff) / np.linalg.norm(B64))
-    return {"relative_error": rel,
+    return {"relative_error": relative_difference(B64, R),
             "psnr_db": float(psnr(float(np.mean(diff**2)), float(B64.max() - B64.min())))}
 
 
@@ -433,9 +433,11 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     clusters, patch_q : int
         Apparent BTF: clusters and model dimension per cluster.
     psm : path-like, "auto" or None
-        The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder`; None skips it.
+        The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder` (``psm`` in
+        ``$LINBTF_DATA``); None skips it.
     rti : path-like, "auto" or None
-        An RTI ``.lp`` folder (default ``shared/data/rti-lion`` if present); None skips it.
+        An RTI ``.lp`` folder; ``"auto"``: ``rti-lion`` in ``$LINBTF_DATA``
+        (:func:`linbtf.io.psm.find_shared_data`) if there; None skips it.
     rng : numpy.random.Generator or int
         Random state (:func:`linbtf.rng.as_generator`): the synthetic
         database, the fits, the selections' candidates and the rti-lion split.

@@ -1,4 +1,8 @@
-"""The photometric-stereo photographs of ``shared/data/psm`` as one-view BTFs.
+"""The photometric-stereo photographs of ``shared/data/psm`` as one-view BTFs, and where the data sets lie.
+
+The real data sets (``psm``, ``rti-lion``) are found in one folder, given by
+argument or by the environment variable ``LINBTF_DATA`` (:func:`data_root`,
+:func:`find_shared_data`); nothing is searched for.
 
 Layout (``shared/data/psm/README.md``): ``psmImages/lights.txt`` holds the
 count and then one unit light direction ``x y z`` a line (camera frame, z
@@ -24,28 +28,55 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import read_image
 
-__all__ = ["load_psm", "psm_objects", "psm_listing", "PsmListing", "default_folder", "find_shared_data"]
+__all__ = ["load_psm", "psm_objects", "psm_listing", "PsmListing", "default_folder", "find_shared_data", "data_root",
+           "DATA_ENV"]
 
 
-def find_shared_data(name: str, marker: str) -> Path | None:
-    """``shared/data/NAME`` in the working directory or the source checkout or any folder above them.
+#: The one environment variable that says where the real data sets lie: a folder holding ``psm/``,
+#: ``rti-lion/``, ... (e.g. ``shared/data`` beside a checkout). Nothing else is searched.
+DATA_ENV = "LINBTF_DATA"
 
-    The real data sets lie beside the repository (``../shared/data``), not in
-    the package; ``marker`` is a file that must exist inside (e.g.
-    ``psmImages/lights.txt``). None when none is found.
+
+def data_root(root: str | os.PathLike | None = None) -> Path | None:
+    """The folder of the real data sets: ``root`` if given, else ``$LINBTF_DATA`` (:data:`DATA_ENV`), else None.
+
+    The results of the demo and the experiments must not depend on the folder
+    they are run from, so nothing is searched for: the data come in by
+    argument or by this one variable.
     """
-    starts = [Path.cwd().resolve(), Path(__file__).resolve().parent]
-    for start in starts:
-        for base in (start, *start.parents):
-            cand = base / "shared" / "data" / name
-            if (cand / marker).is_file():
-                return cand
-    return None
+    if root is not None:
+        return Path(root)
+    env = os.environ.get(DATA_ENV)
+    return Path(env) if env else None
 
 
-def default_folder() -> Path | None:
-    """The psm photographs' folder (``shared/data/psm`` beside the checkout), or None if absent."""
-    return find_shared_data("psm", "psmImages/lights.txt")
+def find_shared_data(name: str, marker: str, *, root: str | os.PathLike | None = None) -> Path | None:
+    """The data set ``NAME`` in the data folder (:func:`data_root`: ``root``, else ``$LINBTF_DATA``).
+
+    Parameters
+    ----------
+    name : str
+        The data set's folder, e.g. ``"psm"`` or ``"rti-lion"``.
+    marker : str
+        A file that must exist inside (e.g. ``psmImages/lights.txt``).
+    root : path-like, optional
+        The data folder (default ``$LINBTF_DATA``).
+
+    Returns
+    -------
+    Path or None
+        ``ROOT/NAME`` when its marker exists; None when no data folder is set or the set is not in it.
+    """
+    base = data_root(root)
+    if base is None:
+        return None
+    cand = base / name
+    return cand if (cand / marker).is_file() else None
+
+
+def default_folder(*, root: str | os.PathLike | None = None) -> Path | None:
+    """The psm photographs' folder (``psm`` in the data folder of :func:`data_root`), or None if absent."""
+    return find_shared_data("psm", "psmImages/lights.txt", root=root)
 
 
 def _root(folder: str | os.PathLike) -> Path:
