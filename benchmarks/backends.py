@@ -282,7 +282,7 @@ def apply_table(cache: Path, k: int, repeat: int, columns: int | None = None) ->
     cases = {
         "Basis.project (U^T B)": (2.0 * n * m * k, lambda be: basis.project(B, backend=be)),
         "sparse reconstruct (U X, pinv)": (2.0 * n * m * k, lambda be: solvers.reconstruct(
-            U, rows, measured, method="pinv", basis_size=k, backend=be)),
+            U, rows, measured, method="pinv", k=k, backend=be)),
         "demultiplex (W C)": (2.0 * p * p * C.shape[1], lambda be: demux.demultiplex(M, C, backend=be)),
     }
     out = []

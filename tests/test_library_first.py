@@ -238,3 +238,15 @@ def test_sparse_reconstruction_from_python_equals_the_verb(tmp_path, wood_small,
 
     with pytest.raises(ArgumentError, match="two bases for channel"):
         bases_by_channel([bases["logY"], bases["logY"]])
+
+
+def test_planning_estimate_k_and_its_former_name():
+    from linbtf.scale.planning import estimate
+
+    kw = dict(machines=2, disk_rate=1e9, gemm_rate=1e12, worker_memory=2**32, n=500, m=4000, materials=3)
+    new = _quiet(estimate, **kw, k=64)
+    with pytest.warns(DeprecationWarning, match=r"basis_size=.*use k="):
+        old = estimate(**kw, basis_size=64)
+    assert new == old
+    with pytest.raises(TypeError, match="unexpected"):
+        estimate(**kw, size=64)

@@ -58,8 +58,8 @@ class Estimate:
 
 def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory: int, workers_per_machine: int = 1,
              n: int = 22801, m: int = 160000, materials: int = 84, channels: int = 3, rank: int = 512,
-             power_iters: int = 2, basis_size: int = 2048, merge_width: int = 2048,
-             read_efficiency: float = 1.0) -> Estimate:
+             power_iters: int = 2, k: int | None = None, merge_width: int = 2048,
+             read_efficiency: float = 1.0, **deprecated) -> Estimate:
     """Predicted time and memory of fitting ``materials`` BTFs and merging a global basis on ``machines``.
 
     Parameters
@@ -77,12 +77,16 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
         The database (default: UBO2014, every colour channel fitted).
     rank, power_iters
         Per-material fit rank and power iterations (2q + 2 passes).
-    basis_size, merge_width
-        Global basis size and tree-merge width.
+    k, merge_width
+        Global basis size (default 2048; ``basis_size=`` is its deprecated name) and tree-merge width.
     read_efficiency : float
         Achieved read throughput over the disk rate (measured by
         ``benchmarks/scale.py``).
     """
+    from ..deprecation import renamed_keyword
+
+    k = renamed_keyword(deprecated, "basis_size", "k", k, "estimate")
+    k = 2048 if k is None else k
     l = min(n, rank + default_oversample(rank))
     passes = 2 * power_iters + 2
     bytes_per_pass = 4 * n * m
