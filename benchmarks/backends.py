@@ -107,7 +107,7 @@ def product_table(cases_nml, repeat: int, *, one_thread: bool = False) -> list[d
 def _timers():
     """Wrap the dense kernels the algorithms call, to split linbtf's time outside the passes."""
     from linbtf.linalg import algorithms, passes
-    from linbtf.linalg.backends import passes as bpasses
+    from linbtf.linalg.backends import providers as bpasses
 
     spent = {"orthonormalize": 0.0, "small_svd": 0.0}
 
@@ -259,7 +259,8 @@ def apply_table(cache: Path, k: int, repeat: int, columns: int | None = None) ->
     """
     import svd as svd_bench
 
-    from linbtf.acquisition import demux, solvers
+    from linbtf.acquisition.multiplex import demux
+    from linbtf.acquisition.sparse import solvers
     from linbtf.basis import Basis
     from linbtf.linalg.backends import available, get_backend
     from linbtf.linalg.backends.orth import gram_qr

@@ -48,7 +48,7 @@ def _brute_nn(Q: np.ndarray, D: np.ndarray, block: int = 256):
 def main() -> None:
     import linbtf
     from linbtf.basis import train
-    from linbtf.compare import AbrdfIndex, classify, pairwise_distances
+    from linbtf.similarity import AbrdfIndex, classify, pairwise_distances
     from linbtf.linalg import kmeans
     from linbtf.experiments.bases import fit_database
     from _machine import describe

@@ -4,7 +4,7 @@
 
 ``render`` shades each view over all texels at once (temporaries of rows x
 texels: 151 x 4,096 floats at 64 x 64, 151 x 160,000 at 400 x 400);
-``render_blocks`` shades the same values :data:`~linbtf.synth.render.SHADE_TEXELS`
+``render_blocks`` shades the same values :data:`~linbtf.synth.shading.SHADE_TEXELS`
 texels at a time, on 1 thread and on every core. Reported: wall time and
 CPU seconds of this process (CPU time is what a loaded, shared machine
 does not distort much), best of ``--repeat``, and the largest difference

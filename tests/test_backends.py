@@ -247,7 +247,7 @@ def test_every_backend_gives_the_exact_leading_factors(name, method, tall, lowra
 @pytest.mark.skipif(not backends.torch_installed(), reason="needs torch")
 def test_torch_and_numpy_providers_agree_bit_for_bit_in_the_sketch(lowrank):
     """Same seed, same Omega: the first product of both providers agrees to float32 rounding."""
-    from linbtf.linalg.backends.passes import NumpyPasses, TorchPasses
+    from linbtf.linalg.backends.providers import NumpyPasses, TorchPasses
     from linbtf.linalg.svd import SvdInfo
 
     a = NumpyPasses(lowrank, SvdInfo("randomized"))
@@ -365,7 +365,7 @@ def test_gram_qr_second_step_is_needed_past_one_step_cond():
 @pytest.mark.parametrize("name", CPU_BACKENDS)
 def test_providers_orthonormalise_with_gram_qr(name, lowrank):
     """The in-memory providers offer the hook the range finder uses; its Q matches Householder's span."""
-    from linbtf.linalg.backends.passes import make_passes
+    from linbtf.linalg.backends.providers import make_passes
     from linbtf.linalg.svd import SvdInfo
 
     op, _ = make_passes(lowrank, SvdInfo("randomized"), backend=name)
@@ -409,8 +409,8 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
 @pytest.mark.parametrize("name", CPU_BACKENDS + ["auto"])
 def test_projection_reconstruction_and_demultiplexing_on_a_backend(name, small_sampling):
     """Each product on the backend equals the float64 product within float32's dot-product bound."""
-    from linbtf.acquisition import demux
-    from linbtf.acquisition import solvers
+    from linbtf.acquisition.multiplex import demux
+    from linbtf.acquisition.sparse import solvers
     from linbtf.basis import Basis
 
     gen = np.random.default_rng(7)

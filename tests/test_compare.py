@@ -9,7 +9,7 @@ from scipy.spatial.distance import cdist
 import linbtf
 from linbtf.basis import train_gram
 from linbtf.cli import main
-from linbtf.compare import AbrdfIndex, classify, material_distance, pairwise_distances
+from linbtf.similarity import AbrdfIndex, classify, material_distance, pairwise_distances
 from linbtf.linalg import kmeans
 from linbtf.errors import ArgumentError, ShapeError
 
@@ -163,7 +163,7 @@ def test_cli_basis_project(tmp_path, db, capsys):
 
 
 def test_chordal_distance_closed_forms(rng):
-    from linbtf.compare import chordal_distance
+    from linbtf.similarity import chordal_distance
 
     t = 0.3
     e1 = np.array([[1.0], [0.0], [0.0]])

@@ -167,7 +167,8 @@ RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", 
            "Surface", "Captures", "Demultiplexed", "DemuxResult", "SparseReconstruction"}
 # Parameters with a default that are the data itself, not an option of it.
 DATA_DEFAULTS = {
-    "linbtf.rng": {"as_generator(rng)", "seed_of(rng)"},  # the random state is what they coerce
+    "linbtf.rng": {"as_generator(rng)", "seed_of(rng)", "integer_seed(rng)"},  # the random state they coerce
+    "linbtf.io.psm": {"data_root(root)"},                 # the folder it resolves (None: $LINBTF_DATA)
     "linbtf.cli": {"main(argv)"},                         # the command line (None: sys.argv)
     "linbtf.demo": {"run_demo(out)"},                     # the output folder the demo writes
     "linbtf.view.browser": {"ViewerPage.evaluate(arg)"},  # Playwright's Page.evaluate(expression, arg)
@@ -206,7 +207,7 @@ def test_positional_option_scan_finds_a_planted_one():
 
 
 def test_api_modules_are_walked():
-    assert {"linbtf.basis", "linbtf.acquisition.camera", "linbtf.scale.outofcore", "linbtf.render.scenes"} <= set(
+    assert {"linbtf.basis", "linbtf.acquisition.multiplex.camera", "linbtf.scale.outofcore", "linbtf.render.scenes"} <= set(
         API_MODULES)
     assert not [m for m in API_MODULES if any(_private(p) for p in m.split("."))]
 
@@ -261,3 +262,44 @@ def test_refusals_raise_a_subclass_of_linbtf_error():
     files = {f for f, _ in _scan(base_class_raises)}
     assert files - BASE_CLASS_FILES == set(), "raise a LinbtfError subclass (ArgumentError, FormatError, ...)"
     assert BASE_CLASS_FILES - files == set(), "fixed: remove these from BASE_CLASS_FILES"
+
+
+# -- layers: imports only downward (docs/architecture.md, docs/import_graph.py) -------------------------
+
+def _import_graph_module():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "import_graph.py"
+    spec = importlib.util.spec_from_file_location("linbtf_import_graph", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_layers_only_downward_and_no_circles():
+    ig = _import_graph_module()
+    g = ig.graph(ROOT)
+    assert ig.upward_arrows(g) == [], "an import into a higher layer (docs/architecture.md, 'Layers')"
+    circles = set(ig.unit_cycles(g))
+    assert circles - ig.KNOWN_CIRCLES == set(), "modules that import each other"
+    assert ig.KNOWN_CIRCLES - circles == set(), "fixed: remove these from KNOWN_CIRCLES in docs/import_graph.py"
+
+
+def test_layer_check_finds_a_planted_upward_import_and_circle(tmp_path):
+    """Negative control: a copy of the source with io importing workflows (the 0.1 arrow) and a circle."""
+    import shutil
+
+    ig = _import_graph_module()
+    src = tmp_path / "linbtf"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns("__pycache__", "web"))
+    files = src / "io" / "files.py"
+    files.write_text(files.read_text() + "\n\ndef _planted():\n    from ..workflows.comparison import compare\n")
+    kernels = src / "linalg" / "kernels.py"
+    kernels.write_text(kernels.read_text() + "\n\ndef _planted():\n    from .metrics import psnr\n")
+    g = ig.graph(src)
+    assert ("linbtf.io.files", "linbtf.workflows.comparison") in ig.upward_arrows(g)
+    assert ("linbtf.linalg.kernels", "linbtf.linalg.metrics") in ig.unit_cycles(g)
+    # and a module in no layer is refused rather than passed
+    (src / "newthing.py").write_text("from . import btf\n")
+    with pytest.raises(KeyError, match="in no layer"):
+        ig.upward_arrows(ig.graph(src))

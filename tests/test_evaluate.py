@@ -11,7 +11,7 @@ import pytest
 
 import linbtf
 from linbtf import render
-from linbtf.acquisition.baselines import hsh_basis, ptm_basis
+from linbtf.acquisition.sparse.baselines import hsh_basis, ptm_basis
 from linbtf.cli import main
 from linbtf.color import srgb_decode
 from linbtf.errors import ArgumentError

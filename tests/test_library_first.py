@@ -250,3 +250,49 @@ def test_planning_estimate_k_and_its_former_name():
     assert new == old
     with pytest.raises(TypeError, match="unexpected"):
         estimate(**kw, size=64)
+
+
+# -- names that say where things are ---------------------------------------------------------------------
+
+MOVES = {
+    **{f"linbtf.acquisition.{m}": f"linbtf.acquisition.sparse.{m}"
+       for m in ("selection", "conditioning", "plans", "solvers", "baselines", "patches")},
+    **{f"linbtf.acquisition.{m}": f"linbtf.acquisition.multiplex.{m}" for m in ("smatrix", "demux", "camera", "denoise")},
+    "linbtf.compare": "linbtf.similarity",
+    "linbtf.report.render": "linbtf.report.sphere",
+    "linbtf.linalg.backends.passes": "linbtf.linalg.backends.providers",
+}
+
+
+@pytest.mark.parametrize("old", sorted(MOVES))
+def test_moved_module_imports_as_the_new_one_with_a_warning(old):
+    import importlib
+    import sys
+
+    new = importlib.import_module(MOVES[old])
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=f"module {old} is deprecated: use {MOVES[old]}"):
+        got = importlib.import_module(old)
+    assert got is new and got.__spec__.name == MOVES[old]  # one module, its own spec kept
+
+
+def test_moved_modules_leave_no_file_at_the_old_path():
+    from pathlib import Path
+
+    root = Path(linbtf.__file__).parent
+    for old in MOVES:
+        rel = Path(*old.split(".")[1:])
+        assert not (root / rel.with_suffix(".py")).exists(), old
+
+
+def test_synth_render_stays_the_function_beside_the_old_module_path():
+    import importlib
+
+    from linbtf.synth import shading
+
+    old = importlib.import_module("linbtf.synth.render")  # a registered proxy: its names warn
+    with pytest.warns(DeprecationWarning, match="module linbtf.synth.render is deprecated: use linbtf.synth.shading"):
+        assert old.shadow_maps is shading.shadow_maps
+    assert linbtf.synth.render is shading.render  # the package's function, not clobbered by the import
+    with pytest.raises(AttributeError):
+        old.not_there_at_all  # noqa: B018 - the control: only the new module's names

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import linbtf
-from linbtf.acquisition.patches import reconstruct_patches, select_patch_model, train_patches
+from linbtf.acquisition.sparse.patches import reconstruct_patches, select_patch_model, train_patches
 from linbtf.errors import ShapeError
 
 

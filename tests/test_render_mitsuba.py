@@ -143,7 +143,7 @@ def lambert_ggx():
 
 def _closed_form(surface, light, view):
     """The synth renderer itself at arbitrary (light, view) pairs (q, 3): (q, 3) RGB, cosine included."""
-    from linbtf.synth.render import render
+    from linbtf.synth.shading import render
 
     pairs = linbtf.sampling.Sampling(light, view, name="pixels")
     return render(surface, pairs)[:, :, 0].T.astype(np.float64)
@@ -160,7 +160,7 @@ def _mitsuba_lambert_ggx(alpha, albedo):
 def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lambert_ggx):
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     s = linbtf.sampling.dome1()
-    from linbtf.synth.render import render
+    from linbtf.synth.shading import render
 
     btf = linbtf.Btf(render(lambert_ggx, s), s, lambert_ggx.height.shape, color_model="rgb",
                      meta={"cosine_in_data": True})

@@ -5,7 +5,7 @@ import linbtf
 from linbtf.errors import ArgumentError, ShapeError
 from linbtf.sampling import Sampling, spherical_to_cartesian
 from linbtf.synth import Surface, render
-from linbtf.synth.render import shadow_maps, trace_views
+from linbtf.synth.shading import shadow_maps, trace_views
 
 F32 = np.finfo(np.float32).eps
 

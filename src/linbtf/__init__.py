@@ -5,13 +5,27 @@ possible applications" (MAM 2015). Start with :class:`Btf`, :mod:`linbtf.samplin
 :mod:`linbtf.synth` and :func:`fit`.
 """
 
-from . import basis, color, compare, io, linalg, sampling, synth
+from . import basis, color, io, linalg, sampling, similarity, synth
 from .btf import Btf
 from .errors import (ColorError, DtypeError, FormatError, LinbtfError, MissingSpectrumError, NonFiniteError,
                      SamplingError, ShapeError)
 from .model import ChannelModel, LinearModel, fit
 from .sampling import Sampling
 from .version import __version__
+
+# Coefficient-space comparison of materials was linbtf.compare until 0.2.0; linbtf.workflows.compare compares
+# files. One name per thing: the old module path imports linbtf.similarity, with a DeprecationWarning.
+from .deprecation import moved_modules as _moved_modules  # noqa: E402
+
+_moved_modules({"linbtf.compare": "linbtf.similarity"})
+
+
+def __getattr__(name: str):
+    if name == "compare":
+        import importlib
+
+        return importlib.import_module("linbtf.compare")  # warns, names linbtf.similarity
+    raise AttributeError(f"module 'linbtf' has no attribute {name!r}")
 
 __all__ = [
     "Btf",
@@ -20,7 +34,7 @@ __all__ = [
     "ChannelModel",
     "fit",
     "basis",
-    "compare",
+    "similarity",
     "io",
     "color",
     "linalg",

@@ -90,7 +90,7 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     classified by the nearest class subspace.
     """
     from .basis import Basis, merge, projection_errors
-    from .compare import classify
+    from .similarity import classify
     from .experiments.bases import basis_summary
 
     by_kind: dict[str, list] = {}

@@ -8,11 +8,16 @@ changelog.
 
 from __future__ import annotations
 
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+import types
 import warnings
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["renamed_keyword", "renamed_keywords", "warn_renamed"]
+__all__ = ["renamed_keyword", "renamed_keywords", "warn_renamed", "moved_modules", "MOVED_MODULES"]
 
 
 def warn_renamed(old: str, new: str, *, stacklevel: int = 3) -> None:
@@ -87,3 +92,78 @@ def renamed_keywords(deprecated: Mapping[str, Any], renames: Mapping[str, tuple[
         warn_renamed(f"{where}({old}=...)", f"{new}=", stacklevel=_stacklevel)
         out[old] = deprecated[old]
     return out
+
+
+#: Every module that moved: old dotted path -> new one. ``import OLD`` keeps working (the very module
+#: object of NEW, with a DeprecationWarning) while the old file is gone, so that history follows the move.
+MOVED_MODULES: dict[str, str] = {}
+
+
+class _MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Answers ``import OLD`` for :data:`MOVED_MODULES` with the module at its new path."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname not in MOVED_MODULES:
+            return None
+        return importlib.util.spec_from_loader(fullname, self)
+
+    _specs: dict = {}
+
+    def create_module(self, spec):
+        new = MOVED_MODULES[spec.name]
+        warnings.warn(f"module {spec.name} is deprecated: use {new}", DeprecationWarning, stacklevel=2)
+        module = importlib.import_module(new)
+        self._specs[spec.name] = module.__spec__
+        return module
+
+    def exec_module(self, module) -> None:
+        # The module is the new one, already executed; the import system registers it under the old name
+        # too, after setting its __spec__ to the old name's: the module's own spec is put back.
+        module.__spec__ = self._specs.pop(module.__spec__.name)
+
+
+_FINDER = _MovedModuleFinder()
+
+
+class _MovedModuleProxy(types.ModuleType):
+    """The old path of a module whose name the parent package also gives to something else (a function)."""
+
+    def __init__(self, old: str, new: str) -> None:
+        super().__init__(old)
+        self.__dict__["_new"] = new
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):  # what the import system probes (__path__, ...): a plain module's answer
+            raise AttributeError(name)
+        new = self.__dict__["_new"]
+        warnings.warn(f"module {self.__name__} is deprecated: use {new}", DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(new), name)
+
+
+def moved_modules(moves: Mapping[str, str], *, shadowed: bool = False) -> None:
+    """Keep the old import paths of moved modules working, each with a DeprecationWarning naming the new one.
+
+    Parameters
+    ----------
+    moves : mapping old dotted path -> new dotted path
+        E.g. ``{"linbtf.acquisition.selection": "linbtf.acquisition.sparse.selection"}``; called by the
+        package that held the old module (its ``__init__``).
+
+    Notes
+    -----
+    ``import linbtf.acquisition.selection`` then returns the very module object of
+    ``linbtf.acquisition.sparse.selection`` (one set of classes, one place to monkeypatch); nothing is
+    loaded twice and no file stays at the old path.
+
+    ``shadowed=True`` is for an old module whose name the package also gives to another object (the
+    function ``linbtf.synth.render`` beside the former module ``linbtf.synth.render``): importing a
+    submodule would set the package's attribute to the module, so the old path is instead a registered
+    proxy whose attributes are the new module's (each access with the warning).
+    """
+    if shadowed:
+        for old, new in moves.items():
+            sys.modules.setdefault(old, _MovedModuleProxy(old, new))
+        return
+    MOVED_MODULES.update(moves)
+    if _FINDER not in sys.meta_path:
+        sys.meta_path.append(_FINDER)

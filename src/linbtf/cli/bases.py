@@ -63,7 +63,7 @@ def _cmd_basis_project(args) -> int:
 
 
 def _cmd_search(args) -> int:
-    from ..compare import AbrdfIndex
+    from ..similarity import AbrdfIndex
 
     basis = read_basis(args.basis)
     query = read_btf(args.query)
@@ -92,7 +92,7 @@ def _cmd_search(args) -> int:
 
 
 def _cmd_classify(args) -> int:
-    from ..compare import classify
+    from ..similarity import classify
 
     btf = read_btf(args.file)
     bases = {}

@@ -124,8 +124,8 @@ def _cmd_experiment(args) -> int:
 
 def register(sub) -> None:
     """Add ``linbtf sparse plan|reconstruct``."""
-    from ..acquisition.baselines import BASELINES
-    from ..acquisition.selection import SELECT_METHODS
+    from ..acquisition.sparse.baselines import BASELINES
+    from ..acquisition.sparse.selection import SELECT_METHODS
 
     s = sub.add_parser("sparse", help="sparse acquisition: plan which images to measure, reconstruct the rest")
     verbs = s.add_subparsers(dest="sparse_verb", metavar="ACTION", required=True)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..basis import merge, projection_errors
 from ..color import EPS
-from ..compare import chordal_distance
+from ..similarity import chordal_distance
 from ..errors import ArgumentError, ShapeError
 from ..deprecation import renamed_keyword
 from ..model import ChannelModel

@@ -3,7 +3,7 @@
 The patch models of den Brok et al. (WSCG 2014) need training data: here
 each kind gets ``train_per_kind`` training materials, ``validation_per_kind``
 more to choose the number of patch clusters by held-out reconstruction error
-(:func:`linbtf.acquisition.patches.select_patch_model`, separately for every
+(:func:`linbtf.acquisition.sparse.patches.select_patch_model`, separately for every
 budget, since the measured rows change the error), and ``tests_per_kind``
 held-out test materials. The single class basis (log Y, trained on the same
 training materials) reconstructs the tests by MAP with the training
@@ -69,7 +69,7 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
 
     from .._atomic import atomic_write
     from ..acquisition import sparse as sp
-    from ..acquisition.patches import select_patch_model
+    from ..acquisition.sparse.patches import select_patch_model
     from ..basis import train
     from ..errors import ShapeError
     from ..model import fit

@@ -1,6 +1,6 @@
 """k-means clustering of columns (texels by their coefficients, patches by their lead vectors).
 
-Shared by :mod:`linbtf.compare` (clustering the texels of materials coded
+Shared by :mod:`linbtf.similarity` (clustering the texels of materials coded
 over a common basis) and :mod:`linbtf.acquisition.sparse` (clustering
 patches before a basis is fitted to each cluster); a thin layer over SciPy's
 ``kmeans2`` with the k-means++ start [1]_ and linbtf's conventions: columns

@@ -380,7 +380,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
     elif method == "auto":
         method, reason = choose_method(B.shape, k, dtype=B.dtype, memory=memory)
         log.info("truncated_svd auto: %s (%s)", method, reason)
-    from .backends.passes import check_backend, make_passes
+    from .backends.providers import check_backend, make_passes
 
     check_backend(backend, masked=mask is not None)
     info = SvdInfo(method=method, reason=reason)

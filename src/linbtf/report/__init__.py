@@ -2,6 +2,10 @@
 
 from . import figures
 from .html import Report
-from .render import render_sphere
+from .sphere import render_sphere
+from ..deprecation import moved_modules
+
+# The sphere figure was report/render.py (a name linbtf.render and linbtf.synth's renderer also had).
+moved_modules({f"{__name__}.render": f"{__name__}.sphere"})
 
 __all__ = ["Report", "figures", "render_sphere"]

@@ -16,7 +16,7 @@ from ..btf import Btf
 from ..color import tonemap
 from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
-from .render import render_sphere
+from .sphere import render_sphere
 
 __all__ = ["pyplot", "save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
            "basis_errors", "open_questions"]

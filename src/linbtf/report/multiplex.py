@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..acquisition.demux import predicted_gain
+from ..acquisition.multiplex.demux import predicted_gain
 from .figures import pyplot
 
 __all__ = ["gain_figure", "time_figure", "figure6"]

@@ -332,7 +332,7 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
     from ..linalg.backends import get_backend
-    from ..linalg.backends.passes import check_backend
+    from ..linalg.backends.providers import check_backend
 
     check_backend(backend)
     seed = seed_of(rng)

@@ -7,7 +7,11 @@
 """
 
 from .materials import KINDS, PAPER_KINDS, database, iter_database, material, material_to_store
-from .render import render, render_blocks
+from .shading import render, render_blocks
+from ..deprecation import moved_modules
+
+# The procedural renderer was synth/render.py (a name it shared with the function and with linbtf.render).
+moved_modules({f"{__name__}.render": f"{__name__}.shading"}, shadowed=True)
 from .surfaces import Surface, make_surface
 
 __all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS", "render",

@@ -11,7 +11,7 @@ from ..deprecation import renamed_keyword
 from ..errors import ShapeError
 from ..rng import as_generator, seed_of
 from ..sampling import Sampling, preset
-from .render import render, render_blocks
+from .shading import render, render_blocks
 from .surfaces import KIND_IDS, KINDS, make_surface
 
 __all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS"]
@@ -109,7 +109,7 @@ def material_to_store(path, kind: str, size=64, *, sampling: Sampling | str = "u
 
     The same material as :func:`material` with the same arguments (same
     seed, same values), but never whole in memory: each block of texel
-    columns is shaded (:func:`~linbtf.synth.render.render_blocks`, blocks in
+    columns is shaded (:func:`~linbtf.synth.shading.render_blocks`, blocks in
     parallel threads), converted to ``color_model`` and written, so a
     material larger than memory (400 x 400 texels on ``ubo2014``: 3 x 14.6 GB)
     can be rendered. The store appears at ``path`` only when complete

@@ -503,7 +503,7 @@ def _single_view(view: np.ndarray) -> bool:
 
 def _fit_baseline(name: str, sampling, rgb, train, test):
     """Predicted (q, m, 3) linear RGB at the test rows, or the reason the baseline does not apply (str)."""
-    from ..acquisition.baselines import hsh_basis, ptm_basis
+    from ..acquisition.sparse.baselines import hsh_basis, ptm_basis
 
     light, view = sampling.light, sampling.view
     if name in _FIT_TERMS:

@@ -47,9 +47,14 @@ from __future__ import annotations
 import importlib.util
 import sys
 
+from ...deprecation import moved_modules
 from ...errors import BackendError
 from ._base import Backend, Operand, pass_flops
 from .select import choose, get_backend, operand
+
+# The backends' pass providers were backends/passes.py, beside linalg/passes.py (the pass protocol): one
+# name per thing, the old path imports .providers with a DeprecationWarning.
+moved_modules({f"{__name__}.passes": f"{__name__}.providers"})
 
 __all__ = ["BACKENDS", "Backend", "Operand", "BackendError", "available", "choose", "get_backend",
            "operand", "pass_flops", "torch_installed"]

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from ..basis import Basis
-from ..btf import Btf
-from ..deprecation import renamed_keyword
-from ..errors import AcquisitionError, SamplingError, ShapeError
-from ..linalg.kernels import column_blocks
-from ..sampling import Sampling
-from .checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
+from ...basis import Basis
+from ...btf import Btf
+from ...deprecation import renamed_keyword
+from ...errors import AcquisitionError, SamplingError, ShapeError
+from ...linalg.kernels import column_blocks
+from ...sampling import Sampling
+from ..checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
 from .conditioning import kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]
@@ -397,7 +397,7 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", k=None, S
     P32 = P.astype(np.float32)
     offset = (U64[rows] @ x0).astype(np.float32)
     base = (U64 @ x0).astype(np.float32)
-    from ..linalg.backends import operand
+    from ...linalg.backends import operand
 
     blocks = list(column_blocks(n, m))
     op = operand(U32, backend=backend, l=max(len(range(*c.indices(m))) for c in blocks))

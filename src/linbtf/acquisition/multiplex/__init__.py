@@ -38,9 +38,9 @@ keeping as much of the part outside span U as the evidence says is signal
 rather than noise: never worse than the demultiplexed input where the basis
 cannot code the material.
 
-This module gathers the public names of :mod:`~linbtf.acquisition.smatrix`,
-:mod:`~linbtf.acquisition.demux`, :mod:`~linbtf.acquisition.camera` and
-:mod:`~linbtf.acquisition.denoise`.
+This module gathers the public names of :mod:`~linbtf.acquisition.multiplex.smatrix`,
+:mod:`~linbtf.acquisition.multiplex.demux`, :mod:`~linbtf.acquisition.multiplex.camera` and
+:mod:`~linbtf.acquisition.multiplex.denoise`.
 
 References
 ----------

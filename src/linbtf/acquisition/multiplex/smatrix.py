@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AcquisitionError
+from ...errors import AcquisitionError
 
 __all__ = ["CONSTRUCTIONS", "MAX_ORDER", "constructions", "s_matrix", "s_matrix_orders", "is_s_matrix",
            "best_order", "block_orders", "pattern_matrix", "s_inverse"]

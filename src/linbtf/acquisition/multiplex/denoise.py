@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AcquisitionError, ShapeError
+from ...errors import AcquisitionError, ShapeError
 
 __all__ = ["denoise", "DENOISE_METHODS"]
 
@@ -22,7 +22,7 @@ DENOISE_METHODS = ("auto", "project", "shrink", "wiener")
 
 
 def _as_basis(U, S):
-    from ..basis import Basis
+    from ...basis import Basis
 
     if isinstance(U, Basis):
         S = U.S if S is None else S
@@ -151,7 +151,7 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
         those columns first), a noise estimate that needs k < n, a basis of
         another channel.
     """
-    from .checks import check_channel
+    from ..checks import check_channel
 
     if method not in DENOISE_METHODS:
         raise AcquisitionError(f"unknown denoising method {method!r}; choose from {DENOISE_METHODS}")

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ShapeError
-from ..linalg.kernels import column_blocks
-from ..linalg.metrics import relative_difference
-from ..sampling import Sampling
-from .checks import EPS32, basis_parts, check_measured, check_rows
+from ...errors import ShapeError
+from ...linalg.kernels import column_blocks
+from ...linalg.metrics import relative_difference
+from ...sampling import Sampling
+from ..checks import EPS32, basis_parts, check_measured, check_rows
 
 __all__ = ["PatchModel", "train_patches", "reconstruct_patches", "select_patch_model"]
 
@@ -95,7 +95,7 @@ def train_patches(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]], *, 
     -------
     PatchModel
     """
-    from ..linalg import kmeans
+    from ...linalg import kmeans
 
     U64, _, bsamp = basis_parts(U)
     n, k = U64.shape

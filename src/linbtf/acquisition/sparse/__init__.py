@@ -38,9 +38,9 @@ RTI users compare against, PTM (Malzbender et al. 2001) and hemispherical
 harmonics (Gautron et al. 2004) (:func:`ptm_fill`, :func:`hsh_fill`).
 
 This module gathers the public names of the modules along their seams:
-:mod:`~linbtf.acquisition.selection`, :mod:`~linbtf.acquisition.conditioning`,
-:mod:`~linbtf.acquisition.plans`, :mod:`~linbtf.acquisition.solvers`,
-:mod:`~linbtf.acquisition.baselines` and :mod:`~linbtf.acquisition.patches`.
+:mod:`~linbtf.acquisition.sparse.selection`, :mod:`~linbtf.acquisition.sparse.conditioning`,
+:mod:`~linbtf.acquisition.sparse.plans`, :mod:`~linbtf.acquisition.sparse.solvers`,
+:mod:`~linbtf.acquisition.sparse.baselines` and :mod:`~linbtf.acquisition.sparse.patches`.
 
 References
 ----------

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..errors import AcquisitionError, ShapeError
+from ...errors import AcquisitionError, ShapeError
 from .smatrix import is_s_matrix, s_inverse
 
 __all__ = ["unmixing_matrix", "demultiplex", "demultiplexed_variance", "predicted_gain"]
@@ -131,7 +131,7 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
         Pattern matrix (p >= n; see :func:`unmixing_matrix`).
     captured : array_like or Capture, shape (p, ...)
         One row per pattern, any trailing shape (texels, (h, w), colour
-        ...). A :class:`~linbtf.acquisition.camera.Capture` (any object
+        ...). A :class:`~linbtf.acquisition.multiplex.camera.Capture` (any object
         with ``values`` and ``saturated``) brings its own saturation mask.
     saturated : array_like of bool, shape (p, ...), optional
         Clipped measurements. With a dense inverse one clipped capture
@@ -157,7 +157,7 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
     ShapeError
         Captures with a first axis other than p.
     """
-    # A Capture (linbtf.acquisition.camera, the layer above) is known by its fields, not imported.
+    # A Capture (linbtf.acquisition.multiplex.camera, the layer above) is known by its fields, not imported.
     if hasattr(captured, "values") and hasattr(captured, "saturated") and not isinstance(captured, np.ndarray):
         saturated = captured.saturated if saturated is None else saturated
         captured = captured.values
@@ -165,7 +165,7 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
     n, p = W.shape
     C, trailing = _as_captures(captured, p)
     dtype = np.float64 if C.dtype == np.float64 else np.float32
-    from ..linalg.backends import operand
+    from ...linalg.backends import operand
 
     X = operand(W.astype(dtype), backend=backend, l=C.shape[1]).right(C.astype(dtype, copy=False))
     if saturated is not None:

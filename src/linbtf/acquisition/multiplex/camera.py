@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import AcquisitionError, ShapeError
-from ..rng import as_generator
+from ...errors import AcquisitionError, ShapeError
+from ...rng import as_generator
 from .demux import as_patterns, demultiplex, demultiplexed_variance
 
 __all__ = ["Camera", "Capture", "auto_exposure", "simulate", "acquire"]

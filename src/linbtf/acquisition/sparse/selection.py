@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AcquisitionError
-from ..linalg.kernels import one_thread
-from ..rng import as_generator
-from ..sampling import Sampling
-from .checks import basis_parts, check_budget, check_sampling
+from ...errors import AcquisitionError
+from ...linalg.kernels import one_thread
+from ...rng import as_generator
+from ...sampling import Sampling
+from ..checks import basis_parts, check_budget, check_sampling
 from .conditioning import eig_rows, kappa_adding_rows, kappa_adding_units, condition_number
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]

@@ -285,6 +285,6 @@ def __getattr__(name: str):
     if name == "kmeans":
         from .linalg.clustering import kmeans
 
-        warn_renamed("linbtf.compare.kmeans", "linbtf.linalg.kmeans", stacklevel=3)
+        warn_renamed("linbtf.similarity.kmeans", "linbtf.linalg.kmeans", stacklevel=3)
         return kmeans
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

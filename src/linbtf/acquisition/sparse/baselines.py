@@ -30,10 +30,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..btf import Btf
-from ..errors import AcquisitionError, SamplingError
-from ..sampling import Sampling
-from .checks import check_measured, check_rows
+from ...btf import Btf
+from ...errors import AcquisitionError, SamplingError
+from ...sampling import Sampling
+from ..checks import check_measured, check_rows
 
 __all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
 

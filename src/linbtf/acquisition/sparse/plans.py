@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import atomic_write
-from ..basis import Basis
-from ..errors import AcquisitionError, SamplingError
-from ..sampling import Sampling
-from .checks import check_rows
+from ..._atomic import atomic_write
+from ...basis import Basis
+from ...errors import AcquisitionError, SamplingError
+from ...sampling import Sampling
+from ..checks import check_rows
 from .conditioning import condition_number, noise_gain
 from .selection import select
 
@@ -50,7 +50,7 @@ class Plan:
     kappa : float
         kappa(M U_k).
     noise_gain : float
-        See :func:`~linbtf.acquisition.conditioning.noise_gain`.
+        See :func:`~linbtf.acquisition.sparse.conditioning.noise_gain`.
     method : str
     groups : str or None
     basis : dict
@@ -164,7 +164,7 @@ class Plan:
 
 
 def plan_acquisition(basis: Basis, budget: int, *, method: str = "greedy", rng=0, **options) -> Plan:
-    """:func:`~linbtf.acquisition.selection.select` on a basis, with kappa(M U) and the noise gain reported.
+    """:func:`~linbtf.acquisition.sparse.selection.select` on a basis, with kappa(M U) and the noise gain reported.
 
     With fewer images than basis vectors (``budget < k``) any ``budget`` rows
     of the whole basis have kappa 1 (there are fewer rows than columns), so
@@ -177,7 +177,7 @@ def plan_acquisition(basis: Basis, budget: int, *, method: str = "greedy", rng=0
     ----------
     basis : Basis
     budget, method, rng, **options
-        As for :func:`~linbtf.acquisition.selection.select` (``groups``,
+        As for :func:`~linbtf.acquisition.sparse.selection.select` (``groups``,
         ``candidates``, ``sweeps``, ``progress``).
 
     Returns
