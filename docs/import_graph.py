@@ -162,12 +162,12 @@ def draw(g: dict[str, set[str]], path: Path, *, title: str) -> None:
         (x0, y0), (x1, y1) = pos[a], pos[b]
         up = layer_of(b) > layer_of(a)
         ax.annotate("", xy=(x1, y1), xytext=(x0, y0),
-                    arrowprops=dict(arrowstyle="-|>", color="#c0392b" if up else "#7f8c8d",
-                                    lw=1.6 if up else 0.5, alpha=1.0 if up else 0.45,
-                                    shrinkA=12, shrinkB=12, connectionstyle="arc3,rad=0.08"))
+                    arrowprops={"arrowstyle": "-|>", "color": "#c0392b" if up else "#7f8c8d",
+                                "lw": 1.6 if up else 0.5, "alpha": 1.0 if up else 0.45,
+                                "shrinkA": 12, "shrinkB": 12, "connectionstyle": "arc3,rad=0.08"})
     for u, (x, y) in pos.items():
         ax.text(x, y, u.replace("linbtf.", "") if u != "linbtf" else "linbtf (package)", ha="center",
-                va="center", fontsize=8.5, bbox=dict(boxstyle="round,pad=0.3", fc="#eaf2f8", ec="#2e86c1"))
+                va="center", fontsize=8.5, bbox={"boxstyle": "round,pad=0.3", "fc": "#eaf2f8", "ec": "#2e86c1"})
     for y, (name, _) in enumerate(rows):
         ax.text(-0.02, y, name, ha="right", va="center", fontsize=8, color="#555555")
     ups = upward_arrows(g)

@@ -1,6 +1,6 @@
 """Common ABRDF bases shared by classes of materials or a whole database.
 
-The heart of the paper (den Brok et al. 2015, section 3; DESIGN.md sections
+The heart of the paper (den Brok et al. 2015, section 3; docs/architecture.md sections
 2.2-2.4). A :class:`Basis` is an orthonormal set of ABRDFs U (n x k) over one
 sampling and one channel (the paper: log Y). It is trained from per-material
 fits ``B_i ~ U_i S_i V_i^T``:
@@ -190,7 +190,7 @@ class Basis:
     def project_model(self, btf: Btf, *, rank: int | None = None, name: str | None = None) -> LinearModel:
         """The model of a BTF coded over this basis: its projection, re-factorised.
 
-        See "Projection and re-factorisation" in ``docs/architecture.md``.
+        See docs/architecture.md section 2.3 (projection and re-factorisation).
 
         ``X = U^T B`` (:meth:`project`), then the truncated SVD of the
         projection from X alone (:meth:`refactor`), ``||B||^2`` kept so that the

@@ -4,7 +4,7 @@ A discretised BTF B(x, w_i, w_o) is stored as one float32 matrix per colour
 channel, ``data[c]`` of shape (n, m): row ``r`` is the angle pair ``r`` of the
 :class:`~linbtf.sampling.Sampling` (light + nL * view, light fastest), column
 ``j = x + w * y`` is the texel at (x, y) of the (h, w) sample. A column is an
-ABRDF, a row reshaped to (h, w) a texture (DESIGN.md section 1; den Brok et al.
+ABRDF, a row reshaped to (h, w) a texture (docs/architecture.md section 1; den Brok et al.
 2015, Figure 2). This is the order of the UBO2014 files, so nothing is
 transposed on the way in or out.
 

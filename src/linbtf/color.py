@@ -1,6 +1,6 @@
 """Colour transforms: linear RGB, YUV and the UBO2014 log-luminance model.
 
-Models are fitted per channel after a decorrelating transform (DESIGN.md
+Models are fitted per channel after a decorrelating transform (docs/architecture.md
 section 1). The UBO2014 files store ``(log(Y + eps), U / (Y + eps),
 V / (Y + eps))`` with eps = 1e-5 and the YUV matrix of docs/ubo2014-format.md
 section 7; the paper fits its linear models on the first of these, log(Y).

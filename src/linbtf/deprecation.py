@@ -107,7 +107,8 @@ class _MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
             return None
         return importlib.util.spec_from_loader(fullname, self)
 
-    _specs: dict = {}
+    def __init__(self) -> None:
+        self._specs: dict = {}  # old name -> the new module's own spec, while the import system runs
 
     def create_module(self, spec):
         new = MOVED_MODULES[spec.name]

@@ -4,7 +4,7 @@
 every channel (by default after conversion to the paper's colour space,
 log Y and chroma) a truncated SVD ``B_c ~ U_c diag(S_c) V_c^T`` with U (n x k)
 the eigen-ABRDFs and V (m x k) the per-texel weights (den Brok et al. 2015,
-section 3.1; DESIGN.md section 1).
+section 3.1; docs/architecture.md section 1).
 """
 
 from __future__ import annotations
@@ -230,7 +230,7 @@ class LinearModel:
             yield ch, cm, btf.matrix(ch)
 
     def relative_error(self, btf: Btf | None = None) -> dict[str, float]:
-        """Relative Frobenius error per channel (DESIGN.md section 1).
+        """Relative Frobenius error per channel (docs/architecture.md section 1).
 
         Parameters
         ----------

@@ -1,7 +1,7 @@
 """Bidirectional samplings: the list of (light, view) direction pairs of a BTF.
 
 A :class:`Sampling` holds one light and one view direction per row of the BTF
-matrix, as unit vectors in the sample's frame (z = surface normal, DESIGN.md
+matrix, as unit vectors in the sample's frame (z = surface normal, docs/architecture.md
 section 1). Most devices sample a tensor product: every light for every view,
 with row index ``light + nL * view`` (light fastest), the order of the UBO2014
 files. Such samplings carry ``grid = (nL, nV)``; any other list of pairs is

@@ -1,4 +1,4 @@
-"""Materials compared in coefficient space (den Brok et al. 2015, section 3.1; DESIGN.md 2.4).
+"""Materials compared in coefficient space (den Brok et al. 2015, section 3.1; docs/architecture.md section 2.4).
 
 All materials coded over one orthonormal basis U (``X = U^T B``) can be
 compared directly at k instead of n dimensions: for projected data the

@@ -1,6 +1,6 @@
 """Multiplexed acquisition: noise gain, acquisition time at equal error, real photographs.
 
-den Brok et al. 2015, section 4.2 (DESIGN.md section 2.6). Three parts:
+den Brok et al. 2015, section 4.2 (docs/architecture.md section 2.6). Three parts:
 
 1. **Noise gain against theory.** Flat images under n single lights and under
    the n patterns of an S-matrix, same exposure per capture; the measured

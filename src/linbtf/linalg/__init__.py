@@ -1,7 +1,7 @@
 """Numerical core: the SVD engine, its kernels, error metrics and k-means.
 
 One home for the numerics that models, bases and acquisition share
-(DESIGN.md section 2.1):
+(docs/architecture.md section 2.1):
 
 - :mod:`.kernels`: dense kernels written once (the rank rule, ``svd_flip``,
   ``orthonormalize``, the Gram orthonormaliser, ``top_eigh``, the sketch);

@@ -21,7 +21,7 @@ undoing a provider's transposition).
 ``gram_svd``
     Eigenvectors of ``A A^T`` accumulated over column blocks in float64
     (one pass), then the right factor from Z = A^T U and the small SVD of
-    U^T A (the paper's re-factorisation, DESIGN.md 2.3; a second pass): V is
+    U^T A (the paper's re-factorisation, docs/architecture.md section 2.3; a second pass): V is
     orthonormal without dividing by S, which would amplify float32 round-off
     by sigma_1 / sigma_i. Exact for the leading components; it loses those
     below about sqrt(eps_64) sigma_1.

@@ -12,7 +12,7 @@ signs fixed by :func:`~linbtf.linalg.kernels.svd_flip`.
 BTF matrices are short and wide (n = 6,561 to 26,136 angle pairs, m = 10^4 to
 10^6 texels) and the wanted ranks are large (128 to 2,048); a pass over the
 data costs one GEMM of (n x m) by (m x l), so the number of passes is the
-measure of cost (DESIGN.md section 2.1). Providers present a tall matrix as
+measure of cost (docs/architecture.md section 2.1). Providers present a tall matrix as
 its transpose, so the algorithms see r = min(n, m) rows.
 
 ``exact``

@@ -1,7 +1,7 @@
 """Per-material fits and common-basis training over a database of stores, on one machine or a cluster.
 
 :func:`fit_store` fits every channel of one BTF store out of core (or on a
-cluster); :func:`train_basis` trains a class or global basis (DESIGN.md 2.2)
+cluster); :func:`train_basis` trains a class or global basis (docs/architecture.md section 2.2)
 from many stores without holding more than one block of any of them:
 
 ``method="merge"``

@@ -354,7 +354,7 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
                 progress: bool = True, stop_after_blocks: int | None = None) -> tuple[np.ndarray, float]:
     """``B B^T`` (n x n, float64) and ``||B||^2`` of a matrix on disk, in one pass and bounded memory.
 
-    What the exact common-basis training sums over materials (DESIGN.md 2.2).
+    What the exact common-basis training sums over materials (docs/architecture.md section 2.2).
 
     Parameters
     ----------

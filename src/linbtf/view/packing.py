@@ -3,7 +3,7 @@
 The browser evaluates ``value_c(texel) = sum_i u_c,i(light, view) x_c,i(texel)`` with
 ``u`` the basis rows of the nearby measured pairs interpolated with the weights of
 :class:`linbtf.render.PairInterpolator` and ``x = S V^T`` the texel's coefficients
-(:func:`linbtf.render.evaluate`, DESIGN.md section 1). The layout, shared with
+(:func:`linbtf.render.evaluate`, docs/architecture.md section 1). The layout, shared with
 ``web/renderer.js``:
 
 - components are padded per channel to ``4 L`` (``L = ceil(K / 4)``), so channel c,

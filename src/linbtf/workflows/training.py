@@ -1,6 +1,6 @@
 """A common basis trained from files: in memory for BTF files, out of core for Zarr stores.
 
-What ``linbtf basis train`` runs (den Brok et al. 2015, section 3.2; DESIGN.md
+What ``linbtf basis train`` runs (den Brok et al. 2015, section 3.2; docs/architecture.md section
 2.2): every material is fitted at rank ``rank`` in the colour model the
 channel belongs to and the fits are merged (``method="merge"``, the paper's
 tree of SVDs), or the exact sum of the Gram matrices is decomposed

@@ -1,6 +1,6 @@
 """Multiplexed illumination: S-matrix patterns, a camera model, demultiplexing, denoising.
 
-den Brok et al. 2015, section 4.2 (DESIGN.md section 2.6). Instead of one
+den Brok et al. 2015, section 4.2 (docs/architecture.md section 2.6). Instead of one
 light at a time, the sample is lit by patterns of several lights, the rows of
 a binary matrix M (p x n); the images under single lights follow from
 

@@ -1,6 +1,6 @@
 """Sparse acquisition: measure a few images, reconstruct the whole BTF from a basis.
 
-den Brok et al. 2015, section 4.1, equation (1); DESIGN.md section 2.5. With
+den Brok et al. 2015, section 4.1, equation (1); docs/architecture.md section 2.5. With
 an orthonormal ABRDF basis U (n x k) and a binary selection M of s rows (the
 measured angle pairs), a BTF B (n x m) is filled in from its measured rows
 ``B~ = M B`` (s x m) as::
