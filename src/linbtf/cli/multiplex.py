@@ -61,7 +61,7 @@ def _cmd_simulate(args) -> int:
     cf.write(args.output, c)
     patterns = "single lights" if args.single else mx.block_orders(c.lights)
     info = {"output": str(args.output), "lights": c.lights, "views": c.views, "texels": btf.m, "channel": args.channel,
-            "patterns": patterns, "exposure_seconds": float(c.exposure.sum()), "saturated": int(c.saturated.sum())}
+            "patterns": patterns, "exposure_seconds": c.exposure_seconds, "saturated": int(c.saturated.sum())}
     what = patterns if args.single else f"patterns (blocks {' + '.join(map(str, patterns))})"
     emit(info, args.json, [f"wrote {args.output}: {c.views} views x {c.lights} {what}, {btf.m} texels, linear "
                            f"{args.channel}", f"exposure {info['exposure_seconds']:.4g} s in all; "

@@ -182,7 +182,13 @@ class Captures:
                 "lights": self.lights, "views": self.views, "patterns": int(self.patterns.shape[0]),
                 "lights_per_pattern": int(self.patterns.sum(axis=1).max()) if self.patterns.size else 0,
                 "saturated": int(np.count_nonzero(self.saturated)),
-                "exposure_seconds": float(np.sum(self.exposure)), "noise_free_images": self.truth is not None}
+                "exposure_seconds": self.exposure_seconds, "noise_free_images": self.truth is not None}
+
+    @property
+    def exposure_seconds(self) -> float:
+        """The total exposure time: ``meta["exposure_seconds"]`` (every averaged frame counted) where the
+        simulation recorded it, else the sum of :attr:`exposure` (one frame per capture)."""
+        return float(self.meta.get("exposure_seconds", np.sum(self.exposure)))
 
 
 @dataclass

@@ -78,7 +78,8 @@ def simulate_captures(btf: Btf, *, channel: str = "Y", single: bool = False, cam
     -------
     Captures
         Captures (p, V, m), their variance, saturation and exposure, and the
-        noise-free images (L, V, m) as ``truth``.
+        noise-free images (L, V, m) as ``truth``; ``meta["exposure_seconds"]`` the
+        total exposure time, every averaged frame counted.
 
     Raises
     ------
@@ -94,12 +95,13 @@ def simulate_captures(btf: Btf, *, channel: str = "Y", single: bool = False, cam
     Bv = B.reshape(views, lights, btf.m)
     M = np.eye(lights, dtype=np.uint8) if single else mx.pattern_matrix(lights)
     cam = mx.Camera() if camera is None else camera
-    captured, variance, saturated, exposure, _ = mx.capture_views(cam, Bv, M=M, scale=scale, demux=False, rng=rng,
+    captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M=M, scale=scale, demux=False, rng=rng,
                                                                   progress=progress)
     # stored (patterns, views, m): one row per pattern, as demultiplex takes them
     return Captures(M, captured.transpose(1, 0, 2), saturated.transpose(1, 0, 2), variance.transpose(1, 0, 2),
                     exposure.T, btf.shape, channel, btf.sampling, truth=Bv.transpose(1, 0, 2), name=btf.name,
-                    meta={"patterns": "single lights" if single else "S-matrix blocks"})
+                    meta={"patterns": "single lights" if single else "S-matrix blocks",
+                          "exposure_seconds": float(total)})
 
 
 @dataclass
