@@ -296,3 +296,15 @@ def test_synth_render_stays_the_function_beside_the_old_module_path():
     assert linbtf.synth.render is shading.render  # the package's function, not clobbered by the import
     with pytest.raises(AttributeError):
         old.not_there_at_all  # noqa: B018 - the control: only the new module's names
+
+
+def test_capture_exposure_counts_every_averaged_frame(tmp_path, grid_btf):
+    from linbtf.acquisition import multiplex as mx
+    from linbtf.workflows.multiplex import simulate_captures
+
+    c = simulate_captures(grid_btf, scale=3, rng=0)  # three averaged frames per capture
+    B = grid_btf.to_color_model("yuv").matrix("Y").reshape(2, 7, grid_btf.m)
+    *_, total = mx.capture_views(mx.Camera(), B, M=mx.pattern_matrix(7), scale=3, demux=False, rng=0)
+    back = linbtf.io.read_captures(linbtf.io.write_captures(tmp_path / "c.npz", c))
+    assert back.exposure_seconds == pytest.approx(total) == pytest.approx(3 * c.exposure.sum())
+    assert back.summary()["exposure_seconds"] == pytest.approx(total)
