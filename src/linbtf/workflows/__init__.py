@@ -9,10 +9,13 @@
   per channel, per texture, per texel, with error maps;
 - :func:`evaluate` (:mod:`.evaluate`): fit on some directions, predict the
   held-out ones, PSNR/SSIM/relative error against the RTI and BTF baselines;
-- :func:`train_basis_files` (:mod:`.training`): a common basis from files.
+- :func:`train_basis_files` (:mod:`.training`): a common basis from files;
+- :mod:`.sparse` (:func:`~.sparse.reconstruct_from_plan`) and :mod:`.multiplex`
+  (:func:`~.multiplex.simulate_captures`, :func:`~.multiplex.demultiplex_captures`):
+  the acquisition verbs' work on files.
 
 Each is what one ``linbtf`` verb calls (``import``, ``export``, ``compare``,
-``evaluate``, ``basis train``).
+``evaluate``, ``basis train``, ``sparse reconstruct``, ``multiplex simulate|demux``).
 """
 
 from .comparison import Comparison, compare, load_rgb
