@@ -195,7 +195,7 @@ class TestReconstructClosedForms:
                 sp.reconstruct(U, rows, test[rows], method=method, S=np.geomspace(1.0, 0.05, k))
         assert sp.reconstruct(U, sp.select(U, k), test[sp.select(U, k)], method="tikhonov").shape == test.shape
         # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
-        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", basis_size="risk", prior_mean=prior[0],
+        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", k="risk", prior_mean=prior[0],
                                  prior_var=prior[1], return_info=True)
         assert 1 <= info["basis_size"] <= 4
         assert _rel(R, test) <= _rel(np.tile(Uf @ prior[0], (50, 1)).T, test) * (1 + 1e-6)
@@ -666,12 +666,12 @@ def test_psm_leave_one_object_out_never_collapses():
         for i, s in enumerate(budgets):
             rows = sp.plan_acquisition(U, s).rows
             for m in BASIS_METHODS:
-                opts = {"basis_size": "risk", "return_info": True} if m == "pinv" else {}
+                opts = {"k": "risk", "return_info": True} if m == "pinv" else {}
                 R = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, **opts)
                 if m == "pinv":
                     R, info = R
                     # the former rule: the noise of the marginal likelihood alone
-                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, basis_size="risk",
+                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, k="risk",
                                          noise_var=info["alpha_evidence"])
                     err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)

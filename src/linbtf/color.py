@@ -1,6 +1,6 @@
 """Colour transforms: linear RGB, YUV and the UBO2014 log-luminance model.
 
-Models are fitted per channel after a decorrelating transform (DESIGN.md
+Models are fitted per channel after a decorrelating transform (docs/architecture.md
 section 1). The UBO2014 files store ``(log(Y + eps), U / (Y + eps),
 V / (Y + eps))`` with eps = 1e-5 and the YUV matrix of docs/ubo2014-format.md
 section 7; the paper fits its linear models on the first of these, log(Y).
@@ -28,6 +28,7 @@ from .errors import ColorError, ShapeError
 
 __all__ = [
     "EPS",
+    "first_negative",
     "YUV_TO_RGB",
     "RGB_TO_YUV",
     "COLOR_MODELS",
@@ -414,3 +415,17 @@ def tonemap(rgb, *, exposure: float | None = None, percentile: float = 99.5) -> 
         ref = np.percentile(rgb, percentile) if rgb.size else 1.0
         exposure = 1.0 / ref if ref > 0 else 1.0
     return srgb_encode(rgb * exposure)
+
+
+def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
+    """The first negative entry of (C, n, m) data: (channel, row, column, value), or None.
+
+    Linear radiance (R, G, B; Y of YUV) is non-negative; the readers and the
+    comparison name the first value that is not.
+    """
+    for c in range(data.shape[0]):
+        neg = data[c] < 0
+        if neg.any():
+            r, j = np.argwhere(neg)[0]
+            return channels[c], int(r), int(j), float(data[c, r, j])
+    return None

@@ -11,7 +11,7 @@ the selection for each smaller budget is its prefix. For each fraction of
 measured images the held-out material is reconstructed by
 
 - ``pinv``: eq. (1) on the leading basis vectors, as many as the least
-  expected error under the training prior asks for (``basis_size="risk"``),
+  expected error under the training prior asks for (``k="risk"``),
 - ``tikhonov``: the whole basis, lambda by generalised cross-validation,
 - ``map``: the whole basis, Gaussian prior of the training coefficients,
   its scale and the noise by marginal likelihood,
@@ -53,6 +53,7 @@ from ..basis import Basis, train, train_gram
 from ..deprecation import renamed_keywords
 from ..errors import AcquisitionError, ArgumentError
 from ..linalg import psnr
+from ..linalg.metrics import relative_difference
 from ..model import fit
 from ..rng import as_generator, seed_of
 from ..synth import KINDS
@@ -81,8 +82,7 @@ def _errors(R: np.ndarray, B: np.ndarray, cols=None) -> dict:
         R, B = R[:, cols], B[:, cols]
     B64 = B.astype(np.float64)
     diff = R.astype(np.float64) - B64
-    rel = float(np.linalg.norm(diff) / np.linalg.norm(B64))
-    return {"relative_error": rel,
+    return {"relative_error": relative_difference(B64, R),
             "psnr_db": float(psnr(float(np.mean(diff**2)), float(B64.max() - B64.min())))}
 
 
@@ -121,7 +121,7 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     errs, recs = {}, {}
     opts = {} if prior is None else {"prior_mean": prior[0], "prior_var": prior[1]}
     try:
-        R, info = sp.reconstruct(U, rows, measured, method="pinv", basis_size="risk", return_info=True, **opts)
+        R, info = sp.reconstruct(U, rows, measured, method="pinv", k="risk", return_info=True, **opts)
         errs["pinv"] = {**_errors(R, Bc), "k": info["basis_size"], "kappa": info["kappa"]}
         recs["pinv"] = R
     except AcquisitionError as exc:
@@ -433,9 +433,11 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     clusters, patch_q : int
         Apparent BTF: clusters and model dimension per cluster.
     psm : path-like, "auto" or None
-        The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder`; None skips it.
+        The psm folder; ``"auto"``: :func:`linbtf.io.psm.default_folder` (``psm`` in
+        ``$LINBTF_DATA``); None skips it.
     rti : path-like, "auto" or None
-        An RTI ``.lp`` folder (default ``shared/data/rti-lion`` if present); None skips it.
+        An RTI ``.lp`` folder; ``"auto"``: ``rti-lion`` in ``$LINBTF_DATA``
+        (:func:`linbtf.io.psm.find_shared_data`) if there; None skips it.
     rng : numpy.random.Generator or int
         Random state (:func:`linbtf.rng.as_generator`): the synthetic
         database, the fits, the selections' candidates and the rti-lion split.

@@ -6,7 +6,7 @@ The browser evaluates ``value_c(texel) = sum_i u_c,i(light, view) x_c,i(texel)``
 blend, the nearest pair, or the smooth model whose per-light-set data,
 :meth:`linbtf.render.SmoothHemisphere.to_dict`, is ``meta["smooth"]``), recomputed in
 ``web/directions.js``, and ``x = S V^T`` the texel's coefficients
-(:func:`linbtf.render.evaluate`, DESIGN.md section 1). The layout, shared with
+(:func:`linbtf.render.evaluate`, docs/architecture.md section 1). The layout, shared with
 ``web/renderer.js``:
 
 - components are padded per channel to ``4 L`` (``L = ceil(K / 4)``), so channel c,

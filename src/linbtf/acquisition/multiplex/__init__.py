@@ -1,6 +1,6 @@
 """Multiplexed illumination: S-matrix patterns, a camera model, demultiplexing, denoising.
 
-den Brok et al. 2015, section 4.2 (DESIGN.md section 2.6). Instead of one
+den Brok et al. 2015, section 4.2 (docs/architecture.md section 2.6). Instead of one
 light at a time, the sample is lit by patterns of several lights, the rows of
 a binary matrix M (p x n); the images under single lights follow from
 
@@ -38,9 +38,9 @@ keeping as much of the part outside span U as the evidence says is signal
 rather than noise: never worse than the demultiplexed input where the basis
 cannot code the material.
 
-This module gathers the public names of :mod:`~linbtf.acquisition.smatrix`,
-:mod:`~linbtf.acquisition.demux`, :mod:`~linbtf.acquisition.camera` and
-:mod:`~linbtf.acquisition.denoise`.
+This module gathers the public names of :mod:`~linbtf.acquisition.multiplex.smatrix`,
+:mod:`~linbtf.acquisition.multiplex.demux`, :mod:`~linbtf.acquisition.multiplex.camera` and
+:mod:`~linbtf.acquisition.multiplex.denoise`.
 
 References
 ----------

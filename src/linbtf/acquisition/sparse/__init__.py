@@ -1,6 +1,6 @@
 """Sparse acquisition: measure a few images, reconstruct the whole BTF from a basis.
 
-den Brok et al. 2015, section 4.1, equation (1); DESIGN.md section 2.5. With
+den Brok et al. 2015, section 4.1, equation (1); docs/architecture.md section 2.5. With
 an orthonormal ABRDF basis U (n x k) and a binary selection M of s rows (the
 measured angle pairs), a BTF B (n x m) is filled in from its measured rows
 ``B~ = M B`` (s x m) as::
@@ -38,9 +38,9 @@ RTI users compare against, PTM (Malzbender et al. 2001) and hemispherical
 harmonics (Gautron et al. 2004) (:func:`ptm_fill`, :func:`hsh_fill`).
 
 This module gathers the public names of the modules along their seams:
-:mod:`~linbtf.acquisition.selection`, :mod:`~linbtf.acquisition.conditioning`,
-:mod:`~linbtf.acquisition.plans`, :mod:`~linbtf.acquisition.solvers`,
-:mod:`~linbtf.acquisition.baselines` and :mod:`~linbtf.acquisition.patches`.
+:mod:`~linbtf.acquisition.sparse.selection`, :mod:`~linbtf.acquisition.sparse.conditioning`,
+:mod:`~linbtf.acquisition.sparse.plans`, :mod:`~linbtf.acquisition.sparse.solvers`,
+:mod:`~linbtf.acquisition.sparse.baselines` and :mod:`~linbtf.acquisition.sparse.patches`.
 
 References
 ----------
