@@ -4,6 +4,10 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= demo-out
+# The real captures (psm, rti-lion) the demo's photograph sections use, where a checkout has them beside it;
+# linbtf itself reads them only from $LINBTF_DATA (or an argument), never by searching.
+LINBTF_DATA ?= $(firstword $(wildcard $(abspath ../shared/data)))
+export LINBTF_DATA
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test fuzz venv bench docs doctest clean
