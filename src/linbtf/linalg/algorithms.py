@@ -29,6 +29,14 @@ undoing a provider's transposition).
     Roweis' EM-PCA (1998): alternating least squares, two passes per
     iteration; with a masked provider, missing entries are imputed from the
     current model at each iteration (EM for missing data).
+``one_pass_svd``
+    One read of the data: a rank-l model of the columns seen so far,
+    updated a group of :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS`
+    columns at a time (the incremental SVD of Brand 2006; sequential
+    Karhunen-Loeve, Levy and Lindenbaum 2000), each group's coefficients
+    kept as a long array and carried to the final basis by the small
+    rotations of the later updates. For data bound by the read, not the
+    products (a cold disk, an object store).
 ``adaptive_randomized_svd``
     The rank grows block by block until the estimated relative error meets
     ``tol`` (Martinsson and Voronin 2016, randQB_EI); in-memory providers.
@@ -40,6 +48,10 @@ References
 .. [3] Roweis, "EM algorithms for PCA and SPCA", NIPS 10, 1998.
 .. [4] den Brok, Weinmann, Klein, "Linear models for material BTFs and
    possible applications", MAM 2015, section 3.
+.. [5] Brand, "Fast low-rank modifications of the thin singular value
+   decomposition", Linear Algebra Appl. 415(1), 2006.
+.. [6] Levy, Lindenbaum, "Sequential Karhunen-Loeve basis extraction and its
+   application to images", IEEE Trans. Image Process. 9(8), 2000.
 """
 
 from __future__ import annotations
@@ -49,10 +61,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
-from .kernels import (MAX_POWER_ITERS, check_power_iters, converged, cross_gram64, gram_orthonormalizer,
-                      orthonormalize, rank_k_error, sketch_rows, sketch_width, small_svd, top_eigh)
+from .kernels import (MAX_POWER_ITERS, UPDATE_COLUMNS, check_power_iters, converged, cross_gram64, fast_norm2,
+                      gram_orthonormalizer, one_pass_width, orthonormalize, rank_k_error, sketch_rows, sketch_width,
+                      small_svd, top_eigh)
 
-__all__ = ["range_finder", "randomized_svd", "krylov_svd", "gram_svd", "empca", "adaptive_randomized_svd", "Range"]
+__all__ = ["range_finder", "randomized_svd", "krylov_svd", "gram_svd", "empca", "adaptive_randomized_svd",
+           "one_pass_svd", "Range"]
 
 
 @dataclass
@@ -539,3 +553,125 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     info.error_estimate = float(np.sqrt(max(tail[k - 1], 0) / norm2))
     info.power_iters = q
     return Qs @ Ub[:, :k], S[:k], np.ascontiguousarray(Vt[:k].T), norm2
+
+
+class _IncrementalSvd:
+    """The state of :func:`one_pass_svd`: a rank-l SVD ``U diag(S)`` of the columns seen so far.
+
+    :meth:`step` takes a column block of A, updates the model a group of
+    :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns at a time and
+    returns the block's coefficients (rows of the long array X^T) in the
+    basis after the block, and records the block's rotation
+    ``T = U_after^T U_before`` (l x l, zero-padded while the model has fewer
+    than l columns), which carries earlier coefficients forward.
+    """
+
+    def __init__(self, r: int, l: int):
+        self.l = l
+        self.U = np.zeros((r, 0))
+        self.S = np.zeros(0)
+        self.parts: list = []          # (a, b, T) per block, in order
+        self.norm2 = 0.0
+        self.dropped = 0.0             # energy truncated by the updates (for the record)
+
+    def _update(self, Aj: np.ndarray):
+        """One group: ``[U diag(S), A_j] = [U, Q_R] K``, K's rank-l SVD (Brand 2006, section 3)."""
+        U, S, l = self.U, self.S, self.l
+        l0, w = U.shape[1], Aj.shape[1]
+        C = U.T @ Aj
+        R = Aj - U @ C
+        Qr, Rr = np.linalg.qr(R)
+        K = np.zeros((l0 + Rr.shape[0], l0 + w))
+        K[np.arange(l0), np.arange(l0)] = S
+        K[:l0, l0:] = C
+        K[l0:, l0:] = Rr
+        W, sig, _ = np.linalg.svd(K, full_matrices=False)
+        ln = min(l, sig.size)
+        Wl = W[:, :ln]
+        self.U = np.hstack([U, Qr]) @ Wl
+        self.S = sig[:ln]
+        self.dropped += float(np.sum(sig[ln:] ** 2))
+        X = np.zeros((l, w))
+        X[:ln] = Wl.T @ K[:, l0:]       # the group's coefficients U_new^T A_j
+        T = np.zeros((l, l))
+        T[:ln, :l0] = Wl[:l0].T        # U_new^T U_old
+        return X, T
+
+    def step(self, a: int, b: int, block) -> np.ndarray:
+        """Rows a:b of the long array (the block's coefficients), the model updated by the block."""
+        if a % UPDATE_COLUMNS:
+            raise ArgumentError(f"internal error: the one-pass method reads blocks on a grid of {UPDATE_COLUMNS} "
+                                f"columns, got one starting at {a}")
+        Aj = np.asarray(block, dtype=np.float64)
+        self.norm2 += fast_norm2(Aj)
+        groups = []
+        for g0 in range(0, b - a, UPDATE_COLUMNS):
+            groups.append((g0, *self._update(Aj[:, g0:g0 + UPDATE_COLUMNS])))
+        del Aj
+        # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
+        rows = np.empty((b - a, self.l))
+        P = np.eye(self.l)
+        for g0, X, T in reversed(groups):
+            rows[g0:g0 + X.shape[1]] = (P @ X).T
+            P = P @ T
+        self.parts.append((a, b, P))    # P = the block's rotation, T_last ... T_first
+        return rows
+
+    def to_final(self) -> list:
+        """(a, b, C) per block: its rows times C are the coefficients in the final basis."""
+        out = [None] * len(self.parts)
+        P = np.eye(self.l)
+        for j in range(len(self.parts) - 1, -1, -1):
+            a, b, T = self.parts[j]
+            out[j] = (a, b, P.T)
+            P = P @ T
+        return out
+
+
+def one_pass_svd(op, k: int, *, oversample: int | None = None):
+    """Rank-k SVD from one read of the data: an incremental SVD over column groups.
+
+    The model ``A_seen ~ U diag(S) V^T`` (rank l) is updated with each group
+    of :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns as Brand (2006)
+    does: ``[U diag(S), A_j] = [U, Q_R] K`` with ``A_j = U C + Q_R R_R``, and
+    K's rank-l SVD gives the new U and S. Each group's coefficients
+    ``U_new^T A_j`` go into a long array; the l x l rotations of later
+    updates carry them to the final basis (:meth:`Passes.apply_rows`, no
+    pass), and the rank-k factors follow from that long array's Gram, as in
+    the other methods. The updates run in float64 on the short side.
+
+    Each update drops what lies beyond the l-th singular value of the model
+    so far, so l is larger than the other methods' sketch
+    (:func:`~linbtf.linalg.kernels.one_pass_width`). The error estimate is
+    ``||A||^2 - ||X_k||^2`` over ``||A||^2`` (X the coefficients in the final
+    basis, its rank-k truncation): exact where every group's coefficients
+    survive the later rotations, a little low by what the rotations drop
+    (measured within 1 % of the true error, tests/test_onepass.py). The
+    result does not depend on the providers' block widths beyond rounding:
+    the updates run on a fixed grid of columns. No randomness.
+
+    Parameters
+    ----------
+    op : Passes
+        A of shape (r, M), with ``stream`` and ``apply_rows``.
+    k : int
+    oversample : int, optional
+        l - k (default max(20, k // 2)).
+
+    Returns
+    -------
+    U, S, V, norm2
+        As :func:`randomized_svd`.
+    """
+    r, _ = op.shape
+    l = one_pass_width(k, r, oversample=oversample)
+    state = _IncrementalSvd(r, l)
+    Z = op.stream(state.step, l)
+    Z = op.apply_rows(Z, state.to_final())
+    norm2 = state.norm2
+    P, M, s = _orth_long(op, Z, op.gram(Z))
+    op.info.error_estimate = rank_k_error(s, k, norm2)
+    op.info.history.append(op.info.error_estimate)
+    op.info.power_iters = 0
+    U = np.ascontiguousarray(state.U)
+    return (*_factors(op, Range(U, P, M, norm2), k), norm2)

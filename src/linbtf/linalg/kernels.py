@@ -32,10 +32,11 @@ import scipy.linalg
 from ..errors import ArgumentError, RankError
 
 __all__ = [
-    "check_rank", "check_power_iters", "cross_gram64", "default_oversample", "sketch_width", "svd_flip", "orthonormalize",
+    "check_rank", "check_power_iters", "cross_gram64", "default_oversample", "sketch_width", "one_pass_width",
+    "svd_flip", "orthonormalize",
     "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
     "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
-    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "column_blocks",
+    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "UPDATE_COLUMNS", "column_blocks",
 ]
 
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
@@ -58,6 +59,9 @@ SKETCH_ROWS = 4096
 GRAM_BLOCK_ENTRIES = 1 << 24
 #: Entries of one column block in :func:`column_blocks` (float64 temporaries of ~128 MiB).
 BLOCK_ENTRIES = 1 << 24
+#: Columns per update of the one-pass method (:func:`linbtf.linalg.algorithms.one_pass_svd`): a fixed
+#: grid, so that every provider's blocks (multiples of it) give the same factors.
+UPDATE_COLUMNS = 256
 
 
 # -- column blocking -----------------------------------------------------------------------------
@@ -150,6 +154,20 @@ def sketch_width(k: int, r: int, *, oversample: int | None = None) -> int:
     else:
         p = int(oversample)
     return min(int(r), int(k) + p)
+
+
+def one_pass_width(k: int, r: int, *, oversample: int | None = None) -> int:
+    """l = min(r, k + p) of the one-pass method, p = max(20, k // 2) by default.
+
+    The one-pass method (:func:`linbtf.linalg.algorithms.one_pass_svd`) keeps
+    a rank-l model of the columns seen so far; components beyond l are
+    dropped block by block, so it oversamples more than the methods that can
+    read the data again (measured on the benchmark matrices, docs/guide/onepass.md:
+    l = 1.5 k gives 1.00x to 1.01x the optimum at k = 32 to 128).
+    """
+    if oversample is None:
+        return min(int(r), int(k) + max(20, int(k) // 2))
+    return sketch_width(k, r, oversample=oversample)
 
 
 # -- signs ---------------------------------------------------------------------------------------

@@ -25,7 +25,17 @@ method              computes                                       passes
 ``qr(Z)``           Householder ``Z = P R`` (TSQR over blocks)     0
 ``to_array(Z)``     Z as an (M, k) NumPy array                     0
 ``norm2()``         ``||A||^2`` (float64 sums)                     0 or 1
+``stream(step, l)`` a long array whose rows a:b are                 1
+                    ``step(a, b, A[:, a:b])``, the column blocks
+                    in order (on a grid of
+                    :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS`)
+``apply_rows(Z,     rows a:b of Z times C, per ``(a, b, C)``        0
+parts)``
 ==================  =============================================  ===========
+
+(``stream`` and ``apply_rows`` only the one-pass method needs: its per-block
+step, written once in :mod:`linbtf.linalg.algorithms`, is the algorithm; the
+provider only reads the blocks once, in order, and keeps the rows.)
 
 (``norm2`` only EM-PCA needs: in memory it reads the array, out of core it is
 a pass) and the attributes ``shape`` (r, M), ``dtype``, ``transposed`` (whether A is
@@ -58,7 +68,7 @@ import numpy as np
 
 from .kernels import fast_norm2, gram64, gram_rows, orthonormalize, sketch_rows
 
-__all__ = ["Passes", "ArrayPasses", "MaskedArrayPasses", "apply_inplace"]
+__all__ = ["Passes", "ArrayPasses", "MaskedArrayPasses", "apply_inplace", "apply_parts", "stream_width"]
 
 
 @runtime_checkable
@@ -96,6 +106,35 @@ class Passes(Protocol):
 
     def norm2(self) -> float:
         """``||A||^2``."""
+
+    def stream(self, step, l: int):
+        """One pass: the long array (M, l) whose rows a:b are ``step(a, b, A[:, a:b])``, blocks in order."""
+
+    def apply_rows(self, Z, parts):
+        """The long array whose rows a:b are ``Z[a:b] @ C`` for each ``(a, b, C)`` of ``parts``; no pass."""
+
+
+def stream_width(r: int, l: int) -> int:
+    """Columns of an in-memory block of :meth:`Passes.stream`: a multiple of the update grid, ~16 M entries."""
+    from .kernels import BLOCK_ENTRIES, UPDATE_COLUMNS
+
+    return max(1, BLOCK_ENTRIES // max(1, r) // UPDATE_COLUMNS) * UPDATE_COLUMNS
+
+
+def apply_parts(rows: np.ndarray, a: int, b: int, parts) -> np.ndarray:
+    """Rows a:b of a long array (``rows``) times the C of every part ``(a0, b0, C)`` they overlap."""
+    out = None
+    for a0, b0, C in parts:
+        lo, hi = max(a, a0), min(b, b0)
+        if lo >= hi:
+            continue
+        piece = rows[lo - a:hi - a] @ np.asarray(C, dtype=rows.dtype)
+        if out is None:
+            out = np.empty((b - a, piece.shape[1]), dtype=rows.dtype)
+        out[lo - a:hi - a] = piece
+    if out is None:
+        raise ValueError(f"internal error: no part covers rows {a}:{b}")
+    return out
 
 
 class ArrayPasses:
@@ -163,7 +202,25 @@ class ArrayPasses:
         self.info.passes += 1
         return G, float(np.trace(G))
 
+    def stream(self, step, l: int) -> np.ndarray:
+        r, M = self.shape
+        w = stream_width(r, l)
+        Z = np.empty((M, l), dtype=self.dtype)
+        t0 = time.perf_counter()
+        for a in range(0, M, w):
+            b = min(M, a + w)
+            Z[a:b] = step(a, b, self.A[:, a:b])
+        self.info.gemm_seconds += time.perf_counter() - t0
+        self.info.gemm_flops += 2.0 * r * M * l
+        self.info.passes += 1
+        return Z
+
     # -- long arrays (NumPy) ---------------------------------------------------------------------
+    def apply_rows(self, Z: np.ndarray, parts) -> np.ndarray:
+        for a, b, C in parts:
+            Z[a:b] = Z[a:b] @ np.asarray(C, dtype=Z.dtype)
+        return Z
+
     def gram(self, Z: np.ndarray) -> np.ndarray:
         return gram64(Z)
 

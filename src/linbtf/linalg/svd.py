@@ -35,6 +35,11 @@ its transpose, so the algorithms see r = min(n, m) rows.
 ``empca``
     Roweis' EM-PCA; with ``mask=`` missing entries are imputed
     (:func:`~linbtf.linalg.algorithms.empca`).
+``one-pass``
+    One read of the data: an incremental SVD over fixed groups of columns
+    (:func:`~linbtf.linalg.algorithms.one_pass_svd`), for data bound by the
+    read (out of core on a cold disk); its error is estimated without
+    another pass.
 ``auto``
     Picks by shape, rank and memory (:func:`choose_method`).
 
@@ -66,7 +71,7 @@ __all__ = ["truncated_svd", "choose_method", "run_method", "METHODS", "SvdInfo",
 
 log = logging.getLogger("linbtf.linalg")
 
-METHODS = ("auto", "exact", "gram", "randomized", "krylov", "empca")
+METHODS = ("auto", "exact", "gram", "randomized", "krylov", "empca", "one-pass")
 
 
 @dataclass
@@ -216,7 +221,7 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
         The provider (its ``info`` collects the accounting).
     k : int
         Rank, already checked.
-    method : {"gram", "randomized", "empca"}
+    method : {"gram", "randomized", "krylov", "empca", "one-pass"}
     oversample, power_iters, max_iter, tol
         As :func:`truncated_svd`.
     seed : int
@@ -244,8 +249,11 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
                                              else "USV")
     elif method == "empca":
         U, S, V, norm2 = algorithms.empca(op, k, max_iter=max_iter, seed=seed)
+    elif method == "one-pass":
+        U, S, V, norm2 = algorithms.one_pass_svd(op, k, oversample=oversample)
     else:
-        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca for a pass provider, got {method!r}")
+        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca, one-pass for a pass provider, "
+                            f"got {method!r}")
     if op.transposed:
         U, V = V, U
     U = np.ascontiguousarray(U, dtype=op.dtype)
@@ -299,7 +307,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
     k : int, optional
         Rank, ``1 <= k <= min(n, m)`` (:func:`~linbtf.linalg.kernels.check_rank`).
         With ``tol`` it is the largest rank allowed (default min(n, m)).
-    method : {"auto", "exact", "gram", "randomized", "krylov", "empca"}
+    method : {"auto", "exact", "gram", "randomized", "krylov", "empca", "one-pass"}
         See the module notes; ``auto`` logs (logger ``linbtf.linalg``) and
         reports in ``info`` which one it picked (:func:`choose_method`).
     tol : float, optional

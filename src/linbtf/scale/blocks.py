@@ -40,7 +40,7 @@ import scipy.linalg
 from .._atomic import atomic_write
 from ..errors import ArgumentError, LinbtfError, NonFiniteError
 from ..linalg.kernels import add_gram, fast_norm2, gram64, one_thread, sketch_rows
-from ..linalg.passes import apply_inplace
+from ..linalg.passes import apply_inplace, apply_parts
 from .source import ColumnSource
 
 log = logging.getLogger("linbtf.scale")
@@ -135,18 +135,21 @@ class _Scratch:
 
 
 class _Long:
-    """A long array on disk: ``scratch @ C`` (C composed lazily; None is the identity).
+    """A long array on disk: ``rows(scratch) @ C`` (C composed lazily; None is the identity).
 
-    ``generation`` guards against reading a scratch file that a later pass has
-    overwritten (the algorithms never do; a bug would be caught here).
+    ``parts`` (from :meth:`BlockPasses.apply_rows`): ``(a, b, C_ab)`` applied to
+    rows a:b before C. ``generation`` guards against reading a scratch file
+    that a later pass has overwritten (the algorithms never do; a bug would
+    be caught here).
     """
 
-    def __init__(self, scratch: _Scratch, generation: int, C: np.ndarray | None = None):
-        self.scratch, self.generation, self.C = scratch, generation, C
+    def __init__(self, scratch: _Scratch, generation: int, C: np.ndarray | None = None, parts=None):
+        self.scratch, self.generation, self.C, self.parts = scratch, generation, C, parts
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.scratch.rows, self.scratch.cols if self.C is None else self.C.shape[1]
+        cols = self.scratch.cols if not self.parts else np.shape(self.parts[0][2])[1]
+        return self.scratch.rows, cols if self.C is None else self.C.shape[1]
 
 
 class BlockPasses:
@@ -299,6 +302,9 @@ class BlockPasses:
         if self._written.get(Z.scratch.path.stem) != Z.generation:
             raise AssertionError("internal error: a long array was read after a later pass overwrote it")
         blk = Z.scratch.read(a, b)
+        if Z.parts:
+            with one_thread():
+                blk = apply_parts(blk, a, b, Z.parts)
         if Z.C is None:
             return blk
         with one_thread():
@@ -440,6 +446,40 @@ class BlockPasses:
 
         return float(self._run("norm2", {"norm2": np.zeros(())}, step)["norm2"])
 
+    def stream(self, step, l: int):
+        """One pass, the blocks in order: rows a:b of a scratch long array are ``step(a, b, B_j)``.
+
+        The step's state is the algorithm's, not the checkpoint's: a one-pass
+        run does not resume (it reads the data once either way); refused with
+        a checkpoint folder, and for a tall source (whose column blocks are
+        the rows of A).
+        """
+        if self.transposed:
+            raise ArgumentError(f"method='one-pass' out of core needs a short, wide matrix (n <= m): the "
+                                f"{self.source.n} x {self.source.m} source is read in column blocks, which are "
+                                "the rows of its transpose; use method='randomized'")
+        if self.ckpt.folder is not None:
+            raise ArgumentError("method='one-pass' does not checkpoint (its state is the model so far; a rerun "
+                                "reads the data once again): drop --checkpoint or use method='randomized'")
+        Z = self._new_scratch("Z", l)
+        n = self.source.n
+
+        def run(a, b, block, acc):
+            rows = self._timed(lambda: step(a, b, block))
+            Z.scratch.write(a, self._finite(rows, a, b))
+
+        self._run("one-pass", {}, run, flops_per_col=2.0 * n * l)
+        return Z
+
+    def apply_rows(self, Z, parts):
+        if isinstance(Z, np.ndarray):
+            for a, b, C in parts:
+                Z[a:b] = Z[a:b] @ np.asarray(C, dtype=Z.dtype)
+            return Z
+        if Z.parts or Z.C is not None:
+            raise AssertionError("internal error: apply_rows on a long array already transformed")
+        return _Long(Z.scratch, Z.generation, parts=[(a, b, np.asarray(C, np.float32)) for a, b, C in parts])
+
     # -- long arrays -----------------------------------------------------------------------------
     def gram(self, Z):
         if isinstance(Z, np.ndarray):
@@ -456,7 +496,7 @@ class BlockPasses:
         if isinstance(Z, np.ndarray):
             return apply_inplace(Z, C)
         C = np.asarray(C, dtype=np.float32)
-        return _Long(Z.scratch, Z.generation, C if Z.C is None else Z.C @ C)
+        return _Long(Z.scratch, Z.generation, C if Z.C is None else Z.C @ C, Z.parts)
 
     def qr(self, Z):
         """Householder TSQR over the row blocks: ``Z_j = Q_j R_j``, ``[R_j] = Q2 R``, ``P_j = Q_j Q2_j``."""

@@ -226,6 +226,44 @@ class DaskPasses:
         (n2,) = self._compute(self.da.einsum("ij,ij->", self.A, self.A, dtype=np.float64))
         return float(n2)
 
+    def stream(self, step, l: int):
+        """One pass, the chunks in order: each chunk computed on the cluster (the next one while this one
+        steps), the step run here. The one-pass update is sequential by nature; a cluster runs many
+        materials' one-pass fits side by side (:func:`linbtf.scale.database.fit_database`)."""
+        from ..linalg.kernels import UPDATE_COLUMNS
+
+        r, M = self.shape
+        if self.transposed:
+            raise ArgumentError(f"method='one-pass' on a cluster needs a short, wide matrix (n <= m), got "
+                                f"{self.shape[1]} x {self.shape[0]}: use method='randomized'")
+        chunks = list(self.A.to_delayed().ravel())
+        widths = self.A.chunks[1]
+        if any(w % UPDATE_COLUMNS for w in widths[:-1]):
+            raise ArgumentError(f"method='one-pass' needs chunks of a multiple of {UPDATE_COLUMNS} columns, "
+                                f"got {widths[:4]}...")
+        rows = np.empty((M, l), dtype=np.float32)
+        t0 = time.perf_counter()
+        fut = self.client.compute(chunks[0])
+        a = 0
+        for j, w in enumerate(widths):
+            block = fut.result()
+            if j + 1 < len(chunks):
+                fut = self.client.compute(chunks[j + 1])
+            rows[a:a + w] = step(a, a + w, block)
+            a += w
+        self.info.passes += 1
+        self.info.bytes_read += 4 * r * M
+        self.info.pass_seconds.append(time.perf_counter() - t0)
+        self.info.gemm_seconds += time.perf_counter() - t0
+        self.info.gemm_flops += 2.0 * r * M * l
+        if not np.isfinite(rows.sum(dtype=np.float64)):
+            raise NonFiniteError("a block of the matrix holds NaN or Inf")
+        return self.client.persist(self.da.from_array(rows, chunks=(widths, (l,))))
+
+    def apply_rows(self, Z, parts):
+        pieces = [Z[a:b] @ np.asarray(C, dtype=np.float32) for a, b, C in parts]
+        return self.client.persist(self.da.concatenate(pieces).rechunk((Z.chunks[0], -1)))
+
     def gram(self, Z) -> np.ndarray:
         Z64 = Z.astype(np.float64)
         (G,) = self._compute(Z64.T @ Z64, data=False)
@@ -286,8 +324,10 @@ def svd(client, data, k: int, *, method: str = "auto", channel=None, color_model
         Any aspect ratio (a tall matrix runs on its transpose).
     k : int
         Rank, 1 <= k <= min(n, m).
-    method : {"auto", "gram", "randomized"}
-        As :func:`linbtf.scale.outofcore.svd` (the same plan).
+    method : {"auto", "gram", "randomized", "one-pass"}
+        As :func:`linbtf.scale.outofcore.svd` (the same plan; ``one-pass``
+        streams the chunks to this process in order, see
+        :meth:`DaskPasses.stream`).
     channel : str or int, optional
         A store's channel (default ``logY`` where there is one).
     color_model : str, optional

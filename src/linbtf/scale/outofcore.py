@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ..linalg.kernels import check_power_iters, check_rank, sketch_width
+from ..linalg.kernels import UPDATE_COLUMNS, check_power_iters, check_rank, one_pass_width, sketch_width
 from ..linalg.svd import SvdInfo, SvdResult, run_method
 from ..rng import DEFAULT_SEED, seed_of
 from .blocks import BlockPasses, CheckpointMismatch, Interrupted
@@ -106,7 +106,7 @@ READER_BYTES = 16 * 256 * 1024
 #: (about 100 GFLOP/s of GEMM against 0.5 GB/s of disk).
 FLOPS_PER_BYTE = 200
 
-OUT_OF_CORE_METHODS = ("auto", "gram", "randomized")
+OUT_OF_CORE_METHODS = ("auto", "gram", "randomized", "one-pass")
 
 
 def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "USV") -> int:
@@ -120,6 +120,13 @@ def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "
     memory too.
     """
     usv = factors == "USV"
+    if method == "one-pass":
+        # U, [U, Q_R] and the new U (float64), K and its SVD ((l + g)^2, three of them), the rotations of
+        # the blocks (l x l each, kept to the end: at most m / g of them), the final Gram steps and V.
+        g = UPDATE_COLUMNS
+        blocks = -(-m // g)
+        return (3 * 8 * n * (l + g) + 3 * 8 * (l + g) ** 2 + 4 * l * l * min(blocks, 64) + 8 * 8 * l * l
+                + 2 * 4 * m * k)
     if method == "gram":
         return 2 * 8 * n * n + (2 * 4 * k * m if usv else 0) + 8 * n * k * 2 + 8 * 8 * k * k
     if n <= m:
@@ -138,6 +145,8 @@ def bytes_per_column(n: int, l: int, method: str) -> int:
     """
     if method == "gram":
         return 3 * 4 * n + 8 * n
+    if method == "one-pass":
+        return 3 * 4 * n + 8 * n + 12 * l   # the block's float64 copy; its rows (float64, then float32)
     return 3 * 4 * n + 24 * l
 
 
@@ -197,7 +206,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     """
     if method not in OUT_OF_CORE_METHODS:
         raise ArgumentError(f"method must be one of {', '.join(OUT_OF_CORE_METHODS)} out of core, got {method!r}")
-    l = sketch_width(k, min(n, m), oversample=oversample)
+    l = (one_pass_width if method == "one-pass" else sketch_width)(k, min(n, m), oversample=oversample)
     gram_fixed = fixed_bytes(n, m, k, l, "gram", factors=factors) + READER_BYTES
     if method == "auto":
         fits = n <= m and gram_fixed + bytes_per_column(n, l, "gram") * max(align, 1) <= memory
@@ -219,22 +228,41 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
                       f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB")
     else:
         reason = "requested"
+        if method == "one-pass" and n > m:
+            raise ArgumentError(f"method='one-pass' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
+                                "its column blocks are the rows of the transpose; use method='randomized'")
         if method == "gram" and n > m:
             raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
                                 "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
     fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
     per_col = bytes_per_column(n, l, method)
     width = 0
-    for step in dict.fromkeys((max(1, int(align)), min(256, max(1, int(align))), 1)):
+    steps = (max(1, int(align)), min(256, max(1, int(align))), 1)
+    if method == "one-pass":  # blocks on the update grid (multiples of it), whole shards where they fit
+        steps = (int(np.lcm(max(1, int(align)), UPDATE_COLUMNS)), UPDATE_COLUMNS)
+        view_width = view_width // UPDATE_COLUMNS * UPDATE_COLUMNS
+    for step in dict.fromkeys(steps):
         width = (memory - fixed) // per_col // step * step
+        if method == "one-pass":
+            # The blocks' l x l rotations (float64 in the algorithm, float32 in the long array) are kept to the
+            # end: fewer, wider blocks hold fewer of them.
+            for _ in range(8):
+                rot = 12 * l * l * -(-m // max(width, step))
+                width = max(0, (memory - fixed - rot) // per_col // step * step)
+            fixed_rot = fixed + 12 * l * l * -(-m // max(width, step))
         if width >= step:
             break
+    if method == "one-pass":
+        fixed = fixed_rot
     if width < 1:
         need = fixed + per_col * max(1, int(align))
         raise ShapeError(f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
                          f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
                          f"it needs at least {need / 2**20:.0f} MiB")
     width = min(width, m, view_width or m)
+    if method == "one-pass" and width < m:
+        width = max(UPDATE_COLUMNS, width // UPDATE_COLUMNS * UPDATE_COLUMNS)
+        fixed = fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES + 12 * l * l * -(-m // width)
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 
@@ -281,8 +309,10 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
         or file's channel, default ``logY`` where there is one).
     k : int
         Rank, 1 <= k <= min(n, m).
-    method : {"auto", "gram", "randomized"}
-        ``auto``: see :func:`plan_blocks`.
+    method : {"auto", "gram", "randomized", "one-pass"}
+        ``auto``: see :func:`plan_blocks`. ``one-pass`` reads the data once
+        (:func:`linbtf.linalg.algorithms.one_pass_svd`; a wide matrix, no
+        checkpoints).
     memory : int or str, optional
         Budget in bytes (or ``"2G"``); default half of the memory available.
     oversample, power_iters
