@@ -119,7 +119,10 @@ def _cmd_fit(args) -> int:
     errors = model.relative_error(btf)
     if args.output:
         io.write(args.output, model)
-    return _report_fit(args, model, errors, seconds, out_of_core=False, why=(
+    more_mem = {"relative_error_measured": errors,
+                "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
+                "passes": {ch: i.passes for ch, i in (model.infos or {}).items()}}
+    return _report_fit(args, model, errors, seconds, out_of_core=False, **more_mem, why=(
         f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"), memory_budget=budget,
         method=model.meta.get("method"), **({"color_model_choice": choice} if choice is not None else {}))
 
@@ -200,9 +203,11 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
     if args.output:
         io.write(args.output, model)
     errors = {ch: info.error_estimate for ch, info in infos.items()}
-    lines = [f"{ch:>6}: relative error {e:.6g} at rank {args.rank} ({infos[ch].method}, {infos[ch].passes} passes, "
+    lines = [f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({infos[ch].method}, "
+             f"{infos[ch].passes} passes, "
              f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)" for ch, e in errors.items()]
     return _report_fit(args, model, errors, seconds, out_of_core=True, why=why, lines=lines,
+                       relative_error_measured=None, relative_error_estimate=errors,
                        memory_budget=budget, workers=args.workers, scheduler=args.scheduler,
                        method={ch: i.method for ch, i in infos.items()},
                        passes={ch: i.passes for ch, i in infos.items()},
@@ -275,8 +280,9 @@ def register(sub) -> None:
     f.add_argument("-o", "--output", help="also write the model: .npz, .zarr or .btf (default: none)")
     f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
                                     f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
-    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov"),
-                   help="SVD method (default auto; krylov in memory only)")
+    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov", "one-pass"),
+                   help="SVD method (default auto; krylov in memory only; one-pass reads the data once, for "
+                        "a store on a slow disk, its error estimated)")
     f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
                    help="array backend of the passes, in memory and out of core (default numpy; auto "
                         "measures; torch: pip install 'linbtf[torch]')")

@@ -653,7 +653,9 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     Parameters
     ----------
     op : Passes
-        A of shape (r, M), with ``stream`` and ``apply_rows``.
+        A of shape (r, M), with ``stream`` and ``apply_rows``; any aspect
+        ratio (the providers stream the caller's own columns: U is r x l in
+        memory, the coefficients an M x l long array).
     k : int
     oversample : int, optional
         l - k (default max(20, k // 2)).
@@ -663,8 +665,8 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     U, S, V, norm2
         As :func:`randomized_svd`.
     """
-    r, _ = op.shape
-    l = one_pass_width(k, r, oversample=oversample)
+    r, M = op.shape
+    l = one_pass_width(k, min(r, M), oversample=oversample)
     state = _IncrementalSvd(r, l)
     Z = op.stream(state.step, l)
     Z = op.apply_rows(Z, state.to_final())

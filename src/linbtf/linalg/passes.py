@@ -146,6 +146,10 @@ class ArrayPasses:
         Never copied or modified; a tall B is presented as ``B.T`` (a view).
     info : SvdInfo
         Accounting of passes, GEMM time and flops.
+    transpose : bool
+        Present a tall B as its transpose (default). The one-pass method
+        streams B's own columns whatever the shape (the column blocks a store
+        holds), so that every provider gives the same factors.
 
     Notes
     -----
@@ -155,8 +159,8 @@ class ArrayPasses:
     near the input's size).
     """
 
-    def __init__(self, B: np.ndarray, info):
-        self.transposed = B.shape[0] > B.shape[1]
+    def __init__(self, B: np.ndarray, info, *, transpose: bool = True):
+        self.transposed = transpose and B.shape[0] > B.shape[1]
         self.A = B.T if self.transposed else B
         self.shape = self.A.shape
         self.dtype = self.A.dtype

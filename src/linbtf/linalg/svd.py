@@ -407,7 +407,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
             op = MaskedArrayPasses(B, mask, info)
         else:
             l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
-            op, why = make_passes(B, info, backend=backend, l=l)
+            op, why = make_passes(B, info, backend=backend, l=l, transpose=method != "one-pass")
             if method == "krylov" and getattr(op, "on_device", False):
                 # The kept long arrays of the Krylov space are host arrays: on a device, the randomized method.
                 if reason:

@@ -182,11 +182,14 @@ class BlockPasses:
         ``"auto"``: :func:`linbtf.linalg.backends.choose` measures the
         available backends on the first block read; why is in
         :attr:`backend_reason`.
+    transpose : bool
+        Present a tall source as its transpose (default); the one-pass method
+        streams the source's column blocks whatever the shape.
     """
 
     def __init__(self, source: ColumnSource, width: int, info, *, checkpoint=None, key: dict | None = None,
                  checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
-                 backend=None):
+                 backend=None, transpose: bool = True):
         import tempfile
 
         from ..linalg.backends import get_backend
@@ -196,7 +199,7 @@ class BlockPasses:
 
         self.source, self.info, self.progress = source, info, progress
         self.blocks = source.blocks(width)
-        self.transposed = source.n > source.m
+        self.transposed = transpose and source.n > source.m
         self.shape = (source.m, source.n) if self.transposed else (source.n, source.m)
         self.dtype = np.dtype(np.float32)
         self.stop_after = stop_after_blocks
@@ -451,13 +454,11 @@ class BlockPasses:
 
         The step's state is the algorithm's, not the checkpoint's: a one-pass
         run does not resume (it reads the data once either way); refused with
-        a checkpoint folder, and for a tall source (whose column blocks are
-        the rows of A).
+        a checkpoint folder.
         """
         if self.transposed:
-            raise ArgumentError(f"method='one-pass' out of core needs a short, wide matrix (n <= m): the "
-                                f"{self.source.n} x {self.source.m} source is read in column blocks, which are "
-                                "the rows of its transpose; use method='randomized'")
+            raise ArgumentError("internal error: the one-pass method streams the source's own column blocks "
+                                "(a BlockPasses with transpose=False)")
         if self.ckpt.folder is not None:
             raise ArgumentError("method='one-pass' does not checkpoint (its state is the model so far; a rerun "
                                 "reads the data once again): drop --checkpoint or use method='randomized'")

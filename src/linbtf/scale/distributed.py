@@ -152,10 +152,10 @@ class DaskPasses:
         Accounting (passes, bytes read, pass times).
     """
 
-    def __init__(self, client, B, info):
+    def __init__(self, client, B, info, *, transpose: bool = True):
         _, self.da, _ = _dask()
         self.client = client
-        self.transposed = B.shape[0] > B.shape[1]
+        self.transposed = transpose and B.shape[0] > B.shape[1]
         self.A = B.T if self.transposed else B
         self.shape = tuple(int(s) for s in self.A.shape)
         self.dtype = np.dtype(np.float32)
@@ -234,8 +234,8 @@ class DaskPasses:
 
         r, M = self.shape
         if self.transposed:
-            raise ArgumentError(f"method='one-pass' on a cluster needs a short, wide matrix (n <= m), got "
-                                f"{self.shape[1]} x {self.shape[0]}: use method='randomized'")
+            raise ArgumentError("internal error: the one-pass method streams the matrix' own chunks of columns "
+                                "(a DaskPasses with transpose=False)")
         chunks = list(self.A.to_delayed().ravel())
         widths = self.A.chunks[1]
         if any(w % UPDATE_COLUMNS for w in widths[:-1]):
@@ -359,7 +359,7 @@ def svd(client, data, k: int, *, method: str = "auto", channel=None, color_model
     n, m = (int(s) for s in B.shape)
     k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, align)
     B = B.rechunk((n, info.block_columns))
-    U, S, V, norm2 = run_method(DaskPasses(client, B, info), k, info.method, oversample=oversample,
+    U, S, V, norm2 = run_method(DaskPasses(client, B, info, transpose=info.method != "one-pass"), k, info.method, oversample=oversample,
                                 power_iters=power_iters, seed=seed_of(rng), factors=factors)
     return float32_result(U, S, V, norm2, info, t0)
 

@@ -228,9 +228,6 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
                       f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB")
     else:
         reason = "requested"
-        if method == "one-pass" and n > m:
-            raise ArgumentError(f"method='one-pass' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
-                                "its column blocks are the rows of the transpose; use method='randomized'")
         if method == "gram" and n > m:
             raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
                                 "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
@@ -250,12 +247,12 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
                 rot = 12 * l * l * -(-m // max(width, step))
                 width = max(0, (memory - fixed - rot) // per_col // step * step)
             fixed_rot = fixed + 12 * l * l * -(-m // max(width, step))
-        if width >= step:
+        if width >= step or (method == "one-pass" and width >= m):
             break
     if method == "one-pass":
         fixed = fixed_rot
     if width < 1:
-        need = fixed + per_col * max(1, int(align))
+        need = fixed + per_col * min(m, UPDATE_COLUMNS if method == "one-pass" else max(1, int(align)))
         raise ShapeError(f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
                          f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
                          f"it needs at least {need / 2**20:.0f} MiB")
@@ -373,7 +370,8 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
         key["backend"] = backend
     with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress, stop_after_blocks=stop_after_blocks,
-                     backend=backend if backend == "auto" else get_backend(backend)) as op:
+                     backend=backend if backend == "auto" else get_backend(backend),
+                     transpose=info.method != "one-pass") as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
                                     factors=factors)
         info.reason = "; ".join(x for x in (info.reason, op.backend_reason) if x)

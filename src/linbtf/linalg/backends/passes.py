@@ -43,8 +43,8 @@ class NumpyPasses(ArrayPasses):
         Default numpy.
     """
 
-    def __init__(self, B: np.ndarray, info, *, backend=None):
-        super().__init__(B, info)
+    def __init__(self, B: np.ndarray, info, *, backend=None, transpose: bool = True):
+        super().__init__(B, info, transpose=transpose)
         self.backend = backend or get_backend("numpy")
         self.op = self.backend.operand(self.A)
 
@@ -71,8 +71,8 @@ class TorchPasses(ArrayPasses):
     backend : TorchBackend
     """
 
-    def __init__(self, B: np.ndarray, info, backend):
-        super().__init__(B, info)
+    def __init__(self, B: np.ndarray, info, backend, *, transpose: bool = True):
+        super().__init__(B, info, transpose=transpose)
         import torch
 
         self._torch = torch
@@ -185,7 +185,7 @@ def check_backend(backend, *, masked: bool = False) -> None:
                            f"use backend='numpy' (backends: {', '.join(BACKENDS)})")
 
 
-def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = None):
+def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = None, transpose: bool = True):
     """The in-memory provider of ``B`` on ``backend``, and why it was chosen.
 
     Parameters
@@ -197,6 +197,8 @@ def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = 
         (needs ``l``); small problems stay on numpy unmeasured.
     l : int, optional
         Width of the pass operands (rank plus oversampling), for ``auto``.
+    transpose : bool
+        Present a tall B as its transpose (see :class:`~linbtf.linalg.passes.ArrayPasses`).
 
     Returns
     -------
@@ -208,11 +210,11 @@ def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = 
     if backend == "auto":
         if l is None:
             raise BackendError("backend 'auto' needs the pass width l (rank plus oversampling)")
-        A = B.T if B.shape[0] > B.shape[1] else B
+        A = B.T if transpose and B.shape[0] > B.shape[1] else B
         choice = choose(A, l)
         be, reason = choice.backend, choice.reason
     else:
         be = get_backend(backend)
     if be.name == "numpy":
-        return NumpyPasses(B, info, backend=be), reason
-    return TorchPasses(B, info, be), reason
+        return NumpyPasses(B, info, backend=be, transpose=transpose), reason
+    return TorchPasses(B, info, be, transpose=transpose), reason

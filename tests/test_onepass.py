@@ -1,0 +1,159 @@
+"""The one-pass method: one read of the data, the error of the six-pass method, the same factors everywhere."""
+
+import json
+
+import numpy as np
+import pytest
+
+import linbtf
+from linbtf.cli import main
+from linbtf.errors import ArgumentError
+from linbtf.io import store
+from linbtf.linalg import truncated_svd
+from linbtf.linalg.kernels import UPDATE_COLUMNS
+from linbtf.scale import outofcore
+
+EPS32 = float(np.finfo(np.float32).eps)
+K = 12
+
+
+def _power_law(shape, seed, *, a=0.8):
+    """A matrix with a slowly decaying (power-law) spectrum, the hard case for one pass (no gap)."""
+    rng = np.random.default_rng(seed)
+    n, m = shape
+    r = min(n, m)
+    U = np.linalg.qr(rng.standard_normal((n, r)))[0]
+    V = np.linalg.qr(rng.standard_normal((m, r)))[0]
+    s = np.arange(1, r + 1, dtype=np.float64) ** -a
+    return ((U * s) @ V.T).astype(np.float32), s
+
+
+def _error(B, res):
+    B64 = B.astype(np.float64)
+    return float(np.linalg.norm(B64 - (res.U * res.S) @ res.V.T) / np.linalg.norm(B64))
+
+
+@pytest.mark.parametrize("shape", [(200, 1800), (1800, 200)])
+def test_one_pass_meets_the_six_pass_error_reading_once(shape):
+    B, s = _power_law(shape, 1)
+    opt = float(np.sqrt(np.sum(s[K:] ** 2) / np.sum(s ** 2)))  # Eckart-Young, from the known spectrum
+    one = truncated_svd(B, K, method="one-pass")
+    six = truncated_svd(B, K, method="randomized", power_iters=2)
+    assert one.info.passes == 1 and six.info.passes == 6
+    e1, e6 = _error(B, one), _error(B, six)
+    assert e6 >= opt * (1 - 1e-4)
+    assert e1 <= 1.05 * e6, (e1, e6, opt)
+    # The estimate, made without another pass, against the measured error.
+    assert one.info.error_estimate == pytest.approx(e1, rel=0.01)
+    tol = 100 * EPS32 * np.sqrt(max(shape))
+    assert np.abs(one.U.T @ one.U - np.eye(K)).max() < tol and np.abs(one.V.T @ one.V - np.eye(K)).max() < tol
+    assert np.all(np.diff(one.S) <= 0)
+
+
+def _early_strong_late_spread(seed):
+    """k strong directions in the first update group only, k weaker ones spread over every column: the
+    spread ones carry more energy in all but arrive a little per group, so an update without room beyond
+    k keeps dropping them (the adversarial order for an incremental SVD)."""
+    rng = np.random.default_rng(seed)
+    n, m = 200, 10 * UPDATE_COLUMNS
+    Q = np.linalg.qr(rng.standard_normal((n, 2 * K)))[0]
+    B = Q[:, K:] @ (1.2 * rng.standard_normal((K, m))) + 0.01 * rng.standard_normal((n, m))
+    B[:, :UPDATE_COLUMNS] += Q[:, :K] @ (3.0 * rng.standard_normal((K, UPDATE_COLUMNS)))
+    return B.astype(np.float32)
+
+
+def test_one_pass_default_width_meets_the_target_where_no_oversampling_fails():
+    """Negative control: the same check catches the one-pass method run without room beyond k."""
+    B = _early_strong_late_spread(4)
+    six = _error(B, truncated_svd(B, K, method="randomized", power_iters=2))
+    assert _error(B, truncated_svd(B, K, method="one-pass")) <= 1.05 * six
+    assert _error(B, truncated_svd(B, K, method="one-pass", oversample=0)) > 1.1 * six
+
+
+def test_one_pass_is_exact_for_a_matrix_of_rank_below_l():
+    rng = np.random.default_rng(3)
+    B = (rng.standard_normal((150, 8)) @ rng.standard_normal((8, 1000))).astype(np.float32)
+    res = truncated_svd(B, 8, method="one-pass")
+    assert _error(B, res) < 50 * EPS32
+    assert res.info.error_estimate < 1e-3
+
+
+@pytest.fixture(scope="module")
+def wide_store(small_sampling, tmp_path_factory):
+    n = small_sampling.n
+    B, _ = _power_law((n, 40 * 150), 5)
+    btf = linbtf.Btf(B[None], sampling=small_sampling, shape=(40, 150), channels=("logY",), color_model="custom",
+                     name="wide")
+    return B, store.write_store(tmp_path_factory.mktemp("onepass") / "wide.zarr", btf)
+
+
+def _budget(n, m, k, width):
+    """A budget allowing blocks of about ``width`` columns, from the planner's own sizes (many blocks)."""
+    l = min(n, m, k + max(20, k // 2))
+    rot = 12 * l * l * -(-m // width)
+    return (outofcore.fixed_bytes(n, m, k, l, "one-pass") + outofcore.READER_BYTES + rot
+            + outofcore.bytes_per_column(n, l, "one-pass") * width)
+
+
+def test_out_of_core_one_pass_reads_the_data_once_and_equals_in_memory(wide_store):
+    B, path = wide_store
+    n, m = B.shape
+    mem = _budget(n, m, K, 2 * UPDATE_COLUMNS)
+    res = outofcore.svd(path, K, method="one-pass", memory=mem, progress=False)
+    info = res.info
+    assert info.method == "one-pass" and info.passes == 1
+    assert info.block_columns % UPDATE_COLUMNS == 0 and m // info.block_columns >= 3
+    assert info.bytes_read == B.nbytes           # one read: every byte once
+    ref = truncated_svd(B, K, method="one-pass")
+    scale = np.sqrt(max(n, m))
+    assert np.abs(res.U - ref.U).max() < 200 * EPS32 and np.abs(res.V - ref.V).max() < 200 * EPS32 * scale
+    assert np.allclose(res.S, ref.S, rtol=1e-5)
+    assert info.error_estimate == pytest.approx(_error(B, res), rel=0.01)
+
+
+def test_out_of_core_one_pass_refuses_a_checkpoint(wide_store, tmp_path):
+    _, path = wide_store
+    with pytest.raises(ArgumentError, match="does not checkpoint"):
+        outofcore.svd(path, K, method="one-pass", memory="64M", progress=False, checkpoint=tmp_path / "c")
+
+
+def test_one_pass_on_a_cluster_equals_in_memory(wide_store):
+    pytest.importorskip("distributed")
+    import dask.array as da
+
+    from linbtf.scale.distributed import cluster, svd as dsvd
+
+    B, _ = wide_store
+    ref = truncated_svd(B, K, method="one-pass")
+    with cluster(workers=1, memory_limit="1GiB") as client:
+        res = dsvd(client, da.from_array(B, chunks=(B.shape[0], UPDATE_COLUMNS)), K, method="one-pass",
+                   memory=_budget(*B.shape, K, UPDATE_COLUMNS))
+    assert res.info.passes == 1 and res.info.bytes_read == B.nbytes
+    assert np.abs(res.U - ref.U).max() < 200 * EPS32
+    assert np.allclose(res.S, ref.S, rtol=1e-5)
+
+
+def test_one_pass_on_torch_equals_numpy():
+    pytest.importorskip("torch")
+    B, _ = _power_law((200, 1800), 2)
+    ref = truncated_svd(B, K, method="one-pass")
+    res = truncated_svd(B, K, method="one-pass", backend="torch")
+    assert np.abs(res.U - ref.U).max() < 100 * EPS32 and np.allclose(res.S, ref.S, rtol=1e-5)
+
+
+def test_cli_fit_one_pass_reports_one_pass_and_an_estimate(wide_store, capsys):
+    B, path = wide_store
+    mem = _budget(*B.shape, K, 2 * UPDATE_COLUMNS)
+    assert main(["fit", str(path), "--rank", str(K), "--method", "one-pass", "--memory", str(mem), "--json",
+                 "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["out_of_core"] and out["method"] == {"logY": "one-pass"} and out["passes"] == {"logY": 1}
+    assert out["bytes_read"] == B.nbytes
+    assert out["relative_error_measured"] is None
+    assert set(out["relative_error_estimate"]) == {"logY"}
+    # In memory (a budget far above the data): the measured error and the method's estimate, apart.
+    assert main(["fit", str(path), "--rank", str(K), "--method", "one-pass", "--memory", "1G", "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert not out["out_of_core"] and out["passes"] == {"logY": 1}
+    measured, estimate = out["relative_error_measured"]["logY"], out["relative_error_estimate"]["logY"]
+    assert estimate == pytest.approx(measured, rel=0.01)
