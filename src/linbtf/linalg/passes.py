@@ -44,7 +44,7 @@ the transpose of the caller's matrix) and ``info`` (an
 ``gemm_flops`` it updates).
 
 Adding a backend (a GPU array library, a remote store) is writing one class
-with these nine methods; no algorithm changes. Optionally a provider also
+with these methods; no algorithm changes. Optionally a provider also
 offers ``orthonormalize_short(Y, *, values=False) -> (Q, R[, s])`` for the
 short-side (r x l) arrays the algorithms hold (``values``: also Y's singular
 values, which a Gram-based QR has for free; default
@@ -66,6 +66,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import ShapeError
 from .kernels import fast_norm2, gram64, gram_rows, orthonormalize, sketch_rows
 
 __all__ = ["Passes", "ArrayPasses", "MaskedArrayPasses", "apply_inplace", "apply_parts", "stream_width"]
@@ -133,7 +134,7 @@ def apply_parts(rows: np.ndarray, a: int, b: int, parts) -> np.ndarray:
             out = np.empty((b - a, piece.shape[1]), dtype=rows.dtype)
         out[lo - a:hi - a] = piece
     if out is None:
-        raise ValueError(f"internal error: no part covers rows {a}:{b}")
+        raise ShapeError(f"internal error: no part covers rows {a}:{b}")
     return out
 
 

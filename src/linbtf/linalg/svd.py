@@ -64,7 +64,7 @@ import numpy as np
 from ..errors import ArgumentError, NonFiniteError, ShapeError
 from ..rng import DEFAULT_SEED, seed_of
 from . import algorithms
-from .kernels import check_power_iters, check_rank, default_oversample, small_svd, svd_flip
+from .kernels import check_power_iters, check_rank, one_pass_width, sketch_width, small_svd, svd_flip
 from .passes import MaskedArrayPasses
 
 __all__ = ["truncated_svd", "choose_method", "run_method", "METHODS", "SvdInfo", "SvdResult"]
@@ -182,7 +182,7 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
     method, reason : str
     """
     r, M = sorted(int(s) for s in shape)
-    l = min(r, k + default_oversample(k))
+    l = sketch_width(k, r)
     cost_exact = 4.0 * r * r * M + 8.0 * r**3
     cost_gram = 2.0 * r * r * M + 2.0 * r**3 + 2.0 * r * M * k
     cost_rand = 6 * 2.0 * r * M * l + 4.0 * M * l * l * 3
@@ -406,7 +406,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
         if mask is not None:
             op = MaskedArrayPasses(B, mask, info)
         else:
-            l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
+            l = (one_pass_width if method == "one-pass" else sketch_width)(k, min(B.shape), oversample=oversample)
             op, why = make_passes(B, info, backend=backend, l=l, transpose=method != "one-pass")
             if method == "krylov" and getattr(op, "on_device", False):
                 # The kept long arrays of the Krylov space are host arrays: on a device, the randomized method.

@@ -27,7 +27,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from ..io.store import data_chunks
-from ..linalg.kernels import default_oversample
+from ..linalg.kernels import sketch_width
 from .outofcore import plan_blocks
 
 __all__ = ["estimate", "Estimate"]
@@ -83,7 +83,7 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
         Achieved read throughput over the disk rate (measured by
         ``benchmarks/scale.py``).
     """
-    l = min(n, rank + default_oversample(rank))
+    l = sketch_width(rank, min(n, m))
     passes = 2 * power_iters + 2
     bytes_per_pass = 4 * n * m
     flops_per_pass = 2.0 * n * m * l
@@ -104,7 +104,7 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
     # Merge tree on log Y: materials - 1 SVDs of n x 2w (w = merge_width), randomized at ~6 passes of
     # 2 n (2w) (w + p) flops each, on one machine per node, log2(materials) levels in sequence.
     w = merge_width
-    node = 6 * 2.0 * n * (2 * w) * (w + default_oversample(w)) / gemm_rate
+    node = 6 * 2.0 * n * (2 * w) * sketch_width(w, n) / gemm_rate
     levels = math.ceil(math.log2(max(2, materials)))
     merge_total = sum(math.ceil(math.ceil(materials / 2 ** (i + 1)) / machines) for i in range(levels)) * node
     return Estimate(passes=passes, bytes_per_pass=bytes_per_pass, flops_per_pass=flops_per_pass,
