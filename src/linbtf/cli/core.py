@@ -50,47 +50,31 @@ def _cmd_synth(args) -> int:
     return 0
 
 
-#: An in-memory fit holds the BTF, its copy in the fitting colour model, one channel's matrix and
-#: the SVD's temporaries: about this many times the BTF's float32 size (measured peak for a
-#: 3-channel ubo2014 fit: 2.2x to 2.4x).
-IN_MEMORY_FACTOR = 2.5
-
-
-def _fit_data(path):
-    """What ``linbtf fit`` reads: ("store", BtfStore), ("btf", UboFile) or ("file", path), and its float32 bytes."""
-    from ..io.store import BtfStore, is_store
-    from ..io.ubo import is_ubo, open_btf
-
-    if is_store(path):
-        st = BtfStore(path)
-        return "store", st, st.nbytes
-    if is_ubo(path):
-        f = open_btf(path)
-        return "btf", f, 4 * f.C * f.n * f.m
-    return "file", path, None
+from ..scale.entry import IN_MEMORY_FACTOR  # noqa: E402  (the help text names it)
 
 
 def _cmd_fit(args) -> int:
-    """``linbtf fit``: in memory or out of core, chosen by the data's size against ``--memory``."""
-    from ..scale.source import memory_budget
+    """``linbtf fit``: in memory or out of core, chosen by :func:`linbtf.scale.entry.plan_fit`."""
+    from ..io.store import is_store
+    from ..io.ubo import is_ubo
+    from ..scale.entry import plan_fit
 
     if args.output:
         check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
     _refuse_what_fit_cannot_read(args.file)
-    kind, data, nbytes = _fit_data(args.file)
-    budget = memory_budget(args.memory)
     forced = bool(args.workers or args.scheduler or args.checkpoint)
-    if forced and kind == "file":
+    if forced and not (is_store(args.file) or is_ubo(args.file)):
         raise ArgumentError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
                           "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)")
+    plan = plan_fit(args.file, memory=args.memory, out_of_core=True if forced else None)
+    kind, data, budget = plan.kind, plan.data, plan.budget
     if (args.workers or args.scheduler) and kind != "store":
         raise ArgumentError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
-    if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
+    if plan.out_of_core:
         if args.color_model == "auto":
             raise ArgumentError(f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
                               "out of core, name one (rgb, yuv, ubo2014)")
-        why = ("--workers/--scheduler/--checkpoint given" if forced else
-               f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
+        why = "--workers/--scheduler/--checkpoint given" if forced else plan.why
         if args.backend != "numpy" and (args.workers or args.scheduler):
             raise ArgumentError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
                               "(--workers/--scheduler) runs numpy on its workers")
@@ -123,7 +107,8 @@ def _cmd_fit(args) -> int:
                 "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
                 "passes": {ch: i.passes for ch, i in (model.infos or {}).items()}}
     return _report_fit(args, model, errors, seconds, out_of_core=False, **more_mem, why=(
-        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"), memory_budget=budget,
+        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"),
+        memory_budget=budget,
         method=model.meta.get("method"), **({"color_model_choice": choice} if choice is not None else {}))
 
 

@@ -1,0 +1,153 @@
+"""One entry for a fit of data on disk: in memory or out of core, chosen against a budget and reported.
+
+:func:`plan_fit` decides, :func:`fit_file` runs the fit the plan chose
+(:func:`linbtf.model.fit` on the BTF read into memory, or
+:func:`linbtf.scale.database.fit_store` in column blocks) and returns the
+model with the plan and its errors under keys that say what they are:
+``measured`` (on the data, in memory) and ``estimated`` (the SVD method's
+own estimate, the only one out of core without another pass). ``linbtf
+fit`` is this entry plus argument parsing and printing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import ArgumentError
+
+__all__ = ["IN_MEMORY_FACTOR", "FitPlan", "plan_fit", "fit_file"]
+
+#: An in-memory fit holds the BTF, its copy in the fitting colour model, one channel's matrix and
+#: the SVD's temporaries: about this many times the BTF's float32 size (measured peak for a
+#: 3-channel ubo2014 fit: 2.2x to 2.4x).
+IN_MEMORY_FACTOR = 2.5
+
+
+@dataclass
+class FitPlan:
+    """Where a fit of ``path`` runs, and why.
+
+    Attributes
+    ----------
+    kind : {"store", "btf", "file"}
+        A Zarr store, a UBO2014 ``.btf`` (both readable in column blocks), or
+        any other BTF file (read whole).
+    data : BtfStore, UboFile or path
+        The opened data.
+    nbytes : int or None
+        Its float32 size (None for a file that must be read to know it).
+    budget : int
+        The memory budget in bytes.
+    out_of_core : bool
+    why : str
+    """
+
+    kind: str
+    data: object
+    nbytes: int | None
+    budget: int
+    out_of_core: bool
+    why: str
+
+
+def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
+    """In memory or out of core for a fit of ``path`` within ``memory``.
+
+    Parameters
+    ----------
+    path : path
+        A Zarr store, a ``.btf`` file or any BTF file :func:`linbtf.io.read` reads.
+    memory : int or str, optional
+        Budget (default half of the memory available,
+        :func:`linbtf.scale.source.memory_budget`). Data up to
+        ``budget / IN_MEMORY_FACTOR`` bytes is fitted in memory.
+    out_of_core : bool, optional
+        Force the choice (True: column blocks, e.g. for a cluster or a
+        checkpoint); a file that is neither a store nor a ``.btf`` cannot be
+        fitted out of core.
+
+    Returns
+    -------
+    FitPlan
+    """
+    from ..io.store import BtfStore, is_store
+    from ..io.ubo import is_ubo, open_btf
+    from .source import memory_budget
+
+    budget = memory_budget(memory)
+    if is_store(path):
+        st = BtfStore(path)
+        kind, data, nbytes = "store", st, st.nbytes
+    elif is_ubo(path):
+        f = open_btf(path)
+        kind, data, nbytes = "btf", f, 4 * f.C * f.n * f.m
+    else:
+        kind, data, nbytes = "file", path, None
+    if out_of_core and kind == "file":
+        raise ArgumentError(f"{path}: fitting out of core reads a Zarr store or a .btf file "
+                            "(linbtf convert FILE STORE.zarr)")
+    if out_of_core is None:
+        out_of_core = nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget
+        if out_of_core:
+            why = f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget"
+        elif nbytes is None:
+            why = "not a store or a .btf: read whole"
+        else:
+            why = f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"
+    else:
+        why = "out of core requested" if out_of_core else "in memory requested"
+    return FitPlan(kind, data, nbytes, budget, bool(out_of_core), why)
+
+
+def fit_file(path, rank: int, *, memory=None, out_of_core: bool | None = None, channel=None,
+             color_model: str = "ubo2014", method: str = "auto", backend: str = "numpy", progress: bool = False,
+             client=None, checkpoint=None, checkpoint_seconds: float = 30.0, encoding=None):
+    """Fit ``path`` in memory or out of core (:func:`plan_fit`); the model, the plan and the errors.
+
+    Parameters
+    ----------
+    path : path
+    rank : int
+        Components per channel.
+    memory, out_of_core
+        As :func:`plan_fit`.
+    channel : str, optional
+        Fit one channel only.
+    color_model : {"rgb", "yuv", "ubo2014"}
+    method, backend
+        As :func:`linbtf.fit` (out of core: :func:`linbtf.scale.outofcore.svd`).
+    progress : bool
+    client : distributed.Client, optional
+        Out of core on this cluster (a store).
+    checkpoint, checkpoint_seconds
+        Out of core, locally: resumable state.
+    encoding : str, optional
+        How :func:`linbtf.io.read` decodes a file read whole.
+
+    Returns
+    -------
+    model : LinearModel
+        ``model.infos`` holds each channel's SVD info.
+    plan : FitPlan
+    errors : dict
+        ``{"measured": {channel: float} or None, "estimated": {channel: float}}``.
+    """
+    plan = plan_fit(path, memory=memory, out_of_core=out_of_core)
+    channels = [channel] if channel else None
+    if plan.out_of_core:
+        from .database import fit_store
+
+        model = fit_store(plan.data, rank, channels=channels, memory=plan.budget, method=method,
+                          color_model=color_model, client=client, checkpoint=checkpoint,
+                          checkpoint_seconds=checkpoint_seconds, progress=progress, backend=backend)
+        estimated = {ch: i.error_estimate for ch, i in model.infos.items()}
+        return model, plan, {"measured": None, "estimated": estimated}
+    from .. import io
+    from ..model import fit
+
+    btf = io.read(Path(path), **({"encoding": encoding} if encoding else {}))
+    model = fit(btf, rank, channel=channel, color_model=color_model, method=method, memory=plan.budget,
+                progress=progress, backend=backend)
+    estimated = {ch: i.error_estimate for ch, i in (model.infos or {}).items()}
+    return model, plan, {"measured": model.relative_error(btf), "estimated": estimated}
