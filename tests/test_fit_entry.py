@@ -53,3 +53,26 @@ def test_measured_in_memory_estimated_out_of_core(small_store):
     model2, plan2, errors2 = fit_file(path, 8, memory="1G", out_of_core=True, method="randomized")
     assert plan2.out_of_core and errors2["measured"] is None
     assert set(errors2["estimated"]) == set(model2.channels)
+
+
+def test_cli_several_ranks_one_fit_each_truncation_written(small_store, tmp_path, capsys):
+    import json
+
+    from linbtf.cli import main
+
+    btf, path, _ = small_store
+    out = tmp_path / "m.npz"
+    assert main(["fit", str(path), "--rank", "8,3", "--memory", "1G", "--method", "gram", "-o", str(out),
+                 "--json", "-q"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["rank"] == 8 and set(summary["truncations"]) == {"3", "8"}
+    m3 = linbtf.io.read(tmp_path / "m-r3.npz")
+    assert all(c.rank == 3 for c in m3.channels.values())
+    assert not out.exists()
+    # The reported rank-3 error against the rank-3 file's own error on the data (Eckart-Young: equal).
+    measured = m3.relative_error(btf)
+    for ch, e in summary["truncations"]["3"]["relative_error"].items():
+        assert e == pytest.approx(measured[ch], rel=1e-3)
+    with pytest.raises(SystemExit) as exc:        # argparse's refusal: a one-line error, exit status 2
+        main(["fit", str(path), "--rank", "8,0"])
+    assert exc.value.code == 2

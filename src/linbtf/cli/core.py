@@ -53,7 +53,44 @@ def _cmd_synth(args) -> int:
 from ..scale.entry import IN_MEMORY_FACTOR  # noqa: E402  (the help text names it)
 
 
+def _ranks(text: str) -> list[int]:
+    """``--rank``: one rank or several, comma separated (each >= 1), in increasing order."""
+    import argparse
+
+    out = []
+    for part in text.split(","):
+        try:
+            out.append(positive_int(part.strip()))
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"rank {part.strip()!r}: {exc}") from None
+    return sorted(set(out))
+
+
+def _truncation_path(output, k: int) -> Path:
+    """Where ``fit --rank ...,k,... -o output`` writes the rank-k truncation: NAME-rK.SUFFIX."""
+    p = Path(output)
+    return p.with_name(f"{p.stem}-r{k}{p.suffix}")
+
+
 def _cmd_fit(args) -> int:
+    """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written)."""
+    ranks = args.rank
+    if len(ranks) == 1:
+        args.rank = ranks[0]
+        return _fit_one(args)
+    outputs = {k: _truncation_path(args.output, k) for k in ranks} if args.output else {}
+    for path in outputs.values():
+        check_output(path, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
+    args.rank, args.truncations, args.truncation_outputs = ranks[-1], ranks, outputs
+    final = args.output
+    args.output = None  # the full-rank model is written as its truncation at the largest rank
+    try:
+        return _fit_one(args)
+    finally:
+        args.output = final
+
+
+def _fit_one(args) -> int:
     """``linbtf fit``: in memory or out of core, chosen by :func:`linbtf.scale.entry.plan_fit`."""
     from ..io.store import is_store
     from ..io.ubo import is_ubo
@@ -118,6 +155,9 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
     summary = {"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
                "relative_error": errors, "fit_seconds": seconds, "out_of_core": out_of_core, "why": why,
                "output": str(args.output) if args.output else None, **more}
+    truncations = _write_truncations(args, model, more.get("relative_error_measured") is not None)
+    if truncations:
+        summary["truncations"] = truncations
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0
@@ -128,9 +168,30 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
               f"rank {choice['rank']}: {cands})")
     for line in lines or (f"{ch:>6}: relative error {e:.6g} at rank {args.rank}" for ch, e in errors.items()):
         print(line)
+    for k, t in (truncations or {}).items():
+        errs = ", ".join(f"{ch} {e:.6g}" for ch, e in t["relative_error"].items())
+        print(f"rank {k}: relative error {errs} ({t['error_kind']})" + (f", wrote {t['output']}" if t["output"]
+                                                                          else ""))
     if args.output:
         print(f"wrote {args.output}")
     return 0
+
+
+def _write_truncations(args, model, measured: bool) -> dict:
+    """``fit --rank 8,16,32``: each truncation's error (from the spectrum: exact for the truncated SVD of
+    the fitted model) and its file."""
+    from .. import io
+
+    out = {}
+    for k in getattr(args, "truncations", None) or []:
+        cut = model.truncate(k)
+        path = args.truncation_outputs.get(k)
+        if path is not None:
+            io.write(path, cut)
+        errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
+        out[str(k)] = {"relative_error": errors, "output": str(path) if path else None,
+                       "error_kind": "from the singular values and ||B||^2"}
+    return out
 
 
 def _refuse_what_fit_cannot_read(path) -> None:
@@ -255,7 +316,9 @@ def register(sub) -> None:
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
     f.add_argument("file", help="a BTF file or Zarr store; fitted in memory when it fits --memory, "
                                 "else out of core (a store or .btf)")
-    f.add_argument("--rank", type=int, required=True, help="components per channel")
+    f.add_argument("--rank", type=_ranks, required=True,
+                   help="components per channel; several (8,16,32): one fit at the largest, each truncation "
+                        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--color-model", default="ubo2014", choices=("rgb", "yuv", "ubo2014", "auto"),
                    help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
