@@ -160,7 +160,7 @@ class BlockPlan(NamedTuple):
 
 
 def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversample: int | None = None,
-                factors: str = "USV", align: int = 1, view_width: int = 0) -> BlockPlan:
+                factors: str = "USV", align: int = 1, view_width: int = 0, reader_per_column: int = 0) -> BlockPlan:
     """Method, block width and planned bytes of an out-of-core rank-k SVD of an (n, m) matrix.
 
     ``auto`` chooses the Gram method where the matrix is wide, its n x n
@@ -190,6 +190,9 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     view_width : int
         Widest block the source reads without a copy (0: no such limit);
         see :attr:`linbtf.scale.source.ColumnSource.view_width`.
+    reader_per_column : int
+        Bytes per column the source's reader holds beyond the block while it
+        reads ahead (:attr:`linbtf.scale.source.ColumnSource.reader_bytes_per_column`).
 
     Returns
     -------
@@ -232,7 +235,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
             raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
                                 "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
     fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
-    per_col = bytes_per_column(n, l, method)
+    per_col = bytes_per_column(n, l, method) + int(reader_per_column)
     width = 0
     steps = (max(1, int(align)), min(256, max(1, int(align))), 1)
     if method == "one-pass":  # blocks on the update grid (multiples of it), whole shards where they fit
@@ -264,7 +267,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
 
 
 def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int,
-            *, view_width: int = 0):
+            *, view_width: int = 0, reader_per_column: int = 0):
     """Checked arguments and the block plan of an out-of-core or distributed SVD: (k, info).
 
     One home for both entry points' refusals (a rank out of range, unknown
@@ -276,7 +279,7 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
     check_power_iters(power_iters)
     budget = memory_budget(memory)
     plan = plan_blocks(n, m, k, memory=budget, method=method, oversample=oversample, factors=factors, align=align,
-                       view_width=view_width)
+                       view_width=view_width, reader_per_column=reader_per_column)
     return k, OutOfCoreInfo(method=plan.method, reason=plan.reason, block_columns=plan.block_columns,
                             memory_budget=budget, planned_bytes=plan.planned_bytes)
 
@@ -355,7 +358,8 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width)
+    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width,
+                      reader_per_column=src.reader_bytes_per_column)
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
     from ..linalg.backends import get_backend
@@ -397,7 +401,7 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     budget = memory_budget(memory)
     plan = plan_blocks(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align,
-                       view_width=src.view_width)
+                       view_width=src.view_width, reader_per_column=src.reader_bytes_per_column)
     info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns, memory_budget=budget,
                          planned_bytes=plan.planned_bytes)
     key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",

@@ -44,6 +44,12 @@ class ColumnSource:
         Blocks up to this width that lie in one shard are read as views of
         the mapped shard file, not copied (a layout-2 store's shard width;
         0: every read copies). The planner caps blocks at it.
+    reader_bytes_per_column : int
+        Bytes per column the reader holds for a moment beyond the block it
+        returns: every channel of a block and the colour conversion's
+        temporaries where a channel of another colour model is read
+        (:data:`CONVERSION_BYTES` per row), which the planner counts against
+        the budget for the block being read ahead.
     """
 
     reader: object
@@ -54,6 +60,7 @@ class ColumnSource:
     align: int = 1
     identity: str = ""
     view_width: int = 0
+    reader_bytes_per_column: int = 0
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Columns ``start:stop`` as a C-ordered (n, stop - start) float32 array."""
@@ -70,6 +77,11 @@ class ColumnSource:
     def blocks(self, width: int) -> list[tuple[int, int]]:
         """``(start, stop)`` of the column blocks of ``width`` columns."""
         return [(a, min(a + width, self.m)) for a in range(0, self.m, width)]
+
+
+#: Peak bytes per row and column of :func:`linbtf.color.convert` on a (C, n, w) float32 block beyond its
+#: input, rounded up (measured with tracemalloc: 14.5 for rgb to ubo2014 and to yuv).
+CONVERSION_BYTES = 16
 
 
 def _color_reader(read_all, have: str, want: str, c: int):
@@ -138,7 +150,9 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
                 "layout %d; `linbtf convert %s NEW.zarr` rewrites it", st.path, st.layout, STORE_LAYOUT, st.path)
         return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
                             identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
-                            view_width=st.block_columns if want == have and st.zero_copy else 0)
+                            view_width=st.block_columns if want == have and st.zero_copy else 0,
+                            reader_bytes_per_column=0 if want == have else
+                            (4 * len(st.channels) + CONVERSION_BYTES) * st.n)
     if isinstance(obj, UboFile):
         from ..color import COLOR_MODELS
 
@@ -161,8 +175,11 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
                 stored = decode_ubo_rgb(stored, f.color_model_id, mean=f.color_mean, matrix=f.color_matrix, axis=0)
             return np.asarray(stored, dtype=np.float32)
 
+        # Every channel of the block as stored and decoded, then the conversion (the decode's own
+        # temporaries counted as one more copy of the block: not measured separately).
         return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
-                            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}")
+                            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}",
+                            reader_bytes_per_column=(2 * 4 * f.C + CONVERSION_BYTES) * f.n)
     shape = getattr(obj, "shape", None)
     if shape is None or len(shape) != 2:
         raise ShapeError(f"an out-of-core source must be a matrix (n, m), got shape {shape}")
