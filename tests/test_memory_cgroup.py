@@ -21,9 +21,11 @@ import linbtf
 from linbtf.io import store
 
 CGROUP = Path("/sys/fs/cgroup/memory")
-#: The interpreter and its imports (what the process holds before the fit's budget); the baseline test
-#: measures it under the cap.
-ALLOWANCE = 256 * 2**20
+#: The interpreter and its imports (what the process holds before the fit's budget: 45 MiB measured here,
+#: page cache of the imported files included); test_the_interpreter_fits_its_allowance checks it. The
+#: out-of-core fit below peaked at 188 MiB in all; before the planner counted the colour conversion of
+#: the block read ahead it peaked at 412 MiB, beyond budget + allowance (320 MiB).
+ALLOWANCE = 128 * 2**20
 SRC = str(Path(linbtf.__file__).resolve().parents[1])
 
 
@@ -109,14 +111,16 @@ def test_the_interpreter_fits_its_allowance(cgroup, small_sampling, tmp_path):
 
 @pytest.mark.parametrize("where", ["out of core", "in memory"])
 def test_fit_stays_within_budget_plus_allowance(cgroup, small_sampling, tmp_path, where):
-    budget = 64 * 2**20
-    # Out of core: 3 x 361 x 36,000 float32 = 156 MB, 2.4x the budget; in memory: 18 MB (2.5 x 18 < 64).
-    shape = (150, 240) if where == "out of core" else (50, 85)
+    # Out of core: 3 x 361 x 60,000 float32 = 260 MB against 192 MiB, so that the blocks are wide (the
+    # colour conversion of a block read ahead, uncounted, then costs more than the allowance: this test
+    # failed before the planner counted it); in memory: 18 MB against 64 MiB (2.5 x 18 < 64).
+    budget = (192 if where == "out of core" else 64) * 2**20
+    shape = (200, 300) if where == "out of core" else (50, 85)
     path, nbytes = _rgb_store(tmp_path, small_sampling, shape)
     assert (2.5 * nbytes > budget) == (where == "out of core")
     cg = cgroup(where.replace(" ", "-"), budget + ALLOWANCE)
     res = cg.run(["-m", "linbtf.cli", "fit", str(path), "--rank", "16", "--memory", str(budget),
-                  "--color-model", "ubo2014", "--method", "randomized", "--json", "-q"])
+                  "--color-model", "ubo2014", "--method", "randomized", "--channel", "logY", "--json", "-q"])
     assert res.returncode == 0, f"killed or failed ({res.returncode}), peak {cg.peak / 2**20:.0f} MiB: " \
                                 f"{res.stderr[-800:]}"
     import json
