@@ -60,47 +60,68 @@ def _cmd_synth(args) -> int:
     return 0
 
 
-#: An in-memory fit holds the BTF, its copy in the fitting colour model, one channel's matrix and
-#: the SVD's temporaries: about this many times the BTF's float32 size (measured peak for a
-#: 3-channel ubo2014 fit: 2.2x to 2.4x).
-IN_MEMORY_FACTOR = 2.5
+from ..scale.entry import IN_MEMORY_FACTOR  # noqa: E402  (the help text names it)
 
 
-def _fit_data(path):
-    """What ``linbtf fit`` reads: ("store", BtfStore), ("btf", UboFile) or ("file", path), and its float32 bytes."""
-    from ..io.store import BtfStore, is_store
-    from ..io.ubo import is_ubo, open_btf
+def _ranks(text: str) -> list[int]:
+    """``--rank``: one rank or several, comma separated (each >= 1), in increasing order."""
+    import argparse
 
-    if is_store(path):
-        st = BtfStore(path)
-        return "store", st, st.nbytes
-    if is_ubo(path):
-        f = open_btf(path)
-        return "btf", f, 4 * f.C * f.n * f.m
-    return "file", path, None
+    out = []
+    for part in text.split(","):
+        try:
+            out.append(positive_int(part.strip()))
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"rank {part.strip()!r}: {exc}") from None
+    return sorted(set(out))
+
+
+def _truncation_path(output, k: int) -> Path:
+    """Where ``fit --rank ...,k,... -o output`` writes the rank-k truncation: NAME-rK.SUFFIX."""
+    p = Path(output)
+    return p.with_name(f"{p.stem}-r{k}{p.suffix}")
 
 
 def _cmd_fit(args) -> int:
-    """``linbtf fit``: in memory or out of core, chosen by the data's size against ``--memory``."""
-    from ..scale.source import memory_budget
+    """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written)."""
+    ranks = args.rank
+    if len(ranks) == 1:
+        args.rank = ranks[0]
+        return _fit_one(args)
+    outputs = {k: _truncation_path(args.output, k) for k in ranks} if args.output else {}
+    for path in outputs.values():
+        check_output(path, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
+    args.rank, args.truncations, args.truncation_outputs = ranks[-1], ranks, outputs
+    final = args.output
+    args.output = None  # the full-rank model is written as its truncation at the largest rank
+    try:
+        return _fit_one(args)
+    finally:
+        args.output = final
+
+
+def _fit_one(args) -> int:
+    """``linbtf fit``: in memory or out of core, chosen by :func:`linbtf.scale.entry.plan_fit`."""
+    from ..io.store import is_store
+    from ..io.ubo import is_ubo
+    from ..scale.entry import plan_fit
 
     if args.output:
         check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
     _refuse_what_fit_cannot_read(args.file)
-    kind, data, nbytes = _fit_data(args.file)
-    budget = memory_budget(args.memory)
     forced = bool(args.workers or args.scheduler or args.checkpoint)
-    if forced and kind == "file":
+    if forced and not (is_store(args.file) or is_ubo(args.file)):
         raise ArgumentError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
                           "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)")
+    plan = plan_fit(args.file, memory=args.memory, out_of_core=True if forced else None)
+    kind, data, budget = plan.kind, plan.data, plan.budget
     if (args.workers or args.scheduler) and kind != "store":
         raise ArgumentError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
-    if forced or (nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget):
+    if plan.out_of_core:
         if args.color_model == "auto":
             raise ArgumentError(f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
                               "out of core, name one (rgb, yuv, ubo2014)")
-        why = ("--workers/--scheduler/--checkpoint given" if forced else
-               f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget")
+        why = "--workers/--scheduler/--checkpoint given" if forced else plan.why
         if args.backend != "numpy" and (args.workers or args.scheduler):
             raise ArgumentError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
                               "(--workers/--scheduler) runs numpy on its workers")
@@ -129,8 +150,12 @@ def _cmd_fit(args) -> int:
     errors = model.relative_error(btf)
     if args.output:
         io.write(args.output, model)
-    return _report_fit(args, model, errors, seconds, out_of_core=False, why=(
-        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"), memory_budget=budget,
+    more_mem = {"relative_error_measured": errors,
+                "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
+                "passes": {ch: i.passes for ch, i in (model.infos or {}).items()}}
+    return _report_fit(args, model, errors, seconds, out_of_core=False, **more_mem, why=(
+        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"),
+        memory_budget=budget,
         method=model.meta.get("method"), **({"color_model_choice": choice} if choice is not None else {}))
 
 
@@ -140,6 +165,9 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
     summary = {"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
                "relative_error": errors, "fit_seconds": seconds, "out_of_core": out_of_core, "why": why,
                "output": str(args.output) if args.output else None, **more}
+    truncations = _write_truncations(args, model, more.get("relative_error_measured") is not None)
+    if truncations:
+        summary["truncations"] = truncations
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0
@@ -150,9 +178,30 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
               f"rank {choice['rank']}: {cands})")
     for line in lines or (f"{ch:>6}: relative error {e:.6g} at rank {args.rank}" for ch, e in errors.items()):
         print(line)
+    for k, t in (truncations or {}).items():
+        errs = ", ".join(f"{ch} {e:.6g}" for ch, e in t["relative_error"].items())
+        print(f"rank {k}: relative error {errs} ({t['error_kind']})" + (f", wrote {t['output']}" if t["output"]
+                                                                          else ""))
     if args.output:
         print(f"wrote {args.output}")
     return 0
+
+
+def _write_truncations(args, model, measured: bool) -> dict:
+    """``fit --rank 8,16,32``: each truncation's error (from the spectrum: exact for the truncated SVD of
+    the fitted model) and its file."""
+    from .. import io
+
+    out = {}
+    for k in getattr(args, "truncations", None) or []:
+        cut = model.truncate(k)
+        path = args.truncation_outputs.get(k)
+        if path is not None:
+            io.write(path, cut)
+        errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
+        out[str(k)] = {"relative_error": errors, "output": str(path) if path else None,
+                       "error_kind": "from the singular values and ||B||^2"}
+    return out
 
 
 def _refuse_what_fit_cannot_read(path) -> None:
@@ -210,9 +259,11 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
     if args.output:
         io.write(args.output, model)
     errors = {ch: info.error_estimate for ch, info in infos.items()}
-    lines = [f"{ch:>6}: relative error {e:.6g} at rank {args.rank} ({infos[ch].method}, {infos[ch].passes} passes, "
+    lines = [f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({infos[ch].method}, "
+             f"{infos[ch].passes} passes, "
              f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)" for ch, e in errors.items()]
     return _report_fit(args, model, errors, seconds, out_of_core=True, why=why, lines=lines,
+                       relative_error_measured=None, relative_error_estimate=errors,
                        memory_budget=budget, workers=args.workers, scheduler=args.scheduler,
                        method={ch: i.method for ch, i in infos.items()},
                        passes={ch: i.passes for ch, i in infos.items()},
@@ -275,7 +326,9 @@ def register(sub) -> None:
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
     f.add_argument("file", help="a BTF file or Zarr store; fitted in memory when it fits --memory, "
                                 "else out of core (a store or .btf)")
-    f.add_argument("--rank", type=int, required=True, help="components per channel")
+    f.add_argument("--rank", type=_ranks, required=True,
+                   help="components per channel; several (8,16,32): one fit at the largest, each truncation "
+                        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)")
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument("--color-model", default="ubo2014", choices=("rgb", "yuv", "ubo2014", "auto"),
                    help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
@@ -285,8 +338,9 @@ def register(sub) -> None:
     f.add_argument("-o", "--output", help="also write the model: .npz, .zarr or .btf (default: none)")
     f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
                                     f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
-    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov"),
-                   help="SVD method (default auto; krylov in memory only)")
+    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov", "one-pass"),
+                   help="SVD method (default auto; krylov in memory only; one-pass reads the data once, for "
+                        "a store on a slow disk, its error estimated)")
     f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
                    help="array backend of the passes, in memory and out of core (default numpy; auto "
                         "measures; torch: pip install 'linbtf[torch]')")

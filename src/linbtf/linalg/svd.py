@@ -35,6 +35,11 @@ its transpose, so the algorithms see r = min(n, m) rows.
 ``empca``
     Roweis' EM-PCA; with ``mask=`` missing entries are imputed
     (:func:`~linbtf.linalg.algorithms.empca`).
+``one-pass``
+    One read of the data: an incremental SVD over fixed groups of columns
+    (:func:`~linbtf.linalg.algorithms.one_pass_svd`), for data bound by the
+    read (out of core on a cold disk); its error is estimated without
+    another pass.
 ``auto``
     Picks by shape, rank and memory (:func:`choose_method`).
 
@@ -59,14 +64,14 @@ import numpy as np
 from ..errors import ArgumentError, NonFiniteError, ShapeError
 from ..rng import DEFAULT_SEED, seed_of
 from . import algorithms
-from .kernels import check_power_iters, check_rank, default_oversample, small_svd, svd_flip
+from .kernels import check_power_iters, check_rank, one_pass_width, sketch_width, small_svd, svd_flip
 from .passes import MaskedArrayPasses
 
 __all__ = ["truncated_svd", "choose_method", "run_method", "METHODS", "SvdInfo", "SvdResult"]
 
 log = logging.getLogger("linbtf.linalg")
 
-METHODS = ("auto", "exact", "gram", "randomized", "krylov", "empca")
+METHODS = ("auto", "exact", "gram", "randomized", "krylov", "empca", "one-pass")
 
 
 @dataclass
@@ -177,7 +182,7 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
     method, reason : str
     """
     r, M = sorted(int(s) for s in shape)
-    l = min(r, k + default_oversample(k))
+    l = sketch_width(k, r)
     cost_exact = 4.0 * r * r * M + 8.0 * r**3
     cost_gram = 2.0 * r * r * M + 2.0 * r**3 + 2.0 * r * M * k
     cost_rand = 6 * 2.0 * r * M * l + 4.0 * M * l * l * 3
@@ -216,7 +221,7 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
         The provider (its ``info`` collects the accounting).
     k : int
         Rank, already checked.
-    method : {"gram", "randomized", "empca"}
+    method : {"gram", "randomized", "krylov", "empca", "one-pass"}
     oversample, power_iters, max_iter, tol
         As :func:`truncated_svd`.
     seed : int
@@ -244,8 +249,11 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
                                              else "USV")
     elif method == "empca":
         U, S, V, norm2 = algorithms.empca(op, k, max_iter=max_iter, seed=seed)
+    elif method == "one-pass":
+        U, S, V, norm2 = algorithms.one_pass_svd(op, k, oversample=oversample)
     else:
-        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca for a pass provider, got {method!r}")
+        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca, one-pass for a pass provider, "
+                            f"got {method!r}")
     if op.transposed:
         U, V = V, U
     U = np.ascontiguousarray(U, dtype=op.dtype)
@@ -299,7 +307,7 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
     k : int, optional
         Rank, ``1 <= k <= min(n, m)`` (:func:`~linbtf.linalg.kernels.check_rank`).
         With ``tol`` it is the largest rank allowed (default min(n, m)).
-    method : {"auto", "exact", "gram", "randomized", "krylov", "empca"}
+    method : {"auto", "exact", "gram", "randomized", "krylov", "empca", "one-pass"}
         See the module notes; ``auto`` logs (logger ``linbtf.linalg``) and
         reports in ``info`` which one it picked (:func:`choose_method`).
     tol : float, optional
@@ -398,8 +406,8 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
         if mask is not None:
             op = MaskedArrayPasses(B, mask, info)
         else:
-            l = min(min(B.shape), k + (default_oversample(k) if oversample is None else oversample))
-            op, why = make_passes(B, info, backend=backend, l=l)
+            l = (one_pass_width if method == "one-pass" else sketch_width)(k, min(B.shape), oversample=oversample)
+            op, why = make_passes(B, info, backend=backend, l=l, transpose=method != "one-pass")
             if method == "krylov" and getattr(op, "on_device", False):
                 # The kept long arrays of the Krylov space are host arrays: on a device, the randomized method.
                 if reason:

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ..linalg.kernels import check_power_iters, check_rank, sketch_width
+from ..linalg.kernels import UPDATE_COLUMNS, check_power_iters, check_rank, one_pass_width, sketch_width
 from ..linalg.svd import SvdInfo, SvdResult, run_method
 from ..rng import DEFAULT_SEED, seed_of
 from .blocks import BlockPasses, CheckpointMismatch, Interrupted
@@ -106,7 +106,7 @@ READER_BYTES = 16 * 256 * 1024
 #: (about 100 GFLOP/s of GEMM against 0.5 GB/s of disk).
 FLOPS_PER_BYTE = 200
 
-OUT_OF_CORE_METHODS = ("auto", "gram", "randomized")
+OUT_OF_CORE_METHODS = ("auto", "gram", "randomized", "one-pass")
 
 
 def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "USV") -> int:
@@ -120,6 +120,13 @@ def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "
     memory too.
     """
     usv = factors == "USV"
+    if method == "one-pass":
+        # U, [U, Q_R] and the new U (float64), K and its SVD ((l + g)^2, three of them), the rotations of
+        # the blocks (l x l each, kept to the end: at most m / g of them), the final Gram steps and V.
+        g = UPDATE_COLUMNS
+        blocks = -(-m // g)
+        return (3 * 8 * n * (l + g) + 3 * 8 * (l + g) ** 2 + 4 * l * l * min(blocks, 64) + 8 * 8 * l * l
+                + 2 * 4 * m * k)
     if method == "gram":
         return 2 * 8 * n * n + (2 * 4 * k * m if usv else 0) + 8 * n * k * 2 + 8 * 8 * k * k
     if n <= m:
@@ -138,6 +145,8 @@ def bytes_per_column(n: int, l: int, method: str) -> int:
     """
     if method == "gram":
         return 3 * 4 * n + 8 * n
+    if method == "one-pass":
+        return 3 * 4 * n + 8 * n + 12 * l   # the block's float64 copy; its rows (float64, then float32)
     return 3 * 4 * n + 24 * l
 
 
@@ -151,7 +160,7 @@ class BlockPlan(NamedTuple):
 
 
 def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversample: int | None = None,
-                factors: str = "USV", align: int = 1, view_width: int = 0) -> BlockPlan:
+                factors: str = "USV", align: int = 1, view_width: int = 0, reader_per_column: int = 0) -> BlockPlan:
     """Method, block width and planned bytes of an out-of-core rank-k SVD of an (n, m) matrix.
 
     ``auto`` chooses the Gram method where the matrix is wide, its n x n
@@ -181,6 +190,9 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     view_width : int
         Widest block the source reads without a copy (0: no such limit);
         see :attr:`linbtf.scale.source.ColumnSource.view_width`.
+    reader_per_column : int
+        Bytes per column the source's reader holds beyond the block while it
+        reads ahead (:attr:`linbtf.scale.source.ColumnSource.reader_bytes_per_column`).
 
     Returns
     -------
@@ -197,7 +209,7 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     """
     if method not in OUT_OF_CORE_METHODS:
         raise ArgumentError(f"method must be one of {', '.join(OUT_OF_CORE_METHODS)} out of core, got {method!r}")
-    l = sketch_width(k, min(n, m), oversample=oversample)
+    l = (one_pass_width if method == "one-pass" else sketch_width)(k, min(n, m), oversample=oversample)
     gram_fixed = fixed_bytes(n, m, k, l, "gram", factors=factors) + READER_BYTES
     if method == "auto":
         fits = n <= m and gram_fixed + bytes_per_column(n, l, "gram") * max(align, 1) <= memory
@@ -223,23 +235,39 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
             raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
                                 "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
     fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
-    per_col = bytes_per_column(n, l, method)
+    per_col = bytes_per_column(n, l, method) + int(reader_per_column)
     width = 0
-    for step in dict.fromkeys((max(1, int(align)), min(256, max(1, int(align))), 1)):
+    steps = (max(1, int(align)), min(256, max(1, int(align))), 1)
+    if method == "one-pass":  # blocks on the update grid (multiples of it), whole shards where they fit
+        steps = (int(np.lcm(max(1, int(align)), UPDATE_COLUMNS)), UPDATE_COLUMNS)
+        view_width = view_width // UPDATE_COLUMNS * UPDATE_COLUMNS
+    for step in dict.fromkeys(steps):
         width = (memory - fixed) // per_col // step * step
-        if width >= step:
+        if method == "one-pass":
+            # The blocks' l x l rotations (float64 in the algorithm, float32 in the long array) are kept to the
+            # end: fewer, wider blocks hold fewer of them.
+            for _ in range(8):
+                rot = 12 * l * l * -(-m // max(width, step))
+                width = max(0, (memory - fixed - rot) // per_col // step * step)
+            fixed_rot = fixed + 12 * l * l * -(-m // max(width, step))
+        if width >= step or (method == "one-pass" and width >= m):
             break
+    if method == "one-pass":
+        fixed = fixed_rot
     if width < 1:
-        need = fixed + per_col * max(1, int(align))
+        need = fixed + per_col * min(m, UPDATE_COLUMNS if method == "one-pass" else max(1, int(align)))
         raise ShapeError(f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
                          f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
                          f"it needs at least {need / 2**20:.0f} MiB")
     width = min(width, m, view_width or m)
+    if method == "one-pass" and width < m:
+        width = max(UPDATE_COLUMNS, width // UPDATE_COLUMNS * UPDATE_COLUMNS)
+        fixed = fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES + 12 * l * l * -(-m // width)
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 
 def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int,
-            *, view_width: int = 0):
+            *, view_width: int = 0, reader_per_column: int = 0):
     """Checked arguments and the block plan of an out-of-core or distributed SVD: (k, info).
 
     One home for both entry points' refusals (a rank out of range, unknown
@@ -251,7 +279,7 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
     check_power_iters(power_iters)
     budget = memory_budget(memory)
     plan = plan_blocks(n, m, k, memory=budget, method=method, oversample=oversample, factors=factors, align=align,
-                       view_width=view_width)
+                       view_width=view_width, reader_per_column=reader_per_column)
     return k, OutOfCoreInfo(method=plan.method, reason=plan.reason, block_columns=plan.block_columns,
                             memory_budget=budget, planned_bytes=plan.planned_bytes)
 
@@ -281,8 +309,10 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
         or file's channel, default ``logY`` where there is one).
     k : int
         Rank, 1 <= k <= min(n, m).
-    method : {"auto", "gram", "randomized"}
-        ``auto``: see :func:`plan_blocks`.
+    method : {"auto", "gram", "randomized", "one-pass"}
+        ``auto``: see :func:`plan_blocks`. ``one-pass`` reads the data once
+        (:func:`linbtf.linalg.algorithms.one_pass_svd`; a wide matrix, no
+        checkpoints).
     memory : int or str, optional
         Budget in bytes (or ``"2G"``); default half of the memory available.
     oversample, power_iters
@@ -328,7 +358,8 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width)
+    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width,
+                      reader_per_column=src.reader_bytes_per_column)
     log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
              info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
     from ..linalg.backends import get_backend
@@ -343,7 +374,8 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
         key["backend"] = backend
     with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
                      checkpoint_seconds=checkpoint_seconds, progress=progress, stop_after_blocks=stop_after_blocks,
-                     backend=backend if backend == "auto" else get_backend(backend)) as op:
+                     backend=backend if backend == "auto" else get_backend(backend),
+                     transpose=info.method != "one-pass") as op:
         U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
                                     factors=factors)
         info.reason = "; ".join(x for x in (info.reason, op.backend_reason) if x)
@@ -369,7 +401,7 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     budget = memory_budget(memory)
     plan = plan_blocks(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align,
-                       view_width=src.view_width)
+                       view_width=src.view_width, reader_per_column=src.reader_bytes_per_column)
     info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns, memory_budget=budget,
                          planned_bytes=plan.planned_bytes)
     key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",
