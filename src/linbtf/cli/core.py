@@ -16,8 +16,10 @@ def _cmd_demo(args) -> int:
     from ..demo import run_demo
 
     check_output(args.out, what="the demo", folder=True, force=args.force, option="--out")
+    if args.data is not None and not Path(args.data).is_dir():
+        raise ArgumentError(f"--data {args.data}: no such folder")
     summary = run_demo(args.out, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                       rank=args.rank, seed=args.seed, progress=args.progress)
+                       rank=args.rank, rng=args.seed, data=args.data, progress=args.progress)
     out = Path(args.out).resolve()
     if args.json:
         print(json.dumps({"output": str(out), "report": str(out / "report.html"),
@@ -308,6 +310,8 @@ def register(sub) -> None:
     d.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset of the synthetic database")
     d.add_argument("--rank", type=positive_int, default=128, help="rank of the stored models")
     d.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
+    d.add_argument("--data", help="folder of the real captures (psm/, rti-lion/) for the photograph sections "
+                   "(default: $LINBTF_DATA; with neither, those sections are left out and the report says so)")
     add_force(d)
     add_report_options(d, json_help="print where the report and results are as JSON", quiet_help="no progress bars")
     d.set_defaults(func=_cmd_demo)
