@@ -138,8 +138,12 @@ def test_render_material_of_a_btf_at_a_rank(btf_file):
     assert mat.source.ranks == ref.ranks == {ch: 3 for ch in ref.channels} and mat.rank == 3
 
 
-def test_synth_to_btf_shows_the_fit(tmp_path, capsys):
-    # The .btf's full-rank fit is the long part of `synth -o x.btf`: it has a progress bar; -q silences it.
+def test_synth_to_btf_shows_the_fit(tmp_path, capsys, monkeypatch):
+    # The .btf's full-rank fit is the long part of `synth -o x.btf`: it has a progress bar on a terminal
+    # (stderr taken for one here; tests/test_cli_progress_interrupt.py runs a real pseudo-terminal); -q silences it.
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     assert main(["synth", "fabric", "--size", "4", "--sampling", "ubo2003", "-o", str(tmp_path / "a.btf")]) == 0
     err = capsys.readouterr().err
     assert "fit fabric" in err and "channel/s" in err and "written in" in err
