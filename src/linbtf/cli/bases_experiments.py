@@ -1,6 +1,6 @@
 """``linbtf experiment bases``, ``experiment open-questions`` and ``experiment patches``: the experiments on
 common bases (:mod:`linbtf.experiments.bases`, :mod:`~linbtf.experiments.open_questions`,
-:mod:`~linbtf.experiments.patches`), registered through :mod:`.bases`."""
+:mod:`~linbtf.experiments.patches`), registered through :mod:`linbtf.cli.bases`."""
 
 from __future__ import annotations
 

@@ -14,7 +14,8 @@ format             recognised by                    :func:`read` returns        
                    (:mod:`.rti`)                    (:func:`.rti.read_rti_btf`)        --format ptm``
 ``rti``            first bytes ``#HSH1.2``          the same                           ``--format rti``
 ``relight``        folder (or its ``info.json``)    Btf at its lights, as OpenLIME     ``linbtf view
-                   of Relight's web format          shows them (:mod:`.relight`)       --format relight``
+                   of Relight's web format          shows them                         --format relight``
+                                                    (:mod:`linbtf.io.relight`)
 =================  ===============================  =================================  ================
 
 Every error on bad input is a :class:`linbtf.errors.LinbtfError` naming the

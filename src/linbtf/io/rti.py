@@ -46,7 +46,7 @@ text lines (CHI's tools end them with CR LF), then binary little-endian data::
   the order OpenLIME's ``hsh`` type uses too), ``theta = acos(l_z)``,
   ``phi = atan2(l_y, l_x)``.
 
-The two formats share one home for their fit: :func:`linbtf.acquisition.baselines.fit_light_function`,
+The two formats share one home for their fit: :func:`linbtf.acquisition.sparse.baselines.light_fit_operator`,
 the per-pixel least squares of linbtf's PTM and HSH baselines (``linbtf evaluate``).
 
 Reading gives a :class:`RtiFile` (header facts and dequantised coefficients),
@@ -89,7 +89,7 @@ MAX_SIDE = 1 << 16
 
 def ptm_rti_basis(light) -> np.ndarray:
     """The PTM functions ``lu^2, lv^2, lu lv, lu, lv, 1`` at light directions, shape (d, 6)."""
-    from ..acquisition.baselines import ptm_basis
+    from ..acquisition.sparse.baselines import ptm_basis
 
     return ptm_basis(light)
 
@@ -101,7 +101,7 @@ def hsh_rti_basis(light, terms: int) -> np.ndarray:
     ``sqrt(6/pi) cos(phi) s``, ``sqrt(3/(2 pi)) (2c - 1)``, ``sqrt(6/pi) sin(phi) s``, and for 9 terms
     ``sqrt(30/pi) cos(2 phi) (c^2 - c)``, ``sqrt(30/pi) cos(phi) (2c - 1) s``,
     ``sqrt(5/(2 pi)) (6c^2 - 6c + 1)``, ``sqrt(30/pi) sin(phi) (2c - 1) s``, ``sqrt(30/pi) sin(2 phi) (c^2 - c)``.
-    They span the same functions as :func:`linbtf.acquisition.baselines.hsh_basis` of order 2 or 3
+    They span the same functions as :func:`linbtf.acquisition.sparse.baselines.hsh_basis` of order 2 or 3
     (another order, signs and scale), so a fit predicts the same values in either.
     """
     if terms not in HSH_TERMS:

@@ -68,7 +68,7 @@ __all__ = ["EXTENT", "GRID", "TOL", "KernelTables", "LocateGrid", "NearestGrid",
 GRID = 24
 #: Barycentric coordinates down to -TOL count as inside (float32 rounding on shared edges).
 TOL = 1e-6
-#: Half the side of the gridded square: directions above the horizon project to |p| < pi / 2.
+#: Half the side of the gridded square: directions above the horizon project to ``|p| < pi / 2``.
 EXTENT = np.pi / 2
 
 

@@ -4,7 +4,7 @@ One view of a model (or BTF) is evaluated at that view's measured lights
 (:func:`linbtf.render.texture`, linear RGB), scaled by the exposure and
 sRGB-encoded as the RTI viewers expect (they show the decoded value as it is),
 and a per-pixel function of the light is fitted to those display values by
-least squares -- the same fit (:func:`linbtf.acquisition.baselines.light_fit_operator`)
+least squares -- the same fit (:func:`linbtf.acquisition.sparse.baselines.light_fit_operator`)
 that ``linbtf evaluate`` scores as its ``ptm`` and ``hsh2``/``hsh3`` baselines:
 
 - ``ptm``: PTM_FORMAT_RGB, six biquadratic coefficients per channel (0-255 units);
@@ -48,7 +48,7 @@ def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
     color : ndarray, shape (h, w, 3), or None
         The LRGB colour (0-255).
     """
-    from ..acquisition.baselines import light_fit_operator
+    from ..acquisition.sparse.baselines import light_fit_operator
     from ..io.rti import hsh_rti_basis, ptm_rti_basis
 
     v = np.asarray(display, dtype=np.float64)
