@@ -5,13 +5,15 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= demo-out
 STAMP  := $(VENV)/.installed
+# The exact versions CI tests; pyproject.toml states only ranges.
+CONSTRAINTS := .ci/constraints.txt
 
-.PHONY: demo test fuzz venv bench clean
+.PHONY: demo test fuzz lint venv bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -27,8 +29,15 @@ test: $(STAMP)
 fuzz: $(STAMP)
 	$(BIN)/python -m pytest -q -m fuzz tests/test_io_fuzz.py --hypothesis-show-statistics
 
+# Static checks on the sources: ruff's lint rules, its formatter (check only) and mypy, as configured in
+# pyproject.toml. .ci/run runs the same three.
+lint: $(STAMP)
+	$(BIN)/ruff check src
+	$(BIN)/ruff format --check src tests
+	$(BIN)/mypy
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/synth.py
 
 clean:
-	rm -rf $(VENV) $(OUT) build src/*.egg-info
+	rm -rf $(VENV) $(OUT) build dist .ci-venvs src/*.egg-info

@@ -64,11 +64,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _machine  # noqa: E402
+import _machine
 
-import linbtf  # noqa: E402
-from linbtf.color import srgb_decode, srgb_encode  # noqa: E402
-from linbtf.workflows.evaluate import BASELINES, MethodResult, evaluate, parse_holdout  # noqa: E402
+import linbtf
+from linbtf.color import srgb_decode, srgb_encode
+from linbtf.workflows.evaluate import BASELINES, MethodResult, evaluate, parse_holdout
 
 # The scoring helpers are the workflow's private ones; by import_module because the package's
 # attribute ``linbtf.workflows.evaluate`` is the function, not the module.

@@ -139,7 +139,6 @@ def run_one(kind: str, path: str, k: int, opts: dict) -> dict:
         sys.modules["torch"] = None  # what an environment without torch looks like to import
     from svd import _rss_peak_bytes
 
-    import linbtf  # noqa: F401
     from linbtf.linalg import relative_error, truncated_svd
 
     if kind == "sklearn":

@@ -20,9 +20,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import linbtf  # noqa: E402
-from _machine import describe  # noqa: E402
-from linbtf.linalg import rank_for_error  # noqa: E402
+import linbtf
+from _machine import describe
+from linbtf.linalg import rank_for_error
 
 
 def main() -> None:

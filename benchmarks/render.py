@@ -33,8 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import linbtf  # noqa: E402
-from _machine import describe  # noqa: E402
+import linbtf
+from _machine import describe
 
 
 def tiled_model(base, reps: int):

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import describe  # noqa: E402
+from _machine import describe
 
 HERE = Path(__file__).parent
 CGROUP_V1 = Path("/sys/fs/cgroup/memory")

@@ -13,8 +13,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import linbtf  # noqa: E402
-from _machine import describe  # noqa: E402
+import linbtf
+from _machine import describe
 
 
 def main() -> None:

@@ -23,15 +23,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import linbtf  # noqa: E402
-from _machine import describe  # noqa: E402
-from linbtf.color import srgb_encode  # noqa: E402
-from linbtf.model import ChannelModel, LinearModel  # noqa: E402
-from linbtf.render import texture  # noqa: E402
-from linbtf.sampling import cartesian_to_spherical  # noqa: E402
-from linbtf.view import write_viewer  # noqa: E402
-from linbtf.view.browser import launch, open_viewer  # noqa: E402
-from linbtf.view.packing import preset_rows  # noqa: E402
+import linbtf
+from _machine import describe
+from linbtf.color import srgb_encode
+from linbtf.model import ChannelModel, LinearModel
+from linbtf.render import texture
+from linbtf.sampling import cartesian_to_spherical
+from linbtf.view import write_viewer
+from linbtf.view.browser import launch, open_viewer
+from linbtf.view.packing import preset_rows
 
 
 def tiled_model(size: int, tiles: int, rank: int) -> LinearModel:

@@ -417,7 +417,7 @@ class TestAuto:
         U = _orthonormal(63, 8, seed=3)
         T = U @ (rng.standard_normal((8, 2000)) * np.geomspace(4, 0.5, 8)[:, None]) + 5 * U[:, :1]
         D, V = self._mux(T, 0.3, 1)
-        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731 - a one-line formula beside its use
         shrink, auto = err(mx.denoise(U, D, method="shrink", noise_var=V)), err(mx.denoise(U, D, method="auto", noise_var=V))
         assert shrink < 0.5 * err(D)  # the gain to keep
         assert auto <= 1.05 * shrink
@@ -430,7 +430,7 @@ class TestAuto:
         misfit = 0.6 * rng.standard_normal((63, 2000))
         T = U @ rng.standard_normal((8, 2000)) + misfit * (np.arange(2000) < 1000)  # half the texels misfit
         D, V = self._mux(T, 0.3, 2)
-        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731 - a one-line formula beside its use
         auto, info = mx.denoise(U, D, noise_var=V, return_info=True)
         assert err(mx.denoise(U, D, method="project")) > 2 * err(D)  # the failure auto must avoid
         assert err(auto) <= 1.01 * err(D)

@@ -65,7 +65,7 @@ def _aov(mi, d, aovs):
 def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4):
     """Render the patch from row's view under row's light; return image, texel index per pixel, interior mask."""
     light, view = sampling.light[row], sampling.view[row]
-    th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731
+    th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731 - a one-line formula beside its use
     h, w = model.shape
     res = (max(h, w) * px_per_texel,) * 2  # the patch is square whatever the texture's aspect
     d = scenes.scene_dict(mi, lm.bsdf_dict(model, cosine=cosine), scene="patch", light=th(light), view=th(view),

@@ -7,8 +7,16 @@ possible applications" (MAM 2015). Start with :class:`Btf`, :mod:`linbtf.samplin
 
 from . import basis, color, compare, io, linalg, sampling, synth
 from .btf import Btf
-from .errors import (ColorError, DtypeError, FormatError, LinbtfError, MissingSpectrumError, NonFiniteError,
-                     SamplingError, ShapeError)
+from .errors import (
+                     ColorError,
+                     DtypeError,
+                     FormatError,
+                     LinbtfError,
+                     MissingSpectrumError,
+                     NonFiniteError,
+                     SamplingError,
+                     ShapeError,
+)
 from .model import ChannelModel, LinearModel, fit
 from .sampling import Sampling
 from .version import __version__

@@ -98,7 +98,7 @@ class Basis:
     def __repr__(self) -> str:
         return f"Basis(k={self.k}, n={self.U.shape[0]}, channel={self.channel!r}, materials={len(self.materials)})"
 
-    def truncate(self, k: int) -> "Basis":
+    def truncate(self, k: int) -> Basis:
         """The leading ``k`` basis vectors."""
         k = check_rank(k, self.U.shape, name="k")
         return Basis(self.U[:, :k], self.S[:k], self.sampling, channel=self.channel, color_model=self.color_model,

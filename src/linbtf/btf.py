@@ -279,7 +279,7 @@ class Btf(BtfLike):
             raise ShapeError(f"texel (x={x}, y={y}) outside the {w} x {h} sample")
         return self.data[:, :, x + w * y].T
 
-    def crop(self, x: int, y: int, width: int, height: int) -> "Btf":
+    def crop(self, x: int, y: int, width: int, height: int) -> Btf:
         """The sub-rectangle ``[x, x + width) x [y, y + height)`` as a new BTF."""
         h, w = self.shape
         if width < 1 or height < 1 or x < 0 or y < 0 or x + width > w or y + height > h:
@@ -290,12 +290,12 @@ class Btf(BtfLike):
         return self._replace(data=cube.reshape(len(self.channels), self.n, width * height),
                              shape=(height, width), name=f"{self.name}[crop]")
 
-    def subset(self, rows) -> "Btf":
+    def subset(self, rows) -> Btf:
         """A BTF of the selected angle pairs (indices or a boolean mask)."""
         rows = as_rows(rows, self.n)
         return self._replace(data=self.data[:, rows, :], sampling=self.sampling.subset(rows))
 
-    def select_channels(self, channels) -> "Btf":
+    def select_channels(self, channels) -> Btf:
         """A BTF of some channels only (its colour model becomes ``custom``)."""
         idx = [self.channel_index(c) for c in channels]
         names = tuple(self.channels[i] for i in idx)
@@ -303,7 +303,7 @@ class Btf(BtfLike):
             return self
         return self._replace(data=self.data[idx], channels=names, color_model="custom")
 
-    def to_color_model(self, model: str) -> "Btf":
+    def to_color_model(self, model: str) -> Btf:
         """The same BTF in another colour model (see :func:`linbtf.color.convert`)."""
         if self.color_model == "custom":
             raise ColorError(f"BTF {self.name!r} has custom channels {self.channels}; it cannot be converted")
@@ -312,7 +312,7 @@ class Btf(BtfLike):
         data = color.convert(self.data, self.color_model, model, axis=0)
         return self._replace(data=data, color_model=model, channels=None)
 
-    def in_color_model(self, model: str) -> "Btf":
+    def in_color_model(self, model: str) -> Btf:
         """This BTF in ``model``, as :meth:`to_color_model`, except that it stays as it is when either
         colour model is ``custom`` (channels that are not a colour are used by name, not converted).
 
@@ -323,7 +323,7 @@ class Btf(BtfLike):
             return self
         return self.to_color_model(model)
 
-    def _replace(self, **changes) -> "Btf":
+    def _replace(self, **changes) -> Btf:
         fields = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,
                       color_model=self.color_model, name=self.name, meta=dict(self.meta))
         fields.update(changes)

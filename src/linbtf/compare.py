@@ -152,7 +152,7 @@ class AbrdfIndex:
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
 
-    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> "AbrdfIndex":
+    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> AbrdfIndex:
         """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels.
 
         Parameters

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .version import __version__
 from ._atomic import atomic_write
 from .linalg import psnr, row_errors
 from .model import fit
 from .report import Report, figures
 from .sampling import preset
 from .synth import PAPER_KINDS, iter_database
+from .version import __version__
 
 __all__ = ["run_demo", "REPORT_RANKS"]
 
@@ -148,8 +148,8 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     """
     from .acquisition import multiplex as mx
     from .experiments.multiplex import curves
-    from .report.multiplex import figure6
     from .linalg import truncated_svd
+    from .report.multiplex import figure6
 
     if samp.grid is None or len(materials) < 2:
         return {}

@@ -118,7 +118,7 @@ class ChannelModel:
             raise MissingSpectrumError("this model has no stored spectrum")
         return rank_for_error(self.spectrum, self.norm2, target)
 
-    def truncate(self, k: int) -> "ChannelModel":
+    def truncate(self, k: int) -> ChannelModel:
         """The leading ``k`` components (Eckart-Young: again the best rank-k model)."""
         if not 1 <= k <= self.rank:
             raise ShapeError(f"cannot truncate a rank-{self.rank} model to rank {k}")
@@ -267,7 +267,7 @@ class LinearModel:
             out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
         return out
 
-    def truncate(self, k) -> "LinearModel":
+    def truncate(self, k) -> LinearModel:
         """Every channel cut to rank ``min(k, its rank)``, or each channel to its own rank.
 
         Parameters

@@ -232,7 +232,7 @@ class Sampling:
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
-    def tensor(cls, lights, views, name: str = "custom") -> "Sampling":
+    def tensor(cls, lights, views, name: str = "custom") -> Sampling:
         """Every light for every view, row = light + nL * view.
 
         Parameters
@@ -246,7 +246,7 @@ class Sampling:
         return cls(np.tile(lights, (nv, 1)), np.repeat(views, nl, axis=0), grid=(nl, nv), name=name)
 
     @classmethod
-    def from_angles(cls, theta_l, phi_l, theta_v, phi_v, name: str = "custom") -> "Sampling":
+    def from_angles(cls, theta_l, phi_l, theta_v, phi_v, name: str = "custom") -> Sampling:
         """A list of pairs given as angles in radians, one entry per row."""
         return cls(spherical_to_cartesian(theta_l, phi_l), spherical_to_cartesian(theta_v, phi_v),
                    name=name)
@@ -316,7 +316,7 @@ class Sampling:
             self._cache[key] = factory()
         return self._cache[key]
 
-    def subset(self, rows) -> "Sampling":
+    def subset(self, rows) -> Sampling:
         """The sampling of the selected rows (a plain list of pairs).
 
         Parameters
@@ -355,7 +355,7 @@ class Sampling:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Sampling":
+    def from_dict(cls, d: dict) -> Sampling:
         if not isinstance(d, dict) or d.get("format") != _FORMAT:
             raise SamplingError(f"not a linbtf sampling description (format != {_FORMAT!r})")
         if d.get("version") != _FORMAT_VERSION:

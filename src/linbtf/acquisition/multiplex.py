@@ -62,8 +62,18 @@ from __future__ import annotations
 from .camera import Camera, Capture, acquire, auto_exposure, capture_views, simulate
 from .demux import demultiplex, demultiplexed_variance, predicted_gain, unmixing_matrix
 from .denoise import DENOISE_METHODS, denoise
-from .smatrix import (CONSTRUCTIONS, MAX_ORDER, best_order, block_orders, constructions, is_s_matrix,
-                      pattern_matrix, s_inverse, s_matrix, s_matrix_orders)
+from .smatrix import (
+                      CONSTRUCTIONS,
+                      MAX_ORDER,
+                      best_order,
+                      block_orders,
+                      constructions,
+                      is_s_matrix,
+                      pattern_matrix,
+                      s_inverse,
+                      s_matrix,
+                      s_matrix_orders,
+)
 
 __all__ = [
     "CONSTRUCTIONS", "MAX_ORDER", "constructions", "s_matrix", "s_matrix_orders", "is_s_matrix", "best_order",

@@ -107,7 +107,7 @@ class Plan:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, *, sampling: Sampling | None = None) -> "Plan":
+    def from_dict(cls, d: dict, *, sampling: Sampling | None = None) -> Plan:
         """The plan of :meth:`to_dict`; a plan naming its sampling by reference needs ``sampling`` (checked)."""
         if not isinstance(d, dict) or d.get("format") != _PLAN_FORMAT:
             raise AcquisitionError(f"not a linbtf acquisition plan (format != {_PLAN_FORMAT!r})")
@@ -149,7 +149,7 @@ class Plan:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, sampling: Sampling | None = None) -> "Plan":
+    def load(cls, path: str | os.PathLike, *, sampling: Sampling | None = None) -> Plan:
         try:
             with open(path, encoding="utf-8") as fh:
                 d = json.load(fh)

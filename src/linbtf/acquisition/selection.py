@@ -17,7 +17,7 @@ from ..linalg.kernels import one_thread
 from ..rng import as_generator
 from ..sampling import Sampling
 from .checks import basis_parts, check_budget, check_sampling
-from .conditioning import eig_rows, kappa_adding_rows, kappa_adding_units, condition_number
+from .conditioning import condition_number, eig_rows, kappa_adding_rows, kappa_adding_units
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]
 

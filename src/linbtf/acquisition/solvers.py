@@ -20,7 +20,7 @@ from ..btf import Btf
 from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg.kernels import column_blocks
 from ..sampling import Sampling
-from .checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
+from .checks import EPS32, basis_parts, check_channel, check_measured, check_rows, check_sampling
 from .conditioning import kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]

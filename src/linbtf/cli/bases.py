@@ -9,8 +9,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ShapeError
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, non_negative_int,
-                      positive_int, read_basis, read_btf, renamed_option)
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    non_negative_int,
+    positive_int,
+    read_basis,
+    read_btf,
+    renamed_option,
+)
 
 
 def _cmd_basis_train(args) -> int:

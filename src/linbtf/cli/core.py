@@ -8,8 +8,16 @@ import time
 from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, add_report_options, check_output,
-                      non_negative_int, positive_int, read_btf)
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    add_report_options,
+    check_output,
+    non_negative_int,
+    positive_int,
+    read_btf,
+)
 
 
 def _cmd_demo(args) -> int:

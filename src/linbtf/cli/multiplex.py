@@ -17,8 +17,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, ColorError, FormatError, SamplingError, ShapeError
-from ._common import (add_encoding_option, add_force, check_output, emit, non_negative_int, positive_float,
-                      positive_int, read_basis, read_btf)
+from ._common import (
+    add_encoding_option,
+    add_force,
+    check_output,
+    emit,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    read_basis,
+    read_btf,
+)
 
 _CHANNELS = {"Y": "yuv", "R": "rgb", "G": "rgb", "B": "rgb"}
 
@@ -139,7 +148,7 @@ def _cmd_demux(args) -> int:
         raise FormatError(f"{args.file}: not a capture file of 'linbtf multiplex simulate' ({exc})") from None
     X = mx.demultiplex(M, C, saturated=sat, on_saturated=args.on_saturated)  # (lights, views, m)
     lights, views, m = X.shape
-    rows = lambda A: A.transpose(1, 0, 2).reshape(views * lights, m)  # noqa: E731  row = light + lights * view
+    rows = lambda A: A.transpose(1, 0, 2).reshape(views * lights, m)  # noqa: E731 - a one-line reshape beside its use; row = light + lights * view
     result = {"output": str(args.output), "lights": lights, "views": views}
     lines = [f"wrote {args.output}: {views * lights} demultiplexed images ({views} views x {lights} lights)"]
     D = rows(X)

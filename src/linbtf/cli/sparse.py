@@ -12,8 +12,17 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError, RankError, SamplingError
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, emit, non_negative_int, positive_int,
-                      read_basis, read_btf)
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    emit,
+    non_negative_int,
+    positive_int,
+    read_basis,
+    read_btf,
+)
 
 
 def _lam(text: str):

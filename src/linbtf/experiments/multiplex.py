@@ -86,7 +86,7 @@ def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
 
 
 # -- 1. noise gain ------------------------------------------------------------------------------
-def measured_gain(*, orders=(7, 15, 63, 255), pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
+def measured_gain(*, orders=(7, 15, 63, 255), pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),  # noqa: B008 - an immutable tuple, made once
                photons: float = 100.0, read_noise: float = 20.0, rng=0, **deprecated) -> dict:
     """Measured against predicted S-matrix gain, without and with photon noise.
 

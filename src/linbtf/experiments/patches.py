@@ -71,12 +71,12 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     from ..acquisition import sparse as sp
     from ..acquisition.patches import select_patch_model
     from ..basis import train
+    from ..deprecation import renamed_keywords
     from ..errors import ShapeError
     from ..model import fit
     from ..report import Report
-    from ..synth import iter_database
-    from ..deprecation import renamed_keywords
     from ..rng import seed_of
+    from ..synth import iter_database
     from .sparse import evaluate
 
     former = renamed_keywords(deprecated, {"basis_size": ("k", None), "seed": ("rng", None)},

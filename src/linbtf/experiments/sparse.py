@@ -40,7 +40,6 @@ min(s, k) vectors).
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from pathlib import Path

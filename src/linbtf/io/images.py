@@ -130,9 +130,9 @@ def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str |
     if suffix in HDR_SUFFIXES:
         rgb = _read_float_image(path, suffix, name, data)
         return rgb, np.zeros(rgb.shape[:2], dtype=bool), f"float-{suffix[1:]}"
-    from PIL import Image, UnidentifiedImageError
-
     import io as _io
+
+    from PIL import Image, UnidentifiedImageError
 
     try:
         if data is not None:

@@ -15,8 +15,8 @@ One home for the numerics that models, bases and acquisition share
 """
 
 from .algorithms import adaptive_randomized_svd, empca, gram_svd, randomized_svd, range_finder
-from .kernels import check_rank, column_blocks, orthonormalize, svd_flip, top_eigh
 from .clustering import kmeans
+from .kernels import check_rank, column_blocks, orthonormalize, svd_flip, top_eigh
 from .metrics import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors
 from .passes import ArrayPasses, Passes
 from .svd import METHODS, SvdInfo, SvdResult, choose_method, run_method, truncated_svd

@@ -49,8 +49,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
-from .kernels import (MAX_POWER_ITERS, check_power_iters, converged, cross_gram64, gram_orthonormalizer,
-                      orthonormalize, rank_k_error, sketch_rows, sketch_width, small_svd, top_eigh)
+from .kernels import (
+    MAX_POWER_ITERS,
+    check_power_iters,
+    converged,
+    cross_gram64,
+    gram_orthonormalizer,
+    orthonormalize,
+    rank_k_error,
+    sketch_rows,
+    sketch_width,
+    small_svd,
+    top_eigh,
+)
 
 __all__ = ["range_finder", "randomized_svd", "krylov_svd", "gram_svd", "empca", "adaptive_randomized_svd", "Range"]
 

@@ -138,7 +138,7 @@ class SvdResult(_Factors):
     info: SvdInfo
 
     @classmethod
-    def make(cls, U, S, V, spectrum, info) -> "SvdResult":
+    def make(cls, U, S, V, spectrum, info) -> SvdResult:
         """A result with its spectrum and info."""
         out = cls(U, S, V)
         out.spectrum = spectrum

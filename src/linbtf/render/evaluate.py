@@ -47,7 +47,7 @@ METHODS = ("interpolate", "nearest", "smooth")
 #: Columns of a raw BTF that choose its smoother (evenly spread texels).
 _SMOOTH_COLUMNS = 4096
 #: Each model's or BTF's smoother, chosen once and dropped with the object.
-_SMOOTH_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_SMOOTH_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def smooth_interpolator(source) -> SmoothPairInterpolator:

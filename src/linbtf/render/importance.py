@@ -38,8 +38,7 @@ from ..btf import Btf
 from ..color import RGB_TO_YUV, decode_rgb
 from ..errors import ArgumentError
 from ..model import LinearModel
-from .directions import project
-from .directions import pair_interpolator
+from .directions import pair_interpolator, project
 
 __all__ = ["LobeSampler", "mean_luminance"]
 

@@ -73,7 +73,7 @@ def abrdf_image(values: np.ndarray, sampling: Sampling) -> np.ndarray:
     return out.reshape(-1, cols)
 
 
-def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title: str = "") -> "object":
+def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title: str = "") -> object:
     """The leading basis vectors (eigen-ABRDFs) as images (the paper's Figure 1)."""
     plt = pyplot()
     count = min(count, cm.rank)
@@ -98,7 +98,7 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title:
     return fig
 
 
-def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> "object":
+def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> object:
     """Singular value spectra and relative error against rank, one line per material."""
     plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -122,7 +122,7 @@ def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> "object":
 
 
 def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: Sequence[int],
-                    *, title: str = "") -> "object":
+                    *, title: str = "") -> object:
     """Reference and reconstructed textures side by side (the paper's Figure 4).
 
     Rows are angle pairs; the first column is the reference, the others the
@@ -171,7 +171,7 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
     return fig
 
 
-def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
+def material_views(btfs: Sequence[Btf], columns: int = 3) -> object:
     """A rendered sphere and a frontal texture of each material."""
     plt = pyplot()
     rows = int(np.ceil(len(btfs) / columns))
@@ -191,7 +191,7 @@ def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
     return fig
 
 
-def basis_errors(results: dict) -> "object":
+def basis_errors(results: dict) -> object:
     """Average projection error of class and global bases against basis size (the paper's Figure 3).
 
     ``results`` is the dictionary of :func:`linbtf.experiments.bases.run`, with
@@ -221,7 +221,7 @@ def basis_errors(results: dict) -> "object":
     return fig
 
 
-def open_questions(res: dict) -> "object":
+def open_questions(res: dict) -> object:
     """Three panels for :func:`linbtf.experiments.open_questions.run`."""
     plt = pyplot()
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(14, 3.8))

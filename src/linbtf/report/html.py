@@ -34,25 +34,25 @@ class Report:
     _: KW_ONLY
     parts: list[str] = field(default_factory=list)
 
-    def section(self, title: str, *, text: str = "") -> "Report":
+    def section(self, title: str, *, text: str = "") -> Report:
         self.parts.append(f"<h2>{html.escape(title)}</h2>")
         if text:
             self.paragraph(text)
         return self
 
-    def paragraph(self, text: str, *, css: str = "") -> "Report":
+    def paragraph(self, text: str, *, css: str = "") -> Report:
         cls = f' class="{css}"' if css else ""
         self.parts.append(f"<p{cls}>{html.escape(text)}</p>")
         return self
 
-    def figure(self, src: str, *, caption: str = "") -> "Report":
+    def figure(self, src: str, *, caption: str = "") -> Report:
         self.parts.append(
             f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
             f"<figcaption>{html.escape(caption)}</figcaption></figure>"
         )
         return self
 
-    def table(self, header: list[str], rows: list[list]) -> "Report":
+    def table(self, header: list[str], rows: list[list]) -> Report:
         def cell(v):
             if isinstance(v, float):
                 return f"{v:.4g}"

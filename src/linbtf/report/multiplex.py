@@ -45,7 +45,7 @@ def time_figure(times: dict):
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     ax = axes[0]
     colours = {"wood": "tab:brown", "leather": "tab:red", "fabric": "tab:blue"}
-    for name, e in mats.items():
+    for e in mats.values():
         col = colours.get(e["kind"], "tab:gray")
         ts = np.asarray(e["time"]["single"]) / e["reference_time"]
         tm = np.asarray(e["time"]["multiplexed"]) / e["reference_time"]

@@ -24,8 +24,8 @@ import numpy as np
 from .._atomic import atomic_write
 from ..basis import Basis, merge
 from ..errors import ArgumentError, ShapeError
-from ..linalg.kernels import top_eigh
 from ..io.store import BtfStore
+from ..linalg.kernels import top_eigh
 from ..model import ChannelModel, LinearModel
 from ..rng import DEFAULT_SEED
 from . import outofcore

@@ -253,9 +253,9 @@ def _converted(block, have: str, want: str, c: int):
 
 def _store_matrix(store, channel, width: int | None = None, color_model: str | None = None):
     """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk."""
+    from ..btf import channel_position
     from ..color import COLOR_MODELS
     from ..io.store import BtfStore
-    from ..btf import channel_position
 
     st = store if isinstance(store, BtfStore) else BtfStore(store)
     have = st.color_model

@@ -128,7 +128,8 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             channel = "logY" if "logY" in names else 0
         c = channel_position(names, channel, str(st.path))
         if want == have:
-            reader = (lambda a, b: st.columns(c, a, b))
+            def reader(a, b):
+                return st.columns(c, a, b)
         else:
             reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
                                    have, want, c)

@@ -8,8 +8,8 @@ coefficient planes) of single-view data; :func:`serve` serves a folder on
 127.0.0.1; :mod:`linbtf.view.browser` drives the page in headless Chromium.
 """
 
-from .page import write_viewer
 from .packing import PRECISIONS, Packed, pack
+from .page import write_viewer
 from .relight import write_relight
 from .serve import serve
 

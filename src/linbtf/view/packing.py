@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..btf import Btf
-from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
+from ..color import COLOR_MODELS, EPS, YUV_TO_RGB, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
 from ..render import pair_interpolator, texture
@@ -159,7 +159,8 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     comps = np.zeros((G * 4, m), dtype=np.float64)
     for c, ch in enumerate(channels):
         cm = model[ch]
-        U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
+        U = np.zeros((n, 4 * L))
+        U[:, :K] = cm.U[:, :K]
         basis[:, c * L:(c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
         comps[c * 4 * L: c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
     if G > MAX_LAYERS:

@@ -65,9 +65,9 @@ def photograph_chain(folder: str | os.PathLike, out: str | os.PathLike, *, ranks
 
 def chain_figure(result: dict, *, title: str = ""):
     """Measured texture, each rank's reconstruction and its error map (masked data in its image)."""
+    from ..color import srgb_encode
     from ..render import texture
     from ..report.figures import pyplot
-    from ..color import srgb_encode
     from .layout import to_image
 
     plt = pyplot()

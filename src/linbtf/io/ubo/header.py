@@ -26,9 +26,18 @@ from ...errors import FormatError, LinbtfError
 from ...model import LinearModel
 from ...sampling import Sampling, spherical_to_cartesian
 from .handle import UboFile
+from .layout import (
+    COLOR_MODEL_IDS,
+    LINBTF_MODEL_OF_ID,
+    MAX_SIGNATURE,
+    META_VERSION,
+    SCALARS,
+    SIGNATURES,
+    XML_MODEL,
+    Factor,
+    signature,
+)
 from .layout import linbtf_fields as layout_fields
-from .layout import (COLOR_MODEL_IDS, LINBTF_MODEL_OF_ID, MAX_SIGNATURE, META_VERSION, SCALARS, SIGNATURES,
-                     XML_MODEL, Factor, signature)
 
 __all__ = ["open_btf", "read_btf", "read_model", "CACHE_BYTES", "Cursor"]
 

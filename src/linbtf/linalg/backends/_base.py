@@ -197,7 +197,7 @@ class Backend:
         rates = {v: 0.0 for v in self.TN_VARIANTS}
         for _ in range(2):  # interleaved, the best of each: robust to a shared machine
             for v in self.TN_VARIANTS:
-                rates[v] = max(rates[v], self.measure(lambda: self.tn_variant(Ab, Yb, v), flops, repeats=1))
+                rates[v] = max(rates[v], self.measure(lambda: self.tn_variant(Ab, Yb, v), flops, repeats=1))  # noqa: B023 - called within this iteration
         return rates
 
     def remember_tn(self, shape, dtype, l: int, rates: dict) -> str:

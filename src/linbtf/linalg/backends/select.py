@@ -135,13 +135,13 @@ def choose(B, l: int, *, candidates=None) -> Choice:
         be = get_backend(name, calibrated=True)
         Ab, Xb, Yb = be.put(np.ascontiguousarray(block) if be.device != "cpu" else block), \
             be.to_backend(X), be.to_backend(Y)
-        nn = be.measure(lambda: be.to_numpy(be.nn(Ab, Xb)), bflops)
+        nn = be.measure(lambda: be.to_numpy(be.nn(Ab, Xb)), bflops)  # noqa: B023 - called within this iteration
         tn = be.measure_tn(Ab, Yb)
         be.remember_tn(A.shape, A.dtype, l, tn)
         rates[name] = (nn, max(tn.values()))
         seconds[name] = flops / 1e9 * (1 / rates[name][0] + 1 / rates[name][1])
         if be.device != "cpu":
-            put_rate = be.measure(lambda: be.put(np.ascontiguousarray(block)), float(block.nbytes), repeats=1)
+            put_rate = be.measure(lambda: be.put(np.ascontiguousarray(block)), float(block.nbytes), repeats=1)  # noqa: B023 - called within this iteration
             seconds[name] += B.nbytes / (put_rate * 1e9) / 3  # "GFLOP/s" of a byte count: GB/s
     best = min(names, key=lambda nm: seconds[nm])
     listing = ", ".join(f"{nm} {r[0]:.0f}/{r[1]:.0f}" for nm, r in rates.items())
