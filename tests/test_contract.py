@@ -211,8 +211,14 @@ def test_api_modules_are_walked():
     assert not [m for m in API_MODULES if any(_private(p) for p in m.split("."))]
 
 
+#: API modules that import an optional package at module level (the one place that needs it).
+NEEDS_EXTRA = {"linbtf.linalg.backends.torch": "torch"}
+
+
 @pytest.mark.parametrize("name", API_MODULES)
 def test_public_options_are_keyword_only(name):
+    if name in NEEDS_EXTRA:
+        pytest.importorskip(NEEDS_EXTRA[name], reason=f"{name} imports {NEEDS_EXTRA[name]} (an optional extra)")
     found = positional_options(importlib.import_module(name)) - DATA_DEFAULTS.get(name, set())
     known = KNOWN_POSITIONAL_OPTIONS.get(name, set())
     assert found - known == set(), "options after the data and the size are keyword-only"

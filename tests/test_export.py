@@ -31,7 +31,7 @@ def test_png_of_a_measured_pair_is_its_srgb_codes(tmp_path, btf):
 
 
 def test_exr_is_linear_float(tmp_path, btf):
-    pytest.importorskip("OpenEXR")
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     export(btf, tmp_path / "t.exr", light=5, view=0)
     rgb, _, enc = read_image(tmp_path / "t.exr")
     assert enc == "float-exr"
@@ -39,6 +39,7 @@ def test_exr_is_linear_float(tmp_path, btf):
 
 
 def test_interpolated_direction_is_the_weighted_rows(tmp_path, btf):
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     light = np.array([0.2, 0.1, 0.95])
     light /= np.linalg.norm(light)
     e = export(btf, tmp_path / "i.exr", light=light, view=0).images[0]
@@ -52,6 +53,7 @@ def test_interpolated_direction_is_the_weighted_rows(tmp_path, btf):
 
 
 def test_model_at_a_rank(tmp_path, btf):
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     model = linbtf.fit(btf, 6, color_model="rgb", method="exact")
     export(model, tmp_path / "m.exr", light=3, view=2, rank=2)
     rgb, _, _ = read_image(tmp_path / "m.exr")
@@ -63,6 +65,7 @@ def test_model_at_a_rank(tmp_path, btf):
 
 
 def test_masked_data_back_in_its_image(tmp_path, small_sampling):
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     pixels = np.array([0, 3, 4, 9])
     rng = np.random.default_rng(0)
     b = linbtf.Btf(rng.uniform(0.1, 1, (3, small_sampling.n, 4)), small_sampling, (1, 4),

@@ -199,6 +199,7 @@ def test_decompression_bomb_refused():
 def test_non_finite_pixels_are_a_non_finite_error(tmp_path):
     """An HDR image whose pixels hold NaN or Inf is refused as NonFiniteError (values, not the format); the same
     image with finite pixels reads back (negative control)."""
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     from linbtf.errors import FormatError, NonFiniteError
     from linbtf.io.images import read_image
     from linbtf.workflows.export import write_exr

@@ -51,6 +51,7 @@ def test_lazy_handle_reads_blocks_without_the_whole(btf, tmp_path):
     assert isinstance(h, store.BtfStore) and (h.n, h.m) == (btf.n, btf.m)
     got = np.concatenate([h.columns("G", a, b) for a, b in h.blocks("G", width=77)], axis=1)
     assert np.array_equal(got, btf.matrix("G"))
+    pytest.importorskip("dask", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert np.array_equal(h.dask(2).compute(), btf.data[2])
     with pytest.raises(ShapeError, match="no channel 'X'"):
         h.columns("X", 0, 1)

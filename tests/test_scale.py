@@ -299,6 +299,7 @@ def test_train_basis_out_of_core(db):
 
 @pytest.fixture(scope="module")
 def client():
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     from linbtf.scale.distributed import cluster
 
     with cluster(workers=2, memory_limit="2GiB") as c:
@@ -350,6 +351,7 @@ def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
     S = np.linalg.svd(B, compute_uv=False)
     expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S ** 2))
     assert local["relative_error"]["logY"] == pytest.approx(expected, rel=1e-3)
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
     dist = json.loads(capsys.readouterr().out)
     assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
@@ -490,7 +492,7 @@ def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_
 
 def test_dask_paths_stay_lazy_until_a_pass(db):
     """Building the provider and its sketch computes nothing; each pass is exactly one compute."""
-    import dask
+    dask = pytest.importorskip("dask", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
 
     from linbtf.scale.distributed import DaskPasses, _store_matrix
 
@@ -565,6 +567,7 @@ def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch):
     workers found the leak: spawned processes ran single-threaded)."""
     import os
 
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     from linbtf.scale.distributed import _THREAD_ENV, cluster
 
     for k in _THREAD_ENV:

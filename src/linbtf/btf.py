@@ -15,10 +15,12 @@ in a Zarr store (:class:`linbtf.io.store.BtfStore`) or in a ``.btf`` file
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import color
 from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
@@ -27,7 +29,7 @@ from .sampling import Sampling, as_rows
 __all__ = ["Btf", "BtfLike", "channel_position", "cosine_in_data"]
 
 
-def cosine_in_data(meta) -> bool:
+def cosine_in_data(meta: dict[str, Any]) -> bool:
     """Whether a BTF's values include the light's foreshortening cos(theta_l): ``meta["cosine_in_data"]``.
 
     Every source records it where it makes the data: the photograph and
@@ -49,7 +51,7 @@ def cosine_in_data(meta) -> bool:
     return bool(meta.get("cosine_in_data", True)) if isinstance(meta, dict) else True
 
 
-def channel_position(channels, channel: int | str, label: str) -> int:
+def channel_position(channels: Sequence[str], channel: int | str, label: str) -> int:
     """Position of ``channel`` (a name or a position) among ``channels``; the one lookup of every holder.
 
     Parameters
@@ -179,12 +181,13 @@ class Btf(BtfLike):
     sampling: Sampling
     shape: tuple[int, int]
     _: KW_ONLY  # the options after the data, its sampling and its size are keywords
-    channels: tuple[str, ...] | None = None
+    # None until __post_init__ fills in the colour model's names: a tuple on every constructed Btf.
+    channels: tuple[str, ...] = None  # type: ignore[assignment]
     color_model: str = "rgb"
     name: str = "btf"
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         data = np.asarray(self.data)
         if data.ndim == 2:
             data = data[None]
@@ -290,12 +293,12 @@ class Btf(BtfLike):
         return self._replace(data=cube.reshape(len(self.channels), self.n, width * height),
                              shape=(height, width), name=f"{self.name}[crop]")
 
-    def subset(self, rows) -> Btf:
+    def subset(self, rows: ArrayLike) -> Btf:
         """A BTF of the selected angle pairs (indices or a boolean mask)."""
         rows = as_rows(rows, self.n)
         return self._replace(data=self.data[:, rows, :], sampling=self.sampling.subset(rows))
 
-    def select_channels(self, channels) -> Btf:
+    def select_channels(self, channels: Iterable[int | str]) -> Btf:
         """A BTF of some channels only (its colour model becomes ``custom``)."""
         idx = [self.channel_index(c) for c in channels]
         names = tuple(self.channels[i] for i in idx)
@@ -323,8 +326,8 @@ class Btf(BtfLike):
             return self
         return self.to_color_model(model)
 
-    def _replace(self, **changes) -> Btf:
-        fields = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,
+    def _replace(self, **changes: Any) -> Btf:
+        fields: dict[str, Any] = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,
                       color_model=self.color_model, name=self.name, meta=dict(self.meta))
         fields.update(changes)
         return Btf(**fields)

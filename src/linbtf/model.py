@@ -51,7 +51,7 @@ class ChannelModel:
     norm2: float = float("nan")
     spectrum: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.U = np.ascontiguousarray(self.U, dtype=np.float32)
         self.S = np.ascontiguousarray(self.S, dtype=np.float32)
         self.V = np.ascontiguousarray(self.V, dtype=np.float32)
@@ -77,7 +77,7 @@ class ChannelModel:
         """``U diag(S) V^T`` as an (n, m) float32 matrix."""
         return (self.U * self.S) @ self.V.T
 
-    def relative_error(self, B=None) -> float:
+    def relative_error(self, B: np.ndarray | None = None) -> float:
         """Relative Frobenius error ``||B - U S V^T|| / ||B||``.
 
         Parameters
@@ -164,7 +164,7 @@ class LinearModel:
     meta: dict[str, Any] = field(default_factory=dict)
     infos: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.channels:
             raise ShapeError("a model needs at least one channel")
         h, w = self.shape
@@ -267,7 +267,7 @@ class LinearModel:
             out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
         return out
 
-    def truncate(self, k) -> LinearModel:
+    def truncate(self, k: int | list[int] | tuple[int, ...] | np.ndarray | dict[str, int]) -> LinearModel:
         """Every channel cut to rank ``min(k, its rank)``, or each channel to its own rank.
 
         Parameters
@@ -295,7 +295,8 @@ class LinearModel:
 
 
 def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
-        method: str = "auto", rng=DEFAULT_SEED, progress: bool = False, **svd_options) -> LinearModel:
+        method: str = "auto", rng: np.random.Generator | np.random.SeedSequence | int | None = DEFAULT_SEED,
+        progress: bool = False, **svd_options: Any) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
 
     Parameters

@@ -43,10 +43,13 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._atomic import atomic_write
 from .deprecation import warn_renamed
@@ -74,7 +77,7 @@ _FORMAT = "linbtf-sampling"
 _FORMAT_VERSION = 1
 
 
-def spherical_to_cartesian(theta, phi) -> np.ndarray:
+def spherical_to_cartesian(theta: ArrayLike, phi: ArrayLike) -> np.ndarray:
     """Unit vectors from polar angle ``theta`` and azimuth ``phi`` (radians).
 
     Parameters
@@ -93,7 +96,7 @@ def spherical_to_cartesian(theta, phi) -> np.ndarray:
     return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
 
 
-def cartesian_to_spherical(v) -> tuple[np.ndarray, np.ndarray]:
+def cartesian_to_spherical(v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Polar angle and azimuth (radians) of unit vectors.
 
     Parameters
@@ -118,7 +121,7 @@ def _wrap_degrees(deg: np.ndarray) -> np.ndarray:
     return (np.asarray(deg, dtype=np.float64) + 180.0) % 360.0 - 180.0
 
 
-def ring_directions(thetas_deg, counts, offsets_deg=None) -> np.ndarray:
+def ring_directions(thetas_deg: ArrayLike, counts: ArrayLike, offsets_deg: ArrayLike | None = None) -> np.ndarray:
     """Directions on rings of constant polar angle.
 
     Within ring ``r`` the azimuths are ``offset[r] + j * 360 / count[r]``,
@@ -152,7 +155,7 @@ def ring_directions(thetas_deg, counts, offsets_deg=None) -> np.ndarray:
     return spherical_to_cartesian(np.deg2rad(theta), np.deg2rad(phi))
 
 
-def _as_directions(name: str, v) -> np.ndarray:
+def _as_directions(name: str, v: ArrayLike) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3:
         raise SamplingError(f"{name} directions must have shape (n, 3), got {v.shape}")
@@ -208,7 +211,7 @@ class Sampling:
     name: str = "custom"
     _cache: dict = field(default_factory=dict, repr=False, compare=False, init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         light = _as_directions("light", self.light)
         view = _as_directions("view", self.view)
         if light.shape[0] != view.shape[0]:
@@ -217,7 +220,7 @@ class Sampling:
             )
         if light.shape[0] == 0:
             raise SamplingError("a sampling needs at least one angle pair")
-        grid = self.grid
+        grid: tuple[int, ...] | None = self.grid
         if grid is not None:
             grid = tuple(int(g) for g in grid)
             if len(grid) != 2 or grid[0] < 1 or grid[1] < 1 or grid[0] * grid[1] != light.shape[0]:
@@ -232,7 +235,7 @@ class Sampling:
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
-    def tensor(cls, lights, views, name: str = "custom") -> Sampling:
+    def tensor(cls, lights: ArrayLike, views: ArrayLike, name: str = "custom") -> Sampling:
         """Every light for every view, row = light + nL * view.
 
         Parameters
@@ -246,7 +249,8 @@ class Sampling:
         return cls(np.tile(lights, (nv, 1)), np.repeat(views, nl, axis=0), grid=(nl, nv), name=name)
 
     @classmethod
-    def from_angles(cls, theta_l, phi_l, theta_v, phi_v, name: str = "custom") -> Sampling:
+    def from_angles(cls, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_v: ArrayLike,
+                    name: str = "custom") -> Sampling:
         """A list of pairs given as angles in radians, one entry per row."""
         return cls(spherical_to_cartesian(theta_l, phi_l), spherical_to_cartesian(theta_v, phi_v),
                    name=name)
@@ -259,7 +263,7 @@ class Sampling:
     def __len__(self) -> int:
         return self.n
 
-    def _angles(self, which: str):
+    def _angles(self, which: str) -> tuple[np.ndarray, np.ndarray]:
         if which not in self._cache:
             self._cache[which] = cartesian_to_spherical(getattr(self, which))
         return self._cache[which]
@@ -289,7 +293,7 @@ class Sampling:
             raise SamplingError(f"(light={light}, view={view}) outside the {nl} x {nv} grid")
         return light + nl * view
 
-    def nearest(self, light, view) -> int:
+    def nearest(self, light: ArrayLike, view: ArrayLike) -> int:
         """Row whose (light, view) pair is closest to the given directions.
 
         Distance is the sum of squared chord lengths of both directions.
@@ -299,7 +303,7 @@ class Sampling:
         d = np.sum((self.light - light) ** 2, axis=1) + np.sum((self.view - view) ** 2, axis=1)
         return int(np.argmin(d))
 
-    def cached(self, key: str, factory):
+    def cached(self, key: str, factory: Callable[[], Any]) -> Any:
         """A value derived from this sampling, computed once by ``factory()`` and kept.
 
         Samplings are immutable, so structures built from their directions (a
@@ -316,7 +320,7 @@ class Sampling:
             self._cache[key] = factory()
         return self._cache[key]
 
-    def subset(self, rows) -> Sampling:
+    def subset(self, rows: ArrayLike) -> Sampling:
         """The sampling of the selected rows (a plain list of pairs).
 
         Parameters
@@ -326,7 +330,7 @@ class Sampling:
         rows = as_rows(rows, self.n)
         return Sampling(self.light[rows], self.view[rows], grid=None, name=f"{self.name}[subset]")
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         if not isinstance(other, Sampling):
             return NotImplemented
         return (
@@ -336,7 +340,7 @@ class Sampling:
             and np.array_equal(self.view, other.view)
         )
 
-    __hash__ = None  # mutable-content semantics; equality is by value
+    __hash__ = None  # type: ignore[assignment]  # unhashable on purpose: mutable-content semantics; equality is by value
 
     def __repr__(self) -> str:
         grid = f", grid={self.grid[0]}x{self.grid[1]}" if self.grid else ""
@@ -366,7 +370,7 @@ class Sampling:
         return cls(d["light"], d["view"], grid=d.get("grid"), name=d.get("name", "custom"))
 
 
-def as_rows(rows, n: int) -> np.ndarray:
+def as_rows(rows: ArrayLike, n: int) -> np.ndarray:
     """A row selection (indices or a boolean mask) checked against n rows, as int64 indices.
 
     Parameters
@@ -408,19 +412,19 @@ _as_rows = as_rows
 
 # -- presets ------------------------------------------------------------------------------------
 
-DOME1_RINGS = dict(
+DOME1_RINGS: dict[str, Any] = dict(
     thetas_deg=[0, 11, 23.5, 30, 37.5, 45, 52.5, 60, 67.5, 75],
     counts=[1, 6, 12, 12, 12, 18, 18, 24, 24, 24],
     offsets_deg=[0, 15, 0, 15, 0, 0, 7.5, 0, 7.5, 0],
 )
 #: Former name of :data:`DOME1_RINGS`.
 UBO2014_RINGS = DOME1_RINGS
-UBO2003_RINGS = dict(
+UBO2003_RINGS: dict[str, Any] = dict(
     thetas_deg=[0, 15, 30, 45, 60, 75],
     counts=[1, 6, 12, 18, 20, 24],
     offsets_deg=[0, 0, 0, 0, 0, 0],
 )
-DOME2_LED_RINGS = dict(
+DOME2_LED_RINGS: dict[str, Any] = dict(
     thetas_deg=[0, 10, 20, 30, 40, 50, 60, 70, 80],
     counts=[1, 7, 13, 19, 24, 29, 33, 35, 37],
     # Every other ring offset by half its azimuth step, so LEDs of neighbouring rings interleave.

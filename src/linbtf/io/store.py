@@ -47,7 +47,7 @@ import numpy as np
 from .._atomic import atomic_directory
 from ..basis import Basis
 from ..btf import Btf, BtfLike
-from ..errors import FormatError, NonFiniteError, ShapeError
+from ..errors import FormatError, MissingDependencyError, NonFiniteError, ShapeError
 from ..model import LinearModel
 from ..sampling import Sampling
 from .npz import FORMAT, VERSION, btf_header, decode, encode
@@ -375,7 +375,10 @@ class BtfStore(BtfLike):
 
     def dask(self, channel: str | int | None = None):
         """The values as a dask array, (n, m) for one channel or (C, n, m), one chunk per shard."""
-        import dask.array as da
+        try:
+            import dask.array as da
+        except ImportError:
+            raise MissingDependencyError(f"{self.path}: a dask array needs dask: pip install 'linbtf[dask]'") from None
 
         arr = da.from_zarr(self.data, chunks=(1, self.n, self.block_columns))
         return arr if channel is None else arr[self.channel_index(channel)]

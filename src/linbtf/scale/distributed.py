@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from ..errors import ArgumentError, NonFiniteError, ShapeError
+from ..errors import ArgumentError, MissingDependencyError, NonFiniteError, ShapeError
 from ..linalg.kernels import add_gram, sketch_rows
 from ..linalg.svd import run_method
 from ..rng import DEFAULT_SEED, seed_of
@@ -42,7 +42,7 @@ def _dask():
         import dask.array as da
         import distributed
     except ImportError as exc:
-        raise ImportError("the distributed paths need dask and distributed: "
+        raise MissingDependencyError("the distributed paths need dask and distributed: "
                           "pip install 'linbtf[dask]'") from exc
     return dask, da, distributed
 
