@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ._atomic import atomic_write
+from .btf import Btf
 from .linalg import psnr, row_errors
 from .model import fit
 from .report import Report, figures
@@ -426,7 +427,7 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     report.figure("figures/materials.png", caption="Rendered views of each material.")
 
     report.section("Eigen-ABRDFs (cf. the paper's Figure 1)")
-    first_of_kind = {}
+    first_of_kind: dict[str, Btf] = {}
     for btf in materials:
         first_of_kind.setdefault(btf.meta["kind"], btf)
     for kind, btf in first_of_kind.items():

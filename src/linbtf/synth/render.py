@@ -336,7 +336,7 @@ def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: 
         pending = [pool.submit(block, a) for a in starts[:workers]]
         for i, a in enumerate(starts):
             result = pending[i].result()
-            pending[i] = None
+            pending[i] = None  # type: ignore[call-overload]  # drop the finished block's memory
             if i + workers < len(starts):
                 pending.append(pool.submit(block, starts[i + workers]))
             yield a, result
