@@ -161,11 +161,13 @@ def test_cli_synth_fit_view_export_compare(workdir):
     assert 0 < own["relative_error"]["RGB"] < 0.5 < other["relative_error"]["RGB"]
 
 
-#: Per extra: a command that needs it. `{}` is the work folder with a.npz and m.npz.
+#: Per optional package: a command that needs it, run in the work folder (a.npz, m.npz, and a.zarr made
+#: for the dask case).
 HINTS = [
-    ("torch", ["fit", "a.npz", "--rank", "2", "--backend", "torch"]),
-    ("mitsuba", ["render", "m.npz", "-o", "r.png"]),
-    ("OpenEXR", ["export", "m.npz", "-o", "t.exr", "--format", "exr"]),
+    ("torch", ["fit", "a.npz", "--rank", "2", "--backend", "torch", "-q"]),
+    ("distributed", ["fit", "a.zarr", "--rank", "2", "--workers", "2", "-q"]),
+    ("mitsuba", ["render", "m.npz", "-o", "r.png", "-q"]),
+    ("OpenEXR", ["export", "m.npz", "-o", "t.exr", "--format", "exr", "-q"]),
 ]
 
 
@@ -175,6 +177,8 @@ def test_cli_names_the_extra_it_needs(workdir, module, args):
     if not _absent(module):
         pytest.skip(f"{module} is installed: its missing-extra message shows in the core-only leg")
     extra = OPTIONAL[module]
+    if "a.zarr" in args and not (workdir / "a.zarr").exists():
+        _ok("convert", "a.npz", "a.zarr", "-q", cwd=workdir)
     r = _run(*args, cwd=workdir)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
