@@ -401,6 +401,7 @@ def test_cli_basis_train_from_stores(db, tmp_path, capsys):
     out_local, out_dist = tmp_path / "local.npz", tmp_path / "dist.zarr"
     assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
                  "-o", str(out_local), "-q"]) == 0
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
                  "--workers", "2", "-o", str(out_dist)]) == 0
     capsys.readouterr()
