@@ -401,6 +401,8 @@ def test_cli_basis_train_from_stores(db, tmp_path, capsys):
     out_local, out_dist = tmp_path / "local.npz", tmp_path / "dist.zarr"
     assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
                  "-o", str(out_local), "-q"]) == 0
+    assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
+                 str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
     pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
                  "--workers", "2", "-o", str(out_dist)]) == 0
@@ -410,8 +412,6 @@ def test_cli_basis_train_from_stores(db, tmp_path, capsys):
     test = btfs[0].matrix("logY")
     assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
                                                                      rel=1e-4)
-    assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
-                 str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
 
 
 def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
