@@ -403,12 +403,13 @@ def test_cli_basis_train_from_stores(db, tmp_path, capsys):
                  "-o", str(out_local), "-q"]) == 0
     assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
                  str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
+    local = linbtf.io.read(out_local)
+    assert local.meta["out_of_core"] and local.materials == [b.name for b in btfs]
     pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
                  "--workers", "2", "-o", str(out_dist)]) == 0
     capsys.readouterr()
-    local, dist = linbtf.io.read(out_local), linbtf.io.read(out_dist)
-    assert local.meta["out_of_core"] and local.materials == [b.name for b in btfs]
+    dist = linbtf.io.read(out_dist)
     test = btfs[0].matrix("logY")
     assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
                                                                      rel=1e-4)
