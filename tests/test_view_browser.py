@@ -25,7 +25,9 @@ if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium")):
         raise RuntimeError("CI must run the browser tests: .ci/run installs chromium")
     pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
 
-from linbtf.view.browser import launch, open_viewer  # noqa: E402 - after the module-level skip without Chromium
+pytest.importorskip("playwright", reason="the optional extra 'view' (pip install 'linbtf[view]')")
+
+from linbtf.view.browser import launch, open_viewer  # noqa: E402 - after the module-level skips
 
 RANK = 8
 
