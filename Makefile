@@ -9,13 +9,15 @@ OUT    ?= demo-out
 LINBTF_DATA ?= $(firstword $(wildcard $(abspath ../shared/data)))
 export LINBTF_DATA
 STAMP  := $(VENV)/.installed
+# The exact versions CI tests; pyproject.toml states only ranges.
+CONSTRAINTS := .ci/constraints.txt
 
-.PHONY: demo test fuzz venv bench docs doctest clean
+.PHONY: demo test fuzz lint venv bench docs doctest clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -34,7 +36,7 @@ fuzz: $(STAMP)
 # The documentation site (docs/_build/html): warnings are errors; the gallery's examples run.
 DOCSTAMP := $(VENV)/.installed-docs
 $(DOCSTAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
+	$(BIN)/python -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev,docs]'
 	touch $(DOCSTAMP)
 
 docs: $(DOCSTAMP)
@@ -44,8 +46,15 @@ docs: $(DOCSTAMP)
 doctest: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider --doctest-modules src/linbtf
 
+# Static checks on the sources: ruff's lint rules, its formatter (check only) and mypy, as configured in
+# pyproject.toml. .ci/run runs the same three.
+lint: $(STAMP)
+	$(BIN)/ruff check src
+	$(BIN)/ruff format --check src tests
+	$(BIN)/mypy
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/synth.py
 
 clean:
-	rm -rf $(VENV) $(OUT) build src/*.egg-info docs/_build docs/_generated docs/auto_examples
+	rm -rf $(VENV) $(OUT) build dist .ci-venvs src/*.egg-info docs/_build docs/_generated docs/auto_examples

@@ -22,8 +22,15 @@ import pytest
 import linbtf
 from linbtf.color import decode_rgb
 from linbtf.errors import SamplingError, ShapeError
-from linbtf.render import (HemisphereInterpolator, PairInterpolator, SmoothHemisphere, SmoothPairInterpolator,
-                           evaluate, smooth_interpolator, texture)
+from linbtf.render import (
+    HemisphereInterpolator,
+    PairInterpolator,
+    SmoothHemisphere,
+    SmoothPairInterpolator,
+    evaluate,
+    smooth_interpolator,
+    texture,
+)
 from linbtf.render.angular import LAMBDAS, MIN_LIGHTS, SIGMAS, loo_error
 from linbtf.sampling import DOME1_RINGS, Sampling, ring_directions, spherical_to_cartesian
 
@@ -44,6 +51,7 @@ def _one_blas_thread():
 
 
 # --- independent references -------------------------------------------------------------------
+
 
 def _ref_kernel(a, b, sigma):
     """Gaussian of the chord distance, from the difference vectors."""
@@ -133,18 +141,26 @@ def small():
 
 # --- 1. leave-one-out in closed form -------------------------------------------------------------
 
+
 class TestLooClosedForm:
     @pytest.mark.parametrize("sigma,lam", [(0.18, 1e-3), (0.35, 1e-1), (1.0, 1.0), (0.5, 1e-2)])
     def test_equals_brute_force(self, small, sigma, lam):
         from linbtf.render.angular import _cardinal
 
         rng = np.random.default_rng(10)
-        F = np.column_stack([_lobe(small, spherical_to_cartesian(0.3, 1.0)[None], 8)[:, 0],
-                             rng.normal(size=len(small)), small @ [0.2, -0.4, 1.0]])
+        F = np.column_stack(
+            [
+                _lobe(small, spherical_to_cartesian(0.3, 1.0)[None], 8)[:, 0],
+                rng.normal(size=len(small)),
+                small @ [0.2, -0.4, 1.0],
+            ]
+        )
         G2 = rng.normal(size=(len(small), 2))
         H = _cardinal(small, sigma, lam)[1]
         # The hat matrix is the one of the saddle system (built independently here).
-        np.testing.assert_allclose(H, _ref_hat(small, sigma, lam), atol=10 * np.linalg.cond(_saddle(small, sigma, lam)) * F64)
+        np.testing.assert_allclose(
+            H, _ref_hat(small, sigma, lam), atol=10 * np.linalg.cond(_saddle(small, sigma, lam)) * F64
+        )
         ref = _brute_loo(small, [F, G2], sigma, lam)
         got = loo_error(H, [F, G2])
         np.testing.assert_allclose(got, ref, rtol=1e-10)
@@ -165,6 +181,7 @@ class TestLooClosedForm:
 
 # --- 2. affine reproduction, Lambertian basis ------------------------------------------------------
 
+
 class TestAffineReproduction:
     @pytest.mark.parametrize("sigma", SIGMAS)
     @pytest.mark.parametrize("lam", LAMBDAS)
@@ -173,9 +190,13 @@ class TestAffineReproduction:
         a, B = rng.normal(size=4), rng.normal(size=(4, 3))
         F = a + dome @ B.T
         # Queries inside the hull (< 75 deg) and outside it (75..90 deg, and below the horizon).
-        q = np.vstack([_random_directions(rng, 200, np.radians(74)),
-                       _random_directions(rng, 100, np.radians(90), np.radians(76)),
-                       _random_directions(rng, 20, np.radians(120), np.radians(95))])
+        q = np.vstack(
+            [
+                _random_directions(rng, 200, np.radians(74)),
+                _random_directions(rng, 100, np.radians(90), np.radians(76)),
+                _random_directions(rng, 20, np.radians(120), np.radians(95)),
+            ]
+        )
         h = SmoothHemisphere(dome, sigma=sigma, lam=lam)
         tol = 4 * np.linalg.cond(_saddle(dome, sigma, lam)) * F64 * np.abs(F).max()
         np.testing.assert_allclose(h.weights(q) @ F, a + q @ B.T, atol=tol)
@@ -208,6 +229,7 @@ class TestAffineReproduction:
 
 # --- 3. cosine lobes ---------------------------------------------------------------------------
 
+
 class TestCosineLobe:
     # Measured (rng 30, 5 lobe axes within 40 deg of the normal, 121 Dome I lights fitted, 30 held out),
     # max abs held-out error; the lobes peak at 1:
@@ -233,6 +255,7 @@ class TestCosineLobe:
 
 # --- 4. partition of unity, ridge residual --------------------------------------------------------
 
+
 class TestRidge:
     def test_partition_of_unity(self, dome):
         rng = np.random.default_rng(40)
@@ -256,7 +279,9 @@ class TestRidge:
 
     def test_residual_is_lam_alpha_at_chosen(self, small):
         rng = np.random.default_rng(41)
-        F = _lobe(small, spherical_to_cartesian(np.radians([5, 30]), [0.0, 1.5]), 16) + 0.05 * rng.normal(size=(len(small), 2))
+        F = _lobe(small, spherical_to_cartesian(np.radians([5, 30]), [0.0, 1.5]), 16) + 0.05 * rng.normal(
+            size=(len(small), 2)
+        )
         h = SmoothHemisphere(small, [F])
         assert h.smooth and h.lam in LAMBDAS
         alpha, beta = _ref_fit(small, F, h.sigma, h.lam)
@@ -269,6 +294,7 @@ class TestRidge:
 
 
 # --- 5. bounded outside the hull -----------------------------------------------------------------
+
 
 class TestOutsideHull:
     @staticmethod
@@ -305,6 +331,7 @@ class TestOutsideHull:
 
 
 # --- the barycentric blend as a leave-one-out candidate ---------------------------------------
+
 
 def _brute_bary_loo(x, blocks):
     """Each light predicted by the barycentric blend of a triangulation of the others."""
@@ -354,6 +381,7 @@ class TestBarycentricCandidate:
 
 
 # --- 6. SmoothPairInterpolator ---------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def ubo_pairs():
@@ -459,6 +487,7 @@ def test_apply_of_a_list_equals_apply_of_each(ubo_pairs):
 
 # --- 7. evaluate / texture with method="smooth" -------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def wood():
     b = linbtf.synth.material("wood", 8, sampling="ubo2003", rng=1)
@@ -482,8 +511,9 @@ class TestEvaluateSmooth:
         for src in (model, model.truncate([6, 2, 1])):
             rows, w = smooth_interpolator(model).weights(self.L, self.V)
             dense = src.reconstruct()
-            ref = decode_rgb(np.einsum("a,cam->mc", w, dense.data[:, rows].astype(np.float64)),
-                             dense.color_model, dense.channels)
+            ref = decode_rgb(
+                np.einsum("a,cam->mc", w, dense.data[:, rows].astype(np.float64)), dense.color_model, dense.channels
+            )
             got = texture(src, self.L, self.V, method="smooth").reshape(-1, 3)
             # float32 reconstruction, summed over 243 weights of magnitude up to a few.
             tol = 1e3 * F32 * np.abs(ref).max()
@@ -526,14 +556,18 @@ class TestEvaluateSmooth:
         h = sp.lights[0]
         views = np.flatnonzero(sp.pairs.view_light_set == 0)
         views = views[np.linspace(0, len(views) - 1, 16).round().astype(int)]
-        blocks = [model.channels[c].U[sp.pairs.view_rows[j]].astype(np.float64) * model.channels[c].S.astype(np.float64)
-                  for j in views for c in model.channel_names]
+        blocks = [
+            model.channels[c].U[sp.pairs.view_rows[j]].astype(np.float64) * model.channels[c].S.astype(np.float64)
+            for j in views
+            for c in model.channel_names
+        ]
         x = h.directions
         for key in [(h.sigma, h.lam), (1.0, 1.0)]:
             np.testing.assert_allclose(h.scores[key], _brute_loo(x, blocks, *key), rtol=1e-9)
 
 
 # --- 8. fallbacks and errors ------------------------------------------------------------------
+
 
 class TestErrors:
     def test_few_lights_fall_back_to_barycentric(self):

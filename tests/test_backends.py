@@ -168,6 +168,7 @@ def test_a_missing_torch_is_a_one_line_error_with_the_install_hint(monkeypatch):
 
 # -- torch specifics ---------------------------------------------------------------------------
 
+
 @pytest.fixture
 def torch():
     return pytest.importorskip("torch")
@@ -210,6 +211,7 @@ def test_torch_cuda_device_index_and_tf32_checks(torch, monkeypatch):
 
 
 # -- the providers on the engine's pass interface ------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def lowrank():
@@ -301,8 +303,12 @@ def test_cli_fit_backend(tmp_path, capsys):
     capsys.readouterr()
     ooc = {}
     for name in CPU_BACKENDS:
-        assert main(["fit", str(z), "--rank", "5", "--checkpoint", str(tmp_path / name), "--backend", name,
-                     "--json", "-q"]) == 0
+        assert (
+            main(
+                ["fit", str(z), "--rank", "5", "--checkpoint", str(tmp_path / name), "--backend", name, "--json", "-q"]
+            )
+            == 0
+        )
         out = json.loads(capsys.readouterr().out)
         assert out["out_of_core"] is True
         ooc[name] = out["relative_error"]
@@ -315,6 +321,7 @@ def test_cli_fit_backend(tmp_path, capsys):
 
 
 # -- the short-side orthonormalisation from the float64 Gram (linbtf.linalg.backends.orth) --------
+
 
 def _conditioned(cond: float, r: int = 400, l: int = 24, seed: int = 3) -> np.ndarray:
     """A float32 (r x l) array with singular values spread log-evenly over [1/cond, 1]."""
@@ -377,6 +384,7 @@ def test_providers_orthonormalise_with_gram_qr(name, lowrank):
 
 # -- out of core on a backend ---------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", CPU_BACKENDS)
 @pytest.mark.parametrize("tall", [False, True])
 def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lowrank):
@@ -387,8 +395,13 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
 
     B = np.ascontiguousarray(lowrank.T) if tall else lowrank
     k = 10
-    kw = dict(memory=outofcore.fixed_bytes(*B.shape, k, 30, "randomized") + outofcore.READER_BYTES
-              + outofcore.bytes_per_column(B.shape[0], 30, "randomized") * 64, rng=5, progress=False)
+    kw = dict(
+        memory=outofcore.fixed_bytes(*B.shape, k, 30, "randomized")
+        + outofcore.READER_BYTES
+        + outofcore.bytes_per_column(B.shape[0], 30, "randomized") * 64,
+        rng=5,
+        progress=False,
+    )
     ref = truncated_svd(B, k, method="randomized", rng=5)
     base = outofcore.svd(B, k, method="randomized", **kw)
     got = outofcore.svd(B, k, method="randomized", backend=name, **kw)
@@ -405,6 +418,7 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
 
 
 # -- projection, sparse reconstruction and demultiplexing on a backend (issue 16, item 5) ----------
+
 
 @pytest.mark.parametrize("name", CPU_BACKENDS + ["auto"])
 def test_projection_reconstruction_and_demultiplexing_on_a_backend(name, small_sampling):

@@ -12,8 +12,9 @@ F32 = np.finfo(np.float32).eps
 
 @pytest.fixture(scope="module")
 def materials(small_sampling):
-    return linbtf.synth.database(kinds=("wood", "leather", "fabric"), per_kind=2, size=10, sampling=small_sampling,
-                                 rng=11)
+    return linbtf.synth.database(
+        kinds=("wood", "leather", "fabric"), per_kind=2, size=10, sampling=small_sampling, rng=11
+    )
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +159,7 @@ class TestProjection:
         for bad in (0, basis.k + 1, True, 2.0):
             with pytest.raises(RankError, match=rf"k must be an integer in \[1, {basis.k}\]"):
                 basis.truncate(bad)
-        assert basis.truncate(basis.k).k == basis.k and basis.truncate(1).k == 1   # the range's ends
+        assert basis.truncate(basis.k).k == basis.k and basis.truncate(1).k == 1  # the range's ends
         X = basis.project(materials[0])
         with pytest.raises(RankError, match=r"rank must be an integer"):
             basis.refactor(X, 0)
@@ -170,8 +171,12 @@ class TestProjection:
             Basis(basis.U, basis.S, basis.sampling, "logY")
         # truncate keeps every option (they travel by keyword now)
         t = basis.truncate(2)
-        assert (t.channel, t.color_model, t.materials, t.meta) == (basis.channel, basis.color_model,
-                                                                   basis.materials, basis.meta)
+        assert (t.channel, t.color_model, t.materials, t.meta) == (
+            basis.channel,
+            basis.color_model,
+            basis.materials,
+            basis.meta,
+        )
 
 
 def test_bases_experiment_end_to_end(tmp_path, small_sampling):
@@ -241,8 +246,9 @@ def test_open_questions_end_to_end(tmp_path, small_sampling):
     # wood and fabric are far apart: the clusters are exactly the kinds (the labels are the reference)
     assert on_disk["clustering"]["cluster_purity"] == 1.0
     for a in on_disk["clustering"]["assignments"]:
-        assert sorted(a["cluster_members"]) == sorted(b.name for b in db
-                                                      if b.meta["kind"] == a["kind"] and b.name != a["test"])
+        assert sorted(a["cluster_members"]) == sorted(
+            b.name for b in db if b.meta["kind"] == a["kind"] and b.name != a["test"]
+        )
     assert on_disk["scale"]["factors"] == [1, 2, 4]
     ranks = on_disk["scale"]["rank_for_reference"]
     # a 4x-downsampled 8 x 8 sample has 4 texels, so at most rank 4; full resolution at most 64
@@ -334,7 +340,7 @@ def test_train_basis_files_takes_k(tmp_path, materials):
         old = train_basis_files(files, basis_size=3, rank=8)
     np.testing.assert_array_equal(old.U, ref.U)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")            # negative control: the new spelling does not warn
+        warnings.simplefilter("error")  # negative control: the new spelling does not warn
         assert train_basis_files(files, k=2, rank=8).k == 2
     with pytest.raises(ColorError, match="has channels"):
         train_basis_files(files, 3, channel="logY", color_model="rgb")

@@ -231,4 +231,4 @@ def test_in_color_model_is_the_one_conversion_rule(coded):
     # the measures convert the reference the same way
     assert a.relative_error(coded) == a.relative_error(yuv)
     with pytest.raises(ColorError, match="custom"):
-        custom.to_color_model("yuv")      # the rule is not to_color_model's (which refuses custom channels)
+        custom.to_color_model("yuv")  # the rule is not to_color_model's (which refuses custom channels)

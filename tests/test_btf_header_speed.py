@@ -54,8 +54,9 @@ def _compare(cm, U, SxV):
     k = s.size
     # S to float32 rounding of the largest; the product and the subspaces (sign-free) likewise.
     np.testing.assert_allclose(cm.S, s, rtol=0, atol=16 * eps32 * s[0])
-    np.testing.assert_allclose((cm.U * cm.S) @ cm.V.T, U.astype(np.float64) @ SxV.T.astype(np.float64),
-                               rtol=0, atol=64 * eps32 * s[0])
+    np.testing.assert_allclose(
+        (cm.U * cm.S) @ cm.V.T, U.astype(np.float64) @ SxV.T.astype(np.float64), rtol=0, atol=64 * eps32 * s[0]
+    )
     for got, ref in ((cm.U, u), (cm.V, v)):
         np.testing.assert_allclose(got.T @ got, np.eye(k), atol=64 * eps32)
         if s.size > 1 and s[1] < (1 - 1e-3) * s[0]:  # a distinct leading singular value: the same vector up to sign
@@ -107,8 +108,12 @@ def test_to_model_at_a_rank_is_the_leading_triplets(btf_file, rank):
         assert cm.rank == rank
         np.testing.assert_allclose(cm.S, ref.S[:rank], rtol=16 * eps32)
         # The best rank-r model of the stored one: the same product, and the same vectors up to sign.
-        np.testing.assert_allclose((cm.U * cm.S) @ cm.V.T, (ref.U[:, :rank] * ref.S[:rank]) @ ref.V[:, :rank].T,
-                                   rtol=0, atol=64 * eps32 * float(ref.S[0]))
+        np.testing.assert_allclose(
+            (cm.U * cm.S) @ cm.V.T,
+            (ref.U[:, :rank] * ref.S[:rank]) @ ref.V[:, :rank].T,
+            rtol=0,
+            atol=64 * eps32 * float(ref.S[0]),
+        )
         for got, want in ((cm.U, ref.U[:, :rank]), (cm.V, ref.V[:, :rank])):
             np.testing.assert_allclose(got.T @ got, np.eye(rank), atol=64 * eps32)
             np.testing.assert_allclose(np.abs(np.sum(got * want, axis=0)), 1, atol=1e3 * eps32)
@@ -161,8 +166,9 @@ def test_qr_paths_are_orthogonal_to_float64_rounding(monkeypatch, cond, cholesky
     A = (Q0 * np.logspace(0, -np.log10(cond), k)) @ W
     counts = {"cholesky": 0, "qr": 0}
     chol, qr = np.linalg.cholesky, np.linalg.qr
-    monkeypatch.setattr(decode.np.linalg, "cholesky", lambda G: counts.__setitem__("cholesky", counts["cholesky"] + 1)
-                        or chol(G))
+    monkeypatch.setattr(
+        decode.np.linalg, "cholesky", lambda G: counts.__setitem__("cholesky", counts["cholesky"] + 1) or chol(G)
+    )
     monkeypatch.setattr(decode.np.linalg, "qr", lambda M: counts.__setitem__("qr", counts["qr"] + 1) or qr(M))
     R, apply = decode._qr(A)
     Q = apply(np.eye(k))

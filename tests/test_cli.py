@@ -10,8 +10,9 @@ from linbtf.cli import main
 
 
 def test_help_lists_verbs():
-    out = subprocess.run([sys.executable, "-m", "linbtf.cli", "--help"], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "linbtf.cli", "--help"], capture_output=True, text=True, check=True
+    ).stdout
     for verb in ("demo", "synth", "fit", "sampling"):
         assert verb in out
 
@@ -77,5 +78,6 @@ def test_sampling_verb(tmp_path, capsys):
 def test_synth_output_round_trips(tmp_path):
     f = tmp_path / "r.npz"
     main(["synth", "relief", "--size", "5", "--sampling", "ubo2003", "--seed", "9", "-o", str(f), "-q"])
-    np.testing.assert_array_equal(linbtf.io.read(f).data,
-                                  linbtf.synth.material("relief", 5, sampling="ubo2003", rng=9).data)
+    np.testing.assert_array_equal(
+        linbtf.io.read(f).data, linbtf.synth.material("relief", 5, sampling="ubo2003", rng=9).data
+    )

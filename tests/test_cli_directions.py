@@ -21,8 +21,11 @@ def test_the_rule_theta_phi_and_vectors():
     np.testing.assert_allclose(parse_direction("-30,0", "--view"), parse_direction("30,180", "--view"), atol=1e-15)
     # The horizon is in (closed hemisphere), exactly z = 0.
     assert parse_direction("90,0", "--light")[2] == 0.0 and parse_direction("-90,45", "--light")[2] == 0.0
-    np.testing.assert_allclose(parse_direction("-0.1,0.2,0.97", "--light", index=False),
-                               np.array([-0.1, 0.2, 0.97]) / np.linalg.norm([-0.1, 0.2, 0.97]), atol=1e-15)
+    np.testing.assert_allclose(
+        parse_direction("-0.1,0.2,0.97", "--light", index=False),
+        np.array([-0.1, 0.2, 0.97]) / np.linalg.norm([-0.1, 0.2, 0.97]),
+        atol=1e-15,
+    )
     assert parse_direction("-1", "--view") == -1  # an index stays an index (the verb judges its range)
     # Negative controls: outside the hemisphere, zero, or not numbers.
     for bad in ("91,0", "-90.5,0", "0.1,0.2,-0.97", "0,0,0", "a,b", "1,2,3,4"):
@@ -31,12 +34,20 @@ def test_the_rule_theta_phi_and_vectors():
 
 
 def test_join_direction_values_only_joins_what_cannot_be_an_option():
-    assert join_direction_values(["export", "m.npz", "--light", "-0.1,0.2,0.97", "--view", "-30,0"]) == \
-        ["export", "m.npz", "--light=-0.1,0.2,0.97", "--view=-30,0"]
+    assert join_direction_values(["export", "m.npz", "--light", "-0.1,0.2,0.97", "--view", "-30,0"]) == [
+        "export",
+        "m.npz",
+        "--light=-0.1,0.2,0.97",
+        "--view=-30,0",
+    ]
     assert join_direction_values(["x", "--view", "-.5,0"]) == ["x", "--view=-.5,0"]
     # Not a number after the option, another option's value, or after "--": untouched.
-    for argv in (["x", "--light", "-q"], ["x", "--exposure", "-1"], ["x", "--", "--light", "-1,0"],
-                 ["x", "--light", "30,0"]):
+    for argv in (
+        ["x", "--light", "-q"],
+        ["x", "--exposure", "-1"],
+        ["x", "--", "--light", "-1,0"],
+        ["x", "--light", "30,0"],
+    ):
         assert join_direction_values(argv) == argv
 
 
@@ -63,8 +74,24 @@ def test_export_takes_a_leading_minus(tmp_path, btf_file, capsys):
     path, btf = btf_file
     light = np.array([-0.1, 0.2, 0.97]) / np.linalg.norm([-0.1, 0.2, 0.97])
     view = np.array([-S30, 0.0, C30])
-    assert main(["export", str(path), "-o", str(tmp_path / "cli.png"), "--light", "-0.1,0.2,0.97",
-                 "--view", "-30,0", "--exposure", "1", "--json"]) == 0
+    assert (
+        main(
+            [
+                "export",
+                str(path),
+                "-o",
+                str(tmp_path / "cli.png"),
+                "--light",
+                "-0.1,0.2,0.97",
+                "--view",
+                "-30,0",
+                "--exposure",
+                "1",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["images"]
     export(btf, tmp_path / "lib.png", light=light, view=view, exposure=1.0)
     a, _, _ = read_image(tmp_path / "cli.png")
@@ -104,8 +131,7 @@ def test_render_takes_a_leading_minus_and_refuses_an_edge_on_camera(tmp_path, mo
     monkeypatch.setattr(scenes, "render", fake_render)
     monkeypatch.setattr(scenes, "write_image", lambda *a, **k: None)
     out = str(tmp_path / "r.png")
-    assert main(["render", "m.npz", "-o", out, "--scene", "patch", "--light", "-0.1,0.2,0.97",
-                 "--view", "-30,0"]) == 0
+    assert main(["render", "m.npz", "-o", out, "--scene", "patch", "--light", "-0.1,0.2,0.97", "--view", "-30,0"]) == 0
     v = np.array([-0.1, 0.2, 0.97]) / np.linalg.norm([-0.1, 0.2, 0.97])
     theta, phi = seen["light"]
     assert theta == pytest.approx(np.rad2deg(np.arccos(v[2])), abs=1e-12)

@@ -35,8 +35,11 @@ def _leaf_verbs():
         subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
         if subs or p.prog.startswith(SKIP):
             continue
-        opts = [a for a in p._actions if a.option_strings and not isinstance(a, argparse._HelpAction)
-                and a.help != argparse.SUPPRESS]
+        opts = [
+            a
+            for a in p._actions
+            if a.option_strings and not isinstance(a, argparse._HelpAction) and a.help != argparse.SUPPRESS
+        ]
         out[tuple(p.prog.split()[1:])] = [a.option_strings[-1] for a in opts if a.option_strings[-1] not in NOT_DRAWN]
     return out
 
@@ -82,14 +85,46 @@ def _make_files(d, small_sampling):
     for i in range(2):
         Image.fromarray(np.full((3, 4, 3), 40 * (i + 1), np.uint8)).save(d / "photos" / f"{i}.png")
     (d / "out").mkdir()
-    names = ["w.npz", "m.npz", "m.btf", "w.zarr", "b.npz", "trunc.npz", "garbage.btf", "binary.json", "empty.npz",
-             "dmg.zarr", "photos", "missing.npz", "out"]
+    names = [
+        "w.npz",
+        "m.npz",
+        "m.btf",
+        "w.zarr",
+        "b.npz",
+        "trunc.npz",
+        "garbage.btf",
+        "binary.json",
+        "empty.npz",
+        "dmg.zarr",
+        "photos",
+        "missing.npz",
+        "out",
+    ]
     outputs = ["out/o.npz", "out/o.zarr", "out/o.btf", "out/o.png", "out/o.exr", "out/o.json", "out/dir"]
     return [str(d / n) for n in names], [str(d / n) for n in outputs]
 
 
-VALUES = ["-1", "0", "1", "3", "40", "abc", "", "nan", "inf", "-0.5", "1e9", "30,45", "0,0,1", "200,0", "logY",
-          "R", "ubo2014", "2G", "x,y"]
+VALUES = [
+    "-1",
+    "0",
+    "1",
+    "3",
+    "40",
+    "abc",
+    "",
+    "nan",
+    "inf",
+    "-0.5",
+    "1e9",
+    "30,45",
+    "0,0,1",
+    "200,0",
+    "logY",
+    "R",
+    "ubo2014",
+    "2G",
+    "x,y",
+]
 
 
 @st.composite
@@ -129,8 +164,12 @@ def test_every_verb_is_drawn():
     assert ("basis", "train") in VERBS and ("sparse", "reconstruct") in VERBS
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                   HealthCheck.too_slow])
+@settings(
+    max_examples=300,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 @given(data=st.data())
 def test_no_traceback_over_generated_argv(files, data):
     argv = data.draw(argvs(files))
@@ -139,13 +178,16 @@ def test_no_traceback_over_generated_argv(files, data):
     assert code in (0, 2), (argv, code, err)
 
 
-@pytest.mark.parametrize("argv", [
-    ["search", "{w}", "--basis", "{b}", "--database", "{w}", "--top", "-1"],
-    ["sampling", "{w}x"],
-    ["fit", "{dmg}", "--rank", "2"],
-    ["convert", "{dmg}", "{o}"],
-    ["compare", "{w}", "{dmg}"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["search", "{w}", "--basis", "{b}", "--database", "{w}", "--top", "-1"],
+        ["sampling", "{w}x"],
+        ["fit", "{dmg}", "--rank", "2"],
+        ["convert", "{dmg}", "{o}"],
+        ["compare", "{w}", "{dmg}"],
+    ],
+)
 def test_the_issues_tracebacks(pristine, argv):
     inputs, outputs = pristine
     names = {"w": inputs[0], "b": inputs[4], "dmg": inputs[9], "o": outputs[0]}
@@ -167,14 +209,20 @@ def test_closed_stdout_is_not_an_error(tmp_path):
         linbtf.io.write(tmp_path / f"{name}.npz", linbtf.Btf(rng.uniform(0.1, 1, (3, s.n, 2)), s, (1, 2)))
     # --json prints every texture's error: 6561 numbers, far more than a pipe buffer (64 KiB), so the
     # writes after head has gone fail with EPIPE.
-    cmd = (f"{sys.executable} -m linbtf.cli compare {tmp_path / 'a.npz'} {tmp_path / 'b.npz'} --json "
-           f"| head -c 10 >/dev/null; echo ${{PIPESTATUS[0]}}")
+    cmd = (
+        f"{sys.executable} -m linbtf.cli compare {tmp_path / 'a.npz'} {tmp_path / 'b.npz'} --json "
+        f"| head -c 10 >/dev/null; echo ${{PIPESTATUS[0]}}"
+    )
     r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
     assert r.stdout.strip() == "0", r
     assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
     # Negative control: a plain Python program writing as much reports the broken pipe.
-    ctrl = subprocess.run(["bash", "-c", f"{sys.executable} -c \"print('x' * 300000)\" | head -c 10 >/dev/null; "
-                           "echo ${PIPESTATUS[0]}"], capture_output=True, text=True, timeout=60)
+    ctrl = subprocess.run(
+        ["bash", "-c", f"{sys.executable} -c \"print('x' * 300000)\" | head -c 10 >/dev/null; echo ${{PIPESTATUS[0]}}"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert ctrl.stdout.strip() != "0" or "BrokenPipe" in ctrl.stderr
 
 
@@ -211,8 +259,9 @@ def test_ctrl_c_at_any_moment(argv, delay, pristine, tmp_path):
     work = tmp_path / f"sig{time.monotonic_ns()}"
     work.mkdir()
     argv = [a.format(D=Path(pristine[0][0]).parent, O=work / "out") for a in argv]
-    p = subprocess.Popen([sys.executable, "-m", "linbtf.cli", *argv, "-q"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "linbtf.cli", *argv, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         deadline = time.monotonic() + 120
         while not _supervising(p.pid) and p.poll() is None:

@@ -85,8 +85,9 @@ def test_convert_fits_a_btf_at_rank(capsys, files, tmp_path):
 
 
 def test_rgb_to_yuv_is_exact_on_the_factors(capsys, files, tmp_path):
-    code, stdout, err = _run(capsys, ["convert", files / "rgb.npz", tmp_path / "yuv.npz", "--color-model", "yuv",
-                                      "--json"])
+    code, stdout, err = _run(
+        capsys, ["convert", files / "rgb.npz", tmp_path / "yuv.npz", "--color-model", "yuv", "--json"]
+    )
     assert code == 0, err
     report = json.loads(stdout)
     assert report["color_model_change"]["how"] == "exact"
@@ -104,8 +105,9 @@ def test_rgb_to_yuv_is_exact_on_the_factors(capsys, files, tmp_path):
 
 
 def test_rgb_to_yuv_truncated_is_the_best_of_its_rank(capsys, files, tmp_path):
-    code, _, err = _run(capsys, ["convert", files / "rgb.npz", tmp_path / "y4.npz", "--color-model", "yuv",
-                                 "--rank", 4])
+    code, _, err = _run(
+        capsys, ["convert", files / "rgb.npz", tmp_path / "y4.npz", "--color-model", "yuv", "--rank", 4]
+    )
     assert code == 0, err
     rgb = linbtf.io.read(files / "rgb.npz").reconstruct().data.astype(np.float64)
     want = np.einsum("ij,jnm->inm", RGB_TO_YUV, rgb)
@@ -118,16 +120,16 @@ def test_rgb_to_yuv_truncated_is_the_best_of_its_rank(capsys, files, tmp_path):
 
 
 def test_to_and_from_ubo2014_is_a_refit_and_says_so(capsys, files, tmp_path):
-    code, stdout, err = _run(capsys, ["convert", files / "rgb.npz", tmp_path / "u.npz", "--color-model",
-                                      "ubo2014"])
+    code, stdout, err = _run(capsys, ["convert", files / "rgb.npz", tmp_path / "u.npz", "--color-model", "ubo2014"])
     assert code == 0, err
     assert "refitted from the reconstruction" in stdout
     model = linbtf.io.read(tmp_path / "u.npz")
     change = model.meta["color_model_change"]
     assert change["from"] == "rgb" and change["to"] == "ubo2014" and "refitted" in change["how"]
     assert model.ranks == {"logY": 10, "U/Y": 10, "V/Y": 10}  # default: the input's rank
-    code, stdout, err = _run(capsys, ["convert", files / "rgb.npz", tmp_path / "u.btf", "--color-model",
-                                      "ubo2014", "--rank", 36, "--json"])
+    code, stdout, err = _run(
+        capsys, ["convert", files / "rgb.npz", tmp_path / "u.btf", "--color-model", "ubo2014", "--rank", 36, "--json"]
+    )
     assert code == 0, err
     assert json.loads(stdout)["color_model_change"]["how"] == "refit"
     # at full rank (36 texels) the refit reproduces the floored reconstruction in log Y to half precision
@@ -174,8 +176,9 @@ def test_export_several_lights(capsys, files, tmp_path):
 
 
 def test_export_several_lights_pattern_and_one_exposure(capsys, files, tmp_path):
-    code, stdout, err = _run(capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "a{i}b.png", "--light", "0",
-                                      "--light", "2", "--json"])
+    code, stdout, err = _run(
+        capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "a{i}b.png", "--light", "0", "--light", "2", "--json"]
+    )
     assert code == 0, err
     images = json.loads(stdout)["images"]
     assert [i["path"] for i in images] == [str(tmp_path / "a0b.png"), str(tmp_path / "a1b.png")]
@@ -184,12 +187,12 @@ def test_export_several_lights_pattern_and_one_exposure(capsys, files, tmp_path)
 
 def test_export_several_lights_checks_every_output_first(capsys, files, tmp_path):
     (tmp_path / "lit-1.png").write_bytes(b"mine")
-    code, _, err = _run(capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "lit.png", "--light", "0",
-                                 "--light", "1"])
+    code, _, err = _run(
+        capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "lit.png", "--light", "0", "--light", "1"]
+    )
     assert code == 2 and "lit-1.png" in err and "exists" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lit-1.png"]  # lit-0.png not written either
-    code, _, err = _run(capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "dir", "--light", "0",
-                                 "--light", "1"])
+    code, _, err = _run(capsys, ["export", files / "m-r32.npz", "-o", tmp_path / "dir", "--light", "0", "--light", "1"])
     assert code == 2 and "image files" in err
 
 
@@ -206,7 +209,6 @@ def test_synth_into_btf_beyond_full_rank_is_refused_before_the_render(capsys, tm
     assert code == 2 and "full-rank" in err and "4096" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "x.btf").exists()
     monkeypatch.setattr(linbtf.synth, "material", real)
-    code, _, err = _run(capsys, ["synth", "wood", "--size", 4, "--sampling", "ubo2003", "-o", tmp_path / "x.btf",
-                                 "-q"])
+    code, _, err = _run(capsys, ["synth", "wood", "--size", 4, "--sampling", "ubo2003", "-o", tmp_path / "x.btf", "-q"])
     assert code == 0, err
     assert linbtf.io.read(tmp_path / "x.btf", kind="model").ranks == {"R": 16, "G": 16, "B": 16}

@@ -51,8 +51,10 @@ FILE_VERBS = {
     "multiplex simulate": (["multiplex", "simulate", "{IN}", "-o", "{OUT}"], "x.zarr"),
     "multiplex demux": (["multiplex", "demux", "{IN}", "-o", "{OUT}"], "x.zarr"),
     "sparse plan": (["sparse", "plan", "--basis", "{IN}", "--budget", "3", "-o", "{OUT}"], "x.npz"),
-    "sparse reconstruct": (["sparse", "reconstruct", "--plan", "{IN}", "--basis", "{IN}", "--measured", "{IN}",
-                            "-o", "{OUT}"], "x.json"),
+    "sparse reconstruct": (
+        ["sparse", "reconstruct", "--plan", "{IN}", "--basis", "{IN}", "--measured", "{IN}", "-o", "{OUT}"],
+        "x.json",
+    ),
     "render": (["render", "{IN}", "-o", "{OUT}"], "x.jpg"),
 }
 #: Each verb that writes a folder.
@@ -72,6 +74,7 @@ def _argv(template, files, out):
 @pytest.fixture
 def no_work(monkeypatch):
     """Verbs without an input to be missing: their work fails loudly (status 1) if it is ever reached."""
+
     def reached(*args, **kwargs):
         raise AssertionError("the work started before the output was checked")
 
@@ -88,9 +91,11 @@ def test_a_file_output_is_checked_before_the_work(verb, files, tmp_path, capsys,
     template, bad = FILE_VERBS[verb]
     existing = tmp_path / ("e" + _good_suffix(verb))
     existing.write_bytes(b"kept")
-    cases = [(tmp_path / bad, "is written as"),
-             (tmp_path / "no" / "such" / ("x" + _good_suffix(verb)), "no such folder"),
-             (existing, "exists (--force replaces it)")]
+    cases = [
+        (tmp_path / bad, "is written as"),
+        (tmp_path / "no" / "such" / ("x" + _good_suffix(verb)), "no such folder"),
+        (existing, "exists (--force replaces it)"),
+    ]
     for out, words in cases:
         code, _, err = _run(capsys, _argv(template, files, out))
         assert code == 2 and words in err and str(out) in err, (verb, out, err)
@@ -110,9 +115,11 @@ def test_a_folder_output_is_checked_before_the_work(verb, files, tmp_path, capsy
     template = FOLDER_VERBS[verb]
     (tmp_path / "exists").mkdir()
     (tmp_path / "a-file").write_bytes(b"kept")
-    for out, words in [(tmp_path / "exists", "exists (--force writes into it)"),
-                       (tmp_path / "a-file", "is a file"),
-                       (tmp_path / "no" / "maps", "no such folder")]:
+    for out, words in [
+        (tmp_path / "exists", "exists (--force writes into it)"),
+        (tmp_path / "a-file", "is a file"),
+        (tmp_path / "no" / "maps", "no such folder"),
+    ]:
         code, _, err = _run(capsys, _argv(template, files, out))
         assert code == 2 and words in err, (verb, out, err)
     code, _, err = _run(capsys, _argv(template, files, tmp_path / "a-file") + ["--force"])
@@ -163,6 +170,7 @@ def test_check_output_directly(tmp_path):
 
 # -- scripts: -q, --json, --force and help on every verb -------------------------------------------
 
+
 def _leaves():
     for p in all_parsers(build_parser()):
         if not any(isinstance(a, argparse._SubParsersAction) for a in p._actions):
@@ -171,9 +179,13 @@ def _leaves():
 
 def options_without_help(parser) -> list[str]:
     """The options and arguments of ``parser`` whose help is empty (hidden, renamed ones aside)."""
-    return [a.option_strings[0] if a.option_strings else a.dest for a in parser._actions
-            if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)) and a.help != argparse.SUPPRESS
-            and not (a.help or "").strip()]
+    return [
+        a.option_strings[0] if a.option_strings else a.dest
+        for a in parser._actions
+        if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction))
+        and a.help != argparse.SUPPRESS
+        and not (a.help or "").strip()
+    ]
 
 
 def test_every_option_has_help():
@@ -216,6 +228,7 @@ def test_demo_json(monkeypatch, tmp_path, capsys):
 
 # -- hints that lead on ------------------------------------------------------------------------------
 
+
 def test_hints(files, tmp_path, capsys):
     photos = tmp_path / "photos"
     photos.mkdir()
@@ -244,7 +257,23 @@ def test_hint_on_the_real_rti_folder(capsys):
 
 def test_subprocess_exit_status(files, tmp_path):
     """The real entry point: one line, status 2."""
-    r = subprocess.run([sys.executable, "-m", "linbtf.cli", "fit", str(files / "w.npz"), "--rank", "2", "-o",
-                        str(tmp_path / "out.png")], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and r.stderr == f"linbtf fit: error: -o {tmp_path / 'out.png'}: a model is written " \
-                                              "as .npz, .zarr or .btf\n"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linbtf.cli",
+            "fit",
+            str(files / "w.npz"),
+            "--rank",
+            "2",
+            "-o",
+            str(tmp_path / "out.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert (
+        r.returncode == 2
+        and r.stderr == f"linbtf fit: error: -o {tmp_path / 'out.png'}: a model is written as .npz, .zarr or .btf\n"
+    )

@@ -58,8 +58,14 @@ def _on_terminal(argv, cwd):
     master, slave = pty.openpty()
     # A new pseudo-terminal is 0 x 0 characters, where tqdm draws an empty bar; a terminal window has a size.
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
-    p = subprocess.Popen(CLI + [str(a) for a in argv], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                         stderr=slave, cwd=cwd, env=_env())
+    p = subprocess.Popen(
+        CLI + [str(a) for a in argv],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        cwd=cwd,
+        env=_env(),
+    )
     os.close(slave)
     received = bytearray()
     while True:
@@ -77,8 +83,7 @@ def _on_terminal(argv, cwd):
 
 def _into_log(argv, cwd):
     """Run ``linbtf ARGV`` with stderr into a pipe, as a log gets it; (status, stderr)."""
-    r = subprocess.run(CLI + [str(a) for a in argv], capture_output=True, text=True, cwd=cwd, env=_env(),
-                       timeout=300)
+    r = subprocess.run(CLI + [str(a) for a in argv], capture_output=True, text=True, cwd=cwd, env=_env(), timeout=300)
     return r.returncode, r.stderr
 
 
@@ -163,9 +168,14 @@ def _interrupt_inside(call, argv, folder, *, supervised=True, wait=PROMPT):
     """Start the verb, send SIGINT once it is inside ``call``; (status or None if still running after
     ``wait`` s, seconds to exit, stderr, the folder's names at the moment of the signal)."""
     marker = folder.parent / f"{folder.name}.marker"
-    p = subprocess.Popen([sys.executable, "-c", CHILD, str(marker), call, "1" if supervised else "0",
-                          *[str(a) for a in argv]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         cwd=folder, env=_env())
+    p = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(marker), call, "1" if supervised else "0", *[str(a) for a in argv]],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=folder,
+        env=_env(),
+    )
     try:
         deadline = time.monotonic() + 240
         while not marker.exists():
@@ -241,8 +251,14 @@ def test_ctrl_c_in_python_code_lets_the_verb_clean_up(tmp_path):
     one "interrupted" line, status 130, no output."""
     work = tmp_path / "w"
     work.mkdir()
-    p = subprocess.Popen(CLI + ["synth", "wood", "--size", "64", "-o", "x.npz", "-q"], cwd=work, env=_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        CLI + ["synth", "wood", "--size", "64", "-o", "x.npz", "-q"],
+        cwd=work,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(5.0)  # well into the render (tens of seconds at this size)
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)
@@ -267,8 +283,9 @@ def test_sigkill_of_the_command_line_ends_the_verb(tmp_path):
     see) must end it too, or it would run on unseen and write its output after the caller gave up."""
     work = tmp_path / "w"
     work.mkdir()
-    p = subprocess.Popen(CLI + ["synth", "wood", "--size", "64", "-o", "x.npz", "-q"], cwd=work, env=_env(),
-                         stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        CLI + ["synth", "wood", "--size", "64", "-o", "x.npz", "-q"], cwd=work, env=_env(), stderr=subprocess.PIPE
+    )
     children = Path(f"/proc/{p.pid}/task/{p.pid}/children")
     deadline = time.monotonic() + 120
     while not children.read_text().split():
@@ -296,8 +313,14 @@ def test_ctrl_c_stopping_a_server_is_its_normal_end(tmp_path, small_sampling):
     (an interrupted verb's new outputs are removed; a finished one's are not)."""
     btf = linbtf.synth.material("wood", 6, sampling=small_sampling, rng=3)
     linbtf.io.write(tmp_path / "m.npz", linbtf.fit(btf, 4))
-    p = subprocess.Popen(CLI + ["view", "m.npz", "--out", "v", "--serve"], cwd=tmp_path, env=_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        CLI + ["view", "m.npz", "--out", "v", "--serve"],
+        cwd=tmp_path,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         line = p.stdout.readline()
         while line and not line.startswith("serving"):

@@ -17,8 +17,7 @@ class TestMatrices:
         np.testing.assert_allclose(color.RGB_TO_YUV[0], ref_y, atol=2e-4)
         rgb = np.array([0.2, 0.5, 0.9])
         y = np.dot(ref_y, rgb)
-        np.testing.assert_allclose(color.rgb_to_yuv(rgb), [y, 0.492 * (rgb[2] - y), 0.877 * (rgb[0] - y)],
-                                   atol=2e-3)
+        np.testing.assert_allclose(color.rgb_to_yuv(rgb), [y, 0.492 * (rgb[2] - y), 0.877 * (rgb[0] - y)], atol=2e-3)
 
 
 class TestRgbToYuv:
@@ -39,8 +38,15 @@ class TestRgbToYuv:
         b = np.moveaxis(color.rgb_to_yuv(np.moveaxis(rgb, 0, -1)), -1, 0)
         np.testing.assert_allclose(a, b, rtol=1e-14)
 
-    @pytest.mark.parametrize("bad, msg", [([-0.1, 0.2, 0.3], "negative"), ([np.nan, 0, 0], "non-finite"),
-                                          ([np.inf, 0, 0], "non-finite"), ([1.0, 2.0], "length 3")])
+    @pytest.mark.parametrize(
+        "bad, msg",
+        [
+            ([-0.1, 0.2, 0.3], "negative"),
+            ([np.nan, 0, 0], "non-finite"),
+            ([np.inf, 0, 0], "non-finite"),
+            ([1.0, 2.0], "length 3"),
+        ],
+    )
     def test_bad_input(self, bad, msg):
         with pytest.raises(ColorError, match=msg):
             color.rgb_to_yuv(bad)
@@ -59,8 +65,9 @@ class TestLogYuv:
         np.testing.assert_allclose(g, [np.log(2 + color.EPS), 0, 0], atol=1e-12)
         rgb = np.array([0.2, 0.5, 0.9])
         y, u, v = color.rgb_to_yuv(rgb)
-        np.testing.assert_allclose(color.rgb_to_logyuv(rgb),
-                                   [np.log(y + 1e-5), u / (y + 1e-5), v / (y + 1e-5)], rtol=1e-12)
+        np.testing.assert_allclose(
+            color.rgb_to_logyuv(rgb), [np.log(y + 1e-5), u / (y + 1e-5), v / (y + 1e-5)], rtol=1e-12
+        )
 
     def test_round_trip_float32_hdr(self, rng):
         rgb = (rng.uniform(0, 1, (1000, 3)) ** 3 * 1000).astype(np.float32)
@@ -145,8 +152,9 @@ class TestChunks:
         np.testing.assert_allclose(got, ref.astype(dtype), rtol=tol, atol=0)
         back = np.exp(got.astype(np.float64)[0])
         ref_rgb = color.YUV_TO_RGB @ np.stack([back - color.EPS, got[1] * back, got[2] * back])
-        np.testing.assert_allclose(color.logyuv_to_rgb(got, axis=0), ref_rgb.astype(dtype), rtol=tol,
-                                   atol=tol * float(np.abs(ref_rgb).max()))
+        np.testing.assert_allclose(
+            color.logyuv_to_rgb(got, axis=0), ref_rgb.astype(dtype), rtol=tol, atol=tol * float(np.abs(ref_rgb).max())
+        )
 
     def test_colour_last_and_first_agree(self, rng):
         rgb = rng.uniform(0, 2, (self.N // 7, 7, 3))

@@ -58,8 +58,26 @@ def test_sparse_reconstruct_measured_whole_rgb_with_black(tmp_path, wood_small, 
     plan = tmp_path / "p.json"
     assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(plan), "-q"]) == 0
     capsys.readouterr()
-    assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
-                 str(tmp_path / "whole.npz"), "--method", "pinv", "-o", str(tmp_path / "r.npz"), "--json"]) == 0
+    assert (
+        main(
+            [
+                "sparse",
+                "reconstruct",
+                "--plan",
+                str(plan),
+                "--basis",
+                *map(str, paths),
+                "--measured",
+                str(tmp_path / "whole.npz"),
+                "--method",
+                "pinv",
+                "-o",
+                str(tmp_path / "r.npz"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["comparison"]["rmse_log_y"] >= 0 and set(out["relative_error"]) == {"logY", "U/Y", "V/Y"}
 
@@ -70,8 +88,11 @@ def test_really_negative_measured_data_stays_an_error(tmp_path, wood_small):
     bad = _black_rgb(wood_small)
     bad.data[1, 3, 7] = -1e-3
     io.write(tmp_path / "bad.npz", bad)
-    with pytest.raises(ColorError, match=r"bad\.npz: negative radiance -0\.001 in the reference at channel G, "
-                       r"row 3, column 7"):
+    with pytest.raises(
+        ColorError,
+        match=r"bad\.npz: negative radiance -0\.001 in the reference at channel G, "
+        r"row 3, column 7",
+    ):
         compare(tmp_path / "bad.npz", tmp_path / "bad.npz")
     with pytest.raises(ColorError, match="1 negative value"):
         convert(bad.data, "rgb", "ubo2014", axis=0)

@@ -57,8 +57,9 @@ class TestMaterialDistance:
         wood, fabric = basis.project(db[0]), basis.project(db[6])
         half_a, half_b = wood[:, ::2], wood[:, 1::2]
         for method in ("subspace", "frechet"):
-            assert (material_distance(half_a, half_b, method=method, dims=8)
-                    < material_distance(half_a, fabric, method=method, dims=8))
+            assert material_distance(half_a, half_b, method=method, dims=8) < material_distance(
+                half_a, fabric, method=method, dims=8
+            )
 
     def test_unknown_method(self, rng):
         with pytest.raises(ArgumentError, match="unknown material distance"):
@@ -124,31 +125,107 @@ def test_cli_basis_search_classify(tmp_path, db, capsys):
         files[b.name] = str(linbtf.io.write(tmp_path / f"{b.name}.npz", b))
     for kind in KINDS:
         train = [files[f"{kind}-00"], files[f"{kind}-01"]]
-        assert main(["basis", "train", *train, "--size", "8", "--rank", "20", "--name", kind,
-                     "-o", str(tmp_path / f"{kind}-basis.npz"), "-q"]) == 0
+        assert (
+            main(
+                [
+                    "basis",
+                    "train",
+                    *train,
+                    "--size",
+                    "8",
+                    "--rank",
+                    "20",
+                    "--name",
+                    kind,
+                    "-o",
+                    str(tmp_path / f"{kind}-basis.npz"),
+                    "-q",
+                ]
+            )
+            == 0
+        )
     capsys.readouterr()
-    assert main(["classify", files["leather-02"], "--bases", *[str(tmp_path / f"{k}-basis.npz") for k in KINDS],
-                 "--json"]) == 0
+    assert (
+        main(["classify", files["leather-02"], "--bases", *[str(tmp_path / f"{k}-basis.npz") for k in KINDS], "--json"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["class"] == "leather" and set(out["projection_errors"]) == set(KINDS)
-    assert main(["basis", "train", *files.values(), "--size", "24", "--rank", "30", "-o", str(tmp_path / "g.npz"),
-                 "-q"]) == 0
+    assert (
+        main(["basis", "train", *files.values(), "--size", "24", "--rank", "30", "-o", str(tmp_path / "g.npz"), "-q"])
+        == 0
+    )
     capsys.readouterr()
-    assert main(["search", files["fabric-01"], "--basis", str(tmp_path / "g.npz"), "--database", *files.values(),
-                 "--x", "3", "--y", "4", "--top", "2", "--json"]) == 0
+    assert (
+        main(
+            [
+                "search",
+                files["fabric-01"],
+                "--basis",
+                str(tmp_path / "g.npz"),
+                "--database",
+                *files.values(),
+                "--x",
+                "3",
+                "--y",
+                "4",
+                "--top",
+                "2",
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)
-    assert res["neighbours"][0] == {"material": "fabric-01", "texel": 3 + 10 * 4,
-                                    "distance": pytest.approx(0, abs=1e-3)}
+    assert res["neighbours"][0] == {
+        "material": "fabric-01",
+        "texel": 3 + 10 * 4,
+        "distance": pytest.approx(0, abs=1e-3),
+    }
     assert main(["search", files["fabric-01"], "--basis", files["wood-00"], "--database", files["wood-00"]]) == 2
 
 
 def test_cli_basis_project(tmp_path, db, capsys):
     files = [str(linbtf.io.write(tmp_path / f"{b.name}.npz", b)) for b in db]
-    assert main(["basis", "train", *files[1:], "--size", "20", "--rank", "30", "-o", str(tmp_path / "g.npz"),
-                 "--method", "gram", "-q"]) == 0
+    assert (
+        main(
+            [
+                "basis",
+                "train",
+                *files[1:],
+                "--size",
+                "20",
+                "--rank",
+                "30",
+                "-o",
+                str(tmp_path / "g.npz"),
+                "--method",
+                "gram",
+                "-q",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert main(["basis", "project", files[0], "--basis", str(tmp_path / "g.npz"), "--size", "15", "--json",
-                 "-o", str(tmp_path / "m.npz"), "--rank", "6"]) == 0
+    assert (
+        main(
+            [
+                "basis",
+                "project",
+                files[0],
+                "--basis",
+                str(tmp_path / "g.npz"),
+                "--size",
+                "15",
+                "--json",
+                "-o",
+                str(tmp_path / "m.npz"),
+                "--rank",
+                "6",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     basis = linbtf.io.read(tmp_path / "g.npz")
     B = db[0].to_color_model("ubo2014").matrix("logY").astype(np.float64)

@@ -28,14 +28,15 @@ def test_measures_match_their_formulas(pair):
     for i, ch in enumerate("RGB"):
         assert c.relative_error[ch] == pytest.approx(np.linalg.norm(a[i] - b[i]) / np.linalg.norm(a[i]), rel=1e-6)
         peak = a[i].max() - a[i].min()
-        assert c.psnr[ch] == pytest.approx(10 * np.log10(peak ** 2 / np.mean((a[i] - b[i]) ** 2)), rel=1e-6)
+        assert c.psnr[ch] == pytest.approx(10 * np.log10(peak**2 / np.mean((a[i] - b[i]) ** 2)), rel=1e-6)
     assert c.relative_error["RGB"] == pytest.approx(np.linalg.norm(a - b) / np.linalg.norm(a), rel=1e-6)
     ya, yb = np.tensordot(RGB_TO_YUV[0], a, 1), np.tensordot(RGB_TO_YUV[0], b, 1)
     ly = np.log(ya + 1e-5) - np.log(yb + 1e-5)
-    assert c.rmse_log_y == pytest.approx(np.sqrt(np.mean(ly ** 2)), rel=1e-5)
+    assert c.rmse_log_y == pytest.approx(np.sqrt(np.mean(ly**2)), rel=1e-5)
     row = 7
-    assert c.texture_errors[row] == pytest.approx(np.linalg.norm(a[:, row] - b[:, row]) / np.linalg.norm(a[:, row]),
-                                                  rel=1e-5)
+    assert c.texture_errors[row] == pytest.approx(
+        np.linalg.norm(a[:, row] - b[:, row]) / np.linalg.norm(a[:, row]), rel=1e-5
+    )
     assert c.texel_errors.shape == (30,) and c.floored == 0
     # Negative control: a BTF against itself is exact.
     same = compare(A, A)
@@ -64,7 +65,7 @@ def test_model_candidate_equals_its_own_error(pair):
     with pytest.raises(RankError, match=r"rank must be an integer in \[1, 4\]"):
         compare(A, model, rank=5)
     with pytest.raises(RankError, match="rank"):
-        compare(A, model, rank=True)      # a bool is not a rank
+        compare(A, model, rank=True)  # a bool is not a rank
     with pytest.raises(ArgumentError, match="not to a BTF"):
         compare(A, A, rank=2)
     with pytest.raises(ArgumentError, match="expected a file, a Btf or a LinearModel, got ndarray"):
@@ -93,8 +94,12 @@ def test_sizes_must_match(pair, small_sampling):
 def test_masked_maps_go_back_into_the_image(small_sampling):
     rng = np.random.default_rng(1)
     pixels = np.array([1, 4, 5, 11])
-    A = linbtf.Btf(rng.uniform(0.1, 1, (3, small_sampling.n, 4)), small_sampling, (1, 4),
-                   meta={"pixels": pixels, "image_shape": [3, 4]})
+    A = linbtf.Btf(
+        rng.uniform(0.1, 1, (3, small_sampling.n, 4)),
+        small_sampling,
+        (1, 4),
+        meta={"pixels": pixels, "image_shape": [3, 4]},
+    )
     img = to_image(np.arange(4.0), A, fill=-1)
     expect = np.full(12, -1.0)
     expect[pixels] = np.arange(4)
@@ -105,8 +110,10 @@ def test_cli_compare_json_and_maps(tmp_path, capsys, pair):
     A, B = pair
     linbtf.io.write(tmp_path / "a.npz", A)
     linbtf.io.write(tmp_path / "b.zarr", B)
-    assert main(["compare", str(tmp_path / "a.npz"), str(tmp_path / "b.zarr"), "--json",
-                 "-o", str(tmp_path / "maps")]) == 0
+    assert (
+        main(["compare", str(tmp_path / "a.npz"), str(tmp_path / "b.zarr"), "--json", "-o", str(tmp_path / "maps")])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["relative_error"]["RGB"] == pytest.approx(compare(A, B).relative_error["RGB"], rel=1e-6)
     assert len(out["texture_errors"]) == A.n

@@ -71,8 +71,12 @@ def private_imports(source: str, path: Path, root: Path = ROOT) -> set[tuple[str
             elif _private(alias.name) and target != me:
                 found.add((me, full))
     for node in ast.walk(tree):
-        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
-                and _private(node.attr)):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in modules
+            and _private(node.attr)
+        ):
             found.add((me, f"{modules[node.value.id]}.{node.attr}"))
     return found
 
@@ -95,7 +99,8 @@ def test_private_import_scan_finds_planted_violations():
     assert ("linbtf.io.npz", "linbtf.linalg.kernels._x") in private_imports(bad, here)
     assert ("linbtf.io.npz", "linbtf.io.store._y") in private_imports(bad, here)
     assert private_imports("from ..acquisition._checks import check_channel\n", here) == {
-        ("linbtf.io.npz", "linbtf.acquisition._checks")}
+        ("linbtf.io.npz", "linbtf.acquisition._checks")
+    }
     ok = "from .._atomic import atomic_write\nfrom ..version import __version__\nfrom . import store\nstore.x\n"
     assert private_imports(ok, here) == set()
     inside = ROOT / "cli" / "core.py"  # a package's own private module, used inside it
@@ -114,8 +119,14 @@ def bare_raises(source: str, path: Path) -> set[str]:
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Raise) and node.exc is not None:
             exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
-            if isinstance(exc, ast.Name) and exc.id in ("ValueError", "TypeError", "KeyError", "RuntimeError",
-                                                       "IndexError", "Exception"):
+            if isinstance(exc, ast.Name) and exc.id in (
+                "ValueError",
+                "TypeError",
+                "KeyError",
+                "RuntimeError",
+                "IndexError",
+                "Exception",
+            ):
                 out.add(f"{exc.id}@{_function_of(source, node.lineno)}")
     return out
 
@@ -130,7 +141,7 @@ def _function_of(source: str, line: int) -> str:
 
 # Bare raises that are protocols, not refusals: Python's own contract for these hooks.
 PROTOCOL_RAISES = {
-    ("deprecation.py", "TypeError@renamed_keywords"),   # an unknown keyword is a TypeError, as Python says
+    ("deprecation.py", "TypeError@renamed_keywords"),  # an unknown keyword is a TypeError, as Python says
     ("experiments/multiplex.py", "TypeError@_json_default"),  # json.dumps' default= hook protocol
 }
 # Left in other engineers' modules (issue 18, item 2); owners named in contract.STATUS.
@@ -150,32 +161,66 @@ def test_every_deliberate_error_is_a_linbtf_error():
 
 # Positional parameters with defaults that are the size (k, rank, sizes, top, block width) or a selection
 # (a channel, rows and columns), which the rule keeps positional; every other option is keyword-only.
-SIZE_OR_SELECTION = {"k", "rank", "side", "size", "sizes", "top", "turns", "columns", "channel", "rows", "cols", "offsets_deg"}
+SIZE_OR_SELECTION = {
+    "k",
+    "rank",
+    "side",
+    "size",
+    "sizes",
+    "top",
+    "turns",
+    "columns",
+    "channel",
+    "rows",
+    "cols",
+    "offsets_deg",
+}
+
+
 def public_modules() -> list[str]:
     """Every public module of the package: walked, not listed, so that a new module is checked too."""
     import pkgutil
 
     import linbtf
 
-    return sorted(m.name for m in pkgutil.walk_packages(linbtf.__path__, "linbtf.")
-                  if not any(_private(p) for p in m.name.split(".")) and not m.name.endswith(".__main__"))
+    return sorted(
+        m.name
+        for m in pkgutil.walk_packages(linbtf.__path__, "linbtf.")
+        if not any(_private(p) for p in m.name.split(".")) and not m.name.endswith(".__main__")
+    )
 
 
 API_MODULES = public_modules()
 # Result records: every field is data (a constructor taking options is not a record).
-RECORDS = {"Comparison", "Exported", "Capture", "Plan", "PatchModel", "Packed", "SvdInfo", "OutOfCoreInfo", "Choice",
-           "Surface", "Captures", "Demultiplexed", "DemuxResult", "SparseReconstruction"}
+RECORDS = {
+    "Comparison",
+    "Exported",
+    "Capture",
+    "Plan",
+    "PatchModel",
+    "Packed",
+    "SvdInfo",
+    "OutOfCoreInfo",
+    "Choice",
+    "Surface",
+    "Captures",
+    "Demultiplexed",
+    "DemuxResult",
+    "SparseReconstruction",
+}
 # Parameters with a default that are the data itself, not an option of it.
 DATA_DEFAULTS = {
     "linbtf.rng": {"as_generator(rng)", "seed_of(rng)", "integer_seed(rng)"},  # the random state they coerce
-    "linbtf.io.psm": {"data_root(root)"},                 # the folder it resolves (None: $LINBTF_DATA)
-    "linbtf.cli": {"main(argv)"},                         # the command line (None: sys.argv)
-    "linbtf.demo": {"run_demo(out)"},                     # the output folder the demo writes
+    "linbtf.io.psm": {"data_root(root)"},  # the folder it resolves (None: $LINBTF_DATA)
+    "linbtf.cli": {"main(argv)"},  # the command line (None: sys.argv)
+    "linbtf.demo": {"run_demo(out)"},  # the output folder the demo writes
     "linbtf.view.browser": {"ViewerPage.evaluate(arg)"},  # Playwright's Page.evaluate(expression, arg)
-    "linbtf.model": {"ChannelModel.relative_error(B)",    # the data to measure (None: the training data)
-                     "LinearModel.relative_error(btf)"},
+    "linbtf.model": {
+        "ChannelModel.relative_error(B)",  # the data to measure (None: the training data)
+        "LinearModel.relative_error(btf)",
+    },
     "linbtf.linalg.backends.select": {"get_backend(name)"},  # the backend looked up is the argument itself
-    "linbtf.scale.source": {"memory_budget(memory)"},     # the budget it parses (None: from the machine)
+    "linbtf.scale.source": {"memory_budget(memory)"},  # the budget it parses (None: from the machine)
     # The values that choose the smoother (none: sigma and lam given).
     "linbtf.render.angular": {"SmoothHemisphere.__init__(blocks)", "SmoothPairInterpolator.__init__(values)"},
 }
@@ -188,9 +233,17 @@ def positional_options(module) -> set[str]:
     for name, obj in vars(module).items():
         if _private(name) or getattr(obj, "__module__", None) != module.__name__ or name in RECORDS:
             continue
-        funcs = [(name, obj)] if inspect.isfunction(obj) else [
-            (f"{name}.{m}", f) for m, f in vars(obj).items()
-            if inspect.isfunction(f) and (not _private(m) or m == "__init__")] if inspect.isclass(obj) else []
+        funcs = (
+            [(name, obj)]
+            if inspect.isfunction(obj)
+            else [
+                (f"{name}.{m}", f)
+                for m, f in vars(obj).items()
+                if inspect.isfunction(f) and (not _private(m) or m == "__init__")
+            ]
+            if inspect.isclass(obj)
+            else []
+        )
         for qual, f in funcs:
             for p in inspect.signature(f).parameters.values():
                 if p.kind is p.POSITIONAL_OR_KEYWORD and p.default is not p.empty and p.name not in SIZE_OR_SELECTION:
@@ -207,13 +260,23 @@ def test_positional_option_scan_finds_a_planted_one():
 
 
 def test_api_modules_are_walked():
-    assert {"linbtf.basis", "linbtf.acquisition.multiplex.camera", "linbtf.scale.outofcore", "linbtf.render.scenes"} <= set(
-        API_MODULES)
+    assert {
+        "linbtf.basis",
+        "linbtf.acquisition.multiplex.camera",
+        "linbtf.scale.outofcore",
+        "linbtf.render.scenes",
+    } <= set(API_MODULES)
     assert not [m for m in API_MODULES if any(_private(p) for p in m.split("."))]
+
+
+#: API modules that import an optional package at module level (the one place that needs it).
+NEEDS_EXTRA = {"linbtf.linalg.backends.torch": "torch"}
 
 
 @pytest.mark.parametrize("name", API_MODULES)
 def test_public_options_are_keyword_only(name):
+    if name in NEEDS_EXTRA:
+        pytest.importorskip(NEEDS_EXTRA[name], reason=f"{name} imports {NEEDS_EXTRA[name]} (an optional extra)")
     found = positional_options(importlib.import_module(name)) - DATA_DEFAULTS.get(name, set())
     known = KNOWN_POSITIONAL_OPTIONS.get(name, set())
     assert found - known == set(), "options after the data and the size are keyword-only"
@@ -245,8 +308,12 @@ def base_class_raises(source: str, path: Path) -> set[str]:
     """Functions that raise the base ``LinbtfError`` itself, where a subclass would say what kind of refusal."""
     out = set()
     for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and \
-                isinstance(node.exc.func, ast.Name) and node.exc.func.id == "LinbtfError":
+        if (
+            isinstance(node, ast.Raise)
+            and isinstance(node.exc, ast.Call)
+            and isinstance(node.exc.func, ast.Name)
+            and node.exc.func.id == "LinbtfError"
+        ):
             out.add(_function_of(source, node.lineno))
     return out
 
@@ -257,7 +324,7 @@ BASE_CLASS_FILES: set[str] = set()
 
 
 def test_refusals_raise_a_subclass_of_linbtf_error():
-    assert base_class_raises("def f():\n    raise LinbtfError('x')\n", ROOT / "x.py") == {"f"}    # control
+    assert base_class_raises("def f():\n    raise LinbtfError('x')\n", ROOT / "x.py") == {"f"}  # control
     assert base_class_raises("def f():\n    raise ArgumentError('x')\n", ROOT / "x.py") == set()
     files = {f for f, _ in _scan(base_class_raises)}
     assert files - BASE_CLASS_FILES == set(), "raise a LinbtfError subclass (ArgumentError, FormatError, ...)"
@@ -265,6 +332,7 @@ def test_refusals_raise_a_subclass_of_linbtf_error():
 
 
 # -- layers: imports only downward (docs/architecture.md, docs/import_graph.py) -------------------------
+
 
 def _import_graph_module():
     import importlib.util

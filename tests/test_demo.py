@@ -101,8 +101,10 @@ def test_files_section(demo):
 PSM = Path(__file__).resolve().parents[2] / "shared" / "data" / "psm"
 
 
-@pytest.mark.skipif(not (PSM / "psmImages" / "lights.txt").is_file(),
-                    reason=f"the psm photographs are not at {PSM} (shared/data/psm beside the repository)")
+@pytest.mark.skipif(
+    not (PSM / "psmImages" / "lights.txt").is_file(),
+    reason=f"the psm photographs are not at {PSM} (shared/data/psm beside the repository)",
+)
 def test_files_section_psm(demo):
     from linbtf import io
 

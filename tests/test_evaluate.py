@@ -16,8 +16,7 @@ from linbtf.cli import main
 from linbtf.color import srgb_decode
 from linbtf.errors import ArgumentError
 from linbtf.sampling import Sampling, ring_directions
-from linbtf.workflows.evaluate import (choose_color_model, evaluate, knn_weights, parse_holdout, psnr8, ssim,
-                                       to_codes)
+from linbtf.workflows.evaluate import choose_color_model, evaluate, knn_weights, parse_holdout, psnr8, ssim, to_codes
 
 
 def one_view(lights) -> Sampling:
@@ -39,6 +38,7 @@ def rti_btf(rti_sampling):
 
 # -- metrics -----------------------------------------------------------------------------------------
 
+
 def test_psnr_identical_is_inf_and_ssim_is_one(rng):
     img = rng.uniform(0, 1, (16, 14, 3))
     assert psnr8(img, img) == math.inf
@@ -51,7 +51,7 @@ def test_psnr_of_a_constant_code_offset_is_the_formula():
     ref = np.full((5, 7, 3), srgb_decode(100 / 255))
     pred = np.full((5, 7, 3), srgb_decode(103 / 255))
     assert to_codes(ref).max() == 100 and to_codes(pred).min() == 103
-    assert psnr8(ref, pred) == pytest.approx(10 * np.log10(255 ** 2 / 9), abs=1e-9)
+    assert psnr8(ref, pred) == pytest.approx(10 * np.log10(255**2 / 9), abs=1e-9)
     # negative linear values are clipped to 0 (code 0), values above 1 to code 255
     assert to_codes(np.array([-0.5, 2.0])).tolist() == [0.0, 255.0]
 
@@ -67,17 +67,17 @@ def test_ssim_of_a_constant_image_against_it_scaled():
 
 def _ssim_brute(x, y):
     """The paper's formula on every 11 x 11 window inside the image, Gaussian-weighted statistics."""
-    g = np.exp(-((np.arange(11) - 5.0) ** 2) / (2 * 1.5 ** 2))
+    g = np.exp(-((np.arange(11) - 5.0) ** 2) / (2 * 1.5**2))
     w = np.outer(g, g) / np.outer(g, g).sum()
     c1, c2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
     vals = []
     for i in range(x.shape[0] - 10):
         for j in range(x.shape[1] - 10):
-            px, py = x[i:i + 11, j:j + 11], y[i:i + 11, j:j + 11]
+            px, py = x[i : i + 11, j : j + 11], y[i : i + 11, j : j + 11]
             mx, my = (w * px).sum(), (w * py).sum()
             vx, vy = (w * (px - mx) ** 2).sum(), (w * (py - my) ** 2).sum()
             cxy = (w * (px - mx) * (py - my)).sum()
-            vals.append((2 * mx * my + c1) * (2 * cxy + c2) / ((mx ** 2 + my ** 2 + c1) * (vx + vy + c2)))
+            vals.append((2 * mx * my + c1) * (2 * cxy + c2) / ((mx**2 + my**2 + c1) * (vx + vy + c2)))
     return float(np.mean(vals))
 
 
@@ -119,6 +119,7 @@ def test_knn_weights_by_hand():
 
 # -- splits ------------------------------------------------------------------------------------------
 
+
 def test_holdout_specs():
     assert parse_holdout("every:5", 12)[0].tolist() == [0, 5, 10]
     assert parse_holdout("rows:9,1,5", 12)[0].tolist() == [1, 5, 9]
@@ -153,6 +154,7 @@ def test_bad_method_and_colour_model_are_refused(rti_btf):
 
 # -- the model and the baselines ---------------------------------------------------------------------
 
+
 def test_full_rank_model_reproduces_training_lights_not_held_out(rti_btf):
     test = parse_holdout("every:4", rti_btf.n)[0]
     train = np.setdiff1d(np.arange(rti_btf.n), test)
@@ -167,8 +169,9 @@ def test_full_rank_model_reproduces_training_lights_not_held_out(rti_btf):
     got = render.texture(model, s.light[row], s.view[row])
     want = rti_btf.texture(row).astype(np.float64)
     assert np.linalg.norm(got - want) / np.linalg.norm(want) > 1e-3
-    ev = evaluate(rti_btf, holdout="every:4", ranks=(train.size,), color_models=("rgb",), baselines=(),
-                  fit_method="exact")
+    ev = evaluate(
+        rti_btf, holdout="every:4", ranks=(train.size,), color_models=("rgb",), baselines=(), fit_method="exact"
+    )
     assert min(ev.results[0].rel_error) > 1e-3
 
 
@@ -219,8 +222,7 @@ def test_per_channel_ranks_parse_label_and_order():
         with pytest.raises(ArgumentError):
             _ranks(bad)
     # deduplicated, ordered by the largest channel rank, a common rank before per-channel ones
-    assert normalize_ranks([(21, 1, 1), 9, 21, [9], (21, 1, 1), np.array([3, 1, 1])]) == [(3, 1, 1), 9, 21,
-                                                                                            (21, 1, 1)]
+    assert normalize_ranks([(21, 1, 1), 9, 21, [9], (21, 1, 1), np.array([3, 1, 1])]) == [(3, 1, 1), 9, 21, (21, 1, 1)]
     assert rank_label((21, 1, 1)) == "21/1/1" and rank_label(9) == "9"
     for bad in ([], [0], [(2, 0, 1)], ["x"]):
         with pytest.raises(ArgumentError):
@@ -238,8 +240,14 @@ def test_per_channel_ranks_truncate_and_count_bytes(rti_btf, monkeypatch):
         return real(self, k)
 
     monkeypatch.setattr(LinearModel, "truncate", spy)
-    ev = evaluate(rti_btf, holdout="every:4", ranks=(5, (5, 1, 1), (2, 1)), color_models=("ubo2014",),
-                  baselines=(), fit_method="exact")
+    ev = evaluate(
+        rti_btf,
+        holdout="every:4",
+        ranks=(5, (5, 1, 1), (2, 1)),
+        color_models=("ubo2014",),
+        baselines=(),
+        fit_method="exact",
+    )
     assert cut == [[5, 1, 1]]
     assert [r.name for r in ev.results] == ["model r=2/1 ubo2014", "model r=5 ubo2014", "model r=5/1/1 ubo2014"]
     assert "2 per-channel ranks for the 3 channels" in ev.result("model r=2/1 ubo2014").skipped
@@ -284,6 +292,7 @@ def test_knn_at_a_training_direction_is_that_image(rti_btf):
 
 
 # -- fit --color-model -------------------------------------------------------------------------------
+
 
 def rank1_rgb_btf():
     """Each RGB channel exactly rank 1 (its own light factor, affine in the projected light), so that
@@ -355,20 +364,53 @@ def test_compare_shows_the_fitted_channel_error(tmp_path, rti_btf):
 
 # -- the verb ----------------------------------------------------------------------------------------
 
+
 def test_cli_table_json_and_figure(tmp_path, rti_btf, capsys):
     f, png = tmp_path / "b.npz", tmp_path / "fig.png"
     linbtf.io.write(f, rti_btf)
     capsys.readouterr()
-    assert main(["evaluate", str(f), "--holdout", "every:4", "--rank", "3,5", "--color-model", "rgb,ubo2014",
-                 "-q"]) == 0
+    assert (
+        main(["evaluate", str(f), "--holdout", "every:4", "--rank", "3,5", "--color-model", "rgb,ubo2014", "-q"]) == 0
+    )
     lines = capsys.readouterr().out.strip().splitlines()
     names = [ln.split("  ")[0].strip() for ln in lines[2:]]
-    assert names == ["model r=3 rgb", "model r=5 rgb", "model r=3 ubo2014", "model r=5 ubo2014", "ptm", "hsh2",
-                     "hsh3", "nearest", "knn"]
+    assert names == [
+        "model r=3 rgb",
+        "model r=5 rgb",
+        "model r=3 ubo2014",
+        "model r=5 ubo2014",
+        "ptm",
+        "hsh2",
+        "hsh3",
+        "nearest",
+        "knn",
+    ]
     assert f"7 of {rti_btf.n} directions held out" in lines[0]
-    assert main(["evaluate", str(f), "--holdout", "random:0.3", "--seed", "2", "--rank", "4",
-                 "--color-model", "rgb", "--baselines", "hsh3,knn", "--method", "nearest", "--json", "-o",
-                 str(png), "-q"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                str(f),
+                "--holdout",
+                "random:0.3",
+                "--seed",
+                "2",
+                "--rank",
+                "4",
+                "--color-model",
+                "rgb",
+                "--baselines",
+                "hsh3,knn",
+                "--method",
+                "nearest",
+                "--json",
+                "-o",
+                str(png),
+                "-q",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["render_method"] == "nearest" and out["figure"] == str(png) and png.stat().st_size > 1000
     assert [m["name"] for m in out["methods"]] == ["model r=4 rgb", "hsh3", "knn"]
@@ -393,8 +435,13 @@ def test_method_passes_through_to_render(rti_btf, monkeypatch):
 
     def spy(source, light, view, **kw):
         seen.append(kw.get("method", "<default>"))
-        return real(source, light, view, rank=kw.get("rank"),
-                    **({} if kw.get("method") in (None, "later") else {"method": kw["method"]}))
+        return real(
+            source,
+            light,
+            view,
+            rank=kw.get("rank"),
+            **({} if kw.get("method") in (None, "later") else {"method": kw["method"]}),
+        )
 
     monkeypatch.setattr(render, "texture", spy)
     evaluate(rti_btf, holdout="rows:3", ranks=(2,), color_models=("rgb",), baselines=())
@@ -409,6 +456,7 @@ def test_method_passes_through_to_render(rti_btf, monkeypatch):
 
 
 # -- real photographs --------------------------------------------------------------------------------
+
 
 def test_rti_lion_every_fifth_light():
     from linbtf.io.photographs import import_photographs
@@ -435,11 +483,16 @@ def test_fit_colour_model_out_of_core(tmp_path, capsys):
     linbtf.io.write(f, btf)
     assert main(["convert", str(f), str(z)]) == 0
     capsys.readouterr()
-    assert main(["fit", str(z), "--rank", "1", "--color-model", "rgb", "--checkpoint", str(tmp_path / "ck"),
-                 "--json", "-q"]) == 0
+    assert (
+        main(
+            ["fit", str(z), "--rank", "1", "--color-model", "rgb", "--checkpoint", str(tmp_path / "ck"), "--json", "-q"]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["out_of_core"] and out["color_model"] == "rgb" and set(out["relative_error"]) == {"R", "G", "B"}
-    assert main(["fit", str(z), "--rank", "1", "--color-model", "auto", "--checkpoint", str(tmp_path / "ck2"),
-                 "-q"]) == 2
+    assert (
+        main(["fit", str(z), "--rank", "1", "--color-model", "auto", "--checkpoint", str(tmp_path / "ck2"), "-q"]) == 2
+    )
     assert "in memory" in capsys.readouterr().err
     assert main(["fit", str(f), "--rank", "1", "--color-model", "auto", "--channel", "R", "-q"]) == 2

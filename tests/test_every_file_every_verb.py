@@ -109,11 +109,22 @@ def test_sparse_and_multiplex(files, kind):
     plan = d / f"plan-{kind}.json"
     code, _, err = _run("sparse", "plan", "--basis", basis, "--budget", "3", "-o", plan, "-q")
     assert code == 0, err
-    code, _, err = _run("sparse", "reconstruct", "--plan", plan, "--basis", basis, "--measured", f, "--method",
-                        "naive", "-o", d / f"rec-{kind}.npz")
+    code, _, err = _run(
+        "sparse",
+        "reconstruct",
+        "--plan",
+        plan,
+        "--basis",
+        basis,
+        "--measured",
+        f,
+        "--method",
+        "naive",
+        "-o",
+        d / f"rec-{kind}.npz",
+    )
     assert code == 0, err
-    code, out, err = _run("multiplex", "simulate", f, "-o", d / f"cap-{kind}.npz", "--scale", "0.2", "-q",
-                         "--json")
+    code, out, err = _run("multiplex", "simulate", f, "-o", d / f"cap-{kind}.npz", "--scale", "0.2", "-q", "--json")
     assert code == 0, err
     assert json.loads(out)["lights"] == (6 if kind == "photos" else 198)
 

@@ -69,8 +69,10 @@ def test_six_exports_at_different_lights_share_the_capture_exposure(capture, tmp
         assert np.abs(codes - np.rint(255 * srgb_encode(np.maximum(tex, 0) * want))).max() <= 1
     assert len(set(seen)) == 1 and seen[0] == pytest.approx(want, rel=1e-12)
     # Negative control: each image's own percentile (the old rule) would differ from light to light.
-    own = {round(reference_exposure(texture(model, model.sampling.light[r], model.sampling.view[r])), 6)
-           for r in (0, 5, 17)}
+    own = {
+        round(reference_exposure(texture(model, model.sampling.light[r], model.sampling.view[r])), 6)
+        for r in (0, 5, 17)
+    }
     assert len(own) > 1
 
 

@@ -14,8 +14,9 @@ def small_store(small_sampling, tmp_path_factory):
     rng = np.random.default_rng(0)
     n, m = small_sampling.n, 20 * 30
     data = np.exp(0.1 * rng.standard_normal((3, n, m))).astype(np.float32)
-    btf = linbtf.Btf(data, sampling=small_sampling, shape=(20, 30), channels=("R", "G", "B"), color_model="rgb",
-                     name="s")
+    btf = linbtf.Btf(
+        data, sampling=small_sampling, shape=(20, 30), channels=("R", "G", "B"), color_model="rgb", name="s"
+    )
     folder = tmp_path_factory.mktemp("entry")
     return btf, store.write_store(folder / "s.zarr", btf), linbtf.io.write(folder / "s.npz", btf)
 
@@ -31,7 +32,7 @@ def test_the_plan_follows_the_budget(small_store):
 
 def test_a_plain_file_cannot_be_forced_out_of_core(small_store):
     _, _, npz = small_store
-    assert not plan_fit(npz, memory="1K").out_of_core    # its size is unknown before the read: read whole
+    assert not plan_fit(npz, memory="1K").out_of_core  # its size is unknown before the read: read whole
     with pytest.raises(ArgumentError, match="Zarr store or a .btf"):
         plan_fit(npz, out_of_core=True)
 
@@ -62,8 +63,10 @@ def test_cli_several_ranks_one_fit_each_truncation_written(small_store, tmp_path
 
     btf, path, _ = small_store
     out = tmp_path / "m.npz"
-    assert main(["fit", str(path), "--rank", "8,3", "--memory", "1G", "--method", "gram", "-o", str(out),
-                 "--json", "-q"]) == 0
+    assert (
+        main(["fit", str(path), "--rank", "8,3", "--memory", "1G", "--method", "gram", "-o", str(out), "--json", "-q"])
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["rank"] == 8 and set(summary["truncations"]) == {"3", "8"}
     m3 = linbtf.io.read(tmp_path / "m-r3.npz")
@@ -73,6 +76,6 @@ def test_cli_several_ranks_one_fit_each_truncation_written(small_store, tmp_path
     measured = m3.relative_error(btf)
     for ch, e in summary["truncations"]["3"]["relative_error"].items():
         assert e == pytest.approx(measured[ch], rel=1e-3)
-    with pytest.raises(SystemExit) as exc:        # argparse's refusal: a one-line error, exit status 2
+    with pytest.raises(SystemExit) as exc:  # argparse's refusal: a one-line error, exit status 2
         main(["fit", str(path), "--rank", "8,0"])
     assert exc.value.code == 2

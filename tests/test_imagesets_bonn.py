@@ -72,8 +72,9 @@ def test_per_view_folders_whose_files_name_the_light(tmp_path):
     btf = read_image_set(root)
     np.testing.assert_allclose(btf.data, _expected(codes, srgb_decode), rtol=1e-6)
     # Negative controls: a file whose name states another view than its folder; names that are no angles.
-    (root / "UBO2003/MANYFILES/tv000_pv000/00001 tl000 pl000 tv030 pv030.png").write_bytes(_png(codes[LIGHTS[0],
-                                                                                                       VIEWS[0]]))
+    (root / "UBO2003/MANYFILES/tv000_pv000/00001 tl000 pl000 tv030 pv030.png").write_bytes(
+        _png(codes[LIGHTS[0], VIEWS[0]])
+    )
     with pytest.raises(FormatError, match=r"names view tv030 pv030 inside the folder of view 'tv000_pv000'"):
         read_image_set(root)
     with zipfile.ZipFile(tmp_path / "junk.zip", "w") as z:
@@ -82,8 +83,10 @@ def test_per_view_folders_whose_files_name_the_light(tmp_path):
         linbtf.io.read(tmp_path / "junk.zip")
 
 
-@pytest.mark.parametrize("encoding, decode", [
-    (None, srgb_decode), ("srgb", srgb_decode), ("gamma2.2", lambda x: x ** 2.2), ("linear", lambda x: x)])
+@pytest.mark.parametrize(
+    "encoding, decode",
+    [(None, srgb_decode), ("srgb", srgb_decode), ("gamma2.2", lambda x: x**2.2), ("linear", lambda x: x)],
+)
 def test_convert_encoding(tmp_path, encoding, decode, capsys):
     codes = _codes()
     z = _zip(tmp_path / "ubo.zip", codes)
@@ -123,9 +126,21 @@ def test_encoding_is_refused_where_no_image_set_is_read(tmp_path, capsys, small_
     assert json.loads(capsys.readouterr().out)["encoding"] == "srgb-8bit"
 
 
-VERBS_READING_IMAGE_SETS = [("info",), ("convert",), ("fit",), ("export",), ("compare",), ("view",), ("render",),
-                            ("sparse", "reconstruct"), ("basis", "train"), ("basis", "project"), ("classify",),
-                            ("search",), ("multiplex", "simulate")]
+VERBS_READING_IMAGE_SETS = [
+    ("info",),
+    ("convert",),
+    ("fit",),
+    ("export",),
+    ("compare",),
+    ("view",),
+    ("render",),
+    ("sparse", "reconstruct"),
+    ("basis", "train"),
+    ("basis", "project"),
+    ("classify",),
+    ("search",),
+    ("multiplex", "simulate"),
+]
 
 
 def _subparser(parser, path):
@@ -156,5 +171,6 @@ def test_import_encoding(tmp_path):
     got = linbtf.io.read(tmp_path / "g.npz")
     np.testing.assert_allclose(got.data[:, 1], ((codes[1].reshape(-1, 3) / 255.0) ** 2.2).T, rtol=1e-6)
     assert main(["import", str(folder), "-o", str(tmp_path / "a.npz"), "-q"]) == 0
-    np.testing.assert_allclose(linbtf.io.read(tmp_path / "a.npz").data[:, 1],
-                               srgb_decode(codes[1].reshape(-1, 3) / 255.0).T, rtol=1e-6)
+    np.testing.assert_allclose(
+        linbtf.io.read(tmp_path / "a.npz").data[:, 1], srgb_decode(codes[1].reshape(-1, 3) / 255.0).T, rtol=1e-6
+    )

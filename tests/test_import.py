@@ -15,9 +15,10 @@ from linbtf.io.photographs import import_photographs
 cv2 = pytest.importorskip("cv2")
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-needs_data = pytest.mark.skipif(not (DATA / "rti-lion" / "dirs.lp").is_file() or
-                                not (DATA / "psm" / "psmImages" / "lights.txt").is_file(),
-                                reason=f"real photographs not found under {DATA} (shared/ beside the repository)")
+needs_data = pytest.mark.skipif(
+    not (DATA / "rti-lion" / "dirs.lp").is_file() or not (DATA / "psm" / "psmImages" / "lights.txt").is_file(),
+    reason=f"real photographs not found under {DATA} (shared/ beside the repository)",
+)
 LIGHTS = np.array([[0.3, 0.1, 0.9], [-0.2, 0.4, 0.8], [0.0, -0.5, 0.7], [0.5, 0.5, 0.6]])
 H, W = 5, 7
 
@@ -69,8 +70,9 @@ def test_photometric_stereo_16bit_intensities_mask(tmp_path):
     assert not np.allclose(np.round(expect * 255) / 255, expect, rtol=1e-6)
     # --srgb decodes the same codes with the sRGB curve.
     s = import_photographs(folder, encoding="srgb", intensities=None)
-    np.testing.assert_allclose(s.data[:, 0], (srgb_decode(codes[0].reshape(-1, 3)[pixels] / 65535.0)
-                                              / ints[0]).T, rtol=1e-5)
+    np.testing.assert_allclose(
+        s.data[:, 0], (srgb_decode(codes[0].reshape(-1, 3)[pixels] / 65535.0) / ints[0]).T, rtol=1e-5
+    )
 
 
 def test_rti_lp_with_names_and_a_dome_path(tmp_path):
@@ -157,7 +159,7 @@ def _btf_cosine_flag(path) -> int:
     strings, ppmm (f32), RGB scale (3 f32), then the flag (u32); independent of linbtf's parser."""
     raw = Path(path).read_bytes()
     assert raw[:10] == b"!DFMF08FCR" and int.from_bytes(raw[14:18], "little") >= 2  # meta version has the flag
-    return int.from_bytes(raw[10 + 4 + 4 + 240 + 4 + 12:][:4], "little")
+    return int.from_bytes(raw[10 + 4 + 4 + 240 + 4 + 12 :][:4], "little")
 
 
 def test_cosine_flag_round_trip_import_btf_fit_info(tmp_path, capsys):
@@ -183,10 +185,18 @@ def test_cosine_flag_round_trip_import_btf_fit_info(tmp_path, capsys):
     stack.mkdir()
     for i, c in enumerate(_codes16(3)):
         _write16(stack / f"i{i}.png", c)
-    (stack / "sampling.json").write_text(json.dumps({
-        "images": [f"i{i}.png" for i in range(len(LIGHTS))], "light": _unit(LIGHTS).tolist(),
-        "view": [[0.0, 0.0, 1.0]] * len(LIGHTS), "grid": [len(LIGHTS), 1], "encoding": "linear",
-        "cosine_in_data": False}))
+    (stack / "sampling.json").write_text(
+        json.dumps(
+            {
+                "images": [f"i{i}.png" for i in range(len(LIGHTS))],
+                "light": _unit(LIGHTS).tolist(),
+                "view": [[0.0, 0.0, 1.0]] * len(LIGHTS),
+                "grid": [len(LIGHTS), 1],
+                "encoding": "linear",
+                "cosine_in_data": False,
+            }
+        )
+    )
     assert main(["convert", str(stack), str(tmp_path / "abrdf.btf"), "--dtype", "single", "-q"]) == 0
     assert _btf_cosine_flag(tmp_path / "abrdf.btf") == 0
     assert linbtf.io.read(tmp_path / "abrdf.btf").meta["cosine_in_data"] is False

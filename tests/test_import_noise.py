@@ -58,8 +58,11 @@ def _unit(v):
 
 def test_a_light_just_below_the_horizon_is_clamped_with_a_counted_warning(tmp_path):
     folder, codes = _lp_folder(tmp_path)
-    with pytest.warns(InputRepairWarning, match=r"dirs\.lp: 1 of 3 light directions within 1 degree below the "
-                      r"horizon clamped to it \(z = 0\), first at line 4"):
+    with pytest.warns(
+        InputRepairWarning,
+        match=r"dirs\.lp: 1 of 3 light directions within 1 degree below the "
+        r"horizon clamped to it \(z = 0\), first at line 4",
+    ):
         btf = import_photographs(folder)
     expect = _unit(LIGHTS)
     expect[2] = _horizon(LIGHTS[2])
@@ -97,11 +100,13 @@ def test_far_below_the_horizon_is_an_error_naming_file_and_line(tmp_path):
 
 def test_a_count_line_one_short_reads_the_lines_whose_images_exist(tmp_path):
     # As the refused capture: the first line says 3, four lines follow, the fourth names no image.
-    folder, codes = _lp_folder(tmp_path, lights=OK_LIGHTS, count=3,
-                               extra=["img3.png 0.1 0.1 0.9"])
-    with pytest.warns(InputRepairWarning, match=r"dirs\.lp: the first line says 3 light directions but 4 lines "
-                      r"follow: read the 3 lines whose files exist; skipped 1 naming no file, first line 5 "
-                      r"'img3.png'"):
+    folder, codes = _lp_folder(tmp_path, lights=OK_LIGHTS, count=3, extra=["img3.png 0.1 0.1 0.9"])
+    with pytest.warns(
+        InputRepairWarning,
+        match=r"dirs\.lp: the first line says 3 light directions but 4 lines "
+        r"follow: read the 3 lines whose files exist; skipped 1 naming no file, first line 5 "
+        r"'img3.png'",
+    ):
         btf = import_photographs(folder)
     assert btf.n == 3
     np.testing.assert_allclose(btf.data[:, 1], srgb_decode(codes[1].reshape(-1, 3) / 255.0).T, rtol=1e-6)
@@ -150,8 +155,10 @@ def test_photometric_stereo_layout_has_the_same_tolerance(tmp_path):
         btf = import_photographs(folder)
     np.testing.assert_allclose(btf.sampling.light[2], _horizon(LIGHTS[2]), atol=1e-15)
     (folder / "filenames.txt").write_text("000.png\n001.png\nmissing.png\n")
-    with pytest.warns(InputRepairWarning), \
-            pytest.raises(FormatError, match=r"filenames\.txt: line 3: 'missing.png' names no file"):
+    with (
+        pytest.warns(InputRepairWarning),
+        pytest.raises(FormatError, match=r"filenames\.txt: line 3: 'missing.png' names no file"),
+    ):
         import_photographs(folder)
 
 
@@ -162,8 +169,7 @@ def _psm(tmp_path, lights, list_lines):
     for i, c in enumerate(codes):
         _write(root / "psmImages" / "obj" / f"obj.{i}.png", c)
     _write(root / "psmImages" / "obj" / "obj.mask.png", np.full((H, W, 3), 255, np.uint8))
-    (root / "psmImages" / "lights.txt").write_text(
-        f"{len(lights)}\n" + "".join(f"{x} {y} {z}\n" for x, y, z in lights))
+    (root / "psmImages" / "lights.txt").write_text(f"{len(lights)}\n" + "".join(f"{x} {y} {z}\n" for x, y, z in lights))
     (root / "psmImages" / "obj.txt").write_text("\n".join(list_lines) + "\n")
     return root, codes
 
@@ -176,10 +182,14 @@ def test_psm_layout_has_the_same_tolerance(tmp_path):
     np.testing.assert_allclose(btf.sampling.light[2], _horizon(LIGHTS[2]), atol=1e-15)
     # A count line that disagrees: the images that exist are read, each with its own light.
     ok = OK_LIGHTS
-    root2, codes = _psm(tmp_path / "b", ok, ["5", images[0], "psmImages/obj/gone.png", images[2],
-                                             "psmImages/obj/obj.mask.png"])
-    with pytest.warns(InputRepairWarning, match=r"obj\.txt: count says 5 images but 3 image lines follow .* read "
-                      r"the 2 whose files exist; skipped line 3 'psmImages/obj/gone.png'"):
+    root2, codes = _psm(
+        tmp_path / "b", ok, ["5", images[0], "psmImages/obj/gone.png", images[2], "psmImages/obj/obj.mask.png"]
+    )
+    with pytest.warns(
+        InputRepairWarning,
+        match=r"obj\.txt: count says 5 images but 3 image lines follow .* read "
+        r"the 2 whose files exist; skipped line 3 'psmImages/obj/gone.png'",
+    ):
         btf = load_psm(root2, "obj")
     np.testing.assert_allclose(btf.sampling.light, _unit(ok[[0, 2]]), atol=1e-15)
     np.testing.assert_allclose(btf.data[:, 1], srgb_decode(codes[2].reshape(-1, 3) / 255.0).T, rtol=1e-6)
@@ -187,8 +197,9 @@ def test_psm_layout_has_the_same_tolerance(tmp_path):
         same = import_photographs(root2, object="obj")
     assert np.array_equal(same.data, btf.data)
     # The count agrees: the missing image is an error naming the list's line.
-    (root2 / "psmImages" / "obj.txt").write_text("\n".join(["3", images[0], "psmImages/obj/gone.png", images[2],
-                                                            "psmImages/obj/obj.mask.png"]))
+    (root2 / "psmImages" / "obj.txt").write_text(
+        "\n".join(["3", images[0], "psmImages/obj/gone.png", images[2], "psmImages/obj/obj.mask.png"])
+    )
     with pytest.raises(FormatError, match=r"obj\.txt: line 3: 'psmImages/obj/gone.png' names no file"):
         load_psm(root2, "obj")
     # A light far below the horizon stays an error naming lights.txt and its line.

@@ -54,7 +54,7 @@ def test_write_formats_and_refusals(tmp_path, wood_small):
     assert set(io.open_btf(p).ranks.values()) == {2}
     with pytest.raises(RankError, match="rank 999 outside"):
         io.write(tmp_path / "r.btf", wood_small, rank=999)
-    with pytest.raises(RankError, match="rank True outside"):        # a bool is not a rank
+    with pytest.raises(RankError, match="rank True outside"):  # a bool is not a rank
         io.write(tmp_path / "r.btf", wood_small, rank=True)
     with pytest.raises(RankError, match=r"to rank 7 \(choose 1\.\.6\)"):
         io.write(tmp_path / "r.btf", linbtf.fit(wood_small, 6), rank=7)

@@ -218,9 +218,13 @@ def test_capture_seeds_are_valid(workdir, capture_seeds):
 
 
 def _fuzz(n: int, deadline):
-    return settings(max_examples=n, deadline=deadline, database=None, derandomize=False,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
-                                           HealthCheck.data_too_large])
+    return settings(
+        max_examples=n,
+        deadline=deadline,
+        database=None,
+        derandomize=False,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture, HealthCheck.data_too_large],
+    )
 
 
 def _ubo_test(n, deadline):
@@ -287,13 +291,17 @@ test_fuzz_images_long = pytest.mark.fuzz(_image_test(2_000, 5000))
 
 # -- the RTI community's files: .ptm (PTM 1.2 RGB / LRGB), .rti (HSH), Relight's info.json ---------
 
+
 def _rti_seeds() -> list[bytes]:
     from linbtf.io.rti import encode_hsh, encode_ptm
 
     rng = np.random.default_rng(2)
-    return [encode_ptm(rng.normal(size=(3, 4, 3, 6)) * 40),
-            encode_ptm(rng.normal(size=(2, 3, 1, 6)) * 40, color=rng.uniform(0, 255, (2, 3, 3))),
-            encode_hsh(rng.normal(size=(3, 2, 3, 9))), encode_hsh(rng.normal(size=(2, 2, 3, 4)))]
+    return [
+        encode_ptm(rng.normal(size=(3, 4, 3, 6)) * 40),
+        encode_ptm(rng.normal(size=(2, 3, 1, 6)) * 40, color=rng.uniform(0, 255, (2, 3, 3))),
+        encode_hsh(rng.normal(size=(3, 2, 3, 9))),
+        encode_hsh(rng.normal(size=(2, 2, 3, 4))),
+    ]
 
 
 def _exercise_rti(path: str) -> None:
@@ -335,8 +343,7 @@ def _relight_test(n, deadline):
             for f in relight_seed.iterdir():
                 if f.name != "info.json":
                     (Path(d) / f.name).write_bytes(f.read_bytes())
-            _run_case(lambda p: io.read(os.path.dirname(p), max_bytes=MAX_BYTES), os.path.join(d, "info.json"),
-                      raw)
+            _run_case(lambda p: io.read(os.path.dirname(p), max_bytes=MAX_BYTES), os.path.join(d, "info.json"), raw)
 
     return run
 

@@ -47,10 +47,8 @@ def _check(btf, codes):
             r = li + 3 * v
             ref = srgb_decode(codes[(tl, pl, tv, pv)] / 255.0)
             np.testing.assert_allclose(btf.texture(r), ref, rtol=2 * F32, atol=F32)
-            np.testing.assert_allclose(btf.sampling.light[r], spherical_to_cartesian(*np.deg2rad([tl, pl])),
-                                       atol=1e-12)
-            np.testing.assert_allclose(btf.sampling.view[r], spherical_to_cartesian(*np.deg2rad([tv, pv])),
-                                       atol=1e-12)
+            np.testing.assert_allclose(btf.sampling.light[r], spherical_to_cartesian(*np.deg2rad([tl, pl])), atol=1e-12)
+            np.testing.assert_allclose(btf.sampling.view[r], spherical_to_cartesian(*np.deg2rad([tv, pv])), atol=1e-12)
     assert btf.meta["encoding"] == "srgb-8bit"
     assert btf.meta["saturated_count"] == 1 and btf.meta["saturated"][2, 2 + W * 1]
 
@@ -142,8 +140,9 @@ def test_exr_and_hdr_unclamped(tmp_path):
             for tl, pl in LIGHTS:
                 name = folder / f"tl{tl:03} pl{pl:03} tv{tv:03} pv{pv:03}.{fmt}"
                 if fmt == "exr":
-                    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                                      {"RGB": ims[i]}) as f:
+                    with OpenEXR.File(
+                        {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": ims[i]}
+                    ) as f:
                         f.write(str(name))
                 else:
                     assert cv2.imwrite(str(name), ims[i][:, :, ::-1])
@@ -156,7 +155,7 @@ def test_exr_and_hdr_unclamped(tmp_path):
             else:
                 # Radiance RGBE: 8-bit mantissas under one shared exponent per pixel, so the error is
                 # below 2^-7 of the pixel's largest channel.
-                bound = ims[r].max(axis=2, keepdims=True) * 2.0 ** -7
+                bound = ims[r].max(axis=2, keepdims=True) * 2.0**-7
                 assert np.all(np.abs(b.texture(r) - ims[r]) <= bound)
         assert b.data.max() > 100
 
@@ -190,8 +189,12 @@ def test_decompression_bomb_refused():
         return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
 
     # A 100-byte PNG whose header claims 30,000 x 30,000 pixels: refused before any allocation.
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
+    png = (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b""))
+        + chunk(b"IEND", b"")
+    )
     with pytest.raises(FormatError, match="bomb.png: implausibly large image"):
         read_image("bomb.png", data=png)
 
@@ -199,6 +202,7 @@ def test_decompression_bomb_refused():
 def test_non_finite_pixels_are_a_non_finite_error(tmp_path):
     """An HDR image whose pixels hold NaN or Inf is refused as NonFiniteError (values, not the format); the same
     image with finite pixels reads back (negative control)."""
+    pytest.importorskip("OpenEXR", reason="the optional extra 'hdr' (pip install 'linbtf[hdr]')")
     from linbtf.errors import FormatError, NonFiniteError
     from linbtf.io.images import read_image
     from linbtf.workflows.export import write_exr

@@ -111,7 +111,7 @@ def test_non_finite_values_are_a_non_finite_error(tmp_path, wood_small):
     with pytest.raises(NonFiniteError, match=r"bad\.npz.*channel 'B', row 3, column 4") as info:
         io.read(tmp_path / "bad.npz")
     assert not isinstance(info.value, FormatError)
-    arrays["data"][2, 3, 4] = wood_small.data[2, 3, 4]      # negative control: the same archive, finite
+    arrays["data"][2, 3, 4] = wood_small.data[2, 3, 4]  # negative control: the same archive, finite
     np.savez(tmp_path / "good.npz", **arrays)
     np.testing.assert_array_equal(io.read(tmp_path / "good.npz").data, wood_small.data)
 

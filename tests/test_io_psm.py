@@ -13,8 +13,10 @@ from linbtf.color import srgb_decode
 from linbtf.io.images import read_image
 
 PSM = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "psm"
-needs_psm = pytest.mark.skipif(not (PSM / "psmImages" / "lights.txt").is_file(),
-                               reason=f"psm data not found at {PSM} (shared/ beside the repository)")
+needs_psm = pytest.mark.skipif(
+    not (PSM / "psmImages" / "lights.txt").is_file(),
+    reason=f"psm data not found at {PSM} (shared/ beside the repository)",
+)
 F32 = np.finfo(np.float32).eps
 
 
@@ -22,7 +24,7 @@ def test_srgb_decode_inverts_encode():
     v = np.linspace(0, 1, 1001)
     np.testing.assert_allclose(color.srgb_encode(srgb_decode(v)), v, atol=1e-12)
     # Negative control: a plain 2.2 gamma is not the sRGB curve.
-    assert np.abs(srgb_decode(v) - v ** 2.2).max() > 1e-3
+    assert np.abs(srgb_decode(v) - v**2.2).max() > 1e-3
 
 
 @needs_psm
@@ -61,8 +63,7 @@ def test_cat_masked_against_raw_pixels():
 def test_chrome_saturation_flags_and_full_image():
     full = load_psm(PSM, "chrome", masked=False)
     assert full.shape == (340, 512) and full.m == 340 * 512
-    codes = np.stack([np.asarray(Image.open(PSM / "psmImages" / "chrome" / f"chrome.{i}.tga"))
-                      for i in range(12)])
+    codes = np.stack([np.asarray(Image.open(PSM / "psmImages" / "chrome" / f"chrome.{i}.tga")) for i in range(12)])
     sat = (codes == 255).any(axis=3).reshape(12, -1)
     np.testing.assert_array_equal(full.meta["saturated"], sat)
     assert full.meta["saturated_count"] == int(sat.sum()) > 100  # the mirror's highlights clip
@@ -110,8 +111,10 @@ def test_bad_layouts_are_named(tmp_path):
     good = lights.read_text()
     lights.write_text("\n".join(good.splitlines()[:-1]))
     # A count line that disagrees is read by its lines (announced); then the image list has one light too few.
-    with pytest.warns(InputRepairWarning, match="lights.txt: the first line says 12 lights but 11 lines follow"), \
-            pytest.raises(FormatError, match=r"cat\.txt: 12 images but .*lights\.txt lists 11 lights"):
+    with (
+        pytest.warns(InputRepairWarning, match="lights.txt: the first line says 12 lights but 11 lines follow"),
+        pytest.raises(FormatError, match=r"cat\.txt: 12 images but .*lights\.txt lists 11 lights"),
+    ):
         load_psm(root, "cat")
     lights.write_text(good)
     (root / "psmImages" / "cat.txt").write_text("12\npsmImages/cat/cat.0.tga\n")

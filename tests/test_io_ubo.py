@@ -42,6 +42,7 @@ def _expected_sampling():
 
 # -- reading hand-built files -----------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("scalar", [2, 4, 8])
 def test_dfmf_hand_built(tmp_path, rng, scalar):
     chans = [_factors(rng, k) for k in (2, 3, 1)]
@@ -119,6 +120,7 @@ def test_older_fmf_headers(tmp_path, rng, sig):
 
 # -- colour models -------------------------------------------------------------------------------
 
+
 def _encode(rgb, model_id, T=None, mean=None):
     """Independent encoders (the inverses of section 7's decoders), on (3, N) linear RGB."""
     eps = color.EPS
@@ -154,8 +156,20 @@ def test_every_color_model_decodes_to_rgb(tmp_path, rng, model_id):
     c = _encode(rgb, model_id, T, mean).reshape(3, R, Q)
     # Exact factors: U = identity (R x R), SxV = the channel matrix transposed, in double precision.
     chans = [(np.eye(R), c[i].T, np.ones(R)) for i in range(3)]
-    p = _write(tmp_path, ub.dfmf(chans, LIGHTS, VIEWS, W, H, color_model=model_id, mean=mean.astype(np.float32),
-                                 matrix=T.astype(np.float32), scalar=8))
+    p = _write(
+        tmp_path,
+        ub.dfmf(
+            chans,
+            LIGHTS,
+            VIEWS,
+            W,
+            H,
+            color_model=model_id,
+            mean=mean.astype(np.float32),
+            matrix=T.astype(np.float32),
+            scalar=8,
+        ),
+    )
     f = io.open_btf(p)
     out = f.to_btf(color="rgb").data.reshape(3, -1)
     # PCA uses the header's float32 matrix and mean; the rest are exact up to float32 output.
@@ -177,13 +191,18 @@ def test_unknown_color_model(tmp_path, rng):
 
 # -- writing -------------------------------------------------------------------------------------
 
+
 def _small_model():
-    s = Sampling.tensor(spherical_to_cartesian([0.0, 0.5, 1.0], [0.0, 0.25, -2.0]),
-                        spherical_to_cartesian([0.0, 0.75], [0.0, 1.5]), name="t")
+    s = Sampling.tensor(
+        spherical_to_cartesian([0.0, 0.5, 1.0], [0.0, 0.25, -2.0]),
+        spherical_to_cartesian([0.0, 0.75], [0.0, 1.5]),
+        name="t",
+    )
     U = np.arange(R * 2, dtype=np.float32).reshape(R, 2) / 8
     V = np.arange(Q * 2, dtype=np.float32).reshape(Q, 2) / 16
-    chans = {ch: linbtf.model.ChannelModel(U + i, np.array([2.0, 0.5]), V - i)
-             for i, ch in enumerate(("logY", "U/Y", "V/Y"))}
+    chans = {
+        ch: linbtf.model.ChannelModel(U + i, np.array([2.0, 0.5]), V - i) for i, ch in enumerate(("logY", "U/Y", "V/Y"))
+    }
     return linbtf.LinearModel(chans, s, (H, W), color_model="ubo2014", name="t")
 
 
@@ -199,15 +218,29 @@ def test_writer_bytes_match_the_spec(tmp_path, dtype, scalar, cosine):
     from xml.sax.saxutils import quoteattr
 
     # linbtf's own fields (the XML field is free text in the format): sampling name and metadata travel too.
-    xml = (f'<linbtf version="{linbtf.__version__}" name="t" color_model="ubo2014" '
-           f'channels="logY,U/Y,V/Y" sampling={quoteattr(m.sampling.name)} '
-           f'meta={quoteattr(json.dumps(m.meta))}/>').encode()
+    xml = (
+        f'<linbtf version="{linbtf.__version__}" name="t" color_model="ubo2014" '
+        f'channels="logY,U/Y,V/Y" sampling={quoteattr(m.sampling.name)} '
+        f"meta={quoteattr(json.dumps(m.meta))}/>"
+    ).encode()
     chans = [(cm.U, cm.V * cm.S, cm.S) for cm in m.channels.values()]
     M = np.array([[1, 0, 1.13983], [1, -0.39465, -0.5806], [1, 2.03211, 0]])
-    expected = ub.dfmf(chans, LIGHTS, VIEWS, W, H, color_model=11, matrix=M, names=("logY", "U/Y", "V/Y"),
-                       scalar=scalar, xml=xml, cosine=int(cosine is None)).replace(b"hand-built".ljust(80, b"\0") + b"sensor".ljust(80, b"\0")
-                                                       + b"led".ljust(80, b"\0") + struct.pack("<f", 10.0),
-                                                       bytes(240) + struct.pack("<f", 0.0))
+    expected = ub.dfmf(
+        chans,
+        LIGHTS,
+        VIEWS,
+        W,
+        H,
+        color_model=11,
+        matrix=M,
+        names=("logY", "U/Y", "V/Y"),
+        scalar=scalar,
+        xml=xml,
+        cosine=int(cosine is None),
+    ).replace(
+        b"hand-built".ljust(80, b"\0") + b"sensor".ljust(80, b"\0") + b"led".ljust(80, b"\0") + struct.pack("<f", 10.0),
+        bytes(240) + struct.pack("<f", 0.0),
+    )
     assert p.read_bytes() == expected
 
 
@@ -241,8 +274,9 @@ def test_partial_and_custom_models(tmp_path, wood_small):
     assert b.channels == ("logY",) and b.color_model == "custom"
     with pytest.raises(LinbtfError, match="cannot be decoded to RGB"):
         io.open_btf(p).texture(0, color="rgb")
-    custom = linbtf.Btf(wood_small.data, wood_small.sampling, wood_small.shape, channels=("a", "b", "c"),
-                        color_model="custom")
+    custom = linbtf.Btf(
+        wood_small.data, wood_small.sampling, wood_small.shape, channels=("a", "b", "c"), color_model="custom"
+    )
     p = io.write(tmp_path / "c.btf", custom, dtype="single")
     back = io.read(p)
     assert back.channels == ("a", "b", "c") and back.color_model == "custom"  # not mistaken for RGB
@@ -262,10 +296,16 @@ def test_raw_btf_full_rank_is_lossless(tmp_path, wood_small):
 def test_writer_refuses(tmp_path, wood_small):
     m = linbtf.fit(wood_small, 3)
     with pytest.raises(LinbtfError, match="tensor-product"):
-        io.write_dfmf(tmp_path / "s.btf", linbtf.LinearModel(m.channels, m.sampling.subset(np.arange(361)),
-                                                              m.shape, color_model=m.color_model))
-    big = linbtf.LinearModel({"R": linbtf.model.ChannelModel(m["logY"].U, np.array([1e6, 1, 1]), m["logY"].V)},
-                             m.sampling, m.shape, color_model="rgb")
+        io.write_dfmf(
+            tmp_path / "s.btf",
+            linbtf.LinearModel(m.channels, m.sampling.subset(np.arange(361)), m.shape, color_model=m.color_model),
+        )
+    big = linbtf.LinearModel(
+        {"R": linbtf.model.ChannelModel(m["logY"].U, np.array([1e6, 1, 1]), m["logY"].V)},
+        m.sampling,
+        m.shape,
+        color_model="rgb",
+    )
     with pytest.raises(LinbtfError, match="beyond the half range.*single"):
         io.write_dfmf(tmp_path / "h.btf", big)
     assert not (tmp_path / "h.btf").exists() and not list(tmp_path.glob(".h.btf*"))
@@ -274,6 +314,7 @@ def test_writer_refuses(tmp_path, wood_small):
 
 
 # -- laziness ------------------------------------------------------------------------------------
+
 
 def test_open_reads_header_only(tmp_path, rng):
     k, Qb = 8, 200_000  # 6.4 MB of single-precision SxV per channel
@@ -292,11 +333,11 @@ def test_open_reads_header_only(tmp_path, rng):
     # chunk) and the texture (3 x 200,000 float32), plus 1 MB for the rest: under the 19 MB of all factors.
     bound = 4 * Qb * k + 5 * ubo.layout.CHUNK_VALUES + 4 * 3 * Qb + 2**20
     assert peak_texture < bound < 19 * 10**6, (peak_texture, bound)
-    np.testing.assert_allclose(tex, np.broadcast_to(chans[0][0][3].astype(np.float32).sum(), tex.shape),
-                               rtol=8 * F32)
+    np.testing.assert_allclose(tex, np.broadcast_to(chans[0][0][3].astype(np.float32).sum(), tex.shape), rtol=8 * F32)
 
 
 # -- bad input: every case names the file and the field -------------------------------------------
+
 
 def _valid(rng):
     return ub.dfmf([_factors(rng, 2)] * 3, LIGHTS, VIEWS, W, H)
@@ -336,7 +377,7 @@ def test_counts_beyond_the_file_fail_before_allocating(tmp_path, rng):
     chans = [_factors(rng, 2)] * 3
     raw = ub.dfmf(chans, LIGHTS, VIEWS, W, H)
     body = raw.index(struct.pack("<B", 4) + struct.pack("<III", 2, R, Q))
-    bad = raw[:body] + struct.pack("<B", 4) + struct.pack("<III", 2**31, R, Q) + raw[body + 13:]
+    bad = raw[:body] + struct.pack("<B", 4) + struct.pack("<III", 2**31, R, Q) + raw[body + 13 :]
     p = _write(tmp_path, bad, "k.btf")
     with pytest.raises(FormatError, match=r"k\.btf: channel 0 \('R'\): S, U and SxV .* needs .* bytes"):
         io.open_btf(p)
@@ -409,7 +450,7 @@ def test_bad_scalar_size_and_kmax(tmp_path, rng):
         io.open_btf(_write(tmp_path, raw))
     good = ub.dfmf(chans, LIGHTS, VIEWS, W, H)
     i = good.index(struct.pack("<B", 4) + struct.pack("<III", 2, R, Q))
-    raw = good[:i] + b"\x03" + good[i + 1:]
+    raw = good[:i] + b"\x03" + good[i + 1 :]
     with pytest.raises(FormatError, match=r"channel 0 \('R'\): scalar size 3 is not 2"):
         io.open_btf(_write(tmp_path, raw))
 

@@ -20,6 +20,7 @@ def _quiet(fn, *args, **kwargs):
 
 # -- vocabulary: rng, k, resume ----------------------------------------------------------------------
 
+
 def test_resume_defaults_agree_across_experiments():
     from linbtf.experiments import bases, open_questions
 
@@ -84,6 +85,7 @@ def test_reconstruct_k_and_its_former_name_basis_size(rng):
 
 # -- one home for each rule ------------------------------------------------------------------------------
 
+
 def test_relative_difference_against_numpy_and_its_shape_check(rng):
     from linbtf.errors import ShapeError
     from linbtf.linalg.metrics import relative_difference
@@ -129,6 +131,7 @@ def test_data_sets_come_by_argument_or_environment_only(tmp_path, monkeypatch):
 
 # -- the verbs' logic from Python ----------------------------------------------------------------------
 
+
 def test_project_model_is_the_refactorised_projection(wood_small):
     from linbtf.basis import Basis
 
@@ -147,6 +150,7 @@ def test_project_model_is_the_refactorised_projection(wood_small):
 
 
 # -- the capture files ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def grid_btf():
@@ -195,9 +199,17 @@ def test_headerless_capture_file_still_demultiplexes(tmp_path, grid_btf):
     from linbtf.workflows.multiplex import simulate_captures
 
     c = simulate_captures(grid_btf, scale=0.5, rng=0)
-    np.savez_compressed(tmp_path / "old.npz", patterns=c.patterns, captured=c.captured, saturated=c.saturated,
-                        variance=c.variance, exposure=c.exposure, truth=c.truth, shape=np.array(c.shape),
-                        channel=np.array("Y"))
+    np.savez_compressed(
+        tmp_path / "old.npz",
+        patterns=c.patterns,
+        captured=c.captured,
+        saturated=c.saturated,
+        variance=c.variance,
+        exposure=c.exposure,
+        truth=c.truth,
+        shape=np.array(c.shape),
+        channel=np.array("Y"),
+    )
     old = linbtf.io.read_captures(tmp_path / "old.npz")
     assert old.sampling is None and old.shape == c.shape
     np.testing.assert_array_equal(old.captured, c.captured)
@@ -228,9 +240,24 @@ def test_sparse_reconstruction_from_python_equals_the_verb(tmp_path, wood_small,
 
     out = _io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["sparse", "reconstruct", "--plan", str(tmp_path / "plan.json"), "--measured",
-                     str(tmp_path / "w.npz"), "--basis", *map(str, files), "-o", str(tmp_path / "r.npz"),
-                     "--json"]) == 0
+        assert (
+            main(
+                [
+                    "sparse",
+                    "reconstruct",
+                    "--plan",
+                    str(tmp_path / "plan.json"),
+                    "--measured",
+                    str(tmp_path / "w.npz"),
+                    "--basis",
+                    *map(str, files),
+                    "-o",
+                    str(tmp_path / "r.npz"),
+                    "--json",
+                ]
+            )
+            == 0
+        )
     cli = json.loads(out.getvalue())
     assert cli["relative_error"] == pytest.approx(errs, rel=1e-6)
     assert cli["comparison"]["relative_error"] == pytest.approx(comparison.relative_error, rel=1e-6)
@@ -255,9 +282,14 @@ def test_planning_estimate_k_and_its_former_name():
 # -- names that say where things are ---------------------------------------------------------------------
 
 MOVES = {
-    **{f"linbtf.acquisition.{m}": f"linbtf.acquisition.sparse.{m}"
-       for m in ("selection", "conditioning", "plans", "solvers", "baselines", "patches")},
-    **{f"linbtf.acquisition.{m}": f"linbtf.acquisition.multiplex.{m}" for m in ("smatrix", "demux", "camera", "denoise")},
+    **{
+        f"linbtf.acquisition.{m}": f"linbtf.acquisition.sparse.{m}"
+        for m in ("selection", "conditioning", "plans", "solvers", "baselines", "patches")
+    },
+    **{
+        f"linbtf.acquisition.{m}": f"linbtf.acquisition.multiplex.{m}"
+        for m in ("smatrix", "demux", "camera", "denoise")
+    },
     "linbtf.compare": "linbtf.similarity",
     "linbtf.report.render": "linbtf.report.sphere",
     "linbtf.linalg.backends.passes": "linbtf.linalg.backends.providers",

@@ -92,7 +92,7 @@ class TestErrors:
         with pytest.raises(ShapeError, match="factors do not fit"):
             linalg.relative_error(B, U[:10], S, V)
         with pytest.raises(ShapeError, match="factors do not fit"):
-            linalg.relative_error(B, U, S, V.T)           # the old (k, m) orientation is refused
+            linalg.relative_error(B, U, S, V.T)  # the old (k, m) orientation is refused
 
     def test_psnr_closed_form(self):
         assert linalg.psnr(0.01, 1.0) == pytest.approx(20.0)
@@ -118,7 +118,7 @@ class TestKernels:
         Uf, Vf = linalg.svd_flip(U.copy(), V.copy())
         rows = np.argmax(np.abs(Uf), axis=0)
         assert np.all(Uf[rows, np.arange(6)] > 0)
-        np.testing.assert_array_equal(Uf @ Vf.T, product)          # pairs flipped together: same model
+        np.testing.assert_array_equal(Uf @ Vf.T, product)  # pairs flipped together: same model
         # idempotent, and it undoes any sign pattern (negative control: the input was not flipped)
         signs = np.array([1, -1, 1, -1, -1, 1.0])
         U2, V2 = linalg.svd_flip(Uf * signs, Vf * signs)
@@ -134,10 +134,10 @@ class TestKernels:
         np.testing.assert_allclose(Q @ R, A, atol=1e-12 * np.abs(A).max() * 100)
 
     def test_gram_falls_back_to_householder_on_rank_deficient_input(self, rng):
-        A = rng.standard_normal((300, 10)) @ rng.standard_normal((10, 30))   # rank 10 of 30
+        A = rng.standard_normal((300, 10)) @ rng.standard_normal((10, 30))  # rank 10 of 30
         from linbtf.linalg.kernels import gram_orthonormalizer, gram64
 
-        assert gram_orthonormalizer(gram64(A)) is None                # the Gram variant gives up here
+        assert gram_orthonormalizer(gram64(A)) is None  # the Gram variant gives up here
         Q, R = linalg.orthonormalize(A.copy(), method="gram")
         np.testing.assert_allclose(Q.T @ Q, np.eye(30), atol=1e-12)  # still orthonormal: Householder
         np.testing.assert_allclose(Q @ R, A, atol=1e-10 * np.abs(A).max())
@@ -174,8 +174,9 @@ class TestKernels:
         from linbtf.linalg.kernels import SKETCH_ROWS, sketch_rows
 
         whole = sketch_rows(5, 0, 3 * SKETCH_ROWS + 17, 4)
-        pieces = np.vstack([sketch_rows(5, a, min(a + 1000, whole.shape[0]), 4)
-                            for a in range(0, whole.shape[0], 1000)])
+        pieces = np.vstack(
+            [sketch_rows(5, a, min(a + 1000, whole.shape[0]), 4) for a in range(0, whole.shape[0], 1000)]
+        )
         np.testing.assert_array_equal(whole, pieces)
         assert not np.array_equal(whole, sketch_rows(6, 0, whole.shape[0], 4))
 

@@ -48,8 +48,9 @@ class Cgroup:
                 fh.write(str(os.getpid()))
 
         env = dict(os.environ, PYTHONPATH=SRC)
-        return subprocess.run([sys.executable, *args], preexec_fn=enter, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+        return subprocess.run(
+            [sys.executable, *args], preexec_fn=enter, env=env, capture_output=True, text=True, timeout=timeout
+        )
 
     @property
     def peak(self) -> int:
@@ -101,9 +102,11 @@ def test_the_cap_kills_what_exceeds_it_negative_control(cgroup):
 def test_the_interpreter_fits_its_allowance(cgroup, small_sampling, tmp_path):
     path, _ = _rgb_store(tmp_path, small_sampling, (10, 10))
     cg = cgroup("baseline", ALLOWANCE)
-    code = ("import numpy, scipy.linalg, zarr, tqdm, linbtf, linbtf.cli, linbtf.scale.outofcore, linbtf.color, "
-            "linbtf.io.store;"
-            f"linbtf.io.store.BtfStore({str(path)!r})")
+    code = (
+        "import numpy, scipy.linalg, zarr, tqdm, linbtf, linbtf.cli, linbtf.scale.outofcore, linbtf.color, "
+        "linbtf.io.store;"
+        f"linbtf.io.store.BtfStore({str(path)!r})"
+    )
     res = cg.run(["-c", code])
     assert res.returncode == 0, res.stderr[-500:]
     assert cg.peak < ALLOWANCE
@@ -119,10 +122,29 @@ def test_fit_stays_within_budget_plus_allowance(cgroup, small_sampling, tmp_path
     path, nbytes = _rgb_store(tmp_path, small_sampling, shape)
     assert (2.5 * nbytes > budget) == (where == "out of core")
     cg = cgroup(where.replace(" ", "-"), budget + ALLOWANCE)
-    res = cg.run(["-m", "linbtf.cli", "fit", str(path), "--rank", "16", "--memory", str(budget),
-                  "--color-model", "ubo2014", "--method", "randomized", "--channel", "logY", "--json", "-q"])
-    assert res.returncode == 0, f"killed or failed ({res.returncode}), peak {cg.peak / 2**20:.0f} MiB: " \
-                                f"{res.stderr[-800:]}"
+    res = cg.run(
+        [
+            "-m",
+            "linbtf.cli",
+            "fit",
+            str(path),
+            "--rank",
+            "16",
+            "--memory",
+            str(budget),
+            "--color-model",
+            "ubo2014",
+            "--method",
+            "randomized",
+            "--channel",
+            "logY",
+            "--json",
+            "-q",
+        ]
+    )
+    assert res.returncode == 0, (
+        f"killed or failed ({res.returncode}), peak {cg.peak / 2**20:.0f} MiB: {res.stderr[-800:]}"
+    )
     import json
 
     out = json.loads(res.stdout)

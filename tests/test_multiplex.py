@@ -193,8 +193,7 @@ class TestDemultiplex:
         expect[7:, 2] = True  # the block's three lights at that pixel, nothing else
         assert np.array_equal(np.isnan(got), expect)
         assert np.abs(got[~expect] - I[~expect]).max() <= 1e3 * EPS64
-        assert np.array_equal(mx.demultiplex(M, C, saturated=sat, on_saturated="ignore"),
-                              mx.demultiplex(M, C))
+        assert np.array_equal(mx.demultiplex(M, C, saturated=sat, on_saturated="ignore"), mx.demultiplex(M, C))
         with pytest.raises(ShapeError, match="saturation mask"):
             mx.demultiplex(S, C[:7], saturated=sat)
         with pytest.raises(AcquisitionError, match="on_saturated"):
@@ -363,14 +362,18 @@ class TestDenoise:
         e_wiener = err(mx.denoise(U, noisy, method="wiener", S=S, noise_var=sigma**2))
         assert e_shrink < 0.8 * e_proj and e_wiener < 0.8 * e_proj
         # Negative control: without noise the shrinkage is the projection.
-        assert np.allclose(mx.denoise(U, noisy, method="shrink", noise_var=0.0), mx.denoise(U, noisy, method="project"), atol=1e-5)
+        assert np.allclose(
+            mx.denoise(U, noisy, method="shrink", noise_var=0.0), mx.denoise(U, noisy, method="project"), atol=1e-5
+        )
 
     def test_noise_estimate_from_residual(self):
         rng = np.random.default_rng(5)
         U = _orthonormal(500, 5)
         noise = 0.1 * rng.standard_normal((500, 400)).astype(np.float32)
         # Pure noise: the residual estimate finds it, and every coefficient is shrunk almost to zero.
-        assert np.linalg.norm(mx.denoise(U, noise, method="shrink", noise_var="estimate")) < 0.2 * np.linalg.norm(mx.denoise(U, noise, method="project"))
+        assert np.linalg.norm(mx.denoise(U, noise, method="shrink", noise_var="estimate")) < 0.2 * np.linalg.norm(
+            mx.denoise(U, noise, method="project")
+        )
 
     def test_basis_object(self):
         from linbtf.basis import Basis
@@ -381,8 +384,10 @@ class TestDenoise:
         U = _orthonormal(50, 4)
         basis = Basis(U, np.array([4.0, 3, 2, 1]), samp, channel="Y", color_model="yuv")
         B = np.random.default_rng(6).standard_normal((50, 30)).astype(np.float32)
-        assert np.allclose(mx.denoise(basis, B, method="wiener", noise_var=0.1),
-                           mx.denoise(U, B, method="wiener", S=basis.S, noise_var=0.1))
+        assert np.allclose(
+            mx.denoise(basis, B, method="wiener", noise_var=0.1),
+            mx.denoise(U, B, method="wiener", S=basis.S, noise_var=0.1),
+        )
 
     def test_bad_input(self):
         U = _orthonormal(30, 4)
@@ -423,8 +428,11 @@ class TestAuto:
         U = _orthonormal(63, 8, seed=3)
         T = U @ (rng.standard_normal((8, 2000)) * np.geomspace(4, 0.5, 8)[:, None]) + 5 * U[:, :1]
         D, V = self._mux(T, 0.3, 1)
-        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
-        shrink, auto = err(mx.denoise(U, D, method="shrink", noise_var=V)), err(mx.denoise(U, D, method="auto", noise_var=V))
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731 - a one-line formula beside its use
+        shrink, auto = (
+            err(mx.denoise(U, D, method="shrink", noise_var=V)),
+            err(mx.denoise(U, D, method="auto", noise_var=V)),
+        )
         assert shrink < 0.5 * err(D)  # the gain to keep
         assert auto <= 1.05 * shrink
         # the estimated noise: the basis fits everywhere, so the estimate is the noise itself
@@ -436,7 +444,7 @@ class TestAuto:
         misfit = 0.6 * rng.standard_normal((63, 2000))
         T = U @ rng.standard_normal((8, 2000)) + misfit * (np.arange(2000) < 1000)  # half the texels misfit
         D, V = self._mux(T, 0.3, 2)
-        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731
+        err = lambda X: np.linalg.norm(X - T) / np.linalg.norm(T)  # noqa: E731 - a one-line formula beside its use
         auto, info = mx.denoise(U, D, noise_var=V, return_info=True)
         assert err(mx.denoise(U, D, method="project")) > 2 * err(D)  # the failure auto must avoid
         assert err(auto) <= 1.01 * err(D)
@@ -451,8 +459,14 @@ class TestAuto:
         from linbtf.synth import material
 
         lights, views = small_sampling.grid
-        Y = {f"{kind}-{i}": material(kind, 8, sampling=small_sampling, rng=i).to_color_model("yuv").matrix("Y")
-             .astype(np.float64) for kind in ("wood", "leather", "fabric") for i in range(2)}
+        Y = {
+            f"{kind}-{i}": material(kind, 8, sampling=small_sampling, rng=i)
+            .to_color_model("yuv")
+            .matrix("Y")
+            .astype(np.float64)
+            for kind in ("wood", "leather", "fabric")
+            for i in range(2)
+        }
         for name, B in Y.items():
             others = np.hstack([b for nm, b in Y.items() if nm != name])
             U = np.linalg.svd(others, full_matrices=False)[0][:, :16]
@@ -556,8 +570,19 @@ class TestExperiment:
     def test_run_tiny(self, tmp_path):
         from linbtf.experiments import multiplex
 
-        res = multiplex.run(tmp_path, kinds=("wood", "leather"), per_kind=2, size=6, turns=1, rank=16, k=24,
-                            scales=(1.0, 0.1), orders=(7,), psm=tmp_path / "no-psm", progress=False)
+        res = multiplex.run(
+            tmp_path,
+            kinds=("wood", "leather"),
+            per_kind=2,
+            size=6,
+            turns=1,
+            rank=16,
+            k=24,
+            scales=(1.0, 0.1),
+            orders=(7,),
+            psm=tmp_path / "no-psm",
+            progress=False,
+        )
         for f in ("results.json", "gain.png", "time.png", "figure6.png", "report.html"):
             assert (tmp_path / f).is_file()
         mats = res["acquisition_time"]["materials"]
@@ -608,8 +633,12 @@ class TestCli:
 
         btf = linbtf.synth.material("wood", 6, sampling=dome2(1), rng=0)
         linbtf.io.write(tmp_path / "w.npz", btf)
-        assert self.run("multiplex", "simulate", tmp_path / "w.npz", "-o", tmp_path / "c.npz", "--scale", "0.2",
-                        "-q", "--json") == 0
+        assert (
+            self.run(
+                "multiplex", "simulate", tmp_path / "w.npz", "-o", tmp_path / "c.npz", "--scale", "0.2", "-q", "--json"
+            )
+            == 0
+        )
         sim = json.loads(capsys.readouterr().out)
         assert sim["lights"] == 198 and sim["views"] == 11 and sim["saturated"] == 0 and sim["channel"] == "Y"
         assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "d.npz", "--json") == 0
@@ -625,8 +654,19 @@ class TestCli:
         # denoised by default with auto: never worse than the demultiplexed images
         lin = linbtf.fit(btf.to_color_model("yuv"), 8, channel="Y", color_model="yuv", method="exact")["Y"]
         linbtf.io.write(tmp_path / "bY.npz", Basis(lin.U, lin.S, btf.sampling, channel="Y", color_model="yuv"))
-        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e.npz", "--basis",
-                        tmp_path / "bY.npz", "--json") == 0
+        assert (
+            self.run(
+                "multiplex",
+                "demux",
+                tmp_path / "c.npz",
+                "-o",
+                tmp_path / "e.npz",
+                "--basis",
+                tmp_path / "bY.npz",
+                "--json",
+            )
+            == 0
+        )
         den = json.loads(capsys.readouterr().out)
         assert den["denoised"]["method"] == "auto" and den["relative_error"] <= 1.01 * dem["relative_error"]
         # against the truth: relative error, PSNR and RMSE / PSNR of log Y, of the input and of the output,
@@ -635,10 +675,12 @@ class TestCli:
 
         def errors(A):
             lt, la = np.log(np.maximum(Y, 0) + EPS), np.log(np.maximum(A, 0) + EPS)
-            return {"relative_error": np.linalg.norm(A - Y) / np.linalg.norm(Y),
-                    "psnr_db": 10 * np.log10(np.ptp(Y) ** 2 / np.mean((A - Y) ** 2)),
-                    "rmse_log": np.sqrt(np.mean((la - lt) ** 2)),
-                    "psnr_log_db": 10 * np.log10(np.ptp(lt) ** 2 / np.mean((la - lt) ** 2))}
+            return {
+                "relative_error": np.linalg.norm(A - Y) / np.linalg.norm(Y),
+                "psnr_db": 10 * np.log10(np.ptp(Y) ** 2 / np.mean((A - Y) ** 2)),
+                "rmse_log": np.sqrt(np.mean((la - lt) ** 2)),
+                "psnr_log_db": 10 * np.log10(np.ptp(lt) ** 2 / np.mean((la - lt) ** 2)),
+            }
 
         denoised = np.load(tmp_path / "e.npz")["images"].astype(np.float64)
         for stage, A in (("demultiplexed", images.astype(np.float64)), ("denoised", denoised)):
@@ -651,18 +693,23 @@ class TestCli:
         assert got["denoised"]["rmse_log"] <= 1.01 * got["demultiplexed"]["rmse_log"]
         assert got["denoised"]["psnr_log_db"] >= got["demultiplexed"]["psnr_log_db"] - 0.1
         assert got["denoised"]["rmse_log"] != got["demultiplexed"]["rmse_log"]
-        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e2.npz", "--basis",
-                        tmp_path / "bY.npz") == 0
+        assert (
+            self.run(
+                "multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "e2.npz", "--basis", tmp_path / "bY.npz"
+            )
+            == 0
+        )
         text = capsys.readouterr().out
         assert "RMSE and PSNR (dB) of log Y" in text and "demultiplexed" in text and "denoised (auto)" in text
         # a log Y basis for linear captures: refused, one line
         logb = linbtf.fit(btf, 8, channel="logY", method="exact")["logY"]
         linbtf.io.write(tmp_path / "bL.npz", Basis(logb.U, logb.S, btf.sampling, channel="logY"))
-        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--basis",
-                        tmp_path / "bL.npz") == 2
+        assert (
+            self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--basis", tmp_path / "bL.npz")
+            == 2
+        )
         assert "codes 'logY'" in capsys.readouterr().err
-        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--denoise",
-                        "shrink") == 2
+        assert self.run("multiplex", "demux", tmp_path / "c.npz", "-o", tmp_path / "x.npz", "--denoise", "shrink") == 2
         assert "needs --basis" in capsys.readouterr().err
         assert self.run("multiplex", "demux", tmp_path / "w.npz", "-o", tmp_path / "x.npz") == 2
 

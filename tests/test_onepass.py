@@ -36,7 +36,7 @@ def _error(B, res):
 @pytest.mark.parametrize("shape", [(200, 1800), (1800, 200)])
 def test_one_pass_meets_the_six_pass_error_reading_once(shape):
     B, s = _power_law(shape, 1)
-    opt = float(np.sqrt(np.sum(s[K:] ** 2) / np.sum(s ** 2)))  # Eckart-Young, from the known spectrum
+    opt = float(np.sqrt(np.sum(s[K:] ** 2) / np.sum(s**2)))  # Eckart-Young, from the known spectrum
     one = truncated_svd(B, K, method="one-pass")
     six = truncated_svd(B, K, method="randomized", power_iters=2)
     assert one.info.passes == 1 and six.info.passes == 6
@@ -82,8 +82,9 @@ def test_one_pass_is_exact_for_a_matrix_of_rank_below_l():
 def wide_store(small_sampling, tmp_path_factory):
     n = small_sampling.n
     B, _ = _power_law((n, 40 * 150), 5)
-    btf = linbtf.Btf(B[None], sampling=small_sampling, shape=(40, 150), channels=("logY",), color_model="custom",
-                     name="wide")
+    btf = linbtf.Btf(
+        B[None], sampling=small_sampling, shape=(40, 150), channels=("logY",), color_model="custom", name="wide"
+    )
     return B, store.write_store(tmp_path_factory.mktemp("onepass") / "wide.zarr", btf)
 
 
@@ -91,8 +92,12 @@ def _budget(n, m, k, width):
     """A budget allowing blocks of about ``width`` columns, from the planner's own sizes (many blocks)."""
     l = min(n, m, k + max(20, k // 2))
     rot = 12 * l * l * -(-m // width)
-    return (outofcore.fixed_bytes(n, m, k, l, "one-pass") + outofcore.READER_BYTES + rot
-            + outofcore.bytes_per_column(n, l, "one-pass") * width)
+    return (
+        outofcore.fixed_bytes(n, m, k, l, "one-pass")
+        + outofcore.READER_BYTES
+        + rot
+        + outofcore.bytes_per_column(n, l, "one-pass") * width
+    )
 
 
 def test_out_of_core_one_pass_reads_the_data_once_and_equals_in_memory(wide_store):
@@ -103,7 +108,7 @@ def test_out_of_core_one_pass_reads_the_data_once_and_equals_in_memory(wide_stor
     info = res.info
     assert info.method == "one-pass" and info.passes == 1
     assert info.block_columns % UPDATE_COLUMNS == 0 and m // info.block_columns >= 3
-    assert info.bytes_read == B.nbytes           # one read: every byte once
+    assert info.bytes_read == B.nbytes  # one read: every byte once
     ref = truncated_svd(B, K, method="one-pass")
     scale = np.sqrt(max(n, m))
     assert np.abs(res.U - ref.U).max() < 200 * EPS32 and np.abs(res.V - ref.V).max() < 200 * EPS32 * scale
@@ -126,8 +131,13 @@ def test_one_pass_on_a_cluster_equals_in_memory(wide_store):
     B, _ = wide_store
     ref = truncated_svd(B, K, method="one-pass")
     with cluster(workers=1, memory_limit="1GiB") as client:
-        res = dsvd(client, da.from_array(B, chunks=(B.shape[0], UPDATE_COLUMNS)), K, method="one-pass",
-                   memory=_budget(*B.shape, K, UPDATE_COLUMNS))
+        res = dsvd(
+            client,
+            da.from_array(B, chunks=(B.shape[0], UPDATE_COLUMNS)),
+            K,
+            method="one-pass",
+            memory=_budget(*B.shape, K, UPDATE_COLUMNS),
+        )
     assert res.info.passes == 1 and res.info.bytes_read == B.nbytes
     assert np.abs(res.U - ref.U).max() < 200 * EPS32
     assert np.allclose(res.S, ref.S, rtol=1e-5)
@@ -144,8 +154,7 @@ def test_one_pass_on_torch_equals_numpy():
 def test_cli_fit_one_pass_reports_one_pass_and_an_estimate(wide_store, capsys):
     B, path = wide_store
     mem = _budget(*B.shape, K, 2 * UPDATE_COLUMNS)
-    assert main(["fit", str(path), "--rank", str(K), "--method", "one-pass", "--memory", str(mem), "--json",
-                 "-q"]) == 0
+    assert main(["fit", str(path), "--rank", str(K), "--method", "one-pass", "--memory", str(mem), "--json", "-q"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["out_of_core"] and out["method"] == {"logY": "one-pass"} and out["passes"] == {"logY": 1}
     assert out["bytes_read"] == B.nbytes

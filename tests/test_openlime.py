@@ -34,12 +34,23 @@ from linbtf.render import texture
 from linbtf.sampling import Sampling
 
 REPO = Path(__file__).resolve().parents[1]
-VENDOR = next((p for p in (REPO.parent / "shared" / "vendor" / "openlime-1.2.6",
-                           Path(os.environ.get("LINBTF_SHARED", "/nonexistent")) / "vendor" / "openlime-1.2.6")
-               if (p / "openlime.min.js").is_file()), None)
+VENDOR = next(
+    (
+        p
+        for p in (
+            REPO.parent / "shared" / "vendor" / "openlime-1.2.6",
+            Path(os.environ.get("LINBTF_SHARED", "/nonexistent")) / "vendor" / "openlime-1.2.6",
+        )
+        if (p / "openlime.min.js").is_file()
+    ),
+    None,
+)
 if VENDOR is None:
-    pytest.skip("OpenLIME 1.2.6 not found (shared/vendor/openlime-1.2.6 beside the repository, or "
-                "$LINBTF_SHARED/vendor/openlime-1.2.6)", allow_module_level=True)
+    pytest.skip(
+        "OpenLIME 1.2.6 not found (shared/vendor/openlime-1.2.6 beside the repository, or "
+        "$LINBTF_SHARED/vendor/openlime-1.2.6)",
+        allow_module_level=True,
+    )
 pytest.importorskip("playwright", reason="playwright is not installed (pip install 'linbtf[view]')")
 if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")):
     pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
@@ -80,7 +91,7 @@ UNMEASURED = rings(((15, 3), (35, 3), (55, 3)), offset=0.9)
 def psnr255(a, b, mask=None):
     d = (np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2
     mse = d[mask].mean() if mask is not None else d.mean()
-    return float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else np.inf
+    return float(10 * np.log10(255.0**2 / mse)) if mse > 0 else np.inf
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +114,30 @@ def site(model, tmp_path_factory):
     npz = root / "model.npz"
     linbtf.io.write(npz, model)
     for name, extra in (("plain", []), ("smooth", ["--method", "smooth"])):
-        code = subprocess.run([sys.executable, "-m", "linbtf.cli", "view", npz, "--format", "relight", "--out",
-                               root / name, "--planes", "12", "--quality", "100", "-q", *extra],
-                              capture_output=True, text=True, timeout=300, check=False, env={**os.environ,
-                                                                                "PYTHONPATH": str(REPO / "src")})
+        code = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "linbtf.cli",
+                "view",
+                npz,
+                "--format",
+                "relight",
+                "--out",
+                root / name,
+                "--planes",
+                "12",
+                "--quality",
+                "100",
+                "-q",
+                *extra,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+            env={**os.environ, "PYTHONPATH": str(REPO / "src")},
+        )
         assert code.returncode == 0, code.stderr
         (root / f"{name}.html").write_text(PAGE.replace("export/", f"{name}/") % {"w": W, "h": H})
     # Negative control: the same export with two coefficient planes swapped.
@@ -141,8 +172,9 @@ def openlime_images(browser, url, lights):
         page.wait_for_timeout(1000)
         out = []
         for l in lights:
-            page.evaluate("([x, y]) => { window.layer.setLight([x, y], 0); window.lime.redraw(); }",
-                          [float(l[0]), float(l[1])])
+            page.evaluate(
+                "([x, y]) => { window.layer.setLight([x, y], 0); window.lime.redraw(); }", [float(l[0]), float(l[1])]
+            )
             # two animation frames: the light's uniforms, then the draw
             page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
             page.wait_for_timeout(150)
@@ -178,8 +210,9 @@ def test_openlime_relights_an_rbf_fit_as_linbtf_does(site, browser, model):
     root, base = site
     shown = openlime_images(browser, f"{base}/smooth.html", UNMEASURED)
     exposure = json.loads((root / "smooth" / "info.json").read_text())["linbtf"]["exposure"]
-    want = np.stack([255.0 * srgb_encode(exposure * texture(model, l, [0, 0, 1.0], method="smooth"))
-                     for l in UNMEASURED])
+    want = np.stack(
+        [255.0 * srgb_encode(exposure * texture(model, l, [0, 0, 1.0], method="smooth")) for l in UNMEASURED]
+    )
     fit = [psnr255(s, w) for s, w in zip(shown, want)]
     plain = openlime_images(browser, f"{base}/plain.html", UNMEASURED)
     unfitted = [psnr255(s, w) for s, w in zip(plain, want)]

@@ -20,8 +20,7 @@ def wood_data(small_sampling):
 def test_select_patch_model_keeps_the_count_with_least_held_out_error(wood_data):
     U, training, validation, _ = wood_data
     rows = np.arange(0, 361, 9)
-    model, errors = select_patch_model(U, training, validation, rows, clusters=(1, 2, 4, 1000), q=8,
-                                       refit=False, rng=0)
+    model, errors = select_patch_model(U, training, validation, rows, clusters=(1, 2, 4, 1000), q=8, refit=False, rng=0)
     assert sorted(errors) == [1, 2, 4]  # 1000 clusters exceed the 72 training patches: skipped
     best = min(errors, key=errors.get)
     # Reference: the errors recomputed from train_patches + reconstruct_patches directly.
@@ -50,9 +49,21 @@ def test_patches_experiment_end_to_end(tmp_path, small_sampling):
 
     from linbtf.experiments import patches
 
-    res = patches.run(tmp_path, kinds=("wood",), train_per_kind=2, validation_per_kind=1, tests_per_kind=1, size=8,
-                      sampling=small_sampling, k=16, fractions=(0.1, 0.3), clusters=(1, 2), patch_q=8,
-                      candidates=16, progress=False)
+    res = patches.run(
+        tmp_path,
+        kinds=("wood",),
+        train_per_kind=2,
+        validation_per_kind=1,
+        tests_per_kind=1,
+        size=8,
+        sampling=small_sampling,
+        k=16,
+        fractions=(0.1, 0.3),
+        clusters=(1, 2),
+        patch_q=8,
+        candidates=16,
+        progress=False,
+    )
     on_disk = json.loads((tmp_path / "patches.json").read_text())
     assert on_disk["kinds"]["wood"]["results"][0]["budget"] == round(0.1 * 361)
     for r in res["kinds"]["wood"]["results"]:
@@ -62,9 +73,22 @@ def test_patches_experiment_end_to_end(tmp_path, small_sampling):
     assert "apparent BTF" in (tmp_path / "report.html").read_text()
     # the former keywords still work, with a warning, and give the same run; an unknown one is refused
     with pytest.warns(DeprecationWarning, match="basis_size"), pytest.warns(DeprecationWarning, match="seed"):
-        old = patches.run(tmp_path / "old", kinds=("wood",), train_per_kind=2, validation_per_kind=1,
-                          tests_per_kind=1, size=8, sampling=small_sampling, basis_size=16, seed=0,
-                          fractions=(0.1, 0.3), clusters=(1, 2), patch_q=8, candidates=16, progress=False)
+        old = patches.run(
+            tmp_path / "old",
+            kinds=("wood",),
+            train_per_kind=2,
+            validation_per_kind=1,
+            tests_per_kind=1,
+            size=8,
+            sampling=small_sampling,
+            basis_size=16,
+            seed=0,
+            fractions=(0.1, 0.3),
+            clusters=(1, 2),
+            patch_q=8,
+            candidates=16,
+            progress=False,
+        )
     assert old["kinds"] == res["kinds"] and old["config"] == res["config"]
     with pytest.raises(TypeError, match="bassis_size"):
         patches.run(tmp_path / "typo", bassis_size=16)

@@ -91,8 +91,9 @@ class TestHemisphereInterpolator:
         line = HemisphereInterpolator(spherical_to_cartesian(np.radians([0, 20, 40]), [0, 0, 0]))
         assert len(line.triangles) == 0
         idx, w = line.weights(spherical_to_cartesian(np.radians([10, 30, 60]), [0, 0, 0]))
-        np.testing.assert_allclose(np.sum(w * np.radians([0, 20, 40])[idx], axis=1),
-                                   np.radians([10, 30, 40]), atol=1e3 * F64)
+        np.testing.assert_allclose(
+            np.sum(w * np.radians([0, 20, 40])[idx], axis=1), np.radians([10, 30, 40]), atol=1e3 * F64
+        )
 
     def test_to_dict_round_trip(self, dome):
         d = dome.to_dict()
@@ -119,8 +120,9 @@ class TestPairInterpolator:
         lq, vq = _random_directions(rng, 500, np.radians(70)), _random_directions(rng, 500, np.radians(70))
         rows, w = pi.weights(lq, vq)
         f = project(s.light) @ [1.0, 2.0] + project(s.view) @ [-0.5, 0.3]
-        np.testing.assert_allclose(np.sum(w * f[rows], axis=1),
-                                   project(lq) @ [1.0, 2.0] + project(vq) @ [-0.5, 0.3], atol=1e3 * F64)
+        np.testing.assert_allclose(
+            np.sum(w * f[rows], axis=1), project(lq) @ [1.0, 2.0] + project(vq) @ [-0.5, 0.3], atol=1e3 * F64
+        )
 
     def test_single_view_sampling(self):
         lights = _random_directions(np.random.default_rng(4), 12, np.radians(60))
@@ -150,8 +152,9 @@ class TestDecodeRgb:
 
     def test_luminance_alone_is_grey(self):
         y = np.array([0.0, 0.3, 2.0])
-        np.testing.assert_allclose(decode_rgb(np.log(y + EPS)[:, None], "ubo2014", ("logY",)),
-                                   np.repeat(y[:, None], 3, axis=1), atol=1e-12)
+        np.testing.assert_allclose(
+            decode_rgb(np.log(y + EPS)[:, None], "ubo2014", ("logY",)), np.repeat(y[:, None], 3, axis=1), atol=1e-12
+        )
         np.testing.assert_allclose(decode_rgb(y[:, None], "yuv", ("Y",)), np.repeat(y[:, None], 3, 1))
 
     def test_refuses(self):
@@ -211,8 +214,7 @@ class TestEvaluate:
         tx = rng.integers(0, btf.m, 50)
         rows, w = PairInterpolator(btf.sampling).weights(lq, vq)
         for src in (model, btf):
-            np.testing.assert_array_equal(evaluate_rows(src, rows, w, tx, rank=None),
-                                          evaluate(src, lq, vq, tx))
+            np.testing.assert_array_equal(evaluate_rows(src, rows, w, tx, rank=None), evaluate(src, lq, vq, tx))
         with pytest.raises(ShapeError):
             evaluate_rows(model, rows[:, :3], w, tx)
 

@@ -37,7 +37,8 @@ from linbtf.render import mitsuba as lm
 
 LLVM = lm.llvm_library()
 needs_llvm = pytest.mark.skipif(
-    LLVM is None, reason="llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19); Dr.Jit crashes with LLVM 14/15")
+    LLVM is None, reason="llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19); Dr.Jit crashes with LLVM 14/15"
+)
 
 
 @pytest.fixture(scope="module")
@@ -61,12 +62,21 @@ def _run_eval(mi, kernel, light, view, uv, cos_out):
     if dr.is_jit_v(mi.Float):
         L = mi.Vector3f(light.T.astype(np.float32))
         V = mi.Vector3f(view.T.astype(np.float32))
-        out = kernel.eval(L, V, mi.Point2f(uv.T.astype(np.float32)), mi.Float(cos_out.astype(np.float32)),
-                          mi.Bool(True))
+        out = kernel.eval(
+            L, V, mi.Point2f(uv.T.astype(np.float32)), mi.Float(cos_out.astype(np.float32)), mi.Bool(True)
+        )
         return np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1)
-    return np.array([[float(c) for c in kernel.eval(mi.Vector3f(*light[i]), mi.Vector3f(*view[i]),
-                                                    mi.Point2f(*uv[i]), float(cos_out[i]), True)]
-                     for i in range(len(light))])
+    return np.array(
+        [
+            [
+                float(c)
+                for c in kernel.eval(
+                    mi.Vector3f(*light[i]), mi.Vector3f(*view[i]), mi.Point2f(*uv[i]), float(cos_out[i]), True
+                )
+            ]
+            for i in range(len(light))
+        ]
+    )
 
 
 #: The smooth rows G @ U carry the RBF cardinal functions' cancellation (sum |w_m| over the d + 4 rows
@@ -161,12 +171,14 @@ def test_register_changes_no_drjit_flag():
 
 # -- texel filtering ----------------------------------------------------------------------------------
 
+
 def _rgb_btf(texels: np.ndarray, sampling) -> linbtf.Btf:
     """An rgb BTF whose every row is the texture ``texels`` (h, w, 3) times the light's cosine."""
     h, w, _ = texels.shape
     data = texels.reshape(h * w, 3).T[:, None, :] * sampling.light[None, :, 2, None]
-    return linbtf.Btf(np.ascontiguousarray(data, dtype=np.float32), sampling, (h, w), color_model="rgb",
-                      meta={"cosine_in_data": True})
+    return linbtf.Btf(
+        np.ascontiguousarray(data, dtype=np.float32), sampling, (h, w), color_model="rgb", meta={"cosine_in_data": True}
+    )
 
 
 def _kernel_at(mi, source, filter, uv, level=None, scale=1.0):
@@ -232,8 +244,12 @@ def test_mip_level_0_nearest_is_the_numpy_texel_and_bilinear_blends_neighbours(l
     x0, y0 = np.floor(fu).astype(int), np.floor(fv).astype(int)
     a, b = (fu - x0)[:, None], (fv - y0)[:, None]
     T = lambda x, y: tex[y % 8, x % 8]
-    ref = ((1 - a) * (1 - b) * T(x0, y0) + a * (1 - b) * T(x0 + 1, y0) + (1 - a) * b * T(x0, y0 + 1)
-           + a * b * T(x0 + 1, y0 + 1)) * light[:, 2, None]
+    ref = (
+        (1 - a) * (1 - b) * T(x0, y0)
+        + a * (1 - b) * T(x0 + 1, y0)
+        + (1 - a) * b * T(x0, y0 + 1)
+        + a * b * T(x0 + 1, y0 + 1)
+    ) * light[:, 2, None]
     np.testing.assert_allclose(got, ref, rtol=0, atol=300 * F32 * ref.max())
     assert np.abs(got - want).max() > 0.05  # bilinear is not nearest
 
@@ -251,8 +267,17 @@ def test_a_distant_checkerboard_renders_as_its_mean_with_mipmaps():
     flat = _rgb_btf(np.broadcast_to(colours.reshape(-1, 3).mean(axis=0), colours.shape), s)
 
     def image(source, filt):
-        return scenes.render(source, scene="sphere", resolution=(24, 24), spp=2, max_depth=2, variant="llvm_ad_rgb",
-                             filter=filt, scale=40.0, sampler="cosine")
+        return scenes.render(
+            source,
+            scene="sphere",
+            resolution=(24, 24),
+            spp=2,
+            max_depth=2,
+            variant="llvm_ad_rgb",
+            filter=filt,
+            scale=40.0,
+            sampler="cosine",
+        )
 
     ref = image(flat, "mipmap")
     lit = ref.mean(axis=2) > 0.05 * ref.max()

@@ -31,7 +31,8 @@ mitsuba = pytest.importorskip("mitsuba", reason="the plugin needs Mitsuba: pip i
 
 LLVM = lm.llvm_library()
 needs_llvm = pytest.mark.skipif(
-    LLVM is None, reason="llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19); Dr.Jit crashes with LLVM 14/15")
+    LLVM is None, reason="llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19); Dr.Jit crashes with LLVM 14/15"
+)
 
 #: float32 resolution of Mitsuba's radiance and directions: a few hundred ulps of headroom.
 F32_RTOL = 300 * np.finfo(np.float32).eps
@@ -65,11 +66,19 @@ def _aov(mi, d, aovs):
 def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4):
     """Render the patch from row's view under row's light; return image, texel index per pixel, interior mask."""
     light, view = sampling.light[row], sampling.view[row]
-    th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731
+    th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731 - a one-line formula beside its use
     h, w = model.shape
     res = (max(h, w) * px_per_texel,) * 2  # the patch is square whatever the texture's aspect
-    d = scenes.scene_dict(mi, lm.bsdf_dict(model, cosine=cosine, filter="nearest"), scene="patch", light=th(light), view=th(view),
-                          resolution=res, spp=spp, max_depth=2)
+    d = scenes.scene_dict(
+        mi,
+        lm.bsdf_dict(model, cosine=cosine, filter="nearest"),
+        scene="patch",
+        light=th(light),
+        view=th(view),
+        resolution=res,
+        spp=spp,
+        max_depth=2,
+    )
     img = np.asarray(mi.render(mi.load_dict(d), spp=spp))
     a = _aov(mi, d, "uv:uv,d:depth")
     uv, hit = a["uv"], a["d"][..., 0] > 0
@@ -137,8 +146,13 @@ def lambert_ggx():
     from linbtf.synth.surfaces import Surface
 
     n = 4
-    return Surface(height=np.zeros((n, n)), albedo=np.full((3, n, n), ALBEDO), roughness=np.full((n, n), ROUGHNESS),
-                   f0=np.ones((3, n, n)), ambient=0.0)
+    return Surface(
+        height=np.zeros((n, n)),
+        albedo=np.full((3, n, n), ALBEDO),
+        roughness=np.full((n, n), ROUGHNESS),
+        f0=np.ones((3, n, n)),
+        ambient=0.0,
+    )
 
 
 def _closed_form(surface, light, view):
@@ -151,9 +165,12 @@ def _closed_form(surface, light, view):
 
 def _mitsuba_lambert_ggx(alpha, albedo):
     # blendbsdf is (1 - w) a + w b; w = 1/2 and the image doubled is the sum (reflectances must stay <= 1).
-    return {"type": "blendbsdf", "weight": 0.5,
-            "bsdf_0": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}},
-            "bsdf_1": {"type": "roughconductor", "distribution": "ggx", "alpha": alpha, "material": "none"}}
+    return {
+        "type": "blendbsdf",
+        "weight": 0.5,
+        "bsdf_0": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}},
+        "bsdf_1": {"type": "roughconductor", "distribution": "ggx", "alpha": alpha, "material": "none"},
+    }
 
 
 @needs_llvm
@@ -162,8 +179,9 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
     s = linbtf.sampling.dome1()
     from linbtf.synth.shading import render
 
-    btf = linbtf.Btf(render(lambert_ggx, s), s, lambert_ggx.height.shape, color_model="rgb",
-                     meta={"cosine_in_data": True})
+    btf = linbtf.Btf(
+        render(lambert_ggx, s), s, lambert_ggx.height.shape, color_model="rgb", meta={"cosine_in_data": True}
+    )
     model = linbtf.fit(btf, 1)  # identical texels: rank 1 is exact (in the log-luminance model)
     light = (40.0, 20.0)
 
@@ -209,6 +227,7 @@ def test_flat_lambert_ggx_renders_as_mitsubas_diffuse_plus_roughconductor(lamber
 
 # -- the sampler: pdf integrates to 1 and matches the histogram (Mitsuba's chi-square test) --------------
 
+
 @needs_llvm
 @pytest.mark.parametrize("sampler, theta_i", [("lobes", 0.0), ("lobes", 50.0), ("cosine", 50.0)])
 def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
@@ -217,31 +236,33 @@ def test_sampler_chi_square_and_pdf_normalisation(model, sampler, theta_i):
     from mitsuba import chi2
 
     wi = scenes.direction(theta_i, 30.0).tolist()
-    sample, pdf = chi2.BSDFAdapter("linbtf", lm.bsdf_dict(model, scale=3.0, sampler=sampler), wi=wi,
-                                   uv=[0.37, 0.61])
+    sample, pdf = chi2.BSDFAdapter("linbtf", lm.bsdf_dict(model, scale=3.0, sampler=sampler), wi=wi, uv=[0.37, 0.61])
     n = 100_000
-    test = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=pdf, sample_dim=3,
-                              sample_count=n, res=31, ires=8)
+    test = chi2.ChiSquareTest(
+        domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=pdf, sample_dim=3, sample_count=n, res=31, ires=8
+    )
     assert test.run(significance_level=0.01), test.messages
     # The tabulated pdf (trapezoid rule on 8 x 8 points per cell) integrates to 1 over the sphere.
     assert abs(float(np.sum(test.pdf)) / n - 1) < 2e-3
+
     # Negative control: the same samples against a uniform hemisphere pdf are rejected.
     def wrong(wo, *args):
         return dr.select(wo.z > 0, 1 / (2 * np.pi), 0.0)
 
-    bad = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=wrong, sample_dim=3,
-                             sample_count=n, res=31, ires=8)
+    bad = chi2.ChiSquareTest(
+        domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=wrong, sample_dim=3, sample_count=n, res=31, ires=8
+    )
     assert not bad.run(significance_level=0.01, quiet=True)
 
 
 # -- white furnace ---------------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def white_lambert(sampling):
     """A white Lambertian BTF with the light's cosine included: B = cos(theta_l) / pi at every texel."""
     data = np.broadcast_to((sampling.light[:, 2] / np.pi)[None, :, None], (3, sampling.n, 16))
-    return linbtf.Btf(np.ascontiguousarray(data), sampling, (4, 4), color_model="rgb",
-                      meta={"cosine_in_data": True})
+    return linbtf.Btf(np.ascontiguousarray(data), sampling, (4, 4), color_model="rgb", meta={"cosine_in_data": True})
 
 
 @needs_llvm
@@ -249,8 +270,16 @@ def test_white_furnace(white_lambert):
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
 
     def furnace(cosine):
-        d = scenes.scene_dict(mi, lm.bsdf_dict(white_lambert, cosine=cosine), scene="sphere", light=None,
-                              ambient=1.0, resolution=(32, 32), spp=16, max_depth=8)
+        d = scenes.scene_dict(
+            mi,
+            lm.bsdf_dict(white_lambert, cosine=cosine),
+            scene="sphere",
+            light=None,
+            ambient=1.0,
+            resolution=(32, 32),
+            spp=16,
+            max_depth=8,
+        )
         d["integrator"]["hide_emitters"] = False  # the furnace: the environment is seen too
         img = np.asarray(mi.render(mi.load_dict(d), spp=16), dtype=np.float64).mean(axis=2)
         hit = _aov(mi, d, "d:depth")["d"][..., 0] > 0
@@ -271,6 +300,7 @@ def test_white_furnace(white_lambert):
 
 # -- options, files and the command line -----------------------------------------------------------------
 
+
 def test_material_options_and_texel_lookup(model):
     with pytest.raises(lm.RenderError, match="cosine"):
         lm.Material(model, cosine="maybe")
@@ -285,8 +315,9 @@ def test_material_options_and_texel_lookup(model):
     # frac((u, v) * 2): u = 0.3 -> 0.6, v = -0.05 -> 0.9 (wrapped), nearest texel, row-major x + w y.
     assert m.texels(np.array([[0.3, -0.05]]))[0] == int(0.6 * w) + w * int(0.9 * h)
     assert lm.Material(model).cosine_included  # measured data (no flag): included
-    flagged = linbtf.model.LinearModel(model.channels, model.sampling, model.shape, color_model=model.color_model,
-                                       meta={"cosine_in_data": False})
+    flagged = linbtf.model.LinearModel(
+        model.channels, model.sampling, model.shape, color_model=model.color_model, meta={"cosine_in_data": False}
+    )
     assert not lm.Material(flagged).cosine_included
     assert lm.Material(flagged, cosine="included").cosine_included
 
@@ -302,30 +333,75 @@ def test_cli_render_writes_png_and_exr(model, tmp_path):
 
     path = tmp_path / "m.npz"
     linbtf.io.write(path, model)
-    assert main(["render", str(path), "-o", str(tmp_path / "c.png"), "--scene", "cloth", "--resolution", "24,16",
-                 "--spp", "2", "--ambient", "0.2", "--scale", "2", "--variant", "llvm_ad_rgb"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(path),
+                "-o",
+                str(tmp_path / "c.png"),
+                "--scene",
+                "cloth",
+                "--resolution",
+                "24,16",
+                "--spp",
+                "2",
+                "--ambient",
+                "0.2",
+                "--scale",
+                "2",
+                "--variant",
+                "llvm_ad_rgb",
+            ]
+        )
+        == 0
+    )
     from PIL import Image
 
     with Image.open(tmp_path / "c.png") as im:
         assert im.size == (24, 16) and im.mode == "RGB"
         assert np.asarray(im).max() > 0
-    assert main(["render", str(path), "-o", str(tmp_path / "p.exr"), "--scene", "patch", "--view", "30,0",
-                 "--light", "20,90", "--resolution", "16", "--spp", "1", "--max-depth", "2"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(path),
+                "-o",
+                str(tmp_path / "p.exr"),
+                "--scene",
+                "patch",
+                "--view",
+                "30,0",
+                "--light",
+                "20,90",
+                "--resolution",
+                "16",
+                "--spp",
+                "1",
+                "--max-depth",
+                "2",
+            ]
+        )
+        == 0
+    )
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     exr = np.asarray(mi.Bitmap(str(tmp_path / "p.exr")))
     assert exr.shape == (16, 16, 3) and np.isfinite(exr).all() and exr.max() > 0
 
 
-@pytest.mark.parametrize("args, message", [
-    (["-o", "x.jpg"], "x.jpg: a rendering is written as .png or .exr"),
-    (["-o", "x.png", "--light", "95,0"], "theta must lie in"),
-    (["-o", "x.png", "--light", "45"], "THETA,PHI"),
-    (["-o", "x.png", "--view", "10,0"], "--view applies to the patch scene only"),
-    (["-o", "x.png", "--light", "none"], "needs light"),
-    (["-o", "x.png", "--rank", "99"], "rank must be an integer"),
-    (["-o", "x.png", "--envmap", "missing.exr"], "no such environment map"),
-    (["-o", "x.png", "--spp", "0"], "--spp must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["-o", "x.jpg"], "x.jpg: a rendering is written as .png or .exr"),
+        (["-o", "x.png", "--light", "95,0"], "theta must lie in"),
+        (["-o", "x.png", "--light", "45"], "THETA,PHI"),
+        (["-o", "x.png", "--view", "10,0"], "--view applies to the patch scene only"),
+        (["-o", "x.png", "--light", "none"], "needs light"),
+        (["-o", "x.png", "--rank", "99"], "rank must be an integer"),
+        (["-o", "x.png", "--envmap", "missing.exr"], "no such environment map"),
+        (["-o", "x.png", "--spp", "0"], "--spp must be >= 1"),
+    ],
+)
 def test_cli_render_refuses_bad_input(model, tmp_path, capsys, args, message):
     from linbtf.cli import main
 
@@ -351,7 +427,9 @@ LION = find_shared_data("rti-lion", "dirs.lp") or Path("shared/data/rti-lion")
 
 
 @needs_llvm
-@pytest.mark.skipif(not (LION / "dirs.lp").is_file(), reason="the real RTI capture (shared/data/rti-lion) lies beside the checkout only")
+@pytest.mark.skipif(
+    not (LION / "dirs.lp").is_file(), reason="the real RTI capture (shared/data/rti-lion) lies beside the checkout only"
+)
 def test_real_rti_photographs_render_as_themselves():
     """240 photographs from one camera: the patch seen from it under light i renders photograph i's model."""
     from linbtf.io.images import read_image
@@ -394,6 +472,7 @@ def test_a_ubo_btf_file_renders_as_its_model(model, tmp_path):
 
 # -- around the render: passes, progress, Ctrl-C, the scalar_rgb warning -----------------------------------
 
+
 def test_passes_split_the_samples():
     assert scenes.passes(1) == [1]
     assert scenes.passes(64) == [4] * 16
@@ -404,8 +483,14 @@ def test_passes_split_the_samples():
 @needs_llvm
 def test_render_reports_progress_per_pass(model):
     calls = []
-    rgb = scenes.render(model, scene="sphere", resolution=(8, 8), spp=5, variant="llvm_ad_rgb",
-                        progress=lambda done, total, s: calls.append((done, total)))
+    rgb = scenes.render(
+        model,
+        scene="sphere",
+        resolution=(8, 8),
+        spp=5,
+        variant="llvm_ad_rgb",
+        progress=lambda done, total, s: calls.append((done, total)),
+    )
     assert [c[0] for c in calls] == [1, 2, 3, 4, 5] and all(c[1] == 5 for c in calls)
     assert rgb.shape == (8, 8, 3) and np.isfinite(rgb).all()
 
@@ -427,8 +512,10 @@ def test_ctrl_c_exits_130_and_writes_nothing(model, tmp_path, capsys, monkeypatc
 
     monkeypatch.setattr(mi, "render", interrupted_render)
     out = tmp_path / "x.png"
-    assert main(["render", str(path), "-o", str(out), "--resolution", "8", "--spp", "4",
-                 "--variant", "llvm_ad_rgb"]) == 130
+    assert (
+        main(["render", str(path), "-o", str(out), "--resolution", "8", "--spp", "4", "--variant", "llvm_ad_rgb"])
+        == 130
+    )
     err = capsys.readouterr().err
     assert "interrupted" in err and "Traceback" not in err and "RuntimeError" not in err
     assert not out.exists() and not list(tmp_path.glob("*.png*"))
@@ -440,12 +527,30 @@ def test_scalar_rgb_warns_with_the_expected_time(model, tmp_path, capsys):
     path = tmp_path / "m.npz"
     linbtf.io.write(path, model)
     out = tmp_path / "s.png"
-    assert main(["render", str(path), "-o", str(out), "--resolution", "6", "--spp", "1",
-                 "--variant", "scalar_rgb"]) == 0
+    assert (
+        main(["render", str(path), "-o", str(out), "--resolution", "6", "--spp", "1", "--variant", "scalar_rgb"]) == 0
+    )
     err = capsys.readouterr().err
     assert "warning: scalar_rgb" in err and "us each here: 6 x 6 x 1 spp takes about" in err
     assert out.exists()
     # -q: no warning.
-    assert main(["render", str(path), "-o", str(out), "--resolution", "6", "--spp", "1", "--variant",
-                 "scalar_rgb", "-q", "--force"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(path),
+                "-o",
+                str(out),
+                "--resolution",
+                "6",
+                "--spp",
+                "1",
+                "--variant",
+                "scalar_rgb",
+                "-q",
+                "--force",
+            ]
+        )
+        == 0
+    )
     assert "warning" not in capsys.readouterr().err

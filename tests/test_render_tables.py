@@ -47,7 +47,7 @@ def test_locate_grid_lists_the_triangle_and_nearest_edge_of_every_query(preset):
     inside = simplex >= 0
     for q in np.flatnonzero(inside)[:5000]:
         c = cell[q]
-        assert simplex[q] in grid.tri_items[grid.tri_start[c]: grid.tri_start[c + 1]]
+        assert simplex[q] in grid.tri_items[grid.tri_start[c] : grid.tri_start[c + 1]]
     # Outside the hull: the nearest hull edge (brute force) is a candidate of the cell.
     a, b = hemi.points[hemi.hull[:, 0]], hemi.points[hemi.hull[:, 1]]
     out = np.flatnonzero(~inside)
@@ -55,7 +55,7 @@ def test_locate_grid_lists_the_triangle_and_nearest_edge_of_every_query(preset):
     d = segment_distance(p[out], a, b)
     for q, best in zip(out, np.argmin(d, axis=1)):
         c = cell[q]
-        assert best in grid.edge_items[grid.edge_start[c]: grid.edge_start[c + 1]]
+        assert best in grid.edge_items[grid.edge_start[c] : grid.edge_start[c + 1]]
     # The lists stay short: the point of the grid.
     assert np.diff(grid.tri_start).max() <= 16
     # Negative control: a grid that lists only the first triangle of each cell misses queries.
@@ -73,7 +73,7 @@ def test_nearest_grid_lists_the_nearest_direction():
     best = np.argmax(q @ dirs.T, axis=1)
     for i in range(len(q)):
         c = cell[i]
-        assert best[i] in grid.items[grid.start[c]: grid.start[c + 1]]
+        assert best[i] in grid.items[grid.start[c] : grid.start[c + 1]]
     assert np.diff(grid.start).max() < len(dirs) // 4
 
 

@@ -19,15 +19,25 @@ from linbtf.report import figures
 from linbtf.report.html import Report
 
 REPO = Path(__file__).resolve().parents[1]
-PSM = next((p for p in (REPO.parent / "shared" / "data" / "psm",
-                        Path(os.environ.get("LINBTF_SHARED", "/nonexistent")) / "data" / "psm")
-            if (p / "psmImages" / "lights.txt").is_file()), None)
+PSM = next(
+    (
+        p
+        for p in (
+            REPO.parent / "shared" / "data" / "psm",
+            Path(os.environ.get("LINBTF_SHARED", "/nonexistent")) / "data" / "psm",
+        )
+        if (p / "psmImages" / "lights.txt").is_file()
+    ),
+    None,
+)
 
 
 @pytest.fixture(scope="module")
 def materials(small_sampling):
-    return [linbtf.synth.material(kind, 12, sampling=small_sampling, rng=i)
-            for i, kind in enumerate(("wood", "leather", "fabric", "wood"))]
+    return [
+        linbtf.synth.material(kind, 12, sampling=small_sampling, rng=i)
+        for i, kind in enumerate(("wood", "leather", "fabric", "wood"))
+    ]
 
 
 def extent(artist, fig):
@@ -124,7 +134,7 @@ def test_the_cat_error_maps_are_drawn_as_large_as_the_photographs(tmp_path):
 
     def white_share(box):
         h = pixels.shape[0]
-        crop = pixels[int(h - box.y1) + 2: int(h - box.y0) - 2, int(box.x0) + 2: int(box.x1) - 2]
+        crop = pixels[int(h - box.y1) + 2 : int(h - box.y0) - 2, int(box.x0) + 2 : int(box.x1) - 2]
         return float((crop.min(axis=-1) >= 250).mean())
 
     # The error map (panel 3) fills its rectangle as the photograph does: no white (blank) pixels in it.
@@ -138,8 +148,10 @@ def test_the_cat_error_maps_are_drawn_as_large_as_the_photographs(tmp_path):
     figures.pyplot().close(fig)
 
 
-@pytest.mark.skipif(not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium")),
-                    reason="no chromium on this machine (apt-get install chromium)")
+@pytest.mark.skipif(
+    not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium")),
+    reason="no chromium on this machine (apt-get install chromium)",
+)
 def test_report_at_1280_px_shows_every_figure_whole(small_sampling, materials, tmp_path):
     pytest.importorskip("playwright")
     from linbtf.view.browser import launch

@@ -55,10 +55,11 @@ def run(*argv):
 
 
 def psnr255(a, b):
-    return float(10 * np.log10(255.0 ** 2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+    return float(10 * np.log10(255.0**2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
 # -- independent readers, from the specifications ----------------------------------------------------
+
 
 def spec_ptm(raw: bytes, *, bottom_up=True):
     """(format, coefficients (h, w, C, 6) top-down, colour or None) of a PTM 1.2 file, from HP's text."""
@@ -88,7 +89,7 @@ def spec_ptm(raw: bytes, *, bottom_up=True):
         for r in range(h):
             y = h - 1 - r if bottom_up else r
             for x in range(w):
-                color[y, x] = list(data[i: i + 3])
+                color[y, x] = list(data[i : i + 3])
                 i += 3
     assert i == len(data)
     return fmt, coef, color
@@ -114,9 +115,9 @@ def spec_hsh(raw: bytes):
     w, h, bands = map(int, lines[1].split())
     T, basis_type, elem = map(int, lines[2].split())
     assert (bands, basis_type, elem) == (3, 2, 1)
-    scale = struct.unpack(f"<{T}f", raw[pos: pos + 4 * T])
-    bias = struct.unpack(f"<{T}f", raw[pos + 4 * T: pos + 8 * T])
-    data = raw[pos + 8 * T:]
+    scale = struct.unpack(f"<{T}f", raw[pos : pos + 4 * T])
+    bias = struct.unpack(f"<{T}f", raw[pos + 4 * T : pos + 8 * T])
+    data = raw[pos + 8 * T :]
     coef = np.zeros((h, w, 3, T))
     i = 0
     for y in range(h):  # top row first
@@ -134,14 +135,20 @@ def spec_hsh_weights(l, T):
     theta, phi = np.arccos(l[2]), np.arctan2(l[1], l[0])
     ct = np.cos(theta)
     s = np.sqrt(ct - ct * ct)
-    w = [1 / np.sqrt(2 * np.pi), np.sqrt(6 / np.pi) * np.cos(phi) * s, np.sqrt(3 / (2 * np.pi)) * (-1 + 2 * ct),
-         np.sqrt(6 / np.pi) * s * np.sin(phi)]
+    w = [
+        1 / np.sqrt(2 * np.pi),
+        np.sqrt(6 / np.pi) * np.cos(phi) * s,
+        np.sqrt(3 / (2 * np.pi)) * (-1 + 2 * ct),
+        np.sqrt(6 / np.pi) * s * np.sin(phi),
+    ]
     if T == 9:
-        w += [np.sqrt(30 / np.pi) * np.cos(2 * phi) * (-ct + ct * ct),
-              np.sqrt(30 / np.pi) * np.cos(phi) * (-1 + 2 * ct) * s,
-              np.sqrt(5 / (2 * np.pi)) * (1 - 6 * ct + 6 * ct * ct),
-              np.sqrt(30 / np.pi) * (-1 + 2 * ct) * s * np.sin(phi),
-              np.sqrt(30 / np.pi) * (-ct + ct * ct) * np.sin(2 * phi)]
+        w += [
+            np.sqrt(30 / np.pi) * np.cos(2 * phi) * (-ct + ct * ct),
+            np.sqrt(30 / np.pi) * np.cos(phi) * (-1 + 2 * ct) * s,
+            np.sqrt(5 / (2 * np.pi)) * (1 - 6 * ct + 6 * ct * ct),
+            np.sqrt(30 / np.pi) * (-1 + 2 * ct) * s * np.sin(phi),
+            np.sqrt(30 / np.pi) * (-ct + ct * ct) * np.sin(2 * phi),
+        ]
     return np.array(w)
 
 
@@ -158,13 +165,16 @@ def spec_openlime(folder, light):
     wts = np.exp(-(8.0 / mean_dist) * d * d)  # alpha 8
     wts /= wts.sum()
     base = np.einsum("l,plc->pc", wts, basis)
-    planes = np.concatenate([np.asarray(Image.open(folder / f"plane_{j}.jpg").convert("RGB"), dtype=np.float64)
-                             for j in range(-(-P // 3))], axis=2)[..., :P]
+    planes = np.concatenate(
+        [np.asarray(Image.open(folder / f"plane_{j}.jpg").convert("RGB"), dtype=np.float64) for j in range(-(-P // 3))],
+        axis=2,
+    )[..., :P]
     r = (planes / 255.0 - np.asarray(mat["bias"])) * np.asarray(mat["scale"])
     return base[0] + np.einsum("hwp,pc->hwc", r, base[1:])
 
 
 # -- PTM ------------------------------------------------------------------------------------------
+
 
 def test_ptm_bytes_decode_to_the_coefficients_by_the_spec():
     from linbtf.io.rti import encode_ptm
@@ -189,8 +199,17 @@ def test_ptm_of_an_exact_biquadratic_is_recovered(tmp_path):
     rng = np.random.default_rng(1)
     a = rng.uniform(-20, 20, (4, 6, 3, 6))
     a[..., 5] += 120
-    F = np.stack([LIGHTS[:, 0] ** 2, LIGHTS[:, 1] ** 2, LIGHTS[:, 0] * LIGHTS[:, 1], LIGHTS[:, 0], LIGHTS[:, 1],
-                  np.ones(len(LIGHTS))], 1)
+    F = np.stack(
+        [
+            LIGHTS[:, 0] ** 2,
+            LIGHTS[:, 1] ** 2,
+            LIGHTS[:, 0] * LIGHTS[:, 1],
+            LIGHTS[:, 0],
+            LIGHTS[:, 1],
+            np.ones(len(LIGHTS)),
+        ],
+        1,
+    )
     display = np.einsum("lt,hwct->lhwc", F, a)
     coef, color = fit_rti_coefficients(display, LIGHTS, "ptm")
     assert color is None and np.allclose(coef, a, atol=1e-9)
@@ -254,6 +273,7 @@ def test_the_exporter_and_the_evaluator_fit_the_same_function(model):
 
 # -- HSH ------------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("T", [4, 9])
 def test_hsh_weights_and_layout_match_the_spec(T, tmp_path):
     from linbtf.io.rti import hsh_rti_basis, write_hsh
@@ -271,6 +291,7 @@ def test_hsh_weights_and_layout_match_the_spec(T, tmp_path):
 
 
 # -- reading back through linbtf ------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("fmt", ["ptm", "ptm-lrgb", "rti"])
 def test_linbtf_reads_its_files_as_the_spec_decodes_them(model, tmp_path, fmt):
@@ -302,9 +323,11 @@ def test_info_and_bad_files_are_one_line_errors(model, tmp_path):
     assert info["container"] == ".ptm" and info["ptm"]["format"] == "PTM_FORMAT_RGB"
     assert (info["ptm"]["width"], info["ptm"]["height"]) == (16, 12)
     raw = path.read_bytes()
-    for name, bad, msg in (("cut.ptm", raw[:-5], "data bytes"),
-                           ("fmt.ptm", raw.replace(b"PTM_FORMAT_RGB", b"PTM_FORMAT_LUM"), "not supported"),
-                           ("size.ptm", raw.replace(b"\n16\n", b"\n1x\n", 1), "width")):
+    for name, bad, msg in (
+        ("cut.ptm", raw[:-5], "data bytes"),
+        ("fmt.ptm", raw.replace(b"PTM_FORMAT_RGB", b"PTM_FORMAT_LUM"), "not supported"),
+        ("size.ptm", raw.replace(b"\n16\n", b"\n1x\n", 1), "width"),
+    ):
         (tmp_path / name).write_bytes(bad)
         code, out, err = run("info", tmp_path / name)
         assert code == 2 and msg in err and len(err.strip().splitlines()) == 1, err
@@ -313,6 +336,7 @@ def test_info_and_bad_files_are_one_line_errors(model, tmp_path):
 
 
 # -- Relight --------------------------------------------------------------------------------------
+
 
 def test_relight_folder_reads_back_as_openlime_shows_it(model, tmp_path):
     from linbtf.view import write_relight

@@ -135,8 +135,9 @@ class TestSampling:
         with pytest.raises(SamplingError, match=msg):
             Sampling(light, view, grid=grid)
 
-    @pytest.mark.parametrize("rows, msg", [([], "empty"), ([0, 400], "out of range"),
-                                           ([0.5], "integers"), (np.ones(3, bool), "mask")])
+    @pytest.mark.parametrize(
+        "rows, msg", [([], "empty"), ([0, 400], "out of range"), ([0.5], "integers"), (np.ones(3, bool), "mask")]
+    )
     def test_bad_rows(self, small_sampling, rows, msg):
         with pytest.raises(SamplingError, match=msg):
             small_sampling.subset(rows)
@@ -163,5 +164,6 @@ def test_spherical_to_cartesian_broadcasts_theta_against_phi():
     v = spherical_to_cartesian(0.5, [0.0, 1.0])
     assert v.shape == (2, 3)
     np.testing.assert_allclose(v[:, 2], np.cos(0.5), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(v[1], [np.sin(0.5) * np.cos(1.0), np.sin(0.5) * np.sin(1.0), np.cos(0.5)],
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        v[1], [np.sin(0.5) * np.cos(1.0), np.sin(0.5) * np.sin(1.0), np.cos(0.5)], rtol=0, atol=1e-15
+    )

@@ -31,8 +31,14 @@ def _low_rank_btf(sampling, shape, seed, channels=("logY",), decay=0.7):
     for _ in channels:
         s = 100 * decay ** np.arange(r)
         data.append((U * s) @ V.T + 1e-3 * rng.standard_normal((n, m)))
-    return linbtf.Btf(np.asarray(data, dtype=np.float32), sampling=sampling, shape=shape, channels=channels,
-                      color_model="custom", name=f"mat{seed}")
+    return linbtf.Btf(
+        np.asarray(data, dtype=np.float32),
+        sampling=sampling,
+        shape=shape,
+        channels=channels,
+        color_model="custom",
+        name=f"mat{seed}",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +56,11 @@ def _budget(n, m, k, method, width):
     budget is checked against traced memory in test_memory_stays_within_the_budget).
     """
     l = min(n, m, k + max(20, k // 5))
-    return (outofcore.fixed_bytes(n, m, k, l, method) + outofcore.READER_BYTES
-            + outofcore.bytes_per_column(n, l, method) * width)
+    return (
+        outofcore.fixed_bytes(n, m, k, l, method)
+        + outofcore.READER_BYTES
+        + outofcore.bytes_per_column(n, l, method) * width
+    )
 
 
 def _exact(B, k):
@@ -87,8 +96,9 @@ def test_negative_control_without_power_iterations(db):
     B = btfs[0].matrix("logY")
     _, S_ex, _ = _exact(B, K)
     opt = np.sqrt(np.sum(S_ex[K:] ** 2))
-    U, S, V = outofcore.svd(paths[0], K, method="randomized", oversample=0, power_iters=0, memory="200M",
-                            progress=False)
+    U, S, V = outofcore.svd(
+        paths[0], K, method="randomized", oversample=0, power_iters=0, memory="200M", progress=False
+    )
     assert np.linalg.norm(B - (U * S) @ V.T) > 1.01 * opt
 
 
@@ -97,7 +107,7 @@ def test_gram_matrix_is_exact(db):
     B = btfs[1].matrix("logY").astype(np.float64)
     G, norm2 = outofcore.gram_matrix(paths[1], memory=_budget(*B.shape, 1, "gram", 64), progress=False)
     assert np.allclose(G, B @ B.T, rtol=1e-10, atol=1e-10 * np.abs(G).max())
-    assert norm2 == pytest.approx(float(np.sum(B ** 2)), rel=1e-12)
+    assert norm2 == pytest.approx(float(np.sum(B**2)), rel=1e-12)
 
 
 class _Counting:
@@ -122,14 +132,22 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
     stops = 0
     while True:
         try:
-            got = outofcore.svd(counted, K, method=method, memory=mem, progress=False, checkpoint=tmp_path / "ck",
-                                checkpoint_seconds=0, stop_after_blocks=4)
+            got = outofcore.svd(
+                counted,
+                K,
+                method=method,
+                memory=mem,
+                progress=False,
+                checkpoint=tmp_path / "ck",
+                checkpoint_seconds=0,
+                stop_after_blocks=4,
+            )
             break
         except Interrupted:
             stops += 1
     assert stops >= 2
     for a, b in zip(ref[:3], got[:3]):
-        assert np.array_equal(a, b)                       # the same numbers, bit for bit
+        assert np.array_equal(a, b)  # the same numbers, bit for bit
     # No finished block is read again: besides one prefetch per stop, the reads are the same.
     assert reads_uninterrupted <= counter.reads <= reads_uninterrupted + stops
     assert got.info.blocks_resumed > 0
@@ -137,13 +155,18 @@ def test_resumed_run_equals_uninterrupted_and_skips_finished_blocks(db, tmp_path
         outofcore.svd(counted, K + 1, method=method, memory=mem, progress=False, checkpoint=tmp_path / "ck")
 
 
-@pytest.mark.parametrize("method, shape, factors", [("randomized", (128, 192), "US"),
-                                                    ("randomized", (128, 192), "USV"),
-                                                    ("gram", (128, 192), "USV"),
-                                                    ("randomized", "tall", "USV")])
+@pytest.mark.parametrize(
+    "method, shape, factors",
+    [
+        ("randomized", (128, 192), "US"),
+        ("randomized", (128, 192), "USV"),
+        ("gram", (128, 192), "USV"),
+        ("randomized", "tall", "USV"),
+    ],
+)
 def test_memory_stays_within_the_budget(small_sampling, tmp_path, method, shape, factors):
     """A matrix 2x to 4x the budget: numpy's traced peak (an independent measure) stays within it."""
-    if shape == "tall":                      # 4,000 x 1,200: worked on as its transpose, long side in memory
+    if shape == "tall":  # 4,000 x 1,200: worked on as its transpose, long side in memory
         rng = np.random.default_rng(0)
         data = (rng.standard_normal((4000, 30)) @ rng.standard_normal((30, 1200))).astype(np.float32)
         p, data_bytes, mem = data, data.nbytes, data.nbytes // 2
@@ -196,17 +219,18 @@ def test_one_rank_rule_for_an_array_a_file_a_store_and_a_cluster(db, tmp_path, c
     npz = linbtf.io.write(tmp_path / "a.npz", btfs[0])
     messages = []
     for k in (0, 362, 400):
-        for call in (lambda: truncated_svd(btfs[0].matrix("logY"), k),
-                     lambda: linbtf.fit(linbtf.io.read(npz), k),
-                     lambda: fit_store(paths[0], k, memory="100M", progress=False),
-                     lambda: outofcore.svd(paths[0], k, memory="100M", progress=False),
-                     lambda: dsvd(client, paths[0], k, memory="100M"),
-                     lambda: fit_store(paths[0], k, memory="100M", client=client)):
+        for call in (
+            lambda: truncated_svd(btfs[0].matrix("logY"), k),
+            lambda: linbtf.fit(linbtf.io.read(npz), k),
+            lambda: fit_store(paths[0], k, memory="100M", progress=False),
+            lambda: outofcore.svd(paths[0], k, memory="100M", progress=False),
+            lambda: dsvd(client, paths[0], k, memory="100M"),
+            lambda: fit_store(paths[0], k, memory="100M", client=client),
+        ):
             with pytest.raises(RankError) as exc:
                 call()
             messages.append(str(exc.value).split(" must be")[1])
-    assert len(set(messages)) == 3 and all("[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in t
-                                           for t in messages)
+    assert len(set(messages)) == 3 and all("[1, 361] = [1, min(n, m)] for a 361 x 960 matrix" in t for t in messages)
     assert check_rank(361, (361, 960)) == 361 and check_rank(1, (361, 960)) == 1
 
 
@@ -217,8 +241,14 @@ def test_out_of_core_equals_in_memory_element_by_element(db, method):
     B = btfs[0].matrix("logY")
     ref = truncated_svd(B, K, method=method, rng=11)
     # A Generator is an rng too (linbtf.rng.as_generator): Generator(11) and 11 give the same sketch.
-    got = outofcore.svd(paths[0], K, method=method, memory=_budget(*B.shape, K, method, 96),
-                        rng=np.random.default_rng(11), progress=False)
+    got = outofcore.svd(
+        paths[0],
+        K,
+        method=method,
+        memory=_budget(*B.shape, K, method, 96),
+        rng=np.random.default_rng(11),
+        progress=False,
+    )
     assert got.info.passes == ref.info.passes
     _assert_same_factors(got, ref)
     # One definition of the GEMM rate for every provider: the products with B, their flops counted
@@ -278,7 +308,7 @@ def _assert_same_factors(got, ref):
     np.testing.assert_allclose(got.U, ref.U, atol=tol)
     np.testing.assert_allclose(got.V, ref.V, atol=tol)
     U0, V0 = svd_flip(got.U.copy(), got.V.copy())
-    np.testing.assert_array_equal(U0, got.U)                      # already in the convention
+    np.testing.assert_array_equal(U0, got.U)  # already in the convention
 
 
 def test_train_basis_out_of_core(db):
@@ -297,8 +327,10 @@ def test_train_basis_out_of_core(db):
 
 # -- a LocalCluster ------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def client():
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     from linbtf.scale.distributed import cluster
 
     with cluster(workers=2, memory_limit="2GiB") as c:
@@ -317,7 +349,7 @@ def test_distributed_equals_out_of_core(db, client, method):
     assert got.info.passes == ref.info.passes and got.info.block_columns == ref.info.block_columns
     _assert_same_factors(got, ref)
     mem_ref = truncated_svd(btfs[0].matrix("logY"), K, method=method)
-    _assert_same_factors(got, mem_ref)                            # and the in-memory engine
+    _assert_same_factors(got, mem_ref)  # and the in-memory engine
 
 
 def test_distributed_database(db, client):
@@ -325,8 +357,9 @@ def test_distributed_database(db, client):
     local = train_basis(paths, 15, rank=30, method="merge", memory="100M", progress=False)
     dist = train_basis(paths, 15, rank=30, method="merge", memory="100M", client=client)
     test = btfs[2].matrix("logY")
-    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
-                                                                     rel=1e-4)
+    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(
+        projection_errors(local.U, test, [15])[0], rel=1e-4
+    )
     g_local = train_basis(paths, 15, method="gram", memory="100M", progress=False)
     g_dist = train_basis(paths, 15, method="gram", memory="100M", client=client)
     assert np.allclose(g_dist.S, g_local.S, rtol=1e-9)
@@ -341,15 +374,15 @@ def test_distributed_database(db, client):
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):
     btfs, paths = db
-    ck = paths[0].parent / "cli-ck"          # --checkpoint asks for the out-of-core path
-    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--checkpoint", str(ck),
-                 "-q"]) == 0
+    ck = paths[0].parent / "cli-ck"  # --checkpoint asks for the out-of-core path
+    assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--checkpoint", str(ck), "-q"]) == 0
     local = json.loads(capsys.readouterr().out)
     assert local["out_of_core"] is True and local["passes"]["logY"] >= 2
     B = btfs[0].matrix("logY").astype(np.float64)
     S = np.linalg.svd(B, compute_uv=False)
-    expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S ** 2))
+    expected = np.sqrt(np.sum(S[10:] ** 2) / np.sum(S**2))
     assert local["relative_error"]["logY"] == pytest.approx(expected, rel=1e-3)
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     assert main(["fit", str(paths[0]), "--rank", "10", "--json", "--memory", "64M", "--workers", "2"]) == 0
     dist = json.loads(capsys.readouterr().out)
     assert dist["relative_error"]["logY"] == pytest.approx(local["relative_error"]["logY"], rel=1e-4)
@@ -362,8 +395,11 @@ def test_cli_fit_chooses_by_size_not_by_container(wood_small, tmp_path, capsys):
     assert main(["convert", str(npz), str(tmp_path / "a.zarr")]) == 0
     capsys.readouterr()
     runs = {}
-    for name, extra in [("npz", [str(npz)]), ("zarr", [str(tmp_path / "a.zarr")]),
-                        ("zarr-ooc", [str(tmp_path / "a.zarr"), "--checkpoint", str(tmp_path / "ck")])]:
+    for name, extra in [
+        ("npz", [str(npz)]),
+        ("zarr", [str(tmp_path / "a.zarr")]),
+        ("zarr-ooc", [str(tmp_path / "a.zarr"), "--checkpoint", str(tmp_path / "ck")]),
+    ]:
         assert main(["fit", *extra, "--rank", "6", "--json", "-q"]) == 0
         runs[name] = json.loads(capsys.readouterr().out)
     assert runs["npz"]["out_of_core"] is False and runs["zarr"]["out_of_core"] is False
@@ -397,18 +433,60 @@ def test_cli_fit_reads_a_btf_lazily_out_of_core(wood_small, tmp_path, capsys):
 def test_cli_basis_train_from_stores(db, tmp_path, capsys):
     btfs, paths = db
     out_local, out_dist = tmp_path / "local.npz", tmp_path / "dist.zarr"
-    assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
-                 "-o", str(out_local), "-q"]) == 0
-    assert main(["basis", "train", *map(str, paths), "--size", "15", "--rank", "30", "--memory", "100M",
-                 "--workers", "2", "-o", str(out_dist)]) == 0
-    capsys.readouterr()
-    local, dist = linbtf.io.read(out_local), linbtf.io.read(out_dist)
+    assert (
+        main(
+            [
+                "basis",
+                "train",
+                *map(str, paths),
+                "--size",
+                "15",
+                "--rank",
+                "30",
+                "--memory",
+                "100M",
+                "-o",
+                str(out_local),
+                "-q",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            ["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o", str(tmp_path / "x.npz")]
+        )
+        == 2
+    )  # a mix of stores and files is refused
+    local = linbtf.io.read(out_local)
     assert local.meta["out_of_core"] and local.materials == [b.name for b in btfs]
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
+    assert (
+        main(
+            [
+                "basis",
+                "train",
+                *map(str, paths),
+                "--size",
+                "15",
+                "--rank",
+                "30",
+                "--memory",
+                "100M",
+                "--workers",
+                "2",
+                "-o",
+                str(out_dist),
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    dist = linbtf.io.read(out_dist)
     test = btfs[0].matrix("logY")
-    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(projection_errors(local.U, test, [15])[0],
-                                                                     rel=1e-4)
-    assert main(["basis", "train", str(paths[0]), str(tmp_path / "local.npz"), "--size", "5", "-o",
-                 str(tmp_path / "x.npz")]) == 2                     # a mix of stores and files is refused
+    assert projection_errors(dist.U, test, [15])[0] == pytest.approx(
+        projection_errors(local.U, test, [15])[0], rel=1e-4
+    )
 
 
 def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
@@ -428,18 +506,18 @@ def test_train_basis_resumes_after_a_stop(db, tmp_path, monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(database.outofcore, "svd", stopping)
-    mem = _budget(btfs[0].n, btfs[0].m, 20, "randomized", 128)        # several blocks per pass
-    opts = dict(rank=20, method="merge", svd_method="randomized", memory=mem, progress=False,
-                checkpoint=tmp_path / "ck")
+    mem = _budget(btfs[0].n, btfs[0].m, 20, "randomized", 128)  # several blocks per pass
+    opts = dict(
+        rank=20, method="merge", svd_method="randomized", memory=mem, progress=False, checkpoint=tmp_path / "ck"
+    )
     with pytest.raises(Interrupted):
         train_basis(paths, 10, **opts)
     calls.clear()
     stop[0] = False
     got = train_basis(paths, 10, **opts)
-    assert calls == [str(paths[1]), str(paths[2])]          # material 0 came from the checkpoint
+    assert calls == [str(paths[1]), str(paths[2])]  # material 0 came from the checkpoint
     test = btfs[0].matrix("logY")
-    assert projection_errors(got.U, test, [10])[0] == pytest.approx(projection_errors(ref.U, test, [10])[0],
-                                                                    rel=1e-4)
+    assert projection_errors(got.U, test, [10])[0] == pytest.approx(projection_errors(ref.U, test, [10])[0], rel=1e-4)
 
 
 def test_planning_model_against_a_measured_run(small_sampling, tmp_path):
@@ -450,11 +528,21 @@ def test_planning_model_against_a_measured_run(small_sampling, tmp_path):
     p = store.write_store(tmp_path / "p.zarr", btf)
     n, m = btf.n, btf.m
     res = outofcore.svd(p, 16, method="randomized", power_iters=2, memory="64M", progress=False)
-    est = estimate(machines=1, disk_rate=500e6, gemm_rate=100e9, worker_memory=64 * 2**20, n=n, m=m, materials=1,
-                   channels=1, rank=16, power_iters=2)
+    est = estimate(
+        machines=1,
+        disk_rate=500e6,
+        gemm_rate=100e9,
+        worker_memory=64 * 2**20,
+        n=n,
+        m=m,
+        materials=1,
+        channels=1,
+        rank=16,
+        power_iters=2,
+    )
     assert est.passes == res.info.passes
     assert est.bytes_per_pass * est.passes == res.info.bytes_read
-    assert est.scratch_bytes == 4 * m * (16 + 20)             # the float32 Z = B^T Q of l = k + p columns
+    assert est.scratch_bytes == 4 * m * (16 + 20)  # the float32 Z = B^T Q of l = k + p columns
     assert est.block_columns == res.info.block_columns
     # A map over machines: four machines never take longer than one, and at most a quarter plus a fit.
     one = estimate(machines=1, disk_rate=500e6, gemm_rate=100e9, worker_memory=8 * 2**30)
@@ -468,17 +556,17 @@ def test_plan_blocks_regression_pins():
     """Regression pins of plan_blocks' current choices (benchmarks/scale.py measures whether they are good)."""
     assert outofcore.plan_blocks(361, 10**6, 12, memory=2**30).method == "gram"
     assert outofcore.plan_blocks(22801, 160000, 512, memory=8 * 2**30).method == "randomized"
-    assert outofcore.plan_blocks(6561, 576, 32, memory=2**30).method == "randomized"     # tall
+    assert outofcore.plan_blocks(6561, 576, 32, memory=2**30).method == "randomized"  # tall
 
 
 def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_path, monkeypatch):
     """The passes multiply the mapped shard files themselves: one shard a block, no copy, same factors."""
-    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)            # shards of 256 columns
+    monkeypatch.setattr(store, "SHARD_BYTES", 4 * 361 * 256)  # shards of 256 columns
     btf = _low_rank_btf(small_sampling, (24, 40), 7)
     src = source.as_source(store.write_store(tmp_path / "v.zarr", btf))
     assert src.view_width == src.align == 256
     block = src.read(256, 512)
-    assert not block.flags.owndata and not block.flags.writeable      # the file's pages, not a copy
+    assert not block.flags.owndata and not block.flags.writeable  # the file's pages, not a copy
     assert np.array_equal(block, btf.data[0][:, 256:512])
     # However large the budget, a block is one shard; without views (view_width 0), as wide as it allows.
     assert outofcore.plan_blocks(361, 960, K, memory=2**30, align=256, view_width=256).block_columns == 256
@@ -490,7 +578,7 @@ def test_blocks_of_a_layout_2_store_are_views_of_its_shards(small_sampling, tmp_
 
 def test_dask_paths_stay_lazy_until_a_pass(db):
     """Building the provider and its sketch computes nothing; each pass is exactly one compute."""
-    import dask
+    dask = pytest.importorskip("dask", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
 
     from linbtf.scale.distributed import DaskPasses, _store_matrix
 
@@ -521,7 +609,7 @@ def test_dask_paths_stay_lazy_until_a_pass(db):
     from linbtf.linalg.kernels import sketch_rows
 
     np.testing.assert_allclose(Y, B64 @ sketch_rows(3, 0, B64.shape[1], 10), rtol=1e-4, atol=1e-3)
-    assert norm2 == pytest.approx(float(np.sum(B64 ** 2)), rel=1e-6)
+    assert norm2 == pytest.approx(float(np.sum(B64**2)), rel=1e-6)
 
 
 def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
@@ -534,16 +622,32 @@ def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
     btf = _low_rank_btf(small_sampling, (100, 200), 11)
     p = store.write_store(tmp_path / "k.zarr", btf)
     del btf
-    cmd = [sys.executable, "-m", "linbtf.cli", "fit", str(p), "--rank", "10", "--json", "-q", "--method",
-           "randomized", "--memory", str(_budget(361, 20000, 10, "randomized", 256)), "--checkpoint-every", "0"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "linbtf.cli",
+        "fit",
+        str(p),
+        "--rank",
+        "10",
+        "--json",
+        "-q",
+        "--method",
+        "randomized",
+        "--memory",
+        str(_budget(361, 20000, 10, "randomized", 256)),
+        "--checkpoint-every",
+        "0",
+    ]
     ref = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
     ck = tmp_path / "ck"
     proc = subprocess.Popen(cmd + ["--checkpoint", str(ck)], stdout=subprocess.PIPE, text=True)
     state = ck / "logY" / "state.json"
+
     def stages():
         try:
             return len(json.loads(state.read_text())["stages"])
-        except (OSError, ValueError, KeyError):      # not written yet (the rename is atomic, so never partial)
+        except (OSError, ValueError, KeyError):  # not written yet (the rename is atomic, so never partial)
             return 0
 
     deadline = time.time() + 600
@@ -552,11 +656,10 @@ def test_killed_cli_fit_resumes_to_the_same_numbers(small_sampling, tmp_path):
     assert stages() >= 2, "the run never reached its second pass"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert proc.returncode == -signal.SIGKILL                  # killed mid-way, not finished
-    got = json.loads(subprocess.run(cmd + ["--checkpoint", str(ck)], capture_output=True, text=True,
-                                    check=True).stdout)
-    assert got["relative_error"] == ref["relative_error"]      # identical, not merely close
-    assert got["passes"]["logY"] < ref["passes"]["logY"]        # finished passes were not redone
+    assert proc.returncode == -signal.SIGKILL  # killed mid-way, not finished
+    got = json.loads(subprocess.run(cmd + ["--checkpoint", str(ck)], capture_output=True, text=True, check=True).stdout)
+    assert got["relative_error"] == ref["relative_error"]  # identical, not merely close
+    assert got["passes"]["logY"] < ref["passes"]["logY"]  # finished passes were not redone
 
 
 def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch):
@@ -565,6 +668,7 @@ def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch):
     workers found the leak: spawned processes ran single-threaded)."""
     import os
 
+    pytest.importorskip("distributed", reason="the optional extra 'dask' (pip install 'linbtf[dask]')")
     from linbtf.scale.distributed import _THREAD_ENV, cluster
 
     for k in _THREAD_ENV:
@@ -572,6 +676,9 @@ def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "3")
     with cluster(workers=1, memory_limit="1GiB"):
         inside = {k: os.environ.get(k) for k in _THREAD_ENV}
-    assert {k: os.environ.get(k) for k in _THREAD_ENV} == {"OMP_NUM_THREADS": "3", "MKL_NUM_THREADS": None,
-                                                          "OPENBLAS_NUM_THREADS": None}
+    assert {k: os.environ.get(k) for k in _THREAD_ENV} == {
+        "OMP_NUM_THREADS": "3",
+        "MKL_NUM_THREADS": None,
+        "OPENBLAS_NUM_THREADS": None,
+    }
     assert inside["OPENBLAS_NUM_THREADS"] == "1"  # control: distributed did set them while it ran

@@ -38,6 +38,7 @@ def _rel(a, b):
 
 # -- closed forms ---------------------------------------------------------------------------------------
 
+
 class TestReconstructClosedForms:
     def test_exact_recovery_in_span(self, problem):
         U, B, _ = problem
@@ -120,8 +121,10 @@ class TestReconstructClosedForms:
         B = U @ X
         rows = sp.select(U, s)
         noisy = B[rows] + 0.05 * rng.standard_normal((s, m))
-        errs = {lam: _rel(sp.reconstruct(U, rows, noisy, method="tikhonov", lam=lam), B)
-                for lam in np.geomspace(1e-6, 10, 29)}
+        errs = {
+            lam: _rel(sp.reconstruct(U, rows, noisy, method="tikhonov", lam=lam), B)
+            for lam in np.geomspace(1e-6, 10, 29)
+        }
         best = min(errs.values())
         for rule in ("gcv", "lcurve"):
             R, info = sp.reconstruct(U, rows, noisy, method="tikhonov", lam=rule, return_info=True)
@@ -158,8 +161,7 @@ class TestReconstructClosedForms:
         assert _rel(got, Uf @ want) < 200 * EPS32
         alpha = 0.05
         C = np.diag(var)
-        post = x0[:, None] + C @ A.T @ np.linalg.solve(A @ C @ A.T + alpha * np.eye(len(rows)),
-                                                       b - (A @ x0)[:, None])
+        post = x0[:, None] + C @ A.T @ np.linalg.solve(A @ C @ A.T + alpha * np.eye(len(rows)), b - (A @ x0)[:, None])
         got = sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_mean=x0, prior_var=var)
         assert _rel(got, Uf @ post) < 200 * EPS32
         # pinv on the first s vectors, centred: x0 plus the solve of the residual on those vectors
@@ -168,8 +170,13 @@ class TestReconstructClosedForms:
         X[:7] += np.linalg.solve(A[:, :7], b - (A @ x0)[:, None])
         assert info["basis_size"] == 7 and _rel(got, Uf @ X) < 1e3 * EPS32 * info["kappa"]
         # negative control: the prior mean matters (a zero mean gives another answer)
-        assert _rel(sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_mean=np.zeros(k), prior_var=var),
-                    Uf @ post) > 0.05
+        assert (
+            _rel(
+                sp.reconstruct(U, rows, b, method="map", noise_var=alpha, prior_mean=np.zeros(k), prior_var=var),
+                Uf @ post,
+            )
+            > 0.05
+        )
 
     def test_no_collapse_with_few_rows(self, problem):
         """Data with a large common mean, s < k: around the training mean, no method falls to zero."""
@@ -185,7 +192,9 @@ class TestReconstructClosedForms:
         assert np.allclose(prior[0], mean, atol=0.2) and np.allclose(np.sqrt(prior[1]), spread, rtol=0.25)
         rows = sp.select(U, 4)
         for method in ("tikhonov", "map"):
-            err = _rel(sp.reconstruct(U, rows, test[rows], method=method, prior_mean=prior[0], prior_var=prior[1]), test)
+            err = _rel(
+                sp.reconstruct(U, rows, test[rows], method=method, prior_mean=prior[0], prior_var=prior[1]), test
+            )
             assert err < 0.05, method
         # negative control: Tikhonov towards zero with GCV (asked for by an explicit zero mean) loses most of
         # the mean, which is why that is no default: without a prior mean, fewer rows than vectors are refused
@@ -195,13 +204,15 @@ class TestReconstructClosedForms:
                 sp.reconstruct(U, rows, test[rows], method=method, S=np.geomspace(1.0, 0.05, k))
         assert sp.reconstruct(U, sp.select(U, k), test[sp.select(U, k)], method="tikhonov").shape == test.shape
         # pinv's risk rule picks a size no larger than the rows, and is no worse than the mean alone
-        R, info = sp.reconstruct(U, rows, test[rows], method="pinv", k="risk", prior_mean=prior[0],
-                                 prior_var=prior[1], return_info=True)
+        R, info = sp.reconstruct(
+            U, rows, test[rows], method="pinv", k="risk", prior_mean=prior[0], prior_var=prior[1], return_info=True
+        )
         assert 1 <= info["basis_size"] <= 4
         assert _rel(R, test) <= _rel(np.tile(Uf @ prior[0], (50, 1)).T, test) * (1 + 1e-6)
 
 
 # -- selection ------------------------------------------------------------------------------------------
+
 
 def _brute_greedy(U, s):
     sel = [int(np.argmax((U.astype(np.float64) ** 2).sum(1)))]
@@ -224,8 +235,7 @@ class TestSelect:
         for s in (10, 15, 40):
             greedy = sp.condition_number(U[sp.select(U, s)])
             nielsen = sp.condition_number(U[sp.select(U, s, method="nielsen", rng=2, candidates=30)])
-            random = np.median([sp.condition_number(U[rng.choice(U.shape[0], s, replace=False)])
-                                for _ in range(20)])
+            random = np.median([sp.condition_number(U[rng.choice(U.shape[0], s, replace=False)]) for _ in range(20)])
             assert greedy < random and nielsen < random
 
     def test_nielsen_swaps_do_not_worsen(self, problem):
@@ -264,6 +274,7 @@ class TestSelect:
 
 # -- robustness -------------------------------------------------------------------------------------------
 
+
 class TestRobustness:
     def test_singular_selection(self, problem):
         U = problem[0].copy()
@@ -295,8 +306,9 @@ class TestRobustness:
             with pytest.raises(AcquisitionError, match=f"measured row 4 \\(angle pair {rows[4]}\\), column 7"):
                 sp.reconstruct(U, rows, bad, method=method, S=np.ones(U.shape[1]))
         with pytest.raises(AcquisitionError, match="NaN"):
-            sp.nearest_fill(linbtf.sampling.Sampling(np.tile([0, 0, 1.0], (150, 1)), np.tile([0, 0, 1.0], (150, 1))),
-                            rows, bad)
+            sp.nearest_fill(
+                linbtf.sampling.Sampling(np.tile([0, 0, 1.0], (150, 1)), np.tile([0, 0, 1.0], (150, 1))), rows, bad
+            )
 
     def test_shapes_rows_and_methods(self, problem):
         U, B, _ = problem
@@ -344,6 +356,7 @@ class TestRobustness:
 
 
 # -- whole BTFs, baseline, patches, plans -------------------------------------------------------------
+
 
 def test_reconstruct_btf_exact_in_span(wood_small):
     """Bases of each channel's own full SVD: the planned images determine the whole BTF."""
@@ -394,8 +407,12 @@ def test_patches_exact_when_the_material_is_in_its_model(wood_small):
 
 
 def test_plan_round_trip(tmp_path, small_sampling):
-    basis = Basis(_orthonormal(np.random.default_rng(1), small_sampling.n, 8), np.geomspace(5, 1, 8),
-                  small_sampling, meta={"name": "b"})
+    basis = Basis(
+        _orthonormal(np.random.default_rng(1), small_sampling.n, 8),
+        np.geomspace(5, 1, 8),
+        small_sampling,
+        meta={"name": "b"},
+    )
     p = sp.plan_acquisition(basis, 20)
     assert p.kappa == pytest.approx(sp.condition_number(basis.U[p.rows]))
     assert p.budget == 20 and p.chosen == 20 and p.noise_gain >= 1
@@ -441,20 +458,37 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys, channel_basis_fi
     target = model.reconstruct()
     io.write(tmp_path / "full.npz", target)
     plan = tmp_path / "p.json"
-    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(plan), "-q",
-                 "--json"]) == 0
+    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "30", "-o", str(plan), "-q", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["budget"] == 30 and summary["rows_chosen"] == 30 and summary["kappa"] > 1
     saved = json.loads(plan.read_text())
     assert "sampling" not in saved and saved["sampling_ref"]["n"] == wood_small.n  # by reference
     # human text by default
-    assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "6", "-o", str(tmp_path / "p6.json"),
-                 "-q"]) == 0
+    assert (
+        main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "6", "-o", str(tmp_path / "p6.json"), "-q"]) == 0
+    )
     text = capsys.readouterr().out
     assert "kappa(M U)" in text and "first 6 of the basis' 12 vectors" in text
-    assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths),
-                 "--measured", str(tmp_path / "full.npz"), "--method", "pinv", "-o", str(tmp_path / "r.npz"),
-                 "--json"]) == 0
+    assert (
+        main(
+            [
+                "sparse",
+                "reconstruct",
+                "--plan",
+                str(plan),
+                "--basis",
+                *map(str, paths),
+                "--measured",
+                str(tmp_path / "full.npz"),
+                "--method",
+                "pinv",
+                "-o",
+                str(tmp_path / "r.npz"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     rec = io.read(tmp_path / "r.npz")
     assert _rel(rec.matrix("logY"), target.matrix("logY")) < 1e-4
@@ -470,12 +504,30 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys, channel_basis_fi
     assert out["comparison"]["rmse_log_y"] == pytest.approx(rmse, rel=1e-3, abs=1e-6)
     assert out["comparison"]["rmse_log_y"] < 1e-3  # a plan of 30 rows codes a rank-12 BTF of 12 vectors
     # the naive baseline, now a library function: every image is one of the measured ones
-    assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
-                 str(tmp_path / "full.npz"), "--method", "naive", "-o", str(tmp_path / "n.npz")]) == 0
+    assert (
+        main(
+            [
+                "sparse",
+                "reconstruct",
+                "--plan",
+                str(plan),
+                "--basis",
+                *map(str, paths),
+                "--measured",
+                str(tmp_path / "full.npz"),
+                "--method",
+                "naive",
+                "-o",
+                str(tmp_path / "n.npz"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     naive = io.read(tmp_path / "n.npz")
     p = sp.Plan.load(plan, sampling=wood_small.sampling)
     assert np.array_equal(naive.data, sp.nearest_fill(p.sampling, p.rows, target.subset(p.rows).data))
+
     # bad input: one error line, exit status 2 (from argparse or from the library)
     def status(argv):
         try:
@@ -485,16 +537,53 @@ def test_cli_plan_and_reconstruct(tmp_path, wood_small, capsys, channel_basis_fi
 
     assert status(["sparse", "plan", "--basis", str(paths[0]), "--budget", "0"]) == 2
     assert "budget" in capsys.readouterr().err
-    assert status(["sparse", "plan", "--basis", str(paths[0]), "--budget", "5000", "-o", str(tmp_path / "x.json"),
-                   "-q"]) == 2
+    assert (
+        status(["sparse", "plan", "--basis", str(paths[0]), "--budget", "5000", "-o", str(tmp_path / "x.json"), "-q"])
+        == 2
+    )
     assert "budget of 5000" in capsys.readouterr().err
-    assert status(["sparse", "reconstruct", "--plan", str(plan), "--basis", str(paths[0]), "--measured", "x.npz",
-                   "--method", "tikhonov", "--lam", "abc", "-o", "y.npz"]) == 2
+    assert (
+        status(
+            [
+                "sparse",
+                "reconstruct",
+                "--plan",
+                str(plan),
+                "--basis",
+                str(paths[0]),
+                "--measured",
+                "x.npz",
+                "--method",
+                "tikhonov",
+                "--lam",
+                "abc",
+                "-o",
+                "y.npz",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert "abc" in err[-1] and "Traceback" not in "".join(err)
     for bad in (["--method", "map", "--lam", "0.1"], ["--method", "map", "--basis-size", "3"]):
-        assert main(["sparse", "reconstruct", "--plan", str(plan), "--basis", *map(str, paths), "--measured",
-                     str(tmp_path / "full.npz"), "-o", str(tmp_path / "z.npz"), *bad]) == 2
+        assert (
+            main(
+                [
+                    "sparse",
+                    "reconstruct",
+                    "--plan",
+                    str(plan),
+                    "--basis",
+                    *map(str, paths),
+                    "--measured",
+                    str(tmp_path / "full.npz"),
+                    "-o",
+                    str(tmp_path / "z.npz"),
+                    *bad,
+                ]
+            )
+            == 2
+        )
         assert "applies to" in capsys.readouterr().err
     assert main(["sparse", "plan", "--basis", str(paths[0]), "--budget", "6", "--sweeps", "3"]) == 2
     assert "nielsen" in capsys.readouterr().err
@@ -504,8 +593,21 @@ def test_experiment_small(tmp_path):
     """The experiment end to end in a tiny configuration: files, and numbers that agree with each other."""
     from linbtf.experiments import sparse as exp
 
-    res = exp.run(tmp_path, kinds=("relief",), train_per_kind=2, size=6, fractions=(0.02, 0.06),
-                  k=24, candidates=16, clusters=2, patch_q=16, psm=None, rti=None, rng=0, progress=False)
+    res = exp.run(
+        tmp_path,
+        kinds=("relief",),
+        train_per_kind=2,
+        size=6,
+        fractions=(0.02, 0.06),
+        k=24,
+        candidates=16,
+        clusters=2,
+        patch_q=16,
+        psm=None,
+        rti=None,
+        rng=0,
+        progress=False,
+    )
     assert res["config"]["basis_size"] == 24 and res["config"]["rng"] == 0
     for f in ("results.json", "error_curves.png", "kappa.png", "textures.png", "report.html"):
         assert (tmp_path / f).stat().st_size > 500
@@ -531,8 +633,19 @@ def test_experiment_workers_give_the_same_results(tmp_path):
             return {k: strip(v) for k, v in d.items() if k != "seconds"}
         return [strip(v) for v in d] if isinstance(d, list) else d
 
-    opts = dict(kinds=("relief", "wood"), train_per_kind=2, size=6, fractions=(0.02,), k=16, candidates=8,
-                clusters=2, patch_q=8, psm=None, rti=None, progress=False)
+    opts = dict(
+        kinds=("relief", "wood"),
+        train_per_kind=2,
+        size=6,
+        fractions=(0.02,),
+        k=16,
+        candidates=8,
+        clusters=2,
+        patch_q=8,
+        psm=None,
+        rti=None,
+        progress=False,
+    )
     one = exp.run(tmp_path / "one", workers=1, **opts)
     two = exp.run(tmp_path / "two", workers=2, **opts)
     assert list(two["synthetic"]["kinds"]) == ["relief", "wood"]
@@ -560,6 +673,7 @@ def test_experiment_former_keywords(tmp_path):
 
 # -- one-view baselines: PTM and hemispherical harmonics ---------------------------------------------------
 
+
 def _hemisphere_lights(d, seed=0):
     rng = np.random.default_rng(seed)
     v = rng.standard_normal((d, 3))
@@ -568,8 +682,9 @@ def _hemisphere_lights(d, seed=0):
 
 
 def _one_view(light):
-    return linbtf.sampling.Sampling(light, np.tile([0.0, 0.0, 1.0], (len(light), 1)), grid=(len(light), 1),
-                                    name="one-view")
+    return linbtf.sampling.Sampling(
+        light, np.tile([0.0, 0.0, 1.0], (len(light), 1)), grid=(len(light), 1), name="one-view"
+    )
 
 
 def test_hsh_basis_is_orthonormal_on_the_hemisphere():
@@ -593,9 +708,11 @@ def test_ptm_and_hsh_fills():
     samp = _one_view(light)
     rng = np.random.default_rng(1)
     rows = np.arange(0, 40, 3)  # 14 measured lights
-    for name, F, fill in (("ptm", sp.ptm_basis(light), sp.ptm_fill),
-                          ("hsh2", sp.hsh_basis(light, 2), lambda *a: sp.hsh_fill(*a, order=2)),
-                          ("hsh3", sp.hsh_basis(light, 3), lambda *a: sp.hsh_fill(*a, order=3))):
+    for name, F, fill in (
+        ("ptm", sp.ptm_basis(light), sp.ptm_fill),
+        ("hsh2", sp.hsh_basis(light, 2), lambda *a: sp.hsh_fill(*a, order=2)),
+        ("hsh3", sp.hsh_basis(light, 3), lambda *a: sp.hsh_fill(*a, order=3)),
+    ):
         B = F @ rng.standard_normal((F.shape[1], 25))  # data the model codes exactly
         R = fill(samp, rows, B[rows])
         assert _rel(R, B) < 1e3 * EPS32, name
@@ -659,8 +776,15 @@ def test_psm_leave_one_object_out_never_collapses():
     err = {m: np.zeros(len(budgets)) for m in (*BASIS_METHODS, "naive", "pinv-evidence")}
     for nm in names:
         train = [Y[o] for o in names if o != nm]
-        U = train_gram([Btf(b[None].astype(np.float32), samp, (1, b.shape[1]), color_model="custom",
-                            channels=("logY",)) for b in train], samp.n, channel="logY", color_model="custom")
+        U = train_gram(
+            [
+                Btf(b[None].astype(np.float32), samp, (1, b.shape[1]), color_model="custom", channels=("logY",))
+                for b in train
+            ],
+            samp.n,
+            channel="logY",
+            color_model="custom",
+        )
         mean, var = sp.coefficient_prior(U, train)
         T = Y[nm]
         for i, s in enumerate(budgets):
@@ -671,8 +795,16 @@ def test_psm_leave_one_object_out_never_collapses():
                 if m == "pinv":
                     R, info = R
                     # the former rule: the noise of the marginal likelihood alone
-                    old = sp.reconstruct(U, rows, T[rows], method=m, prior_mean=mean, prior_var=var, k="risk",
-                                         noise_var=info["alpha_evidence"])
+                    old = sp.reconstruct(
+                        U,
+                        rows,
+                        T[rows],
+                        method=m,
+                        prior_mean=mean,
+                        prior_var=var,
+                        k="risk",
+                        noise_var=info["alpha_evidence"],
+                    )
                     err["pinv-evidence"][i] += _rel(old, T) / len(names)
                 err[m][i] += _rel(R, T) / len(names)
             err["naive"][i] += _rel(sp.nearest_fill(samp, rows, T[rows]), T) / len(names)
@@ -684,8 +816,15 @@ def test_psm_leave_one_object_out_never_collapses():
     assert (err["pinv-evidence"] > 1.2 * best).any(), err["pinv-evidence"] / best
     # negative control: Tikhonov with neither a prior mean nor prior variances (a bare matrix: the identity
     # penalty towards zero, the old default) collapses towards log Y = 0 below s = k
-    U = train_gram([Btf(Y[o][None].astype(np.float32), samp, (1, Y[o].shape[1]), color_model="custom",
-                        channels=("logY",)) for o in names[1:]], samp.n, channel="logY", color_model="custom")
+    U = train_gram(
+        [
+            Btf(Y[o][None].astype(np.float32), samp, (1, Y[o].shape[1]), color_model="custom", channels=("logY",))
+            for o in names[1:]
+        ],
+        samp.n,
+        channel="logY",
+        color_model="custom",
+    )
     rows = sp.plan_acquisition(U, 6).rows
     T = Y[names[0]]
     zero = np.zeros(U.k)

@@ -112,7 +112,7 @@ def test_tall_matrix_is_transposed_consistently():
 @pytest.mark.parametrize("method", ["exact", "gram", "randomized", "empca"])
 def test_signs_follow_svd_flip_and_match_the_exact_svd(method):
     """Every method returns the same factors element by element: U's largest |entry| positive per column."""
-    B, s = _prescribed(0.8 ** np.arange(N))          # relative gaps of 20 %: well-determined vectors
+    B, s = _prescribed(0.8 ** np.arange(N))  # relative gaps of 20 %: well-determined vectors
     k = 12
     U, S, V = truncated_svd(B, k, method=method, rng=5)
     rows = np.argmax(np.abs(U), axis=0)
@@ -182,9 +182,15 @@ class TestAuto:
         info = truncated_svd(B, 16, rng=0).info
         assert info.method in ("exact", "gram", "randomized", "krylov") and info.reason
 
-    @pytest.mark.parametrize("shape, k, expect", [((100, 200), 90, "exact"), ((6561, 65536), 128, "krylov"),
-                                                  ((22801, 16384), 512, "krylov"),
-                                                  ((600, 10**6), 300, "gram")])
+    @pytest.mark.parametrize(
+        "shape, k, expect",
+        [
+            ((100, 200), 90, "exact"),
+            ((6561, 65536), 128, "krylov"),
+            ((22801, 16384), 512, "krylov"),
+            ((600, 10**6), 300, "gram"),
+        ],
+    )
     def test_choice_regression_pins(self, shape, k, expect):
         """Regression pins of choose_method's current choices (not a check of their optimality:
         benchmarks/svd.py measures that)."""
@@ -201,8 +207,14 @@ class TestAuto:
 
     def test_bad_options_are_refused_by_name(self):
         B, _ = _prescribed(SPECTRA["fast"])
-        for kw, name in [({"power_iters": -1}, "power_iters"), ({"power_iters": 1.25}, "power_iters"), ({"power_iters": "2"}, "power_iters"),
-                         ({"oversample": -2}, "oversample"), ({"tol": 1.5}, "tol"), ({"rng": 1.5}, "rng")]:
+        for kw, name in [
+            ({"power_iters": -1}, "power_iters"),
+            ({"power_iters": 1.25}, "power_iters"),
+            ({"power_iters": "2"}, "power_iters"),
+            ({"oversample": -2}, "oversample"),
+            ({"tol": 1.5}, "tol"),
+            ({"rng": 1.5}, "rng"),
+        ]:
             with pytest.raises(ArgumentError, match=name):
                 truncated_svd(B, 5, method="randomized", **kw)
 
@@ -213,7 +225,7 @@ class TestRankDeficient:
     @pytest.mark.parametrize("method", ["randomized", "gram", "empca"])
     def test_rank_deficient_data(self, method):
         rng = np.random.default_rng(1)
-        B = (rng.standard_normal((120, 6)) @ rng.standard_normal((6, 900))).astype(np.float32)   # rank 6
+        B = (rng.standard_normal((120, 6)) @ rng.standard_normal((6, 900))).astype(np.float32)  # rank 6
         U, S, V = truncated_svd(B, 10, method=method, rng=0)
         np.testing.assert_allclose(U.T @ U, np.eye(10), atol=1e-5)
         np.testing.assert_allclose(V.T @ V, np.eye(10), atol=1e-5)
@@ -241,11 +253,12 @@ class TestRelativeError:
         ld = np.longdouble
         for scale in (0.0, 1e-10):
             S = s * (1 + scale)
-            ref = np.sqrt(np.sum((B.astype(ld) - (U.astype(ld) * S.astype(ld)) @ Vt.astype(ld)) ** 2)
-                          / np.sum(B.astype(ld) ** 2))
+            ref = np.sqrt(
+                np.sum((B.astype(ld) - (U.astype(ld) * S.astype(ld)) @ Vt.astype(ld)) ** 2) / np.sum(B.astype(ld) ** 2)
+            )
             got = relative_error(B, U, S, Vt.T)
             assert abs(got - float(ref)) <= 1e-14
-        assert relative_error(B, U, s * (1 + 1e-10), Vt.T) > 5e-11    # negative control: 1e-10 is seen
+        assert relative_error(B, U, s * (1 + 1e-10), Vt.T) > 5e-11  # negative control: 1e-10 is seen
 
 
 class TestHalfIterations:
@@ -276,8 +289,10 @@ class TestHalfIterations:
     def test_half_iteration_singular_values_against_the_exact_ones(self):
         """The singular values converge through the half iterations too: every half step closer."""
         B, s = _prescribed(SPECTRA["fast"])
-        dev = [np.max(np.abs(truncated_svd(B, 16, method="randomized", power_iters=q, rng=3).S / s[:16] - 1))
-               for q in (1, 1.5, 2, 6, 6.5, 8.5)]
+        dev = [
+            np.max(np.abs(truncated_svd(B, 16, method="randomized", power_iters=q, rng=3).S / s[:16] - 1))
+            for q in (1, 1.5, 2, 6, 6.5, 8.5)
+        ]
         assert dev[0] > dev[1] > dev[2] and dev[3] > dev[4] > dev[5]
         assert dev[5] < 1e-5  # converged: float32 products of a matrix of norm 1
         assert dev[0] > 1e-2  # negative control: one iteration is visibly off on this spectrum

@@ -11,8 +11,13 @@ F32 = np.finfo(np.float32).eps
 
 
 def flat_surface(h=6, w=5, albedo=(0.5, 0.3, 0.2), rough=0.4, f0=0.04, ambient=0.05):
-    return Surface(np.zeros((h, w)), np.broadcast_to(np.asarray(albedo)[:, None, None], (3, h, w)).copy(),
-                   np.full((h, w), rough), np.full((3, h, w), f0), ambient=ambient)
+    return Surface(
+        np.zeros((h, w)),
+        np.broadcast_to(np.asarray(albedo)[:, None, None], (3, h, w)).copy(),
+        np.full((h, w), rough),
+        np.full((3, h, w), f0),
+        ambient=ambient,
+    )
 
 
 def ggx_reference(l, v, albedo, rough, f0, ambient):
@@ -307,8 +312,8 @@ def test_worley_equals_the_all_seeds_formula_and_its_memory_does_not_grow_with_t
         worley((400, 400), n, np.random.default_rng(1))
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    assert peaks[1] < 1.3 * peaks[0]          # all seeds at once: 4x
-    assert peaks[1] < 600 * 400 * 400 * 8      # below one all-seeds temporary
+    assert peaks[1] < 1.3 * peaks[0]  # all seeds at once: 4x
+    assert peaks[1] < 600 * 400 * 400 * 8  # below one all-seeds temporary
 
 
 def test_bilinear_of_layers_equals_indexing_first():

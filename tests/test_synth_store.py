@@ -15,7 +15,6 @@ from linbtf.synth import make_surface, render, render_blocks
 ULPS = 8 * float(np.finfo(np.float32).eps)
 
 
-
 @pytest.mark.parametrize("workers", [1, 2])
 def test_blocks_equal_the_whole_render(workers):
     s = linbtf.sampling.preset("ubo2003")

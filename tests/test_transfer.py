@@ -28,8 +28,9 @@ def affine():
     dst = Sampling.tensor(ring_directions([20, 47, 68], [6, 9, 12], offsets_deg=[13, 7, 3]), VIEW)
     X = np.random.default_rng(0).standard_normal((4, 500)) * [[3.0], [1.0], [0.5], [0.8]] + [[4.0], [0], [0], [0]]
     B = _affine_data(src.light, X).astype(np.float32)
-    basis = train_gram([Btf(B[None], src, (1, B.shape[1]), color_model="custom", channels=("logY",))], 4,
-                       color_model="custom")
+    basis = train_gram(
+        [Btf(B[None], src, (1, B.shape[1]), color_model="custom", channels=("logY",))], 4, color_model="custom"
+    )
     return basis, dst, X
 
 
@@ -41,8 +42,9 @@ def test_same_sampling_by_interpolation_is_the_basis(affine):
     np.testing.assert_allclose(V @ V.T, U @ U.T, atol=50 * EPS32)
     np.testing.assert_allclose(same.S, basis.S, rtol=50 * EPS32)
     # the moved prior describes the same coefficients: U mean is the training data's mean column
-    np.testing.assert_allclose(V @ np.asarray(same.meta["coefficient_mean"]),
-                               U @ np.asarray(basis.meta["coefficient_mean"]), atol=1e-4)
+    np.testing.assert_allclose(
+        V @ np.asarray(same.meta["coefficient_mean"]), U @ np.asarray(basis.meta["coefficient_mean"]), atol=1e-4
+    )
     assert same.meta["transfer_method"] == "interpolate" and same.sampling is basis.sampling
 
 
@@ -87,12 +89,24 @@ def test_psm_transferred_basis_beats_ptm():
     if folder is None:
         pytest.skip("psm photographs not found (shared/data/psm beside the repository)")
     names = [o for o in psm_objects(folder) if o != "chrome"]
-    Y = {o: np.ascontiguousarray(load_psm(folder, o).to_color_model("ubo2014").matrix("logY")[:, ::4])
-         for o in names}
+    Y = {o: np.ascontiguousarray(load_psm(folder, o).to_color_model("ubo2014").matrix("logY")[:, ::4]) for o in names}
     sampling = load_psm(folder, names[0]).sampling
     keep = np.array([r for r in range(sampling.n) if r != 4])
-    src = train_gram([Btf(Y[o][keep][None], sampling.subset(keep), (1, Y[o].shape[1]), color_model="custom",
-                          channels=("logY",), name=o) for o in names[1:]], keep.size, color_model="custom")
+    src = train_gram(
+        [
+            Btf(
+                Y[o][keep][None],
+                sampling.subset(keep),
+                (1, Y[o].shape[1]),
+                color_model="custom",
+                channels=("logY",),
+                name=o,
+            )
+            for o in names[1:]
+        ],
+        keep.size,
+        color_model="custom",
+    )
     moved = transfer_basis(src, sampling)
     T = Y[names[0]]
     for s in (6, 9):

@@ -29,10 +29,17 @@ from linbtf.view.packing import BASIS_WIDTH
 from linbtf.view.serve import make_server
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = next((p for p in (REPO.parent / "shared", Path(os.environ.get("LINBTF_SHARED", "/nonexistent")))
-               if (p / "data" / "psm" / "psmImages" / "lights.txt").is_file()), None)
-needs_psm = pytest.mark.skipif(SHARED is None, reason="psm data not found (shared/ beside the repository, "
-                               "or LINBTF_SHARED)")
+SHARED = next(
+    (
+        p
+        for p in (REPO.parent / "shared", Path(os.environ.get("LINBTF_SHARED", "/nonexistent")))
+        if (p / "data" / "psm" / "psmImages" / "lights.txt").is_file()
+    ),
+    None,
+)
+needs_psm = pytest.mark.skipif(
+    SHARED is None, reason="psm data not found (shared/ beside the repository, or LINBTF_SHARED)"
+)
 
 
 def direction(theta_deg, phi_deg):
@@ -76,9 +83,9 @@ def test_packed_layout_decodes_to_the_cpu_evaluation(leather, precision):
     got = decode_packed(p, light, view, rows, w)
     want = texture(model, light, view)
     # Half-float basis: relative 2^-11 per entry; coefficients: half a step of their encoding.
-    step = {"u16": 2.0 ** -16, "u8": 2.0 ** -8, "f16": 2.0 ** -11}[precision]
+    step = {"u16": 2.0**-16, "u8": 2.0**-8, "f16": 2.0**-11}[precision]
     rel = np.abs(got - want).max() / np.abs(want).max()
-    assert rel < 20 * max(step, 2.0 ** -11), rel
+    assert rel < 20 * max(step, 2.0**-11), rel
     # Negative control: another pair's texture is far off.
     other = texture(model, direction(60, 0), view)
     assert np.abs(got - other).max() / np.abs(want).max() > 20 * rel
@@ -110,7 +117,8 @@ def test_viewer_folder_is_self_contained(leather, tmp_path):
     for name in scripts:
         assert f'src="data/{name}"' in html
     mode = (tmp_path / "v" / "data" / "coef.js").stat().st_mode & 0o777
-    umask = os.umask(0); os.umask(umask)
+    umask = os.umask(0)
+    os.umask(umask)
     assert mode == 0o666 & ~umask
     # Rewriting without a reference removes the stale reference script.
     write_viewer(model, tmp_path / "v")
@@ -127,6 +135,7 @@ def test_sizes_per_texel(leather):
 
 # -- Relight web format ---------------------------------------------------------------------------
 
+
 def decode_relight(folder: Path) -> np.ndarray:
     """sRGB in [0, 1] per light, (L, h, w, 3), by the format's formula (relight-web-format.md)."""
     info = json.loads((folder / "info.json").read_text())
@@ -134,8 +143,9 @@ def decode_relight(folder: Path) -> np.ndarray:
     nd = len(info["lights"]) // 3
     b = np.asarray(info["basis"], dtype=np.float64).reshape(P + 1, nd, 3)  # (p * ndim + l) * 3 + c
     mat = info["materials"][0]
-    planes = [np.asarray(Image.open(folder / f"plane_{j}.jpg").convert("RGB"), dtype=np.float64)
-              for j in range(-(-P // 3))]
+    planes = [
+        np.asarray(Image.open(folder / f"plane_{j}.jpg").convert("RGB"), dtype=np.float64) for j in range(-(-P // 3))
+    ]
     q = np.concatenate(planes, axis=2)[..., :P]  # coefficient p in plane p // 3, channel p % 3
     coef = (q / 255.0 - np.asarray(mat["bias"])) * np.asarray(mat["scale"])
     eig = (b[1:] - 127.0) / np.asarray(mat["range"])[:, None, None]
@@ -167,8 +177,9 @@ def test_relight_format_on_psm_decodes_to_the_model(tmp_path):
     decoded = decode_relight(tmp_path / "cat")
     exposure = info["linbtf"]["exposure"]
     assert exposure == linbtf.render.capture_exposure(model)  # the capture's one exposure, as export and the viewer
-    want = np.stack([srgb_encode(exposure * texture(model, model.sampling.light[i], model.sampling.view[i]))
-                     for i in range(12)])
+    want = np.stack(
+        [srgb_encode(exposure * texture(model, model.sampling.light[i], model.sampling.view[i])) for i in range(12)]
+    )
     assert psnr01(decoded, want) >= 35.0
     # Negative controls: the lights in the wrong order, and too few planes, are visibly worse.
     assert psnr01(decoded[::-1], want) < 30.0
@@ -187,16 +198,19 @@ def test_relight_of_one_view_of_a_btf(leather, tmp_path):
     view_rows = linbtf.render.pair_interpolator(model.sampling).view_rows[4]
     assert np.allclose(np.asarray(info["lights"]).reshape(-1, 3), model.sampling.light[view_rows])
     e = info["linbtf"]["exposure"]
-    want = np.stack([srgb_encode(e * texture(model, model.sampling.light[r], model.sampling.view[r]))
-                     for r in view_rows])
+    want = np.stack(
+        [srgb_encode(e * texture(model, model.sampling.light[r], model.sampling.view[r])) for r in view_rows]
+    )
     assert psnr01(decode_relight(tmp_path / "r"), want) >= 35.0
 
 
 # -- command line and serving ---------------------------------------------------------------------
 
+
 def run_cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "linbtf.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "linbtf.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 def test_cli_view_writes_and_refuses(leather, tmp_path):
@@ -243,8 +257,13 @@ def test_serve_over_http(leather, tmp_path):
 def test_cli_serve_prints_the_address(leather, tmp_path):
     _, model = leather
     linbtf.io.write(tmp_path / "model.npz", model)
-    proc = subprocess.Popen([sys.executable, "-m", "linbtf.cli", "view", "model.npz", "--serve", "--json"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "linbtf.cli", "view", "model.npz", "--serve", "--json"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         json.loads(proc.stdout.readline())
         line = proc.stdout.readline()

@@ -25,7 +25,9 @@ if not (os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium")):
         raise RuntimeError("CI must run the browser tests: .ci/run installs chromium")
     pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
 
-from linbtf.view.browser import launch, open_viewer  # noqa: E402
+pytest.importorskip("playwright", reason="the optional extra 'view' (pip install 'linbtf[view]')")
+
+from linbtf.view.browser import launch, open_viewer  # noqa: E402 - after the module-level skips
 
 RANK = 8
 
@@ -41,7 +43,7 @@ def angles(v):
 
 def psnr255(a, b) -> float:
     mse = np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2)
-    return float(10 * np.log10(255.0 ** 2 / mse)) if mse > 0 else np.inf
+    return float(10 * np.log10(255.0**2 / mse)) if mse > 0 else np.inf
 
 
 def cpu_image(model, light, view, exposure, **kw):
@@ -81,8 +83,10 @@ def test_five_measured_pairs_match_the_cpu_reconstruction(material, folder, brow
     s = model.sampling
     rows = linbtf.view.packing.preset_rows(s, 6)[1:]  # five spread pairs
     first = rows[0]
-    hash_ = (f"#light={','.join(map(str, angles(s.light[first])))}&view={','.join(map(str, angles(s.view[first])))}"
-             f"&rank={RANK}&exposure=3.5&mode=texture")
+    hash_ = (
+        f"#light={','.join(map(str, angles(s.light[first])))}&view={','.join(map(str, angles(s.view[first])))}"
+        f"&rank={RANK}&exposure=3.5&mode=texture"
+    )
     with open_viewer(browser, folder, hash=hash_) as view:
         state = view.evaluate("() => window.linbtfViewer.state()")
         assert state["mode"] == "texture" and state["exposure"] == 3.5 and state["rank"] == RANK
@@ -99,8 +103,9 @@ def test_five_measured_pairs_match_the_cpu_reconstruction(material, folder, brow
             assert psnr255(got, other) < 35.0
         assert min(results) >= 40.0, results
         # The page names the nearest measured pair as the CPU does.
-        nearest = view.evaluate("([l, v]) => window.linbtfViewer.nearest(l, v)",
-                                [angles(s.light[rows[2]]), angles(s.view[rows[2]])])
+        nearest = view.evaluate(
+            "([l, v]) => window.linbtfViewer.nearest(l, v)", [angles(s.light[rows[2]]), angles(s.view[rows[2]])]
+        )
         assert nearest == rows[2]
 
 
@@ -144,8 +149,12 @@ def test_interpolated_direction_matches_the_cpu_interpolation(material, folder, 
         # The page's weights are the Python ones, here and at random directions (some outside the hull).
         rng = np.random.default_rng(0)
         queries = [(angles(light), angles(view_dir))] + [
-            ([float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))],
-             [float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))]) for _ in range(60)]
+            (
+                [float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))],
+                [float(rng.uniform(0, 89)), float(rng.uniform(-180, 180))],
+            )
+            for _ in range(60)
+        ]
         js = view.evaluate("(qs) => qs.map(([l, v]) => window.linbtfViewer.weights(l, v))", queries)
     for (lq, vq), res in zip(queries, js):
         rows, w = interp.weights(direction(*lq), direction(*vq))
@@ -239,7 +248,7 @@ def test_compare_mode_shows_the_measurement_and_the_difference(material, folder,
     assert f"row {r}:" in text
     h, w = model.shape
     zoom = img.shape[0] // h
-    panels = [img[::zoom, x0:x0 + w * zoom:zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
+    panels = [img[::zoom, x0 : x0 + w * zoom : zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
     measured = 255.0 * srgb_encode(3.0 * btf.to_color_model("rgb").texture(r))
     modelled = cpu_image(model, s.light[r], s.view[r], 3.0)
     assert psnr255(panels[0], modelled) >= 40.0
@@ -251,8 +260,13 @@ def test_compare_mode_shows_the_measurement_and_the_difference(material, folder,
 def test_bad_hash_is_named(folder, browser):
     from linbtf.errors import LinbtfError
 
-    for bad, word in (("#rank=99", "rank"), ("#light=95,0", "theta"), ("#colour=1", "unknown hash field"),
-                      ("#mode=compare&x=1", "unknown"), ("#method=cubic", "method must be one of")):
+    for bad, word in (
+        ("#rank=99", "rank"),
+        ("#light=95,0", "theta"),
+        ("#colour=1", "unknown hash field"),
+        ("#mode=compare&x=1", "unknown"),
+        ("#method=cubic", "method must be one of"),
+    ):
         with pytest.raises(LinbtfError, match=word):
             with open_viewer(browser, folder, hash=bad):
                 pass
@@ -300,13 +314,16 @@ def test_widgets_presets_and_hash_drive_the_state(material, folder, browser):
         assert np.allclose(direction(*state["light"]), s.light[presets[2]], atol=1e-9)
         assert np.allclose(direction(*state["view"]), s.view[presets[2]], atol=1e-9)
         # A new hash is applied as the state.
-        page.evaluate("() => { document.body.dataset.ready = '0'; location.hash = '#light=10,-30&view=40,100&rank=3'; }")
+        page.evaluate(
+            "() => { document.body.dataset.ready = '0'; location.hash = '#light=10,-30&view=40,100&rank=3'; }"
+        )
         view.wait_ready()
         state = view.evaluate("() => window.linbtfViewer.state()")
         assert state["light"] == [10, -30] and state["view"] == [40, 100] and state["rank"] == 3
 
 
 # -- the continuous (smooth) angular model in the page ---------------------------------------------
+
 
 def dense(rows, weights):
     out = {}
@@ -324,10 +341,20 @@ def smooth_queries(model, rng):
     """Measured pairs, unmeasured pairs inside the hull, and lights outside it (theta 80-89 degrees)."""
     s = model.sampling
     measured = [(angles(s.light[r]), angles(s.view[r])) for r in rng.choice(s.n, 8, replace=False)]
-    inside = [([float(rng.uniform(5, 70)), float(rng.uniform(-180, 180))],
-               [float(rng.uniform(0, 70)), float(rng.uniform(-180, 180))]) for _ in range(12)]
-    outside = [([float(rng.uniform(80, 89)), float(rng.uniform(-180, 180))],
-                [float(rng.uniform(0, 60)), float(rng.uniform(-180, 180))]) for _ in range(8)]
+    inside = [
+        (
+            [float(rng.uniform(5, 70)), float(rng.uniform(-180, 180))],
+            [float(rng.uniform(0, 70)), float(rng.uniform(-180, 180))],
+        )
+        for _ in range(12)
+    ]
+    outside = [
+        (
+            [float(rng.uniform(80, 89)), float(rng.uniform(-180, 180))],
+            [float(rng.uniform(0, 60)), float(rng.uniform(-180, 180))],
+        )
+        for _ in range(8)
+    ]
     return measured + inside + outside
 
 
@@ -378,8 +405,10 @@ def test_smooth_weights_and_row_equal_python(material, folder, browser):
             assert psnr255(img, cpu_image(model, direction(*lq), direction(*vq), 3.0, method="smooth")) >= 40.0
         assert view.evaluate("() => window.linbtfViewer.shownMethod()") == "smooth"
         view.set(mode="patch")
-        assert "method: smooth" in view.page.locator("#info").inner_text() and "RBF σ" in \
-            view.page.locator("#info").inner_text()
+        assert (
+            "method: smooth" in view.page.locator("#info").inner_text()
+            and "RBF σ" in view.page.locator("#info").inner_text()
+        )
         assert view.page.locator("#method").input_value() == "smooth" and "method=smooth" in view.page.url
         view.page.select_option("#method", "nearest")
         view.wait_ready()
@@ -438,8 +467,9 @@ def test_compare_at_1280_px_is_at_the_nearest_measured_pair(photograph, browser,
     btf, model = photograph
     write_viewer(model, tmp_path, reference=btf)
     s = model.sampling
-    with open_viewer(browser, tmp_path, hash="#light=40,30&view=0,0&mode=compare&exposure=2",
-                     viewport=(1280, 800)) as view:
+    with open_viewer(
+        browser, tmp_path, hash="#light=40,30&view=0,0&mode=compare&exposure=2", viewport=(1280, 800)
+    ) as view:
         rows = view.evaluate("() => window.linbtfViewer.meta.reference.rows")
         assert rows == list(range(s.n))  # every measured image is held
         img = page_image(view)
@@ -457,7 +487,7 @@ def test_compare_at_1280_px_is_at_the_nearest_measured_pair(photograph, browser,
     assert f"compared at the measured pair row {r}:" in text and "all 24 measured images" in text
     h, w = model.shape
     zoom = img.shape[0] // h
-    panels = [img[::zoom, x0:x0 + w * zoom:zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
+    panels = [img[::zoom, x0 : x0 + w * zoom : zoom] for x0 in (0, w * zoom + 8, 2 * (w * zoom + 8))]
     at_r = cpu_image(model, s.light[r], s.view[r], 2.0)
     assert psnr255(panels[0], at_r) >= 40.0  # the model at the measured pair, not at (40, 30)
     assert psnr255(panels[0], cpu_image(model, direction(40, 30), direction(0, 0), 2.0)) < 40.0  # control
@@ -483,11 +513,15 @@ def test_a_photograph_is_shown_as_it_is(photograph, browser, tmp_path):
 
 @pytest.mark.parametrize("mode", ["compare", "patch", "sphere"])
 def test_every_control_fits_a_1280_px_window(folder, browser, mode):
-    with open_viewer(browser, folder, hash=f"#light=40,30&view=20,10&mode={mode}&exposure=3",
-                     viewport=(1280, 800)) as view:
+    with open_viewer(
+        browser, folder, hash=f"#light=40,30&view=20,10&mode={mode}&exposure=3", viewport=(1280, 800)
+    ) as view:
         page = view.page
-        boxes_inside(page, 1280, ["#title", "#side", "#side label", "#side select", "#side input", "#view",
-                                  "#widgets canvas", "#info"])
+        boxes_inside(
+            page,
+            1280,
+            ["#title", "#side", "#side label", "#side select", "#side input", "#view", "#widgets canvas", "#info"],
+        )
         canvas, side = page.locator("#view").bounding_box(), page.locator("#side").bounding_box()
         assert canvas["x"] + canvas["width"] <= side["x"] or canvas["y"] + canvas["height"] <= side["y"]
         assert page.evaluate("() => document.documentElement.scrollWidth") <= 1280  # no horizontal scrolling
@@ -495,8 +529,10 @@ def test_every_control_fits_a_1280_px_window(folder, browser, mode):
         w, h = page.evaluate("() => [document.getElementById('view').width, document.getElementById('view').height]")
         assert abs(canvas["width"] / canvas["height"] - w / h) < 0.01 * w / h
         # Negative control: a column wider than the window is caught by the same check.
-        page.evaluate("() => { const s = document.getElementById('side'); s.style.width = '1400px'; "
-                      "s.style.maxWidth = 'none'; s.style.flex = '0 0 1400px'; }")
+        page.evaluate(
+            "() => { const s = document.getElementById('side'); s.style.width = '1400px'; "
+            "s.style.maxWidth = 'none'; s.style.flex = '0 0 1400px'; }"
+        )
         with pytest.raises(AssertionError):
             boxes_inside(page, 1280, ["#side"])
 
@@ -508,8 +544,13 @@ def test_a_masked_photograph_is_shown_in_its_image(photograph, browser, tmp_path
     H, W = full.shape
     yy, xx = np.mgrid[:H, :W]
     pixels = np.flatnonzero(((yy - H / 2) ** 2 / (0.4 * H) ** 2 + (xx - W / 2) ** 2 / (0.45 * W) ** 2) < 1)
-    btf = linbtf.Btf(full.data[:, :, pixels], full.sampling, (1, len(pixels)), name="masked",
-                     meta={"pixels": pixels, "image_shape": [H, W]})
+    btf = linbtf.Btf(
+        full.data[:, :, pixels],
+        full.sampling,
+        (1, len(pixels)),
+        name="masked",
+        meta={"pixels": pixels, "image_shape": [H, W]},
+    )
     model = linbtf.fit(btf, 4)
     write_viewer(model, tmp_path, reference=btf)
     s = model.sampling
@@ -525,6 +566,6 @@ def test_a_masked_photograph_is_shown_in_its_image(photograph, browser, tmp_path
     assert psnr255(got[inside], want[inside]) >= 40.0
     assert (got[~inside] == 0).all() and (got[inside] > 0).any()
     zoom = cmp_img.shape[0] // H
-    measured = cmp_img[::zoom, W * zoom + 8: 2 * W * zoom + 8: zoom]
+    measured = cmp_img[::zoom, W * zoom + 8 : 2 * W * zoom + 8 : zoom]
     ref = to_image(255.0 * srgb_encode(2.0 * btf.texture(5).reshape(-1, 3)), btf, fill=0.0)
     assert psnr255(measured[inside], ref[inside]) >= 40.0 and (measured[~inside] == 0).all()

@@ -14,8 +14,16 @@ import numpy as np
 SCALAR = {2: "<f2", 4: "<f4", 8: "<f8"}
 
 
-def meta_block(version=4, names=("R", "G", "B"), xml=b"", setup=b"hand-built", ppmm=10.0,
-               rgb_scale=(1.0, 1.0, 1.0), cosine=0, size_delta=0) -> bytes:
+def meta_block(
+    version=4,
+    names=("R", "G", "B"),
+    xml=b"",
+    setup=b"hand-built",
+    ppmm=10.0,
+    rgb_scale=(1.0, 1.0, 1.0),
+    cosine=0,
+    size_delta=0,
+) -> bytes:
     """Section 2; ``size_delta`` corrupts the stated size."""
     body = struct.pack("<I", version)
     body += setup.ljust(80, b"\0") + b"sensor".ljust(80, b"\0") + b"led".ljust(80, b"\0")
@@ -53,9 +61,26 @@ def factor_block(U, SxV, S, scalar=4, with_scalar_byte=True, rows=None, cols=Non
     return out + S.astype(dt).tobytes() + U.astype(dt).tobytes() + SxV.astype(dt).tobytes()
 
 
-def dfmf(channels, light_angles, view_angles, W, H, *, color_model=0, mean=(0, 0, 0), matrix=np.eye(3),
-         names=None, version=4, scalar=4, kmax=None, rotations=(), xml=b"", trailing=b"",
-         signature=b"!DFMF08FCR", cosine=0) -> bytes:
+def dfmf(
+    channels,
+    light_angles,
+    view_angles,
+    W,
+    H,
+    *,
+    color_model=0,
+    mean=(0, 0, 0),
+    matrix=np.eye(3),
+    names=None,
+    version=4,
+    scalar=4,
+    kmax=None,
+    rotations=(),
+    xml=b"",
+    trailing=b"",
+    signature=b"!DFMF08FCR",
+    cosine=0,
+) -> bytes:
     """A whole DFMF file; ``channels`` is a list of (U, SxV, S)."""
     names = names or (("R", "G", "B") if len(channels) == 3 else tuple(f"c{i}" for i in range(len(channels))))
     out = signature + meta_block(version, names, xml, cosine=cosine) + sampling_block(light_angles, view_angles)
@@ -69,8 +94,23 @@ def dfmf(channels, light_angles, view_angles, W, H, *, color_model=0, mean=(0, 0
     return out + trailing
 
 
-def fmf(U, SxV, S, light_angles, view_angles, W, H, *, signature=b"!FMF12FCER", header_version=2,
-        drr=0, height_map=None, scalar=4, names=("R", "G", "B"), version=4) -> bytes:
+def fmf(
+    U,
+    SxV,
+    S,
+    light_angles,
+    view_angles,
+    W,
+    H,
+    *,
+    signature=b"!FMF12FCER",
+    header_version=2,
+    drr=0,
+    height_map=None,
+    scalar=4,
+    names=("R", "G", "B"),
+    version=4,
+) -> bytes:
     """An FMF file (section 6): one factorisation, rows = C x nL x nV, channel fastest."""
     out = signature + meta_block(version, names) + sampling_block(light_angles, view_angles)
     out += struct.pack("<II", W, H)

@@ -85,11 +85,14 @@ class Basis:
             raise ShapeError(f"basis has {self.U.shape[0]} rows for {self.sampling.n} angle pairs")
         if self.color_model != "custom":
             if self.color_model not in COLOR_MODELS:
-                raise ColorError(f"unknown colour model {self.color_model!r}; known: {sorted(COLOR_MODELS)} "
-                                 "or 'custom'")
+                raise ColorError(
+                    f"unknown colour model {self.color_model!r}; known: {sorted(COLOR_MODELS)} or 'custom'"
+                )
             if self.channel not in COLOR_MODELS[self.color_model]:
-                raise ColorError(f"colour model {self.color_model!r} has no channel {self.channel!r}; "
-                                 f"it has {COLOR_MODELS[self.color_model]}")
+                raise ColorError(
+                    f"colour model {self.color_model!r} has no channel {self.channel!r}; "
+                    f"it has {COLOR_MODELS[self.color_model]}"
+                )
 
     @property
     def k(self) -> int:
@@ -98,11 +101,18 @@ class Basis:
     def __repr__(self) -> str:
         return f"Basis(k={self.k}, n={self.U.shape[0]}, channel={self.channel!r}, materials={len(self.materials)})"
 
-    def truncate(self, k: int) -> "Basis":
+    def truncate(self, k: int) -> Basis:
         """The leading ``k`` basis vectors."""
         k = check_rank(k, self.U.shape, name="k")
-        return Basis(self.U[:, :k], self.S[:k], self.sampling, channel=self.channel, color_model=self.color_model,
-                     materials=list(self.materials), meta=dict(self.meta))
+        return Basis(
+            self.U[:, :k],
+            self.S[:k],
+            self.sampling,
+            channel=self.channel,
+            color_model=self.color_model,
+            materials=list(self.materials),
+            meta=dict(self.meta),
+        )
 
     def matrix(self, btf: Btf | np.ndarray) -> np.ndarray:
         """The (n, m) matrix of ``btf`` in this basis' channel (a matrix passes through)."""
@@ -214,9 +224,14 @@ class Basis:
         X = self.project(btf)
         norm2 = float(np.sum(self.matrix(btf).astype(np.float64) ** 2))
         cm = self.refactor(X, rank, norm2=norm2)
-        return LinearModel({self.channel: cm}, sampling=btf.sampling, shape=btf.shape, color_model=self.color_model,
-                           name=btf.name, meta={"projected_on": name or self.meta.get("name", ""),
-                                                "basis_size": self.k})
+        return LinearModel(
+            {self.channel: cm},
+            sampling=btf.sampling,
+            shape=btf.shape,
+            color_model=self.color_model,
+            name=btf.name,
+            meta={"projected_on": name or self.meta.get("name", ""), "basis_size": self.k},
+        )
 
 
 def projection_errors(U: np.ndarray, B: np.ndarray, sizes: Sequence[int] | None = None) -> np.ndarray:
@@ -303,8 +318,10 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     """
     total = sum(p.shape[1] for p in parts)
     if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > min(parts[0].shape[0], total) >= 1:
-        raise RankError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
-                        f"have {total} columns and {parts[0].shape[0]} rows")
+        raise RankError(
+            f"a basis of {k} vectors needs at least {k} training columns and rows; "
+            f"have {total} columns and {parts[0].shape[0]} rows"
+        )
     k = check_rank(k, (parts[0].shape[0], total), name="k")
     width = max(k, width or k)
     nodes = [np.asarray(p, dtype=np.float32) for p in parts]
@@ -325,8 +342,9 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
         nodes = merged
 
 
-def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None = None, rng=0,
-          name: str = "basis") -> Basis:
+def train(
+    models: Sequence, k: int, *, channel: str = "logY", width: int | None = None, rng=0, name: str = "basis"
+) -> Basis:
     """A common basis from per-material fits: the leading left singular vectors of [U_i S_i].
 
     Parameters
@@ -369,9 +387,20 @@ def train(models: Sequence, k: int, *, channel: str = "logY", width: int | None 
     fits = [m[channel] if isinstance(m, LinearModel) else m for m in models]
     column_sum = sum(cm.U.astype(np.float64) @ (cm.S * cm.V.sum(axis=0, dtype=np.float64)) for cm in fits)
     count = sum(cm.V.shape[0] for cm in fits)
-    return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
-                 meta={"name": name, "method": "merge", "ranks": [p.shape[1] for p in parts],
-                       **_training_prior(U, S, column_sum, count)})
+    return Basis(
+        U,
+        S,
+        sampling,
+        channel=channel,
+        color_model=color_model,
+        materials=names,
+        meta={
+            "name": name,
+            "method": "merge",
+            "ranks": [p.shape[1] for p in parts],
+            **_training_prior(U, S, column_sum, count),
+        },
+    )
 
 
 def _training_prior(U: np.ndarray, S: np.ndarray, column_sum: np.ndarray, count: int) -> dict:
@@ -392,8 +421,9 @@ def _training_prior(U: np.ndarray, S: np.ndarray, column_sum: np.ndarray, count:
     return {"coefficient_mean": mean.tolist(), "coefficient_var": var.tolist()}
 
 
-def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_model: str = "ubo2014",
-               name: str = "basis") -> Basis:
+def train_gram(
+    btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_model: str = "ubo2014", name: str = "basis"
+) -> Basis:
     """The exact basis of a set of BTFs: eigenvectors of ``sum_i B_i B_i^T`` (float64).
 
     One pass over each BTF (streamed: the iterable may render or read them one
@@ -448,6 +478,12 @@ def train_gram(btfs: Iterable[Btf], k: int, *, channel: str = "logY", color_mode
     k = check_rank(k, G.shape, name="k")
     w, U = top_eigh(G, k, overwrite=True)
     S = np.sqrt(w)
-    return Basis(U, S, sampling, channel=channel, color_model=color_model, materials=names,
-                 meta={"name": name, "method": "gram", **_training_prior(U, S, column_sum, count)})
-
+    return Basis(
+        U,
+        S,
+        sampling,
+        channel=channel,
+        color_model=color_model,
+        materials=names,
+        meta={"name": name, "method": "gram", **_training_prior(U, S, column_sum, count)},
+    )

@@ -15,10 +15,12 @@ in a Zarr store (:class:`linbtf.io.store.BtfStore`) or in a ``.btf`` file
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import color
 from .errors import ColorError, DtypeError, NonFiniteError, ShapeError
@@ -27,7 +29,7 @@ from .sampling import Sampling, as_rows
 __all__ = ["Btf", "BtfLike", "channel_position", "cosine_in_data"]
 
 
-def cosine_in_data(meta) -> bool:
+def cosine_in_data(meta: dict[str, Any]) -> bool:
     """Whether a BTF's values include the light's foreshortening cos(theta_l): ``meta["cosine_in_data"]``.
 
     Every source records it where it makes the data: the photograph and
@@ -49,7 +51,7 @@ def cosine_in_data(meta) -> bool:
     return bool(meta.get("cosine_in_data", True)) if isinstance(meta, dict) else True
 
 
-def channel_position(channels, channel: int | str, label: str) -> int:
+def channel_position(channels: Sequence[str], channel: int | str, label: str) -> int:
     """Position of ``channel`` (a name or a position) among ``channels``; the one lookup of every holder.
 
     Parameters
@@ -179,12 +181,13 @@ class Btf(BtfLike):
     sampling: Sampling
     shape: tuple[int, int]
     _: KW_ONLY  # the options after the data, its sampling and its size are keywords
-    channels: tuple[str, ...] | None = None
+    # None until __post_init__ fills in the colour model's names: a tuple on every constructed Btf.
+    channels: tuple[str, ...] = None  # type: ignore[assignment]
     color_model: str = "rgb"
     name: str = "btf"
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         data = np.asarray(self.data)
         if data.ndim == 2:
             data = data[None]
@@ -279,7 +282,7 @@ class Btf(BtfLike):
             raise ShapeError(f"texel (x={x}, y={y}) outside the {w} x {h} sample")
         return self.data[:, :, x + w * y].T
 
-    def crop(self, x: int, y: int, width: int, height: int) -> "Btf":
+    def crop(self, x: int, y: int, width: int, height: int) -> Btf:
         """The sub-rectangle ``[x, x + width) x [y, y + height)`` as a new BTF."""
         h, w = self.shape
         if width < 1 or height < 1 or x < 0 or y < 0 or x + width > w or y + height > h:
@@ -287,15 +290,18 @@ class Btf(BtfLike):
                 f"crop (x={x}, y={y}, width={width}, height={height}) does not fit in the {w} x {h} sample"
             )
         cube = self.data.reshape(len(self.channels), self.n, h, w)[:, :, y : y + height, x : x + width]
-        return self._replace(data=cube.reshape(len(self.channels), self.n, width * height),
-                             shape=(height, width), name=f"{self.name}[crop]")
+        return self._replace(
+            data=cube.reshape(len(self.channels), self.n, width * height),
+            shape=(height, width),
+            name=f"{self.name}[crop]",
+        )
 
-    def subset(self, rows) -> "Btf":
+    def subset(self, rows: ArrayLike) -> Btf:
         """A BTF of the selected angle pairs (indices or a boolean mask)."""
         rows = as_rows(rows, self.n)
         return self._replace(data=self.data[:, rows, :], sampling=self.sampling.subset(rows))
 
-    def select_channels(self, channels) -> "Btf":
+    def select_channels(self, channels: Iterable[int | str]) -> Btf:
         """A BTF of some channels only (its colour model becomes ``custom``)."""
         idx = [self.channel_index(c) for c in channels]
         names = tuple(self.channels[i] for i in idx)
@@ -303,7 +309,7 @@ class Btf(BtfLike):
             return self
         return self._replace(data=self.data[idx], channels=names, color_model="custom")
 
-    def to_color_model(self, model: str) -> "Btf":
+    def to_color_model(self, model: str) -> Btf:
         """The same BTF in another colour model (see :func:`linbtf.color.convert`)."""
         if self.color_model == "custom":
             raise ColorError(f"BTF {self.name!r} has custom channels {self.channels}; it cannot be converted")
@@ -312,7 +318,7 @@ class Btf(BtfLike):
         data = color.convert(self.data, self.color_model, model, axis=0)
         return self._replace(data=data, color_model=model, channels=None)
 
-    def in_color_model(self, model: str) -> "Btf":
+    def in_color_model(self, model: str) -> Btf:
         """This BTF in ``model``, as :meth:`to_color_model`, except that it stays as it is when either
         colour model is ``custom`` (channels that are not a colour are used by name, not converted).
 
@@ -323,7 +329,7 @@ class Btf(BtfLike):
             return self
         return self.to_color_model(model)
 
-    def floor_negative_radiance(self) -> tuple["Btf", int]:
+    def floor_negative_radiance(self) -> tuple[Btf, int]:
         """This BTF with negative linear radiance set to 0, and how many values were.
 
         Only the channels that must be non-negative are floored: R, G, B of
@@ -352,9 +358,16 @@ class Btf(BtfLike):
                 count += k
         return (self, 0) if not count else (self._replace(data=data), count)
 
-    def _replace(self, **changes) -> "Btf":
-        fields = dict(data=self.data, sampling=self.sampling, shape=self.shape, channels=self.channels,
-                      color_model=self.color_model, name=self.name, meta=dict(self.meta))
+    def _replace(self, **changes: Any) -> Btf:
+        fields: dict[str, Any] = dict(
+            data=self.data,
+            sampling=self.sampling,
+            shape=self.shape,
+            channels=self.channels,
+            color_model=self.color_model,
+            name=self.name,
+            meta=dict(self.meta),
+        )
         fields.update(changes)
         return Btf(**fields)
 

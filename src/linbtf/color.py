@@ -48,9 +48,7 @@ __all__ = [
 ]
 
 EPS = 1e-5
-YUV_TO_RGB = np.array(
-    [[1.0, 0.0, 1.13983], [1.0, -0.39465, -0.5806], [1.0, 2.03211, 0.0]], dtype=np.float64
-)
+YUV_TO_RGB = np.array([[1.0, 0.0, 1.13983], [1.0, -0.39465, -0.5806], [1.0, 2.03211, 0.0]], dtype=np.float64)
 RGB_TO_YUV = np.linalg.inv(YUV_TO_RGB)
 
 #: Linear RGB that linbtf's own decoding brings below zero by at most ``ROUNDING_EPS * eps(float32) * peak``
@@ -115,8 +113,7 @@ def _refuse(x: np.ndarray, what: str, nonnegative: bool) -> None:
     neg = x < 0
     if nonnegative and neg.any():
         raise ColorError(
-            f"{what}: {int(neg.sum())} negative value(s), min {float(x.min()):.6g}; "
-            "linear radiance is non-negative"
+            f"{what}: {int(neg.sum())} negative value(s), min {float(x.min()):.6g}; linear radiance is non-negative"
         )
 
 
@@ -141,7 +138,7 @@ def _transform(x, axis: int, what: str, *, before=None, matrix=None, after=None,
     buf = np.empty((3, min(_CHUNK, flat.shape[1])), dtype=np.float64)
     tmp = np.empty_like(buf) if matrix is not None else None
     for j in range(0, flat.shape[1], _CHUNK):
-        c = flat[:, j:j + _CHUNK]
+        c = flat[:, j : j + _CHUNK]
         w = c.shape[1]
         if not np.isfinite(c).all() or (nonnegative and (c < 0).any()):
             _refuse(flat, what, nonnegative)
@@ -154,7 +151,7 @@ def _transform(x, axis: int, what: str, *, before=None, matrix=None, after=None,
             v = tmp[:, :w]
         if after is not None:
             after(v)
-        out[:, j:j + w] = v
+        out[:, j : j + w] = v
     return np.moveaxis(out.reshape(x3.shape), 0, axis)
 
 
@@ -197,6 +194,7 @@ def rgb_to_logyuv(rgb, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     ndarray, same shape as ``rgb``
         Channels ``logY``, ``U/Y``, ``V/Y``.
     """
+
     def after(yuv):
         # For non-negative RGB, Y >= 0 up to rounding; clamp that rounding away, never more.
         y = np.maximum(yuv[0], 0.0)
@@ -214,6 +212,7 @@ def logyuv_to_rgb(c, *, axis: int = -1, eps: float = EPS) -> np.ndarray:
     ``Y = exp(c0) - eps``, ``U = c1 (Y + eps)``, ``V = c2 (Y + eps)``, then ``M``.
     HDR values are kept: nothing is clamped.
     """
+
     def before(yuv):
         ye = np.exp(yuv[0])
         np.subtract(ye, eps, out=yuv[0])
@@ -300,8 +299,7 @@ def decode_rgb(values, color_model: str, channels, *, axis: int = -1) -> np.ndar
     if len(channels) == 1 and color_model == "rgb":
         return np.moveaxis(np.repeat(x, 3, axis=-1), -1, axis)
     if channels != (luminance,):
-        raise ColorError(f"decode_rgb: {color_model!r} decodes all of {names} or {luminance!r} alone, "
-                         f"not {channels}")
+        raise ColorError(f"decode_rgb: {color_model!r} decodes all of {names} or {luminance!r} alone, not {channels}")
     full = np.zeros(x.shape[:-1] + (3,), dtype=np.float64)
     full[..., 0] = x[..., 0]  # the luminance is the first channel of yuv and ubo2014; chroma 0 is grey
     return np.moveaxis(convert(full, color_model, "rgb"), -1, axis).astype(np.float64, copy=False)
@@ -333,8 +331,16 @@ def srgb_decode(encoded) -> np.ndarray:
 
 
 #: Colour model ids of the UBO2014 ``.btf`` format (format note, section 7) and their names.
-UBO_COLOR_MODEL_IDS: dict[int, str] = {0: "RGB", 1: "YUV", 3: "PCA", 4: "YCoCg", 9: "logY,U,V",
-                                       10: "logY,logU,logV", 11: "logY,U/Y,V/Y", 12: "logRGB"}
+UBO_COLOR_MODEL_IDS: dict[int, str] = {
+    0: "RGB",
+    1: "YUV",
+    3: "PCA",
+    4: "YCoCg",
+    9: "logY,U,V",
+    10: "logY,logU,logV",
+    11: "logY,U/Y,V/Y",
+    12: "logRGB",
+}
 _YCOCG_TO_RGB = np.array([[1.0, 1.0, -1.0], [1.0, 0.0, 1.0], [1.0, -1.0, -1.0]])
 
 

@@ -16,14 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .version import __version__
 from ._atomic import atomic_write
+from .btf import Btf
 from .linalg import psnr, row_errors
 from .linalg.metrics import relative_difference
 from .model import fit
 from .report import Report, figures
 from .sampling import preset
 from .synth import PAPER_KINDS, iter_database
+from .version import __version__
 
 __all__ = ["run_demo", "REPORT_RANKS"]
 
@@ -43,8 +44,11 @@ def _rgb_psnr(btf, model) -> float:
 
 def _figure_pairs(sampling):
     """Three angle pairs that show different effects: frontal, oblique light, grazing."""
-    wanted = [([0.3, 0.2, 0.93], [0, 0, 1]), ([0.85, 0.0, 0.52], [0.0, 0.0, 1.0]),
-              ([-0.6, 0.5, 0.62], [0.5, -0.3, 0.81])]
+    wanted = [
+        ([0.3, 0.2, 0.93], [0, 0, 1]),
+        ([0.85, 0.0, 0.52], [0.0, 0.0, 1.0]),
+        ([-0.6, 0.5, 0.62], [0.5, -0.3, 0.81]),
+    ]
     rows = []
     for light, view in wanted:
         light = np.asarray(light) / np.linalg.norm(light)
@@ -66,16 +70,17 @@ def _channel_numbers(btf, model) -> dict:
         s = btf.sampling
         out[ch] = {
             "relative_error_at_rank": {str(k): float(curve[k]) for k in REPORT_RANKS if k < curve.size},
-            "relative_error_fitted_rank": {"from_spectrum": float(curve[cm.rank]),
-                                           "against_data": float(direct[ch])},
+            "relative_error_fitted_rank": {"from_spectrum": float(curve[cm.rank]), "against_data": float(direct[ch])},
             "rank_for_error": {str(t): cm.rank_for_error(t) for t in (0.05, 0.02, 0.01)},
             "texture_error": {
                 "median": float(np.nanmedian(tex[ch])),
                 "p95": float(np.nanpercentile(tex[ch], 95)),
                 "worst": float(tex[ch][worst]),
-                "worst_pair": {"row": worst,
-                               "light_theta_deg": float(np.rad2deg(s.light_theta[worst])),
-                               "view_theta_deg": float(np.rad2deg(s.view_theta[worst]))},
+                "worst_pair": {
+                    "row": worst,
+                    "light_theta_deg": float(np.rad2deg(s.light_theta[worst])),
+                    "view_theta_deg": float(np.rad2deg(s.view_theta[worst])),
+                },
             },
             "singular_values_head": [float(v) for v in cm.spectrum[:16]],
         }
@@ -90,8 +95,8 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     classified by the nearest class subspace.
     """
     from .basis import Basis, merge, projection_errors
-    from .similarity import classify
     from .experiments.bases import basis_summary
+    from .similarity import classify
 
     by_kind: dict[str, list] = {}
     for b in materials:
@@ -101,12 +106,16 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     tests = {k: v[-1] for k, v in by_kind.items()}
     factors = {b.name: models[b.name]["logY"].U * models[b.name]["logY"].S for b in materials}
     kmax = min(samp.n, sum(f.shape[1] for n_, f in factors.items() if n_ not in {t.name for t in tests.values()}))
-    class_bases, out = {}, {"reference_rank": reference_rank, "rounds": 1, "kinds": {}, "n": samp.n,
-                            "sampling": samp.name}
+    class_bases, out = (
+        {},
+        {"reference_rank": reference_rank, "rounds": 1, "kinds": {}, "n": samp.n, "sampling": samp.name},
+    )
     for kind, mats in by_kind.items():
         parts = [factors[b.name] for b in mats[:-1]]
         U, S = merge(parts, min(kmax, sum(p.shape[1] for p in parts)))
-        class_bases[kind] = Basis(U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in mats[:-1]])
+        class_bases[kind] = Basis(
+            U, S, samp, channel="logY", color_model="ubo2014", materials=[b.name for b in mats[:-1]]
+        )
     Ug, _ = merge([factors[b.name] for mats in by_kind.values() for b in mats[:-1]], kmax)
     for kind, test in tests.items():
         B = test.to_color_model("ubo2014").matrix("logY")
@@ -126,21 +135,42 @@ def _common_basis_section(report, figdir, materials, models, samp, reference_ran
     figures.save(figures.basis_errors(out), figdir / "common_basis.png")
     for e in out["kinds"].values():
         e.pop("class_curve"), e.pop("global_curve")
-    report.section("A common basis (cf. the paper's Figure 3)",
-                   text="Class bases (per kind) and a global basis trained on the log Y fits of all but the last "
-                   "material of each kind; the held-out materials projected onto them, against their own "
-                   f"rank-{reference_rank} SVD. linbtf experiment bases runs the paper's full protocol.")
-    report.figure("figures/common_basis.png", caption="Relative projection error of held-out materials against basis size.")
-    report.table(["held-out", f"own rank-{reference_rank} error", "class size to match", "global size to match",
-                  "classified as", f"rank-{reference_rank} re-factorised from global coefficients"],
-                 [[e["test_materials"][0], e["reference_error"], e["class"]["size_matching_reference"] or "-",
-                   e["global"]["size_matching_reference"] or "-", e["classified_as"], e["refactored_rank_error"]]
-                  for e in out["kinds"].values()])
+    report.section(
+        "A common basis (cf. the paper's Figure 3)",
+        text="Class bases (per kind) and a global basis trained on the log Y fits of all but the last "
+        "material of each kind; the held-out materials projected onto them, against their own "
+        f"rank-{reference_rank} SVD. linbtf experiment bases runs the paper's full protocol.",
+    )
+    report.figure(
+        "figures/common_basis.png", caption="Relative projection error of held-out materials against basis size."
+    )
+    report.table(
+        [
+            "held-out",
+            f"own rank-{reference_rank} error",
+            "class size to match",
+            "global size to match",
+            "classified as",
+            f"rank-{reference_rank} re-factorised from global coefficients",
+        ],
+        [
+            [
+                e["test_materials"][0],
+                e["reference_error"],
+                e["class"]["size_matching_reference"] or "-",
+                e["global"]["size_matching_reference"] or "-",
+                e["classified_as"],
+                e["refactored_rank_error"],
+            ]
+            for e in out["kinds"].values()
+        ],
+    )
     return out
 
 
-def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int = 48, scale: float = 1 / 16,
-                       seed: int = 0) -> dict:
+def _multiplex_section(
+    report, figdir, materials, samp, views: int = 8, k: int = 48, scale: float = 1 / 16, seed: int = 0
+) -> dict:
     """Multiplexed acquisition of the last leather over its first ``views`` views (the paper's Figure 6).
 
     A linear-Y basis from the other materials (same views); single-light and
@@ -149,8 +179,8 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     """
     from .acquisition import multiplex as mx
     from .experiments.multiplex import curves
-    from .report.multiplex import figure6
     from .linalg import truncated_svd
+    from .report.multiplex import figure6
 
     if samp.grid is None or len(materials) < 2:
         return {}
@@ -167,25 +197,51 @@ def _multiplex_section(report, figdir, materials, samp, views: int = 8, k: int =
     c = curves(Y[test.name], lights, U, S, mx.Camera(), (scale,), rng=seed, keep=keep)
     panel = {"material": test.name, "row": keep, "shape": test.shape, "scale": scale, "images": c.pop("textures")}
     figures.save(figure6(panel, f"{test.name}: angle pair {keep}, exposure x {scale:.3g}"), figdir / "multiplex.png")
-    out = {"material": test.name, "lights": lights, "views": views, "blocks": mx.block_orders(lights), "k": k,
-           "scale": scale, "time_seconds": {a: t[0] for a, t in c["time"].items()},
-           "relative_error": {m: e[0] for m, e in c["error"].items()}}
-    report.section("Multiplexed acquisition (cf. the paper's Figure 6)",
-                   text=f"{test.name}, linear Y, its first {views} views: {lights} lights captured one at a time or "
-                   f"with S-matrix patterns (blocks {out['blocks']}), every capture auto-exposed and then "
-                   f"under-exposed x {scale:.3g}; demultiplexed, then denoised with a {k}-vector basis of the "
-                   "other materials. linbtf experiment multiplex runs the full study.")
-    report.figure("figures/multiplex.png", caption="Demultiplexed, ground truth, denoised by projection and by shrinkage.")
-    report.table(["acquisition", "exposure time (s)", "raw error", "projected", "shrunk"],
-                 [["single lights", out["time_seconds"]["single"], out["relative_error"]["single"],
-                   out["relative_error"]["single+project"], "-"],
-                  ["multiplexed", out["time_seconds"]["multiplexed"], out["relative_error"]["multiplexed"],
-                   out["relative_error"]["multiplexed+project"], out["relative_error"]["multiplexed+shrink"]]])
+    out = {
+        "material": test.name,
+        "lights": lights,
+        "views": views,
+        "blocks": mx.block_orders(lights),
+        "k": k,
+        "scale": scale,
+        "time_seconds": {a: t[0] for a, t in c["time"].items()},
+        "relative_error": {m: e[0] for m, e in c["error"].items()},
+    }
+    report.section(
+        "Multiplexed acquisition (cf. the paper's Figure 6)",
+        text=f"{test.name}, linear Y, its first {views} views: {lights} lights captured one at a time or "
+        f"with S-matrix patterns (blocks {out['blocks']}), every capture auto-exposed and then "
+        f"under-exposed x {scale:.3g}; demultiplexed, then denoised with a {k}-vector basis of the "
+        "other materials. linbtf experiment multiplex runs the full study.",
+    )
+    report.figure(
+        "figures/multiplex.png", caption="Demultiplexed, ground truth, denoised by projection and by shrinkage."
+    )
+    report.table(
+        ["acquisition", "exposure time (s)", "raw error", "projected", "shrunk"],
+        [
+            [
+                "single lights",
+                out["time_seconds"]["single"],
+                out["relative_error"]["single"],
+                out["relative_error"]["single+project"],
+                "-",
+            ],
+            [
+                "multiplexed",
+                out["time_seconds"]["multiplexed"],
+                out["relative_error"]["multiplexed"],
+                out["relative_error"]["multiplexed+project"],
+                out["relative_error"]["multiplexed+shrink"],
+            ],
+        ],
+    )
     return out
 
 
-def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0.06, k: int = 64,
-                    candidates: int = 32, seed: int = 0) -> dict:
+def _sparse_section(
+    report, figdir, materials, models, samp, fraction: float = 0.06, k: int = 64, candidates: int = 32, seed: int = 0
+) -> dict:
     """Sparse acquisition of the last leather from ``fraction`` of its images (the paper's section 4.1).
 
     A log Y class basis and an apparent BTF from the other leathers; the
@@ -208,34 +264,57 @@ def _sparse_section(report, figdir, materials, models, samp, fraction: float = 0
     B = np.ascontiguousarray(test.to_color_model("ubo2014").matrix("logY"))
     s = max(1, int(round(fraction * samp.n)))
     rows = sp.select(basis, s, method="greedy", rng=seed, candidates=candidates)
-    patch = sp.train_patches(basis, [(b.to_color_model("ubo2014").matrix("logY"), b.shape) for b in others],
-                             clusters=4, q=32, rng=seed)
+    patch = sp.train_patches(
+        basis, [(b.to_color_model("ubo2014").matrix("logY"), b.shape) for b in others], clusters=4, q=32, rng=seed
+    )
     errs, recs = evaluate(basis, B, rows, patch_model=patch, shape=test.shape)
     rng = np.random.default_rng(seed)
-    out = {"material": test.name, "training": basis.materials, "k": k, "budget": s, "fraction": s / samp.n,
-           "kappa_greedy": sp.condition_number(U[rows].astype(np.float64)),
-           "kappa_random": sp.condition_number(U[rng.choice(samp.n, s, replace=False)].astype(np.float64)),
-           "noise_gain": sp.noise_gain(U[rows].astype(np.float64)),
-           "projection_error": float(basis.projection_error(B, [k])[0]), "methods": errs}
+    out = {
+        "material": test.name,
+        "training": basis.materials,
+        "k": k,
+        "budget": s,
+        "fraction": s / samp.n,
+        "kappa_greedy": sp.condition_number(U[rows].astype(np.float64)),
+        "kappa_random": sp.condition_number(U[rng.choice(samp.n, s, replace=False)].astype(np.float64)),
+        "noise_gain": sp.noise_gain(U[rows].astype(np.float64)),
+        "projection_error": float(basis.projection_error(B, [k])[0]),
+        "methods": errs,
+    }
     pairs = figure_pairs(samp, rows)
-    figures.save(texture_figure({test.name: (B, recs)}, {test.name: test.shape}, {test.name: pairs},
-                                {test.name: samp}, f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} "
-                                "images measured"), figdir / "sparse.png")
-    report.section("Sparse acquisition (cf. the paper's section 4.1)",
-                   text=f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
-                   f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "
-                   f"(kappa {out['kappa_greedy']:.3g}, against {out['kappa_random']:.3g} for a random choice); "
-                   "the rest filled in by the plain solve of eq. (1), Tikhonov (GCV), MAP (prior from the basis' "
-                   "singular values), an apparent BTF of 3 x 3 patch clusters, and the nearest measured image. "
-                   "linbtf experiment sparse runs the full study.")
+    figures.save(
+        texture_figure(
+            {test.name: (B, recs)},
+            {test.name: test.shape},
+            {test.name: pairs},
+            {test.name: samp},
+            f"{test.name}: log Y of unmeasured pairs, {s} of {samp.n} images measured",
+        ),
+        figdir / "sparse.png",
+    )
+    report.section(
+        "Sparse acquisition (cf. the paper's section 4.1)",
+        text=f"{test.name}: {s} of its {samp.n} images ({s / samp.n:.1%}) measured, chosen greedily on the "
+        f"condition number of M U for a {k}-vector log Y basis of the other {test.meta['kind']}s "
+        f"(kappa {out['kappa_greedy']:.3g}, against {out['kappa_random']:.3g} for a random choice); "
+        "the rest filled in by the plain solve of eq. (1), Tikhonov (GCV), MAP (prior from the basis' "
+        "singular values), an apparent BTF of 3 x 3 patch clusters, and the nearest measured image. "
+        "linbtf experiment sparse runs the full study.",
+    )
     report.figure("figures/sparse.png", caption="Reference and reconstructed log Y textures of unmeasured angle pairs.")
-    report.table(["method", "relative error (log Y)", "PSNR (dB)"],
-                 [[m, e["relative_error"] if e["relative_error"] is not None else "-",
-                   e["psnr_db"] if e["psnr_db"] is not None else "-"] for m, e in errs.items()]
-                 + [["basis floor (projection)", out["projection_error"], "-"]])
+    report.table(
+        ["method", "relative error (log Y)", "PSNR (dB)"],
+        [
+            [
+                m,
+                e["relative_error"] if e["relative_error"] is not None else "-",
+                e["psnr_db"] if e["psnr_db"] is not None else "-",
+            ]
+            for m, e in errs.items()
+        ]
+        + [["basis floor (projection)", out["projection_error"], "-"]],
+    )
     return out
-
-
 
 
 def _files_section(report, out: Path, materials, models, crop: int = 16, data=None) -> dict:
@@ -269,25 +348,32 @@ def _files_section(report, out: Path, materials, models, crop: int = 16, data=No
     rows.append(["linbtf .npz (float32 U, S, V)", npz.stat().st_size / 2**20, 0.0])
     result["files"]["npz"] = {"bytes": npz.stat().st_size}
     npz.unlink()
-    report.section("Files: the model as a UBO2014 .btf",
-                   text=f"The rank-{model.ranks['logY']} model of {btf.name} written as DFMF (the Bonn format, "
-                   "readable by btflib and btf-extractor) and read back lazily: the header, then a "
-                   f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
-                   "reconstruction is the stored precision's cost (linbtf info FILE shows the header).")
+    report.section(
+        "Files: the model as a UBO2014 .btf",
+        text=f"The rank-{model.ranks['logY']} model of {btf.name} written as DFMF (the Bonn format, "
+        "readable by btflib and btf-extractor) and read back lazily: the header, then a "
+        f"{c} x {c} crop decoded from the factors alone. The difference to the model's own "
+        "reconstruction is the stored precision's cost (linbtf info FILE shows the header).",
+    )
     report.table(["file", "MiB", "relative difference of the decoded crop"], rows)
     psm = io.psm.default_folder(root=data)
     if psm is not None:
         cat = io.load_psm(psm, "cat")
         ranked = fit(cat, 6, color_model="rgb", method="exact")
         errs = {ch: [float(e) for e in ranked[ch].error_curve()[1:7]] for ch in ranked.channel_names}
-        result["psm"] = {"object": "cat", "pixels": cat.m, "saturated": cat.meta["saturated_count"],
-                         "relative_error_rank_1_to_6": errs}
+        result["psm"] = {
+            "object": "cat",
+            "pixels": cat.m,
+            "saturated": cat.meta["saturated_count"],
+            "relative_error_rank_1_to_6": errs,
+        }
         report.paragraph(
             f"Real photographs (shared/data/psm, linbtf.io.load_psm): the cat, {cat.m:,} masked pixels "
             f"under 12 lights, sRGB-linearised, {cat.meta['saturated_count']} saturated values flagged. "
             "Relative error of the exact rank-k fit of the green channel, k = 1..6: "
             + ", ".join(f"{e:.3g}" for e in errs["G"])
-            + " (a Lambertian surface without shadows would be exactly rank 3).")
+            + " (a Lambertian surface without shadows would be exactly rank 3)."
+        )
     return result
 
 
@@ -302,23 +388,35 @@ def _photographs_section(report, figdir: Path, out: Path, data=None) -> dict | N
 
     res = photograph_chain(psm, out / "photographs", ranks=(3, 6), object="cat")
     figures.save(chain_figure(res, title="psm cat: measured, rank-k models, error maps"), figdir / "photographs.png")
-    rows = [[f"rank {k}", c.relative_error["R"], c.relative_error["G"], c.relative_error["B"], c.psnr["G"],
-             c.rmse_log_y] for k, c in sorted(res["comparisons"].items())]
+    rows = [
+        [f"rank {k}", c.relative_error["R"], c.relative_error["G"], c.relative_error["B"], c.psnr["G"], c.rmse_log_y]
+        for k, c in sorted(res["comparisons"].items())
+    ]
     btf = res["btf"]
     interp = res["exports"]["interpolated"]
-    report.section("Your own photographs: import, fit, export, compare",
-                   text=f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
-                   f"{btf.n} lights, {btf.meta['encoding']}, {btf.meta['saturated_count']} saturated values), "
-                   "fitted in the default colour model (log Y and chroma), exported at a measured light and "
-                   "compared with the photographs in linear RGB (linbtf compare).")
-    report.figure("figures/photographs.png", caption="Measured texture, rank-k reconstructions and their per-texel "
-                  "error maps, masked pixels back in the image.")
+    report.section(
+        "Your own photographs: import, fit, export, compare",
+        text=f"The psm cat imported as a user's folder would be (linbtf import: {btf.m:,} masked pixels, "
+        f"{btf.n} lights, {btf.meta['encoding']}, {btf.meta['saturated_count']} saturated values), "
+        "fitted in the default colour model (log Y and chroma), exported at a measured light and "
+        "compared with the photographs in linear RGB (linbtf compare).",
+    )
+    report.figure(
+        "figures/photographs.png",
+        caption="Measured texture, rank-k reconstructions and their per-texel "
+        "error maps, masked pixels back in the image.",
+    )
     report.table(["model", "rel. error R", "G", "B", "PSNR G (dB)", "RMSE log Y"], rows)
-    report.paragraph(f"At an unmeasured light the model is {interp['method']} between measured rows "
-                     + ", ".join(f"{r} ({w:.2f})" for r, w in zip(interp["rows"], interp["weights"]))
-                     + f" (photographs/interpolated.png, exposure {interp['exposure']:.3g}).")
-    return {"object": "cat", "pixels": btf.m, "comparisons": {k: c.to_dict(arrays=False)
-                                                             for k, c in res["comparisons"].items()}}
+    report.paragraph(
+        f"At an unmeasured light the model is {interp['method']} between measured rows "
+        + ", ".join(f"{r} ({w:.2f})" for r, w in zip(interp["rows"], interp["weights"]))
+        + f" (photographs/interpolated.png, exposure {interp['exposure']:.3g})."
+    )
+    return {
+        "object": "cat",
+        "pixels": btf.m,
+        "comparisons": {k: c.to_dict(arrays=False) for k, c in res["comparisons"].items()},
+    }
 
 
 def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
@@ -328,13 +426,19 @@ def _viewer_section(report, out: Path, btf, model, rank: int = 64) -> dict:
     from .view import write_viewer
 
     index, packed = write_viewer(model, out / "viewer", rank=min(rank, min(model.ranks.values())), reference=btf)
-    report.section("In the browser", text=f"{btf.name} relit live in WebGL2 under any light and view (the same "
-                   "interpolation and colour decoding as linbtf.render), on a flat patch, a sphere or a cylinder, "
-                   "and side by side with the measured images. The folder works opened from disk.")
+    report.section(
+        "In the browser",
+        text=f"{btf.name} relit live in WebGL2 under any light and view (the same "
+        "interpolation and colour decoding as linbtf.render), on a flat patch, a sphere or a cylinder, "
+        "and side by side with the measured images. The folder works opened from disk.",
+    )
     link = f"viewer/index.html  ({btf.name}, rank {packed.meta['rank']})"
     report.parts.append(f'<p><a href="viewer/index.html">{html.escape(link)}</a></p>')
-    return {"index": str(index.relative_to(out)), "rank": packed.meta["rank"],
-            "bytes_per_texel": packed.bytes_per_texel()}
+    return {
+        "index": str(index.relative_to(out)),
+        "rank": packed.meta["rank"],
+        "bytes_per_texel": packed.bytes_per_texel(),
+    }
 
 
 def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
@@ -342,10 +446,13 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
     from .render.mitsuba import RenderError
     from .render.scenes import render_figures
 
-    report.section("Rendered in Mitsuba 3", text=f"{btf.name} (the material of the viewer page above), its "
-                   f"rank-{rank} model evaluated by the linbtf BSDF (linbtf.render.mitsuba: the viewer's "
-                   "interpolation and colour decoding) on a sphere and a hanging cloth; "
-                   "linbtf render MODEL -o IMAGE renders any model.")
+    report.section(
+        "Rendered in Mitsuba 3",
+        text=f"{btf.name} (the material of the viewer page above), its "
+        f"rank-{rank} model evaluated by the linbtf BSDF (linbtf.render.mitsuba: the viewer's "
+        "interpolation and colour decoding) on a sphere and a hanging cloth; "
+        "linbtf render MODEL -o IMAGE renders any model.",
+    )
     try:
         from .render.mitsuba import llvm_library
 
@@ -358,16 +465,30 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
         report.paragraph(f"Not rendered: {exc}.", css="note")
         return {"skipped": str(exc)}
     for name in info["files"]:
-        report.figure(f"figures/render_{name}.png", caption=f"{btf.name} on the {name}, {info['resolution']} px, "
-                      f"{info['spp']} spp, {info['variant']}, {info['seconds'][name]:.1f} s.")
+        report.figure(
+            f"figures/render_{name}.png",
+            caption=f"{btf.name} on the {name}, {info['resolution']} px, "
+            f"{info['spp']} spp, {info['variant']}, {info['seconds'][name]:.1f} s.",
+        )
     info["material"] = btf.name
     info["files"] = {k: f"figures/render_{k}.png" for k in info["files"]}
     return info
 
 
 #: The sections of the report after the fits, in order: the steps of the demo's "report" bar.
-REPORT_SECTIONS = ("materials", "eigen-ABRDFs", "spectra", "reconstructions", "common basis", "multiplexing",
-                   "sparse sampling", "files", "photographs", "viewer", "mitsuba")
+REPORT_SECTIONS = (
+    "materials",
+    "eigen-ABRDFs",
+    "spectra",
+    "reconstructions",
+    "common basis",
+    "multiplexing",
+    "sparse sampling",
+    "files",
+    "photographs",
+    "viewer",
+    "mitsuba",
+)
 
 
 def _stepper(bar):
@@ -384,9 +505,19 @@ def _stepper(bar):
     return step
 
 
-def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind: int = 3, size: int = 32,
-             sampling: str = "dome1", rank: int = 128, rng=None, data: str | os.PathLike | None = None,
-             progress: bool = True, **deprecated) -> dict:
+def run_demo(
+    out: str | os.PathLike = "demo-out",
+    *,
+    kinds=PAPER_KINDS,
+    per_kind: int = 3,
+    size: int = 32,
+    sampling: str = "dome1",
+    rank: int = 128,
+    rng=None,
+    data: str | os.PathLike | None = None,
+    progress: bool = True,
+    **deprecated,
+) -> dict:
     """Run the main job and write ``report.html`` and ``results.json`` into ``out``.
 
     Parameters
@@ -445,12 +576,18 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         t_fit = time.perf_counter() - t0
         materials.append(btf)
         models[btf.name] = model
-        results.append({
-            "name": btf.name, "kind": btf.meta["kind"], "params": btf.meta["params"],
-            "render_seconds": t_render, "fit_seconds": t_fit, "rank": rank,
-            "rgb_psnr_db_at_rank": _rgb_psnr(btf, model),
-            "channels": _channel_numbers(btf, model),
-        })
+        results.append(
+            {
+                "name": btf.name,
+                "kind": btf.meta["kind"],
+                "params": btf.meta["params"],
+                "render_seconds": t_render,
+                "fit_seconds": t_fit,
+                "rank": rank,
+                "rgb_psnr_db_at_rank": _rgb_psnr(btf, model),
+                "channels": _channel_numbers(btf, model),
+            }
+        )
 
     # What follows the fits (figures, the common basis, multiplexing, sparse sampling, the files, the
     # viewer, the Mitsuba render) takes minutes too: one bar over its sections, naming the one running.
@@ -461,49 +598,72 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
         f"{total} synthetic materials ({', '.join(kinds)}; {per_kind} each), {size} x {size} texels on the "
         f"{samp.name} sampling ({samp.n} angle pairs). Each material is fitted per channel in the paper's "
         f"colour space (log Y, U/Y, V/Y) by an exact truncated SVD of rank {rank}; errors of every other rank "
-        "follow from the full singular value spectrum (Eckart-Young).")
+        "follow from the full singular value spectrum (Eckart-Young)."
+    )
 
     step("materials")
-    report.section("Materials", text="Each material rendered on a sphere (nearest-neighbour BTF lookup, "
-                                "light from the upper right) beside one texture.")
+    report.section(
+        "Materials",
+        text="Each material rendered on a sphere (nearest-neighbour BTF lookup, "
+        "light from the upper right) beside one texture.",
+    )
     figures.save(figures.material_views(materials), figdir / "materials.png")
     report.figure("figures/materials.png", caption="Rendered views of each material.")
 
     step("eigen-ABRDFs")
     report.section("Eigen-ABRDFs (cf. the paper's Figure 1)")
-    first_of_kind = {}
+    first_of_kind: dict[str, Btf] = {}
     for btf in materials:
         first_of_kind.setdefault(btf.meta["kind"], btf)
     for kind, btf in first_of_kind.items():
         fname = f"eigen_abrdfs_{kind}.png"
-        figures.save(figures.eigen_abrdfs(models[btf.name]["logY"], samp, count=8,
-                                          title=f"log(Y) eigen-ABRDFs of {btf.name}"), figdir / fname)
-        report.figure(f"figures/{fname}", caption=f"Leading log(Y) basis vectors of {btf.name} "
-                                          "(rows: views, columns: lights).")
+        figures.save(
+            figures.eigen_abrdfs(models[btf.name]["logY"], samp, count=8, title=f"log(Y) eigen-ABRDFs of {btf.name}"),
+            figdir / fname,
+        )
+        report.figure(
+            f"figures/{fname}", caption=f"Leading log(Y) basis vectors of {btf.name} (rows: views, columns: lights)."
+        )
 
     step("spectra")
     report.section("Spectra and error against rank")
     for ch in models[materials[0].name].channel_names:
         fname = f"spectrum_{ch.replace('/', '_')}.png"
-        figures.save(figures.spectra({n: m[ch] for n, m in models.items()}, title=f"channel {ch}"),
-                     figdir / fname)
+        figures.save(figures.spectra({n: m[ch] for n, m in models.items()}, title=f"channel {ch}"), figdir / fname)
         report.figure(f"figures/{fname}", caption=f"Channel {ch}: normalised singular values and relative error.")
     rows = []
     for r in results:
         ch = r["channels"]["logY"]
-        rows.append([r["name"]] + [ch["relative_error_at_rank"].get(str(k), float("nan")) for k in (4, 16, 64, 128)]
-                    + [ch["rank_for_error"]["0.02"], ch["rank_for_error"]["0.01"], r["rgb_psnr_db_at_rank"]])
-    report.table(["material", "logY err k=4", "k=16", "k=64", "k=128", "rank for 2 %", "rank for 1 %",
-                  f"RGB PSNR dB (k={rank})"], rows)
+        rows.append(
+            [r["name"]]
+            + [ch["relative_error_at_rank"].get(str(k), float("nan")) for k in (4, 16, 64, 128)]
+            + [ch["rank_for_error"]["0.02"], ch["rank_for_error"]["0.01"], r["rgb_psnr_db_at_rank"]]
+        )
+    report.table(
+        [
+            "material",
+            "logY err k=4",
+            "k=16",
+            "k=64",
+            "k=128",
+            "rank for 2 %",
+            "rank for 1 %",
+            f"RGB PSNR dB (k={rank})",
+        ],
+        rows,
+    )
 
     step("reconstructions")
     report.section("Reference and reconstructed textures (cf. the paper's Figure 4)")
     pairs = _figure_pairs(samp)
     for kind, btf in first_of_kind.items():
         fname = f"reconstruction_{kind}.png"
-        figures.save(figures.reconstructions(btf, models[btf.name], FIGURE_RANKS, pairs,
-                                             title=f"{btf.name}: reference and rank-k reconstructions"),
-                     figdir / fname)
+        figures.save(
+            figures.reconstructions(
+                btf, models[btf.name], FIGURE_RANKS, pairs, title=f"{btf.name}: reference and rank-k reconstructions"
+            ),
+            figdir / fname,
+        )
         report.figure(f"figures/{fname}", caption=f"{btf.name}: RGB decoded from the per-channel models.")
 
     step("common basis")
@@ -525,9 +685,18 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     steps.close()
     wall = time.perf_counter() - t_start
     summary = {
-        "linbtf_version": __version__, "machine": platform.platform(), "python": platform.python_version(),
-        "sampling": samp.name, "n": samp.n, "size": size, "m": size * size, "kinds": list(kinds),
-        "per_kind": per_kind, "seed": seed, "rank": rank, "wall_seconds": wall,
+        "linbtf_version": __version__,
+        "machine": platform.platform(),
+        "python": platform.python_version(),
+        "sampling": samp.name,
+        "n": samp.n,
+        "size": size,
+        "m": size * size,
+        "kinds": list(kinds),
+        "per_kind": per_kind,
+        "seed": seed,
+        "rank": rank,
+        "wall_seconds": wall,
         "render_seconds_mean": float(np.mean([r["render_seconds"] for r in results])),
         "fit_seconds_mean": float(np.mean([r["fit_seconds"] for r in results])),
         "materials": results,
@@ -542,7 +711,8 @@ def run_demo(out: str | os.PathLike = "demo-out", *, kinds=PAPER_KINDS, per_kind
     report.section("Run").paragraph(
         f"Wall time {wall:.1f} s; mean render time {summary['render_seconds_mean']:.2f} s and mean fit time "
         f"{summary['fit_seconds_mean']:.2f} s per material; linbtf {__version__}, {platform.platform()}.",
-        css="note")
+        css="note",
+    )
     with atomic_write(out / "results.json", "w") as fh:
         json.dump(summary, fh, indent=1)
     report.write(out / "report.html")

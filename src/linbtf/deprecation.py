@@ -53,8 +53,9 @@ def renamed_keyword(deprecated: Mapping[str, Any], old: str, new: str, value: An
     return renamed_keywords(deprecated, {old: (new, value)}, where, _stacklevel=5)[old]
 
 
-def renamed_keywords(deprecated: Mapping[str, Any], renames: Mapping[str, tuple[str, Any]], where: str, *,
-                     _stacklevel: int = 4) -> dict[str, Any]:
+def renamed_keywords(
+    deprecated: Mapping[str, Any], renames: Mapping[str, tuple[str, Any]], where: str, *, _stacklevel: int = 4
+) -> dict[str, Any]:
     """The values of several renamed keywords of one function at once.
 
     Parameters

@@ -15,8 +15,19 @@ data outside a transform's domain) a :class:`ColorError`.
 
 from __future__ import annotations
 
-__all__ = ["LinbtfError", "ShapeError", "NonFiniteError", "DtypeError", "MissingSpectrumError", "ColorError",
-           "SamplingError", "FormatError", "AcquisitionError", "ArgumentError", "RankError"]
+__all__ = [
+    "LinbtfError",
+    "ShapeError",
+    "NonFiniteError",
+    "DtypeError",
+    "MissingSpectrumError",
+    "ColorError",
+    "SamplingError",
+    "FormatError",
+    "AcquisitionError",
+    "ArgumentError",
+    "RankError",
+]
 
 
 class LinbtfError(Exception):
@@ -81,6 +92,8 @@ class MissingDependencyError(LinbtfError, ImportError):
 
 class ViewerError(LinbtfError, RuntimeError):
     """The browser viewer failed while a test or benchmark drove it (no frame in time, or its own error)."""
+
+
 __all__ += ["MissingDependencyError", "ViewerError"]
 
 

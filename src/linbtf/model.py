@@ -23,8 +23,15 @@ from .linalg.kernels import check_rank
 from .rng import DEFAULT_SEED
 from .sampling import Sampling
 
-__all__ = ["ChannelModel", "LinearModel", "fit", "change_color_model", "color_model_change", "LINEAR_COLOR_CHANGES",
-           "COLOR_CHANGE_HOW"]
+__all__ = [
+    "ChannelModel",
+    "LinearModel",
+    "fit",
+    "change_color_model",
+    "color_model_change",
+    "LINEAR_COLOR_CHANGES",
+    "COLOR_CHANGE_HOW",
+]
 
 
 @dataclass(eq=False)
@@ -52,7 +59,7 @@ class ChannelModel:
     norm2: float = float("nan")
     spectrum: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.U = np.ascontiguousarray(self.U, dtype=np.float32)
         self.S = np.ascontiguousarray(self.S, dtype=np.float32)
         self.V = np.ascontiguousarray(self.V, dtype=np.float32)
@@ -78,7 +85,7 @@ class ChannelModel:
         """``U diag(S) V^T`` as an (n, m) float32 matrix."""
         return (self.U * self.S) @ self.V.T
 
-    def relative_error(self, B=None) -> float:
+    def relative_error(self, B: np.ndarray | None = None) -> float:
         """Relative Frobenius error ``||B - U S V^T|| / ||B||``.
 
         Parameters
@@ -119,7 +126,7 @@ class ChannelModel:
             raise MissingSpectrumError("this model has no stored spectrum")
         return rank_for_error(self.spectrum, self.norm2, target)
 
-    def truncate(self, k: int) -> "ChannelModel":
+    def truncate(self, k: int) -> ChannelModel:
         """The leading ``k`` components (Eckart-Young: again the best rank-k model)."""
         if not 1 <= k <= self.rank:
             raise ShapeError(f"cannot truncate a rank-{self.rank} model to rank {k}")
@@ -165,7 +172,7 @@ class LinearModel:
     meta: dict[str, Any] = field(default_factory=dict)
     infos: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.channels:
             raise ShapeError("a model needs at least one channel")
         h, w = self.shape
@@ -210,15 +217,23 @@ class LinearModel:
         return {ch: cm.rank for ch, cm in self.channels.items()}
 
     def __repr__(self) -> str:
-        return (f"LinearModel(name={self.name!r}, ranks={self.ranks}, shape={self.shape}, "
-                f"sampling={self.sampling.name!r})")
+        return (
+            f"LinearModel(name={self.name!r}, ranks={self.ranks}, shape={self.shape}, sampling={self.sampling.name!r})"
+        )
 
     def reconstruct(self) -> Btf:
         """The modelled BTF (float32), in the model's colour model."""
         data = np.stack([cm.reconstruct() for cm in self.channels.values()])
         full = COLOR_MODELS.get(self.color_model) == self.channel_names
-        return Btf(data, self.sampling, self.shape, channels=self.channel_names,
-                   color_model=self.color_model if full else "custom", name=f"{self.name}[reconstructed]", meta=dict(self.meta))
+        return Btf(
+            data,
+            self.sampling,
+            self.shape,
+            channels=self.channel_names,
+            color_model=self.color_model if full else "custom",
+            name=f"{self.name}[reconstructed]",
+            meta=dict(self.meta),
+        )
 
     def _matrices(self, btf: Btf) -> Iterable[tuple[str, ChannelModel, np.ndarray]]:
         btf = btf.in_color_model(self.color_model)
@@ -268,7 +283,7 @@ class LinearModel:
             out[ch] = psnr(res / m, peak) if per_texture else float(psnr(res.sum() / (res.size * m), peak))
         return out
 
-    def truncate(self, k) -> "LinearModel":
+    def truncate(self, k: int | list[int] | tuple[int, ...] | np.ndarray | dict[str, int]) -> LinearModel:
         """Every channel cut to rank ``min(k, its rank)``, or each channel to its own rank.
 
         Parameters
@@ -282,8 +297,9 @@ class LinearModel:
         if isinstance(k, dict):
             unknown = set(k) - set(self.channels)
             if unknown:
-                raise ShapeError(f"ranks name channels {sorted(unknown)} the model does not have "
-                                 f"({', '.join(self.channels)})")
+                raise ShapeError(
+                    f"ranks name channels {sorted(unknown)} the model does not have ({', '.join(self.channels)})"
+                )
             chans = {ch: cm.truncate(int(k.get(ch, cm.rank))) for ch, cm in self.channels.items()}
         elif isinstance(k, (list, tuple, np.ndarray)):
             if len(k) != len(self.channels):
@@ -291,11 +307,11 @@ class LinearModel:
             chans = {ch: cm.truncate(int(r)) for (ch, cm), r in zip(self.channels.items(), k)}
         else:
             chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
-        return LinearModel(chans, self.sampling, self.shape, color_model=self.color_model, name=self.name,
-                           meta=dict(self.meta))
+        return LinearModel(
+            chans, self.sampling, self.shape, color_model=self.color_model, name=self.name, meta=dict(self.meta)
+        )
 
-
-    def in_color_model(self, target: str, *, rank: int | None = None, progress: bool = False) -> "LinearModel":
+    def in_color_model(self, target: str, *, rank: int | None = None, progress: bool = False) -> LinearModel:
         """This model in the colour model ``target``: :func:`change_color_model`."""
         return change_color_model(self, target, rank=rank, progress=progress)
 
@@ -310,7 +326,7 @@ COLOR_CHANGE_HOW = {
     "none": "unchanged",
     "exact": "exact linear transform of the factors",
     "refit": "refitted from the reconstruction (no linear map between these colour models: an approximation "
-             "of the model, not of the data)",
+    "of the model, not of the data)",
 }
 
 
@@ -322,8 +338,9 @@ def color_model_change(source: str, target: str | None) -> str:
     return "exact" if (source, target) in LINEAR_COLOR_CHANGES else "refit"
 
 
-def change_color_model(model: LinearModel, target: str, *, rank: int | None = None,
-                       progress: bool = False) -> LinearModel:
+def change_color_model(
+    model: LinearModel, target: str, *, rank: int | None = None, progress: bool = False
+) -> LinearModel:
     """A model of the same BTF in another colour model; how it was made in ``meta["color_model_change"]``.
 
     Between ``rgb`` and ``yuv`` the change is linear: channel i of the target
@@ -366,15 +383,17 @@ def change_color_model(model: LinearModel, target: str, *, rank: int | None = No
     if target not in COLOR_MODELS or source not in COLOR_MODELS:
         raise ColorError(f"cannot change the colour model {source!r} to {target!r}; known: {sorted(COLOR_MODELS)}")
     if model.channel_names != COLOR_MODELS[source]:
-        raise ColorError(f"model {model.name!r} holds channels {', '.join(model.channel_names)} of {source!r}, "
-                         f"not all of {', '.join(COLOR_MODELS[source])}: another colour model needs them all")
+        raise ColorError(
+            f"model {model.name!r} holds channels {', '.join(model.channel_names)} of {source!r}, "
+            f"not all of {', '.join(COLOR_MODELS[source])}: another colour model needs them all"
+        )
     if rank is not None and (isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or rank < 1):
         raise RankError(f"rank {rank!r}: a positive integer")
     if target == source:
         return model if rank is None else model.truncate(rank)
     n, m = model.sampling.n, model.shape[0] * model.shape[1]
     how = color_model_change(source, target)
-    change = {"from": source, "to": target, "how": COLOR_CHANGE_HOW[how]}
+    change: dict[str, Any] = {"from": source, "to": target, "how": COLOR_CHANGE_HOW[how]}
     meta = {k: v for k, v in model.meta.items() if k not in ("method", "rank")}  # of the old channels' fit
     if how == "exact":
         from .color import RGB_TO_YUV, YUV_TO_RGB
@@ -403,8 +422,17 @@ def change_color_model(model: LinearModel, target: str, *, rank: int | None = No
     return LinearModel(channels, model.sampling, model.shape, color_model=target, name=model.name, meta=meta)
 
 
-def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: str = "ubo2014",
-        method: str = "auto", rng=DEFAULT_SEED, progress: bool = False, **svd_options) -> LinearModel:
+def fit(
+    btf: Btf,
+    rank: int,
+    channel: str | int | None = None,
+    *,
+    color_model: str = "ubo2014",
+    method: str = "auto",
+    rng: np.random.Generator | np.random.SeedSequence | int | None = DEFAULT_SEED,
+    progress: bool = False,
+    **svd_options: Any,
+) -> LinearModel:
     """Fit a rank-``rank`` linear model to every channel of a BTF.
 
     Parameters
@@ -456,6 +484,12 @@ def fit(btf: Btf, rank: int, channel: str | int | None = None, *, color_model: s
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
         infos[ch] = res.info
-    return LinearModel(chans, btf.sampling, btf.shape, color_model=btf.color_model, name=btf.name,
-                       meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
-                       infos=infos)
+    return LinearModel(
+        chans,
+        btf.sampling,
+        btf.shape,
+        color_model=btf.color_model,
+        name=btf.name,
+        meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
+        infos=infos,
+    )

@@ -54,8 +54,9 @@ def as_generator(rng=DEFAULT_SEED) -> np.random.Generator:
         if rng < 0:
             raise ArgumentError(f"rng must be a Generator, a seed >= 0 or None, got {rng!r}")
         return np.random.default_rng(int(rng))
-    raise ArgumentError(f"rng must be a numpy.random.Generator, an integer seed >= 0 or None, "
-                        f"got {type(rng).__name__} {rng!r}")
+    raise ArgumentError(
+        f"rng must be a numpy.random.Generator, an integer seed >= 0 or None, got {type(rng).__name__} {rng!r}"
+    )
 
 
 def seed_of(rng=DEFAULT_SEED) -> int:

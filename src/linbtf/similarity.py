@@ -29,7 +29,14 @@ from .btf import Btf
 from .deprecation import renamed_keyword, warn_renamed
 from .errors import ArgumentError, ShapeError
 
-__all__ = ["pairwise_distances", "chordal_distance", "material_distance", "material_distances", "AbrdfIndex", "classify"]
+__all__ = [
+    "pairwise_distances",
+    "chordal_distance",
+    "material_distance",
+    "material_distances",
+    "AbrdfIndex",
+    "classify",
+]
 
 
 def pairwise_distances(Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
@@ -159,7 +166,7 @@ class AbrdfIndex:
     def __post_init__(self):
         self.dims = self.basis.k if self.dims is None else min(int(self.dims), self.basis.k)
 
-    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> "AbrdfIndex":
+    def add(self, btf: Btf | np.ndarray, *, name: str | None = None) -> AbrdfIndex:
         """Code a material (a BTF, or its (n, m) matrix in the basis' channel) and add all its texels.
 
         Parameters

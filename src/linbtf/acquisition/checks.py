@@ -9,8 +9,16 @@ from ..errors import AcquisitionError, SamplingError, ShapeError
 from ..linalg.kernels import column_blocks
 from ..sampling import Sampling, as_rows
 
-__all__ = ["EPS32", "basis_parts", "check_sampling", "check_budget", "check_rows", "check_measured", "transform_of",
-           "check_channel"]
+__all__ = [
+    "EPS32",
+    "basis_parts",
+    "check_sampling",
+    "check_budget",
+    "check_rows",
+    "check_measured",
+    "transform_of",
+    "check_channel",
+]
 
 #: Machine epsilon of float32, the precision bases are stored in.
 EPS32 = float(np.finfo(np.float32).eps)
@@ -37,15 +45,17 @@ def check_sampling(basis_sampling: Sampling | None, sampling: Sampling | None, w
     if basis_sampling != sampling:
         raise SamplingError(
             f"the basis was trained on the sampling {basis_sampling.name!r} ({basis_sampling.n} pairs), "
-            f"but {what} uses {sampling.name!r} ({sampling.n} pairs): a basis only fits its own sampling")
+            f"but {what} uses {sampling.name!r} ({sampling.n} pairs): a basis only fits its own sampling"
+        )
 
 
 def check_budget(budget, n: int) -> int:
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)):
         raise AcquisitionError(f"the budget must be an integer number of images, got {budget!r}")
     if not 1 <= budget <= n:
-        raise AcquisitionError(f"a budget of {budget} images is impossible: it must lie in [1, {n}] "
-                               f"(the sampling has {n} angle pairs)")
+        raise AcquisitionError(
+            f"a budget of {budget} images is impossible: it must lie in [1, {n}] (the sampling has {n} angle pairs)"
+        )
     return int(budget)
 
 
@@ -60,16 +70,19 @@ def check_rows(rows, n: int) -> np.ndarray:
 def check_measured(measured, rows: np.ndarray) -> np.ndarray:
     measured = np.asarray(measured)
     if measured.ndim != 2 or measured.shape[0] != rows.size:
-        raise ShapeError(f"measured values must have shape ({rows.size}, m) for {rows.size} selected rows, "
-                         f"got {measured.shape}")
+        raise ShapeError(
+            f"measured values must have shape ({rows.size}, m) for {rows.size} selected rows, got {measured.shape}"
+        )
     if not np.issubdtype(measured.dtype, np.number):
         raise ShapeError(f"measured values must be numeric, got dtype {measured.dtype}")
     for cols in column_blocks(*measured.shape):
         bad = ~np.isfinite(measured[:, cols])
         if bad.any():
             i, j = np.argwhere(bad)[0]
-            raise AcquisitionError(f"measured values hold NaN or Inf: first at measured row {i} "
-                                   f"(angle pair {rows[i]}), column {cols.start + j}")
+            raise AcquisitionError(
+                f"measured values hold NaN or Inf: first at measured row {i} "
+                f"(angle pair {rows[i]}), column {cols.start + j}"
+            )
     return measured
 
 
@@ -92,4 +105,5 @@ def check_channel(U, channel: str | None, what: str) -> None:
     if U.channel != channel:
         raise AcquisitionError(
             f"the basis codes {U.channel!r} ({transform_of(U.channel)}, colour model {U.color_model!r}) but "
-            f"{what} is {channel!r} ({transform_of(channel)}): train the basis on the data's channel")
+            f"{what} is {channel!r} ({transform_of(channel)}): train the basis on the data's channel"
+        )

@@ -30,8 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``linbtf`` with every module's verbs."""
     from ..version import __version__
 
-    p = argparse.ArgumentParser(prog="linbtf", description="Linear models of material BTFs "
-                                "(den Brok, Weinmann, Klein 2015).")
+    p = argparse.ArgumentParser(
+        prog="linbtf", description="Linear models of material BTFs (den Brok, Weinmann, Klein 2015)."
+    )
     p.add_argument("--version", action="version", version=f"linbtf {__version__}")
     sub = p.add_subparsers(dest="verb", metavar="VERB", required=True)
     modules = [importlib.import_module(f"{__name__}.{name}") for name in VERB_MODULES]
@@ -53,8 +54,12 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
     def _get_help_string(self, action):
         text = action.help or ""
         default = action.default
-        if ("default" in text or default in (None, False, argparse.SUPPRESS) or not action.option_strings
-                or text == argparse.SUPPRESS):
+        if (
+            "default" in text
+            or default in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+            or text == argparse.SUPPRESS
+        ):
             return text
         return f"{text} (default: {default})" if text else f"(default: {default})"
 
@@ -88,8 +93,9 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_direction_values(sys.argv[1:] if argv is None else argv))
     # "sparse plan", not "sparse": the message names the action the user typed
-    verb = " ".join(v for v in (args.verb, getattr(args, f"{args.verb}_verb", None),
-                                getattr(args, "experiment", None)) if v)
+    verb = " ".join(
+        v for v in (args.verb, getattr(args, f"{args.verb}_verb", None), getattr(args, "experiment", None)) if v
+    )
     if argv is None and supported():
         # The command line itself (not a caller's main([...])): Ctrl-C within a second even inside LAPACK.
         return run_supervised(lambda: _run(args, verb), verb)
@@ -133,8 +139,11 @@ def _run(args, verb: str) -> int:
     except Exception as exc:
         if os.environ.get("LINBTF_TRACEBACK"):
             raise
-        print(f"linbtf {verb}: internal error ({type(exc).__name__}: {exc}); please report it "
-              "(LINBTF_TRACEBACK=1 shows where)", file=sys.stderr)
+        print(
+            f"linbtf {verb}: internal error ({type(exc).__name__}: {exc}); please report it "
+            "(LINBTF_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -19,8 +19,7 @@ def read_btf(path):
     floored = obj.meta.get("floored_negative_values")
     if floored:
         what = "noisy demultiplexed images" if obj.meta.get("format") == "demultiplexed" else "lossy model"
-        print(f"{path}: {floored} negative value(s) of the {what} floored at 0 (log Y = log eps)",
-              file=sys.stderr)
+        print(f"{path}: {floored} negative value(s) of the {what} floored at 0 (log Y = log eps)", file=sys.stderr)
     return obj
 
 
@@ -106,8 +105,9 @@ def parse_direction(text: str, what: str, *, index: bool = True):
     try:
         vals = [float(p) for p in parts]
     except ValueError:
-        raise ArgumentError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or "
-                            "X,Y,Z") from None
+        raise ArgumentError(
+            f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z"
+        ) from None
     if len(vals) == 2 and all(np.isfinite(vals)):
         if not -90 <= vals[0] <= 90:
             raise ArgumentError(f"{what} {text!r}: theta must lie in [-90, 90] degrees (the upper hemisphere)")
@@ -121,8 +121,9 @@ def parse_direction(text: str, what: str, *, index: bool = True):
             raise ArgumentError(f"{what} {text!r}: Z must not be negative (the upper hemisphere, z = normal)")
         v = np.asarray(vals, dtype=np.float64)
         return v / np.linalg.norm(v)
-    raise ArgumentError(f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z "
-                        "(not all zero)")
+    raise ArgumentError(
+        f"{what} {text!r}: expected {'INDEX, ' if index else ''}THETA,PHI in degrees or X,Y,Z (not all zero)"
+    )
 
 
 def add_encoding_option(parser, *inputs: str) -> None:
@@ -134,11 +135,14 @@ def add_encoding_option(parser, *inputs: str) -> None:
     """
     from ..io.imagesets import ENCODING_CHOICES
 
-    parser.add_argument("--encoding", choices=ENCODING_CHOICES,
-                        help="how an image set's (folder or zip of images) 8-bit images are decoded: srgb "
-                        "(default: the standard curve of JPEG/PNG files without a profile, as the Bonn database "
-                        "publishes them), gamma2.2 (a pure power, as other BTF tools read them: darker in the "
-                        "shadows, 28%% at code 32, within 2.5%% above mid grey), or linear (codes / max)")
+    parser.add_argument(
+        "--encoding",
+        choices=ENCODING_CHOICES,
+        help="how an image set's (folder or zip of images) 8-bit images are decoded: srgb "
+        "(default: the standard curve of JPEG/PNG files without a profile, as the Bonn database "
+        "publishes them), gamma2.2 (a pure power, as other BTF tools read them: darker in the "
+        "shadows, 28%% at code 32, within 2.5%% above mid grey), or linear (codes / max)",
+    )
     parser.set_defaults(encoding_inputs=inputs)
 
 
@@ -162,8 +166,10 @@ def image_set_encoding(args):
         value = getattr(args, dest, None)
         paths += [] if value is None else [value] if isinstance(value, str) else list(value)
     if not any(is_image_set(p) for p in paths):
-        raise ArgumentError(f"--encoding applies to image sets (folders or zips of images), and "
-                            f"{', '.join(map(str, paths)) or 'no input'} is none")
+        raise ArgumentError(
+            f"--encoding applies to image sets (folders or zips of images), and "
+            f"{', '.join(map(str, paths)) or 'no input'} is none"
+        )
     return default_encoding(encoding)
 
 
@@ -263,8 +269,10 @@ def emit(summary: dict, as_json: bool, lines, file=None) -> None:
 #: The one overwrite rule, in the words of every verb's ``--force`` help. Refusing is the default because
 #: a verb's output is often minutes or hours of work (a fit, a demo, a plan) and a mistyped ``-o`` would
 #: replace it silently; the check runs before the work, so a refusal costs nothing.
-FORCE_HELP = ("replace an existing output file, or write into an existing output folder (default: an existing "
-              "output is refused before any work starts; a missing parent folder is always refused)")
+FORCE_HELP = (
+    "replace an existing output file, or write into an existing output folder (default: an existing "
+    "output is refused before any work starts; a missing parent folder is always refused)"
+)
 
 
 def add_force(parser) -> None:
@@ -272,9 +280,12 @@ def add_force(parser) -> None:
     parser.add_argument("--force", action="store_true", help=FORCE_HELP)
 
 
-def add_report_options(parser, *, json_help: str = "print the result as JSON (one object on stdout)",
-                       quiet_help: str = "no progress bars and no notes on stderr (the report on stdout stays)"
-                       ) -> None:
+def add_report_options(
+    parser,
+    *,
+    json_help: str = "print the result as JSON (one object on stdout)",
+    quiet_help: str = "no progress bars and no notes on stderr (the report on stdout stays)",
+) -> None:
     """``--json`` and ``-q/--quiet``, where a verb has neither yet."""
     parser.add_argument("--json", action="store_true", help=json_help)
     parser.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
@@ -286,8 +297,9 @@ def _spelled(suffixes) -> str:
     return suffixes[0] if len(suffixes) == 1 else f"{', '.join(suffixes[:-1])} or {suffixes[-1]}"
 
 
-def check_output(path, *, what: str, suffixes=None, folder: bool = False, force: bool = False,
-                 option: str | None = "-o", inputs=()):
+def check_output(
+    path, *, what: str, suffixes=None, folder: bool = False, force: bool = False, option: str | None = "-o", inputs=()
+):
     """Refuse an output a verb could not write, before it starts: wrong extension, missing folder, existing.
 
     Every verb calls this for each path it writes, first thing, so that a long fit or render never
@@ -338,8 +350,11 @@ def check_output(path, *, what: str, suffixes=None, folder: bool = False, force:
     parent = resolved.parent
     if not parent.is_dir():
         shown = out.parent if str(out.parent) not in ("", ".") else parent
-        raise ArgumentError(f"{where}: no such folder {shown} (linbtf creates no parent folders: mkdir -p {shown})"
-                            if not parent.exists() else f"{where}: {shown} is not a folder")
+        raise ArgumentError(
+            f"{where}: no such folder {shown} (linbtf creates no parent folders: mkdir -p {shown})"
+            if not parent.exists()
+            else f"{where}: {shown} is not a folder"
+        )
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ArgumentError(f"{where}: cannot write into the folder {parent} (permission denied)")
     if out.exists() or out.is_symlink():

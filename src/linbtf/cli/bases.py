@@ -7,11 +7,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-
 from ..errors import ArgumentError, ShapeError
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    non_negative_int,
+    positive_int,
+    read_basis,
+    read_btf,
+    renamed_option,
+)
 from .bases_experiments import register_experiments  # noqa: F401 - this module's experiment entries
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, non_negative_int,
-                      positive_int, read_basis, read_btf, renamed_option)
 
 
 def _cmd_basis_train(args) -> int:
@@ -22,17 +30,36 @@ def _cmd_basis_train(args) -> int:
         raise ArgumentError("--basis-size is required (the number of basis vectors)")
     check_output(args.output, what="a basis", suffixes=(".npz", ".zarr"), force=args.force, inputs=args.files)
     name = args.name or default_name(args.output)
-    basis = train_basis_files(args.files, args.basis_size, rank=args.rank, channel=args.channel,
-                              color_model=args.color_model, method=args.method, memory=args.memory,
-                              workers=args.workers, scheduler=args.scheduler, name=name, progress=args.progress)
+    basis = train_basis_files(
+        args.files,
+        args.basis_size,
+        rank=args.rank,
+        channel=args.channel,
+        color_model=args.color_model,
+        method=args.method,
+        memory=args.memory,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        name=name,
+        progress=args.progress,
+    )
     io.write(args.output, basis)
-    info = {"basis": str(args.output), "name": name, "size": basis.k, "channel": basis.channel,
-            "color_model": basis.color_model, "method": basis.meta.get("method"), "materials": basis.materials}
+    info = {
+        "basis": str(args.output),
+        "name": name,
+        "size": basis.k,
+        "channel": basis.channel,
+        "color_model": basis.color_model,
+        "method": basis.meta.get("method"),
+        "materials": basis.materials,
+    }
     if args.json:
         print(json.dumps(info))
     else:
-        print(f"wrote {args.output}: basis {name!r} of {basis.k} vectors, channel {basis.channel} "
-              f"({basis.color_model}), {info['method']}, from {len(basis.materials)} material(s)")
+        print(
+            f"wrote {args.output}: basis {name!r} of {basis.k} vectors, channel {basis.channel} "
+            f"({basis.color_model}), {info['method']}, from {len(basis.materials)} material(s)"
+        )
     return 0
 
 
@@ -40,15 +67,21 @@ def _cmd_basis_project(args) -> int:
     from .. import io
 
     if args.output:
-        check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force,
-                     inputs=[args.file, args.basis])
+        check_output(
+            args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file, args.basis]
+        )
     basis = read_basis(args.basis)
     if args.basis_size:
         basis = basis.truncate(args.basis_size)
     btf = read_btf(args.file)
     error = float(basis.projection_error(btf, [basis.k])[0])
-    result = {"file": str(args.file), "basis": str(args.basis), "size": basis.k, "channel": basis.channel,
-              "relative_error": error}
+    result = {
+        "file": str(args.file),
+        "basis": str(args.basis),
+        "size": basis.k,
+        "channel": basis.channel,
+        "relative_error": error,
+    }
     if args.output:
         # the per-material truncated SVD of the projection, without touching B again
         io.write(args.output, basis.project_model(btf, rank=args.rank, name=basis.meta.get("name", str(args.basis))))
@@ -81,8 +114,13 @@ def _cmd_search(args) -> int:
     hits = []
     for d, mname, t in zip(dist[0], mats[0], texels[0]):
         hits.append({"material": str(mname), "texel": int(t), "distance": float(d)})
-    result = {"query": str(args.query), "texel": [x, y], "dims": index.dims, "database_texels": index.size,
-              "neighbours": hits}
+    result = {
+        "query": str(args.query),
+        "texel": [x, y],
+        "dims": index.dims,
+        "database_texels": index.size,
+        "neighbours": hits,
+    }
     if args.json:
         print(json.dumps(result, indent=1))
     else:
@@ -119,10 +157,18 @@ def register(sub) -> None:
     renamed_option(bt, "--size", "--basis-size", type=positive_int)
     bt.add_argument("--rank", type=positive_int, default=512, help="per-material fit rank (capped by the data)")
     bt.add_argument("--channel", default="logY", help="channel the basis spans")
-    bt.add_argument("--color-model", choices=("ubo2014", "yuv", "rgb"), help="colour model of the fits (default: "
-                    "the one the channel belongs to: logY -> ubo2014, Y -> yuv, R/G/B -> rgb)")
-    bt.add_argument("--method", default="merge", choices=("merge", "gram"),
-                    help="merge rank-r fits in a tree (default) or the exact sum of Gram matrices")
+    bt.add_argument(
+        "--color-model",
+        choices=("ubo2014", "yuv", "rgb"),
+        help="colour model of the fits (default: "
+        "the one the channel belongs to: logY -> ubo2014, Y -> yuv, R/G/B -> rgb)",
+    )
+    bt.add_argument(
+        "--method",
+        default="merge",
+        choices=("merge", "gram"),
+        help="merge rank-r fits in a tree (default) or the exact sum of Gram matrices",
+    )
     bt.add_argument("--name", help="basis name (default: the output's stem), e.g. the class")
     bt.add_argument("--memory", help="stores: memory budget per fit, e.g. 2G")
     bt.add_argument("--workers", type=positive_int, help="stores: run on a local dask cluster of N workers")
@@ -139,9 +185,12 @@ def register(sub) -> None:
     bp.add_argument("--basis", required=True, help="the basis file")
     bp.add_argument("--basis-size", type=positive_int, help="use the basis' first BASIS_SIZE vectors (default: all)")
     renamed_option(bp, "--size", "--basis-size", type=positive_int)
-    bp.add_argument("--rank", type=positive_int, help="with -o: rank of the re-factorised model (default: the basis size)")
-    bp.add_argument("-o", "--output", help="write the projection's own truncated SVD, a model: .npz, .zarr or "
-                    ".btf (default: none)")
+    bp.add_argument(
+        "--rank", type=positive_int, help="with -o: rank of the re-factorised model (default: the basis size)"
+    )
+    bp.add_argument(
+        "-o", "--output", help="write the projection's own truncated SVD, a model: .npz, .zarr or .btf (default: none)"
+    )
     bp.add_argument("--json", action="store_true", help="print the result as JSON")
     bp.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; project shows no progress")
     add_force(bp)

@@ -8,8 +8,16 @@ import time
 from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, add_report_options, check_output,
-                      non_negative_int, positive_int, read_btf)
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    add_report_options,
+    check_output,
+    non_negative_int,
+    positive_int,
+    read_btf,
+)
 
 
 def _cmd_demo(args) -> int:
@@ -18,13 +26,29 @@ def _cmd_demo(args) -> int:
     check_output(args.out, what="the demo", folder=True, force=args.force, option="--out")
     if args.data is not None and not Path(args.data).is_dir():
         raise ArgumentError(f"--data {args.data}: no such folder")
-    summary = run_demo(args.out, per_kind=args.per_kind, size=args.size, sampling=args.sampling,
-                       rank=args.rank, rng=args.seed, data=args.data, progress=args.progress)
+    summary = run_demo(
+        args.out,
+        per_kind=args.per_kind,
+        size=args.size,
+        sampling=args.sampling,
+        rank=args.rank,
+        rng=args.seed,
+        data=args.data,
+        progress=args.progress,
+    )
     out = Path(args.out).resolve()
     if args.json:
-        print(json.dumps({"output": str(out), "report": str(out / "report.html"),
-                          "results": str(out / "results.json"), "materials": len(summary["materials"]),
-                          "wall_seconds": summary["wall_seconds"]}))
+        print(
+            json.dumps(
+                {
+                    "output": str(out),
+                    "report": str(out / "report.html"),
+                    "results": str(out / "results.json"),
+                    "materials": len(summary["materials"]),
+                    "wall_seconds": summary["wall_seconds"],
+                }
+            )
+        )
         return 0
     print(f"report:  {out / 'report.html'}")
     print(f"results: {out / 'results.json'}")
@@ -43,9 +67,11 @@ def _cmd_synth(args) -> int:
 
         full = min(preset(args.sampling).n, args.size * args.size)
         if full > FULL_RANK_LIMIT:
-            raise ArgumentError(f"-o {args.output}: a .btf of synth holds a full-rank fit, at most {FULL_RANK_LIMIT} "
-                                f"components ({args.size} x {args.size} texels on {args.sampling} need {full}); use "
-                                f"a smaller --size, or write .npz and linbtf convert it to .btf --rank K")
+            raise ArgumentError(
+                f"-o {args.output}: a .btf of synth holds a full-rank fit, at most {FULL_RANK_LIMIT} "
+                f"components ({args.size} x {args.size} texels on {args.sampling} need {full}); use "
+                f"a smaller --size, or write .npz and linbtf convert it to .btf --rank K"
+            )
     t0 = time.perf_counter()
     btf = synth.material(args.kind, args.size, sampling=args.sampling, rng=args.seed, progress=args.progress)
     rendered = time.perf_counter() - t0
@@ -53,12 +79,25 @@ def _cmd_synth(args) -> int:
     path = io.write(args.output, btf, progress=args.progress)
     seconds = time.perf_counter() - t0
     if args.json:
-        print(json.dumps({"output": str(path), "kind": args.kind, "angle_pairs": btf.n, "texels": btf.m,
-                          "channels": list(btf.channels), "bytes": btf.nbytes, "seconds": seconds}))
+        print(
+            json.dumps(
+                {
+                    "output": str(path),
+                    "kind": args.kind,
+                    "angle_pairs": btf.n,
+                    "texels": btf.m,
+                    "channels": list(btf.channels),
+                    "bytes": btf.nbytes,
+                    "seconds": seconds,
+                }
+            )
+        )
     elif not args.quiet:
-        print(f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
-              f"{btf.nbytes / 2**20:.1f} MiB, rendered in {rendered:.1f} s, written in {seconds - rendered:.1f} s)",
-              file=sys.stderr)
+        print(
+            f"wrote {path} ({btf.n} angle pairs x {btf.m} texels x {len(btf.channels)} channels, "
+            f"{btf.nbytes / 2**20:.1f} MiB, rendered in {rendered:.1f} s, written in {seconds - rendered:.1f} s)",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -113,28 +152,38 @@ def _fit_one(args) -> int:
     _refuse_what_fit_cannot_read(args.file)
     forced = bool(args.workers or args.scheduler or args.checkpoint)
     if forced and not (is_store(args.file) or is_ubo(args.file)):
-        raise ArgumentError(f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
-                          "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)")
+        raise ArgumentError(
+            f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
+            "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)"
+        )
     plan = plan_fit(args.file, memory=args.memory, out_of_core=True if forced else None)
     kind, data, budget = plan.kind, plan.data, plan.budget
     if (args.workers or args.scheduler) and kind != "store":
-        raise ArgumentError(f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)")
+        raise ArgumentError(
+            f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)"
+        )
     if plan.out_of_core:
         if args.color_model == "auto":
-            raise ArgumentError(f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
-                              "out of core, name one (rgb, yuv, ubo2014)")
+            raise ArgumentError(
+                f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
+                "out of core, name one (rgb, yuv, ubo2014)"
+            )
         why = "--workers/--scheduler/--checkpoint given" if forced else plan.why
         if args.backend != "numpy" and (args.workers or args.scheduler):
-            raise ArgumentError(f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
-                              "(--workers/--scheduler) runs numpy on its workers")
+            raise ArgumentError(
+                f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
+                "(--workers/--scheduler) runs numpy on its workers"
+            )
         return _fit_out_of_core(args, data, budget, why)
     from .. import io
     from ..model import fit
 
     if args.color_model == "auto" and args.channel:
         # before the read: a refusal of the options alone costs nothing
-        raise ArgumentError(f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
-                          "the model is not known yet (name one: rgb, yuv, ubo2014)")
+        raise ArgumentError(
+            f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
+            "the model is not known yet (name one: rgb, yuv, ubo2014)"
+        )
     btf = read_btf(args.file)
     t0 = time.perf_counter()
     choice = None
@@ -144,29 +193,54 @@ def _fit_one(args) -> int:
 
         choice = choose_color_model(btf, args.rank, fit_method=args.method)
         color_model = choice["chosen"]
-    model = fit(btf, args.rank, channel=args.channel, color_model=color_model, method=args.method, memory=budget,
-                progress=not args.quiet, backend=args.backend)
+    model = fit(
+        btf,
+        args.rank,
+        channel=args.channel,
+        color_model=color_model,
+        method=args.method,
+        memory=budget,
+        progress=not args.quiet,
+        backend=args.backend,
+    )
     if choice is not None:
         model.meta["color_model_choice"] = choice
     seconds = time.perf_counter() - t0
     errors = model.relative_error(btf)
     if args.output:
         io.write(args.output, model)
-    more_mem = {"relative_error_measured": errors,
-                "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
-                "passes": {ch: i.passes for ch, i in (model.infos or {}).items()}}
-    return _report_fit(args, model, errors, seconds, out_of_core=False, **more_mem, why=(
-        f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"),
+    more_mem = {
+        "relative_error_measured": errors,
+        "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
+        "passes": {ch: i.passes for ch, i in (model.infos or {}).items()},
+    }
+    return _report_fit(
+        args,
+        model,
+        errors,
+        seconds,
+        out_of_core=False,
+        **more_mem,
+        why=(f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"),
         memory_budget=budget,
-        method=model.meta.get("method"), **({"color_model_choice": choice} if choice is not None else {}))
+        method=model.meta.get("method"),
+        **({"color_model_choice": choice} if choice is not None else {}),
+    )
 
 
-def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool, why: str, lines=None,
-                **more) -> int:
+def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool, why: str, lines=None, **more) -> int:
     """What ``linbtf fit`` prints, in memory and out of core: the errors, and the model written (``-o``)."""
-    summary = {"file": str(args.file), "rank": args.rank, "color_model": model.color_model,
-               "relative_error": errors, "fit_seconds": seconds, "out_of_core": out_of_core, "why": why,
-               "output": str(args.output) if args.output else None, **more}
+    summary = {
+        "file": str(args.file),
+        "rank": args.rank,
+        "color_model": model.color_model,
+        "relative_error": errors,
+        "fit_seconds": seconds,
+        "out_of_core": out_of_core,
+        "why": why,
+        "output": str(args.output) if args.output else None,
+        **more,
+    }
     truncations = _write_truncations(args, model, more.get("relative_error_measured") is not None)
     if truncations:
         summary["truncations"] = truncations
@@ -176,14 +250,17 @@ def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool,
     choice = more.get("color_model_choice")
     if choice is not None:
         cands = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in choice["candidates"].items())
-        print(f"colour model: {model.color_model} (held-out relative error in linear RGB, {choice['holdout']}, "
-              f"rank {choice['rank']}: {cands})")
+        print(
+            f"colour model: {model.color_model} (held-out relative error in linear RGB, {choice['holdout']}, "
+            f"rank {choice['rank']}: {cands})"
+        )
     for line in lines or (f"{ch:>6}: relative error {e:.6g} at rank {args.rank}" for ch, e in errors.items()):
         print(line)
     for k, t in (truncations or {}).items():
         errs = ", ".join(f"{ch} {e:.6g}" for ch, e in t["relative_error"].items())
-        print(f"rank {k}: relative error {errs} ({t['error_kind']})" + (f", wrote {t['output']}" if t["output"]
-                                                                          else ""))
+        print(
+            f"rank {k}: relative error {errs} ({t['error_kind']})" + (f", wrote {t['output']}" if t["output"] else "")
+        )
     if args.output:
         print(f"wrote {args.output}")
     return 0
@@ -201,8 +278,11 @@ def _write_truncations(args, model, measured: bool) -> dict:
         if path is not None:
             io.write(path, cut)
         errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
-        out[str(k)] = {"relative_error": errors, "output": str(path) if path else None,
-                       "error_kind": "from the singular values and ||B||^2"}
+        out[str(k)] = {
+            "relative_error": errors,
+            "output": str(path) if path else None,
+            "error_kind": "from the singular values and ||B||^2",
+        }
     return out
 
 
@@ -219,12 +299,16 @@ def _refuse_what_fit_cannot_read(path) -> None:
             return  # not photographs either: io.read's own message names what the folder is
         name = f"{path.resolve().name or 'photos'}.npz"
         which = " --object NAME" if layout == "psm" else ""
-        raise ArgumentError(f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
-                            f"{name}, then linbtf fit {name}")
+        raise ArgumentError(
+            f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
+            f"{name}, then linbtf fit {name}"
+        )
     header = _npz_header(path) if path.is_file() else {}
     if header.get("kind") == "model":
-        raise ArgumentError(f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
-                            f"BTF; fit reads a BTF (linbtf info {path} describes the model)")
+        raise ArgumentError(
+            f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
+            f"BTF; fit reads a BTF (linbtf info {path} describes the model)"
+        )
 
 
 def _npz_header(path) -> dict:
@@ -249,29 +333,58 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
         from ..scale.distributed import cluster
 
         with cluster(scheduler=args.scheduler, workers=args.workers) as client:
-            model = fit_store(data, args.rank, channels=channels, memory=budget, client=client,
-                              method=args.method, color_model=args.color_model)
+            model = fit_store(
+                data,
+                args.rank,
+                channels=channels,
+                memory=budget,
+                client=client,
+                method=args.method,
+                color_model=args.color_model,
+            )
     else:
-        model = fit_store(data, args.rank, channels=channels, memory=budget, method=args.method,
-                          color_model=args.color_model,
-                          checkpoint=args.checkpoint, checkpoint_seconds=args.checkpoint_every,
-                          progress=args.progress, backend=args.backend)
+        model = fit_store(
+            data,
+            args.rank,
+            channels=channels,
+            memory=budget,
+            method=args.method,
+            color_model=args.color_model,
+            checkpoint=args.checkpoint,
+            checkpoint_seconds=args.checkpoint_every,
+            progress=args.progress,
+            backend=args.backend,
+        )
     seconds = time.perf_counter() - t0
     infos = model.infos
     if args.output:
         io.write(args.output, model)
     errors = {ch: info.error_estimate for ch, info in infos.items()}
-    lines = [f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({infos[ch].method}, "
-             f"{infos[ch].passes} passes, "
-             f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)" for ch, e in errors.items()]
-    return _report_fit(args, model, errors, seconds, out_of_core=True, why=why, lines=lines,
-                       relative_error_measured=None, relative_error_estimate=errors,
-                       memory_budget=budget, workers=args.workers, scheduler=args.scheduler,
-                       method={ch: i.method for ch, i in infos.items()},
-                       passes={ch: i.passes for ch, i in infos.items()},
-                       block_columns={ch: i.block_columns for ch, i in infos.items()},
-                       bytes_read=sum(i.bytes_read for i in infos.values()),
-                       read_throughput={ch: i.read_throughput for ch, i in infos.items()})
+    lines = [
+        f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({infos[ch].method}, "
+        f"{infos[ch].passes} passes, "
+        f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)"
+        for ch, e in errors.items()
+    ]
+    return _report_fit(
+        args,
+        model,
+        errors,
+        seconds,
+        out_of_core=True,
+        why=why,
+        lines=lines,
+        relative_error_measured=None,
+        relative_error_estimate=errors,
+        memory_budget=budget,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        method={ch: i.method for ch, i in infos.items()},
+        passes={ch: i.passes for ch, i in infos.items()},
+        block_columns={ch: i.block_columns for ch, i in infos.items()},
+        bytes_read=sum(i.bytes_read for i in infos.values()),
+        read_throughput={ch: i.read_throughput for ch, i in infos.items()},
+    )
 
 
 def _cmd_sampling(args) -> int:
@@ -287,16 +400,23 @@ def _cmd_sampling(args) -> int:
         sampling.save(s, args.output)
         if not args.quiet:
             print(f"wrote {args.output}", file=sys.stderr)
-    info = {"name": s.name, "pairs": s.n, "grid": s.grid,
-            "unique_lights": int(len({tuple(v) for v in s.light.round(9)})),
-            "unique_views": int(len({tuple(v) for v in s.view.round(9)}))}
+    info = {
+        "name": s.name,
+        "pairs": s.n,
+        "grid": s.grid,
+        "unique_lights": int(len({tuple(v) for v in s.light.round(9)})),
+        "unique_views": int(len({tuple(v) for v in s.view.round(9)})),
+    }
     if args.json:
         print(json.dumps(info))
     else:
         grid = f", a {s.grid[0]} x {s.grid[1]} tensor product" if s.grid else ""
-        print(f"{s.name}: {s.n} angle pairs{grid}; {info['unique_lights']} distinct lights, "
-              f"{info['unique_views']} distinct views")
+        print(
+            f"{s.name}: {s.n} angle pairs{grid}; {info['unique_lights']} distinct lights, "
+            f"{info['unique_views']} distinct views"
+        )
     return 0
+
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
@@ -307,11 +427,19 @@ def register(sub) -> None:
     d.add_argument("--out", default="demo-out", help="output folder (its parent must exist)")
     d.add_argument("--per-kind", type=positive_int, default=3, help="materials per kind")
     d.add_argument("--size", type=positive_int, default=32, help="texels per side")
-    d.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset of the synthetic database")
+    d.add_argument(
+        "--sampling",
+        default="dome1",
+        choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
+        help="sampling preset of the synthetic database",
+    )
     d.add_argument("--rank", type=positive_int, default=128, help="rank of the stored models")
     d.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    d.add_argument("--data", help="folder of the real captures (psm/, rti-lion/) for the photograph sections "
-                   "(default: $LINBTF_DATA; with neither, those sections are left out and the report says so)")
+    d.add_argument(
+        "--data",
+        help="folder of the real captures (psm/, rti-lion/) for the photograph sections "
+        "(default: $LINBTF_DATA; with neither, those sections are left out and the report says so)",
+    )
     add_force(d)
     add_report_options(d, json_help="print where the report and results are as JSON", quiet_help="no progress bars")
     d.set_defaults(func=_cmd_demo)
@@ -319,48 +447,76 @@ def register(sub) -> None:
     s = sub.add_parser("synth", help="render a synthetic material to a .npz BTF")
     s.add_argument("kind", choices=sorted(KINDS), help="material kind")
     s.add_argument("--size", type=positive_int, default=64, help="texels per side")
-    s.add_argument("--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset")
+    s.add_argument(
+        "--sampling", default="dome1", choices=sorted(PRESETS) + sorted(PRESET_ALIASES), help="sampling preset"
+    )
     s.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     s.add_argument("-o", "--output", required=True, help="output file (.npz, .zarr or .btf)")
     add_force(s)
-    add_report_options(s, json_help="print what was written as JSON",
-                       quiet_help="no progress bar and no 'wrote' line")
+    add_report_options(s, json_help="print what was written as JSON", quiet_help="no progress bar and no 'wrote' line")
     s.set_defaults(func=_cmd_synth)
 
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
-    f.add_argument("file", help="a BTF file or Zarr store; fitted in memory when it fits --memory, "
-                                "else out of core (a store or .btf)")
-    f.add_argument("--rank", type=_ranks, required=True,
-                   help="components per channel; several (8,16,32): one fit at the largest, each truncation "
-                        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)")
+    f.add_argument(
+        "file",
+        help="a BTF file or Zarr store; fitted in memory when it fits --memory, else out of core (a store or .btf)",
+    )
+    f.add_argument(
+        "--rank",
+        type=_ranks,
+        required=True,
+        help="components per channel; several (8,16,32): one fit at the largest, each truncation "
+        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)",
+    )
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
-    f.add_argument("--color-model", default="ubo2014", choices=("rgb", "yuv", "ubo2014", "auto"),
-                   help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
-                        "predicts held-out directions best (mean relative error in linear RGB; every 5th row held "
-                        "out, each row in turn below 20 rows), recorded in the model's meta")
+    f.add_argument(
+        "--color-model",
+        default="ubo2014",
+        choices=("rgb", "yuv", "ubo2014", "auto"),
+        help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
+        "predicts held-out directions best (mean relative error in linear RGB; every 5th row held "
+        "out, each row in turn below 20 rows), recorded in the model's meta",
+    )
     f.add_argument("--json", action="store_true", help="print the result as JSON")
     f.add_argument("-o", "--output", help="also write the model: .npz, .zarr or .btf (default: none)")
-    f.add_argument("--memory", help="memory budget, e.g. 2G (default: half the available memory); data over "
-                                    f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core")
-    f.add_argument("--method", default="auto", choices=("auto", "gram", "randomized", "krylov", "one-pass"),
-                   help="SVD method (default auto; krylov in memory only; one-pass reads the data once, for "
-                        "a store on a slow disk, its error estimated)")
-    f.add_argument("--backend", default="numpy", choices=("auto", "numpy", "torch", "torch-cuda"),
-                   help="array backend of the passes, in memory and out of core (default numpy; auto "
-                        "measures; torch: pip install 'linbtf[torch]')")
+    f.add_argument(
+        "--memory",
+        help="memory budget, e.g. 2G (default: half the available memory); data over "
+        f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core",
+    )
+    f.add_argument(
+        "--method",
+        default="auto",
+        choices=("auto", "gram", "randomized", "krylov", "one-pass"),
+        help="SVD method (default auto; krylov in memory only; one-pass reads the data once, for "
+        "a store on a slow disk, its error estimated)",
+    )
+    f.add_argument(
+        "--backend",
+        default="numpy",
+        choices=("auto", "numpy", "torch", "torch-cuda"),
+        help="array backend of the passes, in memory and out of core (default numpy; auto "
+        "measures; torch: pip install 'linbtf[torch]')",
+    )
     f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
     f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
     f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
-    f.add_argument("--checkpoint-every", type=float, default=30.0, metavar="SECONDS",
-                   help="store: least time between checkpoint writes")
+    f.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=30.0,
+        metavar="SECONDS",
+        help="store: least time between checkpoint writes",
+    )
     f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     add_force(f)
     add_encoding_option(f, "file")
     f.set_defaults(func=_cmd_fit)
 
     g = sub.add_parser("sampling", help="describe a sampling preset, JSON file or a file's sampling; export it")
-    g.add_argument("name", help=f"a preset ({', '.join(sorted(PRESETS))}), a sampling JSON, or any BTF, "
-                   "model or basis file")
+    g.add_argument(
+        "name", help=f"a preset ({', '.join(sorted(PRESETS))}), a sampling JSON, or any BTF, model or basis file"
+    )
     g.add_argument("-o", "--output", help="write it as a sampling JSON file (.json; default: none)")
     add_force(g)
     add_report_options(g, json_help="print the description as JSON", quiet_help="no 'wrote' line on stderr")

@@ -17,8 +17,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArgumentError, SamplingError
-from ._common import (add_encoding_option, add_force, check_output, emit, non_negative_int, positive_float,
-                      positive_int, read_basis, read_btf)
+from ._common import (
+    add_encoding_option,
+    add_force,
+    check_output,
+    emit,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    read_basis,
+    read_btf,
+)
 
 
 def _cmd_pattern(args) -> int:
@@ -30,10 +39,17 @@ def _cmd_pattern(args) -> int:
         check_output(args.output, what="the patterns", force=args.force)
     M = mx.pattern_matrix(args.lights, remainder=args.remainder)
     info = pattern_summary(args.lights, remainder=args.remainder)
-    lines = [f"{args.lights} lights: S-matrix blocks {' + '.join(map(str, info['blocks']))}",
-             *(f"  order {b} ({c}): predicted gain {g:.3f} (signal-independent noise)"
-               for b, c, g in zip(sorted(set(info["blocks"]), reverse=True), info["construction"],
-                                  info["predicted_gain_per_block"].values()))]
+    lines = [
+        f"{args.lights} lights: S-matrix blocks {' + '.join(map(str, info['blocks']))}",
+        *(
+            f"  order {b} ({c}): predicted gain {g:.3f} (signal-independent noise)"
+            for b, c, g in zip(
+                sorted(set(info["blocks"]), reverse=True),
+                info["construction"],
+                info["predicted_gain_per_block"].values(),
+            )
+        ),
+    ]
     if args.output:
         from ..io.captures import write_patterns
 
@@ -56,16 +72,36 @@ def _cmd_simulate(args) -> int:
     if btf.sampling.grid is None:
         raise SamplingError(f"{args.file}: the sampling has no lights x views grid to multiplex over")
     cam = mx.Camera(full_well=args.full_well, read_noise=args.read_noise, bits=args.bits, flux=args.flux)
-    c = simulate_captures(btf, channel=args.channel, single=args.single, camera=cam, scale=args.scale,
-                          rng=args.seed, progress=args.progress)
+    c = simulate_captures(
+        btf,
+        channel=args.channel,
+        single=args.single,
+        camera=cam,
+        scale=args.scale,
+        rng=args.seed,
+        progress=args.progress,
+    )
     cf.write(args.output, c)
     patterns = "single lights" if args.single else mx.block_orders(c.lights)
-    info = {"output": str(args.output), "lights": c.lights, "views": c.views, "texels": btf.m, "channel": args.channel,
-            "patterns": patterns, "exposure_seconds": c.exposure_seconds, "saturated": int(c.saturated.sum())}
+    info = {
+        "output": str(args.output),
+        "lights": c.lights,
+        "views": c.views,
+        "texels": btf.m,
+        "channel": args.channel,
+        "patterns": patterns,
+        "exposure_seconds": c.exposure_seconds,
+        "saturated": int(c.saturated.sum()),
+    }
     what = patterns if args.single else f"patterns (blocks {' + '.join(map(str, patterns))})"
-    emit(info, args.json, [f"wrote {args.output}: {c.views} views x {c.lights} {what}, {btf.m} texels, linear "
-                           f"{args.channel}", f"exposure {info['exposure_seconds']:.4g} s in all; "
-                           f"{info['saturated']} values saturated"])
+    emit(
+        info,
+        args.json,
+        [
+            f"wrote {args.output}: {c.views} views x {c.lights} {what}, {btf.m} texels, linear {args.channel}",
+            f"exposure {info['exposure_seconds']:.4g} s in all; {info['saturated']} values saturated",
+        ],
+    )
     return 0
 
 
@@ -77,31 +113,45 @@ def _cmd_demux(args) -> int:
         raise ArgumentError("--denoise needs --basis (the basis that denoises)")
     if args.block is not None and (args.denoise or "auto") != "auto":
         raise ArgumentError(f"--block applies to --denoise auto only, not {args.denoise}")
-    check_output(args.output, what="the images", suffixes=(".npz",), force=args.force,
-                 inputs=[args.file, args.basis])
+    check_output(args.output, what="the images", suffixes=(".npz",), force=args.force, inputs=[args.file, args.basis])
     captures = cf.read(args.file, kind="captures")
     basis = read_basis(args.basis) if args.basis else None
-    res = demultiplex_captures(captures, basis=basis, denoise=args.denoise, block=args.block,
-                               on_saturated=args.on_saturated, basis_label=str(args.basis))
+    res = demultiplex_captures(
+        captures,
+        basis=basis,
+        denoise=args.denoise,
+        block=args.block,
+        on_saturated=args.on_saturated,
+        basis_label=str(args.basis),
+    )
     L, V = captures.lights, captures.views
     result = {"output": str(args.output), "lights": L, "views": V}
     lines = [f"wrote {args.output}: {V * L} demultiplexed images ({V} views x {L} lights)"]
     if basis is not None:
         info = res.denoised
         result["denoised"] = {"basis": str(args.basis), **info}
-        lines.append(f"denoised ({info['method']}) with {args.basis} ({basis.k} vectors of {basis.channel})"
-                     + (f"; kept on average {info['mean_kept']:.0%} of what lies outside the basis"
-                        if "mean_kept" in info else ""))
+        lines.append(
+            f"denoised ({info['method']}) with {args.basis} ({basis.k} vectors of {basis.channel})"
+            + (
+                f"; kept on average {info['mean_kept']:.0%} of what lies outside the basis"
+                if "mean_kept" in info
+                else ""
+            )
+        )
     if res.against_truth:
         name = captures.channel
         result["against_truth"] = res.against_truth
         result["relative_error"] = res.against_truth[list(res.against_truth)[-1]]["relative_error"]
-        lines.append(f"against the noise-free images ({name}): relative error, PSNR of {name} (dB), "
-                     f"RMSE and PSNR (dB) of log {name}")
+        lines.append(
+            f"against the noise-free images ({name}): relative error, PSNR of {name} (dB), "
+            f"RMSE and PSNR (dB) of log {name}"
+        )
         for stage, e in res.against_truth.items():
             label = f"denoised ({info['method']})" if stage == "denoised" else stage
-            lines.append(f"  {label:<18} {e['relative_error']:.4g}  {e['psnr_db']:.2f}  {e['rmse_log']:.4g}  "
-                         f"{e['psnr_log_db']:.2f}")
+            lines.append(
+                f"  {label:<18} {e['relative_error']:.4g}  {e['psnr_db']:.2f}  {e['rmse_log']:.4g}  "
+                f"{e['psnr_log_db']:.2f}"
+            )
     cf.write(args.output, res.images)
     emit(result, args.json, lines)
     return 0
@@ -111,19 +161,36 @@ def _cmd_experiment(args) -> int:
     from ..experiments import multiplex
 
     check_output(args.out, what="the experiment", folder=True, force=args.force, option="--out")
-    res = multiplex.run(args.out, per_kind=args.per_kind, size=args.size, turns=args.turns, rank=args.rank,
-                        k=args.basis_size, tolerance=args.tolerance, psm=args.psm, rng=args.seed,
-                        progress=args.progress)
+    res = multiplex.run(
+        args.out,
+        per_kind=args.per_kind,
+        size=args.size,
+        turns=args.turns,
+        rank=args.rank,
+        k=args.basis_size,
+        tolerance=args.tolerance,
+        psm=args.psm,
+        rng=args.seed,
+        progress=args.progress,
+    )
     gains = {n: round(e["measured"], 4) for n, e in res["noise_gain"]["signal_independent"].items()}
     keep = ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")
-    summary = {k: {kk: vv for kk, vv in v.items() if kk != "saving_range"} for k, v in res["summary"].items() if k in keep}
+    summary = {
+        k: {kk: vv for kk, vv in v.items() if kk != "saving_range"} for k, v in res["summary"].items() if k in keep
+    }
     if args.json:
-        print(json.dumps({"noise_gain": gains, "summary": summary, "report": str(Path(args.out).resolve() / "report.html")}))
+        print(
+            json.dumps(
+                {"noise_gain": gains, "summary": summary, "report": str(Path(args.out).resolve() / "report.html")}
+            )
+        )
         return 0
     print("S-matrix gain, measured: " + ", ".join(f"n = {n}: {g}" for n, g in gains.items()))
     for meth, v in summary.items():
         med = v["median_saving"]
-        print(f"{meth}: median time saved {'-' if med is None else f'{med:.1%}'}; fails: {', '.join(v['fails']) or 'none'}")
+        print(
+            f"{meth}: median time saved {'-' if med is None else f'{med:.1%}'}; fails: {', '.join(v['fails']) or 'none'}"
+        )
     print(f"report: {Path(args.out).resolve() / 'report.html'}")
     return 0
 
@@ -135,8 +202,12 @@ def register(sub) -> None:
 
     pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)")
     pa.add_argument("lights", type=positive_int, help="number of light sources, e.g. 198")
-    pa.add_argument("--remainder", choices=("blocks", "single"), default="blocks",
-                    help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time")
+    pa.add_argument(
+        "--remainder",
+        choices=("blocks", "single"),
+        default="blocks",
+        help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time",
+    )
     pa.add_argument("-o", "--output", help=".npy, or a text file of 0/1 rows (default: rows on stdout)")
     pa.add_argument("--json", action="store_true", help="print the summary as JSON")
     pa.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; pattern shows no progress")
@@ -148,9 +219,13 @@ def register(sub) -> None:
     si.add_argument("-o", "--output", required=True, help="capture file (.npz; the format of linbtf.io.captures)")
     si.add_argument("--channel", default="Y", choices=("B", "G", "R", "Y"), help="linear channel captured")
     si.add_argument("--single", action="store_true", help="single lights instead of multiplexed patterns")
-    si.add_argument("--scale", type=positive_float, default=1.0,
-                    help="time factor: up to 1 a factor on the auto exposures (< 1: faster, noisier), above 1 "
-                         "whole numbers of averaged frames")
+    si.add_argument(
+        "--scale",
+        type=positive_float,
+        default=1.0,
+        help="time factor: up to 1 a factor on the auto exposures (< 1: faster, noisier), above 1 "
+        "whole numbers of averaged frames",
+    )
     si.add_argument("--full-well", type=positive_float, default=20000.0, help="electrons")
     si.add_argument("--read-noise", type=float, default=10.0, help="electrons rms")
     si.add_argument("--bits", type=positive_int, default=12, help="ADC resolution")
@@ -164,15 +239,27 @@ def register(sub) -> None:
 
     de = verbs.add_parser("demux", help="single-light images from captures, optionally denoised by a basis")
     de.add_argument("file", help="capture file of 'multiplex simulate'")
-    de.add_argument("-o", "--output", required=True, help="the demultiplexed images (.npz, a linbtf file every verb reads: key 'images', rows light + "
-                    "lights*view; see linbtf.io.captures)")
+    de.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="the demultiplexed images (.npz, a linbtf file every verb reads: key 'images', rows light + "
+        "lights*view; see linbtf.io.captures)",
+    )
     de.add_argument("--basis", help="a basis (.npz) on the same sampling and linear channel")
-    de.add_argument("--denoise", choices=("auto", "project", "shrink", "wiener"),
-                    help="with --basis: the denoising (default auto: shrinkage where the basis fits, the "
-                         "demultiplexed values where it does not)")
+    de.add_argument(
+        "--denoise",
+        choices=("auto", "project", "shrink", "wiener"),
+        help="with --basis: the denoising (default auto: shrinkage where the basis fits, the "
+        "demultiplexed values where it does not)",
+    )
     de.add_argument("--block", type=positive_int, help="auto: texels per decision (default 16)")
-    de.add_argument("--on-saturated", default="raise", choices=("raise", "nan", "ignore"),
-                    help="saturated captures: an error, NaN where they reach, or used as they are")
+    de.add_argument(
+        "--on-saturated",
+        default="raise",
+        choices=("raise", "nan", "ignore"),
+        help="saturated captures: an error, NaN where they reach, or used as they are",
+    )
     de.add_argument("--json", action="store_true", help="print the summary as JSON")
     de.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; demux shows no progress")
     add_force(de)
@@ -188,8 +275,9 @@ def register_experiments(experiments) -> None:
     e.add_argument("--turns", type=positive_int, default=3, help="Dome II sample turns (the paper: 12)")
     e.add_argument("--rank", type=positive_int, default=128, help="per-material linear-Y fit rank")
     e.add_argument("--basis-size", type=positive_int, default=256, help="basis size")
-    e.add_argument("--tolerance", type=positive_float, default=0.1,
-                   help="equal error: within this fraction of the reference")
+    e.add_argument(
+        "--tolerance", type=positive_float, default=0.1, help="equal error: within this fraction of the reference"
+    )
     e.add_argument("--psm", help="the psm photographs (default: psm in the folder $LINBTF_DATA names, if set)")
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")

@@ -12,8 +12,17 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError, RankError
-from ._common import (BTF_SUFFIXES, add_encoding_option, add_force, check_output, emit, non_negative_int, positive_int,
-                      read_basis, read_btf)
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    emit,
+    non_negative_int,
+    positive_int,
+    read_basis,
+    read_btf,
+)
 
 
 def _lam(text: str):
@@ -48,19 +57,28 @@ def _cmd_plan(args) -> int:
         if args.basis_size > basis.k:
             raise RankError(f"--basis-size {args.basis_size} exceeds the basis' {basis.k} vectors")
         basis = basis.truncate(args.basis_size)
-    options = {"groups": args.groups, "candidates": args.candidates, "progress": args.progress,
-               **({} if args.sweeps is None else {"sweeps": args.sweeps})}
+    options = {
+        "groups": args.groups,
+        "candidates": args.candidates,
+        "progress": args.progress,
+        **({} if args.sweeps is None else {"sweeps": args.sweeps}),
+    }
     p = sp.plan_acquisition(basis, args.budget, method=args.method, rng=args.seed, **options)
     p.save(args.output, embed_sampling=False)
     summary = {**p.summary(), "plan": str(args.output), "basis_file": str(args.basis)}
     note = f" (the first {p.k} of the basis' {basis.k} vectors: fewer images than vectors)" if p.k < basis.k else ""
-    emit(summary, args.json, [
-        f"wrote {args.output}",
-        f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
-        + (f", groups by {p.groups}" if p.groups else ""),
-        f"basis: {p.k} vectors{note}",
-        f"kappa(M U): {_fmt(summary['kappa'])}, noise gain: {_fmt(summary['noise_gain'])}",
-        f"sampling: {p.sampling.name!r}, by reference (load the plan with this basis)"])
+    emit(
+        summary,
+        args.json,
+        [
+            f"wrote {args.output}",
+            f"images: {p.chosen} of {p.sampling.n} ({p.fraction:.1%}); budget {p.budget}"
+            + (f", groups by {p.groups}" if p.groups else ""),
+            f"basis: {p.k} vectors{note}",
+            f"kappa(M U): {_fmt(summary['kappa'])}, noise gain: {_fmt(summary['noise_gain'])}",
+            f"sampling: {p.sampling.name!r}, by reference (load the plan with this basis)",
+        ],
+    )
     return 0
 
 
@@ -73,22 +91,36 @@ def _cmd_reconstruct(args) -> int:
         raise ArgumentError(f"--lam applies to --method tikhonov only, not {args.method}")
     if args.basis_size is not None and args.method != "pinv":
         raise ArgumentError(f"--basis-size applies to --method pinv only, not {args.method}")
-    check_output(args.output, what="the reconstructed BTF", suffixes=BTF_SUFFIXES, force=args.force,
-                 inputs=[args.plan, args.measured, *args.basis])
+    check_output(
+        args.output,
+        what="the reconstructed BTF",
+        suffixes=BTF_SUFFIXES,
+        force=args.force,
+        inputs=[args.plan, args.measured, *args.basis],
+    )
     bases = bases_by_channel([read_basis(f) for f in args.basis], labels=args.basis)
     plan = sp.Plan.load(args.plan, sampling=next(iter(bases.values())).sampling)
-    res = reconstruct_from_plan(plan, bases, read_btf(args.measured), method=args.method, lam=args.lam,
-                                k=args.basis_size)
+    res = reconstruct_from_plan(
+        plan, bases, read_btf(args.measured), method=args.method, lam=args.lam, k=args.basis_size
+    )
     io.write(args.output, out := res.btf)
-    summary = {"output": str(args.output), "method": args.method, "measured": plan.chosen, "n": plan.sampling.n,
-               "channels": list(out.channels)}
-    lines = [f"wrote {args.output}: {plan.sampling.n} images from {plan.chosen} measured ({args.method}), "
-             f"channels {', '.join(out.channels)}"]
+    summary = {
+        "output": str(args.output),
+        "method": args.method,
+        "measured": plan.chosen,
+        "n": plan.sampling.n,
+        "channels": list(out.channels),
+    }
+    lines = [
+        f"wrote {args.output}: {plan.sampling.n} images from {plan.chosen} measured ({args.method}), "
+        f"channels {', '.join(out.channels)}"
+    ]
     if res.reference is not None:
         errs, comparison = errors_against_reference(res.reference, out)
         summary.update(relative_error=errs, comparison=comparison.to_dict(arrays=False))
-        lines.append("relative error against the whole BTF given: "
-                     + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items()))
+        lines.append(
+            "relative error against the whole BTF given: " + ", ".join(f"{ch} {v:.4g}" for ch, v in errs.items())
+        )
         lines.extend(comparison.lines())
     emit(summary, args.json, lines)
     return 0
@@ -104,14 +136,34 @@ def _cmd_experiment(args) -> int:
     psm = None if args.no_psm else (args.psm or "auto")
     rti = None if args.no_rti else (args.rti or "auto")
     kinds = {} if args.kinds is None else {"kinds": tuple(args.kinds)}
-    res = sparse.run(args.out, **kinds, train_per_kind=args.train_per_kind, size=args.size,
-                     sampling=args.sampling, k=args.basis_size, candidates=args.candidates,
-                     clusters=args.clusters, patch_q=args.patch_q, psm=psm, rti=rti, rng=args.seed, workers=args.workers,
-                     progress=args.progress)
+    res = sparse.run(
+        args.out,
+        **kinds,
+        train_per_kind=args.train_per_kind,
+        size=args.size,
+        sampling=args.sampling,
+        k=args.basis_size,
+        candidates=args.candidates,
+        clusters=args.clusters,
+        patch_q=args.patch_q,
+        psm=psm,
+        rti=rti,
+        rng=args.seed,
+        workers=args.workers,
+        progress=args.progress,
+    )
     f, report = res["at_figure_fraction"], Path(args.out).resolve() / "report.html"
     if args.json:
-        print(json.dumps({"at_figure_fraction": f, "single_view_table": res["single_view_table"],
-                          "report": str(report), "seconds": res["seconds"]}))
+        print(
+            json.dumps(
+                {
+                    "at_figure_fraction": f,
+                    "single_view_table": res["single_view_table"],
+                    "report": str(report),
+                    "seconds": res["seconds"],
+                }
+            )
+        )
         return 0
     for kind, errs in f["relative_error"].items():
         print(f"{kind:>9} at {f['fraction']:.0%}: " + ", ".join(f"{m} {_fmt(v)}" for m, v in errs.items()))
@@ -133,18 +185,32 @@ def register(sub) -> None:
     p = verbs.add_parser("plan", help="choose the angle pairs to measure for a basis (a JSON plan file)")
     p.add_argument("--basis", required=True, help="a basis file (linbtf basis ... -o B.npz)")
     p.add_argument("--budget", type=positive_int, required=True, help="images to measure")
-    p.add_argument("--method", default="greedy", choices=SELECT_METHODS,
-                   help="greedy: add the pair that keeps kappa(M U) lowest, one at a time (Matusik et al. 2003); "
-                        "nielsen: Nielsen et al. 2015, with --sweeps swap rounds")
+    p.add_argument(
+        "--method",
+        default="greedy",
+        choices=SELECT_METHODS,
+        help="greedy: add the pair that keeps kappa(M U) lowest, one at a time (Matusik et al. 2003); "
+        "nielsen: Nielsen et al. 2015, with --sweeps swap rounds",
+    )
     p.add_argument("--groups", choices=("view", "light"), help="select whole camera positions or whole lights")
-    p.add_argument("--basis-size", type=positive_int,
-                   help="use the basis' first BASIS_SIZE vectors (default: all, or the first BUDGET when fewer)")
-    p.add_argument("--candidates", type=positive_int,
-                   help="random candidates scored per step (default: all for greedy, max(64, 2k) for nielsen)")
+    p.add_argument(
+        "--basis-size",
+        type=positive_int,
+        help="use the basis' first BASIS_SIZE vectors (default: all, or the first BUDGET when fewer)",
+    )
+    p.add_argument(
+        "--candidates",
+        type=positive_int,
+        help="random candidates scored per step (default: all for greedy, max(64, 2k) for nielsen)",
+    )
     p.add_argument("--sweeps", type=positive_int, help="swap rounds of the nielsen method (default 2)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    p.add_argument("-o", "--output", default="plan.json",
-                   help="the plan file, .json (its sampling by reference: the basis' sampling)")
+    p.add_argument(
+        "-o",
+        "--output",
+        default="plan.json",
+        help="the plan file, .json (its sampling by reference: the basis' sampling)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_force(p)
@@ -153,16 +219,24 @@ def register(sub) -> None:
     r = verbs.add_parser("reconstruct", help="the whole BTF from the planned images")
     r.add_argument("--plan", required=True, help="the plan file of 'linbtf sparse plan' (required)")
     r.add_argument("--basis", nargs="+", required=True, help="one basis per channel (logY, U/Y, V/Y)")
-    r.add_argument("--measured", required=True,
-                   help="a BTF of the planned images (or a whole BTF, whose planned rows are kept and which "
-                        "the result is compared with)")
+    r.add_argument(
+        "--measured",
+        required=True,
+        help="a BTF of the planned images (or a whole BTF, whose planned rows are kept and which "
+        "the result is compared with)",
+    )
     # apparent BTFs (patch models) need training materials: Python API only (train_patches, reconstruct_patches)
-    r.add_argument("--method", default="map", choices=("pinv", "tikhonov", "map") + tuple(BASELINES),
-                   help="a basis method, or a baseline without one (naive: nearest measured image; ptm, hsh2, "
-                        "hsh3: one-view fits of the light direction)")
+    r.add_argument(
+        "--method",
+        default="map",
+        choices=("pinv", "tikhonov", "map") + tuple(BASELINES),
+        help="a basis method, or a baseline without one (naive: nearest measured image; ptm, hsh2, "
+        "hsh3: one-view fits of the light direction)",
+    )
     r.add_argument("--lam", type=_lam, help="tikhonov: lambda, a number >= 0, gcv or lcurve (default gcv)")
-    r.add_argument("--basis-size", type=_pinv_size,
-                   help="pinv: leading vectors used, a number or 'risk' (default: the plan's)")
+    r.add_argument(
+        "--basis-size", type=_pinv_size, help="pinv: leading vectors used, a number or 'risk' (default: the plan's)"
+    )
     r.add_argument("-o", "--output", required=True, help="the reconstructed BTF: .npz, .zarr or .btf (required)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; reconstruct shows no progress")
@@ -178,12 +252,22 @@ def register_experiments(experiments) -> None:
     e = experiments.add_parser("sparse", help="sparse acquisition: error against the fraction of images measured")
     e.add_argument("--out", default="experiment-sparse", help="output folder")
     e.add_argument("--kinds", nargs="+", help="synthetic kinds (default: every kind of linbtf.synth.KINDS)")
-    e.add_argument("--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)")
+    e.add_argument(
+        "--train-per-kind", type=positive_int, default=3, help="training materials per kind (one more is held out)"
+    )
     e.add_argument("--size", type=positive_int, default=24, help="texels per side of the synthetic materials")
-    e.add_argument("--sampling", default="ubo2003", choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
-                   help="sampling preset of the synthetic materials")
-    e.add_argument("--basis-size", type=positive_int, default=256, help="class basis size (capped by the training data)")
-    e.add_argument("--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step")
+    e.add_argument(
+        "--sampling",
+        default="ubo2003",
+        choices=sorted(PRESETS) + sorted(PRESET_ALIASES),
+        help="sampling preset of the synthetic materials",
+    )
+    e.add_argument(
+        "--basis-size", type=positive_int, default=256, help="class basis size (capped by the training data)"
+    )
+    e.add_argument(
+        "--candidates", type=positive_int, default=128, help="random candidates the greedy selection scores a step"
+    )
     e.add_argument("--clusters", type=positive_int, default=4, help="apparent BTF: patch clusters")
     e.add_argument("--patch-q", type=positive_int, default=128, help="apparent BTF: model dimension per cluster")
     e.add_argument("--psm", help="the psm folder (default: psm in the folder $LINBTF_DATA names, if set)")
@@ -191,8 +275,12 @@ def register_experiments(experiments) -> None:
     e.add_argument("--rti", help="an RTI .lp folder (default: rti-lion in $LINBTF_DATA, if set)")
     e.add_argument("--no-rti", action="store_true", help="skip the RTI capture")
     e.add_argument("--seed", type=non_negative_int, default=0, help="random seed")
-    e.add_argument("--workers", type=positive_int, default=1,
-                   help="processes for the independent parts (each kind, psm, rti-lion); the same results")
+    e.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        help="processes for the independent parts (each kind, psm, rti-lion); the same results",
+    )
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     add_force(e)

@@ -26,34 +26,65 @@ def _cmd_view(args) -> int:
     if args.port is not None and not args.serve:
         raise ArgumentError("--port needs --serve")
     out = Path(args.out) if args.out else Path(f"{Path(args.model).stem}-{args.format}")
-    check_output(out, what=f"the {args.format} folder", folder=True, force=args.force,
-                 option="--out", inputs=[args.model, args.reference])
+    check_output(
+        out,
+        what=f"the {args.format} folder",
+        folder=True,
+        force=args.force,
+        option="--out",
+        inputs=[args.model, args.reference],
+    )
     source = io.read(args.model)
     if not isinstance(source, (Btf, LinearModel)):
         raise ArgumentError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
     if args.format == "relight":
         from ..view import write_relight
 
-        path = write_relight(source, out, rank=args.rank, view=args.view,
-                             planes=9 if args.planes is None else args.planes,
-                             quality=95 if args.quality is None else args.quality, exposure=args.exposure,
-                             method=args.method)
+        path = write_relight(
+            source,
+            out,
+            rank=args.rank,
+            view=args.view,
+            planes=9 if args.planes is None else args.planes,
+            quality=95 if args.quality is None else args.quality,
+            exposure=args.exposure,
+            method=args.method,
+        )
         exposure = json.loads(path.read_text(encoding="utf-8"))["linbtf"]["exposure"]
-        emit({"format": "relight", "output": str(out), "info": str(path), "exposure": exposure}, args.json,
-             [f"wrote {out} (Relight web format, exposure {exposure:.4g}; {path} describes it)"])
+        emit(
+            {"format": "relight", "output": str(out), "info": str(path), "exposure": exposure},
+            args.json,
+            [f"wrote {out} (Relight web format, exposure {exposure:.4g}; {path} describes it)"],
+        )
         return 0
     from ..view import write_viewer
 
     reference = read_btf(args.reference) if args.reference else None
-    index, packed = write_viewer(source, out, rank=args.rank, precision=args.precision or "u16",
-                                 reference=reference, presets=24 if args.presets is None else args.presets)
+    index, packed = write_viewer(
+        source,
+        out,
+        rank=args.rank,
+        precision=args.precision or "u16",
+        reference=reference,
+        presets=24 if args.presets is None else args.presets,
+    )
     sizes = packed.bytes_per_texel()
-    emit({"format": "viewer", "output": str(out), "index": str(index), "rank": packed.meta["rank"],
-          "coefficient_bytes_per_texel": sizes["coefficients"],
-          "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
-          "exposure": packed.meta["defaults"]["exposure"]}, args.json,
-         [f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
-          f"texel ({sizes['with_basis']:.2f} with the basis), exposure {packed.meta['defaults']['exposure']:.4g}"])
+    emit(
+        {
+            "format": "viewer",
+            "output": str(out),
+            "index": str(index),
+            "rank": packed.meta["rank"],
+            "coefficient_bytes_per_texel": sizes["coefficients"],
+            "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
+            "exposure": packed.meta["defaults"]["exposure"],
+        },
+        args.json,
+        [
+            f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
+            f"texel ({sizes['with_basis']:.2f} with the basis), exposure {packed.meta['defaults']['exposure']:.4g}"
+        ],
+    )
     sys.stdout.flush()  # before the server blocks: a script reading the summary gets it at once
     if args.serve:
         from ..view import serve
@@ -71,33 +102,53 @@ def register(sub) -> None:
     """Add the ``view`` verb to the ``linbtf`` sub-parsers."""
     from ..render.evaluate import METHODS
 
-    v = sub.add_parser("view", help="write the relighting viewer of a model or BTF (a folder that works "
-                       "from disk), or with --format relight the Relight web format for OpenLIME")
+    v = sub.add_parser(
+        "view",
+        help="write the relighting viewer of a model or BTF (a folder that works "
+        "from disk), or with --format relight the Relight web format for OpenLIME",
+    )
     v.add_argument("model", help="a linbtf model or BTF file (.npz, .btf, .zarr, image set)")
-    v.add_argument("--out", help="output folder, created; its parent must exist (default: MODEL-viewer or "
-                   "MODEL-relight in the current folder)")
+    v.add_argument(
+        "--out",
+        help="output folder, created; its parent must exist (default: MODEL-viewer or "
+        "MODEL-relight in the current folder)",
+    )
     v.add_argument("--rank", type=int, help="components shown (required for a BTF, which is fitted)")
-    v.add_argument("--format", choices=["viewer", "relight"], default="viewer",
-                   help="viewer: linbtf's relighting page; relight: the Relight web format (OpenLIME)")
+    v.add_argument(
+        "--format",
+        choices=["viewer", "relight"],
+        default="viewer",
+        help="viewer: linbtf's relighting page; relight: the Relight web format (OpenLIME)",
+    )
     add_force(v)
     add_report_options(v, json_help="print what was written as JSON", quiet_help="no 'open' line on stderr")
     g = v.add_argument_group("viewer")
     g.add_argument("--serve", action="store_true", help="serve the folder on 127.0.0.1 and print the address")
     g.add_argument("--port", type=int, help="with --serve: the port (default: any free one)")
     g.add_argument("--reference", help="the measured BTF, shown side by side with the model and the difference")
-    g.add_argument("--precision", choices=["u16", "u8", "f16"],
-                   help="coefficients as 16- or 8-bit integers with per-component scale and bias, or half "
-                   "floats (default u16)")
+    g.add_argument(
+        "--precision",
+        choices=["u16", "u8", "f16"],
+        help="coefficients as 16- or 8-bit integers with per-component scale and bias, or half floats (default u16)",
+    )
     g.add_argument("--presets", type=int, help="measured pairs offered as presets (default 24)")
     r = v.add_argument_group("relight")
     r.add_argument("--view", type=int, help="which view of a multi-view BTF (index of its distinct views)")
     r.add_argument("--planes", type=int, help="PCA coefficient planes (default 9)")
     r.add_argument("--quality", type=int, help="JPEG quality (default 95)")
-    r.add_argument("--exposure", type=float, help="linear scale before sRGB (default: the capture's one exposure, "
-                   "linbtf.render.capture_exposure, as export and the viewer use)")
-    r.add_argument("--method", choices=METHODS, help="fit the rbf basis samples so that OpenLIME's own blend of "
-                   "them relights as linbtf does with this method (smooth: the continuous angular model) at the "
-                   "measured lights and 60 unmeasured ones (default: none, each sample is its measured light's "
-                   "image, Relight's convention)")
+    r.add_argument(
+        "--exposure",
+        type=float,
+        help="linear scale before sRGB (default: the capture's one exposure, "
+        "linbtf.render.capture_exposure, as export and the viewer use)",
+    )
+    r.add_argument(
+        "--method",
+        choices=METHODS,
+        help="fit the rbf basis samples so that OpenLIME's own blend of "
+        "them relights as linbtf does with this method (smooth: the continuous angular model) at the "
+        "measured lights and 60 unmeasured ones (default: none, each sample is its measured light's "
+        "image, Relight's convention)",
+    )
     add_encoding_option(v, "model", "reference")
     v.set_defaults(func=_cmd_view)

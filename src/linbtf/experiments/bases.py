@@ -105,12 +105,28 @@ def _save_fit(path: Path, model: ChannelModel, B: np.ndarray, rank: int) -> None
     from .._atomic import atomic_write
 
     with atomic_write(path) as fh:
-        np.savez(fh, U=model.U, S=model.S, V=model.V, norm2=model.norm2, digest=matrix_digest(B), rank=rank,
-                 spectrum=np.zeros(0) if model.spectrum is None else model.spectrum)
+        np.savez(
+            fh,
+            U=model.U,
+            S=model.S,
+            V=model.V,
+            norm2=model.norm2,
+            digest=matrix_digest(B),
+            rank=rank,
+            spectrum=np.zeros(0) if model.spectrum is None else model.spectrum,
+        )
 
 
-def fit_database(source, *, total: int | None = None, rank: int = 512, rng=None,
-                 progress: bool = True, cache: str | os.PathLike | None = None, **deprecated) -> FittedDatabase:
+def fit_database(
+    source,
+    *,
+    total: int | None = None,
+    rank: int = 512,
+    rng=None,
+    progress: bool = True,
+    cache: str | os.PathLike | None = None,
+    **deprecated,
+) -> FittedDatabase:
     """Fit every material of a database on log Y to rank ``min(rank, n, m)``.
 
     Parameters
@@ -160,8 +176,9 @@ def fit_database(source, *, total: int | None = None, rank: int = 512, rng=None,
     return FittedDatabase(mats, models, names, kind_of, n, samp_name)
 
 
-def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, *,
-            cache=None) -> tuple[FittedDatabase, int]:
+def prepare(
+    btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, *, cache=None
+) -> tuple[FittedDatabase, int]:
     """The fitted database of an experiment (given, or synthetic) and the rounds it allows.
 
     Every round holds out one material per kind, so a kind of p materials
@@ -169,8 +186,11 @@ def prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress,
     """
     from ..synth import iter_database
 
-    source = btfs if btfs is not None else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling,
-                                                         rng=seed)
+    source = (
+        btfs
+        if btfs is not None
+        else iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed)
+    )
     total = len(btfs) if btfs is not None else len(kinds) * per_kind
     db = fit_database(source, total=total, rank=rank, rng=seed, progress=progress, cache=cache)
     rounds = min(rounds, min(len(v) for v in db.by_kind.values()) - 1)
@@ -207,10 +227,23 @@ def _sizes_grid(kmax: int) -> list[int]:
     return [k for k in grid if k <= kmax] + ([kmax] if kmax not in grid else [])
 
 
-def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood", "leather", "fabric"),
-        per_kind: int = 8, size: int = 32, sampling: str = "dome2", rank: int = 512, reference_rank: int = 128,
-        rounds: int = 4, k_max: int | None = None, rng=None, progress: bool = True, resume: bool = False,
-        **deprecated) -> dict:
+def run(
+    out: str | os.PathLike,
+    *,
+    btfs: list[Btf] | None = None,
+    kinds=("wood", "leather", "fabric"),
+    per_kind: int = 8,
+    size: int = 32,
+    sampling: str = "dome2",
+    rank: int = 512,
+    reference_rank: int = 128,
+    rounds: int = 4,
+    k_max: int | None = None,
+    rng=None,
+    progress: bool = True,
+    resume: bool = False,
+    **deprecated,
+) -> dict:
     """Run the experiment; write ``results.json``, ``figure3.png`` and ``report.html`` into ``out``.
 
     With ``resume``, every material's fit and every round's error curves are
@@ -251,8 +284,7 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
 
     from ..report import Report, figures
 
-    former = renamed_keywords(deprecated, {"max_size": ("k_max", k_max), "seed": ("rng", rng)},
-                              "experiments.bases.run")
+    former = renamed_keywords(deprecated, {"max_size": ("k_max", k_max), "seed": ("rng", rng)}, "experiments.bases.run")
     k_max = 2048 if former["max_size"] is None else int(former["max_size"])
     seed = integer_seed(0 if former["seed"] is None else former["seed"])
     t_start = time.perf_counter()
@@ -270,8 +302,13 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
     # A round's curves are reused only for the very same materials, fits and bases.
     import hashlib
 
-    config = {"materials": [[nm, db.kind_of[nm], matrix_digest(mats[nm])] for nm in names], "rank": rank,
-              "k_max": k_max, "seed": seed, "reference_rank": reference_rank}
+    config = {
+        "materials": [[nm, db.kind_of[nm], matrix_digest(mats[nm])] for nm in names],
+        "rank": rank,
+        "k_max": k_max,
+        "seed": seed,
+        "reference_rank": reference_rank,
+    }
     key = hashlib.blake2b(json.dumps(config).encode(), digest_size=8).hexdigest()
     for rnd in tqdm(range(rounds), desc="rounds", unit="round", disable=not progress):
         tests = {kind: by_kind[kind][rnd] for kind in kinds}
@@ -289,8 +326,7 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
             parts = [models[nm].U * models[nm].S for nm in train_names]
             U, S = merge(parts, k_max, width=k_max, rng=seed)
             class_bases[kind] = (U, S)
-        Ug, _ = merge([U * S.astype(np.float32) for U, S in class_bases.values()], k_max, width=k_max,
-                      rng=seed)
+        Ug, _ = merge([U * S.astype(np.float32) for U, S in class_bases.values()], k_max, width=k_max, rng=seed)
         for kind, test in tests.items():
             B = mats[test]
             curves[kind]["class"].append(projection_errors(class_bases[kind][0], B))
@@ -300,13 +336,27 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
             from .._atomic import atomic_write
 
             with atomic_write(saved) as fh:
-                np.savez(fh, **{f"{kind}__{which}": curves[kind][which][-1] for kind in kinds
-                                for which in ("class", "global", "reference")})
+                np.savez(
+                    fh,
+                    **{
+                        f"{kind}__{which}": curves[kind][which][-1]
+                        for kind in kinds
+                        for which in ("class", "global", "reference")
+                    },
+                )
 
     # 3. averages, crossings
-    results = {"kinds": {}, "sizes": sizes, "n": n, "sampling": samp_name, "rank": rank,
-               "reference_rank": reference_rank, "rounds": rounds, "materials": names,
-               "paper": PAPER}
+    results = {
+        "kinds": {},
+        "sizes": sizes,
+        "n": n,
+        "sampling": samp_name,
+        "rank": rank,
+        "reference_rank": reference_rank,
+        "rounds": rounds,
+        "materials": names,
+        "paper": PAPER,
+    }
     for kind, c in curves.items():
         ref = float(np.mean(c["reference"]))
         entry = {"reference_error": ref, "test_materials": [by_kind[kind][r] for r in range(rounds)]}
@@ -323,17 +373,33 @@ def run(out: str | os.PathLike, *, btfs: list[Btf] | None = None, kinds=("wood",
         entry.pop("class_curve")
         entry.pop("global_curve")
     rep = Report("linbtf experiment: common ABRDF bases (cf. the paper's Figure 3)")
-    rep.paragraph(f"{len(names)} materials of kinds {', '.join(kinds)} on {samp_name} (n = {n}); rank-{rank} "
-                  f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {k_max} "
-                  f"vectors. Reference: each test material's own rank-{reference_rank} SVD.")
+    rep.paragraph(
+        f"{len(names)} materials of kinds {', '.join(kinds)} on {samp_name} (n = {n}); rank-{rank} "
+        f"fits of log Y; {rounds} rounds with one held-out material per kind; bases up to {k_max} "
+        f"vectors. Reference: each test material's own rank-{reference_rank} SVD."
+    )
     rep.figure("figure3.png", caption="Average relative projection error of class and global bases, per kind.")
     rows = []
     for kind, e in results["kinds"].items():
-        rows.append([kind, e["reference_error"], e["class"]["size_matching_reference"] or f"> {k_max}",
-                     e["global"]["size_matching_reference"] or f"> {k_max}",
-                     e["global"]["dimensionality_reduction"] or float("nan")])
-    rep.table(["kind", f"rank-{reference_rank} error", "class basis size to match", "global basis size to match",
-               "reduction (global)"], rows)
+        rows.append(
+            [
+                kind,
+                e["reference_error"],
+                e["class"]["size_matching_reference"] or f"> {k_max}",
+                e["global"]["size_matching_reference"] or f"> {k_max}",
+                e["global"]["dimensionality_reduction"] or float("nan"),
+            ]
+        )
+    rep.table(
+        [
+            "kind",
+            f"rank-{reference_rank} error",
+            "class basis size to match",
+            "global basis size to match",
+            "reduction (global)",
+        ],
+        rows,
+    )
     rep.paragraph("The paper (Dome II data): " + "; ".join(f"{k}: {v}" for k, v in PAPER.items()), css="note")
     rep.write(out / "report.html")
     from .._atomic import atomic_write

@@ -51,15 +51,25 @@ from ..errors import ShapeError
 from ..linalg.metrics import relative_difference
 from ..rng import as_generator, seed_of
 
-__all__ = ["run", "measured_gain", "acquisition_time", "real_photographs", "denoising_table", "curves",
-           "time_to_error", "summarise", "PAPER", "METHODS"]
+__all__ = [
+    "run",
+    "measured_gain",
+    "acquisition_time",
+    "real_photographs",
+    "denoising_table",
+    "curves",
+    "time_to_error",
+    "summarise",
+    "PAPER",
+    "METHODS",
+]
 
 #: What the paper reports (section 4.2) and what theory predicts, for the side-by-side.
 PAPER = {
     "time_saving": "75 % to 95 % less acquisition time than single-light illumination for most materials",
     "failures": "some leathers and fabrics with very large demultiplexing noise that projection cannot remove",
     "gain_theory": "(n + 1) / (2 sqrt(n)) for signal-independent noise (Harwit and Sloane 1979); below 1 with "
-                   "dominant photon noise (Ratner and Schechner 2007)",
+    "dominant photon noise (Ratner and Schechner 2007)",
 }
 #: Time factors studied: exposure factors up to 1, averaged full-exposure frames beyond (multiplexed only).
 SCALES = (1 / 64, 1 / 16, 1 / 4, 1.0, 4.0, 16.0)
@@ -87,8 +97,16 @@ def _relative_error(A: np.ndarray, B: np.ndarray) -> float:
 
 
 # -- 1. noise gain ------------------------------------------------------------------------------
-def measured_gain(*, orders=(7, 15, 63, 255), pixels: int = 20000, chis=tuple(np.logspace(-2, 2, 9)),
-               photons: float = 100.0, read_noise: float = 20.0, rng=0, **deprecated) -> dict:
+def measured_gain(
+    *,
+    orders=(7, 15, 63, 255),
+    pixels: int = 20000,
+    chis=tuple(np.logspace(-2, 2, 9)),  # noqa: B008 - an immutable tuple, made once
+    photons: float = 100.0,
+    read_noise: float = 20.0,
+    rng=0,
+    **deprecated,
+) -> dict:
     """Measured against predicted S-matrix gain, without and with photon noise.
 
     Parameters
@@ -130,19 +148,34 @@ def measured_gain(*, orders=(7, 15, 63, 255), pixels: int = 20000, chis=tuple(np
     deep = mx.Camera(read_noise=read_noise, full_well=1e8, bits=24)
     out = {"pixels": pixels, "read_noise": read_noise, "signal_independent": {}, "photon": {}}
     for n in orders:
-        out["signal_independent"][str(n)] = {"measured": measure(flat, n, photons),
-                                             "predicted": mx.predicted_gain(n, photon_to_read=0.0)}
+        out["signal_independent"][str(n)] = {
+            "measured": measure(flat, n, photons),
+            "predicted": mx.predicted_gain(n, photon_to_read=0.0),
+        }
         chi = np.asarray(chis, dtype=np.float64)
         measured = [measure(deep, n, c * deep.floor_variance) for c in chi]
-        out["photon"][str(n)] = {"chi": chi.tolist(), "measured": measured,
-                                 "predicted": mx.predicted_gain(n, photon_to_read=chi).tolist(),
-                                 "break_even_chi": (n - 1) / (n + 1)}
+        out["photon"][str(n)] = {
+            "chi": chi.tolist(),
+            "measured": measured,
+            "predicted": mx.predicted_gain(n, photon_to_read=chi).tolist(),
+            "break_even_chi": (n - 1) / (n + 1),
+        }
     return out
 
 
 # -- 2. acquisition time at equal error ------------------------------------------------------------
-def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray, camera, scales, *,
-           M=None, rng=0, keep: int | None = None) -> dict:
+def curves(
+    B: np.ndarray,
+    lights: int,
+    basis_U: np.ndarray,
+    basis_S: np.ndarray,
+    camera,
+    scales,
+    *,
+    M=None,
+    rng=0,
+    keep: int | None = None,
+) -> dict:
     """Error against acquisition time of every :data:`METHODS` entry for one material.
 
     Parameters
@@ -178,8 +211,11 @@ def curves(B: np.ndarray, lights: int, basis_U: np.ndarray, basis_S: np.ndarray,
         raise ShapeError(f"{n} rows are not a whole number of views of {lights} lights")
     M = mx.pattern_matrix(lights) if M is None else M
     Bv = B.reshape(n // lights, lights, m)
-    res = {"scales": {"single": [float(s) for s in scales if s <= 1], "multiplexed": list(map(float, scales))},
-           "time": {"single": [], "multiplexed": []}, "error": {k: [] for k in METHODS}}
+    res = {
+        "scales": {"single": [float(s) for s in scales if s <= 1], "multiplexed": list(map(float, scales))},
+        "time": {"single": [], "multiplexed": []},
+        "error": {k: [] for k in METHODS},
+    }
     textures = {}
     for i, scale in enumerate(scales):
         for acq, patterns in (("single", None), ("multiplexed", M)):
@@ -240,9 +276,20 @@ def _leave_one_out_basis(fits: dict, test: str, k: int, seed: int):
     return merge(parts, min(k, sum(p.shape[1] for p in parts), parts[0].shape[0]), rng=seed)
 
 
-def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera=None,
-                     scales=SCALES, tolerance: float = 0.1, rng=0,
-                     figure_material: str | None = None, progress: bool = True, **deprecated) -> dict:
+def acquisition_time(
+    btfs,
+    *,
+    lights: int,
+    rank: int = 128,
+    k: int = 256,
+    camera=None,
+    scales=SCALES,
+    tolerance: float = 0.1,
+    rng=0,
+    figure_material: str | None = None,
+    progress: bool = True,
+    **deprecated,
+) -> dict:
     """Acquisition time at equal error, single-light against multiplexed + denoising, per material.
 
     Parameters
@@ -295,21 +342,50 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
     samp = btfs[0].sampling
     keep = int(samp.nearest(np.array([0.6, 0.0, 0.8]), np.array([0.0, 0.0, 1.0])))
     M = mx.pattern_matrix(lights)
-    out = {"lights": lights, "blocks": mx.block_orders(lights), "rank": rank, "k": k, "tolerance": tolerance,
-           "scales": list(map(float, scales)), "camera": _camera_dict(camera), "materials": {}}
+    out = {
+        "lights": lights,
+        "blocks": mx.block_orders(lights),
+        "rank": rank,
+        "k": k,
+        "tolerance": tolerance,
+        "scales": list(map(float, scales)),
+        "camera": _camera_dict(camera),
+        "materials": {},
+    }
     textures = None
     for i, (name, B) in enumerate(tqdm(Y.items(), desc="acquisitions", unit="material", disable=not progress)):
         U, S = _leave_one_out_basis(fits, name, k, seed)
-        c = curves(B, lights, U, S, camera, scales, M=M, rng=np.random.SeedSequence([seed, i]),
-                   keep=keep if name == figure_material else None)
+        c = curves(
+            B,
+            lights,
+            U,
+            S,
+            camera,
+            scales,
+            M=M,
+            rng=np.random.SeedSequence([seed, i]),
+            keep=keep if name == figure_material else None,
+        )
         if "textures" in c:
-            textures = {"material": name, "row": keep, "shape": btfs[i].shape, "scale": float(min(scales)),
-                        "images": c.pop("textures")}
+            textures = {
+                "material": name,
+                "row": keep,
+                "shape": btfs[i].shape,
+                "scale": float(min(scales)),
+                "images": c.pop("textures"),
+            }
         full = c["scales"]["single"].index(1.0)
         t_ref = c["time"]["single"][full]
         e_ref = c["error"]["single+project"][full]
-        entry = {"kind": kind_of[name], **c, "basis_projection_error": _relative_error(U @ (U.T @ B), B),
-                 "reference_error": e_ref, "reference_time": t_ref, "time_fraction": {}, "fails": []}
+        entry = {
+            "kind": kind_of[name],
+            **c,
+            "basis_projection_error": _relative_error(U @ (U.T @ B), B),
+            "reference_error": e_ref,
+            "reference_time": t_ref,
+            "time_fraction": {},
+            "fails": [],
+        }
         for meth in METHODS:
             acq = METHODS[meth][0]
             t = time_to_error(c["time"][acq], c["error"][meth], e_ref * (1 + tolerance))
@@ -318,8 +394,8 @@ def acquisition_time(btfs, *, lights: int, rank: int = 128, k: int = 256, camera
                 entry["fails"].append(meth)
         # How much the verdict depends on what "equal" means.
         entry["time_fraction_by_tolerance"] = {
-            str(tol): {meth: _fraction(c, meth, e_ref * (1 + tol), t_ref) for meth in METHODS}
-            for tol in SENSITIVITY}
+            str(tol): {meth: _fraction(c, meth, e_ref * (1 + tol), t_ref) for meth in METHODS} for tol in SENSITIVITY
+        }
         out["materials"][name] = entry
     out["figure6"] = textures
     return out
@@ -332,8 +408,18 @@ def _camera_dict(camera) -> dict:
 
 
 # -- 3. real photographs ------------------------------------------------------------------------------
-def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, camera=None,
-                     scales=SCALES, tolerance: float = 0.1, rng=0, **deprecated) -> dict:
+def real_photographs(
+    folder,
+    *,
+    objects=None,
+    drop_light: int = 11,
+    k: int = 4,
+    camera=None,
+    scales=SCALES,
+    tolerance: float = 0.1,
+    rng=0,
+    **deprecated,
+) -> dict:
     """The psm photographs: 11 lights with an order-11 S-matrix, simulated noise, a leave-one-out basis.
 
     Parameters
@@ -380,23 +466,34 @@ def real_photographs(folder, *, objects=None, drop_light: int = 11, k: int = 4, 
         tex = c.pop("textures")
         full = c["scales"]["single"].index(1.0)
         t_ref, e_ref = c["time"]["single"][full], c["error"]["single+project"][full]
-        entry = {**c, "pixels": int(B.shape[1]), "basis_projection_error": _relative_error(U @ (U.T @ B), B),
-                 "reference_error": e_ref, "reference_time": t_ref, "time_fraction": {}}
+        entry = {
+            **c,
+            "pixels": int(B.shape[1]),
+            "basis_projection_error": _relative_error(U @ (U.T @ B), B),
+            "reference_error": e_ref,
+            "reference_time": t_ref,
+            "time_fraction": {},
+        }
         for meth in METHODS:
             entry["time_fraction"][meth] = _fraction(c, meth, e_ref * (1 + tolerance), t_ref)
         entry["time_fraction_by_tolerance"] = {
-            str(tol): {meth: _fraction(c, meth, e_ref * (1 + tol), t_ref) for meth in METHODS}
-            for tol in SENSITIVITY}
+            str(tol): {meth: _fraction(c, meth, e_ref * (1 + tol), t_ref) for meth in METHODS} for tol in SENSITIVITY
+        }
         out["objects"][name] = entry
         if figure is None or name == "owl":
-            figure = {"material": name, "row": 4, "image_shape": shapes[name][0], "pixels": shapes[name][1],
-                      "scale": float(min(scales)), "images": tex}
+            figure = {
+                "material": name,
+                "row": 4,
+                "image_shape": shapes[name][0],
+                "pixels": shapes[name][1],
+                "scale": float(min(scales)),
+                "images": tex,
+            }
     out["figure6"] = figure
     return out
 
 
-def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int = 11, rng=0,
-                    **deprecated) -> dict:
+def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int = 11, rng=0, **deprecated) -> dict:
     """Denoising against demultiplexing on the psm photographs, with Gaussian capture noise.
 
     Linear Y of each object (the 11 lights other than ``drop_light``, pixels
@@ -446,10 +543,24 @@ def denoising_table(folder, *, ks=(6, 3), noise: float = 0.05, drop_light: int =
 
 
 # -- the experiment ---------------------------------------------------------------------------------
-def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 4,
-        size: int = 24, turns: int = 3, rank: int = 128, k: int = 256, scales=SCALES,
-        tolerance: float = 0.1, psm: str | os.PathLike | None = None, orders=(7, 15, 63, 255),
-        rng=0, progress: bool = True, **deprecated) -> dict:
+def run(
+    out: str | os.PathLike,
+    *,
+    btfs=None,
+    kinds=("wood", "leather", "fabric"),
+    per_kind: int = 4,
+    size: int = 24,
+    turns: int = 3,
+    rank: int = 128,
+    k: int = 256,
+    scales=SCALES,
+    tolerance: float = 0.1,
+    psm: str | os.PathLike | None = None,
+    orders=(7, 15, 63, 255),
+    rng=0,
+    progress: bool = True,
+    **deprecated,
+) -> dict:
     """Run the experiment; write ``results.json``, ``gain.png``, ``time.png``, ``figure6*.png``, ``report.html``.
 
     Parameters
@@ -504,32 +615,48 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
     if not btfs or btfs[0].sampling.grid is None:
         raise ShapeError("the database needs a tensor-grid sampling (lights x views), e.g. dome2")
     lights = btfs[0].sampling.grid[0]
-    times = acquisition_time(btfs, lights=lights, rank=rank, k=k, scales=scales, tolerance=tolerance, rng=rng,
-                             progress=progress)
+    times = acquisition_time(
+        btfs, lights=lights, rank=rank, k=k, scales=scales, tolerance=tolerance, rng=rng, progress=progress
+    )
     sampling_name, n_pairs = btfs[0].sampling.name, btfs[0].n
     del btfs
     panel = times.pop("figure6")
     results["acquisition_time"] = times
     figures.save(mfig.time_figure(times), out / "time.png")
     if panel is not None:
-        figures.save(mfig.figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x "
-                                     f"{panel['scale']:.3g}"), out / "figure6.png")
+        figures.save(
+            mfig.figure6(panel, f"{panel['material']}, angle pair {panel['row']}, exposure x {panel['scale']:.3g}"),
+            out / "figure6.png",
+        )
 
     psm_folder = Path(psm) if psm is not None else default_folder()
     real = None
     if psm_folder is not None and psm_folder.is_dir():
         real = real_photographs(psm_folder, scales=scales, tolerance=tolerance, rng=rng)
         rpanel = real.pop("figure6")
-        figures.save(mfig.figure6(rpanel, f"psm {rpanel['material']} (real photograph, simulated noise), light "
-                                      f"{rpanel['row']}, exposure x {rpanel['scale']:.3g}"), out / "figure6_psm.png")
+        figures.save(
+            mfig.figure6(
+                rpanel,
+                f"psm {rpanel['material']} (real photograph, simulated noise), light "
+                f"{rpanel['row']}, exposure x {rpanel['scale']:.3g}",
+            ),
+            out / "figure6_psm.png",
+        )
         for e in real["objects"].values():
             e.pop("scales", None)
         results["denoising_table"] = denoising_table(psm_folder, rng=rng)
     results["real_photographs"] = real if real is not None else {"skipped": f"no psm folder at {psm_folder}"}
     results["summary"] = summarise(times)
-    results["config"] = {"sampling": sampling_name, "n": n_pairs, "size": size, "turns": turns, "kinds": list(kinds),
-                         "per_kind": per_kind,
-                         "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__, "seed": seed}
+    results["config"] = {
+        "sampling": sampling_name,
+        "n": n_pairs,
+        "size": size,
+        "turns": turns,
+        "kinds": list(kinds),
+        "per_kind": per_kind,
+        "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__,
+        "seed": seed,
+    }
     results["seconds"] = time.perf_counter() - t0
     _report(results, out, real is not None, panel is not None)
     from .._atomic import atomic_write
@@ -553,15 +680,21 @@ def summarise(times: dict) -> dict:
     for meth in METHODS:
         fr = [e["time_fraction"][meth] for e in times["materials"].values()]
         ok = [f for f in fr if f is not None]
-        out[meth] = {"median_time_fraction": float(np.median(ok)) if ok else None,
-                     "median_saving": float(1 - np.median(ok)) if ok else None,
-                     "saving_range": [float(1 - max(ok)), float(1 - min(ok))] if ok else None,
-                     "fails": [nm for nm, e in times["materials"].items() if e["time_fraction"][meth] is None]}
+        out[meth] = {
+            "median_time_fraction": float(np.median(ok)) if ok else None,
+            "median_saving": float(1 - np.median(ok)) if ok else None,
+            "saving_range": [float(1 - max(ok)), float(1 - min(ok))] if ok else None,
+            "fails": [nm for nm, e in times["materials"].items() if e["time_fraction"][meth] is None],
+        }
     out["fails_by_tolerance"] = {
-        str(tol): {meth: [nm for nm, e in times["materials"].items()
-                          if e["time_fraction_by_tolerance"][str(tol)][meth] is None]
-                   for meth in ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")}
-        for tol in SENSITIVITY}
+        str(tol): {
+            meth: [
+                nm for nm, e in times["materials"].items() if e["time_fraction_by_tolerance"][str(tol)][meth] is None
+            ]
+            for meth in ("multiplexed+project", "multiplexed+shrink", "multiplexed+auto")
+        }
+        for tol in SENSITIVITY
+    }
     return out
 
 
@@ -571,42 +704,85 @@ def _report(results: dict, out: Path, with_real: bool, with_panel: bool) -> None
     g, t = results["noise_gain"], results["acquisition_time"]
     rep = Report("linbtf experiment: multiplexed acquisition (the paper's section 4.2)")
     rep.section("Noise gain of S-matrices against theory")
-    rep.figure("gain.png", caption="Left: signal-independent noise, measured against (n+1)/(2 sqrt n). Right: with photon "
-                           "noise, against chi; multiplexing loses below the dotted line.")
-    rep.table(["order n", "measured", "predicted", "break-even chi"],
-              [[n, e["measured"], e["predicted"], g["photon"][n]["break_even_chi"]]
-               for n, e in g["signal_independent"].items()])
-    rep.section("Acquisition time at equal error (synthetic database)",
-                text=f"{len(t['materials'])} materials on {results['config']['sampling']} (n = {results['config']['n']}); "
-                f"{t['lights']} lights per view in S-matrix blocks {t['blocks']}; global linear-Y basis of "
-                f"{t['k']} vectors from the other materials' rank-{t['rank']} fits. Reference: single lights at "
-                f"full auto exposure, stored in the basis; equal error = within {t['tolerance']:.0%} of it.")
+    rep.figure(
+        "gain.png",
+        caption="Left: signal-independent noise, measured against (n+1)/(2 sqrt n). Right: with photon "
+        "noise, against chi; multiplexing loses below the dotted line.",
+    )
+    rep.table(
+        ["order n", "measured", "predicted", "break-even chi"],
+        [
+            [n, e["measured"], e["predicted"], g["photon"][n]["break_even_chi"]]
+            for n, e in g["signal_independent"].items()
+        ],
+    )
+    rep.section(
+        "Acquisition time at equal error (synthetic database)",
+        text=f"{len(t['materials'])} materials on {results['config']['sampling']} (n = {results['config']['n']}); "
+        f"{t['lights']} lights per view in S-matrix blocks {t['blocks']}; global linear-Y basis of "
+        f"{t['k']} vectors from the other materials' rank-{t['rank']} fits. Reference: single lights at "
+        f"full auto exposure, stored in the basis; equal error = within {t['tolerance']:.0%} of it.",
+    )
     rep.figure("time.png", caption="Error against time, and time at equal error, per material.")
     rows = []
     for nm, e in t["materials"].items():
         f = e["time_fraction"]
-        rows.append([nm, e["kind"], e["reference_error"], e["basis_projection_error"]]
-                    + [("fails" if f[m] is None else f[m]) for m in ("single+project", "multiplexed+project",
-                                                                   "multiplexed+shrink", "multiplexed+wiener",
-                                                                   "multiplexed+auto")])
-    rep.table(["material", "kind", "reference error", "basis misfit", "single+proj time", "mux+proj time",
-               "mux+shrink time", "mux+wiener time", "mux+auto time"], rows)
+        rows.append(
+            [nm, e["kind"], e["reference_error"], e["basis_projection_error"]]
+            + [
+                ("fails" if f[m] is None else f[m])
+                for m in (
+                    "single+project",
+                    "multiplexed+project",
+                    "multiplexed+shrink",
+                    "multiplexed+wiener",
+                    "multiplexed+auto",
+                )
+            ]
+        )
+    rep.table(
+        [
+            "material",
+            "kind",
+            "reference error",
+            "basis misfit",
+            "single+proj time",
+            "mux+proj time",
+            "mux+shrink time",
+            "mux+wiener time",
+            "mux+auto time",
+        ],
+        rows,
+    )
     if with_panel:
-        rep.figure("figure6.png", caption="Demultiplexed, ground truth and denoised textures (cf. the paper's Figure 6).")
+        rep.figure(
+            "figure6.png", caption="Demultiplexed, ground truth and denoised textures (cf. the paper's Figure 6)."
+        )
     if with_real:
         r = results["real_photographs"]
         rep.section("Real photographs (psm, 11 lights, order-11 S-matrix, simulated noise)")
-        rep.table(["object", "pixels", "reference error", "mux+proj time", "mux+shrink time", "mux+auto time"],
-                  [[nm, e["pixels"], e["reference_error"],
+        rep.table(
+            ["object", "pixels", "reference error", "mux+proj time", "mux+shrink time", "mux+auto time"],
+            [
+                [
+                    nm,
+                    e["pixels"],
+                    e["reference_error"],
                     e["time_fraction"]["multiplexed+project"] or "fails",
                     e["time_fraction"]["multiplexed+shrink"] or "fails",
-                    e["time_fraction"]["multiplexed+auto"] or "fails"] for nm, e in r["objects"].items()])
+                    e["time_fraction"]["multiplexed+auto"] or "fails",
+                ]
+                for nm, e in r["objects"].items()
+            ],
+        )
         d = results.get("denoising_table")
         if d:
             cols = list(next(iter(d["objects"].values())))
-            rep.paragraph(f"Denoising on psm, the setting of issue 15: linear Y of 11 lights, order-11 S-matrix, "
-                          f"Gaussian noise of {d['noise']:.0%} of the mean, a basis of the other objects; relative "
-                          "errors.")
+            rep.paragraph(
+                f"Denoising on psm, the setting of issue 15: linear Y of 11 lights, order-11 S-matrix, "
+                f"Gaussian noise of {d['noise']:.0%} of the mean, a basis of the other objects; relative "
+                "errors."
+            )
             rep.table(["object"] + cols, [[nm] + [e[c] for c in cols] for nm, e in d["objects"].items()])
         rep.figure("figure6_psm.png", caption="A real photograph: demultiplexed, ground truth, denoised.")
     rep.paragraph("The paper: " + "; ".join(f"{k}: {v}" for k, v in results["paper"].items()), css="note")

@@ -31,11 +31,11 @@ import numpy as np
 
 from ..basis import merge, projection_errors
 from ..color import EPS
-from ..similarity import chordal_distance
-from ..errors import ArgumentError, ShapeError
 from ..deprecation import renamed_keyword
+from ..errors import ArgumentError, ShapeError
 from ..model import ChannelModel
 from ..rng import integer_seed
+from ..similarity import chordal_distance
 from .bases import prepare
 
 __all__ = ["run", "subspace_distance_matrix", "cluster_purity", "downsample_log_y"]
@@ -77,8 +77,7 @@ def cluster_purity(clusters: Mapping[Any, Sequence[str]], kind_of: Mapping[str, 
     total = sum(len(members) for members in clusters.values())
     if total == 0:
         raise ShapeError("cluster purity of an empty clustering")
-    return sum(max(Counter(kind_of[nm] for nm in members).values()) for members in clusters.values()
-               if members) / total
+    return sum(max(Counter(kind_of[nm] for nm in members).values()) for members in clusters.values() if members) / total
 
 
 def downsample_log_y(B: np.ndarray, shape: tuple[int, int], factor: int) -> np.ndarray:
@@ -159,13 +158,28 @@ def _check_config(path: Path, config: dict) -> None:
         return
     changed = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
     if changed:
-        raise ArgumentError(f"{parts}: finished parts of another configuration (differs in {', '.join(changed)}); "
-                            "choose another output folder or start over (resume=False, CLI --restart)")
+        raise ArgumentError(
+            f"{parts}: finished parts of another configuration (differs in {', '.join(changed)}); "
+            "choose another output folder or start over (resume=False, CLI --restart)"
+        )
 
 
-def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"), per_kind: int = 8, size: int = 32,
-        sampling: str = "dome2", rank: int = 256, rounds: int = 4, sizes=(64, 256, 512), rng=None,
-        progress: bool = True, resume: bool = False, **deprecated) -> dict:
+def run(
+    out: str | os.PathLike,
+    *,
+    btfs=None,
+    kinds=("wood", "leather", "fabric"),
+    per_kind: int = 8,
+    size: int = 32,
+    sampling: str = "dome2",
+    rank: int = 256,
+    rounds: int = 4,
+    sizes=(64, 256, 512),
+    rng=None,
+    progress: bool = True,
+    resume: bool = False,
+    **deprecated,
+) -> dict:
     """Run the three experiments; write ``open_questions.json``, figures and ``report.html`` into ``out``.
 
     Resumable: every finished piece (each material's fit, each round of
@@ -214,16 +228,26 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
         shutil.rmtree(parts)
     parts.mkdir(parents=True, exist_ok=True)
     # Checked before any fit (cheap), then the materials themselves once rendered or read (by content).
-    source = ({"materials": [b.name for b in btfs]} if btfs is not None else
-              {"kinds": list(kinds), "per_kind": per_kind, "size": size,
-               "sampling": getattr(sampling, "name", str(sampling))})
-    _check_config(parts / "config.json", {**source, "rank": rank, "rounds": rounds,
-                                          "sizes": [int(k) for k in sizes], "seed": seed})
+    source = (
+        {"materials": [b.name for b in btfs]}
+        if btfs is not None
+        else {
+            "kinds": list(kinds),
+            "per_kind": per_kind,
+            "size": size,
+            "sampling": getattr(sampling, "name", str(sampling)),
+        }
+    )
+    _check_config(
+        parts / "config.json",
+        {**source, "rank": rank, "rounds": rounds, "sizes": [int(k) for k in sizes], "seed": seed},
+    )
     db, rounds = prepare(btfs, kinds, per_kind, size, sampling, rank, rounds, seed, progress, cache=parts)
     by_kind = db.by_kind
     kinds = list(by_kind)
-    _check_config(parts / "materials.json",
-                  {"materials": [[nm, db.kind_of[nm], matrix_digest(db.mats[nm])] for nm in db.names]})
+    _check_config(
+        parts / "materials.json", {"materials": [[nm, db.kind_of[nm], matrix_digest(db.mats[nm])] for nm in db.names]}
+    )
     kmax = max(sizes)
     res = {"sizes": list(sizes), "rounds": rounds, "n": db.n, "sampling": db.sampling, "rank": rank}
 
@@ -247,9 +271,10 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
             _save_part(path, done)
         for c in counts:
             curve[c].append(np.asarray(done[str(c)]))
-    res["training_size"] = {"materials": counts,
-                            "error": {str(k): [float(np.mean([e[i] for e in curve[c]])) for c in counts]
-                                      for i, k in enumerate(sizes)}}
+    res["training_size"] = {
+        "materials": counts,
+        "error": {str(k): [float(np.mean([e[i] for e in curve[c]])) for c in counts] for i, k in enumerate(sizes)},
+    }
 
     # 2. automatic clustering against the hand-made kinds
     from scipy.cluster.hierarchy import fcluster, linkage
@@ -266,14 +291,12 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
             labels = fcluster(linkage(squareform(D, checks=False), "average"), len(kinds), "maxclust")
             clusters = {c: [nm for nm, lab in zip(train, labels) if lab == c] for c in set(labels)}
             cluster_bases = {c: _global_basis(db, members, kmax, seed) for c, members in clusters.items()}
-            kind_bases = {k: _global_basis(db, [nm for nm in by_kind[k] if nm != tests[k]], kmax, seed)
-                          for k in kinds}
+            kind_bases = {k: _global_basis(db, [nm for nm in by_kind[k] if nm != tests[k]], kmax, seed) for k in kinds}
             done = {"purity": cluster_purity(clusters, db.kind_of), "hand": [], "auto": [], "assignments": []}
             for k, t in tests.items():
                 B = db.mats[t]
                 # nearest cluster subspace at the smallest size: what a user without labels would do
-                fit_err = {c: projection_errors(U, B, [min(sizes[0], U.shape[1])])[0]
-                           for c, U in cluster_bases.items()}
+                fit_err = {c: projection_errors(U, B, [min(sizes[0], U.shape[1])])[0] for c, U in cluster_bases.items()}
                 best = min(fit_err, key=fit_err.get)
                 Uc, Uk = cluster_bases[best], kind_bases[k]
                 done["auto"].append([float(e) for e in projection_errors(Uc, B, [min(s, Uc.shape[1]) for s in sizes])])
@@ -301,18 +324,30 @@ def run(out: str | os.PathLike, *, btfs=None, kinds=("wood", "leather", "fabric"
 
     figures.save(figures.open_questions(res), out / "open_questions.png")
     rep = Report("linbtf experiment: the paper's open questions")
-    rep.paragraph(f"{len(db.names)} materials ({', '.join(kinds)}) on {db.sampling}, rank-{rank} log Y fits, "
-                  f"{rounds} rounds.")
-    rep.figure("open_questions.png", caption="Left: error against training materials. Middle: automatic clusters "
-                                     "against hand-made kinds. Right: spatial scale.")
-    rep.table(["basis size", "hand-made class basis", "automatic cluster basis"],
-              [[s, res["clustering"]["hand_made_error"][str(s)], res["clustering"]["automatic_error"][str(s)]]
-               for s in sizes])
+    rep.paragraph(
+        f"{len(db.names)} materials ({', '.join(kinds)}) on {db.sampling}, rank-{rank} log Y fits, {rounds} rounds."
+    )
+    rep.figure(
+        "open_questions.png",
+        caption="Left: error against training materials. Middle: automatic clusters "
+        "against hand-made kinds. Right: spatial scale.",
+    )
+    rep.table(
+        ["basis size", "hand-made class basis", "automatic cluster basis"],
+        [
+            [s, res["clustering"]["hand_made_error"][str(s)], res["clustering"]["automatic_error"][str(s)]]
+            for s in sizes
+        ],
+    )
     rep.paragraph(f"Cluster purity against the kinds: {res['clustering']['cluster_purity']:.2f}.")
-    rep.table(["downsampling", "rank for 1 % error (per test material)"] +
-              [f"global basis error k={s}" for s in sizes],
-              [[f"{f}x", str(scale["rank_for_reference"][str(f)])] +
-               [scale["global_basis_error"][str(f)][str(s)] for s in sizes] for f in scale["factors"]])
+    rep.table(
+        ["downsampling", "rank for 1 % error (per test material)"] + [f"global basis error k={s}" for s in sizes],
+        [
+            [f"{f}x", str(scale["rank_for_reference"][str(f)])]
+            + [scale["global_basis_error"][str(f)][str(s)] for s in sizes]
+            for f in scale["factors"]
+        ],
+    )
     rep.write(out / "report.html")
     _save_part(out / "open_questions.json", res)
     return res

@@ -40,7 +40,6 @@ min(s, k) vectors).
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -65,10 +64,10 @@ PAPER = {
     "data": "the UBO2014 database (Weinmann et al. 2014), Dome I, 151 x 151 pairs",
     "method": "apparent BTFs (models of clusters of 3 x 3 patches), selection after Matusik et al. 2003",
     "claim": "performs well for many simple (processed wood) to moderately complex materials (leather) "
-             "with as little as 6 % of the images; breaks down for very specular materials (wall tiles) "
-             "and materials with significant surface structure (carpet)",
+    "with as little as 6 % of the images; breaks down for very specular materials (wall tiles) "
+    "and materials with significant surface structure (carpet)",
     "plain_abrdf_basis": "without regularisation, Matusik et al.'s method needs inconveniently many images "
-                         "with ABRDF bases",
+    "with ABRDF bases",
 }
 
 METHODS = ("pinv", "tikhonov", "map", "patch", "naive")
@@ -82,12 +81,23 @@ def _errors(R: np.ndarray, B: np.ndarray, cols=None) -> dict:
         R, B = R[:, cols], B[:, cols]
     B64 = B.astype(np.float64)
     diff = R.astype(np.float64) - B64
-    return {"relative_error": relative_difference(B64, R),
-            "psnr_db": float(psnr(float(np.mean(diff**2)), float(B64.max() - B64.min())))}
+    return {
+        "relative_error": relative_difference(B64, R),
+        "psnr_db": float(psnr(float(np.mean(diff**2)), float(B64.max() - B64.min()))),
+    }
 
 
-def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_model=None, shape=None,
-             cols=None, baselines: bool = False) -> tuple[dict, dict]:
+def evaluate(
+    U: Basis,
+    B: np.ndarray,
+    rows: np.ndarray,
+    *,
+    prior=None,
+    patch_model=None,
+    shape=None,
+    cols=None,
+    baselines: bool = False,
+) -> tuple[dict, dict]:
     """Every method's reconstruction of B from its rows ``rows``, and its errors.
 
     Parameters
@@ -134,15 +144,21 @@ def evaluate(U: Basis, B: np.ndarray, rows: np.ndarray, *, prior=None, patch_mod
     recs["map"] = R
     if patch_model is not None:
         R = sp.reconstruct_patches(patch_model, rows, B[rows], shape)
-        errs["patch"] = {**_errors(R, B, cols), "clusters": patch_model.clusters,
-                         "q": int(max(w.shape[1] for w in patch_model.W))}
+        errs["patch"] = {
+            **_errors(R, B, cols),
+            "clusters": patch_model.clusters,
+            "q": int(max(w.shape[1] for w in patch_model.W)),
+        }
         recs["patch"] = R
     R = sp.nearest_fill(U.sampling, rows, measured)
     errs["naive"] = _errors(R, Bc)
     recs["naive"] = R
     if baselines:
-        for name, fill in (("ptm", sp.ptm_fill), ("hsh2", lambda *a: sp.hsh_fill(*a, order=2)),
-                           ("hsh3", lambda *a: sp.hsh_fill(*a, order=3))):
+        for name, fill in (
+            ("ptm", sp.ptm_fill),
+            ("hsh2", lambda *a: sp.hsh_fill(*a, order=2)),
+            ("hsh3", lambda *a: sp.hsh_fill(*a, order=3)),
+        ):
             try:
                 R = fill(U.sampling, rows, measured)
             except AcquisitionError as exc:  # fewer lights than coefficients
@@ -163,8 +179,18 @@ def _log_y(btf) -> np.ndarray:
     return np.ascontiguousarray(btf.to_color_model("ubo2014").matrix("logY"))
 
 
-def kind_setup(kind: str, *, train_per_kind: int, size: int, sampling, k: int, fractions, candidates: int,
-               seed: int, rng: np.random.Generator):
+def kind_setup(
+    kind: str,
+    *,
+    train_per_kind: int,
+    size: int,
+    sampling,
+    k: int,
+    fractions,
+    candidates: int,
+    seed: int,
+    rng: np.random.Generator,
+):
     """One kind of the synthetic protocol: materials, class basis, budgets, greedy rows and prior.
 
     ``train_per_kind`` materials of ``kind`` train a log Y class basis of up
@@ -201,8 +227,9 @@ def kind_setup(kind: str, *, train_per_kind: int, size: int, sampling, k: int, f
     return training, train_B, test, U, B, budgets, order, sp.coefficient_prior(U, train_B)
 
 
-def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q,
-               seed, progress):
+def _synthetic(
+    kinds, train_per_kind, size, sampling, basis_size, fractions, candidates, clusters, patch_q, seed, progress
+):
     from tqdm.auto import tqdm
 
     from ..report import sparse as sparse_figures
@@ -214,15 +241,34 @@ def _synthetic(kinds, train_per_kind, size, sampling, basis_size, fractions, can
         t0 = time.perf_counter()
         gen = as_generator(seed)
         training, train_B, test, U, B, budgets, order, prior = kind_setup(
-            kind, train_per_kind=train_per_kind, size=size, sampling=sampling, k=basis_size, fractions=fractions,
-            candidates=candidates, seed=seed, rng=gen)
+            kind,
+            train_per_kind=train_per_kind,
+            size=size,
+            sampling=sampling,
+            k=basis_size,
+            fractions=fractions,
+            candidates=candidates,
+            seed=seed,
+            rng=gen,
+        )
         n = B.shape[0]
         patch = sp.train_patches(U, [(b, test.shape) for b in train_B], clusters=clusters, q=patch_q, rng=seed)
-        entry = {"train": [b.name for b in training], "test": test.name, "n": n, "m": B.shape[1],
-                 "k": U.k, "fractions": list(fractions), "budgets": budgets,
-                 "projection_error": float(U.projection_error(B, [U.k])[0]),
-                 "kappa_greedy": [], "kappa_random": [], "noise_gain_greedy": [], "results": [],
-                 "curves": {}, "psnr": {}}
+        entry = {
+            "train": [b.name for b in training],
+            "test": test.name,
+            "n": n,
+            "m": B.shape[1],
+            "k": U.k,
+            "fractions": list(fractions),
+            "budgets": budgets,
+            "projection_error": float(U.projection_error(B, [U.k])[0]),
+            "kappa_greedy": [],
+            "kappa_random": [],
+            "noise_gain_greedy": [],
+            "results": [],
+            "curves": {},
+            "psnr": {},
+        }
         for f, s in zip(fractions, budgets):
             rows = order[:s]
             rand = gen.choice(n, s, replace=False)
@@ -249,13 +295,18 @@ def _selection(U: Basis, s: int, seed: int) -> np.ndarray:
 
 def _single_view(name, U, B, cols, prior, budgets, seed, *, patch=None, shape=None) -> dict:
     """One held-out set of a one-view source: every budget, every method and baseline."""
-    rnd = {"test": name, "k": U.k, "projection_error": float(U.projection_error(B[:, cols], [U.k])[0]),
-           "results": []}
+    rnd = {"test": name, "k": U.k, "projection_error": float(U.projection_error(B[:, cols], [U.k])[0]), "results": []}
     for s in budgets:
         rows = _selection(U, s, seed)
         errs, _ = evaluate(U, B, rows, prior=prior, patch_model=patch, shape=shape, cols=cols, baselines=True)
-        rnd["results"].append({"budget": s, "rows": rows.tolist(), "kappa": sp.condition_number(
-            U.U[rows, :min(s, U.k)].astype(np.float64)), **errs})
+        rnd["results"].append(
+            {
+                "budget": s,
+                "rows": rows.tolist(),
+                "kappa": sp.condition_number(U.U[rows, : min(s, U.k)].astype(np.float64)),
+                **errs,
+            }
+        )
     return rnd
 
 
@@ -272,8 +323,9 @@ def _mean_curves(res: dict, per_round: list) -> None:
             res[key][mth] = out
 
 
-def psm_part(folder, *, k: int = 256, clusters: int = 4, patch_q: int = 128, rng=0, progress: bool = False,
-             crop_step: int = 2) -> dict:
+def psm_part(
+    folder, *, k: int = 256, clusters: int = 4, patch_q: int = 128, rng=0, progress: bool = False, crop_step: int = 2
+) -> dict:
     """Leave-one-object-out on the psm photographs: s of the 12 lights measured (the experiment's real part).
 
     Parameters
@@ -314,28 +366,36 @@ def psm_part(folder, *, k: int = 256, clusters: int = 4, patch_q: int = 128, rng
         H, W = btf.shape
         cube = btf.data.reshape(3, btf.n, H, W)[:, :, y0:y1:crop_step, x0:x1:crop_step]
         mk = mask[y0:y1:crop_step, x0:x1:crop_step]
-        small = Btf(np.ascontiguousarray(cube.reshape(3, btf.n, -1)), btf.sampling, mk.shape, color_model="rgb",
-                    name=btf.name)
+        small = Btf(
+            np.ascontiguousarray(cube.reshape(3, btf.n, -1)), btf.sampling, mk.shape, color_model="rgb", name=btf.name
+        )
         full[name], masks[name] = small, mk
     sampling = full[names[0]].sampling
     n = sampling.n
     budgets = list(range(3, n))
-    res = {"objects": names, "n": n, "budgets": budgets, "fractions": [b / n for b in budgets],
-           "crop_step": crop_step}
+    res = {"objects": names, "n": n, "budgets": budgets, "fractions": [b / n for b in budgets], "crop_step": crop_step}
     per_round = []
     for test in tqdm(names, desc="psm rounds", unit="object", disable=not progress):
         training = [o for o in names if o != test]
         train_B = [_log_y(full[o])[:, masks[o].reshape(-1)] for o in training]
-        masked_train = [Btf(b, sampling, (1, b.shape[1]), color_model="custom", channels=("logY",), name=o)
-                        for o, b in zip(training, train_B)]
+        masked_train = [
+            Btf(b, sampling, (1, b.shape[1]), color_model="custom", channels=("logY",), name=o)
+            for o, b in zip(training, train_B)
+        ]
         k = min(basis_size, n)
         U = train_gram(masked_train, k, channel="logY", color_model="custom", name=f"psm-without-{test}")
-        patch = sp.train_patches(U, [(_log_y(full[o]), full[o].shape) for o in training], clusters=clusters,
-                                 q=min(patch_q, 9 * budgets[0] // 2), rng=seed)
+        patch = sp.train_patches(
+            U,
+            [(_log_y(full[o]), full[o].shape) for o in training],
+            clusters=clusters,
+            q=min(patch_q, 9 * budgets[0] // 2),
+            rng=seed,
+        )
         B = _log_y(full[test])
         cols = np.flatnonzero(masks[test].reshape(-1))
-        rnd = _single_view(test, U, B, cols, sp.coefficient_prior(U, train_B), budgets, seed, patch=patch,
-                           shape=full[test].shape)
+        rnd = _single_view(
+            test, U, B, cols, sp.coefficient_prior(U, train_B), budgets, seed, patch=patch, shape=full[test].shape
+        )
         rnd["train"] = training
         per_round.append(rnd)
     res["rounds"] = per_round
@@ -375,19 +435,32 @@ def rti_part(folder, *, k: int = 256, rng=0, budgets=LION_BUDGETS) -> dict:
     btf = import_photographs(folder)  # the RTI .lp layout, sRGB decoded as `linbtf import` reads it
     B = _log_y(btf)
     perm = as_generator(seed).permutation(B.shape[1])
-    train_cols, test_cols = np.sort(perm[: perm.size // 2]), np.sort(perm[perm.size // 2:])
+    train_cols, test_cols = np.sort(perm[: perm.size // 2]), np.sort(perm[perm.size // 2 :])
     from ..btf import Btf
 
-    train = Btf(np.ascontiguousarray(B[:, train_cols])[None], btf.sampling, (1, train_cols.size),
-                color_model="custom", channels=("logY",), name="rti-lion-train")
+    train = Btf(
+        np.ascontiguousarray(B[:, train_cols])[None],
+        btf.sampling,
+        (1, train_cols.size),
+        color_model="custom",
+        channels=("logY",),
+        name="rti-lion-train",
+    )
     k = min(basis_size, btf.n, train_cols.size)
     U = train_gram([train], k, channel="logY", color_model="custom", name="rti-lion-half")
     prior = sp.coefficient_prior(U, [B[:, train_cols]])
     budgets = [b for b in budgets if b <= btf.n]
     rnd = _single_view("rti-lion", U, B, test_cols, prior, budgets, seed)
-    res = {"n": btf.n, "pixels": int(B.shape[1]), "train_pixels": int(train_cols.size), "k": U.k,
-           "budgets": budgets, "fractions": [b / btf.n for b in budgets], "rounds": [rnd],
-           "projection_error": rnd["projection_error"]}
+    res = {
+        "n": btf.n,
+        "pixels": int(B.shape[1]),
+        "train_pixels": int(train_cols.size),
+        "k": U.k,
+        "budgets": budgets,
+        "fractions": [b / btf.n for b in budgets],
+        "rounds": [rnd],
+        "projection_error": rnd["projection_error"],
+    }
     _mean_curves(res, [rnd])
     return res
 
@@ -405,11 +478,25 @@ def _table_at(res: dict, budgets=(6, 9, 12)) -> dict:
     return out
 
 
-def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
-        train_per_kind: int = 3, size: int = 24, sampling: str = "ubo2003", k: int = 256,
-        fractions=FRACTIONS, candidates: int = 128, clusters: int = 4, patch_q: int = 128,
-        psm: str | os.PathLike | None = "auto", rti: str | os.PathLike | None = "auto", rng=0,
-        workers: int = 1, progress: bool = True, **deprecated) -> dict:
+def run(
+    out: str | os.PathLike,
+    *,
+    kinds=tuple(KINDS),
+    train_per_kind: int = 3,
+    size: int = 24,
+    sampling: str = "ubo2003",
+    k: int = 256,
+    fractions=FRACTIONS,
+    candidates: int = 128,
+    clusters: int = 4,
+    patch_q: int = 128,
+    psm: str | os.PathLike | None = "auto",
+    rti: str | os.PathLike | None = "auto",
+    rng=0,
+    workers: int = 1,
+    progress: bool = True,
+    **deprecated,
+) -> dict:
     """Run the experiment; write ``results.json``, figures and ``report.html`` into ``out``.
 
     Parameters
@@ -456,8 +543,7 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     from ..report import Report, figures
     from ..report import sparse as sparse_figures
 
-    former = renamed_keywords(deprecated, {"basis_size": ("k", None), "seed": ("rng", None)},
-                              "experiments.sparse.run")
+    former = renamed_keywords(deprecated, {"basis_size": ("k", None), "seed": ("rng", None)}, "experiments.sparse.run")
     k = former["basis_size"] or k
     old_seed = former["seed"]
     rng = rng if old_seed is None else old_seed
@@ -472,11 +558,40 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
     # The parts are independent: each kind (seeded alike), psm and rti-lion; a Generator gives each real-data
     # part a seed drawn here, in this order, so that every number is the same with any number of workers.
     part_rng = [rng, rng] if isinstance(rng, (int, np.integer)) else [seed_of(rng), seed_of(rng)]
-    tasks = [(_synthetic, ([kind], train_per_kind, size, sampling, basis_size, fractions, candidates, clusters,
-                           patch_q, seed, progress and workers == 1), {}) for kind in kinds]
+    tasks = [
+        (
+            _synthetic,
+            (
+                [kind],
+                train_per_kind,
+                size,
+                sampling,
+                basis_size,
+                fractions,
+                candidates,
+                clusters,
+                patch_q,
+                seed,
+                progress and workers == 1,
+            ),
+            {},
+        )
+        for kind in kinds
+    ]
     if folder:
-        tasks.append((psm_part, (folder,), {"k": basis_size, "clusters": clusters, "patch_q": patch_q,
-                                            "rng": part_rng[0], "progress": progress and workers == 1}))
+        tasks.append(
+            (
+                psm_part,
+                (folder,),
+                {
+                    "k": basis_size,
+                    "clusters": clusters,
+                    "patch_q": patch_q,
+                    "rng": part_rng[0],
+                    "progress": progress and workers == 1,
+                },
+            )
+        )
     if rti_folder:
         tasks.append((rti_part, (rti_folder,), {"k": basis_size, "rng": part_rng[1]}))
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
@@ -487,24 +602,42 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn")
+        ) as pool:
             futures = [pool.submit(fn, *args, **kw) for fn, args, kw in tasks]
             done = [f.result() for f in futures]
     synth, panels, shapes, samplings, pairs = {"kinds": {}}, {}, {}, {}, {}
     fig_fraction = min(fractions, key=lambda f: abs(f - 0.06))  # as _synthetic picks it
-    for part, (panel, shape, samp, pair, _) in done[:len(kinds)]:
+    for part, (panel, shape, samp, pair, _) in done[: len(kinds)]:
         synth["kinds"].update(part["kinds"])
         panels.update(panel), shapes.update(shape), samplings.update(samp), pairs.update(pair)
     psm_res = done[len(kinds)] if folder else None
     rti_res = done[-1] if rti_folder else None
-    res = {"config": {"kinds": list(kinds), "train_per_kind": train_per_kind, "size": size, "sampling": sampling,
-                      "basis_size": basis_size, "fractions": list(fractions), "candidates": candidates,
-                      "clusters": clusters, "patch_q": patch_q, "pinv_basis_size": "risk",
-                      "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__, "seed": seed,
-                      "psm": str(folder) if folder else None, "rti": str(rti_folder) if rti_folder else None,
-                      "channel": "logY", "prior": "mean and variance of the training coefficients"},
-           "synthetic": synth, "psm": psm_res, "rti_lion": rti_res, "paper": PAPER}
+    res = {
+        "config": {
+            "kinds": list(kinds),
+            "train_per_kind": train_per_kind,
+            "size": size,
+            "sampling": sampling,
+            "basis_size": basis_size,
+            "fractions": list(fractions),
+            "candidates": candidates,
+            "clusters": clusters,
+            "patch_q": patch_q,
+            "pinv_basis_size": "risk",
+            "rng": rng if isinstance(rng, (int, np.integer)) else type(rng).__name__,
+            "seed": seed,
+            "psm": str(folder) if folder else None,
+            "rti": str(rti_folder) if rti_folder else None,
+            "channel": "logY",
+            "prior": "mean and variance of the training coefficients",
+        },
+        "synthetic": synth,
+        "psm": psm_res,
+        "rti_lion": rti_res,
+        "paper": PAPER,
+    }
     at6 = {}
     for kind, e in synth["kinds"].items():
         i = e["fractions"].index(fig_fraction)
@@ -515,26 +648,41 @@ def run(out: str | os.PathLike, *, kinds=tuple(KINDS),
 
     figures.save(sparse_figures.curves_figure(res), out / "error_curves.png")
     figures.save(sparse_figures.kappa_figure(res), out / "kappa.png")
-    figures.save(sparse_figures.texture_figure(panels, shapes, pairs, samplings,
-                                               f"log Y textures of unmeasured angle pairs, {fig_fraction:.0%} of "
-                                               "the images measured"), out / "textures.png")
+    figures.save(
+        sparse_figures.texture_figure(
+            panels,
+            shapes,
+            pairs,
+            samplings,
+            f"log Y textures of unmeasured angle pairs, {fig_fraction:.0%} of the images measured",
+        ),
+        out / "textures.png",
+    )
     rep = Report("linbtf experiment: sparse acquisition (the paper's section 4.1)")
-    rep.paragraph(f"Synthetic: kinds {', '.join(kinds)}; per kind {train_per_kind} training materials and one "
-                  f"held out, {size} x {size} texels on {sampling}; log Y class bases of up to {basis_size} "
-                  f"vectors; greedy selection (kappa, {candidates} random candidates a step). Real: the psm "
-                  "photographs, leave one object out; rti-lion, half the pixels train, half are reconstructed. "
-                  "Every basis method is centred on the training data's mean coefficients.")
+    rep.paragraph(
+        f"Synthetic: kinds {', '.join(kinds)}; per kind {train_per_kind} training materials and one "
+        f"held out, {size} x {size} texels on {sampling}; log Y class bases of up to {basis_size} "
+        f"vectors; greedy selection (kappa, {candidates} random candidates a step). Real: the psm "
+        "photographs, leave one object out; rti-lion, half the pixels train, half are reconstructed. "
+        "Every basis method is centred on the training data's mean coefficients."
+    )
     rep.figure("error_curves.png", caption="Relative log Y error against the fraction of images measured.")
     rep.figure("kappa.png", caption="Condition number of M U: greedy against random selection.")
     rep.figure("textures.png", caption=f"Reference and reconstructed textures at {fig_fraction:.0%}.")
-    rep.table(["kind"] + list(METHODS) + ["basis floor"],
-              [[k] + [v if v is not None else "-" for v in at6[k].values()] + [synth["kinds"][k]["projection_error"]]
-               for k in at6])
+    rep.table(
+        ["kind"] + list(METHODS) + ["basis floor"],
+        [
+            [k] + [v if v is not None else "-" for v in at6[k].values()] + [synth["kinds"][k]["projection_error"]]
+            for k in at6
+        ],
+    )
     for name, table in res["single_view_table"].items():
         methods = ("pinv", "tikhonov", "map", "naive") + BASELINES
         rep.paragraph(f"{name}: relative log Y error at 6, 9 and 12 measured lights.")
-        rep.table(["lights"] + list(methods),
-                  [[b] + [("-" if row.get(m) is None else row[m]) for m in methods] for b, row in table.items()])
+        rep.table(
+            ["lights"] + list(methods),
+            [[b] + [("-" if row.get(m) is None else row[m]) for m in methods] for b, row in table.items()],
+        )
     rep.paragraph("The paper: " + PAPER["claim"], css="note")
     rep.write(out / "report.html")
     with atomic_write(out / "results.json", "w") as fh:

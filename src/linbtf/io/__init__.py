@@ -22,14 +22,30 @@ and names the file and the field; every write is atomic.
 """
 
 from . import captures, files, images, imagesets, npz, photographs, psm, ubo  # noqa: F401 - submodules as attributes (io.ubo, ...)
-from .files import convert, detect, read, read_sampling, write
-from .imagesets import read_image_set
-from .photographs import import_photographs
 from .captures import Captures, Demultiplexed
 from .captures import read as read_captures
 from .captures import write as write_captures
+from .files import convert, detect, read, read_sampling, write
+from .imagesets import read_image_set
+from .photographs import import_photographs
 from .psm import load_psm, psm_objects
 from .ubo import UboFile, open_btf, write_dfmf
 
-__all__ = ["read", "write", "read_sampling", "convert", "detect", "open_btf", "write_dfmf", "UboFile", "read_image_set", "import_photographs", "load_psm",
-           "psm_objects", "Captures", "Demultiplexed", "read_captures", "write_captures"]
+__all__ = [
+    "read",
+    "write",
+    "read_sampling",
+    "convert",
+    "detect",
+    "open_btf",
+    "write_dfmf",
+    "UboFile",
+    "read_image_set",
+    "import_photographs",
+    "load_psm",
+    "psm_objects",
+    "Captures",
+    "Demultiplexed",
+    "read_captures",
+    "write_captures",
+]

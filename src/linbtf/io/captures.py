@@ -56,7 +56,16 @@ from ..sampling import Sampling
 from ..version import __version__
 from . import npz as _npz
 
-__all__ = ["Captures", "Demultiplexed", "read", "write", "KINDS", "CHANNEL_COLOR_MODELS", "is_capture_kind", "write_patterns"]
+__all__ = [
+    "Captures",
+    "Demultiplexed",
+    "read",
+    "write",
+    "KINDS",
+    "CHANNEL_COLOR_MODELS",
+    "is_capture_kind",
+    "write_patterns",
+]
 
 #: The header kinds of this module's files.
 KINDS = ("captures", "demultiplexed")
@@ -71,8 +80,9 @@ def is_capture_kind(header: dict) -> bool:
 
 def _check_channel(channel, path) -> str:
     if channel not in CHANNEL_COLOR_MODELS:
-        raise FormatError(f"{path}: header field 'channel' must be one of {sorted(CHANNEL_COLOR_MODELS)}, "
-                          f"got {channel!r}")
+        raise FormatError(
+            f"{path}: header field 'channel' must be one of {sorted(CHANNEL_COLOR_MODELS)}, got {channel!r}"
+        )
     return str(channel)
 
 
@@ -121,8 +131,9 @@ class Captures:
         self.patterns = np.asarray(self.patterns)
         self.captured = np.asarray(self.captured)
         if self.patterns.ndim != 2 or self.captured.ndim != 3:
-            raise ShapeError(f"patterns must be (p, L) and captures (p, V, m), got {self.patterns.shape} "
-                             f"and {self.captured.shape}")
+            raise ShapeError(
+                f"patterns must be (p, L) and captures (p, V, m), got {self.patterns.shape} and {self.captured.shape}"
+            )
         p, L = self.patterns.shape
         _, V, m = self.captured.shape
         for label in ("saturated", "variance"):
@@ -136,8 +147,7 @@ class Captures:
         if self.truth is not None:
             self.truth = np.asarray(self.truth)
             if self.truth.shape != (L, V, m):
-                raise ShapeError(f"truth has shape {self.truth.shape}, expected (lights, views, texels) = "
-                                 f"{(L, V, m)}")
+                raise ShapeError(f"truth has shape {self.truth.shape}, expected (lights, views, texels) = {(L, V, m)}")
         if self.sampling is not None and self.sampling.n != L * V:
             raise ShapeError(f"the sampling has {self.sampling.n} angle pairs, the captures {L} x {V}")
         self.shape = tuple(int(v) for v in self.shape)
@@ -166,23 +176,41 @@ class Captures:
             A capture file without them (captured, not simulated).
         """
         if self.truth is None:
-            raise FormatError(f"{self.name or 'the capture file'}: holds no noise-free images (field 'truth'); "
-                              "only simulated captures have them")
+            raise FormatError(
+                f"{self.name or 'the capture file'}: holds no noise-free images (field 'truth'); "
+                "only simulated captures have them"
+            )
         rows = self.truth.transpose(1, 0, 2).reshape(self.lights * self.views, self.m)
-        return Demultiplexed(rows, self.shape, self.channel, self.sampling, name=self.name,
-                             meta={**self.meta, "source": "noise-free images of a capture file"}).to_btf()
+        return Demultiplexed(
+            rows,
+            self.shape,
+            self.channel,
+            self.sampling,
+            name=self.name,
+            meta={**self.meta, "source": "noise-free images of a capture file"},
+        ).to_btf()
 
     def summary(self) -> dict:
         """What ``linbtf info`` says of a capture file."""
         s = self.sampling
-        return {"kind": "captures", "name": self.name,
-                "sampling": None if s is None else {"name": s.name, "angle_pairs": s.n,
-                                                    "grid": list(s.grid) if s.grid else None},
-                "height": self.shape[0], "width": self.shape[1], "texels": self.m, "channel": self.channel,
-                "lights": self.lights, "views": self.views, "patterns": int(self.patterns.shape[0]),
-                "lights_per_pattern": int(self.patterns.sum(axis=1).max()) if self.patterns.size else 0,
-                "saturated": int(np.count_nonzero(self.saturated)),
-                "exposure_seconds": self.exposure_seconds, "noise_free_images": self.truth is not None}
+        return {
+            "kind": "captures",
+            "name": self.name,
+            "sampling": None
+            if s is None
+            else {"name": s.name, "angle_pairs": s.n, "grid": list(s.grid) if s.grid else None},
+            "height": self.shape[0],
+            "width": self.shape[1],
+            "texels": self.m,
+            "channel": self.channel,
+            "lights": self.lights,
+            "views": self.views,
+            "patterns": int(self.patterns.shape[0]),
+            "lights_per_pattern": int(self.patterns.sum(axis=1).max()) if self.patterns.size else 0,
+            "saturated": int(np.count_nonzero(self.saturated)),
+            "exposure_seconds": self.exposure_seconds,
+            "noise_free_images": self.truth is not None,
+        }
 
     @property
     def exposure_seconds(self) -> float:
@@ -235,24 +263,39 @@ class Demultiplexed:
             A file without a sampling (demultiplexed from a headerless capture file).
         """
         if self.sampling is None:
-            raise FormatError(f"{self.name or 'the images'}: no sampling stored (demultiplexed from a capture file "
-                              "of an earlier version); simulate the captures again with 'linbtf multiplex simulate'")
+            raise FormatError(
+                f"{self.name or 'the images'}: no sampling stored (demultiplexed from a capture file "
+                "of an earlier version); simulate the captures again with 'linbtf multiplex simulate'"
+            )
         from ..color import COLOR_MODELS
 
         model = CHANNEL_COLOR_MODELS[self.channel]
         channels = COLOR_MODELS[model]
         data = np.zeros((len(channels),) + self.images.shape, dtype=np.float32)
         data[channels.index(self.channel)] = self.images
-        return Btf(data, self.sampling, self.shape, color_model=model, name=self.name,
-                   meta={**self.meta, "measured_channel": self.channel, "format": "demultiplexed"})
+        return Btf(
+            data,
+            self.sampling,
+            self.shape,
+            color_model=model,
+            name=self.name,
+            meta={**self.meta, "measured_channel": self.channel, "format": "demultiplexed"},
+        )
 
 
 def _header(obj, kind: str) -> dict:
     s = obj.sampling
-    return {"kind": kind, "format": _npz.FORMAT, "version": _npz.VERSION,
-            "library_version": __version__, "name": obj.name, "shape": list(obj.shape),
-            "channel": obj.channel, "sampling": None if s is None else _npz.sampling_header(s),
-            "meta": _npz.jsonable(obj.meta)}
+    return {
+        "kind": kind,
+        "format": _npz.FORMAT,
+        "version": _npz.VERSION,
+        "library_version": __version__,
+        "name": obj.name,
+        "shape": list(obj.shape),
+        "channel": obj.channel,
+        "sampling": None if s is None else _npz.sampling_header(s),
+        "meta": _npz.jsonable(obj.meta),
+    }
 
 
 def write(path: str | os.PathLike, obj: Captures | Demultiplexed) -> Path:
@@ -264,8 +307,13 @@ def write(path: str | os.PathLike, obj: Captures | Demultiplexed) -> Path:
     """
     path = Path(path)
     if isinstance(obj, Captures):
-        arrays = {"patterns": obj.patterns, "captured": obj.captured, "saturated": obj.saturated,
-                  "variance": obj.variance, "exposure": obj.exposure}
+        arrays = {
+            "patterns": obj.patterns,
+            "captured": obj.captured,
+            "saturated": obj.saturated,
+            "variance": obj.variance,
+            "exposure": obj.exposure,
+        }
         if obj.truth is not None:
             arrays["truth"] = obj.truth
         header = _header(obj, "captures")
@@ -298,9 +346,14 @@ def _decode(f, path, header: dict | None) -> Captures | Demultiplexed:
         images = _field(f, path, "images")
         if images.ndim != 2:
             raise FormatError(f"{path}: field 'images' must be (angle pairs, texels), got shape {images.shape}")
-        return Demultiplexed(images, _check_shape(header["shape"], images.shape[1], path),
-                             _check_channel(header["channel"], path), sampling, name=str(header.get("name", "")),
-                             meta=header.get("meta") or {})
+        return Demultiplexed(
+            images,
+            _check_shape(header["shape"], images.shape[1], path),
+            _check_channel(header["channel"], path),
+            sampling,
+            name=str(header.get("name", "")),
+            meta=header.get("meta") or {},
+        )
     captured = _field(f, path, "captured")
     if captured.ndim != 3:
         raise FormatError(f"{path}: field 'captured' must be (patterns, views, texels), got shape {captured.shape}")
@@ -313,10 +366,19 @@ def _decode(f, path, header: dict | None) -> Captures | Demultiplexed:
         shape, channel = header["shape"], header["channel"]
         name, meta = str(header.get("name", "")), header.get("meta") or {}
     try:
-        return Captures(_field(f, path, "patterns"), captured, _field(f, path, "saturated"),
-                        _field(f, path, "variance"), _field(f, path, "exposure"),
-                        _check_shape(shape, captured.shape[2], path), _check_channel(channel, path), sampling,
-                        truth=truth, name=name, meta=meta)
+        return Captures(
+            _field(f, path, "patterns"),
+            captured,
+            _field(f, path, "saturated"),
+            _field(f, path, "variance"),
+            _field(f, path, "exposure"),
+            _check_shape(shape, captured.shape[2], path),
+            _check_channel(channel, path),
+            sampling,
+            truth=truth,
+            name=name,
+            meta=meta,
+        )
     except ShapeError as exc:
         raise FormatError(f"{path}: {exc}") from None
 
@@ -349,13 +411,16 @@ def read(path: str | os.PathLike, *, kind: str | None = None) -> Captures | Demu
                 except (UnicodeDecodeError, json.JSONDecodeError) as exc:
                     raise FormatError(f"{path}: header {_npz.HEADER_KEY!r} is not valid JSON ({exc})") from None
                 if not is_capture_kind(header) or header.get("format") != _npz.FORMAT:
-                    raise FormatError(f"{path}: not a capture file (header kind "
-                                      f"{header.get('kind') if isinstance(header, dict) else None!r})")
+                    raise FormatError(
+                        f"{path}: not a capture file (header kind "
+                        f"{header.get('kind') if isinstance(header, dict) else None!r})"
+                    )
                 if header.get("version") != _npz.VERSION:
                     raise FormatError(f"{path}: unsupported format version {header.get('version')!r}")
             elif "captured" not in f.files:
-                raise FormatError(f"{path}: not a capture file of 'linbtf multiplex simulate' (no header, no "
-                                  "array 'captured')")
+                raise FormatError(
+                    f"{path}: not a capture file of 'linbtf multiplex simulate' (no header, no array 'captured')"
+                )
             try:
                 obj = _decode(f, path, header)
             except KeyError as exc:
@@ -371,9 +436,14 @@ def read(path: str | os.PathLike, *, kind: str | None = None) -> Captures | Demu
     if not obj.name:
         obj.name = path.stem
     if kind is not None and kind != ("captures" if isinstance(obj, Captures) else "demultiplexed"):
-        raise FormatError(f"{path}: a {'capture' if isinstance(obj, Captures) else 'demultiplexed'} file, not "
-                          + ("a capture file of 'linbtf multiplex simulate'" if kind == "captures" else
-                             "demultiplexed images (run 'linbtf multiplex demux' on it)"))
+        raise FormatError(
+            f"{path}: a {'capture' if isinstance(obj, Captures) else 'demultiplexed'} file, not "
+            + (
+                "a capture file of 'linbtf multiplex simulate'"
+                if kind == "captures"
+                else "demultiplexed images (run 'linbtf multiplex demux' on it)"
+            )
+        )
     return obj
 
 

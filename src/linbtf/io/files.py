@@ -36,7 +36,22 @@ from ..btf import Btf
 from ..errors import ArgumentError, FormatError, RankError
 from ..model import LinearModel
 
-__all__ = ["read", "write", "convert", "converted", "detect", "read_sampling", "read_btf", "capture_kind", "floor_lossy", "check_radiance", "FORMATS", "EXTENSIONS", "DEFAULT_MAX_BYTES", "FULL_RANK_LIMIT"]
+__all__ = [
+    "read",
+    "write",
+    "convert",
+    "converted",
+    "detect",
+    "read_sampling",
+    "read_btf",
+    "capture_kind",
+    "floor_lossy",
+    "check_radiance",
+    "FORMATS",
+    "EXTENSIONS",
+    "DEFAULT_MAX_BYTES",
+    "FULL_RANK_LIMIT",
+]
 
 FORMATS = ("npz", "zarr", "btf", "images", "ptm", "rti", "relight")
 #: Output format of each extension.
@@ -68,8 +83,7 @@ def detect(path: str | os.PathLike) -> str:
         if imagesets.is_image_set(path):
             return "images"
         if (path / "psmImages" / "lights.txt").is_file() or (path / "lights.txt").is_file():
-            raise FormatError(f"{path}: a psm photograph folder; read one object with "
-                              "linbtf.io.load_psm(folder, name)")
+            raise FormatError(f"{path}: a psm photograph folder; read one object with linbtf.io.load_psm(folder, name)")
         raise FormatError(f"{path}: a folder that is neither a linbtf store nor an image set")
     if not path.is_file():
         raise FormatError(f"{path}: no such file")
@@ -92,12 +106,19 @@ def detect(path: str | os.PathLike) -> str:
         if imagesets.is_image_set(path):
             return "images"
         raise FormatError(f"{path}: a zip archive that is neither a linbtf .npz nor an image set")
-    raise FormatError(f"{path}: unrecognised content (first bytes {head!r}); linbtf reads .npz, Zarr stores, "
-                      "UBO .btf (DFMF/FMF), image sets, .ptm, .rti and Relight folders")
+    raise FormatError(
+        f"{path}: unrecognised content (first bytes {head!r}); linbtf reads .npz, Zarr stores, "
+        "UBO .btf (DFMF/FMF), image sets, .ptm, .rti and Relight folders"
+    )
 
 
-def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | None = DEFAULT_MAX_BYTES,
-         progress: bool = False) -> Btf | LinearModel | Basis:
+def read(
+    path: str | os.PathLike,
+    *,
+    kind: str | None = None,
+    max_bytes: int | None = DEFAULT_MAX_BYTES,
+    progress: bool = False,
+) -> Btf | LinearModel | Basis:
     """Open any supported file (by content, not extension).
 
     Parameters
@@ -136,8 +157,9 @@ def read(path: str | os.PathLike, *, kind: str | None = None, max_bytes: int | N
         from . import relight, rti
 
         if kind not in (None, "btf"):
-            raise FormatError(f"{path}: a {fmt} file holds per-pixel functions of the light, read as a BTF, "
-                              f"not a {kind}")
+            raise FormatError(
+                f"{path}: a {fmt} file holds per-pixel functions of the light, read as a BTF, not a {kind}"
+            )
         reader = relight.read_relight_btf if fmt == "relight" else rti.read_rti_btf
         return reader(path, max_bytes=max_bytes)
     if fmt == "images":
@@ -179,8 +201,10 @@ def _read_npz(path):
 
     which = capture_kind(path)
     if which == "captures":
-        raise FormatError(f"{path}: a multiplexed capture file (images under patterns of several lights); run "
-                          f"'linbtf multiplex demux {path} -o images.npz' for the single-light images")
+        raise FormatError(
+            f"{path}: a multiplexed capture file (images under patterns of several lights); run "
+            f"'linbtf multiplex demux {path} -o images.npz' for the single-light images"
+        )
     if which == "demultiplexed":
         return captures.read(path).to_btf()
     return npz.read(path)
@@ -253,8 +277,10 @@ def check_radiance(btf: Btf, *, source: str | os.PathLike | None = None) -> None
     if bad is not None:
         ch, r, j, v = bad
         w = btf.shape[1]
-        raise ColorError(f"{source or btf.name}: negative radiance {v:.6g} at channel {ch}, row {r}, column {j} "
-                         f"(texel x={j % w}, y={j // w}); measured linear radiance is non-negative")
+        raise ColorError(
+            f"{source or btf.name}: negative radiance {v:.6g} at channel {ch}, row {r}, column {j} "
+            f"(texel x={j % w}, y={j // w}); measured linear radiance is non-negative"
+        )
 
 
 def read_btf(path: str | os.PathLike, **kwargs) -> Btf:
@@ -275,13 +301,21 @@ def _format_of(path: Path, format: str | None) -> str:
     try:
         return EXTENSIONS[path.suffix.lower()]
     except KeyError:
-        raise FormatError(f"{path}: unknown output extension {path.suffix!r}; use one of {sorted(EXTENSIONS)} "
-                          "or pass format=") from None
+        raise FormatError(
+            f"{path}: unknown output extension {path.suffix!r}; use one of {sorted(EXTENSIONS)} or pass format="
+        ) from None
 
 
-def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: str | None = None,
-          rank: int | None = None, dtype: str = "half", color_model: str | None = None,
-          progress: bool = False) -> Path:
+def write(
+    path: str | os.PathLike,
+    obj: Btf | LinearModel | Basis,
+    *,
+    format: str | None = None,
+    rank: int | None = None,
+    dtype: str = "half",
+    color_model: str | None = None,
+    progress: bool = False,
+) -> Path:
     """Write a BTF, model or basis, atomically; the format by ``format`` or the extension.
 
     Parameters
@@ -322,19 +356,23 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis, *, format: st
         obj = fit_for_dfmf(obj, rank, color_model=color_model, progress=progress)
     else:
         if color_model is not None and color_model != obj.color_model:
-            raise ArgumentError(f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
-                             f"color_model={color_model!r} (--color-model) applies to fitting a raw BTF")
+            raise ArgumentError(
+                f"{path}: a model keeps the colour model it was fitted in ({obj.color_model!r}); "
+                f"color_model={color_model!r} (--color-model) applies to fitting a raw BTF"
+            )
         if rank is not None:
             top = max(obj.ranks.values())
             if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= top:
-                raise RankError(f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank!r} "
-                                f"(choose 1..{top})")
+                raise RankError(
+                    f"{path}: cannot truncate the rank-{top} model {obj.name!r} to rank {rank!r} (choose 1..{top})"
+                )
             obj = obj.truncate(rank)
     return ubo.write_dfmf(path, obj, dtype=dtype)
 
 
-def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None = None,
-                 progress: bool = False) -> LinearModel:
+def fit_for_dfmf(
+    btf: Btf, rank: int | None = None, *, color_model: str | None = None, progress: bool = False
+) -> LinearModel:
     """The model a raw BTF is stored as in DFMF: full rank where small, else ``rank`` components.
 
     The fit is exact (``method="exact"``, full spectrum) at full rank and
@@ -365,17 +403,27 @@ def fit_for_dfmf(btf: Btf, rank: int | None = None, *, color_model: str | None =
     full = min(btf.n, btf.m)
     if rank is None:
         if full > FULL_RANK_LIMIT:
-            raise RankError(f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
-                            f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)")
+            raise RankError(
+                f"BTF {btf.name!r} is {btf.n} x {btf.m}: a full-rank DFMF would hold {full} components "
+                f"per channel (limit {FULL_RANK_LIMIT}); pass rank=K (CLI: --rank K)"
+            )
         return fit(btf, full, color_model=color_model or btf.color_model, method="exact", progress=progress)
     if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= full:
         raise RankError(f"rank {rank!r} outside [1, {full}] for the {btf.n} x {btf.m} BTF {btf.name!r}")
     return fit(btf, rank, color_model=color_model or btf.color_model, progress=progress)
 
 
-def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str | None = None,
-            rank: int | None = None, dtype: str = "half", color_model: str | None = None,
-            max_bytes: int | None = DEFAULT_MAX_BYTES, progress: bool = False) -> Path:
+def convert(
+    source: str | os.PathLike,
+    target: str | os.PathLike,
+    *,
+    format: str | None = None,
+    rank: int | None = None,
+    dtype: str = "half",
+    color_model: str | None = None,
+    max_bytes: int | None = DEFAULT_MAX_BYTES,
+    progress: bool = False,
+) -> Path:
     """Convert between any readable file and ``.npz``, ``.zarr`` or ``.btf`` (by ``target``'s extension),
     truncating and changing the colour model on the way.
 
@@ -422,16 +470,24 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
             from tqdm.auto import tqdm
 
             proto = f.crop(0, 0, 1, 1)  # colour model and channel names of the decoded BTF
-            with store.create_btf_store(target, f.sampling, f.shape, channels=proto.channels,
-                                        color_model=proto.color_model, name=f.path.stem, meta=proto.meta) as w:
+            with store.create_btf_store(
+                target,
+                f.sampling,
+                f.shape,
+                channels=proto.channels,
+                color_model=proto.color_model,
+                name=f.path.stem,
+                meta=proto.meta,
+            ) as w:
                 width = max(1, w.block_columns)
-                for start, _, block in tqdm(f.blocks(width), total=-(-f.m // width), desc="convert",
-                                            unit="block", disable=not progress):
+                for start, _, block in tqdm(
+                    f.blocks(width), total=-(-f.m // width), desc="convert", unit="block", disable=not progress
+                ):
                     w.write_columns(start, block)
             return target
     if fmt == "zarr" and not changes and store.is_store(source) and source.resolve() != target.resolve():
         st = store.open_store(source)
-        if isinstance(st, store.BtfStore):      # store to store: streamed, rewritten in the current layout
+        if isinstance(st, store.BtfStore):  # store to store: streamed, rewritten in the current layout
             return store.copy_btf_store(st, target, progress=progress)
     obj = read(source, max_bytes=max_bytes, progress=progress)
     if isinstance(obj, Btf) and fmt == "dfmf":  # the write fits it, in the colour model asked for
@@ -440,8 +496,9 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, *, format: str
     return write(target, obj, format=fmt, dtype=dtype, progress=progress)
 
 
-def converted(obj: Btf | LinearModel | Basis, *, rank: int | None = None,
-              color_model: str | None = None, progress: bool = False) -> Btf | LinearModel | Basis:
+def converted(
+    obj: Btf | LinearModel | Basis, *, rank: int | None = None, color_model: str | None = None, progress: bool = False
+) -> Btf | LinearModel | Basis:
     """What :func:`convert` writes of ``obj`` with ``rank`` and ``color_model``.
 
     - a model: moved to ``color_model`` (:func:`linbtf.model.change_color_model`:
@@ -482,8 +539,9 @@ def converted(obj: Btf | LinearModel | Basis, *, rank: int | None = None,
             return obj
         full = min(obj.n, obj.m)
         _check_rank(rank, full, f"the {obj.n} x {obj.m} BTF {obj.name!r}")
-        return fit(obj, rank, color_model=obj.color_model, method="exact" if rank == full else "auto",
-                   progress=progress)
+        return fit(
+            obj, rank, color_model=obj.color_model, method="exact" if rank == full else "auto", progress=progress
+        )
     top = max(obj.ranks.values())
     if color_model is not None and color_model != obj.color_model:
         _check_rank(rank, min(obj.sampling.n, obj.shape[0] * obj.shape[1]), f"the model {obj.name!r} in {color_model}")

@@ -84,7 +84,7 @@ def _read_png16(path, name: str, data: bytes | None) -> np.ndarray:
 
 
 #: The display curves of integer images: code / max (in [0, 1]) to linear.
-_CURVES = {"srgb": srgb_decode, "gamma2.2": lambda v: v ** GAMMA}
+_CURVES = {"srgb": srgb_decode, "gamma2.2": lambda v: v**GAMMA}
 
 
 def _code_table(bits: int, encoding: str) -> np.ndarray:
@@ -93,8 +93,9 @@ def _code_table(bits: int, encoding: str) -> np.ndarray:
     return _CURVES[encoding](np.arange(top + 1, dtype=np.float64) / top)
 
 
-def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str | None = None,
-               data: bytes | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+def read_image(
+    path: str | os.PathLike, *, encoding: str = "srgb", source: str | None = None, data: bytes | None = None
+) -> tuple[np.ndarray, np.ndarray, str]:
     """Read one image as linear float32 with its saturation flags.
 
     Parameters
@@ -131,9 +132,9 @@ def read_image(path: str | os.PathLike, *, encoding: str = "srgb", source: str |
     if suffix in HDR_SUFFIXES:
         rgb = _read_float_image(path, suffix, name, data)
         return rgb, np.zeros(rgb.shape[:2], dtype=bool), f"float-{suffix[1:]}"
-    from PIL import Image, UnidentifiedImageError
-
     import io as _io
+
+    from PIL import Image, UnidentifiedImageError
 
     try:
         if data is not None:

@@ -65,8 +65,15 @@ from ..errors import FormatError, LinbtfError
 from ..sampling import Sampling, spherical_to_cartesian
 from .images import HDR_SUFFIXES, IMAGE_SUFFIXES, read_image
 
-__all__ = ["read_image_set", "is_image_set", "ANGLE_NAME", "STACK_FILE", "ENCODING_CHOICES", "DEFAULT_ENCODING",
-           "default_encoding"]
+__all__ = [
+    "read_image_set",
+    "is_image_set",
+    "ANGLE_NAME",
+    "STACK_FILE",
+    "ENCODING_CHOICES",
+    "DEFAULT_ENCODING",
+    "default_encoding",
+]
 
 #: Encodings an image set may be read with (:func:`read_image_set`, ``--encoding``).
 ENCODING_CHOICES = ("srgb", "gamma2.2", "linear")
@@ -90,11 +97,11 @@ def default_encoding(encoding: str | None):
     finally:
         _ENCODING.reset(token)
 
+
 _NUM = r"(\d+(?:\.\d+)?)"
 #: ``tl075 pl345 tv060 pv000.jpg`` and variants (separator space, underscore or none), optionally after the
 #: running number the Bonn database puts first (``00008 tl000 pl000 tv030 pv030.jpg``).
-ANGLE_NAME = re.compile(rf"^(?:\d+[ _-]?)?tl{_NUM}[ _]?pl{_NUM}[ _]?tv{_NUM}[ _]?pv{_NUM}\.([A-Za-z]+)$",
-                        re.IGNORECASE)
+ANGLE_NAME = re.compile(rf"^(?:\d+[ _-]?)?tl{_NUM}[ _]?pl{_NUM}[ _]?tv{_NUM}[ _]?pv{_NUM}\.([A-Za-z]+)$", re.IGNORECASE)
 #: A file named by the light alone (``[00008 ]tl000 pl000.jpg``) inside a per-view folder ...
 LIGHT_NAME = re.compile(rf"^(?:\d+[ _-]?)?tl{_NUM}[ _]?pl{_NUM}\.([A-Za-z]+)$", re.IGNORECASE)
 #: ... named by the view (``tv030_pv030``, as UBO2003's and ATRIUM's per-view folders).
@@ -159,8 +166,9 @@ def _angle_key(name: str) -> tuple[float, float, float, float] | None:
         key = tuple(float(g) for g in m.groups()[:4])
         v = VIEW_FOLDER.match(path.parent.name)
         if v and (float(v.group(1)), float(v.group(2))) != key[2:]:
-            raise FormatError(f"{name!r} names view tv{key[2]:03g} pv{key[3]:03g} inside the folder of view "
-                              f"{path.parent.name!r}")
+            raise FormatError(
+                f"{name!r} names view tv{key[2]:03g} pv{key[3]:03g} inside the folder of view {path.parent.name!r}"
+            )
         return key
     m, v = LIGHT_NAME.match(path.name), VIEW_FOLDER.match(path.parent.name)
     if m and v and f".{m.group(3).lower()}" in _SUFFIXES:
@@ -255,7 +263,8 @@ def _read_angle_set(src: _Source, files: dict, encoding: str, progress: bool) ->
         raise FormatError(
             f"{src.path}: missing angles: {len(missing)} of {len(lights)} x {len(views)} light/view combinations "
             f"have no image, first tl{tl:03g} pl{pl:03g} tv{tv:03g} pv{pv:03g} (the set must repeat the same "
-            "lights for every view)")
+            "lights for every view)"
+        )
     for what, angles in (("light", lights), ("view", views)):
         bad = [a for a in angles if a[0] > 90]
         if bad:
@@ -302,8 +311,9 @@ def _read_stack(src: _Source, json_name: str, encoding: str | None, progress: bo
     except (TypeError, ValueError) as exc:
         raise FormatError(f"{label}: field 'sampling'/'light'/'view' is malformed ({exc})") from None
     if len(names) != sampling.n:
-        raise FormatError(f"{label}: field 'images' lists {len(names)} files but the sampling has "
-                          f"{sampling.n} angle pairs")
+        raise FormatError(
+            f"{label}: field 'images' lists {len(names)} files but the sampling has {sampling.n} angle pairs"
+        )
     enc = encoding or spec.get("encoding", DEFAULT_ENCODING)
     mask = None
     if spec.get("mask") is not None:
@@ -320,15 +330,17 @@ def _read_stack(src: _Source, json_name: str, encoding: str | None, progress: bo
     return _assemble(src, names, sampling, enc, mask, progress, cosine=cosine)
 
 
-def _assemble(src: _Source, names: list[str], sampling: Sampling, encoding: str, mask, progress: bool, *,
-              cosine: bool) -> Btf:
+def _assemble(
+    src: _Source, names: list[str], sampling: Sampling, encoding: str, mask, progress: bool, *, cosine: bool
+) -> Btf:
     from tqdm.auto import tqdm
 
     first, sat0, enc = src.image(names[0], encoding)
     shape = first.shape[:2]
     if mask is not None and mask.shape != shape:
-        raise FormatError(f"{src.path}: the mask is {mask.shape[1]} x {mask.shape[0]} but the images are "
-                          f"{shape[1]} x {shape[0]}")
+        raise FormatError(
+            f"{src.path}: the mask is {mask.shape[1]} x {mask.shape[0]} but the images are {shape[1]} x {shape[0]}"
+        )
     pixels = np.flatnonzero(mask.reshape(-1)) if mask is not None else None
     m = pixels.size if pixels is not None else shape[0] * shape[1]
     data = np.empty((3, len(names), m), dtype=np.float32)
@@ -337,17 +349,25 @@ def _assemble(src: _Source, names: list[str], sampling: Sampling, encoding: str,
     for i, name in enumerate(tqdm(names, desc="images", unit="image", disable=not progress)):
         rgb, sat, e = (first, sat0, enc) if i == 0 else src.image(name, encoding)
         if rgb.shape[:2] != shape:
-            raise FormatError(f"{src.label(name)}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
-                              f"{src.label(names[0])}'s {shape[1]} x {shape[0]}")
+            raise FormatError(
+                f"{src.label(name)}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
+                f"{src.label(names[0])}'s {shape[1]} x {shape[0]}"
+            )
         flat, sflat = rgb.reshape(-1, 3), sat.reshape(-1)
         if pixels is not None:
             flat, sflat = flat[pixels], sflat[pixels]
         data[:, i, :] = flat.T
         saturated[i] = sflat
         encodings.add(e)
-    meta = {"source": str(src.path), "images": names, "encoding": ",".join(sorted(encodings)),
-            "saturated": saturated, "saturated_count": int(saturated.sum()), "image_shape": list(shape),
-            "cosine_in_data": cosine}
+    meta = {
+        "source": str(src.path),
+        "images": names,
+        "encoding": ",".join(sorted(encodings)),
+        "saturated": saturated,
+        "saturated_count": int(saturated.sum()),
+        "image_shape": list(shape),
+        "cosine_in_data": cosine,
+    }
     if pixels is not None:
         meta.update(mask=mask, pixels=pixels.astype(np.int64), masked=True)
     btf_shape = (1, m) if pixels is not None else shape

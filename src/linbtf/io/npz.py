@@ -28,8 +28,19 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from ..version import __version__
 
-__all__ = ["read", "write", "read_header", "encode", "decode", "btf_header", "jsonable", "sampling_header", "HEADER_KEY",
-           "FORMAT", "VERSION"]
+__all__ = [
+    "read",
+    "write",
+    "read_header",
+    "encode",
+    "decode",
+    "btf_header",
+    "jsonable",
+    "sampling_header",
+    "HEADER_KEY",
+    "FORMAT",
+    "VERSION",
+]
 
 FORMAT = "linbtf-npz"
 VERSION = 1
@@ -79,13 +90,24 @@ def btf_header(sampling: Sampling, shape, channels, color_model: str, name: str,
         JSON-able: ``kind`` ("btf"), ``shape`` [h, w], ``channels``, ``color_model``, ``name``,
         ``format``, ``version``, ``library_version``, ``sampling``, ``meta``.
     """
-    return {"kind": "btf", "shape": [int(v) for v in shape], "channels": list(channels),
-            "color_model": color_model, "name": name, **_common_header(sampling, meta)}
+    return {
+        "kind": "btf",
+        "shape": [int(v) for v in shape],
+        "channels": list(channels),
+        "color_model": color_model,
+        "name": name,
+        **_common_header(sampling, meta),
+    }
 
 
 def _common_header(sampling: Sampling, meta: dict) -> dict:
-    return {"format": FORMAT, "version": VERSION, "library_version": __version__,
-            "sampling": sampling_header(sampling), "meta": jsonable(meta)}
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "library_version": __version__,
+        "sampling": sampling_header(sampling),
+        "meta": jsonable(meta),
+    }
 
 
 def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]:
@@ -106,17 +128,28 @@ def encode(obj: Btf | LinearModel | Basis) -> tuple[dict, dict[str, np.ndarray]]
         header = btf_header(obj.sampling, obj.shape, obj.channels, obj.color_model, obj.name, obj.meta)
         arrays["data"] = obj.data
     elif isinstance(obj, LinearModel):
-        header = {"kind": "model", "shape": list(obj.shape), "channels": list(obj.channels),
-                  "color_model": obj.color_model, "name": obj.name, "norm2": {},
-                  **_common_header(obj.sampling, obj.meta)}
+        header = {
+            "kind": "model",
+            "shape": list(obj.shape),
+            "channels": list(obj.channels),
+            "color_model": obj.color_model,
+            "name": obj.name,
+            "norm2": {},
+            **_common_header(obj.sampling, obj.meta),
+        }
         for i, (ch, cm) in enumerate(obj.channels.items()):
             arrays[f"U{i}"], arrays[f"S{i}"], arrays[f"V{i}"] = cm.U, cm.S, cm.V
             if cm.spectrum is not None:
                 arrays[f"spectrum{i}"] = cm.spectrum
             header["norm2"][ch] = cm.norm2
     elif isinstance(obj, Basis):
-        header = {"kind": "basis", "channel": obj.channel, "color_model": obj.color_model,
-                  "materials": list(obj.materials), **_common_header(obj.sampling, obj.meta)}
+        header = {
+            "kind": "basis",
+            "channel": obj.channel,
+            "color_model": obj.color_model,
+            "materials": list(obj.materials),
+            **_common_header(obj.sampling, obj.meta),
+        }
         arrays["U"], arrays["S"] = obj.U, obj.S
     else:
         raise ArgumentError(f"cannot write a {type(obj).__name__}; expected a Btf, a LinearModel or a Basis")
@@ -203,8 +236,7 @@ def read(path: str | os.PathLike) -> Btf | LinearModel | Basis:
                 raise FormatError(f"{path}: header fields of the wrong type ({exc})") from None
     # zipfile answers some corrupt flag bits with RuntimeError ("encrypted") or NotImplementedError,
     # and a corrupt deflate stream with zlib.error (found by tests/test_io_fuzz.py).
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, RuntimeError, NotImplementedError,
-            zlib.error) as exc:
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, RuntimeError, NotImplementedError, zlib.error) as exc:
         if isinstance(exc, LinbtfError):
             if isinstance(exc, FormatError):
                 raise
@@ -222,22 +254,36 @@ def decode(npz, path, header) -> Btf | LinearModel | Basis:
     source in error messages.
     """
     sh = header["sampling"]
-    sampling = Sampling(_field(npz, path, "light"), _field(npz, path, "view"), grid=sh["grid"],
-                        name=sh["name"])
+    sampling = Sampling(_field(npz, path, "light"), _field(npz, path, "view"), grid=sh["grid"], name=sh["name"])
     if header["kind"] == "basis":
-        return Basis(_field(npz, path, "U"), _field(npz, path, "S"), sampling, channel=header["channel"],
-                     color_model=header["color_model"], materials=list(header["materials"]),
-                     meta=header.get("meta", {}))
-    common = dict(sampling=sampling, shape=tuple(header["shape"]), color_model=header["color_model"],
-                  name=header["name"], meta=header.get("meta", {}))
+        return Basis(
+            _field(npz, path, "U"),
+            _field(npz, path, "S"),
+            sampling,
+            channel=header["channel"],
+            color_model=header["color_model"],
+            materials=list(header["materials"]),
+            meta=header.get("meta", {}),
+        )
+    common = dict(
+        sampling=sampling,
+        shape=tuple(header["shape"]),
+        color_model=header["color_model"],
+        name=header["name"],
+        meta=header.get("meta", {}),
+    )
     if header["kind"] == "btf":
         return Btf(_field(npz, path, "data"), channels=tuple(header["channels"]), **common)
     if header["kind"] == "model":
         chans = {}
         for i, ch in enumerate(header["channels"]):
             spectrum = npz[f"spectrum{i}"] if f"spectrum{i}" in npz.files else None
-            chans[ch] = ChannelModel(_field(npz, path, f"U{i}"), _field(npz, path, f"S{i}"),
-                                     _field(npz, path, f"V{i}"), norm2=float(header["norm2"][ch]),
-                                     spectrum=spectrum)
+            chans[ch] = ChannelModel(
+                _field(npz, path, f"U{i}"),
+                _field(npz, path, f"S{i}"),
+                _field(npz, path, f"V{i}"),
+                norm2=float(header["norm2"][ch]),
+                spectrum=spectrum,
+            )
         return LinearModel(chans, **common)
     raise FormatError(f"{path}: unknown content kind {header['kind']!r}")

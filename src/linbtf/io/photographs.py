@@ -61,8 +61,14 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import HDR_SUFFIXES, IMAGE_SUFFIXES, read_image
 
-__all__ = ["import_photographs", "detect_layout", "read_directions", "clamp_to_horizon", "LAYOUTS",
-           "HORIZON_TOLERANCE_DEG"]
+__all__ = [
+    "import_photographs",
+    "detect_layout",
+    "read_directions",
+    "clamp_to_horizon",
+    "LAYOUTS",
+    "HORIZON_TOLERANCE_DEG",
+]
 
 LAYOUTS = ("rti", "photometric-stereo", "psm", "multi-view")
 _IMAGE_SUFFIXES = IMAGE_SUFFIXES + HDR_SUFFIXES
@@ -136,21 +142,27 @@ def clamp_to_horizon(d: np.ndarray, where, path, *, what: str = "light direction
     if far.size:
         i = int(far[0])
         deg = float(np.rad2deg(np.arcsin(-d[i, 2])))
-        raise FormatError(f"{path}: {where[i]}: direction ({d[i, 0]:.6g}, {d[i, 1]:.6g}, {d[i, 2]:.6g}) is "
-                          f"{deg:.3g} degrees below the horizon (z < 0 in the sample frame; up to "
-                          f"{HORIZON_TOLERANCE_DEG:g} degree is read as calibration noise)")
+        raise FormatError(
+            f"{path}: {where[i]}: direction ({d[i, 0]:.6g}, {d[i, 1]:.6g}, {d[i, 2]:.6g}) is "
+            f"{deg:.3g} degrees below the horizon (z < 0 in the sample frame; up to "
+            f"{HORIZON_TOLERANCE_DEG:g} degree is read as calibration noise)"
+        )
     d = d.copy()
     xy = d[below, :2]
     d[below, :2] = xy / np.linalg.norm(xy, axis=1, keepdims=True)
     d[below, 2] = 0.0
-    warnings.warn(f"{path}: {below.size} of {len(d)} {what} within {HORIZON_TOLERANCE_DEG:g} degree below the "
-                  f"horizon clamped to it (z = 0), first at {where[int(below[0])]}", InputRepairWarning,
-                  stacklevel=3)
+    warnings.warn(
+        f"{path}: {below.size} of {len(d)} {what} within {HORIZON_TOLERANCE_DEG:g} degree below the "
+        f"horizon clamped to it (z = 0), first at {where[int(below[0])]}",
+        InputRepairWarning,
+        stacklevel=3,
+    )
     return d
 
 
-def read_directions(path: str | os.PathLike, *, named: bool | None = None,
-                    what: str = "light directions", exists=None) -> tuple[np.ndarray, list[str] | None]:
+def read_directions(
+    path: str | os.PathLike, *, named: bool | None = None, what: str = "light directions", exists=None
+) -> tuple[np.ndarray, list[str] | None]:
     """Directions from a text file: optional count line, then ``[NAME] x y z`` per line.
 
     Parameters
@@ -229,18 +241,28 @@ def read_directions(path: str | os.PathLike, *, named: bool | None = None,
         skip = set(missing)
         keep = [i for i in range(len(rows)) if i not in skip]
         if not keep:
-            raise FormatError(f"{path}: the first line says {count} {what} but {len(rows)} lines follow, and "
-                              "none names a file that exists")
-        dropped = "" if not missing else (
-            f"; skipped {len(missing)} naming no file, first line {rows[missing[0]][0]} {names[missing[0]]!r}")
-        warnings.warn(f"{path}: the first line says {count} {what} but {len(rows)} lines follow: read the "
-                      f"{len(keep)} lines" + (" whose files exist" if checked else "")
-                      + dropped, InputRepairWarning, stacklevel=2)
+            raise FormatError(
+                f"{path}: the first line says {count} {what} but {len(rows)} lines follow, and "
+                "none names a file that exists"
+            )
+        dropped = (
+            ""
+            if not missing
+            else (f"; skipped {len(missing)} naming no file, first line {rows[missing[0]][0]} {names[missing[0]]!r}")
+        )
+        warnings.warn(
+            f"{path}: the first line says {count} {what} but {len(rows)} lines follow: read the "
+            f"{len(keep)} lines" + (" whose files exist" if checked else "") + dropped,
+            InputRepairWarning,
+            stacklevel=2,
+        )
         rows, dirs, names = [rows[i] for i in keep], [dirs[i] for i in keep], [names[i] for i in keep]
     elif missing:
         i = missing[0]
-        raise FormatError(f"{path}: line {rows[i][0]}: {names[i]!r} names no file"
-                          + (f" ({len(missing)} lines do)" if len(missing) > 1 else ""))
+        raise FormatError(
+            f"{path}: line {rows[i][0]}: {names[i]!r} names no file"
+            + (f" ({len(missing)} lines do)" if len(missing) > 1 else "")
+        )
     d = np.asarray(dirs, dtype=np.float64)
     norm = np.linalg.norm(d, axis=1)
     bad = ~np.isfinite(norm) | (norm == 0)
@@ -278,8 +300,9 @@ def _read_mask(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
     if not mask.any():
         raise FormatError(f"{path}: the mask selects no pixel")
     if shape is not None and mask.shape != shape:
-        raise FormatError(f"{path}: the mask is {mask.shape[1]} x {mask.shape[0]} but the images are "
-                          f"{shape[1]} x {shape[0]}")
+        raise FormatError(
+            f"{path}: the mask is {mask.shape[1]} x {mask.shape[0]} but the images are {shape[1]} x {shape[0]}"
+        )
     return mask
 
 
@@ -287,12 +310,14 @@ def _psm_parts(folder: Path, obj: str | None) -> tuple[Path, str] | None:
     """(psm root, object) if ``folder`` is a psm root, ``psmImages`` or ``psmImages/NAME``."""
     from .psm import psm_objects
 
-    if (folder / "psmImages" / "lights.txt").is_file() or (folder.name == "psmImages"
-                                                            and (folder / "lights.txt").is_file()):
+    if (folder / "psmImages" / "lights.txt").is_file() or (
+        folder.name == "psmImages" and (folder / "lights.txt").is_file()
+    ):
         root = folder if (folder / "psmImages").is_dir() else folder.parent
         if obj is None:
-            raise FormatError(f"{folder}: a psm folder with objects {psm_objects(root)}; choose one "
-                              "(CLI: --object NAME)")
+            raise FormatError(
+                f"{folder}: a psm folder with objects {psm_objects(root)}; choose one (CLI: --object NAME)"
+            )
         return root, obj
     parent = folder.parent
     if parent.name == "psmImages" and (parent / "lights.txt").is_file() and (parent / f"{folder.name}.txt").is_file():
@@ -318,11 +343,16 @@ def detect_layout(folder: str | os.PathLike, *, lights: str | os.PathLike | None
         return "rti"
     if (folder / "light_directions.txt").is_file():
         return "photometric-stereo"
-    if (folder / "psmImages" / "lights.txt").is_file() or (folder / "lights.txt").is_file() \
-            or (folder.parent / "lights.txt").is_file():
+    if (
+        (folder / "psmImages" / "lights.txt").is_file()
+        or (folder / "lights.txt").is_file()
+        or (folder.parent / "lights.txt").is_file()
+    ):
         return "psm"
-    raise FormatError(f"{folder}: no light directions found (a .lp file, light_directions.txt, a psm lights.txt "
-                      "or view_directions.txt); name them with --lights FILE")
+    raise FormatError(
+        f"{folder}: no light directions found (a .lp file, light_directions.txt, a psm lights.txt "
+        "or view_directions.txt); name them with --lights FILE"
+    )
 
 
 def _lp_image(lf: Path, name: str) -> Path:
@@ -342,8 +372,11 @@ def _image_files(folder: Path) -> list[Path]:
             if not (folder / line).is_file():
                 raise FormatError(f"{listing}: line {lineno}: {line!r} names no file")
         return [folder / line for _, line in rows]
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES
-                   and not _NOT_IMAGES.search(p.stem))
+    files = sorted(
+        p
+        for p in folder.iterdir()
+        if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES and not _NOT_IMAGES.search(p.stem)
+    )
     if not files:
         raise FormatError(f"{folder}: no image files ({', '.join(_IMAGE_SUFFIXES)})")
     return files
@@ -359,8 +392,14 @@ def _one_view(folder: Path, layout: str, *, lights, intensities, mask, encoding,
         from .psm import psm_listing
 
         listing = psm_listing(root, name)
-        return dict(images=[root / p for p in listing.images], light=listing.light, lights_file=listing.lights_file,
-                    intensities=None, mask_file=Path(mask) if mask else root / listing.mask, name=f"psm-{name}")
+        return dict(
+            images=[root / p for p in listing.images],
+            light=listing.light,
+            lights_file=listing.lights_file,
+            intensities=None,
+            mask_file=Path(mask) if mask else root / listing.mask,
+            name=f"psm-{name}",
+        )
     if layout == "rti":
         lf = Path(lights) if lights else sorted(folder.glob("*.lp"))[0]
         light, names = read_directions(lf, named=True, exists=lambda n: _lp_image(lf, n).is_file())
@@ -382,8 +421,15 @@ def _one_view(folder: Path, layout: str, *, lights, intensities, mask, encoding,
     if mask is None:
         found = [p for p in (folder / "mask.png", folder / "mask.tga", folder / "mask.bmp") if p.is_file()]
         mask = found[0] if found else None
-    return dict(images=images, light=light, lights_file=lf, intensities=Path(intensities) if intensities else None,
-                intensity_values=ints, mask_file=Path(mask) if mask else None, name=name)
+    return dict(
+        images=images,
+        light=light,
+        lights_file=lf,
+        intensities=Path(intensities) if intensities else None,
+        intensity_values=ints,
+        mask_file=Path(mask) if mask else None,
+        name=name,
+    )
 
 
 def _read_view(spec: dict, encoding: str, progress: bool, label: str = ""):
@@ -398,8 +444,10 @@ def _read_view(spec: dict, encoding: str, progress: bool, label: str = ""):
             shape = rgb.shape[:2]
             data = np.empty((3, len(spec["images"]), shape[0] * shape[1]), dtype=np.float32)
         elif rgb.shape[:2] != shape:
-            raise FormatError(f"{p}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
-                              f"{spec['images'][0]}'s {shape[1]} x {shape[0]}")
+            raise FormatError(
+                f"{p}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
+                f"{spec['images'][0]}'s {shape[1]} x {shape[0]}"
+            )
         flat = rgb.reshape(-1, 3).T.astype(np.float64)
         if ints is not None:
             flat = flat / ints[i][:, None]
@@ -410,10 +458,17 @@ def _read_view(spec: dict, encoding: str, progress: bool, label: str = ""):
     return data, saturated, encodings, shape, mask
 
 
-def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike | None = None,
-                       intensities: str | os.PathLike | None = None, mask: str | os.PathLike | None = None,
-                       view=None, encoding: str = "auto", object: str | None = None,
-                       progress: bool = False) -> Btf:
+def import_photographs(
+    folder: str | os.PathLike,
+    *,
+    lights: str | os.PathLike | None = None,
+    intensities: str | os.PathLike | None = None,
+    mask: str | os.PathLike | None = None,
+    view=None,
+    encoding: str = "auto",
+    object: str | None = None,
+    progress: bool = False,
+) -> Btf:
     """A folder of multi-light photographs (one view or several) as an RGB :class:`~linbtf.btf.Btf`.
 
     Parameters
@@ -466,19 +521,30 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
         raise FormatError(f"{folder}: a psm folder names its own lights; --lights/--intensities do not apply")
     if layout == "multi-view":
         if lights is not None or view is not None:
-            raise FormatError(f"{folder}: a multi-view folder gives each view's lights and its view direction "
-                              "(view_directions.txt); --lights/--view do not apply")
+            raise FormatError(
+                f"{folder}: a multi-view folder gives each view's lights and its view direction "
+                "(view_directions.txt); --lights/--view do not apply"
+            )
         vf = folder / "view_directions.txt"
-        views, names = read_directions(vf, named=True, what="view directions",
-                                       exists=lambda n: (folder / n).is_dir())
+        views, names = read_directions(vf, named=True, what="view directions", exists=lambda n: (folder / n).is_dir())
         specs = []
         for name in names:
             sub = folder / name
             sub_layout = detect_layout(sub)
             if sub_layout == "multi-view":
                 raise FormatError(f"{sub}: views cannot nest (view_directions.txt inside a view)")
-            specs.append(_one_view(sub, sub_layout, lights=None, intensities=None, mask=mask, encoding=encoding,
-                                   obj=None, progress=progress))
+            specs.append(
+                _one_view(
+                    sub,
+                    sub_layout,
+                    lights=None,
+                    intensities=None,
+                    mask=mask,
+                    encoding=encoding,
+                    obj=None,
+                    progress=progress,
+                )
+            )
         top_mask = folder / "mask.png" if mask is None and (folder / "mask.png").is_file() else None
         if top_mask is not None:
             for s in specs:
@@ -490,12 +556,19 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
         else:
             v = np.asarray(view, dtype=np.float64).reshape(-1)
             if v.shape != (3,) or not np.isfinite(v).all() or np.linalg.norm(v) == 0 or v[2] <= 0:
-                raise FormatError(f"view direction {view!r} must be three finite numbers with z > 0 "
-                                  "(sample frame)")
+                raise FormatError(f"view direction {view!r} must be three finite numbers with z > 0 (sample frame)")
             v = v / np.linalg.norm(v)
         views = v[None]
-        spec = _one_view(folder, layout, lights=lights, intensities=intensities, mask=mask, encoding=encoding,
-                         obj=object, progress=progress)
+        spec = _one_view(
+            folder,
+            layout,
+            lights=lights,
+            intensities=intensities,
+            mask=mask,
+            encoding=encoding,
+            obj=object,
+            progress=progress,
+        )
         specs = [spec]
         names = None
         name = spec["name"]
@@ -507,19 +580,22 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
             shape, the_mask = shp, msk
         else:
             if shp != shape:
-                raise FormatError(f"{spec['images'][0]}: view {names[k]!r} is {shp[1]} x {shp[0]}, the first view "
-                                  f"{shape[1]} x {shape[0]} (views must be rectified to the same pixels)")
+                raise FormatError(
+                    f"{spec['images'][0]}: view {names[k]!r} is {shp[1]} x {shp[0]}, the first view "
+                    f"{shape[1]} x {shape[0]} (views must be rectified to the same pixels)"
+                )
             if (msk is None) != (the_mask is None) or (msk is not None and not np.array_equal(msk, the_mask)):
-                raise FormatError(f"{spec.get('mask_file') or specs[k]['images'][0]}: view {names[k]!r} has another "
-                                  "mask than the first view (one mask for all views: mask.png beside "
-                                  "view_directions.txt)")
+                raise FormatError(
+                    f"{spec.get('mask_file') or specs[k]['images'][0]}: view {names[k]!r} has another "
+                    "mask than the first view (one mask for all views: mask.png beside "
+                    "view_directions.txt)"
+                )
         blocks.append(data)
         lights_rows.append(spec["light"])
         views_rows.append(np.repeat(views[k][None], len(spec["light"]), axis=0))
         saturated += sat
         encodings |= enc
-    same_lights = all(len(L) == len(lights_rows[0]) and np.allclose(L, lights_rows[0], atol=1e-9)
-                      for L in lights_rows)
+    same_lights = all(len(L) == len(lights_rows[0]) and np.allclose(L, lights_rows[0], atol=1e-9) for L in lights_rows)
     light_all = np.concatenate(lights_rows)
     view_all = np.concatenate(views_rows)
     grid = (len(lights_rows[0]), len(specs)) if same_lights else None
@@ -533,19 +609,26 @@ def import_photographs(folder: str | os.PathLike, *, lights: str | os.PathLike |
     neg = data < 0
     if neg.any():
         c, r, j = np.argwhere(neg)[0]
-        raise FormatError(f"{folder}: negative radiance {data[c, r, j]:.6g} at channel {'RGB'[c]}, image "
-                          f"{r}, pixel {j}")
+        raise FormatError(
+            f"{folder}: negative radiance {data[c, r, j]:.6g} at channel {'RGB'[c]}, image {r}, pixel {j}"
+        )
     enc_text = ",".join(sorted(encodings))
-    meta = {"layout": layout, "source": str(folder), "images": [str(p) for s in specs for p in s["images"]],
-            "lights_file": [str(s["lights_file"]) for s in specs] if len(specs) > 1 else str(specs[0]["lights_file"]),
-            "encoding": enc_text, "encoding_assumed": encoding == "auto" and "float" not in enc_text,
-            "saturated_count": int(sum(saturated)), "saturated_per_image": saturated,
-            "intensities_divided": [str(s["intensities"]) for s in specs if s.get("intensities")] or None,
-            "image_shape": [int(shape[0]), int(shape[1])], "frame": "sample (z = normal)",
-            "cosine_in_data": True}  # photographs of a lit sample contain the light's foreshortening
+    meta = {
+        "layout": layout,
+        "source": str(folder),
+        "images": [str(p) for s in specs for p in s["images"]],
+        "lights_file": [str(s["lights_file"]) for s in specs] if len(specs) > 1 else str(specs[0]["lights_file"]),
+        "encoding": enc_text,
+        "encoding_assumed": encoding == "auto" and "float" not in enc_text,
+        "saturated_count": int(sum(saturated)),
+        "saturated_per_image": saturated,
+        "intensities_divided": [str(s["intensities"]) for s in specs if s.get("intensities")] or None,
+        "image_shape": [int(shape[0]), int(shape[1])],
+        "frame": "sample (z = normal)",
+        "cosine_in_data": True,
+    }  # photographs of a lit sample contain the light's foreshortening
     if pixels is not None:
-        meta.update(mask=the_mask, pixels=pixels.astype(np.int64), masked=True,
-                    mask_file=str(specs[0]["mask_file"]))
+        meta.update(mask=the_mask, pixels=pixels.astype(np.int64), masked=True, mask_file=str(specs[0]["mask_file"]))
         btf_shape = (1, int(pixels.size))
     else:
         btf_shape = shape

@@ -28,8 +28,16 @@ from ..errors import FormatError
 from ..sampling import Sampling
 from .images import read_image
 
-__all__ = ["load_psm", "psm_objects", "psm_listing", "PsmListing", "default_folder", "find_shared_data", "data_root",
-           "DATA_ENV"]
+__all__ = [
+    "load_psm",
+    "psm_objects",
+    "psm_listing",
+    "PsmListing",
+    "default_folder",
+    "find_shared_data",
+    "data_root",
+    "DATA_ENV",
+]
 
 
 #: The one environment variable that says where the real data sets lie: a folder holding ``psm/``,
@@ -183,8 +191,10 @@ def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file
         raise FormatError(f"{list_file}: the first line (count) is not an integer: {rows[0][1]!r}") from None
     paths = rows[1:]
     if len(paths) < 2:
-        raise FormatError(f"{list_file}: count says {count} images, so {count + 1} paths "
-                          f"(images, then the mask) were expected; found {len(paths)}")
+        raise FormatError(
+            f"{list_file}: count says {count} images, so {count + 1} paths "
+            f"(images, then the mask) were expected; found {len(paths)}"
+        )
     images, mask = paths[:-1], paths[-1][1]
     missing = [i for i, (_, rel) in enumerate(images) if not (root / rel).is_file()]
     if count != len(images):
@@ -193,17 +203,28 @@ def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file
         if len(images) == len(light):
             light = light[keep]  # light i lit image i: a skipped image takes its light with it
         elif len(keep) != len(light):
-            raise FormatError(f"{list_file}: count says {count} images but {len(images)} image lines follow, "
-                              f"{len(keep)} of them naming files that exist, and {lights_file} lists "
-                              f"{len(light)} lights")
+            raise FormatError(
+                f"{list_file}: count says {count} images but {len(images)} image lines follow, "
+                f"{len(keep)} of them naming files that exist, and {lights_file} lists "
+                f"{len(light)} lights"
+            )
         if not keep:
-            raise FormatError(f"{list_file}: count says {count} images but {len(images)} image lines follow, and "
-                              "none names a file that exists")
-        warnings.warn(f"{list_file}: count says {count} images but {len(images)} image lines follow (then the "
-                      f"mask): read the {len(keep)} whose files exist"
-                      + (f"; skipped line {images[missing[0]][0]} {images[missing[0]][1]!r}"
-                         + (f" and {len(missing) - 1} more" if len(missing) > 1 else "") if missing else ""),
-                      InputRepairWarning, stacklevel=4)
+            raise FormatError(
+                f"{list_file}: count says {count} images but {len(images)} image lines follow, and "
+                "none names a file that exists"
+            )
+        warnings.warn(
+            f"{list_file}: count says {count} images but {len(images)} image lines follow (then the "
+            f"mask): read the {len(keep)} whose files exist"
+            + (
+                f"; skipped line {images[missing[0]][0]} {images[missing[0]][1]!r}"
+                + (f" and {len(missing) - 1} more" if len(missing) > 1 else "")
+                if missing
+                else ""
+            ),
+            InputRepairWarning,
+            stacklevel=4,
+        )
         images = [images[i] for i in keep]
     elif len(images) != len(light):
         raise FormatError(f"{list_file}: {count} images but {lights_file} lists {len(light)} lights")
@@ -213,8 +234,9 @@ def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file
     return [rel for _, rel in images], mask, light
 
 
-def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linearize: bool = True,
-             mask_threshold: int = 0) -> Btf:
+def load_psm(
+    folder: str | os.PathLike, name: str, *, masked: bool = True, linearize: bool = True, mask_threshold: int = 0
+) -> Btf:
     """One object of the psm photographs as a 12-pair RGB :class:`~linbtf.btf.Btf`.
 
     Parameters
@@ -294,17 +316,27 @@ def load_psm(folder: str | os.PathLike, name: str, *, masked: bool = True, linea
     for i, rel in enumerate(image_paths):
         rgb, sat, enc = read_image(root / rel, encoding=encoding)
         if rgb.shape[:2] != shape:
-            raise FormatError(f"{root / rel}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
-                              f"the mask's {shape[1]} x {shape[0]}")
+            raise FormatError(
+                f"{root / rel}: image size {rgb.shape[1]} x {rgb.shape[0]} differs from "
+                f"the mask's {shape[1]} x {shape[0]}"
+            )
         data[:, i, :] = rgb.reshape(-1, 3)[pixels].T
         saturated[i] = sat.reshape(-1)[pixels]
     view = np.tile([0.0, 0.0, 1.0], (count, 1))
     sampling = Sampling(light, view, grid=(count, 1), name="psm")
     meta = {
-        "source": str(root / "psmImages" / name), "lights_file": str(lights_file), "images": image_paths,
-        "mask_file": mask_path, "image_shape": list(shape), "masked": masked,
-        "encoding": enc, "encoding_assumed": True, "mask": mask, "pixels": pixels.astype(np.int64),
-        "saturated": saturated, "saturated_count": int(saturated.sum()),
+        "source": str(root / "psmImages" / name),
+        "lights_file": str(lights_file),
+        "images": image_paths,
+        "mask_file": mask_path,
+        "image_shape": list(shape),
+        "masked": masked,
+        "encoding": enc,
+        "encoding_assumed": True,
+        "mask": mask,
+        "pixels": pixels.astype(np.int64),
+        "saturated": saturated,
+        "saturated_count": int(saturated.sum()),
         "provenance": "UW CSE 576 photometric-stereo data, courtesy of Steven Seitz (see psm/README.md)",
         "cosine_in_data": True,  # photographs of a lit sample contain the light's foreshortening
     }

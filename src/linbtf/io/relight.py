@@ -33,8 +33,15 @@ import numpy as np
 
 from ..errors import FormatError
 
-__all__ = ["openlime_weights", "RelightFolder", "is_relight", "read_relight", "read_relight_btf",
-           "OPENLIME_ALPHA", "OPENLIME_BETA"]
+__all__ = [
+    "openlime_weights",
+    "RelightFolder",
+    "is_relight",
+    "read_relight",
+    "read_relight_btf",
+    "OPENLIME_ALPHA",
+    "OPENLIME_BETA",
+]
 
 #: OpenLIME's RBF width factor (``new AdaptiveRBF(samples, 8, ...)``).
 OPENLIME_ALPHA = 8.0
@@ -108,8 +115,15 @@ class RelightFolder:
 
     def header(self) -> dict:
         i = self.info
-        return {"type": i["type"], "colorspace": i["colorspace"], "width": i["width"], "height": i["height"],
-                "nplanes": i["nplanes"], "lights": len(self.lights), "quality": i.get("quality")}
+        return {
+            "type": i["type"],
+            "colorspace": i["colorspace"],
+            "width": i["width"],
+            "height": i["height"],
+            "nplanes": i["nplanes"],
+            "lights": len(self.lights),
+            "quality": i.get("quality"),
+        }
 
 
 def _info_path(path) -> Path:
@@ -175,8 +189,10 @@ def read_relight(path: str | os.PathLike, *, header_only: bool = False):
         raise FormatError(f"{p}: not a JSON object")
     kind, space = info.get("type"), info.get("colorspace")
     if (kind, space) != ("rbf", "mrgb"):
-        raise FormatError(f"{p}: type {kind!r} with colorspace {space!r}; linbtf reads type 'rbf' with "
-                          "colorspace 'mrgb' (what it writes)")
+        raise FormatError(
+            f"{p}: type {kind!r} with colorspace {space!r}; linbtf reads type 'rbf' with "
+            "colorspace 'mrgb' (what it writes)"
+        )
     w, h = _field(info, "width", p, int, "image width"), _field(info, "height", p, int, "image height")
     P = _field(info, "nplanes", p, int, "number of coefficient planes")
     if not (1 <= w <= 1 << 16 and 1 <= h <= 1 << 16) or not 1 <= P <= 1024:
@@ -218,8 +234,15 @@ def read_relight(path: str | os.PathLike, *, header_only: bool = False):
         except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
             raise FormatError(f"{f}: not a readable image ({exc})") from None
     if header_only:
-        return {"type": kind, "colorspace": space, "width": w, "height": h, "nplanes": P, "lights": nd,
-                "quality": info.get("quality")}
+        return {
+            "type": kind,
+            "colorspace": space,
+            "width": w,
+            "height": h,
+            "nplanes": P,
+            "lights": nd,
+            "quality": info.get("quality"),
+        }
     q = np.concatenate(planes, axis=2)[..., :P]
     coef = (q / 255.0 - bias) * scale
     return RelightFolder(info, lights, b, coef, str(p.parent))
@@ -253,14 +276,23 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
     h, w = f.coefficients.shape[:2]
     nbytes = 3 * len(L) * w * h * 4
     if max_bytes is not None and nbytes > max_bytes:
-        raise FormatError(f"{path}: {w} x {h} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB as a BTF, "
-                          f"over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.relight.read_relight")
+        raise FormatError(
+            f"{path}: {w} x {h} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB as a BTF, "
+            f"over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.relight.read_relight"
+        )
     data, neg = sample_linear(f.evaluate, L, h * w, path)
     ours = f.info.get("linbtf") if isinstance(f.info.get("linbtf"), dict) else {}
     view = np.asarray(ours.get("view", [0.0, 0.0, 1.0]), dtype=np.float64)
     if view.shape != (3,) or not np.isfinite(view).all():
         view = np.array([0.0, 0.0, 1.0])
     sampling = Sampling(L, np.tile(view, (len(L), 1)), grid=(len(L), 1), name=f"relight-{len(L)}")
-    meta = {"layout": "photometric-stereo", "source": str(f.path), "relight": f.header(), "negative_count": neg,
-            "encoding": "srgb", "image_shape": [h, w], "frame": "sample (z = normal)"}
+    meta = {
+        "layout": "photometric-stereo",
+        "source": str(f.path),
+        "relight": f.header(),
+        "negative_count": neg,
+        "encoding": "srgb",
+        "image_shape": [h, w],
+        "frame": "sample (z = normal)",
+    }
     return Btf(data, sampling, (h, w), color_model="rgb", name=Path(f.path).name, meta=meta)

@@ -75,9 +75,25 @@ import numpy as np
 from .._atomic import atomic_write
 from ..errors import FormatError, ShapeError
 
-__all__ = ["RtiFile", "PTM_FORMATS", "HSH_TERMS", "is_ptm", "is_hsh", "read_rti", "read_rti_btf",
-           "rti_header", "sample_linear", "encode_ptm", "encode_hsh", "write_ptm", "write_hsh", "hsh_rti_basis", "ptm_rti_basis",
-           "dome_lights", "MAX_SIDE"]
+__all__ = [
+    "RtiFile",
+    "PTM_FORMATS",
+    "HSH_TERMS",
+    "is_ptm",
+    "is_hsh",
+    "read_rti",
+    "read_rti_btf",
+    "rti_header",
+    "sample_linear",
+    "encode_ptm",
+    "encode_hsh",
+    "write_ptm",
+    "write_hsh",
+    "hsh_rti_basis",
+    "ptm_rti_basis",
+    "dome_lights",
+    "MAX_SIDE",
+]
 
 #: The PTM 1.2 layouts linbtf reads and writes (uncompressed).
 PTM_FORMATS = ("PTM_FORMAT_RGB", "PTM_FORMAT_LRGB")
@@ -110,13 +126,21 @@ def hsh_rti_basis(light, terms: int) -> np.ndarray:
     c = np.clip(L[:, 2], 0.0, 1.0)
     phi = np.arctan2(L[:, 1], L[:, 0])
     s = np.sqrt(np.maximum(c - c * c, 0.0))
-    cols = [np.full_like(c, 1 / np.sqrt(2 * np.pi)), np.sqrt(6 / np.pi) * np.cos(phi) * s,
-            np.sqrt(3 / (2 * np.pi)) * (2 * c - 1), np.sqrt(6 / np.pi) * np.sin(phi) * s]
+    cols = [
+        np.full_like(c, 1 / np.sqrt(2 * np.pi)),
+        np.sqrt(6 / np.pi) * np.cos(phi) * s,
+        np.sqrt(3 / (2 * np.pi)) * (2 * c - 1),
+        np.sqrt(6 / np.pi) * np.sin(phi) * s,
+    ]
     if terms == 9:
         k = np.sqrt(30 / np.pi)
-        cols += [k * np.cos(2 * phi) * (c * c - c), k * np.cos(phi) * (2 * c - 1) * s,
-                 np.sqrt(5 / (2 * np.pi)) * (6 * c * c - 6 * c + 1), k * np.sin(phi) * (2 * c - 1) * s,
-                 k * np.sin(2 * phi) * (c * c - c)]
+        cols += [
+            k * np.cos(2 * phi) * (c * c - c),
+            k * np.cos(phi) * (2 * c - 1) * s,
+            np.sqrt(5 / (2 * np.pi)) * (6 * c * c - 6 * c + 1),
+            k * np.sin(phi) * (2 * c - 1) * s,
+            k * np.sin(2 * phi) * (c * c - c),
+        ]
     return np.stack(cols, axis=1)
 
 
@@ -129,8 +153,9 @@ def dome_lights() -> np.ndarray:
     for ring, count in enumerate((1, 6, 12, 18, 24, 30)):
         theta = np.radians(15.0 * ring)
         phi = 2 * np.pi * np.arange(count) / count
-        out.append(np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi),
-                             np.full(count, np.cos(theta))], axis=1))
+        out.append(
+            np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.full(count, np.cos(theta))], axis=1)
+        )
     return np.concatenate(out)
 
 
@@ -202,9 +227,14 @@ class RtiFile:
 
     def header(self) -> dict:
         """The header facts as ``linbtf info`` shows them."""
-        return {"format": self.format, "width": self.width, "height": self.height, "terms": self.terms,
-                "scale": [float(s) for s in self.scale], "bias": [float(b) if self.format == "HSH" else int(b)
-                                                                   for b in self.bias]}
+        return {
+            "format": self.format,
+            "width": self.width,
+            "height": self.height,
+            "terms": self.terms,
+            "scale": [float(s) for s in self.scale],
+            "bias": [float(b) if self.format == "HSH" else int(b) for b in self.bias],
+        }
 
 
 def is_ptm(path) -> bool:
@@ -250,8 +280,10 @@ def _read_ptm(raw: bytes, path, *, header_only: bool = False):
         raise FormatError(f"{path}: version {version.strip()!r}; linbtf reads PTM_1.2")
     fmt = fmt.strip()
     if fmt not in PTM_FORMATS:
-        raise FormatError(f"{path}: format {fmt!r} is not supported (linbtf reads {', '.join(PTM_FORMATS)}; "
-                          "the JPEG, LUT and LUM variants are not)")
+        raise FormatError(
+            f"{path}: format {fmt!r} is not supported (linbtf reads {', '.join(PTM_FORMATS)}; "
+            "the JPEG, LUT and LUM variants are not)"
+        )
     tokens: list[str] = []
     while len(tokens) < 14:  # width, height, 6 scales, 6 biases: any line breaks between them
         (line,), pos = _lines(raw, pos, 1, path, "size, scale and bias", comments=False)
@@ -276,15 +308,21 @@ def _read_ptm(raw: bytes, path, *, header_only: bool = False):
     if data.size != need:
         raise FormatError(f"{path}: {data.size} data bytes after the header, {fmt} of {w} x {h} holds {need}")
     if header_only:
-        return {"format": fmt, "width": w, "height": h, "terms": 6, "scale": scale.tolist(),
-                "bias": [int(b) for b in bias]}
+        return {
+            "format": fmt,
+            "width": w,
+            "height": h,
+            "terms": 6,
+            "scale": scale.tolist(),
+            "bias": [int(b) for b in bias],
+        }
     a = data[: m * 6 * (3 if fmt == "PTM_FORMAT_RGB" else 1)].astype(np.float32)
     if fmt == "PTM_FORMAT_RGB":
         q = a.reshape(3, h, w, 6).transpose(1, 2, 0, 3)  # block per channel
         color = None
     else:
         q = a.reshape(1, h, w, 6).transpose(1, 2, 0, 3)
-        color = data[m * 6:].reshape(h, w, 3).astype(np.float32)[::-1].copy()
+        color = data[m * 6 :].reshape(h, w, 3).astype(np.float32)[::-1].copy()
     with np.errstate(over="ignore", invalid="ignore"):  # a scale beyond float32: refused at evaluation
         coef = ((q - bias.astype(np.float32)) * scale.astype(np.float32))[::-1].copy()  # bottom row first
     return RtiFile(fmt, w, h, coef, color, scale.tolist(), bias.tolist(), str(path))
@@ -306,7 +344,7 @@ def _read_hsh(raw: bytes, path, *, header_only: bool = False):
         raise FormatError(f"{path}: {terms} HSH terms; linbtf reads {' or '.join(map(str, HSH_TERMS))}")
     if elem != 1:
         raise FormatError(f"{path}: element size {elem}; linbtf reads 1-byte coefficients")
-    head = raw[pos: pos + 8 * terms]
+    head = raw[pos : pos + 8 * terms]
     if len(head) < 8 * terms:
         raise FormatError(f"{path}: the file ends inside its scale and bias")
     vals = np.array(struct.unpack(f"<{2 * terms}f", head), dtype=np.float64)
@@ -318,11 +356,18 @@ def _read_hsh(raw: bytes, path, *, header_only: bool = False):
     if data.size != need:
         raise FormatError(f"{path}: {data.size} data bytes after the header, {w} x {h} x 3 x {terms} expected")
     if header_only:
-        return {"format": "HSH", "width": w, "height": h, "terms": terms, "scale": scale.tolist(),
-                "bias": bias.tolist()}
+        return {
+            "format": "HSH",
+            "width": w,
+            "height": h,
+            "terms": terms,
+            "scale": scale.tolist(),
+            "bias": bias.tolist(),
+        }
     with np.errstate(over="ignore", invalid="ignore"):  # a scale beyond float32: refused at evaluation
-        coef = (data.reshape(h, w, 3, terms).astype(np.float32) * (scale / 255.0).astype(np.float32)
-                + bias.astype(np.float32))
+        coef = data.reshape(h, w, 3, terms).astype(np.float32) * (scale / 255.0).astype(np.float32) + bias.astype(
+            np.float32
+        )
     return RtiFile("HSH", w, h, coef, None, scale.tolist(), bias.tolist(), str(path))
 
 
@@ -407,18 +452,27 @@ def read_rti_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | None 
     L = dome_lights() if lights is None else np.asarray(lights, dtype=np.float64).reshape(-1, 3)
     nbytes = 3 * len(L) * f.width * f.height * 4
     if max_bytes is not None and nbytes > max_bytes:
-        raise FormatError(f"{path}: {f.width} x {f.height} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB "
-                          f"as a BTF, over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.rti.read_rti "
-                          "and RtiFile.evaluate per light")
+        raise FormatError(
+            f"{path}: {f.width} x {f.height} pixels at {len(L)} lights is {nbytes / 2**30:.1f} GiB "
+            f"as a BTF, over the {max_bytes / 2**30:.1f} GiB limit; use linbtf.io.rti.read_rti "
+            "and RtiFile.evaluate per light"
+        )
     data, neg = sample_linear(f.evaluate, L, f.height * f.width, path)
-    sampling = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1),
-                        name=dome_name(f.format, len(L)))
-    meta = {"layout": "photometric-stereo", "source": str(path), "rti": f.header(), "negative_count": neg,
-            "encoding": "srgb", "image_shape": [f.height, f.width], "frame": "sample (z = normal)"}
+    sampling = Sampling(L, np.tile([0.0, 0.0, 1.0], (len(L), 1)), grid=(len(L), 1), name=dome_name(f.format, len(L)))
+    meta = {
+        "layout": "photometric-stereo",
+        "source": str(path),
+        "rti": f.header(),
+        "negative_count": neg,
+        "encoding": "srgb",
+        "image_shape": [f.height, f.width],
+        "frame": "sample (z = normal)",
+    }
     return Btf(data, sampling, (f.height, f.width), color_model="rgb", name=Path(path).stem, meta=meta)
 
 
 # -- writing ---------------------------------------------------------------------------------------
+
 
 def _ptm_quantise(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bytes, scales and integer biases of coefficients ``a`` (..., 6): ``a = (byte - bias) * scale``."""
@@ -450,8 +504,13 @@ def encode_ptm(coefficients, *, color=None) -> bytes:
     h, w = a.shape[:2]
     q, scale, bias = _ptm_quantise(a)
     fmt = "PTM_FORMAT_RGB" if color is None else "PTM_FORMAT_LRGB"
-    head = (f"PTM_1.2\n{fmt}\n{w}\n{h}\n" + " ".join(f"{s:.9g}" for s in scale) + "\n"
-            + " ".join(str(int(b)) for b in bias) + "\n").encode("ascii")
+    head = (
+        f"PTM_1.2\n{fmt}\n{w}\n{h}\n"
+        + " ".join(f"{s:.9g}" for s in scale)
+        + "\n"
+        + " ".join(str(int(b)) for b in bias)
+        + "\n"
+    ).encode("ascii")
     body = q[::-1].transpose(2, 0, 1, 3).tobytes()  # bottom row first; a block per channel
     if color is not None:
         c = np.asarray(color, dtype=np.float64)

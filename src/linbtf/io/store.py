@@ -47,13 +47,22 @@ import numpy as np
 from .._atomic import atomic_directory
 from ..basis import Basis
 from ..btf import Btf, BtfLike
-from ..errors import FormatError, NonFiniteError, ShapeError
+from ..errors import FormatError, MissingDependencyError, NonFiniteError, ShapeError
 from ..model import LinearModel
 from ..sampling import Sampling
 from .npz import FORMAT, VERSION, btf_header, decode, encode
 
-__all__ = ["write_store", "read_store", "open_store", "is_store", "create_btf_store", "copy_btf_store", "BtfStore",
-           "BtfStoreWriter", "data_chunks"]
+__all__ = [
+    "write_store",
+    "read_store",
+    "open_store",
+    "is_store",
+    "create_btf_store",
+    "copy_btf_store",
+    "BtfStore",
+    "BtfStoreWriter",
+    "data_chunks",
+]
 
 _ATTR = "linbtf"
 #: Layout of ``data`` that this module writes (header field ``store_layout``; absent means 1).
@@ -219,9 +228,11 @@ class BtfStore(BtfLike):
         self.layout = int(header.get("store_layout", 1))
         C, n, m = self.data.shape
         if (C, n, m) != (len(self.channels), self.sampling.n, self.shape[0] * self.shape[1]):
-            raise FormatError(f"{self.path}: array 'data' is {self.data.shape}, the header says "
-                              f"{len(self.channels)} channels x {self.sampling.n} angle pairs x "
-                              f"{self.shape[0]} x {self.shape[1]} texels")
+            raise FormatError(
+                f"{self.path}: array 'data' is {self.data.shape}, the header says "
+                f"{len(self.channels)} channels x {self.sampling.n} angle pairs x "
+                f"{self.shape[0]} x {self.shape[1]} texels"
+            )
 
     @property
     def label(self) -> str:
@@ -255,12 +266,12 @@ class BtfStore(BtfLike):
         width = self.block_columns
         first, last = start // width, max(start, stop - 1) // width
         if first == last and stop > start:
-            return self._shard(c, first)[:, start - first * width:stop - first * width]
+            return self._shard(c, first)[:, start - first * width : stop - first * width]
         out = np.empty((self.n, stop - start), dtype=np.float32)
         for si in range(first, last + 1):
             a, b = max(start, si * width), min(stop, (si + 1) * width)
             if a < b:
-                out[:, a - start:b - start] = self._shard(c, si)[:, a - si * width:b - si * width]
+                out[:, a - start : b - start] = self._shard(c, si)[:, a - si * width : b - si * width]
         return out
 
     def _shard_file(self, c: int, si: int) -> Path:
@@ -268,8 +279,9 @@ class BtfStore(BtfLike):
 
     def _damaged(self, c: int, si: int, why) -> FormatError:
         a, b = si * self.block_columns, min(self.m, (si + 1) * self.block_columns)
-        return FormatError(f"{self._shard_file(c, si)}: damaged shard of channel {self.channels[c]!r} "
-                           f"(columns {a}..{b - 1}): {why}")
+        return FormatError(
+            f"{self._shard_file(c, si)}: damaged shard of channel {self.channels[c]!r} (columns {a}..{b - 1}): {why}"
+        )
 
     def _shard(self, c: int, si: int) -> np.ndarray:
         """Shard ``si`` of channel ``c``: (n, valid columns), a mapped view where the layout allows."""
@@ -300,7 +312,7 @@ class BtfStore(BtfLike):
         if hasattr(self, "_can_map"):
             return self._can_map
         self._can_map = False
-        if not hasattr(mmap, "PROT_READ"):     # no POSIX mmap (Windows): zarr's reader
+        if not hasattr(mmap, "PROT_READ"):  # no POSIX mmap (Windows): zarr's reader
             return False
         try:
             meta = json.loads((self.path / "data" / "zarr.json").read_text("utf-8"))
@@ -308,14 +320,19 @@ class BtfStore(BtfLike):
             cfg = shard_codec["configuration"]
             inner, shard = cfg["chunk_shape"], meta["chunk_grid"]["configuration"]["chunk_shape"]
             self._can_map = (
-                self.layout >= 2 and shard_codec["name"] == "sharding_indexed"
+                self.layout >= 2
+                and shard_codec["name"] == "sharding_indexed"
                 and cfg["codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}}]
-                and cfg["index_codecs"] == [{"name": "bytes", "configuration": {"endian": "little"}},
-                                            {"name": "crc32c"}]
-                and cfg.get("index_location", "end") == "end" and meta["data_type"] == "float32"
+                and cfg["index_codecs"]
+                == [{"name": "bytes", "configuration": {"endian": "little"}}, {"name": "crc32c"}]
+                and cfg.get("index_location", "end") == "end"
+                and meta["data_type"] == "float32"
                 and meta["chunk_key_encoding"] == {"name": "default", "configuration": {"separator": "/"}}
-                and inner[0] == shard[0] == 1 and inner[2] == shard[2] == self.block_columns
-                and shard[1] % inner[1] == 0 and shard[1] >= self.n)
+                and inner[0] == shard[0] == 1
+                and inner[2] == shard[2] == self.block_columns
+                and shard[1] % inner[1] == 0
+                and shard[1] >= self.n
+            )
             self._inner_rows, self._shard_rows = int(inner[1]), int(shard[1])
         except (OSError, KeyError, TypeError, ValueError):
             pass
@@ -340,7 +357,7 @@ class BtfStore(BtfLike):
         f = self._shard_file(c, si)
         try:
             fd = os.open(f, os.O_RDONLY)
-        except FileNotFoundError:               # never written: the fill value, as zarr reads it
+        except FileNotFoundError:  # never written: the fill value, as zarr reads it
             return np.full((self.n, min(self.m, (si + 1) * width) - si * width), np.nan, np.float32)
         try:
             size = os.fstat(fd).st_size
@@ -353,19 +370,21 @@ class BtfStore(BtfLike):
                 raise self._damaged(c, si, "the checksum of its chunk index does not match")
             index = np.frombuffer(index_bytes, dtype="<u8", count=2 * chunks).reshape(chunks, 2)
             if size != chunks * chunk_bytes + tail or not (
-                    np.array_equal(index[:, 0], np.arange(chunks, dtype=np.uint64) * chunk_bytes)
-                    and (index[:, 1] == chunk_bytes).all()):
+                np.array_equal(index[:, 0], np.arange(chunks, dtype=np.uint64) * chunk_bytes)
+                and (index[:, 1] == chunk_bytes).all()
+            ):
                 a, b = si * width, min(self.m, (si + 1) * width)
                 try:
                     return self.data[c, :, a:b]
                 except Exception as exc:
                     raise self._damaged(c, si, exc) from None
-            mm = mmap.mmap(fd, chunks * chunk_bytes, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
-                           prot=mmap.PROT_READ)
+            mm = mmap.mmap(
+                fd, chunks * chunk_bytes, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0), prot=mmap.PROT_READ
+            )
         finally:
             os.close(fd)
         block = np.frombuffer(mm, dtype="<f4", count=self.n * width).reshape(self.n, width)
-        return block[:, :min(self.m, (si + 1) * width) - si * width]
+        return block[:, : min(self.m, (si + 1) * width) - si * width]
 
     def blocks(self, channel: str | int, *, width: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` of consecutive column blocks, ``width`` (default a shard) each."""
@@ -375,19 +394,31 @@ class BtfStore(BtfLike):
 
     def dask(self, channel: str | int | None = None):
         """The values as a dask array, (n, m) for one channel or (C, n, m), one chunk per shard."""
-        import dask.array as da
+        try:
+            import dask.array as da
+        except ImportError:
+            raise MissingDependencyError(f"{self.path}: a dask array needs dask: pip install 'linbtf[dask]'") from None
 
         arr = da.from_zarr(self.data, chunks=(1, self.n, self.block_columns))
         return arr if channel is None else arr[self.channel_index(channel)]
 
     def to_btf(self) -> Btf:
         """The whole BTF in memory."""
-        return Btf(np.asarray(self.data[...]), sampling=self.sampling, shape=self.shape,
-                   channels=self.channels, color_model=self.color_model, name=self.name, meta=self.meta)
+        return Btf(
+            np.asarray(self.data[...]),
+            sampling=self.sampling,
+            shape=self.shape,
+            channels=self.channels,
+            color_model=self.color_model,
+            name=self.name,
+            meta=self.meta,
+        )
 
     def __repr__(self) -> str:
-        return (f"BtfStore({str(self.path)!r}, {self.name!r}, {len(self.channels)} x {self.n} x {self.m}, "
-                f"{self.nbytes / 2**30:.2f} GiB)")
+        return (
+            f"BtfStore({str(self.path)!r}, {self.name!r}, {len(self.channels)} x {self.n} x {self.m}, "
+            f"{self.nbytes / 2**30:.2f} GiB)"
+        )
 
 
 def open_store(path: str | os.PathLike) -> BtfStore | LinearModel | Basis:
@@ -404,7 +435,7 @@ def _decode_group(group, path: Path, header):
         return decode(_Fields(group, path), path, header)
     except KeyError as exc:
         raise FormatError(f"{path}: header lacks the field {exc.args[0]!r}") from None
-    except NonFiniteError as exc:       # values that are NaN/Inf: the store's content, not its format
+    except NonFiniteError as exc:  # values that are NaN/Inf: the store's content, not its format
         raise NonFiniteError(f"{path}: {exc}") from None
     except ValueError as exc:
         if isinstance(exc, FormatError):
@@ -451,8 +482,15 @@ def write_store(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path
             value = np.ascontiguousarray(value)
             if key == "data":
                 (cr, cc), (sr, sc) = data_chunks(value.shape[1], value.shape[2], itemsize=value.dtype.itemsize)
-                arr = group.create_array(key, shape=value.shape, dtype=value.dtype, chunks=(1, cr, cc),
-                                         shards=(1, sr, sc), compressors=None, fill_value=np.nan)
+                arr = group.create_array(
+                    key,
+                    shape=value.shape,
+                    dtype=value.dtype,
+                    chunks=(1, cr, cc),
+                    shards=(1, sr, sc),
+                    compressors=None,
+                    fill_value=np.nan,
+                )
             else:
                 arr = group.create_array(key, shape=value.shape, dtype=value.dtype, compressors=None)
             arr[...] = value
@@ -474,8 +512,15 @@ class BtfStoreWriter:
     def __init__(self, group, header: dict, n: int, m: int, C: int):
         self._group, self._header = group, header
         (cr, cc), (sr, sc) = data_chunks(n, m)
-        self.data = group.create_array("data", shape=(C, n, m), dtype=np.float32, chunks=(1, cr, cc),
-                                       shards=(1, sr, sc), compressors=None, fill_value=np.nan)
+        self.data = group.create_array(
+            "data",
+            shape=(C, n, m),
+            dtype=np.float32,
+            chunks=(1, cr, cc),
+            shards=(1, sr, sc),
+            compressors=None,
+            fill_value=np.nan,
+        )
         self.block_columns = sc
         self.shape = (C, n, m)
 
@@ -486,15 +531,22 @@ class BtfStoreWriter:
         if block.ndim == 2:
             block = block[None]
         if block.shape[:2] != (C, n) or not 0 <= start <= m - block.shape[2]:
-            raise ShapeError(f"block of shape {block.shape} at column {start} does not fit a "
-                             f"{C} x {n} x {m} BTF")
+            raise ShapeError(f"block of shape {block.shape} at column {start} does not fit a {C} x {n} x {m} BTF")
         if not np.isfinite(block).all():
             raise NonFiniteError(f"block at column {start} holds NaN or infinite values")
-        self.data[:, :, start:start + block.shape[2]] = block
+        self.data[:, :, start : start + block.shape[2]] = block
 
 
-def create_btf_store(path: str | os.PathLike, sampling: Sampling, shape: tuple[int, int], *,
-                     channels=("Y",), color_model: str = "rgb", name: str = "btf", meta: dict | None = None):
+def create_btf_store(
+    path: str | os.PathLike,
+    sampling: Sampling,
+    shape: tuple[int, int],
+    *,
+    channels=("Y",),
+    color_model: str = "rgb",
+    name: str = "btf",
+    meta: dict | None = None,
+):
     """Write a BTF store larger than memory: a context manager yielding a :class:`BtfStoreWriter`.
 
     The store appears at ``path`` only when the block exits without an
@@ -531,8 +583,7 @@ def _create(path, sampling, shape, channels, color_model, name, meta):
         _finish(group, header)
 
 
-def copy_btf_store(source: BtfStore | str | os.PathLike, target: str | os.PathLike, *,
-                   progress: bool = False) -> Path:
+def copy_btf_store(source: BtfStore | str | os.PathLike, target: str | os.PathLike, *, progress: bool = False) -> Path:
     """Rewrite a BTF store in the current layout (:data:`STORE_LAYOUT`), a shard at a time (any size).
 
     What ``linbtf convert OLD.zarr NEW.zarr`` does for a BTF store, e.g. to
@@ -547,8 +598,9 @@ def copy_btf_store(source: BtfStore | str | os.PathLike, target: str | os.PathLi
     from tqdm.auto import tqdm
 
     st = source if isinstance(source, BtfStore) else BtfStore(source)
-    with create_btf_store(target, st.sampling, st.shape, channels=st.channels, color_model=st.color_model,
-                          name=st.name, meta=st.meta) as w:
+    with create_btf_store(
+        target, st.sampling, st.shape, channels=st.channels, color_model=st.color_model, name=st.name, meta=st.meta
+    ) as w:
         width = w.block_columns
         for a in tqdm(range(0, st.m, width), desc="convert", unit="shard", disable=not progress):
             b = min(st.m, a + width)

@@ -61,12 +61,33 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
-from .kernels import (MAX_POWER_ITERS, UPDATE_COLUMNS, check_power_iters, converged, cross_gram64, fast_norm2,
-                      gram_orthonormalizer, one_pass_width, orthonormalize, rank_k_error, sketch_rows, sketch_width,
-                      small_svd, top_eigh)
+from .kernels import (
+    MAX_POWER_ITERS,
+    UPDATE_COLUMNS,
+    check_power_iters,
+    converged,
+    cross_gram64,
+    fast_norm2,
+    gram_orthonormalizer,
+    one_pass_width,
+    orthonormalize,
+    rank_k_error,
+    sketch_rows,
+    sketch_width,
+    small_svd,
+    top_eigh,
+)
 
-__all__ = ["range_finder", "randomized_svd", "krylov_svd", "gram_svd", "empca", "adaptive_randomized_svd",
-           "one_pass_svd", "Range"]
+__all__ = [
+    "range_finder",
+    "randomized_svd",
+    "krylov_svd",
+    "gram_svd",
+    "empca",
+    "adaptive_randomized_svd",
+    "one_pass_svd",
+    "Range",
+]
 
 
 @dataclass
@@ -204,7 +225,7 @@ def _stop(info, err: float, t: int, last: int, auto: bool) -> bool:
     pass earlier where the Ys have converged first.
     """
     _record(info, err)
-    same_kind = info.history[len(info.history) - 1::-2][::-1]
+    same_kind = info.history[len(info.history) - 1 :: -2][::-1]
     return t >= last or (auto and converged(same_kind))
 
 
@@ -260,8 +281,9 @@ def randomized_svd(op, k: int, *, oversample: int | None = None, power_iters="au
     return (*_factors(op, found, k), found.norm2)
 
 
-def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None = None, power_iters="auto",
-               seed: int = 0):
+def krylov_svd(
+    op, k: int, *, oversample: int | None = None, block: int | None = None, power_iters="auto", seed: int = 0
+):
     """Rank-k SVD from a block Krylov space (block Lanczos with full re-orthogonalisation).
 
     Musco and Musco's block Krylov iteration (2015) in the form of block
@@ -340,8 +362,10 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
     while True:
         Z, Gz = op.rmatmul(Q)
         if not isinstance(Z, np.ndarray):
-            raise ArgumentError("method 'krylov' runs in memory on the CPU (the kept long arrays are NumPy arrays); "
-                                "use method='randomized' here")
+            raise ArgumentError(
+                "method 'krylov' runs in memory on the CPU (the kept long arrays are NumPy arrays); "
+                "use method='randomized' here"
+            )
         if blocks:
             X = sum(cross_gram64(zp, Z[r0:r1]) for zp, (r0, r1) in zip(Zp, panels))
             G = np.block([[G, X], [X.T, Gz]])
@@ -381,7 +405,7 @@ def krylov_svd(op, k: int, *, oversample: int | None = None, block: int | None =
         if np.abs(C).max() > tol:
             Q -= Kt.T @ C
             Q, _ = orth(Q)
-        KT[w:w + Q.shape[1]] = Q.T
+        KT[w : w + Q.shape[1]] = Q.T
     info.power_iters = len(blocks) - 1
     # The Rayleigh-Ritz step: the top k eigenvectors W of G = (A^T K)^T (A^T K) give U_k = K W, and
     # Z_k = A^T U_k = sum_i Z_i W_i; the shared factor step makes V orthonormal to rounding.
@@ -436,7 +460,7 @@ def gram_svd(op, k: int, *, factors: str = "USV"):
     U = U.astype(op.dtype)
     if factors == "US":
         return U, np.sqrt(w), None, norm2
-    Z, Gz = op.rmatmul(U)                        # Z = A^T U = P M: U^T A = M^T P^T
+    Z, Gz = op.rmatmul(U)  # Z = A^T U = P M: U^T A = M^T P^T
     P, M, _ = _orth_long(op, Z, Gz)
     return (*_factors(op, Range(U, P, M, norm2), k), norm2)
 
@@ -472,7 +496,7 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
     norm2 = op.norm2()
     prev, it = np.inf, 0
     while True:
-        Z, G = op.rmatmul(C)                          # E-step: Z = X^T = A^T C
+        Z, G = op.rmatmul(C)  # E-step: Z = X^T = A^T C
         if masked:
             err = op.impute(C, op.to_array(Z))
         else:
@@ -482,7 +506,7 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
         if abs(prev - err) <= rtol * max(err, 1e-30) or it >= max_iter:
             break
         prev = err
-        C, _ = orth(op.matmul(Z))                     # M-step
+        C, _ = orth(op.matmul(Z))  # M-step
         it += 1
     info.power_iters = it
     info.error_estimate = err
@@ -492,8 +516,7 @@ def empca(op, k: int, *, max_iter: int | None = None, rtol: float = 1e-6, seed: 
     return U, S, V, norm2
 
 
-def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = None, power_iters=1,
-                            seed: int = 0):
+def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = None, power_iters=1, seed: int = 0):
     """Blocked adaptive range finder (randQB_EI): grow Q until ``||A - Q Q^T A|| <= tol ||A||``.
 
     Needs a provider whose long arrays are NumPy arrays (the in-memory one):
@@ -523,8 +546,9 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     b = block or max(16, min(128, k_max // 4 or 16))
     q = 1 if power_iters == "auto" else check_power_iters(power_iters)
     if not isinstance(q, int):
-        raise ArgumentError(f"the adaptive range finder (tol=) runs whole power iterations per block, "
-                            f"got power_iters={power_iters!r}")
+        raise ArgumentError(
+            f"the adaptive range finder (tol=) runs whole power iterations per block, got power_iters={power_iters!r}"
+        )
     dtype = op.dtype
     Qs, Bs = np.zeros((r, 0), dtype), np.zeros((0, M), dtype)
     norm2 = op.norm2()
@@ -570,9 +594,9 @@ class _IncrementalSvd:
         self.l = l
         self.U = np.zeros((r, 0))
         self.S = np.zeros(0)
-        self.parts: list = []          # (a, b, T) per block, in order
+        self.parts: list = []  # (a, b, T) per block, in order
         self.norm2 = 0.0
-        self.dropped = 0.0             # energy truncated by the updates (for the record)
+        self.dropped = 0.0  # energy truncated by the updates (for the record)
 
     def _update(self, Aj: np.ndarray):
         """One group: ``[U diag(S), A_j] = [U, Q_R] K``, K's rank-l SVD (Brand 2006, section 3)."""
@@ -592,29 +616,31 @@ class _IncrementalSvd:
         self.S = sig[:ln]
         self.dropped += float(np.sum(sig[ln:] ** 2))
         X = np.zeros((l, w))
-        X[:ln] = Wl.T @ K[:, l0:]       # the group's coefficients U_new^T A_j
+        X[:ln] = Wl.T @ K[:, l0:]  # the group's coefficients U_new^T A_j
         T = np.zeros((l, l))
-        T[:ln, :l0] = Wl[:l0].T        # U_new^T U_old
+        T[:ln, :l0] = Wl[:l0].T  # U_new^T U_old
         return X, T
 
     def step(self, a: int, b: int, block) -> np.ndarray:
         """Rows a:b of the long array (the block's coefficients), the model updated by the block."""
         if a % UPDATE_COLUMNS:
-            raise ArgumentError(f"internal error: the one-pass method reads blocks on a grid of {UPDATE_COLUMNS} "
-                                f"columns, got one starting at {a}")
+            raise ArgumentError(
+                f"internal error: the one-pass method reads blocks on a grid of {UPDATE_COLUMNS} "
+                f"columns, got one starting at {a}"
+            )
         Aj = np.asarray(block, dtype=np.float64)
         self.norm2 += fast_norm2(Aj)
         groups = []
         for g0 in range(0, b - a, UPDATE_COLUMNS):
-            groups.append((g0, *self._update(Aj[:, g0:g0 + UPDATE_COLUMNS])))
+            groups.append((g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])))
         del Aj
         # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
         rows = np.empty((b - a, self.l))
         P = np.eye(self.l)
         for g0, X, T in reversed(groups):
-            rows[g0:g0 + X.shape[1]] = (P @ X).T
+            rows[g0 : g0 + X.shape[1]] = (P @ X).T
             P = P @ T
-        self.parts.append((a, b, P))    # P = the block's rotation, T_last ... T_first
+        self.parts.append((a, b, P))  # P = the block's rotation, T_last ... T_first
         return rows
 
     def to_final(self) -> list:

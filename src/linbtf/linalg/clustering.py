@@ -52,8 +52,10 @@ def kmeans(X: np.ndarray, n_clusters: int, *, rng=0, iterations: int = 30) -> tu
 
     X = np.asarray(X, dtype=np.float64)
     if X.ndim != 2 or not 1 <= n_clusters <= X.shape[1]:
-        raise ShapeError(f"cannot make {n_clusters} clusters of {X.shape[1] if X.ndim == 2 else '?'} columns "
-                         f"(X must be (k, m), got shape {X.shape})")
+        raise ShapeError(
+            f"cannot make {n_clusters} clusters of {X.shape[1] if X.ndim == 2 else '?'} columns "
+            f"(X must be (k, m), got shape {X.shape})"
+        )
     gen = as_generator(rng)
     centroids, labels = kmeans2(X.T, n_clusters, iter=iterations, minit="++", seed=gen)
     return centroids.T, labels

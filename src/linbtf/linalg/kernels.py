@@ -32,11 +32,34 @@ import scipy.linalg
 from ..errors import ArgumentError, RankError, ShapeError
 
 __all__ = [
-    "check_rank", "check_power_iters", "cross_gram64", "default_oversample", "sketch_width", "one_pass_width",
-    "svd_flip", "orthonormalize",
-    "gram_orthonormalizer", "gram64", "gram_rows", "add_gram", "small_svd", "top_eigh", "rank_k_error", "converged",
-    "sketch_rows", "fast_norm2", "AUTO_POWER_RTOL", "MAX_POWER_ITERS", "SKETCH_ROWS", "RANK_DEFICIENT_RTOL",
-    "GRAM_BLOCK_ENTRIES", "BLOCK_ENTRIES", "UPDATE_COLUMNS", "column_blocks", "frobenius_norm2", "sum_of_squares",
+    "check_rank",
+    "check_power_iters",
+    "cross_gram64",
+    "default_oversample",
+    "sketch_width",
+    "one_pass_width",
+    "svd_flip",
+    "orthonormalize",
+    "gram_orthonormalizer",
+    "gram64",
+    "gram_rows",
+    "add_gram",
+    "small_svd",
+    "top_eigh",
+    "rank_k_error",
+    "converged",
+    "sketch_rows",
+    "fast_norm2",
+    "AUTO_POWER_RTOL",
+    "MAX_POWER_ITERS",
+    "SKETCH_ROWS",
+    "RANK_DEFICIENT_RTOL",
+    "GRAM_BLOCK_ENTRIES",
+    "BLOCK_ENTRIES",
+    "UPDATE_COLUMNS",
+    "column_blocks",
+    "frobenius_norm2",
+    "sum_of_squares",
 ]
 
 #: Automatic power iterations stop when the predicted remaining decrease of the rank-k error is
@@ -66,6 +89,7 @@ UPDATE_COLUMNS = 256
 
 # -- column blocking -----------------------------------------------------------------------------
 
+
 def column_blocks(n_rows: int, n_cols: int, *, entries: int | None = None) -> Iterator[slice]:
     """Walk a short, wide (n_rows, n_cols) matrix a slab of columns at a time, in bounded memory.
 
@@ -91,6 +115,7 @@ def column_blocks(n_rows: int, n_cols: int, *, entries: int | None = None) -> It
 
 # -- argument rules ------------------------------------------------------------------------------
 
+
 def check_rank(k, shape, *, name: str = "k") -> int:
     """The one rank rule of linbtf: an integer k in [1, min(n, m)].
 
@@ -114,8 +139,7 @@ def check_rank(k, shape, *, name: str = "k") -> int:
     n, m = (int(s) for s in shape)
     r = min(n, m)
     if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or not 1 <= k <= r:
-        raise RankError(f"{name} must be an integer in [1, {r}] = [1, min(n, m)] for a {n} x {m} matrix, "
-                        f"got {k!r}")
+        raise RankError(f"{name} must be an integer in [1, {r}] = [1, min(n, m)] for a {n} x {m} matrix, got {k!r}")
     return int(k)
 
 
@@ -127,11 +151,14 @@ def check_power_iters(power_iters) -> int | float | str:
     """
     if isinstance(power_iters, str) and power_iters == "auto":
         return "auto"
-    ok = not isinstance(power_iters, (bool, np.bool_)) and isinstance(power_iters, (int, float, np.integer,
-                                                                                    np.floating))
+    ok = not isinstance(power_iters, (bool, np.bool_)) and isinstance(
+        power_iters, (int, float, np.integer, np.floating)
+    )
     if not ok or not np.isfinite(power_iters) or power_iters < 0 or (2 * power_iters) % 1:
-        raise ArgumentError(f"power_iters must be 'auto' or a multiple of 0.5 >= 0 (q iterations make "
-                            f"2q + 2 passes), got {power_iters!r}")
+        raise ArgumentError(
+            f"power_iters must be 'auto' or a multiple of 0.5 >= 0 (q iterations make "
+            f"2q + 2 passes), got {power_iters!r}"
+        )
     return int(power_iters) if float(power_iters).is_integer() else float(power_iters)
 
 
@@ -148,8 +175,7 @@ def sketch_width(k: int, r: int, *, oversample: int | None = None) -> int:
     """l = min(r, k + p): the width of a rank-k sketch of a matrix of short side r."""
     if oversample is None:
         p = default_oversample(k)
-    elif isinstance(oversample, (bool, np.bool_)) or not isinstance(oversample, (int, np.integer)) \
-            or oversample < 0:
+    elif isinstance(oversample, (bool, np.bool_)) or not isinstance(oversample, (int, np.integer)) or oversample < 0:
         raise ArgumentError(f"oversample must be an integer >= 0, got {oversample!r}")
     else:
         p = int(oversample)
@@ -171,6 +197,7 @@ def one_pass_width(k: int, r: int, *, oversample: int | None = None) -> int:
 
 
 # -- signs ---------------------------------------------------------------------------------------
+
 
 def svd_flip(U: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Deterministic signs: the entry of largest magnitude in each column of U is positive.
@@ -204,6 +231,7 @@ def svd_flip(U: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # -- orthonormalisation --------------------------------------------------------------------------
 
+
 def gram64(A: np.ndarray) -> np.ndarray:
     """``A^T A`` in float64 for a tall A, over row blocks (bounded temporaries).
 
@@ -234,10 +262,10 @@ def cross_gram64(Zs, Z: np.ndarray) -> np.ndarray:
     out = np.zeros((sum(widths), Z.shape[1]), dtype=np.float64)
     step = max(1, (GRAM_BLOCK_ENTRIES // 4) // max(1, Z.shape[1] + max(widths, default=0)))
     for r0 in range(0, Z.shape[0], step):
-        Zr = np.asarray(Z[r0:r0 + step], dtype=np.float64)
+        Zr = np.asarray(Z[r0 : r0 + step], dtype=np.float64)
         a = 0
         for zi, wi in zip(Zs, widths):
-            out[a:a + wi] += np.asarray(zi[r0:r0 + step], dtype=np.float64).T @ Zr
+            out[a : a + wi] += np.asarray(zi[r0 : r0 + step], dtype=np.float64).T @ Zr
             a += wi
     return out
 
@@ -260,7 +288,7 @@ def add_gram(G: np.ndarray, block: np.ndarray) -> None:
     X = np.asarray(block, dtype=np.float64)
     panel = 4096
     for a in range(0, r, panel):
-        G[a:a + panel] += X[a:a + panel] @ X.T
+        G[a : a + panel] += X[a : a + panel] @ X.T
 
 
 def gram_rows(B: np.ndarray) -> np.ndarray:
@@ -278,7 +306,7 @@ def gram_rows(B: np.ndarray) -> np.ndarray:
     G = np.zeros((n, n), dtype=np.float64)
     step = max(1, (GRAM_BLOCK_ENTRIES // 4) // max(1, n))
     for j0 in range(0, m, step):
-        add_gram(G, B[:, j0:j0 + step])
+        add_gram(G, B[:, j0 : j0 + step])
     return G
 
 
@@ -340,7 +368,7 @@ def orthonormalize(A: np.ndarray, *, method: str = "householder", overwrite: boo
             Cd = C.astype(A.dtype)
             step = max(1, (1 << 22) // max(1, A.shape[1]))
             for r0 in range(0, A.shape[0], step):
-                Q[r0:r0 + step] = Q[r0:r0 + step] @ Cd
+                Q[r0 : r0 + step] = Q[r0 : r0 + step] @ Cd
             return Q, R
     elif method != "householder":
         raise ArgumentError(f"orthonormalize method must be 'householder' or 'gram', got {method!r}")
@@ -423,12 +451,14 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
         if k == n:
             w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
         else:
-            w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr",
-                                     subset_by_index=(n - k, n - 1))
+            w, W = scipy.linalg.eigh(
+                G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr", subset_by_index=(n - k, n - 1)
+            )
     return w[::-1].clip(min=0), np.ascontiguousarray(W[:, ::-1])
 
 
 # -- errors and stopping rules -------------------------------------------------------------------
+
 
 def rank_k_error(s: np.ndarray, k: int, norm2: float) -> float:
     """Relative error ``sqrt(max(||A||^2 - sum_{i<k} s_i^2, 0) / ||A||^2)`` of a rank-k model."""
@@ -487,11 +517,16 @@ def fast_norm2(B: np.ndarray) -> float:
     if B.flags.f_contiguous and not B.flags.c_contiguous:
         B = B.T  # the same norm; row sums of an F-ordered array would stride across its columns (2x slower)
     step = max(1, (1 << 22) // max(1, B.shape[1]))
-    return float(sum(np.einsum("ij,ij->i", B[r0:r0 + step], B[r0:r0 + step]).astype(np.float64).sum()
-                     for r0 in range(0, B.shape[0], step)))
+    return float(
+        sum(
+            np.einsum("ij,ij->i", B[r0 : r0 + step], B[r0 : r0 + step]).astype(np.float64).sum()
+            for r0 in range(0, B.shape[0], step)
+        )
+    )
 
 
 # -- the sketch ----------------------------------------------------------------------------------
+
 
 def sketch_rows(seed: int, a: int, b: int, l: int, *, dtype=np.float32) -> np.ndarray:
     """Rows a:b of the (M x l) Gaussian sketch of ``seed``: a fixed function of (seed, row).
@@ -506,6 +541,6 @@ def sketch_rows(seed: int, a: int, b: int, l: int, *, dtype=np.float32) -> np.nd
         c0, c1 = c * SKETCH_ROWS, (c + 1) * SKETCH_ROWS
         lo, hi = max(a, c0), min(b, c1)
         chunk = np.random.default_rng([seed, c]).standard_normal((min(c1, hi) - c0, l), dtype=np.float32)
-        out[lo - a:hi - a] = chunk[lo - c0:hi - c0]
+        out[lo - a : hi - a] = chunk[lo - c0 : hi - c0]
         c += 1
     return out

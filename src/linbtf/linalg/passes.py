@@ -128,10 +128,10 @@ def apply_parts(rows: np.ndarray, a: int, b: int, parts) -> np.ndarray:
         lo, hi = max(a, a0), min(b, b0)
         if lo >= hi:
             continue
-        piece = rows[lo - a:hi - a] @ np.asarray(C, dtype=rows.dtype)
+        piece = rows[lo - a : hi - a] @ np.asarray(C, dtype=rows.dtype)
         if out is None:
             out = np.empty((b - a, piece.shape[1]), dtype=rows.dtype)
-        out[lo - a:hi - a] = piece
+        out[lo - a : hi - a] = piece
     if out is None:
         raise ShapeError(f"internal error: no part covers rows {a}:{b}")
     return out
@@ -244,7 +244,7 @@ def apply_inplace(Z: np.ndarray, C: np.ndarray) -> np.ndarray:
     if C.shape[0] == C.shape[1] and Z.flags.writeable:
         step = max(1, (1 << 22) // max(1, Z.shape[1]))
         for r0 in range(0, Z.shape[0], step):
-            Z[r0:r0 + step] = Z[r0:r0 + step] @ C
+            Z[r0 : r0 + step] = Z[r0 : r0 + step] @ C
         return Z
     return Z @ C
 
@@ -277,6 +277,6 @@ class MaskedArrayPasses(ArrayPasses):
         """Fill the unobserved entries with ``C Z^T``; the relative error on the observed ones."""
         model = C @ Z.T
         res = np.where(self.mask, self.observed - model, 0).astype(np.float64)
-        err = float(np.sqrt(np.sum(res ** 2) / self._observed2))
+        err = float(np.sqrt(np.sum(res**2) / self._observed2))
         np.copyto(self.A, model.astype(self.dtype), where=~self.mask)
         return err

@@ -143,7 +143,7 @@ class SvdResult(_Factors):
     info: SvdInfo
 
     @classmethod
-    def make(cls, U, S, V, spectrum, info) -> "SvdResult":
+    def make(cls, U, S, V, spectrum, info) -> SvdResult:
         """A result with its spectrum and info."""
         out = cls(U, S, V)
         out.spectrum = spectrum
@@ -152,6 +152,7 @@ class SvdResult(_Factors):
 
 
 # -- planning ---------------------------------------------------------------------------------------
+
 
 def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None) -> tuple[str, str]:
     """The method ``method="auto"`` uses for an in-memory matrix of ``shape`` and rank ``k``, and why.
@@ -200,15 +201,28 @@ def choose_method(shape, k: int, *, dtype=np.float32, memory: int | None = None)
     if cost_gram <= min(cost_rand, cost_krylov):
         return "gram", f"the {r} x {r} Gram matrix costs less than ~6 randomized passes of width {l}"
     if cost_krylov <= cost_rand:
-        return "krylov", (f"a block Krylov space (~3.5 passes' worth of width {l}) over {r} x {M} costs less than "
-                          "the Gram or exact SVD and than ~6 randomized passes")
+        return "krylov", (
+            f"a block Krylov space (~3.5 passes' worth of width {l}) over {r} x {M} costs less than "
+            "the Gram or exact SVD and than ~6 randomized passes"
+        )
     return "randomized", f"~6 passes of width {l} over {r} x {M} cost less than the Gram or exact SVD"
 
 
 # -- the dispatch -----------------------------------------------------------------------------------
 
-def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", seed: int = DEFAULT_SEED,
-               max_iter=None, tol=None, factors: str = "USV"):
+
+def run_method(
+    op,
+    k: int,
+    method: str,
+    *,
+    oversample=None,
+    power_iters="auto",
+    seed: int = DEFAULT_SEED,
+    max_iter=None,
+    tol=None,
+    factors: str = "USV",
+):
     """Run one of the pass-based methods on a provider; factors in the caller's orientation, signs fixed.
 
     The one home of the steps every entry point shares: the algorithm, the
@@ -240,20 +254,19 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
     if method == "randomized" and tol is not None:
         U, S, V, norm2 = algorithms.adaptive_randomized_svd(op, k, tol=tol, power_iters=power_iters, seed=seed)
     elif method == "randomized":
-        U, S, V, norm2 = algorithms.randomized_svd(op, k, oversample=oversample, power_iters=power_iters,
-                                                   seed=seed)
+        U, S, V, norm2 = algorithms.randomized_svd(op, k, oversample=oversample, power_iters=power_iters, seed=seed)
     elif method == "krylov":
         U, S, V, norm2 = algorithms.krylov_svd(op, k, oversample=oversample, power_iters=power_iters, seed=seed)
     elif method == "gram":
-        U, S, V, norm2 = algorithms.gram_svd(op, k, factors="US" if factors == "US" and not op.transposed
-                                             else "USV")
+        U, S, V, norm2 = algorithms.gram_svd(op, k, factors="US" if factors == "US" and not op.transposed else "USV")
     elif method == "empca":
         U, S, V, norm2 = algorithms.empca(op, k, max_iter=max_iter, seed=seed)
     elif method == "one-pass":
         U, S, V, norm2 = algorithms.one_pass_svd(op, k, oversample=oversample)
     else:
-        raise ArgumentError(f"method must be one of gram, randomized, krylov, empca, one-pass for a pass provider, "
-                            f"got {method!r}")
+        raise ArgumentError(
+            f"method must be one of gram, randomized, krylov, empca, one-pass for a pass provider, got {method!r}"
+        )
     if op.transposed:
         U, V = V, U
     U = np.ascontiguousarray(U, dtype=op.dtype)
@@ -266,6 +279,7 @@ def run_method(op, k: int, method: str, *, oversample=None, power_iters="auto", 
 
 
 # -- entry point ------------------------------------------------------------------------------------
+
 
 def _checked_matrix(B, mask, method):
     B = np.asarray(B)
@@ -292,10 +306,20 @@ def _checked_matrix(B, mask, method):
     return B, mask
 
 
-def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float | None = None,
-                  oversample: int | None = None, power_iters: int | float | str = "auto", mask=None,
-                  max_iter: int | None = None, rng=DEFAULT_SEED, memory: int | None = None,
-                  backend: str = "numpy") -> SvdResult:
+def truncated_svd(
+    B,
+    k: int | None = None,
+    *,
+    method: str = "auto",
+    tol: float | None = None,
+    oversample: int | None = None,
+    power_iters: int | float | str = "auto",
+    mask=None,
+    max_iter: int | None = None,
+    rng=DEFAULT_SEED,
+    memory: int | None = None,
+    backend: str = "numpy",
+) -> SvdResult:
     """Leading singular triplets of an in-memory matrix.
 
     Parameters
@@ -416,8 +440,9 @@ def truncated_svd(B, k: int | None = None, *, method: str = "auto", tol: float |
                 else:
                     raise ArgumentError("method='krylov' runs on the CPU; use method='randomized' on a device")
             info.reason = "; ".join(x for x in (info.reason, why) if x)
-        U, S, V, _ = run_method(op, k, method, oversample=oversample, power_iters=power_iters, seed=seed,
-                                max_iter=max_iter, tol=tol)
+        U, S, V, _ = run_method(
+            op, k, method, oversample=oversample, power_iters=power_iters, seed=seed, max_iter=max_iter, tol=tol
+        )
     dtype = B.dtype
     U, S, V = (np.ascontiguousarray(a, dtype=dtype) for a in (U, S, V))
     info.rank = S.shape[0]

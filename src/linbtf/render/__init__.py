@@ -15,10 +15,23 @@ sampling are the Dr.Jit code of :mod:`.kernel` over the flat tables of
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
 from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator, project
-from .exposure import capture_exposure
 from .evaluate import METHODS, direction_weights, evaluate, evaluate_rows, smooth_interpolator, texture
+from .exposure import capture_exposure
 from .transfer import transfer_basis
 
-__all__ = ["HemisphereInterpolator", "PairInterpolator", "SmoothHemisphere", "SmoothPairInterpolator", "project",
-           "evaluate", "evaluate_rows", "texture", "pair_interpolator", "smooth_interpolator", "direction_weights",
-           "METHODS", "transfer_basis", "capture_exposure"]
+__all__ = [
+    "HemisphereInterpolator",
+    "PairInterpolator",
+    "SmoothHemisphere",
+    "SmoothPairInterpolator",
+    "project",
+    "evaluate",
+    "evaluate_rows",
+    "texture",
+    "pair_interpolator",
+    "smooth_interpolator",
+    "direction_weights",
+    "METHODS",
+    "transfer_basis",
+    "capture_exposure",
+]

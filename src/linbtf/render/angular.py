@@ -274,8 +274,13 @@ class SmoothHemisphere:
         """What a client needs to recompute :meth:`weights` (JSON-ready)."""
         if self._G is None:
             return {"kind": "barycentric", **self._bary.to_dict()}
-        return {"kind": "rbf", "directions": self.directions.tolist(), "sigma": self.sigma, "lambda": self.lam,
-                "G": self._G.tolist()}
+        return {
+            "kind": "rbf",
+            "directions": self.directions.tolist(),
+            "sigma": self.sigma,
+            "lambda": self.lam,
+            "G": self._G.tolist(),
+        }
 
 
 class SmoothPairInterpolator:
@@ -340,8 +345,7 @@ class SmoothPairInterpolator:
             View slots per query (1 for a single-view sampling, else 3).
         groups : list of (int, int, ndarray, ndarray)
         """
-        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
-                                          np.asarray(view, dtype=np.float64))
+        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64), np.asarray(view, dtype=np.float64))
         light = light.reshape(-1, 3)
         view = view.reshape(-1, 3)
         if len(self.pairs.view_rows) == 1:

@@ -275,8 +275,7 @@ class PairInterpolator:
         weight : ndarray, shape (..., 9), float64
             Non-negative, summing to 1; a measured pair gets a one-hot weight.
         """
-        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
-                                          np.asarray(view, dtype=np.float64))
+        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64), np.asarray(view, dtype=np.float64))
         shape = light.shape[:-1]
         light = light.reshape(-1, 3)
         vi, vw = self.views.weights(view.reshape(-1, 3))
@@ -308,8 +307,7 @@ class PairInterpolator:
         ndarray, shape (...), int64
             Rows minimising the sum of the squared chord lengths of light and view.
         """
-        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64),
-                                          np.asarray(view, dtype=np.float64))
+        light, view = np.broadcast_arrays(np.asarray(light, dtype=np.float64), np.asarray(view, dtype=np.float64))
         shape = light.shape[:-1]
         light = light.reshape(-1, 3) / np.linalg.norm(light.reshape(-1, 3), axis=1, keepdims=True)
         view = view.reshape(-1, 3) / np.linalg.norm(view.reshape(-1, 3), axis=1, keepdims=True)

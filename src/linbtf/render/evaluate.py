@@ -48,7 +48,7 @@ METHODS = ("interpolate", "nearest", "smooth")
 #: Columns of a raw BTF that choose its smoother (evenly spread texels).
 _SMOOTH_COLUMNS = 4096
 #: Each model's or BTF's smoother, chosen once and dropped with the object.
-_SMOOTH_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_SMOOTH_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def smooth_interpolator(source) -> SmoothPairInterpolator:
@@ -80,8 +80,10 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
 
         def values(rows):
             # Only the chosen columns of the view's rows are read (np.ix_), not the rows whole.
-            return [np.asarray(source.data[c][np.ix_(rows, cols)], dtype=np.float64)
-                    for c in range(source.data.shape[0])]
+            return [
+                np.asarray(source.data[c][np.ix_(rows, cols)], dtype=np.float64) for c in range(source.data.shape[0])
+            ]
+
     interp = SmoothPairInterpolator(source.sampling, values)
     _SMOOTH_CACHE[source] = interp
     return interp
@@ -132,8 +134,7 @@ def direction_weights(source, light, view, *, method: str = "interpolate") -> tu
     return interp.weights(light, view)
 
 
-def evaluate(source, light, view, texels, *, rank: int | None = None,
-             method: str = "interpolate") -> np.ndarray:
+def evaluate(source, light, view, texels, *, rank: int | None = None, method: str = "interpolate") -> np.ndarray:
     """Linear RGB of texels under given (light, view) directions.
 
     Parameters

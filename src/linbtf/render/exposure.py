@@ -71,8 +71,9 @@ def capture_exposure(source) -> float:
         rgb = evaluate_rows(source, q_rows, np.ones(q_rows.shape), np.tile(texels, len(rows)))
     else:
         # Only the sampled entries are read (np.ix_), not the rows whole: the data may be out of core.
-        values = np.stack([np.asarray(source.data[c][np.ix_(rows, texels)], dtype=np.float64)
-                           for c in range(source.data.shape[0])])  # (C, R, T)
+        values = np.stack(
+            [np.asarray(source.data[c][np.ix_(rows, texels)], dtype=np.float64) for c in range(source.data.shape[0])]
+        )  # (C, R, T)
         rgb = decode_rgb(values, source.color_model, source.channels, axis=0)
     rgb = np.asarray(rgb, dtype=np.float64)
     rgb = rgb[np.isfinite(rgb)]

@@ -65,8 +65,9 @@ class Kernel(LobeSampling):
     #: Coefficient packets (of 4) per iteration of the rank loop.
     UNROLL = 1
 
-    def __init__(self, mi, tables: KernelTables, *, scale: float = 1.0, filter: str = "bilinear", lobes=None,
-                 mix: float = 0.3):
+    def __init__(
+        self, mi, tables: KernelTables, *, scale: float = 1.0, filter: str = "bilinear", lobes=None, mix: float = 0.3
+    ):
         import drjit as dr
 
         self.mi, self.dr, self.t = mi, dr, tables
@@ -248,10 +249,18 @@ class Kernel(LobeSampling):
                 dx, dy = px - T[4], py - T[5]
                 c0 = T[0] * dx + T[1] * dy
                 c1 = T[2] * dx + T[3] * dy
-                ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
-                    (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
-                return (i + 1, found | ok if self.jit else (found or ok), self._sel(ok, tri, t),
-                        self._sel(ok, c0, b0), self._sel(ok, c1, b1))
+                ok = (
+                    (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL)
+                    if self.jit
+                    else (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
+                )
+                return (
+                    i + 1,
+                    found | ok if self.jit else (found or ok),
+                    self._sel(ok, tri, t),
+                    self._sel(ok, c0, b0),
+                    self._sel(ok, c1, b1),
+                )
 
             _, found, tri, b0, b1 = dr.while_loop((start, found, zero_u, zero, zero), cond, body)
             b = [dr.maximum(b0, 0.0), dr.maximum(b1, 0.0), dr.maximum(1.0 - b0 - b1, 0.0)]
@@ -517,8 +526,11 @@ class Kernel(LobeSampling):
             # Smooth light sets: d kernel rows, then the 4 tail rows [1, x, y, z].
             base, off, inv = g(self.sm_row, vi[a], smooth), g(self.sm_off, s, smooth), g(self.sm_inv, s, smooth)
             total = cnt + 4
-            state = (self.UInt(0) if self.jit else 0, *[self.Float(0.0) if self.jit else 0.0 for _ in chans],
-                     self.Float(0.0) if self.jit else 0.0)
+            state = (
+                self.UInt(0) if self.jit else 0,
+                *[self.Float(0.0) if self.jit else 0.0 for _ in chans],
+                self.Float(0.0) if self.jit else 0.0,
+            )
 
             def cond(m, *st, smooth=smooth, total=total):
                 return smooth & (m < total) if self.jit else (smooth and m < total)

@@ -75,7 +75,11 @@ class LobeSampling:
         lx, ly, theta = self.project(light)
         s = g(self.view_set, j, active)
         t_local, found = self._located_triangle(lx, ly, s, active)
-        ok = active & found & (g(self.lo_has, j, active) > 0) if self.jit else (active and found and g(self.lo_has, j) > 0)
+        ok = (
+            active & found & (g(self.lo_has, j, active) > 0)
+            if self.jit
+            else (active and found and g(self.lo_has, j) > 0)
+        )
         k = g(self.lo_off, j, ok) + t_local
         a = g(self.lo_area, k, ok)
         ok = ok & (a > 0) if self.jit else (ok and a > 0)
@@ -102,8 +106,11 @@ class LobeSampling:
             T = [g(a, tri) for a in bank.tf]
             dx, dy = px - T[4], py - T[5]
             c0, c1 = T[0] * dx + T[1] * dy, T[2] * dx + T[3] * dy
-            ok = (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL) if self.jit else \
-                (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
+            ok = (
+                (c0 >= -TOL) & (c1 >= -TOL) & (1 - c0 - c1 >= -TOL)
+                if self.jit
+                else (c0 >= -TOL and c1 >= -TOL and 1 - c0 - c1 >= -TOL)
+            )
             return i + 1, found | ok if self.jit else (found or ok), self._sel(ok, tri, t)
 
         _, found, tri = dr.while_loop((start, false, zero_u), cond, body)
@@ -128,7 +135,7 @@ class LobeSampling:
             t = dr.binary_search(0, self.lo_max, lambda k: (k < cnt) & (g(self.lo_cdf, off + k, lobe & (k < cnt)) <= u))
             t = dr.minimum(t, dr.maximum(cnt, 1) - 1)
         else:
-            cdf = self.lo_cdf[off: off + cnt] if lobe else np.zeros(1)
+            cdf = self.lo_cdf[off : off + cnt] if lobe else np.zeros(1)
             t = min(int(np.searchsorted(cdf, u, side="right")), max(cnt, 1) - 1)
         a, b = u2[0], u2[1]
         fold = a + b > 1

@@ -62,9 +62,18 @@ class Material:
         :meth:`eval` here is the ``nearest`` texel's (the reference the kernel is tested against).
     """
 
-    def __init__(self, source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                 method: str = "interpolate", sampler: str = "lobes", mix: float = DEFAULT_MIX,
-                 filter: str = "bilinear"):
+    def __init__(
+        self,
+        source,
+        *,
+        rank: int | None = None,
+        scale: float = 1.0,
+        cosine: str = "auto",
+        method: str = "interpolate",
+        sampler: str = "lobes",
+        mix: float = DEFAULT_MIX,
+        filter: str = "bilinear",
+    ):
         if not isinstance(source, (LinearModel, Btf)):
             raise RenderError(f"the linbtf BSDF needs a LinearModel or a Btf, got {type(source).__name__}")
         if cosine not in COSINE_OPTIONS:
@@ -199,8 +208,16 @@ class Material:
         return rgb * (cos_out / c)[:, None]
 
 
-def load_material(path, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-                  method: str = "interpolate", sampler: str = "lobes", filter: str = "bilinear") -> Material:
+def load_material(
+    path,
+    *,
+    rank: int | None = None,
+    scale: float = 1.0,
+    cosine: str = "auto",
+    method: str = "interpolate",
+    sampler: str = "lobes",
+    filter: str = "bilinear",
+) -> Material:
     """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
 
     A DFMF ``.btf`` is read as its factors (never decompressed); a raw FMF

@@ -135,15 +135,31 @@ from .kernel import FILTERS, Kernel
 from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, load_material
 from .tables import KernelTables
 
-__all__ = ["RenderError", "MITSUBA_VERSION", "LLVM_CANDIDATES", "llvm_library", "import_mitsuba", "register",
-           "load_material", "bsdf_dict", "Material", "COSINE_OPTIONS", "SAMPLERS", "FILTERS", "RGB_VARIANTS",
-           "kernel_of"]
+__all__ = [
+    "RenderError",
+    "MITSUBA_VERSION",
+    "LLVM_CANDIDATES",
+    "llvm_library",
+    "import_mitsuba",
+    "register",
+    "load_material",
+    "bsdf_dict",
+    "Material",
+    "COSINE_OPTIONS",
+    "SAMPLERS",
+    "FILTERS",
+    "RGB_VARIANTS",
+    "kernel_of",
+]
 
 #: The Mitsuba release the plugin is written and tested against (``linbtf[mitsuba]``).
 MITSUBA_VERSION = "3.9.1"
 #: Where Debian and Ubuntu put LLVM 19's shared library (package ``libllvm19``).
-LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1", "/usr/lib/aarch64-linux-gnu/libLLVM.so.19.1",
-                   "/usr/lib/llvm-19/lib/libLLVM.so.19.1")
+LLVM_CANDIDATES = (
+    "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1",
+    "/usr/lib/aarch64-linux-gnu/libLLVM.so.19.1",
+    "/usr/lib/llvm-19/lib/libLLVM.so.19.1",
+)
 #: The variants the plugin renders in (the model decodes to linear RGB).
 RGB_VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb")
 
@@ -238,8 +254,9 @@ def register(*, mi=None) -> None:
 
 def kernel_of(mi, material: Material) -> Kernel:
     """The Dr.Jit :class:`~linbtf.render.kernel.Kernel` of a material in Mitsuba's current variant."""
-    tables = KernelTables(material.source, rank=material.rank, method=material.method,
-                          cosine_included=material.cosine_included)
+    tables = KernelTables(
+        material.source, rank=material.rank, method=material.method, cosine_included=material.cosine_included
+    )
     return Kernel(mi, tables, scale=material.scale, filter=material.filter, lobes=material.lobes, mix=material.mix)
 
 
@@ -247,8 +264,16 @@ def kernel_of(mi, material: Material) -> Kernel:
 _MATERIALS: dict[str, Material] = {}
 
 
-def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: str = "auto",
-              method: str = "interpolate", sampler: str = "lobes", filter: str = "bilinear") -> dict:
+def bsdf_dict(
+    source,
+    *,
+    rank: int | None = None,
+    scale: float = 1.0,
+    cosine: str = "auto",
+    method: str = "interpolate",
+    sampler: str = "lobes",
+    filter: str = "bilinear",
+) -> dict:
     """A ``mi.load_dict`` entry of a ``linbtf`` BSDF for a model in memory or a file.
 
     Parameters
@@ -264,13 +289,23 @@ def bsdf_dict(source, *, rank: int | None = None, scale: float = 1.0, cosine: st
         module under the key ``"material"`` for as long as the process runs.
     """
     if isinstance(source, (str, os.PathLike)):
-        d = {"type": "linbtf", "filename": str(source), "scale": float(scale), "cosine": cosine, "method": method,
-             "sampler": sampler, "filter": filter}
+        d = {
+            "type": "linbtf",
+            "filename": str(source),
+            "scale": float(scale),
+            "cosine": cosine,
+            "method": method,
+            "sampler": sampler,
+            "filter": filter,
+        }
         if rank is not None:
             d["rank"] = int(rank)
         return d
-    mat = source if isinstance(source, Material) else Material(source, rank=rank, scale=scale, cosine=cosine,
-                                                                method=method, sampler=sampler, filter=filter)
+    mat = (
+        source
+        if isinstance(source, Material)
+        else Material(source, rank=rank, scale=scale, cosine=cosine, method=method, sampler=sampler, filter=filter)
+    )
     key = f"mem:{id(mat):x}"
     _MATERIALS[key] = mat
     return {"type": "linbtf", "material": key}
@@ -288,16 +323,26 @@ def _material_from_props(props) -> Material:
     if "filename" not in props:
         raise RenderError("linbtf BSDF: give 'filename' (a model or .btf file) or 'material' (from bsdf_dict)")
     rank = get("rank", None)
-    return load_material(props["filename"], rank=None if rank is None else int(rank), scale=float(get("scale", 1.0)),
-                         cosine=str(get("cosine", "auto")), method=str(get("method", "interpolate")),
-                         sampler=str(get("sampler", "lobes")), filter=str(get("filter", "bilinear")))
+    return load_material(
+        props["filename"],
+        rank=None if rank is None else int(rank),
+        scale=float(get("scale", 1.0)),
+        cosine=str(get("cosine", "auto")),
+        method=str(get("method", "interpolate")),
+        sampler=str(get("sampler", "lobes")),
+        filter=str(get("filter", "bilinear")),
+    )
 
 
 def _bsdf_class(mi, dr):
     """The BSDF class of Mitsuba's current variant (Python plugins subclass the variant's ``mi.BSDF``)."""
     jit = dr.is_jit_v(mi.Float)
-    flags = (mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
-             | mi.BSDFFlags.SpatiallyVarying)
+    flags = (
+        mi.BSDFFlags.DiffuseReflection
+        | mi.BSDFFlags.GlossyReflection
+        | mi.BSDFFlags.FrontSide
+        | mi.BSDFFlags.SpatiallyVarying
+    )
 
     def both(a, b):
         return a & b if jit else bool(a) and bool(b)
@@ -329,8 +374,9 @@ def _bsdf_class(mi, dr):
             fy = dr.maximum(dr.abs(si.duv_dy.x) * w, dr.abs(si.duv_dy.y) * h) * s
             f = dr.maximum(fx, fy)
             if self.pixel_angle > 0 or self.pixel_size > 0:
-                world = (self.pixel_size + si.t * self.pixel_angle) / dr.maximum(dr.abs(mi.Frame3f.cos_theta(si.wi)),
-                                                                                0.1)
+                world = (self.pixel_size + si.t * self.pixel_angle) / dr.maximum(
+                    dr.abs(mi.Frame3f.cos_theta(si.wi)), 0.1
+                )
                 fu = world / dr.maximum(dr.norm(si.dp_du), 1e-12) * w * s
                 fv = world / dr.maximum(dr.norm(si.dp_dv), 1e-12) * h * s
                 f = dr.maximum(f, dr.maximum(fu, fv))
@@ -375,8 +421,9 @@ def _bsdf_class(mi, dr):
             bs.wo = wo
             bs.pdf = dr.select(ok, pdf, 0.0)
             bs.eta = 1.0
-            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection if self._lobes(ctx)
-                                        else +mi.BSDFFlags.DiffuseReflection)
+            bs.sampled_type = mi.UInt32(
+                +mi.BSDFFlags.GlossyReflection if self._lobes(ctx) else +mi.BSDFFlags.DiffuseReflection
+            )
             bs.sampled_component = 0
             value = self._eval(ctx, si, wo, ok)
             return bs, dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
@@ -389,8 +436,10 @@ def _bsdf_class(mi, dr):
 
         def to_string(self):
             m = self.material
-            return (f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
-                    f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}, "
-                    f"filter={m.filter!r}, sampler={m.sampler!r}]")
+            return (
+                f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
+                f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}, "
+                f"filter={m.filter!r}, sampler={m.sampler!r}]"
+            )
 
     return LinbtfBSDF

@@ -41,8 +41,17 @@ import numpy as np
 from .._atomic import atomic_write
 from .mitsuba import RenderError, bsdf_dict, import_mitsuba
 
-__all__ = ["SCENES", "MAX_PASSES", "direction", "scene_dict", "render", "passes", "estimate_seconds", "write_image",
-           "cloth_mesh"]
+__all__ = [
+    "SCENES",
+    "MAX_PASSES",
+    "direction",
+    "scene_dict",
+    "render",
+    "passes",
+    "estimate_seconds",
+    "write_image",
+    "cloth_mesh",
+]
 
 #: The built-in scenes.
 SCENES = ("sphere", "cloth", "cylinder", "patch")
@@ -85,8 +94,20 @@ def cloth_mesh(*, resolution: int = 96, folds: float = 3.0) -> tuple[np.ndarray,
     return pos, faces.astype(np.uint32), uv
 
 
-def scene_dict(mi, bsdf: dict, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, ambient: float = 0.0,
-               view=(0.0, 0.0), resolution=(512, 512), spp: int = 64, max_depth: int = 4, seed: int = 0) -> dict:
+def scene_dict(
+    mi,
+    bsdf: dict,
+    *,
+    scene: str = "sphere",
+    light=(45.0, 30.0),
+    envmap=None,
+    ambient: float = 0.0,
+    view=(0.0, 0.0),
+    resolution=(512, 512),
+    spp: int = 64,
+    max_depth: int = 4,
+    seed: int = 0,
+) -> dict:
     """The ``mi.load_dict`` description of a built-in scene.
 
     Parameters
@@ -124,8 +145,7 @@ def scene_dict(mi, bsdf: dict, *, scene: str = "sphere", light=(45.0, 30.0), env
     if int(spp) < 1:
         raise RenderError(f"spp must be >= 1, got {spp}")
     T = mi.ScalarTransform4f
-    film = {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
-            "pixel_format": "rgb"}
+    film = {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"}, "pixel_format": "rgb"}
     sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": int(max_depth), "hide_emitters": True}}
     aspect = width / height
@@ -146,24 +166,39 @@ def scene_dict(mi, bsdf: dict, *, scene: str = "sphere", light=(45.0, 30.0), env
         if np.linalg.norm(up) < 1e-6:
             up = np.array([1.0, 0.0, 0.0])
         half = 1.0
-        d["sensor"] = {"type": "orthographic", "film": film, "sampler": sampler,
-                       "to_world": T().look_at(origin=(3 * v).tolist(), target=[0, 0, 0], up=up.tolist())
-                       @ T().scale([half * max(aspect, 1), half * max(1 / aspect, 1), 1])}
+        d["sensor"] = {
+            "type": "orthographic",
+            "film": film,
+            "sampler": sampler,
+            "to_world": T().look_at(origin=(3 * v).tolist(), target=[0, 0, 0], up=up.tolist())
+            @ T().scale([half * max(aspect, 1), half * max(1 / aspect, 1), 1]),
+        }
         d["shape"] = {"type": "rectangle", "bsdf": bsdf}
     else:
-        d["sensor"] = {"type": "perspective", "fov": 30 if scene != "cloth" else 26, "fov_axis": "smaller",
-                       "film": film, "sampler": sampler,
-                       "to_world": T().look_at(origin=[0, 0, 5.2], target=[0, 0, 0], up=[0, 1, 0])}
+        d["sensor"] = {
+            "type": "perspective",
+            "fov": 30 if scene != "cloth" else 26,
+            "fov_axis": "smaller",
+            "film": film,
+            "sampler": sampler,
+            "to_world": T().look_at(origin=[0, 0, 5.2], target=[0, 0, 0], up=[0, 1, 0]),
+        }
         if scene == "sphere":
-            d["shape"] = {"type": "sphere", "bsdf": bsdf,
-                          "to_world": T().rotate([1, 0, 0], -90)}  # poles on the y axis: v runs top to bottom
+            d["shape"] = {
+                "type": "sphere",
+                "bsdf": bsdf,
+                "to_world": T().rotate([1, 0, 0], -90),
+            }  # poles on the y axis: v runs top to bottom
         elif scene == "cylinder":
             d["shape"] = {"type": "cylinder", "radius": 0.8, "p0": [0, -1.1, 0], "p1": [0, 1.1, 0], "bsdf": bsdf}
         else:
             d["shape"] = _cloth(mi, bsdf)
     if light is not None:
-        d["sun"] = {"type": "directional", "direction": (-direction(*light)).tolist(),
-                    "irradiance": {"type": "rgb", "value": 1.0}}
+        d["sun"] = {
+            "type": "directional",
+            "direction": (-direction(*light)).tolist(),
+            "irradiance": {"type": "rgb", "value": 1.0},
+        }
     if envmap is not None:
         if not Path(envmap).is_file():
             raise RenderError(f"{envmap}: no such environment map")
@@ -178,8 +213,7 @@ def _cloth(mi, bsdf: dict):
     pos, faces, uv = cloth_mesh()
     props = mi.Properties()
     props["bsdf"] = mi.load_dict(bsdf)
-    mesh = mi.Mesh("cloth", len(pos), len(faces), props=props, has_vertex_normals=True,
-                   has_vertex_texcoords=True)
+    mesh = mi.Mesh("cloth", len(pos), len(faces), props=props, has_vertex_normals=True, has_vertex_texcoords=True)
     params = mi.traverse(mesh)
     params["vertex_positions"] = np.ascontiguousarray(pos.ravel())
     params["faces"] = np.ascontiguousarray(faces.ravel())
@@ -231,9 +265,23 @@ class _DeferredInterrupt:
         return False
 
 
-def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, ambient: float = 0.0,
-           view=(0.0, 0.0), resolution=(512, 512), spp: int = 64, max_depth: int = 4, seed: int = 0,
-           variant: str | None = None, progress=None, started=None, **material_options) -> np.ndarray:
+def render(
+    material,
+    *,
+    scene: str = "sphere",
+    light=(45.0, 30.0),
+    envmap=None,
+    ambient: float = 0.0,
+    view=(0.0, 0.0),
+    resolution=(512, 512),
+    spp: int = 64,
+    max_depth: int = 4,
+    seed: int = 0,
+    variant: str | None = None,
+    progress=None,
+    started=None,
+    **material_options,
+) -> np.ndarray:
     """Render a material in a built-in scene.
 
     Parameters
@@ -265,8 +313,19 @@ def render(material, *, scene: str = "sphere", light=(45.0, 30.0), envmap=None, 
     import time
 
     mi = import_mitsuba(variant=variant)
-    d = scene_dict(mi, bsdf_dict(material, **material_options), scene=scene, light=light, envmap=envmap,
-                   ambient=ambient, view=view, resolution=resolution, spp=spp, max_depth=max_depth, seed=seed)
+    d = scene_dict(
+        mi,
+        bsdf_dict(material, **material_options),
+        scene=scene,
+        light=light,
+        envmap=envmap,
+        ambient=ambient,
+        view=view,
+        resolution=resolution,
+        spp=spp,
+        max_depth=max_depth,
+        seed=seed,
+    )
     try:
         sc = mi.load_dict(d)
     except RenderError:
@@ -295,8 +354,7 @@ def estimate_seconds(material, *, variant: str | None = None, **material_options
     import time
 
     mi = import_mitsuba(variant=variant)
-    d = scene_dict(mi, bsdf_dict(material, **material_options), scene="sphere", resolution=(16, 16), spp=1,
-                   max_depth=4)
+    d = scene_dict(mi, bsdf_dict(material, **material_options), scene="sphere", resolution=(16, 16), spp=1, max_depth=4)
     sc = mi.load_dict(d)
     np.asarray(mi.render(sc, spp=1))
     t = time.perf_counter()
@@ -340,9 +398,19 @@ def write_image(path, rgb, *, exposure: float | None = None) -> Path:
     raise RenderError(f"{path}: unknown image type {path.suffix!r}; write .png or .exr")
 
 
-def render_figures(material, out_dir, *, scenes=("sphere", "cloth"), resolution: int = 96, spp: int = 4,
-                   scale: float = 3.0, rank: int | None = None, light=(45.0, 30.0), ambient: float = 0.15,
-                   variant: str | None = None) -> dict:
+def render_figures(
+    material,
+    out_dir,
+    *,
+    scenes=("sphere", "cloth"),
+    resolution: int = 96,
+    spp: int = 4,
+    scale: float = 3.0,
+    rank: int | None = None,
+    light=(45.0, 30.0),
+    ambient: float = 0.15,
+    variant: str | None = None,
+) -> dict:
     """Render a material on a few built-in scenes into ``out_dir/render_SCENE.png`` (the demo's figures).
 
     Parameters
@@ -365,11 +433,28 @@ def render_figures(material, out_dir, *, scenes=("sphere", "cloth"), resolution:
     files, seconds = {}, {}
     for name in scenes:
         t0 = time.perf_counter()
-        rgb = render(material, scene=name, light=light, ambient=ambient, resolution=(resolution, resolution),
-                     spp=spp, max_depth=3, variant=variant, scale=scale, rank=rank)
+        rgb = render(
+            material,
+            scene=name,
+            light=light,
+            ambient=ambient,
+            resolution=(resolution, resolution),
+            spp=spp,
+            max_depth=3,
+            variant=variant,
+            scale=scale,
+            rank=rank,
+        )
         seconds[name] = time.perf_counter() - t0
         files[name] = write_image(out_dir / f"render_{name}.png", rgb)
     import mitsuba as mi
 
-    return {"files": {k: str(v) for k, v in files.items()}, "seconds": seconds, "variant": mi.variant(),
-            "resolution": resolution, "spp": spp, "scale": scale, "rank": rank}
+    return {
+        "files": {k: str(v) for k, v in files.items()},
+        "seconds": seconds,
+        "variant": mi.variant(),
+        "resolution": resolution,
+        "spp": spp,
+        "scale": scale,
+        "rank": rank,
+    }

@@ -121,8 +121,16 @@ class LocateGrid:
         pts = hemi.points
         if hemi._delaunay is not None:
             tri = hemi._delaunay
-            self.transform = np.column_stack([tri.transform[:, 0, 0], tri.transform[:, 0, 1], tri.transform[:, 1, 0],
-                                              tri.transform[:, 1, 1], tri.transform[:, 2, 0], tri.transform[:, 2, 1]])
+            self.transform = np.column_stack(
+                [
+                    tri.transform[:, 0, 0],
+                    tri.transform[:, 0, 1],
+                    tri.transform[:, 1, 0],
+                    tri.transform[:, 1, 1],
+                    tri.transform[:, 2, 0],
+                    tri.transform[:, 2, 1],
+                ]
+            )
         else:
             self.transform = np.zeros((0, 6))
         self.vertices = hemi.triangles.astype(np.int64)
@@ -131,8 +139,12 @@ class LocateGrid:
         if len(self.vertices):
             tp = pts[self.vertices]  # (t, 3, 2)
             lo_t, hi_t = tp.min(axis=1) - 1e-7, tp.max(axis=1) + 1e-7
-            meet = ((lo_t[None, :, 0] <= hi_c[:, None, 0]) & (hi_t[None, :, 0] >= lo_c[:, None, 0])
-                    & (lo_t[None, :, 1] <= hi_c[:, None, 1]) & (hi_t[None, :, 1] >= lo_c[:, None, 1]))
+            meet = (
+                (lo_t[None, :, 0] <= hi_c[:, None, 0])
+                & (hi_t[None, :, 0] >= lo_c[:, None, 0])
+                & (lo_t[None, :, 1] <= hi_c[:, None, 1])
+                & (hi_t[None, :, 1] >= lo_c[:, None, 1])
+            )
             lists = [np.flatnonzero(row) for row in meet]
         else:
             lists = [np.zeros(0, np.int64)] * len(centres)

@@ -100,6 +100,12 @@ def transfer_basis(basis: Basis, sampling: Sampling, *, method: str = "interpola
     else:
         meta.pop("coefficient_mean", None)
         meta.pop("coefficient_var", None)
-    return Basis(Q, sigma, sampling, channel=basis.channel, color_model=basis.color_model,
-                 materials=list(basis.materials), meta=meta)
-
+    return Basis(
+        Q,
+        sigma,
+        sampling,
+        channel=basis.channel,
+        color_model=basis.color_model,
+        materials=list(basis.materials),
+        meta=meta,
+    )

@@ -18,8 +18,17 @@ from ..model import ChannelModel, LinearModel
 from ..sampling import Sampling
 from .sphere import render_sphere
 
-__all__ = ["pyplot", "save", "abrdf_image", "eigen_abrdfs", "spectra", "reconstructions", "material_views",
-           "basis_errors", "open_questions"]
+__all__ = [
+    "pyplot",
+    "save",
+    "abrdf_image",
+    "eigen_abrdfs",
+    "spectra",
+    "reconstructions",
+    "material_views",
+    "basis_errors",
+    "open_questions",
+]
 
 
 def pyplot():
@@ -73,7 +82,7 @@ def abrdf_image(values: np.ndarray, sampling: Sampling) -> np.ndarray:
     return out.reshape(-1, cols)
 
 
-def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title: str = "") -> "object":
+def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title: str = "") -> object:
     """The leading basis vectors (eigen-ABRDFs) as images (the paper's Figure 1)."""
     plt = pyplot()
     count = min(count, cm.rank)
@@ -99,7 +108,7 @@ def eigen_abrdfs(cm: ChannelModel, sampling: Sampling, *, count: int = 8, title:
     return fig
 
 
-def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> "object":
+def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> object:
     """Singular value spectra and relative error against rank, one line per material."""
     plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -122,8 +131,9 @@ def spectra(models: Mapping[str, ChannelModel], *, title: str = "") -> "object":
     return fig
 
 
-def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: Sequence[int],
-                    *, title: str = "") -> "object":
+def reconstructions(
+    btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: Sequence[int], *, title: str = ""
+) -> object:
     """Reference and reconstructed textures side by side (the paper's Figure 4).
 
     Rows are angle pairs; the first column is the reference, the others the
@@ -163,7 +173,9 @@ def reconstructions(btf: Btf, model: LinearModel, ranks: Sequence[int], pairs: S
                 ax.set_title(lab, fontsize=8)
         axes[r, 0].set_ylabel(
             f"l {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f}\n"
-            f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}", fontsize=7)
+            f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}",
+            fontsize=7,
+        )
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     cb = fig.colorbar(err_im, ax=axes.ravel().tolist(), fraction=0.02, pad=0.01)
@@ -196,13 +208,13 @@ def sphere_panel(btf: Btf, *, size: int = SPHERE_SIDE, margin: float = SPHERE_MA
     t = (np.arange(size) + 0.5) / size * 2 - 1
     inside = np.add.outer(t**2, t**2) < 1  # the render's own disk test
     disk = np.zeros((side, side), dtype=bool)
-    disk[lo:lo + size, lo:lo + size] = inside
+    disk[lo : lo + size, lo : lo + size] = inside
     # The unlit side stays dark but distinct from the white ground, so the sphere reads round.
     image[disk] = np.maximum(tonemap(sphere, exposure=exposure)[inside], 0.06)
     return image, disk
 
 
-def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
+def material_views(btfs: Sequence[Btf], columns: int = 3) -> object:
     """A rendered sphere and a frontal texture of each material.
 
     Every panel is square and shown at equal aspect: each sphere is a centred disk with a margin, on
@@ -212,8 +224,9 @@ def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
 
     plt = pyplot()
     rows = int(np.ceil(len(btfs) / columns))
-    fig, axes = plt.subplots(rows, 2 * columns, figsize=(3.4 * columns, 1.9 * rows), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        rows, 2 * columns, figsize=(3.4 * columns, 1.9 * rows), squeeze=False, layout="constrained"
+    )
     for ax in axes.flat:
         ax.axis("off")
     for i, b in enumerate(btfs):
@@ -234,7 +247,7 @@ def material_views(btfs: Sequence[Btf], columns: int = 3) -> "object":
     return fig
 
 
-def basis_errors(results: dict) -> "object":
+def basis_errors(results: dict) -> object:
     """Average projection error of class and global bases against basis size (the paper's Figure 3).
 
     ``results`` is the dictionary of :func:`linbtf.experiments.bases.run`, with
@@ -248,8 +261,7 @@ def basis_errors(results: dict) -> "object":
         for which in ("class", "global"):
             curve = e[which + "_curve"]
             ax.loglog(np.arange(1, len(curve) + 1), curve, label=f"{which} basis")
-        ax.axhline(e["reference_error"], color="k", ls="--", lw=1,
-                   label=f"own rank-{results['reference_rank']} SVD")
+        ax.axhline(e["reference_error"], color="k", ls="--", lw=1, label=f"own rank-{results['reference_rank']} SVD")
         for which, style in (("class", "C0"), ("global", "C1")):
             km = e[which]["size_matching_reference"]
             if km:
@@ -264,7 +276,7 @@ def basis_errors(results: dict) -> "object":
     return fig
 
 
-def open_questions(res: dict) -> "object":
+def open_questions(res: dict) -> object:
     """Three panels for :func:`linbtf.experiments.open_questions.run`."""
     plt = pyplot()
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(14, 3.8))

@@ -26,7 +26,7 @@ def gain_figure(gain: dict):
     ax = axes[1]
     for n in orders:
         e = gain["photon"][str(n)]
-        line, = ax.plot(e["chi"], e["predicted"], "-", lw=1)
+        (line,) = ax.plot(e["chi"], e["predicted"], "-", lw=1)
         ax.plot(e["chi"], e["measured"], "o", color=line.get_color(), ms=4, label=f"n = {n}")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     ax.set_xscale("log")
@@ -45,7 +45,7 @@ def time_figure(times: dict):
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     ax = axes[0]
     colours = {"wood": "tab:brown", "leather": "tab:red", "fabric": "tab:blue"}
-    for name, e in mats.items():
+    for e in mats.values():
         col = colours.get(e["kind"], "tab:gray")
         ts = np.asarray(e["time"]["single"]) / e["reference_time"]
         tm = np.asarray(e["time"]["multiplexed"]) / e["reference_time"]
@@ -65,9 +65,13 @@ def time_figure(times: dict):
     ax = axes[1]
     names = list(mats)
     x = np.arange(len(names))
-    for j, (meth, lab) in enumerate((("single+project", "single + projection"),
-                                     ("multiplexed+project", "multiplexed + projection"),
-                                     ("multiplexed+auto", "multiplexed + auto"))):
+    for j, (meth, lab) in enumerate(
+        (
+            ("single+project", "single + projection"),
+            ("multiplexed+project", "multiplexed + projection"),
+            ("multiplexed+auto", "multiplexed + auto"),
+        )
+    ):
         vals = [mats[nm]["time_fraction"][meth] for nm in names]
         h = [v if v is not None else 1.0 for v in vals]
         bars = ax.bar(x + (j - 1) * 0.27, h, 0.27, label=lab)
@@ -105,12 +109,11 @@ def figure6(panel: dict, title: str):
     lo, hi = np.nanpercentile(gt, 1), np.nanpercentile(gt, 99.5)
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.6))
     for ax, img, lab in zip(axes, imgs, labels):
-        ax.imshow(np.clip((img - lo) / (hi - lo), 0, 1) ** (1 / 2.2), cmap="gray", vmin=0, vmax=1,
-                  interpolation="nearest")
+        ax.imshow(
+            np.clip((img - lo) / (hi - lo), 0, 1) ** (1 / 2.2), cmap="gray", vmin=0, vmax=1, interpolation="nearest"
+        )
         ax.set_title(lab, fontsize=9)
         ax.axis("off")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
-
-

@@ -9,8 +9,16 @@ from .figures import pyplot
 __all__ = ["texture_figure", "curves_figure", "kappa_figure", "figure_pairs"]
 
 #: Line styles of the methods (those absent from a panel are skipped).
-STYLES = {"pinv": "C0-o", "tikhonov": "C1-s", "map": "C2-^", "patch": "C3-D", "naive": "C7--x",
-          "ptm": "C4-.v", "hsh2": "C5-.<", "hsh3": "C6-.>"}
+STYLES = {
+    "pinv": "C0-o",
+    "tikhonov": "C1-s",
+    "map": "C2-^",
+    "patch": "C3-D",
+    "naive": "C7--x",
+    "ptm": "C4-.v",
+    "hsh2": "C5-.<",
+    "hsh3": "C6-.>",
+}
 
 
 def figure_pairs(sampling, rows) -> list[int]:
@@ -31,8 +39,9 @@ def figure_pairs(sampling, rows) -> list[int]:
     out = []
     for light, view in (([0.3, 0.2, 0.93], [0.0, 0.0, 1.0]), ([0.8, -0.3, 0.52], [-0.3, 0.2, 0.93])):
         light, view = np.asarray(light), np.asarray(view)
-        d = (((sampling.light - light / np.linalg.norm(light)) ** 2).sum(1)
-             + ((sampling.view - view / np.linalg.norm(view)) ** 2).sum(1))
+        d = ((sampling.light - light / np.linalg.norm(light)) ** 2).sum(1) + (
+            (sampling.view - view / np.linalg.norm(view)) ** 2
+        ).sum(1)
         for r in np.argsort(d):
             if int(r) not in measured:
                 out.append(int(r))
@@ -59,8 +68,11 @@ def texture_figure(panels: dict, shape, pairs, sampling, title: str):
             if r == 0:
                 ax.set_title(lab, fontsize=9)
         s = sampling[kind]
-        axes[r, 0].set_ylabel(f"{kind}\nl {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f} "
-                              f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}", fontsize=7)
+        axes[r, 0].set_ylabel(
+            f"{kind}\nl {np.rad2deg(s.light_theta[p]):.0f}/{np.rad2deg(s.light_phi[p]):.0f} "
+            f"v {np.rad2deg(s.view_theta[p]):.0f}/{np.rad2deg(s.view_phi[p]):.0f}",
+            fontsize=7,
+        )
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -69,8 +81,11 @@ def texture_figure(panels: dict, shape, pairs, sampling, title: str):
 def curves_figure(res: dict):
     plt = pyplot()
     groups = list(res["synthetic"]["kinds"])
-    real = [(label, res[key]) for key, label in (("psm", "psm (real, mean of 6)"), ("rti_lion", "rti-lion (real)"))
-            if res.get(key)]
+    real = [
+        (label, res[key])
+        for key, label in (("psm", "psm (real, mean of 6)"), ("rti_lion", "rti-lion (real)"))
+        if res.get(key)
+    ]
     ncol = len(groups) + len(real)
     fig, axes = plt.subplots(1, ncol, figsize=(3.3 * ncol, 3.4), squeeze=False, sharey=False)
     styles = STYLES
@@ -108,5 +123,3 @@ def kappa_figure(res: dict):
     ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
-
-

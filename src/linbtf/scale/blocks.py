@@ -58,6 +58,7 @@ class Interrupted(LinbtfError):
 
 # -- checkpoints -----------------------------------------------------------------------------------
 
+
 class _Checkpoint:
     """Accumulators of finished and unfinished passes in a folder, written atomically.
 
@@ -83,10 +84,13 @@ class _Checkpoint:
         if state.exists():
             saved = json.loads(state.read_text())
             if saved.get("key") != key:
-                diff = sorted(k for k in set(key) | set(saved.get("key", {}))
-                              if key.get(k) != saved.get("key", {}).get(k))
-                raise CheckpointMismatch(f"{folder}: the checkpoint belongs to another job (differs in "
-                                         f"{', '.join(diff)}); remove it or use another folder")
+                diff = sorted(
+                    k for k in set(key) | set(saved.get("key", {})) if key.get(k) != saved.get("key", {}).get(k)
+                )
+                raise CheckpointMismatch(
+                    f"{folder}: the checkpoint belongs to another job (differs in "
+                    f"{', '.join(diff)}); remove it or use another folder"
+                )
             self.stages = {k: int(v) for k, v in saved.get("stages", {}).items()}
         else:
             self._write_state()
@@ -187,9 +191,20 @@ class BlockPasses:
         streams the source's column blocks whatever the shape.
     """
 
-    def __init__(self, source: ColumnSource, width: int, info, *, checkpoint=None, key: dict | None = None,
-                 checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
-                 backend=None, transpose: bool = True):
+    def __init__(
+        self,
+        source: ColumnSource,
+        width: int,
+        info,
+        *,
+        checkpoint=None,
+        key: dict | None = None,
+        checkpoint_seconds: float = 30.0,
+        progress: bool = True,
+        stop_after_blocks: int | None = None,
+        backend=None,
+        transpose: bool = True,
+    ):
         import tempfile
 
         from ..linalg.backends import get_backend
@@ -249,7 +264,7 @@ class BlockPasses:
             for k in acc:
                 acc[k][...] = saved[k]
             self.info.blocks_resumed += start
-        if start >= len(self.blocks):          # finished before: not read (and not counted) again
+        if start >= len(self.blocks):  # finished before: not read (and not counted) again
             return acc
         todo = self.blocks[start:]
         n = self.source.n
@@ -257,9 +272,18 @@ class BlockPasses:
         t0 = time.perf_counter()
         last_save = t0
         reader = self.source.read if reads_data else (lambda a, b: None)
-        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool, \
-                tqdm(total=total, unit="B", unit_scale=True, unit_divisor=1024, desc=kind,
-                     disable=not self.progress or not reads_data, leave=False) as bar:
+        with (
+            concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool,
+            tqdm(
+                total=total,
+                unit="B",
+                unit_scale=True,
+                unit_divisor=1024,
+                desc=kind,
+                disable=not self.progress or not reads_data,
+                leave=False,
+            ) as bar,
+        ):
             nxt = pool.submit(reader, *todo[0])
             for i, (a, b) in enumerate(todo):
                 tw = time.perf_counter()
@@ -291,9 +315,15 @@ class BlockPasses:
             seconds = time.perf_counter() - t0
             self.info.pass_seconds.append(seconds)
             # One line per pass as it ends (a long run that is killed still tells its rates).
-            log.info("%s pass %d (%s): %.1f s, %.0f MB/s of data, GEMM %.0f GFLOP/s so far", self.source.name,
-                     self.info.passes, kind, seconds, total / max(seconds, 1e-9) / 1e6,
-                     self.info.gemm_flops / max(self.info.gemm_seconds, 1e-9) / 1e9)
+            log.info(
+                "%s pass %d (%s): %.1f s, %.0f MB/s of data, GEMM %.0f GFLOP/s so far",
+                self.source.name,
+                self.info.passes,
+                kind,
+                seconds,
+                total / max(seconds, 1e-9) / 1e6,
+                self.info.gemm_flops / max(self.info.gemm_seconds, 1e-9) / 1e9,
+            )
         return acc
 
     def _new_scratch(self, name: str, cols: int) -> _Long:
@@ -368,21 +398,25 @@ class BlockPasses:
     def sketch(self, l: int, seed: int):
         n = self.source.n
         if self.transposed:
-            omega = sketch_rows(seed, 0, n, l)                      # (n, l): B's rows are A's columns
+            omega = sketch_rows(seed, 0, n, l)  # (n, l): B's rows are A's columns
 
             def step(a, b, block, acc):
                 acc["Y"][a:b] = self._finite(self._left(block, omega), a, b)  # rows a:b of A Omega = B_j^T Omega
                 acc["norm2"] += fast_norm2(block)
 
-            acc = self._run("sketch", {"Y": np.zeros((self.shape[0], l), np.float32),
-                                       "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
+            acc = self._run(
+                "sketch",
+                {"Y": np.zeros((self.shape[0], l), np.float32), "norm2": np.zeros(())},
+                step,
+                flops_per_col=2.0 * n * l,
+            )
         else:
+
             def step(a, b, block, acc):
                 acc["Y"] += self._finite(self._right(block, sketch_rows(seed, a, b, l)), a, b)
                 acc["norm2"] += fast_norm2(block)
 
-            acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step,
-                            flops_per_col=2.0 * n * l)
+            acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
         return acc["Y"].astype(np.float32), float(acc["norm2"])
 
     def rmatmul(self, Q: np.ndarray):
@@ -390,8 +424,9 @@ class BlockPasses:
         Q = np.asarray(Q, dtype=np.float32)
         l = Q.shape[1]
         if self.transposed:
+
             def step(a, b, block, acc):
-                acc["Z"] += self._finite(self._right(block, Q[a:b]), a, b)      # A^T Q = B Q = sum_j B_j Q_j
+                acc["Z"] += self._finite(self._right(block, Q[a:b]), a, b)  # A^T Q = B Q = sum_j B_j Q_j
 
             Z = self._run("rmatmul", {"Z": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Z"]
             Z = Z.astype(np.float32)
@@ -401,7 +436,7 @@ class BlockPasses:
         def step(a, b, block, acc):
             # B_j^T Q as the transposed call: on a block (K = n long, N = w) OpenBLAS runs the swapped
             # (Q^T B_j)^T at a third of the rate (benchmarks/scale.py, BENCHMARKS.md "page-cached").
-            Zj = self._finite(self._left(block, Q, direct=True), a, b)                     # (b - a, l), C-ordered
+            Zj = self._finite(self._left(block, Q, direct=True), a, b)  # (b - a, l), C-ordered
             Z.scratch.write(a, Zj)
             Zj = Zj.astype(np.float64)
             with one_thread():
@@ -416,31 +451,35 @@ class BlockPasses:
             Z = np.asarray(Z, dtype=np.float32)
 
             def step(a, b, block, acc):
-                acc["Y"][a:b] = self._finite(self._left(block, Z), a, b)     # A Z = B^T Z, rows a:b
+                acc["Y"][a:b] = self._finite(self._left(block, Z), a, b)  # A Z = B^T Z, rows a:b
 
-            return self._run("matmul", {"Y": np.zeros((self.shape[0], Z.shape[1]), np.float32)}, step,
-                             flops_per_col=2.0 * n * Z.shape[1])["Y"]
+            return self._run(
+                "matmul",
+                {"Y": np.zeros((self.shape[0], Z.shape[1]), np.float32)},
+                step,
+                flops_per_col=2.0 * n * Z.shape[1],
+            )["Y"]
         l = Z.shape[1]
 
         def step(a, b, block, acc):
-            acc["Y"] += self._finite(self._right(block, self._read_long(Z, a, b)), a, b)   # B_j P_j
+            acc["Y"] += self._finite(self._right(block, self._read_long(Z, a, b)), a, b)  # B_j P_j
 
-        return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(
-            np.float32)
+        return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(np.float32)
 
     def gram_matrix(self):
         if self.transposed:
-            raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m): the {self.source.n} "
-                                f"x {self.source.m} source is read in column blocks, which give B B^T, not the "
-                                "small B^T B; use method='randomized' (or 'auto')")
+            raise ArgumentError(
+                f"method='gram' out of core needs a short, wide matrix (n <= m): the {self.source.n} "
+                f"x {self.source.m} source is read in column blocks, which give B B^T, not the "
+                "small B^T B; use method='randomized' (or 'auto')"
+            )
         n = self.source.n
 
         def step(a, b, block, acc):
             acc["norm2"] += self._finite(np.einsum("ij,ij->", block, block, dtype=np.float64), a, b)
             self._timed(lambda: add_gram(acc["G"], block))
 
-        acc = self._run("gram", {"G": np.zeros((n, n)), "norm2": np.zeros(())}, step,
-                        flops_per_col=2.0 * n * n)
+        acc = self._run("gram", {"G": np.zeros((n, n)), "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * n)
         return acc["G"], float(acc["norm2"])
 
     def norm2(self) -> float:
@@ -457,11 +496,15 @@ class BlockPasses:
         a checkpoint folder.
         """
         if self.transposed:
-            raise ArgumentError("internal error: the one-pass method streams the source's own column blocks "
-                                "(a BlockPasses with transpose=False)")
+            raise ArgumentError(
+                "internal error: the one-pass method streams the source's own column blocks "
+                "(a BlockPasses with transpose=False)"
+            )
         if self.ckpt.folder is not None:
-            raise ArgumentError("method='one-pass' does not checkpoint (its state is the model so far; a rerun "
-                                "reads the data once again): drop --checkpoint or use method='randomized'")
+            raise ArgumentError(
+                "method='one-pass' does not checkpoint (its state is the model so far; a rerun "
+                "reads the data once again): drop --checkpoint or use method='randomized'"
+            )
         Z = self._new_scratch("Z", l)
         n = self.source.n
 
@@ -510,8 +553,8 @@ class BlockPasses:
 
         def r_step(a, b, _, acc):
             j = self._block_no[(a, b)]
-            R = scipy.linalg.qr(self._read_long(Z, a, b), mode="r", check_finite=False)[0][:heights[j]]
-            acc["R"][offsets[j]:offsets[j + 1]] = R
+            R = scipy.linalg.qr(self._read_long(Z, a, b), mode="r", check_finite=False)[0][: heights[j]]
+            acc["R"][offsets[j] : offsets[j + 1]] = R
 
         Rs = self._run("tsqr-r", {"R": np.zeros((int(offsets[-1]), l))}, r_step, reads_data=False)["R"]
         Q2, R = scipy.linalg.qr(Rs, mode="economic", check_finite=False)
@@ -520,7 +563,7 @@ class BlockPasses:
         def q_step(a, b, _, acc):
             j = self._block_no[(a, b)]
             Qj = scipy.linalg.qr(self._read_long(Z, a, b), mode="economic", check_finite=False)[0]
-            out.scratch.write(a, Qj @ Q2[offsets[j]:offsets[j + 1]])
+            out.scratch.write(a, Qj @ Q2[offsets[j] : offsets[j + 1]])
 
         self._run("tsqr-q", {"done": np.zeros(())}, q_step, reads_data=False)
         return out, R.astype(np.float64)

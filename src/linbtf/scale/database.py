@@ -24,8 +24,8 @@ import numpy as np
 from .._atomic import atomic_write
 from ..basis import Basis, merge
 from ..errors import ArgumentError, ShapeError
-from ..linalg.kernels import top_eigh
 from ..io.store import BtfStore
+from ..linalg.kernels import top_eigh
 from ..model import ChannelModel, LinearModel
 from ..rng import DEFAULT_SEED
 from . import outofcore
@@ -37,9 +37,21 @@ def _open(store) -> BtfStore:
     return store if isinstance(store, BtfStore) else BtfStore(store)
 
 
-def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo2014", method: str = "auto",
-              memory=None, client=None, rng=DEFAULT_SEED, checkpoint=None, checkpoint_seconds: float = 30.0,
-              progress: bool = True, backend: str = "numpy"):
+def fit_store(
+    store,
+    rank: int,
+    *,
+    channels=None,
+    color_model: str | None = "ubo2014",
+    method: str = "auto",
+    memory=None,
+    client=None,
+    rng=DEFAULT_SEED,
+    checkpoint=None,
+    checkpoint_seconds: float = 30.0,
+    progress: bool = True,
+    backend: str = "numpy",
+):
     """A :class:`~linbtf.model.LinearModel` of a BTF store or .btf file, channel by channel, in bounded memory.
 
     Parameters
@@ -83,8 +95,9 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
     if client is not None and backend != "numpy":
         from ..errors import BackendError
 
-        raise BackendError(f"backend {backend!r}: a cluster fit runs numpy on its workers; use backend='numpy' "
-                           "or fit locally")
+        raise BackendError(
+            f"backend {backend!r}: a cluster fit runs numpy on its workers; use backend='numpy' or fit locally"
+        )
     st = _open_data(store)
     stored_model, stored_channels, name, meta = _described(st)
     rank = check_rank(rank, (st.n, st.m), name="rank")
@@ -96,19 +109,35 @@ def fit_store(store, rank: int, *, channels=None, color_model: str | None = "ubo
             from .distributed import svd as dsvd
 
             if not isinstance(st, BtfStore):
-                raise ShapeError(f"{st.path}: a cluster reads Zarr stores; convert the file first "
-                                 "(linbtf convert FILE STORE.zarr)")
+                raise ShapeError(
+                    f"{st.path}: a cluster reads Zarr stores; convert the file first (linbtf convert FILE STORE.zarr)"
+                )
             res = dsvd(client, st, rank, method=method, channel=ch, color_model=model_name, memory=memory, rng=rng)
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")
             src = as_source(st, ch, color_model=model_name)
-            res = outofcore.svd(src, rank, method=method, memory=memory, rng=rng, checkpoint=sub,
-                                checkpoint_seconds=checkpoint_seconds, progress=progress, backend=backend)
+            res = outofcore.svd(
+                src,
+                rank,
+                method=method,
+                memory=memory,
+                rng=rng,
+                checkpoint=sub,
+                checkpoint_seconds=checkpoint_seconds,
+                progress=progress,
+                backend=backend,
+            )
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
-    return LinearModel(chans, sampling=st.sampling, shape=st.shape, color_model=model_name, name=name,
-                       meta=dict(meta, fitted_out_of_core=True, method={ch: i.method for ch, i in infos.items()},
-                                 rank=int(rank)), infos=infos)
+    return LinearModel(
+        chans,
+        sampling=st.sampling,
+        shape=st.shape,
+        color_model=model_name,
+        name=name,
+        meta=dict(meta, fitted_out_of_core=True, method={ch: i.method for ch, i in infos.items()}, rank=int(rank)),
+        infos=infos,
+    )
 
 
 def _open_data(obj):
@@ -134,13 +163,21 @@ def _described(st) -> tuple[str, tuple, str, dict]:
     return model, channels, Path(st.path).stem, {"source": str(st.path)}
 
 
-def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int,
-               checkpoint=None) -> tuple[str, np.ndarray]:
+def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int, checkpoint=None) -> tuple[str, np.ndarray]:
     """One material's weighted factor U S (n x r): a map task on a worker, or a local step."""
     st = BtfStore(path)
     r = min(rank, st.n, st.m)
-    U, S, _ = outofcore.svd(st, r, method=method, channel=channel, memory=memory, rng=rng, factors="US", progress=False,
-                            checkpoint=checkpoint)
+    U, S, _ = outofcore.svd(
+        st,
+        r,
+        method=method,
+        channel=channel,
+        memory=memory,
+        rng=rng,
+        factors="US",
+        progress=False,
+        checkpoint=checkpoint,
+    )
     return st.name, U * S
 
 
@@ -171,13 +208,28 @@ def _check_database(stores: list[BtfStore]) -> None:
     first = stores[0]
     for st in stores[1:]:
         if st.sampling.n != first.sampling.n or st.sampling != first.sampling:
-            raise ShapeError(f"{st.path}: sampling differs from {first.path}'s ({st.sampling.n} vs "
-                             f"{first.sampling.n} angle pairs); a common basis needs one sampling")
+            raise ShapeError(
+                f"{st.path}: sampling differs from {first.path}'s ({st.sampling.n} vs "
+                f"{first.sampling.n} angle pairs); a common basis needs one sampling"
+            )
 
 
-def train_basis(stores, k: int, *, rank: int = 512, channel: str = "logY", method: str = "merge",
-                svd_method: str = "auto", memory=None, client=None, width: int | None = None, rng: int = 0,
-                name: str = "basis", checkpoint=None, progress: bool = True) -> Basis:
+def train_basis(
+    stores,
+    k: int,
+    *,
+    rank: int = 512,
+    channel: str = "logY",
+    method: str = "merge",
+    svd_method: str = "auto",
+    memory=None,
+    client=None,
+    width: int | None = None,
+    rng: int = 0,
+    name: str = "basis",
+    checkpoint=None,
+    progress: bool = True,
+) -> Basis:
     """A common basis of ``k`` vectors from a database of BTF stores, in bounded memory.
 
     Parameters
@@ -221,24 +273,43 @@ def train_basis(stores, k: int, *, rank: int = 512, channel: str = "logY", metho
     if method == "merge":
         width = max(k, width or max(k, 2048))
         if client is not None:
-            futs = client.map(_us_factor, paths, rank=rank, channel=channel, method=svd_method, memory=memory,
-                              rng=rng, pure=False)
+            futs = client.map(
+                _us_factor, paths, rank=rank, channel=channel, method=svd_method, memory=memory, rng=rng, pure=False
+            )
             parts = [client.submit(operator.itemgetter(1), f, pure=False) for f in futs]
             while len(parts) > 1:
-                parts = [client.submit(_merge_pair, parts[i], parts[i + 1], width, rng, pure=False)
-                         if i + 1 < len(parts) else parts[i] for i in range(0, len(parts), 2)]
+                parts = [
+                    client.submit(_merge_pair, parts[i], parts[i + 1], width, rng, pure=False)
+                    if i + 1 < len(parts)
+                    else parts[i]
+                    for i in range(0, len(parts), 2)
+                ]
             top = parts[0].result()
             ranks = [min(rank, s.n, s.m) for s in sts]
         else:
-            factors = [_cached(checkpoint, f"factor-{i}", lambda p=p, i=i: _us_factor(
-                           p, rank, channel, svd_method, memory, rng,
-                           None if checkpoint is None else Path(checkpoint) / f"fit-{i}")[1])
-                       for i, p in enumerate(tqdm(paths, desc="fit", unit="material", disable=not progress))]
+            factors = [
+                _cached(
+                    checkpoint,
+                    f"factor-{i}",
+                    lambda p=p, i=i: _us_factor(
+                        p,
+                        rank,
+                        channel,
+                        svd_method,
+                        memory,
+                        rng,
+                        None if checkpoint is None else Path(checkpoint) / f"fit-{i}",
+                    )[1],
+                )
+                for i, p in enumerate(tqdm(paths, desc="fit", unit="material", disable=not progress))
+            ]
             ranks = [f.shape[1] for f in factors]
             top = None
         if k > min(n, sum(ranks)):
-            raise ShapeError(f"a basis of {k} vectors needs at least {k} training columns and rows; "
-                             f"have {sum(ranks)} columns and {n} rows")
+            raise ShapeError(
+                f"a basis of {k} vectors needs at least {k} training columns and rows; "
+                f"have {sum(ranks)} columns and {n} rows"
+            )
         U, S = merge([top] if top is not None else factors, k, width=width, rng=rng)
         meta = {"name": name, "method": "merge", "ranks": ranks, "out_of_core": True}
     elif method == "gram":
@@ -249,8 +320,13 @@ def train_basis(stores, k: int, *, rank: int = 512, channel: str = "logY", metho
         else:
             G = np.zeros((n, n))
             for i, p in enumerate(tqdm(paths, desc="gram", unit="material", disable=not progress)):
-                G += _cached(checkpoint, f"gram-{i}", lambda p=p, i=i: _gram_of(
-                    p, channel, memory, None if checkpoint is None else Path(checkpoint) / f"gram-{i}"))
+                G += _cached(
+                    checkpoint,
+                    f"gram-{i}",
+                    lambda p=p, i=i: _gram_of(
+                        p, channel, memory, None if checkpoint is None else Path(checkpoint) / f"gram-{i}"
+                    ),
+                )
         if not 1 <= k <= n:
             raise ShapeError(f"basis size k must be in [1, {n}], got {k}")
         w, U = top_eigh(G, k, overwrite=True)

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from ..errors import ArgumentError, NonFiniteError, ShapeError
+from ..errors import ArgumentError, MissingDependencyError, NonFiniteError, ShapeError
 from ..linalg.kernels import add_gram, sketch_rows
 from ..linalg.svd import run_method
 from ..rng import DEFAULT_SEED, seed_of
@@ -42,8 +42,9 @@ def _dask():
         import dask.array as da
         import distributed
     except ImportError as exc:
-        raise ImportError("the distributed paths need dask and distributed: "
-                          "pip install 'linbtf[dask]'") from exc
+        raise MissingDependencyError(
+            "the distributed paths need dask and distributed: pip install 'linbtf[dask]'"
+        ) from exc
     return dask, da, distributed
 
 
@@ -60,8 +61,13 @@ def _limit_blas(threads: int) -> int:
 
 
 @contextlib.contextmanager
-def cluster(*, scheduler: str | None = None, workers: int | None = None, memory_limit: str | int | None = None,
-            blas_threads: int | None = None):
+def cluster(
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    memory_limit: str | int | None = None,
+    blas_threads: int | None = None,
+):
     """A ``distributed.Client``: on ``scheduler`` (an address), or on a LocalCluster of ``workers`` processes.
 
     Parameters
@@ -90,8 +96,13 @@ def cluster(*, scheduler: str | None = None, workers: int | None = None, memory_
         # them to the workers they spawn, and leave them there: every process the caller starts later
         # (e.g. a ProcessPoolExecutor) would then run single-threaded BLAS. Restored on exit.
         saved_env = {k: os.environ.get(k) for k in _THREAD_ENV}
-        local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         memory_limit=memory_limit or "auto", dashboard_address=":0")
+        local = distributed.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            memory_limit=memory_limit or "auto",
+            dashboard_address=":0",
+        )
         client = distributed.Client(local)
     try:
         n_workers = len(client.scheduler_info()["workers"]) or 1
@@ -115,8 +126,12 @@ def tree_sum(client, futures, *, split_every: int = 4):
     if not nodes:
         raise ArgumentError("nothing to sum")
     while len(nodes) > 1:
-        nodes = [client.submit(_sum, *nodes[i:i + split_every], pure=False) if len(nodes[i:i + split_every]) > 1
-                 else nodes[i] for i in range(0, len(nodes), split_every)]
+        nodes = [
+            client.submit(_sum, *nodes[i : i + split_every], pure=False)
+            if len(nodes[i : i + split_every]) > 1
+            else nodes[i]
+            for i in range(0, len(nodes), split_every)
+        ]
     return nodes[0]
 
 
@@ -181,20 +196,20 @@ class DaskPasses:
 
         parts, a = [], 0
         for w in self.A.chunks[1]:
-            parts.append(self.da.from_delayed(delayed(sketch_rows)(seed, a, a + w, l), shape=(w, l),
-                                              dtype=np.float32))
+            parts.append(self.da.from_delayed(delayed(sketch_rows)(seed, a, a + w, l), shape=(w, l), dtype=np.float32))
             a += w
         return self.da.concatenate(parts)
 
     def sketch(self, l: int, seed: int):
-        Y, norm2 = self._compute(self.A @ self._sketch(seed, l), self.da.einsum("ij,ij->", self.A, self.A,
-                                                                                dtype=np.float64))
+        Y, norm2 = self._compute(
+            self.A @ self._sketch(seed, l), self.da.einsum("ij,ij->", self.A, self.A, dtype=np.float64)
+        )
         self.info.gemm_flops += 2.0 * self.shape[0] * self.shape[1] * l
         return np.asarray(Y, dtype=np.float32), float(norm2)
 
     def rmatmul(self, Q: np.ndarray):
         t0 = time.perf_counter()
-        Z = self.client.persist((self._short(Q).T @ self.A).T)     # (M, l), stays on the workers
+        Z = self.client.persist((self._short(Q).T @ self.A).T)  # (M, l), stays on the workers
         Z64 = Z.astype(np.float64)
         (G,) = self._compute(Z64.T @ Z64)
         self.info.pass_seconds[-1] = time.perf_counter() - t0
@@ -210,8 +225,10 @@ class DaskPasses:
         from dask import delayed
 
         if self.transposed:
-            raise ArgumentError(f"method='gram' on a cluster needs a short, wide matrix (n <= m), got "
-                                f"{self.shape[1]} x {self.shape[0]}: use method='randomized' (or 'auto')")
+            raise ArgumentError(
+                f"method='gram' on a cluster needs a short, wide matrix (n <= m), got "
+                f"{self.shape[1]} x {self.shape[0]}: use method='randomized' (or 'auto')"
+            )
         t0 = time.perf_counter()
         parts = [delayed(_block_gram)(blk) for blk in self.A.to_delayed().ravel()]
         G = tree_sum(self.client, self.client.compute(parts)).result()
@@ -234,13 +251,16 @@ class DaskPasses:
 
         r, M = self.shape
         if self.transposed:
-            raise ArgumentError("internal error: the one-pass method streams the matrix' own chunks of columns "
-                                "(a DaskPasses with transpose=False)")
+            raise ArgumentError(
+                "internal error: the one-pass method streams the matrix' own chunks of columns "
+                "(a DaskPasses with transpose=False)"
+            )
         chunks = list(self.A.to_delayed().ravel())
         widths = self.A.chunks[1]
         if any(w % UPDATE_COLUMNS for w in widths[:-1]):
-            raise ArgumentError(f"method='one-pass' needs chunks of a multiple of {UPDATE_COLUMNS} columns, "
-                                f"got {widths[:4]}...")
+            raise ArgumentError(
+                f"method='one-pass' needs chunks of a multiple of {UPDATE_COLUMNS} columns, got {widths[:4]}..."
+            )
         rows = np.empty((M, l), dtype=np.float32)
         t0 = time.perf_counter()
         fut = self.client.compute(chunks[0])
@@ -249,7 +269,7 @@ class DaskPasses:
             block = fut.result()
             if j + 1 < len(chunks):
                 fut = self.client.compute(chunks[j + 1])
-            rows[a:a + w] = step(a, a + w, block)
+            rows[a : a + w] = step(a, a + w, block)
             a += w
         self.info.passes += 1
         self.info.bytes_read += 4 * r * M
@@ -291,9 +311,9 @@ def _converted(block, have: str, want: str, c: int):
 
 def _store_matrix(store, channel, width: int | None = None, color_model: str | None = None):
     """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk."""
+    from ..btf import channel_position
     from ..color import COLOR_MODELS
     from ..io.store import BtfStore
-    from ..btf import channel_position
 
     st = store if isinstance(store, BtfStore) else BtfStore(store)
     have = st.color_model
@@ -304,7 +324,7 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     c = channel_position(names, channel, str(st.path))
     if want == have:
         B = st.dask(c)
-    else:   # every channel of a block, converted on the worker (colour transforms act per texel)
+    else:  # every channel of a block, converted on the worker (colour transforms act per texel)
         full = st.dask().rechunk((len(st.channels), st.n, st.block_columns))
         B = full.map_blocks(_converted, have, want, c, drop_axis=0, dtype=np.float32)
     if width is not None:
@@ -312,8 +332,20 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     return B.map_blocks(_finite, dtype=np.float32), st
 
 
-def svd(client, data, k: int, *, method: str = "auto", channel=None, color_model: str | None = None, memory=None,
-        oversample: int | None = None, power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV"):
+def svd(
+    client,
+    data,
+    k: int,
+    *,
+    method: str = "auto",
+    channel=None,
+    color_model: str | None = None,
+    memory=None,
+    oversample: int | None = None,
+    power_iters: int | str = "auto",
+    rng=DEFAULT_SEED,
+    factors: str = "USV",
+):
     """Rank-k truncated SVD of one channel of a store (or a 2-D dask array), computed on a dask cluster.
 
     Parameters
@@ -359,8 +391,15 @@ def svd(client, data, k: int, *, method: str = "auto", channel=None, color_model
     n, m = (int(s) for s in B.shape)
     k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, align)
     B = B.rechunk((n, info.block_columns))
-    U, S, V, norm2 = run_method(DaskPasses(client, B, info, transpose=info.method != "one-pass"), k, info.method, oversample=oversample,
-                                power_iters=power_iters, seed=seed_of(rng), factors=factors)
+    U, S, V, norm2 = run_method(
+        DaskPasses(client, B, info, transpose=info.method != "one-pass"),
+        k,
+        info.method,
+        oversample=oversample,
+        power_iters=power_iters,
+        seed=seed_of(rng),
+        factors=factors,
+    )
     return float32_result(U, S, V, norm2, info, t0)
 
 
@@ -378,7 +417,6 @@ def gram_matrix(client, store, *, channel=None, memory=None) -> tuple[np.ndarray
     from .outofcore import OutOfCoreInfo
 
     B, st = _store_matrix(store, channel)
-    plan = plan_blocks(st.n, st.m, 1, memory=memory_budget(memory), method="gram", factors="US",
-                       align=st.block_columns)
+    plan = plan_blocks(st.n, st.m, 1, memory=memory_budget(memory), method="gram", factors="US", align=st.block_columns)
     info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns)
     return DaskPasses(client, B.rechunk((st.n, plan.block_columns)), info).gram_matrix()

@@ -85,8 +85,9 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     else:
         kind, data, nbytes = "file", path, None
     if out_of_core and kind == "file":
-        raise ArgumentError(f"{path}: fitting out of core reads a Zarr store or a .btf file "
-                            "(linbtf convert FILE STORE.zarr)")
+        raise ArgumentError(
+            f"{path}: fitting out of core reads a Zarr store or a .btf file (linbtf convert FILE STORE.zarr)"
+        )
     if out_of_core is None:
         out_of_core = nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget
         if out_of_core:
@@ -100,9 +101,22 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     return FitPlan(kind, data, nbytes, budget, bool(out_of_core), why)
 
 
-def fit_file(path, rank: int, *, memory=None, out_of_core: bool | None = None, channel=None,
-             color_model: str = "ubo2014", method: str = "auto", backend: str = "numpy", progress: bool = False,
-             client=None, checkpoint=None, checkpoint_seconds: float = 30.0, encoding=None):
+def fit_file(
+    path,
+    rank: int,
+    *,
+    memory=None,
+    out_of_core: bool | None = None,
+    channel=None,
+    color_model: str = "ubo2014",
+    method: str = "auto",
+    backend: str = "numpy",
+    progress: bool = False,
+    client=None,
+    checkpoint=None,
+    checkpoint_seconds: float = 30.0,
+    encoding=None,
+):
     """Fit ``path`` in memory or out of core (:func:`plan_fit`); the model, the plan and the errors.
 
     Parameters
@@ -138,16 +152,34 @@ def fit_file(path, rank: int, *, memory=None, out_of_core: bool | None = None, c
     if plan.out_of_core:
         from .database import fit_store
 
-        model = fit_store(plan.data, rank, channels=channels, memory=plan.budget, method=method,
-                          color_model=color_model, client=client, checkpoint=checkpoint,
-                          checkpoint_seconds=checkpoint_seconds, progress=progress, backend=backend)
+        model = fit_store(
+            plan.data,
+            rank,
+            channels=channels,
+            memory=plan.budget,
+            method=method,
+            color_model=color_model,
+            client=client,
+            checkpoint=checkpoint,
+            checkpoint_seconds=checkpoint_seconds,
+            progress=progress,
+            backend=backend,
+        )
         estimated = {ch: i.error_estimate for ch, i in model.infos.items()}
         return model, plan, {"measured": None, "estimated": estimated}
     from .. import io
     from ..model import fit
 
     btf = io.read(Path(path), **({"encoding": encoding} if encoding else {}))
-    model = fit(btf, rank, channel=channel, color_model=color_model, method=method, memory=plan.budget,
-                progress=progress, backend=backend)
+    model = fit(
+        btf,
+        rank,
+        channel=channel,
+        color_model=color_model,
+        method=method,
+        memory=plan.budget,
+        progress=progress,
+        backend=backend,
+    )
     estimated = {ch: i.error_estimate for ch, i in (model.infos or {}).items()}
     return model, plan, {"measured": model.relative_error(btf), "estimated": estimated}

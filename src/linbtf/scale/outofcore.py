@@ -43,8 +43,19 @@ from ..rng import DEFAULT_SEED, seed_of
 from .blocks import BlockPasses, CheckpointMismatch, Interrupted
 from .source import ColumnSource, as_source, memory_budget
 
-__all__ = ["svd", "gram_matrix", "plan_blocks", "BlockPlan", "OutOfCoreInfo", "CheckpointMismatch",
-           "Interrupted", "fixed_bytes", "bytes_per_column", "READER_BYTES", "FLOPS_PER_BYTE"]
+__all__ = [
+    "svd",
+    "gram_matrix",
+    "plan_blocks",
+    "BlockPlan",
+    "OutOfCoreInfo",
+    "CheckpointMismatch",
+    "Interrupted",
+    "fixed_bytes",
+    "bytes_per_column",
+    "READER_BYTES",
+    "FLOPS_PER_BYTE",
+]
 
 log = logging.getLogger("linbtf.scale")
 
@@ -125,8 +136,7 @@ def fixed_bytes(n: int, m: int, k: int, l: int, method: str, *, factors: str = "
         # the blocks (l x l each, kept to the end: at most m / g of them), the final Gram steps and V.
         g = UPDATE_COLUMNS
         blocks = -(-m // g)
-        return (3 * 8 * n * (l + g) + 3 * 8 * (l + g) ** 2 + 4 * l * l * min(blocks, 64) + 8 * 8 * l * l
-                + 2 * 4 * m * k)
+        return 3 * 8 * n * (l + g) + 3 * 8 * (l + g) ** 2 + 4 * l * l * min(blocks, 64) + 8 * 8 * l * l + 2 * 4 * m * k
     if method == "gram":
         return 2 * 8 * n * n + (2 * 4 * k * m if usv else 0) + 8 * n * k * 2 + 8 * 8 * k * k
     if n <= m:
@@ -146,7 +156,7 @@ def bytes_per_column(n: int, l: int, method: str) -> int:
     if method == "gram":
         return 3 * 4 * n + 8 * n
     if method == "one-pass":
-        return 3 * 4 * n + 8 * n + 12 * l   # the block's float64 copy; its rows (float64, then float32)
+        return 3 * 4 * n + 8 * n + 12 * l  # the block's float64 copy; its rows (float64, then float32)
     return 3 * 4 * n + 24 * l
 
 
@@ -159,8 +169,19 @@ class BlockPlan(NamedTuple):
     reason: str
 
 
-def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", oversample: int | None = None,
-                factors: str = "USV", align: int = 1, view_width: int = 0, reader_per_column: int = 0) -> BlockPlan:
+def plan_blocks(
+    n: int,
+    m: int,
+    k: int,
+    *,
+    memory: int,
+    method: str = "auto",
+    oversample: int | None = None,
+    factors: str = "USV",
+    align: int = 1,
+    view_width: int = 0,
+    reader_per_column: int = 0,
+) -> BlockPlan:
     """Method, block width and planned bytes of an out-of-core rank-k SVD of an (n, m) matrix.
 
     ``auto`` chooses the Gram method where the matrix is wide, its n x n
@@ -220,20 +241,29 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
         cost_gram = passes_gram * 4 * n * FLOPS_PER_BYTE + 2 * 2 * n * n
         cost_rand = 6 * (4 * n * FLOPS_PER_BYTE + 2 * n * l)
         if fits and cost_gram <= cost_rand:
-            method, reason = "gram", (f"the {n} x {n} Gram matrix fits the budget and costs less than ~6 "
-                                      f"randomized passes of width {l}")
+            method, reason = (
+                "gram",
+                (f"the {n} x {n} Gram matrix fits the budget and costs less than ~6 randomized passes of width {l}"),
+            )
         elif n > m:
-            method, reason = "randomized", (f"a tall {n} x {m} matrix in column blocks: the randomized method "
-                                            "on its transpose")
+            method, reason = (
+                "randomized",
+                (f"a tall {n} x {m} matrix in column blocks: the randomized method on its transpose"),
+            )
         else:
             method = "randomized"
-            reason = (f"~6 passes of width {l} cost less than the {n} x {n} Gram matrix" if fits else
-                      f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB")
+            reason = (
+                f"~6 passes of width {l} cost less than the {n} x {n} Gram matrix"
+                if fits
+                else f"the {n} x {n} Gram matrix does not fit {memory / 2**30:.2f} GiB"
+            )
     else:
         reason = "requested"
         if method == "gram" and n > m:
-            raise ArgumentError(f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
-                                "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')")
+            raise ArgumentError(
+                f"method='gram' out of core needs a short, wide matrix (n <= m), got {n} x {m}: "
+                "column blocks give B B^T, not the small B^T B; use method='randomized' (or 'auto')"
+            )
     fixed = gram_fixed if method == "gram" else fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
     per_col = bytes_per_column(n, l, method) + int(reader_per_column)
     width = 0
@@ -256,9 +286,11 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
         fixed = fixed_rot
     if width < 1:
         need = fixed + per_col * min(m, UPDATE_COLUMNS if method == "one-pass" else max(1, int(align)))
-        raise ShapeError(f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
-                         f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
-                         f"it needs at least {need / 2**20:.0f} MiB")
+        raise ShapeError(
+            f"a memory budget of {memory / 2**20:.0f} MiB cannot hold the {method} method's "
+            f"arrays and one block of columns for a {n} x {m} matrix at rank {k}: "
+            f"it needs at least {need / 2**20:.0f} MiB"
+        )
     width = min(width, m, view_width or m)
     if method == "one-pass" and width < m:
         width = max(UPDATE_COLUMNS, width // UPDATE_COLUMNS * UPDATE_COLUMNS)
@@ -266,8 +298,20 @@ def plan_blocks(n: int, m: int, k: int, *, memory: int, method: str = "auto", ov
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 
-def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, factors: str, align: int,
-            *, view_width: int = 0, reader_per_column: int = 0):
+def prepare(
+    n: int,
+    m: int,
+    k,
+    method: str,
+    memory,
+    oversample,
+    power_iters,
+    factors: str,
+    align: int,
+    *,
+    view_width: int = 0,
+    reader_per_column: int = 0,
+):
     """Checked arguments and the block plan of an out-of-core or distributed SVD: (k, info).
 
     One home for both entry points' refusals (a rank out of range, unknown
@@ -278,27 +322,61 @@ def prepare(n: int, m: int, k, method: str, memory, oversample, power_iters, fac
         raise ArgumentError(f"factors must be 'USV' or 'US', got {factors!r}")
     check_power_iters(power_iters)
     budget = memory_budget(memory)
-    plan = plan_blocks(n, m, k, memory=budget, method=method, oversample=oversample, factors=factors, align=align,
-                       view_width=view_width, reader_per_column=reader_per_column)
-    return k, OutOfCoreInfo(method=plan.method, reason=plan.reason, block_columns=plan.block_columns,
-                            memory_budget=budget, planned_bytes=plan.planned_bytes)
+    plan = plan_blocks(
+        n,
+        m,
+        k,
+        memory=budget,
+        method=method,
+        oversample=oversample,
+        factors=factors,
+        align=align,
+        view_width=view_width,
+        reader_per_column=reader_per_column,
+    )
+    return k, OutOfCoreInfo(
+        method=plan.method,
+        reason=plan.reason,
+        block_columns=plan.block_columns,
+        memory_budget=budget,
+        planned_bytes=plan.planned_bytes,
+    )
 
 
 # -- entry points ----------------------------------------------------------------------------------
+
 
 def float32_result(U, S, V, norm2: float, info, t0: float) -> SvdResult:
     """The float32 :class:`~linbtf.linalg.svd.SvdResult` of an out-of-core or distributed run, info completed."""
     info.norm2 = norm2
     info.seconds = time.perf_counter() - t0
     S = np.asarray(S, dtype=np.float32)
-    return SvdResult.make(np.ascontiguousarray(U, dtype=np.float32), S,
-                          None if V is None else np.ascontiguousarray(V, dtype=np.float32), S.astype(np.float64), info)
+    return SvdResult.make(
+        np.ascontiguousarray(U, dtype=np.float32),
+        S,
+        None if V is None else np.ascontiguousarray(V, dtype=np.float32),
+        S.astype(np.float64),
+        info,
+    )
 
 
-def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, oversample: int | None = None,
-        power_iters: int | str = "auto", rng=DEFAULT_SEED, factors: str = "USV", checkpoint=None,
-        checkpoint_seconds: float = 30.0, progress: bool = True, stop_after_blocks: int | None = None,
-        backend: str = "numpy"):
+def svd(
+    source,
+    k: int,
+    *,
+    method: str = "auto",
+    channel=None,
+    memory=None,
+    oversample: int | None = None,
+    power_iters: int | str = "auto",
+    rng=DEFAULT_SEED,
+    factors: str = "USV",
+    checkpoint=None,
+    checkpoint_seconds: float = 30.0,
+    progress: bool = True,
+    stop_after_blocks: int | None = None,
+    backend: str = "numpy",
+):
     """Rank-k truncated SVD of a matrix on disk, in bounded memory.
 
     Parameters
@@ -358,32 +436,75 @@ def svd(source, k: int, *, method: str = "auto", channel=None, memory=None, over
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
-    k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, src.align, view_width=src.view_width,
-                      reader_per_column=src.reader_bytes_per_column)
-    log.info("out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB", info.method, info.reason,
-             info.block_columns, info.planned_bytes / 2**20, info.memory_budget / 2**20)
+    k, info = prepare(
+        n,
+        m,
+        k,
+        method,
+        memory,
+        oversample,
+        power_iters,
+        factors,
+        src.align,
+        view_width=src.view_width,
+        reader_per_column=src.reader_bytes_per_column,
+    )
+    log.info(
+        "out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB",
+        info.method,
+        info.reason,
+        info.block_columns,
+        info.planned_bytes / 2**20,
+        info.memory_budget / 2**20,
+    )
     from ..linalg.backends import get_backend
     from ..linalg.backends.providers import check_backend
 
     check_backend(backend)
     seed = seed_of(rng)
-    key = {"data": src.identity or src.name, "n": n, "m": m, "k": k, "method": info.method,
-           "width": info.block_columns, "oversample": oversample, "power_iters": str(power_iters), "seed": seed,
-           "factors": factors}
+    key = {
+        "data": src.identity or src.name,
+        "n": n,
+        "m": m,
+        "k": k,
+        "method": info.method,
+        "width": info.block_columns,
+        "oversample": oversample,
+        "power_iters": str(power_iters),
+        "seed": seed,
+        "factors": factors,
+    }
     if backend != "numpy":
         key["backend"] = backend
-    with BlockPasses(src, info.block_columns, info, checkpoint=checkpoint, key=key,
-                     checkpoint_seconds=checkpoint_seconds, progress=progress, stop_after_blocks=stop_after_blocks,
-                     backend=backend if backend == "auto" else get_backend(backend),
-                     transpose=info.method != "one-pass") as op:
-        U, S, V, norm2 = run_method(op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed,
-                                    factors=factors)
+    with BlockPasses(
+        src,
+        info.block_columns,
+        info,
+        checkpoint=checkpoint,
+        key=key,
+        checkpoint_seconds=checkpoint_seconds,
+        progress=progress,
+        stop_after_blocks=stop_after_blocks,
+        backend=backend if backend == "auto" else get_backend(backend),
+        transpose=info.method != "one-pass",
+    ) as op:
+        U, S, V, norm2 = run_method(
+            op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed, factors=factors
+        )
         info.reason = "; ".join(x for x in (info.reason, op.backend_reason) if x)
     return float32_result(U, S, V, norm2, info, t0)
 
 
-def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoint_seconds: float = 30.0,
-                progress: bool = True, stop_after_blocks: int | None = None) -> tuple[np.ndarray, float]:
+def gram_matrix(
+    source,
+    *,
+    channel=None,
+    memory=None,
+    checkpoint=None,
+    checkpoint_seconds: float = 30.0,
+    progress: bool = True,
+    stop_after_blocks: int | None = None,
+) -> tuple[np.ndarray, float]:
     """``B B^T`` (n x n, float64) and ``||B||^2`` of a matrix on disk, in one pass and bounded memory.
 
     What the exact common-basis training sums over materials (docs/architecture.md section 2.2).
@@ -400,13 +521,35 @@ def gram_matrix(source, *, channel=None, memory=None, checkpoint=None, checkpoin
     """
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     budget = memory_budget(memory)
-    plan = plan_blocks(src.n, src.m, 1, memory=budget, method="gram", factors="US", align=src.align,
-                       view_width=src.view_width, reader_per_column=src.reader_bytes_per_column)
-    info = OutOfCoreInfo(method="gram", block_columns=plan.block_columns, memory_budget=budget,
-                         planned_bytes=plan.planned_bytes)
-    key = {"data": src.identity or src.name, "n": src.n, "m": src.m, "method": "gram-matrix",
-           "width": plan.block_columns}
-    with BlockPasses(src, plan.block_columns, info, checkpoint=checkpoint, key=key,
-                     checkpoint_seconds=checkpoint_seconds, progress=progress,
-                     stop_after_blocks=stop_after_blocks) as op:
+    plan = plan_blocks(
+        src.n,
+        src.m,
+        1,
+        memory=budget,
+        method="gram",
+        factors="US",
+        align=src.align,
+        view_width=src.view_width,
+        reader_per_column=src.reader_bytes_per_column,
+    )
+    info = OutOfCoreInfo(
+        method="gram", block_columns=plan.block_columns, memory_budget=budget, planned_bytes=plan.planned_bytes
+    )
+    key = {
+        "data": src.identity or src.name,
+        "n": src.n,
+        "m": src.m,
+        "method": "gram-matrix",
+        "width": plan.block_columns,
+    }
+    with BlockPasses(
+        src,
+        plan.block_columns,
+        info,
+        checkpoint=checkpoint,
+        key=key,
+        checkpoint_seconds=checkpoint_seconds,
+        progress=progress,
+        stop_after_blocks=stop_after_blocks,
+    ) as op:
         return op.gram_matrix()

@@ -56,10 +56,24 @@ class Estimate:
         return asdict(self)
 
 
-def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory: int, workers_per_machine: int = 1,
-             n: int = 22801, m: int = 160000, materials: int = 84, channels: int = 3, rank: int = 512,
-             power_iters: int = 2, k: int | None = None, merge_width: int = 2048,
-             read_efficiency: float = 1.0, **deprecated) -> Estimate:
+def estimate(
+    *,
+    machines: int,
+    disk_rate: float,
+    gemm_rate: float,
+    worker_memory: int,
+    workers_per_machine: int = 1,
+    n: int = 22801,
+    m: int = 160000,
+    materials: int = 84,
+    channels: int = 3,
+    rank: int = 512,
+    power_iters: int = 2,
+    k: int | None = None,
+    merge_width: int = 2048,
+    read_efficiency: float = 1.0,
+    **deprecated,
+) -> Estimate:
     """Predicted time and memory of fitting ``materials`` BTFs and merging a global basis on ``machines``.
 
     Parameters
@@ -100,8 +114,9 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
     fit_one = passes * per_pass + dense
     _, shard = data_chunks(n, m)
     # The block width the worker's budget allows, as the out-of-core planner chooses it (whole shards).
-    width = plan_blocks(n, m, rank, memory=worker_memory, method="randomized", align=shard[1],
-                        view_width=shard[1]).block_columns
+    width = plan_blocks(
+        n, m, rank, memory=worker_memory, method="randomized", align=shard[1], view_width=shard[1]
+    ).block_columns
     workers = machines * workers_per_machine
     fits = materials * channels
     fit_total = math.ceil(fits / workers) * fit_one
@@ -111,9 +126,19 @@ def estimate(*, machines: int, disk_rate: float, gemm_rate: float, worker_memory
     node = 6 * 2.0 * n * (2 * w) * sketch_width(w, n) / gemm_rate
     levels = math.ceil(math.log2(max(2, materials)))
     merge_total = sum(math.ceil(math.ceil(materials / 2 ** (i + 1)) / machines) for i in range(levels)) * node
-    return Estimate(passes=passes, bytes_per_pass=bytes_per_pass, flops_per_pass=flops_per_pass,
-                    seconds_per_pass=per_pass, bound="read" if t_read >= t_gemm else "compute",
-                    fit_seconds_per_material=fit_one, block_columns=int(width), shard=tuple(shard),
-                    scratch_bytes=4 * m * l, worker_memory=int(worker_memory), fit_seconds_total=fit_total,
-                    merge_seconds=merge_total, total_seconds=fit_total + merge_total,
-                    factor_bytes=4 * (n + m) * rank * fits)
+    return Estimate(
+        passes=passes,
+        bytes_per_pass=bytes_per_pass,
+        flops_per_pass=flops_per_pass,
+        seconds_per_pass=per_pass,
+        bound="read" if t_read >= t_gemm else "compute",
+        fit_seconds_per_material=fit_one,
+        block_columns=int(width),
+        shard=tuple(shard),
+        scratch_bytes=4 * m * l,
+        worker_memory=int(worker_memory),
+        fit_seconds_total=fit_total,
+        merge_seconds=merge_total,
+        total_seconds=fit_total + merge_total,
+        factor_bytes=4 * (n + m) * rank * fits,
+    )

@@ -140,19 +140,32 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             channel = "logY" if "logY" in names else 0
         c = channel_position(names, channel, str(st.path))
         if want == have:
-            reader = (lambda a, b: st.columns(c, a, b))
+
+            def reader(a, b):
+                return st.columns(c, a, b)
         else:
-            reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]),
-                                   have, want, c)
+            reader = _color_reader(
+                lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]), have, want, c
+            )
         if st.layout < STORE_LAYOUT:
             logging.getLogger("linbtf.scale").warning(
                 "%s: store layout %d reads through zarr's decoder, more than ten times slower per pass than "
-                "layout %d; `linbtf convert %s NEW.zarr` rewrites it", st.path, st.layout, STORE_LAYOUT, st.path)
-        return ColumnSource(reader, st.n, st.m, f"{st.path}[{names[c]}]", align=st.block_columns,
-                            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
-                            view_width=st.block_columns if want == have and st.zero_copy else 0,
-                            reader_bytes_per_column=0 if want == have else
-                            (4 * len(st.channels) + CONVERSION_BYTES) * st.n)
+                "layout %d; `linbtf convert %s NEW.zarr` rewrites it",
+                st.path,
+                st.layout,
+                STORE_LAYOUT,
+                st.path,
+            )
+        return ColumnSource(
+            reader,
+            st.n,
+            st.m,
+            f"{st.path}[{names[c]}]",
+            align=st.block_columns,
+            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
+            view_width=st.block_columns if want == have and st.zero_copy else 0,
+            reader_bytes_per_column=0 if want == have else (4 * len(st.channels) + CONVERSION_BYTES) * st.n,
+        )
     if isinstance(obj, UboFile):
         from ..color import COLOR_MODELS
 
@@ -177,9 +190,14 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
 
         # Every channel of the block as stored and decoded, then the conversion (the decode's own
         # temporaries counted as one more copy of the block: not measured separately).
-        return ColumnSource(_color_reader(read_all, have, want, c), f.n, f.m, f"{f.path}[{names[c]}]",
-                            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}",
-                            reader_bytes_per_column=(2 * 4 * f.C + CONVERSION_BYTES) * f.n)
+        return ColumnSource(
+            _color_reader(read_all, have, want, c),
+            f.n,
+            f.m,
+            f"{f.path}[{names[c]}]",
+            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}",
+            reader_bytes_per_column=(2 * 4 * f.C + CONVERSION_BYTES) * f.n,
+        )
     shape = getattr(obj, "shape", None)
     if shape is None or len(shape) != 2:
         raise ShapeError(f"an out-of-core source must be a matrix (n, m), got shape {shape}")
@@ -189,8 +207,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     shards = getattr(obj, "shards", None) or getattr(obj, "chunks", None)
     align = int(shards[1]) if isinstance(shards, tuple) and len(shards) == 2 else 1
     ident = f"{type(obj).__name__}:{getattr(obj, 'filename', None) or id(obj)}:{n}x{m}"
-    return ColumnSource(lambda a, b: obj[:, a:b], n, m, f"{type(obj).__name__} {n} x {m}", align=align,
-                        identity=ident)
+    return ColumnSource(lambda a, b: obj[:, a:b], n, m, f"{type(obj).__name__} {n} x {m}", align=align, identity=ident)
 
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}

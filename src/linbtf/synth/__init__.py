@@ -6,13 +6,23 @@
 (kinds x materials per kind). Everything is deterministic from the seed.
 """
 
+from ..deprecation import moved_modules
 from .materials import KINDS, PAPER_KINDS, database, iter_database, material, material_to_store
 from .shading import render, render_blocks
-from ..deprecation import moved_modules
+from .surfaces import Surface, make_surface
 
 # The procedural renderer was synth/render.py (a name it shared with the function and with linbtf.render).
 moved_modules({f"{__name__}.render": f"{__name__}.shading"}, shadowed=True)
-from .surfaces import Surface, make_surface
 
-__all__ = ["material", "material_to_store", "database", "iter_database", "KINDS", "PAPER_KINDS", "render",
-           "render_blocks", "Surface", "make_surface"]
+__all__ = [
+    "material",
+    "material_to_store",
+    "database",
+    "iter_database",
+    "KINDS",
+    "PAPER_KINDS",
+    "render",
+    "render_blocks",
+    "Surface",
+    "make_surface",
+]

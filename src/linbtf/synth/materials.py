@@ -36,7 +36,7 @@ def _database_seed(rng, deprecated: dict, where: str) -> int:
     rng = rng if old is None else old
     if isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)):
         as_generator(rng)  # refuses a negative seed
-        return int(rng)    # an int gives the database the former seed= gave
+        return int(rng)  # an int gives the database the former seed= gave
     return seed_of(rng)
 
 
@@ -56,8 +56,9 @@ def _as_sampling(sampling) -> Sampling:
     return preset(sampling) if isinstance(sampling, str) else sampling
 
 
-def material(kind: str, size=64, *, sampling: Sampling | str = "dome1", rng=None,
-             name: str | None = None, progress: bool = False) -> Btf:
+def material(
+    kind: str, size=64, *, sampling: Sampling | str = "dome1", rng=None, name: str | None = None, progress: bool = False
+) -> Btf:
     """Render one procedural material as a linear HDR RGB BTF.
 
     Parameters
@@ -97,14 +98,22 @@ def material(kind: str, size=64, *, sampling: Sampling | str = "dome1", rng=None
     if name is None:
         name = kind if seed is None else f"{kind}-s{seed}"
     # The renderer's values include the light's cosine (linbtf.render.mitsuba and the .btf flag read this).
-    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params,
-            "cosine_in_data": True}
+    meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params, "cosine_in_data": True}
     return Btf(data, sampling, shape, color_model="rgb", name=name, meta=meta)
 
 
-def material_to_store(path, kind: str, size=64, *, sampling: Sampling | str = "ubo2014", rng=None,
-                      color_model: str = "rgb", name: str | None = None, workers: int | None = None,
-                      progress: bool = False):
+def material_to_store(
+    path,
+    kind: str,
+    size=64,
+    *,
+    sampling: Sampling | str = "ubo2014",
+    rng=None,
+    color_model: str = "rgb",
+    name: str | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+):
     """Render one procedural material straight into a BTF store, a shard of texels at a time.
 
     The same material as :func:`material` with the same arguments (same
@@ -152,14 +161,17 @@ def material_to_store(path, kind: str, size=64, *, sampling: Sampling | str = "u
     meta = {"kind": kind, "seed": seed, "generator": "linbtf.synth", "params": surface.params}
     m = shape[0] * shape[1]
     width = data_chunks(sampling.n, m)[1][1]  # one shard per write: no shard is read back and rewritten
-    with create_btf_store(path, sampling, shape, channels=color.COLOR_MODELS[color_model],
-                          color_model=color_model, name=name, meta=meta) as writer:
+    with create_btf_store(
+        path, sampling, shape, channels=color.COLOR_MODELS[color_model], color_model=color_model, name=name, meta=meta
+    ) as writer:
         bar = tqdm(total=m, desc="render", unit="texel", disable=not progress, leave=False)
+
         def to_model(block):  # in the rendering threads, in parallel
             return color.convert(block, "rgb", color_model, axis=0).astype(np.float32, copy=False)
 
-        for start, block in render_blocks(surface, sampling, width, workers=workers,
-                                          then=None if color_model == "rgb" else to_model):
+        for start, block in render_blocks(
+            surface, sampling, width, workers=workers, then=None if color_model == "rgb" else to_model
+        ):
             writer.write_columns(start, block)
             bar.update(block.shape[2])
         bar.close()
@@ -175,9 +187,16 @@ def _database_seeds(kinds: Sequence[str], per_kind: int, seed: int):
             yield kind, i, np.random.SeedSequence([int(seed), KIND_IDS[kind], i])
 
 
-def iter_database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
-                  sampling: Sampling | str = "dome2", rng=0, progress: bool = False,
-                  **deprecated) -> Iterator[Btf]:
+def iter_database(
+    *,
+    kinds: Sequence[str] = PAPER_KINDS,
+    per_kind: int = 8,
+    size=32,
+    sampling: Sampling | str = "dome2",
+    rng=0,
+    progress: bool = False,
+    **deprecated,
+) -> Iterator[Btf]:
     """Render a database one material at a time (bounded memory).
 
     Materials are named ``"{kind}-{i:02d}"``; see :func:`database`.
@@ -198,8 +217,16 @@ def iter_database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size
         yield btf
 
 
-def database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
-             sampling: Sampling | str = "dome2", rng=0, progress: bool = False, **deprecated) -> list[Btf]:
+def database(
+    *,
+    kinds: Sequence[str] = PAPER_KINDS,
+    per_kind: int = 8,
+    size=32,
+    sampling: Sampling | str = "dome2",
+    rng=0,
+    progress: bool = False,
+    **deprecated,
+) -> list[Btf]:
     """A database like the paper's: ``per_kind`` materials of each kind.
 
     Parameters
@@ -224,5 +251,6 @@ def database(*, kinds: Sequence[str] = PAPER_KINDS, per_kind: int = 8, size=32,
         material; use :func:`iter_database` to stream.
     """
     seed = _database_seed(rng, deprecated, "database")
-    return list(iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed,
-                              progress=progress))
+    return list(
+        iter_database(kinds=kinds, per_kind=per_kind, size=size, sampling=sampling, rng=seed, progress=progress)
+    )

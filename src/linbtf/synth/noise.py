@@ -14,8 +14,9 @@ from ..errors import ShapeError
 __all__ = ["spectral_noise", "worley", "bilinear", "smoothstep", "gradient", "blur"]
 
 
-def spectral_noise(shape, rng: np.random.Generator, *, beta: float = 2.0, scale=(1.0, 1.0),
-                   lowest: float = 1.0) -> np.ndarray:
+def spectral_noise(
+    shape, rng: np.random.Generator, *, beta: float = 2.0, scale=(1.0, 1.0), lowest: float = 1.0
+) -> np.ndarray:
     """Periodic 1/f^beta noise by spectral synthesis, zero mean and unit variance.
 
     Parameters
@@ -76,7 +77,7 @@ def worley(shape, n_points: int, rng: np.random.Generator):
     f2 = np.full((h, w), np.inf)
     cell = np.zeros((h, w), dtype=np.intp)
     for a in range(0, n_points, step):
-        sd = seeds[a:a + step]
+        sd = seeds[a : a + step]
         dy = np.abs(y[None] - sd[:, 0, None, None])
         dx = np.abs(x[None] - sd[:, 1, None, None])
         # The two nearest so far and this chunk's distances: argpartition with kth = 1 puts the
@@ -144,6 +145,7 @@ def bilinear(field: np.ndarray, x, y, *, layers=None) -> np.ndarray:
     x1 = (x0 + 1) % w
     y1 = (y0 + 1) % h
     if layers is None:
+
         def at(yi, xi):
             return field[..., yi, xi]
     else:
@@ -153,6 +155,7 @@ def bilinear(field: np.ndarray, x, y, *, layers=None) -> np.ndarray:
 
         def at(yi, xi):
             return field[li, yi, xi]  # one gather of (R,) + x.shape values
+
     top = at(y0, x0) * (1 - fx) + at(y0, x1) * fx
     bot = at(y1, x0) * (1 - fx) + at(y1, x1) * fx
     return top * (1 - fy) + bot * fy

@@ -192,12 +192,13 @@ class _Scene:
         axx, axy, ayy = a2 + cov[0], cov[1], a2 + cov[2]
         det = axx * ayy - axy * axy
         lobe = np.stack([ayy / det, -axy / det, axx / det, 1 / np.sqrt(det), 0.5 * (axx + ayy)])
-        self.fields = np.concatenate([normals, albedo.astype(_F), surface.f0.astype(_F), lobe.astype(_F),
-                                      ambient.astype(_F)])  # (17, h, w)
+        self.fields = np.concatenate(
+            [normals, albedo.astype(_F), surface.f0.astype(_F), lobe.astype(_F), ambient.astype(_F)]
+        )  # (17, h, w)
         self.hx, self.hy = trace_views(surface.height, self.views_u)
         rows_of_view = np.argsort(view_of_row, kind="stable")
         bounds = np.searchsorted(view_of_row[rows_of_view], np.arange(len(self.views_u) + 1))
-        self.view_rows = [rows_of_view[bounds[v]:bounds[v + 1]] for v in range(len(self.views_u))]
+        self.view_rows = [rows_of_view[bounds[v] : bounds[v + 1]] for v in range(len(self.views_u))]
 
     def shade_view(self, vi: int, cols: slice, out: np.ndarray) -> None:
         """Radiance of view ``vi``'s rows at texels ``cols`` into ``out`` (3, n, cols), its own columns."""
@@ -323,7 +324,7 @@ def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: 
         out = np.empty((3, scene.n, b - a), dtype=_F)
         for t in range(a, b, SHADE_TEXELS):
             u = min(t + SHADE_TEXELS, b)
-            scene.shade(slice(t, u), out[:, :, t - a:u - a])  # in place: no copy of the shaded texels
+            scene.shade(slice(t, u), out[:, :, t - a : u - a])  # in place: no copy of the shaded texels
         return out if then is None else then(out)
 
     starts = list(range(0, scene.m, width))
@@ -336,7 +337,7 @@ def render_blocks(surface: Surface, sampling: Sampling, width: int, *, workers: 
         pending = [pool.submit(block, a) for a in starts[:workers]]
         for i, a in enumerate(starts):
             result = pending[i].result()
-            pending[i] = None
+            pending[i] = None  # type: ignore[call-overload]  # drop the finished block's memory
             if i + workers < len(starts):
                 pending.append(pool.submit(block, starts[i + workers]))
             yield a, result

@@ -130,8 +130,7 @@ def footprint(fine: np.ndarray, *, s: int = SUBSAMPLES):
     return box(fine), normal, cov
 
 
-def _with_micro(macro: np.ndarray, rng, slope: float, *, scale=(1.0, 1.0), beta: float = 2.0,
-                s: int = SUBSAMPLES):
+def _with_micro(macro: np.ndarray, rng, slope: float, *, scale=(1.0, 1.0), beta: float = 2.0, s: int = SUBSAMPLES):
     """A texel-resolved height plus sub-texel relief of RMS slope ``slope``, integrated per texel.
 
     The macro height is band-limited to the texel grid (the renderer
@@ -263,9 +262,11 @@ def wood(shape, rng):
     r = phase % 1.0
     late = smoothstep(0.55, 0.8, r) * (1.0 - smoothstep(0.85, 1.0, r))
     grain = spectral_noise(shape, rng, beta=1.6, scale=(0.15, 2.5))
+
     def draw(g):
-        early = _jitter_color(g, [[0.70, 0.52, 0.26], [0.74, 0.60, 0.34], [0.62, 0.46, 0.20],
-                                  [0.78, 0.66, 0.42]][int(g.integers(4))], 0.1)
+        early = _jitter_color(
+            g, [[0.70, 0.52, 0.26], [0.74, 0.60, 0.34], [0.62, 0.46, 0.20], [0.78, 0.66, 0.42]][int(g.integers(4))], 0.1
+        )
         # Latewood is darker and redder, not a scaled earlywood: its chroma differs.
         late_c = _jitter_color(g, early * np.array([1.0, 0.55, 0.4]) * g.uniform(0.35, 0.6), 0.1)
         # Mineral streaks (grey-green), sapwood (pale) or heartwood (violet-brown), independent of the rings.
@@ -273,8 +274,7 @@ def wood(shape, rng):
         return early, late_c, streak_c
 
     streak = rng.uniform(0.5, 0.9) * _blobs(shape, rng, 3.0, -1.0, 1.0, scale=(0.2, 1.5))
-    albedo, _ = _pigments(rng, draw,
-                          lambda p: _mix(_mix(p[0], p[1], late), p[2], streak) * (1 + 0.08 * grain)[None])
+    albedo, _ = _pigments(rng, draw, lambda p: _mix(_mix(p[0], p[1], late), p[2], streak) * (1 + 0.08 * grain)[None])
     depth = rng.uniform(0.15, 0.5)
     macro = -depth * late + 0.04 * grain
     pores = rng.uniform(0.05, 0.15)
@@ -282,9 +282,17 @@ def wood(shape, rng):
     rough0 = rng.uniform(0.22, 0.4)
     roughness = rough0 + 0.15 * late
     f0 = np.full((3, h, w), 0.04)  # varnish: a white dielectric highlight over coloured wood
-    return Surface(height, albedo, roughness, f0, ambient=0.05, normal=normal, slope_cov=cov,
-                   interreflection=0.4,
-                   params=dict(rings=rings, groove_depth=depth, roughness=rough0, pore_slope=pores))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.05,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.4,
+        params=dict(rings=rings, groove_depth=depth, roughness=rough0, pore_slope=pores),
+    )
 
 
 def leather(shape, rng):
@@ -293,21 +301,38 @@ def leather(shape, rng):
     border = smoothstep(0.0, 0.35 * cell, f2 - f1)
     amp = rng.uniform(0.8, 2.0)
     macro = amp * (border**0.7 - 0.5) + 0.12 * spectral_noise(shape, rng, beta=1.8)
-    palette = [[0.30, 0.16, 0.08], [0.10, 0.08, 0.07], [0.35, 0.07, 0.05], [0.55, 0.38, 0.22],
-               [0.12, 0.18, 0.30], [0.20, 0.25, 0.12]]
+    palette = [
+        [0.30, 0.16, 0.08],
+        [0.10, 0.08, 0.07],
+        [0.35, 0.07, 0.05],
+        [0.55, 0.38, 0.22],
+        [0.12, 0.18, 0.30],
+        [0.20, 0.25, 0.12],
+    ]
     # A second dye in patches, and an antique finish (a third dye) pooled in the grooves.
     patches = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -0.6, 0.8)
     pool, mottle = rng.uniform(0.4, 0.7), 1 + 0.1 * spectral_noise(shape, rng, beta=2.0)
-    albedo, _ = _pigments(rng, lambda g: _pick(g, palette, 3),
-                          lambda p: _mix(p[2] * pool, _mix(p[0], p[1], patches), border) * mottle[None])
+    albedo, _ = _pigments(
+        rng,
+        lambda g: _pick(g, palette, 3),
+        lambda p: _mix(p[2] * pool, _mix(p[0], p[1], patches), border) * mottle[None],
+    )
     pores = rng.uniform(0.1, 0.25)
     height, normal, cov = _with_micro(macro, rng, pores)
     rough0 = rng.uniform(0.35, 0.6)
     roughness = rough0 + 0.25 * (1 - border)
     f0 = np.full((3, *shape), rng.uniform(0.03, 0.06))
-    return Surface(height, albedo, roughness, f0, ambient=0.04, normal=normal, slope_cov=cov,
-                   interreflection=0.5,
-                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, pore_slope=pores))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.04,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.5,
+        params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, pore_slope=pores),
+    )
 
 
 def fabric(shape, rng):
@@ -334,24 +359,45 @@ def fabric(shape, rng):
     # Heathered yarn: each thread spins fibres of two dyes; warp and weft differ.
     heather = smoothstep(-0.6, 0.6, np.where(on_top, fibres_warp, fibres_weft))
     shade = 0.75 + 0.25 * np.where(on_top, across_warp, across_weft)
-    albedo, _ = _pigments(rng, lambda g: list(g.uniform(0.05, 0.8, (4, 3))), lambda p: np.where(
-        on_top[None], _mix(p[0], p[1], heather), _mix(p[2], p[3], heather)) * shade[None])
+    albedo, _ = _pigments(
+        rng,
+        lambda g: list(g.uniform(0.05, 0.8, (4, 3))),
+        lambda p: np.where(on_top[None], _mix(p[0], p[1], heather), _mix(p[2], p[3], heather)) * shade[None],
+    )
     fuzz = rng.uniform(0.05, 0.15)
     height, normal, cov = _with_micro(macro, rng, fuzz)
     # Fibres: twisted about the thread axis (warp along y, weft along x), highlights across them.
     twist = np.deg2rad(rng.uniform(10.0, 35.0))
     across, along = rng.uniform(0.5, 0.9), rng.uniform(0.05, 0.15)
-    cov = cov + np.where(on_top[None], _fibre_cov(np.full(shape, np.pi / 2 + twist), across, along),
-                         _fibre_cov(np.full(shape, -twist), across, along))
+    cov = cov + np.where(
+        on_top[None],
+        _fibre_cov(np.full(shape, np.pi / 2 + twist), across, along),
+        _fibre_cov(np.full(shape, -twist), across, along),
+    )
     rough0 = rng.uniform(0.3, 0.5)
     roughness = np.full(shape, rough0) + 0.05 * fibres_warp
     silk = bool(rng.random() < 0.4)  # silk-like fibres carry their dye into the sheen
     f0 = 0.04 + (0.3 * albedo if silk else np.zeros((3, h, w)))
-    return Surface(height, albedo, roughness, f0, ambient=0.06, normal=normal, slope_cov=cov,
-                   interreflection=0.5,
-                   params=dict(thread_period=period, twill=twill, relief=amp, roughness=rough0,
-                               twist_deg=float(np.rad2deg(twist)), fibre_slope_across=across,
-                               fibre_slope_along=along, silk=silk))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.06,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.5,
+        params=dict(
+            thread_period=period,
+            twill=twill,
+            relief=amp,
+            roughness=rough0,
+            twist_deg=float(np.rad2deg(twist)),
+            fibre_slope_across=across,
+            fibre_slope_along=along,
+            silk=silk,
+        ),
+    )
 
 
 _METALS = [[0.95, 0.93, 0.88], [0.95, 0.64, 0.54], [0.91, 0.78, 0.34], [0.56, 0.57, 0.58], [0.98, 0.82, 0.76]]
@@ -365,17 +411,32 @@ def specular(shape, rng):
     glow = rng.uniform(0.03, 0.1)
     # Multiple scattering between a rough metal's facets leaves a faint diffuse glow of the metal's own colour.
     albedo, (tint_a, tint_b, _) = _pigments(
-        rng, lambda g: _pick(g, _METALS, 2) + _pick(g, [[0.20, 0.45, 0.35], [0.45, 0.25, 0.12], [0.14, 0.13, 0.20]], 1),
-        lambda p: _mix(_mix(p[0], p[1], alloy) * glow, p[2], oxide))
+        rng,
+        lambda g: _pick(g, _METALS, 2) + _pick(g, [[0.20, 0.45, 0.35], [0.45, 0.25, 0.12], [0.14, 0.13, 0.20]], 1),
+        lambda p: _mix(_mix(p[0], p[1], alloy) * glow, p[2], oxide),
+    )
     f0 = _mix(_mix(tint_a, tint_b, alloy), np.full(3, 0.04), oxide)
     scratches = rng.uniform(0.02, 0.08)  # brushed: micro-grooves along one direction
     height, normal, cov = _with_micro(macro, rng, scratches, scale=(0.1, 4.0), beta=1.5)
     rough0 = rng.uniform(0.08, 0.2)
     roughness = rough0 * (1 + 0.3 * np.clip(spectral_noise(shape, rng, beta=2.0), -2, 2) / 2) + 0.4 * oxide
-    return Surface(height, albedo, roughness, f0, ambient=0.02, normal=normal, slope_cov=cov,
-                   interreflection=0.2,
-                   params=dict(undulation=undulation, roughness=rough0, tint=[float(t) for t in tint_a],
-                               tint_b=[float(t) for t in tint_b], scratch_slope=scratches))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.02,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.2,
+        params=dict(
+            undulation=undulation,
+            roughness=rough0,
+            tint=[float(t) for t in tint_a],
+            tint_b=[float(t) for t in tint_b],
+            scratch_slope=scratches,
+        ),
+    )
 
 
 def relief(shape, rng):
@@ -385,8 +446,7 @@ def relief(shape, rng):
     amp = rng.uniform(4.0, 8.0)
     macro = amp * block + 0.15 * amp * spectral_noise(shape, rng, beta=2.2)
     # Stones of different hues: slate, brick, sandstone, serpentine, granite.
-    stone_palette = [[0.25, 0.30, 0.40], [0.55, 0.25, 0.18], [0.62, 0.52, 0.30], [0.30, 0.38, 0.26],
-                     [0.45, 0.42, 0.40]]
+    stone_palette = [[0.25, 0.30, 0.40], [0.55, 0.25, 0.18], [0.62, 0.52, 0.30], [0.30, 0.38, 0.26], [0.45, 0.42, 0.40]]
     stone_of = np.arange(n) % 2  # both stones, whatever the number of cells
     per_cell = rng.uniform(0.6, 1.2, n)
     # Weathering: a stain (lichen, iron, soot) over stones and mortar alike.
@@ -396,17 +456,31 @@ def relief(shape, rng):
         base = np.moveaxis(np.array(p[:2])[stone_of[cid]], -1, 0) * per_cell[cid][None]  # (3, h, w)
         return _mix(_mix(p[2], base, block), p[3], stain)
 
-    albedo, _ = _pigments(rng, lambda g: _pick(g, stone_palette, 2) + _pick(
-        g, [[0.20, 0.19, 0.18], [0.42, 0.38, 0.30], [0.30, 0.22, 0.18]], 1) + _pick(
-        g, [[0.20, 0.30, 0.12], [0.50, 0.40, 0.20], [0.12, 0.12, 0.14]], 1), paint)
+    albedo, _ = _pigments(
+        rng,
+        lambda g: (
+            _pick(g, stone_palette, 2)
+            + _pick(g, [[0.20, 0.19, 0.18], [0.42, 0.38, 0.30], [0.30, 0.22, 0.18]], 1)
+            + _pick(g, [[0.20, 0.30, 0.12], [0.50, 0.40, 0.20], [0.12, 0.12, 0.14]], 1)
+        ),
+        paint,
+    )
     grit = rng.uniform(0.15, 0.3)
     height, normal, cov = _with_micro(macro, rng, grit)
     rough0 = rng.uniform(0.45, 0.75)
     roughness = np.full(shape, rough0)
     f0 = np.full((3, *shape), 0.04)
-    return Surface(height, albedo, roughness, f0, ambient=0.05, normal=normal, slope_cov=cov,
-                   interreflection=0.6,
-                   params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, grit_slope=grit))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.05,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.6,
+        params=dict(cell_size=cell, cells=n, relief=amp, roughness=rough0, grit_slope=grit),
+    )
 
 
 #: Largest effective roughness of the ``tile`` kind, sub-texel slopes included.
@@ -414,8 +488,14 @@ TILE_ROUGHNESS = 0.05
 
 
 def tile(shape, rng):
-    glazes = [[0.08, 0.16, 0.55], [0.35, 0.55, 0.42], [0.75, 0.55, 0.12], [0.45, 0.06, 0.05],
-              [0.85, 0.84, 0.78], [0.06, 0.30, 0.35]]
+    glazes = [
+        [0.08, 0.16, 0.55],
+        [0.35, 0.55, 0.42],
+        [0.75, 0.55, 0.12],
+        [0.45, 0.06, 0.05],
+        [0.85, 0.84, 0.78],
+        [0.06, 0.30, 0.35],
+    ]
     motif = _blobs(shape, rng, 4.0, 0.2, 0.5)  # a painted pattern in a second glaze
     spots = rng.uniform(0.4, 0.8) * _blobs(shape, rng, 2.5, -1.0, 1.0)  # a variegated third glaze
     bumps = rng.uniform(0.3, 0.8)
@@ -423,8 +503,9 @@ def tile(shape, rng):
     # The glaze pools in the hollows, where it is thicker: darker and more saturated there.
     hollow = smoothstep(0.0, -1.0, macro / max(bumps, 1e-9))
     pooled = (1 - 0.5 * hollow)[None] ** np.array([1.0, 1.6, 2.2])[:, None, None]
-    albedo, _ = _pigments(rng, lambda g: _pick(g, glazes, 3),
-                          lambda p: _mix(_mix(p[0], p[1], motif), p[2], spots) * pooled)
+    albedo, _ = _pigments(
+        rng, lambda g: _pick(g, glazes, 3), lambda p: _mix(_mix(p[0], p[1], motif), p[2], spots) * pooled
+    )
     # Effective width alpha_eff^2 = roughness^4 + the largest sub-texel slope variance <= r_eff^4.
     r_eff = rng.uniform(0.035, TILE_ROUGHNESS)
     micro_share = rng.uniform(0.2, 0.5)
@@ -436,13 +517,20 @@ def tile(shape, rng):
     peak = np.minimum(peak, budget)
     roughness = (r_eff**4 - peak) ** 0.25
     f0 = np.full((3, *shape), rng.uniform(0.04, 0.06))  # glaze: a white dielectric mirror highlight
-    return Surface(height, albedo, roughness, f0, ambient=0.03, normal=normal, slope_cov=cov,
-                   interreflection=0.2,
-                   params=dict(bumps=bumps, roughness=r_eff, micro_slope=slope))
+    return Surface(
+        height,
+        albedo,
+        roughness,
+        f0,
+        ambient=0.03,
+        normal=normal,
+        slope_cov=cov,
+        interreflection=0.2,
+        params=dict(bumps=bumps, roughness=r_eff, micro_slope=slope),
+    )
 
 
-KINDS = {"wood": wood, "leather": leather, "fabric": fabric, "specular": specular, "relief": relief,
-         "tile": tile}
+KINDS = {"wood": wood, "leather": leather, "fabric": fabric, "specular": specular, "relief": relief, "tile": tile}
 
 #: A fixed number per kind for the database's seed sequences: adding a kind never changes the others.
 KIND_IDS = {"fabric": 0, "leather": 1, "relief": 2, "specular": 3, "wood": 4, "tile": 5}
@@ -457,6 +545,8 @@ def make_surface(kind: str, shape, rng: np.random.Generator) -> Surface:
     s.albedo = np.clip(s.albedo, 0.0, 1.0)
     s.roughness = np.clip(s.roughness, MIN_ROUGHNESS, 1.0)
     s.f0 = np.clip(s.f0, 0.0, 1.0)
-    s.params = {"kind": kind, **{k: (float(v) if isinstance(v, (np.floating, float)) else v)
-                                 for k, v in s.params.items()}}
+    s.params = {
+        "kind": kind,
+        **{k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in s.params.items()},
+    }
     return s

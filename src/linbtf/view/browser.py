@@ -22,20 +22,35 @@ __all__ = ["find_chromium", "CHROMIUM_ARGS", "launch", "ViewerPage", "open_viewe
 
 #: Software WebGL, and nothing that would reach the network from a closed machine.
 CHROMIUM_ARGS = (
-    "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--no-first-run", "--disable-quic", "--no-sandbox",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+    "--no-sandbox",
 )
-GPU_ARGS = ("--use-gl=angle", "--use-angle=vulkan", "--enable-features=Vulkan", "--ignore-gpu-blocklist",
-            "--disable-background-networking", "--disable-component-update", "--no-first-run", "--no-sandbox")
+GPU_ARGS = (
+    "--use-gl=angle",
+    "--use-angle=vulkan",
+    "--enable-features=Vulkan",
+    "--ignore-gpu-blocklist",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--no-sandbox",
+)
 
 
 def find_chromium() -> str:
     """Path of the Chromium to drive: ``$LINBTF_CHROMIUM``, else ``chromium`` on the PATH."""
     path = os.environ.get("LINBTF_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     if not path:
-        raise MissingDependencyError("no Chromium found: install Debian's package (apt-get install chromium) "
-                          "or set LINBTF_CHROMIUM to its path")
+        raise MissingDependencyError(
+            "no Chromium found: install Debian's package (apt-get install chromium) or set LINBTF_CHROMIUM to its path"
+        )
     return path
 
 
@@ -47,8 +62,9 @@ def launch(*, gpu: bool = False) -> Iterator[object]:
     except ImportError:
         raise MissingDependencyError("driving the viewer needs Playwright: pip install 'linbtf[view]'") from None
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=find_chromium(), headless=True,
-                                    args=list(GPU_ARGS if gpu else CHROMIUM_ARGS))
+        browser = p.chromium.launch(
+            executable_path=find_chromium(), headless=True, args=list(GPU_ARGS if gpu else CHROMIUM_ARGS)
+        )
         try:
             yield browser
         finally:
@@ -78,10 +94,12 @@ class ViewerPage:
         try:
             self.page.wait_for_function(
                 "() => document.body && (document.body.dataset.ready === '1' || document.body.dataset.error)",
-                timeout=self.timeout_ms)
+                timeout=self.timeout_ms,
+            )
         except PlaywrightTimeout:
-            raise ViewerError(f"the viewer did not finish a frame in {self.timeout_ms / 1000:g} s; "
-                              f"console: {self.console}") from None
+            raise ViewerError(
+                f"the viewer did not finish a frame in {self.timeout_ms / 1000:g} s; console: {self.console}"
+            ) from None
         error = self.page.evaluate("() => document.body.dataset.error || null")
         if error:
             raise ViewerError(f"the viewer reports: {error}")

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..btf import Btf
-from ..color import COLOR_MODELS, YUV_TO_RGB, EPS, decode_rgb
+from ..color import COLOR_MODELS, EPS, YUV_TO_RGB, decode_rgb
 from ..errors import ColorError, ShapeError
 from ..model import LinearModel
 from ..render import capture_exposure, pair_interpolator, smooth_interpolator
@@ -88,8 +88,9 @@ def canonical_channels(model: LinearModel) -> tuple[str, ...]:
         When :func:`linbtf.color.decode_rgb` cannot turn these channels into RGB.
     """
     if model.color_model not in COLOR_MODELS:
-        raise ColorError(f"model {model.name!r} has colour model {model.color_model!r}; the viewer decodes "
-                         f"{sorted(COLOR_MODELS)}")
+        raise ColorError(
+            f"model {model.name!r} has colour model {model.color_model!r}; the viewer decodes {sorted(COLOR_MODELS)}"
+        )
     names = model.channel_names
     decode_rgb(np.zeros(len(names)), model.color_model, names)  # refuses what it cannot decode
     full = COLOR_MODELS[model.color_model]
@@ -125,8 +126,15 @@ def _quantise(x: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return np.clip(q, 0, top).astype(dtype), scale, lo
 
 
-def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = None,
-         presets: int = 24, name: str | None = None, exposure: float | None = None) -> Packed:
+def pack(
+    model: LinearModel,
+    *,
+    precision: str = "u16",
+    reference: Btf | None = None,
+    presets: int = 24,
+    name: str | None = None,
+    exposure: float | None = None,
+) -> Packed:
     """Textures and metadata of a model for ``web/main.js``.
 
     Parameters
@@ -174,17 +182,22 @@ def pack(model: LinearModel, *, precision: str = "u16", reference: Btf | None = 
     comps = np.zeros((G * 4, m), dtype=np.float64)  # one column per model column (texel or masked pixel)
     for c, ch in enumerate(channels):
         cm = model[ch]
-        U = np.zeros((n, 4 * L)); U[:, :K] = cm.U[:, :K]
-        basis[:, c * L:(c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
-        comps[c * 4 * L: c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
+        U = np.zeros((n, 4 * L))
+        U[:, :K] = cm.U[:, :K]
+        basis[:, c * L : (c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
+        comps[c * 4 * L : c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
     if G > MAX_LAYERS:
-        raise ShapeError(f"{C} channels x {4 * L} components need {G} texture layers, over the {MAX_LAYERS} "
-                         "that WebGL2 implementations offer; lower --rank")
+        raise ShapeError(
+            f"{C} channels x {4 * L} components need {G} texture layers, over the {MAX_LAYERS} "
+            "that WebGL2 implementations offer; lower --rank"
+        )
     texels = n * G
     height = -(-texels // BASIS_WIDTH)
     if height > MAX_SIDE:
-        raise ShapeError(f"the basis ({n} pairs x {G * 4} components) needs a {BASIS_WIDTH} x {height} texture, "
-                         f"over the {MAX_SIDE} limit; lower --rank")
+        raise ShapeError(
+            f"the basis ({n} pairs x {G * 4} components) needs a {BASIS_WIDTH} x {height} texture, "
+            f"over the {MAX_SIDE} limit; lower --rank"
+        )
     flat = np.zeros((height * BASIS_WIDTH, 4), dtype=np.float16)
     flat[:texels] = basis.reshape(texels, 4)
     q, scale, bias = _quantise(comps, PRECISIONS[precision])  # over the columns alone, not the pixels outside
@@ -244,8 +257,10 @@ def _smooth_meta(model: LinearModel) -> list | None:
 
 def _reference_images(model: LinearModel, btf: Btf, rows: np.ndarray, pixels, image) -> np.ndarray:
     if btf.sampling != model.sampling or btf.shape != model.shape:
-        raise ShapeError(f"reference {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
-                         f"({model.sampling.n} pairs, {model.shape}): it must be the BTF the model was fitted to")
+        raise ShapeError(
+            f"reference {btf.name!r} ({btf.n} pairs, {btf.shape}) does not match the model "
+            f"({model.sampling.n} pairs, {model.shape}): it must be the BTF the model was fitted to"
+        )
     if btf.color_model == "custom":
         raise ColorError(f"reference {btf.name!r} has custom channels {btf.channels}; it cannot be shown as RGB")
     rgb = decode_rgb(btf.data[:, rows, :], btf.color_model, btf.channels, axis=0)  # (3, R, m)

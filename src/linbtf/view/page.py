@@ -59,23 +59,30 @@ def write_file(path: Path, content: str | bytes) -> None:
 
 
 def _data_script(field: str, value) -> str:
-    payload = json.dumps(value, separators=(",", ":")) if field == "meta" else json.dumps(
-        base64.b64encode(value.tobytes()).decode("ascii"))
+    payload = (
+        json.dumps(value, separators=(",", ":"))
+        if field == "meta"
+        else json.dumps(base64.b64encode(value.tobytes()).decode("ascii"))
+    )
     return f"(window.LINBTF = window.LINBTF || {{}}).{field} = {payload};\n"
 
 
 def _index_html(fields) -> str:
     web = resources.files(__package__) / "web"
-    imports = {f"linbtf-viewer/{name}": "data:text/javascript;base64,"
-               + base64.b64encode((web / name).read_bytes()).decode("ascii") for name in MODULES}
+    imports = {
+        f"linbtf-viewer/{name}": "data:text/javascript;base64,"
+        + base64.b64encode((web / name).read_bytes()).decode("ascii")
+        for name in MODULES
+    }
     importmap = f'<script type="importmap">{json.dumps({"imports": imports})}</script>'
     scripts = "\n".join(f'<script src="data/{f}.js"></script>' for f in fields)
     html = (web / "index.html").read_text(encoding="utf-8")
     return html.replace("<!--IMPORTMAP-->", importmap).replace("<!--DATA-->", scripts)
 
 
-def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16",
-                 reference: Btf | None = None, presets: int = 24) -> tuple[Path, Packed]:
+def write_viewer(
+    source, out, *, rank: int | None = None, precision: str = "u16", reference: Btf | None = None, presets: int = 24
+) -> tuple[Path, Packed]:
     """Write the relighting viewer of a model or BTF into the folder ``out``.
 
     Parameters
@@ -109,8 +116,7 @@ def write_viewer(source, out, *, rank: int | None = None, precision: str = "u16"
         reference = source  # a BTF given as the source is its own measurement
     # The exposure of the source as given (a BTF: its measurements; a model: before truncation): the one
     # `linbtf export` of the same file uses.
-    packed = pack(model, precision=precision, reference=reference, presets=presets,
-                  exposure=capture_exposure(source))
+    packed = pack(model, precision=precision, reference=reference, presets=presets, exposure=capture_exposure(source))
     fields = {"meta": packed.meta, "basis": packed.basis, "coef": packed.coef}
     if packed.reference is not None:
         fields["reference"] = packed.reference

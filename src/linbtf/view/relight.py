@@ -55,8 +55,7 @@ def _fit_lights() -> np.ndarray:
     return np.concatenate(out)
 
 
-def display_values(model, view: int | None, exposure: float | None, *, what: str = "the Relight format",
-                   source=None):
+def display_values(model, view: int | None, exposure: float | None, *, what: str = "the Relight format", source=None):
     """One view of a model at its measured lights as 8-bit-range sRGB values, the RTI formats' domain.
 
     ``what`` names the format in the error of a multi-view sampling without ``view``; ``source``
@@ -115,16 +114,26 @@ def _view_rows(sampling, view: int | None, what: str = "the Relight format") -> 
     nv = len(interp.view_rows)
     if view is None:
         if nv != 1:
-            raise ShapeError(f"{what} has no view axis and this sampling has {nv} views: "
-                             f"choose one with view= (--view) in [0, {nv})")
+            raise ShapeError(
+                f"{what} has no view axis and this sampling has {nv} views: choose one with view= (--view) in [0, {nv})"
+            )
         view = 0
     if not isinstance(view, (int, np.integer)) or not 0 <= view < nv:
         raise ShapeError(f"view must be an integer in [0, {nv}) (the sampling's distinct views), got {view!r}")
     return interp.view_rows[int(view)]
 
 
-def write_relight(source, out, *, rank: int | None = None, view: int | None = None, planes: int = 9,
-                  quality: int = 95, exposure: float | None = None, method: str | None = None) -> Path:
+def write_relight(
+    source,
+    out,
+    *,
+    rank: int | None = None,
+    view: int | None = None,
+    planes: int = 9,
+    quality: int = 95,
+    exposure: float | None = None,
+    method: str | None = None,
+) -> Path:
     """Write the Relight web format of one view of a model (or BTF) into ``out``.
 
     Parameters
@@ -167,8 +176,9 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     if not isinstance(quality, (int, np.integer)) or not 1 <= quality <= 100:
         raise ShapeError(f"quality must be an integer in [1, 100], got {quality!r}")
     if method is not None and method not in METHODS:
-        raise ArgumentError(f"method must be None (the basis at the measured lights) or one of {METHODS}, "
-                            f"got {method!r}")
+        raise ArgumentError(
+            f"method must be None (the basis at the measured lights) or one of {METHODS}, got {method!r}"
+        )
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ArgumentError(f"{out} exists and is not a folder")
@@ -197,20 +207,26 @@ def write_relight(source, out, *, rank: int | None = None, view: int | None = No
     hi = np.where(hi > lo, hi, lo + 1.0)
     q = np.clip(np.rint(255.0 * (coef - lo) / (hi - lo)), 0, 255).astype(np.uint8)
     info = {
-        "width": w, "height": h, "format": "jpg", "type": "rbf", "colorspace": "mrgb",
-        "nplanes": int(planes), "lights": light.reshape(-1).tolist(), "sigma": 0.125,
+        "width": w,
+        "height": h,
+        "format": "jpg",
+        "type": "rbf",
+        "colorspace": "mrgb",
+        "nplanes": int(planes),
+        "lights": light.reshape(-1).tolist(),
+        "sigma": 0.125,
         "quality": int(quality),
         "basis": np.concatenate([mean_q[None], basis_q]).astype(int).reshape(-1).tolist(),
-        "materials": [{"range": ranges.tolist(), "scale": ((hi - lo) / 255.0).tolist(),
-                       "bias": (-lo / (hi - lo)).tolist()}],
-        "linbtf": {"model": model.name, "exposure": float(exposure), "view": view_dir.tolist(),
-                   "method": method},
+        "materials": [
+            {"range": ranges.tolist(), "scale": ((hi - lo) / 255.0).tolist(), "bias": (-lo / (hi - lo)).tolist()}
+        ],
+        "linbtf": {"model": model.name, "exposure": float(exposure), "view": view_dir.tolist(), "method": method},
     }
     from PIL import Image
 
     for j in range(-(-planes // 3)):
         plane = np.zeros((h * w, 3), dtype=np.uint8)
-        part = q[:, 3 * j: 3 * j + 3]
+        part = q[:, 3 * j : 3 * j + 3]
         plane[:, : part.shape[1]] = part
         buf = io.BytesIO()
         # RGB JPEG (no YCbCr transform) without chroma subsampling, as Relight writes them.

@@ -24,5 +24,15 @@ from .export import Exported, export
 from .layout import image_layout, to_image
 from .training import train_basis_files
 
-__all__ = ["export", "Exported", "compare", "Comparison", "load_rgb", "image_layout", "to_image", "train_basis_files",
-           "evaluate", "Evaluation"]
+__all__ = [
+    "export",
+    "Exported",
+    "compare",
+    "Comparison",
+    "load_rgb",
+    "image_layout",
+    "to_image",
+    "train_basis_files",
+    "evaluate",
+    "Evaluation",
+]

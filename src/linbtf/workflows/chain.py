@@ -14,8 +14,9 @@ import numpy as np
 __all__ = ["photograph_chain", "chain_figure"]
 
 
-def photograph_chain(folder: str | os.PathLike, out: str | os.PathLike, *, ranks=(3, 6), object: str | None = None,
-                     light=None) -> dict:
+def photograph_chain(
+    folder: str | os.PathLike, out: str | os.PathLike, *, ranks=(3, 6), object: str | None = None, light=None
+) -> dict:
     """Import a folder, fit it at each rank, export measured and modelled textures, compare them.
 
     Parameters
@@ -56,8 +57,7 @@ def photograph_chain(folder: str | os.PathLike, out: str | os.PathLike, *, ranks
     exports = {"measured": export(btf, out / "measured.png", light=0, view=0).images[0]}
     exposure = exports["measured"]["exposure"]
     for k in ranks:
-        exports[f"rank {k}"] = export(model, out / f"rank{k}.png", light=0, view=0, rank=k,
-                                      exposure=exposure).images[0]
+        exports[f"rank {k}"] = export(model, out / f"rank{k}.png", light=0, view=0, rank=k, exposure=exposure).images[0]
     exports["interpolated"] = export(model, out / "interpolated.png", light=light, view=0, exposure=exposure).images[0]
     comparisons[max(ranks)].write_maps(out / "maps")
     return {"btf": btf, "model": model, "comparisons": comparisons, "exports": exports, "files": files}
@@ -65,9 +65,9 @@ def photograph_chain(folder: str | os.PathLike, out: str | os.PathLike, *, ranks
 
 def chain_figure(result: dict, *, title: str = ""):
     """Measured texture, each rank's reconstruction and its error map (masked data in its image)."""
+    from ..color import srgb_encode
     from ..render import texture
     from ..report.figures import pyplot
-    from ..color import srgb_encode
     from .layout import to_image
 
     plt = pyplot()

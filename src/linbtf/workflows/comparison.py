@@ -96,14 +96,25 @@ class Comparison:
     def to_dict(self, *, arrays: bool = True) -> dict:
         """JSON-able summary; ``arrays`` adds the per-texture errors (n values)."""
         worst = int(np.nanargmax(self.texture_errors)) if self.texture_errors.size else None
-        out = {"reference": self.reference, "candidate": self.candidate, "rank": self.rank,
-               "relative_error": self.relative_error, "psnr_db": self.psnr, "rmse_log_y": self.rmse_log_y,
-               "floored_negative_values": self.floored,
-               "texture_error": {"median": float(np.nanmedian(self.texture_errors)),
-                                 "max": float(np.nanmax(self.texture_errors)), "worst_row": worst},
-               "texel_error": {"median": float(np.nanmedian(self.texel_errors)),
-                               "max": float(np.nanmax(self.texel_errors)),
-                               "black_reference_texels": int(np.isnan(self.texel_errors).sum())}}
+        out = {
+            "reference": self.reference,
+            "candidate": self.candidate,
+            "rank": self.rank,
+            "relative_error": self.relative_error,
+            "psnr_db": self.psnr,
+            "rmse_log_y": self.rmse_log_y,
+            "floored_negative_values": self.floored,
+            "texture_error": {
+                "median": float(np.nanmedian(self.texture_errors)),
+                "max": float(np.nanmax(self.texture_errors)),
+                "worst_row": worst,
+            },
+            "texel_error": {
+                "median": float(np.nanmedian(self.texel_errors)),
+                "max": float(np.nanmax(self.texel_errors)),
+                "black_reference_texels": int(np.isnan(self.texel_errors).sum()),
+            },
+        }
         if self.fitted_channel_error:
             out["fitted_channel_error"] = self.fitted_channel_error
         if arrays:
@@ -118,14 +129,22 @@ class Comparison:
         out = [f"relative error: {rel}"]
         if self.fitted_channel_error:
             fc = self.fitted_channel_error
-            out.append(f"relative error in the fitted channels ({fc['color_model']}): "
-                       + ", ".join(f"{c} {v:.4g}" for c, v in fc["relative_error"].items()))
-        out += [f"PSNR (dB): {ps}", f"RMSE of log Y: {self.rmse_log_y:.4g}",
-               f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
-               f"(row {d['texture_error']['worst_row']})",
-               f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"
-               + (f" ({d['texel_error']['black_reference_texels']} texels black in the reference left out)"
-                  if d["texel_error"]["black_reference_texels"] else "")]
+            out.append(
+                f"relative error in the fitted channels ({fc['color_model']}): "
+                + ", ".join(f"{c} {v:.4g}" for c, v in fc["relative_error"].items())
+            )
+        out += [
+            f"PSNR (dB): {ps}",
+            f"RMSE of log Y: {self.rmse_log_y:.4g}",
+            f"per texture: median {d['texture_error']['median']:.4g}, max {d['texture_error']['max']:.4g} "
+            f"(row {d['texture_error']['worst_row']})",
+            f"per texel: median {d['texel_error']['median']:.4g}, max {d['texel_error']['max']:.4g}"
+            + (
+                f" ({d['texel_error']['black_reference_texels']} texels black in the reference left out)"
+                if d["texel_error"]["black_reference_texels"]
+                else ""
+            ),
+        ]
         if self.floored:
             out.append(f"{self.floored} negative candidate value(s) floored at 0 (lossy model; see the policy)")
         return out
@@ -150,11 +169,14 @@ class Comparison:
 
         folder = Path(folder)
         written = []
-        for name, values, label in (("relative_error.png", self.texel_errors, "relative RGB error"),
-                                    ("log_y_error.png", self.log_y_errors, "RMS difference of log Y")):
+        for name, values, label in (
+            ("relative_error.png", self.texel_errors, "relative RGB error"),
+            ("log_y_error.png", self.log_y_errors, "RMS difference of log Y"),
+        ):
             image = to_image(values.astype(np.float64), self.layout, fill=np.nan)
-            fig = error_map_figure(image, label, title=f"{Path(self.candidate).name} vs {Path(self.reference).name}",
-                                   vmax=vmax)
+            fig = error_map_figure(
+                image, label, title=f"{Path(self.candidate).name} vs {Path(self.reference).name}", vmax=vmax
+            )
             save(fig, folder / name)
             written.append(folder / name)
         return written
@@ -175,8 +197,12 @@ def error_map_figure(image: np.ndarray, label: str, *, title: str = "", vmax: fl
     if title:
         ax.set_title(title, fontsize=9)
     cb = fig.colorbar(im, ax=ax, shrink=0.85)
-    cb.set_label(f"{label} (99.5th percentile = top of the scale)" if vmax is None
-                 else f"{label} (top of the scale: {vmax:g}, given)", fontsize=8)
+    cb.set_label(
+        f"{label} (99.5th percentile = top of the scale)"
+        if vmax is None
+        else f"{label} (top of the scale: {vmax:g}, given)",
+        fontsize=8,
+    )
     return fig
 
 
@@ -200,8 +226,10 @@ def read_appearance(obj, *, what: str = "input"):
         fmt = io.detect(obj)
         if fmt == "npz" and io.files.capture_kind(obj) == "captures":
             if what != "the reference":
-                raise ArgumentError(f"{obj}: a multiplexed capture file; {what} needs single-light images: run "
-                                    f"'linbtf multiplex demux {obj} -o images.npz' and use that")
+                raise ArgumentError(
+                    f"{obj}: a multiplexed capture file; {what} needs single-light images: run "
+                    f"'linbtf multiplex demux {obj} -o images.npz' and use that"
+                )
             # as the reference: the noise-free images a simulated capture keeps, to compare a demux with
             return io.read_captures(obj).truth_btf(), str(obj)
         got = io.read(obj, kind="model") if fmt == "btf" else io.read(obj)
@@ -245,9 +273,12 @@ def linear_errors(T, A) -> dict:
     mse = float(np.mean((A - T) ** 2))
     lt, la = np.log(np.maximum(T, 0.0) + EPS), np.log(np.maximum(A, 0.0) + EPS)
     mse_log = float(np.mean((la - lt) ** 2))
-    return {"relative_error": relative_difference(T, A),
-            "psnr_db": float(psnr(mse, float(T.max() - T.min()))),
-            "rmse_log": float(np.sqrt(mse_log)), "psnr_log_db": float(psnr(mse_log, float(lt.max() - lt.min())))}
+    return {
+        "relative_error": relative_difference(T, A),
+        "psnr_db": float(psnr(mse, float(T.max() - T.min()))),
+        "rmse_log": float(np.sqrt(mse_log)),
+        "psnr_log_db": float(psnr(mse_log, float(lt.max() - lt.min()))),
+    }
 
 
 def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
@@ -269,7 +300,9 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     """
     if isinstance(obj, LinearModel):
         k = min(cm.rank for cm in obj.channels.values())
-        if rank is not None and (isinstance(rank, bool) or not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k)):
+        if rank is not None and (
+            isinstance(rank, bool) or not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k)
+        ):
             raise RankError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
         r = k if rank is None else int(rank)
         channels = obj.channel_names
@@ -288,13 +321,17 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     out = np.empty((3, rows.size, m), dtype=np.float32)
     step = max(1, _ROWS // max(1, m))
     for lo in range(0, rows.size, step):
-        sel = rows[lo:lo + step]
+        sel = rows[lo : lo + step]
         if isinstance(obj, LinearModel):
-            vals = np.stack([(obj.channels[ch].U[sel, :r] * obj.channels[ch].S[:r]) @ obj.channels[ch].V[:, :r].T
-                             for ch in channels])
+            vals = np.stack(
+                [
+                    (obj.channels[ch].U[sel, :r] * obj.channels[ch].S[:r]) @ obj.channels[ch].V[:, :r].T
+                    for ch in channels
+                ]
+            )
         else:
             vals = obj.data[:, sel, :]
-        out[:, lo:lo + step] = decode_rgb(vals, obj.color_model, channels, axis=0)
+        out[:, lo : lo + step] = decode_rgb(vals, obj.color_model, channels, axis=0)
     if obj.color_model != "rgb":
         # Each block was floored at its own peak; the data's scale is the whole array's.
         out = rounding_floor(out)
@@ -333,14 +370,19 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int |
         sl = slice(lo, lo + step)
         ref = convert(np.maximum(A[:, sl], 0.0), "rgb", cm, axis=0)
         if model:
-            cand = np.stack([(candidate.channels[ch].U[sl, :r] * candidate.channels[ch].S[:r])
-                             @ candidate.channels[ch].V[:, :r].T for ch in channels])
+            cand = np.stack(
+                [
+                    (candidate.channels[ch].U[sl, :r] * candidate.channels[ch].S[:r])
+                    @ candidate.channels[ch].V[:, :r].T
+                    for ch in channels
+                ]
+            )
         else:
             cand = convert(np.maximum(B[:, sl], 0.0), "rgb", cm, axis=0)
         for i, ch in enumerate(channels):
             a = ref[names.index(ch)].astype(np.float64)
             num[i] += float(np.sum((a - cand[i]) ** 2))
-            den[i] += float(np.sum(a ** 2))
+            den[i] += float(np.sum(a**2))
     out = {ch: float(np.sqrt(num[i] / den[i])) if den[i] > 0 else float("inf") for i, ch in enumerate(channels)}
     return {"color_model": cm, "relative_error": out}
 
@@ -382,18 +424,24 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     cand, cand_name = read_appearance(candidate, what="the candidate")
     n_ref, n_cand = ref.sampling.n, cand.sampling.n
     if n_ref != n_cand or tuple(ref.shape) != tuple(cand.shape):
-        raise ShapeError(f"{cand_name} ({n_cand} angle pairs, {cand.shape[1]} x {cand.shape[0]} texels) does not "
-                         f"match {ref_name} ({n_ref} angle pairs, {ref.shape[1]} x {ref.shape[0]} texels)")
-    if not (np.allclose(ref.sampling.light, cand.sampling.light, atol=1e-5)
-            and np.allclose(ref.sampling.view, cand.sampling.view, atol=1e-5)):
+        raise ShapeError(
+            f"{cand_name} ({n_cand} angle pairs, {cand.shape[1]} x {cand.shape[0]} texels) does not "
+            f"match {ref_name} ({n_ref} angle pairs, {ref.shape[1]} x {ref.shape[0]} texels)"
+        )
+    if not (
+        np.allclose(ref.sampling.light, cand.sampling.light, atol=1e-5)
+        and np.allclose(ref.sampling.view, cand.sampling.view, atol=1e-5)
+    ):
         raise ShapeError(f"{cand_name} and {ref_name} have {n_ref} angle pairs each but not the same directions")
     m = ref.shape[0] * ref.shape[1]
     A = load_rgb(ref, rows=None)
     bad = _first_negative(A, ("R", "G", "B"))
     if bad is not None and not isinstance(ref, LinearModel):
         ch, r, j, v = bad
-        raise ColorError(f"{ref_name}: negative radiance {v:.6g} in the reference at channel {ch}, row {r}, "
-                         f"column {j} (texel x={j % ref.shape[1]}, y={j // ref.shape[1]})")
+        raise ColorError(
+            f"{ref_name}: negative radiance {v:.6g} in the reference at channel {ch}, row {r}, "
+            f"column {j} (texel x={j % ref.shape[1]}, y={j // ref.shape[1]})"
+        )
     B = load_rgb(cand, rank=rank)
     floored = int((B < 0).sum())
     D = (A - B).astype(np.float64)
@@ -404,21 +452,29 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
         rel[name] = float(np.sqrt(num / den)) if den > 0 else float("inf")
         peak = float(A64[c].max() - A64[c].min())
         mse = num / D[c].size
-        psnr[name] = float(10 * np.log10(peak ** 2 / mse)) if mse > 0 and peak > 0 else float("inf")
-    den_all = float(np.sum(A64 ** 2))
-    rel["RGB"] = float(np.sqrt(np.sum(D ** 2) / den_all)) if den_all > 0 else float("inf")
+        psnr[name] = float(10 * np.log10(peak**2 / mse)) if mse > 0 and peak > 0 else float("inf")
+    den_all = float(np.sum(A64**2))
+    rel["RGB"] = float(np.sqrt(np.sum(D**2) / den_all)) if den_all > 0 else float("inf")
     # A texture or texel that is black in the reference has no relative error: NaN, left out of the
     # medians and maxima (its absolute error still counts in the channel errors above).
-    tex = _relative(np.sum(D ** 2, axis=(0, 2)), np.sum(A64 ** 2, axis=(0, 2)))
-    texel = _relative(np.sum(D ** 2, axis=(0, 1)), np.sum(A64 ** 2, axis=(0, 1)))
+    tex = _relative(np.sum(D**2, axis=(0, 2)), np.sum(A64**2, axis=(0, 2)))
+    texel = _relative(np.sum(D**2, axis=(0, 1)), np.sum(A64**2, axis=(0, 1)))
     del D, A64
     fitted = fitted_channel_error(A, cand, B, rank=rank)
     dl = _log_y(A) - _log_y(B)
-    log_texel = np.sqrt(np.mean(dl ** 2, axis=0))
-    return Comparison(reference=ref_name, candidate=cand_name, relative_error=rel, psnr=psnr,
-                      rmse_log_y=float(np.sqrt(np.mean(dl ** 2))), texture_errors=tex, texel_errors=texel,
-                      log_y_errors=log_texel, floored=floored,
-                      rank=(rank if rank is not None else min(cand.ranks.values()))
-                      if isinstance(cand, LinearModel) else None,
-                      shape=(n_ref, m), layout=ref,
-                      fitted_channel_error=fitted)
+    log_texel = np.sqrt(np.mean(dl**2, axis=0))
+    return Comparison(
+        reference=ref_name,
+        candidate=cand_name,
+        relative_error=rel,
+        psnr=psnr,
+        rmse_log_y=float(np.sqrt(np.mean(dl**2))),
+        texture_errors=tex,
+        texel_errors=texel,
+        log_y_errors=log_texel,
+        floored=floored,
+        rank=(rank if rank is not None else min(cand.ranks.values())) if isinstance(cand, LinearModel) else None,
+        shape=(n_ref, m),
+        layout=ref,
+        fitted_channel_error=fitted,
+    )

@@ -75,8 +75,21 @@ from ..btf import Btf
 from ..errors import ArgumentError
 from ..linalg import psnr
 
-__all__ = ["evaluate", "Evaluation", "MethodResult", "parse_holdout", "psnr8", "ssim", "to_codes",
-           "knn_weights", "normalize_ranks", "rank_label", "BASELINES", "choose_color_model", "LOO_BELOW"]
+__all__ = [
+    "evaluate",
+    "Evaluation",
+    "MethodResult",
+    "parse_holdout",
+    "psnr8",
+    "ssim",
+    "to_codes",
+    "knn_weights",
+    "normalize_ranks",
+    "rank_label",
+    "BASELINES",
+    "choose_color_model",
+    "LOO_BELOW",
+]
 
 #: The baselines :func:`evaluate` knows, in the order it reports them.
 BASELINES = ("ptm", "hsh2", "hsh3", "nearest", "knn")
@@ -89,6 +102,7 @@ LOO_BELOW = 20
 
 
 # -- metrics -----------------------------------------------------------------------------------------
+
 
 def to_codes(linear) -> np.ndarray:
     """8-bit sRGB codes (float64 0..255) of linear RGB: clipped to [0, 1], sRGB-encoded, rounded."""
@@ -108,7 +122,7 @@ def _codes_psnr(a: np.ndarray, b: np.ndarray) -> float:
 
 def _gaussian_window(size: int = 11, sigma: float = 1.5) -> np.ndarray:
     x = np.arange(size, dtype=np.float64) - (size - 1) / 2
-    g = np.exp(-(x ** 2) / (2 * sigma ** 2))
+    g = np.exp(-(x**2) / (2 * sigma**2))
     g /= g.sum()
     return g
 
@@ -142,7 +156,7 @@ def ssim(a, b, *, peak: float = 255.0, mask=None) -> float:
     keep = np.ones((H, W), dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(H, W)
     if crop:
         inner = np.zeros((H, W), dtype=bool)
-        inner[r:H - r, r:W - r] = True
+        inner[r : H - r, r : W - r] = True
         keep = keep & inner if (keep & inner).any() else keep
     values = []
     for c in range(a.shape[2]):
@@ -171,8 +185,9 @@ def knn_weights(light, view, train_light, train_view, *, k: int = KNN_K, power: 
     """
     light = np.asarray(light, dtype=np.float64).reshape(3)
     view = np.asarray(view, dtype=np.float64).reshape(3)
-    d = (np.linalg.norm(np.asarray(train_light, dtype=np.float64) - light, axis=1)
-         + np.linalg.norm(np.asarray(train_view, dtype=np.float64) - view, axis=1))
+    d = np.linalg.norm(np.asarray(train_light, dtype=np.float64) - light, axis=1) + np.linalg.norm(
+        np.asarray(train_view, dtype=np.float64) - view, axis=1
+    )
     k = min(int(k), d.size)
     rows = np.argsort(d, kind="stable")[:k]
     dk = d[rows]
@@ -185,6 +200,7 @@ def knn_weights(light, view, train_light, train_view, *, k: int = KNN_K, power: 
 
 
 # -- splits ------------------------------------------------------------------------------------------
+
 
 def parse_holdout(spec: str, n: int, *, seed: int = 0) -> list[np.ndarray]:
     """The held-out rows of a spec, as a list of folds (each a sorted int array).
@@ -253,6 +269,7 @@ def parse_holdout(spec: str, n: int, *, seed: int = 0) -> list[np.ndarray]:
 
 # -- results -----------------------------------------------------------------------------------------
 
+
 @dataclass(kw_only=True)
 class MethodResult:
     """One method's held-out numbers.
@@ -305,13 +322,23 @@ class MethodResult:
 
     def to_json(self) -> dict:
         rank = list(self.rank) if isinstance(self.rank, tuple) else self.rank
-        return {"name": self.name, "kind": self.kind, "rank": rank, "color_model": self.color_model,
-                "channel_ranks": self.channel_ranks,
-                "bytes_per_pixel": self.bytes_per_pixel, "skipped": self.skipped,
-                "mean_psnr": _num(self.mean_psnr), "mean_ssim": _num(self.mean_ssim),
-                "mean_rel_error": _num(self.mean_rel_error), "worst_psnr": _num(self.worst_psnr),
-                "per_direction": [{"row": int(r), "psnr": _num(p), "ssim": _num(s), "rel_error": _num(e)}
-                                  for r, p, s, e in zip(self.rows, self.psnr, self.ssim, self.rel_error)]}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "rank": rank,
+            "color_model": self.color_model,
+            "channel_ranks": self.channel_ranks,
+            "bytes_per_pixel": self.bytes_per_pixel,
+            "skipped": self.skipped,
+            "mean_psnr": _num(self.mean_psnr),
+            "mean_ssim": _num(self.mean_ssim),
+            "mean_rel_error": _num(self.mean_rel_error),
+            "worst_psnr": _num(self.worst_psnr),
+            "per_direction": [
+                {"row": int(r), "psnr": _num(p), "ssim": _num(s), "rel_error": _num(e)}
+                for r, p, s, e in zip(self.rows, self.psnr, self.ssim, self.rel_error)
+            ],
+        }
 
 
 def _mean(values) -> float:
@@ -357,26 +384,40 @@ class Evaluation:
 
     def to_json(self) -> dict:
         """Everything, per direction included; JSON-able (inf as "inf")."""
-        return {"file": self.source, "holdout": self.holdout, "seed": self.seed, "render_method": self.method,
-                "rows": self.n_rows, "texels": self.texels, "folds": len(self.folds),
-                "held_out_rows": self.held_out,
-                "directions": {str(r): {"light": [float(v) for v in self.light[r]],
-                                        "view": [float(v) for v in self.view[r]]} for r in self.held_out},
-                "methods": [r.to_json() for r in self.results]}
+        return {
+            "file": self.source,
+            "holdout": self.holdout,
+            "seed": self.seed,
+            "render_method": self.method,
+            "rows": self.n_rows,
+            "texels": self.texels,
+            "folds": len(self.folds),
+            "held_out_rows": self.held_out,
+            "directions": {
+                str(r): {"light": [float(v) for v in self.light[r]], "view": [float(v) for v in self.view[r]]}
+                for r in self.held_out
+            },
+            "methods": [r.to_json() for r in self.results],
+        }
 
     def lines(self) -> list[str]:
         """The table of ``linbtf evaluate``: one line per method."""
         ho = len(self.held_out)
-        out = [f"{self.source}: {ho} of {self.n_rows} directions held out ({self.holdout}"
-               + (f", {len(self.folds)} folds" if len(self.folds) > 1 else "") + f"), {self.texels} texels"
-               + (f", render method {self.method}" if self.method else ""),
-               f"{'method':<22} {'bytes/px':>9} {'PSNR dB':>8} {'SSIM':>7} {'rel.err':>8} {'worst dB':>9}"]
+        out = [
+            f"{self.source}: {ho} of {self.n_rows} directions held out ({self.holdout}"
+            + (f", {len(self.folds)} folds" if len(self.folds) > 1 else "")
+            + f"), {self.texels} texels"
+            + (f", render method {self.method}" if self.method else ""),
+            f"{'method':<22} {'bytes/px':>9} {'PSNR dB':>8} {'SSIM':>7} {'rel.err':>8} {'worst dB':>9}",
+        ]
         for r in self.results:
             if r.skipped:
                 out.append(f"{r.name:<22} skipped: {r.skipped}")
                 continue
-            out.append(f"{r.name:<22} {r.bytes_per_pixel:>9.1f} {_f(r.mean_psnr, 8, 2)} {_f(r.mean_ssim, 7, 4)} "
-                       f"{_f(r.mean_rel_error, 8, 4)} {_f(r.worst_psnr, 9, 2)}")
+            out.append(
+                f"{r.name:<22} {r.bytes_per_pixel:>9.1f} {_f(r.mean_psnr, 8, 2)} {_f(r.mean_ssim, 7, 4)} "
+                f"{_f(r.mean_rel_error, 8, 4)} {_f(r.worst_psnr, 9, 2)}"
+            )
         return out
 
     def figure(self):
@@ -393,8 +434,9 @@ class Evaluation:
         ran = [r for r in self.results if not r.skipped]
         cols = min(4, max(1, len(ran)))
         rows = max(1, math.ceil(len(ran) / cols))
-        fig, axes = plt.subplots(rows, cols, subplot_kw={"projection": "polar"},
-                                 figsize=(3.2 * cols + 0.8, 3.3 * rows), squeeze=False)
+        fig, axes = plt.subplots(
+            rows, cols, subplot_kw={"projection": "polar"}, figsize=(3.2 * cols + 0.8, 3.3 * rows), squeeze=False
+        )
         finite = [p for r in ran for p in r.psnr if np.isfinite(p)]
         lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
         if hi <= lo:
@@ -407,13 +449,14 @@ class Evaluation:
             ax.scatter(phi[train], theta[train], s=4, c="0.6", label="measured")
             rr = np.asarray(r.rows, dtype=int)
             vals = np.array([p if np.isfinite(p) else hi for p in r.psnr])
-            sc = ax.scatter(phi[rr], theta[rr], s=28, c=vals, cmap="viridis", vmin=lo, vmax=hi,
-                            edgecolors="k", linewidths=0.3)
+            sc = ax.scatter(
+                phi[rr], theta[rr], s=28, c=vals, cmap="viridis", vmin=lo, vmax=hi, edgecolors="k", linewidths=0.3
+            )
             ax.set_ylim(0, 90)
             ax.set_yticks([30, 60, 90])
             ax.tick_params(labelsize=6)
             ax.set_title(f"{r.name}\n{r.mean_psnr:.2f} dB mean", fontsize=8)
-        for ax in list(axes.flat)[len(ran):]:
+        for ax in list(axes.flat)[len(ran) :]:
             ax.set_axis_off()
         if sc is not None:
             cb = fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.8)
@@ -437,6 +480,7 @@ def _f(v: float, width: int, digits: int) -> str:
 
 
 # -- evaluation --------------------------------------------------------------------------------------
+
 
 def _check_names(names, known, what: str, *, expected: str = "one of") -> tuple[str, ...]:
     """``names`` as a tuple, each checked to be one of ``known`` (refused: ``what`` and the choices)."""
@@ -488,7 +532,7 @@ def _score(result: MethodResult, held: _HeldOut, prediction: np.ndarray) -> None
     images, _ = _images(codes, held.layout)
     for i, row in enumerate(held.rows):
         R, P = held.linear[i], prediction[i]
-        den = float(np.sum(R ** 2))
+        den = float(np.sum(R**2))
         rel = float(np.sqrt(np.sum((P - R) ** 2) / den)) if den > 0 else float("inf")
         result.rows.append(int(row))
         result.psnr.append(_codes_psnr(held.codes[i], codes[i]))
@@ -551,8 +595,9 @@ def _predict(model, sampling, rows, *, rank=None, method=None) -> np.ndarray:
     from .. import render
 
     kw = {} if method is None else {"method": method}
-    return np.stack([render.texture(model, sampling.light[row], sampling.view[row], rank=rank, **kw)
-                     .reshape(-1, 3) for row in rows])
+    return np.stack(
+        [render.texture(model, sampling.light[row], sampling.view[row], rank=rank, **kw).reshape(-1, 3) for row in rows]
+    )
 
 
 def normalize_ranks(ranks) -> list:
@@ -601,9 +646,19 @@ def rank_label(rank) -> str:
     return "/".join(str(k) for k in rank) if isinstance(rank, tuple) else str(int(rank))
 
 
-def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo2014",), method=None,
-             baselines=BASELINES, seed: int = 0, fit_method: str = "auto", name: str | None = None,
-             progress: bool = False) -> Evaluation:
+def evaluate(
+    source,
+    *,
+    holdout: str = "every:5",
+    ranks=(9,),
+    color_models=("ubo2014",),
+    method=None,
+    baselines=BASELINES,
+    seed: int = 0,
+    fit_method: str = "auto",
+    name: str | None = None,
+    progress: bool = False,
+) -> Evaluation:
     """Fit on the rows the holdout spec leaves, predict the held-out ones, measure every method.
 
     Parameters
@@ -684,8 +739,9 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
                 res = slot(key, kind="model", rank=r, color_model=cm)
                 if isinstance(r, tuple):
                     if len(r) != nch:
-                        res.skipped = (f"{len(r)} per-channel ranks for the {nch} channels "
-                                       f"({', '.join(model.channels)}) of {cm}")
+                        res.skipped = (
+                            f"{len(r)} per-channel ranks for the {nch} channels ({', '.join(model.channels)}) of {cm}"
+                        )
                         continue
                     used = tuple(min(k, cm_.rank) for k, cm_ in zip(r, model.channels.values()))
                     res.channel_ranks = list(used)
@@ -709,10 +765,18 @@ def evaluate(source, *, holdout: str = "every:5", ranks=(9,), color_models=("ubo
     for r in out:
         if r.skipped:  # a fold that did run leaves no partial numbers behind
             r.rows, r.psnr, r.ssim, r.rel_error = [], [], [], []
-    return Evaluation(source=label, holdout=str(holdout), method=method, n_rows=btf.n, texels=m,
-                      folds=[f.tolist() for f in folds], light=np.asarray(btf.sampling.light),
-                      view=np.asarray(btf.sampling.view),
-                      results=out, seed=seed)
+    return Evaluation(
+        source=label,
+        holdout=str(holdout),
+        method=method,
+        n_rows=btf.n,
+        texels=m,
+        folds=[f.tolist() for f in folds],
+        light=np.asarray(btf.sampling.light),
+        view=np.asarray(btf.sampling.view),
+        results=out,
+        seed=seed,
+    )
 
 
 def choose_color_model(btf: Btf, rank: int, *, candidates=None, method=None, fit_method: str = "auto") -> dict:
@@ -736,16 +800,24 @@ def choose_color_model(btf: Btf, rank: int, *, candidates=None, method=None, fit
     holdout = "loo" if btf.n < LOO_BELOW else "every:5"
     n_train = btf.n - max(f.size for f in parse_holdout(holdout, btf.n))
     rank = min(int(rank), n_train, btf.m)
-    ev = evaluate(btf, holdout=holdout, ranks=(rank,), color_models=cands, method=method, baselines=(),
-                  fit_method=fit_method)
+    ev = evaluate(
+        btf, holdout=holdout, ranks=(rank,), color_models=cands, method=method, baselines=(), fit_method=fit_method
+    )
     errors = {}
     for r in ev.results:
         errors[r.color_model] = None if r.skipped else r.mean_rel_error
     usable = {k: v for k, v in errors.items() if v is not None and np.isfinite(v)}
     if not usable:
-        raise ArgumentError(f"{btf.name}: no colour model could be evaluated at rank {rank} "
-                            f"({ev.results[0].skipped if ev.results else 'no candidates'})")
+        raise ArgumentError(
+            f"{btf.name}: no colour model could be evaluated at rank {rank} "
+            f"({ev.results[0].skipped if ev.results else 'no candidates'})"
+        )
     chosen = min(usable, key=lambda k: (usable[k], cands.index(k)))
-    return {"chosen": chosen, "criterion": "mean relative error in linear RGB at held-out directions",
-            "holdout": holdout, "rank": int(rank), "render_method": method,
-            "candidates": {k: (float(v) if v is not None else None) for k, v in errors.items()}}
+    return {
+        "chosen": chosen,
+        "criterion": "mean relative error in linear RGB at held-out directions",
+        "holdout": holdout,
+        "rank": int(rank),
+        "render_method": method,
+        "candidates": {k: (float(v) if v is not None else None) for k, v in errors.items()},
+    }

@@ -28,8 +28,16 @@ from ..errors import ArgumentError, ColorError, FormatError, ShapeError
 from ..model import LinearModel
 from ..sampling import cartesian_to_spherical
 
-__all__ = ["export", "Exported", "pair_directions", "light_outputs", "write_png", "write_exr", "IMAGE_FORMATS",
-           "LIGHT_FIELD"]
+__all__ = [
+    "export",
+    "Exported",
+    "pair_directions",
+    "light_outputs",
+    "write_png",
+    "write_exr",
+    "IMAGE_FORMATS",
+    "LIGHT_FIELD",
+]
 
 IMAGE_FORMATS = (".png", ".exr")
 _EXR_HINT = "pip install 'linbtf[hdr]'"
@@ -51,15 +59,23 @@ def _deg(v) -> str:
 
 
 def _describe(e: dict) -> str:
-    how = {"measured": f"measured pair row {e['rows'][0]}",
-           "nearest": f"nearest measured pair row {e['rows'][0]}",
-           "interpolated": "interpolated between measured rows "
-                           + ", ".join(f"{r} ({w:.3f})" for r, w in zip(e["rows"], e["weights"]))}[e["method"]]
-    exp = (f", exposure {e['exposure']:.4g}" + (" (auto: the capture's 99.5th percentile to white)" if e["exposure_auto"]
-                                                else "")) if e["format"] == "png" else ", linear float"
+    how = {
+        "measured": f"measured pair row {e['rows'][0]}",
+        "nearest": f"nearest measured pair row {e['rows'][0]}",
+        "interpolated": "interpolated between measured rows "
+        + ", ".join(f"{r} ({w:.3f})" for r, w in zip(e["rows"], e["weights"])),
+    }[e["method"]]
+    exp = (
+        (
+            f", exposure {e['exposure']:.4g}"
+            + (" (auto: the capture's 99.5th percentile to white)" if e["exposure_auto"] else "")
+        )
+        if e["format"] == "png"
+        else ", linear float"
+    )
     rank = f", rank {e['rank']}" if e["rank"] is not None else ""
     floor = f", {e['floored']} negative values floored at 0" if e["floored"] else ""
-    return (f"wrote {e['path']}: light ({_deg(e['light'])}) view ({_deg(e['view'])}), {how}{rank}{exp}{floor}")
+    return f"wrote {e['path']}: light ({_deg(e['light'])}) view ({_deg(e['view'])}), {how}{rank}{exp}{floor}"
 
 
 def pair_directions(sampling, light, view):
@@ -86,8 +102,10 @@ def pair_directions(sampling, light, view):
     li = 0 if light is None else light
     if isinstance(li, (int, np.integer)):
         if vrows is None:
-            raise ArgumentError("a light index needs a view index (the lights are numbered per measured view); "
-                             "give the light as THETA,PHI or X,Y,Z")
+            raise ArgumentError(
+                "a light index needs a view index (the lights are numbered per measured view); "
+                "give the light as THETA,PHI or X,Y,Z"
+            )
         if not 0 <= li < len(vrows):
             raise ShapeError(f"light index {li} outside [0, {len(vrows)}) (lights measured from view {vi})")
         row = int(vrows[int(li)])
@@ -107,8 +125,9 @@ def _texture(src, light, view, *, rank, method):
         uniq[int(r)] = uniq.get(int(r), 0.0) + float(x)
     if len(uniq) == 1 and method == "interpolate":
         only = next(iter(uniq))
-        exact = np.allclose(src.sampling.light[only], light, atol=1e-9) and np.allclose(src.sampling.view[only],
-                                                                                        view, atol=1e-9)
+        exact = np.allclose(src.sampling.light[only], light, atol=1e-9) and np.allclose(
+            src.sampling.view[only], view, atol=1e-9
+        )
         how = "measured" if exact else "nearest"
     else:
         how = {"nearest": "nearest", "smooth": "smooth"}.get(method, "interpolated")
@@ -179,9 +198,18 @@ def light_outputs(output: str | os.PathLike, count: int) -> list[Path]:
     return [output.with_name(name.replace(LIGHT_FIELD, str(i))) for i in range(count)]
 
 
-def export(source, output: str | os.PathLike, *, light=None, view=None, rank: int | None = None,
-           method: str = "interpolate", exposure: float | None = None, fmt: str | None = None,
-           lights=None) -> Exported:
+def export(
+    source,
+    output: str | os.PathLike,
+    *,
+    light=None,
+    view=None,
+    rank: int | None = None,
+    method: str = "interpolate",
+    exposure: float | None = None,
+    fmt: str | None = None,
+    lights=None,
+) -> Exported:
     """Write textures of a BTF or a model as images.
 
     Parameters
@@ -264,15 +292,22 @@ def export(source, output: str | os.PathLike, *, light=None, view=None, rank: in
             jobs.append((output / f"row{int(row):05d}.{kind}", *pair_directions(src.sampling, k, vi)))
     rendered = []
     for path, ldir, vdir, row in jobs:
-        tex, how, rows, weights = _texture(src, ldir, vdir, rank=rank, method="nearest" if row is not None
-                                           else method)
+        tex, how, rows, weights = _texture(src, ldir, vdir, rank=rank, method="nearest" if row is not None else method)
         if row is not None:
             how = "measured"
         floored = int((tex < 0).sum())
         image = to_image(np.maximum(tex, 0.0).reshape(-1, 3), src, fill=0.0)
-        e = {"path": str(path), "format": kind, "light": [float(v) for v in ldir], "view": [float(v) for v in vdir],
-             "method": how, "rows": rows, "weights": weights, "floored": floored,
-             "rank": (rank or min(src.ranks.values())) if isinstance(src, LinearModel) else None}
+        e = {
+            "path": str(path),
+            "format": kind,
+            "light": [float(v) for v in ldir],
+            "view": [float(v) for v in vdir],
+            "method": how,
+            "rows": rows,
+            "weights": weights,
+            "floored": floored,
+            "rank": (rank or min(src.ranks.values())) if isinstance(src, LinearModel) else None,
+        }
         rendered.append((e, image))
     if kind == "png":
         if exposure is None:

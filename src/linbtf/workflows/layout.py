@@ -50,8 +50,10 @@ def image_layout(obj) -> tuple[tuple[int, int], np.ndarray | None]:
     if pixels.size == h * w and (pixels.size == H * W and np.array_equal(pixels, np.arange(H * W))):
         return (H, W), None
     if pixels.size != h * w or pixels.size and (pixels.min() < 0 or pixels.max() >= H * W):
-        raise ShapeError(f"{getattr(obj, 'name', 'data')}: meta 'pixels' ({pixels.size} entries) does not map "
-                         f"its {h * w} columns into the {W} x {H} image")
+        raise ShapeError(
+            f"{getattr(obj, 'name', 'data')}: meta 'pixels' ({pixels.size} entries) does not map "
+            f"its {h * w} columns into the {W} x {H} image"
+        )
     return (H, W), pixels
 
 

@@ -48,13 +48,25 @@ def pattern_summary(lights: int, *, remainder: str = "blocks") -> dict:
     best = mx.best_order(lights)
     blocks = mx.block_orders(lights) if remainder == "blocks" else [best] + [1] * (lights - best)
     orders = sorted(set(blocks), reverse=True)
-    return {"lights": lights, "best_order": best, "blocks": blocks,
-            "construction": [(mx.constructions(b) or ("-",))[0] for b in orders],
-            "predicted_gain_per_block": {str(b): mx.predicted_gain(b) for b in orders}}
+    return {
+        "lights": lights,
+        "best_order": best,
+        "blocks": blocks,
+        "construction": [(mx.constructions(b) or ("-",))[0] for b in orders],
+        "predicted_gain_per_block": {str(b): mx.predicted_gain(b) for b in orders},
+    }
 
 
-def simulate_captures(btf: Btf, *, channel: str = "Y", single: bool = False, camera=None, scale: float = 1.0,
-                      rng=0, progress: bool = False) -> Captures:
+def simulate_captures(
+    btf: Btf,
+    *,
+    channel: str = "Y",
+    single: bool = False,
+    camera=None,
+    scale: float = 1.0,
+    rng=0,
+    progress: bool = False,
+) -> Captures:
     """Capture every view of ``btf`` under illumination patterns with a camera model.
 
     Parameters
@@ -95,13 +107,23 @@ def simulate_captures(btf: Btf, *, channel: str = "Y", single: bool = False, cam
     Bv = B.reshape(views, lights, btf.m)
     M = np.eye(lights, dtype=np.uint8) if single else mx.pattern_matrix(lights)
     cam = mx.Camera() if camera is None else camera
-    captured, variance, saturated, exposure, total = mx.capture_views(cam, Bv, M=M, scale=scale, demux=False, rng=rng,
-                                                                  progress=progress)
+    captured, variance, saturated, exposure, total = mx.capture_views(
+        cam, Bv, M=M, scale=scale, demux=False, rng=rng, progress=progress
+    )
     # stored (patterns, views, m): one row per pattern, as demultiplex takes them
-    return Captures(M, captured.transpose(1, 0, 2), saturated.transpose(1, 0, 2), variance.transpose(1, 0, 2),
-                    exposure.T, btf.shape, channel, btf.sampling, truth=Bv.transpose(1, 0, 2), name=btf.name,
-                    meta={"patterns": "single lights" if single else "S-matrix blocks",
-                          "exposure_seconds": float(total)})
+    return Captures(
+        M,
+        captured.transpose(1, 0, 2),
+        saturated.transpose(1, 0, 2),
+        variance.transpose(1, 0, 2),
+        exposure.T,
+        btf.shape,
+        channel,
+        btf.sampling,
+        truth=Bv.transpose(1, 0, 2),
+        name=btf.name,
+        meta={"patterns": "single lights" if single else "S-matrix blocks", "exposure_seconds": float(total)},
+    )
 
 
 @dataclass
@@ -141,17 +163,27 @@ def check_denoising_basis(basis, captures: Captures, *, label: str = "the basis"
 
     channel = captures.channel
     if transform_of(basis.channel) != "linear":
-        raise ColorError(f"{label} codes {basis.channel!r} ({transform_of(basis.channel)}, colour model "
-                         f"{basis.color_model!r}); the captures are linear radiance ({channel}): train the basis "
-                         f"on linear {channel} (colour model yuv or rgb)")
+        raise ColorError(
+            f"{label} codes {basis.channel!r} ({transform_of(basis.channel)}, colour model "
+            f"{basis.color_model!r}); the captures are linear radiance ({channel}): train the basis "
+            f"on linear {channel} (colour model yuv or rgb)"
+        )
     n = captures.lights * captures.views
     if basis.U.shape[0] != n:
-        raise ShapeError(f"{label} has {basis.U.shape[0]} rows, the captures {n} (light x view) images: a basis of "
-                         "another sampling")
+        raise ShapeError(
+            f"{label} has {basis.U.shape[0]} rows, the captures {n} (light x view) images: a basis of another sampling"
+        )
 
 
-def demultiplex_captures(captures: Captures, *, basis=None, denoise: str | None = None, block: int | None = None,
-                         on_saturated: str = "raise", basis_label: str = "the basis") -> DemuxResult:
+def demultiplex_captures(
+    captures: Captures,
+    *,
+    basis=None,
+    denoise: str | None = None,
+    block: int | None = None,
+    on_saturated: str = "raise",
+    basis_label: str = "the basis",
+) -> DemuxResult:
     """The single-light images of multiplexed captures, denoised by a basis if one is given.
 
     Parameters
@@ -199,15 +231,20 @@ def demultiplex_captures(captures: Captures, *, basis=None, denoise: str | None 
     result = DemuxResult(images=None, demultiplexed=demuxed)  # images set below
     if basis is not None:
         if on_saturated == "nan" and np.isnan(D).any():
-            raise ArgumentError("saturated values were set to NaN; denoising needs on-saturated 'ignore' or no "
-                                "saturated values")
+            raise ArgumentError(
+                "saturated values were set to NaN; denoising needs on-saturated 'ignore' or no saturated values"
+            )
         V = rows(mx.demultiplexed_variance(M, captures.variance))
         method = denoise or "auto"
         options = {"block": block} if block is not None else {}
-        D, info = mx.denoise(basis, D, method=method, noise_var=V, channel=captures.channel, return_info=True,
-                             **options)
-        result.denoised = {"k": basis.k, "method": method,
-                           **{k: v for k, v in info.items() if k not in ("method", "k")}}
+        D, info = mx.denoise(
+            basis, D, method=method, noise_var=V, channel=captures.channel, return_info=True, **options
+        )
+        result.denoised = {
+            "k": basis.k,
+            "method": method,
+            **{k: v for k, v in info.items() if k not in ("method", "k")},
+        }
     if captures.truth is not None:
         from .comparison import linear_errors
 
@@ -218,6 +255,5 @@ def demultiplex_captures(captures: Captures, *, basis=None, denoise: str | None 
     meta = {"demultiplexed_from": captures.name}
     if result.denoised is not None:
         meta["denoised"] = {k: v for k, v in result.denoised.items() if not isinstance(v, np.ndarray)}
-    result.images = Demultiplexed(D, captures.shape, captures.channel, captures.sampling, name=captures.name,
-                                  meta=meta)
+    result.images = Demultiplexed(D, captures.shape, captures.channel, captures.sampling, name=captures.name, meta=meta)
     return result

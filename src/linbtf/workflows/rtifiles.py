@@ -62,12 +62,20 @@ def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
     lum = v.mean(axis=3)  # (L, h, w)
     a = np.einsum("tl,lhw->hwt", P, lum)
     fitted = np.einsum("lt,hwt->lhw", F, a)
-    color = 255.0 * np.einsum("lhw,lhwc->hwc", fitted, v) / np.maximum((fitted ** 2).sum(0), 1e-12)[..., None]
+    color = 255.0 * np.einsum("lhw,lhwc->hwc", fitted, v) / np.maximum((fitted**2).sum(0), 1e-12)[..., None]
     return a[:, :, None, :], np.clip(color, 0, 255)
 
 
-def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int | None = None,
-                   exposure: float | None = None, terms: int = 9) -> dict:
+def write_rti_file(
+    source,
+    path,
+    *,
+    fmt: str,
+    rank: int | None = None,
+    view: int | None = None,
+    exposure: float | None = None,
+    terms: int = 9,
+) -> dict:
     """Write one view of a model or BTF as a ``.ptm`` or ``.rti`` file.
 
     Parameters
@@ -124,8 +132,13 @@ def write_rti_file(source, path, *, fmt: str, rank: int | None = None, view: int
     fitted = RtiFile(name, w, h, coef, color, [], [], str(out)).evaluate(light)  # unquantised, 0-1
     mse = float(np.mean(((255.0 * np.clip(fitted, 0, 1) - display) ** 2)[inside]))  # inside the mask
     psnr = float(linalg_psnr(mse, 255.0))
-    return {"output": str(out), "format": fmt, "lights": len(light), "exposure": float(exposure),
-            "fit_psnr_db": round(psnr, 2)}
+    return {
+        "output": str(out),
+        "format": fmt,
+        "lights": len(light),
+        "exposure": float(exposure),
+        "fit_psnr_db": round(psnr, 2),
+    }
 
 
 def export_file_light(path, out, light, *, exposure: float | None = None) -> dict:
@@ -171,5 +184,4 @@ def export_file_light(path, out, light, *, exposure: float | None = None) -> dic
         write_exr(out, linear * exposure)
     else:
         write_png(out, linear, exposure)
-    return {"output": str(out), "light": [float(x) for x in light], "exposure": float(exposure),
-            "negative_count": neg}
+    return {"output": str(out), "light": [float(x) for x in light], "exposure": float(exposure), "negative_count": neg}

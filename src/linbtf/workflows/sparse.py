@@ -23,8 +23,13 @@ from ..basis import Basis
 from ..btf import Btf
 from ..errors import ArgumentError, SamplingError
 
-__all__ = ["bases_by_channel", "reconstruct_from_plan", "errors_against_reference", "SparseReconstruction",
-           "BASIS_METHODS"]
+__all__ = [
+    "bases_by_channel",
+    "reconstruct_from_plan",
+    "errors_against_reference",
+    "SparseReconstruction",
+    "BASIS_METHODS",
+]
 
 #: The reconstructions that need a basis (the others are :data:`linbtf.acquisition.sparse.BASELINES`).
 BASIS_METHODS = ("pinv", "tikhonov", "map")
@@ -78,8 +83,9 @@ class SparseReconstruction:
     reference: Btf | None = None
 
 
-def reconstruct_from_plan(plan, bases: dict[str, Basis], measured: Btf, *, method: str = "map", lam=None,
-                          k=None) -> SparseReconstruction:
+def reconstruct_from_plan(
+    plan, bases: dict[str, Basis], measured: Btf, *, method: str = "map", lam=None, k=None
+) -> SparseReconstruction:
     """The whole BTF from the images a plan measures.
 
     Parameters
@@ -141,8 +147,15 @@ def errors_against_reference(reference: Btf, out: Btf):
     from .comparison import compare
 
     ref = reference.to_color_model(out.color_model) if out.color_model != reference.color_model else reference
-    errors = {ch: relative_difference(np.asarray(ref.matrix(ch), dtype=np.float64), out.matrix(ch))
-              for ch in out.channels}
-    same = Btf(ref.data[[ref.channel_index(c) for c in out.channels]], ref.sampling, ref.shape,
-               channels=out.channels, color_model=out.color_model, name=ref.name)
+    errors = {
+        ch: relative_difference(np.asarray(ref.matrix(ch), dtype=np.float64), out.matrix(ch)) for ch in out.channels
+    }
+    same = Btf(
+        ref.data[[ref.channel_index(c) for c in out.channels]],
+        ref.sampling,
+        ref.shape,
+        channels=out.channels,
+        color_model=out.color_model,
+        name=ref.name,
+    )
     return errors, compare(same, out)

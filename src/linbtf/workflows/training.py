@@ -36,10 +36,21 @@ def color_model_of_channel(channel: str, *, color_model: str | None = None) -> s
     return None
 
 
-def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, *, rank: int = 512,
-                      channel: str = "logY", color_model: str | None = None, method: str = "merge",
-                      memory=None, workers: int | None = None, scheduler: str | None = None,
-                      name: str | None = None, progress: bool = False, **deprecated) -> Basis:
+def train_basis_files(
+    files: Sequence[str | os.PathLike],
+    k: int | None = None,
+    *,
+    rank: int = 512,
+    channel: str = "logY",
+    color_model: str | None = None,
+    method: str = "merge",
+    memory=None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    name: str | None = None,
+    progress: bool = False,
+    **deprecated,
+) -> Basis:
     """Train a basis of ``k`` vectors from BTF files or from Zarr stores (not a mix).
 
     Parameters
@@ -99,16 +110,22 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
             budget = memory_budget(memory)
             big = [h for h in handles if 2 * h.nbytes > budget]
             if big:
-                raise ColorError(f"{big[0].path}: holds channels {big[0].channels}, not {channel!r}, and is too "
-                                  f"large to convert in memory ({big[0].nbytes:,} bytes, budget {budget:,}); "
-                                  f"convert it to a store in colour model {want!r} first")
+                raise ColorError(
+                    f"{big[0].path}: holds channels {big[0].channels}, not {channel!r}, and is too "
+                    f"large to convert in memory ({big[0].nbytes:,} bytes, budget {budget:,}); "
+                    f"convert it to a store in colour model {want!r} first"
+                )
             if workers or scheduler:
-                raise ArgumentError("--workers/--scheduler stream the stored channels; these stores do not hold "
-                                  f"{channel!r} (convert them to colour model {want!r} first)")
+                raise ArgumentError(
+                    "--workers/--scheduler stream the stored channels; these stores do not hold "
+                    f"{channel!r} (convert them to colour model {want!r} first)"
+                )
             stores = [False] * len(files)
         elif color_model is not None and {h.color_model for h in handles} != {color_model}:
-            raise ColorError(f"the stores hold colour model {sorted({h.color_model for h in handles})}; they are "
-                              f"fitted in it (convert them to {color_model!r} first, or leave --color-model out)")
+            raise ColorError(
+                f"the stores hold colour model {sorted({h.color_model for h in handles})}; they are "
+                f"fitted in it (convert them to {color_model!r} first, or leave --color-model out)"
+            )
     if all(stores):
         from ..scale.database import train_basis
 
@@ -134,14 +151,17 @@ def train_basis_files(files: Sequence[str | os.PathLike], k: int | None = None, 
         if model is None:
             own = {b.color_model for b in btfs}
             if len(own) != 1 or channel not in btfs[0].channels:
-                raise ColorError(f"channel {channel!r} is in no colour model and not in every file's channels "
-                                  f"{btfs[0].channels}")
+                raise ColorError(
+                    f"channel {channel!r} is in no colour model and not in every file's channels {btfs[0].channels}"
+                )
             model = own.pop()
         if method == "gram":
             basis = train_gram(btfs, k, channel=channel, color_model=model, name=name)
         else:
-            models = [fit(b, min(rank, b.n, b.m), channel=channel, color_model=model)
-                      for b in tqdm(btfs, desc="fit", unit="material", disable=not progress)]
+            models = [
+                fit(b, min(rank, b.n, b.m), channel=channel, color_model=model)
+                for b in tqdm(btfs, desc="fit", unit="material", disable=not progress)
+            ]
             basis = train(models, k, channel=channel, name=name)
     basis.meta["name"] = name
     return basis

@@ -150,8 +150,9 @@ def auto_exposure(camera: Camera, radiance, *, margin: float = 0.9, max_exposure
         t = np.minimum(margin * camera.full_well / (camera.flux * peak), max_exposure)
     if not np.isfinite(t).all():
         dark = np.flatnonzero(~np.isfinite(t))
-        raise AcquisitionError(f"captures {dark[:5].tolist()} are entirely dark: no exposure fills the well; "
-                               "pass max_exposure")
+        raise AcquisitionError(
+            f"captures {dark[:5].tolist()} are entirely dark: no exposure fills the well; pass max_exposure"
+        )
     return t
 
 
@@ -226,8 +227,18 @@ def simulate(camera: Camera, radiance, exposure, *, rng=0) -> Capture:
     return Capture(values.astype(np.float32), t, saturated, variance.astype(np.float32))
 
 
-def acquire(camera: Camera, I_single, *, M=None, exposure="auto", bracket=None, scale: float = 1.0,
-            frames: int = 1, margin: float = 0.9, rng=0) -> Capture:
+def acquire(
+    camera: Camera,
+    I_single,
+    *,
+    M=None,
+    exposure="auto",
+    bracket=None,
+    scale: float = 1.0,
+    frames: int = 1,
+    margin: float = 0.9,
+    rng=0,
+) -> Capture:
     """Simulate an acquisition: single-light captures (M = None) or multiplexed ones (``M @ I_single``).
 
     Parameters
@@ -294,8 +305,13 @@ def acquire(camera: Camera, I_single, *, M=None, exposure="auto", bracket=None, 
         variance += nxt.variance
         saturated = saturated | nxt.saturated
     # Mean of independent frames: variance of the mean = mean variance / frames.
-    return Capture((values / frames).astype(np.float32), cap.exposure, saturated,
-                   (variance / frames**2).astype(np.float32), int(frames))
+    return Capture(
+        (values / frames).astype(np.float32),
+        cap.exposure,
+        saturated,
+        (variance / frames**2).astype(np.float32),
+        int(frames),
+    )
 
 
 def _exposure_and_frames(scale: float) -> tuple[float, int]:
@@ -310,8 +326,9 @@ def _exposure_and_frames(scale: float) -> tuple[float, int]:
     return 1.0, frames
 
 
-def capture_views(camera: Camera, I_views, *, M=None, scale: float = 1.0, demux: bool = True, rng=0,
-                  progress: bool = False):
+def capture_views(
+    camera: Camera, I_views, *, M=None, scale: float = 1.0, demux: bool = True, rng=0, progress: bool = False
+):
     """Capture every view one light (M = None) or one pattern at a time, and demultiplex.
 
     Parameters

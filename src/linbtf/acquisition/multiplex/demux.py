@@ -81,9 +81,11 @@ def _unmixing(M: np.ndarray, rcond: float | None) -> np.ndarray:
     tol = (max(p, n) * np.finfo(np.float64).eps if rcond is None else rcond) * s[0]
     if s[0] == 0 or s[-1] <= tol:
         rank = int((s > tol).sum())
-        raise AcquisitionError(f"the {p} x {n} pattern matrix is singular (rank {rank} < {n} lights; "
-                               f"condition number {s[0] / s[-1] if s[-1] else np.inf:.3g}): some lights "
-                               "cannot be separated")
+        raise AcquisitionError(
+            f"the {p} x {n} pattern matrix is singular (rank {rank} < {n} lights; "
+            f"condition number {s[0] / s[-1] if s[-1] else np.inf:.3g}): some lights "
+            "cannot be separated"
+        )
     return (Vt.T / s) @ U.T
 
 
@@ -117,8 +119,10 @@ def _as_captures(captured, p: int) -> tuple[np.ndarray, tuple[int, ...]]:
     bad = ~np.isfinite(C)
     if bad.any():
         rows = np.flatnonzero(bad.any(axis=1))
-        raise AcquisitionError(f"{int(bad.sum())} captured values are NaN or Inf (in patterns "
-                               f"{rows[:5].tolist()}{' ...' if rows.size > 5 else ''}); mask or re-take them")
+        raise AcquisitionError(
+            f"{int(bad.sum())} captured values are NaN or Inf (in patterns "
+            f"{rows[:5].tolist()}{' ...' if rows.size > 5 else ''}); mask or re-take them"
+        )
     return C, trailing
 
 
@@ -180,7 +184,8 @@ def demultiplex(M, captured, *, saturated=None, on_saturated: str = "raise", bac
                 rows = np.flatnonzero(sat.any(axis=1))
                 raise AcquisitionError(
                     f"{int(sat.sum())} captured values are saturated (in {rows.size} of {p} patterns, e.g. "
-                    f"{rows[:5].tolist()}); shorten the exposure or pass on_saturated='nan' or 'ignore'")
+                    f"{rows[:5].tolist()}); shorten the exposure or pass on_saturated='nan' or 'ignore'"
+                )
             if on_saturated == "nan":
                 touched = (np.abs(W) > 0).astype(np.float32) @ sat.astype(np.float32) > 0
                 X[touched] = np.nan

@@ -85,12 +85,21 @@ def _estimate_noise(r2: np.ndarray, dof: int, block: int) -> np.ndarray:
     the blocks is used for every column (the noise is taken as uniform).
     """
     m = r2.size
-    per = np.array([r2[c0:c0 + block].mean() / dof for c0 in range(0, m, block)])
+    per = np.array([r2[c0 : c0 + block].mean() / dof for c0 in range(0, m, block)])
     return np.full(m, float(np.percentile(per, 10)))
 
 
-def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 16, channel: str | None = None,
-            return_info: bool = False):
+def denoise(
+    U,
+    B,
+    *,
+    method: str = "auto",
+    S=None,
+    noise_var=None,
+    block: int = 16,
+    channel: str | None = None,
+    return_info: bool = False,
+):
     """Remove demultiplexing noise with a basis.
 
     Parameters
@@ -190,7 +199,8 @@ def denoise(U, B, *, method: str = "auto", S=None, noise_var=None, block: int = 
             f"denoise(method={method!r}) needs the noise variance of the data: pass noise_var= (for "
             "demultiplexed captures demultiplexed_variance(M, capture variance)); noise_var='estimate' "
             "estimates it from the data, which counts the basis' misfit as noise and can make the result "
-            "worse than the input")
+            "worse than the input"
+        )
     R = None
     if method == "auto":
         if k >= n:

@@ -14,8 +14,18 @@ import numpy as np
 
 from ...errors import AcquisitionError
 
-__all__ = ["CONSTRUCTIONS", "MAX_ORDER", "constructions", "s_matrix", "s_matrix_orders", "is_s_matrix",
-           "best_order", "block_orders", "pattern_matrix", "s_inverse"]
+__all__ = [
+    "CONSTRUCTIONS",
+    "MAX_ORDER",
+    "constructions",
+    "s_matrix",
+    "s_matrix_orders",
+    "is_s_matrix",
+    "best_order",
+    "block_orders",
+    "pattern_matrix",
+    "s_inverse",
+]
 
 #: The S-matrix constructions, in the order :func:`s_matrix` prefers them when several apply.
 CONSTRUCTIONS = ("sylvester", "quadratic-residue", "twin-prime")
@@ -148,7 +158,8 @@ def s_matrix(n: int, *, dtype=np.uint8, construction: str | None = None) -> np.n
             raise AcquisitionError(
                 f"no S-matrix of order {n} (orders are 2^k - 1, primes = 3 mod 4 and twin-prime products "
                 f"p(p + 2)); the nearest are {below} and {above}: use best_order / pattern_matrix for "
-                f"{n} lights")
+                f"{n} lights"
+            )
         construction = have[0]
     elif construction not in CONSTRUCTIONS:
         raise AcquisitionError(f"unknown S-matrix construction {construction!r}; choose from {CONSTRUCTIONS}")
@@ -257,7 +268,9 @@ def s_inverse(S) -> np.ndarray:
     """
     S = np.asarray(S)
     if not is_s_matrix(S):
-        raise AcquisitionError(f"a matrix of shape {S.shape} is not an S-matrix (S S^T != (n+1)/4 (I + J)); "
-                               "use unmixing_matrix for a general pattern matrix")
+        raise AcquisitionError(
+            f"a matrix of shape {S.shape} is not an S-matrix (S S^T != (n+1)/4 (I + J)); "
+            "use unmixing_matrix for a general pattern matrix"
+        )
     n = S.shape[0]
     return (2.0 / (n + 1)) * (2.0 * S.T.astype(np.float64) - 1.0)

@@ -35,7 +35,16 @@ from ...errors import AcquisitionError, SamplingError
 from ...sampling import Sampling
 from ..checks import check_measured, check_rows
 
-__all__ = ["nearest_fill", "ptm_basis", "hsh_basis", "light_fit_operator", "ptm_fill", "hsh_fill", "fill_btf", "BASELINES"]
+__all__ = [
+    "nearest_fill",
+    "ptm_basis",
+    "hsh_basis",
+    "light_fit_operator",
+    "ptm_fill",
+    "hsh_fill",
+    "fill_btf",
+    "BASELINES",
+]
 
 #: The baselines of :func:`fill_btf` and their coefficient counts (None: any number of measured images).
 BASELINES = {"naive": None, "ptm": 6, "hsh2": 4, "hsh3": 9}
@@ -70,8 +79,9 @@ def nearest_fill(sampling: Sampling, rows, measured) -> np.ndarray:
     step = max(1, (1 << 22) // rows.size)
     for r0 in range(0, sampling.n, step):
         sl = slice(r0, min(sampling.n, r0 + step))
-        d = (((sampling.light[sl, None, :] - L[None]) ** 2).sum(-1)
-             + ((sampling.view[sl, None, :] - V[None]) ** 2).sum(-1))
+        d = ((sampling.light[sl, None, :] - L[None]) ** 2).sum(-1) + ((sampling.view[sl, None, :] - V[None]) ** 2).sum(
+            -1
+        )
         source[sl] = np.argmin(d, axis=1)
     return measured[..., source, :]
 
@@ -80,8 +90,10 @@ def _single_view_lights(sampling: Sampling, what: str) -> np.ndarray:
     """The light directions of a one-view sampling; refuse several views (the fits are per view)."""
     view = np.round(sampling.view, 9)
     if not (view == view[:1]).all():
-        raise SamplingError(f"{what} fits a function of the light direction for one camera position; the "
-                            f"sampling {sampling.name!r} has several view directions")
+        raise SamplingError(
+            f"{what} fits a function of the light direction for one camera position; the "
+            f"sampling {sampling.name!r} has several view directions"
+        )
     return np.asarray(sampling.light, dtype=np.float64)
 
 
@@ -162,11 +174,12 @@ def light_fit_operator(A, name: str) -> np.ndarray:
     A = np.asarray(A, dtype=np.float64)
     s, c = A.shape
     if s < c:
-        raise AcquisitionError(f"{name} has {c} coefficients per pixel: it needs at least {c} measured lights, "
-                               f"got {s}")
+        raise AcquisitionError(f"{name} has {c} coefficients per pixel: it needs at least {c} measured lights, got {s}")
     if np.linalg.matrix_rank(A) < c:
-        raise AcquisitionError(f"the {s} measured lights do not determine the {c} {name} coefficients "
-                               "(their design matrix is singular): measure other lights")
+        raise AcquisitionError(
+            f"the {s} measured lights do not determine the {c} {name} coefficients "
+            "(their design matrix is singular): measure other lights"
+        )
     return np.linalg.pinv(A)
 
 
@@ -253,5 +266,12 @@ def fill_btf(measured: Btf, sampling: Sampling, rows, *, method: str = "naive") 
         data = ptm_fill(sampling, rows, measured.data)
     else:
         data = hsh_fill(sampling, rows, measured.data, order=int(method[-1]))
-    return Btf(data, sampling, measured.shape, channels=measured.channels, color_model=measured.color_model,
-               name=f"{measured.name}[sparse-{method}]", meta={**measured.meta, "sparse_rows": rows.tolist()})
+    return Btf(
+        data,
+        sampling,
+        measured.shape,
+        channels=measured.channels,
+        color_model=measured.color_model,
+        name=f"{measured.name}[sparse-{method}]",
+        meta={**measured.meta, "sparse_rows": rows.tolist()},
+    )

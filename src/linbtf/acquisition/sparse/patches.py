@@ -72,8 +72,15 @@ def _check_patch_shape(shape) -> tuple[int, int]:
     return h, w
 
 
-def train_patches(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]], *, clusters: int = 8,
-                  q: int = 16, cluster_dims: int = 16, rng=0) -> PatchModel:
+def train_patches(
+    U,
+    training: Sequence[tuple[np.ndarray, tuple[int, int]]],
+    *,
+    clusters: int = 8,
+    q: int = 16,
+    cluster_dims: int = 16,
+    rng=0,
+) -> PatchModel:
     """Fit an apparent BTF: k-means clusters of 3 x 3 patches, an affine model per cluster.
 
     Parameters
@@ -135,8 +142,9 @@ def train_patches(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]], *, 
     return PatchModel(U32, np.array(means), Ws, bsamp)
 
 
-def reconstruct_patches(model: PatchModel, rows, measured, shape: tuple[int, int], *,
-                        return_labels: bool = False, chunk: int | None = None):
+def reconstruct_patches(
+    model: PatchModel, rows, measured, shape: tuple[int, int], *, return_labels: bool = False, chunk: int | None = None
+):
     """Sparse reconstruction with an apparent BTF (den Brok et al. 2014).
 
     For each 3 x 3 patch of the sample, every cluster's affine model is
@@ -216,10 +224,18 @@ def reconstruct_patches(model: PatchModel, rows, measured, shape: tuple[int, int
     return (out, labels.reshape(h - 2, w - 2)) if return_labels else out
 
 
-def select_patch_model(U, training: Sequence[tuple[np.ndarray, tuple[int, int]]],
-                       validation: Sequence[tuple[np.ndarray, tuple[int, int]]], rows, *,
-                       clusters: Sequence[int] = (1, 2, 4, 8, 16), q: int = 16, cluster_dims: int = 16,
-                       refit: bool = True, rng=0) -> tuple[PatchModel, dict[int, float]]:
+def select_patch_model(
+    U,
+    training: Sequence[tuple[np.ndarray, tuple[int, int]]],
+    validation: Sequence[tuple[np.ndarray, tuple[int, int]]],
+    rows,
+    *,
+    clusters: Sequence[int] = (1, 2, 4, 8, 16),
+    q: int = 16,
+    cluster_dims: int = 16,
+    refit: bool = True,
+    rng=0,
+) -> tuple[PatchModel, dict[int, float]]:
     """An apparent BTF whose cluster count is chosen by held-out reconstruction error.
 
     Each candidate count is trained on ``training`` and scored by the mean

@@ -84,22 +84,41 @@ class Plan:
 
     def summary(self) -> dict:
         """The plan's numbers without its rows (what the CLI prints)."""
-        return {"budget": self.budget, "rows_chosen": self.chosen, "n": self.sampling.n, "fraction": self.fraction,
-                "k": self.k, "basis_k": self.basis.get("k", self.k),
-                "kappa": self.kappa if np.isfinite(self.kappa) else None,
-                "noise_gain": self.noise_gain if np.isfinite(self.noise_gain) else None,
-                "method": self.method, "groups": self.groups}
+        return {
+            "budget": self.budget,
+            "rows_chosen": self.chosen,
+            "n": self.sampling.n,
+            "fraction": self.fraction,
+            "k": self.k,
+            "basis_k": self.basis.get("k", self.k),
+            "kappa": self.kappa if np.isfinite(self.kappa) else None,
+            "noise_gain": self.noise_gain if np.isfinite(self.noise_gain) else None,
+            "method": self.method,
+            "groups": self.groups,
+        }
 
     def to_dict(self, *, embed_sampling: bool = True) -> dict:
         """JSON-able dict; ``embed_sampling=False`` names the sampling by digest instead of listing it."""
         s = self.sampling
-        d = {"format": _PLAN_FORMAT, "version": _PLAN_VERSION, **self.summary(), "basis": self.basis,
-             "rows": self.rows.tolist(),
-             "pairs": [{"row": int(r), "light": s.light[r].tolist(), "view": s.view[r].tolist(),
-                        "light_theta_deg": float(np.rad2deg(s.light_theta[r])),
-                        "light_phi_deg": float(np.rad2deg(s.light_phi[r])),
-                        "view_theta_deg": float(np.rad2deg(s.view_theta[r])),
-                        "view_phi_deg": float(np.rad2deg(s.view_phi[r]))} for r in self.rows]}
+        d = {
+            "format": _PLAN_FORMAT,
+            "version": _PLAN_VERSION,
+            **self.summary(),
+            "basis": self.basis,
+            "rows": self.rows.tolist(),
+            "pairs": [
+                {
+                    "row": int(r),
+                    "light": s.light[r].tolist(),
+                    "view": s.view[r].tolist(),
+                    "light_theta_deg": float(np.rad2deg(s.light_theta[r])),
+                    "light_phi_deg": float(np.rad2deg(s.light_phi[r])),
+                    "view_theta_deg": float(np.rad2deg(s.view_theta[r])),
+                    "view_phi_deg": float(np.rad2deg(s.view_phi[r])),
+                }
+                for r in self.rows
+            ],
+        }
         if embed_sampling:
             d["sampling"] = s.to_dict()
         else:
@@ -107,7 +126,7 @@ class Plan:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, *, sampling: Sampling | None = None) -> "Plan":
+    def from_dict(cls, d: dict, *, sampling: Sampling | None = None) -> Plan:
         """The plan of :meth:`to_dict`; a plan naming its sampling by reference needs ``sampling`` (checked)."""
         if not isinstance(d, dict) or d.get("format") != _PLAN_FORMAT:
             raise AcquisitionError(f"not a linbtf acquisition plan (format != {_PLAN_FORMAT!r})")
@@ -117,23 +136,37 @@ class Plan:
             if "sampling" in d:
                 own = Sampling.from_dict(d["sampling"])
                 if sampling is not None and own != sampling:
-                    raise SamplingError(f"the plan was made for the sampling {own.name!r} ({own.n} pairs), "
-                                        f"not {sampling.name!r} ({sampling.n} pairs)")
+                    raise SamplingError(
+                        f"the plan was made for the sampling {own.name!r} ({own.n} pairs), "
+                        f"not {sampling.name!r} ({sampling.n} pairs)"
+                    )
                 sampling = own
             else:
                 ref = d["sampling_ref"]
                 if sampling is None:
-                    raise AcquisitionError(f"the plan names its sampling {ref.get('name')!r} by reference: load it "
-                                           "with the basis it was made for (Plan.load(path, sampling=basis.sampling))")
+                    raise AcquisitionError(
+                        f"the plan names its sampling {ref.get('name')!r} by reference: load it "
+                        "with the basis it was made for (Plan.load(path, sampling=basis.sampling))"
+                    )
                 if sampling.n != ref["n"] or sampling_digest(sampling) != ref["sha256"]:
-                    raise SamplingError(f"the plan was made for the sampling {ref.get('name')!r} ({ref['n']} pairs), "
-                                        f"not {sampling.name!r} ({sampling.n} pairs): directions differ")
+                    raise SamplingError(
+                        f"the plan was made for the sampling {ref.get('name')!r} ({ref['n']} pairs), "
+                        f"not {sampling.name!r} ({sampling.n} pairs): directions differ"
+                    )
             rows = check_rows(np.asarray(d["rows"], dtype=np.int64), sampling.n)
             nan = float("nan")
             budget = d.get("budget")
-            return cls(rows, sampling, int(d["k"]), float(d["kappa"]) if d["kappa"] is not None else nan,
-                       float(d["noise_gain"]) if d["noise_gain"] is not None else nan, str(d["method"]),
-                       d.get("groups"), dict(d.get("basis") or {}), int(budget) if budget is not None else None)
+            return cls(
+                rows,
+                sampling,
+                int(d["k"]),
+                float(d["kappa"]) if d["kappa"] is not None else nan,
+                float(d["noise_gain"]) if d["noise_gain"] is not None else nan,
+                str(d["method"]),
+                d.get("groups"),
+                dict(d.get("basis") or {}),
+                int(budget) if budget is not None else None,
+            )
         except KeyError as exc:
             raise AcquisitionError(f"the plan lacks the field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -149,7 +182,7 @@ class Plan:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, sampling: Sampling | None = None) -> "Plan":
+    def load(cls, path: str | os.PathLike, *, sampling: Sampling | None = None) -> Plan:
         try:
             with open(path, encoding="utf-8") as fh:
                 d = json.load(fh)
@@ -191,7 +224,20 @@ def plan_acquisition(basis: Basis, budget: int, *, method: str = "greedy", rng=0
     k = min(use.k, rows.size)
     A = np.asarray(use.U[rows, :k], dtype=np.float64)
     groups = options.get("groups")
-    return Plan(rows, basis.sampling, k, condition_number(A), noise_gain(A), method,
-                groups if isinstance(groups, str) or groups is None else "custom",
-                {"name": basis.meta.get("name"), "channel": basis.channel, "color_model": basis.color_model,
-                 "materials": list(basis.materials), "k": basis.k}, int(budget))
+    return Plan(
+        rows,
+        basis.sampling,
+        k,
+        condition_number(A),
+        noise_gain(A),
+        method,
+        groups if isinstance(groups, str) or groups is None else "custom",
+        {
+            "name": basis.meta.get("name"),
+            "channel": basis.channel,
+            "color_model": basis.color_model,
+            "materials": list(basis.materials),
+            "k": basis.k,
+        },
+        int(budget),
+    )

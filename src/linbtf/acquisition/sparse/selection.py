@@ -17,7 +17,7 @@ from ...linalg.kernels import one_thread
 from ...rng import as_generator
 from ...sampling import Sampling
 from ..checks import basis_parts, check_budget, check_sampling
-from .conditioning import eig_rows, kappa_adding_rows, kappa_adding_units, condition_number
+from .conditioning import condition_number, eig_rows, kappa_adding_rows, kappa_adding_units
 
 __all__ = ["select", "row_groups", "SELECT_METHODS"]
 
@@ -55,15 +55,26 @@ def _units(groups, n: int, sampling: Sampling | None) -> list[np.ndarray] | None
     else:
         labels = np.asarray(groups)
         if labels.shape != (n,) or not np.issubdtype(labels.dtype, np.integer):
-            raise AcquisitionError(f"group labels must be an integer array of shape ({n},), got "
-                                   f"{labels.shape} {labels.dtype}")
+            raise AcquisitionError(
+                f"group labels must be an integer array of shape ({n},), got {labels.shape} {labels.dtype}"
+            )
     order = np.argsort(labels, kind="stable")
     bounds = np.flatnonzero(np.diff(labels[order])) + 1
     return [np.sort(u) for u in np.split(order, bounds)]
 
 
-def select(U, budget: int, *, method: str = "greedy", rng=0, groups=None, candidates: int | None = None,
-           sweeps: int = 2, sampling: Sampling | None = None, progress: bool = False) -> np.ndarray:
+def select(
+    U,
+    budget: int,
+    *,
+    method: str = "greedy",
+    rng=0,
+    groups=None,
+    candidates: int | None = None,
+    sweeps: int = 2,
+    sampling: Sampling | None = None,
+    progress: bool = False,
+) -> np.ndarray:
     """Choose the angle pairs to measure: rows of U keeping kappa(M U) low.
 
     Parameters
@@ -122,8 +133,9 @@ def select(U, budget: int, *, method: str = "greedy", rng=0, groups=None, candid
     else:
         singletons = all(u.size == 1 for u in units)
         if min(u.size for u in units) > budget:
-            raise AcquisitionError(f"a budget of {budget} images holds no whole group (the smallest has "
-                                   f"{min(u.size for u in units)} rows)")
+            raise AcquisitionError(
+                f"a budget of {budget} images holds no whole group (the smallest has {min(u.size for u in units)} rows)"
+            )
     if candidates is None and method == "nielsen":
         candidates = max(64, 2 * k)
     if candidates is not None and candidates < 1:

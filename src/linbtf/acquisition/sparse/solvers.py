@@ -21,7 +21,7 @@ from ...deprecation import renamed_keyword
 from ...errors import AcquisitionError, SamplingError, ShapeError
 from ...linalg.kernels import column_blocks
 from ...sampling import Sampling
-from ..checks import EPS32, basis_parts, check_measured, check_rows, check_sampling, check_channel
+from ..checks import EPS32, basis_parts, check_channel, check_measured, check_rows, check_sampling
 from .conditioning import kappa_of
 
 __all__ = ["reconstruct", "reconstruct_btf", "coefficient_prior", "RECONSTRUCT_METHODS"]
@@ -62,8 +62,9 @@ def _lcurve_lambda(sv: np.ndarray, energy: np.ndarray, perp: float, grid: np.nda
     return float(grid[inner][int(np.argmax(curv[inner]))])
 
 
-def _evidence_alpha(sv: np.ndarray, energy: np.ndarray, perp: float, s: int, m: int,
-                    grid: np.ndarray) -> tuple[float, float]:
+def _evidence_alpha(
+    sv: np.ndarray, energy: np.ndarray, perp: float, s: int, m: int, grid: np.ndarray
+) -> tuple[float, float]:
     """Type-II maximum likelihood of (c, alpha) for ``b ~ N(0, c (A' A'^T + alpha I))``, m columns.
 
     The covariance has eigenvalues ``c (s_i^2 + alpha)`` along the left
@@ -188,8 +189,18 @@ def _positive_noise(noise_var) -> float:
     return alpha
 
 
-def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.ndarray, tau: np.ndarray | None,
-                    lam, noise_var, basis_size, rcond: float | None) -> tuple[np.ndarray, dict]:
+def _solve_operator(
+    A: np.ndarray,
+    measured: np.ndarray,
+    method: str,
+    *,
+    x0: np.ndarray,
+    tau: np.ndarray | None,
+    lam,
+    noise_var,
+    basis_size,
+    rcond: float | None,
+) -> tuple[np.ndarray, dict]:
     """The k x s matrix P with coefficients X = x0 + P (B~ - A x0), and what was chosen on the way."""
     s, k = A.shape
     info: dict[str, Any] = {"method": method, "s": s, "k": k}
@@ -197,8 +208,9 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     if method == "pinv":
         if basis_size is None:
             if noise_var is not None:
-                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with k='risk', "
-                                       "not to 'pinv' on a fixed number of vectors")
+                raise AcquisitionError(
+                    "noise_var applies to 'map' and to 'pinv' with k='risk', not to 'pinv' on a fixed number of vectors"
+                )
             kp = min(s, k)
             info["basis_size_rule"] = "min(s, k)"
         elif basis_size == "risk":
@@ -224,12 +236,18 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
             info.update(basis_size_rule="risk", prior_scale=c, alpha=alpha, noise_var=c * alpha)
         else:
             if noise_var is not None:
-                raise AcquisitionError("noise_var applies to 'map' and to 'pinv' with k='risk', "
-                                       f"not to 'pinv' with k={basis_size!r}")
-            if isinstance(basis_size, bool) or not isinstance(basis_size, (int, np.integer)) \
-                    or not 1 <= basis_size <= min(s, k):
-                raise AcquisitionError(f"k must be None, 'risk' or an integer in [1, {min(s, k)}] "
-                                       f"(at most the {s} measured rows and the {k} basis vectors), got {basis_size!r}")
+                raise AcquisitionError(
+                    f"noise_var applies to 'map' and to 'pinv' with k='risk', not to 'pinv' with k={basis_size!r}"
+                )
+            if (
+                isinstance(basis_size, bool)
+                or not isinstance(basis_size, (int, np.integer))
+                or not 1 <= basis_size <= min(s, k)
+            ):
+                raise AcquisitionError(
+                    f"k must be None, 'risk' or an integer in [1, {min(s, k)}] "
+                    f"(at most the {s} measured rows and the {k} basis vectors), got {basis_size!r}"
+                )
             kp = int(basis_size)
             info["basis_size_rule"] = "given"
         W, sv, Vt = np.linalg.svd(A[:, :kp], full_matrices=False)
@@ -240,7 +258,8 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
             raise AcquisitionError(
                 f"M U ({s} x {kp}) is singular to float32 precision (sigma_min / sigma_max = "
                 f"{sv[-1] / sv[0]:.3g} <= {tol / sv[0]:.3g}): the selected rows do not determine the "
-                "coefficients; measure other angle pairs, use fewer basis vectors, or a regularised method")
+                "coefficients; measure other angle pairs, use fewer basis vectors, or a regularised method"
+            )
         P = np.zeros((k, s))
         P[:kp] = (Vt.T / sv) @ W.T
         return P, info
@@ -249,7 +268,9 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
         T = np.ones(k) if tau is None else tau / tau.max()
     else:
         if tau is None:
-            raise AcquisitionError("the MAP estimate needs prior variances: pass a Basis (its singular values), S= or prior_var=")
+            raise AcquisitionError(
+                "the MAP estimate needs prior variances: pass a Basis (its singular values), S= or prior_var="
+            )
         T = tau
     Aw = A * T[None, :]
     W, sv, Vt = np.linalg.svd(Aw, full_matrices=False)
@@ -290,10 +311,26 @@ def _solve_operator(A: np.ndarray, measured: np.ndarray, method: str, *, x0: np.
     return (T[:, None] * (Vt.T * f)) @ W.T, info
 
 
-def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", k=None, S=None, noise_var=None,
-                prior_mean=None, prior_var=None, rcond: float | None = None, out: np.ndarray | None = None,
-                sampling: Sampling | None = None, channel: str | None = None, return_info: bool = False,
-                backend: str = "numpy", **deprecated):
+def reconstruct(
+    U,
+    rows,
+    measured,
+    *,
+    method: str = "pinv",
+    lam="gcv",
+    k=None,
+    S=None,
+    noise_var=None,
+    prior_mean=None,
+    prior_var=None,
+    rcond: float | None = None,
+    out: np.ndarray | None = None,
+    sampling: Sampling | None = None,
+    channel: str | None = None,
+    return_info: bool = False,
+    backend: str = "numpy",
+    **deprecated,
+):
     """The full (n x m) matrix from its measured rows, through a basis.
 
     Every method estimates the coefficients as the prior mean x0 plus a
@@ -393,9 +430,11 @@ def reconstruct(U, rows, measured, *, method: str = "pinv", lam="gcv", k=None, S
             f"{method} from {rows.size} measured rows with {kb} basis vectors and no prior mean centres the "
             "unmeasured part on zero; pass a Basis that carries its training data's prior (linbtf.basis.train "
             "and train_gram record it), prior_mean= and prior_var= (coefficient_prior of the training data), "
-            f"measure at least {kb} rows, or use method='pinv'")
-    P, info = _solve_operator(U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var,
-                              basis_size=size, rcond=rcond)
+            f"measure at least {kb} rows, or use method='pinv'"
+        )
+    P, info = _solve_operator(
+        U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var, basis_size=size, rcond=rcond
+    )
     info["prior"] = source
     m = measured.shape[1]
     if out is None:
@@ -420,8 +459,7 @@ def _same_directions(a: Sampling, b: Sampling) -> bool:
     return a.n == b.n and np.allclose(a.light, b.light, atol=1e-6) and np.allclose(a.view, b.view, atol=1e-6)
 
 
-def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, *, method: str = "pinv",
-                    **options) -> Btf:
+def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, *, method: str = "pinv", **options) -> Btf:
     """A whole BTF from a BTF of its measured images, channel by channel.
 
     Parameters
@@ -458,8 +496,9 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, *, 
     if measured.n != rows.size:
         raise ShapeError(f"the measured BTF has {measured.n} images for {rows.size} planned rows")
     if not _same_directions(measured.sampling, samp.subset(rows)):
-        raise SamplingError("the measured BTF's directions are not those of the planned rows of the bases' "
-                            f"sampling {samp.name!r}")
+        raise SamplingError(
+            f"the measured BTF's directions are not those of the planned rows of the bases' sampling {samp.name!r}"
+        )
     data = measured.to_color_model(cmodel) if measured.color_model != "custom" else measured
     missing = [ch for ch in data.channels if ch not in bases]
     if missing:
@@ -467,5 +506,12 @@ def reconstruct_btf(bases: Basis | Mapping[str, Basis], rows, measured: Btf, *, 
     out = np.empty((len(data.channels), samp.n, measured.m), dtype=np.float32)
     for i, ch in enumerate(data.channels):
         reconstruct(bases[ch], rows, data.matrix(ch), method=method, out=out[i], channel=ch, **options)
-    return Btf(out, samp, measured.shape, color_model=data.color_model, channels=data.channels,
-               name=f"{measured.name}[sparse-{method}]", meta={**measured.meta, "sparse_rows": rows.tolist()})
+    return Btf(
+        out,
+        samp,
+        measured.shape,
+        color_model=data.color_model,
+        channels=data.channels,
+        name=f"{measured.name}[sparse-{method}]",
+        meta={**measured.meta, "sparse_rows": rows.tolist()},
+    )

@@ -48,8 +48,18 @@ from .header import CACHE_BYTES, open_btf, read_btf, read_model
 from .layout import BLOCK_COLUMNS, COLOR_MODEL_IDS, SIGNATURES, is_ubo
 from .writer import write_dfmf
 
-__all__ = ["open_btf", "read_btf", "read_model", "write_dfmf", "is_ubo", "UboFile", "SIGNATURES",
-           "COLOR_MODEL_IDS", "BLOCK_COLUMNS", "CACHE_BYTES"]
+__all__ = [
+    "open_btf",
+    "read_btf",
+    "read_model",
+    "write_dfmf",
+    "is_ubo",
+    "UboFile",
+    "SIGNATURES",
+    "COLOR_MODEL_IDS",
+    "BLOCK_COLUMNS",
+    "CACHE_BYTES",
+]
 
 
 def __getattr__(name: str):

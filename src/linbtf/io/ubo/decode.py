@@ -71,18 +71,23 @@ class Decoders:
                 return stored, self.stored_color_model, None
             return stored, "custom", self.channel_names
         if not self.decodable:
-            raise ColorError(f"{self.path}: the stored channels {self.channel_names} cannot be decoded to RGB "
-                             "(the colour models need three channels of a known model)")
+            raise ColorError(
+                f"{self.path}: the stored channels {self.channel_names} cannot be decoded to RGB "
+                "(the colour models need three channels of a known model)"
+            )
         if self.stored_color_model is not None:
             # One home for linbtf's own models (exact inverse of the encoder): linbtf.color.
             with np.errstate(over="ignore", invalid="ignore"):
                 rgb = color.convert(stored, self.stored_color_model, "rgb", axis=0)
         else:
-            rgb = color.decode_ubo_rgb(stored, self.color_model_id, mean=self.color_mean, matrix=self.color_matrix,
-                                      axis=0)
+            rgb = color.decode_ubo_rgb(
+                stored, self.color_model_id, mean=self.color_mean, matrix=self.color_matrix, axis=0
+            )
         if not np.isfinite(rgb).all():
-            raise FormatError(f"{self.path}: decoding colour model {self.color_model_id} "
-                              f"({COLOR_MODEL_IDS[self.color_model_id]}) overflows (Inf) for these factors")
+            raise FormatError(
+                f"{self.path}: decoding colour model {self.color_model_id} "
+                f"({COLOR_MODEL_IDS[self.color_model_id]}) overflows (Inf) for these factors"
+            )
         return np.asarray(rgb, dtype=np.float32), "rgb", None
 
     def texture(self, pair: int, *, color: str = "rgb") -> np.ndarray:
@@ -104,13 +109,16 @@ class Decoders:
         """The sub-rectangle ``[x, x + width) x [y, y + height)`` as a :class:`Btf`."""
         h, w = self.shape
         if width < 1 or height < 1 or x < 0 or y < 0 or x + width > w or y + height > h:
-            raise ShapeError(f"{self.path}: crop (x={x}, y={y}, width={width}, height={height}) does not fit "
-                             f"in the {w} x {h} sample")
+            raise ShapeError(
+                f"{self.path}: crop (x={x}, y={y}, width={width}, height={height}) does not fit in the {w} x {h} sample"
+            )
         cols = (np.arange(y, y + height)[:, None] * w + np.arange(x, x + width)[None, :]).reshape(-1)
         data, model, names = self._finish(self.stored(None, cols), color)
         return self._btf(data, (height, width), model, names, f"[crop {x},{y},{width},{height}]")
 
-    def blocks(self, columns: int = layout.BLOCK_COLUMNS, *, color: str = "native") -> Iterator[tuple[int, int, np.ndarray]]:
+    def blocks(
+        self, columns: int = layout.BLOCK_COLUMNS, *, color: str = "native"
+    ) -> Iterator[tuple[int, int, np.ndarray]]:
         """The whole BTF in column blocks: ``(start, stop, data)`` with data (C, n, stop - start)."""
         if columns < 1:
             raise ArgumentError(f"block width must be positive, got {columns}")
@@ -137,20 +145,33 @@ class Decoders:
         if max_bytes is not None and nbytes > max_bytes:
             raise ShapeError(
                 f"{self.path}: the expanded BTF takes {nbytes:,} bytes (limit {max_bytes:,}); use "
-                "linbtf.io.open_btf(path) for textures, ABRDFs, crops, blocks or the model")
+                "linbtf.io.open_btf(path) for textures, ABRDFs, crops, blocks or the model"
+            )
         from tqdm.auto import tqdm
 
         _, model, names = self._finish(self.stored([0], [0]), color)
         data = np.empty((self.C, self.n, self.m), dtype=np.float32)
         nblocks = math.ceil(self.m / layout.BLOCK_COLUMNS)
-        for start, stop, block in tqdm(self.blocks(layout.BLOCK_COLUMNS, color=color), total=nblocks, desc="decode",
-                                       unit="block", disable=not progress):
+        for start, stop, block in tqdm(
+            self.blocks(layout.BLOCK_COLUMNS, color=color),
+            total=nblocks,
+            desc="decode",
+            unit="block",
+            disable=not progress,
+        ):
             data[:, :, start:stop] = block
         return self._btf(data, self.shape, model, names, "")
 
     def _btf(self, data, shape, model, names, suffix) -> Btf:
-        return Btf(data, self.sampling, shape, channels=names, color_model=model,
-                   name=f"{self._stored_name()}{suffix}", meta=self._provenance())
+        return Btf(
+            data,
+            self.sampling,
+            shape,
+            channels=names,
+            color_model=model,
+            name=f"{self._stored_name()}{suffix}",
+            meta=self._provenance(),
+        )
 
     def _stored_name(self) -> str:
         """The name linbtf wrote into the file, else the file's stem."""
@@ -159,10 +180,17 @@ class Decoders:
     def _provenance(self) -> dict:
         """The metadata linbtf stored (kind, seed, provenance, ...), then this file's own fields over it."""
         stored = layout.linbtf_fields(self.meta.get("xml", "")).get("meta", {})
-        meta = {**stored, "source": str(self.path), "format": self.kind.upper(), "signature": self.signature,
-                "ubo_color_model": self.color_model_id, "ubo_channels": list(self.channel_names),
-                "ubo_color_mean": self.color_mean.tolist(), "ubo_color_matrix": self.color_matrix.tolist(),
-                "ubo_meta": dict(self.meta)}
+        meta = {
+            **stored,
+            "source": str(self.path),
+            "format": self.kind.upper(),
+            "signature": self.signature,
+            "ubo_color_model": self.color_model_id,
+            "ubo_channels": list(self.channel_names),
+            "ubo_color_mean": self.color_mean.tolist(),
+            "ubo_color_matrix": self.color_matrix.tolist(),
+            "ubo_meta": dict(self.meta),
+        }
         if "cosine_in_data" in self.meta:  # the file's own flag (version 1 headers: excluded) over what was stored
             meta["cosine_in_data"] = bool(self.meta["cosine_in_data"])
         if self.fmf:
@@ -189,15 +217,17 @@ class Decoders:
             ``log``-values; use :meth:`to_btf`).
         """
         if self.fmf.get("dynamic_range_reduced"):
-            raise FormatError(f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
-                              "a linear model of the BTF needs to_btf() and a new fit")
+            raise FormatError(
+                f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
+                "a linear model of the BTF needs to_btf() and a new fit"
+            )
         k = min(self.ranks.values())
-        if rank is not None and (isinstance(rank, bool) or not isinstance(rank, (int, np.integer))
-                                 or not 1 <= rank <= k):
+        if rank is not None and (
+            isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k
+        ):
             from ...errors import RankError
 
-            raise RankError(f"{self.path}: rank must be an integer in [1, {k}] (the file's components), "
-                            f"got {rank!r}")
+            raise RankError(f"{self.path}: rank must be an integer in [1, {k}] (the file's components), got {rank!r}")
         channels = {}
         model = self.stored_color_model
         for c, name in enumerate(self.channel_names):
@@ -205,10 +235,17 @@ class Decoders:
             try:
                 channels[name] = orthonormal_model(U, SxV, rank=rank)
             except (np.linalg.LinAlgError, NonFiniteError) as exc:
-                raise FormatError(f"{self.path}: channel {name!r}: the factors do not form a usable model "
-                                  f"({exc})") from None
-        return LinearModel(channels, self.sampling, self.shape, color_model=model or "custom",
-                           name=self._stored_name(), meta=self._provenance())
+                raise FormatError(
+                    f"{self.path}: channel {name!r}: the factors do not form a usable model ({exc})"
+                ) from None
+        return LinearModel(
+            channels,
+            self.sampling,
+            self.shape,
+            color_model=model or "custom",
+            name=self._stored_name(),
+            meta=self._provenance(),
+        )
 
 
 def orthonormal_model(U: np.ndarray, SxV: np.ndarray, *, rank: int | None = None) -> ChannelModel:

@@ -153,19 +153,34 @@ class UboFile(Decoders, BtfLike):
         """Everything the header says, JSON-ready (what ``linbtf info`` prints)."""
         nl, nv = self.sampling.grid
         out = {
-            "file": str(self.path), "signature": self.signature, "format": self.kind.upper(),
-            "file_size": self.file_size, "meta": {k: v for k, v in self.meta.items()},
-            "sampling": {"lights": nl, "views": nv, "angle_pairs": self.n,
-                         "light_theta_deg": _deg(cartesian_to_spherical(self.sampling.light[:nl])[0]),
-                         "light_phi_deg": _deg(cartesian_to_spherical(self.sampling.light[:nl])[1]),
-                         "view_theta_deg": _deg(cartesian_to_spherical(self.sampling.view[::nl])[0]),
-                         "view_phi_deg": _deg(cartesian_to_spherical(self.sampling.view[::nl])[1])},
-            "width": self.shape[1], "height": self.shape[0], "texels": self.m,
+            "file": str(self.path),
+            "signature": self.signature,
+            "format": self.kind.upper(),
+            "file_size": self.file_size,
+            "meta": {k: v for k, v in self.meta.items()},
+            "sampling": {
+                "lights": nl,
+                "views": nv,
+                "angle_pairs": self.n,
+                "light_theta_deg": _deg(cartesian_to_spherical(self.sampling.light[:nl])[0]),
+                "light_phi_deg": _deg(cartesian_to_spherical(self.sampling.light[:nl])[1]),
+                "view_theta_deg": _deg(cartesian_to_spherical(self.sampling.view[::nl])[0]),
+                "view_phi_deg": _deg(cartesian_to_spherical(self.sampling.view[::nl])[1]),
+            },
+            "width": self.shape[1],
+            "height": self.shape[0],
+            "texels": self.m,
             "rotations": self.rotations.tolist(),
-            "color_model": {"id": self.color_model_id, "name": COLOR_MODEL_IDS[self.color_model_id],
-                            "mean": self.color_mean.tolist(), "matrix": self.color_matrix.tolist(),
-                            "linbtf": self.native_color_model, "decodable_to_rgb": self.decodable},
-            "channels": list(self.channel_names), "components": self.ranks,
+            "color_model": {
+                "id": self.color_model_id,
+                "name": COLOR_MODEL_IDS[self.color_model_id],
+                "mean": self.color_mean.tolist(),
+                "matrix": self.color_matrix.tolist(),
+                "linbtf": self.native_color_model,
+                "decodable_to_rgb": self.decodable,
+            },
+            "channels": list(self.channel_names),
+            "components": self.ranks,
             "scalar_bytes": sorted({f.scalar for f in self._factors}),
             "expanded_bytes_float32": 4 * self.C * self.n * self.m,
         }
@@ -173,15 +188,19 @@ class UboFile(Decoders, BtfLike):
             out["max_components"] = self.max_components
         if self.fmf:
             hm = self.fmf.get("height_map")
-            out["fmf"] = {"header_version": self.fmf["header_version"],
-                          "dynamic_range_reduced": self.fmf["dynamic_range_reduced"],
-                          "height_map": None if hm is None else list(hm.shape)}
+            out["fmf"] = {
+                "header_version": self.fmf["header_version"],
+                "dynamic_range_reduced": self.fmf["dynamic_range_reduced"],
+                "height_map": None if hm is None else list(hm.shape),
+            }
         return out
 
     def __repr__(self) -> str:
-        return (f"UboFile({self.path.name!r}, {self.signature}, {self.sampling.grid[0]} x {self.sampling.grid[1]} "
-                f"pairs, {self.shape[1]} x {self.shape[0]} texels, colour model {self.color_model_id} "
-                f"({COLOR_MODEL_IDS[self.color_model_id]}), components {self.ranks})")
+        return (
+            f"UboFile({self.path.name!r}, {self.signature}, {self.sampling.grid[0]} x {self.sampling.grid[1]} "
+            f"pairs, {self.shape[1]} x {self.shape[0]} texels, colour model {self.color_model_id} "
+            f"({COLOR_MODEL_IDS[self.color_model_id]}), components {self.ranks})"
+        )
 
     # -- factors --------------------------------------------------------------------------------
     def _read_array(self, offset: int, count: int, dtype: np.dtype, what: str, rows: int = 1) -> np.ndarray:
@@ -210,8 +229,10 @@ class UboFile(Decoders, BtfLike):
                     bad = ~ok
                     i = start + int(np.argmax(bad))
                     where = f"row {i // width}, component {i % width}" if rows > 1 else f"entry {i}"
-                    raise NonFiniteError(f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
-                                      f"(NaN or Inf, or beyond float32), first at {where}")
+                    raise NonFiniteError(
+                        f"{self.path}: {what} holds {int(bad.sum())} non-finite value(s) "
+                        f"(NaN or Inf, or beyond float32), first at {where}"
+                    )
                 out[start:stop] = block
                 del ok
         return out
@@ -260,8 +281,7 @@ class UboFile(Decoders, BtfLike):
         from tqdm.auto import tqdm
 
         count = self.C if self.kind == "dfmf" else 1
-        for c in tqdm(range(count), desc=f"check {self.path.name}", unit="channel", disable=not progress,
-                      leave=False):
+        for c in tqdm(range(count), desc=f"check {self.path.name}", unit="channel", disable=not progress, leave=False):
             self.factors(c)
 
 

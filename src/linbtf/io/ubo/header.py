@@ -26,9 +26,18 @@ from ...errors import FormatError, LinbtfError
 from ...model import LinearModel
 from ...sampling import Sampling, spherical_to_cartesian
 from .handle import UboFile
+from .layout import (
+    COLOR_MODEL_IDS,
+    LINBTF_MODEL_OF_ID,
+    MAX_SIGNATURE,
+    META_VERSION,
+    SCALARS,
+    SIGNATURES,
+    XML_MODEL,
+    Factor,
+    signature,
+)
 from .layout import linbtf_fields as layout_fields
-from .layout import (COLOR_MODEL_IDS, LINBTF_MODEL_OF_ID, MAX_SIGNATURE, META_VERSION, SCALARS, SIGNATURES,
-                     XML_MODEL, Factor, signature)
 
 __all__ = ["open_btf", "read_btf", "read_model", "CACHE_BYTES", "Cursor"]
 
@@ -48,8 +57,10 @@ class Cursor:
 
     def need(self, nbytes: int, what: str) -> None:
         if nbytes > self.left:
-            raise FormatError(f"{self.path}: {what} needs {nbytes:,} bytes at offset {self.pos:,} but only "
-                              f"{self.left:,} are left (truncated file, or a count that claims too much)")
+            raise FormatError(
+                f"{self.path}: {what} needs {nbytes:,} bytes at offset {self.pos:,} but only "
+                f"{self.left:,} are left (truncated file, or a count that claims too much)"
+            )
 
     def read(self, nbytes: int, what: str) -> bytes:
         self.need(nbytes, what)
@@ -93,8 +104,15 @@ def _text(raw: bytes) -> str:
         return raw.decode("latin-1")
 
 
-def _factor(cur: Cursor, what: str, rows_expected: int, cols_expected: int, rows_field: str,
-            scalar: int | None = None, k: int | None = None) -> Factor:
+def _factor(
+    cur: Cursor,
+    what: str,
+    rows_expected: int,
+    cols_expected: int,
+    rows_field: str,
+    scalar: int | None = None,
+    k: int | None = None,
+) -> Factor:
     """Parse (scalar size,) k, rows, cols of one factorisation, check them, skip its data."""
     if scalar is None:
         scalar = cur.u8(f"{what}: scalar size")
@@ -153,8 +171,9 @@ def open_btf(path: str | os.PathLike, *, cache_bytes: int = CACHE_BYTES) -> UboF
             raise FormatError(f"{path}: {exc}") from None
 
 
-def read_btf(path: str | os.PathLike, *, color: str = "native", max_bytes: int | None = None,
-             progress: bool = False) -> Btf:
+def read_btf(
+    path: str | os.PathLike, *, color: str = "native", max_bytes: int | None = None, progress: bool = False
+) -> Btf:
     """A whole UBO ``.btf`` file as a :class:`Btf` (see :meth:`UboFile.to_btf`).
 
     Parameters
@@ -177,6 +196,7 @@ def read_model(path: str | os.PathLike) -> LinearModel:
 
 
 # -- the sections, in file order -------------------------------------------------------------------
+
 
 def _parse(cur: Cursor) -> UboFile:
     """The whole header (sections 1-6) as a handle; the cursor ends at the end of the file."""
@@ -204,9 +224,23 @@ def _parse(cur: Cursor) -> UboFile:
     if stored_name:
         # The name linbtf wrote (ubo2003, psm-12, ...): the directions are the file's own, only the label returns.
         sampling = Sampling(sampling.light, sampling.view, grid=sampling.grid, name=stored_name)
-    return UboFile(path=path, signature=sig.decode(), kind=kind, meta=meta, sampling=sampling, shape=(H, W),
-                   rotations=rotations, channel_names=channel_names, file_size=cur.size, color_model_id=cm,
-                   color_mean=mean, color_matrix=matrix, _factors=factors, fmf=fmf, max_components=kmax)
+    return UboFile(
+        path=path,
+        signature=sig.decode(),
+        kind=kind,
+        meta=meta,
+        sampling=sampling,
+        shape=(H, W),
+        rotations=rotations,
+        channel_names=channel_names,
+        file_size=cur.size,
+        color_model_id=cm,
+        color_mean=mean,
+        color_matrix=matrix,
+        _factors=factors,
+        fmf=fmf,
+        max_components=kmax,
+    )
 
 
 def _signature_section(cur: Cursor) -> tuple[str, bool, bool, bytes]:
@@ -216,13 +250,15 @@ def _signature_section(cur: Cursor) -> tuple[str, bool, bool, bytes]:
     cur.fh.seek(0)
     sig = signature(head)
     if sig is None:
-        raise FormatError(f"{path}: not a UBO BTF file: signature {head[:10]!r} is none of "
-                          f"{[s.decode() for s in SIGNATURES]}")
+        raise FormatError(
+            f"{path}: not a UBO BTF file: signature {head[:10]!r} is none of {[s.decode() for s in SIGNATURES]}"
+        )
     kind, has_rot, extended = SIGNATURES[sig]
     if kind in ("pvf", "bdif"):
         what = "per-view factorisation" if kind == "pvf" else "raw image chunks"
-        raise FormatError(f"{path}: signature {sig.decode()} ({what}) "
-                          "is not supported; linbtf reads DFMF and FMF files")
+        raise FormatError(
+            f"{path}: signature {sig.decode()} ({what}) is not supported; linbtf reads DFMF and FMF files"
+        )
     cur.read(len(sig), "signature")
     return kind, has_rot, extended, sig
 
@@ -289,20 +325,26 @@ def _sampling_section(cur: Cursor) -> Sampling:
         if lights is None:
             lights = angles
         elif angles.shape != lights.shape or not np.array_equal(angles, lights):
-            raise FormatError(f"{path}: sampling: view {v}'s light list differs from view 0's; only "
-                              "tensor-product samplings (the same lights for every view) are supported")
+            raise FormatError(
+                f"{path}: sampling: view {v}'s light list differs from view 0's; only "
+                "tensor-product samplings (the same lights for every view) are supported"
+            )
     for what, a in (("view", views), ("light", lights)):
         if not np.isfinite(a).all():
             raise FormatError(f"{path}: sampling: {what} angles hold NaN or Inf")
         if np.any(a[:, 0] < -1e-6) or np.any(a[:, 0] > np.pi / 2 + 1e-6):
             bad = int(np.flatnonzero((a[:, 0] < -1e-6) | (a[:, 0] > np.pi / 2 + 1e-6))[0])
-            raise FormatError(f"{path}: sampling: {what} {bad} has theta = {a[bad, 0]:.6g} rad, outside "
-                              "[0, pi/2] (the upper hemisphere)")
+            raise FormatError(
+                f"{path}: sampling: {what} {bad} has theta = {a[bad, 0]:.6g} rad, outside "
+                "[0, pi/2] (the upper hemisphere)"
+            )
     nl = len(lights)
     theta_clip = lambda t: np.clip(t, 0.0, np.pi / 2)  # noqa: E731 - rounding of f32 angles only (checked above)
-    return Sampling.tensor(spherical_to_cartesian(theta_clip(lights[:, 0]), lights[:, 1]),
-                           spherical_to_cartesian(theta_clip(views[:, 0]), views[:, 1]),
-                           name="dome1" if (nl, nv) == (151, 151) else f"ubo-{nl}x{nv}")
+    return Sampling.tensor(
+        spherical_to_cartesian(theta_clip(lights[:, 0]), lights[:, 1]),
+        spherical_to_cartesian(theta_clip(views[:, 0]), views[:, 1]),
+        name="dome1" if (nl, nv) == (151, 151) else f"ubo-{nl}x{nv}",
+    )
 
 
 def _spatial_section(cur: Cursor, has_rot: bool) -> tuple[int, int, np.ndarray]:
@@ -328,17 +370,21 @@ def _dfmf_section(cur: Cursor, names: list[str], R: int, Q: int, grid: tuple[int
     kmax = cur.u32("DFMF: largest component count")
     cm = cur.i32("DFMF: colour model")
     if cm not in COLOR_MODEL_IDS:
-        raise FormatError(f"{path}: DFMF: unknown colour model {cm}; known: {sorted(COLOR_MODEL_IDS)} "
-                          f"({', '.join(f'{k} {v}' for k, v in COLOR_MODEL_IDS.items())})")
+        raise FormatError(
+            f"{path}: DFMF: unknown colour model {cm}; known: {sorted(COLOR_MODEL_IDS)} "
+            f"({', '.join(f'{k} {v}' for k, v in COLOR_MODEL_IDS.items())})"
+        )
     mean = cur.f32(3, "DFMF: colour mean")
     matrix = cur.f32(9, "DFMF: colour transformation matrix").reshape(3, 3)
     if not (np.isfinite(mean).all() and np.isfinite(matrix).all()):
         raise FormatError(f"{path}: DFMF: colour mean or matrix holds NaN or Inf")
-    factors = [_factor(cur, f"channel {i} ({names[i]!r})", R, Q, f"nL x nV = {grid[0]} x {grid[1]}")
-               for i in range(len(names))]
+    factors = [
+        _factor(cur, f"channel {i} ({names[i]!r})", R, Q, f"nL x nV = {grid[0]} x {grid[1]}") for i in range(len(names))
+    ]
     if max(f.k for f in factors) != kmax:
-        raise FormatError(f"{path}: DFMF: largest component count says {kmax} but the channels hold "
-                          f"{[f.k for f in factors]}")
+        raise FormatError(
+            f"{path}: DFMF: largest component count says {kmax} but the channels hold {[f.k for f in factors]}"
+        )
     return cm, mean, matrix, factors, kmax
 
 

@@ -21,9 +21,22 @@ import numpy as np
 
 from ...color import UBO_COLOR_MODEL_IDS
 
-__all__ = ["SIGNATURES", "MAX_SIGNATURE", "COLOR_MODEL_IDS", "LINBTF_MODEL_OF_ID", "ID_OF_LINBTF_MODEL",
-           "SCALARS", "META_VERSION", "BLOCK_COLUMNS", "CHUNK_VALUES", "F32_MAX", "XML_MODEL", "Factor",
-           "signature", "is_ubo"]
+__all__ = [
+    "SIGNATURES",
+    "MAX_SIGNATURE",
+    "COLOR_MODEL_IDS",
+    "LINBTF_MODEL_OF_ID",
+    "ID_OF_LINBTF_MODEL",
+    "SCALARS",
+    "META_VERSION",
+    "BLOCK_COLUMNS",
+    "CHUNK_VALUES",
+    "F32_MAX",
+    "XML_MODEL",
+    "Factor",
+    "signature",
+    "is_ubo",
+]
 
 #: Signatures, longest first (format note, section 1): name, rotations block, extended FMF header.
 SIGNATURES: dict[bytes, tuple[str, bool, bool]] = {

@@ -65,10 +65,14 @@ def _sampling_bytes(s: Sampling) -> bytes:
     nl, nv = s.grid
     lights = s.light.reshape(nv, nl, 3)
     views = s.view.reshape(nv, nl, 3)
-    if not (np.array_equal(lights, np.broadcast_to(lights[:1], lights.shape))
-            and np.array_equal(views, np.broadcast_to(views[:, :1], views.shape))):
-        raise SamplingError(f"DFMF needs the same light list for every view; sampling {s.name!r} "
-                         "is not a tensor product in row order light + nL * view")
+    if not (
+        np.array_equal(lights, np.broadcast_to(lights[:1], lights.shape))
+        and np.array_equal(views, np.broadcast_to(views[:, :1], views.shape))
+    ):
+        raise SamplingError(
+            f"DFMF needs the same light list for every view; sampling {s.name!r} "
+            "is not a tensor product in row order light + nL * view"
+        )
     lt, lp = cartesian_to_spherical(lights[0])
     vt, vp = cartesian_to_spherical(views[:, 0])
     light_block = struct.pack("<I", nl) + np.stack([lt, lp], axis=1).astype("<f4").tobytes()
@@ -89,9 +93,11 @@ def _linbtf_xml(model: LinearModel, color_model: str) -> str:
 
     q = xml.sax.saxutils.quoteattr
     meta = {k: v for k, v in model.meta.items() if k not in layout.XML_META_SKIP}
-    return (f"<linbtf version={q(__version__)} name={q(model.name)} color_model={q(color_model)} "
-            f"channels={q(','.join(model.channel_names))} sampling={q(model.sampling.name)} "
-            f"meta={q(json.dumps(jsonable(meta)))}/>")
+    return (
+        f"<linbtf version={q(__version__)} name={q(model.name)} color_model={q(color_model)} "
+        f"channels={q(','.join(model.channel_names))} sampling={q(model.sampling.name)} "
+        f"meta={q(json.dumps(jsonable(meta)))}/>"
+    )
 
 
 def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "half") -> Path:
@@ -150,20 +156,29 @@ def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "hal
     R, Q = model.sampling.n, h * w
     # The cosine flag says what the data is (linbtf.btf.cosine_in_data: recorded by every importer and
     # reader, included where nothing is recorded), not what some other file's header said.
-    header = [b"!DFMF08FCR", _meta_block(names, _linbtf_xml(model, cm_name), ubo_meta,
-                                         cosine=cosine_in_data(model.meta)),
-              _sampling_bytes(model.sampling), struct.pack("<II", w, h), struct.pack("<I", 0)]
+    header = [
+        b"!DFMF08FCR",
+        _meta_block(names, _linbtf_xml(model, cm_name), ubo_meta, cosine=cosine_in_data(model.meta)),
+        _sampling_bytes(model.sampling),
+        struct.pack("<II", w, h),
+        struct.pack("<I", 0),
+    ]
     kmax = max(cm_.rank for cm_ in model.channels.values())
-    header.append(struct.pack("<Ii", kmax, cm) + np.asarray(mean, "<f4").tobytes()
-                  + np.asarray(matrix, "<f4").reshape(9).tobytes())
+    header.append(
+        struct.pack("<Ii", kmax, cm)
+        + np.asarray(mean, "<f4").tobytes()
+        + np.asarray(matrix, "<f4").reshape(9).tobytes()
+    )
     top = float(np.finfo(np_dtype).max)
 
     def encoded(a: np.ndarray, what: str) -> bytes:
         a = np.asarray(a, dtype=np.float64)
         big = np.abs(a) > top
         if big.any():
-            raise ShapeError(f"{what}: {int(big.sum())} value(s) beyond the {dtype} range (max |v| "
-                             f"{float(np.abs(a).max()):.6g} > {top:.6g}); write with dtype='single'")
+            raise ShapeError(
+                f"{what}: {int(big.sum())} value(s) beyond the {dtype} range (max |v| "
+                f"{float(np.abs(a).max()):.6g} > {top:.6g}); write with dtype='single'"
+            )
         return a.astype(np_dtype).tobytes()
 
     path = Path(path)

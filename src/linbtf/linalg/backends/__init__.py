@@ -56,8 +56,18 @@ from .select import choose, get_backend, operand
 # name per thing, the old path imports .providers with a DeprecationWarning.
 moved_modules({f"{__name__}.passes": f"{__name__}.providers"})
 
-__all__ = ["BACKENDS", "Backend", "Operand", "BackendError", "available", "choose", "get_backend",
-           "operand", "pass_flops", "torch_installed"]
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "Operand",
+    "BackendError",
+    "available",
+    "choose",
+    "get_backend",
+    "operand",
+    "pass_flops",
+    "torch_installed",
+]
 
 #: The names ``backend=`` and ``--backend`` accept.
 BACKENDS = ("auto", "numpy", "torch", "torch-cuda")

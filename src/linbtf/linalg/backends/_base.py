@@ -128,7 +128,7 @@ class Backend:
         out = np.empty((Y.shape[0], C.shape[1]), dtype=Y.dtype)
         step = max(1, (1 << 22) // max(1, Y.shape[1]))
         for r0 in range(0, Y.shape[0], step):
-            out[r0:r0 + step] = Y[r0:r0 + step].astype(np.float64) @ C
+            out[r0 : r0 + step] = Y[r0 : r0 + step].astype(np.float64) @ C
         return out
 
     # -- shared ---------------------------------------------------------------------------------
@@ -177,8 +177,13 @@ class Backend:
         return self.remember_tn(A.shape, A.dtype, l, self.measure_tn(A[:h, :w], Y[:h]))
 
     def _key(self, shape, dtype, l: int) -> tuple:
-        return (self.name, str(np.dtype(str(dtype).replace("torch.", ""))), _bucket(shape[0]),
-                _bucket(shape[1]), _bucket(l))
+        return (
+            self.name,
+            str(np.dtype(str(dtype).replace("torch.", ""))),
+            _bucket(shape[0]),
+            _bucket(shape[1]),
+            _bucket(l),
+        )
 
     def measure(self, fn, flops: float, repeats: int = 2) -> float:
         """GFLOP/s of ``fn()`` (best of ``repeats``, device work included)."""
@@ -197,7 +202,7 @@ class Backend:
         rates = {v: 0.0 for v in self.TN_VARIANTS}
         for _ in range(2):  # interleaved, the best of each: robust to a shared machine
             for v in self.TN_VARIANTS:
-                rates[v] = max(rates[v], self.measure(lambda: self.tn_variant(Ab, Yb, v), flops, repeats=1))
+                rates[v] = max(rates[v], self.measure(lambda: self.tn_variant(Ab, Yb, v), flops, repeats=1))  # noqa: B023 - called within this iteration
         return rates
 
     def remember_tn(self, shape, dtype, l: int, rates: dict) -> str:
@@ -242,8 +247,9 @@ class Operand:
     def _operand(self, X, rows: int, what: str):
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[0] != rows:
-            raise ShapeError(f"{what}: expected an operand of shape ({rows}, l) for a {self.shape} matrix, "
-                             f"got {X.shape}")
+            raise ShapeError(
+                f"{what}: expected an operand of shape ({rows}, l) for a {self.shape} matrix, got {X.shape}"
+            )
         return self.backend.to_backend(np.ascontiguousarray(X, dtype=self.dtype))
 
     @property

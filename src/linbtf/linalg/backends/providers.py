@@ -122,7 +122,7 @@ class TorchPasses(ArrayPasses):
             return fast_norm2(self.A)
         A = self.op.data
         step = max(1, GRAM_BLOCK_ENTRIES // max(1, A.shape[1]))
-        return float(sum(float((A[r0:r0 + step].double() ** 2).sum()) for r0 in range(0, A.shape[0], step)))
+        return float(sum(float((A[r0 : r0 + step].double() ** 2).sum()) for r0 in range(0, A.shape[0], step)))
 
     def gram_matrix(self):
         torch = self._torch
@@ -133,7 +133,7 @@ class TorchPasses(ArrayPasses):
 
         def run():
             for j0 in range(0, M, step):
-                X = A[:, j0:j0 + step].double()
+                X = A[:, j0 : j0 + step].double()
                 G.addmm_(X, X.T)
             self.backend.synchronize()
 
@@ -149,7 +149,7 @@ class TorchPasses(ArrayPasses):
         G = torch.zeros((l, l), dtype=torch.float64, device=Zt.device)
         step = max(1, GRAM_BLOCK_ENTRIES // (4 * max(1, l)))
         for r0 in range(0, Zt.shape[0], step):
-            blk = Zt[r0:r0 + step].double()
+            blk = Zt[r0 : r0 + step].double()
             G.addmm_(blk.T, blk)
         return G.cpu().numpy()
 
@@ -161,7 +161,7 @@ class TorchPasses(ArrayPasses):
             # In Z's memory a row block at a time: no second M x l array.
             step = max(1, (1 << 22) // max(1, Zt.shape[1]))
             for r0 in range(0, Zt.shape[0], step):
-                Zt[r0:r0 + step] = Zt[r0:r0 + step] @ Ct
+                Zt[r0 : r0 + step] = Zt[r0 : r0 + step] @ Ct
             return Z if isinstance(Z, np.ndarray) else Zt
         return self._long(Zt @ Ct)
 
@@ -181,8 +181,10 @@ def check_backend(backend, *, masked: bool = False) -> None:
     if backend != "auto":
         get_backend(backend)  # names, installation and devices checked there
     if masked and backend not in ("numpy", "auto"):
-        raise BackendError(f"backend {backend!r}: EM-PCA with missing entries (mask=) runs on numpy only; "
-                           f"use backend='numpy' (backends: {', '.join(BACKENDS)})")
+        raise BackendError(
+            f"backend {backend!r}: EM-PCA with missing entries (mask=) runs on numpy only; "
+            f"use backend='numpy' (backends: {', '.join(BACKENDS)})"
+        )
 
 
 def make_passes(B: np.ndarray, info, *, backend: str = "numpy", l: int | None = None, transpose: bool = True):

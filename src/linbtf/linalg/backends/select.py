@@ -44,8 +44,7 @@ def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
         raise BackendError("backend 'auto' depends on the problem: use linbtf.linalg.backends.choose(B, l)")
     base, _, index = name.partition(":")
     if base not in BACKENDS or (index and base != "torch-cuda") or (index and not index.isdigit()):
-        raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)} "
-                           "(torch-cuda:i for device i)")
+        raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)} (torch-cuda:i for device i)")
     with _LOCK:
         hit = _INSTANCES.get((name, calibrated))
     if hit is not None:
@@ -58,8 +57,7 @@ def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
         try:
             from .torch import TorchBackend
         except ImportError as exc:  # torch installed but broken
-            raise BackendError(f"backend {name!r}: torch does not import ({exc}); "
-                               "pip install 'linbtf[torch]'") from exc
+            raise BackendError(f"backend {name!r}: torch does not import ({exc}); pip install 'linbtf[torch]'") from exc
         be = TorchBackend(device="cpu" if base == "torch" else "cuda" + (f":{index}" if index else ""))
     be.calibrated = bool(calibrated)
     with _LOCK:
@@ -115,8 +113,10 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     n, m = B.shape
     flops = pass_flops(n, m, l)
     if flops < AUTO_MIN_FLOPS and candidates is None:
-        return Choice(get_backend("numpy", calibrated=True), f"a pass of {flops / 1e9:.1f} GFLOP is too small to gain from "
-                                            "another backend: numpy, not measured")
+        return Choice(
+            get_backend("numpy", calibrated=True),
+            f"a pass of {flops / 1e9:.1f} GFLOP is too small to gain from another backend: numpy, not measured",
+        )
     names = tuple(candidates) if candidates is not None else tuple(available())
     A = B if B.flags.c_contiguous or not B.flags.f_contiguous else B.T
     key = (str(B.dtype), round(np.log2(n)), round(np.log2(m)), round(np.log2(max(l, 1))), names)
@@ -133,20 +133,22 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     rates, seconds = {}, {}
     for name in names:
         be = get_backend(name, calibrated=True)
-        Ab, Xb, Yb = be.put(np.ascontiguousarray(block) if be.device != "cpu" else block), \
-            be.to_backend(X), be.to_backend(Y)
-        nn = be.measure(lambda: be.to_numpy(be.nn(Ab, Xb)), bflops)
+        Ab, Xb, Yb = (
+            be.put(np.ascontiguousarray(block) if be.device != "cpu" else block),
+            be.to_backend(X),
+            be.to_backend(Y),
+        )
+        nn = be.measure(lambda: be.to_numpy(be.nn(Ab, Xb)), bflops)  # noqa: B023 - called within this iteration
         tn = be.measure_tn(Ab, Yb)
         be.remember_tn(A.shape, A.dtype, l, tn)
         rates[name] = (nn, max(tn.values()))
         seconds[name] = flops / 1e9 * (1 / rates[name][0] + 1 / rates[name][1])
         if be.device != "cpu":
-            put_rate = be.measure(lambda: be.put(np.ascontiguousarray(block)), float(block.nbytes), repeats=1)
+            put_rate = be.measure(lambda: be.put(np.ascontiguousarray(block)), float(block.nbytes), repeats=1)  # noqa: B023 - called within this iteration
             seconds[name] += B.nbytes / (put_rate * 1e9) / 3  # "GFLOP/s" of a byte count: GB/s
     best = min(names, key=lambda nm: seconds[nm])
     listing = ", ".join(f"{nm} {r[0]:.0f}/{r[1]:.0f}" for nm, r in rates.items())
-    reason = (f"{best}: fastest measured pass pair (B X / B^T Q GFLOP/s on a {h} x {w} block, l = {l}: "
-              f"{listing})")
+    reason = f"{best}: fastest measured pass pair (B X / B^T Q GFLOP/s on a {h} x {w} block, l = {l}: {listing})"
     choice = Choice(get_backend(best, calibrated=True), reason, rates)
     with _LOCK:
         _CHOICES[key] = choice

@@ -58,12 +58,15 @@ class TorchBackend(Backend):
         dev = torch.device(device)
         if dev.type == "cuda":
             if not cuda_available():
-                raise BackendError(f"backend 'torch-cuda': torch {torch.__version__} sees no CUDA device here "
-                                   "(a CPU build, or no GPU); use backend='torch' or 'numpy'")
+                raise BackendError(
+                    f"backend 'torch-cuda': torch {torch.__version__} sees no CUDA device here "
+                    "(a CPU build, or no GPU); use backend='torch' or 'numpy'"
+                )
             index = torch.cuda.current_device() if dev.index is None else dev.index
             if not 0 <= index < torch.cuda.device_count():
-                raise BackendError(f"backend 'torch-cuda': no CUDA device {index} "
-                                   f"({torch.cuda.device_count()} present)")
+                raise BackendError(
+                    f"backend 'torch-cuda': no CUDA device {index} ({torch.cuda.device_count()} present)"
+                )
             dev = torch.device("cuda", index)
             self.name = "torch-cuda"
         elif dev.type == "cpu":
@@ -75,8 +78,10 @@ class TorchBackend(Backend):
 
     def _check_precision(self):
         if self.torch_device.type == "cuda" and torch.backends.cuda.matmul.allow_tf32:
-            raise BackendError("backend 'torch-cuda': torch.backends.cuda.matmul.allow_tf32 is on; TF32 "
-                               "products lose float32 accuracy: turn it off for the SVD")
+            raise BackendError(
+                "backend 'torch-cuda': torch.backends.cuda.matmul.allow_tf32 is on; TF32 "
+                "products lose float32 accuracy: turn it off for the SVD"
+            )
 
     def put(self, A):
         self._check_precision()
@@ -105,7 +110,7 @@ class TorchBackend(Backend):
         G = torch.zeros((T.shape[1], T.shape[1]), dtype=torch.float64, device=T.device)
         step = max(1, (1 << 22) // max(1, T.shape[1]))
         for r0 in range(0, T.shape[0], step):
-            blk = T[r0:r0 + step].double()
+            blk = T[r0 : r0 + step].double()
             G.addmm_(blk.T, blk)
         return G.cpu().numpy()
 
@@ -115,5 +120,5 @@ class TorchBackend(Backend):
         out = torch.empty((T.shape[0], Ct.shape[1]), dtype=T.dtype, device=T.device)
         step = max(1, (1 << 22) // max(1, T.shape[1]))
         for r0 in range(0, T.shape[0], step):
-            out[r0:r0 + step] = T[r0:r0 + step].double() @ Ct
+            out[r0 : r0 + step] = T[r0 : r0 + step].double() @ Ct
         return out.cpu().numpy()
