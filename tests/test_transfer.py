@@ -120,3 +120,59 @@ def test_psm_transferred_basis_beats_ptm():
     bare = Basis(moved.U, moved.S, sampling, channel="logY", color_model="custom")
     with pytest.raises(Exception, match="no prior mean"):
         sp.reconstruct(bare, rows, T[rows], method="tikhonov")
+
+
+def test_cli_basis_transfer(affine, tmp_path, capsys):
+    """`linbtf basis transfer BASIS --to FILE -o OUT`: the library's transfer, written; bad input one line, exit 2."""
+    import json
+
+    import linbtf
+    from linbtf.cli import main
+
+    basis, dst, X = affine
+    linbtf.io.write(tmp_path / "b.npz", basis)
+    target = Btf(
+        _affine_data(dst.light, X).astype(np.float32)[None],
+        dst,
+        (1, X.shape[1]),
+        color_model="custom",
+        channels=("logY",),
+    )
+    linbtf.io.write(tmp_path / "t.npz", target)
+    args = [
+        "basis",
+        "transfer",
+        str(tmp_path / "b.npz"),
+        "--to",
+        str(tmp_path / "t.npz"),
+        "-o",
+        str(tmp_path / "m.npz"),
+    ]
+    assert main([*args, "--method", "smooth", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["angle_pairs"] == dst.n and res["size"] == 4 and res["prior"] is True and res["method"] == "smooth"
+    got = linbtf.io.read(tmp_path / "m.npz")
+    want = transfer_basis(basis, dst, method="smooth")
+    np.testing.assert_allclose(got.U, want.U, atol=1e-6)
+    np.testing.assert_allclose(got.meta["coefficient_mean"], want.meta["coefficient_mean"], rtol=1e-6)
+    # the written basis codes the target capture (its affine columns) as the library's does
+    assert float(got.projection_error(target.matrix("logY"), [4])[0]) < 1e-4
+    # an existing output without --force, a missing target, a file that holds no basis: one line, exit 2
+    assert main(args) == 2
+    assert main([*args[:4], str(tmp_path / "none.npz"), "-o", str(tmp_path / "x.npz")]) == 2
+    assert (
+        main(
+            [
+                "basis",
+                "transfer",
+                str(tmp_path / "t.npz"),
+                "--to",
+                str(tmp_path / "t.npz"),
+                "-o",
+                str(tmp_path / "y.npz"),
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "exists" in err and "not a basis" in err and not (tmp_path / "x.npz").exists()

@@ -95,6 +95,35 @@ def _cmd_basis_project(args) -> int:
     return 0
 
 
+def _cmd_basis_transfer(args) -> int:
+    from .. import io
+    from ..render import transfer_basis
+
+    check_output(args.output, what="a basis", suffixes=(".npz", ".zarr"), force=args.force, inputs=[args.basis])
+    basis = read_basis(args.basis)
+    target = io.read_sampling(args.to)
+    moved = transfer_basis(basis, target, method=args.method)
+    io.write(args.output, moved)
+    result = {
+        "basis": str(args.basis),
+        "to": str(args.to),
+        "output": str(args.output),
+        "method": args.method,
+        "angle_pairs": target.n,
+        "size": moved.k,
+        "prior": "coefficient_mean" in moved.meta,
+    }
+    if args.json:
+        print(json.dumps(result, indent=1))
+    elif not args.quiet:
+        prior = "with its training prior" if result["prior"] else "no training prior (none in the basis)"
+        print(
+            f"wrote {args.output}: {moved.k} vectors of {args.basis} at the {target.n} angle pairs of {args.to} "
+            f"({args.method}), {prior}"
+        )
+    return 0
+
+
 def _cmd_search(args) -> int:
     from ..similarity import AbrdfIndex
 
@@ -149,7 +178,7 @@ def _cmd_classify(args) -> int:
 
 def register(sub) -> None:
     """Add this module's verbs to the ``linbtf`` sub-parsers."""
-    b = sub.add_parser("basis", help="common bases: train one, project a BTF onto one")
+    b = sub.add_parser("basis", help="common bases: train one, project a BTF onto one, bring one to other directions")
     bsub = b.add_subparsers(dest="basis_verb", metavar="ACTION", required=True)
     bt = bsub.add_parser("train", help="train a class or global basis from BTF files or Zarr stores")
     bt.add_argument("files", nargs="+", help="training BTFs (Zarr stores are trained out of core)")
@@ -196,6 +225,26 @@ def register(sub) -> None:
     add_force(bp)
     add_encoding_option(bp, "file")
     bp.set_defaults(func=_cmd_basis_project)
+
+    btr = bsub.add_parser(
+        "transfer", help="bring a basis to another capture's (light, view) directions (linbtf.render.transfer_basis)"
+    )
+    btr.add_argument("basis", help="the basis file")
+    btr.add_argument(
+        "--to", required=True, help="any file linbtf reads whose directions the basis is brought to (BTF, model, ...)"
+    )
+    btr.add_argument(
+        "--method",
+        choices=("interpolate", "smooth", "nearest"),
+        default="interpolate",
+        help="how each vector is evaluated between and beyond the basis' directions (default: interpolate, "
+        "barycentric; smooth: the continuous angular model, which extrapolates beyond the hull)",
+    )
+    btr.add_argument("-o", "--output", required=True, help="the transferred basis: .npz or .zarr")
+    btr.add_argument("--json", action="store_true", help="print the result as JSON")
+    btr.add_argument("-q", "--quiet", action="store_true", help="no report line")
+    add_force(btr)
+    btr.set_defaults(func=_cmd_basis_transfer)
 
     se = sub.add_parser("search", help="nearest ABRDFs of a query texel across a database")
     se.add_argument("query", help="the BTF whose texel is searched for")
