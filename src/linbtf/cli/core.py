@@ -200,7 +200,7 @@ def _fit_one(args) -> int:
         color_model=color_model,
         method=args.method,
         memory=budget,
-        progress=not args.quiet,
+        progress=args.progress,
         backend=args.backend,
     )
     if choice is not None:
