@@ -188,7 +188,7 @@ def one_pass_width(k: int, r: int, *, oversample: int | None = None) -> int:
     The one-pass method (:func:`linbtf.linalg.algorithms.one_pass_svd`) keeps
     a rank-l model of the columns seen so far; components beyond l are
     dropped block by block, so it oversamples more than the methods that can
-    read the data again (measured on the benchmark matrices, docs/guide/onepass.md:
+    read the data again (measured on the benchmark matrices, docs/guide/one-pass.md:
     l = 1.5 k gives 1.00x to 1.01x the optimum at k = 32 to 128).
     """
     if oversample is None:
