@@ -337,3 +337,28 @@ def test_ctrl_c_stopping_a_server_is_its_normal_end(tmp_path, small_sampling):
     assert time.monotonic() - t0 < PROMPT
     assert "interrupted" not in err
     assert (tmp_path / "v" / "index.html").is_file()
+
+
+def test_ctrl_c_while_the_package_is_still_being_imported(tmp_path):
+    """The `linbtf` script's entry (_linbtf_entry) takes SIGINT before linbtf and NumPy are imported: a Ctrl-C
+    in that first second is the same one line and status 130 as in any verb, not a KeyboardInterrupt traceback."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = "import sys, _linbtf_entry; sys.argv = ['linbtf', '--version']; sys.exit(_linbtf_entry.main())"
+    control = "import time; time.sleep(0.05); import linbtf.cli"  # the package imported without the entry
+    results = {}
+    for name, src in (("entry", code), ("control", control)):
+        p = subprocess.Popen([sys.executable, "-c", src], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+        time.sleep(0.25)  # Python is up and importing linbtf (NumPy, SciPy: well over 0.25 s)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+        results[name] = (p.returncode, out.decode(), err.decode())
+    rc, out, err = results["entry"]
+    assert rc == 130 and err == "linbtf: interrupted\n" and "linbtf 0.2" not in out, results["entry"]
+    # negative control: the same signal at the same moment without the entry's handler is Python's traceback
+    rc, _, err = results["control"]
+    assert "KeyboardInterrupt" in err and "Traceback" in err, results["control"]
+    assert not any(tmp_path.iterdir())  # nothing written
