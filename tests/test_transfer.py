@@ -8,7 +8,7 @@ import pytest
 from linbtf.acquisition import sparse as sp
 from linbtf.basis import Basis, train_gram
 from linbtf.btf import Btf
-from linbtf.errors import SamplingError, ShapeError
+from linbtf.errors import AcquisitionError, SamplingError, ShapeError
 from linbtf.render import transfer_basis
 from linbtf.sampling import Sampling, ring_directions
 
@@ -118,7 +118,7 @@ def test_psm_transferred_basis_beats_ptm():
     # negative control: without the moved prior (a bare transferred basis, zero mean) Tikhonov is refused
     # below s = k rather than collapsing
     bare = Basis(moved.U, moved.S, sampling, channel="logY", color_model="custom")
-    with pytest.raises(Exception, match="no prior mean"):
+    with pytest.raises(AcquisitionError, match="no prior mean"):
         sp.reconstruct(bare, rows, T[rows], method="tikhonov")
 
 

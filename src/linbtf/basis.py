@@ -34,7 +34,7 @@ from .linalg.kernels import column_blocks
 from .model import ChannelModel, LinearModel
 from .sampling import Sampling
 
-__all__ = ["Basis", "train", "train_gram", "merge", "projection_errors"]
+__all__ = ["Basis", "train", "train_gram", "merge", "projection_errors", "proper_variance"]
 
 
 @dataclass(eq=False)
@@ -415,10 +415,29 @@ def _training_prior(U: np.ndarray, S: np.ndarray, column_sum: np.ndarray, count:
     :func:`~linbtf.acquisition.sparse.reconstruct`.
     """
     mean = U.astype(np.float64).T @ column_sum / count
-    var = np.maximum(np.asarray(S, np.float64) ** 2 / count - mean**2, 0.0)
-    # a direction no training column varies along still gets a tiny positive variance (a proper prior)
-    var = np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
+    var = proper_variance(np.asarray(S, np.float64) ** 2 / count - mean**2)
     return {"coefficient_mean": mean.tolist(), "coefficient_var": var.tolist()}
+
+
+def proper_variance(var: np.ndarray) -> np.ndarray:
+    """Coefficient variances made a proper prior: clipped at 0 and at least ``1e-12`` of the largest.
+
+    A direction no training column varies along (or one that rounding made
+    slightly negative) still gets a tiny positive variance, so the regularised
+    solves can divide by it. The one rule of :func:`train`, :func:`train_gram`,
+    :func:`~linbtf.acquisition.sparse.coefficient_prior` and
+    :func:`~linbtf.render.transfer_basis`.
+
+    Parameters
+    ----------
+    var : ndarray, shape (k,)
+
+    Returns
+    -------
+    ndarray, shape (k,), float64
+    """
+    var = np.maximum(np.asarray(var, dtype=np.float64), 0.0)
+    return np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
 
 
 def train_gram(

@@ -400,29 +400,26 @@ class Kernel(LobeSampling):
         return self.UInt(x) if self.jit else int(x)
 
     def _bilinear(self, tu, tv, level, share):
-        dr = self.dr
+        """Bilinear taps at one mip level for every query."""
         h, w = self.t.level_shapes[level]
-        off = int(self.level_offset[level])
-        fu, fv = tu * w - 0.5, tv * h - 0.5
-        x0, y0 = dr.floor(fu), dr.floor(fv)
-        a, b = fu - x0, fv - y0
-        x0 = self._sel(x0 < 0, x0 + w, x0)
-        y0 = self._sel(y0 < 0, y0 + h, y0)
-        x1 = self._sel(x0 + 1 >= w, x0 + 1 - w, x0 + 1)
-        y1 = self._sel(y0 + 1 >= h, y0 + 1 - h, y0 + 1)
-        texels = [self._int(x + w * y + off) for y in (y0, y1) for x in (x0, x1)]
-        weights = [share * (1 - a) * (1 - b), share * a * (1 - b), share * (1 - a) * b, share * a * b]
-        return texels, weights
+        return self._bilinear_taps(tu, tv, h, w, int(self.level_offset[level]), share)
 
     def _bilinear_dynamic(self, tu, tv, lv, share):
         """Bilinear taps at a per-query mip level ``lv`` (a Float holding an integer)."""
-        dr, g = self.dr, self._gather
-        shapes = np.array(self.t.level_shapes[: self.levels], dtype=np.float32)
-        if not hasattr(self, "_lv_tables"):
+        g = self._gather
+        if not hasattr(self, "_lv_tables"):  # the levels' shapes and offsets as arrays, once per kernel
+            shapes = np.array(self.t.level_shapes[: self.levels], dtype=np.float32)
             self._lv_tables = (self._f(shapes[:, 0]), self._f(shapes[:, 1]), self._f(self.level_offset[: self.levels]))
         H, W, O = self._lv_tables
         li = self._int(lv)
-        h, w, off = g(H, li), g(W, li), g(O, li)
+        return self._bilinear_taps(tu, tv, g(H, li), g(W, li), g(O, li), share)
+
+    def _bilinear_taps(self, tu, tv, h, w, off, share):
+        """The four wrapped texels around (tu, tv) on an h x w level starting at ``off``, and their weights.
+
+        ``h``, ``w``, ``off`` are numbers (one level for all queries) or Floats (a level per query).
+        """
+        dr = self.dr
         fu, fv = tu * w - 0.5, tv * h - 0.5
         x0, y0 = dr.floor(fu), dr.floor(fv)
         a, b = fu - x0, fv - y0

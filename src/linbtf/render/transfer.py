@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..basis import Basis
+from ..basis import Basis, proper_variance
 from ..errors import SamplingError
 from ..sampling import Sampling
 from .evaluate import direction_weights
@@ -94,8 +94,7 @@ def transfer_basis(basis: Basis, sampling: Sampling, *, method: str = "interpola
         mean = T @ mean0
         # over the training eigenbasis the coefficients' second moments are diagonal (S^2 / m), their
         # covariances not: move the second moments, then take the new mean out
-        var = np.einsum("ij,j,ij->i", T, second, T) - mean**2
-        var = np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
+        var = proper_variance(np.einsum("ij,j,ij->i", T, second, T) - mean**2)
         meta.update(coefficient_mean=mean.tolist(), coefficient_var=var.tolist())
     else:
         meta.pop("coefficient_mean", None)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ...basis import Basis
+from ...basis import Basis, proper_variance
 from ...btf import Btf
 from ...deprecation import renamed_keyword
 from ...errors import AcquisitionError, SamplingError, ShapeError
@@ -111,13 +111,17 @@ def coefficient_prior(U, matrices) -> tuple[np.ndarray, np.ndarray]:
     if count == 0:
         raise ShapeError("coefficient_prior needs at least one training column")
     mean = total / count
-    var = np.maximum(sq / count - mean**2, 0.0)
-    # a direction no training column varies along still gets a tiny positive variance (a proper prior)
-    return mean, np.maximum(var, max(float(var.max()), np.finfo(float).tiny) * 1e-12)
+    return mean, proper_variance(sq / count - mean**2)
 
 
-def _prior(U, k: int, S, prior_mean, prior_var) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """(mean x0 (k,), prior standard deviations tau (k,) or None, where they came from)."""
+def _prior(U, k: int, S, prior_mean, prior_var, *, method: str, s: int) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """(mean x0 (k,), prior standard deviations tau (k,) or None, where they came from).
+
+    Without any prior mean, Tikhonov and MAP from ``s < k`` measured rows are refused: a penalty
+    towards x = 0 fills the unmeasured directions with the zero material (in log Y a uniform grey
+    of luminance 1): 0.99 relative error on a 96-light photometric set, where the nearest measured
+    image gave 0.37.
+    """
     meta = U.meta if isinstance(U, Basis) else {}
     source = []
     if prior_mean is None and meta.get("coefficient_mean") is not None:
@@ -127,6 +131,13 @@ def _prior(U, k: int, S, prior_mean, prior_var) -> tuple[np.ndarray, np.ndarray 
         prior_var = meta["coefficient_var"]
         source.append("variances from the basis' meta")
     if prior_mean is None:
+        if method in ("tikhonov", "map") and s < k:
+            raise AcquisitionError(
+                f"{method} from {s} measured rows with {k} basis vectors and no prior mean centres the "
+                "unmeasured part on zero; pass a Basis that carries its training data's prior (linbtf.basis.train "
+                "and train_gram record it), prior_mean= and prior_var= (coefficient_prior of the training data), "
+                f"measure at least {k} rows, or use method='pinv'"
+            )
         x0 = np.zeros(k)
         source.append("zero mean")
     else:
@@ -421,17 +432,7 @@ def reconstruct(
     n, kb = U64.shape
     rows = check_rows(rows, n)
     measured = check_measured(measured, rows)
-    x0, tau, source = _prior(U, kb, S_b if S is None else S, prior_mean, prior_var)
-    if method in ("tikhonov", "map") and rows.size < kb and source.startswith("zero mean"):
-        # Below s = k a penalty towards x = 0 fills the unmeasured directions with the zero material (in
-        # log Y a uniform grey of luminance 1): 0.99 relative error on a 96-light photometric set, where the
-        # nearest measured image gave 0.37. Refused rather than returned.
-        raise AcquisitionError(
-            f"{method} from {rows.size} measured rows with {kb} basis vectors and no prior mean centres the "
-            "unmeasured part on zero; pass a Basis that carries its training data's prior (linbtf.basis.train "
-            "and train_gram record it), prior_mean= and prior_var= (coefficient_prior of the training data), "
-            f"measure at least {kb} rows, or use method='pinv'"
-        )
+    x0, tau, source = _prior(U, kb, S_b if S is None else S, prior_mean, prior_var, method=method, s=rows.size)
     P, info = _solve_operator(
         U64[rows], measured, method, x0=x0, tau=tau, lam=lam, noise_var=noise_var, basis_size=size, rcond=rcond
     )
