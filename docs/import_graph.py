@@ -122,10 +122,7 @@ def upward_arrows(g: dict[str, set[str]]) -> list[tuple[str, str]]:
 
 #: Circles left, each in another engineer's files at the time of writing; tests/test_contract.py fails
 #: when one is fixed (so that it is removed here) or a new one appears.
-KNOWN_CIRCLES = {
-    ("linbtf.io.photographs", "linbtf.io.psm"),  # psm reads its lists with photographs' line readers
-    ("linbtf.linalg.backends", "linbtf.linalg.backends.select"),  # select reads BACKENDS from its package
-}
+KNOWN_CIRCLES: set[tuple[str, str]] = set()  # none left: a new circle fails the check
 
 
 def unit_cycles(g: dict[str, set[str]]) -> list[tuple[str, str]]:

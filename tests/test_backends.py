@@ -152,7 +152,9 @@ def test_auto_measures_the_candidates_and_caches(monkeypatch, matrix):
 
 
 def test_without_torch_only_numpy_is_available(monkeypatch):
-    monkeypatch.setattr(backends, "torch_installed", lambda: False)
+    from linbtf.linalg.backends import names
+
+    monkeypatch.setattr(names, "torch_installed", lambda: False)  # where available() looks it up
     assert backends.available() == ["numpy"]
 
 

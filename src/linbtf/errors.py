@@ -103,7 +103,7 @@ class LinbtfWarning(UserWarning):
 
 class InputRepairWarning(LinbtfWarning):
     """An input read after a repair the warning states and counts: directions within
-    :data:`linbtf.io.photographs.HORIZON_TOLERANCE_DEG` below the horizon clamped to it, or a count line
+    :data:`linbtf.io.directionfiles.HORIZON_TOLERANCE_DEG` below the horizon clamped to it, or a count line
     that disagrees with the lines that follow (read by the lines). Never silent: the message names the
     file, what was changed and how many."""
 

@@ -105,7 +105,7 @@ def psm_objects(folder: str | os.PathLike) -> list[str]:
 
 def _read_lights(path: Path) -> np.ndarray:
     # The photograph importer's reader: the same count, horizon and line-numbered messages for both.
-    from .photographs import read_directions
+    from .directionfiles import read_directions
 
     light, _ = read_directions(path, named=False, what="lights")
     return light
@@ -156,7 +156,7 @@ def psm_listing(root: Path, name: str) -> PsmListing:
         A count line that disagrees with the lines that follow (the lines
         are read: for the image list, the images that exist with their
         lights), or lights within
-        :data:`~linbtf.io.photographs.HORIZON_TOLERANCE_DEG` below the
+        :data:`~linbtf.io.directionfiles.HORIZON_TOLERANCE_DEG` below the
         horizon clamped to it.
     """
     images_dir = root / "psmImages"
@@ -182,7 +182,7 @@ def _read_image_list(root: Path, list_file: Path, light: np.ndarray, lights_file
     import warnings
 
     from ..errors import InputRepairWarning
-    from .photographs import numbered_lines
+    from .directionfiles import numbered_lines
 
     rows = numbered_lines(list_file, "image list")
     try:

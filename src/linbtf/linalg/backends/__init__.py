@@ -44,12 +44,10 @@ Examples
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-
 from ...deprecation import moved_modules
 from ...errors import BackendError
 from ._base import Backend, Operand, pass_flops
+from .names import BACKENDS, available, torch_installed
 from .select import choose, get_backend, operand
 
 # The backends' pass providers were backends/passes.py, beside linalg/passes.py (the pass protocol): one
@@ -68,29 +66,3 @@ __all__ = [
     "pass_flops",
     "torch_installed",
 ]
-
-#: The names ``backend=`` and ``--backend`` accept.
-BACKENDS = ("auto", "numpy", "torch", "torch-cuda")
-
-
-def torch_installed() -> bool:
-    """Whether torch can be imported (without importing it)."""
-    if "torch" in sys.modules:  # imported already, or blocked (None) as an environment without it
-        return sys.modules["torch"] is not None
-    return importlib.util.find_spec("torch") is not None
-
-
-def available() -> list[str]:
-    """The concrete backends usable here, in order of preference for ties.
-
-    ``torch-cuda`` is listed only where torch is installed and sees a CUDA
-    device (this imports torch; :func:`torch_installed` does not).
-    """
-    names = ["numpy"]
-    if torch_installed():
-        names.append("torch")
-        from . import torch as _torch
-
-        if _torch.cuda_available():
-            names.append("torch-cuda")
-    return names

@@ -176,7 +176,7 @@ class TorchPasses(ArrayPasses):
 
 def check_backend(backend, *, masked: bool = False) -> None:
     """Refuse an unknown ``backend=`` name, or a non-numpy one for a matrix with missing entries."""
-    from . import BACKENDS
+    from .names import BACKENDS
 
     if backend != "auto":
         get_backend(backend)  # names, installation and devices checked there

@@ -36,7 +36,7 @@ def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
     BackendError
         Unknown name, torch not installed, or no CUDA device.
     """
-    from . import BACKENDS
+    from .names import BACKENDS
 
     if not isinstance(name, str):
         raise BackendError(f"backend must be a name, one of {BACKENDS}; got {name!r}")
@@ -105,7 +105,7 @@ def choose(B, l: int, *, candidates=None) -> Choice:
     -------
     Choice
     """
-    from . import available
+    from .names import available
 
     B = np.asarray(B)
     if B.ndim != 2:
