@@ -79,3 +79,66 @@ def test_cli_several_ranks_one_fit_each_truncation_written(small_store, tmp_path
     with pytest.raises(SystemExit) as exc:  # argparse's refusal: a one-line error, exit status 2
         main(["fit", str(path), "--rank", "8,0"])
     assert exc.value.code == 2
+
+
+def test_the_library_entry_is_what_the_cli_reports(small_store, capsys):
+    """``linbtf fit --json`` prints what :func:`linbtf.workflows.fitting.fit_file` returns: the same errors,
+    the same plan, the same colour model choice."""
+    import json
+
+    from linbtf.cli import main
+    from linbtf.workflows.fitting import fit_file as fit_workflow
+
+    _, _, npz = small_store
+    report = fit_workflow(npz, 4, memory="1G", color_model="auto", method="gram")
+    assert report.model.meta["color_model_choice"] is report.color_model_choice
+    assert report.model.color_model == report.color_model_choice["chosen"]
+    assert (
+        main(["fit", str(npz), "--rank", "4", "--memory", "1G", "--method", "gram", "--color-model", "auto", "--json"])
+        == 0
+    )
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["color_model"] == report.model.color_model
+    assert printed["color_model_choice"]["candidates"] == pytest.approx(report.color_model_choice["candidates"])
+    assert printed["relative_error_measured"] == pytest.approx(report.errors["measured"], rel=1e-6)
+    assert printed["why"] == report.plan.why and printed["out_of_core"] is False
+
+
+def test_a_chosen_colour_model_needs_the_data_in_memory_and_all_channels(small_store):
+    from linbtf.workflows.fitting import fit_file as fit_workflow
+
+    _, path, npz = small_store
+    with pytest.raises(ArgumentError, match="out of core, name one"):
+        fit_workflow(path, 4, memory="1G", out_of_core=True, color_model="auto")
+    with pytest.raises(ArgumentError, match="channel 'logY'"):
+        fit_workflow(npz, 4, channel="logY", color_model="auto")
+    # the control: a named colour model fits the same store out of core
+    model, plan, _ = fit_workflow(path, 4, memory="1G", out_of_core=True, color_model="rgb", method="randomized")
+    assert plan.out_of_core and model.color_model == "rgb"
+
+
+def test_a_model_file_is_not_fitted(small_store, tmp_path):
+    from linbtf.errors import LinbtfError
+
+    btf, _, npz = small_store
+    model_path = linbtf.io.write(tmp_path / "m.npz", linbtf.fit(btf, 3, method="exact"))
+    with pytest.raises(LinbtfError, match="model"):
+        fit_file(model_path, 3)
+    assert all(c.rank == 3 for c in fit_file(npz, 3, method="exact").model.channels.values())  # the control
+
+
+def test_truncations_report_the_eckart_young_error_of_each_rank(small_store):
+    """One exact fit at the largest rank; each truncation's error equals the exact SVD's rank-k error."""
+    from linbtf.color import convert
+    from linbtf.workflows.fitting import truncations
+
+    btf, _, _ = small_store
+    model = linbtf.fit(btf, 8, method="exact")
+    data = convert(btf.data, "rgb", model.color_model, axis=0).astype(np.float64)
+    cuts = truncations(model, [2, 5, 8])
+    for k, (cut, errors) in cuts.items():
+        assert all(c.rank == k for c in cut.channels.values())
+        for i, ch in enumerate(model.channels):
+            s = np.linalg.svd(data[i], compute_uv=False)
+            assert errors[ch] == pytest.approx(np.sqrt((s[k:] ** 2).sum() / (s**2).sum()), rel=1e-4)
+    assert cuts[2][1]["logY"] > cuts[8][1]["logY"]  # the negative control: fewer components, more error

@@ -40,7 +40,7 @@ class TestExactTruncatedSvd:
 
     @pytest.mark.parametrize("k", [0, 41, 2.5])
     def test_bad_rank(self, rng, k):
-        with pytest.raises(RankError, match=r"k must be an integer in \[1, 40\]"):
+        with pytest.raises(RankError, match=r"rank must be an integer in \[1, 40\]"):
             linalg.truncated_svd(rng.standard_normal((40, 60)), k)
 
     def test_nan_and_shape(self):

@@ -256,7 +256,7 @@ def write_model(model, d):
 
 def test_the_exporter_and_the_evaluator_fit_the_same_function(model):
     """evaluate's hsh3 baseline (linbtf's HSH basis) and the .rti writer (RTIViewer's) predict the same."""
-    from linbtf.acquisition.baselines import hsh_basis, light_fit_operator
+    from linbtf.acquisition.sparse.baselines import hsh_basis, light_fit_operator
     from linbtf.io.rti import hsh_rti_basis
     from linbtf.workflows.rtifiles import fit_rti_coefficients
 

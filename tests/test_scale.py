@@ -191,7 +191,7 @@ def test_refusals_name_the_problem(db, tmp_path, small_sampling):
     btfs, paths = db
     with pytest.raises(ShapeError, match="needs at least"):
         outofcore.svd(paths[0], K, method="gram", memory="1M", progress=False)
-    with pytest.raises(RankError, match=r"k must be an integer in \[1, 361\]"):
+    with pytest.raises(RankError, match=r"rank must be an integer in \[1, 361\]"):
         outofcore.svd(paths[0], 400, memory="100M", progress=False)
     bad = btfs[0].data.copy()
     bad[0, 5, 700] = np.nan

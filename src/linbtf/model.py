@@ -19,7 +19,6 @@ from .btf import Btf
 from .color import COLOR_MODELS
 from .errors import MissingSpectrumError, ShapeError
 from .linalg import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors, truncated_svd
-from .linalg.kernels import check_rank
 from .rng import DEFAULT_SEED
 from .sampling import Sampling
 
@@ -475,7 +474,7 @@ def fit(
     """
     btf = btf.in_color_model(color_model)
     names = btf.channels if channel is None else (btf.channels[btf.channel_index(channel)],)
-    rank = check_rank(rank, (btf.n, btf.m), name="rank")
+    # The rank is checked once, by truncated_svd, on the first channel's matrix (same shape for all).
     from tqdm.auto import tqdm
 
     chans, infos = {}, {}

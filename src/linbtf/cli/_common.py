@@ -11,16 +11,22 @@ from ..io.files import EXTENSIONS
 def read_btf(path):
     """:func:`linbtf.io.files.read_btf` (a BTF, lossy negatives floored, measured ones refused), the
     floored count reported on stderr."""
-    import sys
 
     from ..io.files import read_btf as read
 
     obj = read(path)
-    floored = obj.meta.get("floored_negative_values")
-    if floored:
-        what = "noisy demultiplexed images" if obj.meta.get("format") == "demultiplexed" else "lossy model"
-        print(f"{path}: {floored} negative value(s) of the {what} floored at 0 (log Y = log eps)", file=sys.stderr)
+    say_floored(path, obj.meta)
     return obj
+
+
+def say_floored(path, meta: dict) -> None:
+    """On stderr, how many negative values of a lossy input were floored at zero (``meta`` of what was read)."""
+    import sys
+
+    floored = meta.get("floored_negative_values")
+    if floored:
+        what = "noisy demultiplexed images" if meta.get("format") == "demultiplexed" else "lossy model"
+        print(f"{path}: {floored} negative value(s) of the {what} floored at 0 (log Y = log eps)", file=sys.stderr)
 
 
 def read_basis(path):

@@ -16,7 +16,7 @@ from ._common import (
     check_output,
     non_negative_int,
     positive_int,
-    read_btf,
+    say_floored,
 )
 
 
@@ -142,148 +142,120 @@ def _cmd_fit(args) -> int:
 
 
 def _fit_one(args) -> int:
-    """``linbtf fit``: in memory or out of core, chosen by :func:`linbtf.scale.entry.plan_fit`."""
-    from ..io.store import is_store
-    from ..io.ubo import is_ubo
-    from ..scale.entry import plan_fit
+    """``linbtf fit``: :func:`linbtf.workflows.fitting.fit_file`, its arguments checked and its report printed."""
+    from .. import io
+    from ..workflows.fitting import fit_file, truncations
 
     if args.output:
         check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
     _refuse_what_fit_cannot_read(args.file)
-    forced = bool(args.workers or args.scheduler or args.checkpoint)
-    if forced and not (is_store(args.file) or is_ubo(args.file)):
+    cluster_options = bool(args.workers or args.scheduler)
+    if args.backend != "numpy" and cluster_options:
         raise ArgumentError(
-            f"{args.file}: --workers, --scheduler and --checkpoint fit out of core, which reads a "
-            "Zarr store or a .btf file (linbtf convert FILE STORE.zarr)"
+            f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
+            "(--workers/--scheduler) runs numpy on its workers"
         )
-    plan = plan_fit(args.file, memory=args.memory, out_of_core=True if forced else None)
-    kind, data, budget = plan.kind, plan.data, plan.budget
-    if (args.workers or args.scheduler) and kind != "store":
-        raise ArgumentError(
-            f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)"
-        )
-    if plan.out_of_core:
-        if args.color_model == "auto":
-            raise ArgumentError(
-                f"{args.file}: --color-model auto fits every candidate on held-out splits in memory; "
-                "out of core, name one (rgb, yuv, ubo2014)"
-            )
-        why = "--workers/--scheduler/--checkpoint given" if forced else plan.why
-        if args.backend != "numpy" and (args.workers or args.scheduler):
-            raise ArgumentError(
-                f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
-                "(--workers/--scheduler) runs numpy on its workers"
-            )
-        return _fit_out_of_core(args, data, budget, why)
-    from .. import io
-    from ..model import fit
-
-    if args.color_model == "auto" and args.channel:
-        # before the read: a refusal of the options alone costs nothing
-        raise ArgumentError(
-            f"--channel {args.channel}: a channel of one colour model; with --color-model auto "
-            "the model is not known yet (name one: rgb, yuv, ubo2014)"
-        )
-    btf = read_btf(args.file)
-    t0 = time.perf_counter()
-    choice = None
-    color_model = args.color_model
-    if color_model == "auto":
-        from ..workflows.evaluate import choose_color_model
-
-        choice = choose_color_model(btf, args.rank, fit_method=args.method)
-        color_model = choice["chosen"]
-    model = fit(
-        btf,
-        args.rank,
+    options = dict(
+        memory=args.memory,
         channel=args.channel,
-        color_model=color_model,
+        color_model=args.color_model,
         method=args.method,
-        memory=budget,
-        progress=args.progress,
         backend=args.backend,
+        progress=args.progress,
+        checkpoint=args.checkpoint,
+        checkpoint_seconds=args.checkpoint_every,
+        encoding=getattr(args, "encoding", None),
     )
-    if choice is not None:
-        model.meta["color_model_choice"] = choice
-    seconds = time.perf_counter() - t0
-    errors = model.relative_error(btf)
+    if cluster_options:
+        from ..scale.distributed import cluster
+        from ..scale.entry import plan_fit
+
+        if plan_fit(args.file, memory=args.memory, out_of_core=None).kind != "store":  # before a cluster starts
+            raise ArgumentError(
+                f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)"
+            )
+        with cluster(scheduler=args.scheduler, workers=args.workers) as client:
+            report = fit_file(args.file, args.rank, client=client, **options)
+    else:
+        report = fit_file(args.file, args.rank, **options)
+    model, plan = report.model, report.plan
+    say_floored(args.file, model.meta)  # read whole: the lossy input's floored values
     if args.output:
         io.write(args.output, model)
-    more_mem = {
-        "relative_error_measured": errors,
-        "relative_error_estimate": {ch: i.error_estimate for ch, i in (model.infos or {}).items()},
-        "passes": {ch: i.passes for ch, i in (model.infos or {}).items()},
-    }
-    return _report_fit(
-        args,
-        model,
-        errors,
-        seconds,
-        out_of_core=False,
-        **more_mem,
-        why=(f"{IN_MEMORY_FACTOR} x {btf.nbytes / 2**20:.1f} MiB of data fits the {budget / 2**20:.0f} MiB budget"),
-        memory_budget=budget,
-        method=model.meta.get("method"),
-        **({"color_model_choice": choice} if choice is not None else {}),
-    )
-
-
-def _report_fit(args, model, errors: dict, seconds: float, *, out_of_core: bool, why: str, lines=None, **more) -> int:
-    """What ``linbtf fit`` prints, in memory and out of core: the errors, and the model written (``-o``)."""
+    infos = model.infos or {}
     summary = {
         "file": str(args.file),
         "rank": args.rank,
         "color_model": model.color_model,
-        "relative_error": errors,
-        "fit_seconds": seconds,
-        "out_of_core": out_of_core,
-        "why": why,
+        # the measured error in memory, the estimate out of core (the keys below say which is which)
+        "relative_error": report.errors["measured"] or report.errors["estimated"],
+        "fit_seconds": report.seconds,
+        "out_of_core": plan.out_of_core,
+        "why": "--workers/--scheduler/--checkpoint given"
+        if plan.out_of_core and plan.why.endswith("requested")
+        else plan.why,
         "output": str(args.output) if args.output else None,
-        **more,
+        "relative_error_measured": report.errors["measured"],
+        "relative_error_estimate": report.errors["estimated"],
+        "memory_budget": plan.budget,
+        "method": {ch: i.method for ch, i in infos.items()},
+        "passes": {ch: i.passes for ch, i in infos.items()},
     }
-    truncations = _write_truncations(args, model, more.get("relative_error_measured") is not None)
-    if truncations:
-        summary["truncations"] = truncations
-    if args.json:
-        print(json.dumps(summary, indent=1))
-        return 0
-    choice = more.get("color_model_choice")
-    if choice is not None:
-        cands = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in choice["candidates"].items())
-        print(
-            f"colour model: {model.color_model} (held-out relative error in linear RGB, {choice['holdout']}, "
-            f"rank {choice['rank']}: {cands})"
+    if plan.out_of_core:
+        summary.update(
+            workers=args.workers,
+            scheduler=args.scheduler,
+            block_columns={ch: i.block_columns for ch, i in infos.items()},
+            bytes_read=sum(i.bytes_read for i in infos.values()),
+            read_throughput={ch: i.read_throughput for ch, i in infos.items()},
         )
-    for line in lines or (f"{ch:>6}: relative error {e:.6g} at rank {args.rank}" for ch, e in errors.items()):
-        print(line)
-    for k, t in (truncations or {}).items():
-        errs = ", ".join(f"{ch} {e:.6g}" for ch, e in t["relative_error"].items())
-        print(
-            f"rank {k}: relative error {errs} ({t['error_kind']})" + (f", wrote {t['output']}" if t["output"] else "")
-        )
-    if args.output:
-        print(f"wrote {args.output}")
-    return 0
-
-
-def _write_truncations(args, model, measured: bool) -> dict:
-    """``fit --rank 8,16,32``: each truncation's error (from the spectrum: exact for the truncated SVD of
-    the fitted model) and its file."""
-    from .. import io
-
-    out = {}
-    for k in getattr(args, "truncations", None) or []:
-        cut = model.truncate(k)
+    if report.color_model_choice is not None:
+        summary["color_model_choice"] = report.color_model_choice
+    cuts = {}
+    for k, (cut, errors) in truncations(model, getattr(args, "truncations", None) or []).items():
         path = args.truncation_outputs.get(k)
         if path is not None:
             io.write(path, cut)
-        errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
-        out[str(k)] = {
+        cuts[str(k)] = {
             "relative_error": errors,
             "output": str(path) if path else None,
             "error_kind": "from the singular values and ||B||^2",
         }
-    return out
+    if cuts:
+        summary["truncations"] = cuts
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    _print_fit(args, summary, infos)
+    return 0
+
+
+def _print_fit(args, summary: dict, infos: dict) -> None:
+    """The human lines of ``linbtf fit``: the colour model's choice, each channel's error, the files."""
+    choice = summary.get("color_model_choice")
+    if choice is not None:
+        cands = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in choice["candidates"].items())
+        print(
+            f"colour model: {summary['color_model']} (held-out relative error in linear RGB, {choice['holdout']}, "
+            f"rank {choice['rank']}: {cands})"
+        )
+    for ch, e in summary["relative_error"].items():
+        if summary["out_of_core"]:
+            i = infos[ch]
+            print(
+                f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({i.method}, {i.passes} passes, "
+                f"{i.read_throughput / 2**20:.0f} MiB/s)"
+            )
+        else:
+            print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
+    for k, cut in summary.get("truncations", {}).items():
+        errs = ", ".join(f"{ch} {e:.6g}" for ch, e in cut["relative_error"].items())
+        print(
+            f"rank {k}: relative error {errs} ({cut['error_kind']})"
+            + (f", wrote {cut['output']}" if cut["output"] else "")
+        )
+    if args.output:
+        print(f"wrote {args.output}")
 
 
 def _refuse_what_fit_cannot_read(path) -> None:
@@ -320,71 +292,6 @@ def _npz_header(path) -> dict:
         return read_header(path)
     except (LinbtfError, OSError):
         return {}
-
-
-def _fit_out_of_core(args, data, budget: int, why: str) -> int:
-    """``linbtf fit`` out of core within ``--memory`` (a store or a .btf), or on a cluster (a store)."""
-    from .. import io
-    from ..scale.database import fit_store
-
-    channels = [args.channel] if args.channel else None
-    t0 = time.perf_counter()
-    if args.workers or args.scheduler:
-        from ..scale.distributed import cluster
-
-        with cluster(scheduler=args.scheduler, workers=args.workers) as client:
-            model = fit_store(
-                data,
-                args.rank,
-                channels=channels,
-                memory=budget,
-                client=client,
-                method=args.method,
-                color_model=args.color_model,
-            )
-    else:
-        model = fit_store(
-            data,
-            args.rank,
-            channels=channels,
-            memory=budget,
-            method=args.method,
-            color_model=args.color_model,
-            checkpoint=args.checkpoint,
-            checkpoint_seconds=args.checkpoint_every,
-            progress=args.progress,
-            backend=args.backend,
-        )
-    seconds = time.perf_counter() - t0
-    infos = model.infos
-    if args.output:
-        io.write(args.output, model)
-    errors = {ch: info.error_estimate for ch, info in infos.items()}
-    lines = [
-        f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({infos[ch].method}, "
-        f"{infos[ch].passes} passes, "
-        f"{infos[ch].read_throughput / 2**20:.0f} MiB/s)"
-        for ch, e in errors.items()
-    ]
-    return _report_fit(
-        args,
-        model,
-        errors,
-        seconds,
-        out_of_core=True,
-        why=why,
-        lines=lines,
-        relative_error_measured=None,
-        relative_error_estimate=errors,
-        memory_budget=budget,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        method={ch: i.method for ch, i in infos.items()},
-        passes={ch: i.passes for ch, i in infos.items()},
-        block_columns={ch: i.block_columns for ch, i in infos.items()},
-        bytes_read=sum(i.bytes_read for i in infos.values()),
-        read_throughput={ch: i.read_throughput for ch, i in infos.items()},
-    )
 
 
 def _cmd_sampling(args) -> int:

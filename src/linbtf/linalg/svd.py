@@ -402,7 +402,7 @@ def truncated_svd(
         if method not in ("auto", "randomized"):
             raise ArgumentError(f"tol= needs method 'randomized' (or 'auto'), not {method!r}")
         k = r if k is None else k
-    k = check_rank(k, B.shape)
+    k = check_rank(k, B.shape, name="rank")  # the one check of a fit's rank in memory (linbtf.fit has none)
     power_iters = check_power_iters(power_iters)
     seed = seed_of(rng)
 

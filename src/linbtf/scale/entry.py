@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..errors import ArgumentError
 
-__all__ = ["IN_MEMORY_FACTOR", "FitPlan", "plan_fit", "fit_file"]
+__all__ = ["IN_MEMORY_FACTOR", "FitPlan", "FitReport", "plan_fit", "fit_file"]
 
 #: An in-memory fit holds the BTF, its copy in the fitting colour model, one channel's matrix and
 #: the SVD's temporaries: about this many times the BTF's float32 size (measured peak for a
@@ -101,6 +101,37 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     return FitPlan(kind, data, nbytes, budget, bool(out_of_core), why)
 
 
+@dataclass
+class FitReport:
+    """What :func:`fit_file` returns: the model, where it was fitted and why, and its errors.
+
+    It unpacks as ``model, plan, errors = fit_file(...)``.
+
+    Attributes
+    ----------
+    model : LinearModel
+        ``model.infos`` holds each channel's SVD info.
+    plan : FitPlan
+    errors : dict
+        ``{"measured": {channel: float} or None, "estimated": {channel: float}}``: measured on the
+        data (in memory), and the SVD method's own estimate (the only one out of core without another
+        pass).
+    seconds : float
+        Wall time of the fit (with the colour model's choice, without the read).
+    color_model_choice : dict or None
+        Where a chooser picked the colour model, its record (also in ``model.meta``).
+    """
+
+    model: object
+    plan: FitPlan
+    errors: dict
+    seconds: float
+    color_model_choice: dict | None = None
+
+    def __iter__(self):
+        return iter((self.model, self.plan, self.errors))
+
+
 def fit_file(
     path,
     rank: int,
@@ -108,7 +139,7 @@ def fit_file(
     memory=None,
     out_of_core: bool | None = None,
     channel=None,
-    color_model: str = "ubo2014",
+    color_model="ubo2014",
     method: str = "auto",
     backend: str = "numpy",
     progress: bool = False,
@@ -116,24 +147,28 @@ def fit_file(
     checkpoint=None,
     checkpoint_seconds: float = 30.0,
     encoding=None,
-):
+) -> FitReport:
     """Fit ``path`` in memory or out of core (:func:`plan_fit`); the model, the plan and the errors.
 
     Parameters
     ----------
     path : path
     rank : int
-        Components per channel.
+        Components per channel (checked once, by the SVD entry the plan leads to).
     memory, out_of_core
-        As :func:`plan_fit`.
+        As :func:`plan_fit`. A ``client`` or a ``checkpoint`` fits out of core.
     channel : str, optional
         Fit one channel only.
-    color_model : {"rgb", "yuv", "ubo2014"}
+    color_model : {"rgb", "yuv", "ubo2014"} or callable
+        The colour model, or a chooser ``choose(btf, rank) -> dict`` given the BTF read into
+        memory, whose ``"chosen"`` names the model (``linbtf.workflows.fit_file``'s ``"auto"``
+        passes one); its record goes to ``model.meta["color_model_choice"]``. A chooser needs the
+        data in memory and all channels.
     method, backend
         As :func:`linbtf.fit` (out of core: :func:`linbtf.scale.outofcore.svd`).
     progress : bool
     client : distributed.Client, optional
-        Out of core on this cluster (a store).
+        Out of core on this cluster (a Zarr store).
     checkpoint, checkpoint_seconds
         Out of core, locally: resumable state.
     encoding : str, optional
@@ -141,17 +176,39 @@ def fit_file(
 
     Returns
     -------
-    model : LinearModel
-        ``model.infos`` holds each channel's SVD info.
-    plan : FitPlan
-    errors : dict
-        ``{"measured": {channel: float} or None, "estimated": {channel: float}}``.
+    FitReport
+        Unpacks as ``model, plan, errors``.
+
+    Raises
+    ------
+    ArgumentError
+        A chooser with ``channel`` or out of core; a cluster for anything but a Zarr store; a file
+        that holds no BTF (:func:`linbtf.io.files.read_btf`).
     """
+    import time
+
+    chooser = color_model if callable(color_model) else None
+    if chooser is not None and channel:
+        # before the read: a refusal of the arguments alone costs nothing
+        raise ArgumentError(
+            f"channel {channel!r}: a channel of one colour model; with the colour model chosen from the "
+            "data it is not known yet (name one: rgb, yuv, ubo2014)"
+        )
+    if client is not None or checkpoint is not None:
+        out_of_core = True
     plan = plan_fit(path, memory=memory, out_of_core=out_of_core)
     channels = [channel] if channel else None
     if plan.out_of_core:
+        if chooser is not None:
+            raise ArgumentError(
+                f"{path}: choosing the colour model fits every candidate on held-out splits in memory; "
+                "out of core, name one (rgb, yuv, ubo2014)"
+            )
+        if client is not None and plan.kind != "store":
+            raise ArgumentError(f"{path}: a cluster fit reads a Zarr store (linbtf convert FILE STORE.zarr)")
         from .database import fit_store
 
+        t0 = time.perf_counter()
         model = fit_store(
             plan.data,
             rank,
@@ -165,12 +222,19 @@ def fit_file(
             progress=progress,
             backend=backend,
         )
+        seconds = time.perf_counter() - t0
         estimated = {ch: i.error_estimate for ch, i in model.infos.items()}
-        return model, plan, {"measured": None, "estimated": estimated}
-    from .. import io
+        return FitReport(model, plan, {"measured": None, "estimated": estimated}, seconds)
+    from ..io.files import read_btf
     from ..model import fit
 
-    btf = io.read(Path(path), **({"encoding": encoding} if encoding else {}))
+    # a BTF (a model or a basis is refused by name), lossy negatives floored and counted in meta
+    btf = read_btf(Path(path), **({"encoding": encoding} if encoding else {}))
+    t0 = time.perf_counter()
+    choice = None
+    if chooser is not None:
+        choice = chooser(btf, rank)
+        color_model = choice["chosen"]
     model = fit(
         btf,
         rank,
@@ -181,5 +245,9 @@ def fit_file(
         progress=progress,
         backend=backend,
     )
+    if choice is not None:
+        model.meta["color_model_choice"] = choice
+    seconds = time.perf_counter() - t0
     estimated = {ch: i.error_estimate for ch, i in (model.infos or {}).items()}
-    return model, plan, {"measured": model.relative_error(btf), "estimated": estimated}
+    errors = {"measured": model.relative_error(btf), "estimated": estimated}
+    return FitReport(model, plan, errors, seconds, choice)

@@ -317,7 +317,7 @@ def prepare(
     One home for both entry points' refusals (a rank out of range, unknown
     factors, method or power iterations) and for the block plan.
     """
-    k = check_rank(k, (n, m))
+    k = check_rank(k, (n, m), name="rank")
     if factors not in ("USV", "US"):
         raise ArgumentError(f"factors must be 'USV' or 'US', got {factors!r}")
     check_power_iters(power_iters)

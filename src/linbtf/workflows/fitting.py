@@ -1,0 +1,84 @@
+"""A fit of a file as ``linbtf fit`` runs it: in memory or out of core, the colour model chosen or named.
+
+:func:`fit_file` is :func:`linbtf.scale.entry.fit_file` (the plan against the
+memory budget, the measured and the estimated errors) with ``color_model="auto"``:
+the colour model whose fit predicts held-out directions best
+(:func:`linbtf.workflows.evaluate.choose_color_model`), which needs the layer
+of the held-out evaluation and so lives here. :func:`truncations` gives the
+models and errors of several ranks from one fit (``linbtf fit --rank 8,16,32``).
+"""
+
+from __future__ import annotations
+
+from ..scale.entry import FitReport
+from ..scale.entry import fit_file as _fit_planned
+
+__all__ = ["fit_file", "truncations", "FitReport"]
+
+
+def fit_file(path, rank: int, *, color_model: str = "ubo2014", method: str = "auto", **options) -> FitReport:
+    """Fit ``path`` (a BTF file, a Zarr store, a ``.btf``) at ``rank``, where it fits the memory budget.
+
+    Parameters
+    ----------
+    path : path
+    rank : int
+        Components per channel.
+    color_model : {"ubo2014", "rgb", "yuv", "auto"}
+        ``auto``: each candidate fitted on held-out splits, the least mean
+        relative error in linear RGB wins (in memory only; the record is in
+        ``model.meta["color_model_choice"]`` and :attr:`FitReport.color_model_choice`).
+    method : str
+        SVD method (:func:`linbtf.fit`, :func:`linbtf.scale.outofcore.svd`), also of the choice's fits.
+    **options
+        ``memory``, ``out_of_core``, ``channel``, ``backend``, ``progress``, ``client``,
+        ``checkpoint``, ``checkpoint_seconds``, ``encoding``: as
+        :func:`linbtf.scale.entry.fit_file`.
+
+    Returns
+    -------
+    FitReport
+        Unpacks as ``model, plan, errors``.
+
+    Examples
+    --------
+    >>> import linbtf, tempfile, pathlib
+    >>> from linbtf.workflows.fitting import fit_file
+    >>> btf = linbtf.synth.material("wood", 6, sampling=linbtf.sampling.ubo2003(), rng=1)
+    >>> path = linbtf.io.write(pathlib.Path(tempfile.mkdtemp()) / "wood.npz", btf)
+    >>> report = fit_file(path, 8, memory="1G")
+    >>> report.plan.out_of_core, sorted(report.errors["measured"]) == sorted(report.model.channels)
+    (False, True)
+    """
+    chooser = color_model
+    if color_model == "auto":
+        from .evaluate import choose_color_model
+
+        def chooser(btf, k):
+            return choose_color_model(btf, k, fit_method=method)
+
+    return _fit_planned(path, rank, color_model=chooser, method=method, **options)
+
+
+def truncations(model, ranks) -> dict:
+    """The model's truncations to each of ``ranks`` with their errors, from one fit at the largest.
+
+    Parameters
+    ----------
+    model : LinearModel
+        A fit at ``max(ranks)`` or more.
+    ranks : iterable of int
+
+    Returns
+    -------
+    dict
+        ``{k: (truncated LinearModel, {channel: relative error})}``; the error of the rank-k
+        truncation of each channel from its singular values and ``||B||^2``
+        (:meth:`~linbtf.model.ChannelModel.error_curve`): exact for the truncated SVD of the
+        fitted data.
+    """
+    out = {}
+    for k in ranks:
+        errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
+        out[int(k)] = (model.truncate(k), errors)
+    return out
