@@ -5,8 +5,10 @@
 :func:`linbtf.scale.database.fit_store` in column blocks) and returns the
 model with the plan and its errors under keys that say what they are:
 ``measured`` (on the data, in memory) and ``estimated`` (the SVD method's
-own estimate, the only one out of core without another pass). ``linbtf
-fit`` is this entry plus argument parsing and printing.
+own estimate, the only one out of core without another pass).
+:func:`linbtf.workflows.fitting.fit_file` adds the colour model chosen by
+held-out error (it needs the evaluation, a layer above); ``linbtf fit`` is
+that entry plus argument parsing and printing.
 """
 
 from __future__ import annotations
