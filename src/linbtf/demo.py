@@ -459,8 +459,11 @@ def _mitsuba_section(report, figdir, btf, model, rank: int = 32) -> dict:
         # With LLVM 19 the kernel renders at 16 spp and about 4 px a texel (scale 2: 256 px for a 32-texel
         # material, at most 256) in seconds, so the texture is recognisable; scalar_rgb keeps the small default.
         px = int(min(256, max(96, 4 * 2 * max(model.shape))))
-        size = {"resolution": px, "spp": 16, "scale": 2.0} if llvm_library() else {}
-        info = render_figures(model, figdir, rank=min(rank, min(model.ranks.values())), **size)
+        k = min(rank, min(model.ranks.values()))
+        if llvm_library():
+            info = render_figures(model, figdir, rank=k, resolution=px, spp=16, scale=2.0)
+        else:
+            info = render_figures(model, figdir, rank=k)
     except RenderError as exc:  # Mitsuba is an optional extra
         report.paragraph(f"Not rendered: {exc}.", css="note")
         return {"skipped": str(exc)}

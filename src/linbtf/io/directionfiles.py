@@ -163,15 +163,16 @@ def read_directions(
         raise FormatError(f"{path}: no {what}")
     if named is None:
         named = len(rows[0][1].split()) >= 4
-    dirs, names = [], []
+    dirs: list[list[float]] = []
+    names: list[str] = []  # one per row where the lines are named; empty otherwise
     for lineno, line in rows:
         parts = line.split()
-        name = None
         if named:
             if len(parts) < 4:
                 raise FormatError(f"{path}: line {lineno}: expected 'NAME x y z', got {line!r}")
             # A name may hold spaces: the last three fields are the direction.
-            name, parts = " ".join(parts[:-3]), parts[-3:]
+            names.append(" ".join(parts[:-3]))
+            parts = parts[-3:]
         if len(parts) != 3:
             raise FormatError(f"{path}: line {lineno}: expected three numbers x y z, got {line!r}")
         try:
@@ -179,7 +180,6 @@ def read_directions(
         except ValueError:
             raise FormatError(f"{path}: line {lineno}: not three numbers: {line!r}") from None
         dirs.append(v)
-        names.append(name)
     checked = named and exists is not None
     missing = [i for i, n in enumerate(names) if not exists(n)] if checked else []
     if count is not None and count != len(rows):
@@ -201,7 +201,8 @@ def read_directions(
             InputRepairWarning,
             stacklevel=2,
         )
-        rows, dirs, names = [rows[i] for i in keep], [dirs[i] for i in keep], [names[i] for i in keep]
+        rows, dirs = [rows[i] for i in keep], [dirs[i] for i in keep]
+        names = [names[i] for i in keep] if names else names
     elif missing:
         i = missing[0]
         raise FormatError(

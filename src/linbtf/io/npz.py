@@ -17,6 +17,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -169,7 +170,7 @@ def write(path: str | os.PathLike, obj: Btf | LinearModel | Basis) -> Path:
     header, arrays = encode(obj)
     arrays[_HEADER] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     with atomic_write(path) as fh:
-        np.savez(fh, **arrays)
+        np.savez(fh, **cast("dict[str, Any]", arrays))  # the stubs read a key as allow_pickle
     return path
 
 

@@ -311,7 +311,7 @@ class BtfStore(BtfLike):
 
         if hasattr(self, "_can_map"):
             return self._can_map
-        self._can_map = False
+        self._can_map: bool = False
         if not hasattr(mmap, "PROT_READ"):  # no POSIX mmap (Windows): zarr's reader
             return False
         try:

@@ -15,8 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ArgumentError
+
+if TYPE_CHECKING:
+    from ..model import LinearModel
 
 __all__ = ["IN_MEMORY_FACTOR", "FitPlan", "FitReport", "plan_fit", "fit_file"]
 
@@ -78,6 +82,8 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     from .source import memory_budget
 
     budget = memory_budget(memory)
+    data: object
+    nbytes: int | None
     if is_store(path):
         st = BtfStore(path)
         kind, data, nbytes = "store", st, st.nbytes
@@ -93,6 +99,7 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     if out_of_core is None:
         out_of_core = nbytes is not None and IN_MEMORY_FACTOR * nbytes > budget
         if out_of_core:
+            assert nbytes is not None
             why = f"{IN_MEMORY_FACTOR} x {nbytes / 2**20:.0f} MiB of data exceeds the {budget / 2**20:.0f} MiB budget"
         elif nbytes is None:
             why = "not a store or a .btf: read whole"
@@ -124,7 +131,7 @@ class FitReport:
         Where a chooser picked the colour model, its record (also in ``model.meta``).
     """
 
-    model: object
+    model: LinearModel
     plan: FitPlan
     errors: dict
     seconds: float

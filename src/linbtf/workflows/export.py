@@ -323,6 +323,7 @@ def export(
     result = Exported()
     for e, image in rendered:
         if kind == "png":
+            assert exposure is not None  # chosen above for every PNG
             e.update(exposure=float(exposure), exposure_auto=auto)
             write_png(e["path"], image, exposure)
         else:

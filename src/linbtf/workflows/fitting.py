@@ -50,12 +50,12 @@ def fit_file(path, rank: int, *, color_model: str = "ubo2014", method: str = "au
     >>> report.plan.out_of_core, sorted(report.errors["measured"]) == sorted(report.model.channels)
     (False, True)
     """
-    chooser = color_model
-    if color_model == "auto":
-        from .evaluate import choose_color_model
+    if color_model != "auto":
+        return _fit_planned(path, rank, color_model=color_model, method=method, **options)
+    from .evaluate import choose_color_model
 
-        def chooser(btf, k):
-            return choose_color_model(btf, k, fit_method=method)
+    def chooser(btf, k):
+        return choose_color_model(btf, k, fit_method=method)
 
     return _fit_planned(path, rank, color_model=chooser, method=method, **options)
 

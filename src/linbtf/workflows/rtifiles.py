@@ -120,7 +120,7 @@ def write_rti_file(
     model = source if isinstance(source, Btf) and rank is None else as_model(source, rank)
     what = "a .rti file" if fmt == "rti" else "a .ptm file"
     display, light, exposure = display_values(model, view, exposure, what=what)  # (L, h, w, 3) in 0-255
-    inside = slice(None)
+    inside: slice | tuple = slice(None)
     if image_layout(model)[1] is not None:  # masked photographs: back into their image, black outside
         inside = (slice(None), to_image(np.ones(model.shape[0] * model.shape[1]), model, fill=0.0) > 0)
         image = to_image(display.reshape(len(light), -1, 3).transpose(1, 0, 2), model)  # (H, W, L, 3)

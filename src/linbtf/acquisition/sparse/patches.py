@@ -280,6 +280,6 @@ def select_patch_model(
             R = reconstruct_patches(model, rows, B[np.asarray(rows)], shape)
             errs.append(relative_difference(B, R))
         errors[c] = float(np.mean(errs))
-    best = min(errors, key=errors.get)
+    best = min(errors, key=lambda c: errors[c])
     data = list(training) + list(validation) if refit else list(training)
     return train_patches(U, data, clusters=best, q=q, cluster_dims=cluster_dims, rng=rng), errors

@@ -136,7 +136,7 @@ def write_dfmf(path: str | os.PathLike, model: LinearModel, *, dtype: str = "hal
     if dtype not in scalars:
         raise DtypeError(f"DFMF dtype must be 'half' or 'single', got {dtype!r}")
     s = scalars[dtype]
-    np_dtype = SCALARS[s]
+    np_dtype = np.dtype(SCALARS[s])
     names = list(model.channel_names)
     cm_name = model.color_model
     ubo_id = model.meta.get("ubo_color_model") if isinstance(model.meta, dict) else None

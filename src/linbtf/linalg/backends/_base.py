@@ -207,7 +207,7 @@ class Backend:
 
     def remember_tn(self, shape, dtype, l: int, rates: dict) -> str:
         """Keep the fastest TN variant measured for this shape; returns its name."""
-        variant = max(rates, key=rates.get)
+        variant = max(rates, key=lambda v: rates[v])
         with _LOCK:
             _CALIBRATION[self._key(shape, dtype, l)] = {"variant": variant, "rates": dict(rates)}
         return variant

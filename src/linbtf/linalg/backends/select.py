@@ -49,6 +49,7 @@ def get_backend(name: str = "numpy", *, calibrated: bool = False) -> Backend:
         hit = _INSTANCES.get((name, calibrated))
     if hit is not None:
         return hit
+    be: Backend
     if base == "numpy":
         from .numpy import NumpyBackend
 
