@@ -286,7 +286,16 @@ def _weighted_factors(models: Iterable, channel: str) -> tuple[list[np.ndarray],
     return parts, names, sampling
 
 
-def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=0) -> tuple[np.ndarray, np.ndarray]:
+def merge(
+    parts: Sequence,
+    k: int,
+    *,
+    width: int | None = None,
+    rng=0,
+    submit=None,
+    rows: int | None = None,
+    columns: Sequence[int] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Leading ``k`` left singular vectors of ``[A_1, A_2, ...]``, merged in a tree.
 
     Each leaf is a weighted factor ``A_i = U_i S_i`` (n x r_i). Neighbouring
@@ -298,13 +307,24 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
 
     Parameters
     ----------
-    parts : sequence of ndarray, each (n, r_i)
+    parts : sequence of ndarray, each (n, r_i), or of futures of them
+        Futures (e.g. ``distributed`` futures of per-material fits) with
+        ``submit``; then ``rows`` and ``columns`` give their shapes.
     k : int
         Basis size.
     width : int, optional
         Columns a node may keep; at least k.
     rng : numpy.random.Generator or int
-        Seed of the randomized SVDs (default 0: reproducible).
+        Seed of the randomized SVDs (default 0: reproducible); an integer
+        with ``submit`` (each node draws from it, wherever it runs).
+    submit : callable, optional
+        ``submit(fn, *args)`` runs a node somewhere and returns a future with
+        ``.result()`` (``distributed.Client.submit``): each node of the tree
+        is then a task, fed by its children's futures, and the nodes of one
+        level run side by side. The tree, and so every number, is the one
+        computed in this process without ``submit``.
+    rows, columns : optional
+        n and the r_i of ``parts`` where they are futures.
 
     Returns
     -------
@@ -316,30 +336,56 @@ def merge(parts: Sequence[np.ndarray], k: int, *, width: int | None = None, rng=
     RankError
         k outside [1, min(n, total columns)].
     """
-    total = sum(p.shape[1] for p in parts)
-    if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > min(parts[0].shape[0], total) >= 1:
+    cols = [int(c) for c in columns] if columns is not None else [p.shape[1] for p in parts]
+    n = int(rows) if rows is not None else parts[0].shape[0]
+    total = sum(cols)
+    if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > min(n, total) >= 1:
         raise RankError(
-            f"a basis of {k} vectors needs at least {k} training columns and rows; "
-            f"have {total} columns and {parts[0].shape[0]} rows"
+            f"a basis of {k} vectors needs at least {k} training columns and rows; have {total} columns and {n} rows"
         )
-    k = check_rank(k, (parts[0].shape[0], total), name="k")
+    k = check_rank(k, (n, total), name="k")
     width = max(k, width or k)
-    nodes = [np.asarray(p, dtype=np.float32) for p in parts]
-    while True:
-        # Group neighbours while the group fits the width (always at least two nodes per group).
-        if len(nodes) == 1 or sum(n.shape[1] for n in nodes) <= 2 * width:
-            stacked = np.hstack(nodes) if len(nodes) > 1 else nodes[0]
-            U, S, _ = truncated_svd(stacked, min(k, *stacked.shape), rng=rng)
-            return U, S.astype(np.float32)
-        merged = []
-        for i in range(0, len(nodes), 2):
-            group = nodes[i : i + 2]
-            stacked = np.hstack(group)
-            if stacked.shape[1] > width:
-                U, S, _ = truncated_svd(stacked, width, rng=rng)
-                stacked = U * S
-            merged.append(stacked)
-        nodes = merged
+    if submit is None:  # in this process: each node computed as it is reached
+        nodes = [np.asarray(p, dtype=np.float32) for p in parts]
+
+        def submit(fn, *args):
+            return fn(*args)
+
+        def result(node):
+            return node
+    else:
+        if not isinstance(rng, (int, np.integer)) or isinstance(rng, bool):
+            raise ArgumentError(f"a merge through submit= needs an integer seed rng, got {type(rng).__name__}")
+        nodes = list(parts)
+
+        def result(node):
+            return node.result()
+
+    # Group neighbours while the group fits the width (always at least two nodes per group).
+    while len(nodes) > 1 and sum(cols) > 2 * width:
+        nodes = [
+            nodes[i] if i + 1 == len(nodes) and cols[i] <= width else submit(_merge_node, width, rng, *nodes[i : i + 2])
+            for i in range(0, len(nodes), 2)
+        ]
+        cols = [min(width, sum(cols[i : i + 2])) for i in range(0, len(cols), 2)]
+    U, S = result(submit(_merge_root, k, rng, *nodes))
+    return U, S
+
+
+def _merge_node(width: int, rng, *group) -> np.ndarray:
+    """One inner node of :func:`merge`: its children side by side, truncated to ``width`` columns if wider."""
+    stacked = np.hstack(group) if len(group) > 1 else np.asarray(group[0], dtype=np.float32)
+    if stacked.shape[1] > width:
+        U, S, _ = truncated_svd(stacked, width, rng=rng)
+        stacked = U * S
+    return stacked
+
+
+def _merge_root(k: int, rng, *nodes) -> tuple[np.ndarray, np.ndarray]:
+    """The root of :func:`merge`: the leading k left singular vectors of its children side by side."""
+    stacked = np.hstack(nodes) if len(nodes) > 1 else np.asarray(nodes[0], dtype=np.float32)
+    U, S, _ = truncated_svd(stacked, min(k, *stacked.shape), rng=rng)
+    return U, S.astype(np.float32)
 
 
 def train(

@@ -37,6 +37,7 @@ def _cmd_basis_train(args) -> int:
         channel=args.channel,
         color_model=args.color_model,
         method=args.method,
+        svd_method=args.svd_method,
         memory=args.memory,
         workers=args.workers,
         scheduler=args.scheduler,
@@ -51,6 +52,7 @@ def _cmd_basis_train(args) -> int:
         "channel": basis.channel,
         "color_model": basis.color_model,
         "method": basis.meta.get("method"),
+        "svd_method": basis.meta.get("svd_method"),
         "materials": basis.materials,
     }
     if args.json:
@@ -197,6 +199,13 @@ def register(sub) -> None:
         default="merge",
         choices=("merge", "gram"),
         help="merge rank-r fits in a tree (default) or the exact sum of Gram matrices",
+    )
+    bt.add_argument(
+        "--svd-method",
+        default="auto",
+        choices=("auto", "randomized", "gram", "one-pass"),
+        help="stores, merge: the out-of-core method of each material's fit (one-pass reads each store once: "
+        "for slow disks and object stores; default auto)",
     )
     bt.add_argument("--name", help="basis name (default: the output's stem), e.g. the class")
     bt.add_argument("--memory", help="stores: memory budget per fit, e.g. 2G")

@@ -16,6 +16,7 @@ from many stores without holding more than one block of any of them:
 
 from __future__ import annotations
 
+import functools
 import operator
 from pathlib import Path
 
@@ -164,7 +165,10 @@ def _described(st) -> tuple[str, tuple, str, dict]:
 
 
 def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int, checkpoint=None) -> tuple[str, np.ndarray]:
-    """One material's weighted factor U S (n x r): a map task on a worker, or a local step."""
+    """One material's weighted factor U S (n x r): a map task on a worker, or a local step.
+
+    ``checkpoint`` keeps an unfinished fit's state; the one-pass method has none (a rerun reads the
+    material once again), so its fits are kept only once finished (:func:`_cached`)."""
     st = BtfStore(path)
     r = min(rank, st.n, st.m)
     U, S, _ = outofcore.svd(
@@ -176,7 +180,7 @@ def _us_factor(path: str, rank: int, channel, method: str, memory, rng: int, che
         rng=rng,
         factors="US",
         progress=False,
-        checkpoint=checkpoint,
+        checkpoint=None if method == "one-pass" else checkpoint,
     )
     return st.name, U * S
 
@@ -193,11 +197,6 @@ def _cached(checkpoint, name: str, compute) -> np.ndarray:
     with atomic_write(f) as fh:
         np.save(fh, out)
     return out
-
-
-def _merge_pair(a: np.ndarray, b: np.ndarray, width: int, rng: int) -> np.ndarray:
-    U, S = merge([a, b], min(width, a.shape[1] + b.shape[1], a.shape[0]), width=width, rng=rng)
-    return (U * S).astype(np.float32)
 
 
 def _gram_of(path: str, channel, memory, checkpoint=None) -> np.ndarray:
@@ -272,20 +271,27 @@ def train_basis(
     n = sts[0].n
     if method == "merge":
         width = max(k, width or max(k, 2048))
+        ranks = [min(rank, s.n, s.m) for s in sts]
+        if k > min(n, sum(ranks)):  # before any fit: the fits may take hours
+            raise ShapeError(
+                f"a basis of {k} vectors needs at least {k} training columns and rows; "
+                f"have {sum(ranks)} columns and {n} rows"
+            )
         if client is not None:
             futs = client.map(
                 _us_factor, paths, rank=rank, channel=channel, method=svd_method, memory=memory, rng=rng, pure=False
             )
             parts = [client.submit(operator.itemgetter(1), f, pure=False) for f in futs]
-            while len(parts) > 1:
-                parts = [
-                    client.submit(_merge_pair, parts[i], parts[i + 1], width, rng, pure=False)
-                    if i + 1 < len(parts)
-                    else parts[i]
-                    for i in range(0, len(parts), 2)
-                ]
-            top = parts[0].result()
-            ranks = [min(rank, s.n, s.m) for s in sts]
+            # The tree of linbtf.basis.merge, each node a task fed by its children's futures.
+            U, S = merge(
+                parts,
+                k,
+                width=width,
+                rng=rng,
+                submit=functools.partial(client.submit, pure=False),
+                rows=n,
+                columns=ranks,
+            )
         else:
             factors = [
                 _cached(
@@ -303,15 +309,8 @@ def train_basis(
                 )
                 for i, p in enumerate(tqdm(paths, desc="fit", unit="material", disable=not progress))
             ]
-            ranks = [f.shape[1] for f in factors]
-            top = None
-        if k > min(n, sum(ranks)):
-            raise ShapeError(
-                f"a basis of {k} vectors needs at least {k} training columns and rows; "
-                f"have {sum(ranks)} columns and {n} rows"
-            )
-        U, S = merge([top] if top is not None else factors, k, width=width, rng=rng)
-        meta = {"name": name, "method": "merge", "ranks": ranks, "out_of_core": True}
+            U, S = merge(factors, k, width=width, rng=rng)
+        meta = {"name": name, "method": "merge", "ranks": ranks, "svd_method": svd_method, "out_of_core": True}
     elif method == "gram":
         if client is not None:
             from .distributed import tree_sum

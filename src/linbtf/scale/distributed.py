@@ -246,7 +246,7 @@ class DaskPasses:
     def stream(self, step, l: int):
         """One pass, the chunks in order: each chunk computed on the cluster (the next one while this one
         steps), the step run here. The one-pass update is sequential by nature; a cluster runs many
-        materials' one-pass fits side by side (:func:`linbtf.scale.database.fit_database`)."""
+        materials' one-pass fits side by side (:func:`linbtf.scale.database.train_basis`)."""
         from ..linalg.kernels import UPDATE_COLUMNS
 
         r, M = self.shape

@@ -44,6 +44,7 @@ def train_basis_files(
     channel: str = "logY",
     color_model: str | None = None,
     method: str = "merge",
+    svd_method: str = "auto",
     memory=None,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -68,6 +69,10 @@ def train_basis_files(
         ``channel="Y"`` gives a linear-Y basis). Stores are fitted in their
         own model: another one is refused.
     method : {"merge", "gram"}
+    svd_method : {"auto", "randomized", "gram", "one-pass"}
+        Stores, ``merge``: the out-of-core method of each material's fit
+        (:func:`linbtf.scale.outofcore.svd`; ``one-pass`` reads each store
+        once, for stores on slow disks or object stores).
     memory, workers, scheduler
         Stores only: memory budget per fit, a local dask cluster of
         ``workers``, or the cluster at ``scheduler``; refused for BTF files.
@@ -129,7 +134,7 @@ def train_basis_files(
     if all(stores):
         from ..scale.database import train_basis
 
-        common = dict(rank=rank, channel=channel, method=method, memory=memory, name=name)
+        common = dict(rank=rank, channel=channel, method=method, svd_method=svd_method, memory=memory, name=name)
         if workers or scheduler:
             from ..scale.distributed import cluster
 
@@ -138,8 +143,10 @@ def train_basis_files(
         else:
             basis = train_basis(list(files), k, progress=progress, **common)
     else:
-        if (workers or scheduler or memory) and not any(is_store(f) for f in files):
-            raise ArgumentError("--workers, --scheduler and --memory need Zarr stores (linbtf convert FILE STORE.zarr)")
+        if (workers or scheduler or memory or svd_method != "auto") and not any(is_store(f) for f in files):
+            raise ArgumentError(
+                "--workers, --scheduler, --memory and --svd-method need Zarr stores (linbtf convert FILE STORE.zarr)"
+            )
         from tqdm.auto import tqdm
 
         from ..basis import train, train_gram
