@@ -43,6 +43,12 @@ from ..linalg.kernels import add_gram, fast_norm2, gram64, one_thread, sketch_ro
 from ..linalg.passes import apply_inplace, apply_parts
 from .source import ColumnSource
 
+#: Blocks whose products ``B_j X`` are summed in a float32 partial sum (one GEMM with beta = 1 each, in
+#: place) before it is added to the pass' float64 sum. The in-memory product sums all m columns in float32
+#: inside one GEMM, so a float32 partial over 16 blocks rounds no worse; the grid is the blocks' own
+#: indices, so a resumed run adds the same partials (the checkpoint keeps the partial beside the sum).
+PARTIAL_BLOCKS = 16
+
 log = logging.getLogger("linbtf.scale")
 
 __all__ = ["BlockPasses", "CheckpointMismatch", "Interrupted"]
@@ -262,7 +268,8 @@ class BlockPasses:
         start, saved = self.ckpt.load(stage)
         if saved is not None:
             for k in acc:
-                acc[k][...] = saved[k]
+                if k in saved:  # a checkpoint written before the float32 partial sums has none: zero
+                    acc[k][...] = saved[k]
             self.info.blocks_resumed += start
         if start >= len(self.blocks):  # finished before: not read (and not counted) again
             return acc
@@ -372,10 +379,28 @@ class BlockPasses:
         self.info.gemm_seconds += time.perf_counter() - t0
         return out
 
-    def _right(self, block, X):
-        """``B_j @ X`` on the backend."""
+    def _add_right(self, acc: dict, a: int, b: int, block, X) -> None:
+        """``acc["Y"] += B_j @ X`` through the float32 partial sum ``acc["P"]`` (F-ordered, as ``acc["Y"]``'s
+        shape): on numpy one SGEMM with beta = 1 into it, in place (no product array, no float64 add per
+        block); folded into the float64 ``acc["Y"]`` every :data:`PARTIAL_BLOCKS` blocks and after the last."""
         op = self._operand(block, X.shape[1])
-        return self._timed(lambda: op.right(X))
+        P = acc["P"]
+        X = np.ascontiguousarray(X, dtype=np.float32)
+        if getattr(self.backend, "name", None) == "numpy" and block.dtype == np.float32 and block.flags.c_contiguous:
+            sgemm = scipy.linalg.blas.sgemm
+            # P (n x l, F-ordered) += B_j X: B_j^T and X^T are the F-ordered views BLAS takes without a copy.
+            self._timed(lambda: sgemm(1.0, block.T, X.T, beta=1.0, c=P, trans_a=1, trans_b=1, overwrite_c=1))
+        else:
+            P += self._timed(lambda: op.right(X))
+        self._finite(P, a, b)  # the earlier blocks were finite: a NaN or Inf here is this block's
+        j = self._block_no[(a, b)]
+        if (j + 1) % PARTIAL_BLOCKS == 0 or j + 1 == len(self.blocks):
+            acc["Y"] += P
+            P[...] = 0.0
+
+    def _partial(self, rows: int, cols: int) -> dict:
+        """The accumulators of a pass of ``B_j X`` products: the float64 sum Y and the float32 partial P."""
+        return {"Y": np.zeros((rows, cols)), "P": np.zeros((rows, cols), dtype=np.float32, order="F")}
 
     def _left(self, block, Y, *, direct: bool = False):
         """``B_j^T @ Y`` on the backend; ``direct``: on numpy as the transposed call ``B_j.T @ Y``
@@ -413,10 +438,10 @@ class BlockPasses:
         else:
 
             def step(a, b, block, acc):
-                acc["Y"] += self._finite(self._right(block, sketch_rows(seed, a, b, l)), a, b)
+                self._add_right(acc, a, b, block, sketch_rows(seed, a, b, l))
                 acc["norm2"] += fast_norm2(block)
 
-            acc = self._run("sketch", {"Y": np.zeros((n, l)), "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
+            acc = self._run("sketch", {**self._partial(n, l), "norm2": np.zeros(())}, step, flops_per_col=2.0 * n * l)
         return acc["Y"].astype(np.float32), float(acc["norm2"])
 
     def rmatmul(self, Q: np.ndarray):
@@ -426,9 +451,9 @@ class BlockPasses:
         if self.transposed:
 
             def step(a, b, block, acc):
-                acc["Z"] += self._finite(self._right(block, Q[a:b]), a, b)  # A^T Q = B Q = sum_j B_j Q_j
+                self._add_right(acc, a, b, block, Q[a:b])  # A^T Q = B Q = sum_j B_j Q_j
 
-            Z = self._run("rmatmul", {"Z": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Z"]
+            Z = self._run("rmatmul", self._partial(n, l), step, flops_per_col=2.0 * n * l)["Y"]
             Z = Z.astype(np.float32)
             return Z, gram64(Z)
         Z = self._new_scratch("Z", l)
@@ -462,9 +487,9 @@ class BlockPasses:
         l = Z.shape[1]
 
         def step(a, b, block, acc):
-            acc["Y"] += self._finite(self._right(block, self._read_long(Z, a, b)), a, b)  # B_j P_j
+            self._add_right(acc, a, b, block, self._read_long(Z, a, b))  # B_j P_j
 
-        return self._run("matmul", {"Y": np.zeros((n, l))}, step, flops_per_col=2.0 * n * l)["Y"].astype(np.float32)
+        return self._run("matmul", self._partial(n, l), step, flops_per_col=2.0 * n * l)["Y"].astype(np.float32)
 
     def gram_matrix(self):
         if self.transposed:
