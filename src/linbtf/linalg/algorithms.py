@@ -703,3 +703,8 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     op.info.power_iters = 0
     U = np.ascontiguousarray(state.U)
     return (*_factors(op, Range(U, P, M, norm2), k), norm2)
+
+
+#: The one-pass method's model, public for the planning model's timing of one update
+#: (:func:`linbtf.scale.planning.measure_rates`), which runs the code the fits run.
+IncrementalSvd = _IncrementalSvd

@@ -33,6 +33,7 @@ task) and assumes the workers' stores do not share a disk unless
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -50,7 +51,7 @@ __all__ = ["estimate", "Estimate", "Rates", "measure_rates", "plan_table"]
 _MEASURE_COLUMNS = 512
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Estimate:
     """What :func:`estimate` predicts; all times in seconds, sizes in bytes.
 
@@ -87,7 +88,7 @@ class Estimate:
         return asdict(self)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Rates:
     """Measured rates of one machine (:func:`measure_rates`), the inputs of :func:`estimate`.
 
@@ -111,13 +112,14 @@ class Rates:
         return asdict(self)
 
 
+@functools.lru_cache(maxsize=8)
 def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats: int = 2, rng=0) -> Rates:
     """This machine's GEMM and one-pass update rates at the pass shapes of a rank-``rank`` fit.
 
     The float32 product of a block of ``rows[-1]`` rows and 512 columns
     with the randomized sketch (l = k + p columns), best of ``repeats``
     (its cost is linear in the rows); and the one-pass update
-    (:class:`linbtf.linalg.algorithms._IncrementalSvd`, the code the fits
+    (:class:`linbtf.linalg.algorithms.IncrementalSvd`, the code the fits
     run) of one group of 256 random columns into a model of l components, at
     each row count of ``rows``, best of ``repeats``: its cost is affine in
     the rows (the products and QR grow with them, the core's SVD does not),
@@ -130,13 +132,14 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     rows : (int, int)
         The row counts measured.
     repeats : int
-    rng : Generator or int
+    rng : int
+        Seed of the random operands (an integer: the result is cached per arguments in this process).
 
     Returns
     -------
     Rates
     """
-    from ..linalg.algorithms import _IncrementalSvd
+    from ..linalg.algorithms import IncrementalSvd
     from ..rng import as_generator
 
     gen = as_generator(rng)
@@ -148,7 +151,7 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     lp, g = one_pass_width(rank, n), UPDATE_COLUMNS
     times = []
     for r in rows:
-        model = _IncrementalSvd(int(r), lp)  # in the steady state: l components already
+        model = IncrementalSvd(int(r), lp)  # in the steady state: l components already
         model.U = np.linalg.qr(gen.standard_normal((int(r), lp)))[0]
         model.S = np.sort(gen.random(lp))[::-1] + 1.0
         block = gen.standard_normal((int(r), g))
