@@ -77,9 +77,11 @@ def _cmd_basis_plan(args) -> int:
         )
     machines = [positive_int(x) for x in args.machines.split(",")]
     measured = args.gemm_rate is None or (args.method != "randomized" and args.update_seconds is None)
-    rates = measure_rates(n=args.rows, rank=args.rank) if measured else None
-    gemm = args.gemm_rate if args.gemm_rate is not None else rates.gemm_rate
-    update = args.update_seconds if args.update_seconds is not None else (rates and rates.update_seconds)
+    gemm, update = args.gemm_rate, args.update_seconds
+    if measured:  # what was not given, measured on this machine
+        rates = measure_rates(n=args.rows, rank=args.rank)
+        gemm = rates.gemm_rate if gemm is None else gemm
+        update = rates.update_seconds if update is None else update
     rows = plan_table(
         machines,
         disk_rate=parse_bytes(args.disk_rate),

@@ -252,6 +252,7 @@ def estimate(
     if method == "one-pass":
         l = one_pass_width(rank, min(n, m))
         passes = 1
+        assert update_seconds is not None  # refused above for one-pass and auto
         fixed, per_row = update_seconds
         # One update per group of the data's own columns (n rows each, any aspect ratio); the workers
         # of a machine share its cores.
