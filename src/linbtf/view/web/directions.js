@@ -245,4 +245,32 @@ export class SmoothPairInterpolator {
     }
     return [rows, weight];
   }
+
+  /**
+   * The same weights split for the GPU (geometry.js shapePixels, renderer.js): the views whose light set
+   * keeps the barycentric blend as (up to 9) rows and weights, the views of RBF light sets as (view,
+   * view weight) slots whose light weights [k(l), p(l)] @ G the fragment shader computes.
+   */
+  shapeTerms(light, view) {
+    const p = this.pairs;
+    let vi = [0], vw = [1];
+    if (p.viewRows.length > 1) [vi, vw] = p.views.weights(view);
+    const rows = new Array(9).fill(0), weights = new Array(9).fill(0);
+    const views = [0, 0, 0], viewWeights = [0, 0, 0];
+    for (let a = 0; a < vi.length; a++) {
+      if (!(vw[a] > 0)) continue;
+      const j = vi[a], h = this.lights[p.viewLightSet[j]];
+      if (h.kind === "rbf") {
+        views[a] = j;
+        viewWeights[a] = vw[a];
+        continue;
+      }
+      const [li, lw] = h.bary.weights(light);
+      for (let b = 0; b < 3; b++) {
+        rows[3 * a + b] = p.viewRows[j][li[b]];
+        weights[3 * a + b] = vw[a] * lw[b];
+      }
+    }
+    return { rows, weights, views, viewWeights };
+  }
 }

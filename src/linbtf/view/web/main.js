@@ -2,7 +2,7 @@
 // Data comes from the classic scripts data/*.js (window.LINBTF), written by `linbtf view`.
 
 import { PairInterpolator, SmoothPairInterpolator, fromAngles, toAngles } from "linbtf-viewer/directions.js";
-import { shapePixels } from "linbtf-viewer/geometry.js";
+import { shapeCamera, shapePixels } from "linbtf-viewer/geometry.js";
 import { Renderer } from "linbtf-viewer/renderer.js";
 import { METHODS, MODES, formatHash, normalise, parseHash } from "linbtf-viewer/state.js";
 import { HemisphereWidget } from "linbtf-viewer/widgets.js";
@@ -127,10 +127,30 @@ class Viewer {
     return this.interp.weights(light, view);
   }
 
-  /** The method the current mode shows: the sphere and cylinder interpolate per pixel (9 terms). */
-  shownMethod() {
-    const s = this.state;
-    return (s.mode === "sphere" || s.mode === "cylinder") && s.method === "smooth" ? "interpolate" : s.method;
+  /**
+   * Per-pixel terms of the sphere and cylinder (geometry.js shapePixels): up to 9 rows and weights, and for
+   * the smooth model's RBF light sets the views whose light weights the GPU computes (renderer.js).
+   */
+  shapeTerms(method) {
+    const none = { views: [0, 0, 0], viewWeights: [0, 0, 0] };
+    if (method === "smooth") {
+      this.renderer.prepareSmooth(this.smooth);
+      return (l, v) => this.smooth.shapeTerms(l, v);
+    }
+    if (method === "nearest") {
+      const rows = new Array(9).fill(0), weights = [1, 0, 0, 0, 0, 0, 0, 0, 0];
+      return (l, v) => { rows[0] = this.interp.nearest(l, v); return { rows, weights, ...none }; };
+    }
+    return (l, v) => { const [rows, weights] = this.interp.weights(l, v); return { rows, weights, ...none }; };
+  }
+
+  /** The camera of the current sphere or cylinder: pixel -> {light, view, texel} (geometry.js shapeCamera). */
+  camera() {
+    if (this.state.mode !== "sphere" && this.state.mode !== "cylinder") {
+      throw new Error(`a pixel's local light and view need mode=sphere or cylinder, not ${this.state.mode}`);
+    }
+    const [h, w] = this.meta.shape;
+    return shapeCamera(this.state.mode, SHAPE_SIDE, this.state, [w, h]);
   }
 
   /** Canvas pixels available for the image beside the controls (the controls wrap below when narrower). */
@@ -142,7 +162,7 @@ class Viewer {
     const s = this.state, [h, w] = this.meta.shape, r = this.renderer;
     document.body.classList.toggle("texture-only", s.mode === "texture");
     let [light, view] = this.directions();
-    const method = this.shownMethod();
+    const method = s.method;
     this.compared = null;
     if (s.mode === "compare") {
       // Like with like: the model at the measured pair whose image is shown, so the difference is the model's error.
@@ -154,9 +174,7 @@ class Viewer {
     const [rows, weights] = this.terms(light, view, method);
     if (s.mode === "sphere" || s.mode === "cylinder") {
       this.resize(SHAPE_SIDE, SHAPE_SIDE);
-      const pad9 = ([rows, w]) => [[...rows, ...Array(9 - rows.length).fill(0)], [...w, ...Array(9 - w.length).fill(0)]];
-      const perPixel = { weights: (l, v) => pad9(this.terms(l, v, method)) };  // 9 slots a pixel (renderer.js)
-      r.drawShape(shapePixels(s.mode, SHAPE_SIDE, s, perPixel, [w, h]), s);
+      r.drawShape(shapePixels(s.mode, SHAPE_SIDE, s, this.shapeTerms(method), [w, h]), s);
       this.imageRect = [0, 0, SHAPE_SIDE, SHAPE_SIDE];
     } else {
       r.interpolateRow(rows, weights, s);
@@ -240,9 +258,8 @@ class Viewer {
     const used = rows.map((row, q) => [row, weights[q]]).filter(([, w]) => w !== 0)
       .sort((a, b) => Math.abs(b[1]) - Math.abs(a[1]));
     const nearest = this.interp.nearest(light, view);
-    const method = this.shownMethod();
+    const method = this.state.method;
     let text = `${this.methodLabel(method, light, view)}\n`;
-    if (method !== this.state.method) text += `(the ${this.state.mode} interpolates per pixel; smooth is shown in the flat modes)\n`;
     text += `nearest measured pair: ${this.pairLabel(nearest)}\n`;
     const top = 9;
     text += `weights (${used.length} measured pairs${used.length > top ? `, the ${top} largest shown` : ""}):\n`;
@@ -371,8 +388,10 @@ function start() {
     },
     /** The interpolated basis row of the current frame, G x 4 float32 (renderer.js layout). */
     row: () => Array.from(viewer.renderer.rowValues()),
-    /** The method the current mode shows (sphere and cylinder: interpolate when smooth is chosen). */
-    shownMethod: () => viewer.shownMethod(),
+    /** Sphere and cylinder: pixel (px, py)'s local {light, view} (unit vectors) and texel [x, y], or null. */
+    shapePixel: (px, py) => viewer.camera()(px, py),
+    /** Sphere and cylinder: the basis row of pixel (px, py) in the last frame, G x 4 float32 as row(). */
+    shapeRow: (px, py) => Array.from(viewer.renderer.shapeRow(px, py, viewer.state)),
     nearest: (light, view) => viewer.interp.nearest(fromAngles(...light), fromAngles(...view)),
     frameTime: (n) => viewer.frameTime(n),
   };

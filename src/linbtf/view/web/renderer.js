@@ -11,7 +11,8 @@
 // from the barycentric, nearest or smooth scheme of directions.js -- into a G x 1 RGBA32F target
 // (components at or above the rank set to 0); pass 2 dots it with each texel's coefficients,
 // decodes the colour model, applies the exposure and encodes sRGB. The sphere and cylinder
-// carry per-pixel rows and weights (computed in JS, directions.js) and do both in one pass.
+// carry per-pixel rows and weights (computed in JS, directions.js) and do both in one pass; with
+// the smooth model they carry the local light and the views, and the pass evaluates the RBF.
 
 const BG = [0.0, 0.0, 0.0];
 
@@ -150,32 +151,124 @@ void main() {
   outColor = vec4(shown, 1.0);
 }`;
 
-// Sphere and cylinder: per-pixel texel, rows and weights from the JS geometry.
-const SHAPE_PASS = (meta) => `${common(meta)}
-uniform highp isampler2DArray uPixI;  // layers: rows 0-3, rows 4-7, (row 8, tx, ty, valid)
-uniform highp sampler2DArray uPixF;   // layers: weights 0-3, weights 4-7, (weight 8, -, -, -)
-uniform int uCanvasH;
-out vec4 outColor;
-vec4 interpolated(int rows[9], float w[9], int g, int l) {
-  vec4 u = vec4(0.0);
-  for (int q = 0; q < 9; q++) if (w[q] > 0.0) u += w[q] * basisAt(rows[q], g);
-  return u * rankMask(l);
+// Sphere and cylinder: per pixel the texel, up to 9 blended rows (geometry.js shapePixels) and, for the
+// smooth model, up to 3 measured views of RBF light sets with the local light l: their basis row is
+// sum_i k_i(l) A_j[i] + [1, l] . A_j[d..d+3] with A_j = G_s U[rows of view j] ((d + 4) x 4G, the RBF
+// coefficients of the basis, Renderer.prepareSmooth), k_i(l) = exp(-|l - x_i|^2 / (2 sigma^2)): the same
+// sum as the weights [k(l), p(l)] @ G of directions.js times U, with d + 4 terms a layer instead of d x (d + 4).
+function shapeCommon(meta) {
+  const D = smoothLights(meta);
+  return `${common(meta)}
+uniform highp isampler2DArray uPixI;  // layers: rows 0-3, rows 4-7, (row 8, tx, ty, valid), (views 0-2, -)
+uniform highp sampler2DArray uPixF;   // layers: weights 0-3, weights 4-7, (weight 8, l), (view weights 0-2, -)
+int rows[9];
+float w[9];
+ivec2 texel;
+#define SMOOTH_D ${D}
+#if SMOOTH_D > 0
+uniform highp sampler2DArray uSmoothA;     // RGBA32F: (i, g, block of view j) = A_j[i, 4g..4g+3]
+uniform sampler2D uSmoothDirs;             // RGBA32F: (i, light set) = x_i
+uniform highp isampler2D uSmoothViews;     // per view j: (block, light set, d, bits of sigma)
+float kv[3 * SMOOTH_D];                    // k_i(l) of the pixel's three view slots
+int sBlock[3], sD[3];
+float sW[3];
+vec3 sL;
+void smoothSetup(ivec4 views, vec4 vw, vec3 l) {
+  sL = l;
+  for (int a = 0; a < 3; a++) {
+    sW[a] = vw[a];
+    sD[a] = 0;
+    if (vw[a] == 0.0) continue;
+    ivec4 info = texelFetch(uSmoothViews, ivec2(views[a], 0), 0);
+    sBlock[a] = info.x;
+    sD[a] = info.z;
+    float sigma = intBitsToFloat(info.w);
+    float s2 = 2.0 * sigma * sigma;
+    for (int i = 0; i < info.z; i++) {
+      // |l - x|^2 rather than 2 - 2 l.x (equal for unit vectors): no cancellation near x in float32.
+      vec3 d = l - texelFetch(uSmoothDirs, ivec2(i, info.y), 0).xyz;
+      kv[a * SMOOTH_D + i] = exp(-dot(d, d) / s2);
+    }
+  }
 }
-void main() {
-  ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y));
+vec4 smoothRow(int g) {
+  vec4 u = vec4(0.0);
+  for (int a = 0; a < 3; a++) {
+    int d = sD[a];
+    if (d == 0) continue;
+    ivec3 e = ivec3(0, g, sBlock[a]);
+    vec4 s = texelFetch(uSmoothA, e + ivec3(d, 0, 0), 0) + sL.x * texelFetch(uSmoothA, e + ivec3(d + 1, 0, 0), 0)
+      + sL.y * texelFetch(uSmoothA, e + ivec3(d + 2, 0, 0), 0) + sL.z * texelFetch(uSmoothA, e + ivec3(d + 3, 0, 0), 0);
+    int o = a * SMOOTH_D;
+    for (int i = 0; i < d; i++) s += kv[o + i] * texelFetch(uSmoothA, ivec3(i, g, sBlock[a]), 0);
+    u += sW[a] * s;
+  }
+  return u;
+}
+#endif
+// Reads pixel pix (from the top-left) into the globals; false off the shape.
+bool loadPixel(ivec2 pix) {
   ivec4 i2 = texelFetch(uPixI, ivec3(pix, 2), 0);
-  if (i2.w == 0) { outColor = vec4(${BG.join(", ")}, 1.0); return; }
-  int rows[9];
-  float w[9];
+  if (i2.w == 0) return false;
   ivec4 i0 = texelFetch(uPixI, ivec3(pix, 0), 0), i1 = texelFetch(uPixI, ivec3(pix, 1), 0);
   vec4 f0 = texelFetch(uPixF, ivec3(pix, 0), 0), f1 = texelFetch(uPixF, ivec3(pix, 1), 0);
   vec4 f2 = texelFetch(uPixF, ivec3(pix, 2), 0);
   for (int k = 0; k < 4; k++) { rows[k] = i0[k]; rows[4 + k] = i1[k]; w[k] = f0[k]; w[4 + k] = f1[k]; }
   rows[8] = i2.x; w[8] = f2.x;
-  ivec2 texel = i2.yz;
-${channelSum("interpolated(rows, w, g, l)")}
+  texel = i2.yz;
+#if SMOOTH_D > 0
+  smoothSetup(texelFetch(uPixI, ivec3(pix, 3), 0), texelFetch(uPixF, ivec3(pix, 3), 0), f2.yzw);
+#endif
+  return true;
+}
+// The pixel's basis row, layer g (component group l of its channel). Weights are skipped only where zero:
+// nearest and interpolate give 0 to unused slots, the smooth model's barycentric light sets are >= 0.
+vec4 shapeRow(int g, int l) {
+  vec4 u = vec4(0.0);
+  for (int q = 0; q < 9; q++) if (w[q] != 0.0) u += w[q] * basisAt(rows[q], g);
+#if SMOOTH_D > 0
+  u += smoothRow(g);
+#endif
+  return u * rankMask(l);
+}
+`;
+}
+
+const SHAPE_PASS = (meta) => `${shapeCommon(meta)}
+uniform int uCanvasH;
+out vec4 outColor;
+void main() {
+  ivec2 pix = ivec2(int(gl_FragCoord.x), uCanvasH - 1 - int(gl_FragCoord.y));
+  if (!loadPixel(pix)) { outColor = vec4(${BG.join(", ")}, 1.0); return; }
+${channelSum("shapeRow(g, l)")}
   outColor = vec4(srgbEncode(uExposure * decodeRGB(v)), 1.0);
 }`;
+
+// One pixel's basis row into the G x 1 row target (Renderer.shapeRow): what SHAPE_PASS dots with the texel.
+const SHAPE_ROW_PASS = (meta) => `${shapeCommon(meta)}
+uniform ivec2 uProbe;
+out vec4 outRow;
+void main() {
+  int g = int(gl_FragCoord.x);
+  outRow = loadPixel(uProbe) ? shapeRow(g, g % L) : vec4(0.0);
+}`;
+
+/** The largest RBF light set of the page's smooth model (0: none, the shape shaders omit the smooth part). */
+function smoothLights(meta) {
+  return Math.max(0, ...(meta.smooth || []).filter((h) => h.kind === "rbf").map((h) => h.directions.length));
+}
+
+// float16 bits -> value, for the basis rows that prepareSmooth multiplies on the CPU.
+let HALF = null;
+function halfTable() {
+  if (HALF) return HALF;
+  HALF = new Float64Array(65536);
+  for (let b = 0; b < 65536; b++) {
+    const sign = b & 0x8000 ? -1 : 1, e = (b >> 10) & 0x1f, m = b & 0x3ff;
+    HALF[b] = sign * (e === 0 ? m * 2 ** -24 : e === 31 ? (m ? NaN : Infinity) : (1 + m / 1024) * 2 ** (e - 15));
+  }
+  return HALF;
+}
 
 export class Renderer {
   constructor(canvas, meta, blobs) {
@@ -198,7 +291,9 @@ export class Renderer {
       row: this.program(ROW_PASS(meta)),
       flat: this.program(FLAT_PASS(meta)),
       shape: this.program(SHAPE_PASS(meta)),
+      shapeRow: this.program(SHAPE_ROW_PASS(meta)),
     };
+    this.smoothTex = null;  // prepareSmooth(), on the first smooth frame of a sphere or cylinder
     this.vao = gl.createVertexArray();
     this.uploadModel(blobs);
     this.rowTex = this.texture2D(gl.RGBA32F, this.G, 1, gl.RGBA, gl.FLOAT, null);
@@ -258,8 +353,8 @@ export class Renderer {
   uploadModel(blobs) {
     const gl = this.gl, m = this.meta;
     const b = m.basis;
-    this.basisTex = this.texture2D(gl.RGBA16F, b.width, b.height, gl.RGBA, gl.HALF_FLOAT,
-      new Uint16Array(blobs.basis.buffer));
+    this.basisHalf = new Uint16Array(blobs.basis.buffer);
+    this.basisTex = this.texture2D(gl.RGBA16F, b.width, b.height, gl.RGBA, gl.HALF_FLOAT, this.basisHalf);
     const fmt = {
       u8: [gl.RGBA8UI, gl.RGBA_INTEGER, gl.UNSIGNED_BYTE, (a) => a],
       u16: [gl.RGBA16UI, gl.RGBA_INTEGER, gl.UNSIGNED_SHORT, (a) => new Uint16Array(a.buffer)],
@@ -343,22 +438,104 @@ export class Renderer {
     gl.disable(gl.SCISSOR_TEST);
   }
 
-  /** Sphere or cylinder from per-pixel data {size, ints (Int32Array), floats (Float32Array)}. */
+  /**
+   * The smooth model's textures for the shape pass, built once: per view j of an RBF light set s, the block
+   * A_j = G_s U16[rows of j] ((d + 4) x 4G, float64 products of the half-float basis the GPU holds, stored
+   * as float32, one array layer each, a layer's d + 4 entries along x), the light sets' directions and sigma.
+   *
+   * @param smooth  SmoothPairInterpolator of directions.js
+   */
+  prepareSmooth(smooth) {
+    if (this.smoothTex) return;
+    const gl = this.gl, G = this.G, C4 = 4 * G, p = smooth.pairs;
+    const D = smoothLights(this.meta), W = D + 4;
+    const half = halfTable(), basis = this.basisHalf;
+    const views = p.viewRows.map((_, j) => j).filter((j) => smooth.lights[p.viewLightSet[j]].kind === "rbf");
+    const maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS), maxSide = gl.getParameter(gl.MAX_TEXTURE_SIZE);
+    if (views.length > maxLayers || Math.max(W, G, p.viewRows.length, smooth.lights.length) > maxSide) {
+      throw new Error(`the smooth sphere needs ${views.length} texture layers of ${W} x ${G} and ` +
+        `${p.viewRows.length} views; this GPU allows ${maxLayers} layers of ${maxSide} (use interpolate there)`);
+    }
+    const dirs = new Float32Array(4 * D * smooth.lights.length);
+    smooth.lights.forEach((h, k) => {
+      if (h.kind === "rbf") h.directions.forEach((x, i) => dirs.set(x, 4 * (k * D + i)));
+    });
+    const info = new Int32Array(4 * p.viewRows.length), sigmaBits = new Float32Array(1);
+    const A = new Float32Array(4 * W * G * Math.max(1, views.length));
+    const Uj = new Float64Array(D * C4), acc = new Float64Array(C4);
+    views.forEach((j, block) => {
+      const h = smooth.lights[p.viewLightSet[j]], rows = p.viewRows[j], d = rows.length;
+      sigmaBits[0] = h.sigma;
+      info.set([block, p.viewLightSet[j], d, new Int32Array(sigmaBits.buffer)[0]], 4 * j);
+      for (let k = 0; k < d; k++) {
+        const src = rows[k] * C4;
+        for (let c = 0; c < C4; c++) Uj[k * C4 + c] = half[basis[src + c]];
+      }
+      for (let i = 0; i < d + 4; i++) {
+        const Gi = h.G[i];
+        acc.fill(0);
+        for (let k = 0; k < d; k++) {
+          const gik = Gi[k], o = k * C4;
+          if (gik === 0) continue;
+          for (let c = 0; c < C4; c++) acc[c] += gik * Uj[o + c];
+        }
+        for (let g = 0; g < G; g++) A.set(acc.subarray(4 * g, 4 * g + 4), 4 * ((block * G + g) * W + i));
+      }
+    });
+    this.smoothTex = {
+      A: this.texture3D(gl.RGBA32F, W, G, Math.max(1, views.length), gl.RGBA, gl.FLOAT, A),
+      dirs: this.texture2D(gl.RGBA32F, D, smooth.lights.length, gl.RGBA, gl.FLOAT, dirs),
+      views: this.texture2D(gl.RGBA32I, p.viewRows.length, 1, gl.RGBA_INTEGER, gl.INT, info),
+    };
+  }
+
+  /** The shape programs' textures: the model, the per-pixel data, and (where the page has RBF sets) the smooth ones. */
+  shapeUnits() {
+    const gl = this.gl;
+    const units = { ...this.modelUnits(), uPixI: [gl.TEXTURE_2D_ARRAY, this.pixTex[0]],
+      uPixF: [gl.TEXTURE_2D_ARRAY, this.pixTex[1]] };
+    if (smoothLights(this.meta) > 0) {
+      // Before prepareSmooth: empty textures, never read (every smooth view weight is 0 then).
+      const t = this.smoothTex || (this.smoothEmpty ||= {
+        A: this.texture3D(gl.RGBA32F, 1, 1, 1, gl.RGBA, gl.FLOAT, new Float32Array(4)),
+        dirs: this.texture2D(gl.RGBA32F, 1, 1, gl.RGBA, gl.FLOAT, new Float32Array(4)),
+        views: this.texture2D(gl.RGBA32I, 1, 1, gl.RGBA_INTEGER, gl.INT, new Int32Array(4)),
+      });
+      Object.assign(units, { uSmoothA: [gl.TEXTURE_2D_ARRAY, t.A], uSmoothDirs: [gl.TEXTURE_2D, t.dirs],
+        uSmoothViews: [gl.TEXTURE_2D, t.views] });
+    }
+    return units;
+  }
+
+  /** Sphere or cylinder from per-pixel data {size, ints (Int32Array), floats (Float32Array)} (geometry.js). */
   drawShape(pix, state) {
     const gl = this.gl, prog = this.programs.shape;
     if (this.pixTex) { gl.deleteTexture(this.pixTex[0]); gl.deleteTexture(this.pixTex[1]); }
     const s = pix.size;
     this.pixTex = [
-      this.texture3D(gl.RGBA32I, s, s, 3, gl.RGBA_INTEGER, gl.INT, pix.ints),
-      this.texture3D(gl.RGBA32F, s, s, 3, gl.RGBA, gl.FLOAT, pix.floats),
+      this.texture3D(gl.RGBA32I, s, s, 4, gl.RGBA_INTEGER, gl.INT, pix.ints),
+      this.texture3D(gl.RGBA32F, s, s, 4, gl.RGBA, gl.FLOAT, pix.floats),
     ];
-    this.bind(prog, { ...this.modelUnits(), uPixI: [gl.TEXTURE_2D_ARRAY, this.pixTex[0]],
-      uPixF: [gl.TEXTURE_2D_ARRAY, this.pixTex[1]] });
+    this.bind(prog, this.shapeUnits());
     this.common(prog, state);
     gl.uniform1i(prog.u.uCanvasH, this.canvas.height);
     this.clear();
     gl.viewport(0, 0, s, s);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+
+  /** The basis row of pixel (px, py) (from the top-left) of the last drawShape, G x 4 float32 as rowValues(). */
+  shapeRow(px, py, state) {
+    const gl = this.gl, prog = this.programs.shapeRow;
+    this.bind(prog, this.shapeUnits());
+    this.common(prog, state);
+    gl.uniform2i(prog.u.uProbe, px, py);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.rowFbo);
+    gl.viewport(0, 0, this.G, 1);
+    gl.bindVertexArray(this.vao);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    return this.rowValues();
   }
 
   clear() {
