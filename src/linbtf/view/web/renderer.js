@@ -446,7 +446,7 @@ export class Renderer {
    * @param smooth  SmoothPairInterpolator of directions.js
    */
   prepareSmooth(smooth) {
-    if (this.smoothTex) return;
+    if (this.smoothTex || smoothLights(this.meta) === 0) return;  // built, or no RBF set: nothing for the GPU
     const gl = this.gl, G = this.G, C4 = 4 * G, p = smooth.pairs;
     const D = smoothLights(this.meta), W = D + 4;
     const half = halfTable(), basis = this.basisHalf;
