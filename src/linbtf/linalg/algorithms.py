@@ -86,6 +86,7 @@ __all__ = [
     "empca",
     "adaptive_randomized_svd",
     "one_pass_svd",
+    "one_pass_svds",
     "Range",
 ]
 
@@ -694,12 +695,49 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     r, M = op.shape
     l = one_pass_width(k, min(r, M), oversample=oversample)
     state = _IncrementalSvd(r, l)
-    Z = op.stream(state.step, l)
+    (U, S, V, norm2), err = _one_pass_factors(op, state, op.stream(state.step, l), k)
+    op.info.error_estimate = err
+    op.info.history.append(err)
+    op.info.power_iters = 0
+    return U, S, V, norm2
+
+
+def one_pass_svds(op, k: int, *, oversample: int | None = None) -> list:
+    """:func:`one_pass_svd` of every channel of a multi-channel provider, from one read of each block.
+
+    The provider's ``stream_channels(steps, l)`` reads each column block once
+    (all its channels, converted to the fitting colour model once) and feeds
+    channel c's block to ``steps[c]``, each channel's own incremental SVD;
+    the factors of each channel follow from its long array as in
+    :func:`one_pass_svd`, so they equal that method's run channel by channel
+    (the same updates on the same blocks).
+
+    Parameters
+    ----------
+    op : Passes
+        A provider of C matrices of shape (r, M) (``op.shape``; their names
+        in ``op.channels``), with ``stream_channels`` and ``apply_rows``.
+    k : int
+    oversample : int, optional
+        As :func:`one_pass_svd`.
+
+    Returns
+    -------
+    list of ((U, S, V, norm2), error_estimate)
+        One per channel, in the provider's order.
+    """
+    r, M = op.shape
+    l = one_pass_width(k, min(r, M), oversample=oversample)
+    states = [_IncrementalSvd(r, l) for _ in op.channels]
+    Zs = op.stream_channels([s.step for s in states], l)
+    op.info.power_iters = 0
+    return [_one_pass_factors(op, s, Z, k) for s, Z in zip(states, Zs)]
+
+
+def _one_pass_factors(op, state: _IncrementalSvd, Z, k: int):
+    """((U, S, V, norm2), error estimate) from one channel's streamed long array and final model."""
     Z = op.apply_rows(Z, state.to_final())
     norm2 = state.norm2
     P, M, s = _orth_long(op, Z, op.gram(Z))
-    op.info.error_estimate = rank_k_error(s, k, norm2)
-    op.info.history.append(op.info.error_estimate)
-    op.info.power_iters = 0
     U = np.ascontiguousarray(state.U)
-    return (*_factors(op, Range(U, P, M, norm2), k), norm2)
+    return (*_factors(op, Range(U, P, M, norm2), k), norm2), rank_k_error(s, k, norm2)

@@ -267,6 +267,13 @@ def run_method(
         raise ArgumentError(
             f"method must be one of gram, randomized, krylov, empca, one-pass for a pass provider, got {method!r}"
         )
+    return oriented(op, U, S, V, norm2)
+
+
+def oriented(op, U, S, V, norm2: float):
+    """An algorithm's factors in the caller's orientation (a provider of a tall B runs on A = B^T, so
+    U_B = V_A and V_B = U_A), in the provider's dtype, signs fixed by
+    :func:`~linbtf.linalg.kernels.svd_flip`; ``op.info.rank`` set."""
     if op.transposed:
         U, V = V, U
     U = np.ascontiguousarray(U, dtype=op.dtype)

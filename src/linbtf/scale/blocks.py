@@ -244,6 +244,11 @@ class BlockPasses:
     def __exit__(self, *exc):
         self.close()
 
+    @property
+    def channels(self) -> tuple:
+        """The channels of a multi-channel source (:meth:`stream_channels`); empty for a matrix."""
+        return self.source.channels
+
     # -- the pass machinery ----------------------------------------------------------------------
     def _stage(self, kind: str) -> str:
         self._stage_no += 1
@@ -267,8 +272,8 @@ class BlockPasses:
         if start >= len(self.blocks):  # finished before: not read (and not counted) again
             return acc
         todo = self.blocks[start:]
-        n = self.source.n
-        total = sum(b - a for a, b in todo) * n * 4
+        per_col = self.source.bytes_per_column  # what a column costs the read (every channel converted)
+        total = sum(b - a for a, b in todo) * per_col
         t0 = time.perf_counter()
         last_save = t0
         reader = self.source.read if reads_data else (lambda a, b: None)
@@ -298,8 +303,8 @@ class BlockPasses:
                 self.info.gemm_flops += flops_per_col * (b - a)
                 del block
                 if reads_data:
-                    self.info.bytes_read += (b - a) * n * 4
-                    bar.update((b - a) * n * 4)
+                    self.info.bytes_read += (b - a) * per_col
+                    bar.update((b - a) * per_col)
                 self.info.blocks_done += 1
                 self.done_this_run += 1
                 now = time.perf_counter()
@@ -495,6 +500,20 @@ class BlockPasses:
         run does not resume (it reads the data once either way); refused with
         a checkpoint folder.
         """
+        if self.source.channels:
+            raise ArgumentError("internal error: a multi-channel source streams through stream_channels")
+        return self._stream([step], l, lambda block: [block])[0]
+
+    def stream_channels(self, steps, l: int) -> list:
+        """One pass over a multi-channel source (blocks (C, n, w)): per channel c a long array whose rows
+        a:b are ``steps[c](a, b, B_j[c])``, every block read (and converted) once for all channels."""
+        if len(steps) != len(self.source.channels):
+            raise ArgumentError(
+                f"internal error: {len(steps)} steps for a source of {len(self.source.channels)} channels"
+            )
+        return self._stream(steps, l, lambda block: block)
+
+    def _stream(self, steps, l: int, channels_of) -> list:
         if self.transposed:
             raise ArgumentError(
                 "internal error: the one-pass method streams the source's own column blocks "
@@ -505,15 +524,16 @@ class BlockPasses:
                 "method='one-pass' does not checkpoint (its state is the model so far; a rerun "
                 "reads the data once again): drop --checkpoint or use method='randomized'"
             )
-        Z = self._new_scratch("Z", l)
+        Zs = [self._new_scratch(f"Z{c}", l) for c in range(len(steps))]
         n = self.source.n
 
         def run(a, b, block, acc):
-            rows = self._timed(lambda: step(a, b, block))
-            Z.scratch.write(a, self._finite(rows, a, b))
+            for step, Z, Bc in zip(steps, Zs, channels_of(block)):
+                rows = self._timed(lambda step=step, Bc=Bc: step(a, b, Bc))
+                Z.scratch.write(a, self._finite(rows, a, b))
 
-        self._run("one-pass", {}, run, flops_per_col=2.0 * n * l)
-        return Z
+        self._run("one-pass", {}, run, flops_per_col=2.0 * n * l * len(steps))
+        return Zs
 
     def apply_rows(self, Z, parts):
         if isinstance(Z, np.ndarray):

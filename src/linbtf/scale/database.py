@@ -103,9 +103,17 @@ def fit_store(
     rank = check_rank(rank, (st.n, st.m), name="rank")
     model_name = stored_model if color_model is None or stored_model == "custom" else color_model
     names = stored_channels if model_name == stored_model else COLOR_MODELS[model_name]
-    chans, infos = {}, {}
+    chans, infos, joint, auto = {}, {}, None, None
+    if client is None and checkpoint is None and backend == "numpy" and method in ("auto", "one-pass"):
+        from .channels import fit_channels  # one read of every channel where one-pass is asked for or wins
+
+        joint, method, auto = fit_channels(
+            st, rank, channels or names, color_model=model_name, method=method, memory=memory, progress=progress
+        )
     for ch in channels or names:
-        if client is not None:
+        if joint is not None:
+            res = joint[ch]
+        elif client is not None:
             from .distributed import svd as dsvd
 
             if not isinstance(st, BtfStore):
@@ -127,6 +135,9 @@ def fit_store(
                 progress=progress,
                 backend=backend,
             )
+        if auto is not None and joint is None:  # the multi-pass method that auto measured and chose
+            res.info.reason, res.info.auto = auto["reason"], auto
+            res.info.bytes_read += auto.get("sample_bytes", 0) if not infos else 0
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
     return LinearModel(

@@ -87,6 +87,11 @@ class OutOfCoreInfo(SvdInfo):
         ||B||^2, accumulated in float64 during the first pass.
     pass_seconds : list of float
         Wall time of each pass over B.
+    read_shared_by : int
+        Channels fitted from the same read (:func:`linbtf.scale.channels.svd_channels`):
+        ``bytes_read`` is this channel's share of it.
+    auto : dict or None
+        What ``auto`` measured and predicted (:func:`linbtf.scale.rates.choose`).
     """
 
     block_columns: int = 0
@@ -99,12 +104,14 @@ class OutOfCoreInfo(SvdInfo):
     blocks_resumed: int = 0
     norm2: float = float("nan")
     pass_seconds: list = field(default_factory=list)
+    read_shared_by: int = 1
+    auto: dict | None = None
 
     @property
     def read_throughput(self) -> float:
-        """Bytes of B per second of wall time over the passes."""
+        """Bytes of the data per second of wall time over the passes (all channels of a shared read)."""
         total = sum(self.pass_seconds)
-        return self.bytes_read / total if total > 0 else float("nan")
+        return self.bytes_read * self.read_shared_by / total if total > 0 else float("nan")
 
 
 # -- planning --------------------------------------------------------------------------------------
@@ -343,6 +350,48 @@ def prepare(
     )
 
 
+def measured_choice(
+    src: ColumnSource,
+    k: int,
+    *,
+    memory=None,
+    oversample: int | None = None,
+    factors: str = "USV",
+    one_pass: bool = True,
+    channels: int = 1,
+    channel_bytes_per_column: int | None = None,
+) -> tuple[str, dict]:
+    """``auto`` out of core: the multi-pass method :func:`plan_blocks` picks, or ``one-pass`` where the
+    measured read rate makes it faster (:func:`linbtf.scale.rates.choose`); the method and the numbers.
+
+    ``one_pass=False`` (a checkpoint asked for) or a budget too small for the
+    one-pass method's model leaves the multi-pass method, unmeasured.
+    ``channels``: a multi-channel ``src`` is compared with ``channels`` per-channel
+    multi-pass fits, each pass reading ``channel_bytes_per_column`` a column.
+    """
+    from . import rates
+
+    budget = memory_budget(memory)
+    plan_args = dict(memory=budget // channels, oversample=oversample, factors=factors, align=src.align)
+    static = plan_blocks(src.n, src.m, k, method="auto", **plan_args)
+    if one_pass:
+        try:
+            plan_blocks(src.n, src.m, k, method="one-pass", **plan_args)
+        except ShapeError:
+            one_pass = False
+    if not one_pass:
+        return static.method, {"reason": static.reason, "chose": static.method}
+    method, reason, numbers = rates.choose(
+        src,
+        k,
+        methods=("one-pass", static.method),
+        oversample=oversample,
+        channel_bytes_per_column=channel_bytes_per_column,
+    )
+    numbers["reason"] = f"{reason}; {static.method}: {static.reason}"
+    return method, numbers
+
+
 # -- entry points ----------------------------------------------------------------------------------
 
 
@@ -436,6 +485,16 @@ def svd(
     t0 = time.perf_counter()
     src = source if isinstance(source, ColumnSource) else as_source(source, channel)
     n, m = src.n, src.m
+    auto = None
+    if method == "auto":
+        method, auto = measured_choice(
+            src,
+            check_rank(k, (n, m)),
+            memory=memory,
+            oversample=oversample,
+            factors=factors,
+            one_pass=checkpoint is None,
+        )
     k, info = prepare(
         n,
         m,
@@ -449,6 +508,9 @@ def svd(
         view_width=src.view_width,
         reader_per_column=src.reader_bytes_per_column,
     )
+    if auto is not None:
+        info.reason, info.auto = auto["reason"], auto
+        info.bytes_read += auto.get("sample_bytes", 0)
     log.info(
         "out-of-core %s: %s; blocks of %d columns, %.0f MiB planned of %.0f MiB",
         info.method,

@@ -22,7 +22,7 @@ import numpy as np
 from ..btf import channel_position
 from ..errors import ArgumentError, FormatError, ShapeError
 
-__all__ = ["ColumnSource", "as_source", "memory_budget", "parse_bytes"]
+__all__ = ["ColumnSource", "as_source", "as_channels", "memory_budget", "parse_bytes"]
 
 
 @dataclass
@@ -50,6 +50,13 @@ class ColumnSource:
         temporaries where a channel of another colour model is read
         (:data:`CONVERSION_BYTES` per row), which the planner counts against
         the budget for the block being read ahead.
+    channels : tuple of str
+        Empty: a matrix, blocks (n, w). Else the channels of a multi-channel
+        source (:func:`as_channels`), blocks (C, n, w).
+    read_bytes_per_column : int
+        Bytes per column read from the data (0: the block's own float32
+        bytes). A channel of another colour model reads every stored channel
+        of the block, so it reads C times its own bytes.
     """
 
     reader: object
@@ -61,18 +68,26 @@ class ColumnSource:
     identity: str = ""
     view_width: int = 0
     reader_bytes_per_column: int = 0
+    channels: tuple = ()
+    read_bytes_per_column: int = 0
 
     def read(self, start: int, stop: int) -> np.ndarray:
-        """Columns ``start:stop`` as a C-ordered (n, stop - start) float32 array."""
+        """Columns ``start:stop`` as a C-ordered (n, stop - start) float32 array ((C, n, w) with channels)."""
         block = np.ascontiguousarray(self.reader(start, stop), dtype=np.float32)
-        if block.shape != (self.n, stop - start):
+        want = (len(self.channels),) * bool(self.channels) + (self.n, stop - start)
+        if block.shape != want:
             raise ShapeError(f"{self.name}: columns {start}:{stop} read as {block.shape}")
         return block
 
     @property
+    def bytes_per_column(self) -> int:
+        """Bytes one column costs a pass: what is read from the data for it."""
+        return self.read_bytes_per_column or 4 * self.n * max(1, len(self.channels))
+
+    @property
     def nbytes(self) -> int:
-        """Bytes of one full pass (float32)."""
-        return 4 * self.n * self.m
+        """Bytes of one full pass (what is read from the data)."""
+        return self.bytes_per_column * self.m
 
     def blocks(self, width: int) -> list[tuple[int, int]]:
         """``(start, stop)`` of the column blocks of ``width`` columns."""
@@ -84,8 +99,9 @@ class ColumnSource:
 CONVERSION_BYTES = 16
 
 
-def _color_reader(read_all, have: str, want: str, c: int):
-    """Channel ``c`` of colour model ``want`` from blocks (C, n, w) in colour model ``have``."""
+def _color_reader(read_all, have: str, want: str, c):
+    """Channel ``c`` (a position, or a list of them: a (C, n, w) stack) of colour model ``want`` from blocks
+    (C, n, w) in colour model ``have``."""
     from .. import color
 
     def read(a, b):
@@ -118,6 +134,34 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     FormatError
         A path that is neither a store nor a .btf file.
     """
+    return _source(obj, None if channel is None else [channel], color_model, several=False)
+
+
+def as_channels(obj, channels=None, *, color_model: str | None = None) -> ColumnSource:
+    """A multi-channel :class:`ColumnSource` of a store or ``.btf``: blocks (C, n, w), each read (and
+    converted to ``color_model``) once for all its channels.
+
+    Parameters
+    ----------
+    obj : BtfStore, UboFile or path of a store or a .btf file
+    channels : sequence of str or int, optional
+        Default: every channel of the colour model.
+    color_model : str, optional
+        As :func:`as_source`.
+
+    Raises
+    ------
+    ShapeError
+        No such channel, or not a store or a file.
+    """
+    src = _source(obj, None if channels is None else list(channels), color_model, several=True)
+    if not src.channels:
+        raise ShapeError(f"{src.name}: several channels are read from a store or a .btf file, not a matrix")
+    return src
+
+
+def _source(obj, channels, color_model, *, several: bool) -> ColumnSource:
+    """The one home of :func:`as_source` (one channel, blocks (n, w)) and :func:`as_channels` (blocks (C, n, w))."""
     from ..io.store import STORE_LAYOUT, BtfStore, is_store
     from ..io.ubo import UboFile, is_ubo, open_btf
 
@@ -128,6 +172,12 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             obj = open_btf(obj)
         else:
             raise FormatError(f"{obj}: neither a linbtf Zarr store nor a .btf file (out-of-core paths read those)")
+
+    def picked(names, label):
+        chans = channels or (list(names) if several else ["logY" if "logY" in names else 0])
+        cs = [channel_position(names, ch, label) for ch in chans]
+        return cs, (cs if several else cs[0]), tuple(names[c] for c in cs)
+
     if isinstance(obj, BtfStore):
         st = obj
         names, have = st.channels, st.color_model
@@ -136,17 +186,18 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
             from ..color import COLOR_MODELS
 
             names = COLOR_MODELS[want]
-        if channel is None:
-            channel = "logY" if "logY" in names else 0
-        c = channel_position(names, channel, str(st.path))
-        if want == have:
+        cs, sel, chosen = picked(names, str(st.path))
+        C = len(st.channels)
+        if want == have and not several:
 
             def reader(a, b):
-                return st.columns(c, a, b)
+                return st.columns(sel, a, b)
+        elif want == have:
+
+            def reader(a, b):
+                return np.stack([st.columns(c, a, b) for c in cs])
         else:
-            reader = _color_reader(
-                lambda a, b: np.stack([st.columns(i, a, b) for i in range(len(st.channels))]), have, want, c
-            )
+            reader = _color_reader(lambda a, b: np.stack([st.columns(i, a, b) for i in range(C)]), have, want, sel)
         if st.layout < STORE_LAYOUT:
             logging.getLogger("linbtf.scale").warning(
                 "%s: store layout %d reads through zarr's decoder, more than ten times slower per pass than "
@@ -156,15 +207,18 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
                 STORE_LAYOUT,
                 st.path,
             )
+        label = ",".join(chosen)
         return ColumnSource(
             reader,
             st.n,
             st.m,
-            f"{st.path}[{names[c]}]",
+            f"{st.path}[{label}]",
             align=st.block_columns,
-            identity=f"store:{Path(st.path).resolve()}:{want}:{names[c]}:{st.n}x{st.m}",
-            view_width=st.block_columns if want == have and st.zero_copy else 0,
-            reader_bytes_per_column=0 if want == have else (4 * len(st.channels) + CONVERSION_BYTES) * st.n,
+            identity=f"store:{Path(st.path).resolve()}:{want}:{label}:{st.n}x{st.m}",
+            view_width=st.block_columns if want == have and st.zero_copy and not several else 0,
+            reader_bytes_per_column=0 if want == have else (4 * C + CONVERSION_BYTES) * st.n,
+            channels=chosen if several else (),
+            read_bytes_per_column=4 * st.n * (len(cs) if want == have else C),
         )
     if isinstance(obj, UboFile):
         from ..color import COLOR_MODELS
@@ -176,9 +230,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
         want = have if color_model is None or have == "custom" else color_model
 
         names = names or COLOR_MODELS[want]
-        if channel is None:
-            channel = "logY" if "logY" in names else 0
-        c = channel_position(names, channel, str(f.path))
+        cs, sel, chosen = picked(names, str(f.path))
 
         def read_all(a, b):
             stored = f.stored(None, slice(a, b))
@@ -188,21 +240,26 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
                 stored = decode_ubo_rgb(stored, f.color_model_id, mean=f.color_mean, matrix=f.color_matrix, axis=0)
             return np.asarray(stored, dtype=np.float32)
 
+        label = ",".join(chosen)
         # Every channel of the block as stored and decoded, then the conversion (the decode's own
         # temporaries counted as one more copy of the block: not measured separately).
         return ColumnSource(
-            _color_reader(read_all, have, want, c),
+            _color_reader(read_all, have, want, sel),
             f.n,
             f.m,
-            f"{f.path}[{names[c]}]",
-            identity=f"btf:{Path(f.path).resolve()}:{want}:{names[c]}:{f.n}x{f.m}",
+            f"{f.path}[{label}]",
+            identity=f"btf:{Path(f.path).resolve()}:{want}:{label}:{f.n}x{f.m}",
             reader_bytes_per_column=(2 * 4 * f.C + CONVERSION_BYTES) * f.n,
+            channels=chosen if several else (),
+            read_bytes_per_column=4 * f.C * f.n,
         )
     shape = getattr(obj, "shape", None)
+    if several:
+        raise ShapeError(f"several channels are read from a store or a .btf file, got {type(obj).__name__}")
     if shape is None or len(shape) != 2:
         raise ShapeError(f"an out-of-core source must be a matrix (n, m), got shape {shape}")
     n, m = (int(s) for s in shape)
-    if channel is not None or color_model is not None:
+    if channels is not None or color_model is not None:
         raise ShapeError("channel= and color_model= apply to stores and files only; pass the channel's matrix")
     shards = getattr(obj, "shards", None) or getattr(obj, "chunks", None)
     align = int(shards[1]) if isinstance(shards, tuple) and len(shards) == 2 else 1
