@@ -384,6 +384,8 @@ def _fit_out_of_core(args, data, budget: int, why: str) -> int:
         block_columns={ch: i.block_columns for ch, i in infos.items()},
         bytes_read=sum(i.bytes_read for i in infos.values()),
         read_throughput={ch: i.read_throughput for ch, i in infos.items()},
+        reason={ch: i.reason for ch, i in infos.items()},
+        auto={ch: i.auto for ch, i in infos.items()},
     )
 
 

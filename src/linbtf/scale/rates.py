@@ -85,12 +85,11 @@ class Rates:
 
 
 def _sample(src: ColumnSource) -> list[tuple[int, int]]:
-    """Blocks of whole shards and whole update groups (two, so that one runs on a full model), spread."""
-    step = int(np.lcm(max(1, src.align), UPDATE_COLUMNS))
-    width = step * max(1, -(-2 * UPDATE_COLUMNS // step))
+    """Blocks of whole shards and whole update groups, spread (first, middle, last), within the fraction."""
+    width = min(src.m, int(np.lcm(max(1, src.align), UPDATE_COLUMNS)))
     most = max(1, src.m // SAMPLE_FRACTION // width)
-    starts = sorted({0, (src.m // 2) // step * step, max(0, src.m - width) // step * step})[:most]
-    return [(a, min(src.m, a + width)) for a in starts[:SAMPLE_BLOCKS]]
+    starts = sorted({0, (src.m // 2) // width * width, max(0, src.m - width) // width * width})
+    return [(a, min(src.m, a + width)) for a in starts[: min(most, SAMPLE_BLOCKS)]]
 
 
 def _seconds(fn, *, repeat: int = 2) -> float:
@@ -134,15 +133,12 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
     B = first[0] if src.channels else first
     n, w = B.shape
     r = min(n, src.m)
-    # The one-pass update of the second group, the model filled by the first (its steady state).
+    # The one-pass update of a group fed to a model the first group filled (its steady state: the cost
+    # of an update depends on the sizes, not on the values, so the same columns serve twice).
     state = _IncrementalSvd(n, one_pass_width(k, r, oversample=oversample))
     g = min(UPDATE_COLUMNS, w)
     state.step(0, g, B[:, :g])
-    t_one = np.inf
-    if w >= 2 * g:
-        t_one = _seconds(lambda: _copy(state).step(g, 2 * g, B[:, g : 2 * g]))
-    else:  # a source narrower than two groups: the first group's update is all there is
-        t_one = _seconds(lambda: _IncrementalSvd(n, state.l).step(0, g, B[:, :g]))
+    t_one = _seconds(lambda: _copy(state).step(UPDATE_COLUMNS, UPDATE_COLUMNS + g, B[:, :g]))
     l = sketch_width(k, r, oversample=oversample)
     rng = np.random.default_rng(0)
     X = rng.standard_normal((w, l)).astype(np.float32)
