@@ -17,10 +17,10 @@ from linbtf.scale.source import ColumnSource, as_channels, as_source
 
 EPS32 = float(np.finfo(np.float32).eps)
 K = 12
-FIT = "ubo2014"
+FIT = "ubo2014"  # log Y, U/Y, V/Y: each channel computed from every stored RGB channel of a block
 #: The throttled reader's rate: 1.5 MB/s, a tenth of what the one-pass update of this 361-row matrix computes
 #: (about 15 to 25 MB/s of columns on the shared machine), so that the read binds even under load.
-RATE = 1.5e6  # log Y, U/Y, V/Y: each channel computed from every stored RGB channel of a block
+RATE = 1.5e6
 
 
 @pytest.fixture(scope="module")

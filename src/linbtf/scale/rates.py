@@ -257,7 +257,5 @@ def choose(
         + ", ".join(f"{x} {times[x]:.3g} s" for x in methods)
         + f" against {times['read']:.3g} s for one read ({binds} binds a pass)"
     )
-    numbers = dict(
-        asdict(rates), predicted={x: times[x] for x in (*methods, "read")}, binds=binds, chose=method, reason=reason
-    )
+    numbers = dict(asdict(rates), predicted=times, binds=binds, chose=method, reason=reason)
     return method, reason, numbers
