@@ -1,6 +1,7 @@
 """One pass over the data: error against the six-pass method, and time against one read of a slow store.
 
-    PYTHONPATH=src .venv/bin/python benchmarks/onepass.py --cache /tmp/linbtf-bench --rate 20e6 --ranks 32 64
+    PYTHONPATH=src .venv/bin/python benchmarks/onepass.py --cache /tmp/linbtf-bench --rates 200e6 20e6 --ranks 32 64 \
+        --json benchmarks/results/onepass.json
 
 The matrix: log Y of the synthetic leather on the UBO2003-like sampling,
 64 x 64 texels (6,561 x 4,096 float32, 107 MB; ``benchmarks/svd.py``'s
@@ -11,9 +12,12 @@ The matrix: log Y of the synthetic leather on the UBO2003-like sampling,
    Algorithm 7: Y = A Omega, W = Psi A, X = (Psi Q)^+ W; written here, for the
    comparison only) at several sketch sizes, and of the six-pass randomized
    method, against the Eckart-Young optimum (exact SVD);
-2. out of core through a throttled reader (``--rate`` bytes per second, slept
-   in the reader thread, so it overlaps the products as a slow disk would):
-   wall time of ``one-pass``, ``randomized`` and one plain read of the data;
+2. out of core through a throttled reader at each of ``--rates`` (bytes per
+   second, slept in the reader thread, so it overlaps the products as a slow
+   disk would; a stand-in for a cold store, since dropping the page cache
+   needs root): wall time and error of ``one-pass`` and ``randomized``
+   (``krylov`` runs in memory only) against one plain read of the data
+   through the same reader, and what ``auto`` measures and picks there;
 3. ``bytes_read`` of each against the data's size.
 """
 
@@ -59,7 +63,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cache", type=Path, default=Path("/tmp/linbtf-bench"))
     p.add_argument("--ranks", nargs="+", type=int, default=[32, 64])
-    p.add_argument("--rate", type=float, default=20e6, help="throttled read rate, bytes per second")
+    p.add_argument("--rates", nargs="+", type=float, default=[200e6, 20e6], help="throttled read rates, bytes/s")
     p.add_argument("--memory", default="200M", help="out-of-core budget")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
@@ -72,7 +76,7 @@ def main() -> None:
     B = np.load(build_matrix("ubo2003-64", args.cache))
     B64 = B.astype(np.float64)
     s_all = np.linalg.svd(B64, compute_uv=False)
-    norm = float(np.sqrt(np.sum(s_all ** 2)))
+    norm = float(np.sqrt(np.sum(s_all**2)))
 
     def err(U, S, V):
         return float(np.linalg.norm(B64 - (U * S) @ V.T) / norm)
@@ -86,34 +90,62 @@ def main() -> None:
         row["randomized"] = {"error": err(*six), "passes": six.info.passes, "seconds": time.perf_counter() - t0}
         t0 = time.perf_counter()
         one = truncated_svd(B, k, method="one-pass")
-        row["one-pass"] = {"error": err(*one), "estimate": one.info.error_estimate, "passes": one.info.passes,
-                           "seconds": time.perf_counter() - t0}
-        row["tropp"] = {f"l={a}k s={b}k": err(*tropp_two_sketch(B, k, min(B.shape[0], a * k), min(B.shape[0], b * k)))
-                        for a, b in ((2, 4), (3, 6), (4, 12), (6, 12))}
-        src = throttled(B, args.rate)
-        t0 = time.perf_counter()
-        for a in range(0, B.shape[1], 256):
-            src.read(a, min(B.shape[1], a + 256))
-        row["one_read_seconds"] = time.perf_counter() - t0
-        for method in ("one-pass", "randomized"):
+        row["one-pass"] = {
+            "error": err(*one),
+            "estimate": one.info.error_estimate,
+            "passes": one.info.passes,
+            "seconds": time.perf_counter() - t0,
+        }
+        row["tropp"] = {
+            f"l={a}k s={b}k": err(*tropp_two_sketch(B, k, min(B.shape[0], a * k), min(B.shape[0], b * k)))
+            for a, b in ((2, 4), (3, 6), (4, 12), (6, 12))
+        }
+        for rate in args.rates:
+            cold = row.setdefault("cold", {})[f"{rate / 1e6:g} MB/s"] = {}
+            src = throttled(B, rate)
             t0 = time.perf_counter()
-            res = outofcore.svd(throttled(B, args.rate), k, method=method, memory=args.memory, progress=False)
-            row[f"cold {method}"] = {"seconds": time.perf_counter() - t0, "error": err(*res),
-                                     "bytes_read_over_data": res.info.bytes_read / B.nbytes,
-                                     "passes": res.info.passes, "block_columns": res.info.block_columns}
+            for a in range(0, B.shape[1], 256):
+                src.read(a, min(B.shape[1], a + 256))
+            cold["one_read_seconds"] = time.perf_counter() - t0
+            method, auto = outofcore.measured_choice(throttled(B, rate), k, memory=args.memory)
+            cold["auto"] = {"chose": method, "predicted": auto.get("predicted"), "read_rate": auto.get("read_rate")}
+            for method in ("one-pass", "randomized"):
+                t0 = time.perf_counter()
+                res = outofcore.svd(throttled(B, rate), k, method=method, memory=args.memory, progress=False)
+                cold[method] = {
+                    "seconds": time.perf_counter() - t0,
+                    "error": err(*res),
+                    "bytes_read_over_data": res.info.bytes_read / B.nbytes,
+                    "passes": res.info.passes,
+                    "block_columns": res.info.block_columns,
+                }
         rows.append(row)
         print(json.dumps(row, indent=1), flush=True)
-    print("\n| k | optimum | randomized (6 passes) | one-pass | one-pass estimate | Tropp 2-sketch best |"
-          " one read | cold one-pass | cold randomized |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n| k | optimum | randomized (6 passes) | one-pass | one-pass estimate | Tropp 2-sketch best |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
         best = min(r["tropp"].values())
-        print(f"| {r['k']} | {r['optimum']:.5f} | {r['randomized']['error'] / r['optimum']:.4f}x | "
-              f"{r['one-pass']['error'] / r['optimum']:.4f}x | {r['one-pass']['estimate'] / r['one-pass']['error']:.4f}"
-              f" of true | {best / r['optimum']:.4f}x | {r['one_read_seconds']:.1f} s | "
-              f"{r['cold one-pass']['seconds']:.1f} s ({r['cold one-pass']['seconds'] / r['one_read_seconds']:.2f}x,"
-              f" {r['cold one-pass']['bytes_read_over_data']:.2f}x bytes) | {r['cold randomized']['seconds']:.1f} s "
-              f"({r['cold randomized']['bytes_read_over_data']:.0f}x bytes) |")
+        print(
+            f"| {r['k']} | {r['optimum']:.5f} | {r['randomized']['error'] / r['optimum']:.4f}x | "
+            f"{r['one-pass']['error'] / r['optimum']:.4f}x | {r['one-pass']['estimate'] / r['one-pass']['error']:.4f}"
+            f" of true | {best / r['optimum']:.4f}x |"
+        )
+    print(
+        "\n| k | read rate | one read | one-pass: time (x one read), error / six-pass in memory, bytes |"
+        " randomized: time (x one read), passes, bytes | auto picks (predicted one-pass, randomized) |"
+    )
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        for rate, c in r["cold"].items():
+            one, six, t1 = c["one-pass"], c["randomized"], c["one_read_seconds"]
+            pr = c["auto"]["predicted"] or {}
+            print(
+                f"| {r['k']} | {rate} | {t1:.1f} s | {one['seconds']:.1f} s ({one['seconds'] / t1:.2f}x), "
+                f"{one['error'] / r['randomized']['error']:.4f}, {one['bytes_read_over_data']:.2f}x | "
+                f"{six['seconds']:.1f} s ({six['seconds'] / t1:.2f}x), {six['passes']}, "
+                f"{six['bytes_read_over_data']:.2f}x | {c['auto']['chose']} "
+                f"({pr.get('one-pass', float('nan')):.1f} s, {pr.get('randomized', float('nan')):.1f} s) |"
+            )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 
