@@ -90,7 +90,6 @@ def fit_store(
         method of each.
     """
     from ..color import COLOR_MODELS
-    from ..linalg.kernels import check_rank
     from .source import as_source
 
     if client is not None and backend != "numpy":
@@ -101,12 +100,22 @@ def fit_store(
         )
     st = _open_data(store)
     stored_model, stored_channels, name, meta = _described(st)
-    rank = check_rank(rank, (st.n, st.m), name="rank")
+    # the rank is checked once, where the path leads: outofcore.prepare (or fit_channels before measuring)
     model_name = stored_model if color_model is None or stored_model == "custom" else color_model
     names = stored_channels if model_name == stored_model else COLOR_MODELS[model_name]
-    chans, infos = {}, {}
+    chans: dict = {}
+    infos: dict = {}
+    joint, auto = None, None
+    if client is None and checkpoint is None and backend == "numpy" and method in ("auto", "one-pass"):
+        from .channels import fit_channels  # one read of every channel where one-pass is asked for or wins
+
+        joint, method, auto = fit_channels(
+            st, rank, channels or names, color_model=model_name, method=method, memory=memory, progress=progress
+        )
     for ch in channels or names:
-        if client is not None:
+        if joint is not None:
+            res = joint[ch]
+        elif client is not None:
             from .distributed import svd as dsvd
 
             if not isinstance(st, BtfStore):
@@ -128,6 +137,9 @@ def fit_store(
                 progress=progress,
                 backend=backend,
             )
+        if auto is not None and joint is None:  # the multi-pass method that auto measured and chose
+            res.info.reason, res.info.auto = auto["reason"], auto
+            res.info.bytes_read += auto.get("sample_bytes", 0) if not infos else 0
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
     return LinearModel(
