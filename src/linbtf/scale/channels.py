@@ -70,7 +70,9 @@ def svd_channels(
         (they sum to the bytes read).
     """
     t0 = time.perf_counter()
-    src = source if isinstance(source, ColumnSource) else as_channels(source, channels, color_model=color_model)
+    src = (
+        source if isinstance(source, ColumnSource) else as_channels(source, channels=channels, color_model=color_model)
+    )
     if not src.channels:
         raise ArgumentError("svd_channels reads a multi-channel source (linbtf.scale.source.as_channels)")
     C = len(src.channels)
@@ -125,13 +127,13 @@ def fit_channels(st, k: int, channels, *, color_model, method: str, memory=None,
     from .outofcore import measured_choice
     from .source import as_source
 
-    src = as_channels(st, channels, color_model=color_model)
+    src = as_channels(st, channels=channels, color_model=color_model)
     auto = None
     if method == "auto":
         one = as_source(st, src.channels[0], color_model=color_model)
         method, auto = measured_choice(
             src,
-            check_rank(k, (src.n, src.m)),
+            check_rank(k, (src.n, src.m), name="rank"),  # before the sample is read
             memory=memory,
             oversample=oversample,
             channels=len(src.channels),

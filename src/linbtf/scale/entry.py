@@ -110,7 +110,7 @@ def plan_fit(path, *, memory=None, out_of_core: bool | None = None) -> FitPlan:
     return FitPlan(kind, data, nbytes, budget, bool(out_of_core), why)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FitReport:
     """What :func:`fit_file` returns: the model, where it was fitted and why, and its errors.
 
@@ -233,7 +233,7 @@ def fit_file(
         )
         seconds = time.perf_counter() - t0
         estimated = {ch: i.error_estimate for ch, i in model.infos.items()}
-        return FitReport(model, plan, {"measured": None, "estimated": estimated}, seconds)
+        return FitReport(model=model, plan=plan, errors={"measured": None, "estimated": estimated}, seconds=seconds)
     from ..io.files import read_btf
     from ..model import fit
 
@@ -259,4 +259,4 @@ def fit_file(
     seconds = time.perf_counter() - t0
     estimated = {ch: i.error_estimate for ch, i in (model.infos or {}).items()}
     errors = {"measured": model.relative_error(btf), "estimated": estimated}
-    return FitReport(model, plan, errors, seconds, choice)
+    return FitReport(model=model, plan=plan, errors=errors, seconds=seconds, color_model_choice=choice)

@@ -489,7 +489,7 @@ def svd(
     if method == "auto":
         method, auto = measured_choice(
             src,
-            check_rank(k, (n, m)),
+            check_rank(k, (n, m), name="rank"),  # before the sample is read (prepare below plans with it)
             memory=memory,
             oversample=oversample,
             factors=factors,

@@ -163,9 +163,9 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
 
 def _copy(state):
     """A copy of an incremental SVD's model, so that a timing leaves the state it measures as it was."""
-    from ..linalg.algorithms import _IncrementalSvd
+    from ..linalg.algorithms import IncrementalSvd
 
-    out = _IncrementalSvd(state.U.shape[0], state.l)
+    out = IncrementalSvd(state.U.shape[0], state.l)
     out.U, out.S = state.U.copy(), state.S.copy()
     return out
 

@@ -137,7 +137,7 @@ def as_source(obj, channel: str | int | None = None, *, color_model: str | None 
     return _source(obj, None if channel is None else [channel], color_model, several=False)
 
 
-def as_channels(obj, channels=None, *, color_model: str | None = None) -> ColumnSource:
+def as_channels(obj, *, channels=None, color_model: str | None = None) -> ColumnSource:
     """A multi-channel :class:`ColumnSource` of a store or ``.btf``: blocks (C, n, w), each read (and
     converted to ``color_model``) once for all its channels.
 
