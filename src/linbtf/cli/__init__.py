@@ -1,14 +1,15 @@
 """The ``linbtf`` command line.
 
-One module per area registers its verbs: ``register(sub)`` adds them to the
-``linbtf`` sub-parsers and, where it has one, ``register_experiments(experiments)``
-adds its ``linbtf experiment NAME`` entries. The modules, in the order of
-:data:`VERB_MODULES`: :mod:`.core` (``demo``, ``synth``, ``fit``, ``sampling``),
-:mod:`.bases` (``basis``, ``search``, ``classify``, ``experiment bases|open-questions``),
-:mod:`.io` (``info``, ``convert``), :mod:`.workflows` (``import``, ``export``,
-``compare``), :mod:`.evaluate` (``evaluate``), :mod:`.multiplex` (``multiplex``, ``experiment multiplex``),
-:mod:`.sparse` (``sparse``, ``experiment sparse``), :mod:`.view` (``view``),
-:mod:`.render` (``render``).
+One module per verb (or group of verbs) registers them: ``register(sub)`` adds them to the
+``linbtf`` sub-parsers, and the modules of :data:`EXPERIMENT_MODULES` add the ``linbtf
+experiment NAME`` entries with ``register_experiments(experiments)``. Each module parses its
+options, calls one library function and prints. The modules, in the order of
+:data:`VERB_MODULES`: :mod:`.core` (``demo``, ``synth``, ``sampling``), :mod:`.fit`,
+:mod:`.bases` (``basis train|project|transfer``, with :mod:`.basis_plan` for ``basis plan``),
+:mod:`.search` (``search``, ``classify``), :mod:`.info`, :mod:`.convert`, :mod:`.importer`
+(``import``), :mod:`.export`, :mod:`.compare`, :mod:`.evaluate`, :mod:`.multiplex`,
+:mod:`.sparse`, :mod:`.view`, :mod:`.render`; shared options and checks in :mod:`._common`,
+Ctrl-C in :mod:`._supervise`.
 ``linbtf VERB --help`` for each.
 """
 
@@ -23,7 +24,24 @@ from ..errors import LinbtfError, LinbtfWarning
 __all__ = ["main", "build_parser"]
 
 #: The modules that contribute verbs, in the order ``linbtf --help`` lists them.
-VERB_MODULES = ("core", "bases", "io", "workflows", "evaluate", "multiplex", "sparse", "view", "render")
+VERB_MODULES = (
+    "core",
+    "fit",
+    "bases",
+    "search",
+    "info",
+    "convert",
+    "importer",
+    "export",
+    "compare",
+    "evaluate",
+    "multiplex",
+    "sparse",
+    "view",
+    "render",
+)
+#: The modules of ``linbtf experiment NAME``, in the order of its help.
+EXPERIMENT_MODULES = ("bases_experiments", "patches_experiments", "multiplex_experiments", "sparse_experiments")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,9 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
         module.register(sub)
     e = sub.add_parser("experiment", help="the paper's experiments and our own")
     experiments = e.add_subparsers(dest="experiment", metavar="NAME", required=True)
-    for module in modules:
-        if hasattr(module, "register_experiments"):
-            module.register_experiments(experiments)
+    for name in EXPERIMENT_MODULES:
+        importlib.import_module(f"{__name__}.{name}").register_experiments(experiments)
     for parser in all_parsers(p):
         parser.formatter_class = DefaultsHelpFormatter
     return p

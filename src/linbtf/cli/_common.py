@@ -40,6 +40,18 @@ def read_basis(path):
     return obj
 
 
+#: Containers as the user types them (file extensions), for messages and ``info``.
+CONTAINER_NAMES = {
+    "npz": ".npz",
+    "zarr": ".zarr",
+    "btf": ".btf",
+    "images": "image set",
+    "ptm": ".ptm",
+    "rti": ".rti",
+    "relight": "Relight folder",
+}
+
+
 #: The containers a verb writes a BTF or a model as: the extensions :func:`linbtf.io.write` knows.
 BTF_SUFFIXES = tuple(EXTENSIONS)
 
@@ -377,3 +389,8 @@ def check_output(
         # Created by this run: removed again if the run is interrupted (linbtf.cli._supervise).
         announce("new-output", resolved)
     return out
+
+
+def fmt_value(v, spec=".4g") -> str:
+    """A number for a table line, ``-`` where there is none."""
+    return "-" if v is None else format(v, spec)

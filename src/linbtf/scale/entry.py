@@ -140,6 +140,39 @@ class FitReport:
     def __iter__(self):
         return iter((self.model, self.plan, self.errors))
 
+    def summary(self) -> dict:
+        """The report as JSON-ready values: what ``linbtf fit --json`` prints of it.
+
+        ``relative_error`` is the measured error in memory and the estimate out of core; the keys
+        ``relative_error_measured`` and ``relative_error_estimate`` say which is which. Out of core
+        also the block width, the bytes read, the read throughput and what ``auto`` measured, per
+        channel.
+        """
+        infos = self.model.infos or {}
+        out = {
+            "color_model": self.model.color_model,
+            "relative_error": self.errors["measured"] or self.errors["estimated"],
+            "fit_seconds": self.seconds,
+            "out_of_core": self.plan.out_of_core,
+            "why": self.plan.why,
+            "relative_error_measured": self.errors["measured"],
+            "relative_error_estimate": self.errors["estimated"],
+            "memory_budget": self.plan.budget,
+            "method": {ch: i.method for ch, i in infos.items()},
+            "passes": {ch: i.passes for ch, i in infos.items()},
+        }
+        if self.plan.out_of_core:
+            out.update(
+                block_columns={ch: i.block_columns for ch, i in infos.items()},
+                bytes_read=sum(i.bytes_read for i in infos.values()),
+                read_throughput={ch: i.read_throughput for ch, i in infos.items()},
+                reason={ch: i.reason for ch, i in infos.items()},
+                auto={ch: i.auto for ch, i in infos.items()},
+            )
+        if self.color_model_choice is not None:
+            out["color_model_choice"] = self.color_model_choice
+        return out
+
 
 def fit_file(
     path,

@@ -1,0 +1,245 @@
+"""The ``fit`` verb: :func:`linbtf.workflows.fitting.fit_file`, its options checked and its report printed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import ArgumentError, LinbtfError
+from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
+from ._common import (
+    BTF_SUFFIXES,
+    add_encoding_option,
+    add_force,
+    check_output,
+    positive_int,
+    say_floored,
+)
+
+
+def _ranks(text: str) -> list[int]:
+    """``--rank``: one rank or several, comma separated (each >= 1), in increasing order."""
+    import argparse
+
+    out = []
+    for part in text.split(","):
+        try:
+            out.append(positive_int(part.strip()))
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"rank {part.strip()!r}: {exc}") from None
+    return sorted(set(out))
+
+
+def _truncation_path(output, k: int) -> Path:
+    """Where ``fit --rank ...,k,... -o output`` writes the rank-k truncation: NAME-rK.SUFFIX."""
+    p = Path(output)
+    return p.with_name(f"{p.stem}-r{k}{p.suffix}")
+
+
+def _cmd_fit(args) -> int:
+    """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written)."""
+    ranks = args.rank
+    if len(ranks) == 1:
+        args.rank = ranks[0]
+        return _fit_one(args)
+    outputs = {k: _truncation_path(args.output, k) for k in ranks} if args.output else {}
+    for path in outputs.values():
+        check_output(path, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
+    args.rank, args.truncations, args.truncation_outputs = ranks[-1], ranks, outputs
+    final = args.output
+    args.output = None  # the full-rank model is written as its truncation at the largest rank
+    try:
+        return _fit_one(args)
+    finally:
+        args.output = final
+
+
+def _fit_one(args) -> int:
+    """``linbtf fit``: :func:`linbtf.workflows.fitting.fit_file`, its arguments checked and its report printed."""
+    from .. import io
+    from ..workflows.fitting import fit_file, truncations
+
+    if args.output:
+        check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
+    _refuse_what_fit_cannot_read(args.file)
+    cluster_options = bool(args.workers or args.scheduler)
+    if args.backend != "numpy" and cluster_options:
+        raise ArgumentError(
+            f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
+            "(--workers/--scheduler) runs numpy on its workers"
+        )
+    options = dict(
+        memory=args.memory,
+        channel=args.channel,
+        color_model=args.color_model,
+        method=args.method,
+        backend=args.backend,
+        progress=args.progress,
+        checkpoint=args.checkpoint,
+        checkpoint_seconds=args.checkpoint_every,
+        encoding=getattr(args, "encoding", None),
+    )
+    if cluster_options:
+        from ..scale.distributed import cluster
+        from ..scale.entry import plan_fit
+
+        if plan_fit(args.file, memory=args.memory, out_of_core=None).kind != "store":  # before a cluster starts
+            raise ArgumentError(
+                f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)"
+            )
+        with cluster(scheduler=args.scheduler, workers=args.workers) as client:
+            report = fit_file(args.file, args.rank, client=client, **options)
+    else:
+        report = fit_file(args.file, args.rank, **options)
+    model, plan = report.model, report.plan
+    say_floored(args.file, model.meta)  # read whole: the lossy input's floored values
+    if args.output:
+        io.write(args.output, model)
+    infos = model.infos or {}
+    summary = {"file": str(args.file), "rank": args.rank, "output": str(args.output) if args.output else None}
+    summary.update(report.summary())
+    if cluster_options or args.checkpoint:
+        summary["why"] = "--workers/--scheduler/--checkpoint given"
+    if plan.out_of_core:
+        summary.update(workers=args.workers, scheduler=args.scheduler)
+    cuts = {}
+    for k, (cut, errors) in truncations(model, getattr(args, "truncations", None) or []).items():
+        path = args.truncation_outputs.get(k)
+        if path is not None:
+            io.write(path, cut)
+        cuts[str(k)] = {
+            "relative_error": errors,
+            "output": str(path) if path else None,
+            "error_kind": "from the singular values and ||B||^2",
+        }
+    if cuts:
+        summary["truncations"] = cuts
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    _print_fit(args, summary, infos)
+    return 0
+
+
+def _print_fit(args, summary: dict, infos: dict) -> None:
+    """The human lines of ``linbtf fit``: the colour model's choice, each channel's error, the files."""
+    choice = summary.get("color_model_choice")
+    if choice is not None:
+        cands = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in choice["candidates"].items())
+        print(
+            f"colour model: {summary['color_model']} (held-out relative error in linear RGB, {choice['holdout']}, "
+            f"rank {choice['rank']}: {cands})"
+        )
+    for ch, e in summary["relative_error"].items():
+        if summary["out_of_core"]:
+            i = infos[ch]
+            print(
+                f"{ch:>6}: relative error {e:.6g} (estimated) at rank {args.rank} ({i.method}, {i.passes} passes, "
+                f"{i.read_throughput / 2**20:.0f} MiB/s)"
+            )
+        else:
+            print(f"{ch:>6}: relative error {e:.6g} at rank {args.rank}")
+    for k, cut in summary.get("truncations", {}).items():
+        errs = ", ".join(f"{ch} {e:.6g}" for ch, e in cut["relative_error"].items())
+        print(
+            f"rank {k}: relative error {errs} ({cut['error_kind']})"
+            + (f", wrote {cut['output']}" if cut["output"] else "")
+        )
+    if args.output:
+        print(f"wrote {args.output}")
+
+
+def _refuse_what_fit_cannot_read(path) -> None:
+    """The inputs ``fit`` cannot take, with the verb that leads on: photographs, models."""
+    from ..io.photographs import detect_layout
+    from ..io.store import is_store
+
+    path = Path(path)
+    if path.is_dir() and not is_store(path):
+        try:
+            layout = detect_layout(path)
+        except LinbtfError:
+            return  # not photographs either: io.read's own message names what the folder is
+        name = f"{path.resolve().name or 'photos'}.npz"
+        which = " --object NAME" if layout == "psm" else ""
+        raise ArgumentError(
+            f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
+            f"{name}, then linbtf fit {name}"
+        )
+    header = _npz_header(path) if path.is_file() else {}
+    if header.get("kind") == "model":
+        raise ArgumentError(
+            f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
+            f"BTF; fit reads a BTF (linbtf info {path} describes the model)"
+        )
+
+
+def _npz_header(path) -> dict:
+    """The linbtf header of a ``.npz`` without reading its arrays; {} for anything else (or a damaged file,
+    which the verb reads again and reports itself)."""
+    from ..io.npz import read_header
+
+    try:
+        return read_header(path)
+    except (LinbtfError, OSError):
+        return {}
+
+
+def register(sub) -> None:
+    """Add ``fit`` to the ``linbtf`` sub-parsers."""
+    f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
+    f.add_argument(
+        "file",
+        help="a BTF file or Zarr store; fitted in memory when it fits --memory, else out of core (a store or .btf)",
+    )
+    f.add_argument(
+        "--rank",
+        type=_ranks,
+        required=True,
+        help="components per channel; several (8,16,32): one fit at the largest, each truncation "
+        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)",
+    )
+    f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
+    f.add_argument(
+        "--color-model",
+        default="ubo2014",
+        choices=("rgb", "yuv", "ubo2014", "auto"),
+        help="colour model of the fit (default: ubo2014, log Y and chroma); auto: the one whose fit "
+        "predicts held-out directions best (mean relative error in linear RGB; every 5th row held "
+        "out, each row in turn below 20 rows), recorded in the model's meta",
+    )
+    f.add_argument("--json", action="store_true", help="print the result as JSON")
+    f.add_argument("-o", "--output", help="also write the model: .npz, .zarr or .btf (default: none)")
+    f.add_argument(
+        "--memory",
+        help="memory budget, e.g. 2G (default: half the available memory); data over "
+        f"{IN_MEMORY_FACTOR}x less than it is fitted in memory, larger out of core",
+    )
+    f.add_argument(
+        "--method",
+        default="auto",
+        choices=("auto", "gram", "randomized", "krylov", "one-pass"),
+        help="SVD method (default auto; krylov in memory only; one-pass reads the data once, for "
+        "a store on a slow disk, its error estimated)",
+    )
+    f.add_argument(
+        "--backend",
+        default="numpy",
+        choices=("auto", "numpy", "torch", "torch-cuda"),
+        help="array backend of the passes, in memory and out of core (default numpy; auto "
+        "measures; torch: pip install 'linbtf[torch]')",
+    )
+    f.add_argument("--workers", type=int, help="store: run on a local dask cluster of N workers")
+    f.add_argument("--scheduler", help="store: run on the dask cluster at this address")
+    f.add_argument("--checkpoint", help="store: folder for resumable state (local runs)")
+    f.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=30.0,
+        metavar="SECONDS",
+        help="store: least time between checkpoint writes",
+    )
+    f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    add_force(f)
+    add_encoding_option(f, "file")
+    f.set_defaults(func=_cmd_fit)
