@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     verb within a second with ``linbtf VERB: interrupted`` and status 130, removing what it had begun to
     write (:mod:`linbtf.cli._supervise`; on the command line, not in a caller's ``main([...])``).
     """
-    from ._common import join_direction_values
+    from ._options import join_direction_values
     from ._supervise import run_supervised, supported
 
     parser = build_parser()
@@ -124,7 +124,8 @@ def _run(args, verb: str) -> int:
     import os
     import warnings
 
-    from ._common import image_set_encoding, show_progress
+    from ._common import show_progress
+    from ._options import image_set_encoding
 
     args.progress = show_progress(args)  # bars on a terminal only: what every verb passes as progress=
     try:

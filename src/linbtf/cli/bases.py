@@ -7,16 +7,8 @@ from __future__ import annotations
 import json
 
 from ..errors import ArgumentError
-from ._common import (
-    BTF_SUFFIXES,
-    add_encoding_option,
-    add_force,
-    check_output,
-    positive_int,
-    read_basis,
-    read_btf,
-    renamed_option,
-)
+from ._common import BTF_SUFFIXES, check_output, read_basis, read_btf
+from ._options import add_encoding_option, add_force, positive_int, renamed_option
 
 
 def _cmd_basis_train(args) -> int:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._common import add_force, check_output, non_negative_int, positive_int
+from ._common import check_output
+from ._options import add_force, non_negative_int, positive_int
 
 
 def _cmd_experiment_bases(args) -> int:

@@ -5,11 +5,7 @@ from __future__ import annotations
 import json
 
 from ..errors import ArgumentError
-from ._common import (
-    positive_float,
-    positive_int,
-)
-from .bases_experiments import register_experiments  # noqa: F401 - this module's experiment entries
+from ._options import positive_float, positive_int
 
 
 def _cmd_basis_plan(args) -> int:

@@ -7,7 +7,8 @@ import math
 import sys
 
 from ..errors import ArgumentError
-from ._common import add_encoding_option, add_force, add_report_options, check_output
+from ._common import check_output
+from ._options import add_encoding_option, add_force, add_report_options
 
 
 def _cmd_compare(args) -> int:

@@ -6,14 +6,8 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import (
-    BTF_SUFFIXES,
-    CONTAINER_NAMES,
-    add_encoding_option,
-    add_force,
-    check_output,
-    positive_int,
-)
+from ._common import BTF_SUFFIXES, CONTAINER_NAMES, check_output
+from ._options import add_encoding_option, add_force, positive_int
 
 
 def _cmd_convert(args) -> int:
@@ -47,7 +41,7 @@ def _cmd_convert(args) -> int:
     change = None
     if args.color_model is not None and args.color_model != source_cm:
         how = (
-            color_model_change(source_cm, args.color_model)
+            color_model_change(str(source_cm), args.color_model)  # a model always has one
             if kind == "model"
             else ("refit" if target == "dfmf" or args.rank is not None else "values")
         )

@@ -8,14 +8,8 @@ import time
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import (
-    BTF_SUFFIXES,
-    add_force,
-    add_report_options,
-    check_output,
-    non_negative_int,
-    positive_int,
-)
+from ._common import BTF_SUFFIXES, check_output
+from ._options import add_force, add_report_options, non_negative_int, positive_int
 
 
 def _cmd_demo(args) -> int:

@@ -68,7 +68,7 @@ def _cmd_evaluate(args) -> int:
 
 def register(sub) -> None:
     """Add ``evaluate`` to the ``linbtf`` sub-parsers."""
-    from ._common import add_force, non_negative_int
+    from ._options import add_force, non_negative_int
 
     e = sub.add_parser(
         "evaluate",

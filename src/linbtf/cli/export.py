@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
-from ._common import add_encoding_option, add_force, add_report_options, check_output, parse_direction
+from ._common import check_output
+from ._options import add_encoding_option, add_force, add_report_options, parse_direction
 
 
 def _cmd_export_rti(args) -> int:

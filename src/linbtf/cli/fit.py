@@ -7,14 +7,8 @@ from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
 from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
-from ._common import (
-    BTF_SUFFIXES,
-    add_encoding_option,
-    add_force,
-    check_output,
-    positive_int,
-    say_floored,
-)
+from ._common import BTF_SUFFIXES, check_output, say_floored
+from ._options import add_encoding_option, add_force, positive_int
 
 
 def _ranks(text: str) -> list[int]:

@@ -7,7 +7,8 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import add_force, check_output, parse_direction
+from ._common import check_output
+from ._options import add_force, parse_direction
 
 
 def _cmd_import(args) -> int:

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from ..errors import ArgumentError
-from ._common import (
-    CONTAINER_NAMES,
-    add_encoding_option,
-)
+from ._common import CONTAINER_NAMES
+from ._options import add_encoding_option
 
 
 def _summary(obj) -> dict:
@@ -24,7 +23,7 @@ def _summary(obj) -> dict:
     from ..io.store import BtfStore
 
     s = obj.sampling
-    out = {
+    out: dict[str, Any] = {
         "kind": "BTF" if isinstance(obj, (Btf, BtfStore)) else "basis" if isinstance(obj, Basis) else "model",
         "sampling": {"name": s.name, "angle_pairs": s.n, "grid": list(s.grid) if s.grid else None},
     }
@@ -51,7 +50,7 @@ def _summary(obj) -> dict:
 
 def _meta_fields(meta: dict) -> dict:
     """What ``info`` shows of a container's ``meta``: the image a masked capture came from, provenance."""
-    out = {}
+    out: dict[str, Any] = {}
     if meta.get("image_shape") is not None and meta.get("pixels") is not None:
         out["image_shape"] = list(meta["image_shape"])
         out["masked"] = True
@@ -147,7 +146,9 @@ def _cmd_info(args) -> int:
     elif fmt in ("ptm", "rti", "relight"):
         info = _rti_summary(args.file, fmt)
     elif fmt == "npz" and io.files.capture_kind(args.file) == "captures":
-        info = io.read_captures(args.file).summary()
+        captures = io.read_captures(args.file)
+        assert isinstance(captures, io.captures.Captures)  # capture_kind said so
+        info = captures.summary()
     else:
         info = _summary(io.read(args.file))
     info = {"file": str(args.file), "container": CONTAINER_NAMES.get(fmt, fmt), **info}

@@ -15,17 +15,8 @@ import sys
 import numpy as np
 
 from ..errors import ArgumentError, SamplingError
-from ._common import (
-    add_encoding_option,
-    add_force,
-    check_output,
-    emit,
-    non_negative_int,
-    positive_float,
-    positive_int,
-    read_basis,
-    read_btf,
-)
+from ._common import check_output, emit, read_basis, read_btf
+from ._options import add_encoding_option, add_force, non_negative_int, positive_float, positive_int
 
 
 def _cmd_pattern(args) -> int:

@@ -6,7 +6,8 @@ import sys
 import time
 
 from ..errors import ArgumentError
-from ._common import add_encoding_option, add_force, add_report_options, check_output, emit, parse_direction
+from ._common import check_output, emit
+from ._options import add_encoding_option, add_force, add_report_options, parse_direction
 
 
 def _angles(text: str, what: str) -> tuple[float, float]:

@@ -6,15 +6,8 @@ import json
 from pathlib import Path
 
 from ..errors import ShapeError
-from ._common import (
-    add_encoding_option,
-    non_negative_int,
-    positive_int,
-    read_basis,
-    read_btf,
-    renamed_option,
-)
-from .bases_experiments import register_experiments  # noqa: F401 - this module's experiment entries
+from ._common import read_basis, read_btf
+from ._options import add_encoding_option, non_negative_int, positive_int, renamed_option
 
 
 def _cmd_search(args) -> int:

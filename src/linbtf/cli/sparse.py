@@ -10,18 +10,8 @@ from __future__ import annotations
 import argparse
 
 from ..errors import ArgumentError, RankError
-from ._common import (
-    BTF_SUFFIXES,
-    add_encoding_option,
-    add_force,
-    check_output,
-    emit,
-    fmt_value,
-    non_negative_int,
-    positive_int,
-    read_basis,
-    read_btf,
-)
+from ._common import BTF_SUFFIXES, check_output, emit, fmt_value, read_basis, read_btf
+from ._options import add_encoding_option, add_force, non_negative_int, positive_int
 
 
 def _lam(text: str):

@@ -6,13 +6,8 @@ import json
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import (
-    add_force,
-    check_output,
-    fmt_value,
-    non_negative_int,
-    positive_int,
-)
+from ._common import check_output, fmt_value
+from ._options import add_force, non_negative_int, positive_int
 
 
 def _cmd_experiment(args) -> int:

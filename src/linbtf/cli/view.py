@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ._common import add_encoding_option, add_force, add_report_options, check_output, emit, read_btf
+from ._common import check_output, emit, read_btf
+from ._options import add_encoding_option, add_force, add_report_options
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
