@@ -31,7 +31,7 @@ from linbtf.render import (
     smooth_interpolator,
     texture,
 )
-from linbtf.render.angular import LAMBDAS, MIN_LIGHTS, SIGMAS, loo_error
+from linbtf.render.angular import LAMBDAS, MIN_LIGHTS, SIGMAS, TAILS, loo_error, min_lights, tail_basis
 from linbtf.sampling import DOME1_RINGS, Sampling, ring_directions, spherical_to_cartesian
 
 F64 = np.finfo(np.float64).eps
@@ -59,41 +59,48 @@ def _ref_kernel(a, b, sigma):
     return np.exp(-d2 / (2.0 * sigma * sigma))
 
 
-def _ref_tail(x):
-    return np.column_stack([np.ones(len(x)), x])
+def _ref_tail(x, tail="affine"):
+    """The tails written out: [1, x, y, z] and PTM's quadratic terms in (x, y) after them."""
+    one, lx, ly, lz = np.ones(len(x)), x[:, 0], x[:, 1], x[:, 2]
+    if tail == "affine":
+        return np.column_stack([one, lx, ly, lz])
+    assert tail == "quadratic"
+    return np.column_stack([one, lx, ly, lz, lx * lx, lx * ly, ly * ly])
 
 
-def _saddle(x, sigma, lam):
+def _saddle(x, sigma, lam, tail="affine"):
     d = len(x)
-    P = _ref_tail(x)
-    return np.block([[_ref_kernel(x, x, sigma) + lam * np.eye(d), P], [P.T, np.zeros((4, 4))]])
+    P = _ref_tail(x, tail)
+    t = P.shape[1]
+    return np.block([[_ref_kernel(x, x, sigma) + lam * np.eye(d), P], [P.T, np.zeros((t, t))]])
 
 
-def _ref_fit(x, F, sigma, lam):
-    """alpha (d, r), beta (4, r) of the ridge RBF + affine fit, solved from the saddle system."""
+def _ref_fit(x, F, sigma, lam, tail="affine"):
+    """alpha (d, r), beta (t, r) of the ridge RBF + polynomial-tail fit, solved from the saddle system."""
     d = len(x)
-    sol = np.linalg.solve(_saddle(x, sigma, lam), np.vstack([F, np.zeros((4, F.shape[1]))]))
+    t = _ref_tail(x[:1], tail).shape[1]
+    sol = np.linalg.solve(_saddle(x, sigma, lam, tail), np.vstack([F, np.zeros((t, F.shape[1]))]))
     return sol[:d], sol[d:]
 
 
-def _ref_predict(x, alpha, beta, q, sigma):
-    return _ref_kernel(q, x, sigma) @ alpha + _ref_tail(q) @ beta
+def _ref_predict(x, alpha, beta, q, sigma, tail="affine"):
+    return _ref_kernel(q, x, sigma) @ alpha + _ref_tail(q, tail) @ beta
 
 
-def _ref_hat(x, sigma, lam):
+def _ref_hat(x, sigma, lam, tail="affine"):
     d = len(x)
-    alpha, beta = _ref_fit(x, np.eye(d), sigma, lam)
-    return _ref_predict(x, alpha, beta, x, sigma)
+    alpha, beta = _ref_fit(x, np.eye(d), sigma, lam, tail)
+    return _ref_predict(x, alpha, beta, x, sigma, tail)
 
 
-def _brute_loo(x, blocks, sigma, lam):
+def _brute_loo(x, blocks, sigma, lam, tail="affine"):
     """Sum over rows i and blocks of ||F_i - f_{-i}(x_i)||^2, refitting without row i."""
     F = np.hstack(blocks)
     total = 0.0
     for i in range(len(x)):
         keep = np.arange(len(x)) != i
-        alpha, beta = _ref_fit(x[keep], F[keep], sigma, lam)
-        total += float(((F[i] - _ref_predict(x[keep], alpha, beta, x[i : i + 1], sigma)[0]) ** 2).sum())
+        alpha, beta = _ref_fit(x[keep], F[keep], sigma, lam, tail)
+        total += float(((F[i] - _ref_predict(x[keep], alpha, beta, x[i : i + 1], sigma, tail)[0]) ** 2).sum())
     return total
 
 
@@ -172,8 +179,8 @@ class TestLooClosedForm:
         F = _lobe(small, spherical_to_cartesian(np.radians([10, 25]), [0.0, 2.0]), 16)
         h = SmoothHemisphere(small, [F[:, :1], F[:, 1:]])
         assert h.smooth
-        np.testing.assert_allclose(h.loo, _brute_loo(small, [F], h.sigma, h.lam), rtol=1e-10)
-        np.testing.assert_allclose(h.scores[(h.sigma, h.lam)], h.loo, rtol=0)
+        np.testing.assert_allclose(h.loo, _brute_loo(small, [F], h.sigma, h.lam, h.tail), rtol=1e-10)
+        np.testing.assert_allclose(h.scores[(h.tail, h.sigma, h.lam)], h.loo, rtol=0)
 
     def test_interpolating_smoother_is_inf(self):
         assert loo_error(np.eye(7), [np.ones((7, 2))]) == float("inf")
@@ -246,7 +253,7 @@ class TestCosineLobe:
         r = spherical_to_cartesian(np.radians(rng.uniform(0, 40, 5)), rng.uniform(-np.pi, np.pi, 5))
         F, ref = _lobe(train, r, p), _lobe(held, r, p)
         h = SmoothHemisphere(train, [F])
-        assert h.smooth and (h.sigma, h.lam) in h.scores
+        assert h.smooth and (h.tail, h.sigma, h.lam) in h.scores
         e_smooth = np.abs(h.weights(held) @ F - ref).max()
         e_bary = np.abs(_bary_dense(HemisphereInterpolator(train), held) @ F - ref).max()
         assert e_smooth < self.TOL[p]
@@ -284,11 +291,11 @@ class TestRidge:
         )
         h = SmoothHemisphere(small, [F])
         assert h.smooth and h.lam in LAMBDAS
-        alpha, beta = _ref_fit(small, F, h.sigma, h.lam)
-        cond = np.linalg.cond(_saddle(small, h.sigma, h.lam))
+        alpha, beta = _ref_fit(small, F, h.sigma, h.lam, h.tail)
+        cond = np.linalg.cond(_saddle(small, h.sigma, h.lam, h.tail))
         tol = 4 * cond * F64 * np.abs(F).max()
         np.testing.assert_allclose(F - h.weights(small) @ F, h.lam * alpha, atol=tol)
-        np.testing.assert_allclose(_ref_tail(small).T @ alpha, 0.0, atol=tol)  # the side condition
+        np.testing.assert_allclose(_ref_tail(small, h.tail).T @ alpha, 0.0, atol=tol)  # the side condition
         # Control: the residual is not zero (the noise is smoothed).
         assert np.abs(h.lam * alpha).max() > 100 * tol
 
@@ -355,11 +362,11 @@ class TestBarycentricCandidate:
     def test_barycentric_wins_on_a_sparse_sharp_lobe(self):
         x, F = self._sparse_lobe()
         h = SmoothHemisphere(x, [F])
-        bary = h.scores[("barycentric", None)]
+        bary = h.scores[("barycentric", None, None)]
         np.testing.assert_allclose(bary, _brute_bary_loo(x, [F]), rtol=1e-12)
-        grid = min(v for k, v in h.scores.items() if k != ("barycentric", None))
+        grid = min(v for k, v in h.scores.items() if k != ("barycentric", None, None))
         assert bary <= grid
-        assert not h.smooth and h.sigma is None and h.lam is None and h.loo == bary
+        assert not h.smooth and h.tail is None and h.sigma is None and h.lam is None and h.loo == bary
         q = _random_directions(np.random.default_rng(1), 40)
         np.testing.assert_array_equal(h.weights(q), _bary_dense(HemisphereInterpolator(x), q))
 
@@ -368,8 +375,8 @@ class TestBarycentricCandidate:
         train, _ = split
         F = _lobe(train, spherical_to_cartesian(np.radians([10, 30]), [0.0, 2.0]), 8)
         h = SmoothHemisphere(train, [F])
-        assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None)]
-        np.testing.assert_allclose(h.scores[("barycentric", None)], _brute_bary_loo(train, [F]), rtol=1e-12)
+        assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None, None)]
+        np.testing.assert_allclose(h.scores[("barycentric", None, None)], _brute_bary_loo(train, [F]), rtol=1e-12)
 
     def test_ties_go_to_the_smoother_candidate(self, small, monkeypatch):
         import linbtf.render.angular as angular
@@ -377,7 +384,7 @@ class TestBarycentricCandidate:
         monkeypatch.setattr(angular, "loo_error", lambda H, blocks: 1.0)  # every grid candidate ties
         monkeypatch.setattr(angular.SmoothHemisphere, "_barycentric_loo", lambda self, blocks: 2.0)
         h = SmoothHemisphere(small, [np.ones((len(small), 1))])
-        assert (h.sigma, h.lam) == (max(SIGMAS), max(LAMBDAS))
+        assert (h.tail, h.sigma, h.lam) == ("affine", max(SIGMAS), max(LAMBDAS))
 
 
 # --- 6. SmoothPairInterpolator ---------------------------------------------------------------------
@@ -461,7 +468,7 @@ class TestSmoothPairInterpolator:
         F = _lobe(lights, spherical_to_cartesian(np.radians([10, 30]), [0.0, 2.0]), 8)
         sp = SmoothPairInterpolator(s, lambda rows: [F[rows]])
         ref = SmoothHemisphere(lights, [F])
-        assert (sp.lights[0].sigma, sp.lights[0].lam) == (ref.sigma, ref.lam)
+        assert (sp.lights[0].tail, sp.lights[0].sigma, sp.lights[0].lam) == (ref.tail, ref.sigma, ref.lam)
         assert sp.lights[0].scores == ref.scores
 
     def test_refuses_non_sampling(self):
@@ -539,15 +546,15 @@ class TestEvaluateSmooth:
             sp = smooth_interpolator(src)
             assert smooth_interpolator(src) is sp  # cached on the object
             for h in sp.lights:
-                grid = {(s, lm) for s in SIGMAS for lm in LAMBDAS}
+                grid = {(t, s, lm) for t in TAILS for s in SIGMAS for lm in LAMBDAS}
                 # Every grid candidate scored, and the barycentric blend as one more candidate.
-                assert set(h.scores) == grid | {("barycentric", None)}
+                assert set(h.scores) == grid | {("barycentric", None, None)}
                 best = min(h.scores.values())
                 # The dense ubo2003 light set (81 lights) is smooth enough for the RBF to win.
-                assert h.smooth and (h.sigma, h.lam) in grid
-                assert h.scores[(h.sigma, h.lam)] <= best * (1 + 1e-12)
-                assert h.loo == h.scores[(h.sigma, h.lam)]
-                assert h.scores[("barycentric", None)] > h.loo
+                assert h.smooth and (h.tail, h.sigma, h.lam) in grid
+                assert h.scores[(h.tail, h.sigma, h.lam)] <= best * (1 + 1e-12)
+                assert h.loo == h.scores[(h.tail, h.sigma, h.lam)]
+                assert h.scores[("barycentric", None, None)] > h.loo
 
     def test_model_score_is_brute_force_loo_of_US(self, wood):
         # The criterion for a model: U S of every channel over (up to 16, evenly spread) views.
@@ -562,8 +569,10 @@ class TestEvaluateSmooth:
             for c in model.channel_names
         ]
         x = h.directions
-        for key in [(h.sigma, h.lam), (1.0, 1.0)]:
-            np.testing.assert_allclose(h.scores[key], _brute_loo(x, blocks, *key), rtol=1e-9)
+        for tail, sigma, lam in [(h.tail, h.sigma, h.lam), ("affine", 1.0, 1.0), ("quadratic", 0.25, 1e-2)]:
+            np.testing.assert_allclose(
+                h.scores[(tail, sigma, lam)], _brute_loo(x, blocks, sigma, lam, tail), rtol=1e-9
+            )
 
 
 # --- 8. fallbacks and errors ------------------------------------------------------------------
@@ -574,7 +583,7 @@ class TestErrors:
         lights = spherical_to_cartesian(np.radians([0, 30, 30, 30, 30]), np.radians([0, 0, 90, 180, 270]))
         assert len(lights) < MIN_LIGHTS
         h = SmoothHemisphere(lights, [np.ones((5, 2))])
-        assert not h.smooth and h.sigma is None and h.lam is None and np.isnan(h.loo)
+        assert not h.smooth and h.tail is None and h.sigma is None and h.lam is None and np.isnan(h.loo)
         q = _random_directions(np.random.default_rng(80), 50)
         np.testing.assert_array_equal(h.weights(q), _bary_dense(HemisphereInterpolator(lights), q))
         assert h.to_dict()["kind"] == "barycentric"

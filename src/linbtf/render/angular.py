@@ -11,34 +11,45 @@ viewer and the Mitsuba plugin.
 
 The smoother (per light set of ``d`` unit directions ``x_i``)
 -------------------------------------------------------------
-A Gaussian radial basis function of the chord distance with an affine tail,
-fitted with ridge regularisation (the RBF interpolant of Wahba's smoothing
-splines, Wendland 2005, ch. 8):
+A Gaussian radial basis function of the chord distance with a polynomial tail
+``p(l)``, fitted with ridge regularisation (the RBF interpolant of Wahba's
+smoothing splines, Wendland 2005, ch. 8):
 
 .. math::
 
    f(l) = \\sum_i \\alpha_i \\exp\\left(-\\frac{|l - x_i|^2}{2 \\sigma^2}\\right)
-          + \\beta_0 + \\beta^T l,
+          + \\beta^T p(l),
    \\qquad
    \\begin{pmatrix} K + \\lambda I & P \\\\ P^T & 0 \\end{pmatrix}
    \\begin{pmatrix} \\alpha \\\\ \\beta \\end{pmatrix} =
    \\begin{pmatrix} F \\\\ 0 \\end{pmatrix},
 
-with ``K_ij`` the kernel between measured directions and ``P = [1, x_i^T]``
-(d x 4). Why these parts:
+with ``K_ij`` the kernel between measured directions and ``P`` (d x t) the
+tail at them, one of :data:`TAILS`: ``"affine"`` ``p(l) = [1, x, y, z]``
+(t = 4) or ``"quadratic"`` ``p(l) = [1, x, y, z, x^2, xy, y^2]`` (t = 7, in
+the light's components ``l = (x, y, z)``). Why these parts:
 
-- the affine tail is reproduced exactly for every ``lambda`` (the side
+- the tail is reproduced exactly for every ``lambda`` (the side
   condition ``P^T alpha = 0``): a Lambertian surface without shadows,
   ``rho max(0, n . l)`` on the lit side, is affine in ``l``, so a Lambertian
-  basis is recovered exactly (tested);
+  basis is recovered exactly (tested); the quadratic tail holds the six
+  terms of a polynomial texture map (Malzbender et al. 2001, quadratic in
+  ``(x, y)``), so a PTM is recovered exactly too;
+- as ``lambda`` grows, ``alpha`` shrinks like ``1 / lambda`` and the fit
+  tends to the least-squares fit of the tail alone: with the quadratic tail
+  that is a PTM-like per-pixel quadratic (plus ``z``). The kernel matrix has
+  a unit diagonal, so its norm is at most ``d`` (the number of lights); the
+  grid's large end :data:`LAMBDAS` ``= 1e4`` is well beyond it for the light
+  sets of photographs (11 to a few hundred lights), so that limit is a
+  candidate itself, not only approached;
 - away from the measured directions the Gaussian part decays and the
-  affine tail remains: beyond the hull of the lights the function continues
-  with the data's affine trend, bounded on the hemisphere, never ringing
-  (tested against a stated factor);
+  tail remains: beyond the hull of the lights the function continues
+  with the data's polynomial trend, bounded on the hemisphere (a polynomial
+  of a unit vector), never ringing (tested against a stated factor);
 - ``lambda > 0`` smooths: at a measured direction the value differs from
   the row by the ridge residual ``lambda alpha_i`` (zero as ``lambda -> 0``).
 
-The width ``sigma`` and ``lambda`` -- or the barycentric blend of
+The tail, the width ``sigma`` and ``lambda`` -- or the barycentric blend of
 :mod:`.directions` itself, each left-out light predicted from a triangulation
 of the others -- are chosen from the data by leave-one-out cross-validation, in closed form for a linear smoother: with the hat matrix
 ``H`` (fitted values ``H F``), the leave-one-out residual of row ``i`` is
@@ -46,11 +57,14 @@ of the others -- are chosen from the data by leave-one-out cross-validation, in 
 are ``U S`` (the residual of ``U`` weighted by the singular values, so the
 criterion is the squared error of the model's prediction of a left-out light,
 summed over channels and views); for a raw BTF, its rows. The grid
-(:data:`SIGMAS` x :data:`LAMBDAS`) is fixed and stated, the choice is
-recorded (:attr:`SmoothHemisphere.sigma`, :attr:`SmoothHemisphere.lam`).
+(:data:`TAILS` x :data:`SIGMAS` x :data:`LAMBDAS`) is fixed and stated, the
+choice is recorded (:attr:`SmoothHemisphere.tail`, :attr:`SmoothHemisphere.sigma`,
+:attr:`SmoothHemisphere.lam`).
 
-A light set with fewer than :data:`MIN_LIGHTS` directions (too few to fit the
-tail and leave one out) keeps barycentric weights.
+A tail is a candidate only for a light set of at least its size plus two
+directions (:func:`min_lights`: fit the tail, leave one out, keep one degree of
+freedom); a set with fewer than :data:`MIN_LIGHTS` directions (too few for the
+affine tail) keeps barycentric weights.
 
 Views are interpolated as in :mod:`.directions` (barycentric over the
 sampling's distinct views): the smooth part is the light, which is what
@@ -62,6 +76,8 @@ References
 .. [2] H. Wendland, "Scattered Data Approximation", Cambridge 2005.
 .. [3] F. Ponchio, M. Corsini, R. Scopigno, "A compact representation of
    relightable images for the web", Web3D 2018 (PCA + RBF, the Relight format).
+.. [4] T. Malzbender, D. Gelb, H. Wolters, "Polynomial texture maps",
+   SIGGRAPH 2001.
 """
 
 from __future__ import annotations
@@ -72,14 +88,42 @@ from ..errors import SamplingError
 from ..sampling import Sampling
 from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator
 
-__all__ = ["SIGMAS", "LAMBDAS", "MIN_LIGHTS", "SmoothHemisphere", "SmoothPairInterpolator", "loo_error"]
+__all__ = [
+    "TAILS",
+    "SIGMAS",
+    "LAMBDAS",
+    "MIN_LIGHTS",
+    "SmoothHemisphere",
+    "SmoothPairInterpolator",
+    "loo_error",
+    "min_lights",
+    "tail_basis",
+]
 
+#: The polynomial tails, as the powers ``(a, b, c)`` of the terms ``x^a y^b z^c`` of a unit light
+#: direction, in the order of the rows of :attr:`SmoothHemisphere.G` after the kernel rows. The
+#: quadratic tail extends the affine one (same first four terms) by PTM's quadratic terms in (x, y).
+#: The one definition of the tails: :func:`tail_basis` evaluates it, the Dr.Jit kernel reads the powers
+#: (:class:`~linbtf.render.tables.KernelTables`), the viewer's copy (``directions.js``) is tested against it.
+TAILS = {
+    "affine": ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)),
+    "quadratic": ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (2, 0, 0), (1, 1, 0), (0, 2, 0)),
+}
 #: Kernel widths tried (chord distance; 0.25 is about 14 degrees between directions).
 SIGMAS = (0.12, 0.18, 0.25, 0.35, 0.5, 0.7, 1.0)
-#: Ridge weights tried (the kernel matrix has a unit diagonal, so these are relative to it).
-LAMBDAS = (1e-3, 1e-2, 1e-1, 1.0)
-#: Fewest lights of a view for the smooth fit: the affine tail (4) plus one left out.
-MIN_LIGHTS = 6
+#: Ridge weights tried (the kernel matrix has a unit diagonal, so these are relative to it). The large
+#: end (1e2, 1e4) reaches the least-squares fit of the tail alone (the kernel's norm is at most the
+#: number of lights): for the quadratic tail a PTM-like fit, which sparse light sets may prefer.
+LAMBDAS = (1e-3, 1e-2, 1e-1, 1.0, 1e2, 1e4)
+
+
+def min_lights(tail: str) -> int:
+    """Fewest lights for a smooth fit with ``tail``: its terms, one left out and one degree of freedom."""
+    return len(TAILS[tail]) + 2
+
+
+#: Fewest lights of a view for any smooth fit (the affine tail's :func:`min_lights`).
+MIN_LIGHTS = min_lights("affine")
 
 
 def _unit(v) -> np.ndarray:
@@ -100,21 +144,38 @@ def _kernel(a: np.ndarray, b: np.ndarray, sigma: float) -> np.ndarray:
     return np.exp(-chord2 / (2.0 * sigma * sigma))
 
 
-def _tail(x: np.ndarray) -> np.ndarray:
-    """The affine tail ``[1, x, y, z]`` (q, 4)."""
-    return np.column_stack([np.ones(len(x)), x])
+def tail_basis(x, tail: str = "affine") -> np.ndarray:
+    """The polynomial tail ``p(l)`` of :data:`TAILS` at unit directions.
+
+    Parameters
+    ----------
+    x : ndarray, shape (q, 3)
+        Unit directions.
+    tail : {"affine", "quadratic"}
+
+    Returns
+    -------
+    ndarray, shape (q, t)
+        ``x^a y^b z^c`` for each term ``(a, b, c)`` of the tail (t = 4 or 7).
+    """
+    if tail not in TAILS:
+        raise SamplingError(f"tail must be one of {tuple(TAILS)}, got {tail!r}")
+    x = np.asarray(x, dtype=np.float64)
+    powers = np.asarray(TAILS[tail], dtype=np.float64)  # (t, 3)
+    return np.prod(x[:, None, :] ** powers[None], axis=2)
 
 
-def _cardinal(x: np.ndarray, sigma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """``G`` ((d + 4) x d) with weights ``[k(l), p(l)] @ G``, and the hat matrix ``H`` (d x d)."""
+def _cardinal(x: np.ndarray, sigma: float, lam: float, tail: str = "affine") -> tuple[np.ndarray, np.ndarray]:
+    """``G`` ((d + t) x d) with weights ``[k(l), p(l)] @ G``, and the hat matrix ``H`` (d x d)."""
     d = len(x)
     K = _kernel(x, x, sigma)
-    P = _tail(x)
-    M = np.zeros((d + 4, d + 4))
+    P = tail_basis(x, tail)
+    t = P.shape[1]
+    M = np.zeros((d + t, d + t))
     M[:d, :d] = K + lam * np.eye(d)
     M[:d, d:] = P
     M[d:, :d] = P.T
-    rhs = np.zeros((d + 4, d))
+    rhs = np.zeros((d + t, d))
     rhs[:d] = np.eye(d)
     G = np.linalg.solve(M, rhs)
     H = np.hstack([K, P]) @ G
@@ -147,54 +208,91 @@ def loo_error(H: np.ndarray, blocks) -> float:
     return total
 
 
+def _compress(blocks: list[np.ndarray]) -> list[np.ndarray]:
+    """One (d, d') block ``W`` with ``W W^T = sum_b F_b F_b^T`` where the blocks hold more than d columns.
+
+    Every criterion here is a sum of ``||A F_b||^2`` over blocks for some (d, d) matrix ``A`` (the
+    leave-one-out residual map of a candidate), which depends on the blocks only through that Gram
+    matrix; ``W = R^T`` from the QR factorisation of the stacked ``F^T`` gives it without forming the
+    Gram (so no squared condition number), and makes each candidate's cost independent of the number
+    of value columns (a raw BTF's 4,096 per channel and view).
+    """
+    d = blocks[0].shape[0]
+    if sum(b.shape[1] for b in blocks) <= d:
+        return blocks
+    R = np.linalg.qr(np.hstack(blocks).T, mode="r")  # (min(d, cols), d)
+    return [np.ascontiguousarray(R.T)]
+
+
 class SmoothHemisphere:
-    """The smooth (RBF + affine) interpolator of one light set, chosen by leave-one-out.
+    """The smooth (RBF + polynomial tail) interpolator of one light set, chosen by leave-one-out.
 
     Parameters
     ----------
     directions : array_like, shape (d, 3)
         The measured light directions (sample frame).
     blocks : sequence of ndarray, shape (d, r)
-        The values that choose ``sigma`` and ``lambda`` (e.g. ``U S`` of each
-        view that has these lights, one block per view and channel).
+        The values that choose the tail, ``sigma`` and ``lambda`` (e.g. ``U S``
+        of each view that has these lights, one block per view and channel).
     sigma, lam : float, optional
         Fix the width and the ridge weight instead of choosing them.
+    tail : {"affine", "quadratic"}, optional
+        With ``sigma`` and ``lam``: the tail (default ``"affine"``). Without
+        them: the only tail tried (default: every tail of :data:`TAILS`).
 
     Attributes
     ----------
     directions : ndarray, shape (d, 3)
-    sigma, lam : float
-        The chosen (or given) width and ridge weight; None where the
-        barycentric blend is used (a set smaller than :data:`MIN_LIGHTS`, or
-        the leave-one-out winner).
+    tail : str or None
+        The chosen (or given) tail of :data:`TAILS`.
+    sigma, lam : float or None
+        The chosen (or given) width and ridge weight. All three are None where
+        the barycentric blend is used (a set smaller than :func:`min_lights`
+        of every tail allowed, or the leave-one-out winner).
     loo : float
         The chosen candidate's leave-one-out error (nan where given or too few lights).
-    scores : dict[(float, float), float]
-        The leave-one-out error of every candidate tried; the barycentric
-        blend under the key ``("barycentric", None)``.
+    scores : dict[(str, float, float), float]
+        The leave-one-out error of every candidate ``(tail, sigma, lam)`` tried;
+        the barycentric blend under the key ``("barycentric", None, None)``.
     """
 
-    def __init__(self, directions, blocks=(), *, sigma: float | None = None, lam: float | None = None):
+    def __init__(
+        self,
+        directions,
+        blocks=(),
+        *,
+        sigma: float | None = None,
+        lam: float | None = None,
+        tail: str | None = None,
+    ):
         self.directions = _unit(directions)
         if self.directions.ndim != 2 or len(self.directions) < 1:
             raise SamplingError(f"directions must have shape (d, 3) with d >= 1, got {self.directions.shape}")
         d = len(self.directions)
-        self.scores: dict[tuple[float, float], float] = {}
+        self.scores: dict[tuple, float] = {}
         self.loo = float("nan")
+        self.tail: str | None = None
         self.sigma: float | None = None
         self.lam: float | None = None
         self._G: np.ndarray | None = None
         self._bary: HemisphereInterpolator | None = None
+        if tail is not None and tail not in TAILS:
+            raise SamplingError(f"tail must be one of {tuple(TAILS)}, got {tail!r}")
         if (sigma is None) != (lam is None):
             raise SamplingError("give both sigma and lam, or neither (then both are chosen by leave-one-out)")
         if sigma is not None and not (np.isfinite(sigma) and sigma > 0 and np.isfinite(lam) and lam > 0):
             raise SamplingError(f"sigma and lam must be positive and finite, got {sigma!r}, {lam!r}")
-        if d < MIN_LIGHTS:
+        if sigma is not None:
+            tails = [tail or "affine"]
+        else:
+            tails = [tail] if tail is not None else list(TAILS)
+        tails = [t for t in tails if d >= min_lights(t)]
+        if not tails:
             self._bary = HemisphereInterpolator(self.directions)
             return
         if sigma is not None:
-            self.sigma, self.lam = float(sigma), float(lam)
-            self._G = _cardinal(self.directions, self.sigma, self.lam)[0]
+            self.tail, self.sigma, self.lam = tails[0], float(sigma), float(lam)
+            self._G = _cardinal(self.directions, self.sigma, self.lam, self.tail)[0]
             return
         blocks = [np.asarray(b, dtype=np.float64) for b in blocks]
         if not blocks:
@@ -202,28 +300,30 @@ class SmoothHemisphere:
         for b in blocks:
             if b.ndim != 2 or b.shape[0] != d:
                 raise SamplingError(f"value blocks must have shape ({d}, r), got {b.shape}")
+        blocks = _compress(blocks)
         # The barycentric blend of today is a candidate too: where the lights are few (12 of a
         # photometric-stereo set) leave-one-out may find no smoother that predicts a left-out light better.
         bary = self._barycentric_loo(blocks)
-        self.scores[("barycentric", None)] = bary
+        self.scores[("barycentric", None, None)] = bary
         best = None
-        # Smoothest first (larger sigma, then larger lambda) and replaced only by a strictly smaller error,
-        # so that ties (to rounding) go to the smoother candidate.
-        for s in sorted(SIGMAS, reverse=True):
-            for lm in sorted(LAMBDAS, reverse=True):
-                try:
-                    G, H = _cardinal(self.directions, s, lm)
-                except np.linalg.LinAlgError:
-                    continue
-                err = loo_error(H, blocks)
-                self.scores[(s, lm)] = err
-                if best is None or err < best[0] * (1 - 1e-12):
-                    best = (err, s, lm, G)
+        # Simplest first (the affine tail, then larger sigma, then larger lambda) and replaced only by a
+        # strictly smaller error, so that ties (to rounding) go to the smoother candidate.
+        for t in tails:
+            for s in sorted(SIGMAS, reverse=True):
+                for lm in sorted(LAMBDAS, reverse=True):
+                    try:
+                        G, H = _cardinal(self.directions, s, lm, t)
+                    except np.linalg.LinAlgError:
+                        continue
+                    err = loo_error(H, blocks)
+                    self.scores[(t, s, lm)] = err
+                    if best is None or err < best[0] * (1 - 1e-12):
+                        best = (err, t, s, lm, G)
         if best is None or not np.isfinite(best[0]) or bary <= best[0]:
             self._bary = HemisphereInterpolator(self.directions)
             self.loo = bary
             return
-        self.loo, self.sigma, self.lam, self._G = best
+        self.loo, self.tail, self.sigma, self.lam, self._G = best
 
     def _barycentric_loo(self, blocks) -> float:
         """Leave-one-out error of the barycentric blend: each light predicted from a triangulation of the others."""
@@ -242,6 +342,15 @@ class SmoothHemisphere:
     def smooth(self) -> bool:
         """True where the RBF smoother is used (False: barycentric, too few lights)."""
         return self._G is not None
+
+    @property
+    def G(self) -> np.ndarray | None:
+        """The smoother's coefficients, shape (d + t, d): weights ``[k(l), p(l)] @ G``; None where barycentric.
+
+        The first d rows go with the Gaussians of the measured directions, the last t with the terms of
+        :attr:`tail` (:func:`tail_basis`).
+        """
+        return self._G
 
     def weights(self, v) -> np.ndarray:
         """Dense weights of query directions over the measured ones.
@@ -264,14 +373,21 @@ class SmoothHemisphere:
             np.add.at(out, (np.repeat(np.arange(len(q)), index.shape[1]), index.reshape(-1)), w.reshape(-1))
             return out
         out = np.empty((len(q), d))
-        step = max(1, (1 << 21) // (d + 4))  # (step, d) kernel blocks of a few MB
+        step = max(1, (1 << 21) // len(self._G))  # (step, d) kernel blocks of a few MB
         for lo in range(0, len(q), step):
             qs = q[lo : lo + step]
-            out[lo : lo + step] = _kernel(qs, self.directions, self.sigma) @ self._G[:d] + _tail(qs) @ self._G[d:]
+            out[lo : lo + step] = (
+                _kernel(qs, self.directions, self.sigma) @ self._G[:d] + tail_basis(qs, self.tail) @ self._G[d:]
+            )
         return out
 
     def to_dict(self) -> dict:
-        """What a client needs to recompute :meth:`weights` (JSON-ready)."""
+        """What a client needs to recompute :meth:`weights` (JSON-ready).
+
+        ``{"kind": "rbf", "directions", "sigma", "lambda", "tail", "G"}`` or the barycentric
+        blend's :meth:`~.directions.HemisphereInterpolator.to_dict` with ``"kind": "barycentric"``.
+        A reader takes a missing ``"tail"`` as ``"affine"`` (what was written before the quadratic tail).
+        """
         if self._G is None:
             return {"kind": "barycentric", **self._bary.to_dict()}
         return {
@@ -279,6 +395,7 @@ class SmoothHemisphere:
             "directions": self.directions.tolist(),
             "sigma": self.sigma,
             "lambda": self.lam,
+            "tail": self.tail,
             "G": self._G.tolist(),
         }
 
@@ -296,6 +413,8 @@ class SmoothPairInterpolator:
         columns). Without it, ``sigma`` and ``lam`` must be given.
     sigma, lam : float, optional
         Fix the smoother of every light set.
+    tail : {"affine", "quadratic"}, optional
+        As :class:`SmoothHemisphere`: the tail of a fixed smoother, or the only one tried.
     max_views : int
         Views per light set used to choose its smoother (evenly spread): the
         leave-one-out error of a tensor sampling's 151 views is the same
@@ -310,7 +429,7 @@ class SmoothPairInterpolator:
         One per distinct light set (``pairs.lights``).
     """
 
-    def __init__(self, sampling: Sampling, values=None, *, sigma=None, lam=None, max_views: int = 16):
+    def __init__(self, sampling: Sampling, values=None, *, sigma=None, lam=None, tail=None, max_views: int = 16):
         if not isinstance(sampling, Sampling):
             raise SamplingError(f"SmoothPairInterpolator needs a Sampling, got {type(sampling).__name__}")
         self.sampling = sampling
@@ -324,7 +443,7 @@ class SmoothPairInterpolator:
             if values is not None and sigma is None:
                 for j in views:
                     blocks.extend(values(self.pairs.view_rows[j]))
-            self.lights.append(SmoothHemisphere(hemi.directions, blocks, sigma=sigma, lam=lam))
+            self.lights.append(SmoothHemisphere(hemi.directions, blocks, sigma=sigma, lam=lam, tail=tail))
 
     @property
     def width(self) -> int:

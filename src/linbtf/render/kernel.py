@@ -8,7 +8,7 @@ computes in NumPy:
 
 1. the direction weights: grid point location in the azimuthal-equidistant
    plane (barycentric, :mod:`.directions`), a grid of candidate directions
-   (nearest), or the Gaussian kernel values and affine tail of the query light
+   (nearest), or the Gaussian kernel values and polynomial tail of the query light
    against precomputed smooth rows (:mod:`.angular`);
 2. the texel taps under ``frac(uv * scale)``: nearest (the NumPy evaluation's
    texel), bilinear, or trilinear over the mip levels of the coefficient
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .angular import TAILS
 from .kernel_lobes import LobeSampling
 from .tables import EXTENT, GRID, TOL, KernelTables
 
@@ -93,20 +94,27 @@ class Kernel(LobeSampling):
         # -- smooth rows ---------------------------------------------------------------------------
         self.smooth = t.method == "smooth" and any(s is not None for s in t.smooth_sets)
         if self.smooth:
-            dirs, off, cnt, inv2s2 = [], [], [], []
+            dirs, off, cnt, inv2s2, nterms = [], [], [], [], []
             at = 0
             for s in t.smooth_sets:
                 off.append(at)
                 if s is None:
                     cnt.append(0)
                     inv2s2.append(0.0)
+                    nterms.append(0)
                 else:
                     dirs.append(s[0])
                     cnt.append(len(s[0]))
                     inv2s2.append(1.0 / (2 * s[1] ** 2))
+                    nterms.append(len(TAILS[s[2]]))
                     at += len(s[0])
             self.sm_dirs = [self._f(np.concatenate(dirs)[:, k]) for k in range(3)]
             self.sm_off, self.sm_cnt, self.sm_inv = self._u(off), self._u(cnt), self._f(inv2s2)
+            self.sm_nterms = self._u(nterms)
+            # The tails' terms x^a y^b z^c by their powers: every tail begins with the shorter ones' terms
+            # (angular.TAILS, tested), so the longest tail's powers serve every set (it reads its first nterms).
+            powers = np.asarray(max(TAILS.values(), key=len), dtype=np.int64)
+            self.sm_pow = [self._u(powers[:, k]) for k in range(3)]
             self.sm_row = self._u(np.where(t.smooth_offset < 0, 0, t.smooth_offset))
         # -- texel planes: every mip level of a channel in one array ------------------------------
         self.levels = len(t.level_shapes) if filter == "mipmap" else 1
@@ -520,9 +528,9 @@ class Kernel(LobeSampling):
             for i in chans:
                 acc[i] = acc[i] + self._sel(bary, vals[i], 0.0)
             cos = cos + self._sel(bary, self.cosine(rows, ws, bary), 0.0)
-            # Smooth light sets: d kernel rows, then the 4 tail rows [1, x, y, z].
+            # Smooth light sets: d kernel rows, then the tail's rows (x^a y^b z^c, angular.TAILS).
             base, off, inv = g(self.sm_row, vi[a], smooth), g(self.sm_off, s, smooth), g(self.sm_inv, s, smooth)
-            total = cnt + 4
+            total = cnt + g(self.sm_nterms, s, smooth)
             state = (
                 self.UInt(0) if self.jit else 0,
                 *[self.Float(0.0) if self.jit else 0.0 for _ in chans],
@@ -537,8 +545,11 @@ class Kernel(LobeSampling):
                 d = off + self._sel(kern, m, 0)
                 dot = lu[0] * g(self.sm_dirs[0], d) + lu[1] * g(self.sm_dirs[1], d) + lu[2] * g(self.sm_dirs[2], d)
                 k_val = dr.exp(-dr.maximum(2.0 - 2.0 * dot, 0.0) * inv)
-                t = m - self._sel(kern, 0, cnt)
-                tail = self._sel(t == 0, 1.0, self._sel(t == 1, lu[0], self._sel(t == 2, lu[1], lu[2])))
+                t = self._sel(kern, cnt, m) - cnt  # the tail term (0 on kernel rows: no unsigned wrap)
+                tail = 1.0
+                for k in range(3):
+                    e = g(self.sm_pow[k], t)
+                    tail = tail * self._sel(e == 0, 1.0, self._sel(e == 1, lu[k], lu[k] * lu[k]))
                 w = wa * self._sel(kern, k_val, tail)
                 row = base + m
                 vals = self.channel_values([row], [w], texels, tw, smooth)

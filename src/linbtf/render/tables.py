@@ -302,7 +302,7 @@ class KernelTables:
 
         # -- the smooth rows: G @ F[rows_j] per view of a smooth light set ---------------------------
         self.smooth_offset = np.full(len(self.pairs.view_rows), -1, dtype=np.int64)
-        self.smooth_sets = []  # per light set: None (barycentric) or (directions (d, 3), sigma)
+        self.smooth_sets = []  # per light set: None (barycentric) or (directions (d, 3), sigma, tail)
         ext = {i: [base[i]] for i in uniq}
         ext_cos = [cos_rows]
         self.max_lights = max(len(h) for h in self.pairs.lights)
@@ -310,13 +310,13 @@ class KernelTables:
             from .evaluate import smooth_interpolator
 
             smooth = smooth_interpolator(source)
-            self.smooth_sets = [(h.directions, h.sigma) if h.smooth else None for h in smooth.lights]
+            self.smooth_sets = [(h.directions, h.sigma, h.tail) if h.smooth else None for h in smooth.lights]
             at = self.n
             for j, rows in enumerate(self.pairs.view_rows):
                 hemi = smooth.lights[self.view_light_set[j]]
                 if not hemi.smooth:
                     continue
-                G = hemi._G  # (d + 4, d)
+                G = hemi.G  # (d + t, d): d kernel rows, then the t tail rows
                 self.smooth_offset[j] = at
                 at += G.shape[0]
                 for i in uniq:

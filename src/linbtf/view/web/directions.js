@@ -169,11 +169,18 @@ function normalise(v) {
 // -- the smooth angular model: the browser's copy of linbtf.render.angular ----------------------
 //
 // Per light set, SmoothHemisphere.to_dict(): either {kind: "rbf", directions (d x 3), sigma, lambda,
-// G ((d + 4) x d)} -- the weights of a light l over the measured lights are [k(l), p(l)] @ G with
+// tail, G ((d + t) x d)} -- the weights of a light l over the measured lights are [k(l), p(l)] @ G with
 // k_i(l) = exp(-|l - x_i|^2 / (2 sigma^2)) (the chord distance, |l - x|^2 = 2 - 2 l.x for unit
-// vectors) and the affine tail p(l) = [1, l_x, l_y, l_z] -- or {kind: "barycentric", points,
+// vectors) and the tail p(l) of TAILS (angular.TAILS in Python: the terms x^a y^b z^c by their
+// powers; a file without "tail" was written with the affine one) -- or {kind: "barycentric", points,
 // triangles, hull}, the blend above (leave-one-out chose it, or the set is too small to smooth).
 // Views are blended barycentrically, as in Python (SmoothPairInterpolator._groups).
+
+/** The polynomial tails: powers [a, b, c] of x^a y^b z^c (linbtf.render.angular.TAILS). */
+export const TAILS = {
+  affine: [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+  quadratic: [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [2, 0, 0], [1, 1, 0], [0, 2, 0]],
+};
 
 /** Dense weights of a direction over one light set's measured directions. */
 export class SmoothHemisphere {
@@ -183,6 +190,9 @@ export class SmoothHemisphere {
       this.directions = d.directions;
       this.sigma = d.sigma;
       this.lambda = d.lambda;
+      this.tail = d.tail === undefined ? "affine" : d.tail;
+      this.powers = TAILS[this.tail];
+      if (this.powers === undefined) throw new Error(`unknown smooth tail ${JSON.stringify(d.tail)}`);
       this.G = d.G;
     } else if (d.kind === "barycentric") {
       this.bary = new HemisphereInterpolator(d);
@@ -202,13 +212,16 @@ export class SmoothHemisphere {
     }
     const q = normalise(v), x = this.directions, G = this.G;
     const s2 = 2 * this.sigma * this.sigma;
-    const basis = new Float64Array(d + 4);
+    const t = this.powers.length, basis = new Float64Array(d + t);
     for (let i = 0; i < d; i++) {
       const chord2 = Math.max(2 - 2 * (q[0] * x[i][0] + q[1] * x[i][1] + q[2] * x[i][2]), 0);
       basis[i] = Math.exp(-chord2 / s2);
     }
-    basis[d] = 1; basis[d + 1] = q[0]; basis[d + 2] = q[1]; basis[d + 3] = q[2];
-    for (let i = 0; i < d + 4; i++) {
+    for (let k = 0; k < t; k++) {
+      const [a, b, c] = this.powers[k];
+      basis[d + k] = q[0] ** a * q[1] ** b * q[2] ** c;
+    }
+    for (let i = 0; i < d + t; i++) {
       const b = basis[i], row = G[i];
       if (b === 0) continue;
       for (let j = 0; j < d; j++) out[j] += b * row[j];

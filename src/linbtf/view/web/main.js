@@ -229,7 +229,7 @@ class Viewer {
     const sets = [...new Set(vi[0].filter((_, a) => vi[1][a] > 0).map((j) => p.viewLightSet[j]))];
     const how = sets.map((k) => {
       const h = this.smooth.lights[k];
-      return h.kind === "rbf" ? `RBF σ ${h.sigma}, λ ${h.lambda}, ${h.size} lights` :
+      return h.kind === "rbf" ? `RBF σ ${h.sigma}, λ ${h.lambda}, ${h.tail} tail, ${h.size} lights` :
         `barycentric (${h.size} lights; leave-one-out chose it, or too few to smooth)`;
     });
     return `method: smooth (the continuous angular model, linbtf.render.angular): ${how.join("; ")}`;
