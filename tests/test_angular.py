@@ -309,22 +309,24 @@ class TestOutsideHull:
         t, p = np.meshgrid(np.radians(np.linspace(0, 89, 90)), np.radians(np.arange(0, 360, 5)))
         return spherical_to_cartesian(t.ravel(), p.ravel())
 
+    @pytest.mark.parametrize("tail", [None, "affine", "quadratic"])
     @pytest.mark.parametrize("name", ["exp", "lobe8", "lobe_low"])
-    def test_bounded_and_monotone(self, small, name):
+    def test_bounded_and_monotone(self, small, name, tail):
         f = {
             "exp": lambda v: np.exp(2.0 * v[:, 0]),  # increasing along phi = 0 beyond the hull
             "lobe8": lambda v: _lobe(v, np.array([[0.3, 0.0, np.sqrt(1 - 0.09)]]), 8)[:, 0],
             "lobe_low": lambda v: _lobe(v, spherical_to_cartesian(np.radians(60), 0.0)[None], 4)[:, 0],
         }[name]
         F = f(small)[:, None]
-        h = SmoothHemisphere(small, [F])  # lights to 45 degrees
-        # Measured max|f| / max|F| on the hemisphere grid: 1.67 (exp), 1.00 (lobe8), 1.20 (lobe_low).
+        h = SmoothHemisphere(small, [F], tail=tail)  # lights to 45 degrees; tail None: leave-one-out chooses
+        # Measured max|f| / max|F| on the hemisphere grid, affine / quadratic tail: 1.67 / 1.67 (exp),
+        # 1.00 / 1.77 (lobe8), 1.20 / 1.19 (lobe_low); leave-one-out chose the quadratic tail for all three.
         C = 3.0
         assert np.abs(h.weights(self._grid()) @ F).max() <= C * np.abs(F).max()
         q80 = _sph(np.radians(80), np.radians(np.arange(0, 360, 30)))
         assert np.abs(h.weights(q80) @ F).max() <= C * np.abs(F).max()
         # No ringing: along every azimuth ray beyond the hull (45..89 deg) the total variation is
-        # at most 2x the data's range (measured <= 1.0x).
+        # at most 2x the data's range (measured <= 0.73x affine, <= 1.68x quadratic).
         span = F.max() - F.min()
         for phi in np.radians(np.arange(0, 360, 15)):
             ray = (h.weights(spherical_to_cartesian(np.radians(np.linspace(45, 89, 45)), phi)) @ F)[:, 0]
@@ -333,8 +335,136 @@ class TestOutsideHull:
         ray = (h.weights(spherical_to_cartesian(np.radians(np.linspace(45, 89, 45)), 0.0)) @ F)[:, 0]
         if name == "exp":
             assert (np.diff(ray) > 0).all()
-        elif name == "lobe8":
+        elif name == "lobe8" and h.tail == "affine":
             assert (np.diff(ray) < 0).all()
+        elif name == "lobe8":
+            # The price of the quadratic tail: a lobe falling off across the lights is continued by a
+            # parabola, which turns up again beyond them (a PTM's known failure), bounded by C above.
+            assert (np.diff(ray) > 0).any()
+
+
+# --- 5b. the quadratic tail ---------------------------------------------------------------------
+
+
+def _quadratic(rng, x, r):
+    """r random functions c0 + c1 x + c2 y + c3 z + c4 x^2 + c5 xy + c6 y^2 of unit directions (d, r)."""
+    c = rng.normal(size=(7, r))
+    lx, ly, lz = x[:, 0, None], x[:, 1, None], x[:, 2, None]
+    return c[0] + c[1] * lx + c[2] * ly + c[3] * lz + c[4] * lx**2 + c[5] * lx * ly + c[6] * ly**2
+
+
+class TestQuadraticTail:
+    def test_tails_extend_the_affine_one(self):
+        # The kernel reads the longest tail's powers for every set: each tail is a prefix of it.
+        longest = max(TAILS.values(), key=len)
+        assert all(tuple(longest[: len(p)]) == tuple(p) for p in TAILS.values())
+        rng = np.random.default_rng(50)
+        x = _random_directions(rng, 20, np.radians(90))
+        for tail in TAILS:
+            np.testing.assert_allclose(tail_basis(x, tail), _ref_tail(x, tail), rtol=4 * F64, atol=4 * F64)
+        with pytest.raises(SamplingError):
+            tail_basis(x, "cubic")
+
+    @pytest.mark.parametrize("lam", LAMBDAS)
+    @pytest.mark.parametrize("sigma", [0.18, 0.5, 1.0])
+    def test_quadratic_reproduced_any_lam(self, small, sigma, lam):
+        rng = np.random.default_rng(51)
+        F = _quadratic(rng, small, 3)
+        q = np.vstack(
+            [_random_directions(rng, 100, np.radians(44)), _random_directions(rng, 100, np.radians(90), np.radians(46))]
+        )
+        ref = _quadratic(np.random.default_rng(51), q, 3)  # the same coefficients at the queries
+        h = SmoothHemisphere(small, sigma=sigma, lam=lam, tail="quadratic")
+        assert h.tail == "quadratic" and h.G.shape == (len(small) + 7, len(small))
+        tol = 4 * np.linalg.cond(_saddle(small, sigma, lam, "quadratic")) * F64 * np.abs(F).max()
+        np.testing.assert_allclose(h.weights(q) @ F, ref, atol=tol)
+        # Negative control: the affine tail with the same width and ridge does not reproduce it.
+        affine = SmoothHemisphere(small, sigma=sigma, lam=lam, tail="affine")
+        assert np.abs(affine.weights(q) @ F - ref).max() > 1e-3 * np.abs(ref).max()
+
+    def test_large_lambda_is_the_least_squares_tail(self):
+        # 11 lights (a photometric-stereo set): with lambda >> ||K|| <= d the smoother is the
+        # least-squares fit of the tail alone, solved here by lstsq; alpha ~ 1/lambda, so the gap is
+        # of the order d / lambda.
+        rng = np.random.default_rng(52)
+        x = _random_directions(rng, 11, np.radians(60), np.radians(10))
+        F = rng.normal(size=(11, 4))
+        q = _random_directions(rng, 50, np.radians(85))
+        lam = max(LAMBDAS)
+        for tail in TAILS:
+            P = _ref_tail(x, tail)
+            ref = _ref_tail(q, tail) @ np.linalg.lstsq(P, F, rcond=None)[0]
+            got = SmoothHemisphere(x, sigma=0.5, lam=lam, tail=tail).weights(q) @ F
+            np.testing.assert_allclose(got, ref, atol=10 * len(x) / lam * np.abs(ref).max())
+            # Control: a small ridge weight is not the least-squares fit.
+            small_lam = SmoothHemisphere(x, sigma=0.5, lam=min(LAMBDAS), tail=tail).weights(q) @ F
+            assert np.abs(small_lam - ref).max() > 1e-2 * np.abs(ref).max()
+
+    def test_loo_picks_quadratic_on_noisy_quadratic(self, small):
+        rng = np.random.default_rng(53)
+        F = _quadratic(rng, small, 8)
+        F += 0.02 * np.abs(F).max() * rng.normal(size=F.shape)
+        h = SmoothHemisphere(small, [F])
+        assert h.smooth and h.tail == "quadratic"
+        # The RBF with an affine tail fits a smooth quadratic nearly as well (measured 1.20 against
+        # 1.33, the noise dominating both); the quadratic tail needs no kernel part for it.
+        best_affine = min(v for k, v in h.scores.items() if k[0] == "affine")
+        assert h.loo < 0.95 * best_affine
+
+    def test_loo_picks_affine_on_noisy_affine(self, small):
+        # The quadratic tail reproduces affine data too; its three extra terms only fit noise.
+        rng = np.random.default_rng(54)
+        F = rng.normal(size=(1, 8)) + small @ rng.normal(size=(3, 8))
+        F += 0.02 * np.abs(F).max() * rng.normal(size=F.shape)
+        h = SmoothHemisphere(small, [F])
+        assert h.smooth and h.tail == "affine"
+        best_quadratic = min(v for k, v in h.scores.items() if k[0] == "quadratic")
+        assert h.loo < best_quadratic
+
+    def test_loo_of_the_quadratic_tail_is_brute_force(self, small):
+        rng = np.random.default_rng(55)
+        F = _lobe(small, spherical_to_cartesian(np.radians([10, 25]), [0.0, 2.0]), 16) + 0.01 * rng.normal(
+            size=(len(small), 2)
+        )
+        h = SmoothHemisphere(small, [F[:, :1], F[:, 1:]], tail="quadratic")
+        assert h.tail == "quadratic" and {k[0] for k in h.scores} == {"quadratic", "barycentric"}
+        for sigma, lam in [(h.sigma, h.lam), (0.25, 1e2), (0.7, 1e-3)]:
+            np.testing.assert_allclose(
+                h.scores[("quadratic", sigma, lam)], _brute_loo(small, [F], sigma, lam, "quadratic"), rtol=1e-9
+            )
+
+    def test_wide_blocks_score_as_their_columns(self, small):
+        # Blocks wider than the light set are compressed to one d x d factor of their Gram matrix:
+        # the scores equal loo_error over the blocks themselves.
+        from linbtf.render.angular import _cardinal
+
+        rng = np.random.default_rng(56)
+        blocks = [rng.normal(size=(len(small), 30)) + _quadratic(rng, small, 30) for _ in range(3)]
+        h = SmoothHemisphere(small, blocks)
+        for key in [(h.tail, h.sigma, h.lam), ("affine", 0.35, 1e-2), ("quadratic", 1.0, 1e4)]:
+            ref = loo_error(_cardinal(small, key[1], key[2], key[0])[1], blocks)
+            np.testing.assert_allclose(h.scores[key], ref, rtol=1e-10)
+
+    def test_min_lights_per_tail(self):
+        rng = np.random.default_rng(57)
+        x = _random_directions(rng, min_lights("quadratic"), np.radians(60))
+        F = rng.normal(size=(len(x), 2))
+        assert min_lights("affine") == MIN_LIGHTS == 6 and min_lights("quadratic") == 9
+        assert {k[0] for k in SmoothHemisphere(x, [F]).scores} == {"affine", "quadratic", "barycentric"}
+        one_less = SmoothHemisphere(x[:-1], [F[:-1]])
+        assert {k[0] for k in one_less.scores} == {"affine", "barycentric"}
+        # A fixed quadratic smoother on too few lights keeps the barycentric blend, as the affine one does.
+        assert not SmoothHemisphere(x[:-1], sigma=0.3, lam=0.1, tail="quadratic").smooth
+        with pytest.raises(SamplingError):
+            SmoothHemisphere(x, sigma=0.3, lam=0.1, tail="cubic")
+
+    def test_to_dict_records_the_tail(self, small):
+        h = SmoothHemisphere(small, sigma=0.3, lam=0.1, tail="quadratic")
+        d = h.to_dict()
+        assert (
+            d["kind"] == "rbf" and d["tail"] == "quadratic" and np.asarray(d["G"]).shape == (len(small) + 7, len(small))
+        )
+        assert SmoothHemisphere(small, sigma=0.3, lam=0.1).to_dict()["tail"] == "affine"
 
 
 # --- the barycentric blend as a leave-one-out candidate ---------------------------------------
@@ -570,9 +700,7 @@ class TestEvaluateSmooth:
         ]
         x = h.directions
         for tail, sigma, lam in [(h.tail, h.sigma, h.lam), ("affine", 1.0, 1.0), ("quadratic", 0.25, 1e-2)]:
-            np.testing.assert_allclose(
-                h.scores[(tail, sigma, lam)], _brute_loo(x, blocks, sigma, lam, tail), rtol=1e-9
-            )
+            np.testing.assert_allclose(h.scores[(tail, sigma, lam)], _brute_loo(x, blocks, sigma, lam, tail), rtol=1e-9)
 
 
 # --- 8. fallbacks and errors ------------------------------------------------------------------

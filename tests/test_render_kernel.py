@@ -132,6 +132,34 @@ def test_jit_equals_numpy_in_scalar_rgb(leather, method):
         np.testing.assert_allclose(got, want, rtol=0, atol=TOL[method] * np.abs(want).max())
 
 
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+def test_jit_equals_numpy_with_the_quadratic_tail(turned, variant, monkeypatch):
+    # The smoother fixed to the quadratic tail on every light set (leave-one-out may pick either): the
+    # kernel's tail terms x^2, xy, y^2 after the affine ones, per light set. A large ridge weight, so that
+    # the tail carries most of the value and the control below can tell the tails apart.
+    import importlib
+
+    from linbtf.render.angular import SmoothPairInterpolator
+
+    ev = importlib.import_module("linbtf.render.evaluate")  # the module: linbtf.render.evaluate is the function
+
+    if variant == "llvm_ad_rgb" and LLVM is None:
+        pytest.skip("llvm_ad_rgb needs LLVM 19 (apt-get install libllvm19)")
+    mi = lm.import_mitsuba(variant=variant)
+    btf, model = turned
+    q = 1500 if variant == "llvm_ad_rgb" else 40
+    for source in (model, btf):
+        sp = SmoothPairInterpolator(source.sampling, sigma=0.35, lam=1e2, tail="quadratic")
+        assert all(h.smooth and h.tail == "quadratic" for h in sp.lights) and len(sp.lights) > 1
+        monkeypatch.setitem(ev._SMOOTH_CACHE, source, sp)
+        got, want, _ = _agreement(mi, source, "smooth", q, seed=9)
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL["smooth"] * np.abs(want).max())
+        # Negative control: the same coefficients with the affine smoother's NumPy evaluation differ.
+        monkeypatch.setitem(ev._SMOOTH_CACHE, source, SmoothPairInterpolator(source.sampling, sigma=0.35, lam=1e2))
+        _, affine, _ = _agreement(mi, source, "smooth", q, seed=9)
+        assert np.abs(affine - got).max() > 30 * TOL["smooth"] * np.abs(want).max()
+
+
 @needs_llvm
 def test_lobe_sampler_pdf_and_samples_equal_numpy(leather):
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
