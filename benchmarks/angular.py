@@ -1,4 +1,4 @@
-"""Continuous angle against the peers, in one run (issue 25 item 5).
+"""Continuous angle against the peers, in one run.
 
     .venv/bin/python benchmarks/angular.py [--out benchmarks/results/angular.json]
 
@@ -27,7 +27,9 @@ sRGB, SSIM, bytes per pixel with the basis counted):
   (11 = all training rows);
 * the baselines ``ptm``, ``hsh2``, ``hsh3`` (one-view data only), ``nearest``, ``knn``;
 * ``pca-rbf k=9`` and ``pca-rbf k=27``: PCA + RBF as Relight builds it (below), one-view data only;
-* the NeuralRTI autoencoder (Dulecha et al. 2020) is NOT run (left out for time; listed as skipped).
+* ``neural-rti``: the NeuralRTI autoencoder (Dulecha et al. 2020; ``benchmarks/_neural_rti.py`` states
+  our reading, architecture and training budget), trained once per held-out split, one-view data only;
+  it needs torch (optional: without it the script prints that neural-rti is skipped).
 
 PCA + RBF, our reading of Ponchio, Corsini & Scopigno 2018 ("Relight", the ``rbf`` basis)
 ------------------------------------------------------------------------------------------
@@ -49,7 +51,8 @@ PCA is taken per channel (``yrbf``) or, as here, over RGB together (``rbf``).
 Budget of the summary: "at <= 108 bytes/px" (HSH3's 9 x 3 float32) allows a basis overhead of 10 %,
 i.e. bytes/px <= 118.8, because every model's count includes its basis spread over the pixels
 (rank 9 RGB is 108 + basis). Nothing here is tuned to the data: the ranks, allocations and
-peer settings are the ones named in the issue.
+peer settings are the ones named in the targets; the smooth model's grid (tails, widths, ridge weights)
+is fixed in ``linbtf.render.angular`` before the run.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _machine
+import _neural_rti
 
 import linbtf
 from linbtf.color import srgb_decode, srgb_encode
@@ -134,9 +138,21 @@ def run_pca_rbf(btf, holdout, seed=0):
     return results
 
 
-def neural_rti_skipped():
-    return MethodResult(name="neural-rti", kind="neural-rti",
-                        skipped="not run (torch autoencoder of Dulecha et al. 2020 left out for time)")
+def run_neural_rti(btf, holdout, seed=0):
+    """The NeuralRTI autoencoder (benchmarks/_neural_rti.py), trained once per held-out split."""
+    res = MethodResult(name="neural-rti", kind="neural-rti")
+    if not _neural_rti.available():
+        res.skipped = "torch is not installed (pip install torch): neural-rti skipped"
+        return res
+    if not ev_mod._single_view(btf.sampling.view):
+        res.skipped = "a function of the light for one view; the data has several views"
+        return res
+    rgb = btf.to_color_model("rgb").data
+    for test in parse_holdout(holdout, btf.n, seed=seed):
+        train = np.setdiff1d(np.arange(btf.n), test)
+        pred, res.bytes_per_pixel = _neural_rti.neural_rti_predict(rgb, btf.sampling.light, train, test, seed=seed)
+        ev_mod._score(res, ev_mod._held_out(rgb, test, btf), pred)
+    return res
 
 
 # -- cases -------------------------------------------------------------------------------------------
@@ -156,7 +172,7 @@ def photo_case(btf, holdout, per_channel):
     e3 = evaluate(btf, holdout=holdout, ranks=(9,), color_models=("rgb", "ubo2014"), method="interpolate",
                   baselines=())
     models = tag(e1.results[:1], "smooth") + tag(e2.results, "smooth") + tag(e3.results, "interpolate")
-    return models + e1.results[1:] + run_pca_rbf(btf, holdout) + [neural_rti_skipped()]
+    return models + e1.results[1:] + run_pca_rbf(btf, holdout) + [run_neural_rti(btf, holdout)]
 
 
 def view_subset(sampling_name, every):
@@ -193,7 +209,7 @@ def synth_case(kind, sampling_name, every, holdout="random:0.2", seed=0):
                                   "measured_psnr": tr.mean_psnr, "probe_rows": int(probe.size)}
             results.append(res)
     e = evaluate(btf, holdout=holdout, seed=seed, color_models=(), baselines=BASELINES)
-    results += e.results + run_pca_rbf(btf, holdout, seed) + [neural_rti_skipped()]
+    results += e.results + run_pca_rbf(btf, holdout, seed) + [run_neural_rti(btf, holdout, seed)]
     info = {"sampling": sampling_name, "views": f"every {every}th of {n_views}", "pairs": int(btf.n),
             "texels": int(btf.m)}
     return results, btf, info, measured
@@ -248,6 +264,8 @@ def main(argv=None) -> int:
     print(f"machine: {machine['machine']} {machine['processor']}, {machine['cores']} cores (os.cpu_count), "
           f"python {machine['python']}, numpy {machine['numpy']}, BLAS {machine['blas']}, "
           f"OPENBLAS_CORETYPE {machine['OPENBLAS_CORETYPE']}", flush=True)
+    if not _neural_rti.available():
+        print("torch is not installed: neural-rti is skipped (pip install torch)", flush=True)
     t_all = time.perf_counter()
     cases = []
 
