@@ -144,7 +144,7 @@ def _kernel(a: np.ndarray, b: np.ndarray, sigma: float) -> np.ndarray:
     return np.exp(-chord2 / (2.0 * sigma * sigma))
 
 
-def tail_basis(x, tail: str = "affine") -> np.ndarray:
+def tail_basis(x, tail: str) -> np.ndarray:
     """The polynomial tail ``p(l)`` of :data:`TAILS` at unit directions.
 
     Parameters
