@@ -31,7 +31,7 @@ from linbtf.render import (
     smooth_interpolator,
     texture,
 )
-from linbtf.render.angular import LAMBDAS, MIN_LIGHTS, SIGMAS, loo_error
+from linbtf.render.angular import LAMBDAS, MIN_LIGHTS, SIGMAS, TAILS, loo_error, min_lights, tail_basis
 from linbtf.sampling import DOME1_RINGS, Sampling, ring_directions, spherical_to_cartesian
 
 F64 = np.finfo(np.float64).eps
@@ -59,41 +59,48 @@ def _ref_kernel(a, b, sigma):
     return np.exp(-d2 / (2.0 * sigma * sigma))
 
 
-def _ref_tail(x):
-    return np.column_stack([np.ones(len(x)), x])
+def _ref_tail(x, tail="affine"):
+    """The tails written out: [1, x, y, z] and PTM's quadratic terms in (x, y) after them."""
+    one, lx, ly, lz = np.ones(len(x)), x[:, 0], x[:, 1], x[:, 2]
+    if tail == "affine":
+        return np.column_stack([one, lx, ly, lz])
+    assert tail == "quadratic"
+    return np.column_stack([one, lx, ly, lz, lx * lx, lx * ly, ly * ly])
 
 
-def _saddle(x, sigma, lam):
+def _saddle(x, sigma, lam, tail="affine"):
     d = len(x)
-    P = _ref_tail(x)
-    return np.block([[_ref_kernel(x, x, sigma) + lam * np.eye(d), P], [P.T, np.zeros((4, 4))]])
+    P = _ref_tail(x, tail)
+    t = P.shape[1]
+    return np.block([[_ref_kernel(x, x, sigma) + lam * np.eye(d), P], [P.T, np.zeros((t, t))]])
 
 
-def _ref_fit(x, F, sigma, lam):
-    """alpha (d, r), beta (4, r) of the ridge RBF + affine fit, solved from the saddle system."""
+def _ref_fit(x, F, sigma, lam, tail="affine"):
+    """alpha (d, r), beta (t, r) of the ridge RBF + polynomial-tail fit, solved from the saddle system."""
     d = len(x)
-    sol = np.linalg.solve(_saddle(x, sigma, lam), np.vstack([F, np.zeros((4, F.shape[1]))]))
+    t = _ref_tail(x[:1], tail).shape[1]
+    sol = np.linalg.solve(_saddle(x, sigma, lam, tail), np.vstack([F, np.zeros((t, F.shape[1]))]))
     return sol[:d], sol[d:]
 
 
-def _ref_predict(x, alpha, beta, q, sigma):
-    return _ref_kernel(q, x, sigma) @ alpha + _ref_tail(q) @ beta
+def _ref_predict(x, alpha, beta, q, sigma, tail="affine"):
+    return _ref_kernel(q, x, sigma) @ alpha + _ref_tail(q, tail) @ beta
 
 
-def _ref_hat(x, sigma, lam):
+def _ref_hat(x, sigma, lam, tail="affine"):
     d = len(x)
-    alpha, beta = _ref_fit(x, np.eye(d), sigma, lam)
-    return _ref_predict(x, alpha, beta, x, sigma)
+    alpha, beta = _ref_fit(x, np.eye(d), sigma, lam, tail)
+    return _ref_predict(x, alpha, beta, x, sigma, tail)
 
 
-def _brute_loo(x, blocks, sigma, lam):
+def _brute_loo(x, blocks, sigma, lam, tail="affine"):
     """Sum over rows i and blocks of ||F_i - f_{-i}(x_i)||^2, refitting without row i."""
     F = np.hstack(blocks)
     total = 0.0
     for i in range(len(x)):
         keep = np.arange(len(x)) != i
-        alpha, beta = _ref_fit(x[keep], F[keep], sigma, lam)
-        total += float(((F[i] - _ref_predict(x[keep], alpha, beta, x[i : i + 1], sigma)[0]) ** 2).sum())
+        alpha, beta = _ref_fit(x[keep], F[keep], sigma, lam, tail)
+        total += float(((F[i] - _ref_predict(x[keep], alpha, beta, x[i : i + 1], sigma, tail)[0]) ** 2).sum())
     return total
 
 
@@ -172,8 +179,8 @@ class TestLooClosedForm:
         F = _lobe(small, spherical_to_cartesian(np.radians([10, 25]), [0.0, 2.0]), 16)
         h = SmoothHemisphere(small, [F[:, :1], F[:, 1:]])
         assert h.smooth
-        np.testing.assert_allclose(h.loo, _brute_loo(small, [F], h.sigma, h.lam), rtol=1e-10)
-        np.testing.assert_allclose(h.scores[(h.sigma, h.lam)], h.loo, rtol=0)
+        np.testing.assert_allclose(h.loo, _brute_loo(small, [F], h.sigma, h.lam, h.tail), rtol=1e-10)
+        np.testing.assert_allclose(h.scores[(h.tail, h.sigma, h.lam)], h.loo, rtol=0)
 
     def test_interpolating_smoother_is_inf(self):
         assert loo_error(np.eye(7), [np.ones((7, 2))]) == float("inf")
@@ -246,7 +253,7 @@ class TestCosineLobe:
         r = spherical_to_cartesian(np.radians(rng.uniform(0, 40, 5)), rng.uniform(-np.pi, np.pi, 5))
         F, ref = _lobe(train, r, p), _lobe(held, r, p)
         h = SmoothHemisphere(train, [F])
-        assert h.smooth and (h.sigma, h.lam) in h.scores
+        assert h.smooth and (h.tail, h.sigma, h.lam) in h.scores
         e_smooth = np.abs(h.weights(held) @ F - ref).max()
         e_bary = np.abs(_bary_dense(HemisphereInterpolator(train), held) @ F - ref).max()
         assert e_smooth < self.TOL[p]
@@ -284,11 +291,11 @@ class TestRidge:
         )
         h = SmoothHemisphere(small, [F])
         assert h.smooth and h.lam in LAMBDAS
-        alpha, beta = _ref_fit(small, F, h.sigma, h.lam)
-        cond = np.linalg.cond(_saddle(small, h.sigma, h.lam))
+        alpha, beta = _ref_fit(small, F, h.sigma, h.lam, h.tail)
+        cond = np.linalg.cond(_saddle(small, h.sigma, h.lam, h.tail))
         tol = 4 * cond * F64 * np.abs(F).max()
         np.testing.assert_allclose(F - h.weights(small) @ F, h.lam * alpha, atol=tol)
-        np.testing.assert_allclose(_ref_tail(small).T @ alpha, 0.0, atol=tol)  # the side condition
+        np.testing.assert_allclose(_ref_tail(small, h.tail).T @ alpha, 0.0, atol=tol)  # the side condition
         # Control: the residual is not zero (the noise is smoothed).
         assert np.abs(h.lam * alpha).max() > 100 * tol
 
@@ -302,22 +309,24 @@ class TestOutsideHull:
         t, p = np.meshgrid(np.radians(np.linspace(0, 89, 90)), np.radians(np.arange(0, 360, 5)))
         return spherical_to_cartesian(t.ravel(), p.ravel())
 
+    @pytest.mark.parametrize("tail", [None, "affine", "quadratic"])
     @pytest.mark.parametrize("name", ["exp", "lobe8", "lobe_low"])
-    def test_bounded_and_monotone(self, small, name):
+    def test_bounded_and_monotone(self, small, name, tail):
         f = {
             "exp": lambda v: np.exp(2.0 * v[:, 0]),  # increasing along phi = 0 beyond the hull
             "lobe8": lambda v: _lobe(v, np.array([[0.3, 0.0, np.sqrt(1 - 0.09)]]), 8)[:, 0],
             "lobe_low": lambda v: _lobe(v, spherical_to_cartesian(np.radians(60), 0.0)[None], 4)[:, 0],
         }[name]
         F = f(small)[:, None]
-        h = SmoothHemisphere(small, [F])  # lights to 45 degrees
-        # Measured max|f| / max|F| on the hemisphere grid: 1.67 (exp), 1.00 (lobe8), 1.20 (lobe_low).
+        h = SmoothHemisphere(small, [F], tail=tail)  # lights to 45 degrees; tail None: leave-one-out chooses
+        # Measured max|f| / max|F| on the hemisphere grid, affine / quadratic tail: 1.67 / 1.67 (exp),
+        # 1.00 / 1.77 (lobe8), 1.20 / 1.19 (lobe_low); leave-one-out chose the quadratic tail for all three.
         C = 3.0
         assert np.abs(h.weights(self._grid()) @ F).max() <= C * np.abs(F).max()
         q80 = _sph(np.radians(80), np.radians(np.arange(0, 360, 30)))
         assert np.abs(h.weights(q80) @ F).max() <= C * np.abs(F).max()
         # No ringing: along every azimuth ray beyond the hull (45..89 deg) the total variation is
-        # at most 2x the data's range (measured <= 1.0x).
+        # at most 2x the data's range (measured <= 0.73x affine, <= 1.68x quadratic).
         span = F.max() - F.min()
         for phi in np.radians(np.arange(0, 360, 15)):
             ray = (h.weights(spherical_to_cartesian(np.radians(np.linspace(45, 89, 45)), phi)) @ F)[:, 0]
@@ -326,8 +335,136 @@ class TestOutsideHull:
         ray = (h.weights(spherical_to_cartesian(np.radians(np.linspace(45, 89, 45)), 0.0)) @ F)[:, 0]
         if name == "exp":
             assert (np.diff(ray) > 0).all()
-        elif name == "lobe8":
+        elif name == "lobe8" and h.tail == "affine":
             assert (np.diff(ray) < 0).all()
+        elif name == "lobe8":
+            # The price of the quadratic tail: a lobe falling off across the lights is continued by a
+            # parabola, which turns up again beyond them (a PTM's known failure), bounded by C above.
+            assert (np.diff(ray) > 0).any()
+
+
+# --- 5b. the quadratic tail ---------------------------------------------------------------------
+
+
+def _quadratic(rng, x, r):
+    """r random functions c0 + c1 x + c2 y + c3 z + c4 x^2 + c5 xy + c6 y^2 of unit directions (d, r)."""
+    c = rng.normal(size=(7, r))
+    lx, ly, lz = x[:, 0, None], x[:, 1, None], x[:, 2, None]
+    return c[0] + c[1] * lx + c[2] * ly + c[3] * lz + c[4] * lx**2 + c[5] * lx * ly + c[6] * ly**2
+
+
+class TestQuadraticTail:
+    def test_tails_extend_the_affine_one(self):
+        # The kernel reads the longest tail's powers for every set: each tail is a prefix of it.
+        longest = max(TAILS.values(), key=len)
+        assert all(tuple(longest[: len(p)]) == tuple(p) for p in TAILS.values())
+        rng = np.random.default_rng(50)
+        x = _random_directions(rng, 20, np.radians(90))
+        for tail in TAILS:
+            np.testing.assert_allclose(tail_basis(x, tail), _ref_tail(x, tail), rtol=4 * F64, atol=4 * F64)
+        with pytest.raises(SamplingError):
+            tail_basis(x, "cubic")
+
+    @pytest.mark.parametrize("lam", LAMBDAS)
+    @pytest.mark.parametrize("sigma", [0.18, 0.5, 1.0])
+    def test_quadratic_reproduced_any_lam(self, small, sigma, lam):
+        rng = np.random.default_rng(51)
+        F = _quadratic(rng, small, 3)
+        q = np.vstack(
+            [_random_directions(rng, 100, np.radians(44)), _random_directions(rng, 100, np.radians(90), np.radians(46))]
+        )
+        ref = _quadratic(np.random.default_rng(51), q, 3)  # the same coefficients at the queries
+        h = SmoothHemisphere(small, sigma=sigma, lam=lam, tail="quadratic")
+        assert h.tail == "quadratic" and h.G.shape == (len(small) + 7, len(small))
+        tol = 4 * np.linalg.cond(_saddle(small, sigma, lam, "quadratic")) * F64 * np.abs(F).max()
+        np.testing.assert_allclose(h.weights(q) @ F, ref, atol=tol)
+        # Negative control: the affine tail with the same width and ridge does not reproduce it.
+        affine = SmoothHemisphere(small, sigma=sigma, lam=lam, tail="affine")
+        assert np.abs(affine.weights(q) @ F - ref).max() > 1e-3 * np.abs(ref).max()
+
+    def test_large_lambda_is_the_least_squares_tail(self):
+        # 11 lights (a photometric-stereo set): with lambda >> ||K|| <= d the smoother is the
+        # least-squares fit of the tail alone, solved here by lstsq; alpha ~ 1/lambda, so the gap is
+        # of the order d / lambda.
+        rng = np.random.default_rng(52)
+        x = _random_directions(rng, 11, np.radians(60), np.radians(10))
+        F = rng.normal(size=(11, 4))
+        q = _random_directions(rng, 50, np.radians(85))
+        lam = max(LAMBDAS)
+        for tail in TAILS:
+            P = _ref_tail(x, tail)
+            ref = _ref_tail(q, tail) @ np.linalg.lstsq(P, F, rcond=None)[0]
+            got = SmoothHemisphere(x, sigma=0.5, lam=lam, tail=tail).weights(q) @ F
+            np.testing.assert_allclose(got, ref, atol=10 * len(x) / lam * np.abs(ref).max())
+            # Control: a small ridge weight is not the least-squares fit.
+            small_lam = SmoothHemisphere(x, sigma=0.5, lam=min(LAMBDAS), tail=tail).weights(q) @ F
+            assert np.abs(small_lam - ref).max() > 1e-2 * np.abs(ref).max()
+
+    def test_loo_picks_quadratic_on_noisy_quadratic(self, small):
+        rng = np.random.default_rng(53)
+        F = _quadratic(rng, small, 8)
+        F += 0.02 * np.abs(F).max() * rng.normal(size=F.shape)
+        h = SmoothHemisphere(small, [F])
+        assert h.smooth and h.tail == "quadratic"
+        # The RBF with an affine tail fits a smooth quadratic nearly as well (measured 1.20 against
+        # 1.33, the noise dominating both); the quadratic tail needs no kernel part for it.
+        best_affine = min(v for k, v in h.scores.items() if k[0] == "affine")
+        assert h.loo < 0.95 * best_affine
+
+    def test_loo_picks_affine_on_noisy_affine(self, small):
+        # The quadratic tail reproduces affine data too; its three extra terms only fit noise.
+        rng = np.random.default_rng(54)
+        F = rng.normal(size=(1, 8)) + small @ rng.normal(size=(3, 8))
+        F += 0.02 * np.abs(F).max() * rng.normal(size=F.shape)
+        h = SmoothHemisphere(small, [F])
+        assert h.smooth and h.tail == "affine"
+        best_quadratic = min(v for k, v in h.scores.items() if k[0] == "quadratic")
+        assert h.loo < best_quadratic
+
+    def test_loo_of_the_quadratic_tail_is_brute_force(self, small):
+        rng = np.random.default_rng(55)
+        F = _lobe(small, spherical_to_cartesian(np.radians([10, 25]), [0.0, 2.0]), 16) + 0.01 * rng.normal(
+            size=(len(small), 2)
+        )
+        h = SmoothHemisphere(small, [F[:, :1], F[:, 1:]], tail="quadratic")
+        assert h.tail == "quadratic" and {k[0] for k in h.scores} == {"quadratic", "barycentric"}
+        for sigma, lam in [(h.sigma, h.lam), (0.25, 1e2), (0.7, 1e-3)]:
+            np.testing.assert_allclose(
+                h.scores[("quadratic", sigma, lam)], _brute_loo(small, [F], sigma, lam, "quadratic"), rtol=1e-9
+            )
+
+    def test_wide_blocks_score_as_their_columns(self, small):
+        # Blocks wider than the light set are compressed to one d x d factor of their Gram matrix:
+        # the scores equal loo_error over the blocks themselves.
+        from linbtf.render.angular import _cardinal
+
+        rng = np.random.default_rng(56)
+        blocks = [rng.normal(size=(len(small), 30)) + _quadratic(rng, small, 30) for _ in range(3)]
+        h = SmoothHemisphere(small, blocks)
+        for key in [(h.tail, h.sigma, h.lam), ("affine", 0.35, 1e-2), ("quadratic", 1.0, 1e4)]:
+            ref = loo_error(_cardinal(small, key[1], key[2], key[0])[1], blocks)
+            np.testing.assert_allclose(h.scores[key], ref, rtol=1e-10)
+
+    def test_min_lights_per_tail(self):
+        rng = np.random.default_rng(57)
+        x = _random_directions(rng, min_lights("quadratic"), np.radians(60))
+        F = rng.normal(size=(len(x), 2))
+        assert min_lights("affine") == MIN_LIGHTS == 6 and min_lights("quadratic") == 9
+        assert {k[0] for k in SmoothHemisphere(x, [F]).scores} == {"affine", "quadratic", "barycentric"}
+        one_less = SmoothHemisphere(x[:-1], [F[:-1]])
+        assert {k[0] for k in one_less.scores} == {"affine", "barycentric"}
+        # A fixed quadratic smoother on too few lights keeps the barycentric blend, as the affine one does.
+        assert not SmoothHemisphere(x[:-1], sigma=0.3, lam=0.1, tail="quadratic").smooth
+        with pytest.raises(SamplingError):
+            SmoothHemisphere(x, sigma=0.3, lam=0.1, tail="cubic")
+
+    def test_to_dict_records_the_tail(self, small):
+        h = SmoothHemisphere(small, sigma=0.3, lam=0.1, tail="quadratic")
+        d = h.to_dict()
+        assert (
+            d["kind"] == "rbf" and d["tail"] == "quadratic" and np.asarray(d["G"]).shape == (len(small) + 7, len(small))
+        )
+        assert SmoothHemisphere(small, sigma=0.3, lam=0.1).to_dict()["tail"] == "affine"
 
 
 # --- the barycentric blend as a leave-one-out candidate ---------------------------------------
@@ -355,11 +492,11 @@ class TestBarycentricCandidate:
     def test_barycentric_wins_on_a_sparse_sharp_lobe(self):
         x, F = self._sparse_lobe()
         h = SmoothHemisphere(x, [F])
-        bary = h.scores[("barycentric", None)]
+        bary = h.scores[("barycentric", None, None)]
         np.testing.assert_allclose(bary, _brute_bary_loo(x, [F]), rtol=1e-12)
-        grid = min(v for k, v in h.scores.items() if k != ("barycentric", None))
+        grid = min(v for k, v in h.scores.items() if k != ("barycentric", None, None))
         assert bary <= grid
-        assert not h.smooth and h.sigma is None and h.lam is None and h.loo == bary
+        assert not h.smooth and h.tail is None and h.sigma is None and h.lam is None and h.loo == bary
         q = _random_directions(np.random.default_rng(1), 40)
         np.testing.assert_array_equal(h.weights(q), _bary_dense(HemisphereInterpolator(x), q))
 
@@ -368,8 +505,8 @@ class TestBarycentricCandidate:
         train, _ = split
         F = _lobe(train, spherical_to_cartesian(np.radians([10, 30]), [0.0, 2.0]), 8)
         h = SmoothHemisphere(train, [F])
-        assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None)]
-        np.testing.assert_allclose(h.scores[("barycentric", None)], _brute_bary_loo(train, [F]), rtol=1e-12)
+        assert h.smooth and h.loo < 0.1 * h.scores[("barycentric", None, None)]
+        np.testing.assert_allclose(h.scores[("barycentric", None, None)], _brute_bary_loo(train, [F]), rtol=1e-12)
 
     def test_ties_go_to_the_smoother_candidate(self, small, monkeypatch):
         import linbtf.render.angular as angular
@@ -377,7 +514,7 @@ class TestBarycentricCandidate:
         monkeypatch.setattr(angular, "loo_error", lambda H, blocks: 1.0)  # every grid candidate ties
         monkeypatch.setattr(angular.SmoothHemisphere, "_barycentric_loo", lambda self, blocks: 2.0)
         h = SmoothHemisphere(small, [np.ones((len(small), 1))])
-        assert (h.sigma, h.lam) == (max(SIGMAS), max(LAMBDAS))
+        assert (h.tail, h.sigma, h.lam) == ("affine", max(SIGMAS), max(LAMBDAS))
 
 
 # --- 6. SmoothPairInterpolator ---------------------------------------------------------------------
@@ -461,7 +598,7 @@ class TestSmoothPairInterpolator:
         F = _lobe(lights, spherical_to_cartesian(np.radians([10, 30]), [0.0, 2.0]), 8)
         sp = SmoothPairInterpolator(s, lambda rows: [F[rows]])
         ref = SmoothHemisphere(lights, [F])
-        assert (sp.lights[0].sigma, sp.lights[0].lam) == (ref.sigma, ref.lam)
+        assert (sp.lights[0].tail, sp.lights[0].sigma, sp.lights[0].lam) == (ref.tail, ref.sigma, ref.lam)
         assert sp.lights[0].scores == ref.scores
 
     def test_refuses_non_sampling(self):
@@ -539,15 +676,15 @@ class TestEvaluateSmooth:
             sp = smooth_interpolator(src)
             assert smooth_interpolator(src) is sp  # cached on the object
             for h in sp.lights:
-                grid = {(s, lm) for s in SIGMAS for lm in LAMBDAS}
+                grid = {(t, s, lm) for t in TAILS for s in SIGMAS for lm in LAMBDAS}
                 # Every grid candidate scored, and the barycentric blend as one more candidate.
-                assert set(h.scores) == grid | {("barycentric", None)}
+                assert set(h.scores) == grid | {("barycentric", None, None)}
                 best = min(h.scores.values())
                 # The dense ubo2003 light set (81 lights) is smooth enough for the RBF to win.
-                assert h.smooth and (h.sigma, h.lam) in grid
-                assert h.scores[(h.sigma, h.lam)] <= best * (1 + 1e-12)
-                assert h.loo == h.scores[(h.sigma, h.lam)]
-                assert h.scores[("barycentric", None)] > h.loo
+                assert h.smooth and (h.tail, h.sigma, h.lam) in grid
+                assert h.scores[(h.tail, h.sigma, h.lam)] <= best * (1 + 1e-12)
+                assert h.loo == h.scores[(h.tail, h.sigma, h.lam)]
+                assert h.scores[("barycentric", None, None)] > h.loo
 
     def test_model_score_is_brute_force_loo_of_US(self, wood):
         # The criterion for a model: U S of every channel over (up to 16, evenly spread) views.
@@ -562,8 +699,8 @@ class TestEvaluateSmooth:
             for c in model.channel_names
         ]
         x = h.directions
-        for key in [(h.sigma, h.lam), (1.0, 1.0)]:
-            np.testing.assert_allclose(h.scores[key], _brute_loo(x, blocks, *key), rtol=1e-9)
+        for tail, sigma, lam in [(h.tail, h.sigma, h.lam), ("affine", 1.0, 1.0), ("quadratic", 0.25, 1e-2)]:
+            np.testing.assert_allclose(h.scores[(tail, sigma, lam)], _brute_loo(x, blocks, sigma, lam, tail), rtol=1e-9)
 
 
 # --- 8. fallbacks and errors ------------------------------------------------------------------
@@ -574,7 +711,7 @@ class TestErrors:
         lights = spherical_to_cartesian(np.radians([0, 30, 30, 30, 30]), np.radians([0, 0, 90, 180, 270]))
         assert len(lights) < MIN_LIGHTS
         h = SmoothHemisphere(lights, [np.ones((5, 2))])
-        assert not h.smooth and h.sigma is None and h.lam is None and np.isnan(h.loo)
+        assert not h.smooth and h.tail is None and h.sigma is None and h.lam is None and np.isnan(h.loo)
         q = _random_directions(np.random.default_rng(80), 50)
         np.testing.assert_array_equal(h.weights(q), _bary_dense(HemisphereInterpolator(lights), q))
         assert h.to_dict()["kind"] == "barycentric"
