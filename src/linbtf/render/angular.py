@@ -220,7 +220,7 @@ def _compress(blocks: list[np.ndarray]) -> list[np.ndarray]:
     d = blocks[0].shape[0]
     if sum(b.shape[1] for b in blocks) <= d:
         return blocks
-    R = np.linalg.qr(np.hstack(blocks).T, mode="r")  # (min(d, cols), d)
+    R = np.asarray(np.linalg.qr(np.hstack(blocks).T, mode="r"))  # (min(d, cols), d)
     return [np.ascontiguousarray(R.T)]
 
 

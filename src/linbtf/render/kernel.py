@@ -106,7 +106,7 @@ class Kernel(LobeSampling):
                     dirs.append(s[0])
                     cnt.append(len(s[0]))
                     inv2s2.append(1.0 / (2 * s[1] ** 2))
-                    nterms.append(len(TAILS[s[2]]))
+                    nterms.append(len(TAILS[str(s[2])]))
                     at += len(s[0])
             self.sm_dirs = [self._f(np.concatenate(dirs)[:, k]) for k in range(3)]
             self.sm_off, self.sm_cnt, self.sm_inv = self._u(off), self._u(cnt), self._f(inv2s2)
