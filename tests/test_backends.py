@@ -419,6 +419,31 @@ def test_out_of_core_on_a_backend_equals_numpy_element_by_element(name, tall, lo
         outofcore.svd(B, k, backend="gpu", **kw)
 
 
+def test_the_backend_is_resolved_once_at_the_entry(lowrank, monkeypatch):
+    """Out of core the backend is a Backend object from the entry on: a name is looked up, "auto" is
+    measured on the first block (its bytes counted once); BlockPasses never measures."""
+    from linbtf.linalg.backends import Backend, get_backend
+    from linbtf.scale import blocks, outofcore
+    from linbtf.scale.source import as_source
+
+    src = as_source(lowrank)
+    info = outofcore.OutOfCoreInfo(method="randomized")
+    be, why = blocks.resolve_backend("numpy", src, 64, 20, info)
+    assert be is get_backend("numpy") and why == "" and info.bytes_read == 0
+    be, why = blocks.resolve_backend("auto", src, 64, 20, info)
+    assert isinstance(be, Backend) and why and info.bytes_read == 64 * src.bytes_per_column
+    # the negative control: BlockPasses given a name instead of a Backend fails at the first product
+    calls = []
+    monkeypatch.setattr(outofcore, "resolve_backend", lambda *a: calls.append(a) or (get_backend("numpy"), "x"))
+    res = outofcore.svd(lowrank, 5, method="randomized", backend="auto", memory="64M", progress=False)
+    assert len(calls) == 1 and "x" in res.info.reason
+    with pytest.raises(AttributeError):
+        with blocks.BlockPasses(
+            src, 64, outofcore.OutOfCoreInfo(method="randomized"), backend="numpy", progress=False
+        ) as op:
+            op._operand(lowrank[:, :64], 8)
+
+
 # -- projection, sparse reconstruction and demultiplexing on a backend (issue 16, item 5) ----------
 
 

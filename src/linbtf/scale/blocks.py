@@ -185,13 +185,11 @@ class BlockPasses:
     stop_after_blocks : int, optional
         Test hook: raise :class:`Interrupted` after this many blocks, as a
         killed run would stop (its checkpoint saved).
-    backend : Backend or "auto", optional
+    backend : Backend, optional
         Array backend of the block products ``B_j X`` and ``B_j^T Y``
-        (:mod:`linbtf.linalg.backends`; default numpy): each block read is
-        handed to it (a view on the CPU, one copy per block to a device).
-        ``"auto"``: :func:`linbtf.linalg.backends.choose` measures the
-        available backends on the first block read; why is in
-        :attr:`backend_reason`.
+        (:mod:`linbtf.linalg.backends`; default numpy), resolved by the entry
+        (:func:`resolve_backend`: ``"auto"`` measured there, once): each block
+        read is handed to it (a view on the CPU, one copy per block to a device).
     transpose : bool
         Present a tall source as its transpose (default); the one-pass method
         streams the source's column blocks whatever the shape.
@@ -216,7 +214,6 @@ class BlockPasses:
         from ..linalg.backends import get_backend
 
         self.backend = get_backend("numpy") if backend is None else backend
-        self.backend_reason = ""
 
         self.source, self.info, self.progress = source, info, progress
         self.blocks = source.blocks(width)
@@ -363,11 +360,6 @@ class BlockPasses:
         return part
 
     def _operand(self, block, l: int):
-        if isinstance(self.backend, str):  # "auto": measured once, on the first block
-            from ..linalg.backends import available, choose
-
-            choice = choose(block, l, candidates=available())
-            self.backend, self.backend_reason = choice.backend, choice.reason
         return self.backend.operand(block)
 
     def _timed(self, product):
@@ -419,10 +411,9 @@ class BlockPasses:
         """Q, R (and with ``values`` Y's singular values) of a short-side (r x l) array from its float64 Gram,
         products on the backend (:func:`linbtf.linalg.backends.orth.gram_qr`; Householder where Y is rank
         deficient)."""
-        from ..linalg.backends import get_backend
         from ..linalg.backends.orth import gram_qr
 
-        return gram_qr(get_backend("numpy") if isinstance(self.backend, str) else self.backend, Y, values=values)
+        return gram_qr(self.backend, Y, values=values)
 
     # -- passes ----------------------------------------------------------------------------------
     def sketch(self, l: int, seed: int):
@@ -622,3 +613,34 @@ class BlockPasses:
             acc["V"][a:b] = self._read_long(Z, a, b)
 
         return self._run("to-array", {"V": V}, step, reads_data=False)["V"]
+
+
+def resolve_backend(backend: str, source: ColumnSource, width: int, l: int, info) -> tuple:
+    """The :class:`~linbtf.linalg.backends.Backend` of the block products, resolved once, at the entry.
+
+    Parameters
+    ----------
+    backend : {"numpy", "torch", "torch-cuda", "auto"}
+        A name, or ``"auto"``: :func:`linbtf.linalg.backends.choose` measures
+        the available backends on the source's first block of ``width``
+        columns (read here once, counted in ``info.bytes_read``) for passes of
+        width ``l``.
+    source : ColumnSource
+    width, l : int
+    info : OutOfCoreInfo
+
+    Returns
+    -------
+    backend : Backend
+    reason : str
+        Why (for ``"auto"``), else empty.
+    """
+    from ..linalg.backends import available, choose, get_backend
+
+    if backend != "auto":
+        return get_backend(backend), ""
+    w = min(int(width), source.m)
+    block = source.read(0, w)
+    info.bytes_read += w * source.bytes_per_column
+    choice = choose(block, l, candidates=available())
+    return choice.backend, choice.reason

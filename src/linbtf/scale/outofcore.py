@@ -40,7 +40,7 @@ from ..errors import ArgumentError, ShapeError
 from ..linalg.kernels import UPDATE_COLUMNS, check_power_iters, check_rank, one_pass_width, sketch_width
 from ..linalg.svd import SvdInfo, SvdResult, run_method
 from ..rng import DEFAULT_SEED, seed_of
-from .blocks import BlockPasses, CheckpointMismatch, Interrupted
+from .blocks import BlockPasses, CheckpointMismatch, Interrupted, resolve_backend
 from .source import ColumnSource, as_source, memory_budget
 
 __all__ = [
@@ -519,10 +519,12 @@ def svd(
         info.planned_bytes / 2**20,
         info.memory_budget / 2**20,
     )
-    from ..linalg.backends import get_backend
     from ..linalg.backends.providers import check_backend
 
     check_backend(backend)
+    # the one resolution of the backend on this path: a name, or "auto" measured on the first block
+    be, why = resolve_backend(backend, src, info.block_columns, sketch_width(k, min(n, m), oversample=oversample), info)
+    info.reason = "; ".join(x for x in (info.reason, why) if x)
     seed = seed_of(rng)
     key = {
         "data": src.identity or src.name,
@@ -547,13 +549,12 @@ def svd(
         checkpoint_seconds=checkpoint_seconds,
         progress=progress,
         stop_after_blocks=stop_after_blocks,
-        backend=backend if backend == "auto" else get_backend(backend),
+        backend=be,
         transpose=info.method != "one-pass",
     ) as op:
         U, S, V, norm2 = run_method(
             op, k, info.method, oversample=oversample, power_iters=power_iters, seed=seed, factors=factors
         )
-        info.reason = "; ".join(x for x in (info.reason, op.backend_reason) if x)
     return float32_result(U, S, V, norm2, info, t0)
 
 
