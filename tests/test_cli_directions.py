@@ -8,7 +8,7 @@ import pytest
 
 import linbtf
 from linbtf.cli import build_parser, main
-from linbtf.cli._options import join_direction_values, parse_direction
+from linbtf.cli._directions import join_direction_values, parse_direction
 from linbtf.errors import ArgumentError
 
 C30, S30 = np.cos(np.deg2rad(30)), np.sin(np.deg2rad(30))

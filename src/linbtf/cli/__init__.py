@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     verb within a second with ``linbtf VERB: interrupted`` and status 130, removing what it had begun to
     write (:mod:`linbtf.cli._supervise`; on the command line, not in a caller's ``main([...])``).
     """
-    from ._options import join_direction_values
+    from ._directions import join_direction_values
     from ._supervise import run_supervised, supported
 
     parser = build_parser()

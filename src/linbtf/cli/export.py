@@ -7,7 +7,8 @@ from pathlib import Path
 
 from ..errors import ArgumentError, LinbtfError
 from ._common import check_output
-from ._options import add_encoding_option, add_force, add_report_options, parse_direction
+from ._directions import parse_direction
+from ._options import add_encoding_option, add_force, add_report_options
 
 
 def _cmd_export_rti(args) -> int:

@@ -5,23 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import ArgumentError, LinbtfError
+from ..errors import ArgumentError
 from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
 from ._common import BTF_SUFFIXES, check_output, say_floored
-from ._options import add_encoding_option, add_force, positive_int
-
-
-def _ranks(text: str) -> list[int]:
-    """``--rank``: one rank or several, comma separated (each >= 1), in increasing order."""
-    import argparse
-
-    out = []
-    for part in text.split(","):
-        try:
-            out.append(positive_int(part.strip()))
-        except argparse.ArgumentTypeError as exc:
-            raise argparse.ArgumentTypeError(f"rank {part.strip()!r}: {exc}") from None
-    return sorted(set(out))
+from ._hints import refuse_what_fit_cannot_read
+from ._options import add_encoding_option, add_force, rank_list
 
 
 def _truncation_path(output, k: int) -> Path:
@@ -55,7 +43,7 @@ def _fit_one(args) -> int:
 
     if args.output:
         check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
-    _refuse_what_fit_cannot_read(args.file)
+    refuse_what_fit_cannot_read(args.file)
     cluster_options = bool(args.workers or args.scheduler)
     if args.backend != "numpy" and cluster_options:
         raise ArgumentError(
@@ -143,42 +131,6 @@ def _print_fit(args, summary: dict, infos: dict) -> None:
         print(f"wrote {args.output}")
 
 
-def _refuse_what_fit_cannot_read(path) -> None:
-    """The inputs ``fit`` cannot take, with the verb that leads on: photographs, models."""
-    from ..io.photographs import detect_layout
-    from ..io.store import is_store
-
-    path = Path(path)
-    if path.is_dir() and not is_store(path):
-        try:
-            layout = detect_layout(path)
-        except LinbtfError:
-            return  # not photographs either: io.read's own message names what the folder is
-        name = f"{path.resolve().name or 'photos'}.npz"
-        which = " --object NAME" if layout == "psm" else ""
-        raise ArgumentError(
-            f"{path}: a folder of photographs; import them first: linbtf import {path}{which} -o "
-            f"{name}, then linbtf fit {name}"
-        )
-    header = _npz_header(path) if path.is_file() else {}
-    if header.get("kind") == "model":
-        raise ArgumentError(
-            f"{path}: a model already (channels {', '.join(header.get('channels', []))}), not a "
-            f"BTF; fit reads a BTF (linbtf info {path} describes the model)"
-        )
-
-
-def _npz_header(path) -> dict:
-    """The linbtf header of a ``.npz`` without reading its arrays; {} for anything else (or a damaged file,
-    which the verb reads again and reports itself)."""
-    from ..io.npz import read_header
-
-    try:
-        return read_header(path)
-    except (LinbtfError, OSError):
-        return {}
-
-
 def register(sub) -> None:
     """Add ``fit`` to the ``linbtf`` sub-parsers."""
     f = sub.add_parser("fit", help="fit a truncated SVD per channel and report its error")
@@ -188,7 +140,7 @@ def register(sub) -> None:
     )
     f.add_argument(
         "--rank",
-        type=_ranks,
+        type=rank_list,
         required=True,
         help="components per channel; several (8,16,32): one fit at the largest, each truncation "
         "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)",

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from ..errors import ArgumentError
 from ._common import check_output
-from ._options import add_force, parse_direction
+from ._directions import parse_direction
+from ._options import add_force
 
 
 def _cmd_import(args) -> int:

@@ -1,4 +1,4 @@
-"""Verbs on multiplexed acquisition: ``multiplex pattern|simulate|demux`` and ``experiment multiplex``.
+"""``linbtf multiplex simulate|demux`` (and the group, with :mod:`.multiplex_pattern` for ``pattern``).
 
 ``linbtf multiplex pattern 198 -o dome.npy`` writes the illumination patterns
 for 198 lights (S-matrix blocks 191 + 7); ``linbtf multiplex simulate
@@ -10,45 +10,9 @@ with a basis (``--denoise auto`` by default).
 
 from __future__ import annotations
 
-import sys
-
-import numpy as np
-
 from ..errors import ArgumentError, SamplingError
 from ._common import check_output, emit, read_basis, read_btf
 from ._options import add_encoding_option, add_force, non_negative_int, positive_float, positive_int
-
-
-def _cmd_pattern(args) -> int:
-    from ..acquisition import multiplex as mx
-    from ..workflows.multiplex import pattern_summary
-
-    if args.output:
-        # .npy is binary; any other name is the text form (rows of 0/1), as the help says
-        check_output(args.output, what="the patterns", force=args.force)
-    M = mx.pattern_matrix(args.lights, remainder=args.remainder)
-    info = pattern_summary(args.lights, remainder=args.remainder)
-    lines = [
-        f"{args.lights} lights: S-matrix blocks {' + '.join(map(str, info['blocks']))}",
-        *(
-            f"  order {b} ({c}): predicted gain {g:.3f} (signal-independent noise)"
-            for b, c, g in zip(
-                sorted(set(info["blocks"]), reverse=True),
-                info["construction"],
-                info["predicted_gain_per_block"].values(),
-            )
-        ),
-    ]
-    if args.output:
-        from ..io.captures import write_patterns
-
-        out = write_patterns(args.output, M)
-        info["output"] = str(out)
-        emit(info, args.json, lines + [f"wrote {out}"])
-    else:
-        emit(info, args.json, lines, file=sys.stderr)
-        np.savetxt(sys.stdout, M, fmt="%d")
-    return 0
 
 
 def _cmd_simulate(args) -> int:
@@ -150,20 +114,9 @@ def register(sub) -> None:
     """Add the ``multiplex`` verb and its sub-verbs."""
     p = sub.add_parser("multiplex", help="S-matrix illumination patterns, capture simulation, demultiplexing")
     verbs = p.add_subparsers(dest="multiplex_verb", metavar="ACTION", required=True)
+    from .multiplex_pattern import register as register_pattern
 
-    pa = verbs.add_parser("pattern", help="illumination patterns for N lights (S-matrix blocks)")
-    pa.add_argument("lights", type=positive_int, help="number of light sources, e.g. 198")
-    pa.add_argument(
-        "--remainder",
-        choices=("blocks", "single"),
-        default="blocks",
-        help="lights beyond the largest S-matrix order: further S-matrix blocks or one at a time",
-    )
-    pa.add_argument("-o", "--output", help=".npy, or a text file of 0/1 rows (default: rows on stdout)")
-    pa.add_argument("--json", action="store_true", help="print the summary as JSON")
-    pa.add_argument("-q", "--quiet", action="store_true", help="accepted for scripts; pattern shows no progress")
-    add_force(pa)
-    pa.set_defaults(func=_cmd_pattern)
+    register_pattern(verbs)
 
     si = verbs.add_parser("simulate", help="capture every view of a BTF under the patterns with a camera model")
     si.add_argument("file", help="a BTF file on a lights x views sampling")

@@ -7,46 +7,17 @@ import time
 
 from ..errors import ArgumentError
 from ._common import check_output, emit
-from ._options import add_encoding_option, add_force, add_report_options, parse_direction
-
-
-def _angles(text: str, what: str) -> tuple[float, float]:
-    """(theta, phi) in degrees, theta in [0, 90], of a direction option, by the CLI's one direction parser."""
-    import numpy as np
-
-    from ..sampling import cartesian_to_spherical
-
-    theta, phi = cartesian_to_spherical(parse_direction(text, what, index=False))
-    return float(np.rad2deg(theta)), float(np.rad2deg(phi))
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        parts = [int(x) for x in text.lower().replace("x", ",").split(",")]
-    except ValueError:
-        raise ArgumentError(f"--resolution takes W or W,H in pixels, got {text!r}") from None
-    if len(parts) not in (1, 2) or min(parts) < 1:
-        raise ArgumentError(f"--resolution takes W or W,H with positive sizes, got {text!r}")
-    return (parts[0], parts[-1])
-
-
-#: Defaults of --resolution and --spp: with LLVM 19 (llvm_ad_rgb) and in scalar_rgb (a Python kernel per sample).
-DEFAULTS = {"jit": ("512", 64), "scalar": ("128", 16)}
-
-
-def _duration(seconds: float) -> str:
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"
+from ._directions import direction_angles
+from ._options import add_encoding_option, add_force, add_report_options, parse_resolution
 
 
 def _progress(done: int, total: int, seconds: float) -> None:
+    from ..render.scenes import duration_text
+
     left = seconds / done * (total - done)
     end = "\n" if done == total else ""
     print(
-        f"\rrendering: {done}/{total} spp, {_duration(seconds)}, about {_duration(left)} left   ",
+        f"\rrendering: {done}/{total} spp, {duration_text(seconds)}, about {duration_text(left)} left   ",
         end=end,
         file=sys.stderr,
         flush=True,
@@ -60,15 +31,15 @@ def _cmd_render(args) -> int:
     out = check_output(
         args.output, what="a rendering", suffixes=(".png", ".exr"), force=args.force, inputs=[args.model, args.envmap]
     )
-    variant = args.variant or ("llvm_ad_rgb" if llvm_library() else "scalar_rgb")
+    variant = args.variant or scenes.default_variant()
     scalar = variant == "scalar_rgb"
-    res_default, spp_default = DEFAULTS["scalar" if scalar else "jit"]
-    args.resolution = res_default if args.resolution is None else args.resolution
+    res_default, spp_default = scenes.RENDER_DEFAULTS["scalar" if scalar else "jit"]
+    resolution = res_default if args.resolution is None else parse_resolution(args.resolution)
     args.spp = spp_default if args.spp is None else args.spp
     if args.spp < 1:
         raise ArgumentError(f"--spp must be >= 1, got {args.spp}")
-    light = None if args.light.lower() == "none" else _angles(args.light, "--light")
-    view = _angles(args.view, "--view")
+    light = None if args.light.lower() == "none" else direction_angles(args.light, "--light")
+    view = direction_angles(args.view, "--view")
     if args.view != "0,0" and args.scene != "patch":
         raise ArgumentError("--view applies to the patch scene only (the other scenes have a fixed camera)")
     if view[0] >= 90 - 1e-9:
@@ -77,7 +48,6 @@ def _cmd_render(args) -> int:
         raise ArgumentError(
             f"--view {args.view!r}: a camera on the horizon sees the patch edge-on; theta must be below 90 degrees"
         )
-    resolution = _resolution(args.resolution)
     material = load_material(
         args.model,
         rank=args.rank,
@@ -97,7 +67,7 @@ def _cmd_render(args) -> int:
         print(
             f"linbtf render: warning: scalar_rgb{why} evaluates the material one sample at a time, about "
             f"{per * 1e6:.0f} us each here: {resolution[0]} x {resolution[1]} x {args.spp} spp takes about "
-            f"{_duration(total)}",
+            f"{scenes.duration_text(total)}",
             file=sys.stderr,
         )
 

@@ -348,6 +348,28 @@ def render(
     return (acc / done).astype(np.float32)
 
 
+#: What ``linbtf render`` renders by default, (resolution, spp), by variant: with LLVM 19 (``llvm_*``) and
+#: in ``scalar_rgb``, which evaluates the material in Python one sample at a time (about 1.7 ms a sample
+#: measured), so that a default render there takes minutes, not hours.
+RENDER_DEFAULTS = {"jit": ((512, 512), 64), "scalar": ((128, 128), 16)}
+
+
+def default_variant() -> str:
+    """``llvm_ad_rgb`` where LLVM 19 is found (:func:`~linbtf.render.mitsuba.llvm_library`), else ``scalar_rgb``."""
+    from .mitsuba import llvm_library
+
+    return "llvm_ad_rgb" if llvm_library() else "scalar_rgb"
+
+
+def duration_text(seconds: float) -> str:
+    """A duration as a person reads it: ``42 s``, ``17 min``, ``2.5 h``."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def estimate_seconds(material, *, variant: str | None = None, **material_options) -> float:
     """Seconds per sample of a material, from a 16 x 16, 1 spp pilot render of the sphere (kernel build and
     compilation excluded: a second render is timed)."""
