@@ -12,4 +12,4 @@ from __future__ import annotations
 
 __all__ = ["__version__"]
 
-__version__: str = "0.2.0"
+__version__: str = "0.3.0"

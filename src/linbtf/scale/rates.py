@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import NonFiniteError
 from ..linalg.kernels import UPDATE_COLUMNS, add_gram, one_pass_width, sketch_width
 from .source import ColumnSource
 
@@ -123,11 +124,18 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
     from ..linalg.algorithms import IncrementalSvd
 
     blocks = _sample(src)
-    t0 = time.perf_counter()
-    first = src.read(*blocks[0])
-    for a, b in blocks[1:]:
-        src.read(a, b)
-    read_s = max(time.perf_counter() - t0, 1e-9)
+    t0, checking, first = time.perf_counter(), 0.0, None
+    for a, b in blocks:
+        blk = src.read(a, b)
+        t1 = time.perf_counter()
+        # the fit checks each block's products; the updates below are timed on the sample, so it is checked
+        # here (and the check's time kept out of the read rate)
+        if not np.isfinite(np.sum(blk, dtype=np.float64)):
+            raise NonFiniteError(f"{src.name}: columns {a}:{b} hold NaN or Inf")
+        first = blk if first is None else first
+        checking += time.perf_counter() - t1
+    read_s = max(time.perf_counter() - t0 - checking, 1e-9)
+    assert first is not None  # _sample gives at least one block
     cols = sum(b - a for a, b in blocks)
     B = first[0] if src.channels else first
     n, w = B.shape
