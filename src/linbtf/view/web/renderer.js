@@ -14,6 +14,8 @@
 // carry per-pixel rows and weights (computed in JS, directions.js) and do both in one pass; with
 // the smooth model they carry the local light and the views, and the pass evaluates the RBF.
 
+import { TAILS } from "linbtf-viewer/directions.js";
+
 const BG = [0.0, 0.0, 0.0];
 
 const HEADER = `#version 300 es
@@ -153,9 +155,10 @@ void main() {
 
 // Sphere and cylinder: per pixel the texel, up to 9 blended rows (geometry.js shapePixels) and, for the
 // smooth model, up to 3 measured views of RBF light sets with the local light l: their basis row is
-// sum_i k_i(l) A_j[i] + [1, l] . A_j[d..d+3] with A_j = G_s U[rows of view j] ((d + 4) x 4G, the RBF
-// coefficients of the basis, Renderer.prepareSmooth), k_i(l) = exp(-|l - x_i|^2 / (2 sigma^2)): the same
-// sum as the weights [k(l), p(l)] @ G of directions.js times U, with d + 4 terms a layer instead of d x (d + 4).
+// sum_i k_i(l) A_j[i] + sum_q p_q(l) A_j[d + q] with A_j = G_s U[rows of view j] ((d + t) x 4G, the RBF
+// coefficients of the basis, Renderer.prepareSmooth), k_i(l) = exp(-|l - x_i|^2 / (2 sigma^2)) and p(l)
+// the light set's tail of t terms (TAILS: x^a y^b z^c): the same sum as the weights [k(l), p(l)] @ G of
+// directions.js times U, with d + t terms a layer instead of d x (d + t).
 function shapeCommon(meta) {
   const D = smoothLights(meta);
   return `${common(meta)}
@@ -168,9 +171,9 @@ ivec2 texel;
 #if SMOOTH_D > 0
 uniform highp sampler2DArray uSmoothA;     // RGBA32F: (i, g, block of view j) = A_j[i, 4g..4g+3]
 uniform sampler2D uSmoothDirs;             // RGBA32F: (i, light set) = x_i
-uniform highp isampler2D uSmoothViews;     // per view j: (block, light set, d, bits of sigma)
+uniform highp isampler2D uSmoothViews;     // per view j: (block, light set, d + 65536 * tail, bits of sigma)
 float kv[3 * SMOOTH_D];                    // k_i(l) of the pixel's three view slots
-int sBlock[3], sD[3];
+int sBlock[3], sD[3], sTail[3];
 float sW[3];
 vec3 sL;
 void smoothSetup(ivec4 views, vec4 vw, vec3 l) {
@@ -181,10 +184,11 @@ void smoothSetup(ivec4 views, vec4 vw, vec3 l) {
     if (vw[a] == 0.0) continue;
     ivec4 info = texelFetch(uSmoothViews, ivec2(views[a], 0), 0);
     sBlock[a] = info.x;
-    sD[a] = info.z;
+    sD[a] = info.z & 65535;
+    sTail[a] = info.z >> 16;
     float sigma = intBitsToFloat(info.w);
     float s2 = 2.0 * sigma * sigma;
-    for (int i = 0; i < info.z; i++) {
+    for (int i = 0; i < sD[a]; i++) {
       // |l - x|^2 rather than 2 - 2 l.x (equal for unit vectors): no cancellation near x in float32.
       vec3 d = l - texelFetch(uSmoothDirs, ivec2(i, info.y), 0).xyz;
       kv[a * SMOOTH_D + i] = exp(-dot(d, d) / s2);
@@ -196,9 +200,9 @@ vec4 smoothRow(int g) {
   for (int a = 0; a < 3; a++) {
     int d = sD[a];
     if (d == 0) continue;
-    ivec3 e = ivec3(0, g, sBlock[a]);
-    vec4 s = texelFetch(uSmoothA, e + ivec3(d, 0, 0), 0) + sL.x * texelFetch(uSmoothA, e + ivec3(d + 1, 0, 0), 0)
-      + sL.y * texelFetch(uSmoothA, e + ivec3(d + 2, 0, 0), 0) + sL.z * texelFetch(uSmoothA, e + ivec3(d + 3, 0, 0), 0);
+    ivec3 e = ivec3(d, g, sBlock[a]);
+    vec4 s = vec4(0.0);
+${tailGlsl()}
     int o = a * SMOOTH_D;
     for (int i = 0; i < d; i++) s += kv[o + i] * texelFetch(uSmoothA, ivec3(i, g, sBlock[a]), 0);
     u += sW[a] * s;
@@ -252,6 +256,19 @@ void main() {
   int g = int(gl_FragCoord.x);
   outRow = loadPixel(uProbe) ? shapeRow(g, g % L) : vec4(0.0);
 }`;
+
+/** The tail names in the order of their index in uSmoothViews (TAILS of directions.js). */
+const TAIL_NAMES = Object.keys(TAILS);
+const TAIL_TERMS = Math.max(...Object.values(TAILS).map((p) => p.length));
+
+/** GLSL adding sum_q p_q(sL) A_j[d + q] to s, for the tail of slot a (e: the first tail texel). */
+function tailGlsl() {
+  const term = ([i, j, k]) => [..."x".repeat(i), ..."y".repeat(j), ..."z".repeat(k)].map((c) => `sL.${c}`).join(" * ") || "1.0";
+  return TAIL_NAMES.map((name, n) => {
+    const body = TAILS[name].map((pw, q) => `s += ${term(pw)} * texelFetch(uSmoothA, e + ivec3(${q}, 0, 0), 0);`);
+    return `    ${n ? "else " : ""}if (sTail[a] == ${n}) {  // ${name}\n      ${body.join("\n      ")}\n    }`;
+  }).join("\n");
+}
 
 /** The largest RBF light set of the page's smooth model (0: none, the shape shaders omit the smooth part). */
 function smoothLights(meta) {
@@ -440,15 +457,16 @@ export class Renderer {
 
   /**
    * The smooth model's textures for the shape pass, built once: per view j of an RBF light set s, the block
-   * A_j = G_s U16[rows of j] ((d + 4) x 4G, float64 products of the half-float basis the GPU holds, stored
-   * as float32, one array layer each, a layer's d + 4 entries along x), the light sets' directions and sigma.
+   * A_j = G_s U16[rows of j] ((d + t) x 4G for a tail of t terms, float64 products of the half-float basis
+   * the GPU holds, stored as float32, one array layer each, a layer's d + t entries along x), the light
+   * sets' directions, tails and sigma.
    *
    * @param smooth  SmoothPairInterpolator of directions.js
    */
   prepareSmooth(smooth) {
     if (this.smoothTex || smoothLights(this.meta) === 0) return;  // built, or no RBF set: nothing for the GPU
     const gl = this.gl, G = this.G, C4 = 4 * G, p = smooth.pairs;
-    const D = smoothLights(this.meta), W = D + 4;
+    const D = smoothLights(this.meta), W = D + TAIL_TERMS;
     const half = halfTable(), basis = this.basisHalf;
     const views = p.viewRows.map((_, j) => j).filter((j) => smooth.lights[p.viewLightSet[j]].kind === "rbf");
     const maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS), maxSide = gl.getParameter(gl.MAX_TEXTURE_SIZE);
@@ -466,12 +484,14 @@ export class Renderer {
     views.forEach((j, block) => {
       const h = smooth.lights[p.viewLightSet[j]], rows = p.viewRows[j], d = rows.length;
       sigmaBits[0] = h.sigma;
-      info.set([block, p.viewLightSet[j], d, new Int32Array(sigmaBits.buffer)[0]], 4 * j);
+      const tail = TAIL_NAMES.indexOf(h.tail);
+      if (tail < 0) throw new Error(`unknown smooth tail ${JSON.stringify(h.tail)}`);
+      info.set([block, p.viewLightSet[j], d + 65536 * tail, new Int32Array(sigmaBits.buffer)[0]], 4 * j);
       for (let k = 0; k < d; k++) {
         const src = rows[k] * C4;
         for (let c = 0; c < C4; c++) Uj[k * C4 + c] = half[basis[src + c]];
       }
-      for (let i = 0; i < d + 4; i++) {
+      for (let i = 0; i < d + TAILS[h.tail].length; i++) {
         const Gi = h.G[i];
         acc.fill(0);
         for (let k = 0; k < d; k++) {
