@@ -10,7 +10,7 @@ import linbtf
 from linbtf.cli import main
 from linbtf.io import store
 from linbtf.linalg import truncated_svd
-from linbtf.scale import outofcore
+from linbtf.scale import outofcore, rates
 from linbtf.scale.channels import svd_channels
 from linbtf.scale.database import fit_store
 from linbtf.scale.source import ColumnSource, as_channels, as_source
@@ -123,6 +123,9 @@ def test_auto_picks_one_pass_where_the_read_binds_and_the_multi_pass_method_in_t
     assert "MB/s" in slow.info.reason and "predicted" in slow.info.reason
     assert RATE / 2 < auto["read_rate"] <= RATE * 1.01  # the throttle, measured (less where compute adds)
     assert slow.info.bytes_read <= 1.1 * B.nbytes  # the sample is counted, and stays small
+    # The prediction against the run it predicted (the sample's read, at most 1/32 of the data, included in
+    # the run): within 1.5x either way, generous for the shared machine.
+    assert auto["predicted"]["one-pass"] / 1.5 <= slow.info.seconds <= 1.5 * auto["predicted"]["one-pass"]
     # The same data in memory (an unthrottled, cached source): compute binds, the multi-pass method wins.
     fast = outofcore.svd(B, K, method="auto", memory="64M", progress=False)
     assert fast.info.method in ("randomized", "gram") and fast.info.auto["chose"] == fast.info.method
@@ -148,3 +151,26 @@ def test_as_channels_reads_a_block_once_in_every_channel(rgb_store):
     assert blk.shape == (3, rgb_store.n, 300) and src.bytes_per_column == 3 * 4 * rgb_store.n
     for c, ch in enumerate(src.channels):
         np.testing.assert_array_equal(blk[c], as_source(rgb_store, ch, color_model=FIT).read(0, 300))
+
+
+def test_predict_adds_the_pipeline_ends_and_the_finishing_work_to_the_bound_of_a_pass():
+    r = rates.Rates(
+        read_rate=1e6,
+        sample_bytes=0,
+        sample_columns=256,
+        bytes_per_column=1000,
+        one_pass_seconds_per_column=1e-4,
+        pass_seconds_per_column=1e-5,
+        gram_seconds_per_column=float("nan"),
+        gemm_rate=1e9,
+    )
+    m, w, l = 10_000, 500, 40
+    t = rates.predict(r, m, block_columns=w, pass_block_columns=2 * w, one_pass_width=l)
+    read, block_read = m * 1000 / 1e6, w * 1000 / 1e6  # 10 s, 0.5 s: the read binds
+    assert t["one_pass_finish"] == pytest.approx(3 * 2.0 * m * l**2 / 1e9)
+    assert t["one-pass"] == pytest.approx(read + min(block_read, w * 1e-4) + t["one_pass_finish"])
+    assert t["randomized"] == pytest.approx(rates.RANDOMIZED_PASSES * (read + 2 * w * 1e-5))
+    # Compute binding the one-pass method (a tenth of the read rate's cost per column): the read of the
+    # first block is what is not hidden.
+    fast = rates.predict(rates.Rates(**{**r.__dict__, "read_rate": 1e8}), m, block_columns=w, one_pass_width=l)
+    assert fast["one-pass"] == pytest.approx(m * 1e-4 + w * 1000 / 1e8 + fast["one_pass_finish"])

@@ -376,7 +376,7 @@ def measured_choice(
     static = plan_blocks(src.n, src.m, k, method="auto", **plan_args)
     if one_pass:
         try:
-            plan_blocks(src.n, src.m, k, method="one-pass", **plan_args)
+            width = plan_blocks(src.n, src.m, k, method="one-pass", **plan_args).block_columns
         except ShapeError:
             one_pass = False
     if not one_pass:
@@ -387,6 +387,8 @@ def measured_choice(
         methods=("one-pass", static.method),
         oversample=oversample,
         channel_bytes_per_column=channel_bytes_per_column,
+        block_columns=width,
+        pass_block_columns=static.block_columns,
     )
     numbers["reason"] = f"{reason}; {static.method}: {static.reason}"
     return method, numbers

@@ -5,17 +5,24 @@ next block while the current one is multiplied (:class:`~linbtf.scale.blocks.Blo
 So a method's time is predicted as
 
 - ``one-pass``: ``max(read, its compute)``, one read (of every channel at
-  once where several are fitted, :func:`linbtf.scale.channels.svd_channels`);
-- ``randomized``: ``passes x max(read, compute of a pass)`` per channel, with
-  the six passes its automatic stop makes on BTF matrices
-  (:data:`RANDOMIZED_PASSES`);
+  once where several are fitted, :func:`linbtf.scale.channels.svd_channels`),
+  plus the pipeline's ends (the first block's read or the last block's
+  compute, whichever is shorter, is not hidden) and the finishing work on
+  the long array (carrying the coefficients to the final basis, its Gram,
+  the rank-k factors: a few GEMMs of M x l by l x l);
+- ``randomized``: ``passes x (max(read, compute of a pass) + the pipeline's
+  ends)`` per channel, with the six passes its automatic stop makes on BTF
+  matrices (:data:`RANDOMIZED_PASSES`);
 - ``gram`` (where its n x n matrix fits): ``passes x max(read, compute)``.
 
 :func:`measure` reads a sample of the data's blocks (whole shards, spread
 over the columns: at most 1/:data:`SAMPLE_FRACTION` of them) and times, on
-the first sample block, each method's compute: the one-pass update of a
-group after the model has filled, the float32 block products of a
-randomized pass, the float64 Gram update. :func:`choose` predicts and picks.
+the first sample block, each method's compute: the one-pass step on the
+whole block (every update group, the carrying of the block's coefficients,
+its norm) after the model has filled, the mean of the repeats (a fit runs
+under the load the machine has, not at its best moment); the float32 block
+products of a randomized pass, the float64 Gram update. :func:`choose`
+predicts and picks.
 
 "Cold" here: the sample blocks are read through the same reader as the fit,
 as it finds them (this process has not read them before; whatever the
@@ -63,7 +70,8 @@ class Rates:
     bytes_per_column : int
         What a column costs a pass of the source.
     one_pass_seconds_per_column : float
-        Compute of the one-pass update per column and channel (model full).
+        Compute of the one-pass step per column and channel (model full, a
+        whole sample block: its update groups and the per-block work).
     pass_seconds_per_column : float
         Compute of a randomized pass per column and channel: the float32
         block product of width l, the mean of B_j X and B_j^T Y.
@@ -92,14 +100,15 @@ def _sample(src: ColumnSource) -> list[tuple[int, int]]:
     return [(a, min(src.m, a + width)) for a in starts[: min(most, SAMPLE_BLOCKS)]]
 
 
-def _seconds(fn, *, repeat: int = 2) -> float:
-    """The best of ``repeat`` timings of ``fn()``: the machine's rate with the least interference."""
-    best = np.inf
+def _seconds(fn, *, repeat: int = 2, mean: bool = False) -> float:
+    """The best (or the mean) of ``repeat`` timings of ``fn()``: the machine's rate with the least
+    interference, or with the interference it has now."""
+    times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        times.append(time.perf_counter() - t0)
+    return float(np.mean(times)) if mean else min(times)
 
 
 def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: bool = False) -> Rates:
@@ -132,12 +141,13 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
     B = first[0] if src.channels else first
     n, w = B.shape
     r = min(n, src.m)
-    # The one-pass update of a group fed to a model the first group filled (its steady state: the cost
-    # of an update depends on the sizes, not on the values, so the same columns serve twice).
+    # The one-pass step of the whole block fed to a model the first group filled (its steady state: the
+    # cost of an update depends on the sizes, not on the values, so the same columns serve twice).
     state = IncrementalSvd(n, one_pass_width(k, r, oversample=oversample))
     g = min(UPDATE_COLUMNS, w)
     state.step(0, g, B[:, :g])
-    t_one = _seconds(lambda: _copy(state).step(UPDATE_COLUMNS, UPDATE_COLUMNS + g, B[:, :g]))
+    wo = w if w < UPDATE_COLUMNS else w // UPDATE_COLUMNS * UPDATE_COLUMNS
+    t_one = _seconds(lambda: _copy(state).step(UPDATE_COLUMNS, UPDATE_COLUMNS + wo, B[:, :wo]), mean=True)
     l = sketch_width(k, r, oversample=oversample)
     rng = np.random.default_rng(0)
     X = rng.standard_normal((w, l)).astype(np.float32)
@@ -154,7 +164,7 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
         sample_bytes=cols * src.bytes_per_column,
         sample_columns=cols,
         bytes_per_column=src.bytes_per_column,
-        one_pass_seconds_per_column=t_one / g,
+        one_pass_seconds_per_column=t_one / wo,
         pass_seconds_per_column=t_pass / w,
         gram_seconds_per_column=t_gram,
         gemm_rate=2.0 * n * w * l / max(t_pass, 1e-12),
@@ -170,7 +180,16 @@ def _copy(state):
     return out
 
 
-def predict(rates: Rates, m: int, *, channels: int = 1, channel_bytes_per_column: int | None = None) -> dict:
+def predict(
+    rates: Rates,
+    m: int,
+    *,
+    channels: int = 1,
+    channel_bytes_per_column: int | None = None,
+    block_columns: int | None = None,
+    pass_block_columns: int | None = None,
+    one_pass_width: int = 0,
+) -> dict:
     """Predicted seconds of each method for ``channels`` channels of m columns (see the module notes).
 
     Parameters
@@ -186,24 +205,40 @@ def predict(rates: Rates, m: int, *, channels: int = 1, channel_bytes_per_column
         What a column of one channel costs a multi-pass method's pass (a
         channel of another colour model reads every stored channel);
         default ``rates.bytes_per_column``.
+    block_columns, pass_block_columns : int, optional
+        Columns of the one-pass and of the multi-pass fit's blocks (default:
+        the sample's), for the pipeline's unhidden ends: the first block's
+        read or the last block's compute, whichever is shorter, once a pass.
+    one_pass_width : int
+        l of the one-pass method, for its finishing work on the long array
+        (three M x l by l x l products at the measured GEMM rate, per channel).
 
     Returns
     -------
     dict
         ``{"one-pass": s, "randomized": s[, "gram": s], "read": s, "read_pass": s,
-        "compute_pass": s}``: ``read`` is one read of the data (the one-pass
-        method's), ``read_pass`` and ``compute_pass`` those of one channel's
-        randomized pass.
+        "compute_pass": s, "one_pass_compute": s, "one_pass_finish": s}``: ``read`` is one read of the
+        data (the one-pass method's), ``read_pass`` and ``compute_pass`` those of one channel's
+        randomized pass, ``one_pass_compute`` the one-pass updates of every channel,
+        ``one_pass_finish`` its work after the read.
     """
     per_col = rates.bytes_per_column if channel_bytes_per_column is None else channel_bytes_per_column
+    w = min(m, rates.sample_columns if block_columns is None else int(block_columns))
+    wp = min(m, rates.sample_columns if pass_block_columns is None else int(pass_block_columns))
     read_all = m * rates.bytes_per_column / rates.read_rate
     read_one = m * per_col / rates.read_rate
+    one_compute = channels * m * rates.one_pass_seconds_per_column
+    one_finish = channels * 3 * 2.0 * m * one_pass_width**2 / rates.gemm_rate
+    one_ends = min(w * rates.bytes_per_column / rates.read_rate, channels * w * rates.one_pass_seconds_per_column)
+    pass_ends = min(wp * per_col / rates.read_rate, wp * rates.pass_seconds_per_column)
     out = {
         "read": read_all,
         "read_pass": read_one,
         "compute_pass": m * rates.pass_seconds_per_column,
-        "one-pass": max(read_all, channels * m * rates.one_pass_seconds_per_column),
-        "randomized": channels * RANDOMIZED_PASSES * max(read_one, m * rates.pass_seconds_per_column),
+        "one_pass_compute": one_compute,
+        "one_pass_finish": one_finish,
+        "one-pass": max(read_all, one_compute) + one_ends + one_finish,
+        "randomized": channels * RANDOMIZED_PASSES * (max(read_one, m * rates.pass_seconds_per_column) + pass_ends),
     }
     if np.isfinite(rates.gram_seconds_per_column):
         # Two passes: the Gram sum, then Z = B^T U (a randomized-like pass of width k).
@@ -220,6 +255,8 @@ def choose(
     methods=("one-pass", "randomized"),
     oversample: int | None = None,
     channel_bytes_per_column: int | None = None,
+    block_columns: int | None = None,
+    pass_block_columns: int | None = None,
 ) -> tuple[str, str, dict]:
     """The method that the measured rates predict fastest among ``methods``, why, and the numbers.
 
@@ -233,7 +270,7 @@ def choose(
         Candidates (``gram`` where its matrix fits, without ``one-pass``
         where a checkpoint is asked for).
     oversample : int, optional
-    channel_bytes_per_column : int, optional
+    channel_bytes_per_column, block_columns, pass_block_columns : int, optional
         As :func:`predict`.
 
     Returns
@@ -247,7 +284,15 @@ def choose(
     """
     rates = measure(src, k, oversample=oversample, gram="gram" in methods)
     C = max(1, len(src.channels))
-    times = predict(rates, src.m, channels=C, channel_bytes_per_column=channel_bytes_per_column)
+    times = predict(
+        rates,
+        src.m,
+        channels=C,
+        channel_bytes_per_column=channel_bytes_per_column,
+        block_columns=block_columns,
+        pass_block_columns=pass_block_columns,
+        one_pass_width=one_pass_width(k, min(src.n, src.m), oversample=oversample),
+    )
     method = min(methods, key=lambda x: times[x])
     binds = "the read" if times["read_pass"] >= times["compute_pass"] else "compute"
     reason = (
