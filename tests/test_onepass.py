@@ -9,7 +9,8 @@ import linbtf
 from linbtf.cli import main
 from linbtf.errors import ArgumentError
 from linbtf.io import store
-from linbtf.linalg import truncated_svd
+from linbtf.linalg import algorithms, truncated_svd
+from linbtf.linalg.algorithms import IncrementalSvd
 from linbtf.linalg.kernels import UPDATE_COLUMNS
 from linbtf.scale import outofcore
 
@@ -78,6 +79,45 @@ def test_one_pass_is_exact_for_a_matrix_of_rank_below_l():
     assert res.info.error_estimate < 1e-3
 
 
+def _run_updates(B, l):
+    """An incremental SVD fed B's columns a block of two update groups at a time; its long array."""
+    state = IncrementalSvd(B.shape[0], l)
+    w = 2 * UPDATE_COLUMNS
+    Z = np.concatenate([state.step(a, min(B.shape[1], a + w), B[:, a : a + w]) for a in range(0, B.shape[1], w)])
+    return state, Z
+
+
+def test_the_gram_update_equals_the_householder_update_to_float32_rounding(monkeypatch):
+    """The float32 Gram update (the default) against the float64 Householder update of every group."""
+    B, _ = _power_law((300, 12 * UPDATE_COLUMNS), 6)
+    l = K + 20
+    gram, Zg = _run_updates(B, l)
+    assert gram.householder_groups == 0
+    monkeypatch.setattr(algorithms, "GRAM_UPDATE_RTOL", 0.0)  # every group through Householder
+    hh, Zh = _run_updates(B, l)
+    assert hh.householder_groups == 12
+    tol = 100 * EPS32 * np.sqrt(B.shape[0])
+    Ug, Uh = gram.U.astype(np.float64), hh.U.astype(np.float64)
+    assert np.abs(Ug.T @ Ug - np.eye(l)).max() < tol
+    np.testing.assert_allclose(gram.S, hh.S, rtol=tol)
+    # The same model U diag(S) (signs and rotations within clusters of equal values are free).
+    P = (Ug * gram.S) @ Ug.T
+    np.testing.assert_allclose(P, (Uh * hh.S) @ Uh.T, atol=tol * gram.S[0])
+    # The coefficients in the final basis, both carried by their own rotations.
+    Cg = np.concatenate([Zg[a:b] @ C for a, b, C in gram.to_final()])
+    Ch = np.concatenate([Zh[a:b] @ C for a, b, C in hh.to_final()])
+    np.testing.assert_allclose(Ug @ Cg.T, Uh @ Ch.T, atol=tol * np.abs(B).max())
+
+
+def test_a_model_of_lower_rank_than_l_goes_to_householder():
+    """Negative control of the Gram update's guard: with sigma_l at rounding level its bound is exceeded."""
+    rng = np.random.default_rng(3)
+    B = (rng.standard_normal((150, 8)) @ rng.standard_normal((8, 4 * UPDATE_COLUMNS))).astype(np.float32)
+    state, _ = _run_updates(B, 28)
+    assert state.householder_groups == 4
+    assert np.abs(state.U.astype(np.float64).T @ state.U - np.eye(28)).max() < 100 * EPS32
+
+
 @pytest.fixture(scope="module")
 def wide_store(small_sampling, tmp_path_factory):
     n = small_sampling.n
@@ -126,7 +166,8 @@ def test_one_pass_on_a_cluster_equals_in_memory(wide_store):
     pytest.importorskip("distributed")
     import dask.array as da
 
-    from linbtf.scale.distributed import cluster, svd as dsvd
+    from linbtf.scale.distributed import cluster
+    from linbtf.scale.distributed import svd as dsvd
 
     B, _ = wide_store
     ref = truncated_svd(B, K, method="one-pass")
