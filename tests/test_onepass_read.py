@@ -132,16 +132,26 @@ def test_auto_picks_one_pass_where_the_read_binds_and_the_multi_pass_method_in_t
     assert fast.info.auto["predicted"]["one-pass"] > fast.info.auto["predicted"][fast.info.method]
 
 
-def test_auto_on_a_store_in_the_cache_fits_channel_by_channel_and_says_why(rgb_store, capsys):
+def test_auto_on_a_store_in_the_cache_picks_the_predicted_faster_method_and_says_why(rgb_store, capsys):
+    """Three channels of a cached store: the one read of every channel (one-pass) against three
+    channel-by-channel multi-pass fits, each pass reading and converting every stored channel. Since the
+    Gram update the two are within about 1.3x of each other at this size (one-pass measured the faster,
+    0.65 to 0.8 s against 0.86 to 0.94 s), so the pick is the prediction's, and each is checked as such."""
     st = rgb_store
     mem = _budget(st.n, st.m, K, 512, channels=3)
     assert main(["fit", str(st.path), "--rank", str(K), "--memory", str(mem), "--json", "-q"]) == 0
     out = json.loads(capsys.readouterr().out)
     if not out["out_of_core"]:
         pytest.fail(f"the budget {mem} was meant to put the fit out of core: {out['why']}")
-    assert set(out["method"].values()) <= {"randomized", "gram"}
     chosen = out["auto"]["logY"]
-    assert chosen["chose"] == out["method"]["logY"] and chosen["read_rate"] > 0 and chosen["gemm_rate"] > 0
+    predicted = chosen["predicted"]
+    multi = "gram" if "gram" in predicted else "randomized"  # the multi-pass candidate (gram where it was timed)
+    assert chosen["chose"] == min(("one-pass", multi), key=predicted.get) == out["method"]["logY"]
+    if chosen["chose"] == "one-pass":
+        assert set(out["method"].values()) == {"one-pass"}  # every channel from the one read
+    else:
+        assert set(out["method"].values()) <= {"randomized", "gram"}
+    assert chosen["read_rate"] > 0 and chosen["gemm_rate"] > 0
     assert "predicted" in out["reason"]["logY"]
 
 

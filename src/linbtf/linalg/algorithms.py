@@ -56,6 +56,7 @@ References
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,6 +71,7 @@ from .kernels import (
     fast_norm2,
     gram_orthonormalizer,
     one_pass_width,
+    one_thread,
     orthonormalize,
     rank_k_error,
     sketch_rows,
@@ -587,6 +589,12 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
 #: measured loss 3e-7 to 3e-6; and each update measures U^T U rather than assuming it, so a loss does not
 #: accumulate over the groups.
 GRAM_UPDATE_RTOL = 1.0
+#: The one-pass update runs the BLAS on one thread where U (r x l) has at most this many entries: its
+#: products are then at most a few hundred MFLOP each, one after another, and waking the worker threads
+#: for each costs more than it saves on a shared machine (the benchmark matrix, U 6,561 x 52: the
+#: one-pass fit took 0.5 to 0.6 s on one thread against 0.9 to 9.6 s on two, on the 2-core machine
+#: beside another job).
+ONE_THREAD_UPDATE_ENTRIES = 1 << 22
 
 
 class _IncrementalSvd:
@@ -702,16 +710,15 @@ class _IncrementalSvd:
         if self.U.dtype != Aj.dtype:
             self.U = self.U.astype(Aj.dtype)
         self.norm2 += fast_norm2(Aj)
-        groups = []
-        for g0 in range(0, b - a, UPDATE_COLUMNS):
-            groups.append((g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])))
-        del Aj
-        # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
-        rows = np.empty((b - a, self.l))
-        P = np.eye(self.l)
-        for g0, X, T in reversed(groups):
-            rows[g0 : g0 + X.shape[1]] = (P @ X).T
-            P = P @ T
+        with one_thread() if self.U.shape[0] * self.l <= ONE_THREAD_UPDATE_ENTRIES else contextlib.nullcontext():
+            groups = [(g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])) for g0 in range(0, b - a, UPDATE_COLUMNS)]
+            del Aj
+            # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
+            rows = np.empty((b - a, self.l))
+            P = np.eye(self.l)
+            for g0, X, T in reversed(groups):
+                rows[g0 : g0 + X.shape[1]] = (P @ X).T
+                P = P @ T
         self.parts.append((a, b, P))  # P = the block's rotation, T_last ... T_first
         return rows
 

@@ -154,7 +154,7 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
         model = IncrementalSvd(int(r), lp)  # in the steady state: l components already
         model.U = np.linalg.qr(gen.standard_normal((int(r), lp)))[0]
         model.S = np.sort(gen.random(lp))[::-1] + 1.0
-        block = gen.standard_normal((int(r), g))
+        block = gen.standard_normal((int(r), g), dtype=np.float32)  # the data's dtype, as the fits read it
         times.append(_best(lambda: model.step(0, g, block), repeats))  # noqa: B023 - called in this iteration
     per_row = max(0.0, (times[-1] - times[0]) / max(1, rows[-1] - rows[0]))
     fixed = max(0.0, times[0] - per_row * rows[0])
