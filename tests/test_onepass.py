@@ -9,7 +9,7 @@ import linbtf
 from linbtf.cli import main
 from linbtf.errors import ArgumentError
 from linbtf.io import store
-from linbtf.linalg import algorithms, truncated_svd
+from linbtf.linalg import incremental, truncated_svd
 from linbtf.linalg.algorithms import IncrementalSvd
 from linbtf.linalg.kernels import UPDATE_COLUMNS
 from linbtf.scale import outofcore
@@ -93,7 +93,7 @@ def test_the_gram_update_equals_the_householder_update_to_float32_rounding(monke
     l = K + 20
     gram, Zg = _run_updates(B, l)
     assert gram.householder_groups == 0
-    monkeypatch.setattr(algorithms, "GRAM_UPDATE_RTOL", 0.0)  # every group through Householder
+    monkeypatch.setattr(incremental, "GRAM_UPDATE_RTOL", 0.0)  # every group through Householder
     hh, Zh = _run_updates(B, l)
     assert hh.householder_groups == 12
     tol = 100 * EPS32 * np.sqrt(B.shape[0])

@@ -1,0 +1,173 @@
+"""The model of the one-pass method: an incremental SVD updated a group of columns at a time.
+
+:func:`linbtf.linalg.algorithms.one_pass_svd` feeds it the data's column
+blocks; each update is the rank-l SVD of ``[U diag(S), A_j]`` (Brand 2006),
+computed from that matrix' small Gram matrix, with the Householder QR of the
+residual where the model is rank deficient.
+
+References
+----------
+.. [1] Brand, "Fast low-rank modifications of the thin singular value
+   decomposition", Linear Algebra Appl. 415(1), 2006.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+
+from ..errors import ArgumentError
+from .kernels import UPDATE_COLUMNS, fast_norm2, one_thread, small_svd, top_eigh
+
+__all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ONE_THREAD_UPDATE_ENTRIES"]
+
+#: The one-pass update through the Gram matrix of ``[U diag(S), A_j]`` hands a group to Householder
+#: where its worst-case bound on the loss of orthonormality of the new U,
+#: eps ||A_j|| (||A_j|| + sigma_1) / sigma_l^2, reaches this: the model then has a lower numerical rank
+#: than l. Rounding errors are not worst-case: on the benchmark matrix the bound is 3e-3 to 1e-2 and the
+#: measured loss 3e-7 to 3e-6; and each update measures U^T U rather than assuming it, so a loss does not
+#: accumulate over the groups.
+GRAM_UPDATE_RTOL = 1.0
+#: The one-pass update runs the BLAS on one thread where U (r x l) has at most this many entries: its
+#: products are then at most a few hundred MFLOP each, one after another, and waking the worker threads
+#: for each costs more than it saves on a shared machine (the benchmark matrix, U 6,561 x 52: the
+#: one-pass fit took 0.5 to 0.6 s on one thread against 0.9 to 9.6 s on two, on the 2-core machine
+#: beside another job).
+ONE_THREAD_UPDATE_ENTRIES = 1 << 22
+
+
+class IncrementalSvd:
+    """The state of :func:`~linbtf.linalg.algorithms.one_pass_svd`: a rank-l SVD ``U diag(S)`` of the columns seen so far.
+
+    :meth:`step` takes a column block of A, updates the model a group of
+    :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns at a time and
+    returns the block's coefficients (rows of the long array X^T) in the
+    basis after the block, and records the block's rotation
+    ``T = U_after^T U_before`` (l x l, zero-padded while the model has fewer
+    than l columns), which carries earlier coefficients forward.
+
+    U is kept in the data's dtype (float32 data: float32 GEMMs for the r-sized
+    products, as the randomized method's passes), S and every small matrix in
+    float64.
+    """
+
+    def __init__(self, r: int, l: int):
+        self.l = l
+        self.U = np.zeros((r, 0))
+        self.S = np.zeros(0)
+        self.parts: list = []  # (a, b, T) per block, in order
+        self.norm2 = 0.0
+        self.dropped = 0.0  # energy truncated by the updates (for the record)
+        self.householder_groups = 0  # groups the Gram update handed to Householder (for the record)
+
+    def _update(self, Aj: np.ndarray):
+        """One group: the rank-l SVD of ``M = [U diag(S), A_j]`` from its small Gram matrix (Brand 2006).
+
+        With ``C = U^T A_j``, ``R = A_j - U C``, ``H = U^T U`` and ``G = R^T R``
+        (the only r-sized products: four GEMMs of the data's dtype),
+        ``M^T M = [[S H S, S C], [C^T S, C^T C + C^T (I - H) C + G]]`` exactly
+        (H is not assumed to be I, so U's rounding does not accumulate over the
+        groups); its top-l eigenpairs ``(sigma^2, V)`` give
+        ``U_new = M V / sigma``. Forming G from the residual R, not from A_j,
+        keeps the float32 rounding at eps ||R||^2 instead of eps ||A_j||^2.
+        U_new is orthonormal to about eps ||A_j||^2 / sigma_l^2; where that
+        exceeds :data:`GRAM_UPDATE_RTOL` (the first groups, a model of lower
+        rank than l) the group goes to :meth:`_update_householder`.
+        """
+        U, S, l = self.U, self.S, self.l
+        l0, w = U.shape[1], Aj.shape[1]
+        C = U.T @ Aj
+        R = Aj - U @ C
+        G = np.asarray(R.T @ R, np.float64)
+        H = np.asarray(U.T @ U, np.float64)
+        C = np.asarray(C, np.float64)
+        N = np.empty((l0 + w, l0 + w))
+        N[:l0, :l0] = S[:, None] * H * S
+        N[:l0, l0:] = S[:, None] * C
+        N[l0:, :l0] = N[:l0, l0:].T
+        N[l0:, l0:] = C.T @ C + C.T @ ((np.eye(l0) - H) @ C) + G
+        ln = min(l, l0 + w)
+        sig2, V = top_eigh(N, ln)
+        # U_new^T U_new - I is about ||dN|| / sigma_l^2, dN the rounding of N: eps ||A_j|| (||A_j|| + sigma_1).
+        a = np.sqrt(max(float(np.trace(N[l0:, l0:])), 0.0))
+        if sig2[-1] * GRAM_UPDATE_RTOL <= np.finfo(Aj.dtype).eps * a * (a + (S[0] if l0 else 0.0)):
+            return self._update_householder(Aj)
+        sig = np.sqrt(sig2)
+        F = V / sig  # M F = U_new
+        Ft, Fb = F[:l0], F[l0:]
+        self.U = U @ (S[:, None] * Ft).astype(U.dtype) + Aj @ Fb.astype(Aj.dtype)
+        self.S = sig
+        # What the truncation drops: ||M||^2 - sum(sigma^2), the trace of M^T M beyond the kept part.
+        self.dropped += max(float(np.trace(N)) - float(np.sum(sig2)), 0.0)
+        X = np.zeros((l, w))
+        X[:ln] = F.T @ N[:, l0:]  # U_new^T A_j = F^T M^T A_j
+        T = np.zeros((l, l))
+        T[:ln, :l0] = (H @ (S[:, None] * Ft) + C @ Fb).T  # U_new^T U_old
+        return X, T
+
+    def _update_householder(self, Aj: np.ndarray):
+        """One group in float64 through Householder QRs: ``[U diag(S), A_j] = [Q_U, Q_R] K``.
+
+        ``U = Q_U R_U`` first: U is stored in the data's dtype, orthonormal only
+        to its rounding, and a residual at that level (data of lower rank than
+        l) would otherwise overlap U. Robust where the Gram update is not (a
+        model of lower numerical rank than l); several times its cost.
+        """
+        self.householder_groups += 1
+        S, l = self.S, self.l
+        A64 = np.asarray(Aj, np.float64)
+        l0, w = self.U.shape[1], Aj.shape[1]
+        Qu, Ru = np.linalg.qr(np.asarray(self.U, np.float64))
+        C = Qu.T @ A64
+        Qr, Rr = np.linalg.qr(A64 - Qu @ C)
+        K = np.zeros((l0 + Rr.shape[0], l0 + w))
+        K[:l0, :l0] = Ru * S
+        K[:l0, l0:] = C
+        K[l0:, l0:] = Rr
+        W, sig, _ = small_svd(K)
+        ln = min(l, sig.size)
+        Wl = W[:, :ln]
+        self.U = (np.hstack([Qu, Qr]) @ Wl).astype(Aj.dtype)
+        self.S = sig[:ln]
+        self.dropped += float(np.sum(sig[ln:] ** 2))
+        X = np.zeros((l, w))
+        X[:ln] = Wl.T @ K[:, l0:]  # the group's coefficients U_new^T A_j
+        T = np.zeros((l, l))
+        T[:ln, :l0] = Wl[:l0].T @ Ru  # U_new^T U_old = Wl^T [Q_U, Q_R]^T Q_U R_U
+        return X, T
+
+    def step(self, a: int, b: int, block) -> np.ndarray:
+        """Rows a:b of the long array (the block's coefficients), the model updated by the block."""
+        if a % UPDATE_COLUMNS:
+            raise ArgumentError(
+                f"internal error: the one-pass method reads blocks on a grid of {UPDATE_COLUMNS} "
+                f"columns, got one starting at {a}"
+            )
+        Aj = np.asarray(block)
+        if Aj.dtype not in (np.float32, np.float64):
+            Aj = Aj.astype(np.float64)
+        if self.U.dtype != Aj.dtype:
+            self.U = self.U.astype(Aj.dtype)
+        self.norm2 += fast_norm2(Aj)
+        with one_thread() if self.U.shape[0] * self.l <= ONE_THREAD_UPDATE_ENTRIES else contextlib.nullcontext():
+            groups = [(g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])) for g0 in range(0, b - a, UPDATE_COLUMNS)]
+            del Aj
+            # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
+            rows = np.empty((b - a, self.l))
+            P = np.eye(self.l)
+            for g0, X, T in reversed(groups):
+                rows[g0 : g0 + X.shape[1]] = (P @ X).T
+                P = P @ T
+        self.parts.append((a, b, P))  # P = the block's rotation, T_last ... T_first
+        return rows
+
+    def to_final(self) -> list:
+        """(a, b, C) per block: its rows times C are the coefficients in the final basis."""
+        out = [None] * len(self.parts)
+        P = np.eye(self.l)
+        for j in range(len(self.parts) - 1, -1, -1):
+            a, b, T = self.parts[j]
+            out[j] = (a, b, P.T)
+            P = P @ T
+        return out
