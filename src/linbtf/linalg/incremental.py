@@ -164,7 +164,7 @@ class IncrementalSvd:
 
     def to_final(self) -> list:
         """(a, b, C) per block: its rows times C are the coefficients in the final basis."""
-        out = [None] * len(self.parts)
+        out: list = [None] * len(self.parts)
         P = np.eye(self.l)
         for j in range(len(self.parts) - 1, -1, -1):
             a, b, T = self.parts[j]
