@@ -38,7 +38,10 @@ ONE_THREAD_UPDATE_ENTRIES = 1 << 22
 
 
 class IncrementalSvd:
-    """The state of :func:`~linbtf.linalg.algorithms.one_pass_svd`: a rank-l SVD ``U diag(S)`` of the columns seen so far.
+    """The one-pass method's state: a rank-l SVD ``U diag(S)`` of the columns seen so far.
+
+    Fed by :func:`~linbtf.linalg.algorithms.one_pass_svd` and
+    :func:`~linbtf.linalg.algorithms.one_pass_svds`.
 
     :meth:`step` takes a column block of A, updates the model a group of
     :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns at a time and
@@ -65,15 +68,16 @@ class IncrementalSvd:
         """One group: the rank-l SVD of ``M = [U diag(S), A_j]`` from its small Gram matrix (Brand 2006).
 
         With ``C = U^T A_j``, ``R = A_j - U C``, ``H = U^T U`` and ``G = R^T R``
-        (the only r-sized products: four GEMMs of the data's dtype),
+        (with the new U the only products with r rows, GEMMs of the data's dtype),
         ``M^T M = [[S H S, S C], [C^T S, C^T C + C^T (I - H) C + G]]`` exactly
         (H is not assumed to be I, so U's rounding does not accumulate over the
         groups); its top-l eigenpairs ``(sigma^2, V)`` give
         ``U_new = M V / sigma``. Forming G from the residual R, not from A_j,
         keeps the float32 rounding at eps ||R||^2 instead of eps ||A_j||^2.
-        U_new is orthonormal to about eps ||A_j||^2 / sigma_l^2; where that
-        exceeds :data:`GRAM_UPDATE_RTOL` (the first groups, a model of lower
-        rank than l) the group goes to :meth:`_update_householder`.
+        U_new loses orthonormality by at most about
+        ``eps ||A_j|| (||A_j|| + sigma_1) / sigma_l^2``; where that bound reaches
+        :data:`GRAM_UPDATE_RTOL` (a model of lower numerical rank than l) the
+        group goes to :meth:`_update_householder`.
         """
         U, S, l = self.U, self.S, self.l
         l0, w = U.shape[1], Aj.shape[1]
