@@ -61,13 +61,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
+from .incremental import IncrementalSvd as _IncrementalSvd
 from .kernels import (
     MAX_POWER_ITERS,
-    UPDATE_COLUMNS,
     check_power_iters,
     converged,
     cross_gram64,
-    fast_norm2,
     gram_orthonormalizer,
     one_pass_width,
     orthonormalize,
@@ -580,92 +579,18 @@ def adaptive_randomized_svd(op, k_max: int, *, tol: float, block: int | None = N
     return Qs @ Ub[:, :k], S[:k], np.ascontiguousarray(Vt[:k].T), norm2
 
 
-class _IncrementalSvd:
-    """The state of :func:`one_pass_svd`: a rank-l SVD ``U diag(S)`` of the columns seen so far.
-
-    :meth:`step` takes a column block of A, updates the model a group of
-    :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns at a time and
-    returns the block's coefficients (rows of the long array X^T) in the
-    basis after the block, and records the block's rotation
-    ``T = U_after^T U_before`` (l x l, zero-padded while the model has fewer
-    than l columns), which carries earlier coefficients forward.
-    """
-
-    def __init__(self, r: int, l: int):
-        self.l = l
-        self.U = np.zeros((r, 0))
-        self.S = np.zeros(0)
-        self.parts: list = []  # (a, b, T) per block, in order
-        self.norm2 = 0.0
-        self.dropped = 0.0  # energy truncated by the updates (for the record)
-
-    def _update(self, Aj: np.ndarray):
-        """One group: ``[U diag(S), A_j] = [U, Q_R] K``, K's rank-l SVD (Brand 2006, section 3)."""
-        U, S, l = self.U, self.S, self.l
-        l0, w = U.shape[1], Aj.shape[1]
-        C = U.T @ Aj
-        R = Aj - U @ C
-        Qr, Rr = np.linalg.qr(R)
-        K = np.zeros((l0 + Rr.shape[0], l0 + w))
-        K[np.arange(l0), np.arange(l0)] = S
-        K[:l0, l0:] = C
-        K[l0:, l0:] = Rr
-        W, sig, _ = np.linalg.svd(K, full_matrices=False)
-        ln = min(l, sig.size)
-        Wl = W[:, :ln]
-        self.U = np.hstack([U, Qr]) @ Wl
-        self.S = sig[:ln]
-        self.dropped += float(np.sum(sig[ln:] ** 2))
-        X = np.zeros((l, w))
-        X[:ln] = Wl.T @ K[:, l0:]  # the group's coefficients U_new^T A_j
-        T = np.zeros((l, l))
-        T[:ln, :l0] = Wl[:l0].T  # U_new^T U_old
-        return X, T
-
-    def step(self, a: int, b: int, block) -> np.ndarray:
-        """Rows a:b of the long array (the block's coefficients), the model updated by the block."""
-        if a % UPDATE_COLUMNS:
-            raise ArgumentError(
-                f"internal error: the one-pass method reads blocks on a grid of {UPDATE_COLUMNS} "
-                f"columns, got one starting at {a}"
-            )
-        Aj = np.asarray(block, dtype=np.float64)
-        self.norm2 += fast_norm2(Aj)
-        groups = []
-        for g0 in range(0, b - a, UPDATE_COLUMNS):
-            groups.append((g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])))
-        del Aj
-        # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
-        rows = np.empty((b - a, self.l))
-        P = np.eye(self.l)
-        for g0, X, T in reversed(groups):
-            rows[g0 : g0 + X.shape[1]] = (P @ X).T
-            P = P @ T
-        self.parts.append((a, b, P))  # P = the block's rotation, T_last ... T_first
-        return rows
-
-    def to_final(self) -> list:
-        """(a, b, C) per block: its rows times C are the coefficients in the final basis."""
-        out = [None] * len(self.parts)
-        P = np.eye(self.l)
-        for j in range(len(self.parts) - 1, -1, -1):
-            a, b, T = self.parts[j]
-            out[j] = (a, b, P.T)
-            P = P @ T
-        return out
-
-
 def one_pass_svd(op, k: int, *, oversample: int | None = None):
     """Rank-k SVD from one read of the data: an incremental SVD over column groups.
 
     The model ``A_seen ~ U diag(S) V^T`` (rank l) is updated with each group
     of :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns as Brand (2006)
-    does: ``[U diag(S), A_j] = [U, Q_R] K`` with ``A_j = U C + Q_R R_R``, and
-    K's rank-l SVD gives the new U and S. Each group's coefficients
-    ``U_new^T A_j`` go into a long array; the l x l rotations of later
-    updates carry them to the final basis (:meth:`Passes.apply_rows`, no
-    pass), and the rank-k factors follow from that long array's Gram, as in
-    the other methods. The updates run in float64 on the short side.
+    does, the rank-l SVD of ``[U diag(S), A_j]``, here from its small Gram
+    matrix (:meth:`_IncrementalSvd._update`: GEMMs in the data's dtype,
+    float64 for the small matrices; Householder where the model is rank
+    deficient). Each group's coefficients ``U_new^T A_j`` go into a long
+    array; the l x l rotations of later updates carry them to the final
+    basis (:meth:`Passes.apply_rows`, no pass), and the rank-k factors follow
+    from that long array's Gram, as in the other methods.
 
     Each update drops what lies beyond the l-th singular value of the model
     so far, so l is larger than the other methods' sketch
@@ -743,6 +668,6 @@ def _one_pass_factors(op, state: _IncrementalSvd, Z, k: int):
     return (*_factors(op, Range(U, P, M, norm2), k), norm2), rank_k_error(s, k, norm2)
 
 
-#: The one-pass method's model, public for the planning model's timing of one update
-#: (:func:`linbtf.scale.planning.measure_rates`), which runs the code the fits run.
+#: The one-pass method's model (:mod:`linbtf.linalg.incremental`), public for the planning model's timing
+#: of one update (:func:`linbtf.scale.planning.measure_rates`), which runs the code the fits run.
 IncrementalSvd = _IncrementalSvd
