@@ -33,8 +33,10 @@ def serve(folder, *, port: int = 0, host: str = "127.0.0.1", announce=print) -> 
     """Serve ``folder`` until interrupted, after announcing its address."""
     server = make_server(folder, port=port, host=host)
     with server:
-        announce(f"http://{host}:{server.server_address[1]}/index.html")
         try:
+            # announced inside the try: a Ctrl-C as soon as the address is out (a script that read it) is
+            # the server's normal end too, not an interrupted verb
+            announce(f"http://{host}:{server.server_address[1]}/index.html")
             server.serve_forever()
         except KeyboardInterrupt:
             pass
