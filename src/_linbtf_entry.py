@@ -20,12 +20,15 @@ def _interrupted(signum, frame):
 
 
 def main() -> int:
-    """Install the early SIGINT handler, import the command line, give SIGINT back to it, run it."""
+    """Install the early SIGINT handler, import the command line and run it.
+
+    The handler stays until ``linbtf.cli.main`` has built its parser and read the arguments: it hands
+    SIGINT to the verb's own handling (the supervisor) just before the verb runs, so no moment of
+    importing and parsing is left to Python's traceback.
+    """
     signal.signal(signal.SIGINT, _interrupted)
     from linbtf.cli import main as cli_main
 
-    # From here on the command line's own handling (the supervisor) applies.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
     return cli_main()
 
 

@@ -357,7 +357,7 @@ def test_ctrl_c_while_the_package_is_still_being_imported(tmp_path):
         out, err = p.communicate(timeout=30)
         results[name] = (p.returncode, out.decode(), err.decode())
     rc, out, err = results["entry"]
-    assert rc == 130 and err == "linbtf: interrupted\n" and "linbtf 0.2" not in out, results["entry"]
+    assert rc == 130 and err == "linbtf: interrupted\n" and out == "", results["entry"]  # no version printed
     # negative control: the same signal at the same moment without the entry's handler is Python's traceback
     rc, _, err = results["control"]
     assert "KeyboardInterrupt" in err and "Traceback" in err, results["control"]

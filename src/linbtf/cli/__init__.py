@@ -113,8 +113,14 @@ def main(argv=None) -> int:
     verb = " ".join(
         v for v in (args.verb, getattr(args, f"{args.verb}_verb", None), getattr(args, "experiment", None)) if v
     )
+    if argv is None:
+        # The command line itself (not a caller's main([...])): from here a Ctrl-C is the verb's (a
+        # KeyboardInterrupt, or the supervisor's); until now the script's entry (_linbtf_entry) answered it.
+        import signal
+
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     if argv is None and supported():
-        # The command line itself (not a caller's main([...])): Ctrl-C within a second even inside LAPACK.
+        # Ctrl-C within a second even inside LAPACK.
         return run_supervised(lambda: _run(args, verb), verb)
     return _run(args, verb)
 
