@@ -10,7 +10,7 @@ from .btf import Btf
 
 # Coefficient-space comparison of materials was linbtf.compare until 0.2.0; linbtf.workflows.compare compares
 # files. One name per thing: the old module path imports linbtf.similarity, with a DeprecationWarning.
-from .deprecation import moved_modules as _moved_modules  # noqa: E402
+from .deprecation import moved_modules as _moved_modules
 from .errors import (
     ColorError,
     DtypeError,
