@@ -10,7 +10,7 @@ from linbtf.cli import main
 from linbtf.errors import ArgumentError
 from linbtf.io import store
 from linbtf.linalg import incremental, truncated_svd
-from linbtf.linalg.algorithms import IncrementalSvd
+from linbtf.linalg.incremental import IncrementalSvd
 from linbtf.linalg.kernels import UPDATE_COLUMNS
 from linbtf.scale import outofcore
 

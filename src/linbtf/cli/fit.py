@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import ArgumentError
 from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
 from ._common import BTF_SUFFIXES, check_output, say_floored
 from ._hints import refuse_what_fit_cannot_read
@@ -44,13 +43,9 @@ def _fit_one(args) -> int:
     if args.output:
         check_output(args.output, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
     refuse_what_fit_cannot_read(args.file)
-    cluster_options = bool(args.workers or args.scheduler)
-    if args.backend != "numpy" and cluster_options:
-        raise ArgumentError(
-            f"{args.file}: --backend {args.backend} runs in this process; a cluster fit "
-            "(--workers/--scheduler) runs numpy on its workers"
-        )
-    options = dict(
+    report = fit_file(
+        args.file,
+        args.rank,
         memory=args.memory,
         channel=args.channel,
         color_model=args.color_model,
@@ -60,19 +55,9 @@ def _fit_one(args) -> int:
         checkpoint=args.checkpoint,
         checkpoint_seconds=args.checkpoint_every,
         encoding=getattr(args, "encoding", None),
+        workers=args.workers,
+        scheduler=args.scheduler,
     )
-    if cluster_options:
-        from ..scale.distributed import cluster
-        from ..scale.entry import plan_fit
-
-        if plan_fit(args.file, memory=args.memory, out_of_core=None).kind != "store":  # before a cluster starts
-            raise ArgumentError(
-                f"{args.file}: --workers and --scheduler need a Zarr store (linbtf convert FILE STORE.zarr)"
-            )
-        with cluster(scheduler=args.scheduler, workers=args.workers) as client:
-            report = fit_file(args.file, args.rank, client=client, **options)
-    else:
-        report = fit_file(args.file, args.rank, **options)
     model, plan = report.model, report.plan
     say_floored(args.file, model.meta)  # read whole: the lossy input's floored values
     if args.output:
@@ -80,7 +65,7 @@ def _fit_one(args) -> int:
     infos = model.infos or {}
     summary = {"file": str(args.file), "rank": args.rank, "output": str(args.output) if args.output else None}
     summary.update(report.summary())
-    if cluster_options or args.checkpoint:
+    if args.workers or args.scheduler or args.checkpoint:
         summary["why"] = "--workers/--scheduler/--checkpoint given"
     if plan.out_of_core:
         summary.update(workers=args.workers, scheduler=args.scheduler)

@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArgumentError
-from .incremental import IncrementalSvd as _IncrementalSvd
+from .incremental import IncrementalSvd
 from .kernels import (
     MAX_POWER_ITERS,
     check_power_iters,
@@ -585,7 +585,7 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     The model ``A_seen ~ U diag(S) V^T`` (rank l) is updated with each group
     of :data:`~linbtf.linalg.kernels.UPDATE_COLUMNS` columns as Brand (2006)
     does, the rank-l SVD of ``[U diag(S), A_j]``, here from its small Gram
-    matrix (:meth:`_IncrementalSvd._update`: GEMMs in the data's dtype,
+    matrix (:meth:`IncrementalSvd._update`: GEMMs in the data's dtype,
     float64 for the small matrices; Householder where the model is rank
     deficient). Each group's coefficients ``U_new^T A_j`` go into a long
     array; the l x l rotations of later updates carry them to the final
@@ -619,7 +619,7 @@ def one_pass_svd(op, k: int, *, oversample: int | None = None):
     """
     r, M = op.shape
     l = one_pass_width(k, min(r, M), oversample=oversample)
-    state = _IncrementalSvd(r, l)
+    state = IncrementalSvd(r, l)
     (U, S, V, norm2), err = _one_pass_factors(op, state, op.stream(state.step, l), k)
     op.info.error_estimate = err
     op.info.history.append(err)
@@ -653,21 +653,16 @@ def one_pass_svds(op, k: int, *, oversample: int | None = None) -> list:
     """
     r, M = op.shape
     l = one_pass_width(k, min(r, M), oversample=oversample)
-    states = [_IncrementalSvd(r, l) for _ in op.channels]
+    states = [IncrementalSvd(r, l) for _ in op.channels]
     Zs = op.stream_channels([s.step for s in states], l)
     op.info.power_iters = 0
     return [_one_pass_factors(op, s, Z, k) for s, Z in zip(states, Zs)]
 
 
-def _one_pass_factors(op, state: _IncrementalSvd, Z, k: int):
+def _one_pass_factors(op, state: IncrementalSvd, Z, k: int):
     """((U, S, V, norm2), error estimate) from one channel's streamed long array and final model."""
     Z = op.apply_rows(Z, state.to_final())
     norm2 = state.norm2
     P, M, s = _orth_long(op, Z, op.gram(Z))
     U = np.ascontiguousarray(state.U)
     return (*_factors(op, Range(U, P, M, norm2), k), norm2), rank_k_error(s, k, norm2)
-
-
-#: The one-pass method's model (:mod:`linbtf.linalg.incremental`), public for the planning model's timing
-#: of one update (:func:`linbtf.scale.planning.measure_rates`), which runs the code the fits run.
-IncrementalSvd = _IncrementalSvd

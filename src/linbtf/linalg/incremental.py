@@ -166,6 +166,12 @@ class IncrementalSvd:
         self.parts.append((a, b, P))  # P = the block's rotation, T_last ... T_first
         return rows
 
+    def copy(self) -> IncrementalSvd:
+        """A copy of the model (U, S), without the blocks' record: to time a step and keep this state."""
+        out = IncrementalSvd(self.U.shape[0], self.l)
+        out.U, out.S = self.U.copy(), self.S.copy()
+        return out
+
     def to_final(self) -> list:
         """(a, b, C) per block: its rows times C are the coefficients in the final basis."""
         out: list = [None] * len(self.parts)

@@ -38,6 +38,16 @@ def _open(store) -> BtfStore:
     return store if isinstance(store, BtfStore) else BtfStore(store)
 
 
+def check_cluster_backend(backend: str) -> None:
+    """A cluster fit runs numpy on its workers: any other backend is refused (before a cluster starts)."""
+    if backend != "numpy":
+        from ..errors import BackendError
+
+        raise BackendError(
+            f"backend {backend!r}: a cluster fit runs numpy on its workers; use backend='numpy' or fit locally"
+        )
+
+
 def fit_store(
     store,
     rank: int,
@@ -92,12 +102,8 @@ def fit_store(
     from ..color import COLOR_MODELS
     from .source import as_source
 
-    if client is not None and backend != "numpy":
-        from ..errors import BackendError
-
-        raise BackendError(
-            f"backend {backend!r}: a cluster fit runs numpy on its workers; use backend='numpy' or fit locally"
-        )
+    if client is not None:
+        check_cluster_backend(backend)
     st = _open_data(store)
     stored_model, stored_channels, name, meta = _described(st)
     # the rank is checked once, where the path leads: outofcore.prepare (or fit_channels before measuring)

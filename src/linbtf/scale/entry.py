@@ -186,6 +186,8 @@ def fit_file(
     backend: str = "numpy",
     progress: bool = False,
     client=None,
+    workers: int | None = None,
+    scheduler: str | None = None,
     checkpoint=None,
     checkpoint_seconds: float = 30.0,
     encoding=None,
@@ -211,6 +213,10 @@ def fit_file(
     progress : bool
     client : distributed.Client, optional
         Out of core on this cluster (a Zarr store).
+    workers, scheduler : optional
+        Out of core on a cluster this call starts (:func:`linbtf.scale.distributed.cluster`: a local
+        one of ``workers`` processes, or the scheduler at that address), after the checks that need
+        none (a Zarr store, the numpy backend).
     checkpoint, checkpoint_seconds
         Out of core, locally: resumable state.
     encoding : str, optional
@@ -236,7 +242,8 @@ def fit_file(
             f"channel {channel!r}: a channel of one colour model; with the colour model chosen from the "
             "data it is not known yet (name one: rgb, yuv, ubo2014)"
         )
-    if client is not None or checkpoint is not None:
+    on_cluster = client is not None or bool(workers or scheduler)
+    if on_cluster or checkpoint is not None:
         out_of_core = True
     plan = plan_fit(path, memory=memory, out_of_core=out_of_core)
     channels = [channel] if channel else None
@@ -246,24 +253,36 @@ def fit_file(
                 f"{path}: choosing the colour model fits every candidate on held-out splits in memory; "
                 "out of core, name one (rgb, yuv, ubo2014)"
             )
-        if client is not None and plan.kind != "store":
-            raise ArgumentError(f"{path}: a cluster fit reads a Zarr store (linbtf convert FILE STORE.zarr)")
-        from .database import fit_store
+        from .database import check_cluster_backend, fit_store
+
+        if on_cluster:
+            if plan.kind != "store":
+                raise ArgumentError(f"{path}: a cluster fit reads a Zarr store (linbtf convert FILE STORE.zarr)")
+            check_cluster_backend(backend)
+
+        def fitted(client):
+            return fit_store(
+                plan.data,
+                rank,
+                channels=channels,
+                memory=plan.budget,
+                method=method,
+                color_model=color_model,
+                client=client,
+                checkpoint=checkpoint,
+                checkpoint_seconds=checkpoint_seconds,
+                progress=progress,
+                backend=backend,
+            )
 
         t0 = time.perf_counter()
-        model = fit_store(
-            plan.data,
-            rank,
-            channels=channels,
-            memory=plan.budget,
-            method=method,
-            color_model=color_model,
-            client=client,
-            checkpoint=checkpoint,
-            checkpoint_seconds=checkpoint_seconds,
-            progress=progress,
-            backend=backend,
-        )
+        if client is None and (workers or scheduler):
+            from .distributed import cluster
+
+            with cluster(scheduler=scheduler, workers=workers) as started:
+                model = fitted(started)
+        else:
+            model = fitted(client)
         seconds = time.perf_counter() - t0
         estimated = {ch: i.error_estimate for ch, i in model.infos.items()}
         return FitReport(model=model, plan=plan, errors={"measured": None, "estimated": estimated}, seconds=seconds)

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import functools
 import math
-import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -45,7 +44,7 @@ from ..io.store import data_chunks
 from ..linalg.kernels import UPDATE_COLUMNS, one_pass_width, sketch_width
 from .outofcore import plan_blocks
 
-__all__ = ["estimate", "Estimate", "Rates", "measure_rates", "plan_table"]
+__all__ = ["estimate", "Estimate", "MachineRates", "measure_rates", "plan_table"]
 
 #: Columns per block of the measurement (a shard of a layout-2 store of the UBO2014 shape).
 _MEASURE_COLUMNS = 512
@@ -89,7 +88,7 @@ class Estimate:
 
 
 @dataclass(kw_only=True)
-class Rates:
+class MachineRates:
     """Measured rates of one machine (:func:`measure_rates`), the inputs of :func:`estimate`.
 
     Attributes
@@ -113,13 +112,13 @@ class Rates:
 
 
 @functools.lru_cache(maxsize=8)
-def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats: int = 2, rng=0) -> Rates:
+def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats: int = 2, rng=0) -> MachineRates:
     """This machine's GEMM and one-pass update rates at the pass shapes of a rank-``rank`` fit.
 
     The float32 product of a block of ``rows[-1]`` rows and 512 columns
     with the randomized sketch (l = k + p columns), best of ``repeats``
     (its cost is linear in the rows); and the one-pass update
-    (:class:`linbtf.linalg.algorithms.IncrementalSvd`, the code the fits
+    (:class:`linbtf.linalg.incremental.IncrementalSvd`, the code the fits
     run) of one group of 256 random columns into a model of l components, at
     each row count of ``rows``, best of ``repeats``: its cost is affine in
     the rows (the products and QR grow with them, the core's SVD does not),
@@ -137,17 +136,18 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
 
     Returns
     -------
-    Rates
+    MachineRates
     """
-    from ..linalg.algorithms import IncrementalSvd
+    from ..linalg.incremental import IncrementalSvd
     from ..rng import as_generator
+    from .rates import seconds
 
     gen = as_generator(rng)
     l = sketch_width(rank, n)
     r = int(rows[-1])
     B = gen.standard_normal((r, _MEASURE_COLUMNS), dtype=np.float32)
     X = gen.standard_normal((_MEASURE_COLUMNS, l), dtype=np.float32)
-    gemm = 2.0 * r * _MEASURE_COLUMNS * l / _best(lambda: B @ X, repeats)
+    gemm = 2.0 * r * _MEASURE_COLUMNS * l / seconds(lambda: B @ X, repeat=repeats)
     lp, g = one_pass_width(rank, n), UPDATE_COLUMNS
     times = []
     for r in rows:
@@ -155,19 +155,10 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
         model.U = np.linalg.qr(gen.standard_normal((int(r), lp)))[0]
         model.S = np.sort(gen.random(lp))[::-1] + 1.0
         block = gen.standard_normal((int(r), g), dtype=np.float32)  # the data's dtype, as the fits read it
-        times.append(_best(lambda: model.step(0, g, block), repeats))  # noqa: B023 - called in this iteration
+        times.append(seconds(lambda: model.step(0, g, block), repeat=repeats))  # noqa: B023 - called in this iteration
     per_row = max(0.0, (times[-1] - times[0]) / max(1, rows[-1] - rows[0]))
     fixed = max(0.0, times[0] - per_row * rows[0])
-    return Rates(gemm_rate=gemm, update_seconds=(fixed, per_row), rank=int(rank))
-
-
-def _best(fn, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return MachineRates(gemm_rate=gemm, update_seconds=(fixed, per_row), rank=int(rank))
 
 
 def estimate(
@@ -219,7 +210,7 @@ def estimate(
         with the incremental update (needs ``update_seconds``); ``auto``: the
         faster at these rates.
     update_seconds : (float, float), optional
-        The one-pass update's :attr:`Rates.update_seconds`, measured at ``rank``.
+        The one-pass update's :attr:`MachineRates.update_seconds`, measured at ``rank``.
     network_rate : float, optional
         Bytes/s of one machine's network link where the stores sit on a
         shared store (None: each machine reads a local store).

@@ -43,7 +43,7 @@ from ..errors import NonFiniteError
 from ..linalg.kernels import UPDATE_COLUMNS, add_gram, one_pass_width, sketch_width
 from .source import ColumnSource
 
-__all__ = ["Rates", "measure", "predict", "choose", "RANDOMIZED_PASSES", "SAMPLE_FRACTION"]
+__all__ = ["Rates", "measure", "predict", "choose", "seconds", "RANDOMIZED_PASSES", "SAMPLE_FRACTION"]
 
 #: Passes of the randomized method's automatic stop on BTF matrices (q = 2: BENCHMARKS.md, the svd tables).
 RANDOMIZED_PASSES = 6
@@ -101,7 +101,7 @@ def _sample(src: ColumnSource) -> list[tuple[int, int]]:
     return [(a, min(src.m, a + width)) for a in starts[: min(most, SAMPLE_BLOCKS)]]
 
 
-def _seconds(fn, *, repeat: int = 2, mean: bool = False) -> float:
+def seconds(fn, *, repeat: int = 2, mean: bool = False) -> float:
     """The best (or the mean) of ``repeat`` timings of ``fn()``: the machine's rate with the least
     interference, or with the interference it has now."""
     times = []
@@ -130,7 +130,7 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
     -------
     Rates
     """
-    from ..linalg.algorithms import IncrementalSvd
+    from ..linalg.incremental import IncrementalSvd
 
     blocks = _sample(src)
     t0, checking, first = time.perf_counter(), 0.0, None
@@ -155,18 +155,18 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
     g = min(UPDATE_COLUMNS, w)
     state.step(0, g, B[:, :g])
     wo = w if w < UPDATE_COLUMNS else w // UPDATE_COLUMNS * UPDATE_COLUMNS
-    t_one = _seconds(lambda: _copy(state).step(UPDATE_COLUMNS, UPDATE_COLUMNS + wo, B[:, :wo]), mean=True)
+    t_one = seconds(lambda: state.copy().step(UPDATE_COLUMNS, UPDATE_COLUMNS + wo, B[:, :wo]), mean=True)
     l = sketch_width(k, r, oversample=oversample)
     rng = np.random.default_rng(0)
     X = rng.standard_normal((w, l)).astype(np.float32)
     Y = rng.standard_normal((n, l)).astype(np.float32)
-    t_right = _seconds(lambda: B @ X)
-    t_left = _seconds(lambda: B.T @ Y)
+    t_right = seconds(lambda: B @ X)
+    t_left = seconds(lambda: B.T @ Y)
     t_pass = (t_right + t_left) / 2
     t_gram = float("nan")
     if gram:
         G = np.zeros((n, n))
-        t_gram = _seconds(lambda: add_gram(G, B), repeat=1) / w
+        t_gram = seconds(lambda: add_gram(G, B), repeat=1) / w
     return Rates(
         read_rate=cols * src.bytes_per_column / read_s,
         sample_bytes=cols * src.bytes_per_column,
@@ -177,15 +177,6 @@ def measure(src: ColumnSource, k: int, *, oversample: int | None = None, gram: b
         gram_seconds_per_column=t_gram,
         gemm_rate=2.0 * n * w * l / max(t_pass, 1e-12),
     )
-
-
-def _copy(state):
-    """A copy of an incremental SVD's model, so that a timing leaves the state it measures as it was."""
-    from ..linalg.algorithms import IncrementalSvd
-
-    out = IncrementalSvd(state.U.shape[0], state.l)
-    out.U, out.S = state.U.copy(), state.S.copy()
-    return out
 
 
 def predict(
