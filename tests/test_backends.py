@@ -441,7 +441,7 @@ def test_the_backend_is_resolved_once_at_the_entry(lowrank, monkeypatch):
         with blocks.BlockPasses(
             src, 64, outofcore.OutOfCoreInfo(method="randomized"), backend="numpy", progress=False
         ) as op:
-            op._operand(lowrank[:, :64], 8)
+            op._left(lowrank[:, :64], np.ones((lowrank.shape[0], 8), np.float32))  # a product with a name
 
 
 # -- projection, sparse reconstruction and demultiplexing on a backend (issue 16, item 5) ----------

@@ -51,7 +51,7 @@ PARTIAL_BLOCKS = 16
 
 log = logging.getLogger("linbtf.scale")
 
-__all__ = ["BlockPasses", "CheckpointMismatch", "Interrupted"]
+__all__ = ["BlockPasses", "CheckpointMismatch", "Interrupted", "resolve_backend"]
 
 
 class CheckpointMismatch(LinbtfError):
@@ -359,9 +359,6 @@ class BlockPasses:
             raise NonFiniteError(f"{self.source.name}: columns {a}:{b} hold NaN or Inf")
         return part
 
-    def _operand(self, block, l: int):
-        return self.backend.operand(block)
-
     def _timed(self, product):
         """Run ``product()``, a product with the data, and add its time to ``info.gemm_seconds``.
 
@@ -380,7 +377,6 @@ class BlockPasses:
         """``acc["Y"] += B_j @ X`` through the float32 partial sum ``acc["P"]`` (F-ordered, as ``acc["Y"]``'s
         shape): on numpy one SGEMM with beta = 1 into it, in place (no product array, no float64 add per
         block); folded into the float64 ``acc["Y"]`` every :data:`PARTIAL_BLOCKS` blocks and after the last."""
-        op = self._operand(block, X.shape[1])
         P = acc["P"]
         X = np.ascontiguousarray(X, dtype=np.float32)
         if getattr(self.backend, "name", None) == "numpy" and block.dtype == np.float32 and block.flags.c_contiguous:
@@ -388,6 +384,7 @@ class BlockPasses:
             # P (n x l, F-ordered) += B_j X: B_j^T and X^T are the F-ordered views BLAS takes without a copy.
             self._timed(lambda: sgemm(1.0, block.T, X.T, beta=1.0, c=P, trans_a=1, trans_b=1, overwrite_c=1))
         else:
+            op = self.backend.operand(block)  # a view on the CPU, the block's one copy to a device
             P += self._timed(lambda: op.right(X))
         self._finite(P, a, b)  # the earlier blocks were finite: a NaN or Inf here is this block's
         j = self._block_no[(a, b)]
@@ -404,7 +401,7 @@ class BlockPasses:
         (the orientation the engine measured fastest for that block product; see rmatmul)."""
         if direct and getattr(self.backend, "name", None) == "numpy" and not self.backend.calibrated:
             return self._timed(lambda: block.T @ Y)
-        op = self._operand(block, Y.shape[1])
+        op = self.backend.operand(block)
         return self._timed(lambda: op.left(Y))
 
     def orthonormalize_short(self, Y, *, values: bool = False):
