@@ -17,7 +17,7 @@ import contextlib
 
 import numpy as np
 
-from ..errors import ArgumentError
+from ..errors import ArgumentError, NonFiniteError
 from .kernels import UPDATE_COLUMNS, fast_norm2, one_thread, small_svd, top_eigh
 
 __all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ONE_THREAD_UPDATE_ENTRIES"]
@@ -153,7 +153,13 @@ class IncrementalSvd:
             Aj = Aj.astype(np.float64)
         if self.U.dtype != Aj.dtype:
             self.U = self.U.astype(Aj.dtype)
-        self.norm2 += fast_norm2(Aj)
+        n2 = fast_norm2(Aj)
+        # NaN or Inf would reach the eigensolver (and fail there obscurely): refused at the block, for every
+        # provider. The norm is needed anyway; the full scan runs only where it is not finite (float32
+        # squares of finite values beyond 1.8e19 overflow too, and are let through as before).
+        if not np.isfinite(n2) and not np.isfinite(Aj).all():
+            raise NonFiniteError(f"columns {a}:{b} hold NaN or Inf")
+        self.norm2 += n2
         with one_thread() if self.U.shape[0] * self.l <= ONE_THREAD_UPDATE_ENTRIES else contextlib.nullcontext():
             groups = [(g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])) for g0 in range(0, b - a, UPDATE_COLUMNS)]
             del Aj
