@@ -9,7 +9,7 @@ import pytest
 import linbtf
 from linbtf.basis import projection_errors, train_gram
 from linbtf.cli import main
-from linbtf.errors import ArgumentError, LinbtfError, NonFiniteError, RankError, ShapeError
+from linbtf.errors import ArgumentError, ColorError, LinbtfError, NonFiniteError, RankError, ShapeError
 from linbtf.io import store
 from linbtf.linalg import relative_error, svd_flip, truncated_svd
 from linbtf.scale import outofcore, source
@@ -370,6 +370,88 @@ def test_distributed_database(db, client):
     assert isinstance(ref, linbtf.LinearModel) and set(ref.infos) == set(ref.channel_names)
     assert all(i.passes >= 2 and i.bytes_read > 0 for i in ref.infos.values())
     assert ref.meta["method"] == {ch: i.method for ch, i in ref.infos.items()}
+
+
+@pytest.fixture(scope="module")
+def rgb_store(small_sampling, tmp_path_factory):
+    """A small RGB store (361 x 960, 3 channels) fitted in ubo2014: each fitted channel of a block is computed
+    from every stored channel of it, so a read per channel reads the whole store each time."""
+    rng = np.random.default_rng(11)
+    n, shape = small_sampling.n, (24, 40)
+    m = shape[0] * shape[1]
+    U = np.linalg.qr(rng.standard_normal((n, 40)))[0]
+    data = []
+    for c in range(3):
+        V = np.linalg.qr(rng.standard_normal((m, 40)))[0]
+        data.append(np.exp(0.05 * (U * 30 * np.arange(1, 41) ** -0.9) @ V.T + 0.1 * c))  # positive, for log Y
+    btf = linbtf.Btf(np.asarray(data, np.float32), sampling=small_sampling, shape=shape, color_model="rgb", name="rgb")
+    return store.BtfStore(store.write_store(tmp_path_factory.mktemp("rgb") / "rgb.zarr", btf))
+
+
+def _one_pass_budget(n, m, k, width, channels):
+    """A budget for blocks of ``width`` columns of the one-pass fit of every channel (several blocks)."""
+    l = min(n, m, k + max(20, k // 2))
+    return channels * (
+        outofcore.fixed_bytes(n, m, k, l, "one-pass")
+        + outofcore.READER_BYTES
+        + 12 * l * l * -(-m // width)
+        + (outofcore.bytes_per_column(n, l, "one-pass") + 3 * 4 * n + 16 * n) * width
+    )
+
+
+def test_one_pass_on_a_cluster_reads_every_channel_from_one_read(rgb_store, client):
+    """The cluster's one-pass fit of a store (scale.entry.fit_file with a client, as `linbtf fit --method
+    one-pass --workers N` runs it) reads each chunk once for every channel and equals the one-process fit."""
+    from linbtf.scale.channels import svd_channels
+    from linbtf.scale.distributed import svd as dsvd
+    from linbtf.scale.entry import fit_file
+
+    st = rgb_store
+    mem = _one_pass_budget(st.n, st.m, K, 256, 3)
+    ref = svd_channels(st, K, color_model="ubo2014", memory=mem, progress=False)
+    report = fit_file(st.path, K, method="one-pass", memory=mem, client=client)
+    model, infos = report.model, report.model.infos
+    assert list(infos) == ["logY", "U/Y", "V/Y"] == list(ref)
+    assert all(i.method == "one-pass" and i.passes == 1 and i.read_shared_by == 3 for i in infos.values())
+    assert infos["logY"].block_columns == ref["logY"].info.block_columns and st.m // infos["logY"].block_columns >= 3
+    assert sum(i.bytes_read for i in infos.values()) == report.summary()["bytes_read"] <= 1.1 * st.nbytes
+    for ch, r in ref.items():
+        # The same updates on the same blocks (converted on a worker instead of here): a few float32 ulps.
+        got = model[ch]
+        np.testing.assert_allclose(got.S, r.S, rtol=8 * EPS32)
+        assert np.abs(got.U - r.U).max() <= 8 * EPS32 * np.abs(r.U).max()
+        assert np.abs(got.V - r.V).max() <= 8 * EPS32 * np.abs(r.V).max()
+        assert infos[ch].error_estimate == pytest.approx(r.info.error_estimate, rel=1e-4)
+    # Negative control: the channels fitted one after another on the cluster read the whole store for each.
+    per_channel = [
+        dsvd(client, st, K, method="one-pass", channel=ch, color_model="ubo2014", memory=mem // 3) for ch in ref
+    ]
+    assert sum(r.info.bytes_read for r in per_channel) == 3 * st.nbytes
+
+
+def test_one_pass_on_a_cluster_refuses_nan_in_one_chunk(rgb_store, client, tmp_path):
+    import shutil
+
+    import zarr
+
+    from linbtf.linalg.algorithms import one_pass_svds
+    from linbtf.scale.channels import svd_channels
+    from linbtf.scale.distributed import DaskPasses
+
+    bad = shutil.copytree(rgb_store.path, tmp_path / "bad.zarr")
+    zarr.open_array(str(bad / "data"), mode="r+")[1, 5, 600] = np.nan  # the third of four chunks
+    mem = _one_pass_budget(rgb_store.n, rgb_store.m, K, 256, 3)
+    with pytest.raises(NonFiniteError, match="a block of the store holds NaN or Inf"):  # checked on its worker
+        fit_store(bad, K, method="one-pass", color_model=None, memory=mem, client=client)
+    with pytest.raises(ColorError, match="non-finite"):  # converted on its worker: the transform refuses it first
+        fit_store(bad, K, method="one-pass", color_model="ubo2014", memory=mem, client=client)
+    # A dask array that no worker checks: refused at its block, as in one process.
+    B = store.BtfStore(bad).dask().rechunk((3, rgb_store.n, 256))
+    op = DaskPasses(client, B, outofcore.OutOfCoreInfo(method="one-pass"), transpose=False, channels=("R", "G", "B"))
+    with pytest.raises(NonFiniteError, match="columns 512:768 hold NaN or Inf"):
+        one_pass_svds(op, K)
+    with pytest.raises(NonFiniteError, match=r"columns 512:\d+ hold NaN or Inf"):  # its own (wider) blocks
+        svd_channels(bad, K, color_model=None, memory=mem, progress=False)
 
 
 def test_cli_fit_on_a_store_local_and_on_workers(db, capsys):

@@ -9,15 +9,21 @@ once) and feeds each channel's incremental SVD from it
 (:func:`~linbtf.linalg.algorithms.one_pass_svds`, through
 :meth:`~linbtf.scale.blocks.BlockPasses.stream_channels`), so the factors
 are those of the one-pass method run channel by channel, and the fit's
-``bytes_read`` is the data's size once.
+``bytes_read`` is the data's size once. With a ``client`` the chunks are
+read (and converted) on a dask cluster, every channel of a chunk at once
+(:func:`linbtf.scale.distributed.channel_passes`), and the updates run here:
+the same plan and the same factors.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import time
 
-from ..errors import ArgumentError
+from ..errors import ArgumentError, ShapeError
+from ..io.store import BtfStore, is_store
 from ..linalg.algorithms import one_pass_svds
 from ..linalg.svd import oriented
 from .blocks import BlockPasses
@@ -37,6 +43,7 @@ def svd_channels(
     oversample: int | None = None,
     progress: bool = True,
     rates: dict | None = None,
+    client=None,
 ) -> dict:
     """Rank-k one-pass SVDs of several channels, every column block read once for all of them.
 
@@ -59,6 +66,11 @@ def svd_channels(
         What ``auto`` measured (:func:`linbtf.scale.rates.choose`), recorded
         in each channel's ``info.auto``; the sample's bytes are counted in
         ``bytes_read``.
+    client : distributed.Client, optional
+        Read a store's chunks on this cluster (every channel of a chunk
+        computed, and converted, on a worker once), the updates run here
+        (:func:`linbtf.scale.distributed.channel_passes`); the same plan, so
+        the same factors as in this process to float32 rounding.
 
     Returns
     -------
@@ -70,6 +82,13 @@ def svd_channels(
         (they sum to the bytes read).
     """
     t0 = time.perf_counter()
+    if client is not None and not (
+        isinstance(source, BtfStore) or (isinstance(source, (str, os.PathLike)) and is_store(source))
+    ):
+        raise ShapeError(
+            f"{getattr(source, 'path', source)}: a cluster reads Zarr stores; convert it first "
+            "(linbtf convert FILE STORE.zarr)"
+        )
     src = (
         source if isinstance(source, ColumnSource) else as_channels(source, channels=channels, color_model=color_model)
     )
@@ -94,7 +113,13 @@ def svd_channels(
     if rates is not None:
         info.reason = f"{rates['reason']}; {info.reason}"
         info.bytes_read += rates["sample_bytes"]
-    with BlockPasses(src, info.block_columns, info, progress=progress, transpose=False) as op:
+    if client is None:
+        passes = BlockPasses(src, info.block_columns, info, progress=progress, transpose=False)
+    else:
+        from .distributed import channel_passes
+
+        passes = contextlib.nullcontext(channel_passes(client, source, src.channels, color_model, info))
+    with passes as op:
         states = one_pass_svds(op, k, oversample=oversample)
         fits = [oriented(op, *factors) for factors, _ in states], [err for _, err in states]
     out = {}

@@ -82,7 +82,10 @@ def fit_store(
     method, memory, rng
         As :func:`linbtf.scale.outofcore.svd`.
     client : distributed.Client, optional
-        Run each channel's SVD on this cluster instead of in this process.
+        Run the fit on this cluster instead of in this process: with
+        ``method="one-pass"`` every channel from one read of each chunk
+        (:func:`linbtf.scale.channels.svd_channels`), else each channel's SVD
+        in turn, each reading the store.
     checkpoint : path, optional
         Folder for resumable state (one subfolder per channel; local runs only).
     checkpoint_seconds : float
@@ -112,7 +115,15 @@ def fit_store(
     chans: dict = {}
     infos: dict = {}
     joint, auto = None, None
-    if client is None and checkpoint is None and backend == "numpy" and method in ("auto", "one-pass"):
+    if client is not None and not isinstance(st, BtfStore):
+        raise ShapeError(
+            f"{st.path}: a cluster reads Zarr stores; convert the file first (linbtf convert FILE STORE.zarr)"
+        )
+    if client is not None and method == "one-pass":
+        from .channels import svd_channels  # every channel from one read of each chunk, on the cluster
+
+        joint = svd_channels(st, rank, channels=channels or names, color_model=model_name, memory=memory, client=client)
+    elif client is None and checkpoint is None and backend == "numpy" and method in ("auto", "one-pass"):
         from .channels import fit_channels  # one read of every channel where one-pass is asked for or wins
 
         joint, method, auto = fit_channels(
@@ -124,10 +135,6 @@ def fit_store(
         elif client is not None:
             from .distributed import svd as dsvd
 
-            if not isinstance(st, BtfStore):
-                raise ShapeError(
-                    f"{st.path}: a cluster reads Zarr stores; convert the file first (linbtf convert FILE STORE.zarr)"
-                )
             res = dsvd(client, st, rank, method=method, channel=ch, color_model=model_name, memory=memory, rng=rng)
         else:
             sub = None if checkpoint is None else Path(checkpoint) / ch.replace("/", "_")

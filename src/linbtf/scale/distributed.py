@@ -12,6 +12,13 @@ in-memory and out-of-core paths, run by :func:`linbtf.linalg.svd.run_method`,
 so all three give the same factors to float32 rounding (only the order of
 the sums differs). Nothing is computed until a pass needs it.
 
+The one-pass method streams the chunks to the calling process in order
+(:meth:`DaskPasses.stream`); over a store's channels
+(:func:`channel_passes`, what :func:`linbtf.scale.channels.svd_channels`
+uses with a client) each chunk holds every channel, read and converted on
+its worker once, and feeds every channel's update
+(:meth:`DaskPasses.stream_channels`): one read of the store for all of them.
+
 Clusters: :func:`cluster` connects to ``scheduler`` (an address) or starts a
 ``LocalCluster`` of ``workers`` processes, one thread each, and limits every
 worker's BLAS to its share of the cores so that workers and BLAS threads do
@@ -33,7 +40,7 @@ from ..rng import DEFAULT_SEED, seed_of
 from .outofcore import float32_result, plan_blocks, prepare
 from .source import memory_budget
 
-__all__ = ["cluster", "svd", "gram_matrix", "tree_sum", "DaskPasses"]
+__all__ = ["cluster", "svd", "gram_matrix", "tree_sum", "DaskPasses", "channel_passes"]
 
 
 def _dask():
@@ -160,21 +167,35 @@ class DaskPasses:
     Parameters
     ----------
     client : distributed.Client
-    B : dask.array.Array, shape (n, m), float32
-        Chunked by columns (one chunk of rows); a tall B is presented as its
-        (lazy) transpose.
+    B : dask.array.Array, shape (n, m), or (C, n, m) with ``channels``, float32
+        Chunked by columns (one chunk of rows, and of channels); a tall
+        (n, m) B is presented as its (lazy) transpose.
     info : OutOfCoreInfo
         Accounting (passes, bytes read, pass times).
+    transpose : bool
+        Present a tall B as its transpose (default); the one-pass method
+        streams B's own chunks of columns whatever the shape.
+    channels : sequence of str, optional
+        The names of a multi-channel B's C channels: the provider of
+        :func:`linbtf.linalg.algorithms.one_pass_svds` (:meth:`stream_channels`;
+        ``shape`` is one channel's).
+    pass_bytes : int, optional
+        Bytes one pass reads (default B's own float32 bytes): a channel of
+        another colour model than the store's reads every stored channel.
     """
 
-    def __init__(self, client, B, info, *, transpose: bool = True):
+    def __init__(self, client, B, info, *, transpose: bool = True, channels=(), pass_bytes: int | None = None):
         _, self.da, _ = _dask()
         self.client = client
-        self.transposed = transpose and B.shape[0] > B.shape[1]
+        self.channels = tuple(channels)
+        if B.ndim != 2 + bool(self.channels) or (self.channels and B.shape[0] != len(self.channels)):
+            raise ShapeError(f"internal error: a dask array of shape {B.shape} for channels {self.channels}")
+        self.transposed = transpose and not self.channels and B.shape[0] > B.shape[1]
         self.A = B.T if self.transposed else B
-        self.shape = tuple(int(s) for s in self.A.shape)
+        self.shape = tuple(int(s) for s in self.A.shape[-2:])
         self.dtype = np.dtype(np.float32)
         self.info = info
+        self.pass_bytes = int(pass_bytes or 4 * np.prod(B.shape))
 
     def _compute(self, *exprs, data: bool = True):
         """Compute expressions together; with ``data``, they read A once between them: one pass."""
@@ -182,7 +203,7 @@ class DaskPasses:
         out = self.client.compute(list(exprs), sync=True)
         if data:
             self.info.passes += 1
-            self.info.bytes_read += 4 * self.shape[0] * self.shape[1]
+            self.info.bytes_read += self.pass_bytes
             self.info.pass_seconds.append(time.perf_counter() - t0)
         self.info.gemm_seconds += time.perf_counter() - t0
         return out
@@ -233,7 +254,7 @@ class DaskPasses:
         parts = [delayed(_block_gram)(blk) for blk in self.A.to_delayed().ravel()]
         G = tree_sum(self.client, self.client.compute(parts)).result()
         self.info.passes += 1
-        self.info.bytes_read += 4 * self.shape[0] * self.shape[1]
+        self.info.bytes_read += self.pass_bytes
         self.info.pass_seconds.append(time.perf_counter() - t0)
         self.info.gemm_seconds += time.perf_counter() - t0
         self.info.gemm_flops += 2.0 * self.shape[0] ** 2 * self.shape[1]
@@ -247,6 +268,19 @@ class DaskPasses:
         """One pass, the chunks in order: each chunk computed on the cluster (the next one while this one
         steps), the step run here. The one-pass update is sequential by nature; a cluster runs many
         materials' one-pass fits side by side (:func:`linbtf.scale.database.train_basis`)."""
+        if self.channels:
+            raise ArgumentError("internal error: a multi-channel array streams through stream_channels")
+        return self._stream([step], l)[0]
+
+    def stream_channels(self, steps, l: int) -> list:
+        """One pass over a multi-channel array (chunks (C, n, w)): per channel c a long array whose rows
+        a:b are ``steps[c](a, b, B_j[c])``, every chunk computed (read and converted) once for all channels,
+        as :meth:`linbtf.scale.blocks.BlockPasses.stream_channels`."""
+        if len(steps) != len(self.channels):
+            raise ArgumentError(f"internal error: {len(steps)} steps for an array of {len(self.channels)} channels")
+        return self._stream(steps, l)
+
+    def _stream(self, steps, l: int) -> list:
         from ..linalg.kernels import UPDATE_COLUMNS
 
         r, M = self.shape
@@ -256,29 +290,33 @@ class DaskPasses:
                 "(a DaskPasses with transpose=False)"
             )
         chunks = list(self.A.to_delayed().ravel())
-        widths = self.A.chunks[1]
+        widths = self.A.chunks[-1]
         if any(w % UPDATE_COLUMNS for w in widths[:-1]):
             raise ArgumentError(
                 f"method='one-pass' needs chunks of a multiple of {UPDATE_COLUMNS} columns, got {widths[:4]}..."
             )
-        rows = np.empty((M, l), dtype=np.float32)
+        rows = [np.empty((M, l), dtype=np.float32) for _ in steps]
         t0 = time.perf_counter()
         fut = self.client.compute(chunks[0])
         a = 0
         for j, w in enumerate(widths):
             block = fut.result()
             if j + 1 < len(chunks):
-                fut = self.client.compute(chunks[j + 1])
-            rows[a : a + w] = step(a, a + w, block)
+                fut = self.client.compute(chunks[j + 1])  # computed on the cluster while this one steps
+            for step, out, Bc in zip(steps, rows, block if self.channels else [block]):
+                out[a : a + w] = step(a, a + w, Bc)
+                # The step refuses a block of NaN or Inf (a store's chunk is refused on its worker already,
+                # by _finite); its coefficients are checked as BlockPasses checks them, at the block.
+                if not np.isfinite(out[a : a + w].sum(dtype=np.float64)):
+                    raise NonFiniteError(f"columns {a}:{a + w} of the matrix hold NaN or Inf")
+            del block
             a += w
         self.info.passes += 1
-        self.info.bytes_read += 4 * r * M
+        self.info.bytes_read += self.pass_bytes  # each chunk once, every channel of it
         self.info.pass_seconds.append(time.perf_counter() - t0)
         self.info.gemm_seconds += time.perf_counter() - t0
-        self.info.gemm_flops += 2.0 * r * M * l
-        if not np.isfinite(rows.sum(dtype=np.float64)):
-            raise NonFiniteError("a block of the matrix holds NaN or Inf")
-        return self.client.persist(self.da.from_array(rows, chunks=(widths, (l,))))
+        self.info.gemm_flops += 2.0 * r * M * l * len(steps)
+        return [self.client.persist(self.da.from_array(Z, chunks=(widths, (l,)))) for Z in rows]
 
     def apply_rows(self, Z, parts):
         pieces = [Z[a:b] @ np.asarray(C, dtype=np.float32) for a, b, C in parts]
@@ -303,14 +341,24 @@ class DaskPasses:
         return np.ascontiguousarray(V, dtype=np.float32)
 
 
-def _converted(block, have: str, want: str, c: int):
+def _converted(block, have: str, want: str, c):
+    """Channel ``c`` (a position, or a list of them: a (C', n, w) stack) of a (C, n, w) block in ``want``."""
     from ..color import convert
 
     return np.asarray(convert(block, have, want, axis=0)[c], dtype=np.float32)
 
 
-def _store_matrix(store, channel, width: int | None = None, color_model: str | None = None):
-    """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk."""
+def _store_array(store, channels=None, color_model: str | None = None, *, width: int | None = None, several=True):
+    """A store's channels (in ``color_model``) as a dask array, NaN-checked per chunk.
+
+    The dask twin of :func:`linbtf.scale.source.as_channels` (``several``: the
+    (C', n, m) array of ``channels``, default every channel, one chunk of
+    every channel per block) and :func:`~linbtf.scale.source.as_source`
+    (the (n, m) array of ``channels[0]``, default ``logY`` where there is
+    one). Returns ``(B, store, names, pass_bytes)``: the chosen channels'
+    names and the bytes one pass over B reads from the store (every stored
+    channel where B is converted).
+    """
     from ..btf import channel_position
     from ..color import COLOR_MODELS
     from ..io.store import BtfStore
@@ -319,17 +367,53 @@ def _store_matrix(store, channel, width: int | None = None, color_model: str | N
     have = st.color_model
     want = have if color_model in (None, have) or have == "custom" else color_model
     names = st.channels if want == have else COLOR_MODELS[want]
-    if channel is None:
-        channel = "logY" if "logY" in names else 0
-    c = channel_position(names, channel, str(st.path))
+    if channels is None:
+        channels = list(names) if several else ["logY" if "logY" in names else 0]
+    cs = [channel_position(names, ch, str(st.path)) for ch in channels]
     if want == have:
-        B = st.dask(c)
+        read = len(cs)
+        if several:  # every channel of a block in one chunk, what stream_channels steps on
+            B = st.dask()[cs].rechunk((len(cs), st.n, st.block_columns))
+        else:
+            B = st.dask(cs[0])
     else:  # every channel of a block, converted on the worker (colour transforms act per texel)
+        read = len(st.channels)
         full = st.dask().rechunk((len(st.channels), st.n, st.block_columns))
-        B = full.map_blocks(_converted, have, want, c, drop_axis=0, dtype=np.float32)
+        if several:
+            chunks = ((len(cs),), (st.n,), full.chunks[2])
+            B = full.map_blocks(_converted, have, want, cs, chunks=chunks, dtype=np.float32)
+        else:
+            B = full.map_blocks(_converted, have, want, cs[0], drop_axis=0, dtype=np.float32)
     if width is not None:
-        B = B.rechunk((st.n, width))
-    return B.map_blocks(_finite, dtype=np.float32), st
+        B = B.rechunk({B.ndim - 1: width})
+    return B.map_blocks(_finite, dtype=np.float32), st, tuple(names[c] for c in cs), 4 * read * st.n * st.m
+
+
+def _store_matrix(store, channel, width: int | None = None, color_model: str | None = None):
+    """The (n, m) dask array of one channel of a store (in ``color_model``), NaN-checked per chunk; the store."""
+    B, st, _, _ = _store_array(store, None if channel is None else [channel], color_model, width=width, several=False)
+    return B, st
+
+
+def channel_passes(client, store, channels, color_model, info) -> DaskPasses:
+    """The provider of :func:`linbtf.linalg.algorithms.one_pass_svds` over a store's channels on a cluster.
+
+    Each chunk of ``info.block_columns`` columns holds every channel (converted
+    to ``color_model`` on its worker), so one pass reads the store once for all
+    of them (:meth:`DaskPasses.stream_channels`).
+
+    Parameters
+    ----------
+    client : distributed.Client
+    store : BtfStore or path of a store
+    channels : sequence of str
+    color_model : str or None
+        As :func:`linbtf.scale.source.as_channels`.
+    info : OutOfCoreInfo
+        The plan (``block_columns``) and the accounting.
+    """
+    B, _, names, read = _store_array(store, channels, color_model, width=info.block_columns)
+    return DaskPasses(client, B, info, transpose=False, channels=names, pass_bytes=read)
 
 
 def svd(
@@ -384,15 +468,15 @@ def svd(
     if isinstance(data, da.Array):
         if data.ndim != 2:
             raise ShapeError(f"a dask matrix (n, m) is needed, got shape {data.shape}")
-        B, align = data.astype(np.float32), int(data.chunks[1][0])
+        B, align, pass_bytes = data.astype(np.float32), int(data.chunks[1][0]), None
     else:
-        B, st = _store_matrix(data, channel, color_model=color_model)
+        B, st, _, pass_bytes = _store_array(data, None if channel is None else [channel], color_model, several=False)
         align = st.block_columns
     n, m = (int(s) for s in B.shape)
     k, info = prepare(n, m, k, method, memory, oversample, power_iters, factors, align)
     B = B.rechunk((n, info.block_columns))
     U, S, V, norm2 = run_method(
-        DaskPasses(client, B, info, transpose=info.method != "one-pass"),
+        DaskPasses(client, B, info, transpose=info.method != "one-pass", pass_bytes=pass_bytes),
         k,
         info.method,
         oversample=oversample,
