@@ -65,10 +65,16 @@ logging.basicConfig(filename=f"{out_dir}/{job['prefix']}progress.log", level=log
 t0 = time.perf_counter()
 out = {"channels": {}}
 from linbtf.io.store import BtfStore
+joint = None
+if job["method"] == "one-pass":  # every channel from one read of each block
+    joint = fit_store(job["path"], job["rank"], channels=job["channels"], color_model=None, memory=job["memory"],
+                      method="one-pass", progress=False, backend=job["backend"])
 for ch in job["channels"] or BtfStore(job["path"]).channels:
-    if job["power_iters"] == "auto":  # the fit a user runs
+    if joint is not None:
+        U, i = joint[ch].U, joint.infos[ch]
+    elif job["power_iters"] == "auto":  # the fit a user runs
         model = fit_store(job["path"], job["rank"], channels=[ch], color_model=None, memory=job["memory"],
-                          progress=False, backend=job["backend"])
+                          method=job["method"], progress=False, backend=job["backend"])
         U, i = model[ch].U, model.infos[ch]
     else:  # the converged reference
         res = svd(job["path"], job["rank"], method="randomized", channel=ch, memory=job["memory"],
@@ -81,7 +87,8 @@ for ch in job["channels"] or BtfStore(job["path"]).channels:
                                pass_seconds=i.pass_seconds, read_seconds=i.read_seconds,
                                read_throughput=i.read_throughput, gemm_seconds=i.gemm_seconds,
                                gemm_flops=i.gemm_flops, error=i.error_estimate, history=list(i.history),
-                               seconds=i.seconds, reason=i.reason, wall_so_far=time.perf_counter() - t0)
+                               seconds=i.seconds, reason=i.reason, wall_so_far=time.perf_counter() - t0,
+                               read_shared_by=getattr(i, "read_shared_by", 1))
     with open(f"{out_dir}/{job['prefix']}progress.jsonl", "a") as fh:
         fh.write(json.dumps({ch: out["channels"][ch]}) + "\n")
 out["seconds"] = time.perf_counter() - t0
@@ -91,13 +98,13 @@ print("RESULT", json.dumps(out))
 
 
 def capped_fit(store: Path, out_dir: Path, cap_bytes: int, *, rank: int, backend: str, channels=None,
-               power_iters="auto", oversample=None, prefix: str = "") -> dict:
+               power_iters="auto", oversample=None, prefix: str = "", method: str = "auto") -> dict:
     """One fit (or the converged reference) in a child process under the memory cap, page cache dropped."""
     from scale import Cap, drop_cache
 
     budget = int(cap_bytes * 0.8)  # the fit plans within 80 % of the cap: the interpreter and libraries need the rest
     job = dict(path=str(store), rank=rank, memory=budget, out_dir=str(out_dir), backend=backend,
-               channels=channels, power_iters=power_iters, oversample=oversample, prefix=prefix)
+               channels=channels, power_iters=power_iters, oversample=oversample, prefix=prefix, method=method)
     cap = Cap(f"full-{prefix}{os.getpid()}", cap_bytes)
     try:
         drop_cache(store)
@@ -208,6 +215,9 @@ def main() -> None:
     p.add_argument("--sample", type=int, default=16384, help="columns of the error check (default 16,384)")
     p.add_argument("--check", nargs="*", default=["logY"], help="channels whose error is checked (default logY)")
     p.add_argument("--keep", action="store_true", help="keep the store afterwards")
+    p.add_argument("--method", choices=["auto", "one-pass", "randomized"], default="auto",
+                   help="method of the fit (default auto, the fit a user runs; one-pass: every channel from one "
+                        "read of each block)")
     p.add_argument("--backend", default="numpy", help="array backend of the fit's block products (default numpy)")
     p.add_argument("--render-only", action="store_true", help="render the store (kept) and stop")
     p.add_argument("--reference", nargs="*", default=["logY"],
@@ -234,7 +244,7 @@ def main() -> None:
     if not store.exists() and need * 1.05 > free:
         sys.exit(f"ubo2014_full: the store needs {need / 1e9:.1f} GB and {args.dir} has {free / 1e9:.1f} GB free")
     machine = describe()
-    result = {"machine": machine, "size": args.size, "rank": args.rank, "cap": args.cap,
+    result = {"machine": machine, "size": args.size, "rank": args.rank, "cap": args.cap, "method": args.method,
               "load_before": os.getloadavg()}
     print("machine:", machine, "load:", os.getloadavg(), flush=True)
 
@@ -248,7 +258,7 @@ def main() -> None:
         result = json.loads((args.dir / "result.json").read_text())
         fit = result["fit"]
     else:
-        fit = capped_fit(store, args.dir, cap_bytes, rank=args.rank, backend=args.backend)
+        fit = capped_fit(store, args.dir, cap_bytes, rank=args.rank, backend=args.backend, method=args.method)
         result["fit"] = fit
         (args.dir / "result.json").write_text(json.dumps(result, indent=1))  # kept should the check be cut short
         print(f"fit: {json.dumps(fit)}", flush=True)

@@ -152,6 +152,20 @@ class TestKernels:
         w_all, _ = linalg.top_eigh(G.copy(), 60)
         np.testing.assert_allclose(w_all, np.clip(np.linalg.eigvalsh(G)[::-1], 0, None), rtol=1e-9, atol=1e-9)
 
+    @pytest.mark.parametrize("k", [30, 31, 45, 59])
+    def test_top_eigh_on_both_sides_of_the_driver_switch(self, rng, k):
+        # k <= n / 2: dsyevr by index; above: dsyevd and the leading k kept. Same pairs, same order either way.
+        X = rng.standard_normal((60, 200))
+        G = X @ X.T
+        w, W = linalg.top_eigh(G.copy(), k)
+        ref = np.linalg.eigvalsh(G)[::-1][:k]
+        assert w.shape == (k,) and W.shape == (60, k) and W.flags.c_contiguous
+        np.testing.assert_allclose(w, ref, rtol=1e-12)
+        np.testing.assert_allclose(G @ W, W * w, atol=1e-9 * ref[0])
+        np.testing.assert_allclose(W.T @ W, np.eye(k), atol=1e-12)
+        # The negative control: the trailing pairs are not what was asked for.
+        assert not np.allclose(np.linalg.eigvalsh(G)[:k], w)
+
     def test_add_gram_equals_the_product(self, rng, monkeypatch):
         import linbtf.linalg.kernels as kernels
 

@@ -425,9 +425,13 @@ def small_svd(A: np.ndarray):
 def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The k leading eigenpairs of a symmetric G, descending: the one eigensolver of linbtf.
 
-    LAPACK's dsyevr (MRRR) by index, ``subset_by_index=(n - k, n - 1)``; all
-    of them (k = n) with dsyevd. Negative eigenvalues of a Gram matrix
-    (float64 rounding) are clipped to 0.
+    LAPACK's dsyevr (MRRR) by index, ``subset_by_index=(n - k, n - 1)``, where
+    k is at most half of n; above that all of them with dsyevd (divide and
+    conquer), and the leading k kept: measured at n = 512 to 2,048 on the
+    2-core machine, dsyevr by index takes 0.3-0.6x dsyevd's time up to
+    k = n / 4, the same at n / 2 and 1.4-1.7x at 3 n / 4 (the one-pass update's
+    l of l + 256 at l = 768). Negative eigenvalues of a Gram matrix (float64
+    rounding) are clipped to 0.
 
     Parameters
     ----------
@@ -448,8 +452,9 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
     n = G.shape[0]
     k = check_rank(k, G.shape)
     with one_thread(n):
-        if k == n:
+        if 2 * k > n:
             w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
+            w, W = w[n - k :], W[:, n - k :]
         else:
             w, W = scipy.linalg.eigh(
                 G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evr", subset_by_index=(n - k, n - 1)
