@@ -20,6 +20,7 @@ import pytest
 
 import linbtf
 from linbtf.render.directions import pair_interpolator
+from linbtf.render.tables import KernelTables
 
 F32 = float(np.finfo(np.float32).eps)
 
@@ -121,6 +122,31 @@ def test_jit_equals_numpy_with_light_sets_per_view(turned, method):
     for source in (model, btf):
         got, want, _ = _agreement(mi, source, method, 1500, seed=4)
         np.testing.assert_allclose(got, want, rtol=0, atol=TOL[method] * np.abs(want).max())
+
+
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+def test_per_channel_ranks_each_loop_over_their_own_packets(leather, variant):
+    # Ranks 9/1/2: each channel padded to its own multiple of 4 (12, 4, 4 columns), so a lower-rank
+    # channel loops over fewer packets; the values are still the NumPy evaluation's.
+    if variant == "llvm_ad_rgb" and LLVM is None:
+        pytest.skip("llvm_ad_rgb needs LLVM 19")
+    mi = lm.import_mitsuba(variant=variant)
+    btf, model = leather
+    mixed = model.truncate([9, 1, 2])
+    tables = KernelTables(mixed)
+    assert tables.r4 == {0: 12, 1: 4, 2: 4}
+    assert [tables.angular[i].shape[1] for i in range(3)] == [12, 4, 4]
+    assert [tables.level0[i].shape[1] for i in range(3)] == [12, 4, 4]
+    q = 2000 if variant == "llvm_ad_rgb" else 40
+    got, want, _ = _agreement(mi, mixed, "interpolate", q, seed=5)
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL["interpolate"] * scale)
+    # Negative control: the chroma channels at rank 12 (the padding of the widest) give other colours.
+    other = lm.Material(model.truncate([9, 9, 9]), method="interpolate", sampler="cosine", filter="nearest", scale=1.7)
+    rng = np.random.default_rng(5)
+    light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    uv = rng.uniform(-1.5, 2.5, size=(q, 2))
+    assert np.abs(other.eval(light, view, uv, light[:, 2]) - got).max() > 30 * TOL["interpolate"] * scale
 
 
 @pytest.mark.parametrize("method", ["interpolate", "nearest", "smooth"])

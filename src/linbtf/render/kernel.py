@@ -129,7 +129,6 @@ class Kernel(LobeSampling):
             self.planes[i] = self._f(flat.ravel()) if self.jit or not t.is_model else flat
             if t.is_model:
                 self.angular[i] = t.angular[i] if not self.jit else self._f(t.angular[i].ravel())
-        self.width = t.r4 if t.is_model else t.n_rows
         # -- the lobe sampler ----------------------------------------------------------------------
         self.lobes = lobes is not None
         if self.lobes:
@@ -443,7 +442,7 @@ class Kernel(LobeSampling):
 
     def channel_values(self, rows, weights, texels, tw, active):
         """Per channel index ``sum_s w_s sum_t b_t <A[row_s], X[texel_t]>`` (model) or ``B`` entries (BTF)."""
-        dr, g = self.dr, self._gather
+        g = self._gather
         out = {}
         if self.jit:
             # Unmasked gathers are several times faster than masked ones; inactive lanes read texel 0 (their
@@ -466,13 +465,23 @@ class Kernel(LobeSampling):
                 out[i] = float(np.dot(u, x)) if active else 0.0
             return out
         Arr4 = self.Array4f
-        q4 = self.t.r4 // 4
-        chans = list(self.angular)
-        # Loop invariants: the rows' and texels' first packet, and the weights as 4-wide splats.
-        row0 = [r * q4 for r in rows]
-        tex0 = [tx * q4 for tx in texels]
         w4 = [Arr4(w) for w in weights]
         b4 = [Arr4(b) for b in tw]
+        # One loop per packet count: channels of equal rank share it (their rows' indices and the loop
+        # counter), a channel of lower rank runs its own, shorter one.
+        widths: dict = {}
+        for i in self.angular:
+            widths.setdefault(self.t.r4[i] // 4, []).append(i)
+        for q4, chans in widths.items():
+            out.update(self._packet_loop(q4, chans, rows, w4, texels, b4, active))
+        return out
+
+    def _packet_loop(self, q4, chans, rows, w4, texels, b4, active):
+        """``sum_k <u[k], x[k]>`` over the q4 packets of the channels ``chans`` (one symbolic loop)."""
+        dr, Arr4 = self.dr, self.Array4f
+        # Loop invariants: the rows' and texels' first packet.
+        row0 = [r * q4 for r in rows]
+        tex0 = [tx * q4 for tx in texels]
         # Packets per iteration: 2 was not measurably faster on the shared test machine and compiles slower.
         step = self.UNROLL if q4 % self.UNROLL == 0 else 1
 

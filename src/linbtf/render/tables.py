@@ -232,15 +232,15 @@ class KernelTables:
     Attributes
     ----------
     is_model : bool
-    r4 : int
-        Components per channel padded to a multiple of 4 (model).
-    angular : dict of ndarray, shape (N, r4), or None
+    r4 : dict of int
+        Per channel index (model), its components padded to a multiple of 4.
+    angular : dict of ndarray, shape (N, r4[i]), or None
         Per channel index (model) the rows the weights refer to: the n
         measured rows of ``U``, then the smooth rows (smooth method).
     cos_rows : ndarray, shape (N,)
         The light cosine (or its log, for a log-luminance model) of the same rows.
     level0 : dict of ndarray
-        Per channel index, the texel-major coefficients (model: (m, r4)) or
+        Per channel index, the texel-major coefficients (model: (m, r4[i])) or
         the BTF's rows (BTF: (m, N)); :meth:`planes` adds the mip levels.
     level_shapes : list of (h, w)
     """
@@ -275,16 +275,17 @@ class KernelTables:
         # -- angular rows per channel ---------------------------------------------------------------
         uniq = sorted({i for i in self.channel_index if i is not None})
         if self.is_model:
-            # Each channel its own rank unless one is given (as linbtf.render.evaluate); zero padding to r4.
+            # Each channel its own rank unless one is given (as linbtf.render.evaluate), zero-padded to its own
+            # multiple of 4: a model of ranks 21/1/1 gathers 6 + 1 + 1 packets a row, not 3 x 6.
             ranks = {i: (source.channels[present[i]].rank if rank is None else int(rank)) for i in uniq}
             self.rank = rank
-            self.r4 = (max(ranks.values()) + 3) // 4 * 4
+            self.r4 = {i: (ri + 3) // 4 * 4 for i, ri in ranks.items()}
             base, planes = {}, {}
             for i in uniq:
                 cm, ri = source.channels[present[i]], ranks[i]
-                U = np.zeros((self.n, self.r4))
+                U = np.zeros((self.n, self.r4[i]))
                 U[:, :ri] = cm.U[:, :ri]
-                X = np.zeros((cm.V.shape[0], self.r4), dtype=np.float32)
+                X = np.zeros((cm.V.shape[0], self.r4[i]), dtype=np.float32)
                 X[:, :ri] = cm.V[:, :ri] * cm.S[:ri]
                 base[i] = U
                 planes[i] = X
