@@ -12,7 +12,7 @@ renders the same scene, only the sphere's BSDF differs:
 - a 64 x 64 ``linbtf.synth`` leather on the ubo2003 sampling (6,561 pairs):
   the raw BTF through the plugin (nine rows interpolated, a gather each), its
   rank-128 fit and that fit truncated to rank 32 (bilinear texels; one row
-  with the nearest texel), the raw BTF with ``method=nearest`` (the grid
+  with the nearest texel; one with the chroma channels at rank 4), the raw BTF with ``method=nearest`` (the grid
   lookup);
 - the kNN baseline (:func:`register_knn`): how the public Mitsuba 3 BTF
   plugin interpolates images, in Dr.Jit;
@@ -256,6 +256,8 @@ def main() -> None:
         ("linbtf raw BTF", lm.bsdf_dict(btf, scale=scale, sampler="cosine")),
         ("linbtf rank 32", lm.bsdf_dict(m32, scale=scale, sampler="cosine")),
         ("linbtf rank 128", lm.bsdf_dict(m128, scale=scale, sampler="cosine")),
+        ("linbtf rank 32/4/4 (chroma at rank 4)", lm.bsdf_dict(m128.truncate([32, 4, 4]), scale=scale,
+                                                               sampler="cosine")),
         ("linbtf rank 32, nearest texel", lm.bsdf_dict(m32, scale=scale, sampler="cosine", filter="nearest")),
         ("linbtf raw BTF, method=nearest", lm.bsdf_dict(btf, scale=scale, sampler="cosine", method="nearest")),
         ("kNN baseline (k=4, p=4, 8-bit sRGB)", knn_dict(btf, scale)),

@@ -248,7 +248,7 @@ def test_per_channel_ranks_truncate_and_count_bytes(rti_btf, monkeypatch):
         baselines=(),
         fit_method="exact",
     )
-    assert cut == [[5, 1, 1]]
+    assert cut == [5, [5, 1, 1]]  # every rank is its own model, cut from the one fit
     assert [r.name for r in ev.results] == ["model r=2/1 ubo2014", "model r=5 ubo2014", "model r=5/1/1 ubo2014"]
     assert "2 per-channel ranks for the 3 channels" in ev.result("model r=2/1 ubo2014").skipped
     n_train, m = rti_btf.n - 7, rti_btf.m
@@ -270,6 +270,24 @@ def test_per_channel_ranks_truncate_and_count_bytes(rti_btf, monkeypatch):
     ref = np.moveaxis(rti_btf.to_color_model("rgb").data[:, 0], 0, -1)
     pred = render.texture(model, s.light[0], s.view[0]).reshape(-1, 3)
     assert per.psnr[0] == pytest.approx(psnr8(ref, pred))
+
+
+def test_a_rank_is_scored_as_its_own_model_whatever_other_ranks_are_asked(rti_btf):
+    # The smooth model chooses its smoother by leave-one-out on the model it renders: rank 3 asked alone or
+    # beside rank 8 is the rank-3 model (what `fit --rank 3` gives), not the rank-8 fit read at rank 3.
+    kw = dict(holdout="every:4", color_models=("rgb",), method="smooth", baselines=(), fit_method="exact")
+    alone = evaluate(rti_btf, ranks=(3,), **kw).result("model r=3 rgb")
+    beside = evaluate(rti_btf, ranks=(3, 8), **kw).result("model r=3 rgb")
+    assert alone.psnr == beside.psnr and alone.rel_error == beside.rel_error
+    train = np.setdiff1d(np.arange(rti_btf.n), parse_holdout("every:4", rti_btf.n)[0])
+    m8 = linbtf.fit(rti_btf.subset(train), 8, color_model="rgb", method="exact")
+    s = rti_btf.sampling
+    ref = np.moveaxis(rti_btf.to_color_model("rgb").data[:, 0], 0, -1)
+    own = render.texture(m8.truncate(3), s.light[0], s.view[0], method="smooth").reshape(-1, 3)
+    assert alone.psnr[0] == pytest.approx(psnr8(ref, own))
+    # Negative control: the rank-8 model's smoother read at rank 3 predicts another image here.
+    read = render.texture(m8, s.light[0], s.view[0], rank=3, method="smooth").reshape(-1, 3)
+    assert abs(psnr8(ref, read) - alone.psnr[0]) > 0.1
 
 
 def test_per_channel_ranks_capped_at_the_training_rows(rti_btf):

@@ -750,7 +750,10 @@ def evaluate(
                     if r > cap:
                         res.skipped = f"rank {r} exceeds the {cap} training rows/texels"
                         continue
-                    mod, rr, total = model, r, nch * r
+                    # The rank-r model itself (what `fit --rank r` gives a user), not the top fit read at
+                    # rank r: the smooth model's leave-one-out choice is made on the model it renders, so a
+                    # rank's numbers do not depend on the other ranks asked for.
+                    mod, rr, total = model.truncate(r), None, nch * r
                 res.bytes_per_pixel = _model_bytes(total, train.size, m)
                 _score(res, held, _predict(mod, btf.sampling, test, rank=rr, method=method))
         for b in bl:
