@@ -152,9 +152,9 @@ class TestKernels:
         w_all, _ = linalg.top_eigh(G.copy(), 60)
         np.testing.assert_allclose(w_all, np.clip(np.linalg.eigvalsh(G)[::-1], 0, None), rtol=1e-9, atol=1e-9)
 
-    @pytest.mark.parametrize("k", [30, 31, 45, 59])
+    @pytest.mark.parametrize("k", [7, 8, 30, 59])
     def test_top_eigh_on_both_sides_of_the_driver_switch(self, rng, k):
-        # k <= n / 2: dsyevr by index; above: dsyevd and the leading k kept. Same pairs, same order either way.
+        # k <= n / 8: dsyevr by index; above: dsyevd and the leading k kept. Same pairs, same order either way.
         X = rng.standard_normal((60, 200))
         G = X @ X.T
         w, W = linalg.top_eigh(G.copy(), k)

@@ -426,12 +426,13 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
     """The k leading eigenpairs of a symmetric G, descending: the one eigensolver of linbtf.
 
     LAPACK's dsyevr (MRRR) by index, ``subset_by_index=(n - k, n - 1)``, where
-    k is at most half of n; above that all of them with dsyevd (divide and
-    conquer), and the leading k kept: measured at n = 512 to 2,048 on the
-    2-core machine, dsyevr by index takes 0.3-0.6x dsyevd's time up to
-    k = n / 4, the same at n / 2 and 1.4-1.7x at 3 n / 4 (the one-pass update's
-    l of l + 256 at l = 768). Negative eigenvalues of a Gram matrix (float64
-    rounding) are clipped to 0.
+    k is at most n / 8; above that all of them with dsyevd (divide and
+    conquer), and the leading k kept. Measured on one thread (how sides up to
+    :data:`ONE_THREAD_SIDE` run) on the 2-core machine, graded and Gaussian
+    spectra, n = 320 to 2,048: dsyevr by index takes 0.4-0.6x dsyevd's time at
+    k = n / 20, 0.5-0.9x at n / 10, 0.7-1.6x at n / 4 and 0.9-2.5x at 0.43 n
+    (the one-pass update's l of l + 256 at l = 192: 40 ms against 18 ms).
+    Negative eigenvalues of a Gram matrix (float64 rounding) are clipped to 0.
 
     Parameters
     ----------
@@ -452,7 +453,7 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
     n = G.shape[0]
     k = check_rank(k, G.shape)
     with one_thread(n):
-        if 2 * k > n:
+        if 8 * k > n:
             w, W = scipy.linalg.eigh(G, lower=False, check_finite=False, overwrite_a=overwrite, driver="evd")
             w, W = w[n - k :], W[:, n - k :]
         else:
