@@ -469,7 +469,7 @@ class Kernel(LobeSampling):
         b4 = [Arr4(b) for b in tw]
         # One loop per packet count: channels of equal rank share it (their rows' indices and the loop
         # counter), a channel of lower rank runs its own, shorter one.
-        widths: dict = {}
+        widths = {}  # packets per row -> the channels with that many
         for i in self.angular:
             widths.setdefault(self.t.r4[i] // 4, []).append(i)
         for q4, chans in widths.items():

@@ -113,6 +113,7 @@ def svd_channels(
     if rates is not None:
         info.reason = f"{rates['reason']}; {info.reason}"
         info.bytes_read += rates["sample_bytes"]
+    passes: contextlib.AbstractContextManager
     if client is None:
         passes = BlockPasses(src, info.block_columns, info, progress=progress, transpose=False)
     else:
