@@ -347,15 +347,34 @@ def test_ctrl_c_while_the_package_is_still_being_imported(tmp_path):
     import sys
     import time
 
-    code = "import sys, _linbtf_entry; sys.argv = ['linbtf', '--version']; sys.exit(_linbtf_entry.main())"
-    control = "import time; time.sleep(0.05); import linbtf.cli"  # the package imported without the entry
+    # The signal must arrive while linbtf is being imported, whatever the machine's speed (a core-only
+    # install on a quiet machine imports and prints --version in under 0.25 s): an import hook marks the
+    # start of `linbtf.cli`'s import in a file outside tmp_path and then holds the import for 30 s; the
+    # signal is sent once the mark exists.
+    mark = tmp_path.parent / f"{tmp_path.name}-importing"
+    hook = (
+        "import sys, time\n"
+        "class Slow:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'linbtf.cli':\n"
+        f"            open({str(mark)!r}, 'w').close(); time.sleep(30)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, Slow())\n"
+    )
+    code = hook + "import _linbtf_entry; sys.argv = ['linbtf', '--version']; sys.exit(_linbtf_entry.main())"
+    control = hook + "import linbtf.cli"  # the package imported without the entry
     results = {}
     for name, src in (("entry", code), ("control", control)):
+        mark.unlink(missing_ok=True)
         p = subprocess.Popen([sys.executable, "-c", src], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
-        time.sleep(0.25)  # Python is up and importing linbtf (NumPy, SciPy: well over 0.25 s)
+        deadline = time.monotonic() + 60
+        while not mark.exists() and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert mark.exists(), f"{name}: the import of linbtf.cli never started"
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
         results[name] = (p.returncode, out.decode(), err.decode())
+    mark.unlink(missing_ok=True)
     rc, out, err = results["entry"]
     assert rc == 130 and err == "linbtf: interrupted\n" and out == "", results["entry"]  # no version printed
     # negative control: the same signal at the same moment without the entry's handler is Python's traceback
