@@ -589,14 +589,14 @@ def _model_bytes(coefficients: int, n_train: int, m: int) -> float:
     return float(coefficients * 4 + n_train * coefficients * 4 / m)
 
 
-def _predict(model, sampling, rows, *, rank=None, method=None) -> np.ndarray:
+def _predict(model, sampling, rows, *, method=None) -> np.ndarray:
     """The model's linear RGB (q, m, 3) at the directions of ``rows`` of ``sampling``, rendered by
     :func:`linbtf.render.texture` (``method`` None: its default)."""
     from .. import render
 
     kw = {} if method is None else {"method": method}
     return np.stack(
-        [render.texture(model, sampling.light[row], sampling.view[row], rank=rank, **kw).reshape(-1, 3) for row in rows]
+        [render.texture(model, sampling.light[row], sampling.view[row], **kw).reshape(-1, 3) for row in rows]
     )
 
 
@@ -745,7 +745,7 @@ def evaluate(
                         continue
                     used = tuple(min(k, cm_.rank) for k, cm_ in zip(r, model.channels.values()))
                     res.channel_ranks = list(used)
-                    mod, rr, total = model.truncate(list(used)), None, sum(used)
+                    mod, total = model.truncate(list(used)), sum(used)
                 else:
                     if r > cap:
                         res.skipped = f"rank {r} exceeds the {cap} training rows/texels"
@@ -753,9 +753,9 @@ def evaluate(
                     # The rank-r model itself (what `fit --rank r` gives a user), not the top fit read at
                     # rank r: the smooth model's leave-one-out choice is made on the model it renders, so a
                     # rank's numbers do not depend on the other ranks asked for.
-                    mod, rr, total = model.truncate(r), None, nch * r
+                    mod, total = model.truncate(r), nch * r
                 res.bytes_per_pixel = _model_bytes(total, train.size, m)
-                _score(res, held, _predict(mod, btf.sampling, test, rank=rr, method=method))
+                _score(res, held, _predict(mod, btf.sampling, test, method=method))
         for b in bl:
             res = slot(b, kind=b)
             pred = _fit_baseline(b, btf.sampling, rgb, train, test)
