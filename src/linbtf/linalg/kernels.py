@@ -430,8 +430,8 @@ def top_eigh(G: np.ndarray, k: int, *, overwrite: bool = False) -> tuple[np.ndar
     conquer), and the leading k kept. Measured on one thread (how sides up to
     :data:`ONE_THREAD_SIDE` run) on the 2-core machine, graded and Gaussian
     spectra, n = 320 to 2,048: dsyevr by index takes 0.4-0.6x dsyevd's time at
-    k = n / 20, 0.5-0.9x at n / 10, 0.7-1.6x at n / 4 and 0.9-2.5x at 0.43 n
-    (the one-pass update's l of l + 256 at l = 192: 40 ms against 18 ms).
+    k = n / 20, 0.5-0.9x at n / 10, 0.7-1.6x at n / 4 and 1.0-2.5x at 0.43 n
+    (the one-pass update's l of l + 256 at l = 192: 2.0-2.4x; benchmarks/micro.py eigh).
     Negative eigenvalues of a Gram matrix (float64 rounding) are clipped to 0.
 
     Parameters
