@@ -52,12 +52,13 @@ def eigh() -> None:
                 if spectrum == "graded":
                     X *= np.logspace(0, -3, n)
                 N = X.T @ X
-                te = _best(lambda: scipy.linalg.eigh(N, lower=False, check_finite=False, driver="evd"))
+                te = _best(lambda N=N: scipy.linalg.eigh(N, lower=False, check_finite=False, driver="evd"))
                 ratios = []
                 for frac in (0.02, 0.05, 0.1, 0.25, 0.43):
                     k = max(1, int(n * frac))
-                    tr = _best(lambda: scipy.linalg.eigh(N, lower=False, check_finite=False, driver="evr",
-                                                         subset_by_index=(n - k, n - 1)))  # noqa: B023
+                    top = (n - k, n - 1)
+                    tr = _best(lambda N=N, top=top: scipy.linalg.eigh(N, lower=False, check_finite=False, driver="evr",
+                                                                      subset_by_index=top))
                     ratios.append(f"{tr / te:.2f}")
                 print(f"{n}, {spectrum}, {te * 1e3:.1f}, {' '.join(ratios)}", flush=True)
 
