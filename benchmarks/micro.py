@@ -1,6 +1,7 @@
 """Micro-benchmarks behind three figures of BENCHMARKS.md and the CHANGELOG, kept so they can be rerun.
 
     PYTHONPATH=src .venv/bin/python benchmarks/micro.py [--cache /tmp/linbtf-bench] [eigh] [update] [gathers]
+        [--busy N]
 
 ``eigh``
     LAPACK's dsyevr by index against dsyevd (all pairs), on one thread (how
@@ -10,9 +11,10 @@
 ``update``
     The one-pass update (:class:`linbtf.linalg.incremental.IncrementalSvd`) of
     the cached 6,561 x 4,096 benchmark matrix (``benchmarks/onepass.py``'s,
-    built by ``benchmarks/svd.py``) at k = 64 and 128: MB/s of data it keeps up
-    with, on one BLAS thread (the rule for models below
-    ``ONE_THREAD_UPDATE_ENTRIES``) and on all of them.
+    built by ``benchmarks/svd.py``) at k = 16 to 128: MB/s of data it keeps up
+    with, on one BLAS thread, on all of them, and as the update chooses
+    (:class:`linbtf.linalg.incremental.ThreadChoice`); ``--busy N`` runs it
+    beside N processes that spin on a core each (a shared machine).
 ``gathers``
     Dr.Jit packet gathers (``llvm_ad_rgb``'s backend) of 9 rows x 128 float32
     coefficients a query, 4 to 32 floats a gather, on random and on sorted
@@ -63,27 +65,44 @@ def eigh() -> None:
                 print(f"{n}, {spectrum}, {te * 1e3:.1f}, {' '.join(ratios)}", flush=True)
 
 
-def update(cache: Path) -> None:
-    import linbtf.linalg.incremental as inc
+def update(cache: Path, busy: int = 0) -> None:
+    import multiprocessing
+
+    from linbtf.linalg.incremental import IncrementalSvd, ThreadChoice
     from linbtf.linalg.kernels import one_pass_width
 
     A = np.load(cache / "ubo2003-64-logY.npy")
     n, m = A.shape
-    default = inc.ONE_THREAD_UPDATE_ENTRIES
-    print(f"one-pass update of {n} x {m}: MB/s of data over 3,072 columns after 768 (model full)")
-    for k in (64, 128):
-        l = one_pass_width(k, min(n, m))
-        for label, entries in (("one thread", 1 << 62), ("all threads", 0)):
-            inc.ONE_THREAD_UPDATE_ENTRIES = entries
-            s = inc.IncrementalSvd(n, l)
-            s.step(0, 768, np.ascontiguousarray(A[:, :768]))
-            blocks = [np.ascontiguousarray(A[:, 768 * j : 768 * (j + 1)]) for j in range(1, 5)]
-            t0 = time.perf_counter()
-            for j, blk in enumerate(blocks, start=1):
-                s.step(768 * j, 768 * (j + 1), blk)
-            dt = time.perf_counter() - t0
-            print(f"k = {k} (l = {l}), {label}: {4 * 768 * n * 4 / dt / 1e6:.0f} MB/s", flush=True)
-    inc.ONE_THREAD_UPDATE_ENTRIES = default
+    spinners = [multiprocessing.Process(target=_spin, daemon=True) for _ in range(busy)]
+    for proc in spinners:
+        proc.start()
+    print(f"one-pass update of {n} x {m} beside {busy} busy processes: MB/s of data over 3,072 columns after 768")
+    print("k, l, one thread, all threads, chosen")
+    try:
+        for k in (16, 32, 64, 128):
+            l = one_pass_width(k, min(n, m))
+            rates = []
+            for choice in (lambda: ThreadChoice.fixed(True), lambda: ThreadChoice.fixed(False), ThreadChoice):
+                best = float("inf")
+                for _ in range(2):
+                    s = IncrementalSvd(n, l)
+                    s.threads = choice()
+                    s.step(0, 768, np.ascontiguousarray(A[:, :768]))
+                    blocks = [np.ascontiguousarray(A[:, 768 * j : 768 * (j + 1)]) for j in range(1, 5)]
+                    t0 = time.perf_counter()
+                    for j, blk in enumerate(blocks, start=1):
+                        s.step(768 * j, 768 * (j + 1), blk)
+                    best = min(best, time.perf_counter() - t0)
+                rates.append(f"{4 * 768 * n * 4 / best / 1e6:.0f}")
+            print(f"{k}, {l}, {', '.join(rates)}", flush=True)
+    finally:
+        for proc in spinners:
+            proc.terminate()
+
+
+def _spin() -> None:
+    while True:
+        pass
 
 
 def gathers() -> None:
@@ -122,6 +141,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("parts", nargs="*", help="eigh, update, gathers (default: all three)")
     p.add_argument("--cache", type=Path, default=Path("/tmp/linbtf-bench"))
+    p.add_argument("--busy", type=int, default=0, help="update: processes spinning beside it")
     args = p.parse_args()
     unknown = set(args.parts) - {"eigh", "update", "gathers"}
     if unknown:
@@ -131,7 +151,7 @@ def main() -> None:
 
     print("machine:", describe())
     for part in args.parts or ["eigh", "update", "gathers"]:
-        {"eigh": eigh, "update": lambda: update(args.cache), "gathers": gathers}[part]()
+        {"eigh": eigh, "update": lambda: update(args.cache, args.busy), "gathers": gathers}[part]()
 
 
 if __name__ == "__main__":

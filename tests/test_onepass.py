@@ -207,3 +207,72 @@ def test_cli_fit_one_pass_reports_one_pass_and_an_estimate(wide_store, capsys):
     assert not out["out_of_core"] and out["passes"] == {"logY": 1}
     measured, estimate = out["relative_error_measured"]["logY"], out["relative_error_estimate"]["logY"]
     assert estimate == pytest.approx(measured, rel=0.01)
+
+
+# -- the update's BLAS threads, chosen by timing its steps -------------------------------------------
+
+
+def _choose(times, cores=2):
+    """The modes a ThreadChoice runs a sequence of steps in, each step taking ``times[one]`` seconds."""
+    tc = incremental.ThreadChoice(cores=cores)
+    modes = []
+    for t in times:
+        modes.append(tc.one)
+        tc.record(t[tc.one])
+    return modes, tc
+
+
+def test_thread_choice_takes_all_threads_where_they_are_faster_and_tries_one_rarely():
+    quiet = [{True: 1.0, False: 0.7}] * 200
+    modes, tc = _choose(quiet)
+    # a first step not counted, two on one thread, then the trial on all threads, which wins
+    assert modes[:4] == [True, True, True, False] and tc.best is False
+    trials = [i for i, one in enumerate(modes) if i > 3 and one]
+    # one thread tried again 16 steps after the win, then after 32, 64, ...: each loss doubles the gap
+    assert np.diff([3, *trials]).tolist() == [17, 33, 65]
+
+
+def test_thread_choice_stays_on_one_thread_beside_a_busy_process_and_follows_a_change():
+    busy = [{True: 1.0, False: 1.9}] * 100
+    modes, tc = _choose(busy)
+    assert tc.best is True and modes.count(False) <= 4  # a slow trial now and then, its gap doubling
+    # the machine becomes quiet: the next trial wins and all threads run from then on
+    tc.one = tc.best
+    for _ in range(300):
+        tc.record({True: 1.0, False: 0.6}[tc.one])
+    assert tc.best is False and tc.gap >= tc.MIN_GAP
+
+
+def test_thread_choice_keeps_the_incumbent_on_a_tie_and_never_chooses_on_one_core():
+    modes, tc = _choose([{True: 1.0, False: 1.0}] * 50)
+    assert tc.best is True  # a trial must beat both of the incumbent's latest steps
+    modes, tc = _choose([{True: 1.0, False: 0.1}] * 50, cores=1)
+    assert all(modes) and tc.best is True  # negative control: one core, nothing to choose
+
+
+def test_the_update_gives_the_same_model_on_one_thread_and_on_all():
+    B, _ = _power_law((300, 6 * UPDATE_COLUMNS), 3)
+    runs = []
+    for threads in (incremental.ThreadChoice.fixed(True), incremental.ThreadChoice.fixed(False)):
+        s = IncrementalSvd(300, 40)
+        s.threads = threads
+        for a in range(0, B.shape[1], 2 * UPDATE_COLUMNS):
+            s.step(a, a + 2 * UPDATE_COLUMNS, B[:, a : a + 2 * UPDATE_COLUMNS])
+        runs.append(s)
+    one, all_ = runs
+    assert np.allclose(one.S, all_.S, rtol=20 * EPS32)
+    assert np.abs(np.abs(one.U.T @ all_.U.astype(np.float64)).diagonal() - 1).max() < 1e-4
+
+
+def test_one_pass_blocks_are_short_enough_to_hide_the_pipeline_ends():
+    """A budget for the whole matrix still streams it in PIPELINE_BLOCKS blocks, on the update grid; a
+    budget narrower than that keeps its width; the multi-pass methods keep budget-wide blocks."""
+    n, m, k = 400, 64 * UPDATE_COLUMNS, 16
+    wide = outofcore.plan_blocks(n, m, k, memory=1 << 34, method="one-pass")
+    assert wide.block_columns == -(-m // outofcore.PIPELINE_BLOCKS) and wide.block_columns % UPDATE_COLUMNS == 0
+    assert wide.planned_bytes <= 1 << 34
+    narrow = outofcore.plan_blocks(n, m, k, memory=_budget(n, m, k, 2 * UPDATE_COLUMNS), method="one-pass")
+    assert narrow.block_columns == 2 * UPDATE_COLUMNS
+    small = outofcore.plan_blocks(n, 3 * UPDATE_COLUMNS // 2, k, memory=1 << 34, method="one-pass")
+    assert small.block_columns == UPDATE_COLUMNS  # at least a group
+    assert outofcore.plan_blocks(n, m, k, memory=1 << 34, method="randomized").block_columns == m

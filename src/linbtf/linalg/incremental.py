@@ -13,14 +13,17 @@ References
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import os
+import time
 
 import numpy as np
 
 from ..errors import ArgumentError, NonFiniteError
 from .kernels import UPDATE_COLUMNS, fast_norm2, one_thread, small_svd, top_eigh
 
-__all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ONE_THREAD_UPDATE_ENTRIES"]
+__all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ThreadChoice"]
 
 #: The one-pass update through the Gram matrix of ``[U diag(S), A_j]`` hands a group to Householder
 #: where its worst-case bound on the loss of orthonormality of the new U,
@@ -29,12 +32,88 @@ __all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ONE_THREAD_UPDATE_ENTRIES"]
 #: measured loss 3e-7 to 3e-6; and each update measures U^T U rather than assuming it, so a loss does not
 #: accumulate over the groups.
 GRAM_UPDATE_RTOL = 1.0
-#: The one-pass update runs the BLAS on one thread where U (r x l) has at most this many entries: its
-#: products are then at most a few hundred MFLOP each, one after another, and waking the worker threads
-#: for each costs more than it saves on a shared machine (the benchmark matrix, U 6,561 x 52: the
-#: one-pass fit took 0.5 to 0.6 s on one thread against 0.9 to 9.6 s on two, on the 2-core machine
-#: beside another job).
-ONE_THREAD_UPDATE_ENTRIES = 1 << 22
+
+
+def _cores() -> int:
+    """The cores this process may run on (its affinity where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class ThreadChoice:
+    """One BLAS thread or all of them for a repeated step, chosen by timing the steps themselves.
+
+    Which is faster depends on what else the machine runs, not on the sizes:
+    the one-pass update of the benchmark matrix (6,561 rows, l = 36 to 192)
+    ran 1.3x-1.4x faster on both cores of the 2-core machine when it was quiet,
+    and 1.3x-1.9x faster on one thread beside one busy process
+    (``benchmarks/micro.py update --busy 1``). Neither a size rule nor the
+    load average (a container sees its host's) tells which; the steps' own
+    times do. The first comparable step is not counted (it pays for the first
+    touch of arrays of its sizes); the next two run on one thread, the third
+    on all (a trial); a trial faster than both of the incumbent's latest two
+    steps makes its mode the incumbent. The other mode is tried again after
+    ``gap`` steps, ``gap`` doubling from :attr:`MIN_GAP` up to
+    :attr:`MAX_GAP` each time a trial loses (a machine that stays busy pays
+    one slow step in :attr:`MAX_GAP` at the end) and starting again from
+    :attr:`MIN_GAP` when one wins. Only the BLAS' threads change, so the
+    results do not, beyond the BLAS' rounding.
+
+    Parameters
+    ----------
+    cores : int, optional
+        Cores to choose between (default: this process' affinity); with one,
+        every step runs on one thread.
+    clock : callable, optional
+        Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
+    """
+
+    MIN_GAP = 16
+    MAX_GAP = 256
+
+    def __init__(self, cores: int | None = None, clock=time.perf_counter):
+        self.choice = (_cores() if cores is None else cores) > 1
+        self.clock = clock
+        self.best = True  # the faster mode so far (True: one thread)
+        self.one = True  # the mode of the next step
+        # the latest comparable steps' times in each mode; the first step is not kept (it pays for the
+        # first touch of the arrays of these sizes)
+        self.seconds: dict[bool, collections.deque] = {m: collections.deque(maxlen=2) for m in (True, False)}
+        self.warm = False
+        self.gap = self.MIN_GAP // 2  # the first trial's loss sets MIN_GAP
+        self.countdown = 2  # steps of the best mode until the next trial
+
+    @classmethod
+    def fixed(cls, one: bool) -> ThreadChoice:
+        """Every step on one thread (``one=True``) or on all (benchmarks compare the modes with it)."""
+        out = cls(cores=1)
+        out.one = out.best = one
+        return out
+
+    def context(self):
+        """The BLAS context of the next step: one thread, or as the caller left it."""
+        return one_thread() if self.one else contextlib.nullcontext()
+
+    def record(self, seconds: float) -> None:
+        """The time of a comparable step (the same sizes as the others) that ran in mode :attr:`one`."""
+        if not self.choice:
+            return
+        if not self.warm:
+            self.warm = True
+            return
+        ran = self.one
+        if ran != self.best:  # a trial, against the best mode's latest steps (the incumbent keeps a tie of noise)
+            if seconds < min(self.seconds[self.best]):
+                self.best, self.gap = ran, self.MIN_GAP
+            else:
+                self.gap = min(2 * self.gap, self.MAX_GAP)
+            self.countdown = self.gap
+        else:
+            self.countdown -= 1
+        self.seconds[ran].append(seconds)
+        self.one = self.best if self.countdown > 0 else not self.best
 
 
 class IncrementalSvd:
@@ -63,6 +142,7 @@ class IncrementalSvd:
         self.norm2 = 0.0
         self.dropped = 0.0  # energy truncated by the updates (for the record)
         self.householder_groups = 0  # groups the Gram update handed to Householder (for the record)
+        self.threads = ThreadChoice()
 
     def _update(self, Aj: np.ndarray):
         """One group: the rank-l SVD of ``M = [U diag(S), A_j]`` from its small Gram matrix (Brand 2006).
@@ -160,9 +240,18 @@ class IncrementalSvd:
         if not np.isfinite(n2) and not np.isfinite(Aj).all():
             raise NonFiniteError(f"columns {a}:{b} hold NaN or Inf")
         self.norm2 += n2
-        with one_thread() if self.U.shape[0] * self.l <= ONE_THREAD_UPDATE_ENTRIES else contextlib.nullcontext():
-            groups = [(g0, *self._update(Aj[:, g0 : g0 + UPDATE_COLUMNS])) for g0 in range(0, b - a, UPDATE_COLUMNS)]
-            del Aj
+        groups = []
+        for g0 in range(0, b - a, UPDATE_COLUMNS):
+            G = Aj[:, g0 : g0 + UPDATE_COLUMNS]
+            # Steps of the same sizes are compared: a full model and a full group.
+            comparable = self.U.shape[1] == self.l and G.shape[1] == UPDATE_COLUMNS
+            with self.threads.context():
+                t0 = self.threads.clock()
+                groups.append((g0, *self._update(G)))
+                if comparable:
+                    self.threads.record(self.threads.clock() - t0)
+        del Aj, G
+        with one_thread(self.l):
             # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).
             rows = np.empty((b - a, self.l))
             P = np.eye(self.l)
@@ -173,9 +262,10 @@ class IncrementalSvd:
         return rows
 
     def copy(self) -> IncrementalSvd:
-        """A copy of the model (U, S), without the blocks' record: to time a step and keep this state."""
+        """A copy of the model (U, S) and its thread choice, without the blocks' record: to time a step and keep this state."""
         out = IncrementalSvd(self.U.shape[0], self.l)
         out.U, out.S = self.U.copy(), self.S.copy()
+        out.threads = self.threads  # the copy's steps teach the same choice
         return out
 
     def to_final(self) -> list:

@@ -123,6 +123,8 @@ READER_BYTES = 16 * 256 * 1024
 #: Balance of compute and I/O for the ``auto`` choice: flops that take as long as reading one byte
 #: (about 100 GFLOP/s of GEMM against 0.5 GB/s of disk).
 FLOPS_PER_BYTE = 200
+#: The one-pass method's blocks are no wider than the columns over this many (whole shards): see plan_blocks.
+PIPELINE_BLOCKS = 16
 
 OUT_OF_CORE_METHODS = ("auto", "gram", "randomized", "one-pass")
 
@@ -299,9 +301,21 @@ def plan_blocks(
             f"it needs at least {need / 2**20:.0f} MiB"
         )
     width = min(width, m, view_width or m)
-    if method == "one-pass" and width < m:
-        width = max(UPDATE_COLUMNS, width // UPDATE_COLUMNS * UPDATE_COLUMNS)
-        fixed = fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES + 12 * l * l * -(-m // width)
+    if method == "one-pass":
+        base = fixed_bytes(n, m, k, l, method, factors=factors) + READER_BYTES
+
+        def planned(w: int) -> int:
+            return base + 12 * l * l * -(-m // w) + per_col * w
+
+        if width < m:
+            width = max(UPDATE_COLUMNS, width // UPDATE_COLUMNS * UPDATE_COLUMNS)
+        # The first block's read and the last block's update are the pipeline's ends, which nothing overlaps:
+        # blocks of at most m / PIPELINE_BLOCKS columns (whole shards) keep them to a few per cent of a fit that
+        # reads as fast as it updates, where a budget-wide block would leave a whole read or update unhidden.
+        short = max(step, -(-m // PIPELINE_BLOCKS // step) * step)
+        if short < width and planned(short) <= memory:
+            width = short
+        return BlockPlan(method, int(width), int(planned(width) if width < m else fixed + per_col * width), reason)
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 
