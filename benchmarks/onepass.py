@@ -15,7 +15,9 @@ The matrix: log Y of the synthetic leather on the UBO2003-like sampling,
 2. out of core through a throttled reader at each of ``--rates`` (bytes per
    second, slept in the reader thread, so it overlaps the products as a slow
    disk would; a stand-in for a cold store, since dropping the page cache
-   needs root): wall time and error of ``one-pass`` and ``randomized``
+   needs root): wall time and error of ``one-pass`` (the median of
+   ``--repeat`` fits, and apart the first fit of its process, which learns
+   the update's BLAS threads on its own steps) and ``randomized``
    (``krylov`` runs in memory only) against one plain read of the data
    through the same reader, and what ``auto`` measures and picks there;
 3. ``bytes_read`` of each against the data's size.
@@ -65,12 +67,14 @@ def main() -> None:
     p.add_argument("--ranks", nargs="+", type=int, default=[32, 64])
     p.add_argument("--rates", nargs="+", type=float, default=[200e6, 20e6], help="throttled read rates, bytes/s")
     p.add_argument("--memory", default="200M", help="out-of-core budget")
+    p.add_argument("--repeat", type=int, default=3, help="one-pass fits after the first, out of core (median)")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
 
     from svd import build_matrix
 
     from linbtf.linalg import truncated_svd
+    from linbtf.linalg.incremental import ThreadChoice
     from linbtf.scale import outofcore
 
     B = np.load(build_matrix("ubo2003-64", args.cache))
@@ -110,10 +114,19 @@ def main() -> None:
             method, auto = outofcore.measured_choice(throttled(B, rate), k, memory=args.memory)
             cold["auto"] = {"chose": method, "predicted": auto.get("predicted"), "read_rate": auto.get("read_rate")}
             for method in ("one-pass", "randomized"):
-                t0 = time.perf_counter()
-                res = outofcore.svd(throttled(B, rate), k, method=method, memory=args.memory, progress=False)
+                times = []
+                # one-pass: first with the update's thread choice forgotten (a fit that is the first of its
+                # process learns it on its own steps), then --repeat fits that start from what it learned
+                runs = 1 + args.repeat if method == "one-pass" else 1
+                for run in range(runs):
+                    if method == "one-pass" and run == 0:
+                        ThreadChoice._shared.clear()
+                    t0 = time.perf_counter()
+                    res = outofcore.svd(throttled(B, rate), k, method=method, memory=args.memory, progress=False)
+                    times.append(time.perf_counter() - t0)
                 cold[method] = {
-                    "seconds": time.perf_counter() - t0,
+                    "seconds": float(np.median(times[1:] if runs > 1 else times)),
+                    "all_seconds": times,
                     "error": err(*res),
                     "bytes_read_over_data": res.info.bytes_read / B.nbytes,
                     "passes": res.info.passes,
@@ -131,17 +144,19 @@ def main() -> None:
             f" of true | {best / r['optimum']:.4f}x |"
         )
     print(
-        "\n| k | read rate | one read | one-pass: time (x one read), error / six-pass in memory, bytes |"
+        "\n| k | read rate | one read | one-pass: median time (x one read), error / six-pass in memory, bytes |"
+        " one-pass, the first fit of its process |"
         " randomized: time (x one read), passes, bytes | auto picks (predicted one-pass, randomized) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         for rate, c in r["cold"].items():
             one, six, t1 = c["one-pass"], c["randomized"], c["one_read_seconds"]
             pr = c["auto"]["predicted"] or {}
             print(
-                f"| {r['k']} | {rate} | {t1:.1f} s | {one['seconds']:.1f} s ({one['seconds'] / t1:.2f}x), "
+                f"| {r['k']} | {rate} | {t1:.2f} s | {one['seconds']:.2f} s ({one['seconds'] / t1:.2f}x), "
                 f"{one['error'] / r['randomized']['error']:.4f}, {one['bytes_read_over_data']:.2f}x | "
+                f"{one['all_seconds'][0]:.2f} s ({one['all_seconds'][0] / t1:.2f}x) | "
                 f"{six['seconds']:.1f} s ({six['seconds'] / t1:.2f}x), {six['passes']}, "
                 f"{six['bytes_read_over_data']:.2f}x | {c['auto']['chose']} "
                 f"({pr.get('one-pass', float('nan')):.1f} s, {pr.get('randomized', float('nan')):.1f} s) |"

@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import os
+import threading
 import time
 
 import numpy as np
@@ -66,12 +67,20 @@ class ThreadChoice:
     cores : int, optional
         Cores to choose between (default: this process' affinity); with one,
         every step runs on one thread.
+
+    Notes
+    -----
+    The models of one process share a choice per shape of the update
+    (:meth:`shared`): what they learn is the machine's state, so the channels
+    of a fit, and a fit after ``auto``'s timed sample, start from what the
+    steps before them measured.
     clock : callable, optional
         Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
     """
 
     MIN_GAP = 16
     MAX_GAP = 256
+    _shared: dict[tuple, ThreadChoice] = {}
 
     def __init__(self, cores: int | None = None, clock=time.perf_counter):
         self.choice = (_cores() if cores is None else cores) > 1
@@ -84,6 +93,12 @@ class ThreadChoice:
         self.warm = False
         self.gap = self.MIN_GAP // 2  # the first trial's loss sets MIN_GAP
         self.countdown = 2  # steps of the best mode until the next trial
+        self._lock = threading.Lock()  # a fit's channels may step in threads of their own
+
+    @classmethod
+    def shared(cls, *shape: int) -> ThreadChoice:
+        """This process' choice for steps of this shape (made on first use)."""
+        return cls._shared.setdefault(shape, cls())
 
     @classmethod
     def fixed(cls, one: bool) -> ThreadChoice:
@@ -100,20 +115,21 @@ class ThreadChoice:
         """The time of a comparable step (the same sizes as the others) that ran in mode :attr:`one`."""
         if not self.choice:
             return
-        if not self.warm:
-            self.warm = True
-            return
-        ran = self.one
-        if ran != self.best:  # a trial, against the best mode's latest steps (the incumbent keeps a tie of noise)
-            if seconds < min(self.seconds[self.best]):
-                self.best, self.gap = ran, self.MIN_GAP
+        with self._lock:
+            if not self.warm:
+                self.warm = True
+                return
+            ran = self.one
+            if ran != self.best:  # a trial, against the best mode's latest steps (the incumbent keeps a tie of noise)
+                if seconds < min(self.seconds[self.best], default=float("inf")):
+                    self.best, self.gap = ran, self.MIN_GAP
+                else:
+                    self.gap = min(2 * self.gap, self.MAX_GAP)
+                self.countdown = self.gap
             else:
-                self.gap = min(2 * self.gap, self.MAX_GAP)
-            self.countdown = self.gap
-        else:
-            self.countdown -= 1
-        self.seconds[ran].append(seconds)
-        self.one = self.best if self.countdown > 0 else not self.best
+                self.countdown -= 1
+            self.seconds[ran].append(seconds)
+            self.one = self.best if self.countdown > 0 else not self.best
 
 
 class IncrementalSvd:
@@ -142,7 +158,7 @@ class IncrementalSvd:
         self.norm2 = 0.0
         self.dropped = 0.0  # energy truncated by the updates (for the record)
         self.householder_groups = 0  # groups the Gram update handed to Householder (for the record)
-        self.threads = ThreadChoice()
+        self.threads = ThreadChoice.shared(r, l)
 
     def _update(self, Aj: np.ndarray):
         """One group: the rank-l SVD of ``M = [U diag(S), A_j]`` from its small Gram matrix (Brand 2006).
