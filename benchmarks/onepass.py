@@ -18,8 +18,10 @@ The matrix: log Y of the synthetic leather on the UBO2003-like sampling,
    needs root): wall time and error of ``one-pass`` (the median of
    ``--repeat`` fits, and apart the first fit of its process, which learns
    the update's BLAS threads on its own steps) and ``randomized``
-   (``krylov`` runs in memory only) against one plain read of the data
-   through the same reader, and what ``auto`` measures and picks there;
+   against one plain read of the data through the same reader, and what
+   ``auto`` measures and picks there; ``krylov`` keeps its long arrays in
+   memory, so it has no out-of-core run: its passes (in memory, part 1)
+   times one read bound what it would take;
 3. ``bytes_read`` of each against the data's size.
 """
 
@@ -93,6 +95,9 @@ def main() -> None:
         six = truncated_svd(B, k, method="randomized")
         row["randomized"] = {"error": err(*six), "passes": six.info.passes, "seconds": time.perf_counter() - t0}
         t0 = time.perf_counter()
+        kry = truncated_svd(B, k, method="krylov")
+        row["krylov"] = {"error": err(*kry), "passes": kry.info.passes, "seconds": time.perf_counter() - t0}
+        t0 = time.perf_counter()
         one = truncated_svd(B, k, method="one-pass")
         row["one-pass"] = {
             "error": err(*one),
@@ -134,21 +139,23 @@ def main() -> None:
                 }
         rows.append(row)
         print(json.dumps(row, indent=1), flush=True)
-    print("\n| k | optimum | randomized (6 passes) | one-pass | one-pass estimate | Tropp 2-sketch best |")
-    print("|---|---|---|---|---|---|")
+    print("\n| k | optimum | randomized (6 passes) | krylov (passes) | one-pass | one-pass estimate | Tropp 2-sketch best |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         best = min(r["tropp"].values())
         print(
             f"| {r['k']} | {r['optimum']:.5f} | {r['randomized']['error'] / r['optimum']:.4f}x | "
+            f"{r['krylov']['error'] / r['optimum']:.4f}x ({r['krylov']['passes']}) | "
             f"{r['one-pass']['error'] / r['optimum']:.4f}x | {r['one-pass']['estimate'] / r['one-pass']['error']:.4f}"
             f" of true | {best / r['optimum']:.4f}x |"
         )
     print(
         "\n| k | read rate | one read | one-pass: median time (x one read), error / six-pass in memory, bytes |"
         " one-pass, the first fit of its process |"
-        " randomized: time (x one read), passes, bytes | auto picks (predicted one-pass, randomized) |"
+        " randomized: time (x one read), passes, bytes | krylov (in memory only): at least passes x one read |"
+        " auto picks (predicted one-pass, randomized) |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         for rate, c in r["cold"].items():
             one, six, t1 = c["one-pass"], c["randomized"], c["one_read_seconds"]
@@ -158,7 +165,8 @@ def main() -> None:
                 f"{one['error'] / r['randomized']['error']:.4f}, {one['bytes_read_over_data']:.2f}x | "
                 f"{one['all_seconds'][0]:.2f} s ({one['all_seconds'][0] / t1:.2f}x) | "
                 f"{six['seconds']:.1f} s ({six['seconds'] / t1:.2f}x), {six['passes']}, "
-                f"{six['bytes_read_over_data']:.2f}x | {c['auto']['chose']} "
+                f"{six['bytes_read_over_data']:.2f}x | >= {r['krylov']['passes'] * t1:.1f} s "
+                f"({r['krylov']['passes']}x) | {c['auto']['chose']} "
                 f"({pr.get('one-pass', float('nan')):.1f} s, {pr.get('randomized', float('nan')):.1f} s) |"
             )
     if args.json:

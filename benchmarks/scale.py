@@ -24,6 +24,9 @@
     (b) and (c) run under a cap of ``--cluster-cap`` (smaller than the store,
     so that the page cache cannot hold it and every pass reads the disk).
 
+The cold-store case of the one-pass method (one-pass, randomized and Krylov
+against one read of a store read at a set rate) is benchmarks/onepass.py.
+
 The data: a rank-200 matrix with a decaying spectrum plus a noise floor,
 written block by block (never whole in memory). Results go to
 benchmarks/results/scale.json; BENCHMARKS.md quotes them.
