@@ -67,6 +67,8 @@ class ThreadChoice:
     cores : int, optional
         Cores to choose between (default: this process' affinity); with one,
         every step runs on one thread.
+    clock : callable, optional
+        Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
 
     Notes
     -----
@@ -74,8 +76,6 @@ class ThreadChoice:
     (:meth:`shared`): what they learn is the machine's state, so the channels
     of a fit, and a fit after ``auto``'s timed sample, start from what the
     steps before them measured.
-    clock : callable, optional
-        Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
     """
 
     MIN_GAP = 16

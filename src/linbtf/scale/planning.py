@@ -122,7 +122,11 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     run) of one group of 256 random columns into a model of l components, at
     each row count of ``rows``, best of ``repeats``: its cost is affine in
     the rows (the products and QR grow with them, the core's SVD does not),
-    so two row counts give both parts. Takes seconds on a quiet machine.
+    so two row counts give both parts. The update is timed on one BLAS
+    thread, the mode a fit's update starts in; the fit moves to all threads
+    only where its own groups run faster there
+    (:class:`~linbtf.linalg.incremental.ThreadChoice`), so a fit's update
+    takes at most the time planned. Takes seconds on a quiet machine.
 
     Parameters
     ----------
@@ -138,7 +142,7 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     -------
     MachineRates
     """
-    from ..linalg.incremental import IncrementalSvd
+    from ..linalg.incremental import IncrementalSvd, ThreadChoice
     from ..rng import as_generator
     from .rates import seconds
 
@@ -152,6 +156,7 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     times = []
     for r in rows:
         model = IncrementalSvd(int(r), lp)  # in the steady state: l components already
+        model.threads = ThreadChoice.fixed(True)
         model.U = np.linalg.qr(gen.standard_normal((int(r), lp)))[0]
         model.S = np.sort(gen.random(lp))[::-1] + 1.0
         block = gen.standard_normal((int(r), g), dtype=np.float32)  # the data's dtype, as the fits read it
