@@ -25,6 +25,9 @@ sRGB, SSIM, bytes per pixel with the basis counted):
 * the model at rank 9 in ``rgb`` and ``ubo2014``, rendered ``smooth`` and ``interpolate``;
 * the per-channel ``ubo2014`` allocation with ``smooth``: 21/1/1 on the lion, 11/1/1 on psm
   (11 = all training rows);
+* the rank-9 ``rgb`` model with each eigen-ABRDF a hemispherical-harmonics function of the light
+  (orders 2 and 3, least squares; ``hsh2`` / ``hsh3`` after the model's name), the third candidate
+  representation of the angular side beside ``smooth`` and ``interpolate``; one-view data only;
 * the baselines ``ptm``, ``hsh2``, ``hsh3`` (one-view data only), ``nearest``, ``knn``;
 * ``pca-rbf k=9`` and ``pca-rbf k=27``: PCA + RBF as Relight builds it (below), one-view data only;
 * ``neural-rti``: the NeuralRTI autoencoder (Dulecha et al. 2020; ``benchmarks/_neural_rti.py`` states
@@ -81,6 +84,8 @@ ev_mod = importlib.import_module("linbtf.workflows.evaluate")
 BUDGET = 108.0
 BUDGET_TOL = 1.10
 PCA_K = (9, 27)
+#: HSH orders of the per-component candidate (4 and 9 functions of the light per eigen-ABRDF).
+HSH_COMPONENT_ORDERS = (2, 3)
 PSM_OBJECTS = ("buddha", "cat", "gray", "horse", "owl", "rock")
 SYNTH = (("leather", "ubo2003", 8), ("fabric", "dome1", 19))
 SYNTH_SIZE = 8
@@ -138,6 +143,49 @@ def run_pca_rbf(btf, holdout, seed=0):
     return results
 
 
+def run_hsh_components(btf, holdout, *, rank=9, color_model="rgb", orders=HSH_COMPONENT_ORDERS, seed=0):
+    """The model with each eigen-ABRDF (column of U) a hemispherical-harmonics function of the light.
+
+    The issue's third candidate representation of the model's angular side, beside the smooth RBF
+    and the barycentric blend: the rank-``rank`` fit of the training rows, each column of each
+    channel's U fitted by least squares with HSH of ``order`` (``linbtf.acquisition.sparse.baselines``'s
+    basis and fit operator, the HSH baselines' own), evaluated at the held-out lights, decoded like the
+    model. One view only (a function of the light).
+    """
+    from linbtf.acquisition.sparse.baselines import hsh_basis, light_fit_operator
+    from linbtf.model import ChannelModel, LinearModel
+
+    rgb = btf.to_color_model("rgb").data
+    light = btf.sampling.light
+    out = []
+    for order in orders:
+        res = MethodResult(name=f"model r={rank} {color_model} hsh{order}", kind="model", rank=rank,
+                           color_model=color_model)
+        out.append(res)
+        if not ev_mod._single_view(btf.sampling.view):
+            res.skipped = "a function of the light for one view; the data has several views"
+            continue
+        for test in parse_holdout(holdout, btf.n, seed=seed):
+            train = np.setdiff1d(np.arange(btf.n), test)
+            if train.size < order ** 2:
+                res.skipped = f"needs at least {order ** 2} training lights, has {train.size}"
+                break
+            model = linbtf.fit(btf.subset(train), min(rank, train.size, btf.m), color_model=color_model)
+            P = light_fit_operator(hsh_basis(light[train], order), f"hsh{order}")  # (t, s)
+            F = hsh_basis(light[test], order)  # (q, t)
+            channels = {
+                c: ChannelModel(F @ (P @ cm.U.astype(np.float64)), cm.S, cm.V, norm2=cm.norm2)
+                for c, cm in model.channels.items()
+            }
+            at_test = LinearModel(channels, btf.sampling.subset(test), btf.shape, color_model=color_model)
+            pred = np.moveaxis(at_test.reconstruct().to_color_model("rgb").data, 0, -1)  # (q, m, 3)
+            coefficients = sum(cm.rank for cm in model.channels.values())
+            # the basis is order^2 HSH coefficients per component, spread over the pixels
+            res.bytes_per_pixel = ev_mod._model_bytes(coefficients, order ** 2, btf.m)
+            ev_mod._score(res, ev_mod._held_out(rgb, test, btf), pred)
+    return out
+
+
 def run_neural_rti(btf, holdout, seed=0):
     """The NeuralRTI autoencoder (benchmarks/_neural_rti.py), trained once per held-out split."""
     res = MethodResult(name="neural-rti", kind="neural-rti")
@@ -172,7 +220,9 @@ def photo_case(btf, holdout, per_channel):
     e3 = evaluate(btf, holdout=holdout, ranks=(9,), color_models=("rgb", "ubo2014"), method="interpolate",
                   baselines=())
     models = tag(e1.results[:1], "smooth") + tag(e2.results, "smooth") + tag(e3.results, "interpolate")
-    return models + e1.results[1:] + run_pca_rbf(btf, holdout) + [run_neural_rti(btf, holdout)]
+    return models + run_hsh_components(btf, holdout) + e1.results[1:] + run_pca_rbf(btf, holdout) + [
+        run_neural_rti(btf, holdout)
+    ]
 
 
 def view_subset(sampling_name, every):

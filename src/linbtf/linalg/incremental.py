@@ -82,7 +82,7 @@ class ThreadChoice:
     MAX_GAP = 256
     _shared: dict[tuple, ThreadChoice] = {}
 
-    def __init__(self, cores: int | None = None, clock=time.perf_counter):
+    def __init__(self, *, cores: int | None = None, clock=time.perf_counter):
         self.choice = (_cores() if cores is None else cores) > 1
         self.clock = clock
         self.best = True  # the faster mode so far (True: one thread)
