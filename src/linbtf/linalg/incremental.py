@@ -256,7 +256,7 @@ class IncrementalSvd:
         if not np.isfinite(n2) and not np.isfinite(Aj).all():
             raise NonFiniteError(f"columns {a}:{b} hold NaN or Inf")
         self.norm2 += n2
-        groups = []
+        groups, G = [], None
         for g0 in range(0, b - a, UPDATE_COLUMNS):
             G = Aj[:, g0 : g0 + UPDATE_COLUMNS]
             # Steps of the same sizes are compared: a full model and a full group.
