@@ -12,7 +12,8 @@
     The one-pass update (:class:`linbtf.linalg.incremental.IncrementalSvd`) of
     the cached 6,561 x 4,096 benchmark matrix (``benchmarks/onepass.py``'s,
     built by ``benchmarks/svd.py``) at k = 16 to 128: MB/s of data it keeps up
-    with, on one BLAS thread, on all of them, and as the update chooses
+    with, its row parts (each on one BLAS thread) run in turn, at once on the
+    cores, and as the update chooses
     (:class:`linbtf.linalg.incremental.ThreadChoice`); ``--busy N`` runs it
     beside N processes that spin on a core each (a shared machine).
 ``gathers``
@@ -77,7 +78,7 @@ def update(cache: Path, busy: int = 0) -> None:
     for proc in spinners:
         proc.start()
     print(f"one-pass update of {n} x {m} beside {busy} busy processes: MB/s of data over 3,072 columns after 768")
-    print("k, l, one thread, all threads, chosen")
+    print("k, l, parts in turn, parts at once, chosen")
     try:
         for k in (16, 32, 64, 128):
             l = one_pass_width(k, min(n, m))

@@ -250,18 +250,42 @@ def test_thread_choice_keeps_the_incumbent_on_a_tie_and_never_chooses_on_one_cor
     assert all(modes) and tc.best is True  # negative control: one core, nothing to choose
 
 
-def test_the_update_gives_the_same_model_on_one_thread_and_on_all():
-    B, _ = _power_law((300, 6 * UPDATE_COLUMNS), 3)
-    runs = []
-    for threads in (incremental.ThreadChoice.fixed(True), incremental.ThreadChoice.fixed(False)):
-        s = IncrementalSvd(300, 40)
-        s.threads = threads
-        for a in range(0, B.shape[1], 2 * UPDATE_COLUMNS):
-            s.step(a, a + 2 * UPDATE_COLUMNS, B[:, a : a + 2 * UPDATE_COLUMNS])
-        runs.append(s)
-    one, all_ = runs
-    assert np.allclose(one.S, all_.S, rtol=20 * EPS32)
-    assert np.abs(np.abs(one.U.T @ all_.U.astype(np.float64)).diagonal() - 1).max() < 1e-4
+def _stepped(B, choice, l=40):
+    s = IncrementalSvd(B.shape[0], l)
+    s.threads = choice
+    for a in range(0, B.shape[1], 2 * UPDATE_COLUMNS):
+        s.step(a, a + 2 * UPDATE_COLUMNS, B[:, a : a + 2 * UPDATE_COLUMNS])
+    return s
+
+
+def test_the_update_gives_the_same_model_to_the_bit_whether_its_parts_run_at_once_or_in_turn(monkeypatch):
+    """The row parts are fixed by r and their partial sums added in order, each part on one BLAS thread:
+    run at once, in turn, or as the timing chooses, the model is the same array."""
+    B, _ = _power_law((1300, 6 * UPDATE_COLUMNS), 3)
+    assert len(incremental.row_parts(1300)) == 5  # at least MIN_PART_ROWS rows a part
+    runs = [
+        _stepped(B, c)
+        for c in (
+            incremental.ThreadChoice.fixed(True),
+            incremental.ThreadChoice.fixed(False),
+            incremental.ThreadChoice(cores=2),
+        )
+    ]
+    for other in runs[1:]:
+        assert np.array_equal(runs[0].U, other.U) and np.array_equal(runs[0].S, other.S)
+    # Negative control: other parts add the partial sums in another order, which the comparison above sees.
+    monkeypatch.setattr(incremental, "UPDATE_PARTS", 3)
+    three = _stepped(B, incremental.ThreadChoice.fixed(True))
+    assert not np.array_equal(three.U, runs[0].U)
+    assert np.allclose(three.S, runs[0].S, rtol=50 * EPS32)
+
+
+def test_row_parts_cover_the_rows_in_order():
+    for r in (1, 255, 256, 511, 2047, 6561, 22801):
+        parts = incremental.row_parts(r)
+        assert parts[0].start == 0 and parts[-1].stop == r and len(parts) <= incremental.UPDATE_PARTS
+        assert all(p.stop == q.start for p, q in zip(parts, parts[1:]))
+        assert len(parts) == 1 or min(p.stop - p.start for p in parts) >= incremental.MIN_PART_ROWS
 
 
 def test_one_pass_blocks_are_short_enough_to_hide_the_pipeline_ends():

@@ -14,17 +14,16 @@ References
 from __future__ import annotations
 
 import collections
-import contextlib
-import os
 import threading
 import time
 
 import numpy as np
 
 from ..errors import ArgumentError, NonFiniteError
-from .kernels import UPDATE_COLUMNS, fast_norm2, one_thread, small_svd, top_eigh
+from .kernels import BLAS_POOL_PREFIX, UPDATE_COLUMNS, blas_pool, fast_norm2, one_thread, small_svd, top_eigh
+from .kernels import cores as process_cores
 
-__all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ThreadChoice"]
+__all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ThreadChoice", "UPDATE_PARTS", "row_parts"]
 
 #: The one-pass update through the Gram matrix of ``[U diag(S), A_j]`` hands a group to Householder
 #: where its worst-case bound on the loss of orthonormality of the new U,
@@ -35,47 +34,63 @@ __all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ThreadChoice"]
 GRAM_UPDATE_RTOL = 1.0
 
 
-def _cores() -> int:
-    """The cores this process may run on (its affinity where the platform has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+#: The update's products with the data's r rows run as this many row parts (fewer for small r, at least
+#: MIN_PART_ROWS rows each), every part on one BLAS thread: on the cores at once where that is faster
+#: (:class:`ThreadChoice`), one after another where not. The parts and the order in which their partial
+#: sums are added depend on r alone, so the model is the same to the bit whichever way they ran, on any
+#: number of cores (OpenBLAS' own threads change a GEMM's rounding with their number).
+UPDATE_PARTS = 8
+MIN_PART_ROWS = 256
+
+
+def row_parts(r: int) -> list[slice]:
+    """The fixed row parts of the update's products for data of r rows (see :data:`UPDATE_PARTS`)."""
+    parts = max(1, min(UPDATE_PARTS, r // MIN_PART_ROWS))
+    edges = np.linspace(0, r, parts + 1).astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _ordered_sum(parts: list) -> np.ndarray:
+    """The float64 sum of the parts' products, added in the parts' order (the same bits every run)."""
+    out = np.array(parts[0], dtype=np.float64)
+    for p in parts[1:]:
+        out += p
+    return out
 
 
 class ThreadChoice:
-    """One BLAS thread or all of them for a repeated step, chosen by timing the steps themselves.
+    """The parts of a repeated step on all cores at once or one after another, chosen by timing the steps.
 
     Which is faster depends on what else the machine runs, not on the sizes:
-    the one-pass update of the benchmark matrix (6,561 rows, l = 36 to 192)
-    ran 1.3x-1.4x faster on both cores of the 2-core machine when it was quiet,
-    and 1.3x-1.9x faster on one thread beside one busy process
-    (``benchmarks/micro.py update --busy 1``). Neither a size rule nor the
-    load average (a container sees its host's) tells which; the steps' own
-    times do. The first comparable step is not counted (it pays for the first
-    touch of arrays of its sizes); the next two run on one thread, the third
-    on all (a trial); a trial faster than both of the incumbent's latest two
-    steps makes its mode the incumbent. The other mode is tried again after
-    ``gap`` steps, ``gap`` doubling from :attr:`MIN_GAP` up to
-    :attr:`MAX_GAP` each time a trial loses (a machine that stays busy pays
-    one slow step in :attr:`MAX_GAP` at the end) and starting again from
-    :attr:`MIN_GAP` when one wins. Only the BLAS' threads change, so the
-    results do not, beyond the BLAS' rounding.
+        the one-pass update of the benchmark matrix (6,561 rows, l = 36 to 192)
+        ran faster on both cores of the 2-core machine when it was quiet, and
+        faster on one beside a busy process (``benchmarks/micro.py update
+        [--busy 1]``; BENCHMARKS.md). Neither a size rule nor the
+        load average (a container sees its host's) tells which; the steps' own
+        times do. The first comparable step is not counted (it pays for the first
+        touch of arrays of its sizes); the next two run on one thread, the third
+        on all (a trial); a trial faster than both of the incumbent's latest two
+        steps makes its mode the incumbent. The other mode is tried again after
+        ``gap`` steps, ``gap`` doubling from :attr:`MIN_GAP` up to
+        :attr:`MAX_GAP` each time a trial loses (a machine that stays busy pays
+        one slow step in :attr:`MAX_GAP` at the end) and starting again from
+        :attr:`MIN_GAP` when one wins. Every part runs on one BLAS thread either
+        way (:meth:`map`), so the choice changes the time and never the result.
 
-    Parameters
-    ----------
-    cores : int, optional
-        Cores to choose between (default: this process' affinity); with one,
-        every step runs on one thread.
-    clock : callable, optional
-        Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
+        Parameters
+        ----------
+        cores : int, optional
+            Cores to choose between (default: this process' affinity); with one,
+            the parts always run one after another.
+        clock : callable, optional
+            Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
 
-    Notes
-    -----
-    The models of one process share a choice per shape of the update
-    (:meth:`shared`): what they learn is the machine's state, so the channels
-    of a fit, and a fit after ``auto``'s timed sample, start from what the
-    steps before them measured.
+        Notes
+        -----
+        The models of one process share a choice per shape of the update
+        (:meth:`shared`): what they learn is the machine's state, so the channels
+        of a fit, and a fit after ``auto``'s timed sample, start from what the
+        steps before them measured.
     """
 
     MIN_GAP = 16
@@ -83,9 +98,9 @@ class ThreadChoice:
     _shared: dict[tuple, ThreadChoice] = {}
 
     def __init__(self, *, cores: int | None = None, clock=time.perf_counter):
-        self.choice = (_cores() if cores is None else cores) > 1
+        self.choice = (process_cores() if cores is None else cores) > 1
         self.clock = clock
-        self.best = True  # the faster mode so far (True: one thread)
+        self.best = True  # the faster mode so far (True: one part after another)
         self.one = True  # the mode of the next step
         # the latest comparable steps' times in each mode; the first step is not kept (it pays for the
         # first touch of the arrays of these sizes)
@@ -102,14 +117,18 @@ class ThreadChoice:
 
     @classmethod
     def fixed(cls, one: bool) -> ThreadChoice:
-        """Every step on one thread (``one=True``) or on all (benchmarks compare the modes with it)."""
+        """Parts always one after another (``one=True``) or always at once (benchmarks compare the modes)."""
         out = cls(cores=1)
         out.one = out.best = one
         return out
 
-    def context(self):
-        """The BLAS context of the next step: one thread, or as the caller left it."""
-        return one_thread() if self.one else contextlib.nullcontext()
+    def map(self, fn, items: list) -> list:
+        """``[fn(x) for x in items]``, each call on one BLAS thread: at once on :func:`~linbtf.linalg.kernels.blas_pool`
+        in mode all, one after another in mode one (and inside a pool thread, whose pool is busy with it)."""
+        with one_thread():
+            if self.one or len(items) < 2 or threading.current_thread().name.startswith(BLAS_POOL_PREFIX):
+                return [fn(x) for x in items]
+            return list(blas_pool().map(fn, items))
 
     def record(self, seconds: float) -> None:
         """The time of a comparable step (the same sizes as the others) that ran in mode :attr:`one`."""
@@ -159,6 +178,7 @@ class IncrementalSvd:
         self.dropped = 0.0  # energy truncated by the updates (for the record)
         self.householder_groups = 0  # groups the Gram update handed to Householder (for the record)
         self.threads = ThreadChoice.shared(r, l)
+        self._parts = row_parts(r)
 
     def _update(self, Aj: np.ndarray):
         """One group: the rank-l SVD of ``M = [U diag(S), A_j]`` from its small Gram matrix (Brand 2006).
@@ -177,10 +197,21 @@ class IncrementalSvd:
         """
         U, S, l = self.U, self.S, self.l
         l0, w = U.shape[1], Aj.shape[1]
-        C = U.T @ Aj
-        R = Aj - U @ C
-        G = np.asarray(R.T @ R, np.float64)
-        H = np.asarray(U.T @ U, np.float64)
+        run, parts = self.threads.map, self._parts
+
+        def sums(s):  # the row part's share of C and H
+            Us = U[s]
+            return Us.T @ Aj[s], Us.T @ Us
+
+        CH = run(sums, parts)
+        C = _ordered_sum([c for c, _ in CH]).astype(Aj.dtype)  # the C of R below, and of N
+        H = _ordered_sum([h for _, h in CH])
+
+        def residual_gram(s):  # R = A_j - U C and its share of G = R^T R, a row part at a time
+            Rs = Aj[s] - U[s] @ C
+            return Rs.T @ Rs
+
+        G = _ordered_sum(run(residual_gram, parts))
         C = np.asarray(C, np.float64)
         N = np.empty((l0 + w, l0 + w))
         N[:l0, :l0] = S[:, None] * H * S
@@ -196,7 +227,15 @@ class IncrementalSvd:
         sig = np.sqrt(sig2)
         F = V / sig  # M F = U_new
         Ft, Fb = F[:l0], F[l0:]
-        self.U = U @ (S[:, None] * Ft).astype(U.dtype) + Aj @ Fb.astype(Aj.dtype)
+        Xt, Xb = (S[:, None] * Ft).astype(U.dtype), Fb.astype(Aj.dtype)
+        Unew = np.empty((U.shape[0], ln), dtype=U.dtype)
+
+        def new_rows(s):  # U_new = U diag(S) F_t + A_j F_b, a row part at a time
+            np.matmul(U[s], Xt, out=Unew[s])
+            Unew[s] += Aj[s] @ Xb
+
+        run(new_rows, parts)
+        self.U = Unew
         self.S = sig
         # What the truncation drops: ||M||^2 - sum(sigma^2), the trace of M^T M beyond the kept part.
         self.dropped += max(float(np.trace(N)) - float(np.sum(sig2)), 0.0)
@@ -261,7 +300,8 @@ class IncrementalSvd:
             G = Aj[:, g0 : g0 + UPDATE_COLUMNS]
             # Steps of the same sizes are compared: a full model and a full group.
             comparable = self.U.shape[1] == self.l and G.shape[1] == UPDATE_COLUMNS
-            with self.threads.context():
+            # On one BLAS thread throughout (the small matrices too): the update's parallelism is its row parts.
+            with one_thread():
                 t0 = self.threads.clock()
                 groups.append((g0, *self._update(G)))
                 if comparable:

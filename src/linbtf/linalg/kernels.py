@@ -24,6 +24,7 @@ References
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
 
 import numpy as np
@@ -385,6 +386,30 @@ def orthonormalize(A: np.ndarray, *, method: str = "householder", overwrite: boo
 #: machine); on one thread these sizes lose little even when the cores are free.
 ONE_THREAD_SIDE = 2048
 _POOLS = None
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+_BLAS_POOL = None
+#: The prefix of the :func:`blas_pool` threads' names (a task there runs its parts in its own thread).
+BLAS_POOL_PREFIX = "linbtf-blas"
+
+
+def blas_pool():
+    """The process' pool of one Python thread per core, for products split into parts that each run on
+    one BLAS thread (numpy releases the GIL in the BLAS): made on first use."""
+    global _BLAS_POOL
+    if _BLAS_POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _BLAS_POOL = ThreadPoolExecutor(max_workers=cores(), thread_name_prefix=BLAS_POOL_PREFIX)
+    return _BLAS_POOL
 
 
 def one_thread(side: int = 0):

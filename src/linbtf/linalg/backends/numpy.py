@@ -17,31 +17,12 @@
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
-from ..kernels import one_thread
+from ..kernels import blas_pool, cores, one_thread
 from ._base import Backend
 
 __all__ = ["NumpyBackend"]
-
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=_cores(), thread_name_prefix="linbtf-blas")
-    return _POOL
 
 
 class NumpyBackend(Backend):
@@ -49,7 +30,7 @@ class NumpyBackend(Backend):
 
     name = "numpy"
     device = "cpu"
-    TN_VARIANTS = ("swapped", "direct", "split") if _cores() > 1 else ("swapped", "direct")
+    TN_VARIANTS = ("swapped", "direct", "split") if cores() > 1 else ("swapped", "direct")
 
     def put(self, A):
         return A
@@ -66,7 +47,7 @@ class NumpyBackend(Backend):
 
 def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
     m = A.shape[1]
-    parts = min(_cores(), max(1, m // 64))
+    parts = min(cores(), max(1, m // 64))
     out = np.empty((m, Y.shape[1]), dtype=np.result_type(A, Y))
     edges = np.linspace(0, m, parts + 1).astype(int)
 
@@ -77,5 +58,5 @@ def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
     # One BLAS thread per part: the parts are the parallelism (the limit is process-wide while it holds;
     # kernels.one_thread keeps the scanned thread pools, where threadpool_limits rescans them each call).
     with one_thread():
-        list(_pool().map(part, range(parts)))
+        list(blas_pool().map(part, range(parts)))
     return out
