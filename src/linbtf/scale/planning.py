@@ -122,9 +122,9 @@ def measure_rates(*, n: int = 22801, rank: int = 512, rows=(2048, 4096), repeats
     run) of one group of 256 random columns into a model of l components, at
     each row count of ``rows``, best of ``repeats``: its cost is affine in
     the rows (the products and QR grow with them, the core's SVD does not),
-    so two row counts give both parts. The update is timed on one BLAS
-    thread, the mode a fit's update starts in; the fit moves to all threads
-    only where its own groups run faster there
+    so two row counts give both parts. The update's row parts are timed
+    one after another, the mode a fit's update starts in; the fit runs them
+    at once on the cores only where its own groups run faster so
     (:class:`~linbtf.linalg.incremental.ThreadChoice`), so a fit's update
     takes at most the time planned. Takes seconds on a quiet machine.
 
