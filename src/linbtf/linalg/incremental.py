@@ -37,8 +37,8 @@ GRAM_UPDATE_RTOL = 1.0
 #: The update's products with the data's r rows run as this many row parts (fewer for small r, at least
 #: MIN_PART_ROWS rows each), every part on one BLAS thread: on the cores at once where that is faster
 #: (:class:`ThreadChoice`), one after another where not. The parts and the order in which their partial
-#: sums are added depend on r alone, so the model is the same to the bit whichever way they ran, on any
-#: number of cores (OpenBLAS' own threads change a GEMM's rounding with their number).
+#: sums are added depend on r alone, so with one BLAS build the model is the same to the bit whichever way
+#: they ran, on any number of cores (OpenBLAS' own threads change a GEMM's rounding with their number).
 UPDATE_PARTS = 8
 MIN_PART_ROWS = 256
 
