@@ -157,20 +157,26 @@ def run_hsh_components(btf, holdout, *, rank=9, color_model="rgb", orders=HSH_CO
 
     rgb = btf.to_color_model("rgb").data
     light = btf.sampling.light
-    out = []
-    for order in orders:
-        res = MethodResult(name=f"model r={rank} {color_model} hsh{order}", kind="model", rank=rank,
-                           color_model=color_model)
-        out.append(res)
-        if not ev_mod._single_view(btf.sampling.view):
+    out = [
+        MethodResult(name=f"model r={rank} {color_model} hsh{order}", kind="model", rank=rank, color_model=color_model)
+        for order in orders
+    ]
+    if not ev_mod._single_view(btf.sampling.view):
+        for res in out:
             res.skipped = "a function of the light for one view; the data has several views"
-            continue
-        for test in parse_holdout(holdout, btf.n, seed=seed):
-            train = np.setdiff1d(np.arange(btf.n), test)
+        return out
+    for test in parse_holdout(holdout, btf.n, seed=seed):
+        train = np.setdiff1d(np.arange(btf.n), test)
+        held = ev_mod._held_out(rgb, test, btf)
+        model = None  # one fit per fold, shared by the orders
+        for order, res in zip(orders, out):
+            if res.skipped:
+                continue
             if train.size < order ** 2:
                 res.skipped = f"needs at least {order ** 2} training lights, has {train.size}"
-                break
-            model = linbtf.fit(btf.subset(train), min(rank, train.size, btf.m), color_model=color_model)
+                continue
+            if model is None:
+                model = linbtf.fit(btf.subset(train), min(rank, train.size, btf.m), color_model=color_model)
             P = light_fit_operator(hsh_basis(light[train], order), f"hsh{order}")  # (t, s)
             F = hsh_basis(light[test], order)  # (q, t)
             channels = {
@@ -182,7 +188,7 @@ def run_hsh_components(btf, holdout, *, rank=9, color_model="rgb", orders=HSH_CO
             coefficients = sum(cm.rank for cm in model.channels.values())
             # the basis is order^2 HSH coefficients per component, spread over the pixels
             res.bytes_per_pixel = ev_mod._model_bytes(coefficients, order ** 2, btf.m)
-            ev_mod._score(res, ev_mod._held_out(rgb, test, btf), pred)
+            ev_mod._score(res, held, pred)
     return out
 
 

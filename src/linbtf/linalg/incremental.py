@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from ..errors import ArgumentError, NonFiniteError
-from .kernels import BLAS_POOL_PREFIX, UPDATE_COLUMNS, blas_pool, fast_norm2, one_thread, small_svd, top_eigh
+from .kernels import UPDATE_COLUMNS, fast_norm2, one_thread, run_parts, small_svd, top_eigh
 from .kernels import cores as process_cores
 
 __all__ = ["IncrementalSvd", "GRAM_UPDATE_RTOL", "ThreadChoice", "UPDATE_PARTS", "row_parts"]
@@ -62,44 +62,41 @@ class ThreadChoice:
     """The parts of a repeated step on all cores at once or one after another, chosen by timing the steps.
 
     Which is faster depends on what else the machine runs, not on the sizes:
-        the one-pass update of the benchmark matrix (6,561 rows, l = 36 to 192)
-        ran faster on both cores of the 2-core machine when it was quiet, and
-        faster on one beside a busy process (``benchmarks/micro.py update
-        [--busy 1]``; BENCHMARKS.md). Neither a size rule nor the
-        load average (a container sees its host's) tells which; the steps' own
-        times do. The first comparable step is not counted (it pays for the first
-        touch of arrays of its sizes); the next two run on one thread, the third
-        on all (a trial); a trial faster than both of the incumbent's latest two
-        steps makes its mode the incumbent. The other mode is tried again after
-        ``gap`` steps, ``gap`` doubling from :attr:`MIN_GAP` up to
-        :attr:`MAX_GAP` each time a trial loses (a machine that stays busy pays
-        one slow step in :attr:`MAX_GAP` at the end) and starting again from
-        :attr:`MIN_GAP` when one wins. Every part runs on one BLAS thread either
-        way (:meth:`map`), so the choice changes the time and never the result.
+    the one-pass update of the benchmark matrix (6,561 rows, l = 36 to 192)
+    ran faster on both cores of the 2-core machine when it was quiet, and no
+    faster beside a busy process (``benchmarks/micro.py update [--busy 1]``;
+    BENCHMARKS.md). Neither a size rule nor the load average (a container
+    sees its host's) tells which; the steps' own times do. The first
+    comparable step is not counted (it pays for the first touch of arrays of
+    its sizes); the next two run in turn, the third at once (a trial); a trial
+    faster than both of the incumbent's latest two steps makes its mode the
+    incumbent. The other mode is tried again after ``gap`` steps, ``gap``
+    doubling from :attr:`MIN_GAP` up to :attr:`MAX_GAP` each time a trial
+    loses (a machine that stays busy pays one slow step in :attr:`MAX_GAP` at
+    the end) and starting again from :attr:`MIN_GAP` when one wins. Every part
+    runs on one BLAS thread either way (:meth:`map`), so the choice changes the
+    time and never the result.
 
-        Parameters
-        ----------
-        cores : int, optional
-            Cores to choose between (default: this process' affinity); with one,
-            the parts always run one after another.
-        clock : callable, optional
-            Seconds, monotonic (default :func:`time.perf_counter`; tests pass their own).
+    Parameters
+    ----------
+    cores : int, optional
+        Cores to choose between (default: this process' affinity); with one,
+        the parts always run one after another.
 
-        Notes
-        -----
-        The models of one process share a choice per shape of the update
-        (:meth:`shared`): what they learn is the machine's state, so the channels
-        of a fit, and a fit after ``auto``'s timed sample, start from what the
-        steps before them measured.
+    Notes
+    -----
+    The models of one process share a choice per shape of the update
+    (:meth:`shared`): what they learn is the machine's state, so the channels
+    of a fit, and a fit after ``auto``'s timed sample, start from what the
+    steps before them measured.
     """
 
     MIN_GAP = 16
     MAX_GAP = 256
     _shared: dict[tuple, ThreadChoice] = {}
 
-    def __init__(self, *, cores: int | None = None, clock=time.perf_counter):
+    def __init__(self, *, cores: int | None = None):
         self.choice = (process_cores() if cores is None else cores) > 1
-        self.clock = clock
         self.best = True  # the faster mode so far (True: one part after another)
         self.one = True  # the mode of the next step
         # the latest comparable steps' times in each mode; the first step is not kept (it pays for the
@@ -108,7 +105,7 @@ class ThreadChoice:
         self.warm = False
         self.gap = self.MIN_GAP // 2  # the first trial's loss sets MIN_GAP
         self.countdown = 2  # steps of the best mode until the next trial
-        self._lock = threading.Lock()  # a fit's channels may step in threads of their own
+        self._lock = threading.Lock()  # shared by the process' models, which may step in threads of their own
 
     @classmethod
     def shared(cls, *shape: int) -> ThreadChoice:
@@ -123,12 +120,9 @@ class ThreadChoice:
         return out
 
     def map(self, fn, items: list) -> list:
-        """``[fn(x) for x in items]``, each call on one BLAS thread: at once on :func:`~linbtf.linalg.kernels.blas_pool`
-        in mode all, one after another in mode one (and inside a pool thread, whose pool is busy with it)."""
-        with one_thread():
-            if self.one or len(items) < 2 or threading.current_thread().name.startswith(BLAS_POOL_PREFIX):
-                return [fn(x) for x in items]
-            return list(blas_pool().map(fn, items))
+        """``[fn(x) for x in items]``, each call on one BLAS thread: at once on the cores in mode all, one after
+        another in mode one (:func:`~linbtf.linalg.kernels.run_parts`)."""
+        return run_parts(fn, items, at_once=not self.one)
 
     def record(self, seconds: float) -> None:
         """The time of a comparable step (the same sizes as the others) that ran in mode :attr:`one`."""
@@ -302,10 +296,10 @@ class IncrementalSvd:
             comparable = self.U.shape[1] == self.l and G.shape[1] == UPDATE_COLUMNS
             # On one BLAS thread throughout (the small matrices too): the update's parallelism is its row parts.
             with one_thread():
-                t0 = self.threads.clock()
+                t0 = time.perf_counter()
                 groups.append((g0, *self._update(G)))
                 if comparable:
-                    self.threads.record(self.threads.clock() - t0)
+                    self.threads.record(time.perf_counter() - t0)
         del Aj, G
         with one_thread(self.l):
             # Carry each group's coefficients to the basis after the block: P = T_last ... T_(g+1).

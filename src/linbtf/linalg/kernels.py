@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 from collections.abc import Iterator
 
 import numpy as np
@@ -410,6 +411,17 @@ def blas_pool():
 
         _BLAS_POOL = ThreadPoolExecutor(max_workers=cores(), thread_name_prefix=BLAS_POOL_PREFIX)
     return _BLAS_POOL
+
+
+def run_parts(fn, items: list, *, at_once: bool = True) -> list:
+    """``[fn(x) for x in items]`` with the BLAS on one thread: each call on a :func:`blas_pool` thread
+    (at once on the cores) where ``at_once``, else one after another here. Within a pool thread, whose
+    pool is busy with it, the calls always run in turn. The parts are the parallelism: each one's result
+    is the same whichever way they ran."""
+    with one_thread():
+        if not at_once or len(items) < 2 or threading.current_thread().name.startswith(BLAS_POOL_PREFIX):
+            return [fn(x) for x in items]
+        return list(blas_pool().map(fn, items))
 
 
 def one_thread(side: int = 0):

@@ -315,7 +315,7 @@ def plan_blocks(
         short = max(step, -(-m // PIPELINE_BLOCKS // step) * step)
         if short < width and planned(short) <= memory:
             width = short
-        return BlockPlan(method, int(width), int(planned(width) if width < m else fixed + per_col * width), reason)
+        return BlockPlan(method, int(width), int(planned(width)), reason)
     return BlockPlan(method, int(width), int(fixed + per_col * width), reason)
 
 

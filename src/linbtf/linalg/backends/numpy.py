@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels import blas_pool, cores, one_thread
+from ..kernels import cores, run_parts
 from ._base import Backend
 
 __all__ = ["NumpyBackend"]
@@ -55,8 +55,5 @@ def _split_tn(A: np.ndarray, Y: np.ndarray) -> np.ndarray:
         s = slice(edges[i], edges[i + 1])
         np.matmul(A[:, s].T, Y, out=out[s])
 
-    # One BLAS thread per part: the parts are the parallelism (the limit is process-wide while it holds;
-    # kernels.one_thread keeps the scanned thread pools, where threadpool_limits rescans them each call).
-    with one_thread():
-        list(blas_pool().map(part, range(parts)))
+    run_parts(part, list(range(parts)))  # each part on one BLAS thread, the parts on the cores
     return out
