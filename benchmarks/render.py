@@ -228,6 +228,7 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=1, help="timed renders per case (after one warm-up)")
     p.add_argument("--texels", type=int, default=64, help="the synthetic leather's size")
     p.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (llvm_ad_rgb, cuda_ad_rgb)")
+    p.add_argument("--only", help="the rows whose name contains this (and the roughconductor and raw BTF rows)")
     args = p.parse_args()
     if args.sampler_variance:
         print("machine:", describe())
@@ -261,7 +262,15 @@ def main() -> None:
         ("linbtf rank 32, nearest texel", lm.bsdf_dict(m32, scale=scale, sampler="cosine", filter="nearest")),
         ("linbtf raw BTF, method=nearest", lm.bsdf_dict(btf, scale=scale, sampler="cosine", method="nearest")),
         ("kNN baseline (k=4, p=4, 8-bit sRGB)", knn_dict(btf, scale)),
+        # Stochastic filtering: one direction row and one texel tap per query, drawn by their weights.
+        ("linbtf raw BTF, stochastic", lm.bsdf_dict(btf, scale=scale, sampler="cosine", stochastic=True)),
+        ("linbtf rank 32, stochastic", lm.bsdf_dict(m32, scale=scale, sampler="cosine", stochastic=True)),
+        ("linbtf rank 128, stochastic", lm.bsdf_dict(m128, scale=scale, sampler="cosine", stochastic=True)),
+        ("linbtf rank 32/4/4, stochastic", lm.bsdf_dict(m128.truncate([32, 4, 4]), scale=scale, sampler="cosine",
+                                                        stochastic=True)),
     ]
+    if args.only:
+        cases = [c for c in cases if c[0].startswith(("roughconductor", "linbtf raw BTF")) or args.only in c[0]]
     res = args.resolution
     samples = res * res * args.spp
 
@@ -274,25 +283,30 @@ def main() -> None:
     t = time.perf_counter()
     ref = np.asarray(mi.render(scene_of(cases[1][1], args.reference_spp), spp=args.reference_spp), np.float64)
     print(f"reference: raw BTF, {args.reference_spp} spp, {time.perf_counter() - t:.0f} s", file=sys.stderr)
-    rows = []
-    for name, bsdf in cases:
-        scene = scene_of(bsdf, args.spp)
-        times = []
-        for r in range(args.repeat + 1):  # the first run also compiles Dr.Jit's kernels: not counted
+    # Every case once per round, the rounds in turn: a drift of the machine's speed during the run
+    # (this VM's varies by up to 2x over minutes) then reaches every row alike instead of a few.
+    scenes_ = [scene_of(bsdf, args.spp) for _, bsdf in cases]
+    first, times, imgs = [], [[] for _ in cases], [None] * len(cases)
+    for c, scene in enumerate(scenes_):  # the first run also compiles Dr.Jit's kernels: not counted
+        t = time.perf_counter()
+        imgs[c] = np.asarray(mi.render(scene, spp=args.spp, seed=0))  # np.asarray waits for the result
+        first.append(time.perf_counter() - t)
+    for r in range(1, args.repeat + 1):
+        for c, scene in enumerate(scenes_):
             t = time.perf_counter()
-            img = np.asarray(mi.render(scene, spp=args.spp, seed=r))  # np.asarray waits for the result
-            if r:
-                times.append(time.perf_counter() - t)
-            else:
-                first = time.perf_counter() - t
-        best = min(times)
-        rows.append((name, best, best / samples, first, _psnr(img, ref) if "roughconductor" not in name else None))
-        print(f"  {name}: best {best:.2f} s of {args.repeat}, first (with compile) {first:.1f} s", file=sys.stderr,
-              flush=True)
+            imgs[c] = np.asarray(mi.render(scene, spp=args.spp, seed=r))
+            times[c].append(time.perf_counter() - t)
+    rows = []
+    for c, (name, _) in enumerate(cases):
+        best = min(times[c])
+        rows.append((name, best, best / samples, first[c],
+                     _psnr(imgs[c], ref) if "roughconductor" not in name else None))
+        print(f"  {name}: best {best:.3f} s of {args.repeat}, first (with compile) {first[c]:.1f} s",
+              file=sys.stderr, flush=True)
     rc, raw = rows[0][2], rows[1][2]
     print()
     print(f"{res} x {res} sphere, {args.spp} spp ({samples} samples), directional light, paths of length 2, "
-          f"{mi.variant()}; best of {args.repeat} after one warm-up; PSNR against the raw BTF at "
+          f"{mi.variant()}; best of {args.repeat} rounds (each case once a round) after one warm-up; PSNR against the raw BTF at "
           f"{args.reference_spp} spp")
     print()
     print("| BSDF | render (s) | time per sample (us) | vs roughconductor | vs raw BTF | first render (s) | PSNR (dB) |")

@@ -362,3 +362,151 @@ def test_the_kernel_is_one_code_for_every_jit_backend():
     for backend in ("drjit.llvm.ad", "drjit.cuda.ad"):
         mod = importlib.import_module(backend)
         assert all(hasattr(mod, name) for name in ("Array4f", "Float", "UInt32", "Bool"))
+
+
+# -- stochastic filtering: one row and one texel per query ------------------------------------------------
+
+
+def _draws(mi, kernel, light, view, uv, n, xi=None):
+    """The kernel's values at each query repeated n times: (q, n, 3); ``xi`` (2, q * n) or the query hash."""
+    L = mi.Vector3f(np.repeat(light, n, 0).T.astype(np.float32))
+    V = mi.Vector3f(np.repeat(view, n, 0).T.astype(np.float32))
+    UV = mi.Point2f(np.repeat(uv, n, 0).T.astype(np.float32))
+    if xi is not None:
+        xi = (mi.Float(xi[0].astype(np.float32)), mi.Float(xi[1].astype(np.float32)))
+    out = kernel.eval(L, V, UV, L.z, mi.Bool(True), xi=xi)
+    return np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1).reshape(len(light), n, 3)
+
+
+@needs_llvm
+def test_pick_draws_each_item_in_proportion_to_its_weight():
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    s = linbtf.sampling.ubo2003()
+    k = lm.kernel_of(mi, lm.Material(linbtf.synth.material("leather", 4, sampling=s, rng=0), sampler="cosine"))
+    w = [0.3, 0.0, 0.45, 0.05, 0.2, 0.0]
+    n = 100_000
+    u = mi.Float(((np.arange(n) + 0.5) / n).astype(np.float32))  # stratified: the counts are exact to +-1
+    items = [mi.UInt32(j) for j in range(len(w))]
+    chosen, total = k.pick(items, [mi.Float(x) for x in w], u)
+    counts = np.bincount(np.asarray(chosen), minlength=len(w))
+    np.testing.assert_allclose(counts, np.array(w) / sum(w) * n, atol=2)
+    assert counts[1] == counts[5] == 0  # weight 0: never drawn, not even at the end of the sum
+    np.testing.assert_allclose(np.asarray(total), sum(w), rtol=F32)
+    # Negative control: equal weights give other counts.
+    chosen, _ = k.pick(items, [mi.Float(1.0) for _ in w], u)
+    assert np.abs(np.bincount(np.asarray(chosen), minlength=len(w)) - counts).max() > n / 10
+
+
+@needs_llvm
+def test_query_hash_is_uniform_and_the_same_for_the_same_query():
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    s = linbtf.sampling.ubo2003()
+    k = lm.kernel_of(mi, lm.Material(linbtf.synth.material("leather", 4, sampling=s, rng=0), stochastic=True))
+    rng = np.random.default_rng(2)
+    q = 200_000
+    light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    uv = rng.random((q, 2))
+    args = (mi.Vector3f(light.T.astype(np.float32)), mi.Vector3f(view.T.astype(np.float32)), mi.Point2f(uv.T))
+    a, b = (np.asarray(x, dtype=np.float64) for x in k.query_random(*args))
+    for x in (a, b):
+        assert x.min() >= 0 and x.max() < 1
+        # Kolmogorov-Smirnov distance to U(0, 1): 1.63 / sqrt(q) is its 1 % critical value.
+        xs = np.sort(x)
+        assert np.abs(xs - (np.arange(q) + 0.5) / q).max() < 1.63 / np.sqrt(q)
+    assert abs(np.corrcoef(a, b)[0, 1]) < 5 / np.sqrt(q)
+    a2, _ = (np.asarray(x) for x in k.query_random(*args))
+    np.testing.assert_array_equal(a2, a.astype(np.float32))
+    # Negative control: the same (uv, light) under another view gives other numbers.
+    other = mi.Vector3f(view[::-1].T.astype(np.float32))
+    assert (np.asarray(k.query_random(args[0], other, args[2])[0]) == a2).mean() < 0.001
+
+
+@needs_llvm
+@pytest.mark.parametrize("which", ["model", "btf"])
+def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather, which):
+    """rgb channels (the colour decoding is linear): the mean of the draws is the bilinear, barycentric value."""
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    btf, _ = leather
+    assert btf.color_model == "rgb"
+    source = linbtf.fit(btf, 12, color_model="rgb") if which == "model" else btf
+    rng = np.random.default_rng(11)
+    q, n = 60, 4000
+    light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    uv = rng.random((q, 2))
+    det = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7))
+    want = _draws(mi, det, light, view, uv, 1)[:, 0]
+    sto = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, stochastic=True))
+    xi = rng.random((2, q * n))
+    got = _draws(mi, sto, light, view, uv, n, xi)
+    mean, se = got.mean(axis=1), got.std(axis=1) / np.sqrt(n)
+    assert (se > 0).mean() > 0.9  # the draws do differ
+    z = np.abs(mean - want) / (se + 100 * F32 * np.abs(want).max())
+    assert z.max() < 5.5, z.max()
+    # Negative control: draws that favour the first items (u**2) are biased by many standard errors.
+    biased = _draws(mi, sto, light, view, uv, n, xi**2).mean(axis=1)
+    assert (np.abs(biased - want) / (se + 1e-12)).max() > 20
+
+
+@needs_llvm
+def test_stochastic_is_exact_at_measured_pairs_and_texel_centres(leather):
+    """Weight 1 on one row and one texel: every draw is the measured value; in the log model too."""
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    btf, model = leather
+    s = btf.sampling
+    rng = np.random.default_rng(12)
+    rows = rng.choice(s.n, 40, replace=False)
+    h, w = btf.shape
+    tx, ty = rng.integers(0, w, 40), rng.integers(0, h, 40)
+    uv = np.column_stack([(tx + 0.5) / w, (ty + 0.5) / h])
+    light, view = s.light[rows], s.view[rows]
+    for source in (model, btf):
+        want = lm.Material(source, sampler="cosine", filter="nearest").eval(light, view, uv, light[:, 2])
+        sto = lm.kernel_of(mi, lm.Material(source, sampler="cosine", stochastic=True))
+        got = _draws(mi, sto, light, view, uv, 16, rng.random((2, 40 * 16)))
+        np.testing.assert_allclose(got, np.broadcast_to(want[:, None], got.shape), rtol=0, atol=300 * F32 * want.max())
+
+
+@needs_llvm
+def test_stochastic_log_model_of_a_lambertian_surface_is_exact_everywhere():
+    """Each drawn row is divided by its own light cosine: rho / pi * cos(theta_o) at any light and view."""
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    s = linbtf.sampling.ubo2003()
+    rho = np.array([0.7, 0.4, 0.2])
+    tex = np.broadcast_to(rho / np.pi, (4, 4, 3))
+    model = linbtf.fit(_rgb_btf(np.array(tex), s), 3, color_model="ubo2014")
+    rng = np.random.default_rng(13)
+    q = 500
+    light, view, uv = _random_hemisphere(rng, q, zmin=0.3), _random_hemisphere(rng, q, zmin=0.3), rng.random((q, 2))
+    sto = lm.kernel_of(mi, lm.Material(model, sampler="cosine", cosine="included", stochastic=True))
+    got = _draws(mi, sto, light, view, uv, 8)
+    want = rho / np.pi * light[:, 2, None]
+    np.testing.assert_allclose(got, np.broadcast_to(want[:, None], got.shape), rtol=1e-4)
+
+
+@pytest.mark.parametrize("method", ["interpolate", "smooth"])
+def test_stochastic_scalar_rgb_equals_llvm(leather, method):
+    """The same hash and the same draw in both variants."""
+    if LLVM is None:
+        pytest.skip("llvm_ad_rgb needs LLVM 19")
+    btf, model = leather
+    rng = np.random.default_rng(14)
+    q = 30
+    light, view, uv = _random_hemisphere(rng, q), _random_hemisphere(rng, q), rng.random((q, 2))
+    out = {}
+    for variant in ("llvm_ad_rgb", "scalar_rgb"):
+        mi = lm.import_mitsuba(variant=variant)
+        mat = lm.Material(model, sampler="cosine", method=method, scale=1.7, stochastic=True)
+        out[variant] = _run_eval(mi, lm.kernel_of(mi, mat), light, view, uv, light[:, 2])
+    np.testing.assert_allclose(
+        out["scalar_rgb"], out["llvm_ad_rgb"], rtol=0, atol=TOL[method] * np.abs(out["llvm_ad_rgb"]).max()
+    )
+    # Negative control: the deterministic kernel gives other values (the draws are not the blend).
+    det = _run_eval(
+        mi,
+        lm.kernel_of(mi, lm.Material(model, sampler="cosine", method=method, scale=1.7)),
+        light,
+        view,
+        uv,
+        light[:, 2],
+    )
+    assert np.abs(det - out["scalar_rgb"]).max() > 30 * TOL[method] * np.abs(det).max()

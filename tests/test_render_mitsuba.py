@@ -63,7 +63,7 @@ def _aov(mi, d, aovs):
     return out
 
 
-def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4):
+def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4, stochastic=False):
     """Render the patch from row's view under row's light; return image, texel index per pixel, interior mask."""
     light, view = sampling.light[row], sampling.view[row]
     th = lambda v: (np.degrees(np.arccos(np.clip(v[2], -1, 1))), np.degrees(np.arctan2(v[1], v[0])))  # noqa: E731 - a one-line formula beside its use
@@ -71,7 +71,7 @@ def _patch_case(mi, model, sampling, row, *, px_per_texel, cosine="auto", spp=4)
     res = (max(h, w) * px_per_texel,) * 2  # the patch is square whatever the texture's aspect
     d = scenes.scene_dict(
         mi,
-        lm.bsdf_dict(model, cosine=cosine, filter="nearest"),
+        lm.bsdf_dict(model, cosine=cosine, filter="nearest", stochastic=stochastic),
         scene="patch",
         light=th(light),
         view=th(view),
@@ -124,6 +124,43 @@ def test_patch_at_a_measured_pair_renders_the_models_texture(model, sampling, ro
     assert np.abs(got - ref[mirrored[interior]]).max() > 100 * F32_RTOL * scale
     img_x, _, _ = _patch_case(mi, model, sampling, row, px_per_texel=8, cosine="excluded")
     np.testing.assert_allclose(img_x[interior], got * sampling.light[row, 2], rtol=1e-5, atol=F32_RTOL * scale * 10)
+
+
+@needs_llvm
+def test_stochastic_filtering_renders_the_texture_at_a_measured_pair_and_the_same_sphere_on_average(model, sampling):
+    """The plugin's ``stochastic`` option: exact at a measured pair (one row of weight 1), and a sphere's image
+    averaged over seeds equal to the deterministic one (an rgb model: the draws' mean is the blend)."""
+    mi = lm.import_mitsuba(variant="llvm_ad_rgb")
+    row = PAIRS[0]
+    img, texel, interior = _patch_case(mi, model, sampling, row, px_per_texel=8, stochastic=True)
+    ref = _reference_texture(model, row)
+    np.testing.assert_allclose(img[interior], ref[texel[interior]], rtol=0, atol=F32_RTOL * float(ref.max()) * 10)
+    rgb = linbtf.fit(model.reconstruct().to_color_model("rgb"), 8, color_model="rgb")
+
+    def sphere(stochastic, spp, seed):
+        d = scenes.scene_dict(
+            mi,
+            lm.bsdf_dict(rgb, sampler="cosine", scale=2.0, stochastic=stochastic),
+            scene="sphere",
+            light=(45.0, 30.0),
+            resolution=(32, 32),
+            spp=spp,
+            max_depth=2,
+        )
+        return np.asarray(mi.render(mi.load_dict(d), spp=spp, seed=seed), dtype=np.float64)
+
+    det = sphere(False, 256, 0)
+    sto = np.mean([sphere(True, 256, s) for s in range(4)], axis=0)
+    lit = det.mean(axis=2) > 0.05 * det.max()
+    bias = abs(sto[lit].mean() - det[lit].mean()) / det[lit].mean()
+    rel = np.abs(sto - det)[lit].mean() / det[lit].mean()  # per pixel: the draws' noise at 1,024 spp
+    assert bias < 1e-3 and rel < 0.02, (bias, rel)
+    # Negative control: the same stochastic render at 1 spp is far noisier than the averaged one.
+    one = sphere(True, 1, 7)
+    assert np.abs(one - det)[lit].mean() / det[lit].mean() > 5 * rel
+    # The plugin says what it renders.
+    bsdf = mi.load_dict(lm.bsdf_dict(rgb, stochastic=True))
+    assert "stochastic=True" in str(bsdf)
 
 
 def test_patch_in_scalar_rgb(model, sampling):

@@ -60,7 +60,17 @@ def test_locate_grid_lists_the_triangle_and_nearest_edge_of_every_query(preset):
     assert np.diff(grid.tri_start).max() <= 16
     # Negative control: a grid that lists only the first triangle of each cell misses queries.
     first = grid.tri_items[grid.tri_start[:-1].clip(max=len(grid.tri_items) - 1)]
-    assert (first[cell[inside]] != simplex[inside]).mean() > 0.1
+    hit = (first[cell[inside]] == simplex[inside]).mean()
+    assert hit < 0.9
+    # The candidates covering most of their cell come first, so the kernel's search stops at the first one for
+    # most queries; in scipy's order (the lists unsorted) it does so for far fewer.
+    assert hit > 0.7
+    unsorted = [
+        np.flatnonzero(np.isin(np.arange(len(grid.vertices)), grid.tri_items[a:b]))
+        for a, b in zip(grid.tri_start[:-1], grid.tri_start[1:])
+    ]
+    first_unsorted = np.array([x[0] if len(x) else 0 for x in unsorted])
+    assert (first_unsorted[cell[inside]] == simplex[inside]).mean() < hit - 0.3
 
 
 def test_nearest_grid_lists_the_nearest_direction():

@@ -56,6 +56,7 @@ def _cmd_render(args) -> int:
         method=args.method,
         sampler=args.sampler,
         filter=args.filter,
+        stochastic=args.stochastic,
     )
     talk = not (args.quiet or args.json)
 
@@ -174,6 +175,13 @@ def register(sub) -> None:
         default="bilinear",
         help="texel filter: bilinear (default), "
         "nearest, or mipmap (bilinear over mip levels of the coefficient planes, by the pixel footprint)",
+    )
+    r.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="stochastic filtering: each sample reads one direction row and one texel, drawn by their "
+        "weights, instead of all of them (2-4x faster for a model of rank 32 or more; the same image "
+        "in expectation, a little more noise per sample)",
     )
     r.add_argument(
         "--sampler",

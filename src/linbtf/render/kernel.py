@@ -61,19 +61,51 @@ class Kernel(LobeSampling):
         are not available (cosine sampling is done by the plugin itself).
     mix : float
         Share of cosine-weighted samples in the lobes mixture.
+    stochastic : bool
+        Stochastic filtering: each query reads one of its direction rows and one of its texel taps,
+        drawn with probability proportional to their weights (:meth:`pick`), instead of all of them;
+        the estimate's expectation is the weighted mean of the decoded values (filtering after
+        decoding), see the notes.
+
+    Notes
+    -----
+    With ``stochastic`` a query of the barycentric or nearest method reads ``2 r`` coefficients per
+    channel instead of ``(rows + taps) r`` (9 + 4 for bilinear texels), the technique of Pharr et
+    al. [1]_ that neural and other compressed textures use where a tap is expensive. The draw
+    ``xi`` comes from a hash of the query itself (:meth:`query_random`: TEA over the bits of the uv,
+    light and view), so that the same query gives the same value in every variant. For a linear
+    colour model the expectation over ``xi`` is exactly the deterministic evaluation; for the log
+    luminance model it blends decoded values (and each row's value over its own light cosine)
+    where the deterministic one blends logarithms: both are exact at measured pairs and texel
+    centres and for a Lambertian surface. The ``smooth`` method draws one of its view slots and one
+    texel; its light rows stay summed.
+
+    References
+    ----------
+    .. [1] M. Pharr, B. Wronski, M. Salvi, M. Fajardo, "Filtering After Shading With Stochastic
+       Texture Filtering", Proc. ACM Comput. Graph. Interact. Tech. 7(1), 2024.
     """
 
     #: Coefficient packets (of 4) per iteration of the rank loop.
     UNROLL = 1
 
     def __init__(
-        self, mi, tables: KernelTables, *, scale: float = 1.0, filter: str = "bilinear", lobes=None, mix: float = 0.3
+        self,
+        mi,
+        tables: KernelTables,
+        *,
+        scale: float = 1.0,
+        filter: str = "bilinear",
+        lobes=None,
+        mix: float = 0.3,
+        stochastic: bool = False,
     ):
         import drjit as dr
 
         self.mi, self.dr, self.t = mi, dr, tables
         self.jit = dr.is_jit_v(mi.Float)
         self.scale, self.filter, self.mix = float(scale), filter, float(mix)
+        self.stochastic = bool(stochastic)
         self.Float, self.UInt = mi.Float, mi.UInt32
         if self.jit:
             import importlib
@@ -91,6 +123,8 @@ class Kernel(LobeSampling):
         self.row_table = self._u(t.row_table.ravel())
         self.view_set = self._u(t.view_light_set)
         self.cos_rows = self._f(t.cos_rows)
+        # The cosines by place in the row table: the barycentric cosine without looking up the rows.
+        self.cos_keys = self._f(t.cos_rows[t.row_table.ravel()])
         # -- smooth rows ---------------------------------------------------------------------------
         self.smooth = t.method == "smooth" and any(s is not None for s in t.smooth_sets)
         if self.smooth:
@@ -156,6 +190,50 @@ class Kernel(LobeSampling):
         if self.jit:
             return self.dr.gather(type(src), src, idx, active)
         return src.dtype.type(0) if not active else src[int(idx)].item()
+
+    def pick(self, items, weights, u):
+        """One of ``items`` drawn with probability ``weights / W`` by ``u`` in [0, 1), and ``W = sum(weights)``.
+
+        The inverse of the weights' cumulative sum; an item of weight 0 is never drawn (all weights 0:
+        the first item, with ``W = 0``). ``items`` and ``weights`` are lists of equal length (UInt32 and
+        Float of the variant, or numbers).
+        """
+        total = weights[0]
+        for w in weights[1:]:
+            total = total + w
+        t = u * total
+        chosen, acc = items[0], weights[0]
+        for item, w in zip(items[1:], weights[1:]):
+            take = (t >= acc) & (w > 0) if self.jit else (t >= acc and w > 0)
+            chosen = self._sel(take, item, chosen)
+            acc = acc + w
+        return chosen, total
+
+    def query_random(self, light, view, uv):
+        """Two numbers in [0, 1) from a hash of the query (TEA, 4 rounds, over the bits of uv, light, view).
+
+        The same query gives the same numbers in every variant; nearby queries give independent ones.
+        """
+        mi, dr = self.mi, self.dr
+        if self.jit:
+
+            def bits(x):
+                return dr.reinterpret_array(self.UInt, self.Float(x))
+
+            def unit(b):
+                return dr.reinterpret_array(self.Float, (b >> 9) | 0x3F800000) - 1.0
+        else:
+
+            def bits(x):
+                return int(np.float32(x).view(np.uint32))
+
+            def unit(b):
+                return float(np.uint32((int(b) >> 9) | 0x3F800000).view(np.float32)) - 1.0
+
+        a, b = mi.sample_tea_32(bits(uv[0]), bits(uv[1]))
+        a, b = mi.sample_tea_32(a ^ bits(light[0]), b ^ bits(light[1]))
+        a, b = mi.sample_tea_32(a ^ bits(view[0]), b ^ bits(view[1]))
+        return unit(a), unit(b)
 
     def _locate_bank(self, grids):
         tri_tf, tri_v, tri_start, tri_items = [], [], [0], []
@@ -328,8 +406,10 @@ class Kernel(LobeSampling):
 
     # -- direction weights: a list of (row, weight) slots ------------------------------------------
 
-    def slots(self, light, view, active):
-        """Rows (of the angular tables) and weights for interpolate / nearest: lists of equal length."""
+    def slot_keys(self, light, view, active):
+        """Direction weights for interpolate / nearest: the rows' places in the (view, light) row table
+        (``view * lmax + light``) and their weights, lists of equal length. Places, not rows: the stochastic
+        draw looks up one row, not all of them."""
         g = self._gather
         lx, ly, _ = self.project(light)
         vx, vy, _ = self.project(view)
@@ -342,9 +422,9 @@ class Kernel(LobeSampling):
                 # Light sets that differ per view: the nearest pair is the best view's best light, over all views.
                 k, j = self._nearest_pair_scan(lu, vu, lx, ly, active)
             one = self.Float(1.0) if self.jit else 1.0
-            return [g(self.row_table, j * self.lmax + k)], [one]
+            return [j * self.lmax + k], [one]
         vi, vw, _ = self.locate(self.vb, vx, vy, 0, active)
-        rows, weights = [], []
+        keys, weights = [], []
         shared = None
         if self.n_sets == 1:
             shared = self.locate(self.lb, lx, ly, 0, active)
@@ -355,9 +435,9 @@ class Kernel(LobeSampling):
             else:
                 li, lw, _ = shared
             for b in range(3):
-                rows.append(g(self.row_table, vi[a] * self.lmax + li[b]))
+                keys.append(vi[a] * self.lmax + li[b])
                 weights.append(self._sel(use, vw[a] * lw[b], 0.0))
-        return rows, weights
+        return keys, weights
 
     def _nearest_pair_scan(self, lu, vu, lx, ly, active):
         dr, g = self.dr, self._gather
@@ -505,25 +585,35 @@ class Kernel(LobeSampling):
         res = dr.while_loop(init, cond, body)
         return {i: dr.sum(a) for i, a in zip(chans, res[1:])}
 
-    def cosine(self, rows, weights, active):
-        """The light cosine of the rows (or its log), interpolated with the same weights."""
+    def cosine(self, rows, weights, active, *, keyed=False):
+        """The light cosine of the rows (or its log), interpolated with the same weights.
+
+        ``keyed``: ``rows`` are places in the row table (:meth:`slot_keys`), read from its cosines.
+        """
+        table = self.cos_keys if keyed else self.cos_rows
         acc = 0.0
         for r, w in zip(rows, weights):
-            acc = acc + w * self._gather(self.cos_rows, r, active)
+            acc = acc + w * self._gather(table, r, active)
         return acc
 
-    def smooth_values(self, light, view, texels, tw, active):
-        """Channel values and cosine of the smooth method: per view slot, the RBF rows of a smooth light
-        set (weights: the Gaussian kernel and affine tail of the query light) or its barycentric rows."""
+    def smooth_values(self, light, view, texels, tw, active, *, u=None):
+        """Channel values, cosine and view weight of the smooth method: per view slot, the RBF rows of a
+        smooth light set (weights: the Gaussian kernel and affine tail of the query light) or its
+        barycentric rows. With ``u`` (stochastic), one view slot drawn by it (:meth:`pick`), at weight 1;
+        the third value is then the slots' weight sum, else 1."""
         dr, g = self.dr, self._gather
         vx, vy, _ = self.project(view)
         lx, ly, _ = self.project(light)
         lu = self._unit(light)
         vi, vw, _ = self.locate(self.vb, vx, vy, 0, active)
+        w_view = 1.0
+        if u is not None:
+            view_row, w_view = self.pick(vi, vw, u)
+            vi, vw = [view_row], [self._sel(w_view > 0, 1.0, 0.0)]
         chans = list(self.planes)
         acc = {i: 0.0 for i in chans}
         cos = 0.0
-        for a in range(3):
+        for a in range(len(vi)):
             use = active & (vw[a] > 0) if self.jit else (active and vw[a] > 0)
             s = g(self.view_set, vi[a], use)
             cnt = g(self.sm_cnt, s, use)
@@ -569,7 +659,7 @@ class Kernel(LobeSampling):
             for c, i in enumerate(chans):
                 acc[i] = acc[i] + self._sel(smooth, res[1 + c], 0.0)
             cos = cos + self._sel(smooth, res[-1], 0.0)
-        return acc, cos
+        return acc, cos, w_view
 
     def decode(self, values):
         """Linear RGB (r, g, b) of per-channel-index values, the colour model of the tables."""
@@ -584,7 +674,7 @@ class Kernel(LobeSampling):
         M = self.t.decode_matrix
         return [float(M[k, 0]) * x[0] + float(M[k, 1]) * x[1] + float(M[k, 2]) * x[2] for k in range(3)]
 
-    def eval(self, light, view, uv, cos_out, active, *, level=None):
+    def eval(self, light, view, uv, cos_out, active, *, level=None, xi=None):
         """``f(light, view) * cos_out`` as linear RGB ``[r, g, b]`` (Floats of the variant).
 
         Parameters
@@ -596,19 +686,42 @@ class Kernel(LobeSampling):
             Cosine of Mitsuba's ``wo``.
         level : Float, optional
             Mip level (the ``mipmap`` filter); None: level 0.
+        xi : (Float, Float), optional
+            With ``stochastic``: the numbers in [0, 1) that draw the direction row (or view slot) and
+            the texel; default :meth:`query_random` of the query.
         """
         dr = self.dr
         texels, tw = self.taps(uv, level=level)
+        weight = 1.0  # stochastic: the drawn row's and texel's weight sum (the estimate's factor)
+        if self.stochastic:
+            xi = self.query_random(light, view, uv) if xi is None else xi
+            texel, weight = self.pick(texels, tw, xi[1])
+            texels, tw = [texel], [1.0]
         if self.smooth:
-            values, c = self.smooth_values(light, view, texels, tw, active)
+            values, c, w_view = self.smooth_values(
+                light, view, texels, tw, active, u=xi[0] if self.stochastic else None
+            )
+            weight = weight * w_view
         else:
-            rows, weights = self.slots(light, view, active)
+            keys, weights = self.slot_keys(light, view, active)
+            c = None
+            if self.stochastic:
+                # The cosine to divide out: of every row (a scalar each) where the channels are linear, so that
+                # the estimate's expectation is the deterministic value; of the drawn row alone for log
+                # luminance, so that each drawn value is a whole ABRDF value (exact for a Lambertian).
+                if self.t.cosine_included and not self.t.log_cosine:
+                    c = self.cosine(keys, weights, active, keyed=True)
+                key, w_row = self.pick(keys, weights, xi[0])
+                keys, weights, weight = [key], [1.0], weight * w_row
+            rows = [self._gather(self.row_table, k) for k in keys]
+            if self.t.cosine_included and c is None:
+                c = self.cosine(keys, weights, active, keyed=True)
             values = self.channel_values(rows, weights, texels, tw, active)
-            c = self.cosine(rows, weights, active) if self.t.cosine_included else None
         rgb = self.decode(values)
         if not self.t.cosine_included:
             factor = cos_out
         else:
             c = dr.exp(c) if self.t.log_cosine else dr.maximum(c, 1e-6)
             factor = cos_out / c
+        factor = factor * weight
         return [self._sel(active, v * factor, 0.0) for v in rgb]

@@ -60,6 +60,11 @@ class Material:
     filter : {"bilinear", "nearest", "mipmap"}
         Texel filter of the plugin's kernel (:mod:`linbtf.render.kernel`). The NumPy
         :meth:`eval` here is the ``nearest`` texel's (the reference the kernel is tested against).
+    stochastic : bool
+        The plugin's kernel reads one direction row and one texel tap per query, drawn by their
+        weights (stochastic filtering, :class:`~linbtf.render.kernel.Kernel`): faster, noisier
+        per sample, the same image in expectation (for the log colour model, decoded values
+        blended). The NumPy :meth:`eval` is deterministic either way.
     """
 
     def __init__(
@@ -73,6 +78,7 @@ class Material:
         sampler: str = "lobes",
         mix: float = DEFAULT_MIX,
         filter: str = "bilinear",
+        stochastic: bool = False,
     ):
         if not isinstance(source, (LinearModel, Btf)):
             raise RenderError(f"the linbtf BSDF needs a LinearModel or a Btf, got {type(source).__name__}")
@@ -85,6 +91,9 @@ class Material:
         if filter not in FILTERS:
             raise RenderError(f"filter must be one of {FILTERS}, got {filter!r}")
         self.filter = filter
+        if not isinstance(stochastic, (bool, np.bool_)):
+            raise RenderError(f"stochastic must be True or False, got {stochastic!r}")
+        self.stochastic = bool(stochastic)
         mix = float(mix)
         if not 0 < mix <= 1:
             raise RenderError(f"mix (the share of cosine-weighted samples) must lie in (0, 1], got {mix!r}")
@@ -217,6 +226,7 @@ def load_material(
     method: str = "interpolate",
     sampler: str = "lobes",
     filter: str = "bilinear",
+    stochastic: bool = False,
 ) -> Material:
     """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
 
@@ -239,4 +249,13 @@ def load_material(
         source = io.read(path)
     if isinstance(source, Basis):
         raise RenderError(f"{path}: holds a basis without per-texel weights; render a fitted model or a BTF")
-    return Material(source, rank=rank, scale=scale, cosine=cosine, method=method, sampler=sampler, filter=filter)
+    return Material(
+        source,
+        rank=rank,
+        scale=scale,
+        cosine=cosine,
+        method=method,
+        sampler=sampler,
+        filter=filter,
+        stochastic=stochastic,
+    )

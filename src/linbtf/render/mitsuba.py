@@ -114,6 +114,7 @@ or, with a model in memory, ``"bsdf": lm.bsdf_dict(model, scale=2.0)``. XML
         <string name="sampler" value="lobes"/> <!-- lobes | cosine -->
         <string name="method" value="interpolate"/> <!-- interpolate | nearest | smooth -->
         <string name="filter" value="bilinear"/> <!-- nearest | bilinear | mipmap -->
+        <boolean name="stochastic" value="false"/> <!-- one row and one texel per query -->
     </bsdf>
 
 References
@@ -257,7 +258,15 @@ def kernel_of(mi, material: Material) -> Kernel:
     tables = KernelTables(
         material.source, rank=material.rank, method=material.method, cosine_included=material.cosine_included
     )
-    return Kernel(mi, tables, scale=material.scale, filter=material.filter, lobes=material.lobes, mix=material.mix)
+    return Kernel(
+        mi,
+        tables,
+        scale=material.scale,
+        filter=material.filter,
+        lobes=material.lobes,
+        mix=material.mix,
+        stochastic=material.stochastic,
+    )
 
 
 # In-memory materials for bsdf_dict: Mitsuba's Properties hold no Python objects, only their key.
@@ -273,13 +282,14 @@ def bsdf_dict(
     method: str = "interpolate",
     sampler: str = "lobes",
     filter: str = "bilinear",
+    stochastic: bool = False,
 ) -> dict:
     """A ``mi.load_dict`` entry of a ``linbtf`` BSDF for a model in memory or a file.
 
     Parameters
     ----------
     source : LinearModel, Btf, Material or path-like
-    rank, scale, cosine, method, sampler, filter
+    rank, scale, cosine, method, sampler, filter, stochastic
         As :class:`Material` (ignored for a Material, which has its own).
 
     Returns
@@ -297,6 +307,7 @@ def bsdf_dict(
             "method": method,
             "sampler": sampler,
             "filter": filter,
+            "stochastic": bool(stochastic),
         }
         if rank is not None:
             d["rank"] = int(rank)
@@ -304,7 +315,16 @@ def bsdf_dict(
     mat = (
         source
         if isinstance(source, Material)
-        else Material(source, rank=rank, scale=scale, cosine=cosine, method=method, sampler=sampler, filter=filter)
+        else Material(
+            source,
+            rank=rank,
+            scale=scale,
+            cosine=cosine,
+            method=method,
+            sampler=sampler,
+            filter=filter,
+            stochastic=stochastic,
+        )
     )
     key = f"mem:{id(mat):x}"
     _MATERIALS[key] = mat
@@ -331,6 +351,7 @@ def _material_from_props(props) -> Material:
         method=str(get("method", "interpolate")),
         sampler=str(get("sampler", "lobes")),
         filter=str(get("filter", "bilinear")),
+        stochastic=bool(get("stochastic", False)),
     )
 
 
@@ -439,7 +460,7 @@ def _bsdf_class(mi, dr):
             return (
                 f"LinbtfBSDF[source={m.source.name!r}, shape={m.shape}, rank={m.rank}, scale={m.scale}, "
                 f"cosine={'included' if m.cosine_included else 'excluded'}, method={m.method!r}, "
-                f"filter={m.filter!r}, sampler={m.sampler!r}]"
+                f"filter={m.filter!r}, stochastic={m.stochastic}, sampler={m.sampler!r}]"
             )
 
     return LinbtfBSDF

@@ -297,7 +297,7 @@ def render(
     started : callable, optional
         Called without arguments once the scene has loaded, before the first pass.
     **material_options
-        ``rank``, ``scale``, ``cosine``, ``method``, ``sampler``, ``filter`` of the BSDF.
+        ``rank``, ``scale``, ``cosine``, ``method``, ``sampler``, ``filter``, ``stochastic`` of the BSDF.
 
     Returns
     -------

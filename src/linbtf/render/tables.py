@@ -65,7 +65,7 @@ from .directions import HemisphereInterpolator, pair_interpolator
 __all__ = ["EXTENT", "GRID", "TOL", "KernelTables", "LocateGrid", "NearestGrid", "mip_pyramid", "segment_distance"]
 
 #: Cells per side of the lookup grids.
-GRID = 24
+GRID = 48
 #: Barycentric coordinates down to -TOL count as inside (float32 rounding on shared edges).
 TOL = 1e-6
 #: Half the side of the gridded square: directions above the horizon project to ``|p| < pi / 2``.
@@ -86,6 +86,38 @@ def _csr(lists) -> tuple[np.ndarray, np.ndarray]:
     start[1:] = np.cumsum([len(x) for x in lists])
     items = np.concatenate([np.asarray(x, dtype=np.uint32) for x in lists]) if lists else np.zeros(0, np.uint32)
     return start, items
+
+
+#: Points per cell side at which a cell's candidate triangles are tried, to order them by cover.
+COVER_POINTS = 4
+
+
+def _by_cover(lists, transform: np.ndarray, centres: np.ndarray, side: float) -> list[np.ndarray]:
+    """Each cell's candidate triangles, the ones that cover most of the cell first.
+
+    The kernel tries a cell's candidates in turn and stops at the first that holds the point, so
+    the order decides how many it tries: by the share of a ``COVER_POINTS`` x ``COVER_POINTS``
+    lattice in the cell that each triangle holds (stable among equals, so the order is reproducible).
+    """
+    offs = (np.arange(COVER_POINTS) + 0.5) / COVER_POINTS - 0.5
+    ox, oy = np.meshgrid(offs * side, offs * side, indexing="xy")
+    lattice = np.column_stack([ox.ravel(), oy.ravel()])  # (m, 2) offsets from the cell centre
+    cell = np.repeat(np.arange(len(lists)), [len(x) for x in lists])
+    tri = np.concatenate(lists) if len(cell) else np.zeros(0, np.int64)
+    if not len(tri):
+        return lists
+    p = centres[cell][:, None, :] + lattice[None]  # (pairs, m, 2)
+    T = transform[tri]
+    d = p - T[:, None, 4:6]
+    b0 = T[:, None, 0] * d[..., 0] + T[:, None, 1] * d[..., 1]
+    b1 = T[:, None, 2] * d[..., 0] + T[:, None, 3] * d[..., 1]
+    cover = ((b0 >= -TOL) & (b1 >= -TOL) & (1 - b0 - b1 >= -TOL)).sum(axis=1)
+    out, at = [], 0
+    for x in lists:
+        c = cover[at : at + len(x)]
+        out.append(x[np.argsort(-c, kind="stable")])
+        at += len(x)
+    return out
 
 
 def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -145,7 +177,7 @@ class LocateGrid:
                 & (lo_t[None, :, 1] <= hi_c[:, None, 1])
                 & (hi_t[None, :, 1] >= lo_c[:, None, 1])
             )
-            lists = [np.flatnonzero(row) for row in meet]
+            lists = _by_cover([np.flatnonzero(row) for row in meet], self.transform, centres, side)
         else:
             lists = [np.zeros(0, np.int64)] * len(centres)
         self.tri_start, self.tri_items = _csr(lists)
