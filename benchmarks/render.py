@@ -6,7 +6,9 @@ plugin's two samplers (cosine-weighted, mean-ABRDF lobes) by their pixel varianc
 
 The scene (the issue's): the built-in sphere (:mod:`linbtf.render.scenes`),
 256 x 256, 16 spp, a directional light, paths of length 2, ``llvm_ad_rgb``.
-Time per sample = render wall time / (width * height * spp); every row
+Time per sample = render wall time / (width * height * spp), the best of
+``--repeat`` rounds that render every case once each (``--only NAME`` keeps the
+rows whose name contains NAME, with the two reference rows); every row
 renders the same scene, only the sphere's BSDF differs:
 
 - a 64 x 64 ``linbtf.synth`` leather on the ubo2003 sampling (6,561 pairs):
@@ -14,6 +16,8 @@ renders the same scene, only the sphere's BSDF differs:
   rank-128 fit and that fit truncated to rank 32 (bilinear texels; one row
   with the nearest texel; one with the chroma channels at rank 4), the raw BTF with ``method=nearest`` (the grid
   lookup);
+- the raw BTF and the three models again with ``stochastic=True`` (one direction row and one
+  texel tap per evaluation, drawn by their weights);
 - the kNN baseline (:func:`register_knn`): how the public Mitsuba 3 BTF
   plugin interpolates images, in Dr.Jit;
 - ``roughconductor``: Mitsuba's built-in GGX conductor, compiled by Dr.Jit.

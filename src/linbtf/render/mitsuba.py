@@ -91,7 +91,10 @@ coefficient planes (2 x 2 box averages: a linear model prefilters exactly)
 at the level ``log2`` of the pixel's texel footprint, from Mitsuba's
 ``si.duv_dx``/``si.duv_dy`` (level 0 where the integrator gives no ray
 differentials). Filtering blends values in the fitted channel space, before
-decoding (for log luminance a geometric mean).
+decoding (for log luminance a geometric mean). ``stochastic=True`` reads one
+of the direction rows and one of the texel taps of a query, drawn by their
+weights (stochastic filtering, :class:`~linbtf.render.kernel.Kernel`): the
+same image in expectation, a fraction of the coefficient reads.
 
 Use in one's own scene
 ----------------------
