@@ -76,9 +76,10 @@ class Kernel(LobeSampling):
     light and view), so that the same query gives the same value in every variant. For a linear
     colour model the expectation over ``xi`` is exactly the deterministic evaluation; for the log
     luminance model it blends decoded values (and each row's value over its own light cosine)
-    where the deterministic one blends logarithms: both are exact at measured pairs and texel
-    centres and for a Lambertian surface. The ``smooth`` method draws one of its view slots and one
-    texel; its light rows stay summed.
+    where the deterministic one blends logarithms. Every draw is exact at measured pairs and texel
+    centres; for a Lambertian surface every draw of the log model is exact, and the linear models'
+    draws are in expectation. The ``smooth`` method draws one of its view slots and one texel; its
+    light rows stay summed.
 
     References
     ----------
