@@ -367,14 +367,16 @@ def test_the_kernel_is_one_code_for_every_jit_backend():
 # -- stochastic filtering: one row and one texel per query ------------------------------------------------
 
 
-def _draws(mi, kernel, light, view, uv, n, xi=None):
-    """The kernel's values at each query repeated n times: (q, n, 3); ``xi`` (2, q * n) or the query hash."""
+def _draws(mi, kernel, light, view, uv, n, xi=None, level=None):
+    """The kernel's values at each query repeated n times: (q, n, 3); ``xi`` (2, q * n) or the query hash;
+    ``level``: the mip level of every query (the mipmap filter)."""
     L = mi.Vector3f(np.repeat(light, n, 0).T.astype(np.float32))
     V = mi.Vector3f(np.repeat(view, n, 0).T.astype(np.float32))
     UV = mi.Point2f(np.repeat(uv, n, 0).T.astype(np.float32))
     if xi is not None:
         xi = (mi.Float(xi[0].astype(np.float32)), mi.Float(xi[1].astype(np.float32)))
-    out = kernel.eval(L, V, UV, L.z, mi.Bool(True), xi=xi)
+    lev = None if level is None else mi.Float(np.full(len(light) * n, level, dtype=np.float32))
+    out = kernel.eval(L, V, UV, L.z, mi.Bool(True), xi=xi, level=lev)
     return np.stack([np.asarray(c, dtype=np.float64) for c in out], axis=1).reshape(len(light), n, 3)
 
 
@@ -422,9 +424,12 @@ def test_query_hash_is_uniform_and_the_same_for_the_same_query():
 
 
 @needs_llvm
-@pytest.mark.parametrize("which", ["model", "btf"])
-def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather, which):
-    """rgb channels (the colour decoding is linear): the mean of the draws is the bilinear, barycentric value."""
+@pytest.mark.parametrize(
+    "which, filt, level", [("model", "bilinear", None), ("btf", "bilinear", None), ("btf", "mipmap", 1.5)]
+)
+def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather, which, filt, level):
+    """rgb channels (the colour decoding is linear): the mean of the draws is the barycentric value over the
+    bilinear texels (or the 8 taps of two mip levels)."""
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     btf, _ = leather
     assert btf.color_model == "rgb"
@@ -433,17 +438,17 @@ def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather,
     q, n = 60, 4000
     light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
     uv = rng.random((q, 2))
-    det = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7))
-    want = _draws(mi, det, light, view, uv, 1)[:, 0]
-    sto = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, stochastic=True))
+    det = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, filter=filt))
+    want = _draws(mi, det, light, view, uv, 1, level=level)[:, 0]
+    sto = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, filter=filt, stochastic=True))
     xi = rng.random((2, q * n))
-    got = _draws(mi, sto, light, view, uv, n, xi)
+    got = _draws(mi, sto, light, view, uv, n, xi, level=level)
     mean, se = got.mean(axis=1), got.std(axis=1) / np.sqrt(n)
     assert (se > 0).mean() > 0.9  # the draws do differ
     z = np.abs(mean - want) / (se + 100 * F32 * np.abs(want).max())
     assert z.max() < 5.5, z.max()
     # Negative control: draws that favour the first items (u**2) are biased by many standard errors.
-    biased = _draws(mi, sto, light, view, uv, n, xi**2).mean(axis=1)
+    biased = _draws(mi, sto, light, view, uv, n, xi**2, level=level).mean(axis=1)
     assert (np.abs(biased - want) / (se + 1e-12)).max() > 20
 
 

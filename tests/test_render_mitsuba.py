@@ -347,6 +347,9 @@ def test_material_options_and_texel_lookup(model):
         lm.Material(model, rank=13)
     with pytest.raises(lm.RenderError, match="LinearModel or a Btf"):
         lm.Material(np.zeros(3))
+    with pytest.raises(lm.RenderError, match="stochastic must be True or False, got 'yes'"):
+        lm.Material(model, stochastic="yes")  # a string (an XML <string>) is not read as a boolean
+    assert lm.Material(model, stochastic=np.bool_(True)).stochastic is True
     m = lm.Material(model, scale=2.0)
     h, w = model.shape
     # frac((u, v) * 2): u = 0.3 -> 0.6, v = -0.05 -> 0.9 (wrapped), nearest texel, row-major x + w y.

@@ -354,7 +354,7 @@ def _material_from_props(props) -> Material:
         method=str(get("method", "interpolate")),
         sampler=str(get("sampler", "lobes")),
         filter=str(get("filter", "bilinear")),
-        stochastic=bool(get("stochastic", False)),
+        stochastic=get("stochastic", False),  # Material refuses anything but a boolean
     )
 
 
