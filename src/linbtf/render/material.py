@@ -25,7 +25,7 @@ from .evaluate import METHODS, evaluate, evaluate_rows, smooth_interpolator
 from .importance import DEFAULT_MIX, LobeSampler
 from .kernel import FILTERS
 
-__all__ = ["COSINE_OPTIONS", "FILTERS", "SAMPLERS", "Material", "RenderError", "load_material"]
+__all__ = ["COSINE_OPTIONS", "FILTERS", "SAMPLERS", "Material", "RenderError", "boolean_option", "load_material"]
 
 #: Values of the ``cosine`` option.
 COSINE_OPTIONS = ("auto", "included", "excluded")
@@ -35,6 +35,13 @@ SAMPLERS = ("lobes", "cosine")
 
 class RenderError(LinbtfError, ValueError):
     """A render that cannot be set up: Mitsuba missing, a bad variant, scene or plugin option."""
+
+
+def boolean_option(name: str, value) -> bool:
+    """``value`` of a boolean plugin option as a bool; anything else (a string "yes" among them) is refused."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise RenderError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 class Material:
@@ -91,9 +98,7 @@ class Material:
         if filter not in FILTERS:
             raise RenderError(f"filter must be one of {FILTERS}, got {filter!r}")
         self.filter = filter
-        if not isinstance(stochastic, (bool, np.bool_)):
-            raise RenderError(f"stochastic must be True or False, got {stochastic!r}")
-        self.stochastic = bool(stochastic)
+        self.stochastic = boolean_option("stochastic", stochastic)
         mix = float(mix)
         if not 0 < mix <= 1:
             raise RenderError(f"mix (the share of cosine-weighted samples) must lie in (0, 1], got {mix!r}")

@@ -136,7 +136,7 @@ import os
 import threading
 
 from .kernel import FILTERS, Kernel
-from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, load_material
+from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, boolean_option, load_material
 from .tables import KernelTables
 
 __all__ = [
@@ -310,7 +310,7 @@ def bsdf_dict(
             "method": method,
             "sampler": sampler,
             "filter": filter,
-            "stochastic": bool(stochastic),
+            "stochastic": boolean_option("stochastic", stochastic),
         }
         if rank is not None:
             d["rank"] = int(rank)
