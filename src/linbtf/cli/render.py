@@ -180,7 +180,7 @@ def register(sub) -> None:
         "--stochastic",
         action="store_true",
         help="stochastic filtering: each sample reads one direction row and one texel, drawn by their "
-        "weights, instead of all of them (2-4x faster for a model of rank 32 or more; the same image "
+        "weights, instead of all of them (3-5x faster for a model of rank 32 to 128; the same image "
         "in expectation, a little more noise per sample)",
     )
     r.add_argument(
