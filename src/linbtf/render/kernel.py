@@ -79,7 +79,8 @@ class Kernel(LobeSampling):
     where the deterministic one blends logarithms. Every draw is exact at measured pairs and texel
     centres; for a Lambertian surface every draw of the log model is exact, and the linear models'
     draws are in expectation. The ``smooth`` method draws one of its view slots and one texel; its
-    light rows stay summed.
+    light rows stay summed, and a drawn slot's value is divided by that slot's own cosine (so its
+    expectation equals the deterministic value where the data has one view, as photographs do).
 
     References
     ----------
