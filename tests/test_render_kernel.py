@@ -425,22 +425,34 @@ def test_query_hash_is_uniform_and_the_same_for_the_same_query():
 
 @needs_llvm
 @pytest.mark.parametrize(
-    "which, filt, level", [("model", "bilinear", None), ("btf", "bilinear", None), ("btf", "mipmap", 1.5)]
+    "which, filt, level, method",
+    [
+        ("model", "bilinear", None, "interpolate"),
+        ("btf", "bilinear", None, "interpolate"),
+        ("btf", "mipmap", 1.5, "interpolate"),
+        ("one view", "bilinear", None, "smooth"),
+    ],
 )
-def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather, which, filt, level):
+def test_stochastic_mean_is_the_deterministic_value_for_linear_channels(leather, which, filt, level, method):
     """rgb channels (the colour decoding is linear): the mean of the draws is the barycentric value over the
-    bilinear texels (or the 8 taps of two mip levels)."""
+    bilinear texels (or the 8 taps of two mip levels); for the smooth method of one-view data, its value."""
     mi = lm.import_mitsuba(variant="llvm_ad_rgb")
     btf, _ = leather
     assert btf.color_model == "rgb"
-    source = linbtf.fit(btf, 12, color_model="rgb") if which == "model" else btf
     rng = np.random.default_rng(11)
     q, n = 60, 4000
     light, view = _random_hemisphere(rng, q), _random_hemisphere(rng, q)
+    if which == "one view":  # the 81 lights of ubo2003's first view, as a photograph's capture
+        first = np.flatnonzero(np.all(btf.sampling.view == btf.sampling.view[0], axis=1))
+        source = linbtf.fit(btf.subset(first), 12, color_model="rgb")
+        view = np.broadcast_to(btf.sampling.view[0], light.shape).copy()
+    else:
+        source = linbtf.fit(btf, 12, color_model="rgb") if which == "model" else btf
     uv = rng.random((q, 2))
-    det = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, filter=filt))
+    kw = dict(sampler="cosine", scale=1.7, filter=filt, method=method)
+    det = lm.kernel_of(mi, lm.Material(source, **kw))
     want = _draws(mi, det, light, view, uv, 1, level=level)[:, 0]
-    sto = lm.kernel_of(mi, lm.Material(source, sampler="cosine", scale=1.7, filter=filt, stochastic=True))
+    sto = lm.kernel_of(mi, lm.Material(source, stochastic=True, **kw))
     xi = rng.random((2, q * n))
     got = _draws(mi, sto, light, view, uv, n, xi, level=level)
     mean, se = got.mean(axis=1), got.std(axis=1) / np.sqrt(n)
