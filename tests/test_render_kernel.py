@@ -498,6 +498,13 @@ def test_stochastic_log_model_of_a_lambertian_surface_is_exact_everywhere():
     got = _draws(mi, sto, light, view, uv, 8)
     want = rho / np.pi * light[:, 2, None]
     np.testing.assert_allclose(got, np.broadcast_to(want[:, None], got.shape), rtol=1e-4)
+    # Negative control: the linear model of the same data divides each draw by the blend of all the rows'
+    # cosines (exact in expectation, not per draw), so its draws scatter about the value.
+    rgb = linbtf.fit(_rgb_btf(np.array(tex), s), 3, color_model="rgb")
+    lin = _draws(
+        mi, lm.kernel_of(mi, lm.Material(rgb, sampler="cosine", cosine="included", stochastic=True)), light, view, uv, 8
+    )
+    assert np.abs(lin / want[:, None] - 1).max() > 100 * 1e-4
 
 
 @pytest.mark.parametrize("method", ["interpolate", "smooth"])

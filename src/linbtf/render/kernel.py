@@ -125,7 +125,7 @@ class Kernel(LobeSampling):
         self.row_table = self._u(t.row_table.ravel())
         self.view_set = self._u(t.view_light_set)
         self.cos_rows = self._f(t.cos_rows)
-        # The cosines by place in the row table: the barycentric cosine without looking up the rows.
+        # The cosines by place in the row table (what :meth:`cosine` reads): no row lookups for the cosine.
         self.cos_keys = self._f(t.cos_rows[t.row_table.ravel()])
         # -- smooth rows ---------------------------------------------------------------------------
         self.smooth = t.method == "smooth" and any(s is not None for s in t.smooth_sets)
@@ -587,15 +587,12 @@ class Kernel(LobeSampling):
         res = dr.while_loop(init, cond, body)
         return {i: dr.sum(a) for i, a in zip(chans, res[1:])}
 
-    def cosine(self, rows, weights, active, *, keyed=False):
-        """The light cosine of the rows (or its log), interpolated with the same weights.
-
-        ``keyed``: ``rows`` are places in the row table (:meth:`slot_keys`), read from its cosines.
-        """
-        table = self.cos_keys if keyed else self.cos_rows
+    def cosine(self, keys, weights, active):
+        """The light cosine (or its log) of the rows at places ``keys`` of the row table (:meth:`slot_keys`),
+        interpolated with the same weights."""
         acc = 0.0
-        for r, w in zip(rows, weights):
-            acc = acc + w * self._gather(table, r, active)
+        for k, w in zip(keys, weights):
+            acc = acc + w * self._gather(self.cos_keys, k, active)
         return acc
 
     def smooth_values(self, light, view, texels, tw, active, *, u=None):
@@ -623,12 +620,13 @@ class Kernel(LobeSampling):
             bary = use & ~smooth if self.jit else (use and not smooth)
             # Barycentric light sets (too few lights, or leave-one-out preferred the blend).
             li, lw, _ = self.locate(self.lb, lx, ly, s, bary)
-            rows = [g(self.row_table, vi[a] * self.lmax + li[b], bary) for b in range(3)]
+            keys = [vi[a] * self.lmax + li[b] for b in range(3)]
+            rows = [g(self.row_table, k, bary) for k in keys]
             ws = [self._sel(bary, vw[a] * lw[b], 0.0) for b in range(3)]
             vals = self.channel_values(rows, ws, texels, tw, bary)
             for i in chans:
                 acc[i] = acc[i] + self._sel(bary, vals[i], 0.0)
-            cos = cos + self._sel(bary, self.cosine(rows, ws, bary), 0.0)
+            cos = cos + self._sel(bary, self.cosine(keys, ws, bary), 0.0)
             # Smooth light sets: d kernel rows, then the tail's rows (x^a y^b z^c, angular.TAILS).
             base, off, inv = g(self.sm_row, vi[a], smooth), g(self.sm_off, s, smooth), g(self.sm_inv, s, smooth)
             total = cnt + g(self.sm_nterms, s, smooth)
@@ -712,12 +710,12 @@ class Kernel(LobeSampling):
                 # the estimate's expectation is the deterministic value; of the drawn row alone for log
                 # luminance, so that each drawn value is a whole ABRDF value (exact for a Lambertian).
                 if self.t.cosine_included and not self.t.log_cosine:
-                    c = self.cosine(keys, weights, active, keyed=True)
+                    c = self.cosine(keys, weights, active)
                 key, w_row = self.pick(keys, weights, xi[0])
                 keys, weights, weight = [key], [1.0], weight * w_row
             rows = [self._gather(self.row_table, k) for k in keys]
             if self.t.cosine_included and c is None:
-                c = self.cosine(keys, weights, active, keyed=True)
+                c = self.cosine(keys, weights, active)
             values = self.channel_values(rows, weights, texels, tw, active)
         rgb = self.decode(values)
         if not self.t.cosine_included:

@@ -222,21 +222,20 @@ class Material:
         return rgb * (cos_out / c)[:, None]
 
 
-def load_material(
-    path,
-    *,
-    rank: int | None = None,
-    scale: float = 1.0,
-    cosine: str = "auto",
-    method: str = "interpolate",
-    sampler: str = "lobes",
-    filter: str = "bilinear",
-    stochastic: bool = False,
-) -> Material:
+def load_material(path, *, rank: int | None = None, **options) -> Material:
     """A :class:`Material` from a file: a linbtf ``.npz``/Zarr model or BTF, or a UBO ``.btf``.
 
     A DFMF ``.btf`` is read as its factors (never decompressed); a raw FMF
     ``.btf`` is expanded (at most :data:`linbtf.io.files.DEFAULT_MAX_BYTES`).
+
+    Parameters
+    ----------
+    path : path-like
+    rank : int, optional
+        As :class:`Material` (a DFMF file forms only that many components).
+    **options
+        ``scale``, ``cosine``, ``method``, ``sampler``, ``mix``, ``filter``,
+        ``stochastic``: as :class:`Material`, with its defaults.
 
     Raises
     ------
@@ -254,13 +253,4 @@ def load_material(
         source = io.read(path)
     if isinstance(source, Basis):
         raise RenderError(f"{path}: holds a basis without per-texel weights; render a fitted model or a BTF")
-    return Material(
-        source,
-        rank=rank,
-        scale=scale,
-        cosine=cosine,
-        method=method,
-        sampler=sampler,
-        filter=filter,
-        stochastic=stochastic,
-    )
+    return Material(source, rank=rank, **options)

@@ -134,6 +134,7 @@ from __future__ import annotations
 import glob
 import os
 import threading
+from typing import Any
 
 from .kernel import FILTERS, Kernel
 from .material import COSINE_OPTIONS, SAMPLERS, Material, RenderError, boolean_option, load_material
@@ -301,33 +302,18 @@ def bsdf_dict(
         ``{"type": "linbtf", ...}``; an in-memory source is held by this
         module under the key ``"material"`` for as long as the process runs.
     """
+    options: dict[str, Any] = {"cosine": cosine, "method": method, "sampler": sampler, "filter": filter}
     if isinstance(source, (str, os.PathLike)):
-        d = {
-            "type": "linbtf",
-            "filename": str(source),
-            "scale": float(scale),
-            "cosine": cosine,
-            "method": method,
-            "sampler": sampler,
-            "filter": filter,
-            "stochastic": boolean_option("stochastic", stochastic),
-        }
+        # Mitsuba's properties: the number and the boolean as their types (the plugin reads them back).
+        d = {"type": "linbtf", "filename": str(source), "scale": float(scale), **options}
+        d["stochastic"] = boolean_option("stochastic", stochastic)
         if rank is not None:
             d["rank"] = int(rank)
         return d
     mat = (
         source
         if isinstance(source, Material)
-        else Material(
-            source,
-            rank=rank,
-            scale=scale,
-            cosine=cosine,
-            method=method,
-            sampler=sampler,
-            filter=filter,
-            stochastic=stochastic,
-        )
+        else Material(source, rank=rank, scale=scale, stochastic=stochastic, **options)
     )
     key = f"mem:{id(mat):x}"
     _MATERIALS[key] = mat
