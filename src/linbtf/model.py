@@ -9,7 +9,7 @@ section 3.1; docs/architecture.md section 1).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from .btf import Btf
 from .color import COLOR_MODELS
-from .errors import MissingSpectrumError, ShapeError
+from .errors import MissingSpectrumError, RankError, ShapeError
 from .linalg import frobenius_norm2, psnr, rank_for_error, relative_error, row_errors, truncated_svd
 from .rng import DEFAULT_SEED
 from .sampling import Sampling
@@ -25,6 +25,10 @@ from .sampling import Sampling
 __all__ = [
     "ChannelModel",
     "LinearModel",
+    "channel_ranks",
+    "RankSpec",
+    "rank_label",
+    "rank_value",
     "fit",
     "change_color_model",
     "color_model_change",
@@ -132,6 +136,90 @@ class ChannelModel:
         return ChannelModel(self.U[:, :k], self.S[:k], self.V[:, :k], norm2=self.norm2, spectrum=self.spectrum)
 
 
+#: A rank as every reader of a model takes it: None (each channel's own), an int (each channel at
+#: most that), one per channel in channel order, or a dict by channel (:func:`channel_ranks`).
+RankSpec = int | Sequence[int] | np.ndarray | Mapping[str, int] | None
+
+
+def channel_ranks(ranks: Mapping[str, int], rank: RankSpec = None, *, what: str = "the model") -> dict[str, int]:
+    """Components each channel uses when asked for ``rank``: the one rule of every reader of a model.
+
+    Parameters
+    ----------
+    ranks : dict[str, int]
+        The channels' own ranks, in channel order (:attr:`LinearModel.ranks`; a ``.btf``
+        file's components).
+    rank : None, int, sequence of int or dict[str, int]
+        ``None``: every channel at its own rank (a per-channel model such as 21/1/1 stays
+        as it is). An int ``k``: every channel at ``min(k, its rank)``, ``1 <= k <=`` the
+        largest rank. A sequence (one per channel, in channel order) or a dict (channels
+        not named keep their rank): each channel at its own, ``1 <= k_c <=`` its rank.
+    what : str
+        Names the owner in the error.
+
+    Returns
+    -------
+    dict[str, int]
+
+    Raises
+    ------
+    RankError
+        A rank below 1 or beyond what a channel holds, or a count that does not match the channels.
+
+    Examples
+    --------
+    >>> channel_ranks({"logY": 21, "U/Y": 1, "V/Y": 1}, 9)
+    {'logY': 9, 'U/Y': 1, 'V/Y': 1}
+    >>> channel_ranks({"R": 8, "G": 8, "B": 8}, [8, 2, 2])
+    {'R': 8, 'G': 2, 'B': 2}
+    """
+    ranks = {ch: int(k) for ch, k in ranks.items()}
+    label = rank_label(ranks)
+    if rank is None:
+        return ranks
+    if isinstance(rank, Mapping):
+        unknown = set(rank) - set(ranks)
+        if unknown:
+            raise RankError(f"ranks name channels {sorted(unknown)} that {what} does not have ({', '.join(ranks)})")
+        want = {ch: rank.get(ch, k) for ch, k in ranks.items()}
+    elif isinstance(rank, (list, tuple, np.ndarray)):
+        if len(rank) != len(ranks):
+            raise RankError(
+                f"{len(rank)} ranks ({'/'.join(str(k) for k in rank)}) for the {len(ranks)} channels of {what} "
+                f"({', '.join(ranks)})"
+            )
+        want = dict(zip(ranks, rank))
+    else:
+        top = max(ranks.values())
+        if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= top:
+            raise RankError(f"rank must be an integer in [1, {top}] ({what} has rank {label}), got {rank!r}")
+        return {ch: min(int(rank), k) for ch, k in ranks.items()}
+    for ch, k in want.items():
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= ranks[ch]:
+            raise RankError(
+                f"rank of channel {ch} must be an integer in [1, {ranks[ch]}] ({what} has rank {label}), got {k!r}"
+            )
+    return {ch: int(k) for ch, k in want.items()}
+
+
+def rank_value(ranks: Mapping[str, int]) -> int | list[int]:
+    """Channel ranks as files and ``--json`` report them: one int where every channel has it, else
+    one per channel in channel order (21/1/1: ``[21, 1, 1]``)."""
+    values = [int(k) for k in ranks.values()]
+    return values[0] if len(set(values)) == 1 else values
+
+
+def rank_label(ranks: int | Sequence[int] | Mapping[str, int]) -> str:
+    """``"21"`` where every channel has 21 components, ``"21/1/1"`` (channel order) where they differ.
+
+    ``ranks``: an int, a sequence (channel order) or a dict of channel ranks.
+    """
+    if isinstance(ranks, (int, np.integer)):
+        return str(int(ranks))
+    values = [int(k) for k in (ranks.values() if isinstance(ranks, dict) else ranks)]
+    return str(values[0]) if len(set(values)) == 1 else "/".join(str(k) for k in values)
+
+
 @dataclass(eq=False)
 class LinearModel:
     """A fitted BTF: one :class:`ChannelModel` per channel.
@@ -213,7 +301,12 @@ class LinearModel:
 
     @property
     def ranks(self) -> dict[str, int]:
+        """Each channel's number of components, in channel order."""
         return {ch: cm.rank for ch, cm in self.channels.items()}
+
+    def channel_ranks(self, rank: RankSpec = None) -> dict[str, int]:
+        """Components per channel for ``rank`` (None, an int, per channel): :func:`channel_ranks`."""
+        return channel_ranks(self.ranks, rank, what=f"the model {self.name!r}")
 
     def __repr__(self) -> str:
         return (
@@ -292,20 +385,14 @@ class LinearModel:
             and the two chroma channels of the ``ubo2014`` colour model: the
             chroma of a material varies far less with angle than its
             luminance, so a fixed budget of coefficients buys more there).
+            A common rank beyond every channel's keeps them all (a fit at
+            ``k`` of data of lower rank); per-channel ranks are checked
+            (:func:`channel_ranks`).
         """
-        if isinstance(k, dict):
-            unknown = set(k) - set(self.channels)
-            if unknown:
-                raise ShapeError(
-                    f"ranks name channels {sorted(unknown)} the model does not have ({', '.join(self.channels)})"
-                )
-            chans = {ch: cm.truncate(int(k.get(ch, cm.rank))) for ch, cm in self.channels.items()}
-        elif isinstance(k, (list, tuple, np.ndarray)):
-            if len(k) != len(self.channels):
-                raise ShapeError(f"{len(k)} ranks for {len(self.channels)} channels ({', '.join(self.channels)})")
-            chans = {ch: cm.truncate(int(r)) for (ch, cm), r in zip(self.channels.items(), k)}
-        else:
-            chans = {ch: cm.truncate(min(k, cm.rank)) for ch, cm in self.channels.items()}
+        if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1:
+            k = min(int(k), max(self.ranks.values()))
+        ranks = self.channel_ranks(k)
+        chans = {ch: cm.truncate(ranks[ch]) for ch, cm in self.channels.items()}
         return LinearModel(
             chans, self.sampling, self.shape, color_model=self.color_model, name=self.name, meta=dict(self.meta)
         )

@@ -129,17 +129,39 @@ def add_report_options(
     parser.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
 
 
-def rank_list(text: str) -> list[int]:
-    """``--rank``: one rank or several, comma separated (each >= 1), in increasing order."""
+def rank_spec(text: str) -> int | tuple[int, ...]:
+    """``--rank K`` (every channel) or ``K1/K2/K3`` (each channel its own, in channel order: ubo2014's
+    log Y, U/Y, V/Y), each >= 1: the one spelling of a rank on every verb
+    (:func:`linbtf.model.channel_ranks` reads either)."""
     import argparse
 
-    out = []
-    for part in text.split(","):
-        try:
-            out.append(positive_int(part.strip()))
-        except argparse.ArgumentTypeError as exc:
-            raise argparse.ArgumentTypeError(f"rank {part.strip()!r}: {exc}") from None
-    return sorted(set(out))
+    parts = [q.strip() for q in str(text).split("/")]
+    try:
+        ks = [positive_int(q) for q in parts]
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(
+            f"rank {text.strip()!r}: {exc} (a rank is K, or K1/K2/K3 per channel)"
+        ) from None
+    return ks[0] if len(ks) == 1 else tuple(ks)
+
+
+rank_spec.__name__ = "rank"  # argparse names the type in its message
+
+
+def rank_top(spec: int | tuple[int, ...]) -> int:
+    """The largest rank of a :func:`rank_spec`: what a fit is run at before it is cut per channel."""
+    return max(spec) if isinstance(spec, tuple) else spec
+
+
+def rank_list(text: str) -> list[int | tuple[int, ...]]:
+    """``--rank``: one :func:`rank_spec` or several, comma separated, each once, in increasing order
+    of their largest rank (``9,21/1/1``)."""
+    out: list[int | tuple[int, ...]] = []
+    for part in str(text).split(","):
+        spec = rank_spec(part)
+        if spec not in out:
+            out.append(spec)
+    return sorted(out, key=lambda k: (rank_top(k), isinstance(k, tuple), k if isinstance(k, tuple) else ()))
 
 
 def parse_resolution(text: str) -> tuple[int, int]:

@@ -8,10 +8,11 @@ import sys
 
 from ..errors import ArgumentError
 from ._common import check_output
-from ._options import add_encoding_option, add_force, add_report_options
+from ._options import add_encoding_option, add_force, add_report_options, rank_spec
 
 
 def _cmd_compare(args) -> int:
+    from ..model import rank_label
     from ..workflows import compare
 
     if args.vmax is not None and not args.output:
@@ -29,7 +30,7 @@ def _cmd_compare(args) -> int:
     else:
         print(
             f"{args.candidate} against {args.reference}"
-            + (f" at rank {result.rank}" if result.rank is not None else "")
+            + (f" at rank {rank_label(result.rank)}" if result.rank is not None else "")
         )
         for line in result.lines():
             print(f"  {line}")
@@ -50,7 +51,12 @@ def register(sub) -> None:
     )
     c.add_argument("reference", help="the reference (measured) BTF, or any BTF/model file")
     c.add_argument("candidate", help="the BTF or model compared with it (same sampling and size)")
-    c.add_argument("--rank", type=int, help="evaluate a candidate model at its first RANK components (default: all)")
+    c.add_argument(
+        "--rank",
+        type=rank_spec,
+        help="evaluate a candidate model at its first RANK components, each channel at most its own, "
+        "or per channel (21/1/1) (default: each channel's own)",
+    )
     c.add_argument(
         "-o",
         "--output",

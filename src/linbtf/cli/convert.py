@@ -7,13 +7,13 @@ from pathlib import Path
 
 from ..errors import ArgumentError
 from ._common import BTF_SUFFIXES, CONTAINER_NAMES, check_output
-from ._options import add_encoding_option, add_force, positive_int
+from ._options import add_encoding_option, add_force, rank_spec
 
 
 def _cmd_convert(args) -> int:
     from .. import io
     from ..io.files import EXTENSIONS
-    from ..model import COLOR_CHANGE_HOW, color_model_change
+    from ..model import COLOR_CHANGE_HOW, color_model_change, rank_label
 
     fmt = EXTENSIONS[args.format] if args.format else None
     # --format names the container, so any extension goes with it; without it the extension decides.
@@ -84,7 +84,7 @@ def _cmd_convert(args) -> int:
         return 0
     what = [container, written_kind]
     if args.rank is not None:
-        what.append(f"rank {args.rank}")
+        what.append(f"rank {rank_label(args.rank)}")
     if change is not None:
         what.append(f"colour model {change['from']} -> {change['to']}: {change['description']}")
     print(f"wrote {out} ({', '.join(what)})")
@@ -127,8 +127,9 @@ def register(sub) -> None:
     )
     c.add_argument(
         "--rank",
-        type=positive_int,
-        help="components per channel of the output: a model (or a .btf "
+        type=rank_spec,
+        help="components per channel of the output, or each channel its own in channel order "
+        "(21/1/1): a model (or a .btf "
         "input) is truncated, a basis keeps its leading vectors, a raw BTF is fitted into a model "
         "(default: as it is; a raw BTF into .btf is fitted at full rank where min(n, m) <= 1024)",
     )

@@ -19,18 +19,15 @@ def _list(text: str, what: str) -> list[str]:
 
 
 def _ranks(text: str) -> list:
-    """``9,16`` -> [9, 16]; ``9,21/1/1`` -> [9, (21, 1, 1)] ('/' separates the channels of one entry)."""
-    out = []
-    for p in _list(text, "--rank"):
-        parts = [q.strip() for q in p.split("/")]
-        try:
-            ks = [int(q) for q in parts]
-        except ValueError:
-            raise ArgumentError(f"--rank {text!r}: ranks are integers, e.g. 9 or 9,16, or per channel 21/1/1") from None
-        if min(ks) < 1:
-            raise ArgumentError(f"--rank {text!r}: a rank is at least 1")
-        out.append(ks[0] if len(ks) == 1 else tuple(ks))
-    return out
+    """``9,16`` -> [9, 16]; ``9,21/1/1`` -> [9, (21, 1, 1)], in the order given (the table's rows)."""
+    import argparse
+
+    from ._options import rank_spec
+
+    try:
+        return [rank_spec(p) for p in _list(text, "--rank")]
+    except argparse.ArgumentTypeError as exc:
+        raise ArgumentError(f"--rank {text!r}: {exc}") from None
 
 
 def _cmd_evaluate(args) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import ArgumentError, LinbtfError
 from ._common import check_output
 from ._directions import parse_direction
-from ._options import add_encoding_option, add_force, add_report_options
+from ._options import add_encoding_option, add_force, add_report_options, rank_spec
 
 
 def _cmd_export_rti(args) -> int:
@@ -156,7 +156,12 @@ def register(sub) -> None:
         "of the light per view, chosen by leave-one-out) (default: interpolate); indices are always the "
         "measured pair",
     )
-    e.add_argument("--rank", type=int, help="a model's first RANK components (default: all)")
+    e.add_argument(
+        "--rank",
+        type=rank_spec,
+        help="a model's first RANK components, each channel at most its own, or per channel (21/1/1) "
+        "(default: each channel's own)",
+    )
     e.add_argument(
         "--exposure",
         type=float,

@@ -5,28 +5,59 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..errors import ArgumentError
 from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
 from ._common import BTF_SUFFIXES, check_output, say_floored
 from ._hints import refuse_what_fit_cannot_read
-from ._options import add_encoding_option, add_force, rank_list
+from ._options import add_encoding_option, add_force, rank_list, rank_top
 
 
-def _truncation_path(output, k: int) -> Path:
-    """Where ``fit --rank ...,k,... -o output`` writes the rank-k truncation: NAME-rK.SUFFIX."""
+def _truncation_path(output, k) -> Path:
+    """Where ``fit --rank ...,k,... -o output`` writes the rank-k truncation: NAME-rK.SUFFIX (21/1/1: NAME-r21-1-1)."""
     p = Path(output)
-    return p.with_name(f"{p.stem}-r{k}{p.suffix}")
+    label = "-".join(str(x) for x in k) if isinstance(k, tuple) else str(k)
+    return p.with_name(f"{p.stem}-r{label}{p.suffix}")
+
+
+def _check_channel_ranks(args) -> None:
+    """A per-channel rank names one rank per fitted channel: checked before the fit, not after it."""
+    from ..color import COLOR_MODELS
+    from ..model import rank_label
+
+    for k in args.rank:
+        if not isinstance(k, tuple):
+            continue
+        if args.channel is not None:
+            raise ArgumentError(
+                f"--rank {rank_label(k)}: one rank per channel, but --channel fits {args.channel} alone"
+            )
+        # auto chooses among rgb, yuv and ubo2014: three channels each.
+        names = COLOR_MODELS["ubo2014" if args.color_model == "auto" else args.color_model]
+        if len(k) != len(names):
+            raise ArgumentError(
+                f"--rank {rank_label(k)}: {len(k)} ranks for the {len(names)} channels of {args.color_model} "
+                f"({', '.join(names)})"
+            )
 
 
 def _cmd_fit(args) -> int:
-    """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written)."""
+    """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written).
+
+    A per-channel rank (``21/1/1``) is a truncation of the fit at its largest entry: alone, it is what
+    ``-o`` writes.
+    """
+    _check_channel_ranks(args)
     ranks = args.rank
-    if len(ranks) == 1:
+    if len(ranks) == 1 and not isinstance(ranks[0], tuple):
         args.rank = ranks[0]
         return _fit_one(args)
-    outputs = {k: _truncation_path(args.output, k) for k in ranks} if args.output else {}
+    if len(ranks) == 1:
+        outputs = {ranks[0]: Path(args.output)} if args.output else {}
+    else:
+        outputs = {k: _truncation_path(args.output, k) for k in ranks} if args.output else {}
     for path in outputs.values():
         check_output(path, what="a model", suffixes=BTF_SUFFIXES, force=args.force, inputs=[args.file])
-    args.rank, args.truncations, args.truncation_outputs = ranks[-1], ranks, outputs
+    args.rank, args.truncations, args.truncation_outputs = max(rank_top(k) for k in ranks), ranks, outputs
     final = args.output
     args.output = None  # the full-rank model is written as its truncation at the largest rank
     try:
@@ -74,7 +105,7 @@ def _fit_one(args) -> int:
         path = args.truncation_outputs.get(k)
         if path is not None:
             io.write(path, cut)
-        cuts[str(k)] = {
+        cuts["/".join(map(str, k)) if isinstance(k, tuple) else str(k)] = {
             "relative_error": errors,
             "output": str(path) if path else None,
             "error_kind": "from the singular values and ||B||^2",
@@ -127,8 +158,10 @@ def register(sub) -> None:
         "--rank",
         type=rank_list,
         required=True,
-        help="components per channel; several (8,16,32): one fit at the largest, each truncation "
-        "reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, m-r16.npz, ...)",
+        help="components per channel, or each channel its own in channel order (21/1/1: log Y at 21, "
+        "each chroma channel at 1; fitted at the largest, then cut); several (8,16,32): one fit at the "
+        "largest, each truncation reported, and written with -o as NAME-rK.SUFFIX (m.npz: m-r8.npz, "
+        "m-r16.npz, m-r21-1-1.npz, ...)",
     )
     f.add_argument("--channel", default=None, help="fit one channel only, e.g. logY")
     f.add_argument(

@@ -8,7 +8,7 @@ import time
 from ..errors import ArgumentError
 from ._common import check_output, emit
 from ._directions import direction_angles
-from ._options import add_encoding_option, add_force, add_report_options, parse_resolution
+from ._options import add_encoding_option, add_force, add_report_options, parse_resolution, positive_int
 
 
 def _progress(done: int, total: int, seconds: float) -> None:
@@ -154,7 +154,12 @@ def register(sub) -> None:
         "is found, else scalar_rgb, with a warning of the expected time); Ctrl-C stops after the "
         "current pass, writes nothing and exits 130",
     )
-    r.add_argument("--rank", type=int, help="use the first RANK components of a model (default all)")
+    r.add_argument(
+        "--rank",
+        type=positive_int,
+        help="use the first RANK components of a model, each channel at most its own (default: each "
+        "channel's own, e.g. all of a 21/1/1 model; cut a model per channel with linbtf convert --rank)",
+    )
     r.add_argument("--scale", type=float, default=1.0, help="texture tiling: texel of frac(uv * SCALE) (default 1)")
     r.add_argument(
         "--cosine",

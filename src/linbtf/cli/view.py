@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import ArgumentError
 from ._common import check_output, emit, read_btf
-from ._options import add_encoding_option, add_force, add_report_options
+from ._options import add_encoding_option, add_force, add_report_options, rank_spec
 
 #: Options that only one --format understands (a given option the format ignores is an error).
 _VIEWER_ONLY = ("serve", "port", "reference", "precision", "presets")
@@ -18,7 +18,7 @@ _RELIGHT_ONLY = ("view", "planes", "quality", "exposure", "method")
 def _cmd_view(args) -> int:
     from .. import io
     from ..btf import Btf
-    from ..model import LinearModel
+    from ..model import LinearModel, rank_label, rank_value
 
     wrong = _RELIGHT_ONLY if args.format == "viewer" else _VIEWER_ONLY
     given = [name for name in wrong if getattr(args, name) not in (None, False)]
@@ -75,14 +75,14 @@ def _cmd_view(args) -> int:
             "format": "viewer",
             "output": str(out),
             "index": str(index),
-            "rank": packed.meta["rank"],
+            "rank": rank_value(dict(zip(packed.meta["channels"], packed.meta["ranks"]))),
             "coefficient_bytes_per_texel": sizes["coefficients"],
             "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
             "exposure": packed.meta["defaults"]["exposure"],
         },
         args.json,
         [
-            f"wrote {out}: viewer of rank {packed.meta['rank']}, {sizes['coefficients']} coefficient bytes per "
+            f"wrote {out}: viewer of rank {rank_label(packed.meta['ranks'])}, {sizes['coefficients']} coefficient bytes per "
             f"texel ({sizes['with_basis']:.2f} with the basis), exposure {packed.meta['defaults']['exposure']:.4g}"
         ],
     )
@@ -114,7 +114,12 @@ def register(sub) -> None:
         help="output folder, created; its parent must exist (default: MODEL-viewer or "
         "MODEL-relight in the current folder)",
     )
-    v.add_argument("--rank", type=int, help="components shown (required for a BTF, which is fitted)")
+    v.add_argument(
+        "--rank",
+        type=rank_spec,
+        help="components shown, each channel at most its own, or per channel (21/1/1) (default: each "
+        "channel's own; required for a BTF, which is fitted)",
+    )
     v.add_argument(
         "--format",
         choices=["viewer", "relight"],

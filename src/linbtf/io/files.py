@@ -418,7 +418,7 @@ def convert(
     target: str | os.PathLike,
     *,
     format: str | None = None,
-    rank: int | None = None,
+    rank: int | tuple[int, ...] | None = None,
     dtype: str = "half",
     color_model: str | None = None,
     max_bytes: int | None = DEFAULT_MAX_BYTES,
@@ -490,14 +490,18 @@ def convert(
         if isinstance(st, store.BtfStore):  # store to store: streamed, rewritten in the current layout
             return store.copy_btf_store(st, target, progress=progress)
     obj = read(source, max_bytes=max_bytes, progress=progress)
-    if isinstance(obj, Btf) and fmt == "dfmf":  # the write fits it, in the colour model asked for
+    if isinstance(obj, Btf) and fmt == "dfmf" and not isinstance(rank, tuple):  # the write fits it
         return write(target, obj, format=fmt, rank=rank, dtype=dtype, color_model=color_model, progress=progress)
     obj = converted(obj, rank=rank, color_model=color_model, progress=progress)
     return write(target, obj, format=fmt, dtype=dtype, progress=progress)
 
 
 def converted(
-    obj: Btf | LinearModel | Basis, *, rank: int | None = None, color_model: str | None = None, progress: bool = False
+    obj: Btf | LinearModel | Basis,
+    *,
+    rank: int | tuple[int, ...] | None = None,
+    color_model: str | None = None,
+    progress: bool = False,
 ) -> Btf | LinearModel | Basis:
     """What :func:`convert` writes of ``obj`` with ``rank`` and ``color_model``.
 
@@ -512,8 +516,10 @@ def converted(
     Parameters
     ----------
     obj : Btf, LinearModel or Basis
-    rank : int, optional
-        Components per channel, 1 to the object's rank (a BTF's min(n, m)).
+    rank : int or tuple of int, optional
+        Components per channel, 1 to the object's rank (a BTF's min(n, m)); or each
+        channel its own, in channel order (``(21, 1, 1)``: fitted or moved at the largest,
+        then cut, :meth:`~linbtf.model.LinearModel.truncate`).
     color_model : {"rgb", "yuv", "ubo2014"}, optional
 
     Raises
@@ -525,6 +531,12 @@ def converted(
     """
     from ..model import fit
 
+    if isinstance(rank, tuple):  # per channel: the whole conversion at the largest, then each channel cut
+        if isinstance(obj, Basis):
+            raise RankError(f"rank {'/'.join(map(str, rank))} (--rank): a basis holds one channel ({obj.channel})")
+        out = converted(obj, rank=max(rank), color_model=color_model, progress=progress)
+        assert isinstance(out, LinearModel)  # a BTF or model with a rank is a model
+        return out.truncate(list(rank))
     if isinstance(obj, Basis):
         if color_model is not None:
             raise ArgumentError(f"a basis holds one channel ({obj.channel}); --color-model applies to BTFs and models")

@@ -95,14 +95,11 @@ def _source(obj, *, basis: bool = True):
     raise ShapeError(f"expected a LinearModel{', a Basis' if basis else ''} or a Btf, got {type(obj).__name__}")
 
 
-def _rank(model: LinearModel, rank: int | None, channel: str | None = None) -> int:
-    """Components used: ``rank`` (at most the smallest channel's rank), or each channel's own (``None``)."""
-    k = min(cm.rank for cm in model.channels.values())
-    if rank is None:
-        return model.channels[channel].rank if channel is not None else k
-    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
-        raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
-    return int(rank)
+def _rank(model: LinearModel, rank, channel: str | None = None) -> int | None:
+    """Components ``channel`` uses for ``rank`` (:meth:`LinearModel.channel_ranks`: None each channel's
+    own, an int at most that, or per channel); without ``channel`` the rank is only checked."""
+    ranks = model.channel_ranks(rank)
+    return ranks[channel] if channel is not None else None
 
 
 def direction_weights(source, light, view, *, method: str = "interpolate") -> tuple[np.ndarray, np.ndarray]:
@@ -147,9 +144,9 @@ def evaluate(source, light, view, texels, *, rank: int | None = None, method: st
         other and against ``texels``.
     texels : array_like of int, shape (...)
         Column indices ``x + w * y``.
-    rank : int, optional
-        Use the first ``rank`` components of a model (default: all of each
-        channel's; channels may differ, :meth:`LinearModel.truncate`).
+    rank : int or sequence of int, optional
+        Use the first ``rank`` components of a model, or per channel (default: all of
+        each channel's; channels may differ, :meth:`LinearModel.channel_ranks`).
     method : {"interpolate", "nearest", "smooth"}
         Barycentric interpolation between measured directions, the nearest
         measured pair, or the smooth angular model
@@ -280,8 +277,9 @@ def texture(source, light, view, *, rank: int | None = None, method: str = "inte
     source : LinearModel or Btf
     light, view : array_like, shape (3,)
         One direction each (sample frame).
-    rank : int, optional
-        First ``rank`` components of a model (default: all).
+    rank : int or sequence of int, optional
+        First ``rank`` components of a model, or per channel (default: all of each
+        channel's; :meth:`LinearModel.channel_ranks`).
     method : {"interpolate", "nearest", "smooth"}
 
     Returns

@@ -55,10 +55,11 @@ def mean_luminance(source, *, rank: int | None = None) -> np.ndarray:
     """
     if isinstance(source, LinearModel):
         names = source.channel_names
+        ranks = source.channel_ranks(rank)
         vals = []
         for name in names:
             cm = source.channels[name]
-            r = cm.rank if rank is None else rank
+            r = ranks[name]
             vals.append(cm.U[:, :r].astype(np.float64) @ (cm.S[:r] * cm.V[:, :r].mean(axis=0)))
         values = np.stack(vals, axis=-1)
     elif isinstance(source, Btf):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..btf import Btf, cosine_in_data
-from ..errors import LinbtfError
+from ..errors import LinbtfError, RankError
 from ..model import LinearModel
 from .directions import pair_interpolator
 from .evaluate import METHODS, evaluate, evaluate_rows, smooth_interpolator
@@ -51,7 +51,8 @@ class Material:
     ----------
     source : LinearModel or Btf
     rank : int, optional
-        Components of a model to use (default all).
+        Components of a model to use: each channel at ``min(rank, its own)``
+        (default: each channel's own, e.g. all of a 21/1/1 model).
     scale : float
         Texture tiling: the texel under ``(u, v)`` is that of ``frac((u, v) * scale)``.
     cosine : {"auto", "included", "excluded"}
@@ -106,11 +107,14 @@ class Material:
         if not np.isfinite(scale) or scale <= 0:
             raise RenderError(f"scale must be a positive number, got {scale!r}")
         if rank is not None:
-            k = min(cm.rank for cm in source.channels.values()) if isinstance(source, LinearModel) else None
-            if k is None:
+            if not isinstance(source, LinearModel):
                 raise RenderError("rank applies to a model, not to a raw BTF")
-            if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k:
-                raise RenderError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
+            if isinstance(rank, (list, tuple, np.ndarray, dict)):
+                raise RenderError(f"rank takes one integer (each channel at min(rank, its own)), got {rank!r}")
+            try:
+                source.channel_ranks(rank)  # each channel at min(rank, its own)
+            except RankError as exc:
+                raise RenderError(str(exc)) from None
             rank = int(rank)
         self.source, self.rank, self.scale, self.method = source, rank, scale, method
         if cosine == "auto":

@@ -309,7 +309,8 @@ class KernelTables:
         if self.is_model:
             # Each channel its own rank unless one is given (as linbtf.render.evaluate), zero-padded to its own
             # multiple of 4: a model of ranks 21/1/1 gathers 6 + 1 + 1 packets a row, not 3 x 6.
-            ranks = {i: (source.channels[present[i]].rank if rank is None else int(rank)) for i in uniq}
+            own = source.channel_ranks(rank)  # each channel's own, or min(rank, its own)
+            ranks = {i: own[present[i]] for i in uniq}
             self.rank = rank
             self.r4 = {i: (ri + 3) // 4 * 4 for i, ri in ranks.items()}
             base, planes = {}, {}

@@ -9,7 +9,10 @@ blend, the nearest pair, or the smooth model whose per-light-set data,
 (:func:`linbtf.render.evaluate`, docs/architecture.md section 1). The layout, shared with
 ``web/renderer.js``:
 
-- components are padded per channel to ``4 L`` (``L = ceil(K / 4)``), so channel c,
+- components are padded per channel to ``4 L`` (``L = ceil(K / 4)``, ``K`` the largest
+  channel rank; a channel of lower rank, e.g. the chroma of a 21/1/1 model, is padded
+  with zero components, so the page's rank slider at ``k`` shows each channel at
+  ``min(k, its rank)``, as :meth:`linbtf.model.LinearModel.channel_ranks`), so channel c,
   components ``4 l .. 4 l + 3`` form RGBA "layer" ``g = c L + l`` of ``G = C L``;
 - **basis**: float16, entry ``e = row * G + g`` of an RGBA texture ``BASIS_WIDTH`` wide,
   row-major (the texture is indexed by angle pair);
@@ -141,7 +144,8 @@ def pack(
     ----------
     model : LinearModel
         Any linbtf model whose channels decode to RGB (all of its colour model's,
-        or the luminance alone); every channel is used at the smallest channel rank K.
+        or the luminance alone); every channel at its own rank (the page's slider runs
+        to the largest, K).
     precision : {"u8", "u16", "f16"}
         Coefficient encoding (:data:`PRECISIONS`).
     reference : Btf, optional
@@ -173,7 +177,8 @@ def pack(
     (h, w), pixels = image_layout(model)
     if max(h, w) > MAX_SIDE:
         raise ShapeError(f"a {w} x {h} texture exceeds the {MAX_SIDE}-texel limit of WebGL textures; crop it first")
-    K = min(model.ranks.values())
+    ranks = model.ranks
+    K = max(ranks[ch] for ch in channels)
     C, L = len(channels), -(-K // 4)
     G = C * L
     n, m = model.sampling.n, model.shape[0] * model.shape[1]
@@ -181,11 +186,11 @@ def pack(
     basis = np.zeros((n, G, 4), dtype=np.float16)
     comps = np.zeros((G * 4, m), dtype=np.float64)  # one column per model column (texel or masked pixel)
     for c, ch in enumerate(channels):
-        cm = model[ch]
+        cm, k = model[ch], ranks[ch]
         U = np.zeros((n, 4 * L))
-        U[:, :K] = cm.U[:, :K]
+        U[:, :k] = cm.U[:, :k]
         basis[:, c * L : (c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
-        comps[c * 4 * L : c * 4 * L + K] = cm.S[:K, None].astype(np.float64) * cm.V[:, :K].T
+        comps[c * 4 * L : c * 4 * L + k] = cm.S[:k, None].astype(np.float64) * cm.V[:, :k].T
     if G > MAX_LAYERS:
         raise ShapeError(
             f"{C} channels x {4 * L} components need {G} texture layers, over the {MAX_LAYERS} "
@@ -225,6 +230,7 @@ def pack(
         "colorModel": model.color_model,
         "channels": list(channels),
         "rank": int(K),
+        "ranks": [int(ranks[ch]) for ch in channels],
         "layers": int(L),
         "coef": {"format": precision, "scale": scale.tolist(), "bias": bias.tolist()},
         "basis": {"format": "f16", "width": BASIS_WIDTH, "height": int(height)},

@@ -17,8 +17,9 @@ from pathlib import Path
 
 from .._atomic import atomic_write
 from ..btf import Btf
+from ..color import COLOR_MODELS
 from ..errors import ArgumentError, ShapeError
-from ..model import LinearModel, fit
+from ..model import LinearModel, channel_ranks, fit
 from ..render import capture_exposure
 from .packing import Packed, pack
 
@@ -28,20 +29,25 @@ __all__ = ["write_viewer", "as_model", "MODULES"]
 MODULES = ("main.js", "directions.js", "geometry.js", "renderer.js", "state.js", "widgets.js")
 
 
-def as_model(source, rank: int | None) -> LinearModel:
-    """A model to show: ``source`` itself (cut to ``rank``), or a BTF fitted at ``rank``."""
+def as_model(source, rank) -> LinearModel:
+    """A model to show: ``source`` itself (cut to ``rank``: an int, each channel at most that, or one
+    per channel, :meth:`LinearModel.channel_ranks`), or a BTF fitted at ``rank`` (per channel: fitted
+    at the largest, then cut)."""
+    per_channel = isinstance(rank, (list, tuple))
     if isinstance(source, Btf):
         if rank is None:
             raise ShapeError(f"{source.name!r} is a BTF: give the rank to fit it at (--rank)")
-        return fit(source, rank)
+        if not per_channel:
+            return fit(source, rank)
+        # The counts are checked before the fit (ubo2014, fit's colour model: log Y, U/Y, V/Y).
+        channel_ranks(dict.fromkeys(COLOR_MODELS["ubo2014"], max(rank)), rank, what=f"a fit of {source.name!r}")
+        return fit(source, max(rank)).truncate(list(rank))
     if not isinstance(source, LinearModel):
         raise ShapeError(f"the viewer shows a LinearModel or a Btf, not a {type(source).__name__}")
     if rank is None:
         return source
-    k = min(source.ranks.values())
-    if not isinstance(rank, int) or not 1 <= rank <= k:
-        raise ShapeError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
-    return source.truncate(rank)
+    source.channel_ranks(rank)  # refused before any work: below 1, beyond the model, a count that differs
+    return source.truncate(list(rank) if per_channel else rank)
 
 
 def _umask() -> int:

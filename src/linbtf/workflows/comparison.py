@@ -45,8 +45,9 @@ import numpy as np
 from ..btf import Btf
 from ..color import EPS, RGB_TO_YUV, decode_rgb, rounding_floor
 from ..color import first_negative as _first_negative
-from ..errors import ArgumentError, ColorError, RankError, ShapeError
-from ..model import LinearModel
+from ..errors import ArgumentError, ColorError, ShapeError
+from ..linalg import psnr as linalg_psnr
+from ..model import LinearModel, rank_value
 
 __all__ = ["compare", "Comparison", "load_rgb", "first_negative", "read_appearance", "linear_errors"]
 
@@ -75,8 +76,10 @@ class Comparison:
         Negative candidate values floored at zero (see the module's policy).
     fitted_channel_error : dict
         ``{"color_model": ..., "relative_error": {channel: value}}`` (see the module).
-    rank : int or None
-        Rank the candidate model was evaluated at.
+    rank : int, list of int or None
+        Rank the candidate model was evaluated at: one int where every channel has the same,
+        else one per channel in channel order (21/1/1: ``[21, 1, 1]``, as ``evaluate`` reports
+        it); None for a BTF.
     """
 
     reference: str
@@ -88,7 +91,7 @@ class Comparison:
     texel_errors: np.ndarray
     log_y_errors: np.ndarray
     floored: int = 0
-    rank: int | None = None
+    rank: int | list | None = None
     shape: tuple = ()
     layout: object = field(default=None, repr=False)
     fitted_channel_error: dict = field(default_factory=dict)
@@ -265,7 +268,6 @@ def linear_errors(T, A) -> dict:
         (:data:`linbtf.color.EPS`: a noisy negative value counts as black;
         peak: the range of log T).
     """
-    from ..linalg import psnr
     from ..linalg.metrics import relative_difference
 
     T = np.asarray(T, dtype=np.float64)
@@ -275,20 +277,21 @@ def linear_errors(T, A) -> dict:
     mse_log = float(np.mean((la - lt) ** 2))
     return {
         "relative_error": relative_difference(T, A),
-        "psnr_db": float(psnr(mse, float(T.max() - T.min()))),
+        "psnr_db": float(linalg_psnr(mse, float(T.max() - T.min()))),
         "rmse_log": float(np.sqrt(mse_log)),
-        "psnr_log_db": float(psnr(mse_log, float(lt.max() - lt.min()))),
+        "psnr_log_db": float(linalg_psnr(mse_log, float(lt.max() - lt.min()))),
     }
 
 
-def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
+def load_rgb(obj, *, rank=None, rows=None) -> np.ndarray:
     """Linear RGB of a BTF or a model, shape (3, n, m) float32 (or the given ``rows``).
 
     Parameters
     ----------
     obj : Btf or LinearModel
-    rank : int, optional
-        A model's first ``rank`` components (default all); refused for a BTF.
+    rank : int or sequence of int, optional
+        A model's first ``rank`` components, or per channel
+        (:meth:`~linbtf.model.LinearModel.channel_ranks`; default: each channel's own); refused for a BTF.
     rows : array_like of int, optional
         Angle pairs to decode (default all).
 
@@ -299,12 +302,7 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
         the decoding (:func:`linbtf.color.rounding_floor`, at the whole array's peak) count as zero.
     """
     if isinstance(obj, LinearModel):
-        k = min(cm.rank for cm in obj.channels.values())
-        if rank is not None and (
-            isinstance(rank, bool) or not (isinstance(rank, (int, np.integer)) and 1 <= rank <= k)
-        ):
-            raise RankError(f"rank must be an integer in [1, {k}] (the model's rank), got {rank!r}")
-        r = k if rank is None else int(rank)
+        ranks = obj.channel_ranks(rank)
         channels = obj.channel_names
         n = obj.sampling.n
     elif isinstance(obj, Btf):
@@ -323,12 +321,7 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
     for lo in range(0, rows.size, step):
         sel = rows[lo : lo + step]
         if isinstance(obj, LinearModel):
-            vals = np.stack(
-                [
-                    (obj.channels[ch].U[sel, :r] * obj.channels[ch].S[:r]) @ obj.channels[ch].V[:, :r].T
-                    for ch in channels
-                ]
-            )
+            vals = np.stack([_rows(obj.channels[ch], sel, ranks[ch]) for ch in channels])
         else:
             vals = obj.data[:, sel, :]
         out[:, lo : lo + step] = decode_rgb(vals, obj.color_model, channels, axis=0)
@@ -336,6 +329,11 @@ def load_rgb(obj, *, rank: int | None = None, rows=None) -> np.ndarray:
         # Each block was floored at its own peak; the data's scale is the whole array's.
         out = rounding_floor(out)
     return out
+
+
+def _rows(cm, rows, k: int) -> np.ndarray:
+    """Rows of a channel's rank-k reconstruction, ``(U[rows, :k] S[:k]) V[:, :k]^T``."""
+    return (cm.U[rows, :k] * cm.S[:k]) @ cm.V[:, :k].T
 
 
 def _relative(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -351,7 +349,7 @@ def _log_y(rgb: np.ndarray) -> np.ndarray:
     return np.log(np.maximum(y, 0.0) + EPS)
 
 
-def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int | None = None) -> dict:
+def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank=None) -> dict:
     """The relative error in the fitting channels (see the module's ``fitted_channel_error``).
 
     ``A`` and ``B`` are the reference's and the candidate's linear RGB (3, n, m).
@@ -362,7 +360,7 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int |
     cm = candidate.color_model if model else "ubo2014"
     names = COLOR_MODELS[cm]
     channels = candidate.channel_names if model else names
-    r = (rank if rank is not None else min(c.rank for c in candidate.channels.values())) if model else None
+    ranks = candidate.channel_ranks(rank) if model else {}
     num, den = np.zeros(len(channels)), np.zeros(len(channels))
     n, m = A.shape[1], A.shape[2]
     step = max(1, _ROWS // max(1, m))
@@ -370,13 +368,7 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int |
         sl = slice(lo, lo + step)
         ref = convert(np.maximum(A[:, sl], 0.0), "rgb", cm, axis=0)
         if model:
-            cand = np.stack(
-                [
-                    (candidate.channels[ch].U[sl, :r] * candidate.channels[ch].S[:r])
-                    @ candidate.channels[ch].V[:, :r].T
-                    for ch in channels
-                ]
-            )
+            cand = np.stack([_rows(candidate.channels[ch], sl, ranks[ch]) for ch in channels])
         else:
             cand = convert(np.maximum(B[:, sl], 0.0), "rgb", cm, axis=0)
         for i, ch in enumerate(channels):
@@ -387,7 +379,7 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank: int |
     return {"color_model": cm, "relative_error": out}
 
 
-def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
+def compare(reference, candidate, *, rank=None) -> Comparison:
     """Compare ``candidate`` against ``reference`` in linear RGB (see the module for the measures).
 
     Parameters
@@ -395,8 +387,10 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
     reference, candidate : path-like, Btf or LinearModel
         Files of any readable format or objects; same sampling size and
         spatial shape. A ``.btf`` file is evaluated from its factors.
-    rank : int, optional
-        Evaluate a candidate model at its first ``rank`` components.
+    rank : int or sequence of int, optional
+        Evaluate a candidate model at its first ``rank`` components, or per channel (e.g.
+        ``(21, 1, 1)``; :meth:`~linbtf.model.LinearModel.channel_ranks`). Default: each
+        channel at its own rank.
 
     Returns
     -------
@@ -443,6 +437,7 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
             f"column {j} (texel x={j % ref.shape[1]}, y={j // ref.shape[1]})"
         )
     B = load_rgb(cand, rank=rank)
+    ranks = cand.channel_ranks(rank) if isinstance(cand, LinearModel) else None
     floored = int((B < 0).sum())
     D = (A - B).astype(np.float64)
     A64 = A.astype(np.float64)
@@ -452,7 +447,7 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
         rel[name] = float(np.sqrt(num / den)) if den > 0 else float("inf")
         peak = float(A64[c].max() - A64[c].min())
         mse = num / D[c].size
-        psnr[name] = float(10 * np.log10(peak**2 / mse)) if mse > 0 and peak > 0 else float("inf")
+        psnr[name] = float(linalg_psnr(mse, peak)) if peak > 0 else float("inf")  # a flat reference: no peak
     den_all = float(np.sum(A64**2))
     rel["RGB"] = float(np.sqrt(np.sum(D**2) / den_all)) if den_all > 0 else float("inf")
     # A texture or texel that is black in the reference has no relative error: NaN, left out of the
@@ -473,7 +468,7 @@ def compare(reference, candidate, *, rank: int | None = None) -> Comparison:
         texel_errors=texel,
         log_y_errors=log_texel,
         floored=floored,
-        rank=(rank if rank is not None else min(cand.ranks.values())) if isinstance(cand, LinearModel) else None,
+        rank=rank_value(ranks) if ranks else None,
         shape=(n_ref, m),
         layout=ref,
         fitted_channel_error=fitted,

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..btf import Btf
 from ..errors import ArgumentError, ColorError, FormatError, ShapeError
-from ..model import LinearModel
+from ..model import LinearModel, rank_label, rank_value
 from ..sampling import cartesian_to_spherical
 
 __all__ = [
@@ -64,6 +64,8 @@ def _describe(e: dict) -> str:
         "nearest": f"nearest measured pair row {e['rows'][0]}",
         "interpolated": "interpolated between measured rows "
         + ", ".join(f"{r} ({w:.3f})" for r, w in zip(e["rows"], e["weights"])),
+        # The smooth model weighs every light of the blended views (weights may be negative): too many to list.
+        "smooth": f"smooth angular model over {len(e['rows'])} measured rows",
     }[e["method"]]
     exp = (
         (
@@ -73,7 +75,7 @@ def _describe(e: dict) -> str:
         if e["format"] == "png"
         else ", linear float"
     )
-    rank = f", rank {e['rank']}" if e["rank"] is not None else ""
+    rank = f", rank {rank_label(e['rank'])}" if e["rank"] is not None else ""
     floor = f", {e['floored']} negative values floored at 0" if e["floored"] else ""
     return f"wrote {e['path']}: light ({_deg(e['light'])}) view ({_deg(e['view'])}), {how}{rank}{exp}{floor}"
 
@@ -306,7 +308,7 @@ def export(
             "rows": rows,
             "weights": weights,
             "floored": floored,
-            "rank": (rank or min(src.ranks.values())) if isinstance(src, LinearModel) else None,
+            "rank": rank_value(src.channel_ranks(rank)) if isinstance(src, LinearModel) else None,
         }
         rendered.append((e, image))
     if kind == "png":

@@ -66,19 +66,22 @@ def truncations(model, ranks) -> dict:
     Parameters
     ----------
     model : LinearModel
-        A fit at ``max(ranks)`` or more.
-    ranks : iterable of int
+        A fit at the largest of ``ranks`` or more.
+    ranks : iterable of int or of per-channel tuples
+        Each as :meth:`~linbtf.model.LinearModel.truncate` takes it: ``8`` (every channel) or
+        ``(21, 1, 1)`` (each channel its own, in channel order).
 
     Returns
     -------
     dict
-        ``{k: (truncated LinearModel, {channel: relative error})}``; the error of the rank-k
-        truncation of each channel from its singular values and ``||B||^2``
-        (:meth:`~linbtf.model.ChannelModel.error_curve`): exact for the truncated SVD of the
-        fitted data.
+        ``{k: (truncated LinearModel, {channel: relative error})}`` keyed by the entries of
+        ``ranks``; the error of each channel's truncation from its singular values and
+        ``||B||^2`` (:meth:`~linbtf.model.ChannelModel.error_curve`): exact for the truncated
+        SVD of the fitted data.
     """
     out = {}
     for k in ranks:
-        errors = {ch: float(c.error_curve()[min(k, c.rank)]) for ch, c in model.channels.items()}
-        out[int(k)] = (model.truncate(k), errors)
+        cut = model.truncate(list(k) if isinstance(k, tuple) else k)
+        errors = {ch: float(model.channels[ch].error_curve()[c.rank]) for ch, c in cut.channels.items()}
+        out[k if isinstance(k, tuple) else int(k)] = (cut, errors)
     return out

@@ -221,19 +221,16 @@ class Decoders:
                 f"{self.path}: the FMF factors model exp-encoded values (dynamic range reduced); "
                 "a linear model of the BTF needs to_btf() and a new fit"
             )
-        k = min(self.ranks.values())
-        if rank is not None and (
-            isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank <= k
-        ):
-            from ...errors import RankError
+        from ...model import channel_ranks
 
-            raise RankError(f"{self.path}: rank must be an integer in [1, {k}] (the file's components), got {rank!r}")
+        # Each channel at min(rank, its own components): the rule of every reader of a model.
+        ranks = channel_ranks(self.ranks, rank, what=str(self.path))
         channels = {}
         model = self.stored_color_model
         for c, name in enumerate(self.channel_names):
             U, _, SxV = self.factors(c)
             try:
-                channels[name] = orthonormal_model(U, SxV, rank=rank)
+                channels[name] = orthonormal_model(U, SxV, rank=None if rank is None else ranks[name])
             except (np.linalg.LinAlgError, NonFiniteError) as exc:
                 raise FormatError(
                     f"{self.path}: channel {name!r}: the factors do not form a usable model ({exc})"

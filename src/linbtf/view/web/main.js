@@ -315,8 +315,10 @@ class Viewer {
   // -- interface ---------------------------------------------------------------------------
   buildUI() {
     const m = this.meta, d = m.interpolator;
+    // Per-channel ranks (e.g. 21/1/1) as the CLI writes them; one number where every channel has it.
+    const ranks = m.ranks && new Set(m.ranks).size > 1 ? m.ranks.join("/") : m.rank;
     $("title").textContent = `${m.name} · ${m.shape[1]} × ${m.shape[0]} texels · ${m.sampling.name} ` +
-      `(${m.sampling.n} pairs) · rank ${m.rank} · colour model ${m.colorModel} · coefficients ${m.coef.format}`;
+      `(${m.sampling.n} pairs) · rank ${ranks} · colour model ${m.colorModel} · coefficients ${m.coef.format}`;
     this.lightWidget = new HemisphereWidget($("light-widget"), "light", d.lights, (a) => this.set({ light: a }));
     this.viewWidget = new HemisphereWidget($("view-widget"), "view", [d.views], (a) => this.set({ view: a }));
     const rank = $("rank");
