@@ -232,3 +232,21 @@ def test_in_color_model_is_the_one_conversion_rule(coded):
     assert a.relative_error(coded) == a.relative_error(yuv)
     with pytest.raises(ColorError, match="custom"):
         custom.to_color_model("yuv")  # the rule is not to_color_model's (which refuses custom channels)
+
+
+def test_crop_keeps_the_columns_place_in_the_source_image(small_sampling):
+    """A crop of a whole image is an image of its own; a crop of masked columns keeps their pixels."""
+    from linbtf.workflows.layout import image_layout
+
+    data = np.random.default_rng(0).random((3, small_sampling.n, 12), dtype=np.float32)
+    whole = Btf(data, small_sampling, (3, 4), meta={"pixels": list(range(12)), "image_shape": [3, 4]})
+    cut = whole.crop(1, 1, 2, 2)
+    assert image_layout(cut) == ((2, 2), None) and "pixels" not in cut.meta
+    masked = Btf(data, small_sampling, (1, 12), meta={"pixels": list(range(20, 32)), "image_shape": [8, 5]})
+    part = masked.crop(3, 0, 4, 1)
+    shape, pixels = image_layout(part)
+    assert shape == (8, 5) and pixels.tolist() == [23, 24, 25, 26]
+    np.testing.assert_array_equal(part.data, data[:, :, 3:7])
+    # Control: the stale metadata of before (the source's pixels on a smaller crop) is refused by the layout.
+    with pytest.raises(ShapeError, match="does not map"):
+        image_layout(Btf(data[:, :, :4], small_sampling, (2, 2), meta=dict(whole.meta)))

@@ -442,3 +442,93 @@ def test_a_scale_beyond_float32_is_an_error_not_infinity(model, tmp_path):
         linbtf.io.read(tmp_path / "big.ptm")
     code, _, err = run("export", tmp_path / "big.ptm", "-o", tmp_path / "b.png", "--light", "0,0,1")
     assert code == 2 and "not finite" in err
+
+
+# -- scored as written: the HSH fit's ridge, compare against the capture ---------------------------
+
+
+def _display(model, lights, exposure):
+    return np.stack([255.0 * srgb_encode(exposure * texture(model, l, [0, 0, 1.0])) for l in lights])
+
+
+def test_an_ill_conditioned_hsh_fit_is_ridged_to_survive_8_bits(model, tmp_path):
+    """HSH of order 3 on 12 lights in a cone: least squares does not survive 8-bit coefficients."""
+    from linbtf.io.rti import encode_hsh
+    from linbtf.workflows.rtifiles import fit_rti_coefficients, write_rti_file
+
+    cone = rings(((0, 1), (10, 4), (25, 7)), offset=0.3)  # HSH condition number in the thousands
+    s = Sampling(cone, np.tile([0.0, 0.0, 1.0], (len(cone), 1)), grid=(len(cone), 1), name="cone-12")
+    btf = linbtf.synth.material("leather", (12, 16), sampling=s, rng=4)
+    d = btf.data.copy()
+    d[:, 5, :3] = d.max()  # what photographs hold: a highlight under one light, a shadow under another
+    d[:, 7, 40:42] = 0.0
+    m = linbtf.Btf(d, s, btf.shape, color_model=btf.color_model)
+    res = write_rti_file(m, tmp_path / "c.rti", fmt="rti")
+    want = _display(m, cone, res["exposure"])
+    weights = np.stack([spec_hsh_weights(l, 9) for l in cone])
+
+    def spec_psnr(raw):  # the file decoded by the spec, at the lights it was fitted to
+        got = 255.0 * np.einsum("lt,hwct->lhwc", weights, spec_hsh(raw))
+        return psnr255(np.clip(got, 0, 255), want)
+
+    written = spec_psnr((tmp_path / "c.rti").read_bytes())
+    assert res["ridge"] > 0 and written == pytest.approx(res["file_psnr_db"], abs=0.01), res
+    # Negative control: the least-squares file (ridge 0), decoded by the same spec, is far worse.
+    ls, _ = fit_rti_coefficients(want, cone, "rti")
+    assert spec_psnr(encode_hsh(ls)) < written - 3, (spec_psnr(encode_hsh(ls)), written)
+    # A well-conditioned dome keeps least squares, and its file is within 8 bits of the fit.
+    res = write_rti_file(model, tmp_path / "d.rti", fmt="rti")
+    assert res["ridge"] == 0 and res["file_psnr_db"] >= res["fit_psnr_db"] - 1.0, res
+
+
+def _masked_capture(tmp_path):
+    rng = np.random.default_rng(5)
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    L = LIGHTS[:12]
+    np.savetxt(folder / "light_directions.txt", L)
+    albedo = rng.uniform(60, 200, (6, 9, 3))
+    for i, l in enumerate(L):
+        codes = np.rint(albedo * (0.6 + 0.25 * l[0] + 0.15 * l[1] + 0.1 * l[0] ** 2)).astype(np.uint8)
+        Image.fromarray(codes).save(folder / f"{i:02d}.png")
+    mask = np.zeros((6, 9), np.uint8)
+    mask[1:5, 2:8] = 255
+    Image.fromarray(mask).save(folder / "mask.png")
+    return linbtf.io.import_photographs(folder), mask
+
+
+def test_compare_evaluates_a_function_file_at_the_capture(tmp_path):
+    """compare CAPTURE FILE.ptm: the file's function at the capture's lights and masked pixels."""
+    from linbtf.workflows import compare
+
+    btf, mask = _masked_capture(tmp_path)
+    path = tmp_path / "m.ptm"
+    code, out, err = run("export", linbtf.io.write(tmp_path / "c.npz", btf), "-o", path, "--format", "ptm", "--json")
+    assert code == 0, err
+    e = json.loads(out)["exposure"]
+    # Independently: the spec's decoding at each light, in the capture's pixels, back to linear RGB.
+    _, coef, _ = spec_ptm(path.read_bytes())
+    disp = np.stack([spec_ptm_value(coef, None, l[0], l[1]) for l in btf.sampling.light]) / 255.0  # (L, 6, 9, 3)
+    lin = srgb_decode(np.maximum(disp, 0)) / e  # as the readers decode: negatives 0, no clip at white
+    want = lin[:, mask > 0].transpose(2, 0, 1)  # (3, L, 24): the columns are the mask's pixels, row-major
+    ref = btf.data.astype(np.float64)
+    expect = np.sqrt(((want - ref) ** 2).sum() / (ref**2).sum())
+    c = compare(btf, path)
+    assert c.relative_error["RGB"] == pytest.approx(expect, rel=1e-4), (c.relative_error, expect)
+    assert c.relative_error["RGB"] < 0.05
+    # Negative controls: another exposure is refused as a match; a flipped image is far off.
+    assert compare(btf, path, exposure=2 * e).relative_error["RGB"] > 0.3
+    assert np.sqrt(((lin[:, ::-1][:, mask > 0].transpose(2, 0, 1) - ref) ** 2).sum() / (ref**2).sum()) > 0.1
+    with pytest.raises(LinbtfError, match="exposure applies"):
+        compare(btf, btf, exposure=1.0)
+    # The Relight folder of the masked capture is its image too, and compares the same way.
+    from linbtf.view import write_relight
+
+    write_relight(linbtf.fit(btf, 6), tmp_path / "r", planes=9, quality=100)
+    info = json.loads((tmp_path / "r" / "info.json").read_text())
+    assert (info["width"], info["height"]) == (9, 6)
+    assert compare(btf, tmp_path / "r").relative_error["RGB"] < 0.05
+    # A function of one image against a capture of another size: one line naming both.
+    other = linbtf.Btf(btf.data[:, :, :12], btf.sampling, (3, 4), color_model="rgb")
+    code, _, err = run("compare", linbtf.io.write(tmp_path / "o.npz", other), path)
+    assert code == 2 and "a 9 x 6 image" in err and "a 4 x 3 image" in err, err

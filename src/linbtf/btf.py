@@ -290,10 +290,22 @@ class Btf(BtfLike):
                 f"crop (x={x}, y={y}, width={width}, height={height}) does not fit in the {w} x {h} sample"
             )
         cube = self.data.reshape(len(self.channels), self.n, h, w)[:, :, y : y + height, x : x + width]
+        meta = dict(self.meta)
+        pixels = meta.get("pixels")
+        if pixels is not None and meta.get("image_shape") is not None:
+            # The columns' place in the source image (linbtf.workflows.layout.image_layout): a crop of an
+            # image is an image of its own; a crop of masked columns keeps its pixels' places.
+            pixels = np.asarray(pixels, dtype=np.int64).reshape(-1)
+            if pixels.size == h * w and np.array_equal(pixels, np.arange(h * w)):
+                meta.pop("pixels")
+                meta.pop("image_shape")
+            elif pixels.size == h * w:
+                meta["pixels"] = pixels.reshape(h, w)[y : y + height, x : x + width].reshape(-1).tolist()
         return self._replace(
             data=cube.reshape(len(self.channels), self.n, width * height),
             shape=(height, width),
             name=f"{self.name}[crop]",
+            meta=meta,
         )
 
     def subset(self, rows: ArrayLike) -> Btf:

@@ -8,7 +8,7 @@ import sys
 
 from ..errors import ArgumentError
 from ._common import check_output
-from ._options import add_encoding_option, add_force, add_report_options, rank_spec
+from ._options import add_encoding_option, add_force, add_report_options, positive_float, rank_spec
 
 
 def _cmd_compare(args) -> int:
@@ -23,7 +23,7 @@ def _cmd_compare(args) -> int:
         check_output(
             args.output, what="the error maps", folder=True, force=args.force, inputs=[args.reference, args.candidate]
         )
-    result = compare(args.reference, args.candidate, rank=args.rank)
+    result = compare(args.reference, args.candidate, rank=args.rank, exposure=args.exposure)
     maps = [str(p) for p in result.write_maps(args.output, vmax=args.vmax)] if args.output else []
     if args.json:
         print(json.dumps({**result.to_dict(), "maps": maps}, indent=1))
@@ -50,7 +50,11 @@ def register(sub) -> None:
         "linbtf.color.decode_rgb; a .btf file is evaluated from its factors).",
     )
     c.add_argument("reference", help="the reference (measured) BTF, or any BTF/model file")
-    c.add_argument("candidate", help="the BTF or model compared with it (same sampling and size)")
+    c.add_argument(
+        "candidate",
+        help="the BTF or model compared with it (same sampling and size); a .ptm, .rti or Relight "
+        "folder (a function of the light) is evaluated at the reference's lights and pixels",
+    )
     c.add_argument(
         "--rank",
         type=rank_spec,
@@ -69,6 +73,12 @@ def register(sub) -> None:
         help="top of the error maps' colour scales, shared by both maps (give "
         "the same value to compare the maps of several candidates; default: each map's own 99.5th "
         "percentile)",
+    )
+    c.add_argument(
+        "--exposure",
+        type=positive_float,
+        help="a .ptm/.rti candidate: the exposure it was written at, divided out (default: the "
+        "reference's capture exposure, export's own default; a Relight folder records its own)",
     )
     add_force(c)
     add_report_options(

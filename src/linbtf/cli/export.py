@@ -30,9 +30,11 @@ def _cmd_export_rti(args) -> int:
     if args.json:
         print(json.dumps({"file": str(args.file), **result}, indent=1))
     else:
+        ridge = f", ridge {result['ridge']:g}: least squares lost more to 8 bits" if result["ridge"] else ""
         print(
-            f"wrote {result['output']} ({args.format}: {result['lights']} lights fitted, "
-            f"{result['fit_psnr_db']} dB against them before quantisation, exposure {result['exposure']:g})"
+            f"wrote {result['output']} ({args.format}: {result['lights']} lights fitted, {result['file_psnr_db']} dB "
+            f"against them as written, {result['fit_psnr_db']} dB before quantisation{ridge}, "
+            f"exposure {result['exposure']:g})"
         )
     return 0
 

@@ -377,6 +377,18 @@ def _parse(path, header_only: bool):
         raw = path.read_bytes()
     except OSError as exc:
         raise FormatError(f"{path}: cannot read ({exc.strerror})") from None
+    return _decode(raw, path, header_only)
+
+
+def decode_rti(raw: bytes, *, name: str = "<bytes>") -> RtiFile:
+    """:func:`read_rti` of a file's bytes (``name`` in errors): what a viewer decodes from them.
+
+    The writer scores the file it is about to write by it (:func:`linbtf.workflows.rtifiles.write_rti_file`).
+    """
+    return _decode(bytes(raw), name, False)
+
+
+def _decode(raw: bytes, path, header_only: bool):
     if raw.startswith(b"PTM_1."):
         return _read_ptm(raw, path, header_only=header_only)
     if raw.startswith(b"#HSH1.2"):

@@ -32,6 +32,7 @@ from ..io.relight import openlime_weights
 from ..linalg import truncated_svd
 from ..render import capture_exposure, pair_interpolator, texture
 from ..render.evaluate import METHODS
+from ..workflows.layout import image_layout
 from .page import as_model, write_file
 
 __all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "FIT_LIGHTS", "FIT_RIDGE"]
@@ -189,12 +190,23 @@ def write_relight(
     if method is not None:
         display = openlime_samples(model, light, view_dir, exposure, method=method)
     data = display.transpose(1, 2, 0, 3).reshape(h * w, 3 * nl)  # entry l * 3 + c
+    inside = np.ones(h * w, dtype=bool)
+    (H, W), pixels = image_layout(model)
+    if pixels is not None:
+        # Masked photographs go back into their image (as export --format ptm/rti does), not a 1-pixel strip:
+        # the PCA is fitted to the object's pixels; those outside it (not measured) are black as far as
+        # the planes allow.
+        image = np.zeros((H * W, 3 * nl))
+        image[pixels] = data
+        inside = np.zeros(H * W, dtype=bool)
+        inside[pixels] = True
+        data, h, w = image, H, W
 
-    mean = data.mean(axis=0)
+    mean = data[inside].mean(axis=0)
     mean_q = np.clip(np.rint(mean), 0, 255)
     # The components of the data about the *stored* mean: where the mean leaves 0-255 (fitted samples
     # of a bright view can), the first component carries the clipped part instead of losing it.
-    _, _, V = truncated_svd((data - mean_q).astype(np.float32), int(planes), method="gram")
+    _, _, V = truncated_svd((data[inside] - mean_q).astype(np.float32), int(planes), method="gram")
     E = V.T.astype(np.float64)  # (P, 3L) eigenvectors (truncated_svd's V is (3L, P))
     ranges = 127.0 / np.maximum(np.abs(E).max(axis=1), 1e-30)
     basis_q = np.clip(np.rint(127.0 + ranges[:, None] * E), 0, 255)
@@ -202,8 +214,8 @@ def write_relight(
     # Least squares through the P x P normal equations (m is large, P small): (m, P), 0-255 units.
     coef = np.linalg.solve(E_q @ E_q.T, E_q @ (data - mean_q).T).T
 
-    lo = np.quantile(coef, (1 - QUANTILE) / 2, axis=0)
-    hi = np.quantile(coef, (1 + QUANTILE) / 2, axis=0)
+    lo = np.quantile(coef[inside], (1 - QUANTILE) / 2, axis=0)
+    hi = np.quantile(coef[inside], (1 + QUANTILE) / 2, axis=0)
     hi = np.where(hi > lo, hi, lo + 1.0)
     q = np.clip(np.rint(255.0 * (coef - lo) / (hi - lo)), 0, 255).astype(np.uint8)
     info = {

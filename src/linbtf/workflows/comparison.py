@@ -80,6 +80,9 @@ class Comparison:
         Rank the candidate model was evaluated at: one int where every channel has the same,
         else one per channel in channel order (21/1/1: ``[21, 1, 1]``, as ``evaluate`` reports
         it); None for a BTF.
+    function_file : dict or None
+        For a ``.ptm``/``.rti``/Relight candidate (:func:`function_at`): ``{"lights", "exposure",
+        "exposure_from"}``, how it was evaluated.
     """
 
     reference: str
@@ -92,6 +95,7 @@ class Comparison:
     log_y_errors: np.ndarray
     floored: int = 0
     rank: int | list | None = None
+    function_file: dict | None = None
     shape: tuple = ()
     layout: object = field(default=None, repr=False)
     fitted_channel_error: dict = field(default_factory=dict)
@@ -103,6 +107,7 @@ class Comparison:
             "reference": self.reference,
             "candidate": self.candidate,
             "rank": self.rank,
+            "function_file": self.function_file,
             "relative_error": self.relative_error,
             "psnr_db": self.psnr,
             "rmse_log_y": self.rmse_log_y,
@@ -129,7 +134,14 @@ class Comparison:
         rel = ", ".join(f"{c} {v:.4g}" for c, v in self.relative_error.items())
         ps = ", ".join(f"{c} {v:.2f}" for c, v in self.psnr.items())
         d = self.to_dict(arrays=False)
-        out = [f"relative error: {rel}"]
+        out = []
+        if self.function_file:
+            f = self.function_file
+            out.append(
+                f"the file's function at the reference's {f['lights']} lights, exposure {f['exposure']:.4g} "
+                f"divided out ({f['exposure_from']})"
+            )
+        out.append(f"relative error: {rel}")
         if self.fitted_channel_error:
             fc = self.fitted_channel_error
             out.append(
@@ -240,6 +252,109 @@ def read_appearance(obj, *, what: str = "input"):
             raise ArgumentError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
         return got, str(obj)
     raise ArgumentError(f"{what}: expected a file, a Btf or a LinearModel, got {type(obj).__name__}")
+
+
+#: Files that hold a function of the light per pixel (``io.detect`` names): compare evaluates them at the
+#: reference's own lights and pixels, as ``export --light`` evaluates them at one.
+FUNCTION_FILES = ("ptm", "rti", "relight")
+
+
+def _is_function_file(obj) -> bool:
+    if not isinstance(obj, (str, os.PathLike)):
+        return False
+    from .. import io
+    from ..errors import LinbtfError
+
+    try:
+        return io.detect(obj) in FUNCTION_FILES
+    except LinbtfError:  # unreadable: read_appearance names what is wrong
+        return False
+
+
+def function_at(
+    path, reference, *, reference_name: str = "the reference", exposure: float | None = None, exposure_from=None
+) -> Btf:
+    """A ``.ptm``/``.rti``/Relight file evaluated at the reference's lights and pixels (linear RGB).
+
+    Such a file is a function of the light per pixel of one image, not samples: it is read at the
+    reference's own lights (:func:`linbtf.io.rti.read_rti_btf`, :func:`linbtf.io.relight.read_relight_btf`:
+    the display values as the RTI viewers compute them, decoded from sRGB), divided by the exposure
+    the file was written at, and, for a masked capture (photographs imported with their object mask),
+    read at the reference's pixels of the image (negative values 0, as the readers decode them). What
+    ``linbtf export --format rti`` or ``view --format relight`` lost is then measured against the
+    capture.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (a Relight folder or its ``info.json``).
+    reference : Btf or LinearModel
+        One view, the file's (the normal for ``.ptm``/``.rti``; the one a Relight folder records).
+    reference_name : str
+        Names the reference in errors.
+    exposure_from : str, optional
+        What ``exposure`` is, as the report says it (default ``"given"``).
+    exposure : float, optional
+        The exposure the file's values were written at. Default: the one a Relight folder
+        records (``info["linbtf"]["exposure"]``); for ``.ptm``/``.rti``, which have no place
+        for it, the reference's capture exposure (:func:`linbtf.render.capture_exposure`),
+        which ``export`` uses by default.
+
+    Returns
+    -------
+    Btf
+        On the reference's sampling and columns, ``color_model="rgb"``; ``meta["exposure"]``
+        and ``meta["exposure_from"]`` say which exposure was divided out.
+
+    Raises
+    ------
+    ShapeError
+        A reference of another view or of several, or from an image of another size.
+    """
+    from .. import io
+    from ..io.files import DEFAULT_MAX_BYTES
+    from .layout import image_layout
+
+    s = reference.sampling
+    from ..io.relight import read_relight_btf
+    from ..io.rti import read_rti_btf
+
+    read = read_relight_btf if io.detect(path) == "relight" else read_rti_btf
+    got = read(path, lights=s.light, max_bytes=DEFAULT_MAX_BYTES)
+    view = got.sampling.view[0]
+    if not np.allclose(s.view, view, atol=1e-5):
+        raise ShapeError(
+            f"{path}: a function of the light seen from one view ({', '.join(f'{v:.3g}' for v in view)}); "
+            f"{reference_name} has {len(np.unique(np.round(s.view, 5), axis=0))} view(s), not that one alone"
+        )
+    (H, W), pixels = image_layout(reference)
+    h, w = got.shape
+    if (h, w) != (H, W):
+        raise ShapeError(f"{path}: a {w} x {h} image; {reference_name} is from a {W} x {H} image")
+    recorded = None
+    if io.detect(path) == "relight":
+        import json
+
+        info = Path(path) / "info.json" if Path(path).is_dir() else Path(path)
+        ours = json.loads(info.read_text(encoding="utf-8")).get("linbtf")  # read_relight checked it
+        value = ours.get("exposure") if isinstance(ours, dict) else None
+        recorded = float(value) if isinstance(value, (int, float)) and np.isfinite(value) and value > 0 else None
+    if exposure is not None:
+        if not (np.isfinite(exposure) and exposure > 0):
+            raise ArgumentError(f"exposure must be a positive number, got {exposure!r}")
+        frm = exposure_from or "given"
+    elif recorded is not None:
+        exposure, frm = float(recorded), "the file"
+    else:
+        from ..render import capture_exposure
+
+        exposure, frm = capture_exposure(reference), "the reference's capture exposure, export's default"
+    data = got.data if pixels is None else np.ascontiguousarray(got.data[:, :, pixels])
+    data = (data / np.float32(exposure)).astype(np.float32)
+    meta = dict(got.meta, exposure=float(exposure), exposure_from=frm)
+    if pixels is not None:
+        meta.update(pixels=pixels.tolist(), image_shape=[H, W])
+    return Btf(data, s, tuple(reference.shape), color_model="rgb", name=got.name, meta=meta)
 
 
 def first_negative(data: np.ndarray, channels) -> tuple[str, int, int, float] | None:
@@ -379,7 +494,7 @@ def fitted_channel_error(A: np.ndarray, candidate, B: np.ndarray, *, rank=None) 
     return {"color_model": cm, "relative_error": out}
 
 
-def compare(reference, candidate, *, rank=None) -> Comparison:
+def compare(reference, candidate, *, rank=None, exposure: float | None = None) -> Comparison:
     """Compare ``candidate`` against ``reference`` in linear RGB (see the module for the measures).
 
     Parameters
@@ -391,6 +506,10 @@ def compare(reference, candidate, *, rank=None) -> Comparison:
         Evaluate a candidate model at its first ``rank`` components, or per channel (e.g.
         ``(21, 1, 1)``; :meth:`~linbtf.model.LinearModel.channel_ranks`). Default: each
         channel at its own rank.
+    exposure : float, optional
+        A ``.ptm``/``.rti``/Relight candidate, a function of the light, is evaluated at the
+        reference's lights and pixels (:func:`function_at`, whose ``exposure`` this is).
+        Refused for other candidates.
 
     Returns
     -------
@@ -415,7 +534,20 @@ def compare(reference, candidate, *, rank=None) -> Comparison:
     >>> c = compare("cat.npz", "cat-r6.npz")          # files work as well  # doctest: +SKIP
     """
     ref, ref_name = read_appearance(reference, what="the reference")
-    cand, cand_name = read_appearance(candidate, what="the candidate")
+    function = _is_function_file(candidate)
+    if function:
+        frm = None
+        if exposure is None and _is_function_file(reference):
+            # Read as a BTF, a function file holds its display values as they are: compare at that scale.
+            exposure, frm = 1.0, "1: the reference is such a file too, its display values as they are"
+        cand = function_at(candidate, ref, reference_name=ref_name, exposure=exposure, exposure_from=frm)
+        cand_name = str(candidate)
+    else:
+        if exposure is not None:
+            raise ArgumentError(
+                "exposure applies to a .ptm, .rti or Relight candidate (the exposure its values were written at)"
+            )
+        cand, cand_name = read_appearance(candidate, what="the candidate")
     n_ref, n_cand = ref.sampling.n, cand.sampling.n
     if n_ref != n_cand or tuple(ref.shape) != tuple(cand.shape):
         raise ShapeError(
@@ -469,6 +601,13 @@ def compare(reference, candidate, *, rank=None) -> Comparison:
         log_y_errors=log_texel,
         floored=floored,
         rank=rank_value(ranks) if ranks else None,
+        function_file={
+            "lights": int(cand.sampling.n),
+            "exposure": cand.meta["exposure"],
+            "exposure_from": cand.meta["exposure_from"],
+        }
+        if function
+        else None,
         shape=(n_ref, m),
         layout=ref,
         fitted_channel_error=fitted,

@@ -12,7 +12,13 @@ that ``linbtf evaluate`` scores as its ``ptm`` and ``hsh2``/``hsh3`` baselines:
   colour per pixel, the least-squares scale of the fitted luminance to each channel;
 - ``rti``: CHI's HSH ``.rti``, order 3 (9 terms; ``terms=4``: order 2), 0-1 units.
 
-The byte layouts are :mod:`linbtf.io.rti`'s.
+The byte layouts are :mod:`linbtf.io.rti`'s. Both store 8-bit coefficients, each term's
+range shared by every pixel: an ill-conditioned fit (HSH of order 3 on the 12 lights of
+a photometric-stereo set: coefficients up to 200 for values in 0-1) loses most of its
+precision there (psm cat: 38.6 dB before quantisation, 14.9 dB as written). So every
+file is scored as written (its bytes decoded as a viewer decodes them,
+:func:`linbtf.io.rti.decode_rti`), and the HSH fit takes the ridge weight of
+:data:`HSH_RIDGES` (0, the least-squares fit, first) whose file scores best.
 """
 
 from __future__ import annotations
@@ -28,8 +34,14 @@ __all__ = ["RTI_FORMATS", "write_rti_file", "fit_rti_coefficients"]
 #: ``linbtf export --format`` values written here.
 RTI_FORMATS = ("ptm", "ptm-lrgb", "rti")
 
+#: Ridge weights tried for an HSH file (relative to the mean diagonal of the fit's normal
+#: matrix, :func:`~linbtf.acquisition.sparse.baselines.light_fit_operator`): the one whose file,
+#: as written, predicts the fitted display values best is kept; a larger one only where it is
+#: strictly better, so a well-conditioned light set (the lion's 240 lights) keeps least squares.
+HSH_RIDGES = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
-def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
+
+def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9, ridge: float = 0.0):
     """Per-pixel coefficients of a ``.ptm`` / ``.rti`` file fitted to display values.
 
     Parameters
@@ -40,6 +52,8 @@ def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
     fmt : {"ptm", "ptm-lrgb", "rti"}
     terms : {4, 9}
         HSH terms of ``rti``.
+    ridge : float
+        ``rti``: the ridge weight of the fit (0: least squares).
 
     Returns
     -------
@@ -53,7 +67,7 @@ def fit_rti_coefficients(display, light, fmt: str, *, terms: int = 9):
 
     v = np.asarray(display, dtype=np.float64)
     if fmt == "rti":
-        P = light_fit_operator(hsh_rti_basis(light, terms), f"HSH with {terms} terms")
+        P = light_fit_operator(hsh_rti_basis(light, terms), f"HSH with {terms} terms", ridge=ridge)
         return np.einsum("tl,lhwc->hwct", P, v / 255.0), None
     F = ptm_rti_basis(light)
     P = light_fit_operator(F, "PTM")
@@ -90,8 +104,9 @@ def write_rti_file(
     view : int, optional
         Which distinct view (needed when the sampling has several).
     exposure : float, optional
-        Linear scale before sRGB encoding; default 1 when the data fits in [0, 1]
-        (photographs), else the one mapping the 99.5th percentile to 1 (as the Relight export).
+        Linear scale before sRGB encoding; default the capture's one exposure
+        (:func:`linbtf.render.capture_exposure`: its 99.5th percentile to white), as the
+        Relight export, ``export`` and the viewer.
     terms : {4, 9}
         HSH terms of ``rti``.
 
@@ -99,10 +114,13 @@ def write_rti_file(
     -------
     dict
         What was written: ``output``, ``format``, ``lights``, ``exposure``, ``fit_psnr_db`` (the
-        fitted function against the display values it was fitted to, 8-bit PSNR, before quantisation).
+        fitted function against the display values it was fitted to, 8-bit PSNR, before
+        quantisation), ``file_psnr_db`` (the same of the file as written: its bytes decoded),
+        ``ridge`` (the HSH fit's ridge weight, :data:`HSH_RIDGES`; 0 for PTM).
     """
     from .. import io
-    from ..io.rti import RtiFile, write_hsh, write_ptm
+    from .._atomic import atomic_write
+    from ..io.rti import RtiFile, decode_rti, encode_hsh, encode_ptm
     from ..linalg import psnr as linalg_psnr
     from ..view.page import as_model
     from ..view.relight import display_values
@@ -125,19 +143,34 @@ def write_rti_file(
         inside = (slice(None), to_image(np.ones(model.shape[0] * model.shape[1]), model, fill=0.0) > 0)
         image = to_image(display.reshape(len(light), -1, 3).transpose(1, 0, 2), model)  # (H, W, L, 3)
         display = np.ascontiguousarray(image.transpose(2, 0, 1, 3))
-    coef, color = fit_rti_coefficients(display, light, fmt, terms=terms)
-    out = write_hsh(path, coef) if fmt == "rti" else write_ptm(path, coef, color=color)
+
+    def score(values) -> float:  # 8-bit PSNR against the display values, inside the mask
+        mse = float(np.mean(((255.0 * np.clip(values, 0, 1) - display) ** 2)[inside]))
+        return float(linalg_psnr(mse, 255.0))
+
     name = {"ptm": "PTM_FORMAT_RGB", "ptm-lrgb": "PTM_FORMAT_LRGB", "rti": "HSH"}[fmt]
-    h, w = coef.shape[:2]
-    fitted = RtiFile(name, w, h, coef, color, [], [], str(out)).evaluate(light)  # unquantised, 0-1
-    mse = float(np.mean(((255.0 * np.clip(fitted, 0, 1) - display) ** 2)[inside]))  # inside the mask
-    psnr = float(linalg_psnr(mse, 255.0))
+    best: tuple[float, float, float, bytes] | None = None
+    for ridge in HSH_RIDGES if fmt == "rti" else (0.0,):
+        coef, color = fit_rti_coefficients(display, light, fmt, terms=terms, ridge=ridge)
+        raw = encode_hsh(coef) if fmt == "rti" else encode_ptm(coef, color=color)
+        written = score(decode_rti(raw, name=str(path)).evaluate(light))
+        if best is None or written > best[0]:
+            h, w = coef.shape[:2]
+            fitted = RtiFile(name, w, h, coef, color, [], [], str(path)).evaluate(light)  # unquantised, 0-1
+            best = (written, score(fitted), ridge, raw)
+    assert best is not None  # one candidate at least
+    written, psnr, ridge, raw = best
+    with atomic_write(path) as fh:
+        fh.write(raw)
+    out = Path(path)
     return {
         "output": str(out),
         "format": fmt,
         "lights": len(light),
         "exposure": float(exposure),
         "fit_psnr_db": round(psnr, 2),
+        "file_psnr_db": round(written, 2),
+        "ridge": ridge,
     }
 
 

@@ -152,7 +152,7 @@ def hsh_basis(light, order: int) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def light_fit_operator(A, name: str) -> np.ndarray:
+def light_fit_operator(A, name: str, *, ridge: float = 0.0) -> np.ndarray:
     """The per-pixel least-squares fit of a function of the light: ``pinv(A)``, shape (c, s).
 
     The one home of the PTM / HSH fits (:func:`ptm_fill`, :func:`hsh_fill`, ``linbtf evaluate``'s
@@ -165,6 +165,12 @@ def light_fit_operator(A, name: str) -> np.ndarray:
         The c functions at the s measured lights.
     name : str
         The fit's name, for the error.
+    ridge : float
+        With ``ridge > 0``, ridge regression instead,
+        ``(A^T A + ridge t I)^{-1} A^T`` with ``t`` the mean diagonal of ``A^T A`` (so the weight is
+        relative to the functions' scale): smaller coefficients where ``A`` is ill-conditioned (HSH
+        of order 3 on 12 lights: condition number 2,400), which the ``.rti`` writer needs for 8-bit
+        coefficients.
 
     Raises
     ------
@@ -180,7 +186,12 @@ def light_fit_operator(A, name: str) -> np.ndarray:
             f"the {s} measured lights do not determine the {c} {name} coefficients "
             "(their design matrix is singular): measure other lights"
         )
-    return np.linalg.pinv(A)
+    if not (np.isfinite(ridge) and ridge >= 0):
+        raise AcquisitionError(f"ridge must be a number >= 0, got {ridge!r}")
+    if ridge == 0:
+        return np.linalg.pinv(A)
+    G = A.T @ A
+    return np.linalg.solve(G + ridge * (np.trace(G) / c) * np.eye(c), A.T)
 
 
 def _fit_fill(F: np.ndarray, rows: np.ndarray, measured: np.ndarray, name: str) -> np.ndarray:
