@@ -8,6 +8,11 @@ OpenLIME computes it (:meth:`linbtf.io.relight.RelightFolder.evaluate`; the brow
 tests/test_openlime.py shows the real client equals that decoding to >= 50 dB) at the training and the
 held-out lights, and compared in 8-bit sRGB with (a) linbtf's own smooth prediction, (b) the photographs.
 
+psm (/work/shared/data/psm, 12 lights, masked): each object's rank-9 RGB model on all 12 lights, the same
+exports, compared with linbtf's smooth prediction at the 12 lights and at 27 unmeasured ones (rings at
+theta 15, 30 and 45 degrees), inside the mask. With so few lights the rbf fit adds basis samples
+(linbtf.view.relight.openlime_samples).
+
     PYTHONPATH=src python benchmarks/relight_rbf.py
 """
 
@@ -28,7 +33,7 @@ from linbtf.view import write_relight
 
 
 def psnr(a, b) -> float:
-    return float(10 * np.log10(255.0 ** 2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+    return float(10 * np.log10(255.0**2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
 def main() -> int:
@@ -49,17 +54,64 @@ def main() -> int:
             row = []
             for rows in (train, test):
                 shown = 255.0 * np.clip(f.evaluate(lion.sampling.light[rows]), 0, 1)
-                ours = np.stack([255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth"))
-                                 for r in rows])
+                ours = np.stack(
+                    [255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth")) for r in rows]
+                )
                 row.append(psnr(shown, ours))
                 if rows is test:
                     row.append(psnr(shown, photos[rows]))
             label = f"{planes} pl, " + ("samples" if method is None else "rbf fit")
             print(f"{label:<18}" + "".join(f"{v:>18.2f}" for v in row))
-        ours = np.stack([255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth"))
-                         for r in test])
+        ours = np.stack(
+            [255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth")) for r in test]
+        )
         print(f"{'linbtf smooth':<18}{'':>18}{'':>18}{psnr(ours, photos[test]):>18.2f}")
+    psm()
     return 0
+
+
+def _rings(spec):
+    out = []
+    for theta, count in spec:
+        t, p = np.radians(theta), 2 * np.pi * (np.arange(count) + 0.25) / count
+        out.append(np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.full(count, np.cos(t))], axis=1))
+    return np.concatenate(out)
+
+
+def psm() -> None:
+    from linbtf.workflows.layout import to_image
+
+    root = Path("/work/shared/data/psm")
+    unmeasured = _rings(((15, 6), (30, 9), (45, 12)))
+    view = [0.0, 0.0, 1.0]
+    print("\npsm, rank 9 rgb on all 12 lights; PSNR (dB, 8-bit sRGB) of OpenLIME's decoding against linbtf smooth,")
+    print("inside the mask, at the 12 lights / at 27 unmeasured ones")
+    print(
+        f"{'object':<8}"
+        + "".join(f"{lab:>20}" for lab in ("9 pl, samples", "9 pl, rbf fit", "27 pl, samples", "27 pl, rbf fit"))
+    )
+    for name in ("buddha", "cat", "gray", "horse", "owl", "rock"):
+        btf = import_photographs(root, object=name)
+        model = linbtf.fit(btf, 9, color_model="rgb")
+        mask = to_image(np.ones(btf.shape[0] * btf.shape[1]), btf) > 0
+        cells = []
+        with tempfile.TemporaryDirectory() as d:
+            for planes, method in ((9, None), (9, "smooth"), (27, None), (27, "smooth")):
+                out = Path(d) / f"{planes}-{method}"
+                write_relight(model, out, planes=planes, quality=95, exposure=1.0, method=method)
+                f = read_relight(out)
+                vals = []
+                for L in (btf.sampling.light, unmeasured):
+                    shown = 255.0 * np.clip(f.evaluate(L), 0, 1)[:, mask]
+                    ours = np.stack(
+                        [
+                            to_image(255.0 * srgb_encode(texture(model, l, view, method="smooth")).reshape(-1, 3), btf)
+                            for l in L
+                        ]
+                    )[:, mask]
+                    vals.append(psnr(shown, ours))
+                cells.append(f"{vals[0]:.2f} / {vals[1]:.2f}")
+        print(f"{name:<8}" + "".join(f"{c:>20}" for c in cells))
 
 
 if __name__ == "__main__":

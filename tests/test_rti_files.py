@@ -532,3 +532,28 @@ def test_compare_evaluates_a_function_file_at_the_capture(tmp_path):
     other = linbtf.Btf(btf.data[:, :, :12], btf.sampling, (3, 4), color_model="rgb")
     code, _, err = run("compare", linbtf.io.write(tmp_path / "o.npz", other), path)
     assert code == 2 and "a 9 x 6 image" in err and "a 4 x 3 image" in err, err
+
+
+def test_the_rbf_fit_adds_samples_where_the_lights_are_sparse(model, tmp_path):
+    """12 lights: OpenLIME's blend of 12 far-apart samples cannot follow linbtf between them; added ones can."""
+    from linbtf.view import write_relight
+
+    sparse = rings(((0, 1), (25, 5), (45, 6)), offset=0.3)
+    s = Sampling(sparse, np.tile([0.0, 0.0, 1.0], (len(sparse), 1)), grid=(len(sparse), 1), name="sparse-12")
+    m = linbtf.fit(linbtf.synth.material("specular", (12, 16), sampling=s, rng=2), 8)  # sharp in the light
+    write_relight(m, tmp_path / "plain", planes=12, quality=100, exposure=1.0)
+    write_relight(m, tmp_path / "fit", planes=12, quality=100, method="smooth", exposure=1.0)
+    info = json.loads((tmp_path / "fit" / "info.json").read_text())
+    S = np.asarray(info["lights"]).reshape(-1, 3)
+    assert len(S) > 12 and np.allclose(S[:12], sparse)  # the measured lights first, then the added ones
+    unmeasured = rings(((15, 5), (35, 7), (60, 8)), offset=1.3)  # between the lights and beyond them
+    want = np.stack([255.0 * srgb_encode(texture(m, l, [0, 0, 1.0], method="smooth")) for l in unmeasured])
+    got = {
+        name: np.stack([255.0 * np.clip(spec_openlime(tmp_path / name, l), 0, 1) for l in unmeasured])
+        for name in ("plain", "fit")
+    }
+    # measured 34.9 against 20.6 dB
+    assert psnr255(got["fit"], want) >= psnr255(got["plain"], want) + 8, {k: psnr255(v, want) for k, v in got.items()}
+    # Control: a dense dome (the module's 49 lights) gets no added sample.
+    write_relight(model, tmp_path / "dense", planes=12, quality=100, method="smooth", exposure=1.0)
+    assert len(json.loads((tmp_path / "dense" / "info.json").read_text())["lights"]) == 3 * len(LIGHTS)

@@ -39,9 +39,10 @@ __all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "F
 
 #: Share of a plane's coefficients inside its [min, max] (Relight's Q).
 QUANTILE = 0.995
-#: Unmeasured lights where :func:`openlime_samples` also matches linbtf: rings at theta 10, 30, 50, 70
-#: degrees of 6, 12, 18, 24 azimuths (offset by half a step from 0).
+#: Unmeasured lights that :func:`openlime_samples` adds to the measured ones as basis samples: rings at
+#: theta 10, 30, 50, 70 degrees of 6, 12, 18, 24 azimuths (offset by half a step from 0).
 FIT_LIGHTS = ((10.0, 6), (30.0, 12), (50.0, 18), (70.0, 24))
+#: (Where they are far from every measured light, they are also the folder's basis samples.)
 #: Ridge weight of :func:`openlime_samples` (relative to the mean diagonal of W^T W): pulls the
 #: samples towards the images at their own lights where OpenLIME's blend leaves them free.
 FIT_RIDGE = 1e-3
@@ -82,32 +83,48 @@ def display_values(model, view: int | None, exposure: float | None, *, what: str
 
 
 def openlime_samples(model, light, view_dir, exposure: float, *, method: str = "smooth"):
-    """Basis sample images at ``light`` whose OpenLIME blend reproduces linbtf's relighting.
+    """Basis samples whose OpenLIME blend reproduces linbtf's relighting, and their lights.
 
     OpenLIME evaluates an ``rbf`` folder at a light ``l`` as ``sum_i w_i(l) D_i`` over the sample
-    images ``D_i`` (weights :func:`linbtf.io.relight.openlime_weights`, in the sRGB domain). With
-    ``T(l)`` linbtf's image (``255 srgb_encode(exposure * texture(model, l, view, method=method))``)
-    at the measured lights and the :data:`FIT_LIGHTS`, stacked as ``T`` with weights ``W``, the
-    samples are the ridge solution
+    images ``D_i`` at the folder's ``lights`` (weights :func:`linbtf.io.relight.openlime_weights`,
+    in the sRGB domain). With ``T`` linbtf's images
+    (``255 srgb_encode(exposure * texture(model, l, view, method=method))``) at the measured
+    lights and the :data:`FIT_LIGHTS` (the query lights ``Q``) and ``W`` OpenLIME's weights of the
+    samples there, the samples are the ridge solution
 
         D = (W^T W + r I)^-1 (W^T T + r T_S),   r = FIT_RIDGE * mean(diag(W^T W)),
 
-    ``T_S`` the images at the sample lights themselves (the ridge's prior).
+    ``T_S`` linbtf's images at the sample lights themselves (the ridge's prior).
+
+    The samples are the measured lights and those of the :data:`FIT_LIGHTS` farther from every
+    measured light than the measured lights' median spacing (the chord distance to their nearest
+    neighbour): where the lights are sparse, samples at the measured lights alone cannot follow
+    linbtf both at them and between and beyond them (psm cat, 12 lights: 26.7 dB against the
+    smooth model at its own lights and 25.4 at unmeasured ones with them alone; 56.2 and 36.2 with
+    the added samples, before the PCA and the 8 bits); where they are dense (the lion's 192) none
+    is added, so the PCA's planes are not spent on more samples.
 
     Returns
     -------
-    ndarray, shape (L, h, w, 3)
+    samples : ndarray, shape (S, h, w, 3)
+    sample_lights : ndarray, shape (S, 3)
+        The measured lights first, then the added ones.
     """
     light = np.asarray(light, dtype=np.float64)
     extra = _fit_lights()
+    chord = np.linalg.norm(light[:, None] - light[None], axis=2)
+    np.fill_diagonal(chord, np.inf)
+    spacing = float(np.median(chord.min(axis=1))) if len(light) > 1 else np.inf
+    far = np.linalg.norm(extra[:, None] - light[None], axis=2).min(axis=1) > spacing
     query = np.concatenate([light, extra])
+    keep = np.concatenate([np.ones(len(light), bool), far])
     T = np.stack([255.0 * srgb_encode(exposure * texture(model, li, view_dir, method=method)) for li in query])
-    W = openlime_weights(query, light)  # (Q, L)
+    W = openlime_weights(query, query[keep])  # (Q, S)
     G = W.T @ W
     r = FIT_RIDGE * float(np.mean(np.diag(G)))
     flat = T.reshape(len(T), -1)
-    D = np.linalg.solve(G + r * np.eye(len(light)), W.T @ flat + r * flat[: len(light)])
-    return D.reshape((len(light),) + T.shape[1:])
+    D = np.linalg.solve(G + r * np.eye(G.shape[0]), W.T @ flat + r * flat[keep])
+    return D.reshape((G.shape[0],) + T.shape[1:]), query[keep]
 
 
 def _view_rows(sampling, view: int | None, what: str = "the Relight format") -> np.ndarray:
@@ -159,10 +176,9 @@ def write_relight(
     method : {None, "smooth", "interpolate", "nearest"}
         None: the basis at each measured light is that light's image (Relight's own
         convention; OpenLIME's Gaussian blend of neighbouring lights then blurs even a
-        measured light). A method: the basis samples are fitted (:func:`openlime_samples`)
-        so that OpenLIME's blend reproduces linbtf's evaluation by that method
-        (:func:`linbtf.render.texture`) at the measured lights and at :data:`FIT_LIGHTS`
-        unmeasured ones.
+        measured light). A method: basis samples at the measured lights and at the
+        :data:`FIT_LIGHTS` are fitted (:func:`openlime_samples`) so that OpenLIME's blend
+        reproduces linbtf's evaluation by that method (:func:`linbtf.render.texture`) there.
 
     Returns
     -------
@@ -188,7 +204,8 @@ def write_relight(
     display, light, exposure = display_values(model, view, exposure, source=source)  # (L, h, w, 3), 0-255
     view_dir = model.sampling.view[rows[0]]
     if method is not None:
-        display = openlime_samples(model, light, view_dir, exposure, method=method)
+        display, light = openlime_samples(model, light, view_dir, exposure, method=method)
+        nl = len(light)
     data = display.transpose(1, 2, 0, 3).reshape(h * w, 3 * nl)  # entry l * 3 + c
     inside = np.ones(h * w, dtype=bool)
     (H, W), pixels = image_layout(model)
