@@ -194,6 +194,25 @@ def test_capture_file_round_trip_and_version(tmp_path, grid_btf):
         linbtf.io.read_captures(tmp_path / "v2.npz")
 
 
+def test_masked_photographs_stay_in_their_image_through_capture_and_demux(tmp_path, grid_btf):
+    """simulate and demux keep where the columns lie in the image (meta pixels, image_shape)."""
+    from linbtf.workflows.layout import image_layout
+    from linbtf.workflows.multiplex import demultiplex_captures, simulate_captures
+
+    pixels = [3, 4, 5, 9, 10, 11, 15, 16, 17, 21, 22, 23, 27, 28, 29, 33]  # 16 pixels of a 6 x 7 image
+    masked = linbtf.Btf(
+        grid_btf.data, grid_btf.sampling, (1, 16), meta={"pixels": pixels, "image_shape": [7, 6], "masked": True}
+    )
+    c = linbtf.io.read_captures(linbtf.io.write_captures(tmp_path / "c.npz", simulate_captures(masked, rng=0)))
+    d = linbtf.io.write_captures(tmp_path / "d.npz", demultiplex_captures(c).images)
+    images = linbtf.io.read(d)
+    shape, got = image_layout(images)
+    assert shape == (7, 6) and got.tolist() == pixels
+    # Control: the images of an unmasked BTF are their own image.
+    plain = demultiplex_captures(simulate_captures(grid_btf, rng=0)).images
+    assert "pixels" not in plain.meta
+
+
 def test_headerless_capture_file_still_demultiplexes(tmp_path, grid_btf):
     """A capture file as 'multiplex simulate' wrote it before the format (arrays only) still reads."""
     from linbtf.workflows.multiplex import simulate_captures

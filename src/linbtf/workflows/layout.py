@@ -15,7 +15,17 @@ import numpy as np
 
 from ..errors import ShapeError
 
-__all__ = ["image_layout", "to_image"]
+__all__ = ["image_layout", "to_image", "LAYOUT_KEYS", "layout_meta"]
+
+#: The ``meta`` entries that say where the columns lie in their image (and how it was captured):
+#: what a file derived from the data (a capture simulated from it, its demultiplexed images) keeps.
+LAYOUT_KEYS = ("pixels", "image_shape", "masked", "layout", "frame")
+
+
+def layout_meta(meta) -> dict:
+    """The :data:`LAYOUT_KEYS` entries of ``meta`` (a BTF's or model's), to carry into what is made of it."""
+    meta = meta or {}
+    return {k: meta[k] for k in LAYOUT_KEYS if k in meta}
 
 
 def image_layout(obj) -> tuple[tuple[int, int], np.ndarray | None]:

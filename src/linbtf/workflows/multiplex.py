@@ -22,6 +22,7 @@ import numpy as np
 from ..btf import Btf
 from ..errors import ArgumentError, ColorError, SamplingError, ShapeError
 from ..io.captures import CHANNEL_COLOR_MODELS, Captures, Demultiplexed
+from .layout import layout_meta
 
 __all__ = ["pattern_summary", "simulate_captures", "demultiplex_captures", "linear_matrix", "DemuxResult"]
 
@@ -122,7 +123,11 @@ def simulate_captures(
         btf.sampling,
         truth=Bv.transpose(1, 0, 2),
         name=btf.name,
-        meta={"patterns": "single lights" if single else "S-matrix blocks", "exposure_seconds": float(total)},
+        meta={
+            **layout_meta(btf.meta),  # masked photographs stay in their image through the capture
+            "patterns": "single lights" if single else "S-matrix blocks",
+            "exposure_seconds": float(total),
+        },
     )
 
 
@@ -252,7 +257,7 @@ def demultiplex_captures(
         result.against_truth["demultiplexed"] = linear_errors(T, demuxed)
         if basis is not None:
             result.against_truth["denoised"] = linear_errors(T, D)
-    meta = {"demultiplexed_from": captures.name}
+    meta = {**layout_meta(captures.meta), "demultiplexed_from": captures.name}
     if result.denoised is not None:
         meta["denoised"] = {k: v for k, v in result.denoised.items() if not isinstance(v, np.ndarray)}
     result.images = Demultiplexed(D, captures.shape, captures.channel, captures.sampling, name=captures.name, meta=meta)
