@@ -403,23 +403,32 @@ def test_export_at_a_light_evaluates_the_file_itself(model, tmp_path, fmt):
     assert np.abs(np.asarray(Image.open(tmp_path / "y.png"), dtype=np.float64) - want).max() > 5
 
 
-def test_masked_photographs_go_back_into_their_image(tmp_path):
-    """A masked capture (columns = the pixels inside the mask) is written as the whole image, black outside."""
-    from linbtf.workflows.rtifiles import write_rti_file
+def masked_capture(tmp_path, *, seed: int, low: float, high: float, curve: float = 0.0):
+    """Photographs of 12 lights through a mask (a 6 x 9 image, 24 pixels inside), imported: (btf, mask, albedo).
 
-    rng = np.random.default_rng(3)
+    The codes are ``albedo (0.6 + 0.25 lu + 0.15 lv + curve lu^2)``.
+    """
+    rng = np.random.default_rng(seed)
     folder = tmp_path / "photos"
     folder.mkdir()
     L = LIGHTS[:12]
     np.savetxt(folder / "light_directions.txt", L)
-    albedo = rng.uniform(120, 250, (6, 9, 3))
-    for i, l in enumerate(L):  # codes affine in (lu, lv): an exact PTM, up to the PNG's rounding
-        codes = np.rint(albedo * (0.6 + 0.25 * l[0] + 0.15 * l[1])).astype(np.uint8)
+    albedo = rng.uniform(low, high, (6, 9, 3))
+    for i, l in enumerate(L):
+        codes = np.rint(albedo * (0.6 + 0.25 * l[0] + 0.15 * l[1] + curve * l[0] ** 2)).astype(np.uint8)
         Image.fromarray(codes).save(folder / f"{i:02d}.png")
     mask = np.zeros((6, 9), np.uint8)
     mask[1:5, 2:8] = 255
     Image.fromarray(mask).save(folder / "mask.png")
-    btf = linbtf.io.import_photographs(folder)
+    return linbtf.io.import_photographs(folder), mask, albedo
+
+
+def test_masked_photographs_go_back_into_their_image(tmp_path):
+    """A masked capture (columns = the pixels inside the mask) is written as the whole image, black outside."""
+    from linbtf.workflows.rtifiles import write_rti_file
+
+    # codes affine in (lu, lv): an exact PTM, up to the PNG's rounding
+    btf, mask, albedo = masked_capture(tmp_path, seed=3, low=120, high=250)
     assert btf.shape == (1, 24)
     write_rti_file(btf, tmp_path / "m.ptm", fmt="ptm", exposure=1.0)  # the photographs' own codes
     _, coef, _ = spec_ptm((tmp_path / "m.ptm").read_bytes())
@@ -481,27 +490,11 @@ def test_an_ill_conditioned_hsh_fit_is_ridged_to_survive_8_bits(model, tmp_path)
     assert res["ridge"] == 0 and res["file_psnr_db"] >= res["fit_psnr_db"] - 1.0, res
 
 
-def _masked_capture(tmp_path):
-    rng = np.random.default_rng(5)
-    folder = tmp_path / "photos"
-    folder.mkdir()
-    L = LIGHTS[:12]
-    np.savetxt(folder / "light_directions.txt", L)
-    albedo = rng.uniform(60, 200, (6, 9, 3))
-    for i, l in enumerate(L):
-        codes = np.rint(albedo * (0.6 + 0.25 * l[0] + 0.15 * l[1] + 0.1 * l[0] ** 2)).astype(np.uint8)
-        Image.fromarray(codes).save(folder / f"{i:02d}.png")
-    mask = np.zeros((6, 9), np.uint8)
-    mask[1:5, 2:8] = 255
-    Image.fromarray(mask).save(folder / "mask.png")
-    return linbtf.io.import_photographs(folder), mask
-
-
 def test_compare_evaluates_a_function_file_at_the_capture(tmp_path):
     """compare CAPTURE FILE.ptm: the file's function at the capture's lights and masked pixels."""
     from linbtf.workflows import compare
 
-    btf, mask = _masked_capture(tmp_path)
+    btf, mask, _ = masked_capture(tmp_path, seed=5, low=60, high=200, curve=0.1)
     path = tmp_path / "m.ptm"
     code, out, err = run("export", linbtf.io.write(tmp_path / "c.npz", btf), "-o", path, "--format", "ptm", "--json")
     assert code == 0, err
