@@ -184,7 +184,10 @@ def test_rti_files_through_every_verb(rti_files, kind):
     code, out, err = _run("info", f, "--json")
     assert code == 0, err
     info = json.loads(out)
-    assert info["color_model"] == "rgb" and info["sampling"]["angle_pairs"] == (12 if kind == "relight" else 91)
+    # a .ptm/.rti is sampled on the 91-light dome; a Relight folder at its own basis samples (the 12 measured
+    # lights and, where they are sparse, the rbf fit's added ones)
+    own = len(json.loads((f / "info.json").read_text())["lights"]) // 3 if kind == "relight" else 91
+    assert info["color_model"] == "rgb" and info["sampling"]["angle_pairs"] == own and own >= 12
     code, out, err = _run("fit", f, "--rank", "3", "--json", "-q")
     assert code == 0, err
     png = d / f"x-{kind}.png"
