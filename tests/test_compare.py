@@ -180,6 +180,8 @@ def test_cli_basis_search_classify(tmp_path, db, capsys):
     assert res["neighbours"][0] == {
         "material": "fabric-01",
         "texel": 3 + 10 * 4,
+        "x": 3,
+        "y": 4,
         "distance": pytest.approx(0, abs=1e-3),
     }
     assert main(["search", files["fabric-01"], "--basis", files["wood-00"], "--database", files["wood-00"]]) == 2
@@ -252,3 +254,33 @@ def test_chordal_distance_closed_forms(rng):
     assert chordal_distance(np.eye(6)[:, :3], np.eye(6)[:, 3:]) == pytest.approx(np.sqrt(3), rel=1e-12)
     with pytest.raises(ShapeError):
         chordal_distance(np.eye(3), np.eye(4))
+
+
+def test_search_names_pixels_of_masked_photographs(tmp_path, db, capsys):
+    """--x/--y and the hits are pixels of the image a masked capture came from, not its column numbers."""
+    src = db[0]
+    H, W = src.shape
+    keep = np.flatnonzero((np.arange(H * W) % 3) != 0)  # a mask: two of every three pixels
+    masked = linbtf.Btf(
+        src.data[:, :, keep],
+        src.sampling,
+        (1, keep.size),
+        name="masked",
+        meta={"pixels": keep.tolist(), "image_shape": [H, W]},
+    )
+    q = linbtf.io.write(tmp_path / "q.npz", masked)
+    basis = linbtf.basis.train([linbtf.fit(src, 12)], 8)
+    b = linbtf.io.write(tmp_path / "b.npz", basis)
+    x, y = 3, 2  # flat 3 + 2 W = 23 for W = 10: inside the mask (23 % 3 != 0)
+    assert (x + W * y) % 3 != 0
+    assert (
+        main(["search", str(q), "--basis", str(b), "--database", str(q), "--x", str(x), "--y", str(y), "--json"]) == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    top = out["neighbours"][0]
+    # the query itself is in the database: its own pixel, at distance 0, named in the image
+    assert (top["x"], top["y"], top["distance"]) == (x, y, pytest.approx(0.0, abs=1e-6))
+    assert top["texel"] == int(np.flatnonzero(keep == x + W * y)[0])
+    # Control: a pixel outside the mask is refused in one line, not read as another column.
+    assert main(["search", str(q), "--basis", str(b), "--database", str(q), "--x", "0", "--y", "0"]) == 2
+    assert "outside its mask" in capsys.readouterr().err

@@ -12,23 +12,31 @@ from ._options import add_encoding_option, non_negative_int, positive_int, renam
 
 def _cmd_search(args) -> int:
     from ..similarity import AbrdfIndex
+    from ..workflows.layout import column_at, image_layout, pixel_of
 
     basis = read_basis(args.basis)
     query = read_btf(args.query)
     index = AbrdfIndex(basis, dims=args.dims)
+    layouts = {}  # each material's columns in its image: hits are named by pixel
     for f in args.database:
-        index.add(read_btf(f))
-    h, w = query.shape
+        btf = read_btf(f)
+        index.add(btf)
+        layouts[btf.name] = btf
+    # x, y in the query's image (photographs imported through a mask: the pixel, not the column)
+    (h, w), _ = image_layout(query)
     x = w // 2 if args.x is None else args.x
     y = h // 2 if args.y is None else args.y
-    if not (0 <= x < w and 0 <= y < h):
-        raise ShapeError(f"texel ({x}, {y}) outside the {w} x {h} query")
-    col = x + w * y
+    if args.x is None and args.y is None:
+        col = column_at(query, x, y) if _inside(query, x, y) else (query.shape[0] * query.shape[1]) // 2
+        x, y = pixel_of(query, col)
+    else:
+        col = column_at(query, x, y)
     Xq = basis.truncate(index.dims).project(query)[:, [col]]
     dist, mats, texels = index.query(Xq, top=args.top)
     hits = []
     for d, mname, t in zip(dist[0], mats[0], texels[0]):
-        hits.append({"material": str(mname), "texel": int(t), "distance": float(d)})
+        px, py = pixel_of(layouts[str(mname)], int(t)) if str(mname) in layouts else (None, None)
+        hits.append({"material": str(mname), "texel": int(t), "x": px, "y": py, "distance": float(d)})
     result = {
         "query": str(args.query),
         "texel": [x, y],
@@ -40,8 +48,20 @@ def _cmd_search(args) -> int:
         print(json.dumps(result, indent=1))
     else:
         for hit in hits:
-            print(f"{hit['material']:>20} texel {hit['texel']:>7}  distance {hit['distance']:.5g}")
+            where = f" (x {hit['x']}, y {hit['y']})" if hit["x"] is not None else ""
+            print(f"{hit['material']:>20} texel {hit['texel']:>7}{where}  distance {hit['distance']:.5g}")
     return 0
+
+
+def _inside(obj, x: int, y: int) -> bool:
+    """Whether pixel (x, y) of ``obj``'s image is one of its columns (inside the mask)."""
+    try:
+        from ..workflows.layout import column_at
+
+        column_at(obj, x, y)
+        return True
+    except ShapeError:
+        return False
 
 
 def _cmd_classify(args) -> int:
@@ -68,8 +88,12 @@ def register(sub) -> None:
     se.add_argument("query", help="the BTF whose texel is searched for")
     se.add_argument("--basis", required=True, help="the basis that codes the ABRDFs")
     se.add_argument("--database", nargs="+", required=True, help="BTF files to search")
-    se.add_argument("--x", type=non_negative_int, help="query texel x (default: centre)")
-    se.add_argument("--y", type=non_negative_int, help="query texel y (default: centre)")
+    se.add_argument(
+        "--x",
+        type=non_negative_int,
+        help="query pixel x in its image (photographs: the image, not the masked columns; default: centre)",
+    )
+    se.add_argument("--y", type=non_negative_int, help="query pixel y in its image (default: centre)")
     se.add_argument("--top", type=positive_int, default=5, help="neighbours listed")
     se.add_argument("--dims", type=positive_int, help="coefficients compared (default: the whole basis)")
     se.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ShapeError
 
-__all__ = ["image_layout", "to_image", "LAYOUT_KEYS", "layout_meta"]
+__all__ = ["image_layout", "to_image", "LAYOUT_KEYS", "layout_meta", "column_at", "pixel_of"]
 
 #: The ``meta`` entries that say where the columns lie in their image (and how it was captured):
 #: what a file derived from the data (a capture simulated from it, its demultiplexed images) keeps.
@@ -90,3 +90,31 @@ def to_image(values, obj, *, fill: float = 0.0) -> np.ndarray:
     out = np.full((H * W,) + values.shape[1:], fill, dtype=np.result_type(values.dtype, np.float32))
     out[pixels] = values
     return out.reshape((H, W) + values.shape[1:])
+
+
+def column_at(obj, x: int, y: int) -> int:
+    """The column of ``obj`` at pixel ``(x, y)`` of its image (:func:`image_layout`).
+
+    Raises
+    ------
+    ShapeError
+        A pixel outside the image, or outside the mask of masked photographs.
+    """
+    (H, W), pixels = image_layout(obj)
+    name = getattr(obj, "name", "data")
+    if not (0 <= x < W and 0 <= y < H):
+        raise ShapeError(f"pixel ({x}, {y}) outside the {W} x {H} image of {name!r}")
+    flat = int(x) + W * int(y)
+    if pixels is None:
+        return flat
+    hit = np.flatnonzero(pixels == flat)
+    if hit.size == 0:
+        raise ShapeError(f"pixel ({x}, {y}) of {name!r} lies outside its mask (not measured)")
+    return int(hit[0])
+
+
+def pixel_of(obj, column: int) -> tuple[int, int]:
+    """The pixel ``(x, y)`` of its image that column ``column`` of ``obj`` holds (:func:`image_layout`)."""
+    (H, W), pixels = image_layout(obj)
+    flat = int(column) if pixels is None else int(pixels[int(column)])
+    return flat % W, flat // W
