@@ -143,3 +143,23 @@ def test_render_takes_a_leading_minus_and_refuses_an_edge_on_camera(tmp_path, mo
     # The light on the horizon is a direction (the one rule); it is rendered, grazing.
     assert main(["render", "m.npz", "-o", out, "--light", "90,0"]) == 0
     assert seen["light"][0] == pytest.approx(90, abs=1e-12)
+
+
+def test_render_warns_that_a_masked_capture_is_a_strip(tmp_path, monkeypatch, capsys):
+    """Photographs imported through a mask texture the surface as their columns: said, with the way out."""
+    pytest.importorskip("mitsuba")
+    from types import SimpleNamespace
+
+    import linbtf.render.mitsuba as lm
+    from linbtf.render import scenes
+
+    s = linbtf.sampling.Sampling(np.array([[0.0, 0, 1]]), np.array([[0.0, 0, 1]]), grid=(1, 1), name="one")
+    data = np.ones((3, 1, 5), np.float32)
+    masked = linbtf.Btf(data, s, (1, 5), meta={"pixels": [1, 2, 3, 6, 7], "image_shape": [2, 4]})
+    for source, warned in ((masked, True), (linbtf.Btf(data, s, (1, 5)), False)):
+        monkeypatch.setattr(lm, "load_material", lambda *a, _s=source, **k: SimpleNamespace(source=_s))
+        monkeypatch.setattr(scenes, "render", lambda material, **kw: np.zeros((2, 2, 3), np.float32))
+        monkeypatch.setattr(scenes, "write_image", lambda *a, **k: None)
+        assert main(["render", "m.npz", "-o", str(tmp_path / "r.png"), "-q", "--force"]) == 0
+        err = capsys.readouterr().err
+        assert ("5 pixels inside a mask of a 4 x 2 image" in err and "--mask none" in err) == warned, err

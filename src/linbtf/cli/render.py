@@ -59,6 +59,19 @@ def _cmd_render(args) -> int:
         stochastic=args.stochastic,
     )
     talk = not (args.quiet or args.json)
+    from ..workflows.layout import image_layout
+
+    source = getattr(material, "source", None)
+    (H, W), pixels = image_layout(source) if source is not None else ((0, 0), None)
+    if pixels is not None:
+        # The material's texture is its columns; for photographs imported through a mask those are the
+        # object's pixels alone, which tile the surface as a strip, not as the photograph.
+        print(
+            f"linbtf render: warning: {args.model} holds the {pixels.size} pixels inside a mask of a {W} x {H} "
+            f"image; they texture the surface as a {pixels.size} x 1 strip, not as the image (import the "
+            "photographs with --mask none to render the image)",
+            file=sys.stderr,
+        )
 
     def warn_scalar():
         # After the scene has loaded (a bad option is reported alone), before the long wait.
