@@ -503,3 +503,24 @@ def test_the_files_cosine_flag_reaches_meta(tmp_path, rng, version, flag, expect
         assert obj.meta["cosine_in_data"] is expected and cosine_in_data(obj.meta) is expected
     again = io.open_btf(io.write_dfmf(tmp_path / "again.btf", f.to_model(), dtype="single"))
     assert again.meta["cosine_in_data"] is expected
+
+
+def test_compare_and_view_read_a_btf_file_as_its_model_or_its_values(tmp_path, rng):
+    """One reader (workflows.comparison.read_appearance): a DFMF's factors as a model, a
+    dynamic-range-reduced FMF (its factors model log values) as its BTF."""
+    from linbtf.cli import main
+    from linbtf.workflows.comparison import read_appearance
+
+    U, SxV, S = rng.normal(size=(3 * R, 2)) * 0.3, rng.normal(size=(Q, 2)) * 0.3, np.array([2.0, 1.0])
+    drr = _write(tmp_path, ub.fmf(U, SxV, S, LIGHTS, VIEWS, W, H, drr=1))
+    got, _ = read_appearance(drr)
+    assert isinstance(got, linbtf.Btf)
+    np.testing.assert_allclose(got.data, io.open_btf(drr).to_btf().data, rtol=8 * F32)
+    wood = linbtf.synth.material("wood", 4, sampling=io.open_btf(drr).sampling, rng=1)
+    dfmf = linbtf.io.write(tmp_path / "m.btf", linbtf.fit(wood, 3).truncate([3, 1, 2]))
+    got, _ = read_appearance(dfmf)
+    assert isinstance(got, linbtf.LinearModel) and got.ranks == {"logY": 3, "U/Y": 1, "V/Y": 2}
+    # view of the DFMF shows the model (before: read as an expanded BTF, refused without --rank)
+    assert main(["view", str(dfmf), "--out", str(tmp_path / "v"), "-q"]) == 0
+    # Control: the dynamic-range-reduced file is a BTF to the viewer, which asks for the rank to fit
+    assert main(["view", str(drr), "--out", str(tmp_path / "w"), "-q"]) == 2

@@ -16,9 +16,7 @@ _RELIGHT_ONLY = ("view", "planes", "quality", "exposure", "method")
 
 
 def _cmd_view(args) -> int:
-    from .. import io
-    from ..btf import Btf
-    from ..model import LinearModel, rank_label, rank_value
+    from ..model import rank_label, rank_value
 
     wrong = _RELIGHT_ONLY if args.format == "viewer" else _VIEWER_ONLY
     given = [name for name in wrong if getattr(args, name) not in (None, False)]
@@ -35,9 +33,10 @@ def _cmd_view(args) -> int:
         option="--out",
         inputs=[args.model, args.reference],
     )
-    source = io.read(args.model)
-    if not isinstance(source, (Btf, LinearModel)):
-        raise ArgumentError(f"{args.model} holds a {type(source).__name__}, not a model or BTF")
+    from ..workflows.comparison import read_appearance
+
+    # as compare and export read it: a .btf as its model (its factors), a basis refused
+    source, _ = read_appearance(args.model, what="the viewer")
     if args.format == "relight":
         from ..view import write_relight
 

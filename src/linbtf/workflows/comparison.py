@@ -141,6 +141,13 @@ class Comparison:
                 f"the file's function at the reference's {f['lights']} lights, exposure {f['exposure']:.4g} "
                 f"divided out ({f['exposure_from']})"
             )
+        if self.function_file and self.function_file.get("best_fit_exposure"):
+            best, used = self.function_file["best_fit_exposure"], self.function_file["exposure"]
+            if abs(best / used - 1) > 0.05:
+                out.append(
+                    f"(the file's values fit the reference best at exposure {best:.4g}: give --exposure {best:.4g} "
+                    "if it was written at that one, e.g. exported from a model of this capture)"
+                )
         out.append(f"relative error: {rel}")
         if self.fitted_channel_error:
             fc = self.fitted_channel_error
@@ -225,7 +232,8 @@ def read_appearance(obj, *, what: str = "input"):
     """A BTF or a model, from a file or as given: (object, name). The one reader of compare and export.
 
     A ``.btf`` file is read as its model (evaluated from the factors, never
-    expanded into a float copy first); a Zarr store or ``.npz`` whole; a
+    expanded into a float copy first; an FMF file with reduced dynamic range,
+    whose factors model log values, as its BTF); a Zarr store or ``.npz`` whole; a
     basis is refused (it has no texels). A capture file of ``linbtf multiplex
     simulate`` gives, as ``what="the reference"``, its noise-free images
     (:meth:`linbtf.io.captures.Captures.truth_btf`); elsewhere it is refused
@@ -247,7 +255,10 @@ def read_appearance(obj, *, what: str = "input"):
                 )
             # as the reference: the noise-free images a simulated capture keeps, to compare a demux with
             return io.read_captures(obj).truth_btf(), str(obj)
-        got = io.read(obj, kind="model") if fmt == "btf" else io.read(obj)
+        if fmt == "btf" and not (io.open_btf(obj).fmf or {}).get("dynamic_range_reduced"):
+            got = io.read(obj, kind="model")
+        else:  # the factors of a dynamic-range-reduced FMF model log values: its BTF (the values) instead
+            got = io.read(obj)
         if isinstance(got, Basis):
             raise ArgumentError(f"{obj}: holds a basis, which has no texels; {what} needs a BTF or a model")
         return got, str(obj)
@@ -586,6 +597,8 @@ def compare(reference, candidate, *, rank=None, exposure: float | None = None) -
     # medians and maxima (its absolute error still counts in the channel errors above).
     tex = _relative(np.sum(D**2, axis=(0, 2)), np.sum(A64**2, axis=(0, 2)))
     texel = _relative(np.sum(D**2, axis=(0, 1)), np.sum(A64**2, axis=(0, 1)))
+    # the least-squares exposure of a function file's values (a hint where the assumed one is off)
+    bb, ba = (float(np.sum(np.square(B, dtype=np.float64))), float(np.sum(B * A64))) if function else (0.0, 0.0)
     del D, A64
     fitted = fitted_channel_error(A, cand, B, rank=rank)
     dl = _log_y(A) - _log_y(B)
@@ -605,6 +618,8 @@ def compare(reference, candidate, *, rank=None, exposure: float | None = None) -
             "lights": int(cand.sampling.n),
             "exposure": cand.meta["exposure"],
             "exposure_from": cand.meta["exposure_from"],
+            # B = values / e: the exposure e' at which values / e' is the least-squares fit to A
+            "best_fit_exposure": float(cand.meta["exposure"] * bb / ba) if ba > 0 else None,
         }
         if function
         else None,
