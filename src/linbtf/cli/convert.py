@@ -115,7 +115,7 @@ def register(sub) -> None:
     """Add ``convert`` to the ``linbtf`` sub-parsers."""
     c = sub.add_parser(
         "convert",
-        help="convert between .btf, .npz, .zarr and image sets (by OUT's extension); "
+        help="convert any file linbtf reads (.btf, .npz, .zarr, image sets) to .btf, .npz or .zarr (by OUT's extension); "
         "truncate (--rank) and change the colour model (--color-model) on the way",
     )
     c.add_argument("input", help="any readable file: .btf, .npz, .zarr, image set")

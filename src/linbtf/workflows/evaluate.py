@@ -434,8 +434,14 @@ class Evaluation:
         ran = [r for r in self.results if not r.skipped]
         cols = min(4, max(1, len(ran)))
         rows = max(1, math.ceil(len(ran) / cols))
+        # constrained layout: the panels' titles, azimuth labels and the colour bar do not overlap
         fig, axes = plt.subplots(
-            rows, cols, subplot_kw={"projection": "polar"}, figsize=(3.2 * cols + 0.8, 3.3 * rows), squeeze=False
+            rows,
+            cols,
+            subplot_kw={"projection": "polar"},
+            figsize=(3.4 * cols + 1.0, 3.6 * rows + 0.3),
+            squeeze=False,
+            layout="constrained",
         )
         finite = [p for r in ran for p in r.psnr if np.isfinite(p)]
         lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
@@ -459,7 +465,7 @@ class Evaluation:
         for ax in list(axes.flat)[len(ran) :]:
             ax.set_axis_off()
         if sc is not None:
-            cb = fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.8)
+            cb = fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.8, pad=0.04)
             cb.set_label("PSNR at the held-out light (dB, 8-bit sRGB)", fontsize=8)
         fig.suptitle(f"{Path(self.source).name}: held-out lights ({self.holdout})", fontsize=9)
         return fig
