@@ -55,8 +55,8 @@ def leather(small_sampling):
 def decode_packed(p, light, view, interp_rows, interp_w):
     """Linear RGB of the packed page data at one pair, from the documented layout alone."""
     meta = p.meta
-    C, L = len(meta["channels"]), meta["layers"]
-    G = C * L
+    C, offsets = len(meta["channels"]), meta["layerOffsets"]
+    G = offsets[C]
     h, w = meta["shape"]
     flat = p.basis.reshape(-1, 4).astype(np.float64)
     scale = np.asarray(meta["coef"]["scale"]).reshape(G, 4)
@@ -64,8 +64,7 @@ def decode_packed(p, light, view, interp_rows, interp_w):
     x = p.coef.astype(np.float64) * scale[:, None, None, :] + bias[:, None, None, :]  # (G, h, w, 4)
     values = np.zeros((h, w, C))
     for c in range(C):
-        for l in range(L):
-            g = c * L + l
+        for g in range(offsets[c], offsets[c + 1]):  # channel c's own layers
             u = sum(wq * flat[r * G + g] for r, wq in zip(interp_rows, interp_w))
             values[..., c] += x[g] @ u
     return linbtf.color.decode_rgb(values, meta["colorModel"], meta["channels"])

@@ -217,6 +217,25 @@ def test_colour_models(material, browser, tmp_path, channel):
         assert np.array_equal(got[..., 0], got[..., 2])  # luminance alone decodes to grey
 
 
+def test_a_model_of_per_channel_ranks_is_shown_at_each_channels_own(material, browser, tmp_path):
+    """An 8/1/2 model: each channel its own layers (meta layerOffsets), the rank slider caps each."""
+    _, model = material
+    cut = model.truncate([RANK, 1, 2])
+    packed = write_viewer(cut, tmp_path)[1]
+    assert packed.meta["layerOffsets"] == [0, 2, 3, 4]  # 2 + 1 + 1 layers, not 3 x 2
+    light, view_dir = direction(25, 40), direction(35, 120)
+    with open_viewer(browser, tmp_path, hash="#light=25,40&view=35,120&exposure=3&mode=texture") as view:
+        got = page_image(view)
+        assert f"rank {RANK}/1/2" in view.page.locator("#title").inner_text()
+        view.set(rank=4)
+        at4 = page_image(view)
+    want = cpu_image(cut, light, view_dir, 3.0)
+    assert psnr255(got, want) >= 40.0, psnr255(got, want)
+    assert psnr255(at4, cpu_image(cut, light, view_dir, 3.0, rank=4)) >= 40.0  # 4/1/2
+    # Control: every channel at the smallest rank (the packing before) is visibly another image.
+    assert psnr255(got, cpu_image(cut, light, view_dir, 3.0, rank=1)) < psnr255(got, want) - 5
+
+
 def test_sphere_and_cylinder_front_point_is_the_flat_texture(material, folder, browser):
     with open_viewer(browser, folder, hash="#light=30,40&view=0,0&exposure=3&mode=texture") as view:
         flat = page_image(view)

@@ -117,7 +117,7 @@ def packed_basis(model):
     from linbtf.view import pack
 
     packed = pack(model)
-    G = packed.meta["layers"] * len(packed.meta["channels"])
+    G = packed.meta["layerOffsets"][-1]
     return packed.basis.reshape(-1, 4)[: model.sampling.n * G].reshape(model.sampling.n, G, 4).astype(np.float64)
 
 

@@ -9,11 +9,12 @@ blend, the nearest pair, or the smooth model whose per-light-set data,
 (:func:`linbtf.render.evaluate`, docs/architecture.md section 1). The layout, shared with
 ``web/renderer.js``:
 
-- components are padded per channel to ``4 L`` (``L = ceil(K / 4)``, ``K`` the largest
-  channel rank; a channel of lower rank, e.g. the chroma of a 21/1/1 model, is padded
-  with zero components, so the page's rank slider at ``k`` shows each channel at
-  ``min(k, its rank)``, as :meth:`linbtf.model.LinearModel.channel_ranks`), so channel c,
-  components ``4 l .. 4 l + 3`` form RGBA "layer" ``g = c L + l`` of ``G = C L``;
+- each channel c has its own ``L_c = ceil(K_c / 4)`` RGBA "layers" (``K_c`` its rank,
+  padded with zero components to ``4 L_c``): components ``4 l .. 4 l + 3`` of channel c
+  form layer ``g = O_c + l``, ``O_c = L_0 + ... + L_{c-1}`` (``meta["layerOffsets"]``,
+  ``[O_0, ..., O_C]`` with ``O_C = G`` the layer count). A 21/1/1 model takes 6 + 1 + 1
+  layers, not 3 x 6; the page's rank slider at ``k`` shows each channel at
+  ``min(k, K_c)``, as :meth:`linbtf.model.LinearModel.channel_ranks`;
 - **basis**: float16, entry ``e = row * G + g`` of an RGBA texture ``BASIS_WIDTH`` wide,
   row-major (the texture is indexed by angle pair);
 - **coefficients**: one RGBA layer of ``h x w`` texels per g, as unsigned 8 or 16 bit
@@ -59,7 +60,7 @@ class Packed:
     Attributes
     ----------
     meta : dict
-        Everything ``web/main.js`` reads besides the arrays (``rank``, ``layers``,
+        Everything ``web/main.js`` reads besides the arrays (``rank``, ``layerOffsets``,
         ``coef`` scales and biases, the interpolator, presets, defaults).
     basis : ndarray, float16, shape (basis_height, BASIS_WIDTH, 4)
     coef : ndarray, shape (G, h, w, 4), uint8 / uint16 / float16
@@ -179,22 +180,24 @@ def pack(
         raise ShapeError(f"a {w} x {h} texture exceeds the {MAX_SIDE}-texel limit of WebGL textures; crop it first")
     ranks = model.ranks
     K = max(ranks[ch] for ch in channels)
-    C, L = len(channels), -(-K // 4)
-    G = C * L
+    C = len(channels)
+    layers = [-(-ranks[ch] // 4) for ch in channels]  # L_c: each channel its own
+    offsets = np.concatenate([[0], np.cumsum(layers)]).astype(int)  # O_0 .. O_C
+    G = int(offsets[-1])
     n, m = model.sampling.n, model.shape[0] * model.shape[1]
 
     basis = np.zeros((n, G, 4), dtype=np.float16)
     comps = np.zeros((G * 4, m), dtype=np.float64)  # one column per model column (texel or masked pixel)
     for c, ch in enumerate(channels):
-        cm, k = model[ch], ranks[ch]
+        cm, k, L, o = model[ch], ranks[ch], layers[c], int(offsets[c])
         U = np.zeros((n, 4 * L))
         U[:, :k] = cm.U[:, :k]
-        basis[:, c * L : (c + 1) * L, :] = U.reshape(n, L, 4).astype(np.float16)
-        comps[c * 4 * L : c * 4 * L + k] = cm.S[:k, None].astype(np.float64) * cm.V[:, :k].T
+        basis[:, o : o + L, :] = U.reshape(n, L, 4).astype(np.float16)
+        comps[4 * o : 4 * o + k] = cm.S[:k, None].astype(np.float64) * cm.V[:, :k].T
     if G > MAX_LAYERS:
         raise ShapeError(
-            f"{C} channels x {4 * L} components need {G} texture layers, over the {MAX_LAYERS} "
-            "that WebGL2 implementations offer; lower --rank"
+            f"{C} channels of ranks {'/'.join(str(ranks[ch]) for ch in channels)} need {G} texture layers "
+            f"of 4 components, over the {MAX_LAYERS} that WebGL2 implementations offer; lower --rank"
         )
     texels = n * G
     height = -(-texels // BASIS_WIDTH)
@@ -231,7 +234,7 @@ def pack(
         "channels": list(channels),
         "rank": int(K),
         "ranks": [int(ranks[ch]) for ch in channels],
-        "layers": int(L),
+        "layerOffsets": [int(v) for v in offsets],
         "coef": {"format": precision, "scale": scale.tolist(), "bias": bias.tolist()},
         "basis": {"format": "f16", "width": BASIS_WIDTH, "height": int(height)},
         "sampling": {"name": model.sampling.name, "n": int(n)},

@@ -2,9 +2,10 @@
 //
 // Textures (layout written by linbtf.view.packing):
 //   basis  RGBA16F, BW x BH: angle pair r, channel c, components 4l..4l+3 at texel
-//          e = r * G + c * L + l (G = C * L, L = ceil(K / 4)), e -> (e mod BW, e div BW).
+//          e = r * G + O_c + l (O_c = meta.layerOffsets[c]: each channel ceil(K_c / 4) layers, G the
+//          sum), e -> (e mod BW, e div BW).
 //   coef   2D array, w x h x G layers, RGBA8UI / RGBA16UI (x = q * scale + bias per component)
-//          or RGBA16F (x = value): layer c * L + l holds components 4l..4l+3 of channel c.
+//          or RGBA16F (x = value): layer O_c + l holds components 4l..4l+3 of channel c.
 //   quant  RGBA32F, G x 2: row 0 the scales, row 1 the biases of every layer.
 //   ref    RGBA16F 2D array, w x h x R: linear RGB of the measured images kept for comparison.
 // Pass 1 blends the basis rows of the current (light, view) -- any number of (row, weight) terms,
@@ -40,8 +41,9 @@ function common(meta) {
   const coefSampler = fmt === "f16" ? "sampler2DArray" : "usampler2DArray";
   return `${HEADER}
 #define C ${meta.channels.length}
-#define L ${meta.layers}
-#define G ${meta.channels.length * meta.layers}
+#define G ${meta.layerOffsets[meta.channels.length]}
+// Channel c holds layers OFF[c] .. OFF[c + 1] - 1 (each channel its own count: ceil(rank / 4)).
+const int OFF[C + 1] = int[C + 1](${meta.layerOffsets.slice(0, meta.channels.length + 1).join(", ")});
 #define BW ${meta.basis.width}
 #define COLOR_MODEL ${{ rgb: 0, yuv: 1, ubo2014: 2 }[meta.colorModel]}
 uniform sampler2D uBasis;
@@ -82,6 +84,12 @@ vec3 srgbEncode(vec3 x) {
   return mix(1.055 * pow(x, vec3(1.0 / 2.4)) - 0.055, 12.92 * x, vec3(lessThanEqual(x, vec3(0.0031308))));
 }
 int layersUsed() { return (uRank + 3) / 4; }
+// The component group l of layer g within its channel.
+int layerOf(int g) {
+  int l = g;
+  for (int c = 1; c < C; c++) if (g >= OFF[c]) l = g - OFF[c];
+  return l;
+}
 `;
 }
 
@@ -91,8 +99,8 @@ function channelSum(row) {
   int lr = layersUsed();
   for (int c = 0; c < C; c++) {
     float acc = 0.0;
-    for (int l = 0; l < lr; l++) {
-      int g = c * L + l;
+    for (int l = 0; l < min(lr, OFF[c + 1] - OFF[c]); l++) {
+      int g = OFF[c] + l;
       acc += dot(coefAt(texel, g), ${row});
     }
     v[c] = acc;
@@ -117,7 +125,7 @@ void main() {
     vec4 t = texelFetch(uTerms, ivec2(q, 0), 0);
     if (t.y != 0.0) s += t.y * basisAt(int(t.x), g);
   }
-  outRow = s * rankMask(g % L);
+  outRow = s * rankMask(layerOf(g));
 }`;
 
 // Flat views. uPanel: 0 the model, 1 the measured image, 2 |model - measured| in sRGB x uDiffGain.
@@ -254,7 +262,7 @@ uniform ivec2 uProbe;
 out vec4 outRow;
 void main() {
   int g = int(gl_FragCoord.x);
-  outRow = loadPixel(uProbe) ? shapeRow(g, g % L) : vec4(0.0);
+  outRow = loadPixel(uProbe) ? shapeRow(g, layerOf(g)) : vec4(0.0);
 }`;
 
 /** The tail names in the order of their index in uSmoothViews (TAILS of directions.js). */
@@ -298,7 +306,7 @@ export class Renderer {
     const [h, w] = meta.shape;
     this.w = w;
     this.h = h;
-    this.G = meta.channels.length * meta.layers;
+    this.G = meta.layerOffsets[meta.channels.length];
     const maxSide = gl.getParameter(gl.MAX_TEXTURE_SIZE), maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS);
     if (Math.max(w, h, meta.basis.width, meta.basis.height) > maxSide || this.G > maxLayers) {
       throw new Error(`this GPU allows textures of ${maxSide} texels and ${maxLayers} layers; the model needs ` +
@@ -572,7 +580,7 @@ export class Renderer {
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
   }
 
-  /** The interpolated basis row of the last pass 1 (G x 4 float32: layer g = c L + l, components 4l..4l+3). */
+  /** The interpolated basis row of the last pass 1 (G x 4 float32: layer g = O_c + l, components 4l..4l+3). */
   rowValues() {
     const gl = this.gl;
     const out = new Float32Array(this.G * 4);
