@@ -36,6 +36,28 @@ def psnr(a, b) -> float:
     return float(10 * np.log10(255.0**2 / np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
+#: The four exports compared: (planes, method); method None is Relight's convention (samples = images).
+EXPORTS = ((9, None), (9, "smooth"), (27, None), (27, "smooth"))
+LABELS = [f"{planes} pl, " + ("samples" if method is None else "rbf fit") for planes, method in EXPORTS]
+VIEW = [0.0, 0.0, 1.0]
+
+
+def smooth_images(model, lights) -> np.ndarray:
+    """linbtf's smooth prediction at ``lights`` in 8-bit sRGB units, (L, h, w, 3)."""
+    return np.stack([255.0 * srgb_encode(texture(model, light, VIEW, method="smooth")) for light in lights])
+
+
+def decoded(model, light_sets):
+    """Per export of :data:`EXPORTS`, in turn (one in memory at a time): OpenLIME's decoding of the folder
+    at each light set, 0-255 (L, H, W, 3)."""
+    with tempfile.TemporaryDirectory() as d:
+        for planes, method in EXPORTS:
+            folder = Path(d) / f"{planes}-{method}"
+            write_relight(model, folder, planes=planes, quality=95, exposure=1.0, method=method)
+            f = read_relight(folder)
+            yield [255.0 * np.clip(f.evaluate(lights), 0, 1) for lights in light_sets]
+
+
 def main() -> int:
     lion = import_photographs("/work/shared/data/rti-lion")
     test = np.arange(0, lion.n, 5)
@@ -43,29 +65,14 @@ def main() -> int:
     model = linbtf.fit(lion.subset(train), 9, color_model="rgb")
     h, w = lion.shape
     photos = 255.0 * srgb_encode(lion.to_color_model("rgb").data.transpose(1, 2, 0).reshape(lion.n, h, w, 3))
-    view = [0.0, 0.0, 1.0]
+    L = lion.sampling.light
+    ours = [smooth_images(model, L[train]), smooth_images(model, L[test])]  # once, for every export
     print("rti-lion, rank 9 rgb on 192 lights, 48 held out; PSNR (dB, 8-bit sRGB) of OpenLIME's decoding")
     print(f"{'export':<18}{'vs linbtf, train':>18}{'vs linbtf, held':>18}{'vs photos, held':>18}")
-    with tempfile.TemporaryDirectory() as d:
-        for planes, method in ((9, None), (9, "smooth"), (27, None), (27, "smooth")):
-            out = Path(d) / f"{planes}-{method}"
-            write_relight(model, out, planes=planes, quality=95, exposure=1.0, method=method)
-            f = read_relight(out)
-            row = []
-            for rows in (train, test):
-                shown = 255.0 * np.clip(f.evaluate(lion.sampling.light[rows]), 0, 1)
-                ours = np.stack(
-                    [255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth")) for r in rows]
-                )
-                row.append(psnr(shown, ours))
-                if rows is test:
-                    row.append(psnr(shown, photos[rows]))
-            label = f"{planes} pl, " + ("samples" if method is None else "rbf fit")
-            print(f"{label:<18}" + "".join(f"{v:>18.2f}" for v in row))
-        ours = np.stack(
-            [255.0 * srgb_encode(texture(model, lion.sampling.light[r], view, method="smooth")) for r in test]
-        )
-        print(f"{'linbtf smooth':<18}{'':>18}{'':>18}{psnr(ours, photos[test]):>18.2f}")
+    for label, (at_train, at_test) in zip(LABELS, decoded(model, [L[train], L[test]])):
+        row = [psnr(at_train, ours[0]), psnr(at_test, ours[1]), psnr(at_test, photos[test])]
+        print(f"{label:<18}" + "".join(f"{v:>18.2f}" for v in row))
+    print(f"{'linbtf smooth':<18}{'':>18}{'':>18}{psnr(ours[1], photos[test]):>18.2f}")
     psm()
     return 0
 
@@ -83,34 +90,23 @@ def psm() -> None:
 
     root = Path("/work/shared/data/psm")
     unmeasured = _rings(((15, 6), (30, 9), (45, 12)))
-    view = [0.0, 0.0, 1.0]
     print("\npsm, rank 9 rgb on all 12 lights; PSNR (dB, 8-bit sRGB) of OpenLIME's decoding against linbtf smooth,")
     print("inside the mask, at the 12 lights / at 27 unmeasured ones")
-    print(
-        f"{'object':<8}"
-        + "".join(f"{lab:>20}" for lab in ("9 pl, samples", "9 pl, rbf fit", "27 pl, samples", "27 pl, rbf fit"))
-    )
+    print(f"{'object':<8}" + "".join(f"{lab:>20}" for lab in LABELS))
     for name in ("buddha", "cat", "gray", "horse", "owl", "rock"):
         btf = import_photographs(root, object=name)
         model = linbtf.fit(btf, 9, color_model="rgb")
         mask = to_image(np.ones(btf.shape[0] * btf.shape[1]), btf) > 0
+        light_sets = [btf.sampling.light, unmeasured]
+        # the model's columns are the mask's pixels: laid into the image, then read inside the mask
+        ours = [
+            np.stack([to_image(im.reshape(-1, 3), btf) for im in smooth_images(model, Ls)])[:, mask]
+            for Ls in light_sets
+        ]
         cells = []
-        with tempfile.TemporaryDirectory() as d:
-            for planes, method in ((9, None), (9, "smooth"), (27, None), (27, "smooth")):
-                out = Path(d) / f"{planes}-{method}"
-                write_relight(model, out, planes=planes, quality=95, exposure=1.0, method=method)
-                f = read_relight(out)
-                vals = []
-                for L in (btf.sampling.light, unmeasured):
-                    shown = 255.0 * np.clip(f.evaluate(L), 0, 1)[:, mask]
-                    ours = np.stack(
-                        [
-                            to_image(255.0 * srgb_encode(texture(model, l, view, method="smooth")).reshape(-1, 3), btf)
-                            for l in L
-                        ]
-                    )[:, mask]
-                    vals.append(psnr(shown, ours))
-                cells.append(f"{vals[0]:.2f} / {vals[1]:.2f}")
+        for shown in decoded(model, light_sets):
+            vals = [psnr(s[:, mask], o) for s, o in zip(shown, ours)]
+            cells.append(f"{vals[0]:.2f} / {vals[1]:.2f}")
         print(f"{name:<8}" + "".join(f"{c:>20}" for c in cells))
 
 

@@ -126,8 +126,15 @@ def test_render_takes_a_leading_minus_and_refuses_an_edge_on_camera(tmp_path, mo
         seen.update(kw)
         return np.zeros((2, 2, 3), np.float32)
 
-    # Only the parsing is under test: no material is loaded and nothing is rendered.
-    monkeypatch.setattr(lm, "load_material", lambda *a, **k: None)
+    # Only the parsing is under test: no material is loaded (a stand-in with a plain source) and nothing is rendered.
+    from types import SimpleNamespace
+
+    plain = linbtf.Btf(
+        np.ones((3, 1, 1), np.float32),
+        linbtf.sampling.Sampling(np.array([[0.0, 0, 1]]), np.array([[0.0, 0, 1]]), grid=(1, 1), name="one"),
+        (1, 1),
+    )
+    monkeypatch.setattr(lm, "load_material", lambda *a, **k: SimpleNamespace(source=plain))
     monkeypatch.setattr(scenes, "render", fake_render)
     monkeypatch.setattr(scenes, "write_image", lambda *a, **k: None)
     out = str(tmp_path / "r.png")

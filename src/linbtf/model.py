@@ -26,6 +26,7 @@ __all__ = [
     "ChannelModel",
     "LinearModel",
     "channel_ranks",
+    "check_fit_ranks",
     "RankSpec",
     "rank_label",
     "rank_value",
@@ -202,10 +203,42 @@ def channel_ranks(ranks: Mapping[str, int], rank: RankSpec = None, *, what: str 
     return {ch: int(k) for ch, k in want.items()}
 
 
-def rank_value(ranks: Mapping[str, int]) -> int | list[int]:
+def check_fit_ranks(
+    rank: RankSpec,
+    *,
+    color_model: str = "ubo2014",
+    channel: str | int | None = None,
+    option: str = "rank",
+    channel_option: str = "channel",
+) -> None:
+    """Refuse, before a fit runs, a per-channel ``rank`` that does not name one rank per channel it fits.
+
+    A fit is cut per channel after it ran (:meth:`LinearModel.truncate`); this check spares the wait
+    for a rank it would refuse. ``color_model="auto"`` chooses among models of three channels each;
+    ``option`` and ``channel_option`` name the arguments in the message (the CLI's ``--rank``).
+
+    Raises
+    ------
+    RankError
+        A per-channel rank with ``channel`` (one channel fitted), or of another count than the
+        colour model's channels.
+    """
+    if not isinstance(rank, (tuple, list)):
+        return
+    if channel is not None:
+        raise RankError(f"{option} {rank_label(rank)}: one rank per channel, but {channel_option} fits {channel} alone")
+    names = COLOR_MODELS["ubo2014" if color_model == "auto" else color_model]
+    if len(rank) != len(names):
+        raise RankError(
+            f"{option} {rank_label(rank)}: {len(rank)} ranks for the {len(names)} channels of {color_model} "
+            f"({', '.join(names)})"
+        )
+
+
+def rank_value(ranks: Mapping[str, int] | Sequence[int]) -> int | list[int]:
     """Channel ranks as files and ``--json`` report them: one int where every channel has it, else
     one per channel in channel order (21/1/1: ``[21, 1, 1]``)."""
-    values = [int(k) for k in ranks.values()]
+    values = [int(k) for k in (ranks.values() if isinstance(ranks, Mapping) else ranks)]
     return values[0] if len(set(values)) == 1 else values
 
 
@@ -216,7 +249,7 @@ def rank_label(ranks: int | Sequence[int] | Mapping[str, int]) -> str:
     """
     if isinstance(ranks, (int, np.integer)):
         return str(int(ranks))
-    values = [int(k) for k in (ranks.values() if isinstance(ranks, dict) else ranks)]
+    values = [int(k) for k in (ranks.values() if isinstance(ranks, Mapping) else ranks)]
     return str(values[0]) if len(set(values)) == 1 else "/".join(str(k) for k in values)
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import ArgumentError
 from ..scale.entry import IN_MEMORY_FACTOR  # the help text names it
 from ._common import BTF_SUFFIXES, check_output, say_floored
 from ._hints import refuse_what_fit_cannot_read
@@ -19,34 +18,18 @@ def _truncation_path(output, k) -> Path:
     return p.with_name(f"{p.stem}-r{label}{p.suffix}")
 
 
-def _check_channel_ranks(args) -> None:
-    """A per-channel rank names one rank per fitted channel: checked before the fit, not after it."""
-    from ..color import COLOR_MODELS
-    from ..model import rank_label
-
-    for k in args.rank:
-        if not isinstance(k, tuple):
-            continue
-        if args.channel is not None:
-            raise ArgumentError(
-                f"--rank {rank_label(k)}: one rank per channel, but --channel fits {args.channel} alone"
-            )
-        # auto chooses among rgb, yuv and ubo2014: three channels each.
-        names = COLOR_MODELS["ubo2014" if args.color_model == "auto" else args.color_model]
-        if len(k) != len(names):
-            raise ArgumentError(
-                f"--rank {rank_label(k)}: {len(k)} ranks for the {len(names)} channels of {args.color_model} "
-                f"({', '.join(names)})"
-            )
-
-
 def _cmd_fit(args) -> int:
     """``linbtf fit`` with one rank or several (one SVD at the largest, each truncation reported/written).
 
     A per-channel rank (``21/1/1``) is a truncation of the fit at its largest entry: alone, it is what
     ``-o`` writes.
     """
-    _check_channel_ranks(args)
+    from ..model import check_fit_ranks
+
+    for k in args.rank:  # before the fit, not after it
+        check_fit_ranks(
+            k, color_model=args.color_model, channel=args.channel, option="--rank", channel_option="--channel"
+        )
     ranks = args.rank
     if len(ranks) == 1 and not isinstance(ranks[0], tuple):
         args.rank = ranks[0]

@@ -27,6 +27,7 @@ def _progress(done: int, total: int, seconds: float) -> None:
 def _cmd_render(args) -> int:
     from ..render import scenes
     from ..render.mitsuba import llvm_library, load_material
+    from ..workflows.layout import image_layout
 
     out = check_output(
         args.output, what="a rendering", suffixes=(".png", ".exr"), force=args.force, inputs=[args.model, args.envmap]
@@ -59,10 +60,7 @@ def _cmd_render(args) -> int:
         stochastic=args.stochastic,
     )
     talk = not (args.quiet or args.json)
-    from ..workflows.layout import image_layout
-
-    source = getattr(material, "source", None)
-    (H, W), pixels = image_layout(source) if source is not None else ((0, 0), None)
+    (H, W), pixels = image_layout(material.source)
     if pixels is not None:
         # The material's texture is its columns; for photographs imported through a mask those are the
         # object's pixels alone, which tile the surface as a strip, not as the photograph.

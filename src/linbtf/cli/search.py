@@ -26,11 +26,13 @@ def _cmd_search(args) -> int:
     (h, w), _ = image_layout(query)
     x = w // 2 if args.x is None else args.x
     y = h // 2 if args.y is None else args.y
-    if args.x is None and args.y is None:
-        col = column_at(query, x, y) if _inside(query, x, y) else (query.shape[0] * query.shape[1]) // 2
-        x, y = pixel_of(query, col)
-    else:
+    try:
         col = column_at(query, x, y)
+    except ShapeError:
+        if args.x is not None or args.y is not None:
+            raise
+        col = (query.shape[0] * query.shape[1]) // 2  # the image's centre lies outside the mask: the middle column
+        x, y = pixel_of(query, col)
     Xq = basis.truncate(index.dims).project(query)[:, [col]]
     dist, mats, texels = index.query(Xq, top=args.top)
     hits = []
@@ -51,17 +53,6 @@ def _cmd_search(args) -> int:
             where = f" (x {hit['x']}, y {hit['y']})" if hit["x"] is not None else ""
             print(f"{hit['material']:>20} texel {hit['texel']:>7}{where}  distance {hit['distance']:.5g}")
     return 0
-
-
-def _inside(obj, x: int, y: int) -> bool:
-    """Whether pixel (x, y) of ``obj``'s image is one of its columns (inside the mask)."""
-    try:
-        from ..workflows.layout import column_at
-
-        column_at(obj, x, y)
-        return True
-    except ShapeError:
-        return False
 
 
 def _cmd_classify(args) -> int:

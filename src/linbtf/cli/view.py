@@ -74,7 +74,7 @@ def _cmd_view(args) -> int:
             "format": "viewer",
             "output": str(out),
             "index": str(index),
-            "rank": rank_value(dict(zip(packed.meta["channels"], packed.meta["ranks"]))),
+            "rank": rank_value(packed.meta["ranks"]),
             "coefficient_bytes_per_texel": sizes["coefficients"],
             "bytes_per_texel_with_basis": round(sizes["with_basis"], 2),
             "exposure": packed.meta["defaults"]["exposure"],

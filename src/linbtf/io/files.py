@@ -529,14 +529,14 @@ def converted(
     ArgumentError
         ``color_model`` of a basis.
     """
-    from ..model import fit
+    from ..model import fit, rank_label
 
     if isinstance(rank, tuple):  # per channel: the whole conversion at the largest, then each channel cut
         if isinstance(obj, Basis):
-            raise RankError(f"rank {'/'.join(map(str, rank))} (--rank): a basis holds one channel ({obj.channel})")
+            raise RankError(f"rank {rank_label(rank)} (--rank): a basis holds one channel ({obj.channel})")
         out = converted(obj, rank=max(rank), color_model=color_model, progress=progress)
         assert isinstance(out, LinearModel)  # a BTF or model with a rank is a model
-        return out.truncate(list(rank))
+        return out.truncate(rank)
     if isinstance(obj, Basis):
         if color_model is not None:
             raise ArgumentError(f"a basis holds one channel ({obj.channel}); --color-model applies to BTFs and models")

@@ -265,7 +265,8 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
     Btf
         ``color_model="rgb"``: OpenLIME's display values decoded from sRGB, negatives set to 0
         and counted in ``meta["negative_count"]``; the header in ``meta["relight"]``; the view
-        linbtf wrote (``info["linbtf"]["view"]``) or the normal.
+        linbtf wrote (``info["linbtf"]["view"]``) or the normal; the exposure linbtf wrote the
+        values at in ``meta["written_exposure"]`` (None for another writer's folder).
     """
     from ..btf import Btf
     from ..sampling import Sampling
@@ -283,6 +284,9 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
     data, neg = sample_linear(f.evaluate, L, h * w, path)
     ours = f.info.get("linbtf") if isinstance(f.info.get("linbtf"), dict) else {}
     view = np.asarray(ours.get("view", [0.0, 0.0, 1.0]), dtype=np.float64)
+    written_at = ours.get("exposure")  # what linbtf's export scaled linear RGB by (None: another writer's)
+    if not (isinstance(written_at, (int, float)) and np.isfinite(written_at) and written_at > 0):
+        written_at = None
     if view.shape != (3,) or not np.isfinite(view).all():
         view = np.array([0.0, 0.0, 1.0])
     sampling = Sampling(L, np.tile(view, (len(L), 1)), grid=(len(L), 1), name=f"relight-{len(L)}")
@@ -290,6 +294,7 @@ def read_relight_btf(path: str | os.PathLike, *, lights=None, max_bytes: int | N
         "layout": "photometric-stereo",
         "source": str(f.path),
         "relight": f.header(),
+        "written_exposure": None if written_at is None else float(written_at),
         "negative_count": neg,
         "encoding": "srgb",
         "image_shape": [h, w],

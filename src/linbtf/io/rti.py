@@ -89,6 +89,8 @@ __all__ = [
     "encode_hsh",
     "write_ptm",
     "write_hsh",
+    "write_encoded",
+    "decode_rti",
     "hsh_rti_basis",
     "ptm_rti_basis",
     "dome_lights",
@@ -549,7 +551,8 @@ def encode_hsh(coefficients) -> bytes:
     return head + struct.pack(f"<{T}f", *scale) + struct.pack(f"<{T}f", *bias) + q.tobytes()
 
 
-def _write(path, data: bytes) -> Path:
+def write_encoded(path, data: bytes) -> Path:
+    """Write a ``.ptm``/``.rti`` file's bytes (:func:`encode_ptm`, :func:`encode_hsh`) to ``path`` atomically."""
     with atomic_write(path) as fh:
         fh.write(data)
     return Path(path)
@@ -557,9 +560,9 @@ def _write(path, data: bytes) -> Path:
 
 def write_ptm(path, coefficients, *, color=None) -> Path:
     """Write :func:`encode_ptm`'s bytes to ``path`` atomically."""
-    return _write(path, encode_ptm(coefficients, color=color))
+    return write_encoded(path, encode_ptm(coefficients, color=color))
 
 
 def write_hsh(path, coefficients) -> Path:
     """Write :func:`encode_hsh`'s bytes to ``path`` atomically."""
-    return _write(path, encode_hsh(coefficients))
+    return write_encoded(path, encode_hsh(coefficients))

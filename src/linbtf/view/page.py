@@ -17,9 +17,8 @@ from pathlib import Path
 
 from .._atomic import atomic_write
 from ..btf import Btf
-from ..color import COLOR_MODELS
 from ..errors import ArgumentError, ShapeError
-from ..model import LinearModel, channel_ranks, fit
+from ..model import LinearModel, check_fit_ranks, fit
 from ..render import capture_exposure
 from .packing import Packed, pack
 
@@ -39,15 +38,14 @@ def as_model(source, rank) -> LinearModel:
             raise ShapeError(f"{source.name!r} is a BTF: give the rank to fit it at (--rank)")
         if not per_channel:
             return fit(source, rank)
-        # The counts are checked before the fit (ubo2014, fit's colour model: log Y, U/Y, V/Y).
-        channel_ranks(dict.fromkeys(COLOR_MODELS["ubo2014"], max(rank)), rank, what=f"a fit of {source.name!r}")
-        return fit(source, max(rank)).truncate(list(rank))
+        check_fit_ranks(rank)  # before the fit (fit's colour model, ubo2014)
+        return fit(source, max(rank)).truncate(rank)
     if not isinstance(source, LinearModel):
         raise ShapeError(f"the viewer shows a LinearModel or a Btf, not a {type(source).__name__}")
     if rank is None:
         return source
     source.channel_ranks(rank)  # refused before any work: below 1, beyond the model, a count that differs
-    return source.truncate(list(rank) if per_channel else rank)
+    return source.truncate(rank)
 
 
 def _umask() -> int:

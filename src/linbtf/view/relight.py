@@ -39,10 +39,10 @@ __all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "F
 
 #: Share of a plane's coefficients inside its [min, max] (Relight's Q).
 QUANTILE = 0.995
-#: Unmeasured lights that :func:`openlime_samples` adds to the measured ones as basis samples: rings at
-#: theta 10, 30, 50, 70 degrees of 6, 12, 18, 24 azimuths (offset by half a step from 0).
+#: Unmeasured lights where :func:`openlime_samples` also matches linbtf, and where they are far from every
+#: measured light also basis samples: rings at theta 10, 30, 50, 70 degrees of 6, 12, 18, 24 azimuths
+#: (offset by half a step from 0).
 FIT_LIGHTS = ((10.0, 6), (30.0, 12), (50.0, 18), (70.0, 24))
-#: (Where they are far from every measured light, they are also the folder's basis samples.)
 #: Ridge weight of :func:`openlime_samples` (relative to the mean diagonal of W^T W): pulls the
 #: samples towards the images at their own lights where OpenLIME's blend leaves them free.
 FIT_RIDGE = 1e-3

@@ -82,7 +82,8 @@ class Comparison:
         it); None for a BTF.
     function_file : dict or None
         For a ``.ptm``/``.rti``/Relight candidate (:func:`function_at`): ``{"lights", "exposure",
-        "exposure_from"}``, how it was evaluated.
+        "exposure_from", "best_fit_exposure"}``, how it was evaluated (the last: the exposure at which
+        its values fit the reference best in least squares).
     """
 
     reference: str
@@ -135,15 +136,14 @@ class Comparison:
         ps = ", ".join(f"{c} {v:.2f}" for c, v in self.psnr.items())
         d = self.to_dict(arrays=False)
         out = []
-        if self.function_file:
-            f = self.function_file
+        f = self.function_file
+        if f:
             out.append(
                 f"the file's function at the reference's {f['lights']} lights, exposure {f['exposure']:.4g} "
                 f"divided out ({f['exposure_from']})"
             )
-        if self.function_file and self.function_file.get("best_fit_exposure"):
-            best, used = self.function_file["best_fit_exposure"], self.function_file["exposure"]
-            if abs(best / used - 1) > 0.05:
+            best = f.get("best_fit_exposure")
+            if best and abs(best / f["exposure"] - 1) > 0.05:
                 out.append(
                     f"(the file's values fit the reference best at exposure {best:.4g}: give --exposure {best:.4g} "
                     "if it was written at that one, e.g. exported from a model of this capture)"
@@ -270,16 +270,18 @@ def read_appearance(obj, *, what: str = "input"):
 FUNCTION_FILES = ("ptm", "rti", "relight")
 
 
-def _is_function_file(obj) -> bool:
+def _function_format(obj) -> str | None:
+    """The :data:`FUNCTION_FILES` format of a path (None: anything else, or unreadable)."""
     if not isinstance(obj, (str, os.PathLike)):
-        return False
+        return None
     from .. import io
     from ..errors import LinbtfError
 
     try:
-        return io.detect(obj) in FUNCTION_FILES
+        fmt = io.detect(obj)
     except LinbtfError:  # unreadable: read_appearance names what is wrong
-        return False
+        return None
+    return fmt if fmt in FUNCTION_FILES else None
 
 
 def function_at(
@@ -303,13 +305,13 @@ def function_at(
         One view, the file's (the normal for ``.ptm``/``.rti``; the one a Relight folder records).
     reference_name : str
         Names the reference in errors.
-    exposure_from : str, optional
-        What ``exposure`` is, as the report says it (default ``"given"``).
     exposure : float, optional
         The exposure the file's values were written at. Default: the one a Relight folder
         records (``info["linbtf"]["exposure"]``); for ``.ptm``/``.rti``, which have no place
         for it, the reference's capture exposure (:func:`linbtf.render.capture_exposure`),
         which ``export`` uses by default.
+    exposure_from : str, optional
+        What a given ``exposure`` is, as the report says it (default ``"given"``).
 
     Returns
     -------
@@ -322,15 +324,16 @@ def function_at(
     ShapeError
         A reference of another view or of several, or from an image of another size.
     """
-    from .. import io
     from ..io.files import DEFAULT_MAX_BYTES
-    from .layout import image_layout
-
-    s = reference.sampling
     from ..io.relight import read_relight_btf
     from ..io.rti import read_rti_btf
+    from .layout import image_layout
 
-    read = read_relight_btf if io.detect(path) == "relight" else read_rti_btf
+    fmt = _function_format(path)
+    if fmt is None:
+        raise ArgumentError(f"{path}: not a .ptm, .rti or Relight folder (a function of the light)")
+    s = reference.sampling
+    read = read_relight_btf if fmt == "relight" else read_rti_btf
     got = read(path, lights=s.light, max_bytes=DEFAULT_MAX_BYTES)
     view = got.sampling.view[0]
     if not np.allclose(s.view, view, atol=1e-5):
@@ -342,14 +345,7 @@ def function_at(
     h, w = got.shape
     if (h, w) != (H, W):
         raise ShapeError(f"{path}: a {w} x {h} image; {reference_name} is from a {W} x {H} image")
-    recorded = None
-    if io.detect(path) == "relight":
-        import json
-
-        info = Path(path) / "info.json" if Path(path).is_dir() else Path(path)
-        ours = json.loads(info.read_text(encoding="utf-8")).get("linbtf")  # read_relight checked it
-        value = ours.get("exposure") if isinstance(ours, dict) else None
-        recorded = float(value) if isinstance(value, (int, float)) and np.isfinite(value) and value > 0 else None
+    recorded = got.meta.get("written_exposure")  # a Relight folder linbtf wrote records it
     if exposure is not None:
         if not (np.isfinite(exposure) and exposure > 0):
             raise ArgumentError(f"exposure must be a positive number, got {exposure!r}")
@@ -360,8 +356,7 @@ def function_at(
         from ..render import capture_exposure
 
         exposure, frm = capture_exposure(reference), "the reference's capture exposure, export's default"
-    data = got.data if pixels is None else np.ascontiguousarray(got.data[:, :, pixels])
-    data = (data / np.float32(exposure)).astype(np.float32)
+    data = (got.data if pixels is None else got.data[:, :, pixels]) / np.float32(exposure)  # float32
     meta = dict(got.meta, exposure=float(exposure), exposure_from=frm)
     if pixels is not None:
         meta.update(pixels=pixels.tolist(), image_shape=[H, W])
@@ -545,10 +540,10 @@ def compare(reference, candidate, *, rank=None, exposure: float | None = None) -
     >>> c = compare("cat.npz", "cat-r6.npz")          # files work as well  # doctest: +SKIP
     """
     ref, ref_name = read_appearance(reference, what="the reference")
-    function = _is_function_file(candidate)
+    function = _function_format(candidate) is not None
     if function:
         frm = None
-        if exposure is None and _is_function_file(reference):
+        if exposure is None and _function_format(reference) is not None:
             # Read as a BTF, a function file holds its display values as they are: compare at that scale.
             exposure, frm = 1.0, "1: the reference is such a file too, its display values as they are"
         cand = function_at(candidate, ref, reference_name=ref_name, exposure=exposure, exposure_from=frm)

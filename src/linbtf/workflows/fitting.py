@@ -81,7 +81,7 @@ def truncations(model, ranks) -> dict:
     """
     out = {}
     for k in ranks:
-        cut = model.truncate(list(k) if isinstance(k, tuple) else k)
+        cut = model.truncate(k)
         errors = {ch: float(model.channels[ch].error_curve()[c.rank]) for ch, c in cut.channels.items()}
         out[k if isinstance(k, tuple) else int(k)] = (cut, errors)
     return out

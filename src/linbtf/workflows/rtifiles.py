@@ -119,8 +119,7 @@ def write_rti_file(
         ``ridge`` (the HSH fit's ridge weight, :data:`HSH_RIDGES`; 0 for PTM).
     """
     from .. import io
-    from .._atomic import atomic_write
-    from ..io.rti import RtiFile, decode_rti, encode_hsh, encode_ptm
+    from ..io.rti import RtiFile, decode_rti, encode_hsh, encode_ptm, write_encoded
     from ..linalg import psnr as linalg_psnr
     from ..view.page import as_model
     from ..view.relight import display_values
@@ -160,9 +159,7 @@ def write_rti_file(
             best = (written, score(fitted), ridge, raw)
     assert best is not None  # one candidate at least
     written, psnr, ridge, raw = best
-    with atomic_write(path) as fh:
-        fh.write(raw)
-    out = Path(path)
+    out = write_encoded(path, raw)
     return {
         "output": str(out),
         "format": fmt,

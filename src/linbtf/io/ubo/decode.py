@@ -230,7 +230,7 @@ class Decoders:
         for c, name in enumerate(self.channel_names):
             U, _, SxV = self.factors(c)
             try:
-                channels[name] = orthonormal_model(U, SxV, rank=None if rank is None else ranks[name])
+                channels[name] = orthonormal_model(U, SxV, rank=ranks[name])
             except (np.linalg.LinAlgError, NonFiniteError) as exc:
                 raise FormatError(
                     f"{self.path}: channel {name!r}: the factors do not form a usable model ({exc})"
