@@ -3,6 +3,7 @@ fitted-channel error of ``compare``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -15,6 +16,7 @@ from linbtf.acquisition.sparse.baselines import hsh_basis, ptm_basis
 from linbtf.cli import main
 from linbtf.color import srgb_decode
 from linbtf.errors import ArgumentError
+from linbtf.model import SMOOTH_CHOICE
 from linbtf.sampling import Sampling, ring_directions
 from linbtf.workflows.evaluate import choose_color_model, evaluate, knn_weights, parse_holdout, psnr8, ssim, to_codes
 
@@ -273,21 +275,29 @@ def test_per_channel_ranks_truncate_and_count_bytes(rti_btf, monkeypatch):
 
 
 def test_a_rank_is_scored_as_its_own_model_whatever_other_ranks_are_asked(rti_btf):
-    # The smooth model chooses its smoother by leave-one-out on the model it renders: rank 3 asked alone or
-    # beside rank 8 is the rank-3 model (what `fit --rank 3` gives), not the rank-8 fit read at rank 3.
+    # Rank 3 asked alone or beside rank 8 is the rank-3 model (what `fit --rank 3` gives), not the rank-8
+    # fit read at rank 3. For one-view data the smoother is the one the fit's data chose (meta
+    # smooth_choice), the same for every rank; without that record it is chosen on the model's U S.
     kw = dict(holdout="every:4", color_models=("rgb",), method="smooth", baselines=(), fit_method="exact")
     alone = evaluate(rti_btf, ranks=(3,), **kw).result("model r=3 rgb")
     beside = evaluate(rti_btf, ranks=(3, 8), **kw).result("model r=3 rgb")
     assert alone.psnr == beside.psnr and alone.rel_error == beside.rel_error
     train = np.setdiff1d(np.arange(rti_btf.n), parse_holdout("every:4", rti_btf.n)[0])
-    m8 = linbtf.fit(rti_btf.subset(train), 8, color_model="rgb", method="exact")
+    sub = rti_btf.subset(train)
+    m8 = render.record_smooth_choice(linbtf.fit(sub, 8, color_model="rgb", method="exact"), sub)
     s = rti_btf.sampling
     ref = np.moveaxis(rti_btf.to_color_model("rgb").data[:, 0], 0, -1)
     own = render.texture(m8.truncate(3), s.light[0], s.view[0], method="smooth").reshape(-1, 3)
     assert alone.psnr[0] == pytest.approx(psnr8(ref, own))
-    # Negative control: the rank-8 model's smoother read at rank 3 predicts another image here.
     read = render.texture(m8, s.light[0], s.view[0], rank=3, method="smooth").reshape(-1, 3)
-    assert abs(psnr8(ref, read) - alone.psnr[0]) > 0.1
+    assert psnr8(ref, read) == pytest.approx(alone.psnr[0])  # the recorded smoother: rank-independent
+    # Negative control: without the record, the rank-8 model's U S chooses another smoother than the
+    # rank-3 model's, and predicts another image here.
+    bare8 = dataclasses.replace(m8, meta={k: v for k, v in m8.meta.items() if k != SMOOTH_CHOICE})
+    bare3 = bare8.truncate(3)
+    got8 = render.texture(bare8, s.light[0], s.view[0], rank=3, method="smooth").reshape(-1, 3)
+    got3 = render.texture(bare3, s.light[0], s.view[0], method="smooth").reshape(-1, 3)
+    assert abs(psnr8(ref, got8) - psnr8(ref, got3)) > 0.1
 
 
 def test_per_channel_ranks_capped_at_the_training_rows(rti_btf):

@@ -23,6 +23,7 @@ from .rng import DEFAULT_SEED
 from .sampling import Sampling
 
 __all__ = [
+    "SMOOTH_CHOICE",
     "ChannelModel",
     "LinearModel",
     "channel_ranks",
@@ -136,6 +137,11 @@ class ChannelModel:
             raise ShapeError(f"cannot truncate a rank-{self.rank} model to rank {k}")
         return ChannelModel(self.U[:, :k], self.S[:k], self.V[:, :k], norm2=self.norm2, spectrum=self.spectrum)
 
+
+#: The key of ``LinearModel.meta`` under which the smoothers of the continuous angular model that a
+#: fit's data chose are recorded (:func:`linbtf.render.record_smooth_choice`; one-view data), read by
+#: :func:`linbtf.render.smooth_interpolator`.
+SMOOTH_CHOICE = "smooth_choice"
 
 #: A rank as every reader of a model takes it: None (each channel's own), an int (each channel at
 #: most that), one per channel in channel order, or a dict by channel (:func:`channel_ranks`).
@@ -513,7 +519,8 @@ def change_color_model(
     n, m = model.sampling.n, model.shape[0] * model.shape[1]
     how = color_model_change(source, target)
     change: dict[str, Any] = {"from": source, "to": target, "how": COLOR_CHANGE_HOW[how]}
-    meta = {k: v for k, v in model.meta.items() if k not in ("method", "rank")}  # of the old channels' fit
+    # The old channels' fit, and its smoother record (chosen in the old colour space), are not the new model's.
+    meta = {k: v for k, v in model.meta.items() if k not in ("method", "rank", SMOOTH_CHOICE)}
     if how == "exact":
         from .color import RGB_TO_YUV, YUV_TO_RGB
 
@@ -603,12 +610,15 @@ def fit(
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
         infos[ch] = res.info
+    # A smoother record in the data's meta (a reconstruction's) was made for another fit; the workflows
+    # record this fit's own (linbtf.render.record_smooth_choice), which needs the rendering layer.
+    meta = {k: v for k, v in btf.meta.items() if k != SMOOTH_CHOICE}
     return LinearModel(
         chans,
         btf.sampling,
         btf.shape,
         color_model=btf.color_model,
         name=btf.name,
-        meta={**btf.meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
+        meta={**meta, "method": {ch: i.method for ch, i in infos.items()}, "rank": int(rank)},
         infos=infos,
     )

@@ -67,7 +67,20 @@ def _meta_fields(meta: dict) -> dict:
     ):
         if key in meta and not isinstance(meta[key], (dict, list)):
             out["material_kind" if key == "kind" else key] = meta[key]
+    from ..model import SMOOTH_CHOICE
+
+    record = meta.get(SMOOTH_CHOICE)  # the smoother the fit's data chose
+    if isinstance(record, dict) and isinstance(record.get("light_sets"), list):
+        out["smooth_choice"] = "; ".join(_choice_text(r) for r in record["light_sets"] if isinstance(r, dict))
     return out
+
+
+def _choice_text(rec: dict) -> str:
+    """One light set's smoother (:attr:`linbtf.render.angular.SmoothHemisphere.choice`) in words."""
+    lights = f"{rec.get('lights')} lights"
+    if rec.get("kind") == "rbf":
+        return f"{lights}: RBF, {rec.get('tail')} tail, sigma {rec.get('sigma')}, lambda {rec.get('lambda')}"
+    return f"{lights}: {rec.get('kind')}"
 
 
 def _rti_summary(path, fmt: str) -> dict:

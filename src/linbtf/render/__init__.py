@@ -15,7 +15,15 @@ sampling are the Dr.Jit code of :mod:`.kernel` over the flat tables of
 
 from .angular import SmoothHemisphere, SmoothPairInterpolator
 from .directions import HemisphereInterpolator, PairInterpolator, pair_interpolator, project
-from .evaluate import METHODS, direction_weights, evaluate, evaluate_rows, smooth_interpolator, texture
+from .evaluate import (
+    METHODS,
+    direction_weights,
+    evaluate,
+    evaluate_rows,
+    record_smooth_choice,
+    smooth_interpolator,
+    texture,
+)
 from .exposure import capture_exposure
 from .transfer import transfer_basis
 
@@ -30,6 +38,7 @@ __all__ = [
     "texture",
     "pair_interpolator",
     "smooth_interpolator",
+    "record_smooth_choice",
     "direction_weights",
     "METHODS",
     "transfer_basis",

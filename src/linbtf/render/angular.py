@@ -53,10 +53,17 @@ The tail, the width ``sigma`` and ``lambda`` -- or the barycentric blend of
 :mod:`.directions` itself, each left-out light predicted from a triangulation
 of the others -- are chosen from the data by leave-one-out cross-validation, in closed form for a linear smoother: with the hat matrix
 ``H`` (fitted values ``H F``), the leave-one-out residual of row ``i`` is
-``(F - H F)_i / (1 - H_ii)`` (Wahba 1990, Thm. 4.2.1). For a model the rows
-are ``U S`` (the residual of ``U`` weighted by the singular values, so the
-criterion is the squared error of the model's prediction of a left-out light,
-summed over channels and views); for a raw BTF, its rows. The grid
+``(F - H F)_i / (1 - H_ii)`` (Wahba 1990, Thm. 4.2.1). The rows are measured
+values: for a raw BTF a sample of its columns; for a model fitted to one-view
+data (photographs) the same sample of the data it was fitted to, chosen after
+the fit and recorded in the model (:func:`linbtf.render.record_smooth_choice`,
+:func:`choice_record`, ``LinearModel.meta["smooth_choice"]``), because the model's own ``U S`` at a
+training light comes from a basis fitted with that light in it, which makes a
+smoother that follows single lights look better than it predicts left-out ones
+(measured in docs/guide/interpolation.md); for other models (many views, out of
+core, from other sources) and for bases their ``U S`` (the residual of ``U``
+weighted by the singular values: the squared error of the model's prediction
+of a left-out light, summed over channels and views). The grid
 (:data:`TAILS` x :data:`SIGMAS` x :data:`LAMBDAS`) is fixed and stated, the
 choice is recorded (:attr:`SmoothHemisphere.tail`, :attr:`SmoothHemisphere.sigma`,
 :attr:`SmoothHemisphere.lam`).
@@ -97,6 +104,8 @@ __all__ = [
     "SmoothPairInterpolator",
     "loo_error",
     "min_lights",
+    "choice_record",
+    "record_matches",
     "tail_basis",
 ]
 
@@ -239,6 +248,10 @@ class SmoothHemisphere:
     tail : {"affine", "quadratic"}, optional
         With ``sigma`` and ``lam``: the tail (default ``"affine"``). Without
         them: the only tail tried (default: every tail of :data:`TAILS`).
+    choice : dict, optional
+        A choice made before (:attr:`choice` of another instance, e.g. on the
+        data a model was fitted to, :func:`data_choices`): that smoother, or
+        the barycentric blend, without choosing again.
 
     Attributes
     ----------
@@ -264,6 +277,7 @@ class SmoothHemisphere:
         sigma: float | None = None,
         lam: float | None = None,
         tail: str | None = None,
+        choice: dict | None = None,
     ):
         self.directions = _unit(directions)
         if self.directions.ndim != 2 or len(self.directions) < 1:
@@ -276,6 +290,18 @@ class SmoothHemisphere:
         self.lam: float | None = None
         self._G: np.ndarray | None = None
         self._bary: HemisphereInterpolator | None = None
+        if choice is not None:
+            if sigma is not None or lam is not None or tail is not None:
+                raise SamplingError("give a choice, or sigma, lam and tail, not both")
+            kind = choice.get("kind") if isinstance(choice, dict) else None
+            if kind == "barycentric":
+                self._bary = HemisphereInterpolator(self.directions)
+                return
+            if kind != "rbf":
+                raise SamplingError(f"a smoother choice is {{'kind': 'rbf' | 'barycentric', ...}}, got {choice!r}")
+            sigma, lam, tail = choice.get("sigma"), choice.get("lambda"), choice.get("tail")
+            if tail is None or d < min_lights(tail):
+                raise SamplingError(f"the choice {choice!r} does not fit a set of {d} lights")
         if tail is not None and tail not in TAILS:
             raise SamplingError(f"tail must be one of {tuple(TAILS)}, got {tail!r}")
         if (sigma is None) != (lam is None):
@@ -337,6 +363,16 @@ class SmoothHemisphere:
 
     def __len__(self) -> int:
         return len(self.directions)
+
+    @property
+    def choice(self) -> dict:
+        """What this smoother is, JSON-ready, to make it again (``choice=``) without choosing.
+
+        ``{"kind": "rbf", "tail", "sigma", "lambda"}`` or ``{"kind": "barycentric"}``.
+        """
+        if self._G is None:
+            return {"kind": "barycentric"}
+        return {"kind": "rbf", "tail": self.tail, "sigma": self.sigma, "lambda": self.lam}
 
     @property
     def smooth(self) -> bool:
@@ -410,7 +446,7 @@ class SmoothPairInterpolator:
         ``values(rows) -> list of (len(rows), r) arrays``: the value blocks at
         the given sampling rows that choose each light set's smoother (for a
         model: ``U[rows] * S`` per channel; for a BTF: a sample of its
-        columns). Without it, ``sigma`` and ``lam`` must be given.
+        columns). Without it, ``sigma`` and ``lam`` (or ``record``) must be given.
     sigma, lam : float, optional
         Fix the smoother of every light set.
     tail : {"affine", "quadratic"}, optional
@@ -419,6 +455,10 @@ class SmoothPairInterpolator:
         Views per light set used to choose its smoother (evenly spread): the
         leave-one-out error of a tensor sampling's 151 views is the same
         criterion as of a spread sample, at a tenth of the work.
+    record : dict, optional
+        The smoothers chosen before (:func:`choice_record` of another
+        interpolator over the same sampling, e.g. the one a fit chose on its
+        data): made again, without choosing.
 
     Attributes
     ----------
@@ -429,12 +469,21 @@ class SmoothPairInterpolator:
         One per distinct light set (``pairs.lights``).
     """
 
-    def __init__(self, sampling: Sampling, values=None, *, sigma=None, lam=None, tail=None, max_views: int = 16):
+    def __init__(
+        self, sampling: Sampling, values=None, *, sigma=None, lam=None, tail=None, max_views: int = 16, record=None
+    ):
         if not isinstance(sampling, Sampling):
             raise SamplingError(f"SmoothPairInterpolator needs a Sampling, got {type(sampling).__name__}")
         self.sampling = sampling
         self.pairs: PairInterpolator = pair_interpolator(sampling)
         self.lights: list[SmoothHemisphere] = []
+        if record is not None:
+            if not record_matches(sampling, record):
+                raise SamplingError(f"the smoother record does not fit the sampling {sampling.name!r}")
+            for hemi, rec in zip(self.pairs.lights, record["light_sets"]):
+                choice = {k: v for k, v in rec.items() if k != "lights"}
+                self.lights.append(SmoothHemisphere(hemi.directions, choice=choice))
+            return
         for s, hemi in enumerate(self.pairs.lights):
             views = np.flatnonzero(self.pairs.view_light_set == s)
             if len(views) > max_views:
@@ -540,3 +589,36 @@ class SmoothPairInterpolator:
         d = self.pairs.to_dict()
         d["smooth_lights"] = [h.to_dict() for h in self.lights]
         return d
+
+
+def choice_record(interp: SmoothPairInterpolator) -> dict:
+    """What each light set of ``interp`` chose, JSON-ready, to make the same smoothers again.
+
+    Returns
+    -------
+    dict
+        ``{"rows": n, "light_sets": [{"lights": d, **choice}, ...]}`` with each light set's
+        :attr:`SmoothHemisphere.choice` and its number of lights, in the order of
+        ``interp.pairs.lights``: :class:`SmoothPairInterpolator` takes it as ``record=``.
+    """
+    return {
+        "rows": int(interp.sampling.n),
+        "light_sets": [{"lights": len(h), **h.choice} for h in interp.lights],
+    }
+
+
+def record_matches(sampling: Sampling, record) -> bool:
+    """True where ``record`` (:func:`choice_record`) was made on a sampling of this structure.
+
+    The same number of rows and the same light sets, by count and size: what a
+    model's sampling keeps from its fit. A record of another sampling (a
+    subset's, a reconstruction's after a change of rows) does not match.
+    """
+    try:
+        sets = record["light_sets"]
+        if int(record["rows"]) != sampling.n:
+            return False
+        lights = pair_interpolator(sampling).lights
+        return len(sets) == len(lights) and all(int(r["lights"]) == len(h) for r, h in zip(sets, lights))
+    except (KeyError, TypeError, ValueError):
+        return False

@@ -36,11 +36,19 @@ from ..basis import Basis
 from ..btf import Btf
 from ..color import decode_rgb
 from ..errors import ShapeError
-from ..model import LinearModel
-from .angular import SmoothPairInterpolator
+from ..model import SMOOTH_CHOICE, LinearModel
+from .angular import SmoothPairInterpolator, choice_record, record_matches
 from .directions import pair_interpolator
 
-__all__ = ["smooth_interpolator", "direction_weights", "evaluate", "evaluate_rows", "texture", "METHODS"]
+__all__ = [
+    "smooth_interpolator",
+    "record_smooth_choice",
+    "direction_weights",
+    "evaluate",
+    "evaluate_rows",
+    "texture",
+    "METHODS",
+]
 
 #: How directions between the measured ones are treated.
 METHODS = ("interpolate", "nearest", "smooth")
@@ -54,16 +62,21 @@ _SMOOTH_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def smooth_interpolator(source) -> SmoothPairInterpolator:
     """The (cached) smooth angular interpolator of a model or BTF (:mod:`linbtf.render.angular`).
 
-    The smoother of each light set is chosen by leave-one-out on the
-    source's own rows: for a model ``U S`` of every channel (the model's
-    prediction of a left-out light), for a basis its ``U S``, for a BTF up to
-    4,096 evenly spread columns of every channel. Computed once per object
-    and kept on it.
+    The smoother of each light set is chosen by leave-one-out on measured
+    values: for a BTF up to 4,096 evenly spread columns of every channel; for
+    a model the choice its fit made on its data where it recorded one
+    (``meta["smooth_choice"]``, :func:`record_smooth_choice`), else its own ``U S``
+    (the model's prediction of a left-out light); for a basis its ``U S``.
+    Computed once per object and kept on it.
     """
     source = _source(source)
     cached = _SMOOTH_CACHE.get(source)
     if cached is not None:
         return cached
+    if isinstance(source, LinearModel) and record_matches(source.sampling, source.meta.get(SMOOTH_CHOICE)):
+        interp = SmoothPairInterpolator(source.sampling, record=source.meta[SMOOTH_CHOICE])
+        _SMOOTH_CACHE[source] = interp
+        return interp
     if isinstance(source, Basis):
         US = source.U.astype(np.float64) * source.S.astype(np.float64)
 
@@ -75,18 +88,79 @@ def smooth_interpolator(source) -> SmoothPairInterpolator:
         def values(rows):
             return [cm.U[rows].astype(np.float64) * cm.S.astype(np.float64) for cm in chans]
     else:
-        m = source.data.shape[2]
-        cols = np.unique(np.linspace(0, m - 1, min(m, _SMOOTH_COLUMNS)).round().astype(np.int64))
-
-        def values(rows):
-            # Only the chosen columns of the view's rows are read (np.ix_), not the rows whole.
-            return [
-                np.asarray(source.data[c][np.ix_(rows, cols)], dtype=np.float64) for c in range(source.data.shape[0])
-            ]
-
+        values = _btf_values(source)
     interp = SmoothPairInterpolator(source.sampling, values)
     _SMOOTH_CACHE[source] = interp
     return interp
+
+
+def _btf_values(btf: Btf, channels=None):
+    """``values(rows)`` of a BTF for :class:`SmoothPairInterpolator`: up to :data:`_SMOOTH_COLUMNS` evenly
+    spread columns of each channel (all, or the named ones) at those rows."""
+    m = btf.data.shape[2]
+    cols = np.unique(np.linspace(0, m - 1, min(m, _SMOOTH_COLUMNS)).round().astype(np.int64))
+    index = range(btf.data.shape[0]) if channels is None else [btf.channel_index(c) for c in channels]
+
+    def values(rows):
+        # Only the chosen columns of the view's rows are read (np.ix_), not the rows whole.
+        return [np.asarray(btf.data[c][np.ix_(rows, cols)], dtype=np.float64) for c in index]
+
+    return values
+
+
+def record_smooth_choice(model: LinearModel, btf: Btf) -> LinearModel:
+    """Record in ``model`` the smoothers that its one-view data choose; returns ``model``.
+
+    A rank-r model's ``U S`` at a training light comes from a basis that was
+    fitted with that light in it, so leave-one-out on it favours smoothers
+    that follow single lights closely; measured at held-out lights
+    (docs/guide/interpolation.md) the choice made on the data themselves
+    predicts them better. This makes that choice (up to 4,096 evenly spread
+    columns of each of the model's channels, in its colour model) and stores
+    it in ``model.meta["smooth_choice"]`` (:func:`~.angular.choice_record`),
+    which :func:`smooth_interpolator` then uses for the model and every rank
+    cut from it, and which its files keep. ``linbtf fit``, ``evaluate``,
+    ``view`` and :func:`linbtf.workflows.fit_file` call it after their fits.
+
+    Only for one-view data (photographs: RTI, photometric stereo), where the
+    fit's light count is small against the rank and one light set costs a
+    fraction of a second; for BTFs of many views the two choices agree
+    (within 0.03 dB on the synthetic BTFs of ``benchmarks/angular.py``) and
+    the many light sets of some samplings would cost minutes: there nothing
+    is recorded (and a record already there is removed).
+
+    Parameters
+    ----------
+    model : LinearModel
+        A model fitted to ``btf``: same sampling rows, its channels among the BTF's in its colour model.
+    btf : Btf
+        The fitted data (any colour model: converted to the model's).
+
+    Returns
+    -------
+    LinearModel
+        ``model``, its ``meta`` updated in place.
+
+    Examples
+    --------
+    >>> import linbtf
+    >>> from linbtf.sampling import Sampling, ring_directions
+    >>> one_view = Sampling.tensor(ring_directions([0, 30, 60], [1, 6, 8], [0, 0, 10]), [[0, 0, 1]])
+    >>> capture = linbtf.synth.material("relief", 8, sampling=one_view, rng=0)
+    >>> model = linbtf.render.record_smooth_choice(linbtf.fit(capture, 4), capture)
+    >>> model.meta["smooth_choice"]["light_sets"][0]["lights"]
+    15
+    """
+    if btf.sampling.n != model.sampling.n:
+        raise ShapeError(f"{btf.name!r} has {btf.sampling.n} rows, the model {model.sampling.n}: not its data")
+    if len(pair_interpolator(btf.sampling).view_rows) != 1:
+        model.meta.pop(SMOOTH_CHOICE, None)
+        return model
+    data = btf.in_color_model(model.color_model)
+    values = _btf_values(data, model.channel_names)
+    model.meta[SMOOTH_CHOICE] = choice_record(SmoothPairInterpolator(model.sampling, values))
+    _SMOOTH_CACHE.pop(model, None)  # a smoother chosen before on U S is not the recorded one
+    return model
 
 
 def _source(obj, *, basis: bool = True):

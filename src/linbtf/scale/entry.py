@@ -191,6 +191,7 @@ def fit_file(
     checkpoint=None,
     checkpoint_seconds: float = 30.0,
     encoding=None,
+    annotate=None,
 ) -> FitReport:
     """Fit ``path`` in memory or out of core (:func:`plan_fit`); the model, the plan and the errors.
 
@@ -221,6 +222,10 @@ def fit_file(
         Out of core, locally: resumable state.
     encoding : str, optional
         How :func:`linbtf.io.read` decodes a file read whole.
+    annotate : callable, optional
+        In memory: ``annotate(model, btf)`` after the fit, while the data are read, for what a
+        higher layer records from them (``linbtf.workflows.fit_file`` passes
+        :func:`linbtf.render.record_smooth_choice`).
 
     Returns
     -------
@@ -308,6 +313,8 @@ def fit_file(
     )
     if choice is not None:
         model.meta["color_model_choice"] = choice
+    if annotate is not None:
+        annotate(model, btf)
     seconds = time.perf_counter() - t0
     estimated = {ch: i.error_estimate for ch, i in (model.infos or {}).items()}
     errors = {"measured": model.relative_error(btf), "estimated": estimated}

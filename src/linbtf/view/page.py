@@ -19,7 +19,7 @@ from .._atomic import atomic_write
 from ..btf import Btf
 from ..errors import ArgumentError, ShapeError
 from ..model import LinearModel, check_fit_ranks, fit
-from ..render import capture_exposure
+from ..render import capture_exposure, record_smooth_choice
 from .packing import Packed, pack
 
 __all__ = ["write_viewer", "as_model", "MODULES"]
@@ -37,9 +37,9 @@ def as_model(source, rank) -> LinearModel:
         if rank is None:
             raise ShapeError(f"{source.name!r} is a BTF: give the rank to fit it at (--rank)")
         if not per_channel:
-            return fit(source, rank)
+            return record_smooth_choice(fit(source, rank), source)
         check_fit_ranks(rank)  # before the fit (fit's colour model, ubo2014)
-        return fit(source, max(rank)).truncate(rank)
+        return record_smooth_choice(fit(source, max(rank)), source).truncate(rank)
     if not isinstance(source, LinearModel):
         raise ShapeError(f"the viewer shows a LinearModel or a Btf, not a {type(source).__name__}")
     if rank is None:

@@ -42,13 +42,14 @@ def photograph_chain(
     """
     from .. import io
     from ..model import fit
+    from ..render import record_smooth_choice
     from .comparison import compare
     from .export import export
 
     out = Path(out)
     btf = io.import_photographs(folder, object=object)
     files = {"photographs": io.write(out / "photographs.npz", btf)}
-    model = fit(btf, max(ranks))
+    model = record_smooth_choice(fit(btf, max(ranks)), btf)
     files["model"] = io.write(out / "model.npz", model)
     comparisons = {k: compare(btf, model, rank=k) for k in ranks}
     if light is None:

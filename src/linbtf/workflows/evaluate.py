@@ -738,7 +738,7 @@ def evaluate(
         cap = min(train.size, m)
         top = min(max(_top(r) for r in ranks), cap)
         for cm in cms:
-            model = fit(sub, top, color_model=cm, method=fit_method)
+            model = render.record_smooth_choice(fit(sub, top, color_model=cm, method=fit_method), sub)
             nch = len(model.channels)
             for r in ranks:
                 key = f"model r={rank_label(r)} {cm}"

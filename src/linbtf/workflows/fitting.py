@@ -4,7 +4,8 @@
 memory budget, the measured and the estimated errors) with ``color_model="auto"``:
 the colour model whose fit predicts held-out directions best
 (:func:`linbtf.workflows.evaluate.choose_color_model`), which needs the layer
-of the held-out evaluation and so lives here. :func:`truncations` gives the
+of the held-out evaluation and so lives here; and, in memory, the smooth
+angular model's choice made on the data (:func:`linbtf.render.record_smooth_choice`). :func:`truncations` gives the
 models and errors of several ranks from one fit (``linbtf fit --rank 8,16,32``).
 """
 
@@ -50,6 +51,9 @@ def fit_file(path, rank: int, *, color_model: str = "ubo2014", method: str = "au
     >>> report.plan.out_of_core, sorted(report.errors["measured"]) == sorted(report.model.channels)
     (False, True)
     """
+    from ..render import record_smooth_choice
+
+    options.setdefault("annotate", record_smooth_choice)  # in memory: the smoother the data choose
     if color_model != "auto":
         return _fit_planned(path, rank, color_model=color_model, method=method, **options)
     from .evaluate import choose_color_model
