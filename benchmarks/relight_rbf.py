@@ -7,6 +7,8 @@ samples fitted so that OpenLIME's blend reproduces linbtf's smooth model). Each 
 OpenLIME computes it (:meth:`linbtf.io.relight.RelightFolder.evaluate`; the browser test
 tests/test_openlime.py shows the real client equals that decoding to >= 50 dB) at the training and the
 held-out lights, and compared in 8-bit sRGB with (a) linbtf's own smooth prediction, (b) the photographs.
+Each model records the smoother its photographs choose (:func:`linbtf.render.record_smooth_choice`), as
+``linbtf fit`` and ``linbtf view`` make it.
 
 psm (/work/shared/data/psm, 12 lights, masked): each object's rank-9 RGB model on all 12 lights, the same
 exports, compared with linbtf's smooth prediction at the 12 lights and at 27 unmeasured ones (rings at
@@ -28,7 +30,7 @@ import linbtf
 from linbtf.color import srgb_encode
 from linbtf.io.photographs import import_photographs
 from linbtf.io.relight import read_relight
-from linbtf.render import texture
+from linbtf.render import record_smooth_choice, texture
 from linbtf.view import write_relight
 
 
@@ -62,7 +64,8 @@ def main() -> int:
     lion = import_photographs("/work/shared/data/rti-lion")
     test = np.arange(0, lion.n, 5)
     train = np.setdiff1d(np.arange(lion.n), test)
-    model = linbtf.fit(lion.subset(train), 9, color_model="rgb")
+    sub = lion.subset(train)
+    model = record_smooth_choice(linbtf.fit(sub, 9, color_model="rgb"), sub)  # as `linbtf fit` makes it
     h, w = lion.shape
     photos = 255.0 * srgb_encode(lion.to_color_model("rgb").data.transpose(1, 2, 0).reshape(lion.n, h, w, 3))
     L = lion.sampling.light
@@ -95,7 +98,7 @@ def psm() -> None:
     print(f"{'object':<8}" + "".join(f"{lab:>20}" for lab in LABELS))
     for name in ("buddha", "cat", "gray", "horse", "owl", "rock"):
         btf = import_photographs(root, object=name)
-        model = linbtf.fit(btf, 9, color_model="rgb")
+        model = record_smooth_choice(linbtf.fit(btf, 9, color_model="rgb"), btf)
         mask = to_image(np.ones(btf.shape[0] * btf.shape[1]), btf) > 0
         light_sets = [btf.sampling.light, unmeasured]
         # the model's columns are the mask's pixels: laid into the image, then read inside the mask
