@@ -1,7 +1,7 @@
 """The smooth angular model's choice made on a fit's data (``meta["smooth_choice"]``) and kept with the model.
 
 References: the choice of :class:`SmoothHemisphere` on the data's own rows (computed here from the
-BTF's matrices, independently of :func:`linbtf.render.evaluate.data_record`'s column sample); at full
+BTF's matrices, independently of :func:`linbtf.render.record_smooth_choice`'s column sample); at full
 rank the model's ``U S`` and the data give the same leave-one-out criterion (``U S V^T = D`` with
 orthonormal ``V``), so the same choice. Controls: a bare model (record removed) chooses on its
 ``U S``; a record of another sampling is not used.

@@ -250,8 +250,8 @@ class SmoothHemisphere:
         them: the only tail tried (default: every tail of :data:`TAILS`).
     choice : dict, optional
         A choice made before (:attr:`choice` of another instance, e.g. on the
-        data a model was fitted to, :func:`data_choices`): that smoother, or
-        the barycentric blend, without choosing again.
+        data a model was fitted to, :func:`linbtf.render.record_smooth_choice`):
+        that smoother, or the barycentric blend, without choosing again.
 
     Attributes
     ----------
