@@ -738,7 +738,9 @@ def evaluate(
         cap = min(train.size, m)
         top = min(max(_top(r) for r in ranks), cap)
         for cm in cms:
-            model = render.record_smooth_choice(fit(sub, top, color_model=cm, method=fit_method), sub)
+            model = fit(sub, top, color_model=cm, method=fit_method)
+            if method == "smooth":  # the smoother chosen on the training photographs, as `linbtf fit` records it
+                render.record_smooth_choice(model, sub)
             nch = len(model.channels)
             for r in ranks:
                 key = f"model r={rank_label(r)} {cm}"
