@@ -103,7 +103,10 @@ def test_only_one_view_data_are_read_for_it(capture):
     model = linbtf.fit(btf, 4, color_model="rgb")
     model.meta[SMOOTH_CHOICE] = fitted(capture, 4).meta[SMOOTH_CHOICE]  # planted: another capture's
     assert SMOOTH_CHOICE not in render.record_smooth_choice(model, btf).meta  # many views: chosen on U S
-    assert choice_record(render.smooth_interpolator(model))["rows"] == btf.n
+    # Reference: the smoother chosen on the model's U S of every channel, built here.
+    chans = [model.channels[c] for c in model.channel_names]
+    on_us = SmoothPairInterpolator(btf.sampling, lambda rows: [c.U[rows].astype(float) * c.S for c in chans])
+    assert choice_record(render.smooth_interpolator(model)) == choice_record(on_us)
     with pytest.raises(linbtf.ShapeError, match="not its data"):
         render.record_smooth_choice(model, capture)
 
@@ -144,3 +147,21 @@ def test_psm_cat_held_out_lights(tmp_path):
     ev = evaluate(btf, holdout="loo", ranks=(9,), color_models=("rgb",), method="smooth", baselines=("ptm",))
     model, ptm = ev.result("model r=9 rgb"), ev.result("ptm")
     assert model.mean_psnr > ptm.mean_psnr  # measured 30.16 against 29.94 dB
+
+
+@pytest.mark.parametrize(
+    "choice",
+    [
+        {"kind": "rbf", "tail": "cubic", "sigma": 0.3, "lambda": 0.1},  # no such tail
+        {"kind": "spline"},  # no such kind
+        {"kind": "rbf", "tail": "affine", "sigma": -1.0, "lambda": 0.1},  # not a width
+    ],
+)
+def test_a_bad_choice_is_refused_by_name(capture, choice):
+    with pytest.raises(linbtf.SamplingError):
+        SmoothHemisphere(capture.sampling.light, choice=choice)
+    # a sound one of the same set is made as recorded (control)
+    good = SmoothHemisphere(
+        capture.sampling.light, choice={"kind": "rbf", "tail": "affine", "sigma": 0.3, "lambda": 0.1}
+    )
+    assert good.choice == {"kind": "rbf", "tail": "affine", "sigma": 0.3, "lambda": 0.1}

@@ -24,6 +24,8 @@ from .sampling import Sampling
 
 __all__ = [
     "SMOOTH_CHOICE",
+    "FIT_META",
+    "inherited_meta",
     "ChannelModel",
     "LinearModel",
     "channel_ranks",
@@ -143,6 +145,17 @@ class ChannelModel:
 #: :func:`linbtf.render.smooth_interpolator`.
 SMOOTH_CHOICE = "smooth_choice"
 
+#: The entries of ``meta`` that a fit writes of its own: how it was computed and what its data chose.
+#: A model made anew (a fit of data whose meta carries an earlier fit's, a change of colour model, an
+#: out-of-core fit of a store) does not inherit them (:func:`inherited_meta`).
+FIT_META = ("method", "rank", SMOOTH_CHOICE)
+
+
+def inherited_meta(meta: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``meta`` without the :data:`FIT_META` entries: what a new model keeps of its source's."""
+    return {k: v for k, v in (meta or {}).items() if k not in FIT_META}
+
+
 #: A rank as every reader of a model takes it: None (each channel's own), an int (each channel at
 #: most that), one per channel in channel order, or a dict by channel (:func:`channel_ranks`).
 RankSpec = int | Sequence[int] | np.ndarray | Mapping[str, int] | None
@@ -253,10 +266,8 @@ def rank_label(ranks: int | Sequence[int] | Mapping[str, int]) -> str:
 
     ``ranks``: an int, a sequence (channel order) or a dict of channel ranks.
     """
-    if isinstance(ranks, (int, np.integer)):
-        return str(int(ranks))
-    values = [int(k) for k in (ranks.values() if isinstance(ranks, Mapping) else ranks)]
-    return str(values[0]) if len(set(values)) == 1 else "/".join(str(k) for k in values)
+    value = int(ranks) if isinstance(ranks, (int, np.integer)) else rank_value(ranks)
+    return str(value) if isinstance(value, int) else "/".join(str(k) for k in value)
 
 
 @dataclass(eq=False)
@@ -520,7 +531,7 @@ def change_color_model(
     how = color_model_change(source, target)
     change: dict[str, Any] = {"from": source, "to": target, "how": COLOR_CHANGE_HOW[how]}
     # The old channels' fit, and its smoother record (chosen in the old colour space), are not the new model's.
-    meta = {k: v for k, v in model.meta.items() if k not in ("method", "rank", SMOOTH_CHOICE)}
+    meta = inherited_meta(model.meta)
     if how == "exact":
         from .color import RGB_TO_YUV, YUV_TO_RGB
 
@@ -610,9 +621,9 @@ def fit(
         res = truncated_svd(B, rank, method=method, rng=rng, **svd_options)
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=frobenius_norm2(B), spectrum=res.spectrum)
         infos[ch] = res.info
-    # A smoother record in the data's meta (a reconstruction's) was made for another fit; the workflows
-    # record this fit's own (linbtf.render.record_smooth_choice), which needs the rendering layer.
-    meta = {k: v for k, v in btf.meta.items() if k != SMOOTH_CHOICE}
+    # The data's meta may carry an earlier fit's entries (a reconstruction's); the workflows record this
+    # fit's smoother (linbtf.render.record_smooth_choice), which needs the rendering layer.
+    meta = inherited_meta(btf.meta)
     return LinearModel(
         chans,
         btf.sampling,

@@ -300,8 +300,8 @@ class SmoothHemisphere:
             if kind != "rbf":
                 raise SamplingError(f"a smoother choice is {{'kind': 'rbf' | 'barycentric', ...}}, got {choice!r}")
             sigma, lam, tail = choice.get("sigma"), choice.get("lambda"), choice.get("tail")
-            if tail is None or d < min_lights(tail):
-                raise SamplingError(f"the choice {choice!r} does not fit a set of {d} lights")
+            if tail not in TAILS or d < min_lights(tail):
+                raise SamplingError(f"the choice {choice!r} does not fit a set of {d} lights (tails: {tuple(TAILS)})")
         if tail is not None and tail not in TAILS:
             raise SamplingError(f"tail must be one of {tuple(TAILS)}, got {tail!r}")
         if (sigma is None) != (lam is None):

@@ -27,7 +27,7 @@ from ..basis import Basis, merge
 from ..errors import ArgumentError, ShapeError
 from ..io.store import BtfStore
 from ..linalg.kernels import top_eigh
-from ..model import SMOOTH_CHOICE, ChannelModel, LinearModel
+from ..model import ChannelModel, LinearModel, inherited_meta
 from ..rng import DEFAULT_SEED
 from . import outofcore
 
@@ -155,7 +155,7 @@ def fit_store(
             res.info.bytes_read += auto.get("sample_bytes", 0) if not infos else 0
         chans[ch] = ChannelModel(res.U, res.S, res.V, norm2=res.info.norm2)
         infos[ch] = res.info
-    meta = {k: v for k, v in meta.items() if k != SMOOTH_CHOICE}  # a record in the store's meta is another fit's
+    meta = inherited_meta(meta)  # an earlier fit's entries in the store's meta (a reconstruction's) are not this one's
     return LinearModel(
         chans,
         sampling=st.sampling,

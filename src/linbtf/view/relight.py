@@ -32,7 +32,7 @@ from ..io.relight import openlime_weights
 from ..linalg import truncated_svd
 from ..render import capture_exposure, pair_interpolator, texture
 from ..render.evaluate import METHODS
-from ..workflows.layout import image_layout
+from ..workflows.layout import image_layout, to_image
 from .page import as_model, write_file
 
 __all__ = ["write_relight", "QUANTILE", "display_values", "openlime_samples", "FIT_LIGHTS", "FIT_RIDGE"]
@@ -213,11 +213,9 @@ def write_relight(
         # Masked photographs go back into their image (as export --format ptm/rti does), not a 1-pixel strip:
         # the PCA is fitted to the object's pixels; those outside it (not measured) are black as far as
         # the planes allow.
-        image = np.zeros((H * W, 3 * nl))
-        image[pixels] = data
         inside = np.zeros(H * W, dtype=bool)
         inside[pixels] = True
-        data, h, w = image, H, W
+        data, h, w = to_image(data.astype(np.float64), model).reshape(H * W, 3 * nl), H, W
 
     mean = data[inside].mean(axis=0)
     mean_q = np.clip(np.rint(mean), 0, 255)
